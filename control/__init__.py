@@ -1,0 +1,1 @@
+"""Robot-agnostic adaptive control on Pinocchio models."""

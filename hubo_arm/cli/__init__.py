@@ -1,0 +1,55 @@
+"""``hubo-arm`` command line: one subcommand per pipeline stage.
+
+Each module in this package that defines ``register(subparsers)`` adds its
+subcommand; the parser it adds sets ``func`` (called with the parsed args,
+returns an exit code). Library errors (``ValueError``, ``OSError``) become one
+line on stderr and exit code 2, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import pkgutil
+import sys
+from collections.abc import Sequence
+
+from hubo_arm.cli import common
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The top-level parser with every stage's subcommand."""
+    parser = argparse.ArgumentParser(
+        prog="hubo-arm",
+        description="Identify the dynamic model of a robot arm and use it for adaptive control.",
+    )
+    subparsers = parser.add_subparsers(dest="command", metavar="<stage>")
+    for info in sorted(pkgutil.iter_modules(__path__), key=lambda m: m.name):
+        if info.name == "common":
+            continue
+        module = importlib.import_module(f"{__name__}.{info.name}")
+        register = getattr(module, "register", None)
+        if register is not None:
+            register(subparsers)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``hubo-arm`` console command."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args) or 0)
+    except KeyboardInterrupt:
+        print("hubo-arm: interrupted", file=sys.stderr)
+        return 130
+    except (ValueError, OSError, KeyError) as exc:  # HuboArmError is a ValueError
+        common.fail(exc)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,93 @@
+"""Options and output helpers shared by every subcommand."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from typing import Any
+
+import numpy as np
+
+
+def add_robot_option(parser: argparse.ArgumentParser) -> None:
+    """``--robot``: ``hubo_arm``, a URDF path or an example-robot-data name."""
+    parser.add_argument(
+        "--robot",
+        default="hubo_arm",
+        help="'hubo_arm' (default), a URDF path, or an example-robot-data robot "
+        "such as panda, ur5, talos_left_arm, kinova",
+    )
+    parser.add_argument(
+        "--joints",
+        default=None,
+        help="comma-separated joint names to keep (others locked); default: the arm joints",
+    )
+
+
+def add_seed_option(parser: argparse.ArgumentParser, default: int = 0) -> None:
+    """``--seed``: the seed of every random choice of the stage."""
+    parser.add_argument("--seed", type=int, default=default, help=f"random seed (default {default})")
+
+
+def add_output_options(parser: argparse.ArgumentParser) -> None:
+    """``--quiet`` (no progress) and ``--json`` (machine-readable summary on stdout)."""
+    parser.add_argument("--quiet", action="store_true", help="print no progress")
+    parser.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
+
+
+def joints_arg(args: argparse.Namespace) -> list[str] | None:
+    """The ``--joints`` option as a list, or None."""
+    value = getattr(args, "joints", None)
+    if not value:
+        return None
+    return [name.strip() for name in value.split(",") if name.strip()]
+
+
+def load_robot_from_args(args: argparse.Namespace):
+    """The robot named by ``--robot`` and ``--joints``."""
+    from hubo_arm.robot import load_robot
+
+    return load_robot(args.robot, joints=joints_arg(args))
+
+
+class Progress:
+    """Progress lines on stderr, silenced by ``--quiet`` or ``--json``."""
+
+    def __init__(self, args: argparse.Namespace | None = None, enabled: bool | None = None):
+        if enabled is None:
+            enabled = not (getattr(args, "quiet", False) or getattr(args, "json", False))
+        self.enabled = enabled
+
+    def __call__(self, message: str) -> None:
+        if self.enabled:
+            print(message, file=sys.stderr, flush=True)
+
+
+def to_jsonable(obj: Any) -> Any:
+    """Numpy arrays and scalars to lists and floats, recursively."""
+    if isinstance(obj, dict):
+        return {str(k): to_jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [to_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return to_jsonable(obj.tolist())
+    if isinstance(obj, np.generic):
+        return obj.item()
+    return obj
+
+
+def print_json(obj: Any) -> None:
+    """Print ``obj`` as JSON on stdout."""
+    print(json.dumps(to_jsonable(obj), indent=2))
+
+
+def fail(exc: BaseException) -> None:
+    """Print an exception as one line: ``hubo-arm: error: <message>``."""
+    message = str(exc).strip().splitlines()
+    text = " ".join(line.strip() for line in message) if message else type(exc).__name__
+    if isinstance(exc, FileNotFoundError) and exc.filename and str(exc.filename) not in text:
+        text = f"{text}: {exc.filename}"
+    if isinstance(exc, KeyError):
+        text = f"missing key {text}"
+    print(f"hubo-arm: error: {text}", file=sys.stderr)

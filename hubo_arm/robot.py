@@ -1,0 +1,239 @@
+"""Load a robot arm as a Pinocchio model with its limits: HUBO, a URDF file, or a known robot.
+
+``load_robot("hubo_arm")`` gives the bundled HUBO2+ left arm; a path loads any
+serial-arm URDF; a name such as ``"panda"`` or ``"ur5"`` loads that robot from
+the installed example-robot-data package with its gripper joints locked.
+Units: rad, rad/s, N m.
+"""
+
+from __future__ import annotations
+
+import importlib.metadata
+import math
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+from lxml import etree
+
+from hubo_arm.errors import HuboArmError
+from identification.parameters import standard_parameter_names, standard_parameters
+
+ROOT = Path(__file__).resolve().parents[1]
+HUBO_URDF = ROOT / "urdf" / "hubo_arm.urdf"
+
+LOCKED_BY_DEFAULT = re.compile(r"finger|gripper|hand", re.IGNORECASE)
+
+
+@dataclass(frozen=True)
+class KnownRobot:
+    """Where an example-robot-data robot lives inside the package, and its tool frame."""
+
+    urdf: str
+    tool_frame: str
+
+
+KNOWN_ROBOTS: dict[str, KnownRobot] = {
+    "panda": KnownRobot("panda_description/urdf/panda.urdf", "panda_hand_tcp"),
+    "ur5": KnownRobot("ur_description/urdf/ur5_robot.urdf", "tool0"),
+    "ur5_limited": KnownRobot("ur_description/urdf/ur5_joint_limited_robot.urdf", "tool0"),
+    "talos_left_arm": KnownRobot("talos_data/robots/talos_left_arm.urdf", "arm_left_7_link"),
+    "kinova": KnownRobot("kinova_description/robots/kinova.urdf", "j2s6s200_end_effector"),
+}
+
+
+@dataclass
+class Robot:
+    """A fixed-base serial arm: Pinocchio model and data, geometry, and limits (SI)."""
+
+    name: str
+    urdf_path: Path
+    model: pin.Model
+    visual_model: pin.GeometryModel
+    collision_model: pin.GeometryModel
+    q_lower: np.ndarray  # rad
+    q_upper: np.ndarray  # rad
+    v_max: np.ndarray  # rad/s
+    tau_max: np.ndarray  # N m
+    q_exc_lower: np.ndarray  # rad, the excitation (identification) limits
+    q_exc_upper: np.ndarray  # rad
+    tool_frame: str
+    package_dirs: list[str] = field(default_factory=list)
+    data: pin.Data = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.data = self.model.createData()
+
+    @property
+    def nv(self) -> int:
+        """Number of joints (one velocity each)."""
+        return self.model.nv
+
+    @property
+    def joint_names(self) -> list[str]:
+        """Joint names in chain order."""
+        return [self.model.names[j] for j in range(1, self.model.njoints)]
+
+    @property
+    def parameter_names(self) -> list[str]:
+        """Names of the 10 n standard parameters (``m_1 ... Izz_n``)."""
+        return standard_parameter_names(self.nv)
+
+    def parameters(self) -> np.ndarray:
+        """The model's standard parameters (inertia about each joint frame origin)."""
+        return standard_parameters(self.model)
+
+    def tool_frame_id(self) -> int:
+        """Pinocchio frame id of the tool (palm, flange)."""
+        return self.model.getFrameId(self.tool_frame)
+
+
+def example_robot_data_dir() -> Path:
+    """The ``robots`` folder of the installed example-robot-data package."""
+    try:
+        import example_robot_data  # older releases ship a Python module
+
+        return Path(example_robot_data.getModelPath("panda_description/urdf/panda.urdf")) / "robots"
+    except (ImportError, AttributeError, OSError, ValueError):
+        pass
+    try:
+        dist = importlib.metadata.distribution("example-robot-data")
+    except importlib.metadata.PackageNotFoundError as exc:
+        raise HuboArmError("example-robot-data is not installed") from exc
+    for entry in dist.files or []:
+        text = str(entry).replace("\\", "/")
+        marker = "share/example-robot-data/robots/"
+        if marker in text:
+            prefix = text[: text.index(marker) + len(marker)]
+            return Path(dist.locate_file(prefix))
+    raise HuboArmError("cannot find the robots folder of example-robot-data")
+
+
+def _revolute_urdf_text(path: Path) -> str:
+    """The URDF text with continuous joints made revolute (limits +-2 pi), so nq == nv."""
+    try:
+        tree = etree.parse(str(path))
+    except (etree.XMLSyntaxError, OSError) as exc:
+        raise HuboArmError(f"{path}: malformed URDF: {exc}") from exc
+    root = tree.getroot()
+    if root.tag != "robot":
+        raise HuboArmError(f"{path}: not a URDF (root element is <{root.tag}>, not <robot>)")
+    for joint in root.iter("joint"):
+        if joint.get("type") == "continuous":
+            joint.set("type", "revolute")
+            limit = joint.find("limit")
+            if limit is None:
+                limit = etree.SubElement(joint, "limit", effort="0", velocity="0")
+            limit.set("lower", repr(-2 * math.pi))
+            limit.set("upper", repr(2 * math.pi))
+    return etree.tostring(root, encoding="unicode")
+
+
+def _resolve(name_or_path: str | Path) -> tuple[str, Path, str | None, list[str]]:
+    """Robot name, URDF path, tool frame (or None) and package folders."""
+    text = str(name_or_path)
+    if text == "hubo_arm":
+        return "hubo_arm", HUBO_URDF, "Body_palm", [str(HUBO_URDF.parent)]
+    if text in KNOWN_ROBOTS:
+        robots = example_robot_data_dir()
+        known = KNOWN_ROBOTS[text]
+        return text, robots / known.urdf, known.tool_frame, [str(robots.parents[1])]
+    path = Path(text)
+    if path.suffix.lower() == ".urdf" or path.exists() or "/" in text:
+        if not path.is_file():
+            raise HuboArmError(f"{path}: URDF file not found")
+        return path.stem, path.resolve(), None, [str(path.resolve().parent)]
+    known_names = ", ".join(["hubo_arm", *KNOWN_ROBOTS])
+    raise HuboArmError(f"unknown robot '{text}' (known: {known_names}; or give a URDF path)")
+
+
+def _limits_or(values: np.ndarray, default: float) -> np.ndarray:
+    """Replace missing (zero or non-finite) URDF limits by ``default``."""
+    values = np.array(values, dtype=float)
+    values[~np.isfinite(values) | (values <= 0)] = default
+    return values
+
+
+def _hubo_excitation_limits(model: pin.Model) -> tuple[np.ndarray, np.ndarray]:
+    from hubo_arm.hubo_data import CHAIN, excitation_limits_deg
+
+    lower, upper = excitation_limits_deg()
+    by_name = {row.joint: i for i, row in enumerate(CHAIN)}
+    names = [model.names[j] for j in range(1, model.njoints)]
+    index = [by_name[n] for n in names]
+    return np.radians(lower[index]), np.radians(upper[index])
+
+
+def load_robot(name_or_path: str | Path = "hubo_arm", joints: list[str] | None = None) -> Robot:
+    """Load ``"hubo_arm"``, a URDF path, or an example-robot-data robot name.
+
+    Joints not kept are locked at their neutral value (``pinocchio.buildReducedModel``):
+    by default the gripper, finger and hand joints; with ``joints=`` every joint not named.
+    Gravity is -9.81 m/s^2 along the base z axis.
+    """
+    name, urdf_path, tool_frame, package_dirs = _resolve(name_or_path)
+    text = _revolute_urdf_text(urdf_path)
+    try:
+        model = pin.buildModelFromXML(text)
+        visual = pin.buildGeomFromUrdfString(model, text, pin.GeometryType.VISUAL,
+                                             package_dirs=package_dirs)
+        collision = pin.buildGeomFromUrdfString(model, text, pin.GeometryType.COLLISION,
+                                                package_dirs=package_dirs)
+    except (RuntimeError, ValueError) as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise HuboArmError(f"{urdf_path}: Pinocchio cannot load it: {first}") from exc
+
+    all_names = [model.names[j] for j in range(1, model.njoints)]
+    if joints is not None:
+        unknown = [n for n in joints if n not in all_names]
+        if unknown:
+            raise HuboArmError(
+                f"{urdf_path}: unknown joint '{unknown[0]}' (joints: {', '.join(all_names)})"
+            )
+        locked = [n for n in all_names if n not in joints]
+    else:
+        locked = [n for n in all_names if LOCKED_BY_DEFAULT.search(n)]
+    for jid in range(1, model.njoints):
+        if model.joints[jid].nv != 1 or model.joints[jid].nq != 1:
+            if model.names[jid] not in locked:
+                raise HuboArmError(
+                    f"{urdf_path}: joint '{model.names[jid]}' is not a 1-DOF revolute or "
+                    "prismatic joint"
+                )
+    if locked:
+        ids = [model.getJointId(n) for n in locked]
+        q_lock = np.clip(pin.neutral(model), model.lowerPositionLimit, model.upperPositionLimit)
+        model, (visual, collision) = pin.buildReducedModel(model, [visual, collision], ids, q_lock)
+    if model.nv == 0:
+        raise HuboArmError(f"{urdf_path}: no movable joint left")
+    if model.joints[1].idx_q != 0 or any(model.parents[j] != j - 1 for j in range(1, model.njoints)):
+        raise HuboArmError(f"{urdf_path}: the kept joints do not form a serial chain")
+    model.gravity = pin.Motion(np.array([0, 0, -9.81, 0, 0, 0]))
+
+    q_lower = np.array(model.lowerPositionLimit, dtype=float)
+    q_upper = np.array(model.upperPositionLimit, dtype=float)
+    bad = ~(np.isfinite(q_lower) & np.isfinite(q_upper)) | (q_lower >= q_upper)
+    q_lower[bad], q_upper[bad] = -math.pi, math.pi
+    if name == "hubo_arm":
+        q_exc_lower, q_exc_upper = _hubo_excitation_limits(model)
+    else:
+        q_exc_lower, q_exc_upper = q_lower.copy(), q_upper.copy()
+    if tool_frame is None or not model.existFrame(tool_frame):
+        tool_frame = model.frames[len(model.frames) - 1].name
+    return Robot(
+        name=name,
+        urdf_path=urdf_path,
+        model=model,
+        visual_model=visual,
+        collision_model=collision,
+        q_lower=q_lower,
+        q_upper=q_upper,
+        v_max=_limits_or(model.velocityLimit, 2.0),
+        tau_max=_limits_or(model.effortLimit, 50.0),
+        q_exc_lower=q_exc_lower,
+        q_exc_upper=q_exc_upper,
+        tool_frame=tool_frame,
+        package_dirs=package_dirs,
+    )
