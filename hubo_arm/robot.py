@@ -177,10 +177,12 @@ def load_robot(name_or_path: str | Path = "hubo_arm", joints: list[str] | None =
     text = _revolute_urdf_text(urdf_path)
     try:
         model = pin.buildModelFromXML(text)
-        visual = pin.buildGeomFromUrdfString(model, text, pin.GeometryType.VISUAL,
-                                             package_dirs=package_dirs)
-        collision = pin.buildGeomFromUrdfString(model, text, pin.GeometryType.COLLISION,
-                                                package_dirs=package_dirs)
+        visual = pin.buildGeomFromUrdfString(
+            model, text, pin.GeometryType.VISUAL, package_dirs=package_dirs
+        )
+        collision = pin.buildGeomFromUrdfString(
+            model, text, pin.GeometryType.COLLISION, package_dirs=package_dirs
+        )
     except (RuntimeError, ValueError) as exc:
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise HuboArmError(f"{urdf_path}: Pinocchio cannot load it: {first}") from exc
@@ -208,7 +210,9 @@ def load_robot(name_or_path: str | Path = "hubo_arm", joints: list[str] | None =
         model, (visual, collision) = pin.buildReducedModel(model, [visual, collision], ids, q_lock)
     if model.nv == 0:
         raise HuboArmError(f"{urdf_path}: no movable joint left")
-    if model.joints[1].idx_q != 0 or any(model.parents[j] != j - 1 for j in range(1, model.njoints)):
+    if model.joints[1].idx_q != 0 or any(
+        model.parents[j] != j - 1 for j in range(1, model.njoints)
+    ):
         raise HuboArmError(f"{urdf_path}: the kept joints do not form a serial chain")
     model.gravity = pin.Motion(np.array([0, 0, -9.81, 0, 0, 0]))
 

@@ -1,0 +1,115 @@
+"""The model stage: what a loaded robot is (joints, axes, limits, inertias, D-H table)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from hubo_arm.dh import ModifiedDH, axes_at_zero, from_joint_axes
+from hubo_arm.robot import Robot
+from identification.base_parameters import compute_base_parameters
+
+
+def local_axes(robot: Robot) -> list[np.ndarray]:
+    """Each joint's axis in its own frame."""
+    model = robot.model
+    data = model.createData()
+    q0 = pin.neutral(model)
+    axes = []
+    for j in range(1, model.njoints):
+        jac = pin.computeJointJacobian(model, data, q0, j)
+        axes.append(jac[3:, model.joints[j].idx_v].copy())
+    return axes
+
+
+def dh_description(robot: Robot) -> ModifiedDH:
+    """The robot's modified D-H table: HUBO's derived table, else one derived from its axes."""
+    if robot.name == "hubo_arm":
+        from hubo_arm.hubo_dh import hubo_dh
+
+        return hubo_dh()
+    points, directions = axes_at_zero(robot.model)
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, pin.neutral(robot.model))
+    tool = data.oMf[robot.tool_frame_id()].homogeneous
+    return from_joint_axes(points, directions, tool, joints=robot.joint_names)
+
+
+def describe(robot: Robot, seed: int = 0) -> dict[str, Any]:
+    """A JSON-able description of the robot (SI units; angles of the D-H table in rad)."""
+    model = robot.model
+    joints = []
+    for k, (name, axis) in enumerate(zip(robot.joint_names, local_axes(robot), strict=True)):
+        inertia = model.inertias[k + 1]
+        joints.append(
+            {
+                "name": name,
+                "axis": np.round(axis, 12).tolist(),
+                "position_limits": [float(robot.q_lower[k]), float(robot.q_upper[k])],
+                "excitation_limits": [float(robot.q_exc_lower[k]), float(robot.q_exc_upper[k])],
+                "velocity_limit": float(robot.v_max[k]),
+                "effort_limit": float(robot.tau_max[k]),
+                "link_mass": float(inertia.mass),
+                "link_com": inertia.lever.tolist(),
+                "link_inertia_about_com": np.asarray(inertia.inertia).tolist(),
+            }
+        )
+    base = compute_base_parameters(model, robot.q_exc_lower, robot.q_exc_upper, seed=seed)
+    try:
+        dh_table: list[dict[str, Any]] | str = dh_description(robot).table()
+    except ValueError as exc:
+        dh_table = f"not available: {exc}"
+    return {
+        "robot": robot.name,
+        "urdf": str(robot.urdf_path),
+        "n_joints": robot.nv,
+        "tool_frame": robot.tool_frame,
+        "gravity": model.gravity.linear.tolist(),
+        "total_mass": float(sum(model.inertias[j].mass for j in range(1, model.njoints))),
+        "n_standard_parameters": 10 * robot.nv,
+        "n_base_parameters": base.n_base,
+        "joints": joints,
+        "dh": dh_table,
+    }
+
+
+def format_text(info: dict[str, Any]) -> str:
+    """A human-readable summary of ``describe``'s output (degrees for angles)."""
+    lines = [
+        f"robot {info['robot']} ({info['urdf']})",
+        f"{info['n_joints']} joints, tool frame {info['tool_frame']}, "
+        f"moving mass {info['total_mass']:.3f} kg, gravity {info['gravity']} m/s^2",
+        f"{info['n_standard_parameters']} standard parameters, "
+        f"{info['n_base_parameters']} base parameters",
+        "",
+        f"{'joint':<20} {'axis':<16} {'limits (deg)':<16} {'excitation (deg)':<17} "
+        f"{'v (rad/s)':>9} {'tau (N m)':>9} {'mass (kg)':>9}",
+    ]
+    for j in info["joints"]:
+        axis = " ".join(f"{v:+.0f}" if abs(v - round(v)) < 1e-9 else f"{v:+.2f}" for v in j["axis"])
+        lim = "{:.0f} .. {:.0f}".format(*np.degrees(j["position_limits"]))
+        exc = "{:.0f} .. {:.0f}".format(*np.degrees(j["excitation_limits"]))
+        lines.append(
+            f"{j['name']:<20} {axis:<16} {lim:<16} {exc:<17} {j['velocity_limit']:>9.2f} "
+            f"{j['effort_limit']:>9.1f} {j['link_mass']:>9.4f}"
+        )
+    lines += ["", "link inertia about the CoM (kg m^2): Ixx Ixy Ixz Iyy Iyz Izz; CoM (m)"]
+    for j in info["joints"]:
+        i = np.asarray(j["link_inertia_about_com"])
+        values = " ".join(
+            f"{v:+.3e}" for v in (i[0, 0], i[0, 1], i[0, 2], i[1, 1], i[1, 2], i[2, 2])
+        )
+        com = " ".join(f"{v:+.4f}" for v in j["link_com"])
+        lines.append(f"{j['name']:<20} {values}   CoM {com}")
+    lines += ["", "modified D-H table: a_{i-1} (m), alpha_{i-1} (deg), d_i (m), theta offset (deg)"]
+    if isinstance(info["dh"], str):
+        lines.append(info["dh"])
+    else:
+        for row in info["dh"]:
+            lines.append(
+                f"{row['joint']:<20} {row['a']:>+10.6f} {np.degrees(row['alpha']):>+9.3f} "
+                f"{row['d']:>+10.6f} {np.degrees(row['theta_offset']):>+9.3f}"
+            )
+    return "\n".join(lines)

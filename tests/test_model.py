@@ -1,0 +1,245 @@
+"""The model stage: the HUBO URDF, the robot loader, the modified D-H description, ``info``."""
+
+from __future__ import annotations
+
+import json
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+import yourdfpy
+
+from hubo_arm.dh import axes_at_zero, from_joint_axes, to_urdf
+from hubo_arm.hubo_data import CHAIN, PALM_CENTER, PALM_MASS
+from hubo_arm.hubo_dh import B1, B2, B3, dh_inertias, hubo_dh
+from hubo_arm.robot import HUBO_URDF, load_robot
+from identification.parameters import standard_parameters
+from tests.conftest import ROOT, run_cli
+
+DATA_SHEET = ROOT.parent / "shared" / "reference" / "hubo_arm_data.md"
+
+
+def _sheet_rows(header_start: str) -> list[list[str]]:
+    """Rows of the data sheet's markdown table whose header starts with ``header_start``."""
+    lines = DATA_SHEET.read_text().splitlines()
+    start = next(i for i, line in enumerate(lines) if line.startswith(header_start))
+    rows = []
+    for line in lines[start + 2 :]:
+        if not line.startswith("|"):
+            break
+        rows.append([cell.strip() for cell in line.strip("|").split("|")])
+    return rows
+
+
+def _numbers(cell: str) -> list[float]:
+    return [float(x) for x in re.findall(r"-?\d+(?:\.\d+)?(?:e-?\d+)?", cell)]
+
+
+@pytest.fixture(scope="module")
+def urdf() -> yourdfpy.URDF:
+    return yourdfpy.URDF.load(str(HUBO_URDF), build_scene_graph=True, load_meshes=False)
+
+
+def test_committed_urdf_equals_generator_output(tmp_path: Path) -> None:
+    out = tmp_path / "hubo_arm.urdf"
+    subprocess.run(
+        [sys.executable, str(ROOT / "scripts" / "build_hubo_urdf.py"), "--out", str(out)],
+        check=True,
+        capture_output=True,
+    )
+    assert out.read_text() == HUBO_URDF.read_text()
+
+
+def test_urdf_loads_in_pinocchio_and_yourdfpy(hubo, urdf) -> None:
+    assert hubo.joint_names == ["LSP", "LSR", "LSY", "LEP", "LWY", "LWP"]
+    assert urdf.base_link == "torso"
+    assert [j for j in urdf.actuated_joint_names] == hubo.joint_names
+    assert urdf.joint_map["LWP_palm"].type == "fixed"
+    assert len(hubo.visual_model.geometryObjects) >= 13
+
+
+@pytest.mark.skipif(
+    not DATA_SHEET.exists(), reason="shared/reference data sheet not beside the repo"
+)
+def test_urdf_matches_the_data_sheet(urdf) -> None:
+    chain = _sheet_rows("| # | joint | axis")
+    inertias = _sheet_rows("| # | Ixx")
+    limits = _sheet_rows("| # | joint | CAD")
+    assert len(chain) == len(inertias) == len(limits) == 6
+    for row, inertia_row, limit_row, ours in zip(chain, inertias, limits, CHAIN, strict=True):
+        joint = urdf.joint_map[ours.joint]
+        axis = {"x": [1, 0, 0], "y": [0, 1, 0], "z": [0, 0, 1]}[row[2]]
+        np.testing.assert_array_equal(joint.axis, axis)
+        np.testing.assert_allclose(joint.origin[:3, 3], _numbers(row[3]), rtol=0, atol=1e-15)
+        link = urdf.link_map[joint.child]
+        assert link.inertial.mass == pytest.approx(_numbers(row[4])[0], rel=1e-15)
+        np.testing.assert_allclose(link.inertial.origin[:3, 3], _numbers(row[5]), atol=1e-15)
+        ixx, ixy, ixz, iyy, iyz, izz = (_numbers(c)[0] for c in inertia_row[1:])
+        expected = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+        np.testing.assert_allclose(link.inertial.inertia, expected, rtol=1e-12, atol=0)
+        lower, upper = _numbers(limit_row[2])
+        assert joint.limit.lower == pytest.approx(np.radians(lower), abs=1e-12)
+        assert joint.limit.upper == pytest.approx(np.radians(upper), abs=1e-12)
+        assert joint.limit.velocity == pytest.approx(_numbers(limit_row[4])[0])
+        assert joint.limit.effort == pytest.approx(_numbers(limit_row[5])[0])
+    palm = urdf.link_map["Body_palm"]
+    assert palm.inertial.mass == PALM_MASS
+    np.testing.assert_allclose(palm.inertial.origin[:3, 3], PALM_CENTER)
+
+
+def test_every_link_is_physically_consistent(hubo) -> None:
+    for j in range(1, hubo.model.njoints):
+        inertia = np.asarray(hubo.model.inertias[j].inertia)
+        assert hubo.model.inertias[j].mass > 0
+        moments = np.linalg.eigvalsh(inertia)
+        assert moments.min() > 0
+        a, b, c = moments
+        assert a + b >= c and a + c >= b and b + c >= a
+        pseudo = pin.PseudoInertia.FromInertia(hubo.model.inertias[j]).toMatrix()
+        assert np.linalg.eigvalsh(pseudo).min() > 0
+
+
+def test_pinocchio_merges_the_palm_into_link_6(hubo) -> None:
+    row = CHAIN[5]
+    merged = hubo.model.inertias[6]
+    assert merged.mass == pytest.approx(row.mass + PALM_MASS, rel=1e-14)
+    expected_com = (row.mass * np.array(row.com) + PALM_MASS * np.array(PALM_CENTER)) / merged.mass
+    np.testing.assert_allclose(merged.lever, expected_com, atol=1e-15)
+
+
+@pytest.mark.parametrize("robot_fixture", ["hubo", "panda"])
+def test_regressor_times_parameters_equals_rnea(robot_fixture, request) -> None:
+    robot = request.getfixturevalue(robot_fixture)
+    rng = np.random.default_rng(1)
+    theta = standard_parameters(robot.model)
+    for _ in range(20):
+        q = rng.uniform(robot.q_lower, robot.q_upper)
+        v, a = rng.standard_normal((2, robot.nv))
+        y = pin.computeJointTorqueRegressor(robot.model, robot.data, q, v, a)
+        np.testing.assert_allclose(
+            y @ theta, pin.rnea(robot.model, robot.data, q, v, a), rtol=0, atol=1e-10
+        )
+
+
+def test_dh_table_places_every_axis_and_the_palm_like_the_urdf(hubo) -> None:
+    dh = hubo_dh()
+    model, data = hubo.model, hubo.data
+    palm = model.getFrameId("Body_palm")
+    rng = np.random.default_rng(2)
+    for _ in range(100):
+        q = rng.uniform(hubo.q_lower, hubo.q_upper)
+        frames = dh.frames(q)
+        jac = pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacements(model, data)
+        for j in range(1, 7):
+            origin, z = frames[j][:3, 3], frames[j][:3, 2]
+            point, direction = data.oMi[j].translation, jac[3:, j - 1]
+            assert np.linalg.norm(np.cross(origin - point, direction)) < 1e-12
+            assert np.linalg.norm(z - direction) < 1e-12
+        np.testing.assert_allclose(frames[-1], data.oMf[palm].homogeneous, rtol=0, atol=1e-12)
+
+
+def test_hubo_lengths_match_the_data_sheet_derived_values() -> None:
+    assert B1 == pytest.approx(0.2135, abs=1e-12)
+    assert B2 == pytest.approx(0.182, abs=1e-5)
+    assert B3 == pytest.approx(0.164, abs=1e-4)
+
+
+def test_derivation_from_axes_reproduces_the_hubo_table(hubo) -> None:
+    points, directions = axes_at_zero(hubo.model)
+    pin.framesForwardKinematics(hubo.model, hubo.data, np.zeros(6))
+    tool = hubo.data.oMf[hubo.model.getFrameId("Body_palm")].homogeneous
+    derived = from_joint_axes(points, directions, tool, base=np.eye(4), joints=hubo.joint_names)
+    for ours, theirs in zip(hubo_dh().rows, derived.rows, strict=True):
+        assert (ours.a, ours.alpha, ours.d, ours.theta_offset) == pytest.approx(
+            (theirs.a, theirs.alpha, theirs.d, theirs.theta_offset), abs=1e-12
+        )
+    np.testing.assert_allclose(derived.tool, hubo_dh().tool, atol=1e-12)
+
+
+def test_derivation_from_axes_works_for_panda_and_ur5(panda) -> None:
+    for robot in (panda, load_robot("ur5")):
+        points, directions = axes_at_zero(robot.model)
+        data = robot.model.createData()
+        rng = np.random.default_rng(3)
+        pin.framesForwardKinematics(robot.model, data, pin.neutral(robot.model))
+        tool = data.oMf[robot.tool_frame_id()].homogeneous
+        dh = from_joint_axes(points, directions, tool, joints=robot.joint_names)
+        for _ in range(10):
+            q = rng.uniform(robot.q_lower, robot.q_upper)
+            pin.framesForwardKinematics(robot.model, data, q)
+            tip = data.oMf[robot.tool_frame_id()].homogeneous
+            np.testing.assert_allclose(dh.forward_kinematics(q), tip, atol=1e-12)
+
+
+def test_dh_model_and_dh_urdf_have_the_urdf_dynamics(hubo) -> None:
+    dh = hubo_dh()
+    inertias = dh_inertias(hubo.model, dh)
+    dh_model = dh.build_model(inertias)
+    reloaded = pin.buildModelFromXML(to_urdf(dh, inertias))
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        q = rng.uniform(hubo.q_lower, hubo.q_upper)
+        v, a = rng.standard_normal((2, 6))
+        expected = pin.rnea(hubo.model, hubo.data, q, v, a)
+        for model in (dh_model, reloaded):
+            np.testing.assert_allclose(
+                pin.rnea(model, model.createData(), q, v, a), expected, atol=1e-12
+            )
+
+
+def test_load_robot_variants(hubo, panda) -> None:
+    assert hubo.nv == 6 and hubo.tool_frame == "Body_palm"
+    np.testing.assert_allclose(hubo.q_exc_lower, np.radians([-170, 0, -90, -133, -120, -90]))
+    np.testing.assert_allclose(hubo.q_exc_upper, np.radians([170, 150, 90, 0, 120, 90]))
+    assert panda.nv == 7 and all("finger" not in n for n in panda.joint_names)
+    ur5 = load_robot("ur5")
+    assert ur5.nv == 6
+    by_path = load_robot(str(HUBO_URDF))
+    assert by_path.joint_names == hubo.joint_names
+    kept = load_robot("panda", joints=["panda_joint1", "panda_joint2"])
+    assert kept.joint_names == ["panda_joint1", "panda_joint2"]
+    kinova = load_robot("kinova")
+    assert kinova.model.nq == kinova.model.nv == 6
+    np.testing.assert_allclose(hubo.model.gravity.linear, [0, 0, -9.81])
+
+
+def test_info_cli_text_and_json() -> None:
+    result = run_cli("info")
+    assert result.returncode == 0, result.stderr
+    assert "LSP" in result.stdout and "38 base parameters" in result.stdout
+    result = run_cli("info", "--robot", "panda", "--json")
+    info = json.loads(result.stdout)
+    assert info["n_joints"] == 7 and info["n_standard_parameters"] == 70
+    assert len(info["dh"]) == 7
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["--robot", "/no/such/arm.urdf"], "not found"),
+        (["--robot", "no_such_robot"], "unknown robot 'no_such_robot'"),
+        (["--robot", "panda", "--joints", "panda_joint1,elbow"], "unknown joint 'elbow'"),
+    ],
+)
+def test_info_bad_input_gives_one_line(args, needle) -> None:
+    result = run_cli("info", *args)
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0] and "Traceback" not in result.stderr
+
+
+def test_malformed_urdf_gives_one_line(tmp_path: Path) -> None:
+    bad = tmp_path / "broken.urdf"
+    bad.write_text('<robot name="x"><link name="a">')
+    result = run_cli("info", "--robot", str(bad))
+    assert result.returncode == 2
+    assert result.stderr.count("\n") == 1 and "broken.urdf" in result.stderr
+    not_urdf = tmp_path / "other.urdf"
+    not_urdf.write_text("<sdf/>")
+    result = run_cli("info", "--robot", str(not_urdf))
+    assert result.returncode == 2 and "not a URDF" in result.stderr
