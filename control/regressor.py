@@ -1,0 +1,55 @@
+"""Slotine-Li regressor on Pinocchio's C++ joint torque regressor (the fast path).
+
+``Y(q, qd, qd_r, qdd_r) theta = M(q) qdd_r + C(q, qd) qd_r + g(q)`` with C the
+Christoffel-consistent Coriolis matrix (``Mdot - 2 C`` skew-symmetric, the one
+``pinocchio.computeCoriolisMatrix`` returns). Columns are the 10 n standard
+parameters in Pinocchio's order ``[m, mx, my, mz, Ixx, Ixy, Iyy, Ixz, Iyz, Izz]``
+per link.
+
+Construction (see docs/design/control.md): with Christoffel symbols, C(q, u) w
+is symmetric in (u, w), so it is the polarisation of the quadratic form
+c(u) = C(q, u) u that ``computeJointTorqueRegressor(q, u, a)`` (= regressor of
+M a + c(u) + g) already evaluates:
+
+    C(q, qd) qd_r = [c(qd + qd_r) - c(qd - qd_r)] / 4.
+
+Scaling the two velocities folds M qdd_r and g into the same two calls:
+
+    Y = 2 R(q, (qd + qd_r) / (2 sqrt 2), qdd_r) - R(q, (qd - qd_r) / 2, qdd_r),
+
+since c is homogeneous of degree 2 (2 c(u) / 8 - c(w) / 4 is the quarter
+difference above) and 2 - 1 = 1 keeps one copy of M qdd_r and of g.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pinocchio as pin
+
+_PLUS_SCALE = 1.0 / (2.0 * math.sqrt(2.0))
+_MINUS_SCALE = 0.5
+_torque_regressor = pin.computeJointTorqueRegressor
+
+
+def slotine_li_regressor(
+    model: pin.Model,
+    data: pin.Data,
+    q: np.ndarray,
+    qd: np.ndarray,
+    qd_r: np.ndarray,
+    qdd_r: np.ndarray,
+) -> np.ndarray:
+    """Y (nv x 10 nv) with ``Y @ theta = M qdd_r + C(q, qd) qd_r + g`` (N m per parameter unit).
+
+    q in rad, qd and qd_r in rad/s, qdd_r in rad/s^2. Uses two calls of
+    ``pinocchio.computeJointTorqueRegressor``; ``data`` is overwritten.
+    """
+    plus = qd + qd_r
+    plus *= _PLUS_SCALE
+    minus = qd - qd_r
+    minus *= _MINUS_SCALE
+    y = _torque_regressor(model, data, q, plus, qdd_r) * 2.0
+    y -= _torque_regressor(model, data, q, minus, qdd_r)
+    return y

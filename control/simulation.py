@@ -1,0 +1,263 @@
+"""Closed-loop simulation: Pinocchio forward dynamics (aba) of the true robot under a controller.
+
+Fixed-step RK4 (1 kHz by default). The controller is sampled at its own period
+with zero-order hold on the torque, or, with ``control_dt=None``, evaluated at
+every RK4 stage with theta_hat integrated along the state (continuous time).
+Optional plant effects the controller does not know: viscous and Coulomb
+friction, a point-mass payload added to a link at a given time, and Gaussian
+measurement noise on what the controller sees. Units: s, rad, rad/s, N m, kg, m.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from control.slotine_li import SlotineLiController
+from control.trajectories import Trajectory, sample
+
+CHECK_EVERY = 10  # steps between divergence checks
+
+
+@dataclass(frozen=True)
+class Friction:
+    """Joint friction of the plant: tau_f = viscous qd + coulomb sign(qd) (N m s/rad, N m)."""
+
+    viscous: np.ndarray
+    coulomb: np.ndarray
+
+    def torque(self, qd: np.ndarray) -> np.ndarray:
+        """Friction torque (N m) opposing the motion."""
+        return self.viscous * qd + self.coulomb * np.sign(qd)
+
+
+@dataclass(frozen=True)
+class Payload:
+    """A point mass (kg) rigidly attached at ``position`` (m, in the frame of joint ``joint_id``)
+    from ``time`` (s) on; ``joint_id`` 0 means the last joint."""
+
+    mass: float
+    time: float
+    position: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    joint_id: int = 0
+
+
+def with_point_mass(model: pin.Model, payload: Payload) -> pin.Model:
+    """A copy of ``model`` whose link ``payload.joint_id`` carries the payload's mass."""
+    if not np.isfinite(payload.mass) or payload.mass < 0:
+        raise ValueError(f"payload mass must be a finite value >= 0 kg, got {payload.mass}")
+    out = model.copy()
+    jid = payload.joint_id or model.njoints - 1
+    point = pin.Inertia(float(payload.mass), np.asarray(payload.position, dtype=float),
+                        np.zeros((3, 3)))
+    out.inertias[jid] = out.inertias[jid] + point
+    return out
+
+
+@dataclass
+class SimulationResult:
+    """Time series of one run, each row one integration step (t has N + 1 entries)."""
+
+    t: np.ndarray  # (N+1,) s
+    q: np.ndarray  # (N+1, n) rad
+    qd: np.ndarray  # (N+1, n) rad/s
+    q_d: np.ndarray  # (N+1, n) rad, desired
+    qd_d: np.ndarray  # (N+1, n) rad/s, desired
+    tau: np.ndarray  # (N+1, n) N m, applied (held) torque from t on
+    theta_hat: np.ndarray  # (N+1, p) adapted parameters
+    s: np.ndarray  # (N+1, n) rad/s, sliding variable of the true state
+    saturation_count: np.ndarray  # (n,) controller samples with that joint saturated
+    controller_steps: int
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The time series as a dict of arrays (the NPZ content)."""
+        return {k: getattr(self, k) for k in ("t", "q", "qd", "q_d", "qd_d", "tau",
+                                               "theta_hat", "s")}
+
+
+def _joint_label(names: list[str] | None, j: int) -> str:
+    return names[j] if names is not None else f"joint {j + 1}"
+
+
+def _check_state(
+    t: float, q: np.ndarray, qd: np.ndarray, qd_limit: np.ndarray, names: list[str] | None
+) -> None:
+    """Raise ValueError naming the time and joint if the state is non-finite or runs away."""
+    bad_q = ~np.isfinite(q)
+    bad_v = ~np.isfinite(qd) | (np.abs(qd) > qd_limit)
+    if not (bad_q.any() or bad_v.any()):
+        return
+    j = int(np.argmax(bad_q | bad_v))
+    if not np.isfinite(q[j]) or not np.isfinite(qd[j]):
+        what = "state is not finite"
+    else:
+        what = f"velocity {qd[j]:.3g} rad/s exceeds {qd_limit[j]:.3g} rad/s"
+    raise ValueError(
+        f"simulation diverged at t = {t:.3f} s: {_joint_label(names, j)} {what}; "
+        "lower the gains, the trajectory speed, or the time step"
+    )
+
+
+def simulate(
+    model: pin.Model,
+    controller: SlotineLiController,
+    trajectory: Trajectory,
+    duration: float,
+    dt: float = 1e-3,
+    control_dt: float | None = 1e-3,
+    q0: np.ndarray | None = None,
+    qd0: np.ndarray | None = None,
+    friction: Friction | None = None,
+    payload: Payload | None = None,
+    noise_std: tuple[float, float] = (0.0, 0.0),
+    rng: np.random.Generator | None = None,
+    qd_limit: np.ndarray | None = None,
+    joint_names: list[str] | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> SimulationResult:
+    """Simulate ``model`` (the true plant) under ``controller`` tracking ``trajectory``.
+
+    ``duration``, ``dt`` and ``control_dt`` in s (``control_dt`` a multiple of
+    ``dt``; ``None`` = continuous-time controller). ``q0``/``qd0``: initial state
+    (default: on the desired trajectory at t = 0). ``noise_std``: (rad, rad/s)
+    standard deviations of the measurement noise, drawn from ``rng``.
+    ``qd_limit`` (rad/s, default 1000): beyond it the run counts as diverged and
+    a ValueError names the time and joint; nothing non-finite is returned.
+    """
+    n = model.nv
+    if not (np.isfinite(duration) and duration > 0):
+        raise ValueError(f"duration must be > 0 s, got {duration}")
+    if not (np.isfinite(dt) and dt > 0):
+        raise ValueError(f"time step must be > 0 s, got {dt}")
+    steps = int(round(duration / dt))
+    if control_dt is None:
+        hold = 0
+        if noise_std[0] > 0 or noise_std[1] > 0:
+            raise ValueError("measurement noise needs a sampled controller (control_dt)")
+    else:
+        hold = int(round(control_dt / dt))
+        if hold < 1 or abs(hold * dt - control_dt) > 1e-9 * max(control_dt, 1.0):
+            raise ValueError(f"control period {control_dt} s must be a multiple of the "
+                             f"integration step {dt} s")
+    noise_q, noise_qd = (float(x) for x in noise_std)
+    if (noise_q > 0 or noise_qd > 0) and rng is None:
+        raise ValueError("measurement noise needs a seeded numpy Generator (rng)")
+    qd_limit = np.full(n, 1000.0) if qd_limit is None else np.asarray(qd_limit, dtype=float)
+
+    t = np.arange(steps + 1) * dt
+    fine = sample(trajectory, np.arange(2 * steps + 1) * (0.5 * dt), n)
+    q_des, qd_des, qdd_des = (a[::2] for a in fine)
+    q = np.array(q_des[0] if q0 is None else q0, dtype=float)
+    qd = np.array(qd_des[0] if qd0 is None else qd0, dtype=float)
+    if q.shape != (n,) or qd.shape != (n,):
+        raise ValueError(f"initial state must have {n} joint values")
+
+    plant = model
+    plant_data = plant.createData()
+    switch_step = steps + 1
+    if payload is not None:
+        switch_step = int(np.ceil(payload.time / dt - 1e-9))
+        loaded = with_point_mass(model, payload)
+
+    out_q = np.empty((steps + 1, n))
+    out_qd = np.empty((steps + 1, n))
+    out_tau = np.empty((steps + 1, n))
+    out_theta = np.empty((steps + 1, controller.n_theta))
+    aba = pin.aba
+    fric = None if friction is None else friction.torque
+    h, h2, h6 = dt, 0.5 * dt, dt / 6.0
+    hh4, hh6 = 0.25 * dt * dt, dt * dt / 6.0
+    tau = np.zeros(n)
+    report_every = max(1, steps // 10)
+    for k in range(steps):
+        if k == switch_step:
+            plant, plant_data = loaded, loaded.createData()
+        if k % CHECK_EVERY == 0:
+            _check_state(t[k], q, qd, qd_limit, joint_names)
+        out_q[k], out_qd[k], out_theta[k] = q, qd, controller.theta_hat
+        if hold:
+            if k % hold == 0:
+                qm, qdm = q, qd
+                if noise_q > 0:
+                    qm = q + rng.normal(0.0, noise_q, n)
+                if noise_qd > 0:
+                    qdm = qd + rng.normal(0.0, noise_qd, n)
+                tau, _ = controller.step(qm, qdm, q_des[k], qd_des[k], qdd_des[k], hold * dt)
+            out_tau[k] = tau
+            # RK4 on (q, qd) with the torque held over the step, the position stages
+            # written with v2 = qd + h/2 a1 etc. substituted (same result, fewer array ops)
+            a1 = aba(plant, plant_data, q, qd, tau if fric is None else tau - fric(qd))
+            hq = h2 * qd
+            q2 = q + hq
+            v2 = qd + h2 * a1
+            a2 = aba(plant, plant_data, q2, v2, tau if fric is None else tau - fric(v2))
+            q3 = q2 + hh4 * a1
+            v3 = qd + h2 * a2
+            a3 = aba(plant, plant_data, q3, v3, tau if fric is None else tau - fric(v3))
+            q4 = q + h * v3
+            v4 = qd + h * a3
+            a4 = aba(plant, plant_data, q4, v4, tau if fric is None else tau - fric(v4))
+            a23 = a2 + a3
+            a123 = a1 + a23
+            q = q2 + hq + hh6 * a123
+            qd = qd + h6 * (a123 + a23 + a4)
+        else:
+            q, qd, tau = _continuous_rk4_step(plant, plant_data, controller, friction, fine, k,
+                                              q, qd, dt)
+            out_tau[k] = tau
+        if progress is not None and (k + 1) % report_every == 0:
+            progress(f"simulated {t[k + 1]:.2f} / {t[-1]:.2f} s")
+    _check_state(t[steps], q, qd, qd_limit, joint_names)
+    out_q[steps], out_qd[steps], out_theta[steps] = q, qd, controller.theta_hat
+    out_tau[steps] = out_tau[steps - 1] if steps else tau
+    if not (np.isfinite(out_q).all() and np.isfinite(out_qd).all() and
+            np.isfinite(out_tau).all() and np.isfinite(out_theta).all()):
+        k = int(np.argmax(~np.isfinite(np.hstack([out_q, out_qd, out_tau, out_theta])).any(1)))
+        raise ValueError(f"simulation diverged at t = {t[k]:.3f} s: non-finite state or torque")
+    e = out_q - q_des
+    lam = controller.lam
+    s = out_qd - qd_des + (e * lam if lam.ndim == 1 else e @ lam.T)
+    return SimulationResult(
+        t=t, q=out_q, qd=out_qd, q_d=q_des, qd_d=qd_des, tau=out_tau, theta_hat=out_theta,
+        s=s, saturation_count=controller.saturation_count.copy(),
+        controller_steps=controller.steps,
+    )
+
+
+def _continuous_rk4_step(
+    plant: pin.Model,
+    plant_data: pin.Data,
+    controller: SlotineLiController,
+    friction: Friction | None,
+    fine: tuple[np.ndarray, np.ndarray, np.ndarray],
+    k: int,
+    q: np.ndarray,
+    qd: np.ndarray,
+    dt: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """RK4 on (q, qd, theta_hat) with the controller evaluated at each stage."""
+    q_f, qd_f, qdd_f = fine
+
+    def deriv(i: int, qq: np.ndarray, vv: np.ndarray, th: np.ndarray, first: bool):
+        tau, th_dot, _ = controller.law(qq, vv, q_f[i], qd_f[i], qdd_f[i], theta=th)
+        tau = controller.saturate(tau, count=first)
+        applied = tau if friction is None else tau - friction.torque(vv)
+        return pin.aba(plant, plant_data, qq, vv, applied).copy(), th_dot, tau
+
+    th = controller.theta_hat
+    h2 = 0.5 * dt
+    a1, t1, tau = deriv(2 * k, q, qd, th, True)
+    a2, t2, _ = deriv(2 * k + 1, q + h2 * qd, qd + h2 * a1, th + h2 * t1, False)
+    v2 = qd + h2 * a1
+    v3 = qd + h2 * a2
+    a3, t3, _ = deriv(2 * k + 1, q + h2 * v2, v3, th + h2 * t2, False)
+    v4 = qd + dt * a3
+    a4, t4, _ = deriv(2 * k + 2, q + dt * v3, v4, th + dt * t3, False)
+    q_new = q + dt / 6.0 * (qd + 2.0 * (v2 + v3) + v4)
+    qd_new = qd + dt / 6.0 * (a1 + 2.0 * (a2 + a3) + a4)
+    controller.theta_hat = controller.project(th + dt / 6.0 * (t1 + 2.0 * (t2 + t3) + t4))
+    controller.steps += 1
+    return q_new, qd_new, tau

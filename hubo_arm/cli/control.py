@@ -1,0 +1,94 @@
+"""``hubo-arm control``: Slotine-Li adaptive control of the simulated robot."""
+
+from __future__ import annotations
+
+import argparse
+
+from hubo_arm.cli import common
+
+
+def _pair(text: str, option: str) -> tuple[float, float]:
+    parts = text.split(",")
+    try:
+        if len(parts) != 2:
+            raise ValueError
+        return float(parts[0]), float(parts[1])
+    except ValueError as exc:
+        raise ValueError(f"{option} '{text}': expected two numbers A,B") from exc
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``control`` subcommand."""
+    parser = subparsers.add_parser(
+        "control",
+        help="adaptive control (Slotine-Li) of the simulated robot",
+        description="Simulate the Slotine-Li adaptive controller on Pinocchio forward "
+        "dynamics of the robot, started from identified, zero or CAD parameters; write "
+        "control.npz, summary.json and plots into --out.",
+    )
+    common.add_robot_option(parser)
+    parser.add_argument("--params", default=None, help="params.json from 'hubo-arm identify'")
+    parser.add_argument("--init", default="identified", choices=["identified", "zero", "cad"],
+                        help="initial parameter estimate (default identified: needs --params)")
+    parser.add_argument("--duration", type=float, default=20.0, help="simulated time, s")
+    parser.add_argument("--payload", default=None, metavar="KG@SECONDS",
+                        help="point mass grasped at the tool frame at that time, e.g. 0.5@5")
+    parser.add_argument("--trajectory", default=None, metavar="traj.json",
+                        help="desired trajectory (default: the paper's eq. 62 on HUBO, "
+                        "a sinusoid inside the limits otherwise)")
+    parser.add_argument("--no-adapt", action="store_true",
+                        help="keep the initial parameters fixed (computed-torque-like)")
+    parser.add_argument("--rate", type=float, default=1000.0, help="controller rate, Hz")
+    parser.add_argument("--coordinates", default="standard", choices=["standard", "base"],
+                        help="adapt the standard or the base parameters")
+    parser.add_argument("--gamma", type=float, default=None,
+                        help="adaptation gain P (default the paper's 1e-6)")
+    parser.add_argument("--no-gain-cap", action="store_true",
+                        help="use K_D as given even if the sampled loop is unstable with it")
+    parser.add_argument("--start", default=None, choices=["zero", "desired"],
+                        help="initial state: zero (paper, HUBO default) or on the trajectory")
+    parser.add_argument("--noise", default=None, metavar="Q_STD,QD_STD",
+                        help="measurement noise std, rad and rad/s")
+    parser.add_argument("--friction", default=None, metavar="FV,FC",
+                        help="plant friction unknown to the controller, N m s/rad and N m")
+    parser.add_argument("--dead-zone", type=float, default=0.0,
+                        help="no adaptation while ||s|| is below this, rad/s")
+    parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    common.add_seed_option(parser)
+    common.add_output_options(parser)
+    parser.add_argument("--out", required=True, help="output folder")
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the stage from parsed arguments; exit code 0."""
+    from hubo_arm.stages.control import parse_payload, run_control
+
+    payload = parse_payload(args.payload) if args.payload is not None else None
+    noise = _pair(args.noise, "--noise") if args.noise else (0.0, 0.0)
+    friction = _pair(args.friction, "--friction") if args.friction else None
+    robot = common.load_robot_from_args(args)
+    summary = run_control(
+        robot, params_path=args.params, init=args.init, duration=args.duration,
+        payload=payload, trajectory_path=args.trajectory, seed=args.seed, out_dir=args.out,
+        progress=common.Progress(args), adapt=not args.no_adapt, rate=args.rate,
+        coordinates=args.coordinates, gamma=args.gamma, cap_gains=not args.no_gain_cap,
+        start=args.start, noise_std=noise, friction=friction, dead_zone=args.dead_zone,
+        plots=not args.no_plots,
+    )
+    if args.json:
+        common.print_json(summary)
+    elif not args.quiet:
+        names = summary["settings"]["joint_names"]
+        first, last = summary["tracking_rms_first_s"], summary["tracking_rms_last_s"]
+        converged = summary["convergence_time"]
+        converged = "never" if converged is None else f"{converged:.2f} s"
+        print(f"control: {summary['settings']['robot']}, init={args.init}, "
+              f"{args.duration:g} s, convergence time {converged} "
+              f"(||q - q_d|| < {summary['convergence_tolerance']} rad)")
+        print(f"{'joint':>14} {'rms 1st s':>10} {'rms last s':>10} {'peak tau':>9} {'sat':>6}")
+        for name in names:
+            print(f"{name:>14} {first[name]:10.4g} {last[name]:10.4g} "
+                  f"{summary['peak_torque'][name]:9.3g} {summary['saturation_count'][name]:6d}")
+        print(f"files: {summary['files']['npz']}, {summary['files']['summary']}")
+    return 0

@@ -1,0 +1,72 @@
+"""``hubo-arm excite``: optimise an excitation trajectory (or write the paper's) to traj.json."""
+
+from __future__ import annotations
+
+import argparse
+
+from hubo_arm.cli import common
+from identification.excitation import CRITERIA, DEFAULT_ACCEL_LIMIT, default_iterations
+
+
+def register(subparsers) -> None:
+    """Add the ``excite`` subcommand."""
+    parser = subparsers.add_parser(
+        "excite",
+        help="optimise a rest-to-rest Fourier excitation trajectory (particle swarm)",
+        description="Optimise a finite Fourier series excitation trajectory (eq. 18) that "
+        "starts and ends at rest, with the particle swarm (eq. 1-2), minimising the "
+        "condition number of the base regressor (eq. 19) under position, velocity, "
+        "acceleration and torque limits; writes traj.json and a PNG next to it.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    common.add_robot_option(parser)
+    parser.add_argument("--harmonics", type=int, default=5, help="number of harmonics N")
+    parser.add_argument("--period", type=float, default=10.0,
+                        help="period T = 2 pi / omega_f (s)")
+    parser.add_argument("--particles", type=int, default=50, help="swarm size")
+    parser.add_argument("--iterations", type=int, default=default_iterations(),
+                        help="maximum number of swarm iterations")
+    parser.add_argument("--target-cond", type=float, default=130.0,
+                        help="stop once the criterion is below this (cond, cond-scaled); "
+                        "0 = no target, run to --iterations or stagnation")
+    parser.add_argument("--criterion", default="cond", metavar="{" + ",".join(CRITERIA) + "}",
+                        help="cond: condition number of the base regressor (eq. 19); "
+                        "cond-scaled: with unit-norm columns; logdet: -log det(Wb^T Wb / n)")
+    parser.add_argument("--accel-limit", type=float, default=DEFAULT_ACCEL_LIMIT,
+                        help="joint acceleration limit |qdd| (rad/s^2), every joint")
+    parser.add_argument("--samples", type=int, default=200,
+                        help="samples per period of the optimisation grid")
+    parser.add_argument("--preset", default=None, metavar="{paper-table3}",
+                        help="write a built-in trajectory instead of optimising "
+                        "(paper-table3: the paper's Table III, HUBO only)")
+    parser.add_argument("--no-plot", action="store_true", help="do not write the PNG")
+    common.add_seed_option(parser)
+    common.add_output_options(parser)
+    parser.add_argument("--out", required=True, help="output trajectory file (traj.json)")
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the stage; exit code 0."""
+    from hubo_arm.stages.excite import run_excite
+
+    robot = common.load_robot_from_args(args)
+    summary = run_excite(
+        robot,
+        args.out,
+        harmonics=args.harmonics,
+        period=args.period,
+        particles=args.particles,
+        iterations=args.iterations,
+        target_cond=args.target_cond,
+        criterion=args.criterion,
+        seed=args.seed,
+        preset=args.preset,
+        progress=common.Progress(args),
+        accel_limit=args.accel_limit,
+        n_samples=args.samples,
+        plot=not args.no_plot,
+    )
+    if args.json:
+        common.print_json(summary)
+    return 0

@@ -1,0 +1,65 @@
+"""``hubo-arm measure``: simulate the true robot running a trajectory; write the data file."""
+
+from __future__ import annotations
+
+import argparse
+
+from hubo_arm.cli import common
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``measure`` subcommand."""
+    parser = subparsers.add_parser(
+        "measure",
+        help="simulate the experiment: torques and positions of the true robot on a trajectory",
+        description="Run the true robot model along a trajectory file (traj.json) and write what "
+        "its sensors would give: t (s), q_<joint> (rad) and tau_<joint> (N m), with Gaussian "
+        "sensor noise; --with-derivatives adds the exact dq_ (rad/s) and ddq_ (rad/s^2). The "
+        "output is CSV or NPZ by suffix; the truth (true parameters, friction) goes to "
+        "<out>.truth.json beside it.",
+    )
+    parser.add_argument("--trajectory", required=True, help="trajectory file (traj.json)")
+    common.add_robot_option(parser)
+    parser.add_argument("--rate", type=float, default=100.0, help="sampling rate, Hz (100)")
+    parser.add_argument("--periods", type=int, default=1, help="trajectory periods to run (1)")
+    parser.add_argument("--torque-noise", type=float, default=0.0,
+                        help="torque noise standard deviation, N m (0)")
+    parser.add_argument("--position-noise", type=float, default=0.0,
+                        help="position noise standard deviation, rad (0)")
+    parser.add_argument("--friction", action="store_true",
+                        help="add the true viscous and Coulomb joint friction")
+    parser.add_argument("--armature", action="store_true",
+                        help="add the true rotor inertia (gear ratio^2 x rotor inertia)")
+    parser.add_argument("--with-derivatives", action="store_true",
+                        help="also write the exact velocities and accelerations")
+    common.add_seed_option(parser)
+    parser.add_argument("--out", required=True, help="output data file (.csv or .npz)")
+    common.add_output_options(parser)
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Simulate and write the data file."""
+    from hubo_arm.stages.measure import run_measure
+
+    robot = common.load_robot_from_args(args)
+    summary = run_measure(
+        robot,
+        args.trajectory,
+        args.out,
+        rate=args.rate,
+        periods=args.periods,
+        torque_noise=args.torque_noise,
+        position_noise=args.position_noise,
+        friction=args.friction,
+        armature=args.armature,
+        with_derivatives=args.with_derivatives,
+        seed=args.seed,
+        progress=common.Progress(args),
+    )
+    if args.json:
+        common.print_json(summary)
+    elif not args.quiet:
+        print(f"wrote {summary['data']}: {summary['n_samples']} samples over "
+              f"{summary['duration']:.6g} s (truth in {summary['truth']})")
+    return 0

@@ -1,0 +1,51 @@
+"""``hubo-arm pipeline``: every stage in order into one folder, then the run report."""
+
+from __future__ import annotations
+
+import argparse
+
+from hubo_arm.cli import common
+
+
+def register(subparsers) -> None:
+    """Add the ``pipeline`` subcommand."""
+    parser = subparsers.add_parser(
+        "pipeline",
+        help="run excite, measure, identify, validate, control, view and the report",
+        description=(
+            "Run the whole method on one robot into one folder: optimise the excitation "
+            "trajectory (and evaluate the paper's Table III one), simulate the measurements "
+            "on it and on a random test trajectory, identify the base parameters, validate "
+            "them on both data sets, run the adaptive controller from the identified and "
+            "from zero parameters, write the 3-D animations (view/*.html) and the report "
+            "(report.md, report.html with the figures embedded). Each stage's files keep "
+            "stable names, so any stage can be re-run alone with its own subcommand."
+        ),
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    common.add_robot_option(parser)
+    parser.add_argument("--out", default="hubo_arm_run", metavar="DIR",
+                        help="output folder (created if missing; files are overwritten)")
+    parser.add_argument("--quick", action="store_true",
+                        help="a much smaller run (short trajectories, few swarm iterations, "
+                        "1 s of control): seconds instead of about a minute")
+    common.add_seed_option(parser)
+    common.add_output_options(parser)
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the pipeline; print where the report is (or the manifest as JSON)."""
+    from hubo_arm.pipeline import run_pipeline
+
+    robot = common.load_robot_from_args(args)
+    manifest = run_pipeline(robot, args.out, quick=args.quick, seed=args.seed,
+                            progress=common.Progress(args))
+    if args.json:
+        common.print_json(manifest)
+    elif not args.quiet:
+        for name, entry in manifest["stages"].items():
+            print(f"{name:>22}  {entry['seconds']:7.2f} s  {entry['status']}")
+        print(f"total {manifest['seconds']:.1f} s; report: {manifest['report']['markdown']} "
+              f"and {manifest['report']['html']}")
+    return 0

@@ -1,0 +1,57 @@
+"""``hubo-arm validate``: predicted against measured torque on another data file."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from hubo_arm.cli import common
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``validate`` subcommand."""
+    parser = subparsers.add_parser(
+        "validate",
+        help="check identified parameters on another data file: torque error metrics and plots",
+        description="Predict the joint torques of a data file with the parameters of params.json "
+        "and compare them with the measured torques: per-joint RMS and max error (N m), "
+        "normalised RMS (error RMS / measured torque RMS) and relative error (max error / max "
+        "|measured torque|); PNG plots of measured vs estimated torque and of the error.",
+    )
+    parser.add_argument("--params", required=True, help="parameters file (params.json)")
+    parser.add_argument("--data", required=True, help="data file to validate on (.csv or .npz)")
+    common.add_robot_option(parser)
+    parser.set_defaults(robot=None)
+    parser.add_argument("--out", default=None, help="report file (report.json); default: none")
+    parser.add_argument("--plots", default=None,
+                        help="folder of the PNG plots (default: 'validation_plots' beside the "
+                        "report, or beside the parameters file)")
+    common.add_output_options(parser)
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Validate and print the per-joint metrics."""
+    from hubo_arm.stages.validate import run_validate
+
+    robot = common.load_robot_from_args(args) if args.robot is not None else None
+    if args.plots is not None:
+        plot_dir = Path(args.plots)
+    else:
+        anchor = Path(args.out) if args.out else Path(args.params)
+        plot_dir = anchor.parent / "validation_plots"
+    report = run_validate(robot, args.params, args.data, out_path=args.out, plot_dir=plot_dir,
+                          progress=common.Progress(args))
+    if args.json:
+        common.print_json(report)
+    elif not args.quiet:
+        print(f"{'joint':>14} {'RMS (N m)':>11} {'max (N m)':>11} {'norm. RMS':>10} "
+              f"{'rel. err':>10}")
+        rows = list(report["joints"].items()) + [("all", report["overall"])]
+        for name, m in rows:
+            nrms = "-" if m["normalised_rms"] is None else f"{m['normalised_rms']:.3g}"
+            rel = "-" if m["relative_error"] is None else f"{m['relative_error']:.3g}"
+            print(f"{name:>14} {m['rms_error']:11.4g} {m['max_error']:11.4g} {nrms:>10} "
+                  f"{rel:>10}")
+        print(f"plots: {', '.join(report['plots'])}")
+    return 0

@@ -1,0 +1,66 @@
+"""``hubo-arm view``: animate the arm along a trajectory file or a control run in Meshcat."""
+
+from __future__ import annotations
+
+import argparse
+
+from hubo_arm.cli import common
+
+
+def register(subparsers) -> None:
+    """Add the ``view`` subcommand."""
+    parser = subparsers.add_parser(
+        "view",
+        help="animate the arm in Meshcat (browser) or write a self-contained HTML animation",
+        description=(
+            "Animate the arm along a Fourier trajectory (traj.json, one period) or the joint "
+            "positions of a control run (control.npz). Without --html: start a Meshcat server, "
+            "print its URL and play in a loop until Ctrl-C. With --html: write one HTML file "
+            "that plays the animation in any browser without a server or network."
+        ),
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    source = parser.add_mutually_exclusive_group(required=True)
+    source.add_argument("--trajectory", metavar="TRAJ_JSON",
+                        help="excitation trajectory file written by 'hubo-arm excite'")
+    source.add_argument("--run", metavar="DIR",
+                        help="a control run: control.npz, its folder, or a pipeline output "
+                        "folder (uses control/identified/control.npz)")
+    common.add_robot_option(parser)
+    parser.add_argument("--html", metavar="OUT_HTML", default=None,
+                        help="write a self-contained HTML animation here instead of serving")
+    parser.add_argument("--speed", type=float, default=1.0,
+                        help="playback speed, multiple of real time")
+    parser.add_argument("--duration", type=float, default=None,
+                        help="stop serving after this many seconds (default: until Ctrl-C)")
+    common.add_output_options(parser)
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Load the robot and the joint trajectory, then serve it or write the HTML file."""
+    from hubo_arm import viewer
+
+    if not args.speed > 0:
+        raise ValueError(f"--speed must be positive, got {args.speed}")
+    robot = common.load_robot_from_args(args)
+    if args.trajectory:
+        t, q = viewer.trajectory_samples(args.trajectory, robot)
+        source = args.trajectory
+    else:
+        t, q = viewer.run_samples(args.run, robot)
+        source = args.run
+    progress = common.Progress(args)
+    if args.html:
+        progress(f"view: writing {args.html} ({t[-1] - t[0]:.2f} s of motion at {args.speed:g}x)")
+        path = viewer.export_html(robot, t, q, args.html, speed=args.speed,
+                                  title=f"{robot.name}: {source}")
+        summary = {"html": str(path), "robot": robot.name, "source": str(source),
+                   "duration": float(t[-1] - t[0]), "speed": args.speed}
+        if args.json:
+            common.print_json(summary)
+        elif not args.quiet:
+            print(path)
+        return 0
+    viewer.serve(robot, t, q, speed=args.speed, duration=args.duration)
+    return 0

@@ -1,0 +1,153 @@
+"""Plots of the control stage: tracking (paper Fig. 9), tracking error (Fig. 10), torques
+(Fig. 11-12), parameter estimates, and a torque comparison of several runs."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from hubo_arm.plots import joint_grid, save_figure
+
+
+def _names(run: Mapping[str, Any], joint_names: Sequence[str] | None) -> list[str]:
+    if joint_names is not None:
+        return list(joint_names)
+    if "joint_names" in run:
+        return [str(x) for x in np.asarray(run["joint_names"])]
+    return [f"joint {j + 1}" for j in range(np.asarray(run["q"]).shape[1])]
+
+
+def plot_tracking(run: Mapping[str, Any], path: str | os.PathLike,
+                  joint_names: Sequence[str] | None = None) -> Path:
+    """Actual (solid) and desired (dashed) joint positions, deg, per joint."""
+    names = _names(run, joint_names)
+    t = np.asarray(run["t"])
+    fig, axes = joint_grid(names, "Joint tracking: actual (solid) and desired (dashed)",
+                           "angle (deg)")
+    q, q_d = np.degrees(run["q"]), np.degrees(run["q_d"])
+    for j, ax in enumerate(axes):
+        ax.plot(t, q[:, j], color="C0", lw=1.2, label="actual")
+        ax.plot(t, q_d[:, j], color="C1", lw=1.0, ls="--", label="desired")
+    axes[0].legend(loc="upper right", fontsize=8)
+    save_figure(fig, path)
+    return Path(path)
+
+
+def plot_tracking_error(run: Mapping[str, Any], path: str | os.PathLike,
+                        joint_names: Sequence[str] | None = None) -> Path:
+    """Tracking error q - q_d, deg, per joint."""
+    names = _names(run, joint_names)
+    t = np.asarray(run["t"])
+    e = np.degrees(np.asarray(run["q"]) - np.asarray(run["q_d"]))
+    fig, axes = joint_grid(names, "Tracking error q - q_d", "error (deg)")
+    for j, ax in enumerate(axes):
+        ax.plot(t, e[:, j], color="C3", lw=1.0)
+        ax.axhline(0.0, color="k", lw=0.5)
+    save_figure(fig, path)
+    return Path(path)
+
+
+def plot_torques(run: Mapping[str, Any], path: str | os.PathLike,
+                 joint_names: Sequence[str] | None = None,
+                 tau_max: np.ndarray | None = None, title: str = "Joint torques") -> Path:
+    """Applied joint torques, N m, with the effort limits dotted."""
+    names = _names(run, joint_names)
+    t = np.asarray(run["t"])
+    tau = np.asarray(run["tau"])
+    fig, axes = joint_grid(names, title, "torque (N m)")
+    for j, ax in enumerate(axes):
+        ax.plot(t, tau[:, j], color="C2", lw=0.9)
+        if tau_max is not None:
+            for sign in (-1, 1):
+                ax.axhline(sign * tau_max[j], color="k", ls=":", lw=0.8)
+    save_figure(fig, path)
+    return Path(path)
+
+
+def plot_parameters(run: Mapping[str, Any], path: str | os.PathLike,
+                    joint_names: Sequence[str] | None = None) -> Path:
+    """Change of each adapted parameter since t = 0, one subplot per link (standard
+    coordinates) or one for all (base coordinates)."""
+    names = _names(run, joint_names)
+    t = np.asarray(run["t"])
+    theta = np.asarray(run["theta_hat"])
+    change = theta - theta[0]
+    n = len(names)
+    if theta.shape[1] == 10 * n:
+        fig, axes = joint_grid([f"link {j + 1} ({name})" for j, name in enumerate(names)],
+                               "Parameter estimates: theta_hat(t) - theta_hat(0)",
+                               "change (SI)")
+        fields = ("m", "mx", "my", "mz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")
+        for j, ax in enumerate(axes):
+            for k in range(10):
+                ax.plot(t, change[:, 10 * j + k], lw=0.9, label=fields[k])
+        axes[0].legend(loc="upper left", fontsize=7, ncol=5)
+    else:
+        fig, ax = plt.subplots(figsize=(11, 4))
+        ax.plot(t, change, lw=0.8)
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel("change (SI)")
+        ax.grid(True, alpha=0.3)
+        fig.suptitle(f"Base parameter estimates ({theta.shape[1]}): theta_hat(t) - theta_hat(0)")
+    save_figure(fig, path)
+    return Path(path)
+
+
+def plot_torque_comparison(runs: Mapping[str, Mapping[str, Any]], path: str | os.PathLike,
+                           joint_names: Sequence[str] | None = None,
+                           tau_max: np.ndarray | None = None) -> Path:
+    """Torques of several runs overlaid per joint (e.g. identified vs zero start, Fig. 11-12).
+
+    ``runs`` maps a label to an npz-like mapping with ``t`` and ``tau``.
+    """
+    if not runs:
+        raise ValueError("plot_torque_comparison: no runs given")
+    first = next(iter(runs.values()))
+    names = _names(first, joint_names)
+    fig, axes = joint_grid(names, "Joint torques: " + " vs ".join(runs), "torque (N m)")
+    for k, (label, run) in enumerate(runs.items()):
+        t, tau = np.asarray(run["t"]), np.asarray(run["tau"])
+        for j, ax in enumerate(axes):
+            ax.plot(t, tau[:, j], color=f"C{k}", lw=0.9, alpha=0.85, label=label)
+    if tau_max is not None:
+        for j, ax in enumerate(axes):
+            for sign in (-1, 1):
+                ax.axhline(sign * tau_max[j], color="k", ls=":", lw=0.8)
+    axes[0].legend(loc="upper right", fontsize=8)
+    save_figure(fig, path)
+    return Path(path)
+
+
+def plot_error_comparison(runs: Mapping[str, Mapping[str, Any]], path: str | os.PathLike,
+                          joint_names: Sequence[str] | None = None) -> Path:
+    """Tracking errors (deg) of several runs overlaid per joint."""
+    if not runs:
+        raise ValueError("plot_error_comparison: no runs given")
+    first = next(iter(runs.values()))
+    names = _names(first, joint_names)
+    fig, axes = joint_grid(names, "Tracking error: " + " vs ".join(runs), "error (deg)")
+    for k, (label, run) in enumerate(runs.items()):
+        t = np.asarray(run["t"])
+        e = np.degrees(np.asarray(run["q"]) - np.asarray(run["q_d"]))
+        for j, ax in enumerate(axes):
+            ax.plot(t, e[:, j], color=f"C{k}", lw=0.9, alpha=0.85, label=label)
+    axes[0].legend(loc="upper right", fontsize=8)
+    save_figure(fig, path)
+    return Path(path)
+
+
+def plot_run(run: Mapping[str, Any], joint_names: Sequence[str], out_dir: str | os.PathLike,
+             tau_max: np.ndarray | None = None) -> list[Path]:
+    """All plots of one control run into ``out_dir``; returns their paths."""
+    out = Path(out_dir)
+    return [
+        plot_tracking(run, out / "tracking.png", joint_names),
+        plot_tracking_error(run, out / "tracking_error.png", joint_names),
+        plot_torques(run, out / "torques.png", joint_names, tau_max),
+        plot_parameters(run, out / "parameters.png", joint_names),
+    ]

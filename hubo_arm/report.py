@@ -1,0 +1,462 @@
+"""The run report of a pipeline folder: ``report.md`` and a self-contained ``report.html``.
+
+Every number is read from the stage files (``pipeline.json``, ``traj.json``,
+``params.json``, the validation reports, the control summaries); nothing is typed
+twice. The report is built once as a list of blocks (headings, paragraphs, tables,
+images) and rendered to Markdown (images linked) and HTML (PNG images embedded as
+base64, no external resource).
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from hubo_arm.errors import HuboArmError
+from identification.atomic import atomic_write_text
+
+CLASS_LABELS = {
+    "identifiable": "fully identifiable",
+    "combination": "identifiable in linear combinations",
+    "unidentifiable": "completely unidentifiable",
+}
+
+# Captions of the figures the stages write, by file name (others get their file name).
+CAPTIONS = {
+    "traj.png": "Optimised excitation trajectory within its limits (paper Fig. 3) and the "
+                "particle swarm convergence",
+    "table3.png": "The paper's Table III trajectory on our model",
+    "torque.png": "Measured and estimated torque (paper Fig. 4 and 6)",
+    "torque_error.png": "Torque estimation error (paper Fig. 5 and 7)",
+    "tracking.png": "Adaptive control: actual and desired joint trajectory (paper Fig. 9)",
+    "tracking_error.png": "Adaptive control: tracking error (paper Fig. 10)",
+    "torque_comparison.png": "Joint torque, identified start against zero start "
+                             "(paper Fig. 11-12)",
+    "tracking_error_comparison.png": "Tracking error, identified start against zero start",
+    "torques.png": "Adaptive control: joint torque (paper Fig. 11 or 12)",
+    "parameters.png": "Adaptive control: parameter estimates over time",
+}
+
+
+def fmt(value: Any) -> str:
+    """A number as the report prints it (6 significant digits; '-' for none)."""
+    if value is None:
+        return "-"
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        if not math.isfinite(value):
+            return "-"
+        return f"{value:.6g}"
+    return str(value)
+
+
+# ----------------------------------------------------------------------------- blocks
+
+
+@dataclass
+class Heading:
+    text: str
+    level: int = 2
+
+
+@dataclass
+class Para:
+    text: str
+
+
+@dataclass
+class Table:
+    header: list[str]
+    rows: list[list[str]]
+    anchor: str = ""  # an id for tests and links: the HTML table id, a Markdown comment
+
+
+@dataclass
+class Image:
+    path: Path  # absolute
+    caption: str
+
+
+@dataclass
+class Report:
+    root: Path
+    blocks: list[Any] = field(default_factory=list)
+
+    def add(self, block: Any) -> None:
+        self.blocks.append(block)
+
+
+def _rel(root: Path, path: Path) -> str:
+    return os.path.relpath(path, root).replace(os.sep, "/")
+
+
+def _md_cell(text: str) -> str:
+    return text.replace("|", "\\|").replace("\n", " ")
+
+
+def render_markdown(report: Report) -> str:
+    """The report as Markdown (images as relative links)."""
+    out: list[str] = []
+    for block in report.blocks:
+        if isinstance(block, Heading):
+            out.append(f"{'#' * block.level} {block.text}\n")
+        elif isinstance(block, Para):
+            out.append(block.text + "\n")
+        elif isinstance(block, Table):
+            if block.anchor:
+                out.append(f"<!-- table: {block.anchor} -->")
+            out.append("| " + " | ".join(_md_cell(h) for h in block.header) + " |")
+            out.append("|" + "|".join("---" for _ in block.header) + "|")
+            for row in block.rows:
+                out.append("| " + " | ".join(_md_cell(c) for c in row) + " |")
+            out.append("")
+        elif isinstance(block, Image):
+            out.append(f"![{block.caption}]({_rel(report.root, block.path)})\n")
+            out.append(f"*{block.caption}*\n")
+    return "\n".join(out).rstrip() + "\n"
+
+
+def _inline_md(text: str) -> str:
+    """Escape for HTML, keeping `code` spans and [text](link) links of the paragraphs."""
+    import re
+
+    escaped = html.escape(text)
+    escaped = re.sub(r"`([^`]+)`", r"<code>\1</code>", escaped)
+    escaped = re.sub(r"\*\*([^*]+)\*\*", r"<strong>\1</strong>", escaped)
+    return re.sub(r"\[([^\]]+)\]\(([^)\s]+)\)", r'<a href="\2">\1</a>', escaped)
+
+
+STYLE = """
+body { font-family: system-ui, sans-serif; max-width: 1100px; margin: 2em auto; padding: 0 1em;
+       color: #222; line-height: 1.45; }
+table { border-collapse: collapse; margin: 0.6em 0 1.2em; font-size: 0.9em; }
+th, td { border: 1px solid #ccc; padding: 3px 7px; text-align: left; vertical-align: top; }
+th { background: #f0f3f6; }
+td { font-variant-numeric: tabular-nums; }
+figure { margin: 1em 0 2em; }
+figure img { max-width: 100%; border: 1px solid #ddd; }
+figcaption { font-style: italic; color: #555; }
+code { background: #f3f3f3; padding: 0 3px; }
+"""
+
+
+def render_html(report: Report, title: str) -> str:
+    """The report as one HTML page with the PNG images embedded (base64)."""
+    out = ["<!DOCTYPE html>", "<html>", "<head>", '<meta charset="utf-8">',
+           f"<title>{html.escape(title)}</title>", f"<style>{STYLE}</style>", "</head>",
+           "<body>"]
+    for block in report.blocks:
+        if isinstance(block, Heading):
+            out.append(f"<h{block.level}>{html.escape(block.text)}</h{block.level}>")
+        elif isinstance(block, Para):
+            out.append(f"<p>{_inline_md(block.text)}</p>")
+        elif isinstance(block, Table):
+            ident = f' id="{html.escape(block.anchor)}"' if block.anchor else ""
+            out.append(f"<table{ident}>")
+            out.append("<tr>" + "".join(f"<th>{html.escape(h)}</th>" for h in block.header)
+                       + "</tr>")
+            for row in block.rows:
+                out.append("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in row)
+                           + "</tr>")
+            out.append("</table>")
+        elif isinstance(block, Image):
+            payload = base64.b64encode(block.path.read_bytes()).decode("ascii")
+            out.append(f'<figure><img alt="{html.escape(block.caption)}" '
+                       f'src="data:image/png;base64,{payload}">'
+                       f"<figcaption>{html.escape(block.caption)}</figcaption></figure>")
+    out += ["</body>", "</html>"]
+    return "\n".join(out) + "\n"
+
+
+# ----------------------------------------------------------------------------- reading
+
+
+def read_json(path: Path) -> dict[str, Any] | None:
+    """The JSON object in ``path``, or None if the file is absent; one-line error if broken."""
+    if not path.is_file():
+        return None
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except json.JSONDecodeError as exc:
+        raise HuboArmError(f"{path}: not valid JSON ({exc.msg}, line {exc.lineno})") from exc
+    if not isinstance(data, dict):
+        raise HuboArmError(f"{path}: expected a JSON object")
+    return data
+
+
+def _images(report: Report, folder: Path, skip: tuple[str, ...] = ()) -> None:
+    if not folder.is_dir():
+        return
+    order = {name: i for i, name in enumerate(CAPTIONS)}
+    for png in sorted(folder.glob("*.png"), key=lambda p: (order.get(p.name, len(order)), p.name)):
+        if png.name in skip:
+            continue
+        caption = CAPTIONS.get(png.name, png.stem.replace("_", " "))
+        report.add(Image(png, f"{caption} ({_rel(report.root, png)})"))
+
+
+# ----------------------------------------------------------------------------- sections
+
+
+def _overview(report: Report, manifest: dict[str, Any]) -> None:
+    from hubo_arm.pipeline import LAYOUT
+
+    settings = manifest.get("settings", {})
+    machine = manifest.get("machine", {})
+    report.add(Para(
+        f"Robot **{manifest.get('robot')}** ({len(manifest.get('joint_names', []))} joints: "
+        f"{', '.join(manifest.get('joint_names', []))}), seed {manifest.get('seed')}, "
+        f"{'quick' if manifest.get('quick') else 'default'} run started "
+        f"{manifest.get('started')}, total {fmt(manifest.get('seconds'))} s on "
+        f"{machine.get('cpus')} CPUs ({machine.get('platform')})."
+    ))
+    report.add(Para(
+        "Every stage can be re-run alone on the files of the one before with its "
+        "`hubo-arm <stage>` subcommand; the files below are relative to this folder."
+    ))
+    rows = []
+    for name, entry in manifest.get("stages", {}).items():
+        seconds = entry.get("seconds")
+        rows.append([name, entry.get("status", "-"),
+                     "-" if seconds is None else f"{seconds:.2f}"])
+    report.add(Table(["stage", "status", "wall time (s)"], rows, anchor="stages"))
+    report.add(Table(["setting", "value"], [[k, fmt(v)] for k, v in settings.items()],
+                     anchor="settings"))
+    report.add(Table(["file", "path"], [[k, f"`{v}`"] for k, v in LAYOUT.items()
+                                        if (report.root / v).exists()], anchor="files"))
+
+
+def _excitation(report: Report, root: Path, layout: dict[str, str]) -> None:
+    traj = read_json(root / layout["trajectory"])
+    if traj is None:
+        return
+    report.add(Heading("Exciting trajectory"))
+    table3 = read_json(root / layout["table3"])
+    test = read_json(root / layout["validation_trajectory"])
+    rows = [["ours (PSO)", f"`{layout['trajectory']}`", traj.get("criterion", "-"),
+             fmt(traj.get("criterion_value")),
+             fmt(traj.get("criterion_value_identification_rate")),
+             fmt((traj.get("margins") or {}).get("feasible"))]]
+    if table3 is not None:
+        rows.append(["paper Table III", f"`{layout['table3']}`", table3.get("criterion", "-"),
+                     fmt(table3.get("criterion_value")),
+                     fmt(table3.get("criterion_value_identification_rate")),
+                     fmt((table3.get("margins") or {}).get("feasible"))])
+    if test is not None:
+        rows.append(["test trajectory (random)", f"`{layout['validation_trajectory']}`",
+                     test.get("criterion", "-"), fmt(test.get("criterion_value")),
+                     fmt(test.get("criterion_value_identification_rate")),
+                     fmt((test.get("margins") or {}).get("feasible"))])
+    report.add(Para(
+        f"Fourier series of {traj.get('harmonics')} harmonics, fundamental "
+        f"{fmt(traj.get('omega_f'))} rad/s. Condition number of the base-parameter "
+        "regressor on our model (the paper stops its swarm below 130); "
+        "'feasible' means every position, velocity, acceleration and torque limit holds "
+        "on the dense check grid."
+    ))
+    report.add(Table(["trajectory", "file", "criterion", "value (optimisation grid)",
+                      "value (identification rate)", "feasible"], rows,
+                     anchor="condition-numbers"))
+    _images(report, root / layout["excite_plots"])
+
+
+def _parameters(report: Report, root: Path, layout: dict[str, str]) -> None:
+    params = read_json(root / layout["params"])
+    if params is None:
+        return
+    report.add(Heading("Identified base parameters"))
+    classification: dict[str, str] = params.get("classification", {})
+    base = params.get("base_parameters", [])
+    report.add(Para(
+        f"Method `{params.get('method')}` on {params.get('n_samples')} samples "
+        f"(`{layout['params']}`): {len(base)} base parameters out of "
+        f"{len(params.get('column_names', []))} columns, condition number of the base "
+        f"regressor {fmt(params.get('condition_number'))}. The class is the paper's "
+        "(section III.E): a fully identifiable column, or the independent column of a linear "
+        "combination; the expression is the combination of standard parameters the value "
+        "stands for (SI units: kg, kg m, kg m^2)."
+    ))
+    rows = []
+    for i, entry in enumerate(base, start=1):
+        name = entry.get("name", "")
+        true_value, value = entry.get("true_value"), entry.get("value")
+        error = (value - true_value) if isinstance(true_value, (int, float)) and \
+            isinstance(value, (int, float)) else None
+        rows.append([str(i), name, CLASS_LABELS.get(classification.get(name, ""), "-"),
+                     entry.get("expression", ""), fmt(value), fmt(entry.get("std")),
+                     fmt(entry.get("relative_std_percent")), fmt(true_value), fmt(error)])
+    report.add(Table(["#", "name", "class", "expression", "value", "std",
+                      "relative std (%)", "true value", "error"], rows,
+                     anchor="base-parameters"))
+    groups: dict[str, list[str]] = {key: [] for key in CLASS_LABELS}
+    for name in params.get("column_names", []):
+        groups.setdefault(classification.get(name, "unknown"), []).append(name)
+    report.add(Table(["class", "count", "columns"],
+                     [[CLASS_LABELS.get(k, k), str(len(v)), ", ".join(v)]
+                      for k, v in groups.items()], anchor="classification"))
+
+
+def _validation(report: Report, root: Path, layout: dict[str, str]) -> None:
+    reports = [("fit", "excitation data (the fit)", layout["fit_report"], layout["fit_plots"]),
+               ("validation", "test trajectory (new data)", layout["validation_report"],
+                layout["validation_plots"])]
+    present = [(k, label, read_json(root / p), p, d) for k, label, p, d in reports]
+    present = [r for r in present if r[2] is not None]
+    if not present:
+        return
+    report.add(Heading("Torque estimation and validation"))
+    report.add(Para(
+        "Estimated (identified parameters) against measured joint torque: RMS and maximum "
+        "error in N m, normalised RMS (error RMS / measured RMS) and relative error "
+        "(max error / max |measured|). The paper reports errors below 5e-7 N m on "
+        "noise-free simulated data."
+    ))
+    for key, label, data, path, folder in present:
+        report.add(Heading(f"On the {label}", level=3))
+        rows = [[name, fmt(m.get("rms_error")), fmt(m.get("max_error")),
+                 fmt(m.get("normalised_rms")), fmt(m.get("relative_error"))]
+                for name, m in [*data.get("joints", {}).items(), ("all", data.get("overall",
+                                                                                 {}))]]
+        report.add(Para(f"`{path}`: {data.get('n_samples')} samples of "
+                        f"`{_rel(root, Path(data['data'])) if data.get('data') else '-'}`."))
+        report.add(Table(["joint", "RMS error (N m)", "max error (N m)", "normalised RMS",
+                          "relative error"], rows, anchor=f"validation-{key}"))
+        _images(report, root / folder)
+
+
+# Per-joint metrics of a control summary: key -> (label, unit).
+CONTROL_JOINT_METRICS = {
+    "tracking_rms_first_s": ("tracking error RMS, first 1 s", "rad"),
+    "tracking_rms_last_s": ("tracking error RMS, last 1 s", "rad"),
+    "tracking_max_last_s": ("tracking error max, last 1 s", "rad"),
+    "peak_torque": ("peak |torque|", "N m"),
+    "rms_torque": ("torque RMS", "N m"),
+    "saturation_count": ("torque saturation", "steps"),
+}
+CONTROL_SCALARS = {
+    "convergence_time": ("convergence time (tracking error norm below tolerance)", "s"),
+    "convergence_tolerance": ("convergence tolerance", "rad"),
+    "saturation_total": ("torque saturation, all joints", "steps"),
+    "parameter_error.initial": ("model torque error at start", "N m"),
+    "parameter_error.final": ("model torque error at end", "N m"),
+    "settings.duration": ("duration", "s"),
+    "settings.kd_capped": ("K_D capped for loop stability", ""),
+}
+
+
+def _lookup(data: dict[str, Any], dotted: str) -> Any:
+    value: Any = data
+    for part in dotted.split("."):
+        if not isinstance(value, dict) or part not in value:
+            return None
+        value = value[part]
+    return value
+
+
+def _control(report: Report, root: Path, layout: dict[str, str]) -> None:
+    summaries = {}
+    for init in ("identified", "zero"):
+        data = read_json(root / layout[f"control_{init}"] / "summary.json")
+        if data is not None:
+            summaries[init] = data
+    if not summaries:
+        return
+    starts = list(summaries)
+    report.add(Heading("Recursive adaptive control"))
+    first = summaries[starts[0]]
+    metric = _lookup(first, "parameter_error.metric")
+    report.add(Para(
+        "The adaptive controller tracks the desired trajectory (the paper's eq. 62 on HUBO), "
+        "once starting from the identified parameters and once from zero parameters (paper "
+        "section V.D). Numbers from `control/<start>/summary.json`"
+        + (f"; model torque error: {metric}." if metric else ".")
+    ))
+    rows = []
+    for key, (label, unit) in CONTROL_SCALARS.items():
+        values = [_lookup(summaries[k], key) for k in starts]
+        if key == "convergence_time":
+            cells = ["not within the run" if v is None else fmt(v) for v in values]
+        elif all(v is None for v in values):
+            continue
+        else:
+            cells = [fmt(v) for v in values]
+        rows.append([label, unit, *cells])
+    report.add(Table(["metric", "unit", *[f"{k} start" for k in starts]], rows,
+                     anchor="control"))
+    for key, (label, unit) in CONTROL_JOINT_METRICS.items():
+        per_start = [summaries[k].get(key) for k in starts]
+        if not all(isinstance(v, dict) for v in per_start):
+            continue
+        joints = list(per_start[0])
+        rows = [[j, *[fmt(v.get(j)) for v in per_start]] for j in joints]
+        report.add(Table([f"joint: {label} ({unit})", *[f"{k} start" for k in starts]], rows,
+                         anchor=f"control-{key}"))
+    _images(report, root / "control")
+    for init in starts:
+        report.add(Heading(f"{init.capitalize()} start", level=3))
+        _images(report, root / layout[f"control_{init}"])
+
+
+def _export(report: Report, root: Path, layout: dict[str, str]) -> None:
+    folder = root / layout["export"]
+    if not folder.is_dir():
+        return
+    files = sorted(p for p in folder.rglob("*") if p.is_file())
+    if not files:
+        return
+    report.add(Heading("Exported model"))
+    report.add(Para("The identified model written for other tools: "
+                    + ", ".join(f"`{_rel(root, p)}`" for p in files) + "."))
+
+
+def _viewer(report: Report, root: Path, layout: dict[str, str]) -> None:
+    pages = [(k, layout[k]) for k in ("view_excitation", "view_control")
+             if (root / layout[k]).is_file()]
+    if not pages:
+        return
+    report.add(Heading("3-D animations"))
+    report.add(Para("Self-contained Meshcat pages (open in a browser, no server needed): "
+                    + ", ".join(f"[{p}]({p})" for _, p in pages)
+                    + ". Live viewer: `hubo-arm view --trajectory excite/traj.json` or "
+                      "`hubo-arm view --run control/identified`."))
+
+
+def build_report(out_dir: str | os.PathLike) -> Report:
+    """The report blocks of the pipeline folder ``out_dir`` (needs ``pipeline.json``)."""
+    from hubo_arm.pipeline import LAYOUT
+
+    root = Path(out_dir).resolve()
+    manifest = read_json(root / LAYOUT["manifest"])
+    if manifest is None:
+        raise HuboArmError(f"{root / LAYOUT['manifest']}: not found (run 'hubo-arm pipeline')")
+    layout = {**LAYOUT, **manifest.get("layout", {})}
+    report = Report(root)
+    report.add(Heading(f"hubo-arm run report: {manifest.get('robot')}", level=1))
+    _overview(report, manifest)
+    _excitation(report, root, layout)
+    _parameters(report, root, layout)
+    _validation(report, root, layout)
+    _control(report, root, layout)
+    _export(report, root, layout)
+    _viewer(report, root, layout)
+    return report
+
+
+def write_report(out_dir: str | os.PathLike) -> tuple[Path, Path]:
+    """Write ``report.md`` and ``report.html`` into ``out_dir``; returns their paths."""
+    from hubo_arm.pipeline import LAYOUT
+
+    report = build_report(out_dir)
+    title = report.blocks[0].text
+    md = atomic_write_text(report.root / LAYOUT["report_md"], render_markdown(report))
+    page = atomic_write_text(report.root / LAYOUT["report_html"], render_html(report, title))
+    return md, page

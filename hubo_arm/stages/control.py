@@ -1,0 +1,557 @@
+"""Stage ``control``: Slotine-Li adaptive control of the simulated robot, started from
+identified, zero or CAD parameters.
+
+Plant: Pinocchio forward dynamics of the robot's own model (the "truth"), with
+an optional payload grasped mid-run and optional friction and measurement noise.
+Writes ``control.npz`` (t, q, q_d, qd, qd_d, tau, theta_hat, s, joint_names),
+``summary.json`` and PNG plots (tracking, tracking error, torques, parameters).
+Units: s, rad, rad/s, N m, kg.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+import os
+import re
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from control.simulation import Friction, Payload, SimulationResult, simulate, with_point_mass
+from control.slotine_li import SlotineLiController
+from control.trajectories import Trajectory, fit_sinusoid_to_limits, sample
+from hubo_arm.cli.common import to_jsonable
+from hubo_arm.errors import HuboArmError
+from hubo_arm.robot import Robot, load_robot
+from identification.atomic import atomic_write, atomic_write_json
+from identification.parameters import (
+    N_LINK_PARAMETERS,
+    standard_parameter_names,
+    standard_parameters,
+)
+
+INITS = ("identified", "zero", "cad")
+COORDINATES = ("standard", "base")
+DEFAULT_DURATION = 20.0  # s
+DEFAULT_RATE = 1000.0  # Hz, controller and integrator
+KD_STABILITY = 0.5  # largest eig(M^-1 K_D) * control period allowed by the K_D cap
+GENERIC_KD = 10.0  # N m s/rad, robots other than HUBO (then capped)
+GENERIC_LAMBDA = 5.0  # 1/s
+DEFAULT_GAMMA = 1e-6  # the paper's P
+CONVERGENCE_TOL = 0.1  # rad, on the norm of the tracking error
+SLIDING_TOL = 1.0  # rad/s, on the norm of s
+
+
+def resolve(robot: Robot | str) -> Robot:
+    """A Robot from a Robot or a robot name / URDF path."""
+    return robot if isinstance(robot, Robot) else load_robot(robot)
+
+
+def parse_payload(text: str) -> tuple[float, float]:
+    """``"KG@SECONDS"`` (e.g. ``0.5@5``) -> (mass kg, time s); ValueError naming the value."""
+    match = re.fullmatch(r"\s*([^@\s]+)\s*@\s*([^@\s]+)\s*", text or "")
+    if not match:
+        raise HuboArmError(f"--payload '{text}': expected KG@SECONDS, e.g. 0.5@5")
+    try:
+        mass, at = float(match.group(1)), float(match.group(2))
+    except ValueError as exc:
+        raise HuboArmError(f"--payload '{text}': mass and time must be numbers") from exc
+    if not (math.isfinite(mass) and mass > 0):
+        raise HuboArmError(f"--payload '{text}': mass must be > 0 kg")
+    if not (math.isfinite(at) and at >= 0):
+        raise HuboArmError(f"--payload '{text}': time must be >= 0 s")
+    return mass, at
+
+
+# ----------------------------------------------------------------------------- parameters
+
+
+@dataclass(frozen=True)
+class InitialParameters:
+    """What the controller starts from, in standard and (optionally) base coordinates."""
+
+    standard: np.ndarray  # 10 n values with Y @ standard = the model's torque
+    base_indices: np.ndarray | None  # base columns among the 10 n standard columns
+    base_values: np.ndarray | None  # the base parameters at base_indices
+    source: str
+
+
+def load_params(path: str | os.PathLike, robot: Robot) -> dict[str, Any]:
+    """Read and check a ``params.json`` against the robot's joints."""
+    where = str(path)
+    try:
+        with open(path, encoding="utf-8") as handle:
+            data = json.load(handle)
+    except FileNotFoundError as exc:
+        raise HuboArmError(f"{where}: parameters file not found") from exc
+    except json.JSONDecodeError as exc:
+        raise HuboArmError(f"{where}: not valid JSON ({exc.msg}, line {exc.lineno})") from exc
+    if not isinstance(data, dict):
+        raise HuboArmError(f"{where}: expected a JSON object")
+    for key in ("column_names", "standard_estimate", "base_indices"):
+        if key not in data:
+            raise HuboArmError(f"{where}: missing key '{key}'")
+    names = data.get("joint_names")
+    if names is not None and list(names) != robot.joint_names:
+        raise HuboArmError(
+            f"{where}: joint_names {names} do not match the robot's {robot.joint_names}"
+        )
+    columns = list(data["column_names"])
+    estimate = data["standard_estimate"]
+    if len(estimate) != len(columns):
+        raise HuboArmError(f"{where}: 'standard_estimate' has {len(estimate)} values for "
+                           f"{len(columns)} columns")
+    expected = standard_parameter_names(robot.nv)
+    if columns[: len(expected)] != expected:
+        raise HuboArmError(f"{where}: 'column_names' must start with the {len(expected)} "
+                           f"standard names m_1 .. Izz_{robot.nv} of this robot")
+    try:
+        values = np.array([np.nan if v is None else float(v) for v in estimate])
+    except (TypeError, ValueError) as exc:
+        raise HuboArmError(f"{where}: 'standard_estimate' must hold numbers") from exc
+    if not np.all(np.isfinite(values)):
+        bad = columns[int(np.argmax(~np.isfinite(values)))]
+        raise HuboArmError(f"{where}: 'standard_estimate' value of '{bad}' is not finite")
+    base = np.asarray(data["base_indices"], dtype=int)
+    if base.size and (base.min() < 0 or base.max() >= len(columns)):
+        raise HuboArmError(f"{where}: 'base_indices' out of range 0..{len(columns) - 1}")
+    data["_standard"] = values[: len(expected)]
+    keep = base < len(expected)
+    data["_base_standard"] = base[keep]
+    entries = data.get("base_parameters")
+    if isinstance(entries, list) and len(entries) == len(base):
+        try:
+            base_values = np.array([float(entry["value"]) for entry in entries])
+        except (TypeError, KeyError, ValueError) as exc:
+            raise HuboArmError(f"{where}: 'base_parameters' entries need a numeric 'value'") \
+                from exc
+        data["_base_values"] = base_values[keep]
+    else:  # the paper's convention: base values at base_indices of standard_estimate
+        data["_base_values"] = values[base[keep]]
+    return data
+
+
+def base_projection(
+    model: pin.Model, q_lower: np.ndarray, q_upper: np.ndarray, seed: int = 0,
+    n_samples: int = 120,
+) -> tuple[np.ndarray, Callable[[np.ndarray], np.ndarray]]:
+    """Base columns of the rigid-body regressor and a map theta -> base values.
+
+    W is stacked from random states within the limits (seeded); the base values
+    of theta are the least-squares coordinates of W theta on the base columns.
+    """
+    from identification.base_parameters import base_from_matrix
+
+    rng = np.random.default_rng(seed)
+    data = model.createData()
+    rows = []
+    for _ in range(n_samples):
+        q = rng.uniform(q_lower, q_upper)
+        rows.append(pin.computeJointTorqueRegressor(
+            model, data, q, rng.standard_normal(model.nv), rng.standard_normal(model.nv)))
+    w = np.vstack(rows)
+    base = base_from_matrix(w, standard_parameter_names(model.nv)).base_indices
+    w_base = w[:, base]
+
+    def project(theta: np.ndarray) -> np.ndarray:
+        values, *_ = np.linalg.lstsq(w_base, w @ theta, rcond=None)
+        return values
+
+    return np.asarray(base, dtype=int), project
+
+
+def truth_params(robot: Robot, seed: int = 0) -> dict[str, Any]:
+    """A ``params.json``-like dict of an exact identification: the true parameters
+    projected on a base (base values at ``base_indices``, zeros elsewhere).
+
+    Stands in for ``hubo-arm identify`` in tests and benchmarks.
+    """
+    base, project = base_projection(robot.model, robot.q_lower, robot.q_upper, seed)
+    truth = robot.parameters()
+    values = project(truth)
+    names = standard_parameter_names(robot.nv)
+    estimate = np.zeros(len(names))
+    estimate[base] = values
+    return {
+        "robot": robot.name,
+        "joint_names": robot.joint_names,
+        "method": "truth-projection",
+        "friction": False,
+        "armature": False,
+        "column_names": names,
+        "base_indices": base.tolist(),
+        "base_parameters": [
+            {"name": names[i], "expression": names[i], "value": float(v), "std": 0.0,
+             "relative_std_percent": 0.0, "true_value": float(v)}
+            for i, v in zip(base, values, strict=True)
+        ],
+        "standard_estimate": estimate.tolist(),
+        "classification": {},
+        "condition_number": None,
+        "residual_rms": [0.0] * robot.nv,
+        "n_samples": 0,
+    }
+
+
+def initial_parameters(
+    robot: Robot, init: str, params_path: str | os.PathLike | None
+) -> InitialParameters:
+    """The controller's starting estimate for ``init`` in identified / zero / cad."""
+    n10 = N_LINK_PARAMETERS * robot.nv
+    if init not in INITS:
+        raise HuboArmError(f"unknown --init '{init}' (choose from {', '.join(INITS)})")
+    if init == "identified":
+        if params_path is None:
+            raise HuboArmError("--init identified needs --params params.json "
+                               "(from 'hubo-arm identify'); or use --init zero or cad")
+        data = load_params(params_path, robot)
+        return InitialParameters(data["_standard"], data["_base_standard"],
+                                 data["_base_values"], str(params_path))
+    base = None
+    if params_path is not None:
+        base = load_params(params_path, robot)["_base_standard"]
+    if init == "zero":
+        zeros = None if base is None else np.zeros(len(base))
+        return InitialParameters(np.zeros(n10), base, zeros, "zero")
+    return InitialParameters(robot.parameters(), None, None, "cad (true model)")
+
+
+# ----------------------------------------------------------------------------- trajectory
+
+
+def default_trajectory(robot: Robot) -> tuple[Trajectory, dict[str, Any]]:
+    """HUBO: the paper's eq. 62 fitted into the limits; others: a sinusoid inside their limits."""
+    if robot.name == "hubo_arm":
+        from hubo_arm.paper import eq62_trajectory
+
+        offset, amplitude, omega = eq62_trajectory()
+        label = "paper eq. 62"
+    else:
+        lo, hi = robot.q_exc_lower, robot.q_exc_upper
+        offset = 0.5 * (lo + hi)
+        amplitude = np.minimum(0.3 * (hi - lo) / 2, 0.8)
+        omega = 1.0
+        label = "sinusoid inside the limits"
+    fit = fit_sinusoid_to_limits(offset, amplitude, omega, robot.q_lower, robot.q_upper,
+                                 robot.v_max)
+    info = {
+        "kind": label,
+        "offset": fit.trajectory.offset,
+        "amplitude": fit.trajectory.amplitude,
+        "omega": omega,
+        "clipped_to_limits": fit.report(robot.joint_names),
+    }
+    return fit.trajectory, info
+
+
+def file_trajectory(path: str | os.PathLike, robot: Robot) -> tuple[Trajectory, dict[str, Any]]:
+    """A ``traj.json`` Fourier trajectory, checked against the robot's joints."""
+    from identification.fourier import load_trajectory
+
+    traj, data = load_trajectory(path)
+    names = data.get("joint_names")
+    if traj.n_joints != robot.nv or (names is not None and list(names) != robot.joint_names):
+        raise HuboArmError(f"{path}: trajectory joints {names} do not match the robot's "
+                           f"{robot.joint_names}")
+    return traj.evaluate, {"kind": "file", "path": str(path), "omega_f": traj.omega_f,
+                           "harmonics": traj.harmonics, "clipped_to_limits": []}
+
+
+# ----------------------------------------------------------------------------- gains
+
+
+def _mass_matrices(model: pin.Model, qs: np.ndarray) -> list[np.ndarray]:
+    data = model.createData()
+    out = []
+    for q in qs:
+        m = pin.crba(model, data, q)
+        out.append(np.triu(m) + np.triu(m, 1).T)
+    return out
+
+
+def cap_kd(
+    model: pin.Model, kd: np.ndarray, qs: np.ndarray, control_dt: float,
+    limit: float = KD_STABILITY, max_iterations: int = 500,
+) -> tuple[np.ndarray, float]:
+    """K_D lowered until max eig(M(q)^-1 K_D) * control_dt <= limit on the poses qs.
+
+    A sampled velocity feedback with zero-order hold goes unstable near 2; the
+    paper's K_D on HUBO's light distal links is far beyond (continuous time).
+    Greedy: at the worst pose, the joints carrying the fastest mode (their share
+    k_j x_j^2 of its energy) are lowered, the main one by the whole excess.
+    Returns the K_D used and the largest eig * dt of the requested K_D.
+    """
+    masses = _mass_matrices(model, qs)
+
+    def worst(gain: np.ndarray) -> tuple[float, np.ndarray]:
+        best, mode = -1.0, np.zeros(len(gain))
+        for m in masses:
+            values, vectors = np.linalg.eig(np.linalg.solve(m, np.diag(gain)))
+            k = int(np.argmax(np.abs(values)))
+            if abs(values[k]) > best:
+                best, mode = float(abs(values[k])), np.real(vectors[:, k])
+        return best * control_dt, mode
+
+    before, _ = worst(kd)
+    out = np.array(kd, dtype=float)
+    for _ in range(max_iterations):
+        ratio, mode = worst(out)
+        ratio /= limit
+        if ratio <= 1.0:
+            break
+        share = out * mode**2
+        share = share / max(float(share.max()), 1e-300)
+        out = out * (1.02 * ratio) ** (-share)
+    return out, before
+
+
+# ----------------------------------------------------------------------------- metrics
+
+
+def rms(x: np.ndarray, axis: int = 0) -> np.ndarray:
+    """Root mean square along ``axis``."""
+    return np.sqrt(np.mean(np.square(x), axis=axis))
+
+
+def convergence_time(t: np.ndarray, error: np.ndarray, tol: float) -> float | None:
+    """First time after which ||error(t)|| stays below tol (s), or None if never."""
+    norm = np.linalg.norm(error, axis=1)
+    above = np.flatnonzero(norm >= tol)
+    if above.size == 0:
+        return float(t[0])
+    if above[-1] == len(t) - 1:
+        return None
+    return float(t[above[-1] + 1])
+
+
+def torque_prediction_error(
+    robot: Robot, pairs: list[tuple[np.ndarray, np.ndarray]], seed: int = 0,
+    n_samples: int = 50,
+) -> list[float]:
+    """RMS (N m) of Y (theta_hat - theta_true) over random states within the limits,
+    for each (theta_hat, theta_true) pair (10 n standard values each)."""
+    rng = np.random.default_rng(seed + 7919)
+    data = robot.model.createData()
+    ys = []
+    for _ in range(n_samples):
+        q = rng.uniform(robot.q_lower, robot.q_upper)
+        ys.append(pin.computeJointTorqueRegressor(
+            robot.model, data, q, rng.standard_normal(robot.nv), rng.standard_normal(robot.nv)))
+    w = np.vstack(ys)
+    return [float(rms(w @ (estimate - truth))) for estimate, truth in pairs]
+
+
+# ----------------------------------------------------------------------------- the stage
+
+
+def run_control(
+    robot: Robot | str,
+    params_path: str | os.PathLike | None = None,
+    init: str = "identified",
+    duration: float = DEFAULT_DURATION,
+    payload: tuple[float, float] | None = None,
+    trajectory_path: str | os.PathLike | None = None,
+    seed: int = 0,
+    out_dir: str | os.PathLike = "control_out",
+    progress: Callable[[str], None] | None = None,
+    adapt: bool = True,
+    rate: float = DEFAULT_RATE,
+    sim_rate: float | None = None,
+    coordinates: str = "standard",
+    kd: np.ndarray | None = None,
+    lam: np.ndarray | None = None,
+    gamma: float | np.ndarray | None = None,
+    cap_gains: bool = True,
+    start: str | None = None,
+    noise_std: tuple[float, float] = (0.0, 0.0),
+    friction: tuple[float, float] | None = None,
+    dead_zone: float = 0.0,
+    convergence_tol: float = CONVERGENCE_TOL,
+    plots: bool = True,
+) -> dict[str, Any]:
+    """Simulate the adaptive controller on the robot and write npz, summary.json and plots.
+
+    ``init``: identified (needs ``params_path``), zero, or cad (the true
+    parameters). ``payload``: (kg, s) point mass at the tool frame from that time.
+    ``rate``: controller rate (Hz); ``sim_rate``: RK4 rate (default = rate).
+    ``coordinates``: adapt the 10 n standard or the base parameters (base needs a
+    params file, or is computed from the model). Gains default to the paper's on
+    HUBO, otherwise K_D = 10, Lambda = 5; P = 1e-6; K_D is capped for the
+    sampled-loop stability unless ``cap_gains`` is False. ``start``: "zero"
+    (paper, default on HUBO) or "desired" (on the trajectory, default elsewhere).
+    """
+    report = progress or (lambda _msg: None)
+    started = time.perf_counter()
+    robot = resolve(robot)
+    n = robot.nv
+    if not (math.isfinite(duration) and duration > 0):
+        raise HuboArmError(f"--duration must be > 0 s, got {duration}")
+    if not (math.isfinite(rate) and rate > 0):
+        raise HuboArmError(f"--rate must be > 0 Hz, got {rate}")
+    sim_rate = rate if sim_rate is None else sim_rate
+    dt = 1.0 / sim_rate
+    control_dt = 1.0 / rate
+    if coordinates not in COORDINATES:
+        raise HuboArmError(f"unknown coordinates '{coordinates}' (standard or base)")
+    start = start or ("zero" if robot.name == "hubo_arm" else "desired")
+    if start not in ("zero", "desired"):
+        raise HuboArmError(f"unknown start '{start}' (zero or desired)")
+
+    params = initial_parameters(robot, init, params_path)
+    theta0, base_indices = params.standard, None
+    if coordinates == "base":
+        if init == "cad" or params.base_indices is None:
+            base_indices, project = base_projection(robot.model, robot.q_lower, robot.q_upper,
+                                                    seed)
+            theta0 = project(params.standard)
+        else:
+            base_indices, theta0 = params.base_indices, params.base_values
+
+    if trajectory_path is not None:
+        trajectory, traj_info = file_trajectory(trajectory_path, robot)
+    else:
+        trajectory, traj_info = default_trajectory(robot)
+
+    if robot.name == "hubo_arm":
+        from hubo_arm.paper import P_GAIN, control_gains
+
+        kd_default, lam_default = control_gains()
+        gamma_default = P_GAIN
+        gains_source = "paper (section V.D)"
+    else:
+        kd_default, lam_default = np.full(n, GENERIC_KD), np.full(n, GENERIC_LAMBDA)
+        gamma_default = DEFAULT_GAMMA
+        gains_source = "generic"
+    kd_req = np.asarray(kd_default if kd is None else kd, dtype=float) * np.ones(n)
+    lam_used = np.asarray(lam_default if lam is None else lam, dtype=float) * np.ones(n)
+    gamma_used = gamma_default if gamma is None else gamma
+    poses = sample(trajectory, np.linspace(0.0, duration, 40), n)[0]
+    if cap_gains:
+        kd_used, stiffness = cap_kd(robot.model, kd_req, poses, control_dt)
+    else:
+        kd_used, stiffness = kd_req, cap_kd(robot.model, kd_req, poses, control_dt)[1]
+    if not np.allclose(kd_used, kd_req):
+        report(f"K_D capped for a stable {rate:g} Hz loop (eig(M^-1 K_D) dt was "
+               f"{stiffness:.2g}): {np.round(kd_used, 4).tolist()}")
+
+    controller = SlotineLiController(
+        robot.model, kd_used, lam_used, gamma_used, theta0, base_indices=base_indices,
+        tau_max=robot.tau_max, adapt=adapt, dead_zone=dead_zone,
+    )
+    q0 = np.zeros(n) if start == "zero" else None
+    if q0 is not None:
+        q0 = np.clip(q0, robot.q_lower, robot.q_upper)
+    payload_obj = None
+    if payload is not None:
+        fid = robot.tool_frame_id()
+        frame = robot.model.frames[fid]
+        payload_obj = Payload(mass=float(payload[0]), time=float(payload[1]),
+                              position=np.array(frame.placement.translation),
+                              joint_id=int(frame.parentJoint))
+    friction_obj = None
+    if friction is not None:
+        friction_obj = Friction(np.full(n, float(friction[0])), np.full(n, float(friction[1])))
+    rng = np.random.default_rng(seed)
+    report(f"simulating {duration:g} s of {robot.name} at {rate:g} Hz, init={init}, "
+           f"adapt={'on' if adapt else 'off'}")
+    sim_started = time.perf_counter()
+    result = simulate(
+        robot.model, controller, trajectory, duration, dt=dt, control_dt=control_dt, q0=q0,
+        friction=friction_obj, payload=payload_obj, noise_std=noise_std, rng=rng,
+        qd_limit=10.0 * robot.v_max, joint_names=robot.joint_names, progress=report,
+    )
+    sim_seconds = time.perf_counter() - sim_started
+
+    summary = summarize(robot, result, controller, convergence_tol, seed, payload_obj)
+    summary["settings"] = {
+        "robot": robot.name, "joint_names": robot.joint_names, "init": init,
+        "initial_parameters": params.source, "adapt": adapt, "coordinates": coordinates,
+        "n_adapted": controller.n_theta, "duration": duration, "control_rate": rate,
+        "integration_rate": sim_rate, "integrator": "RK4, zero-order hold on the torque",
+        "gains_source": gains_source, "kd_requested": kd_req, "kd": kd_used, "lambda": lam_used,
+        "gamma": gamma_used, "kd_capped": bool(not np.allclose(kd_used, kd_req)),
+        "kd_stability_before_cap": stiffness, "start": start, "q0": result.q[0],
+        "trajectory": traj_info, "payload": None if payload_obj is None else {
+            "mass": payload_obj.mass, "time": payload_obj.time, "frame": robot.tool_frame,
+            "position_in_joint_frame": payload_obj.position},
+        "friction": friction, "noise_std": list(noise_std), "dead_zone": dead_zone,
+        "seed": seed, "params_path": None if params_path is None else str(params_path),
+    }
+    summary["timing"] = {"simulation_s": sim_seconds,
+                         "real_time_factor": duration / max(sim_seconds, 1e-12),
+                         "total_s": time.perf_counter() - started}
+    out = Path(out_dir)
+    summary["files"] = {"npz": str(out / "control.npz"), "summary": str(out / "summary.json")}
+    write_outputs(out, result, robot, summary, plots)
+    report(f"wrote {out / 'control.npz'} and {out / 'summary.json'}")
+    return to_jsonable(summary)
+
+
+def summarize(
+    robot: Robot, result: SimulationResult, controller: SlotineLiController, tol: float,
+    seed: int, payload: Payload | None = None,
+) -> dict[str, Any]:
+    """The numbers of summary.json from one run."""
+    names = robot.joint_names
+    t = result.t
+    e = result.q - result.q_d
+    first = t <= t[0] + 1.0
+    last = t >= t[-1] - 1.0
+    per_joint = lambda values: {name: float(v) for name, v in zip(names, values, strict=True)}  # noqa: E731
+    theta_first = controller.standard_estimate(result.theta_hat[0])
+    theta_last = controller.standard_estimate(result.theta_hat[-1])
+    truth = robot.parameters()
+    truth_end = truth if payload is None else standard_parameters(with_point_mass(robot.model,
+                                                                                    payload))
+    initial_err, final_err = torque_prediction_error(
+        robot, [(theta_first, truth), (theta_last, truth_end)], seed)
+    return {
+        "tracking_rms_first_s": per_joint(rms(e[first])),
+        "tracking_rms_last_s": per_joint(rms(e[last])),
+        "tracking_max_last_s": per_joint(np.max(np.abs(e[last]), axis=0)),
+        "convergence_time": convergence_time(t, e, tol),
+        "convergence_tolerance": tol,
+        "sliding_convergence_time": convergence_time(t, result.s, SLIDING_TOL),
+        "sliding_tolerance": SLIDING_TOL,
+        "sliding_rms_last_s": per_joint(rms(result.s[last])),
+        "peak_torque": per_joint(np.max(np.abs(result.tau), axis=0)),
+        "rms_torque": per_joint(rms(result.tau)),
+        "saturation_count": {name: int(v) for name, v in
+                             zip(names, result.saturation_count, strict=True)},
+        "saturation_total": int(result.saturation_count.sum()),
+        "controller_steps": result.controller_steps,
+        "parameter_error": {
+            "metric": "RMS of Y (theta_hat - theta_true) over 50 random states, N m; "
+                      "final against the plant at the end (with the payload, if any)",
+            "initial": initial_err,
+            "final": final_err,
+        },
+    }
+
+
+def write_outputs(
+    out: Path, result: SimulationResult, robot: Robot, summary: dict[str, Any], plots: bool
+) -> None:
+    """control.npz, summary.json and the PNG plots, each written atomically."""
+    arrays = result.arrays()
+    arrays["joint_names"] = np.array(robot.joint_names)
+
+    def write_npz(tmp: Path) -> None:
+        buffer = io.BytesIO()
+        np.savez_compressed(buffer, **arrays)
+        tmp.write_bytes(buffer.getvalue())
+
+    atomic_write(out / "control.npz", write_npz)
+    if plots:
+        from hubo_arm.plots.control import plot_run
+
+        summary["plots"] = [str(p) for p in plot_run(arrays, robot.joint_names, out,
+                                                     tau_max=robot.tau_max)]
+    atomic_write_json(out / "summary.json", to_jsonable(summary))

@@ -1,0 +1,281 @@
+"""Excite stage: optimise (or take the paper's) excitation trajectory and write ``traj.json``.
+
+The file holds the eq. 18 trajectory (``harmonics``, ``omega_f``, ``q0``, ``a``, ``b``; rad,
+rad/s), the criterion and its value, the dense-grid constraint margins, the swarm history
+and, for the HUBO arm, the paper's Table III trajectory evaluated on our model
+(``paper_table3``). A PNG with the same stem shows the trajectory and the convergence.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hubo_arm.cli.common import to_jsonable
+from hubo_arm.errors import HuboArmError
+from hubo_arm.io import atomic_write_json
+from hubo_arm.robot import Robot, load_robot
+from identification.base_parameters import compute_base_parameters
+from identification.excitation import (
+    CRITERIA,
+    DEFAULT_ACCEL_LIMIT,
+    DEFAULT_SAMPLES,
+    ExcitationLimits,
+    ExcitationResult,
+    default_iterations,
+    optimise_excitation,
+    trajectory_criterion,
+    verify_trajectory,
+)
+from identification.fourier import FourierTrajectory, centred_offsets
+from identification.pso import SwarmState
+
+PRESETS = ("paper-table3",)
+IDENTIFICATION_RATE = 100.0  # Hz, the identification stage's default sample rate
+DENSE_FACTOR = 10.0  # the dense verification grid is 10x the identification rate
+
+
+def _jsonable_history(values: list[float]) -> list[float | None]:
+    return [float(v) if math.isfinite(v) else None for v in values]
+
+
+def _clean(obj: Any) -> Any:
+    """Numpy values to Python ones and non-finite floats to None (JSON has no inf)."""
+    obj = to_jsonable(obj)
+    if isinstance(obj, dict):
+        return {k: _clean(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_clean(v) for v in obj]
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+def _describe_worst(margins: dict[str, Any]) -> str:
+    worst = min(margins["violations"], key=lambda v: v["relative"])
+    units = margins["units"][worst["constraint"]]
+    return (f"{worst['joint']} {worst['constraint'].replace('_', ' ')} exceeds its limit by "
+            f"{-worst['margin']:.4g} {units}")
+
+
+def table3_report(robot: Robot, limits: ExcitationLimits, base, n_samples: int) -> dict[str, Any]:
+    """The paper's Table III trajectory on our model: criteria, margins, rest violation."""
+    from hubo_arm.paper import TABLE3_OMEGA_F, table3_coefficients
+
+    trajectory = table3_trajectory(robot)
+    margins = verify_trajectory(robot.model, trajectory, limits,
+                                DENSE_FACTOR * IDENTIFICATION_RATE, robot.joint_names)
+    criteria = {c: trajectory_criterion(robot.model, base, trajectory, n_samples, c)
+                for c in CRITERIA}
+    a, b = table3_coefficients()
+    k = np.arange(1, a.shape[0] + 1)[:, None]
+    return {
+        "q0": trajectory.q0.tolist(),
+        "q0_rule": "middle of the motion's range at the middle of the excitation limits",
+        "omega_f": TABLE3_OMEGA_F,
+        "criteria": criteria,
+        "n_samples": n_samples,
+        "feasible": margins["feasible"],
+        "violations": margins["violations"],
+        "rest_violation": {
+            "qd_start_per_joint": a.sum(axis=0).tolist(),  # rad/s, sum_k a_k
+            "qdd_start_per_joint": (TABLE3_OMEGA_F * (k * b).sum(axis=0)).tolist(),  # rad/s^2
+        },
+        "margins": margins["margins"],
+        "peaks": margins["peaks"],
+    }
+
+
+def table3_trajectory(robot: Robot) -> FourierTrajectory:
+    """Table III (chain order) with offsets centring its motion in the excitation limits."""
+    from hubo_arm.paper import TABLE3_OMEGA_F, table3_coefficients
+
+    if robot.name != "hubo_arm" or robot.nv != 6:
+        raise HuboArmError(
+            f"preset 'paper-table3' is the HUBO arm's trajectory; robot '{robot.name}' "
+            f"has {robot.nv} joints"
+        )
+    a, b = table3_coefficients()
+    shape = FourierTrajectory(np.zeros(robot.nv), a, b, TABLE3_OMEGA_F)
+    t = np.linspace(0.0, shape.period, 10001)
+    q0 = centred_offsets(shape, robot.q_exc_lower, robot.q_exc_upper, t)
+    return FourierTrajectory(q0, a, b, TABLE3_OMEGA_F)
+
+
+def run_excite(
+    robot: Robot | str,
+    out_path: str | Path,
+    harmonics: int = 5,
+    period: float = 10.0,
+    particles: int = 50,
+    iterations: int | None = None,
+    target_cond: float | None = 130.0,
+    criterion: str = "cond",
+    seed: int = 0,
+    preset: str | None = None,
+    progress: Callable[[str], None] | None = None,
+    accel_limit: float = DEFAULT_ACCEL_LIMIT,
+    n_samples: int = DEFAULT_SAMPLES,
+    plot: bool = True,
+) -> dict[str, Any]:
+    """Write ``traj.json`` (and ``<stem>.png``); return a JSON-able summary.
+
+    ``target_cond`` stops the swarm at a criterion <= it for ``cond`` and ``cond-scaled``
+    (None or <= 0: no target); ``logdet`` has no target. ``accel_limit`` in rad/s^2.
+    """
+    started = time.perf_counter()
+    say = progress or (lambda message: None)
+    if criterion not in CRITERIA:
+        raise HuboArmError(f"unknown criterion '{criterion}' (choose from {', '.join(CRITERIA)})")
+    if preset is not None and preset not in PRESETS:
+        raise HuboArmError(f"unknown preset '{preset}' (choose from {', '.join(PRESETS)})")
+    if isinstance(harmonics, bool) or int(harmonics) != harmonics or harmonics < 1:
+        raise HuboArmError(f"harmonics must be an integer >= 1, got {harmonics}")
+    if not (math.isfinite(period) and period > 0):
+        raise HuboArmError(f"period must be positive (s), got {period}")
+    if not (math.isfinite(accel_limit) and accel_limit > 0):
+        raise HuboArmError(f"acceleration limit must be positive (rad/s^2), got {accel_limit}")
+    if particles < 2:
+        raise HuboArmError(f"particles must be >= 2, got {particles}")
+    if n_samples < 2:
+        raise HuboArmError(f"samples per period must be >= 2, got {n_samples}")
+    if iterations is not None and iterations < 0:
+        raise HuboArmError(f"iterations must be >= 0, got {iterations}")
+    if preset is None and harmonics < 2:
+        raise HuboArmError(
+            f"harmonics must be >= 2: with {harmonics} harmonic the rest constraints "
+            "(qd = qdd = 0 at both ends) leave no motion"
+        )
+    if isinstance(robot, str):
+        robot = load_robot(robot)
+    if preset == "paper-table3":
+        table3_trajectory(robot)  # fails early on a robot other than the HUBO arm
+    out_path = Path(out_path)
+    if out_path.exists() and out_path.is_dir():
+        raise HuboArmError(f"{out_path}: is a folder, expected a file name such as traj.json")
+
+    limits = ExcitationLimits.build(robot.nv, robot.q_exc_lower, robot.q_exc_upper,
+                                    robot.v_max, robot.tau_max, accel_limit, robot.joint_names)
+    base = compute_base_parameters(robot.model, limits.q_lower, limits.q_upper, seed=seed)
+    say(f"excite: {robot.name}, {robot.nv} joints, {base.n_base} base parameters, "
+        f"criterion {criterion}")
+    target = target_cond if criterion != "logdet" and target_cond and target_cond > 0 else None
+
+    table3 = None
+    if robot.name == "hubo_arm" and robot.nv == 6:
+        table3 = table3_report(robot, limits, base, n_samples)
+        say(f"excite: paper Table III on our model: cond {table3['criteria']['cond']:.4g}, "
+            f"{len(table3['violations'])} constraint violation(s)")
+
+    result: ExcitationResult | None = None
+    if preset == "paper-table3":
+        trajectory = table3_trajectory(robot)
+        margins = verify_trajectory(robot.model, trajectory, limits,
+                                    DENSE_FACTOR * IDENTIFICATION_RATE, robot.joint_names)
+        value = trajectory_criterion(robot.model, base, trajectory, n_samples, criterion)
+        n_ident = int(round(trajectory.period * IDENTIFICATION_RATE))
+        value_ident = trajectory_criterion(robot.model, base, trajectory, n_ident, criterion)
+        history: list[float] = []
+        summary_extra: dict[str, Any] = {"evaluations": 0, "iterations": 0, "wall_time": 0.0,
+                                         "stop_reason": "preset", "target_reached": None}
+        if not margins["feasible"]:
+            say(f"excite: warning: the preset violates {len(margins['violations'])} "
+                f"constraint(s), worst: {_describe_worst(margins)}")
+    else:
+        iteration_cap = default_iterations() if iterations is None else iterations
+        last = [0.0]
+
+        def on_iteration(state: SwarmState) -> None:
+            now = time.perf_counter()
+            if state.iteration in (0, iteration_cap) or now - last[0] >= 0.5:
+                last[0] = now
+                best = (f"best {criterion} {state.best_value:.5g}" if state.feasible
+                        else f"no feasible point yet (violation {state.best_violation:.3g})")
+                say(f"excite: iteration {state.iteration}/{iteration_cap}, {best}, "
+                    f"{state.evaluations} evaluations, {state.elapsed:.1f} s")
+
+        result = optimise_excitation(
+            robot.model, limits.q_lower, limits.q_upper, limits.v_max, limits.tau_max,
+            accel_max=limits.a_max, harmonics=harmonics, period=period, n_samples=n_samples,
+            criterion=criterion, particles=particles, iterations=iteration_cap, target=target,
+            seed=seed, identification_rate=IDENTIFICATION_RATE, dense_factor=DENSE_FACTOR,
+            base=base, joint_names=robot.joint_names, progress=on_iteration,
+        )
+        if not result.feasible:
+            if result.stop_reason == "infeasible":
+                raise HuboArmError(
+                    f"no trajectory meeting every limit found after {result.evaluations} "
+                    f"evaluations (worst: {_describe_worst(result.margins)}); relax the limits "
+                    "(e.g. --accel-limit) or raise --iterations"
+                )
+            raise HuboArmError(
+                f"the optimised trajectory fails the dense-grid check: "
+                f"{_describe_worst(result.margins)}"
+            )
+        trajectory, margins = result.trajectory, result.margins
+        value, value_ident = result.criterion_value, result.criterion_value_identification_rate
+        history = result.history
+        summary_extra = {"evaluations": result.evaluations, "iterations": result.iterations,
+                         "wall_time": result.wall_time, "stop_reason": result.stop_reason,
+                         "target_reached": result.target_reached,
+                         "evaluations_to_target": result.evaluations_to_target,
+                         "time_to_target": result.time_to_target}
+        say(f"excite: {criterion} {value:.5g} after {result.evaluations} evaluations "
+            f"({result.stop_reason}), {result.wall_time:.1f} s; worst margin "
+            f"{margins['worst']['relative_margin'] * 100:.2f} % "
+            f"({margins['worst']['joint']} {margins['worst']['constraint']})")
+
+    png_path = out_path.with_suffix(".png")
+    document: dict[str, Any] = {
+        "robot": robot.name,
+        "joint_names": robot.joint_names,
+        **trajectory.to_dict(),
+        "criterion": criterion,
+        "criterion_value": value,
+        "criterion_samples": n_samples,
+        "criterion_value_identification_rate": value_ident,
+        "identification_rate": IDENTIFICATION_RATE,
+        "target": target,
+        "margins": margins,
+        "history": _jsonable_history(history),
+        "rest_to_rest": preset is None,
+        "preset": preset,
+        "seed": seed,
+        "particles": particles if preset is None else None,
+        "limits": {**limits.to_dict(), "units": {"q": "rad", "v_max": "rad/s",
+                                                 "a_max": "rad/s^2", "tau_max": "N m"}},
+        "accel_limit": float(accel_limit),
+        "base_parameter_names": base.names,
+        **summary_extra,
+        "paper_table3": table3,
+        "plot": png_path.name if plot else None,
+    }
+    out_path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_json(out_path, _clean(document))
+    if plot:
+        from hubo_arm.plots.excitation import plot_excitation
+
+        reference = table3_trajectory(robot) if table3 is not None and preset is None else None
+        title = (f"{robot.name}: {'paper Table III' if preset else 'optimised'} excitation "
+                 f"trajectory, {criterion} = {value:.4g}")
+        plot_excitation(trajectory, robot.joint_names, limits.q_lower, limits.q_upper,
+                        _jsonable_history(history), png_path, criterion=criterion,
+                        target=target, title=title, reference=reference)
+    say(f"excite: wrote {out_path}" + (f" and {png_path}" if plot else ""))
+    return _clean({
+        "out": str(out_path),
+        "plot": str(png_path) if plot else None,
+        "robot": robot.name,
+        "criterion": criterion,
+        "criterion_value": value,
+        "feasible": margins["feasible"],
+        "worst_margin": margins["worst"],
+        "paper_table3_cond": table3["criteria"]["cond"] if table3 else None,
+        "total_time": time.perf_counter() - started,
+        **summary_extra,
+    })

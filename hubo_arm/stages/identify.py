@@ -1,0 +1,208 @@
+"""Stage ``identify``: base parameters of the robot from an experiment data file.
+
+Reads the data (validated against the robot's joints), estimates missing
+velocities and accelerations, builds the observation matrix over the standard
+parameters (plus friction / rotor inertia columns when asked), computes the base
+parameters, estimates them, and writes ``params.json`` (see the contracts:
+``robot``, ``joint_names``, ``method``, ``friction``, ``armature``,
+``column_names``, ``base_indices``, ``base_parameters``, ``standard_estimate``,
+``classification``, ``condition_number``, ``residual_rms``, ``n_samples``).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from hubo_arm.cli.common import to_jsonable
+from hubo_arm.errors import HuboArmError
+from hubo_arm.robot import Robot
+from hubo_arm.stages.measure import load_truth, resolve_robot, robot_source
+from identification.atomic import atomic_write_json
+from identification.base_parameters import BaseParameters, compute_base_parameters
+from identification.data import DEFAULT_CUTOFF, prepare, read_data, regression_system
+from identification.estimators import METHODS, Estimate, estimate, ols
+from identification.regressor import ColumnSet
+
+ALL_METHODS = (*METHODS, "physical")
+
+
+def _finite_or_none(value: float) -> float | None:
+    value = float(value)
+    return value if math.isfinite(value) else None
+
+
+def _jsonable(obj: Any) -> Any:
+    """Lists and floats for JSON, non-finite numbers as None."""
+    obj = to_jsonable(obj)
+    if isinstance(obj, dict):
+        return {k: _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+def true_full_vector(truth: dict[str, Any], robot: Robot, columns: ColumnSet) -> np.ndarray | None:
+    """The true values over the observation-matrix columns, from a measure truth sidecar."""
+    if truth.get("joint_names") != robot.joint_names:
+        return None
+    standard = np.asarray(truth["standard_parameters"], dtype=float)
+    if standard.shape != (10 * robot.nv,):
+        return None
+    friction = truth.get("friction") or {}
+    zero = [0.0] * robot.nv
+    parts = [standard]
+    if columns.friction:
+        parts += [np.asarray(friction.get("fv", zero), float),
+                  np.asarray(friction.get("fc", zero), float)]
+    if columns.armature:
+        parts.append(np.asarray(friction.get("Ia", zero), float))
+    return np.concatenate(parts)
+
+
+def prior_vector(robot: Robot, columns: ColumnSet) -> np.ndarray:
+    """Nominal (CAD) standard parameters plus zeros for friction and rotor inertia."""
+    n_extra = len(columns.names(robot.nv)) - 10 * robot.nv
+    return np.concatenate([robot.parameters(), np.zeros(n_extra)])
+
+
+def _physical(
+    w: np.ndarray, tau: np.ndarray, base: BaseParameters, robot: Robot, columns: ColumnSet,
+    options: dict[str, Any],
+) -> tuple[Estimate, np.ndarray, list[dict[str, Any]], dict[str, Any]]:
+    from identification.physical import physical_estimate
+
+    w_base = base.base_regressor(w)
+    first = ols(w_base, tau, robot.nv)
+    result = physical_estimate(w, tau, base, prior_vector(robot, columns), robot.nv, **options)
+    theta = np.asarray(result.theta, dtype=float)
+    values = np.asarray(result.base_values, dtype=float)
+    residual = tau - w @ theta
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rel = np.where(values != 0.0, 100.0 * first.base_std / np.abs(values), np.inf)
+    est = Estimate(
+        method="physical",
+        base_values=values,
+        base_std=first.base_std,
+        relative_std_percent=rel,
+        residual_rms=np.sqrt(np.mean(residual.reshape(-1, robot.nv) ** 2, axis=0)),
+        condition_number=first.condition_number,
+        covariance=first.covariance,
+        extras={"success": bool(result.success), "cost": float(result.cost),
+                "uncertainty_from": "ols"},
+    )
+    return est, theta, list(result.links), {"success": bool(result.success)}
+
+
+def run_identify(
+    robot: Robot | str,
+    data_path: str | os.PathLike,
+    out_path: str | os.PathLike,
+    method: str = "ols",
+    friction: bool = False,
+    armature: bool = False,
+    cutoff: float = DEFAULT_CUTOFF,
+    seed: int = 0,
+    progress: Callable[[str], None] | None = None,
+    decimate: int | None = None,
+    **method_options: Any,
+) -> dict[str, Any]:
+    """Identify the base parameters from ``data_path`` and write ``out_path`` (params.json).
+
+    ``method``: ols, wls, ridge (option ``epsilon``), svd (option ``rtol``) or physical
+    (options passed to ``identification.physical.physical_estimate``). ``cutoff`` (Hz)
+    and ``decimate`` apply when velocities and accelerations must be estimated.
+    ``seed`` drives the random states of the base parameter computation.
+    """
+    say = progress or (lambda _msg: None)
+    if method not in ALL_METHODS:
+        raise HuboArmError(f"unknown method '{method}' (known: {', '.join(ALL_METHODS)})")
+    robot = resolve_robot(robot)
+    columns = ColumnSet(friction=bool(friction), armature=bool(armature))
+    names = columns.names(robot.nv)
+    started = time.perf_counter()
+    base = compute_base_parameters(robot.model, robot.q_lower, robot.q_upper, columns, seed=seed)
+    say(f"identify: {len(names)} parameters, {base.n_base} base parameters")
+    data = read_data(data_path, robot.joint_names, n_parameters=base.n_base)
+    prepared = prepare(data, cutoff=cutoff, decimate=decimate)
+    say(f"identify: {prepared.n_samples} samples ({prepared.derivatives} derivatives)")
+    if prepared.n_samples * robot.nv < base.n_base:
+        raise HuboArmError(
+            f"{data_path}: {prepared.n_samples} samples left after filtering and decimation, "
+            f"too few for {base.n_base} base parameters"
+        )
+    w, tau = regression_system(robot.model, robot.data, prepared, columns)
+    links: list[dict[str, Any]] | None = None
+    try:
+        if method == "physical":
+            est, theta, links, _ = _physical(w, tau, base, robot, columns, method_options)
+        else:
+            est = estimate(method, base.base_regressor(w), tau, robot.nv, **method_options)
+            theta = base.standard_from_base(est.base_values)
+    except ValueError as exc:
+        raise HuboArmError(f"{data_path}: {exc}") from exc
+    if prepared.variance_inflation > 1.0:
+        est = est.with_variance_scaled(prepared.variance_inflation)
+    elapsed = time.perf_counter() - started
+
+    truth = load_truth(data_path)
+    true_full = true_full_vector(truth, robot, columns) if truth else None
+    true_base = base.project(true_full) if true_full is not None else None
+    expressions = base.expressions()
+    entries = []
+    for i, name in enumerate(base.names):
+        entries.append({
+            "name": name,
+            "expression": expressions[i],
+            "value": float(est.base_values[i]),
+            "std": float(est.base_std[i]),
+            "relative_std_percent": _finite_or_none(est.relative_std_percent[i]),
+            "true_value": float(true_base[i]) if true_base is not None else None,
+        })
+    options = _jsonable(est.extras)
+    params: dict[str, Any] = {
+        "robot": robot_source(robot),
+        "joint_names": robot.joint_names,
+        "method": method,
+        "friction": bool(friction),
+        "armature": bool(armature),
+        "column_names": names,
+        "base_indices": [int(i) for i in base.base_indices],
+        "base_parameters": entries,
+        "standard_estimate": [float(v) for v in theta],
+        "classification": base.classification(),
+        "condition_number": _finite_or_none(est.condition_number),
+        "residual_rms": [float(v) for v in est.residual_rms],
+        "n_samples": int(prepared.n_samples),
+        "data": str(data_path),
+        "derivatives": prepared.derivatives,
+        "cutoff": prepared.cutoff,
+        "decimate": int(prepared.decimate),
+        "estimator": options,
+        "seed": int(seed),
+    }
+    if links is not None:
+        params["links"] = _jsonable(links)
+    if true_base is not None:
+        error = est.base_values - true_base
+        params["true_base_error_max"] = float(np.max(np.abs(error)))
+    atomic_write_json(out_path, params)
+    say(f"identify: {method}, condition number {est.condition_number:.4g}, wrote {out_path}")
+    summary = {
+        "params": str(out_path),
+        "method": method,
+        "n_base": base.n_base,
+        "n_samples": int(prepared.n_samples),
+        "condition_number": params["condition_number"],
+        "residual_rms": params["residual_rms"],
+        "seconds": elapsed,
+        **({"true_base_error_max": params["true_base_error_max"]} if true_base is not None else {}),
+    }
+    return summary

@@ -1,0 +1,174 @@
+"""Stage ``measure``: simulate the true robot running an excitation trajectory.
+
+Writes the data file (CSV or NPZ: ``t``, ``q_*``, ``tau_*``, and with
+``with_derivatives`` the exact ``dq_*``, ``ddq_*``) and, beside it, the truth
+sidecar ``<data file name>.truth.json`` (true standard parameters, friction,
+noise levels, and the SHA-256 of the data file it belongs to) so that
+``identify`` can report true base parameter values.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hubo_arm.errors import HuboArmError
+from hubo_arm.robot import KNOWN_ROBOTS, Robot, load_robot
+from identification.atomic import atomic_write_json
+from identification.data import ExperimentData, write_data
+from identification.fourier import load_trajectory
+from identification.measurement import JointFriction, harmonic_drive_friction, simulate_measurement
+
+DEFAULT_GEAR_RATIO = 100.0
+
+
+def resolve_robot(robot: Robot | str | os.PathLike) -> Robot:
+    """A ``Robot`` as given, or loaded by name or URDF path."""
+    return robot if isinstance(robot, Robot) else load_robot(robot)
+
+
+def robot_source(robot: Robot) -> str:
+    """What ``load_robot`` needs to load ``robot`` again: its name or its URDF path."""
+    if robot.name == "hubo_arm" or robot.name in KNOWN_ROBOTS:
+        return robot.name
+    return str(robot.urdf_path)
+
+
+def gear_ratios(robot: Robot) -> np.ndarray:
+    """Gear ratio per joint: HUBO's table (145:1 shoulder pitch, else 100:1), or 100:1."""
+    if robot.name == "hubo_arm":
+        from hubo_arm.hubo_data import CHAIN, GEAR_RATIOS
+
+        table = {row.joint: ratio for row, ratio in zip(CHAIN, GEAR_RATIOS, strict=True)}
+        return np.array([table.get(name, DEFAULT_GEAR_RATIO) for name in robot.joint_names])
+    return np.full(robot.nv, DEFAULT_GEAR_RATIO)
+
+
+def true_friction(robot: Robot, friction: bool, armature: bool) -> JointFriction | None:
+    """The simulated robot's joint friction and rotor inertia (None if neither)."""
+    if not (friction or armature):
+        return None
+    return harmonic_drive_friction(gear_ratios(robot), friction=friction, armature=armature)
+
+
+def truth_path(data_path: str | os.PathLike) -> Path:
+    """The truth sidecar of a data file: ``data.csv`` -> ``data.csv.truth.json``."""
+    path = Path(data_path)
+    return path.with_name(path.name + ".truth.json")
+
+
+def file_sha256(path: str | os.PathLike) -> str:
+    """SHA-256 hex digest of a file's bytes."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        for chunk in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(chunk)
+    return digest.hexdigest()
+
+
+def load_truth(data_path: str | os.PathLike) -> dict[str, Any] | None:
+    """The truth sidecar of ``data_path`` if it exists and was written for this very file."""
+    sidecar = truth_path(data_path)
+    if not sidecar.is_file():
+        return None
+    try:
+        truth = json.loads(sidecar.read_text(encoding="utf-8"))
+    except (OSError, json.JSONDecodeError):
+        return None
+    if not isinstance(truth, dict) or truth.get("data_sha256") != file_sha256(data_path):
+        return None  # stale: the data file was rewritten by something else
+    return truth
+
+
+def _joint_names_check(robot: Robot, names: Any, where: str) -> None:
+    if names is not None and list(names) != robot.joint_names:
+        raise HuboArmError(
+            f"{where}: trajectory joints {', '.join(map(str, names))} do not match the robot "
+            f"{robot.name} ({', '.join(robot.joint_names)})"
+        )
+
+
+def run_measure(
+    robot: Robot | str,
+    trajectory_path: str | os.PathLike,
+    out_path: str | os.PathLike,
+    rate: float = 100.0,
+    periods: int = 1,
+    torque_noise: float = 0.0,
+    position_noise: float = 0.0,
+    friction: bool = False,
+    with_derivatives: bool = False,
+    seed: int = 0,
+    progress: Callable[[str], None] | None = None,
+    armature: bool = False,
+) -> dict[str, Any]:
+    """Simulate the experiment and write the data file and its truth sidecar.
+
+    ``rate`` Hz, ``periods`` whole trajectory periods, ``torque_noise`` (N m) and
+    ``position_noise`` (rad) Gaussian standard deviations; ``friction`` adds the
+    true viscous + Coulomb friction, ``armature`` the true rotor inertia.
+    """
+    say = progress or (lambda _msg: None)
+    robot = resolve_robot(robot)
+    trajectory, file_dict = load_trajectory(trajectory_path)
+    if trajectory.n_joints != robot.nv:
+        raise HuboArmError(
+            f"{trajectory_path}: trajectory has {trajectory.n_joints} joints, "
+            f"robot {robot.name} has {robot.nv}"
+        )
+    _joint_names_check(robot, file_dict.get("joint_names"), str(trajectory_path))
+    joint_friction = true_friction(robot, friction, armature)
+    say(f"measure: {robot.name}, {periods} period(s) of {trajectory.period:.6g} s at {rate:g} Hz")
+    data: ExperimentData = simulate_measurement(
+        robot.model,
+        trajectory,
+        robot.joint_names,
+        rate=rate,
+        periods=periods,
+        torque_noise=torque_noise,
+        position_noise=position_noise,
+        friction=joint_friction,
+        with_derivatives=with_derivatives,
+        rng=np.random.default_rng(seed),
+    )
+    out = write_data(out_path, data)
+    friction_values = joint_friction or JointFriction.zero(robot.nv)
+    truth = {
+        "robot": robot_source(robot),
+        "joint_names": robot.joint_names,
+        "standard_names": robot.parameter_names,
+        "standard_parameters": robot.parameters().tolist(),
+        "friction": friction_values.to_dict(),
+        "friction_enabled": bool(friction),
+        "armature_enabled": bool(armature),
+        "torque_noise": float(torque_noise),
+        "position_noise": float(position_noise),
+        "rate": float(rate),
+        "periods": int(periods),
+        "seed": int(seed),
+        "trajectory": str(trajectory_path),
+        "data_sha256": file_sha256(out),
+    }
+    sidecar = atomic_write_json(truth_path(out), truth)
+    say(f"measure: wrote {out} ({data.n_samples} samples) and {sidecar}")
+    return {
+        "data": str(out),
+        "truth": str(sidecar),
+        "robot": robot.name,
+        "joint_names": robot.joint_names,
+        "n_samples": data.n_samples,
+        "duration": float(data.n_samples / rate),
+        "rate": float(rate),
+        "periods": int(periods),
+        "with_derivatives": bool(with_derivatives),
+        "torque_noise": float(torque_noise),
+        "position_noise": float(position_noise),
+        "friction": friction_values.to_dict() if (friction or armature) else None,
+        "torque_peak": np.max(np.abs(data.tau), axis=0).tolist(),
+    }

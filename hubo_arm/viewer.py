@@ -1,0 +1,397 @@
+"""Show an arm moving along a joint trajectory in Meshcat: live in the browser, or as one HTML file.
+
+``serve`` starts a Meshcat server, prints its URL and streams the poses in real time
+until Ctrl-C. ``export_html`` writes a self-contained page (the Meshcat JavaScript
+bundle, the geometry and a looping animation inlined; nothing is fetched from the
+network) that opens from disk without a server. Both take the robot's visual
+geometry (primitives or meshes) from ``robot.visual_model``; times in s, angles in rad.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+import math
+import os
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from hubo_arm.errors import HuboArmError
+from identification.atomic import atomic_write_text
+
+FPS = 30.0  # frames per second of the animation
+MAX_FRAMES = 3600  # an HTML animation longer than this is sampled more coarsely
+ROOT_NODE = "pinocchio"  # the robot's node under /meshcat, as in Pinocchio's visualizer
+BACKGROUND = [0.93, 0.95, 0.97]  # plain background (RGB 0-1), also what the browser test expects
+
+
+def _meshcat():
+    """The ``meshcat`` package (its server module's pyzmq deprecation warning silenced)."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        import meshcat
+        import meshcat.animation  # noqa: F401
+        import meshcat.transformations  # noqa: F401
+        import meshcat.visualizer  # noqa: F401
+    return meshcat
+
+
+# ----------------------------------------------------------------------------- inputs
+
+
+def check_trajectory(robot, t: np.ndarray, q: np.ndarray, where: str = "trajectory") -> tuple[
+    np.ndarray, np.ndarray
+]:
+    """``t`` (s, increasing) and ``q`` (rad, one column per joint) as float arrays, checked."""
+    t = np.asarray(t, dtype=float).reshape(-1)
+    q = np.asarray(q, dtype=float)
+    if q.ndim == 1:
+        q = q.reshape(-1, 1)
+    if q.ndim != 2 or q.shape[0] != t.size:
+        raise HuboArmError(f"{where}: q has shape {q.shape}, expected ({t.size}, {robot.nv})")
+    if q.shape[1] != robot.nv:
+        raise HuboArmError(
+            f"{where}: {q.shape[1]} joint columns but robot {robot.name} has {robot.nv} joints"
+        )
+    if t.size == 0:
+        raise HuboArmError(f"{where}: no samples")
+    if not (np.all(np.isfinite(t)) and np.all(np.isfinite(q))):
+        raise HuboArmError(f"{where}: non-finite time or joint value")
+    if t.size > 1 and np.any(np.diff(t) <= 0):
+        raise HuboArmError(f"{where}: time is not strictly increasing")
+    return t, q
+
+
+def trajectory_samples(path: str | os.PathLike, robot, rate: float = 2 * FPS) -> tuple[
+    np.ndarray, np.ndarray
+]:
+    """One period of the Fourier trajectory file ``path`` sampled at ``rate`` Hz: (t, q)."""
+    from identification.fourier import load_trajectory
+
+    trajectory, data = load_trajectory(path)
+    names = data.get("joint_names")
+    if names is not None and list(names) != robot.joint_names:
+        raise HuboArmError(
+            f"{path}: joint names {list(names)} do not match robot {robot.name} "
+            f"({robot.joint_names}); pass --robot"
+        )
+    count = max(2, int(math.ceil(trajectory.period * rate)) + 1)
+    t = np.linspace(0.0, trajectory.period, count)
+    q = trajectory.evaluate(t)[0]
+    return check_trajectory(robot, t, q, str(path))
+
+
+def run_samples(run_dir: str | os.PathLike, robot) -> tuple[np.ndarray, np.ndarray]:
+    """(t, q) of a control run: ``control.npz`` in ``run_dir`` or in its control folders."""
+    root = Path(run_dir)
+    candidates = [
+        root,
+        root / "control.npz",
+        root / "control" / "control.npz",
+        root / "control" / "identified" / "control.npz",
+    ]
+    path = next((c for c in candidates if c.is_file()), None)
+    if path is None:
+        raise HuboArmError(f"{root}: no control.npz (looked in {root} and {root / 'control'})")
+    try:
+        with np.load(path) as npz:
+            missing = [k for k in ("t", "q") if k not in npz.files]
+            if missing:
+                raise HuboArmError(f"{path}: missing array '{missing[0]}'")
+            t, q = np.array(npz["t"]), np.array(npz["q"])
+    except (OSError, ValueError) as exc:
+        if isinstance(exc, HuboArmError):
+            raise
+        raise HuboArmError(f"{path}: not a readable NPZ file: {exc}") from exc
+    return check_trajectory(robot, t, q, str(path))
+
+
+def resample(t: np.ndarray, q: np.ndarray, speed: float = 1.0, fps: float = FPS) -> tuple[
+    np.ndarray, np.ndarray, float
+]:
+    """Frames for playback at ``speed`` x real time: (sample times s, q per frame, fps)."""
+    if not (speed > 0 and math.isfinite(speed)):
+        raise HuboArmError(f"speed must be a positive number, got {speed}")
+    duration = (t[-1] - t[0]) / speed  # s of playback
+    count = int(math.floor(duration * fps + 1e-9)) + 1
+    if count > MAX_FRAMES:
+        fps = (MAX_FRAMES - 1) / duration
+        count = MAX_FRAMES
+    times = t[0] + np.arange(count) * speed / fps
+    times = np.minimum(times, t[-1])
+    frames = np.column_stack([np.interp(times, t, q[:, j]) for j in range(q.shape[1])])
+    return times, frames, fps
+
+
+# ----------------------------------------------------------------------------- scene
+
+
+class RecordingWindow:
+    """A stand-in for a Meshcat window that keeps the commands instead of sending them."""
+
+    def __init__(self) -> None:
+        self.commands: list[dict[str, Any]] = []
+
+    def send(self, command: Any) -> None:
+        """Keep the lowered command (a msgpack-able dict)."""
+        self.commands.append(command.lower())
+
+    def get_image(self) -> None:  # pragma: no cover - only its presence is checked
+        raise NotImplementedError("a recording window has no image")
+
+
+def _pin_visualizer(robot, viewer):
+    """Pinocchio's Meshcat visualizer of ``robot`` drawing into ``viewer``."""
+    _meshcat()
+    from pinocchio.visualize import MeshcatVisualizer
+
+    viz = MeshcatVisualizer(robot.model, robot.collision_model, robot.visual_model)
+    viz.initViewer(viewer=viewer)
+    viz.loadViewerModel(rootNodeName=ROOT_NODE)
+    return viz
+
+
+def _geometry_poses(robot, q: np.ndarray) -> list[np.ndarray]:
+    """World pose (4x4, translation m) of every visual geometry object at ``q``."""
+    data = robot.model.createData()
+    gdata = robot.visual_model.createData()
+    pin.forwardKinematics(robot.model, data, q)
+    pin.updateGeometryPlacements(robot.model, data, robot.visual_model, gdata)
+    return [gdata.oMg[i].homogeneous.copy() for i in range(robot.visual_model.ngeoms)]
+
+
+def scene_bounds(robot, frames: np.ndarray) -> tuple[np.ndarray, float]:
+    """Centre (m) and radius (m) of the geometry origins over the frames (a coarse bound)."""
+    step = max(1, len(frames) // 40)
+    points = [pose[:3, 3] for q in frames[::step] for pose in _geometry_poses(robot, q)]
+    points.append(np.zeros(3))
+    pts = np.array(points)
+    low, high = pts.min(axis=0), pts.max(axis=0)
+    centre = 0.5 * (low + high)
+    radius = max(0.5 * float(np.linalg.norm(high - low)), 0.15)
+    return centre, radius
+
+
+def _quaternion_xyzw(rotation: np.ndarray) -> list[float]:
+    quat = pin.Quaternion(rotation)
+    return [float(quat.x), float(quat.y), float(quat.z), float(quat.w)]
+
+
+def _stage(viewer, centre: np.ndarray, radius: float) -> None:
+    """Centre the arm at the orbit target, axes at its base, camera around it, plain background."""
+    tf = _meshcat().transformations
+
+    viewer[ROOT_NODE].set_transform(tf.translation_matrix(-centre))
+    axes = tf.translation_matrix(-centre) @ np.diag([*(3 * [min(1.0, radius)]), 1.0])
+    viewer["/Axes"].set_transform(axes)  # the base frame, 0.5 m long at most
+    viewer["/Grid"].set_property("visible", False)  # 0.5 m squares: too coarse for an arm
+    viewer["/Background"].set_property("top_color", BACKGROUND)
+    viewer["/Background"].set_property("bottom_color", BACKGROUND)
+    distance = 1.8 * radius
+    # The camera node is in three.js axes (y up): world (x, y, z) is three.js (x, z, -y).
+    direction = np.array([0.55, 0.7, 0.45])
+    direction /= np.linalg.norm(direction)
+    world = distance * direction
+    viewer["/Cameras/default/rotated/<object>"].set_property(
+        "position", [float(world[0]), float(world[2]), float(-world[1])]
+    )
+
+
+def build_scene(robot, t: np.ndarray, q: np.ndarray, speed: float = 1.0) -> dict[str, Any]:
+    """The Meshcat commands that draw ``robot`` and animate it along (t, q).
+
+    Returns ``{"commands": [...lowered commands...], "fps", "frames", "duration"}``;
+    the last command is the looping ``set_animation``.
+    """
+    meshcat = _meshcat()
+    Animation = meshcat.animation.Animation
+
+    t, q = check_trajectory(robot, t, q)
+    times, frames, fps = resample(t, q, speed)
+    window = RecordingWindow()
+    viewer = meshcat.Visualizer(window=window)
+    viz = _pin_visualizer(robot, viewer)
+    viz.display(frames[0])
+    centre, radius = scene_bounds(robot, frames)
+    _stage(viewer, centre, radius)
+
+    animation = Animation(default_framerate=fps)
+    objects = list(robot.visual_model.geometryObjects)
+    nodes = [viz.getViewerNodeName(g, pin.GeometryType.VISUAL) for g in objects]
+    for k, qk in enumerate(frames):
+        poses = _geometry_poses(robot, qk)
+        with animation.at_frame(viewer, k) as frame:
+            for obj, node, pose in zip(objects, nodes, poses, strict=True):
+                target = frame[node]
+                clip = target.get_clip()
+                clip.set_property(k, "position", "vector3", [float(v) for v in pose[:3, 3]])
+                clip.set_property(k, "quaternion", "quaternion", _quaternion_xyzw(pose[:3, :3]))
+                scale = np.asarray(obj.meshScale, dtype=float)
+                if not np.allclose(scale, 1.0):
+                    clip.set_property(k, "scale", "vector3", [float(v) for v in scale])
+    viewer.set_animation(animation, play=True, repetitions=1_000_000)
+    return {
+        "commands": window.commands,
+        "fps": fps,
+        "frames": int(len(frames)),
+        "duration": float(t[-1] - t[0]),
+        "sample_times": times,
+        "q_frames": frames,
+    }
+
+
+# ----------------------------------------------------------------------------- HTML
+
+
+def _meshcat_bundle() -> str:
+    """The text of Meshcat's browser bundle ``main.min.js`` (three.js included)."""
+    path = Path(_meshcat().__file__).parent / "viewer" / "dist" / "main.min.js"
+    if not path.is_file():
+        raise HuboArmError(f"{path}: Meshcat's viewer bundle is missing; reinstall meshcat")
+    return path.read_text(encoding="utf-8")
+
+
+def pack_commands(commands: list[dict[str, Any]]) -> list[str]:
+    """Each command as base64 of its msgpack encoding (what the Meshcat viewer decodes)."""
+    import umsgpack
+
+    return [base64.b64encode(umsgpack.packb(c)).decode("ascii") for c in commands]
+
+
+def unpack_commands(page: str) -> list[dict[str, Any]]:
+    """The Meshcat commands stored in a page written by ``export_html``."""
+    import umsgpack
+
+    start_tag = '<script type="application/json" id="hubo-arm-commands">'
+    start = page.find(start_tag)
+    if start < 0:
+        raise HuboArmError("not a hubo-arm viewer page (no command block)")
+    end = page.find("</script>", start)
+    blobs = json.loads(page[start + len(start_tag) : end])
+    return [umsgpack.unpackb(base64.b64decode(b)) for b in blobs]
+
+
+PAGE = """<!DOCTYPE html>
+<html>
+<head>
+<meta charset="utf-8">
+<title>{title}</title>
+<style>
+body {{ margin: 0; }}
+#meshcat-pane {{ width: 100vw; height: 100vh; overflow: hidden; }}
+#hubo-arm-caption {{ position: fixed; left: 8px; bottom: 8px; font: 13px sans-serif;
+  color: #333; background: rgba(255,255,255,0.7); padding: 2px 6px; pointer-events: none; }}
+</style>
+</head>
+<body>
+<div id="meshcat-pane"></div>
+<div id="hubo-arm-caption">{caption}</div>
+<script>
+{bundle}
+</script>
+<script type="application/json" id="hubo-arm-commands">{commands}</script>
+<script>
+(function () {{
+  var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
+  var blobs = JSON.parse(document.getElementById("hubo-arm-commands").textContent);
+  for (var i = 0; i < blobs.length; i++) {{
+    var text = atob(blobs[i]);
+    var bytes = new Uint8Array(text.length);
+    for (var j = 0; j < text.length; j++) {{ bytes[j] = text.charCodeAt(j); }}
+    viewer.handle_command_bytearray(bytes);
+  }}
+  window.hubo_arm_viewer = viewer;
+}})();
+</script>
+</body>
+</html>
+"""
+
+
+def page_from_commands(commands: list[dict[str, Any]], title: str, caption: str = "") -> str:
+    """A self-contained Meshcat page replaying ``commands`` in order (``caption`` is HTML)."""
+    # "</" cannot appear inside the JSON block: base64 and JSON punctuation never make it.
+    return PAGE.format(
+        title=html.escape(title),
+        caption=caption,
+        bundle=_meshcat_bundle(),
+        commands=json.dumps(pack_commands(commands)),
+    )
+
+
+def render_html(robot, t: np.ndarray, q: np.ndarray, speed: float = 1.0,
+                title: str | None = None) -> str:
+    """The self-contained HTML page animating ``robot`` along (t, q) at ``speed`` x real time."""
+    scene = build_scene(robot, t, q, speed)
+    title = title or f"{robot.name}: joint trajectory"
+    caption = (
+        f"{html.escape(title)} &middot; {scene['duration']:.2f} s at {speed:g}x, "
+        f"{scene['frames']} frames, looping &middot; drag to orbit, scroll to zoom"
+    )
+    return page_from_commands(scene["commands"], title, caption)
+
+
+def export_html(robot, t: np.ndarray, q: np.ndarray, path: str | os.PathLike,
+                speed: float = 1.0, title: str | None = None) -> Path:
+    """Write the self-contained HTML animation of (t, q) to ``path`` (atomically); returns it."""
+    page = render_html(robot, t, q, speed, title)
+    return atomic_write_text(path, page)
+
+
+# ----------------------------------------------------------------------------- live
+
+
+def serve(robot, t: np.ndarray, q: np.ndarray, speed: float = 1.0,
+          duration: float | None = None, on_url: Callable[[str], None] | None = None,
+          out: Callable[[str], None] = print, stop: threading.Event | None = None) -> None:
+    """Start a Meshcat server, print its URL and stream (t, q) in a loop at ``speed`` x real time.
+
+    Runs until Ctrl-C, for ``duration`` s of wall time when given, or until ``stop`` is
+    set; ``on_url`` gets the URL once the arm is loaded. The server subprocess is always
+    shut down.
+    """
+    meshcat = _meshcat()
+    t, q = check_trajectory(robot, t, q)
+    _, frames, fps = resample(t, q, speed)
+    viewer = meshcat.Visualizer()
+    window = viewer.window
+    try:
+        url = viewer.url()
+        out(f"Meshcat viewer of {robot.name}: {url}  (Ctrl-C to stop)")
+        viz = _pin_visualizer(robot, viewer)
+        viz.display(frames[0])
+        centre, radius = scene_bounds(robot, frames)
+        _stage(viewer, centre, radius)
+        if on_url is not None:
+            on_url(url)
+        start = time.monotonic()
+        k = 0
+        while (duration is None or time.monotonic() - start < duration) and not (
+            stop is not None and stop.is_set()
+        ):
+            viz.display(frames[k % len(frames)])
+            k += 1
+            wait = start + k / fps - time.monotonic()
+            if wait > 0:
+                time.sleep(wait)
+    finally:
+        proc = getattr(window, "server_proc", None)
+        if proc is not None and proc.poll() is None:
+            proc.terminate()
+            try:
+                proc.wait(timeout=5)
+            except Exception:  # noqa: BLE001 - last resort, the process must go
+                proc.kill()
+        try:
+            window.zmq_socket.close(linger=0)
+        except Exception:  # noqa: BLE001
+            pass

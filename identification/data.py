@@ -1,0 +1,403 @@
+"""Experiment data files: read, validate, write; and the derivative estimation.
+
+Layout (CSV with a header row, or NPZ with the same keys, one 1-D array each):
+``t`` (s), ``q_<joint>`` (rad), optional ``dq_<joint>`` (rad/s) and
+``ddq_<joint>`` (rad/s^2), ``tau_<joint>`` (N m). Other columns are ignored.
+
+When velocities and accelerations are absent they are estimated (``prepare``):
+positions and torques go through the same zero-phase Butterworth low-pass
+(``scipy.signal.butter`` + ``filtfilt``, "parallel filtering", so the torque and
+the regressor see the same filter), velocities and accelerations are central
+differences of the filtered positions, the filter's edge transients are trimmed,
+and the result is decimated. The regressor columns are low-passed with the same
+filter as the torques (``regression_system``), so filtering never biases the fit.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import os
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from identification.atomic import atomic_write
+from identification.regressor import ColumnSet, observation_matrix, stack_torques
+
+PREFIXES = ("q", "dq", "ddq", "tau")
+DEFAULT_CUTOFF = 5.0  # Hz: 10x the top harmonic of a 5-harmonic, 10 s Fourier trajectory
+DEFAULT_ORDER = 4  # Butterworth order (applied twice by filtfilt)
+
+
+@dataclass
+class ExperimentData:
+    """Samples of one experiment, all arrays (n_samples, n_joints) except ``t`` (n_samples,)."""
+
+    t: np.ndarray  # s
+    q: np.ndarray  # rad
+    tau: np.ndarray  # N m
+    joint_names: list[str]
+    dq: np.ndarray | None = None  # rad/s
+    ddq: np.ndarray | None = None  # rad/s^2
+    source: str = "data"
+
+    @property
+    def n_samples(self) -> int:
+        """Number of samples."""
+        return int(self.t.shape[0])
+
+    @property
+    def n_joints(self) -> int:
+        """Number of joints."""
+        return len(self.joint_names)
+
+    @property
+    def has_derivatives(self) -> bool:
+        """True if velocities and accelerations were measured (or are exact)."""
+        return self.dq is not None and self.ddq is not None
+
+    def columns(self) -> dict[str, np.ndarray]:
+        """The file columns in order: ``t``, ``q_*``, ``dq_*``, ``ddq_*``, ``tau_*``."""
+        out: dict[str, np.ndarray] = {"t": self.t}
+        for prefix, values in (("q", self.q), ("dq", self.dq), ("ddq", self.ddq),
+                               ("tau", self.tau)):
+            if values is None:
+                continue
+            for j, name in enumerate(self.joint_names):
+                out[f"{prefix}_{name}"] = values[:, j]
+        return out
+
+
+# ---------------------------------------------------------------- writing
+
+
+def write_data(path: str | os.PathLike, data: ExperimentData) -> Path:
+    """Write ``data`` atomically as CSV (``.csv``) or NPZ (``.npz``), by suffix."""
+    target = Path(path)
+    columns = data.columns()
+    suffix = target.suffix.lower()
+    if suffix == ".npz":
+        def writer(tmp: Path) -> None:
+            with open(tmp, "wb") as handle:
+                np.savez(handle, **{k: np.asarray(v, dtype=float) for k, v in columns.items()})
+    elif suffix == ".csv":
+        def writer(tmp: Path) -> None:
+            table = np.column_stack(list(columns.values()))
+            buffer = io.StringIO()
+            np.savetxt(buffer, table, delimiter=",", fmt="%.17g",
+                       header=",".join(columns), comments="")
+            tmp.write_text(buffer.getvalue(), encoding="utf-8")
+    else:
+        raise ValueError(f"{target}: unknown data format '{target.suffix}' (use .csv or .npz)")
+    return atomic_write(target, writer)
+
+
+# ---------------------------------------------------------------- reading
+
+
+def _read_csv(path: Path) -> dict[str, np.ndarray]:
+    try:
+        with open(path, encoding="utf-8") as handle:
+            header = handle.readline()
+            body = handle.read()
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{path}: not a text CSV file") from exc
+    names = [name.strip() for name in header.strip().split(",")]
+    if not header.strip() or any(not name for name in names):
+        raise ValueError(f"{path}: the first line must be a header of column names (t, q_..., ...)")
+    duplicates = sorted({n for n in names if names.count(n) > 1})
+    if duplicates:
+        raise ValueError(f"{path}: column '{duplicates[0]}' appears more than once")
+    if not body.strip():
+        raise ValueError(f"{path}: no data rows")
+    try:
+        table = np.loadtxt(io.StringIO(body), delimiter=",", ndmin=2, dtype=float)
+    except ValueError as exc:
+        detail = str(exc).strip().splitlines()[-1] if str(exc).strip() else "bad value"
+        raise ValueError(f"{path}: unreadable data row ({detail}; rows count from 1 after "
+                         "the header)") from exc
+    if table.shape[1] != len(names):
+        raise ValueError(f"{path}: header has {len(names)} columns but rows have {table.shape[1]}")
+    return {name: table[:, i] for i, name in enumerate(names)}
+
+
+def _read_npz(path: Path) -> dict[str, np.ndarray]:
+    if not zipfile.is_zipfile(path):
+        raise ValueError(f"{path}: not a readable NPZ file (not a zip archive)")
+    try:
+        with np.load(path, allow_pickle=False) as archive:
+            out = {}
+            for key in archive.files:
+                value = np.asarray(archive[key])
+                if value.ndim != 1:
+                    raise ValueError(f"{path}: array '{key}' must be 1-D, got shape {value.shape}")
+                if not np.issubdtype(value.dtype, np.number):
+                    raise ValueError(f"{path}: array '{key}' is not numeric")
+                out[key] = value.astype(float)
+            return out
+    except (zipfile.BadZipFile, OSError, EOFError) as exc:
+        raise ValueError(f"{path}: not a readable NPZ file") from exc
+    except ValueError as exc:  # e.g. object arrays, which need pickle
+        if str(exc).startswith(str(path)):
+            raise
+        raise ValueError(f"{path}: not a readable NPZ file (only numeric arrays)") from exc
+
+
+def _joints_in(columns: dict[str, np.ndarray]) -> list[str]:
+    return [name[2:] for name in columns if name.startswith("q_")]
+
+
+def _stack(path: Path, columns: dict[str, np.ndarray], prefix: str, joints: list[str],
+           required: bool) -> np.ndarray | None:
+    present = [f"{prefix}_{j}" in columns for j in joints]
+    if not any(present) and not required:
+        return None
+    if not all(present):
+        missing = joints[present.index(False)]
+        raise ValueError(f"{path}: missing column {prefix}_{missing}")
+    return np.column_stack([columns[f"{prefix}_{j}"] for j in joints])
+
+
+def read_data(
+    path: str | os.PathLike,
+    joint_names: list[str] | None = None,
+    n_parameters: int = 0,
+) -> ExperimentData:
+    """Read and validate a data file (CSV or NPZ, by suffix).
+
+    ``joint_names``: the robot's joints, which the file must match exactly (default:
+    the joints of its ``q_`` columns). ``n_parameters``: refuse files with fewer
+    equations (samples x joints) than that. Every problem is a one-line ValueError
+    naming the file and the column, row or joint.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"{path}: data file not found")
+    suffix = path.suffix.lower()
+    if suffix == ".csv":
+        columns = _read_csv(path)
+    elif suffix == ".npz":
+        columns = _read_npz(path)
+    else:
+        raise ValueError(f"{path}: unknown data format '{path.suffix}' (use .csv or .npz)")
+
+    if "t" not in columns:
+        raise ValueError(f"{path}: missing column t")
+    lengths = {len(v) for v in columns.values()}
+    if len(lengths) != 1:
+        raise ValueError(f"{path}: columns have different lengths {sorted(lengths)}")
+    file_joints = _joints_in(columns)
+    if joint_names is None:
+        if not file_joints:
+            raise ValueError(f"{path}: no q_<joint> columns")
+        joints = file_joints
+    else:
+        joints = list(joint_names)
+        unknown = [j for j in file_joints if j not in joints]
+        if unknown:
+            raise ValueError(
+                f"{path}: joint '{unknown[0]}' (column q_{unknown[0]}) is not a joint of the "
+                f"robot (joints: {', '.join(joints)})"
+            )
+    for prefix in PREFIXES[1:]:
+        for name in columns:
+            joint = name[len(prefix) + 1:]
+            if name.startswith(prefix + "_") and joint not in file_joints:
+                raise ValueError(f"{path}: column {name} has no matching q_{joint}")
+    q = _stack(path, columns, "q", joints, required=True)
+    tau = _stack(path, columns, "tau", joints, required=True)
+    dq = _stack(path, columns, "dq", joints, required=False)
+    ddq = _stack(path, columns, "ddq", joints, required=False)
+    if (dq is None) != (ddq is None):
+        given, absent = ("dq", "ddq") if ddq is None else ("ddq", "dq")
+        raise ValueError(f"{path}: has {given}_ columns but no {absent}_ columns "
+                         "(give both or neither)")
+
+    used = ["t"] + [f"{p}_{j}" for p in PREFIXES for j in joints if f"{p}_{j}" in columns]
+    for name in used:
+        bad = np.flatnonzero(~np.isfinite(columns[name]))
+        if bad.size:
+            value = columns[name][bad[0]]
+            kind = "NaN" if np.isnan(value) else "inf"
+            raise ValueError(f"{path}: {kind} in column {name} at row {bad[0] + 1}")
+    t = columns["t"]
+    steps = np.diff(t)
+    bad = np.flatnonzero(steps <= 0)
+    if bad.size:
+        k = bad[0] + 1
+        raise ValueError(f"{path}: time not strictly increasing at row {k + 1} "
+                         f"(t = {t[k]:.9g} s after {t[k - 1]:.9g} s)")
+    n_samples = len(t)
+    if n_samples * len(joints) < n_parameters:
+        raise ValueError(
+            f"{path}: {n_samples} samples x {len(joints)} joints = {n_samples * len(joints)} "
+            f"equations, fewer than the {n_parameters} parameters to identify"
+        )
+    return ExperimentData(t=t, q=q, tau=tau, joint_names=joints, dq=dq, ddq=ddq,
+                          source=str(path))
+
+
+# ---------------------------------------------------------------- derivatives
+
+
+@dataclass
+class PreparedData:
+    """Samples ready for the regressor: states, the torques to fit, the raw torques.
+
+    The arrays are at the kept samples (``indices`` into the file's rows). When the
+    derivatives were estimated, ``full_q``, ``full_dq``, ``full_ddq`` hold the
+    filtered states at every file row, so ``regression_system`` can filter the
+    regressor columns exactly like the torques.
+    """
+
+    t: np.ndarray  # s
+    q: np.ndarray  # rad
+    dq: np.ndarray  # rad/s
+    ddq: np.ndarray  # rad/s^2
+    tau: np.ndarray  # N m, low-passed when the derivatives were estimated
+    tau_measured: np.ndarray  # N m, the file's torques at the same samples
+    indices: np.ndarray  # rows of the file kept
+    derivatives: str  # "measured" or "estimated"
+    cutoff: float | None  # Hz, None when not filtered
+    decimate: int
+    rate: float | None = None  # Hz, when filtered
+    order: int = DEFAULT_ORDER
+    full_q: np.ndarray | None = None
+    full_dq: np.ndarray | None = None
+    full_ddq: np.ndarray | None = None
+
+    @property
+    def n_samples(self) -> int:
+        """Number of samples kept."""
+        return int(self.t.shape[0])
+
+    @property
+    def filtered(self) -> bool:
+        """True if the torques (and so the regressor columns) are low-passed."""
+        return self.derivatives == "estimated"
+
+    @property
+    def variance_inflation(self) -> float:
+        """Factor on least-squares variances for the filter-correlated residuals.
+
+        White sensor noise low-passed to a noise-equivalent bandwidth B (Hz) and kept
+        at ``rate / decimate`` Hz has about ``2 B`` independent values per second, not
+        ``rate / decimate``; the usual covariance ``sigma^2 (W^T W)^-1`` assumes the
+        latter, so it is multiplied by ``max(1, rate / decimate / (2 B))``.
+        """
+        if not self.filtered:
+            return 1.0
+        bandwidth = noise_bandwidth(self.rate, self.cutoff, self.order)
+        return max(1.0, self.rate / self.decimate / (2.0 * bandwidth))
+
+
+def sampling_rate(t: np.ndarray, source: str = "data", tolerance: float = 0.01) -> float:
+    """Rate (Hz) of uniformly sampled times; refuses jitter above ``tolerance`` of the step."""
+    steps = np.diff(t)
+    step = float(np.median(steps))
+    if np.max(np.abs(steps - step)) > tolerance * step:
+        raise ValueError(
+            f"{source}: sampling is not uniform (steps from {steps.min():.6g} to "
+            f"{steps.max():.6g} s); resample it or provide dq_ and ddq_ columns"
+        )
+    return 1.0 / step
+
+
+def noise_bandwidth(rate: float, cutoff: float, order: int = DEFAULT_ORDER) -> float:
+    """Noise-equivalent bandwidth (Hz) of the zero-phase filter: integral of |H(f)|^4."""
+    import scipy.signal  # slow to import: only when filtering
+
+    b, a = scipy.signal.butter(order, cutoff, btype="low", fs=rate)
+    f, h = scipy.signal.freqz(b, a, worN=8192, fs=rate)
+    return float(np.trapezoid(np.abs(h) ** 4, f))
+
+
+def lowpass(x: np.ndarray, rate: float, cutoff: float, order: int = DEFAULT_ORDER) -> np.ndarray:
+    """Zero-phase Butterworth low-pass along axis 0 (``filtfilt``); rate, cutoff in Hz.
+
+    The ends are padded by odd reflection over three cut-off periods (scipy's default
+    of 3 (order + 1) samples leaves a longer start-up transient).
+    """
+    import scipy.signal  # slow to import: only when filtering
+
+    b, a = scipy.signal.butter(order, cutoff, btype="low", fs=rate)
+    padlen = min(x.shape[0] - 1, max(3 * (order + 1), int(math.ceil(3 * rate / cutoff - 1e-6))))
+    return scipy.signal.filtfilt(b, a, x, axis=0, padlen=padlen)
+
+
+def prepare(
+    data: ExperimentData,
+    cutoff: float | None = DEFAULT_CUTOFF,
+    decimate: int | None = None,
+    order: int = DEFAULT_ORDER,
+    trim: int | None = None,
+    estimate_derivatives: bool | None = None,
+) -> PreparedData:
+    """States and torques for identification.
+
+    Measured derivatives are used as they are (decimated if asked). Otherwise, or if
+    ``estimate_derivatives``: q and tau are low-passed at ``cutoff`` Hz (order
+    ``order``, zero phase), dq and ddq are central differences of filtered q,
+    ``trim`` samples (default ``ceil(3 rate / cutoff)``, three periods of the
+    cut-off, where the filter's start-up transient lives) are dropped at each end,
+    and every ``decimate``-th sample is kept
+    (default: the largest factor keeping 10 samples per cut-off period).
+    """
+    source = data.source
+    if decimate is not None and (int(decimate) != decimate or decimate < 1):
+        raise ValueError(f"decimation factor must be a whole number >= 1, got {decimate}")
+    estimate = (not data.has_derivatives) if estimate_derivatives is None else estimate_derivatives
+    if not estimate:
+        step = int(decimate or 1)
+        idx = np.arange(0, data.n_samples, step)
+        return PreparedData(data.t[idx], data.q[idx], data.dq[idx], data.ddq[idx],
+                            data.tau[idx], data.tau[idx], idx, "measured", None, step)
+
+    rate = sampling_rate(data.t, source)
+    if cutoff is None or not (math.isfinite(cutoff) and 0 < cutoff < 0.5 * rate):
+        raise ValueError(
+            f"{source}: filter cut-off must be between 0 and the Nyquist frequency "
+            f"{0.5 * rate:.6g} Hz, got {cutoff}"
+        )
+    edge = int(math.ceil(3 * rate / cutoff - 1e-6)) if trim is None else int(trim)
+    edge = max(edge, 2)  # samples using one-sided differences are always dropped
+    padlen = 3 * (order + 1)
+    if data.n_samples <= max(padlen, 2 * edge + 2):
+        raise ValueError(
+            f"{source}: {data.n_samples} samples are too few to filter and differentiate "
+            f"(need more than {max(padlen, 2 * edge + 2)} at {rate:.6g} Hz, cut-off {cutoff} Hz)"
+        )
+    q_f = lowpass(data.q, rate, cutoff, order)
+    tau_f = lowpass(data.tau, rate, cutoff, order)
+    dq = np.gradient(q_f, data.t, axis=0)
+    ddq = np.gradient(dq, data.t, axis=0)
+    step = int(decimate) if decimate is not None else max(1, int(rate // (10.0 * cutoff)))
+    idx = np.arange(edge, data.n_samples - edge, step)
+    return PreparedData(data.t[idx], q_f[idx], dq[idx], ddq[idx], tau_f[idx], data.tau[idx],
+                        idx, "estimated", float(cutoff), step, rate=rate, order=order,
+                        full_q=q_f, full_dq=dq, full_ddq=ddq)
+
+
+def regression_system(
+    model: pin.Model, pin_data: pin.Data, prepared: PreparedData, columns: ColumnSet = ColumnSet()
+) -> tuple[np.ndarray, np.ndarray]:
+    """The observation matrix and stacked torques to fit, ``(W, tau)``, at the kept samples.
+
+    With estimated derivatives this is parallel filtering: W is built at every row
+    from the filtered states, and each of its columns is low-passed with the same
+    zero-phase filter as the torques before the rows are decimated, so that
+    ``W theta = tau`` holds for the filtered signals even for terms (Coulomb
+    friction, the regressor's nonlinearity in q) that do not commute with the filter.
+    """
+    if not prepared.filtered:
+        w = observation_matrix(model, pin_data, prepared.q, prepared.dq, prepared.ddq, columns)
+        return w, stack_torques(prepared.tau)
+    n_rows, nv = prepared.full_q.shape
+    w = observation_matrix(model, pin_data, prepared.full_q, prepared.full_dq,
+                           prepared.full_ddq, columns).reshape(n_rows, nv, -1)
+    w = lowpass(w, prepared.rate, prepared.cutoff, prepared.order)[prepared.indices]
+    return w.reshape(-1, w.shape[2]), stack_torques(prepared.tau)

@@ -1,0 +1,497 @@
+"""Optimal excitation trajectories (paper section III.C-D): the problem the swarm solves.
+
+Decision vector: per joint, the 2N - 2 free coordinates of ``fourier.rest_basis`` (the
+coefficients that leave the robot at rest at t = 0 and t = T), joint-major. Offsets q0
+put the middle of each joint's motion (on the optimisation grid) at the middle of its
+limits, so the position constraint is ``range_j <= width_j``.
+
+Criteria over the base regressor Wb (the base columns of W stacked over the samples):
+``cond`` (eq. 19, sigma_max / sigma_min), ``cond-scaled`` (the same with every column
+scaled to unit norm) and ``logdet`` (D-optimality, ``-log det(Wb^T Wb / n_samples)``).
+Constraints (on the optimisation grid, with a small safety factor, then verified on a
+dense grid): positions within limits, |qd| <= v_max, |qdd| <= a_max, |tau| <= tau_max
+with tau from the nominal model (``W @ theta + armature * qdd``, which is Pinocchio's rnea).
+Units: rad, rad/s, rad/s^2, N m, s.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from identification.base_parameters import BaseParameters, compute_base_parameters
+from identification.fourier import (
+    FourierTrajectory,
+    coefficients_from_free,
+    rest_basis,
+)
+from identification.parameters import standard_parameters
+from identification.pso import SwarmState, minimize
+
+CRITERIA = ("cond", "cond-scaled", "logdet")
+DEFAULT_ACCEL_LIMIT = 10.0  # rad/s^2, every joint (see docs/design/excitation.md)
+DEFAULT_PERIOD = 10.0  # s (omega_f = 0.2 pi rad/s, the paper's)
+DEFAULT_HARMONICS = 5
+DEFAULT_SAMPLES = 200  # optimisation grid over one period
+DEFAULT_SAFETY = 0.01  # limits are shrunk by 1 % on the optimisation grid
+CONSTRAINTS = ("position", "velocity", "acceleration", "torque")
+_GRAM_RATIO_FLOOR = 1e-13  # below this eigenvalue ratio the Gram matrix is not trusted
+
+
+@dataclass(frozen=True)
+class ExcitationLimits:
+    """Per-joint limits: positions (rad), |qd| (rad/s), |qdd| (rad/s^2), |tau| (N m)."""
+
+    q_lower: np.ndarray
+    q_upper: np.ndarray
+    v_max: np.ndarray
+    a_max: np.ndarray
+    tau_max: np.ndarray
+
+    @classmethod
+    def build(cls, n: int, q_lower, q_upper, v_max, tau_max, a_max, joint_names=None):
+        """Broadcast and check the limits of an ``n``-joint model; one-line errors."""
+        names = list(joint_names) if joint_names is not None else [f"joint {j + 1}"
+                                                                    for j in range(n)]
+        arrays = {}
+        for key, value in (("q_lower", q_lower), ("q_upper", q_upper), ("v_max", v_max),
+                           ("a_max", a_max), ("tau_max", tau_max)):
+            array = np.broadcast_to(np.asarray(value, dtype=float), (n,)).copy() \
+                if np.ndim(value) == 0 else np.asarray(value, dtype=float).reshape(-1)
+            if array.shape != (n,):
+                raise ValueError(f"limit '{key}' must have {n} values (one per joint), "
+                                 f"got {array.size}")
+            if not np.all(np.isfinite(array)):
+                j = int(np.flatnonzero(~np.isfinite(array))[0])
+                raise ValueError(f"limit '{key}' of {names[j]} is not finite ({array[j]})")
+            arrays[key] = array
+        for j in range(n):
+            if arrays["q_upper"][j] <= arrays["q_lower"][j]:
+                raise ValueError(
+                    f"infeasible limits: {names[j]} position limits are empty "
+                    f"([{arrays['q_lower'][j]:.4g}, {arrays['q_upper'][j]:.4g}] rad)"
+                )
+            for key, unit in (("v_max", "rad/s"), ("a_max", "rad/s^2"), ("tau_max", "N m")):
+                if arrays[key][j] <= 0:
+                    raise ValueError(f"infeasible limits: {names[j]} {key} must be positive, "
+                                     f"got {arrays[key][j]:.4g} {unit}")
+        return cls(**arrays)
+
+    def to_dict(self) -> dict[str, list[float]]:
+        """JSON-able lists."""
+        return {k: getattr(self, k).tolist()
+                for k in ("q_lower", "q_upper", "v_max", "a_max", "tau_max")}
+
+
+def _gram(wb: np.ndarray) -> np.ndarray:
+    """``wb.T @ wb`` summed over row chunks small enough for single-threaded BLAS calls."""
+    rows_per_chunk = max(1, 200_000 // max(1, wb.shape[1] ** 2))
+    gram = np.zeros((wb.shape[1], wb.shape[1]))
+    for start in range(0, wb.shape[0], rows_per_chunk):
+        chunk = wb[start:start + rows_per_chunk]
+        gram += chunk.T @ chunk
+    return gram
+
+
+def criterion_from_gram(gram: np.ndarray, criterion: str, n_samples: int) -> float:
+    """The criterion from ``Wb^T Wb`` (fast path); inf when Wb is rank deficient."""
+    if criterion == "cond-scaled":
+        d = np.sqrt(np.diag(gram))
+        if np.any(d <= 0):
+            return math.inf
+        gram = gram / np.outer(d, d)
+    eig = np.linalg.eigvalsh(gram)
+    if criterion == "logdet":
+        if eig[0] <= 0:
+            return math.inf
+        return float(-np.sum(np.log(eig / n_samples)))
+    if eig[0] <= _GRAM_RATIO_FLOOR * eig[-1]:
+        return math.nan  # caller falls back on the SVD
+    return float(math.sqrt(eig[-1] / eig[0]))
+
+
+def criterion_value(wb: np.ndarray, criterion: str, n_samples: int) -> float:
+    """The criterion from the base regressor itself (SVD; exact, for reporting)."""
+    if criterion not in CRITERIA:
+        raise ValueError(f"unknown criterion '{criterion}' (choose from {', '.join(CRITERIA)})")
+    if criterion == "cond-scaled":
+        norms = np.linalg.norm(wb, axis=0)
+        if np.any(norms <= 0):
+            return math.inf
+        wb = wb / norms
+    s = np.linalg.svd(wb, compute_uv=False)
+    if criterion == "logdet":
+        if s[-1] <= 0:
+            return math.inf
+        return float(-np.sum(np.log(s**2 / n_samples)))
+    return float(s[0] / s[-1]) if s[-1] > 0 else math.inf
+
+
+class ExcitationProblem:
+    """Decision vector -> trajectory, criterion and constraint violation (vectorised)."""
+
+    def __init__(
+        self,
+        model: pin.Model,
+        limits: ExcitationLimits,
+        *,
+        harmonics: int = DEFAULT_HARMONICS,
+        period: float = DEFAULT_PERIOD,
+        n_samples: int = DEFAULT_SAMPLES,
+        criterion: str = "cond",
+        base: BaseParameters | None = None,
+        theta: np.ndarray | None = None,
+        safety: float = DEFAULT_SAFETY,
+        base_seed: int = 0,
+    ) -> None:
+        if criterion not in CRITERIA:
+            raise ValueError(f"unknown criterion '{criterion}' (choose from {', '.join(CRITERIA)})")
+        if isinstance(harmonics, bool) or int(harmonics) != harmonics or harmonics < 1:
+            raise ValueError(f"harmonics must be an integer >= 1, got {harmonics}")
+        if harmonics < 2:
+            raise ValueError(
+                f"harmonics must be >= 2: with {harmonics} harmonic the rest constraints "
+                "(qd = qdd = 0 at both ends) leave no motion"
+            )
+        if not (math.isfinite(period) and period > 0):
+            raise ValueError(f"period must be positive and finite (s), got {period}")
+        if n_samples < 2:
+            raise ValueError(f"n_samples must be >= 2, got {n_samples}")
+        if not 0 <= safety < 0.5:
+            raise ValueError(f"safety must be in [0, 0.5), got {safety}")
+        self.model = model
+        self.data = model.createData()
+        self.n = model.nv
+        self.limits = limits
+        self.harmonics = int(harmonics)
+        self.period = float(period)
+        self.omega_f = 2.0 * math.pi / self.period
+        self.n_samples = int(n_samples)
+        self.criterion = criterion
+        self.safety = float(safety)
+        if base is None:
+            base = compute_base_parameters(model, limits.q_lower, limits.q_upper, seed=base_seed)
+        if len(base.column_names) != 10 * self.n:
+            raise ValueError("the base parameters must be of the rigid-body columns only "
+                             f"({10 * self.n} columns), got {len(base.column_names)}")
+        self.base = base
+        self.base_indices = np.asarray(base.base_indices)
+        self.theta = standard_parameters(model) if theta is None else np.asarray(theta, float)
+        self.armature = np.asarray(model.armature, dtype=float).copy()
+
+        self.basis = rest_basis(self.harmonics)  # (2N, 2N-2)
+        self.free_per_joint = self.basis.shape[1]
+        self.dim = self.n * self.free_per_joint
+        self.times = np.linspace(0.0, self.period, self.n_samples, endpoint=False)
+        kw = self.omega_f * np.arange(1, self.harmonics + 1)
+        phase = np.outer(self.times, kw)
+        s, c = np.sin(phase), np.cos(phase)
+        # Per free coordinate of a joint: its position, velocity and acceleration signals.
+        a_part, b_part = self.basis[: self.harmonics], self.basis[self.harmonics:]
+        self._pos = (s / kw) @ a_part - (c / kw) @ b_part  # (T, 2N-2)
+        self._vel = c @ a_part + s @ b_part
+        self._acc = -(s * kw) @ a_part + (c * kw) @ b_part
+        self._width = (limits.q_upper - limits.q_lower) * (1.0 - self.safety)
+        self._centre = 0.5 * (limits.q_upper + limits.q_lower)
+        self._v_lim = limits.v_max * (1.0 - self.safety)
+        self._a_lim = limits.a_max * (1.0 - self.safety)
+        self._tau_lim = limits.tau_max * (1.0 - self.safety)
+        bound = np.minimum.reduce([
+            limits.v_max,
+            limits.a_max / self.omega_f,
+            self.omega_f * (limits.q_upper - limits.q_lower) / 2.0,
+        ])
+        self.upper = np.repeat(bound, self.free_per_joint)  # rad/s, joint-major
+        self.lower = -self.upper
+        self._blocks = np.empty((self.n_samples, self.n, 10 * self.n))
+        self.evaluations = 0
+
+    # --- decision vector <-> trajectory -------------------------------------------------
+    def kinematics(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """For a swarm z (P, dim): q0 (P, n) and q, qd, qdd on the grid, each (P, T, n)."""
+        zz = np.asarray(z, dtype=float).reshape(-1, self.n, self.free_per_joint)
+        p = np.einsum("tf,pjf->ptj", self._pos, zz)
+        qd = np.einsum("tf,pjf->ptj", self._vel, zz)
+        qdd = np.einsum("tf,pjf->ptj", self._acc, zz)
+        q0 = self._centre - 0.5 * (p.max(axis=1) + p.min(axis=1))
+        return q0, p + q0[:, None, :], qd, qdd
+
+    def trajectory(self, z: np.ndarray) -> FourierTrajectory:
+        """The (rest-to-rest, centred) trajectory of one decision vector."""
+        a, b = coefficients_from_free(z, self.basis, self.n)
+        q0, _, _, _ = self.kinematics(np.asarray(z).reshape(1, -1))
+        return FourierTrajectory(q0[0], a, b, self.omega_f)
+
+    def kinematic_violation(self, q, qd, qdd) -> np.ndarray:
+        """Sum over joints of the relative excess of range, |qd| and |qdd| (P,)."""
+        rng = q.max(axis=1) - q.min(axis=1)
+        v = np.abs(qd).max(axis=1)
+        a = np.abs(qdd).max(axis=1)
+        excess = (np.maximum(rng / self._width - 1.0, 0.0)
+                  + np.maximum(v / self._v_lim - 1.0, 0.0)
+                  + np.maximum(a / self._a_lim - 1.0, 0.0))
+        return excess.sum(axis=1)
+
+    def kinematic_scale(self, z: np.ndarray) -> np.ndarray:
+        """Largest factor s (P,) such that s z meets the position, velocity and accel limits."""
+        _, q, qd, qdd = self.kinematics(z)
+        rng = q.max(axis=1) - q.min(axis=1)
+        ratios = np.concatenate([
+            rng / self._width, np.abs(qd).max(axis=1) / self._v_lim,
+            np.abs(qdd).max(axis=1) / self._a_lim], axis=1)
+        worst = ratios.max(axis=1)
+        return np.where(worst > 0, 1.0 / np.maximum(worst, 1e-300), np.inf)
+
+    # --- regressor, torque, criterion ----------------------------------------------------
+    def regressor(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+        """Stacked joint torque regressor (T n, 10 n) of one sampled trajectory."""
+        blocks = self._blocks
+        model, data = self.model, self.data
+        for k in range(q.shape[0]):
+            blocks[k] = pin.computeJointTorqueRegressor(model, data, q[k], qd[k], qdd[k])
+        return blocks.reshape(q.shape[0] * self.n, 10 * self.n)
+
+    def evaluate_one(self, q, qd, qdd) -> tuple[float, float]:
+        """Criterion and torque violation of one sampled trajectory."""
+        w = self.regressor(q, qd, qdd)
+        # einsum and row chunks keep every product below OpenBLAS's multithreading
+        # threshold: waking BLAS threads between the Pinocchio calls costs milliseconds
+        # on a loaded machine.
+        tau = np.einsum("ti,i->t", w, self.theta).reshape(q.shape[0], self.n)
+        tau += self.armature * qdd
+        torque_violation = float(np.maximum(
+            np.abs(tau).max(axis=0) / self._tau_lim - 1.0, 0.0).sum())
+        wb = w[:, self.base_indices]
+        value = criterion_from_gram(_gram(wb), self.criterion, q.shape[0])
+        if math.isnan(value):
+            value = criterion_value(wb, self.criterion, q.shape[0])
+        return value, torque_violation
+
+    def __call__(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Swarm objective: values and total violations (P,) for z (P, dim)."""
+        z = np.atleast_2d(z)
+        _, q, qd, qdd = self.kinematics(z)
+        violations = self.kinematic_violation(q, qd, qdd)
+        values = np.empty(z.shape[0])
+        for i in range(z.shape[0]):
+            values[i], torque_violation = self.evaluate_one(q[i], qd[i], qdd[i])
+            violations[i] += torque_violation
+        self.evaluations += z.shape[0]
+        return values, violations
+
+    def initial_swarm(self, particles: int, rng: np.random.Generator) -> np.ndarray:
+        """Random points of the box, each shrunk to a random 50-100 % of its largest scale
+        meeting the position, velocity and acceleration limits."""
+        z = rng.uniform(self.lower, self.upper, size=(particles, self.dim))
+        scale = np.minimum(self.kinematic_scale(z), 1.0)
+        return z * (scale * rng.uniform(0.5, 1.0, size=particles))[:, None]
+
+
+# --- verification on a dense grid ----------------------------------------------------------
+def dense_times(period: float, rate: float) -> np.ndarray:
+    """Times 0 .. period inclusive at ``rate`` Hz (at least)."""
+    count = int(math.ceil(period * rate))
+    return np.linspace(0.0, period, count + 1)
+
+
+def verify_trajectory(
+    model: pin.Model,
+    trajectory: FourierTrajectory,
+    limits: ExcitationLimits,
+    rate: float = 1000.0,
+    joint_names: list[str] | None = None,
+) -> dict[str, Any]:
+    """Margins per joint and constraint on a dense grid (``rate`` Hz, torques by rnea).
+
+    A margin is limit minus peak (rad, rad/s, rad/s^2, N m): negative means violated.
+    """
+    if trajectory.n_joints != model.nv:
+        raise ValueError(f"trajectory has {trajectory.n_joints} joints, the model {model.nv}")
+    names = joint_names or [model.names[j] for j in range(1, model.njoints)]
+    t = dense_times(trajectory.period, rate)
+    q, qd, qdd = trajectory.evaluate(t)
+    data = model.createData()
+    tau = np.array([pin.rnea(model, data, q[k], qd[k], qdd[k]) for k in range(len(t))])
+    margins = {
+        "position_lower": q.min(axis=0) - limits.q_lower,
+        "position_upper": limits.q_upper - q.max(axis=0),
+        "velocity": limits.v_max - np.abs(qd).max(axis=0),
+        "acceleration": limits.a_max - np.abs(qdd).max(axis=0),
+        "torque": limits.tau_max - np.abs(tau).max(axis=0),
+    }
+    peaks = {
+        "position_min": q.min(axis=0), "position_max": q.max(axis=0),
+        "velocity": np.abs(qd).max(axis=0), "acceleration": np.abs(qdd).max(axis=0),
+        "torque": np.abs(tau).max(axis=0),
+    }
+    scale = {"position_lower": limits.q_upper - limits.q_lower,
+             "position_upper": limits.q_upper - limits.q_lower,
+             "velocity": limits.v_max, "acceleration": limits.a_max, "torque": limits.tau_max}
+    violations = []
+    for key, margin in margins.items():
+        for j in np.flatnonzero(margin < -1e-9):
+            violations.append({"joint": names[j], "constraint": key, "margin": float(margin[j]),
+                               "relative": float(margin[j] / scale[key][j])})
+    worst_key, worst_j, worst_rel = None, None, math.inf
+    for key, margin in margins.items():
+        rel = margin / scale[key]
+        j = int(np.argmin(rel))
+        if rel[j] < worst_rel:
+            worst_key, worst_j, worst_rel = key, j, float(rel[j])
+    rest = {
+        "qd_start": float(np.abs(qd[0]).max()), "qdd_start": float(np.abs(qdd[0]).max()),
+        "qd_end": float(np.abs(qd[-1]).max()), "qdd_end": float(np.abs(qdd[-1]).max()),
+    }
+    return {
+        "rate_hz": float(rate),
+        "n_samples": int(len(t)),
+        "joint_names": list(names),
+        "units": {"position_lower": "rad", "position_upper": "rad", "velocity": "rad/s",
+                  "acceleration": "rad/s^2", "torque": "N m"},
+        "margins": {k: v.tolist() for k, v in margins.items()},
+        "peaks": {k: v.tolist() for k, v in peaks.items()},
+        "worst": {"joint": names[worst_j], "constraint": worst_key,
+                  "relative_margin": worst_rel},
+        "violations": violations,
+        "rest": rest,
+        "feasible": not violations,
+    }
+
+
+def trajectory_criterion(
+    model: pin.Model, base: BaseParameters, trajectory: FourierTrajectory, n_samples: int,
+    criterion: str,
+) -> float:
+    """The criterion of a trajectory sampled at ``n_samples`` points over one period."""
+    t = np.linspace(0.0, trajectory.period, n_samples, endpoint=False)
+    q, qd, qdd = trajectory.evaluate(t)
+    data = model.createData()
+    blocks = np.array([pin.computeJointTorqueRegressor(model, data, q[k], qd[k], qdd[k])
+                       for k in range(n_samples)])
+    w = blocks.reshape(n_samples * model.nv, -1)
+    return criterion_value(w[:, base.base_indices], criterion, n_samples)
+
+
+@dataclass
+class ExcitationResult:
+    """An optimised excitation trajectory and how it was found."""
+
+    trajectory: FourierTrajectory
+    criterion: str
+    criterion_value: float  # on the optimisation grid (n_samples over one period)
+    criterion_value_identification_rate: float  # sampled at the identification rate
+    n_samples: int
+    margins: dict[str, Any]  # verify_trajectory output on the dense grid
+    history: list[float]  # best criterion per iteration (inf while infeasible)
+    history_violation: list[float]
+    evaluations: int
+    iterations: int
+    wall_time: float  # s
+    stop_reason: str
+    target: float | None
+    target_reached: bool
+    evaluations_to_target: int | None
+    time_to_target: float | None
+    limits: ExcitationLimits
+    base_names: list[str] = field(default_factory=list)
+
+    @property
+    def feasible(self) -> bool:
+        """True when every constraint holds on the dense grid."""
+        return bool(self.margins["feasible"])
+
+
+def default_iterations() -> int:
+    """Default swarm iteration cap (keeps a default HUBO run to about 20 s)."""
+    return 150
+
+
+def optimise_excitation(
+    model: pin.Model,
+    q_lower: np.ndarray,
+    q_upper: np.ndarray,
+    v_max: np.ndarray,
+    tau_max: np.ndarray,
+    *,
+    accel_max: float | np.ndarray = DEFAULT_ACCEL_LIMIT,
+    harmonics: int = DEFAULT_HARMONICS,
+    period: float = DEFAULT_PERIOD,
+    n_samples: int = DEFAULT_SAMPLES,
+    criterion: str = "cond",
+    particles: int = 50,
+    iterations: int | None = None,
+    target: float | None = None,
+    stagnation_iterations: int | None = 60,
+    seed: int | np.random.Generator = 0,
+    identification_rate: float = 100.0,
+    dense_factor: float = 10.0,
+    safety: float = DEFAULT_SAFETY,
+    base: BaseParameters | None = None,
+    joint_names: list[str] | None = None,
+    progress: Callable[[SwarmState], None] | None = None,
+) -> ExcitationResult:
+    """Optimise a rest-to-rest Fourier trajectory with the particle swarm.
+
+    ``target`` (None: no target) stops the swarm once the best point is feasible with a
+    criterion <= target (the paper uses cond < 130). Every result is verified
+    on a dense grid at ``dense_factor * identification_rate`` Hz; check ``.feasible``.
+    """
+    started = time.perf_counter()
+    if criterion not in CRITERIA:
+        raise ValueError(f"unknown criterion '{criterion}' (choose from {', '.join(CRITERIA)})")
+    if dense_factor < 10:
+        raise ValueError(f"dense_factor must be >= 10, got {dense_factor}")
+    if not identification_rate > 0:
+        raise ValueError(f"identification_rate must be positive (Hz), got {identification_rate}")
+    if particles < 2:
+        raise ValueError(f"particles must be >= 2, got {particles}")
+    iterations = default_iterations() if iterations is None else int(iterations)
+    if iterations < 0:
+        raise ValueError(f"iterations must be >= 0, got {iterations}")
+    limits = ExcitationLimits.build(model.nv, q_lower, q_upper, v_max, tau_max, accel_max,
+                                    joint_names)
+    if not (isinstance(period, (int, float)) and math.isfinite(period) and period > 0):
+        raise ValueError(f"period must be positive and finite (s), got {period}")
+    problem = ExcitationProblem(model, limits, harmonics=harmonics, period=float(period),
+                                n_samples=n_samples, criterion=criterion, base=base,
+                                safety=safety)
+    rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+    initial = problem.initial_swarm(particles, rng)
+    swarm = minimize(problem, problem.lower, problem.upper, particles=particles,
+                     max_iterations=iterations, target=target,
+                     stagnation_iterations=stagnation_iterations, rng=rng, initial=initial,
+                     vectorized=True, progress=progress)
+    trajectory = problem.trajectory(swarm.x)
+    margins = verify_trajectory(model, trajectory, limits, dense_factor * identification_rate,
+                                joint_names)
+    value = trajectory_criterion(model, problem.base, trajectory, n_samples, criterion)
+    n_ident = max(2, int(round(trajectory.period * identification_rate)))
+    value_ident = trajectory_criterion(model, problem.base, trajectory, n_ident, criterion)
+    history = [v if h <= 0 else math.inf
+               for v, h in zip(swarm.history_value, swarm.history_violation, strict=True)]
+    return ExcitationResult(
+        trajectory=trajectory,
+        criterion=criterion,
+        criterion_value=value,
+        criterion_value_identification_rate=value_ident,
+        n_samples=n_samples,
+        margins=margins,
+        history=history,
+        history_violation=list(swarm.history_violation),
+        evaluations=swarm.evaluations,
+        iterations=swarm.iterations,
+        wall_time=time.perf_counter() - started,
+        stop_reason=swarm.stop_reason if swarm.feasible else "infeasible",
+        target=target,
+        target_reached=swarm.stop_reason == "target",
+        evaluations_to_target=swarm.evaluations_to_target,
+        time_to_target=swarm.time_to_target,
+        limits=limits,
+        base_names=problem.base.names,
+    )

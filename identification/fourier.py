@@ -1,0 +1,203 @@
+"""Finite Fourier series joint trajectories (paper eq. 18) that start and end at rest.
+
+Per joint j, with fundamental pulsation ``omega_f`` (rad/s) and N harmonics::
+
+    q_j(t)   = q0_j + sum_k  a_kj / (k w) sin(k w t) - b_kj / (k w) cos(k w t)
+    qd_j(t)  =        sum_k  a_kj cos(k w t) + b_kj sin(k w t)
+    qdd_j(t) =        sum_k -a_kj k w sin(k w t) + b_kj k w cos(k w t)
+
+``a`` and ``b`` are (N, n) in rad/s, ``q0`` in rad. At t = 0 (and at the period,
+by periodicity) ``qd = sum_k a_k`` and ``qdd = w sum_k k b_k``; the linear map
+``rest_basis`` spans exactly the coefficients for which both vanish, so a
+trajectory built from it starts and ends at rest by construction.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+
+def _finite_array(value: Any, name: str, where: str) -> np.ndarray:
+    try:
+        array = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{where}: '{name}' is not numeric") from exc
+    if not np.all(np.isfinite(array)):
+        raise ValueError(f"{where}: '{name}' has non-finite values")
+    return array
+
+
+@dataclass(frozen=True, eq=False)
+class FourierTrajectory:
+    """Eq. 18: offsets ``q0`` (n,) rad; ``a``, ``b`` (N, n) rad/s; ``omega_f`` rad/s."""
+
+    q0: np.ndarray
+    a: np.ndarray
+    b: np.ndarray
+    omega_f: float
+
+    def __post_init__(self) -> None:
+        where = "Fourier trajectory"
+        q0 = np.atleast_1d(_finite_array(self.q0, "q0", where))
+        a = np.atleast_2d(_finite_array(self.a, "a", where))
+        b = np.atleast_2d(_finite_array(self.b, "b", where))
+        if q0.ndim != 1:
+            raise ValueError(f"{where}: 'q0' must be one value per joint, got shape {q0.shape}")
+        n = q0.shape[0]
+        for name, coef in (("a", a), ("b", b)):
+            if coef.ndim != 2 or coef.shape[1] != n or coef.shape[0] < 1:
+                raise ValueError(
+                    f"{where}: '{name}' must have shape (harmonics >= 1, {n} joints), "
+                    f"got {coef.shape}"
+                )
+        if a.shape != b.shape:
+            raise ValueError(f"{where}: 'a' {a.shape} and 'b' {b.shape} differ in shape")
+        omega = float(self.omega_f)
+        if not (math.isfinite(omega) and omega > 0):
+            raise ValueError(f"{where}: omega_f must be positive and finite, got {self.omega_f}")
+        object.__setattr__(self, "q0", q0)
+        object.__setattr__(self, "a", a)
+        object.__setattr__(self, "b", b)
+        object.__setattr__(self, "omega_f", omega)
+
+    @property
+    def harmonics(self) -> int:
+        """Number of harmonics N."""
+        return self.a.shape[0]
+
+    @property
+    def n_joints(self) -> int:
+        """Number of joints n."""
+        return self.q0.shape[0]
+
+    @property
+    def period(self) -> float:
+        """Period 2 pi / omega_f (s)."""
+        return 2.0 * math.pi / self.omega_f
+
+    def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Positions (rad), velocities (rad/s), accelerations (rad/s^2), each (len(t), n)."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        k = np.arange(1, self.harmonics + 1, dtype=float)
+        kw = k * self.omega_f
+        phase = np.outer(t, kw)  # (T, N)
+        s, c = np.sin(phase), np.cos(phase)
+        q = self.q0 + (s / kw) @ self.a - (c / kw) @ self.b
+        qd = c @ self.a + s @ self.b
+        qdd = -(s * kw) @ self.a + (c * kw) @ self.b
+        return q, qd, qdd
+
+    def zero_mean_positions(self, t: np.ndarray) -> np.ndarray:
+        """``q - q0`` at times ``t`` (rad), shape (len(t), n)."""
+        q, _, _ = self.evaluate(t)
+        return q - self.q0
+
+    def to_dict(self) -> dict[str, Any]:
+        """The eq. 18 fields as JSON-able values: ``harmonics``, ``omega_f``, ``period``,
+        ``q0``, ``a``, ``b``."""
+        return {
+            "harmonics": self.harmonics,
+            "omega_f": self.omega_f,
+            "period": self.period,
+            "q0": self.q0.tolist(),
+            "a": self.a.tolist(),
+            "b": self.b.tolist(),
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], where: str = "trajectory") -> FourierTrajectory:
+        """Build from ``to_dict`` output; ``where`` (e.g. a file name) prefixes error messages."""
+        if not isinstance(data, dict):
+            raise ValueError(f"{where}: expected a JSON object")
+        for key in ("omega_f", "q0", "a", "b"):
+            if key not in data:
+                raise ValueError(f"{where}: missing key '{key}'")
+        q0 = _finite_array(data["q0"], "q0", where)
+        a = _finite_array(data["a"], "a", where)
+        b = _finite_array(data["b"], "b", where)
+        omega = _finite_array(data["omega_f"], "omega_f", where)
+        if omega.ndim != 0 or float(omega) <= 0:
+            raise ValueError(f"{where}: 'omega_f' must be one positive number (rad/s)")
+        if q0.ndim != 1 or q0.size == 0:
+            raise ValueError(f"{where}: 'q0' must be a list of one value per joint")
+        n = q0.size
+        for key, coef in (("a", a), ("b", b)):
+            if coef.ndim != 2 or coef.shape[1] != n or coef.shape[0] < 1:
+                raise ValueError(
+                    f"{where}: '{key}' must be a list of harmonics, each a list of {n} values "
+                    f"(one per joint), got shape {coef.shape}"
+                )
+        if a.shape != b.shape:
+            raise ValueError(f"{where}: 'a' {a.shape} and 'b' {b.shape} differ in shape")
+        if "harmonics" in data and data["harmonics"] != a.shape[0]:
+            raise ValueError(
+                f"{where}: 'harmonics' is {data['harmonics']} but 'a' has {a.shape[0]} rows"
+            )
+        return cls(q0, a, b, float(omega))
+
+
+def load_trajectory(path: str | os.PathLike) -> tuple[FourierTrajectory, dict[str, Any]]:
+    """Read a ``traj.json``: the trajectory and the whole file as a dict."""
+    where = str(path)
+    try:
+        with open(path, encoding="utf-8") as handle:
+            data = json.load(handle)
+    except FileNotFoundError as exc:
+        raise ValueError(f"{where}: trajectory file not found") from exc
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{where}: not valid JSON ({exc.msg}, line {exc.lineno})") from exc
+    trajectory = FourierTrajectory.from_dict(data, where)
+    names = data.get("joint_names")
+    if names is not None and (not isinstance(names, list) or len(names) != trajectory.n_joints):
+        raise ValueError(
+            f"{where}: 'joint_names' must list {trajectory.n_joints} names (one per joint of 'q0')"
+        )
+    return trajectory, data
+
+
+def rest_basis(harmonics: int) -> np.ndarray:
+    """Orthonormal basis (2N, 2N - 2) of per-joint coefficients ``[a_1..a_N, b_1..b_N]``
+    with ``sum_k a_k = 0`` and ``sum_k k b_k = 0`` (qd = qdd = 0 at t = 0 and t = T)."""
+    if harmonics < 2:
+        raise ValueError(
+            f"harmonics must be >= 2 for a trajectory at rest at both ends, got {harmonics}"
+        )
+    k = np.arange(1, harmonics + 1, dtype=float)
+    constraints = np.zeros((2, 2 * harmonics))
+    constraints[0, :harmonics] = 1.0
+    constraints[1, harmonics:] = k
+    _, _, vt = np.linalg.svd(constraints)
+    return vt[2:].T.copy()
+
+
+def coefficients_from_free(
+    free: np.ndarray, basis: np.ndarray, n_joints: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Free coordinates (n (2N-2),), joint-major, to ``a``, ``b`` (N, n), at rest at both ends."""
+    two_n = basis.shape[0]
+    harmonics = two_n // 2
+    z = np.asarray(free, dtype=float).reshape(n_joints, basis.shape[1])
+    coef = z @ basis.T  # (n, 2N)
+    return coef[:, :harmonics].T.copy(), coef[:, harmonics:].T.copy()
+
+
+def free_from_coefficients(a: np.ndarray, b: np.ndarray, basis: np.ndarray) -> np.ndarray:
+    """The free coordinates of ``a``, ``b`` (their projection on the rest subspace)."""
+    coef = np.hstack([np.asarray(a, float).T, np.asarray(b, float).T])  # (n, 2N)
+    return (coef @ basis).reshape(-1)
+
+
+def centred_offsets(
+    trajectory: FourierTrajectory, q_lower: np.ndarray, q_upper: np.ndarray, t: np.ndarray
+) -> np.ndarray:
+    """Offsets q0 (rad) putting the middle of the motion's range (on times ``t``) at the
+    middle of the limits."""
+    p = trajectory.zero_mean_positions(t)
+    middle_of_motion = 0.5 * (p.max(axis=0) + p.min(axis=0))
+    return 0.5 * (np.asarray(q_lower) + np.asarray(q_upper)) - middle_of_motion

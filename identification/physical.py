@@ -1,0 +1,296 @@
+"""Physically consistent estimate of the full parameter vector (``--method physical``).
+
+Least squares on the observation matrix, solved in the log-Cholesky parametrisation
+(``log_cholesky``): every link has mass > 0 and a positive-definite pseudo-inertia by
+construction. Friction coefficients and rotor inertias are kept non-negative by
+bounds. The data fix only the base parameters; a prior toward the nominal (CAD)
+parameters fixes the rest and keeps the estimate close to the design.
+
+Cost (dimensionless), minimised with ``scipy.optimize.least_squares`` (TRF, analytic
+Jacobian ``W @ d theta / d eta`` by the chain rule)::
+
+    ||sqrt(w) (W theta - tau)||^2 / ||sqrt(w) tau||^2
+      + prior_weight / n * sum_links [ D(J_k || J0_k) + sum_extras ((x_i - x0_i) / s_i)^2 ]
+
+- The data term is the relative residual energy: 1 means no better than predicting
+  zero torque, so ``prior_weight`` does not depend on the torque units or level.
+- ``D(J || J0) = tr(J0^-1 J) - log det(J0^-1 J) - 4`` is the log-det (entropic)
+  divergence of the link's pseudo-inertia from the nominal one: dimensionless,
+  independent of frames and units, infinite on the boundary of the consistent set,
+  and convex in the standard parameters, so the whole cost is strictly convex in
+  theta and the log-Cholesky solve has no spurious local minimum. For small changes
+  ``D`` is about half the squared relative change of J: scaling a whole link by 10 %
+  gives D = 0.019.
+- A friction or armature value ``x_i`` has scale ``s_i = ||sqrt(w) tau|| / ||sqrt(w) W_i||``,
+  the value that alone would explain the whole torque signal: this prior only breaks
+  ties (e.g. ``Ia_1`` against the first link's inertia about its axis).
+
+``n`` is the number of links, so ``prior_weight`` weighs the mean per-link divergence
+against the relative residual energy.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.optimize
+
+from identification import log_cholesky
+from identification.base_parameters import BaseParameters
+from identification.log_cholesky import N_LINK
+from identification.parameters import standard_parameter_names
+
+EXTRA_PREFIXES = ("fv_", "fc_", "Ia_")
+
+
+@dataclass
+class PhysicalEstimate:
+    """A physically consistent full parameter vector and its per-link report."""
+
+    theta: np.ndarray  # full vector over column_names
+    base_values: np.ndarray  # base.project(theta)
+    links: list[dict]  # per link: link, mass, com, principal_moments, min eig, distance
+    success: bool
+    cost: float  # data_cost + prior_cost (dimensionless)
+    message: str
+    data_cost: float = float("nan")  # relative residual energy
+    prior_cost: float = float("nan")
+    n_evaluations: int = 0
+    column_names: list[str] = field(default_factory=list)
+
+
+def _check_inputs(
+    w: np.ndarray,
+    tau: np.ndarray,
+    base: BaseParameters,
+    theta_prior: np.ndarray,
+    n_joints: int,
+    prior_weight: float,
+    weights: np.ndarray | None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    names = list(base.column_names)
+    n_columns = len(names)
+    w = np.asarray(w, dtype=float)
+    tau = np.asarray(tau, dtype=float).reshape(-1)
+    theta_prior = np.asarray(theta_prior, dtype=float).reshape(-1)
+    if w.ndim != 2 or w.shape[1] != n_columns:
+        raise ValueError(
+            f"observation matrix has shape {w.shape}, expected (rows, {n_columns}) "
+            "over the base parameters' column names"
+        )
+    if tau.shape[0] != w.shape[0]:
+        raise ValueError(f"{tau.shape[0]} torques for {w.shape[0]} observation rows")
+    if theta_prior.shape[0] != n_columns:
+        raise ValueError(f"theta_prior has {theta_prior.shape[0]} values, expected {n_columns}")
+    if n_joints < 1 or names[: N_LINK * n_joints] != standard_parameter_names(n_joints):
+        raise ValueError(f"the first {N_LINK * n_joints} columns must be m_1 ... Izz_{n_joints}")
+    for name in names[N_LINK * n_joints :]:
+        if not name.startswith(EXTRA_PREFIXES):
+            raise ValueError(f"unknown column '{name}' (expected fv_j, fc_j or Ia_j)")
+    for label, array in (("observation matrix", w), ("torque", tau), ("theta_prior", theta_prior)):
+        if not np.all(np.isfinite(array)):
+            raise ValueError(f"{label} has a NaN or infinite value")
+    if not (np.isfinite(prior_weight) and prior_weight > 0):
+        raise ValueError(f"prior_weight must be positive, got {prior_weight}")
+    if weights is None:
+        sqrt_w = np.ones(w.shape[0])
+    else:
+        weights = np.asarray(weights, dtype=float).reshape(-1)
+        if weights.shape[0] != w.shape[0]:
+            raise ValueError(f"{weights.shape[0]} weights for {w.shape[0]} observation rows")
+        if not np.all(np.isfinite(weights)) or np.any(weights < 0):
+            raise ValueError("weights must be finite and non-negative")
+        sqrt_w = np.sqrt(weights)
+    return w, tau, theta_prior, sqrt_w
+
+
+def compress(w: np.ndarray, tau: np.ndarray, sqrt_w: np.ndarray) -> np.ndarray:
+    """R of a thin QR of ``sqrt(w) [W | tau]``: the same quadratic form in at most p+1 rows.
+
+    ``||sqrt(w) (W theta - tau)||^2 = ||R[:, :-1] theta - R[:, -1]||^2`` exactly.
+    """
+    return np.linalg.qr(np.hstack([w, tau[:, None]]) * sqrt_w[:, None], mode="r")
+
+
+def extra_scales(r: np.ndarray, n_std: int) -> np.ndarray:
+    """Prior scale of each friction or armature column (see the module docstring)."""
+    tau_norm = float(np.linalg.norm(r[:, -1]))
+    scales = np.ones(r.shape[1] - 1 - n_std)
+    for i, index in enumerate(range(n_std, r.shape[1] - 1)):
+        column_norm = float(np.linalg.norm(r[:, index]))
+        if column_norm > 0 and tau_norm > 0:
+            scales[i] = tau_norm / column_norm
+    return scales
+
+
+def nominal_links(theta_prior: np.ndarray, n_joints: int) -> np.ndarray:
+    """The prior's link parameters made consistent (eigenvalue floor), (n, 10)."""
+    return np.array(
+        [log_cholesky.nearest_consistent(theta_prior[N_LINK * k : N_LINK * (k + 1)])
+         for k in range(n_joints)]
+    )
+
+
+def physical_estimate(
+    w: np.ndarray,
+    tau: np.ndarray,
+    base: BaseParameters,
+    theta_prior: np.ndarray,
+    n_joints: int,
+    prior_weight: float = 1e-3,
+    weights: np.ndarray | None = None,
+    tol: float = 1e-12,
+    max_evaluations: int = 2000,
+) -> PhysicalEstimate:
+    """Physically consistent least-squares estimate of the full parameter vector.
+
+    ``w`` (rows, n_columns) is the observation matrix over ``base.column_names``, ``tau``
+    the stacked torques (N m), ``theta_prior`` the nominal full vector (friction and
+    armature priors are usually 0; an inconsistent nominal link is first moved to the
+    nearest consistent one), ``weights`` optional per-row weights, ``prior_weight`` the
+    weight of the prior (see the module docstring). Every link of the result has
+    mass > 0 and a positive-definite pseudo-inertia; friction and armature values are
+    non-negative. Deterministic.
+    """
+    w, tau, theta_prior, sqrt_w = _check_inputs(
+        w, tau, base, theta_prior, n_joints, prior_weight, weights
+    )
+    names = list(base.column_names)
+    n_columns = len(names)
+    n_std = N_LINK * n_joints
+    n_extra = n_columns - n_std
+    r = compress(w, tau, sqrt_w)
+    data_norm = float(np.linalg.norm(r[:, -1])) or 1.0
+    r_w, r_tau = r[:, :-1] / data_norm, r[:, -1] / data_norm
+    prior_factor = np.sqrt(prior_weight / n_joints)
+    extra_factor = prior_factor / extra_scales(r, n_std)
+    extra_prior = theta_prior[n_std:]
+
+    nominal = nominal_links(theta_prior, n_joints)
+    eta_nominal = np.concatenate([log_cholesky.from_dynamic_parameters(b) for b in nominal])
+    u_ref_inv = [
+        np.linalg.inv(log_cholesky.upper_factor(eta_nominal[N_LINK * k : N_LINK * (k + 1)])[0])
+        for k in range(n_joints)
+    ]
+
+    def theta_and_jacobian(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        theta = np.empty(n_columns)
+        dtheta = np.zeros((n_columns, n_columns))
+        for k in range(n_joints):
+            sl = slice(N_LINK * k, N_LINK * (k + 1))
+            theta[sl] = log_cholesky.to_dynamic_parameters(x[sl])
+            dtheta[sl, sl] = log_cholesky.jacobian(x[sl])
+        theta[n_std:] = x[n_std:]
+        dtheta[n_std:, n_std:] = np.eye(n_extra)
+        return theta, dtheta
+
+    def prior_terms(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        res = np.empty(n_columns)
+        jac = np.zeros((n_columns, n_columns))
+        for k in range(n_joints):
+            sl = slice(N_LINK * k, N_LINK * (k + 1))
+            res[sl], jac[sl, sl] = log_cholesky.divergence_residuals(x[sl], u_ref_inv[k])
+        res[:n_std] *= prior_factor
+        jac[:n_std] *= prior_factor
+        res[n_std:] = extra_factor * (x[n_std:] - extra_prior)
+        jac[n_std:, n_std:] = np.diag(extra_factor)
+        return res, jac
+
+    cache: dict[bytes, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
+
+    def evaluate(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        key = x.tobytes()
+        if key not in cache:
+            cache.clear()
+            cache[key] = (*theta_and_jacobian(x), *prior_terms(x))
+        return cache[key]
+
+    def residuals(x: np.ndarray) -> np.ndarray:
+        theta, _, res_prior, _ = evaluate(x)
+        return np.concatenate([r_w @ theta - r_tau, res_prior])
+
+    def jacobian(x: np.ndarray) -> np.ndarray:
+        _, dtheta, _, jac_prior = evaluate(x)
+        return np.vstack([r_w @ dtheta, jac_prior])
+
+    x0 = np.concatenate([eta_nominal, _initial_extras(r, nominal.reshape(-1), n_std)])
+    lower = np.concatenate([np.full(n_std, -np.inf), np.zeros(n_extra)])
+    with np.errstate(over="ignore", invalid="ignore"):
+        result = scipy.optimize.least_squares(
+            residuals,
+            x0,
+            jac=jacobian,
+            bounds=(lower, np.full(n_columns, np.inf)),
+            method="trf",
+            x_scale="jac",
+            ftol=tol,
+            xtol=tol,
+            gtol=tol,
+            max_nfev=max_evaluations,
+        )
+    x = result.x.copy()
+    x[n_std:] = np.maximum(x[n_std:], 0.0)
+    theta = theta_and_jacobian(x)[0]
+    data_cost = float(np.sum((r_w @ theta - r_tau) ** 2))
+    prior_cost = float(np.sum(prior_terms(x)[0] ** 2))
+    bad = log_cholesky.inconsistent_links(theta, n_joints)
+    success = bool(result.status > 0) and not bad
+    message = str(result.message)
+    if bad:
+        message += "; " + "; ".join(f"link {k}: {why}" for k, why in bad)
+    return PhysicalEstimate(
+        theta=theta,
+        base_values=base.project(theta),
+        links=link_report(theta, nominal, n_joints),
+        success=success,
+        cost=data_cost + prior_cost,
+        message=message,
+        data_cost=data_cost,
+        prior_cost=prior_cost,
+        n_evaluations=int(result.nfev),
+        column_names=names,
+    )
+
+
+def _initial_extras(r: np.ndarray, theta_std: np.ndarray, n_std: int) -> np.ndarray:
+    """Non-negative least-squares friction and armature values given the nominal links."""
+    if r.shape[1] - 1 == n_std:
+        return np.zeros(0)
+    rhs = r[:, -1] - r[:, :n_std] @ theta_std
+    return np.maximum(scipy.optimize.lsq_linear(r[:, n_std:-1], rhs, bounds=(0.0, np.inf)).x, 0)
+
+
+def link_report(theta: np.ndarray, nominal: np.ndarray, n_joints: int) -> list[dict]:
+    """Per link (1-based): mass (kg), CoM (m), principal moments about the CoM (kg m^2,
+    ascending), the smallest pseudo-inertia eigenvalue, and the distance to the nominal
+    link: ``sqrt(D(J || J0))`` (dimensionless; ``divergence_to_nominal`` is D itself).
+    """
+    out = []
+    for k in range(n_joints):
+        block = theta[N_LINK * k : N_LINK * (k + 1)]
+        ok, reason = log_cholesky.is_physically_consistent(block)
+        if ok:
+            _, com, inertia_c = log_cholesky.inertia_about_com(block)
+            moments = np.linalg.eigvalsh(inertia_c)
+            divergence = log_cholesky.log_det_divergence(block, nominal[k])
+        else:
+            com = np.full(3, np.nan) if block[0] == 0 else block[1:4] / block[0]
+            moments = np.full(3, np.nan)
+            divergence = float("inf")
+        out.append(
+            {
+                "link": k + 1,
+                "mass": float(block[0]),
+                "com": [float(v) for v in com],
+                "principal_moments": [float(v) for v in moments],
+                "min_pseudo_inertia_eigenvalue": float(
+                    np.linalg.eigvalsh(log_cholesky.pseudo_inertia(block))[0]
+                ),
+                "distance_to_nominal": float(np.sqrt(divergence)),
+                "divergence_to_nominal": divergence,
+                "consistent": ok,
+                "reason": reason,
+            }
+        )
+    return out

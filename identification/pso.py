@@ -1,0 +1,253 @@
+"""Particle swarm optimisation (paper eq. 1-2, constriction-factor constants), bounded and
+constrained.
+
+Per iteration, for particle i (all particles at once):
+
+    v_i <- c0 v_i + c1 r1 (p_i - x_i) + c2 r2 (p_g - x_i)        (eq. 1)
+    x_i <- x_i + v_i                                           (eq. 2)
+
+with r1, r2 uniform in [0, 1) per coordinate, p_i the particle's best, p_g the swarm's
+best (global topology). The search space is a box: a position leaving it is clipped to
+the wall and that velocity component set to zero; velocities are limited to a fraction
+of the box width. Constraints are handled feasible-first (Deb's rules): a feasible point
+(violation 0) beats an infeasible one, two feasible points compare by value, two
+infeasible points by total violation.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+C0_INERTIA = 0.72894
+C1_COGNITIVE = 1.49618
+C2_SOCIAL = 1.49618
+
+BatchObjective = Callable[[np.ndarray], "tuple[np.ndarray, np.ndarray] | np.ndarray"]
+
+
+@dataclass
+class SwarmState:
+    """What the progress callback sees after each iteration."""
+
+    iteration: int
+    evaluations: int
+    best_value: float
+    best_violation: float
+    elapsed: float  # s
+
+    @property
+    def feasible(self) -> bool:
+        """True when the best point meets every constraint."""
+        return self.best_violation <= 0.0
+
+
+@dataclass
+class SwarmResult:
+    """The best point found and how the search went."""
+
+    x: np.ndarray
+    value: float
+    violation: float
+    iterations: int
+    evaluations: int
+    stop_reason: str  # "target", "max_iterations" or "stagnation"
+    history_value: list[float] = field(default_factory=list)  # best value per iteration
+    history_violation: list[float] = field(default_factory=list)  # its violation
+    wall_time: float = 0.0  # s
+    evaluations_to_target: int | None = None
+    time_to_target: float | None = None  # s
+
+    @property
+    def feasible(self) -> bool:
+        """True when the best point meets every constraint."""
+        return self.violation <= 0.0
+
+
+def better(
+    value_a: np.ndarray, violation_a: np.ndarray, value_b: np.ndarray, violation_b: np.ndarray
+) -> np.ndarray:
+    """Elementwise: is a strictly better than b under the feasible-first rules?"""
+    feasible_a = violation_a <= 0.0
+    feasible_b = violation_b <= 0.0
+    both_feasible = feasible_a & feasible_b
+    both_infeasible = ~feasible_a & ~feasible_b
+    return (
+        (feasible_a & ~feasible_b)
+        | (both_feasible & (value_a < value_b))
+        | (both_infeasible & (violation_a < violation_b))
+    )
+
+
+def _as_batch(objective: Callable, vectorized: bool, violation: Callable | None) -> Callable:
+    """A function of the (P, d) swarm returning values and violations, each (P,)."""
+
+    def split(output) -> tuple[float, float]:
+        if isinstance(output, tuple):
+            return float(output[0]), float(output[1])
+        return float(output), 0.0
+
+    def batch(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if vectorized:
+            output = objective(x)
+            if isinstance(output, tuple):
+                values, violations = (np.asarray(o, dtype=float).reshape(-1) for o in output)
+            else:
+                values = np.asarray(output, dtype=float).reshape(-1)
+                violations = np.zeros_like(values)
+        else:
+            pairs = [split(objective(row)) for row in x]
+            values = np.array([p[0] for p in pairs])
+            violations = np.array([p[1] for p in pairs])
+        if violation is not None:
+            violations = violations + np.array([float(violation(row)) for row in x])
+        values = np.where(np.isnan(values), np.inf, values)
+        violations = np.where(np.isnan(violations), np.inf, np.maximum(violations, 0.0))
+        return values, violations
+
+    return batch
+
+
+def minimize(
+    objective: Callable,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    *,
+    particles: int = 50,
+    max_iterations: int = 200,
+    target: float | None = None,
+    stagnation_iterations: int | None = 50,
+    stagnation_tol: float = 1e-6,
+    c0: float = C0_INERTIA,
+    c1: float = C1_COGNITIVE,
+    c2: float = C2_SOCIAL,
+    velocity_fraction: float = 0.5,
+    rng: np.random.Generator | int | None = 0,
+    initial: np.ndarray | None = None,
+    violation: Callable[[np.ndarray], float] | None = None,
+    vectorized: bool = False,
+    progress: Callable[[SwarmState], None] | None = None,
+) -> SwarmResult:
+    """Minimise ``objective`` over the box [lower, upper] with a particle swarm.
+
+    ``objective(x)`` returns a value or ``(value, violation)`` (violation >= 0, 0 when
+    feasible); with ``vectorized=True`` it takes the whole swarm (P, d) and returns
+    arrays (P,). ``violation(x)``, if given, adds to the violation. Stops when the best
+    point is feasible with value <= ``target``, after ``max_iterations`` iterations
+    (the initial swarm is iteration 0), or when the best has not improved by more than
+    ``stagnation_tol`` (relative) for ``stagnation_iterations`` iterations.
+    """
+    lower = np.asarray(lower, dtype=float).reshape(-1)
+    upper = np.asarray(upper, dtype=float).reshape(-1)
+    if lower.shape != upper.shape or lower.size == 0:
+        raise ValueError(f"lower and upper bounds must have the same non-empty shape, "
+                         f"got {lower.shape} and {upper.shape}")
+    if not (np.all(np.isfinite(lower)) and np.all(np.isfinite(upper))):
+        raise ValueError("search-space bounds must be finite")
+    if np.any(upper <= lower):
+        j = int(np.flatnonzero(upper <= lower)[0])
+        raise ValueError(f"empty search space: upper <= lower at coordinate {j} "
+                         f"({upper[j]} <= {lower[j]})")
+    if particles < 2:
+        raise ValueError(f"a swarm needs at least 2 particles, got {particles}")
+    if max_iterations < 0:
+        raise ValueError(f"max_iterations must be >= 0, got {max_iterations}")
+    generator = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+    batch = _as_batch(objective, vectorized, violation)
+    dim = lower.size
+    width = upper - lower
+    v_limit = velocity_fraction * width
+
+    start = time.perf_counter()
+    if initial is None:
+        x = generator.uniform(lower, upper, size=(particles, dim))
+    else:
+        x = np.array(initial, dtype=float).reshape(particles, dim)
+        x = np.clip(x, lower, upper)
+    v = generator.uniform(-v_limit, v_limit, size=(particles, dim)) * 0.1
+
+    values, violations = batch(x)
+    evaluations = particles
+    best_x, best_val, best_viol = x.copy(), values.copy(), violations.copy()
+
+    def global_best() -> int:
+        feasible = best_viol <= 0.0
+        if feasible.any():
+            index = np.flatnonzero(feasible)
+            return int(index[np.argmin(best_val[index])])
+        return int(np.argmin(best_viol))
+
+    g = global_best()
+    history_value = [float(best_val[g])]
+    history_violation = [float(best_viol[g])]
+    result_kw: dict = {"evaluations_to_target": None, "time_to_target": None}
+
+    def reached() -> bool:
+        return target is not None and best_viol[g] <= 0.0 and best_val[g] <= target
+
+    def report(iteration: int) -> None:
+        if progress is not None:
+            progress(SwarmState(iteration, evaluations, float(best_val[g]), float(best_viol[g]),
+                                time.perf_counter() - start))
+
+    report(0)
+    stop_reason = "max_iterations"
+    last_improvement = 0
+    iteration = 0
+    if reached():
+        stop_reason = "target"
+    else:
+        for iteration in range(1, max_iterations + 1):
+            previous = (float(best_val[g]), float(best_viol[g]))
+            r1 = generator.random((particles, dim))
+            r2 = generator.random((particles, dim))
+            v = c0 * v + c1 * r1 * (best_x - x) + c2 * r2 * (best_x[g] - x)  # eq. 1
+            v = np.clip(v, -v_limit, v_limit)
+            x = x + v  # eq. 2
+            outside = (x < lower) | (x > upper)
+            x = np.clip(x, lower, upper)
+            v[outside] = 0.0
+            values, violations = batch(x)
+            evaluations += particles
+            improved = better(values, violations, best_val, best_viol)
+            best_x[improved] = x[improved]
+            best_val[improved] = values[improved]
+            best_viol[improved] = violations[improved]
+            g = global_best()
+            history_value.append(float(best_val[g]))
+            history_violation.append(float(best_viol[g]))
+            report(iteration)
+            if reached():
+                stop_reason = "target"
+                break
+            value_now, viol_now = float(best_val[g]), float(best_viol[g])
+            if viol_now > 0.0:
+                gain = (previous[1] - viol_now) / max(abs(previous[1]), 1e-300)
+            elif previous[1] > 0.0:
+                gain = np.inf
+            else:
+                gain = (previous[0] - value_now) / max(abs(previous[0]), 1e-300)
+            if gain > stagnation_tol:
+                last_improvement = iteration
+            elif (stagnation_iterations is not None
+                  and iteration - last_improvement >= stagnation_iterations):
+                stop_reason = "stagnation"
+                break
+    wall = time.perf_counter() - start
+    if stop_reason == "target":
+        result_kw = {"evaluations_to_target": evaluations, "time_to_target": wall}
+    return SwarmResult(
+        x=best_x[g].copy(),
+        value=float(best_val[g]),
+        violation=float(best_viol[g]),
+        iterations=iteration,
+        evaluations=evaluations,
+        stop_reason=stop_reason,
+        history_value=history_value,
+        history_violation=history_violation,
+        wall_time=wall,
+        **result_kw,
+    )

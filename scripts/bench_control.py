@@ -1,0 +1,335 @@
+"""Benchmark the control stage: regressor and controller speed, closed-loop simulation speed,
+and the two scenarios of the control issue (identified vs zero start; payload mid-run).
+
+Writes docs/benchmarks/control.md and docs/benchmarks/control.json; the runs and
+their comparison plots go to --out (default /tmp/bench_control).
+
+    /tmp/venv/bin/python scripts/bench_control.py [--quick] [--out DIR]
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import os
+import platform
+import statistics
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from control import SlotineLiController, recursive_slotine_li_regressor, slotine_li_regressor
+from control.simulation import simulate
+from hubo_arm.cli.common import to_jsonable
+from hubo_arm.plots.control import plot_error_comparison, plot_torque_comparison
+from hubo_arm.robot import load_robot
+from hubo_arm.stages.control import default_trajectory, run_control, truth_params
+from identification.atomic import atomic_write_json, atomic_write_text
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def per_call_us(fn: Callable[[], Any], calls: int, repeats: int = 5) -> dict[str, float]:
+    """Median and best time per call (us) over ``repeats`` batches of ``calls`` calls."""
+    fn()
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        for _ in range(calls):
+            fn()
+        times.append((time.perf_counter() - start) / calls * 1e6)
+    return {"median_us": statistics.median(times), "best_us": min(times)}
+
+
+def machine() -> dict[str, Any]:
+    """CPU, cores, load and versions of this run."""
+    cpu = platform.processor() or "unknown"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {
+        "cpu": cpu,
+        "cores": os.cpu_count(),
+        "load_average_at_start": list(os.getloadavg()),
+        "python": platform.python_version(),
+        "pinocchio": pin.__version__,
+        "numpy": np.__version__,
+        "date_utc": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC"),
+    }
+
+
+def timing(calls: int) -> dict[str, Any]:
+    """Per-call times of the regressors and the controller step, and the simulation speed."""
+    out: dict[str, Any] = {}
+    for name in ("hubo_arm", "panda"):
+        robot = load_robot(name)
+        model, data = robot.model, robot.model.createData()
+        rng = np.random.default_rng(0)
+        q = rng.uniform(robot.q_lower, robot.q_upper)
+        qd, qd_r, qdd_r = rng.standard_normal((3, robot.nv))
+        entry = {
+            "nv": robot.nv,
+            "fast_regressor": per_call_us(
+                lambda: slotine_li_regressor(model, data, q, qd, qd_r, qdd_r), calls),  # noqa: B023
+            "recursive_regressor": per_call_us(
+                lambda: recursive_slotine_li_regressor(model, data, q, qd, qd_r, qdd_r),  # noqa: B023
+                max(calls // 20, 50)),
+            "pinocchio_joint_torque_regressor": per_call_us(
+                lambda: pin.computeJointTorqueRegressor(model, data, q, qd, qdd_r), calls),  # noqa: B023
+            "pinocchio_aba": per_call_us(lambda: pin.aba(model, data, q, qd, qdd_r), calls),  # noqa: B023
+        }
+        controller = SlotineLiController(model, 1.0, 5.0, 1e-6, robot.parameters(),
+                                         tau_max=robot.tau_max)
+        zeros = np.zeros(robot.nv)
+        entry["controller_step"] = per_call_us(
+            lambda: controller.step(q, qd, zeros, zeros, zeros, 1e-3), calls)  # noqa: B023
+        params = truth_params(robot)
+        base = np.array(params["base_indices"])
+        base_ctrl = SlotineLiController(model, 1.0, 5.0, 1e-6,
+                                        np.array(params["standard_estimate"])[base],
+                                        base_indices=base, tau_max=robot.tau_max)
+        entry["n_base"] = len(base)
+        entry["controller_step_base"] = per_call_us(
+            lambda: base_ctrl.step(q, qd, zeros, zeros, zeros, 1e-3), calls)  # noqa: B023
+        out[name] = entry
+
+    robot = load_robot("hubo_arm")
+    trajectory, _ = default_trajectory(robot)
+    runs = []
+    duration = 5.0
+    for _ in range(3):
+        controller = SlotineLiController(robot.model, 0.05, 5.0, 1e-6, robot.parameters(),
+                                         tau_max=robot.tau_max)
+        start = time.perf_counter()
+        simulate(robot.model, controller, trajectory, duration, dt=1e-3, control_dt=1e-3)
+        runs.append(duration / (time.perf_counter() - start))
+    out["simulation"] = {
+        "robot": "hubo_arm", "duration_s": duration, "integrator": "RK4 1 kHz",
+        "controller": "Slotine-Li 1 kHz, zero-order hold",
+        "real_time_factor_median": statistics.median(runs), "real_time_factor_best": max(runs),
+    }
+    return out
+
+
+def norm_rms(summary: dict[str, Any], key: str) -> float:
+    """Norm over joints of a per-joint RMS entry."""
+    return float(np.linalg.norm(list(summary[key].values())))
+
+
+def window_rms(npz_path: Path, t0: float, t1: float) -> dict[str, float]:
+    """Per-joint RMS tracking error (rad) over [t0, t1] from a control.npz."""
+    data = np.load(npz_path)
+    t = data["t"]
+    e = data["q"] - data["q_d"]
+    mask = (t >= t0) & (t <= t1)
+    names = [str(x) for x in data["joint_names"]]
+    return {n: float(v) for n, v in zip(names, np.sqrt(np.mean(e[mask] ** 2, axis=0)),
+                                        strict=True)}
+
+
+def scenario_row(summary: dict[str, Any]) -> dict[str, Any]:
+    """The numbers of one run reported in the tables."""
+    return {
+        "convergence_time": summary["convergence_time"],
+        "sliding_convergence_time": summary["sliding_convergence_time"],
+        "tracking_rms_first_s_norm": norm_rms(summary, "tracking_rms_first_s"),
+        "tracking_rms_last_s_norm": norm_rms(summary, "tracking_rms_last_s"),
+        "tracking_rms_last_s": summary["tracking_rms_last_s"],
+        "peak_torque": summary["peak_torque"],
+        "rms_torque": summary["rms_torque"],
+        "saturation_total": summary["saturation_total"],
+        "parameter_error": summary["parameter_error"],
+        "kd": summary["settings"]["kd"],
+        "real_time_factor": summary["timing"]["real_time_factor"],
+    }
+
+
+def scenarios(out: Path, duration: float) -> dict[str, Any]:
+    """Scenario 1 (identified vs zero start) and 2 (0.5 kg payload at mid-run)."""
+    robot = load_robot("hubo_arm")
+    params_path = out / "params_truth_projection.json"
+    atomic_write_json(params_path, truth_params(robot))
+    names = robot.joint_names
+    result: dict[str, Any] = {"params": "true parameters projected on the base "
+                              "(stand-in for hubo-arm identify)"}
+    lam5 = np.full(robot.nv, 5.0)
+
+    def run(tag: str, **kwargs: Any) -> tuple[dict[str, Any], Path]:
+        folder = out / tag
+        summary = run_control(robot, params_path=params_path, duration=duration, seed=0,
+                              out_dir=folder, plots=False, **kwargs)
+        print(f"  {tag}: last-second RMS norm {norm_rms(summary, 'tracking_rms_last_s'):.4f} rad")
+        return summary, folder / "control.npz"
+
+    # Scenario 1: the paper's setting (eq. 62, paper gains with K_D capped, P = 1e-6, q(0) = 0)
+    s1: dict[str, Any] = {}
+    for variant, extra in (("paper_gains", {}), ("lambda5_P1e-3", {"lam": lam5, "gamma": 1e-3})):
+        rows, npz = {}, {}
+        for init in ("identified", "zero"):
+            summary, path = run(f"s1_{variant}_{init}", init=init, **extra)
+            rows[init], npz[init] = scenario_row(summary), np.load(path)
+        plot_torque_comparison({f"{k} start": v for k, v in npz.items()},
+                               out / f"s1_{variant}_torques.png", names, robot.tau_max)
+        plot_error_comparison({f"{k} start": v for k, v in npz.items()},
+                              out / f"s1_{variant}_errors.png", names)
+        s1[variant] = rows
+    result["scenario1"] = s1
+
+    # Scenario 2: 0.5 kg at the palm at mid-run, starting on the trajectory
+    t_pay = duration / 2
+    s2: dict[str, Any] = {}
+    for variant, extra, gamma in (("paper_gains", {}, None),
+                                  ("lambda5", {"lam": lam5}, 1e-3)):
+        rows, npz = {}, {}
+        cases = {
+            f"adaptive (P={gamma or 1e-6:g})": {"init": "identified", "gamma": gamma},
+            "fixed identified": {"init": "identified", "adapt": False},
+            "PD": {"init": "zero", "adapt": False},
+        }
+        for label, kw in cases.items():
+            tag = f"s2_{variant}_" + label.split()[0]
+            summary, path = run(tag, payload=(0.5, t_pay), start="desired", **extra, **kw)
+            row = scenario_row(summary)
+            after = window_rms(path, t_pay, duration)
+            before = window_rms(path, t_pay - 2.0, t_pay)
+            row["tracking_rms_after_payload_norm"] = float(np.linalg.norm(list(after.values())))
+            row["tracking_rms_2s_before_payload_norm"] = float(
+                np.linalg.norm(list(before.values())))
+            rows[label], npz[label] = row, np.load(path)
+        plot_torque_comparison(npz, out / f"s2_{variant}_torques.png", names, robot.tau_max)
+        plot_error_comparison(npz, out / f"s2_{variant}_errors.png", names)
+        s2[variant] = rows
+    result["scenario2"] = s2
+    result["payload"] = {"mass_kg": 0.5, "time_s": t_pay, "frame": robot.tool_frame}
+    result["duration_s"] = duration
+    return result
+
+
+def fmt(x: Any, digits: int = 3) -> str:
+    if x is None:
+        return "never"
+    return f"{x:.{digits}g}"
+
+
+def markdown(res: dict[str, Any]) -> str:
+    """The benchmark report."""
+    m, tm = res["machine"], res["timing"]
+    lines = [
+        "# Control benchmark",
+        "",
+        f"Run {m['date_utc']} on {m['cpu']} ({m['cores']} cores, load average at start "
+        f"{', '.join(f'{x:.2f}' for x in m['load_average_at_start'])}), Python {m['python']}, "
+        f"Pinocchio {m['pinocchio']}, numpy {m['numpy']}. Produced by "
+        "`scripts/bench_control.py`; raw numbers in `control.json`. Times from Python, median "
+        "(best) of 5 batches; the machine was shared with other jobs, so medians are noisy.",
+        "",
+        "## Speed (per call, us)",
+        "",
+        "| | HUBO (6 DOF) | panda (7 DOF) | target |",
+        "|---|---|---|---|",
+    ]
+    rows = [
+        ("fast Slotine-Li regressor", "fast_regressor", "< 15"),
+        ("recursive regressor (numpy)", "recursive_regressor", "-"),
+        ("controller step, standard (10 n params)", "controller_step", "< 30"),
+        ("controller step, base params", "controller_step_base", "-"),
+        ("pinocchio computeJointTorqueRegressor", "pinocchio_joint_torque_regressor", "-"),
+        ("pinocchio aba", "pinocchio_aba", "-"),
+    ]
+    for label, key, target in rows:
+        cells = [f"{tm[r][key]['median_us']:.1f} ({tm[r][key]['best_us']:.1f})"
+                 for r in ("hubo_arm", "panda")]
+        lines.append(f"| {label} | {cells[0]} | {cells[1]} | {target} |")
+    sim = tm["simulation"]
+    lines += [
+        "",
+        f"Closed loop, HUBO, {sim['integrator']}, {sim['controller']}: "
+        f"**{sim['real_time_factor_median']:.1f}x** real time (median of 3 runs of "
+        f"{sim['duration_s']:g} s; best {sim['real_time_factor_best']:.1f}x; target >= 20x).",
+        f"Base parameters: HUBO {tm['hubo_arm']['n_base']}, panda {tm['panda']['n_base']}.",
+        "",
+    ]
+    if "scenarios" in res:
+        sc = res["scenarios"]
+        lines += [
+            "## Scenario 1: identified vs zero initial parameters",
+            "",
+            f"HUBO, {sc['duration_s']:g} s, desired trajectory = the paper's eq. 62 fitted into "
+            "the joint limits (LSR, LEP, LWP amplitudes reduced), q(0) = 0 as in the paper, "
+            "1 kHz controller with zero-order hold, RK4 at 1 kHz. 'Identified' = "
+            f"{sc['params']}. Convergence: ||q - q_d|| < 0.1 rad for good; "
+            "sliding: ||s|| < 1 rad/s for good.",
+            "",
+            "| gains | start | convergence (s) | sliding conv. (s) | RMS 1st s (rad) | "
+            "RMS last s (rad) | peak torque (N m) | RMS torque (N m) | saturated samples |",
+            "|---|---|---|---|---|---|---|---|---|",
+        ]
+        for variant, rows_ in sc["scenario1"].items():
+            for init, row in rows_.items():
+                lines.append(
+                    f"| {variant} | {init} | {fmt(row['convergence_time'])} | "
+                    f"{fmt(row['sliding_convergence_time'])} | "
+                    f"{row['tracking_rms_first_s_norm']:.3f} | "
+                    f"{row['tracking_rms_last_s_norm']:.4f} | "
+                    f"{max(row['peak_torque'].values()):.2f} | "
+                    f"{np.linalg.norm(list(row['rms_torque'].values())):.2f} | "
+                    f"{row['saturation_total']} |")
+        lines += [
+            "",
+            "RMS values are norms over the 6 joints; peak torque the largest over joints.",
+            "",
+            "## Scenario 2: 0.5 kg grasped at the palm at mid-run",
+            "",
+            f"Same robot and trajectory, starting on the trajectory, payload at t = "
+            f"{sc['payload']['time_s']:g} s.",
+            "",
+            "| gains | controller | RMS 2 s before (rad) | RMS after payload (rad) | "
+            "RMS last s (rad) | peak torque (N m) | model error at end (N m) |",
+            "|---|---|---|---|---|---|---|",
+        ]
+        for variant, rows_ in sc["scenario2"].items():
+            for label, row in rows_.items():
+                lines.append(
+                    f"| {variant} | {label} | {row['tracking_rms_2s_before_payload_norm']:.4f} | "
+                    f"{row['tracking_rms_after_payload_norm']:.4f} | "
+                    f"{row['tracking_rms_last_s_norm']:.4f} | "
+                    f"{max(row['peak_torque'].values()):.2f} | "
+                    f"{row['parameter_error']['final']:.4f} |")
+        lines += [
+            "",
+            "Model error at end: RMS of Y (theta_hat - theta_plant) over 50 random states, "
+            "against the plant with the payload.",
+            "",
+        ]
+    return "\n".join(lines) + "\n"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="speed only, fewer calls")
+    parser.add_argument("--duration", type=float, default=20.0, help="scenario length, s")
+    parser.add_argument("--out", default="/tmp/bench_control", help="folder for the runs")
+    args = parser.parse_args()
+    out = Path(args.out)
+    res: dict[str, Any] = {"machine": machine()}
+    print("timing ...")
+    res["timing"] = timing(500 if args.quick else 3000)
+    if not args.quick:
+        print("scenarios ...")
+        res["scenarios"] = scenarios(out, args.duration)
+    docs = ROOT / "docs" / "benchmarks"
+    atomic_write_json(docs / "control.json", to_jsonable(res))
+    atomic_write_text(docs / "control.md", markdown(res))
+    print(f"wrote {docs / 'control.md'} and {docs / 'control.json'}; runs in {out}")
+
+
+if __name__ == "__main__":
+    main()

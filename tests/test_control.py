@@ -1,0 +1,273 @@
+"""Control stage: Slotine-Li regressors, controller, closed-loop simulation, stage and CLI."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from control import (
+    Sinusoid,
+    SlotineLiController,
+    recursive_slotine_li_regressor,
+    simulate,
+    slotine_li_regressor,
+)
+from control.recursive_regressor import (
+    forward_pass,
+    recursive_torque,
+    recursive_transpose_product,
+)
+from control.simulation import Payload, with_point_mass
+from control.trajectories import fit_sinusoid_to_limits
+from hubo_arm.cli import main
+from hubo_arm.stages.control import parse_payload, run_control, truth_params
+from identification.atomic import atomic_write_json
+from tests.conftest import run_cli
+
+REGRESSORS = [slotine_li_regressor, recursive_slotine_li_regressor]
+
+
+def full_mass_matrix(model: pin.Model, data: pin.Data, q: np.ndarray) -> np.ndarray:
+    m = pin.crba(model, data, q)
+    return np.triu(m) + np.triu(m, 1).T
+
+
+def random_state(robot, rng):
+    q = rng.uniform(robot.q_lower, robot.q_upper)
+    return q, *(2.0 * rng.standard_normal((3, robot.nv)))
+
+
+@pytest.fixture(params=["hubo", "panda"])
+def robot(request):
+    return request.getfixturevalue(request.param)
+
+
+@pytest.mark.parametrize("regressor", REGRESSORS, ids=["fast", "recursive"])
+def test_regressor_matches_crba_coriolis_gravity(robot, regressor):
+    model, data = robot.model, robot.model.createData()
+    theta = robot.parameters()
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        q, qd, qd_r, qdd_r = random_state(robot, rng)
+        y = regressor(model, data, q, qd, qd_r, qdd_r)
+        assert y.shape == (robot.nv, 10 * robot.nv)
+        m = full_mass_matrix(model, data, q)
+        c = pin.computeCoriolisMatrix(model, data, q, qd)
+        g = pin.computeGeneralizedGravity(model, data, q)
+        expected = m @ qdd_r + c @ qd_r + g
+        np.testing.assert_allclose(y @ theta, expected, rtol=0, atol=1e-10)
+        # also for other parameter vectors (Y itself, not only its product with the truth)
+        other = theta * rng.uniform(0.5, 1.5, theta.shape)
+        model2 = model.copy()
+        for j in range(1, model.njoints):
+            model2.inertias[j] = pin.Inertia.FromDynamicParameters(other[10 * (j - 1): 10 * j])
+        data2 = model2.createData()
+        expected2 = (full_mass_matrix(model2, data2, q) @ qdd_r
+                     + pin.computeCoriolisMatrix(model2, data2, q, qd) @ qd_r
+                     + pin.computeGeneralizedGravity(model2, data2, q))
+        np.testing.assert_allclose(y @ other, expected2, rtol=0, atol=1e-10)
+
+
+def test_fast_and_recursive_regressors_agree_and_recursions_are_consistent(robot):
+    model, data = robot.model, robot.model.createData()
+    rng = np.random.default_rng(5)
+    q, qd, qd_r, qdd_r = random_state(robot, rng)
+    y = slotine_li_regressor(model, data, q, qd, qd_r, qdd_r)
+    np.testing.assert_allclose(recursive_slotine_li_regressor(model, data, q, qd, qd_r, qdd_r),
+                               y, rtol=0, atol=1e-10)
+    rec = forward_pass(model, data, q, qd, qd_r, qdd_r)
+    theta, s = robot.parameters(), rng.standard_normal(robot.nv)
+    np.testing.assert_allclose(recursive_torque(rec, theta), y @ theta, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(recursive_transpose_product(rec, s), y.T @ s, rtol=0, atol=1e-10)
+
+
+@pytest.mark.parametrize("regressor", REGRESSORS, ids=["fast", "recursive"])
+def test_coriolis_of_the_regressor_makes_mdot_minus_2c_skew(robot, regressor):
+    model, data = robot.model, robot.model.createData()
+    theta = robot.parameters()
+    rng = np.random.default_rng(11)
+    n = robot.nv
+    for _ in range(3):
+        q, qd, _, _ = random_state(robot, rng)
+        g = pin.computeGeneralizedGravity(model, data, q)
+        zero = np.zeros(n)
+        c = np.column_stack(
+            [regressor(model, data, q, qd, e, zero) @ theta - g for e in np.eye(n)]
+        )
+        h = 1e-6
+        m_dot = (full_mass_matrix(model, data, q + h * qd)
+                 - full_mass_matrix(model, data, q - h * qd)) / (2 * h)
+        n_mat = m_dot - 2 * c
+        scale = max(1.0, np.abs(m_dot).max())
+        assert np.abs(n_mat + n_mat.T).max() < 1e-6 * scale
+        # and it is not trivially skew: C is not zero
+        assert np.abs(c).max() > 1e-3
+
+
+def test_exact_parameters_without_adaptation_track_at_integration_precision(hubo):
+    n = hubo.nv
+    traj = Sinusoid(0.5 * (hubo.q_exc_lower + hubo.q_exc_upper), 0.3 * np.ones(n), 2.0)
+    controller = SlotineLiController(hubo.model, 0.2, 3.0, 0.0, hubo.parameters(), adapt=False)
+    result = simulate(hubo.model, controller, traj, 1.0, dt=1e-3, control_dt=None)
+    assert np.abs(result.q - result.q_d).max() < 1e-8
+    assert np.abs(result.qd - result.qd_d).max() < 1e-7
+    # the same controller with wrong parameters does not track that well (the test can fail)
+    wrong = SlotineLiController(hubo.model, 0.2, 3.0, 0.0, 0.8 * hubo.parameters(), adapt=False)
+    result = simulate(hubo.model, wrong, traj, 1.0, dt=1e-3, control_dt=None)
+    assert np.abs(result.q - result.q_d).max() > 1e-4
+
+
+def test_lyapunov_function_does_not_increase(hubo):
+    model, data = hubo.model, hubo.model.createData()
+    n = hubo.nv
+    truth = hubo.parameters()
+    rng = np.random.default_rng(2)
+    theta0 = truth * (1.0 + 0.3 * rng.standard_normal(truth.shape))
+    gamma = 0.05
+    traj = Sinusoid(0.5 * (hubo.q_exc_lower + hubo.q_exc_upper), 0.3 * np.ones(n), 2.0)
+    controller = SlotineLiController(model, 0.2, 2.0, gamma, theta0)  # no tau_max: unsaturated
+    result = simulate(model, controller, traj, 1.5, dt=1e-3, control_dt=None,
+                      q0=traj(0.0)[0] + 0.1)
+    values = []
+    for k in range(0, len(result.t), 5):
+        s = result.s[k]
+        err = result.theta_hat[k] - truth
+        values.append(0.5 * s @ full_mass_matrix(model, data, result.q[k]) @ s
+                      + 0.5 * err @ err / gamma)
+    values = np.array(values)
+    assert np.diff(values).max() <= 1e-9 * values[0]
+    assert values[-1] < values[0]  # and it really decreases (-s^T K_D s)
+
+
+def test_sampled_controller_base_coordinates_equal_standard(hubo):
+    params = truth_params(hubo)
+    base = np.array(params["base_indices"])
+    estimate = np.array(params["standard_estimate"])
+    ctrl_std = SlotineLiController(hubo.model, 0.1, 2.0, 1e-6, estimate)
+    ctrl_base = SlotineLiController(hubo.model, 0.1, 2.0, 1e-6, estimate[base],
+                                    base_indices=base)
+    rng = np.random.default_rng(4)
+    q, qd, q_d, qd_d = (rng.uniform(-1, 1, hubo.nv) for _ in range(4))
+    qdd_d = rng.uniform(-1, 1, hubo.nv)
+    tau_std, _ = ctrl_std.step(q, qd, q_d, qd_d, qdd_d, 1e-3)
+    tau_base, _ = ctrl_base.step(q, qd, q_d, qd_d, qdd_d, 1e-3)
+    np.testing.assert_allclose(tau_base, tau_std, atol=1e-10)
+    # the base estimate predicts the true torque (same null space as the truth)
+    tau_true, _ = SlotineLiController(hubo.model, 0.1, 2.0, 0.0, hubo.parameters()).step(
+        q, qd, q_d, qd_d, qdd_d, 1e-3)
+    np.testing.assert_allclose(tau_base, tau_true, atol=1e-8)
+    # step() and law() agree
+    ctrl_std.theta_hat = estimate.copy()
+    tau_law, theta_dot, _ = ctrl_std.law(q, qd, q_d, qd_d, qdd_d)
+    np.testing.assert_allclose(ctrl_std.step(q, qd, q_d, qd_d, qdd_d, 1e-3)[0], tau_law,
+                               atol=1e-12)
+    np.testing.assert_allclose(ctrl_std.theta_hat, estimate + 1e-3 * theta_dot, atol=1e-15)
+
+
+def test_saturation_is_counted_and_applied(hubo):
+    controller = SlotineLiController(hubo.model, 50.0, 1.0, 0.0, np.zeros(60),
+                                     tau_max=hubo.tau_max, adapt=False)
+    q = np.zeros(hubo.nv)
+    tau, _ = controller.step(q, np.full(hubo.nv, 10.0), q, q, q, 1e-3)
+    np.testing.assert_allclose(np.abs(tau), hubo.tau_max)
+    assert controller.saturation_count.tolist() == [1] * hubo.nv
+
+
+def test_payload_adds_mass_at_the_tool(hubo):
+    frame = hubo.model.frames[hubo.tool_frame_id()]
+    payload = Payload(0.5, 1.0, np.array(frame.placement.translation), int(frame.parentJoint))
+    loaded = with_point_mass(hubo.model, payload)
+    jid = int(frame.parentJoint)
+    assert loaded.inertias[jid].mass == pytest.approx(hubo.model.inertias[jid].mass + 0.5)
+    q = np.zeros(hubo.nv)
+    g0 = pin.computeGeneralizedGravity(hubo.model, hubo.model.createData(), q)
+    g1 = pin.computeGeneralizedGravity(loaded, loaded.createData(), q)
+    assert np.abs(g1 - g0).max() > 0.1
+
+
+def test_eq62_is_fitted_into_the_limits_and_reported(hubo):
+    from hubo_arm.paper import eq62_trajectory
+
+    offset, amplitude, omega = eq62_trajectory()
+    fit = fit_sinusoid_to_limits(offset, amplitude, omega, hubo.q_lower, hubo.q_upper,
+                                 hubo.v_max)
+    q, qd, _ = fit.trajectory(np.linspace(0, 2 * np.pi / omega, 400))
+    assert np.all(q >= hubo.q_lower) and np.all(q <= hubo.q_upper)
+    assert np.all(np.abs(qd) <= hubo.v_max + 1e-12)
+    clipped = {row["joint"] for row in fit.report(hubo.joint_names)}
+    assert "LEP" in clipped  # -22.5 +- 75 deg does not fit in -133 .. 14 deg
+    assert "LSP" not in clipped
+
+
+def test_identified_start_converges_faster_than_zero_start(hubo, tmp_path):
+    params_path = tmp_path / "params.json"
+    atomic_write_json(params_path, truth_params(hubo))
+    runs = {}
+    for init in ("identified", "zero"):
+        runs[init] = run_control(hubo, params_path=params_path, init=init, duration=3.0,
+                                 out_dir=tmp_path / init, plots=False)
+    ident, zero = runs["identified"], runs["zero"]
+    assert ident["settings"]["trajectory"]["kind"] == "paper eq. 62"
+    assert ident["settings"]["trajectory"]["clipped_to_limits"]
+    assert ident["sliding_convergence_time"] is not None
+    assert ident["sliding_convergence_time"] < 1.0
+    assert zero["sliding_convergence_time"] is None
+    last = lambda run: np.linalg.norm(list(run["tracking_rms_last_s"].values()))  # noqa: E731
+    assert last(ident) < 0.75 * last(zero)
+    assert max(ident["peak_torque"].values()) <= max(zero["peak_torque"].values())
+    assert ident["parameter_error"]["initial"] < 1e-8 < zero["parameter_error"]["initial"]
+    data = np.load(tmp_path / "identified" / "control.npz")
+    for key in ("t", "q", "q_d", "qd", "tau", "theta_hat", "s"):
+        assert np.all(np.isfinite(data[key]))
+    summary = json.loads((tmp_path / "identified" / "summary.json").read_text())
+    assert set(summary["tracking_rms_first_s"]) == set(hubo.joint_names)
+
+
+def test_diverging_simulation_stops_with_a_clear_message_and_writes_nothing(hubo, tmp_path):
+    strong = dataclasses.replace(hubo, tau_max=np.full(hubo.nv, 1e9))
+    out = tmp_path / "run"
+    with pytest.raises(ValueError, match=r"diverged at t = [0-9.]+ s: (LSP|LSR|LSY|LEP|LWY|LWP)"):
+        run_control(strong, init="cad", duration=1.0, kd=np.full(hubo.nv, 100.0),
+                    cap_gains=False, out_dir=out, plots=False)
+    assert not out.exists() or not any(out.iterdir())
+
+
+def test_payload_string():
+    assert parse_payload("0.5@5") == (0.5, 5.0)
+    for bad in ("0.5", "a@1", "-1@2", "1@-2", "1@2@3"):
+        with pytest.raises(ValueError, match="--payload"):
+            parse_payload(bad)
+
+
+def test_cli_smoke(tmp_path):
+    out = tmp_path / "ctl"
+    result = run_cli("control", "--init", "cad", "--duration", "0.3", "--payload", "0.5@0.1",
+                     "--json", "--out", str(out))
+    assert result.returncode == 0, result.stderr
+    summary = json.loads(result.stdout)
+    for key in ("tracking_rms_first_s", "tracking_rms_last_s", "convergence_time",
+                "peak_torque", "rms_torque", "saturation_count", "parameter_error"):
+        assert key in summary
+    assert summary["settings"]["payload"]["mass"] == 0.5
+    assert (out / "control.npz").is_file() and (out / "tracking.png").is_file()
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--payload", "heavy"], "--payload 'heavy'"),
+        (["--init", "identified"], "--init identified needs --params"),
+        (["--params", "missing.json"], "missing.json: parameters file not found"),
+    ],
+)
+def test_cli_bad_input_is_one_line_and_exit_2(tmp_path, capsys, args, message):
+    code = main(["control", "--duration", "0.1", "--out", str(tmp_path / "x"), *args])
+    err = capsys.readouterr().err.strip()
+    assert code == 2
+    assert err.startswith("hubo-arm: error:") and message in err
+    assert len(err.splitlines()) == 1
+    assert not (tmp_path / "x").exists()

@@ -1,0 +1,404 @@
+"""Excite stage: Fourier trajectories, the particle swarm, the excitation problem, the CLI."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from hubo_arm.cli import main as cli_main
+from hubo_arm.robot import load_robot
+from hubo_arm.stages.excite import run_excite, table3_trajectory
+from identification.base_parameters import compute_base_parameters
+from identification.excitation import (
+    ExcitationLimits,
+    ExcitationProblem,
+    criterion_from_gram,
+    criterion_value,
+    optimise_excitation,
+    verify_trajectory,
+)
+from identification.fourier import (
+    FourierTrajectory,
+    centred_offsets,
+    coefficients_from_free,
+    free_from_coefficients,
+    load_trajectory,
+    rest_basis,
+)
+from identification.pso import minimize
+from identification.regressor import observation_matrix
+
+
+@pytest.fixture(scope="module")
+def hubo():
+    return load_robot("hubo_arm")
+
+
+@pytest.fixture(scope="module")
+def hubo_base(hubo):
+    return compute_base_parameters(hubo.model, hubo.q_exc_lower, hubo.q_exc_upper)
+
+
+def random_trajectory(rng, n=3, harmonics=4, omega=0.7):
+    return FourierTrajectory(rng.normal(size=n), rng.normal(size=(harmonics, n)),
+                             rng.normal(size=(harmonics, n)), omega)
+
+
+# --- Fourier series -------------------------------------------------------------------------
+def test_eq18_positions_and_analytic_derivatives_match_finite_differences():
+    rng = np.random.default_rng(1)
+    traj = random_trajectory(rng)
+    t = np.linspace(0.3, 8.0, 57)
+    q, qd, qdd = traj.evaluate(t)
+    # eq. 18 written out term by term for one joint
+    j, w = 1, traj.omega_f
+    expected = traj.q0[j] + sum(
+        traj.a[k, j] / ((k + 1) * w) * np.sin((k + 1) * w * t)
+        - traj.b[k, j] / ((k + 1) * w) * np.cos((k + 1) * w * t) for k in range(traj.harmonics))
+    np.testing.assert_allclose(q[:, j], expected, rtol=0, atol=1e-12)
+    h = 1e-5
+    qp, qdp, _ = traj.evaluate(t + h)
+    qm, qdm, _ = traj.evaluate(t - h)
+    np.testing.assert_allclose(qd, (qp - qm) / (2 * h), rtol=0, atol=1e-7)
+    np.testing.assert_allclose(qdd, (qdp - qdm) / (2 * h), rtol=0, atol=1e-7)
+    assert traj.period == pytest.approx(2 * math.pi / 0.7)
+    assert q.shape == qd.shape == qdd.shape == (57, 3)
+
+
+def test_rest_basis_gives_rest_at_both_ends_and_spans_the_constraint_null_space():
+    rng = np.random.default_rng(2)
+    for harmonics in (2, 3, 5, 8):
+        basis = rest_basis(harmonics)
+        assert basis.shape == (2 * harmonics, 2 * harmonics - 2)
+        np.testing.assert_allclose(basis.T @ basis, np.eye(2 * harmonics - 2), atol=1e-12)
+        n = 4
+        free = rng.normal(size=n * (2 * harmonics - 2))
+        a, b = coefficients_from_free(free, basis, n)
+        traj = FourierTrajectory(np.zeros(n), a, b, 0.2 * np.pi)
+        _, qd, qdd = traj.evaluate(np.array([0.0, traj.period]))
+        np.testing.assert_allclose(qd, 0.0, atol=1e-12)
+        np.testing.assert_allclose(qdd, 0.0, atol=1e-12)
+        np.testing.assert_allclose(free_from_coefficients(a, b, basis), free, atol=1e-12)
+        # but it does move in between
+        _, qd_mid, _ = traj.evaluate(np.linspace(0, traj.period, 50))
+        assert np.abs(qd_mid).max() > 0.1
+    # any rest-to-rest coefficient set is reachable (the basis spans the whole null space)
+    a = rng.normal(size=(5, 1))
+    a -= a.mean()
+    b = rng.normal(size=(5, 1))
+    k = np.arange(1, 6)[:, None]
+    b[0] -= (k * b).sum()
+    basis = rest_basis(5)
+    a2, b2 = coefficients_from_free(free_from_coefficients(a, b, basis), basis, 1)
+    np.testing.assert_allclose(a2, a, atol=1e-12)
+    np.testing.assert_allclose(b2, b, atol=1e-12)
+    with pytest.raises(ValueError, match="harmonics must be >= 2"):
+        rest_basis(1)
+
+
+def test_centred_offsets_put_the_motion_in_the_middle_of_asymmetric_limits():
+    rng = np.random.default_rng(3)
+    traj = random_trajectory(rng)
+    lower, upper = np.array([-1.0, 0.0, -2.6]), np.array([3.0, 3.1, 0.0])
+    t = np.linspace(0, traj.period, 5001)
+    q0 = centred_offsets(traj, lower, upper, t)
+    q, _, _ = FourierTrajectory(q0, traj.a, traj.b, traj.omega_f).evaluate(t)
+    np.testing.assert_allclose(0.5 * (q.max(0) + q.min(0)), 0.5 * (lower + upper), atol=1e-12)
+
+
+def test_trajectory_file_round_trip_and_clear_errors(tmp_path):
+    rng = np.random.default_rng(4)
+    traj = random_trajectory(rng)
+    path = tmp_path / "traj.json"
+    path.write_text(json.dumps({**traj.to_dict(), "joint_names": ["a", "b", "c"]}))
+    loaded, data = load_trajectory(path)
+    np.testing.assert_array_equal(loaded.a, traj.a)
+    np.testing.assert_array_equal(loaded.q0, traj.q0)
+    assert data["joint_names"] == ["a", "b", "c"]
+
+    def broken(change, match):
+        doc = {**traj.to_dict(), **change}
+        for key in [k for k, v in change.items() if v is None]:
+            doc.pop(key)
+        bad = tmp_path / "bad.json"
+        bad.write_text(json.dumps(doc))
+        with pytest.raises(ValueError, match=match) as info:
+            load_trajectory(bad)
+        assert "bad.json" in str(info.value) and "\n" not in str(info.value)
+
+    broken({"b": None}, "missing key 'b'")
+    broken({"a": [[1.0, 2.0]] * 4}, "'a' must be a list of harmonics")
+    broken({"q0": [0.0, float("nan"), 1.0]}, "'q0' has non-finite values")
+    broken({"omega_f": -1.0}, "'omega_f' must be one positive number")
+    broken({"harmonics": 7}, "'harmonics' is 7")
+    (tmp_path / "junk.json").write_text("{not json")
+    with pytest.raises(ValueError, match="junk.json: not valid JSON"):
+        load_trajectory(tmp_path / "junk.json")
+    with pytest.raises(ValueError, match="trajectory file not found"):
+        load_trajectory(tmp_path / "missing.json")
+    with pytest.raises(ValueError, match="omega_f must be positive"):
+        FourierTrajectory(np.zeros(2), np.zeros((2, 2)), np.zeros((2, 2)), 0.0)
+
+
+# --- particle swarm ------------------------------------------------------------------------
+def test_pso_finds_the_minimum_of_the_sphere_and_rosenbrock():
+    sphere = minimize(lambda x: (x**2).sum(axis=1), -5 * np.ones(6), 5 * np.ones(6),
+                      vectorized=True, max_iterations=300, stagnation_iterations=None, rng=1)
+    assert sphere.value < 1e-8
+    np.testing.assert_allclose(sphere.x, 0.0, atol=1e-4)
+
+    def rosenbrock(x):
+        return 100.0 * (x[1] - x[0] ** 2) ** 2 + (1.0 - x[0]) ** 2
+
+    ros = minimize(rosenbrock, [-2.0, -1.0], [2.0, 3.0], max_iterations=400,
+                   stagnation_iterations=None, rng=2)
+    assert ros.value < 1e-6
+    np.testing.assert_allclose(ros.x, [1.0, 1.0], atol=1e-3)
+    assert len(ros.history_value) == ros.iterations + 1
+    assert all(b <= a for a, b in zip(ros.history_value, ros.history_value[1:], strict=False))
+
+
+def test_pso_repeats_exactly_with_the_same_seed_and_stays_in_bounds():
+    seen = []
+
+    def shifted(x):
+        seen.append(x.copy())
+        return ((x - 0.3) ** 2).sum(axis=1) + np.sin(5 * x).sum(axis=1)
+
+    lower, upper = -np.ones(4), 2 * np.ones(4)
+    runs = [minimize(shifted, lower, upper, vectorized=True, max_iterations=40,
+                     particles=20, rng=np.random.default_rng(7)) for _ in range(2)]
+    assert runs[0].history_value == runs[1].history_value
+    np.testing.assert_array_equal(runs[0].x, runs[1].x)
+    other = minimize(shifted, lower, upper, vectorized=True, max_iterations=40,
+                     particles=20, rng=8)
+    assert other.history_value != runs[0].history_value
+    points = np.concatenate(seen)
+    assert np.all(points >= lower) and np.all(points <= upper)
+    assert runs[0].evaluations == 20 * (runs[0].iterations + 1)
+
+
+def test_pso_feasible_first_constraints_target_and_stagnation():
+    # minimise x0^2 + x1^2 subject to x0 >= 1 (optimum (1, 0) on the constraint)
+    calls = []
+
+    def objective(x):
+        calls.append(1)
+        return float(x[0] ** 2 + x[1] ** 2), max(0.0, 1.0 - x[0])
+
+    res = minimize(objective, [-3, -3], [3, 3], max_iterations=300, rng=0,
+                   stagnation_iterations=None)
+    assert res.feasible and res.violation == 0.0
+    np.testing.assert_allclose(res.x, [1.0, 0.0], atol=1e-3)
+    assert len(calls) == res.evaluations
+    # the progress callback sees every iteration; the target stops early
+    states = []
+    hit = minimize(lambda x: float((x**2).sum()), -np.ones(3), np.ones(3), target=1e-2,
+                   max_iterations=500, rng=0, progress=states.append)
+    assert hit.stop_reason == "target" and hit.value <= 1e-2 and hit.iterations < 500
+    assert [s.iteration for s in states] == list(range(hit.iterations + 1))
+    assert hit.evaluations_to_target == hit.evaluations
+    flat = minimize(lambda x: 1.0, -np.ones(2), np.ones(2), max_iterations=500,
+                    stagnation_iterations=10, rng=0)
+    assert flat.stop_reason == "stagnation" and flat.iterations == 10
+    # an impossible constraint: the swarm reports the least violating point
+    never = minimize(lambda x: (0.0, 1.0 + float(abs(x[0]))), -np.ones(2), np.ones(2),
+                     max_iterations=50, rng=0)
+    assert not never.feasible and never.violation >= 1.0
+    with pytest.raises(ValueError, match="empty search space"):
+        minimize(lambda x: 0.0, [0.0, 1.0], [1.0, 1.0])
+
+
+# --- excitation problem --------------------------------------------------------------------
+def hubo_limits(robot, accel=10.0, tau=None):
+    return ExcitationLimits.build(robot.nv, robot.q_exc_lower, robot.q_exc_upper, robot.v_max,
+                                  robot.tau_max if tau is None else tau, accel,
+                                  robot.joint_names)
+
+
+def test_problem_criterion_and_torques_match_independent_computations(hubo, hubo_base):
+    model = pin.Model(hubo.model)
+    model.armature[:] = 0.02  # rnea includes it; the problem must too
+    problem = ExcitationProblem(model, hubo_limits(hubo), base=hubo_base, n_samples=60)
+    z = problem.initial_swarm(3, np.random.default_rng(0))
+    values, violations = problem(z)
+    traj = problem.trajectory(z[1])
+    q, qd, qdd = traj.evaluate(problem.times)
+    data = model.createData()
+    w = observation_matrix(model, data, q, qd, qdd)
+    wb = hubo_base.base_regressor(w)
+    assert values[1] == pytest.approx(np.linalg.cond(wb), rel=1e-8)
+    tau = np.array([pin.rnea(model, data, q[k], qd[k], qdd[k]) for k in range(len(q))])
+    tau_problem = (w @ problem.theta).reshape(len(q), -1) + problem.armature * qdd
+    np.testing.assert_allclose(tau_problem, tau, atol=1e-10)
+    # the fast (Gram) criteria agree with the SVD ones
+    for name in ("cond", "cond-scaled", "logdet"):
+        assert criterion_from_gram(wb.T @ wb, name, len(q)) == pytest.approx(
+            criterion_value(wb, name, len(q)), rel=1e-7)
+    scaled = wb / np.linalg.norm(wb, axis=0)
+    assert criterion_value(wb, "cond-scaled", len(q)) == pytest.approx(np.linalg.cond(scaled))
+    sign, logdet = np.linalg.slogdet(wb.T @ wb / len(q))
+    assert criterion_value(wb, "logdet", len(q)) == pytest.approx(-logdet)
+    # the initial swarm meets the kinematic limits; centring puts the motion mid-range
+    _, qq, _, _ = problem.kinematics(z)
+    np.testing.assert_allclose(0.5 * (qq.max(1) + qq.min(1)),
+                               np.broadcast_to(problem._centre, (3, 6)), atol=1e-12)
+
+
+def test_constraint_checks_catch_violations(hubo, hubo_base):
+    limits = hubo_limits(hubo)
+    problem = ExcitationProblem(hubo.model, limits, base=hubo_base, n_samples=100)
+    z = problem.initial_swarm(1, np.random.default_rng(1))
+    _, ok = problem(z)
+    assert ok[0] == 0.0
+    _, big = problem(3.0 * z)  # three times the motion breaks the position range
+    assert big[0] > 0
+    traj = problem.trajectory(3.0 * z[0])
+    report = verify_trajectory(hubo.model, traj, limits, 1000.0, hubo.joint_names)
+    assert not report["feasible"]
+    kinds = {v["constraint"] for v in report["violations"]}
+    assert kinds & {"position_lower", "position_upper"}
+    # a velocity limit below the motion's peak is caught on that joint only
+    fine = problem.trajectory(z[0])
+    peak = verify_trajectory(hubo.model, fine, limits, 1000.0)["peaks"]["velocity"]
+    v_max = limits.v_max.copy()
+    v_max[2] = 0.9 * peak[2]
+    tight = ExcitationLimits.build(6, limits.q_lower, limits.q_upper, v_max, limits.tau_max,
+                                   limits.a_max, hubo.joint_names)
+    report = verify_trajectory(hubo.model, fine, tight, 1000.0, hubo.joint_names)
+    assert [(v["joint"], v["constraint"]) for v in report["violations"]] == [("LSY", "velocity")]
+    _, viol = ExcitationProblem(hubo.model, tight, base=hubo_base, n_samples=100)(z)
+    assert viol[0] > 0
+    # torques: a limit below the gravity load of the shoulder
+    low_tau = ExcitationLimits.build(6, limits.q_lower, limits.q_upper, limits.v_max,
+                                     np.full(6, 0.05), limits.a_max, hubo.joint_names)
+    _, viol = ExcitationProblem(hubo.model, low_tau, base=hubo_base, n_samples=100)(z)
+    assert viol[0] > 0
+    report = verify_trajectory(hubo.model, fine, low_tau, 1000.0, hubo.joint_names)
+    assert "torque" in {v["constraint"] for v in report["violations"]}
+    assert report["rest"]["qd_start"] < 1e-12 and report["rest"]["qdd_end"] < 1e-12
+
+
+def test_optimised_hubo_trajectory_meets_target_and_every_limit(hubo, hubo_base):
+    result = optimise_excitation(
+        hubo.model, hubo.q_exc_lower, hubo.q_exc_upper, hubo.v_max, hubo.tau_max,
+        particles=16, iterations=25, target=20.0, seed=3, base=hubo_base,
+        joint_names=hubo.joint_names)
+    assert result.target_reached and result.criterion_value < 20.0 < 130.0
+    assert result.feasible
+    for name, margin in result.margins["margins"].items():
+        assert min(margin) >= 0.0, name
+    assert result.margins["rate_hz"] >= 1000.0
+    # independent check on a dense 1 kHz grid with Pinocchio's rnea
+    traj = result.trajectory
+    t = np.linspace(0.0, traj.period, 10001)
+    q, qd, qdd = traj.evaluate(t)
+    assert np.all(q >= hubo.q_exc_lower) and np.all(q <= hubo.q_exc_upper)
+    assert np.all(np.abs(qd) <= hubo.v_max) and np.all(np.abs(qdd) <= 10.0)
+    data = hubo.model.createData()
+    tau = np.array([pin.rnea(hubo.model, data, q[k], qd[k], qdd[k]) for k in range(0, 10001, 7)])
+    assert np.all(np.abs(tau) <= hubo.tau_max)
+    np.testing.assert_allclose(qd[[0, -1]], 0.0, atol=1e-12)
+    np.testing.assert_allclose(qdd[[0, -1]], 0.0, atol=1e-12)
+    # the reported criterion is the plain condition number of the base regressor (eq. 19)
+    ts = np.linspace(0.0, traj.period, 200, endpoint=False)
+    w = observation_matrix(hubo.model, data, *traj.evaluate(ts))
+    assert result.criterion_value == pytest.approx(np.linalg.cond(hubo_base.base_regressor(w)))
+    finite = [v for v in result.history if math.isfinite(v)]
+    assert finite[-1] < finite[0]  # the swarm improved on its initial best
+
+
+@pytest.mark.parametrize("criterion", ["cond-scaled", "logdet"])
+def test_other_criteria_optimise_and_are_reported_by_svd(hubo, hubo_base, criterion):
+    result = optimise_excitation(
+        hubo.model, hubo.q_exc_lower, hubo.q_exc_upper, hubo.v_max, hubo.tau_max,
+        particles=8, iterations=4, criterion=criterion, seed=0, base=hubo_base)
+    assert result.feasible and result.criterion == criterion
+    traj = result.trajectory
+    ts = np.linspace(0.0, traj.period, 200, endpoint=False)
+    wb = hubo_base.base_regressor(observation_matrix(hubo.model, hubo.model.createData(),
+                                                     *traj.evaluate(ts)))
+    assert result.criterion_value == pytest.approx(criterion_value(wb, criterion, 200))
+    assert result.history[-1] == pytest.approx(result.criterion_value, rel=1e-6)
+
+
+def test_bad_input_gets_clear_errors(hubo, hubo_base, tmp_path):
+    args = (hubo.model, hubo.q_exc_lower, hubo.q_exc_upper, hubo.v_max, hubo.tau_max)
+    with pytest.raises(ValueError, match="period must be positive"):
+        optimise_excitation(*args, period=0.0, base=hubo_base)
+    with pytest.raises(ValueError, match="period must be positive"):
+        optimise_excitation(*args, period=-3.0, base=hubo_base)
+    with pytest.raises(ValueError, match="harmonics must be an integer >= 1"):
+        optimise_excitation(*args, harmonics=0, base=hubo_base)
+    with pytest.raises(ValueError, match="harmonics must be >= 2"):
+        optimise_excitation(*args, harmonics=1, base=hubo_base)
+    with pytest.raises(ValueError, match="unknown criterion 'aopt'"):
+        optimise_excitation(*args, criterion="aopt", base=hubo_base)
+    upper = hubo.q_exc_upper.copy()
+    upper[3] = hubo.q_exc_lower[3]
+    with pytest.raises(ValueError, match="infeasible limits: LEP position limits are empty"):
+        optimise_excitation(hubo.model, hubo.q_exc_lower, upper, hubo.v_max, hubo.tau_max,
+                            joint_names=hubo.joint_names, base=hubo_base)
+    with pytest.raises(ValueError, match="infeasible limits: .* a_max must be positive"):
+        optimise_excitation(*args, accel_max=0.0, base=hubo_base)
+    # limits no trajectory can meet: the shoulder cannot even hold the arm against gravity
+    weak = load_robot("hubo_arm")
+    weak.tau_max = np.full(6, 0.01)
+    with pytest.raises(ValueError, match="no trajectory meeting every limit .* torque"):
+        run_excite(weak, tmp_path / "t.json", particles=8, iterations=5, plot=False)
+    assert not (tmp_path / "t.json").exists()
+
+
+# --- stage and CLI -------------------------------------------------------------------------
+def test_cli_excite_writes_a_valid_trajectory_file(tmp_path, capsys):
+    out = tmp_path / "traj.json"
+    code = cli_main(["excite", "--particles", "10", "--iterations", "3", "--seed", "1",
+                     "--quiet", "--json", "--out", str(out)])
+    assert code == 0
+    summary = json.loads(capsys.readouterr().out)
+    traj, doc = load_trajectory(out)
+    for key in ("robot", "joint_names", "harmonics", "omega_f", "q0", "a", "b", "criterion",
+                "criterion_value", "margins", "history", "paper_table3", "limits"):
+        assert key in doc, key
+    assert doc["robot"] == "hubo_arm" and len(doc["joint_names"]) == 6
+    assert doc["harmonics"] == 5 and doc["omega_f"] == pytest.approx(0.2 * np.pi)
+    assert np.array(doc["a"]).shape == (5, 6)
+    assert doc["criterion"] == "cond" and doc["criterion_value"] < 130.0
+    assert doc["margins"]["feasible"] and summary["feasible"]
+    assert doc["paper_table3"]["criteria"]["cond"] > 0
+    assert (tmp_path / "traj.png").stat().st_size > 10_000
+    _, qd, qdd = traj.evaluate([0.0, traj.period])
+    np.testing.assert_allclose(qd, 0.0, atol=1e-12)
+    np.testing.assert_allclose(qdd, 0.0, atol=1e-12)
+
+
+def test_paper_table3_preset_is_written_in_chain_order(hubo, tmp_path):
+    from hubo_arm.paper import table3_coefficients
+
+    summary = run_excite(hubo, tmp_path / "t3.json", preset="paper-table3", plot=False)
+    traj, doc = load_trajectory(tmp_path / "t3.json")
+    a, b = table3_coefficients()
+    np.testing.assert_array_equal(traj.a, a)
+    np.testing.assert_array_equal(traj.b, b)
+    assert doc["preset"] == "paper-table3" and doc["rest_to_rest"] is False
+    np.testing.assert_allclose(traj.q0, table3_trajectory(hubo).q0)
+    assert summary["criterion_value"] == pytest.approx(doc["paper_table3"]["criteria"]["cond"])
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--period", "0"], "period must be positive"),
+    (["--harmonics", "0"], "harmonics must be an integer >= 1"),
+    (["--criterion", "foo"], "unknown criterion 'foo'"),
+    (["--preset", "nope"], "unknown preset 'nope'"),
+    (["--accel-limit", "-1"], "acceleration limit must be positive"),
+])
+def test_cli_bad_arguments_give_one_line_and_exit_2(tmp_path, capsys, argv, message):
+    code = cli_main(["excite", "--quiet", *argv, "--out", str(tmp_path / "x.json")])
+    err = capsys.readouterr().err.strip()
+    assert code == 2
+    assert err.startswith("hubo-arm: error:") and message in err and "\n" not in err
+    assert not (tmp_path / "x.json").exists()

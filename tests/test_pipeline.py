@@ -1,0 +1,307 @@
+"""The pipeline end to end (``--quick``): every artefact, and the report's numbers
+parsed back and compared with the stage files they come from."""
+
+from __future__ import annotations
+
+import csv
+import json
+import re
+from html.parser import HTMLParser
+from pathlib import Path
+
+import matplotlib.image as mpimg
+import numpy as np
+import pytest
+
+from hubo_arm.cli import main
+from hubo_arm.pipeline import LAYOUT, run_pipeline
+from hubo_arm.report import CLASS_LABELS
+from hubo_arm.viewer import unpack_commands
+
+REL = 1e-5  # the report prints 6 significant digits
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory, hubo):
+    """One quick pipeline run shared by the tests of this module."""
+    out = tmp_path_factory.mktemp("pipeline")
+    messages: list[str] = []
+    manifest = run_pipeline(hubo, out, quick=True, seed=0, progress=messages.append)
+    return out, manifest, messages
+
+
+def load(out: Path, key: str) -> dict:
+    return json.loads((out / LAYOUT[key]).read_text())
+
+
+def md_tables(text: str) -> dict[str, list[list[str]]]:
+    """Markdown tables by their ``<!-- table: id -->`` marker: rows of cells (header first)."""
+    tables: dict[str, list[list[str]]] = {}
+    lines = text.splitlines()
+    for i, line in enumerate(lines):
+        match = re.fullmatch(r"<!-- table: (\S+) -->", line)
+        if not match:
+            continue
+        rows = []
+        for row in lines[i + 1 :]:
+            if not row.startswith("|"):
+                break
+            if re.fullmatch(r"\|(---\|)+", row):
+                continue
+            cells = re.split(r"(?<!\\)\|", row.strip()[1:-1])
+            rows.append([c.strip().replace("\\|", "|") for c in cells])
+        tables[match.group(1)] = rows
+    return tables
+
+
+class _HtmlTables(HTMLParser):
+    """Tables by id and image sources of an HTML page."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.tables: dict[str, list[list[str]]] = {}
+        self.images: list[str] = []
+        self._table: str | None = None
+        self._cell: list[str] | None = None
+
+    def handle_starttag(self, tag, attrs):
+        attrs = dict(attrs)
+        if tag == "table":
+            self._table = attrs.get("id", f"anonymous-{len(self.tables)}")
+            self.tables[self._table] = []
+        elif tag == "tr" and self._table is not None:
+            self.tables[self._table].append([])
+        elif tag in ("td", "th") and self._table is not None:
+            self._cell = []
+        elif tag == "img":
+            self.images.append(attrs.get("src", ""))
+
+    def handle_endtag(self, tag):
+        if tag in ("td", "th") and self._cell is not None and self._table is not None:
+            self.tables[self._table][-1].append("".join(self._cell).strip())
+            self._cell = None
+        elif tag == "table":
+            self._table = None
+
+    def handle_data(self, data):
+        if self._cell is not None:
+            self._cell.append(data)
+
+
+def number(cell: str) -> float | None:
+    return None if cell == "-" else float(cell)
+
+
+def close(cell: str, value) -> bool:
+    if value is None:
+        return cell == "-"
+    return bool(np.isclose(float(cell), float(value), rtol=REL, atol=0.0))
+
+
+# ----------------------------------------------------------------------------- artefacts
+
+
+def test_every_stage_ran_and_wrote_its_files(run):
+    out, manifest, messages = run
+    stages = manifest["stages"]
+    for name, entry in stages.items():
+        if name == "export":
+            assert entry["status"] == "done" or entry["status"].startswith("skipped")
+        else:
+            assert entry["status"] == "done", (name, entry["status"])
+    assert json.loads((out / LAYOUT["manifest"]).read_text())["stages"].keys() == stages.keys()
+    expected = [k for k in LAYOUT if k != "export" or stages["export"]["status"] == "done"]
+    missing = [LAYOUT[k] for k in expected if not (out / LAYOUT[k]).exists()]
+    assert missing == []
+    assert any("pipeline [1/" in m for m in messages)  # progress is reported
+
+
+def test_trajectory_files_are_loadable_and_within_limits(run, hubo):
+    from identification.fourier import load_trajectory
+
+    out, _, _ = run
+    for key in ("trajectory", "validation_trajectory", "table3"):
+        trajectory, data = load_trajectory(out / LAYOUT[key])
+        assert data["joint_names"] == hubo.joint_names
+        assert data["margins"]["feasible"] in (True, False)
+        if key != "table3":
+            t = np.linspace(0, trajectory.period, 400)
+            q = trajectory.evaluate(t)[0]
+            assert np.all(q >= hubo.q_exc_lower - 1e-9) and np.all(q <= hubo.q_exc_upper + 1e-9)
+    ours = load(out, "trajectory")
+    test = load(out, "validation_trajectory")
+    assert ours["a"] != test["a"]  # the test trajectory is another one
+
+
+def test_data_files_have_the_contract_columns(run, hubo):
+    out, _, _ = run
+    for key in ("excitation_data", "validation_data"):
+        with open(out / LAYOUT[key], newline="") as handle:
+            reader = csv.reader(handle)
+            header = next(reader)
+            rows = [list(map(float, r)) for r in reader]
+        for prefix in ("q_", "tau_"):
+            assert [f"{prefix}{j}" for j in hubo.joint_names] == [
+                h for h in header if h.startswith(prefix)]
+        assert header[0] == "t" and len(rows) > 10
+        assert np.all(np.isfinite(np.array(rows)))
+
+
+def test_params_and_validation_reports_are_consistent(run, hubo):
+    out, _, _ = run
+    params = load(out, "params")
+    assert params["joint_names"] == hubo.joint_names
+    assert len(params["base_parameters"]) == len(params["base_indices"])
+    for key in ("fit_report", "validation_report"):
+        report = load(out, key)
+        assert set(report["joints"]) == set(hubo.joint_names)
+        assert report["overall"]["rms_error"] >= 0
+
+
+def test_control_runs_and_pngs(run, hubo):
+    out, _, _ = run
+    for init in ("identified", "zero"):
+        folder = out / LAYOUT[f"control_{init}"]
+        with np.load(folder / "control.npz") as npz:
+            for key in ("t", "q", "q_d", "qd", "tau", "theta_hat", "s"):
+                assert key in npz.files
+            assert npz["q"].shape == (npz["t"].size, hubo.nv)
+        summary = json.loads((folder / "summary.json").read_text())
+        assert summary["settings"]["init"] == init
+    pngs = sorted(out.rglob("*.png"))
+    assert len(pngs) >= 10
+    for png in pngs:
+        image = mpimg.imread(png)
+        assert image.ndim == 3 and image.shape[0] > 100 and image.shape[1] > 100
+        assert np.ptp(image[..., :3]) > 0.2  # not a blank figure
+
+
+def test_view_pages_animate_the_excitation_and_the_control_run(run, hubo):
+    out, _, _ = run
+    for key in ("view_excitation", "view_control"):
+        commands = unpack_commands((out / LAYOUT[key]).read_text())
+        objects = {c["path"] for c in commands if c["type"] == "set_object"}
+        for geometry in hubo.visual_model.geometryObjects:
+            assert f"/meshcat/pinocchio/visuals/{geometry.name}" in objects
+        animation = [c for c in commands if c["type"] == "set_animation"]
+        assert len(animation) == 1 and len(animation[0]["animations"]) == hubo.visual_model.ngeoms
+
+
+# ----------------------------------------------------------------------------- the report
+
+
+def test_report_condition_numbers_come_from_the_trajectory_files(run):
+    out, _, _ = run
+    rows = md_tables((out / LAYOUT["report_md"]).read_text())["condition-numbers"]
+    by_file = {row[1].strip("`"): row for row in rows[1:]}
+    header = rows[0]
+    value_col = header.index("value (optimisation grid)")
+    for key in ("trajectory", "table3", "validation_trajectory"):
+        row = by_file[LAYOUT[key]]
+        assert close(row[value_col], load(out, key)["criterion_value"]), key
+    # Table III's value is also the one the excite stage computed beside ours.
+    table3 = load(out, "trajectory")["paper_table3"]["criteria"]["cond"]
+    assert close(by_file[LAYOUT["table3"]][value_col], table3)
+
+
+def test_report_base_parameters_come_from_params_json(run):
+    out, _, _ = run
+    params = load(out, "params")
+    rows = md_tables((out / LAYOUT["report_md"]).read_text())["base-parameters"]
+    header, body = rows[0], rows[1:]
+    assert len(body) == len(params["base_parameters"])
+    col = {name: header.index(name) for name in
+           ("name", "class", "expression", "value", "std", "relative std (%)", "true value")}
+    for row, entry in zip(body, params["base_parameters"], strict=True):
+        assert row[col["name"]] == entry["name"]
+        assert row[col["expression"]] == entry["expression"]
+        assert row[col["class"]] == CLASS_LABELS[params["classification"][entry["name"]]]
+        for key, field in (("value", "value"), ("std", "std"),
+                           ("relative std (%)", "relative_std_percent"),
+                           ("true value", "true_value")):
+            assert close(row[col[key]], entry[field]), (entry["name"], key)
+    groups = md_tables((out / LAYOUT["report_md"]).read_text())["classification"]
+    for label, count, columns in groups[1:]:
+        key = next(k for k, v in CLASS_LABELS.items() if v == label)
+        names = [n for n, c in params["classification"].items() if c == key]
+        assert int(count) == len(names)
+        assert (columns.split(", ") if columns else []) == [
+            n for n in params["column_names"] if n in names]
+
+
+def test_report_validation_errors_come_from_the_validation_reports(run):
+    out, _, _ = run
+    tables = md_tables((out / LAYOUT["report_md"]).read_text())
+    for anchor, key in (("validation-fit", "fit_report"),
+                        ("validation-validation", "validation_report")):
+        report = load(out, key)
+        rows = tables[anchor]
+        assert rows[0] == ["joint", "RMS error (N m)", "max error (N m)", "normalised RMS",
+                           "relative error"]
+        for joint, rms, peak, nrms, rel in rows[1:]:
+            metrics = report["overall"] if joint == "all" else report["joints"][joint]
+            assert close(rms, metrics["rms_error"])
+            assert close(peak, metrics["max_error"])
+            assert close(nrms, metrics["normalised_rms"])
+            assert close(rel, metrics["relative_error"])
+        assert len(rows) == len(report["joints"]) + 2
+
+
+def test_report_control_metrics_come_from_the_control_summaries(run, hubo):
+    out, _, _ = run
+    tables = md_tables((out / LAYOUT["report_md"]).read_text())
+    summaries = {init: json.loads((out / LAYOUT[f"control_{init}"] / "summary.json")
+                                  .read_text()) for init in ("identified", "zero")}
+    rows = tables["control-peak_torque"]
+    assert rows[0][1:] == ["identified start", "zero start"]
+    assert [r[0] for r in rows[1:]] == hubo.joint_names
+    for joint, ident, zero in rows[1:]:
+        assert close(ident, summaries["identified"]["peak_torque"][joint])
+        assert close(zero, summaries["zero"]["peak_torque"][joint])
+    scalars = {r[0]: r for r in tables["control"][1:]}
+    for label, field in (("model torque error at start", "initial"),
+                         ("model torque error at end", "final")):
+        assert close(scalars[label][2], summaries["identified"]["parameter_error"][field])
+        assert close(scalars[label][3], summaries["zero"]["parameter_error"][field])
+
+
+def test_report_html_matches_markdown_and_embeds_its_images(run):
+    out, _, _ = run
+    md = (out / LAYOUT["report_md"]).read_text()
+    page = (out / LAYOUT["report_html"]).read_text()
+    parser = _HtmlTables()
+    parser.feed(page)
+    for anchor, rows in md_tables(md).items():
+        assert [[c.strip("`") for c in r] for r in parser.tables[anchor]] == [
+            [c.strip("`") for c in r] for r in rows], anchor
+    linked = re.findall(r"!\[[^\]]*\]\(([^)]+\.png)\)", md)
+    assert linked and len(parser.images) == len(linked)
+    assert all(src.startswith("data:image/png;base64,") for src in parser.images)
+    assert not re.search(r"(src|href)=\"https?:", page)  # nothing fetched from the network
+    for rel in linked:
+        assert (out / rel).is_file()
+
+
+def test_a_stage_reruns_alone_on_the_files_of_the_one_before(run, tmp_path):
+    out, _, _ = run
+    again = tmp_path / "report.json"
+    code = main(["validate", "--params", str(out / LAYOUT["params"]), "--data",
+                 str(out / LAYOUT["validation_data"]), "--out", str(again), "--quiet",
+                 "--plots", str(tmp_path / "plots")])
+    assert code == 0
+    first, second = load(out, "validation_report"), json.loads(again.read_text())
+    assert first["overall"] == second["overall"]
+
+
+def test_pipeline_cli_rejects_an_unknown_robot(tmp_path, capsys):
+    code = main(["pipeline", "--robot", "no_such_robot", "--out", str(tmp_path / "x"),
+                 "--quick"])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1
+    assert err.startswith("hubo-arm: error: unknown robot 'no_such_robot'")
+    assert not (tmp_path / "x").exists()
+    with pytest.raises(SystemExit) as exit_info:
+        main(["pipeline", "--help"])
+    assert exit_info.value.code == 0
+    help_text = capsys.readouterr().out
+    assert "--quick" in help_text and "default: hubo_arm_run" in help_text

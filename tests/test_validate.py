@@ -1,0 +1,120 @@
+"""Stage ``validate``: torque error metrics, report.json, plots, CLI."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from hubo_arm.stages.identify import run_identify
+from hubo_arm.stages.measure import run_measure
+from hubo_arm.stages.validate import run_validate
+from identification.fourier import FourierTrajectory
+from identification.validation import torque_metrics
+from tests.conftest import run_cli
+
+
+def test_metrics_against_hand_computation():
+    measured = np.array([[1.0, 0.0], [-3.0, 0.0], [2.0, 0.0], [0.0, 0.0]])
+    predicted = measured + np.array([[0.1, 0.0], [-0.1, 1e-3], [0.3, 0.0], [0.1, 0.0]])
+    m = torque_metrics(predicted, measured, ["a", "b"])
+    a = m["joints"]["a"]
+    assert a["rms_error"] == pytest.approx(np.sqrt((0.01 + 0.01 + 0.09 + 0.01) / 4))
+    assert a["max_error"] == pytest.approx(0.3)
+    assert a["normalised_rms"] == pytest.approx(a["rms_error"] / np.sqrt(14 / 4))
+    assert a["relative_error"] == pytest.approx(0.3 / 3.0)
+    b = m["joints"]["b"]
+    assert b["max_error"] == pytest.approx(1e-3)
+    assert b["normalised_rms"] is None and b["relative_error"] is None  # zero torque
+    assert m["overall"]["max_error"] == pytest.approx(0.3)
+    with pytest.raises(ValueError, match="differ in shape"):
+        torque_metrics(predicted[:2], measured, ["a", "b"])
+
+
+def _trajectory_file(robot, path, seed: int, amplitude: float) -> None:
+    rng = np.random.default_rng(seed)
+    a = amplitude * rng.standard_normal((5, robot.nv))
+    b = amplitude * rng.standard_normal((5, robot.nv))
+    q0 = 0.5 * (robot.q_exc_lower + robot.q_exc_upper)
+    content = FourierTrajectory(q0, a, b, 2 * np.pi / 10.0).to_dict()
+    path.write_text(json.dumps(content | {"joint_names": robot.joint_names}))
+
+
+@pytest.fixture(scope="module")
+def files(hubo, tmp_path_factory):
+    folder = tmp_path_factory.mktemp("validate")
+    _trajectory_file(hubo, folder / "excite.json", seed=1, amplitude=0.1)
+    _trajectory_file(hubo, folder / "other.json", seed=2, amplitude=0.08)
+    run_measure(hubo, folder / "excite.json", folder / "excite.csv", rate=40.0,
+                with_derivatives=True)
+    run_measure(hubo, folder / "other.json", folder / "other.csv", rate=40.0,
+                with_derivatives=True)
+    run_identify(hubo, folder / "excite.csv", folder / "params.json", method="ridge")
+    return folder
+
+
+def test_noise_free_parameters_predict_another_trajectory(hubo, files, tmp_path):
+    out = tmp_path / "report.json"
+    report = run_validate(hubo, files / "params.json", files / "other.csv", out_path=out,
+                          plot_dir=tmp_path / "plots")
+    assert json.loads(out.read_text()) == report
+    assert report["n_samples"] == 400 and list(report["joints"]) == hubo.joint_names
+    for metrics in report["joints"].values():
+        assert metrics["max_error"] < 1e-9
+    # the prediction is not trivially small: the measured torques are N m
+    peak = max(m["max_error"] / m["relative_error"] for m in report["joints"].values())
+    assert peak > 1.0
+    for path in report["plots"]:
+        assert open(path, "rb").read(8) == b"\x89PNG\r\n\x1a\n"
+
+
+def test_wrong_parameters_show_up_in_the_metrics(hubo, files, tmp_path):
+    params = json.loads((files / "params.json").read_text())
+    theta = np.array(params["standard_estimate"])
+    i = params["base_indices"][0]
+    theta[i] += 0.01  # 0.01 kg m on the first base parameter (mx_1)
+    params["standard_estimate"] = theta.tolist()
+    wrong = tmp_path / "wrong.json"
+    wrong.write_text(json.dumps(params))
+    report = run_validate(hubo, wrong, files / "other.csv")
+    lsp = report["joints"]["LSP"]
+    assert lsp["max_error"] == pytest.approx(0.01 * 9.81, rel=0.05)  # g mx_1 at most
+    assert report["joints"]["LWP"]["max_error"] < 1e-9  # link 1 does not act on the wrist
+    assert report["plots"] == []
+
+
+def test_validate_on_the_identification_data_gives_the_residuals(hubo, files):
+    params = json.loads((files / "params.json").read_text())
+    report = run_validate(None, files / "params.json", files / "excite.csv")
+    rms = [report["joints"][j]["rms_error"] for j in hubo.joint_names]
+    np.testing.assert_allclose(rms, params["residual_rms"], rtol=1e-6, atol=1e-15)
+
+
+def test_bad_params_are_refused(hubo, panda, files, tmp_path):
+    with pytest.raises(ValueError, match="parameters are for joints LSP"):
+        run_validate(panda, files / "params.json", files / "other.csv")
+    params = json.loads((files / "params.json").read_text())
+    del params["standard_estimate"]
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps(params))
+    with pytest.raises(ValueError, match="missing key 'standard_estimate'"):
+        run_validate(hubo, bad, files / "other.csv")
+    params["standard_estimate"] = [0.0] * 5
+    bad.write_text(json.dumps(params))
+    with pytest.raises(ValueError, match="one finite number per column"):
+        run_validate(hubo, bad, files / "other.csv")
+
+
+def test_cli_validate(files, tmp_path):
+    out = tmp_path / "report.json"
+    result = run_cli("validate", "--params", str(files / "params.json"), "--data",
+                     str(files / "other.csv"), "--out", str(out), "--quiet")
+    assert result.returncode == 0, result.stderr
+    assert (tmp_path / "validation_plots" / "torque.png").is_file()
+    assert (tmp_path / "validation_plots" / "torque_error.png").is_file()
+    assert json.loads(out.read_text())["overall"]["max_error"] < 1e-9
+    bad = run_cli("validate", "--params", str(tmp_path / "none.json"), "--data",
+                  str(files / "other.csv"))
+    assert bad.returncode == 2 and bad.stderr.count("\n") == 1
+    assert "parameters file not found" in bad.stderr
