@@ -50,6 +50,23 @@ def slotine_li_regressor(
     plus *= _PLUS_SCALE
     minus = qd - qd_r
     minus *= _MINUS_SCALE
-    y = _torque_regressor(model, data, q, plus, qdd_r) * 2.0
-    y -= _torque_regressor(model, data, q, minus, qdd_r)
+    return regressor_from_scaled_sums(model, data, q, plus, minus, qdd_r)
+
+
+def regressor_from_scaled_sums(
+    model: pin.Model,
+    data: pin.Data,
+    q: np.ndarray,
+    plus: np.ndarray,
+    minus: np.ndarray,
+    qdd_r: np.ndarray,
+) -> np.ndarray:
+    """Y from ``plus = (qd + qd_r) / (2 sqrt 2)`` and ``minus = (qd - qd_r) / 2``.
+
+    For callers that already hold these sums: with s = qd - qd_r,
+    ``minus = s / 2`` and ``plus = (qd - minus) / sqrt 2``.
+    """
+    first = _torque_regressor(model, data, q, plus, qdd_r)
+    y = first - _torque_regressor(model, data, q, minus, qdd_r)
+    y += first  # 2 R(plus) - R(minus), without a scalar multiply
     return y

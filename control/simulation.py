@@ -168,8 +168,9 @@ def simulate(
     out_theta = np.empty((steps + 1, controller.n_theta))
     aba = pin.aba
     fric = None if friction is None else friction.torque
-    h, h2, h6 = dt, 0.5 * dt, dt / 6.0
-    hh4, hh6 = 0.25 * dt * dt, dt * dt / 6.0
+    # step-size factors as vectors: vector * vector is cheaper than scalar * vector in numpy
+    h, h2, h6, hh4, hh6 = (np.full(n, c) for c in (dt, 0.5 * dt, dt / 6.0, 0.25 * dt * dt,
+                                                      dt * dt / 6.0))
     tau = np.zeros(n)
     report_every = max(1, steps // 10)
     for k in range(steps):

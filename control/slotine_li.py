@@ -14,12 +14,15 @@ while ``||s|| <= dead_zone``) and projection of theta_hat onto box bounds.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 import numpy as np
 import pinocchio as pin
 
-from control.regressor import slotine_li_regressor
+from control.regressor import regressor_from_scaled_sums, slotine_li_regressor
+
+_INV_SQRT2 = 1.0 / math.sqrt(2.0)
 
 Regressor = Callable[
     [pin.Model, pin.Data, np.ndarray, np.ndarray, np.ndarray, np.ndarray], np.ndarray
@@ -36,6 +39,8 @@ def _diagonal_or_matrix(value: np.ndarray | float, size: int, name: str) -> np.n
                          f"got shape {arr.shape}")
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name}: non-finite gain")
+    if np.any((np.diag(arr) if arr.ndim == 2 else arr) < 0):
+        raise ValueError(f"{name}: negative gain")
     return arr
 
 
@@ -93,11 +98,27 @@ class SlotineLiController:
         if dead_zone < 0:
             raise ValueError(f"dead zone must be >= 0 rad/s, got {dead_zone}")
         self.dead_zone = float(dead_zone)
-        self.theta_lower = None if theta_lower is None else np.asarray(theta_lower, dtype=float)
-        self.theta_upper = None if theta_upper is None else np.asarray(theta_upper, dtype=float)
+        self.theta_lower = self._bound(theta_lower, n_theta, "lower")
+        self.theta_upper = self._bound(theta_upper, n_theta, "upper")
+        if self.theta_lower is not None and self.theta_upper is not None and np.any(
+            self.theta_lower > self.theta_upper
+        ):
+            j = int(np.argmax(self.theta_lower > self.theta_upper))
+            raise ValueError(f"parameter bounds: lower > upper at parameter {j}")
         self.regressor = regressor
         self.saturation_count = np.zeros(n, dtype=int)  # controller samples saturated, per joint
+        self._half = np.full(n, 0.5)  # vector factors: cheaper than scalars in numpy
+        self._inv_sqrt2 = np.full(n, _INV_SQRT2)
         self.steps = 0
+
+    @staticmethod
+    def _bound(value: np.ndarray | float | None, size: int, which: str) -> np.ndarray | None:
+        if value is None:
+            return None
+        arr = np.broadcast_to(np.asarray(value, dtype=float), (size,)).copy()
+        if np.any(np.isnan(arr)):
+            raise ValueError(f"parameter {which} bound: NaN")
+        return arr
 
     @property
     def n_theta(self) -> int:
@@ -144,7 +165,7 @@ class SlotineLiController:
         if self.tau_max is None:
             return tau
         over = np.abs(tau) > self.tau_max
-        if not over.any():
+        if not np.count_nonzero(over):  # cheaper than over.any() on small arrays
             return tau
         if count:
             self.saturation_count += over
@@ -172,9 +193,14 @@ class SlotineLiController:
         lam = self.lam
         ev = qd - qd_d
         s = ev + (lam * (q - q_d) if lam.ndim == 1 else lam @ (q - q_d))
-        qd_r = qd - s
         qdd_r = qdd_d - (lam * ev if lam.ndim == 1 else lam @ ev)
-        y = self.regressor(self.model, self.data, q, qd, qd_r, qdd_r)
+        if self.regressor is slotine_li_regressor:  # same Y, fewer array operations
+            minus = self._half * s  # (qd - qd_r) / 2
+            plus = qd - minus
+            plus *= self._inv_sqrt2  # (qd + qd_r) / (2 sqrt 2)
+            y = regressor_from_scaled_sums(self.model, self.data, q, plus, minus, qdd_r)
+        else:
+            y = self.regressor(self.model, self.data, q, qd, qd - s, qdd_r)
         if self.base_indices is not None:
             y = y[:, self.base_indices]
         tau = y @ self.theta_hat

@@ -33,6 +33,7 @@ LAYOUT: dict[str, str] = {
     "excitation_data": "measure/excitation.csv",
     "validation_data": "measure/validation.csv",
     "params": "identify/params.json",
+    "physical_params": "identify/physical.json",
     "fit_report": "validate/fit/report.json",
     "fit_plots": "validate/fit",
     "validation_report": "validate/report.json",
@@ -41,7 +42,7 @@ LAYOUT: dict[str, str] = {
     "control_zero": "control/zero",
     "control_comparison_plot": "control/torque_comparison.png",
     "control_tracking_comparison_plot": "control/tracking_error_comparison.png",
-    "export": "export",
+    "export": "export/identified.urdf",
     "view_excitation": "view/excitation.html",
     "view_control": "view/control.html",
     "manifest": "pipeline.json",
@@ -57,8 +58,10 @@ class Settings:
     harmonics: int = 5
     period: float = 10.0  # s, the paper's 0.1 Hz fundamental
     particles: int = 50  # the paper's swarm size
-    iterations: int | None = None  # None: the excite stage's default cap
-    target_cond: float = 130.0  # the paper's stopping rule
+    iterations: int | None = 100  # swarm iterations (the swarm also stops on stagnation)
+    # The paper stops its swarm once cond < 130; on our model random starts are already
+    # below that, so the pipeline lets the swarm run its iterations (None: no target).
+    target_cond: float | None = None
     rate: float = 100.0  # Hz, sampling of the simulated measurement
     periods: int = 1
     torque_noise: float = 0.0  # N m, noise-free as in the paper's simulation
@@ -191,6 +194,14 @@ def _identify(robot: Robot, out: Path, s: Settings, seed: int, say):
                         method=s.method, seed=seed, progress=say)
 
 
+def _identify_physical(robot: Robot, out: Path, s: Settings, seed: int, say):
+    """A physically consistent estimate (positive masses, valid inertias) for the export."""
+    run_identify = _require("identify", "run_identify")
+    return run_identify(robot, stage_path(out, "excitation_data"),
+                        stage_path(out, "physical_params"), method="physical", seed=seed,
+                        progress=say)
+
+
 def _validate(robot: Robot, out: Path, which: str, say):
     run_validate = _require("validate", "run_validate")
     data_key, report_key, plots_key = (
@@ -230,8 +241,10 @@ def _control_comparison(robot: Robot, out: Path, say) -> dict[str, Any]:
 
 
 def _export(robot: Robot, out: Path, say):
+    """The URDF with the physically consistent estimate (the base estimate of ``params``
+    has zeros for the unidentifiable parameters, which no URDF can hold)."""
     run_export = _require("export", "run_export")
-    summary = run_export(robot, stage_path(out, "params"), stage_path(out, "export"),
+    summary = run_export(robot, stage_path(out, "physical_params"), stage_path(out, "export"),
                          progress=say)
     return dict(summary or {})
 
@@ -278,8 +291,12 @@ def run_pipeline(
     skipped with the reason when their module is missing.
     """
     say = progress or (lambda _msg: None)
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise HuboArmError(f"seed must be a non-negative integer, got {seed}")
     robot = robot_name if isinstance(robot_name, Robot) else load_robot(robot_name)
     out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise HuboArmError(f"{out}: exists and is not a folder")
     out.mkdir(parents=True, exist_ok=True)
     settings = Settings.for_run(quick)
     started = time.perf_counter()
@@ -305,6 +322,8 @@ def run_pipeline(
         ("measure_validation",
          lambda: _measure(robot, out, settings, seed + 1, say, "validation"), True),
         ("identify", lambda: _identify(robot, out, settings, seed, say), True),
+        ("identify_physical", lambda: _identify_physical(robot, out, settings, seed, say),
+         False),
         ("validate_fit", lambda: _validate(robot, out, "fit", say), True),
         ("validate", lambda: _validate(robot, out, "validation", say), True),
         ("control_identified",
@@ -323,12 +342,13 @@ def run_pipeline(
                                         "is not available", "seconds": 0.0}
             say(f"pipeline [{index}/{len(plan)}] {name}: skipped (no hubo_arm.stages.{module})")
             continue
-        if name == "control_comparison" and not all(
-            manifest["stages"].get(k, {}).get("status") == "done"
-            for k in ("control_identified", "control_zero")
-        ):
-            manifest["stages"][name] = {"status": "skipped: a control run is missing",
+        needs = {"control_comparison": ("control_identified", "control_zero"),
+                 "export": ("identify_physical",)}.get(name, ())
+        missing = [k for k in needs if manifest["stages"].get(k, {}).get("status") != "done"]
+        if missing:
+            manifest["stages"][name] = {"status": f"skipped: {missing[0]} did not run",
                                         "seconds": 0.0}
+            say(f"pipeline [{index}/{len(plan)}] {name}: skipped ({missing[0]} did not run)")
             continue
         say(f"pipeline [{index}/{len(plan)}] {name}")
         tic = time.perf_counter()

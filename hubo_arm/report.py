@@ -32,8 +32,8 @@ CAPTIONS = {
     "traj.png": "Optimised excitation trajectory within its limits (paper Fig. 3) and the "
                 "particle swarm convergence",
     "table3.png": "The paper's Table III trajectory on our model",
-    "torque.png": "Measured and estimated torque (paper Fig. 4 and 6)",
-    "torque_error.png": "Torque estimation error (paper Fig. 5 and 7)",
+    "torque.png": "Measured and estimated torque",
+    "torque_error.png": "Torque estimation error",
     "tracking.png": "Adaptive control: actual and desired joint trajectory (paper Fig. 9)",
     "tracking_error.png": "Adaptive control: tracking error (paper Fig. 10)",
     "torque_comparison.png": "Joint torque, identified start against zero start "
@@ -136,17 +136,25 @@ def _inline_md(text: str) -> str:
 
 
 STYLE = """
-body { font-family: system-ui, sans-serif; max-width: 1100px; margin: 2em auto; padding: 0 1em;
+body { font-family: system-ui, sans-serif; max-width: 1250px; margin: 2em auto; padding: 0 1em;
        color: #222; line-height: 1.45; }
 table { border-collapse: collapse; margin: 0.6em 0 1.2em; font-size: 0.9em; }
 th, td { border: 1px solid #ccc; padding: 3px 7px; text-align: left; vertical-align: top; }
 th { background: #f0f3f6; }
-td { font-variant-numeric: tabular-nums; }
+td { font-variant-numeric: tabular-nums; white-space: nowrap; }
+td.wrap { white-space: normal; min-width: 14em; }
+.scroll { overflow-x: auto; }
 figure { margin: 1em 0 2em; }
 figure img { max-width: 100%; border: 1px solid #ddd; }
 figcaption { font-style: italic; color: #555; }
 code { background: #f3f3f3; padding: 0 3px; }
 """
+
+
+def _html_cell(text: str) -> str:
+    """A table cell; long text may wrap, numbers and short text stay on one line."""
+    wrap = ' class="wrap"' if len(text) > 30 else ""
+    return f"<td{wrap}>{_inline_md(text)}</td>"
 
 
 def render_html(report: Report, title: str) -> str:
@@ -161,13 +169,12 @@ def render_html(report: Report, title: str) -> str:
             out.append(f"<p>{_inline_md(block.text)}</p>")
         elif isinstance(block, Table):
             ident = f' id="{html.escape(block.anchor)}"' if block.anchor else ""
-            out.append(f"<table{ident}>")
+            out.append(f'<div class="scroll"><table{ident}>')
             out.append("<tr>" + "".join(f"<th>{html.escape(h)}</th>" for h in block.header)
                        + "</tr>")
             for row in block.rows:
-                out.append("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in row)
-                           + "</tr>")
-            out.append("</table>")
+                out.append("<tr>" + "".join(_html_cell(c) for c in row) + "</tr>")
+            out.append("</table></div>")
         elif isinstance(block, Image):
             payload = base64.b64encode(block.path.read_bytes()).decode("ascii")
             out.append(f'<figure><img alt="{html.escape(block.caption)}" '
@@ -193,35 +200,83 @@ def read_json(path: Path) -> dict[str, Any] | None:
     return data
 
 
-def _images(report: Report, folder: Path, skip: tuple[str, ...] = ()) -> None:
+def _images(report: Report, folder: Path, captions: dict[str, str] | None = None) -> None:
     if not folder.is_dir():
         return
     order = {name: i for i, name in enumerate(CAPTIONS)}
     for png in sorted(folder.glob("*.png"), key=lambda p: (order.get(p.name, len(order)), p.name)):
-        if png.name in skip:
-            continue
-        caption = CAPTIONS.get(png.name, png.stem.replace("_", " "))
+        caption = (captions or {}).get(png.name) or CAPTIONS.get(
+            png.name, png.stem.replace("_", " "))
         report.add(Image(png, f"{caption} ({_rel(report.root, png)})"))
 
 
 # ----------------------------------------------------------------------------- sections
 
 
-def _overview(report: Report, manifest: dict[str, Any]) -> None:
-    from hubo_arm.pipeline import LAYOUT
+SETTING_UNITS = {"period": "s", "target_cond": "", "rate": "Hz", "torque_noise": "N m",
+                 "control_duration": "s"}
 
-    settings = manifest.get("settings", {})
+
+def _overview(report: Report, manifest: dict[str, Any]) -> None:
     machine = manifest.get("machine", {})
     report.add(Para(
         f"Robot **{manifest.get('robot')}** ({len(manifest.get('joint_names', []))} joints: "
         f"{', '.join(manifest.get('joint_names', []))}), seed {manifest.get('seed')}, "
         f"{'quick' if manifest.get('quick') else 'default'} run started "
-        f"{manifest.get('started')}, total {fmt(manifest.get('seconds'))} s on "
-        f"{machine.get('cpus')} CPUs ({machine.get('platform')})."
+        f"{manifest.get('started')}, {fmt(manifest.get('seconds'))} s in all on "
+        f"{machine.get('cpus')} CPUs ({machine.get('platform')}). Simulated measurements "
+        "of the model's own dynamics, as in the paper's section V; the file paths are "
+        "relative to this folder."
     ))
+
+
+def _key_results(report: Report, root: Path, layout: dict[str, str]) -> None:
+    """One table of the headline numbers, each with the file it comes from."""
+    rows: list[list[str]] = []
+
+    def add(label: str, value: Any, unit: str, key: str) -> None:
+        if value is not None:
+            rows.append([label, fmt(value), unit, f"`{layout[key]}`"])
+
+    traj = read_json(root / layout["trajectory"]) or {}
+    table3 = read_json(root / layout["table3"]) or {}
+    params = read_json(root / layout["params"]) or {}
+    test = read_json(root / layout["validation_report"]) or {}
+    add("condition number, our excitation trajectory", traj.get("criterion_value"), "",
+        "trajectory")
+    add("condition number, the paper's Table III trajectory on our model",
+        table3.get("criterion_value"), "", "table3")
+    if params:
+        add("base parameters (of the standard columns)", len(params.get("base_parameters", [])),
+            f"of {len(params.get('column_names', []))}", "params")
+    overall = test.get("overall") or {}
+    add("torque error RMS on the test trajectory", overall.get("rms_error"), "N m",
+        "validation_report")
+    add("torque error max on the test trajectory", overall.get("max_error"), "N m",
+        "validation_report")
+    for init in ("identified", "zero"):
+        summary = read_json(root / layout[f"control_{init}"] / "summary.json")
+        if summary is None:
+            continue
+        key = f"control_{init}"
+        rows.append([f"control, {init} start: convergence time", "not within the run"
+                     if summary.get("convergence_time") is None
+                     else fmt(summary["convergence_time"]), "s",
+                     f"`{layout[key]}/summary.json`"])
+        final = _lookup(summary, "parameter_error.final")
+        if final is not None:
+            rows.append([f"control, {init} start: model torque error at the end", fmt(final),
+                         "N m", f"`{layout[key]}/summary.json`"])
+    if rows:
+        report.add(Heading("Key results"))
+        report.add(Table(["quantity", "value", "unit", "from"], rows, anchor="key-results"))
+
+
+def _run_details(report: Report, manifest: dict[str, Any], layout: dict[str, str]) -> None:
+    report.add(Heading("Run details"))
     report.add(Para(
         "Every stage can be re-run alone on the files of the one before with its "
-        "`hubo-arm <stage>` subcommand; the files below are relative to this folder."
+        "`hubo-arm <stage>` subcommand."
     ))
     rows = []
     for name, entry in manifest.get("stages", {}).items():
@@ -229,9 +284,11 @@ def _overview(report: Report, manifest: dict[str, Any]) -> None:
         rows.append([name, entry.get("status", "-"),
                      "-" if seconds is None else f"{seconds:.2f}"])
     report.add(Table(["stage", "status", "wall time (s)"], rows, anchor="stages"))
-    report.add(Table(["setting", "value"], [[k, fmt(v)] for k, v in settings.items()],
+    settings = manifest.get("settings", {})
+    report.add(Table(["setting", "value", "unit"],
+                     [[k, fmt(v), SETTING_UNITS.get(k, "")] for k, v in settings.items()],
                      anchor="settings"))
-    report.add(Table(["file", "path"], [[k, f"`{v}`"] for k, v in LAYOUT.items()
+    report.add(Table(["file", "path"], [[k, f"`{v}`"] for k, v in layout.items()
                                         if (report.root / v).exists()], anchor="files"))
 
 
@@ -330,7 +387,10 @@ def _validation(report: Report, root: Path, layout: dict[str, str]) -> None:
                         f"`{_rel(root, Path(data['data'])) if data.get('data') else '-'}`."))
         report.add(Table(["joint", "RMS error (N m)", "max error (N m)", "normalised RMS",
                           "relative error"], rows, anchor=f"validation-{key}"))
-        _images(report, root / folder)
+        figures = ("Fig. 4", "Fig. 5") if key == "fit" else ("Fig. 6", "Fig. 7")
+        _images(report, root / folder, {
+            "torque.png": f"Measured and estimated torque (paper {figures[0]})",
+            "torque_error.png": f"Torque estimation error (paper {figures[1]})"})
 
 
 # Per-joint metrics of a control summary: key -> (label, unit).
@@ -400,22 +460,42 @@ def _control(report: Report, root: Path, layout: dict[str, str]) -> None:
         rows = [[j, *[fmt(v.get(j)) for v in per_start]] for j in joints]
         report.add(Table([f"joint: {label} ({unit})", *[f"{k} start" for k in starts]], rows,
                          anchor=f"control-{key}"))
-    _images(report, root / "control")
+    for key in ("control_comparison_plot", "control_tracking_comparison_plot"):
+        png = root / layout[key]
+        if png.is_file():
+            report.add(Image(png, f"{CAPTIONS.get(png.name, png.stem)} ({layout[key]})"))
     for init in starts:
         report.add(Heading(f"{init.capitalize()} start", level=3))
         _images(report, root / layout[f"control_{init}"])
 
 
-def _export(report: Report, root: Path, layout: dict[str, str]) -> None:
-    folder = root / layout["export"]
-    if not folder.is_dir():
+def _export(report: Report, root: Path, layout: dict[str, str],
+            manifest: dict[str, Any]) -> None:
+    urdf = root / layout["export"]
+    physical = read_json(root / layout["physical_params"])
+    if not urdf.is_file() or physical is None:
         return
-    files = sorted(p for p in folder.rglob("*") if p.is_file())
-    if not files:
-        return
+    summary = (manifest.get("stages", {}).get("export") or {}).get("summary") or {}
     report.add(Heading("Exported model"))
-    report.add(Para("The identified model written for other tools: "
-                    + ", ".join(f"`{_rel(root, p)}`" for p in files) + "."))
+    report.add(Para(
+        f"`{layout['export']}`: the robot's URDF with a physically consistent estimate "
+        f"(`{layout['physical_params']}`, method `{physical.get('method')}`: positive masses, "
+        "valid inertias; the base estimate above sets the unidentifiable parameters to "
+        "zero, which no URDF can hold). The data fix only the base parameters; the rest "
+        "comes from a prior toward the robot's nominal model (in this simulation the true "
+        "one). Reloaded in Pinocchio, the URDF's parameters differ from the estimate by "
+        f"{fmt(summary.get('reload_relative_difference'))} (relative)."
+    ))
+    joints = physical.get("joint_names", [])
+    rows = []
+    for i, link in enumerate(physical.get("links") or []):
+        joint = joints[i] if i < len(joints) else str(link.get("link"))
+        com = link.get("com") or []
+        rows.append([joint, fmt(link.get("mass")), ", ".join(fmt(c) for c in com),
+                     fmt(link.get("consistent"))])
+    if rows:
+        report.add(Table(["joint (link it moves)", "mass (kg)", "CoM x, y, z (m)",
+                          "physically consistent"], rows, anchor="export"))
 
 
 def _viewer(report: Report, root: Path, layout: dict[str, str]) -> None:
@@ -426,8 +506,36 @@ def _viewer(report: Report, root: Path, layout: dict[str, str]) -> None:
     report.add(Heading("3-D animations"))
     report.add(Para("Self-contained Meshcat pages (open in a browser, no server needed): "
                     + ", ".join(f"[{p}]({p})" for _, p in pages)
-                    + ". Live viewer: `hubo-arm view --trajectory excite/traj.json` or "
+                    + ". Live viewer, from this folder: "
+                      "`hubo-arm view --trajectory excite/traj.json` or "
                       "`hubo-arm view --run control/identified`."))
+
+
+# The stage of the manifest whose status must be "done" for each file of the layout to be
+# reported: the file of a failed or skipped stage may be left over from an earlier run.
+KEY_STAGE = {
+    "trajectory": "excite", "excite_plots": "excite", "table3": "table3",
+    "validation_trajectory": "validation_trajectory", "params": "identify",
+    "physical_params": "identify_physical",
+    "fit_report": "validate_fit", "fit_plots": "validate_fit",
+    "validation_report": "validate", "validation_plots": "validate",
+    "control_identified": "control_identified", "control_zero": "control_zero",
+    "control_comparison_plot": "control_comparison",
+    "control_tracking_comparison_plot": "control_comparison",
+    "export": "export", "view_excitation": "view", "view_control": "view",
+}
+
+
+def current_layout(manifest: dict[str, Any]) -> dict[str, str]:
+    """The run's layout with the files of stages that did not finish pointed at nothing."""
+    from hubo_arm.pipeline import LAYOUT
+
+    layout = {**LAYOUT, **manifest.get("layout", {})}
+    stages = manifest.get("stages", {})
+    for key, stage in KEY_STAGE.items():
+        if stage in stages and stages[stage].get("status") != "done":
+            layout[key] = f".not-run/{key}"  # never created: reads as absent
+    return layout
 
 
 def build_report(out_dir: str | os.PathLike) -> Report:
@@ -438,16 +546,18 @@ def build_report(out_dir: str | os.PathLike) -> Report:
     manifest = read_json(root / LAYOUT["manifest"])
     if manifest is None:
         raise HuboArmError(f"{root / LAYOUT['manifest']}: not found (run 'hubo-arm pipeline')")
-    layout = {**LAYOUT, **manifest.get("layout", {})}
+    layout = current_layout(manifest)
     report = Report(root)
     report.add(Heading(f"hubo-arm run report: {manifest.get('robot')}", level=1))
     _overview(report, manifest)
+    _key_results(report, root, layout)
     _excitation(report, root, layout)
     _parameters(report, root, layout)
     _validation(report, root, layout)
     _control(report, root, layout)
-    _export(report, root, layout)
+    _export(report, root, layout, manifest)
     _viewer(report, root, layout)
+    _run_details(report, manifest, layout)
     return report
 
 

@@ -82,7 +82,7 @@ def trajectory_samples(path: str | os.PathLike, robot, rate: float = 2 * FPS) ->
     if names is not None and list(names) != robot.joint_names:
         raise HuboArmError(
             f"{path}: joint names {list(names)} do not match robot {robot.name} "
-            f"({robot.joint_names}); pass --robot"
+            f"({robot.joint_names}); pass the matching --robot"
         )
     count = max(2, int(math.ceil(trajectory.period * rate)) + 1)
     t = np.linspace(0.0, trajectory.period, count)
@@ -196,7 +196,7 @@ def _stage(viewer, centre: np.ndarray, radius: float) -> None:
     viewer["/Grid"].set_property("visible", False)  # 0.5 m squares: too coarse for an arm
     viewer["/Background"].set_property("top_color", BACKGROUND)
     viewer["/Background"].set_property("bottom_color", BACKGROUND)
-    distance = 1.8 * radius
+    distance = 2.4 * radius
     # The camera node is in three.js axes (y up): world (x, y, z) is three.js (x, z, -y).
     direction = np.array([0.55, 0.7, 0.45])
     direction /= np.linalg.norm(direction)

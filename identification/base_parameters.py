@@ -86,7 +86,12 @@ class BaseParameters:
         return out
 
     def classification(self) -> dict[str, str]:
-        """The paper's three groups for every column."""
+        """The paper's three groups for every column, by its stated test (section III.E).
+
+        Zero column: unidentifiable; a non-zero column in the span of the others (it
+        takes part in a regrouping, as base or as dependent column): combination;
+        otherwise: identifiable.
+        """
         groups: dict[str, str] = {}
         involved_base = np.any(self.beta != 0.0, axis=1)
         involved_dep = np.any(self.beta != 0.0, axis=0)
@@ -94,7 +99,7 @@ class BaseParameters:
             groups[self.column_names[index]] = COMBINATION if involved_base[row] else IDENTIFIABLE
         for col, index in enumerate(self.dependent_indices):
             groups[self.column_names[index]] = COMBINATION if involved_dep[col] else UNIDENTIFIABLE
-        return groups
+        return {name: groups[name] for name in self.column_names}  # in column order
 
 
 def random_states(

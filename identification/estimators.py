@@ -197,9 +197,9 @@ def gcv_epsilon(s: np.ndarray, beta: np.ndarray, rows: int, outside: float) -> f
         trace_h = float(np.sum(s2 / (s2 + eps)))
         return rows * residual2 / max(rows - trace_h, 1e-12) ** 2
 
-    lo = np.log(max(s2[-1], 1e-300) * 1e-8)
+    lo = np.log(max(s2[-1], 1e-300) * 1e-14)  # down to round-off: noise-free data
     hi = np.log(s2[0] * 1e2)
-    grid = np.linspace(lo, hi, 121)
+    grid = np.linspace(lo, hi, 161)
     scores = np.array([score(g) for g in grid])
     k = int(np.argmin(scores))
     a, b = grid[max(k - 1, 0)], grid[min(k + 1, len(grid) - 1)]

@@ -99,6 +99,17 @@ def _gram(wb: np.ndarray) -> np.ndarray:
     return gram
 
 
+def singular_values(wb: np.ndarray) -> np.ndarray:
+    """Singular values of a tall matrix, decreasing: QR over row chunks (each small enough
+    for single-threaded LAPACK), then the SVD of the small triangular factor."""
+    ncol = wb.shape[1]
+    rows = max(ncol, 200_000 // max(1, ncol**2))
+    r = np.zeros((0, ncol))
+    for start in range(0, wb.shape[0], rows):
+        r = np.linalg.qr(np.vstack([r, wb[start:start + rows]]), mode="r")
+    return np.linalg.svd(r, compute_uv=False)
+
+
 def criterion_from_gram(gram: np.ndarray, criterion: str, n_samples: int) -> float:
     """The criterion from ``Wb^T Wb`` (fast path); inf when Wb is rank deficient."""
     if criterion == "cond-scaled":
@@ -125,7 +136,7 @@ def criterion_value(wb: np.ndarray, criterion: str, n_samples: int) -> float:
         if np.any(norms <= 0):
             return math.inf
         wb = wb / norms
-    s = np.linalg.svd(wb, compute_uv=False)
+    s = singular_values(wb)
     if criterion == "logdet":
         if s[-1] <= 0:
             return math.inf
@@ -408,7 +419,8 @@ class ExcitationResult:
 
 
 def default_iterations() -> int:
-    """Default swarm iteration cap (keeps a default HUBO run to about 20 s)."""
+    """Default swarm iteration cap: 150 (HUBO, 50 particles, no target: 7550 evaluations,
+    about 11-16 s of CPU on a 2-core machine)."""
     return 150
 
 

@@ -173,7 +173,9 @@ def from_dynamic_parameters(theta10: np.ndarray) -> np.ndarray:
     try:
         u = upper_cholesky(pseudo_inertia(theta10))
     except np.linalg.LinAlgError as exc:  # numerically semi-definite
-        raise ValueError("no log-Cholesky parameters: pseudo-inertia not positive definite") from exc
+        raise ValueError(
+            "no log-Cholesky parameters: pseudo-inertia not positive definite"
+        ) from exc
     alpha = np.log(u[3, 3])
     v = u / u[3, 3]
     return np.array(
@@ -232,16 +234,16 @@ def upper_factor(eta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return u, du
 
 
-def _signed_root(l: float) -> tuple[float, float]:
-    """``g(l) = sign(l) sqrt(exp(2 l) - 1 - 2 l)`` and ``g'(l)`` (smooth through 0)."""
-    if abs(l) < _SERIES_LIMIT:
-        # exp(2l) - 1 - 2l = 2 l^2 (1 + 2l/3 + l^2/3 + ...)
-        g = np.sqrt(2.0) * l * (1.0 + l / 3.0 + l * l / 9.0)
-        dg = np.sqrt(2.0) * (1.0 + 2.0 * l / 3.0 + l * l / 6.0)
+def _signed_root(x: float) -> tuple[float, float]:
+    """``g(x) = sign(x) sqrt(exp(2 x) - 1 - 2 x)`` and ``g'(x)`` (smooth through 0)."""
+    if abs(x) < _SERIES_LIMIT:
+        # exp(2x) - 1 - 2x = 2 x^2 (1 + 2x/3 + x^2/3 + ...)
+        g = np.sqrt(2.0) * x * (1.0 + x / 3.0 + x * x / 9.0)
+        dg = np.sqrt(2.0) * (1.0 + 2.0 * x / 3.0 + x * x / 3.0)
         return float(g), float(dg)
-    f = np.expm1(2.0 * l) - 2.0 * l
-    g = np.copysign(np.sqrt(f), l)
-    return float(g), float(np.expm1(2.0 * l) / g)
+    f = np.expm1(2.0 * x) - 2.0 * x
+    g = np.copysign(np.sqrt(f), x)
+    return float(g), float(np.expm1(2.0 * x) / g)
 
 
 def divergence_residuals(eta: np.ndarray, u_ref_inv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

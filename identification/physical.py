@@ -132,6 +132,102 @@ def nominal_links(theta_prior: np.ndarray, n_joints: int) -> np.ndarray:
     )
 
 
+class PhysicalProblem:
+    """The least-squares problem of ``physical_estimate`` in the variables
+    ``x = [eta_1 .. eta_n, extras]`` (log-Cholesky parameters per link, then the friction
+    and armature values): ``cost(x) = ||residuals(x)||^2``."""
+
+    def __init__(
+        self,
+        w: np.ndarray,
+        tau: np.ndarray,
+        base: BaseParameters,
+        theta_prior: np.ndarray,
+        n_joints: int,
+        prior_weight: float = 1e-3,
+        weights: np.ndarray | None = None,
+    ):
+        w, tau, theta_prior, sqrt_w = _check_inputs(
+            w, tau, base, theta_prior, n_joints, prior_weight, weights
+        )
+        self.base = base
+        self.n_joints = n_joints
+        self.n_columns = len(base.column_names)
+        self.n_std = N_LINK * n_joints
+        r = compress(w, tau, sqrt_w)
+        data_norm = float(np.linalg.norm(r[:, -1])) or 1.0
+        self.r_w, self.r_tau = r[:, :-1] / data_norm, r[:, -1] / data_norm
+        self.prior_factor = np.sqrt(prior_weight / n_joints)
+        self.extra_factor = self.prior_factor / extra_scales(r, self.n_std)
+        self.extra_prior = theta_prior[self.n_std :]
+        self.nominal = nominal_links(theta_prior, n_joints)
+        self.eta_nominal = np.concatenate(
+            [log_cholesky.from_dynamic_parameters(b) for b in self.nominal]
+        )
+        self.u_ref_inv = [
+            np.linalg.inv(log_cholesky.upper_factor(self.eta_nominal[self._link(k)])[0])
+            for k in range(n_joints)
+        ]
+        self.x0 = np.concatenate(
+            [self.eta_nominal, _initial_extras(r, self.nominal.reshape(-1), self.n_std)]
+        )
+        self._cache: dict[bytes, tuple[np.ndarray, ...]] = {}
+
+    @staticmethod
+    def _link(k: int) -> slice:
+        return slice(N_LINK * k, N_LINK * (k + 1))
+
+    def theta(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The full parameter vector at ``x`` and ``d theta / d x``."""
+        n_columns, n_std = self.n_columns, self.n_std
+        theta = np.empty(n_columns)
+        dtheta = np.zeros((n_columns, n_columns))
+        for k in range(self.n_joints):
+            sl = self._link(k)
+            theta[sl] = log_cholesky.to_dynamic_parameters(x[sl])
+            dtheta[sl, sl] = log_cholesky.jacobian(x[sl])
+        theta[n_std:] = x[n_std:]
+        dtheta[n_std:, n_std:] = np.eye(n_columns - n_std)
+        return theta, dtheta
+
+    def prior(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The prior's residuals at ``x`` and their Jacobian."""
+        n_std = self.n_std
+        res = np.empty(self.n_columns)
+        jac = np.zeros((self.n_columns, self.n_columns))
+        for k in range(self.n_joints):
+            sl = self._link(k)
+            res[sl], jac[sl, sl] = log_cholesky.divergence_residuals(x[sl], self.u_ref_inv[k])
+        res[:n_std] *= self.prior_factor
+        jac[:n_std] *= self.prior_factor
+        res[n_std:] = self.extra_factor * (x[n_std:] - self.extra_prior)
+        jac[n_std:, n_std:] = np.diag(self.extra_factor)
+        return res, jac
+
+    def _evaluate(self, x: np.ndarray) -> tuple[np.ndarray, ...]:
+        key = np.asarray(x, dtype=float).tobytes()
+        if key not in self._cache:
+            self._cache.clear()
+            self._cache[key] = (*self.theta(x), *self.prior(x))
+        return self._cache[key]
+
+    def residuals(self, x: np.ndarray) -> np.ndarray:
+        """Data residuals (compressed, relative) then prior residuals."""
+        theta, _, res_prior, _ = self._evaluate(x)
+        return np.concatenate([self.r_w @ theta - self.r_tau, res_prior])
+
+    def jacobian(self, x: np.ndarray) -> np.ndarray:
+        """d residuals / d x by the chain rule: ``W d theta / d x`` on top of the prior's."""
+        _, dtheta, _, jac_prior = self._evaluate(x)
+        return np.vstack([self.r_w @ dtheta, jac_prior])
+
+    def costs(self, x: np.ndarray) -> tuple[float, float]:
+        """(data cost, prior cost) at ``x``."""
+        theta, _, res_prior, _ = self._evaluate(x)
+        return (float(np.sum((self.r_w @ theta - self.r_tau) ** 2)),
+                float(np.sum(res_prior**2)))
+
+
 def physical_estimate(
     w: np.ndarray,
     tau: np.ndarray,
@@ -153,77 +249,17 @@ def physical_estimate(
     mass > 0 and a positive-definite pseudo-inertia; friction and armature values are
     non-negative. Deterministic.
     """
-    w, tau, theta_prior, sqrt_w = _check_inputs(
-        w, tau, base, theta_prior, n_joints, prior_weight, weights
-    )
-    names = list(base.column_names)
-    n_columns = len(names)
-    n_std = N_LINK * n_joints
-    n_extra = n_columns - n_std
-    r = compress(w, tau, sqrt_w)
-    data_norm = float(np.linalg.norm(r[:, -1])) or 1.0
-    r_w, r_tau = r[:, :-1] / data_norm, r[:, -1] / data_norm
-    prior_factor = np.sqrt(prior_weight / n_joints)
-    extra_factor = prior_factor / extra_scales(r, n_std)
-    extra_prior = theta_prior[n_std:]
-
-    nominal = nominal_links(theta_prior, n_joints)
-    eta_nominal = np.concatenate([log_cholesky.from_dynamic_parameters(b) for b in nominal])
-    u_ref_inv = [
-        np.linalg.inv(log_cholesky.upper_factor(eta_nominal[N_LINK * k : N_LINK * (k + 1)])[0])
-        for k in range(n_joints)
-    ]
-
-    def theta_and_jacobian(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        theta = np.empty(n_columns)
-        dtheta = np.zeros((n_columns, n_columns))
-        for k in range(n_joints):
-            sl = slice(N_LINK * k, N_LINK * (k + 1))
-            theta[sl] = log_cholesky.to_dynamic_parameters(x[sl])
-            dtheta[sl, sl] = log_cholesky.jacobian(x[sl])
-        theta[n_std:] = x[n_std:]
-        dtheta[n_std:, n_std:] = np.eye(n_extra)
-        return theta, dtheta
-
-    def prior_terms(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        res = np.empty(n_columns)
-        jac = np.zeros((n_columns, n_columns))
-        for k in range(n_joints):
-            sl = slice(N_LINK * k, N_LINK * (k + 1))
-            res[sl], jac[sl, sl] = log_cholesky.divergence_residuals(x[sl], u_ref_inv[k])
-        res[:n_std] *= prior_factor
-        jac[:n_std] *= prior_factor
-        res[n_std:] = extra_factor * (x[n_std:] - extra_prior)
-        jac[n_std:, n_std:] = np.diag(extra_factor)
-        return res, jac
-
-    cache: dict[bytes, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
-
-    def evaluate(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        key = x.tobytes()
-        if key not in cache:
-            cache.clear()
-            cache[key] = (*theta_and_jacobian(x), *prior_terms(x))
-        return cache[key]
-
-    def residuals(x: np.ndarray) -> np.ndarray:
-        theta, _, res_prior, _ = evaluate(x)
-        return np.concatenate([r_w @ theta - r_tau, res_prior])
-
-    def jacobian(x: np.ndarray) -> np.ndarray:
-        _, dtheta, _, jac_prior = evaluate(x)
-        return np.vstack([r_w @ dtheta, jac_prior])
-
-    x0 = np.concatenate([eta_nominal, _initial_extras(r, nominal.reshape(-1), n_std)])
-    lower = np.concatenate([np.full(n_std, -np.inf), np.zeros(n_extra)])
+    problem = PhysicalProblem(w, tau, base, theta_prior, n_joints, prior_weight, weights)
+    n_std, n_columns = problem.n_std, problem.n_columns
+    lower = np.concatenate([np.full(n_std, -np.inf), np.zeros(n_columns - n_std)])
     with np.errstate(over="ignore", invalid="ignore"):
         result = scipy.optimize.least_squares(
-            residuals,
-            x0,
-            jac=jacobian,
+            problem.residuals,
+            problem.x0,
+            jac=problem.jacobian,
             bounds=(lower, np.full(n_columns, np.inf)),
-            method="trf",
-            x_scale="jac",
+            method="dogbox",
+            x_scale=1.0,
             ftol=tol,
             xtol=tol,
             gtol=tol,
@@ -231,9 +267,8 @@ def physical_estimate(
         )
     x = result.x.copy()
     x[n_std:] = np.maximum(x[n_std:], 0.0)
-    theta = theta_and_jacobian(x)[0]
-    data_cost = float(np.sum((r_w @ theta - r_tau) ** 2))
-    prior_cost = float(np.sum(prior_terms(x)[0] ** 2))
+    theta = problem.theta(x)[0]
+    data_cost, prior_cost = problem.costs(x)
     bad = log_cholesky.inconsistent_links(theta, n_joints)
     success = bool(result.status > 0) and not bad
     message = str(result.message)
@@ -242,14 +277,14 @@ def physical_estimate(
     return PhysicalEstimate(
         theta=theta,
         base_values=base.project(theta),
-        links=link_report(theta, nominal, n_joints),
+        links=link_report(theta, problem.nominal, n_joints),
         success=success,
         cost=data_cost + prior_cost,
         message=message,
         data_cost=data_cost,
         prior_cost=prior_cost,
         n_evaluations=int(result.nfev),
-        column_names=names,
+        column_names=list(base.column_names),
     )
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import datetime
+import json
 import os
 import platform
 import statistics
@@ -36,13 +37,15 @@ ROOT = Path(__file__).resolve().parents[1]
 def per_call_us(fn: Callable[[], Any], calls: int, repeats: int = 5) -> dict[str, float]:
     """Median and best time per call (us) over ``repeats`` batches of ``calls`` calls."""
     fn()
-    times = []
+    times, cpu = [], []
     for _ in range(repeats):
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         for _ in range(calls):
             fn()
         times.append((time.perf_counter() - start) / calls * 1e6)
-    return {"median_us": statistics.median(times), "best_us": min(times)}
+        cpu.append((time.process_time() - start_cpu) / calls * 1e6)
+    return {"median_us": statistics.median(times), "best_us": min(times),
+            "cpu_us": statistics.median(cpu)}
 
 
 def machine() -> dict[str, Any]:
@@ -103,20 +106,39 @@ def timing(calls: int) -> dict[str, Any]:
 
     robot = load_robot("hubo_arm")
     trajectory, _ = default_trajectory(robot)
-    runs = []
     duration = 5.0
-    for _ in range(3):
-        controller = SlotineLiController(robot.model, 0.05, 5.0, 1e-6, robot.parameters(),
-                                         tau_max=robot.tau_max)
-        start = time.perf_counter()
-        simulate(robot.model, controller, trajectory, duration, dt=1e-3, control_dt=1e-3)
-        runs.append(duration / (time.perf_counter() - start))
+
+    def speed(control_dt: float, plant_only: bool = False) -> dict[str, float]:
+        runs, runs_cpu = [], []
+        for _ in range(3):
+            cls = ZeroTorque if plant_only else SlotineLiController
+            controller = cls(robot.model, 0.05, 5.0, 1e-6, robot.parameters(),
+                             tau_max=robot.tau_max)
+            start, start_cpu = time.perf_counter(), time.process_time()
+            simulate(robot.model, controller, trajectory, duration, dt=1e-3,
+                     control_dt=control_dt)
+            runs.append(duration / (time.perf_counter() - start))
+            runs_cpu.append(duration / (time.process_time() - start_cpu))
+        return {"real_time_factor_median": statistics.median(runs),
+                "real_time_factor_best": max(runs),
+                "real_time_factor_cpu": statistics.median(runs_cpu),
+                "us_per_step_cpu": 1e3 / statistics.median(runs_cpu)}
+
     out["simulation"] = {
         "robot": "hubo_arm", "duration_s": duration, "integrator": "RK4 1 kHz",
-        "controller": "Slotine-Li 1 kHz, zero-order hold",
-        "real_time_factor_median": statistics.median(runs), "real_time_factor_best": max(runs),
+        "controller": "Slotine-Li 1 kHz, zero-order hold", **speed(1e-3),
+        "controller_500hz": speed(2e-3),
+        "plant_only": speed(1e-3, plant_only=True),
     }
     return out
+
+
+class ZeroTorque(SlotineLiController):
+    """A controller that costs nothing: zero torque (to time the plant and loop alone)."""
+
+    def step(self, q, qd, q_d, qd_d, qdd_d, dt):
+        """Zero torque; s is not computed (qd is returned in its place)."""
+        return np.zeros(self.n), qd
 
 
 def norm_rms(summary: dict[str, Any], key: str) -> float:
@@ -124,11 +146,11 @@ def norm_rms(summary: dict[str, Any], key: str) -> float:
     return float(np.linalg.norm(list(summary[key].values())))
 
 
-def window_rms(npz_path: Path, t0: float, t1: float) -> dict[str, float]:
-    """Per-joint RMS tracking error (rad) over [t0, t1] from a control.npz."""
+def window_rms(npz_path: Path, t0: float, t1: float, key: str = "e") -> dict[str, float]:
+    """Per-joint RMS over [t0, t1] of the tracking error (rad, key "e") or of s (rad/s)."""
     data = np.load(npz_path)
     t = data["t"]
-    e = data["q"] - data["q_d"]
+    e = data["q"] - data["q_d"] if key == "e" else data[key]
     mask = (t >= t0) & (t <= t1)
     names = [str(x) for x in data["joint_names"]]
     return {n: float(v) for n, v in zip(names, np.sqrt(np.mean(e[mask] ** 2, axis=0)),
@@ -152,14 +174,21 @@ def scenario_row(summary: dict[str, Any]) -> dict[str, Any]:
     }
 
 
-def scenarios(out: Path, duration: float) -> dict[str, Any]:
-    """Scenario 1 (identified vs zero start) and 2 (0.5 kg payload at mid-run)."""
+def scenarios(out: Path, duration: float, params: Path | None = None) -> dict[str, Any]:
+    """Scenario 1 (identified vs zero start) and 2 (0.5 kg payload at mid-run).
+
+    ``params``: a params.json from ``hubo-arm identify``; default: the true
+    parameters projected on the base (an exact identification).
+    """
     robot = load_robot("hubo_arm")
-    params_path = out / "params_truth_projection.json"
-    atomic_write_json(params_path, truth_params(robot))
+    if params is None:
+        params_path = out / "params_truth_projection.json"
+        atomic_write_json(params_path, truth_params(robot))
+        label = "true parameters projected on the base (stand-in for hubo-arm identify)"
+    else:
+        params_path, label = params, f"the parameters of {params}"
     names = robot.joint_names
-    result: dict[str, Any] = {"params": "true parameters projected on the base "
-                              "(stand-in for hubo-arm identify)"}
+    result: dict[str, Any] = {"params": label}
     lam5 = np.full(robot.nv, 5.0)
 
     def run(tag: str, **kwargs: Any) -> tuple[dict[str, Any], Path]:
@@ -203,6 +232,8 @@ def scenarios(out: Path, duration: float) -> dict[str, Any]:
             row["tracking_rms_after_payload_norm"] = float(np.linalg.norm(list(after.values())))
             row["tracking_rms_2s_before_payload_norm"] = float(
                 np.linalg.norm(list(before.values())))
+            row["sliding_rms_after_payload_norm"] = float(
+                np.linalg.norm(list(window_rms(path, t_pay, duration, "s").values())))
             rows[label], npz[label] = row, np.load(path)
         plot_torque_comparison(npz, out / f"s2_{variant}_torques.png", names, robot.tau_max)
         plot_error_comparison(npz, out / f"s2_{variant}_errors.png", names)
@@ -219,6 +250,44 @@ def fmt(x: Any, digits: int = 3) -> str:
     return f"{x:.{digits}g}"
 
 
+def observations(sc: dict[str, Any]) -> list[str]:
+    """Comparisons computed from the scenario numbers (ratios of the table entries)."""
+    out = []
+    for variant, rows in sc["scenario1"].items():
+        ident, zero = rows["identified"], rows["zero"]
+        out.append(
+            f"- Scenario 1, {variant}: the identified start ends with "
+            f"{zero['tracking_rms_last_s_norm'] / ident['tracking_rms_last_s_norm']:.1f}x lower "
+            f"last-second tracking error than the zero start, converges at "
+            f"{fmt_s(ident['convergence_time'])} against {fmt_s(zero['convergence_time'])}, and "
+            f"its peak torque is {max(ident['peak_torque'].values()):.1f} against "
+            f"{max(zero['peak_torque'].values()):.1f} N m.")
+    for variant, rows in sc["scenario2"].items():
+        labels = list(rows)
+        adaptive, fixed, pd = (rows[k] for k in labels)
+        key = "tracking_rms_after_payload_norm"
+        out.append(
+            f"- Scenario 2, {variant}: after the payload, tracking error {adaptive[key]:.3f} "
+            f"({labels[0]}) against {fixed[key]:.3f} (fixed) and {pd[key]:.3f} rad (PD); "
+            f"RMS of s {adaptive['sliding_rms_after_payload_norm']:.3f} against "
+            f"{fixed['sliding_rms_after_payload_norm']:.3f} and "
+            f"{pd['sliding_rms_after_payload_norm']:.3f} rad/s.")
+    out += [
+        "- With the paper's Lambda = 0.1 on LEP and LWP, a small steady bias in s becomes "
+        "a position error ten times larger on those joints (e = s / Lambda). The adaptive "
+        "law regulates s, not e, so with the paper's gains compare the s column; "
+        "position errors there are dominated by LWP. See docs/design/control.md.",
+        "- The paper's K_D is capped at 1 kHz (the summary's `kd` is the value used): "
+        "see the design note for why the paper's values cannot run as a sampled loop on "
+        "HUBO's light wrist.",
+    ]
+    return out
+
+
+def fmt_s(x: float | None) -> str:
+    return "never" if x is None else f"{x:.3g} s"
+
+
 def markdown(res: dict[str, Any]) -> str:
     """The benchmark report."""
     m, tm = res["machine"], res["timing"]
@@ -228,8 +297,11 @@ def markdown(res: dict[str, Any]) -> str:
         f"Run {m['date_utc']} on {m['cpu']} ({m['cores']} cores, load average at start "
         f"{', '.join(f'{x:.2f}' for x in m['load_average_at_start'])}), Python {m['python']}, "
         f"Pinocchio {m['pinocchio']}, numpy {m['numpy']}. Produced by "
-        "`scripts/bench_control.py`; raw numbers in `control.json`. Times from Python, median "
-        "(best) of 5 batches; the machine was shared with other jobs, so medians are noisy.",
+        "`scripts/bench_control.py`; raw numbers in `control.json`. Times from Python: wall "
+        "clock median (best) of 5 batches, and in brackets the CPU time of this process per "
+        "call. The machine was shared with other jobs at the time (see the load), so "
+        "wall-clock numbers are inflated; the CPU time is the cost of the code itself. "
+        "Pinocchio's aba takes about 3 us on this machine when it is idle.",
         "",
         "## Speed (per call, us)",
         "",
@@ -245,15 +317,22 @@ def markdown(res: dict[str, Any]) -> str:
         ("pinocchio aba", "pinocchio_aba", "-"),
     ]
     for label, key, target in rows:
-        cells = [f"{tm[r][key]['median_us']:.1f} ({tm[r][key]['best_us']:.1f})"
-                 for r in ("hubo_arm", "panda")]
+        cells = [f"{tm[r][key]['median_us']:.1f} ({tm[r][key]['best_us']:.1f}) "
+                 f"[cpu {tm[r][key]['cpu_us']:.1f}]" for r in ("hubo_arm", "panda")]
         lines.append(f"| {label} | {cells[0]} | {cells[1]} | {target} |")
     sim = tm["simulation"]
     lines += [
         "",
         f"Closed loop, HUBO, {sim['integrator']}, {sim['controller']}: "
         f"**{sim['real_time_factor_median']:.1f}x** real time (median of 3 runs of "
-        f"{sim['duration_s']:g} s; best {sim['real_time_factor_best']:.1f}x; target >= 20x).",
+        f"{sim['duration_s']:g} s; best {sim['real_time_factor_best']:.1f}x; simulated time "
+        f"over CPU time {sim['real_time_factor_cpu']:.1f}x; target >= 20x), "
+        f"{sim['us_per_step_cpu']:.1f} us per step. Breakdown: the plant alone (RK4, four aba "
+        f"calls, recording, zero torque) runs at "
+        f"{sim['plant_only']['real_time_factor_median']:.1f}x "
+        f"({sim['plant_only']['us_per_step_cpu']:.1f} us per step); with the controller at "
+        f"500 Hz (RK4 still 1 kHz) the loop runs at "
+        f"{sim['controller_500hz']['real_time_factor_median']:.1f}x.",
         f"Base parameters: HUBO {tm['hubo_arm']['n_base']}, panda {tm['panda']['n_base']}.",
         "",
     ]
@@ -292,8 +371,9 @@ def markdown(res: dict[str, Any]) -> str:
             f"{sc['payload']['time_s']:g} s.",
             "",
             "| gains | controller | RMS 2 s before (rad) | RMS after payload (rad) | "
-            "RMS last s (rad) | peak torque (N m) | model error at end (N m) |",
-            "|---|---|---|---|---|---|---|",
+            "RMS last s (rad) | RMS of s after payload (rad/s) | peak torque (N m) | "
+            "model error at end (N m) |",
+            "|---|---|---|---|---|---|---|---|",
         ]
         for variant, rows_ in sc["scenario2"].items():
             for label, row in rows_.items():
@@ -301,6 +381,7 @@ def markdown(res: dict[str, Any]) -> str:
                     f"| {variant} | {label} | {row['tracking_rms_2s_before_payload_norm']:.4f} | "
                     f"{row['tracking_rms_after_payload_norm']:.4f} | "
                     f"{row['tracking_rms_last_s_norm']:.4f} | "
+                    f"{row['sliding_rms_after_payload_norm']:.4f} | "
                     f"{max(row['peak_torque'].values()):.2f} | "
                     f"{row['parameter_error']['final']:.4f} |")
         lines += [
@@ -308,24 +389,38 @@ def markdown(res: dict[str, Any]) -> str:
             "Model error at end: RMS of Y (theta_hat - theta_plant) over 50 random states, "
             "against the plant with the payload.",
             "",
+            "## Reading the numbers",
+            "",
         ]
+        lines += observations(sc)
+        lines.append("")
     return "\n".join(lines) + "\n"
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="speed only, fewer calls")
+    parser.add_argument("--speed-only", action="store_true",
+                        help="re-measure the speed, keep the scenarios of the last control.json")
     parser.add_argument("--duration", type=float, default=20.0, help="scenario length, s")
     parser.add_argument("--out", default="/tmp/bench_control", help="folder for the runs")
+    parser.add_argument("--params", default=None,
+                        help="params.json from hubo-arm identify (default: exact identification)")
     args = parser.parse_args()
     out = Path(args.out)
     res: dict[str, Any] = {"machine": machine()}
     print("timing ...")
     res["timing"] = timing(500 if args.quick else 3000)
-    if not args.quick:
-        print("scenarios ...")
-        res["scenarios"] = scenarios(out, args.duration)
     docs = ROOT / "docs" / "benchmarks"
+    if args.speed_only:
+        previous = json.loads((docs / "control.json").read_text(encoding="utf-8"))
+        res["scenarios"] = previous["scenarios"]
+        res["scenarios_machine"] = previous.get("scenarios_machine", previous["machine"])
+    elif not args.quick:
+        print("scenarios ...")
+        res["scenarios"] = scenarios(out, args.duration,
+                                     Path(args.params) if args.params else None)
+        res["scenarios_machine"] = res["machine"]
     atomic_write_json(docs / "control.json", to_jsonable(res))
     atomic_write_text(docs / "control.md", markdown(res))
     print(f"wrote {docs / 'control.md'} and {docs / 'control.json'}; runs in {out}")

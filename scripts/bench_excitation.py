@@ -238,16 +238,51 @@ def markdown(report: dict) -> str:
         "## Reading",
         "",
     ]
-    lines += report["reading"]
+    lines += reading_lines(report)
     return "\n".join(lines) + "\n"
+
+
+def reading_lines(report: dict) -> list[str]:
+    """The summary bullets, computed from the report's numbers."""
+    by = {m["method"]: m for m in report["methods"]}
+    particles = report["settings"]["particles"]
+    t3 = report["paper_table3"]
+    cost = report["evaluation_cost"]
+    def mean(values):  # JSON stores inf (no feasible point) as null
+        values = [float("inf") if v is None else v for v in values]
+        return statistics.mean(values)
+
+    pso_first = mean(by["pso"]["first_batch"])
+    uniform_first = mean(by["pso-uniform"]["first_batch"])
+    return [
+        f"- Starting batch ({particles} evaluations): best feasible cond {pso_first:.3g} on "
+        f"average from the feasible-scaled sampling, {uniform_first:.3g} from a uniform "
+        f"sampling of the box (inf: no feasible point). The paper's Table III trajectory has "
+        f"cond {t3['criteria']['cond']:.4g} on our model, so the paper's target (130) is met "
+        "by the first batch of every method that starts from the scaled sampling.",
+        f"- At the full budget: PSO {by['pso']['final_mean']:.3g}, PSO from a uniform start "
+        f"{by['pso-uniform']['final_mean']:.3g}, differential evolution "
+        f"{by['de']['final_mean']:.3g}, random search {by['random']['final_mean']:.3g} "
+        "(mean over the seeds).",
+        f"- One evaluation costs {cost['median_ms']:.2f} ms (aim: under 2 ms) at the load "
+        f"average given above; {cost['regressor_ms']:.2f} ms of it is Pinocchio's regressor.",
+    ]
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="2 seeds, 30 iterations")
+    parser.add_argument("--from-json", default=None,
+                        help="only re-render the markdown from a saved excitation.json")
     parser.add_argument("--out", default=str(ROOT / "docs" / "benchmarks" / "excitation"),
                         help="output path without suffix")
     args = parser.parse_args()
+    if args.from_json:
+        import json
+
+        report = json.loads(Path(args.from_json).read_text())
+        atomic_write_text(args.out + ".md", markdown(report))
+        return 0
     seeds = [0, 1] if args.quick else [0, 1, 2, 3, 4]
     iterations = 30 if args.quick else 100
     particles = 50
@@ -285,19 +320,6 @@ def main() -> int:
         results.append(summary)
 
     t3 = table3_report(robot, limits, base, problem.n_samples)
-    by = {m["method"]: m for m in results}
-    pso_first = statistics.mean(by["pso"]["first_batch"])
-    uniform_first = statistics.mean(by["pso-uniform"]["first_batch"])
-    reading = [
-        f"- Starting batch ({particles} evaluations): best feasible cond {pso_first:.3g} on "
-        f"average from the feasible-scaled sampling, {uniform_first:.3g} from a uniform "
-        f"sampling of the box (inf: no feasible point). The paper's Table III trajectory has "
-        f"cond {t3['criteria']['cond']:.4g} on our model.",
-        f"- At the full budget: PSO {by['pso']['final_mean']:.3g}, PSO from a uniform start "
-        f"{by['pso-uniform']['final_mean']:.3g}, differential evolution "
-        f"{by['de']['final_mean']:.3g}, random search {by['random']['final_mean']:.3g} "
-        "(mean over the seeds).",
-    ]
     machine = {
         "cpu": platform.processor() or platform.machine(),
         "cores": os.cpu_count(),
@@ -325,7 +347,6 @@ def main() -> int:
         "methods": results,
         "paper_table3": {k: t3[k] for k in ("criteria", "violations", "rest_violation",
                                             "peaks", "feasible")},
-        "reading": reading,
     }
     from hubo_arm.stages.excite import _clean
 

@@ -2,13 +2,17 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
-from pathlib import Path
+import os
 
-import pytest
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy: see hubo_arm/__init__.py
 
-from hubo_arm.robot import Robot, load_robot
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import pytest  # noqa: E402
+
+from hubo_arm.robot import Robot, load_robot  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 

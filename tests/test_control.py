@@ -271,3 +271,50 @@ def test_cli_bad_input_is_one_line_and_exit_2(tmp_path, capsys, args, message):
     assert err.startswith("hubo-arm: error:") and message in err
     assert len(err.splitlines()) == 1
     assert not (tmp_path / "x").exists()
+
+
+def test_trajectory_file_is_tracked(hubo, tmp_path):
+    from hubo_arm.paper import TABLE3_OMEGA_F, table3_coefficients
+    from identification.fourier import FourierTrajectory
+
+    a, b = table3_coefficients()
+    q0 = 0.5 * (hubo.q_exc_lower + hubo.q_exc_upper)
+    traj = FourierTrajectory(q0, 0.3 * a, 0.3 * b, TABLE3_OMEGA_F)
+    path = tmp_path / "traj.json"
+    atomic_write_json(path, {"robot": hubo.name, "joint_names": hubo.joint_names,
+                             **traj.to_dict()})
+    summary = run_control(hubo, init="cad", duration=0.5, trajectory_path=path,
+                          start="desired", adapt=False, out_dir=tmp_path / "run", plots=False)
+    assert summary["settings"]["trajectory"]["kind"] == "file"
+    data = np.load(tmp_path / "run" / "control.npz")
+    q_d, _, _ = traj.evaluate(data["t"])
+    np.testing.assert_allclose(data["q_d"], q_d, atol=1e-12)
+    assert max(summary["tracking_rms_last_s"].values()) < 1e-3
+    # a trajectory for other joints is refused with the file named
+    atomic_write_json(path, {"joint_names": [f"j{k}" for k in range(6)], **traj.to_dict()})
+    with pytest.raises(ValueError, match="traj.json"):
+        run_control(hubo, init="cad", duration=0.1, trajectory_path=path,
+                    out_dir=tmp_path / "bad", plots=False)
+
+
+def test_noise_dead_zone_and_projection_are_seeded_and_bounded(hubo):
+    n = hubo.nv
+    traj = Sinusoid(0.5 * (hubo.q_exc_lower + hubo.q_exc_upper), 0.2 * np.ones(n), 2.0)
+    truth = hubo.parameters()
+
+    def run(seed: int, dead_zone: float) -> np.ndarray:
+        ctrl = SlotineLiController(hubo.model, 0.05, 3.0, 1e-3, truth, dead_zone=dead_zone,
+                                   theta_lower=truth - 1e-4, theta_upper=truth + 1e-4)
+        res = simulate(hubo.model, ctrl, traj, 0.3, noise_std=(1e-4, 1e-3),
+                       rng=np.random.default_rng(seed))
+        assert np.all(np.abs(res.theta_hat - truth) <= 1e-4 + 1e-15)
+        return res.theta_hat
+
+    a, b, c = run(1, 0.0), run(1, 0.0), run(2, 0.0)
+    np.testing.assert_array_equal(a, b)
+    assert np.abs(a - c).max() > 0
+    # a dead zone larger than the noise-driven s keeps the estimate where it started
+    np.testing.assert_array_equal(run(1, 10.0), np.tile(truth, (a.shape[0], 1)))
+    with pytest.raises(ValueError, match="seeded"):
+        simulate(hubo.model, SlotineLiController(hubo.model, 0.05, 3.0, 0.0, truth), traj, 0.1,
+                 noise_std=(1e-3, 0.0))

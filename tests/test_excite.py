@@ -34,11 +34,6 @@ from identification.regressor import observation_matrix
 
 
 @pytest.fixture(scope="module")
-def hubo():
-    return load_robot("hubo_arm")
-
-
-@pytest.fixture(scope="module")
 def hubo_base(hubo):
     return compute_base_parameters(hubo.model, hubo.q_exc_lower, hubo.q_exc_upper)
 
@@ -310,6 +305,12 @@ def test_optimised_hubo_trajectory_meets_target_and_every_limit(hubo, hubo_base)
     assert result.criterion_value == pytest.approx(np.linalg.cond(hubo_base.base_regressor(w)))
     finite = [v for v in result.history if math.isfinite(v)]
     assert finite[-1] < finite[0]  # the swarm improved on its initial best
+    # same seed, same trajectory
+    again = [optimise_excitation(hubo.model, hubo.q_exc_lower, hubo.q_exc_upper, hubo.v_max,
+                                 hubo.tau_max, particles=6, iterations=2, seed=11,
+                                 base=hubo_base) for _ in range(2)]
+    np.testing.assert_array_equal(again[0].trajectory.a, again[1].trajectory.a)
+    assert again[0].history == again[1].history
 
 
 @pytest.mark.parametrize("criterion", ["cond-scaled", "logdet"])

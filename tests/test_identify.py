@@ -118,8 +118,7 @@ def test_classification_follows_the_papers_column_test(hubo):
     w = observation_matrix(hubo.model, hubo.data, q, dq, ddq, columns)
     rank = np.linalg.matrix_rank(w)
     groups = base.classification()
-    assert list(groups) == sorted(groups, key=base.column_names.index) or set(groups) == set(
-        base.column_names)
+    assert list(groups) == base.column_names
     for j, name in enumerate(base.column_names):
         if np.linalg.norm(w[:, j]) < 1e-12:
             expected = UNIDENTIFIABLE

@@ -293,15 +293,84 @@ def test_a_stage_reruns_alone_on_the_files_of_the_one_before(run, tmp_path):
     assert first["overall"] == second["overall"]
 
 
-def test_pipeline_cli_rejects_an_unknown_robot(tmp_path, capsys):
+def test_pipeline_cli_rejects_bad_input_in_one_line(tmp_path, capsys):
     code = main(["pipeline", "--robot", "no_such_robot", "--out", str(tmp_path / "x"),
                  "--quick"])
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1
     assert err.startswith("hubo-arm: error: unknown robot 'no_such_robot'")
     assert not (tmp_path / "x").exists()
+    (tmp_path / "file").write_text("")
+    for args, message in ((["--out", str(tmp_path / "file")], "exists and is not a folder"),
+                          (["--out", str(tmp_path / "y"), "--seed", "-1"],
+                           "seed must be a non-negative integer, got -1")):
+        code = main(["pipeline", "--quick", *args])
+        err = capsys.readouterr().err
+        assert code == 2 and err.count("\n") == 1 and message in err, err
     with pytest.raises(SystemExit) as exit_info:
         main(["pipeline", "--help"])
     assert exit_info.value.code == 0
     help_text = capsys.readouterr().out
     assert "--quick" in help_text and "default: hubo_arm_run" in help_text
+
+
+def test_report_key_results_come_from_their_files(run):
+    out, _, _ = run
+    rows = md_tables((out / LAYOUT["report_md"]).read_text())["key-results"]
+    assert rows[0] == ["quantity", "value", "unit", "from"]
+    by_label = {r[0]: r for r in rows[1:]}
+    sources = {
+        "condition number, our excitation trajectory":
+            load(out, "trajectory")["criterion_value"],
+        "condition number, the paper's Table III trajectory on our model":
+            load(out, "table3")["criterion_value"],
+        "torque error RMS on the test trajectory":
+            load(out, "validation_report")["overall"]["rms_error"],
+        "torque error max on the test trajectory":
+            load(out, "validation_report")["overall"]["max_error"],
+    }
+    for label, value in sources.items():
+        assert close(by_label[label][1], value), label
+    assert int(by_label["base parameters (of the standard columns)"][1]) == len(
+        load(out, "params")["base_parameters"])
+    for init in ("identified", "zero"):
+        summary = json.loads((out / LAYOUT[f"control_{init}"] / "summary.json").read_text())
+        row = by_label[f"control, {init} start: model torque error at the end"]
+        assert close(row[1], summary["parameter_error"]["final"])
+        assert row[3] == f"`{LAYOUT[f'control_{init}']}/summary.json`"
+
+
+def test_report_leaves_out_the_files_of_a_stage_that_did_not_finish(run, tmp_path):
+    import shutil
+
+    from hubo_arm.report import write_report
+
+    out, _, _ = run
+    copy = tmp_path / "run"
+    shutil.copytree(out, copy)
+    manifest = load(copy, "manifest")
+    manifest["stages"]["control_zero"]["status"] = "failed: simulated failure"
+    (copy / LAYOUT["manifest"]).write_text(json.dumps(manifest))
+    md_path, _ = write_report(copy)
+    text = md_path.read_text()
+    tables = md_tables(text)
+    assert tables["control"][0] == ["metric", "unit", "identified start"]
+    assert "control/zero/" not in text  # its left-over files are not reported
+    assert ["control_zero", "failed: simulated failure"] == tables["stages"][
+        [r[0] for r in tables["stages"]].index("control_zero")][:2]
+
+
+def test_exported_urdf_holds_the_reported_physical_estimate(run, hubo):
+    import pinocchio as pin
+
+    out, manifest, _ = run
+    if manifest["stages"]["export"]["status"] != "done":
+        pytest.skip(manifest["stages"]["export"]["status"])
+    physical = load(out, "physical_params")
+    model = pin.buildModelFromUrdf(str(out / LAYOUT["export"]))
+    masses = [model.inertias[model.getJointId(j)].mass for j in hubo.joint_names]
+    assert masses == pytest.approx([link["mass"] for link in physical["links"]], rel=1e-9)
+    rows = md_tables((out / LAYOUT["report_md"]).read_text())["export"]
+    assert [r[0] for r in rows[1:]] == hubo.joint_names
+    for row, mass in zip(rows[1:], masses, strict=True):
+        assert close(row[1], mass)

@@ -237,11 +237,19 @@ def empty_page(hubo, hubo_page, tmp_path_factory):
     return path
 
 
+@pytest.fixture(scope="module")
+def empty_screenshot(empty_page, tmp_path_factory):
+    """Chromium's screenshot of the scene without the arm."""
+    if CHROMIUM is None:
+        pytest.skip("headless Chromium not installed (apt-get install chromium)")
+    return screenshot(empty_page.as_uri(), tmp_path_factory.mktemp("shots"), "empty")
+
+
 @needs_chromium
-def test_exported_html_shows_the_arm_in_chromium(hubo_page, empty_page, tmp_path):
+def test_exported_html_shows_the_arm_in_chromium(hubo_page, empty_screenshot, tmp_path):
     path, _, _, _ = hubo_page
     image = screenshot(path.as_uri(), tmp_path, "exported")
-    empty = screenshot(empty_page.as_uri(), tmp_path, "empty")
+    empty = empty_screenshot
     background = np.array(viewer.BACKGROUND)
     assert np.abs(empty[300, 20] - background).max() < 0.03  # the plain background
     mask = arm_pixels(image, empty)
@@ -253,7 +261,7 @@ def test_exported_html_shows_the_arm_in_chromium(hubo_page, empty_page, tmp_path
 
 
 @needs_chromium
-def test_live_viewer_shows_the_arm_in_chromium(hubo, hubo_page, empty_page, tmp_path):
+def test_live_viewer_shows_the_arm_in_chromium(hubo, hubo_page, empty_screenshot, tmp_path):
     _, _, t, q = hubo_page
     urls: queue.Queue[str] = queue.Queue()
     errors: list[BaseException] = []
@@ -274,13 +282,13 @@ def test_live_viewer_shows_the_arm_in_chromium(hubo, hubo_page, empty_page, tmp_
         assert not errors, errors
         assert url.startswith("http://127.0.0.1:")
         image = screenshot(url, tmp_path, "live")
-        empty = screenshot(empty_page.as_uri(), tmp_path, "empty")
     finally:
         stop.set()
         thread.join(timeout=30)
     assert not thread.is_alive()
-    mask = arm_pixels(image, empty)
+    mask = arm_pixels(image, empty_screenshot)
     assert mask.sum() > 1500, mask.sum()
-    assert blue_joint_pixels(image, mask) > 3 * blue_joint_pixels(empty, np.ones_like(mask))
+    assert blue_joint_pixels(image, mask) > 3 * blue_joint_pixels(
+        empty_screenshot, np.ones_like(mask))
     with pytest.raises(OSError):  # the server is shut down
         urllib.request.urlopen(url, timeout=2)

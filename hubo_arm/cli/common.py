@@ -28,7 +28,7 @@ def add_robot_option(parser: argparse.ArgumentParser) -> None:
 def add_seed_option(parser: argparse.ArgumentParser, default: int = 0) -> None:
     """``--seed``: the seed of every random choice of the stage."""
     parser.add_argument(
-        "--seed", type=int, default=default, help=f"random seed (default {default})"
+        "--seed", type=int, default=default, help="seed of every random choice"
     )
 
 

@@ -21,14 +21,14 @@ def register(subparsers) -> None:
             "(report.md, report.html with the figures embedded). Each stage's files keep "
             "stable names, so any stage can be re-run alone with its own subcommand."
         ),
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     common.add_robot_option(parser)
     parser.add_argument("--out", default="hubo_arm_run", metavar="DIR",
-                        help="output folder (created if missing; files are overwritten)")
+                        help="output folder, created if missing; its stage files are overwritten "
+                        "(default: hubo_arm_run)")
     parser.add_argument("--quick", action="store_true",
                         help="a much smaller run (short trajectories, few swarm iterations, "
-                        "1 s of control): seconds instead of about a minute")
+                        "0.5 s of control) for tests: seconds instead of about a minute")
     common.add_seed_option(parser)
     common.add_output_options(parser)
     parser.set_defaults(func=run)

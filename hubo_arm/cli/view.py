@@ -18,7 +18,6 @@ def register(subparsers) -> None:
             "print its URL and play in a loop until Ctrl-C. With --html: write one HTML file "
             "that plays the animation in any browser without a server or network."
         ),
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     source = parser.add_mutually_exclusive_group(required=True)
     source.add_argument("--trajectory", metavar="TRAJ_JSON",
@@ -27,23 +26,51 @@ def register(subparsers) -> None:
                         help="a control run: control.npz, its folder, or a pipeline output "
                         "folder (uses control/identified/control.npz)")
     common.add_robot_option(parser)
+    parser.set_defaults(robot=None)  # default: the robot named in the input file
     parser.add_argument("--html", metavar="OUT_HTML", default=None,
-                        help="write a self-contained HTML animation here instead of serving")
+                        help="write a self-contained HTML animation here instead of serving "
+                        "(default: serve in the browser)")
     parser.add_argument("--speed", type=float, default=1.0,
-                        help="playback speed, multiple of real time")
+                        help="playback speed, multiple of real time (default 1.0)")
     parser.add_argument("--duration", type=float, default=None,
                         help="stop serving after this many seconds (default: until Ctrl-C)")
     common.add_output_options(parser)
     parser.set_defaults(func=run)
 
 
+def robot_named_by(args: argparse.Namespace) -> str:
+    """The robot of ``--robot``, else the one the input file names, else ``hubo_arm``."""
+    import json
+    from pathlib import Path
+
+    if args.robot:
+        return args.robot
+    if args.trajectory:
+        candidates = [Path(args.trajectory)]
+    else:
+        root = Path(args.run)
+        folder = root.parent if root.is_file() else root
+        candidates = [folder / "summary.json", folder / "control" / "summary.json",
+                      folder / "control" / "identified" / "summary.json"]
+    for path in candidates:
+        try:
+            data = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            continue
+        name = data.get("robot") or (data.get("settings") or {}).get("robot")
+        if isinstance(name, str) and name:
+            return name
+    return "hubo_arm"
+
+
 def run(args: argparse.Namespace) -> int:
     """Load the robot and the joint trajectory, then serve it or write the HTML file."""
     from hubo_arm import viewer
+    from hubo_arm.robot import load_robot
 
     if not args.speed > 0:
         raise ValueError(f"--speed must be positive, got {args.speed}")
-    robot = common.load_robot_from_args(args)
+    robot = load_robot(robot_named_by(args), joints=common.joints_arg(args))
     if args.trajectory:
         t, q = viewer.trajectory_samples(args.trajectory, robot)
         source = args.trajectory
@@ -62,5 +89,8 @@ def run(args: argparse.Namespace) -> int:
         elif not args.quiet:
             print(path)
         return 0
-    viewer.serve(robot, t, q, speed=args.speed, duration=args.duration)
+    try:
+        viewer.serve(robot, t, q, speed=args.speed, duration=args.duration)
+    except KeyboardInterrupt:
+        progress("view: stopped")
     return 0

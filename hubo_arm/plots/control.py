@@ -14,6 +14,16 @@ import numpy as np
 from hubo_arm.plots import joint_grid, save_figure
 
 
+def _limit_lines(ax, limit: float, data: np.ndarray, name: str) -> None:
+    """Effort limits as dotted lines if they are within view, else in the subplot title."""
+    peak = float(np.max(np.abs(data))) if data.size else 0.0
+    if limit <= 1.5 * peak:
+        for sign in (-1, 1):
+            ax.axhline(sign * limit, color="k", ls=":", lw=0.8)
+    else:
+        ax.set_title(f"{name} (limit ±{limit:g} N m, off scale)", fontsize=10)
+
+
 def _names(run: Mapping[str, Any], joint_names: Sequence[str] | None) -> list[str]:
     if joint_names is not None:
         return list(joint_names)
@@ -63,8 +73,7 @@ def plot_torques(run: Mapping[str, Any], path: str | os.PathLike,
     for j, ax in enumerate(axes):
         ax.plot(t, tau[:, j], color="C2", lw=0.9)
         if tau_max is not None:
-            for sign in (-1, 1):
-                ax.axhline(sign * tau_max[j], color="k", ls=":", lw=0.8)
+            _limit_lines(ax, float(tau_max[j]), tau[:, j], names[j])
     save_figure(fig, path)
     return Path(path)
 
@@ -115,9 +124,10 @@ def plot_torque_comparison(runs: Mapping[str, Mapping[str, Any]], path: str | os
         for j, ax in enumerate(axes):
             ax.plot(t, tau[:, j], color=f"C{k}", lw=0.9, alpha=0.85, label=label)
     if tau_max is not None:
+        stacked = [np.asarray(run["tau"]) for run in runs.values()]
         for j, ax in enumerate(axes):
-            for sign in (-1, 1):
-                ax.axhline(sign * tau_max[j], color="k", ls=":", lw=0.8)
+            column = np.concatenate([tau[:, j] for tau in stacked])
+            _limit_lines(ax, float(tau_max[j]), column, names[j])
     axes[0].legend(loc="upper right", fontsize=8)
     save_figure(fig, path)
     return Path(path)

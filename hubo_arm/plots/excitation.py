@@ -68,6 +68,8 @@ def plot_excitation(
     else:
         ax.text(0.5, 0.5, "no swarm history (built-in trajectory)", ha="center",
                 va="center", transform=ax.transAxes)
+        ax.set_xticks([])
+        ax.set_yticks([])
     if target is not None and np.any(np.isfinite(values)):
         ax.axhline(target, color="C3", ls="--", lw=1.0, label=f"target {target:g}")
     ax.set_xlabel("swarm iteration")

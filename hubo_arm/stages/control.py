@@ -380,7 +380,8 @@ def run_control(
 
     ``init``: identified (needs ``params_path``), zero, or cad (the true
     parameters). ``payload``: (kg, s) point mass at the tool frame from that time.
-    ``rate``: controller rate (Hz); ``sim_rate``: RK4 rate (default = rate).
+    ``rate``: controller rate (Hz); ``sim_rate``: RK4 rate (default: the smallest
+    multiple of ``rate`` that is >= 1 kHz).
     ``coordinates``: adapt the 10 n standard or the base parameters (base needs a
     params file, or is computed from the model). Gains default to the paper's on
     HUBO, otherwise K_D = 10, Lambda = 5; P = 1e-6; K_D is capped for the
@@ -395,9 +396,18 @@ def run_control(
         raise HuboArmError(f"--duration must be > 0 s, got {duration}")
     if not (math.isfinite(rate) and rate > 0):
         raise HuboArmError(f"--rate must be > 0 Hz, got {rate}")
-    sim_rate = rate if sim_rate is None else sim_rate
+    if sim_rate is None:  # RK4 at >= 1 kHz, an integer multiple of the controller rate
+        sim_rate = rate * max(1, math.ceil(DEFAULT_RATE / rate - 1e-9))
+    elif not (math.isfinite(sim_rate) and sim_rate >= rate):
+        raise HuboArmError(f"integration rate {sim_rate} Hz must be >= the control rate {rate} Hz")
     dt = 1.0 / sim_rate
     control_dt = 1.0 / rate
+    if any(not (math.isfinite(x) and x >= 0) for x in noise_std):
+        raise HuboArmError(f"--noise {noise_std}: standard deviations must be >= 0")
+    if friction is not None and any(not (math.isfinite(x) and x >= 0) for x in friction):
+        raise HuboArmError(f"--friction {friction}: coefficients must be >= 0")
+    if not (math.isfinite(convergence_tol) and convergence_tol > 0):
+        raise HuboArmError(f"convergence tolerance must be > 0 rad, got {convergence_tol}")
     if coordinates not in COORDINATES:
         raise HuboArmError(f"unknown coordinates '{coordinates}' (standard or base)")
     start = start or ("zero" if robot.name == "hubo_arm" else "desired")

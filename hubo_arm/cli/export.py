@@ -1,0 +1,41 @@
+"""``hubo-arm export``: write the robot's URDF with the identified parameters."""
+
+from __future__ import annotations
+
+import argparse
+
+from hubo_arm.cli import common
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``export`` subcommand."""
+    parser = subparsers.add_parser(
+        "export",
+        help="write a URDF with the identified masses, CoMs, inertias, friction, armature",
+        description="Read params.json (a physically consistent standard_estimate, e.g. from "
+        "'identify --method physical') and write the robot's URDF with the identified inertial "
+        "parameters of every moving link (inertia about the CoM), <dynamics damping friction> "
+        "and the rotor inertia as <dynamics armature> (not standard URDF). A physically "
+        "inconsistent estimate is refused, naming the link and the violated condition.",
+    )
+    parser.add_argument("--params", required=True, help="parameters file (params.json)")
+    parser.add_argument("--robot", default=None,
+                        help="'hubo_arm', a URDF path or an example-robot-data name "
+                        "(default: the params file's robot)")
+    parser.add_argument("--out", required=True, help="output URDF (identified.urdf)")
+    common.add_output_options(parser)
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Export and print a one-line summary (or JSON)."""
+    from hubo_arm.stages.export import run_export
+
+    summary = run_export(args.robot, args.params, args.out, progress=common.Progress(args))
+    if args.json:
+        common.print_json(summary)
+    elif not args.quiet:
+        masses = ", ".join(f"{m:.3g}" for m in summary["masses"])
+        print(f"wrote {summary['urdf']}: {len(summary['joint_names'])} links, masses (kg) "
+              f"[{masses}], total {summary['total_mass']:.3g} kg")
+    return 0
