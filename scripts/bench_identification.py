@@ -326,12 +326,11 @@ def timing(robot: Robot, excite, folder: Path) -> dict[str, Any]:
                 best = min(best, time.perf_counter() - started)
             out.setdefault(label, {})[method] = best
     # the command line as a user runs it (new process: imports included), with one BLAS
-    # thread and with OpenBLAS's default threading
-    for label, threads in (("cli, 1 BLAS thread", "1"), ("cli, default BLAS threads", None)):
-        env = {k: v for k, v in os.environ.items()
-               if k not in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")}
-        if threads is not None:
-            env["OPENBLAS_NUM_THREADS"] = env["OMP_NUM_THREADS"] = threads
+    # thread (hubo_arm's default) and with one per core
+    cores = str(os.cpu_count() or 1)
+    for label, threads in (("cli, 1 BLAS thread", "1"), ("cli, 1 BLAS thread per core", cores)):
+        env = dict(os.environ)
+        env["OPENBLAS_NUM_THREADS"] = env["OMP_NUM_THREADS"] = threads
         times = []
         for _ in range(3):
             started = time.perf_counter()
@@ -533,9 +532,9 @@ def markdown(result: dict[str, Any]) -> str:
         "`hubo-arm identify --data exact.csv` (OLS, exact derivatives) as a new process, "
         "imports included, best / median of 3: one BLAS thread "
         f"{tm['cli, 1 BLAS thread']['best']:.2f} / {tm['cli, 1 BLAS thread']['median']:.2f} s; "
-        "OpenBLAS default threading "
-        f"{tm['cli, default BLAS threads']['best']:.2f} / "
-        f"{tm['cli, default BLAS threads']['median']:.2f} s (load average after: "
+        f"one per core ({m['cores']}) "
+        f"{tm['cli, 1 BLAS thread per core']['best']:.2f} / "
+        f"{tm['cli, 1 BLAS thread per core']['median']:.2f} s (load average after: "
         f"{', '.join(f'{v:.2f}' for v in tm['load_average_after'])}).",
         "The in-process numbers above use one BLAS thread.",
         "",

@@ -25,11 +25,16 @@ def random_consistent_inertia(rng: np.random.Generator) -> np.ndarray:
 
 def perturbed_links(theta_nominal: np.ndarray, n: int, rng: np.random.Generator,
                     size: float = 0.1) -> np.ndarray:
-    """A consistent 'true' robot near the nominal: log-Cholesky parameters perturbed."""
+    """A consistent 'true' robot near the nominal: log-Cholesky parameters perturbed by
+    ``size`` (logarithms of mass and lengths) and ``size`` x the link's radius of gyration
+    (off-diagonal lengths and CoM)."""
     blocks = []
     for k in range(n):
-        eta = lc.from_dynamic_parameters(lc.nearest_consistent(theta_nominal[10 * k : 10 * k + 10]))
-        blocks.append(lc.to_dynamic_parameters(eta + size * rng.standard_normal(10)))
+        block = lc.nearest_consistent(theta_nominal[10 * k : 10 * k + 10])
+        radius = np.sqrt(0.5 * (block[4] + block[6] + block[9]) / block[0])
+        scale = size * np.r_[np.ones(4), np.full(6, radius)]
+        eta = lc.from_dynamic_parameters(block)
+        blocks.append(lc.to_dynamic_parameters(eta + scale * rng.standard_normal(10)))
     return np.concatenate(blocks)
 
 
@@ -226,9 +231,6 @@ def test_noisy_estimate_is_consistent_with_non_negative_friction(hubo_problem):
         assert lc.is_physically_consistent(est.theta[10 * link : 10 * link + 10])[0]
     extras = est.theta[10 * n :]
     assert np.all(extras >= 0.0)
-    fc_1 = base.column_names.index("fc_1")
-    assert ols[list(base.base_indices).index(fc_1)] < 0  # OLS goes negative where the truth is 0
-    assert est.theta[fc_1] >= 0.0
     for k, report in enumerate(est.links):
         block = est.theta[10 * k : 10 * k + 10]
         assert report["link"] == k + 1
@@ -242,6 +244,26 @@ def test_noisy_estimate_is_consistent_with_non_negative_friction(hubo_problem):
     # the fit is as good as OLS's up to the prior's small bias
     residual = np.linalg.norm(p["w"] @ est.theta - tau)
     assert residual <= 1.01 * np.linalg.norm(base.base_regressor(p["w"]) @ ols - tau)
+
+
+def test_friction_stays_non_negative_where_ols_goes_negative(hubo_problem):
+    p = hubo_problem
+    n, base = p["n"], p["base"]
+    true = p["true"].copy()
+    true[10 * n] = 0.0  # fv_1 = 0 (and fc_1 = 0 already)
+    clean = p["w"] @ true
+    index = [base.column_names.index(name) for name in ("fv_1", "fc_1")]
+    base_rows = [list(base.base_indices).index(i) for i in index]
+    ols_negative = 0
+    for seed in range(4):
+        tau = clean + 0.3 * np.random.default_rng(100 + seed).standard_normal(clean.shape)
+        ols = np.linalg.lstsq(base.base_regressor(p["w"]), tau, rcond=None)[0]
+        ols_negative += int(np.sum(ols[base_rows] < 0))
+        est = physical_estimate(p["w"], tau, base, p["prior"], n)
+        assert est.success, est.message
+        assert np.all(est.theta[index] >= 0.0)
+        assert np.all(est.theta[10 * n :] >= 0.0)
+    assert ols_negative > 0  # the bounds were needed
 
 
 def test_estimate_is_deterministic_and_invariant_to_uniform_weights(hubo_problem):
