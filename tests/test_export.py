@@ -1,0 +1,196 @@
+"""Export of the identified model to URDF: reload, torque parity, refusal of bad estimates."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from lxml import etree
+
+from hubo_arm.robot import load_robot
+from hubo_arm.stages.export import run_export
+from identification import log_cholesky as lc
+from identification.base_parameters import compute_base_parameters, random_states
+from identification.physical import physical_estimate
+from identification.regressor import ColumnSet, observation_matrix
+from identification.urdf_export import (
+    export_identified_urdf,
+    load_identified_model,
+    model_torques,
+    read_armature,
+)
+from tests.conftest import run_cli
+
+PARITY = 1e-9
+
+
+def identified(robot, columns: ColumnSet, seed: int) -> dict:
+    """A physical estimate of ``robot`` from noisy torques of a perturbed true robot."""
+    rng = np.random.default_rng(seed)
+    n = robot.nv
+    base = compute_base_parameters(robot.model, robot.q_lower, robot.q_upper, columns)
+    n_extra = len(base.column_names) - 10 * n
+    true = np.concatenate([
+        robot.parameters() * rng.uniform(0.9, 1.1, 10 * n),  # only generates the data
+        rng.uniform(0.2, 1.0, n_extra),
+    ])
+    q, dq, ddq = random_states(rng, robot.q_lower, robot.q_upper, 200)
+    w = observation_matrix(robot.model, robot.data, q, dq, ddq, columns)
+    tau = w @ true + 0.05 * rng.standard_normal(w.shape[0])
+    prior = np.concatenate([robot.parameters(), np.zeros(n_extra)])
+    est = physical_estimate(w, tau, base, prior, n)
+    assert est.success, est.message
+    return {"robot": robot, "base": base, "est": est, "columns": columns, "rng": rng}
+
+
+@pytest.fixture(scope="module")
+def hubo_identified(hubo):
+    return identified(hubo, ColumnSet(friction=True, armature=True), seed=1)
+
+
+def relative_parity(case: dict, model) -> float:
+    """max |reloaded torque - base regressor x base estimate| / max |torque| on new states."""
+    robot, base, est = case["robot"], case["base"], case["est"]
+    q, dq, ddq = random_states(case["rng"], robot.q_lower, robot.q_upper, 100)
+    w = observation_matrix(robot.model, robot.data, q, dq, ddq, case["columns"])
+    predicted = (base.base_regressor(w) @ est.base_values).reshape(-1, robot.nv)
+    reloaded = model_torques(model, q, dq, ddq)
+    return float(np.max(np.abs(reloaded - predicted)) / np.max(np.abs(predicted)))
+
+
+def export(case: dict, path, theta=None) -> dict:
+    robot = case["robot"]
+    return export_identified_urdf(
+        robot.urdf_path, path, robot.joint_names,
+        case["est"].theta if theta is None else theta, case["base"].column_names,
+        package_dirs=robot.package_dirs,
+    )
+
+
+def test_hubo_export_reloads_to_the_predicted_torques(hubo_identified, tmp_path):
+    out = tmp_path / "identified.urdf"
+    summary = export(hubo_identified, out)
+    robot, est = hubo_identified["robot"], hubo_identified["est"]
+    model = load_identified_model(out, robot.joint_names)
+    assert relative_parity(hubo_identified, model) < PARITY
+    n = robot.nv
+    np.testing.assert_allclose(model.damping, est.theta[10 * n : 11 * n], rtol=1e-15)
+    np.testing.assert_allclose(model.friction, est.theta[11 * n : 12 * n], rtol=1e-15)
+    np.testing.assert_allclose(model.armature, est.theta[12 * n : 13 * n], rtol=1e-15)
+    assert summary["reload_relative_difference"] < 1e-12
+    # the project's robot loader gives the same inertias (armature is applied separately)
+    again = load_robot(out)
+    assert again.joint_names == robot.joint_names
+    np.testing.assert_allclose(again.parameters(), est.theta[: 10 * n], rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(read_armature(out, robot.joint_names), model.armature)
+
+
+def test_fixed_palm_is_merged_into_the_last_link(hubo_identified, tmp_path):
+    out = tmp_path / "identified.urdf"
+    export(hubo_identified, out)
+    root = etree.parse(str(out)).getroot()
+    links = {link.get("name"): link for link in root.findall("link")}
+    assert links["Body_palm"].find("inertial") is None  # merged: counted once, in link 6
+    mass = float(links["Body_LWP"].find("inertial/mass").get("value"))
+    assert mass == hubo_identified["est"].theta[50]
+    # the original palm geometry is kept
+    assert links["Body_palm"].find("visual") is not None
+    origin = links["Body_LWP"].find("inertial/origin")
+    assert origin.get("rpy") == "0 0 0"
+    com = np.array([float(v) for v in origin.get("xyz").split()])
+    np.testing.assert_allclose(com, hubo_identified["est"].theta[51:54] / mass, rtol=1e-15)
+
+
+def test_panda_export_with_locked_fingers_and_meshes(panda, tmp_path):
+    case = identified(panda, ColumnSet(friction=True), seed=2)
+    out = tmp_path / "elsewhere" / "panda_identified.urdf"
+    export(case, out)
+    model = load_identified_model(out, panda.joint_names)
+    assert relative_parity(case, model) < PARITY
+    # loads with its meshes from another folder (mesh paths were made absolute)
+    again = load_robot(out)
+    assert again.visual_model.ngeoms == panda.visual_model.ngeoms
+    np.testing.assert_allclose(again.parameters(), case["est"].theta[:70], rtol=1e-12,
+                               atol=1e-15)
+    assert np.all(again.model.armature == 0)
+
+
+def test_export_without_friction_clears_the_original_dynamics(panda, tmp_path):
+    case = identified(panda, ColumnSet(), seed=3)
+    assert np.all(panda.model.damping > 0)  # the original URDF has damping
+    out = tmp_path / "panda.urdf"
+    export(case, out)
+    model = load_identified_model(out, panda.joint_names)
+    assert np.all(model.damping == 0) and np.all(model.friction == 0)
+    assert relative_parity(case, model) < PARITY
+
+
+def test_inconsistent_estimates_are_refused_naming_the_link(hubo_identified, tmp_path):
+    base, est = hubo_identified["base"], hubo_identified["est"]
+    out = tmp_path / "refused.urdf"
+    zeros_elsewhere = base.standard_from_base(est.base_values)  # OLS's convention
+    with pytest.raises(ValueError, match=r"link 1 \(Body_LSP\): mass not positive"):
+        export(hubo_identified, out, zeros_elsewhere)
+    assert not out.exists()
+
+    theta = est.theta.copy()
+    theta[20:30] = [1.0, 0, 0, 0, 1e-4, 0, 1.0, 0, 0, 0.5]  # link 3 breaks the triangle
+    with pytest.raises(ValueError, match=r"link 3 \(Body_LSY\): triangle inequality"):
+        export(hubo_identified, out, theta)
+
+    theta = est.theta.copy()
+    theta[base.column_names.index("fv_2")] = -0.1
+    with pytest.raises(ValueError, match=r"joint LSR: negative viscous friction fv_2"):
+        export(hubo_identified, out, theta)
+    assert not out.exists()
+    assert lc.inconsistent_links(zeros_elsewhere, 6)
+
+
+def _params_file(path, case: dict, theta: np.ndarray, method: str) -> None:
+    robot, base = case["robot"], case["base"]
+    path.write_text(json.dumps({
+        "robot": robot.name,
+        "joint_names": robot.joint_names,
+        "method": method,
+        "column_names": base.column_names,
+        "base_indices": [int(i) for i in base.base_indices],
+        "standard_estimate": [float(v) for v in theta],
+    }))
+
+
+def test_stage_writes_the_urdf(hubo_identified, tmp_path):
+    params = tmp_path / "params.json"
+    _params_file(params, hubo_identified, hubo_identified["est"].theta, "physical")
+    messages: list[str] = []
+    summary = run_export(None, params, tmp_path / "id.urdf", progress=messages.append)
+    assert summary["robot"] == "hubo_arm" and summary["method"] == "physical"
+    assert summary["masses"] == list(hubo_identified["est"].theta[0:60:10])
+    assert messages and all(m.startswith("export:") for m in messages)
+    model = load_identified_model(tmp_path / "id.urdf", hubo_identified["robot"].joint_names)
+    assert relative_parity(hubo_identified, model) < PARITY
+
+
+def test_cli_exports_and_refuses_in_one_line(hubo_identified, tmp_path):
+    good = tmp_path / "params.json"
+    _params_file(good, hubo_identified, hubo_identified["est"].theta, "physical")
+    out = tmp_path / "identified.urdf"
+    done = run_cli("export", "--params", str(good), "--out", str(out), "--json")
+    assert done.returncode == 0, done.stderr
+    assert json.loads(done.stdout)["urdf"] == str(out) and out.exists()
+
+    bad = tmp_path / "ols.json"
+    base, est = hubo_identified["base"], hubo_identified["est"]
+    _params_file(bad, hubo_identified, base.standard_from_base(est.base_values), "ols")
+    refused = run_cli("export", "--params", str(bad), "--out", str(tmp_path / "no.urdf"))
+    assert refused.returncode == 2
+    lines = refused.stderr.strip().splitlines()
+    assert lines[-1].startswith("hubo-arm: error:") and "Traceback" not in refused.stderr
+    assert "link 1 (Body_LSP): mass not positive" in lines[-1] and str(bad) in lines[-1]
+    assert not (tmp_path / "no.urdf").exists()
+
+    broken = tmp_path / "broken.json"
+    broken.write_text(json.dumps({"joint_names": ["LSP"], "column_names": []}))
+    missing = run_cli("export", "--params", str(broken), "--out", str(tmp_path / "x.urdf"))
+    assert missing.returncode == 2
+    assert "missing key 'standard_estimate'" in missing.stderr.strip().splitlines()[-1]
