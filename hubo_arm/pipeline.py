@@ -64,19 +64,29 @@ class Settings:
     target_cond: float | None = None
     rate: float = 100.0  # Hz, sampling of the simulated measurement
     periods: int = 1
-    torque_noise: float = 0.0  # N m, noise-free as in the paper's simulation
-    with_derivatives: bool = True  # simulated sensors give exact qd, qdd
+    # Realistic sensors by default: joint torque noise, encoder noise, and velocities and
+    # accelerations estimated from the positions (filter + differences) as on the real
+    # robot. ``noise_free`` gives the paper's setting: exact torques and derivatives.
+    torque_noise: float = 0.05  # N m (1 sigma), about 0.2 % of the 25-35 N m shoulder range
+    position_noise: float = 1e-4  # rad (1 sigma), encoder and gear backlash noise
+    with_derivatives: bool = False  # estimate qd, qdd from q as on a real robot
     method: str = "ridge"  # the paper's estimator (eq. 26)
-    control_duration: float = 10.0  # s of adaptive control per start
+    control_duration: float = 20.0  # s of adaptive control per start (Lambda = 0.1: 10 s decay)
     validation_draws: int = 200  # random draws allowed to find a feasible test trajectory
 
     @classmethod
-    def for_run(cls, quick: bool) -> Settings:
-        """Default settings, or the small ``quick`` run used by the tests (seconds)."""
+    def for_run(cls, quick: bool, noise_free: bool = False) -> Settings:
+        """Default settings, or the small ``quick`` run used by the tests (seconds).
+
+        ``noise_free``: exact torques and derivatives, the paper's simulation setting.
+        """
+        sensors: dict[str, Any] = {}
+        if noise_free:
+            sensors = {"torque_noise": 0.0, "position_noise": 0.0, "with_derivatives": True}
         if not quick:
-            return cls()
+            return cls(**sensors)
         return cls(harmonics=3, period=4.0, particles=8, iterations=4, rate=50.0,
-                   control_duration=0.5)
+                   control_duration=0.5, **sensors)
 
 
 def stage_path(out_dir: str | os.PathLike, key: str) -> Path:
@@ -184,7 +194,8 @@ def _measure(robot: Robot, out: Path, s: Settings, seed: int, say, which: str):
                             "validation_trajectory")
     data = stage_path(out, f"{which}_data")
     return run_measure(robot, trajectory, data, rate=s.rate, periods=s.periods,
-                       torque_noise=s.torque_noise, with_derivatives=s.with_derivatives,
+                       torque_noise=s.torque_noise, position_noise=s.position_noise,
+                       with_derivatives=s.with_derivatives,
                        seed=seed, progress=say)
 
 
@@ -282,6 +293,7 @@ def run_pipeline(
     quick: bool = False,
     seed: int = 0,
     progress: Callable[[str], None] | None = None,
+    noise_free: bool = False,
 ) -> dict[str, Any]:
     """Run every stage into ``out_dir`` and write the report; returns the manifest.
 
@@ -298,7 +310,7 @@ def run_pipeline(
     if out.exists() and not out.is_dir():
         raise HuboArmError(f"{out}: exists and is not a folder")
     out.mkdir(parents=True, exist_ok=True)
-    settings = Settings.for_run(quick)
+    settings = Settings.for_run(quick, noise_free=noise_free)
     started = time.perf_counter()
     manifest: dict[str, Any] = {
         "robot": robot.name,

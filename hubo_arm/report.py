@@ -214,19 +214,28 @@ def _images(report: Report, folder: Path, captions: dict[str, str] | None = None
 
 
 SETTING_UNITS = {"period": "s", "target_cond": "", "rate": "Hz", "torque_noise": "N m",
-                 "control_duration": "s"}
+                 "position_noise": "rad", "control_duration": "s"}
 
 
 def _overview(report: Report, manifest: dict[str, Any]) -> None:
     machine = manifest.get("machine", {})
+    settings = manifest.get("settings", {})
+    if settings.get("torque_noise") or settings.get("position_noise"):
+        sensors = (
+            f"Simulated measurements with sensor noise (torque {fmt(settings.get('torque_noise'))}"
+            f" N m, position {fmt(settings.get('position_noise'))} rad, 1 sigma) and "
+            + ("exact" if settings.get("with_derivatives") else "estimated")
+            + " velocities and accelerations"
+        )
+    else:
+        sensors = "Noise-free simulated measurements, as in the paper's section V"
     report.add(Para(
         f"Robot **{manifest.get('robot')}** ({len(manifest.get('joint_names', []))} joints: "
         f"{', '.join(manifest.get('joint_names', []))}), seed {manifest.get('seed')}, "
         f"{'quick' if manifest.get('quick') else 'default'} run started "
         f"{manifest.get('started')}, {fmt(manifest.get('seconds'))} s in all on "
-        f"{machine.get('cpus')} CPUs ({machine.get('platform')}). Simulated measurements "
-        "of the model's own dynamics, as in the paper's section V; the file paths are "
-        "relative to this folder."
+        f"{machine.get('cpus')} CPUs ({machine.get('platform')}). {sensors}; the file "
+        "paths are relative to this folder."
     ))
 
 

@@ -6,14 +6,22 @@ construction. Friction coefficients and rotor inertias are kept non-negative by
 bounds. The data fix only the base parameters; a prior toward the nominal (CAD)
 parameters fixes the rest and keeps the estimate close to the design.
 
-Cost (dimensionless), minimised with ``scipy.optimize.least_squares`` (TRF, analytic
+Cost (dimensionless), minimised with ``scipy.optimize.least_squares`` (dogbox, analytic
 Jacobian ``W @ d theta / d eta`` by the chain rule)::
 
-    ||sqrt(w) (W theta - tau)||^2 / ||sqrt(w) tau||^2
+    ||sqrt(w) (W theta - tau)||^2 / E_ols
       + prior_weight / n * sum_links [ D(J_k || J0_k) + sum_extras ((x_i - x0_i) / s_i)^2 ]
 
-- The data term is the relative residual energy: 1 means no better than predicting
-  zero torque, so ``prior_weight`` does not depend on the torque units or level.
+- ``E_ols`` is the residual energy of the unconstrained least-squares fit (OLS on the
+  same columns), so the data term is 1 at the OLS fit and its excess is the relative
+  price paid for consistency and for the prior. This is the noise level: like a
+  chi-square, the prior's influence shrinks as the data get cleaner or more numerous,
+  and ``prior_weight`` means the same on any robot and in any torque units. On
+  noise-free data ``E_ols`` is floored at ``RESIDUAL_FLOOR`` times ``||sqrt(w) tau||^2``,
+  so the prior is then negligible (the estimate's base projection equals OLS's) yet still
+  fixes the unidentifiable directions. The benchmark (docs/benchmarks/physical.md) found
+  the held-out torque error smallest near ``prior_weight`` 1e-3 to 1e-2 at every noise
+  level tried.
 - ``D(J || J0) = tr(J0^-1 J) - log det(J0^-1 J) - 4`` is the log-det (entropic)
   divergence of the link's pseudo-inertia from the nominal one: dimensionless,
   independent of frames and units, infinite on the boundary of the consistent set,
@@ -26,7 +34,7 @@ Jacobian ``W @ d theta / d eta`` by the chain rule)::
   ties (e.g. ``Ia_1`` against the first link's inertia about its axis).
 
 ``n`` is the number of links, so ``prior_weight`` weighs the mean per-link divergence
-against the relative residual energy.
+against the data term.
 """
 
 from __future__ import annotations
@@ -42,6 +50,7 @@ from identification.log_cholesky import N_LINK
 from identification.parameters import standard_parameter_names
 
 EXTRA_PREFIXES = ("fv_", "fc_", "Ia_")
+RESIDUAL_FLOOR = 1e-12  # relative to the torque energy: the noise-free case
 
 
 @dataclass
@@ -54,7 +63,7 @@ class PhysicalEstimate:
     success: bool
     cost: float  # data_cost + prior_cost (dimensionless)
     message: str
-    data_cost: float = float("nan")  # relative residual energy
+    data_cost: float = float("nan")  # residual energy / OLS's (>= 1 up to the floor)
     prior_cost: float = float("nan")
     n_evaluations: int = 0
     column_names: list[str] = field(default_factory=list)
@@ -113,6 +122,13 @@ def compress(w: np.ndarray, tau: np.ndarray, sqrt_w: np.ndarray) -> np.ndarray:
     return np.linalg.qr(np.hstack([w, tau[:, None]]) * sqrt_w[:, None], mode="r")
 
 
+def ols_residual_energy(r: np.ndarray) -> float:
+    """Residual energy of the unconstrained least-squares fit of the compressed system."""
+    theta = np.linalg.lstsq(r[:, :-1], r[:, -1], rcond=None)[0]
+    residual = r[:, :-1] @ theta - r[:, -1]
+    return float(residual @ residual)
+
+
 def extra_scales(r: np.ndarray, n_std: int) -> np.ndarray:
     """Prior scale of each friction or armature column (see the module docstring)."""
     tau_norm = float(np.linalg.norm(r[:, -1]))
@@ -155,7 +171,9 @@ class PhysicalProblem:
         self.n_columns = len(base.column_names)
         self.n_std = N_LINK * n_joints
         r = compress(w, tau, sqrt_w)
-        data_norm = float(np.linalg.norm(r[:, -1])) or 1.0
+        self.ols_energy = ols_residual_energy(r)
+        tau_energy = float(r[:, -1] @ r[:, -1])
+        data_norm = float(np.sqrt(max(self.ols_energy, RESIDUAL_FLOOR * tau_energy))) or 1.0
         self.r_w, self.r_tau = r[:, :-1] / data_norm, r[:, -1] / data_norm
         self.prior_factor = np.sqrt(prior_weight / n_joints)
         self.extra_factor = self.prior_factor / extra_scales(r, self.n_std)

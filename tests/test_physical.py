@@ -197,7 +197,9 @@ def test_noise_free_physical_estimate_base_projection_equals_ols(hubo_problem):
     p = hubo_problem
     base = p["base"]
     ols = np.linalg.lstsq(base.base_regressor(p["w"]), p["tau"], rcond=None)[0]
-    est = physical_estimate(p["w"], p["tau"], base, p["prior"], p["n"], prior_weight=1e-14)
+    # noise-free: the data term is normalised by a floored OLS residual, so even the
+    # default prior weight is negligible against it
+    est = physical_estimate(p["w"], p["tau"], base, p["prior"], p["n"])
     assert est.success, est.message
     assert np.linalg.norm(est.base_values - ols) <= 1e-8 * np.linalg.norm(ols)
     np.testing.assert_allclose(est.base_values, base.project(est.theta), rtol=0, atol=0)
@@ -213,7 +215,7 @@ def test_noise_free_panda_base_projection_equals_ols(panda):
     w = observation_matrix(panda.model, panda.data, q, dq, ddq)
     tau = w @ true
     ols = np.linalg.lstsq(base.base_regressor(w), tau, rcond=None)[0]
-    est = physical_estimate(w, tau, base, panda.parameters(), n, prior_weight=1e-14)
+    est = physical_estimate(w, tau, base, panda.parameters(), n, prior_weight=1e-3)
     assert est.success, est.message
     assert np.linalg.norm(est.base_values - ols) <= 1e-8 * np.linalg.norm(ols)
 
@@ -281,11 +283,12 @@ def test_estimate_is_deterministic_and_invariant_to_uniform_weights(hubo_problem
 def test_strong_prior_stays_at_the_nominal_and_inconsistent_nominal_is_repaired(hubo_problem):
     p = hubo_problem
     n = p["n"]
-    strong = physical_estimate(p["w"], p["tau"], p["base"], p["prior"], n, prior_weight=1e6)
+    tau = p["tau"] + 0.1 * np.random.default_rng(12).standard_normal(p["tau"].shape)
+    strong = physical_estimate(p["w"], tau, p["base"], p["prior"], n, prior_weight=1e6)
     assert max(link["distance_to_nominal"] for link in strong.links) < 1e-2
     bad_prior = p["prior"].copy()
     bad_prior[0:10] = 0.0  # a massless nominal link 1 (e.g. the paper's zeros)
-    est = physical_estimate(p["w"], p["tau"], p["base"], bad_prior, n)
+    est = physical_estimate(p["w"], tau, p["base"], bad_prior, n)
     assert not lc.inconsistent_links(est.theta, n)
 
 

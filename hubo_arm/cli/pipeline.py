@@ -29,6 +29,10 @@ def register(subparsers) -> None:
     parser.add_argument("--quick", action="store_true",
                         help="a much smaller run (short trajectories, few swarm iterations, "
                         "0.5 s of control) for tests: seconds instead of about a minute")
+    parser.add_argument("--noise-free", action="store_true",
+                        help="the paper's simulation: exact torques, velocities and "
+                        "accelerations (default: 0.05 N m torque noise, 1e-4 rad position "
+                        "noise, derivatives estimated from the positions)")
     common.add_seed_option(parser)
     common.add_output_options(parser)
     parser.set_defaults(func=run)
@@ -40,7 +44,7 @@ def run(args: argparse.Namespace) -> int:
 
     robot = common.load_robot_from_args(args)
     manifest = run_pipeline(robot, args.out, quick=args.quick, seed=args.seed,
-                            progress=common.Progress(args))
+                            progress=common.Progress(args), noise_free=args.noise_free)
     if args.json:
         common.print_json(manifest)
     elif not args.quiet:
