@@ -20,6 +20,7 @@ from lxml import etree
 
 from hubo_arm.errors import HuboArmError
 from identification.parameters import standard_parameter_names, standard_parameters
+from identification.urdf_export import read_armature
 
 ROOT = Path(__file__).resolve().parents[1]
 HUBO_URDF = ROOT / "urdf" / "hubo_arm.urdf"
@@ -215,6 +216,8 @@ def load_robot(name_or_path: str | Path = "hubo_arm", joints: list[str] | None =
     ):
         raise HuboArmError(f"{urdf_path}: the kept joints do not form a serial chain")
     model.gravity = pin.Motion(np.array([0, 0, -9.81, 0, 0, 0]))
+    kept = [model.names[j] for j in range(1, model.njoints)]
+    model.armature = read_armature(text, kept)  # <dynamics armature> of exported URDFs
 
     q_lower = np.array(model.lowerPositionLimit, dtype=float)
     q_upper = np.array(model.upperPositionLimit, dtype=float)

@@ -19,9 +19,9 @@ Jacobian ``W @ d theta / d eta`` by the chain rule)::
   and ``prior_weight`` means the same on any robot and in any torque units. On
   noise-free data ``E_ols`` is floored at ``RESIDUAL_FLOOR`` times ``||sqrt(w) tau||^2``,
   so the prior is then negligible (the estimate's base projection equals OLS's) yet still
-  fixes the unidentifiable directions. The benchmark (docs/benchmarks/physical.md) found
-  the held-out torque error smallest near ``prior_weight`` 1e-3 to 1e-2 at every noise
-  level tried.
+  fixes the unidentifiable directions. The default 0.1 comes from the benchmark
+  (docs/benchmarks/physical.md): with the right columns it gave the smallest held-out
+  torque error at every noise level tried.
 - ``D(J || J0) = tr(J0^-1 J) - log det(J0^-1 J) - 4`` is the log-det (entropic)
   divergence of the link's pseudo-inertia from the nominal one: dimensionless,
   independent of frames and units, infinite on the boundary of the consistent set,
@@ -160,7 +160,7 @@ class PhysicalProblem:
         base: BaseParameters,
         theta_prior: np.ndarray,
         n_joints: int,
-        prior_weight: float = 1e-3,
+        prior_weight: float = 0.1,
         weights: np.ndarray | None = None,
     ):
         w, tau, theta_prior, sqrt_w = _check_inputs(
@@ -252,7 +252,7 @@ def physical_estimate(
     base: BaseParameters,
     theta_prior: np.ndarray,
     n_joints: int,
-    prior_weight: float = 1e-3,
+    prior_weight: float = 0.1,
     weights: np.ndarray | None = None,
     tol: float = 1e-12,
     max_evaluations: int = 2000,

@@ -65,6 +65,7 @@ from identification.regressor import ColumnSet, observation_matrix  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 NOISE_LEVELS = {  # torque noise (N m), position noise (rad)
+    "very low": (0.002, 1e-6),
     "low": (0.02, 1e-5),
     "high": (0.2, 1e-3),
 }
@@ -73,8 +74,8 @@ COLUMN_SETS = {
     "friction": ColumnSet(friction=True),
     "friction+armature": ColumnSet(friction=True, armature=True),
 }
-PRIOR_WEIGHTS = (1e-6, 1e-4, 1e-3, 1e-2, 1e-1, 1.0)
-DEFAULT_PRIOR_WEIGHT = 1e-3
+PRIOR_WEIGHTS = (1e-4, 1e-3, 1e-2, 0.1, 0.3, 1.0, 10.0)
+DEFAULT_PRIOR_WEIGHT = 0.1
 
 
 def machine() -> dict[str, Any]:
@@ -178,6 +179,7 @@ def one_run(robot: Robot, truth_model: pin.Model, truth_std: np.ndarray,
     scales = parameter_scales(truth_std, n)
     base_ols = np.linalg.lstsq(base.base_regressor(w), tau, rcond=None)[0]
     results = {
+        "cad": metrics(prior, truth_std, friction, columns, scales, w_val, tau_val, n),
         "ols_zeros": metrics(base.standard_from_base(base_ols), truth_std, friction, columns,
                              scales, w_val, tau_val, n),
         "ols_prior": metrics(prior_completed(base, base_ols, prior), truth_std, friction,
@@ -242,12 +244,13 @@ def write_markdown(path: Path, report: dict[str, Any]) -> None:
         "Estimates: *OLS, zeros*: the OLS base estimate as a standard vector with zeros off "
         "the base columns (the paper's convention, what `identify --method ols` writes); "
         "*OLS, nearest CAD*: the standard vector nearest the CAD prior with the same base "
-        "projection (same torques as OLS); *physical*: `physical_estimate` with the default "
+        "projection (same torques as OLS); *CAD prior*: the nominal parameters themselves "
+        "(zero friction), for reference; *physical*: `physical_estimate` with the default "
         f"prior weight {DEFAULT_PRIOR_WEIGHT:g}.",
         "",
     ]
-    labels = {"ols_zeros": "OLS, zeros", "ols_prior": "OLS, nearest CAD",
-              f"physical_{DEFAULT_PRIOR_WEIGHT:g}": "physical"}
+    labels = {"cad": "CAD prior (reference)", "ols_zeros": "OLS, zeros",
+              "ols_prior": "OLS, nearest CAD", f"physical_{DEFAULT_PRIOR_WEIGHT:g}": "physical"}
 
     def cell(stats: dict[str, Any], key: str, fmt: str) -> str:
         if key not in stats:
@@ -276,20 +279,25 @@ def write_markdown(path: Path, report: dict[str, Any]) -> None:
         lines.append("")
     sweep = report["prior_weight_sweep"]
     lines += [
-        f"## Prior weight (noise '{sweep['noise']}', columns '{sweep['columns']}')",
+        f"## Prior weight (columns '{sweep['columns']}', the right model)",
         "",
-        "| prior weight | held-out RMS (N m) | distance | max mass error | friction error | "
-        "converged | evaluations | seconds |",
-        "|---|---|---|---|---|---|---|---|",
+        "'converged': share of runs where `least_squares` met its tolerance within 2000 "
+        "evaluations (the estimate is consistent either way).",
+        "",
+        "| noise | prior weight | held-out RMS (N m) | distance | max mass error | "
+        "friction error | converged | evaluations | seconds |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
-    for weight in PRIOR_WEIGHTS:
-        s = sweep["summary"][f"physical_{weight:g}"]
-        lines.append(
-            f"| {weight:g} | {cell(s, 'heldout_rms', '.4f')} | "
-            f"{cell(s, 'parameter_distance', '.3f')} | {cell(s, 'mass_error_max', '.3f')} | "
-            f"{cell(s, 'extra_error', '.3f')} | {s['success']['mean']:.2f} | "
-            f"{s['evaluations']['mean']:.0f} | {s['seconds']['mean']:.2f} |"
-        )
+    for noise in NOISE_LEVELS:
+        for weight in PRIOR_WEIGHTS:
+            s = sweep["summary"][noise][f"physical_{weight:g}"]
+            lines.append(
+                f"| {noise} | {weight:g} | {cell(s, 'heldout_rms', '.4f')} | "
+                f"{cell(s, 'parameter_distance', '.3f')} | "
+                f"{cell(s, 'mass_error_max', '.3f')} | {cell(s, 'extra_error', '.3f')} | "
+                f"{s['success']['mean']:.2f} | {s['evaluations']['mean']:.0f} | "
+                f"{s['seconds']['mean']:.2f} |"
+            )
     lines += ["", "## Reading", ""]
     lines += report["reading"]
     atomic_write_text(path, "\n".join(lines) + "\n")
@@ -313,6 +321,16 @@ def reading(report: dict[str, Any]) -> list[str]:
                 f"{100 * s['ols_prior']['consistent_share']['mean']:.0f} %, physical "
                 f"{100 * s[phys]['consistent_share']['mean']:.0f} %."
             )
+    for noise in NOISE_LEVELS:
+        sweep = report["prior_weight_sweep"]["summary"][noise]
+        best_rms = min(PRIOR_WEIGHTS, key=lambda w: sweep[f"physical_{w:g}"]["heldout_rms"]["mean"])
+        best_distance = min(
+            PRIOR_WEIGHTS, key=lambda w: sweep[f"physical_{w:g}"]["parameter_distance"]["mean"])
+        out.append(
+            f"- prior weight sweep, {noise} noise: smallest held-out RMS at {best_rms:g}, "
+            f"smallest parameter distance at {best_distance:g} (default "
+            f"{DEFAULT_PRIOR_WEIGHT:g})."
+        )
     return out
 
 
@@ -354,13 +372,16 @@ def main(argv: list[str] | None = None) -> int:
             report["results"][noise][name] = summarise(runs)
             print(f"bench_physical: noise {noise}, columns {name}: done "
                   f"({time.perf_counter() - started:.0f} s)", file=sys.stderr, flush=True)
-    sweep_noise, sweep_columns = "high", "friction+armature"
-    runs = [one_run(robot, truth_model, truth_std, friction, COLUMN_SETS[sweep_columns],
-                    bases[sweep_columns], NOISE_LEVELS[sweep_noise], args.seed + 1 + i,
-                    w_vals[sweep_columns], tau_val, PRIOR_WEIGHTS)
-            for i in range(args.runs)]
-    report["prior_weight_sweep"] = {"noise": sweep_noise, "columns": sweep_columns,
-                                    "summary": summarise(runs)}
+    sweep_columns = "friction+armature"
+    report["prior_weight_sweep"] = {"columns": sweep_columns, "summary": {}}
+    for noise, levels in NOISE_LEVELS.items():
+        runs = [one_run(robot, truth_model, truth_std, friction, COLUMN_SETS[sweep_columns],
+                        bases[sweep_columns], levels, args.seed + 1 + i,
+                        w_vals[sweep_columns], tau_val, PRIOR_WEIGHTS)
+                for i in range(args.runs)]
+        report["prior_weight_sweep"]["summary"][noise] = summarise(runs)
+        print(f"bench_physical: prior weight sweep, noise {noise}: done "
+              f"({time.perf_counter() - started:.0f} s)", file=sys.stderr, flush=True)
     data = simulate_measurement(truth_model, table3_trajectory(robot), robot.joint_names,
                                 rate=200.0, periods=2)
     report["n_samples"] = prepare(data).n_samples

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pinocchio as pin
 import pytest
 from lxml import etree
 
@@ -84,6 +85,21 @@ def test_hubo_export_reloads_to_the_predicted_torques(hubo_identified, tmp_path)
     assert again.joint_names == robot.joint_names
     np.testing.assert_allclose(again.parameters(), est.theta[: 10 * n], rtol=1e-12, atol=1e-15)
     np.testing.assert_allclose(read_armature(out, robot.joint_names), model.armature)
+
+
+def test_exported_model_can_be_simulated(hubo_identified, tmp_path):
+    out = tmp_path / "identified.urdf"
+    export(hubo_identified, out)
+    robot = hubo_identified["robot"]
+    model = load_identified_model(out, robot.joint_names)
+    data = model.createData()
+    q, dq, ddq = random_states(np.random.default_rng(4), robot.q_lower, robot.q_upper, 20)
+    for k in range(q.shape[0]):
+        upper = np.triu(pin.crba(model, data, q[k]))  # Pinocchio fills the upper triangle
+        assert np.linalg.eigvalsh(upper + np.triu(upper, 1).T)[0] > 0
+        tau = pin.rnea(model, data, q[k], dq[k], ddq[k])
+        np.testing.assert_allclose(pin.aba(model, data, q[k], dq[k], tau), ddq[k],
+                                   rtol=1e-9, atol=1e-9)
 
 
 def test_fixed_palm_is_merged_into_the_last_link(hubo_identified, tmp_path):

@@ -31,6 +31,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="ridge parameter (units of W^T W); default: chosen by GCV")
     parser.add_argument("--rtol", type=float, default=None,
                         help="svd: drop singular values below RTOL x the largest (1e-8)")
+    parser.add_argument("--prior-weight", type=float, default=None,
+                        help="physical: weight of the pull toward the nominal (CAD) parameters, "
+                        "relative to the data term (default 0.1)")
     parser.add_argument("--cutoff", type=float, default=DEFAULT_CUTOFF,
                         help=f"low-pass cut-off when derivatives are estimated, Hz "
                         f"(default {DEFAULT_CUTOFF:g})")
@@ -57,6 +60,12 @@ def run(args: argparse.Namespace) -> int:
         if args.method != "svd":
             raise HuboArmError("--rtol applies to --method svd only")
         options["rtol"] = args.rtol
+    if args.prior_weight is not None:
+        if args.method != "physical":
+            raise HuboArmError("--prior-weight applies to --method physical only")
+        if not args.prior_weight >= 0:
+            raise HuboArmError(f"--prior-weight must be >= 0, got {args.prior_weight}")
+        options["prior_weight"] = args.prior_weight
     robot = common.load_robot_from_args(args)
     summary = run_identify(
         robot,

@@ -68,7 +68,12 @@ def run_export(
             raise HuboArmError(f"{params_path}: no 'robot' key; give --robot")
         robot = params["robot"]
     if not isinstance(robot, Robot):
-        robot = load_robot(robot, joints=joint_names)
+        try:
+            robot = load_robot(robot, joints=joint_names)
+        except HuboArmError as exc:
+            raise HuboArmError(
+                f"{params_path}: its joints do not fit robot '{robot}': {exc}"
+            ) from exc
     if robot.joint_names != joint_names:
         raise HuboArmError(
             f"{params_path}: joints {', '.join(joint_names)} do not match the robot's "
