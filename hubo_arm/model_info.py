@@ -70,6 +70,7 @@ def describe(robot: Robot, seed: int = 0) -> dict[str, Any]:
         "total_mass": float(sum(model.inertias[j].mass for j in range(1, model.njoints))),
         "n_standard_parameters": 10 * robot.nv,
         "n_base_parameters": base.n_base,
+        "defaulted_limits": robot.defaulted_limits,
         "joints": joints,
         "dh": dh_table,
     }
@@ -95,6 +96,9 @@ def format_text(info: dict[str, Any]) -> str:
             f"{j['name']:<20} {axis:<16} {lim:<16} {exc:<17} {j['velocity_limit']:>9.2f} "
             f"{j['effort_limit']:>9.1f} {j['link_mass']:>9.4f}"
         )
+    for kind, names in info.get("defaulted_limits", {}).items():
+        joints = ", ".join(names)
+        lines.append(f"note: the URDF gives no {kind} limit for {joints}; a default is used")
     lines += ["", "link inertia about the CoM (kg m^2): Ixx Ixy Ixz Iyy Iyz Izz; CoM (m)"]
     for j in info["joints"]:
         i = np.asarray(j["link_inertia_about_com"])

@@ -20,12 +20,15 @@ from lxml import etree
 
 from hubo_arm.errors import HuboArmError
 from identification.parameters import standard_parameter_names, standard_parameters
-from identification.urdf_export import read_armature
+from identification.urdf_export import read_armature, revolute_urdf_text
 
 ROOT = Path(__file__).resolve().parents[1]
 HUBO_URDF = ROOT / "urdf" / "hubo_arm.urdf"
 
 LOCKED_BY_DEFAULT = re.compile(r"finger|gripper|hand", re.IGNORECASE)
+# Used where a URDF gives no limit (position: +-pi). Reported in Robot.defaulted_limits.
+DEFAULT_VELOCITY_LIMIT = 2.0  # rad/s
+DEFAULT_EFFORT_LIMIT = 50.0  # N m
 
 
 @dataclass(frozen=True)
@@ -62,6 +65,9 @@ class Robot:
     q_exc_upper: np.ndarray  # rad
     tool_frame: str
     package_dirs: list[str] = field(default_factory=list)
+    joints: list[str] | None = None  # the joints= given to load_robot (None: the default set)
+    # Limits the URDF lacks, filled with defaults: {"velocity": [joint, ...], ...}
+    defaulted_limits: dict[str, list[str]] = field(default_factory=dict)
     data: pin.Data = field(init=False)
 
     def __post_init__(self) -> None:
@@ -112,24 +118,15 @@ def example_robot_data_dir() -> Path:
     raise HuboArmError("cannot find the robots folder of example-robot-data")
 
 
-def _revolute_urdf_text(path: Path) -> str:
-    """The URDF text with continuous joints made revolute (limits +-2 pi), so nq == nv."""
+def _urdf_text(path: Path) -> str:
+    """The URDF text, continuous joints made revolute (limits +-2 pi) so that nq == nv."""
     try:
-        tree = etree.parse(str(path))
+        root = etree.parse(str(path)).getroot()
     except (etree.XMLSyntaxError, OSError) as exc:
         raise HuboArmError(f"{path}: malformed URDF: {exc}") from exc
-    root = tree.getroot()
     if root.tag != "robot":
         raise HuboArmError(f"{path}: not a URDF (root element is <{root.tag}>, not <robot>)")
-    for joint in root.iter("joint"):
-        if joint.get("type") == "continuous":
-            joint.set("type", "revolute")
-            limit = joint.find("limit")
-            if limit is None:
-                limit = etree.SubElement(joint, "limit", effort="0", velocity="0")
-            limit.set("lower", repr(-2 * math.pi))
-            limit.set("upper", repr(2 * math.pi))
-    return etree.tostring(root, encoding="unicode")
+    return revolute_urdf_text(root)
 
 
 def _resolve(name_or_path: str | Path) -> tuple[str, Path, str | None, list[str]]:
@@ -145,16 +142,22 @@ def _resolve(name_or_path: str | Path) -> tuple[str, Path, str | None, list[str]
     if path.suffix.lower() == ".urdf" or path.exists() or "/" in text:
         if not path.is_file():
             raise HuboArmError(f"{path}: URDF file not found")
-        return path.stem, path.resolve(), None, [str(path.resolve().parent)]
+        resolved = path.resolve()
+        if resolved == HUBO_URDF.resolve():
+            return "hubo_arm", HUBO_URDF, "Body_palm", [str(HUBO_URDF.parent)]
+        # A user's file is named by its path: later stages reload it from there, and a file
+        # that happens to be called panda.urdf is not mistaken for the bundled robot.
+        return str(resolved), resolved, None, [str(resolved.parent)]
     known_names = ", ".join(["hubo_arm", *KNOWN_ROBOTS])
     raise HuboArmError(f"unknown robot '{text}' (known: {known_names}; or give a URDF path)")
 
 
-def _limits_or(values: np.ndarray, default: float) -> np.ndarray:
-    """Replace missing (zero or non-finite) URDF limits by ``default``."""
+def _limits_or(values: np.ndarray, default: float) -> tuple[np.ndarray, np.ndarray]:
+    """Missing (zero or non-finite) URDF limits replaced by ``default``, and which were."""
     values = np.array(values, dtype=float)
-    values[~np.isfinite(values) | (values <= 0)] = default
-    return values
+    missing = ~np.isfinite(values) | (values <= 0)
+    values[missing] = default
+    return values, missing
 
 
 def _hubo_excitation_limits(model: pin.Model) -> tuple[np.ndarray, np.ndarray]:
@@ -175,7 +178,7 @@ def load_robot(name_or_path: str | Path = "hubo_arm", joints: list[str] | None =
     Gravity is -9.81 m/s^2 along the base z axis.
     """
     name, urdf_path, tool_frame, package_dirs = _resolve(name_or_path)
-    text = _revolute_urdf_text(urdf_path)
+    text = _urdf_text(urdf_path)
     try:
         model = pin.buildModelFromXML(text)
         visual = pin.buildGeomFromUrdfString(
@@ -223,6 +226,14 @@ def load_robot(name_or_path: str | Path = "hubo_arm", joints: list[str] | None =
     q_upper = np.array(model.upperPositionLimit, dtype=float)
     bad = ~(np.isfinite(q_lower) & np.isfinite(q_upper)) | (q_lower >= q_upper)
     q_lower[bad], q_upper[bad] = -math.pi, math.pi
+    v_max, v_missing = _limits_or(model.velocityLimit, DEFAULT_VELOCITY_LIMIT)
+    tau_max, tau_missing = _limits_or(model.effortLimit, DEFAULT_EFFORT_LIMIT)
+    names = [model.names[j] for j in range(1, model.njoints)]
+    defaulted = {
+        "position": [n for n, b in zip(names, bad, strict=True) if b],
+        "velocity": [n for n, b in zip(names, v_missing, strict=True) if b],
+        "effort": [n for n, b in zip(names, tau_missing, strict=True) if b],
+    }
     if name == "hubo_arm":
         q_exc_lower, q_exc_upper = _hubo_excitation_limits(model)
     else:
@@ -237,10 +248,12 @@ def load_robot(name_or_path: str | Path = "hubo_arm", joints: list[str] | None =
         collision_model=collision,
         q_lower=q_lower,
         q_upper=q_upper,
-        v_max=_limits_or(model.velocityLimit, 2.0),
-        tau_max=_limits_or(model.effortLimit, 50.0),
+        v_max=v_max,
+        tau_max=tau_max,
         q_exc_lower=q_exc_lower,
         q_exc_upper=q_exc_upper,
         tool_frame=tool_frame,
         package_dirs=package_dirs,
+        joints=list(joints) if joints is not None else None,
+        defaulted_limits={kind: n for kind, n in defaulted.items() if n},
     )

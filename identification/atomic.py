@@ -17,7 +17,12 @@ def atomic_write(path: str | os.PathLike, writer: Callable[[Path], None]) -> Pat
     so libraries that pick a format by suffix (matplotlib, numpy) keep working.
     """
     target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
+    if target.is_dir():
+        raise IsADirectoryError(f"{target}: is a folder, not a file name")
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+    except (FileExistsError, NotADirectoryError) as exc:
+        raise NotADirectoryError(f"{target.parent}: exists and is not a folder") from exc
     fd, tmp_name = tempfile.mkstemp(
         prefix=f".{target.stem}.", suffix=target.suffix, dir=target.parent
     )

@@ -222,7 +222,7 @@ def identified_urdf_text(
                           encoding="utf-8").decode("utf-8")
 
 
-def _revolute_text(root: etree._Element) -> str:
+def revolute_urdf_text(root: etree._Element) -> str:
     """URDF text with continuous joints made revolute (+-2 pi), so nq == nv."""
     for joint in root.findall("joint"):
         if joint.get("type") == "continuous":
@@ -274,7 +274,7 @@ def load_identified_model(urdf: str | os.PathLike, joint_names: list[str]) -> pi
     """
     root, where = _parse(urdf)
     try:
-        model = pin.buildModelFromXML(_revolute_text(root))
+        model = pin.buildModelFromXML(revolute_urdf_text(root))
     except (RuntimeError, ValueError) as exc:
         raise ValueError(f"{where}: Pinocchio cannot load it: {exc}") from exc
     names = [model.names[j] for j in range(1, model.njoints)]

@@ -138,21 +138,24 @@ def build_robot() -> yourdfpy.Robot:
             )
         )
         parent = row.link
+    # The palm frame sits at the palm's centre (the tool frame, where a payload is held).
     box = yourdfpy.Geometry(box=yourdfpy.Box(size=np.array(PALM_SIZE)))
-    visuals, collisions = shapes(PALM_LINK, [("palm", translation(PALM_CENTER), box)])
+    visuals, collisions = shapes(PALM_LINK, [("palm", np.eye(4), box)])
     links.append(
         yourdfpy.Link(
             name=PALM_LINK,
-            inertial=yourdfpy.Inertial(
-                origin=translation(PALM_CENTER), mass=PALM_MASS, inertia=palm_inertia()
-            ),
+            inertial=yourdfpy.Inertial(origin=np.eye(4), mass=PALM_MASS, inertia=palm_inertia()),
             visuals=visuals,
             collisions=collisions,
         )
     )
     joints.append(
         yourdfpy.Joint(
-            name=PALM_JOINT, type="fixed", parent=parent, child=PALM_LINK, origin=np.eye(4)
+            name=PALM_JOINT,
+            type="fixed",
+            parent=parent,
+            child=PALM_LINK,
+            origin=translation(PALM_CENTER),
         )
     )
     materials = [material(kind) for kind in COLORS]

@@ -88,7 +88,8 @@ def test_urdf_matches_the_data_sheet(urdf) -> None:
         assert joint.limit.effort == pytest.approx(_numbers(limit_row[5])[0])
     palm = urdf.link_map["Body_palm"]
     assert palm.inertial.mass == PALM_MASS
-    np.testing.assert_allclose(palm.inertial.origin[:3, 3], PALM_CENTER)
+    palm_in_link6 = urdf.get_transform("Body_palm", "Body_LWP") @ palm.inertial.origin
+    np.testing.assert_allclose(palm_in_link6[:3, 3], PALM_CENTER, atol=1e-15)
 
 
 def test_every_link_is_physically_consistent(hubo) -> None:

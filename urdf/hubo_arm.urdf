@@ -257,7 +257,7 @@
   </link>
   <link name="Body_palm">
     <inertial>
-      <origin xyz="0.0 -0.00036 -0.07703" rpy="0.0 -0.0 0.0"/>
+      <origin xyz="0.0 0.0 0.0" rpy="0.0 -0.0 0.0"/>
       <mass value="0.06"/>
       <inertia ixx="7.25e-05" ixy="0.0" ixz="0.0" iyy="4.4999999999999996e-05" iyz="0.0" izz="3.65e-05"/>
     </inertial>
@@ -265,7 +265,7 @@
       <geometry>
         <box size="0.03 0.08 0.09"/>
       </geometry>
-      <origin xyz="0.0 -0.00036 -0.07703" rpy="0.0 -0.0 0.0"/>
+      <origin xyz="0.0 0.0 0.0" rpy="0.0 -0.0 0.0"/>
       <material name="palm">
         <color rgba="0.9 0.55 0.2 1.0"/>
       </material>
@@ -274,7 +274,7 @@
       <geometry>
         <box size="0.03 0.08 0.09"/>
       </geometry>
-      <origin xyz="0.0 -0.00036 -0.07703" rpy="0.0 -0.0 0.0"/>
+      <origin xyz="0.0 0.0 0.0" rpy="0.0 -0.0 0.0"/>
     </collision>
   </link>
   <joint name="LSP" type="revolute">
@@ -322,7 +322,7 @@
   <joint name="LWP_palm" type="fixed">
     <parent link="Body_LWP"/>
     <child link="Body_palm"/>
-    <origin xyz="0.0 0.0 0.0" rpy="0.0 -0.0 0.0"/>
+    <origin xyz="0.0 -0.00036 -0.07703" rpy="0.0 -0.0 0.0"/>
   </joint>
   <material name="torso">
     <color rgba="0.55 0.57 0.6 1.0"/>

@@ -13,13 +13,24 @@ import importlib
 import pkgutil
 import sys
 from collections.abc import Sequence
+from typing import NoReturn
 
 from hubo_arm.cli import common
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """An argument parser whose usage errors are one line: ``hubo-arm: error: ...``."""
+
+    def error(self, message: str) -> NoReturn:
+        stage = self.prog.removeprefix("hubo-arm").strip()
+        where = f"{stage}: " if stage else ""
+        print(f"hubo-arm: error: {where}{message} (see '{self.prog} --help')", file=sys.stderr)
+        raise SystemExit(2)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The top-level parser with every stage's subcommand."""
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog="hubo-arm",
         description="Identify the dynamic model of a robot arm and use it for adaptive control.",
     )

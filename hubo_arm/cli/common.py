@@ -86,6 +86,11 @@ def print_json(obj: Any) -> None:
 
 def fail(exc: BaseException) -> None:
     """Print an exception as one line: ``hubo-arm: error: <message>``."""
+    if isinstance(exc, OSError) and exc.strerror and exc.filename:
+        # "[Errno 17] File exists: 'x'" -> "x: file exists"
+        text = f"{exc.filename}: {exc.strerror[0].lower()}{exc.strerror[1:]}"
+        print(f"hubo-arm: error: {text}", file=sys.stderr)
+        return
     message = str(exc).strip().splitlines()
     text = " ".join(line.strip() for line in message) if message else type(exc).__name__
     if isinstance(exc, FileNotFoundError) and exc.filename and str(exc.filename) not in text:

@@ -1,0 +1,154 @@
+"""The identified parameters file (``params.json``, written by ``hubo-arm identify``).
+
+One reader for every stage that uses it (validate, control, export): it checks that
+the keys agree with each other, so a truncated or edited file is refused with one line
+naming the file and the key instead of giving a silently wrong result.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from hubo_arm.errors import HuboArmError
+from hubo_arm.robot import Robot, load_robot
+from identification.json_file import read_json_object
+from identification.regressor import ColumnSet
+
+REQUIRED_KEYS = (
+    "joint_names",
+    "column_names",
+    "base_indices",
+    "base_parameters",
+    "standard_estimate",
+)
+
+
+@dataclass(frozen=True)
+class ParamsFile:
+    """A checked ``params.json``: base parameters and a full parameter vector (SI)."""
+
+    path: str
+    robot: str | None  # what load_robot needs: a robot name or a URDF path
+    joint_names: list[str]
+    method: str
+    column_names: list[str]  # m_1 .. Izz_n, then fv_*, fc_*, Ia_* when identified
+    base_indices: np.ndarray  # into column_names
+    base_names: list[str]
+    base_values: np.ndarray
+    base_std: np.ndarray | None
+    standard_estimate: np.ndarray  # over column_names; its base projection is base_values
+    raw: dict[str, Any] = field(repr=False)
+
+    @property
+    def columns(self) -> ColumnSet:
+        """Which friction and armature columns the estimate has."""
+        names = set(self.column_names)
+        return ColumnSet(friction="fv_1" in names, armature="Ia_1" in names)
+
+    @property
+    def n_standard(self) -> int:
+        """Number of rigid-body (10 n) columns."""
+        return 10 * len(self.joint_names)
+
+    def load_robot(self, robot: Robot | str | None = None) -> Robot:
+        """The robot the parameters belong to (the given one, checked, or the file's)."""
+        if robot is None:
+            if not self.robot:
+                raise HuboArmError(f"{self.path}: no 'robot' key; give the robot (--robot)")
+            robot = self.robot
+        if not isinstance(robot, Robot):
+            robot = load_robot(robot, joints=self.joint_names)
+        self.check_robot(robot)
+        return robot
+
+    def check_robot(self, robot: Robot) -> None:
+        """Raise unless the file's joints and columns fit ``robot``."""
+        if self.joint_names != robot.joint_names:
+            raise HuboArmError(
+                f"{self.path}: parameters are for joints {', '.join(self.joint_names)}; "
+                f"robot {robot.name} has {', '.join(robot.joint_names)}"
+            )
+        if self.column_names != self.columns.names(robot.nv):
+            raise HuboArmError(
+                f"{self.path}: 'column_names' are not m_1 .. Izz_{robot.nv} followed by the "
+                "friction/armature columns of this robot"
+            )
+
+
+def _numbers(values: Any, where: str, key: str, names: list[str] | None = None) -> np.ndarray:
+    if not isinstance(values, list):
+        raise HuboArmError(f"{where}: '{key}' must be a list of numbers")
+    out = np.empty(len(values))
+    for i, value in enumerate(values):
+        label = names[i] if names is not None and i < len(names) else str(i)
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise HuboArmError(f"{where}: '{key}' value of '{label}' is not a number ({value!r})")
+        if not np.isfinite(value):
+            raise HuboArmError(f"{where}: '{key}' value of '{label}' is not finite")
+        out[i] = value
+    return out
+
+
+def read_params(path: str | os.PathLike) -> ParamsFile:
+    """Read and check ``params.json``."""
+    where = str(path)
+    raw = read_json_object(path, "parameters file")
+    for key in REQUIRED_KEYS:
+        if key not in raw:
+            raise HuboArmError(f"{where}: missing key '{key}'")
+    joints, columns = raw["joint_names"], raw["column_names"]
+    for key, names in (("joint_names", joints), ("column_names", columns)):
+        if not (isinstance(names, list) and names and all(isinstance(n, str) for n in names)):
+            raise HuboArmError(f"{where}: '{key}' must be a non-empty list of names")
+    theta = _numbers(raw["standard_estimate"], where, "standard_estimate", columns)
+    if len(theta) != len(columns):
+        raise HuboArmError(
+            f"{where}: 'standard_estimate' has {len(theta)} values for {len(columns)} columns"
+        )
+    indices = raw["base_indices"]
+    if not (isinstance(indices, list) and all(isinstance(i, int) for i in indices)):
+        raise HuboArmError(f"{where}: 'base_indices' must be a list of integers")
+    base = np.asarray(indices, dtype=int)
+    if base.size and (
+        base.min() < 0 or base.max() >= len(columns) or len(set(indices)) < len(indices)
+    ):
+        raise HuboArmError(f"{where}: 'base_indices' must be distinct, in 0..{len(columns) - 1}")
+    entries = raw["base_parameters"]
+    if not isinstance(entries, list) or len(entries) != len(base):
+        raise HuboArmError(
+            f"{where}: 'base_parameters' must have one entry per base index ({len(base)})"
+        )
+    names, values, stds = [], [], []
+    for k, entry in enumerate(entries):
+        if not isinstance(entry, dict) or "name" not in entry or "value" not in entry:
+            raise HuboArmError(f"{where}: 'base_parameters' entry {k + 1} needs 'name' and 'value'")
+        if entry["name"] != columns[base[k]]:
+            raise HuboArmError(
+                f"{where}: 'base_parameters' entry {k + 1} is '{entry['name']}', "
+                f"but base index {base[k]} is column '{columns[base[k]]}'"
+            )
+        names.append(entry["name"])
+        values.append(entry["value"])
+        stds.append(entry.get("std"))
+    base_values = _numbers(values, where, "base_parameters", names)
+    base_std = None
+    if all(s is not None for s in stds):
+        base_std = _numbers(stds, where, "base_parameters std", names)
+    robot = raw.get("robot")
+    return ParamsFile(
+        path=where,
+        robot=str(robot) if robot else None,
+        joint_names=list(joints),
+        method=str(raw.get("method", "")),
+        column_names=list(columns),
+        base_indices=base,
+        base_names=names,
+        base_values=base_values,
+        base_std=base_std,
+        standard_estimate=theta,
+        raw=raw,
+    )
