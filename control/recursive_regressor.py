@@ -42,13 +42,6 @@ def _skew(x: np.ndarray) -> np.ndarray:
     return out
 
 
-def motion_cross(v: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """Spatial motion cross product ``v x u`` for (..., 6) arrays (linear, angular)."""
-    nu, om = v[..., :3], v[..., 3:]
-    ul, ua = u[..., :3], u[..., 3:]
-    return np.concatenate([np.cross(om, ul) + np.cross(nu, ua), np.cross(om, ua)], axis=-1)
-
-
 def inertia_regressor(x: np.ndarray) -> np.ndarray:
     """(..., 6, 10) matrix G with ``G @ theta = I x`` (spatial inertia times motion x)."""
     xl, xa = x[..., :3], x[..., 3:]

@@ -128,23 +128,8 @@ def simulate(
     a ValueError names the time and joint; nothing non-finite is returned.
     """
     n = model.nv
-    if not (np.isfinite(duration) and duration > 0):
-        raise ValueError(f"duration must be > 0 s, got {duration}")
-    if not (np.isfinite(dt) and dt > 0):
-        raise ValueError(f"time step must be > 0 s, got {dt}")
-    steps = int(round(duration / dt))
-    if control_dt is None:
-        hold = 0
-        if noise_std[0] > 0 or noise_std[1] > 0:
-            raise ValueError("measurement noise needs a sampled controller (control_dt)")
-    else:
-        hold = int(round(control_dt / dt))
-        if hold < 1 or abs(hold * dt - control_dt) > 1e-9 * max(control_dt, 1.0):
-            raise ValueError(f"control period {control_dt} s must be a multiple of the "
-                             f"integration step {dt} s")
+    steps, hold = step_counts(duration, dt, control_dt, noise_std, rng)
     noise_q, noise_qd = (float(x) for x in noise_std)
-    if (noise_q > 0 or noise_qd > 0) and rng is None:
-        raise ValueError("measurement noise needs a seeded numpy Generator (rng)")
     qd_limit = np.full(n, 1000.0) if qd_limit is None else np.asarray(qd_limit, dtype=float)
 
     t = np.arange(steps + 1) * dt
@@ -166,11 +151,10 @@ def simulate(
     out_qd = np.empty((steps + 1, n))
     out_tau = np.empty((steps + 1, n))
     out_theta = np.empty((steps + 1, controller.n_theta))
-    aba = pin.aba
     fric = None if friction is None else friction.torque
     # step-size factors as vectors: vector * vector is cheaper than scalar * vector in numpy
-    h, h2, h6, hh4, hh6 = (np.full(n, c) for c in (dt, 0.5 * dt, dt / 6.0, 0.25 * dt * dt,
-                                                      dt * dt / 6.0))
+    factors = tuple(np.full(n, c) for c in (dt, 0.5 * dt, dt / 6.0, 0.25 * dt * dt,
+                                            dt * dt / 6.0))
     tau = np.zeros(n)
     report_every = max(1, steps // 10)
     for k in range(steps):
@@ -188,23 +172,7 @@ def simulate(
                     qdm = qd + rng.normal(0.0, noise_qd, n)
                 tau, _ = controller.step(qm, qdm, q_des[k], qd_des[k], qdd_des[k], hold * dt)
             out_tau[k] = tau
-            # RK4 on (q, qd) with the torque held over the step, the position stages
-            # written with v2 = qd + h/2 a1 etc. substituted (same result, fewer array ops)
-            a1 = aba(plant, plant_data, q, qd, tau if fric is None else tau - fric(qd))
-            hq = h2 * qd
-            q2 = q + hq
-            v2 = qd + h2 * a1
-            a2 = aba(plant, plant_data, q2, v2, tau if fric is None else tau - fric(v2))
-            q3 = q2 + hh4 * a1
-            v3 = qd + h2 * a2
-            a3 = aba(plant, plant_data, q3, v3, tau if fric is None else tau - fric(v3))
-            q4 = q + h * v3
-            v4 = qd + h * a3
-            a4 = aba(plant, plant_data, q4, v4, tau if fric is None else tau - fric(v4))
-            a23 = a2 + a3
-            a123 = a1 + a23
-            q = q2 + hq + hh6 * a123
-            qd = qd + h6 * (a123 + a23 + a4)
+            q, qd = _held_rk4_step(plant, plant_data, q, qd, tau, fric, factors)
         else:
             q, qd, tau = _continuous_rk4_step(plant, plant_data, controller, friction, fine, k,
                                               q, qd, dt)
@@ -226,6 +194,56 @@ def simulate(
         s=s, saturation_count=controller.saturation_count.copy(),
         controller_steps=controller.steps,
     )
+
+
+def step_counts(
+    duration: float, dt: float, control_dt: float | None, noise_std: tuple[float, float],
+    rng: np.random.Generator | None,
+) -> tuple[int, int]:
+    """Number of integration steps and of steps per controller sample (0: continuous);
+    ValueError on inconsistent timing or unseeded noise."""
+    if not (np.isfinite(duration) and duration > 0):
+        raise ValueError(f"duration must be > 0 s, got {duration}")
+    if not (np.isfinite(dt) and dt > 0):
+        raise ValueError(f"time step must be > 0 s, got {dt}")
+    noisy = noise_std[0] > 0 or noise_std[1] > 0
+    if control_dt is None:
+        hold = 0
+        if noisy:
+            raise ValueError("measurement noise needs a sampled controller (control_dt)")
+    else:
+        hold = int(round(control_dt / dt))
+        if hold < 1 or abs(hold * dt - control_dt) > 1e-9 * max(control_dt, 1.0):
+            raise ValueError(f"control period {control_dt} s must be a multiple of the "
+                             f"integration step {dt} s")
+    if noisy and rng is None:
+        raise ValueError("measurement noise needs a seeded numpy Generator (rng)")
+    return int(round(duration / dt)), hold
+
+
+def _held_rk4_step(
+    plant: pin.Model, plant_data: pin.Data, q: np.ndarray, qd: np.ndarray, tau: np.ndarray,
+    fric: Callable[[np.ndarray], np.ndarray] | None, factors: tuple[np.ndarray, ...],
+) -> tuple[np.ndarray, np.ndarray]:
+    """RK4 on (q, qd) with the torque held over the step; the position stages are
+    written with v2 = qd + h/2 a1 etc. substituted (same result, fewer array ops).
+    ``factors``: h, h/2, h/6, h^2/4, h^2/6 as (n,) vectors."""
+    h, h2, h6, hh4, hh6 = factors
+    aba = pin.aba
+    a1 = aba(plant, plant_data, q, qd, tau if fric is None else tau - fric(qd))
+    hq = h2 * qd
+    q2 = q + hq
+    v2 = qd + h2 * a1
+    a2 = aba(plant, plant_data, q2, v2, tau if fric is None else tau - fric(v2))
+    q3 = q2 + hh4 * a1
+    v3 = qd + h2 * a2
+    a3 = aba(plant, plant_data, q3, v3, tau if fric is None else tau - fric(v3))
+    q4 = q + h * v3
+    v4 = qd + h * a3
+    a4 = aba(plant, plant_data, q4, v4, tau if fric is None else tau - fric(v4))
+    a23 = a2 + a3
+    a123 = a1 + a23
+    return q2 + hq + hh6 * a123, qd + h6 * (a123 + a23 + a4)
 
 
 def _continuous_rk4_step(

@@ -61,7 +61,11 @@ class ParamsFile:
                 raise HuboArmError(f"{self.path}: no 'robot' key; give the robot (--robot)")
             robot = self.robot
         if not isinstance(robot, Robot):
-            robot = load_robot(robot, joints=self.joint_names)
+            try:
+                robot = load_robot(robot, joints=self.joint_names)
+            except HuboArmError as exc:
+                raise HuboArmError(f"{self.path}: its joints do not fit robot '{robot}': {exc}") \
+                    from exc
         self.check_robot(robot)
         return robot
 
@@ -110,7 +114,8 @@ def read_params(path: str | os.PathLike) -> ParamsFile:
             f"{where}: 'standard_estimate' has {len(theta)} values for {len(columns)} columns"
         )
     indices = raw["base_indices"]
-    if not (isinstance(indices, list) and all(isinstance(i, int) for i in indices)):
+    if not (isinstance(indices, list)
+            and all(isinstance(i, int) and not isinstance(i, bool) for i in indices)):
         raise HuboArmError(f"{where}: 'base_indices' must be a list of integers")
     base = np.asarray(indices, dtype=int)
     if base.size and (

@@ -19,6 +19,7 @@ import io
 import math
 import os
 import zipfile
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -99,7 +100,28 @@ def write_data(path: str | os.PathLike, data: ExperimentData) -> Path:
 # ---------------------------------------------------------------- reading
 
 
-def _read_csv(path: Path) -> dict[str, np.ndarray]:
+def _data_lines(body: str) -> list[tuple[int, str]]:
+    """(file line number, text) of the data rows after the header (line 1); blank lines,
+    which ``numpy.loadtxt`` skips, are left out too."""
+    return [(n + 2, line) for n, line in enumerate(body.splitlines()) if line.strip()]
+
+
+def _csv_problem(path: Path, body: str, names: list[str]) -> str:
+    """A one-line description of the first unreadable data row, by file line number."""
+    for line_no, line in _data_lines(body):
+        fields = line.split(",")
+        if len(fields) != len(names):
+            return (f"{path}: line {line_no} has {len(fields)} values, the header has "
+                    f"{len(names)} columns")
+        for name, field in zip(names, fields, strict=True):
+            try:
+                float(field)
+            except ValueError:
+                return f"{path}: line {line_no}, column {name}: {field.strip()!r} is not a number"
+    return f"{path}: unreadable data rows (expected {len(names)} comma-separated numbers per line)"
+
+
+def _read_csv(path: Path) -> tuple[dict[str, np.ndarray], Callable[[int], str]]:
     try:
         with open(path, encoding="utf-8") as handle:
             header = handle.readline()
@@ -115,14 +137,16 @@ def _read_csv(path: Path) -> dict[str, np.ndarray]:
     if not body.strip():
         raise ValueError(f"{path}: no data rows")
     try:
-        table = np.loadtxt(io.StringIO(body), delimiter=",", ndmin=2, dtype=float)
+        table = np.loadtxt(io.StringIO(body), delimiter=",", ndmin=2, dtype=float, comments=None)
     except ValueError as exc:
-        detail = str(exc).strip().splitlines()[-1] if str(exc).strip() else "bad value"
-        raise ValueError(f"{path}: unreadable data row ({detail}; rows count from 1 after "
-                         "the header)") from exc
+        raise ValueError(_csv_problem(path, body, names)) from exc
     if table.shape[1] != len(names):
         raise ValueError(f"{path}: header has {len(names)} columns but rows have {table.shape[1]}")
-    return {name: table[:, i] for i, name in enumerate(names)}
+
+    def where(row: int) -> str:
+        return f"line {_data_lines(body)[row][0]}"
+
+    return {name: table[:, i] for i, name in enumerate(names)}, where
 
 
 def _read_npz(path: Path) -> dict[str, np.ndarray]:
@@ -179,9 +203,12 @@ def read_data(
         raise ValueError(f"{path}: data file not found")
     suffix = path.suffix.lower()
     if suffix == ".csv":
-        columns = _read_csv(path)
+        columns, where = _read_csv(path)
     elif suffix == ".npz":
         columns = _read_npz(path)
+
+        def where(row: int) -> str:
+            return f"sample {row + 1}"
     else:
         raise ValueError(f"{path}: unknown data format '{path.suffix}' (use .csv or .npz)")
 
@@ -223,13 +250,13 @@ def read_data(
         if bad.size:
             value = columns[name][bad[0]]
             kind = "NaN" if np.isnan(value) else "inf"
-            raise ValueError(f"{path}: {kind} in column {name} at row {bad[0] + 1}")
+            raise ValueError(f"{path}: {kind} in column {name} at {where(int(bad[0]))}")
     t = columns["t"]
     steps = np.diff(t)
     bad = np.flatnonzero(steps <= 0)
     if bad.size:
         k = bad[0] + 1
-        raise ValueError(f"{path}: time not strictly increasing at row {k + 1} "
+        raise ValueError(f"{path}: time not strictly increasing at {where(int(k))} "
                          f"(t = {t[k]:.9g} s after {t[k - 1]:.9g} s)")
     n_samples = len(t)
     if n_samples * len(joints) < n_parameters:

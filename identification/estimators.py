@@ -13,6 +13,10 @@ sensitivity matrix.
 - ``ridge``: ``(W^T W + eps I)^-1 W^T tau`` (eq. 26); ``eps`` given, or chosen by
   generalised cross-validation (GCV).
 - ``svd``: truncated SVD (eq. 25): singular values below ``rtol * s_max`` dropped.
+
+``check_conditioning`` refuses a base regressor that is rank deficient or whose
+condition number exceeds a threshold (``DEFAULT_MAX_CONDITION``): such data do not
+excite every base parameter, and any estimator's answer would be noise.
 """
 
 from __future__ import annotations
@@ -24,6 +28,11 @@ import numpy as np
 import scipy.optimize
 
 METHODS = ("ols", "wls", "ridge", "svd")
+# Well-excited runs give condition numbers of about 10-450 (HUBO, panda, ur5, with and without
+# friction columns); data that do not excite the robot give 1e7 and more, and with realistic
+# torque noise the estimates are already off by several times their size from 1e4 on (see
+# docs/design/identification.md). 1e4 leaves a factor of 20 above the well-excited runs.
+DEFAULT_MAX_CONDITION = 1e4
 
 
 @dataclass
@@ -88,6 +97,35 @@ def condition_number(w: np.ndarray) -> float:
     """Ratio of the largest to the smallest singular value (inf if rank deficient)."""
     s = np.linalg.svd(w, compute_uv=False)
     return float(s[0] / s[-1]) if s[-1] > 0 else float("inf")
+
+
+def numerical_rank(s: np.ndarray, shape: tuple[int, int]) -> int:
+    """Rank from singular values ``s`` (descending) of a matrix of ``shape``: NumPy's rule."""
+    if not s.size or not s[0] > 0:
+        return 0
+    return int(np.sum(s > s[0] * max(shape) * np.finfo(float).eps))
+
+
+def check_conditioning(w_base: np.ndarray, max_cond: float = DEFAULT_MAX_CONDITION) -> float:
+    """The condition number of the base regressor; ValueError if it is rank deficient or
+    its condition number exceeds ``max_cond`` (``inf``: only rank deficiency is refused)."""
+    if not (isinstance(max_cond, (int, float)) and max_cond >= 1):
+        raise ValueError(f"maximum condition number must be a number >= 1, got {max_cond}")
+    w = np.asarray(w_base, dtype=float)
+    s = np.linalg.svd(w, compute_uv=False)
+    rank = numerical_rank(s, w.shape)
+    cond = float(s[0] / s[-1]) if s.size and s[-1] > 0 else float("inf")
+    if rank < w.shape[1]:
+        raise ValueError(
+            f"base regressor is rank deficient (rank {rank} of {w.shape[1]}, condition number "
+            f"{cond:.3g}): the data do not excite every base parameter"
+        )
+    if cond > max_cond:
+        raise ValueError(
+            f"base regressor is ill-conditioned (condition number {cond:.3g} > {max_cond:.3g}): "
+            "the data do not excite every base parameter well enough"
+        )
+    return cond
 
 
 def _finish(
@@ -239,21 +277,29 @@ def ridge(
 def truncated_svd(
     w_base: np.ndarray, tau: np.ndarray, n_joints: int, rtol: float = 1e-8
 ) -> Estimate:
-    """Truncated SVD (eq. 25): keep singular values above ``rtol * s_max``."""
+    """Truncated SVD (eq. 25): keep singular values above ``rtol * s_max``.
+
+    ``extras``: the kept ``rank``, the number ``dropped`` and the condition number of
+    the kept part (``truncated_condition_number``); ``condition_number`` is that of
+    the whole matrix."""
     w, y = _check(w_base, tau, n_joints)
     if not (np.isfinite(rtol) and 0 <= rtol < 1):
         raise ValueError(f"svd relative tolerance must be in [0, 1), got {rtol}")
     u, s, vt = _svd(w)
+    if not s[0] > 0:
+        raise ValueError("base regressor is zero: the data do not excite any parameter")
+    cond = float(s[0] / s[-1]) if s[-1] > 0 else float("inf")
     keep = s > rtol * s[0]
     rank = int(np.sum(keep))
     u, s_r, vt = u[:, keep], s[keep], vt[keep]
     values = vt.T @ ((u.T @ y) / s_r)
     sigma2 = _residual_variance(y - w @ values, rank)
     covariance = sigma2 * (vt.T / s_r**2) @ vt
-    s_all = np.linalg.svd(w, compute_uv=False)
-    cond = float(s_all[0] / s_all[-1]) if s_all[-1] > 0 else float("inf")
     return _finish("svd", values, covariance, w, y, n_joints, cond,
-                   {"rank": rank, "rtol": float(rtol), "sigma": float(np.sqrt(sigma2))})
+                   {"rank": rank, "n_columns": int(w.shape[1]),
+                    "dropped": int(w.shape[1] - rank),
+                    "truncated_condition_number": float(s_r[0] / s_r[-1]),
+                    "rtol": float(rtol), "sigma": float(np.sqrt(sigma2))})
 
 
 def estimate(

@@ -131,6 +131,8 @@ def criterion_value(wb: np.ndarray, criterion: str, n_samples: int) -> float:
     """The criterion from the base regressor itself (SVD; exact, for reporting)."""
     if criterion not in CRITERIA:
         raise ValueError(f"unknown criterion '{criterion}' (choose from {', '.join(CRITERIA)})")
+    if wb.shape[0] < wb.shape[1]:
+        return math.inf  # fewer rows than columns: rank deficient
     if criterion == "cond-scaled":
         norms = np.linalg.norm(wb, axis=0)
         if np.any(norms <= 0):

@@ -14,13 +14,14 @@ trajectory built from it starts and ends at rest by construction.
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+
+from identification.json_file import read_json_object
 
 
 def _finite_array(value: Any, name: str, where: str) -> np.ndarray:
@@ -126,15 +127,19 @@ class FourierTrajectory:
             raise ValueError(f"{where}: 'omega_f' must be one positive number (rad/s)")
         if q0.ndim != 1 or q0.size == 0:
             raise ValueError(f"{where}: 'q0' must be a list of one value per joint")
-        n = q0.size
         for key, coef in (("a", a), ("b", b)):
-            if coef.ndim != 2 or coef.shape[1] != n or coef.shape[0] < 1:
+            if coef.ndim != 2 or coef.shape[0] < 1 or coef.shape[1] < 1:
                 raise ValueError(
-                    f"{where}: '{key}' must be a list of harmonics, each a list of {n} values "
-                    f"(one per joint), got shape {coef.shape}"
+                    f"{where}: '{key}' must be a list of harmonics, each a list of one value "
+                    f"per joint, got shape {coef.shape}"
                 )
         if a.shape != b.shape:
             raise ValueError(f"{where}: 'a' {a.shape} and 'b' {b.shape} differ in shape")
+        if q0.size != a.shape[1]:
+            raise ValueError(
+                f"{where}: 'q0' has {q0.size} values but 'a' and 'b' have {a.shape[1]} joints "
+                "per harmonic"
+            )
         if "harmonics" in data and data["harmonics"] != a.shape[0]:
             raise ValueError(
                 f"{where}: 'harmonics' is {data['harmonics']} but 'a' has {a.shape[0]} rows"
@@ -145,16 +150,11 @@ class FourierTrajectory:
 def load_trajectory(path: str | os.PathLike) -> tuple[FourierTrajectory, dict[str, Any]]:
     """Read a ``traj.json``: the trajectory and the whole file as a dict."""
     where = str(path)
-    try:
-        with open(path, encoding="utf-8") as handle:
-            data = json.load(handle)
-    except FileNotFoundError as exc:
-        raise ValueError(f"{where}: trajectory file not found") from exc
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"{where}: not valid JSON ({exc.msg}, line {exc.lineno})") from exc
+    data = read_json_object(path, "trajectory file")
     trajectory = FourierTrajectory.from_dict(data, where)
     names = data.get("joint_names")
-    if names is not None and (not isinstance(names, list) or len(names) != trajectory.n_joints):
+    if names is not None and (not isinstance(names, list) or len(names) != trajectory.n_joints
+                              or not all(isinstance(name, str) for name in names)):
         raise ValueError(
             f"{where}: 'joint_names' must list {trajectory.n_joints} names (one per joint of 'q0')"
         )

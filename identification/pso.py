@@ -16,6 +16,7 @@ infeasible points by total violation.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -111,6 +112,35 @@ def _as_batch(objective: Callable, vectorized: bool, violation: Callable | None)
     return batch
 
 
+def swarm_step(
+    x: np.ndarray, v: np.ndarray, best_x: np.ndarray, g: int, generator: np.random.Generator,
+    coefficients: tuple[float, float, float], v_limit: np.ndarray, lower: np.ndarray,
+    upper: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """One move of the swarm (eq. 1-2): new positions and velocities (P, d), the velocity
+    clipped to ``v_limit`` and zeroed on coordinates that hit the box."""
+    c0, c1, c2 = coefficients
+    r1 = generator.random(x.shape)
+    r2 = generator.random(x.shape)
+    v = c0 * v + c1 * r1 * (best_x - x) + c2 * r2 * (best_x[g] - x)  # eq. 1
+    v = np.clip(v, -v_limit, v_limit)
+    x = x + v  # eq. 2
+    outside = (x < lower) | (x > upper)
+    v[outside] = 0.0
+    return np.clip(x, lower, upper), v
+
+
+def relative_gain(previous: tuple[float, float], now: tuple[float, float]) -> float:
+    """Relative improvement of the best (value, violation) pair: of the violation while
+    infeasible, infinite on becoming feasible, then of the value."""
+    (value_before, viol_before), (value_now, viol_now) = previous, now
+    if viol_now > 0.0:
+        return (viol_before - viol_now) / max(abs(viol_before), 1e-300)
+    if viol_before > 0.0:
+        return math.inf
+    return (value_before - value_now) / max(abs(value_before), 1e-300)
+
+
 def minimize(
     objective: Callable,
     lower: np.ndarray,
@@ -202,14 +232,7 @@ def minimize(
     else:
         for iteration in range(1, max_iterations + 1):
             previous = (float(best_val[g]), float(best_viol[g]))
-            r1 = generator.random((particles, dim))
-            r2 = generator.random((particles, dim))
-            v = c0 * v + c1 * r1 * (best_x - x) + c2 * r2 * (best_x[g] - x)  # eq. 1
-            v = np.clip(v, -v_limit, v_limit)
-            x = x + v  # eq. 2
-            outside = (x < lower) | (x > upper)
-            x = np.clip(x, lower, upper)
-            v[outside] = 0.0
+            x, v = swarm_step(x, v, best_x, g, generator, (c0, c1, c2), v_limit, lower, upper)
             values, violations = batch(x)
             evaluations += particles
             improved = better(values, violations, best_val, best_viol)
@@ -223,13 +246,7 @@ def minimize(
             if reached():
                 stop_reason = "target"
                 break
-            value_now, viol_now = float(best_val[g]), float(best_viol[g])
-            if viol_now > 0.0:
-                gain = (previous[1] - viol_now) / max(abs(previous[1]), 1e-300)
-            elif previous[1] > 0.0:
-                gain = np.inf
-            else:
-                gain = (previous[0] - value_now) / max(abs(previous[0]), 1e-300)
+            gain = relative_gain(previous, (float(best_val[g]), float(best_viol[g])))
             if gain > stagnation_tol:
                 last_improvement = iteration
             elif (stagnation_iterations is not None

@@ -25,9 +25,7 @@ os.environ["OPENBLAS_NUM_THREADS"] = os.environ.get("HUBO_BENCH_BLAS_THREADS", "
 os.environ["OMP_NUM_THREADS"] = os.environ["OPENBLAS_NUM_THREADS"]
 
 import argparse  # noqa: E402
-import datetime  # noqa: E402
 import json  # noqa: E402
-import platform  # noqa: E402
 import subprocess  # noqa: E402
 import sys  # noqa: E402
 import tempfile  # noqa: E402
@@ -37,6 +35,7 @@ from typing import Any  # noqa: E402
 
 import numpy as np  # noqa: E402
 import pinocchio as pin  # noqa: E402
+from bench_common import machine_info  # noqa: E402
 
 from hubo_arm.cli.common import to_jsonable
 from hubo_arm.robot import Robot, load_robot
@@ -53,27 +52,6 @@ from identification.regressor import ColumnSet, observation_matrix, stack_torque
 
 ROOT = Path(__file__).resolve().parents[1]
 METHODS = ("ols", "wls", "ridge", "svd")
-
-
-def machine() -> dict[str, Any]:
-    """CPU, cores, load and versions of this run."""
-    cpu = platform.processor() or "unknown"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return {
-        "cpu": cpu,
-        "cores": os.cpu_count(),
-        "load_average_at_start": list(os.getloadavg()),
-        "python": platform.python_version(),
-        "pinocchio": pin.__version__,
-        "numpy": np.__version__,
-        "date_utc": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC"),
-    }
 
 
 def validation_trajectory(robot: Robot, seed: int = 7, fraction: float = 0.6) -> FourierTrajectory:
@@ -558,7 +536,7 @@ def main() -> None:
     base = compute_base_parameters(robot.model, robot.q_lower, robot.q_upper)
     excite = table3_trajectory(robot)
     check = validation_trajectory(robot)
-    result: dict[str, Any] = {"machine": machine(), "quick": args.quick}
+    result: dict[str, Any] = {"machine": machine_info(), "quick": args.quick}
     print("0. classification", flush=True)
     result["classification"] = classification(robot, rng)
     print("1. noise-free", flush=True)

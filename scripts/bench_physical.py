@@ -34,8 +34,6 @@ os.environ["OPENBLAS_NUM_THREADS"] = os.environ.get("HUBO_BENCH_BLAS_THREADS", "
 os.environ["OMP_NUM_THREADS"] = os.environ["OPENBLAS_NUM_THREADS"]
 
 import argparse  # noqa: E402
-import datetime  # noqa: E402
-import platform  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -43,6 +41,7 @@ from typing import Any  # noqa: E402
 
 import numpy as np  # noqa: E402
 import pinocchio as pin  # noqa: E402
+from bench_common import machine_info  # noqa: E402
 
 from hubo_arm.cli.common import to_jsonable  # noqa: E402
 from hubo_arm.robot import Robot, load_robot  # noqa: E402
@@ -76,26 +75,6 @@ COLUMN_SETS = {
 }
 PRIOR_WEIGHTS = (1e-4, 1e-3, 1e-2, 0.1, 0.3, 1.0, 10.0)
 DEFAULT_PRIOR_WEIGHT = 0.1
-
-
-def machine() -> dict[str, Any]:
-    """CPU, cores and versions of this run."""
-    cpu = platform.processor() or "unknown"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return {
-        "cpu": cpu,
-        "cores": os.cpu_count(),
-        "python": platform.python_version(),
-        "pinocchio": pin.__version__,
-        "numpy": np.__version__,
-        "date_utc": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC"),
-    }
 
 
 def true_links(robot: Robot, rng: np.random.Generator, size: float = 0.1) -> np.ndarray:
@@ -352,7 +331,7 @@ def main(argv: list[str] | None = None) -> int:
     q_val, dq_val, ddq_val = val.evaluate(t_val)
     tau_val = inverse_dynamics(truth_model, q_val, dq_val, ddq_val, friction).reshape(-1)
     report: dict[str, Any] = {
-        "machine": machine(), "runs": args.runs, "seed": args.seed,
+        "machine": machine_info(), "runs": args.runs, "seed": args.seed,
         "true_masses": truth_std[0::10].tolist(), "cad_masses": robot.parameters()[0::10].tolist(),
         "true_friction": {k: [round(v, 4) for v in vals]
                           for k, vals in friction.to_dict().items()},

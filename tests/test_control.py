@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -246,14 +247,52 @@ def test_payload_string():
 def test_cli_smoke(tmp_path):
     out = tmp_path / "ctl"
     result = run_cli("control", "--init", "cad", "--duration", "0.3", "--payload", "0.5@0.1",
-                     "--json", "--out", str(out))
+                     "--json", "--no-plots", "--out", str(out))
     assert result.returncode == 0, result.stderr
     summary = json.loads(result.stdout)
     for key in ("tracking_rms_first_s", "tracking_rms_last_s", "convergence_time",
                 "peak_torque", "rms_torque", "saturation_count", "parameter_error"):
         assert key in summary
     assert summary["settings"]["payload"]["mass"] == 0.5
-    assert (out / "control.npz").is_file() and (out / "tracking.png").is_file()
+    assert (out / "control.npz").is_file() and not list(out.glob("*.png"))
+
+
+def test_payload_loads_the_palm_and_plots_are_written(hubo, tmp_path):
+    out = tmp_path / "pay"
+    summary = run_control(hubo, init="cad", duration=0.4, payload=(0.5, 0.2), adapt=False,
+                          start="desired", out_dir=out)
+    frame = hubo.model.frames[hubo.tool_frame_id()]
+    assert hubo.model.names[frame.parentJoint] == "LWP"
+    data = np.load(out / "control.npz")
+    loaded = with_point_mass(hubo.model, Payload(0.5, 0.2, frame.placement.translation,
+                                                 frame.parentJoint))
+    # after the grasp the plant is the loaded model: its torque differs from the CAD one,
+    # so the fixed (CAD) controller now has a model error (N m) it had not before
+    assert summary["parameter_error"]["initial"] < 1e-12 < summary["parameter_error"]["final"]
+    assert np.all(np.isfinite(data["q"])) and summary["saturation_total"] == 0
+    # the 0.5 kg at the palm centre (7.7 cm from the wrist pitch axis) loads LWP: its
+    # gravity torque reaches m g r ~ 0.38 N m over random poses
+    rng = np.random.default_rng(0)
+    extra = [pin.computeGeneralizedGravity(loaded, loaded.createData(), q)[-1]
+             - pin.computeGeneralizedGravity(hubo.model, hubo.model.createData(), q)[-1]
+             for q in rng.uniform(hubo.q_lower, hubo.q_upper, (50, hubo.nv))]
+    assert 0.2 < np.max(np.abs(extra)) <= 0.5 * 9.81 * 0.08
+    names = sorted(p.name for p in out.glob("*.png"))
+    assert names == ["parameters.png", "torques.png", "tracking.png", "tracking_error.png"]
+    assert all((out / name).stat().st_size > 10_000 for name in names)
+    assert sorted(Path(p).name for p in summary["plots"]) == names
+
+
+def test_same_seed_writes_the_same_bytes_without_timings(hubo, tmp_path):
+    kw = dict(init="zero", duration=0.2, noise_std=(1e-4, 1e-3), seed=5, plots=False)
+    out = tmp_path / "run"
+    first = run_control(hubo, out_dir=out, **kw)
+    before = {name: (out / name).read_bytes() for name in ("summary.json", "control.npz")}
+    run_control(hubo, out_dir=out, **kw)
+    for name, content in before.items():
+        assert (out / name).read_bytes() == content, name
+    assert "timing" not in json.loads(before["summary.json"])
+    assert first["timing"]["simulation_s"] > 0
 
 
 @pytest.mark.parametrize(
@@ -262,15 +301,39 @@ def test_cli_smoke(tmp_path):
         (["--payload", "heavy"], "--payload 'heavy'"),
         (["--init", "identified"], "--init identified needs --params"),
         (["--params", "missing.json"], "missing.json: parameters file not found"),
+        (["--init", "cad", "--duration", "1e-4"], "shorter than two control periods"),
+        (["--init", "cad", "--duration", "1e12"], "--duration 1e+12 s at 1000 Hz would store"),
+        (["--init", "cad", "--payload", "0.5@100"], "is not before the end of the run (0.1 s)"),
     ],
 )
 def test_cli_bad_input_is_one_line_and_exit_2(tmp_path, capsys, args, message):
-    code = main(["control", "--duration", "0.1", "--out", str(tmp_path / "x"), *args])
+    if "--duration" not in args:
+        args += ["--duration", "0.1"]
+    code = main(["control", "--out", str(tmp_path / "x"), *args])
     err = capsys.readouterr().err.strip()
     assert code == 2
     assert err.startswith("hubo-arm: error:") and message in err
     assert len(err.splitlines()) == 1
     assert not (tmp_path / "x").exists()
+
+
+def test_params_file_is_checked_by_the_shared_reader(hubo, tmp_path, capsys):
+    good = truth_params(hubo)
+    cases = [
+        ({**good, "joint_names": ["a", "b", "c", "d", "e", "f"]}, "parameters are for joints"),
+        ({**good, "standard_estimate": good["standard_estimate"][:-1]},
+         "'standard_estimate' has 59 values for 60 columns"),
+        ({**good, "base_parameters": good["base_parameters"][::-1]},
+         "'base_parameters' entry 1 is"),
+    ]
+    for k, (doc, message) in enumerate(cases):
+        path = tmp_path / f"p{k}.json"
+        atomic_write_json(path, doc)
+        code = main(["control", "--params", str(path), "--duration", "0.1", "--no-plots",
+                     "--out", str(tmp_path / f"x{k}")])
+        err = capsys.readouterr().err.strip()
+        assert code == 2 and message in err and f"p{k}.json" in err, err
+        assert len(err.splitlines()) == 1 and not (tmp_path / f"x{k}").exists()
 
 
 def test_trajectory_file_is_tracked(hubo, tmp_path):
@@ -284,11 +347,13 @@ def test_trajectory_file_is_tracked(hubo, tmp_path):
     atomic_write_json(path, {"robot": hubo.name, "joint_names": hubo.joint_names,
                              **traj.to_dict()})
     summary = run_control(hubo, init="cad", duration=0.5, trajectory_path=path,
-                          start="desired", adapt=False, out_dir=tmp_path / "run", plots=False)
+                          adapt=False, out_dir=tmp_path / "run", plots=False)
     assert summary["settings"]["trajectory"]["kind"] == "file"
+    assert summary["settings"]["start"] == "desired"  # not q = 0, far from the trajectory
     data = np.load(tmp_path / "run" / "control.npz")
     q_d, _, _ = traj.evaluate(data["t"])
     np.testing.assert_allclose(data["q_d"], q_d, atol=1e-12)
+    np.testing.assert_allclose(data["q"][0], q_d[0], atol=1e-12)
     assert max(summary["tracking_rms_last_s"].values()) < 1e-3
     # a trajectory for other joints is refused with the file named
     atomic_write_json(path, {"joint_names": [f"j{k}" for k in range(6)], **traj.to_dict()})

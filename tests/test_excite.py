@@ -126,13 +126,19 @@ def test_trajectory_file_round_trip_and_clear_errors(tmp_path):
         assert "bad.json" in str(info.value) and "\n" not in str(info.value)
 
     broken({"b": None}, "missing key 'b'")
-    broken({"a": [[1.0, 2.0]] * 4}, "'a' must be a list of harmonics")
+    broken({"a": [1.0, 2.0, 3.0]}, "'a' must be a list of harmonics")
+    broken({"a": [[1.0, 2.0]] * 4}, r"'a' \(4, 2\) and 'b' \(4, 3\) differ in shape")
+    broken({"q0": [0.0, 1.0]}, "'q0' has 2 values but 'a' and 'b' have 3 joints")
+    broken({"joint_names": ["a", "b"]}, "'joint_names' must list 3 names")
     broken({"q0": [0.0, float("nan"), 1.0]}, "'q0' has non-finite values")
     broken({"omega_f": -1.0}, "'omega_f' must be one positive number")
     broken({"harmonics": 7}, "'harmonics' is 7")
     (tmp_path / "junk.json").write_text("{not json")
     with pytest.raises(ValueError, match="junk.json: not valid JSON"):
         load_trajectory(tmp_path / "junk.json")
+    (tmp_path / "binary.json").write_bytes(b"\xff\xfe\x00{")
+    with pytest.raises(ValueError, match="binary.json: not a text"):
+        load_trajectory(tmp_path / "binary.json")
     with pytest.raises(ValueError, match="trajectory file not found"):
         load_trajectory(tmp_path / "missing.json")
     with pytest.raises(ValueError, match="omega_f must be positive"):
@@ -396,6 +402,14 @@ def test_paper_table3_preset_is_written_in_chain_order(hubo, tmp_path):
     (["--criterion", "foo"], "unknown criterion 'foo'"),
     (["--preset", "nope"], "unknown preset 'nope'"),
     (["--accel-limit", "-1"], "acceleration limit must be positive"),
+    (["--target-cond", "-1"], "--target-cond must be >= 0"),
+    (["--max-cond", "0.5"], "--max-cond must be > 1"),
+    (["--samples", "100000000"], "--samples 100000000: the regressor would have"),
+    (["--particles", "100000000"], "--particles: the swarm's sampled signals would have"),
+    (["--period", "1e6"], "--period 1e+06 s: the 100 Hz identification grid would have"),
+    # 1 ms period: 200 samples of an almost still robot, a near-singular regressor
+    (["--period", "1e-3", "--particles", "4", "--iterations", "1", "--no-plot"],
+     "base regressor is near-singular: condition number"),
 ])
 def test_cli_bad_arguments_give_one_line_and_exit_2(tmp_path, capsys, argv, message):
     code = cli_main(["excite", "--quiet", *argv, "--out", str(tmp_path / "x.json")])
@@ -403,3 +417,23 @@ def test_cli_bad_arguments_give_one_line_and_exit_2(tmp_path, capsys, argv, mess
     assert code == 2
     assert err.startswith("hubo-arm: error:") and message in err and "\n" not in err
     assert not (tmp_path / "x.json").exists()
+
+
+def test_plot_suffix_cannot_overwrite_the_trajectory(tmp_path, capsys):
+    out = tmp_path / "x.png"
+    code = cli_main(["excite", "--quiet", "--preset", "paper-table3", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert code == 2 and "give a name ending in .json" in err
+    assert not out.exists()
+
+
+def test_same_seed_writes_the_same_bytes_and_no_timings(hubo, tmp_path):
+    kw = dict(particles=6, iterations=2, seed=3, plot=False, target_cond=0.0)
+    first = run_excite(hubo, tmp_path / "a.json", **kw)
+    run_excite(hubo, tmp_path / "b.json", **kw)
+    assert (tmp_path / "a.json").read_bytes() == (tmp_path / "b.json").read_bytes()
+    doc = json.loads((tmp_path / "a.json").read_text())
+    assert "wall_time" not in doc and "time_to_target" not in doc
+    assert first["wall_time"] > 0  # timings stay in the returned summary
+    assert doc["condition_number"] == pytest.approx(first["condition_number"])
+    assert 1 < doc["condition_number"] <= doc["max_cond"]

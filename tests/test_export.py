@@ -171,6 +171,8 @@ def _params_file(path, case: dict, theta: np.ndarray, method: str) -> None:
         "method": method,
         "column_names": base.column_names,
         "base_indices": [int(i) for i in base.base_indices],
+        "base_parameters": [{"name": name, "value": float(value)}
+                            for name, value in zip(base.names, base.project(theta), strict=True)],
         "standard_estimate": [float(v) for v in theta],
     }))
 
@@ -209,4 +211,21 @@ def test_cli_exports_and_refuses_in_one_line(hubo_identified, tmp_path):
     broken.write_text(json.dumps({"joint_names": ["LSP"], "column_names": []}))
     missing = run_cli("export", "--params", str(broken), "--out", str(tmp_path / "x.urdf"))
     assert missing.returncode == 2
-    assert "missing key 'standard_estimate'" in missing.stderr.strip().splitlines()[-1]
+    assert "missing key 'base_indices'" in missing.stderr.strip().splitlines()[-1]
+
+
+def test_export_of_a_robot_identified_on_some_joints(tmp_path):
+    """params.json of ``--joints LSP,LSR,LEP``: the export reloads that sub-robot (other
+    joints locked) from the file and its URDF gives the same torques as the estimate."""
+    arm = load_robot("hubo_arm", joints=["LSP", "LSR", "LEP"])
+    case = identified(arm, ColumnSet(), seed=5)
+    params = tmp_path / "params.json"
+    _params_file(params, case, case["est"].theta, "physical")
+    assert json.loads(params.read_text())["robot"] == "hubo_arm"  # the joints say the rest
+    summary = run_export(None, params, tmp_path / "id.urdf")
+    assert summary["joint_names"] == ["LSP", "LSR", "LEP"] and summary["nv"] == 3
+    model = load_identified_model(tmp_path / "id.urdf", arm.joint_names)
+    assert relative_parity(case, model) < PARITY
+    with pytest.raises(ValueError, match="parameters are for joints LSP, LSR, LEP"):
+        run_export(load_robot("hubo_arm"), params, tmp_path / "full.urdf")
+    assert not (tmp_path / "full.urdf").exists()

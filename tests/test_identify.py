@@ -17,7 +17,15 @@ from identification.base_parameters import (
     compute_base_parameters,
     random_states,
 )
-from identification.estimators import estimate, ols, ridge, truncated_svd, wls
+from identification.data import prepare, read_data, regression_system
+from identification.estimators import (
+    check_conditioning,
+    estimate,
+    ols,
+    ridge,
+    truncated_svd,
+    wls,
+)
 from identification.fourier import FourierTrajectory, centred_offsets
 from identification.measurement import harmonic_drive_friction, simulate_measurement
 from identification.regressor import ColumnSet, observation_matrix, stack_torques
@@ -388,3 +396,102 @@ def test_cli_bad_data_gives_one_line_and_exit_2(hubo_files, tmp_path, problem, m
     assert result.stderr.count("\n") == 1 and result.stderr.startswith("hubo-arm: error: ")
     assert match in result.stderr and str(bad) in result.stderr
     assert not out.exists()
+
+
+def _scaled_trajectory_data(hubo, folder, scale: float, name: str):
+    """Data of the seed-21 trajectory with its motion scaled by ``scale`` (0: at rest)."""
+    trajectory = fourier_trajectory(hubo, 21)
+    small = FourierTrajectory(trajectory.q0, scale * trajectory.a, scale * trajectory.b,
+                              trajectory.omega_f)
+    path = folder / f"{name}.json"
+    path.write_text(json.dumps(small.to_dict() | {"joint_names": hubo.joint_names}))
+    run_measure(hubo, path, folder / f"{name}.csv", rate=50.0, with_derivatives=True)
+    return folder / f"{name}.csv"
+
+
+@pytest.fixture(scope="module")
+def poor_files(hubo, tmp_path_factory):
+    folder = tmp_path_factory.mktemp("poor")
+    return {"still": _scaled_trajectory_data(hubo, folder, 0.0, "still"),
+            "small": _scaled_trajectory_data(hubo, folder, 0.01, "small")}
+
+
+@pytest.mark.parametrize("method", ["ols", "wls", "ridge", "svd", "physical"])
+def test_poorly_excited_data_are_refused_by_every_method(hubo, poor_files, method, tmp_path):
+    out = tmp_path / "p.json"
+    with pytest.raises(ValueError, match=r"rank deficient \(rank 6 of 38"):
+        run_identify(hubo, poor_files["still"], out, method=method)
+    too_high = r"ill-conditioned \(condition number 1\.\d+e\+07 > 1e\+04"
+    with pytest.raises(ValueError, match=too_high):
+        run_identify(hubo, poor_files["small"], out, method=method)
+    assert not out.exists()
+
+
+def test_max_cond_overrides_the_refusal(hubo, poor_files, tmp_path):
+    """1 % of the motion: cond ~1e7, refused by default; accepted when asked (noise-free
+    data still give the true base parameters); a robot at rest never."""
+    out = tmp_path / "p.json"
+    refused = run_cli("identify", "--data", str(poor_files["small"]), "--method", "ridge",
+                      "--out", str(out), "--quiet")
+    assert refused.returncode == 2 and refused.stderr.count("\n") == 1
+    assert "condition number 1.14e+07 > 1e+04" in refused.stderr and "--max-cond" in refused.stderr
+    assert not out.exists()
+    done = run_cli("identify", "--data", str(poor_files["small"]), "--method", "ols",
+                   "--max-cond", "1e8", "--out", str(out), "--json")
+    assert done.returncode == 0, done.stderr
+    params = json.loads(out.read_text())
+    assert params["max_condition_number"] == 1e8 and params["condition_number"] > 1e7
+    values = np.array([p["value"] for p in params["base_parameters"]])
+    truth = np.array([p["true_value"] for p in params["base_parameters"]])
+    np.testing.assert_allclose(values, truth, rtol=1e-4, atol=1e-6)
+    still = run_cli("identify", "--data", str(poor_files["still"]), "--method", "svd",
+                    "--max-cond", "inf", "--out", str(out.with_name("s.json")))
+    assert still.returncode == 2 and "rank deficient" in still.stderr
+    bad = run_cli("identify", "--data", str(poor_files["small"]), "--max-cond", "0.5",
+                  "--out", str(out.with_name("b.json")))
+    assert bad.returncode == 2 and "--max-cond" in bad.stderr
+
+
+def test_svd_truncation_is_reported_and_warned(hubo, hubo_files, tmp_path):
+    out = tmp_path / "p.json"
+    warnings: list[str] = []
+    summary = run_identify(hubo, hubo_files / "exact.csv", out, method="svd", rtol=0.5,
+                           warn=warnings.append)
+    params = json.loads(out.read_text())
+    estimator = params["estimator"]
+    assert summary["rank"] == estimator["rank"] < 38 and summary["dropped"] == 38 - summary["rank"]
+    assert len(warnings) == 1 and f"kept {summary['rank']} of 38" in warnings[0]
+    prepared = prepare(read_data(hubo_files / "exact.csv", hubo.joint_names))
+    w, _ = regression_system(hubo.model, hubo.data, prepared)
+    s = np.linalg.svd(w[:, params["base_indices"]], compute_uv=False)  # the oracle
+    kept = s[s > 0.5 * s[0]]
+    assert len(kept) == summary["rank"]
+    assert summary["truncated_condition_number"] == pytest.approx(kept[0] / kept[-1])
+    assert params["condition_number"] == pytest.approx(s[0] / s[-1])
+    quiet: list[str] = []
+    run_identify(hubo, hubo_files / "exact.csv", out, method="svd", warn=quiet.append)
+    assert quiet == []  # the default rtol keeps every singular value of good data
+
+
+def test_same_seed_gives_byte_identical_params(hubo, hubo_files, tmp_path):
+    for method in ("ridge", "physical"):
+        a, b = tmp_path / f"{method}_a.json", tmp_path / f"{method}_b.json"
+        run_identify(hubo, hubo_files / "noisy.npz", a, method=method, seed=7)
+        run_identify(hubo, hubo_files / "noisy.npz", b, method=method, seed=7)
+        assert a.read_bytes() == b.read_bytes()
+
+
+def test_check_conditioning_on_known_singular_values():
+    rng = np.random.default_rng(0)
+    u, _ = np.linalg.qr(rng.standard_normal((60, 5)))
+    v, _ = np.linalg.qr(rng.standard_normal((5, 5)))
+    singular = np.array([3.0, 1.0, 0.5, 0.1, 3e-4])  # condition number 1e4
+    w = (u * singular) @ v.T
+    assert check_conditioning(w, 2e4) == pytest.approx(1e4, rel=1e-9)
+    with pytest.raises(ValueError, match=r"ill-conditioned \(condition number 1e\+04 > 5e\+03\)"):
+        check_conditioning(w, 5e3)
+    singular[-1] = 0.0
+    with pytest.raises(ValueError, match=r"rank deficient \(rank 4 of 5"):
+        check_conditioning((u * singular) @ v.T, float("inf"))
+    with pytest.raises(ValueError, match="must be a number >= 1"):
+        check_conditioning(w, float("nan"))

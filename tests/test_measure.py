@@ -173,19 +173,23 @@ def _bad_csv(tmp_path, problem: str):
     elif problem == "half-derivatives":
         header.append("dq_LSP")
         rows = [r + ["0"] for r in rows]
+    elif problem == "blank-then-nan":  # numpy skips blank lines: they still count as lines
+        rows[6][header.index("q_LWY")] = "nan"
+        rows.insert(3, [""])
     path.write_text("\n".join(",".join(r) for r in [header, *rows]) + "\n")
     return path
 
 
 @pytest.mark.parametrize("problem,match", [
     ("missing", "missing column tau_LEP"),
-    ("nan", "NaN in column q_LWY at row 7"),
-    ("inf", "inf in column tau_LSP at row 3"),
-    ("time", "time not strictly increasing at row 10"),
+    ("nan", "NaN in column q_LWY at line 8"),  # the header is line 1
+    ("inf", "inf in column tau_LSP at line 4"),
+    ("time", "time not strictly increasing at line 11"),
+    ("blank-then-nan", "NaN in column q_LWY at line 9"),
     ("joint", "joint 'WAIST' (column q_WAIST) is not a joint of the robot"),
     ("short", "2 samples x 6 joints = 12 equations, fewer than the 38 parameters"),
-    ("text", "unreadable data row"),
-    ("ragged", "unreadable data row"),
+    ("text", "line 6, column q_LSY: 'abc' is not a number"),
+    ("ragged", "line 6 has 12 values, the header has 13 columns"),
     ("half-derivatives", "missing column dq_LSR"),
 ])
 def test_bad_files_get_one_line_errors_naming_the_problem(tmp_path, problem, match):
@@ -194,6 +198,7 @@ def test_bad_files_get_one_line_errors_naming_the_problem(tmp_path, problem, mat
         read_data(path, JOINTS, n_parameters=38)
     message = str(info.value)
     assert "\n" not in message and message.startswith(str(path))
+    assert "usecols" not in message and "row" not in message  # no NumPy hint, no 0-based rows
 
 
 def test_bad_npz_and_unknown_format(tmp_path):
@@ -264,6 +269,7 @@ def test_run_measure_writes_data_and_truth(hubo, trajectory_file, tmp_path):
     run_measure(hubo, trajectory_file, again, rate=20.0, periods=2, torque_noise=0.01,
                 friction=True, seed=4)
     assert again.read_bytes() == out.read_bytes()
+    assert truth_path(again).read_bytes() == truth_path(out).read_bytes()  # same seed, same bytes
 
 
 def test_trajectory_for_another_robot_is_refused(hubo, tmp_path):
@@ -288,6 +294,21 @@ def test_cli_measure(trajectory_file, tmp_path):
                   str(tmp_path / "x.csv"))
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1
     assert "trajectory file not found" in bad.stderr
+
+
+def test_sizes_that_do_not_fit_in_memory_are_refused(hubo, trajectory_file, tmp_path):
+    out = tmp_path / "huge.csv"
+    with pytest.raises(ValueError, match=r"more than 3e\+06 values; lower --rate or --periods"):
+        run_measure(hubo, trajectory_file, out, rate=1e9)
+    with pytest.raises(ValueError, match="more than 3e"):
+        run_measure(hubo, trajectory_file, out, rate=100.0, periods=10**7)
+    with pytest.raises(ValueError, match="sampling rate must be a positive"):
+        run_measure(hubo, trajectory_file, out, rate=float("nan"))
+    assert not out.exists() and not truth_path(out).exists()
+    refused = run_cli("measure", "--trajectory", str(trajectory_file), "--rate", "1e9",
+                      "--out", str(out))
+    assert refused.returncode == 2 and refused.stderr.count("\n") == 1
+    assert "MemoryError" not in refused.stderr and not out.exists()
 
 
 def test_joint_friction_zero():

@@ -102,7 +102,7 @@ def test_bad_params_are_refused(hubo, panda, files, tmp_path):
         run_validate(hubo, bad, files / "other.csv")
     params["standard_estimate"] = [0.0] * 5
     bad.write_text(json.dumps(params))
-    with pytest.raises(ValueError, match="one finite number per column"):
+    with pytest.raises(ValueError, match="'standard_estimate' has 5 values for 60 columns"):
         run_validate(hubo, bad, files / "other.csv")
 
 
@@ -118,3 +118,45 @@ def test_cli_validate(files, tmp_path):
                   str(files / "other.csv"))
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1
     assert "parameters file not found" in bad.stderr
+
+
+def test_validate_reloads_a_robot_identified_on_some_joints(tmp_path):
+    """identify --joints: validate (robot from the file) loads the same joints, the others
+    locked, and predicts the torques of the kept joints exactly."""
+    from hubo_arm.robot import load_robot
+
+    joints = ["LSP", "LSR", "LEP"]
+    arm = load_robot("hubo_arm", joints=joints)
+    _trajectory_file(arm, tmp_path / "excite.json", seed=3, amplitude=0.1)
+    _trajectory_file(arm, tmp_path / "other.json", seed=4, amplitude=0.08)
+    run_measure(arm, tmp_path / "excite.json", tmp_path / "excite.csv", rate=40.0,
+                with_derivatives=True)
+    run_measure(arm, tmp_path / "other.json", tmp_path / "other.csv", rate=40.0,
+                with_derivatives=True)
+    identified = run_cli("identify", "--joints", ",".join(joints), "--data",
+                         str(tmp_path / "excite.csv"), "--out", str(tmp_path / "p.json"),
+                         "--quiet")
+    assert identified.returncode == 0, identified.stderr
+    report = run_validate(None, tmp_path / "p.json", tmp_path / "other.csv")
+    assert report["joint_names"] == joints and report["overall"]["max_error"] < 1e-9
+    done = run_cli("validate", "--params", str(tmp_path / "p.json"), "--data",
+                   str(tmp_path / "other.csv"), "--out", str(tmp_path / "r.json"), "--quiet")
+    assert done.returncode == 0, done.stderr
+    # the full arm is not what the parameters belong to
+    with pytest.raises(ValueError, match="parameters are for joints LSP, LSR, LEP"):
+        run_validate(load_robot("hubo_arm"), tmp_path / "p.json", tmp_path / "other.csv")
+
+
+def test_a_failing_report_path_leaves_no_plots(files, tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    result = run_cli("validate", "--params", str(files / "params.json"), "--data",
+                     str(files / "other.csv"), "--out", str(blocker / "report.json"),
+                     "--plots", str(tmp_path / "plots"))
+    assert result.returncode == 2 and result.stderr.count("\n") == 1
+    assert "exists and is not a folder" in result.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]
+    with pytest.raises(ValueError, match="would overwrite a plot"):
+        run_validate(None, files / "params.json", files / "other.csv",
+                     out_path=tmp_path / "plots" / "torque.png", plot_dir=tmp_path / "plots")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from hubo_arm.cli import common
+from hubo_arm.stages.control import DEFAULT_DURATION, DEFAULT_RATE
 
 
 def _pair(text: str, option: str) -> tuple[float, float]:
@@ -30,29 +31,36 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--params", default=None, help="params.json from 'hubo-arm identify'")
     parser.add_argument("--init", default="identified", choices=["identified", "zero", "cad"],
                         help="initial parameter estimate (default identified: needs --params)")
-    parser.add_argument("--duration", type=float, default=20.0, help="simulated time, s")
+    parser.add_argument("--duration", type=float, default=DEFAULT_DURATION,
+                        help=f"simulated time, s (default {DEFAULT_DURATION:g})")
     parser.add_argument("--payload", default=None, metavar="KG@SECONDS",
-                        help="point mass grasped at the tool frame at that time, e.g. 0.5@5")
+                        help="point mass grasped at the tool frame at that time (before the "
+                        "end of the run), e.g. 0.5@5; default: none")
     parser.add_argument("--trajectory", default=None, metavar="traj.json",
                         help="desired trajectory (default: the paper's eq. 62 on HUBO, "
                         "a sinusoid inside the limits otherwise)")
     parser.add_argument("--no-adapt", action="store_true",
                         help="keep the initial parameters fixed (computed-torque-like)")
-    parser.add_argument("--rate", type=float, default=1000.0, help="controller rate, Hz")
+    parser.add_argument("--rate", type=float, default=DEFAULT_RATE,
+                        help=f"controller rate, Hz (default {DEFAULT_RATE:g}; the RK4 plant "
+                        "runs at the smallest multiple of it >= 1 kHz)")
     parser.add_argument("--coordinates", default="standard", choices=["standard", "base"],
-                        help="adapt the standard or the base parameters")
+                        help="adapt the standard or the base parameters (default standard)")
     parser.add_argument("--gamma", type=float, default=None,
                         help="adaptation gain P (default the paper's 1e-6)")
     parser.add_argument("--no-gain-cap", action="store_true",
                         help="use K_D as given even if the sampled loop is unstable with it")
     parser.add_argument("--start", default=None, choices=["zero", "desired"],
-                        help="initial state: zero (paper, HUBO default) or on the trajectory")
+                        help="initial state: zero (the paper's) or on the desired trajectory; "
+                        "default: zero on HUBO with its eq. 62 trajectory, desired with "
+                        "--trajectory or on other robots")
     parser.add_argument("--noise", default=None, metavar="Q_STD,QD_STD",
-                        help="measurement noise std, rad and rad/s")
+                        help="measurement noise std, rad and rad/s (default 0,0)")
     parser.add_argument("--friction", default=None, metavar="FV,FC",
-                        help="plant friction unknown to the controller, N m s/rad and N m")
+                        help="plant friction unknown to the controller, N m s/rad and N m "
+                        "(default: none)")
     parser.add_argument("--dead-zone", type=float, default=0.0,
-                        help="no adaptation while ||s|| is below this, rad/s")
+                        help="no adaptation while ||s|| is below this, rad/s (default 0)")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     common.add_seed_option(parser)
     common.add_output_options(parser)
@@ -90,5 +98,4 @@ def run(args: argparse.Namespace) -> int:
         for name in names:
             print(f"{name:>14} {first[name]:10.4g} {last[name]:10.4g} "
                   f"{summary['peak_torque'][name]:9.3g} {summary['saturation_count'][name]:6d}")
-        print(f"files: {summary['files']['npz']}, {summary['files']['summary']}")
     return 0

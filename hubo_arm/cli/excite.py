@@ -5,7 +5,23 @@ from __future__ import annotations
 import argparse
 
 from hubo_arm.cli import common
-from identification.excitation import CRITERIA, DEFAULT_ACCEL_LIMIT, default_iterations
+from hubo_arm.stages.excite import DEFAULT_MAX_COND
+from identification.excitation import (
+    CRITERIA,
+    DEFAULT_ACCEL_LIMIT,
+    DEFAULT_SAMPLES,
+    default_iterations,
+)
+
+
+class _DefaultsHelp(argparse.ArgumentDefaultsHelpFormatter):
+    """Shows "(default: ...)" only for options with a value default not already in the help."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        if action.default in (None, False, argparse.SUPPRESS) or "default" in text:
+            return text
+        return super()._get_help_string(action)
 
 
 def register(subparsers) -> None:
@@ -17,7 +33,7 @@ def register(subparsers) -> None:
         "starts and ends at rest, with the particle swarm (eq. 1-2), minimising the "
         "condition number of the base regressor (eq. 19) under position, velocity, "
         "acceleration and torque limits; writes traj.json and a PNG next to it.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        formatter_class=_DefaultsHelp,
     )
     common.add_robot_option(parser)
     parser.add_argument("--harmonics", type=int, default=5, help="number of harmonics N")
@@ -29,12 +45,15 @@ def register(subparsers) -> None:
     parser.add_argument("--target-cond", type=float, default=130.0,
                         help="stop once the criterion is below this (cond, cond-scaled); "
                         "0 = no target, run to --iterations or stagnation")
+    parser.add_argument("--max-cond", type=float, default=DEFAULT_MAX_COND,
+                        help="refuse a result whose base regressor (sampled at the "
+                        "identification rate) has a larger condition number (inf: never)")
     parser.add_argument("--criterion", default="cond", metavar="{" + ",".join(CRITERIA) + "}",
                         help="cond: condition number of the base regressor (eq. 19); "
                         "cond-scaled: with unit-norm columns; logdet: -log det(Wb^T Wb / n)")
     parser.add_argument("--accel-limit", type=float, default=DEFAULT_ACCEL_LIMIT,
                         help="joint acceleration limit |qdd| (rad/s^2), every joint")
-    parser.add_argument("--samples", type=int, default=200,
+    parser.add_argument("--samples", type=int, default=DEFAULT_SAMPLES,
                         help="samples per period of the optimisation grid")
     parser.add_argument("--preset", default=None, metavar="{paper-table3}",
                         help="write a built-in trajectory instead of optimising "
@@ -42,7 +61,9 @@ def register(subparsers) -> None:
     parser.add_argument("--no-plot", action="store_true", help="do not write the PNG")
     common.add_seed_option(parser)
     common.add_output_options(parser)
-    parser.add_argument("--out", required=True, help="output trajectory file (traj.json)")
+    parser.add_argument("--out", required=True,
+                        help="output trajectory file, ending in .json (e.g. traj.json); the "
+                        "plot goes next to it as <name>.png")
     parser.set_defaults(func=run)
 
 
@@ -66,6 +87,7 @@ def run(args: argparse.Namespace) -> int:
         accel_limit=args.accel_limit,
         n_samples=args.samples,
         plot=not args.no_plot,
+        max_cond=args.max_cond,
     )
     if args.json:
         common.print_json(summary)

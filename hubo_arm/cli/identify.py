@@ -6,6 +6,7 @@ import argparse
 
 from hubo_arm.cli import common
 from identification.data import DEFAULT_CUTOFF
+from identification.estimators import DEFAULT_MAX_CONDITION
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -40,6 +41,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--decimate", type=int, default=None,
                         help="keep every DECIMATE-th sample (default: 10 samples per cut-off "
                         "period when derivatives are estimated, else 1)")
+    parser.add_argument("--max-cond", type=float, default=DEFAULT_MAX_CONDITION,
+                        help="refuse data whose base regressor has a larger condition number "
+                        "(every method; well-excited runs give 10-450; 'inf' refuses only a "
+                        f"rank-deficient regressor; default {DEFAULT_MAX_CONDITION:.0e})")
     common.add_seed_option(parser)
     parser.add_argument("--out", required=True, help="output parameters file (params.json)")
     common.add_output_options(parser)
@@ -77,6 +82,7 @@ def run(args: argparse.Namespace) -> int:
         cutoff=args.cutoff,
         decimate=args.decimate,
         seed=args.seed,
+        max_cond=args.max_cond,
         progress=common.Progress(args),
         **options,
     )
@@ -87,4 +93,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"wrote {summary['params']}: {summary['n_base']} base parameters by "
               f"{summary['method']} from {summary['n_samples']} samples, condition number "
               f"{summary['condition_number']:.4g}, residual RMS (N m) [{rms}]")
+        if summary.get("dropped"):
+            print(f"svd kept rank {summary['rank']} of {summary['n_base']} (truncated condition "
+                  f"number {summary['truncated_condition_number']:.4g})")
     return 0

@@ -20,7 +20,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("--trajectory", required=True, help="trajectory file (traj.json)")
     common.add_robot_option(parser)
-    parser.add_argument("--rate", type=float, default=100.0, help="sampling rate, Hz (100)")
+    parser.add_argument("--rate", type=float, default=100.0,
+                        help="sampling rate, Hz (100); at most 3e6 samples x joints in all")
     parser.add_argument("--periods", type=int, default=1, help="trajectory periods to run (1)")
     parser.add_argument("--torque-noise", type=float, default=0.0,
                         help="torque noise standard deviation, N m (0)")

@@ -8,7 +8,7 @@ from collections.abc import Sequence
 
 import matplotlib.pyplot as plt
 import numpy as np
-from matplotlib.ticker import FormatStrFormatter
+from matplotlib.ticker import FormatStrFormatter, MaxNLocator
 
 from hubo_arm.plots import save_figure
 from identification.fourier import FourierTrajectory
@@ -60,6 +60,8 @@ def plot_excitation(
     if np.any(np.isfinite(values)):
         ax.plot(np.arange(len(values)), values, color="C0", lw=1.4, marker=".", ms=3,
                 label=f"best {criterion}")
+        ax.set_xlim(-0.5, max(len(values) - 1, 1) + 0.5)  # whole iterations, even for one
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
         if np.nanmin(values) > 0:
             ax.set_yscale("log")
             ax.yaxis.set_major_formatter(FormatStrFormatter("%g"))

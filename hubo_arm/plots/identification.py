@@ -2,12 +2,58 @@
 
 from __future__ import annotations
 
+import io
 import os
 from collections.abc import Sequence
 
 import numpy as np
+from matplotlib.figure import Figure
 
 from hubo_arm.plots import joint_grid, save_figure
+
+
+def torque_fit_figure(
+    t: np.ndarray,
+    measured: np.ndarray,
+    estimated: np.ndarray,
+    joint_names: Sequence[str],
+    title: str = "Measured and estimated joint torque",
+) -> Figure:
+    """One subplot per joint: measured torque (dotted) and estimated torque (solid), N m."""
+    fig, axes = joint_grid(joint_names, title, "torque (N m)")
+    for j, ax in enumerate(axes):
+        ax.plot(t, estimated[:, j], "-", color="tab:blue", lw=1.4, label="estimated")
+        ax.plot(t, measured[:, j], ":", color="tab:red", lw=1.6, label="measured")
+    axes[0].legend(loc="upper right", fontsize=8)
+    return fig
+
+
+def torque_error_figure(
+    t: np.ndarray,
+    error: np.ndarray,
+    joint_names: Sequence[str],
+    title: str = "Torque estimation error (estimated - measured)",
+) -> Figure:
+    """One subplot per joint: estimated minus measured torque (N m), with its RMS."""
+    fig, axes = joint_grid(joint_names, title, "error (N m)")
+    for j, ax in enumerate(axes):
+        ax.plot(t, error[:, j], "-", color="tab:purple", lw=1.0)
+        rms = float(np.sqrt(np.mean(error[:, j] ** 2)))
+        ax.text(0.01, 0.95, f"RMS {rms:.3g} N m", transform=ax.transAxes, va="top", fontsize=8)
+    return fig
+
+
+def figure_png(fig: Figure) -> bytes:
+    """``fig`` as PNG bytes (laid out and rendered like ``save_figure``), then closed."""
+    import matplotlib.pyplot as plt
+
+    try:
+        fig.tight_layout()
+        buffer = io.BytesIO()
+        fig.savefig(buffer, dpi=110, format="png")
+        return buffer.getvalue()
+    finally:
+        plt.close(fig)
 
 
 def plot_torque_fit(
@@ -18,13 +64,8 @@ def plot_torque_fit(
     path: str | os.PathLike,
     title: str = "Measured and estimated joint torque",
 ) -> None:
-    """One subplot per joint: measured torque (dotted) and estimated torque (solid), N m."""
-    fig, axes = joint_grid(joint_names, title, "torque (N m)")
-    for j, ax in enumerate(axes):
-        ax.plot(t, estimated[:, j], "-", color="tab:blue", lw=1.4, label="estimated")
-        ax.plot(t, measured[:, j], ":", color="tab:red", lw=1.6, label="measured")
-    axes[0].legend(loc="upper right", fontsize=8)
-    save_figure(fig, path)
+    """``torque_fit_figure`` saved as a PNG file."""
+    save_figure(torque_fit_figure(t, measured, estimated, joint_names, title), path)
 
 
 def plot_torque_error(
@@ -34,10 +75,5 @@ def plot_torque_error(
     path: str | os.PathLike,
     title: str = "Torque estimation error (estimated - measured)",
 ) -> None:
-    """One subplot per joint: estimated minus measured torque (N m), with its RMS."""
-    fig, axes = joint_grid(joint_names, title, "error (N m)")
-    for j, ax in enumerate(axes):
-        ax.plot(t, error[:, j], "-", color="tab:purple", lw=1.0)
-        rms = float(np.sqrt(np.mean(error[:, j] ** 2)))
-        ax.text(0.01, 0.95, f"RMS {rms:.3g} N m", transform=ax.transAxes, va="top", fontsize=8)
-    save_figure(fig, path)
+    """``torque_error_figure`` saved as a PNG file."""
+    save_figure(torque_error_figure(t, error, joint_names, title), path)

@@ -11,7 +11,6 @@ Units: s, rad, rad/s, N m, kg.
 from __future__ import annotations
 
 import io
-import json
 import math
 import os
 import re
@@ -29,13 +28,11 @@ from control.slotine_li import SlotineLiController
 from control.trajectories import Trajectory, fit_sinusoid_to_limits, sample
 from hubo_arm.cli.common import to_jsonable
 from hubo_arm.errors import HuboArmError
+from hubo_arm.params_file import ParamsFile, read_params
 from hubo_arm.robot import Robot, load_robot
 from identification.atomic import atomic_write, atomic_write_json
-from identification.parameters import (
-    N_LINK_PARAMETERS,
-    standard_parameter_names,
-    standard_parameters,
-)
+from identification.base_parameters import compute_base_parameters
+from identification.parameters import N_LINK_PARAMETERS, standard_parameters
 
 INITS = ("identified", "zero", "cad")
 COORDINATES = ("standard", "base")
@@ -83,88 +80,11 @@ class InitialParameters:
     source: str
 
 
-def load_params(path: str | os.PathLike, robot: Robot) -> dict[str, Any]:
-    """Read and check a ``params.json`` against the robot's joints."""
-    where = str(path)
-    try:
-        with open(path, encoding="utf-8") as handle:
-            data = json.load(handle)
-    except FileNotFoundError as exc:
-        raise HuboArmError(f"{where}: parameters file not found") from exc
-    except json.JSONDecodeError as exc:
-        raise HuboArmError(f"{where}: not valid JSON ({exc.msg}, line {exc.lineno})") from exc
-    if not isinstance(data, dict):
-        raise HuboArmError(f"{where}: expected a JSON object")
-    for key in ("column_names", "standard_estimate", "base_indices"):
-        if key not in data:
-            raise HuboArmError(f"{where}: missing key '{key}'")
-    names = data.get("joint_names")
-    if names is not None and list(names) != robot.joint_names:
-        raise HuboArmError(
-            f"{where}: joint_names {names} do not match the robot's {robot.joint_names}"
-        )
-    columns = list(data["column_names"])
-    estimate = data["standard_estimate"]
-    if len(estimate) != len(columns):
-        raise HuboArmError(f"{where}: 'standard_estimate' has {len(estimate)} values for "
-                           f"{len(columns)} columns")
-    expected = standard_parameter_names(robot.nv)
-    if columns[: len(expected)] != expected:
-        raise HuboArmError(f"{where}: 'column_names' must start with the {len(expected)} "
-                           f"standard names m_1 .. Izz_{robot.nv} of this robot")
-    try:
-        values = np.array([np.nan if v is None else float(v) for v in estimate])
-    except (TypeError, ValueError) as exc:
-        raise HuboArmError(f"{where}: 'standard_estimate' must hold numbers") from exc
-    if not np.all(np.isfinite(values)):
-        bad = columns[int(np.argmax(~np.isfinite(values)))]
-        raise HuboArmError(f"{where}: 'standard_estimate' value of '{bad}' is not finite")
-    base = np.asarray(data["base_indices"], dtype=int)
-    if base.size and (base.min() < 0 or base.max() >= len(columns)):
-        raise HuboArmError(f"{where}: 'base_indices' out of range 0..{len(columns) - 1}")
-    data["_standard"] = values[: len(expected)]
-    keep = base < len(expected)
-    data["_base_standard"] = base[keep]
-    entries = data.get("base_parameters")
-    if isinstance(entries, list) and len(entries) == len(base):
-        try:
-            base_values = np.array([float(entry["value"]) for entry in entries])
-        except (TypeError, KeyError, ValueError) as exc:
-            raise HuboArmError(f"{where}: 'base_parameters' entries need a numeric 'value'") \
-                from exc
-        data["_base_values"] = base_values[keep]
-    else:  # the paper's convention: base values at base_indices of standard_estimate
-        data["_base_values"] = values[base[keep]]
-    return data
-
-
-def base_projection(
-    model: pin.Model, q_lower: np.ndarray, q_upper: np.ndarray, seed: int = 0,
-    n_samples: int = 120,
-) -> tuple[np.ndarray, Callable[[np.ndarray], np.ndarray]]:
-    """Base columns of the rigid-body regressor and a map theta -> base values.
-
-    W is stacked from random states within the limits (seeded); the base values
-    of theta are the least-squares coordinates of W theta on the base columns.
-    """
-    from identification.base_parameters import base_from_matrix
-
-    rng = np.random.default_rng(seed)
-    data = model.createData()
-    rows = []
-    for _ in range(n_samples):
-        q = rng.uniform(q_lower, q_upper)
-        rows.append(pin.computeJointTorqueRegressor(
-            model, data, q, rng.standard_normal(model.nv), rng.standard_normal(model.nv)))
-    w = np.vstack(rows)
-    base = base_from_matrix(w, standard_parameter_names(model.nv)).base_indices
-    w_base = w[:, base]
-
-    def project(theta: np.ndarray) -> np.ndarray:
-        values, *_ = np.linalg.lstsq(w_base, w @ theta, rcond=None)
-        return values
-
-    return np.asarray(base, dtype=int), project
+def load_params(path: str | os.PathLike, robot: Robot) -> ParamsFile:
+    """Read ``params.json`` with the shared checked reader and check it fits ``robot``."""
+    params = read_params(path)
+    params.check_robot(robot)
+    return params
 
 
 def truth_params(robot: Robot, seed: int = 0) -> dict[str, Any]:
@@ -173,12 +93,10 @@ def truth_params(robot: Robot, seed: int = 0) -> dict[str, Any]:
 
     Stands in for ``hubo-arm identify`` in tests and benchmarks.
     """
-    base, project = base_projection(robot.model, robot.q_lower, robot.q_upper, seed)
-    truth = robot.parameters()
-    values = project(truth)
-    names = standard_parameter_names(robot.nv)
-    estimate = np.zeros(len(names))
-    estimate[base] = values
+    base = compute_base_parameters(robot.model, robot.q_lower, robot.q_upper, seed=seed)
+    values = base.project(robot.parameters())
+    names = base.column_names
+    estimate = base.standard_from_base(values)
     return {
         "robot": robot.name,
         "joint_names": robot.joint_names,
@@ -186,11 +104,11 @@ def truth_params(robot: Robot, seed: int = 0) -> dict[str, Any]:
         "friction": False,
         "armature": False,
         "column_names": names,
-        "base_indices": base.tolist(),
+        "base_indices": base.base_indices.tolist(),
         "base_parameters": [
             {"name": names[i], "expression": names[i], "value": float(v), "std": 0.0,
              "relative_std_percent": 0.0, "true_value": float(v)}
-            for i, v in zip(base, values, strict=True)
+            for i, v in zip(base.base_indices, values, strict=True)
         ],
         "standard_estimate": estimate.tolist(),
         "classification": {},
@@ -211,12 +129,14 @@ def initial_parameters(
         if params_path is None:
             raise HuboArmError("--init identified needs --params params.json "
                                "(from 'hubo-arm identify'); or use --init zero or cad")
-        data = load_params(params_path, robot)
-        return InitialParameters(data["_standard"], data["_base_standard"],
-                                 data["_base_values"], str(params_path))
+        params = load_params(params_path, robot)
+        keep = params.base_indices < n10  # the controller has no friction/armature terms
+        return InitialParameters(params.standard_estimate[:n10], params.base_indices[keep],
+                                 params.base_values[keep], str(params_path))
     base = None
     if params_path is not None:
-        base = load_params(params_path, robot)["_base_standard"]
+        indices = load_params(params_path, robot).base_indices
+        base = indices[indices < n10]
     if init == "zero":
         zeros = None if base is None else np.zeros(len(base))
         return InitialParameters(np.zeros(n10), base, zeros, "zero")
@@ -351,6 +271,109 @@ def torque_prediction_error(
 # ----------------------------------------------------------------------------- the stage
 
 
+MAX_SIM_VALUES = 30_000_000  # largest number of stored time-series values of one run
+
+
+def check_run_settings(
+    robot: Robot, duration: float, rate: float, sim_rate: float | None,
+    noise_std: tuple[float, float], friction: tuple[float, float] | None,
+    convergence_tol: float, coordinates: str, payload: tuple[float, float] | None,
+) -> float:
+    """Raise a one-line HuboArmError naming the first bad setting; return the RK4 rate (Hz)."""
+    if not (math.isfinite(duration) and duration > 0):
+        raise HuboArmError(f"--duration must be > 0 s, got {duration}")
+    if not (math.isfinite(rate) and rate > 0):
+        raise HuboArmError(f"--rate must be > 0 Hz, got {rate}")
+    if sim_rate is None:  # RK4 at >= 1 kHz, an integer multiple of the controller rate
+        sim_rate = rate * max(1, math.ceil(DEFAULT_RATE / rate - 1e-9))
+    elif not (math.isfinite(sim_rate) and sim_rate >= rate):
+        raise HuboArmError(f"integration rate {sim_rate} Hz must be >= the control rate {rate} Hz")
+    controller_steps = duration * rate
+    if controller_steps < 2:
+        raise HuboArmError(
+            f"--duration {duration:g} s is shorter than two control periods at {rate:g} Hz "
+            f"({2 / rate:g} s)"
+        )
+    n = robot.nv
+    per_step = 6 * n + N_LINK_PARAMETERS * n + 3 * n  # stored series + desired samples
+    values = duration * sim_rate * per_step
+    if values > MAX_SIM_VALUES:
+        longest = MAX_SIM_VALUES / (sim_rate * per_step)
+        raise HuboArmError(
+            f"--duration {duration:g} s at {sim_rate:g} Hz would store {values:.3g} values "
+            f"(at most {MAX_SIM_VALUES:.0e}): at most {longest:.4g} s at this rate"
+        )
+    if any(not (math.isfinite(x) and x >= 0) for x in noise_std):
+        raise HuboArmError(f"--noise {noise_std}: standard deviations must be >= 0")
+    if friction is not None and any(not (math.isfinite(x) and x >= 0) for x in friction):
+        raise HuboArmError(f"--friction {friction}: coefficients must be >= 0")
+    if not (math.isfinite(convergence_tol) and convergence_tol > 0):
+        raise HuboArmError(f"convergence tolerance must be > 0 rad, got {convergence_tol}")
+    if coordinates not in COORDINATES:
+        raise HuboArmError(f"unknown coordinates '{coordinates}' (standard or base)")
+    if payload is not None and payload[1] >= duration:
+        raise HuboArmError(
+            f"--payload {payload[0]:g}@{payload[1]:g}: the grasp time {payload[1]:g} s is not "
+            f"before the end of the run ({duration:g} s)"
+        )
+    return float(sim_rate)
+
+
+def default_start(robot: Robot, trajectory_path: str | os.PathLike | None) -> str:
+    """Zero on HUBO with the paper's eq. 62 trajectory, else on the desired trajectory."""
+    return "zero" if robot.name == "hubo_arm" and trajectory_path is None else "desired"
+
+
+@dataclass(frozen=True)
+class Gains:
+    """Controller gains and where they come from."""
+
+    kd_requested: np.ndarray  # N m s/rad
+    kd: np.ndarray  # after the sampled-loop cap
+    lam: np.ndarray  # 1/s
+    gamma: float | np.ndarray
+    source: str
+    stability_before_cap: float  # max eig(M^-1 K_D) * control period of kd_requested
+
+    @property
+    def capped(self) -> bool:
+        """True when the cap lowered K_D."""
+        return bool(not np.allclose(self.kd, self.kd_requested))
+
+
+def choose_gains(
+    robot: Robot, trajectory: Trajectory, duration: float, control_dt: float,
+    kd: np.ndarray | None, lam: np.ndarray | None, gamma: float | np.ndarray | None,
+    cap_gains: bool,
+) -> Gains:
+    """The paper's gains on HUBO (generic ones elsewhere), K_D capped for the sampled loop."""
+    n = robot.nv
+    if robot.name == "hubo_arm":
+        from hubo_arm.paper import P_GAIN, control_gains
+
+        kd_default, lam_default = control_gains()
+        gamma_default, source = P_GAIN, "paper (section V.D)"
+    else:
+        kd_default, lam_default = np.full(n, GENERIC_KD), np.full(n, GENERIC_LAMBDA)
+        gamma_default, source = DEFAULT_GAMMA, "generic"
+    kd_req = np.asarray(kd_default if kd is None else kd, dtype=float) * np.ones(n)
+    lam_used = np.asarray(lam_default if lam is None else lam, dtype=float) * np.ones(n)
+    poses = sample(trajectory, np.linspace(0.0, duration, 40), n)[0]
+    kd_capped, stiffness = cap_kd(robot.model, kd_req, poses, control_dt)
+    return Gains(kd_req, kd_capped if cap_gains else kd_req, lam_used,
+                 gamma_default if gamma is None else gamma, source, stiffness)
+
+
+def make_payload(robot: Robot, payload: tuple[float, float] | None) -> Payload | None:
+    """The (kg, s) payload as a point mass at the robot's tool frame."""
+    if payload is None:
+        return None
+    frame = robot.model.frames[robot.tool_frame_id()]
+    return Payload(mass=float(payload[0]), time=float(payload[1]),
+                   position=np.array(frame.placement.translation),
+                   joint_id=int(frame.parentJoint))
+
+
 def run_control(
     robot: Robot | str,
     params_path: str | os.PathLike | None = None,
@@ -379,38 +402,28 @@ def run_control(
     """Simulate the adaptive controller on the robot and write npz, summary.json and plots.
 
     ``init``: identified (needs ``params_path``), zero, or cad (the true
-    parameters). ``payload``: (kg, s) point mass at the tool frame from that time.
-    ``rate``: controller rate (Hz); ``sim_rate``: RK4 rate (default: the smallest
-    multiple of ``rate`` that is >= 1 kHz).
+    parameters). ``payload``: (kg, s) point mass at the tool frame from that time
+    (before the end of the run). ``rate``: controller rate (Hz); ``sim_rate``: RK4
+    rate (default: the smallest multiple of ``rate`` that is >= 1 kHz).
     ``coordinates``: adapt the 10 n standard or the base parameters (base needs a
     params file, or is computed from the model). Gains default to the paper's on
     HUBO, otherwise K_D = 10, Lambda = 5; P = 1e-6; K_D is capped for the
     sampled-loop stability unless ``cap_gains`` is False. ``start``: "zero"
-    (paper, default on HUBO) or "desired" (on the trajectory, default elsewhere).
+    (the paper's, default on HUBO with its eq. 62 trajectory) or "desired" (on the
+    trajectory; default with ``trajectory_path`` and on other robots). summary.json
+    holds no timings (the same seed writes the same bytes); the returned summary does.
     """
     report = progress or (lambda _msg: None)
+
+    def say(message: str) -> None:
+        report(f"control: {message}")
+
     started = time.perf_counter()
     robot = resolve(robot)
-    n = robot.nv
-    if not (math.isfinite(duration) and duration > 0):
-        raise HuboArmError(f"--duration must be > 0 s, got {duration}")
-    if not (math.isfinite(rate) and rate > 0):
-        raise HuboArmError(f"--rate must be > 0 Hz, got {rate}")
-    if sim_rate is None:  # RK4 at >= 1 kHz, an integer multiple of the controller rate
-        sim_rate = rate * max(1, math.ceil(DEFAULT_RATE / rate - 1e-9))
-    elif not (math.isfinite(sim_rate) and sim_rate >= rate):
-        raise HuboArmError(f"integration rate {sim_rate} Hz must be >= the control rate {rate} Hz")
-    dt = 1.0 / sim_rate
-    control_dt = 1.0 / rate
-    if any(not (math.isfinite(x) and x >= 0) for x in noise_std):
-        raise HuboArmError(f"--noise {noise_std}: standard deviations must be >= 0")
-    if friction is not None and any(not (math.isfinite(x) and x >= 0) for x in friction):
-        raise HuboArmError(f"--friction {friction}: coefficients must be >= 0")
-    if not (math.isfinite(convergence_tol) and convergence_tol > 0):
-        raise HuboArmError(f"convergence tolerance must be > 0 rad, got {convergence_tol}")
-    if coordinates not in COORDINATES:
-        raise HuboArmError(f"unknown coordinates '{coordinates}' (standard or base)")
-    start = start or ("zero" if robot.name == "hubo_arm" else "desired")
+    sim_rate = check_run_settings(robot, duration, rate, sim_rate, noise_std, friction,
+                                  convergence_tol, coordinates, payload)
+    dt, control_dt = 1.0 / sim_rate, 1.0 / rate
+    start = start or default_start(robot, trajectory_path)
     if start not in ("zero", "desired"):
         raise HuboArmError(f"unknown start '{start}' (zero or desired)")
 
@@ -418,9 +431,9 @@ def run_control(
     theta0, base_indices = params.standard, None
     if coordinates == "base":
         if init == "cad" or params.base_indices is None:
-            base_indices, project = base_projection(robot.model, robot.q_lower, robot.q_upper,
-                                                    seed)
-            theta0 = project(params.standard)
+            base = compute_base_parameters(robot.model, robot.q_lower, robot.q_upper,
+                                           seed=seed)
+            base_indices, theta0 = base.base_indices, base.project(params.standard)
         else:
             base_indices, theta0 = params.base_indices, params.base_values
 
@@ -429,53 +442,28 @@ def run_control(
     else:
         trajectory, traj_info = default_trajectory(robot)
 
-    if robot.name == "hubo_arm":
-        from hubo_arm.paper import P_GAIN, control_gains
-
-        kd_default, lam_default = control_gains()
-        gamma_default = P_GAIN
-        gains_source = "paper (section V.D)"
-    else:
-        kd_default, lam_default = np.full(n, GENERIC_KD), np.full(n, GENERIC_LAMBDA)
-        gamma_default = DEFAULT_GAMMA
-        gains_source = "generic"
-    kd_req = np.asarray(kd_default if kd is None else kd, dtype=float) * np.ones(n)
-    lam_used = np.asarray(lam_default if lam is None else lam, dtype=float) * np.ones(n)
-    gamma_used = gamma_default if gamma is None else gamma
-    poses = sample(trajectory, np.linspace(0.0, duration, 40), n)[0]
-    if cap_gains:
-        kd_used, stiffness = cap_kd(robot.model, kd_req, poses, control_dt)
-    else:
-        kd_used, stiffness = kd_req, cap_kd(robot.model, kd_req, poses, control_dt)[1]
-    if not np.allclose(kd_used, kd_req):
-        report(f"K_D capped for a stable {rate:g} Hz loop (eig(M^-1 K_D) dt was "
-               f"{stiffness:.2g}): {np.round(kd_used, 4).tolist()}")
-
+    gains = choose_gains(robot, trajectory, duration, control_dt, kd, lam, gamma, cap_gains)
+    if gains.capped:
+        say(f"K_D capped for a stable {rate:g} Hz loop (eig(M^-1 K_D) dt was "
+            f"{gains.stability_before_cap:.2g}): {np.round(gains.kd, 4).tolist()}")
     controller = SlotineLiController(
-        robot.model, kd_used, lam_used, gamma_used, theta0, base_indices=base_indices,
+        robot.model, gains.kd, gains.lam, gains.gamma, theta0, base_indices=base_indices,
         tau_max=robot.tau_max, adapt=adapt, dead_zone=dead_zone,
     )
-    q0 = np.zeros(n) if start == "zero" else None
-    if q0 is not None:
-        q0 = np.clip(q0, robot.q_lower, robot.q_upper)
-    payload_obj = None
-    if payload is not None:
-        fid = robot.tool_frame_id()
-        frame = robot.model.frames[fid]
-        payload_obj = Payload(mass=float(payload[0]), time=float(payload[1]),
-                              position=np.array(frame.placement.translation),
-                              joint_id=int(frame.parentJoint))
+    q0 = np.clip(np.zeros(robot.nv), robot.q_lower, robot.q_upper) if start == "zero" else None
+    payload_obj = make_payload(robot, payload)
     friction_obj = None
     if friction is not None:
-        friction_obj = Friction(np.full(n, float(friction[0])), np.full(n, float(friction[1])))
-    rng = np.random.default_rng(seed)
-    report(f"simulating {duration:g} s of {robot.name} at {rate:g} Hz, init={init}, "
-           f"adapt={'on' if adapt else 'off'}")
+        friction_obj = Friction(np.full(robot.nv, float(friction[0])),
+                                np.full(robot.nv, float(friction[1])))
+    say(f"simulating {duration:g} s of {robot.name} at {rate:g} Hz, init={init}, "
+        f"adapt={'on' if adapt else 'off'}, start={start}")
     sim_started = time.perf_counter()
     result = simulate(
         robot.model, controller, trajectory, duration, dt=dt, control_dt=control_dt, q0=q0,
-        friction=friction_obj, payload=payload_obj, noise_std=noise_std, rng=rng,
-        qd_limit=10.0 * robot.v_max, joint_names=robot.joint_names, progress=report,
+        friction=friction_obj, payload=payload_obj, noise_std=noise_std,
+        rng=np.random.default_rng(seed), qd_limit=10.0 * robot.v_max,
+        joint_names=robot.joint_names, progress=say,
     )
     sim_seconds = time.perf_counter() - sim_started
 
@@ -485,22 +473,23 @@ def run_control(
         "initial_parameters": params.source, "adapt": adapt, "coordinates": coordinates,
         "n_adapted": controller.n_theta, "duration": duration, "control_rate": rate,
         "integration_rate": sim_rate, "integrator": "RK4, zero-order hold on the torque",
-        "gains_source": gains_source, "kd_requested": kd_req, "kd": kd_used, "lambda": lam_used,
-        "gamma": gamma_used, "kd_capped": bool(not np.allclose(kd_used, kd_req)),
-        "kd_stability_before_cap": stiffness, "start": start, "q0": result.q[0],
-        "trajectory": traj_info, "payload": None if payload_obj is None else {
+        "gains_source": gains.source, "kd_requested": gains.kd_requested, "kd": gains.kd,
+        "lambda": gains.lam, "gamma": gains.gamma, "kd_capped": gains.capped,
+        "kd_stability_before_cap": gains.stability_before_cap, "start": start,
+        "q0": result.q[0], "trajectory": traj_info, "payload": None if payload_obj is None else {
             "mass": payload_obj.mass, "time": payload_obj.time, "frame": robot.tool_frame,
             "position_in_joint_frame": payload_obj.position},
         "friction": friction, "noise_std": list(noise_std), "dead_zone": dead_zone,
         "seed": seed, "params_path": None if params_path is None else str(params_path),
     }
-    summary["timing"] = {"simulation_s": sim_seconds,
-                         "real_time_factor": duration / max(sim_seconds, 1e-12),
-                         "total_s": time.perf_counter() - started}
     out = Path(out_dir)
     summary["files"] = {"npz": str(out / "control.npz"), "summary": str(out / "summary.json")}
     write_outputs(out, result, robot, summary, plots)
-    report(f"wrote {out / 'control.npz'} and {out / 'summary.json'}")
+    say(f"wrote {out / 'control.npz'}, {out / 'summary.json'}"
+        + (f" and {len(summary.get('plots', []))} plots" if plots else ""))
+    summary["timing"] = {"simulation_s": sim_seconds,
+                         "real_time_factor": duration / max(sim_seconds, 1e-12),
+                         "total_s": time.perf_counter() - started}
     return to_jsonable(summary)
 
 

@@ -4,6 +4,7 @@ The file holds the eq. 18 trajectory (``harmonics``, ``omega_f``, ``q0``, ``a``,
 rad/s), the criterion and its value, the dense-grid constraint margins, the swarm history
 and, for the HUBO arm, the paper's Table III trajectory evaluated on our model
 (``paper_table3``). A PNG with the same stem shows the trajectory and the convergence.
+The file holds no timings (the same seed writes the same bytes); they are in the summary.
 """
 
 from __future__ import annotations
@@ -38,6 +39,9 @@ from identification.pso import SwarmState
 PRESETS = ("paper-table3",)
 IDENTIFICATION_RATE = 100.0  # Hz, the identification stage's default sample rate
 DENSE_FACTOR = 10.0  # the dense verification grid is 10x the identification rate
+DEFAULT_MAX_COND = 1e8  # a trajectory whose base regressor is worse than this is refused
+MAX_REGRESSOR_VALUES = 10_000_000  # largest stacked regressor (values) the stage builds
+MAX_DENSE_SAMPLES = 1_000_000  # largest dense verification grid (samples)
 
 
 def _jsonable_history(values: list[float]) -> list[float | None]:
@@ -107,29 +111,12 @@ def table3_trajectory(robot: Robot) -> FourierTrajectory:
     return FourierTrajectory(q0, a, b, TABLE3_OMEGA_F)
 
 
-def run_excite(
-    robot: Robot | str,
-    out_path: str | Path,
-    harmonics: int = 5,
-    period: float = 10.0,
-    particles: int = 50,
-    iterations: int | None = None,
-    target_cond: float | None = 130.0,
-    criterion: str = "cond",
-    seed: int = 0,
-    preset: str | None = None,
-    progress: Callable[[str], None] | None = None,
-    accel_limit: float = DEFAULT_ACCEL_LIMIT,
-    n_samples: int = DEFAULT_SAMPLES,
-    plot: bool = True,
-) -> dict[str, Any]:
-    """Write ``traj.json`` (and ``<stem>.png``); return a JSON-able summary.
-
-    ``target_cond`` stops the swarm at a criterion <= it for ``cond`` and ``cond-scaled``
-    (None or <= 0: no target); ``logdet`` has no target. ``accel_limit`` in rad/s^2.
-    """
-    started = time.perf_counter()
-    say = progress or (lambda message: None)
+def check_settings(
+    harmonics: int, period: float, particles: int, iterations: int | None,
+    target_cond: float | None, criterion: str, preset: str | None, accel_limit: float,
+    n_samples: int, max_cond: float,
+) -> None:
+    """Raise a one-line HuboArmError naming the first bad setting."""
     if criterion not in CRITERIA:
         raise HuboArmError(f"unknown criterion '{criterion}' (choose from {', '.join(CRITERIA)})")
     if preset is not None and preset not in PRESETS:
@@ -146,18 +133,184 @@ def run_excite(
         raise HuboArmError(f"samples per period must be >= 2, got {n_samples}")
     if iterations is not None and iterations < 0:
         raise HuboArmError(f"iterations must be >= 0, got {iterations}")
+    if target_cond is not None and not (math.isfinite(target_cond) and target_cond >= 0):
+        raise HuboArmError(f"--target-cond must be >= 0 (0: no target), got {target_cond}")
+    if math.isnan(max_cond) or max_cond <= 1:
+        raise HuboArmError(f"--max-cond must be > 1, got {max_cond}")
     if preset is None and harmonics < 2:
         raise HuboArmError(
             f"harmonics must be >= 2: with {harmonics} harmonic the rest constraints "
             "(qd = qdd = 0 at both ends) leave no motion"
         )
-    if isinstance(robot, str):
-        robot = load_robot(robot)
-    if preset == "paper-table3":
-        table3_trajectory(robot)  # fails early on a robot other than the HUBO arm
+
+
+def check_sizes(nv: int, period: float, n_samples: int, particles: int = 1,
+                harmonics: int = 1) -> None:
+    """Refuse grids too large to build (the regressors are (samples nv, 10 nv), the swarm's
+    trajectories (particles, samples, nv), the basis signals (samples, harmonics))."""
+    per_sample = 10 * nv * nv
+    if n_samples * per_sample > MAX_REGRESSOR_VALUES:
+        raise HuboArmError(
+            f"--samples {n_samples}: the regressor would have {n_samples * per_sample:.3g} "
+            f"values (at most {MAX_REGRESSOR_VALUES:.0e}); use at most "
+            f"{MAX_REGRESSOR_VALUES // per_sample} samples"
+        )
+    for label, count in (("--particles", particles * n_samples * nv),
+                         ("--harmonics", harmonics * n_samples)):
+        if count > MAX_REGRESSOR_VALUES:
+            raise HuboArmError(
+                f"{label}: the swarm's sampled signals would have {count:.3g} values "
+                f"(at most {MAX_REGRESSOR_VALUES:.0e}) with --samples {n_samples}"
+            )
+    grids = ((f"{IDENTIFICATION_RATE:g} Hz identification", period * IDENTIFICATION_RATE,
+              MAX_REGRESSOR_VALUES // per_sample),
+             (f"{IDENTIFICATION_RATE * DENSE_FACTOR:g} Hz verification",
+              period * IDENTIFICATION_RATE * DENSE_FACTOR, MAX_DENSE_SAMPLES))
+    for label, count, largest in grids:
+        if count > largest:
+            raise HuboArmError(
+                f"--period {period:g} s: the {label} grid would have {count:.3g} samples "
+                f"(at most {largest}); use a shorter period"
+            )
+
+
+def check_out_path(out_path: str | Path) -> Path:
+    """The output path, which must name a ``.json`` file (its plot is ``<stem>.png``)."""
     out_path = Path(out_path)
     if out_path.exists() and out_path.is_dir():
         raise HuboArmError(f"{out_path}: is a folder, expected a file name such as traj.json")
+    if out_path.suffix.lower() != ".json":
+        raise HuboArmError(
+            f"--out {out_path}: the trajectory is a JSON file; give a name ending in .json "
+            f"(the plot is written next to it as <name>.png)"
+        )
+    return out_path
+
+
+def check_conditioning(robot: Robot, base, trajectory: FourierTrajectory, n_samples: int,
+                       max_cond: float, what: str) -> float:
+    """Condition number of the base regressor, the worse of the identification-rate and
+    the ``n_samples`` grids; raise above ``max_cond`` (such data cannot identify the base
+    parameters)."""
+    n_ident = max(2, int(round(trajectory.period * IDENTIFICATION_RATE)))
+    cond = max(trajectory_criterion(robot.model, base, trajectory, n, "cond")
+               for n in (n_ident, n_samples))
+    if not cond <= max_cond:
+        raise HuboArmError(
+            f"the {what} trajectory's base regressor is near-singular: condition number "
+            f"{cond:.3g} (limit --max-cond {max_cond:.3g}); its "
+            f"data cannot identify the {base.n_base} base parameters. Raise --iterations, "
+            "--period or --accel-limit"
+        )
+    return cond
+
+
+def _preset_run(robot: Robot, limits: ExcitationLimits, base, criterion: str, n_samples: int,
+                say: Callable[[str], None]) -> dict[str, Any]:
+    """The paper's Table III trajectory, evaluated (no optimisation)."""
+    trajectory = table3_trajectory(robot)
+    margins = verify_trajectory(robot.model, trajectory, limits,
+                                DENSE_FACTOR * IDENTIFICATION_RATE, robot.joint_names)
+    n_ident = int(round(trajectory.period * IDENTIFICATION_RATE))
+    if not margins["feasible"]:
+        say(f"excite: warning: the preset violates {len(margins['violations'])} "
+            f"constraint(s), worst: {_describe_worst(margins)}")
+    return {
+        "trajectory": trajectory, "margins": margins, "history": [],
+        "value": trajectory_criterion(robot.model, base, trajectory, n_samples, criterion),
+        "value_ident": trajectory_criterion(robot.model, base, trajectory, n_ident, criterion),
+        "extra": {"evaluations": 0, "iterations": 0, "stop_reason": "preset",
+                  "target_reached": None},
+        "timing": {"wall_time": 0.0},
+    }
+
+
+def _optimised_run(
+    robot: Robot, limits: ExcitationLimits, base, *, harmonics: int, period: float,
+    particles: int, iterations: int | None, target: float | None, criterion: str, seed: int,
+    n_samples: int, say: Callable[[str], None],
+) -> dict[str, Any]:
+    """Run the swarm; raise when no feasible trajectory comes out."""
+    iteration_cap = default_iterations() if iterations is None else iterations
+    last = [0.0]
+
+    def on_iteration(state: SwarmState) -> None:
+        now = time.perf_counter()
+        if state.iteration in (0, iteration_cap) or now - last[0] >= 0.5:
+            last[0] = now
+            best = (f"best {criterion} {state.best_value:.5g}" if state.feasible
+                    else f"no feasible point yet (violation {state.best_violation:.3g})")
+            say(f"excite: iteration {state.iteration}/{iteration_cap}, {best}, "
+                f"{state.evaluations} evaluations, {state.elapsed:.1f} s")
+
+    result: ExcitationResult = optimise_excitation(
+        robot.model, limits.q_lower, limits.q_upper, limits.v_max, limits.tau_max,
+        accel_max=limits.a_max, harmonics=harmonics, period=period, n_samples=n_samples,
+        criterion=criterion, particles=particles, iterations=iteration_cap, target=target,
+        seed=seed, identification_rate=IDENTIFICATION_RATE, dense_factor=DENSE_FACTOR,
+        base=base, joint_names=robot.joint_names, progress=on_iteration,
+    )
+    if not result.feasible:
+        if result.stop_reason == "infeasible":
+            raise HuboArmError(
+                f"no trajectory meeting every limit found after {result.evaluations} "
+                f"evaluations (worst: {_describe_worst(result.margins)}); relax the limits "
+                "(e.g. --accel-limit) or raise --iterations"
+            )
+        raise HuboArmError(
+            f"the optimised trajectory fails the dense-grid check: "
+            f"{_describe_worst(result.margins)}"
+        )
+    margins = result.margins
+    say(f"excite: {criterion} {result.criterion_value:.5g} after {result.evaluations} "
+        f"evaluations ({result.stop_reason}), {result.wall_time:.1f} s; worst margin "
+        f"{margins['worst']['relative_margin'] * 100:.2f} % "
+        f"({margins['worst']['joint']} {margins['worst']['constraint']})")
+    return {
+        "trajectory": result.trajectory, "margins": margins, "history": result.history,
+        "value": result.criterion_value,
+        "value_ident": result.criterion_value_identification_rate,
+        "extra": {"evaluations": result.evaluations, "iterations": result.iterations,
+                  "stop_reason": result.stop_reason, "target_reached": result.target_reached,
+                  "evaluations_to_target": result.evaluations_to_target},
+        "timing": {"wall_time": result.wall_time, "time_to_target": result.time_to_target},
+    }
+
+
+def run_excite(
+    robot: Robot | str,
+    out_path: str | Path,
+    harmonics: int = 5,
+    period: float = 10.0,
+    particles: int = 50,
+    iterations: int | None = None,
+    target_cond: float | None = 130.0,
+    criterion: str = "cond",
+    seed: int = 0,
+    preset: str | None = None,
+    progress: Callable[[str], None] | None = None,
+    accel_limit: float = DEFAULT_ACCEL_LIMIT,
+    n_samples: int = DEFAULT_SAMPLES,
+    plot: bool = True,
+    max_cond: float = DEFAULT_MAX_COND,
+) -> dict[str, Any]:
+    """Write ``traj.json`` (and ``<stem>.png``); return a JSON-able summary.
+
+    ``target_cond`` stops the swarm at a criterion <= it for ``cond`` and ``cond-scaled``
+    (None or 0: no target); ``logdet`` has no target. ``accel_limit`` in rad/s^2. A
+    trajectory whose base regressor (at the identification rate) has a condition number
+    above ``max_cond`` is refused: nothing is written.
+    """
+    started = time.perf_counter()
+    say = progress or (lambda message: None)
+    check_settings(harmonics, period, particles, iterations, target_cond, criterion, preset,
+                   accel_limit, n_samples, max_cond)
+    if isinstance(robot, str):
+        robot = load_robot(robot)
+    check_sizes(robot.nv, period, n_samples, particles, harmonics)
+    if preset == "paper-table3":
+        table3_trajectory(robot)  # fails early on a robot other than the HUBO arm
+    out_path = check_out_path(out_path)
 
     limits = ExcitationLimits.build(robot.nv, robot.q_exc_lower, robot.q_exc_upper,
                                     robot.v_max, robot.tau_max, accel_limit, robot.joint_names)
@@ -172,63 +325,15 @@ def run_excite(
         say(f"excite: paper Table III on our model: cond {table3['criteria']['cond']:.4g}, "
             f"{len(table3['violations'])} constraint violation(s)")
 
-    result: ExcitationResult | None = None
     if preset == "paper-table3":
-        trajectory = table3_trajectory(robot)
-        margins = verify_trajectory(robot.model, trajectory, limits,
-                                    DENSE_FACTOR * IDENTIFICATION_RATE, robot.joint_names)
-        value = trajectory_criterion(robot.model, base, trajectory, n_samples, criterion)
-        n_ident = int(round(trajectory.period * IDENTIFICATION_RATE))
-        value_ident = trajectory_criterion(robot.model, base, trajectory, n_ident, criterion)
-        history: list[float] = []
-        summary_extra: dict[str, Any] = {"evaluations": 0, "iterations": 0, "wall_time": 0.0,
-                                         "stop_reason": "preset", "target_reached": None}
-        if not margins["feasible"]:
-            say(f"excite: warning: the preset violates {len(margins['violations'])} "
-                f"constraint(s), worst: {_describe_worst(margins)}")
+        run = _preset_run(robot, limits, base, criterion, n_samples, say)
     else:
-        iteration_cap = default_iterations() if iterations is None else iterations
-        last = [0.0]
-
-        def on_iteration(state: SwarmState) -> None:
-            now = time.perf_counter()
-            if state.iteration in (0, iteration_cap) or now - last[0] >= 0.5:
-                last[0] = now
-                best = (f"best {criterion} {state.best_value:.5g}" if state.feasible
-                        else f"no feasible point yet (violation {state.best_violation:.3g})")
-                say(f"excite: iteration {state.iteration}/{iteration_cap}, {best}, "
-                    f"{state.evaluations} evaluations, {state.elapsed:.1f} s")
-
-        result = optimise_excitation(
-            robot.model, limits.q_lower, limits.q_upper, limits.v_max, limits.tau_max,
-            accel_max=limits.a_max, harmonics=harmonics, period=period, n_samples=n_samples,
-            criterion=criterion, particles=particles, iterations=iteration_cap, target=target,
-            seed=seed, identification_rate=IDENTIFICATION_RATE, dense_factor=DENSE_FACTOR,
-            base=base, joint_names=robot.joint_names, progress=on_iteration,
-        )
-        if not result.feasible:
-            if result.stop_reason == "infeasible":
-                raise HuboArmError(
-                    f"no trajectory meeting every limit found after {result.evaluations} "
-                    f"evaluations (worst: {_describe_worst(result.margins)}); relax the limits "
-                    "(e.g. --accel-limit) or raise --iterations"
-                )
-            raise HuboArmError(
-                f"the optimised trajectory fails the dense-grid check: "
-                f"{_describe_worst(result.margins)}"
-            )
-        trajectory, margins = result.trajectory, result.margins
-        value, value_ident = result.criterion_value, result.criterion_value_identification_rate
-        history = result.history
-        summary_extra = {"evaluations": result.evaluations, "iterations": result.iterations,
-                         "wall_time": result.wall_time, "stop_reason": result.stop_reason,
-                         "target_reached": result.target_reached,
-                         "evaluations_to_target": result.evaluations_to_target,
-                         "time_to_target": result.time_to_target}
-        say(f"excite: {criterion} {value:.5g} after {result.evaluations} evaluations "
-            f"({result.stop_reason}), {result.wall_time:.1f} s; worst margin "
-            f"{margins['worst']['relative_margin'] * 100:.2f} % "
-            f"({margins['worst']['joint']} {margins['worst']['constraint']})")
+        run = _optimised_run(robot, limits, base, harmonics=harmonics, period=period,
+                             particles=particles, iterations=iterations, target=target,
+                             criterion=criterion, seed=seed, n_samples=n_samples, say=say)
+    trajectory, margins, value = run["trajectory"], run["margins"], run["value"]
+    cond = check_conditioning(robot, base, trajectory, n_samples, max_cond,
+                              "preset" if preset else "optimised")
 
     png_path = out_path.with_suffix(".png")
     document: dict[str, Any] = {
@@ -238,11 +343,13 @@ def run_excite(
         "criterion": criterion,
         "criterion_value": value,
         "criterion_samples": n_samples,
-        "criterion_value_identification_rate": value_ident,
+        "criterion_value_identification_rate": run["value_ident"],
+        "condition_number": cond,
+        "max_cond": max_cond,
         "identification_rate": IDENTIFICATION_RATE,
         "target": target,
         "margins": margins,
-        "history": _jsonable_history(history),
+        "history": _jsonable_history(run["history"]),
         "rest_to_rest": preset is None,
         "preset": preset,
         "seed": seed,
@@ -251,7 +358,7 @@ def run_excite(
                                                  "a_max": "rad/s^2", "tau_max": "N m"}},
         "accel_limit": float(accel_limit),
         "base_parameter_names": base.names,
-        **summary_extra,
+        **run["extra"],
         "paper_table3": table3,
         "plot": png_path.name if plot else None,
     }
@@ -264,7 +371,7 @@ def run_excite(
         title = (f"{robot.name}: {'paper Table III' if preset else 'optimised'} excitation "
                  f"trajectory, {criterion} = {value:.4g}")
         plot_excitation(trajectory, robot.joint_names, limits.q_lower, limits.q_upper,
-                        _jsonable_history(history), png_path, criterion=criterion,
+                        _jsonable_history(run["history"]), png_path, criterion=criterion,
                         target=target, title=title, reference=reference)
     say(f"excite: wrote {out_path}" + (f" and {png_path}" if plot else ""))
     return _clean({
@@ -273,9 +380,11 @@ def run_excite(
         "robot": robot.name,
         "criterion": criterion,
         "criterion_value": value,
+        "condition_number": cond,
         "feasible": margins["feasible"],
         "worst_margin": margins["worst"],
         "paper_table3_cond": table3["criteria"]["cond"] if table3 else None,
         "total_time": time.perf_counter() - started,
-        **summary_extra,
+        **run["extra"],
+        **run["timing"],
     })

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import os
+import sys
 import time
 from collections.abc import Callable
 from typing import Any
@@ -25,11 +26,26 @@ from hubo_arm.robot import Robot
 from hubo_arm.stages.measure import load_truth, resolve_robot, robot_source
 from identification.atomic import atomic_write_json
 from identification.base_parameters import BaseParameters, compute_base_parameters
-from identification.data import DEFAULT_CUTOFF, prepare, read_data, regression_system
-from identification.estimators import METHODS, Estimate, estimate, ols
+from identification.data import (
+    DEFAULT_CUTOFF,
+    PreparedData,
+    prepare,
+    read_data,
+    regression_system,
+)
+from identification.estimators import (
+    DEFAULT_MAX_CONDITION,
+    METHODS,
+    Estimate,
+    check_conditioning,
+    estimate,
+    ols,
+)
 from identification.regressor import ColumnSet
 
 ALL_METHODS = (*METHODS, "physical")
+# Largest observation matrix built (rows x columns): 3e8 doubles are 2.4 GB.
+MAX_REGRESSOR_ENTRIES = 300_000_000
 
 
 def _finite_or_none(value: float) -> float | None:
@@ -101,6 +117,53 @@ def _physical(
     return est, theta, list(result.links), {"success": bool(result.success)}
 
 
+def _base_entries(
+    base: BaseParameters, est: Estimate, true_base: np.ndarray | None
+) -> list[dict[str, Any]]:
+    """The ``base_parameters`` entries of params.json."""
+    expressions = base.expressions()
+    return [{
+        "name": name,
+        "expression": expressions[i],
+        "value": float(est.base_values[i]),
+        "std": float(est.base_std[i]),
+        "relative_std_percent": _finite_or_none(est.relative_std_percent[i]),
+        "true_value": float(true_base[i]) if true_base is not None else None,
+    } for i, name in enumerate(base.names)]
+
+
+def _regression_data(
+    robot: Robot, data_path: str | os.PathLike, base: BaseParameters, columns: ColumnSet,
+    cutoff: float, decimate: int | None, max_cond: float, say: Callable[[str], None],
+) -> tuple[PreparedData, np.ndarray, np.ndarray]:
+    """The prepared samples and the regression system ``(W, tau)`` of a data file, refused
+    when too large or when its base regressor is rank deficient or ill-conditioned."""
+    data = read_data(data_path, robot.joint_names, n_parameters=base.n_base)
+    prepared = prepare(data, cutoff=cutoff, decimate=decimate)
+    say(f"identify: {prepared.n_samples} samples ({prepared.derivatives} derivatives)")
+    if prepared.n_samples * robot.nv < base.n_base:
+        raise HuboArmError(
+            f"{data_path}: {prepared.n_samples} samples left after filtering and decimation, "
+            f"too few for {base.n_base} base parameters"
+        )
+    rows = prepared.full_q.shape[0] if prepared.filtered else prepared.n_samples
+    n_columns = len(base.column_names)
+    if rows * robot.nv * n_columns > MAX_REGRESSOR_ENTRIES:
+        raise HuboArmError(
+            f"{data_path}: {rows} samples x {robot.nv} joints x {n_columns} columns make an "
+            f"observation matrix larger than {MAX_REGRESSOR_ENTRIES:.0e} values; use a shorter "
+            "data file"
+        )
+    w, tau = regression_system(robot.model, robot.data, prepared, columns)
+    try:
+        check_conditioning(base.base_regressor(w), max_cond)
+    except ValueError as exc:
+        hint = "" if "rank deficient" in str(exc) else ", or accept it with a larger --max-cond"
+        raise HuboArmError(f"{data_path}: {exc}; use a richer excitation trajectory{hint}") \
+            from exc
+    return prepared, w, tau
+
+
 def run_identify(
     robot: Robot | str,
     data_path: str | os.PathLike,
@@ -112,6 +175,8 @@ def run_identify(
     seed: int = 0,
     progress: Callable[[str], None] | None = None,
     decimate: int | None = None,
+    max_cond: float = DEFAULT_MAX_CONDITION,
+    warn: Callable[[str], None] | None = None,
     **method_options: Any,
 ) -> dict[str, Any]:
     """Identify the base parameters from ``data_path`` and write ``out_path`` (params.json).
@@ -119,26 +184,25 @@ def run_identify(
     ``method``: ols, wls, ridge (option ``epsilon``), svd (option ``rtol``) or physical
     (options passed to ``identification.physical.physical_estimate``). ``cutoff`` (Hz)
     and ``decimate`` apply when velocities and accelerations must be estimated.
-    ``seed`` drives the random states of the base parameter computation.
+    ``seed`` drives the random states of the base parameter computation. Data whose
+    base regressor is rank deficient or has a condition number above ``max_cond`` are
+    refused (every method; ``inf`` refuses only rank deficiency). ``warn`` gets warnings
+    (default: printed on stderr), e.g. when svd drops singular values.
     """
     say = progress or (lambda _msg: None)
+    warn = warn or (lambda msg: print(f"hubo-arm: warning: {msg}", file=sys.stderr, flush=True))
     if method not in ALL_METHODS:
         raise HuboArmError(f"unknown method '{method}' (known: {', '.join(ALL_METHODS)})")
+    if not (isinstance(max_cond, (int, float)) and max_cond >= 1):
+        raise HuboArmError(f"maximum condition number (--max-cond) must be >= 1, got {max_cond}")
     robot = resolve_robot(robot)
     columns = ColumnSet(friction=bool(friction), armature=bool(armature))
     names = columns.names(robot.nv)
     started = time.perf_counter()
     base = compute_base_parameters(robot.model, robot.q_lower, robot.q_upper, columns, seed=seed)
     say(f"identify: {len(names)} parameters, {base.n_base} base parameters")
-    data = read_data(data_path, robot.joint_names, n_parameters=base.n_base)
-    prepared = prepare(data, cutoff=cutoff, decimate=decimate)
-    say(f"identify: {prepared.n_samples} samples ({prepared.derivatives} derivatives)")
-    if prepared.n_samples * robot.nv < base.n_base:
-        raise HuboArmError(
-            f"{data_path}: {prepared.n_samples} samples left after filtering and decimation, "
-            f"too few for {base.n_base} base parameters"
-        )
-    w, tau = regression_system(robot.model, robot.data, prepared, columns)
+    prepared, w, tau = _regression_data(robot, data_path, base, columns, cutoff, decimate,
+                                        max_cond, say)
     links: list[dict[str, Any]] | None = None
     try:
         if method == "physical":
@@ -150,22 +214,17 @@ def run_identify(
         raise HuboArmError(f"{data_path}: {exc}") from exc
     if prepared.variance_inflation > 1.0:
         est = est.with_variance_scaled(prepared.variance_inflation)
+    if est.extras.get("dropped"):
+        warn(f"svd kept {est.extras['rank']} of {base.n_base} singular values (rtol "
+             f"{est.extras['rtol']:.3g}): {est.extras['dropped']} directions of the base "
+             "parameters are not identified (the minimum-norm estimate has no component along "
+             f"them); truncated condition number {est.extras['truncated_condition_number']:.4g}")
     elapsed = time.perf_counter() - started
 
     truth = load_truth(data_path)
     true_full = true_full_vector(truth, robot, columns) if truth else None
     true_base = base.project(true_full) if true_full is not None else None
-    expressions = base.expressions()
-    entries = []
-    for i, name in enumerate(base.names):
-        entries.append({
-            "name": name,
-            "expression": expressions[i],
-            "value": float(est.base_values[i]),
-            "std": float(est.base_std[i]),
-            "relative_std_percent": _finite_or_none(est.relative_std_percent[i]),
-            "true_value": float(true_base[i]) if true_base is not None else None,
-        })
+    entries = _base_entries(base, est, true_base)
     options = _jsonable(est.extras)
     params: dict[str, Any] = {
         "robot": robot_source(robot),
@@ -179,6 +238,7 @@ def run_identify(
         "standard_estimate": [float(v) for v in theta],
         "classification": base.classification(),
         "condition_number": _finite_or_none(est.condition_number),
+        "max_condition_number": _finite_or_none(max_cond),
         "residual_rms": [float(v) for v in est.residual_rms],
         "n_samples": int(prepared.n_samples),
         "data": str(data_path),
@@ -203,6 +263,8 @@ def run_identify(
         "condition_number": params["condition_number"],
         "residual_rms": params["residual_rms"],
         "seconds": elapsed,
+        **({k: options[k] for k in ("rank", "dropped", "truncated_condition_number")}
+           if method == "svd" else {}),
         **({"true_base_error_max": params["true_base_error_max"]} if true_base is not None else {}),
     }
     return summary

@@ -19,13 +19,17 @@ from typing import Any
 import numpy as np
 
 from hubo_arm.errors import HuboArmError
-from hubo_arm.robot import KNOWN_ROBOTS, Robot, load_robot
+from hubo_arm.robot import Robot, load_robot
 from identification.atomic import atomic_write_json
 from identification.data import ExperimentData, write_data
 from identification.fourier import load_trajectory
 from identification.measurement import JointFriction, harmonic_drive_friction, simulate_measurement
 
 DEFAULT_GEAR_RATIO = 100.0
+# Largest simulated data set: samples x joints. 3e6 values is 5e5 HUBO samples (83 min at
+# 100 Hz), a CSV of ~200 MB; identify builds a 60-78 column regressor row per value, which
+# stays within its own bound (hubo_arm.stages.identify.MAX_REGRESSOR_ENTRIES).
+MAX_VALUES = 3_000_000
 
 
 def resolve_robot(robot: Robot | str | os.PathLike) -> Robot:
@@ -34,10 +38,25 @@ def resolve_robot(robot: Robot | str | os.PathLike) -> Robot:
 
 
 def robot_source(robot: Robot) -> str:
-    """What ``load_robot`` needs to load ``robot`` again: its name or its URDF path."""
-    if robot.name == "hubo_arm" or robot.name in KNOWN_ROBOTS:
-        return robot.name
-    return str(robot.urdf_path)
+    """What ``load_robot`` needs to load ``robot`` again: its name (a known robot's name,
+    or the resolved path of a user's URDF); the joints are stored separately."""
+    return robot.name
+
+
+def check_size(robot: Robot, period: float, rate: float, periods: int) -> int:
+    """The number of samples ``periods`` periods at ``rate`` Hz give; HuboArmError above
+    ``MAX_VALUES`` samples x joints (the run would not fit in memory)."""
+    if not (np.isfinite(rate) and rate > 0):
+        raise HuboArmError(f"sampling rate must be a positive number of Hz, got {rate}")
+    if int(periods) != periods or periods < 1:
+        raise HuboArmError(f"number of periods must be a whole number >= 1, got {periods}")
+    n = periods * period * rate
+    if n * robot.nv > MAX_VALUES:
+        raise HuboArmError(
+            f"{periods} period(s) of {period:.6g} s at {rate:g} Hz give {n:.3g} samples x "
+            f"{robot.nv} joints, more than {MAX_VALUES:.0e} values; lower --rate or --periods"
+        )
+    return int(round(n))
 
 
 def gear_ratios(robot: Robot) -> np.ndarray:
@@ -123,6 +142,7 @@ def run_measure(
             f"robot {robot.name} has {robot.nv}"
         )
     _joint_names_check(robot, file_dict.get("joint_names"), str(trajectory_path))
+    check_size(robot, trajectory.period, rate, periods)
     joint_friction = true_friction(robot, friction, armature)
     say(f"measure: {robot.name}, {periods} period(s) of {trajectory.period:.6g} s at {rate:g} Hz")
     data: ExperimentData = simulate_measurement(
