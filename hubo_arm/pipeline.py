@@ -70,6 +70,11 @@ class Settings:
     torque_noise: float = 0.05  # N m (1 sigma), about 0.2 % of the 25-35 N m shoulder range
     position_noise: float = 1e-4  # rad (1 sigma), encoder and gear backlash noise
     with_derivatives: bool = False  # estimate qd, qdd from q as on a real robot
+    # The true robot carries a hand the URDF lacks (the data sheet: the CAD fingers are
+    # placeholders, a 0.2-0.3 kg hand is plausible): a point mass at the palm centre. The
+    # excitation is planned on the nominal (URDF) model; measurement and control run on the
+    # true one, so identification has something to find that the CAD model gets wrong.
+    hand_mass: float = 0.25  # kg
     method: str = "ridge"  # the paper's estimator (eq. 26)
     control_duration: float = 20.0  # s of adaptive control per start (Lambda = 0.1: 10 s decay)
     validation_draws: int = 200  # random draws allowed to find a feasible test trajectory
@@ -82,7 +87,8 @@ class Settings:
         """
         sensors: dict[str, Any] = {}
         if noise_free:
-            sensors = {"torque_noise": 0.0, "position_noise": 0.0, "with_derivatives": True}
+            sensors = {"torque_noise": 0.0, "position_noise": 0.0, "with_derivatives": True,
+                       "hand_mass": 0.0}
         if not quick:
             return cls(**sensors)
         return cls(harmonics=3, period=4.0, particles=8, iterations=4, rate=50.0,
@@ -195,7 +201,7 @@ def _measure(robot: Robot, out: Path, s: Settings, seed: int, say, which: str):
     data = stage_path(out, f"{which}_data")
     return run_measure(robot, trajectory, data, rate=s.rate, periods=s.periods,
                        torque_noise=s.torque_noise, position_noise=s.position_noise,
-                       with_derivatives=s.with_derivatives,
+                       with_derivatives=s.with_derivatives, hand_mass=s.hand_mass,
                        seed=seed, progress=say)
 
 
@@ -229,8 +235,9 @@ def _control(robot: Robot, out: Path, s: Settings, seed: int, say, init: str):
     run_control = _require("control", "run_control")
     folder = stage_path(out, f"control_{init}")
     params = stage_path(out, "params") if init == "identified" else None
+    hand = (s.hand_mass, 0.0) if s.hand_mass else None  # the true plant holds the hand
     summary = run_control(robot, params_path=params, init=init, duration=s.control_duration,
-                          seed=seed, out_dir=folder, progress=say)
+                          payload=hand, seed=seed, out_dir=folder, progress=say)
     return dict(summary or {})
 
 

@@ -229,6 +229,11 @@ def _overview(report: Report, manifest: dict[str, Any]) -> None:
         )
     else:
         sensors = "Noise-free simulated measurements, as in the paper's section V"
+    if settings.get("hand_mass"):
+        sensors += (
+            f"; the true robot carries a {fmt(settings.get('hand_mass'))} kg hand at the palm "
+            "centre that the URDF (the nominal model the excitation is planned on) lacks"
+        )
     report.add(Para(
         f"Robot **{manifest.get('robot')}** ({len(manifest.get('joint_names', []))} joints: "
         f"{', '.join(manifest.get('joint_names', []))}), seed {manifest.get('seed')}, "
@@ -491,8 +496,8 @@ def _export(report: Report, root: Path, layout: dict[str, str],
         f"(`{layout['physical_params']}`, method `{physical.get('method')}`: positive masses, "
         "valid inertias; the base estimate above sets the unidentifiable parameters to "
         "zero, which no URDF can hold). The data fix only the base parameters; the rest "
-        "comes from a prior toward the robot's nominal model (in this simulation the true "
-        "one). Reloaded in Pinocchio, the URDF's parameters differ from the estimate by "
+        "comes from a prior toward the robot's nominal (URDF) model. Reloaded in Pinocchio, "
+        "the URDF's parameters differ from the estimate by "
         f"{fmt(summary.get('reload_relative_difference'))} (relative)."
     ))
     joints = physical.get("joint_names", [])

@@ -96,6 +96,16 @@ class Robot:
         """Pinocchio frame id of the tool (palm, flange)."""
         return self.model.getFrameId(self.tool_frame)
 
+    def model_with_tool_mass(self, mass: float) -> pin.Model:
+        """A copy of the model carrying a point mass (kg) at the tool frame, e.g. a hand."""
+        if not (np.isfinite(mass) and mass >= 0):
+            raise HuboArmError(f"tool mass must be a finite value >= 0 kg, got {mass}")
+        model = self.model.copy()
+        frame = model.frames[self.tool_frame_id()]
+        point = pin.Inertia(float(mass), frame.placement.translation.copy(), np.zeros((3, 3)))
+        model.inertias[frame.parentJoint] = model.inertias[frame.parentJoint] + point
+        return model
+
 
 def example_robot_data_dir() -> Path:
     """The ``robots`` folder of the installed example-robot-data package."""

@@ -1,10 +1,14 @@
-"""What every benchmark records about the machine it ran on."""
+"""What every benchmark shares: the machine it ran on, ``--quiet`` / ``--json`` and progress."""
 
 from __future__ import annotations
 
+import argparse
 import datetime
+import json
 import os
 import platform
+import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -31,3 +35,26 @@ def machine_info() -> dict[str, Any]:
         "numpy": np.__version__,
         "date_utc": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC"),
     }
+
+
+def add_output_options(parser: argparse.ArgumentParser) -> None:
+    """``--quiet`` (no progress lines) and ``--json`` (the results JSON on stdout)."""
+    parser.add_argument("--quiet", action="store_true", help="print no progress lines")
+    parser.add_argument("--json", action="store_true",
+                        help="print the results JSON on stdout instead of the human summary")
+
+
+def progress(args: argparse.Namespace) -> Callable[[str], None]:
+    """A function printing progress lines on stderr, silent with ``--quiet``."""
+    if getattr(args, "quiet", False):
+        return lambda _message: None
+    return lambda message: print(message, file=sys.stderr, flush=True)
+
+
+def report_results(args: argparse.Namespace, results: Any, summary: list[str]) -> None:
+    """On stdout: with ``--json`` the results (JSON-able, as written to the .json file),
+    else the human summary lines."""
+    if getattr(args, "json", False):
+        print(json.dumps(results, indent=2, allow_nan=False))
+    else:
+        print("\n".join(summary))

@@ -4,16 +4,13 @@ and the two scenarios of the control issue (identified vs zero start; payload mi
 Writes docs/benchmarks/control.md and docs/benchmarks/control.json; the runs and
 their comparison plots go to --out (default /tmp/bench_control).
 
-    /tmp/venv/bin/python scripts/bench_control.py [--quick] [--out DIR]
+    /tmp/venv/bin/python scripts/bench_control.py [--quick] [--out DIR] [--quiet] [--json]
 """
 
 from __future__ import annotations
 
 import argparse
-import datetime
 import json
-import os
-import platform
 import statistics
 import time
 from collections.abc import Callable
@@ -22,6 +19,7 @@ from typing import Any
 
 import numpy as np
 import pinocchio as pin
+from bench_common import add_output_options, machine_info, progress, report_results
 
 from control import SlotineLiController, recursive_slotine_li_regressor, slotine_li_regressor
 from control.simulation import simulate
@@ -46,27 +44,6 @@ def per_call_us(fn: Callable[[], Any], calls: int, repeats: int = 5) -> dict[str
         cpu.append((time.process_time() - start_cpu) / calls * 1e6)
     return {"median_us": statistics.median(times), "best_us": min(times),
             "cpu_us": statistics.median(cpu)}
-
-
-def machine() -> dict[str, Any]:
-    """CPU, cores, load and versions of this run."""
-    cpu = platform.processor() or "unknown"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return {
-        "cpu": cpu,
-        "cores": os.cpu_count(),
-        "load_average_at_start": list(os.getloadavg()),
-        "python": platform.python_version(),
-        "pinocchio": pin.__version__,
-        "numpy": np.__version__,
-        "date_utc": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC"),
-    }
 
 
 def timing(calls: int) -> dict[str, Any]:
@@ -174,11 +151,12 @@ def scenario_row(summary: dict[str, Any]) -> dict[str, Any]:
     }
 
 
-def scenarios(out: Path, duration: float, params: Path | None = None) -> dict[str, Any]:
+def scenarios(out: Path, duration: float, params: Path | None = None,
+              say: Callable[[str], None] = print) -> dict[str, Any]:
     """Scenario 1 (identified vs zero start) and 2 (0.5 kg payload at mid-run).
 
     ``params``: a params.json from ``hubo-arm identify``; default: the true
-    parameters projected on the base (an exact identification).
+    parameters projected on the base (an exact identification). ``say``: progress lines.
     """
     robot = load_robot("hubo_arm")
     if params is None:
@@ -195,7 +173,8 @@ def scenarios(out: Path, duration: float, params: Path | None = None) -> dict[st
         folder = out / tag
         summary = run_control(robot, params_path=params_path, duration=duration, seed=0,
                               out_dir=folder, plots=False, **kwargs)
-        print(f"  {tag}: last-second RMS norm {norm_rms(summary, 'tracking_rms_last_s'):.4f} rad")
+        say(f"bench_control: {tag}: last-second RMS norm "
+            f"{norm_rms(summary, 'tracking_rms_last_s'):.4f} rad")
         return summary, folder / "control.npz"
 
     # Scenario 1: the paper's setting (eq. 62, paper gains with K_D capped, P = 1e-6, q(0) = 0)
@@ -299,9 +278,8 @@ def markdown(res: dict[str, Any]) -> str:
         f"Pinocchio {m['pinocchio']}, numpy {m['numpy']}. Produced by "
         "`scripts/bench_control.py`; raw numbers in `control.json`. Times from Python: wall "
         "clock median (best) of 5 batches, and in brackets the CPU time of this process per "
-        "call. The machine was shared with other jobs at the time (see the load), so "
-        "wall-clock numbers are inflated; the CPU time is the cost of the code itself. "
-        "Pinocchio's aba takes about 3 us on this machine when it is idle.",
+        "call. Wall-clock numbers include the effect of any other jobs on the machine (see the "
+        "load); the CPU time is the cost of the code itself.",
         "",
         "## Speed (per call, us)",
         "",
@@ -397,6 +375,25 @@ def markdown(res: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def summary_lines(res: dict[str, Any]) -> list[str]:
+    """The speed targets of the control issue and the scenario readings, from this run."""
+    tm, sim = res["timing"], res["timing"]["simulation"]
+
+    def speed(key: str) -> str:
+        return ", ".join(f"{name} {tm[name][key]['median_us']:.1f} us "
+                         f"(cpu {tm[name][key]['cpu_us']:.1f})" for name in ("hubo_arm", "panda"))
+
+    lines = [
+        f"- Fast Slotine-Li regressor: {speed('fast_regressor')} (target < 15 us).",
+        f"- Controller step: {speed('controller_step')} (target < 30 us).",
+        f"- Closed loop, HUBO, RK4 + controller at 1 kHz: {sim['real_time_factor_median']:.1f}x "
+        f"real time (best {sim['real_time_factor_best']:.1f}x, target >= 20x).",
+    ]
+    if "scenarios" in res:
+        lines += observations(res["scenarios"])
+    return lines
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="speed only, fewer calls")
@@ -406,10 +403,12 @@ def main() -> None:
     parser.add_argument("--out", default="/tmp/bench_control", help="folder for the runs")
     parser.add_argument("--params", default=None,
                         help="params.json from hubo-arm identify (default: exact identification)")
+    add_output_options(parser)
     args = parser.parse_args()
+    say = progress(args)
     out = Path(args.out)
-    res: dict[str, Any] = {"machine": machine()}
-    print("timing ...")
+    res: dict[str, Any] = {"machine": machine_info()}
+    say("bench_control: timing ...")
     res["timing"] = timing(500 if args.quick else 3000)
     docs = ROOT / "docs" / "benchmarks"
     if args.speed_only:
@@ -417,13 +416,15 @@ def main() -> None:
         res["scenarios"] = previous["scenarios"]
         res["scenarios_machine"] = previous.get("scenarios_machine", previous["machine"])
     elif not args.quick:
-        print("scenarios ...")
+        say("bench_control: scenarios ...")
         res["scenarios"] = scenarios(out, args.duration,
-                                     Path(args.params) if args.params else None)
+                                     Path(args.params) if args.params else None, say)
         res["scenarios_machine"] = res["machine"]
-    atomic_write_json(docs / "control.json", to_jsonable(res))
+    res = to_jsonable(res)
+    atomic_write_json(docs / "control.json", res)
     atomic_write_text(docs / "control.md", markdown(res))
-    print(f"wrote {docs / 'control.md'} and {docs / 'control.json'}; runs in {out}")
+    report_results(args, res, summary_lines(res) + [
+        f"wrote {docs / 'control.md'} and {docs / 'control.json'}; runs in {out}"])
 
 
 if __name__ == "__main__":

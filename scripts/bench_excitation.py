@@ -6,27 +6,26 @@ and wall time to reach cond < 130 (the paper's target) and tighter thresholds; t
 paper's Table III trajectory on the same model; the cost of one objective evaluation.
 
 Writes docs/benchmarks/excitation.md and docs/benchmarks/excitation.json.
-Run: python scripts/bench_excitation.py [--quick]
+Run: python scripts/bench_excitation.py [--quick] [--quiet] [--json]
 """
 
 from __future__ import annotations
 
 import argparse
-import datetime
 import os
-import platform
 import statistics
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
-import pinocchio as pin
 import scipy
 import scipy.optimize
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+
+from bench_common import add_output_options, machine_info, progress, report_results  # noqa: E402
 
 from hubo_arm.io import atomic_write_json, atomic_write_text  # noqa: E402
 from hubo_arm.robot import load_robot  # noqa: E402
@@ -172,16 +171,16 @@ def fmt(value, digits=3):
 def markdown(report: dict) -> str:
     s = report["settings"]
     cost = report["evaluation_cost"]
+    m = report["machine"]
     lines = [
         "# Excitation trajectory optimisation: benchmark",
         "",
-        f"Run on {report['date']} on {report['machine']['cpu']} "
-        f"({report['machine']['cores']} cores), Python {report['machine']['python']}, "
-        f"numpy {report['machine']['numpy']}, scipy {report['machine']['scipy']}, "
-        f"Pinocchio {report['machine']['pinocchio']}; load average "
-        f"{report['machine']['load_before']} before the run and {report['machine']['load_after']}"
-        " after it (other jobs shared the machine). Produced by "
-        "`scripts/bench_excitation.py`; the raw numbers are in `excitation.json`.",
+        f"Run {m['date_utc']} on {m['cpu']} ({m['cores']} cores, load average at start "
+        f"{', '.join(f'{v:.2f}' for v in m['load_average_at_start'])}, after the run "
+        f"{', '.join(f'{v:.2f}' for v in m['load_average_after'])}), Python {m['python']}, "
+        f"numpy {m['numpy']}, scipy {m['scipy']}, Pinocchio {m['pinocchio']}. Produced by "
+        "`scripts/bench_excitation.py`" + (" with `--quick`" if s["quick"] else "")
+        + "; the raw numbers are in `excitation.json`.",
         "",
         f"Problem: HUBO arm, {s['joints']} joints, {s['base_columns']} base parameters, "
         f"{s['harmonics']} harmonics, period {s['period']} s, rest-to-rest "
@@ -276,18 +275,21 @@ def main() -> int:
                         help="only re-render the markdown from a saved excitation.json")
     parser.add_argument("--out", default=str(ROOT / "docs" / "benchmarks" / "excitation"),
                         help="output path without suffix")
+    add_output_options(parser)
     args = parser.parse_args()
+    say = progress(args)
     if args.from_json:
         import json
 
         report = json.loads(Path(args.from_json).read_text())
         atomic_write_text(args.out + ".md", markdown(report))
+        report_results(args, report, reading_lines(report) + [f"wrote {args.out}.md"])
         return 0
     seeds = [0, 1] if args.quick else [0, 1, 2, 3, 4]
     iterations = 30 if args.quick else 100
     particles = 50
 
-    load_before = " / ".join(f"{x:.1f}" for x in os.getloadavg())
+    machine = machine_info() | {"scipy": scipy.__version__}
     robot = load_robot("hubo_arm")
     limits = ExcitationLimits.build(robot.nv, robot.q_exc_lower, robot.q_exc_upper,
                                     robot.v_max, robot.tau_max, DEFAULT_ACCEL_LIMIT,
@@ -295,7 +297,7 @@ def main() -> int:
     base = compute_base_parameters(robot.model, limits.q_lower, limits.q_upper)
     problem = ExcitationProblem(robot.model, limits, base=base)
     cost = evaluation_cost(problem)
-    print(f"one evaluation: {cost['median_ms']:.2f} ms", file=sys.stderr)
+    say(f"one evaluation: {cost['median_ms']:.2f} ms")
 
     methods = [
         ("pso", "PSO (ours, feasible-scaled start)", lambda s: run_pso(
@@ -313,30 +315,15 @@ def main() -> int:
         for seed in seeds:
             rec, z = run(seed)
             runs.append((rec, z))
-            print(f"{key} seed {seed}: best {rec.best_feasible():.4g}, "
-                  f"{len(rec.values)} evaluations, {rec.times[-1]:.1f} s", file=sys.stderr)
+            say(f"{key} seed {seed}: best {rec.best_feasible():.4g}, "
+                f"{len(rec.values)} evaluations, {rec.times[-1]:.1f} s")
         summary = summarise(key, runs, problem, limits, robot, particles)
         summary["label"] = label
         results.append(summary)
 
     t3 = table3_report(robot, limits, base, problem.n_samples)
-    machine = {
-        "cpu": platform.processor() or platform.machine(),
-        "cores": os.cpu_count(),
-        "python": platform.python_version(),
-        "numpy": np.__version__, "scipy": scipy.__version__, "pinocchio": pin.__version__,
-        "load_before": load_before,
-        "load_after": " / ".join(f"{x:.1f}" for x in os.getloadavg()),
-    }
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                machine["cpu"] = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
+    machine["load_average_after"] = list(os.getloadavg())
     report = {
-        "date": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC"),
         "machine": machine,
         "settings": {"joints": robot.nv, "base_columns": base.n_base, "harmonics": 5,
                      "period": 10.0, "dimension": problem.dim, "samples": problem.n_samples,
@@ -350,9 +337,11 @@ def main() -> int:
     }
     from hubo_arm.stages.excite import _clean
 
-    atomic_write_json(args.out + ".json", _clean(report))
+    cleaned = _clean(report)
+    atomic_write_json(args.out + ".json", cleaned)
     atomic_write_text(args.out + ".md", markdown(report))
-    print(f"wrote {args.out}.md and {args.out}.json", file=sys.stderr)
+    report_results(args, cleaned, reading_lines(report)
+                   + [f"wrote {args.out}.md and {args.out}.json"])
     return 0
 
 

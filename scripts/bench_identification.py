@@ -11,7 +11,7 @@
 
 Writes docs/benchmarks/identification.md and docs/benchmarks/identification.json.
 
-    /tmp/venv/bin/python scripts/bench_identification.py [--quick] [--out DIR]
+    /tmp/venv/bin/python scripts/bench_identification.py [--quick] [--out DIR] [--quiet] [--json]
 """
 
 from __future__ import annotations
@@ -35,7 +35,12 @@ from typing import Any  # noqa: E402
 
 import numpy as np  # noqa: E402
 import pinocchio as pin  # noqa: E402
-from bench_common import machine_info  # noqa: E402
+from bench_common import (  # noqa: E402
+    add_output_options,
+    machine_info,
+    progress,
+    report_results,
+)
 
 from hubo_arm.cli.common import to_jsonable
 from hubo_arm.robot import Robot, load_robot
@@ -529,7 +534,9 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="fewer Monte Carlo runs")
     parser.add_argument("--out", default=None, help="scratch folder (default: a temporary one)")
     parser.add_argument("--seed", type=int, default=0)
+    add_output_options(parser)
     args = parser.parse_args()
+    say = progress(args)
     started = time.perf_counter()
     rng = np.random.default_rng(args.seed)
     robot = load_robot("hubo_arm")
@@ -537,13 +544,13 @@ def main() -> None:
     excite = table3_trajectory(robot)
     check = validation_trajectory(robot)
     result: dict[str, Any] = {"machine": machine_info(), "quick": args.quick}
-    print("0. classification", flush=True)
+    say("bench_identification: 0. classification")
     result["classification"] = classification(robot, rng)
-    print("1. noise-free", flush=True)
+    say("bench_identification: 1. noise-free")
     result["noise_free"] = noise_free(robot, base, excite, check)
-    print("2. Cramer-Rao Monte Carlo", flush=True)
+    say("bench_identification: 2. Cramer-Rao Monte Carlo")
     result["cramer_rao"] = cramer_rao(robot, base, excite, 100 if args.quick else 400, 0.05, rng)
-    print("3. position noise", flush=True)
+    say("bench_identification: 3. position noise")
     runs = 10 if args.quick else 40
     result["position_noise"] = position_noise_study(robot, excite, runs, rng, 1e-4, 0.05,
                                                     False, (2.0, 5.0, 10.0))
@@ -551,16 +558,18 @@ def main() -> None:
                                                           False, (5.0, 10.0))
     result["position_noise_friction"] = position_noise_study(robot, excite, runs, rng, 1e-4,
                                                              0.05, True, (5.0,))
-    print("4. timing", flush=True)
+    say("bench_identification: 4. timing")
     with tempfile.TemporaryDirectory() as scratch:
         folder = Path(args.out) if args.out else Path(scratch)
         folder.mkdir(parents=True, exist_ok=True)
         result["timing"] = timing(robot, excite, folder)
     result["seconds"] = time.perf_counter() - started
     docs = ROOT / "docs" / "benchmarks"
-    atomic_write_json(docs / "identification.json", to_jsonable(result))
+    result = to_jsonable(result)
+    atomic_write_json(docs / "identification.json", result)
     atomic_write_text(docs / "identification.md", markdown(result))
-    print(markdown(result))
+    report_results(args, result, summary_lines(result) + [
+        f"wrote {docs / 'identification.md'} and {docs / 'identification.json'}"])
 
 
 if __name__ == "__main__":

@@ -23,7 +23,8 @@ the prior weight.
 
 Writes docs/benchmarks/physical.md and docs/benchmarks/physical.json.
 
-    /tmp/venv/bin/python scripts/bench_physical.py [--runs N] [--seed S] [--out DIR]
+    /tmp/venv/bin/python scripts/bench_physical.py [--runs N] [--seed S] [--out DIR] [--quiet]
+        [--json]
 """
 
 from __future__ import annotations
@@ -41,7 +42,12 @@ from typing import Any  # noqa: E402
 
 import numpy as np  # noqa: E402
 import pinocchio as pin  # noqa: E402
-from bench_common import machine_info  # noqa: E402
+from bench_common import (  # noqa: E402
+    add_output_options,
+    machine_info,
+    progress,
+    report_results,
+)
 
 from hubo_arm.cli.common import to_jsonable  # noqa: E402
 from hubo_arm.robot import Robot, load_robot  # noqa: E402
@@ -191,7 +197,8 @@ def write_markdown(path: Path, report: dict[str, Any]) -> None:
     lines = [
         "# Physically consistent identification: OLS against the physical estimate",
         "",
-        f"Run on {m['date_utc']}, {m['cpu']} ({m['cores']} cores), Python {m['python']}, "
+        f"Run on {m['date_utc']}, {m['cpu']} ({m['cores']} cores, load average at start "
+        f"{', '.join(f'{v:.2f}' for v in m['load_average_at_start'])}), Python {m['python']}, "
         f"Pinocchio {m['pinocchio']}, one BLAS thread; `scripts/bench_physical.py "
         f"--runs {report['runs']} --seed {report['seed']}` "
         f"({report['seconds']:.0f} s in all).",
@@ -319,7 +326,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0, help="seed of the truth and noise (0)")
     parser.add_argument("--out", default=str(ROOT / "docs" / "benchmarks"),
                         help="output folder (docs/benchmarks)")
+    add_output_options(parser)
     args = parser.parse_args(argv)
+    say = progress(args)
     started = time.perf_counter()
     robot = load_robot("hubo_arm")
     rng = np.random.default_rng(args.seed)
@@ -349,8 +358,8 @@ def main(argv: list[str] | None = None) -> int:
                             args.seed + 1 + i, w_vals[name], tau_val, (DEFAULT_PRIOR_WEIGHT,))
                     for i in range(args.runs)]
             report["results"][noise][name] = summarise(runs)
-            print(f"bench_physical: noise {noise}, columns {name}: done "
-                  f"({time.perf_counter() - started:.0f} s)", file=sys.stderr, flush=True)
+            say(f"bench_physical: noise {noise}, columns {name}: done "
+                f"({time.perf_counter() - started:.0f} s)")
     sweep_columns = "friction+armature"
     report["prior_weight_sweep"] = {"columns": sweep_columns, "summary": {}}
     for noise, levels in NOISE_LEVELS.items():
@@ -359,18 +368,19 @@ def main(argv: list[str] | None = None) -> int:
                         w_vals[sweep_columns], tau_val, PRIOR_WEIGHTS)
                 for i in range(args.runs)]
         report["prior_weight_sweep"]["summary"][noise] = summarise(runs)
-        print(f"bench_physical: prior weight sweep, noise {noise}: done "
-              f"({time.perf_counter() - started:.0f} s)", file=sys.stderr, flush=True)
+        say(f"bench_physical: prior weight sweep, noise {noise}: done "
+            f"({time.perf_counter() - started:.0f} s)")
     data = simulate_measurement(truth_model, table3_trajectory(robot), robot.joint_names,
                                 rate=200.0, periods=2)
     report["n_samples"] = prepare(data).n_samples
     report["seconds"] = time.perf_counter() - started
     report["reading"] = reading(report)
     out = Path(args.out)
-    atomic_write_json(out / "physical.json", to_jsonable(report))
+    report = to_jsonable(report)
+    atomic_write_json(out / "physical.json", report)
     write_markdown(out / "physical.md", report)
-    print(f"bench_physical: wrote {out / 'physical.md'} and physical.json "
-          f"({report['seconds']:.0f} s)", file=sys.stderr)
+    report_results(args, report, report["reading"] + [
+        f"wrote {out / 'physical.md'} and {out / 'physical.json'} ({report['seconds']:.0f} s)"])
     return 0
 
 

@@ -31,6 +31,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="add the true viscous and Coulomb joint friction")
     parser.add_argument("--armature", action="store_true",
                         help="add the true rotor inertia (gear ratio^2 x rotor inertia)")
+    parser.add_argument("--hand-mass", type=float, default=0.0, metavar="KG",
+                        help="the true robot carries this point mass at the tool frame (a hand "
+                        "the URDF lacks), kg (0)")
     parser.add_argument("--with-derivatives", action="store_true",
                         help="also write the exact velocities and accelerations")
     common.add_seed_option(parser)
@@ -54,6 +57,7 @@ def run(args: argparse.Namespace) -> int:
         position_noise=args.position_noise,
         friction=args.friction,
         armature=args.armature,
+        hand_mass=args.hand_mass,
         with_derivatives=args.with_derivatives,
         seed=args.seed,
         progress=common.Progress(args),

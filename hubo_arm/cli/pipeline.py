@@ -30,9 +30,10 @@ def register(subparsers) -> None:
                         help="a much smaller run (short trajectories, few swarm iterations, "
                         "0.5 s of control) for tests: seconds instead of about a minute")
     parser.add_argument("--noise-free", action="store_true",
-                        help="the paper's simulation: exact torques, velocities and "
-                        "accelerations (default: 0.05 N m torque noise, 1e-4 rad position "
-                        "noise, derivatives estimated from the positions)")
+                        help="the paper's simulation: the URDF's own dynamics, exact torques, "
+                        "velocities and accelerations (default: 0.05 N m torque noise, 1e-4 rad "
+                        "position noise, derivatives estimated from the positions, and a "
+                        "0.25 kg hand at the palm that the URDF lacks)")
     common.add_seed_option(parser)
     common.add_output_options(parser)
     parser.set_defaults(func=run)

@@ -506,9 +506,10 @@ def summarize(
     per_joint = lambda values: {name: float(v) for name, v in zip(names, values, strict=True)}  # noqa: E731
     theta_first = controller.standard_estimate(result.theta_hat[0])
     theta_last = controller.standard_estimate(result.theta_hat[-1])
-    truth = robot.parameters()
-    truth_end = truth if payload is None else standard_parameters(with_point_mass(robot.model,
-                                                                                    payload))
+    truth_end = robot.parameters() if payload is None else standard_parameters(
+        with_point_mass(robot.model, payload))
+    # The plant at the start holds the payload too when it is grasped at t = 0.
+    truth = truth_end if payload is not None and payload.time <= t[0] else robot.parameters()
     initial_err, final_err = torque_prediction_error(
         robot, [(theta_first, truth), (theta_last, truth_end)], seed)
     return {
@@ -527,8 +528,8 @@ def summarize(
         "saturation_total": int(result.saturation_count.sum()),
         "controller_steps": result.controller_steps,
         "parameter_error": {
-            "metric": "RMS of Y (theta_hat - theta_true) over 50 random states, N m; "
-                      "final against the plant at the end (with the payload, if any)",
+            "metric": "RMS of Y (theta_hat - theta_true) over 50 random states, N m, "
+                      "each against the plant at that time (with the payload once grasped)",
             "initial": initial_err,
             "final": final_err,
         },

@@ -24,6 +24,7 @@ from identification.atomic import atomic_write_json
 from identification.data import ExperimentData, write_data
 from identification.fourier import load_trajectory
 from identification.measurement import JointFriction, harmonic_drive_friction, simulate_measurement
+from identification.parameters import standard_parameters
 
 DEFAULT_GEAR_RATIO = 100.0
 # Largest simulated data set: samples x joints. 3e6 values is 5e5 HUBO samples (83 min at
@@ -126,12 +127,15 @@ def run_measure(
     seed: int = 0,
     progress: Callable[[str], None] | None = None,
     armature: bool = False,
+    hand_mass: float = 0.0,
 ) -> dict[str, Any]:
     """Simulate the experiment and write the data file and its truth sidecar.
 
     ``rate`` Hz, ``periods`` whole trajectory periods, ``torque_noise`` (N m) and
     ``position_noise`` (rad) Gaussian standard deviations; ``friction`` adds the
-    true viscous + Coulomb friction, ``armature`` the true rotor inertia.
+    true viscous + Coulomb friction, ``armature`` the true rotor inertia;
+    ``hand_mass`` (kg) a point mass at the tool frame that the nominal model lacks
+    (the true robot then differs from its URDF, as a real one does).
     """
     say = progress or (lambda _msg: None)
     robot = resolve_robot(robot)
@@ -145,8 +149,9 @@ def run_measure(
     check_size(robot, trajectory.period, rate, periods)
     joint_friction = true_friction(robot, friction, armature)
     say(f"measure: {robot.name}, {periods} period(s) of {trajectory.period:.6g} s at {rate:g} Hz")
+    true_model = robot.model_with_tool_mass(hand_mass) if hand_mass else robot.model
     data: ExperimentData = simulate_measurement(
-        robot.model,
+        true_model,
         trajectory,
         robot.joint_names,
         rate=rate,
@@ -163,7 +168,8 @@ def run_measure(
         "robot": robot_source(robot),
         "joint_names": robot.joint_names,
         "standard_names": robot.parameter_names,
-        "standard_parameters": robot.parameters().tolist(),
+        "standard_parameters": standard_parameters(true_model).tolist(),
+        "hand_mass": float(hand_mass),
         "friction": friction_values.to_dict(),
         "friction_enabled": bool(friction),
         "armature_enabled": bool(armature),
@@ -189,6 +195,7 @@ def run_measure(
         "with_derivatives": bool(with_derivatives),
         "torque_noise": float(torque_noise),
         "position_noise": float(position_noise),
+        "hand_mass": float(hand_mass),
         "friction": friction_values.to_dict() if (friction or armature) else None,
         "torque_peak": np.max(np.abs(data.tau), axis=0).tolist(),
     }
