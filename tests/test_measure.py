@@ -314,3 +314,29 @@ def test_sizes_that_do_not_fit_in_memory_are_refused(hubo, trajectory_file, tmp_
 def test_joint_friction_zero():
     zero = JointFriction.zero(3)
     assert not np.any(zero.torque(np.ones((2, 3)), np.ones((2, 3))))
+
+
+def test_hand_mass_makes_the_true_robot_heavier_at_the_palm(hubo, trajectory_file, tmp_path):
+    out = tmp_path / "hand.csv"
+    run_measure(hubo, trajectory_file, out, rate=20.0, hand_mass=0.25, with_derivatives=True)
+    data = read_data(out, hubo.joint_names)
+    # Oracle: rnea of the URDF model with a 0.25 kg point added at the palm centre, built
+    # here from the palm frame's placement in its parent joint.
+    model = hubo.model.copy()
+    palm = model.frames[model.getFrameId("Body_palm")]
+    model.inertias[palm.parentJoint] += pin.Inertia(0.25, palm.placement.translation,
+                                                    np.zeros((3, 3)))
+    d = model.createData()
+    expected = np.array([pin.rnea(model, d, q, v, a)
+                         for q, v, a in zip(data.q, data.dq, data.ddq, strict=True)])
+    np.testing.assert_allclose(data.tau, expected, atol=1e-12)
+    nominal = np.array([pin.rnea(hubo.model, hubo.data, q, v, a)
+                        for q, v, a in zip(data.q, data.dq, data.ddq, strict=True)])
+    assert np.abs(data.tau - nominal)[:, 5].max() > 1e-3  # the wrist pitch feels the hand
+    truth = load_truth(out)
+    assert truth["hand_mass"] == 0.25
+    assert truth["standard_parameters"][50] == pytest.approx(hubo.parameters()[50] + 0.25)
+    result = run_cli("measure", "--trajectory", str(trajectory_file), "--out",
+                     str(tmp_path / "bad.csv"), "--hand-mass", "-1")
+    assert result.returncode == 2 and "tool mass" in result.stderr
+    assert not (tmp_path / "bad.csv").exists()
