@@ -251,11 +251,20 @@ def observations(sc: dict[str, Any]) -> list[str]:
             f"RMS of s {adaptive['sliding_rms_after_payload_norm']:.3f} against "
             f"{fixed['sliding_rms_after_payload_norm']:.3f} and "
             f"{pd['sliding_rms_after_payload_norm']:.3f} rad/s.")
+
+    def worst_joints(rows: dict[str, Any], suffix: str) -> str:
+        """Per run: the joint with the largest last-second tracking RMS."""
+        return ", ".join(f"{label}{suffix} {max(rms, key=rms.get)}" for label, rms in
+                         ((k, r["tracking_rms_last_s"]) for k, r in rows.items()))
+
+    largest = [f"scenario 1: {worst_joints(sc['scenario1']['paper_gains'], ' start')}",
+               f"scenario 2: {worst_joints(sc['scenario2']['paper_gains'], '')}"]
     out += [
         "- With the paper's Lambda = 0.1 on LEP and LWP, a small steady bias in s becomes "
         "a position error ten times larger on those joints (e = s / Lambda). The adaptive "
-        "law regulates s, not e, so with the paper's gains compare the s column; "
-        "position errors there are dominated by LWP. See docs/design/control.md.",
+        "law regulates s, not e, so with the paper's gains compare the s column. Joint "
+        "with the largest last-second tracking error, paper gains, "
+        + "; ".join(largest) + ". See docs/design/control.md.",
         "- The paper's K_D is capped at 1 kHz (the summary's `kd` is the value used): "
         "see the design note for why the paper's values cannot run as a sampled loop on "
         "HUBO's light wrist.",
@@ -280,6 +289,10 @@ def markdown(res: dict[str, Any]) -> str:
         "clock median (best) of 5 batches, and in brackets the CPU time of this process per "
         "call. Wall-clock numbers include the effect of any other jobs on the machine (see the "
         "load); the CPU time is the cost of the code itself.",
+        "",
+        "## Targets",
+        "",
+        *target_lines(res),
         "",
         "## Speed (per call, us)",
         "",
@@ -375,20 +388,33 @@ def markdown(res: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def summary_lines(res: dict[str, Any]) -> list[str]:
-    """The speed targets of the control issue and the scenario readings, from this run."""
+def target_lines(res: dict[str, Any]) -> list[str]:
+    """The speed targets of the control issue, met or not (wall-clock medians of this run)."""
     tm, sim = res["timing"], res["timing"]["simulation"]
 
-    def speed(key: str) -> str:
-        return ", ".join(f"{name} {tm[name][key]['median_us']:.1f} us "
-                         f"(cpu {tm[name][key]['cpu_us']:.1f})" for name in ("hubo_arm", "panda"))
+    def speed(key: str, limit_us: float) -> str:
+        cells = []
+        for name in ("hubo_arm", "panda"):
+            value = tm[name][key]["median_us"]
+            verdict = "met" if value < limit_us else "NOT met"
+            cells.append(f"{name} {value:.1f} us (cpu {tm[name][key]['cpu_us']:.1f} us, "
+                         f"{verdict})")
+        return ", ".join(cells)
 
-    lines = [
-        f"- Fast Slotine-Li regressor: {speed('fast_regressor')} (target < 15 us).",
-        f"- Controller step: {speed('controller_step')} (target < 30 us).",
-        f"- Closed loop, HUBO, RK4 + controller at 1 kHz: {sim['real_time_factor_median']:.1f}x "
-        f"real time (best {sim['real_time_factor_best']:.1f}x, target >= 20x).",
+    factor = sim["real_time_factor_median"]
+    return [
+        f"- Fast Slotine-Li regressor, target < 15 us: {speed('fast_regressor', 15.0)}.",
+        f"- Controller step (standard parameters), target < 30 us: "
+        f"{speed('controller_step', 30.0)}.",
+        f"- Closed loop, HUBO, RK4 and controller at 1 kHz, target >= 20x real time: "
+        f"{factor:.1f}x (best {sim['real_time_factor_best']:.1f}x; "
+        f"{'met' if factor >= 20.0 else 'NOT met'}).",
     ]
+
+
+def summary_lines(res: dict[str, Any]) -> list[str]:
+    """The speed targets and the scenario readings of this run."""
+    lines = target_lines(res)
     if "scenarios" in res:
         lines += observations(res["scenarios"])
     return lines

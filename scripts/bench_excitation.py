@@ -263,8 +263,10 @@ def reading_lines(report: dict) -> list[str]:
         f"{by['pso-uniform']['final_mean']:.3g}, differential evolution "
         f"{by['de']['final_mean']:.3g}, random search {by['random']['final_mean']:.3g} "
         "(mean over the seeds).",
-        f"- One evaluation costs {cost['median_ms']:.2f} ms (aim: under 2 ms) at the load "
-        f"average given above; {cost['regressor_ms']:.2f} ms of it is Pinocchio's regressor.",
+        f"- One evaluation ({cost['joints']} joints, {cost['samples']} samples) costs "
+        f"{cost['median_ms']:.2f} ms (target under 2 ms: "
+        f"{'met' if cost['median_ms'] < 2.0 else 'NOT met'}) at the load average given above; "
+        f"{cost['regressor_ms']:.2f} ms of it is Pinocchio's regressor.",
     ]
 
 
