@@ -67,6 +67,7 @@ def regressor_from_scaled_sums(
     ``minus = s / 2`` and ``plus = (qd - minus) / sqrt 2``.
     """
     first = _torque_regressor(model, data, q, plus, qdd_r)
-    y = first - _torque_regressor(model, data, q, minus, qdd_r)
+    y = _torque_regressor(model, data, q, minus, qdd_r)  # a fresh array: reused as the output
+    np.subtract(first, y, out=y)
     y += first  # 2 R(plus) - R(minus), without a scalar multiply
     return y

@@ -101,6 +101,24 @@ def _check_state(
     )
 
 
+class _QuickStateCheck:
+    """A cheap test that the state is finite and within the velocity limit; when it
+    fails, :func:`_check_state` decides exactly (and names the joint)."""
+
+    def __init__(self, n: int, qd_limit: np.ndarray) -> None:
+        self.qd_limit = qd_limit
+        self.total, self.speed = np.empty(n), np.empty(n)
+        self.finite, self.slow = np.empty(n, dtype=bool), np.empty(n, dtype=bool)
+        self.all_true = np.ones(n, dtype=bool).tobytes()
+
+    def __call__(self, q: np.ndarray, qd: np.ndarray) -> bool:
+        """True if q + qd is finite and |qd| <= qd_limit on every joint."""
+        np.isfinite(np.add(q, qd, out=self.total), out=self.finite)
+        np.less_equal(np.abs(qd, out=self.speed), self.qd_limit, out=self.slow)
+        np.logical_and(self.finite, self.slow, out=self.finite)
+        return self.finite.tobytes() == self.all_true
+
+
 def simulate(
     model: pin.Model,
     controller: SlotineLiController,
@@ -126,6 +144,8 @@ def simulate(
     standard deviations of the measurement noise, drawn from ``rng``.
     ``qd_limit`` (rad/s, default 1000): beyond it the run counts as diverged and
     a ValueError names the time and joint; nothing non-finite is returned.
+    ``controller.step`` must return a new torque array on each call (the run keeps
+    the arrays it is given; :class:`SlotineLiController` does so).
     """
     n = model.nv
     steps, hold = step_counts(duration, dt, control_dt, noise_std, rng)
@@ -147,41 +167,60 @@ def simulate(
         switch_step = int(np.ceil(payload.time / dt - 1e-9))
         loaded = with_point_mass(model, payload)
 
-    out_q = np.empty((steps + 1, n))
-    out_qd = np.empty((steps + 1, n))
-    out_tau = np.empty((steps + 1, n))
+    out_x = np.empty((steps + 1, 2 * n))  # rows [q, qd]: the controller takes them stacked
+    out_q, out_qd = out_x[:, :n], out_x[:, n:]
+    x_des = np.hstack([q_des, qd_des])
+    taus: list[np.ndarray] = []  # torque applied over each step (held arrays repeat)
     out_theta = np.empty((steps + 1, controller.n_theta))
+    out_q[0], out_qd[0] = q, qd
+    x, q, qd = out_x[0], out_q[0], out_qd[0]  # the state lives in the output rows (no copy)
     fric = None if friction is None else friction.torque
     # step-size factors as vectors: vector * vector is cheaper than scalar * vector in numpy
     factors = tuple(np.full(n, c) for c in (dt, 0.5 * dt, dt / 6.0, 0.25 * dt * dt,
                                             dt * dt / 6.0))
+    rk4 = _held_rk4(n, factors)
+    control_step = controller.step
+    # the stacked fast path is the same law; a subclass overriding step() keeps its own
+    stacked = (type(controller).step is SlotineLiController.step and noise_q == 0
+               and noise_qd == 0)
+    step_stacked = controller.step_stacked if stacked else None
+    dt_control = hold * dt
     tau = np.zeros(n)
-    report_every = max(1, steps // 10)
-    for k in range(steps):
+    quick_check = _QuickStateCheck(n, qd_limit)
+    report_every = max(1, steps // 10) if progress is not None else steps + 1
+    rows = zip(range(steps), x_des[:-1], qdd_des[:-1], out_x[1:], out_q[1:], out_qd[1:],
+               out_theta[:-1], strict=True)
+    for k, x_d, qdd_d, x_next, q_next, qd_next, theta_row in rows:  # iterating: cheap views
         if k == switch_step:
             plant, plant_data = loaded, loaded.createData()
-        if k % CHECK_EVERY == 0:
+        if k % CHECK_EVERY == 0 and not quick_check(q, qd):
             _check_state(t[k], q, qd, qd_limit, joint_names)
-        out_q[k], out_qd[k], out_theta[k] = q, qd, controller.theta_hat
+        theta_row[...] = controller.theta_hat
         if hold:
-            if k % hold == 0:
+            if k % hold == 0 and stacked:
+                tau, _ = step_stacked(q, qd, x, x_d, qdd_d, dt_control)
+            elif k % hold == 0:
                 qm, qdm = q, qd
                 if noise_q > 0:
                     qm = q + rng.normal(0.0, noise_q, n)
                 if noise_qd > 0:
                     qdm = qd + rng.normal(0.0, noise_qd, n)
-                tau, _ = controller.step(qm, qdm, q_des[k], qd_des[k], qdd_des[k], hold * dt)
-            out_tau[k] = tau
-            q, qd = _held_rk4_step(plant, plant_data, q, qd, tau, fric, factors)
+                tau, _ = control_step(qm, qdm, x_d[:n], x_d[n:], qdd_d, dt_control)
+            taus.append(tau)  # a fresh array from the controller: no copy needed
+            rk4(plant, plant_data, x, q, qd, tau, fric, q_next, qd_next)
         else:
-            q, qd, tau = _continuous_rk4_step(plant, plant_data, controller, friction, fine, k,
-                                              q, qd, dt)
-            out_tau[k] = tau
-        if progress is not None and (k + 1) % report_every == 0:
+            q_new, qd_new, tau = _continuous_rk4_step(plant, plant_data, controller, friction,
+                                                      fine, k, q, qd, dt)
+            q_next[...], qd_next[...] = q_new, qd_new
+            taus.append(tau)
+        x, q, qd = x_next, q_next, qd_next
+        if (k + 1) % report_every == 0:
             progress(f"simulated {t[k + 1]:.2f} / {t[-1]:.2f} s")
     _check_state(t[steps], q, qd, qd_limit, joint_names)
-    out_q[steps], out_qd[steps], out_theta[steps] = q, qd, controller.theta_hat
-    out_tau[steps] = out_tau[steps - 1] if steps else tau
+    out_theta[steps] = controller.theta_hat
+    taus.append(taus[-1] if steps else tau)
+    out_tau = np.array(taus, dtype=float).reshape(steps + 1, n)
+    out_q, out_qd = np.ascontiguousarray(out_q), np.ascontiguousarray(out_qd)
     if not (np.isfinite(out_q).all() and np.isfinite(out_qd).all() and
             np.isfinite(out_tau).all() and np.isfinite(out_theta).all()):
         k = int(np.argmax(~np.isfinite(np.hstack([out_q, out_qd, out_tau, out_theta])).any(1)))
@@ -221,29 +260,48 @@ def step_counts(
     return int(round(duration / dt)), hold
 
 
-def _held_rk4_step(
-    plant: pin.Model, plant_data: pin.Data, q: np.ndarray, qd: np.ndarray, tau: np.ndarray,
-    fric: Callable[[np.ndarray], np.ndarray] | None, factors: tuple[np.ndarray, ...],
-) -> tuple[np.ndarray, np.ndarray]:
-    """RK4 on (q, qd) with the torque held over the step; the position stages are
-    written with v2 = qd + h/2 a1 etc. substituted (same result, fewer array ops).
-    ``factors``: h, h/2, h/6, h^2/4, h^2/6 as (n,) vectors."""
+def _held_rk4(
+    n: int, factors: tuple[np.ndarray, ...]
+) -> Callable[..., None]:
+    """RK4 on (q, qd) with the torque held over the step, as a function
+    ``rk4(plant, plant_data, q, qd, tau, fric, q_out, qd_out)`` writing the new state
+    (rad, rad/s) into ``q_out``, ``qd_out``.
+
+    The position stages are written with v2 = qd + h/2 a1 etc. substituted (same
+    result, fewer array operations); every operation writes in place into (n,)
+    arrays allocated here once. ``factors``: h, h/2, h/6, h^2/4, h^2/6 as (n,) vectors.
+    """
     h, h2, h6, hh4, hh6 = factors
-    aba = pin.aba
-    a1 = aba(plant, plant_data, q, qd, tau if fric is None else tau - fric(qd))
-    hq = h2 * qd
-    q2 = q + hq
-    v2 = qd + h2 * a1
-    a2 = aba(plant, plant_data, q2, v2, tau if fric is None else tau - fric(v2))
-    q3 = q2 + hh4 * a1
-    v3 = qd + h2 * a2
-    a3 = aba(plant, plant_data, q3, v3, tau if fric is None else tau - fric(v3))
-    q4 = q + h * v3
-    v4 = qd + h * a3
-    a4 = aba(plant, plant_data, q4, v4, tau if fric is None else tau - fric(v4))
-    a23 = a2 + a3
-    a123 = a1 + a23
-    return q2 + hq + hh6 * a123, qd + h6 * (a123 + a23 + a4)
+    # stage 2 and 4 start from x = [q, qd]: one addition of stacked (2 n,) arrays each
+    step2, x2, step4, x4 = np.empty((4, 2 * n))
+    (hq, hv2), (q2, v2), (hq4, hv4), (q4, v4) = (a.reshape(2, n) for a in (step2, x2, step4, x4))
+    q3, v3, a23, a123, tmp = np.empty((5, n))
+    aba, add, mul = pin.aba, np.add, np.multiply
+
+    def rk4(
+        plant: pin.Model, plant_data: pin.Data, x: np.ndarray, q: np.ndarray, qd: np.ndarray,
+        tau: np.ndarray, fric: Callable[[np.ndarray], np.ndarray] | None,
+        q_out: np.ndarray, qd_out: np.ndarray,
+    ) -> None:
+        a1 = aba(plant, plant_data, q, qd, tau if fric is None else tau - fric(qd))
+        mul(h2, qd, out=hq)
+        mul(h2, a1, out=hv2)
+        add(x, step2, out=x2)  # q2 = q + h/2 qd, v2 = qd + h/2 a1
+        a2 = aba(plant, plant_data, q2, v2, tau if fric is None else tau - fric(v2))
+        add(q2, mul(hh4, a1, out=tmp), out=q3)
+        add(qd, mul(h2, a2, out=tmp), out=v3)
+        a3 = aba(plant, plant_data, q3, v3, tau if fric is None else tau - fric(v3))
+        mul(h, v3, out=hq4)
+        mul(h, a3, out=hv4)
+        add(x, step4, out=x4)  # q4 = q + h v3, v4 = qd + h a3
+        a4 = aba(plant, plant_data, q4, v4, tau if fric is None else tau - fric(v4))
+        add(a2, a3, out=a23)
+        add(a1, a23, out=a123)
+        add(add(q2, hq, out=q_out), mul(hh6, a123, out=tmp), out=q_out)
+        add(add(a123, a23, out=tmp), a4, out=tmp)
+        add(qd, mul(h6, tmp, out=tmp), out=qd_out)
+
+    return rk4
 
 
 def _continuous_rk4_step(

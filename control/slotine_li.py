@@ -20,7 +20,9 @@ from collections.abc import Callable
 import numpy as np
 import pinocchio as pin
 
-from control.regressor import regressor_from_scaled_sums, slotine_li_regressor
+from control.regressor import slotine_li_regressor
+
+_torque_regressor = pin.computeJointTorqueRegressor
 
 _INV_SQRT2 = 1.0 / math.sqrt(2.0)
 
@@ -109,6 +111,19 @@ class SlotineLiController:
         self.saturation_count = np.zeros(n, dtype=int)  # controller samples saturated, per joint
         self._half = np.full(n, 0.5)  # vector factors: cheaper than scalars in numpy
         self._inv_sqrt2 = np.full(n, _INV_SQRT2)
+        # scratch arrays of step(): its temporaries are written in place, never returned
+        self._e, self._ev, self._tmp = np.empty(n), np.empty(n), np.empty(n)
+        self._qdd_r, self._plus, self._minus = np.empty(n), np.empty(n), np.empty(n)
+        self._err2, self._lam_err2 = np.empty(2 * n), np.empty(2 * n)  # step_stacked
+        self._err2_v, self._lam_err2_q, self._lam_err2_v = (
+            self._err2[n:], self._lam_err2[:n], self._lam_err2[n:])
+        self._lam2_of: np.ndarray | None = None  # the Lambda that _lam2 = [Lambda, Lambda] is of
+        self._lam2 = np.empty(2 * n)
+        self._over = np.empty(n, dtype=bool)
+        self._none_over = bytes(n)  # self._over.tobytes() when no joint saturates
+        self._grad = np.empty(n_theta)
+        # Y[:, base_indices] in the F order numpy's fancy indexing gives (same products)
+        self._y_base_t = None if self.base_indices is None else np.empty((n_theta, n))
         self.steps = 0
 
     @staticmethod
@@ -188,35 +203,85 @@ class SlotineLiController:
     ) -> tuple[np.ndarray, np.ndarray]:
         """One sampled control step: (saturated tau, s); theta_hat advances by Euler over dt (s).
 
-        Same law as :meth:`law`, written with fewer array operations.
+        Same law as :meth:`law`, written with fewer array operations: temporaries go
+        to preallocated scratch arrays (the returned tau and s are fresh arrays).
         """
+        mul, sub = np.multiply, np.subtract
         lam = self.lam
-        ev = qd - qd_d
-        s = ev + (lam * (q - q_d) if lam.ndim == 1 else lam @ (q - q_d))
-        qdd_r = qdd_d - (lam * ev if lam.ndim == 1 else lam @ ev)
+        ev = sub(qd, qd_d, out=self._ev)
+        if lam.ndim == 1:
+            s = ev + mul(lam, sub(q, q_d, out=self._e), out=self._e)
+            qdd_r = sub(qdd_d, mul(lam, ev, out=self._tmp), out=self._qdd_r)
+        else:
+            s = ev + lam @ (q - q_d)
+            qdd_r = qdd_d - lam @ ev
+        return self._torque_and_adapt(q, qd, s, qdd_r, dt)
+
+    def step_stacked(
+        self,
+        q: np.ndarray,
+        qd: np.ndarray,
+        x: np.ndarray,
+        x_d: np.ndarray,
+        qdd_d: np.ndarray,
+        dt: float,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`step` with the state stacked, for a simulation loop: ``x = [q, qd]``
+        and ``x_d = [q_d, qd_d]`` ((2 n,), rad and rad/s), ``q`` and ``qd`` the two
+        halves of ``x``. Same result bit for bit; with a diagonal Lambda the two errors
+        take one subtraction and their two Lambda products one multiplication. (A
+        Lambda replaced by a new array is picked up; one changed in place is not.)
+        """
+        n, lam = self.n, self.lam
+        if lam.ndim != 1:
+            return self.step(q, qd, x_d[:n], x_d[n:], qdd_d, dt)
+        if self._lam2_of is not lam:
+            self._lam2_of, self._lam2 = lam, np.concatenate([lam, lam])
+        np.multiply(self._lam2, np.subtract(x, x_d, out=self._err2),
+                    out=self._lam_err2)  # [Lambda e, Lambda (qd - qd_d)]
+        s = self._err2_v + self._lam_err2_q  # qd - qd_d + Lambda e
+        qdd_r = np.subtract(qdd_d, self._lam_err2_v, out=self._qdd_r)
+        return self._torque_and_adapt(q, qd, s, qdd_r, dt)
+
+    def _torque_and_adapt(
+        self, q: np.ndarray, qd: np.ndarray, s: np.ndarray, qdd_r: np.ndarray, dt: float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The part of :meth:`step` after s and qdd_r: tau, the update of theta_hat, saturation."""
+        mul, sub = np.multiply, np.subtract
         if self.regressor is slotine_li_regressor:  # same Y, fewer array operations
-            minus = self._half * s  # (qd - qd_r) / 2
-            plus = qd - minus
-            plus *= self._inv_sqrt2  # (qd + qd_r) / (2 sqrt 2)
-            y = regressor_from_scaled_sums(self.model, self.data, q, plus, minus, qdd_r)
+            minus = mul(self._half, s, out=self._minus)  # (qd - qd_r) / 2
+            plus = sub(qd, minus, out=self._plus)
+            mul(plus, self._inv_sqrt2, out=plus)  # (qd + qd_r) / (2 sqrt 2)
+            # regressor_from_scaled_sums, inlined: Y = 2 R(plus) - R(minus)
+            first = _torque_regressor(self.model, self.data, q, plus, qdd_r)
+            y = _torque_regressor(self.model, self.data, q, minus, qdd_r)
+            sub(first, y, out=y)
+            y += first
         else:
             y = self.regressor(self.model, self.data, q, qd, qd - s, qdd_r)
         if self.base_indices is not None:
-            y = y[:, self.base_indices]
-        tau = y @ self.theta_hat
-        tau -= self.kd * s if self.kd.ndim == 1 else self.kd @ s
+            y = np.take(y.T, self.base_indices, axis=0, out=self._y_base_t).T
+        theta_hat = self.theta_hat
+        tau = np.dot(y, theta_hat)
+        kd = self.kd
+        sub(tau, mul(kd, s, out=self._tmp) if kd.ndim == 1 else kd @ s, out=tau)
         if self.adapt and (self.dead_zone == 0.0 or np.sqrt(s @ s) > self.dead_zone):
             if dt != self._gain_dt:
                 self._gain_dt, self._gain_times_dt = dt, self.gamma * dt
-            grad = y.T @ s
+            grad = np.dot(s, y, out=self._grad)  # Y^T s
             if self.gamma.ndim == 1:
-                grad *= self._gain_times_dt
+                mul(grad, self._gain_times_dt, out=grad)
             else:
                 grad = self._gain_times_dt @ grad
-            self.theta_hat -= grad
+            sub(theta_hat, grad, out=theta_hat)
             if self.theta_lower is not None or self.theta_upper is not None:
-                self.theta_hat = self.project(self.theta_hat)
+                self.theta_hat = self.project(theta_hat)
         self.steps += 1
-        if self.tau_max is not None:
-            tau = self.saturate(tau)
+        tau_max = self.tau_max
+        if tau_max is not None:
+            over = np.greater(np.abs(tau, out=self._tmp), tau_max, out=self._over)
+            if over.tobytes() != self._none_over:  # cheaper than over.any() on small arrays
+                self.saturation_count += over
+                np.maximum(tau, -tau_max, out=tau)
+                np.minimum(tau, tau_max, out=tau)
         return tau, s

@@ -169,6 +169,45 @@ def test_sampled_controller_base_coordinates_equal_standard(hubo):
     np.testing.assert_allclose(ctrl_std.theta_hat, estimate + 1e-3 * theta_dot, atol=1e-15)
 
 
+class _GeneralStep(SlotineLiController):
+    """The same controller through the general path: simulate() skips step_stacked
+    for a subclass that overrides step()."""
+
+    def step(self, q, qd, q_d, qd_d, qdd_d, dt):
+        return super().step(q, qd, q_d, qd_d, qdd_d, dt)
+
+
+@pytest.mark.parametrize("lam", [np.array([5.0, 4.0, 3.0, 2.0, 1.0, 0.5]), "matrix"])
+def test_stacked_fast_path_equals_step_bit_for_bit(hubo, lam):
+    n = hubo.nv
+    lam = np.diag([5.0, 4.0, 3.0, 2.0, 1.0, 0.5]) if isinstance(lam, str) else lam
+    params = truth_params(hubo)
+    base = np.array(params["base_indices"])
+    kwargs = dict(kd=0.5, lam=lam, gamma=1e-3, tau_max=0.3 * hubo.tau_max)
+    for base_indices, theta0 in ((None, hubo.parameters()),
+                                 (base, np.array(params["standard_estimate"])[base])):
+        one, two = (SlotineLiController(hubo.model, theta0=theta0, base_indices=base_indices,
+                                        **kwargs) for _ in range(2))
+        rng = np.random.default_rng(5)
+        for _ in range(20):
+            q, qd, q_d, qd_d, qdd_d = 2.0 * rng.standard_normal((5, n))
+            x = np.concatenate([q, qd])
+            tau1, s1 = one.step(q, qd, q_d, qd_d, qdd_d, 1e-3)
+            tau2, s2 = two.step_stacked(x[:n], x[n:], x, np.concatenate([q_d, qd_d]), qdd_d,
+                                        1e-3)
+            assert np.array_equal(tau1, tau2) and np.array_equal(s1, s2)
+            assert np.array_equal(one.theta_hat, two.theta_hat)
+        assert one.saturation_count.sum() > 0  # the saturated branch ran
+        np.testing.assert_array_equal(one.saturation_count, two.saturation_count)
+    # and a whole run: the stacked loop gives the same bits as the general one
+    traj = Sinusoid(0.5 * (hubo.q_exc_lower + hubo.q_exc_upper), 0.3 * np.ones(n), 2.0)
+    runs = [simulate(hubo.model, cls(hubo.model, theta0=np.zeros(10 * n), **kwargs), traj, 0.3,
+                     q0=np.zeros(n)) for cls in (SlotineLiController, _GeneralStep)]
+    for key, value in runs[0].arrays().items():
+        assert np.array_equal(value, runs[1].arrays()[key]), key
+    np.testing.assert_array_equal(runs[0].saturation_count, runs[1].saturation_count)
+
+
 def test_saturation_is_counted_and_applied(hubo):
     controller = SlotineLiController(hubo.model, 50.0, 1.0, 0.0, np.zeros(60),
                                      tau_max=hubo.tau_max, adapt=False)
