@@ -26,10 +26,9 @@ def local_axes(robot: Robot) -> list[np.ndarray]:
 
 def dh_description(robot: Robot) -> ModifiedDH:
     """The robot's modified D-H table: HUBO's derived table, else one derived from its axes."""
-    if robot.name == "hubo_arm":
-        from hubo_arm.hubo_dh import hubo_dh
-
-        return hubo_dh()
+    written = robot.profile.dh(robot.joint_names)
+    if written is not None:
+        return written
     points, directions = axes_at_zero(robot.model)
     data = robot.model.createData()
     pin.framesForwardKinematics(robot.model, data, pin.neutral(robot.model))

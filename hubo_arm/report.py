@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from hubo_arm.errors import HuboArmError
+from hubo_arm.layout import FILE_STEP, LAYOUT
 from identification.atomic import atomic_write_text
 
 CLASS_LABELS = {
@@ -214,12 +215,31 @@ def _images(report: Report, folder: Path, captions: dict[str, str] | None = None
 
 
 SETTING_UNITS = {"period": "s", "target_cond": "", "rate": "Hz", "torque_noise": "N m",
-                 "position_noise": "rad", "control_duration": "s"}
+                 "position_noise": "rad", "duration": "s", "hand_mass": "kg",
+                 "accel_limit": "rad/s^2", "cutoff": "Hz", "sim_rate": "Hz",
+                 "convergence_tol": "rad", "dead_zone": "rad/s"}
+
+
+def flat_settings(manifest: dict[str, Any]) -> dict[str, Any]:
+    """The manifest's settings, one level: ``{"measure": {"rate": 100}}`` -> ``measure.rate``."""
+    out: dict[str, Any] = {}
+
+    def walk(prefix: str, value: Any) -> None:
+        if isinstance(value, dict):
+            for k, v in value.items():
+                walk(f"{prefix}.{k}" if prefix else str(k), v)
+        else:
+            out[prefix] = value
+
+    settings = manifest.get("settings", {})
+    walk("", settings if isinstance(settings, dict) else {})
+    return out
 
 
 def _overview(report: Report, manifest: dict[str, Any]) -> None:
     machine = manifest.get("machine", {})
-    settings = manifest.get("settings", {})
+    measure = manifest.get("settings", {}).get("measure", {})
+    settings = measure if isinstance(measure, dict) else {}
     if settings.get("torque_noise") or settings.get("position_noise"):
         sensors = (
             f"Simulated measurements with sensor noise (torque {fmt(settings.get('torque_noise'))}"
@@ -298,10 +318,10 @@ def _run_details(report: Report, manifest: dict[str, Any], layout: dict[str, str
         rows.append([name, entry.get("status", "-"),
                      "-" if seconds is None else f"{seconds:.2f}"])
     report.add(Table(["stage", "status", "wall time (s)"], rows, anchor="stages"))
-    settings = manifest.get("settings", {})
+    settings = flat_settings(manifest)
     report.add(Table(["setting", "value", "unit"],
-                     [[k, fmt(v), SETTING_UNITS.get(k, "")] for k, v in settings.items()],
-                     anchor="settings"))
+                     [[k, fmt(v), SETTING_UNITS.get(k.rsplit(".", 1)[-1], "")]
+                      for k, v in settings.items()], anchor="settings"))
     report.add(Table(["file", "path"], [[k, f"`{v}`"] for k, v in layout.items()
                                         if (report.root / v).exists()], anchor="files"))
 
@@ -525,28 +545,11 @@ def _viewer(report: Report, root: Path, layout: dict[str, str]) -> None:
                       "`hubo-arm view --run control/identified`."))
 
 
-# The stage of the manifest whose status must be "done" for each file of the layout to be
-# reported: the file of a failed or skipped stage may be left over from an earlier run.
-KEY_STAGE = {
-    "trajectory": "excite", "excite_plots": "excite", "table3": "table3",
-    "validation_trajectory": "validation_trajectory", "params": "identify",
-    "physical_params": "identify_physical",
-    "fit_report": "validate_fit", "fit_plots": "validate_fit",
-    "validation_report": "validate", "validation_plots": "validate",
-    "control_identified": "control_identified", "control_zero": "control_zero",
-    "control_comparison_plot": "control_comparison",
-    "control_tracking_comparison_plot": "control_comparison",
-    "export": "export", "view_excitation": "view", "view_control": "view",
-}
-
-
 def current_layout(manifest: dict[str, Any]) -> dict[str, str]:
     """The run's layout with the files of stages that did not finish pointed at nothing."""
-    from hubo_arm.pipeline import LAYOUT
-
     layout = {**LAYOUT, **manifest.get("layout", {})}
     stages = manifest.get("stages", {})
-    for key, stage in KEY_STAGE.items():
+    for key, stage in FILE_STEP.items():
         if stage in stages and stages[stage].get("status") != "done":
             layout[key] = f".not-run/{key}"  # never created: reads as absent
     return layout
@@ -554,8 +557,6 @@ def current_layout(manifest: dict[str, Any]) -> dict[str, str]:
 
 def build_report(out_dir: str | os.PathLike) -> Report:
     """The report blocks of the pipeline folder ``out_dir`` (needs ``pipeline.json``)."""
-    from hubo_arm.pipeline import LAYOUT
-
     root = Path(out_dir).resolve()
     manifest = read_json(root / LAYOUT["manifest"])
     if manifest is None:
@@ -577,8 +578,6 @@ def build_report(out_dir: str | os.PathLike) -> Report:
 
 def write_report(out_dir: str | os.PathLike) -> tuple[Path, Path]:
     """Write ``report.md`` and ``report.html`` into ``out_dir``; returns their paths."""
-    from hubo_arm.pipeline import LAYOUT
-
     report = build_report(out_dir)
     title = report.blocks[0].text
     md = atomic_write_text(report.root / LAYOUT["report_md"], render_markdown(report))

@@ -19,8 +19,9 @@ import pinocchio as pin
 from lxml import etree
 
 from hubo_arm.errors import HuboArmError
+from hubo_arm.profile import GENERIC, RobotProfile, profile_for
 from identification.parameters import standard_parameter_names, standard_parameters
-from identification.urdf_export import read_armature, revolute_urdf_text
+from identification.urdf_reader import read_armature, revolute_urdf_text
 
 ROOT = Path(__file__).resolve().parents[1]
 HUBO_URDF = ROOT / "urdf" / "hubo_arm.urdf"
@@ -68,6 +69,8 @@ class Robot:
     joints: list[str] | None = None  # the joints= given to load_robot (None: the default set)
     # Limits the URDF lacks, filled with defaults: {"velocity": [joint, ...], ...}
     defaulted_limits: dict[str, list[str]] = field(default_factory=dict)
+    # What is known beyond the URDF (excitation limits, gains, presets): hubo_arm.profile
+    profile: RobotProfile = GENERIC
     data: pin.Data = field(init=False)
 
     def __post_init__(self) -> None:
@@ -170,16 +173,6 @@ def _limits_or(values: np.ndarray, default: float) -> tuple[np.ndarray, np.ndarr
     return values, missing
 
 
-def _hubo_excitation_limits(model: pin.Model) -> tuple[np.ndarray, np.ndarray]:
-    from hubo_arm.hubo_data import CHAIN, excitation_limits_deg
-
-    lower, upper = excitation_limits_deg()
-    by_name = {row.joint: i for i, row in enumerate(CHAIN)}
-    names = [model.names[j] for j in range(1, model.njoints)]
-    index = [by_name[n] for n in names]
-    return np.radians(lower[index]), np.radians(upper[index])
-
-
 def load_robot(name_or_path: str | Path = "hubo_arm", joints: list[str] | None = None) -> Robot:
     """Load ``"hubo_arm"``, a URDF path, or an example-robot-data robot name.
 
@@ -244,8 +237,10 @@ def load_robot(name_or_path: str | Path = "hubo_arm", joints: list[str] | None =
         "velocity": [n for n, b in zip(names, v_missing, strict=True) if b],
         "effort": [n for n, b in zip(names, tau_missing, strict=True) if b],
     }
-    if name == "hubo_arm":
-        q_exc_lower, q_exc_upper = _hubo_excitation_limits(model)
+    profile = profile_for(name)
+    excitation = profile.excitation_limits(names)
+    if excitation is not None:
+        q_exc_lower, q_exc_upper = excitation
     else:
         q_exc_lower, q_exc_upper = q_lower.copy(), q_upper.copy()
     if tool_frame is None or not model.existFrame(tool_frame):
@@ -266,4 +261,10 @@ def load_robot(name_or_path: str | Path = "hubo_arm", joints: list[str] | None =
         package_dirs=package_dirs,
         joints=list(joints) if joints is not None else None,
         defaulted_limits={kind: n for kind, n in defaulted.items() if n},
+        profile=profile,
     )
+
+
+def resolve_robot(robot: Robot | str | Path, joints: list[str] | None = None) -> Robot:
+    """A ``Robot`` as given, or loaded by name or URDF path (``load_robot``)."""
+    return robot if isinstance(robot, Robot) else load_robot(robot, joints=joints)

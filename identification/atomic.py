@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
-import json
 import os
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
+
+from identification.json_file import dumps
 
 
 def atomic_write(path: str | os.PathLike, writer: Callable[[Path], None]) -> Path:
@@ -57,6 +58,6 @@ def atomic_write_bytes(path: str | os.PathLike, payload: bytes) -> Path:
 
 
 def atomic_write_json(path: str | os.PathLike, obj: Any) -> Path:
-    """Write ``obj`` as indented JSON to ``path`` atomically (NaN is refused)."""
-    text = json.dumps(obj, indent=2, allow_nan=False) + "\n"
-    return atomic_write_text(path, text)
+    """Write ``obj`` as indented JSON to ``path`` atomically (numpy values become lists and
+    numbers, non-finite floats ``null``: see ``json_file.to_jsonable``)."""
+    return atomic_write_text(path, dumps(obj) + "\n")

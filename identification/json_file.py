@@ -1,10 +1,13 @@
-"""Reading JSON input files with one-line errors that name the file."""
+"""JSON in and out: reading input files with one-line errors, and values made JSON-safe."""
 
 from __future__ import annotations
 
 import json
+import math
 import os
 from typing import Any
+
+import numpy as np
 
 
 def read_json_object(path: str | os.PathLike, what: str = "file") -> dict[str, Any]:
@@ -24,3 +27,24 @@ def read_json_object(path: str | os.PathLike, what: str = "file") -> dict[str, A
     if not isinstance(data, dict):
         raise ValueError(f"{where}: expected a JSON object in the {what}")
     return data
+
+
+def to_jsonable(obj: Any) -> Any:
+    """``obj`` as plain JSON values, recursively: numpy arrays and scalars become lists and
+    numbers, tuples lists, keys strings, and non-finite floats (NaN, inf) ``None``."""
+    if isinstance(obj, dict):
+        return {str(k): to_jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [to_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return to_jsonable(obj.tolist())
+    if isinstance(obj, np.generic):
+        obj = obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+def dumps(obj: Any, indent: int | None = 2) -> str:
+    """``obj`` as JSON text (through ``to_jsonable``: never NaN or inf)."""
+    return json.dumps(to_jsonable(obj), indent=indent, allow_nan=False)

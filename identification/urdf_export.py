@@ -23,7 +23,6 @@ its own output to check it before writing (atomically).
 
 from __future__ import annotations
 
-import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,6 +34,7 @@ from lxml import etree
 from identification.atomic import atomic_write_text
 from identification.log_cholesky import N_LINK, inconsistent_links, inertia_about_com
 from identification.parameters import standard_parameter_names, standard_parameters
+from identification.urdf_reader import armature_of, parse_urdf, revolute_urdf_text
 
 PARITY_TOLERANCE = 1e-10  # relative, on the reloaded parameters
 
@@ -222,49 +222,6 @@ def identified_urdf_text(
                           encoding="utf-8").decode("utf-8")
 
 
-def revolute_urdf_text(root: etree._Element) -> str:
-    """URDF text with continuous joints made revolute (+-2 pi), so nq == nv."""
-    for joint in root.findall("joint"):
-        if joint.get("type") == "continuous":
-            joint.set("type", "revolute")
-            limit = joint.find("limit")
-            if limit is None:
-                limit = etree.SubElement(joint, "limit", effort="0", velocity="0")
-            limit.set("lower", repr(-2 * math.pi))
-            limit.set("upper", repr(2 * math.pi))
-    return etree.tostring(root, encoding="unicode")
-
-
-def _parse(urdf: str | os.PathLike) -> tuple[etree._Element, str]:
-    text = str(urdf)
-    try:
-        if text.lstrip().startswith("<"):
-            return etree.fromstring(text.encode("utf-8")), "URDF text"
-        return etree.parse(text).getroot(), text
-    except (OSError, etree.XMLSyntaxError) as exc:
-        raise ValueError(f"{text[:80]}: cannot read the URDF: {exc}") from exc
-
-
-def read_armature(urdf: str | os.PathLike, joint_names: list[str]) -> np.ndarray:
-    """The ``<dynamics armature>`` of each joint of a URDF (path or text), kg m^2; 0 if absent."""
-    return _armature(_parse(urdf)[0], joint_names)
-
-
-def _armature(root: etree._Element, joint_names: list[str]) -> np.ndarray:
-    joints = {joint.get("name"): joint for joint in root.findall("joint")}
-    out = np.zeros(len(joint_names))
-    for j, name in enumerate(joint_names):
-        dynamics = joints[name].find("dynamics") if name in joints else None
-        if dynamics is not None and dynamics.get("armature") is not None:
-            try:
-                out[j] = float(dynamics.get("armature"))
-            except ValueError as exc:
-                raise ValueError(
-                    f"joint {name}: armature '{dynamics.get('armature')}' is not a number"
-                ) from exc
-    return out
-
-
 def load_identified_model(urdf: str | os.PathLike, joint_names: list[str]) -> pin.Model:
     """The Pinocchio model of an exported URDF (path or text) with only ``joint_names`` moving.
 
@@ -272,7 +229,7 @@ def load_identified_model(urdf: str | os.PathLike, joint_names: list[str]) -> pi
     robot loader does; ``model.armature`` is set from ``<dynamics armature>``.
     Gravity is -9.81 m/s^2 along z.
     """
-    root, where = _parse(urdf)
+    root, where = parse_urdf(urdf)
     try:
         model = pin.buildModelFromXML(revolute_urdf_text(root))
     except (RuntimeError, ValueError) as exc:
@@ -289,7 +246,7 @@ def load_identified_model(urdf: str | os.PathLike, joint_names: list[str]) -> pi
     kept = [model.names[j] for j in range(1, model.njoints)]
     if kept != list(joint_names):
         raise ValueError(f"{where}: joint order {kept} differs from {list(joint_names)}")
-    model.armature = _armature(root, joint_names)
+    model.armature = armature_of(root, joint_names)
     return model
 
 

@@ -9,6 +9,13 @@ their comparison plots go to --out (default /tmp/bench_control).
 
 from __future__ import annotations
 
+import os
+import sys
+from pathlib import Path
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy: small dense problems
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # for tests.helpers
+
 import argparse
 import json
 import statistics
@@ -23,11 +30,12 @@ from bench_common import add_output_options, machine_info, progress, report_resu
 
 from control import SlotineLiController, recursive_slotine_li_regressor, slotine_li_regressor
 from control.simulation import simulate
-from hubo_arm.cli.common import to_jsonable
 from hubo_arm.plots.control import plot_error_comparison, plot_torque_comparison
 from hubo_arm.robot import load_robot
-from hubo_arm.stages.control import default_trajectory, run_control, truth_params
+from hubo_arm.stages.control import default_trajectory, run_control
 from identification.atomic import atomic_write_json, atomic_write_text
+from identification.json_file import to_jsonable
+from tests.helpers import truth_params
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -11,8 +11,11 @@ Run: python scripts/bench_excitation.py [--quick] [--quiet] [--json]
 
 from __future__ import annotations
 
-import argparse
 import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy: small dense problems
+
+import argparse
 import statistics
 import sys
 import time
@@ -27,9 +30,9 @@ sys.path.insert(0, str(ROOT))
 
 from bench_common import add_output_options, machine_info, progress, report_results  # noqa: E402
 
-from hubo_arm.io import atomic_write_json, atomic_write_text  # noqa: E402
 from hubo_arm.robot import load_robot  # noqa: E402
 from hubo_arm.stages.excite import table3_report  # noqa: E402
+from identification.atomic import atomic_write_json, atomic_write_text  # noqa: E402
 from identification.base_parameters import compute_base_parameters  # noqa: E402
 from identification.excitation import (  # noqa: E402
     DEFAULT_ACCEL_LIMIT,
@@ -337,9 +340,9 @@ def main() -> int:
         "paper_table3": {k: t3[k] for k in ("criteria", "violations", "rest_violation",
                                             "peaks", "feasible")},
     }
-    from hubo_arm.stages.excite import _clean
+    from identification.json_file import to_jsonable
 
-    cleaned = _clean(report)
+    cleaned = to_jsonable(report)
     atomic_write_json(args.out + ".json", cleaned)
     atomic_write_text(args.out + ".md", markdown(report))
     report_results(args, cleaned, reading_lines(report)

@@ -42,7 +42,6 @@ from bench_common import (  # noqa: E402
     report_results,
 )
 
-from hubo_arm.cli.common import to_jsonable
 from hubo_arm.robot import Robot, load_robot
 from hubo_arm.stages.excite import table3_trajectory
 from hubo_arm.stages.identify import run_identify
@@ -52,6 +51,7 @@ from identification.base_parameters import BaseParameters, compute_base_paramete
 from identification.data import ExperimentData, prepare, regression_system
 from identification.estimators import estimate, truncated_svd
 from identification.fourier import FourierTrajectory, centred_offsets
+from identification.json_file import to_jsonable
 from identification.measurement import simulate_measurement
 from identification.regressor import ColumnSet, observation_matrix, stack_torques
 

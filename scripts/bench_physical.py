@@ -49,7 +49,6 @@ from bench_common import (  # noqa: E402
     report_results,
 )
 
-from hubo_arm.cli.common import to_jsonable  # noqa: E402
 from hubo_arm.robot import Robot, load_robot  # noqa: E402
 from hubo_arm.stages.excite import table3_trajectory  # noqa: E402
 from hubo_arm.stages.measure import gear_ratios  # noqa: E402
@@ -58,6 +57,7 @@ from identification.atomic import atomic_write_json, atomic_write_text  # noqa: 
 from identification.base_parameters import BaseParameters, compute_base_parameters  # noqa: E402
 from identification.data import prepare, regression_system  # noqa: E402
 from identification.fourier import FourierTrajectory, centred_offsets  # noqa: E402
+from identification.json_file import to_jsonable  # noqa: E402
 from identification.measurement import (  # noqa: E402
     JointFriction,
     harmonic_drive_friction,

@@ -25,9 +25,10 @@ from control.recursive_regressor import (
 from control.simulation import Payload, with_point_mass
 from control.trajectories import fit_sinusoid_to_limits
 from hubo_arm.cli import main
-from hubo_arm.stages.control import parse_payload, run_control, truth_params
+from hubo_arm.stages.control import parse_payload, run_control
 from identification.atomic import atomic_write_json
 from tests.conftest import run_cli
+from tests.helpers import truth_params
 
 REGRESSORS = [slotine_li_regressor, recursive_slotine_li_regressor]
 
@@ -230,7 +231,7 @@ def test_payload_adds_mass_at_the_tool(hubo):
 
 
 def test_eq62_is_fitted_into_the_limits_and_reported(hubo):
-    from hubo_arm.paper import eq62_trajectory
+    from hubo_arm.hubo.paper import eq62_trajectory
 
     offset, amplitude, omega = eq62_trajectory()
     fit = fit_sinusoid_to_limits(offset, amplitude, omega, hubo.q_lower, hubo.q_upper,
@@ -279,7 +280,7 @@ def test_diverging_simulation_stops_with_a_clear_message_and_writes_nothing(hubo
 def test_payload_string():
     assert parse_payload("0.5@5") == (0.5, 5.0)
     for bad in ("0.5", "a@1", "-1@2", "1@-2", "1@2@3"):
-        with pytest.raises(ValueError, match="--payload"):
+        with pytest.raises(ValueError, match="payload"):
             parse_payload(bad)
 
 
@@ -337,11 +338,11 @@ def test_same_seed_writes_the_same_bytes_without_timings(hubo, tmp_path):
 @pytest.mark.parametrize(
     "args, message",
     [
-        (["--payload", "heavy"], "--payload 'heavy'"),
-        (["--init", "identified"], "--init identified needs --params"),
+        (["--payload", "heavy"], "payload 'heavy'"),
+        (["--init", "identified"], "init identified needs a params file"),
         (["--params", "missing.json"], "missing.json: parameters file not found"),
         (["--init", "cad", "--duration", "1e-4"], "shorter than two control periods"),
-        (["--init", "cad", "--duration", "1e12"], "--duration 1e+12 s at 1000 Hz would store"),
+        (["--init", "cad", "--duration", "1e12"], "duration 1e+12 s at 1000 Hz would store"),
         (["--init", "cad", "--payload", "0.5@100"], "is not before the end of the run (0.1 s)"),
     ],
 )
@@ -376,7 +377,7 @@ def test_params_file_is_checked_by_the_shared_reader(hubo, tmp_path, capsys):
 
 
 def test_trajectory_file_is_tracked(hubo, tmp_path):
-    from hubo_arm.paper import TABLE3_OMEGA_F, table3_coefficients
+    from hubo_arm.hubo.paper import TABLE3_OMEGA_F, table3_coefficients
     from identification.fourier import FourierTrajectory
 
     a, b = table3_coefficients()

@@ -384,7 +384,7 @@ def test_cli_excite_writes_a_valid_trajectory_file(tmp_path, capsys):
 
 
 def test_paper_table3_preset_is_written_in_chain_order(hubo, tmp_path):
-    from hubo_arm.paper import table3_coefficients
+    from hubo_arm.hubo.paper import table3_coefficients
 
     summary = run_excite(hubo, tmp_path / "t3.json", preset="paper-table3", plot=False)
     traj, doc = load_trajectory(tmp_path / "t3.json")
@@ -402,11 +402,11 @@ def test_paper_table3_preset_is_written_in_chain_order(hubo, tmp_path):
     (["--criterion", "foo"], "unknown criterion 'foo'"),
     (["--preset", "nope"], "unknown preset 'nope'"),
     (["--accel-limit", "-1"], "acceleration limit must be positive"),
-    (["--target-cond", "-1"], "--target-cond must be >= 0"),
-    (["--max-cond", "0.5"], "--max-cond must be > 1"),
-    (["--samples", "100000000"], "--samples 100000000: the regressor would have"),
-    (["--particles", "100000000"], "--particles: the swarm's sampled signals would have"),
-    (["--period", "1e6"], "--period 1e+06 s: the 100 Hz identification grid would have"),
+    (["--target-cond", "-1"], "target_cond must be >= 0"),
+    (["--max-cond", "0.5"], "max_cond must be > 1"),
+    (["--samples", "100000000"], "n_samples 100000000: the regressor would have"),
+    (["--particles", "100000000"], "particles: the swarm's sampled signals would have"),
+    (["--period", "1e6"], "period 1e+06 s: the 100 Hz identification grid would have"),
     # 1 ms period: 200 samples of an almost still robot, a near-singular regressor
     (["--period", "1e-3", "--particles", "4", "--iterations", "1", "--no-plot"],
      "base regressor is near-singular: condition number"),

@@ -19,8 +19,8 @@ from identification.urdf_export import (
     export_identified_urdf,
     load_identified_model,
     model_torques,
-    read_armature,
 )
+from identification.urdf_reader import read_armature
 from tests.conftest import run_cli
 
 PARITY = 1e-9

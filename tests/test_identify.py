@@ -434,7 +434,7 @@ def test_max_cond_overrides_the_refusal(hubo, poor_files, tmp_path):
     refused = run_cli("identify", "--data", str(poor_files["small"]), "--method", "ridge",
                       "--out", str(out), "--quiet")
     assert refused.returncode == 2 and refused.stderr.count("\n") == 1
-    assert "condition number 1.14e+07 > 1e+04" in refused.stderr and "--max-cond" in refused.stderr
+    assert "condition number 1.14e+07 > 1e+04" in refused.stderr and "max_cond" in refused.stderr
     assert not out.exists()
     done = run_cli("identify", "--data", str(poor_files["small"]), "--method", "ols",
                    "--max-cond", "1e8", "--out", str(out), "--json")
@@ -449,7 +449,7 @@ def test_max_cond_overrides_the_refusal(hubo, poor_files, tmp_path):
     assert still.returncode == 2 and "rank deficient" in still.stderr
     bad = run_cli("identify", "--data", str(poor_files["small"]), "--max-cond", "0.5",
                   "--out", str(out.with_name("b.json")))
-    assert bad.returncode == 2 and "--max-cond" in bad.stderr
+    assert bad.returncode == 2 and "max_cond" in bad.stderr
 
 
 def test_svd_truncation_is_reported_and_warned(hubo, hubo_files, tmp_path):

@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from typing import Any
 
-import numpy as np
+from identification.json_file import dumps, to_jsonable  # noqa: F401 (re-exported)
 
 
 def add_robot_option(parser: argparse.ArgumentParser) -> None:
@@ -66,22 +65,9 @@ class Progress:
             print(message, file=sys.stderr, flush=True)
 
 
-def to_jsonable(obj: Any) -> Any:
-    """Numpy arrays and scalars to lists and floats, recursively."""
-    if isinstance(obj, dict):
-        return {str(k): to_jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [to_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return to_jsonable(obj.tolist())
-    if isinstance(obj, np.generic):
-        return obj.item()
-    return obj
-
-
 def print_json(obj: Any) -> None:
     """Print ``obj`` as JSON on stdout."""
-    print(json.dumps(to_jsonable(obj), indent=2))
+    print(dumps(obj))
 
 
 def fail(exc: BaseException) -> None:

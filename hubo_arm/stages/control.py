@@ -21,49 +21,42 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pinocchio as pin
 
+from control.gains import cap_kd
+from control.metrics import convergence_time, rms, torque_prediction_error
 from control.simulation import Friction, Payload, SimulationResult, simulate, with_point_mass
 from control.slotine_li import SlotineLiController
 from control.trajectories import Trajectory, fit_sinusoid_to_limits, sample
-from hubo_arm.cli.common import to_jsonable
 from hubo_arm.errors import HuboArmError
 from hubo_arm.params_file import ParamsFile, read_params
-from hubo_arm.robot import Robot, load_robot
+from hubo_arm.robot import Robot, resolve_robot
+from hubo_arm.settings import with_changes
 from identification.atomic import atomic_write, atomic_write_json
 from identification.base_parameters import compute_base_parameters
+from identification.json_file import to_jsonable
 from identification.parameters import N_LINK_PARAMETERS, standard_parameters
 
 INITS = ("identified", "zero", "cad")
 COORDINATES = ("standard", "base")
 DEFAULT_DURATION = 20.0  # s
 DEFAULT_RATE = 1000.0  # Hz, controller and integrator
-KD_STABILITY = 0.5  # largest eig(M^-1 K_D) * control period allowed by the K_D cap
-GENERIC_KD = 10.0  # N m s/rad, robots other than HUBO (then capped)
-GENERIC_LAMBDA = 5.0  # 1/s
-DEFAULT_GAMMA = 1e-6  # the paper's P
 CONVERGENCE_TOL = 0.1  # rad, on the norm of the tracking error
 SLIDING_TOL = 1.0  # rad/s, on the norm of s
-
-
-def resolve(robot: Robot | str) -> Robot:
-    """A Robot from a Robot or a robot name / URDF path."""
-    return robot if isinstance(robot, Robot) else load_robot(robot)
 
 
 def parse_payload(text: str) -> tuple[float, float]:
     """``"KG@SECONDS"`` (e.g. ``0.5@5``) -> (mass kg, time s); ValueError naming the value."""
     match = re.fullmatch(r"\s*([^@\s]+)\s*@\s*([^@\s]+)\s*", text or "")
     if not match:
-        raise HuboArmError(f"--payload '{text}': expected KG@SECONDS, e.g. 0.5@5")
+        raise HuboArmError(f"payload '{text}': expected KG@SECONDS, e.g. 0.5@5")
     try:
         mass, at = float(match.group(1)), float(match.group(2))
     except ValueError as exc:
-        raise HuboArmError(f"--payload '{text}': mass and time must be numbers") from exc
+        raise HuboArmError(f"payload '{text}': mass and time must be numbers") from exc
     if not (math.isfinite(mass) and mass > 0):
-        raise HuboArmError(f"--payload '{text}': mass must be > 0 kg")
+        raise HuboArmError(f"payload '{text}': mass must be > 0 kg")
     if not (math.isfinite(at) and at >= 0):
-        raise HuboArmError(f"--payload '{text}': time must be >= 0 s")
+        raise HuboArmError(f"payload '{text}': time must be >= 0 s")
     return mass, at
 
 
@@ -87,48 +80,17 @@ def load_params(path: str | os.PathLike, robot: Robot) -> ParamsFile:
     return params
 
 
-def truth_params(robot: Robot, seed: int = 0) -> dict[str, Any]:
-    """A ``params.json``-like dict of an exact identification: the true parameters
-    projected on a base (base values at ``base_indices``, zeros elsewhere).
-
-    Stands in for ``hubo-arm identify`` in tests and benchmarks.
-    """
-    base = compute_base_parameters(robot.model, robot.q_lower, robot.q_upper, seed=seed)
-    values = base.project(robot.parameters())
-    names = base.column_names
-    estimate = base.standard_from_base(values)
-    return {
-        "robot": robot.name,
-        "joint_names": robot.joint_names,
-        "method": "truth-projection",
-        "friction": False,
-        "armature": False,
-        "column_names": names,
-        "base_indices": base.base_indices.tolist(),
-        "base_parameters": [
-            {"name": names[i], "expression": names[i], "value": float(v), "std": 0.0,
-             "relative_std_percent": 0.0, "true_value": float(v)}
-            for i, v in zip(base.base_indices, values, strict=True)
-        ],
-        "standard_estimate": estimate.tolist(),
-        "classification": {},
-        "condition_number": None,
-        "residual_rms": [0.0] * robot.nv,
-        "n_samples": 0,
-    }
-
-
 def initial_parameters(
     robot: Robot, init: str, params_path: str | os.PathLike | None
 ) -> InitialParameters:
     """The controller's starting estimate for ``init`` in identified / zero / cad."""
     n10 = N_LINK_PARAMETERS * robot.nv
     if init not in INITS:
-        raise HuboArmError(f"unknown --init '{init}' (choose from {', '.join(INITS)})")
+        raise HuboArmError(f"unknown init '{init}' (choose from {', '.join(INITS)})")
     if init == "identified":
         if params_path is None:
-            raise HuboArmError("--init identified needs --params params.json "
-                               "(from 'hubo-arm identify'); or use --init zero or cad")
+            raise HuboArmError("init identified needs a params file (params.json "
+                               "from 'hubo-arm identify'); or use init zero or cad")
         params = load_params(params_path, robot)
         keep = params.base_indices < n10  # the controller has no friction/armature terms
         return InitialParameters(params.standard_estimate[:n10], params.base_indices[keep],
@@ -147,12 +109,12 @@ def initial_parameters(
 
 
 def default_trajectory(robot: Robot) -> tuple[Trajectory, dict[str, Any]]:
-    """HUBO: the paper's eq. 62 fitted into the limits; others: a sinusoid inside their limits."""
-    if robot.name == "hubo_arm":
-        from hubo_arm.paper import eq62_trajectory
-
-        offset, amplitude, omega = eq62_trajectory()
-        label = "paper eq. 62"
+    """The profile's desired trajectory (HUBO: the paper's eq. 62) fitted into the limits;
+    others: a sinusoid inside their limits."""
+    desired = robot.profile.desired_trajectory(robot.joint_names)
+    if desired is not None:
+        offset, amplitude, omega, label = (desired.offset, desired.amplitude, desired.omega,
+                                           desired.label)
     else:
         lo, hi = robot.q_exc_lower, robot.q_exc_upper
         offset = 0.5 * (lo + hi)
@@ -187,87 +149,6 @@ def file_trajectory(path: str | os.PathLike, robot: Robot) -> tuple[Trajectory, 
 # ----------------------------------------------------------------------------- gains
 
 
-def _mass_matrices(model: pin.Model, qs: np.ndarray) -> list[np.ndarray]:
-    data = model.createData()
-    out = []
-    for q in qs:
-        m = pin.crba(model, data, q)
-        out.append(np.triu(m) + np.triu(m, 1).T)
-    return out
-
-
-def cap_kd(
-    model: pin.Model, kd: np.ndarray, qs: np.ndarray, control_dt: float,
-    limit: float = KD_STABILITY, max_iterations: int = 500,
-) -> tuple[np.ndarray, float]:
-    """K_D lowered until max eig(M(q)^-1 K_D) * control_dt <= limit on the poses qs.
-
-    A sampled velocity feedback with zero-order hold goes unstable near 2; the
-    paper's K_D on HUBO's light distal links is far beyond (continuous time).
-    Greedy: at the worst pose, the joints carrying the fastest mode (their share
-    k_j x_j^2 of its energy) are lowered, the main one by the whole excess.
-    Returns the K_D used and the largest eig * dt of the requested K_D.
-    """
-    masses = _mass_matrices(model, qs)
-
-    def worst(gain: np.ndarray) -> tuple[float, np.ndarray]:
-        best, mode = -1.0, np.zeros(len(gain))
-        for m in masses:
-            values, vectors = np.linalg.eig(np.linalg.solve(m, np.diag(gain)))
-            k = int(np.argmax(np.abs(values)))
-            if abs(values[k]) > best:
-                best, mode = float(abs(values[k])), np.real(vectors[:, k])
-        return best * control_dt, mode
-
-    before, _ = worst(kd)
-    out = np.array(kd, dtype=float)
-    for _ in range(max_iterations):
-        ratio, mode = worst(out)
-        ratio /= limit
-        if ratio <= 1.0:
-            break
-        share = out * mode**2
-        share = share / max(float(share.max()), 1e-300)
-        out = out * (1.02 * ratio) ** (-share)
-    return out, before
-
-
-# ----------------------------------------------------------------------------- metrics
-
-
-def rms(x: np.ndarray, axis: int = 0) -> np.ndarray:
-    """Root mean square along ``axis``."""
-    return np.sqrt(np.mean(np.square(x), axis=axis))
-
-
-def convergence_time(t: np.ndarray, error: np.ndarray, tol: float) -> float | None:
-    """First time after which ||error(t)|| stays below tol (s), or None if never."""
-    norm = np.linalg.norm(error, axis=1)
-    above = np.flatnonzero(norm >= tol)
-    if above.size == 0:
-        return float(t[0])
-    if above[-1] == len(t) - 1:
-        return None
-    return float(t[above[-1] + 1])
-
-
-def torque_prediction_error(
-    robot: Robot, pairs: list[tuple[np.ndarray, np.ndarray]], seed: int = 0,
-    n_samples: int = 50,
-) -> list[float]:
-    """RMS (N m) of Y (theta_hat - theta_true) over random states within the limits,
-    for each (theta_hat, theta_true) pair (10 n standard values each)."""
-    rng = np.random.default_rng(seed + 7919)
-    data = robot.model.createData()
-    ys = []
-    for _ in range(n_samples):
-        q = rng.uniform(robot.q_lower, robot.q_upper)
-        ys.append(pin.computeJointTorqueRegressor(
-            robot.model, data, q, rng.standard_normal(robot.nv), rng.standard_normal(robot.nv)))
-    w = np.vstack(ys)
-    return [float(rms(w @ (estimate - truth))) for estimate, truth in pairs]
-
-
 # ----------------------------------------------------------------------------- the stage
 
 
@@ -281,9 +162,9 @@ def check_run_settings(
 ) -> float:
     """Raise a one-line HuboArmError naming the first bad setting; return the RK4 rate (Hz)."""
     if not (math.isfinite(duration) and duration > 0):
-        raise HuboArmError(f"--duration must be > 0 s, got {duration}")
+        raise HuboArmError(f"duration must be > 0 s, got {duration}")
     if not (math.isfinite(rate) and rate > 0):
-        raise HuboArmError(f"--rate must be > 0 Hz, got {rate}")
+        raise HuboArmError(f"rate must be > 0 Hz, got {rate}")
     if sim_rate is None:  # RK4 at >= 1 kHz, an integer multiple of the controller rate
         sim_rate = rate * max(1, math.ceil(DEFAULT_RATE / rate - 1e-9))
     elif not (math.isfinite(sim_rate) and sim_rate >= rate):
@@ -291,7 +172,7 @@ def check_run_settings(
     controller_steps = duration * rate
     if controller_steps < 2:
         raise HuboArmError(
-            f"--duration {duration:g} s is shorter than two control periods at {rate:g} Hz "
+            f"duration {duration:g} s is shorter than two control periods at {rate:g} Hz "
             f"({2 / rate:g} s)"
         )
     n = robot.nv
@@ -300,28 +181,30 @@ def check_run_settings(
     if values > MAX_SIM_VALUES:
         longest = MAX_SIM_VALUES / (sim_rate * per_step)
         raise HuboArmError(
-            f"--duration {duration:g} s at {sim_rate:g} Hz would store {values:.3g} values "
+            f"duration {duration:g} s at {sim_rate:g} Hz would store {values:.3g} values "
             f"(at most {MAX_SIM_VALUES:.0e}): at most {longest:.4g} s at this rate"
         )
     if any(not (math.isfinite(x) and x >= 0) for x in noise_std):
-        raise HuboArmError(f"--noise {noise_std}: standard deviations must be >= 0")
+        raise HuboArmError(f"noise_std {noise_std}: standard deviations must be >= 0")
     if friction is not None and any(not (math.isfinite(x) and x >= 0) for x in friction):
-        raise HuboArmError(f"--friction {friction}: coefficients must be >= 0")
+        raise HuboArmError(f"friction {friction}: coefficients must be >= 0")
     if not (math.isfinite(convergence_tol) and convergence_tol > 0):
         raise HuboArmError(f"convergence tolerance must be > 0 rad, got {convergence_tol}")
     if coordinates not in COORDINATES:
         raise HuboArmError(f"unknown coordinates '{coordinates}' (standard or base)")
     if payload is not None and payload[1] >= duration:
         raise HuboArmError(
-            f"--payload {payload[0]:g}@{payload[1]:g}: the grasp time {payload[1]:g} s is not "
+            f"payload {payload[0]:g}@{payload[1]:g}: the grasp time {payload[1]:g} s is not "
             f"before the end of the run ({duration:g} s)"
         )
     return float(sim_rate)
 
 
 def default_start(robot: Robot, trajectory_path: str | os.PathLike | None) -> str:
-    """Zero on HUBO with the paper's eq. 62 trajectory, else on the desired trajectory."""
-    return "zero" if robot.name == "hubo_arm" and trajectory_path is None else "desired"
+    """Zero with the profile's own desired trajectory (the paper's setting on HUBO), else on
+    the desired trajectory."""
+    paper_setting = robot.profile.desired_trajectory(robot.joint_names) is not None
+    return "zero" if paper_setting and trajectory_path is None else "desired"
 
 
 @dataclass(frozen=True)
@@ -348,14 +231,9 @@ def choose_gains(
 ) -> Gains:
     """The paper's gains on HUBO (generic ones elsewhere), K_D capped for the sampled loop."""
     n = robot.nv
-    if robot.name == "hubo_arm":
-        from hubo_arm.paper import P_GAIN, control_gains
-
-        kd_default, lam_default = control_gains()
-        gamma_default, source = P_GAIN, "paper (section V.D)"
-    else:
-        kd_default, lam_default = np.full(n, GENERIC_KD), np.full(n, GENERIC_LAMBDA)
-        gamma_default, source = DEFAULT_GAMMA, "generic"
+    preset = robot.profile.control_gains(robot.joint_names)
+    kd_default, lam_default = preset.kd, preset.lam
+    gamma_default, source = preset.gamma, preset.source
     kd_req = np.asarray(kd_default if kd is None else kd, dtype=float) * np.ones(n)
     lam_used = np.asarray(lam_default if lam is None else lam, dtype=float) * np.ones(n)
     poses = sample(trajectory, np.linspace(0.0, duration, 40), n)[0]
@@ -374,52 +252,74 @@ def make_payload(robot: Robot, payload: tuple[float, float] | None) -> Payload |
                    joint_id=int(frame.parentJoint))
 
 
+@dataclass(frozen=True)
+class ControlSettings:
+    """The control stage's options (SI units).
+
+    ``init``: identified (needs a params file), zero, or cad (the true parameters).
+    ``duration`` s; ``payload``: (kg, s) point mass at the tool frame from that time
+    (before the end of the run). ``rate``: controller rate (Hz); ``sim_rate``: RK4 rate
+    (default: the smallest multiple of ``rate`` that is >= 1 kHz). ``coordinates``: adapt
+    the 10 n standard or the base parameters. Gains (``kd`` N m s/rad, ``lam`` 1/s,
+    ``gamma``) default to the robot profile's (the paper's on HUBO, otherwise K_D = 10,
+    Lambda = 5; P = 1e-6); K_D is capped for the sampled-loop stability unless
+    ``cap_gains`` is False. ``start``: "zero" (the paper's, default with the profile's own
+    trajectory) or "desired". ``noise_std``: (rad, rad/s) measurement noise; ``friction``:
+    (viscous N m s/rad, Coulomb N m) of the plant; ``dead_zone``: no adaptation while
+    |s| is below it (rad/s); ``convergence_tol`` rad.
+    """
+
+    init: str = "identified"
+    duration: float = DEFAULT_DURATION
+    payload: tuple[float, float] | None = None
+    seed: int = 0
+    adapt: bool = True
+    rate: float = DEFAULT_RATE
+    sim_rate: float | None = None
+    coordinates: str = "standard"
+    kd: np.ndarray | None = None
+    lam: np.ndarray | None = None
+    gamma: float | np.ndarray | None = None
+    cap_gains: bool = True
+    start: str | None = None
+    noise_std: tuple[float, float] = (0.0, 0.0)
+    friction: tuple[float, float] | None = None
+    dead_zone: float = 0.0
+    convergence_tol: float = CONVERGENCE_TOL
+    plots: bool = True
+
+
 def run_control(
     robot: Robot | str,
     params_path: str | os.PathLike | None = None,
-    init: str = "identified",
-    duration: float = DEFAULT_DURATION,
-    payload: tuple[float, float] | None = None,
+    settings: ControlSettings | None = None,
+    *,
     trajectory_path: str | os.PathLike | None = None,
-    seed: int = 0,
     out_dir: str | os.PathLike = "control_out",
     progress: Callable[[str], None] | None = None,
-    adapt: bool = True,
-    rate: float = DEFAULT_RATE,
-    sim_rate: float | None = None,
-    coordinates: str = "standard",
-    kd: np.ndarray | None = None,
-    lam: np.ndarray | None = None,
-    gamma: float | np.ndarray | None = None,
-    cap_gains: bool = True,
-    start: str | None = None,
-    noise_std: tuple[float, float] = (0.0, 0.0),
-    friction: tuple[float, float] | None = None,
-    dead_zone: float = 0.0,
-    convergence_tol: float = CONVERGENCE_TOL,
-    plots: bool = True,
+    **changes: Any,
 ) -> dict[str, Any]:
     """Simulate the adaptive controller on the robot and write npz, summary.json and plots.
 
-    ``init``: identified (needs ``params_path``), zero, or cad (the true
-    parameters). ``payload``: (kg, s) point mass at the tool frame from that time
-    (before the end of the run). ``rate``: controller rate (Hz); ``sim_rate``: RK4
-    rate (default: the smallest multiple of ``rate`` that is >= 1 kHz).
-    ``coordinates``: adapt the 10 n standard or the base parameters (base needs a
-    params file, or is computed from the model). Gains default to the paper's on
-    HUBO, otherwise K_D = 10, Lambda = 5; P = 1e-6; K_D is capped for the
-    sampled-loop stability unless ``cap_gains`` is False. ``start``: "zero"
-    (the paper's, default on HUBO with its eq. 62 trajectory) or "desired" (on the
-    trajectory; default with ``trajectory_path`` and on other robots). summary.json
-    holds no timings (the same seed writes the same bytes); the returned summary does.
+    ``params_path``: the identified ``params.json``; ``trajectory_path``: a desired
+    trajectory file (default: the profile's, or a sinusoid inside the limits);
+    ``settings`` (default ``ControlSettings()``) with ``changes`` to its fields applied.
+    summary.json holds no timings (the same seed writes the same bytes); the returned
+    summary does.
     """
+    s = with_changes(ControlSettings, settings, changes)
+    init, duration, payload, seed, adapt = s.init, s.duration, s.payload, s.seed, s.adapt
+    rate, sim_rate, coordinates, start = s.rate, s.sim_rate, s.coordinates, s.start
+    kd, lam, gamma, cap_gains = s.kd, s.lam, s.gamma, s.cap_gains
+    noise_std, friction, dead_zone = s.noise_std, s.friction, s.dead_zone
+    convergence_tol, plots = s.convergence_tol, s.plots
     report = progress or (lambda _msg: None)
 
     def say(message: str) -> None:
         report(f"control: {message}")
 
     started = time.perf_counter()
-    robot = resolve(robot)
+    robot = resolve_robot(robot)
     sim_rate = check_run_settings(robot, duration, rate, sim_rate, noise_std, friction,
                                   convergence_tol, coordinates, payload)
     dt, control_dt = 1.0 / sim_rate, 1.0 / rate
@@ -511,7 +411,8 @@ def summarize(
     # The plant at the start holds the payload too when it is grasped at t = 0.
     truth = truth_end if payload is not None and payload.time <= t[0] else robot.parameters()
     initial_err, final_err = torque_prediction_error(
-        robot, [(theta_first, truth), (theta_last, truth_end)], seed)
+        robot.model, robot.q_lower, robot.q_upper,
+        [(theta_first, truth), (theta_last, truth_end)], seed)
     return {
         "tracking_rms_first_s": per_joint(rms(e[first])),
         "tracking_rms_last_s": per_joint(rms(e[last])),

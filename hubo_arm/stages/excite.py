@@ -12,15 +12,17 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from hubo_arm.cli.common import to_jsonable
 from hubo_arm.errors import HuboArmError
-from hubo_arm.io import atomic_write_json
-from hubo_arm.robot import Robot, load_robot
+from hubo_arm.profile import FourierPreset
+from hubo_arm.robot import Robot, resolve_robot
+from hubo_arm.settings import with_changes
+from identification.atomic import atomic_write_json
 from identification.base_parameters import compute_base_parameters
 from identification.excitation import (
     CRITERIA,
@@ -34,9 +36,11 @@ from identification.excitation import (
     verify_trajectory,
 )
 from identification.fourier import FourierTrajectory, centred_offsets
+from identification.json_file import to_jsonable
 from identification.pso import SwarmState
 
-PRESETS = ("paper-table3",)
+TABLE3_PRESET = "paper-table3"
+PRESETS = (TABLE3_PRESET,)
 IDENTIFICATION_RATE = 100.0  # Hz, the identification stage's default sample rate
 DENSE_FACTOR = 10.0  # the dense verification grid is 10x the identification rate
 DEFAULT_MAX_COND = 1e8  # a trajectory whose base regressor is worse than this is refused
@@ -48,18 +52,6 @@ def _jsonable_history(values: list[float]) -> list[float | None]:
     return [float(v) if math.isfinite(v) else None for v in values]
 
 
-def _clean(obj: Any) -> Any:
-    """Numpy values to Python ones and non-finite floats to None (JSON has no inf)."""
-    obj = to_jsonable(obj)
-    if isinstance(obj, dict):
-        return {k: _clean(v) for k, v in obj.items()}
-    if isinstance(obj, list):
-        return [_clean(v) for v in obj]
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
-
-
 def _describe_worst(margins: dict[str, Any]) -> str:
     worst = min(margins["violations"], key=lambda v: v["relative"])
     units = margins["units"][worst["constraint"]]
@@ -69,46 +61,53 @@ def _describe_worst(margins: dict[str, Any]) -> str:
 
 def table3_report(robot: Robot, limits: ExcitationLimits, base, n_samples: int) -> dict[str, Any]:
     """The paper's Table III trajectory on our model: criteria, margins, rest violation."""
-    from hubo_arm.paper import TABLE3_OMEGA_F, table3_coefficients
-
+    preset = _table3_preset(robot)
     trajectory = table3_trajectory(robot)
     margins = verify_trajectory(robot.model, trajectory, limits,
                                 DENSE_FACTOR * IDENTIFICATION_RATE, robot.joint_names)
     criteria = {c: trajectory_criterion(robot.model, base, trajectory, n_samples, c)
                 for c in CRITERIA}
-    a, b = table3_coefficients()
+    a, b, omega_f = preset.a, preset.b, preset.omega_f
     k = np.arange(1, a.shape[0] + 1)[:, None]
     return {
         "q0": trajectory.q0.tolist(),
         "q0_rule": "middle of the motion's range at the middle of the excitation limits",
-        "omega_f": TABLE3_OMEGA_F,
+        "omega_f": omega_f,
         "criteria": criteria,
         "n_samples": n_samples,
         "feasible": margins["feasible"],
         "violations": margins["violations"],
         "rest_violation": {
             "qd_start_per_joint": a.sum(axis=0).tolist(),  # rad/s, sum_k a_k
-            "qdd_start_per_joint": (TABLE3_OMEGA_F * (k * b).sum(axis=0)).tolist(),  # rad/s^2
+            "qdd_start_per_joint": (omega_f * (k * b).sum(axis=0)).tolist(),  # rad/s^2
         },
         "margins": margins["margins"],
         "peaks": margins["peaks"],
     }
 
 
+def has_table3(robot: Robot) -> bool:
+    """True when the robot's profile has the paper's Table III for exactly its joints."""
+    return robot.profile.fourier_preset(TABLE3_PRESET, robot.joint_names) is not None
+
+
+def _table3_preset(robot: Robot) -> FourierPreset:
+    preset = robot.profile.fourier_preset(TABLE3_PRESET, robot.joint_names)
+    if preset is None:
+        raise HuboArmError(
+            f"preset '{TABLE3_PRESET}' is the HUBO arm's trajectory (all 6 joints); robot "
+            f"'{robot.name}' with joints {', '.join(robot.joint_names)} has none"
+        )
+    return preset
+
+
 def table3_trajectory(robot: Robot) -> FourierTrajectory:
     """Table III (chain order) with offsets centring its motion in the excitation limits."""
-    from hubo_arm.paper import TABLE3_OMEGA_F, table3_coefficients
-
-    if robot.name != "hubo_arm" or robot.nv != 6:
-        raise HuboArmError(
-            f"preset 'paper-table3' is the HUBO arm's trajectory; robot '{robot.name}' "
-            f"has {robot.nv} joints"
-        )
-    a, b = table3_coefficients()
-    shape = FourierTrajectory(np.zeros(robot.nv), a, b, TABLE3_OMEGA_F)
+    preset = _table3_preset(robot)
+    shape = FourierTrajectory(np.zeros(robot.nv), preset.a, preset.b, preset.omega_f)
     t = np.linspace(0.0, shape.period, 10001)
     q0 = centred_offsets(shape, robot.q_exc_lower, robot.q_exc_upper, t)
-    return FourierTrajectory(q0, a, b, TABLE3_OMEGA_F)
+    return FourierTrajectory(q0, preset.a, preset.b, preset.omega_f)
 
 
 def check_settings(
@@ -134,9 +133,9 @@ def check_settings(
     if iterations is not None and iterations < 0:
         raise HuboArmError(f"iterations must be >= 0, got {iterations}")
     if target_cond is not None and not (math.isfinite(target_cond) and target_cond >= 0):
-        raise HuboArmError(f"--target-cond must be >= 0 (0: no target), got {target_cond}")
+        raise HuboArmError(f"target_cond must be >= 0 (0: no target), got {target_cond}")
     if math.isnan(max_cond) or max_cond <= 1:
-        raise HuboArmError(f"--max-cond must be > 1, got {max_cond}")
+        raise HuboArmError(f"max_cond must be > 1, got {max_cond}")
     if preset is None and harmonics < 2:
         raise HuboArmError(
             f"harmonics must be >= 2: with {harmonics} harmonic the rest constraints "
@@ -151,16 +150,16 @@ def check_sizes(nv: int, period: float, n_samples: int, particles: int = 1,
     per_sample = 10 * nv * nv
     if n_samples * per_sample > MAX_REGRESSOR_VALUES:
         raise HuboArmError(
-            f"--samples {n_samples}: the regressor would have {n_samples * per_sample:.3g} "
+            f"n_samples {n_samples}: the regressor would have {n_samples * per_sample:.3g} "
             f"values (at most {MAX_REGRESSOR_VALUES:.0e}); use at most "
             f"{MAX_REGRESSOR_VALUES // per_sample} samples"
         )
-    for label, count in (("--particles", particles * n_samples * nv),
-                         ("--harmonics", harmonics * n_samples)):
+    for label, count in (("particles", particles * n_samples * nv),
+                         ("harmonics", harmonics * n_samples)):
         if count > MAX_REGRESSOR_VALUES:
             raise HuboArmError(
                 f"{label}: the swarm's sampled signals would have {count:.3g} values "
-                f"(at most {MAX_REGRESSOR_VALUES:.0e}) with --samples {n_samples}"
+                f"(at most {MAX_REGRESSOR_VALUES:.0e}) with n_samples {n_samples}"
             )
     grids = ((f"{IDENTIFICATION_RATE:g} Hz identification", period * IDENTIFICATION_RATE,
               MAX_REGRESSOR_VALUES // per_sample),
@@ -169,7 +168,7 @@ def check_sizes(nv: int, period: float, n_samples: int, particles: int = 1,
     for label, count, largest in grids:
         if count > largest:
             raise HuboArmError(
-                f"--period {period:g} s: the {label} grid would have {count:.3g} samples "
+                f"period {period:g} s: the {label} grid would have {count:.3g} samples "
                 f"(at most {largest}); use a shorter period"
             )
 
@@ -181,7 +180,7 @@ def check_out_path(out_path: str | Path) -> Path:
         raise HuboArmError(f"{out_path}: is a folder, expected a file name such as traj.json")
     if out_path.suffix.lower() != ".json":
         raise HuboArmError(
-            f"--out {out_path}: the trajectory is a JSON file; give a name ending in .json "
+            f"out_path {out_path}: the trajectory is a JSON file; give a name ending in .json "
             f"(the plot is written next to it as <name>.png)"
         )
     return out_path
@@ -198,9 +197,9 @@ def check_conditioning(robot: Robot, base, trajectory: FourierTrajectory, n_samp
     if not cond <= max_cond:
         raise HuboArmError(
             f"the {what} trajectory's base regressor is near-singular: condition number "
-            f"{cond:.3g} (limit --max-cond {max_cond:.3g}); its "
-            f"data cannot identify the {base.n_base} base parameters. Raise --iterations, "
-            "--period or --accel-limit"
+            f"{cond:.3g} (limit max_cond {max_cond:.3g}); its "
+            f"data cannot identify the {base.n_base} base parameters. Raise iterations, "
+            "period or accel_limit"
         )
     return cond
 
@@ -255,7 +254,7 @@ def _optimised_run(
             raise HuboArmError(
                 f"no trajectory meeting every limit found after {result.evaluations} "
                 f"evaluations (worst: {_describe_worst(result.margins)}); relax the limits "
-                "(e.g. --accel-limit) or raise --iterations"
+                "(e.g. accel_limit) or raise iterations"
             )
         raise HuboArmError(
             f"the optimised trajectory fails the dense-grid check: "
@@ -277,36 +276,54 @@ def _optimised_run(
     }
 
 
+@dataclass(frozen=True)
+class ExciteSettings:
+    """The excitation stage's options.
+
+    ``harmonics`` and ``period`` (s) of the Fourier series; ``particles`` and
+    ``iterations`` (None: the default cap) of the swarm; ``target_cond`` stops the swarm at a
+    criterion <= it for ``cond`` and ``cond-scaled`` (None or 0: no target; ``logdet`` has
+    none); ``preset`` a published trajectory instead of the swarm; ``accel_limit`` in
+    rad/s^2; ``n_samples`` points of the optimisation grid; ``max_cond`` refuses a
+    trajectory whose base regressor (at the identification rate) is worse conditioned.
+    """
+
+    harmonics: int = 5
+    period: float = 10.0
+    particles: int = 50
+    iterations: int | None = None
+    target_cond: float | None = 130.0
+    criterion: str = "cond"
+    seed: int = 0
+    preset: str | None = None
+    accel_limit: float = DEFAULT_ACCEL_LIMIT
+    n_samples: int = DEFAULT_SAMPLES
+    plot: bool = True
+    max_cond: float = DEFAULT_MAX_COND
+
+
 def run_excite(
     robot: Robot | str,
     out_path: str | Path,
-    harmonics: int = 5,
-    period: float = 10.0,
-    particles: int = 50,
-    iterations: int | None = None,
-    target_cond: float | None = 130.0,
-    criterion: str = "cond",
-    seed: int = 0,
-    preset: str | None = None,
+    settings: ExciteSettings | None = None,
+    *,
     progress: Callable[[str], None] | None = None,
-    accel_limit: float = DEFAULT_ACCEL_LIMIT,
-    n_samples: int = DEFAULT_SAMPLES,
-    plot: bool = True,
-    max_cond: float = DEFAULT_MAX_COND,
+    **changes: Any,
 ) -> dict[str, Any]:
     """Write ``traj.json`` (and ``<stem>.png``); return a JSON-able summary.
 
-    ``target_cond`` stops the swarm at a criterion <= it for ``cond`` and ``cond-scaled``
-    (None or 0: no target); ``logdet`` has no target. ``accel_limit`` in rad/s^2. A
-    trajectory whose base regressor (at the identification rate) has a condition number
-    above ``max_cond`` is refused: nothing is written.
+    ``settings`` (default ``ExciteSettings()``) with ``changes`` to its fields applied. A
+    trajectory above ``max_cond`` is refused: nothing is written.
     """
     started = time.perf_counter()
     say = progress or (lambda message: None)
+    s = with_changes(ExciteSettings, settings, changes)
+    harmonics, period, particles, iterations = s.harmonics, s.period, s.particles, s.iterations
+    target_cond, criterion, seed, preset = s.target_cond, s.criterion, s.seed, s.preset
+    accel_limit, n_samples, plot, max_cond = s.accel_limit, s.n_samples, s.plot, s.max_cond
     check_settings(harmonics, period, particles, iterations, target_cond, criterion, preset,
                    accel_limit, n_samples, max_cond)
-    if isinstance(robot, str):
-        robot = load_robot(robot)
+    robot = resolve_robot(robot)
     check_sizes(robot.nv, period, n_samples, particles, harmonics)
     if preset == "paper-table3":
         table3_trajectory(robot)  # fails early on a robot other than the HUBO arm
@@ -320,7 +337,7 @@ def run_excite(
     target = target_cond if criterion != "logdet" and target_cond and target_cond > 0 else None
 
     table3 = None
-    if robot.name == "hubo_arm" and robot.nv == 6:
+    if has_table3(robot):
         table3 = table3_report(robot, limits, base, n_samples)
         say(f"excite: paper Table III on our model: cond {table3['criteria']['cond']:.4g}, "
             f"{len(table3['violations'])} constraint violation(s)")
@@ -363,7 +380,7 @@ def run_excite(
         "plot": png_path.name if plot else None,
     }
     out_path.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write_json(out_path, _clean(document))
+    atomic_write_json(out_path, to_jsonable(document))
     if plot:
         from hubo_arm.plots.excitation import plot_excitation
 
@@ -374,7 +391,7 @@ def run_excite(
                         _jsonable_history(run["history"]), png_path, criterion=criterion,
                         target=target, title=title, reference=reference)
     say(f"excite: wrote {out_path}" + (f" and {png_path}" if plot else ""))
-    return _clean({
+    return to_jsonable({
         "out": str(out_path),
         "plot": str(png_path) if plot else None,
         "robot": robot.name,

@@ -11,19 +11,21 @@ parameters, estimates them, and writes ``params.json`` (see the contracts:
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import sys
 import time
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from hubo_arm.cli.common import to_jsonable
 from hubo_arm.errors import HuboArmError
-from hubo_arm.robot import Robot
-from hubo_arm.stages.measure import load_truth, resolve_robot, robot_source
+from hubo_arm.robot import Robot, resolve_robot
+from hubo_arm.settings import with_changes
+from hubo_arm.stages.measure import load_truth, robot_source
 from identification.atomic import atomic_write_json
 from identification.base_parameters import BaseParameters, compute_base_parameters
 from identification.data import (
@@ -41,6 +43,7 @@ from identification.estimators import (
     estimate,
     ols,
 )
+from identification.json_file import to_jsonable
 from identification.regressor import ColumnSet
 
 ALL_METHODS = (*METHODS, "physical")
@@ -51,18 +54,6 @@ MAX_REGRESSOR_ENTRIES = 300_000_000
 def _finite_or_none(value: float) -> float | None:
     value = float(value)
     return value if math.isfinite(value) else None
-
-
-def _jsonable(obj: Any) -> Any:
-    """Lists and floats for JSON, non-finite numbers as None."""
-    obj = to_jsonable(obj)
-    if isinstance(obj, dict):
-        return {k: _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, list):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
 
 
 def true_full_vector(truth: dict[str, Any], robot: Robot, columns: ColumnSet) -> np.ndarray | None:
@@ -158,43 +149,64 @@ def _regression_data(
     try:
         check_conditioning(base.base_regressor(w), max_cond)
     except ValueError as exc:
-        hint = "" if "rank deficient" in str(exc) else ", or accept it with a larger --max-cond"
+        hint = "" if "rank deficient" in str(exc) else ", or accept it with a larger max_cond"
         raise HuboArmError(f"{data_path}: {exc}; use a richer excitation trajectory{hint}") \
             from exc
     return prepared, w, tau
+
+
+@dataclass(frozen=True)
+class IdentifySettings:
+    """The identification stage's options.
+
+    ``method``: ols, wls, ridge (option ``epsilon``), svd (option ``rtol``) or physical
+    (options passed to ``identification.physical.physical_estimate``), with
+    ``method_options``; ``friction`` and ``armature`` add those columns. ``cutoff`` (Hz)
+    and ``decimate`` apply when velocities and accelerations must be estimated. ``seed``
+    drives the random states of the base parameter computation. Data whose base regressor
+    is rank deficient or has a condition number above ``max_cond`` are refused (every
+    method; ``inf`` refuses only rank deficiency).
+    """
+
+    method: str = "ols"
+    friction: bool = False
+    armature: bool = False
+    cutoff: float = DEFAULT_CUTOFF
+    seed: int = 0
+    decimate: int | None = None
+    max_cond: float = DEFAULT_MAX_CONDITION
+    method_options: dict[str, Any] = field(default_factory=dict)
 
 
 def run_identify(
     robot: Robot | str,
     data_path: str | os.PathLike,
     out_path: str | os.PathLike,
-    method: str = "ols",
-    friction: bool = False,
-    armature: bool = False,
-    cutoff: float = DEFAULT_CUTOFF,
-    seed: int = 0,
+    settings: IdentifySettings | None = None,
+    *,
     progress: Callable[[str], None] | None = None,
-    decimate: int | None = None,
-    max_cond: float = DEFAULT_MAX_CONDITION,
     warn: Callable[[str], None] | None = None,
-    **method_options: Any,
+    **changes: Any,
 ) -> dict[str, Any]:
     """Identify the base parameters from ``data_path`` and write ``out_path`` (params.json).
 
-    ``method``: ols, wls, ridge (option ``epsilon``), svd (option ``rtol``) or physical
-    (options passed to ``identification.physical.physical_estimate``). ``cutoff`` (Hz)
-    and ``decimate`` apply when velocities and accelerations must be estimated.
-    ``seed`` drives the random states of the base parameter computation. Data whose
-    base regressor is rank deficient or has a condition number above ``max_cond`` are
-    refused (every method; ``inf`` refuses only rank deficiency). ``warn`` gets warnings
-    (default: printed on stderr), e.g. when svd drops singular values.
+    ``settings`` (default ``IdentifySettings()``) with ``changes`` to its fields applied;
+    a change that is not a field (``epsilon``, ``rtol``, ``prior_weight``, ...) is a method
+    option. ``warn`` gets warnings (default: printed on stderr), e.g. when svd drops
+    singular values.
     """
     say = progress or (lambda _msg: None)
+    fields = {f.name for f in dataclasses.fields(IdentifySettings)}
+    options = {k: changes.pop(k) for k in list(changes) if k not in fields}
+    s = with_changes(IdentifySettings, settings, changes)
+    method, friction, armature, cutoff = s.method, s.friction, s.armature, s.cutoff
+    seed, decimate, max_cond = s.seed, s.decimate, s.max_cond
+    method_options = {**s.method_options, **options}
     warn = warn or (lambda msg: print(f"hubo-arm: warning: {msg}", file=sys.stderr, flush=True))
     if method not in ALL_METHODS:
         raise HuboArmError(f"unknown method '{method}' (known: {', '.join(ALL_METHODS)})")
     if not (isinstance(max_cond, (int, float)) and max_cond >= 1):
-        raise HuboArmError(f"maximum condition number (--max-cond) must be >= 1, got {max_cond}")
+        raise HuboArmError(f"maximum condition number (max_cond) must be >= 1, got {max_cond}")
     robot = resolve_robot(robot)
     columns = ColumnSet(friction=bool(friction), armature=bool(armature))
     names = columns.names(robot.nv)
@@ -225,7 +237,7 @@ def run_identify(
     true_full = true_full_vector(truth, robot, columns) if truth else None
     true_base = base.project(true_full) if true_full is not None else None
     entries = _base_entries(base, est, true_base)
-    options = _jsonable(est.extras)
+    options = to_jsonable(est.extras)
     params: dict[str, Any] = {
         "robot": robot_source(robot),
         "joint_names": robot.joint_names,
@@ -249,7 +261,7 @@ def run_identify(
         "seed": int(seed),
     }
     if links is not None:
-        params["links"] = _jsonable(links)
+        params["links"] = to_jsonable(links)
     if true_base is not None:
         error = est.base_values - true_base
         params["true_base_error_max"] = float(np.max(np.abs(error)))

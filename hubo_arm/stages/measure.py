@@ -13,29 +13,25 @@ import hashlib
 import json
 import os
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from hubo_arm.errors import HuboArmError
-from hubo_arm.robot import Robot, load_robot
+from hubo_arm.robot import Robot, resolve_robot
+from hubo_arm.settings import with_changes
 from identification.atomic import atomic_write_json
 from identification.data import ExperimentData, write_data
 from identification.fourier import load_trajectory
 from identification.measurement import JointFriction, harmonic_drive_friction, simulate_measurement
 from identification.parameters import standard_parameters
 
-DEFAULT_GEAR_RATIO = 100.0
 # Largest simulated data set: samples x joints. 3e6 values is 5e5 HUBO samples (83 min at
 # 100 Hz), a CSV of ~200 MB; identify builds a 60-78 column regressor row per value, which
 # stays within its own bound (hubo_arm.stages.identify.MAX_REGRESSOR_ENTRIES).
 MAX_VALUES = 3_000_000
-
-
-def resolve_robot(robot: Robot | str | os.PathLike) -> Robot:
-    """A ``Robot`` as given, or loaded by name or URDF path."""
-    return robot if isinstance(robot, Robot) else load_robot(robot)
 
 
 def robot_source(robot: Robot) -> str:
@@ -55,19 +51,14 @@ def check_size(robot: Robot, period: float, rate: float, periods: int) -> int:
     if n * robot.nv > MAX_VALUES:
         raise HuboArmError(
             f"{periods} period(s) of {period:.6g} s at {rate:g} Hz give {n:.3g} samples x "
-            f"{robot.nv} joints, more than {MAX_VALUES:.0e} values; lower --rate or --periods"
+            f"{robot.nv} joints, more than {MAX_VALUES:.0e} values; lower rate or periods"
         )
     return int(round(n))
 
 
 def gear_ratios(robot: Robot) -> np.ndarray:
     """Gear ratio per joint: HUBO's table (145:1 shoulder pitch, else 100:1), or 100:1."""
-    if robot.name == "hubo_arm":
-        from hubo_arm.hubo_data import CHAIN, GEAR_RATIOS
-
-        table = {row.joint: ratio for row, ratio in zip(CHAIN, GEAR_RATIOS, strict=True)}
-        return np.array([table.get(name, DEFAULT_GEAR_RATIO) for name in robot.joint_names])
-    return np.full(robot.nv, DEFAULT_GEAR_RATIO)
+    return robot.profile.gear_ratios(robot.joint_names)
 
 
 def true_friction(robot: Robot, friction: bool, armature: bool) -> JointFriction | None:
@@ -114,29 +105,44 @@ def _joint_names_check(robot: Robot, names: Any, where: str) -> None:
         )
 
 
+@dataclass(frozen=True)
+class MeasureSettings:
+    """The simulated experiment: ``rate`` Hz, ``periods`` whole trajectory periods,
+    ``torque_noise`` (N m) and ``position_noise`` (rad) Gaussian standard deviations;
+    ``friction`` adds the true viscous + Coulomb friction, ``armature`` the true rotor
+    inertia; ``hand_mass`` (kg) a point mass at the tool frame that the nominal model lacks
+    (the true robot then differs from its URDF, as a real one does); ``with_derivatives``
+    writes the exact velocities and accelerations too."""
+
+    rate: float = 100.0
+    periods: int = 1
+    torque_noise: float = 0.0
+    position_noise: float = 0.0
+    friction: bool = False
+    with_derivatives: bool = False
+    seed: int = 0
+    armature: bool = False
+    hand_mass: float = 0.0
+
+
 def run_measure(
     robot: Robot | str,
     trajectory_path: str | os.PathLike,
     out_path: str | os.PathLike,
-    rate: float = 100.0,
-    periods: int = 1,
-    torque_noise: float = 0.0,
-    position_noise: float = 0.0,
-    friction: bool = False,
-    with_derivatives: bool = False,
-    seed: int = 0,
+    settings: MeasureSettings | None = None,
+    *,
     progress: Callable[[str], None] | None = None,
-    armature: bool = False,
-    hand_mass: float = 0.0,
+    **changes: Any,
 ) -> dict[str, Any]:
     """Simulate the experiment and write the data file and its truth sidecar.
 
-    ``rate`` Hz, ``periods`` whole trajectory periods, ``torque_noise`` (N m) and
-    ``position_noise`` (rad) Gaussian standard deviations; ``friction`` adds the
-    true viscous + Coulomb friction, ``armature`` the true rotor inertia;
-    ``hand_mass`` (kg) a point mass at the tool frame that the nominal model lacks
-    (the true robot then differs from its URDF, as a real one does).
+    ``settings`` (default ``MeasureSettings()``) with ``changes`` to its fields applied.
     """
+    s = with_changes(MeasureSettings, settings, changes)
+    rate, periods, seed = s.rate, s.periods, s.seed
+    torque_noise, position_noise, with_derivatives = (s.torque_noise, s.position_noise,
+                                                      s.with_derivatives)
+    friction, armature, hand_mass = s.friction, s.armature, s.hand_mass
     say = progress or (lambda _msg: None)
     robot = resolve_robot(robot)
     trajectory, file_dict = load_trajectory(trajectory_path)

@@ -1,7 +1,7 @@
 """The HUBO arm's modified D-H table, derived from the CAD geometry (docs/design/dh.md).
 
 Frame 0 is the torso frame at the chest centre (x forward, y left, z up). The
-lengths come from the joint offsets of ``hubo_data.CHAIN``:
+lengths come from the joint offsets of ``hubo_arm.hubo.data.CHAIN``:
 
 - ``b1`` chest centre to shoulder centre (where the three shoulder axes meet), 0.2135 m;
 - ``b2`` shoulder centre to the elbow axis, 0.1820 m, and ``e`` the elbow's forward offset,
@@ -17,7 +17,7 @@ import numpy as np
 import pinocchio as pin
 
 from hubo_arm.dh import DHRow, ModifiedDH
-from hubo_arm.hubo_data import CHAIN, PALM_CENTER
+from hubo_arm.hubo.data import CHAIN, PALM_CENTER
 
 HALF_PI = np.pi / 2
 

@@ -1,7 +1,7 @@
 """Numbers from the reference paper, mapped to this project's joint order (chain order).
 
 The paper orders the HUBO joints 1 shoulder yaw, 2 shoulder pitch, 3 shoulder roll,
-4 elbow pitch, 5 elbow yaw, 6 wrist pitch; ``hubo_data.paper_to_chain`` maps them
+4 elbow pitch, 5 elbow yaw, 6 wrist pitch; ``data.paper_to_chain`` maps them
 to the physical chain order LSP, LSR, LSY, LEP, LWY, LWP.
 """
 
@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hubo_arm.hubo_data import paper_to_chain
+from hubo_arm.hubo.data import paper_to_chain
 
 # Table III: Fourier coefficients a_k, b_k (rad/s), rows k = 1..5, columns paper joints 1..6.
 TABLE3_A_PAPER = np.array([
