@@ -24,7 +24,23 @@ from identification.parameters import standard_parameter_names, standard_paramet
 from identification.urdf_reader import read_armature, revolute_urdf_text
 
 ROOT = Path(__file__).resolve().parents[1]
-HUBO_URDF = ROOT / "urdf" / "hubo_arm.urdf"
+
+
+def bundled_urdf(name: str = "hubo_arm.urdf") -> Path:
+    """A URDF shipped with the package: ``hubo_arm.urdf`` package data in an installed wheel,
+    the repository's ``urdf/`` folder in a source checkout."""
+    try:
+        from importlib.resources import files
+
+        candidate = Path(str(files("hubo_arm.urdf") / name))
+        if candidate.is_file():
+            return candidate
+    except (ModuleNotFoundError, TypeError, OSError):
+        pass
+    return ROOT / "urdf" / name
+
+
+HUBO_URDF = bundled_urdf()
 
 LOCKED_BY_DEFAULT = re.compile(r"finger|gripper|hand", re.IGNORECASE)
 # Used where a URDF gives no limit (position: +-pi). Reported in Robot.defaulted_limits.
@@ -146,6 +162,9 @@ def _resolve(name_or_path: str | Path) -> tuple[str, Path, str | None, list[str]
     """Robot name, URDF path, tool frame (or None) and package folders."""
     text = str(name_or_path)
     if text == "hubo_arm":
+        if not HUBO_URDF.is_file():
+            raise HuboArmError(f"{HUBO_URDF}: the bundled HUBO URDF is missing from the "
+                               "installation (reinstall hubo-arm)")
         return "hubo_arm", HUBO_URDF, "Body_palm", [str(HUBO_URDF.parent)]
     if text in KNOWN_ROBOTS:
         robots = example_robot_data_dir()

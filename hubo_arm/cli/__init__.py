@@ -8,14 +8,20 @@ line on stderr and exit code 2, never a traceback.
 
 from __future__ import annotations
 
-import argparse
-import importlib
-import pkgutil
-import sys
-from collections.abc import Sequence
-from typing import NoReturn
+import os
 
-from hubo_arm.cli import common
+# The command line's process: small dense problems (38-column regressors, 6x6 solves) run
+# fastest on one BLAS thread; set before anything imports numpy (hubo_arm/__init__.py).
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import argparse  # noqa: E402
+import importlib  # noqa: E402
+import pkgutil  # noqa: E402
+import sys  # noqa: E402
+from collections.abc import Sequence  # noqa: E402
+from typing import NoReturn  # noqa: E402
+
+from hubo_arm.cli import common  # noqa: E402
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -36,7 +42,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     subparsers = parser.add_subparsers(dest="command", metavar="<stage>")
     for info in sorted(pkgutil.iter_modules(__path__), key=lambda m: m.name):
-        if info.name == "common":
+        if info.name in ("common", "defaults"):
             continue
         module = importlib.import_module(f"{__name__}.{info.name}")
         register = getattr(module, "register", None)
@@ -57,6 +63,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("hubo-arm: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # The reader of stdout went away (``hubo-arm info | head``): stop quietly.
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 0
     except (ValueError, OSError, KeyError) as exc:  # HuboArmError is a ValueError
         common.fail(exc)
         return 2

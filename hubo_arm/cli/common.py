@@ -6,8 +6,6 @@ import argparse
 import sys
 from typing import Any
 
-from identification.json_file import dumps, to_jsonable  # noqa: F401 (re-exported)
-
 
 def add_robot_option(parser: argparse.ArgumentParser) -> None:
     """``--robot``: ``hubo_arm``, a URDF path or an example-robot-data name."""
@@ -67,6 +65,8 @@ class Progress:
 
 def print_json(obj: Any) -> None:
     """Print ``obj`` as JSON on stdout."""
+    from identification.json_file import dumps
+
     print(dumps(obj))
 
 

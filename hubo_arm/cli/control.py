@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from hubo_arm.cli import common
-from hubo_arm.stages.control import DEFAULT_DURATION, DEFAULT_RATE
+from hubo_arm.cli.defaults import DEFAULT_DURATION, DEFAULT_RATE
 
 
 def _pair(text: str, option: str) -> tuple[float, float]:

@@ -5,12 +5,12 @@ from __future__ import annotations
 import argparse
 
 from hubo_arm.cli import common
-from hubo_arm.stages.excite import DEFAULT_MAX_COND
-from identification.excitation import (
+from hubo_arm.cli.defaults import (
     CRITERIA,
     DEFAULT_ACCEL_LIMIT,
+    DEFAULT_ITERATIONS,
+    DEFAULT_MAX_COND,
     DEFAULT_SAMPLES,
-    default_iterations,
 )
 
 
@@ -40,7 +40,7 @@ def register(subparsers) -> None:
     parser.add_argument("--period", type=float, default=10.0,
                         help="period T = 2 pi / omega_f (s)")
     parser.add_argument("--particles", type=int, default=50, help="swarm size")
-    parser.add_argument("--iterations", type=int, default=default_iterations(),
+    parser.add_argument("--iterations", type=int, default=DEFAULT_ITERATIONS,
                         help="maximum number of swarm iterations")
     parser.add_argument("--target-cond", type=float, default=130.0,
                         help="stop once the criterion is below this (cond, cond-scaled); "

@@ -5,8 +5,7 @@ from __future__ import annotations
 import argparse
 
 from hubo_arm.cli import common
-from identification.data import DEFAULT_CUTOFF
-from identification.estimators import DEFAULT_MAX_CONDITION
+from hubo_arm.cli.defaults import DEFAULT_CUTOFF, DEFAULT_MAX_CONDITION
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

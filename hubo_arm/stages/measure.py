@@ -9,7 +9,6 @@ noise levels, and the SHA-256 of the data file it belongs to) so that
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 from collections.abc import Callable
@@ -27,6 +26,7 @@ from identification.data import ExperimentData, write_data
 from identification.fourier import load_trajectory
 from identification.measurement import JointFriction, harmonic_drive_friction, simulate_measurement
 from identification.parameters import standard_parameters
+from identification.provenance import file_sha256
 
 # Largest simulated data set: samples x joints. 3e6 values is 5e5 HUBO samples (83 min at
 # 100 Hz), a CSV of ~200 MB; identify builds a 60-78 column regressor row per value, which
@@ -72,15 +72,6 @@ def truth_path(data_path: str | os.PathLike) -> Path:
     """The truth sidecar of a data file: ``data.csv`` -> ``data.csv.truth.json``."""
     path = Path(data_path)
     return path.with_name(path.name + ".truth.json")
-
-
-def file_sha256(path: str | os.PathLike) -> str:
-    """SHA-256 hex digest of a file's bytes."""
-    digest = hashlib.sha256()
-    with open(path, "rb") as handle:
-        for chunk in iter(lambda: handle.read(1 << 20), b""):
-            digest.update(chunk)
-    return digest.hexdigest()
 
 
 def load_truth(data_path: str | os.PathLike) -> dict[str, Any] | None:

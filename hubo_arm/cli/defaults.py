@@ -1,0 +1,20 @@
+"""The library defaults that the command line shows in its help, without importing the
+library (``hubo-arm --help`` must start at once). ``tests/test_cli.py`` checks that every
+value here equals the library's own."""
+
+from __future__ import annotations
+
+# identification.excitation
+CRITERIA = ("cond", "cond-scaled", "logdet")
+DEFAULT_ACCEL_LIMIT = 10.0  # rad/s^2
+DEFAULT_SAMPLES = 200  # points of the optimisation grid
+DEFAULT_ITERATIONS = 150  # identification.excitation.default_iterations()
+# hubo_arm.stages.excite
+DEFAULT_MAX_COND = 1e8
+# identification.data
+DEFAULT_CUTOFF = 5.0  # Hz
+# identification.estimators
+DEFAULT_MAX_CONDITION = 1e4
+# hubo_arm.stages.control
+DEFAULT_DURATION = 20.0  # s
+DEFAULT_RATE = 1000.0  # Hz

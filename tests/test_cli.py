@@ -1,0 +1,75 @@
+"""The command line as a whole: it starts without the heavy libraries, and the defaults its
+help shows are the library's own."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from hubo_arm.cli import defaults
+
+HEAVY = ("matplotlib", "scipy.signal", "scipy.optimize", "meshcat", "pinocchio")
+STAGES = ("excite", "measure", "identify", "validate", "control", "export", "info", "view",
+          "pipeline")
+
+
+def modules_after(args: list[str]) -> set[str]:
+    code = ("import sys, json, contextlib, io\n"
+            "from hubo_arm.cli import main\n"
+            "with contextlib.redirect_stdout(io.StringIO()):\n"
+            "    try:\n"
+            f"        main({args!r})\n"
+            "    except SystemExit:\n"
+            "        pass\n"
+            "print(json.dumps(sorted(sys.modules)))\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=120, check=True)
+    return set(json.loads(done.stdout.strip().splitlines()[-1]))
+
+
+@pytest.mark.parametrize("args", [["--help"], *[[s, "--help"] for s in STAGES]])
+def test_help_imports_no_heavy_module(args):
+    loaded = modules_after(args)
+    assert not [m for m in HEAVY if m in loaded]
+
+
+def test_the_probe_sees_heavy_imports():
+    """The check can fail: running a stage's help after importing the stage shows them."""
+    code = "import hubo_arm.stages.identify, sys; print('scipy.optimize' in sys.modules)"
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=120, check=True)
+    assert done.stdout.strip() == "True"
+
+
+def test_help_defaults_equal_the_library_defaults():
+    from hubo_arm.stages.control import DEFAULT_DURATION, DEFAULT_RATE
+    from hubo_arm.stages.excite import DEFAULT_MAX_COND
+    from identification.data import DEFAULT_CUTOFF
+    from identification.estimators import DEFAULT_MAX_CONDITION
+    from identification.excitation import (
+        CRITERIA,
+        DEFAULT_ACCEL_LIMIT,
+        DEFAULT_SAMPLES,
+        default_iterations,
+    )
+
+    assert defaults.CRITERIA == CRITERIA
+    assert defaults.DEFAULT_ACCEL_LIMIT == DEFAULT_ACCEL_LIMIT
+    assert defaults.DEFAULT_SAMPLES == DEFAULT_SAMPLES
+    assert defaults.DEFAULT_ITERATIONS == default_iterations()
+    assert defaults.DEFAULT_MAX_COND == DEFAULT_MAX_COND
+    assert defaults.DEFAULT_CUTOFF == DEFAULT_CUTOFF
+    assert defaults.DEFAULT_MAX_CONDITION == DEFAULT_MAX_CONDITION
+    assert defaults.DEFAULT_DURATION == DEFAULT_DURATION
+    assert defaults.DEFAULT_RATE == DEFAULT_RATE
+
+
+def test_importing_hubo_arm_changes_no_environment():
+    code = ("import os; os.environ.pop('OPENBLAS_NUM_THREADS', None); import hubo_arm; "
+            "hubo_arm.load_robot; print(os.environ.get('OPENBLAS_NUM_THREADS'))")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=120, check=True)
+    assert done.stdout.strip() == "None"
