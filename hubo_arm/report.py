@@ -214,6 +214,10 @@ def _images(report: Report, folder: Path, captions: dict[str, str] | None = None
 # ----------------------------------------------------------------------------- sections
 
 
+# What the report flags (stated in the report beside each table).
+POOR_RELATIVE_STD = 50.0  # %: a base parameter whose std is above half its value
+POOR_NORMALISED_RMS = 0.2  # a joint whose torque error RMS is above 20 % of its torque RMS
+
 SETTING_UNITS = {"period": "s", "target_cond": "", "rate": "Hz", "torque_noise": "N m",
                  "position_noise": "rad", "duration": "s", "hand_mass": "kg",
                  "accel_limit": "rad/s^2", "cutoff": "Hz", "sim_rate": "Hz",
@@ -376,17 +380,29 @@ def _parameters(report: Report, root: Path, layout: dict[str, str]) -> None:
         "combination; the expression is the combination of standard parameters the value "
         "stands for (SI units: kg, kg m, kg m^2)."
     ))
-    rows = []
+    rows, poor = [], []
     for i, entry in enumerate(base, start=1):
         name = entry.get("name", "")
         true_value, value = entry.get("true_value"), entry.get("value")
         error = (value - true_value) if isinstance(true_value, (int, float)) and \
             isinstance(value, (int, float)) else None
+        relative = entry.get("relative_std_percent")
+        flag = ""
+        if not isinstance(relative, (int, float)) or relative > POOR_RELATIVE_STD:
+            flag = "poorly identified"
+            poor.append(name)
         rows.append([str(i), name, CLASS_LABELS.get(classification.get(name, ""), "-"),
                      entry.get("expression", ""), fmt(value), fmt(entry.get("std")),
-                     fmt(entry.get("relative_std_percent")), fmt(true_value), fmt(error)])
+                     fmt(relative), fmt(true_value), fmt(error), flag])
+    report.add(Para(
+        f"Flagged 'poorly identified': a relative standard deviation above "
+        f"{POOR_RELATIVE_STD:g} % (or none): {len(poor)} of {len(base)} base parameters"
+        + (f" ({', '.join(poor)}). Their values are small against their uncertainty: the "
+           "data barely see them, and a model built on them should not rely on them."
+           if poor else ".")
+    ))
     report.add(Table(["#", "name", "class", "expression", "value", "std",
-                      "relative std (%)", "true value", "error"], rows,
+                      "relative std (%)", "true value", "error", "flag"], rows,
                      anchor="base-parameters"))
     groups: dict[str, list[str]] = {key: [] for key in CLASS_LABELS}
     for name in params.get("column_names", []):
@@ -411,16 +427,28 @@ def _validation(report: Report, root: Path, layout: dict[str, str]) -> None:
         "(max error / max |measured|). The paper reports errors below 5e-7 N m on "
         "noise-free simulated data."
     ))
+    report.add(Para(
+        f"Flagged 'poor fit': a normalised RMS above {POOR_NORMALISED_RMS:g} (the error is "
+        "more than a fifth of the joint's torque). On a light wrist joint this can be "
+        "sensor noise against a small torque rather than a wrong model: compare the RMS "
+        "error with the torque noise."
+    ))
     for key, label, data, path, folder in present:
         report.add(Heading(f"On the {label}", level=3))
+
+        def flag(m: dict[str, Any]) -> str:
+            value = m.get("normalised_rms")
+            return "poor fit" if isinstance(value, (int, float)) and \
+                value > POOR_NORMALISED_RMS else ""
+
         rows = [[name, fmt(m.get("rms_error")), fmt(m.get("max_error")),
-                 fmt(m.get("normalised_rms")), fmt(m.get("relative_error"))]
+                 fmt(m.get("normalised_rms")), fmt(m.get("relative_error")), flag(m)]
                 for name, m in [*data.get("joints", {}).items(), ("all", data.get("overall",
                                                                                  {}))]]
         report.add(Para(f"`{path}`: {data.get('n_samples')} samples of "
                         f"`{_rel(root, Path(data['data'])) if data.get('data') else '-'}`."))
         report.add(Table(["joint", "RMS error (N m)", "max error (N m)", "normalised RMS",
-                          "relative error"], rows, anchor=f"validation-{key}"))
+                          "relative error", "flag"], rows, anchor=f"validation-{key}"))
         figures = ("Fig. 4", "Fig. 5") if key == "fit" else ("Fig. 6", "Fig. 7")
         _images(report, root / folder, {
             "torque.png": f"Measured and estimated torque (paper {figures[0]})",
@@ -521,15 +549,57 @@ def _export(report: Report, root: Path, layout: dict[str, str],
         f"{fmt(summary.get('reload_relative_difference'))} (relative)."
     ))
     joints = physical.get("joint_names", [])
+    nominal = _nominal_links(manifest.get("robot"), joints)
     rows = []
     for i, link in enumerate(physical.get("links") or []):
         joint = joints[i] if i < len(joints) else str(link.get("link"))
         com = link.get("com") or []
-        rows.append([joint, fmt(link.get("mass")), ", ".join(fmt(c) for c in com),
-                     fmt(link.get("consistent"))])
+        mass, com_nominal = nominal[i] if i < len(nominal) else (None, [])
+        rows.append([joint, fmt(mass), fmt(link.get("mass")),
+                     ", ".join(fmt(c) for c in com_nominal) or "-",
+                     ", ".join(fmt(c) for c in com), fmt(link.get("consistent"))])
     if rows:
-        report.add(Table(["joint (link it moves)", "mass (kg)", "CoM x, y, z (m)",
+        report.add(Para("Nominal (the URDF) beside identified: a mass that grew is what "
+                        "the URDF lacks, such as a hand at the wrist."))
+        report.add(Table(["joint (link it moves)", "nominal mass (kg)", "mass (kg)",
+                          "nominal CoM x, y, z (m)", "CoM x, y, z (m)",
                           "physically consistent"], rows, anchor="export"))
+
+
+def _nominal_links(robot_name: Any, joints: list[str]) -> list[tuple[float, list[float]]]:
+    """Mass (kg) and CoM (m, joint frame) of each moving link in the robot's URDF, or []."""
+    if not isinstance(robot_name, str) or not joints:
+        return []
+    try:
+        from hubo_arm.robot import load_robot
+
+        model = load_robot(robot_name, joints=list(joints)).model
+    except (ValueError, OSError):
+        return []
+    return [(float(model.inertias[j].mass), [float(c) for c in model.inertias[j].lever])
+            for j in range(1, model.njoints)]
+
+
+def _provenance(report: Report, root: Path, layout: dict[str, str]) -> None:
+    """A warning for every stage file whose recorded inputs changed since it was written."""
+    from identification.provenance import stale_inputs
+
+    rows = []
+    for rel in layout.values():
+        path = root / rel
+        if path.suffix != ".json" or not path.is_file():
+            continue
+        data = read_json(path)
+        if isinstance(data, dict):
+            stale = stale_inputs(data.get("inputs"), base=root)
+            if stale:
+                rows.append([f"`{rel}`", ", ".join(f"`{s}`" for s in stale)])
+    if rows:
+        report.add(Heading("Warning: files that no longer belong together"))
+        report.add(Para("These files record inputs that changed or vanished after they were "
+                        "written (a stage was re-run, or its files edited): their numbers may "
+                        "mix runs. Re-run the pipeline into a fresh folder."))
+        report.add(Table(["file", "changed inputs"], rows, anchor="stale-files"))
 
 
 def _viewer(report: Report, root: Path, layout: dict[str, str]) -> None:
@@ -565,6 +635,7 @@ def build_report(out_dir: str | os.PathLike) -> Report:
     report = Report(root)
     report.add(Heading(f"hubo-arm run report: {manifest.get('robot')}", level=1))
     _overview(report, manifest)
+    _provenance(report, root, layout)
     _key_results(report, root, layout)
     _excitation(report, root, layout)
     _parameters(report, root, layout)

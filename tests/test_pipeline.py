@@ -15,7 +15,7 @@ import pytest
 
 from hubo_arm.cli import main
 from hubo_arm.pipeline import LAYOUT, run_pipeline
-from hubo_arm.report import CLASS_LABELS
+from hubo_arm.report import CLASS_LABELS, POOR_NORMALISED_RMS, POOR_RELATIVE_STD
 from hubo_arm.viewer import unpack_commands
 
 REL = 1e-5  # the report prints 6 significant digits
@@ -220,6 +220,9 @@ def test_report_base_parameters_come_from_params_json(run):
                            ("relative std (%)", "relative_std_percent"),
                            ("true value", "true_value")):
             assert close(row[col[key]], entry[field]), (entry["name"], key)
+        poor = entry["relative_std_percent"] is None or \
+            entry["relative_std_percent"] > POOR_RELATIVE_STD
+        assert row[header.index("flag")] == ("poorly identified" if poor else "")
     groups = md_tables((out / LAYOUT["report_md"]).read_text())["classification"]
     for label, count, columns in groups[1:]:
         key = next(k for k, v in CLASS_LABELS.items() if v == label)
@@ -237,13 +240,15 @@ def test_report_validation_errors_come_from_the_validation_reports(run):
         report = load(out, key)
         rows = tables[anchor]
         assert rows[0] == ["joint", "RMS error (N m)", "max error (N m)", "normalised RMS",
-                           "relative error"]
-        for joint, rms, peak, nrms, rel in rows[1:]:
+                           "relative error", "flag"]
+        for joint, rms, peak, nrms, rel, flag in rows[1:]:
             metrics = report["overall"] if joint == "all" else report["joints"][joint]
             assert close(rms, metrics["rms_error"])
             assert close(peak, metrics["max_error"])
             assert close(nrms, metrics["normalised_rms"])
             assert close(rel, metrics["relative_error"])
+            assert flag == ("poor fit" if metrics["normalised_rms"] > POOR_NORMALISED_RMS
+                            else "")
         assert len(rows) == len(report["joints"]) + 2
 
 
@@ -372,5 +377,28 @@ def test_exported_urdf_holds_the_reported_physical_estimate(run, hubo):
     assert masses == pytest.approx([link["mass"] for link in physical["links"]], rel=1e-9)
     rows = md_tables((out / LAYOUT["report_md"]).read_text())["export"]
     assert [r[0] for r in rows[1:]] == hubo.joint_names
-    for row, mass in zip(rows[1:], masses, strict=True):
-        assert close(row[1], mass)
+    nominal = [hubo.model.inertias[hubo.model.getJointId(j)].mass for j in hubo.joint_names]
+    for row, mass, mass_nominal in zip(rows[1:], masses, nominal, strict=True):
+        assert close(row[1], mass_nominal)
+        assert close(row[2], mass)
+
+
+def test_report_warns_about_files_whose_inputs_changed(run, tmp_path):
+    import shutil
+
+    from hubo_arm.report import write_report
+    from identification.provenance import inputs_record
+
+    out, _, _ = run
+    copy = tmp_path / "run"
+    shutil.copytree(out, copy)
+    params_path = copy / LAYOUT["params"]
+    params = json.loads(params_path.read_text())
+    params["inputs"] = inputs_record([copy / LAYOUT["excitation_data"]])
+    params_path.write_text(json.dumps(params))
+    assert "stale-files" not in md_tables(write_report(copy)[0].read_text())
+    data = copy / LAYOUT["excitation_data"]
+    data.write_text(data.read_text() + "\n")  # the data changed after identification
+    tables = md_tables(write_report(copy)[0].read_text())
+    assert tables["stale-files"][1:] == [[f"`{LAYOUT['params']}`",
+                                          f"`{copy / LAYOUT['excitation_data']}`"]]

@@ -70,6 +70,7 @@ def run(args: argparse.Namespace) -> int:
 
     if not args.speed > 0:
         raise ValueError(f"--speed must be positive, got {args.speed}")
+    progress = common.Progress(args)
     robot = load_robot(robot_named_by(args), joints=common.joints_arg(args))
     if args.trajectory:
         t, q = viewer.trajectory_samples(args.trajectory, robot)
@@ -77,7 +78,7 @@ def run(args: argparse.Namespace) -> int:
     else:
         t, q = viewer.run_samples(args.run, robot)
         source = args.run
-    progress = common.Progress(args)
+    progress(f"view: {robot.name}, {len(t)} frames of {source}")
     if args.html:
         progress(f"view: writing {args.html} ({t[-1] - t[0]:.2f} s of motion at {args.speed:g}x)")
         path = viewer.export_html(robot, t, q, args.html, speed=args.speed,

@@ -34,12 +34,12 @@ def _names(run: Mapping[str, Any], joint_names: Sequence[str] | None) -> list[st
 
 def plot_tracking(run: Mapping[str, Any], path: str | os.PathLike,
                   joint_names: Sequence[str] | None = None) -> Path:
-    """Actual (solid) and desired (dashed) joint positions, deg, per joint."""
+    """Actual (solid) and desired (dashed) joint positions, rad, per joint."""
     names = _names(run, joint_names)
     t = np.asarray(run["t"])
     fig, axes = joint_grid(names, "Joint tracking: actual (solid) and desired (dashed)",
-                           "angle (deg)")
-    q, q_d = np.degrees(run["q"]), np.degrees(run["q_d"])
+                           "angle (rad)")
+    q, q_d = np.asarray(run["q"]), np.asarray(run["q_d"])
     for j, ax in enumerate(axes):
         ax.plot(t, q[:, j], color="C0", lw=1.2, label="actual")
         ax.plot(t, q_d[:, j], color="C1", lw=1.0, ls="--", label="desired")
@@ -50,11 +50,11 @@ def plot_tracking(run: Mapping[str, Any], path: str | os.PathLike,
 
 def plot_tracking_error(run: Mapping[str, Any], path: str | os.PathLike,
                         joint_names: Sequence[str] | None = None) -> Path:
-    """Tracking error q - q_d, deg, per joint."""
+    """Tracking error q - q_d, rad, per joint (the unit of the report's tables)."""
     names = _names(run, joint_names)
     t = np.asarray(run["t"])
-    e = np.degrees(np.asarray(run["q"]) - np.asarray(run["q_d"]))
-    fig, axes = joint_grid(names, "Tracking error q - q_d", "error (deg)")
+    e = np.asarray(run["q"]) - np.asarray(run["q_d"])
+    fig, axes = joint_grid(names, "Tracking error q - q_d", "error (rad)")
     for j, ax in enumerate(axes):
         ax.plot(t, e[:, j], color="C3", lw=1.0)
         ax.axhline(0.0, color="k", lw=0.5)
@@ -78,29 +78,41 @@ def plot_torques(run: Mapping[str, Any], path: str | os.PathLike,
     return Path(path)
 
 
+PARAMETER_KINDS = (("mass", (0,), "kg"), ("first moments m c", (1, 2, 3), "kg m"),
+                   ("inertia about the joint frame", (4, 5, 6, 7, 8, 9), "kg m^2"))
+FIELDS = ("m", "mx", "my", "mz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")
+
+
 def plot_parameters(run: Mapping[str, Any], path: str | os.PathLike,
                     joint_names: Sequence[str] | None = None) -> Path:
-    """Change of each adapted parameter since t = 0, one subplot per link (standard
-    coordinates) or one for all (base coordinates)."""
+    """Change of each adapted parameter since t = 0: one panel per kind of parameter (mass
+    kg, first moments kg m, inertias kg m^2) with every link's in standard coordinates; one
+    panel for all in base coordinates (each in the unit of its leading column)."""
     names = _names(run, joint_names)
     t = np.asarray(run["t"])
     theta = np.asarray(run["theta_hat"])
     change = theta - theta[0]
     n = len(names)
     if theta.shape[1] == 10 * n:
-        fig, axes = joint_grid([f"link {j + 1} ({name})" for j, name in enumerate(names)],
-                               "Parameter estimates: theta_hat(t) - theta_hat(0)",
-                               "change (SI)")
-        fields = ("m", "mx", "my", "mz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")
-        for j, ax in enumerate(axes):
-            for k in range(10):
-                ax.plot(t, change[:, 10 * j + k], lw=0.9, label=fields[k])
-        axes[0].legend(loc="upper left", fontsize=7, ncol=5)
+        fig, axes = plt.subplots(len(PARAMETER_KINDS), 1, figsize=(11, 8.5), sharex=True)
+        for ax, (kind, offsets, unit) in zip(axes, PARAMETER_KINDS, strict=True):
+            for j in range(n):
+                for k in offsets:
+                    ax.plot(t, change[:, 10 * j + k], lw=0.9, color=f"C{j % 10}",
+                            alpha=0.9 if k == offsets[0] else 0.6,
+                            label=names[j] if k == offsets[0] else None)
+            ax.set_title(f"{kind} ({', '.join(FIELDS[k] for k in offsets)} of every link)",
+                         fontsize=9)
+            ax.set_ylabel(f"change ({unit})")
+            ax.grid(True, alpha=0.3)
+        axes[0].legend(loc="upper left", fontsize=7, ncol=min(n, 7), title="link moved by")
+        axes[-1].set_xlabel("time (s)")
+        fig.suptitle("Parameter estimates: theta_hat(t) - theta_hat(0)")
     else:
         fig, ax = plt.subplots(figsize=(11, 4))
         ax.plot(t, change, lw=0.8)
         ax.set_xlabel("time (s)")
-        ax.set_ylabel("change (SI)")
+        ax.set_ylabel("change (unit of each base parameter)")
         ax.grid(True, alpha=0.3)
         fig.suptitle(f"Base parameter estimates ({theta.shape[1]}): theta_hat(t) - theta_hat(0)")
     save_figure(fig, path)
@@ -135,15 +147,15 @@ def plot_torque_comparison(runs: Mapping[str, Mapping[str, Any]], path: str | os
 
 def plot_error_comparison(runs: Mapping[str, Mapping[str, Any]], path: str | os.PathLike,
                           joint_names: Sequence[str] | None = None) -> Path:
-    """Tracking errors (deg) of several runs overlaid per joint."""
+    """Tracking errors (rad) of several runs overlaid per joint."""
     if not runs:
         raise ValueError("plot_error_comparison: no runs given")
     first = next(iter(runs.values()))
     names = _names(first, joint_names)
-    fig, axes = joint_grid(names, "Tracking error: " + " vs ".join(runs), "error (deg)")
+    fig, axes = joint_grid(names, "Tracking error: " + " vs ".join(runs), "error (rad)")
     for k, (label, run) in enumerate(runs.items()):
         t = np.asarray(run["t"])
-        e = np.degrees(np.asarray(run["q"]) - np.asarray(run["q_d"]))
+        e = np.asarray(run["q"]) - np.asarray(run["q_d"])
         for j, ax in enumerate(axes):
             ax.plot(t, e[:, j], color=f"C{k}", lw=0.9, alpha=0.85, label=label)
     axes[0].legend(loc="upper right", fontsize=8)

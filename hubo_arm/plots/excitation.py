@@ -1,24 +1,65 @@
-"""Excitation figure: joint positions with their limits (paper Fig. 3) and swarm convergence."""
+"""Excitation figure: each joint's position, velocity, acceleration and nominal torque
+against its limits (paper Fig. 3 shows the positions), and the swarm convergence."""
 
 from __future__ import annotations
 
-import math
 import os
 from collections.abc import Sequence
 
 import matplotlib.pyplot as plt
 import numpy as np
+import pinocchio as pin
 from matplotlib.ticker import FormatStrFormatter, MaxNLocator
 
 from hubo_arm.plots import save_figure
+from identification.excitation import ExcitationLimits
 from identification.fourier import FourierTrajectory
+
+QUANTITIES = (("q", "position", "rad"), ("qd", "velocity", "rad/s"),
+              ("qdd", "acceleration", "rad/s^2"), ("tau", "torque (nominal model)", "N m"))
+
+
+def _signals(model: pin.Model, trajectory: FourierTrajectory, t: np.ndarray) -> dict:
+    q, qd, qdd = trajectory.evaluate(t)
+    data = model.createData()
+    tau = np.array([pin.rnea(model, data, q[i], qd[i], qdd[i]) for i in range(len(t))])
+    return {"q": q, "qd": qd, "qdd": qdd, "tau": tau}
+
+
+def _bounds(limits: ExcitationLimits, key: str, j: int) -> tuple[float, float]:
+    if key == "q":
+        return float(limits.q_lower[j]), float(limits.q_upper[j])
+    value = float({"qd": limits.v_max, "qdd": limits.a_max, "tau": limits.tau_max}[key][j])
+    return -value, value
+
+
+def _history_panel(ax, history: Sequence[float | None], criterion: str,
+                   target: float | None) -> None:
+    values = np.array([np.nan if v is None else float(v) for v in history], dtype=float)
+    values[~np.isfinite(values)] = np.nan
+    ax.plot(np.arange(len(values)), values, color="C0", lw=1.4, marker=".", ms=3,
+            label=f"best {criterion}")
+    ax.set_xlim(-0.5, max(len(values) - 1, 1) + 0.5)  # whole iterations, even for one
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+    if np.nanmin(values) > 0:
+        ax.set_yscale("log")
+        ax.yaxis.set_major_formatter(FormatStrFormatter("%g"))
+        ax.yaxis.set_minor_formatter(FormatStrFormatter("%g"))
+        ax.tick_params(axis="y", which="minor", labelsize=7)
+    if target is not None:
+        ax.axhline(target, color="C3", ls="--", lw=1.0, label=f"target {target:g}")
+    ax.set_xlabel("swarm iteration")
+    ax.set_ylabel(f"best {criterion} (feasible)")
+    ax.set_title("Particle swarm convergence", fontsize=10)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
 
 
 def plot_excitation(
+    model: pin.Model,
     trajectory: FourierTrajectory,
     joint_names: Sequence[str],
-    q_lower: np.ndarray,
-    q_upper: np.ndarray,
+    limits: ExcitationLimits,
     history: Sequence[float | None],
     path: str | os.PathLike,
     criterion: str = "cond",
@@ -27,58 +68,41 @@ def plot_excitation(
     reference: FourierTrajectory | None = None,
     reference_label: str = "paper Table III",
 ) -> None:
-    """One subplot per joint (position in rad, limits dashed), then the best criterion per
-    swarm iteration (log scale when positive). Written atomically as PNG."""
+    """One row per joint: position (rad), velocity (rad/s), acceleration (rad/s^2) and the
+    nominal model's torque (N m), each with its limits dashed; then the best criterion per
+    swarm iteration (log scale when positive), only when there is a swarm history.
+    Written atomically as PNG."""
     n = len(joint_names)
-    cols = 2 if n > 1 else 1
-    rows = math.ceil(n / cols)
-    fig = plt.figure(figsize=(11, 2.2 * rows + 3.0))
-    grid = fig.add_gridspec(rows + 1, cols, height_ratios=[1.0] * rows + [1.3])
-    t = np.linspace(0.0, trajectory.period, 2001)
-    q, _, _ = trajectory.evaluate(t)
-    q_ref = reference.evaluate(t)[0] if reference is not None else None
+    has_history = any(v is not None and np.isfinite(float(v)) for v in history)
+    rows = n + (1 if has_history else 0)
+    fig = plt.figure(figsize=(14, 1.9 * n + (2.6 if has_history else 0.6)))
+    grid = fig.add_gridspec(rows, 4, height_ratios=[1.0] * n + ([1.4] if has_history else []))
+    t = np.linspace(0.0, trajectory.period, 1001)
+    signals = _signals(model, trajectory, t)
+    ref = _signals(model, reference, t) if reference is not None else None
     for j, name in enumerate(joint_names):
-        ax = fig.add_subplot(grid[j // cols, j % cols])
-        ax.plot(t, q[:, j], color="C0", lw=1.4, label="trajectory")
-        if q_ref is not None:
-            ax.plot(t, q_ref[:, j], color="C2", lw=1.0, alpha=0.8, label=reference_label)
-        ax.axhline(q_lower[j], color="C3", ls="--", lw=1.0, label="limits")
-        ax.axhline(q_upper[j], color="C3", ls="--", lw=1.0)
-        span = q_upper[j] - q_lower[j]
-        ax.set_ylim(q_lower[j] - 0.08 * span, q_upper[j] + 0.08 * span)
-        ax.set_title(name, fontsize=10)
-        ax.set_ylabel("q (rad)")
-        ax.grid(True, alpha=0.3)
-        if j // cols == rows - 1 or j + cols >= n:
-            ax.set_xlabel("time (s)")
-        if j == 0:
-            handles, labels = ax.get_legend_handles_labels()
-            fig.legend(handles, labels, fontsize=8, loc="upper right", ncol=len(labels))
-    ax = fig.add_subplot(grid[rows, :])
-    values = np.array([np.nan if v is None else float(v) for v in history], dtype=float)
-    values[~np.isfinite(values)] = np.nan
-    if np.any(np.isfinite(values)):
-        ax.plot(np.arange(len(values)), values, color="C0", lw=1.4, marker=".", ms=3,
-                label=f"best {criterion}")
-        ax.set_xlim(-0.5, max(len(values) - 1, 1) + 0.5)  # whole iterations, even for one
-        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
-        if np.nanmin(values) > 0:
-            ax.set_yscale("log")
-            ax.yaxis.set_major_formatter(FormatStrFormatter("%g"))
-            ax.yaxis.set_minor_formatter(FormatStrFormatter("%g"))
-            ax.tick_params(axis="y", which="minor", labelsize=7)
-    else:
-        ax.text(0.5, 0.5, "no swarm history (built-in trajectory)", ha="center",
-                va="center", transform=ax.transAxes)
-        ax.set_xticks([])
-        ax.set_yticks([])
-    if target is not None and np.any(np.isfinite(values)):
-        ax.axhline(target, color="C3", ls="--", lw=1.0, label=f"target {target:g}")
-    ax.set_xlabel("swarm iteration")
-    ax.set_ylabel(f"best {criterion} (feasible)")
-    ax.set_title("Particle swarm convergence", fontsize=10)
-    ax.grid(True, which="both", alpha=0.3)
-    if ax.get_legend_handles_labels()[0]:
-        ax.legend(fontsize=8)
+        for c, (key, label, unit) in enumerate(QUANTITIES):
+            ax = fig.add_subplot(grid[j, c])
+            ax.plot(t, signals[key][:, j], color="C0", lw=1.3, label="trajectory")
+            if ref is not None:
+                ax.plot(t, ref[key][:, j], color="C2", lw=0.9, alpha=0.8, label=reference_label)
+            low, high = _bounds(limits, key, j)
+            ax.axhline(low, color="C3", ls="--", lw=1.0, label="limits")
+            ax.axhline(high, color="C3", ls="--", lw=1.0)
+            span = high - low
+            ax.set_ylim(low - 0.08 * span, high + 0.08 * span)
+            peak = np.max(np.abs(signals[key][:, j])) if key != "q" else None
+            used = "" if peak is None else f", peak {100 * peak / high:.0f} % of limit"
+            ax.set_title(f"{name} {label}{used}", fontsize=8)
+            ax.set_ylabel(unit, fontsize=8)
+            ax.tick_params(labelsize=7)
+            ax.grid(True, alpha=0.3)
+            if j == n - 1:
+                ax.set_xlabel("time (s)", fontsize=8)
+            if j == 0 and c == 0:
+                handles, labels = ax.get_legend_handles_labels()
+                fig.legend(handles, labels, fontsize=8, loc="upper right", ncol=len(labels))
+    if has_history:
+        _history_panel(fig.add_subplot(grid[n, :]), history, criterion, target)
     fig.suptitle(title)
     save_figure(fig, path)

@@ -19,11 +19,14 @@ def torque_fit_figure(
     joint_names: Sequence[str],
     title: str = "Measured and estimated joint torque",
 ) -> Figure:
-    """One subplot per joint: measured torque (dotted) and estimated torque (solid), N m."""
+    """One subplot per joint: measured torque (light dots, underneath) and estimated torque
+    (solid line on top), N m, so that both stay visible where they overlap."""
     fig, axes = joint_grid(joint_names, title, "torque (N m)")
     for j, ax in enumerate(axes):
-        ax.plot(t, estimated[:, j], "-", color="tab:blue", lw=1.4, label="estimated")
-        ax.plot(t, measured[:, j], ":", color="tab:red", lw=1.6, label="measured")
+        ax.plot(t, measured[:, j], ".", color="tab:red", ms=2.0, alpha=0.35, zorder=1,
+                label="measured")
+        ax.plot(t, estimated[:, j], "-", color="tab:blue", lw=1.3, zorder=2,
+                label="estimated")
     axes[0].legend(loc="upper right", fontsize=8)
     return fig
 

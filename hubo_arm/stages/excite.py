@@ -387,7 +387,7 @@ def run_excite(
         reference = table3_trajectory(robot) if table3 is not None and preset is None else None
         title = (f"{robot.name}: {'paper Table III' if preset else 'optimised'} excitation "
                  f"trajectory, {criterion} = {value:.4g}")
-        plot_excitation(trajectory, robot.joint_names, limits.q_lower, limits.q_upper,
+        plot_excitation(robot.model, trajectory, robot.joint_names, limits,
                         _jsonable_history(run["history"]), png_path, criterion=criterion,
                         target=target, title=title, reference=reference)
     say(f"excite: wrote {out_path}" + (f" and {png_path}" if plot else ""))

@@ -76,11 +76,15 @@ def run_validate(
         targets += [check_output_path(fit_path), check_output_path(error_path)]
     if len(set(targets)) < len(targets):
         raise HuboArmError(f"{out_path}: the report would overwrite a plot of {plot_dir}")
+    say(f"validate: {robot.name}, parameters of {params_path} (method "
+        f"{params.method or '?'}), reading {data_path}")
     data = read_data(data_path, robot.joint_names)
     cutoff = params.raw.get("cutoff") or DEFAULT_CUTOFF
     if isinstance(cutoff, bool) or not isinstance(cutoff, (int, float)):
         raise HuboArmError(f"{params_path}: 'cutoff' must be a number of Hz, got {cutoff!r}")
     prepared = prepare(data, cutoff=cutoff, decimate=1)
+    say(f"validate: predicting the torques of {prepared.n_samples} samples "
+        f"({prepared.derivatives} derivatives)")
     w = observation_matrix(robot.model, robot.data, prepared.q, prepared.dq, prepared.ddq, columns)
     predicted = (w @ theta).reshape(prepared.n_samples, robot.nv)
     measured = prepared.tau_measured
@@ -104,6 +108,7 @@ def run_validate(
     if plot_dir is not None:
         from hubo_arm.plots.identification import figure_png, torque_error_figure, torque_fit_figure
 
+        say(f"validate: drawing {fit_path.name} and {error_path.name}")
         # Rendered before any file is written: a plotting failure leaves nothing behind.
         name = Path(data_path).name
         fit_png = figure_png(torque_fit_figure(
