@@ -198,16 +198,34 @@ def test_view_cli_writes_html_and_reports_bad_input(hubo, tmp_path, capsys):
 # ----------------------------------------------------------------------------- browser
 
 
+# Chromium's start and the page's scripts slow down with the machine's load (70 s seen at a
+# load average of 10 on 2 cores): a generous bound per try, and a second try with a fresh
+# profile if the first one hangs. Whatever the load, the picture must still show the arm.
+SCREENSHOT_TIMEOUT = 300.0  # s
+SCREENSHOT_TRIES = 2
+
+
 def screenshot(url: str, folder: Path, name: str) -> np.ndarray:
     """Headless Chromium's 800 x 600 screenshot of ``url`` as RGB floats in [0, 1]."""
     png = folder / f"{name}.png"
-    command = [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
-               "--no-first-run", "--disable-background-networking",
-               "--disable-component-update", "--disable-sync",
-               f"--user-data-dir={folder / ('chromium-' + name)}", f"--screenshot={png}",
-               "--window-size=800,600", "--virtual-time-budget=4000", url]
-    result = subprocess.run(command, capture_output=True, text=True, timeout=120)
-    assert png.is_file(), result.stderr[-2000:]
+    stderr = ""
+    for attempt in range(SCREENSHOT_TRIES):
+        command = [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
+                   "--no-first-run", "--disable-background-networking",
+                   "--disable-component-update", "--disable-sync",
+                   f"--user-data-dir={folder / f'chromium-{name}-{attempt}'}",
+                   f"--screenshot={png}", "--window-size=800,600",
+                   "--virtual-time-budget=4000", url]
+        try:
+            result = subprocess.run(command, capture_output=True, text=True,
+                                    timeout=SCREENSHOT_TIMEOUT)
+            stderr = result.stderr
+        except subprocess.TimeoutExpired as exc:
+            stderr = f"timed out after {exc.timeout} s"
+            continue
+        if png.is_file():
+            break
+    assert png.is_file(), stderr[-2000:]
     return mpimg.imread(png)[..., :3]
 
 
@@ -269,7 +287,8 @@ def test_live_viewer_shows_the_arm_in_chromium(hubo, hubo_page, empty_screenshot
 
     def serve() -> None:
         try:
-            viewer.serve(hubo, t, q, duration=60.0, on_url=urls.put, out=lambda _m: None,
+            viewer.serve(hubo, t, q, duration=2 * SCREENSHOT_TIMEOUT * SCREENSHOT_TRIES,
+                         on_url=urls.put, out=lambda _m: None,
                          stop=stop)
         except BaseException as exc:  # noqa: BLE001 - reported by the test below
             errors.append(exc)
@@ -278,7 +297,7 @@ def test_live_viewer_shows_the_arm_in_chromium(hubo, hubo_page, empty_screenshot
     thread = threading.Thread(target=serve, daemon=True)
     thread.start()
     try:
-        url = urls.get(timeout=60)
+        url = urls.get(timeout=SCREENSHOT_TIMEOUT)
         assert not errors, errors
         assert url.startswith("http://127.0.0.1:")
         image = screenshot(url, tmp_path, "live")
