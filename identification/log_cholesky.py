@@ -18,7 +18,9 @@ U with positive diagonal; writing (Rucker and Wensing 2022)
 gives the log-Cholesky parameters ``eta = [alpha, d1, d2, d3, s12, s23, s13, t1, t2, t3]``
 (Pinocchio's order): any real eta is a consistent inertia, and every consistent
 inertia has exactly one eta. The forward map and its Jacobian are Pinocchio's
-``LogCholeskyParameters``; the inverse map is written here.
+``LogCholeskyParameters``; the inverse map is written here. (The physical estimate
+itself is solved in the standard parameters, ``physical_problem``; these maps serve to
+build and perturb consistent links.)
 """
 
 from __future__ import annotations
@@ -205,69 +207,6 @@ def nearest_consistent(theta10: np.ndarray, relative_floor: float = 1e-6) -> np.
     floor = max(relative_floor * float(np.max(np.abs(values))), 1e-12)
     clipped = (vectors * np.maximum(values, floor)) @ vectors.T
     return dynamic_parameters_from_pseudo_inertia(0.5 * (clipped + clipped.T))
-
-
-# Entropic (log-det Bregman) divergence of pseudo-inertias, as least-squares residuals.
-
-_OFF_DIAGONAL = ((0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3))
-_SERIES_LIMIT = 1e-4
-
-
-def upper_factor(eta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """U with ``U U^T = pseudo_inertia(to_dynamic_parameters(eta))`` and dU/d eta (10, 4, 4)."""
-    alpha, d1, d2, d3, s12, s23, s13, t1, t2, t3 = np.asarray(eta, dtype=float)
-    scale = np.exp(alpha)
-    u = scale * np.array(
-        [
-            [np.exp(d1), s12, s13, t1],
-            [0.0, np.exp(d2), s23, t2],
-            [0.0, 0.0, np.exp(d3), t3],
-            [0.0, 0.0, 0.0, 1.0],
-        ]
-    )
-    du = np.zeros((N_LINK, 4, 4))
-    du[0] = u
-    for p, i in ((1, 0), (2, 1), (3, 2)):
-        du[p, i, i] = u[i, i]
-    for p, (i, j) in ((4, (0, 1)), (5, (1, 2)), (6, (0, 2)), (7, (0, 3)), (8, (1, 3)), (9, (2, 3))):
-        du[p, i, j] = scale
-    return u, du
-
-
-def _signed_root(x: float) -> tuple[float, float]:
-    """``g(x) = sign(x) sqrt(exp(2 x) - 1 - 2 x)`` and ``g'(x)`` (smooth through 0)."""
-    if abs(x) < _SERIES_LIMIT:
-        # exp(2x) - 1 - 2x = 2 x^2 (1 + 2x/3 + x^2/3 + ...)
-        g = np.sqrt(2.0) * x * (1.0 + x / 3.0 + x * x / 9.0)
-        dg = np.sqrt(2.0) * (1.0 + 2.0 * x / 3.0 + x * x / 3.0)
-        return float(g), float(dg)
-    f = np.expm1(2.0 * x) - 2.0 * x
-    g = np.copysign(np.sqrt(f), x)
-    return float(g), float(np.expm1(2.0 * x) / g)
-
-
-def divergence_residuals(eta: np.ndarray, u_ref_inv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Residuals r (10,) with ``||r||^2 = D(J || J_ref)`` and their Jacobian d r / d eta.
-
-    ``D(J || J_ref) = tr(J_ref^-1 J) - log det(J_ref^-1 J) - 4`` is the log-det (entropic)
-    divergence of pseudo-inertias: zero only at J = J_ref, convex in J, infinite on the
-    boundary of the consistent set, dimensionless and invariant to the choice of frame
-    and units. With ``V = U_ref^-1 U`` (upper triangular),
-    ``D = sum_i (V_ii^2 - 1 - 2 log V_ii) + sum_{i<j} V_ij^2``; ``u_ref_inv`` is U_ref^-1.
-    """
-    u, du = upper_factor(eta)
-    v = u_ref_inv @ u
-    dv = np.einsum("ik,pkj->pij", u_ref_inv, du)
-    r = np.empty(N_LINK)
-    jac = np.empty((N_LINK, N_LINK))
-    for i in range(4):
-        g, dg = _signed_root(float(np.log(v[i, i])))
-        r[i] = g
-        jac[i] = dg * dv[:, i, i] / v[i, i]
-    for row, (i, j) in enumerate(_OFF_DIAGONAL, start=4):
-        r[row] = v[i, j]
-        jac[row] = dv[:, i, j]
-    return r, jac
 
 
 def log_det_divergence(theta10: np.ndarray, theta10_ref: np.ndarray) -> float:

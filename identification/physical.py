@@ -1,40 +1,28 @@
 """Physically consistent estimate of the full parameter vector (``--method physical``).
 
-Least squares on the observation matrix, solved in the log-Cholesky parametrisation
-(``log_cholesky``): every link has mass > 0 and a positive-definite pseudo-inertia by
-construction. Friction coefficients and rotor inertias are kept non-negative by
-bounds. The data fix only the base parameters; a prior toward the nominal (CAD)
-parameters fixes the rest and keeps the estimate close to the design.
+Every link of the estimate has mass > 0 and a positive-definite pseudo-inertia (the
+log-Cholesky parametrisation, ``log_cholesky``); friction and rotor inertia are >= 0.
+The data fix only the base parameters, and some of those only weakly; a prior toward
+the nominal (CAD) parameters fixes the rest. The two are kept apart:
 
-Cost (dimensionless), minimised with ``scipy.optimize.least_squares`` (dogbox, analytic
-Jacobian ``W @ d theta / d eta`` by the chain rule)::
+1. *Fit first.* The estimate fits the data as well as physical consistency allows: its
+   residual exceeds the best consistent fit's by at most ``FIT_TOLERANCE`` noise
+   variances (``physical_problem``: chi-square units, the noise estimated from the OLS
+   residual). When the OLS base estimate belongs to some consistent robot, the best
+   consistent fit *is* the OLS fit, so the estimate predicts torques like OLS.
+2. *Prior second.* Among the consistent estimates that fit that well, it is the one
+   closest to the prior (log-det divergence per link): the prior decides only what the
+   data do not, the regressor's null space and its weakly excited directions.
 
-    ||sqrt(w) (W theta - tau)||^2 / E_ols
-      + prior_weight / n * sum_links [ D(J_k || J0_k) + sum_extras ((x_i - x0_i) / s_i)^2 ]
-
-- ``E_ols`` is the residual energy of the unconstrained least-squares fit (OLS on the
-  same columns), so the data term is 1 at the OLS fit and its excess is the relative
-  price paid for consistency and for the prior. This is the noise level: like a
-  chi-square, the prior's influence shrinks as the data get cleaner or more numerous,
-  and ``prior_weight`` means the same on any robot and in any torque units. On
-  noise-free data ``E_ols`` is floored at ``RESIDUAL_FLOOR`` times ``||sqrt(w) tau||^2``,
-  so the prior is then negligible (the estimate's base projection equals OLS's) yet still
-  fixes the unidentifiable directions. The default 0.1 comes from the benchmark
-  (docs/benchmarks/physical.md): with the right columns it gave the smallest held-out
-  torque error at every noise level tried.
-- ``D(J || J0) = tr(J0^-1 J) - log det(J0^-1 J) - 4`` is the log-det (entropic)
-  divergence of the link's pseudo-inertia from the nominal one: dimensionless,
-  independent of frames and units, infinite on the boundary of the consistent set,
-  and convex in the standard parameters, so the whole cost is strictly convex in
-  theta and the log-Cholesky solve has no spurious local minimum. For small changes
-  ``D`` is about half the squared relative change of J: scaling a whole link by 10 %
-  gives D = 0.019.
-- A friction or armature value ``x_i`` has scale ``s_i = ||sqrt(w) tau|| / ||sqrt(w) W_i||``,
-  the value that alone would explain the whole torque signal: this prior only breaks
-  ties (e.g. ``Ia_1`` against the first link's inertia about its axis).
-
-``n`` is the number of links, so ``prior_weight`` weighs the mean per-link divergence
-against the data term.
+This is the Lagrangian form ``chi2 + lambda * divergence`` with the weight ``lambda``
+chosen from the data (the discrepancy principle): a path of decreasing weights
+``lambda_0, lambda_0 / sqrt(10), ...`` is solved, each warm-started from the previous
+one (the central path of the divergence as a barrier), and the largest weight whose fit
+is within ``FIT_TOLERANCE`` of the best on the path is kept and reported. The path
+stops as soon as a weight fits within the tolerance of OLS's fit (which no consistent
+estimate beats by more than nothing), or when the fit stops improving (the best
+consistent fit is worse than OLS's: its value is then the plateau). An explicit
+``prior_weight`` overrides the choice; the path then runs down to it.
 """
 
 from __future__ import annotations
@@ -42,208 +30,73 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.optimize
 
 from identification import log_cholesky
 from identification.base_parameters import BaseParameters
 from identification.log_cholesky import N_LINK
-from identification.parameters import standard_parameter_names
+from identification.physical_problem import (
+    RESIDUAL_FLOOR,
+    PhysicalProblem,
+    SolveResult,
+    check_inputs,
+)
 
-EXTRA_PREFIXES = ("fv_", "fc_", "Ia_")
-RESIDUAL_FLOOR = 1e-12  # relative to the torque energy: the noise-free case
+__all__ = ["FIT_TOLERANCE", "PATH_STEP", "RESIDUAL_FLOOR", "PhysicalEstimate",
+           "PhysicalProblem", "check_inputs", "link_report", "physical_estimate"]
+
+FIT_TOLERANCE = 1.0  # noise variances the fit may lose to the best consistent fit
+PATH_STEP = float(np.sqrt(10.0))  # ratio of successive weights on the path
+PLATEAU = 0.1  # the fit improved by less over the last two steps (a factor 10 in weight)
+MAX_PATH_STEPS = 60
+FAR = 1e3  # while the fit is this many tolerances off, the weight falls by 10 per step
 
 
 @dataclass
 class PhysicalEstimate:
-    """A physically consistent full parameter vector and its per-link report."""
+    """A physically consistent full parameter vector, its per-link report and how the
+    prior weight was chosen."""
 
     theta: np.ndarray  # full vector over column_names
     base_values: np.ndarray  # base.project(theta)
     links: list[dict]  # per link: link, mass, com, principal_moments, min eig, distance
     success: bool
-    cost: float  # data_cost + prior_cost (dimensionless)
+    cost: float  # chi2 + prior_weight * prior_cost at the estimate
     message: str
-    data_cost: float = float("nan")  # residual energy / OLS's (>= 1 up to the floor)
-    prior_cost: float = float("nan")
-    n_evaluations: int = 0
+    prior_weight: float = float("nan")  # the weight used (chosen or given)
+    prior_weight_automatic: bool = True
+    fit_excess: float = float("nan")  # chi2 - chi2 of OLS (noise variances, >= 0)
+    best_fit_excess: float = float("nan")  # the smallest fit_excess on the path
+    prior_cost: float = float("nan")  # sum of link divergences (+ the extras' term)
+    noise_variance: float = float("nan")  # OLS residual energy / (rows - n_base), N^2 m^2
+    degrees_of_freedom: int = 0
+    n_iterations: int = 0  # Newton iterations over the whole path
+    path: list[dict] = field(default_factory=list)  # weight, fit_excess, prior_cost, ...
     column_names: list[str] = field(default_factory=list)
 
-
-def _check_inputs(
-    w: np.ndarray,
-    tau: np.ndarray,
-    base: BaseParameters,
-    theta_prior: np.ndarray,
-    n_joints: int,
-    prior_weight: float,
-    weights: np.ndarray | None,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    names = list(base.column_names)
-    n_columns = len(names)
-    w = np.asarray(w, dtype=float)
-    tau = np.asarray(tau, dtype=float).reshape(-1)
-    theta_prior = np.asarray(theta_prior, dtype=float).reshape(-1)
-    if w.ndim != 2 or w.shape[1] != n_columns:
-        raise ValueError(
-            f"observation matrix has shape {w.shape}, expected (rows, {n_columns}) "
-            "over the base parameters' column names"
-        )
-    if tau.shape[0] != w.shape[0]:
-        raise ValueError(f"{tau.shape[0]} torques for {w.shape[0]} observation rows")
-    if theta_prior.shape[0] != n_columns:
-        raise ValueError(f"theta_prior has {theta_prior.shape[0]} values, expected {n_columns}")
-    if n_joints < 1 or names[: N_LINK * n_joints] != standard_parameter_names(n_joints):
-        raise ValueError(f"the first {N_LINK * n_joints} columns must be m_1 ... Izz_{n_joints}")
-    for name in names[N_LINK * n_joints :]:
-        if not name.startswith(EXTRA_PREFIXES):
-            raise ValueError(f"unknown column '{name}' (expected fv_j, fc_j or Ia_j)")
-    for label, array in (("observation matrix", w), ("torque", tau), ("theta_prior", theta_prior)):
-        if not np.all(np.isfinite(array)):
-            raise ValueError(f"{label} has a NaN or infinite value")
-    if not (np.isfinite(prior_weight) and prior_weight > 0):
-        raise ValueError(f"prior_weight must be positive, got {prior_weight}")
-    if weights is None:
-        sqrt_w = np.ones(w.shape[0])
-    else:
-        weights = np.asarray(weights, dtype=float).reshape(-1)
-        if weights.shape[0] != w.shape[0]:
-            raise ValueError(f"{weights.shape[0]} weights for {w.shape[0]} observation rows")
-        if not np.all(np.isfinite(weights)) or np.any(weights < 0):
-            raise ValueError("weights must be finite and non-negative")
-        sqrt_w = np.sqrt(weights)
-    return w, tau, theta_prior, sqrt_w
+    def summary(self) -> dict:
+        """The prior-weight record for a report (JSON-able scalars)."""
+        return {
+            "prior_weight": self.prior_weight,
+            "prior_weight_automatic": self.prior_weight_automatic,
+            "fit_excess": self.fit_excess,
+            "best_fit_excess": self.best_fit_excess,
+            "fit_tolerance": FIT_TOLERANCE,
+            "prior_cost": self.prior_cost,
+            "noise_variance": self.noise_variance,
+            "degrees_of_freedom": self.degrees_of_freedom,
+            "n_iterations": self.n_iterations,
+            "path_steps": len(self.path),
+        }
 
 
-def compress(w: np.ndarray, tau: np.ndarray, sqrt_w: np.ndarray) -> np.ndarray:
-    """R of a thin QR of ``sqrt(w) [W | tau]``: the same quadratic form in at most p+1 rows.
-
-    ``||sqrt(w) (W theta - tau)||^2 = ||R[:, :-1] theta - R[:, -1]||^2`` exactly.
-    """
-    return np.linalg.qr(np.hstack([w, tau[:, None]]) * sqrt_w[:, None], mode="r")
-
-
-def ols_residual_energy(r: np.ndarray) -> float:
-    """Residual energy of the unconstrained least-squares fit of the compressed system."""
-    theta = np.linalg.lstsq(r[:, :-1], r[:, -1], rcond=None)[0]
-    residual = r[:, :-1] @ theta - r[:, -1]
-    return float(residual @ residual)
-
-
-def extra_scales(r: np.ndarray, n_std: int) -> np.ndarray:
-    """Prior scale of each friction or armature column (see the module docstring)."""
-    tau_norm = float(np.linalg.norm(r[:, -1]))
-    scales = np.ones(r.shape[1] - 1 - n_std)
-    for i, index in enumerate(range(n_std, r.shape[1] - 1)):
-        column_norm = float(np.linalg.norm(r[:, index]))
-        if column_norm > 0 and tau_norm > 0:
-            scales[i] = tau_norm / column_norm
-    return scales
-
-
-def nominal_links(theta_prior: np.ndarray, n_joints: int) -> np.ndarray:
-    """The prior's link parameters made consistent (eigenvalue floor), (n, 10)."""
-    return np.array(
-        [log_cholesky.nearest_consistent(theta_prior[N_LINK * k : N_LINK * (k + 1)])
-         for k in range(n_joints)]
-    )
-
-
-class PhysicalProblem:
-    """The least-squares problem of ``physical_estimate`` in the variables
-    ``x = [eta_1 .. eta_n, extras]`` (log-Cholesky parameters per link, then the friction
-    and armature values): ``cost(x) = ||residuals(x)||^2``."""
-
-    def __init__(
-        self,
-        w: np.ndarray,
-        tau: np.ndarray,
-        base: BaseParameters,
-        theta_prior: np.ndarray,
-        n_joints: int,
-        prior_weight: float = 0.1,
-        weights: np.ndarray | None = None,
-    ):
-        w, tau, theta_prior, sqrt_w = _check_inputs(
-            w, tau, base, theta_prior, n_joints, prior_weight, weights
-        )
-        self.base = base
-        self.n_joints = n_joints
-        self.n_columns = len(base.column_names)
-        self.n_std = N_LINK * n_joints
-        r = compress(w, tau, sqrt_w)
-        self.ols_energy = ols_residual_energy(r)
-        tau_energy = float(r[:, -1] @ r[:, -1])
-        data_norm = float(np.sqrt(max(self.ols_energy, RESIDUAL_FLOOR * tau_energy))) or 1.0
-        self.r_w, self.r_tau = r[:, :-1] / data_norm, r[:, -1] / data_norm
-        self.prior_factor = np.sqrt(prior_weight / n_joints)
-        self.extra_factor = self.prior_factor / extra_scales(r, self.n_std)
-        self.extra_prior = theta_prior[self.n_std :]
-        self.nominal = nominal_links(theta_prior, n_joints)
-        self.eta_nominal = np.concatenate(
-            [log_cholesky.from_dynamic_parameters(b) for b in self.nominal]
-        )
-        self.u_ref_inv = [
-            np.linalg.inv(log_cholesky.upper_factor(self.eta_nominal[self._link(k)])[0])
-            for k in range(n_joints)
-        ]
-        self.x0 = np.concatenate(
-            [self.eta_nominal, _initial_extras(r, self.nominal.reshape(-1), self.n_std)]
-        )
-        self._cache: dict[bytes, tuple[np.ndarray, ...]] = {}
-
-    @staticmethod
-    def _link(k: int) -> slice:
-        return slice(N_LINK * k, N_LINK * (k + 1))
-
-    def theta(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The full parameter vector at ``x`` and ``d theta / d x``."""
-        n_columns, n_std = self.n_columns, self.n_std
-        theta = np.empty(n_columns)
-        dtheta = np.zeros((n_columns, n_columns))
-        for k in range(self.n_joints):
-            sl = self._link(k)
-            theta[sl] = log_cholesky.to_dynamic_parameters(x[sl])
-            dtheta[sl, sl] = log_cholesky.jacobian(x[sl])
-        theta[n_std:] = x[n_std:]
-        dtheta[n_std:, n_std:] = np.eye(n_columns - n_std)
-        return theta, dtheta
-
-    def prior(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The prior's residuals at ``x`` and their Jacobian."""
-        n_std = self.n_std
-        res = np.empty(self.n_columns)
-        jac = np.zeros((self.n_columns, self.n_columns))
-        for k in range(self.n_joints):
-            sl = self._link(k)
-            res[sl], jac[sl, sl] = log_cholesky.divergence_residuals(x[sl], self.u_ref_inv[k])
-        res[:n_std] *= self.prior_factor
-        jac[:n_std] *= self.prior_factor
-        res[n_std:] = self.extra_factor * (x[n_std:] - self.extra_prior)
-        jac[n_std:, n_std:] = np.diag(self.extra_factor)
-        return res, jac
-
-    def _evaluate(self, x: np.ndarray) -> tuple[np.ndarray, ...]:
-        key = np.asarray(x, dtype=float).tobytes()
-        if key not in self._cache:
-            self._cache.clear()
-            self._cache[key] = (*self.theta(x), *self.prior(x))
-        return self._cache[key]
-
-    def residuals(self, x: np.ndarray) -> np.ndarray:
-        """Data residuals (compressed, relative) then prior residuals."""
-        theta, _, res_prior, _ = self._evaluate(x)
-        return np.concatenate([self.r_w @ theta - self.r_tau, res_prior])
-
-    def jacobian(self, x: np.ndarray) -> np.ndarray:
-        """d residuals / d x by the chain rule: ``W d theta / d x`` on top of the prior's."""
-        _, dtheta, _, jac_prior = self._evaluate(x)
-        return np.vstack([self.r_w @ dtheta, jac_prior])
-
-    def costs(self, x: np.ndarray) -> tuple[float, float]:
-        """(data cost, prior cost) at ``x``."""
-        theta, _, res_prior, _ = self._evaluate(x)
-        return (float(np.sum((self.r_w @ theta - self.r_tau) ** 2)),
-                float(np.sum(res_prior**2)))
+def _step_record(problem: PhysicalProblem, weight: float, result: SolveResult) -> dict:
+    return {
+        "weight": float(weight),
+        "fit_excess": problem.excess(result.theta),
+        "prior_cost": problem.prior(result.theta),
+        "iterations": int(result.iterations),
+        "converged": bool(result.converged),
+    }
 
 
 def physical_estimate(
@@ -252,44 +105,60 @@ def physical_estimate(
     base: BaseParameters,
     theta_prior: np.ndarray,
     n_joints: int,
-    prior_weight: float = 0.1,
+    prior_weight: float | None = None,
     weights: np.ndarray | None = None,
-    tol: float = 1e-12,
-    max_evaluations: int = 2000,
+    tol: float = 1e-9,
+    max_iterations: int = 200,
 ) -> PhysicalEstimate:
-    """Physically consistent least-squares estimate of the full parameter vector.
+    """Physically consistent estimate of the full parameter vector (see the module docstring).
 
     ``w`` (rows, n_columns) is the observation matrix over ``base.column_names``, ``tau``
     the stacked torques (N m), ``theta_prior`` the nominal full vector (friction and
     armature priors are usually 0; an inconsistent nominal link is first moved to the
-    nearest consistent one), ``weights`` optional per-row weights, ``prior_weight`` the
-    weight of the prior (see the module docstring). Every link of the result has
-    mass > 0 and a positive-definite pseudo-inertia; friction and armature values are
-    non-negative. Deterministic.
+    nearest consistent one), ``weights`` optional per-row weights. ``prior_weight``:
+    ``None`` chooses it from the data (reported in ``PhysicalEstimate.prior_weight``),
+    a positive value is used as given (noise variances per unit of divergence).
+    ``tol`` (noise variances) and ``max_iterations`` apply to each Newton solve of the
+    path. Deterministic.
     """
-    problem = PhysicalProblem(w, tau, base, theta_prior, n_joints, prior_weight, weights)
-    n_std, n_columns = problem.n_std, problem.n_columns
-    lower = np.concatenate([np.full(n_std, -np.inf), np.zeros(n_columns - n_std)])
-    with np.errstate(over="ignore", invalid="ignore"):
-        result = scipy.optimize.least_squares(
-            problem.residuals,
-            problem.x0,
-            jac=problem.jacobian,
-            bounds=(lower, np.full(n_columns, np.inf)),
-            method="dogbox",
-            x_scale=1.0,
-            ftol=tol,
-            xtol=tol,
-            gtol=tol,
-            max_nfev=max_evaluations,
-        )
-    x = result.x.copy()
-    x[n_std:] = np.maximum(x[n_std:], 0.0)
-    theta = problem.theta(x)[0]
-    data_cost, prior_cost = problem.costs(x)
+    if prior_weight is not None and not (np.isfinite(prior_weight) and prior_weight > 0):
+        raise ValueError(f"prior_weight must be positive, got {prior_weight}")
+    problem = PhysicalProblem(w, tau, base, theta_prior, n_joints, weights)
+    weight = max(problem.excess(problem.theta0), 1.0)
+    if prior_weight is not None:
+        weight = max(weight, float(prior_weight))
+    theta = problem.theta0
+    path: list[dict] = []
+    solutions: list[np.ndarray] = []
+    while True:
+        problem.prior_weight = weight
+        result = problem.solve(theta, tol, max_iterations)
+        theta = result.theta
+        path.append(_step_record(problem, weight, result))
+        solutions.append(theta)
+        if _path_done(path, prior_weight):
+            break
+        weight = weight / (PATH_STEP**2 if path[-1]["fit_excess"] > FAR * FIT_TOLERANCE
+                           else PATH_STEP)
+        if prior_weight is not None and weight < prior_weight:
+            weight = float(prior_weight)
+    best = min(step["fit_excess"] for step in path)
+    if prior_weight is None:
+        chosen = next(i for i, step in enumerate(path)
+                      if step["fit_excess"] <= max(best, 0.0) + FIT_TOLERANCE)
+    else:
+        chosen = len(path) - 1
+    theta = solutions[chosen]
+    step = path[chosen]
+    problem.prior_weight = step["weight"]
     bad = log_cholesky.inconsistent_links(theta, n_joints)
-    success = bool(result.status > 0) and not bad
-    message = str(result.message)
+    success = step["converged"] and not bad
+    how = "automatic" if prior_weight is None else "given"
+    message = (f"prior weight {step['weight']:.6g} ({how}), fit {step['fit_excess']:.4g} "
+               f"noise variances above OLS's, best consistent fit {best:.4g}, "
+               f"{len(path)} path steps")
+    if not step["converged"]:
+        message += f"; the solve at that weight stopped after {step['iterations']} iterations"
     if bad:
         message += "; " + "; ".join(f"link {k}: {why}" for k, why in bad)
     return PhysicalEstimate(
@@ -297,21 +166,28 @@ def physical_estimate(
         base_values=base.project(theta),
         links=link_report(theta, problem.nominal, n_joints),
         success=success,
-        cost=data_cost + prior_cost,
+        cost=problem.value(theta),
         message=message,
-        data_cost=data_cost,
-        prior_cost=prior_cost,
-        n_evaluations=int(result.nfev),
+        prior_weight=step["weight"],
+        prior_weight_automatic=prior_weight is None,
+        fit_excess=step["fit_excess"],
+        best_fit_excess=best,
+        prior_cost=step["prior_cost"],
+        noise_variance=problem.noise_variance,
+        degrees_of_freedom=problem.degrees_of_freedom,
+        n_iterations=sum(s["iterations"] for s in path),
+        path=path,
         column_names=list(base.column_names),
     )
 
 
-def _initial_extras(r: np.ndarray, theta_std: np.ndarray, n_std: int) -> np.ndarray:
-    """Non-negative least-squares friction and armature values given the nominal links."""
-    if r.shape[1] - 1 == n_std:
-        return np.zeros(0)
-    rhs = r[:, -1] - r[:, :n_std] @ theta_std
-    return np.maximum(scipy.optimize.lsq_linear(r[:, n_std:-1], rhs, bounds=(0.0, np.inf)).x, 0)
+def _path_done(path: list[dict], prior_weight: float | None) -> bool:
+    """Whether the weight path can stop (see the module docstring)."""
+    if prior_weight is not None:
+        return path[-1]["weight"] <= prior_weight
+    if path[-1]["fit_excess"] <= FIT_TOLERANCE or len(path) >= MAX_PATH_STEPS:
+        return True
+    return len(path) >= 3 and path[-3]["fit_excess"] - path[-1]["fit_excess"] < PLATEAU
 
 
 def link_report(theta: np.ndarray, nominal: np.ndarray, n_joints: int) -> list[dict]:

@@ -8,7 +8,7 @@ import pytest
 
 from identification import log_cholesky as lc
 from identification.base_parameters import compute_base_parameters, random_states
-from identification.physical import PhysicalProblem, physical_estimate
+from identification.physical import FIT_TOLERANCE, PhysicalProblem, physical_estimate
 from identification.regressor import ColumnSet, observation_matrix
 
 
@@ -83,21 +83,6 @@ def test_log_cholesky_maps_are_inverse_to_each_other():
                                    atol=1e-10)
 
 
-def test_log_cholesky_factor_reproduces_the_pseudo_inertia():
-    rng = np.random.default_rng(2)
-    for _ in range(10):
-        eta = rng.normal(0.0, 1.0, 10)
-        u, du = lc.upper_factor(eta)
-        assert np.allclose(np.tril(u, -1), 0.0)
-        np.testing.assert_allclose(u @ u.T, lc.pseudo_inertia(lc.to_dynamic_parameters(eta)),
-                                   rtol=1e-12, atol=1e-12)
-        h = 1e-7
-        for p in range(10):
-            step = h * np.eye(10)[p]
-            fd = (lc.upper_factor(eta + step)[0] - lc.upper_factor(eta - step)[0]) / (2 * h)
-            np.testing.assert_allclose(du[p], fd, rtol=1e-6, atol=1e-7)
-
-
 def test_log_cholesky_jacobian_matches_finite_differences():
     rng = np.random.default_rng(3)
     h = 1e-6
@@ -110,29 +95,6 @@ def test_log_cholesky_jacobian_matches_finite_differences():
             for e in np.eye(10)
         ])
         np.testing.assert_allclose(jac, fd, rtol=1e-6, atol=1e-8 * np.abs(fd).max())
-
-
-def test_divergence_residuals_give_the_log_det_divergence_and_its_jacobian():
-    rng = np.random.default_rng(4)
-    h = 1e-6
-    for _ in range(10):
-        eta_ref = rng.normal(0.0, 0.5, 10)
-        u_ref_inv = np.linalg.inv(lc.upper_factor(eta_ref)[0])
-        r0, _ = lc.divergence_residuals(eta_ref, u_ref_inv)
-        np.testing.assert_allclose(r0, 0.0, atol=1e-12)
-        eta = eta_ref + rng.normal(0.0, 0.3, 10)
-        r, jac = lc.divergence_residuals(eta, u_ref_inv)
-        # independent: D = sum(lambda - 1 - log lambda) over eigenvalues of J_ref^-1 J
-        j = lc.pseudo_inertia(lc.to_dynamic_parameters(eta))
-        j_ref = lc.pseudo_inertia(lc.to_dynamic_parameters(eta_ref))
-        lam = np.linalg.eigvals(np.linalg.solve(j_ref, j)).real
-        assert r @ r == pytest.approx(np.sum(lam - 1 - np.log(lam)), rel=1e-9)
-        fd = np.column_stack([
-            (lc.divergence_residuals(eta + h * e, u_ref_inv)[0]
-             - lc.divergence_residuals(eta - h * e, u_ref_inv)[0]) / (2 * h)
-            for e in np.eye(10)
-        ])
-        np.testing.assert_allclose(jac, fd, rtol=1e-5, atol=1e-7 * np.abs(fd).max())
 
 
 def test_consistency_check_names_the_violated_condition():
@@ -177,33 +139,54 @@ def test_nearest_consistent_makes_any_link_consistent():
     np.testing.assert_array_equal(lc.nearest_consistent(consistent), consistent)
 
 
-def test_problem_jacobian_matches_finite_differences(hubo_problem):
+def test_problem_value_gradient_and_hessian_match_independent_oracles(hubo_problem):
     p = hubo_problem
+    n = p["n"]
     noisy = p["tau"] + 0.05 * p["rng"].standard_normal(p["tau"].shape)
-    problem = PhysicalProblem(p["w"], noisy, p["base"], p["prior"], p["n"], prior_weight=0.1)
+    problem = PhysicalProblem(p["w"], noisy, p["base"], p["prior"], n)
+    problem.prior_weight = 3.0
     rng = np.random.default_rng(8)
-    x = problem.x0 + rng.normal(0.0, 0.2, problem.x0.shape)
-    x[problem.n_std :] = np.abs(x[problem.n_std :])
-    jac = problem.jacobian(x)
-    h = 1e-6
-    fd = np.column_stack([
-        (problem.residuals(x + h * e) - problem.residuals(x - h * e)) / (2 * h)
-        for e in np.eye(x.size)
-    ])
-    np.testing.assert_allclose(jac, fd, rtol=1e-5, atol=1e-7 * np.abs(fd).max())
+    theta = np.concatenate([perturbed_links(p["prior"], n, rng, 0.2),
+                            rng.uniform(0.1, 1.0, 3 * n)])
+    # value: chi2 from the raw residual, divergences by eigenvalues (log_det_divergence)
+    ols = np.linalg.lstsq(p["w"], noisy, rcond=None)[0]
+    sigma2 = np.sum((p["w"] @ ols - noisy) ** 2) / (noisy.size - p["base"].n_base)
+    excess = (np.sum((p["w"] @ theta - noisy) ** 2) - np.sum((p["w"] @ ols - noisy) ** 2)) / sigma2
+    assert problem.excess(theta) == pytest.approx(excess, rel=1e-7)
+    divergences = [lc.log_det_divergence(theta[10 * k : 10 * k + 10],
+                                         p["prior"][10 * k : 10 * k + 10]) for k in range(n)]
+    np.testing.assert_allclose(problem.divergences(theta), divergences, rtol=1e-9)
+    grad, hess = problem.gradient_hessian(theta)
+    steps = 1e-7 * np.maximum(np.abs(theta), 1e-3)
+    fd_grad = np.empty_like(theta)
+    fd_hess = np.empty((theta.size, theta.size))
+    for i, h in enumerate(steps):
+        e = np.zeros_like(theta)
+        e[i] = h
+        fd_grad[i] = (problem.value(theta + e) - problem.value(theta - e)) / (2 * h)
+        fd_hess[:, i] = (problem.gradient_hessian(theta + e)[0]
+                         - problem.gradient_hessian(theta - e)[0]) / (2 * h)
+    np.testing.assert_allclose(grad, fd_grad, rtol=1e-4, atol=1e-6 * np.abs(grad).max())
+    np.testing.assert_allclose(hess, fd_hess, rtol=1e-4, atol=1e-6 * np.abs(hess).max())
 
 
 def test_noise_free_physical_estimate_base_projection_equals_ols(hubo_problem):
     p = hubo_problem
     base = p["base"]
     ols = np.linalg.lstsq(base.base_regressor(p["w"]), p["tau"], rcond=None)[0]
-    # noise-free: the data term is normalised by a floored OLS residual, so even the
-    # default prior weight is negligible against it
     est = physical_estimate(p["w"], p["tau"], base, p["prior"], p["n"])
     assert est.success, est.message
-    assert np.linalg.norm(est.base_values - ols) <= 1e-8 * np.linalg.norm(ols)
+    assert np.linalg.norm(est.base_values - ols) <= 1e-6 * np.linalg.norm(ols)
     np.testing.assert_allclose(est.base_values, base.project(est.theta), rtol=0, atol=0)
     assert not lc.inconsistent_links(est.theta, p["n"])
+
+
+def test_perfect_prior_and_no_noise_give_the_truth(hubo_problem):
+    p = hubo_problem
+    est = physical_estimate(p["w"], p["tau"], p["base"], p["true"], p["n"])
+    assert est.success, est.message
+    np.testing.assert_allclose(est.theta, p["true"], rtol=1e-6,
+                               atol=1e-9 * np.abs(p["true"]).max())
 
 
 def test_noise_free_panda_base_projection_equals_ols(panda):
@@ -215,9 +198,87 @@ def test_noise_free_panda_base_projection_equals_ols(panda):
     w = observation_matrix(panda.model, panda.data, q, dq, ddq)
     tau = w @ true
     ols = np.linalg.lstsq(base.base_regressor(w), tau, rcond=None)[0]
-    est = physical_estimate(w, tau, base, panda.parameters(), n, prior_weight=1e-3)
+    est = physical_estimate(w, tau, base, panda.parameters(), n)
     assert est.success, est.message
-    assert np.linalg.norm(est.base_values - ols) <= 1e-8 * np.linalg.norm(ols)
+    assert np.linalg.norm(est.base_values - ols) <= 1e-6 * np.linalg.norm(ols)
+
+
+@pytest.fixture(scope="module")
+def ur5():
+    from hubo_arm.robot import load_robot
+
+    return load_robot("ur5")
+
+
+def payload_problem(robot, payload: float, noise: float, seed: int) -> dict:
+    """Data of the robot carrying an unmodelled point mass at its tool, friction columns,
+    the plain URDF as the prior, and noise-free held-out data on other states."""
+    rng = np.random.default_rng(seed)
+    n = robot.nv
+    columns = ColumnSet(friction=True)
+    base = compute_base_parameters(robot.model, robot.q_lower, robot.q_upper, columns)
+    from identification.parameters import standard_parameters
+
+    true = np.concatenate([standard_parameters(robot.model_with_tool_mass(payload)),
+                           rng.uniform(0.2, 1.0, n), rng.uniform(0.1, 0.5, n)])
+    q, dq, ddq = random_states(rng, robot.q_lower, robot.q_upper, 400)
+    w = observation_matrix(robot.model, robot.data, q, dq, ddq, columns)
+    q, dq, ddq = random_states(rng, robot.q_lower, robot.q_upper, 200)
+    w_val = observation_matrix(robot.model, robot.data, q, dq, ddq, columns)
+    prior = np.concatenate([robot.parameters(), np.zeros(2 * n)])
+    tau = w @ true + noise * rng.standard_normal(w.shape[0])
+    return {"w": w, "tau": tau, "base": base, "prior": prior, "n": n, "true": true,
+            "w_val": w_val, "tau_val": w_val @ true}
+
+
+@pytest.mark.parametrize(("name", "payload"), [("ur5", 2.0), ("hubo", 0.25)])
+def test_wrong_prior_costs_nothing_against_ols_on_a_consistent_robot(name, payload, request):
+    robot = request.getfixturevalue(name)
+    for noise, seed in ((0.05, 20), (0.5, 21)):
+        p = payload_problem(robot, payload, noise, seed)
+        base, n = p["base"], p["n"]
+        ols = base.standard_from_base(
+            np.linalg.lstsq(base.base_regressor(p["w"]), p["tau"], rcond=None)[0])
+        est = physical_estimate(p["w"], p["tau"], base, p["prior"], n)
+        assert est.success, est.message
+        assert not lc.inconsistent_links(est.theta, n)
+        assert np.all(est.theta[10 * n :] >= 0.0)
+        held_out = np.sqrt(np.mean((p["w_val"] @ est.theta - p["tau_val"]) ** 2))
+        held_out_ols = np.sqrt(np.mean((p["w_val"] @ ols - p["tau_val"]) ** 2))
+        assert held_out <= 1.02 * held_out_ols, (noise, held_out, held_out_ols)
+        # the weight is the largest on the path that fits within the tolerance
+        assert est.prior_weight_automatic and est.prior_weight > 0
+        assert est.fit_excess <= max(est.best_fit_excess, 0.0) + FIT_TOLERANCE
+        larger = [s for s in est.path if s["weight"] > est.prior_weight]
+        assert all(s["fit_excess"] > est.best_fit_excess + FIT_TOLERANCE for s in larger)
+        if name == "ur5" and noise == 0.05:  # the old fixed weight (0.1 x OLS residual) loses
+            fixed = physical_estimate(p["w"], p["tau"], base, p["prior"], n,
+                                      prior_weight=0.1 * est.degrees_of_freedom / n)
+            held_out_fixed = np.sqrt(np.mean((p["w_val"] @ fixed.theta - p["tau_val"]) ** 2))
+            assert held_out_fixed > 1.1 * held_out_ols
+
+
+def test_automatic_weight_is_reported_reproducible_and_overridable(hubo_problem):
+    p = hubo_problem
+    tau = p["tau"] + 0.1 * np.random.default_rng(11).standard_normal(p["tau"].shape)
+    args = (p["w"], tau, p["base"], p["prior"], p["n"])
+    first = physical_estimate(*args)
+    again = physical_estimate(*args)
+    assert first.prior_weight_automatic
+    assert np.isfinite(first.prior_weight) and first.prior_weight > 0
+    assert first.prior_weight == again.prior_weight
+    np.testing.assert_array_equal(first.theta, again.theta)
+    assert first.summary()["prior_weight"] == first.prior_weight
+    assert [s["weight"] for s in first.path] == [s["weight"] for s in again.path]
+    # a uniform row weight changes neither the weight nor the estimate
+    weighted = physical_estimate(*args, weights=np.full(tau.shape, 3.0))
+    assert weighted.prior_weight == pytest.approx(first.prior_weight, rel=1e-9)
+    np.testing.assert_allclose(weighted.theta, first.theta, rtol=1e-6,
+                               atol=1e-9 * np.abs(first.theta).max())
+    given = physical_estimate(*args, prior_weight=0.5 * first.prior_weight)
+    assert not given.prior_weight_automatic
+    assert given.prior_weight == 0.5 * first.prior_weight
+    assert given.fit_excess <= first.fit_excess + 1e-6  # weaker prior: fits at least as well
 
 
 def test_noisy_estimate_is_consistent_with_non_negative_friction(hubo_problem):
@@ -243,9 +304,12 @@ def test_noisy_estimate_is_consistent_with_non_negative_friction(hubo_problem):
                                    np.linalg.eigvalsh(inertia.inertia), rtol=1e-9, atol=1e-15)
         assert report["min_pseudo_inertia_eigenvalue"] > 0
         assert report["distance_to_nominal"] >= 0
-    # the fit is as good as OLS's up to the prior's small bias
-    residual = np.linalg.norm(p["w"] @ est.theta - tau)
-    assert residual <= 1.01 * np.linalg.norm(base.base_regressor(p["w"]) @ ols - tau)
+    # the fit is within the tolerance of the best consistent fit, in noise variances
+    sigma2 = np.sum((base.base_regressor(p["w"]) @ ols - tau) ** 2) / (tau.size - base.n_base)
+    excess = (np.sum((p["w"] @ est.theta - tau) ** 2)
+              - np.sum((base.base_regressor(p["w"]) @ ols - tau) ** 2)) / sigma2
+    assert excess == pytest.approx(est.fit_excess, rel=1e-6, abs=1e-6)
+    assert excess <= max(est.best_fit_excess, 0.0) + FIT_TOLERANCE + 1e-6
 
 
 def test_friction_stays_non_negative_where_ols_goes_negative(hubo_problem):
@@ -265,26 +329,15 @@ def test_friction_stays_non_negative_where_ols_goes_negative(hubo_problem):
         assert est.success, est.message
         assert np.all(est.theta[index] >= 0.0)
         assert np.all(est.theta[10 * n :] >= 0.0)
+        assert not lc.inconsistent_links(est.theta, n)
     assert ols_negative > 0  # the bounds were needed
-
-
-def test_estimate_is_deterministic_and_invariant_to_uniform_weights(hubo_problem):
-    p = hubo_problem
-    tau = p["tau"] + 0.1 * np.random.default_rng(11).standard_normal(p["tau"].shape)
-    args = (p["w"], tau, p["base"], p["prior"], p["n"])
-    first = physical_estimate(*args)
-    again = physical_estimate(*args)
-    np.testing.assert_array_equal(first.theta, again.theta)
-    weighted = physical_estimate(*args, weights=np.full(tau.shape, 3.0))
-    np.testing.assert_allclose(weighted.theta, first.theta, rtol=1e-6,
-                               atol=1e-9 * np.abs(first.theta).max())
 
 
 def test_strong_prior_stays_at_the_nominal_and_inconsistent_nominal_is_repaired(hubo_problem):
     p = hubo_problem
     n = p["n"]
     tau = p["tau"] + 0.1 * np.random.default_rng(12).standard_normal(p["tau"].shape)
-    strong = physical_estimate(p["w"], tau, p["base"], p["prior"], n, prior_weight=1e6)
+    strong = physical_estimate(p["w"], tau, p["base"], p["prior"], n, prior_weight=1e12)
     assert max(link["distance_to_nominal"] for link in strong.links) < 1e-2
     bad_prior = p["prior"].copy()
     bad_prior[0:10] = 0.0  # a massless nominal link 1 (e.g. the paper's zeros)
@@ -299,6 +352,7 @@ def test_strong_prior_stays_at_the_nominal_and_inconsistent_nominal_is_repaired(
         ({"tau": np.zeros(5)}, "torques for"),
         ({"theta_prior": np.zeros(4)}, "theta_prior has 4 values"),
         ({"prior_weight": 0.0}, "prior_weight must be positive"),
+        ({"prior_weight": float("nan")}, "prior_weight must be positive"),
         ({"weights": -np.ones(1800)}, "weights must be finite and non-negative"),
         ({"tau_nan": True}, "torque has a NaN"),
     ],
