@@ -25,7 +25,10 @@ the friction and armature values). Cost (dimensionless, chi-square units)::
 ``solve`` minimises ``f`` by damped Newton steps in theta (exact gradient and Hessian;
 Hessian of ``-log det J``: ``tr(J^-1 E_i J^-1 E_j)``), projected on ``extras >= 0`` with
 the extras held at 0 whose gradient pushes them below (projected Newton), and a
-backtracking line search that keeps every pseudo-inertia positive definite.
+backtracking line search that keeps every pseudo-inertia positive definite. Each step
+is solved as a least-squares problem in the square roots of the data and prior
+Hessians, never by forming the Hessian (whose condition number reaches 1e20 on clean
+data).
 """
 
 from __future__ import annotations
@@ -215,22 +218,65 @@ class PhysicalProblem:
             return False
         return True
 
+    def _prior_derivatives(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Gradient of the unweighted prior, its link Hessian blocks (n, 10, 10) and the
+        diagonal Hessian of the extras' term."""
+        n_std = self.n_std
+        grad = np.empty(self.n_columns)
+        j_inv = np.linalg.inv(self.pseudo_inertias(theta))
+        f = np.einsum("kab,ibc->kiac", j_inv, BASIS)  # J^-1 E_i per link
+        grad[:n_std] = (self.trace_weights - np.einsum("kiaa->ki", f)).reshape(-1)
+        link_hess = np.einsum("kiab,kjba->kij", f, f)
+        inv2 = self.extra_inverse_scales**2
+        grad[n_std:] = 2.0 * inv2 * (theta[n_std:] - self.extra_prior)
+        return grad, link_hess, 2.0 * inv2
+
     def gradient_hessian(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Gradient and Hessian of ``f`` at a feasible ``theta``."""
         weight, n_std = self.prior_weight, self.n_std
-        grad = self.data_hessian @ (theta - self.theta_ols)
+        prior_grad, link_hess, extra_hess = self._prior_derivatives(theta)
+        grad = self.data_hessian @ (theta - self.theta_ols) + weight * prior_grad
         hess = self.data_hessian.copy()
-        j_inv = np.linalg.inv(self.pseudo_inertias(theta))
-        f = np.einsum("kab,ibc->kiac", j_inv, BASIS)  # J^-1 E_i per link
-        grad[:n_std] += weight * (self.trace_weights - np.einsum("kiaa->ki", f)).reshape(-1)
-        link_hess = np.einsum("kiab,kjba->kij", f, f)
         for k in range(self.n_joints):
             sl = slice(N_LINK * k, N_LINK * (k + 1))
             hess[sl, sl] += weight * link_hess[k]
-        inv2 = self.extra_inverse_scales**2
-        grad[n_std:] += 2.0 * weight * inv2 * (theta[n_std:] - self.extra_prior)
-        hess[n_std:, n_std:] += np.diag(2.0 * weight * inv2)
+        hess[n_std:, n_std:] += np.diag(weight * extra_hess)
         return grad, hess
+
+    def newton_step(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+        """Projected Newton step at ``theta``: (step, gradient, Newton decrement).
+
+        Extras at 0 whose gradient is positive stay at 0. The step solves the Newton
+        system as the least-squares problem ``[sqrt(2) A; sqrt(w) L] d ~ -[..]`` (``L^T L``
+        the prior's Hessian), which keeps the square root of the Hessian's condition
+        number: the data fix some directions to 1e-10 and leave others to the prior.
+        """
+        weight, n_std = self.prior_weight, self.n_std
+        prior_grad, link_hess, extra_hess = self._prior_derivatives(theta)
+        data_residual = self.a @ (theta - self.theta_ols)
+        grad = 2.0 * self.a.T @ data_residual + weight * prior_grad
+        free = np.ones(self.n_columns, dtype=bool)
+        free[n_std:] = ~((theta[n_std:] <= 0.0) & (grad[n_std:] > 0.0))
+        root = np.sqrt(weight)
+        square_root = np.zeros((self.n_columns, self.n_columns))  # L with L^T L = hessian
+        scaled_grad = np.empty(self.n_columns)  # L^-T prior_grad
+        for k in range(self.n_joints):
+            sl = slice(N_LINK * k, N_LINK * (k + 1))
+            # link_hess = V diag(e) V^T = L^T L with L = diag(sqrt(e)) V^T (eigh: near the
+            # boundary of the consistent set the block is too ill-conditioned for Cholesky)
+            values, vectors = np.linalg.eigh(0.5 * (link_hess[k] + link_hess[k].T))
+            values = np.maximum(values, 1e-14 * max(float(values[-1]), 1e-300))
+            square_root[sl, sl] = np.sqrt(values)[:, None] * vectors.T
+            scaled_grad[sl] = (vectors.T @ prior_grad[sl]) / np.sqrt(values)
+        extra_root = np.sqrt(extra_hess)
+        square_root[n_std:, n_std:] = np.diag(extra_root)
+        scaled_grad[n_std:] = prior_grad[n_std:] / extra_root
+        rows = np.vstack([np.sqrt(2.0) * self.a, root * square_root])[:, free]
+        rhs = np.concatenate([np.sqrt(2.0) * data_residual, root * scaled_grad])
+        keep = np.concatenate([np.ones(self.a.shape[0], dtype=bool), free])
+        step = np.zeros(self.n_columns)
+        step[free] = -np.linalg.lstsq(rows[keep], rhs[keep], rcond=None)[0]
+        return step, grad, -float(grad[free] @ step[free])
 
     def solve(self, theta_start: np.ndarray, tol: float = 1e-9,
               max_iterations: int = 200, stall_tol: float = 1e-3) -> SolveResult:
@@ -238,7 +284,8 @@ class PhysicalProblem:
 
         Converged when half the Newton decrement ``g^T H^-1 g / 2`` (the predicted
         decrease of ``f``, in noise variances) is below ``tol``, or below ``stall_tol``
-        when rounding leaves the line search no decrease to find (noise-free data).
+        (or 1e-9 times ``f``) when rounding makes the line search shorten the step
+        (clean data, where the data term's curvature is 1e10 times the prior's).
         """
         theta = np.array(theta_start, dtype=float)
         n_std = self.n_std
@@ -246,12 +293,8 @@ class PhysicalProblem:
         if not np.isfinite(value):
             raise ValueError("the start of the solve is not physically consistent")
         for iteration in range(1, max_iterations + 1):
-            grad, hess = self.gradient_hessian(theta)
-            free = np.ones(self.n_columns, dtype=bool)
-            free[n_std:] = ~((theta[n_std:] <= 0.0) & (grad[n_std:] > 0.0))
-            step = np.zeros(self.n_columns)
-            step[free] = -_solve_positive(hess[np.ix_(free, free)], grad[free])
-            decrement = -float(grad[free] @ step[free])
+            step, grad, decrement = self.newton_step(theta)
+            stall = 2.0 * max(stall_tol, 1e-9 * value)  # rounding level of the decrement
             if decrement <= 2.0 * tol:
                 return SolveResult(theta, iteration - 1, True)
             t = 1.0
@@ -263,23 +306,13 @@ class PhysicalProblem:
                     break
                 t *= 0.5
             else:  # no decrease along the step: rounding level
-                return SolveResult(theta, iteration, decrement <= 2.0 * stall_tol)
-            if value - trial_value <= 0.0:
+                return SolveResult(theta, iteration, decrement <= stall)
+            if value - trial_value <= 0.0 or (t < 1.0 and decrement <= stall):
+                # near the optimum a full Newton step is accepted unless rounding interferes
                 return SolveResult(trial if trial_value <= value else theta, iteration,
-                                   decrement <= 2.0 * stall_tol)
+                                   decrement <= stall)
             theta, value = trial, trial_value
         return SolveResult(theta, max_iterations, False)
-
-
-def _solve_positive(h: np.ndarray, g: np.ndarray) -> np.ndarray:
-    """``h^-1 g`` for a symmetric positive-definite ``h``, Jacobi-scaled (the data part and
-    the prior part of the Hessian differ by many orders of magnitude)."""
-    d = 1.0 / np.sqrt(np.maximum(np.diag(h), 1e-300))
-    hs = d[:, None] * h * d[None, :]
-    try:
-        return d * scipy.linalg.cho_solve(scipy.linalg.cho_factor(hs), d * g)
-    except np.linalg.LinAlgError:
-        return d * np.linalg.lstsq(hs, d * g, rcond=1e-15)[0]
 
 
 def _initial_extras(r: np.ndarray, theta_std: np.ndarray, n_std: int) -> np.ndarray:
