@@ -1,7 +1,8 @@
 """Physically consistent estimate of the full parameter vector (``--method physical``).
 
 Every link of the estimate has mass > 0 and a positive-definite pseudo-inertia (the
-log-Cholesky parametrisation, ``log_cholesky``); friction and rotor inertia are >= 0.
+log-det divergence is the barrier, ``physical_problem``); friction and rotor inertia
+are >= 0.
 The data fix only the base parameters, and some of those only weakly; a prior toward
 the nominal (CAD) parameters fixes the rest. The two are kept apart:
 
@@ -19,8 +20,8 @@ chosen from the data (the discrepancy principle): a path of decreasing weights
 ``lambda_0, lambda_0 / sqrt(10), ...`` is solved, each warm-started from the previous
 one (the central path of the divergence as a barrier), and the largest weight whose fit
 is within ``FIT_TOLERANCE`` of the best on the path is kept and reported. The path
-stops as soon as a weight fits within the tolerance of OLS's fit (which no consistent
-estimate beats by more than nothing), or when the fit stops improving (the best
+stops as soon as a weight fits within the tolerance of OLS's fit (no consistent
+estimate fits better than OLS), or when the fit stops improving (the best
 consistent fit is worse than OLS's: its value is then the plateau). An explicit
 ``prior_weight`` overrides the choice; the path then runs down to it.
 """
@@ -143,9 +144,13 @@ def physical_estimate(
         if prior_weight is not None and weight < prior_weight:
             weight = float(prior_weight)
     best = min(step["fit_excess"] for step in path)
+    # every solution is strictly inside the consistent set (Cholesky); the check below
+    # (principal moments, triangle inequalities) guards against rounding at its boundary
+    consistent = [not log_cholesky.inconsistent_links(t, n_joints) for t in solutions]
     if prior_weight is None:
-        chosen = next(i for i, step in enumerate(path)
-                      if step["fit_excess"] <= max(best, 0.0) + FIT_TOLERANCE)
+        chosen = next((i for i, step in enumerate(path)
+                       if step["fit_excess"] <= max(best, 0.0) + FIT_TOLERANCE
+                       and consistent[i]), 0)
     else:
         chosen = len(path) - 1
     theta = solutions[chosen]
