@@ -10,6 +10,7 @@ from identification import log_cholesky as lc
 from identification.base_parameters import compute_base_parameters, random_states
 from identification.physical import FIT_TOLERANCE, PhysicalProblem, physical_estimate
 from identification.regressor import ColumnSet, observation_matrix
+from identification.urdf_export import check_exportable, split_parameters
 
 
 def random_consistent_inertia(rng: np.random.Generator) -> np.ndarray:
@@ -243,6 +244,7 @@ def test_wrong_prior_costs_nothing_against_ols_on_a_consistent_robot(name, paylo
         assert est.success, est.message
         assert not lc.inconsistent_links(est.theta, n)
         assert np.all(est.theta[10 * n :] >= 0.0)
+        check_exportable(split_parameters(est.theta, base.column_names, n), robot.joint_names)
         held_out = np.sqrt(np.mean((p["w_val"] @ est.theta - p["tau_val"]) ** 2))
         held_out_ols = np.sqrt(np.mean((p["w_val"] @ ols - p["tau_val"]) ** 2))
         assert held_out <= 1.02 * held_out_ols, (noise, held_out, held_out_ols)
