@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -368,3 +370,62 @@ def test_bad_inputs_are_refused(hubo_problem, change, message):
     kwargs.update(change)
     with pytest.raises(ValueError, match=message):
         physical_estimate(**kwargs)
+
+
+@pytest.fixture(scope="module")
+def measured(hubo, tmp_path_factory):
+    """A noisy HUBO measurement with friction and rotor inertia (measure stage)."""
+    from hubo_arm.stages.measure import run_measure
+    from identification.fourier import FourierTrajectory, centred_offsets
+
+    folder = tmp_path_factory.mktemp("physical_cli")
+    rng = np.random.default_rng(31)
+    omega = 2 * np.pi / 10.0
+    a, b = rng.standard_normal((2, 5, hubo.nv))
+    t = np.linspace(0.0, 10.0, 1001)
+    span = FourierTrajectory(np.zeros(hubo.nv), a, b, omega).zero_mean_positions(t)
+    scale = 0.8 * (hubo.q_exc_upper - hubo.q_exc_lower) / np.ptp(span, axis=0)
+    shape = FourierTrajectory(np.zeros(hubo.nv), a * scale, b * scale, omega)
+    q0 = centred_offsets(shape, hubo.q_exc_lower, hubo.q_exc_upper, t)
+    trajectory = FourierTrajectory(q0, a * scale, b * scale, omega)
+    content = trajectory.to_dict() | {"robot": hubo.name, "joint_names": hubo.joint_names}
+    (folder / "traj.json").write_text(json.dumps(content))
+    run_measure(hubo, folder / "traj.json", folder / "data.npz", rate=100.0, torque_noise=0.05,
+                friction=True, armature=True, with_derivatives=True, seed=4)
+    return folder
+
+
+def test_cli_reports_the_automatic_weight_accepts_a_given_one_and_exports(measured, tmp_path):
+    from tests.conftest import run_cli
+
+    data = str(measured / "data.npz")
+    common = ("identify", "--data", data, "--method", "physical", "--friction", "--armature",
+              "--json")
+    auto = run_cli(*common, "--out", str(tmp_path / "auto.json"))
+    assert auto.returncode == 0, auto.stderr
+    summary = json.loads(auto.stdout)
+    params = json.loads((tmp_path / "auto.json").read_text())
+    record = params["estimator"]
+    assert summary["prior_weight_automatic"] is True and record["prior_weight_automatic"]
+    assert summary["prior_weight"] == record["prior_weight"] > 0
+    assert record["fit_excess"] <= max(record["best_fit_excess"], 0.0) + FIT_TOLERANCE
+    assert record["path"][-1]["weight"] <= record["prior_weight"]
+    # the same data and seed give the same weight and estimate (library call)
+    from hubo_arm.stages.identify import run_identify
+
+    again = run_identify("hubo_arm", data, tmp_path / "again.json", method="physical",
+                         friction=True, armature=True)
+    assert again["prior_weight"] == summary["prior_weight"]
+    assert (json.loads((tmp_path / "again.json").read_text())["standard_estimate"]
+            == params["standard_estimate"])
+    given = run_cli(*common, "--prior-weight", "2.5", "--out", str(tmp_path / "given.json"))
+    assert given.returncode == 0, given.stderr
+    record = json.loads((tmp_path / "given.json").read_text())["estimator"]
+    assert record["prior_weight"] == 2.5 and record["prior_weight_automatic"] is False
+    bad = run_cli(*common, "--prior-weight", "0", "--out", str(tmp_path / "bad.json"))
+    assert bad.returncode == 2 and "positive number or 'auto'" in bad.stderr
+    assert bad.stderr.count("\n") <= 2 and not (tmp_path / "bad.json").exists()
+    exported = run_cli("export", "--params", str(tmp_path / "auto.json"), "--out",
+                       str(tmp_path / "robot.urdf"), "--quiet")
+    assert exported.returncode == 0, exported.stderr
+    assert (tmp_path / "robot.urdf").is_file()

@@ -31,9 +31,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="ridge parameter (units of W^T W); default: chosen by GCV")
     parser.add_argument("--rtol", type=float, default=None,
                         help="svd: drop singular values below RTOL x the largest (1e-8)")
-    parser.add_argument("--prior-weight", type=float, default=None,
-                        help="physical: weight of the pull toward the nominal (CAD) parameters, "
-                        "relative to the data term (default 0.1)")
+    parser.add_argument("--prior-weight", type=_prior_weight, default=None,
+                        help="physical: weight of the pull toward the nominal (URDF) parameters, "
+                        "in noise variances per unit of log-det divergence, or 'auto' (default: "
+                        "the largest weight whose fit stays within one noise variance of the "
+                        "best physically consistent fit; reported in params.json)")
     parser.add_argument("--cutoff", type=float, default=DEFAULT_CUTOFF,
                         help=f"low-pass cut-off when derivatives are estimated, Hz "
                         f"(default {DEFAULT_CUTOFF:g})")
@@ -48,6 +50,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--out", required=True, help="output parameters file (params.json)")
     common.add_output_options(parser)
     parser.set_defaults(func=run)
+
+
+def _prior_weight(text: str) -> float | None:
+    """``--prior-weight``: 'auto' (None) or a positive finite number."""
+    if text.strip().lower() == "auto":
+        return None
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number or 'auto', got '{text}'") from None
+    if not (value > 0 and value != float("inf")):
+        raise argparse.ArgumentTypeError(f"must be a positive number or 'auto', got {text}")
+    return value
 
 
 def run(args: argparse.Namespace) -> int:
@@ -67,8 +82,6 @@ def run(args: argparse.Namespace) -> int:
     if args.prior_weight is not None:
         if args.method != "physical":
             raise HuboArmError("--prior-weight applies to --method physical only")
-        if not args.prior_weight >= 0:
-            raise HuboArmError(f"--prior-weight must be >= 0, got {args.prior_weight}")
         options["prior_weight"] = args.prior_weight
     robot = common.load_robot_from_args(args)
     summary = run_identify(
@@ -92,6 +105,10 @@ def run(args: argparse.Namespace) -> int:
         print(f"wrote {summary['params']}: {summary['n_base']} base parameters by "
               f"{summary['method']} from {summary['n_samples']} samples, condition number "
               f"{summary['condition_number']:.4g}, residual RMS (N m) [{rms}]")
+        if args.method == "physical":
+            how = "automatic" if summary["prior_weight_automatic"] else "given"
+            print(f"prior weight {summary['prior_weight']:.4g} ({how}), fit "
+                  f"{summary['fit_excess']:.3g} noise variances above least squares")
         if summary.get("dropped"):
             print(f"svd kept rank {summary['rank']} of {summary['n_base']} (truncated condition "
                   f"number {summary['truncated_condition_number']:.4g})")

@@ -103,7 +103,8 @@ def _physical(
         condition_number=first.condition_number,
         covariance=first.covariance,
         extras={"success": bool(result.success), "cost": float(result.cost),
-                "uncertainty_from": "ols"},
+                "uncertainty_from": "ols", **result.summary(),
+                "path": [dict(step) for step in result.path]},
     )
     return est, theta, list(result.links), {"success": bool(result.success)}
 
@@ -277,6 +278,8 @@ def run_identify(
         "seconds": elapsed,
         **({k: options[k] for k in ("rank", "dropped", "truncated_condition_number")}
            if method == "svd" else {}),
+        **({k: options[k] for k in ("prior_weight", "prior_weight_automatic", "fit_excess")}
+           if method == "physical" else {}),
         **({"true_base_error_max": params["true_base_error_max"]} if true_base is not None else {}),
     }
     return summary
