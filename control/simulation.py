@@ -3,9 +3,12 @@
 Fixed-step RK4 (1 kHz by default). The controller is sampled at its own period
 with zero-order hold on the torque, or, with ``control_dt=None``, evaluated at
 every RK4 stage with theta_hat integrated along the state (continuous time).
-Optional plant effects the controller does not know: viscous and Coulomb
-friction, a point-mass payload added to a link at a given time, and Gaussian
-measurement noise on what the controller sees. Units: s, rad, rad/s, N m, kg, m.
+Optional plant effects: viscous and Coulomb friction with a constant offset, a
+point-mass payload added to a link at a given time, and Gaussian measurement
+noise on what the controller sees (rotor inertia is the plant model's
+``armature``, which ``aba`` uses). Joint position and velocity limits are checked
+at every step (:class:`JointLimits`); ``stop_at_limit`` ends the run at the first
+violation. Units: s, rad, rad/s, N m, kg, m.
 """
 
 from __future__ import annotations
@@ -24,14 +27,82 @@ CHECK_EVERY = 10  # steps between divergence checks
 
 @dataclass(frozen=True)
 class Friction:
-    """Joint friction of the plant: tau_f = viscous qd + coulomb sign(qd) (N m s/rad, N m)."""
+    """Joint friction of the plant: tau_f = viscous qd + coulomb sign(qd) + offset
+    (N m s/rad, N m, N m); ``offset`` None means zero."""
 
     viscous: np.ndarray
     coulomb: np.ndarray
+    offset: np.ndarray | None = None
 
     def torque(self, qd: np.ndarray) -> np.ndarray:
-        """Friction torque (N m) opposing the motion."""
-        return self.viscous * qd + self.coulomb * np.sign(qd)
+        """Friction torque (N m) opposing the motion (plus the constant offset)."""
+        out = self.viscous * qd + self.coulomb * np.sign(qd)
+        return out if self.offset is None else out + self.offset
+
+
+@dataclass(frozen=True)
+class JointLimits:
+    """Position range (rad) and speed limit (rad/s) per joint, checked at every step."""
+
+    q_lower: np.ndarray
+    q_upper: np.ndarray
+    v_max: np.ndarray
+
+    def outside(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Boolean arrays (same shape as q): position outside its range, speed over its limit."""
+        return (q < self.q_lower) | (q > self.q_upper), np.abs(qd) > self.v_max
+
+
+@dataclass(frozen=True)
+class LimitReport:
+    """Joint-limit violations of one run: integration steps (states) outside the limits."""
+
+    position_count: np.ndarray  # (n,) states with the joint outside its range
+    velocity_count: np.ndarray  # (n,) states with the joint faster than its limit
+    first_time: float | None  # s, the first state outside any limit (None: never)
+    first_joint: int | None
+    first_kind: str | None  # "position" or "velocity"
+    first_value: float | None  # rad or rad/s at that state
+    first_limit: float | None  # the limit crossed (rad or rad/s)
+    stopped: bool  # the run ended at the first violation (stop_at_limit)
+
+    @property
+    def total(self) -> int:
+        """All violating (joint, state) pairs, position and velocity."""
+        return int(self.position_count.sum() + self.velocity_count.sum())
+
+    def message(self, names: list[str] | None = None) -> str:
+        """One line saying where the first violation was (or that there was none)."""
+        if self.first_time is None:
+            return "no joint limit violated"
+        unit = "rad" if self.first_kind == "position" else "rad/s"
+        what = "position" if self.first_kind == "position" else "speed"
+        return (f"{_joint_label(names, self.first_joint)} {what} {self.first_value:.4g} {unit} "
+                f"beyond its limit {self.first_limit:.4g} {unit} at t = {self.first_time:.3f} s")
+
+
+def limit_report(
+    t: np.ndarray, q: np.ndarray, qd: np.ndarray, limits: JointLimits, stopped: bool = False
+) -> LimitReport:
+    """Count the states (rows of q, qd) outside ``limits`` per joint and find the first."""
+    bad_q, bad_v = limits.outside(q, qd)
+    any_bad = bad_q.any(axis=1) | bad_v.any(axis=1)
+    first = {"first_time": None, "first_joint": None, "first_kind": None,
+             "first_value": None, "first_limit": None}
+    if any_bad.any():
+        k = int(np.argmax(any_bad))
+        if bad_q[k].any():
+            j = int(np.argmax(bad_q[k]))
+            limit = limits.q_lower[j] if q[k, j] < limits.q_lower[j] else limits.q_upper[j]
+            first.update(first_kind="position", first_value=float(q[k, j]),
+                         first_limit=float(limit))
+        else:
+            j = int(np.argmax(bad_v[k]))
+            first.update(first_kind="velocity", first_value=float(qd[k, j]),
+                         first_limit=float(np.copysign(limits.v_max[j], qd[k, j])))
+        first.update(first_time=float(t[k]), first_joint=j)
+    return LimitReport(position_count=bad_q.sum(axis=0), velocity_count=bad_v.sum(axis=0),
+                       stopped=stopped, **first)
 
 
 @dataclass(frozen=True)
@@ -71,6 +142,7 @@ class SimulationResult:
     s: np.ndarray  # (N+1, n) rad/s, sliding variable of the true state
     saturation_count: np.ndarray  # (n,) controller samples with that joint saturated
     controller_steps: int
+    limits: LimitReport | None = None  # joint-limit violations (when limits were given)
 
     def arrays(self) -> dict[str, np.ndarray]:
         """The time series as a dict of arrays (the NPZ content)."""
@@ -119,6 +191,25 @@ class _QuickStateCheck:
         return self.finite.tobytes() == self.all_true
 
 
+class _LimitCheck:
+    """A cheap per-step test that a state is inside the joint limits."""
+
+    def __init__(self, n: int, limits: JointLimits) -> None:
+        self.limits = limits
+        self.speed = np.empty(n)
+        self.ok, self.tmp = np.empty(n, dtype=bool), np.empty(n, dtype=bool)
+        self.all_true = np.ones(n, dtype=bool).tobytes()
+
+    def __call__(self, q: np.ndarray, qd: np.ndarray) -> bool:
+        """True if every joint is inside its range and under its speed limit."""
+        lim = self.limits
+        np.greater_equal(q, lim.q_lower, out=self.ok)
+        np.logical_and(self.ok, np.less_equal(q, lim.q_upper, out=self.tmp), out=self.ok)
+        np.less_equal(np.abs(qd, out=self.speed), lim.v_max, out=self.tmp)
+        np.logical_and(self.ok, self.tmp, out=self.ok)
+        return self.ok.tobytes() == self.all_true
+
+
 def simulate(
     model: pin.Model,
     controller: SlotineLiController,
@@ -135,6 +226,8 @@ def simulate(
     qd_limit: np.ndarray | None = None,
     joint_names: list[str] | None = None,
     progress: Callable[[str], None] | None = None,
+    limits: JointLimits | None = None,
+    stop_at_limit: bool = False,
 ) -> SimulationResult:
     """Simulate ``model`` (the true plant) under ``controller`` tracking ``trajectory``.
 
@@ -145,8 +238,15 @@ def simulate(
     ``qd_limit`` (rad/s, default 1000): beyond it the run counts as diverged and
     a ValueError names the time and joint; nothing non-finite is returned.
     ``controller.step`` must return a new torque array on each call (the run keeps
-    the arrays it is given; :class:`SlotineLiController` does so).
+    the arrays it is given; :class:`SlotineLiController` does so). ``limits``:
+    every state is checked against them and the result's ``limits`` counts the
+    violations per joint; with ``stop_at_limit`` the run ends at the first state
+    outside them (the result then ends there, ``limits.stopped`` is True).
     """
+    if stop_at_limit and limits is None:
+        raise ValueError("stop_at_limit needs the joint limits")
+    if control_dt is None and getattr(controller, "composite", None) is not None:
+        raise ValueError("composite adaptation needs a sampled controller (control_dt)")
     n = model.nv
     steps, hold = step_counts(duration, dt, control_dt, noise_std, rng)
     noise_q, noise_qd = (float(x) for x in noise_std)
@@ -187,6 +287,8 @@ def simulate(
     dt_control = hold * dt
     tau = np.zeros(n)
     quick_check = _QuickStateCheck(n, qd_limit)
+    stop_check = _LimitCheck(n, limits) if stop_at_limit else None
+    stopped = False
     report_every = max(1, steps // 10) if progress is not None else steps + 1
     rows = zip(range(steps), x_des[:-1], qdd_des[:-1], out_x[1:], out_q[1:], out_qd[1:],
                out_theta[:-1], strict=True)
@@ -214,8 +316,14 @@ def simulate(
             q_next[...], qd_next[...] = q_new, qd_new
             taus.append(tau)
         x, q, qd = x_next, q_next, qd_next
+        if stop_check is not None and not stop_check(q, qd):
+            stopped, steps = True, k + 1
+            break
         if (k + 1) % report_every == 0:
             progress(f"simulated {t[k + 1]:.2f} / {t[-1]:.2f} s")
+    if stopped:  # the run ends at the first state outside the limits
+        t, q_des, qd_des = t[:steps + 1], q_des[:steps + 1], qd_des[:steps + 1]
+        out_q, out_qd, out_theta = out_q[:steps + 1], out_qd[:steps + 1], out_theta[:steps + 1]
     _check_state(t[steps], q, qd, qd_limit, joint_names)
     out_theta[steps] = controller.theta_hat
     taus.append(taus[-1] if steps else tau)
@@ -232,6 +340,7 @@ def simulate(
         t=t, q=out_q, qd=out_qd, q_d=q_des, qd_d=qd_des, tau=out_tau, theta_hat=out_theta,
         s=s, saturation_count=controller.saturation_count.copy(),
         controller_steps=controller.steps,
+        limits=None if limits is None else limit_report(t, out_q, out_qd, limits, stopped),
     )
 
 

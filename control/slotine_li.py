@@ -7,24 +7,41 @@
     theta_hat_dot = -P Y^T s
 
 The parameters are adapted either in the 10 n standard coordinates or in
-base-parameter coordinates (the columns ``base_indices`` of Y). Options: torque
-saturation at the effort limits (counted), a dead zone on |s| (no adaptation
-while ``||s|| <= dead_zone``) and projection of theta_hat onto box bounds.
+base-parameter coordinates (the columns ``base_indices`` of Y), optionally
+followed by per-joint friction and rotor-inertia terms (control/joint_terms.py,
+kept >= 0 by projection). ``adaptation="composite"`` adds the torque prediction
+error of the filtered dynamics to the update and makes P a bounded least-squares
+gain (control/composite.py). Options: torque saturation at the effort limits
+(counted), a dead zone on |s| (no tracking-error adaptation while
+``||s|| <= dead_zone``) and projection of theta_hat onto box bounds.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import numpy as np
 import pinocchio as pin
 
+from control.composite import (
+    DEFAULT_FILTER_BANDWIDTH,
+    DEFAULT_FORGETTING,
+    DEFAULT_PREDICTION_WEIGHT,
+    CompositePredictor,
+)
+from control.joint_terms import (
+    DEFAULT_COULOMB_VELOCITY,
+    check_terms,
+    control_values,
+    lower_bounds,
+)
 from control.regressor import slotine_li_regressor
 
 _torque_regressor = pin.computeJointTorqueRegressor
 
 _INV_SQRT2 = 1.0 / math.sqrt(2.0)
+ADAPTATIONS = ("gradient", "composite")
 
 Regressor = Callable[
     [pin.Model, pin.Data, np.ndarray, np.ndarray, np.ndarray, np.ndarray], np.ndarray
@@ -56,7 +73,11 @@ class SlotineLiController:
     ``kd`` (N m s/rad) and ``lam`` (1/s): scalar, per-joint diagonal or matrix.
     ``gamma``: the adaptation gain P (scalar, diagonal or matrix over the adapted
     coordinates). ``theta0``: initial estimate, 10 n standard values, or the base
-    values when ``base_indices`` is given. ``tau_max`` (N m): symmetric limits.
+    values when ``base_indices`` is given, then n values per joint term
+    (``joint_terms`` from fv, fc, f0, Ia). ``tau_max`` (N m): symmetric limits.
+    ``adaptation``: "gradient" (theta_hat_dot = -P Y^T s, P fixed) or "composite"
+    (``prediction_weight`` R, ``filter_bandwidth`` rad/s, ``forgetting`` 1/s; P
+    starts at ``gamma``). ``coulomb_velocity`` v_s (rad/s) of tanh(qd / v_s).
     """
 
     def __init__(
@@ -73,6 +94,12 @@ class SlotineLiController:
         theta_lower: np.ndarray | None = None,
         theta_upper: np.ndarray | None = None,
         regressor: Regressor = slotine_li_regressor,
+        joint_terms: Sequence[str] = (),
+        coulomb_velocity: float = DEFAULT_COULOMB_VELOCITY,
+        adaptation: str = "gradient",
+        prediction_weight: np.ndarray | float = DEFAULT_PREDICTION_WEIGHT,
+        filter_bandwidth: float = DEFAULT_FILTER_BANDWIDTH,
+        forgetting: float = DEFAULT_FORGETTING,
     ) -> None:
         self.model = model
         self.data = model.createData()
@@ -81,7 +108,17 @@ class SlotineLiController:
         self.kd = _diagonal_or_matrix(kd, n, "K_D")
         self.lam = _diagonal_or_matrix(lam, n, "Lambda")
         self.base_indices = None if base_indices is None else np.asarray(base_indices, dtype=int)
-        n_theta = 10 * n if self.base_indices is None else len(self.base_indices)
+        n_rigid = 10 * n if self.base_indices is None else len(self.base_indices)
+        self.joint_terms = check_terms(joint_terms)
+        if not (math.isfinite(coulomb_velocity) and coulomb_velocity > 0):
+            raise ValueError(f"Coulomb smoothing velocity must be > 0 rad/s, got "
+                             f"{coulomb_velocity}")
+        self.coulomb_velocity = float(coulomb_velocity)
+        self.n_rigid = n_rigid
+        n_theta = n_rigid + len(self.joint_terms) * n
+        if adaptation not in ADAPTATIONS:
+            raise ValueError(f"unknown adaptation '{adaptation}' (gradient or composite)")
+        self.adaptation = adaptation
         if self.base_indices is not None and (
             self.base_indices.min(initial=0) < 0 or self.base_indices.max(initial=0) >= 10 * n
         ):
@@ -101,6 +138,11 @@ class SlotineLiController:
             raise ValueError(f"dead zone must be >= 0 rad/s, got {dead_zone}")
         self.dead_zone = float(dead_zone)
         self.theta_lower = self._bound(theta_lower, n_theta, "lower")
+        if self.joint_terms and any(t != "f0" for t in self.joint_terms):
+            floor = lower_bounds(self.joint_terms, n_rigid, n)
+            self.theta_lower = floor if self.theta_lower is None else np.maximum(
+                self.theta_lower, floor)
+            self.theta_hat = np.maximum(self.theta_hat, floor)
         self.theta_upper = self._bound(theta_upper, n_theta, "upper")
         if self.theta_lower is not None and self.theta_upper is not None and np.any(
             self.theta_lower > self.theta_upper
@@ -124,7 +166,29 @@ class SlotineLiController:
         self._grad = np.empty(n_theta)
         # Y[:, base_indices] in the F order numpy's fancy indexing gives (same products)
         self._y_base_t = None if self.base_indices is None else np.empty((n_theta, n))
+        self._rows = np.arange(n)
+        self._y_ext = np.zeros((n, n_theta)) if self.joint_terms else None
+        self.composite: CompositePredictor | None = None
+        if adaptation == "composite":
+            p0 = self.gamma if self.gamma.ndim == 2 else np.diag(self.gamma)
+            self.composite = CompositePredictor(
+                model, self.base_indices, self.joint_terms, self.coulomb_velocity, p0,
+                weight=prediction_weight, bandwidth=filter_bandwidth, forgetting=forgetting)
         self.steps = 0
+
+    def _extend(self, y: np.ndarray, qd: np.ndarray, qdd_r: np.ndarray) -> np.ndarray:
+        """Y with the joint-term columns appended (a scratch array, overwritten each call)."""
+        out, n, rows = self._y_ext, self.n, self._rows
+        out[:, :self.n_rigid] = y
+        for k, term in enumerate(self.joint_terms):
+            out[rows, self.n_rigid + k * n + rows] = control_values(
+                term, qd, qdd_r, self.coulomb_velocity)
+        return out
+
+    @property
+    def gain(self) -> np.ndarray:
+        """The adaptation gain P in use: fixed (gradient) or the least-squares P (composite)."""
+        return self.gamma if self.composite is None else self.composite.p
 
     @staticmethod
     def _bound(value: np.ndarray | float | None, size: int, which: str) -> np.ndarray | None:
@@ -141,13 +205,21 @@ class SlotineLiController:
         return len(self.theta_hat)
 
     def standard_estimate(self, theta: np.ndarray | None = None) -> np.ndarray:
-        """theta_hat as 10 n standard values (base values at base_indices, zeros elsewhere)."""
-        theta = self.theta_hat if theta is None else theta
+        """theta_hat as 10 n standard values (base values at base_indices, zeros elsewhere);
+        the joint terms are left out (see :meth:`joint_estimate`)."""
+        theta = (self.theta_hat if theta is None else theta)[:self.n_rigid]
         if self.base_indices is None:
             return np.array(theta, dtype=float)
         full = np.zeros(10 * self.n)
         full[self.base_indices] = theta
         return full
+
+    def joint_estimate(self, theta: np.ndarray | None = None) -> dict[str, np.ndarray]:
+        """The joint-term part of theta_hat: {term: n values}."""
+        theta = self.theta_hat if theta is None else theta
+        n = self.n
+        return {term: np.array(theta[self.n_rigid + k * n: self.n_rigid + (k + 1) * n])
+                for k, term in enumerate(self.joint_terms)}
 
     def law(
         self,
@@ -167,8 +239,12 @@ class SlotineLiController:
         y = self.regressor(self.model, self.data, q, qd, qd_r, qdd_r)
         if self.base_indices is not None:
             y = y[:, self.base_indices]
+        if self.joint_terms:
+            y = self._extend(y, qd, qdd_r).copy()
         tau = y @ theta
         tau -= _apply(self.kd, s)
+        if self.composite is not None and self.adapt:
+            raise ValueError("composite adaptation needs a sampled controller (use step)")
         if self.adapt and (self.dead_zone == 0.0 or np.sqrt(s @ s) > self.dead_zone):
             theta_dot = -_apply(self.gamma, y.T @ s)
         else:
@@ -261,11 +337,16 @@ class SlotineLiController:
             y = self.regressor(self.model, self.data, q, qd, qd - s, qdd_r)
         if self.base_indices is not None:
             y = np.take(y.T, self.base_indices, axis=0, out=self._y_base_t).T
+        if self._y_ext is not None:
+            y = self._extend(y, qd, qdd_r)
         theta_hat = self.theta_hat
         tau = np.dot(y, theta_hat)
         kd = self.kd
         sub(tau, mul(kd, s, out=self._tmp) if kd.ndim == 1 else kd @ s, out=tau)
-        if self.adapt and (self.dead_zone == 0.0 or np.sqrt(s @ s) > self.dead_zone):
+        if self.composite is not None:
+            if self.adapt:
+                self._composite_step(q, qd, s, y, dt)
+        elif self.adapt and (self.dead_zone == 0.0 or np.sqrt(s @ s) > self.dead_zone):
             if dt != self._gain_dt:
                 self._gain_dt, self._gain_times_dt = dt, self.gamma * dt
             grad = np.dot(s, y, out=self._grad)  # Y^T s
@@ -284,4 +365,22 @@ class SlotineLiController:
                 self.saturation_count += over
                 np.maximum(tau, -tau_max, out=tau)
                 np.minimum(tau, tau_max, out=tau)
+        if self.composite is not None:
+            self.composite.tau_prev = tau.copy()  # applied until the next sample
         return tau, s
+
+    def _composite_step(
+        self, q: np.ndarray, qd: np.ndarray, s: np.ndarray, y: np.ndarray, dt: float
+    ) -> None:
+        """theta_hat <- theta_hat - dt P (Y^T s + W^T R e), P the least-squares gain."""
+        composite = self.composite
+        prediction = composite.update(q, qd, self.theta_hat, dt)
+        if self.dead_zone == 0.0 or np.sqrt(s @ s) > self.dead_zone:
+            grad = s @ y
+            if prediction is not None:
+                grad += prediction
+        elif prediction is not None:
+            grad = prediction
+        else:
+            return
+        self.theta_hat = self.project(self.theta_hat - dt * (composite.p @ grad))

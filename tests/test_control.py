@@ -423,3 +423,207 @@ def test_noise_dead_zone_and_projection_are_seeded_and_bounded(hubo):
     with pytest.raises(ValueError, match="seeded"):
         simulate(hubo.model, SlotineLiController(hubo.model, 0.05, 3.0, 0.0, truth), traj, 0.1,
                  noise_std=(1e-3, 0.0))
+
+
+# ----------------------------------------------------------------------------- limits, gains,
+# friction compensation, composite adaptation (issue 13)
+
+from control.gain_rule import gains_from_inertia  # noqa: E402
+from control.simulation import Friction, JointLimits  # noqa: E402
+
+
+def _model_error(robot, theta_hat: np.ndarray, truth: np.ndarray, n_states: int = 30) -> float:
+    """RMS (N m) of Y (theta_hat - truth) over seeded random states: Pinocchio's regressor."""
+    rng = np.random.default_rng(99)
+    data = robot.model.createData()
+    rows = [pin.computeJointTorqueRegressor(robot.model, data,
+                                            rng.uniform(robot.q_lower, robot.q_upper),
+                                            rng.standard_normal(robot.nv),
+                                            rng.standard_normal(robot.nv))
+            for _ in range(n_states)]
+    return float(np.sqrt(np.mean(np.square(np.vstack(rows) @ (theta_hat - truth)))))
+
+
+def _rule_gains(robot, traj, duration: float = 2.0, dt: float = 1e-3):
+    poses = traj(np.linspace(0.0, duration, 30))[0]
+    return gains_from_inertia(robot.model, poses, dt)
+
+
+def test_limit_violations_are_counted_and_can_stop_the_run(hubo):
+    n = hubo.nv
+    j = hubo.joint_names.index("LEP")
+    offset = 0.5 * (hubo.q_lower + hubo.q_upper)
+    amplitude = np.full(n, 0.1)
+    offset[j], amplitude[j] = hubo.q_upper[j] - 0.2, 0.5  # crosses LEP's upper limit
+    traj = Sinusoid(offset, amplitude, 2.0)
+    gains = _rule_gains(hubo, traj)
+    v_max = hubo.v_max.copy()
+    v_max[0] = 0.1  # LSP moves at up to 0.2 rad/s: over this (made-up) speed limit
+    limits = JointLimits(hubo.q_lower, hubo.q_upper, v_max)
+
+    def controller():
+        return SlotineLiController(hubo.model, gains.kd, gains.lam, 0.0, hubo.parameters(),
+                                   adapt=False)
+
+    result = simulate(hubo.model, controller(), traj, 1.0, limits=limits)
+    report = result.limits
+    # oracle: count the recorded states outside the limits directly
+    pos = (result.q < hubo.q_lower) | (result.q > hubo.q_upper)
+    vel = np.abs(result.qd) > v_max
+    np.testing.assert_array_equal(report.position_count, pos.sum(axis=0))
+    np.testing.assert_array_equal(report.velocity_count, vel.sum(axis=0))
+    assert report.position_count[j] > 100 and report.position_count.sum() == \
+        report.position_count[j]
+    assert report.velocity_count[0] > 100
+    # the desired LEP crosses its limit at asin(0.2 / 0.5) / 2 s, LSP its speed at t = 0
+    assert report.first_kind == "velocity" and report.first_joint == 0
+    t_cross = np.arcsin(0.2 / 0.5) / 2.0
+    first_pos = result.t[np.argmax(pos[:, j])]
+    assert abs(first_pos - t_cross) < 0.01
+    assert "LSP speed" in report.message(hubo.joint_names)
+    # stop at the first violation: the run ends at the first state outside the limits
+    only_position = JointLimits(hubo.q_lower, hubo.q_upper, hubo.v_max)
+    stopped = simulate(hubo.model, controller(), traj, 1.0, limits=only_position,
+                       stop_at_limit=True)
+    assert stopped.limits.stopped and stopped.limits.first_joint == j
+    assert stopped.t[-1] == pytest.approx(first_pos)
+    assert stopped.q[-1, j] > hubo.q_upper[j] >= stopped.q[-2, j]
+    assert stopped.limits.position_count[j] == 1
+    assert len(stopped.t) == len(stopped.tau) == len(stopped.theta_hat)
+    # and a run inside the limits reports none
+    inside = simulate(hubo.model, controller(), Sinusoid(0.5 * (hubo.q_lower + hubo.q_upper),
+                                                          amplitude, 2.0), 0.3,
+                      limits=only_position)
+    assert inside.limits.position_count.sum() == 0 and inside.limits.first_time is None
+
+
+@pytest.mark.parametrize("name", ["hubo_arm", "panda", "ur5", "talos_left_arm", "kinova"])
+def test_gain_rule_gives_a_stable_well_damped_sampled_loop(name):
+    from hubo_arm.robot import load_robot
+
+    robot = load_robot(name)
+    n, dt = robot.nv, 1e-3
+    offset = 0.5 * (robot.q_exc_lower + robot.q_exc_upper)
+    amplitude = np.minimum(0.15 * (robot.q_exc_upper - robot.q_exc_lower), 0.3)
+    traj = fit_sinusoid_to_limits(offset, amplitude, 1.0, robot.q_lower, robot.q_upper,
+                                  robot.v_max, model=robot.model, tau_max=robot.tau_max).trajectory
+    gains = _rule_gains(robot, traj, 4.0, dt)
+    assert np.all(gains.kd > 0) and np.all(gains.lam > 0)
+    # oracle: the sampled velocity loop s+ = (I - dt M^-1 K_D) s at poses of the run,
+    # eigenvalues from the non-symmetric matrix: real, inside [1 - rho, 1)
+    data, worst = robot.model.createData(), 0.0
+    for q in traj(np.linspace(0.0, 4.0, 17))[0]:
+        m = full_mass_matrix(robot.model, data, q)
+        poles = np.linalg.eigvals(np.eye(n) - dt * np.linalg.solve(m, np.diag(gains.kd)))
+        assert np.abs(poles.imag).max() < 1e-9
+        assert poles.real.min() >= 0.5 - 1e-6 and poles.real.max() < 1.0
+        loud = np.linalg.eigvals(np.eye(n) - dt * np.linalg.solve(m, np.diag(5 * gains.kd)))
+        worst = max(worst, np.abs(loud).max())  # K_D beyond the margin of 4: unstable
+    assert worst > 1.0
+    # closed loop, exact model, from an offset start: the error decays without saturating
+    ctrl = SlotineLiController(robot.model, gains.kd, gains.lam, 0.0, robot.parameters(),
+                               tau_max=robot.tau_max, adapt=False)
+    step = np.minimum(0.02, 0.3 * robot.tau_max / (gains.kd * gains.lam))  # K_D s unsaturated
+    q0 = traj(0.0)[0] + np.where(traj(0.0)[0] < 0.5 * (robot.q_lower + robot.q_upper), step,
+                                 -step)
+    result = simulate(robot.model, ctrl, traj, 1.0, q0=q0, qd0=traj(0.0)[1])
+    assert result.saturation_count.sum() == 0
+    # exact model, velocity modes at least 2x faster than Lambda: e_j decays about as
+    # exp(-Lambda_j t) (the coupled modes add a factor <= 3), without overshoot (well
+    # damped: the error keeps its sign)
+    e = result.q - result.q_d
+    bound = 3.0 * np.abs(e[0]) * np.exp(-gains.lam * result.t[-1]) + 1e-3
+    assert np.all(np.abs(e[-1]) <= bound), (np.abs(e[-1]), bound)
+    big = np.abs(e) > 1e-3
+    assert np.all(np.sign(e)[big] == np.broadcast_to(np.sign(e[0]), e.shape)[big])
+
+
+def test_friction_compensation_removes_the_steady_error(hubo):
+    n = hubo.nv
+    traj = Sinusoid(0.5 * (hubo.q_exc_lower + hubo.q_exc_upper), 0.3 * np.ones(n), 2.0)
+    gains = _rule_gains(hubo, traj)
+    plant = hubo.model.copy()
+    plant.armature = np.full(n, 2e-3)  # rotor inertia the URDF lacks (kg m^2)
+    fv, fc, f0 = np.full(n, 0.05), np.full(n, 0.04), np.linspace(-0.02, 0.03, n)
+    friction = Friction(fv, fc, f0)
+    truth = hubo.parameters()
+
+    def last_error(terms, theta):
+        ctrl = SlotineLiController(hubo.model, gains.kd, gains.lam, 0.0, theta,
+                                   joint_terms=terms, adapt=False)
+        result = simulate(plant, ctrl, traj, 1.5, friction=friction)
+        return np.sqrt(np.mean(np.square(result.q - result.q_d)[-500:]))
+
+    without = last_error((), truth)
+    with_terms = last_error(("fv", "fc", "f0", "Ia"),
+                            np.concatenate([truth, fv, fc, f0, plant.armature]))
+    assert with_terms < 0.1 * without
+    # adapted from zero: the friction and rotor inertia estimates stay >= 0 (projection)
+    # and the error falls well below the uncompensated one
+    ctrl = SlotineLiController(hubo.model, gains.kd, gains.lam, 1e-6,
+                               np.concatenate([truth, np.zeros(4 * n)]),
+                               joint_terms=("fv", "fc", "f0", "Ia"), adaptation="composite")
+    result = simulate(plant, ctrl, traj, 3.0, friction=friction)
+    extras = result.theta_hat[:, 10 * n:]
+    assert extras[:, :2 * n].min() >= 0.0 and extras[:, 3 * n:].min() >= 0.0
+    assert np.all(ctrl.theta_lower[10 * n + 2 * n:10 * n + 3 * n] == -np.inf)  # f0 signed
+    assert np.sqrt(np.mean(np.square(result.q - result.q_d)[-500:])) < 0.2 * without
+    # and the friction torque it predicts along the last second is close to the plant's
+    # (within 30 %: over 3 s the offset partly trades against the gravity parameters)
+    qd = result.qd[-1000:]
+    est = ctrl.joint_estimate()
+    predicted = est["fv"] * qd + est["fc"] * np.tanh(qd / 0.01) + est["f0"]
+    actual = friction.torque(qd)
+    assert np.sqrt(np.mean((predicted - actual) ** 2)) < 0.3 * np.sqrt(np.mean(actual ** 2))
+
+
+def test_composite_keeps_an_exact_model_and_converges_from_zero(hubo):
+    n = hubo.nv
+    traj = Sinusoid(0.5 * (hubo.q_exc_lower + hubo.q_exc_upper), 0.3 * np.ones(n), 2.0)
+    gains = _rule_gains(hubo, traj)
+    truth = hubo.parameters()
+    noise = dict(noise_std=(1e-4, 1e-3), rng=np.random.default_rng(3))
+
+    def run(adaptation, theta0, duration, gamma, **kw):
+        ctrl = SlotineLiController(hubo.model, gains.kd, gains.lam, gamma, theta0,
+                                   tau_max=hubo.tau_max, adaptation=adaptation)
+        return ctrl, simulate(hubo.model, ctrl, traj, duration, **kw)
+
+    # zero start: composite converges, the gradient law with the same (the paper's) P
+    # barely moves
+    start = _model_error(hubo, np.zeros(10 * n), truth)
+    _, comp = run("composite", np.zeros(10 * n), 1.5, 1e-6)
+    _, grad = run("gradient", np.zeros(10 * n), 1.5, 1e-6)
+    assert _model_error(hubo, comp.theta_hat[-1], truth) < 0.1 * start
+    assert _model_error(hubo, grad.theta_hat[-1], truth) > 0.9 * start
+    # exact start with sensor noise: the model stays within the noise (0.1 % of the
+    # zero-start error), and exactly where it is without noise
+    ctrl, exact = run("composite", truth, 1.0, 1e-6, **noise)
+    assert _model_error(hubo, exact.theta_hat[-1], truth) < 1e-3 * start
+    ctrl, clean = run("composite", truth, 1.0, 1e-6)
+    assert _model_error(hubo, clean.theta_hat[-1], truth) < 1e-6 * start
+    assert np.abs(ctrl.composite.error).max() < 1e-5  # W theta = tau_f (N m) at the truth
+
+
+def test_composite_lyapunov_function_decreases(hubo):
+    model, data = hubo.model, hubo.model.createData()
+    n = hubo.nv
+    truth = hubo.parameters()
+    rng = np.random.default_rng(2)
+    theta0 = truth * (1.0 + 0.3 * rng.standard_normal(truth.shape))
+    traj = Sinusoid(0.5 * (hubo.q_exc_lower + hubo.q_exc_upper), 0.3 * np.ones(n), 2.0)
+    gains = _rule_gains(hubo, traj)
+    ctrl = SlotineLiController(model, gains.kd, gains.lam, 1e-6, theta0,
+                               adaptation="composite")
+    chunk, values = 0.05, []
+    q, qd = traj(0.0)[0] + 0.05, np.zeros(n)
+    for k in range(20):  # run in chunks to read P(t) between them
+        shifted = lambda t, k=k: traj(np.asarray(t) + k * chunk)  # noqa: E731
+        result = simulate(model, ctrl, shifted, chunk, q0=q, qd0=qd)
+        q, qd = result.q[-1], result.qd[-1]
+        s, err = result.s[-1], ctrl.theta_hat - truth
+        values.append(0.5 * s @ full_mass_matrix(model, data, q) @ s
+                      + 0.5 * err @ np.linalg.solve(ctrl.gain, err))
+    values = np.array(values)
+    assert np.diff(values).max() <= 1e-6 * values[0]
+    assert values[-1] < 0.95 * values[0]  # it really decreases
