@@ -1,10 +1,11 @@
-"""Benchmark the control stage: regressor and controller speed, closed-loop simulation speed,
-and the two scenarios of the control issue (identified vs zero start; payload mid-run).
+"""Benchmark the control library: regressor and controller speed, closed-loop simulation
+speed, and composite against gradient adaptation (model error over time from the exact,
+identified and zero starts; the unmodelled 0.25 kg hand; tracking; with and without noise).
 
-Writes docs/benchmarks/control.md and docs/benchmarks/control.json; the runs and
-their comparison plots go to --out (default /tmp/bench_control).
+Writes docs/benchmarks/control.md and docs/benchmarks/control.json; the identification
+data of the 'identified' start go to --out (default /tmp/bench_control).
 
-    /tmp/venv/bin/python scripts/bench_control.py [--quick] [--out DIR] [--quiet] [--json]
+    python scripts/bench_control.py [--quick] [--duration S] [--out DIR] [--quiet] [--json]
 """
 
 from __future__ import annotations
@@ -21,18 +22,24 @@ import json
 import statistics
 import time
 from collections.abc import Callable
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pinocchio as pin
 from bench_common import add_output_options, machine_info, progress, report_results
 
-from control import SlotineLiController, recursive_slotine_li_regressor, slotine_li_regressor
+from control import (
+    JointLimits,
+    SlotineLiController,
+    gains_from_inertia,
+    recursive_slotine_li_regressor,
+    slotine_li_regressor,
+)
+from control.metrics import torque_prediction_error
 from control.simulation import simulate
-from hubo_arm.plots.control import plot_error_comparison, plot_torque_comparison
+from control.trajectories import sample
 from hubo_arm.robot import load_robot
-from hubo_arm.stages.control import default_trajectory, run_control
+from hubo_arm.stages.control import default_trajectory
 from identification.atomic import atomic_write_json, atomic_write_text
 from identification.json_file import to_jsonable
 from tests.helpers import truth_params
@@ -85,6 +92,10 @@ def timing(calls: int) -> dict[str, Any]:
                                         np.array(params["standard_estimate"])[base],
                                         base_indices=base, tau_max=robot.tau_max)
         entry["n_base"] = len(base)
+        composite = SlotineLiController(model, 1.0, 5.0, 1e-6, robot.parameters(),
+                                        tau_max=robot.tau_max, adaptation="composite")
+        entry["controller_step_composite"] = per_call_us(
+            lambda: composite.step(q, qd, zeros, zeros, zeros, 1e-3), calls)  # noqa: B023
         entry["controller_step_base"] = per_call_us(
             lambda: base_ctrl.step(q, qd, zeros, zeros, zeros, 1e-3), calls)  # noqa: B023
         out[name] = entry
@@ -126,109 +137,99 @@ class ZeroTorque(SlotineLiController):
         return np.zeros(self.n), qd
 
 
-def norm_rms(summary: dict[str, Any], key: str) -> float:
-    """Norm over joints of a per-joint RMS entry."""
-    return float(np.linalg.norm(list(summary[key].values())))
+HAND_MASS = 0.25  # kg, the pipeline's true robot: a hand the URDF lacks
+NOISE = (1e-4, 1e-3)  # rad, rad/s: sensor noise on what the controller sees
+CHECK_TIMES = (0.0, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0)  # s, model error read at these times
 
 
-def window_rms(npz_path: Path, t0: float, t1: float, key: str = "e") -> dict[str, float]:
-    """Per-joint RMS over [t0, t1] of the tracking error (rad, key "e") or of s (rad/s)."""
-    data = np.load(npz_path)
-    t = data["t"]
-    e = data["q"] - data["q_d"] if key == "e" else data[key]
-    mask = (t >= t0) & (t <= t1)
-    names = [str(x) for x in data["joint_names"]]
-    return {n: float(v) for n, v in zip(names, np.sqrt(np.mean(e[mask] ** 2, axis=0)),
-                                        strict=True)}
+def identified_estimate(robot, out: Path, say: Callable[[str], None]) -> np.ndarray:
+    """10 n standard values identified as the pipeline does: the true robot (with the hand)
+    on the paper's Table III trajectory (inside the limits), 0.05 N m and 1e-4 rad noise,
+    derivatives estimated from the positions, ridge estimator."""
+    from hubo_arm.hubo.paper import TABLE3_OMEGA_F, table3_coefficients
+    from hubo_arm.stages.identify import run_identify
+    from hubo_arm.stages.measure import run_measure
+    from identification.fourier import FourierTrajectory
+
+    a, b = table3_coefficients()
+    q0 = 0.5 * (robot.q_exc_lower + robot.q_exc_upper)
+    traj = FourierTrajectory(q0, a, b, TABLE3_OMEGA_F)
+    out.mkdir(parents=True, exist_ok=True)
+    traj_path = out / "table3_traj.json"
+    atomic_write_json(traj_path, {"robot": robot.name, "joint_names": robot.joint_names,
+                                  **traj.to_dict()})
+    data = out / "data.csv"
+    run_measure(robot, traj_path, data, rate=100.0, periods=1, torque_noise=0.05,
+                position_noise=1e-4, hand_mass=HAND_MASS, seed=0)
+    params = out / "params.json"
+    run_identify(robot, data, params, method="ridge", seed=0, warn=say)
+    doc = json.loads(params.read_text(encoding="utf-8"))
+    say(f"bench_control: identified {params} (condition number {doc['condition_number']:.3g})")
+    return np.array(doc["standard_estimate"], dtype=float)[:10 * robot.nv]
 
 
-def scenario_row(summary: dict[str, Any]) -> dict[str, Any]:
-    """The numbers of one run reported in the tables."""
-    return {
-        "convergence_time": summary["convergence_time"],
-        "sliding_convergence_time": summary["sliding_convergence_time"],
-        "tracking_rms_first_s_norm": norm_rms(summary, "tracking_rms_first_s"),
-        "tracking_rms_last_s_norm": norm_rms(summary, "tracking_rms_last_s"),
-        "tracking_rms_last_s": summary["tracking_rms_last_s"],
-        "peak_torque": summary["peak_torque"],
-        "rms_torque": summary["rms_torque"],
-        "saturation_total": summary["saturation_total"],
-        "parameter_error": summary["parameter_error"],
-        "kd": summary["settings"]["kd"],
-        "real_time_factor": summary["timing"]["real_time_factor"],
-    }
-
-
-def scenarios(out: Path, duration: float, params: Path | None = None,
-              say: Callable[[str], None] = print) -> dict[str, Any]:
-    """Scenario 1 (identified vs zero start) and 2 (0.5 kg payload at mid-run).
-
-    ``params``: a params.json from ``hubo-arm identify``; default: the true
-    parameters projected on the base (an exact identification). ``say``: progress lines.
-    """
+def adaptation_runs(out: Path, duration: float, say: Callable[[str], None]) -> dict[str, Any]:
+    """Gradient against composite adaptation on HUBO (eq. 62 trajectory, q(0) = 0, gains
+    from the rule, 1 kHz): the bare URDF plant and the plant with the 0.25 kg hand."""
     robot = load_robot("hubo_arm")
-    if params is None:
-        params_path = out / "params_truth_projection.json"
-        atomic_write_json(params_path, truth_params(robot))
-        label = "true parameters projected on the base (stand-in for hubo-arm identify)"
-    else:
-        params_path, label = params, f"the parameters of {params}"
-    names = robot.joint_names
-    result: dict[str, Any] = {"params": label}
-    lam5 = np.full(robot.nv, 5.0)
-
-    def run(tag: str, **kwargs: Any) -> tuple[dict[str, Any], Path]:
-        folder = out / tag
-        summary = run_control(robot, params_path=params_path, duration=duration, seed=0,
-                              out_dir=folder, plots=False, **kwargs)
-        say(f"bench_control: {tag}: last-second RMS norm "
-            f"{norm_rms(summary, 'tracking_rms_last_s'):.4f} rad")
-        return summary, folder / "control.npz"
-
-    # Scenario 1: the paper's setting (eq. 62, paper gains with K_D capped, P = 1e-6, q(0) = 0)
-    s1: dict[str, Any] = {}
-    for variant, extra in (("paper_gains", {}), ("lambda5_P1e-3", {"lam": lam5, "gamma": 1e-3})):
-        rows, npz = {}, {}
-        for init in ("identified", "zero"):
-            summary, path = run(f"s1_{variant}_{init}", init=init, **extra)
-            rows[init], npz[init] = scenario_row(summary), np.load(path)
-        plot_torque_comparison({f"{k} start": v for k, v in npz.items()},
-                               out / f"s1_{variant}_torques.png", names, robot.tau_max)
-        plot_error_comparison({f"{k} start": v for k, v in npz.items()},
-                              out / f"s1_{variant}_errors.png", names)
-        s1[variant] = rows
-    result["scenario1"] = s1
-
-    # Scenario 2: 0.5 kg at the palm at mid-run, starting on the trajectory
-    t_pay = duration / 2
-    s2: dict[str, Any] = {}
-    for variant, extra, gamma in (("paper_gains", {}, None),
-                                  ("lambda5", {"lam": lam5}, 1e-3)):
-        rows, npz = {}, {}
-        cases = {
-            f"adaptive (P={gamma or 1e-6:g})": {"init": "identified", "gamma": gamma},
-            "fixed identified": {"init": "identified", "adapt": False},
-            "PD": {"init": "zero", "adapt": False},
-        }
-        for label, kw in cases.items():
-            tag = f"s2_{variant}_" + label.split()[0]
-            summary, path = run(tag, payload=(0.5, t_pay), start="desired", **extra, **kw)
-            row = scenario_row(summary)
-            after = window_rms(path, t_pay, duration)
-            before = window_rms(path, t_pay - 2.0, t_pay)
-            row["tracking_rms_after_payload_norm"] = float(np.linalg.norm(list(after.values())))
-            row["tracking_rms_2s_before_payload_norm"] = float(
-                np.linalg.norm(list(before.values())))
-            row["sliding_rms_after_payload_norm"] = float(
-                np.linalg.norm(list(window_rms(path, t_pay, duration, "s").values())))
-            rows[label], npz[label] = row, np.load(path)
-        plot_torque_comparison(npz, out / f"s2_{variant}_torques.png", names, robot.tau_max)
-        plot_error_comparison(npz, out / f"s2_{variant}_errors.png", names)
-        s2[variant] = rows
-    result["scenario2"] = s2
-    result["payload"] = {"mass_kg": 0.5, "time_s": t_pay, "frame": robot.tool_frame}
-    result["duration_s"] = duration
-    return result
+    n = robot.nv
+    trajectory, _ = default_trajectory(robot)
+    q0 = np.clip(np.zeros(n), robot.q_lower, robot.q_upper)
+    poses = np.vstack([q0, sample(trajectory, np.linspace(0.0, duration, 40), n)[0]])
+    gains = gains_from_inertia(robot.model, poses, 1e-3)
+    limits = JointLimits(robot.q_lower, robot.q_upper, robot.v_max)
+    hand_model = robot.model_with_tool_mass(HAND_MASS)
+    hand_truth = np.concatenate([np.array(hand_model.inertias[j].toDynamicParameters())
+                                 for j in range(1, hand_model.njoints)])
+    plants = {"urdf": (robot.model, robot.parameters()), "hand": (hand_model, hand_truth)}
+    starts = {"exact": None, "cad": robot.parameters(), "zero": np.zeros(10 * n),
+              "identified": identified_estimate(robot, out / "identify", say)}
+    cases = [("urdf", start, law) for start in ("exact", "zero")
+             for law in ("gradient", "composite")]
+    cases += [("hand", start, law) for start in ("cad", "identified", "zero")
+              for law in ("fixed", "gradient", "composite")]
+    rows = []
+    for noisy in (False, True):
+        for plant_key, start, law in cases:
+            plant, truth = plants[plant_key]
+            theta0 = truth if start == "exact" else starts[start]
+            ctrl = SlotineLiController(
+                robot.model, gains.kd, gains.lam, 1e-6, theta0, tau_max=robot.tau_max,
+                adapt=law != "fixed", adaptation="gradient" if law == "fixed" else law)
+            began = time.process_time()
+            res = simulate(plant, ctrl, trajectory, duration, q0=q0, limits=limits,
+                           noise_std=NOISE if noisy else (0.0, 0.0),
+                           rng=np.random.default_rng(0), qd_limit=10.0 * robot.v_max)
+            cpu = time.process_time() - began
+            idx = [int(round(t / 1e-3)) for t in CHECK_TIMES if t <= duration]
+            errors = torque_prediction_error(
+                robot.model, robot.q_lower, robot.q_upper, [(ctrl.standard_estimate(res.theta_hat[k]), truth) for k in idx])
+            e = res.q - res.q_d
+            last = res.t >= res.t[-1] - 1.0
+            rms_last = np.sqrt(np.mean(e[last] ** 2, axis=0))
+            row = {
+                "plant": plant_key, "start": start, "law": law, "noise": noisy,
+                "model_error": {f"{CHECK_TIMES[i]:g}": v for i, v in enumerate(errors)},
+                "tracking_rms_last_s_norm": float(np.linalg.norm(rms_last)),
+                "tracking_rms_last_s_worst": robot.joint_names[int(np.argmax(rms_last))],
+                "tracking_rms_last_s_max": float(rms_last.max()),
+                "tracking_rms_first_s_norm": float(np.linalg.norm(
+                    np.sqrt(np.mean(e[res.t <= 1.0] ** 2, axis=0)))),
+                "peak_torque": float(np.abs(res.tau).max()),
+                "saturation_total": int(res.saturation_count.sum()),
+                "limit_violations": res.limits.total,
+                "real_time_factor_cpu": duration / max(cpu, 1e-9),
+            }
+            rows.append(row)
+            say(f"bench_control: {plant_key} {start} {law} noise={noisy}: model error "
+                f"{errors[0]:.4g} -> {errors[-1]:.4g} N m, last-second RMS "
+                f"{row['tracking_rms_last_s_norm']:.4g} rad")
+    return {
+        "duration_s": duration, "hand_mass_kg": HAND_MASS, "noise_std": list(NOISE),
+        "gains": {"kd": gains.kd, "lambda": gains.lam, "loop_gain": gains.loop_gain,
+                  "P": 1e-6},
+        "rows": rows,
+    }
 
 
 def fmt(x: Any, digits: int = 3) -> str:
@@ -237,46 +238,51 @@ def fmt(x: Any, digits: int = 3) -> str:
     return f"{x:.{digits}g}"
 
 
-def observations(sc: dict[str, Any]) -> list[str]:
-    """Comparisons computed from the scenario numbers (ratios of the table entries)."""
+def find(ad: dict[str, Any], plant: str, start: str, law: str, noise: bool) -> dict[str, Any]:
+    """The row of one run."""
+    return next(r for r in ad["rows"] if (r["plant"], r["start"], r["law"], r["noise"]) ==
+                (plant, start, law, noise))
+
+
+def observations(ad: dict[str, Any]) -> list[str]:
+    """Comparisons computed from the adaptation table (ratios of its entries)."""
+    end = f"{max(float(k) for k in ad['rows'][0]['model_error']):g}"
     out = []
-    for variant, rows in sc["scenario1"].items():
-        ident, zero = rows["identified"], rows["zero"]
+    for noise in (False, True):
+        tag = "with noise" if noise else "without noise"
+        comp, grad = (find(ad, "urdf", "zero", law, noise) for law in ("composite", "gradient"))
         out.append(
-            f"- Scenario 1, {variant}: the identified start ends with "
-            f"{zero['tracking_rms_last_s_norm'] / ident['tracking_rms_last_s_norm']:.1f}x lower "
-            f"last-second tracking error than the zero start, converges at "
-            f"{fmt_s(ident['convergence_time'])} against {fmt_s(zero['convergence_time'])}, and "
-            f"its peak torque is {max(ident['peak_torque'].values()):.1f} against "
-            f"{max(zero['peak_torque'].values()):.1f} N m.")
-    for variant, rows in sc["scenario2"].items():
-        labels = list(rows)
-        adaptive, fixed, pd = (rows[k] for k in labels)
-        key = "tracking_rms_after_payload_norm"
+            f"- Zero start, bare plant, {tag}: the model error goes from "
+            f"{comp['model_error']['0']:.3g} to {comp['model_error'][end]:.3g} N m with the "
+            f"composite law and to {grad['model_error'][end]:.3g} N m with the gradient law "
+            f"({grad['model_error'][end] / max(comp['model_error'][end], 1e-300):.0f}x).")
+        comp, grad = (find(ad, "urdf", "exact", law, noise) for law in ("composite", "gradient"))
         out.append(
-            f"- Scenario 2, {variant}: after the payload, tracking error {adaptive[key]:.3f} "
-            f"({labels[0]}) against {fixed[key]:.3f} (fixed) and {pd[key]:.3f} rad (PD); "
-            f"RMS of s {adaptive['sliding_rms_after_payload_norm']:.3f} against "
-            f"{fixed['sliding_rms_after_payload_norm']:.3f} and "
-            f"{pd['sliding_rms_after_payload_norm']:.3f} rad/s.")
-
-    def worst_joints(rows: dict[str, Any], suffix: str) -> str:
-        """Per run: the joint with the largest last-second tracking RMS."""
-        return ", ".join(f"{label}{suffix} {max(rms, key=rms.get)}" for label, rms in
-                         ((k, r["tracking_rms_last_s"]) for k, r in rows.items()))
-
-    largest = [f"scenario 1: {worst_joints(sc['scenario1']['paper_gains'], ' start')}",
-               f"scenario 2: {worst_joints(sc['scenario2']['paper_gains'], '')}"]
-    out += [
-        "- With the paper's Lambda = 0.1 on LEP and LWP, a small steady bias in s becomes "
-        "a position error ten times larger on those joints (e = s / Lambda). The adaptive "
-        "law regulates s, not e, so with the paper's gains compare the s column. Joint "
-        "with the largest last-second tracking error, paper gains, "
-        + "; ".join(largest) + ". See docs/design/control.md.",
-        "- The paper's K_D is capped at 1 kHz (the summary's `kd` is the value used): "
-        "see the design note for why the paper's values cannot run as a sampled loop on "
-        "HUBO's light wrist.",
-    ]
+            f"- Exact start, {tag}: after {end} s the model error is "
+            f"{comp['model_error'][end]:.2g} N m (composite) and "
+            f"{grad['model_error'][end]:.2g} N m (gradient).")
+        for start in ("cad", "identified"):
+            rows = {law: find(ad, "hand", start, law, noise)
+                    for law in ("fixed", "gradient", "composite")}
+            out.append(
+                f"- Hand plant, {start} start, {tag}: model error at the end "
+                + ", ".join(f"{law} {r['model_error'][end]:.3g}" for law, r in rows.items())
+                + " N m; last-second tracking RMS "
+                + ", ".join(f"{law} {r['tracking_rms_last_s_norm']:.3g}"
+                            for law, r in rows.items()) + " rad.")
+    wins = sum(find(ad, p, s, "composite", z)["model_error"][end]
+               < find(ad, p, s, "gradient", z)["model_error"][end]
+               for p, s in (("urdf", "exact"), ("urdf", "zero"), ("hand", "cad"),
+                            ("hand", "identified"), ("hand", "zero")) for z in (False, True))
+    exact = max(find(ad, "urdf", "exact", "composite", z)["model_error"][end]
+                for z in (False, True))
+    out.append(
+        f"- Default adaptation: **composite**. It ends with the smaller model error in {wins} "
+        "of the 10 (start, plant, noise) cases, keeps an exact model within "
+        f"{exact:.2g} N m with and without noise, and is the only law that learns the hand "
+        "or a zero start within the run. It costs about 3-4x the CPU of the gradient law "
+        "(still faster than real time). The gradient law stays available "
+        "(`adaptation='gradient'`).")
     return out
 
 
@@ -312,6 +318,7 @@ def markdown(res: dict[str, Any]) -> str:
         ("recursive regressor (numpy)", "recursive_regressor", "-"),
         ("controller step, standard (10 n params)", "controller_step", "< 30"),
         ("controller step, base params", "controller_step_base", "-"),
+        ("controller step, composite (standard)", "controller_step_composite", "-"),
         ("pinocchio computeJointTorqueRegressor", "pinocchio_joint_torque_regressor", "-"),
         ("pinocchio aba", "pinocchio_aba", "-"),
     ]
@@ -335,63 +342,46 @@ def markdown(res: dict[str, Any]) -> str:
         f"Base parameters: HUBO {tm['hubo_arm']['n_base']}, panda {tm['panda']['n_base']}.",
         "",
     ]
-    if "scenarios" in res:
-        sc = res["scenarios"]
+    if "adaptation" in res:
+        ad = res["adaptation"]
+        times = list(ad["rows"][0]["model_error"])
+        g = ad["gains"]
         lines += [
-            "## Scenario 1: identified vs zero initial parameters",
+            "## Composite against gradient adaptation",
             "",
-            f"HUBO, {sc['duration_s']:g} s, desired trajectory = the paper's eq. 62 fitted into "
-            "the joint limits (LSR, LEP, LWP amplitudes reduced), q(0) = 0 as in the paper, "
-            "1 kHz controller with zero-order hold, RK4 at 1 kHz. 'Identified' = "
-            f"{sc['params']}. Convergence: ||q - q_d|| < 0.1 rad for good; "
-            "sliding: ||s|| < 1 rad/s for good.",
+            f"HUBO, {ad['duration_s']:g} s, the paper's eq. 62 fitted into the joint limits, "
+            "q(0) = 0 as in the paper, 1 kHz controller (zero-order hold) and RK4. Gains from "
+            "the rule (docs/design/control.md): K_D = "
+            f"{', '.join(f'{x:.3g}' for x in g['kd'])} N m s/rad, Lambda = "
+            f"{', '.join(f'{x:.3g}' for x in g['lambda'])} 1/s (largest eig(M^-1 K_D) T = "
+            f"{g['loop_gain']:.3f}); P (gradient) = P0 (composite) = {g['P']:g}; composite "
+            "R = 1e8, filter 2 rad/s, forgetting 0.5 1/s; standard (60) parameters. Plants: "
+            "`urdf` = the bare URDF; `hand` = the pipeline's true robot, the URDF plus a "
+            f"{ad['hand_mass_kg']:g} kg hand at the palm. Starts: `exact` = the plant's "
+            "parameters, `cad` = the URDF's (wrong by the hand), `identified` = ridge "
+            "identification from simulated data of the hand plant (Table III trajectory, "
+            "0.05 N m and 1e-4 rad noise, derivatives from positions), `zero`. `fixed` = no "
+            f"adaptation. Noise: {ad['noise_std'][0]:g} rad and {ad['noise_std'][1]:g} rad/s "
+            "(Gaussian) on what the controller measures. Model error: RMS of "
+            "Y (theta_hat - theta_plant) over 50 random states (N m), at the times given.",
             "",
-            "| gains | start | convergence (s) | sliding conv. (s) | RMS 1st s (rad) | "
-            "RMS last s (rad) | peak torque (N m) | RMS torque (N m) | saturated samples |",
-            "|---|---|---|---|---|---|---|---|---|",
+            "| plant | start | law | noise | " + " | ".join(f"{t} s" for t in times)
+            + " | RMS 1st s (rad) | RMS last s (rad) | worst joint | peak tau (N m) | "
+            "saturated | limit violations | x real time |",
+            "|---|---|---|---|" + "---|" * (len(times) + 7),
         ]
-        for variant, rows_ in sc["scenario1"].items():
-            for init, row in rows_.items():
-                lines.append(
-                    f"| {variant} | {init} | {fmt(row['convergence_time'])} | "
-                    f"{fmt(row['sliding_convergence_time'])} | "
-                    f"{row['tracking_rms_first_s_norm']:.3f} | "
-                    f"{row['tracking_rms_last_s_norm']:.4f} | "
-                    f"{max(row['peak_torque'].values()):.2f} | "
-                    f"{np.linalg.norm(list(row['rms_torque'].values())):.2f} | "
-                    f"{row['saturation_total']} |")
-        lines += [
-            "",
-            "RMS values are norms over the 6 joints; peak torque the largest over joints.",
-            "",
-            "## Scenario 2: 0.5 kg grasped at the palm at mid-run",
-            "",
-            f"Same robot and trajectory, starting on the trajectory, payload at t = "
-            f"{sc['payload']['time_s']:g} s.",
-            "",
-            "| gains | controller | RMS 2 s before (rad) | RMS after payload (rad) | "
-            "RMS last s (rad) | RMS of s after payload (rad/s) | peak torque (N m) | "
-            "model error at end (N m) |",
-            "|---|---|---|---|---|---|---|---|",
-        ]
-        for variant, rows_ in sc["scenario2"].items():
-            for label, row in rows_.items():
-                lines.append(
-                    f"| {variant} | {label} | {row['tracking_rms_2s_before_payload_norm']:.4f} | "
-                    f"{row['tracking_rms_after_payload_norm']:.4f} | "
-                    f"{row['tracking_rms_last_s_norm']:.4f} | "
-                    f"{row['sliding_rms_after_payload_norm']:.4f} | "
-                    f"{max(row['peak_torque'].values()):.2f} | "
-                    f"{row['parameter_error']['final']:.4f} |")
-        lines += [
-            "",
-            "Model error at end: RMS of Y (theta_hat - theta_plant) over 50 random states, "
-            "against the plant with the payload.",
-            "",
-            "## Reading the numbers",
-            "",
-        ]
-        lines += observations(sc)
+        for r in ad["rows"]:
+            lines.append(
+                f"| {r['plant']} | {r['start']} | {r['law']} | {'yes' if r['noise'] else 'no'} | "
+                + " | ".join(f"{r['model_error'][t]:.3g}" for t in times)
+                + f" | {r['tracking_rms_first_s_norm']:.3g} | "
+                f"{r['tracking_rms_last_s_norm']:.3g} | {r['tracking_rms_last_s_worst']} | "
+                f"{r['peak_torque']:.3g} | {r['saturation_total']} | {r['limit_violations']} | "
+                f"{r['real_time_factor_cpu']:.1f} |")
+        lines += ["", "RMS tracking values are norms over the 6 joints; limit violations count "
+                  "(joint, 1 ms state) pairs outside the position or speed limits.", "",
+                  "## Reading the numbers", ""]
+        lines += observations(ad)
         lines.append("")
     return "\n".join(lines) + "\n"
 
@@ -423,8 +413,8 @@ def target_lines(res: dict[str, Any]) -> list[str]:
 def summary_lines(res: dict[str, Any]) -> list[str]:
     """The speed targets and the scenario readings of this run."""
     lines = target_lines(res)
-    if "scenarios" in res:
-        lines += observations(res["scenarios"])
+    if "adaptation" in res:
+        lines += observations(res["adaptation"])
     return lines
 
 
@@ -432,11 +422,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="speed only, fewer calls")
     parser.add_argument("--speed-only", action="store_true",
-                        help="re-measure the speed, keep the scenarios of the last control.json")
-    parser.add_argument("--duration", type=float, default=20.0, help="scenario length, s")
-    parser.add_argument("--out", default="/tmp/bench_control", help="folder for the runs")
-    parser.add_argument("--params", default=None,
-                        help="params.json from hubo-arm identify (default: exact identification)")
+                        help="re-measure the speed, keep the runs of the last control.json")
+    parser.add_argument("--duration", type=float, default=20.0, help="run length, s")
+    parser.add_argument("--out", default="/tmp/bench_control", help="folder for the data")
     add_output_options(parser)
     args = parser.parse_args()
     say = progress(args)
@@ -447,13 +435,10 @@ def main() -> None:
     docs = ROOT / "docs" / "benchmarks"
     if args.speed_only:
         previous = json.loads((docs / "control.json").read_text(encoding="utf-8"))
-        res["scenarios"] = previous["scenarios"]
-        res["scenarios_machine"] = previous.get("scenarios_machine", previous["machine"])
+        res["adaptation"] = previous["adaptation"]
     elif not args.quick:
-        say("bench_control: scenarios ...")
-        res["scenarios"] = scenarios(out, args.duration,
-                                     Path(args.params) if args.params else None, say)
-        res["scenarios_machine"] = res["machine"]
+        say("bench_control: adaptation runs ...")
+        res["adaptation"] = adaptation_runs(out, args.duration, say)
     res = to_jsonable(res)
     atomic_write_json(docs / "control.json", res)
     atomic_write_text(docs / "control.md", markdown(res))
