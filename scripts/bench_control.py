@@ -203,7 +203,8 @@ def adaptation_runs(out: Path, duration: float, say: Callable[[str], None]) -> d
             cpu = time.process_time() - began
             idx = [int(round(t / 1e-3)) for t in CHECK_TIMES if t <= duration]
             errors = torque_prediction_error(
-                robot.model, robot.q_lower, robot.q_upper, [(ctrl.standard_estimate(res.theta_hat[k]), truth) for k in idx])
+                robot.model, robot.q_lower, robot.q_upper,
+                [(ctrl.standard_estimate(res.theta_hat[k]), truth) for k in idx])
             e = res.q - res.q_d
             last = res.t >= res.t[-1] - 1.0
             rms_last = np.sqrt(np.mean(e[last] ** 2, axis=0))
