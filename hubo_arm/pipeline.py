@@ -72,7 +72,8 @@ class PipelineSettings:
             measure = dataclasses.replace(measure, torque_noise=0.0, position_noise=0.0,
                                           with_derivatives=True, hand_mass=0.0)
         identify = IdentifySettings(method="ridge")  # the paper's estimator (eq. 26)
-        # 20 s of control per start: the paper's Lambda = 0.1 decays in 10 s.
+        # 20 s of control per start (the stand-alone default): gains from the rule, composite
+        # adaptation, the measured robot as the plant.
         control = ControlSettings(duration=20.0)
         if quick:
             excite = dataclasses.replace(excite, harmonics=3, period=4.0, particles=8,
@@ -171,10 +172,12 @@ class _Run:
         return self._validate("validation_data", "validation_report", "validation_plots")
 
     def _control(self, init: str) -> dict[str, Any]:
-        params = self.path("params") if init == "identified" else None
-        # The true plant holds the simulated hand.
-        return dict(run_control(self.robot, params, self.s.control, init=init,
-                                payload=self.s.hand(), seed=self.seed,
+        # Both starts get the params file (gains from the identified inertia, its friction
+        # and rotor-inertia columns) and run on the robot measure simulated (its truth
+        # sidecar: hand, friction, rotor inertia, encoder noise), as 'hubo-arm control
+        # --params <run>/identify/params.json' alone does.
+        return dict(run_control(self.robot, self.path("params"), self.s.control, init=init,
+                                truth_path=self.path("excitation_data"), seed=self.seed,
                                 out_dir=self.path(f"control_{init}"), progress=self.say) or {})
 
     def control_identified(self) -> dict[str, Any]:

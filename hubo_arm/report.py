@@ -305,9 +305,34 @@ def _key_results(report: Report, root: Path, layout: dict[str, str]) -> None:
         if final is not None:
             rows.append([f"control, {init} start: model torque error at the end", fmt(final),
                          "N m", f"`{layout[key]}/summary.json`"])
+        rows += _control_limit_rows(summary, init, f"`{layout[key]}/summary.json`")
     if rows:
         report.add(Heading("Key results"))
         report.add(Table(["quantity", "value", "unit", "from"], rows, anchor="key-results"))
+
+
+def _control_limit_rows(summary: dict[str, Any], init: str, source: str) -> list[list[str]]:
+    """Key-result rows of one control run: torque saturation and joint-limit violations,
+    each followed by a warning row when it is not zero."""
+    rows = []
+    saturated = summary.get("saturation_total")
+    if saturated is not None:
+        rows.append([f"control, {init} start: torque saturation", fmt(saturated),
+                     "controller steps x joints", source])
+        if saturated:
+            joints = {k: v for k, v in (summary.get("saturation_count") or {}).items() if v}
+            rows.append([f"WARNING: control, {init} start: the torque saturates",
+                         ", ".join(f"{k} {v}" for k, v in joints.items()), "steps", source])
+    limits = summary.get("limit_violations")
+    if isinstance(limits, dict):
+        rows.append([f"control, {init} start: joint limit violations",
+                     fmt(limits.get("total")), "joint-steps", source])
+        if limits.get("total"):
+            rows.append([f"WARNING: control, {init} start: joint limits violated",
+                         str(limits.get("message")) + (" (run stopped there)"
+                                                       if limits.get("stopped") else ""),
+                         "", source])
+    return rows
 
 
 def _run_details(report: Report, manifest: dict[str, Any], layout: dict[str, str]) -> None:
@@ -463,6 +488,8 @@ CONTROL_JOINT_METRICS = {
     "peak_torque": ("peak |torque|", "N m"),
     "rms_torque": ("torque RMS", "N m"),
     "saturation_count": ("torque saturation", "steps"),
+    "limit_violations.position": ("states outside the position range", "steps"),
+    "limit_violations.velocity": ("states over the speed limit", "steps"),
 }
 CONTROL_SCALARS = {
     "convergence_time": ("convergence time (tracking error norm below tolerance)", "s"),
@@ -470,7 +497,13 @@ CONTROL_SCALARS = {
     "saturation_total": ("torque saturation, all joints", "steps"),
     "parameter_error.initial": ("model torque error at start", "N m"),
     "parameter_error.final": ("model torque error at end", "N m"),
+    "limit_violations.total": ("joint limit violations, all joints", "joint-steps"),
+    "limit_violations.message": ("first joint limit violation", ""),
     "settings.duration": ("duration", "s"),
+    "settings.adaptation": ("adaptation law", ""),
+    "settings.gains": ("gains", ""),
+    "settings.loop_gain": ("largest eig(M^-1 K_D) T (stable below 2)", ""),
+    "settings.plant.description": ("plant", ""),
     "settings.kd_capped": ("K_D capped for loop stability", ""),
 }
 
@@ -515,7 +548,7 @@ def _control(report: Report, root: Path, layout: dict[str, str]) -> None:
     report.add(Table(["metric", "unit", *[f"{k} start" for k in starts]], rows,
                      anchor="control"))
     for key, (label, unit) in CONTROL_JOINT_METRICS.items():
-        per_start = [summaries[k].get(key) for k in starts]
+        per_start = [_lookup(summaries[k], key) for k in starts]
         if not all(isinstance(v, dict) for v in per_start):
             continue
         joints = list(per_start[0])

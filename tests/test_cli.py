@@ -65,6 +65,14 @@ def test_help_defaults_equal_the_library_defaults():
     assert defaults.DEFAULT_MAX_CONDITION == DEFAULT_MAX_CONDITION
     assert defaults.DEFAULT_DURATION == DEFAULT_DURATION
     assert defaults.DEFAULT_RATE == DEFAULT_RATE
+    from control.slotine_li import ADAPTATIONS
+    from hubo_arm.stages.control import GAIN_SOURCES, PLANTS, ControlSettings
+
+    assert defaults.ADAPTATIONS == ADAPTATIONS
+    assert defaults.GAIN_SOURCES == GAIN_SOURCES and defaults.PLANTS == PLANTS
+    assert defaults.DEFAULT_ADAPTATION == ControlSettings().adaptation
+    assert defaults.DEFAULT_GAINS == ControlSettings().gains
+    assert defaults.DEFAULT_PLANT == ControlSettings().plant
 
 
 def test_importing_hubo_arm_changes_no_environment():

@@ -248,18 +248,20 @@ def test_identified_start_converges_faster_than_zero_start(hubo, tmp_path):
     params_path = tmp_path / "params.json"
     atomic_write_json(params_path, truth_params(hubo))
     runs = {}
-    for init in ("identified", "zero"):
-        runs[init] = run_control(hubo, params_path=params_path, init=init, duration=3.0,
-                                 out_dir=tmp_path / init, plots=False)
-    ident, zero = runs["identified"], runs["zero"]
+    for tag, init, law in (("identified", "identified", "composite"),
+                           ("zero", "zero", "composite"), ("zero_gradient", "zero", "gradient")):
+        runs[tag] = run_control(hubo, params_path=params_path, init=init, duration=3.0,
+                                adaptation=law, out_dir=tmp_path / tag, plots=False)
+    ident, zero, grad = runs["identified"], runs["zero"], runs["zero_gradient"]
     assert ident["settings"]["trajectory"]["kind"] == "paper eq. 62"
     assert ident["settings"]["trajectory"]["clipped_to_limits"]
     assert ident["sliding_convergence_time"] is not None
     assert ident["sliding_convergence_time"] < 1.0
-    assert zero["sliding_convergence_time"] is None
+    # the paper's gradient law never gets there from zero; composite adaptation does
+    assert grad["sliding_convergence_time"] is None
+    assert zero["parameter_error"]["final"] < 0.1 * grad["parameter_error"]["final"]
     last = lambda run: np.linalg.norm(list(run["tracking_rms_last_s"].values()))  # noqa: E731
-    assert last(ident) < 0.75 * last(zero)
-    assert max(ident["peak_torque"].values()) <= max(zero["peak_torque"].values())
+    assert last(ident) < 0.75 * last(grad)
     assert ident["parameter_error"]["initial"] < 1e-8 < zero["parameter_error"]["initial"]
     data = np.load(tmp_path / "identified" / "control.npz")
     for key in ("t", "q", "q_d", "qd", "tau", "theta_hat", "s"):

@@ -402,3 +402,44 @@ def test_report_warns_about_files_whose_inputs_changed(run, tmp_path):
     tables = md_tables(write_report(copy)[0].read_text())
     assert tables["stale-files"][1:] == [[f"`{LAYOUT['params']}`",
                                           f"`{copy / LAYOUT['excitation_data']}`"]]
+
+
+def test_control_alone_reproduces_the_pipeline_control_summary(run, tmp_path):
+    out, _, _ = run
+    pipeline = json.loads((out / LAYOUT["control_identified"] / "summary.json").read_text())
+    assert pipeline["settings"]["plant"]["kind"] == "measured"  # the robot measure simulated
+    code = main(["control", "--params", str(out / LAYOUT["params"]), "--duration",
+                 str(pipeline["settings"]["duration"]), "--out", str(tmp_path / "c"),
+                 "--no-plots", "--quiet"])
+    assert code == 0
+    alone = json.loads((tmp_path / "c" / "summary.json").read_text())
+    assert alone["settings"]["plant"] == pipeline["settings"]["plant"]
+    skip = {"files", "plots", "inputs", "settings"}
+    assert {k: v for k, v in alone.items() if k not in skip} == \
+        {k: v for k, v in pipeline.items() if k not in skip}
+    paths = {"params_path"}
+    assert {k: v for k, v in alone["settings"].items() if k not in paths} == \
+        {k: v for k, v in pipeline["settings"].items() if k not in paths}
+    # and on the bare URDF it is another run
+    code = main(["control", "--params", str(out / LAYOUT["params"]), "--duration",
+                 str(pipeline["settings"]["duration"]), "--out", str(tmp_path / "n"),
+                 "--no-plots", "--quiet", "--plant", "nominal"])
+    nominal = json.loads((tmp_path / "n" / "summary.json").read_text())
+    assert code == 0 and nominal["settings"]["plant"]["kind"] == "nominal"
+    assert nominal["tracking_rms_last_s"] != pipeline["tracking_rms_last_s"]
+
+
+def test_report_key_results_show_saturation_and_limit_violations(run):
+    out, _, _ = run
+    rows = md_tables((out / LAYOUT["report_md"]).read_text())["key-results"]
+    by_label = {r[0]: r for r in rows[1:]}
+    for init in ("identified", "zero"):
+        summary = json.loads((out / LAYOUT[f"control_{init}"] / "summary.json").read_text())
+        sat = by_label[f"control, {init} start: torque saturation"]
+        assert int(sat[1]) == summary["saturation_total"]
+        lim = by_label[f"control, {init} start: joint limit violations"]
+        assert int(lim[1]) == summary["limit_violations"]["total"]
+        warned = f"WARNING: control, {init} start: joint limits violated" in by_label
+        assert warned == (summary["limit_violations"]["total"] > 0)
+        warned = f"WARNING: control, {init} start: the torque saturates" in by_label
+        assert warned == (summary["saturation_total"] > 0)

@@ -5,7 +5,16 @@ from __future__ import annotations
 import argparse
 
 from hubo_arm.cli import common
-from hubo_arm.cli.defaults import DEFAULT_DURATION, DEFAULT_RATE
+from hubo_arm.cli.defaults import (
+    ADAPTATIONS,
+    DEFAULT_ADAPTATION,
+    DEFAULT_DURATION,
+    DEFAULT_GAINS,
+    DEFAULT_PLANT,
+    DEFAULT_RATE,
+    GAIN_SOURCES,
+    PLANTS,
+)
 
 
 def _pair(text: str, option: str) -> tuple[float, float]:
@@ -46,19 +55,44 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         "runs at the smallest multiple of it >= 1 kHz)")
     parser.add_argument("--coordinates", default="standard", choices=["standard", "base"],
                         help="adapt the standard or the base parameters (default standard)")
+    parser.add_argument("--adaptation", default=DEFAULT_ADAPTATION, choices=list(ADAPTATIONS),
+                        help="parameter update: composite (tracking and torque prediction "
+                        "error, least-squares gain) or gradient (the paper's law); default "
+                        f"{DEFAULT_ADAPTATION}, chosen from docs/benchmarks/control.md")
+    parser.add_argument("--gains", default=DEFAULT_GAINS, choices=list(GAIN_SOURCES),
+                        help="rule: K_D and Lambda from the model's inertia at the control "
+                        "rate (stable sampled loop, gain margin 4); preset: the robot's "
+                        f"preset (the paper's on HUBO); default {DEFAULT_GAINS}")
     parser.add_argument("--gamma", type=float, default=None,
-                        help="adaptation gain P (default the paper's 1e-6)")
+                        help="adaptation gain P (composite: its start; default the paper's "
+                        "1e-6)")
     parser.add_argument("--no-gain-cap", action="store_true",
-                        help="use K_D as given even if the sampled loop is unstable with it")
+                        help="with --gains preset: use K_D as given even if the sampled loop "
+                        "is unstable with it")
+    parser.add_argument("--plant", default=DEFAULT_PLANT, choices=list(PLANTS),
+                        help="measured: the robot 'hubo-arm measure' simulated (hand, friction, "
+                        "rotor inertia, encoder noise), found from --params or --truth; "
+                        f"nominal: the bare URDF; default {DEFAULT_PLANT}")
+    parser.add_argument("--truth", default=None, metavar="DATA.csv",
+                        help="the measure data file (or its .truth.json) whose simulated robot "
+                        "is the plant (default: the data --params was identified from, when "
+                        "it can be found)")
+    parser.add_argument("--no-joint-terms", action="store_true",
+                        help="ignore the friction and rotor-inertia columns of --params (by "
+                        "default the controller compensates and adapts them)")
+    parser.add_argument("--stop-at-limit", action="store_true",
+                        help="end the run at the first joint position or speed limit "
+                        "violation (the files then cover the run up to there)")
     parser.add_argument("--start", default=None, choices=["zero", "desired"],
                         help="initial state: zero (the paper's) or on the desired trajectory; "
                         "default: zero on HUBO with its eq. 62 trajectory, desired with "
                         "--trajectory or on other robots")
     parser.add_argument("--noise", default=None, metavar="Q_STD,QD_STD",
-                        help="measurement noise std, rad and rad/s (default 0,0)")
+                        help="measurement noise std, rad and rad/s (default: the measured "
+                        "robot's encoder noise on q, else 0,0)")
     parser.add_argument("--friction", default=None, metavar="FV,FC",
-                        help="plant friction unknown to the controller, N m s/rad and N m "
-                        "(default: none)")
+                        help="plant friction, N m s/rad and N m, replacing the measured "
+                        "robot's (default: the measured robot's, none on the URDF)")
     parser.add_argument("--dead-zone", type=float, default=0.0,
                         help="no adaptation while ||s|| is below this, rad/s (default 0)")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
@@ -73,14 +107,17 @@ def run(args: argparse.Namespace) -> int:
     from hubo_arm.stages.control import parse_payload, run_control
 
     payload = parse_payload(args.payload) if args.payload is not None else None
-    noise = _pair(args.noise, "--noise") if args.noise else (0.0, 0.0)
+    noise = _pair(args.noise, "--noise") if args.noise else None
     friction = _pair(args.friction, "--friction") if args.friction else None
     robot = common.load_robot_from_args(args)
     summary = run_control(
         robot, params_path=args.params, init=args.init, duration=args.duration,
-        payload=payload, trajectory_path=args.trajectory, seed=args.seed, out_dir=args.out,
+        payload=payload, trajectory_path=args.trajectory, truth_path=args.truth,
+        seed=args.seed, out_dir=args.out,
         progress=common.Progress(args), adapt=not args.no_adapt, rate=args.rate,
         coordinates=args.coordinates, gamma=args.gamma, cap_gains=not args.no_gain_cap,
+        gains=args.gains, adaptation=args.adaptation, plant=args.plant,
+        joint_terms=not args.no_joint_terms, stop_at_limit=args.stop_at_limit,
         start=args.start, noise_std=noise, friction=friction, dead_zone=args.dead_zone,
         plots=not args.no_plots,
     )
@@ -91,11 +128,20 @@ def run(args: argparse.Namespace) -> int:
         first, last = summary["tracking_rms_first_s"], summary["tracking_rms_last_s"]
         converged = summary["convergence_time"]
         converged = "never" if converged is None else f"{converged:.2f} s"
-        print(f"control: {summary['settings']['robot']}, init={args.init}, "
-              f"{args.duration:g} s, convergence time {converged} "
+        settings = summary["settings"]
+        print(f"control: {settings['robot']}, init={args.init}, {args.duration:g} s, "
+              f"adaptation {settings['adaptation'] if settings['adapt'] else 'off'}, gains "
+              f"{settings['gains']}, convergence time {converged} "
               f"(||q - q_d|| < {summary['convergence_tolerance']} rad)")
-        print(f"{'joint':>14} {'rms 1st s':>10} {'rms last s':>10} {'peak tau':>9} {'sat':>6}")
+        print(f"plant: {settings['plant']['description']}")
+        limits = summary["limit_violations"]
+        if limits["total"]:
+            print(f"joint limits: {limits['total']} joint-steps outside; first: "
+                  f"{limits['message']}" + (" (run stopped there)" if limits["stopped"] else ""))
+        print(f"{'joint':>14} {'rms 1st s':>10} {'rms last s':>10} {'peak tau':>9} {'sat':>6} "
+              f"{'q lim':>6} {'v lim':>6}")
         for name in names:
             print(f"{name:>14} {first[name]:10.4g} {last[name]:10.4g} "
-                  f"{summary['peak_torque'][name]:9.3g} {summary['saturation_count'][name]:6d}")
+                  f"{summary['peak_torque'][name]:9.3g} {summary['saturation_count'][name]:6d} "
+                  f"{limits['position'][name]:6d} {limits['velocity'][name]:6d}")
     return 0

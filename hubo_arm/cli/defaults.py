@@ -18,3 +18,9 @@ DEFAULT_MAX_CONDITION = 1e4
 # hubo_arm.stages.control
 DEFAULT_DURATION = 20.0  # s
 DEFAULT_RATE = 1000.0  # Hz
+DEFAULT_ADAPTATION = "composite"  # ControlSettings.adaptation
+DEFAULT_GAINS = "rule"  # ControlSettings.gains
+DEFAULT_PLANT = "measured"  # ControlSettings.plant
+ADAPTATIONS = ("gradient", "composite")  # control.slotine_li.ADAPTATIONS
+GAIN_SOURCES = ("rule", "preset")  # hubo_arm.stages.control.GAIN_SOURCES
+PLANTS = ("measured", "nominal")  # hubo_arm.stages.control.PLANTS

@@ -4,7 +4,7 @@
 from __future__ import annotations
 
 import os
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -33,8 +33,10 @@ def _names(run: Mapping[str, Any], joint_names: Sequence[str] | None) -> list[st
 
 
 def plot_tracking(run: Mapping[str, Any], path: str | os.PathLike,
-                  joint_names: Sequence[str] | None = None) -> Path:
-    """Actual (solid) and desired (dashed) joint positions, rad, per joint."""
+                  joint_names: Sequence[str] | None = None,
+                  q_limits: tuple[np.ndarray, np.ndarray] | None = None) -> Path:
+    """Actual (solid) and desired (dashed) joint positions, rad, per joint; position limits
+    (``q_limits`` = lower, upper) dotted where they are near the motion."""
     names = _names(run, joint_names)
     t = np.asarray(run["t"])
     fig, axes = joint_grid(names, "Joint tracking: actual (solid) and desired (dashed)",
@@ -43,6 +45,13 @@ def plot_tracking(run: Mapping[str, Any], path: str | os.PathLike,
     for j, ax in enumerate(axes):
         ax.plot(t, q[:, j], color="C0", lw=1.2, label="actual")
         ax.plot(t, q_d[:, j], color="C1", lw=1.0, ls="--", label="desired")
+        if q_limits is not None:
+            lo, hi = float(q_limits[0][j]), float(q_limits[1][j])
+            span = max(float(np.ptp(q[:, j])), 1e-3)
+            for limit in (lo, hi):
+                if np.isfinite(limit) and (q[:, j].min() - span <= limit
+                                           <= q[:, j].max() + span):
+                    ax.axhline(limit, color="k", ls=":", lw=0.8)
     axes[0].legend(loc="upper right", fontsize=8)
     save_figure(fig, path)
     return Path(path)
@@ -163,13 +172,23 @@ def plot_error_comparison(runs: Mapping[str, Mapping[str, Any]], path: str | os.
     return Path(path)
 
 
+def run_plots(
+    run: Mapping[str, Any], joint_names: Sequence[str], tau_max: np.ndarray | None = None,
+    q_limits: tuple[np.ndarray, np.ndarray] | None = None,
+) -> dict[str, Callable[[Path], Path]]:
+    """The plots of one control run: file name -> function drawing it into a given path."""
+    return {
+        "tracking.png": lambda path: plot_tracking(run, path, joint_names, q_limits),
+        "tracking_error.png": lambda path: plot_tracking_error(run, path, joint_names),
+        "torques.png": lambda path: plot_torques(run, path, joint_names, tau_max),
+        "parameters.png": lambda path: plot_parameters(run, path, joint_names),
+    }
+
+
 def plot_run(run: Mapping[str, Any], joint_names: Sequence[str], out_dir: str | os.PathLike,
-             tau_max: np.ndarray | None = None) -> list[Path]:
+             tau_max: np.ndarray | None = None,
+             q_limits: tuple[np.ndarray, np.ndarray] | None = None) -> list[Path]:
     """All plots of one control run into ``out_dir``; returns their paths."""
     out = Path(out_dir)
-    return [
-        plot_tracking(run, out / "tracking.png", joint_names),
-        plot_tracking_error(run, out / "tracking_error.png", joint_names),
-        plot_torques(run, out / "torques.png", joint_names, tau_max),
-        plot_parameters(run, out / "parameters.png", joint_names),
-    ]
+    return [draw(out / name) for name, draw in run_plots(run, joint_names, tau_max,
+                                                          q_limits).items()]
