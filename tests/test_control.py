@@ -629,3 +629,76 @@ def test_composite_lyapunov_function_decreases(hubo):
     values = np.array(values)
     assert np.diff(values).max() <= 1e-6 * values[0]
     assert values[-1] < 0.95 * values[0]  # it really decreases
+
+
+def test_an_unmodelled_hand_no_longer_loses_the_arm_without_adaptation(hubo, tmp_path):
+    """The issue's case: an identification of the robot with its 0.25 kg hand, control on
+    the URDF plus the hand, adaptation off. The capped paper gains lose the wrist (LWP
+    beyond its limits); the rule's gains hold every joint."""
+    from hubo_arm.hubo.paper import TABLE3_OMEGA_F, table3_coefficients
+    from hubo_arm.stages.identify import run_identify
+    from hubo_arm.stages.measure import run_measure
+    from identification.fourier import FourierTrajectory
+
+    a, b = table3_coefficients()
+    traj = FourierTrajectory(0.5 * (hubo.q_exc_lower + hubo.q_exc_upper), a, b, TABLE3_OMEGA_F)
+    atomic_write_json(tmp_path / "traj.json", {"robot": hubo.name,
+                                               "joint_names": hubo.joint_names,
+                                               **traj.to_dict()})
+    run_measure(hubo, tmp_path / "traj.json", tmp_path / "data.csv", torque_noise=0.05,
+                position_noise=1e-4, hand_mass=0.25)
+    run_identify(hubo, tmp_path / "data.csv", tmp_path / "params.json", method="ridge",
+                 warn=lambda _m: None)
+    runs = {gains: run_control(hubo, tmp_path / "params.json", init="identified", adapt=False,
+                               payload=(0.25, 0.0), plant="nominal", duration=20.0,
+                               gains=gains, out_dir=tmp_path / gains, plots=False)
+            for gains in ("rule", "preset")}
+    worst = {k: max(v["tracking_max_last_s"].values()) for k, v in runs.items()}
+    assert worst["preset"] > 2.0 and runs["preset"]["tracking_max_last_s"]["LWP"] > 2.0
+    assert worst["rule"] < 0.8 and runs["rule"]["tracking_max_last_s"]["LWP"] < 0.2
+    assert runs["rule"]["limit_violations"]["total"] < 0.2 * \
+        runs["preset"]["limit_violations"]["total"]
+
+
+def test_cli_stop_at_limit_ends_the_run_at_the_first_violation(hubo, tmp_path):
+    from identification.fourier import FourierTrajectory
+
+    n = hubo.nv
+    j = hubo.joint_names.index("LEP")
+    q0 = 0.5 * (hubo.q_lower + hubo.q_upper)
+    q0[j] = hubo.q_upper[j] - 0.1
+    a, b = np.zeros((1, n)), np.zeros((1, n))
+    a[0, j] = 0.5  # LEP: q0 + (0.5 / omega) sin(omega t) crosses the upper limit
+    traj = FourierTrajectory(q0, a, b, 2.0)
+    atomic_write_json(tmp_path / "traj.json", {"robot": hubo.name,
+                                               "joint_names": hubo.joint_names,
+                                               **traj.to_dict()})
+    out = tmp_path / "stop"
+    result = run_cli("control", "--init", "cad", "--duration", "2", "--trajectory",
+                     str(tmp_path / "traj.json"), "--stop-at-limit", "--adaptation", "gradient",
+                     "--gains", "preset", "--plant", "nominal", "--no-plots", "--json",
+                     "--out", str(out))
+    assert result.returncode == 0, result.stderr
+    summary = json.loads(result.stdout)
+    lim = summary["limit_violations"]
+    assert lim["stopped"] and lim["first_joint"] == "LEP" and lim["first_kind"] == "position"
+    assert "control stopped at the first limit violation: LEP position" in result.stderr
+    data = np.load(out / "control.npz")
+    # the desired LEP reaches the limit at asin(0.1 / 0.25) / 2 s; the run ends right there
+    assert data["t"][-1] == pytest.approx(lim["first_time"])
+    assert 0.0 < data["t"][-1] < 2.0 and abs(data["t"][-1] - np.arcsin(0.4) / 2) < 0.05
+    assert data["q"][-1, j] > hubo.q_upper[j] >= data["q"][-2, j]
+    settings = summary["settings"]
+    assert (settings["adaptation"], settings["gains"], settings["plant"]["kind"]) == (
+        "gradient", "preset", "nominal")
+    assert settings["gains_source"].startswith("preset: paper")
+
+
+def test_cli_truth_that_does_not_belong_is_a_one_line_error(tmp_path, capsys):
+    data = tmp_path / "data.csv"
+    data.write_text("t\n0\n")
+    code = main(["control", "--init", "cad", "--duration", "0.1", "--truth", str(data),
+                 "--out", str(tmp_path / "x")])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and "no truth sidecar" in err and "data.csv" in err
+    assert len(err.splitlines()) == 1 and not (tmp_path / "x").exists()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
 from hubo_arm.cli import common
 from hubo_arm.cli.defaults import (
@@ -41,7 +42,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--init", default="identified", choices=["identified", "zero", "cad"],
                         help="initial parameter estimate (default identified: needs --params)")
     parser.add_argument("--duration", type=float, default=DEFAULT_DURATION,
-                        help=f"simulated time, s (default {DEFAULT_DURATION:g})")
+                        help=f"simulated time, s (default {DEFAULT_DURATION:g}, as in the "
+                        "pipeline; 20 s of HUBO take about 3 s of CPU with composite "
+                        "adaptation, 1 s with gradient, plus about 5 s for the plots)")
     parser.add_argument("--payload", default=None, metavar="KG@SECONDS",
                         help="point mass grasped at the tool frame at that time (before the "
                         "end of the run), e.g. 0.5@5; default: none")
@@ -121,6 +124,10 @@ def run(args: argparse.Namespace) -> int:
         start=args.start, noise_std=noise, friction=friction, dead_zone=args.dead_zone,
         plots=not args.no_plots,
     )
+    limits = summary["limit_violations"]
+    if limits["stopped"]:  # one line on stderr, also with --json and --quiet
+        print(f"hubo-arm: control stopped at the first limit violation: {limits['message']}",
+              file=sys.stderr)
     if args.json:
         common.print_json(summary)
     elif not args.quiet:
@@ -134,7 +141,6 @@ def run(args: argparse.Namespace) -> int:
               f"{settings['gains']}, convergence time {converged} "
               f"(||q - q_d|| < {summary['convergence_tolerance']} rad)")
         print(f"plant: {settings['plant']['description']}")
-        limits = summary["limit_violations"]
         if limits["total"]:
             print(f"joint limits: {limits['total']} joint-steps outside; first: "
                   f"{limits['message']}" + (" (run stopped there)" if limits["stopped"] else ""))
