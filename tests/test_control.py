@@ -702,3 +702,25 @@ def test_cli_truth_that_does_not_belong_is_a_one_line_error(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert code == 2 and "no truth sidecar" in err and "data.csv" in err
     assert len(err.splitlines()) == 1 and not (tmp_path / "x").exists()
+
+
+def test_desired_trajectory_fits_the_torque_limits_of_talos():
+    from hubo_arm.robot import load_robot
+
+    talos = load_robot("talos_left_arm")
+    lo, hi = talos.q_exc_lower, talos.q_exc_upper
+    offset, amplitude = 0.5 * (lo + hi), np.minimum(0.3 * (hi - lo) / 2, 0.8)
+    data = talos.model.createData()
+
+    def peak(traj):  # oracle: Pinocchio's rnea over a period, finer than the fit's samples
+        q, qd, qdd = traj(np.linspace(0.0, 2 * np.pi, 400))
+        return np.max([np.abs(pin.rnea(talos.model, data, a, b, c)) / talos.tau_max
+                       for a, b, c in zip(q, qd, qdd, strict=True)], axis=0)
+
+    assert peak(Sinusoid(offset, amplitude, 1.0)).max() > 1.0  # the middle pose saturates
+    fit = fit_sinusoid_to_limits(offset, amplitude, 1.0, talos.q_lower, talos.q_upper,
+                                 talos.v_max, model=talos.model, tau_max=talos.tau_max)
+    assert peak(fit.trajectory).max() <= 0.8 + 1e-3
+    q = fit.trajectory(np.linspace(0.0, 2 * np.pi, 400))[0]
+    assert np.all(q >= talos.q_lower) and np.all(q <= talos.q_upper)
+    assert fit.clipped_joints and np.all(fit.trajectory.amplitude > 0)
