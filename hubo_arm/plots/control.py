@@ -96,18 +96,23 @@ def plot_parameters(run: Mapping[str, Any], path: str | os.PathLike,
                     joint_names: Sequence[str] | None = None) -> Path:
     """Change of each adapted parameter since t = 0: one panel per kind of parameter (mass
     kg, first moments kg m, inertias kg m^2) with every link's in standard coordinates; one
-    panel for all in base coordinates (each in the unit of its leading column)."""
+    panel for all in base coordinates (each in the unit of its leading column); and one
+    panel for the joint terms (friction, rotor inertia; the run's ``joint_terms``)."""
     names = _names(run, joint_names)
     t = np.asarray(run["t"])
     theta = np.asarray(run["theta_hat"])
     change = theta - theta[0]
     n = len(names)
-    if theta.shape[1] == 10 * n:
-        fig, axes = plt.subplots(len(PARAMETER_KINDS), 1, figsize=(11, 8.5), sharex=True)
-        for ax, (kind, offsets, unit) in zip(axes, PARAMETER_KINDS, strict=True):
+    terms = [str(x) for x in np.asarray(run.get("joint_terms", []))]
+    n_rigid = theta.shape[1] - len(terms) * n
+    rigid, extra = change[:, :n_rigid], change[:, n_rigid:]
+    if n_rigid == 10 * n:
+        rows = len(PARAMETER_KINDS) + (1 if terms else 0)
+        fig, axes = plt.subplots(rows, 1, figsize=(11, 8.5 + 2.0 * (rows - 3)), sharex=True)
+        for ax, (kind, offsets, unit) in zip(axes, PARAMETER_KINDS, strict=False):
             for j in range(n):
                 for k in offsets:
-                    ax.plot(t, change[:, 10 * j + k], lw=0.9, color=f"C{j % 10}",
+                    ax.plot(t, rigid[:, 10 * j + k], lw=0.9, color=f"C{j % 10}",
                             alpha=0.9 if k == offsets[0] else 0.6,
                             label=names[j] if k == offsets[0] else None)
             ax.set_title(f"{kind} ({', '.join(FIELDS[k] for k in offsets)} of every link)",
@@ -115,15 +120,27 @@ def plot_parameters(run: Mapping[str, Any], path: str | os.PathLike,
             ax.set_ylabel(f"change ({unit})")
             ax.grid(True, alpha=0.3)
         axes[0].legend(loc="upper left", fontsize=7, ncol=min(n, 7), title="link moved by")
-        axes[-1].set_xlabel("time (s)")
         fig.suptitle("Parameter estimates: theta_hat(t) - theta_hat(0)")
     else:
-        fig, ax = plt.subplots(figsize=(11, 4))
-        ax.plot(t, change, lw=0.8)
-        ax.set_xlabel("time (s)")
-        ax.set_ylabel("change (unit of each base parameter)")
+        rows = 2 if terms else 1
+        fig, axes = plt.subplots(rows, 1, figsize=(11, 4 * rows), sharex=True, squeeze=False)
+        axes = axes[:, 0]
+        axes[0].plot(t, rigid, lw=0.8)
+        axes[0].set_ylabel("change (unit of each base parameter)")
+        axes[0].grid(True, alpha=0.3)
+        fig.suptitle(f"Base parameter estimates ({n_rigid}): theta_hat(t) - theta_hat(0)")
+    if terms:
+        ax = axes[-1]
+        for k, term in enumerate(terms):
+            for j in range(n):
+                ax.plot(t, extra[:, k * n + j], lw=0.9, color=f"C{j % 10}",
+                        ls=("-", "--", ":", "-.")[k % 4],
+                        label=f"{term} {names[j]}" if j == 0 or k == 0 else None)
+        ax.set_title(f"joint terms ({', '.join(terms)}: N m s/rad, N m, kg m^2)", fontsize=9)
+        ax.set_ylabel("change")
         ax.grid(True, alpha=0.3)
-        fig.suptitle(f"Base parameter estimates ({theta.shape[1]}): theta_hat(t) - theta_hat(0)")
+        ax.legend(loc="upper left", fontsize=7, ncol=min(n + len(terms), 7))
+    axes[-1].set_xlabel("time (s)")
     save_figure(fig, path)
     return Path(path)
 

@@ -710,6 +710,7 @@ def write_outputs(
     """control.npz, summary.json and the PNG plots, all or none."""
     arrays = result.arrays()
     arrays["joint_names"] = np.array(robot.joint_names)
+    arrays["joint_terms"] = np.array(summary["settings"]["joint_terms"], dtype=str)
 
     def write_npz(tmp: Path) -> None:
         buffer = io.BytesIO()
