@@ -724,3 +724,41 @@ def test_desired_trajectory_fits_the_torque_limits_of_talos():
     q = fit.trajectory(np.linspace(0.0, 2 * np.pi, 400))[0]
     assert np.all(q >= talos.q_lower) and np.all(q <= talos.q_upper)
     assert fit.clipped_joints and np.all(fit.trajectory.amplitude > 0)
+
+
+def test_stage_compensates_the_identified_friction_and_rotor_inertia(hubo, tmp_path):
+    from hubo_arm.hubo.paper import TABLE3_OMEGA_F, table3_coefficients
+    from hubo_arm.stages.identify import run_identify
+    from hubo_arm.stages.measure import run_measure
+    from identification.fourier import FourierTrajectory
+
+    a, b = table3_coefficients()
+    traj = FourierTrajectory(0.5 * (hubo.q_exc_lower + hubo.q_exc_upper), a, b, TABLE3_OMEGA_F)
+    atomic_write_json(tmp_path / "traj.json", {"robot": hubo.name,
+                                               "joint_names": hubo.joint_names,
+                                               **traj.to_dict()})
+    data = tmp_path / "data.csv"
+    run_measure(hubo, tmp_path / "traj.json", data, friction=True, armature=True,
+                with_derivatives=True)
+    run_identify(hubo, data, tmp_path / "params.json", friction=True, armature=True,
+                 warn=lambda _m: None)
+    params = json.loads((tmp_path / "params.json").read_text())
+    truth = json.loads((tmp_path / "data.csv.truth.json").read_text())
+    runs = {terms: run_control(hubo, tmp_path / "params.json", truth_path=data,
+                               duration=1.5, start="desired", joint_terms=terms,
+                               out_dir=tmp_path / str(terms), plots=False)
+            for terms in (True, False)}
+    on, off = runs[True], runs[False]
+    assert on["settings"]["joint_terms"] == ["fv", "fc", "Ia"] and not off["settings"][
+        "joint_terms"]
+    plant = on["settings"]["plant"]
+    assert plant["kind"] == "measured" and plant["friction"] and plant["armature"]
+    n = hubo.nv
+    start = on["joint_terms"]["initial"]
+    np.testing.assert_allclose(start["fv"], params["standard_estimate"][10 * n:11 * n])
+    np.testing.assert_allclose(start["Ia"], params["standard_estimate"][12 * n:13 * n])
+    # the identified friction is close to the plant's, and compensating it pays
+    np.testing.assert_allclose(start["fv"], truth["friction"]["fv"], rtol=0.1)
+    assert all(min(v) >= 0 for v in on["joint_terms"]["final"].values())
+    last = lambda run: np.linalg.norm(list(run["tracking_rms_last_s"].values()))  # noqa: E731
+    assert last(on) < 0.5 * last(off)
