@@ -529,10 +529,20 @@ def _control(report: Report, root: Path, layout: dict[str, str]) -> None:
     report.add(Heading("Recursive adaptive control"))
     first = summaries[starts[0]]
     metric = _lookup(first, "parameter_error.metric")
+    settings = first.get("settings") or {}
+    how = []
+    if settings.get("adaptation"):
+        how.append(f"{settings['adaptation']} adaptation")
+    if settings.get("gains"):
+        how.append("gains from the model's inertia at the control rate"
+                   if settings["gains"] == "rule" else "the preset gains")
+    plant = _lookup(first, "settings.plant.description")
     report.add(Para(
         "The adaptive controller tracks the desired trajectory (the paper's eq. 62 on HUBO), "
         "once starting from the identified parameters and once from zero parameters (paper "
-        "section V.D). Numbers from `control/<start>/summary.json`"
+        "section V.D)" + (f", with {' and '.join(how)}" if how else "")
+        + (f"; plant: {plant}" if plant else "")
+        + ". Numbers from `control/<start>/summary.json`"
         + (f"; model torque error: {metric}." if metric else ".")
     ))
     rows = []
