@@ -248,18 +248,20 @@ def test_identified_start_converges_faster_than_zero_start(hubo, tmp_path):
     params_path = tmp_path / "params.json"
     atomic_write_json(params_path, truth_params(hubo))
     runs = {}
-    for init in ("identified", "zero"):
-        runs[init] = run_control(hubo, params_path=params_path, init=init, duration=3.0,
-                                 out_dir=tmp_path / init, plots=False)
-    ident, zero = runs["identified"], runs["zero"]
+    for tag, init, law in (("identified", "identified", "composite"),
+                           ("zero", "zero", "composite"), ("zero_gradient", "zero", "gradient")):
+        runs[tag] = run_control(hubo, params_path=params_path, init=init, duration=3.0,
+                                adaptation=law, out_dir=tmp_path / tag, plots=False)
+    ident, zero, grad = runs["identified"], runs["zero"], runs["zero_gradient"]
     assert ident["settings"]["trajectory"]["kind"] == "paper eq. 62"
     assert ident["settings"]["trajectory"]["clipped_to_limits"]
     assert ident["sliding_convergence_time"] is not None
     assert ident["sliding_convergence_time"] < 1.0
-    assert zero["sliding_convergence_time"] is None
+    # the paper's gradient law never gets there from zero; composite adaptation does
+    assert grad["sliding_convergence_time"] is None
+    assert zero["parameter_error"]["final"] < 0.1 * grad["parameter_error"]["final"]
     last = lambda run: np.linalg.norm(list(run["tracking_rms_last_s"].values()))  # noqa: E731
-    assert last(ident) < 0.75 * last(zero)
-    assert max(ident["peak_torque"].values()) <= max(zero["peak_torque"].values())
+    assert last(ident) < 0.75 * last(grad)
     assert ident["parameter_error"]["initial"] < 1e-8 < zero["parameter_error"]["initial"]
     data = np.load(tmp_path / "identified" / "control.npz")
     for key in ("t", "q", "q_d", "qd", "tau", "theta_hat", "s"):
@@ -423,3 +425,340 @@ def test_noise_dead_zone_and_projection_are_seeded_and_bounded(hubo):
     with pytest.raises(ValueError, match="seeded"):
         simulate(hubo.model, SlotineLiController(hubo.model, 0.05, 3.0, 0.0, truth), traj, 0.1,
                  noise_std=(1e-3, 0.0))
+
+
+# ----------------------------------------------------------------------------- limits, gains,
+# friction compensation, composite adaptation (issue 13)
+
+from control.gain_rule import gains_from_inertia  # noqa: E402
+from control.simulation import Friction, JointLimits  # noqa: E402
+
+
+def _model_error(robot, theta_hat: np.ndarray, truth: np.ndarray, n_states: int = 30) -> float:
+    """RMS (N m) of Y (theta_hat - truth) over seeded random states: Pinocchio's regressor."""
+    rng = np.random.default_rng(99)
+    data = robot.model.createData()
+    rows = [pin.computeJointTorqueRegressor(robot.model, data,
+                                            rng.uniform(robot.q_lower, robot.q_upper),
+                                            rng.standard_normal(robot.nv),
+                                            rng.standard_normal(robot.nv))
+            for _ in range(n_states)]
+    return float(np.sqrt(np.mean(np.square(np.vstack(rows) @ (theta_hat - truth)))))
+
+
+def _rule_gains(robot, traj, duration: float = 2.0, dt: float = 1e-3):
+    poses = traj(np.linspace(0.0, duration, 30))[0]
+    return gains_from_inertia(robot.model, poses, dt)
+
+
+def test_limit_violations_are_counted_and_can_stop_the_run(hubo):
+    n = hubo.nv
+    j = hubo.joint_names.index("LEP")
+    offset = 0.5 * (hubo.q_lower + hubo.q_upper)
+    amplitude = np.full(n, 0.1)
+    offset[j], amplitude[j] = hubo.q_upper[j] - 0.2, 0.5  # crosses LEP's upper limit
+    traj = Sinusoid(offset, amplitude, 2.0)
+    gains = _rule_gains(hubo, traj)
+    v_max = hubo.v_max.copy()
+    v_max[0] = 0.1  # LSP moves at up to 0.2 rad/s: over this (made-up) speed limit
+    limits = JointLimits(hubo.q_lower, hubo.q_upper, v_max)
+
+    def controller():
+        return SlotineLiController(hubo.model, gains.kd, gains.lam, 0.0, hubo.parameters(),
+                                   adapt=False)
+
+    result = simulate(hubo.model, controller(), traj, 1.0, limits=limits)
+    report = result.limits
+    # oracle: count the recorded states outside the limits directly
+    pos = (result.q < hubo.q_lower) | (result.q > hubo.q_upper)
+    vel = np.abs(result.qd) > v_max
+    np.testing.assert_array_equal(report.position_count, pos.sum(axis=0))
+    np.testing.assert_array_equal(report.velocity_count, vel.sum(axis=0))
+    assert report.position_count[j] > 100 and report.position_count.sum() == \
+        report.position_count[j]
+    assert report.velocity_count[0] > 100
+    # the desired LEP crosses its limit at asin(0.2 / 0.5) / 2 s, LSP its speed at t = 0
+    assert report.first_kind == "velocity" and report.first_joint == 0
+    t_cross = np.arcsin(0.2 / 0.5) / 2.0
+    first_pos = result.t[np.argmax(pos[:, j])]
+    assert abs(first_pos - t_cross) < 0.01
+    assert "LSP speed" in report.message(hubo.joint_names)
+    # stop at the first violation: the run ends at the first state outside the limits
+    only_position = JointLimits(hubo.q_lower, hubo.q_upper, hubo.v_max)
+    stopped = simulate(hubo.model, controller(), traj, 1.0, limits=only_position,
+                       stop_at_limit=True)
+    assert stopped.limits.stopped and stopped.limits.first_joint == j
+    assert stopped.t[-1] == pytest.approx(first_pos)
+    assert stopped.q[-1, j] > hubo.q_upper[j] >= stopped.q[-2, j]
+    assert stopped.limits.position_count[j] == 1
+    assert len(stopped.t) == len(stopped.tau) == len(stopped.theta_hat)
+    # and a run inside the limits reports none
+    inside = simulate(hubo.model, controller(), Sinusoid(0.5 * (hubo.q_lower + hubo.q_upper),
+                                                          amplitude, 2.0), 0.3,
+                      limits=only_position)
+    assert inside.limits.position_count.sum() == 0 and inside.limits.first_time is None
+
+
+@pytest.mark.parametrize("name", ["hubo_arm", "panda", "ur5", "talos_left_arm", "kinova"])
+def test_gain_rule_gives_a_stable_well_damped_sampled_loop(name):
+    from hubo_arm.robot import load_robot
+
+    robot = load_robot(name)
+    n, dt = robot.nv, 1e-3
+    offset = 0.5 * (robot.q_exc_lower + robot.q_exc_upper)
+    amplitude = np.minimum(0.15 * (robot.q_exc_upper - robot.q_exc_lower), 0.3)
+    traj = fit_sinusoid_to_limits(offset, amplitude, 1.0, robot.q_lower, robot.q_upper,
+                                  robot.v_max, model=robot.model, tau_max=robot.tau_max).trajectory
+    gains = _rule_gains(robot, traj, 4.0, dt)
+    assert np.all(gains.kd > 0) and np.all(gains.lam > 0)
+    # oracle: the sampled velocity loop s+ = (I - dt M^-1 K_D) s at poses of the run,
+    # eigenvalues from the non-symmetric matrix: real, inside [1 - rho, 1)
+    data, worst = robot.model.createData(), 0.0
+    for q in traj(np.linspace(0.0, 4.0, 17))[0]:
+        m = full_mass_matrix(robot.model, data, q)
+        poles = np.linalg.eigvals(np.eye(n) - dt * np.linalg.solve(m, np.diag(gains.kd)))
+        assert np.abs(poles.imag).max() < 1e-9
+        assert poles.real.min() >= 0.5 - 1e-6 and poles.real.max() < 1.0
+        loud = np.linalg.eigvals(np.eye(n) - dt * np.linalg.solve(m, np.diag(5 * gains.kd)))
+        worst = max(worst, np.abs(loud).max())  # K_D beyond the margin of 4: unstable
+    assert worst > 1.0
+    # closed loop, exact model, from an offset start: the error decays without saturating
+    ctrl = SlotineLiController(robot.model, gains.kd, gains.lam, 0.0, robot.parameters(),
+                               tau_max=robot.tau_max, adapt=False)
+    step = np.minimum(0.02, 0.3 * robot.tau_max / (gains.kd * gains.lam))  # K_D s unsaturated
+    q0 = traj(0.0)[0] + np.where(traj(0.0)[0] < 0.5 * (robot.q_lower + robot.q_upper), step,
+                                 -step)
+    result = simulate(robot.model, ctrl, traj, 1.0, q0=q0, qd0=traj(0.0)[1])
+    assert result.saturation_count.sum() == 0
+    # exact model, velocity modes at least 2x faster than Lambda: e_j decays about as
+    # exp(-Lambda_j t) (the coupled modes add a factor <= 3), without overshoot (well
+    # damped: the error keeps its sign)
+    e = result.q - result.q_d
+    bound = 3.0 * np.abs(e[0]) * np.exp(-gains.lam * result.t[-1]) + 1e-3
+    assert np.all(np.abs(e[-1]) <= bound), (np.abs(e[-1]), bound)
+    big = np.abs(e) > 1e-3
+    assert np.all(np.sign(e)[big] == np.broadcast_to(np.sign(e[0]), e.shape)[big])
+
+
+def test_friction_compensation_removes_the_steady_error(hubo):
+    n = hubo.nv
+    traj = Sinusoid(0.5 * (hubo.q_exc_lower + hubo.q_exc_upper), 0.3 * np.ones(n), 2.0)
+    gains = _rule_gains(hubo, traj)
+    plant = hubo.model.copy()
+    plant.armature = np.full(n, 2e-3)  # rotor inertia the URDF lacks (kg m^2)
+    fv, fc, f0 = np.full(n, 0.05), np.full(n, 0.04), np.linspace(-0.02, 0.03, n)
+    friction = Friction(fv, fc, f0)
+    truth = hubo.parameters()
+
+    def last_error(terms, theta):
+        ctrl = SlotineLiController(hubo.model, gains.kd, gains.lam, 0.0, theta,
+                                   joint_terms=terms, adapt=False)
+        result = simulate(plant, ctrl, traj, 1.5, friction=friction)
+        return np.sqrt(np.mean(np.square(result.q - result.q_d)[-500:]))
+
+    without = last_error((), truth)
+    with_terms = last_error(("fv", "fc", "f0", "Ia"),
+                            np.concatenate([truth, fv, fc, f0, plant.armature]))
+    assert with_terms < 0.1 * without
+    # adapted from zero: the friction and rotor inertia estimates stay >= 0 (projection)
+    # and the error falls well below the uncompensated one
+    ctrl = SlotineLiController(hubo.model, gains.kd, gains.lam, 1e-6,
+                               np.concatenate([truth, np.zeros(4 * n)]),
+                               joint_terms=("fv", "fc", "f0", "Ia"), adaptation="composite")
+    result = simulate(plant, ctrl, traj, 3.0, friction=friction)
+    extras = result.theta_hat[:, 10 * n:]
+    assert extras[:, :2 * n].min() >= 0.0 and extras[:, 3 * n:].min() >= 0.0
+    assert np.all(ctrl.theta_lower[10 * n + 2 * n:10 * n + 3 * n] == -np.inf)  # f0 signed
+    assert np.sqrt(np.mean(np.square(result.q - result.q_d)[-500:])) < 0.2 * without
+    # and the friction torque it predicts along the last second is close to the plant's
+    # (within 30 %: over 3 s the offset partly trades against the gravity parameters)
+    qd = result.qd[-1000:]
+    est = ctrl.joint_estimate()
+    predicted = est["fv"] * qd + est["fc"] * np.tanh(qd / 0.01) + est["f0"]
+    actual = friction.torque(qd)
+    assert np.sqrt(np.mean((predicted - actual) ** 2)) < 0.3 * np.sqrt(np.mean(actual ** 2))
+
+
+def test_composite_keeps_an_exact_model_and_converges_from_zero(hubo):
+    n = hubo.nv
+    traj = Sinusoid(0.5 * (hubo.q_exc_lower + hubo.q_exc_upper), 0.3 * np.ones(n), 2.0)
+    gains = _rule_gains(hubo, traj)
+    truth = hubo.parameters()
+    noise = dict(noise_std=(1e-4, 1e-3), rng=np.random.default_rng(3))
+
+    def run(adaptation, theta0, duration, gamma, **kw):
+        ctrl = SlotineLiController(hubo.model, gains.kd, gains.lam, gamma, theta0,
+                                   tau_max=hubo.tau_max, adaptation=adaptation)
+        return ctrl, simulate(hubo.model, ctrl, traj, duration, **kw)
+
+    # zero start: composite converges, the gradient law with the same (the paper's) P
+    # barely moves
+    start = _model_error(hubo, np.zeros(10 * n), truth)
+    _, comp = run("composite", np.zeros(10 * n), 1.5, 1e-6)
+    _, grad = run("gradient", np.zeros(10 * n), 1.5, 1e-6)
+    assert _model_error(hubo, comp.theta_hat[-1], truth) < 0.1 * start
+    assert _model_error(hubo, grad.theta_hat[-1], truth) > 0.9 * start
+    # exact start with sensor noise: the model stays within the noise (0.1 % of the
+    # zero-start error), and exactly where it is without noise
+    ctrl, exact = run("composite", truth, 1.0, 1e-6, **noise)
+    assert _model_error(hubo, exact.theta_hat[-1], truth) < 1e-3 * start
+    ctrl, clean = run("composite", truth, 1.0, 1e-6)
+    assert _model_error(hubo, clean.theta_hat[-1], truth) < 1e-6 * start
+    assert np.abs(ctrl.composite.error).max() < 1e-5  # W theta = tau_f (N m) at the truth
+
+
+def test_composite_lyapunov_function_decreases(hubo):
+    model, data = hubo.model, hubo.model.createData()
+    n = hubo.nv
+    truth = hubo.parameters()
+    rng = np.random.default_rng(2)
+    theta0 = truth * (1.0 + 0.3 * rng.standard_normal(truth.shape))
+    traj = Sinusoid(0.5 * (hubo.q_exc_lower + hubo.q_exc_upper), 0.3 * np.ones(n), 2.0)
+    gains = _rule_gains(hubo, traj)
+    ctrl = SlotineLiController(model, gains.kd, gains.lam, 1e-6, theta0,
+                               adaptation="composite")
+    chunk, values = 0.05, []
+    q, qd = traj(0.0)[0] + 0.05, np.zeros(n)
+    for k in range(20):  # run in chunks to read P(t) between them
+        shifted = lambda t, k=k: traj(np.asarray(t) + k * chunk)  # noqa: E731
+        result = simulate(model, ctrl, shifted, chunk, q0=q, qd0=qd)
+        q, qd = result.q[-1], result.qd[-1]
+        s, err = result.s[-1], ctrl.theta_hat - truth
+        values.append(0.5 * s @ full_mass_matrix(model, data, q) @ s
+                      + 0.5 * err @ np.linalg.solve(ctrl.gain, err))
+    values = np.array(values)
+    assert np.diff(values).max() <= 1e-6 * values[0]
+    assert values[-1] < 0.95 * values[0]  # it really decreases
+
+
+def test_an_unmodelled_hand_no_longer_loses_the_arm_without_adaptation(hubo, tmp_path):
+    """The issue's case: an identification of the robot with its 0.25 kg hand, control on
+    the URDF plus the hand, adaptation off. The capped paper gains lose the wrist (LWP
+    beyond its limits); the rule's gains hold every joint."""
+    from hubo_arm.hubo.paper import TABLE3_OMEGA_F, table3_coefficients
+    from hubo_arm.stages.identify import run_identify
+    from hubo_arm.stages.measure import run_measure
+    from identification.fourier import FourierTrajectory
+
+    a, b = table3_coefficients()
+    traj = FourierTrajectory(0.5 * (hubo.q_exc_lower + hubo.q_exc_upper), a, b, TABLE3_OMEGA_F)
+    atomic_write_json(tmp_path / "traj.json", {"robot": hubo.name,
+                                               "joint_names": hubo.joint_names,
+                                               **traj.to_dict()})
+    run_measure(hubo, tmp_path / "traj.json", tmp_path / "data.csv", torque_noise=0.05,
+                position_noise=1e-4, hand_mass=0.25)
+    run_identify(hubo, tmp_path / "data.csv", tmp_path / "params.json", method="ridge",
+                 warn=lambda _m: None)
+    runs = {gains: run_control(hubo, tmp_path / "params.json", init="identified", adapt=False,
+                               payload=(0.25, 0.0), plant="nominal", duration=20.0,
+                               gains=gains, out_dir=tmp_path / gains, plots=False)
+            for gains in ("rule", "preset")}
+    worst = {k: max(v["tracking_max_last_s"].values()) for k, v in runs.items()}
+    assert worst["preset"] > 2.0 and runs["preset"]["tracking_max_last_s"]["LWP"] > 2.0
+    assert worst["rule"] < 0.8 and runs["rule"]["tracking_max_last_s"]["LWP"] < 0.2
+    assert runs["rule"]["limit_violations"]["total"] < 0.2 * \
+        runs["preset"]["limit_violations"]["total"]
+
+
+def test_cli_stop_at_limit_ends_the_run_at_the_first_violation(hubo, tmp_path):
+    from identification.fourier import FourierTrajectory
+
+    n = hubo.nv
+    j = hubo.joint_names.index("LEP")
+    q0 = 0.5 * (hubo.q_lower + hubo.q_upper)
+    q0[j] = hubo.q_upper[j] - 0.1
+    a, b = np.zeros((1, n)), np.zeros((1, n))
+    a[0, j] = 0.5  # LEP: q0 + (0.5 / omega) sin(omega t) crosses the upper limit
+    traj = FourierTrajectory(q0, a, b, 2.0)
+    atomic_write_json(tmp_path / "traj.json", {"robot": hubo.name,
+                                               "joint_names": hubo.joint_names,
+                                               **traj.to_dict()})
+    out = tmp_path / "stop"
+    result = run_cli("control", "--init", "cad", "--duration", "2", "--trajectory",
+                     str(tmp_path / "traj.json"), "--stop-at-limit", "--adaptation", "gradient",
+                     "--gains", "preset", "--plant", "nominal", "--no-plots", "--json",
+                     "--out", str(out))
+    assert result.returncode == 0, result.stderr
+    summary = json.loads(result.stdout)
+    lim = summary["limit_violations"]
+    assert lim["stopped"] and lim["first_joint"] == "LEP" and lim["first_kind"] == "position"
+    assert "control stopped at the first limit violation: LEP position" in result.stderr
+    data = np.load(out / "control.npz")
+    # the desired LEP reaches the limit at asin(0.1 / 0.25) / 2 s; the run ends right there
+    assert data["t"][-1] == pytest.approx(lim["first_time"])
+    assert 0.0 < data["t"][-1] < 2.0 and abs(data["t"][-1] - np.arcsin(0.4) / 2) < 0.05
+    assert data["q"][-1, j] > hubo.q_upper[j] >= data["q"][-2, j]
+    settings = summary["settings"]
+    assert (settings["adaptation"], settings["gains"], settings["plant"]["kind"]) == (
+        "gradient", "preset", "nominal")
+    assert settings["gains_source"].startswith("preset: paper")
+
+
+def test_cli_truth_that_does_not_belong_is_a_one_line_error(tmp_path, capsys):
+    data = tmp_path / "data.csv"
+    data.write_text("t\n0\n")
+    code = main(["control", "--init", "cad", "--duration", "0.1", "--truth", str(data),
+                 "--out", str(tmp_path / "x")])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and "no truth sidecar" in err and "data.csv" in err
+    assert len(err.splitlines()) == 1 and not (tmp_path / "x").exists()
+
+
+def test_desired_trajectory_fits_the_torque_limits_of_talos():
+    from hubo_arm.robot import load_robot
+
+    talos = load_robot("talos_left_arm")
+    lo, hi = talos.q_exc_lower, talos.q_exc_upper
+    offset, amplitude = 0.5 * (lo + hi), np.minimum(0.3 * (hi - lo) / 2, 0.8)
+    data = talos.model.createData()
+
+    def peak(traj):  # oracle: Pinocchio's rnea over a period, finer than the fit's samples
+        q, qd, qdd = traj(np.linspace(0.0, 2 * np.pi, 400))
+        return np.max([np.abs(pin.rnea(talos.model, data, a, b, c)) / talos.tau_max
+                       for a, b, c in zip(q, qd, qdd, strict=True)], axis=0)
+
+    assert peak(Sinusoid(offset, amplitude, 1.0)).max() > 1.0  # the middle pose saturates
+    fit = fit_sinusoid_to_limits(offset, amplitude, 1.0, talos.q_lower, talos.q_upper,
+                                 talos.v_max, model=talos.model, tau_max=talos.tau_max)
+    assert peak(fit.trajectory).max() <= 0.8 + 1e-3
+    q = fit.trajectory(np.linspace(0.0, 2 * np.pi, 400))[0]
+    assert np.all(q >= talos.q_lower) and np.all(q <= talos.q_upper)
+    assert fit.clipped_joints and np.all(fit.trajectory.amplitude > 0)
+
+
+def test_stage_compensates_the_identified_friction_and_rotor_inertia(hubo, tmp_path):
+    from hubo_arm.hubo.paper import TABLE3_OMEGA_F, table3_coefficients
+    from hubo_arm.stages.identify import run_identify
+    from hubo_arm.stages.measure import run_measure
+    from identification.fourier import FourierTrajectory
+
+    a, b = table3_coefficients()
+    traj = FourierTrajectory(0.5 * (hubo.q_exc_lower + hubo.q_exc_upper), a, b, TABLE3_OMEGA_F)
+    atomic_write_json(tmp_path / "traj.json", {"robot": hubo.name,
+                                               "joint_names": hubo.joint_names,
+                                               **traj.to_dict()})
+    data = tmp_path / "data.csv"
+    run_measure(hubo, tmp_path / "traj.json", data, friction=True, armature=True,
+                with_derivatives=True)
+    run_identify(hubo, data, tmp_path / "params.json", friction=True, armature=True,
+                 warn=lambda _m: None)
+    params = json.loads((tmp_path / "params.json").read_text())
+    truth = json.loads((tmp_path / "data.csv.truth.json").read_text())
+    runs = {terms: run_control(hubo, tmp_path / "params.json", truth_path=data,
+                               duration=1.5, start="desired", joint_terms=terms,
+                               out_dir=tmp_path / str(terms), plots=False)
+            for terms in (True, False)}
+    on, off = runs[True], runs[False]
+    assert on["settings"]["joint_terms"] == ["fv", "fc", "Ia"] and not off["settings"][
+        "joint_terms"]
+    plant = on["settings"]["plant"]
+    assert plant["kind"] == "measured" and plant["friction"] and plant["armature"]
+    n = hubo.nv
+    start = on["joint_terms"]["initial"]
+    np.testing.assert_allclose(start["fv"], params["standard_estimate"][10 * n:11 * n])
+    np.testing.assert_allclose(start["Ia"], params["standard_estimate"][12 * n:13 * n])
+    # the identified friction is close to the plant's, and compensating it pays
+    np.testing.assert_allclose(start["fv"], truth["friction"]["fv"], rtol=0.1)
+    assert all(min(v) >= 0 for v in on["joint_terms"]["final"].values())
+    last = lambda run: np.linalg.norm(list(run["tracking_rms_last_s"].values()))  # noqa: E731
+    assert last(on) < 0.5 * last(off)

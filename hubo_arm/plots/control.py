@@ -4,7 +4,7 @@
 from __future__ import annotations
 
 import os
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -33,8 +33,10 @@ def _names(run: Mapping[str, Any], joint_names: Sequence[str] | None) -> list[st
 
 
 def plot_tracking(run: Mapping[str, Any], path: str | os.PathLike,
-                  joint_names: Sequence[str] | None = None) -> Path:
-    """Actual (solid) and desired (dashed) joint positions, rad, per joint."""
+                  joint_names: Sequence[str] | None = None,
+                  q_limits: tuple[np.ndarray, np.ndarray] | None = None) -> Path:
+    """Actual (solid) and desired (dashed) joint positions, rad, per joint; position limits
+    (``q_limits`` = lower, upper) dotted where they are near the motion."""
     names = _names(run, joint_names)
     t = np.asarray(run["t"])
     fig, axes = joint_grid(names, "Joint tracking: actual (solid) and desired (dashed)",
@@ -43,6 +45,13 @@ def plot_tracking(run: Mapping[str, Any], path: str | os.PathLike,
     for j, ax in enumerate(axes):
         ax.plot(t, q[:, j], color="C0", lw=1.2, label="actual")
         ax.plot(t, q_d[:, j], color="C1", lw=1.0, ls="--", label="desired")
+        if q_limits is not None:
+            lo, hi = float(q_limits[0][j]), float(q_limits[1][j])
+            span = max(float(np.ptp(q[:, j])), 1e-3)
+            for limit in (lo, hi):
+                if np.isfinite(limit) and (q[:, j].min() - span <= limit
+                                           <= q[:, j].max() + span):
+                    ax.axhline(limit, color="k", ls=":", lw=0.8)
     axes[0].legend(loc="upper right", fontsize=8)
     save_figure(fig, path)
     return Path(path)
@@ -87,18 +96,23 @@ def plot_parameters(run: Mapping[str, Any], path: str | os.PathLike,
                     joint_names: Sequence[str] | None = None) -> Path:
     """Change of each adapted parameter since t = 0: one panel per kind of parameter (mass
     kg, first moments kg m, inertias kg m^2) with every link's in standard coordinates; one
-    panel for all in base coordinates (each in the unit of its leading column)."""
+    panel for all in base coordinates (each in the unit of its leading column); and one
+    panel for the joint terms (friction, rotor inertia; the run's ``joint_terms``)."""
     names = _names(run, joint_names)
     t = np.asarray(run["t"])
     theta = np.asarray(run["theta_hat"])
     change = theta - theta[0]
     n = len(names)
-    if theta.shape[1] == 10 * n:
-        fig, axes = plt.subplots(len(PARAMETER_KINDS), 1, figsize=(11, 8.5), sharex=True)
-        for ax, (kind, offsets, unit) in zip(axes, PARAMETER_KINDS, strict=True):
+    terms = [str(x) for x in np.asarray(run.get("joint_terms", []))]
+    n_rigid = theta.shape[1] - len(terms) * n
+    rigid, extra = change[:, :n_rigid], change[:, n_rigid:]
+    if n_rigid == 10 * n:
+        rows = len(PARAMETER_KINDS) + (1 if terms else 0)
+        fig, axes = plt.subplots(rows, 1, figsize=(11, 8.5 + 2.0 * (rows - 3)), sharex=True)
+        for ax, (kind, offsets, unit) in zip(axes, PARAMETER_KINDS, strict=False):
             for j in range(n):
                 for k in offsets:
-                    ax.plot(t, change[:, 10 * j + k], lw=0.9, color=f"C{j % 10}",
+                    ax.plot(t, rigid[:, 10 * j + k], lw=0.9, color=f"C{j % 10}",
                             alpha=0.9 if k == offsets[0] else 0.6,
                             label=names[j] if k == offsets[0] else None)
             ax.set_title(f"{kind} ({', '.join(FIELDS[k] for k in offsets)} of every link)",
@@ -106,15 +120,27 @@ def plot_parameters(run: Mapping[str, Any], path: str | os.PathLike,
             ax.set_ylabel(f"change ({unit})")
             ax.grid(True, alpha=0.3)
         axes[0].legend(loc="upper left", fontsize=7, ncol=min(n, 7), title="link moved by")
-        axes[-1].set_xlabel("time (s)")
         fig.suptitle("Parameter estimates: theta_hat(t) - theta_hat(0)")
     else:
-        fig, ax = plt.subplots(figsize=(11, 4))
-        ax.plot(t, change, lw=0.8)
-        ax.set_xlabel("time (s)")
-        ax.set_ylabel("change (unit of each base parameter)")
+        rows = 2 if terms else 1
+        fig, axes = plt.subplots(rows, 1, figsize=(11, 4 * rows), sharex=True, squeeze=False)
+        axes = axes[:, 0]
+        axes[0].plot(t, rigid, lw=0.8)
+        axes[0].set_ylabel("change (unit of each base parameter)")
+        axes[0].grid(True, alpha=0.3)
+        fig.suptitle(f"Base parameter estimates ({n_rigid}): theta_hat(t) - theta_hat(0)")
+    if terms:
+        ax = axes[-1]
+        for k, term in enumerate(terms):
+            for j in range(n):
+                ax.plot(t, extra[:, k * n + j], lw=0.9, color=f"C{j % 10}",
+                        ls=("-", "--", ":", "-.")[k % 4],
+                        label=f"{term} {names[j]}" if j == 0 or k == 0 else None)
+        ax.set_title(f"joint terms ({', '.join(terms)}: N m s/rad, N m, kg m^2)", fontsize=9)
+        ax.set_ylabel("change")
         ax.grid(True, alpha=0.3)
-        fig.suptitle(f"Base parameter estimates ({theta.shape[1]}): theta_hat(t) - theta_hat(0)")
+        ax.legend(loc="upper left", fontsize=7, ncol=min(n + len(terms), 7))
+    axes[-1].set_xlabel("time (s)")
     save_figure(fig, path)
     return Path(path)
 
@@ -163,13 +189,23 @@ def plot_error_comparison(runs: Mapping[str, Mapping[str, Any]], path: str | os.
     return Path(path)
 
 
+def run_plots(
+    run: Mapping[str, Any], joint_names: Sequence[str], tau_max: np.ndarray | None = None,
+    q_limits: tuple[np.ndarray, np.ndarray] | None = None,
+) -> dict[str, Callable[[Path], Path]]:
+    """The plots of one control run: file name -> function drawing it into a given path."""
+    return {
+        "tracking.png": lambda path: plot_tracking(run, path, joint_names, q_limits),
+        "tracking_error.png": lambda path: plot_tracking_error(run, path, joint_names),
+        "torques.png": lambda path: plot_torques(run, path, joint_names, tau_max),
+        "parameters.png": lambda path: plot_parameters(run, path, joint_names),
+    }
+
+
 def plot_run(run: Mapping[str, Any], joint_names: Sequence[str], out_dir: str | os.PathLike,
-             tau_max: np.ndarray | None = None) -> list[Path]:
+             tau_max: np.ndarray | None = None,
+             q_limits: tuple[np.ndarray, np.ndarray] | None = None) -> list[Path]:
     """All plots of one control run into ``out_dir``; returns their paths."""
     out = Path(out_dir)
-    return [
-        plot_tracking(run, out / "tracking.png", joint_names),
-        plot_tracking_error(run, out / "tracking_error.png", joint_names),
-        plot_torques(run, out / "torques.png", joint_names, tau_max),
-        plot_parameters(run, out / "parameters.png", joint_names),
-    ]
+    return [draw(out / name) for name, draw in run_plots(run, joint_names, tau_max,
+                                                          q_limits).items()]
