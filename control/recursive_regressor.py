@@ -30,6 +30,8 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from control.regressor import check_state_vectors
+
 N_LINK = 10
 
 
@@ -166,8 +168,11 @@ def recursive_slotine_li_regressor(
     """Y (nv x 10 nv) with ``Y @ theta = M qdd_r + C(q, qd) qd_r + g``, by recursion.
 
     Same result as :func:`control.regressor.slotine_li_regressor`; rad, rad/s,
-    rad/s^2. ``data`` is used for the joint placements only.
+    rad/s^2. ``data`` is used for the joint placements only. Each vector must have
+    ``model.nv`` values (ValueError otherwise).
     """
+    check_state_vectors(model, q=q, qd=qd, qd_r=qd_r, qdd_r=qdd_r)
+    q, qd, qd_r, qdd_r = (np.asarray(v, dtype=float) for v in (q, qd, qd_r, qdd_r))
     return regressor_from_recursion(forward_pass(model, data, q, qd, qd_r, qdd_r))
 
 

@@ -33,6 +33,24 @@ _MINUS_SCALE = 0.5
 _torque_regressor = pin.computeJointTorqueRegressor
 
 
+def check_state_vectors(model: pin.Model, **vectors: np.ndarray) -> None:
+    """Raise ValueError unless every named vector is a 1-D array of ``model.nv`` numbers."""
+    n = model.nv
+    for name, value in vectors.items():
+        shape = getattr(value, "shape", None)
+        if shape == (n,) and getattr(value, "dtype", None) == np.float64:
+            continue  # the fast path: nothing to convert
+        try:
+            array = np.asarray(value, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"Slotine-Li regressor: '{name}' is not a numeric vector") from exc
+        if array.shape != (n,):
+            raise ValueError(
+                f"Slotine-Li regressor: '{name}' must have {n} values (one per joint of the "
+                f"model), got shape {array.shape}"
+            )
+
+
 def slotine_li_regressor(
     model: pin.Model,
     data: pin.Data,
@@ -44,8 +62,10 @@ def slotine_li_regressor(
     """Y (nv x 10 nv) with ``Y @ theta = M qdd_r + C(q, qd) qd_r + g`` (N m per parameter unit).
 
     q in rad, qd and qd_r in rad/s, qdd_r in rad/s^2. Uses two calls of
-    ``pinocchio.computeJointTorqueRegressor``; ``data`` is overwritten.
+    ``pinocchio.computeJointTorqueRegressor``; ``data`` is overwritten. Each vector
+    must have ``model.nv`` values (ValueError otherwise).
     """
+    check_state_vectors(model, q=q, qd=qd, qd_r=qd_r, qdd_r=qdd_r)
     plus = qd + qd_r
     plus *= _PLUS_SCALE
     minus = qd - qd_r

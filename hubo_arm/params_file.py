@@ -15,9 +15,11 @@ import numpy as np
 
 from hubo_arm.errors import HuboArmError
 from hubo_arm.robot import Robot, load_robot
+from identification.base_parameters import compute_base_parameters
 from identification.json_file import read_json_object
 from identification.regressor import ColumnSet
 
+CONSISTENCY_RTOL = 1e-6  # relative, base values against the projection of the standard estimate
 REQUIRED_KEYS = (
     "joint_names",
     "column_names",
@@ -80,6 +82,35 @@ class ParamsFile:
             raise HuboArmError(
                 f"{self.path}: 'column_names' are not m_1 .. Izz_{robot.nv} followed by the "
                 "friction/armature columns of this robot"
+            )
+        self.check_consistency(robot)
+
+    def check_consistency(self, robot: Robot, rtol: float = CONSISTENCY_RTOL) -> None:
+        """Raise unless ``base_values`` are the base projection of ``standard_estimate``.
+
+        The base parameters are recomputed for ``robot`` (its position limits and the
+        file's ``seed``, as ``identify`` does); an edited value is named with its entry.
+        """
+        seed = self.raw.get("seed", 0)
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            raise HuboArmError(f"{self.path}: 'seed' must be a whole number >= 0, got {seed!r}")
+        base = compute_base_parameters(robot.model, robot.q_lower, robot.q_upper, self.columns,
+                                       seed=seed)
+        if not np.array_equal(base.base_indices, self.base_indices):
+            raise HuboArmError(
+                f"{self.path}: 'base_indices' are not the base parameters of robot "
+                f"{robot.name} ({len(self.base_indices)} in the file, {base.n_base} for the robot)"
+            )
+        projection = base.projection
+        projected = projection @ self.standard_estimate
+        scale = np.abs(projection) @ np.abs(self.standard_estimate) + np.abs(self.base_values)
+        bad = np.flatnonzero(np.abs(projected - self.base_values) > rtol * scale + 1e-12)
+        if bad.size:
+            k = int(bad[0])
+            raise HuboArmError(
+                f"{self.path}: 'base_parameters' entry {k + 1} ('{self.base_names[k]}') is "
+                f"{self.base_values[k]:.9g}, but the base projection of 'standard_estimate' "
+                f"gives {projected[k]:.9g}: the file was edited or mixes two estimates"
             )
 
 

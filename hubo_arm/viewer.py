@@ -10,12 +10,16 @@ geometry (primitives or meshes) from ``robot.visual_model``; times in s, angles 
 from __future__ import annotations
 
 import base64
+import contextlib
 import html
 import json
 import math
 import os
+import signal
+import sys
 import threading
 import time
+import zipfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -102,16 +106,20 @@ def run_samples(run_dir: str | os.PathLike, robot) -> tuple[np.ndarray, np.ndarr
     path = next((c for c in candidates if c.is_file()), None)
     if path is None:
         raise HuboArmError(f"{root}: no control.npz (looked in {root} and {root / 'control'})")
+    if not zipfile.is_zipfile(path):
+        raise HuboArmError(f"{path}: not a readable NPZ file (not a zip archive)")
     try:
-        with np.load(path) as npz:
+        with np.load(path, allow_pickle=False) as npz:
             missing = [k for k in ("t", "q") if k not in npz.files]
             if missing:
                 raise HuboArmError(f"{path}: missing array '{missing[0]}'")
             t, q = np.array(npz["t"]), np.array(npz["q"])
-    except (OSError, ValueError) as exc:
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
         if isinstance(exc, HuboArmError):
             raise
         raise HuboArmError(f"{path}: not a readable NPZ file: {exc}") from exc
+    if not (np.issubdtype(t.dtype, np.number) and np.issubdtype(q.dtype, np.number)):
+        raise HuboArmError(f"{path}: arrays 't' and 'q' must be numeric")
     return check_trajectory(robot, t, q, str(path))
 
 
@@ -215,6 +223,7 @@ def build_scene(robot, t: np.ndarray, q: np.ndarray, speed: float = 1.0) -> dict
     meshcat = _meshcat()
     Animation = meshcat.animation.Animation
 
+    robot = with_contained_meshes(robot)
     t, q = check_trajectory(robot, t, q)
     times, frames, fps = resample(t, q, speed)
     window = RecordingWindow()
@@ -352,46 +361,133 @@ def export_html(robot, t: np.ndarray, q: np.ndarray, path: str | os.PathLike,
 
 def serve(robot, t: np.ndarray, q: np.ndarray, speed: float = 1.0,
           duration: float | None = None, on_url: Callable[[str], None] | None = None,
-          out: Callable[[str], None] = print, stop: threading.Event | None = None) -> None:
+          out: Callable[[str], None] = print, stop: threading.Event | None = None,
+          host: str = "127.0.0.1", warn: Callable[[str], None] | None = None) -> None:
     """Start a Meshcat server, print its URL and stream (t, q) in a loop at ``speed`` x real time.
 
-    Runs until Ctrl-C, for ``duration`` s of wall time when given, or until ``stop`` is
-    set; ``on_url`` gets the URL once the arm is loaded. The server subprocess is always
-    shut down.
+    Runs until Ctrl-C (SIGINT) or SIGTERM, for ``duration`` s of wall time when given,
+    or until ``stop`` is set; ``on_url`` gets the URL once the arm is loaded. The
+    server listens on ``host`` only (default: this machine; any other host is warned
+    about) and its subprocess is always shut down, also on SIGTERM.
     """
+    from hubo_arm import meshcat_server
+
     meshcat = _meshcat()
+    warn = warn or _warn
+    robot = with_contained_meshes(robot, warn)
     t, q = check_trajectory(robot, t, q)
     _, frames, fps = resample(t, q, speed)
-    viewer = meshcat.Visualizer()
-    window = viewer.window
-    try:
-        url = viewer.url()
-        out(f"Meshcat viewer of {robot.name}: {url}  (Ctrl-C to stop)")
-        viz = _pin_visualizer(robot, viewer)
-        viz.display(frames[0])
-        centre, radius = scene_bounds(robot, frames)
-        _stage(viewer, centre, radius)
-        if on_url is not None:
-            on_url(url)
-        start = time.monotonic()
-        k = 0
-        while (duration is None or time.monotonic() - start < duration) and not (
-            stop is not None and stop.is_set()
-        ):
-            viz.display(frames[k % len(frames)])
-            k += 1
-            wait = start + k / fps - time.monotonic()
-            if wait > 0:
-                time.sleep(wait)
-    finally:
-        proc = getattr(window, "server_proc", None)
-        if proc is not None and proc.poll() is None:
-            proc.terminate()
-            try:
-                proc.wait(timeout=5)
-            except Exception:  # noqa: BLE001 - last resort, the process must go
-                proc.kill()
+    if not meshcat_server.is_local(host):
+        warn(f"the live viewer listens on {host}: anyone who can reach this machine on that "
+             "interface can open it (the default, 127.0.0.1, is this machine only)")
+    proc = window = None
+    with _signals_as_interrupt():
         try:
-            window.zmq_socket.close(linger=0)
-        except Exception:  # noqa: BLE001
-            pass
+            proc, zmq_url, _ = meshcat_server.start(host)
+            viewer = meshcat.Visualizer(zmq_url=zmq_url)
+            window = viewer.window
+            url = viewer.url()
+            out(f"Meshcat viewer of {robot.name}: {url}  (Ctrl-C to stop)")
+            viz = _pin_visualizer(robot, viewer)
+            viz.display(frames[0])
+            centre, radius = scene_bounds(robot, frames)
+            _stage(viewer, centre, radius)
+            if on_url is not None:
+                on_url(url)
+            start = time.monotonic()
+            k = 0
+            while (duration is None or time.monotonic() - start < duration) and not (
+                stop is not None and stop.is_set()
+            ):
+                viz.display(frames[k % len(frames)])
+                k += 1
+                wait = start + k / fps - time.monotonic()
+                if wait > 0:
+                    time.sleep(wait)
+        finally:
+            meshcat_server.stop(proc)
+            try:
+                window.zmq_socket.close(linger=0)
+            except Exception:  # noqa: BLE001 - best effort, the server is gone already
+                pass
+
+
+@contextlib.contextmanager
+def _signals_as_interrupt():
+    """SIGTERM raises KeyboardInterrupt (as SIGINT does) inside the block, in the main thread,
+    so that cleanup runs; elsewhere (a thread) nothing changes."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def interrupt(signum, _frame):
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    previous = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _warn(message: str) -> None:
+    print(f"hubo-arm: warning: {message}", file=sys.stderr, flush=True)
+
+
+# ----------------------------------------------------------------------------- mesh reach
+
+
+def allowed_mesh_roots(robot) -> list[Path]:
+    """Folders meshes may come from: the URDF's folder, the robot's package folders, and
+    the robot data installed with hubo-arm (bundled URDFs, example-robot-data)."""
+    roots = [Path(robot.urdf_path).parent, *(Path(d) for d in robot.package_dirs)]
+    roots.append(Path(__file__).resolve().parents[1] / "urdf")
+    try:
+        from hubo_arm.robot import example_robot_data_dir
+
+        roots.append(example_robot_data_dir())
+    except (HuboArmError, OSError):
+        pass
+    return [Path(os.path.realpath(r)) for r in roots]
+
+
+def _is_mesh(obj) -> bool:
+    """True if the geometry object was read from a mesh file (not a primitive)."""
+    path = str(obj.meshPath)
+    return bool(path) and (os.sep in path or "." in Path(path).name)
+
+
+def mesh_outside(path: str, roots: list[Path]) -> bool:
+    """True if ``path`` (links resolved) is in none of ``roots``."""
+    real = Path(os.path.realpath(path))
+    return not any(real == root or root in real.parents for root in roots)
+
+
+def with_contained_meshes(robot, warn: Callable[[str], None] | None = None):
+    """``robot`` with every mesh outside ``allowed_mesh_roots`` left out (one warning each).
+
+    A URDF may name ``package://../../private.stl`` or an absolute path; its bytes would
+    end up in the viewer (and in a self-contained HTML page). Primitives always stay.
+    """
+    import dataclasses
+
+    warn = warn or _warn
+    roots = allowed_mesh_roots(robot)
+    models = {}
+    for field_name in ("visual_model", "collision_model"):
+        model = getattr(robot, field_name)
+        objects = list(model.geometryObjects)
+        outside = [k for k, g in enumerate(objects)
+                   if _is_mesh(g) and mesh_outside(g.meshPath, roots)]
+        if not outside:
+            continue
+        kept = pin.GeometryModel()
+        for k, obj in enumerate(objects):
+            if k not in outside:
+                kept.addGeometryObject(obj)
+        if field_name == "visual_model":
+            for obj in (objects[k] for k in outside):
+                warn(f"{robot.urdf_path}: mesh of '{obj.name}' ({obj.meshPath}) is outside the "
+                     "URDF's folder and the package folders; it is not shown")
+        models[field_name] = kept
+    return dataclasses.replace(robot, **models) if models else robot

@@ -146,6 +146,24 @@ def base_from_matrix(
     return BaseParameters(list(column_names), base, dependent, beta)
 
 
+def check_limits(model: pin.Model, q_lower: np.ndarray, q_upper: np.ndarray) -> None:
+    """Raise ValueError unless the limits are ``model.nv`` finite values each, lower <= upper."""
+    lower = np.asarray(q_lower, dtype=float)
+    upper = np.asarray(q_upper, dtype=float)
+    for label, values in (("lower", lower), ("upper", upper)):
+        if values.shape != (model.nv,):
+            raise ValueError(f"base parameters: {label} position limits must have {model.nv} "
+                             f"values (one per joint), got shape {values.shape}")
+    for j in range(model.nv):
+        name = model.names[j + 1] if j + 1 < model.njoints else str(j + 1)
+        if not (np.isfinite(lower[j]) and np.isfinite(upper[j])):
+            raise ValueError(f"base parameters: joint '{name}' has non-finite position limits "
+                             f"[{lower[j]}, {upper[j]}] rad")
+        if lower[j] > upper[j]:
+            raise ValueError(f"base parameters: joint '{name}' has its lower position limit "
+                             f"{lower[j]:.6g} rad above its upper limit {upper[j]:.6g} rad")
+
+
 def compute_base_parameters(
     model: pin.Model,
     q_lower: np.ndarray,
@@ -155,7 +173,14 @@ def compute_base_parameters(
     seed: int = 0,
     tol: float = 1e-8,
 ) -> BaseParameters:
-    """Base parameters of ``model`` from W on ``n_samples`` random states (seeded)."""
+    """Base parameters of ``model`` from W on ``n_samples`` random states (seeded).
+
+    ``q_lower``, ``q_upper``: ``model.nv`` finite position limits (rad) with
+    ``q_lower <= q_upper``; ValueError naming the joint otherwise.
+    """
+    check_limits(model, q_lower, q_upper)
+    if int(n_samples) != n_samples or n_samples < 1:
+        raise ValueError(f"base parameters: n_samples must be a whole number >= 1, got {n_samples}")
     rng = np.random.default_rng(seed)
     data = model.createData()
     q, dq, ddq = random_states(rng, np.asarray(q_lower), np.asarray(q_upper), n_samples)

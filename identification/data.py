@@ -20,7 +20,7 @@ import math
 import os
 import zipfile
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -45,6 +45,49 @@ class ExperimentData:
     dq: np.ndarray | None = None  # rad/s
     ddq: np.ndarray | None = None  # rad/s^2
     source: str = "data"
+    # Where sample k is in the file ("line 12", "sample 12"): for messages only.
+    locate: Callable[[int], str] | None = field(default=None, repr=False, compare=False)
+
+    def where(self, row: int) -> str:
+        """Where sample ``row`` (0-based) is in the source file, e.g. ``line 12``."""
+        return self.locate(row) if self.locate is not None else f"sample {row + 1}"
+
+    def __post_init__(self) -> None:
+        """Check that the arrays agree in shape with ``t`` and the joints, and are finite."""
+        where = self.source
+        names = list(self.joint_names)
+        if not all(isinstance(name, str) for name in names) or not names:
+            raise ValueError(f"{where}: joint_names must be a non-empty list of names")
+        self.joint_names = names
+        t = np.asarray(self.t, dtype=float)
+        if t.ndim != 1 or t.size == 0:
+            raise ValueError(f"{where}: t must be a non-empty 1-D array of times (s), "
+                             f"got shape {t.shape}")
+        self.t = t
+        expected = (t.size, len(names))
+        for label in ("q", "tau", "dq", "ddq"):
+            value = getattr(self, label)
+            if value is None:
+                if label in ("q", "tau"):
+                    raise ValueError(f"{where}: {label} is required")
+                continue
+            array = np.asarray(value, dtype=float)
+            if array.shape != expected:
+                raise ValueError(
+                    f"{where}: {label} has shape {array.shape}, expected {expected} "
+                    f"({t.size} samples of t x {len(names)} joints)"
+                )
+            setattr(self, label, array)
+        for label in ("t", "q", "tau", "dq", "ddq"):
+            array = getattr(self, label)
+            if array is None:
+                continue
+            bad = np.flatnonzero(~np.isfinite(array.reshape(-1)))
+            if bad.size:
+                row = int(bad[0]) // (1 if array.ndim == 1 else array.shape[1])
+                column = label if array.ndim == 1 else \
+                    f"{label}_{names[int(bad[0]) % array.shape[1]]}"
+                raise ValueError(f"{where}: non-finite value in {column} at sample {row + 1}")
 
     @property
     def n_samples(self) -> int:
@@ -113,22 +156,35 @@ def _csv_problem(path: Path, body: str, names: list[str]) -> str:
         if len(fields) != len(names):
             return (f"{path}: line {line_no} has {len(fields)} values, the header has "
                     f"{len(names)} columns")
-        for name, field in zip(names, fields, strict=True):
+        for name, value in zip(names, fields, strict=True):
             try:
-                float(field)
+                float(value)
             except ValueError:
-                return f"{path}: line {line_no}, column {name}: {field.strip()!r} is not a number"
+                return f"{path}: line {line_no}, column {name}: {value.strip()!r} is not a number"
     return f"{path}: unreadable data rows (expected {len(names)} comma-separated numbers per line)"
+
+
+def _unquoted(name: str) -> str:
+    """A header name without surrounding blanks and one pair of quotes (``"q_1"`` -> q_1)."""
+    name = name.strip()
+    if len(name) >= 2 and name[0] == name[-1] and name[0] in "\"'":
+        name = name[1:-1].strip()
+    return name
 
 
 def _read_csv(path: Path) -> tuple[dict[str, np.ndarray], Callable[[int], str]]:
     try:
-        with open(path, encoding="utf-8") as handle:
+        with open(path, encoding="utf-8-sig") as handle:  # -sig: a UTF-8 BOM is skipped
             header = handle.readline()
             body = handle.read()
     except UnicodeDecodeError as exc:
         raise ValueError(f"{path}: not a text CSV file") from exc
-    names = [name.strip() for name in header.strip().split(",")]
+    if "," not in header:
+        for separator, label in ((";", "';'"), ("\t", "tabs"), ("|", "'|'")):
+            if separator in header:
+                raise ValueError(f"{path}: the header's columns are separated by {label}; "
+                                 "use commas (t,q_<joint>,...,tau_<joint>)")
+    names = [_unquoted(name) for name in header.strip().split(",")]
     if not header.strip() or any(not name for name in names):
         raise ValueError(f"{path}: the first line must be a header of column names (t, q_..., ...)")
     duplicates = sorted({n for n in names if names.count(n) > 1})
@@ -265,7 +321,7 @@ def read_data(
             f"equations, fewer than the {n_parameters} parameters to identify"
         )
     return ExperimentData(t=t, q=q, tau=tau, joint_names=joints, dq=dq, ddq=ddq,
-                          source=str(path))
+                          source=str(path), locate=where)
 
 
 # ---------------------------------------------------------------- derivatives

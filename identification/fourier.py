@@ -16,12 +16,17 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from identification.json_file import read_json_object
+
+PERIOD_RTOL = 1e-9  # a 'period' key must equal 2 pi / omega_f to this relative tolerance
+LIMIT_CHECK_RATE = 1000.0  # Hz, the dense grid on which a trajectory is checked when read
+LIMIT_TOLERANCE = 1e-6  # relative to the limit (or the position range): rounding, not motion
 
 
 def _finite_array(value: Any, name: str, where: str) -> np.ndarray:
@@ -144,6 +149,14 @@ class FourierTrajectory:
             raise ValueError(
                 f"{where}: 'harmonics' is {data['harmonics']} but 'a' has {a.shape[0]} rows"
             )
+        if "period" in data:
+            period = _finite_array(data["period"], "period", where)
+            expected = 2.0 * math.pi / float(omega)
+            if period.ndim != 0 or abs(float(period) - expected) > PERIOD_RTOL * expected:
+                raise ValueError(
+                    f"{where}: 'period' is {data['period']!r} s but 'omega_f' = "
+                    f"{float(omega):.9g} rad/s gives 2 pi / omega_f = {expected:.9g} s"
+                )
         return cls(q0, a, b, float(omega))
 
 
@@ -201,3 +214,84 @@ def centred_offsets(
     p = trajectory.zero_mean_positions(t)
     middle_of_motion = 0.5 * (p.max(axis=0) + p.min(axis=0))
     return 0.5 * (np.asarray(q_lower) + np.asarray(q_upper)) - middle_of_motion
+
+
+def limit_violations(
+    trajectory: FourierTrajectory,
+    q_lower: np.ndarray,
+    q_upper: np.ndarray,
+    v_max: np.ndarray,
+    joint_names: list[str],
+    tau_max: np.ndarray | None = None,
+    torques: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray] | None = None,
+    rate: float = LIMIT_CHECK_RATE,
+    units: list[dict[str, str]] | None = None,
+) -> list[str]:
+    """Where one period of ``trajectory``, on a grid at ``rate`` Hz, leaves the limits.
+
+    Positions against ``q_lower`` / ``q_upper``, speeds against ``v_max`` and, when
+    ``torques(q, qd, qdd)`` (N m, one row per sample, e.g. inverse dynamics) and
+    ``tau_max`` are given, efforts against ``tau_max``. One line per joint and limit,
+    with the peak, the limit and the time; empty when the motion fits. Any stored
+    ``margins`` or ``feasible`` field of the file is ignored: this is recomputed.
+    """
+    n = trajectory.n_joints
+    names = list(joint_names)
+    if len(names) != n:
+        raise ValueError(f"trajectory has {n} joints, {len(names)} joint names given")
+    units = units or [{"position": "rad", "velocity": "rad/s", "effort": "N m"}] * n
+    lower = np.asarray(q_lower, dtype=float).reshape(n)
+    upper = np.asarray(q_upper, dtype=float).reshape(n)
+    speed = np.asarray(v_max, dtype=float).reshape(n)
+    t = np.linspace(0.0, trajectory.period, int(math.ceil(trajectory.period * rate)) + 1)
+    q, qd, qdd = trajectory.evaluate(t)
+    span = np.maximum(upper - lower, 1e-12)
+    out = []
+    for j, name in enumerate(names):
+        unit = units[j]
+        low_k, high_k = int(np.argmin(q[:, j])), int(np.argmax(q[:, j]))
+        if q[low_k, j] < lower[j] - LIMIT_TOLERANCE * span[j]:
+            out.append(f"joint {name}: position {q[low_k, j]:.6g} {unit['position']} at "
+                       f"t = {t[low_k]:.4g} s is below its lower limit {lower[j]:.6g}")
+        if q[high_k, j] > upper[j] + LIMIT_TOLERANCE * span[j]:
+            out.append(f"joint {name}: position {q[high_k, j]:.6g} {unit['position']} at "
+                       f"t = {t[high_k]:.4g} s is above its upper limit {upper[j]:.6g}")
+        k = int(np.argmax(np.abs(qd[:, j])))
+        if abs(qd[k, j]) > speed[j] * (1 + LIMIT_TOLERANCE):
+            out.append(f"joint {name}: speed {abs(qd[k, j]):.6g} {unit['velocity']} at "
+                       f"t = {t[k]:.4g} s is above its velocity limit {speed[j]:.6g}")
+    if torques is not None and tau_max is not None:
+        effort = np.asarray(tau_max, dtype=float).reshape(n)
+        tau = np.asarray(torques(q, qd, qdd), dtype=float)
+        for j, name in enumerate(names):
+            k = int(np.argmax(np.abs(tau[:, j])))
+            if not abs(tau[k, j]) <= effort[j] * (1 + LIMIT_TOLERANCE):
+                out.append(f"joint {name}: effort {abs(tau[k, j]):.6g} {units[j]['effort']} at "
+                           f"t = {t[k]:.4g} s is above its effort limit {effort[j]:.6g}")
+    return out
+
+
+def check_trajectory_limits(
+    trajectory: FourierTrajectory,
+    where: str,
+    q_lower: np.ndarray,
+    q_upper: np.ndarray,
+    v_max: np.ndarray,
+    joint_names: list[str],
+    tau_max: np.ndarray | None = None,
+    torques: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray] | None = None,
+    allow: bool = False,
+    warn: Callable[[str], None] | None = None,
+    units: list[dict[str, str]] | None = None,
+) -> list[str]:
+    """``limit_violations`` as a check: ValueError naming ``where`` and the first violation,
+    or, with ``allow``, each violation passed to ``warn``; returns the violations."""
+    found = limit_violations(trajectory, q_lower, q_upper, v_max, joint_names, tau_max,
+                             torques, units=units)
+    if found and not allow:
+        more = f" (and {len(found) - 1} more)" if len(found) > 1 else ""
+        raise ValueError(f"{where}: the trajectory leaves the robot's limits: {found[0]}{more}; "
+                         "fix the file or accept it with --allow-limit-violation")
+    for line in found:
+        (warn or (lambda _m: None))(f"{where}: {line} (allowed by --allow-limit-violation)")
+    return found

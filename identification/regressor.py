@@ -32,14 +32,25 @@ class ColumnSet:
 
 
 def _as_samples(model: pin.Model, *arrays: np.ndarray) -> list[np.ndarray]:
+    """q, dq, ddq as (n_samples, nv) float arrays; ValueError on a wrong shape or non-finite."""
     out = []
-    for array in arrays:
+    for name, array in zip(("q", "dq", "ddq"), arrays, strict=True):
         a = np.atleast_2d(np.asarray(array, dtype=float))
-        if a.shape[1] != model.nv:
-            raise ValueError(f"expected {model.nv} joint values per sample, got {a.shape[1]}")
+        if a.ndim != 2 or a.shape[1] != model.nv:
+            raise ValueError(
+                f"observation matrix: {name} must have {model.nv} joint values per sample, "
+                f"got shape {a.shape}"
+            )
+        bad = np.argwhere(~np.isfinite(a))
+        if bad.size:
+            k, j = (int(v) for v in bad[0])
+            raise ValueError(
+                f"observation matrix: non-finite {name} ({a[k, j]}) at sample {k + 1}, "
+                f"joint {j + 1}"
+            )
         out.append(a)
     if len({a.shape[0] for a in out}) != 1:
-        raise ValueError("q, dq and ddq must have the same number of samples")
+        raise ValueError("observation matrix: q, dq and ddq must have the same number of samples")
     return out
 
 

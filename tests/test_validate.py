@@ -75,6 +75,7 @@ def test_wrong_parameters_show_up_in_the_metrics(hubo, files, tmp_path):
     i = params["base_indices"][0]
     theta[i] += 0.01  # 0.01 kg m on the first base parameter (mx_1)
     params["standard_estimate"] = theta.tolist()
+    params["base_parameters"][0]["value"] += 0.01  # consistent: mx_1 is a base column
     wrong = tmp_path / "wrong.json"
     wrong.write_text(json.dumps(params))
     report = run_validate(hubo, wrong, files / "other.csv")

@@ -34,6 +34,9 @@ def register(subparsers) -> None:
                         help="playback speed, multiple of real time (default 1.0)")
     parser.add_argument("--duration", type=float, default=None,
                         help="stop serving after this many seconds (default: until Ctrl-C)")
+    parser.add_argument("--host", default="127.0.0.1",
+                        help="interface the live viewer listens on (default 127.0.0.1, this "
+                        "machine only; another host is warned about)")
     common.add_output_options(parser)
     parser.set_defaults(func=run)
 
@@ -57,7 +60,10 @@ def robot_named_by(args: argparse.Namespace) -> str:
             data = json.loads(path.read_text(encoding="utf-8"))
         except (OSError, ValueError):
             continue
-        name = data.get("robot") or (data.get("settings") or {}).get("robot")
+        if not isinstance(data, dict):
+            continue  # not a file we wrote; the reader of the samples says what is wrong
+        settings = data.get("settings")
+        name = data.get("robot") or (settings.get("robot") if isinstance(settings, dict) else None)
         if isinstance(name, str) and name:
             return name
     return "hubo_arm"
@@ -91,7 +97,7 @@ def run(args: argparse.Namespace) -> int:
             print(path)
         return 0
     try:
-        viewer.serve(robot, t, q, speed=args.speed, duration=args.duration)
+        viewer.serve(robot, t, q, speed=args.speed, duration=args.duration, host=args.host)
     except KeyboardInterrupt:
         progress("view: stopped")
     return 0

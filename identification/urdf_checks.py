@@ -1,0 +1,183 @@
+"""Checks of a URDF's content before it becomes a model: what Pinocchio would accept silently.
+
+Robot-agnostic, on the URDF text. ``check_urdf`` refuses (ValueError naming the joint
+or link) what would give a wrong model: a ``<mimic>`` joint among the moving joints
+(Pinocchio would make it an independent degree of freedom), a non-finite mass,
+inertia, centre of mass, joint origin or axis (Pinocchio turns ``nan`` into 0 or
+prints C++ errors). It returns warnings for nominal inertials that no rigid body has
+(negative mass, an inertia matrix that is not positive semi-definite or breaks the
+triangle inequality of its principal moments), which identification does not need
+but a simulation on the nominal model does.
+
+``joint_kinds`` and ``JOINT_UNITS`` describe a joint's kind and the units of its
+position, velocity and effort: rad, rad/s, N m for revolute joints; m, m/s, N for
+prismatic ones.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from lxml import etree
+
+INERTIA_KEYS = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+TRIANGLE_TOLERANCE = 1e-9  # relative to the trace of the inertia
+
+# Units of position, velocity and effort per joint kind.
+JOINT_UNITS: dict[str, dict[str, str]] = {
+    "revolute": {"position": "rad", "velocity": "rad/s", "effort": "N m"},
+    "continuous": {"position": "rad", "velocity": "rad/s", "effort": "N m"},
+    "prismatic": {"position": "m", "velocity": "m/s", "effort": "N"},
+}
+
+
+@dataclass(frozen=True)
+class UrdfReport:
+    """What ``check_urdf`` found: warnings (one line each, naming the link)."""
+
+    warnings: list[str]
+
+
+def _parse(text: str | bytes, where: str) -> etree._Element:
+    if isinstance(text, str):
+        text = text.encode("utf-8")
+    try:
+        root = etree.fromstring(text, parser=etree.XMLParser(resolve_entities=False,
+                                                              no_network=True))
+    except etree.XMLSyntaxError as exc:
+        raise ValueError(f"{where}: malformed URDF: {exc}") from exc
+    if root is None or root.tag != "robot":
+        tag = None if root is None else root.tag
+        raise ValueError(f"{where}: not a URDF (root element is <{tag}>, not <robot>)")
+    return root
+
+
+def _numbers(text: str | None, count: int, default: float, what: str, where: str) -> np.ndarray:
+    """``count`` floats from a space-separated attribute (``default`` when absent)."""
+    if text is None:
+        return np.full(count, default)
+    fields = text.split()
+    if len(fields) != count:
+        raise ValueError(f"{where}: {what} needs {count} numbers, got {text!r}")
+    try:
+        values = np.array([float(f) for f in fields])
+    except ValueError as exc:
+        raise ValueError(f"{where}: {what} is not numeric: {text!r}") from exc
+    if not np.all(np.isfinite(values)):
+        raise ValueError(f"{where}: {what} is not finite: {text!r}")
+    return values
+
+
+def _number(text: str | None, what: str, where: str, default: float | None = None) -> float:
+    if text is None:
+        if default is None:
+            raise ValueError(f"{where}: {what} is missing")
+        return default
+    try:
+        value = float(text)
+    except ValueError as exc:
+        raise ValueError(f"{where}: {what} is not a number: {text!r}") from exc
+    if not math.isfinite(value):
+        raise ValueError(f"{where}: {what} is not finite: {text!r}")
+    return value
+
+
+def inertial_problem(mass: float, inertia: np.ndarray) -> str | None:
+    """Why (mass kg, 3x3 inertia about the CoM kg m^2) is not a rigid body, or None."""
+    if mass < 0:
+        return f"negative mass {mass:.6g} kg"
+    if not np.allclose(inertia, inertia.T):
+        return "inertia matrix not symmetric"
+    moments = np.linalg.eigvalsh(inertia)
+    scale = max(float(np.trace(inertia)), 1e-300)
+    if moments[0] < -TRIANGLE_TOLERANCE * scale:
+        return f"inertia not positive semi-definite (principal moment {moments[0]:.6g} kg m^2)"
+    a, b, c = moments
+    if a + b < c - TRIANGLE_TOLERANCE * scale:
+        return (f"principal moments {a:.6g}, {b:.6g}, {c:.6g} kg m^2 break the triangle "
+                "inequality (the largest exceeds the sum of the other two)")
+    if mass == 0 and scale > 1e-300 and np.any(np.abs(inertia) > 0):
+        return "zero mass with a non-zero inertia"
+    return None
+
+
+def _check_link(link: etree._Element, where: str) -> str | None:
+    """Raise on a non-finite inertial of ``link``; the consistency warning, or None."""
+    name = link.get("name", "?")
+    inertial = link.find("inertial")
+    if inertial is None:
+        return None
+    place = f"{where}: link '{name}'"
+    mass_tag = inertial.find("mass")
+    mass = _number(None if mass_tag is None else mass_tag.get("value"), "mass", place, 0.0)
+    origin = inertial.find("origin")
+    if origin is not None:
+        _numbers(origin.get("xyz"), 3, 0.0, "inertial origin xyz", place)
+        _numbers(origin.get("rpy"), 3, 0.0, "inertial origin rpy", place)
+    tag = inertial.find("inertia")
+    values = {k: 0.0 for k in INERTIA_KEYS}
+    if tag is not None:
+        for key in INERTIA_KEYS:
+            values[key] = _number(tag.get(key), f"inertia {key}", place, 0.0)
+    inertia = np.array([
+        [values["ixx"], values["ixy"], values["ixz"]],
+        [values["ixy"], values["iyy"], values["iyz"]],
+        [values["ixz"], values["iyz"], values["izz"]],
+    ])
+    problem = inertial_problem(mass, inertia)
+    if problem is None:
+        return None
+    return f"{place}: nominal inertial is not physically consistent: {problem}"
+
+
+def _check_joint(joint: etree._Element, where: str) -> None:
+    name = joint.get("name", "?")
+    place = f"{where}: joint '{name}'"
+    origin = joint.find("origin")
+    if origin is not None:
+        _numbers(origin.get("xyz"), 3, 0.0, "origin xyz", place)
+        _numbers(origin.get("rpy"), 3, 0.0, "origin rpy", place)
+    axis = joint.find("axis")
+    if axis is not None and joint.get("type") in ("revolute", "continuous", "prismatic"):
+        values = _numbers(axis.get("xyz"), 3, 0.0, "axis xyz", place)
+        if not np.any(values):
+            raise ValueError(f"{place}: axis is the zero vector")
+
+
+def check_urdf(
+    text: str | bytes, where: str = "URDF", moving_joints: list[str] | None = None
+) -> UrdfReport:
+    """Check a URDF's content (see the module docstring); ValueError names the joint or link.
+
+    ``moving_joints``: the joints that stay free in the model (default: every
+    non-fixed joint); a ``<mimic>`` joint among them is refused, while one that is
+    locked (such as a gripper's second finger) is fine.
+    """
+    root = _parse(text, where)
+    joints = root.findall("joint")
+    for joint in joints:
+        _check_joint(joint, where)
+        if joint.find("mimic") is None or joint.get("type") == "fixed":
+            continue
+        name = joint.get("name", "?")
+        if moving_joints is None or name in moving_joints:
+            leader = joint.find("mimic").get("joint", "?")
+            raise ValueError(
+                f"{where}: joint '{name}' mimics joint '{leader}' (<mimic>): coupled joints "
+                "are not supported; lock it (leave it out of the joints) or remove the tag"
+            )
+    warnings = [w for w in (_check_link(link, where) for link in root.findall("link")) if w]
+    return UrdfReport(warnings=warnings)
+
+
+def joint_kinds(text: str | bytes, where: str = "URDF") -> dict[str, str]:
+    """Every joint's URDF type by name: ``revolute``, ``continuous``, ``prismatic``, ..."""
+    root = _parse(text, where)
+    return {j.get("name", "?"): j.get("type", "?") for j in root.findall("joint")}
+
+
+def joint_units(kind: str) -> dict[str, str]:
+    """Units of position, velocity and effort of a joint kind (revolute units otherwise)."""
+    return JOINT_UNITS.get(kind, JOINT_UNITS["revolute"])
