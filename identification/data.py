@@ -214,9 +214,9 @@ def _read_npz(path: Path) -> dict[str, np.ndarray]:
             for key in archive.files:
                 value = np.asarray(archive[key])
                 if value.ndim != 1:
-                    raise ValueError(f"{path}: array '{key}' must be 1-D, got shape {value.shape}")
-                if not np.issubdtype(value.dtype, np.number):
-                    raise ValueError(f"{path}: array '{key}' is not numeric")
+                    raise ValueError(f"{path}: array {key!r} must be 1-D, got shape {value.shape}")
+                if not np.issubdtype(value.dtype, np.number) or np.iscomplexobj(value):
+                    raise ValueError(f"{path}: array {key!r} is not real-valued numeric")
                 out[key] = value.astype(float)
             return out
     except (zipfile.BadZipFile, OSError, EOFError) as exc:

@@ -26,14 +26,15 @@ from identification.json_file import read_json_object
 
 PERIOD_RTOL = 1e-9  # a 'period' key must equal 2 pi / omega_f to this relative tolerance
 LIMIT_CHECK_RATE = 1000.0  # Hz, the dense grid on which a trajectory is checked when read
+MAX_CHECK_SAMPLES = 2_000_000  # grid points at most (a 2000 s period at 1 kHz)
 LIMIT_TOLERANCE = 1e-6  # relative to the limit (or the position range): rounding, not motion
 
 
 def _finite_array(value: Any, name: str, where: str) -> np.ndarray:
     try:
         array = np.asarray(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{where}: '{name}' is not numeric") from exc
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise ValueError(f"{where}: '{name}' is not numeric (or beyond the float range)") from exc
     if not np.all(np.isfinite(array)):
         raise ValueError(f"{where}: '{name}' has non-finite values")
     return array
@@ -65,7 +66,7 @@ class FourierTrajectory:
         if a.shape != b.shape:
             raise ValueError(f"{where}: 'a' {a.shape} and 'b' {b.shape} differ in shape")
         omega = float(self.omega_f)
-        if not (math.isfinite(omega) and omega > 0):
+        if not (math.isfinite(omega) and omega > 0 and math.isfinite(omega * a.shape[0])):
             raise ValueError(f"{where}: omega_f must be positive and finite, got {self.omega_f}")
         object.__setattr__(self, "q0", q0)
         object.__setattr__(self, "a", a)
@@ -243,8 +244,17 @@ def limit_violations(
     lower = np.asarray(q_lower, dtype=float).reshape(n)
     upper = np.asarray(q_upper, dtype=float).reshape(n)
     speed = np.asarray(v_max, dtype=float).reshape(n)
-    t = np.linspace(0.0, trajectory.period, int(math.ceil(trajectory.period * rate)) + 1)
-    q, qd, qdd = trajectory.evaluate(t)
+    count = trajectory.period * rate
+    if not count <= MAX_CHECK_SAMPLES:
+        raise ValueError(
+            f"trajectory period {trajectory.period:.6g} s is too long to check at {rate:g} Hz "
+            f"(more than {MAX_CHECK_SAMPLES:.0e} samples); is omega_f in rad/s?"
+        )
+    t = np.linspace(0.0, trajectory.period, int(math.ceil(count)) + 1)
+    with np.errstate(all="ignore"):
+        q, qd, qdd = trajectory.evaluate(t)
+    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd)) and np.all(np.isfinite(qdd))):
+        return ["the motion is not finite (coefficients beyond the float range)"]
     span = np.maximum(upper - lower, 1e-12)
     out = []
     for j, name in enumerate(names):
