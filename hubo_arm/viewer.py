@@ -20,7 +20,7 @@ import sys
 import threading
 import time
 import zipfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -374,14 +374,14 @@ def serve(robot, t: np.ndarray, q: np.ndarray, speed: float = 1.0,
 
     meshcat = _meshcat()
     warn = warn or _warn
-    robot = with_contained_meshes(robot, warn)
-    t, q = check_trajectory(robot, t, q)
-    _, frames, fps = resample(t, q, speed)
     if not meshcat_server.is_local(host):
         warn(f"the live viewer listens on {host}: anyone who can reach this machine on that "
              "interface can open it (the default, 127.0.0.1, is this machine only)")
+    robot = with_contained_meshes(robot, warn)
+    t, q = check_trajectory(robot, t, q)
+    _, frames, fps = resample(t, q, speed)
     proc = window = None
-    with _signals_as_interrupt():
+    with _signals_as_interrupt() as interrupted:
         try:
             proc, zmq_url, _ = meshcat_server.start(host)
             viewer = meshcat.Visualizer(zmq_url=zmq_url)
@@ -399,6 +399,8 @@ def serve(robot, t: np.ndarray, q: np.ndarray, speed: float = 1.0,
             while (duration is None or time.monotonic() - start < duration) and not (
                 stop is not None and stop.is_set()
             ):
+                if interrupted.is_set():  # the signal's KeyboardInterrupt was swallowed
+                    raise KeyboardInterrupt("signal")
                 viz.display(frames[k % len(frames)])
                 k += 1
                 wait = start + k / fps - time.monotonic()
@@ -413,21 +415,25 @@ def serve(robot, t: np.ndarray, q: np.ndarray, speed: float = 1.0,
 
 
 @contextlib.contextmanager
-def _signals_as_interrupt():
-    """SIGTERM raises KeyboardInterrupt (as SIGINT does) inside the block, in the main thread,
-    so that cleanup runs; elsewhere (a thread) nothing changes."""
+def _signals_as_interrupt() -> Iterator[threading.Event]:
+    """SIGTERM and SIGINT raise KeyboardInterrupt inside the block, in the main thread, so that
+    cleanup runs (also where SIGINT was inherited as ignored, as in background jobs);
+    elsewhere (a thread) nothing changes."""
+    interrupted = threading.Event()
     if threading.current_thread() is not threading.main_thread():
-        yield
+        yield interrupted
         return
 
     def interrupt(signum, _frame):
+        interrupted.set()  # also seen by the loop if a finalizer swallows the exception
         raise KeyboardInterrupt(f"signal {signum}")
 
-    previous = signal.signal(signal.SIGTERM, interrupt)
+    previous = {s: signal.signal(s, interrupt) for s in (signal.SIGTERM, signal.SIGINT)}
     try:
-        yield
+        yield interrupted
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
 
 
 def _warn(message: str) -> None:
