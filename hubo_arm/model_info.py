@@ -7,21 +7,49 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from hubo_arm.dh import ModifiedDH, axes_at_zero, from_joint_axes
+from hubo_arm.dh import ModifiedDH, from_joint_axes
 from hubo_arm.robot import Robot
 from identification.base_parameters import compute_base_parameters
+from identification.urdf_checks import joint_units
+
+
+def joint_kind(model: pin.Model, joint_id: int) -> str:
+    """``prismatic`` or ``revolute`` (Pinocchio's joint type of a 1-DOF joint)."""
+    short = model.joints[joint_id].shortname()
+    return "prismatic" if short.startswith("JointModelP") else "revolute"
+
+
+def joint_kinds(robot: Robot) -> list[str]:
+    """``prismatic`` or ``revolute`` for every joint, in chain order."""
+    return [joint_kind(robot.model, j) for j in range(1, robot.model.njoints)]
+
+
+def _motion_part(jac: np.ndarray, kind: str, column: int) -> np.ndarray:
+    """A joint's axis from its Jacobian column: angular part, linear for a slider."""
+    return (jac[:3] if kind == "prismatic" else jac[3:])[:, column].copy()
 
 
 def local_axes(robot: Robot) -> list[np.ndarray]:
-    """Each joint's axis in its own frame."""
+    """Each joint's axis in its own frame (the direction of rotation or of sliding)."""
     model = robot.model
     data = model.createData()
     q0 = pin.neutral(model)
     axes = []
-    for j in range(1, model.njoints):
+    for j, kind in zip(range(1, model.njoints), joint_kinds(robot), strict=True):
         jac = pin.computeJointJacobian(model, data, q0, j)
-        axes.append(jac[3:, model.joints[j].idx_v].copy())
+        axes.append(_motion_part(jac, kind, model.joints[j].idx_v))
     return axes
+
+
+def _axes_at_zero(robot: Robot) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """A point on and the direction of every joint axis at q = 0, in the base frame."""
+    model = robot.model
+    data = model.createData()
+    jac = pin.computeJointJacobians(model, data, pin.neutral(model))
+    points = [data.oMi[j].translation.copy() for j in range(1, model.njoints)]
+    directions = [_motion_part(jac, kind, model.joints[j].idx_v)
+                  for j, kind in zip(range(1, model.njoints), joint_kinds(robot), strict=True)]
+    return points, directions
 
 
 def dh_description(robot: Robot) -> ModifiedDH:
@@ -29,7 +57,7 @@ def dh_description(robot: Robot) -> ModifiedDH:
     written = robot.profile.dh(robot.joint_names)
     if written is not None:
         return written
-    points, directions = axes_at_zero(robot.model)
+    points, directions = _axes_at_zero(robot)
     data = robot.model.createData()
     pin.framesForwardKinematics(robot.model, data, pin.neutral(robot.model))
     tool = data.oMf[robot.tool_frame_id()].homogeneous
@@ -40,11 +68,14 @@ def describe(robot: Robot, seed: int = 0) -> dict[str, Any]:
     """A JSON-able description of the robot (SI units; angles of the D-H table in rad)."""
     model = robot.model
     joints = []
+    kinds = joint_kinds(robot)
     for k, (name, axis) in enumerate(zip(robot.joint_names, local_axes(robot), strict=True)):
         inertia = model.inertias[k + 1]
         joints.append(
             {
                 "name": name,
+                "type": kinds[k],
+                "units": joint_units(kinds[k]),
                 "axis": np.round(axis, 12).tolist(),
                 "position_limits": [float(robot.q_lower[k]), float(robot.q_upper[k])],
                 "excitation_limits": [float(robot.q_exc_lower[k]), float(robot.q_exc_upper[k])],
@@ -57,8 +88,12 @@ def describe(robot: Robot, seed: int = 0) -> dict[str, Any]:
         )
     base = compute_base_parameters(model, robot.q_exc_lower, robot.q_exc_upper, seed=seed)
     try:
-        dh_table: list[dict[str, Any]] | str = dh_description(robot).table()
-    except ValueError as exc:
+        with np.errstate(all="raise"):
+            dh_table: list[dict[str, Any]] | str = dh_description(robot).table()
+        if not np.all(np.isfinite([row[key] for row in dh_table
+                                   for key in ("a", "alpha", "d", "theta_offset")])):
+            dh_table = "not available: the derivation gave non-finite values"
+    except (ValueError, FloatingPointError) as exc:
         dh_table = f"not available: {exc}"
     return {
         "robot": robot.name,
@@ -70,6 +105,7 @@ def describe(robot: Robot, seed: int = 0) -> dict[str, Any]:
         "n_standard_parameters": 10 * robot.nv,
         "n_base_parameters": base.n_base,
         "defaulted_limits": robot.defaulted_limits,
+        "urdf_warnings": list(robot.urdf_warnings),
         "joints": joints,
         "dh": dh_table,
     }
@@ -87,14 +123,26 @@ def format_text(info: dict[str, Any]) -> str:
         f"{'joint':<20} {'axis':<16} {'limits (deg)':<16} {'excitation (deg)':<17} "
         f"{'v (rad/s)':>9} {'tau (N m)':>9} {'mass (kg)':>9}",
     ]
+    sliders = False
     for j in info["joints"]:
         axis = " ".join(f"{v:+.0f}" if abs(v - round(v)) < 1e-9 else f"{v:+.2f}" for v in j["axis"])
-        lim = "{:.0f} .. {:.0f}".format(*np.degrees(j["position_limits"]))
-        exc = "{:.0f} .. {:.0f}".format(*np.degrees(j["excitation_limits"]))
+        if j.get("type") == "prismatic":  # limits in m, m/s, N: marked with the unit
+            sliders = True
+            lim = "{:.3f} .. {:.3f} m".format(*j["position_limits"])
+            exc = "{:.3f} .. {:.3f} m".format(*j["excitation_limits"])
+            speed, effort = f"{j['velocity_limit']:.2f} m/s", f"{j['effort_limit']:.1f} N"
+        else:
+            lim = "{:.0f} .. {:.0f}".format(*np.degrees(j["position_limits"]))
+            exc = "{:.0f} .. {:.0f}".format(*np.degrees(j["excitation_limits"]))
+            speed, effort = f"{j['velocity_limit']:.2f}", f"{j['effort_limit']:.1f}"
         lines.append(
-            f"{j['name']:<20} {axis:<16} {lim:<16} {exc:<17} {j['velocity_limit']:>9.2f} "
-            f"{j['effort_limit']:>9.1f} {j['link_mass']:>9.4f}"
+            f"{j['name']:<20} {axis:<16} {lim:<16} {exc:<17} {speed:>9} "
+            f"{effort:>9} {j['link_mass']:>9.4f}"
         )
+    if sliders:
+        lines.append("note: prismatic joints are in m, m/s and N (marked)")
+    for warning in info.get("urdf_warnings", []):
+        lines.append(f"warning: {warning}")
     for kind, names in info.get("defaulted_limits", {}).items():
         joints = ", ".join(names)
         lines.append(f"note: the URDF gives no {kind} limit for {joints}; a default is used")

@@ -11,6 +11,7 @@ from __future__ import annotations
 import importlib.metadata
 import math
 import re
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -21,6 +22,7 @@ from lxml import etree
 from hubo_arm.errors import HuboArmError
 from hubo_arm.profile import GENERIC, RobotProfile, profile_for
 from identification.parameters import standard_parameter_names, standard_parameters
+from identification.urdf_checks import check_urdf, joint_kinds
 from identification.urdf_reader import read_armature, revolute_urdf_text
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -87,6 +89,8 @@ class Robot:
     defaulted_limits: dict[str, list[str]] = field(default_factory=dict)
     # What is known beyond the URDF (excitation limits, gains, presets): hubo_arm.profile
     profile: RobotProfile = GENERIC
+    # Nominal inertials that no rigid body has, one line each (naming the link).
+    urdf_warnings: list[str] = field(default_factory=list)
     data: pin.Data = field(init=False)
 
     def __post_init__(self) -> None:
@@ -201,6 +205,7 @@ def load_robot(name_or_path: str | Path = "hubo_arm", joints: list[str] | None =
     """
     name, urdf_path, tool_frame, package_dirs = _resolve(name_or_path)
     text = _urdf_text(urdf_path)
+    urdf_warnings = _check_content(text, urdf_path, joints)
     try:
         model = pin.buildModelFromXML(text)
         visual = pin.buildGeomFromUrdfString(
@@ -281,7 +286,29 @@ def load_robot(name_or_path: str | Path = "hubo_arm", joints: list[str] | None =
         joints=list(joints) if joints is not None else None,
         defaulted_limits={kind: n for kind, n in defaulted.items() if n},
         profile=profile,
+        urdf_warnings=urdf_warnings,
     )
+
+
+_WARNED: set[str] = set()
+
+
+def _check_content(text: str, urdf_path: Path, joints: list[str] | None) -> list[str]:
+    """``check_urdf`` on the joints that stay free: refuses mimic joints and non-finite
+    inertials (HuboArmError naming the joint or link); warns once per process about
+    physically inconsistent nominal inertials, and returns those warnings."""
+    try:
+        movable = [n for n, kind in joint_kinds(text, str(urdf_path)).items() if kind != "fixed"]
+        moving = list(joints) if joints is not None else [
+            n for n in movable if not LOCKED_BY_DEFAULT.search(n)]
+        warnings = check_urdf(text, str(urdf_path), moving_joints=moving).warnings
+    except ValueError as exc:
+        raise HuboArmError(str(exc)) from exc
+    for warning in warnings:
+        if warning not in _WARNED:
+            _WARNED.add(warning)
+            print(f"hubo-arm: warning: {warning}", file=sys.stderr, flush=True)
+    return warnings
 
 
 def resolve_robot(robot: Robot | str | Path, joints: list[str] | None = None) -> Robot:
