@@ -36,6 +36,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         "the URDF lacks), kg (0)")
     parser.add_argument("--with-derivatives", action="store_true",
                         help="also write the exact velocities and accelerations")
+    parser.add_argument("--allow-limit-violation", action="store_true",
+                        help="run a trajectory that leaves the robot's position, velocity or "
+                        "effort limits (checked on a 1 kHz grid) with a warning, not an error")
     common.add_seed_option(parser)
     parser.add_argument("--out", required=True, help="output data file (.csv or .npz)")
     common.add_output_options(parser)
@@ -60,6 +63,7 @@ def run(args: argparse.Namespace) -> int:
         hand_mass=args.hand_mass,
         with_derivatives=args.with_derivatives,
         seed=args.seed,
+        allow_limit_violation=args.allow_limit_violation,
         progress=common.Progress(args),
     )
     if args.json:

@@ -23,9 +23,11 @@ from typing import Any
 import numpy as np
 
 from hubo_arm.errors import HuboArmError
+from hubo_arm.input_checks import warn_data_limits
 from hubo_arm.robot import Robot, resolve_robot
 from hubo_arm.settings import with_changes
-from hubo_arm.stages.measure import load_truth, robot_source
+from hubo_arm.stages.measure import load_truth, robot_source, truth_path
+from hubo_arm.truth_file import true_vector
 from identification.atomic import atomic_write_json
 from identification.base_parameters import BaseParameters, compute_base_parameters
 from identification.data import (
@@ -54,24 +56,6 @@ MAX_REGRESSOR_ENTRIES = 300_000_000
 def _finite_or_none(value: float) -> float | None:
     value = float(value)
     return value if math.isfinite(value) else None
-
-
-def true_full_vector(truth: dict[str, Any], robot: Robot, columns: ColumnSet) -> np.ndarray | None:
-    """The true values over the observation-matrix columns, from a measure truth sidecar."""
-    if truth.get("joint_names") != robot.joint_names:
-        return None
-    standard = np.asarray(truth["standard_parameters"], dtype=float)
-    if standard.shape != (10 * robot.nv,):
-        return None
-    friction = truth.get("friction") or {}
-    zero = [0.0] * robot.nv
-    parts = [standard]
-    if columns.friction:
-        parts += [np.asarray(friction.get("fv", zero), float),
-                  np.asarray(friction.get("fc", zero), float)]
-    if columns.armature:
-        parts.append(np.asarray(friction.get("Ia", zero), float))
-    return np.concatenate(parts)
 
 
 def prior_vector(robot: Robot, columns: ColumnSet) -> np.ndarray:
@@ -130,6 +114,7 @@ def _regression_data(
     """The prepared samples and the regression system ``(W, tau)`` of a data file, refused
     when too large or when its base regressor is rank deficient or ill-conditioned."""
     data = read_data(data_path, robot.joint_names, n_parameters=base.n_base)
+    warn_data_limits(robot, data)  # wrong units (degrees, N mm) show up as data beyond limits
     prepared = prepare(data, cutoff=cutoff, decimate=decimate)
     say(f"identify: {prepared.n_samples} samples ({prepared.derivatives} derivatives)")
     if prepared.n_samples * robot.nv < base.n_base:
@@ -233,8 +218,7 @@ def run_identify(
              f"them); truncated condition number {est.extras['truncated_condition_number']:.4g}")
     elapsed = time.perf_counter() - started
 
-    truth = load_truth(data_path)
-    true_full = true_full_vector(truth, robot, columns) if truth else None
+    true_full = true_vector(data_path, robot, columns, warn, load_truth, truth_path(data_path))
     true_base = base.project(true_full) if true_full is not None else None
     entries = _base_entries(base, est, true_base)
     options = to_jsonable(est.extras)

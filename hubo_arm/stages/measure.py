@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from hubo_arm.errors import HuboArmError
+from hubo_arm.input_checks import check_trajectory_for
 from hubo_arm.robot import Robot, resolve_robot
 from hubo_arm.settings import with_changes
 from identification.atomic import atomic_write_json
@@ -114,6 +115,7 @@ class MeasureSettings:
     seed: int = 0
     armature: bool = False
     hand_mass: float = 0.0
+    allow_limit_violation: bool = False  # a trajectory beyond the robot's limits: warn, not refuse
 
 
 def run_measure(
@@ -143,6 +145,7 @@ def run_measure(
             f"robot {robot.name} has {robot.nv}"
         )
     _joint_names_check(robot, file_dict.get("joint_names"), str(trajectory_path))
+    check_trajectory_for(robot, trajectory, str(trajectory_path), s.allow_limit_violation)
     check_size(robot, trajectory.period, rate, periods)
     joint_friction = true_friction(robot, friction, armature)
     say(f"measure: {robot.name}, {periods} period(s) of {trajectory.period:.6g} s at {rate:g} Hz")

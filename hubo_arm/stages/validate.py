@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from hubo_arm.errors import HuboArmError
+from hubo_arm.input_checks import warn_data_limits
 from hubo_arm.params_file import read_params
 from hubo_arm.robot import Robot
 from identification.atomic import atomic_write_bytes, atomic_write_json
@@ -79,6 +80,7 @@ def run_validate(
     say(f"validate: {robot.name}, parameters of {params_path} (method "
         f"{params.method or '?'}), reading {data_path}")
     data = read_data(data_path, robot.joint_names)
+    warn_data_limits(robot, data)  # wrong units (degrees, N mm) show up as data beyond limits
     cutoff = params.raw.get("cutoff") or DEFAULT_CUTOFF
     if isinstance(cutoff, bool) or not isinstance(cutoff, (int, float)):
         raise HuboArmError(f"{params_path}: 'cutoff' must be a number of Hz, got {cutoff!r}")
