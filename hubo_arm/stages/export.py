@@ -16,6 +16,7 @@ from typing import Any
 from hubo_arm.errors import HuboArmError
 from hubo_arm.params_file import read_params
 from hubo_arm.robot import Robot
+from identification.provenance import check_outputs
 from identification.urdf_export import export_identified_urdf, load_identified_model
 
 
@@ -30,6 +31,7 @@ def run_export(
     say = progress or (lambda _msg: None)
     params = read_params(params_path)
     robot = params.load_robot(robot if robot is None or isinstance(robot, Robot) else str(robot))
+    check_outputs({out_path: (".urdf",)}, inputs=[params_path, robot.urdf_path])
     joint_names = params.joint_names
     theta = params.standard_estimate
     say(f"export: {robot.name}, {len(joint_names)} joints, method {params.method or '?'}")

@@ -46,6 +46,7 @@ from identification.estimators import (
     ols,
 )
 from identification.json_file import to_jsonable
+from identification.provenance import check_outputs
 from identification.regressor import ColumnSet
 
 ALL_METHODS = (*METHODS, "physical")
@@ -193,6 +194,7 @@ def run_identify(
     if not (isinstance(max_cond, (int, float)) and max_cond >= 1):
         raise HuboArmError(f"maximum condition number (max_cond) must be >= 1, got {max_cond}")
     robot = resolve_robot(robot)
+    check_outputs({out_path: (".json",)}, inputs=[data_path, truth_path(data_path)])
     columns = ColumnSet(friction=bool(friction), armature=bool(armature))
     names = columns.names(robot.nv)
     started = time.perf_counter()

@@ -23,6 +23,7 @@ from hubo_arm.params_file import read_params
 from hubo_arm.robot import Robot
 from identification.atomic import atomic_write_bytes, atomic_write_json
 from identification.data import DEFAULT_CUTOFF, prepare, read_data
+from identification.provenance import check_outputs
 from identification.regressor import observation_matrix
 from identification.validation import torque_metrics
 
@@ -69,6 +70,7 @@ def run_validate(
     say = progress or (lambda _msg: None)
     params = read_params(params_path)
     robot = params.load_robot(robot)
+    check_outputs({out_path: (".json",)} if out_path else {}, inputs=[params_path, data_path])
     columns, theta = params.columns, params.standard_estimate
     targets = [check_output_path(out_path)] if out_path is not None else []
     if plot_dir is not None:
