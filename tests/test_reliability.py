@@ -233,7 +233,7 @@ def _alive(pid: int) -> bool:
 
 
 @pytest.mark.skipif(not os.path.exists("/proc/self/task"), reason="needs Linux /proc")
-@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT, signal.SIGKILL])
 def test_item11_a_signal_stops_the_meshcat_server_child(hubo, tmp_path, signum):
     (tmp_path / "traj.json").write_text(json.dumps(small_trajectory(hubo).to_dict()))
     proc = subprocess.Popen(
