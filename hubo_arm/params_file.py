@@ -7,6 +7,7 @@ naming the file and the key instead of giving a silently wrong result.
 
 from __future__ import annotations
 
+import math
 import os
 from dataclasses import dataclass, field
 from typing import Any
@@ -122,9 +123,13 @@ def _numbers(values: Any, where: str, key: str, names: list[str] | None = None) 
         label = names[i] if names is not None and i < len(names) else str(i)
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise HuboArmError(f"{where}: '{key}' value of '{label}' is not a number ({value!r})")
-        if not np.isfinite(value):
+        try:
+            number = float(value)
+        except OverflowError:  # a JSON integer beyond the float range
+            number = math.inf
+        if not math.isfinite(number):
             raise HuboArmError(f"{where}: '{key}' value of '{label}' is not finite")
-        out[i] = value
+        out[i] = number
     return out
 
 
@@ -148,11 +153,9 @@ def read_params(path: str | os.PathLike) -> ParamsFile:
     if not (isinstance(indices, list)
             and all(isinstance(i, int) and not isinstance(i, bool) for i in indices)):
         raise HuboArmError(f"{where}: 'base_indices' must be a list of integers")
-    base = np.asarray(indices, dtype=int)
-    if base.size and (
-        base.min() < 0 or base.max() >= len(columns) or len(set(indices)) < len(indices)
-    ):
+    if any(i < 0 or i >= len(columns) for i in indices) or len(set(indices)) < len(indices):
         raise HuboArmError(f"{where}: 'base_indices' must be distinct, in 0..{len(columns) - 1}")
+    base = np.asarray(indices, dtype=int)
     entries = raw["base_parameters"]
     if not isinstance(entries, list) or len(entries) != len(base):
         raise HuboArmError(

@@ -8,10 +8,14 @@ Units: rad, rad/s, N m.
 
 from __future__ import annotations
 
+import contextlib
 import importlib.metadata
 import math
+import os
 import re
 import sys
+import tempfile
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -207,15 +211,19 @@ def load_robot(name_or_path: str | Path = "hubo_arm", joints: list[str] | None =
     text = _urdf_text(urdf_path)
     urdf_warnings = _check_content(text, urdf_path, joints)
     try:
-        model = pin.buildModelFromXML(text)
-        visual = pin.buildGeomFromUrdfString(
-            model, text, pin.GeometryType.VISUAL, package_dirs=package_dirs
-        )
-        collision = pin.buildGeomFromUrdfString(
-            model, text, pin.GeometryType.COLLISION, package_dirs=package_dirs
-        )
+        with _native_stderr() as native:  # the URDF parser's own "Error: ..." lines
+            model = pin.buildModelFromXML(text)
+            visual = pin.buildGeomFromUrdfString(
+                model, text, pin.GeometryType.VISUAL, package_dirs=package_dirs
+            )
+            collision = pin.buildGeomFromUrdfString(
+                model, text, pin.GeometryType.COLLISION, package_dirs=package_dirs
+            )
     except (RuntimeError, ValueError) as exc:
+        said = [line.strip() for line in native if line.strip()]
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        if said:  # the parser's first complaint names the joint or link
+            first = said[0].removeprefix("Error:").strip()
         raise HuboArmError(f"{urdf_path}: Pinocchio cannot load it: {first}") from exc
 
     all_names = [model.names[j] for j in range(1, model.njoints)]
@@ -291,6 +299,38 @@ def load_robot(name_or_path: str | Path = "hubo_arm", joints: list[str] | None =
 
 
 _WARNED: set[str] = set()
+
+
+@contextlib.contextmanager
+def _native_stderr() -> Iterator[list[str]]:
+    """Collect what C++ code writes to file descriptor 2 inside the block (lines, after it).
+
+    On success the text is passed on to stderr unchanged; on failure the caller puts its
+    first line into the one-line error instead of a dump above it.
+    """
+    lines: list[str] = []
+    try:
+        saved = os.dup(2)
+    except OSError:  # no stderr at all: nothing to collect
+        yield lines
+        return
+    with tempfile.TemporaryFile() as capture:
+        sys.stderr.flush()
+        os.dup2(capture.fileno(), 2)
+        failed = False
+        try:
+            yield lines
+        except BaseException:
+            failed = True
+            raise
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            capture.seek(0)
+            text = capture.read().decode("utf-8", "replace")
+            lines.extend(text.splitlines())
+            if text and not failed:
+                sys.stderr.write(text)
 
 
 def _check_content(text: str, urdf_path: Path, joints: list[str] | None) -> list[str]:

@@ -19,6 +19,7 @@ import io
 import math
 import os
 import zipfile
+import zlib
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -219,7 +220,8 @@ def _read_npz(path: Path) -> dict[str, np.ndarray]:
                     raise ValueError(f"{path}: array {key!r} is not real-valued numeric")
                 out[key] = value.astype(float)
             return out
-    except (zipfile.BadZipFile, OSError, EOFError) as exc:
+    except (zipfile.BadZipFile, OSError, EOFError, RuntimeError, NotImplementedError,
+            zlib.error) as exc:  # damaged archives: CRC, "encrypted" and compression flags
         raise ValueError(f"{path}: not a readable NPZ file") from exc
     except ValueError as exc:  # e.g. object arrays, which need pickle
         if str(exc).startswith(str(path)):

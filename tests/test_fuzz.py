@@ -367,7 +367,7 @@ def test_params_reader(folder, two_link, params_template, data, raw):
         return
     assert len(params.standard_estimate) == len(params.column_names)
     assert len(params.base_values) == len(params.base_indices)
-    if json.loads(text) == template:
+    if text == json.dumps(template):  # (not ==: False == 0 in Python, not in the file)
         params.check_robot(two_link)  # the unchanged, consistent file is accepted
     else:
         outcome(lambda: params.check_robot(two_link))

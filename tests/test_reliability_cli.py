@@ -197,14 +197,14 @@ def test_item7_urdf_content_through_info(tmp_path, capfd):
     assert isinstance(info["dh"], list) and all(math.isfinite(row["d"]) for row in info["dh"])
     assert main(["info", "--robot", str(tmp_path / "slide.urdf")]) == 0
     assert "-1.500 .. 1.500 m" in capfd.readouterr().out
-    bad = {"mimic.urdf": {"mimic": '<mimic joint="j2"/>'}, "nan.urdf": {"mass": "nan"}}
-    for name, fields in bad.items():
+    bad = {"mimic.urdf": ({"mimic": '<mimic joint="j2"/>'}, "joint 'j1' mimics joint 'j2'"),
+           "nan.urdf": ({"mass": "nan"}, "link 'l1': mass is not finite"),
+           "limit.urdf": ({"lower": "abc"}, "Pinocchio cannot load it: joint [j1]")}
+    for name, (fields, expected) in bad.items():
         (tmp_path / name).write_text(TWO_LINK.format(**(VALID_URDF | fields)))
         code = main(["info", "--robot", str(tmp_path / name)])
         err = capfd.readouterr().err  # file-descriptor level: Pinocchio's C++ output too
-        assert code == 2 and err.count("\n") == 1, err
-        assert ("joint 'j1' mimics joint 'j2'" if name == "mimic.urdf"
-                else "link 'l1': mass is not finite") in err
+        assert code == 2 and err.count("\n") == 1 and expected in err, err
     (tmp_path / "neg.urdf").write_text(TWO_LINK.format(**(VALID_URDF | {"ixx": "-0.01"})))
     assert main(["info", "--robot", str(tmp_path / "neg.urdf")]) == 0
     assert "link 'l1': nominal inertial is not physically consistent" in capfd.readouterr().err
