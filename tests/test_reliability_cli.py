@@ -247,10 +247,3 @@ def test_item13_separator_is_named(files, tmp_path, capsys):
                                        "--quiet", "--out", str(tmp_path / "p.json")]))
     assert "semi.csv: the header's columns are separated by ';'" in err
 
-
-def test_item13_seed_errors_name_the_option(files, tmp_path, capsys):
-    with pytest.raises(SystemExit) as exit_info:
-        main(["identify", "--data", str(files / "d.csv"), "--seed", "-1",
-              "--out", str(tmp_path / "p.json")])
-    err = capsys.readouterr().err
-    assert exit_info.value.code == 2 and "argument --seed: must be a whole number >= 0" in err

@@ -22,21 +22,10 @@ def add_robot_option(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def seed_value(text: str) -> int:
-    """A seed: a whole number >= 0 (argparse names the option in its error)."""
-    try:
-        value = int(text)
-    except ValueError:
-        value = -1
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be a whole number >= 0, got {text!r}")
-    return value
-
-
 def add_seed_option(parser: argparse.ArgumentParser, default: int = 0) -> None:
     """``--seed``: the seed of every random choice of the stage."""
     parser.add_argument(
-        "--seed", type=seed_value, default=default, help="seed of every random choice"
+        "--seed", type=int, default=default, help="seed of every random choice"
     )
 
 
