@@ -70,7 +70,6 @@ def run_validate(
     say = progress or (lambda _msg: None)
     params = read_params(params_path)
     robot = params.load_robot(robot)
-    check_outputs({out_path: (".json",)} if out_path else {}, inputs=[params_path, data_path])
     columns, theta = params.columns, params.standard_estimate
     targets = [check_output_path(out_path)] if out_path is not None else []
     if plot_dir is not None:
@@ -79,6 +78,7 @@ def run_validate(
         targets += [check_output_path(fit_path), check_output_path(error_path)]
     if len(set(targets)) < len(targets):
         raise HuboArmError(f"{out_path}: the report would overwrite a plot of {plot_dir}")
+    check_outputs({out_path: (".json",)} if out_path else {}, inputs=[params_path, data_path])
     say(f"validate: {robot.name}, parameters of {params_path} (method "
         f"{params.method or '?'}), reading {data_path}")
     data = read_data(data_path, robot.joint_names)
