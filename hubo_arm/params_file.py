@@ -7,6 +7,7 @@ naming the file and the key instead of giving a silently wrong result.
 
 from __future__ import annotations
 
+import math
 import os
 from dataclasses import dataclass, field
 from typing import Any
@@ -15,9 +16,11 @@ import numpy as np
 
 from hubo_arm.errors import HuboArmError
 from hubo_arm.robot import Robot, load_robot
+from identification.base_parameters import compute_base_parameters
 from identification.json_file import read_json_object
 from identification.regressor import ColumnSet
 
+CONSISTENCY_RTOL = 1e-6  # relative, base values against the projection of the standard estimate
 REQUIRED_KEYS = (
     "joint_names",
     "column_names",
@@ -81,6 +84,35 @@ class ParamsFile:
                 f"{self.path}: 'column_names' are not m_1 .. Izz_{robot.nv} followed by the "
                 "friction/armature columns of this robot"
             )
+        self.check_consistency(robot)
+
+    def check_consistency(self, robot: Robot, rtol: float = CONSISTENCY_RTOL) -> None:
+        """Raise unless ``base_values`` are the base projection of ``standard_estimate``.
+
+        The base parameters are recomputed for ``robot`` (its position limits and the
+        file's ``seed``, as ``identify`` does); an edited value is named with its entry.
+        """
+        seed = self.raw.get("seed", 0)
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            raise HuboArmError(f"{self.path}: 'seed' must be a whole number >= 0, got {seed!r}")
+        base = compute_base_parameters(robot.model, robot.q_lower, robot.q_upper, self.columns,
+                                       seed=seed)
+        if not np.array_equal(base.base_indices, self.base_indices):
+            raise HuboArmError(
+                f"{self.path}: 'base_indices' are not the base parameters of robot "
+                f"{robot.name} ({len(self.base_indices)} in the file, {base.n_base} for the robot)"
+            )
+        projection = base.projection
+        projected = projection @ self.standard_estimate
+        scale = np.abs(projection) @ np.abs(self.standard_estimate) + np.abs(self.base_values)
+        bad = np.flatnonzero(np.abs(projected - self.base_values) > rtol * scale + 1e-12)
+        if bad.size:
+            k = int(bad[0])
+            raise HuboArmError(
+                f"{self.path}: 'base_parameters' entry {k + 1} ('{self.base_names[k]}') is "
+                f"{self.base_values[k]:.9g}, but the base projection of 'standard_estimate' "
+                f"gives {projected[k]:.9g}: the file was edited or mixes two estimates"
+            )
 
 
 def _numbers(values: Any, where: str, key: str, names: list[str] | None = None) -> np.ndarray:
@@ -91,9 +123,13 @@ def _numbers(values: Any, where: str, key: str, names: list[str] | None = None) 
         label = names[i] if names is not None and i < len(names) else str(i)
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise HuboArmError(f"{where}: '{key}' value of '{label}' is not a number ({value!r})")
-        if not np.isfinite(value):
+        try:
+            number = float(value)
+        except OverflowError:  # a JSON integer beyond the float range
+            number = math.inf
+        if not math.isfinite(number):
             raise HuboArmError(f"{where}: '{key}' value of '{label}' is not finite")
-        out[i] = value
+        out[i] = number
     return out
 
 
@@ -117,11 +153,9 @@ def read_params(path: str | os.PathLike) -> ParamsFile:
     if not (isinstance(indices, list)
             and all(isinstance(i, int) and not isinstance(i, bool) for i in indices)):
         raise HuboArmError(f"{where}: 'base_indices' must be a list of integers")
-    base = np.asarray(indices, dtype=int)
-    if base.size and (
-        base.min() < 0 or base.max() >= len(columns) or len(set(indices)) < len(indices)
-    ):
+    if any(i < 0 or i >= len(columns) for i in indices) or len(set(indices)) < len(indices):
         raise HuboArmError(f"{where}: 'base_indices' must be distinct, in 0..{len(columns) - 1}")
+    base = np.asarray(indices, dtype=int)
     entries = raw["base_parameters"]
     if not isinstance(entries, list) or len(entries) != len(base):
         raise HuboArmError(

@@ -8,9 +8,14 @@ Units: rad, rad/s, N m.
 
 from __future__ import annotations
 
+import contextlib
 import importlib.metadata
 import math
+import os
 import re
+import sys
+import tempfile
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -21,6 +26,7 @@ from lxml import etree
 from hubo_arm.errors import HuboArmError
 from hubo_arm.profile import GENERIC, RobotProfile, profile_for
 from identification.parameters import standard_parameter_names, standard_parameters
+from identification.urdf_checks import check_urdf, joint_kinds
 from identification.urdf_reader import read_armature, revolute_urdf_text
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -87,6 +93,8 @@ class Robot:
     defaulted_limits: dict[str, list[str]] = field(default_factory=dict)
     # What is known beyond the URDF (excitation limits, gains, presets): hubo_arm.profile
     profile: RobotProfile = GENERIC
+    # Nominal inertials that no rigid body has, one line each (naming the link).
+    urdf_warnings: list[str] = field(default_factory=list)
     data: pin.Data = field(init=False)
 
     def __post_init__(self) -> None:
@@ -201,16 +209,21 @@ def load_robot(name_or_path: str | Path = "hubo_arm", joints: list[str] | None =
     """
     name, urdf_path, tool_frame, package_dirs = _resolve(name_or_path)
     text = _urdf_text(urdf_path)
+    urdf_warnings = _check_content(text, urdf_path, joints)
     try:
-        model = pin.buildModelFromXML(text)
-        visual = pin.buildGeomFromUrdfString(
-            model, text, pin.GeometryType.VISUAL, package_dirs=package_dirs
-        )
-        collision = pin.buildGeomFromUrdfString(
-            model, text, pin.GeometryType.COLLISION, package_dirs=package_dirs
-        )
+        with _native_stderr() as native:  # the URDF parser's own "Error: ..." lines
+            model = pin.buildModelFromXML(text)
+            visual = pin.buildGeomFromUrdfString(
+                model, text, pin.GeometryType.VISUAL, package_dirs=package_dirs
+            )
+            collision = pin.buildGeomFromUrdfString(
+                model, text, pin.GeometryType.COLLISION, package_dirs=package_dirs
+            )
     except (RuntimeError, ValueError) as exc:
+        said = [line.strip() for line in native if line.strip()]
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        if said:  # the parser's first complaint names the joint or link
+            first = said[0].removeprefix("Error:").strip()
         raise HuboArmError(f"{urdf_path}: Pinocchio cannot load it: {first}") from exc
 
     all_names = [model.names[j] for j in range(1, model.njoints)]
@@ -281,7 +294,61 @@ def load_robot(name_or_path: str | Path = "hubo_arm", joints: list[str] | None =
         joints=list(joints) if joints is not None else None,
         defaulted_limits={kind: n for kind, n in defaulted.items() if n},
         profile=profile,
+        urdf_warnings=urdf_warnings,
     )
+
+
+_WARNED: set[str] = set()
+
+
+@contextlib.contextmanager
+def _native_stderr() -> Iterator[list[str]]:
+    """Collect what C++ code writes to file descriptor 2 inside the block (lines, after it).
+
+    On success the text is passed on to stderr unchanged; on failure the caller puts its
+    first line into the one-line error instead of a dump above it.
+    """
+    lines: list[str] = []
+    try:
+        saved = os.dup(2)
+    except OSError:  # no stderr at all: nothing to collect
+        yield lines
+        return
+    with tempfile.TemporaryFile() as capture:
+        sys.stderr.flush()
+        os.dup2(capture.fileno(), 2)
+        failed = False
+        try:
+            yield lines
+        except BaseException:
+            failed = True
+            raise
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            capture.seek(0)
+            text = capture.read().decode("utf-8", "replace")
+            lines.extend(text.splitlines())
+            if text and not failed:
+                sys.stderr.write(text)
+
+
+def _check_content(text: str, urdf_path: Path, joints: list[str] | None) -> list[str]:
+    """``check_urdf`` on the joints that stay free: refuses mimic joints and non-finite
+    inertials (HuboArmError naming the joint or link); warns once per process about
+    physically inconsistent nominal inertials, and returns those warnings."""
+    try:
+        movable = [n for n, kind in joint_kinds(text, str(urdf_path)).items() if kind != "fixed"]
+        moving = list(joints) if joints is not None else [
+            n for n in movable if not LOCKED_BY_DEFAULT.search(n)]
+        warnings = check_urdf(text, str(urdf_path), moving_joints=moving).warnings
+    except ValueError as exc:
+        raise HuboArmError(str(exc)) from exc
+    for warning in warnings:
+        if warning not in _WARNED:
+            _WARNED.add(warning)
+            print(f"hubo-arm: warning: {warning}", file=sys.stderr, flush=True)
+    return warnings
 
 
 def resolve_robot(robot: Robot | str | Path, joints: list[str] | None = None) -> Robot:
