@@ -296,6 +296,7 @@ class PreparedData:
     full_q: np.ndarray | None = None
     full_dq: np.ndarray | None = None
     full_ddq: np.ndarray | None = None
+    sources: dict[str, str] | None = None  # where q, dq, ddq, tau came from
 
     @property
     def n_samples(self) -> int:
@@ -368,7 +369,9 @@ def prepare(
 
     Measured derivatives are used as they are (decimated if asked). Otherwise, or if
     ``estimate_derivatives``: q and tau are low-passed at ``cutoff`` Hz (order
-    ``order``, zero phase), dq and ddq are central differences of filtered q,
+    ``order``, zero phase), dq and ddq are central differences of filtered q (when
+    only velocities were measured, ``dq`` is the low-passed measured velocity and
+    ddq its central differences; ``sources`` says which),
     ``trim`` samples (default ``ceil(3 rate / cutoff)``, three periods of the
     cut-off, where the filter's start-up transient lives) are dropped at each end,
     and every ``decimate``-th sample is kept
@@ -382,7 +385,9 @@ def prepare(
         step = int(decimate or 1)
         idx = np.arange(0, data.n_samples, step)
         return PreparedData(data.t[idx], data.q[idx], data.dq[idx], data.ddq[idx],
-                            data.tau[idx], data.tau[idx], idx, "measured", None, step)
+                            data.tau[idx], data.tau[idx], idx, "measured", None, step,
+                            sources={"q": "measured", "dq": "measured", "ddq": "measured",
+                                     "tau": "measured"})
 
     rate = sampling_rate(data.t, source)
     if cutoff is None or not (math.isfinite(cutoff) and 0 < cutoff < 0.5 * rate):
@@ -400,13 +405,22 @@ def prepare(
         )
     q_f = lowpass(data.q, rate, cutoff, order)
     tau_f = lowpass(data.tau, rate, cutoff, order)
-    dq = np.gradient(q_f, data.t, axis=0)
+    filtered = f"low-passed at {cutoff:g} Hz"
+    if data.dq is not None and data.ddq is None:  # measured velocities, no accelerations
+        dq = lowpass(data.dq, rate, cutoff, order)
+        sources = {"dq": f"measured, {filtered}",
+                   "ddq": "central differences of the low-passed measured velocities"}
+    else:
+        dq = np.gradient(q_f, data.t, axis=0)
+        sources = {"dq": "central differences of the low-passed positions",
+                   "ddq": "central differences of dq (positions differentiated twice)"}
     ddq = np.gradient(dq, data.t, axis=0)
+    sources = {"q": f"measured, {filtered}", **sources, "tau": f"measured, {filtered}"}
     step = int(decimate) if decimate is not None else max(1, int(rate // (10.0 * cutoff)))
     idx = np.arange(edge, data.n_samples - edge, step)
     return PreparedData(data.t[idx], q_f[idx], dq[idx], ddq[idx], tau_f[idx], data.tau[idx],
                         idx, "estimated", float(cutoff), step, rate=rate, order=order,
-                        full_q=q_f, full_dq=dq, full_ddq=ddq)
+                        full_q=q_f, full_dq=dq, full_ddq=ddq, sources=sources)
 
 
 def regression_system(

@@ -2,7 +2,7 @@
 
 Joint torques come from the true model (``pinocchio.rnea``, inertia about the
 joint frames) plus, when given, the true joint friction and rotor inertia of
-``JointFriction``: ``tau_j += fv_j qd_j + fc_j sign(qd_j) + Ia_j qdd_j``. Gaussian
+``JointFriction``: ``tau_j += fv_j qd_j + fc_j sign(qd_j) + f0_j + Ia_j qdd_j``. Gaussian
 noise (seeded) is added to the torques (N m) and to the positions (rad); the
 velocities and accelerations are exact (only written on request).
 
@@ -19,13 +19,18 @@ These are engineering guesses of the right order, not measurements of HUBO.
 
 from __future__ import annotations
 
+import io
+import os
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 
+from identification.atomic import atomic_write
 from identification.data import ExperimentData
+from identification.friction import friction_torque
 from identification.regressor import ColumnSet
 
 ROTOR_INERTIA = 5e-6  # kg m^2, motor side
@@ -35,29 +40,44 @@ COULOMB_PER_RATIO = 0.008  # N m at the output per unit of gear ratio
 
 @dataclass(frozen=True)
 class JointFriction:
-    """Per-joint viscous (N m s/rad), Coulomb (N m) friction and rotor inertia (kg m^2)."""
+    """Per-joint viscous (N m s/rad), Coulomb (N m) friction and rotor inertia (kg m^2),
+    optionally a constant offset ``f0`` (N m) and a Coulomb speed (rad/s, 0: hard sign)."""
 
     viscous: np.ndarray
     coulomb: np.ndarray
     armature: np.ndarray
+    offset: np.ndarray | None = None
+    coulomb_speed: float = 0.0
 
     def torque(self, dq: np.ndarray, ddq: np.ndarray) -> np.ndarray:
         """Friction and rotor torques (N m), same shape as ``dq``."""
-        return self.viscous * dq + self.coulomb * np.sign(dq) + self.armature * ddq
+        f0 = 0.0 if self.offset is None else self.offset
+        return (friction_torque(dq, self.viscous, self.coulomb, f0, self.coulomb_speed)
+                + self.armature * ddq)
 
     def column_values(self, columns: ColumnSet) -> np.ndarray:
-        """Values of the extra observation-matrix columns (``fv_*``, ``fc_*``, ``Ia_*``)."""
+        """Values of the extra observation-matrix columns (``fv_*``, ``fc_*``, ``f0_*``,
+        ``Ia_*``)."""
         parts = []
-        if columns.friction:
-            parts += [self.viscous, self.coulomb]
+        if columns.viscous:
+            parts.append(self.viscous)
+        if columns.coulomb:
+            parts.append(self.coulomb)
+        if columns.offset:
+            parts.append(np.zeros_like(self.viscous) if self.offset is None else self.offset)
         if columns.armature:
             parts.append(self.armature)
         return np.concatenate(parts) if parts else np.zeros(0)
 
     def to_dict(self) -> dict[str, list[float]]:
-        """JSON-able lists ``fv``, ``fc``, ``Ia``."""
-        return {"fv": self.viscous.tolist(), "fc": self.coulomb.tolist(),
-                "Ia": self.armature.tolist()}
+        """JSON-able lists ``fv``, ``fc``, ``Ia`` (and ``f0``, ``coulomb_speed`` when set)."""
+        out: dict = {"fv": self.viscous.tolist(), "fc": self.coulomb.tolist(),
+                     "Ia": self.armature.tolist()}
+        if self.offset is not None:
+            out["f0"] = np.asarray(self.offset, dtype=float).tolist()
+        if self.coulomb_speed:
+            out["coulomb_speed"] = float(self.coulomb_speed)
+        return out
 
     @classmethod
     def zero(cls, n_joints: int) -> JointFriction:
@@ -160,3 +180,114 @@ def simulate_measurement(
         ddq=ddq if with_derivatives else None,
         source="simulation",
     )
+
+
+def _clipped_states(trajectory, t: np.ndarray, duration: float
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """States at ``t``; before 0 and after ``duration`` the robot rests at the end poses."""
+    inside = np.clip(t, 0.0, duration)
+    q, dq, ddq = trajectory.evaluate(inside)
+    still = (t < 0.0) | (t > duration)
+    dq[still] = 0.0
+    ddq[still] = 0.0
+    return q, dq, ddq
+
+
+def log_times(duration: float, rate: float, jitter: float, idle_before: float,
+              idle_after: float, rng: np.random.Generator) -> np.ndarray:
+    """Time stamps (s, from 0) of a log at ``rate`` Hz whose steps are ``1/rate`` plus
+    uniform noise in ``[-jitter, jitter]`` s, covering ``idle_before + duration +
+    idle_after`` s."""
+    if not (np.isfinite(rate) and rate > 0):
+        raise ValueError(f"sampling rate must be positive, got {rate} Hz")
+    step = 1.0 / rate
+    if not (np.isfinite(jitter) and 0 <= jitter < step):
+        raise ValueError(f"time-stamp jitter must be >= 0 and below the step {step:.6g} s, "
+                         f"got {jitter}")
+    for name, value in (("idle time before", idle_before), ("idle time after", idle_after)):
+        if not (np.isfinite(value) and value >= 0):
+            raise ValueError(f"{name} the motion must be >= 0 s, got {value}")
+    total = idle_before + duration + idle_after
+    n = int(round(total * rate)) + 1
+    steps = step + (rng.uniform(-jitter, jitter, n - 1) if jitter > 0 else np.zeros(n - 1))
+    t = np.concatenate([[0.0], np.cumsum(steps)])
+    return t[t <= total + 1e-9]
+
+
+def simulate_log(
+    model: pin.Model,
+    trajectory,
+    joint_names: list[str],
+    rate: float = 100.0,
+    periods: int = 1,
+    torque_noise: float | Sequence[float] = 0.0,
+    position_noise: float | Sequence[float] = 0.0,
+    velocity_noise: float | Sequence[float] | None = None,
+    friction: JointFriction | None = None,
+    jitter: float = 0.0,
+    idle_before: float = 0.0,
+    idle_after: float = 0.0,
+    drive_gains: Sequence[float] | None = None,
+    rng: np.random.Generator | None = None,
+) -> dict[str, np.ndarray]:
+    """A log as a real robot records it, as columns ``t, q_*, [dq_*], tau_* | current_*``.
+
+    The true robot ``model`` (plus ``friction``) runs ``periods`` periods of
+    ``trajectory``, resting ``idle_before`` s before and ``idle_after`` s after. Time
+    steps are ``1/rate`` with uniform jitter ``+-jitter`` s (the samples are taken at
+    the stamped times). Gaussian noise (std, scalar or per joint): ``torque_noise``
+    (N m, on the joint torque, i.e. gain x current noise), ``position_noise`` (rad),
+    ``velocity_noise`` (rad/s; when given, measured ``dq_`` columns are written).
+    With ``drive_gains`` (N m per A) the torques are written as motor currents
+    ``current_j = tau_j / gain_j`` (A) instead of ``tau_`` columns.
+    """
+    n = model.nv
+    if len(joint_names) != n:
+        raise ValueError(f"{len(joint_names)} joint names for a model with {n} joints")
+    rng = rng if rng is not None else np.random.default_rng(0)
+    if int(periods) != periods or periods < 1:
+        raise ValueError(f"number of periods must be a whole number >= 1, got {periods}")
+    duration = periods * trajectory.period
+    t = log_times(duration, rate, jitter, idle_before, idle_after, rng)
+    q, dq, ddq = _clipped_states(trajectory, t - idle_before, duration)
+    if q.shape[1] != n:
+        raise ValueError(f"trajectory has {q.shape[1]} joints, the model {n}")
+    tau = inverse_dynamics(model, q, dq, ddq, friction)
+    tau += _per_joint(torque_noise, n, "torque noise") * rng.standard_normal(tau.shape)
+    q_measured = q + _per_joint(position_noise, n, "position noise") * rng.standard_normal(
+        q.shape)
+    columns: dict[str, np.ndarray] = {"t": t}
+    columns.update({f"q_{name}": q_measured[:, j] for j, name in enumerate(joint_names)})
+    if velocity_noise is not None:
+        sigma_v = _per_joint(velocity_noise, n, "velocity noise")
+        dq_measured = dq + sigma_v * rng.standard_normal(dq.shape)
+        columns.update({f"dq_{name}": dq_measured[:, j] for j, name in enumerate(joint_names)})
+    if drive_gains is None:
+        columns.update({f"tau_{name}": tau[:, j] for j, name in enumerate(joint_names)})
+    else:
+        gains = np.asarray(drive_gains, dtype=float).reshape(-1)
+        if gains.shape != (n,) or np.any(~np.isfinite(gains)) or np.any(gains <= 0):
+            raise ValueError(f"drive gains must be {n} positive numbers (N m per A), "
+                             f"got {list(np.atleast_1d(drive_gains))}")
+        columns.update({f"current_{name}": tau[:, j] / gains[j]
+                        for j, name in enumerate(joint_names)})
+    return columns
+
+
+def write_columns(path: str | os.PathLike, columns: dict[str, np.ndarray]) -> Path:
+    """Write named 1-D columns atomically as CSV (``.csv``) or NPZ (``.npz``)."""
+    target = Path(path)
+    suffix = target.suffix.lower()
+    if suffix == ".npz":
+        def writer(tmp: Path) -> None:
+            with open(tmp, "wb") as handle:
+                np.savez(handle, **{k: np.asarray(v, dtype=float) for k, v in columns.items()})
+    elif suffix == ".csv":
+        def writer(tmp: Path) -> None:
+            buffer = io.StringIO()
+            np.savetxt(buffer, np.column_stack(list(columns.values())), delimiter=",",
+                       fmt="%.17g", header=",".join(columns), comments="")
+            tmp.write_text(buffer.getvalue(), encoding="utf-8")
+    else:
+        raise ValueError(f"{target}: unknown data format '{target.suffix}' (use .csv or .npz)")
+    return atomic_write(target, writer)

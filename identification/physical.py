@@ -49,7 +49,7 @@ from identification.base_parameters import BaseParameters
 from identification.log_cholesky import N_LINK
 from identification.parameters import standard_parameter_names
 
-EXTRA_PREFIXES = ("fv_", "fc_", "Ia_")
+EXTRA_PREFIXES = ("fv_", "fc_", "f0_", "Ia_")
 RESIDUAL_FLOOR = 1e-12  # relative to the torque energy: the noise-free case
 
 
@@ -96,7 +96,7 @@ def _check_inputs(
         raise ValueError(f"the first {N_LINK * n_joints} columns must be m_1 ... Izz_{n_joints}")
     for name in names[N_LINK * n_joints :]:
         if not name.startswith(EXTRA_PREFIXES):
-            raise ValueError(f"unknown column '{name}' (expected fv_j, fc_j or Ia_j)")
+            raise ValueError(f"unknown column '{name}' (expected fv_j, fc_j, f0_j or Ia_j)")
     for label, array in (("observation matrix", w), ("torque", tau), ("theta_prior", theta_prior)):
         if not np.all(np.isfinite(array)):
             raise ValueError(f"{label} has a NaN or infinite value")

@@ -3,8 +3,10 @@
 Rows are sample-major: rows ``k*n .. k*n+n-1`` are the n joint torques of sample k.
 Columns are the 10 n standard parameters (Pinocchio's order, see ``parameters``),
 optionally followed by per-joint viscous friction ``fv_j`` (N m s/rad, column qd_j),
-Coulomb friction ``fc_j`` (N m, column sign(qd_j)) and rotor inertia ``Ia_j``
-(kg m^2, column qdd_j). Torques are in N m.
+Coulomb friction ``fc_j`` (N m, column ``tanh(qd_j / v_s)``, or sign(qd_j) when the
+Coulomb speed ``v_s`` is 0), a constant friction offset ``f0_j`` (N m, column 1) and
+rotor inertia ``Ia_j`` (kg m^2, column qdd_j), see ``identification.friction``.
+Torques are in N m.
 """
 
 from __future__ import annotations
@@ -14,21 +16,72 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from identification.friction import (
+    check_coulomb_speed,
+    check_friction_model,
+    friction_terms,
+    smooth_sign,
+)
 from identification.parameters import friction_parameter_names, standard_parameter_names
 
 
 @dataclass(frozen=True)
 class ColumnSet:
-    """Which columns the observation matrix has."""
+    """Which columns the observation matrix has.
 
-    friction: bool = False  # fv_j and fc_j
+    ``friction_model`` (one of ``identification.friction.FRICTION_MODELS``) chooses
+    the friction columns; when it is None, ``friction=True`` means the historical
+    viscous + Coulomb pair. ``coulomb_speed`` (rad/s) is the ``v_s`` of the Coulomb
+    column ``tanh(qd / v_s)``; 0 gives the hard sign.
+    """
+
+    friction: bool = False  # fv_j and fc_j (when friction_model is None)
     armature: bool = False  # Ia_j
+    friction_model: str | None = None
+    coulomb_speed: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.friction_model is not None:
+            check_friction_model(self.friction_model)
+        object.__setattr__(self, "coulomb_speed", check_coulomb_speed(self.coulomb_speed))
+
+    @property
+    def model(self) -> str:
+        """The friction model's name (``none`` ... ``viscous-coulomb-offset``)."""
+        if self.friction_model is not None:
+            return self.friction_model
+        return "viscous-coulomb" if self.friction else "none"
+
+    @property
+    def viscous(self) -> bool:
+        """True if there are ``fv_j`` columns."""
+        return friction_terms(self.model)[0]
+
+    @property
+    def coulomb(self) -> bool:
+        """True if there are ``fc_j`` columns."""
+        return friction_terms(self.model)[1]
+
+    @property
+    def offset(self) -> bool:
+        """True if there are ``f0_j`` columns."""
+        return friction_terms(self.model)[2]
+
+    @property
+    def has_extra(self) -> bool:
+        """True if there is any column beyond the 10 n standard parameters."""
+        return self.viscous or self.coulomb or self.offset or self.armature
 
     def names(self, n_joints: int) -> list[str]:
-        """Column names: ``m_1 ... Izz_n`` then ``fv_*``, ``fc_*``, ``Ia_*`` as selected."""
-        return standard_parameter_names(n_joints) + friction_parameter_names(
-            n_joints, viscous=self.friction, coulomb=self.friction, armature=self.armature
+        """Column names: ``m_1 ... Izz_n`` then ``fv_*``, ``fc_*``, ``f0_*``, ``Ia_*``."""
+        names = standard_parameter_names(n_joints) + friction_parameter_names(
+            n_joints, viscous=self.viscous, coulomb=self.coulomb, armature=False
         )
+        if self.offset:
+            names += [f"f0_{j}" for j in range(1, n_joints + 1)]
+        if self.armature:
+            names += [f"Ia_{j}" for j in range(1, n_joints + 1)]
+        return names
 
 
 def _as_samples(model: pin.Model, *arrays: np.ndarray) -> list[np.ndarray]:
@@ -62,9 +115,12 @@ def extra_columns(dq: np.ndarray, ddq: np.ndarray, columns: ColumnSet) -> np.nda
     n_samples, nv = dq.shape
     parts = []
     eye = np.eye(nv)
-    if columns.friction:
+    if columns.viscous:
         parts.append(dq[:, :, None] * eye)  # viscous: tau_j += fv_j qd_j
-        parts.append(np.sign(dq)[:, :, None] * eye)  # Coulomb: tau_j += fc_j sign(qd_j)
+    if columns.coulomb:  # Coulomb: tau_j += fc_j tanh(qd_j / v_s) (or sign)
+        parts.append(smooth_sign(dq, columns.coulomb_speed)[:, :, None] * eye)
+    if columns.offset:
+        parts.append(np.broadcast_to(eye, (n_samples, nv, nv)))  # offset: tau_j += f0_j
     if columns.armature:
         parts.append(ddq[:, :, None] * eye)  # rotor inertia: tau_j += Ia_j qdd_j
     if not parts:
@@ -82,7 +138,7 @@ def observation_matrix(
 ) -> np.ndarray:
     """W such that the stacked torques equal ``W @ theta`` (theta over ``columns.names``)."""
     w = rigid_body_regressor(model, data, q, dq, ddq)
-    if not (columns.friction or columns.armature):
+    if not columns.has_extra:
         return w
     return np.hstack([w, extra_columns(dq, ddq, columns)])
 

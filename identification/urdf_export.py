@@ -65,12 +65,13 @@ def split_parameters(
     expected = standard_parameter_names(n_joints)
     if list(column_names[: N_LINK * n_joints]) != expected:
         raise ValueError(f"the first {N_LINK * n_joints} columns must be m_1 ... Izz_{n_joints}")
-    extras = {"fv": np.zeros(n_joints), "fc": np.zeros(n_joints), "Ia": np.zeros(n_joints)}
+    extras = {"fv": np.zeros(n_joints), "fc": np.zeros(n_joints), "Ia": np.zeros(n_joints),
+              "f0": np.zeros(n_joints)}  # f0 (friction offset): URDF has no tag for it
     for name, value in zip(column_names[N_LINK * n_joints :], theta[N_LINK * n_joints :],
                            strict=True):
         prefix, _, index = name.partition("_")
         if prefix not in extras or not index.isdigit() or not 1 <= int(index) <= n_joints:
-            raise ValueError(f"unknown column '{name}' (expected fv_j, fc_j or Ia_j)")
+            raise ValueError(f"unknown column '{name}' (expected fv_j, fc_j, f0_j or Ia_j)")
         extras[prefix][int(index) - 1] = value
     if not np.all(np.isfinite(theta)):
         bad = column_names[int(np.flatnonzero(~np.isfinite(theta))[0])]

@@ -1,0 +1,494 @@
+"""Robot logs as they are recorded: jittery time stamps, gaps, currents, windows, runs.
+
+A log is a CSV (header row; ``,``, ``;`` or tab separated; ``#`` lines skipped) or
+NPZ file with a time column ``t`` (s), positions ``q_<joint>`` (rad), optional
+measured velocities ``dq_<joint>`` (rad/s) and accelerations ``ddq_<joint>``
+(rad/s^2), and joint torques ``tau_<joint>`` (N m) or motor currents
+``current_<joint>`` (A). Other columns are ignored. ``import_logs`` turns any
+number of them into uniformly sampled segments (``ExperimentData``) that
+``identification.data.prepare`` can filter and differentiate, and a summary:
+
+- **Time stamps.** Repeated stamps are dropped (the first sample kept) and counted;
+  a decreasing stamp is an error naming the line. A step longer than
+  ``gap_factor`` median steps is a gap: the file is split there into segments, which
+  are never interpolated or filtered across. Each segment is resampled onto a
+  uniform grid (cubic spline through the samples; the grid step is the median step,
+  or ``1 / rate``). The summary gives the original step statistics.
+- **Currents.** ``tau_j = gain_j current_j`` with the drive gains (N m per A on the
+  joint side: torque constant times gear ratio). ``tau_`` columns are preferred when
+  both kinds are present unless ``torque_source="current"``.
+- **Windows.** ``run.csv@T0:T1`` keeps ``T0 <= t <= T1`` (the file's own seconds;
+  either side may be omitted).
+- **Several files.** Each file is read, trimmed, split and resampled on its own.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import os
+import re
+import zipfile
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from identification.data import ExperimentData
+from identification.json_file import read_json_object
+
+DEFAULT_GAP_FACTOR = 5.0  # a step longer than 5 median steps splits the file
+TORQUE_SOURCES = ("auto", "tau", "current")
+_NUMBER = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
+_WINDOW = re.compile(rf"^\s*({_NUMBER})?\s*:\s*({_NUMBER})?\s*$")
+
+
+# ---------------------------------------------------------------- data specs
+
+
+@dataclass(frozen=True)
+class DataSpec:
+    """A data file and an optional time window ``[t_start, t_end]`` (s, None: open)."""
+
+    path: Path
+    t_start: float | None = None
+    t_end: float | None = None
+
+    @property
+    def text(self) -> str:
+        """``path`` or ``path@T0:T1`` as the user wrote it (normalised)."""
+        if self.t_start is None and self.t_end is None:
+            return str(self.path)
+        start = "" if self.t_start is None else f"{self.t_start:g}"
+        end = "" if self.t_end is None else f"{self.t_end:g}"
+        return f"{self.path}@{start}:{end}"
+
+
+def parse_data_spec(spec: str | os.PathLike | DataSpec) -> DataSpec:
+    """``file``, ``file@T0:T1``, ``file@T0:`` or ``file@:T1`` (seconds) as a ``DataSpec``.
+
+    A name that contains ``@`` but no valid window after the last one is taken as a
+    plain file name if that file exists; otherwise it is an error.
+    """
+    if isinstance(spec, DataSpec):
+        return spec
+    text = os.fspath(spec)
+    if "@" in text:
+        name, _, window = text.rpartition("@")
+        match = _WINDOW.match(window)
+        if match is None:
+            if Path(text).exists():
+                return DataSpec(Path(text))
+            raise ValueError(
+                f"{text}: the time window after '@' must be T0:T1 in seconds (either side may "
+                "be omitted), e.g. run.csv@2.5:30"
+            )
+        start = float(match.group(1)) if match.group(1) is not None else None
+        end = float(match.group(2)) if match.group(2) is not None else None
+        if start is not None and end is not None and not end > start:
+            raise ValueError(f"{text}: the window's end {end:g} s is not after its start "
+                             f"{start:g} s")
+        return DataSpec(Path(name), start, end)
+    return DataSpec(Path(text))
+
+
+# ---------------------------------------------------------------- drive gains
+
+
+def parse_drive_gains(
+    value: str | os.PathLike | Sequence[float] | dict[str, float] | None,
+    joint_names: Sequence[str],
+) -> np.ndarray | None:
+    """Drive gains (N m per A, joint side), one per joint in ``joint_names`` order.
+
+    ``value``: a list of numbers, a string ``"G1,...,Gn"``, a dict ``{joint: gain}``,
+    or the path of a JSON file holding such a dict (or ``{"drive_gains": dict}``).
+    Every gain must be finite and positive; one-line ValueError otherwise.
+    """
+    if value is None:
+        return None
+    names = list(joint_names)
+    where = "drive gains"
+    if isinstance(value, os.PathLike) or (isinstance(value, str) and (
+            value.strip().lower().endswith(".json") or Path(value).is_file())):
+        where = f"{value}"
+        data = read_json_object(value, "drive-gains file")
+        value = data.get("drive_gains", data)
+        if not isinstance(value, dict):
+            raise ValueError(f"{where}: expected a JSON object {{joint: gain}}")
+    if isinstance(value, dict):
+        unknown = [k for k in value if k not in names]
+        if unknown:
+            raise ValueError(f"{where}: '{unknown[0]}' is not a joint of the robot "
+                             f"(joints: {', '.join(names)})")
+        missing = [j for j in names if j not in value]
+        if missing:
+            raise ValueError(f"{where}: no gain for joint '{missing[0]}' "
+                             f"(give one per joint: {', '.join(names)})")
+        raw: list[Any] = [value[j] for j in names]
+    elif isinstance(value, str):
+        raw = [part.strip() for part in value.split(",") if part.strip()]
+    else:
+        raw = list(value)
+    gains = []
+    for item in raw:
+        try:
+            gains.append(float(item))
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"{where}: {item!r} is not a number (N m per A)") from exc
+    if len(gains) != len(names):
+        raise ValueError(f"{where}: {len(gains)} gains for {len(names)} joints "
+                         f"({', '.join(names)}); give one per joint, N m per A")
+    array = np.asarray(gains, dtype=float)
+    bad = np.flatnonzero(~np.isfinite(array) | (array <= 0))
+    if bad.size:
+        j = int(bad[0])
+        raise ValueError(f"{where}: the gain of joint '{names[j]}' must be positive and finite "
+                         f"(N m per A), got {array[j]:g}")
+    return array
+
+
+# ---------------------------------------------------------------- reading
+
+
+def _delimiter(header: str) -> str:
+    for candidate in (",", ";", "\t"):
+        if candidate in header:
+            return candidate
+    return ","
+
+
+def read_table(path: str | os.PathLike) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """Columns of a CSV or NPZ log and the file line (CSV) or sample number (NPZ) of
+    each row; one-line ValueError naming the file and line on a bad row."""
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"{path}: data file not found")
+    suffix = path.suffix.lower()
+    if suffix == ".npz":
+        if not zipfile.is_zipfile(path):
+            raise ValueError(f"{path}: not a readable NPZ file (not a zip archive)")
+        try:
+            with np.load(path, allow_pickle=False) as archive:
+                columns = {}
+                for key in archive.files:
+                    array = np.asarray(archive[key])
+                    if array.ndim != 1 or not np.issubdtype(array.dtype, np.number):
+                        raise ValueError(f"{path}: array '{key}' must be a 1-D numeric array")
+                    columns[key] = array.astype(float)
+        except (zipfile.BadZipFile, OSError, EOFError) as exc:
+            raise ValueError(f"{path}: not a readable NPZ file") from exc
+        lengths = {len(v) for v in columns.values()}
+        if len(lengths) > 1:
+            raise ValueError(f"{path}: arrays have different lengths {sorted(lengths)}")
+        n = lengths.pop() if lengths else 0
+        return columns, np.arange(1, n + 1)
+    if suffix not in (".csv", ".txt", ".tsv"):
+        raise ValueError(f"{path}: unknown data format '{path.suffix}' (use .csv or .npz)")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{path}: not a text CSV file") from exc
+    lines = [(n + 1, line) for n, line in enumerate(text.splitlines())
+             if line.strip() and not line.lstrip().startswith("#")]
+    if not lines:
+        raise ValueError(f"{path}: empty file (expected a header of column names)")
+    sep = _delimiter(lines[0][1])
+    names = [name.strip().strip('"') for name in lines[0][1].split(sep)]
+    if any(not name for name in names):
+        raise ValueError(f"{path}: line {lines[0][0]}: the header has an empty column name")
+    duplicates = sorted({n for n in names if names.count(n) > 1})
+    if duplicates:
+        raise ValueError(f"{path}: column '{duplicates[0]}' appears more than once")
+    body = lines[1:]
+    if not body:
+        raise ValueError(f"{path}: no data rows")
+    try:
+        table = np.loadtxt(io.StringIO("\n".join(line for _, line in body)), delimiter=sep,
+                           ndmin=2, dtype=float, comments=None)
+        if table.shape[1] != len(names):
+            raise ValueError
+    except ValueError as exc:
+        for line_no, line in body:
+            fields = line.split(sep)
+            if len(fields) != len(names):
+                raise ValueError(f"{path}: line {line_no} has {len(fields)} values, the header "
+                                 f"has {len(names)} columns") from exc
+            for name, value in zip(names, fields, strict=True):
+                try:
+                    float(value)
+                except ValueError:
+                    raise ValueError(f"{path}: line {line_no}, column {name}: "
+                                     f"{value.strip()!r} is not a number") from exc
+        raise ValueError(f"{path}: unreadable data rows") from exc
+    return ({name: table[:, i] for i, name in enumerate(names)},
+            np.array([n for n, _ in body]))
+
+
+# ---------------------------------------------------------------- time stamps
+
+
+@dataclass
+class StepStatistics:
+    """Statistics of the original time steps (s) of a file (after the window)."""
+
+    median: float
+    mean: float
+    std: float
+    min: float
+    max: float
+    p01: float
+    p99: float
+
+    @classmethod
+    def of(cls, steps: np.ndarray) -> StepStatistics:
+        """From the positive steps (s)."""
+        return cls(float(np.median(steps)), float(np.mean(steps)), float(np.std(steps)),
+                   float(np.min(steps)), float(np.max(steps)),
+                   float(np.percentile(steps, 1)), float(np.percentile(steps, 99)))
+
+    def to_dict(self) -> dict[str, float]:
+        """JSON-able values (s)."""
+        return dict(self.__dict__)
+
+
+def resample(t: np.ndarray, values: np.ndarray, t_uniform: np.ndarray) -> np.ndarray:
+    """``values`` (n, k) at times ``t`` (increasing) interpolated at ``t_uniform``: a cubic
+    spline (not-a-knot) through the samples, linear with fewer than 4 samples."""
+    if t.shape == t_uniform.shape and np.allclose(t, t_uniform, rtol=0, atol=1e-12):
+        return values.copy()
+    if t.shape[0] < 4:
+        return np.column_stack([np.interp(t_uniform, t, values[:, k])
+                                for k in range(values.shape[1])])
+    from scipy.interpolate import CubicSpline
+
+    return CubicSpline(t, values, axis=0)(t_uniform)
+
+
+def uniform_grid(t_start: float, t_end: float, rate: float) -> np.ndarray:
+    """``t_start + k / rate`` for every k with the time <= ``t_end`` (s)."""
+    n = int(math.floor((t_end - t_start) * rate + 1e-6)) + 1
+    return t_start + np.arange(n) / rate
+
+
+def split_at_gaps(t: np.ndarray, gap: float) -> list[slice]:
+    """Slices of ``t`` between steps longer than ``gap`` (s)."""
+    cuts = np.flatnonzero(np.diff(t) > gap) + 1
+    bounds = [0, *cuts.tolist(), t.shape[0]]
+    return [slice(a, b) for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
+
+
+# ---------------------------------------------------------------- import
+
+
+@dataclass
+class LogImport:
+    """Uniform segments of one or more logs, the file each came from, and a summary."""
+
+    segments: list[ExperimentData]
+    segment_files: list[int]  # index into ``files`` per segment
+    files: list[dict[str, Any]]  # per-file summary, in input order
+    summary: dict[str, Any] = field(default_factory=dict)
+
+
+def _stack(columns: dict[str, np.ndarray], prefix: str, joints: list[str], where: str
+           ) -> np.ndarray | None:
+    present = [f"{prefix}_{j}" in columns for j in joints]
+    if not any(present):
+        return None
+    if not all(present):
+        raise ValueError(f"{where}: missing column {prefix}_{joints[present.index(False)]}")
+    return np.column_stack([columns[f"{prefix}_{j}"] for j in joints])
+
+
+def _joints(columns: dict[str, np.ndarray], joint_names: Sequence[str] | None, where: str
+            ) -> list[str]:
+    file_joints = [name[2:] for name in columns if name.startswith("q_")]
+    if not file_joints:
+        raise ValueError(f"{where}: no q_<joint> columns")
+    if joint_names is None:
+        return file_joints
+    joints = list(joint_names)
+    unknown = [j for j in file_joints if j not in joints]
+    if unknown:
+        raise ValueError(f"{where}: joint '{unknown[0]}' (column q_{unknown[0]}) is not a joint "
+                         f"of the robot (joints: {', '.join(joints)})")
+    missing = [j for j in joints if j not in file_joints]
+    if missing:
+        raise ValueError(f"{where}: missing column q_{missing[0]}")
+    return joints
+
+
+def _torques(columns: dict[str, np.ndarray], joints: list[str], gains: np.ndarray | None,
+             torque_source: str, where: str) -> tuple[np.ndarray, str]:
+    tau = _stack(columns, "tau", joints, where)
+    current = _stack(columns, "current", joints, where)
+    if torque_source not in TORQUE_SOURCES:
+        raise ValueError(f"unknown torque source '{torque_source}' "
+                         f"(choose from {', '.join(TORQUE_SOURCES)})")
+    use_current = torque_source == "current" or (torque_source == "auto" and tau is None)
+    if not use_current:
+        if tau is None:
+            raise ValueError(f"{where}: missing column tau_{joints[0]}")
+        return tau, "tau"
+    if current is None:
+        raise ValueError(f"{where}: missing column tau_{joints[0]} (or current_{joints[0]} "
+                         "with drive gains)")
+    if gains is None:
+        raise ValueError(f"{where}: has current_ columns but no drive gains: add --drive-gains "
+                         "G1,...,Gn (N m per A on the joint side, one per joint) or a JSON file "
+                         "{\"joint\": gain}")
+    if gains.shape != (len(joints),):
+        raise ValueError(f"{where}: {gains.size} drive gains for {len(joints)} joints")
+    return current * gains, "current x drive gain"
+
+
+def _check_finite(columns: dict[str, np.ndarray], used: list[str], rows: np.ndarray,
+                  where: str, npz: bool) -> None:
+    for name in used:
+        bad = np.flatnonzero(~np.isfinite(columns[name]))
+        if bad.size:
+            value = columns[name][bad[0]]
+            kind = "NaN" if np.isnan(value) else "inf"
+            at = f"sample {rows[bad[0]]}" if npz else f"line {rows[bad[0]]}"
+            raise ValueError(f"{where}: {kind} in column {name} at {at}")
+
+
+def import_log(
+    spec: str | os.PathLike | DataSpec,
+    joint_names: Sequence[str] | None = None,
+    rate: float | None = None,
+    drive_gains: np.ndarray | None = None,
+    torque_source: str = "auto",
+    gap_factor: float = DEFAULT_GAP_FACTOR,
+) -> tuple[list[ExperimentData], dict[str, Any]]:
+    """One log as uniform segments plus its summary (see the module docstring).
+
+    ``rate`` (Hz): the resampling rate (default: 1 / median step). ``drive_gains``:
+    from ``parse_drive_gains``. ``gap_factor``: steps longer than this many median
+    steps split the file.
+    """
+    spec = parse_data_spec(spec)
+    where = str(spec.path)
+    if rate is not None and not (math.isfinite(rate) and rate > 0):
+        raise ValueError(f"resampling rate must be positive (Hz), got {rate}")
+    if not (math.isfinite(gap_factor) and gap_factor > 1):
+        raise ValueError(f"gap factor must be > 1 median step, got {gap_factor}")
+    columns, rows = read_table(spec.path)
+    npz = spec.path.suffix.lower() == ".npz"
+    if "t" not in columns:
+        raise ValueError(f"{where}: missing column t (time stamps, s)")
+    joints = _joints(columns, joint_names, where)
+    used = ["t"] + [f"{p}_{j}" for p in ("q", "dq", "ddq", "tau", "current") for j in joints
+                    if f"{p}_{j}" in columns]
+    _check_finite(columns, used, rows, where, npz)
+    t = columns["t"]
+    line = "sample" if npz else "line"
+    steps = np.diff(t)
+    back = np.flatnonzero(steps < 0)
+    if back.size:
+        k = int(back[0]) + 1
+        raise ValueError(f"{where}: time goes backwards at {line} {rows[k]} "
+                         f"(t = {t[k]:.9g} s after {t[k - 1]:.9g} s)")
+    keep = np.concatenate([[True], steps > 0])
+    repeated = int(np.count_nonzero(~keep))
+    q = _stack(columns, "q", joints, where)
+    dq = _stack(columns, "dq", joints, where)
+    ddq = _stack(columns, "ddq", joints, where)
+    if ddq is not None and dq is None:
+        raise ValueError(f"{where}: has ddq_ columns but no dq_ columns")
+    tau, torque_from = _torques(columns, joints, drive_gains, torque_source, where)
+    t_all = (t[0], t[-1])
+    inside = keep.copy()
+    if spec.t_start is not None:
+        inside &= t >= spec.t_start
+    if spec.t_end is not None:
+        inside &= t <= spec.t_end
+    if np.count_nonzero(inside) < 2:
+        raise ValueError(f"{spec.text}: the window keeps {np.count_nonzero(inside)} samples: it "
+                         f"is outside the data (t from {t_all[0]:.6g} to {t_all[1]:.6g} s)")
+    t = t[inside]
+    signals = {"q": q[inside], "tau": tau[inside]}
+    if dq is not None:
+        signals["dq"] = dq[inside]
+    if ddq is not None:
+        signals["ddq"] = ddq[inside]
+    steps = np.diff(t)
+    stats = StepStatistics.of(steps)
+    gap = gap_factor * stats.median
+    pieces = split_at_gaps(t, gap)
+    grid_rate = float(rate) if rate is not None else 1.0 / float(np.median(
+        steps[steps <= gap]))
+    origin = t[0]
+    segments: list[ExperimentData] = []
+    segment_info = []
+    uniform_already = rate is None and stats.max - stats.min <= 1e-6 * stats.median
+    for number, piece in enumerate(pieces):
+        t_piece = t[piece] - origin
+        if t_piece.shape[0] < 2:
+            segment_info.append({"t_start": float(t_piece[0] + origin),
+                                 "t_end": float(t_piece[-1] + origin), "rows": 1,
+                                 "dropped": "a single sample between gaps"})
+            continue
+        if uniform_already:
+            grid = t_piece
+        else:
+            grid = uniform_grid(t_piece[0], t_piece[-1], grid_rate)
+        values = {k: resample(t_piece, v[piece], grid) for k, v in signals.items()}
+        source = where if len(pieces) == 1 else f"{where} (segment {number + 1})"
+        segments.append(ExperimentData(
+            t=grid + origin, q=values["q"], tau=values["tau"], joint_names=joints,
+            dq=values.get("dq"), ddq=values.get("ddq"), source=source))
+        segment_info.append({"t_start": float(grid[0] + origin),
+                             "t_end": float(grid[-1] + origin), "rows": int(grid.shape[0])})
+    gaps = [{"after_t": float(t[p.stop - 1]), "length_s": float(t[p.stop] - t[p.stop - 1])}
+            for p in pieces[:-1]]
+    summary = {
+        "file": str(spec.path),
+        "window": None if (spec.t_start is None and spec.t_end is None)
+        else [spec.t_start, spec.t_end],
+        "rows_read": int(len(columns["t"])),
+        "rows_in_window": int(t.shape[0]),
+        "repeated_stamps_dropped": repeated,
+        "original_steps_s": stats.to_dict(),
+        "gap_threshold_s": float(gap),
+        "gaps": gaps,
+        "resampled": not uniform_already,
+        "rate_hz": float(grid_rate),
+        "segments": segment_info,
+        "torque_source": torque_from,
+        "velocity_source": "measured (dq_ columns)" if dq is not None else "estimated",
+        "acceleration_source": "measured (ddq_ columns)" if ddq is not None else "estimated",
+    }
+    if not segments:
+        raise ValueError(f"{where}: no two consecutive samples closer than the gap threshold "
+                         f"{gap:.6g} s")
+    return segments, summary
+
+
+def import_logs(
+    specs: Sequence[str | os.PathLike | DataSpec],
+    joint_names: Sequence[str] | None = None,
+    rate: float | None = None,
+    drive_gains: np.ndarray | None = None,
+    torque_source: str = "auto",
+    gap_factor: float = DEFAULT_GAP_FACTOR,
+) -> LogImport:
+    """Every log of ``specs`` (``import_log`` each, on its own), segments in order."""
+    if not specs:
+        raise ValueError("no data file given")
+    segments: list[ExperimentData] = []
+    segment_files: list[int] = []
+    files = []
+    joints = list(joint_names) if joint_names is not None else None
+    for index, spec in enumerate(specs):
+        pieces, summary = import_log(spec, joints, rate, drive_gains, torque_source, gap_factor)
+        joints = pieces[0].joint_names if joints is None else joints
+        segments += pieces
+        segment_files += [index] * len(pieces)
+        files.append(summary)
+    summary = {"n_files": len(files), "n_segments": len(segments),
+               "rows": int(sum(s.n_samples for s in segments))}
+    return LogImport(segments, segment_files, files, summary)

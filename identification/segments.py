@@ -1,0 +1,125 @@
+"""Several uniform segments (runs, or the pieces of a log between gaps) as one system.
+
+Each segment is filtered, differentiated and trimmed on its own
+(``identification.data.prepare``), its observation matrix built and filtered on
+its own (``regression_system``), and the rows are stacked: nothing is ever
+filtered across the end of one segment and the start of the next. Segments too
+short to filter are left out and listed.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from identification.data import (
+    DEFAULT_CUTOFF,
+    DEFAULT_ORDER,
+    ExperimentData,
+    PreparedData,
+    prepare,
+    regression_system,
+    sampling_rate,
+)
+from identification.friction import masked_system, speed_mask, velocity_noise_std
+from identification.regressor import ColumnSet
+
+
+@dataclass
+class PreparedSegments:
+    """The prepared segments, the index of each in the input list, and those left out."""
+
+    prepared: list[PreparedData]
+    indices: list[int]
+    dropped: list[dict] = field(default_factory=list)
+
+    @property
+    def n_samples(self) -> int:
+        """Samples kept over all segments."""
+        return int(sum(p.n_samples for p in self.prepared))
+
+    def stacked(self, name: str) -> np.ndarray:
+        """One PreparedData array (``q``, ``dq``, ``ddq``, ``tau``, ``tau_measured``, ``t``)
+        stacked over the segments."""
+        return np.concatenate([getattr(p, name) for p in self.prepared], axis=0)
+
+
+def min_samples(rate: float, cutoff: float, order: int = DEFAULT_ORDER,
+                trim: int | None = None) -> int:
+    """Fewest samples ``prepare`` accepts at ``rate`` Hz and ``cutoff`` Hz."""
+    edge = max(int(math.ceil(3 * rate / cutoff - 1e-6)) if trim is None else int(trim), 2)
+    return max(3 * (order + 1), 2 * edge + 2) + 1
+
+
+def prepare_segments(
+    segments: list[ExperimentData],
+    cutoff: float | None = DEFAULT_CUTOFF,
+    decimate: int | None = None,
+    order: int = DEFAULT_ORDER,
+    trim: int | None = None,
+) -> PreparedSegments:
+    """``prepare`` every segment on its own; segments too short to filter are dropped
+    (listed with the reason); ValueError if none is left."""
+    prepared, indices, dropped = [], [], []
+    for index, segment in enumerate(segments):
+        if not segment.has_derivatives and cutoff is not None:
+            rate = sampling_rate(segment.t, segment.source)
+            if 0 < cutoff < 0.5 * rate and segment.n_samples < min_samples(rate, cutoff, order,
+                                                                           trim):
+                dropped.append({"source": segment.source, "rows": segment.n_samples,
+                                "reason": f"too short to filter at {cutoff:g} Hz"})
+                continue
+        prepared.append(prepare(segment, cutoff=cutoff, decimate=decimate, order=order,
+                                trim=trim))
+        indices.append(index)
+    if not prepared:
+        sources = ", ".join(d["source"] for d in dropped)
+        raise ValueError(f"{sources}: every segment is too short to filter and differentiate "
+                         f"at a {cutoff} Hz cut-off (need {3 / cutoff * 2:.3g} s or more each)")
+    return PreparedSegments(prepared, indices, dropped)
+
+
+def stacked_system(
+    model: pin.Model,
+    pin_data: pin.Data,
+    segments: PreparedSegments,
+    columns: ColumnSet = ColumnSet(),
+    min_speed: float = 0.0,
+) -> tuple[np.ndarray, np.ndarray, list[slice]]:
+    """``(W, tau, rows)``: the segments' regression systems stacked, and the slice of
+    the stacked rows of each segment. With ``min_speed`` > 0 (rad/s), the equations of
+    joint j at samples where ``|dq_j| < min_speed`` are zeroed (``masked_system``)."""
+    ws, taus, rows = [], [], []
+    start = 0
+    for prepared in segments.prepared:
+        w, tau = regression_system(model, pin_data, prepared, columns)
+        if min_speed > 0:
+            w, tau = masked_system(w, tau, speed_mask(prepared.dq, min_speed))
+        ws.append(w)
+        taus.append(tau)
+        rows.append(slice(start, start + w.shape[0]))
+        start += w.shape[0]
+    return np.vstack(ws), np.concatenate(taus), rows
+
+
+def segments_velocity_noise(segments: list[ExperimentData], prepared: PreparedSegments
+                            ) -> np.ndarray:
+    """Per-joint standard deviation (rad/s) of the noise in the velocity estimates, the
+    sample-weighted RMS over the filtered segments (zeros if nothing was filtered)."""
+    total, weight = None, 0
+    for index, p in zip(prepared.indices, prepared.prepared, strict=True):
+        if not p.filtered:
+            continue
+        segment = segments[index]
+        measured = segment.dq is not None and segment.ddq is None
+        raw = segment.dq if measured else segment.q
+        sigma = velocity_noise_std(raw, p.rate, p.cutoff, p.order, differentiate=not measured)
+        n = segment.n_samples
+        total = sigma**2 * n if total is None else total + sigma**2 * n
+        weight += n
+    if total is None:
+        return np.zeros(segments[0].n_joints)
+    return np.sqrt(total / weight)

@@ -1,0 +1,420 @@
+"""Real robot logs: time stamps, gaps, currents, windows, several runs, friction models,
+measured velocities, the controller's samples and the point-to-point validation motion."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from identification.base_parameters import compute_base_parameters
+from identification.data import ExperimentData, lowpass, prepare
+from identification.estimators import ols
+from identification.excitation import ExcitationLimits
+from identification.fourier import FourierTrajectory
+from identification.friction import (
+    FRICTION_MODELS,
+    default_coulomb_speed,
+    friction_torque,
+    masked_system,
+    speed_mask,
+    velocity_noise_std,
+)
+from identification.log_import import (
+    import_log,
+    import_logs,
+    parse_data_spec,
+    parse_drive_gains,
+    resample,
+    uniform_grid,
+)
+from identification.measurement import (
+    JointFriction,
+    simulate_log,
+    simulate_measurement,
+    write_columns,
+)
+from identification.parameters import standard_parameters
+from identification.point_to_point import PointToPointTrajectory, point_to_point
+from identification.regressor import ColumnSet, observation_matrix
+from identification.segments import prepare_segments, stacked_system
+from identification.trajectory_file import load_any_trajectory
+from identification.trajectory_sampling import (
+    joint_trajectory,
+    sample_trajectory,
+    write_joint_trajectory,
+    write_samples_csv,
+)
+
+
+@pytest.fixture(scope="module")
+def trajectory(hubo) -> FourierTrajectory:
+    """A 5-harmonic, 10 s trajectory at rest at both ends, centred in the limits."""
+    rng = np.random.default_rng(3)
+    from identification.fourier import coefficients_from_free, rest_basis
+
+    basis = rest_basis(5)
+    a, b = coefficients_from_free(0.25 * rng.standard_normal(hubo.nv * 8), basis, hubo.nv)
+    q0 = 0.5 * (hubo.q_exc_lower + hubo.q_exc_upper)
+    return FourierTrajectory(q0, a, b, 2 * np.pi / 10.0)
+
+
+def _friction(n: int, offset: bool = True, coulomb_speed: float = 0.0) -> JointFriction:
+    return JointFriction(np.linspace(0.5, 1.0, n), np.linspace(0.8, 0.3, n), np.zeros(n),
+                         offset=np.linspace(-0.4, 0.4, n) if offset else None,
+                         coulomb_speed=coulomb_speed)
+
+
+# ---------------------------------------------------------------- time stamps
+
+
+def test_resampling_keeps_a_known_signal_within_its_interpolation_error():
+    rng = np.random.default_rng(0)
+    t = np.concatenate([[0.0], np.cumsum(0.01 + rng.uniform(-0.003, 0.003, 999))])
+    f = 0.7  # Hz
+    values = np.column_stack([np.sin(2 * np.pi * f * t), np.cos(2 * np.pi * f * t)])
+    grid = uniform_grid(t[0], t[-1], 100.0)
+    out = resample(t, values, grid)
+    exact = np.column_stack([np.sin(2 * np.pi * f * grid), np.cos(2 * np.pi * f * grid)])
+    # cubic spline error bound ~ (5/384) h^4 max|f''''| with h <= 13 ms
+    bound = 5 / 384 * 0.013**4 * (2 * np.pi * f) ** 4
+    assert np.max(np.abs(out - exact)) < 2 * bound + 1e-12
+    assert np.allclose(np.diff(grid), 0.01)
+
+
+def test_log_with_jitter_gap_repeats_is_split_and_resampled(tmp_path):
+    rng = np.random.default_rng(1)
+    t = np.concatenate([[0.0], np.cumsum(0.012 + rng.uniform(-0.004, 0.004, 1499))])
+    t[800:] += 0.5  # a 0.5 s gap after row 800
+    t = np.insert(t, 100, t[100])  # a repeated stamp
+    q = np.sin(t)[:, None] * [1.0, 0.5]
+    path = tmp_path / "log.csv"
+    write_columns(path, {"t": t, "q_a": q[:, 0], "q_b": q[:, 1], "tau_a": q[:, 0],
+                         "tau_b": q[:, 1]})
+    segments, summary = import_log(path)
+    assert summary["repeated_stamps_dropped"] == 1
+    assert len(segments) == 2 and len(summary["gaps"]) == 1
+    assert summary["gaps"][0]["length_s"] > 0.5
+    assert 0.004 < summary["original_steps_s"]["min"] < summary["original_steps_s"]["median"]
+    for segment in segments:
+        steps = np.diff(segment.t)
+        assert np.allclose(steps, 1.0 / summary["rate_hz"])
+        assert np.max(np.abs(segment.q[:, 0] - np.sin(segment.t))) < 1e-6
+    assert segments[0].t[-1] <= t[800] and segments[1].t[0] >= t[801]  # nothing across the gap
+
+
+def test_decreasing_stamp_names_the_line(tmp_path):
+    path = tmp_path / "back.csv"
+    path.write_text("t,q_a,tau_a\n0,0,0\n0.01,0,0\n0.005,0,0\n0.02,0,0\n")
+    with pytest.raises(ValueError, match=r"back.csv: time goes backwards at line 4"):
+        import_log(path)
+
+
+def test_window_syntax(tmp_path):
+    assert parse_data_spec("run.csv@2.5:30").t_start == 2.5
+    spec = parse_data_spec("run.csv@:30")
+    assert spec.t_start is None and spec.t_end == 30 and str(spec.path) == "run.csv"
+    assert parse_data_spec("run.csv@1e1:").t_start == 10.0
+    with pytest.raises(ValueError, match="not after its start"):
+        parse_data_spec("run.csv@5:3")
+    with pytest.raises(ValueError, match="T0:T1"):
+        parse_data_spec("run.csv@abc")
+    t = np.arange(500) * 0.01
+    path = tmp_path / "w.csv"
+    write_columns(path, {"t": t, "q_a": np.sin(t), "tau_a": np.cos(t)})
+    segments, summary = import_log(f"{path}@1:2.5")
+    assert segments[0].t[0] >= 1.0 and segments[0].t[-1] <= 2.5
+    assert summary["rows_in_window"] == 151
+    with pytest.raises(ValueError, match=r"outside the data \(t from 0 to 4.99 s\)"):
+        import_log(f"{path}@10:20")
+
+
+# ---------------------------------------------------------------- currents
+
+
+def test_currents_with_gains_equal_the_torques(hubo, trajectory, tmp_path):
+    gains = np.linspace(20.0, 5.0, hubo.nv)
+    common = dict(rate=100.0, torque_noise=0.01, rng=None)
+    with_tau = simulate_log(hubo.model, trajectory, hubo.joint_names,
+                            **{**common, "rng": np.random.default_rng(5)})
+    with_current = simulate_log(hubo.model, trajectory, hubo.joint_names, drive_gains=gains,
+                                **{**common, "rng": np.random.default_rng(5)})
+    assert not any(k.startswith("tau_") for k in with_current)
+    write_columns(tmp_path / "tau.csv", with_tau)
+    write_columns(tmp_path / "cur.csv", with_current)
+    json_gains = tmp_path / "gains.json"
+    json_gains.write_text(json.dumps(dict(zip(hubo.joint_names, gains.tolist(), strict=True))))
+    parsed = parse_drive_gains(str(json_gains), hubo.joint_names)
+    assert np.allclose(parsed, gains)
+    a, _ = import_log(tmp_path / "tau.csv", hubo.joint_names)
+    b, summary = import_log(tmp_path / "cur.csv", hubo.joint_names, drive_gains=parsed)
+    assert summary["torque_source"] == "current x drive gain"
+    assert np.allclose(a[0].tau, b[0].tau, rtol=1e-12, atol=1e-12)
+    with pytest.raises(ValueError, match="no drive gains: add --drive-gains"):
+        import_log(tmp_path / "cur.csv", hubo.joint_names)
+
+
+def test_tau_columns_are_preferred_unless_told(tmp_path):
+    t = np.arange(100) * 0.01
+    path = tmp_path / "both.csv"
+    write_columns(path, {"t": t, "q_a": t, "tau_a": np.ones(100), "current_a": np.ones(100)})
+    gains = parse_drive_gains("3", ["a"])
+    assert np.allclose(import_log(path, drive_gains=gains)[0][0].tau, 1.0)
+    assert np.allclose(import_log(path, drive_gains=gains, torque_source="current")[0][0].tau, 3)
+
+
+@pytest.mark.parametrize("value, message", [
+    ("1,2", "2 gains for 3 joints"),
+    ("1,-2,3", "gain of joint 'b' must be positive"),
+    ("1,x,3", "'x' is not a number"),
+    ({"a": 1, "b": 2}, "no gain for joint 'c'"),
+    ({"a": 1, "b": 2, "c": 3, "d": 4}, "'d' is not a joint"),
+])
+def test_bad_drive_gains_get_one_line(value, message):
+    with pytest.raises(ValueError, match=message) as info:
+        parse_drive_gains(value, ["a", "b", "c"])
+    assert "\n" not in str(info.value)
+
+
+# ---------------------------------------------------------------- derivatives
+
+
+def test_measured_velocities_give_the_accelerations(hubo, trajectory):
+    rng = np.random.default_rng(2)
+    cols = simulate_log(hubo.model, trajectory, hubo.joint_names, rate=200.0,
+                        position_noise=1e-3, velocity_noise=1e-3, rng=rng)
+    names = hubo.joint_names
+    data = ExperimentData(cols["t"], np.column_stack([cols[f"q_{n}"] for n in names]),
+                          np.column_stack([cols[f"tau_{n}"] for n in names]), names,
+                          dq=np.column_stack([cols[f"dq_{n}"] for n in names]))
+    prepared = prepare(data)
+    assert "measured velocities" in prepared.sources["ddq"]
+    assert prepared.sources["dq"].startswith("measured")
+    _, dq_true, ddq_true = trajectory.evaluate(prepared.t)
+    from_positions = prepare(ExperimentData(data.t, data.q, data.tau, names))
+    assert "positions" in from_positions.sources["dq"]
+    err_v = np.sqrt(np.mean((prepared.ddq - ddq_true) ** 2))
+    err_q = np.sqrt(np.mean((from_positions.ddq - ddq_true) ** 2))
+    assert err_v < 0.5 * err_q  # 1 mrad position noise differentiated twice is much worse
+    expected = np.gradient(lowpass(data.dq, 200.0, prepared.cutoff), data.t, axis=0)
+    assert np.allclose(prepared.ddq, expected[prepared.indices])
+
+
+# ---------------------------------------------------------------- several runs
+
+
+def test_several_files_are_filtered_apart(hubo, trajectory, tmp_path):
+    rng = np.random.default_rng(4)
+    cols = simulate_log(hubo.model, trajectory, hubo.joint_names, rate=100.0, periods=2,
+                        torque_noise=0.02, position_noise=1e-4,
+                        friction=_friction(hubo.nv, coulomb_speed=0.05), rng=rng)
+    n = len(cols["t"])
+    half = n // 2
+    write_columns(tmp_path / "whole.csv", cols)
+    first = {k: v[:half] for k, v in cols.items()}
+    second = {k: v[half:] for k, v in cols.items()}
+    write_columns(tmp_path / "a.csv", first)
+    write_columns(tmp_path / "b.csv", second)
+    both = import_logs([tmp_path / "a.csv", tmp_path / "b.csv"], hubo.joint_names)
+    assert both.segment_files == [0, 1]
+    assert [f["rows_in_window"] for f in both.files] == [half, n - half]
+    prepared = prepare_segments(both.segments)
+    alone = prepare(import_log(tmp_path / "a.csv", hubo.joint_names)[0][0])
+    assert np.array_equal(prepared.prepared[0].q, alone.q)  # the second file changes nothing
+    columns = ColumnSet(friction_model="viscous-coulomb-offset", coulomb_speed=0.05)
+    base = compute_base_parameters(hubo.model, hubo.q_exc_lower, hubo.q_exc_upper,
+                                   columns=columns)
+    w, tau, rows = stacked_system(hubo.model, hubo.data, prepared, columns)
+    assert rows[0].stop == rows[1].start and rows[1].stop == w.shape[0]
+    split = ols(base.base_regressor(w), tau, hubo.nv)
+    whole_prep = prepare_segments(import_logs([tmp_path / "whole.csv"], hubo.joint_names)
+                                  .segments)
+    w2, tau2, _ = stacked_system(hubo.model, hubo.data, whole_prep, columns)
+    whole = ols(base.base_regressor(w2), tau2, hubo.nv)
+    # the same estimate up to the trimmed edges: within 3 standard deviations
+    z = np.abs(split.base_values - whole.base_values) / np.hypot(split.base_std, whole.base_std)
+    assert np.max(z) < 3.0
+    predicted = (base.base_regressor(w2) @ (split.base_values - whole.base_values))
+    assert np.sqrt(np.mean(predicted**2)) < 0.01 * np.sqrt(np.mean(tau2**2))
+    # a naive join of the two halves with a position jump is filtered across; ours is not
+    jump = {k: (v + 0.3 if k.startswith("q_") else v) for k, v in second.items()}
+    write_columns(tmp_path / "b_jump.csv", jump)
+    jumped = prepare_segments(import_logs([tmp_path / "a.csv", tmp_path / "b_jump.csv"],
+                                          hubo.joint_names).segments)
+    assert np.array_equal(jumped.prepared[0].dq, prepared.prepared[0].dq)
+    assert np.max(np.abs(jumped.prepared[1].dq - prepared.prepared[1].dq)) < 1e-9
+
+
+# ---------------------------------------------------------------- friction
+
+
+@pytest.mark.parametrize("model", FRICTION_MODELS)
+@pytest.mark.parametrize("coulomb_speed", [0.0, 0.05])
+def test_each_friction_model_recovers_its_values(hubo, trajectory, model, coulomb_speed):
+    columns = ColumnSet(friction_model=model, coulomb_speed=coulomb_speed)
+    n = hubo.nv
+    viscous, coulomb, offset = columns.viscous, columns.coulomb, columns.offset
+    z = np.zeros(n)
+    truth = JointFriction(np.linspace(0.5, 1.0, n) if viscous else z,
+                          np.linspace(0.8, 0.3, n) if coulomb else z, z,
+                          offset=np.linspace(-0.4, 0.4, n) if offset else None,
+                          coulomb_speed=coulomb_speed)
+    data = simulate_measurement(hubo.model, trajectory, hubo.joint_names, rate=50.0,
+                                friction=truth, with_derivatives=True)
+    base = compute_base_parameters(hubo.model, hubo.q_exc_lower, hubo.q_exc_upper,
+                                   columns=columns)
+    w = observation_matrix(hubo.model, hubo.data, data.q, data.dq, data.ddq, columns)
+    est = ols(base.base_regressor(w), data.tau.reshape(-1), n)
+    full = np.concatenate([standard_parameters(hubo.model), truth.column_values(columns)])
+    assert np.allclose(est.base_values, base.project(full), rtol=1e-6, atol=1e-8)
+    names = base.names
+    for prefix, values in (("fv", truth.viscous), ("fc", truth.coulomb), ("f0", truth.offset)):
+        found = [k for k in names if k.startswith(prefix + "_")]
+        assert len(found) == (n if getattr(columns, {"fv": "viscous", "fc": "coulomb",
+                                                     "f0": "offset"}[prefix]) else 0)
+        for k in found:
+            j = int(k.split("_")[1]) - 1
+            assert est.base_values[names.index(k)] == pytest.approx(values[j], abs=1e-7)
+
+
+def test_old_friction_flag_keeps_its_meaning():
+    old = ColumnSet(friction=True)
+    assert old.model == "viscous-coulomb" and old.coulomb_speed == 0.0
+    assert old.names(2)[-4:] == ["fv_1", "fv_2", "fc_1", "fc_2"]
+    assert ColumnSet(friction_model="viscous-coulomb-offset", armature=True).names(1)[-4:] == [
+        "fv_1", "fc_1", "f0_1", "Ia_1"]
+    assert ColumnSet().names(1) == ColumnSet(friction_model="none").names(1)
+
+
+def test_unknown_friction_model_and_bad_speed_get_one_line():
+    with pytest.raises(ValueError, match="unknown friction model 'stribeck' \\(choose from"):
+        ColumnSet(friction_model="stribeck")
+    with pytest.raises(ValueError, match="Coulomb speed must be finite and >= 0"):
+        ColumnSet(friction_model="coulomb", coulomb_speed=-1)
+
+
+def test_smooth_sign_and_speed_mask():
+    dq = np.array([[-1.0, 0.0], [1e-4, 2.0]])
+    assert np.array_equal(friction_torque(dq, 0.0, 1.0), np.sign(dq))
+    smooth = friction_torque(dq, 0.0, 1.0, coulomb_speed=0.01)
+    assert np.allclose(smooth, np.tanh(dq / 0.01))
+    assert np.allclose(friction_torque(dq, 2.0, 0.0, 0.5), 2 * dq + 0.5)
+    keep = speed_mask(dq, 0.5)
+    assert keep.tolist() == [[True, False], [False, True]]
+    w = np.arange(8.0).reshape(4, 2) + 1
+    wm, taum = masked_system(w, np.ones(4), keep)
+    assert np.array_equal(wm[[1, 2]], np.zeros((2, 2))) and taum.tolist() == [1, 0, 0, 1]
+
+
+def test_velocity_noise_estimate_and_default_coulomb_speed():
+    rng = np.random.default_rng(7)
+    rate, cutoff = 100.0, 5.0
+    t = np.arange(4000) / rate
+    signal = np.column_stack([np.sin(2 * np.pi * 0.3 * t), np.cos(2 * np.pi * 0.5 * t)])
+    noisy = signal + 0.02 * rng.standard_normal(signal.shape)
+    sigma = velocity_noise_std(noisy, rate, cutoff, 4, differentiate=False)
+    actual = np.std(lowpass(noisy - signal, rate, cutoff), axis=0)
+    assert np.allclose(sigma, actual, rtol=0.15)
+    q_noisy = signal + 1e-3 * rng.standard_normal(signal.shape)
+    sigma_q = velocity_noise_std(q_noisy, rate, cutoff, 4, differentiate=True)
+    actual_q = np.std(np.gradient(lowpass(q_noisy - signal, rate, cutoff), t, axis=0), axis=0)
+    assert np.allclose(sigma_q, actual_q, rtol=0.15)
+    assert default_coulomb_speed(sigma) == pytest.approx(3 * sigma.max())
+    assert default_coulomb_speed(np.zeros(2)) == pytest.approx(1e-3)
+
+
+# ---------------------------------------------------------------- output for the robot
+
+
+def test_sampled_trajectory_matches_the_series(hubo, trajectory, tmp_path):
+    samples = sample_trajectory(trajectory, 500.0, hubo.joint_names, periods=2,
+                                model=hubo.model)
+    path = write_samples_csv(tmp_path / "traj_500hz.csv", samples)
+    table = np.loadtxt(path, delimiter=",", skiprows=1)
+    header = path.read_text().splitlines()[0].split(",")
+    assert header[:2] == ["t", f"q_{hubo.joint_names[0]}"]
+    t = table[:, 0]
+    assert t[0] == 0.0 and t[-1] == pytest.approx(2 * trajectory.period)
+    assert np.allclose(np.diff(t), 1 / 500.0)
+    q, dq, ddq = trajectory.evaluate(t)
+    n = hubo.nv
+    assert np.allclose(table[:, 1:1 + n], q, atol=1e-12)
+    assert np.allclose(table[:, 1 + n:1 + 2 * n], dq, atol=1e-12)
+    assert np.allclose(table[:, 1 + 2 * n:1 + 3 * n], ddq, atol=1e-12)
+    data = hubo.model.createData()
+    for k in (0, 777, len(t) - 1):
+        assert np.allclose(table[k, 1 + 3 * n:], pin.rnea(hubo.model, data, q[k], dq[k], ddq[k]))
+    assert np.allclose(table[0, 1 + n:1 + 3 * n], 0.0, atol=1e-12)  # row 0 is at rest
+    # finite differences of the sampled positions agree with the velocities
+    fd = np.gradient(table[:, 1:1 + n], t, axis=0)
+    assert np.allclose(fd[1:-1], dq[1:-1], atol=1e-3 * np.abs(dq).max())
+
+
+def test_joint_trajectory_json_loads_with_increasing_times(hubo, trajectory, tmp_path):
+    samples = sample_trajectory(trajectory, 100.0, hubo.joint_names)
+    path = write_joint_trajectory(tmp_path / "traj.json", samples)
+    message = json.loads(path.read_text())
+    assert message["joint_names"] == hubo.joint_names
+    times = [p["time_from_start"]["sec"] + 1e-9 * p["time_from_start"]["nanosec"]
+             for p in message["points"]]
+    assert np.all(np.diff(times) > 0) and times[0] == 0.0
+    assert all(0 <= p["time_from_start"]["nanosec"] < 1_000_000_000 for p in message["points"])
+    assert np.allclose([p["positions"] for p in message["points"]], samples.q)
+    assert len(message["points"][5]["accelerations"]) == hubo.nv
+    assert joint_trajectory(samples)["points"][3]["time_from_start"] == {"sec": 0,
+                                                                         "nanosec": 30_000_000}
+
+
+def test_point_to_point_stays_within_limits_and_rests(hubo, tmp_path):
+    limits = ExcitationLimits.build(hubo.nv, hubo.q_exc_lower, hubo.q_exc_upper,
+                                    hubo.model.velocityLimit, hubo.model.effortLimit, 3.0)
+    motion = point_to_point(hubo.model, limits, 4, np.random.default_rng(11), rest=0.5)
+    t = np.linspace(-0.2, motion.period + 0.2, 20001)
+    q, qd, qdd = motion.evaluate(t)
+    assert np.all(q >= limits.q_lower - 1e-12) and np.all(q <= limits.q_upper + 1e-12)
+    assert np.all(np.abs(qd) <= limits.v_max + 1e-12)
+    assert np.all(np.abs(qdd) <= limits.a_max + 1e-9)
+    data = hubo.model.createData()
+    tau = np.array([pin.rnea(hubo.model, data, q[k], qd[k], qdd[k]) for k in range(0, len(t), 7)])
+    assert np.all(np.abs(tau) <= limits.tau_max)
+    rests = motion.rest_intervals()
+    assert len(rests) == 6
+    for start, end in rests:
+        inside = (t >= start) & (t <= end)
+        assert np.all(qd[inside] == 0.0) and np.all(qdd[inside] == 0.0)
+        assert np.ptp(q[inside], axis=0).max() < 1e-12
+    moving = ~np.any([(t >= a) & (t <= b) for a, b in rests], axis=0) & (t > 0) & (
+        t < motion.period)
+    assert np.all(np.abs(qd[moving]).max(axis=1) > 0)
+    assert np.allclose(q[0], motion.poses[0]) and np.allclose(q[-1], motion.poses[0])
+    # continuity: velocities are the derivative of the positions
+    fd = np.gradient(q, t, axis=0)
+    assert np.allclose(fd[1:-1], qd[1:-1], atol=1e-3 * limits.v_max.max())
+    path = tmp_path / "p2p.json"
+    path.write_text(json.dumps({**motion.to_dict(), "joint_names": hubo.joint_names}))
+    loaded, raw = load_any_trajectory(path)
+    assert isinstance(loaded, PointToPointTrajectory) and raw["kind"] == "point-to-point"
+    assert np.allclose(loaded.evaluate(t[::97])[0], q[::97])
+    again = point_to_point(hubo.model, limits, 4, np.random.default_rng(11), rest=0.5)
+    assert np.array_equal(again.poses, motion.poses)  # seeded
+
+
+def test_simulated_log_has_idle_parts_jitter_and_offset(hubo, trajectory):
+    n = hubo.nv
+    cols = simulate_log(hubo.model, trajectory, hubo.joint_names, rate=1 / 0.012,
+                        friction=_friction(n), jitter=0.004, idle_before=1.0, idle_after=0.5,
+                        velocity_noise=0.0, rng=np.random.default_rng(0))
+    steps = np.diff(cols["t"])
+    assert steps.min() >= 0.008 - 1e-12 and steps.max() <= 0.016 + 1e-12
+    assert cols["t"][-1] == pytest.approx(trajectory.period + 1.5, abs=0.016)
+    idle = cols["t"] < 1.0
+    names = hubo.joint_names
+    q = np.column_stack([cols[f"q_{k}"] for k in names])
+    tau = np.column_stack([cols[f"tau_{k}"] for k in names])
+    assert np.ptp(q[idle], axis=0).max() == 0.0
+    zero = np.zeros(n)
+    data = hubo.model.createData()
+    gravity = pin.rnea(hubo.model, data, q[0], zero, zero)
+    assert np.allclose(tau[0], gravity + _friction(n).offset)  # at rest: gravity + offset
