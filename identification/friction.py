@@ -38,6 +38,10 @@ _TERMS = {
 COULOMB_SPEED_NOISE_FACTOR = 3.0
 # ... and never below this (rad/s), so noise-free data still get a finite slope.
 MIN_COULOMB_SPEED = 1e-3
+# The default minimum speed is this many standard deviations of the velocity noise ...
+MIN_SPEED_NOISE_FACTOR = 5.0
+# ... and at least this (rad/s).
+MIN_SPEED_FLOOR = 0.01
 
 
 def check_friction_model(name: str) -> str:
@@ -115,10 +119,33 @@ def check_min_speed(min_speed: float | None) -> float:
     return value
 
 
-def speed_mask(dq: np.ndarray, min_speed: float) -> np.ndarray:
-    """Boolean (n_samples, n): True where ``|dq_j| >= min_speed`` (the equations kept)."""
+def default_min_speed(velocity_noise: np.ndarray | float) -> float:
+    """Default minimum speed (rad/s): ``MIN_SPEED_NOISE_FACTOR`` times the largest
+    per-joint velocity noise, at least ``MIN_SPEED_FLOOR``."""
+    noise = np.asarray(velocity_noise, dtype=float).reshape(-1)
+    noise = noise[np.isfinite(noise)]
+    top = float(noise.max()) if noise.size else 0.0
+    return max(MIN_SPEED_NOISE_FACTOR * top, MIN_SPEED_FLOOR)
+
+
+def speed_mask(dq: np.ndarray, min_speed: float, widen: int = 0) -> np.ndarray:
+    """Boolean (n_samples, n): True where ``|dq_j| >= min_speed`` (the equations kept).
+
+    ``widen`` (samples): also drop that many samples on each side of every slow
+    sample of the joint. With filtered data each row mixes the raw rows within the
+    filter's impulse response, so the rows next to a rest or a slow reversal carry
+    its friction error (stiction, the breakaway) too.
+    """
     dq = np.atleast_2d(np.asarray(dq, dtype=float))
-    return np.abs(dq) >= check_min_speed(min_speed)
+    keep = np.abs(dq) >= check_min_speed(min_speed)
+    width = int(widen)
+    if width > 0 and not keep.all():
+        slow = (~keep).astype(float)
+        kernel = np.ones(2 * width + 1)
+        spread = np.column_stack([np.convolve(slow[:, j], kernel, mode="same")
+                                  for j in range(slow.shape[1])])
+        keep = spread < 0.5
+    return keep
 
 
 def masked_system(

@@ -88,16 +88,23 @@ def stacked_system(
     segments: PreparedSegments,
     columns: ColumnSet = ColumnSet(),
     min_speed: float = 0.0,
+    widen: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray, list[slice]]:
     """``(W, tau, rows)``: the segments' regression systems stacked, and the slice of
     the stacked rows of each segment. With ``min_speed`` > 0 (rad/s), the equations of
-    joint j at samples where ``|dq_j| < min_speed`` are zeroed (``masked_system``)."""
+    joint j at samples where ``|dq_j| < min_speed`` are zeroed (``masked_system``), and
+    so are those within ``widen`` s of such a sample (default: one cut-off period,
+    ``1 / cutoff``, on filtered segments, none on measured derivatives)."""
     ws, taus, rows = [], [], []
     start = 0
     for prepared in segments.prepared:
         w, tau = regression_system(model, pin_data, prepared, columns)
         if min_speed > 0:
-            w, tau = masked_system(w, tau, speed_mask(prepared.dq, min_speed))
+            seconds = (1.0 / prepared.cutoff if prepared.filtered else 0.0) if widen is None \
+                else float(widen)
+            step = float(np.median(np.diff(prepared.t))) if prepared.n_samples > 1 else 1.0
+            samples = int(math.ceil(seconds / step - 1e-9)) if seconds > 0 else 0
+            w, tau = masked_system(w, tau, speed_mask(prepared.dq, min_speed, samples))
         ws.append(w)
         taus.append(tau)
         rows.append(slice(start, start + w.shape[0]))

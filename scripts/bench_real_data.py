@@ -1,0 +1,365 @@
+"""Benchmark identification on simulated logs that look like a real robot's.
+
+The true HUBO arm (nominal URDF plus a 0.25 kg hand) with viscous + Coulomb
+friction (hard sign) and a constant offset per joint is logged at about 83 Hz with
+steps of 8-16 ms, motor currents through drive gains with 0.5 % current noise,
+encoder noise and measured velocities with noise, and idle time before and after
+the motion. It is identified on one Fourier run (paper Table III trajectory, 3
+periods) and validated on a point-to-point run with rests (8 random poses). For
+every friction model and Coulomb speed: the held-out RMS error per joint over all
+samples and over the moving samples, against the noise floor (the measurement noise
+itself) and the nominal URDF.
+
+Writes docs/benchmarks/real-data.md and docs/benchmarks/real-data.json.
+
+    python scripts/bench_real_data.py [--seeds 3] [--quick] [--quiet] [--json]
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ["OPENBLAS_NUM_THREADS"] = os.environ.get("HUBO_BENCH_BLAS_THREADS", "1")
+os.environ["OMP_NUM_THREADS"] = os.environ["OPENBLAS_NUM_THREADS"]
+
+import argparse  # noqa: E402
+import sys  # noqa: E402
+import tempfile  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+from typing import Any  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "scripts"))
+
+from bench_common import add_output_options, machine_info, progress, report_results  # noqa: E402, I001
+
+from hubo_arm.cli.common import to_jsonable  # noqa: E402
+from hubo_arm.robot import Robot, load_robot  # noqa: E402
+from hubo_arm.stages.excite import table3_trajectory  # noqa: E402
+from hubo_arm.stages.measure import gear_ratios  # noqa: E402
+from identification.atomic import atomic_write_json, atomic_write_text  # noqa: E402
+from identification.base_parameters import compute_base_parameters  # noqa: E402
+from identification.estimators import estimate  # noqa: E402
+from identification.excitation import ExcitationLimits  # noqa: E402
+from identification.friction import FRICTION_MODELS, default_min_speed  # noqa: E402
+from identification.log_import import import_logs  # noqa: E402
+from identification.measurement import (  # noqa: E402
+    JointFriction,
+    harmonic_drive_friction,
+    inverse_dynamics,
+    simulate_log,
+    write_columns,
+)
+from identification.parameters import standard_parameters  # noqa: E402
+from identification.point_to_point import point_to_point  # noqa: E402
+from identification.regressor import ColumnSet, observation_matrix  # noqa: E402
+from identification.segments import (  # noqa: E402
+    prepare_segments,
+    segments_velocity_noise,
+    stacked_system,
+)
+
+RATE = 1 / 0.012  # Hz: 12 ms median step
+JITTER = 0.004  # s: steps from 8 to 16 ms
+IDLE = 2.0  # s before and after each run
+CURRENT_NOISE = 0.005  # fraction of each joint's peak current (1 sigma)
+POSITION_NOISE = 1e-4  # rad
+VELOCITY_NOISE = 0.01  # rad/s, measured velocities
+TORQUE_CONSTANT = 0.1  # N m per A on the motor side: drive gain = 0.1 x gear ratio
+HAND_MASS = 0.25  # kg
+OFFSET_FRACTION = 0.3  # f0_j = +-0.3 fc_j, alternating sign
+MOVING_SPEED = 0.05  # rad/s: a joint "moves" faster than this
+SPEED_FACTORS = (0.0, 1.0, 3.0, 10.0, 30.0)  # Coulomb speed / velocity noise
+METHOD = "ols"  # the identify default (wls measured no better here: 1.27 vs 1.24 worst)
+DEFAULT_LABEL = "viscous-coulomb-offset v_s=3 sigma_v, min-speed auto"
+
+
+def true_friction(robot: Robot) -> JointFriction:
+    """Harmonic-drive viscous and Coulomb friction (hard sign) and an offset."""
+    base = harmonic_drive_friction(gear_ratios(robot), armature=False)
+    signs = np.where(np.arange(robot.nv) % 2 == 0, 1.0, -1.0)
+    return JointFriction(base.viscous, base.coulomb, np.zeros(robot.nv),
+                         offset=OFFSET_FRACTION * signs * base.coulomb)
+
+
+def make_log(robot: Robot, true_model, trajectory, periods: int, friction: JointFriction,
+             gains: np.ndarray, sigma_tau: np.ndarray, path: Path, seed: int) -> None:
+    """Write one simulated log (currents, measured velocities, jitter, idle parts)."""
+    columns = simulate_log(true_model, trajectory, robot.joint_names, rate=RATE, periods=periods,
+                           torque_noise=sigma_tau, position_noise=POSITION_NOISE,
+                           velocity_noise=VELOCITY_NOISE, friction=friction, jitter=JITTER,
+                           idle_before=IDLE, idle_after=IDLE, drive_gains=gains,
+                           rng=np.random.default_rng(seed))
+    write_columns(path, columns)
+
+
+def true_torque(true_model, trajectory, friction: JointFriction, t: np.ndarray,
+                duration: float) -> np.ndarray:
+    """Noise-free torques of the true robot at log times ``t`` (idle before and after)."""
+    q, dq, ddq = trajectory.evaluate(np.clip(t - IDLE, 0.0, duration))
+    still = (t < IDLE) | (t > IDLE + duration)
+    dq[still] = 0.0
+    ddq[still] = 0.0
+    return inverse_dynamics(true_model, q, dq, ddq, friction)
+
+
+def rms(x: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
+    """Per-joint RMS (over ``mask`` where given)."""
+    if mask is None:
+        return np.sqrt(np.mean(x**2, axis=0))
+    return np.array([np.sqrt(np.mean(x[mask[:, j], j] ** 2)) if mask[:, j].any() else np.nan
+                     for j in range(x.shape[1])])
+
+
+def one_seed(robot: Robot, seed: int, folder: Path, quick: bool, say) -> dict[str, Any]:
+    """Every friction model and Coulomb speed on one pair of simulated runs."""
+    n = robot.nv
+    true_model = robot.model_with_tool_mass(HAND_MASS)
+    friction = true_friction(robot)
+    gains = TORQUE_CONSTANT * gear_ratios(robot)
+    excite = table3_trajectory(robot)
+    limits = ExcitationLimits.build(n, robot.q_exc_lower, robot.q_exc_upper, robot.v_max,
+                                    robot.tau_max, 3.0, robot.joint_names)
+    check = point_to_point(robot.model, limits, 4 if quick else 8, np.random.default_rng(seed),
+                           rest=1.0, speed=0.5)
+    periods = 2 if quick else 3
+    t_dense = np.linspace(0, excite.period, 2000)
+    peak = np.abs(true_torque(true_model, excite, friction, t_dense + IDLE,
+                              excite.period)).max(axis=0)
+    sigma_tau = CURRENT_NOISE * peak  # N m: 0.5 % of the peak current, times the gain
+    fit_path, check_path = folder / f"fit_{seed}.csv", folder / f"check_{seed}.csv"
+    make_log(robot, true_model, excite, periods, friction, gains, sigma_tau, fit_path, seed)
+    make_log(robot, true_model, check, 1, friction, gains, sigma_tau, check_path, seed + 1000)
+    fit = import_logs([fit_path], robot.joint_names, drive_gains=gains)
+    check_log = import_logs([check_path], robot.joint_names, drive_gains=gains)
+    fit_prep = prepare_segments(fit.segments)
+    check_prep = prepare_segments(check_log.segments, decimate=1)
+    sigma_v = segments_velocity_noise(fit.segments, fit_prep)
+    p = check_prep.prepared[0]
+    measured = p.tau_measured
+    moving = np.abs(p.dq) > MOVING_SPEED
+    exact = true_torque(true_model, check, friction, p.t, check.period)
+    floor = {"all": rms(measured - exact), "moving": rms(measured - exact, moving)}
+    true_columns = ColumnSet(friction_model="viscous-coulomb-offset")
+    true_theta = np.concatenate([standard_parameters(true_model),
+                                 friction.column_values(true_columns)])
+    w_true = observation_matrix(robot.model, robot.data, p.q, p.dq, p.ddq, true_columns)
+    truth_pred = (w_true @ true_theta).reshape(-1, n)
+    w_nom = observation_matrix(robot.model, robot.data, p.q, p.dq, p.ddq, ColumnSet())
+    nominal_pred = (w_nom @ standard_parameters(robot.model)).reshape(-1, n)
+    out: dict[str, Any] = {
+        "seed": seed,
+        "velocity_noise_estimate": sigma_v,
+        "noise_floor": floor,
+        "torque_rms": {"all": rms(measured), "moving": rms(measured, moving)},
+        "true_model_on_estimated_states": {"all": rms(truth_pred - measured),
+                                           "moving": rms(truth_pred - measured, moving)},
+        "nominal_urdf": {"all": rms(nominal_pred - measured),
+                         "moving": rms(nominal_pred - measured, moving)},
+        "zero_torque": {"all": rms(measured), "moving": rms(measured, moving)},
+        "moving_fraction": moving.mean(axis=0),
+        "import_summary": {"fit": fit.files[0], "check": check_log.files[0]},
+        "runs": [],
+    }
+    configs = []
+    for model in FRICTION_MODELS:
+        has_coulomb = ColumnSet(friction_model=model).coulomb
+        for factor in (SPEED_FACTORS if has_coulomb else (None,)):
+            configs.append((model, factor, "auto"))
+    configs += [("viscous-coulomb-offset", 3.0, 0.0), ("viscous-coulomb-offset", 3.0, 0.05),
+                ("viscous-coulomb-offset", 3.0, 0.1)]
+    auto_min_speed = default_min_speed(sigma_v)
+    out["default_min_speed"] = auto_min_speed
+    for model, factor, min_speed_spec in configs:
+        v_s = 0.0 if factor is None else max(float(factor) * float(sigma_v.max()), 0.0)
+        min_speed = auto_min_speed if min_speed_spec == "auto" else float(min_speed_spec)
+        columns = ColumnSet(friction_model=model, coulomb_speed=v_s)
+        base = compute_base_parameters(robot.model, robot.q_exc_lower, robot.q_exc_upper,
+                                       columns=columns)
+        w, tau, _ = stacked_system(robot.model, robot.data, fit_prep, columns, min_speed)
+        est = estimate(METHOD, base.base_regressor(w), tau, n)
+        kept = float(np.mean(np.any(w != 0.0, axis=1)))
+        theta = base.standard_from_base(est.base_values)
+        w_check = observation_matrix(robot.model, robot.data, p.q, p.dq, p.ddq, columns)
+        error = (w_check @ theta).reshape(-1, n) - measured
+        found = {name: float(v) for name, v in zip(base.names, est.base_values, strict=True)
+                 if name[:3] in ("fv_", "fc_", "f0_")}
+        out["runs"].append({
+            "label": None, "friction_model": model, "speed_factor": factor, "coulomb_speed": v_s,
+            "min_speed": min_speed, "min_speed_spec": min_speed_spec,
+            "kept_equations": kept, "condition_number": est.condition_number,
+            "rms": {"all": rms(error), "moving": rms(error, moving)},
+            "friction_found": found,
+        })
+        out["runs"][-1]["label"] = label(out["runs"][-1])
+        say(f"bench_real_data: seed {seed} {model} v_s={v_s:.3g} min_speed={min_speed}: "
+            f"moving RMS / floor max {np.nanmax(rms(error, moving) / floor['moving']):.3f}")
+    out["true_friction"] = friction.to_dict()
+    out["drive_gains"] = gains
+    out["current_noise_torque_sigma"] = sigma_tau
+    return out
+
+
+def fmt(x: Any) -> str:
+    """Short number."""
+    if x is None or (isinstance(x, float) and not np.isfinite(x)):
+        return "-"
+    return f"{x:.3g}"
+
+
+def label(run: dict[str, Any]) -> str:
+    """Friction model, Coulomb speed and min-speed of a run."""
+    text = run["friction_model"]
+    if run["speed_factor"] is not None:
+        text += (" hard sign" if run["speed_factor"] == 0
+                 else f" v_s={fmt(run['speed_factor'])} sigma_v")
+    spec = run["min_speed_spec"]
+    text += (", min-speed auto" if spec == "auto" else
+             ", no min-speed" if not spec else f", min-speed {fmt(spec)}")
+    return text
+
+
+def aggregate(seeds: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per configuration: the mean over seeds of RMS / floor (moving, all), per joint."""
+    rows = []
+    for k, _run in enumerate(seeds[0]["runs"]):
+        moving = np.mean([s["runs"][k]["rms"]["moving"] / s["noise_floor"]["moving"]
+                          for s in seeds], axis=0)
+        everything = np.mean([s["runs"][k]["rms"]["all"] / s["noise_floor"]["all"]
+                              for s in seeds], axis=0)
+        rows.append({"label": seeds[0]["runs"][k]["label"],
+                     "kept_equations": seeds[0]["runs"][k]["kept_equations"],
+                     "moving_over_floor": moving,
+                     "all_over_floor": everything, "worst_moving": float(np.max(moving)),
+                     "meets_target": bool(np.all(moving <= 1.10))})
+    return rows
+
+
+def markdown(result: dict[str, Any]) -> str:
+    """The benchmark page."""
+    m = result["machine"]
+    first = result["seeds"][0]
+    names = result["joint_names"]
+    lines = [
+        "# Real-data benchmark: identification from logs that look like a real robot's",
+        "",
+        f"Run {m['date_utc']} on {m['cpu']} ({m['cores']} cores, shared), "
+        f"{result['seconds']:.0f} s, seeds {', '.join(str(s['seed']) for s in result['seeds'])}"
+        f"{' (quick)' if result['quick'] else ''}. `python scripts/bench_real_data.py`.",
+        "",
+        "## Setting",
+        "",
+        f"- True robot: the HUBO arm URDF plus a {HAND_MASS} kg hand at the palm; friction per "
+        "joint `fv dq + fc sign(dq) + f0` (hard sign), harmonic-drive values "
+        f"(fv = 0.01 N, fc = 0.008 N for gear ratio N) and an offset f0 = +-{OFFSET_FRACTION} fc.",
+        f"- Logs: steps 1/{RATE:.4g} Hz +- {JITTER * 1e3:.0f} ms (8-16 ms), {IDLE:g} s idle "
+        f"before and after, motor currents through drive gains ({TORQUE_CONSTANT} N m/A x gear "
+        f"ratio) with {CURRENT_NOISE * 100:g} % noise (of each joint's peak current), encoder "
+        f"noise {POSITION_NOISE:g} rad, measured velocities with {VELOCITY_NOISE:g} rad/s noise "
+        "(no accelerations: they come from the filtered measured velocities).",
+        "- Identify: one Fourier run (paper Table III trajectory, "
+        f"{2 if result['quick'] else 3} periods of 10 s), OLS, 5 Hz zero-phase filter with "
+        "parallel filtering. Validate: a point-to-point run through "
+        f"{4 if result['quick'] else 8} random poses with 1 s rests (half the velocity and "
+        "acceleration limits), predicted from the filtered states and compared with the raw "
+        "(resampled) torques.",
+        f"- Moving samples: |dq_j| > {MOVING_SPEED} rad/s on the joint "
+        f"(fraction of samples per joint: "
+        f"{', '.join(fmt(x) for x in first['moving_fraction'])}).",
+        "- Noise floor: RMS of measured minus the true robot's exact torque on the same "
+        "samples (the measurement noise; no model can do better on average).",
+        "",
+        "## Held-out error / noise floor on moving samples (mean over seeds; target <= 1.10)",
+        "",
+        "| model | " + " | ".join(names) + " | worst | all samples, worst | target |",
+        "|---|" + "---|" * (len(names) + 3),
+    ]
+    for row in result["table"]:
+        worst_all = fmt(float(np.max(row["all_over_floor"])))
+        lines.append(f"| {row['label']} | " + " | ".join(fmt(x) for x in row["moving_over_floor"])
+                     + f" | {fmt(row['worst_moving'])} | {worst_all}"
+                     f" | {'met' if row['meets_target'] else 'missed'} |")
+    for key, text in (("nominal_urdf", "nominal URDF, no friction"),
+                      ("zero_torque", "zero torque"),
+                      ("true_model_on_estimated_states", "true model on the estimated states")):
+        ratios = np.mean([np.asarray(s[key]["moving"]) / np.asarray(s["noise_floor"]["moving"])
+                          for s in result["seeds"]], axis=0)
+        everything = np.mean([np.asarray(s[key]["all"]) / np.asarray(s["noise_floor"]["all"])
+                              for s in result["seeds"]], axis=0)
+        lines.append(f"| *{text}* | " + " | ".join(fmt(x) for x in ratios)
+                     + f" | {fmt(float(np.max(ratios)))} | {fmt(float(np.max(everything)))} | |")
+    lines += [
+        "",
+        "## Absolute numbers (first seed, N m)",
+        "",
+        "| | " + " | ".join(names) + " |",
+        "|---|" + "---|" * len(names),
+        "| noise floor, moving | " + " | ".join(fmt(x) for x in first["noise_floor"]["moving"])
+        + " |",
+        "| noise floor, all | " + " | ".join(fmt(x) for x in first["noise_floor"]["all"]) + " |",
+        "| torque RMS, moving | " + " | ".join(fmt(x) for x in first["torque_rms"]["moving"])
+        + " |",
+    ]
+    default = next(r for r in first["runs"] if r["label"] == DEFAULT_LABEL)
+    lines += [
+        "| default model, RMS moving | " + " | ".join(fmt(x) for x in default["rms"]["moving"])
+        + " |",
+        "| default model, RMS / torque RMS, moving | " + " | ".join(
+            fmt(a / b) for a, b in zip(default["rms"]["moving"], first["torque_rms"]["moving"],
+                                       strict=True)) + " |",
+        "| default model, RMS all | " + " | ".join(fmt(x) for x in default["rms"]["all"]) + " |",
+        "",
+        f"Velocity noise estimated from the log (sigma_v, rad/s, per joint): "
+        f"{', '.join(fmt(x) for x in first['velocity_noise_estimate'])}; the default Coulomb "
+        f"speed is 3 sigma_v = {fmt(default['coulomb_speed'])} rad/s.",
+        "",
+        "Friction found by the default model (first seed) against the truth:",
+        "",
+        "| joint | fv true | fv found | fc true | fc found | f0 true | f0 found |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    truth = first["true_friction"]
+    found = default["friction_found"]
+    for j, name in enumerate(names):
+        lines.append(f"| {name} | {fmt(truth['fv'][j])} | {fmt(found.get(f'fv_{j + 1}'))} | "
+                     f"{fmt(truth['fc'][j])} | {fmt(found.get(f'fc_{j + 1}'))} | "
+                     f"{fmt(truth['f0'][j])} | {fmt(found.get(f'f0_{j + 1}'))} |")
+    lines += ["", result["verdict"], ""]
+    return "\n".join(lines)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=int, default=3, help="number of seeds (runs)")
+    parser.add_argument("--quick", action="store_true", help="shorter runs, one seed")
+    add_output_options(parser)
+    args = parser.parse_args()
+    say = progress(args)
+    started = time.perf_counter()
+    robot = load_robot("hubo_arm")
+    seeds = []
+    with tempfile.TemporaryDirectory() as scratch:
+        for seed in range(1 if args.quick else args.seeds):
+            seeds.append(one_seed(robot, seed, Path(scratch), args.quick, say))
+    table = aggregate(seeds)
+    best = min(table, key=lambda row: row["worst_moving"])
+    default = next(r for r in table if r["label"] == DEFAULT_LABEL)
+    verdict = (f"Default ({DEFAULT_LABEL}): worst joint "
+               f"{default['worst_moving']:.3f} x the noise floor on moving samples: target "
+               f"{'met' if default['meets_target'] else 'missed'}. Best configuration: "
+               f"{best['label']} ({best['worst_moving']:.3f}).")
+    result = to_jsonable({"machine": machine_info(), "quick": args.quick,
+                          "joint_names": robot.joint_names, "seeds": seeds, "table": table,
+                          "verdict": verdict, "seconds": time.perf_counter() - started})
+    docs = ROOT / "docs" / "benchmarks"
+    atomic_write_json(docs / "real-data.json", result)
+    atomic_write_text(docs / "real-data.md", markdown(result))
+    report_results(args, result, [verdict, f"wrote {docs / 'real-data.md'}"])
+
+
+if __name__ == "__main__":
+    main()
