@@ -126,7 +126,7 @@ def one_seed(robot: Robot, seed: int, folder: Path, quick: bool, say) -> dict[st
                                     robot.tau_max, 3.0, robot.joint_names)
     check = point_to_point(robot.model, limits, 4 if quick else 8, np.random.default_rng(seed),
                            rest=1.0, speed=0.5)
-    periods = 2 if quick else 3
+    periods = 2 if quick else int(os.environ.get("BENCH_PERIODS", "3"))
     t_dense = np.linspace(0, excite.period, 2000)
     peak = np.abs(true_torque(true_model, excite, friction, t_dense + IDLE,
                               excite.period)).max(axis=0)

@@ -17,6 +17,7 @@ from identification.fourier import FourierTrajectory
 from identification.friction import (
     FRICTION_MODELS,
     default_coulomb_speed,
+    default_min_speed,
     friction_torque,
     masked_system,
     speed_mask,
@@ -303,6 +304,11 @@ def test_smooth_sign_and_speed_mask():
     assert np.allclose(friction_torque(dq, 2.0, 0.0, 0.5), 2 * dq + 0.5)
     keep = speed_mask(dq, 0.5)
     assert keep.tolist() == [[True, False], [False, True]]
+    slow_in_middle = np.array([[1.0], [1.0], [1.0], [0.0], [1.0], [1.0], [1.0], [1.0]])
+    assert speed_mask(slow_in_middle, 0.5, widen=2)[:, 0].tolist() == [
+        True, False, False, False, False, False, True, True]
+    assert default_min_speed(np.array([0.001, 0.004])) == pytest.approx(0.02)
+    assert default_min_speed(0.0) == pytest.approx(0.01)
     w = np.arange(8.0).reshape(4, 2) + 1
     wm, taum = masked_system(w, np.ones(4), keep)
     assert np.array_equal(wm[[1, 2]], np.zeros((2, 2))) and taum.tolist() == [1, 0, 0, 1]
