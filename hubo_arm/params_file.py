@@ -47,7 +47,15 @@ class ParamsFile:
     def columns(self) -> ColumnSet:
         """Which friction and armature columns the estimate has."""
         names = set(self.column_names)
-        return ColumnSet(friction="fv_1" in names, armature="Ia_1" in names)
+        from identification.friction import model_from_terms
+
+        try:
+            model = model_from_terms("fv_1" in names, "fc_1" in names, "f0_1" in names)
+            speed = float(self.raw.get("coulomb_speed") or 0.0)
+            return ColumnSet(armature="Ia_1" in names, friction_model=model, coulomb_speed=speed)
+        except (TypeError, ValueError) as exc:
+            raise HuboArmError(f"{self.path}: friction columns or 'coulomb_speed' are not "
+                               f"valid ({exc})") from exc
 
     @property
     def n_standard(self) -> int:

@@ -51,7 +51,7 @@ class Estimate:
     def with_variance_scaled(self, factor: float) -> Estimate:
         """The same estimate with its covariance multiplied by ``factor`` (std by sqrt)."""
         std = self.base_std * np.sqrt(factor)
-        with np.errstate(divide="ignore", invalid="ignore"):
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             rel = np.where(self.base_values != 0.0, 100.0 * std / np.abs(self.base_values), np.inf)
         return Estimate(self.method, self.base_values, std, rel, self.residual_rms,
                         self.condition_number, self.covariance * factor,
@@ -139,7 +139,7 @@ def _finish(
     extras: dict[str, Any],
 ) -> Estimate:
     std = np.sqrt(np.clip(np.diag(covariance), 0.0, None))
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         rel = np.where(values != 0.0, 100.0 * std / np.abs(values), np.inf)
     residual = y - w @ values
     return Estimate(

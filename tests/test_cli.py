@@ -65,6 +65,16 @@ def test_help_defaults_equal_the_library_defaults():
     assert defaults.DEFAULT_MAX_CONDITION == DEFAULT_MAX_CONDITION
     assert defaults.DEFAULT_DURATION == DEFAULT_DURATION
     assert defaults.DEFAULT_RATE == DEFAULT_RATE
+    from hubo_arm.stages.identify import DEFAULT_FRICTION_MODEL
+    from identification.friction import FRICTION_MODELS
+    from identification.log_import import DEFAULT_GAP_FACTOR
+
+    assert defaults.FRICTION_MODELS == FRICTION_MODELS
+    assert defaults.DEFAULT_FRICTION_MODEL == DEFAULT_FRICTION_MODEL
+    assert defaults.DEFAULT_GAP_FACTOR == DEFAULT_GAP_FACTOR
+    from hubo_arm.stages.validate import DEFAULT_MOVING_SPEED
+
+    assert defaults.DEFAULT_MOVING_SPEED == DEFAULT_MOVING_SPEED
 
 
 def test_importing_hubo_arm_changes_no_environment():

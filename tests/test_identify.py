@@ -282,7 +282,8 @@ def hubo_files(hubo, tmp_path_factory):
 
 def test_params_file_follows_the_contract(hubo, hubo_files):
     out = hubo_files / "params.json"
-    summary = run_identify(hubo, hubo_files / "exact.csv", out, method="ols")
+    summary = run_identify(hubo, hubo_files / "exact.csv", out, method="ols",
+                           friction_model="none")
     params = json.loads(out.read_text())
     for key in ("robot", "joint_names", "method", "friction", "armature", "column_names",
                 "base_indices", "base_parameters", "standard_estimate", "classification",
@@ -325,7 +326,7 @@ def test_noisy_friction_identification_is_consistent(hubo, hubo_files, method, t
 
 def test_physical_method_reports_a_consistent_full_vector(hubo, hubo_files, tmp_path):
     out = tmp_path / "params.json"
-    run_identify(hubo, hubo_files / "exact.csv", out, method="physical")
+    run_identify(hubo, hubo_files / "exact.csv", out, method="physical", friction_model="none")
     params = json.loads(out.read_text())
     theta = np.array(params["standard_estimate"])
     assert params["method"] == "physical" and len(params["links"]) == hubo.nv
@@ -356,8 +357,8 @@ def test_failed_identification_leaves_the_old_output(hubo, hubo_files, tmp_path)
     bad = tmp_path / "bad.csv"
     text = (hubo_files / "exact.csv").read_text().splitlines()
     bad.write_text("\n".join(text[:4]) + "\n")
-    with pytest.raises(ValueError, match="fewer than the 38 parameters"):
-        run_identify(hubo, bad, out)
+    with pytest.raises(ValueError, match="too few for 38 base parameters"):
+        run_identify(hubo, bad, out, friction_model="none")
     assert out.read_text() == "old"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.csv", "params.json"]
 
@@ -365,7 +366,7 @@ def test_failed_identification_leaves_the_old_output(hubo, hubo_files, tmp_path)
 def test_cli_identify(hubo_files, tmp_path):
     out = tmp_path / "p.json"
     result = run_cli("identify", "--data", str(hubo_files / "exact.csv"), "--method", "ridge",
-                     "--epsilon", "1e-12", "--out", str(out), "--json")
+                     "--epsilon", "1e-12", "--friction-model", "none", "--out", str(out), "--json")
     assert result.returncode == 0, result.stderr
     summary = json.loads(result.stdout)
     assert summary["method"] == "ridge" and summary["n_base"] == 38
@@ -420,10 +421,10 @@ def poor_files(hubo, tmp_path_factory):
 def test_poorly_excited_data_are_refused_by_every_method(hubo, poor_files, method, tmp_path):
     out = tmp_path / "p.json"
     with pytest.raises(ValueError, match=r"rank deficient \(rank 6 of 38"):
-        run_identify(hubo, poor_files["still"], out, method=method)
+        run_identify(hubo, poor_files["still"], out, method=method, friction_model="none")
     too_high = r"ill-conditioned \(condition number 1\.\d+e\+07 > 1e\+04"
     with pytest.raises(ValueError, match=too_high):
-        run_identify(hubo, poor_files["small"], out, method=method)
+        run_identify(hubo, poor_files["small"], out, method=method, friction_model="none")
     assert not out.exists()
 
 
@@ -431,21 +432,21 @@ def test_max_cond_overrides_the_refusal(hubo, poor_files, tmp_path):
     """1 % of the motion: cond ~1e7, refused by default; accepted when asked (noise-free
     data still give the true base parameters); a robot at rest never."""
     out = tmp_path / "p.json"
-    refused = run_cli("identify", "--data", str(poor_files["small"]), "--method", "ridge",
-                      "--out", str(out), "--quiet")
+    refused = run_cli("identify", "--friction-model", "none", "--data", str(poor_files["small"]),
+                      "--method", "ridge", "--out", str(out), "--quiet")
     assert refused.returncode == 2 and refused.stderr.count("\n") == 1
     assert "condition number 1.14e+07 > 1e+04" in refused.stderr and "max_cond" in refused.stderr
     assert not out.exists()
-    done = run_cli("identify", "--data", str(poor_files["small"]), "--method", "ols",
-                   "--max-cond", "1e8", "--out", str(out), "--json")
+    done = run_cli("identify", "--friction-model", "none", "--data", str(poor_files["small"]),
+                   "--method", "ols", "--max-cond", "1e8", "--out", str(out), "--json")
     assert done.returncode == 0, done.stderr
     params = json.loads(out.read_text())
     assert params["max_condition_number"] == 1e8 and params["condition_number"] > 1e7
     values = np.array([p["value"] for p in params["base_parameters"]])
     truth = np.array([p["true_value"] for p in params["base_parameters"]])
     np.testing.assert_allclose(values, truth, rtol=1e-4, atol=1e-6)
-    still = run_cli("identify", "--data", str(poor_files["still"]), "--method", "svd",
-                    "--max-cond", "inf", "--out", str(out.with_name("s.json")))
+    still = run_cli("identify", "--friction-model", "none", "--data", str(poor_files["still"]),
+                    "--method", "svd", "--max-cond", "inf", "--out", str(out.with_name("s.json")))
     assert still.returncode == 2 and "rank deficient" in still.stderr
     bad = run_cli("identify", "--data", str(poor_files["small"]), "--max-cond", "0.5",
                   "--out", str(out.with_name("b.json")))
@@ -456,6 +457,7 @@ def test_svd_truncation_is_reported_and_warned(hubo, hubo_files, tmp_path):
     out = tmp_path / "p.json"
     warnings: list[str] = []
     summary = run_identify(hubo, hubo_files / "exact.csv", out, method="svd", rtol=0.5,
+                           friction_model="none",
                            warn=warnings.append)
     params = json.loads(out.read_text())
     estimator = params["estimator"]
@@ -469,7 +471,8 @@ def test_svd_truncation_is_reported_and_warned(hubo, hubo_files, tmp_path):
     assert summary["truncated_condition_number"] == pytest.approx(kept[0] / kept[-1])
     assert params["condition_number"] == pytest.approx(s[0] / s[-1])
     quiet: list[str] = []
-    run_identify(hubo, hubo_files / "exact.csv", out, method="svd", warn=quiet.append)
+    run_identify(hubo, hubo_files / "exact.csv", out, method="svd", warn=quiet.append,
+                 friction_model="none")
     assert quiet == []  # the default rtol keeps every singular value of good data
 
 

@@ -102,7 +102,7 @@ def test_bad_params_are_refused(hubo, panda, files, tmp_path):
         run_validate(hubo, bad, files / "other.csv")
     params["standard_estimate"] = [0.0] * 5
     bad.write_text(json.dumps(params))
-    with pytest.raises(ValueError, match="'standard_estimate' has 5 values for 60 columns"):
+    with pytest.raises(ValueError, match="'standard_estimate' has 5 values for 78 columns"):
         run_validate(hubo, bad, files / "other.csv")
 
 

@@ -13,6 +13,13 @@ DEFAULT_ITERATIONS = 150  # identification.excitation.default_iterations()
 DEFAULT_MAX_COND = 1e8
 # identification.data
 DEFAULT_CUTOFF = 5.0  # Hz
+# identification.friction and hubo_arm.stages.identify
+FRICTION_MODELS = ("none", "viscous", "coulomb", "viscous-coulomb", "viscous-coulomb-offset")
+DEFAULT_FRICTION_MODEL = "viscous-coulomb-offset"
+# hubo_arm.stages.validate
+DEFAULT_MOVING_SPEED = 0.05  # rad/s
+# identification.log_import
+DEFAULT_GAP_FACTOR = 5.0
 # identification.estimators
 DEFAULT_MAX_CONDITION = 1e4
 # hubo_arm.stages.control

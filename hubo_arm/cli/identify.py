@@ -5,26 +5,70 @@ from __future__ import annotations
 import argparse
 
 from hubo_arm.cli import common
-from hubo_arm.cli.defaults import DEFAULT_CUTOFF, DEFAULT_MAX_CONDITION
+from hubo_arm.cli.defaults import (
+    DEFAULT_CUTOFF,
+    DEFAULT_FRICTION_MODEL,
+    DEFAULT_GAP_FACTOR,
+    DEFAULT_MAX_CONDITION,
+    FRICTION_MODELS,
+)
+
+
+def add_data_options(parser: argparse.ArgumentParser) -> None:
+    """``--data`` (repeatable, with @T0:T1 windows), ``--rate``, ``--drive-gains``,
+    ``--torque-source``, ``--gap-factor``: shared by identify and validate."""
+    parser.add_argument("--data", required=True, action="append", metavar="FILE[@T0:T1]",
+                        help="robot log (.csv or .npz); repeat for several runs, each filtered "
+                        "on its own; @T0:T1 keeps only T0 <= t <= T1 s (either side may be "
+                        "omitted)")
+    parser.add_argument("--rate", type=float, default=None, metavar="HZ",
+                        help="resample the logs at this rate (default: 1 / the median time step)")
+    parser.add_argument("--drive-gains", default=None, metavar="G1,...,Gn",
+                        help="N m per A on the joint side (torque constant x gear ratio), one per "
+                        "joint or a JSON file {\"joint\": gain}: turns current_<joint> columns "
+                        "into torques")
+    parser.add_argument("--torque-source", default="auto", choices=("auto", "tau", "current"),
+                        help="with both tau_ and current_ columns: which to use (auto: tau_)")
+    parser.add_argument("--gap-factor", type=float, default=DEFAULT_GAP_FACTOR,
+                        help="a time step longer than this many median steps splits a log into "
+                        f"segments (default {DEFAULT_GAP_FACTOR:g})")
+
+
+def add_friction_options(parser: argparse.ArgumentParser) -> None:
+    """``--friction-model``, ``--friction`` (old), ``--coulomb-speed``, ``--min-speed``."""
+    parser.add_argument("--friction-model", default=None, choices=FRICTION_MODELS,
+                        help=f"friction per joint (default {DEFAULT_FRICTION_MODEL}: fv dq + fc "
+                        "tanh(dq / v_s) + f0)")
+    parser.add_argument("--friction", action="store_true",
+                        help="older flag: viscous and Coulomb friction (--friction-model "
+                        "viscous-coulomb)")
+    parser.add_argument("--coulomb-speed", type=float, default=None, metavar="V_S",
+                        help="rad/s of the smooth sign tanh(dq / v_s); 0: hard sign (default: 3 x "
+                        "the velocity noise measured in the data)")
+    parser.add_argument("--min-speed", type=float, default=None, metavar="V",
+                        help="drop a joint's equations where it moves slower than V rad/s (and "
+                        "one filter period around); 0 keeps all (default: 5 x the velocity "
+                        "noise, at least 0.01)")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``identify`` subcommand."""
     parser = subparsers.add_parser(
         "identify",
-        help="estimate the base inertial parameters (and friction) from a data file",
-        description="Read a data file (CSV or NPZ: t, q_<joint>, optional dq_/ddq_, tau_<joint>), "
-        "estimate missing velocities and accelerations (zero-phase low-pass then central "
-        "differences), build the observation matrix, compute the base parameters and estimate "
-        "them; write params.json.",
+        help="estimate the base inertial parameters and friction from robot logs",
+        description="Read one or more logs (CSV or NPZ: t, q_<joint>, optional dq_/ddq_, "
+        "tau_<joint> or current_<joint> with --drive-gains), resample jittery stamps onto a "
+        "uniform grid, split at gaps, estimate missing velocities and accelerations "
+        "(zero-phase low-pass then central differences), build the observation matrix with "
+        "the friction model, compute the base parameters and estimate them; write "
+        "params.json. See docs/guide/real-robot.md.",
     )
-    parser.add_argument("--data", required=True, help="experiment data file (.csv or .npz)")
+    add_data_options(parser)
     common.add_robot_option(parser)
     parser.add_argument("--method", default="ols",
                         choices=("ols", "wls", "ridge", "svd", "physical"),
                         help="estimator (default ols)")
-    parser.add_argument("--friction", action="store_true",
-                        help="identify viscous and Coulomb friction per joint (fv_j, fc_j)")
+    add_friction_options(parser)
     parser.add_argument("--armature", action="store_true",
                         help="identify rotor inertia per joint (Ia_j)")
     parser.add_argument("--epsilon", type=float, default=None,
@@ -70,6 +114,9 @@ def run(args: argparse.Namespace) -> int:
         if not args.prior_weight >= 0:
             raise HuboArmError(f"--prior-weight must be >= 0, got {args.prior_weight}")
         options["prior_weight"] = args.prior_weight
+    if args.friction and args.friction_model not in (None, "viscous-coulomb"):
+        raise HuboArmError(f"--friction means --friction-model viscous-coulomb; it contradicts "
+                           f"--friction-model {args.friction_model}")
     robot = common.load_robot_from_args(args)
     summary = run_identify(
         robot,
@@ -77,6 +124,13 @@ def run(args: argparse.Namespace) -> int:
         args.out,
         method=args.method,
         friction=args.friction,
+        friction_model=args.friction_model,
+        coulomb_speed=args.coulomb_speed,
+        min_speed=args.min_speed,
+        rate=args.rate,
+        drive_gains=args.drive_gains,
+        torque_source=args.torque_source,
+        gap_factor=args.gap_factor,
         armature=args.armature,
         cutoff=args.cutoff,
         decimate=args.decimate,
@@ -92,6 +146,13 @@ def run(args: argparse.Namespace) -> int:
         print(f"wrote {summary['params']}: {summary['n_base']} base parameters by "
               f"{summary['method']} from {summary['n_samples']} samples, condition number "
               f"{summary['condition_number']:.4g}, residual RMS (N m) [{rms}]")
+        print(f"friction {summary['friction_model']}, Coulomb speed "
+              f"{summary['coulomb_speed']:.3g} rad/s, min speed {summary['min_speed']:.3g} rad/s; "
+              + "; ".join(f"{f['file']}: {f['rows']} samples" for f in summary["files"]))
+        if summary["poorly_identified"]:
+            print(f"{len(summary['poorly_identified'])} base parameters have a relative std above "
+                  f"20 %: {', '.join(summary['poorly_identified'][:8])}"
+                  + (" ..." if len(summary["poorly_identified"]) > 8 else ""))
         if summary.get("dropped"):
             print(f"svd kept rank {summary['rank']} of {summary['n_base']} (truncated condition "
                   f"number {summary['truncated_condition_number']:.4g})")

@@ -36,6 +36,21 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         "the URDF lacks), kg (0)")
     parser.add_argument("--with-derivatives", action="store_true",
                         help="also write the exact velocities and accelerations")
+    real = parser.add_argument_group("a log as a real robot records it")
+    real.add_argument("--jitter", type=float, default=0.0, metavar="S",
+                      help="random time-stamp error: each step is 1/rate +- up to S s (0)")
+    real.add_argument("--drive-gains", default=None, metavar="G1,...,Gn",
+                      help="write motor currents current_<joint> = tau / gain (A) instead of "
+                      "tau_ columns; gains in N m per A (joint side), or a JSON file "
+                      "{\"joint\": gain}")
+    real.add_argument("--friction-offset", default="0", metavar="F0",
+                      help="constant friction torque f0 per joint, N m: one value or "
+                      "F1,...,Fn (0)")
+    real.add_argument("--velocity-noise", type=float, default=None, metavar="RAD_S",
+                      help="write measured velocities dq_<joint> with this noise (rad/s, "
+                      "1 sigma) and no accelerations")
+    real.add_argument("--idle", type=float, default=0.0, metavar="S",
+                      help="rest S seconds before and after the motion (0)")
     common.add_seed_option(parser)
     parser.add_argument("--out", required=True, help="output data file (.csv or .npz)")
     common.add_output_options(parser)
@@ -59,6 +74,11 @@ def run(args: argparse.Namespace) -> int:
         armature=args.armature,
         hand_mass=args.hand_mass,
         with_derivatives=args.with_derivatives,
+        jitter=args.jitter,
+        drive_gains=args.drive_gains,
+        friction_offset=args.friction_offset,
+        velocity_noise=args.velocity_noise,
+        idle=args.idle,
         seed=args.seed,
         progress=common.Progress(args),
     )

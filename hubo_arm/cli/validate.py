@@ -6,6 +6,8 @@ import argparse
 from pathlib import Path
 
 from hubo_arm.cli import common
+from hubo_arm.cli.defaults import DEFAULT_MOVING_SPEED
+from hubo_arm.cli.identify import add_data_options
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -19,7 +21,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "|measured torque|); PNG plots of measured vs estimated torque and of the error.",
     )
     parser.add_argument("--params", required=True, help="parameters file (params.json)")
-    parser.add_argument("--data", required=True, help="data file to validate on (.csv or .npz)")
+    add_data_options(parser)
+    parser.add_argument("--moving-speed", type=float, default=DEFAULT_MOVING_SPEED, metavar="V",
+                        help="the 'moving' metrics keep the samples where a joint moves faster "
+                        f"than V rad/s (default {DEFAULT_MOVING_SPEED:g})")
     common.add_robot_option(parser)
     parser.set_defaults(robot=None)
     parser.add_argument("--out", default=None, help="report file (report.json); default: none")
@@ -41,17 +46,25 @@ def run(args: argparse.Namespace) -> int:
         anchor = Path(args.out) if args.out else Path(args.params)
         plot_dir = anchor.parent / "validation_plots"
     report = run_validate(robot, args.params, args.data, out_path=args.out, plot_dir=plot_dir,
-                          progress=common.Progress(args))
+                          progress=common.Progress(args), rate=args.rate,
+                          drive_gains=args.drive_gains, torque_source=args.torque_source,
+                          gap_factor=args.gap_factor, moving_speed=args.moving_speed)
     if args.json:
         common.print_json(report)
     elif not args.quiet:
         print(f"{'joint':>14} {'RMS (N m)':>11} {'max (N m)':>11} {'norm. RMS':>10} "
-              f"{'rel. err':>10}")
-        rows = list(report["joints"].items()) + [("all", report["overall"])]
-        for name, m in rows:
+              f"{'rel. err':>10} {'RMS moving':>11} {'norm. mov.':>10}")
+        moving = report["moving"]
+        rows = [(k, v, moving["joints"][k]) for k, v in report["joints"].items()]
+        rows.append(("all", report["overall"], moving["overall"]))
+        for name, m, mv in rows:
             nrms = "-" if m["normalised_rms"] is None else f"{m['normalised_rms']:.3g}"
             rel = "-" if m["relative_error"] is None else f"{m['relative_error']:.3g}"
+            mrms = "-" if mv is None else f"{mv['rms_error']:.4g}"
+            mnorm = "-" if mv is None or mv["normalised_rms"] is None else \
+                f"{mv['normalised_rms']:.3g}"
             print(f"{name:>14} {m['rms_error']:11.4g} {m['max_error']:11.4g} {nrms:>10} "
-                  f"{rel:>10}")
+                  f"{rel:>10} {mrms:>11} {mnorm:>10}")
+        print(f"moving: |dq| > {report['moving_speed']:g} rad/s")
         print(f"plots: {', '.join(report['plots'])}")
     return 0

@@ -1,9 +1,13 @@
-"""Stage ``identify``: base parameters of the robot from an experiment data file.
+"""Stage ``identify``: base parameters of the robot from one or more logs.
 
-Reads the data (validated against the robot's joints), estimates missing
-velocities and accelerations, builds the observation matrix over the standard
-parameters (plus friction / rotor inertia columns when asked), computes the base
-parameters, estimates them, and writes ``params.json`` (see the contracts:
+Reads every log (``file`` or ``file@T0:T1``, validated against the robot's joints;
+jittery stamps resampled, gaps split, currents turned into torques with the drive
+gains: ``identification.log_import``), estimates missing velocities and
+accelerations per segment, builds the observation matrix over the standard
+parameters plus the friction model's columns (default ``viscous-coulomb-offset``
+with a smooth sign; ``identification.friction``) and rotor inertia when asked,
+drops the equations of slow samples (``min_speed``), stacks the segments, computes
+the base parameters, estimates them, and writes ``params.json`` (see the contracts:
 ``robot``, ``joint_names``, ``method``, ``friction``, ``armature``,
 ``column_names``, ``base_indices``, ``base_parameters``, ``standard_estimate``,
 ``classification``, ``condition_number``, ``residual_rms``, ``n_samples``).
@@ -26,15 +30,9 @@ from hubo_arm.errors import HuboArmError
 from hubo_arm.robot import Robot, resolve_robot
 from hubo_arm.settings import with_changes
 from hubo_arm.stages.measure import load_truth, robot_source
-from identification.atomic import atomic_write_json
+from identification.atomic import OutputSet
 from identification.base_parameters import BaseParameters, compute_base_parameters
-from identification.data import (
-    DEFAULT_CUTOFF,
-    PreparedData,
-    prepare,
-    read_data,
-    regression_system,
-)
+from identification.data import DEFAULT_CUTOFF
 from identification.estimators import (
     DEFAULT_MAX_CONDITION,
     METHODS,
@@ -43,10 +41,37 @@ from identification.estimators import (
     estimate,
     ols,
 )
+from identification.friction import (
+    COULOMB_SPEED_NOISE_FACTOR,
+    MIN_SPEED_FLOOR,
+    MIN_SPEED_NOISE_FACTOR,
+    check_coulomb_speed,
+    check_friction_model,
+    check_min_speed,
+    default_coulomb_speed,
+    default_min_speed,
+)
 from identification.json_file import to_jsonable
+from identification.log_import import (
+    DEFAULT_GAP_FACTOR,
+    TORQUE_SOURCES,
+    DataSpec,
+    LogImport,
+    import_logs,
+    parse_data_spec,
+    parse_drive_gains,
+)
+from identification.provenance import check_outputs, inputs_record
 from identification.regressor import ColumnSet
+from identification.segments import (
+    PreparedSegments,
+    prepare_segments,
+    segments_velocity_noise,
+    stacked_system,
+)
 
 ALL_METHODS = (*METHODS, "physical")
+POORLY_IDENTIFIED_PERCENT = 20.0  # base parameters with a larger relative std are listed
 # Largest observation matrix built (rows x columns): 3e8 doubles are 2.4 GB.
 MAX_REGRESSOR_ENTRIES = 300_000_000
 
@@ -66,11 +91,10 @@ def true_full_vector(truth: dict[str, Any], robot: Robot, columns: ColumnSet) ->
     friction = truth.get("friction") or {}
     zero = [0.0] * robot.nv
     parts = [standard]
-    if columns.friction:
-        parts += [np.asarray(friction.get("fv", zero), float),
-                  np.asarray(friction.get("fc", zero), float)]
-    if columns.armature:
-        parts.append(np.asarray(friction.get("Ia", zero), float))
+    for enabled, key in ((columns.viscous, "fv"), (columns.coulomb, "fc"),
+                         (columns.offset, "f0"), (columns.armature, "Ia")):
+        if enabled:
+            parts.append(np.asarray(friction.get(key, zero), float))
     return np.concatenate(parts)
 
 
@@ -92,7 +116,7 @@ def _physical(
     theta = np.asarray(result.theta, dtype=float)
     values = np.asarray(result.base_values, dtype=float)
     residual = tau - w @ theta
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         rel = np.where(values != 0.0, 100.0 * first.base_std / np.abs(values), np.inf)
     est = Estimate(
         method="physical",
@@ -124,35 +148,59 @@ def _base_entries(
 
 
 def _regression_data(
-    robot: Robot, data_path: str | os.PathLike, base: BaseParameters, columns: ColumnSet,
-    cutoff: float, decimate: int | None, max_cond: float, say: Callable[[str], None],
-) -> tuple[PreparedData, np.ndarray, np.ndarray]:
-    """The prepared samples and the regression system ``(W, tau)`` of a data file, refused
+    robot: Robot, logs: LogImport, base: BaseParameters, columns: ColumnSet,
+    prepared: PreparedSegments, min_speed: float, max_cond: float, where: str,
+    say: Callable[[str], None],
+) -> tuple[np.ndarray, np.ndarray, list[slice]]:
+    """The stacked regression system ``(W, tau, rows)`` of the prepared segments, refused
     when too large or when its base regressor is rank deficient or ill-conditioned."""
-    data = read_data(data_path, robot.joint_names, n_parameters=base.n_base)
-    prepared = prepare(data, cutoff=cutoff, decimate=decimate)
-    say(f"identify: {prepared.n_samples} samples ({prepared.derivatives} derivatives)")
-    if prepared.n_samples * robot.nv < base.n_base:
-        raise HuboArmError(
-            f"{data_path}: {prepared.n_samples} samples left after filtering and decimation, "
-            f"too few for {base.n_base} base parameters"
-        )
-    rows = prepared.full_q.shape[0] if prepared.filtered else prepared.n_samples
+    n_samples = prepared.n_samples
+    say(f"identify: {n_samples} samples from {len(logs.files)} file(s), "
+        f"{len(prepared.prepared)} segment(s)")
+    if n_samples * robot.nv < base.n_base:
+        raise HuboArmError(f"{where}: {n_samples} samples left after filtering and decimation, "
+                           f"too few for {base.n_base} base parameters")
+    rows = sum(p.full_q.shape[0] if p.filtered else p.n_samples for p in prepared.prepared)
     n_columns = len(base.column_names)
     if rows * robot.nv * n_columns > MAX_REGRESSOR_ENTRIES:
         raise HuboArmError(
-            f"{data_path}: {rows} samples x {robot.nv} joints x {n_columns} columns make an "
-            f"observation matrix larger than {MAX_REGRESSOR_ENTRIES:.0e} values; use a shorter "
-            "data file"
+            f"{where}: {rows} samples x {robot.nv} joints x {n_columns} columns make an "
+            f"observation matrix larger than {MAX_REGRESSOR_ENTRIES:.0e} values; use shorter "
+            "data (a time window file@T0:T1) or a lower rate"
         )
-    w, tau = regression_system(robot.model, robot.data, prepared, columns)
+    w, tau, row_slices = stacked_system(robot.model, robot.data, prepared, columns, min_speed)
     try:
         check_conditioning(base.base_regressor(w), max_cond)
     except ValueError as exc:
         hint = "" if "rank deficient" in str(exc) else ", or accept it with a larger max_cond"
-        raise HuboArmError(f"{data_path}: {exc}; use a richer excitation trajectory{hint}") \
+        slow = "" if min_speed <= 0 else f" (or a lower min_speed than {min_speed:.3g} rad/s)"
+        raise HuboArmError(f"{where}: {exc}; use a richer excitation trajectory{slow}{hint}") \
             from exc
-    return prepared, w, tau
+    return w, tau, row_slices
+
+
+def _file_residuals(logs: LogImport, prepared: PreparedSegments, residual: np.ndarray,
+                    kept: np.ndarray, row_slices: list[slice], n_joints: int
+                    ) -> list[dict[str, Any]]:
+    """Per file: samples used, equations kept per joint and the residual RMS per joint."""
+    out = []
+    for index, summary in enumerate(logs.files):
+        mine = [k for k, seg in enumerate(prepared.indices) if logs.segment_files[seg] == index]
+        samples = int(sum(prepared.prepared[k].n_samples for k in mine))
+        if mine:
+            r = np.concatenate([residual[row_slices[k]] for k in mine]).reshape(-1, n_joints)
+            m = np.concatenate([kept[row_slices[k]] for k in mine]).reshape(-1, n_joints)
+            count = m.sum(axis=0)
+            rms = [float(np.sqrt(np.sum(r[m[:, j], j] ** 2) / count[j])) if count[j] else None
+                   for j in range(n_joints)]
+        else:
+            count, rms = np.zeros(n_joints, int), [None] * n_joints
+        out.append({"file": summary["file"], "window": summary["window"], "rows": samples,
+                    "equations_kept": [int(c) for c in count], "residual_rms": rms})
+    return out
+
+
+DEFAULT_FRICTION_MODEL = "viscous-coulomb-offset"
 
 
 @dataclass(frozen=True)
@@ -161,11 +209,21 @@ class IdentifySettings:
 
     ``method``: ols, wls, ridge (option ``epsilon``), svd (option ``rtol``) or physical
     (options passed to ``identification.physical.physical_estimate``), with
-    ``method_options``; ``friction`` and ``armature`` add those columns. ``cutoff`` (Hz)
-    and ``decimate`` apply when velocities and accelerations must be estimated. ``seed``
-    drives the random states of the base parameter computation. Data whose base regressor
-    is rank deficient or has a condition number above ``max_cond`` are refused (every
-    method; ``inf`` refuses only rank deficiency).
+    ``method_options``. ``friction_model``: none, viscous, coulomb, viscous-coulomb or
+    viscous-coulomb-offset (None: the default ``viscous-coulomb-offset``, or
+    ``viscous-coulomb`` when the older ``friction`` is True); ``armature`` adds rotor
+    inertia. ``coulomb_speed`` (rad/s): the v_s of ``tanh(dq / v_s)``, 0 the hard sign,
+    None 3 x the velocity noise measured in the data. ``min_speed`` (rad/s): equations of
+    a joint slower than this (and one cut-off period around) are dropped; None: 5 x the
+    velocity noise, at least 0.01, with a Coulomb term (else 0); 0: none. ``rate`` (Hz):
+    resampling rate (None: the median step). ``drive_gains`` (N m per A; list,
+    "G1,...,Gn" or a JSON file path) turn ``current_`` columns into torques;
+    ``torque_source``: auto (tau_ when present), tau or current. ``gap_factor``: a step
+    longer than that many median steps splits a file. ``cutoff`` (Hz) and ``decimate``
+    apply when derivatives are estimated.
+    ``seed`` drives the random states of the base parameter computation. Data whose base
+    regressor is rank deficient or has a condition number above ``max_cond`` are refused
+    (every method; ``inf`` refuses only rank deficiency).
     """
 
     method: str = "ols"
@@ -176,11 +234,71 @@ class IdentifySettings:
     decimate: int | None = None
     max_cond: float = DEFAULT_MAX_CONDITION
     method_options: dict[str, Any] = field(default_factory=dict)
+    friction_model: str | None = None
+    coulomb_speed: float | None = None  # rad/s
+    min_speed: float | None = None  # rad/s
+    rate: float | None = None  # Hz
+    drive_gains: Any = None  # N m per A
+    torque_source: str = "auto"
+    gap_factor: float = DEFAULT_GAP_FACTOR
+
+    def resolved_friction_model(self) -> str:
+        """The friction model used: the given one, else the default (see the class)."""
+        if self.friction_model is not None:
+            return self.friction_model
+        return "viscous-coulomb" if self.friction else DEFAULT_FRICTION_MODEL
+
+
+def check_log_settings(s: Any) -> None:
+    """One-line HuboArmError for a bad friction or log option (before any work)."""
+    try:
+        if getattr(s, "friction_model", None) is not None:
+            check_friction_model(s.friction_model)
+        if getattr(s, "coulomb_speed", None) is not None:
+            check_coulomb_speed(s.coulomb_speed)
+        if getattr(s, "min_speed", None) is not None:
+            check_min_speed(s.min_speed)
+    except ValueError as exc:
+        raise HuboArmError(str(exc)) from exc
+    if s.rate is not None and not (isinstance(s.rate, (int, float)) and math.isfinite(s.rate)
+                                   and s.rate > 0):
+        raise HuboArmError(f"resampling rate must be a positive number of Hz, got {s.rate}")
+    if s.torque_source not in TORQUE_SOURCES:
+        raise HuboArmError(f"unknown torque source '{s.torque_source}' "
+                           f"(choose from {', '.join(TORQUE_SOURCES)})")
+    if not (isinstance(s.gap_factor, (int, float)) and math.isfinite(s.gap_factor)
+            and s.gap_factor > 1):
+        raise HuboArmError(f"gap factor must be a number of median steps > 1, got {s.gap_factor}")
+
+
+def data_specs(data_path: Any) -> list[DataSpec]:
+    """One or more ``file`` / ``file@T0:T1`` as DataSpecs (HuboArmError on a bad window)."""
+    paths = [data_path] if isinstance(data_path, (str, os.PathLike, DataSpec)) else list(data_path)
+    if not paths:
+        raise HuboArmError("no data file given")
+    try:
+        return [parse_data_spec(p) for p in paths]
+    except ValueError as exc:
+        raise HuboArmError(str(exc)) from exc
+
+
+def import_data(robot: Robot, specs: list[DataSpec], s: Any, cutoff: float | None,
+                decimate: int | None) -> tuple[LogImport, PreparedSegments, np.ndarray]:
+    """Read, resample and prepare every log: the import, the prepared segments and the
+    per-joint velocity noise (rad/s)."""
+    try:
+        gains = parse_drive_gains(s.drive_gains, robot.joint_names)
+        logs = import_logs(specs, robot.joint_names, rate=s.rate, drive_gains=gains,
+                           torque_source=s.torque_source, gap_factor=s.gap_factor)
+        prepared = prepare_segments(logs.segments, cutoff=cutoff, decimate=decimate)
+    except ValueError as exc:
+        raise HuboArmError(str(exc)) from exc
+    return logs, prepared, segments_velocity_noise(logs.segments, prepared)
 
 
 def run_identify(
     robot: Robot | str,
-    data_path: str | os.PathLike,
+    data_path: str | os.PathLike | list,
     out_path: str | os.PathLike,
     settings: IdentifySettings | None = None,
     *,
@@ -188,7 +306,8 @@ def run_identify(
     warn: Callable[[str], None] | None = None,
     **changes: Any,
 ) -> dict[str, Any]:
-    """Identify the base parameters from ``data_path`` and write ``out_path`` (params.json).
+    """Identify the base parameters from ``data_path`` (one log or a list; each
+    ``file`` or ``file@T0:T1``) and write ``out_path`` (params.json).
 
     ``settings`` (default ``IdentifySettings()``) with ``changes`` to its fields applied;
     a change that is not a field (``epsilon``, ``rtol``, ``prior_weight``, ...) is a method
@@ -199,7 +318,7 @@ def run_identify(
     fields = {f.name for f in dataclasses.fields(IdentifySettings)}
     options = {k: changes.pop(k) for k in list(changes) if k not in fields}
     s = with_changes(IdentifySettings, settings, changes)
-    method, friction, armature, cutoff = s.method, s.friction, s.armature, s.cutoff
+    method, armature, cutoff = s.method, s.armature, s.cutoff
     seed, decimate, max_cond = s.seed, s.decimate, s.max_cond
     method_options = {**s.method_options, **options}
     warn = warn or (lambda msg: print(f"hubo-arm: warning: {msg}", file=sys.stderr, flush=True))
@@ -207,14 +326,34 @@ def run_identify(
         raise HuboArmError(f"unknown method '{method}' (known: {', '.join(ALL_METHODS)})")
     if not (isinstance(max_cond, (int, float)) and max_cond >= 1):
         raise HuboArmError(f"maximum condition number (max_cond) must be >= 1, got {max_cond}")
+    check_log_settings(s)
+    friction_model = s.resolved_friction_model()
+    specs = data_specs(data_path)
+    try:
+        check_outputs({out_path: (".json",)}, [spec.path for spec in specs])
+    except ValueError as exc:
+        raise HuboArmError(str(exc)) from exc
     robot = resolve_robot(robot)
-    columns = ColumnSet(friction=bool(friction), armature=bool(armature))
-    names = columns.names(robot.nv)
     started = time.perf_counter()
+    logs, prepared, velocity_noise = import_data(robot, specs, s, cutoff, decimate)
+    where = specs[0].text if len(specs) == 1 else f"{len(specs)} data files"
+    coulomb_speed = (default_coulomb_speed(velocity_noise) if s.coulomb_speed is None
+                     else float(s.coulomb_speed))
+    has_coulomb = ColumnSet(friction_model=friction_model).coulomb
+    if s.min_speed is not None:
+        min_speed = float(s.min_speed)
+    else:  # slow samples are dropped for the Coulomb term's sake (stiction, breakaway)
+        min_speed = default_min_speed(velocity_noise) if has_coulomb else 0.0
+    columns = ColumnSet(armature=bool(armature), friction_model=friction_model,
+                        coulomb_speed=coulomb_speed if has_coulomb else 0.0)
+    names = columns.names(robot.nv)
     base = compute_base_parameters(robot.model, robot.q_lower, robot.q_upper, columns, seed=seed)
-    say(f"identify: {len(names)} parameters, {base.n_base} base parameters")
-    prepared, w, tau = _regression_data(robot, data_path, base, columns, cutoff, decimate,
-                                        max_cond, say)
+    say(f"identify: {len(names)} parameters, {base.n_base} base parameters, friction "
+        f"{friction_model}" + (f" (Coulomb speed {columns.coulomb_speed:.3g} rad/s)"
+                               if columns.coulomb else ""))
+    w, tau, row_slices = _regression_data(robot, logs, base, columns, prepared, min_speed,
+                                          max_cond, where, say)
+    kept = np.any(w != 0.0, axis=1)
     links: list[dict[str, Any]] | None = None
     try:
         if method == "physical":
@@ -223,57 +362,93 @@ def run_identify(
             est = estimate(method, base.base_regressor(w), tau, robot.nv, **method_options)
             theta = base.standard_from_base(est.base_values)
     except ValueError as exc:
-        raise HuboArmError(f"{data_path}: {exc}") from exc
-    if prepared.variance_inflation > 1.0:
-        est = est.with_variance_scaled(prepared.variance_inflation)
+        raise HuboArmError(f"{where}: {exc}") from exc
+    inflation = prepared.prepared[0].variance_inflation
+    n_kept, n_rows = int(kept.sum()), int(kept.shape[0])
+    if n_kept < n_rows and n_kept > base.n_base:  # zeroed rows counted as equations
+        inflation *= (n_rows - base.n_base) / (n_kept - base.n_base)
+    if inflation > 1.0:
+        est = est.with_variance_scaled(inflation)
     if est.extras.get("dropped"):
         warn(f"svd kept {est.extras['rank']} of {base.n_base} singular values (rtol "
              f"{est.extras['rtol']:.3g}): {est.extras['dropped']} directions of the base "
              "parameters are not identified (the minimum-norm estimate has no component along "
              f"them); truncated condition number {est.extras['truncated_condition_number']:.4g}")
+    residual = tau - w @ theta
+    files = _file_residuals(logs, prepared, residual, kept, row_slices, robot.nv)
+    kept_joint = kept.reshape(-1, robot.nv)
+    residual_rms = [float(np.sqrt(np.mean(residual.reshape(-1, robot.nv)[kept_joint[:, j], j]
+                                           ** 2))) if kept_joint[:, j].any() else None
+                    for j in range(robot.nv)]
     elapsed = time.perf_counter() - started
 
-    truth = load_truth(data_path)
+    truth = load_truth(specs[0].path) if len(specs) == 1 and specs[0].t_start is None \
+        and specs[0].t_end is None else None
     true_full = true_full_vector(truth, robot, columns) if truth else None
     true_base = base.project(true_full) if true_full is not None else None
     entries = _base_entries(base, est, true_base)
+    poorly = [e["name"] for e in entries if e["relative_std_percent"] is None
+              or e["relative_std_percent"] > POORLY_IDENTIFIED_PERCENT]
     options = to_jsonable(est.extras)
+    first = prepared.prepared[0]
     params: dict[str, Any] = {
         "robot": robot_source(robot),
         "joint_names": robot.joint_names,
         "method": method,
-        "friction": bool(friction),
+        "friction": columns.viscous or columns.coulomb or columns.offset,
+        "friction_model": friction_model,
+        "coulomb_speed": float(columns.coulomb_speed),
+        "coulomb_speed_source": ("given" if s.coulomb_speed is not None else
+                                 f"{COULOMB_SPEED_NOISE_FACTOR:g} x the velocity noise"),
+        "min_speed": float(min_speed),
+        "min_speed_source": ("given" if s.min_speed is not None else
+                             f"{MIN_SPEED_NOISE_FACTOR:g} x the velocity noise, at least "
+                             f"{MIN_SPEED_FLOOR:g} rad/s" if has_coulomb else
+                             "none without a Coulomb term"),
+        "velocity_noise": [float(v) for v in velocity_noise],
+        "equations_kept_fraction": float(kept.mean()),
         "armature": bool(armature),
         "column_names": names,
         "base_indices": [int(i) for i in base.base_indices],
         "base_parameters": entries,
+        "poorly_identified": poorly,
         "standard_estimate": [float(v) for v in theta],
         "classification": base.classification(),
         "condition_number": _finite_or_none(est.condition_number),
         "max_condition_number": _finite_or_none(max_cond),
-        "residual_rms": [float(v) for v in est.residual_rms],
+        "residual_rms": residual_rms,
         "n_samples": int(prepared.n_samples),
-        "data": str(data_path),
-        "derivatives": prepared.derivatives,
-        "cutoff": prepared.cutoff,
-        "decimate": int(prepared.decimate),
+        "data": specs[0].text if len(specs) == 1 else [spec.text for spec in specs],
+        "files": files,
+        "derivatives": first.derivatives,
+        "derivative_sources": first.sources,
+        "cutoff": first.cutoff,
+        "decimate": int(first.decimate),
+        "import": {"files": logs.files, "segments_dropped": prepared.dropped},
         "estimator": options,
         "seed": int(seed),
+        "inputs": inputs_record([spec.path for spec in specs]),
     }
     if links is not None:
         params["links"] = to_jsonable(links)
     if true_base is not None:
         error = est.base_values - true_base
         params["true_base_error_max"] = float(np.max(np.abs(error)))
-    atomic_write_json(out_path, params)
+    with OutputSet() as out:
+        out.json(out_path, params)
     say(f"identify: {method}, condition number {est.condition_number:.4g}, wrote {out_path}")
     summary = {
         "params": str(out_path),
         "method": method,
+        "friction_model": friction_model,
+        "coulomb_speed": float(columns.coulomb_speed),
+        "min_speed": float(min_speed),
         "n_base": base.n_base,
         "n_samples": int(prepared.n_samples),
+        "files": [{"file": f["file"], "rows": f["rows"]} for f in files],
         "condition_number": params["condition_number"],
         "residual_rms": params["residual_rms"],
+        "poorly_identified": poorly,
         "seconds": elapsed,
         **({k: options[k] for k in ("rank", "dropped", "truncated_condition_number")}
            if method == "svd" else {}),

@@ -4,7 +4,11 @@ Writes the data file (CSV or NPZ: ``t``, ``q_*``, ``tau_*``, and with
 ``with_derivatives`` the exact ``dq_*``, ``ddq_*``) and, beside it, the truth
 sidecar ``<data file name>.truth.json`` (true standard parameters, friction,
 noise levels, and the SHA-256 of the data file it belongs to) so that
-``identify`` can report true base parameter values.
+``identify`` can report true base parameter values. What a real log has can be
+simulated too (``identification.measurement.simulate_log``): jittery time stamps,
+motor currents through drive gains instead of torques, a friction offset, measured
+velocities with noise (``dq_`` without ``ddq_``) and idle time before and after the
+motion. Fourier and point-to-point trajectory files are both accepted.
 """
 
 from __future__ import annotations
@@ -23,10 +27,17 @@ from hubo_arm.robot import Robot, resolve_robot
 from hubo_arm.settings import with_changes
 from identification.atomic import atomic_write_json
 from identification.data import ExperimentData, write_data
-from identification.fourier import load_trajectory
-from identification.measurement import JointFriction, harmonic_drive_friction, simulate_measurement
+from identification.log_import import parse_drive_gains
+from identification.measurement import (
+    JointFriction,
+    harmonic_drive_friction,
+    simulate_log,
+    simulate_measurement,
+    write_columns,
+)
 from identification.parameters import standard_parameters
 from identification.provenance import file_sha256
+from identification.trajectory_file import load_any_trajectory
 
 # Largest simulated data set: samples x joints. 3e6 values is 5e5 HUBO samples (83 min at
 # 100 Hz), a CSV of ~200 MB; identify builds a 60-78 column regressor row per value, which
@@ -103,7 +114,14 @@ class MeasureSettings:
     ``friction`` adds the true viscous + Coulomb friction, ``armature`` the true rotor
     inertia; ``hand_mass`` (kg) a point mass at the tool frame that the nominal model lacks
     (the true robot then differs from its URDF, as a real one does); ``with_derivatives``
-    writes the exact velocities and accelerations too."""
+    writes the exact velocities and accelerations too.
+
+    Real-log options: ``jitter`` (s): each time step is ``1/rate`` plus uniform noise in
+    +-jitter; ``drive_gains`` (N m per A; list, "G1,...,Gn" or a JSON file) writes motor
+    currents ``current_*`` instead of ``tau_*``; ``friction_offset`` (N m, one value or
+    one per joint) a constant friction torque f0; ``velocity_noise`` (rad/s) writes
+    measured velocities ``dq_*`` with that noise (no accelerations); ``idle`` (s) of rest
+    before and after the motion."""
 
     rate: float = 100.0
     periods: int = 1
@@ -114,6 +132,55 @@ class MeasureSettings:
     seed: int = 0
     armature: bool = False
     hand_mass: float = 0.0
+    jitter: float = 0.0  # s
+    drive_gains: Any = None  # N m per A
+    friction_offset: Any = 0.0  # N m, scalar or per joint
+    velocity_noise: float | None = None  # rad/s
+    idle: float = 0.0  # s before and after
+
+    @property
+    def realistic(self) -> bool:
+        """True if any real-log option is set."""
+        return bool(self.jitter or self.drive_gains is not None or self.velocity_noise is not None
+                    or self.idle)
+
+
+def _offsets(value: Any, robot: Robot) -> np.ndarray | None:
+    """The friction offset per joint (N m), None when all zero."""
+    try:
+        if isinstance(value, str):
+            value = [float(v) for v in value.split(",") if v.strip()]
+        array = np.asarray(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError) as exc:
+        raise HuboArmError(f"friction offset must be numbers (N m), got {value!r}") from exc
+    if array.size == 1:
+        array = np.full(robot.nv, float(array[0]))
+    if array.shape != (robot.nv,) or not np.all(np.isfinite(array)):
+        raise HuboArmError(f"friction offset needs one value or {robot.nv} finite values (N m), "
+                           f"got {array.size}")
+    return array if np.any(array) else None
+
+
+def check_realistic(s: MeasureSettings, robot: Robot) -> tuple[np.ndarray | None,
+                                                                np.ndarray | None]:
+    """The drive gains and friction offsets; HuboArmError for a bad real-log option."""
+    for name, value in (("jitter", s.jitter), ("idle time", s.idle)):
+        if not (isinstance(value, (int, float)) and np.isfinite(value) and value >= 0):
+            raise HuboArmError(f"{name} must be >= 0 s, got {value}")
+    if s.jitter >= 1.0 / s.rate:
+        raise HuboArmError(f"jitter {s.jitter:g} s must be below the time step "
+                           f"{1.0 / s.rate:.6g} s")
+    if s.velocity_noise is not None and not (np.isfinite(s.velocity_noise)
+                                             and s.velocity_noise >= 0):
+        raise HuboArmError(f"velocity noise must be >= 0 rad/s, got {s.velocity_noise}")
+    if s.realistic and s.with_derivatives:
+        raise HuboArmError("with_derivatives writes exact derivatives at uniform steps; it does "
+                           "not combine with jitter, drive gains, velocity noise or idle time")
+    try:
+        gains = parse_drive_gains(s.drive_gains, robot.joint_names)
+    except ValueError as exc:
+        raise HuboArmError(str(exc)) from exc
+    return gains, _offsets(s.friction_offset, robot)
 
 
 def run_measure(
@@ -136,7 +203,11 @@ def run_measure(
     friction, armature, hand_mass = s.friction, s.armature, s.hand_mass
     say = progress or (lambda _msg: None)
     robot = resolve_robot(robot)
-    trajectory, file_dict = load_trajectory(trajectory_path)
+    gains, offsets = check_realistic(s, robot)
+    try:
+        trajectory, file_dict = load_any_trajectory(trajectory_path)
+    except ValueError as exc:
+        raise HuboArmError(str(exc)) from exc
     if trajectory.n_joints != robot.nv:
         raise HuboArmError(
             f"{trajectory_path}: trajectory has {trajectory.n_joints} joints, "
@@ -145,21 +216,32 @@ def run_measure(
     _joint_names_check(robot, file_dict.get("joint_names"), str(trajectory_path))
     check_size(robot, trajectory.period, rate, periods)
     joint_friction = true_friction(robot, friction, armature)
+    if offsets is not None:
+        base = joint_friction or JointFriction.zero(robot.nv)
+        joint_friction = JointFriction(base.viscous, base.coulomb, base.armature, offset=offsets)
     say(f"measure: {robot.name}, {periods} period(s) of {trajectory.period:.6g} s at {rate:g} Hz")
     true_model = robot.model_with_tool_mass(hand_mass) if hand_mass else robot.model
-    data: ExperimentData = simulate_measurement(
-        true_model,
-        trajectory,
-        robot.joint_names,
-        rate=rate,
-        periods=periods,
-        torque_noise=torque_noise,
-        position_noise=position_noise,
-        friction=joint_friction,
-        with_derivatives=with_derivatives,
-        rng=np.random.default_rng(seed),
-    )
-    out = write_data(out_path, data)
+    rng = np.random.default_rng(seed)
+    if s.realistic:
+        columns = simulate_log(true_model, trajectory, robot.joint_names, rate=rate,
+                               periods=periods, torque_noise=torque_noise,
+                               position_noise=position_noise, velocity_noise=s.velocity_noise,
+                               friction=joint_friction, jitter=s.jitter, idle_before=s.idle,
+                               idle_after=s.idle, drive_gains=gains, rng=rng)
+        out = write_columns(out_path, columns)
+        n_samples = len(columns["t"])
+        torques = (np.column_stack([columns[f"current_{j}"] for j in robot.joint_names])
+                   * gains if gains is not None else
+                   np.column_stack([columns[f"tau_{j}"] for j in robot.joint_names]))
+        duration = float(columns["t"][-1] - columns["t"][0])
+    else:
+        data: ExperimentData = simulate_measurement(
+            true_model, trajectory, robot.joint_names, rate=rate, periods=periods,
+            torque_noise=torque_noise, position_noise=position_noise, friction=joint_friction,
+            with_derivatives=with_derivatives, rng=rng)
+        out = write_data(out_path, data)
+        n_samples, torques = data.n_samples, data.tau
+        duration = float(n_samples / rate)
     friction_values = joint_friction or JointFriction.zero(robot.nv)
     truth = {
         "robot": robot_source(robot),
@@ -168,7 +250,11 @@ def run_measure(
         "standard_parameters": standard_parameters(true_model).tolist(),
         "hand_mass": float(hand_mass),
         "friction": friction_values.to_dict(),
-        "friction_enabled": bool(friction),
+        "friction_enabled": bool(friction) or offsets is not None,
+        "jitter": float(s.jitter),
+        "idle": float(s.idle),
+        "velocity_noise": s.velocity_noise,
+        "drive_gains": None if gains is None else gains.tolist(),
         "armature_enabled": bool(armature),
         "torque_noise": float(torque_noise),
         "position_noise": float(position_noise),
@@ -179,20 +265,20 @@ def run_measure(
         "data_sha256": file_sha256(out),
     }
     sidecar = atomic_write_json(truth_path(out), truth)
-    say(f"measure: wrote {out} ({data.n_samples} samples) and {sidecar}")
+    say(f"measure: wrote {out} ({n_samples} samples) and {sidecar}")
     return {
         "data": str(out),
         "truth": str(sidecar),
         "robot": robot.name,
         "joint_names": robot.joint_names,
-        "n_samples": data.n_samples,
-        "duration": float(data.n_samples / rate),
+        "n_samples": int(n_samples),
+        "duration": duration,
         "rate": float(rate),
         "periods": int(periods),
         "with_derivatives": bool(with_derivatives),
         "torque_noise": float(torque_noise),
         "position_noise": float(position_noise),
         "hand_mass": float(hand_mass),
-        "friction": friction_values.to_dict() if (friction or armature) else None,
-        "torque_peak": np.max(np.abs(data.tau), axis=0).tolist(),
+        "friction": friction_values.to_dict() if joint_friction is not None else None,
+        "torque_peak": np.max(np.abs(torques), axis=0).tolist(),
     }

@@ -12,18 +12,29 @@ failure leaves no partial output.
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from hubo_arm.errors import HuboArmError
 from hubo_arm.params_file import read_params
 from hubo_arm.robot import Robot
-from identification.atomic import atomic_write_bytes, atomic_write_json
-from identification.data import DEFAULT_CUTOFF, prepare, read_data
+from hubo_arm.settings import with_changes
+from hubo_arm.stages.identify import check_log_settings, data_specs, import_data
+from identification.atomic import OutputSet
+from identification.data import DEFAULT_CUTOFF
+from identification.json_file import to_jsonable
+from identification.log_import import DEFAULT_GAP_FACTOR
+from identification.provenance import check_outputs, inputs_record
 from identification.regressor import observation_matrix
 from identification.validation import torque_metrics
+
+DEFAULT_MOVING_SPEED = 0.05  # rad/s: a joint "moves" above this speed (about 3 deg/s)
 
 
 def check_output_path(path: str | os.PathLike) -> Path:
@@ -54,18 +65,59 @@ def _write_all(files: list[tuple[Path, Callable[[Path], Any]]]) -> None:
         raise
 
 
+@dataclass(frozen=True)
+class ValidateSettings:
+    """How the validation logs are read (as in ``IdentifySettings``): ``rate`` (Hz,
+    resampling; None: the median step), ``drive_gains`` (N m per A) for ``current_``
+    columns, ``torque_source``, ``gap_factor``; ``moving_speed`` (rad/s): a joint moves
+    where its estimated speed exceeds this (the "moving" metrics)."""
+
+    rate: float | None = None
+    drive_gains: Any = None
+    torque_source: str = "auto"
+    gap_factor: float = DEFAULT_GAP_FACTOR
+    moving_speed: float = DEFAULT_MOVING_SPEED
+
+
+def moving_metrics(predicted: np.ndarray, measured: np.ndarray, moving: np.ndarray,
+                   joint_names: list[str]) -> dict[str, Any]:
+    """``torque_metrics`` per joint over the samples where that joint moves (``moving``
+    (n, nv) boolean), with the sample count; joints that never move get None."""
+    joints: dict[str, Any] = {}
+    for j, name in enumerate(joint_names):
+        mask = moving[:, j]
+        if not mask.any():
+            joints[name] = None
+            continue
+        m = torque_metrics(predicted[mask, j:j + 1], measured[mask, j:j + 1], [name])
+        joints[name] = {**m["joints"][name], "n_samples": int(mask.sum())}
+    pooled_p, pooled_m = predicted[moving], measured[moving]
+    overall = (torque_metrics(pooled_p[:, None], pooled_m[:, None], ["all"])["overall"]
+               if pooled_p.size else None)
+    return {"joints": joints, "overall": overall}
+
+
 def run_validate(
     robot: Robot | str | None,
     params_path: str | os.PathLike,
-    data_path: str | os.PathLike,
+    data_path: str | os.PathLike | list,
     out_path: str | os.PathLike | None = None,
     plot_dir: str | os.PathLike | None = None,
     progress: Callable[[str], None] | None = None,
+    settings: ValidateSettings | None = None,
+    **changes: Any,
 ) -> dict[str, Any]:
-    """Compare predicted and measured torque on ``data_path``; returns (and writes to
-    ``out_path``, if given) the report; PNG plots go to ``plot_dir`` (None: no plots).
-    ``robot`` None loads the robot named in the parameters file."""
+    """Compare predicted and measured torque on ``data_path`` (one log or a list, each
+    ``file`` or ``file@T0:T1``); returns (and writes to ``out_path``, if given) the
+    report; PNG plots go to ``plot_dir`` (None: no plots). ``robot`` None loads the robot
+    named in the parameters file. ``settings`` / ``changes``: ``ValidateSettings``."""
     say = progress or (lambda _msg: None)
+    s = with_changes(ValidateSettings, settings, changes)
+    check_log_settings(s)
+    if not (isinstance(s.moving_speed, (int, float)) and math.isfinite(s.moving_speed)
+            and s.moving_speed >= 0):
+        raise HuboArmError(f"moving speed must be >= 0 rad/s, got {s.moving_speed}")
+    specs = data_specs(data_path)
     params = read_params(params_path)
     robot = params.load_robot(robot)
     columns, theta = params.columns, params.standard_estimate
@@ -76,51 +128,90 @@ def run_validate(
         targets += [check_output_path(fit_path), check_output_path(error_path)]
     if len(set(targets)) < len(targets):
         raise HuboArmError(f"{out_path}: the report would overwrite a plot of {plot_dir}")
-    data = read_data(data_path, robot.joint_names)
+    inputs = [params_path, *[spec.path for spec in specs]]
+    try:
+        check_outputs({t: None for t in targets}, inputs)
+    except ValueError as exc:
+        raise HuboArmError(str(exc)) from exc
     cutoff = params.raw.get("cutoff") or DEFAULT_CUTOFF
     if isinstance(cutoff, bool) or not isinstance(cutoff, (int, float)):
         raise HuboArmError(f"{params_path}: 'cutoff' must be a number of Hz, got {cutoff!r}")
-    prepared = prepare(data, cutoff=cutoff, decimate=1)
-    w = observation_matrix(robot.model, robot.data, prepared.q, prepared.dq, prepared.ddq, columns)
-    predicted = (w @ theta).reshape(prepared.n_samples, robot.nv)
-    measured = prepared.tau_measured
+    logs, prepared, _ = import_data(robot, specs, s, cutoff, 1)
+    parts = []
+    for p in prepared.prepared:
+        w = observation_matrix(robot.model, robot.data, p.q, p.dq, p.ddq, columns)
+        parts.append((w @ theta).reshape(p.n_samples, robot.nv))
+    predicted = np.concatenate(parts)
+    measured = prepared.stacked("tau_measured")
+    dq = prepared.stacked("dq")
+    moving = np.abs(dq) > s.moving_speed
     metrics = torque_metrics(predicted, measured, robot.joint_names)
+    first = prepared.prepared[0]
+    files = []
+    start = 0
+    for index, summary in enumerate(logs.files):
+        mine = [k for k, seg in enumerate(prepared.indices) if logs.segment_files[seg] == index]
+        n = int(sum(prepared.prepared[k].n_samples for k in mine))
+        rows = slice(start, start + n)
+        start += n
+        entry: dict[str, Any] = {"file": summary["file"], "window": summary["window"], "rows": n}
+        if n:
+            entry["rms_error"] = np.sqrt(np.mean((predicted[rows] - measured[rows]) ** 2,
+                                                 axis=0)).tolist()
+        files.append(entry)
     report: dict[str, Any] = {
         "robot": params.robot,
         "joint_names": robot.joint_names,
         "params": str(params_path),
-        "data": str(data_path),
+        "data": specs[0].text if len(specs) == 1 else [spec.text for spec in specs],
         "method": params.method or None,
-        "n_samples": prepared.n_samples,
-        "derivatives": prepared.derivatives,
-        "cutoff": prepared.cutoff,
+        "friction_model": columns.model,
+        "coulomb_speed": columns.coulomb_speed,
+        "n_samples": int(predicted.shape[0]),
+        "derivatives": first.derivatives,
+        "derivative_sources": first.sources,
+        "cutoff": first.cutoff,
         "joints": metrics["joints"],
         "overall": metrics["overall"],
+        "moving_speed": float(s.moving_speed),
+        "moving": moving_metrics(predicted, measured, moving, robot.joint_names),
+        "files": files,
+        "import": {"files": logs.files, "segments_dropped": prepared.dropped},
+        "inputs": inputs_record(inputs),
     }
-    if prepared.derivatives == "estimated":
-        filtered = torque_metrics(predicted, prepared.tau, robot.joint_names)
+    if first.derivatives == "estimated":
+        filtered = torque_metrics(predicted, prepared.stacked("tau"), robot.joint_names)
         report["against_filtered_torque"] = filtered
-    files: list[tuple[Path, Callable[[Path], Any]]] = []
+    t_plot = []
+    offset = 0.0
+    for p in prepared.prepared:  # several segments one after the other on the time axis
+        t_plot.append(p.t - p.t[0] + offset)
+        offset = t_plot[-1][-1] + (p.t[1] - p.t[0] if p.n_samples > 1 else 0.0)
+    t_plot = np.concatenate(t_plot)
+    pngs: list[tuple[Path, bytes]] = []
     if plot_dir is not None:
         from hubo_arm.plots.identification import figure_png, torque_error_figure, torque_fit_figure
 
         # Rendered before any file is written: a plotting failure leaves nothing behind.
-        name = Path(data_path).name
-        fit_png = figure_png(torque_fit_figure(
-            prepared.t, measured, predicted, robot.joint_names,
-            title=f"Measured and estimated torque ({name})"))
-        error_png = figure_png(torque_error_figure(
-            prepared.t, predicted - measured, robot.joint_names,
-            title=f"Torque error, estimated - measured ({name})"))
-        files += [(fit_path, lambda p: atomic_write_bytes(p, fit_png)),
-                  (error_path, lambda p: atomic_write_bytes(p, error_png))]
+        name = ", ".join(spec.path.name for spec in specs)
+        pngs.append((fit_path, figure_png(torque_fit_figure(
+            t_plot, measured, predicted, robot.joint_names,
+            title=f"Measured and estimated torque ({name})"))))
+        pngs.append((error_path, figure_png(torque_error_figure(
+            t_plot, predicted - measured, robot.joint_names,
+            title=f"Torque error, estimated - measured ({name})"))))
         report["plots"] = [str(fit_path), str(error_path)]
     else:
         report["plots"] = []
-    if out_path is not None:
-        files.append((Path(out_path), lambda p: atomic_write_json(p, report)))
-    _write_all(files)
+    with OutputSet() as out:
+        for path, payload in pngs:
+            out.bytes(path, payload)
+        if out_path is not None:
+            out.json(out_path, to_jsonable(report))
     overall = metrics["overall"]
-    say(f"validate: {prepared.n_samples} samples, RMS error {overall['rms_error']:.4g} N m, "
-        f"max {overall['max_error']:.4g} N m" + (f", wrote {out_path}" if out_path else ""))
-    return report
+    moving_overall = report["moving"]["overall"]
+    say(f"validate: {predicted.shape[0]} samples, RMS error {overall['rms_error']:.4g} N m, "
+        f"max {overall['max_error']:.4g} N m"
+        + (f", moving samples {moving_overall['rms_error']:.4g} N m" if moving_overall else "")
+        + (f", wrote {out_path}" if out_path else ""))
+    return to_jsonable(report)
