@@ -37,6 +37,8 @@ from identification.atomic import atomic_write_json
 from identification.excitation import DEFAULT_ACCEL_LIMIT, ExcitationLimits
 from identification.random_trajectory import random_test_trajectory
 
+FRICTION_OFFSET = 0.25  # N m, the true robot's constant friction torque per joint
+
 
 @dataclass(frozen=True)
 class PipelineSettings:
@@ -66,12 +68,19 @@ class PipelineSettings:
         # below that, so the pipeline lets the swarm run 100 iterations (no target).
         excite = ExciteSettings(harmonics=5, period=10.0, particles=50, iterations=100,
                                 target_cond=None, criterion="cond")
+        # The true robot's joints have friction, as a real arm's do: harmonic-drive viscous
+        # fv = 0.01 N N m s/rad and Coulomb fc = 0.008 N N m (gear ratio N: 1.45 and 1.16 at
+        # 145:1, 1.0 and 0.8 at 100:1) and a constant offset f0 = FRICTION_OFFSET N m on every
+        # joint; identify finds them with its default friction model (viscous-coulomb-offset).
         measure = MeasureSettings(rate=100.0, periods=1, torque_noise=0.05,
-                                  position_noise=1e-4, with_derivatives=False, hand_mass=hand)
-        if noise_free:
-            measure = dataclasses.replace(measure, torque_noise=0.0, position_noise=0.0,
-                                          with_derivatives=True, hand_mass=0.0)
+                                  position_noise=1e-4, with_derivatives=False, hand_mass=hand,
+                                  friction=True, friction_offset=FRICTION_OFFSET)
         identify = IdentifySettings(method="ridge")  # the paper's estimator (eq. 26)
+        if noise_free:  # the paper's setting: no friction, exact torques and derivatives
+            measure = dataclasses.replace(measure, torque_noise=0.0, position_noise=0.0,
+                                          with_derivatives=True, hand_mass=0.0, friction=False,
+                                          friction_offset=0.0)
+            identify = dataclasses.replace(identify, friction_model="none")
         # 20 s of control per start: the paper's Lambda = 0.1 decays in 10 s.
         control = ControlSettings(duration=20.0)
         if quick:

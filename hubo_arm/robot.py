@@ -10,7 +10,9 @@ from __future__ import annotations
 
 import importlib.metadata
 import math
+import os
 import re
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -184,6 +186,51 @@ def _resolve(name_or_path: str | Path) -> tuple[str, Path, str | None, list[str]
     raise HuboArmError(f"unknown robot '{text}' (known: {known_names}; or give a URDF path)")
 
 
+def _mesh_file(filename: str, urdf_path: Path, package_dirs: list[str]) -> Path | None:
+    """Where a URDF mesh reference points to, if that file exists."""
+    if filename.startswith("package://"):
+        rest = filename[len("package://"):]
+        roots = [Path(d) for d in package_dirs]
+        roots += [Path(d) for d in os.environ.get("ROS_PACKAGE_PATH", "").split(os.pathsep) if d]
+        for root in roots:
+            for candidate in (root / rest, root.parent / rest):
+                if candidate.is_file():
+                    return candidate
+            package, _, inside = rest.partition("/")
+            if (root / inside).is_file() and root.name == package:
+                return root / inside
+        return None
+    path = Path(filename[len("file://"):] if filename.startswith("file://") else filename)
+    if not path.is_absolute():
+        path = urdf_path.parent / path
+    return path if path.is_file() else None
+
+
+def without_missing_meshes(text: str, urdf_path: Path, package_dirs: list[str]
+                           ) -> tuple[str, list[str], int]:
+    """The URDF text without the ``<visual>``/``<collision>`` elements whose mesh file
+    cannot be found, the missing mesh names and the number of mesh references. Identification
+    needs no geometry: a URDF whose mesh package is not installed still loads."""
+    try:
+        root = etree.fromstring(text.encode("utf-8"))
+    except etree.XMLSyntaxError:
+        return text, [], 0
+    meshes = root.findall(".//mesh")
+    missing = []
+    for mesh in meshes:
+        filename = mesh.get("filename", "")
+        if _mesh_file(filename, urdf_path, package_dirs) is None:
+            missing.append(filename)
+            owner = mesh.getparent()
+            while owner is not None and owner.tag not in ("visual", "collision"):
+                owner = owner.getparent()
+            if owner is not None and owner.getparent() is not None:
+                owner.getparent().remove(owner)
+    if not missing:
+        return text, [], len(meshes)
+    return etree.tostring(root, encoding="unicode"), missing, len(meshes)
+
+
 def _limits_or(values: np.ndarray, default: float) -> tuple[np.ndarray, np.ndarray]:
     """Missing (zero or non-finite) URDF limits replaced by ``default``, and which were."""
     values = np.array(values, dtype=float)
@@ -201,13 +248,18 @@ def load_robot(name_or_path: str | Path = "hubo_arm", joints: list[str] | None =
     """
     name, urdf_path, tool_frame, package_dirs = _resolve(name_or_path)
     text = _urdf_text(urdf_path)
+    geometry_text, missing, total = without_missing_meshes(text, urdf_path, package_dirs)
+    if missing:
+        print(f"hubo-arm: warning: {urdf_path}: {len(missing)} of {total} meshes not found "
+              f"(first: {missing[0]}); those links have no geometry (kinematics and dynamics "
+              "are complete)", file=sys.stderr, flush=True)
     try:
         model = pin.buildModelFromXML(text)
         visual = pin.buildGeomFromUrdfString(
-            model, text, pin.GeometryType.VISUAL, package_dirs=package_dirs
+            model, geometry_text, pin.GeometryType.VISUAL, package_dirs=package_dirs
         )
         collision = pin.buildGeomFromUrdfString(
-            model, text, pin.GeometryType.COLLISION, package_dirs=package_dirs
+            model, geometry_text, pin.GeometryType.COLLISION, package_dirs=package_dirs
         )
     except (RuntimeError, ValueError) as exc:
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__

@@ -74,10 +74,11 @@ def check_trajectory(robot, t: np.ndarray, q: np.ndarray, where: str = "trajecto
 def trajectory_samples(path: str | os.PathLike, robot, rate: float = 2 * FPS) -> tuple[
     np.ndarray, np.ndarray
 ]:
-    """One period of the Fourier trajectory file ``path`` sampled at ``rate`` Hz: (t, q)."""
-    from identification.fourier import load_trajectory
+    """One period of the trajectory file ``path`` (Fourier or point-to-point) sampled at
+    ``rate`` Hz: (t, q)."""
+    from identification.trajectory_file import load_any_trajectory
 
-    trajectory, data = load_trajectory(path)
+    trajectory, data = load_any_trajectory(path)
     names = data.get("joint_names")
     if names is not None and list(names) != robot.joint_names:
         raise HuboArmError(

@@ -1,0 +1,47 @@
+"""``hubo-arm sample``: the trajectory as the robot's controller plays it."""
+
+from __future__ import annotations
+
+import argparse
+
+from hubo_arm.cli import common
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``sample`` subcommand."""
+    parser = subparsers.add_parser(
+        "sample",
+        help="write a trajectory at the controller's rate (CSV or a ROS JointTrajectory JSON)",
+        description="Evaluate a trajectory file (Fourier excitation or point-to-point) at the "
+        "controller's rate for K periods: CSV t, q_<joint>, dq_<joint>, ddq_<joint>, "
+        "tau_<joint> (nominal model torque), or with --format joint-trajectory a JSON (and "
+        "YAML) file shaped like trajectory_msgs/JointTrajectory. The first row is the rest pose "
+        "the robot must be in before it starts.",
+    )
+    parser.add_argument("--trajectory", required=True, help="trajectory file (traj.json)")
+    common.add_robot_option(parser)
+    parser.add_argument("--rate", type=float, default=500.0, metavar="HZ",
+                        help="controller rate, Hz (500)")
+    parser.add_argument("--periods", type=int, default=1, metavar="K",
+                        help="trajectory periods (1)")
+    parser.add_argument("--format", default="csv", choices=("csv", "joint-trajectory"),
+                        help="csv (default) or joint-trajectory (JSON)")
+    parser.add_argument("--out", required=True, help="output file (.csv, or .json)")
+    common.add_output_options(parser)
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Sample and write."""
+    from hubo_arm.stages.sample import run_sample
+
+    robot = common.load_robot_from_args(args)
+    summary = run_sample(robot, args.trajectory, args.out, rate=args.rate, periods=args.periods,
+                         format=args.format, progress=common.Progress(args))
+    if args.json:
+        common.print_json(summary)
+    elif not args.quiet:
+        print(f"wrote {summary['out']}: {summary['rows']} rows at {summary['rate']:g} Hz over "
+              f"{summary['duration']:.6g} s; start at rest at "
+              f"[{', '.join(f'{v:.4g}' for v in summary['rest_pose'])}] rad")
+    return 0

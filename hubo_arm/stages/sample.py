@@ -1,0 +1,91 @@
+"""Stage ``sample``: a trajectory as the robot's controller plays it.
+
+Evaluates a trajectory file (Fourier or point-to-point) at the controller's rate for
+K periods from t = 0 (the rest pose the robot must hold before it starts) and writes
+either a CSV (``t, q_<joint>, dq_<joint>, ddq_<joint>, tau_<joint>``, tau from the
+nominal model) or, with ``format="joint-trajectory"``, a JSON file shaped like ROS
+``trajectory_msgs/JointTrajectory`` (``identification.trajectory_sampling``).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from hubo_arm.errors import HuboArmError
+from hubo_arm.robot import Robot, resolve_robot
+from hubo_arm.settings import with_changes
+from identification.atomic import OutputSet
+from identification.json_file import to_jsonable
+from identification.provenance import check_outputs
+from identification.trajectory_file import load_any_trajectory
+from identification.trajectory_sampling import (
+    FORMATS,
+    joint_trajectory,
+    sample_trajectory,
+)
+
+MAX_ROWS = 2_000_000
+
+
+@dataclass(frozen=True)
+class SampleSettings:
+    """``rate`` (Hz) of the controller, ``periods`` K, ``format`` csv or joint-trajectory."""
+
+    rate: float = 500.0
+    periods: int = 1
+    format: str = "csv"
+
+
+def run_sample(
+    robot: Robot | str,
+    trajectory_path: str | os.PathLike,
+    out_path: str | os.PathLike,
+    settings: SampleSettings | None = None,
+    *,
+    progress: Callable[[str], None] | None = None,
+    **changes: Any,
+) -> dict[str, Any]:
+    """Sample the trajectory and write ``out_path``."""
+    say = progress or (lambda _msg: None)
+    s = with_changes(SampleSettings, settings, changes)
+    if s.format not in FORMATS:
+        raise HuboArmError(f"unknown format '{s.format}' (choose from {', '.join(FORMATS)})")
+    if not (isinstance(s.rate, (int, float)) and math.isfinite(s.rate) and s.rate > 0):
+        raise HuboArmError(f"controller rate must be a positive number of Hz, got {s.rate}")
+    if isinstance(s.periods, bool) or int(s.periods) != s.periods or s.periods < 1:
+        raise HuboArmError(f"number of periods must be a whole number >= 1, got {s.periods}")
+    suffixes = (".csv", ".npz") if s.format == "csv" else (".json", ".yaml", ".yml")
+    try:
+        check_outputs({out_path: suffixes}, [trajectory_path])
+        trajectory, data = load_any_trajectory(trajectory_path)
+    except ValueError as exc:
+        raise HuboArmError(str(exc)) from exc
+    robot = resolve_robot(robot)
+    if trajectory.n_joints != robot.nv:
+        raise HuboArmError(f"{trajectory_path}: trajectory has {trajectory.n_joints} joints, "
+                           f"robot {robot.name} has {robot.nv}")
+    names = data.get("joint_names")
+    if names is not None and list(names) != robot.joint_names:
+        raise HuboArmError(f"{trajectory_path}: trajectory joints {', '.join(names)} do not "
+                           f"match the robot ({', '.join(robot.joint_names)})")
+    rows = s.periods * trajectory.period * s.rate
+    if rows > MAX_ROWS:
+        raise HuboArmError(f"{s.periods} period(s) of {trajectory.period:.4g} s at {s.rate:g} Hz "
+                           f"are {rows:.3g} rows, more than {MAX_ROWS:.0e}")
+    samples = sample_trajectory(trajectory, float(s.rate), robot.joint_names, int(s.periods),
+                                model=robot.model)
+    with OutputSet() as out:
+        if s.format == "csv":
+            from identification.measurement import write_columns
+
+            out.write(out_path, lambda tmp: write_columns(tmp, samples.columns()))
+        else:
+            out.json(out_path, to_jsonable(joint_trajectory(samples)))
+    say(f"sample: {samples.t.shape[0]} rows at {s.rate:g} Hz, wrote {out_path}")
+    return {"out": str(out_path), "rows": int(samples.t.shape[0]), "rate": float(s.rate),
+            "duration": float(samples.t[-1]), "format": s.format,
+            "rest_pose": samples.q[0].tolist()}
