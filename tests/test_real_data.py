@@ -424,3 +424,139 @@ def test_simulated_log_has_idle_parts_jitter_and_offset(hubo, trajectory):
     data = hubo.model.createData()
     gravity = pin.rnea(hubo.model, data, q[0], zero, zero)
     assert np.allclose(tau[0], gravity + _friction(n).offset)  # at rest: gravity + offset
+
+
+# ---------------------------------------------------------------- robot, stages, CLI
+
+
+def test_urdf_without_its_meshes_loads(tmp_path, capsys):
+    from hubo_arm.robot import KNOWN_ROBOTS, example_robot_data_dir, load_robot
+
+    packaged = load_robot("ur5")
+    capsys.readouterr()
+    source = example_robot_data_dir() / KNOWN_ROBOTS["ur5"].urdf
+    copy = tmp_path / "ur5_alone.urdf"  # its package://ur_description meshes are not beside it
+    copy.write_text(source.read_text())
+    robot = load_robot(copy)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "meshes not found" in err[0] and "ur5_alone.urdf" in err[0]
+    assert robot.visual_model.ngeoms < packaged.visual_model.ngeoms
+    assert robot.joint_names == packaged.joint_names
+    q = np.random.default_rng(0).uniform(-1, 1, robot.nv)
+    assert np.allclose(pin.rnea(robot.model, robot.data, q, q, q),
+                       pin.rnea(packaged.model, packaged.data, q, q, q))
+    from tests.conftest import run_cli
+
+    info = run_cli("info", "--robot", str(copy))
+    assert info.returncode == 0, info.stderr
+    assert info.stderr.count("meshes not found") == 1
+
+
+@pytest.fixture(scope="module")
+def real_logs(hubo, trajectory, tmp_path_factory):
+    """A fit log split in two files (currents, jitter, measured velocities, idle) and a
+    point-to-point validation log; the true friction and the drive gains."""
+    folder = tmp_path_factory.mktemp("real")
+    n = hubo.nv
+    friction = JointFriction(np.full(n, 1.0), np.full(n, 0.8), np.zeros(n),
+                             offset=np.full(n, 0.25))
+    gains = np.linspace(14.5, 10.0, n)
+    common = dict(rate=1 / 0.012, torque_noise=0.02, position_noise=1e-4, velocity_noise=0.01,
+                  friction=friction, jitter=0.004, drive_gains=gains)
+    fit = simulate_log(hubo.model, trajectory, hubo.joint_names, periods=2, idle_before=1.0,
+                       idle_after=1.0, rng=np.random.default_rng(1), **common)
+    half = len(fit["t"]) // 2
+    write_columns(folder / "a.csv", {k: v[:half] for k, v in fit.items()})
+    write_columns(folder / "b.csv", {k: v[half:] for k, v in fit.items()})
+    limits = ExcitationLimits.build(n, hubo.q_exc_lower, hubo.q_exc_upper, hubo.v_max,
+                                    hubo.tau_max, 3.0)
+    motion = point_to_point(hubo.model, limits, 3, np.random.default_rng(2), rest=0.5)
+    check = simulate_log(hubo.model, motion, hubo.joint_names, rng=np.random.default_rng(3),
+                         **common)
+    write_columns(folder / "check.csv", check)
+    (folder / "gains.json").write_text(json.dumps(dict(zip(hubo.joint_names, gains.tolist(),
+                                                           strict=True))))
+    return folder, friction, half
+
+
+def test_cli_identify_and_validate_real_logs(hubo, real_logs):
+    from tests.conftest import run_cli
+
+    folder, friction, half = real_logs
+    out = folder / "params.json"
+    result = run_cli("identify", "--data", f"{folder / 'a.csv'}@0.5:", "--data",
+                     str(folder / "b.csv"), "--drive-gains", str(folder / "gains.json"),
+                     "--out", str(out), "--json")
+    assert result.returncode == 0, result.stderr
+    params = json.loads(out.read_text())
+    assert params["friction_model"] == "viscous-coulomb-offset"
+    assert params["coulomb_speed"] == pytest.approx(3 * max(params["velocity_noise"]))
+    assert [f["file"] for f in params["files"]] == [str(folder / "a.csv"), str(folder / "b.csv")]
+    assert all(f["rows"] > 100 for f in params["files"])
+    assert params["files"][0]["window"] == [0.5, None]
+    assert "measured velocities" in params["derivative_sources"]["ddq"]
+    values = {p["name"]: p["value"] for p in params["base_parameters"]}
+    for j in range(1, hubo.nv + 1):
+        assert values[f"fv_{j}"] == pytest.approx(friction.viscous[j - 1], abs=0.1)
+        assert values[f"fc_{j}"] == pytest.approx(friction.coulomb[j - 1], abs=0.1)
+        assert values[f"f0_{j}"] == pytest.approx(friction.offset[j - 1], abs=0.1)
+    report_path = folder / "report.json"
+    result = run_cli("validate", "--params", str(out), "--data", str(folder / "check.csv"),
+                     "--drive-gains", str(folder / "gains.json"), "--out", str(report_path),
+                     "--plots", str(folder / "plots"), "--quiet")
+    assert result.returncode == 0, result.stderr
+    report = json.loads(report_path.read_text())
+    moving = report["moving"]["joints"]
+    for name in hubo.joint_names:
+        assert moving[name]["n_samples"] > 50
+        assert moving[name]["rms_error"] < 0.05  # torque noise 0.02 N m
+        assert moving[name]["rms_error"] < report["joints"][name]["rms_error"]
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--drive-gains", "1,2"], "2 gains for 6 joints"),
+    (["--drive-gains", "1,1,1,1,1,-1"], "gain of joint 'LWP' must be positive"),
+    ([], "no drive gains: add --drive-gains"),
+    (["--friction-model", "stribeck"], "invalid choice: 'stribeck'"),
+    (["--window"], "outside the data"),
+])
+def test_cli_bad_real_log_input_gets_one_line(real_logs, args, message, capsys):
+    from hubo_arm.cli import main
+
+    folder, _, _ = real_logs
+    data = f"{folder / 'b.csv'}@1000:2000" if args == ["--window"] else str(folder / "b.csv")
+    if args == ["--window"]:
+        args = ["--drive-gains", str(folder / "gains.json")]
+    try:
+        code = main(["identify", "--data", data, *args, "--out", str(folder / "bad.json")])
+    except SystemExit as exc:  # argparse refuses a choice
+        code = exc.code
+    err = capsys.readouterr().err
+    assert code == 2
+    assert err.count("\n") == 1 and message in err, err
+    assert not (folder / "bad.json").exists()
+
+
+def test_cli_point_to_point_and_sample(tmp_path):
+    from tests.conftest import run_cli
+
+    motion = tmp_path / "p2p.json"
+    result = run_cli("point-to-point", "--points", "2", "--rest", "0.5", "--seed", "4",
+                     "--out", str(motion), "--json")
+    assert result.returncode == 0, result.stderr
+    summary = json.loads(result.stdout)
+    assert summary["feasible"] and json.loads(motion.read_text())["kind"] == "point-to-point"
+    csv = tmp_path / "p2p_200hz.csv"
+    assert run_cli("sample", "--trajectory", str(motion), "--rate", "200", "--out", str(csv),
+                   "--quiet").returncode == 0
+    table = np.loadtxt(csv, delimiter=",", skiprows=1)
+    loaded, _ = load_any_trajectory(motion)
+    assert np.allclose(table[:, 1:7], loaded.evaluate(table[:, 0])[0])
+    assert np.allclose(table[0, 7:19], 0.0)  # the first row is the rest pose
+    ros = tmp_path / "p2p.json.traj.json"
+    assert run_cli("sample", "--trajectory", str(motion), "--format", "joint-trajectory",
+                   "--rate", "50", "--out", str(ros), "--quiet").returncode == 0
+    points = json.loads(ros.read_text())["points"]
+    assert len(points) == int(np.floor(loaded.period * 50 + 1e-9)) + 1
+    bad = run_cli("sample", "--trajectory", str(motion), "--rate", "-1", "--out", str(csv))
+    assert bad.returncode == 2 and bad.stderr.count("\n") == 1
