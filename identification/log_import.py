@@ -13,7 +13,10 @@ number of them into uniformly sampled segments (``ExperimentData``) that
   ``gap_factor`` median steps is a gap: the file is split there into segments, which
   are never interpolated or filtered across. Each segment is resampled onto a
   uniform grid (cubic spline through the samples; the grid step is the median step,
-  or ``1 / rate``). The summary gives the original step statistics.
+  or ``1 / rate``; a rate below the log's is preceded by a low-pass at 0.4 x the new
+  rate, so noise does not fold into the band). The summary gives the original step
+  statistics. Positions that jump by more than pi between two samples (angles
+  wrapped to +-pi) are unwrapped.
 - **Currents.** ``tau_j = gain_j current_j`` with the drive gains (N m per A on the
   joint side: torque constant times gear ratio). ``tau_`` columns are preferred when
   both kinds are present unless ``torque_source="current"``.
@@ -41,6 +44,7 @@ from identification.json_file import read_json_object
 
 DEFAULT_GAP_FACTOR = 5.0  # a step longer than 5 median steps splits the file
 TORQUE_SOURCES = ("auto", "tau", "current")
+MIN_STEP, MAX_STEP = 1e-5, 1.0  # s: median time steps of a log in seconds (100 kHz to 1 Hz)
 _NUMBER = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
 _WINDOW = re.compile(rf"^\s*({_NUMBER})?\s*:\s*({_NUMBER})?\s*$")
 
@@ -410,18 +414,28 @@ def import_log(
         raise ValueError(f"{spec.text}: the window keeps {np.count_nonzero(inside)} samples: it "
                          f"is outside the data (t from {t_all[0]:.6g} to {t_all[1]:.6g} s)")
     t = t[inside]
-    signals = {"q": q[inside], "tau": tau[inside]}
+    q = q[inside]
+    wrapped = np.abs(np.diff(q, axis=0)) > math.pi  # a joint cannot move pi in one step
+    unwrapped = [joints[j] for j in np.flatnonzero(wrapped.any(axis=0))]
+    if unwrapped:
+        q = np.unwrap(q, axis=0)
+    signals = {"q": q, "tau": tau[inside]}
     if dq is not None:
         signals["dq"] = dq[inside]
     if ddq is not None:
         signals["ddq"] = ddq[inside]
     steps = np.diff(t)
     stats = StepStatistics.of(steps)
+    if not MIN_STEP <= stats.median <= MAX_STEP:
+        raise ValueError(f"{where}: the median time step is {stats.median:.6g} in column t: t "
+                         "must be in seconds (a log between 1 Hz and 100 kHz)")
     gap = gap_factor * stats.median
     pieces = split_at_gaps(t, gap)
     grid_rate = float(rate) if rate is not None else 1.0 / float(np.median(
         steps[steps <= gap]))
     origin = t[0]
+    original_rate = 1.0 / stats.median
+    anti_alias = rate is not None and rate < 0.8 * original_rate
     segments: list[ExperimentData] = []
     segment_info = []
     uniform_already = rate is None and stats.max - stats.min <= 1e-6 * stats.median
@@ -436,7 +450,12 @@ def import_log(
             grid = t_piece
         else:
             grid = uniform_grid(t_piece[0], t_piece[-1], grid_rate)
-        values = {k: resample(t_piece, v[piece], grid) for k, v in signals.items()}
+        raw = {k: v[piece] for k, v in signals.items()}
+        if anti_alias and t_piece.shape[0] > 30:  # no noise folded into the lower rate
+            from identification.data import lowpass
+
+            raw = {k: lowpass(v, original_rate, 0.4 * float(rate)) for k, v in raw.items()}
+        values = {k: resample(t_piece, v, grid) for k, v in raw.items()}
         source = where if len(pieces) == 1 else f"{where} (segment {number + 1})"
         segments.append(ExperimentData(
             t=grid + origin, q=values["q"], tau=values["tau"], joint_names=joints,
@@ -456,6 +475,8 @@ def import_log(
         "gap_threshold_s": float(gap),
         "gaps": gaps,
         "resampled": not uniform_already,
+        "anti_alias_cutoff_hz": 0.4 * float(rate) if anti_alias else None,
+        "unwrapped_joints": unwrapped,
         "rate_hz": float(grid_rate),
         "segments": segment_info,
         "torque_source": torque_from,

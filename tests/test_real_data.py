@@ -106,6 +106,20 @@ def test_log_with_jitter_gap_repeats_is_split_and_resampled(tmp_path):
     assert segments[0].t[-1] <= t[800] and segments[1].t[0] >= t[801]  # nothing across the gap
 
 
+def test_stamps_not_in_seconds_wrapped_angles_and_lower_rate(tmp_path):
+    t = np.arange(2000) * 0.001
+    angle = np.mod(3.0 * t + np.pi, 2 * np.pi) - np.pi  # wraps at +-pi
+    path = tmp_path / "wrap.csv"
+    write_columns(path, {"t": t, "q_a": angle, "tau_a": np.sin(2 * np.pi * t)})
+    segments, summary = import_log(path, rate=200.0)
+    assert summary["unwrapped_joints"] == ["a"]
+    assert np.max(np.abs(np.diff(segments[0].q[:, 0]))) < 0.1
+    assert summary["anti_alias_cutoff_hz"] == 80.0 and np.allclose(np.diff(segments[0].t), 0.005)
+    write_columns(tmp_path / "ms.csv", {"t": t * 1e6, "q_a": t, "tau_a": t})
+    with pytest.raises(ValueError, match="t must be in seconds"):
+        import_log(tmp_path / "ms.csv")
+
+
 def test_decreasing_stamp_names_the_line(tmp_path):
     path = tmp_path / "back.csv"
     path.write_text("t,q_a,tau_a\n0,0,0\n0.01,0,0\n0.005,0,0\n0.02,0,0\n")
