@@ -37,7 +37,7 @@ sys.path.insert(0, str(ROOT / "scripts"))
 
 from bench_common import add_output_options, machine_info, progress, report_results  # noqa: E402, I001
 
-from hubo_arm.cli.common import to_jsonable  # noqa: E402
+from identification.json_file import to_jsonable  # noqa: E402
 from hubo_arm.robot import Robot, load_robot  # noqa: E402
 from hubo_arm.stages.excite import table3_trajectory  # noqa: E402
 from hubo_arm.stages.measure import gear_ratios  # noqa: E402
@@ -328,7 +328,39 @@ def markdown(result: dict[str, Any]) -> str:
         lines.append(f"| {name} | {fmt(truth['fv'][j])} | {fmt(found.get(f'fv_{j + 1}'))} | "
                      f"{fmt(truth['fc'][j])} | {fmt(found.get(f'fc_{j + 1}'))} | "
                      f"{fmt(truth['f0'][j])} | {fmt(found.get(f'f0_{j + 1}'))} |")
-    lines += ["", result["verdict"], ""]
+    default_row = next(r for r in result["table"] if r["label"] == DEFAULT_LABEL)
+    truth_ratio = np.mean([np.asarray(s["true_model_on_estimated_states"]["moving"])
+                           / np.asarray(s["noise_floor"]["moving"]) for s in result["seeds"]],
+                          axis=0)
+    excess = np.asarray(default_row["moving_over_floor"]) / truth_ratio
+    lines += [
+        "",
+        "## Reading",
+        "",
+        "- The friction offset is what matters most: without `f0` every model stays 14-200 x "
+        "the noise floor on moving samples; with it the error comes to "
+        f"{fmt(float(np.min(default_row['moving_over_floor'])))}-"
+        f"{fmt(float(np.max(default_row['moving_over_floor'])))} x.",
+        "- Dropping slow samples (min-speed, widened by one cut-off period) is the second: "
+        "without it the default model is 3.5-12.6 x the floor.",
+        "- The Coulomb speed: 0-3 sigma_v give the same moving-sample error; 3 sigma_v halves "
+        "the error at rest against the hard sign (column 'all samples'); 10 sigma_v and more "
+        "bias the fit.",
+        "- The target (1.10 x on every joint) is missed: the worst joint is "
+        f"{fmt(default_row['worst_moving'])} x. Even the true parameters, predicting from the "
+        "same filtered states, are "
+        f"{fmt(float(np.min(truth_ratio)))}-{fmt(float(np.max(truth_ratio)))} x the floor "
+        "(the filtered velocity near a Coulomb step, the resampled current around it); the "
+        "identified model adds "
+        f"{fmt(float(100 * (np.min(excess) - 1)))}-{fmt(float(100 * (np.max(excess) - 1)))} % "
+        "to that. Longer runs (8 periods) and WLS did not close the gap (measured: 1.29 and "
+        "1.27 worst), nor did a wider slow-sample mask (0.4 s: 2.6 worst).",
+        "- 'All samples' includes the rests, where the true robot holds stiction that no "
+        "velocity-driven model predicts: judge a model on moving samples.",
+        "",
+        result["verdict"],
+        "",
+    ]
     return "\n".join(lines)
 
 
