@@ -186,6 +186,9 @@ def _resolve(name_or_path: str | Path) -> tuple[str, Path, str | None, list[str]
     raise HuboArmError(f"unknown robot '{text}' (known: {known_names}; or give a URDF path)")
 
 
+_WARNED_MESHES: set[str] = set()
+
+
 def _mesh_file(filename: str, urdf_path: Path, package_dirs: list[str]) -> Path | None:
     """Where a URDF mesh reference points to, if that file exists."""
     if filename.startswith("package://"):
@@ -249,7 +252,8 @@ def load_robot(name_or_path: str | Path = "hubo_arm", joints: list[str] | None =
     name, urdf_path, tool_frame, package_dirs = _resolve(name_or_path)
     text = _urdf_text(urdf_path)
     geometry_text, missing, total = without_missing_meshes(text, urdf_path, package_dirs)
-    if missing:
+    if missing and str(urdf_path) not in _WARNED_MESHES:  # once per file and process
+        _WARNED_MESHES.add(str(urdf_path))
         print(f"hubo-arm: warning: {urdf_path}: {len(missing)} of {total} meshes not found "
               f"(first: {missing[0]}); those links have no geometry (kinematics and dynamics "
               "are complete)", file=sys.stderr, flush=True)
