@@ -130,3 +130,12 @@ def segments_velocity_noise(segments: list[ExperimentData], prepared: PreparedSe
     if total is None:
         return np.zeros(segments[0].n_joints)
     return np.sqrt(total / weight)
+
+
+def motion_span(prepared: PreparedData, speed: float) -> tuple[float, float] | None:
+    """Times (s) of the first and last kept sample where some joint moves faster than
+    ``speed`` (rad/s); None if the robot never does (it rests the whole segment)."""
+    moving = np.flatnonzero(np.any(np.abs(prepared.dq) > speed, axis=1))
+    if not moving.size:
+        return None
+    return float(prepared.t[moving[0]]), float(prepared.t[moving[-1]])

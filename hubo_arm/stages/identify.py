@@ -65,6 +65,7 @@ from identification.provenance import check_outputs, inputs_record
 from identification.regressor import ColumnSet
 from identification.segments import (
     PreparedSegments,
+    motion_span,
     prepare_segments,
     segments_velocity_noise,
     stacked_system,
@@ -196,8 +197,28 @@ def _file_residuals(logs: LogImport, prepared: PreparedSegments, residual: np.nd
         else:
             count, rms = np.zeros(n_joints, int), [None] * n_joints
         out.append({"file": summary["file"], "window": summary["window"], "rows": samples,
-                    "equations_kept": [int(c) for c in count], "residual_rms": rms})
+                    "equations_kept": [int(c) for c in count], "residual_rms": rms,
+                    **idle_parts(prepared, mine)})
     return out
+
+
+IDLE_SPEED = 0.01  # rad/s: below this on every joint the robot is taken to rest
+IDLE_HINT = 1.0  # s: idle parts longer than this are pointed out
+
+
+def idle_parts(prepared: PreparedSegments, mine: list[int]) -> dict[str, Any]:
+    """Rest at the start and end of a file's kept samples (s), and the motion's span."""
+    spans = [motion_span(prepared.prepared[k], IDLE_SPEED) for k in mine]
+    spans = [s for s in spans if s is not None]
+    if not mine:
+        return {}
+    t_first = prepared.prepared[mine[0]].t[0]
+    t_last = prepared.prepared[mine[-1]].t[-1]
+    if not spans:
+        return {"motion": None, "idle_start_s": float(t_last - t_first), "idle_end_s": 0.0}
+    start, end = spans[0][0], spans[-1][1]
+    return {"motion": [start, end], "idle_start_s": float(start - t_first),
+            "idle_end_s": float(t_last - end)}
 
 
 DEFAULT_FRICTION_MODEL = "viscous-coulomb-offset"
@@ -381,6 +402,13 @@ def run_identify(
                                            ** 2))) if kept_joint[:, j].any() else None
                     for j in range(robot.nv)]
     elapsed = time.perf_counter() - started
+    for f in files:
+        if f.get("idle_start_s", 0) > IDLE_HINT or f.get("idle_end_s", 0) > IDLE_HINT:
+            motion = f.get("motion")
+            window = ("" if motion is None else
+                      f" (e.g. {f['file']}@{motion[0]:.4g}:{motion[1]:.4g})")
+            say(f"identify: {f['file']} rests {f['idle_start_s']:.3g} s at the start and "
+                f"{f['idle_end_s']:.3g} s at the end; a time window can cut them{window}")
 
     truth = load_truth(specs[0].path) if len(specs) == 1 and specs[0].t_start is None \
         and specs[0].t_end is None else None
