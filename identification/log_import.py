@@ -8,6 +8,8 @@ measured velocities ``dq_<joint>`` (rad/s) and accelerations ``ddq_<joint>``
 number of them into uniformly sampled segments (``ExperimentData``) that
 ``identification.data.prepare`` can filter and differentiate, and a summary:
 
+- **Missing values** (empty fields or NaN, as in a log merged from streams at different
+  rates): the rows without a value in every used column are dropped and counted.
 - **Time stamps.** Repeated stamps are dropped (the first sample kept) and counted;
   a decreasing stamp is an error naming the line. A step longer than
   ``gap_factor`` median steps is a gap: the file is split there into segments, which
@@ -209,13 +211,18 @@ def read_table(path: str | os.PathLike) -> tuple[dict[str, np.ndarray], np.ndarr
     body = lines[1:]
     if not body:
         raise ValueError(f"{path}: no data rows")
+    text_rows = [line for _, line in body]
+    if any(sep + sep in line or line.rstrip().endswith(sep) or line.lstrip().startswith(sep)
+           for line in text_rows):  # empty fields (a log merged from several streams): NaN
+        text_rows = [sep.join(f if f.strip() else "nan" for f in line.split(sep))
+                     for line in text_rows]
     try:
-        table = np.loadtxt(io.StringIO("\n".join(line for _, line in body)), delimiter=sep,
+        table = np.loadtxt(io.StringIO("\n".join(text_rows)), delimiter=sep,
                            ndmin=2, dtype=float, comments=None)
         if table.shape[1] != len(names):
             raise ValueError
     except ValueError as exc:
-        for line_no, line in body:
+        for (line_no, _), line in zip(body, text_rows, strict=True):
             fields = line.split(sep)
             if len(fields) != len(names):
                 raise ValueError(f"{path}: line {line_no} has {len(fields)} values, the header "
@@ -349,15 +356,25 @@ def _torques(columns: dict[str, np.ndarray], joints: list[str], gains: np.ndarra
     return current * gains, "current x drive gain"
 
 
-def _check_finite(columns: dict[str, np.ndarray], used: list[str], rows: np.ndarray,
-                  where: str, npz: bool) -> None:
+def _complete_rows(columns: dict[str, np.ndarray], used: list[str], rows: np.ndarray,
+                   where: str, npz: bool) -> np.ndarray:
+    """Rows where every used column has a value (missing values are NaN, e.g. a log merged
+    from streams at different rates); an infinite value or an empty column is an error."""
+    complete = np.ones(len(rows), dtype=bool)
     for name in used:
-        bad = np.flatnonzero(~np.isfinite(columns[name]))
+        values = columns[name]
+        bad = np.flatnonzero(np.isinf(values))
         if bad.size:
-            value = columns[name][bad[0]]
-            kind = "NaN" if np.isnan(value) else "inf"
             at = f"sample {rows[bad[0]]}" if npz else f"line {rows[bad[0]]}"
-            raise ValueError(f"{where}: {kind} in column {name} at {at}")
+            raise ValueError(f"{where}: inf in column {name} at {at}")
+        missing = np.isnan(values)
+        if missing.all():
+            raise ValueError(f"{where}: column {name} has no values")
+        complete &= ~missing
+    if np.count_nonzero(complete) < 2:
+        raise ValueError(f"{where}: fewer than 2 rows have a value in every used column "
+                         f"({', '.join(used[:4])}{', ...' if len(used) > 4 else ''})")
+    return complete
 
 
 def import_log(
@@ -387,7 +404,11 @@ def import_log(
     joints = _joints(columns, joint_names, where)
     used = ["t"] + [f"{p}_{j}" for p in ("q", "dq", "ddq", "tau", "current") for j in joints
                     if f"{p}_{j}" in columns]
-    _check_finite(columns, used, rows, where, npz)
+    complete = _complete_rows(columns, used, rows, where, npz)
+    incomplete = int(np.count_nonzero(~complete))
+    if incomplete:
+        columns = {k: v[complete] for k, v in columns.items()}
+        rows = rows[complete]
     t = columns["t"]
     line = "sample" if npz else "line"
     steps = np.diff(t)
@@ -471,6 +492,7 @@ def import_log(
         "rows_read": int(len(columns["t"])),
         "rows_in_window": int(t.shape[0]),
         "repeated_stamps_dropped": repeated,
+        "incomplete_rows_dropped": incomplete,
         "original_steps_s": stats.to_dict(),
         "gap_threshold_s": float(gap),
         "gaps": gaps,

@@ -120,6 +120,16 @@ def test_stamps_not_in_seconds_wrapped_angles_and_lower_rate(tmp_path):
         import_log(tmp_path / "ms.csv")
 
 
+def test_rows_with_missing_values_are_dropped_and_counted(tmp_path):
+    path = tmp_path / "merged.csv"
+    path.write_text("t,q_a,tau_a\n0,0,0\n0.01,,0\n0.02,0.2,nan\n0.03,0.3,3\n0.04,0.4,4\n")
+    segments, summary = import_log(path)
+    assert summary["incomplete_rows_dropped"] == 2 and summary["rows_in_window"] == 3
+    (tmp_path / "inf.csv").write_text("t,q_a,tau_a\n0,0,0\n0.01,inf,0\n0.02,0,0\n")
+    with pytest.raises(ValueError, match="inf in column q_a at line 3"):
+        import_log(tmp_path / "inf.csv")
+
+
 def test_decreasing_stamp_names_the_line(tmp_path):
     path = tmp_path / "back.csv"
     path.write_text("t,q_a,tau_a\n0,0,0\n0.01,0,0\n0.005,0,0\n0.02,0,0\n")
