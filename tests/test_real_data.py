@@ -584,3 +584,18 @@ def test_cli_point_to_point_and_sample(tmp_path):
     assert len(points) == int(np.floor(loaded.period * 50 + 1e-9)) + 1
     bad = run_cli("sample", "--trajectory", str(motion), "--rate", "-1", "--out", str(csv))
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1
+
+
+def test_a_log_too_long_for_memory_is_resampled_lower(hubo, real_logs, monkeypatch, tmp_path):
+    from hubo_arm.stages import identify
+
+    folder, _, _ = real_logs
+    monkeypatch.setattr(identify, "REGRESSOR_BUDGET", 1_000_000)
+    messages = []
+    identify.run_identify(hubo, folder / "b.csv", tmp_path / "p.json",
+                          drive_gains=str(folder / "gains.json"), progress=messages.append)
+    params = json.loads((tmp_path / "p.json").read_text())
+    lowered = params["import"]["rate_lowered_for_memory_hz"]
+    assert 20 * params["cutoff"] <= lowered < 83
+    assert params["import"]["files"][0]["rate_hz"] == lowered
+    assert any("resampling at" in m for m in messages)

@@ -303,14 +303,44 @@ def data_specs(data_path: Any) -> list[DataSpec]:
         raise HuboArmError(str(exc)) from exc
 
 
+# Observation matrix built at once (entries): 3e7 doubles are 240 MB, about three times that
+# at the peak of the column filtering. A log whose full-rate matrix is larger (a long 1 kHz
+# log) is resampled at a lower rate, never below 20 x the cut-off (the filter keeps nothing
+# above the cut-off; the kept samples are 10 per cut-off period anyway).
+REGRESSOR_BUDGET = 30_000_000
+
+
+def memory_rate(logs: LogImport, n_joints: int, n_columns: int, cutoff: float | None
+                ) -> float | None:
+    """A lower resampling rate (Hz) that fits ``REGRESSOR_BUDGET``, or None if it fits."""
+    rows = sum(segment.n_samples for segment in logs.segments)
+    entries = rows * n_joints * n_columns
+    rate = min(f["rate_hz"] for f in logs.files)
+    if entries <= REGRESSOR_BUDGET or cutoff is None:
+        return None
+    lower = max(rate * REGRESSOR_BUDGET / entries, 20.0 * cutoff)
+    return float(math.floor(lower)) if lower < 0.9 * rate else None
+
+
 def import_data(robot: Robot, specs: list[DataSpec], s: Any, cutoff: float | None,
-                decimate: int | None) -> tuple[LogImport, PreparedSegments, np.ndarray]:
+                decimate: int | None, n_columns: int = 0,
+                say: Callable[[str], None] | None = None,
+                ) -> tuple[LogImport, PreparedSegments, np.ndarray]:
     """Read, resample and prepare every log: the import, the prepared segments and the
-    per-joint velocity noise (rad/s)."""
+    per-joint velocity noise (rad/s). Without a given rate, logs too long for the
+    observation matrix's memory budget are resampled lower (``memory_rate``)."""
     try:
         gains = parse_drive_gains(s.drive_gains, robot.joint_names)
-        logs = import_logs(specs, robot.joint_names, rate=s.rate, drive_gains=gains,
-                           torque_source=s.torque_source, gap_factor=s.gap_factor)
+        options = dict(drive_gains=gains, torque_source=s.torque_source,
+                       gap_factor=s.gap_factor)
+        logs = import_logs(specs, robot.joint_names, rate=s.rate, **options)
+        lower = memory_rate(logs, robot.nv, n_columns, cutoff) if s.rate is None else None
+        if lower is not None:
+            if say is not None:
+                say(f"resampling at {lower:g} Hz: at the logs' rate the observation matrix "
+                    f"would exceed {REGRESSOR_BUDGET:.0e} values (choose with the rate option)")
+            logs = import_logs(specs, robot.joint_names, rate=lower, **options)
+            logs.summary["rate_lowered_for_memory_hz"] = lower
         prepared = prepare_segments(logs.segments, cutoff=cutoff, decimate=decimate)
     except ValueError as exc:
         raise HuboArmError(str(exc)) from exc
@@ -356,7 +386,10 @@ def run_identify(
         raise HuboArmError(str(exc)) from exc
     robot = resolve_robot(robot)
     started = time.perf_counter()
-    logs, prepared, velocity_noise = import_data(robot, specs, s, cutoff, decimate)
+    n_columns = len(ColumnSet(armature=bool(armature), friction_model=friction_model)
+                    .names(robot.nv))
+    logs, prepared, velocity_noise = import_data(robot, specs, s, cutoff, decimate, n_columns,
+                                                 say)
     where = specs[0].text if len(specs) == 1 else f"{len(specs)} data files"
     coulomb_speed = (default_coulomb_speed(velocity_noise) if s.coulomb_speed is None
                      else float(s.coulomb_speed))
@@ -452,7 +485,7 @@ def run_identify(
         "derivative_sources": first.sources,
         "cutoff": first.cutoff,
         "decimate": int(first.decimate),
-        "import": {"files": logs.files, "segments_dropped": prepared.dropped},
+        "import": {**logs.summary, "files": logs.files, "segments_dropped": prepared.dropped},
         "estimator": options,
         "seed": int(seed),
         "inputs": inputs_record([spec.path for spec in specs]),

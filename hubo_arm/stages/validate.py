@@ -136,7 +136,8 @@ def run_validate(
     cutoff = params.raw.get("cutoff") or DEFAULT_CUTOFF
     if isinstance(cutoff, bool) or not isinstance(cutoff, (int, float)):
         raise HuboArmError(f"{params_path}: 'cutoff' must be a number of Hz, got {cutoff!r}")
-    logs, prepared, _ = import_data(robot, specs, s, cutoff, 1)
+    logs, prepared, _ = import_data(robot, specs, s, cutoff, 1, len(columns.names(robot.nv)),
+                                    say)
     parts = []
     for p in prepared.prepared:
         w = observation_matrix(robot.model, robot.data, p.q, p.dq, p.ddq, columns)
@@ -176,7 +177,7 @@ def run_validate(
         "moving_speed": float(s.moving_speed),
         "moving": moving_metrics(predicted, measured, moving, robot.joint_names),
         "files": files,
-        "import": {"files": logs.files, "segments_dropped": prepared.dropped},
+        "import": {**logs.summary, "files": logs.files, "segments_dropped": prepared.dropped},
         "inputs": inputs_record(inputs),
     }
     if first.derivatives == "estimated":
