@@ -590,9 +590,9 @@ def test_a_log_too_long_for_memory_is_resampled_lower(hubo, real_logs, monkeypat
     from hubo_arm.stages import identify
 
     folder, _, _ = real_logs
-    monkeypatch.setattr(identify, "REGRESSOR_BUDGET", 1_000_000)
+    monkeypatch.setattr(identify, "REGRESSOR_BUDGET", 250_000)  # half the log's matrix
     messages = []
-    identify.run_identify(hubo, folder / "b.csv", tmp_path / "p.json",
+    identify.run_identify(hubo, folder / "b.csv", tmp_path / "p.json", cutoff=2.0,
                           drive_gains=str(folder / "gains.json"), progress=messages.append)
     params = json.loads((tmp_path / "p.json").read_text())
     lowered = params["import"]["rate_lowered_for_memory_hz"]
