@@ -30,7 +30,7 @@ from hubo_arm.settings import settings_dict
 from hubo_arm.stages.control import ControlSettings, run_control
 from hubo_arm.stages.excite import ExciteSettings, has_table3, run_excite
 from hubo_arm.stages.export import run_export
-from hubo_arm.stages.identify import IdentifySettings, run_identify
+from hubo_arm.stages.identify import DEFAULT_FRICTION_MODEL, IdentifySettings, run_identify
 from hubo_arm.stages.measure import MeasureSettings, run_measure
 from hubo_arm.stages.validate import run_validate
 from identification.atomic import atomic_write_json
@@ -75,7 +75,8 @@ class PipelineSettings:
         measure = MeasureSettings(rate=100.0, periods=1, torque_noise=0.05,
                                   position_noise=1e-4, with_derivatives=False, hand_mass=hand,
                                   friction=True, friction_offset=FRICTION_OFFSET)
-        identify = IdentifySettings(method="ridge")  # the paper's estimator (eq. 26)
+        # the paper's estimator (eq. 26), with the identify stage's default friction model
+        identify = IdentifySettings(method="ridge", friction_model=DEFAULT_FRICTION_MODEL)
         if noise_free:  # the paper's setting: no friction, exact torques and derivatives
             measure = dataclasses.replace(measure, torque_noise=0.0, position_noise=0.0,
                                           with_derivatives=True, hand_mass=0.0, friction=False,
