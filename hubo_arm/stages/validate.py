@@ -1,9 +1,12 @@
 """Stage ``validate``: predict the torques of another experiment with identified parameters.
 
 The predicted torque is ``W(q, dq, ddq) @ standard_estimate`` over the columns of
-``params.json``; it is compared with the data file's measured torque (the raw
-values, at the samples kept after derivative estimation). Writes ``report.json``
-(per-joint metrics of ``identification.validation``) and two PNG figures:
+``params.json`` (its friction model and Coulomb speed included); it is compared with
+the measured torque of one or more logs, read like ``identify`` reads them (windows,
+resampling, gaps, currents), at the samples kept after derivative estimation (raw,
+resampled values). Writes ``report.json`` (per-joint metrics of
+``identification.validation`` over all samples, over the samples where each joint
+moves, and per file) and two PNG figures:
 ``torque.png`` (measured and estimated) and ``torque_error.png``. The parameters file
 is read by ``hubo_arm.params_file.read_params`` (robot reloaded with its joints); the
 output paths are checked and the figures rendered before anything is written, so a
@@ -50,19 +53,6 @@ def check_output_path(path: str | os.PathLike) -> Path:
     if not os.access(folder, os.W_OK | os.X_OK):
         raise HuboArmError(f"{folder}: folder is not writable (output {target})")
     return target
-
-
-def _write_all(files: list[tuple[Path, Callable[[Path], Any]]]) -> None:
-    """Write every file (atomically each); if one fails, remove those already written."""
-    written: list[Path] = []
-    try:
-        for path, write in files:
-            write(path)
-            written.append(path)
-    except BaseException:
-        for path in written:
-            path.unlink(missing_ok=True)
-        raise
 
 
 @dataclass(frozen=True)
