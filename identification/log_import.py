@@ -10,7 +10,12 @@ number of them into uniformly sampled segments (``ExperimentData``) that
 
 - **Missing values** (empty fields or NaN, as in a log merged from streams at different
   rates): the rows without a value in every used column are dropped and counted.
-- **Time stamps.** Repeated stamps are dropped (the first sample kept) and counted;
+- **Time stamps.** Two kinds of jitter: samples taken at irregular times and stamped
+  right, or samples taken on a regular clock and stamped with noise (a logger stamping
+  on arrival). Stamps that scatter around a regular clock (99 % within 0.45 step,
+  uncorrelated) are taken as the second kind and replaced by the fitted clock; otherwise the
+  stamps are trusted (``stamps`` chooses). Repeated stamps are dropped (the first
+  sample kept) and counted;
   a decreasing stamp is an error naming the line. A step longer than
   ``gap_factor`` median steps is a gap: the file is split there into segments, which
   are never interpolated or filtered across. Each segment is resampled onto a
@@ -46,6 +51,7 @@ from identification.json_file import read_json_object
 
 DEFAULT_GAP_FACTOR = 5.0  # a step longer than 5 median steps splits the file
 TORQUE_SOURCES = ("auto", "tau", "current")
+STAMP_MODES = ("auto", "measured", "clock")
 MIN_STEP, MAX_STEP = 1e-5, 1.0  # s: median time steps of a log in seconds (100 kHz to 1 Hz)
 _NUMBER = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
 _WINDOW = re.compile(rf"^\s*({_NUMBER})?\s*:\s*({_NUMBER})?\s*$")
@@ -284,6 +290,48 @@ def uniform_grid(t_start: float, t_end: float, rate: float) -> np.ndarray:
     return t_start + np.arange(n) / rate
 
 
+def regular_clock(t: np.ndarray, step: float) -> tuple[np.ndarray | None, float]:
+    """The times of a regular clock ``a + k b`` fitted to stamps ``t`` (s), if the stamps
+    scatter around one (99 % of them within 0.45 step, uncorrelated from one sample to the
+    next: samples taken at a fixed rate, stamped with noise, e.g. on arrival), else None;
+    and the RMS scatter (s).
+
+    Missing samples are allowed (k skips); a random walk of the steps (samples really
+    taken at irregular times) drifts away from any line and gives None.
+    """
+    # The phase of the clock from the circular mean of the stamps modulo the step, then a
+    # line fitted over a span doubling from 64 samples (a rate error cannot drift by half
+    # a step before the fit corrects it).
+    n = t.shape[0]
+    span = min(n, 64)
+    head = t[:span] - t[0]
+    # the clock's step: the sharpest comb over the first samples, within 5 % of the median
+    candidates = float(step) * (1.0 + np.linspace(-0.05, 0.05, 401))
+    comb = np.abs(np.exp(2j * np.pi * head[None, :] / candidates[:, None]).mean(axis=1))
+    b = float(candidates[int(np.argmax(comb))])
+    phase = np.angle(np.mean(np.exp(2j * np.pi * head / b)))
+    a = float(t[0] + phase * b / (2 * np.pi))
+    while True:
+        k = np.rint((t[:span] - a) / b)
+        if np.any(np.diff(k) <= 0):
+            return None, float("nan")
+        design = np.column_stack([np.ones_like(k), k])
+        (a, b), *_ = np.linalg.lstsq(design, t[:span], rcond=None)
+        if span == n:
+            break
+        span = min(n, 2 * span)
+    k = np.rint((t - a) / b)
+    residual = t - (a + b * k)
+    scatter = float(np.sqrt(np.mean(residual**2)))
+    centred = residual - residual.mean()
+    energy = float(centred @ centred)
+    # stamp noise is uncorrelated from sample to sample; a random walk of the steps is not
+    correlation = float(centred[1:] @ centred[:-1]) / energy if energy > 0 else 0.0
+    if np.percentile(np.abs(residual), 99) >= 0.45 * b or correlation > 0.5:
+        return None, scatter
+    return a + b * k, scatter
+
+
 def split_at_gaps(t: np.ndarray, gap: float) -> list[slice]:
     """Slices of ``t`` between steps longer than ``gap`` (s)."""
     cuts = np.flatnonzero(np.diff(t) > gap) + 1
@@ -384,13 +432,20 @@ def import_log(
     drive_gains: np.ndarray | None = None,
     torque_source: str = "auto",
     gap_factor: float = DEFAULT_GAP_FACTOR,
+    stamps: str = "auto",
 ) -> tuple[list[ExperimentData], dict[str, Any]]:
     """One log as uniform segments plus its summary (see the module docstring).
 
     ``rate`` (Hz): the resampling rate (default: 1 / median step). ``drive_gains``:
     from ``parse_drive_gains``. ``gap_factor``: steps longer than this many median
-    steps split the file.
+    steps split the file. ``stamps``: ``measured`` (the samples were taken at the
+    stamped times), ``clock`` (taken on a regular clock, stamped with noise: the
+    stamps are replaced by the fitted clock, ``regular_clock``) or ``auto`` (clock
+    when the stamps fit one, else measured).
     """
+    if stamps not in STAMP_MODES:
+        raise ValueError(f"unknown time-stamp mode '{stamps}' (choose from "
+                         f"{', '.join(STAMP_MODES)})")
     spec = parse_data_spec(spec)
     where = str(spec.path)
     if rate is not None and not (math.isfinite(rate) and rate > 0):
@@ -459,6 +514,8 @@ def import_log(
     anti_alias = rate is not None and rate < 0.8 * original_rate
     segments: list[ExperimentData] = []
     segment_info = []
+    clock_used: list[bool] = []
+    clock_scatter: list[float] = []
     uniform_already = rate is None and stats.max - stats.min <= 1e-6 * stats.median
     for number, piece in enumerate(pieces):
         t_piece = t[piece] - origin
@@ -467,6 +524,16 @@ def import_log(
                                  "t_end": float(t_piece[-1] + origin), "rows": 1,
                                  "dropped": "a single sample between gaps"})
             continue
+        if stamps != "measured" and not uniform_already and t_piece.shape[0] >= 8:
+            clock, scatter = regular_clock(t_piece, stats.median)
+            if clock is None and stamps == "clock":
+                raise ValueError(f"{where}: the time stamps do not scatter around a regular "
+                                 f"clock (RMS {scatter:.3g} s from the best one); use the "
+                                 "measured stamps")
+            clock_used.append(clock is not None)
+            clock_scatter.append(scatter)
+            if clock is not None:
+                t_piece = clock
         if uniform_already:
             grid = t_piece
         else:
@@ -497,6 +564,10 @@ def import_log(
         "gap_threshold_s": float(gap),
         "gaps": gaps,
         "resampled": not uniform_already,
+        "stamps": ("clock" if clock_used and all(clock_used) else
+                   "clock in part" if any(clock_used) else "measured"),
+        "stamp_scatter_s": (float(np.max([c for c in clock_scatter if np.isfinite(c)]))
+                            if any(np.isfinite(c) for c in clock_scatter) else None),
         "anti_alias_cutoff_hz": 0.4 * float(rate) if anti_alias else None,
         "unwrapped_joints": unwrapped,
         "rate_hz": float(grid_rate),
@@ -518,6 +589,7 @@ def import_logs(
     drive_gains: np.ndarray | None = None,
     torque_source: str = "auto",
     gap_factor: float = DEFAULT_GAP_FACTOR,
+    stamps: str = "auto",
 ) -> LogImport:
     """Every log of ``specs`` (``import_log`` each, on its own), segments in order."""
     if not specs:
@@ -527,7 +599,8 @@ def import_logs(
     files = []
     joints = list(joint_names) if joint_names is not None else None
     for index, spec in enumerate(specs):
-        pieces, summary = import_log(spec, joints, rate, drive_gains, torque_source, gap_factor)
+        pieces, summary = import_log(spec, joints, rate, drive_gains, torque_source, gap_factor,
+                                     stamps)
         joints = pieces[0].joint_names if joints is None else joints
         segments += pieces
         segment_files += [index] * len(pieces)

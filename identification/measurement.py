@@ -229,13 +229,16 @@ def simulate_log(
     idle_after: float = 0.0,
     drive_gains: Sequence[float] | None = None,
     rng: np.random.Generator | None = None,
+    stamp_noise: float = 0.0,
 ) -> dict[str, np.ndarray]:
     """A log as a real robot records it, as columns ``t, q_*, [dq_*], tau_* | current_*``.
 
     The true robot ``model`` (plus ``friction``) runs ``periods`` periods of
     ``trajectory``, resting ``idle_before`` s before and ``idle_after`` s after. Time
     steps are ``1/rate`` with uniform jitter ``+-jitter`` s (the samples are taken at
-    the stamped times). Gaussian noise (std, scalar or per joint): ``torque_noise``
+    the stamped times). ``stamp_noise`` (s): the stamps are the sample times plus
+    uniform noise in +-stamp_noise (a logger stamping on arrival; below half a step).
+    Gaussian noise (std, scalar or per joint): ``torque_noise``
     (N m, on the joint torque, i.e. gain x current noise), ``position_noise`` (rad),
     ``velocity_noise`` (rad/s; when given, measured ``dq_`` columns are written).
     With ``drive_gains`` (N m per A) the torques are written as motor currents
@@ -256,7 +259,11 @@ def simulate_log(
     tau += _per_joint(torque_noise, n, "torque noise") * rng.standard_normal(tau.shape)
     q_measured = q + _per_joint(position_noise, n, "position noise") * rng.standard_normal(
         q.shape)
-    columns: dict[str, np.ndarray] = {"t": t}
+    if not (np.isfinite(stamp_noise) and 0 <= stamp_noise < 0.5 / rate):
+        raise ValueError(f"time-stamp noise must be >= 0 and below half the step "
+                         f"{0.5 / rate:.6g} s, got {stamp_noise}")
+    stamped = t + rng.uniform(-stamp_noise, stamp_noise, t.shape) if stamp_noise else t
+    columns: dict[str, np.ndarray] = {"t": stamped}
     columns.update({f"q_{name}": q_measured[:, j] for j, name in enumerate(joint_names)})
     if velocity_noise is not None:
         sigma_v = _per_joint(velocity_noise, n, "velocity noise")

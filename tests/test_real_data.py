@@ -130,6 +130,27 @@ def test_rows_with_missing_values_are_dropped_and_counted(tmp_path):
         import_log(tmp_path / "inf.csv")
 
 
+def test_noisy_stamps_of_a_regular_clock_are_replaced_by_the_clock(hubo, trajectory, tmp_path):
+    names = hubo.joint_names
+    noisy = simulate_log(hubo.model, trajectory, names, rate=100.0, stamp_noise=0.003,
+                         rng=np.random.default_rng(8))
+    write_columns(tmp_path / "stamped.csv", noisy)
+    clock, summary = import_log(tmp_path / "stamped.csv", names)
+    assert summary["stamps"] == "clock" and 0.001 < summary["stamp_scatter_s"] < 0.002
+    trusted, trusted_summary = import_log(tmp_path / "stamped.csv", names, stamps="measured")
+    assert trusted_summary["stamps"] == "measured"
+    # the true samples are at k / 100 s from 0
+    error_clock = np.sqrt(np.mean((clock[0].q - trajectory.evaluate(clock[0].t)[0]) ** 2))
+    error_trusted = np.sqrt(np.mean((trusted[0].q - trajectory.evaluate(trusted[0].t)[0]) ** 2))
+    assert error_clock < 0.1 * error_trusted  # trusted: 1.7 ms RMS stamp noise x dq
+    jittered = simulate_log(hubo.model, trajectory, names, rate=100.0, jitter=0.003,
+                            rng=np.random.default_rng(8))
+    write_columns(tmp_path / "jittered.csv", jittered)
+    assert import_log(tmp_path / "jittered.csv", names)[1]["stamps"] == "measured"
+    with pytest.raises(ValueError, match="do not scatter around a regular clock"):
+        import_log(tmp_path / "jittered.csv", names, stamps="clock")
+
+
 def test_decreasing_stamp_names_the_line(tmp_path):
     path = tmp_path / "back.csv"
     path.write_text("t,q_a,tau_a\n0,0,0\n0.01,0,0\n0.005,0,0\n0.02,0,0\n")

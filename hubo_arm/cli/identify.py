@@ -29,6 +29,10 @@ def add_data_options(parser: argparse.ArgumentParser) -> None:
                         "into torques")
     parser.add_argument("--torque-source", default="auto", choices=("auto", "tau", "current"),
                         help="with both tau_ and current_ columns: which to use (auto: tau_)")
+    parser.add_argument("--stamps", default="auto", choices=("auto", "measured", "clock"),
+                        help="time stamps: measured (samples taken at the stamped times), clock "
+                        "(taken on a regular clock, stamped with noise: the fitted clock is used) "
+                        "or auto (clock when the stamps fit one; default)")
     parser.add_argument("--gap-factor", type=float, default=DEFAULT_GAP_FACTOR,
                         help="a time step longer than this many median steps splits a log into "
                         f"segments (default {DEFAULT_GAP_FACTOR:g})")
@@ -131,6 +135,7 @@ def run(args: argparse.Namespace) -> int:
         drive_gains=args.drive_gains,
         torque_source=args.torque_source,
         gap_factor=args.gap_factor,
+        stamps=args.stamps,
         armature=args.armature,
         cutoff=args.cutoff,
         decimate=args.decimate,

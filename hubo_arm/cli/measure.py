@@ -39,6 +39,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     real = parser.add_argument_group("a log as a real robot records it")
     real.add_argument("--jitter", type=float, default=0.0, metavar="S",
                       help="random time-stamp error: each step is 1/rate +- up to S s (0)")
+    real.add_argument("--stamp-noise", type=float, default=0.0, metavar="S",
+                      help="samples on a regular clock, stamped with +- up to S s of noise (0)")
     real.add_argument("--drive-gains", default=None, metavar="G1,...,Gn",
                       help="write motor currents current_<joint> = tau / gain (A) instead of "
                       "tau_ columns; gains in N m per A (joint side), or a JSON file "
@@ -79,6 +81,7 @@ def run(args: argparse.Namespace) -> int:
         friction_offset=args.friction_offset,
         velocity_noise=args.velocity_noise,
         idle=args.idle,
+        stamp_noise=args.stamp_noise,
         seed=args.seed,
         progress=common.Progress(args),
     )

@@ -48,7 +48,8 @@ def run(args: argparse.Namespace) -> int:
     report = run_validate(robot, args.params, args.data, out_path=args.out, plot_dir=plot_dir,
                           progress=common.Progress(args), rate=args.rate,
                           drive_gains=args.drive_gains, torque_source=args.torque_source,
-                          gap_factor=args.gap_factor, moving_speed=args.moving_speed)
+                          gap_factor=args.gap_factor, moving_speed=args.moving_speed,
+                          stamps=args.stamps)
     if args.json:
         common.print_json(report)
     elif not args.quiet:

@@ -54,6 +54,7 @@ from identification.friction import (
 from identification.json_file import to_jsonable
 from identification.log_import import (
     DEFAULT_GAP_FACTOR,
+    STAMP_MODES,
     TORQUE_SOURCES,
     DataSpec,
     LogImport,
@@ -240,7 +241,8 @@ class IdentifySettings:
     resampling rate (None: the median step). ``drive_gains`` (N m per A; list,
     "G1,...,Gn" or a JSON file path) turn ``current_`` columns into torques;
     ``torque_source``: auto (tau_ when present), tau or current. ``gap_factor``: a step
-    longer than that many median steps splits a file. ``cutoff`` (Hz) and ``decimate``
+    longer than that many median steps splits a file. ``stamps``: auto, measured or
+    clock (see ``identification.log_import``). ``cutoff`` (Hz) and ``decimate``
     apply when derivatives are estimated.
     ``seed`` drives the random states of the base parameter computation. Data whose base
     regressor is rank deficient or has a condition number above ``max_cond`` are refused
@@ -262,6 +264,7 @@ class IdentifySettings:
     drive_gains: Any = None  # N m per A
     torque_source: str = "auto"
     gap_factor: float = DEFAULT_GAP_FACTOR
+    stamps: str = "auto"
 
     def resolved_friction_model(self) -> str:
         """The friction model used: the given one, else the default (see the class)."""
@@ -284,6 +287,9 @@ def check_log_settings(s: Any) -> None:
     if s.rate is not None and not (isinstance(s.rate, (int, float)) and math.isfinite(s.rate)
                                    and s.rate > 0):
         raise HuboArmError(f"resampling rate must be a positive number of Hz, got {s.rate}")
+    if getattr(s, "stamps", "auto") not in STAMP_MODES:
+        raise HuboArmError(f"unknown time-stamp mode '{s.stamps}' (choose from "
+                           f"{', '.join(STAMP_MODES)})")
     if s.torque_source not in TORQUE_SOURCES:
         raise HuboArmError(f"unknown torque source '{s.torque_source}' "
                            f"(choose from {', '.join(TORQUE_SOURCES)})")
@@ -332,7 +338,7 @@ def import_data(robot: Robot, specs: list[DataSpec], s: Any, cutoff: float | Non
     try:
         gains = parse_drive_gains(s.drive_gains, robot.joint_names)
         options = dict(drive_gains=gains, torque_source=s.torque_source,
-                       gap_factor=s.gap_factor)
+                       gap_factor=s.gap_factor, stamps=getattr(s, "stamps", "auto"))
         logs = import_logs(specs, robot.joint_names, rate=s.rate, **options)
         lower = memory_rate(logs, robot.nv, n_columns, cutoff) if s.rate is None else None
         if lower is not None:

@@ -119,7 +119,9 @@ class MeasureSettings:
     Real-log options: ``jitter`` (s): each time step is ``1/rate`` plus uniform noise in
     +-jitter; ``drive_gains`` (N m per A; list, "G1,...,Gn" or a JSON file) writes motor
     currents ``current_*`` instead of ``tau_*``; ``friction_offset`` (N m, one value or
-    one per joint) a constant friction torque f0; ``velocity_noise`` (rad/s) writes
+    one per joint) a constant friction torque f0; ``stamp_noise`` (s): the stamps are the
+    sample times plus uniform noise (samples on a regular clock, stamped on arrival;
+    ``jitter`` instead moves the samples); ``velocity_noise`` (rad/s) writes
     measured velocities ``dq_*`` with that noise (no accelerations); ``idle`` (s) of rest
     before and after the motion."""
 
@@ -137,12 +139,13 @@ class MeasureSettings:
     friction_offset: Any = 0.0  # N m, scalar or per joint
     velocity_noise: float | None = None  # rad/s
     idle: float = 0.0  # s before and after
+    stamp_noise: float = 0.0  # s, stamps = sample times +- this
 
     @property
     def realistic(self) -> bool:
         """True if any real-log option is set."""
         return bool(self.jitter or self.drive_gains is not None or self.velocity_noise is not None
-                    or self.idle)
+                    or self.idle or self.stamp_noise)
 
 
 def _offsets(value: Any, robot: Robot) -> np.ndarray | None:
@@ -167,6 +170,9 @@ def check_realistic(s: MeasureSettings, robot: Robot) -> tuple[np.ndarray | None
     for name, value in (("jitter", s.jitter), ("idle time", s.idle)):
         if not (isinstance(value, (int, float)) and np.isfinite(value) and value >= 0):
             raise HuboArmError(f"{name} must be >= 0 s, got {value}")
+    if not (isinstance(s.stamp_noise, (int, float)) and 0 <= s.stamp_noise < 0.5 / s.rate):
+        raise HuboArmError(f"time-stamp noise must be >= 0 and below half the time step "
+                           f"{0.5 / s.rate:.6g} s, got {s.stamp_noise}")
     if s.jitter >= 1.0 / s.rate:
         raise HuboArmError(f"jitter {s.jitter:g} s must be below the time step "
                            f"{1.0 / s.rate:.6g} s")
@@ -227,7 +233,8 @@ def run_measure(
                                periods=periods, torque_noise=torque_noise,
                                position_noise=position_noise, velocity_noise=s.velocity_noise,
                                friction=joint_friction, jitter=s.jitter, idle_before=s.idle,
-                               idle_after=s.idle, drive_gains=gains, rng=rng)
+                               idle_after=s.idle, drive_gains=gains, rng=rng,
+                               stamp_noise=s.stamp_noise)
         out = write_columns(out_path, columns)
         n_samples = len(columns["t"])
         torques = (np.column_stack([columns[f"current_{j}"] for j in robot.joint_names])
@@ -253,6 +260,7 @@ def run_measure(
         "friction_enabled": bool(friction) or offsets is not None,
         "jitter": float(s.jitter),
         "idle": float(s.idle),
+        "stamp_noise": float(s.stamp_noise),
         "velocity_noise": s.velocity_noise,
         "drive_gains": None if gains is None else gains.tolist(),
         "armature_enabled": bool(armature),

@@ -59,7 +59,7 @@ def check_output_path(path: str | os.PathLike) -> Path:
 class ValidateSettings:
     """How the validation logs are read (as in ``IdentifySettings``): ``rate`` (Hz,
     resampling; None: the median step), ``drive_gains`` (N m per A) for ``current_``
-    columns, ``torque_source``, ``gap_factor``; ``moving_speed`` (rad/s): a joint moves
+    columns, ``torque_source``, ``gap_factor``, ``stamps``; ``moving_speed`` (rad/s): a joint moves
     where its estimated speed exceeds this (the "moving" metrics)."""
 
     rate: float | None = None
@@ -67,6 +67,7 @@ class ValidateSettings:
     torque_source: str = "auto"
     gap_factor: float = DEFAULT_GAP_FACTOR
     moving_speed: float = DEFAULT_MOVING_SPEED
+    stamps: str = "auto"
 
 
 def moving_metrics(predicted: np.ndarray, measured: np.ndarray, moving: np.ndarray,
