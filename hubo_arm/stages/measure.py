@@ -167,6 +167,8 @@ def _offsets(value: Any, robot: Robot) -> np.ndarray | None:
 def check_realistic(s: MeasureSettings, robot: Robot) -> tuple[np.ndarray | None,
                                                                 np.ndarray | None]:
     """The drive gains and friction offsets; HuboArmError for a bad real-log option."""
+    if not (isinstance(s.rate, (int, float)) and np.isfinite(s.rate) and s.rate > 0):
+        raise HuboArmError(f"sampling rate must be a positive number of Hz, got {s.rate}")
     for name, value in (("jitter", s.jitter), ("idle time", s.idle)):
         if not (isinstance(value, (int, float)) and np.isfinite(value) and value >= 0):
             raise HuboArmError(f"{name} must be >= 0 s, got {value}")
