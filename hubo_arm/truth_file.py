@@ -17,7 +17,8 @@ import numpy as np
 from hubo_arm.robot import Robot
 from identification.regressor import ColumnSet
 
-FRICTION_KEYS = {"fv": "viscous friction", "fc": "Coulomb friction", "Ia": "rotor inertia"}
+FRICTION_KEYS = {"fv": "viscous friction", "fc": "Coulomb friction", "f0": "friction offset",
+                 "Ia": "rotor inertia"}
 
 
 def _vector(value: Any, size: int, where: str, key: str) -> np.ndarray:
@@ -51,7 +52,9 @@ def parse_true_vector(
     friction = truth.get("friction") or {}
     if not isinstance(friction, dict):
         raise ValueError(f"{where}: 'friction' must be an object with 'fv', 'fc', 'Ia' lists")
-    wanted = (["fv", "fc"] if columns.friction else []) + (["Ia"] if columns.armature else [])
+    wanted = [key for enabled, key in ((columns.viscous, "fv"), (columns.coulomb, "fc"),
+                                       (columns.offset, "f0"), (columns.armature, "Ia"))
+              if enabled]
     for key in wanted:
         values = friction.get(key, [0.0] * n)
         parts.append(_vector(values, n, where, f"friction.{key}"))

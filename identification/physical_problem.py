@@ -3,7 +3,7 @@
 Variables: the full parameter vector ``theta`` (standard parameters of every link, then
 the friction and armature values). Cost (dimensionless, chi-square units)::
 
-    f(theta) = excess(theta) + prior_weight * prior(theta),   extras >= 0,
+    f(theta) = excess(theta) + prior_weight * prior(theta),   extras >= 0 (f0 signed),
     excess(theta) = chi2(theta) - chi2(OLS) = ||A (theta - theta_ols)||^2,
     prior(theta)  = sum_links D(J_k || J0_k) + sum_extras ((x_i - x0_i) / s_i)^2.
 
@@ -44,7 +44,8 @@ from identification.base_parameters import BaseParameters
 from identification.log_cholesky import N_LINK
 from identification.parameters import standard_parameter_names
 
-EXTRA_PREFIXES = ("fv_", "fc_", "Ia_")
+EXTRA_PREFIXES = ("fv_", "fc_", "f0_", "Ia_")
+SIGNED_PREFIXES = ("f0_",)  # a constant friction offset may have either sign
 RESIDUAL_FLOOR = 1e-12  # relative to the torque energy: the noise-free case
 # d J / d theta10: pseudo_inertia is linear in the ten parameters
 BASIS = np.array([log_cholesky.pseudo_inertia(e) for e in np.eye(N_LINK)])  # (10, 4, 4)
@@ -77,7 +78,7 @@ def check_inputs(
         raise ValueError(f"the first {N_LINK * n_joints} columns must be m_1 ... Izz_{n_joints}")
     for name in names[N_LINK * n_joints :]:
         if not name.startswith(EXTRA_PREFIXES):
-            raise ValueError(f"unknown column '{name}' (expected fv_j, fc_j or Ia_j)")
+            raise ValueError(f"unknown column '{name}' (expected fv_j, fc_j, f0_j or Ia_j)")
     for label, array in (("observation matrix", w), ("torque", tau), ("theta_prior", theta_prior)):
         if not np.all(np.isfinite(array)):
             raise ValueError(f"{label} has a NaN or infinite value")
@@ -167,6 +168,9 @@ class PhysicalProblem:
         self.data_hessian = 2.0 * self.a.T @ self.a
         self.chi2_ols = self.ols_energy / self.noise_variance
         self.extra_inverse_scales = 1.0 / extra_scales(r, self.n_std)
+        # which extras must stay >= 0 (viscous, Coulomb, rotor inertia; not the offset)
+        self.nonnegative = np.array([not name.startswith(SIGNED_PREFIXES)
+                                     for name in base.column_names[self.n_std:]], dtype=bool)
         self.extra_prior = theta_prior[self.n_std :]
         self.nominal = nominal_links(theta_prior, n_joints)
         j0 = np.array([log_cholesky.pseudo_inertia(b) for b in self.nominal])
@@ -175,7 +179,8 @@ class PhysicalProblem:
         self.trace_weights = np.einsum("kab,iba->ki", j0_inv, BASIS)
         self.divergence_offset = np.linalg.slogdet(j0)[1] - 4.0
         self.theta0 = np.concatenate(
-            [self.nominal.reshape(-1), _initial_extras(r, self.nominal.reshape(-1), self.n_std)]
+            [self.nominal.reshape(-1),
+             _initial_extras(r, self.nominal.reshape(-1), self.n_std, self.nonnegative)]
         )
         self.prior_weight = 1.0
 
@@ -210,7 +215,7 @@ class PhysicalProblem:
 
     def feasible(self, theta: np.ndarray) -> bool:
         """Every pseudo-inertia positive definite (Cholesky succeeds) and extras >= 0."""
-        if np.any(theta[self.n_std :] < 0):
+        if np.any(theta[self.n_std :][self.nonnegative] < 0):
             return False
         try:
             np.linalg.cholesky(self.pseudo_inertias(theta))
@@ -256,7 +261,7 @@ class PhysicalProblem:
         data_residual = self.a @ (theta - self.theta_ols)
         grad = 2.0 * self.a.T @ data_residual + weight * prior_grad
         free = np.ones(self.n_columns, dtype=bool)
-        free[n_std:] = ~((theta[n_std:] <= 0.0) & (grad[n_std:] > 0.0))
+        free[n_std:] = ~((theta[n_std:] <= 0.0) & (grad[n_std:] > 0.0) & self.nonnegative)
         root = np.sqrt(weight)
         square_root = np.zeros((self.n_columns, self.n_columns))  # L with L^T L = hessian
         scaled_grad = np.empty(self.n_columns)  # L^-T prior_grad
@@ -300,7 +305,8 @@ class PhysicalProblem:
             t = 1.0
             for _ in range(60):
                 trial = theta + t * step
-                trial[n_std:] = np.maximum(trial[n_std:], 0.0)
+                trial[n_std:] = np.where(self.nonnegative, np.maximum(trial[n_std:], 0.0),
+                                         trial[n_std:])
                 trial_value = self.value(trial)
                 if trial_value <= value + 1e-4 * float(grad @ (trial - theta)):
                     break
@@ -315,9 +321,13 @@ class PhysicalProblem:
         return SolveResult(theta, max_iterations, False)
 
 
-def _initial_extras(r: np.ndarray, theta_std: np.ndarray, n_std: int) -> np.ndarray:
-    """Non-negative least-squares friction and armature values given the nominal links."""
+def _initial_extras(r: np.ndarray, theta_std: np.ndarray, n_std: int,
+                    nonnegative: np.ndarray) -> np.ndarray:
+    """Least-squares friction and armature values given the nominal links, >= 0 where
+    ``nonnegative`` (the offsets f0 keep their sign)."""
     if r.shape[1] - 1 == n_std:
         return np.zeros(0)
     rhs = r[:, -1] - r[:, :n_std] @ theta_std
-    return np.maximum(scipy.optimize.lsq_linear(r[:, n_std:-1], rhs, bounds=(0.0, np.inf)).x, 0)
+    lower = np.where(nonnegative, 0.0, -np.inf)
+    x = scipy.optimize.lsq_linear(r[:, n_std:-1], rhs, bounds=(lower, np.inf)).x
+    return np.where(nonnegative, np.maximum(x, 0.0), x)

@@ -73,6 +73,16 @@ def test_help_defaults_equal_the_library_defaults():
     assert defaults.DEFAULT_ADAPTATION == ControlSettings().adaptation
     assert defaults.DEFAULT_GAINS == ControlSettings().gains
     assert defaults.DEFAULT_PLANT == ControlSettings().plant
+    from hubo_arm.stages.identify import DEFAULT_FRICTION_MODEL
+    from identification.friction import FRICTION_MODELS
+    from identification.log_import import DEFAULT_GAP_FACTOR
+
+    assert defaults.FRICTION_MODELS == FRICTION_MODELS
+    assert defaults.DEFAULT_FRICTION_MODEL == DEFAULT_FRICTION_MODEL
+    assert defaults.DEFAULT_GAP_FACTOR == DEFAULT_GAP_FACTOR
+    from hubo_arm.stages.validate import DEFAULT_MOVING_SPEED
+
+    assert defaults.DEFAULT_MOVING_SPEED == DEFAULT_MOVING_SPEED
 
 
 def test_importing_hubo_arm_changes_no_environment():
