@@ -648,7 +648,7 @@ def test_an_unmodelled_hand_no_longer_loses_the_arm_without_adaptation(hubo, tmp
     run_measure(hubo, tmp_path / "traj.json", tmp_path / "data.csv", torque_noise=0.05,
                 position_noise=1e-4, hand_mass=0.25)
     run_identify(hubo, tmp_path / "data.csv", tmp_path / "params.json", method="ridge",
-                 warn=lambda _m: None)
+                 friction_model="none", warn=lambda _m: None)  # the data have no friction
     runs = {gains: run_control(hubo, tmp_path / "params.json", init="identified", adapt=False,
                                payload=(0.25, 0.0), plant="nominal", duration=20.0,
                                gains=gains, out_dir=tmp_path / gains, plots=False)

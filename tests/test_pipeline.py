@@ -420,10 +420,11 @@ def test_control_alone_reproduces_the_pipeline_control_summary(run, tmp_path):
     paths = {"params_path"}
     assert {k: v for k, v in alone["settings"].items() if k not in paths} == \
         {k: v for k, v in pipeline["settings"].items() if k not in paths}
-    # and on the bare URDF it is another run
+    # and on the bare URDF (no friction: the identified friction is not compensated, it
+    # would be negative damping there) it is another run
     code = main(["control", "--params", str(out / LAYOUT["params"]), "--duration",
                  str(pipeline["settings"]["duration"]), "--out", str(tmp_path / "n"),
-                 "--no-plots", "--quiet", "--plant", "nominal"])
+                 "--no-plots", "--quiet", "--plant", "nominal", "--no-joint-terms"])
     nominal = json.loads((tmp_path / "n" / "summary.json").read_text())
     assert code == 0 and nominal["settings"]["plant"]["kind"] == "nominal"
     assert nominal["tracking_rms_last_s"] != pipeline["tracking_rms_last_s"]

@@ -221,7 +221,8 @@ def test_item8_identify_warns_about_data_in_wrong_units(hubo, files, tmp_path, c
     code = main(["identify", "--data", str(tmp_path / "deg.csv"), "--method", "ridge",
                  "--max-cond", "1e12", "--quiet", "--out", str(tmp_path / "p.json")])
     err = capsys.readouterr().err
-    assert code == 0 and "deg.csv: column q_LSP is" in err and "at line 2" in err
+    # identify resamples each log onto a uniform grid, so it names the time in the file
+    assert code == 0 and "deg.csv: column q_LSP is" in err and "at t = 0 s" in err, err
     assert "are the units right" in err
 
 
@@ -241,9 +242,18 @@ def test_item12_malformed_truth_sidecar_warns_and_identify_goes_on(files, tmp_pa
 
 
 def test_item13_separator_is_named(files, tmp_path, capsys):
+    """read_data names a ';' separator; identify's log import reads such a file as it is
+    (the delimiter is detected from the header), to the same parameters as the ',' file."""
     text = (files / "d.csv").read_text().replace(",", ";")
     (tmp_path / "semi.csv").write_text(text)
-    err = one_line_error(capsys, main(["identify", "--data", str(tmp_path / "semi.csv"),
-                                       "--quiet", "--out", str(tmp_path / "p.json")]))
-    assert "semi.csv: the header's columns are separated by ';'" in err
+    with pytest.raises(ValueError, match="separated by ';'"):
+        read_data(tmp_path / "semi.csv", ["LSP", "LSR", "LSY", "LEP", "LWY", "LWP"])
+    for name in ("semi.csv", "d.csv"):
+        source = tmp_path / name if name == "semi.csv" else files / name
+        assert main(["identify", "--data", str(source), "--quiet",
+                     "--out", str(tmp_path / f"{name}.json")]) == 0
+    capsys.readouterr()
+    semi, comma = (json.loads((tmp_path / f"{n}.json").read_text())["standard_estimate"]
+                   for n in ("semi.csv", "d.csv"))
+    assert semi == pytest.approx(comma, rel=1e-12, abs=1e-12)
 

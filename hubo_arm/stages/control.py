@@ -190,6 +190,30 @@ def find_truth(
     return None
 
 
+# RK4 is stable on a decaying mode lambda for lambda dt < 2.78; the plant's viscous friction
+# gives lambda = eig(M^-1 F_v), large on light joints behind a high gear ratio (HUBO's wrist:
+# 4250 1/s with F_v = 1 N m s/rad). The integration step keeps lambda dt at most this.
+STIFF_STEP = 1.0
+
+
+def stiff_rate(model: pin.Model, viscous: np.ndarray, poses: np.ndarray, rate: float) -> float:
+    """The smallest integer multiple of ``rate`` (Hz) at or above 1 kHz whose RK4 step keeps
+    the plant's viscous friction modes stable with margin (``STIFF_STEP``) at ``poses``."""
+    viscous = np.asarray(viscous, dtype=float)
+    base = rate * max(1, math.ceil(DEFAULT_RATE / rate - 1e-9))
+    if not np.any(viscous > 0):
+        return base
+    data = model.createData()
+    fastest = 0.0
+    for q in poses:
+        mass = pin.crba(model, data, q)
+        mass = np.triu(mass) + np.triu(mass, 1).T  # crba includes model.armature
+        fastest = max(fastest, float(np.max(np.linalg.eigvals(
+            np.linalg.solve(mass, np.diag(viscous))).real)))
+    needed = fastest / STIFF_STEP
+    return max(base, rate * math.ceil(needed / rate - 1e-9))
+
+
 def make_plant(robot: Robot, plant: str, truth: tuple[Path, dict[str, Any]] | None) -> Plant:
     """The URDF (``nominal``, or ``measured`` without a truth) or the robot measure simulated."""
     if plant not in PLANTS:
@@ -216,10 +240,14 @@ def make_plant(robot: Robot, plant: str, truth: tuple[Path, dict[str, Any]] | No
     if any(v.shape != (robot.nv,) or not np.all(np.isfinite(v)) or np.any(v < 0)
            for v in values.values()):
         raise HuboArmError(f"{path}: 'friction' must hold {robot.nv} values >= 0 per fv, fc, Ia")
+    offset = np.asarray(fr.get("f0", zero), dtype=float)
+    if offset.shape != (robot.nv,) or not np.all(np.isfinite(offset)):
+        raise HuboArmError(f"{path}: 'friction.f0' must hold {robot.nv} finite values (N m)")
     armature = bool(doc.get("armature_enabled"))
     if armature:
         model.armature = values["Ia"]
-    friction = Friction(values["fv"], values["fc"]) if doc.get("friction_enabled") else None
+    friction = (Friction(values["fv"], values["fc"], offset if np.any(offset) else None)
+                if doc.get("friction_enabled") else None)
     noise = (float(doc.get("position_noise") or 0.0), 0.0)
     hand = float(doc.get("hand_mass") or 0.0)
     parts = [f"hand {hand:g} kg" if hand else "no hand",
@@ -584,6 +612,14 @@ def run_control(
     if friction is not None:
         friction_obj = Friction(np.full(robot.nv, float(friction[0])),
                                 np.full(robot.nv, float(friction[1])))
+    if s.sim_rate is None and friction_obj is not None:
+        stiff = stiff_rate(plant.model, friction_obj.viscous, poses, rate)
+        if stiff > sim_rate:
+            say(f"RK4 at {stiff:g} Hz instead of {sim_rate:g} Hz: the plant's viscous friction "
+                "is stiff on its lightest joints")
+            sim_rate = check_run_settings(robot, duration, rate, stiff, s.noise_std or (0.0, 0.0),
+                                          friction, convergence_tol, coordinates, payload)
+            dt = 1.0 / sim_rate
     limits = JointLimits(robot.q_lower, robot.q_upper, robot.v_max)
     say(f"simulating {duration:g} s of {robot.name} at {rate:g} Hz on {plant.info['kind']} "
         f"plant, init={init}, adaptation={s.adaptation if adapt else 'off'}, "

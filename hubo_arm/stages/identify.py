@@ -337,6 +337,8 @@ def import_data(robot: Robot, specs: list[DataSpec], s: Any, cutoff: float | Non
     except ValueError as exc:
         raise HuboArmError(str(exc)) from exc
     for segment in logs.segments:  # wrong units (degrees, N mm) show as data beyond limits
+        if segment.locate is None:  # resampled: the file's lines are gone, its times are not
+            segment.locate = lambda row, t=segment.t: f"t = {t[row]:.6g} s"
         warn_data_limits(robot, segment)
     return logs, prepared, segments_velocity_noise(logs.segments, prepared)
 
