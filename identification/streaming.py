@@ -1,0 +1,588 @@
+"""Identification and validation of long experiments in bounded memory.
+
+``reduce_segment`` does what ``data.prepare`` + ``data.regression_system`` +
+``BaseParameters.base_regressor`` do, block by block, and folds the rows into a
+``reduction.QRAccumulator`` instead of returning W: positions low-passed
+(``block_filter.BlockFiltFilt``), velocities and accelerations by central differences
+(the formulas of ``numpy.gradient``), one Pinocchio regressor per sample, the non-zero
+base columns of W and the torques low-passed with the same filter ("parallel
+filtering"), the edges trimmed and every k-th sample kept. The numbers equal the
+whole-signal ones to round-off; memory is a few blocks of W (tens of MB), whatever the
+number of samples. With measured derivatives the kept samples go straight in.
+
+``predict_segment`` is the validation stream: the torques predicted by a full parameter
+vector at the samples ``prepare(decimate=1)`` keeps, with the metrics of
+``validation.torque_metrics`` accumulated as it goes.
+
+Both report progress (``Progress``: samples done, rate, time left) to a callback.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from identification.base_parameters import BaseParameters, random_states
+from identification.block_filter import BlockFiltFilt
+from identification.data import (
+    DEFAULT_CUTOFF,
+    DEFAULT_ORDER,
+    ExperimentData,
+    noise_bandwidth,
+    sampling_rate,
+)
+from identification.reduction import QRAccumulator, ReducedSystem
+from identification.regressor import ColumnSet, extra_columns
+
+CHUNK = 4096  # samples per regressor batch
+
+
+# ---------------------------------------------------------------- plan and progress
+
+
+@dataclass(frozen=True)
+class SegmentInfo:
+    """What ``data.prepare`` decides for one uniformly sampled segment (no arrays)."""
+
+    source: str
+    n_rows: int  # samples in the segment
+    start: int  # first kept row
+    stop: int  # end of the kept rows (exclusive)
+    decimate: int
+    derivatives: str  # "measured" or "estimated"
+    cutoff: float | None = None  # Hz
+    rate: float | None = None  # Hz
+    order: int = DEFAULT_ORDER
+
+    @property
+    def indices(self) -> np.ndarray:
+        """Rows kept (as ``PreparedData.indices``)."""
+        return np.arange(self.start, self.stop, self.decimate)
+
+    @property
+    def n_samples(self) -> int:
+        """Number of samples kept."""
+        return len(range(self.start, self.stop, self.decimate))
+
+    @property
+    def filtered(self) -> bool:
+        """True if positions, torques and regressor columns are low-passed."""
+        return self.derivatives == "estimated"
+
+    @property
+    def variance_inflation(self) -> float:
+        """As ``PreparedData.variance_inflation``."""
+        if not self.filtered:
+            return 1.0
+        bandwidth = noise_bandwidth(self.rate, self.cutoff, self.order)
+        return max(1.0, self.rate / self.decimate / (2.0 * bandwidth))
+
+
+def plan_segment(
+    data: ExperimentData,
+    cutoff: float | None = DEFAULT_CUTOFF,
+    decimate: int | None = None,
+    order: int = DEFAULT_ORDER,
+    trim: int | None = None,
+    estimate_derivatives: bool | None = None,
+) -> SegmentInfo:
+    """The choices and checks of ``data.prepare`` (same rules, same messages)."""
+    source = data.source
+    if decimate is not None and (int(decimate) != decimate or decimate < 1):
+        raise ValueError(f"decimation factor must be a whole number >= 1, got {decimate}")
+    estimate = (not data.has_derivatives) if estimate_derivatives is None else estimate_derivatives
+    n = data.n_samples
+    if not estimate:
+        return SegmentInfo(source, n, 0, n, int(decimate or 1), "measured")
+    rate = sampling_rate(data.t, source)
+    if cutoff is None or not (math.isfinite(cutoff) and 0 < cutoff < 0.5 * rate):
+        raise ValueError(
+            f"{source}: filter cut-off must be between 0 and the Nyquist frequency "
+            f"{0.5 * rate:.6g} Hz, got {cutoff}"
+        )
+    edge = int(math.ceil(3 * rate / cutoff - 1e-6)) if trim is None else int(trim)
+    edge = max(edge, 2)
+    padlen = 3 * (order + 1)
+    if n <= max(padlen, 2 * edge + 2):
+        raise ValueError(
+            f"{source}: {n} samples are too few to filter and differentiate "
+            f"(need more than {max(padlen, 2 * edge + 2)} at {rate:.6g} Hz, cut-off {cutoff} Hz)"
+        )
+    step = int(decimate) if decimate is not None else max(1, int(rate // (10.0 * cutoff)))
+    return SegmentInfo(source, n, edge, n - edge, step, "estimated", float(cutoff), rate, order)
+
+
+@dataclass(frozen=True)
+class Progress:
+    """Where a stream is: samples done of the total, samples per second, seconds left."""
+
+    done: int
+    total: int
+    rate: float
+    seconds_left: float
+
+
+def stderr_progress(label: str, delay: float = 3.0, every: float = 2.0
+                    ) -> Callable[[Progress], None]:
+    """A progress callback printing one line on stderr at most every ``every`` s, once
+    the work has run ``delay`` s (short work prints nothing)."""
+    started = time.perf_counter()
+    last = [-math.inf]
+
+    def report(p: Progress) -> None:
+        now = time.perf_counter()
+        final = p.done >= p.total
+        if now - started < delay or (now - last[0] < every and not final):
+            return
+        last[0] = now
+        print(f"{label}: {p.done}/{p.total} samples ({100.0 * p.done / max(p.total, 1):.0f}%),"
+              f" {p.rate:.3g} samples/s, {p.seconds_left:.0f} s left", file=sys.stderr,
+              flush=True)
+
+    return report
+
+
+class _Clock:
+    """Turns samples done into ``Progress`` for a callback (offset over several segments)."""
+
+    def __init__(self, callback: Callable[[Progress], None] | None, total: int, offset: int = 0,
+                 grand_total: int | None = None):
+        self.callback = callback
+        self.total = total
+        self.offset = offset
+        self.grand_total = grand_total or total
+        self.started = time.perf_counter()
+
+    def __call__(self, done: int) -> None:
+        if self.callback is None:
+            return
+        elapsed = max(time.perf_counter() - self.started, 1e-9)
+        rate = done / elapsed
+        left = (self.grand_total - self.offset - done) / rate if rate > 0 else math.inf
+        self.callback(Progress(self.offset + done, self.grand_total, rate, left))
+
+
+# ---------------------------------------------------------------- regressor blocks
+
+
+def nonzero_pattern(model: pin.Model, base: BaseParameters, columns: ColumnSet,
+                    n_states: int = 50, seed: int = 0) -> np.ndarray:
+    """Which base columns can be non-zero in each joint's row, (nv, n_base) booleans:
+    the regressor on random states (exact zeros are structural: a joint's torque does not
+    depend on the links before it, friction column j only on joint j)."""
+    rng = np.random.default_rng(seed)
+    nv = model.nv
+    q, dq, ddq = random_states(rng, np.full(nv, -np.pi), np.full(nv, np.pi), n_states)
+    w = _regressor_block(model, model.createData(), q, dq, ddq, columns)
+    return np.any(w[:, :, base.base_indices] != 0.0, axis=0)
+
+
+def _regressor_block(model: pin.Model, data: pin.Data, q: np.ndarray, dq: np.ndarray,
+                     ddq: np.ndarray, columns: ColumnSet) -> np.ndarray:
+    """The observation matrix of a block of samples, shaped (n, nv, n_columns)."""
+    n, nv = q.shape
+    n_extra = len(columns.names(nv)) - 10 * nv
+    out = np.empty((n, nv, 10 * nv + n_extra))
+    for k in range(n):
+        out[k, :, : 10 * nv] = pin.computeJointTorqueRegressor(model, data, q[k], dq[k], ddq[k])
+    if n_extra:
+        out[:, :, 10 * nv:] = extra_columns(dq, ddq, columns).reshape(n, nv, n_extra)
+    return out
+
+
+def _predict_block(model: pin.Model, data: pin.Data, q: np.ndarray, dq: np.ndarray,
+                   ddq: np.ndarray, columns: ColumnSet, theta: np.ndarray) -> np.ndarray:
+    """``W @ theta`` for a block of samples, (n, nv) N m."""
+    n, nv = q.shape
+    rigid = np.empty((n, nv, 10 * nv))
+    for k in range(n):
+        rigid[k] = pin.computeJointTorqueRegressor(model, data, q[k], dq[k], ddq[k])
+    tau = rigid @ theta[: 10 * nv]
+    if len(theta) > 10 * nv:
+        extra = extra_columns(dq, ddq, columns).reshape(n, nv, -1)
+        tau += extra @ theta[10 * nv:]
+    return tau
+
+
+class _Channels:
+    """The non-zero base entries of W as flat channels (joint-major), built per block."""
+
+    def __init__(self, base: BaseParameters, pattern: np.ndarray, nv: int, columns: ColumnSet):
+        self.columns_set = columns
+        self.nv = nv
+        self.n_rigid = 10 * nv
+        self.n_columns = len(columns.names(nv))
+        self.columns = [np.flatnonzero(row) for row in pattern]
+        self.slices = []
+        start = 0
+        for cols in self.columns:
+            self.slices.append(slice(start, start + len(cols)))
+            start += len(cols)
+        self.n = start
+        joint = np.concatenate([np.full(len(c), j) for j, c in enumerate(self.columns)])
+        column = np.concatenate([base.base_indices[c] for c in self.columns])
+        rigid = column < self.n_rigid
+        self.rigid_positions = np.flatnonzero(rigid)
+        self.rigid_flat = joint[rigid] * self.n_rigid + column[rigid]
+        self.extra_positions = np.flatnonzero(~rigid)
+        n_extra = self.n_columns - self.n_rigid
+        self.extra_flat = joint[~rigid] * n_extra + (column[~rigid] - self.n_rigid)
+        outside = np.ones((nv, self.n_columns), bool)
+        outside[joint, column] = False
+        outside[:, np.setdiff1d(np.arange(self.n_columns), base.base_indices)] = False
+        self.outside_rigid = np.flatnonzero(outside[:, : self.n_rigid].reshape(-1))
+        self.outside_extra = np.flatnonzero(outside[:, self.n_rigid:].reshape(-1))
+
+    def build(self, model: pin.Model, data: pin.Data, q: np.ndarray, dq: np.ndarray,
+              ddq: np.ndarray, out: np.ndarray, where: str, check: bool = False) -> None:
+        """Write the channels of samples (q, dq, ddq) into ``out[:, :self.n]``; ``check``:
+        refuse entries that are non-zero where the structural pattern says zero."""
+        n = q.shape[0]
+        rigid = np.empty((n, self.nv, self.n_rigid))
+        for k in range(n):
+            rigid[k] = pin.computeJointTorqueRegressor(model, data, q[k], dq[k], ddq[k])
+        rigid = rigid.reshape(n, -1)
+        out[:, self.rigid_positions] = rigid[:, self.rigid_flat]
+        extra = None
+        if self.n_columns > self.n_rigid:
+            extra = extra_columns(dq, ddq, self.columns_set).reshape(n, -1)
+            out[:, self.extra_positions] = extra[:, self.extra_flat]
+        if check and (np.any(rigid[:, self.outside_rigid])
+                      or (extra is not None and np.any(extra[:, self.outside_extra]))):
+            raise ValueError(f"{where}: regressor entries outside the structural pattern")
+
+
+def _gradient(f: np.ndarray, dx: float | np.ndarray) -> np.ndarray:
+    """``numpy.gradient(f, axis=0)`` (edge order 1) with ``dx`` the scalar step or the
+    steps of the window, so that windows of a signal give the whole signal's numbers."""
+    out = np.empty_like(f)
+    if np.ndim(dx) == 0:
+        out[1:-1] = (f[2:] - f[:-2]) / (2.0 * dx)
+        out[0] = (f[1] - f[0]) / dx
+        out[-1] = (f[-1] - f[-2]) / dx
+        return out
+    dx1, dx2 = dx[:-1, None], dx[1:, None]
+    a = -(dx2) / (dx1 * (dx1 + dx2))
+    b = (dx2 - dx1) / (dx1 * dx2)
+    c = dx1 / (dx2 * (dx1 + dx2))
+    out[1:-1] = a * f[:-2] + b * f[1:-1] + c * f[2:]
+    out[0] = (f[1] - f[0]) / dx[0]
+    out[-1] = (f[-1] - f[-2]) / dx[-1]
+    return out
+
+
+class _FilteredStates:
+    """Low-passed positions and their central-difference derivatives, in blocks:
+    ``push(q_block)`` returns ``(first, q_f, dq, ddq)`` for the samples now final."""
+
+    def __init__(self, t: np.ndarray, info: SegmentInfo, n_channels: int):
+        self.t = t
+        self.n = len(t)
+        self.filter = BlockFiltFilt(self.n, n_channels, info.rate, info.cutoff, info.order)
+        steps = np.diff(t)
+        self.uniform = bool(np.all(steps == steps[0]))
+        self.step = float(steps[0])
+        self.buffer = np.zeros((0, n_channels))  # filtered samples [buffer_start, available)
+        self.buffer_start = 0
+        self.next = 0  # first sample whose derivatives are not yet returned
+
+    def push(self, x: np.ndarray) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
+        first, y = self.filter.push(x)
+        if y.shape[0]:
+            self.buffer = np.concatenate([self.buffer, y])
+        available = self.buffer_start + self.buffer.shape[0]
+        end = self.n if available == self.n else available - 2
+        a = self.next
+        if end <= a:
+            empty = np.zeros((0, self.buffer.shape[1]))
+            return a, empty, empty, empty
+        lo, hi = max(a - 2, 0), min(end + 2, self.n)
+        window = self.buffer[lo - self.buffer_start: hi - self.buffer_start]
+        dx = self.step if self.uniform else np.diff(self.t[lo:hi])
+        dq = _gradient(window, dx)
+        ddq = _gradient(dq, dx)
+        sl = slice(a - lo, end - lo)
+        out = (a, window[sl], dq[sl], ddq[sl])
+        self.next = end
+        keep_from = max(end - 2, 0)
+        self.buffer = self.buffer[keep_from - self.buffer_start:]
+        self.buffer_start = keep_from
+        return out
+
+
+# ---------------------------------------------------------------- identification stream
+
+
+def new_accumulator(model: pin.Model, base: BaseParameters, columns: ColumnSet
+                    ) -> QRAccumulator:
+    """An empty reduction for ``base`` with each joint's structural non-zero columns."""
+    pattern = nonzero_pattern(model, base, columns)
+    return QRAccumulator(base.n_base, model.nv, [np.flatnonzero(row) for row in pattern])
+
+
+def reduce_segment(
+    model: pin.Model,
+    data: ExperimentData,
+    base: BaseParameters,
+    columns: ColumnSet,
+    accumulator: QRAccumulator,
+    cutoff: float | None = DEFAULT_CUTOFF,
+    decimate: int | None = None,
+    order: int = DEFAULT_ORDER,
+    trim: int | None = None,
+    estimate_derivatives: bool | None = None,
+    progress: Callable[[Progress], None] | None = None,
+    pin_data: pin.Data | None = None,
+    _clock: _Clock | None = None,
+) -> SegmentInfo:
+    """Fold one uniformly sampled segment into ``accumulator`` (``new_accumulator``):
+    the rows ``regression_system(model, ..., prepare(data, cutoff, decimate, order, trim,
+    estimate_derivatives), columns)`` restricted to the base columns would give, without
+    building them all. Returns the segment's ``SegmentInfo``."""
+    info = plan_segment(data, cutoff, decimate, order, trim, estimate_derivatives)
+    pin_data = pin_data or model.createData()
+    channels = _Channels(base, _pattern_of(accumulator, base.n_base), model.nv, columns)
+    clock = _clock or _Clock(progress, info.n_rows)
+    if info.filtered:
+        _reduce_filtered(model, pin_data, data, info, columns, channels, accumulator, clock)
+    else:
+        _reduce_measured(model, pin_data, data, info, columns, channels, accumulator, clock)
+    clock(info.n_rows)
+    return info
+
+
+def _pattern_of(accumulator: QRAccumulator, n_base: int) -> np.ndarray:
+    pattern = np.zeros((accumulator.n_joints, n_base), bool)
+    for j, cols in enumerate(accumulator.columns):
+        pattern[j, cols] = True
+    return pattern
+
+
+def _fold_rows(accumulator: QRAccumulator, channels: _Channels, w: np.ndarray,
+               tau: np.ndarray) -> None:
+    """Add kept samples: ``w`` (n, channels), ``tau`` (n, nv)."""
+    if not w.shape[0]:
+        return
+    if not (np.all(np.isfinite(w)) and np.all(np.isfinite(tau))):
+        raise ValueError("regressor or torques contain NaN or inf")
+    for j, sl in enumerate(channels.slices):
+        rows = np.empty((w.shape[0], sl.stop - sl.start + 1))
+        rows[:, :-1] = w[:, sl]
+        rows[:, -1] = tau[:, j]
+        accumulator.add_joint_rows(j, rows)
+    accumulator.count(w.shape[0])
+
+
+def _reduce_measured(model, pin_data, data, info, columns, channels, accumulator, clock):
+    idx = info.indices
+    for start in range(0, len(idx), CHUNK):
+        k = idx[start:start + CHUNK]
+        block = np.empty((len(k), channels.n))
+        channels.build(model, pin_data, data.q[k], data.dq[k], data.ddq[k], block, data.source,
+                       check=start == 0)
+        _fold_rows(accumulator, channels, block, data.tau[k])
+        clock(int(k[-1]) + 1)
+
+
+def _reduce_filtered(model, pin_data, data, info, columns, channels, accumulator, clock):
+    nv = model.nv
+    n = info.n_rows
+    states = _FilteredStates(data.t, info, nv)
+    w_filter = BlockFiltFilt(n, channels.n + nv, info.rate, info.cutoff, info.order)
+    for start in range(0, n, CHUNK):
+        first, q_f, dq, ddq = states.push(data.q[start:start + CHUNK])
+        for sub in range(0, q_f.shape[0], CHUNK):
+            sl = slice(sub, sub + CHUNK)
+            rows = slice(first + sub, first + sub + q_f[sl].shape[0])
+            block = np.empty((rows.stop - rows.start, channels.n + nv))
+            channels.build(model, pin_data, q_f[sl], dq[sl], ddq[sl], block, data.source,
+                           check=rows.start == 0)
+            block[:, channels.n:] = data.tau[rows]
+            done, filtered = w_filter.push(block)
+            _fold_kept(accumulator, channels, info, done, filtered)
+        clock(min(start + CHUNK, n))
+
+
+def _fold_kept(accumulator, channels, info, first, filtered):
+    """Fold the kept (trimmed, decimated) samples among rows ``first ..`` of filtered W."""
+    if not filtered.shape[0]:
+        return
+    lo = max(first, info.start)
+    lo += (-(lo - info.start)) % info.decimate
+    hi = min(first + filtered.shape[0], info.stop)
+    if hi <= lo:
+        return
+    kept = filtered[lo - first: hi - first: info.decimate]
+    _fold_rows(accumulator, channels, kept[:, : channels.n], kept[:, channels.n:])
+
+
+def reduce_segments(
+    model: pin.Model,
+    segments: Sequence[ExperimentData],
+    base: BaseParameters,
+    columns: ColumnSet,
+    progress: Callable[[Progress], None] | None = None,
+    **options: Any,
+) -> tuple[ReducedSystem, list[SegmentInfo]]:
+    """All segments (of one or several files) folded into one reduced system;
+    ``options``: those of ``reduce_segment`` (cutoff, decimate, order, trim,
+    estimate_derivatives). Progress counts the samples of all segments."""
+    accumulator = new_accumulator(model, base, columns)
+    pin_data = model.createData()
+    total = sum(s.n_samples for s in segments)
+    infos = []
+    offset = 0
+    for segment in segments:
+        clock = _Clock(progress, segment.n_samples, offset, total)
+        infos.append(reduce_segment(model, segment, base, columns, accumulator,
+                                    pin_data=pin_data, _clock=clock, **options))
+        offset += segment.n_samples
+    return accumulator.system(), infos
+
+
+# ---------------------------------------------------------------- validation stream
+
+
+class MetricsAccumulator:
+    """``validation.torque_metrics`` accumulated over blocks of (predicted, measured)."""
+
+    def __init__(self, n_joints: int):
+        self.n = 0
+        self.error2 = np.zeros(n_joints)
+        self.error_max = np.zeros(n_joints)
+        self.measured2 = np.zeros(n_joints)
+        self.measured_max = np.zeros(n_joints)
+
+    def add(self, predicted: np.ndarray, measured: np.ndarray) -> None:
+        """Add samples, both (n, n_joints) in N m."""
+        if not predicted.shape[0]:
+            return
+        e = predicted - measured
+        self.n += e.shape[0]
+        self.error2 += np.sum(e**2, axis=0)
+        self.error_max = np.maximum(self.error_max, np.max(np.abs(e), axis=0))
+        self.measured2 += np.sum(measured**2, axis=0)
+        self.measured_max = np.maximum(self.measured_max, np.max(np.abs(measured), axis=0))
+
+    def metrics(self, joint_names: list[str]) -> dict[str, Any]:
+        """Per-joint and overall metrics, as ``torque_metrics``."""
+        if self.n == 0:
+            raise ValueError("no samples to compare")
+
+        def entry(e2: float, emax: float, m2: float, mmax: float, count: int) -> dict[str, Any]:
+            rms = float(np.sqrt(e2 / count))
+            m_rms = float(np.sqrt(m2 / count))
+            return {"rms_error": rms, "max_error": float(emax),
+                    "normalised_rms": float(rms / m_rms) if m_rms > 0 else None,
+                    "relative_error": float(emax / mmax) if mmax > 0 else None}
+
+        joints = {name: entry(self.error2[j], self.error_max[j], self.measured2[j],
+                              self.measured_max[j], self.n)
+                  for j, name in enumerate(joint_names)}
+        overall = entry(float(np.sum(self.error2)), float(np.max(self.error_max)),
+                        float(np.sum(self.measured2)), float(np.max(self.measured_max)),
+                        self.n * len(joint_names))
+        return {"joints": joints, "overall": overall}
+
+
+@dataclass
+class Prediction:
+    """The validation stream's result for one segment: metrics against the measured (raw)
+    torques and, when estimated, against the low-passed ones; the series if kept."""
+
+    info: SegmentInfo
+    measured: MetricsAccumulator
+    filtered: MetricsAccumulator | None
+    t: np.ndarray | None = None  # s, at the kept samples
+    predicted: np.ndarray | None = None  # N m, (n_kept, nv)
+    tau_filtered: np.ndarray | None = None  # N m, when estimated
+    extras: dict[str, Any] = field(default_factory=dict)
+
+
+def predict_segment(
+    model: pin.Model,
+    data: ExperimentData,
+    theta: np.ndarray,
+    columns: ColumnSet,
+    cutoff: float | None = DEFAULT_CUTOFF,
+    order: int = DEFAULT_ORDER,
+    trim: int | None = None,
+    estimate_derivatives: bool | None = None,
+    keep_series: bool = True,
+    progress: Callable[[Progress], None] | None = None,
+    pin_data: pin.Data | None = None,
+) -> Prediction:
+    """``W(q, dq, ddq) @ theta`` at the samples ``prepare(data, decimate=1)`` keeps, compared
+    with the file's torques as it goes. ``keep_series``: also return the predicted (and
+    low-passed) torques, 48 bytes per sample each for 6 joints; otherwise only metrics."""
+    info = plan_segment(data, cutoff, 1, order, trim, estimate_derivatives)
+    pin_data = pin_data or model.createData()
+    theta = np.asarray(theta, dtype=float)
+    nv = model.nv
+    measured = MetricsAccumulator(nv)
+    filtered = MetricsAccumulator(nv) if info.filtered else None
+    n_kept = info.n_samples
+    predicted = np.empty((n_kept, nv)) if keep_series else None
+    tau_f_all = np.empty((n_kept, nv)) if keep_series and info.filtered else None
+    clock = _Clock(progress, info.n_rows)
+
+    def consume(first: int, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray,
+                tau_f: np.ndarray | None) -> None:
+        lo, hi = max(first, info.start), min(first + q.shape[0], info.stop)
+        if hi <= lo:
+            return
+        sl = slice(lo - first, hi - first)
+        tau_hat = _predict_block(model, pin_data, q[sl], dq[sl], ddq[sl], columns, theta)
+        measured.add(tau_hat, data.tau[lo:hi])
+        if keep_series:
+            predicted[lo - info.start: hi - info.start] = tau_hat
+        if tau_f is not None:
+            filtered.add(tau_hat, tau_f[sl])
+            if keep_series:
+                tau_f_all[lo - info.start: hi - info.start] = tau_f[sl]
+
+    if not info.filtered:
+        for start in range(0, info.n_rows, CHUNK):
+            sl = slice(start, start + CHUNK)
+            consume(start, data.q[sl], data.dq[sl], data.ddq[sl], None)
+            clock(min(start + CHUNK, info.n_rows))
+    else:
+        states = _FilteredStates(data.t, info, nv)
+        tau_filter = BlockFiltFilt(info.n_rows, nv, info.rate, info.cutoff, info.order)
+        pending = np.zeros((0, nv))  # filtered torques not yet matched with states
+        pending_start = 0
+        for start in range(0, info.n_rows, CHUNK):
+            sl = slice(start, start + CHUNK)
+            first, q_f, dq, ddq = states.push(data.q[sl])
+            _, tau_f = tau_filter.push(data.tau[sl])
+            pending = np.concatenate([pending, tau_f])
+            # the torque filter is never behind the state filter (same delays), so
+            # every sample returned by ``states`` has its filtered torque in ``pending``
+            matched = pending[first - pending_start: first - pending_start + q_f.shape[0]]
+            consume(first, q_f, dq, ddq, matched)
+            cut = first + q_f.shape[0] - pending_start
+            pending, pending_start = pending[cut:], pending_start + cut
+            clock(min(start + CHUNK, info.n_rows))
+    clock(info.n_rows)
+    t = data.t[info.start: info.stop] if keep_series else None
+    return Prediction(info, measured, filtered, t, predicted, tau_f_all)
+
+
+def predict_segments(
+    model: pin.Model,
+    segments: Iterable[ExperimentData],
+    theta: np.ndarray,
+    columns: ColumnSet,
+    **options: Any,
+) -> list[Prediction]:
+    """``predict_segment`` for each segment (one Pinocchio data shared)."""
+    pin_data = model.createData()
+    return [predict_segment(model, s, theta, columns, pin_data=pin_data, **options)
+            for s in segments]
