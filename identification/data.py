@@ -18,7 +18,6 @@ from __future__ import annotations
 import io
 import math
 import os
-import zipfile
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,6 +27,7 @@ import pinocchio as pin
 
 from identification.atomic import atomic_write
 from identification.regressor import ColumnSet, observation_matrix, stack_torques
+from identification.table_reader import read_csv, read_npz
 
 PREFIXES = ("q", "dq", "ddq", "tau")
 DEFAULT_CUTOFF = 5.0  # Hz: 10x the top harmonic of a 5-harmonic, 10 s Fourier trajectory
@@ -100,75 +100,13 @@ def write_data(path: str | os.PathLike, data: ExperimentData) -> Path:
 # ---------------------------------------------------------------- reading
 
 
-def _data_lines(body: str) -> list[tuple[int, str]]:
-    """(file line number, text) of the data rows after the header (line 1); blank lines,
-    which ``numpy.loadtxt`` skips, are left out too."""
-    return [(n + 2, line) for n, line in enumerate(body.splitlines()) if line.strip()]
-
-
-def _csv_problem(path: Path, body: str, names: list[str]) -> str:
-    """A one-line description of the first unreadable data row, by file line number."""
-    for line_no, line in _data_lines(body):
-        fields = line.split(",")
-        if len(fields) != len(names):
-            return (f"{path}: line {line_no} has {len(fields)} values, the header has "
-                    f"{len(names)} columns")
-        for name, field in zip(names, fields, strict=True):
-            try:
-                float(field)
-            except ValueError:
-                return f"{path}: line {line_no}, column {name}: {field.strip()!r} is not a number"
-    return f"{path}: unreadable data rows (expected {len(names)} comma-separated numbers per line)"
-
-
 def _read_csv(path: Path) -> tuple[dict[str, np.ndarray], Callable[[int], str]]:
-    try:
-        with open(path, encoding="utf-8") as handle:
-            header = handle.readline()
-            body = handle.read()
-    except UnicodeDecodeError as exc:
-        raise ValueError(f"{path}: not a text CSV file") from exc
-    names = [name.strip() for name in header.strip().split(",")]
-    if not header.strip() or any(not name for name in names):
-        raise ValueError(f"{path}: the first line must be a header of column names (t, q_..., ...)")
-    duplicates = sorted({n for n in names if names.count(n) > 1})
-    if duplicates:
-        raise ValueError(f"{path}: column '{duplicates[0]}' appears more than once")
-    if not body.strip():
-        raise ValueError(f"{path}: no data rows")
-    try:
-        table = np.loadtxt(io.StringIO(body), delimiter=",", ndmin=2, dtype=float, comments=None)
-    except ValueError as exc:
-        raise ValueError(_csv_problem(path, body, names)) from exc
-    if table.shape[1] != len(names):
-        raise ValueError(f"{path}: header has {len(names)} columns but rows have {table.shape[1]}")
-
-    def where(row: int) -> str:
-        return f"line {_data_lines(body)[row][0]}"
-
-    return {name: table[:, i] for i, name in enumerate(names)}, where
+    table = read_csv(path)
+    return table.columns, table.where
 
 
 def _read_npz(path: Path) -> dict[str, np.ndarray]:
-    if not zipfile.is_zipfile(path):
-        raise ValueError(f"{path}: not a readable NPZ file (not a zip archive)")
-    try:
-        with np.load(path, allow_pickle=False) as archive:
-            out = {}
-            for key in archive.files:
-                value = np.asarray(archive[key])
-                if value.ndim != 1:
-                    raise ValueError(f"{path}: array '{key}' must be 1-D, got shape {value.shape}")
-                if not np.issubdtype(value.dtype, np.number):
-                    raise ValueError(f"{path}: array '{key}' is not numeric")
-                out[key] = value.astype(float)
-            return out
-    except (zipfile.BadZipFile, OSError, EOFError) as exc:
-        raise ValueError(f"{path}: not a readable NPZ file") from exc
-    except ValueError as exc:  # e.g. object arrays, which need pickle
-        if str(exc).startswith(str(path)):
-            raise
-        raise ValueError(f"{path}: not a readable NPZ file (only numeric arrays)") from exc
+    return read_npz(path).columns
 
 
 def _joints_in(columns: dict[str, np.ndarray]) -> list[str]:

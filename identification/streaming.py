@@ -282,10 +282,12 @@ class _FilteredStates:
     """Low-passed positions and their central-difference derivatives, in blocks:
     ``push(q_block)`` returns ``(first, q_f, dq, ddq)`` for the samples now final."""
 
-    def __init__(self, t: np.ndarray, info: SegmentInfo, n_channels: int):
+    def __init__(self, t: np.ndarray, info: SegmentInfo, n_channels: int,
+                 block: int | None = None):
         self.t = t
         self.n = len(t)
-        self.filter = BlockFiltFilt(self.n, n_channels, info.rate, info.cutoff, info.order)
+        self.filter = BlockFiltFilt(self.n, n_channels, info.rate, info.cutoff, info.order,
+                                    block)
         steps = np.diff(t)
         self.uniform = bool(np.all(steps == steps[0]))
         self.step = float(steps[0])
@@ -340,6 +342,7 @@ def reduce_segment(
     estimate_derivatives: bool | None = None,
     progress: Callable[[Progress], None] | None = None,
     pin_data: pin.Data | None = None,
+    block: int | None = None,
     _clock: _Clock | None = None,
 ) -> SegmentInfo:
     """Fold one uniformly sampled segment into ``accumulator`` (``new_accumulator``):
@@ -351,9 +354,11 @@ def reduce_segment(
     channels = _Channels(base, _pattern_of(accumulator, base.n_base), model.nv, columns)
     clock = _clock or _Clock(progress, info.n_rows)
     if info.filtered:
-        _reduce_filtered(model, pin_data, data, info, columns, channels, accumulator, clock)
+        _reduce_filtered(model, pin_data, data, info, columns, channels, accumulator, clock,
+                         block)
     else:
-        _reduce_measured(model, pin_data, data, info, columns, channels, accumulator, clock)
+        _reduce_measured(model, pin_data, data, info, columns, channels, accumulator, clock,
+                         block)
     clock(info.n_rows)
     return info
 
@@ -380,10 +385,11 @@ def _fold_rows(accumulator: QRAccumulator, channels: _Channels, w: np.ndarray,
     accumulator.count(w.shape[0])
 
 
-def _reduce_measured(model, pin_data, data, info, columns, channels, accumulator, clock):
+def _reduce_measured(model, pin_data, data, info, columns, channels, accumulator, clock, block):
     idx = info.indices
-    for start in range(0, len(idx), CHUNK):
-        k = idx[start:start + CHUNK]
+    chunk = min(CHUNK, block or CHUNK)
+    for start in range(0, len(idx), chunk):
+        k = idx[start:start + chunk]
         block = np.empty((len(k), channels.n))
         channels.build(model, pin_data, data.q[k], data.dq[k], data.ddq[k], block, data.source,
                        check=start == 0)
@@ -391,15 +397,16 @@ def _reduce_measured(model, pin_data, data, info, columns, channels, accumulator
         clock(int(k[-1]) + 1)
 
 
-def _reduce_filtered(model, pin_data, data, info, columns, channels, accumulator, clock):
+def _reduce_filtered(model, pin_data, data, info, columns, channels, accumulator, clock, block):
     nv = model.nv
     n = info.n_rows
-    states = _FilteredStates(data.t, info, nv)
-    w_filter = BlockFiltFilt(n, channels.n + nv, info.rate, info.cutoff, info.order)
-    for start in range(0, n, CHUNK):
-        first, q_f, dq, ddq = states.push(data.q[start:start + CHUNK])
-        for sub in range(0, q_f.shape[0], CHUNK):
-            sl = slice(sub, sub + CHUNK)
+    chunk = min(CHUNK, block or CHUNK)
+    states = _FilteredStates(data.t, info, nv, block)
+    w_filter = BlockFiltFilt(n, channels.n + nv, info.rate, info.cutoff, info.order, block)
+    for start in range(0, n, chunk):
+        first, q_f, dq, ddq = states.push(data.q[start:start + chunk])
+        for sub in range(0, q_f.shape[0], chunk):
+            sl = slice(sub, sub + chunk)
             rows = slice(first + sub, first + sub + q_f[sl].shape[0])
             block = np.empty((rows.stop - rows.start, channels.n + nv))
             channels.build(model, pin_data, q_f[sl], dq[sl], ddq[sl], block, data.source,
@@ -407,7 +414,7 @@ def _reduce_filtered(model, pin_data, data, info, columns, channels, accumulator
             block[:, channels.n:] = data.tau[rows]
             done, filtered = w_filter.push(block)
             _fold_kept(accumulator, channels, info, done, filtered)
-        clock(min(start + CHUNK, n))
+        clock(min(start + chunk, n))
 
 
 def _fold_kept(accumulator, channels, info, first, filtered):

@@ -1,0 +1,212 @@
+"""Numeric tables from CSV and NPZ files, read in blocks, with one-line errors.
+
+CSV: a header line of column names, then one row of numbers per line. The header may
+start with a UTF-8 byte-order mark and its names may be quoted (``"q_LSP"``); columns
+are separated by commas, or by semicolons or tabs (detected from the header, and said
+in one line through ``note``). The body is parsed in blocks of about 16 MB by
+``numpy.loadtxt`` (its C parser, so at its speed) into one preallocated array: memory
+is the table plus one block, never the file's text. Line numbers in messages are file
+lines (the header is line 1; blank lines, which are skipped, still count).
+
+NPZ: one 1-D numeric array per column, loaded without extra copies.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+import sys
+import zipfile
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+BLOCK_BYTES = 1 << 24
+SEPARATORS = {",": "comma", ";": "semicolon", "\t": "tab"}
+
+
+@dataclass
+class Table:
+    """Columns by name (1-D float arrays of equal length) and how to name a row."""
+
+    columns: dict[str, np.ndarray]
+    delimiter: str | None  # None for NPZ
+    where: Callable[[int], str]  # data row index (0-based) -> "line 12" or "sample 11"
+
+
+def _stderr_note(message: str) -> None:
+    print(f"note: {message}", file=sys.stderr, flush=True)
+
+
+def parse_header(path: Path, line: bytes) -> tuple[list[str], str]:
+    """Column names and separator of a CSV header line (bytes, BOM and quotes allowed)."""
+    try:
+        text = line.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{path}: not a text CSV file (the header is not UTF-8)") from exc
+    text = text.strip("\r\n")
+    if "," in text:
+        delimiter = ","
+    elif ";" in text:
+        delimiter = ";"
+    elif "\t" in text:
+        delimiter = "\t"
+    else:
+        delimiter = ","
+    names = []
+    for raw in text.split(delimiter):
+        name = raw.strip()
+        if len(name) >= 2 and name[0] == name[-1] and name[0] in "\"'":
+            name = name[1:-1].strip()
+        names.append(name)
+    if not text.strip() or any(not name for name in names):
+        raise ValueError(f"{path}: the first line must be a header of column names (t, q_..., ...)")
+    duplicates = sorted({n for n in names if names.count(n) > 1})
+    if duplicates:
+        raise ValueError(f"{path}: column '{duplicates[0]}' appears more than once")
+    return names, delimiter
+
+
+def _line_problem(path: Path, text: str, first_line: int, names: list[str],
+                  delimiter: str) -> str | None:
+    """A one-line description of the first unreadable row of ``text`` (file line
+    ``first_line`` onwards), or None if every row reads."""
+    for offset, line in enumerate(text.splitlines()):
+        if not line.strip():
+            continue
+        line_no = first_line + offset
+        fields = line.split(delimiter)
+        if len(fields) != len(names):
+            return (f"{path}: line {line_no} has {len(fields)} values, the header has "
+                    f"{len(names)} columns")
+        for name, field in zip(names, fields, strict=True):
+            try:
+                float(field)
+            except ValueError:
+                hint = ""
+                if delimiter != "," and "," in field:
+                    hint = " (decimal commas are not read: use a point)"
+                return (f"{path}: line {line_no}, column {name}: {field.strip()!r} is not a "
+                        f"number{hint}")
+    return None
+
+
+def _data_line_numbers(path: Path) -> Callable[[int], str]:
+    """Row index -> file line, by rescanning the file (only when a message needs it)."""
+
+    def where(row: int) -> str:
+        seen = -1
+        with open(path, "rb") as handle:
+            handle.readline()
+            for line_no, line in enumerate(handle, start=2):
+                if line.strip():
+                    seen += 1
+                    if seen == row:
+                        return f"line {line_no}"
+        return f"data row {row + 1}"
+
+    return where
+
+
+def read_csv(path: str | os.PathLike, note: Callable[[str], None] | None = None,
+             block_bytes: int = BLOCK_BYTES) -> Table:
+    """Read a CSV table in blocks (see the module docstring); ValueError naming the file
+    and the line on any problem. ``note`` gets one line when the separator is not a comma
+    (default: printed on stderr)."""
+    path = Path(path)
+    note = note or _stderr_note
+    size = path.stat().st_size
+    with open(path, "rb") as handle:
+        header = handle.readline()
+        names, delimiter = parse_header(path, header)
+        if delimiter != ",":
+            note(f"{path}: columns are separated by {SEPARATORS[delimiter]}s "
+                 f"({delimiter!r}), not commas; read as such")
+        body_start = handle.tell()
+        newlines = 0
+        last = b"\n"
+        while chunk := handle.read(block_bytes):
+            newlines += chunk.count(b"\n")
+            last = chunk[-1:]
+        capacity = newlines + (last != b"\n")
+        if capacity == 0 or size == body_start:
+            raise ValueError(f"{path}: no data rows")
+        table = np.empty((capacity, len(names)), order="F")
+        rows = 0
+        line_no = 2
+        handle.seek(body_start)
+        rest = b""
+        while True:
+            chunk = handle.read(block_bytes)
+            data = rest + chunk
+            if chunk:
+                cut = data.rfind(b"\n") + 1
+                data, rest = data[:cut], data[cut:]
+            else:
+                rest = b""
+            if data.strip():
+                block = _parse_block(path, data, line_no, names, delimiter)
+                table[rows: rows + block.shape[0]] = block
+                rows += block.shape[0]
+            line_no += data.count(b"\n")
+            if not chunk:
+                break
+    if rows == 0:
+        raise ValueError(f"{path}: no data rows")
+    if rows < capacity:
+        table = np.asfortranarray(table[:rows])
+    return Table({name: table[:, i] for i, name in enumerate(names)}, delimiter,
+                 _data_line_numbers(path))
+
+
+def _parse_block(path: Path, data: bytes, first_line: int, names: list[str],
+                 delimiter: str) -> np.ndarray:
+    try:
+        block = np.loadtxt(io.BytesIO(data), delimiter=delimiter, ndmin=2, dtype=float,
+                           comments=None, encoding="utf-8")
+    except (ValueError, UnicodeDecodeError) as exc:
+        text = data.decode("utf-8", errors="replace")
+        problem = _line_problem(path, text, first_line, names, delimiter)
+        raise ValueError(problem or f"{path}: unreadable data rows from line {first_line} "
+                         f"(expected {len(names)} numbers per line)") from exc
+    if block.shape[1] != len(names):
+        raise ValueError(f"{path}: header has {len(names)} columns but rows have "
+                         f"{block.shape[1]} (line {first_line} onwards)")
+    return block
+
+
+def read_npz(path: str | os.PathLike) -> Table:
+    """Read an NPZ table (one 1-D numeric array per column), float64 without extra copy."""
+    path = Path(path)
+    if not zipfile.is_zipfile(path):
+        raise ValueError(f"{path}: not a readable NPZ file (not a zip archive)")
+    try:
+        with np.load(path, allow_pickle=False) as archive:
+            out = {}
+            for key in archive.files:
+                value = np.asarray(archive[key])
+                if value.ndim != 1:
+                    raise ValueError(f"{path}: array '{key}' must be 1-D, got shape {value.shape}")
+                if not np.issubdtype(value.dtype, np.number):
+                    raise ValueError(f"{path}: array '{key}' is not numeric")
+                out[key] = value.astype(float, copy=False)
+    except (zipfile.BadZipFile, OSError, EOFError) as exc:
+        raise ValueError(f"{path}: not a readable NPZ file") from exc
+    except ValueError as exc:  # e.g. object arrays, which need pickle
+        if str(exc).startswith(str(path)):
+            raise
+        raise ValueError(f"{path}: not a readable NPZ file (only numeric arrays)") from exc
+    return Table(out, None, lambda row: f"sample {row + 1}")
+
+
+def read_table(path: str | os.PathLike, note: Callable[[str], None] | None = None) -> Table:
+    """A CSV (``.csv``) or NPZ (``.npz``) table, by suffix."""
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix == ".csv":
+        return read_csv(path, note)
+    if suffix == ".npz":
+        return read_npz(path)
+    raise ValueError(f"{path}: unknown data format '{path.suffix}' (use .csv or .npz)")

@@ -1,0 +1,314 @@
+"""Streaming identification: block filter, incremental QR, estimators on the reduction,
+validation stream, table reader; each against the dense whole-signal path."""
+
+from __future__ import annotations
+
+import tracemalloc
+
+import numpy as np
+import pytest
+
+from identification import estimators as dense
+from identification import reduced_estimators as reduced
+from identification.base_parameters import compute_base_parameters
+from identification.block_filter import BlockFiltFilt
+from identification.data import ExperimentData, lowpass, prepare, read_data, regression_system
+from identification.fourier import FourierTrajectory
+from identification.measurement import harmonic_drive_friction, simulate_measurement
+from identification.physical import compress
+from identification.reduction import reduce_dense
+from identification.regressor import ColumnSet, observation_matrix, stack_torques
+from identification.streaming import (
+    Progress,
+    new_accumulator,
+    predict_segment,
+    reduce_segment,
+    reduce_segments,
+)
+from identification.table_reader import read_csv
+from identification.validation import torque_metrics
+from tests.test_identify import fourier_trajectory
+
+
+def rel(a, b) -> float:
+    """Normwise relative difference."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    return float(np.linalg.norm(a - b) / max(np.linalg.norm(b), 1e-300))
+
+
+# ---------------------------------------------------------------- block filter
+
+
+@pytest.mark.parametrize("rate,n,push,block", [
+    (100.0, 5000, 137, None),  # many small pushes, several backward blocks
+    (100.0, 5000, 5000, 700),  # one push, forced small blocks
+    (200.0, 3001, 1000, 1500),
+    (100.0, 400, 64, None),  # shorter than one block
+    (100.0, 200, 7, None),  # barely longer than the padding
+])
+def test_block_filter_equals_whole_signal_lowpass(rate, n, push, block):
+    rng = np.random.default_rng(int(rate) + n)
+    x = np.cumsum(rng.standard_normal((n, 3)), axis=0) + 3.0
+    whole = lowpass(x, rate, 5.0)
+    filt = BlockFiltFilt(n, 3, rate, 5.0, 4, block=block)
+    out = np.full_like(x, np.nan)
+    for k in range(0, n, push):
+        first, y = filt.push(x[k:k + push])
+        out[first:first + len(y)] = y
+    assert filt.done
+    # everywhere, file edges included (the first and last blocks pad like filtfilt)
+    assert np.max(np.abs(out - whole)) < 1e-12 * np.max(np.abs(whole))
+
+
+def test_block_filter_refuses_bad_blocks():
+    filt = BlockFiltFilt(500, 2, 100.0, 5.0, 4)
+    with pytest.raises(ValueError, match="shape"):
+        filt.push(np.zeros((10, 3)))
+    with pytest.raises(ValueError, match="announced"):
+        filt.push(np.zeros((501, 2)))
+
+
+# ---------------------------------------------------------------- streaming = dense
+
+
+@pytest.fixture(scope="module")
+def problems(hubo):
+    """(name, experiment, columns, options): noise-free and noisy, with and without
+    friction, estimated and measured derivatives."""
+    friction = harmonic_drive_friction([100.0] * 6)
+    trajectory = fourier_trajectory(hubo, seed=5)
+    exact = simulate_measurement(hubo.model, trajectory, hubo.joint_names, rate=100.0)
+    noisy = simulate_measurement(hubo.model, trajectory, hubo.joint_names, rate=200.0,
+                                 periods=2, torque_noise=[0.05, 0.1, 0.02, 0.05, 0.01, 0.01],
+                                 position_noise=2e-5, friction=friction,
+                                 rng=np.random.default_rng(3))
+    measured = simulate_measurement(hubo.model, trajectory, hubo.joint_names, rate=50.0,
+                                    torque_noise=0.03, friction=friction,
+                                    with_derivatives=True, rng=np.random.default_rng(4))
+    return {
+        "noise-free": (exact, ColumnSet(), {}),
+        "noisy-friction": (noisy, ColumnSet(friction=True, armature=True), {}),
+        "noisy-friction-cutoff": (noisy, ColumnSet(friction=True), {"cutoff": 8.0,
+                                                                  "decimate": 3}),
+        "measured-derivatives": (measured, ColumnSet(friction=True), {"decimate": 2}),
+    }
+
+
+def _dense_and_streamed(robot, experiment, columns, options):
+    base = compute_base_parameters(robot.model, robot.q_lower, robot.q_upper, columns)
+    prepared = prepare(experiment, **options)
+    w, tau = regression_system(robot.model, robot.data, prepared, columns)
+    system, infos = reduce_segments(robot.model, [experiment], base, columns, **options)
+    return base, prepared, base.base_regressor(w), tau, system, infos[0]
+
+
+@pytest.mark.parametrize("name", ["noise-free", "noisy-friction", "noisy-friction-cutoff",
+                                  "measured-derivatives"])
+def test_streamed_estimates_equal_the_dense_ones(hubo, problems, name):
+    experiment, columns, options = problems[name]
+    base, prepared, w, tau, system, info = _dense_and_streamed(hubo, experiment, columns,
+                                                               options)
+    assert system.n_samples == prepared.n_samples == info.n_samples
+    assert np.array_equal(info.indices, prepared.indices)
+    assert info.variance_inflation == pytest.approx(prepared.variance_inflation, rel=1e-15)
+    assert reduced.check_conditioning(system, 1e4) == pytest.approx(
+        dense.check_conditioning(w, 1e4), rel=1e-10)
+    tau_scale = float(np.sqrt(np.mean(tau**2)))
+    noisy = name != "noise-free"
+    for method, opts in [("ols", {}), ("wls", {}), ("ridge", {"epsilon": 1e-3}),
+                         ("svd", {}), ("svd", {"rtol": 1e-2}), ("ridge", {})]:
+        want = dense.estimate(method, w, tau, hubo.nv, **opts)
+        if method == "ridge" and not opts:  # GCV: compare at the same epsilon, and the choice
+            got_gcv = reduced.estimate(method, system)
+            if noisy:  # noise-free data: GCV picks a round-off-level epsilon either way
+                assert got_gcv.extras["epsilon"] == pytest.approx(want.extras["epsilon"],
+                                                                  rel=1e-4)
+            assert rel(got_gcv.base_values, want.base_values) < 1e-8
+            opts = {"epsilon": want.extras["epsilon"]}
+        got = reduced.estimate(method, system, **opts)
+        assert rel(got.base_values, want.base_values) < 1e-10, method
+        assert got.condition_number == pytest.approx(want.condition_number, rel=1e-10)
+        # noise-free residuals are the filter's own error, ~1e-5 of the torque
+        assert np.max(np.abs(got.residual_rms - want.residual_rms)) < 1e-10 * tau_scale
+        if noisy:
+            assert rel(got.base_std, want.base_std) < 1e-10, method
+            assert rel(got.residual_rms, want.residual_rms) < 1e-10
+        for key in ("iterations", "rank", "dropped"):
+            assert got.extras.get(key) == want.extras.get(key)
+
+
+def test_weighted_system_and_physical_factor_keep_the_quadratic_form(hubo, problems):
+    experiment, columns, options = problems["noisy-friction"]
+    base = compute_base_parameters(hubo.model, hubo.q_lower, hubo.q_upper, columns)
+    prepared = prepare(experiment, **options)
+    w_full, tau = regression_system(hubo.model, hubo.data, prepared, columns)
+    w = base.base_regressor(w_full)
+    system, _ = reduce_segments(hubo.model, [experiment], base, columns, **options)
+    rng = np.random.default_rng(0)
+    weights = rng.uniform(0.5, 3.0, hubo.nv)
+    r = system.factor(weights)
+    row_weights = np.tile(weights, prepared.n_samples)
+    theta = rng.standard_normal(base.n_base)
+    direct = np.linalg.norm(row_weights * (w @ theta - tau))
+    assert np.linalg.norm(r @ np.append(theta, -1.0)) == pytest.approx(direct, rel=1e-12)
+    # the physical estimate's compressed problem: same form as physical.compress over all
+    # columns (W = W_base K up to the base parameters' rounding of beta)
+    factor = system.physical_factor(base.projection)
+    full = rng.standard_normal(len(base.column_names))
+    want = np.linalg.norm(compress(w_full, tau, np.ones(len(tau))) @ np.append(full, -1.0))
+    got = np.linalg.norm(factor @ np.append(full, -1.0))
+    assert got == pytest.approx(want, rel=1e-8)
+    assert got == pytest.approx(np.linalg.norm(w_full @ full - tau), rel=1e-8)
+
+
+def test_segments_of_several_files_fold_into_one_system(hubo, problems):
+    experiment, columns, _ = problems["noisy-friction"]
+    base = compute_base_parameters(hubo.model, hubo.q_lower, hubo.q_upper, columns)
+    half = experiment.n_samples // 2
+    parts = [ExperimentData(experiment.t[s], experiment.q[s], experiment.tau[s],
+                            experiment.joint_names, source=f"part{i}")
+             for i, s in enumerate([slice(0, half), slice(half, None)])]
+    ws, taus = [], []
+    for part in parts:
+        w, tau = regression_system(hubo.model, hubo.data, prepare(part), columns)
+        ws.append(base.base_regressor(w))
+        taus.append(tau)
+    w, tau = np.vstack(ws), np.concatenate(taus)
+    seen: list[Progress] = []
+    system, infos = reduce_segments(hubo.model, parts, base, columns, progress=seen.append)
+    assert [i.source for i in infos] == ["part0", "part1"]
+    assert system.n_samples * hubo.nv == len(tau)
+    assert rel(reduced.wls(system).base_values, dense.wls(w, tau, hubo.nv).base_values) < 1e-10
+    assert seen[-1].done == seen[-1].total == experiment.n_samples
+    assert all(p.rate > 0 for p in seen)
+    # two reductions combined give the same system
+    one, _ = reduce_segments(hubo.model, parts[:1], base, columns)
+    two, _ = reduce_segments(hubo.model, parts[1:], base, columns)
+    combined = one.combine(two)
+    assert rel(reduced.ols(combined).base_values, reduced.ols(system).base_values) < 1e-12
+
+
+def test_normal_equations_lose_the_accuracy_the_reduction_keeps(hubo):
+    """Noise-free, exact derivatives, motion scaled to 1% (condition number ~1e7): the
+    normal equations square it; the R factor does not."""
+    base = compute_base_parameters(hubo.model, hubo.q_lower, hubo.q_upper)
+    good = fourier_trajectory(hubo, seed=21)
+    poor = FourierTrajectory(good.q0, 0.01 * good.a, 0.01 * good.b, good.omega_f)
+    exp = simulate_measurement(hubo.model, poor, hubo.joint_names, rate=50.0,
+                               with_derivatives=True)
+    w = base.base_regressor(observation_matrix(hubo.model, hubo.data, exp.q, exp.dq, exp.ddq))
+    tau = stack_torques(exp.tau)
+    truth = base.project(hubo.parameters())
+    assert dense.condition_number(w) > 1e6
+    qr_error = rel(reduced.ols(reduce_dense(w, tau, hubo.nv)).base_values, truth)
+    normal_error = rel(reduced.normal_equations_ols(w, tau), truth)
+    assert qr_error < 1e-8
+    assert normal_error > 100 * qr_error
+
+
+def test_memory_does_not_grow_with_the_number_of_samples(hubo):
+    trajectory = fourier_trajectory(hubo, seed=5)
+    columns = ColumnSet(friction=True)
+    base = compute_base_parameters(hubo.model, hubo.q_lower, hubo.q_upper, columns)
+    peaks = []
+    for periods in (1, 2, 8):  # the first run only imports and warms up
+        exp = simulate_measurement(hubo.model, trajectory, hubo.joint_names, rate=100.0,
+                                   periods=periods, torque_noise=0.01)
+        accumulator = new_accumulator(hubo.model, base, columns)
+        tracemalloc.start()
+        reduce_segment(hubo.model, exp, base, columns, accumulator, block=400)
+        peaks.append(tracemalloc.get_traced_memory()[1])
+        tracemalloc.stop()
+    # 4x the samples (2000 -> 8000), the same peak, far below W's size
+    w_bytes = 8000 * hubo.nv * len(base.column_names) * 8
+    assert peaks[2] < 1.1 * peaks[1] and peaks[2] < 0.3 * w_bytes
+
+
+# ---------------------------------------------------------------- validation stream
+
+
+@pytest.mark.parametrize("name", ["noisy-friction", "measured-derivatives"])
+def test_validation_stream_equals_the_dense_prediction(hubo, problems, name):
+    experiment, columns, _ = problems[name]
+    base = compute_base_parameters(hubo.model, hubo.q_lower, hubo.q_upper, columns)
+    rng = np.random.default_rng(1)
+    theta = base.standard_from_base(base.project(
+        np.concatenate([hubo.parameters(), rng.uniform(0, 1, len(base.column_names) - 60)])))
+    prepared = prepare(experiment, decimate=1)
+    w = observation_matrix(hubo.model, hubo.data, prepared.q, prepared.dq, prepared.ddq,
+                           columns)
+    predicted = (w @ theta).reshape(prepared.n_samples, hubo.nv)
+    result = predict_segment(hubo.model, experiment, theta, columns)
+    assert rel(result.predicted, predicted) < 1e-12
+    np.testing.assert_array_equal(result.t, prepared.t)
+    want = torque_metrics(predicted, prepared.tau_measured, hubo.joint_names)
+    got = result.measured.metrics(hubo.joint_names)
+    for key, value in want["overall"].items():
+        assert got["overall"][key] == pytest.approx(value, rel=1e-10)
+    for joint in hubo.joint_names:
+        assert got["joints"][joint]["rms_error"] == pytest.approx(
+            want["joints"][joint]["rms_error"], rel=1e-10)
+    if prepared.filtered:
+        assert rel(result.tau_filtered, prepared.tau) < 1e-12
+        filtered = torque_metrics(predicted, prepared.tau, hubo.joint_names)
+        assert result.filtered.metrics(hubo.joint_names)["overall"]["rms_error"] == \
+            pytest.approx(filtered["overall"]["rms_error"], rel=1e-10)
+
+
+# ---------------------------------------------------------------- table reader
+
+
+def _csv_text(delimiter: str = ",", quote: bool = False, rows: int = 50) -> tuple[str, np.ndarray]:
+    names = ["t", "q_A", "tau_A"]
+    if quote:
+        names = [f'"{n}"' for n in names]
+    values = np.column_stack([np.arange(rows) * 0.01, np.sin(np.arange(rows)),
+                              np.cos(np.arange(rows))])
+    lines = [delimiter.join(names)] + [delimiter.join(f"{v:.17g}" for v in row)
+                                      for row in values]
+    return "\n".join(lines) + "\n", values
+
+
+def test_reader_header_bom_quotes_and_separators(tmp_path):
+    text, values = _csv_text(quote=True)
+    path = tmp_path / "bom.csv"
+    path.write_bytes(b"\xef\xbb\xbf" + text.encode())
+    notes: list[str] = []
+    table = read_csv(path, note=notes.append)
+    assert list(table.columns) == ["t", "q_A", "tau_A"] and not notes
+    np.testing.assert_array_equal(table.columns["q_A"], values[:, 1])
+    for sep, word in ((";", "semicolon"), ("\t", "tab")):
+        text, values = _csv_text(sep)
+        path = tmp_path / "sep.csv"
+        path.write_text(text)
+        notes = []
+        table = read_csv(path, note=notes.append)
+        assert len(notes) == 1 and word in notes[0] and "\n" not in notes[0]
+        np.testing.assert_array_equal(table.columns["tau_A"], values[:, 2])
+    path.write_text("t;q_A;tau_A\n0,5;1;2\n")
+    with pytest.raises(ValueError, match="line 2, column t: '0,5' is not a number.*decimal"):
+        read_csv(path, note=lambda _m: None)
+
+
+def test_reader_blocks_give_the_whole_table_and_file_line_numbers(tmp_path):
+    text, values = _csv_text(rows=2000)
+    lines = text.splitlines()
+    lines.insert(700, "")  # a blank line: skipped, but counted in line numbers
+    path = tmp_path / "blocks.csv"
+    path.write_text("\n".join(lines))  # no final newline
+    table = read_csv(path, block_bytes=997)  # many blocks, cut mid-line
+    np.testing.assert_array_equal(np.column_stack(list(table.columns.values())), values)
+    assert table.where(0) == "line 2" and table.where(1500) == "line 1503"
+    lines[1800] = lines[1800].replace(",", ",x", 1)
+    path.write_text("\n".join(lines))
+    with pytest.raises(ValueError, match=r"line 1801, column q_A: 'x.*' is not a number"):
+        read_csv(path, block_bytes=997)
+
+
+def test_read_data_uses_the_reader(tmp_path):
+    text, values = _csv_text(";", quote=True, rows=80)
+    path = tmp_path / "data.csv"
+    path.write_text(text)
+    data = read_data(path)
+    assert data.joint_names == ["A"]
+    np.testing.assert_array_equal(data.q[:, 0], values[:, 1])
