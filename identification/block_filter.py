@@ -69,7 +69,7 @@ class BlockFiltFilt:
             raise ValueError(f"{self.n_samples} samples are too few to filter "
                              f"(padding {self.padlen})")
         self.lookahead = lookahead_length(self.b, self.a)
-        self.block = int(block) if block else max(4 * self.lookahead, 4096)
+        self.block = int(block) if block else max(8 * self.lookahead, 4096)
         self._pushed = 0
         self._head: list[np.ndarray] = []  # inputs kept until the start padding can be made
         self._state: np.ndarray | None = None  # forward filter state (n_channels, order)

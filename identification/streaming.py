@@ -234,6 +234,11 @@ class _Channels:
         self.extra_positions = np.flatnonzero(~rigid)
         n_extra = self.n_columns - self.n_rigid
         self.extra_flat = joint[~rigid] * n_extra + (column[~rigid] - self.n_rigid)
+        # extra column c of joint j: fv_i, fc_i, Ia_i act on joint i only (value from dq_i,
+        # sign(dq_i) or ddq_i); the pattern keeps (j, c) only where i == j
+        names = columns.names(nv)
+        self.extra_sources = [(names[c][:2], j) for j, c in zip(joint[~rigid], column[~rigid],
+                                                                strict=True)]
         outside = np.ones((nv, self.n_columns), bool)
         outside[joint, column] = False
         outside[:, np.setdiff1d(np.arange(self.n_columns), base.base_indices)] = False
@@ -250,13 +255,17 @@ class _Channels:
             rigid[k] = pin.computeJointTorqueRegressor(model, data, q[k], dq[k], ddq[k])
         rigid = rigid.reshape(n, -1)
         out[:, self.rigid_positions] = rigid[:, self.rigid_flat]
-        extra = None
-        if self.n_columns > self.n_rigid:
-            extra = extra_columns(dq, ddq, self.columns_set).reshape(n, -1)
-            out[:, self.extra_positions] = extra[:, self.extra_flat]
-        if check and (np.any(rigid[:, self.outside_rigid])
-                      or (extra is not None and np.any(extra[:, self.outside_extra]))):
-            raise ValueError(f"{where}: regressor entries outside the structural pattern")
+        for position, (kind, j) in zip(self.extra_positions, self.extra_sources, strict=True):
+            out[:, position] = (dq[:, j] if kind == "fv" else np.sign(dq[:, j]) if kind == "fc"
+                                else ddq[:, j])
+        if check:
+            extra = (extra_columns(dq, ddq, self.columns_set).reshape(n, -1)
+                     if self.n_columns > self.n_rigid else None)
+            if np.any(rigid[:, self.outside_rigid]) or (
+                    extra is not None and (np.any(extra[:, self.outside_extra])
+                                           or np.any(extra[:, self.extra_flat]
+                                                     != out[:, self.extra_positions]))):
+                raise ValueError(f"{where}: regressor entries outside the structural pattern")
 
 
 def _gradient(f: np.ndarray, dx: float | np.ndarray) -> np.ndarray:

@@ -1,0 +1,386 @@
+"""Benchmark identification and validation at scale: N = 1e4 .. 1e7 samples (HUBO arm, 6 joints).
+
+For each N a data file is written (1 kHz, a 10 s Fourier trajectory repeated, torque and
+position noise, friction and rotor inertia; CSV up to 1e6 samples, NPZ for 1e7), then a
+fresh process runs the streaming library path end to end and reports its wall times and
+peak RSS:
+
+- identify: read_data (identification.table_reader) -> base parameters ->
+  streaming.reduce_segments (filter, derivatives, regressor, parallel filtering,
+  decimation, incremental QR) -> reduced_estimators.check_conditioning + estimate (ols);
+- validate: read_data -> streaming.predict_segment (predicted torques kept, as for plots).
+
+Times are divided by the time of N ``pin.computeJointTorqueRegressor`` calls measured in
+the same process (min(N, 1e5) calls before and after, scaled to N). The old dense path
+(prepare + regression_system + estimators) is run at the sizes it can take, for the same
+ratio and memory. Accuracy: streaming against dense estimates at 1e4 and 1e5 samples, and
+QR against the normal equations on an ill-conditioned problem. The CSV reader's rate is
+compared with ``numpy.loadtxt`` on the 1e6-row file.
+
+Writes docs/benchmarks/scale.md and docs/benchmarks/scale.json.
+
+    python scripts/bench_scale.py [--max-n 1e7] [--dense-max-n 1e5] [--out DIR] [--quiet] [--json]
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ["OPENBLAS_NUM_THREADS"] = os.environ.get("HUBO_BENCH_BLAS_THREADS", "1")
+os.environ["OMP_NUM_THREADS"] = os.environ["OPENBLAS_NUM_THREADS"]
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import resource  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+import tempfile  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+from typing import Any  # noqa: E402
+
+import numpy as np  # noqa: E402
+from bench_common import add_output_options, machine_info, progress, report_results  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))  # this worktree's packages, not an installed copy
+RATE = 1000.0
+PIN_CALLS_MAX = 100_000
+COLUMNS = {"friction": True, "armature": True}
+
+
+def peak_rss_mb() -> float:
+    """Peak resident memory of this process so far (MB)."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+# ---------------------------------------------------------------- data files
+
+
+def write_data_file(path: Path, n: int, seed: int = 0) -> None:
+    """N samples at 1 kHz: one exact period of a Fourier trajectory (with friction and rotor
+    inertia) repeated, plus fresh Gaussian noise on every sample (0.05 N m, 1e-4 rad)."""
+    from hubo_arm.robot import load_robot
+    from identification.data import ExperimentData, write_data
+    from identification.measurement import harmonic_drive_friction, simulate_measurement
+    from tests.test_identify import fourier_trajectory
+
+    robot = load_robot("hubo_arm")
+    period = simulate_measurement(robot.model, fourier_trajectory(robot, seed=5),
+                                  robot.joint_names, rate=RATE,
+                                  friction=harmonic_drive_friction([100.0] * robot.nv))
+    rng = np.random.default_rng(seed)
+    reps = -(-n // period.n_samples)
+    t = np.arange(n) / RATE
+    q = np.tile(period.q, (reps, 1))[:n]
+    q += 1e-4 * rng.standard_normal(q.shape)
+    tau = np.tile(period.tau, (reps, 1))[:n]
+    tau += 0.05 * rng.standard_normal(tau.shape)
+    write_data(path, ExperimentData(t, q, tau, robot.joint_names, source=str(path)))
+
+
+# ---------------------------------------------------------------- measurements (child)
+
+
+def pin_seconds(robot: Any, n: int) -> float:
+    """Seconds for ``n`` regressor calls (min(n, PIN_CALLS_MAX) timed, scaled)."""
+    import pinocchio as pin
+
+    m = min(n, PIN_CALLS_MAX)
+    rng = np.random.default_rng(1)
+    q = rng.uniform(robot.q_lower, robot.q_upper, (m, robot.nv))
+    v = rng.standard_normal((m, robot.nv))
+    a = rng.standard_normal((m, robot.nv))
+    model, data = robot.model, robot.data
+    started = time.perf_counter()
+    for k in range(m):
+        pin.computeJointTorqueRegressor(model, data, q[k], v[k], a[k])
+    return (time.perf_counter() - started) * n / m
+
+
+def child(path: Path, mode: str) -> dict[str, Any]:
+    """One measurement in this (fresh) process; returns times (s) and peak RSS (MB)."""
+    from hubo_arm.robot import load_robot
+    from identification import reduced_estimators
+    from identification.base_parameters import compute_base_parameters
+    from identification.data import read_data
+    from identification.regressor import ColumnSet
+    from identification.streaming import predict_segment, reduce_segments
+
+    robot = load_robot("hubo_arm")
+    columns = ColumnSet(**COLUMNS)
+    base = compute_base_parameters(robot.model, robot.q_lower, robot.q_upper, columns)
+    import scipy.signal  # noqa: F401  (imports are not part of the work)
+
+    out: dict[str, Any] = {"rss_start_mb": peak_rss_mb()}
+    started = time.perf_counter()
+    data = read_data(path, robot.joint_names)
+    out["read_s"] = time.perf_counter() - started
+    n_rows = data.n_samples
+    out["n"] = n_rows
+    pin_before = pin_seconds(robot, n_rows)
+    started = time.perf_counter()
+    if mode == "identify":
+        system, infos = reduce_segments(robot.model, [data], base, columns)
+        out["reduce_s"] = time.perf_counter() - started
+        cond = reduced_estimators.check_conditioning(system, 1e4)
+        est = reduced_estimators.estimate("ols", system).with_variance_scaled(
+            infos[0].variance_inflation)
+        out["n_kept"] = system.n_samples
+        out["condition_number"] = cond
+        out["values"] = est.base_values.tolist()
+    elif mode == "validate":
+        theta = base.standard_from_base(base.project(np.concatenate(
+            [robot.parameters(), np.zeros(len(base.column_names) - 10 * robot.nv)])))
+        result = predict_segment(robot.model, data, theta, columns, keep_series=True)
+        out["rms_error"] = result.measured.metrics(robot.joint_names)["overall"]["rms_error"]
+    elif mode == "dense":
+        from identification.data import prepare, regression_system
+        from identification.estimators import check_conditioning, estimate
+
+        prepared = prepare(data)
+        w, tau = regression_system(robot.model, robot.data, prepared, columns)
+        wb = base.base_regressor(w)
+        del w
+        check_conditioning(wb, 1e4)
+        est = estimate("ols", wb, tau, robot.nv).with_variance_scaled(
+            prepared.variance_inflation)
+        out["values"] = est.base_values.tolist()
+    out["work_s"] = time.perf_counter() - started
+    out["wall_s"] = out["work_s"] + out["read_s"]
+    pin_after = pin_seconds(robot, n_rows)
+    out["pin_s"] = 0.5 * (pin_before + pin_after)
+    out["pin_s_spread"] = [pin_before, pin_after]
+    out["ratio"] = out["wall_s"] / out["pin_s"]
+    out["ratio_without_read"] = out["work_s"] / out["pin_s"]
+    out["peak_rss_mb"] = peak_rss_mb()
+    out["raw_signal_mb"] = n_rows * 13 * 8 / 1e6
+    return out
+
+
+def run_child(path: Path, mode: str) -> dict[str, Any]:
+    """``child`` in a fresh Python process (clean peak RSS)."""
+    env = dict(os.environ, PYTHONPATH=f"{ROOT}{os.pathsep}{ROOT / 'scripts'}")
+    done = subprocess.run([sys.executable, str(Path(__file__)), "--child", mode, str(path)],
+                          capture_output=True, text=True, env=env, cwd=ROOT, check=False)
+    if done.returncode:
+        return {"error": done.stderr.strip().splitlines()[-1] if done.stderr else "failed"}
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+# ---------------------------------------------------------------- accuracy
+
+
+def accuracy() -> dict[str, Any]:
+    """Streaming vs dense estimates (all methods) at 1e4 and 1e5 samples, 1 kHz and 100 Hz;
+    QR vs normal equations on a 1%-motion (condition ~1e7) noise-free problem."""
+    from hubo_arm.robot import load_robot
+    from identification import estimators as dense
+    from identification import reduced_estimators as reduced
+    from identification.base_parameters import compute_base_parameters
+    from identification.data import prepare, regression_system
+    from identification.fourier import FourierTrajectory
+    from identification.measurement import harmonic_drive_friction, simulate_measurement
+    from identification.reduction import reduce_dense
+    from identification.regressor import ColumnSet, observation_matrix, stack_torques
+    from identification.streaming import reduce_segments
+    from tests.test_identify import fourier_trajectory
+
+    robot = load_robot("hubo_arm")
+    columns = ColumnSet(**COLUMNS)
+    base = compute_base_parameters(robot.model, robot.q_lower, robot.q_upper, columns)
+    trajectory = fourier_trajectory(robot, seed=5)
+    out: dict[str, Any] = {"streaming_vs_dense": []}
+    for rate, periods in ((100.0, 10), (1000.0, 1), (1000.0, 10)):
+        exp = simulate_measurement(robot.model, trajectory, robot.joint_names, rate=rate,
+                                   periods=periods, torque_noise=0.05, position_noise=1e-4,
+                                   friction=harmonic_drive_friction([100.0] * robot.nv),
+                                   rng=np.random.default_rng(2))
+        prepared = prepare(exp)
+        w, tau = regression_system(robot.model, robot.data, prepared, columns)
+        wb = base.base_regressor(w)
+        del w
+        system, _ = reduce_segments(robot.model, [exp], base, columns)
+        row: dict[str, Any] = {"rate": rate, "n": exp.n_samples, "n_kept": system.n_samples}
+        for method in ("ols", "wls", "ridge", "svd"):
+            a = dense.estimate(method, wb, tau, robot.nv)
+            b = reduced.estimate(method, system)
+            row[method] = float(np.linalg.norm(b.base_values - a.base_values)
+                                / np.linalg.norm(a.base_values))
+            row[method + "_std"] = float(np.linalg.norm(b.base_std - a.base_std)
+                                         / np.linalg.norm(a.base_std))
+        out["streaming_vs_dense"].append(row)
+    rigid = compute_base_parameters(robot.model, robot.q_lower, robot.q_upper)
+    good = fourier_trajectory(robot, seed=21)
+    truth = rigid.project(robot.parameters())
+    out["normal_equations"] = []
+    for scale in (1.0, 0.1, 0.01, 0.003):
+        poor = FourierTrajectory(good.q0, scale * good.a, scale * good.b, good.omega_f)
+        exp = simulate_measurement(robot.model, poor, robot.joint_names, rate=50.0,
+                                   with_derivatives=True)
+        w = rigid.base_regressor(observation_matrix(robot.model, robot.data, exp.q, exp.dq,
+                                                    exp.ddq))
+        tau = stack_torques(exp.tau)
+
+        def err(values: np.ndarray) -> float:
+            return float(np.linalg.norm(values - truth) / np.linalg.norm(truth))
+
+        out["normal_equations"].append({
+            "motion_scale": scale,
+            "condition_number": dense.condition_number(w),
+            "dense_svd": err(dense.ols(w, tau, robot.nv).base_values),
+            "reduction_qr": err(reduced.ols(reduce_dense(w, tau, robot.nv)).base_values),
+            "normal_equations": err(reduced.normal_equations_ols(w, tau)),
+        })
+    return out
+
+
+def reader_rate(path: Path) -> dict[str, Any]:
+    """Seconds to read the CSV with the table reader and with numpy.loadtxt (same file)."""
+    from identification.table_reader import read_csv
+
+    started = time.perf_counter()
+    table = read_csv(path)
+    ours = time.perf_counter() - started
+    rows = len(table.columns["t"])
+    del table
+    started = time.perf_counter()
+    np.loadtxt(path, delimiter=",", skiprows=1)
+    numpy_s = time.perf_counter() - started
+    return {"rows": rows, "reader_s": ours, "loadtxt_s": numpy_s,
+            "size_mb": path.stat().st_size / 1e6, "ratio": ours / numpy_s}
+
+
+# ---------------------------------------------------------------- report
+
+
+def markdown(result: dict[str, Any]) -> str:
+    """The benchmark page."""
+    m = result["machine"]
+    lines = [
+        "# Identification and validation at scale",
+        "",
+        f"Run {m['date_utc']} on {m['cpu']} ({m['cores']} cores, load average at start "
+        f"{m['load_average_at_start'][0]:.1f}: the machine is shared, absolute times are noisy; "
+        "the ratios are measured in the same process). `python scripts/bench_scale.py`.",
+        "",
+        "Data: HUBO arm, 6 joints, 1 kHz, a 10 s Fourier trajectory repeated, noise 0.05 N m and "
+        "1e-4 rad, friction and rotor inertia columns (54 base parameters, the largest "
+        "regressor), estimated derivatives (5 Hz cut-off, decimation 20). CSV up to 1e6 samples, "
+        "NPZ at 1e7. Each measurement runs in a fresh process; *ratio* = wall time (read "
+        "included) / time of N `pin.computeJointTorqueRegressor` calls in the same process; "
+        "peak RSS includes the interpreter, Pinocchio and SciPy (*start* column).",
+        "",
+        "| N | stage | path | wall (s) | read (s) | N pin calls (s) | ratio | ratio without "
+        "read | peak RSS (MB) | start RSS (MB) | raw signals (MB) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for row in result["runs"]:
+        r = row["result"]
+        if "error" in r:
+            lines.append(f"| {row['n']:.0e} | {row['stage']} | {row['path']} | failed: "
+                         f"{r['error']} | | | | | | | |")
+            continue
+        lines.append(
+            f"| {row['n']:.0e} | {row['stage']} | {row['path']} | {r['wall_s']:.2f} | "
+            f"{r['read_s']:.2f} | {r['pin_s']:.2f} | **{r['ratio']:.2f}** | "
+            f"{r['ratio_without_read']:.2f} | {r['peak_rss_mb']:.0f} | {r['rss_start_mb']:.0f} | "
+            f"{r['raw_signal_mb']:.0f} |")
+    for note in result.get("notes", []):
+        lines += ["", note]
+    growth = result.get("rss_growth")
+    if growth:
+        lines += ["", "Peak RSS growth per sample between the two largest streamed runs: "
+                  + ", ".join(f"{k} {v:.0f} bytes/sample" for k, v in growth.items())
+                  + " (the raw signals t, q, tau are 104 bytes/sample; `read_data` briefly "
+                  "holds them twice, as file columns and stacked)."]
+    acc = result["accuracy"]
+    lines += ["", "## Accuracy", "",
+              "Streaming against the dense path (same data; normwise relative difference of the "
+              "base estimates, and of their standard deviations):", "",
+              "| rate (Hz) | samples | kept | ols | wls | ridge (GCV) | svd | ols std |",
+              "|---|---|---|---|---|---|---|---|"]
+    for row in acc["streaming_vs_dense"]:
+        lines.append(f"| {row['rate']:.0f} | {row['n']} | {row['n_kept']} | {row['ols']:.1e} | "
+                     f"{row['wls']:.1e} | {row['ridge']:.1e} | {row['svd']:.1e} | "
+                     f"{row['ols_std']:.1e} |")
+    lines += ["", "QR reduction against the normal equations (noise-free, exact derivatives, the "
+              "motion scaled down; error of the base estimate relative to the truth):", "",
+              "| motion scale | condition number | dense SVD | streaming QR | normal equations |",
+              "|---|---|---|---|---|"]
+    for row in acc["normal_equations"]:
+        lines.append(f"| {row['motion_scale']} | {row['condition_number']:.2e} | "
+                     f"{row['dense_svd']:.1e} | {row['reduction_qr']:.1e} | "
+                     f"{row['normal_equations']:.1e} |")
+    reader = result.get("reader")
+    if reader:
+        lines += ["", "## CSV reader", "",
+                  f"{reader['rows']} rows ({reader['size_mb']:.0f} MB): table reader "
+                  f"{reader['reader_s']:.2f} s, `numpy.loadtxt` {reader['loadtxt_s']:.2f} s "
+                  f"(ratio {reader['ratio']:.2f})."]
+    lines += ["", f"Total benchmark time {result['seconds']:.0f} s.", ""]
+    return "\n".join(lines)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--max-n", type=float, default=1e7, help="largest N (default 1e7)")
+    parser.add_argument("--dense-max-n", type=float, default=1e5,
+                        help="largest N for the old dense path (default 1e5)")
+    parser.add_argument("--out", default=None, help="scratch folder (default: a temporary one)")
+    parser.add_argument("--child", nargs=2, metavar=("MODE", "PATH"), help=argparse.SUPPRESS)
+    add_output_options(parser)
+    args = parser.parse_args()
+    if args.child:
+        print(json.dumps(child(Path(args.child[1]), args.child[0])))
+        return
+    say = progress(args)
+    started = time.perf_counter()
+    result: dict[str, Any] = {"machine": machine_info(), "runs": [], "notes": []}
+    sizes = [n for n in (10_000, 100_000, 1_000_000, 10_000_000) if n <= args.max_n]
+    with tempfile.TemporaryDirectory() as scratch:
+        folder = Path(args.out) if args.out else Path(scratch)
+        folder.mkdir(parents=True, exist_ok=True)
+        for n in sizes:
+            path = folder / (f"data_{n}.npz" if n >= 10_000_000 else f"data_{n}.csv")
+            say(f"bench_scale: writing {path.name}")
+            write_data_file(path, n)
+            runs = [("identify", "streaming", "identify"), ("validate", "streaming", "validate")]
+            if n <= args.dense_max_n:
+                runs.append(("identify", "dense (old)", "dense"))
+            for stage, label, mode in runs:
+                say(f"bench_scale: N = {n:.0e}, {stage} ({label})")
+                r = run_child(path, mode)
+                result["runs"].append({"n": n, "stage": stage, "path": label, "result": r})
+                say(f"bench_scale:   {json.dumps({k: v for k, v in r.items() if k != 'values'})}")
+            if n == 1_000_000:
+                say("bench_scale: CSV reader rate")
+                result["reader"] = reader_rate(path)
+            path.unlink()
+    if args.max_n < 1e7:
+        result["notes"].append(f"N = 1e7 not run in this benchmark (--max-n {args.max_n:.0e}).")
+    streamed = {}
+    for stage in ("identify", "validate"):
+        rows = [r for r in result["runs"] if r["path"] == "streaming" and r["stage"] == stage
+                and "error" not in r["result"]]
+        if len(rows) >= 2:
+            a, b = rows[-2]["result"], rows[-1]["result"]
+            streamed[stage] = (b["peak_rss_mb"] - a["peak_rss_mb"]) * 2**20 / (b["n"] - a["n"])
+    result["rss_growth"] = streamed
+    say("bench_scale: accuracy")
+    result["accuracy"] = accuracy()
+    result["seconds"] = time.perf_counter() - started
+    from identification.atomic import atomic_write_json, atomic_write_text
+    from identification.json_file import to_jsonable
+
+    docs = ROOT / "docs" / "benchmarks"
+    result = to_jsonable(result)
+    atomic_write_json(docs / "scale.json", result)
+    atomic_write_text(docs / "scale.md", markdown(result))
+    summary = [f"N={r['n']:.0e} {r['stage']} {r['path']}: ratio {r['result'].get('ratio', 0):.2f}, "
+               f"peak RSS {r['result'].get('peak_rss_mb', 0):.0f} MB" for r in result["runs"]]
+    report_results(args, result, summary + [f"wrote {docs / 'scale.md'}"])
+
+
+if __name__ == "__main__":
+    main()
