@@ -88,7 +88,9 @@ class BlockFiltFilt:
         return y
 
     def push(self, x: np.ndarray) -> tuple[int, np.ndarray]:
-        """Feed the next samples (n, n_channels); returns the newly final outputs."""
+        """Feed the next samples (n, n_channels); returns the newly final outputs (a view,
+        valid until the next call). Fastest with Fortran-ordered blocks (each channel
+        contiguous along time)."""
         x = np.asarray(x, dtype=float)
         if x.ndim != 2 or x.shape[1] != self.n_channels:
             raise ValueError(f"expected blocks of shape (n, {self.n_channels}), got {x.shape}")
@@ -107,7 +109,7 @@ class BlockFiltFilt:
             self._state = self.zi[None, :] * start[:, :1]
             self._run_forward(start)
         keep = self.padlen + 1
-        self._tail = (xt[:, -keep:] if xt.shape[1] >= keep
+        self._tail = (xt[:, -keep:].copy() if xt.shape[1] >= keep
                       else np.concatenate([self._tail, xt], axis=1)[:, -keep:])
         self._forward.append(self._run_forward(xt))
         self._n_forward += xt.shape[1]
@@ -138,4 +140,4 @@ class BlockFiltFilt:
     def _emit(self, y: np.ndarray) -> tuple[int, np.ndarray]:
         first = self._emitted
         self._emitted += y.shape[1]
-        return first, np.ascontiguousarray(y.T)
+        return first, y.T  # a view: (n, n_channels), channels contiguous along time

@@ -417,7 +417,7 @@ def _reduce_filtered(model, pin_data, data, info, columns, channels, accumulator
         for sub in range(0, q_f.shape[0], chunk):
             sl = slice(sub, sub + chunk)
             rows = slice(first + sub, first + sub + q_f[sl].shape[0])
-            block = np.empty((rows.stop - rows.start, channels.n + nv))
+            block = np.empty((rows.stop - rows.start, channels.n + nv), order="F")
             channels.build(model, pin_data, q_f[sl], dq[sl], ddq[sl], block, data.source,
                            check=rows.start == 0)
             block[:, channels.n:] = data.tau[rows]

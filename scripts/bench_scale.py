@@ -50,7 +50,11 @@ COLUMNS = {"friction": True, "armature": True}
 
 
 def peak_rss_mb() -> float:
-    """Peak resident memory of this process so far (MB)."""
+    """Peak resident memory of this process so far (MB): VmHWM, which starts afresh at exec
+    (``ru_maxrss`` would carry the parent's peak over into a child)."""
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith("VmHWM:"):
+            return float(line.split()[1]) / 1024.0
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
@@ -332,7 +336,12 @@ def main() -> None:
     add_output_options(parser)
     args = parser.parse_args()
     if args.child:
-        print(json.dumps(child(Path(args.child[1]), args.child[0])))
+        mode, target = args.child
+        if mode.startswith("write:"):
+            write_data_file(Path(target), int(mode.split(":")[1]))
+            print(json.dumps({"written": target}))
+        else:
+            print(json.dumps(child(Path(target), mode)))
         return
     say = progress(args)
     started = time.perf_counter()
@@ -344,7 +353,9 @@ def main() -> None:
         for n in sizes:
             path = folder / (f"data_{n}.npz" if n >= 10_000_000 else f"data_{n}.csv")
             say(f"bench_scale: writing {path.name}")
-            write_data_file(path, n)
+            written = run_child(path, f"write:{n}")  # in its own process: RSS stays low here
+            if "error" in written:
+                raise SystemExit(f"bench_scale: could not write {path}: {written['error']}")
             runs = [("identify", "streaming", "identify"), ("validate", "streaming", "validate")]
             if n <= args.dense_max_n:
                 runs.append(("identify", "dense (old)", "dense"))
