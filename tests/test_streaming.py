@@ -312,3 +312,26 @@ def test_read_data_uses_the_reader(tmp_path):
     data = read_data(path)
     assert data.joint_names == ["A"]
     np.testing.assert_array_equal(data.q[:, 0], values[:, 1])
+
+
+def test_physical_estimate_from_the_reduction_equals_the_dense_one(hubo):
+    """physical_estimate compresses (W, tau) to R first, so the factor of the reduction,
+    passed as a (p + 1)-row system, gives the same fit."""
+    from identification.physical import physical_estimate
+
+    columns = ColumnSet(friction=True)
+    base = compute_base_parameters(hubo.model, hubo.q_lower, hubo.q_upper, columns)
+    exp = simulate_measurement(hubo.model, fourier_trajectory(hubo, seed=5), hubo.joint_names,
+                               rate=100.0, torque_noise=0.05, position_noise=1e-5,
+                               friction=harmonic_drive_friction([100.0] * 6),
+                               rng=np.random.default_rng(1))
+    w, tau = regression_system(hubo.model, hubo.data, prepare(exp), columns)
+    prior = np.concatenate([hubo.parameters(), np.zeros(len(base.column_names) - 60)])
+    want = physical_estimate(w, tau, base, prior, hubo.nv)
+    system, _ = reduce_segments(hubo.model, [exp], base, columns)
+    factor = system.physical_factor(base.projection)
+    got = physical_estimate(factor[:, :-1], factor[:, -1], base, prior, hubo.nv)
+    assert want.success and got.success
+    assert rel(got.theta, want.theta) < 1e-10
+    assert system.residual_rms(got.base_values) == pytest.approx(
+        np.sqrt(np.mean((tau - w @ want.theta).reshape(-1, hubo.nv) ** 2, axis=0)), rel=1e-8)
