@@ -165,7 +165,7 @@ def _parse_block(path: Path, data: bytes, first_line: int, names: list[str],
                  delimiter: str) -> np.ndarray:
     try:
         block = np.loadtxt(io.BytesIO(data), delimiter=delimiter, ndmin=2, dtype=float,
-                           comments=None, encoding="utf-8")
+                           comments=None, encoding="latin-1")  # numbers are ASCII: fastest
     except (ValueError, UnicodeDecodeError) as exc:
         text = data.decode("utf-8", errors="replace")
         problem = _line_problem(path, text, first_line, names, delimiter)

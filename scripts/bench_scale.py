@@ -239,20 +239,26 @@ def accuracy() -> dict[str, Any]:
     return out
 
 
-def reader_rate(path: Path) -> dict[str, Any]:
-    """Seconds to read the CSV with the table reader and with numpy.loadtxt (same file)."""
+def reader_rate(path: Path, repeats: int = 2) -> dict[str, Any]:
+    """Seconds to read the CSV with the table reader and with numpy.loadtxt (same file,
+    alternating, best of ``repeats`` each, after one untimed read to warm the page cache)."""
     from identification.table_reader import read_csv
 
-    started = time.perf_counter()
-    table = read_csv(path)
-    ours = time.perf_counter() - started
-    rows = len(table.columns["t"])
-    del table
-    started = time.perf_counter()
-    np.loadtxt(path, delimiter=",", skiprows=1)
-    numpy_s = time.perf_counter() - started
-    return {"rows": rows, "reader_s": ours, "loadtxt_s": numpy_s,
-            "size_mb": path.stat().st_size / 1e6, "ratio": ours / numpy_s}
+    np.loadtxt(path, delimiter=",", skiprows=1, max_rows=10)
+    path.read_bytes()
+    ours, theirs = [], []
+    rows = 0
+    for _ in range(repeats):
+        started = time.perf_counter()
+        np.loadtxt(path, delimiter=",", skiprows=1)
+        theirs.append(time.perf_counter() - started)
+        started = time.perf_counter()
+        table = read_csv(path)
+        ours.append(time.perf_counter() - started)
+        rows = len(table.columns["t"])
+        del table
+    return {"rows": rows, "reader_s": min(ours), "loadtxt_s": min(theirs),
+            "size_mb": path.stat().st_size / 1e6, "ratio": min(ours) / min(theirs)}
 
 
 # ---------------------------------------------------------------- report
@@ -266,7 +272,9 @@ def markdown(result: dict[str, Any]) -> str:
         "",
         f"Run {m['date_utc']} on {m['cpu']} ({m['cores']} cores, load average at start "
         f"{m['load_average_at_start'][0]:.1f}: the machine is shared, absolute times are noisy; "
-        "the ratios are measured in the same process). `python scripts/bench_scale.py`.",
+        "the ratios are measured in the same process). `python scripts/bench_scale.py`"
+        + ("; rows of other sizes from earlier runs (see the run column), merged with "
+           "`--sizes ... --merge`" if result.get("earlier_machine") else "") + ".",
         "",
         "Data: HUBO arm, 6 joints, 1 kHz, a 10 s Fourier trajectory repeated, noise 0.05 N m and "
         "1e-4 rad, friction and rotor inertia columns (54 base parameters, the largest "
@@ -276,8 +284,8 @@ def markdown(result: dict[str, Any]) -> str:
         "peak RSS includes the interpreter, Pinocchio and SciPy (*start* column).",
         "",
         "| N | stage | path | wall (s) | read (s) | N pin calls (s) | ratio | ratio without "
-        "read | peak RSS (MB) | start RSS (MB) | raw signals (MB) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "read | peak RSS (MB) | start RSS (MB) | raw signals (MB) | run (UTC) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for row in result["runs"]:
         r = row["result"]
@@ -289,7 +297,7 @@ def markdown(result: dict[str, Any]) -> str:
             f"| {row['n']:.0e} | {row['stage']} | {row['path']} | {r['wall_s']:.2f} | "
             f"{r['read_s']:.2f} | {r['pin_s']:.2f} | **{r['ratio']:.2f}** | "
             f"{r['ratio_without_read']:.2f} | {r['peak_rss_mb']:.0f} | {r['rss_start_mb']:.0f} | "
-            f"{r['raw_signal_mb']:.0f} |")
+            f"{r['raw_signal_mb']:.0f} | {row.get('date_utc', '')[11:16]} |")
     for note in result.get("notes", []):
         lines += ["", note]
     growth = result.get("rss_growth")
@@ -321,7 +329,9 @@ def markdown(result: dict[str, Any]) -> str:
         lines += ["", "## CSV reader", "",
                   f"{reader['rows']} rows ({reader['size_mb']:.0f} MB): table reader "
                   f"{reader['reader_s']:.2f} s, `numpy.loadtxt` {reader['loadtxt_s']:.2f} s "
-                  f"(ratio {reader['ratio']:.2f})."]
+                  f"(ratio {reader['ratio']:.2f}; best of two each, alternating, warm page "
+                  "cache). Memory: the table plus one 16 MB block (`loadtxt` on the whole file "
+                  "holds its own buffers too)."]
     lines += ["", f"Total benchmark time {result['seconds']:.0f} s.", ""]
     return "\n".join(lines)
 
@@ -331,6 +341,11 @@ def main() -> None:
     parser.add_argument("--max-n", type=float, default=1e7, help="largest N (default 1e7)")
     parser.add_argument("--dense-max-n", type=float, default=1e5,
                         help="largest N for the old dense path (default 1e5)")
+    parser.add_argument("--sizes", default=None,
+                        help="comma-separated N to run (default: 1e4, 1e5, 1e6, 1e7 up to --max-n)")
+    parser.add_argument("--merge", action="store_true",
+                        help="keep the other sizes, the accuracy and reader results of the "
+                        "existing docs/benchmarks/scale.json (re-measure only --sizes)")
     parser.add_argument("--out", default=None, help="scratch folder (default: a temporary one)")
     parser.add_argument("--child", nargs=2, metavar=("MODE", "PATH"), help=argparse.SUPPRESS)
     add_output_options(parser)
@@ -347,6 +362,14 @@ def main() -> None:
     started = time.perf_counter()
     result: dict[str, Any] = {"machine": machine_info(), "runs": [], "notes": []}
     sizes = [n for n in (10_000, 100_000, 1_000_000, 10_000_000) if n <= args.max_n]
+    if args.sizes:
+        sizes = [int(float(v)) for v in args.sizes.split(",")]
+    docs = ROOT / "docs" / "benchmarks"
+    previous: dict[str, Any] = {}
+    if args.merge and (docs / "scale.json").is_file():
+        previous = json.loads((docs / "scale.json").read_text())
+        result["runs"] = [r for r in previous.get("runs", []) if r["n"] not in sizes]
+        result["earlier_machine"] = previous.get("machine")
     with tempfile.TemporaryDirectory() as scratch:
         folder = Path(args.out) if args.out else Path(scratch)
         folder.mkdir(parents=True, exist_ok=True)
@@ -362,13 +385,17 @@ def main() -> None:
             for stage, label, mode in runs:
                 say(f"bench_scale: N = {n:.0e}, {stage} ({label})")
                 r = run_child(path, mode)
-                result["runs"].append({"n": n, "stage": stage, "path": label, "result": r})
+                result["runs"].append({"n": n, "stage": stage, "path": label, "result": r,
+                                       "date_utc": result["machine"]["date_utc"]})
                 say(f"bench_scale:   {json.dumps({k: v for k, v in r.items() if k != 'values'})}")
             if n == 1_000_000:
                 say("bench_scale: CSV reader rate")
                 result["reader"] = reader_rate(path)
             path.unlink()
-    if args.max_n < 1e7:
+    result["runs"].sort(key=lambda r: r["n"])
+    if "reader" not in result and "reader" in previous:
+        result["reader"] = previous["reader"]
+    if max(r["n"] for r in result["runs"]) < 1e7:
         result["notes"].append(f"N = 1e7 not run in this benchmark (--max-n {args.max_n:.0e}).")
     streamed = {}
     for stage in ("identify", "validate"):
@@ -378,13 +405,15 @@ def main() -> None:
             a, b = rows[-2]["result"], rows[-1]["result"]
             streamed[stage] = (b["peak_rss_mb"] - a["peak_rss_mb"]) * 2**20 / (b["n"] - a["n"])
     result["rss_growth"] = streamed
-    say("bench_scale: accuracy")
-    result["accuracy"] = accuracy()
+    if "accuracy" in previous:
+        result["accuracy"] = previous["accuracy"]
+    else:
+        say("bench_scale: accuracy")
+        result["accuracy"] = accuracy()
     result["seconds"] = time.perf_counter() - started
     from identification.atomic import atomic_write_json, atomic_write_text
     from identification.json_file import to_jsonable
 
-    docs = ROOT / "docs" / "benchmarks"
     result = to_jsonable(result)
     atomic_write_json(docs / "scale.json", result)
     atomic_write_text(docs / "scale.md", markdown(result))
