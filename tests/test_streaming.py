@@ -15,7 +15,7 @@ from identification.block_filter import BlockFiltFilt
 from identification.data import ExperimentData, lowpass, prepare, read_data, regression_system
 from identification.fourier import FourierTrajectory
 from identification.measurement import harmonic_drive_friction, simulate_measurement
-from identification.physical import compress
+from identification.physical_problem import PhysicalProblem, compress
 from identification.reduction import reduce_dense
 from identification.regressor import ColumnSet, observation_matrix, stack_torques
 from identification.streaming import (
@@ -314,11 +314,10 @@ def test_read_data_uses_the_reader(tmp_path):
     np.testing.assert_array_equal(data.q[:, 0], values[:, 1])
 
 
-def test_physical_estimate_from_the_reduction_equals_the_dense_one(hubo):
-    """physical_estimate compresses (W, tau) to R first, so the factor of the reduction,
-    passed as a (p + 1)-row system, gives the same fit."""
-    from identification.physical import physical_estimate
-
+def test_physical_problem_from_the_reduction_has_the_dense_data_terms(hubo):
+    """The physical estimate compresses (W, tau) to R first: built from the reduction's
+    factor (as a p + 1 row system) its data terms equal the dense ones. Only the row count
+    (the noise variance's degrees of freedom) must still be passed in: ``n_rows``."""
     columns = ColumnSet(friction=True)
     base = compute_base_parameters(hubo.model, hubo.q_lower, hubo.q_upper, columns)
     exp = simulate_measurement(hubo.model, fourier_trajectory(hubo, seed=5), hubo.joint_names,
@@ -327,11 +326,13 @@ def test_physical_estimate_from_the_reduction_equals_the_dense_one(hubo):
                                rng=np.random.default_rng(1))
     w, tau = regression_system(hubo.model, hubo.data, prepare(exp), columns)
     prior = np.concatenate([hubo.parameters(), np.zeros(len(base.column_names) - 60)])
-    want = physical_estimate(w, tau, base, prior, hubo.nv)
+    dense_problem = PhysicalProblem(w, tau, base, prior, hubo.nv)
     system, _ = reduce_segments(hubo.model, [exp], base, columns)
     factor = system.physical_factor(base.projection)
-    got = physical_estimate(factor[:, :-1], factor[:, -1], base, prior, hubo.nv)
-    assert want.success and got.success
-    assert rel(got.theta, want.theta) < 1e-10
-    assert system.residual_rms(got.base_values) == pytest.approx(
-        np.sqrt(np.mean((tau - w @ want.theta).reshape(-1, hubo.nv) ** 2, axis=0)), rel=1e-8)
+    reduced_problem = PhysicalProblem(factor[:, :-1], factor[:, -1], base, prior, hubo.nv)
+    assert rel(reduced_problem.theta_ols, dense_problem.theta_ols) < 1e-8
+    assert reduced_problem.ols_energy == pytest.approx(dense_problem.ols_energy, rel=1e-8)
+    assert rel(reduced_problem.theta0, dense_problem.theta0) < 1e-10
+    form = [p.data_hessian * p.noise_variance for p in (reduced_problem, dense_problem)]
+    assert rel(form[0], form[1]) < 1e-8
+    assert dense_problem.n_rows == system.rows and reduced_problem.n_rows == base.n_base + 1
