@@ -17,8 +17,10 @@ Units: rad, rad/s, rad/s^2, N m, s.
 from __future__ import annotations
 
 import math
+import multiprocessing
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -26,13 +28,14 @@ import numpy as np
 import pinocchio as pin
 
 from identification.base_parameters import BaseParameters, compute_base_parameters
+from identification.collision import CollisionChecker
 from identification.fourier import (
     FourierTrajectory,
     coefficients_from_free,
     rest_basis,
 )
 from identification.parameters import standard_parameters
-from identification.pso import SwarmState, minimize
+from identification.pso import SwarmState, local_polish, minimize
 
 CRITERIA = ("cond", "cond-scaled", "logdet")
 DEFAULT_ACCEL_LIMIT = 10.0  # rad/s^2, every joint (see docs/design/excitation.md)
@@ -42,6 +45,7 @@ DEFAULT_SAMPLES = 200  # optimisation grid over one period
 DEFAULT_SAFETY = 0.01  # limits are shrunk by 1 % on the optimisation grid
 CONSTRAINTS = ("position", "velocity", "acceleration", "torque")
 _GRAM_RATIO_FLOOR = 1e-13  # below this eigenvalue ratio the Gram matrix is not trusted
+DEFAULT_POLISH_FRACTION = 0.2  # last 20 % of the iterations: local polish (benchmark)
 
 
 @dataclass(frozen=True)
@@ -147,7 +151,13 @@ def criterion_value(wb: np.ndarray, criterion: str, n_samples: int) -> float:
 
 
 class ExcitationProblem:
-    """Decision vector -> trajectory, criterion and constraint violation (vectorised)."""
+    """Decision vector -> trajectory, criterion and constraint violation (vectorised).
+
+    ``collision`` (a :class:`identification.collision.CollisionChecker`) adds the distance
+    constraint: at every sample of the grid every checked pair keeps its threshold.
+    ``parallel(jobs)`` evaluates the swarm in ``jobs`` processes; each particle's result
+    does not depend on how the swarm is split, so any ``jobs`` gives the same numbers.
+    """
 
     def __init__(
         self,
@@ -162,6 +172,7 @@ class ExcitationProblem:
         theta: np.ndarray | None = None,
         safety: float = DEFAULT_SAFETY,
         base_seed: int = 0,
+        collision: CollisionChecker | None = None,
     ) -> None:
         if criterion not in CRITERIA:
             raise ValueError(f"unknown criterion '{criterion}' (choose from {', '.join(CRITERIA)})")
@@ -188,6 +199,7 @@ class ExcitationProblem:
         self.n_samples = int(n_samples)
         self.criterion = criterion
         self.safety = float(safety)
+        self.collision = collision
         if base is None:
             base = compute_base_parameters(model, limits.q_lower, limits.q_upper, seed=base_seed)
         if len(base.column_names) != 10 * self.n:
@@ -210,6 +222,8 @@ class ExcitationProblem:
         self._pos = (s / kw) @ a_part - (c / kw) @ b_part  # (T, 2N-2)
         self._vel = c @ a_part + s @ b_part
         self._acc = -(s * kw) @ a_part + (c * kw) @ b_part
+        # one product per particle gives all three signals: (2N-2, 3T)
+        self._signals = np.ascontiguousarray(np.vstack([self._pos, self._vel, self._acc]).T)
         self._width = (limits.q_upper - limits.q_lower) * (1.0 - self.safety)
         self._centre = 0.5 * (limits.q_upper + limits.q_lower)
         self._v_lim = limits.v_max * (1.0 - self.safety)
@@ -223,29 +237,41 @@ class ExcitationProblem:
         self.upper = np.repeat(bound, self.free_per_joint)  # rad/s, joint-major
         self.lower = -self.upper
         self._blocks = np.empty((self.n_samples, self.n, 10 * self.n))
+        self._gram_blocks = _gram_blocks(self.n, self.n_samples)
+        # particles whose regressors are held at once (bounded memory)
+        self._batch = max(1, _BATCH_VALUES // (self.n_samples * self.n * 10 * self.n))
         self.evaluations = 0
+        self._pool = None
+        self.jobs = 1
 
     # --- decision vector <-> trajectory -------------------------------------------------
+    def signals(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """For a swarm z (P, dim): q0 (P, n) and q, qd, qdd on the grid, each (P, n, T)
+        (joint-major; one matrix product per particle, independent of P)."""
+        zz = np.asarray(z, dtype=float).reshape(-1, self.n, self.free_per_joint)
+        sig = np.matmul(zz, self._signals)  # (P, n, 3T)
+        t = self.n_samples
+        p, qd, qdd = sig[:, :, :t], sig[:, :, t:2 * t], sig[:, :, 2 * t:]
+        q0 = self._centre - 0.5 * (p.max(axis=2) + p.min(axis=2))
+        return q0, p + q0[:, :, None], qd, qdd
+
     def kinematics(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """For a swarm z (P, dim): q0 (P, n) and q, qd, qdd on the grid, each (P, T, n)."""
-        zz = np.asarray(z, dtype=float).reshape(-1, self.n, self.free_per_joint)
-        p = np.einsum("tf,pjf->ptj", self._pos, zz)
-        qd = np.einsum("tf,pjf->ptj", self._vel, zz)
-        qdd = np.einsum("tf,pjf->ptj", self._acc, zz)
-        q0 = self._centre - 0.5 * (p.max(axis=1) + p.min(axis=1))
-        return q0, p + q0[:, None, :], qd, qdd
+        q0, q, qd, qdd = self.signals(z)
+        return (q0, *(np.ascontiguousarray(x.transpose(0, 2, 1)) for x in (q, qd, qdd)))
 
     def trajectory(self, z: np.ndarray) -> FourierTrajectory:
         """The (rest-to-rest, centred) trajectory of one decision vector."""
         a, b = coefficients_from_free(z, self.basis, self.n)
-        q0, _, _, _ = self.kinematics(np.asarray(z).reshape(1, -1))
+        q0, _, _, _ = self.signals(np.asarray(z).reshape(1, -1))
         return FourierTrajectory(q0[0], a, b, self.omega_f)
 
-    def kinematic_violation(self, q, qd, qdd) -> np.ndarray:
-        """Sum over joints of the relative excess of range, |qd| and |qdd| (P,)."""
-        rng = q.max(axis=1) - q.min(axis=1)
-        v = np.abs(qd).max(axis=1)
-        a = np.abs(qdd).max(axis=1)
+    def kinematic_violation(self, q, qd, qdd, axis: int = 1) -> np.ndarray:
+        """Sum over joints of the relative excess of range, |qd| and |qdd| (P,); the
+        samples run along ``axis`` (1: (P, T, n) arrays, 2: (P, n, T))."""
+        rng = q.max(axis=axis) - q.min(axis=axis)
+        v = np.abs(qd).max(axis=axis)
+        a = np.abs(qdd).max(axis=axis)
         excess = (np.maximum(rng / self._width - 1.0, 0.0)
                   + np.maximum(v / self._v_lim - 1.0, 0.0)
                   + np.maximum(a / self._a_lim - 1.0, 0.0))
@@ -253,50 +279,123 @@ class ExcitationProblem:
 
     def kinematic_scale(self, z: np.ndarray) -> np.ndarray:
         """Largest factor s (P,) such that s z meets the position, velocity and accel limits."""
-        _, q, qd, qdd = self.kinematics(z)
-        rng = q.max(axis=1) - q.min(axis=1)
+        _, q, qd, qdd = self.signals(z)
+        rng = q.max(axis=2) - q.min(axis=2)
         ratios = np.concatenate([
-            rng / self._width, np.abs(qd).max(axis=1) / self._v_lim,
-            np.abs(qdd).max(axis=1) / self._a_lim], axis=1)
+            rng / self._width, np.abs(qd).max(axis=2) / self._v_lim,
+            np.abs(qdd).max(axis=2) / self._a_lim], axis=1)
         worst = ratios.max(axis=1)
         return np.where(worst > 0, 1.0 / np.maximum(worst, 1e-300), np.inf)
 
     # --- regressor, torque, criterion ----------------------------------------------------
-    def regressor(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
-        """Stacked joint torque regressor (T n, 10 n) of one sampled trajectory."""
-        blocks = self._blocks
+    def regressor(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray,
+                  out: np.ndarray | None = None) -> np.ndarray:
+        """Stacked joint torque regressor (T n, 10 n) of one sampled trajectory ((T, n) each)."""
+        blocks = self._blocks if out is None else out
         model, data = self.model, self.data
         for k in range(q.shape[0]):
             blocks[k] = pin.computeJointTorqueRegressor(model, data, q[k], qd[k], qdd[k])
         return blocks.reshape(q.shape[0] * self.n, 10 * self.n)
 
     def evaluate_one(self, q, qd, qdd) -> tuple[float, float]:
-        """Criterion and torque violation of one sampled trajectory."""
-        w = self.regressor(q, qd, qdd)
-        # einsum and row chunks keep every product below OpenBLAS's multithreading
-        # threshold: waking BLAS threads between the Pinocchio calls costs milliseconds
-        # on a loaded machine.
-        tau = np.einsum("ti,i->t", w, self.theta).reshape(q.shape[0], self.n)
+        """Criterion and torque violation of one sampled trajectory ((T, n) arrays)."""
+        values, violations = self._evaluate_batch(q[None], qd[None], qdd[None])
+        return float(values[0]), float(violations[0])
+
+    def _evaluate_batch(self, q, qd, qdd) -> tuple[np.ndarray, np.ndarray]:
+        """Criteria and torque (+ distance) violations of trajectories q, qd, qdd (P, T, n).
+
+        Every particle's numbers come from operations on that particle alone (one product
+        per call, of the same shape), so they do not depend on the batch it is in.
+        """
+        count, t, n = q.shape
+        w_all = np.empty((count, t, n, 10 * n))
+        for i in range(count):
+            self.regressor(q[i], qd[i], qdd[i], out=w_all[i])
+        # tau = W theta + armature qdd, one matrix-vector product per particle
+        tau = np.matmul(w_all.reshape(count, t * n, 10 * n), self.theta).reshape(count, t, n)
         tau += self.armature * qdd
-        torque_violation = float(np.maximum(
-            np.abs(tau).max(axis=0) / self._tau_lim - 1.0, 0.0).sum())
-        wb = w[:, self.base_indices]
-        value = criterion_from_gram(_gram(wb), self.criterion, q.shape[0])
-        if math.isnan(value):
-            value = criterion_value(wb, self.criterion, q.shape[0])
-        return value, torque_violation
+        violations = np.maximum(np.abs(tau).max(axis=1) / self._tau_lim - 1.0, 0.0).sum(axis=1)
+        # Gram matrix of all 10 n columns from the nonzero trailing block of each joint's
+        # rows (strided views, no copies), then its base rows and columns
+        # (one product per particle and row chunk: np.matmul loops over the stack)
+        full = np.zeros((count, 10 * n, 10 * n))
+        for joint, first, rows in self._gram_blocks:
+            block = w_all[:, :, joint, first:]  # (P, T, 10 n - first), the nonzero part
+            target = full[:, first:, first:]
+            for r0 in range(0, t, rows):
+                chunk = block[:, r0:r0 + rows]
+                target += np.matmul(chunk.transpose(0, 2, 1), chunk)
+        gram = full[:, self.base_indices][:, :, self.base_indices]
+        values = criteria_from_grams(gram, self.criterion, t)
+        for i in np.flatnonzero(np.isnan(values)):
+            wb = w_all[i].reshape(t * n, 10 * n)[:, self.base_indices]
+            values[i] = criterion_value(wb, self.criterion, t)
+        if self.collision is not None:
+            violations = violations + np.array([self.collision.violation(q[i])
+                                                for i in range(count)])
+        return values, violations
+
+    def evaluate(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Values and total violations (P,) of z (P, dim), in this process."""
+        z = np.atleast_2d(np.asarray(z, dtype=float))
+        _, qj, qdj, qddj = self.signals(z)
+        violations = self.kinematic_violation(qj, qdj, qddj, axis=2)
+        q, qd, qdd = (np.ascontiguousarray(x.transpose(0, 2, 1)) for x in (qj, qdj, qddj))
+        values = np.empty(z.shape[0])
+        for start in range(0, z.shape[0], self._batch):
+            part = slice(start, start + self._batch)
+            values[part], extra = self._evaluate_batch(q[part], qd[part], qdd[part])
+            violations[part] += extra
+        return values, violations
 
     def __call__(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Swarm objective: values and total violations (P,) for z (P, dim)."""
-        z = np.atleast_2d(z)
-        _, q, qd, qdd = self.kinematics(z)
-        violations = self.kinematic_violation(q, qd, qdd)
-        values = np.empty(z.shape[0])
-        for i in range(z.shape[0]):
-            values[i], torque_violation = self.evaluate_one(q[i], qd[i], qdd[i])
-            violations[i] += torque_violation
+        z = np.atleast_2d(np.asarray(z, dtype=float))
+        if self._pool is None or z.shape[0] < 2:
+            values, violations = self.evaluate(z)
+        else:
+            chunks = [c for c in np.array_split(z, self.jobs) if len(c)]
+            parts = self._pool.map(_evaluate_in_worker, chunks)
+            values = np.concatenate([p[0] for p in parts])
+            violations = np.concatenate([p[1] for p in parts])
         self.evaluations += z.shape[0]
         return values, violations
+
+    @contextmanager
+    def parallel(self, jobs: int = 1) -> Iterator[ExcitationProblem]:
+        """Evaluate in ``jobs`` worker processes inside the ``with`` block (1: in this one)."""
+        if isinstance(jobs, bool) or int(jobs) != jobs or jobs < 1:
+            raise ValueError(f"jobs must be an integer >= 1, got {jobs}")
+        if jobs == 1 or self._pool is not None:
+            yield self
+            return
+        global _WORKER_PROBLEM
+        methods = multiprocessing.get_all_start_methods()
+        if "fork" in methods:
+            context = multiprocessing.get_context("fork")
+            _WORKER_PROBLEM = self
+            pool = context.Pool(int(jobs))
+        else:  # the problem travels to each worker by pickle
+            context = multiprocessing.get_context("spawn")
+            pool = context.Pool(int(jobs), initializer=_set_worker_problem, initargs=(self,))
+        self._pool, self.jobs = pool, int(jobs)
+        try:
+            yield self
+        finally:
+            self._pool, self.jobs = None, 1
+            _WORKER_PROBLEM = None
+            pool.close()
+            pool.join()
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state["_pool"], state["jobs"], state["data"] = None, 1, None
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self.data = self.model.createData()
 
     def initial_swarm(self, particles: int, rng: np.random.Generator) -> np.ndarray:
         """Random points of the box, each shrunk to a random 50-100 % of its largest scale
@@ -304,6 +403,46 @@ class ExcitationProblem:
         z = rng.uniform(self.lower, self.upper, size=(particles, self.dim))
         scale = np.minimum(self.kinematic_scale(z), 1.0)
         return z * (scale * rng.uniform(0.5, 1.0, size=particles))[:, None]
+
+
+_BATCH_VALUES = 2_000_000  # regressor values held at once per process (16 MB)
+_GRAM_CHUNK = 200_000  # rows x columns^2 per product: stays below BLAS multithreading
+_WORKER_PROBLEM: ExcitationProblem | None = None
+
+
+def _set_worker_problem(problem: ExcitationProblem) -> None:
+    global _WORKER_PROBLEM
+    _WORKER_PROBLEM = problem
+
+
+def _evaluate_in_worker(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    return _WORKER_PROBLEM.evaluate(z)
+
+
+def _gram_blocks(n: int, n_samples: int) -> list[tuple[int, int, int]]:
+    """Per joint: (joint, first nonzero regressor column, rows per product). The torque
+    of joint j depends only on the parameters of links j..n, so its regressor row is zero
+    left of column 10 j: the Gram matrix is a sum of trailing blocks, one per joint."""
+    blocks = []
+    for joint in range(n):
+        width = 10 * (n - joint)
+        rows = max(1, _GRAM_CHUNK // width**2)
+        blocks.append((joint, 10 * joint, min(rows, n_samples)))
+    return blocks
+
+
+def criteria_from_grams(grams: np.ndarray, criterion: str, n_samples: int) -> np.ndarray:
+    """:func:`criterion_from_gram` of a stack of Gram matrices (P, c, c); nan: use the SVD."""
+    if criterion == "cond-scaled":
+        return np.array([criterion_from_gram(g, criterion, n_samples) for g in grams])
+    eig = np.linalg.eigvalsh(grams)  # (P, c), increasing; LAPACK per matrix
+    lo, hi = eig[:, 0], eig[:, -1]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        if criterion == "logdet":
+            values = -np.sum(np.log(np.where(eig > 0, eig, 1.0) / n_samples), axis=1)
+            return np.where(lo > 0, values, math.inf)
+        values = np.sqrt(hi / lo)
+    return np.where(lo <= _GRAM_RATIO_FLOOR * hi, math.nan, values)
 
 
 # --- verification on a dense grid ----------------------------------------------------------
@@ -319,10 +458,14 @@ def verify_trajectory(
     limits: ExcitationLimits,
     rate: float = 1000.0,
     joint_names: list[str] | None = None,
+    collision: CollisionChecker | None = None,
 ) -> dict[str, Any]:
     """Margins per joint and constraint on a dense grid (``rate`` Hz, torques by rnea).
 
     A margin is limit minus peak (rad, rad/s, rad/s^2, N m): negative means violated.
+    With ``collision``, the distances of its pairs at every dense sample too: the
+    closest approach (distance, pair, time) under ``collision``, and a ``distance``
+    violation (naming the pair and the time) where a pair comes closer than its threshold.
     """
     if trajectory.n_joints != model.nv:
         raise ValueError(f"trajectory has {trajectory.n_joints} joints, the model {model.nv}")
@@ -357,24 +500,71 @@ def verify_trajectory(
         j = int(np.argmin(rel))
         if rel[j] < worst_rel:
             worst_key, worst_j, worst_rel = key, j, float(rel[j])
+    collision_report = None
+    if collision is not None:
+        collision_report = dense_collision_check(collision, q, t)
+        if collision_report["worst_clearance"] < -1e-9:
+            pair = collision_report["worst"]["pair"]
+            violations.append({
+                "joint": f"{pair[0]} / {pair[1]}", "constraint": "distance",
+                "margin": collision_report["worst_clearance"],
+                "relative": collision_report["worst_clearance"] / collision.violation_scale,
+                "pair": pair, "time": collision_report["worst"]["time"],
+                "distance": collision_report["worst"]["distance"],
+                "threshold": collision_report["worst"]["threshold"]})
+            rel = collision_report["worst_clearance"] / collision.violation_scale
+            if rel < worst_rel:
+                worst_key, worst_j, worst_rel = "distance", None, float(rel)
     rest = {
         "qd_start": float(np.abs(qd[0]).max()), "qdd_start": float(np.abs(qdd[0]).max()),
         "qd_end": float(np.abs(qd[-1]).max()), "qdd_end": float(np.abs(qdd[-1]).max()),
     }
-    return {
+    if worst_key == "distance":
+        pair = collision_report["worst"]["pair"]
+        worst = {"joint": f"{pair[0]} / {pair[1]}", "constraint": "distance",
+                 "relative_margin": worst_rel}
+    else:
+        worst = {"joint": names[worst_j], "constraint": worst_key, "relative_margin": worst_rel}
+    report = {
         "rate_hz": float(rate),
         "n_samples": int(len(t)),
         "joint_names": list(names),
         "units": {"position_lower": "rad", "position_upper": "rad", "velocity": "rad/s",
-                  "acceleration": "rad/s^2", "torque": "N m"},
+                  "acceleration": "rad/s^2", "torque": "N m", "distance": "m"},
         "margins": {k: v.tolist() for k, v in margins.items()},
         "peaks": {k: v.tolist() for k, v in peaks.items()},
-        "worst": {"joint": names[worst_j], "constraint": worst_key,
-                  "relative_margin": worst_rel},
+        "worst": worst,
         "violations": violations,
         "rest": rest,
         "feasible": not violations,
     }
+    if collision_report is not None:
+        report["collision"] = collision_report
+    return report
+
+
+def dense_collision_check(collision: CollisionChecker, q: np.ndarray,
+                          times: np.ndarray) -> dict[str, Any]:
+    """Distances of every checked pair at every configuration of ``q`` (T, n) at ``times``:
+    the closest approach, and the pair and time with the least clearance (distance minus
+    its threshold; differs from the closest one only for pairs with a reduced threshold)."""
+    if collision.n_pairs == 0:
+        return {"min_distance": collision.min_distance, "pairs_checked": 0,
+                "closest": None, "worst": None, "worst_clearance": math.inf,
+                "excluded": collision.excluded, "reduced_thresholds": collision.reduced}
+    distances = collision.distances(q)  # (T, pairs)
+    k, j = np.unravel_index(int(np.argmin(distances)), distances.shape)
+    clearance = distances - collision.thresholds
+    kw, jw = np.unravel_index(int(np.argmin(clearance)), clearance.shape)
+
+    def entry(k: int, j: int) -> dict[str, Any]:
+        return {"distance": float(distances[k, j]), "pair": list(collision.pair_names[j]),
+                "time": float(times[k]), "threshold": float(collision.thresholds[j])}
+
+    return {"min_distance": collision.min_distance, "pairs_checked": collision.n_pairs,
+            "closest": entry(k, j), "worst": entry(kw, jw),
+            "worst_clearance": float(clearance[kw, jw]),
+            "excluded": collision.excluded, "reduced_thresholds": collision.reduced}
 
 
 def trajectory_criterion(
@@ -420,6 +610,33 @@ class ExcitationResult:
         return bool(self.margins["feasible"])
 
 
+def _polish(problem: ExcitationProblem, swarm, steps: int, particles: int,
+            rng: np.random.Generator, target: float | None,
+            progress: Callable[[SwarmState], None] | None) -> None:
+    """Refine the swarm's best point in place (``swarm`` is updated, history extended)."""
+    started = time.perf_counter() - swarm.wall_time
+
+    def report(step: int, value: float, violation: float) -> None:
+        swarm.history_value.append(value)
+        swarm.history_violation.append(violation)
+        if progress is not None:
+            progress(SwarmState(swarm.iterations + step, problem.evaluations, value, violation,
+                                time.perf_counter() - started))
+
+    x, value, violation, _ = local_polish(problem, swarm.x, swarm.value, swarm.violation,
+                                          problem.lower, problem.upper, steps=steps,
+                                          samples=particles, rng=rng, progress=report)
+    swarm.x, swarm.value, swarm.violation = x, value, violation
+    swarm.iterations += steps
+    swarm.evaluations += steps * particles
+    if swarm.stop_reason == "max_iterations":
+        swarm.stop_reason = "max_iterations (with polish)"
+    else:
+        swarm.stop_reason = f"{swarm.stop_reason}, then polish"
+    if target is not None and violation <= 0.0 and value <= target:
+        swarm.stop_reason = "target"
+
+
 def default_iterations() -> int:
     """Default swarm iteration cap: 150 (HUBO, 50 particles, no target: 7550 evaluations,
     about 11-16 s of CPU on a 2-core machine)."""
@@ -449,12 +666,20 @@ def optimise_excitation(
     base: BaseParameters | None = None,
     joint_names: list[str] | None = None,
     progress: Callable[[SwarmState], None] | None = None,
+    collision: CollisionChecker | None = None,
+    jobs: int = 1,
+    polish_fraction: float = DEFAULT_POLISH_FRACTION,
 ) -> ExcitationResult:
     """Optimise a rest-to-rest Fourier trajectory with the particle swarm.
 
     ``target`` (None: no target) stops the swarm once the best point is feasible with a
     criterion <= target (the paper uses cond < 130). Every result is verified
     on a dense grid at ``dense_factor * identification_rate`` Hz; check ``.feasible``.
+    ``collision`` adds the distance constraint (and its dense check). ``jobs`` worker
+    processes evaluate the swarm (the result does not depend on it). The last
+    ``polish_fraction`` of the iterations refine the swarm's best point with
+    :func:`identification.pso.local_polish` (the same number of evaluations per
+    iteration; skipped when the swarm reaches ``target``).
     """
     started = time.perf_counter()
     if criterion not in CRITERIA:
@@ -472,18 +697,24 @@ def optimise_excitation(
                                     joint_names)
     if not (isinstance(period, (int, float)) and math.isfinite(period) and period > 0):
         raise ValueError(f"period must be positive and finite (s), got {period}")
+    if not 0.0 <= polish_fraction < 1.0:
+        raise ValueError(f"polish_fraction must be in [0, 1), got {polish_fraction}")
     problem = ExcitationProblem(model, limits, harmonics=harmonics, period=float(period),
                                 n_samples=n_samples, criterion=criterion, base=base,
-                                safety=safety)
+                                safety=safety, collision=collision)
     rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
-    initial = problem.initial_swarm(particles, rng)
-    swarm = minimize(problem, problem.lower, problem.upper, particles=particles,
-                     max_iterations=iterations, target=target,
-                     stagnation_iterations=stagnation_iterations, rng=rng, initial=initial,
-                     vectorized=True, progress=progress)
+    polish_steps = int(round(polish_fraction * iterations))
+    with problem.parallel(jobs):
+        initial = problem.initial_swarm(particles, rng)
+        swarm = minimize(problem, problem.lower, problem.upper, particles=particles,
+                         max_iterations=iterations - polish_steps, target=target,
+                         stagnation_iterations=stagnation_iterations, rng=rng,
+                         initial=initial, vectorized=True, progress=progress)
+        if polish_steps and swarm.stop_reason != "target":
+            _polish(problem, swarm, polish_steps, particles, rng, target, progress)
     trajectory = problem.trajectory(swarm.x)
     margins = verify_trajectory(model, trajectory, limits, dense_factor * identification_rate,
-                                joint_names)
+                                joint_names, collision)
     value = trajectory_criterion(model, problem.base, trajectory, n_samples, criterion)
     n_ident = max(2, int(round(trajectory.period * identification_rate)))
     value_ident = trajectory_criterion(model, problem.base, trajectory, n_ident, criterion)

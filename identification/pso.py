@@ -268,3 +268,58 @@ def minimize(
         wall_time=wall,
         **result_kw,
     )
+
+
+def local_polish(
+    objective: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
+    x: np.ndarray,
+    value: float,
+    violation: float,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    *,
+    steps: int,
+    samples: int,
+    rng: np.random.Generator,
+    sigma0: float = 0.02,
+    grow: float = 1.3,
+    shrink: float = 0.7,
+    progress: Callable[[int, float, float], None] | None = None,
+) -> tuple[np.ndarray, float, float, list[tuple[float, float]]]:
+    """Refine a point by a (1, samples) evolution strategy inside the box (feasible-first).
+
+    Each step draws ``samples`` Gaussian perturbations of the current point (standard
+    deviation ``sigma`` per coordinate, starting at ``sigma0`` times the box width),
+    clipped to the box, and evaluates them in one batch (``objective`` takes (samples, d)
+    and returns values and violations); the best replaces the current point if it is
+    better under the feasible-first rules, and ``sigma`` grows by ``grow`` after a
+    success and shrinks by ``shrink`` after a failure. Returns the point, its value and
+    violation, and the (value, violation) after each step.
+    """
+    lower = np.asarray(lower, dtype=float)
+    upper = np.asarray(upper, dtype=float)
+    x = np.array(x, dtype=float)
+    sigma = sigma0 * (upper - lower)
+    history = []
+    for step in range(steps):
+        candidates = np.clip(x + sigma * rng.standard_normal((samples, x.size)), lower, upper)
+        values, violations = objective(candidates)
+        values = np.where(np.isnan(values), np.inf, values)
+        violations = np.where(np.isnan(violations), np.inf, np.maximum(violations, 0.0))
+        feasible = violations <= 0.0
+        if feasible.any():
+            index = np.flatnonzero(feasible)
+            best = int(index[np.argmin(values[index])])
+        else:
+            best = int(np.argmin(violations))
+        if better(values[best:best + 1], violations[best:best + 1], np.array([value]),
+                  np.array([violation]))[0]:
+            x, value, violation = candidates[best].copy(), float(values[best]), \
+                float(violations[best])
+            sigma = sigma * grow
+        else:
+            sigma = sigma * shrink
+        history.append((value, violation))
+        if progress is not None:
+            progress(step + 1, value, violation)
+    return x, value, violation, history

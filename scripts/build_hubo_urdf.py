@@ -1,8 +1,9 @@
 """Write ``urdf/hubo_arm.urdf`` (the HUBO2+ left upper limb) from ``hubo_arm.hubo.data``.
 
 Usage: ``python scripts/build_hubo_urdf.py [--out urdf/hubo_arm.urdf]``.
-Visual and collision geometry: a sphere at every joint and a cylinder from each
-joint to the next (the palm is a box), so a viewer shows a recognisable arm.
+Visual geometry: a sphere at every joint and a cylinder from each joint to the next
+(the palm is a box), so a viewer shows a recognisable arm. Collision geometry: the
+envelope primitives of ``hubo_arm.hubo.collision`` (torso box and head, one shape per link).
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from lxml import etree
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from hubo_arm.hubo.collision import primitives_of  # noqa: E402
 from hubo_arm.hubo.data import (  # noqa: E402
     BASE_LINK,
     CHAIN,
@@ -69,18 +71,36 @@ def material(kind: str) -> yourdfpy.Material:
 
 
 def shapes(name: str, parts) -> tuple[list[yourdfpy.Visual], list[yourdfpy.Collision]]:
-    """Visual and collision elements from ``(kind, pose, geometry)`` parts."""
-    visuals, collisions = [], []
-    for index, (kind, pose, geometry) in enumerate(parts):
-        visuals.append(
-            yourdfpy.Visual(
-                name=f"{name}_{index}", origin=pose, geometry=geometry, material=material(kind)
+    """Visual elements from ``(kind, pose, geometry)`` parts, collision elements from the
+    link's primitives in ``hubo_arm.hubo.collision``."""
+    visuals = [
+        yourdfpy.Visual(
+            name=f"{name}_{index}", origin=pose, geometry=geometry, material=material(kind)
+        )
+        for index, (kind, pose, geometry) in enumerate(parts)
+    ]
+    return visuals, collision_elements(name)
+
+
+def collision_elements(link: str) -> list[yourdfpy.Collision]:
+    """The URDF collision elements of a link, from the primitive table."""
+    elements = []
+    for index, shape in enumerate(primitives_of(link)):
+        if shape.kind == "cylinder":
+            pose, length = cylinder_between(shape.start, shape.end)
+            geometry = yourdfpy.Geometry(
+                cylinder=yourdfpy.Cylinder(radius=shape.radius, length=length)
             )
+        elif shape.kind == "sphere":
+            pose = translation(shape.start)
+            geometry = yourdfpy.Geometry(sphere=yourdfpy.Sphere(radius=shape.radius))
+        else:
+            pose = translation(shape.start)
+            geometry = yourdfpy.Geometry(box=yourdfpy.Box(size=np.array(shape.size)))
+        elements.append(
+            yourdfpy.Collision(name=f"{link}_collision_{index}", origin=pose, geometry=geometry)
         )
-        collisions.append(
-            yourdfpy.Collision(name=f"{name}_{index}", origin=pose, geometry=geometry)
-        )
-    return visuals, collisions
+    return elements
 
 
 def link_parts(index: int) -> list:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 
+import coal
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -437,3 +438,193 @@ def test_same_seed_writes_the_same_bytes_and_no_timings(hubo, tmp_path):
     assert first["wall_time"] > 0  # timings stay in the returned summary
     assert doc["condition_number"] == pytest.approx(first["condition_number"])
     assert 1 < doc["condition_number"] <= doc["max_cond"]
+
+
+# --- collision-free excitation (issue 15) and parallel evaluation (issue 12) ---------------
+from identification.collision import (  # noqa: E402
+    build_collision_checker,
+    load_obstacles,
+)
+
+
+@pytest.fixture(scope="module")
+def hubo_checker(hubo):
+    return build_collision_checker(hubo.model, hubo.collision_model, min_distance=0.02)
+
+
+def test_collision_pairs_skip_adjacent_bodies_and_list_the_neutral_overlaps(hubo, hubo_checker):
+    checker = hubo_checker
+    body = {g.name: g.parentJoint for g in hubo.collision_model.geometryObjects}
+    for a, b in checker.pair_names:
+        ja, jb = body[a], body[b]
+        assert ja != jb and hubo.model.parents[ja] != jb and hubo.model.parents[jb] != ja
+    # the torso against the hand is checked; the torso against the first link is not
+    assert ("torso_0", "Body_palm_0") in checker.pair_names
+    assert not any("Body_LSP" in a + b and "torso" in a + b for a, b in checker.pair_names)
+    # the shoulder housing overlaps the upper arm at q = 0: excluded, with its distance
+    [excluded] = checker.excluded
+    assert excluded["pair"] == ["Body_LSP_0", "Body_LSY_0"] and excluded["distance"] < 0
+    assert "neutral" in excluded["reason"]
+    assert checker.n_pairs > 20 and checker.clearances(np.zeros((1, 6)))[0] > 0
+
+
+def through_torso(hubo):
+    """Elbow bent 90 deg, the shoulder yaw swinging the forearm from in front of the chest
+    (clear) to across it (through the torso) and back: eq. 18 with one harmonic on LSY."""
+    clear = np.radians([0.0, 0.0, 0.0, -90.0, 0.0, 0.0])
+    inside = np.radians([0.0, 0.0, -90.0, -90.0, 0.0, 0.0])
+    omega = 2 * np.pi / 10.0
+    a, b = np.zeros((2, 6)), np.zeros((2, 6))
+    b[0] = omega * (clear - inside) / 2  # q(0) = inside, q(T/2) = clear
+    return FourierTrajectory((clear + inside) / 2, a, b, omega)
+
+
+def test_dense_check_refuses_a_trajectory_through_the_torso_naming_the_pair(hubo, hubo_checker,
+                                                                            hubo_base):
+    traj = through_torso(hubo)
+    limits = ExcitationLimits.build(6, hubo.q_lower, hubo.q_upper, hubo.v_max, hubo.tau_max,
+                                    10.0, hubo.joint_names)
+    report = verify_trajectory(hubo.model, traj, limits, 500.0, hubo.joint_names,
+                               collision=hubo_checker)
+    assert not report["feasible"]
+    [violation] = report["violations"]
+    assert violation["constraint"] == "distance" and "torso_0" in violation["pair"]
+    assert violation["joint"] == " / ".join(violation["pair"])
+    assert violation["distance"] < 0 and 0.0 <= violation["time"] <= 10.0
+    closest = report["collision"]["closest"]
+    assert closest["distance"] == pytest.approx(violation["distance"])
+    # at the reported time, that pair is that deep (independent geometry, pair by pair)
+    q_at, _, _ = traj.evaluate(np.array([violation["time"]]))
+    assert independent_min_distance(hubo, [tuple(violation["pair"])], q_at)[0] == pytest.approx(
+        violation["distance"], abs=1e-9)
+    # the same trajectory without the checker passes every other limit
+    assert verify_trajectory(hubo.model, traj, limits, 500.0)["feasible"]
+    # the swarm's objective sees it too: a rest-to-rest swing of the shoulder yaw about
+    # -45 deg (+-91 deg), the elbow at -90 deg (limits centred there)
+    centre = np.radians([0.0, 0.0, -45.0, -90.0, 0.0, 0.0])
+    wide = ExcitationLimits.build(6, centre - 2.0, centre + 2.0, hubo.v_max, hubo.tau_max, 10.0)
+    problem = ExcitationProblem(hubo.model, wide, base=hubo_base, harmonics=2, n_samples=50,
+                                collision=hubo_checker)
+    a, b = np.zeros((2, 6)), np.zeros((2, 6))
+    b[:, 2] = [1.0, -0.5]  # sum_k a_k = sum_k k b_k = 0: at rest at both ends
+    z = free_from_coefficients(a, b, problem.basis)[None]
+    _, q, _, _ = problem.kinematics(z)
+    assert q[0, :, 2].min() < np.radians(-130)
+    _, with_distance = problem(z)
+    assert hubo_checker.violation(q[0]) > 0
+    problem.collision = None
+    _, without = problem(z)
+    assert with_distance[0] == pytest.approx(without[0] + hubo_checker.violation(q[0]))
+
+
+def independent_min_distance(robot, pairs, q):
+    """Smallest distance over the named pairs at every row of q, with a geometry model
+    built afresh from the URDF and pin.computeDistance pair by pair."""
+    gm = pin.buildGeomFromUrdf(robot.model, str(robot.urdf_path), pin.GeometryType.COLLISION,
+                               package_dirs=robot.package_dirs)
+    index = {g.name: i for i, g in enumerate(gm.geometryObjects)}
+    for a, b in pairs:
+        gm.addCollisionPair(pin.CollisionPair(index[a], index[b]))
+    data, gd = robot.model.createData(), pin.GeometryData(gm)
+    out = np.empty(len(q))
+    for k, qk in enumerate(q):
+        pin.forwardKinematics(robot.model, data, qk)
+        pin.updateGeometryPlacements(robot.model, data, gm, gd)
+        out[k] = min(pin.computeDistance(gm, gd, p).min_distance for p in range(len(pairs)))
+    return out
+
+
+def test_optimised_trajectory_keeps_the_minimum_distance_on_a_dense_grid(hubo, hubo_base):
+    checker = build_collision_checker(hubo.model, hubo.collision_model, min_distance=0.03)
+    result = optimise_excitation(
+        hubo.model, hubo.q_exc_lower, hubo.q_exc_upper, hubo.v_max, hubo.tau_max,
+        particles=12, iterations=10, seed=1, base=hubo_base, collision=checker,
+        identification_rate=50.0,
+        joint_names=hubo.joint_names)
+    assert result.feasible
+    t = np.linspace(0.0, result.trajectory.period, 2501) + 0.0013  # off the swarm's grid
+    q, _, _ = result.trajectory.evaluate(t)
+    distance = independent_min_distance(hubo, checker.pair_names, q)
+    assert distance.min() >= 0.03 - 1e-9
+    closest = result.margins["collision"]["closest"]
+    assert closest["distance"] >= 0.03 and closest["distance"] <= distance.min() + 2e-3
+    # the constraint mattered: the same seed without it passes closer than 3 cm
+    free = optimise_excitation(
+        hubo.model, hubo.q_exc_lower, hubo.q_exc_upper, hubo.v_max, hubo.tau_max,
+        particles=12, iterations=10, seed=1, base=hubo_base, identification_rate=50.0)
+    q_free, _, _ = free.trajectory.evaluate(t)
+    assert independent_min_distance(hubo, checker.pair_names, q_free).min() < 0.03
+
+
+def test_obstacles_from_the_json_file_are_where_it_says(hubo, tmp_path):
+    path = tmp_path / "obstacles.json"
+    path.write_text(json.dumps({"obstacles": [
+        {"name": "table", "type": "box", "size": [0.4, 0.6, 0.02],
+         "position": [0.45, 0.2, -0.35]},
+        {"name": "lamp", "type": "sphere", "radius": 0.05, "position": [0.3, 0.5, 0.1]},
+        {"name": "floor", "type": "halfspace", "normal": [0, 0, 2], "offset": -1.6},
+    ]}))
+    obstacles = load_obstacles(path)
+    assert [o.kind for o in obstacles] == ["box", "sphere", "halfspace"]
+    # a 1 cm ball held at a known point of the palm frame
+    frame = hubo.model.getFrameId("Body_palm")
+    ball = pin.GeometryObject("probe", hubo.model.frames[frame].parentJoint, frame,
+                              hubo.model.frames[frame].placement, coal.Sphere(0.01))
+    gm = pin.GeometryModel()
+    gm.addGeometryObject(ball)
+    checker = build_collision_checker(hubo.model, gm, min_distance=0.0, obstacles=obstacles)
+    assert [p[1] for p in checker.pair_names] == ["table", "lamp", "floor"]
+    q = np.radians([[0.0, 30.0, 0.0, -60.0, 0.0, 0.0], [-90.0, 10.0, 20.0, -30.0, 0.0, 0.0]])
+    data = hubo.model.createData()
+    for qk in q:
+        pin.framesForwardKinematics(hubo.model, data, qk)
+        x, y, z = data.oMf[frame].translation
+        box = np.linalg.norm(np.maximum(np.abs([x - 0.45, y - 0.2, z + 0.35])
+                                        - [0.2, 0.3, 0.01], 0.0))
+        expected = [box - 0.01, np.linalg.norm([x - 0.3, y - 0.5, z - 0.1]) - 0.05 - 0.01,
+                    (z + 0.8) - 0.01]
+        np.testing.assert_allclose(checker.distances(qk[None])[0], expected, atol=1e-6)
+    assert checker.distances(q).shape == (2, 3)
+
+
+@pytest.mark.parametrize("doc, message", [
+    ({"obstacle": []}, "expected a list under the key 'obstacles'"),
+    ({"obstacles": [{"type": "cone"}]}, "obstacle 0: unknown type 'cone'"),
+    ({"obstacles": [{"name": "t", "type": "box", "size": [1, 1], "position": [0, 0, 0]}]},
+     "obstacle 't': 'size' must be a list of 3 numbers"),
+    ({"obstacles": [{"name": "t", "type": "box", "size": [1, -1, 1], "position": [0, 0, 0]}]},
+     "obstacle 't': 'size' must be positive"),
+    ({"obstacles": [{"name": "s", "type": "sphere", "position": [0, 0, 0]}]},
+     "obstacle 's': missing key 'radius'"),
+    ({"obstacles": [{"name": "f", "type": "halfspace", "normal": [0, 0, 0], "offset": 0}]},
+     "obstacle 'f': 'normal' must not be zero"),
+])
+def test_bad_obstacle_files_get_one_line_errors(tmp_path, doc, message):
+    path = tmp_path / "bad.json"
+    path.write_text(json.dumps(doc))
+    with pytest.raises(ValueError, match=message) as info:
+        load_obstacles(path)
+    assert str(info.value).startswith(str(path)) and "\n" not in str(info.value)
+
+
+def test_two_jobs_give_bit_identical_trajectories(hubo, hubo_base):
+    checker = build_collision_checker(hubo.model, hubo.collision_model)
+    runs = [optimise_excitation(hubo.model, hubo.q_exc_lower, hubo.q_exc_upper, hubo.v_max,
+                                hubo.tau_max, particles=9, iterations=5, seed=4, base=hubo_base,
+                                collision=checker, identification_rate=20.0, jobs=jobs)
+            for jobs in (1, 2)]
+    for name in ("q0", "a", "b"):
+        np.testing.assert_array_equal(getattr(runs[0].trajectory, name),
+                                      getattr(runs[1].trajectory, name))
+    assert runs[0].history == runs[1].history
+    assert runs[0].history_violation == runs[1].history_violation
+    assert runs[0].evaluations == runs[1].evaluations == 9 * 6
+    # a particle's numbers do not depend on the batch it is evaluated in
+    problem = ExcitationProblem(hubo.model, hubo_limits(hubo), base=hubo_base, n_samples=40,
+                                collision=checker)
+    z = problem.initial_swarm(7, np.random.default_rng(0))
+    values, violations = problem(z)
+    for part in (slice(0, 1), slice(2, 7), slice(3, 5)):
+        v, h = problem(z[part])
+        np.testing.assert_array_equal(v, values[part])
+        np.testing.assert_array_equal(h, violations[part])

@@ -20,17 +20,17 @@
         <color rgba="0.55 0.57 0.6 1.0"/>
       </material>
     </visual>
-    <collision name="torso_0">
+    <collision name="torso_collision_0">
       <geometry>
-        <box size="0.16 0.2 0.3"/>
+        <box size="0.2 0.24 0.36"/>
       </geometry>
-      <origin xyz="0.0 -0.02 -0.12" rpy="0.0 -0.0 0.0"/>
+      <origin xyz="0.0 0.0 -0.13" rpy="0.0 -0.0 0.0"/>
     </collision>
-    <collision name="torso_1">
+    <collision name="torso_collision_1">
       <geometry>
-        <cylinder radius="0.025" length="0.1415"/>
+        <sphere radius="0.085"/>
       </geometry>
-      <origin xyz="0.0 0.07075 0.0" rpy="-1.5707963267948966 -1.5707963267948966 0.0"/>
+      <origin xyz="0.0 0.0 0.22" rpy="0.0 -0.0 0.0"/>
     </collision>
   </link>
   <link name="Body_LSP">
@@ -57,17 +57,11 @@
         <color rgba="0.85 0.86 0.88 1.0"/>
       </material>
     </visual>
-    <collision name="Body_LSP_0">
+    <collision name="Body_LSP_collision_0">
       <geometry>
-        <sphere radius="0.028"/>
+        <cylinder radius="0.04" length="0.072"/>
       </geometry>
-      <origin xyz="0.0 0.0 0.0" rpy="0.0 -0.0 0.0"/>
-    </collision>
-    <collision name="Body_LSP_1">
-      <geometry>
-        <cylinder radius="0.02" length="0.07686097839606258"/>
-      </geometry>
-      <origin xyz="0.01345 0.036 0.0" rpy="-1.9283487853946053 -1.5707963267948966 0.0"/>
+      <origin xyz="0.0 0.036 0.0" rpy="-1.5707963267948966 -1.5707963267948966 0.0"/>
     </collision>
   </link>
   <link name="Body_LSR">
@@ -94,17 +88,11 @@
         <color rgba="0.85 0.86 0.88 1.0"/>
       </material>
     </visual>
-    <collision name="Body_LSR_0">
+    <collision name="Body_LSR_collision_0">
       <geometry>
-        <sphere radius="0.028"/>
+        <sphere radius="0.045"/>
       </geometry>
-      <origin xyz="0.0 0.0 0.0" rpy="0.0 -0.0 0.0"/>
-    </collision>
-    <collision name="Body_LSR_1">
-      <geometry>
-        <cylinder radius="0.02" length="0.03638488697247801"/>
-      </geometry>
-      <origin xyz="-0.01345 0.0 -0.01225" rpy="-2.309535771935856 -0.0 1.5707963267948966"/>
+      <origin xyz="-0.0269 0.0 0.0" rpy="0.0 -0.0 0.0"/>
     </collision>
   </link>
   <link name="Body_LSY">
@@ -131,15 +119,9 @@
         <color rgba="0.85 0.86 0.88 1.0"/>
       </material>
     </visual>
-    <collision name="Body_LSY_0">
+    <collision name="Body_LSY_collision_0">
       <geometry>
-        <sphere radius="0.028"/>
-      </geometry>
-      <origin xyz="0.0 0.0 0.0" rpy="0.0 -0.0 0.0"/>
-    </collision>
-    <collision name="Body_LSY_1">
-      <geometry>
-        <cylinder radius="0.02" length="0.16004812479974337"/>
+        <cylinder radius="0.04" length="0.16004812479974337"/>
       </geometry>
       <origin xyz="0.010996795202 -0.009 -0.0787522765275" rpy="3.0037378299469313 0.11378874602806321 1.5707963267948966"/>
     </collision>
@@ -168,17 +150,11 @@
         <color rgba="0.85 0.86 0.88 1.0"/>
       </material>
     </visual>
-    <collision name="Body_LEP_0">
+    <collision name="Body_LEP_collision_0">
       <geometry>
-        <sphere radius="0.028"/>
+        <cylinder radius="0.035" length="0.09419327195833013"/>
       </geometry>
-      <origin xyz="0.0 0.0 0.0" rpy="0.0 -0.0 0.0"/>
-    </collision>
-    <collision name="Body_LEP_1">
-      <geometry>
-        <cylinder radius="0.02" length="0.11497596819929438"/>
-      </geometry>
-      <origin xyz="-0.010996795202 0.009 -0.0557040286795" rpy="-2.949117845469485 -0.1601839493520094 1.5707963267948966"/>
+      <origin xyz="-0.008797436161600001 0.0072 -0.0457040286795" rpy="-2.9536935143140712 -0.15625120928465577 1.5707963267948966"/>
     </collision>
   </link>
   <link name="Body_LWY">
@@ -205,15 +181,9 @@
         <color rgba="0.85 0.86 0.88 1.0"/>
       </material>
     </visual>
-    <collision name="Body_LWY_0">
+    <collision name="Body_LWY_collision_0">
       <geometry>
-        <sphere radius="0.028"/>
-      </geometry>
-      <origin xyz="0.0 0.0 0.0" rpy="0.0 -0.0 0.0"/>
-    </collision>
-    <collision name="Body_LWY_1">
-      <geometry>
-        <cylinder radius="0.02" length="0.05349301356252048"/>
+        <cylinder radius="0.03" length="0.05349301356252048"/>
       </geometry>
       <origin xyz="0.0 -0.005 -0.026275" rpy="3.141592653589793 0.18804661133602363 1.5707963267948966"/>
     </collision>
@@ -242,17 +212,11 @@
         <color rgba="0.85 0.86 0.88 1.0"/>
       </material>
     </visual>
-    <collision name="Body_LWP_0">
+    <collision name="Body_LWP_collision_0">
       <geometry>
-        <sphere radius="0.028"/>
+        <sphere radius="0.03"/>
       </geometry>
       <origin xyz="0.0 0.0 0.0" rpy="0.0 -0.0 0.0"/>
-    </collision>
-    <collision name="Body_LWP_1">
-      <geometry>
-        <cylinder radius="0.02" length="0.03"/>
-      </geometry>
-      <origin xyz="0.0 0.0 -0.015" rpy="3.141592653589793 -0.0 1.5707963267948966"/>
     </collision>
   </link>
   <link name="Body_palm">
@@ -270,11 +234,11 @@
         <color rgba="0.9 0.55 0.2 1.0"/>
       </material>
     </visual>
-    <collision name="Body_palm_0">
+    <collision name="Body_palm_collision_0">
       <geometry>
-        <box size="0.03 0.08 0.09"/>
+        <box size="0.04 0.09 0.14"/>
       </geometry>
-      <origin xyz="0.0 0.0 0.0" rpy="0.0 -0.0 0.0"/>
+      <origin xyz="0.0 0.0 -0.025" rpy="0.0 -0.0 0.0"/>
     </collision>
   </link>
   <joint name="LSP" type="revolute">
