@@ -357,6 +357,21 @@ def _excitation(report: Report, root: Path, layout: dict[str, str]) -> None:
     report.add(Table(["trajectory", "file", "criterion", "value (optimisation grid)",
                       "value (identification rate)", "feasible"], rows,
                      anchor="condition-numbers"))
+    collision = traj.get("collision")
+    if isinstance(collision, dict):
+        closest = collision.get("closest") or {}
+        excluded = ", ".join(" / ".join(e.get("pair", [])) for e in collision.get("excluded", [])
+                             if e.get("reason", "").startswith("in contact"))
+        obstacles = ", ".join(o.get("name", "?") for o in collision.get("obstacles", []))
+        pair = " / ".join(closest.get("pair", [])) or "-"
+        report.add(Table(["distance constraint", "value"], [
+            ["minimum distance (m)", fmt(collision.get("min_distance"))],
+            ["pairs checked", fmt(len(collision.get("pairs", [])))],
+            ["obstacles", obstacles or "none"],
+            ["closest approach (m)", fmt(closest.get("distance"))],
+            ["closest pair, time (s)", f"{pair}, {fmt(closest.get('time'))}"],
+            ["excluded (in contact at the neutral pose)", excluded or "none"],
+        ], anchor="distance-constraint"))
     _images(report, root / layout["excite_plots"])
 
 

@@ -115,6 +115,25 @@ class Robot:
         """Pinocchio frame id of the tool (palm, flange)."""
         return self.model.getFrameId(self.tool_frame)
 
+    def collision_checker(self, min_distance: float | None = None, obstacles=()):
+        """Self-collision and workspace distances of this arm
+        (``identification.collision.CollisionChecker``): its own collision geometry, meshes
+        as convex hulls, non-adjacent pairs, and ``obstacles`` (base frame).
+        ``min_distance`` in m (None: the library default)."""
+        from identification.collision import (
+            DEFAULT_MIN_DISTANCE,
+            build_collision_checker,
+            convex_collision_model,
+        )
+
+        try:
+            return build_collision_checker(
+                self.model, convex_collision_model(self.collision_model),
+                min_distance=DEFAULT_MIN_DISTANCE if min_distance is None else min_distance,
+                obstacles=obstacles)
+        except ValueError as exc:
+            raise HuboArmError(f"{self.name}: {exc}") from exc
+
     def model_with_tool_mass(self, mass: float) -> pin.Model:
         """A copy of the model carrying a point mass (kg) at the tool frame, e.g. a hand."""
         if not (np.isfinite(mass) and mass >= 0):

@@ -17,6 +17,7 @@ import os
 import threading
 import time
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -149,15 +150,108 @@ class RecordingWindow:
         raise NotImplementedError("a recording window has no image")
 
 
-def _pin_visualizer(robot, viewer):
+def _pin_visualizer(robot, viewer, collision_color=None):
     """Pinocchio's Meshcat visualizer of ``robot`` drawing into ``viewer``."""
     _meshcat()
     from pinocchio.visualize import MeshcatVisualizer
 
     viz = MeshcatVisualizer(robot.model, robot.collision_model, robot.visual_model)
     viz.initViewer(viewer=viewer)
-    viz.loadViewerModel(rootNodeName=ROOT_NODE)
+    viz.loadViewerModel(rootNodeName=ROOT_NODE, collision_color=collision_color)
     return viz
+
+
+# ----------------------------------------------------------------------------- extras
+
+
+COLLISION_COLOR = [0.95, 0.45, 0.15, 0.35]  # translucent orange collision shapes
+OBSTACLE_COLOR = 0x8899AA
+CLOSEST_COLOR = 0xD62728
+HALFSPACE_SIZE = 3.0  # m, the drawn square of a half-space (its surface)
+
+
+@dataclass
+class SceneExtras:
+    """What ``view`` can draw besides the arm: its collision shapes (animated with it), the
+    obstacles of a workspace (base frame) and the closest approach (two red points joined
+    by a line, where they are at that moment; see :func:`closest_approach`)."""
+
+    show_collision: bool = False
+    obstacles: list = field(default_factory=list)  # identification.collision.Obstacle
+    closest: dict[str, Any] | None = None
+
+
+def closest_approach(robot, checker, t: np.ndarray, q: np.ndarray) -> dict[str, Any] | None:
+    """Smallest distance over ``checker``'s pairs along (t, q): time (s), distance (m),
+    pair and the two nearest points (base frame, m); None when nothing is checked."""
+    if checker.n_pairs == 0:
+        return None
+    distances = checker.distances(q)
+    k, j = (int(i) for i in np.unravel_index(int(np.argmin(distances)), distances.shape))
+    data, gm = robot.model.createData(), checker.geometry_model
+    gd = pin.GeometryData(gm)
+    pin.computeDistances(robot.model, data, gm, gd, q[k])
+    result = gd.distanceResults[j]
+    return {"time": float(t[k]), "distance": float(distances[k, j]),
+            "pair": list(checker.pair_names[j]),
+            "points": [np.asarray(result.getNearestPoint1(), dtype=float).tolist(),
+                       np.asarray(result.getNearestPoint2(), dtype=float).tolist()]}
+
+
+def _collision_poses(robot, q: np.ndarray) -> list[np.ndarray]:
+    """World pose (4x4) of every collision geometry object at ``q``."""
+    data = robot.model.createData()
+    gdata = robot.collision_model.createData()
+    pin.forwardKinematics(robot.model, data, q)
+    pin.updateGeometryPlacements(robot.model, data, robot.collision_model, gdata)
+    return [gdata.oMg[i].homogeneous.copy() for i in range(robot.collision_model.ngeoms)]
+
+
+def _draw_obstacles(viewer, obstacles) -> None:
+    g = _meshcat().geometry
+    material = g.MeshLambertMaterial(color=OBSTACLE_COLOR, opacity=0.45, transparent=True)
+    for obstacle in obstacles:
+        node = viewer[f"{ROOT_NODE}/obstacles/{obstacle.name}"]
+        if obstacle.kind == "box":
+            node.set_object(g.Box(list(obstacle.size)), material)
+            node.set_transform(obstacle.placement().homogeneous)
+        elif obstacle.kind == "sphere":
+            node.set_object(g.Sphere(obstacle.radius), material)
+            node.set_transform(obstacle.placement().homogeneous)
+        else:  # a thin square on the surface, centred at the point nearest the base
+            normal = np.array(obstacle.normal)
+            helper = np.array([1.0, 0.0, 0.0]) if abs(normal[0]) < 0.9 else np.eye(3)[1]
+            x = np.cross(helper, normal)
+            x /= np.linalg.norm(x)
+            pose = np.eye(4)
+            pose[:3, :3] = np.column_stack([x, np.cross(normal, x), normal])
+            pose[:3, 3] = normal * (obstacle.offset - 0.001)
+            node.set_object(g.Box([HALFSPACE_SIZE, HALFSPACE_SIZE, 0.002]), material)
+            node.set_transform(pose)
+
+
+def _draw_closest(viewer, closest: dict[str, Any]) -> None:
+    g = _meshcat().geometry
+    tf = _meshcat().transformations
+    material = g.MeshLambertMaterial(color=CLOSEST_COLOR)
+    for index, point in enumerate(closest["points"]):
+        node = viewer[f"{ROOT_NODE}/closest/point_{index}"]
+        node.set_object(g.Sphere(0.008), material)
+        node.set_transform(tf.translation_matrix(point))
+    line = np.array(closest["points"], dtype=np.float32).T  # (3, 2)
+    viewer[f"{ROOT_NODE}/closest/line"].set_object(
+        g.Line(g.PointsGeometry(line), g.LineBasicMaterial(color=CLOSEST_COLOR, linewidth=3)))
+
+
+def _draw_extras(viewer, viz, extras: SceneExtras | None) -> None:
+    """Obstacles, closest approach and the visibility of the collision shapes."""
+    if extras is None:
+        return
+    if extras.show_collision:
+        viz.displayCollisions(True)
+    _draw_obstacles(viewer, extras.obstacles)
+    if extras.closest is not None:
+        _draw_closest(viewer, extras.closest)
 
 
 def _geometry_poses(robot, q: np.ndarray) -> list[np.ndarray]:
@@ -206,11 +300,13 @@ def _stage(viewer, centre: np.ndarray, radius: float) -> None:
     )
 
 
-def build_scene(robot, t: np.ndarray, q: np.ndarray, speed: float = 1.0) -> dict[str, Any]:
+def build_scene(robot, t: np.ndarray, q: np.ndarray, speed: float = 1.0,
+                extras: SceneExtras | None = None) -> dict[str, Any]:
     """The Meshcat commands that draw ``robot`` and animate it along (t, q).
 
     Returns ``{"commands": [...lowered commands...], "fps", "frames", "duration"}``;
-    the last command is the looping ``set_animation``.
+    the last command is the looping ``set_animation``. ``extras``: collision shapes,
+    obstacles and the closest approach (:class:`SceneExtras`).
     """
     meshcat = _meshcat()
     Animation = meshcat.animation.Animation
@@ -219,16 +315,24 @@ def build_scene(robot, t: np.ndarray, q: np.ndarray, speed: float = 1.0) -> dict
     times, frames, fps = resample(t, q, speed)
     window = RecordingWindow()
     viewer = meshcat.Visualizer(window=window)
-    viz = _pin_visualizer(robot, viewer)
+    show_collision = extras is not None and extras.show_collision
+    viz = _pin_visualizer(robot, viewer, COLLISION_COLOR if show_collision else None)
     viz.display(frames[0])
     centre, radius = scene_bounds(robot, frames)
     _stage(viewer, centre, radius)
+    _draw_extras(viewer, viz, extras)
 
     animation = Animation(default_framerate=fps)
     objects = list(robot.visual_model.geometryObjects)
     nodes = [viz.getViewerNodeName(g, pin.GeometryType.VISUAL) for g in objects]
+    if show_collision:
+        objects += list(robot.collision_model.geometryObjects)
+        nodes += [viz.getViewerNodeName(g, pin.GeometryType.COLLISION)
+                  for g in robot.collision_model.geometryObjects]
     for k, qk in enumerate(frames):
         poses = _geometry_poses(robot, qk)
+        if show_collision:
+            poses += _collision_poses(robot, qk)
         with animation.at_frame(viewer, k) as frame:
             for obj, node, pose in zip(objects, nodes, poses, strict=True):
                 target = frame[node]
@@ -329,21 +433,27 @@ def page_from_commands(commands: list[dict[str, Any]], title: str, caption: str 
 
 
 def render_html(robot, t: np.ndarray, q: np.ndarray, speed: float = 1.0,
-                title: str | None = None) -> str:
+                title: str | None = None, extras: SceneExtras | None = None) -> str:
     """The self-contained HTML page animating ``robot`` along (t, q) at ``speed`` x real time."""
-    scene = build_scene(robot, t, q, speed)
+    scene = build_scene(robot, t, q, speed, extras)
     title = title or f"{robot.name}: joint trajectory"
     caption = (
         f"{html.escape(title)} &middot; {scene['duration']:.2f} s at {speed:g}x, "
         f"{scene['frames']} frames, looping &middot; drag to orbit, scroll to zoom"
     )
+    closest = extras.closest if extras is not None else None
+    if closest is not None:
+        caption += html.escape(
+            f" · closest approach (red): {closest['distance']:.3f} m, {closest['pair'][0]} / "
+            f"{closest['pair'][1]} at t = {closest['time']:.2f} s")
     return page_from_commands(scene["commands"], title, caption)
 
 
 def export_html(robot, t: np.ndarray, q: np.ndarray, path: str | os.PathLike,
-                speed: float = 1.0, title: str | None = None) -> Path:
+                speed: float = 1.0, title: str | None = None,
+                extras: SceneExtras | None = None) -> Path:
     """Write the self-contained HTML animation of (t, q) to ``path`` (atomically); returns it."""
-    page = render_html(robot, t, q, speed, title)
+    page = render_html(robot, t, q, speed, title, extras)
     return atomic_write_text(path, page)
 
 
@@ -352,7 +462,8 @@ def export_html(robot, t: np.ndarray, q: np.ndarray, path: str | os.PathLike,
 
 def serve(robot, t: np.ndarray, q: np.ndarray, speed: float = 1.0,
           duration: float | None = None, on_url: Callable[[str], None] | None = None,
-          out: Callable[[str], None] = print, stop: threading.Event | None = None) -> None:
+          out: Callable[[str], None] = print, stop: threading.Event | None = None,
+          extras: SceneExtras | None = None) -> None:
     """Start a Meshcat server, print its URL and stream (t, q) in a loop at ``speed`` x real time.
 
     Runs until Ctrl-C, for ``duration`` s of wall time when given, or until ``stop`` is
@@ -367,10 +478,12 @@ def serve(robot, t: np.ndarray, q: np.ndarray, speed: float = 1.0,
     try:
         url = viewer.url()
         out(f"Meshcat viewer of {robot.name}: {url}  (Ctrl-C to stop)")
-        viz = _pin_visualizer(robot, viewer)
+        show_collision = extras is not None and extras.show_collision
+        viz = _pin_visualizer(robot, viewer, COLLISION_COLOR if show_collision else None)
         viz.display(frames[0])
         centre, radius = scene_bounds(robot, frames)
         _stage(viewer, centre, radius)
+        _draw_extras(viewer, viz, extras)
         if on_url is not None:
             on_url(url)
         start = time.monotonic()

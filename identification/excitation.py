@@ -16,6 +16,7 @@ Units: rad, rad/s, rad/s^2, N m, s.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import multiprocessing
 import time
@@ -45,7 +46,8 @@ DEFAULT_SAMPLES = 200  # optimisation grid over one period
 DEFAULT_SAFETY = 0.01  # limits are shrunk by 1 % on the optimisation grid
 CONSTRAINTS = ("position", "velocity", "acceleration", "torque")
 _GRAM_RATIO_FLOOR = 1e-13  # below this eigenvalue ratio the Gram matrix is not trusted
-DEFAULT_POLISH_FRACTION = 0.2  # last 20 % of the iterations: local polish (benchmark)
+DEFAULT_POLISH_FRACTION = 0.3  # last 30 % of the iterations: local polish (benchmark)
+DEFAULT_POLISH_SIGMA = 0.05  # first polish step: 5 % of the box width per coordinate
 
 
 @dataclass(frozen=True)
@@ -553,9 +555,9 @@ def dense_collision_check(collision: CollisionChecker, q: np.ndarray,
                 "closest": None, "worst": None, "worst_clearance": math.inf,
                 "excluded": collision.excluded, "reduced_thresholds": collision.reduced}
     distances = collision.distances(q)  # (T, pairs)
-    k, j = np.unravel_index(int(np.argmin(distances)), distances.shape)
+    k, j = (int(i) for i in np.unravel_index(int(np.argmin(distances)), distances.shape))
     clearance = distances - collision.thresholds
-    kw, jw = np.unravel_index(int(np.argmin(clearance)), clearance.shape)
+    kw, jw = (int(i) for i in np.unravel_index(int(np.argmin(clearance)), clearance.shape))
 
     def entry(k: int, j: int) -> dict[str, Any]:
         return {"distance": float(distances[k, j]), "pair": list(collision.pair_names[j]),
@@ -612,7 +614,7 @@ class ExcitationResult:
 
 def _polish(problem: ExcitationProblem, swarm, steps: int, particles: int,
             rng: np.random.Generator, target: float | None,
-            progress: Callable[[SwarmState], None] | None) -> None:
+            progress: Callable[[SwarmState], None] | None, sigma0: float) -> None:
     """Refine the swarm's best point in place (``swarm`` is updated, history extended)."""
     started = time.perf_counter() - swarm.wall_time
 
@@ -625,7 +627,8 @@ def _polish(problem: ExcitationProblem, swarm, steps: int, particles: int,
 
     x, value, violation, _ = local_polish(problem, swarm.x, swarm.value, swarm.violation,
                                           problem.lower, problem.upper, steps=steps,
-                                          samples=particles, rng=rng, progress=report)
+                                          samples=particles, rng=rng, sigma0=sigma0,
+                                          progress=report)
     swarm.x, swarm.value, swarm.violation = x, value, violation
     swarm.iterations += steps
     swarm.evaluations += steps * particles
@@ -643,35 +646,55 @@ def default_iterations() -> int:
     return 150
 
 
+@dataclass(frozen=True)
+class ExcitationSettings:
+    """Options of :func:`optimise_excitation` (SI units).
+
+    Trajectory: ``harmonics``, ``period`` (s), ``n_samples`` (optimisation grid over one
+    period), ``accel_max`` (rad/s^2, one value or one per joint), ``safety`` (limits shrunk
+    by this fraction on the grid). Swarm: ``criterion``, ``particles``, ``iterations``
+    (None: :func:`default_iterations`), ``target`` (None: none), ``stagnation_iterations``
+    (None: never). Polish: the last ``polish_fraction`` of the iterations refine the best
+    point (``polish_sigma``: first step, fraction of the box width). Checks: the dense grid
+    at ``dense_factor * identification_rate`` Hz. ``jobs``: worker processes (the result
+    does not depend on it).
+    """
+
+    accel_max: float | tuple[float, ...] = DEFAULT_ACCEL_LIMIT
+    harmonics: int = DEFAULT_HARMONICS
+    period: float = DEFAULT_PERIOD
+    n_samples: int = DEFAULT_SAMPLES
+    criterion: str = "cond"
+    particles: int = 50
+    iterations: int | None = None
+    target: float | None = None
+    stagnation_iterations: int | None = 60
+    identification_rate: float = 100.0
+    dense_factor: float = 10.0
+    safety: float = DEFAULT_SAFETY
+    polish_fraction: float = DEFAULT_POLISH_FRACTION
+    polish_sigma: float = DEFAULT_POLISH_SIGMA
+    jobs: int = 1
+
+
 def optimise_excitation(
     model: pin.Model,
     q_lower: np.ndarray,
     q_upper: np.ndarray,
     v_max: np.ndarray,
     tau_max: np.ndarray,
+    settings: ExcitationSettings | None = None,
     *,
-    accel_max: float | np.ndarray = DEFAULT_ACCEL_LIMIT,
-    harmonics: int = DEFAULT_HARMONICS,
-    period: float = DEFAULT_PERIOD,
-    n_samples: int = DEFAULT_SAMPLES,
-    criterion: str = "cond",
-    particles: int = 50,
-    iterations: int | None = None,
-    target: float | None = None,
-    stagnation_iterations: int | None = 60,
     seed: int | np.random.Generator = 0,
-    identification_rate: float = 100.0,
-    dense_factor: float = 10.0,
-    safety: float = DEFAULT_SAFETY,
     base: BaseParameters | None = None,
     joint_names: list[str] | None = None,
     progress: Callable[[SwarmState], None] | None = None,
     collision: CollisionChecker | None = None,
-    jobs: int = 1,
-    polish_fraction: float = DEFAULT_POLISH_FRACTION,
+    **changes: Any,
 ) -> ExcitationResult:
     """Optimise a rest-to-rest Fourier trajectory with the particle swarm.
 
+    ``settings`` (default ``ExcitationSettings()``) with ``changes`` to its fields applied.
     ``target`` (None: no target) stops the swarm once the best point is feasible with a
     criterion <= target (the paper uses cond < 130). Every result is verified
     on a dense grid at ``dense_factor * identification_rate`` Hz; check ``.feasible``.
@@ -681,6 +704,18 @@ def optimise_excitation(
     :func:`identification.pso.local_polish` (the same number of evaluations per
     iteration; skipped when the swarm reaches ``target``).
     """
+    settings = settings if settings is not None else ExcitationSettings()
+    known = {f.name for f in dataclasses.fields(ExcitationSettings)}
+    unknown = sorted(set(changes) - known)
+    if unknown:
+        raise ValueError(f"unknown excitation setting '{unknown[0]}' "
+                         f"(known: {', '.join(sorted(known))})")
+    s = dataclasses.replace(settings, **changes)
+    accel_max, harmonics, period, n_samples = s.accel_max, s.harmonics, s.period, s.n_samples
+    criterion, particles, iterations, target = s.criterion, s.particles, s.iterations, s.target
+    stagnation_iterations, identification_rate = s.stagnation_iterations, s.identification_rate
+    dense_factor, safety, polish_fraction, jobs = s.dense_factor, s.safety, \
+        s.polish_fraction, s.jobs
     started = time.perf_counter()
     if criterion not in CRITERIA:
         raise ValueError(f"unknown criterion '{criterion}' (choose from {', '.join(CRITERIA)})")
@@ -711,7 +746,8 @@ def optimise_excitation(
                          stagnation_iterations=stagnation_iterations, rng=rng,
                          initial=initial, vectorized=True, progress=progress)
         if polish_steps and swarm.stop_reason != "target":
-            _polish(problem, swarm, polish_steps, particles, rng, target, progress)
+            _polish(problem, swarm, polish_steps, particles, rng, target, progress,
+                    s.polish_sigma)
     trajectory = problem.trajectory(swarm.x)
     margins = verify_trajectory(model, trajectory, limits, dense_factor * identification_rate,
                                 joint_names, collision)

@@ -1,9 +1,12 @@
-"""Benchmark the excitation optimiser on the HUBO arm.
+"""Benchmark the excitation optimiser on HUBO, UR5 and Panda.
 
-Compares our particle swarm with scipy's differential evolution and random search at
-the same number of objective evaluations (5 seeds each): final criterion, evaluations
-and wall time to reach cond < 130 (the paper's target) and tighter thresholds; the
-paper's Table III trajectory on the same model; the cost of one objective evaluation.
+- Seed robustness: the swarm alone and the swarm with the final local polish (the
+  default), several seeds per robot, for the criteria cond and logdet; best, median and
+  worst of the final criterion in one fixed set of base columns per robot (those of
+  ``compute_base_parameters(model, excitation limits, seed=0)``), and the wall time.
+- Cost of one evaluation over its 200 ``pin.computeJointTorqueRegressor`` calls.
+- Cost of the distance constraint: evaluations per second with and without it.
+- ``jobs=2`` over ``jobs=1`` (same result, checked bit for bit).
 
 Writes docs/benchmarks/excitation.md and docs/benchmarks/excitation.json.
 Run: python scripts/bench_excitation.py [--quick] [--quiet] [--json]
@@ -11,271 +14,302 @@ Run: python scripts/bench_excitation.py [--quick] [--quiet] [--json]
 
 from __future__ import annotations
 
-import os
-
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy: small dense problems
-
 import argparse
+import os
 import statistics
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
+import pinocchio as pin
 import scipy
-import scipy.optimize
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 from bench_common import add_output_options, machine_info, progress, report_results  # noqa: E402
 
 from hubo_arm.robot import load_robot  # noqa: E402
-from hubo_arm.stages.excite import table3_report  # noqa: E402
 from identification.atomic import atomic_write_json, atomic_write_text  # noqa: E402
 from identification.base_parameters import compute_base_parameters  # noqa: E402
+from identification.collision import (  # noqa: E402
+    DEFAULT_MIN_DISTANCE,
+    build_collision_checker,
+    convex_collision_model,
+)
 from identification.excitation import (  # noqa: E402
     DEFAULT_ACCEL_LIMIT,
+    DEFAULT_POLISH_FRACTION,
+    DEFAULT_POLISH_SIGMA,
     ExcitationLimits,
     ExcitationProblem,
-    verify_trajectory,
+    optimise_excitation,
+    trajectory_criterion,
 )
-from identification.pso import minimize  # noqa: E402
+from identification.json_file import to_jsonable  # noqa: E402
 
-THRESHOLDS = (130.0, 20.0, 15.0, 12.0)
-INFEASIBLE_OFFSET = 1e6  # scalar encoding of feasible-first for DE and random search
-
-
-class Recorder:
-    """Wraps the problem: records every evaluation's (value, violation) and its time."""
-
-    def __init__(self, problem: ExcitationProblem):
-        self.problem = problem
-        self.values: list[float] = []
-        self.violations: list[float] = []
-        self.times: list[float] = []
-        self.start = time.perf_counter()
-
-    def __call__(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        values, violations = self.problem(z)
-        now = time.perf_counter() - self.start
-        self.values.extend(values.tolist())
-        self.violations.extend(violations.tolist())
-        self.times.extend([now] * len(values))
-        return values, violations
-
-    def scalar(self, z_columns: np.ndarray) -> np.ndarray:
-        """Feasible-first as one number (for DE: x comes as (dim, S))."""
-        values, violations = self(np.atleast_2d(z_columns.T))
-        return np.where(violations <= 0, np.minimum(values, INFEASIBLE_OFFSET - 1),
-                        INFEASIBLE_OFFSET * (1.0 + violations))
-
-    def best_feasible(self) -> float:
-        feasible = [v for v, h in zip(self.values, self.violations, strict=True) if h <= 0]
-        return min(feasible) if feasible else float("inf")
-
-    def first_below(self, threshold: float) -> tuple[int | None, float | None]:
-        for i, (v, h) in enumerate(zip(self.values, self.violations, strict=True)):
-            if h <= 0 and v < threshold:
-                return i + 1, self.times[i]
-        return None, None
+ROBOTS = ("hubo_arm", "ur5", "panda")
+PARTICLES = 50
 
 
-def run_pso(problem, budget_iterations, particles, seed, smart_init: bool):
-    rec = Recorder(problem)
-    rng = np.random.default_rng(seed)
-    initial = problem.initial_swarm(particles, rng) if smart_init else None
-    res = minimize(rec, problem.lower, problem.upper, particles=particles,
-                   max_iterations=budget_iterations, stagnation_iterations=None, rng=rng,
-                   initial=initial, vectorized=True)
-    return rec, res.x
+def setup(name: str) -> dict:
+    robot = load_robot(name)
+    limits = ExcitationLimits.build(robot.nv, robot.q_exc_lower, robot.q_exc_upper,
+                                    robot.v_max, robot.tau_max, DEFAULT_ACCEL_LIMIT,
+                                    robot.joint_names)
+    base = compute_base_parameters(robot.model, limits.q_lower, limits.q_upper, seed=0)
+    geometry = (robot.collision_model if name == "hubo_arm"
+                else convex_collision_model(robot.collision_model))
+    checker = build_collision_checker(robot.model, geometry, min_distance=DEFAULT_MIN_DISTANCE)
+    return {"robot": robot, "limits": limits, "base": base, "checker": checker}
 
 
-def run_de(problem, budget_iterations, particles, seed):
-    rec = Recorder(problem)
-    rng = np.random.default_rng(seed)
-    initial = problem.initial_swarm(particles, rng)
-    bounds = list(zip(problem.lower, problem.upper, strict=True))
-    res = scipy.optimize.differential_evolution(
-        rec.scalar, bounds, init=initial, maxiter=budget_iterations, polish=False, tol=0.0,
-        atol=0.0, seed=rng, vectorized=True, updating="deferred")
-    return rec, res.x
+def run_seeds(case: dict, criterion: str, polish: float, seeds: list[int], iterations: int,
+              say) -> dict:
+    robot, base = case["robot"], case["base"]
+    runs = []
+    for seed in seeds:
+        started = time.perf_counter()
+        result = optimise_excitation(
+            robot.model, robot.q_exc_lower, robot.q_exc_upper, robot.v_max, robot.tau_max,
+            particles=PARTICLES, iterations=iterations, stagnation_iterations=None,
+            criterion=criterion, seed=seed, base=base, polish_fraction=polish)
+        wall = time.perf_counter() - started
+        traj = result.trajectory
+        runs.append({
+            "seed": seed, "wall_time": wall, "feasible": result.feasible,
+            "evaluations": result.evaluations,
+            "cond": trajectory_criterion(robot.model, base, traj, 200, "cond"),
+            "logdet": trajectory_criterion(robot.model, base, traj, 200, "logdet"),
+        })
+        say(f"{robot.name} {criterion} polish {polish}: seed {seed} cond "
+            f"{runs[-1]['cond']:.4g} logdet {runs[-1]['logdet']:.4g} {wall:.1f} s")
+    finals = [r[criterion] for r in runs]
+    return {"criterion": criterion, "polish_fraction": polish, "runs": runs,
+            "best": min(finals), "median": statistics.median(finals), "worst": max(finals),
+            "worst_over_best": max(finals) / min(finals) if criterion == "cond" else None,
+            "worst_minus_best": max(finals) - min(finals),
+            "median_wall_time": statistics.median(r["wall_time"] for r in runs),
+            "all_feasible": all(r["feasible"] for r in runs)}
 
 
-def run_random(problem, budget_iterations, particles, seed):
-    rec = Recorder(problem)
-    rng = np.random.default_rng(seed)
-    best, best_value = None, np.inf
-    for _ in range(budget_iterations + 1):
-        z = problem.initial_swarm(particles, rng)
-        values, violations = rec(z)
-        values = np.where(violations <= 0, values, np.inf)
-        i = int(np.argmin(values))
-        if values[i] < best_value:
-            best, best_value = z[i], values[i]
-    return rec, best
+def raw_regressor_time(robot, q, qd, qdd) -> float:
+    model, data = robot.model, robot.model.createData()
+    started = time.perf_counter()
+    for i in range(q.shape[0]):
+        qi, qdi, qddi = q[i], qd[i], qdd[i]
+        for k in range(qi.shape[0]):
+            pin.computeJointTorqueRegressor(model, data, qi[k], qdi[k], qddi[k])
+    return (time.perf_counter() - started) / q.shape[0]
 
 
-def evaluation_cost(problem, repeats: int = 8) -> dict:
+def evaluation_costs(case: dict, repeats: int) -> dict:
+    """Per evaluation: raw regressor calls, without and with the distance constraint, on
+    the initial swarm (random, many samples within the margin) and near a feasible point
+    (the polish phase). Interleaved, best of ``repeats``."""
+    robot, limits, base, checker = case["robot"], case["limits"], case["base"], case["checker"]
+    plain = ExcitationProblem(robot.model, limits, base=base)
+    with_distance = ExcitationProblem(robot.model, limits, base=base, collision=checker)
     rng = np.random.default_rng(0)
-    z = problem.initial_swarm(50, rng)
-    problem(z)
-    per_eval = []
+    initial = plain.initial_swarm(PARTICLES, rng)
+    _, violations = with_distance(initial)
+    clear = initial[int(np.argmin(violations))]
+    near = np.clip(clear + 0.01 * (plain.upper - plain.lower)
+                   * rng.standard_normal((PARTICLES, plain.dim)), plain.lower, plain.upper)
+    _, q, qd, qdd = plain.kinematics(initial)
+    best = {"raw_regressor": np.inf, "plain": np.inf, "distance_initial": np.inf,
+            "distance_near": np.inf}
     for _ in range(repeats):
-        t0 = time.perf_counter()
-        problem(z)
-        per_eval.append((time.perf_counter() - t0) / len(z))
-    # the part spent in Pinocchio's regressor
-    _, q, qd, qdd = problem.kinematics(z[:1])
-    t0 = time.perf_counter()
-    for _ in range(50):
-        problem.regressor(q[0], qd[0], qdd[0])
-    regressor = (time.perf_counter() - t0) / 50
-    return {"median_ms": 1e3 * statistics.median(per_eval), "min_ms": 1e3 * min(per_eval),
-            "regressor_ms": 1e3 * regressor, "joints": problem.n,
-            "samples": problem.n_samples, "base_columns": len(problem.base_indices)}
+        best["raw_regressor"] = min(best["raw_regressor"], raw_regressor_time(robot, q, qd, qdd))
+        for key, problem, z in (("plain", plain, initial),
+                                ("distance_initial", with_distance, initial),
+                                ("distance_near", with_distance, near)):
+            started = time.perf_counter()
+            problem(z)
+            best[key] = min(best[key], (time.perf_counter() - started) / len(z))
+    return {
+        "joints": robot.nv, "samples": plain.n_samples, "pairs": checker.n_pairs,
+        "excluded_pairs": checker.excluded, "reduced_thresholds": checker.reduced,
+        "ms": {k: 1e3 * v for k, v in best.items()},
+        "evaluation_over_regressor": best["plain"] / best["raw_regressor"],
+        "evaluations_per_s": {k: 1.0 / v for k, v in best.items() if k != "raw_regressor"},
+        "distance_cost_initial": best["distance_initial"] / best["plain"],
+        "distance_cost_near": best["distance_near"] / best["plain"],
+    }
 
 
-def summarise(method: str, runs: list[tuple[Recorder, np.ndarray]], problem, limits, robot,
-              particles: int):
-    finals = [rec.best_feasible() for rec, _ in runs]
-    first = []
-    for rec, _ in runs:
-        batch = [v for v, h in zip(rec.values[:particles], rec.violations[:particles],
-                                   strict=True) if h <= 0]
-        first.append(min(batch) if batch else float("inf"))
-    out = {"method": method, "final": finals, "first_batch": first,
-           "final_mean": statistics.mean(finals),
-           "final_std": statistics.stdev(finals) if len(finals) > 1 else 0.0,
-           "final_min": min(finals), "final_max": max(finals),
-           "evaluations": [len(rec.values) for rec, _ in runs],
-           "wall_time": [rec.times[-1] for rec, _ in runs], "thresholds": {}}
-    for threshold in THRESHOLDS:
-        hits = [rec.first_below(threshold) for rec, _ in runs]
-        reached = [h for h in hits if h[0] is not None]
-        out["thresholds"][str(threshold)] = {
-            "reached": len(reached), "runs": len(runs),
-            "evaluations": [h[0] for h in hits], "time": [h[1] for h in hits],
-            "evaluations_mean": statistics.mean(h[0] for h in reached) if reached else None,
-            "time_mean": statistics.mean(h[1] for h in reached) if reached else None,
-        }
-    dense_ok = []
-    for _, z in runs:
-        traj = problem.trajectory(z)
-        dense_ok.append(verify_trajectory(robot.model, traj, limits, 1000.0)["feasible"])
-    out["dense_grid_feasible"] = dense_ok
-    return out
+def jobs_speedup(case: dict, iterations: int, repeats: int) -> dict:
+    robot, base, checker = case["robot"], case["base"], case["checker"]
+    times = {1: [], 2: []}
+    results = {}
+    for _ in range(repeats):
+        for jobs in (1, 2):
+            started = time.perf_counter()
+            result = optimise_excitation(
+                robot.model, robot.q_exc_lower, robot.q_exc_upper, robot.v_max, robot.tau_max,
+                particles=PARTICLES, iterations=iterations, stagnation_iterations=None,
+                seed=0, base=base, collision=checker, jobs=jobs, identification_rate=20.0)
+            times[jobs].append(time.perf_counter() - started)
+            results[jobs] = result
+    identical = all(np.array_equal(getattr(results[1].trajectory, k),
+                                   getattr(results[2].trajectory, k)) for k in ("q0", "a", "b"))
+    return {"robot": robot.name, "iterations": iterations, "with_distance": True,
+            "wall_time": {str(k): min(v) for k, v in times.items()},
+            "speedup": min(times[1]) / min(times[2]), "identical": identical,
+            "evaluations": results[1].evaluations}
 
 
-def fmt(value, digits=3):
-    return "-" if value is None else f"{value:.{digits}g}"
+def dip_between_samples(case: dict, seeds: list[int], iterations: int) -> dict:
+    """How far a distance falls between the 200 grid samples: grid vs 1 kHz minimum."""
+    robot, base, checker = case["robot"], case["base"], case["checker"]
+    dips = []
+    for seed in seeds:
+        result = optimise_excitation(
+            robot.model, robot.q_exc_lower, robot.q_exc_upper, robot.v_max, robot.tau_max,
+            particles=PARTICLES, iterations=iterations, seed=seed, base=base,
+            collision=checker)
+        traj = result.trajectory
+        grid = np.linspace(0.0, traj.period, 200, endpoint=False)
+        dense = np.linspace(0.0, traj.period, 10001)
+        on_grid = checker.clearances(traj.evaluate(grid)[0]).min()
+        on_dense = checker.clearances(traj.evaluate(dense)[0]).min()
+        dips.append({"seed": seed, "grid_clearance": float(on_grid),
+                     "dense_clearance": float(on_dense), "dip": float(on_grid - on_dense),
+                     "feasible": result.feasible, "cond": result.criterion_value,
+                     "closest": result.margins["collision"]["closest"]})
+    return {"robot": robot.name, "runs": dips, "max_dip": max(d["dip"] for d in dips)}
+
+
+def fmt(v, d=4):
+    return "-" if v is None else f"{v:.{d}g}"
 
 
 def markdown(report: dict) -> str:
-    s = report["settings"]
-    cost = report["evaluation_cost"]
-    m = report["machine"]
+    m, s = report["machine"], report["settings"]
     lines = [
         "# Excitation trajectory optimisation: benchmark",
         "",
         f"Run {m['date_utc']} on {m['cpu']} ({m['cores']} cores, load average at start "
         f"{', '.join(f'{v:.2f}' for v in m['load_average_at_start'])}, after the run "
-        f"{', '.join(f'{v:.2f}' for v in m['load_average_after'])}), Python {m['python']}, "
-        f"numpy {m['numpy']}, scipy {m['scipy']}, Pinocchio {m['pinocchio']}. Produced by "
-        "`scripts/bench_excitation.py`" + (" with `--quick`" if s["quick"] else "")
+        f"{', '.join(f'{v:.2f}' for v in m['load_average_after'])}; the machine was shared, "
+        "so absolute times are noisy: compare the ratios, measured in the same run), Python "
+        f"{m['python']}, numpy {m['numpy']}, scipy {m['scipy']}, Pinocchio {m['pinocchio']}. "
+        "Produced by `scripts/bench_excitation.py`" + (" with `--quick`" if s["quick"] else "")
         + "; the raw numbers are in `excitation.json`.",
         "",
-        f"Problem: HUBO arm, {s['joints']} joints, {s['base_columns']} base parameters, "
-        f"{s['harmonics']} harmonics, period {s['period']} s, rest-to-rest "
-        f"({s['dimension']} free coefficients), criterion `cond` (eq. 19) on {s['samples']} "
-        f"samples, limits: excitation position limits, URDF velocity and effort limits, "
-        f"|qdd| <= {s['accel_limit']} rad/s^2. Budget per run: {s['evaluations']} objective "
-        f"evaluations ({s['particles']} particles x {s['iterations'] + 1} iterations), "
-        f"seeds {s['seeds']}.",
+        f"Problem: 5 harmonics, period 10 s, rest-to-rest, 200 samples, |qdd| <= "
+        f"{s['accel_limit']} rad/s^2, excitation position limits, URDF velocity and effort "
+        f"limits. Budget per run: {s['particles']} particles x {s['iterations'] + 1} "
+        f"iterations = {s['particles'] * (s['iterations'] + 1)} evaluations (no stagnation "
+        f"stop). Polish: the last {100 * s['polish_fraction']:.0f} % of the iterations "
+        f"(same evaluations per iteration), first step {100 * s['polish_sigma']:.0f} % of the "
+        f"box. Seeds {s['seeds']}.",
         "",
-        "## Cost of one objective evaluation",
+        "## As good on every seed",
         "",
-        f"{cost['joints']} joints, {cost['samples']} samples: median "
-        f"**{cost['median_ms']:.2f} ms** per evaluation (best {cost['min_ms']:.2f} ms), of "
-        f"which {cost['regressor_ms']:.2f} ms are the {cost['samples']} calls to "
-        "`pin.computeJointTorqueRegressor`.",
+        "Each criterion is optimised by its own runs (cond runs report cond, logdet runs "
+        "report logdet = -log det(Wb^T Wb / n), lower is better) and measured on 200 samples "
+        "in one fixed set of base columns per robot: those chosen by "
+        "`compute_base_parameters(model, excitation limits, seed=0)` (the stage's default "
+        "seed). Wall time: median per run, one process, no distance constraint.",
         "",
-        "## Methods at the same number of evaluations",
-        "",
-        "Final criterion: best feasible cond after the whole budget, mean +- standard "
-        "deviation (min .. max) over the seeds. Threshold columns: runs that reached it, and "
-        "the mean evaluations / wall time to the first feasible point below it.",
-        "",
-        "| method | final cond | " + " | ".join(f"cond < {t:g}" for t in THRESHOLDS)
-        + " | wall time per run (s) | dense-grid feasible |",
-        "|---|---|" + "---|" * len(THRESHOLDS) + "---|---|",
+        "| robot | base columns | criterion | method | best | median | worst | worst / best "
+        "(cond) or worst - best (logdet) | median wall time (s) | dense-grid feasible |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for m in report["methods"]:
-        cells = []
-        for t in THRESHOLDS:
-            th = m["thresholds"][str(t)]
-            cells.append(f"{th['reached']}/{th['runs']}: {fmt(th['evaluations_mean'], 4)} ev, "
-                         f"{fmt(th['time_mean'], 2)} s")
+    for robot in report["seed_robustness"]:
+        for row in robot["rows"]:
+            spread = (f"{row['worst_over_best']:.3f}" if row["criterion"] == "cond"
+                      else f"{row['worst_minus_best']:.3g}")
+            method = "swarm + polish" if row["polish_fraction"] > 0 else "swarm only"
+            lines.append(
+                f"| {robot['robot']} | {robot['base_columns']} | {row['criterion']} | {method} "
+                f"| {row['best']:.4g} | {row['median']:.4g} | {row['worst']:.4g} | {spread} | "
+                f"{row['median_wall_time']:.1f} | "
+                f"{sum(r['feasible'] for r in row['runs'])}/{len(row['runs'])} |")
+    lines += ["", "## Cost of one evaluation", "",
+              "Per evaluation (one trajectory, 200 samples), best of several interleaved "
+              "repeats; 'raw' is the loop of 200 `pin.computeJointTorqueRegressor` calls "
+              "alone. 'initial swarm': the random starting points, many of which pass "
+              "within the minimum distance at many samples (exact distances computed there); "
+              "'near a clear point': 50 small perturbations of a collision-free trajectory, "
+              "as in the polish phase (the margin check alone at most samples). Minimum "
+              f"distance {DEFAULT_MIN_DISTANCE} m, meshes as convex hulls.", "",
+              "| robot | joints | pairs | raw regressor (ms) | evaluation (ms) | evaluation / "
+              "raw | with distance, initial swarm (ms) | with distance, near a clear point "
+              "(ms) | evaluations/s without / with (near) |",
+              "|---|---|---|---|---|---|---|---|---|"]
+    for c in report["evaluation_cost"]:
+        ms = c["ms"]
         lines.append(
-            f"| {m['label']} | {m['final_mean']:.3g} +- {m['final_std']:.2g} "
-            f"({m['final_min']:.3g} .. {m['final_max']:.3g}) | " + " | ".join(cells)
-            + f" | {statistics.mean(m['wall_time']):.1f} | "
-            f"{sum(m['dense_grid_feasible'])}/{len(m['dense_grid_feasible'])} |")
-    t3 = report["paper_table3"]
-    lines += [
-        "",
-        "## The paper's Table III trajectory on our model",
-        "",
-        f"Offsets centre its motion in the excitation limits. Criteria on {s['samples']} "
-        f"samples: cond **{t3['criteria']['cond']:.4g}**, cond-scaled "
-        f"{t3['criteria']['cond-scaled']:.4g}, logdet {t3['criteria']['logdet']:.4g}. "
-        f"Constraint violations on the dense grid: {len(t3['violations'])}. It is not "
-        "rest-to-rest: |qd(0)| up to "
-        f"{max(abs(v) for v in t3['rest_violation']['qd_start_per_joint']):.3g} rad/s and "
-        f"|qdd(0)| up to {max(abs(v) for v in t3['rest_violation']['qdd_start_per_joint']):.3g}"
-        " rad/s^2. Peak |qd| "
-        f"{max(t3['peaks']['velocity']):.3g} rad/s, peak |qdd| "
-        f"{max(t3['peaks']['acceleration']):.3g} rad/s^2.",
-        "",
-        "## Reading",
-        "",
-    ]
+            f"| {c['robot']} | {c['joints']} | {c['pairs']} | {ms['raw_regressor']:.3f} | "
+            f"{ms['plain']:.3f} | **{c['evaluation_over_regressor']:.2f}** | "
+            f"{ms['distance_initial']:.3f} ({c['distance_cost_initial']:.1f}x) | "
+            f"{ms['distance_near']:.3f} ({c['distance_cost_near']:.1f}x) | "
+            f"{c['evaluations_per_s']['plain']:.0f} / "
+            f"{c['evaluations_per_s']['distance_near']:.0f} |")
+    lines += ["", "Pairs excluded (in contact at the neutral pose) or with a reduced threshold "
+              "(closer than the minimum distance at the neutral pose):", ""]
+    for c in report["evaluation_cost"]:
+        excluded = ", ".join(f"{e['pair'][0]} / {e['pair'][1]} ({e['distance']:.3f} m)"
+                             for e in c["excluded_pairs"]) or "none"
+        reduced = ", ".join(f"{e['pair'][0]} / {e['pair'][1]} ({e['threshold']:.4f} m)"
+                            for e in c["reduced_thresholds"]) or "none"
+        lines.append(f"- {c['robot']}: excluded {excluded}; reduced {reduced}.")
+    j = report["jobs"]
+    lines += ["", "## Parallel evaluation", "",
+              f"{j['robot']}, {j['evaluations']} evaluations with the distance constraint: "
+              f"jobs=1 {j['wall_time']['1']:.2f} s, jobs=2 {j['wall_time']['2']:.2f} s, "
+              f"speed-up **{j['speedup']:.2f}** (best of the repeats; the 2 cores were shared "
+              f"with other work); trajectories bit-identical: {j['identical']}."]
+    d = report["dip"]
+    lines += ["", "## Distances between the grid samples", "",
+              f"{d['robot']}, optimised with the distance constraint: smallest clearance "
+              "(distance minus threshold) on the 200-sample grid and on the 1 kHz grid:", "",
+              "| seed | grid (m) | 1 kHz (m) | dip (m) | dense-grid feasible | closest pair |",
+              "|---|---|---|---|---|---|"]
+    for r in d["runs"]:
+        closest = r["closest"]
+        lines.append(f"| {r['seed']} | {r['grid_clearance']:.4f} | {r['dense_clearance']:.4f} "
+                     f"| {r['dip']:.4f} | {r['feasible']} | {' / '.join(closest['pair'])} at "
+                     f"{closest['time']:.2f} s ({closest['distance']:.4f} m) |")
+    margin_mm = report["settings"]["grid_margin"] * 1000
+    lines += ["", f"Largest dip {d['max_dip'] * 1000:.2f} mm; the grid margin added to every "
+              f"threshold on the optimisation grid is {margin_mm:.0f} mm.", "", "## Reading", ""]
     lines += reading_lines(report)
     return "\n".join(lines) + "\n"
 
 
 def reading_lines(report: dict) -> list[str]:
-    """The summary bullets, computed from the report's numbers."""
-    by = {m["method"]: m for m in report["methods"]}
-    particles = report["settings"]["particles"]
-    t3 = report["paper_table3"]
-    cost = report["evaluation_cost"]
-    def mean(values):  # JSON stores inf (no feasible point) as null
-        values = [float("inf") if v is None else v for v in values]
-        return statistics.mean(values)
-
-    pso_first = mean(by["pso"]["first_batch"])
-    uniform_first = mean(by["pso-uniform"]["first_batch"])
-    return [
-        f"- Starting batch ({particles} evaluations): best feasible cond {pso_first:.3g} on "
-        f"average from the feasible-scaled sampling, {uniform_first:.3g} from a uniform "
-        f"sampling of the box (inf: no feasible point). The paper's Table III trajectory has "
-        f"cond {t3['criteria']['cond']:.4g} on our model, so the paper's target (130) is met "
-        "by the first batch of every method that starts from the scaled sampling.",
-        f"- At the full budget: PSO {by['pso']['final_mean']:.3g}, PSO from a uniform start "
-        f"{by['pso-uniform']['final_mean']:.3g}, differential evolution "
-        f"{by['de']['final_mean']:.3g}, random search {by['random']['final_mean']:.3g} "
-        "(mean over the seeds).",
-        f"- One evaluation ({cost['joints']} joints, {cost['samples']} samples) costs "
-        f"{cost['median_ms']:.2f} ms (target under 2 ms: "
-        f"{'met' if cost['median_ms'] < 2.0 else 'NOT met'}) at the load average given above; "
-        f"{cost['regressor_ms']:.2f} ms of it is Pinocchio's regressor.",
-    ]
+    out = []
+    for robot in report["seed_robustness"]:
+        rows = {(r["criterion"], r["polish_fraction"] > 0): r for r in robot["rows"]}
+        if ("cond", True) in rows and ("cond", False) in rows:
+            a, b = rows[("cond", False)], rows[("cond", True)]
+            out.append(
+                f"- {robot['robot']} cond: worst/best {a['worst_over_best']:.3f} (swarm only) "
+                f"-> {b['worst_over_best']:.3f} (with polish), median {a['median']:.4g} -> "
+                f"{b['median']:.4g}, median wall time {a['median_wall_time']:.1f} -> "
+                f"{b['median_wall_time']:.1f} s.")
+        if ("logdet", True) in rows and ("logdet", False) in rows:
+            a, b = rows[("logdet", False)], rows[("logdet", True)]
+            out.append(f"- {robot['robot']} logdet: {a['best']:.4g} .. {a['worst']:.4g} -> "
+                       f"{b['best']:.4g} .. {b['worst']:.4g}.")
+    for c in report["evaluation_cost"]:
+        out.append(f"- {c['robot']}: one evaluation costs {c['evaluation_over_regressor']:.2f}x "
+                   f"its 200 regressor calls; the distance constraint multiplies it by "
+                   f"{c['distance_cost_near']:.1f} near a clear point.")
+    out.append(f"- jobs=2 over jobs=1: {report['jobs']['speedup']:.2f}x, identical result: "
+               f"{report['jobs']['identical']}.")
+    return out
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="2 seeds, 30 iterations")
+    parser.add_argument("--quick", action="store_true", help="2 seeds, 20 iterations")
+    parser.add_argument("--robots", default=",".join(ROBOTS))
     parser.add_argument("--from-json", default=None,
                         help="only re-render the markdown from a saved excitation.json")
     parser.add_argument("--out", default=str(ROOT / "docs" / "benchmarks" / "excitation"),
@@ -291,57 +325,46 @@ def main() -> int:
         report_results(args, report, reading_lines(report) + [f"wrote {args.out}.md"])
         return 0
     seeds = [0, 1] if args.quick else [0, 1, 2, 3, 4]
-    iterations = 30 if args.quick else 100
-    particles = 50
-
+    iterations = 20 if args.quick else 100
     machine = machine_info() | {"scipy": scipy.__version__}
-    robot = load_robot("hubo_arm")
-    limits = ExcitationLimits.build(robot.nv, robot.q_exc_lower, robot.q_exc_upper,
-                                    robot.v_max, robot.tau_max, DEFAULT_ACCEL_LIMIT,
-                                    robot.joint_names)
-    base = compute_base_parameters(robot.model, limits.q_lower, limits.q_upper)
-    problem = ExcitationProblem(robot.model, limits, base=base)
-    cost = evaluation_cost(problem)
-    say(f"one evaluation: {cost['median_ms']:.2f} ms")
+    cases = {name: setup(name) for name in args.robots.split(",")}
 
-    methods = [
-        ("pso", "PSO (ours, feasible-scaled start)", lambda s: run_pso(
-            problem, iterations, particles, s, True)),
-        ("pso-uniform", "PSO, uniform start in the box", lambda s: run_pso(
-            problem, iterations, particles, s, False)),
-        ("de", "scipy differential_evolution (same start)", lambda s: run_de(
-            problem, iterations, particles, s)),
-        ("random", "random search (same sampling)", lambda s: run_random(
-            problem, iterations, particles, s)),
-    ]
-    results = []
-    for key, label, run in methods:
-        runs = []
-        for seed in seeds:
-            rec, z = run(seed)
-            runs.append((rec, z))
-            say(f"{key} seed {seed}: best {rec.best_feasible():.4g}, "
-                f"{len(rec.values)} evaluations, {rec.times[-1]:.1f} s")
-        summary = summarise(key, runs, problem, limits, robot, particles)
-        summary["label"] = label
-        results.append(summary)
+    costs = []
+    for name, case in cases.items():
+        cost = evaluation_costs(case, repeats=3 if args.quick else 8)
+        costs.append({"robot": name, **cost})
+        say(f"{name}: evaluation {cost['evaluation_over_regressor']:.2f}x regressor, distance "
+            f"x{cost['distance_cost_near']:.1f} near / x{cost['distance_cost_initial']:.1f} "
+            "initial")
+    first = next(iter(cases.values()))
+    jobs = jobs_speedup(first, 5 if args.quick else 30, repeats=2)
+    say(f"jobs 2 speed-up {jobs['speedup']:.2f}, identical {jobs['identical']}")
+    dip = dip_between_samples(first, seeds, iterations)
+    say(f"largest dip between grid samples {dip['max_dip'] * 1000:.2f} mm")
 
-    t3 = table3_report(robot, limits, base, problem.n_samples)
+    robustness = []
+    for name, case in cases.items():
+        rows = []
+        for criterion in ("cond", "logdet"):
+            for polish in (0.0, DEFAULT_POLISH_FRACTION):
+                rows.append(run_seeds(case, criterion, polish, seeds, iterations, say))
+        robustness.append({"robot": name, "base_columns": case["base"].n_base,
+                           "base_column_names": case["base"].names, "rows": rows})
+
     machine["load_average_after"] = list(os.getloadavg())
     report = {
         "machine": machine,
-        "settings": {"joints": robot.nv, "base_columns": base.n_base, "harmonics": 5,
-                     "period": 10.0, "dimension": problem.dim, "samples": problem.n_samples,
-                     "accel_limit": DEFAULT_ACCEL_LIMIT, "particles": particles,
-                     "iterations": iterations, "evaluations": particles * (iterations + 1),
-                     "seeds": seeds, "quick": args.quick},
-        "evaluation_cost": cost,
-        "methods": results,
-        "paper_table3": {k: t3[k] for k in ("criteria", "violations", "rest_violation",
-                                            "peaks", "feasible")},
+        "settings": {"accel_limit": DEFAULT_ACCEL_LIMIT, "particles": PARTICLES,
+                     "iterations": iterations, "seeds": seeds, "quick": args.quick,
+                     "polish_fraction": DEFAULT_POLISH_FRACTION,
+                     "polish_sigma": DEFAULT_POLISH_SIGMA,
+                     "min_distance": DEFAULT_MIN_DISTANCE,
+                     "grid_margin": first["checker"].grid_margin},
+        "seed_robustness": robustness,
+        "evaluation_cost": costs,
+        "jobs": jobs,
+        "dip": dip,
     }
-    from identification.json_file import to_jsonable
-
     cleaned = to_jsonable(report)
     atomic_write_json(args.out + ".json", cleaned)
     atomic_write_text(args.out + ".md", markdown(report))

@@ -61,6 +61,9 @@ def test_help_defaults_equal_the_library_defaults():
     assert defaults.DEFAULT_SAMPLES == DEFAULT_SAMPLES
     assert defaults.DEFAULT_ITERATIONS == default_iterations()
     assert defaults.DEFAULT_MAX_COND == DEFAULT_MAX_COND
+    from identification.collision import DEFAULT_MIN_DISTANCE
+
+    assert defaults.DEFAULT_MIN_DISTANCE == DEFAULT_MIN_DISTANCE
     assert defaults.DEFAULT_CUTOFF == DEFAULT_CUTOFF
     assert defaults.DEFAULT_MAX_CONDITION == DEFAULT_MAX_CONDITION
     assert defaults.DEFAULT_DURATION == DEFAULT_DURATION

@@ -408,6 +408,10 @@ def test_paper_table3_preset_is_written_in_chain_order(hubo, tmp_path):
     (["--samples", "100000000"], "n_samples 100000000: the regressor would have"),
     (["--particles", "100000000"], "particles: the swarm's sampled signals would have"),
     (["--period", "1e6"], "period 1e+06 s: the 100 Hz identification grid would have"),
+    (["--min-distance", "-0.01"], "min_distance must be between 0 and 1 m, got -0.01"),
+    (["--jobs", "0"], "jobs must be an integer >= 1"),
+    (["--obstacles", "/no/such/obstacles.json"], "obstacles.json: obstacle file not found"),
+    (["--obstacles", "/dev/null", "--no-collision"], "/dev/null: not valid JSON"),
     # 1 ms period: 200 samples of an almost still robot, a near-singular regressor
     (["--period", "1e-3", "--particles", "4", "--iterations", "1", "--no-plot"],
      "base regressor is near-singular: condition number"),
@@ -628,3 +632,30 @@ def test_two_jobs_give_bit_identical_trajectories(hubo, hubo_base):
         v, h = problem(z[part])
         np.testing.assert_array_equal(v, values[part])
         np.testing.assert_array_equal(h, violations[part])
+
+
+def test_cli_excite_keeps_clear_of_the_obstacles_of_the_file(tmp_path, capsys, hubo):
+    obstacles = tmp_path / "table.json"
+    obstacles.write_text(json.dumps({"obstacles": [
+        {"name": "table", "type": "box", "size": [0.6, 0.8, 0.04],
+         "position": [0.35, 0.25, -0.45]}]}))
+    out = tmp_path / "traj.json"
+    code = cli_main(["excite", "--particles", "8", "--iterations", "3", "--seed", "2",
+                     "--target-cond", "0", "--obstacles", str(obstacles), "--min-distance",
+                     "0.03", "--jobs", "2", "--no-plot", "--quiet", "--json", "--out",
+                     str(out)])
+    summary = json.loads(capsys.readouterr().out)
+    assert code == 0 and summary["jobs"] == 2
+    traj, doc = load_trajectory(out)
+    record = doc["collision"]
+    assert record["min_distance"] == 0.03 and record["obstacles"][0]["name"] == "table"
+    assert ["Body_palm_0", "table"] in record["pairs"]
+    assert ["Body_LSP_0", "Body_LSY_0"] in [e["pair"] for e in record["excluded"]]
+    assert doc["inputs"][0]["path"] == str(obstacles) and len(doc["inputs"][0]["sha256"]) == 64
+    assert record["closest"]["distance"] >= 0.03 and doc["margins"]["feasible"]
+    # independently: the palm stays 3 cm above the table top over the whole period
+    t = np.linspace(0.0, traj.period, 3001)
+    q, _, _ = traj.evaluate(t)
+    checker = hubo.collision_checker(0.03, load_obstacles(obstacles))
+    table = [i for i, p in enumerate(checker.pair_names) if p[1] == "table"]
+    assert checker.distances(q)[:, table].min() >= 0.03 - 1e-9

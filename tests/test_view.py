@@ -292,3 +292,53 @@ def test_live_viewer_shows_the_arm_in_chromium(hubo, hubo_page, empty_screenshot
         empty_screenshot, np.ones_like(mask))
     with pytest.raises(OSError):  # the server is shut down
         urllib.request.urlopen(url, timeout=2)
+
+
+def test_collision_shapes_obstacles_and_closest_approach_are_drawn(hubo, tmp_path, capsys):
+    from identification.collision import parse_obstacles
+
+    obstacles = parse_obstacles({"obstacles": [
+        {"name": "table", "type": "box", "size": [0.5, 0.6, 0.02], "position": [0.45, 0.25, -0.4]},
+        {"name": "floor", "type": "halfspace", "normal": [0, 0, 1], "offset": -0.9}]})
+    t, q = swing(hubo, samples=21)
+    checker = hubo.collision_checker(obstacles=obstacles)
+    closest = viewer.closest_approach(hubo, checker, t, q)
+    # the marked points are the pair's nearest (or deepest) points, the distance apart
+    p1, p2 = (np.array(p) for p in closest["points"])
+    assert np.linalg.norm(p1 - p2) == pytest.approx(abs(closest["distance"]), abs=1e-6)
+    assert closest["distance"] == pytest.approx(checker.distances(q).min())
+    extras = viewer.SceneExtras(show_collision=True, obstacles=obstacles, closest=closest)
+    scene = viewer.build_scene(hubo, t, q, extras=extras)
+    objects = {c["path"]: c["object"] for c in scene["commands"] if c["type"] == "set_object"}
+    root = f"/meshcat/{viewer.ROOT_NODE}"
+    box = objects[f"{root}/obstacles/table"]["geometries"][0]
+    assert [box["width"], box["height"], box["depth"]] == pytest.approx([0.5, 0.6, 0.02])
+    assert f"{root}/obstacles/floor" in objects and f"{root}/closest/line" in objects
+    transforms = {c["path"]: c["matrix"] for c in scene["commands"]
+                  if c["type"] == "set_transform"}
+    table = np.array(transforms[f"{root}/obstacles/table"]).reshape(4, 4).T
+    assert table[:3, 3] == pytest.approx([0.45, 0.25, -0.4])
+    marker = np.array(transforms[f"{root}/closest/point_0"]).reshape(4, 4).T
+    assert marker[:3, 3] == pytest.approx(p1)
+    (animation,) = [c for c in scene["commands"] if c["type"] == "set_animation"]
+    animated = {a["path"] for a in animation["animations"]}
+    for geometry in hubo.collision_model.geometryObjects:
+        assert f"{root}/collisions/{geometry.name}" in animated
+    visible = [c for c in scene["commands"] if c["type"] == "set_property"
+               and c["path"] == f"{root}/collisions" and c["property"] == "visible"]
+    assert visible[-1]["value"] is True
+    # the command line: the obstacles recorded in traj.json, the closest approach reported
+    path = tmp_path / "obstacles.json"
+    path.write_text(json.dumps({"obstacles": [o.to_dict() for o in obstacles]}))
+    traj = tmp_path / "traj.json"
+    traj.write_text(json.dumps({**FourierTrajectory(
+        0.5 * (hubo.q_exc_lower + hubo.q_exc_upper), np.full((2, 6), 0.1), np.zeros((2, 6)),
+        0.6).to_dict(), "collision": {"obstacles": [o.to_dict() for o in obstacles]}}))
+    code = main(["view", "--trajectory", str(traj), "--collision", "--html",
+                 str(tmp_path / "v.html"), "--json", "--quiet"])
+    summary = json.loads(capsys.readouterr().out)
+    assert code == 0 and summary["obstacles"] == ["table", "floor"]
+    assert summary["closest_approach"]["distance"] > -1.0
+    code = main(["view", "--trajectory", str(traj), "--obstacles", str(tmp_path / "no.json"),
+                 "--html", str(tmp_path / "w.html"), "--quiet"])
+    assert code == 2 and "obstacle file not found" in capsys.readouterr().err

@@ -11,6 +11,8 @@ DEFAULT_SAMPLES = 200  # points of the optimisation grid
 DEFAULT_ITERATIONS = 150  # identification.excitation.default_iterations()
 # hubo_arm.stages.excite
 DEFAULT_MAX_COND = 1e8
+# identification.collision
+DEFAULT_MIN_DISTANCE = 0.02  # m
 # identification.data
 DEFAULT_CUTOFF = 5.0  # Hz
 # identification.estimators

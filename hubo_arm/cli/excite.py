@@ -10,6 +10,7 @@ from hubo_arm.cli.defaults import (
     DEFAULT_ACCEL_LIMIT,
     DEFAULT_ITERATIONS,
     DEFAULT_MAX_COND,
+    DEFAULT_MIN_DISTANCE,
     DEFAULT_SAMPLES,
 )
 
@@ -32,7 +33,8 @@ def register(subparsers) -> None:
         description="Optimise a finite Fourier series excitation trajectory (eq. 18) that "
         "starts and ends at rest, with the particle swarm (eq. 1-2), minimising the "
         "condition number of the base regressor (eq. 19) under position, velocity, "
-        "acceleration and torque limits; writes traj.json and a PNG next to it.",
+        "acceleration and torque limits, clear of the robot's own body and of the "
+        "obstacles of --obstacles; writes traj.json and a PNG next to it.",
         formatter_class=_DefaultsHelp,
     )
     common.add_robot_option(parser)
@@ -58,6 +60,21 @@ def register(subparsers) -> None:
     parser.add_argument("--preset", default=None, metavar="{paper-table3}",
                         help="write a built-in trajectory instead of optimising "
                         "(paper-table3: the paper's Table III, HUBO only)")
+    parser.add_argument("--obstacles", default=None, metavar="FILE",
+                        help="JSON file of obstacles in the base frame (m): {'obstacles': "
+                        "[{'type': 'box', 'size': [x, y, z], 'position': [x, y, z]}, "
+                        "{'type': 'sphere', 'radius': r, 'position': [x, y, z]}, "
+                        "{'type': 'halfspace', 'normal': [0, 0, 1], 'offset': z}]} "
+                        "(a half-space is the solid normal . p <= offset, e.g. the floor)")
+    parser.add_argument("--min-distance", type=float, default=DEFAULT_MIN_DISTANCE,
+                        help="smallest distance (m) kept between non-adjacent bodies and to "
+                        "every obstacle, at every sample")
+    parser.add_argument("--no-collision", action="store_true",
+                        help="no distance constraint (the robot's own body and obstacles "
+                        "are not checked)")
+    parser.add_argument("--jobs", type=int, default=None,
+                        help="processes evaluating the swarm (default: all cores; the result "
+                        "does not depend on it)")
     parser.add_argument("--no-plot", action="store_true", help="do not write the PNG")
     common.add_seed_option(parser)
     common.add_output_options(parser)
@@ -88,6 +105,10 @@ def run(args: argparse.Namespace) -> int:
         n_samples=args.samples,
         plot=not args.no_plot,
         max_cond=args.max_cond,
+        collision=not args.no_collision,
+        min_distance=args.min_distance,
+        obstacles=args.obstacles,
+        jobs=args.jobs,
     )
     if args.json:
         common.print_json(summary)

@@ -34,6 +34,13 @@ def register(subparsers) -> None:
                         help="playback speed, multiple of real time (default 1.0)")
     parser.add_argument("--duration", type=float, default=None,
                         help="stop serving after this many seconds (default: until Ctrl-C)")
+    parser.add_argument("--collision", action="store_true",
+                        help="also draw the collision shapes and mark the closest approach "
+                        "(self and obstacles) along the motion in red")
+    parser.add_argument("--obstacles", metavar="FILE", default=None,
+                        help="draw the obstacles of this JSON file (as for 'excite'); with "
+                        "--collision and no --obstacles, those recorded in the trajectory "
+                        "file")
     common.add_output_options(parser)
     parser.set_defaults(func=run)
 
@@ -78,19 +85,62 @@ def run(args: argparse.Namespace) -> int:
         t, q = viewer.run_samples(args.run, robot)
         source = args.run
     progress = common.Progress(args)
+    extras = scene_extras(args, robot, t, q)
     if args.html:
         progress(f"view: writing {args.html} ({t[-1] - t[0]:.2f} s of motion at {args.speed:g}x)")
         path = viewer.export_html(robot, t, q, args.html, speed=args.speed,
-                                  title=f"{robot.name}: {source}")
+                                  title=f"{robot.name}: {source}", extras=extras)
         summary = {"html": str(path), "robot": robot.name, "source": str(source),
                    "duration": float(t[-1] - t[0]), "speed": args.speed}
+        if extras is not None:
+            summary["obstacles"] = [o.name for o in extras.obstacles]
+            summary["closest_approach"] = extras.closest
         if args.json:
             common.print_json(summary)
         elif not args.quiet:
             print(path)
         return 0
+    if extras is not None and extras.closest is not None:
+        c = extras.closest
+        progress(f"view: closest approach {c['distance']:.4g} m ({c['pair'][0]} / "
+                 f"{c['pair'][1]} at t = {c['time']:.2f} s)")
     try:
-        viewer.serve(robot, t, q, speed=args.speed, duration=args.duration)
+        viewer.serve(robot, t, q, speed=args.speed, duration=args.duration, extras=extras)
     except KeyboardInterrupt:
         progress("view: stopped")
     return 0
+
+
+def scene_extras(args: argparse.Namespace, robot, t, q):
+    """The collision shapes, obstacles and closest approach asked for (None: none)."""
+    import json
+
+    import numpy as np
+
+    from hubo_arm import viewer
+    from hubo_arm.errors import HuboArmError
+    from identification.collision import load_obstacles, parse_obstacles
+
+    obstacles = []
+    if args.obstacles:
+        try:
+            obstacles = load_obstacles(args.obstacles)
+        except ValueError as exc:
+            raise HuboArmError(str(exc)) from exc
+    elif args.collision and args.trajectory:
+        try:
+            record = json.loads(open(args.trajectory, encoding="utf-8").read()).get("collision")
+        except (OSError, ValueError):
+            record = None
+        if isinstance(record, dict) and record.get("obstacles"):
+            obstacles = parse_obstacles({"obstacles": record["obstacles"]}, args.trajectory)
+    if not args.collision and not obstacles:
+        return None
+    closest = None
+    if args.collision:
+        step = max(1, len(t) // 2000)
+        checker = robot.collision_checker(obstacles=obstacles)
+        closest = viewer.closest_approach(robot, checker, np.asarray(t)[::step],
+                                          np.asarray(q)[::step])
+    return viewer.SceneExtras(show_collision=args.collision, obstacles=obstacles,
+                              closest=closest)

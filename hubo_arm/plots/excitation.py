@@ -26,9 +26,13 @@ def plot_excitation(
     title: str = "Excitation trajectory",
     reference: FourierTrajectory | None = None,
     reference_label: str = "paper Table III",
+    distances: dict | None = None,
 ) -> None:
     """One subplot per joint (position in rad, limits dashed), then the best criterion per
-    swarm iteration (log scale when positive). Written atomically as PNG."""
+    swarm iteration (log scale when positive) and, with ``distances`` (``t``, ``distance``:
+    the smallest distance over the checked pairs, m; ``min_distance``; ``closest``: (time,
+    distance, pair)), the distance along the trajectory with its closest approach marked.
+    Written atomically as PNG."""
     n = len(joint_names)
     cols = 2 if n > 1 else 1
     rows = math.ceil(n / cols)
@@ -54,7 +58,7 @@ def plot_excitation(
         if j == 0:
             handles, labels = ax.get_legend_handles_labels()
             fig.legend(handles, labels, fontsize=8, loc="upper right", ncol=len(labels))
-    ax = fig.add_subplot(grid[rows, :])
+    ax = fig.add_subplot(grid[rows, :] if distances is None else grid[rows, 0])
     values = np.array([np.nan if v is None else float(v) for v in history], dtype=float)
     values[~np.isfinite(values)] = np.nan
     if np.any(np.isfinite(values)):
@@ -80,5 +84,24 @@ def plot_excitation(
     ax.grid(True, which="both", alpha=0.3)
     if ax.get_legend_handles_labels()[0]:
         ax.legend(fontsize=8)
+    if distances is not None:
+        _distance_panel(fig.add_subplot(grid[rows, 1]), distances)
     fig.suptitle(title)
     save_figure(fig, path)
+
+
+def _distance_panel(ax, distances: dict) -> None:
+    """Smallest distance between checked pairs (m) over time, the minimum dashed."""
+    ax.plot(distances["t"], distances["distance"], color="C0", lw=1.2,
+            label="smallest distance")
+    ax.axhline(distances["min_distance"], color="C3", ls="--", lw=1.0,
+               label=f"minimum {distances['min_distance']:g} m")
+    t_c, d_c, pair = distances["closest"]
+    ax.plot([t_c], [d_c], "o", color="C3", ms=5)
+    ax.annotate(f"{pair[0]} / {pair[1]}\n{d_c:.3f} m at {t_c:.2f} s", (t_c, d_c),
+                textcoords="offset points", xytext=(6, 6), fontsize=7)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("distance (m)")
+    ax.set_title("Closest approach (self and obstacles)", fontsize=10)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8, loc="upper right")

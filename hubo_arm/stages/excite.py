@@ -10,6 +10,7 @@ The file holds no timings (the same seed writes the same bytes); they are in the
 from __future__ import annotations
 
 import math
+import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -22,8 +23,9 @@ from hubo_arm.errors import HuboArmError
 from hubo_arm.profile import FourierPreset
 from hubo_arm.robot import Robot, resolve_robot
 from hubo_arm.settings import with_changes
-from identification.atomic import atomic_write_json
+from identification.atomic import OutputSet
 from identification.base_parameters import compute_base_parameters
+from identification.collision import DEFAULT_MIN_DISTANCE, CollisionChecker, load_obstacles
 from identification.excitation import (
     CRITERIA,
     DEFAULT_ACCEL_LIMIT,
@@ -37,6 +39,7 @@ from identification.excitation import (
 )
 from identification.fourier import FourierTrajectory, centred_offsets
 from identification.json_file import to_jsonable
+from identification.provenance import check_outputs, inputs_record
 from identification.pso import SwarmState
 
 TABLE3_PRESET = "paper-table3"
@@ -54,6 +57,9 @@ def _jsonable_history(values: list[float]) -> list[float | None]:
 
 def _describe_worst(margins: dict[str, Any]) -> str:
     worst = min(margins["violations"], key=lambda v: v["relative"])
+    if worst["constraint"] == "distance":
+        return (f"{worst['pair'][0]} and {worst['pair'][1]} come {worst['distance']:.4g} m "
+                f"apart at t = {worst['time']:.3f} s (minimum {worst['threshold']:.4g} m)")
     units = margins["units"][worst["constraint"]]
     return (f"{worst['joint']} {worst['constraint'].replace('_', ' ')} exceeds its limit by "
             f"{-worst['margin']:.4g} {units}")
@@ -113,9 +119,15 @@ def table3_trajectory(robot: Robot) -> FourierTrajectory:
 def check_settings(
     harmonics: int, period: float, particles: int, iterations: int | None,
     target_cond: float | None, criterion: str, preset: str | None, accel_limit: float,
-    n_samples: int, max_cond: float,
+    n_samples: int, max_cond: float, min_distance: float = DEFAULT_MIN_DISTANCE,
+    jobs: int | None = None,
 ) -> None:
     """Raise a one-line HuboArmError naming the first bad setting."""
+    if isinstance(min_distance, bool) or not isinstance(min_distance, (int, float)) or not (
+            math.isfinite(min_distance) and 0 <= min_distance <= 1.0):
+        raise HuboArmError(f"min_distance must be between 0 and 1 m, got {min_distance}")
+    if jobs is not None and (isinstance(jobs, bool) or int(jobs) != jobs or jobs < 1):
+        raise HuboArmError(f"jobs must be an integer >= 1 (or None: all cores), got {jobs}")
     if criterion not in CRITERIA:
         raise HuboArmError(f"unknown criterion '{criterion}' (choose from {', '.join(CRITERIA)})")
     if preset is not None and preset not in PRESETS:
@@ -205,11 +217,13 @@ def check_conditioning(robot: Robot, base, trajectory: FourierTrajectory, n_samp
 
 
 def _preset_run(robot: Robot, limits: ExcitationLimits, base, criterion: str, n_samples: int,
-                say: Callable[[str], None]) -> dict[str, Any]:
+                say: Callable[[str], None],
+                collision: CollisionChecker | None = None) -> dict[str, Any]:
     """The paper's Table III trajectory, evaluated (no optimisation)."""
     trajectory = table3_trajectory(robot)
     margins = verify_trajectory(robot.model, trajectory, limits,
-                                DENSE_FACTOR * IDENTIFICATION_RATE, robot.joint_names)
+                                DENSE_FACTOR * IDENTIFICATION_RATE, robot.joint_names,
+                                collision)
     n_ident = int(round(trajectory.period * IDENTIFICATION_RATE))
     if not margins["feasible"]:
         say(f"excite: warning: the preset violates {len(margins['violations'])} "
@@ -227,7 +241,8 @@ def _preset_run(robot: Robot, limits: ExcitationLimits, base, criterion: str, n_
 def _optimised_run(
     robot: Robot, limits: ExcitationLimits, base, *, harmonics: int, period: float,
     particles: int, iterations: int | None, target: float | None, criterion: str, seed: int,
-    n_samples: int, say: Callable[[str], None],
+    n_samples: int, say: Callable[[str], None], collision: CollisionChecker | None = None,
+    jobs: int = 1,
 ) -> dict[str, Any]:
     """Run the swarm; raise when no feasible trajectory comes out."""
     iteration_cap = default_iterations() if iterations is None else iterations
@@ -247,7 +262,8 @@ def _optimised_run(
         accel_max=limits.a_max, harmonics=harmonics, period=period, n_samples=n_samples,
         criterion=criterion, particles=particles, iterations=iteration_cap, target=target,
         seed=seed, identification_rate=IDENTIFICATION_RATE, dense_factor=DENSE_FACTOR,
-        base=base, joint_names=robot.joint_names, progress=on_iteration,
+        base=base, joint_names=robot.joint_names, progress=on_iteration, collision=collision,
+        jobs=jobs,
     )
     if not result.feasible:
         if result.stop_reason == "infeasible":
@@ -265,6 +281,10 @@ def _optimised_run(
         f"evaluations ({result.stop_reason}), {result.wall_time:.1f} s; worst margin "
         f"{margins['worst']['relative_margin'] * 100:.2f} % "
         f"({margins['worst']['joint']} {margins['worst']['constraint']})")
+    closest = (margins.get("collision") or {}).get("closest")
+    if closest is not None:
+        say(f"excite: closest approach {closest['distance']:.4g} m "
+            f"({closest['pair'][0]} / {closest['pair'][1]} at t = {closest['time']:.3f} s)")
     return {
         "trajectory": result.trajectory, "margins": margins, "history": result.history,
         "value": result.criterion_value,
@@ -286,6 +306,11 @@ class ExciteSettings:
     none); ``preset`` a published trajectory instead of the swarm; ``accel_limit`` in
     rad/s^2; ``n_samples`` points of the optimisation grid; ``max_cond`` refuses a
     trajectory whose base regressor (at the identification rate) is worse conditioned.
+    ``collision``: keep every pair of non-adjacent bodies, and every body and obstacle,
+    ``min_distance`` (m) apart at every sample (checked again on the dense grid);
+    ``obstacles``: a JSON file of boxes, spheres and half-spaces in the base frame (None:
+    none); ``jobs``: processes evaluating the swarm (None: all cores; the result does not
+    depend on it).
     """
 
     harmonics: int = 5
@@ -300,6 +325,10 @@ class ExciteSettings:
     n_samples: int = DEFAULT_SAMPLES
     plot: bool = True
     max_cond: float = DEFAULT_MAX_COND
+    collision: bool = True
+    min_distance: float = DEFAULT_MIN_DISTANCE
+    obstacles: str | None = None
+    jobs: int | None = None
 
 
 def run_excite(
@@ -322,12 +351,30 @@ def run_excite(
     target_cond, criterion, seed, preset = s.target_cond, s.criterion, s.seed, s.preset
     accel_limit, n_samples, plot, max_cond = s.accel_limit, s.n_samples, s.plot, s.max_cond
     check_settings(harmonics, period, particles, iterations, target_cond, criterion, preset,
-                   accel_limit, n_samples, max_cond)
+                   accel_limit, n_samples, max_cond, s.min_distance, s.jobs)
     robot = resolve_robot(robot)
     check_sizes(robot.nv, period, n_samples, particles, harmonics)
     if preset == "paper-table3":
         table3_trajectory(robot)  # fails early on a robot other than the HUBO arm
     out_path = check_out_path(out_path)
+    png_path = out_path.with_suffix(".png")
+    inputs = [s.obstacles] if s.obstacles is not None else []
+    try:
+        check_outputs({out_path: (".json",), png_path: (".png",)}, inputs)
+        obstacles = load_obstacles(s.obstacles) if s.obstacles is not None else []
+    except ValueError as exc:
+        raise HuboArmError(str(exc)) from exc
+    if obstacles and not s.collision:
+        raise HuboArmError("obstacles are given but the distance constraint is off "
+                           "(collision = False)")
+    collision = robot.collision_checker(s.min_distance, obstacles) if s.collision else None
+    jobs = (os.cpu_count() or 1) if s.jobs is None else int(s.jobs)
+    if collision is not None:
+        say(f"excite: distance constraint {s.min_distance:g} m over {collision.n_pairs} "
+            f"pairs ({len(obstacles)} obstacle(s)); {len(collision.excluded)} pair(s) "
+            "excluded (in contact at the neutral pose"
+            + (": " + ", ".join(" / ".join(e["pair"]) for e in collision.excluded)
+               if collision.excluded else "") + ")")
 
     limits = ExcitationLimits.build(robot.nv, robot.q_exc_lower, robot.q_exc_upper,
                                     robot.v_max, robot.tau_max, accel_limit, robot.joint_names)
@@ -343,16 +390,16 @@ def run_excite(
             f"{len(table3['violations'])} constraint violation(s)")
 
     if preset == "paper-table3":
-        run = _preset_run(robot, limits, base, criterion, n_samples, say)
+        run = _preset_run(robot, limits, base, criterion, n_samples, say, collision)
     else:
         run = _optimised_run(robot, limits, base, harmonics=harmonics, period=period,
                              particles=particles, iterations=iterations, target=target,
-                             criterion=criterion, seed=seed, n_samples=n_samples, say=say)
+                             criterion=criterion, seed=seed, n_samples=n_samples, say=say,
+                             collision=collision, jobs=jobs)
     trajectory, margins, value = run["trajectory"], run["margins"], run["value"]
     cond = check_conditioning(robot, base, trajectory, n_samples, max_cond,
                               "preset" if preset else "optimised")
 
-    png_path = out_path.with_suffix(".png")
     document: dict[str, Any] = {
         "robot": robot.name,
         "joint_names": robot.joint_names,
@@ -377,19 +424,24 @@ def run_excite(
         "base_parameter_names": base.names,
         **run["extra"],
         "paper_table3": table3,
+        "collision": _collision_document(collision, margins, s.obstacles),
         "plot": png_path.name if plot else None,
+        "inputs": inputs_record(inputs),
     }
-    out_path.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write_json(out_path, to_jsonable(document))
-    if plot:
-        from hubo_arm.plots.excitation import plot_excitation
+    with OutputSet() as outputs:
+        outputs.json(out_path, to_jsonable(document))
+        if plot:
+            from hubo_arm.plots.excitation import plot_excitation
 
-        reference = table3_trajectory(robot) if table3 is not None and preset is None else None
-        title = (f"{robot.name}: {'paper Table III' if preset else 'optimised'} excitation "
-                 f"trajectory, {criterion} = {value:.4g}")
-        plot_excitation(trajectory, robot.joint_names, limits.q_lower, limits.q_upper,
-                        _jsonable_history(run["history"]), png_path, criterion=criterion,
-                        target=target, title=title, reference=reference)
+            reference = (table3_trajectory(robot) if table3 is not None and preset is None
+                         else None)
+            title = (f"{robot.name}: {'paper Table III' if preset else 'optimised'} "
+                     f"excitation trajectory, {criterion} = {value:.4g}")
+            distances = _distance_curve(collision, trajectory)
+            outputs.write(png_path, lambda tmp: plot_excitation(
+                trajectory, robot.joint_names, limits.q_lower, limits.q_upper,
+                _jsonable_history(run["history"]), tmp, criterion=criterion, target=target,
+                title=title, reference=reference, distances=distances))
     say(f"excite: wrote {out_path}" + (f" and {png_path}" if plot else ""))
     return to_jsonable({
         "out": str(out_path),
@@ -400,8 +452,43 @@ def run_excite(
         "condition_number": cond,
         "feasible": margins["feasible"],
         "worst_margin": margins["worst"],
+        "closest_approach": (margins.get("collision") or {}).get("closest"),
+        "jobs": jobs,
         "paper_table3_cond": table3["criteria"]["cond"] if table3 else None,
         "total_time": time.perf_counter() - started,
         **run["extra"],
         **run["timing"],
     })
+
+
+def _collision_document(collision: CollisionChecker | None, margins: dict[str, Any],
+                        obstacles_path: str | None) -> dict[str, Any] | None:
+    """What traj.json records of the distance constraint (None when it is off)."""
+    if collision is None:
+        return None
+    checked = margins.get("collision") or {}
+    return {
+        "min_distance": collision.min_distance, "units": "m",
+        "grid_margin": collision.grid_margin,
+        "pairs": [list(p) for p in collision.pair_names],
+        "excluded": collision.excluded,
+        "excluded_note": "pairs in contact at the neutral pose (the model's own overlaps) "
+                         "cannot be kept apart and are not checked",
+        "reduced_thresholds": collision.reduced,
+        "obstacles": [o.to_dict() for o in collision.obstacles],
+        "obstacles_file": obstacles_path,
+        "closest": checked.get("closest"),
+        "worst": checked.get("worst"),
+    }
+
+
+def _distance_curve(collision: CollisionChecker | None,
+                    trajectory: FourierTrajectory) -> dict[str, Any] | None:
+    """The smallest distance over the checked pairs along the trajectory, for the plot."""
+    if collision is None or collision.n_pairs == 0:
+        return None
+    t = np.linspace(0.0, trajectory.period, 501)
+    distances = collision.distances(trajectory.evaluate(t)[0])
+    k, j = (int(i) for i in np.unravel_index(int(np.argmin(distances)), distances.shape))
+    return {"t": t, "distance": distances.min(axis=1), "min_distance": collision.min_distance,
+            "closest": (float(t[k]), float(distances[k, j]), collision.pair_names[j])}
