@@ -12,15 +12,15 @@ pairs to keep apart:
   as the housings of intersecting shoulder axes): they are listed in ``excluded`` with
   their distance, since no motion could keep them apart.
 
-A pair closer than the minimum distance D at the neutral pose (UR5's upper arm is 1-2 cm
+A pair closer than the minimum distance D at the neutral pose (UR5's upper arm is 1.4 cm
 from its base there, with the generous meshes of example-robot-data) keeps its neutral
 distance as its own threshold instead of D (``thresholds``; listed in ``reduced``): the
 rest pose must be allowed, and the pair must still never come closer than it is at rest.
 
 Distances are signed (negative: penetration depth for convex shapes), in m, computed by
 ``pin.computeDistances``; the fast check of a whole trajectory first runs
-``pin.computeCollisions`` with a security margin equal to the minimum distance and asks
-for exact distances only at the samples it flags.
+``pin.computeCollisions`` with a security margin equal to each threshold (plus a small grid
+margin) and asks for exact distances only at the samples it flags.
 """
 
 from __future__ import annotations

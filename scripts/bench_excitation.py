@@ -197,7 +197,11 @@ def markdown(report: dict) -> str:
         "so absolute times are noisy: compare the ratios, measured in the same run), Python "
         f"{m['python']}, numpy {m['numpy']}, scipy {m['scipy']}, Pinocchio {m['pinocchio']}. "
         "Produced by `scripts/bench_excitation.py`" + (" with `--quick`" if s["quick"] else "")
-        + "; the raw numbers are in `excitation.json`.",
+        + "; the raw numbers are in `excitation.json`."
+        + (f" Parts re-run then: {', '.join(m['parts_rerun'])}; the others come from the run "
+           f"of {m['earlier_run']['date_utc']} (load average at start "
+           f"{', '.join(f'{v:.2f}' for v in m['earlier_run']['load_average_at_start'])})."
+           if m.get("parts_rerun") else ""),
         "",
         f"Problem: 5 harmonics, period 10 s, rest-to-rest, 200 samples, |qdd| <= "
         f"{s['accel_limit']} rad/s^2, excitation position limits, URDF velocity and effort "
@@ -312,6 +316,11 @@ def main() -> int:
     parser.add_argument("--robots", default=",".join(ROBOTS))
     parser.add_argument("--from-json", default=None,
                         help="only re-render the markdown from a saved excitation.json")
+    parser.add_argument("--parts", default="cost,jobs,dip,seeds",
+                        help="parts to run (cost, jobs, dip, seeds); the others are taken "
+                        "from --merge")
+    parser.add_argument("--merge", default=None,
+                        help="a saved excitation.json whose parts not run are kept")
     parser.add_argument("--out", default=str(ROOT / "docs" / "benchmarks" / "excitation"),
                         help="output path without suffix")
     add_output_options(parser)
@@ -326,32 +335,49 @@ def main() -> int:
         return 0
     seeds = [0, 1] if args.quick else [0, 1, 2, 3, 4]
     iterations = 20 if args.quick else 100
+    parts = set(args.parts.split(","))
+    previous = {}
+    if args.merge:
+        import json
+
+        previous = json.loads(Path(args.merge).read_text())
     machine = machine_info() | {"scipy": scipy.__version__}
     cases = {name: setup(name) for name in args.robots.split(",")}
-
-    costs = []
-    for name, case in cases.items():
-        cost = evaluation_costs(case, repeats=3 if args.quick else 8)
-        costs.append({"robot": name, **cost})
-        say(f"{name}: evaluation {cost['evaluation_over_regressor']:.2f}x regressor, distance "
-            f"x{cost['distance_cost_near']:.1f} near / x{cost['distance_cost_initial']:.1f} "
-            "initial")
     first = next(iter(cases.values()))
-    jobs = jobs_speedup(first, 5 if args.quick else 30, repeats=2)
-    say(f"jobs 2 speed-up {jobs['speedup']:.2f}, identical {jobs['identical']}")
-    dip = dip_between_samples(first, seeds, iterations)
-    say(f"largest dip between grid samples {dip['max_dip'] * 1000:.2f} mm")
 
-    robustness = []
-    for name, case in cases.items():
-        rows = []
-        for criterion in ("cond", "logdet"):
-            for polish in (0.0, DEFAULT_POLISH_FRACTION):
-                rows.append(run_seeds(case, criterion, polish, seeds, iterations, say))
-        robustness.append({"robot": name, "base_columns": case["base"].n_base,
-                           "base_column_names": case["base"].names, "rows": rows})
+    costs = previous.get("evaluation_cost")
+    if "cost" in parts:
+        costs = []
+        for name, case in cases.items():
+            cost = evaluation_costs(case, repeats=3 if args.quick else 8)
+            costs.append({"robot": name, **cost})
+            say(f"{name}: evaluation {cost['evaluation_over_regressor']:.2f}x regressor, "
+                f"distance x{cost['distance_cost_near']:.1f} near / "
+                f"x{cost['distance_cost_initial']:.1f} initial")
+    jobs = previous.get("jobs")
+    if "jobs" in parts:
+        jobs = jobs_speedup(first, 5 if args.quick else 30, repeats=2 if args.quick else 3)
+        say(f"jobs 2 speed-up {jobs['speedup']:.2f}, identical {jobs['identical']}")
+    dip = previous.get("dip")
+    if "dip" in parts:
+        dip = dip_between_samples(first, seeds, iterations)
+        say(f"largest dip between grid samples {dip['max_dip'] * 1000:.2f} mm")
+    robustness = previous.get("seed_robustness")
+    if "seeds" in parts:
+        robustness = []
+        for name, case in cases.items():
+            rows = []
+            for criterion in ("cond", "logdet"):
+                for polish in (0.0, DEFAULT_POLISH_FRACTION):
+                    rows.append(run_seeds(case, criterion, polish, seeds, iterations, say))
+            robustness.append({"robot": name, "base_columns": case["base"].n_base,
+                               "base_column_names": case["base"].names, "rows": rows})
 
     machine["load_average_after"] = list(os.getloadavg())
+    if previous and parts != {"cost", "jobs", "dip", "seeds"}:
+        machine["earlier_run"] = {k: previous["machine"].get(k) for k in
+                                  ("date_utc", "load_average_at_start", "load_average_after")}
+        machine["parts_rerun"] = sorted(parts)
     report = {
         "machine": machine,
         "settings": {"accel_limit": DEFAULT_ACCEL_LIMIT, "particles": PARTICLES,

@@ -346,6 +346,10 @@ def test_bad_input_gets_clear_errors(hubo, hubo_base, tmp_path):
         optimise_excitation(*args, harmonics=1, base=hubo_base)
     with pytest.raises(ValueError, match="unknown criterion 'aopt'"):
         optimise_excitation(*args, criterion="aopt", base=hubo_base)
+    with pytest.raises(ValueError, match="unknown excitation setting 'particle' "):
+        optimise_excitation(*args, particle=3, base=hubo_base)
+    with pytest.raises(ValueError, match="polish_fraction must be in"):
+        optimise_excitation(*args, polish_fraction=1.0, base=hubo_base)
     upper = hubo.q_exc_upper.copy()
     upper[3] = hubo.q_exc_lower[3]
     with pytest.raises(ValueError, match="infeasible limits: LEP position limits are empty"):
