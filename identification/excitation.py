@@ -29,6 +29,7 @@ import numpy as np
 import pinocchio as pin
 
 from identification.base_parameters import BaseParameters, compute_base_parameters
+from identification.blas import limit_blas_threads
 from identification.collision import CollisionChecker
 from identification.fourier import (
     FourierTrajectory,
@@ -377,7 +378,7 @@ class ExcitationProblem:
         if "fork" in methods:
             context = multiprocessing.get_context("fork")
             _WORKER_PROBLEM = self
-            pool = context.Pool(int(jobs))
+            pool = context.Pool(int(jobs), initializer=_set_worker_problem, initargs=(None,))
         else:  # the problem travels to each worker by pickle
             context = multiprocessing.get_context("spawn")
             pool = context.Pool(int(jobs), initializer=_set_worker_problem, initargs=(self,))
@@ -412,9 +413,13 @@ _GRAM_CHUNK = 200_000  # rows x columns^2 per product: stays below BLAS multithr
 _WORKER_PROBLEM: ExcitationProblem | None = None
 
 
-def _set_worker_problem(problem: ExcitationProblem) -> None:
+def _set_worker_problem(problem: ExcitationProblem | None) -> None:
+    """Worker start: one BLAS thread (the workers share the cores), the problem unless
+    inherited by fork."""
     global _WORKER_PROBLEM
-    _WORKER_PROBLEM = problem
+    limit_blas_threads(1)
+    if problem is not None:
+        _WORKER_PROBLEM = problem
 
 
 def _evaluate_in_worker(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

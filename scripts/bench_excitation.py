@@ -15,19 +15,21 @@ Run: python scripts/bench_excitation.py [--quick] [--quiet] [--json]
 from __future__ import annotations
 
 import argparse
+import multiprocessing
 import os
 import statistics
 import sys
 import time
 from pathlib import Path
 
-import numpy as np
-import pinocchio as pin
-import scipy
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy, as the CLI does
+
+import numpy as np  # noqa: E402
+import pinocchio as pin  # noqa: E402
+import scipy  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 from bench_common import add_output_options, machine_info, progress, report_results  # noqa: E402
 
@@ -140,11 +142,36 @@ def evaluation_costs(case: dict, repeats: int) -> dict:
     }
 
 
+def _busy(n: int) -> int:
+    total = 0
+    for i in range(n):
+        total += i * i
+    return total
+
+
+def machine_parallelism(repeats: int = 3) -> float:
+    """Speed-up two processes get on pure Python work right now (2.0 on two idle cores)."""
+    n = 2_000_000
+    best1 = best2 = np.inf
+    with multiprocessing.get_context("fork").Pool(2) as pool:
+        for _ in range(repeats):
+            started = time.perf_counter()
+            _busy(n)
+            _busy(n)
+            best1 = min(best1, time.perf_counter() - started)
+            started = time.perf_counter()
+            pool.map(_busy, [n, n])
+            best2 = min(best2, time.perf_counter() - started)
+    return best1 / best2
+
+
 def jobs_speedup(case: dict, iterations: int, repeats: int) -> dict:
     robot, base, checker = case["robot"], case["base"], case["checker"]
     times = {1: [], 2: []}
     results = {}
+    capacity = []
     for _ in range(repeats):
+        capacity.append(machine_parallelism())
         for jobs in (1, 2):
             started = time.perf_counter()
             result = optimise_excitation(
@@ -158,7 +185,8 @@ def jobs_speedup(case: dict, iterations: int, repeats: int) -> dict:
     return {"robot": robot.name, "iterations": iterations, "with_distance": True,
             "wall_time": {str(k): min(v) for k, v in times.items()},
             "speedup": min(times[1]) / min(times[2]), "identical": identical,
-            "evaluations": results[1].evaluations}
+            "evaluations": results[1].evaluations,
+            "machine_parallelism": capacity}
 
 
 def dip_between_samples(case: dict, seeds: list[int], iterations: int) -> dict:
@@ -267,7 +295,10 @@ def markdown(report: dict) -> str:
               f"{j['robot']}, {j['evaluations']} evaluations with the distance constraint: "
               f"jobs=1 {j['wall_time']['1']:.2f} s, jobs=2 {j['wall_time']['2']:.2f} s, "
               f"speed-up **{j['speedup']:.2f}** (best of the repeats; the 2 cores were shared "
-              f"with other work); trajectories bit-identical: {j['identical']}."]
+              f"with other work); trajectories bit-identical: {j['identical']}. What two "
+              "processes could get at the same moments: a pure Python loop in 2 processes ran "
+              + ", ".join(f"{v:.2f}" for v in j.get("machine_parallelism", []))
+              + "x faster than in one (2.0 on two idle cores)."]
     d = report["dip"]
     lines += ["", "## Distances between the grid samples", "",
               f"{d['robot']}, optimised with the distance constraint: smallest clearance "

@@ -1,0 +1,42 @@
+"""Limit the BLAS threads of the running process (OpenBLAS, as numpy and scipy wheels ship it).
+
+Worker processes that each run BLAS with its own threads oversubscribe the cores (two
+workers x two OpenBLAS threads on two cores ran slower than one process); setting
+``OPENBLAS_NUM_THREADS`` works only before numpy is imported, so the workers call
+:func:`limit_blas_threads` instead.
+"""
+
+from __future__ import annotations
+
+import ctypes
+from pathlib import Path
+
+_SETTERS = ("scipy_openblas_set_num_threads64_", "scipy_openblas_set_num_threads",
+            "openblas_set_num_threads64_", "openblas_set_num_threads")
+
+
+def _loaded_openblas() -> list[str]:
+    """Paths of the OpenBLAS libraries mapped into this process (Linux; [] elsewhere)."""
+    try:
+        lines = Path("/proc/self/maps").read_text().splitlines()
+    except OSError:
+        return []
+    paths = {line.split()[-1] for line in lines if "openblas" in line.lower() and "/" in line}
+    return sorted(paths)
+
+
+def limit_blas_threads(threads: int = 1) -> bool:
+    """Set every loaded OpenBLAS to ``threads`` threads; True when one was found."""
+    done = False
+    for path in _loaded_openblas():
+        try:
+            library = ctypes.CDLL(path)
+        except OSError:
+            continue
+        for name in _SETTERS:
+            setter = getattr(library, name, None)
+            if setter is not None:
+                setter(int(threads))
+                done = True
+                break
+    return done
