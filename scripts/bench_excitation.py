@@ -229,7 +229,11 @@ def markdown(report: dict) -> str:
         + (f" Parts re-run then: {', '.join(m['parts_rerun'])}; the others come from the run "
            f"of {m['earlier_run']['date_utc']} (load average at start "
            f"{', '.join(f'{v:.2f}' for v in m['earlier_run']['load_average_at_start'])})."
-           if m.get("parts_rerun") else ""),
+           if m.get("parts_rerun") else "")
+        + (" The parts were run at different times: " + "; ".join(
+            f"{part} {run['date_utc']} (load average "
+            f"{', '.join(f'{v:.2f}' for v in run['load_average_at_start'])} at start)"
+            for part, run in m["part_runs"].items()) + "." if m.get("part_runs") else ""),
         "",
         f"Problem: 5 harmonics, period 10 s, rest-to-rest, 200 samples, |qdd| <= "
         f"{s['accel_limit']} rad/s^2, excitation position limits, URDF velocity and effort "
@@ -338,6 +342,17 @@ def reading_lines(report: dict) -> list[str]:
                    f"{c['distance_cost_near']:.1f} near a clear point.")
     out.append(f"- jobs=2 over jobs=1: {report['jobs']['speedup']:.2f}x, identical result: "
                f"{report['jobs']['identical']}.")
+    spreads = {r["robot"]: row["worst_over_best"] for r in report["seed_robustness"]
+               for row in r["rows"] if row["criterion"] == "cond" and row["polish_fraction"] > 0}
+    met = [k for k, v in spreads.items() if v <= 1.15]
+    out.append("- Targets: worst cond within 15 % of the best: met on "
+               + (", ".join(met) or "none") + "; not on "
+               + (", ".join(k for k in spreads if k not in met) or "none")
+               + " (same evaluations per run, so the same wall time up to the machine's noise). "
+               "One evaluation <= 1.15x its regressor calls: not met ("
+               + ", ".join(f"{c['evaluation_over_regressor']:.2f}"
+                           for c in report["evaluation_cost"])
+               + "). jobs=2 >= 1.7x: not shown on this shared machine (see above).")
     return out
 
 

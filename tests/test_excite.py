@@ -663,3 +663,30 @@ def test_cli_excite_keeps_clear_of_the_obstacles_of_the_file(tmp_path, capsys, h
     checker = hubo.collision_checker(0.03, load_obstacles(obstacles))
     table = [i for i, p in enumerate(checker.pair_names) if p[1] == "table"]
     assert checker.distances(q)[:, table].min() >= 0.03 - 1e-9
+
+
+def test_collision_geometry_of_a_urdf_loads_with_meshes_as_convex_hulls():
+    from identification.collision import load_collision_model
+
+    ur5 = load_robot("ur5")
+    geometry = load_collision_model(ur5.model, ur5.urdf_path, ur5.package_dirs)
+    assert geometry.ngeoms == ur5.collision_model.ngeoms
+    kinds = {type(g.geometry).__name__ for g in geometry.geometryObjects}
+    assert "BVHModelOBBRSS" not in kinds and "Convex" in kinds
+    # a hull contains its mesh: distances to the base are never larger than the mesh's
+    checker = build_collision_checker(ur5.model, geometry, min_distance=0.0)
+    meshes = ur5.collision_model.copy()
+    meshes.removeAllCollisionPairs()
+    index = {g.name: i for i, g in enumerate(meshes.geometryObjects)}
+    for a, b in checker.pair_names:
+        meshes.addCollisionPair(pin.CollisionPair(index[a], index[b]))
+    q = np.random.default_rng(5).uniform(-2.0, 2.0, size=(3, 6))
+    data, gd = ur5.model.createData(), pin.GeometryData(meshes)
+    for k, qk in enumerate(q):
+        pin.computeDistances(ur5.model, data, meshes, gd, qk)
+        mesh = np.array([r.min_distance for r in gd.distanceResults])
+        hull = checker.distances(qk[None])[0]
+        clear = mesh > 1e-6  # (a mesh pair in contact reports 0, a hull pair its depth)
+        assert np.all(hull[clear] <= mesh[clear] + 1e-9), k
+    with pytest.raises(ValueError, match="cannot load its collision geometry"):
+        load_collision_model(ur5.model, "/no/such.urdf")
