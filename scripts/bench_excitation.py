@@ -142,25 +142,33 @@ def evaluation_costs(case: dict, repeats: int) -> dict:
     }
 
 
-def _busy(n: int) -> int:
-    total = 0
-    for i in range(n):
-        total += i * i
-    return total
+_CAPACITY_MODEL = None
 
 
-def machine_parallelism(repeats: int = 3) -> float:
-    """Speed-up two processes get on pure Python work right now (2.0 on two idle cores)."""
-    n = 2_000_000
+def _regressor_calls(n: int) -> int:
+    model = _CAPACITY_MODEL
+    data = model.createData()
+    q = np.linspace(-1.0, 1.0, model.nv)
+    for _ in range(n):
+        pin.computeJointTorqueRegressor(model, data, q, q, q)
+    return n
+
+
+def machine_parallelism(model: pin.Model, repeats: int = 3) -> float:
+    """Speed-up two processes get right now on 2 x 20000 calls of Pinocchio's regressor
+    (2.0 on two idle cores)."""
+    global _CAPACITY_MODEL
+    _CAPACITY_MODEL = model
+    n = 20_000
     best1 = best2 = np.inf
     with multiprocessing.get_context("fork").Pool(2) as pool:
         for _ in range(repeats):
             started = time.perf_counter()
-            _busy(n)
-            _busy(n)
+            _regressor_calls(n)
+            _regressor_calls(n)
             best1 = min(best1, time.perf_counter() - started)
             started = time.perf_counter()
-            pool.map(_busy, [n, n])
+            pool.map(_regressor_calls, [n, n])
             best2 = min(best2, time.perf_counter() - started)
     return best1 / best2
 
@@ -171,7 +179,7 @@ def jobs_speedup(case: dict, iterations: int, repeats: int) -> dict:
     results = {}
     capacity = []
     for _ in range(repeats):
-        capacity.append(machine_parallelism())
+        capacity.append(machine_parallelism(robot.model))
         for jobs in (1, 2):
             started = time.perf_counter()
             result = optimise_excitation(
@@ -300,9 +308,11 @@ def markdown(report: dict) -> str:
               f"jobs=1 {j['wall_time']['1']:.2f} s, jobs=2 {j['wall_time']['2']:.2f} s, "
               f"speed-up **{j['speedup']:.2f}** (best of the repeats; the 2 cores were shared "
               f"with other work); trajectories bit-identical: {j['identical']}. What two "
-              "processes could get at the same moments: a pure Python loop in 2 processes ran "
+              "processes could get at the same moments: 2 x 20 000 calls of "
+              "`pin.computeJointTorqueRegressor` ran "
               + ", ".join(f"{v:.2f}" for v in j.get("machine_parallelism", []))
-              + "x faster than in one (2.0 on two idle cores)."]
+              + "x faster in 2 processes than in one (2.0 on two idle cores), measured "
+              "before each repeat."]
     d = report["dip"]
     lines += ["", "## Distances between the grid samples", "",
               f"{d['robot']}, optimised with the distance constraint: smallest clearance "
