@@ -249,6 +249,21 @@ class CollisionChecker:
             request.security_margin = float(margin)
             request.enable_contact = False
 
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        for key in ("data", "geometry_data"):  # rebuilt on unpickling (spawned workers)
+            state.pop(key, None)
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self.data = self.model.createData()
+        self.geometry_data = pin.GeometryData(self.geometry_model)
+        for request, margin in zip(self.geometry_data.collisionRequests, self._grid_thresholds,
+                                   strict=True):
+            request.security_margin = float(margin)
+            request.enable_contact = False
+
     @property
     def n_pairs(self) -> int:
         """Number of pairs checked."""

@@ -636,6 +636,13 @@ def test_two_jobs_give_bit_identical_trajectories(hubo, hubo_base):
         v, h = problem(z[part])
         np.testing.assert_array_equal(v, values[part])
         np.testing.assert_array_equal(h, violations[part])
+    # where processes are spawned (no fork), the problem travels by pickle: same numbers
+    import pickle
+
+    copy = pickle.loads(pickle.dumps(problem))
+    v, h = copy(z)
+    np.testing.assert_array_equal(v, values)
+    np.testing.assert_array_equal(h, violations)
 
 
 def test_cli_excite_keeps_clear_of_the_obstacles_of_the_file(tmp_path, capsys, hubo):
