@@ -23,6 +23,7 @@ import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -240,9 +241,9 @@ class ExcitationProblem:
         self.upper = np.repeat(bound, self.free_per_joint)  # rad/s, joint-major
         self.lower = -self.upper
         self._blocks = np.empty((self.n_samples, self.n, 10 * self.n))
-        self._gram_blocks = _gram_blocks(self.n, self.n_samples)
-        # particles whose regressors are held at once (bounded memory)
-        self._batch = max(1, _BATCH_VALUES // (self.n_samples * self.n * 10 * self.n))
+        # particles evaluated per batch (bounded memory of the stacked signals)
+        self._batch = max(1, _BATCH_VALUES // (self.n_samples * self.n * 10))
+        self._w_buffer: np.ndarray | None = None
         self.evaluations = 0
         self._pool = None
         self.jobs = 1
@@ -295,10 +296,12 @@ class ExcitationProblem:
                   out: np.ndarray | None = None) -> np.ndarray:
         """Stacked joint torque regressor (T n, 10 n) of one sampled trajectory ((T, n) each)."""
         blocks = self._blocks if out is None else out
-        model, data = self.model, self.data
-        for k in range(q.shape[0]):
-            blocks[k] = pin.computeJointTorqueRegressor(model, data, q[k], qd[k], qdd[k])
-        return blocks.reshape(q.shape[0] * self.n, 10 * self.n)
+        stacked = blocks.reshape(q.shape[0] * self.n, 10 * self.n)
+        # map + one concatenate into the buffer: less Python per call than a loop of
+        # item assignments (Pinocchio returns a new array per call)
+        call = partial(pin.computeJointTorqueRegressor, self.model, self.data)
+        np.concatenate(list(map(call, q, qd, qdd)), out=stacked)
+        return stacked
 
     def evaluate_one(self, q, qd, qdd) -> tuple[float, float]:
         """Criterion and torque violation of one sampled trajectory ((T, n) arrays)."""
@@ -308,32 +311,30 @@ class ExcitationProblem:
     def _evaluate_batch(self, q, qd, qdd) -> tuple[np.ndarray, np.ndarray]:
         """Criteria and torque (+ distance) violations of trajectories q, qd, qdd (P, T, n).
 
-        Every particle's numbers come from operations on that particle alone (one product
-        per call, of the same shape), so they do not depend on the batch it is in.
+        One particle at a time while its regressor is in the cache: the torques (one
+        matrix-vector product), its base columns (one gather) and their Gram matrix; then
+        the eigenvalues of all the Gram matrices in one call (LAPACK per matrix). Every
+        particle's numbers come from operations on that particle alone, so they do not
+        depend on the batch it is in.
         """
         count, t, n = q.shape
-        w_all = np.empty((count, t, n, 10 * n))
+        if self._w_buffer is None or self._w_buffer.shape[0] != t:
+            # kept between calls: a fresh array costs its page faults every time
+            self._w_buffer = np.empty((t, n, 10 * n))
+        w = self._w_buffer.reshape(t * n, 10 * n)
+        c = len(self.base_indices)
+        tau = np.empty((count, t * n))
+        gram = np.zeros((count, c, c))
         for i in range(count):
-            self.regressor(q[i], qd[i], qdd[i], out=w_all[i])
-        # tau = W theta + armature qdd, one matrix-vector product per particle
-        tau = np.matmul(w_all.reshape(count, t * n, 10 * n), self.theta).reshape(count, t, n)
-        tau += self.armature * qdd
+            self.regressor(q[i], qd[i], qdd[i], out=self._w_buffer)
+            np.matmul(w, self.theta, out=tau[i])
+            gram[i] = _gram(w[:, self.base_indices])
+        tau = tau.reshape(count, t, n) + self.armature * qdd
         violations = np.maximum(np.abs(tau).max(axis=1) / self._tau_lim - 1.0, 0.0).sum(axis=1)
-        # Gram matrix of all 10 n columns from the nonzero trailing block of each joint's
-        # rows (strided views, no copies), then its base rows and columns
-        # (one product per particle and row chunk: np.matmul loops over the stack)
-        full = np.zeros((count, 10 * n, 10 * n))
-        for joint, first, rows in self._gram_blocks:
-            block = w_all[:, :, joint, first:]  # (P, T, 10 n - first), the nonzero part
-            target = full[:, first:, first:]
-            for r0 in range(0, t, rows):
-                chunk = block[:, r0:r0 + rows]
-                target += np.matmul(chunk.transpose(0, 2, 1), chunk)
-        gram = full[:, self.base_indices][:, :, self.base_indices]
         values = criteria_from_grams(gram, self.criterion, t)
         for i in np.flatnonzero(np.isnan(values)):
-            wb = w_all[i].reshape(t * n, 10 * n)[:, self.base_indices]
-            values[i] = criterion_value(wb, self.criterion, t)
+            self.regressor(q[i], qd[i], qdd[i], out=self._w_buffer)
+            values[i] = criterion_value(w[:, self.base_indices], self.criterion, t)
         if self.collision is not None:
             violations = violations + np.array([self.collision.violation(q[i])
                                                 for i in range(count)])
@@ -394,6 +395,7 @@ class ExcitationProblem:
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
         state["_pool"], state["jobs"], state["data"] = None, 1, None
+        state["_w_buffer"] = None
         return state
 
     def __setstate__(self, state: dict[str, Any]) -> None:
@@ -409,7 +411,6 @@ class ExcitationProblem:
 
 
 _BATCH_VALUES = 2_000_000  # regressor values held at once per process (16 MB)
-_GRAM_CHUNK = 200_000  # rows x columns^2 per product: stays below BLAS multithreading
 _WORKER_PROBLEM: ExcitationProblem | None = None
 
 
@@ -424,18 +425,6 @@ def _set_worker_problem(problem: ExcitationProblem | None) -> None:
 
 def _evaluate_in_worker(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return _WORKER_PROBLEM.evaluate(z)
-
-
-def _gram_blocks(n: int, n_samples: int) -> list[tuple[int, int, int]]:
-    """Per joint: (joint, first nonzero regressor column, rows per product). The torque
-    of joint j depends only on the parameters of links j..n, so its regressor row is zero
-    left of column 10 j: the Gram matrix is a sum of trailing blocks, one per joint."""
-    blocks = []
-    for joint in range(n):
-        width = 10 * (n - joint)
-        rows = max(1, _GRAM_CHUNK // width**2)
-        blocks.append((joint, 10 * joint, min(rows, n_samples)))
-    return blocks
 
 
 def criteria_from_grams(grams: np.ndarray, criterion: str, n_samples: int) -> np.ndarray:

@@ -107,6 +107,32 @@ def raw_regressor_time(robot, q, qd, qdd) -> float:
     return (time.perf_counter() - started) / q.shape[0]
 
 
+OLD_COMMIT = "5ce8855"  # main before issue 15: the previous evaluation, for comparison
+
+
+def old_problem_class():
+    """``ExcitationProblem`` of ``OLD_COMMIT`` (from git), or None when unavailable."""
+    import importlib.util
+    import subprocess
+    import tempfile
+
+    try:
+        text = subprocess.run(["git", "show", f"{OLD_COMMIT}:identification/excitation.py"],
+                              cwd=ROOT, capture_output=True, text=True, check=True).stdout
+    except (OSError, subprocess.CalledProcessError):
+        return None
+    path = Path(tempfile.mkdtemp()) / "old_excitation.py"
+    path.write_text(text)
+    spec = importlib.util.spec_from_file_location("old_excitation", path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["old_excitation"] = module
+    try:
+        spec.loader.exec_module(module)
+    except Exception:  # noqa: BLE001 - an old file that no longer imports: no comparison
+        return None
+    return module.ExcitationProblem
+
+
 def evaluation_costs(case: dict, repeats: int) -> dict:
     """Per evaluation: raw regressor calls, without and with the distance constraint, on
     the initial swarm (random, many samples within the margin) and near a feasible point
@@ -120,14 +146,19 @@ def evaluation_costs(case: dict, repeats: int) -> dict:
     clear = initial[int(np.argmin(violations))]
     near = np.clip(clear + 0.01 * (plain.upper - plain.lower)
                    * rng.standard_normal((PARTICLES, plain.dim)), plain.lower, plain.upper)
-    _, q, qd, qdd = plain.kinematics(initial)
-    best = {"raw_regressor": np.inf, "plain": np.inf, "distance_initial": np.inf,
-            "distance_near": np.inf}
+    # short interleaved repeats (10 trajectories each), best of each: on a shared machine
+    # the fastest of many short runs is the least disturbed
+    few = initial[:10]
+    _, q, qd, qdd = plain.kinematics(few)
+    old_class = old_problem_class()
+    problems = [("plain", plain, few), ("distance_initial", with_distance, initial[:10]),
+                ("distance_near", with_distance, near[:10])]
+    if old_class is not None:
+        problems.append(("previous", old_class(robot.model, limits, base=base), few))
+    best = {key: np.inf for key in ("raw_regressor", *(p[0] for p in problems))}
     for _ in range(repeats):
         best["raw_regressor"] = min(best["raw_regressor"], raw_regressor_time(robot, q, qd, qdd))
-        for key, problem, z in (("plain", plain, initial),
-                                ("distance_initial", with_distance, initial),
-                                ("distance_near", with_distance, near)):
+        for key, problem, z in problems:
             started = time.perf_counter()
             problem(z)
             best[key] = min(best[key], (time.perf_counter() - started) / len(z))
@@ -136,7 +167,11 @@ def evaluation_costs(case: dict, repeats: int) -> dict:
         "excluded_pairs": checker.excluded, "reduced_thresholds": checker.reduced,
         "ms": {k: 1e3 * v for k, v in best.items()},
         "evaluation_over_regressor": best["plain"] / best["raw_regressor"],
-        "evaluations_per_s": {k: 1.0 / v for k, v in best.items() if k != "raw_regressor"},
+        "previous_over_regressor": (best["previous"] / best["raw_regressor"]
+                                    if "previous" in best else None),
+        "previous_commit": OLD_COMMIT if "previous" in best else None,
+        "evaluations_per_s": {k: 1.0 / v for k, v in best.items()
+                              if k not in ("raw_regressor", "previous")},
         "distance_cost_initial": best["distance_initial"] / best["plain"],
         "distance_cost_near": best["distance_near"] / best["plain"],
     }
@@ -274,22 +309,26 @@ def markdown(report: dict) -> str:
                 f"{row['median_wall_time']:.1f} | "
                 f"{sum(r['feasible'] for r in row['runs'])}/{len(row['runs'])} |")
     lines += ["", "## Cost of one evaluation", "",
-              "Per evaluation (one trajectory, 200 samples), best of several interleaved "
-              "repeats; 'raw' is the loop of 200 `pin.computeJointTorqueRegressor` calls "
-              "alone. 'initial swarm': the random starting points, many of which pass "
+              "Per evaluation (one trajectory, 200 samples), best of 60 interleaved repeats "
+              "on 10 trajectories; 'raw' is the loop of 200 "
+              "`pin.computeJointTorqueRegressor` calls alone. 'initial swarm': the random "
+              "starting points, many of which pass "
               "within the minimum distance at many samples (exact distances computed there); "
-              "'near a clear point': 50 small perturbations of a collision-free trajectory, "
-              "as in the polish phase (the margin check alone at most samples). Minimum "
-              f"distance {DEFAULT_MIN_DISTANCE} m, meshes as convex hulls.", "",
+              "'near a clear point': small perturbations of a collision-free trajectory, "
+              "as in the polish phase (the margin check alone at most samples). 'previous': "
+              f"the evaluation of commit {OLD_COMMIT} (before this work) on the same swarm, "
+              f"measured in the same loop. Minimum distance {DEFAULT_MIN_DISTANCE} m, meshes "
+              "as convex hulls.", "",
               "| robot | joints | pairs | raw regressor (ms) | evaluation (ms) | evaluation / "
-              "raw | with distance, initial swarm (ms) | with distance, near a clear point "
-              "(ms) | evaluations/s without / with (near) |",
-              "|---|---|---|---|---|---|---|---|---|"]
+              "raw | previous evaluation / raw | with distance, initial swarm (ms) | with "
+              "distance, near a clear point (ms) | evaluations/s without / with (near) |",
+              "|---|---|---|---|---|---|---|---|---|---|"]
     for c in report["evaluation_cost"]:
         ms = c["ms"]
         lines.append(
             f"| {c['robot']} | {c['joints']} | {c['pairs']} | {ms['raw_regressor']:.3f} | "
             f"{ms['plain']:.3f} | **{c['evaluation_over_regressor']:.2f}** | "
+            f"{fmt(c.get('previous_over_regressor'), 3)} | "
             f"{ms['distance_initial']:.3f} ({c['distance_cost_initial']:.1f}x) | "
             f"{ms['distance_near']:.3f} ({c['distance_cost_near']:.1f}x) | "
             f"{c['evaluations_per_s']['plain']:.0f} / "
@@ -405,7 +444,7 @@ def main() -> int:
     if "cost" in parts:
         costs = []
         for name, case in cases.items():
-            cost = evaluation_costs(case, repeats=3 if args.quick else 8)
+            cost = evaluation_costs(case, repeats=5 if args.quick else 60)
             costs.append({"robot": name, **cost})
             say(f"{name}: evaluation {cost['evaluation_over_regressor']:.2f}x regressor, "
                 f"distance x{cost['distance_cost_near']:.1f} near / "
