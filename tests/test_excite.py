@@ -505,6 +505,12 @@ def test_dense_check_refuses_a_trajectory_through_the_torso_naming_the_pair(hubo
     q_at, _, _ = traj.evaluate(np.array([violation["time"]]))
     assert independent_min_distance(hubo, [tuple(violation["pair"])], q_at)[0] == pytest.approx(
         violation["distance"], abs=1e-9)
+    # the stage's refusal names the pair, the distance and the time
+    from hubo_arm.stages.excite import _describe_worst
+
+    message = _describe_worst(report)
+    assert violation["pair"][0] in message and violation["pair"][1] in message
+    assert f"t = {violation['time']:.3f} s" in message and "minimum 0.02 m" in message
     # the same trajectory without the checker passes every other limit
     assert verify_trajectory(hubo.model, traj, limits, 500.0)["feasible"]
     # the swarm's objective sees it too: a rest-to-rest swing of the shoulder yaw about
