@@ -67,16 +67,21 @@ def plot_excitation(
     title: str = "Excitation trajectory",
     reference: FourierTrajectory | None = None,
     reference_label: str = "paper Table III",
+    distances: dict | None = None,
 ) -> None:
     """One row per joint: position (rad), velocity (rad/s), acceleration (rad/s^2) and the
     nominal model's torque (N m), each with its limits dashed; then the best criterion per
-    swarm iteration (log scale when positive), only when there is a swarm history.
+    swarm iteration (log scale when positive), only when there is a swarm history, and, with
+    ``distances`` (``t``, ``distance``: the smallest distance over the checked pairs, m;
+    ``min_distance``; ``closest``: (time, distance, pair)), the distance along the
+    trajectory with its closest approach marked.
     Written atomically as PNG."""
     n = len(joint_names)
     has_history = any(v is not None and np.isfinite(float(v)) for v in history)
-    rows = n + (1 if has_history else 0)
-    fig = plt.figure(figsize=(14, 1.9 * n + (2.6 if has_history else 0.6)))
-    grid = fig.add_gridspec(rows, 4, height_ratios=[1.0] * n + ([1.4] if has_history else []))
+    bottom = has_history or distances is not None
+    rows = n + (1 if bottom else 0)
+    fig = plt.figure(figsize=(14, 1.9 * n + (2.6 if bottom else 0.6)))
+    grid = fig.add_gridspec(rows, 4, height_ratios=[1.0] * n + ([1.4] if bottom else []))
     t = np.linspace(0.0, trajectory.period, 1001)
     signals = _signals(model, trajectory, t)
     ref = _signals(model, reference, t) if reference is not None else None
@@ -102,7 +107,46 @@ def plot_excitation(
             if j == 0 and c == 0:
                 handles, labels = ax.get_legend_handles_labels()
                 fig.legend(handles, labels, fontsize=8, loc="upper right", ncol=len(labels))
-    if has_history:
+    if has_history and distances is not None:
+        _history_panel(fig.add_subplot(grid[n, :2]), history, criterion, target)
+        _distance_panel(fig.add_subplot(grid[n, 2:]), distances)
+    elif has_history:
         _history_panel(fig.add_subplot(grid[n, :]), history, criterion, target)
+    elif distances is not None:
+        _distance_panel(fig.add_subplot(grid[n, :]), distances)
     fig.suptitle(title)
     save_figure(fig, path)
+
+
+def _distance_panel(ax, distances: dict) -> None:
+    """Smallest distance between checked pairs (m) over time, the minimum dashed."""
+    ax.plot(distances["t"], distances["distance"], color="C0", lw=1.2,
+            label="smallest distance")
+    ax.axhline(distances["min_distance"], color="C3", ls="--", lw=1.0,
+               label=f"minimum {distances['min_distance']:g} m")
+    t_c, d_c, pair = distances["closest"]
+    ax.plot([t_c], [d_c], "o", color="C3", ms=5)
+    ax.annotate(f"{pair[0]} / {pair[1]}\n{d_c:.3f} m at {t_c:.2f} s", (t_c, d_c),
+                textcoords="offset points", xytext=(6, 6), fontsize=7)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("distance (m)")
+    ax.set_title("Closest approach (self and obstacles)", fontsize=10)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8, loc="upper right")
+
+
+def _distance_panel(ax, distances: dict) -> None:
+    """Smallest distance between checked pairs (m) over time, the minimum dashed."""
+    ax.plot(distances["t"], distances["distance"], color="C0", lw=1.2,
+            label="smallest distance")
+    ax.axhline(distances["min_distance"], color="C3", ls="--", lw=1.0,
+               label=f"minimum {distances['min_distance']:g} m")
+    t_c, d_c, pair = distances["closest"]
+    ax.plot([t_c], [d_c], "o", color="C3", ms=5)
+    ax.annotate(f"{pair[0]} / {pair[1]}\n{d_c:.3f} m at {t_c:.2f} s", (t_c, d_c),
+                textcoords="offset points", xytext=(6, 6), fontsize=7)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("distance (m)")
+    ax.set_title("Closest approach (self and obstacles)", fontsize=10)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8, loc="upper right")
