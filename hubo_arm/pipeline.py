@@ -310,9 +310,23 @@ def run_pipeline(
         "started": time.strftime("%Y-%m-%d %H:%M:%S %Z"),
         "stages": {},
     }
+    # A run that dies midway must not leave the last run's manifest and report behind, as
+    # if they described the files now in the folder: mark the folder as being rewritten.
+    manifest["status"] = "running"
+    atomic_write_json(stage_path(out, "manifest"), manifest)
+    for key in ("report_md", "report_html"):
+        stage_path(out, key).unlink(missing_ok=True)
     run = _Run(robot, out, settings, int(seed), say)
-    for index, step in enumerate(STEPS, start=1):
-        _run_step(run, step, manifest, index)
+    try:
+        for index, step in enumerate(STEPS, start=1):
+            _run_step(run, step, manifest, index)
+    except BaseException as exc:
+        text = str(exc).strip()
+        manifest["status"] = f"failed: {text.splitlines()[0] if text else type(exc).__name__}"
+        manifest["seconds"] = time.perf_counter() - started
+        atomic_write_json(stage_path(out, "manifest"), manifest)
+        raise
+    manifest["status"] = "done"
     manifest["seconds"] = time.perf_counter() - started
     manifest["report"] = {"markdown": str(stage_path(out, "report_md")),
                           "html": str(stage_path(out, "report_html"))}

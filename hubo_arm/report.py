@@ -693,6 +693,11 @@ def build_report(out_dir: str | os.PathLike) -> Report:
     report = Report(root)
     report.add(Heading(f"hubo-arm run report: {manifest.get('robot')}", level=1))
     _overview(report, manifest)
+    status = manifest.get("status", "done")
+    if status != "done":
+        report.add(Heading("Warning: this run did not finish"))
+        report.add(Para(f"`pipeline.json` says the run is '{status}': the folder may hold files "
+                        "of this run beside files of an earlier one. Re-run the pipeline."))
     _provenance(report, root, layout)
     _key_results(report, root, layout)
     _excitation(report, root, layout)

@@ -162,6 +162,15 @@ class OutputSet:
         """Write ``obj`` as indented JSON (see ``atomic_write_json``)."""
         return self.text(path, dumps(obj) + "\n")
 
+    def temporary(self, target: str | os.PathLike) -> Path:
+        """Where the file written for ``target`` lies until ``commit`` (to read it back, e.g.
+        for its SHA-256)."""
+        target = Path(target)
+        for written, tmp in self._pending:
+            if written == target or written.resolve() == target.resolve():
+                return tmp
+        raise KeyError(str(target))
+
     @property
     def targets(self) -> list[Path]:
         """The files written so far (not yet in place before ``commit``)."""

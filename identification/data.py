@@ -122,8 +122,14 @@ class ExperimentData:
 
 def write_data(path: str | os.PathLike, data: ExperimentData) -> Path:
     """Write ``data`` atomically as CSV (``.csv``) or NPZ (``.npz``), by suffix."""
+    return atomic_write(path, data_writer(path, data.columns()))
+
+
+def data_writer(path: str | os.PathLike, columns: dict[str, np.ndarray]
+                ) -> Callable[[Path], None]:
+    """A writer of named 1-D ``columns`` as CSV or NPZ by the suffix of ``path`` (for
+    ``atomic_write`` or ``OutputSet.write``); ValueError for another suffix."""
     target = Path(path)
-    columns = data.columns()
     suffix = target.suffix.lower()
     if suffix == ".npz":
         def writer(tmp: Path) -> None:
@@ -138,7 +144,7 @@ def write_data(path: str | os.PathLike, data: ExperimentData) -> Path:
             tmp.write_text(buffer.getvalue(), encoding="utf-8")
     else:
         raise ValueError(f"{target}: unknown data format '{target.suffix}' (use .csv or .npz)")
-    return atomic_write(target, writer)
+    return writer
 
 
 # ---------------------------------------------------------------- reading

@@ -19,7 +19,6 @@ These are engineering guesses of the right order, not measurements of HUBO.
 
 from __future__ import annotations
 
-import io
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -29,7 +28,7 @@ import numpy as np
 import pinocchio as pin
 
 from identification.atomic import atomic_write
-from identification.data import ExperimentData
+from identification.data import ExperimentData, data_writer
 from identification.friction import friction_torque
 from identification.regressor import ColumnSet
 
@@ -283,18 +282,4 @@ def simulate_log(
 
 def write_columns(path: str | os.PathLike, columns: dict[str, np.ndarray]) -> Path:
     """Write named 1-D columns atomically as CSV (``.csv``) or NPZ (``.npz``)."""
-    target = Path(path)
-    suffix = target.suffix.lower()
-    if suffix == ".npz":
-        def writer(tmp: Path) -> None:
-            with open(tmp, "wb") as handle:
-                np.savez(handle, **{k: np.asarray(v, dtype=float) for k, v in columns.items()})
-    elif suffix == ".csv":
-        def writer(tmp: Path) -> None:
-            buffer = io.StringIO()
-            np.savetxt(buffer, np.column_stack(list(columns.values())), delimiter=",",
-                       fmt="%.17g", header=",".join(columns), comments="")
-            tmp.write_text(buffer.getvalue(), encoding="utf-8")
-    else:
-        raise ValueError(f"{target}: unknown data format '{target.suffix}' (use .csv or .npz)")
-    return atomic_write(target, writer)
+    return atomic_write(path, data_writer(path, columns))

@@ -58,11 +58,14 @@ def check_outputs(
     inputs: Iterable[str | os.PathLike | None],
 ) -> None:
     """ValueError when an output would replace an input of the same command (same file, also
-    through links or another spelling of the path), or when its suffix does not fit what is
-    written. ``outputs`` maps each output path to its allowed suffixes (None: any)."""
+    through links or another spelling of the path), is an existing folder, or has a suffix
+    that does not fit what is written. ``outputs`` maps each output path to its allowed
+    suffixes (None: any)."""
     given = [Path(p) for p in inputs if p is not None]
     for out, suffixes in outputs.items():
         out_path = Path(out)
+        if out_path.is_dir():
+            raise ValueError(f"{out_path}: is a folder, not a file name")
         for source in given:
             if out_path.resolve() == source.resolve() or _same_file(out_path, source):
                 raise ValueError(f"{out_path}: the output would overwrite the input {source}; "

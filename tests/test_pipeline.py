@@ -444,3 +444,28 @@ def test_report_key_results_show_saturation_and_limit_violations(run):
         assert warned == (summary["limit_violations"]["total"] > 0)
         warned = f"WARNING: control, {init} start: the torque saturates" in by_label
         assert warned == (summary["saturation_total"] > 0)
+
+
+def test_a_run_that_dies_midway_leaves_no_report_and_says_so(tmp_path, monkeypatch):
+    """Killed (here: an identify that fails) while re-running into a finished folder: the old
+    report is gone and pipeline.json says the run failed, so nothing claims the mixed folder
+    is one run; the report rebuilt from it warns."""
+    from hubo_arm import pipeline
+    from hubo_arm.report import write_report
+
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / LAYOUT["report_md"]).write_text("# an earlier run's report\n")
+    (out / LAYOUT["manifest"]).write_text(json.dumps({"status": "done", "stages": {}}))
+
+    def broken(self):
+        raise RuntimeError("killed")
+
+    monkeypatch.setattr(pipeline._Run, "identify", broken)
+    with pytest.raises(RuntimeError, match="killed"):
+        run_pipeline("hubo_arm", out, quick=True, seed=1)
+    assert not (out / LAYOUT["report_md"]).exists()
+    manifest = load(out, "manifest")
+    assert manifest["status"] == "failed: killed" and manifest["seed"] == 1
+    text = write_report(out)[0].read_text()
+    assert "this run did not finish" in text and "failed: killed" in text

@@ -26,18 +26,17 @@ from hubo_arm.errors import HuboArmError
 from hubo_arm.input_checks import check_trajectory_for
 from hubo_arm.robot import Robot, resolve_robot
 from hubo_arm.settings import with_changes
-from identification.atomic import atomic_write_json
-from identification.data import ExperimentData, write_data
+from identification.atomic import OutputSet
+from identification.data import ExperimentData, data_writer
 from identification.log_import import parse_drive_gains
 from identification.measurement import (
     JointFriction,
     harmonic_drive_friction,
     simulate_log,
     simulate_measurement,
-    write_columns,
 )
 from identification.parameters import standard_parameters
-from identification.provenance import file_sha256
+from identification.provenance import check_outputs, file_sha256, inputs_record
 from identification.trajectory_file import load_any_trajectory
 
 # Largest simulated data set: samples x joints. 3e6 values is 5e5 HUBO samples (83 min at
@@ -207,6 +206,11 @@ def run_measure(
     ``settings`` (default ``MeasureSettings()``) with ``changes`` to its fields applied.
     """
     s = with_changes(MeasureSettings, settings, changes)
+    try:
+        check_outputs({out_path: (".csv", ".npz"), truth_path(out_path): (".json",)},
+                      inputs=[trajectory_path])
+    except ValueError as exc:
+        raise HuboArmError(str(exc)) from exc
     rate, periods, seed = s.rate, s.periods, s.seed
     torque_noise, position_noise, with_derivatives = (s.torque_noise, s.position_noise,
                                                       s.with_derivatives)
@@ -240,7 +244,6 @@ def run_measure(
                                friction=joint_friction, jitter=s.jitter, idle_before=s.idle,
                                idle_after=s.idle, drive_gains=gains, rng=rng,
                                stamp_noise=s.stamp_noise)
-        out = write_columns(out_path, columns)
         n_samples = len(columns["t"])
         torques = (np.column_stack([columns[f"current_{j}"] for j in robot.joint_names])
                    * gains if gains is not None else
@@ -251,7 +254,7 @@ def run_measure(
             true_model, trajectory, robot.joint_names, rate=rate, periods=periods,
             torque_noise=torque_noise, position_noise=position_noise, friction=joint_friction,
             with_derivatives=with_derivatives, rng=rng)
-        out = write_data(out_path, data)
+        columns = data.columns()
         n_samples, torques = data.n_samples, data.tau
         duration = float(n_samples / rate)
     friction_values = joint_friction or JointFriction.zero(robot.nv)
@@ -275,9 +278,13 @@ def run_measure(
         "periods": int(periods),
         "seed": int(seed),
         "trajectory": str(trajectory_path),
-        "data_sha256": file_sha256(out),
+        "inputs": inputs_record([trajectory_path]),
     }
-    sidecar = atomic_write_json(truth_path(out), truth)
+    # The data file and its sidecar, both or neither; the sidecar names the data's SHA-256.
+    with OutputSet() as outputs:
+        out = outputs.write(out_path, data_writer(out_path, columns))
+        truth["data_sha256"] = file_sha256(outputs.temporary(out))
+        sidecar = outputs.json(truth_path(out), truth)
     say(f"measure: wrote {out} ({n_samples} samples) and {sidecar}")
     return {
         "data": str(out),
