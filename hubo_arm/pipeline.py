@@ -68,23 +68,31 @@ class PipelineSettings:
         # below that, so the pipeline lets the swarm run 100 iterations (no target).
         excite = ExciteSettings(harmonics=5, period=10.0, particles=50, iterations=100,
                                 target_cond=None, criterion="cond")
-        # The true robot's joints have friction, as a real arm's do: harmonic-drive viscous
+        # The true robot's joints are harmonic drives, as a real arm's are: viscous
         # fv = 0.01 N N m s/rad and Coulomb fc = 0.008 N N m (gear ratio N: 1.45 and 1.16 at
-        # 145:1, 1.0 and 0.8 at 100:1) and a constant offset f0 = FRICTION_OFFSET N m on every
-        # joint; identify finds them with its default friction model (viscous-coulomb-offset).
+        # 145:1, 1.0 and 0.8 at 100:1), a constant offset f0 = FRICTION_OFFSET N m on every
+        # joint, and the motor's rotor inertia reflected through the gear, Ia = N^2 5e-6 kg m^2
+        # (0.105 and 0.05 kg m^2). The two come together: friction this large on the light
+        # wrist links without the rotor's inertia would be a robot no one builds (and a stiff
+        # plant). identify finds them with its default friction model
+        # (viscous-coulomb-offset) and the rotor-inertia columns.
         measure = MeasureSettings(rate=100.0, periods=1, torque_noise=0.05,
                                   position_noise=1e-4, with_derivatives=False, hand_mass=hand,
-                                  friction=True, friction_offset=FRICTION_OFFSET)
+                                  friction=True, friction_offset=FRICTION_OFFSET, armature=True)
         # the paper's estimator (eq. 26), with the identify stage's default friction model
-        identify = IdentifySettings(method="ridge", friction_model=DEFAULT_FRICTION_MODEL)
+        identify = IdentifySettings(method="ridge", friction_model=DEFAULT_FRICTION_MODEL,
+                                    armature=True)
         if noise_free:  # the paper's setting: no friction, exact torques and derivatives
             measure = dataclasses.replace(measure, torque_noise=0.0, position_noise=0.0,
                                           with_derivatives=True, hand_mass=0.0, friction=False,
-                                          friction_offset=0.0)
-            identify = dataclasses.replace(identify, friction_model="none")
+                                          friction_offset=0.0, armature=False)
+            identify = dataclasses.replace(identify, friction_model="none", armature=False)
         # 20 s of control per start (the stand-alone default): gains from the rule, composite
-        # adaptation, the measured robot as the plant.
-        control = ControlSettings(duration=20.0)
+        # adaptation, the measured robot as the plant. The arm starts at rest on the desired
+        # trajectory: from the paper's q = 0 the initial error of eq. 62 (up to 90 degrees)
+        # drives the wrists past their speed limits and the elbow past its range within
+        # 0.1 s, which no one would do to a real arm ('hubo-arm control --start zero' shows it).
+        control = ControlSettings(duration=20.0, start="desired")
         if quick:
             excite = dataclasses.replace(excite, harmonics=3, period=4.0, particles=8,
                                          iterations=4)

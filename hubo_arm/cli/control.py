@@ -87,9 +87,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="end the run at the first joint position or speed limit "
                         "violation (the files then cover the run up to there)")
     parser.add_argument("--start", default=None, choices=["zero", "desired"],
-                        help="initial state: zero (the paper's) or on the desired trajectory; "
-                        "default: zero on HUBO with its eq. 62 trajectory, desired with "
-                        "--trajectory or on other robots")
+                        help="initial state: at rest on the desired trajectory (default) or "
+                        "zero, the paper's q = 0 start (on HUBO its large initial error "
+                        "breaks the speed limits at once; the summary counts it)")
     parser.add_argument("--noise", default=None, metavar="Q_STD,QD_STD",
                         help="measurement noise std, rad and rad/s (default: the measured "
                         "robot's encoder noise on q, else 0,0)")

@@ -363,10 +363,11 @@ def check_run_settings(
 
 
 def default_start(robot: Robot, trajectory_path: str | os.PathLike | None) -> str:
-    """Zero with the profile's own desired trajectory (the paper's setting on HUBO), else on
-    the desired trajectory."""
-    paper_setting = robot.profile.desired_trajectory(robot.joint_names) is not None
-    return "zero" if paper_setting and trajectory_path is None else "desired"
+    """At rest on the desired trajectory, on every robot. The paper starts HUBO at q = 0
+    ("zero"), where the initial error of its eq. 62 (up to 90 degrees) drives the wrists
+    past their speed limits and the elbow past its range within 0.1 s: a choice, not the
+    default."""
+    return "desired"
 
 
 @dataclass(frozen=True)
