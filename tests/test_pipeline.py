@@ -309,7 +309,10 @@ def test_pipeline_cli_rejects_bad_input_in_one_line(tmp_path, capsys):
     for args, message in ((["--out", str(tmp_path / "file")], "exists and is not a folder"),
                           (["--out", str(tmp_path / "y"), "--seed", "-1"],
                            "seed must be a non-negative integer, got -1")):
-        code = main(["pipeline", "--quick", *args])
+        try:
+            code = main(["pipeline", "--quick", *args])
+        except SystemExit as exc:  # a usage error (--seed -1): argparse exits with 2
+            code = exc.code
         err = capsys.readouterr().err
         assert code == 2 and err.count("\n") == 1 and message in err, err
     with pytest.raises(SystemExit) as exit_info:

@@ -257,3 +257,26 @@ def test_item13_separator_is_named(files, tmp_path, capsys):
                    for n in ("semi.csv", "d.csv"))
     assert semi == pytest.approx(comma, rel=1e-12, abs=1e-12)
 
+
+
+@pytest.mark.parametrize("stage", ["measure", "excite", "identify", "control", "pipeline"])
+def test_item13_a_negative_seed_names_the_option(stage, tmp_path, capsys):
+    try:
+        code = main([stage, "--seed", "-1", "--out", str(tmp_path / "x")])
+    except SystemExit as exc:  # a usage error: argparse exits
+        code = exc.code
+    err = one_line_error(capsys, code)
+    assert "--seed: seed must be a non-negative integer, got -1" in err
+
+
+def test_item13_validate_names_params_json_for_its_cutoff(hubo, files, tmp_path, capsys):
+    run_measure(hubo, files / "traj.json", tmp_path / "d.csv", rate=40.0)  # positions only
+    assert main(["identify", "--data", str(tmp_path / "d.csv"), "--method", "ridge",
+                 "--quiet", "--out", str(tmp_path / "p.json")]) == 0
+    capsys.readouterr()
+    params = json.loads((tmp_path / "p.json").read_text())
+    params["cutoff"] = 1e4  # beyond the data's Nyquist frequency
+    (tmp_path / "p.json").write_text(json.dumps(params))
+    err = one_line_error(capsys, main(["validate", "--params", str(tmp_path / "p.json"),
+                                       "--data", str(tmp_path / "d.csv"), "--quiet"]))
+    assert "Nyquist" in err and f"of {tmp_path / 'p.json'}" in err

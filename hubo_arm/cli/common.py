@@ -22,10 +22,22 @@ def add_robot_option(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def seed_value(text: str) -> int:
+    """A ``--seed`` value: a non-negative integer (numpy's Generator takes no other)."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"seed must be a non-negative integer, got {text}")
+    return value
+
+
 def add_seed_option(parser: argparse.ArgumentParser, default: int = 0) -> None:
     """``--seed``: the seed of every random choice of the stage."""
     parser.add_argument(
-        "--seed", type=int, default=default, help="seed of every random choice"
+        "--seed", type=seed_value, default=default,
+        help="seed of every random choice (a non-negative integer)"
     )
 
 

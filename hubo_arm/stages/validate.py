@@ -129,8 +129,16 @@ def run_validate(
     cutoff = params.raw.get("cutoff") or DEFAULT_CUTOFF
     if isinstance(cutoff, bool) or not isinstance(cutoff, (int, float)):
         raise HuboArmError(f"{params_path}: 'cutoff' must be a number of Hz, got {cutoff!r}")
-    logs, prepared, _ = import_data(robot, specs, s, cutoff, 1, len(columns.names(robot.nv)),
-                                    say)
+    try:
+        logs, prepared, _ = import_data(robot, specs, s, cutoff, 1,
+                                        len(columns.names(robot.nv)), say)
+    except HuboArmError as exc:
+        if "cut-off" not in str(exc) or "cutoff" not in params.raw:
+            raise
+        # the cut-off is the identification's, recorded in params.json: say so
+        raise HuboArmError(f"{exc} (the cutoff {cutoff:g} Hz of {params_path}, used when the "
+                           "parameters were identified; this data file is sampled too slowly "
+                           "for it)") from exc
     say(f"validate: predicting the torques of {sum(p.n_samples for p in prepared.prepared)} "
         f"samples in {len(prepared.prepared)} segment(s)")
     parts = []
