@@ -133,20 +133,3 @@ def _distance_panel(ax, distances: dict) -> None:
     ax.set_title("Closest approach (self and obstacles)", fontsize=10)
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8, loc="upper right")
-
-
-def _distance_panel(ax, distances: dict) -> None:
-    """Smallest distance between checked pairs (m) over time, the minimum dashed."""
-    ax.plot(distances["t"], distances["distance"], color="C0", lw=1.2,
-            label="smallest distance")
-    ax.axhline(distances["min_distance"], color="C3", ls="--", lw=1.0,
-               label=f"minimum {distances['min_distance']:g} m")
-    t_c, d_c, pair = distances["closest"]
-    ax.plot([t_c], [d_c], "o", color="C3", ms=5)
-    ax.annotate(f"{pair[0]} / {pair[1]}\n{d_c:.3f} m at {t_c:.2f} s", (t_c, d_c),
-                textcoords="offset points", xytext=(6, 6), fontsize=7)
-    ax.set_xlabel("time (s)")
-    ax.set_ylabel("distance (m)")
-    ax.set_title("Closest approach (self and obstacles)", fontsize=10)
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8, loc="upper right")
