@@ -258,6 +258,13 @@ def _overview(report: Report, manifest: dict[str, Any]) -> None:
             f"; the true robot carries a {fmt(settings.get('hand_mass'))} kg hand at the palm "
             "centre that the URDF (the nominal model the excitation is planned on) lacks"
         )
+    joints = [name for key, name in (("friction", "viscous and Coulomb friction"),
+                                     ("friction_offset", "a constant friction offset of "
+                                      f"{fmt(settings.get('friction_offset'))} N m"),
+                                     ("armature", "the motors' reflected rotor inertia"))
+              if settings.get(key)]
+    if joints:
+        sensors += "; its joints have " + ", ".join(joints) + ", which the URDF lacks too"
     report.add(Para(
         f"Robot **{manifest.get('robot')}** ({len(manifest.get('joint_names', []))} joints: "
         f"{', '.join(manifest.get('joint_names', []))}), seed {manifest.get('seed')}, "
