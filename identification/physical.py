@@ -101,8 +101,8 @@ def _step_record(problem: PhysicalProblem, weight: float, result: SolveResult) -
 
 
 def physical_estimate(
-    w: np.ndarray,
-    tau: np.ndarray,
+    w: np.ndarray | None,
+    tau: np.ndarray | None,
     base: BaseParameters,
     theta_prior: np.ndarray,
     n_joints: int,
@@ -110,6 +110,9 @@ def physical_estimate(
     weights: np.ndarray | None = None,
     tol: float = 1e-9,
     max_iterations: int = 200,
+    *,
+    factor: np.ndarray | None = None,
+    n_rows: int | None = None,
 ) -> PhysicalEstimate:
     """Physically consistent estimate of the full parameter vector (see the module docstring).
 
@@ -120,11 +123,14 @@ def physical_estimate(
     ``None`` chooses it from the data (reported in ``PhysicalEstimate.prior_weight``),
     a positive value is used as given (noise variances per unit of divergence).
     ``tol`` (noise variances) and ``max_iterations`` apply to each Newton solve of the
-    path. Deterministic.
+    path. Deterministic. Instead of ``(w, tau, weights)`` (then None), the compressed data
+    ``factor`` and ``n_rows`` (see ``PhysicalProblem``), e.g. from a streamed reduction:
+    ``factor = system.physical_factor(base.projection)``, ``n_rows = system.rows``.
     """
     if prior_weight is not None and not (np.isfinite(prior_weight) and prior_weight > 0):
         raise ValueError(f"prior_weight must be positive, got {prior_weight}")
-    problem = PhysicalProblem(w, tau, base, theta_prior, n_joints, weights)
+    problem = PhysicalProblem(w, tau, base, theta_prior, n_joints, weights, factor=factor,
+                              n_rows=n_rows)
     weight = max(problem.excess(problem.theta0), 1.0)
     if prior_weight is not None:
         weight = max(weight, float(prior_weight))

@@ -94,6 +94,26 @@ def check_inputs(
     return w, tau, theta_prior, sqrt_w
 
 
+def check_factor(
+    factor: np.ndarray,
+    n_rows: int | None,
+    base: BaseParameters,
+    theta_prior: np.ndarray,
+    n_joints: int,
+    dense: tuple,
+) -> tuple[np.ndarray, int, np.ndarray]:
+    """Validated ``(factor, n_rows, theta_prior)`` of a compressed problem."""
+    if any(x is not None for x in dense):
+        raise ValueError("give either the observation matrix and torques or a factor, not both")
+    r = np.asarray(factor, dtype=float)
+    if r.ndim != 2 or r.shape[1] < 2:
+        raise ValueError(f"factor has shape {r.shape}, expected (k, n_columns + 1)")
+    _, _, theta_prior, _ = check_inputs(r[:, :-1], r[:, -1], base, theta_prior, n_joints, None)
+    if isinstance(n_rows, bool) or not isinstance(n_rows, (int, np.integer)) or n_rows < 1:
+        raise ValueError(f"n_rows must be the whole number of equations >= 1, got {n_rows!r}")
+    return r, int(n_rows), theta_prior
+
+
 def compress(w: np.ndarray, tau: np.ndarray, sqrt_w: np.ndarray) -> np.ndarray:
     """R of a thin QR of ``sqrt(w) [W | tau]``: the same quadratic form in at most p+1 rows.
 
@@ -140,25 +160,39 @@ class SolveResult:
 class PhysicalProblem:
     """``f = excess + prior_weight * prior`` of the module docstring, its derivatives and
     its solver. ``prior_weight`` may change between solves (the data are compressed once).
+
+    The data are ``(w, tau, weights)``, or already compressed: ``factor`` (k, n_columns + 1)
+    with ``||factor [theta; -1]|| = ||sqrt(w) (W theta - tau)||`` for every theta (e.g.
+    ``reduction.ReducedSystem.physical_factor``) and ``n_rows``, the number of equations
+    it stands for (``w`` and ``tau`` then None).
     """
 
     def __init__(
         self,
-        w: np.ndarray,
-        tau: np.ndarray,
+        w: np.ndarray | None,
+        tau: np.ndarray | None,
         base: BaseParameters,
         theta_prior: np.ndarray,
         n_joints: int,
         weights: np.ndarray | None = None,
+        *,
+        factor: np.ndarray | None = None,
+        n_rows: int | None = None,
     ):
-        w, tau, theta_prior, sqrt_w = check_inputs(w, tau, base, theta_prior, n_joints, weights)
+        if factor is None:
+            w, tau, theta_prior, sqrt_w = check_inputs(w, tau, base, theta_prior, n_joints,
+                                                       weights)
+            rows = int(np.count_nonzero(sqrt_w))
+            r = compress(w, tau, sqrt_w)
+        else:
+            r, rows, theta_prior = check_factor(factor, n_rows, base, theta_prior, n_joints,
+                                                (w, tau, weights))
         self.base = base
         self.n_joints = n_joints
         self.n_columns = len(base.column_names)
         self.n_std = N_LINK * n_joints
-        self.n_rows = int(np.count_nonzero(sqrt_w))
+        self.n_rows = rows
         self.degrees_of_freedom = max(self.n_rows - base.n_base, 1)
-        r = compress(w, tau, sqrt_w)
         self.theta_ols, self.ols_energy = ols_solution(r)
         tau_energy = float(r[:, -1] @ r[:, -1])
         floored = max(self.ols_energy, RESIDUAL_FLOOR * tau_energy)

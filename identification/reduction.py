@@ -38,7 +38,10 @@ class ReducedSystem:
 
     ``columns[j]``: indices (into the ``n_base`` base columns) of joint j's non-zero
     columns; ``factors[j]``: the (c_j + 1) x (c_j + 1) upper-triangular R of
-    ``[W_j[:, columns[j]] | tau_j]``. ``n_samples`` samples of ``n_joints`` joints.
+    ``[W_j[:, columns[j]] | tau_j]``. ``n_samples`` samples of ``n_joints`` joints;
+    ``equations[j]``: joint j's equations folded in (fewer than ``n_samples`` when a mask
+    left some out; None: ``n_samples`` each). Counts such as ``rows`` and the estimators'
+    degrees of freedom use ``n_samples``, as the zero rows of a masked dense system do.
     """
 
     n_base: int
@@ -46,6 +49,13 @@ class ReducedSystem:
     n_samples: int
     columns: list[np.ndarray]
     factors: list[np.ndarray]
+    equations: np.ndarray | None = None
+
+    def joint_equations(self) -> np.ndarray:
+        """Equations folded in per joint (integers)."""
+        if self.equations is None:
+            return np.full(self.n_joints, self.n_samples, dtype=int)
+        return np.asarray(self.equations, dtype=int)
 
     @property
     def rows(self) -> int:
@@ -110,7 +120,8 @@ class ReducedSystem:
             columns.append(cols)
             factors.append(_fold(np.zeros((0, len(cols) + 1)), np.vstack(parts)))
         return ReducedSystem(self.n_base, self.n_joints, self.n_samples + other.n_samples,
-                             columns, factors)
+                             columns, factors,
+                             self.joint_equations() + other.joint_equations())
 
 
 class QRAccumulator:
@@ -128,6 +139,7 @@ class QRAccumulator:
         self.columns = [np.asarray(c, dtype=int) for c in columns]
         self.factors = [np.zeros((0, len(c) + 1)) for c in self.columns]
         self.n_samples = 0
+        self.equations = np.zeros(self.n_joints, dtype=int)
 
     def add(self, w_base: np.ndarray, tau: np.ndarray) -> None:
         """Fold in samples: ``w_base`` (n * n_joints, n_base) sample-major, ``tau`` (n * n_joints,)
@@ -151,11 +163,13 @@ class QRAccumulator:
             block[:, -1] = y[:, j]
             self.factors[j] = _fold(self.factors[j], block)
         self.n_samples += w.shape[0]
+        self.equations += w.shape[0]
 
     def add_joint_rows(self, j: int, rows: np.ndarray) -> None:
         """Fold in rows of joint j already restricted to ``columns[j]``, tau last
         ((n, c_j + 1)); call ``count`` once per block of samples."""
         self.factors[j] = _fold(self.factors[j], rows)
+        self.equations[j] += rows.shape[0]
 
     def count(self, n_samples: int) -> None:
         """Record ``n_samples`` more samples added through ``add_joint_rows``."""
@@ -170,7 +184,7 @@ class QRAccumulator:
                 r = np.vstack([r, np.zeros((c - r.shape[0], c))])
             factors.append(r)
         return ReducedSystem(self.n_base, self.n_joints, self.n_samples,
-                             [c.copy() for c in self.columns], factors)
+                             [c.copy() for c in self.columns], factors, self.equations.copy())
 
 
 def reduce_dense(w_base: np.ndarray, tau: np.ndarray, n_joints: int) -> ReducedSystem:

@@ -26,6 +26,7 @@ from identification.data import (
 )
 from identification.friction import masked_system, speed_mask, velocity_noise_std
 from identification.regressor import ColumnSet
+from identification.streaming import SegmentInfo, plan_segment
 
 
 @dataclass
@@ -82,6 +83,62 @@ def prepare_segments(
     return PreparedSegments(prepared, indices, dropped)
 
 
+@dataclass
+class PlannedSegments:
+    """What ``prepare_segments`` decides, without preparing: each kept segment's
+    ``streaming.SegmentInfo`` (``prepared``, named as in ``PreparedSegments``), its index in
+    the input list, and the segments left out."""
+
+    prepared: list[SegmentInfo]
+    indices: list[int]
+    dropped: list[dict] = field(default_factory=list)
+
+    @property
+    def n_samples(self) -> int:
+        """Samples kept over all segments."""
+        return int(sum(p.n_samples for p in self.prepared))
+
+
+def plan_segments(
+    segments: list[ExperimentData],
+    cutoff: float | None = DEFAULT_CUTOFF,
+    decimate: int | None = None,
+    order: int = DEFAULT_ORDER,
+    trim: int | None = None,
+) -> PlannedSegments:
+    """``prepare_segments``' choices, drops and errors (same messages) as plans only."""
+    plans, indices, dropped = [], [], []
+    for index, segment in enumerate(segments):
+        if not segment.has_derivatives and cutoff is not None:
+            rate = sampling_rate(segment.t, segment.source)
+            if 0 < cutoff < 0.5 * rate and segment.n_samples < min_samples(rate, cutoff, order,
+                                                                           trim):
+                dropped.append({"source": segment.source, "rows": segment.n_samples,
+                                "reason": f"too short to filter at {cutoff:g} Hz"})
+                continue
+        plans.append(plan_segment(segment, cutoff=cutoff, decimate=decimate, order=order,
+                                  trim=trim))
+        indices.append(index)
+    if not plans:
+        sources = ", ".join(d["source"] for d in dropped)
+        raise ValueError(f"{sources}: every segment is too short to filter and differentiate "
+                         f"at a {cutoff} Hz cut-off (need {3 / cutoff * 2:.3g} s or more each)")
+    return PlannedSegments(plans, indices, dropped)
+
+
+def segment_mask(t: np.ndarray, dq: np.ndarray, filtered: bool, cutoff: float | None,
+                 min_speed: float, widen: float | None = None) -> np.ndarray | None:
+    """The equations ``stacked_system`` keeps for one segment with kept times ``t`` (s)
+    and velocities ``dq`` (rad/s): ``speed_mask`` widened by ``widen`` s (default one
+    cut-off period on filtered segments); None when ``min_speed`` is 0 (all kept)."""
+    if min_speed <= 0:
+        return None
+    seconds = (1.0 / cutoff if filtered else 0.0) if widen is None else float(widen)
+    step = float(np.median(np.diff(t))) if t.shape[0] > 1 else 1.0
+    samples = int(math.ceil(seconds / step - 1e-9)) if seconds > 0 else 0
+    return speed_mask(dq, min_speed, samples)
+
+
 def stacked_system(
     model: pin.Model,
     pin_data: pin.Data,
@@ -99,12 +156,10 @@ def stacked_system(
     start = 0
     for prepared in segments.prepared:
         w, tau = regression_system(model, pin_data, prepared, columns)
-        if min_speed > 0:
-            seconds = (1.0 / prepared.cutoff if prepared.filtered else 0.0) if widen is None \
-                else float(widen)
-            step = float(np.median(np.diff(prepared.t))) if prepared.n_samples > 1 else 1.0
-            samples = int(math.ceil(seconds / step - 1e-9)) if seconds > 0 else 0
-            w, tau = masked_system(w, tau, speed_mask(prepared.dq, min_speed, samples))
+        keep = segment_mask(prepared.t, prepared.dq, prepared.filtered, prepared.cutoff,
+                            min_speed, widen)
+        if keep is not None:
+            w, tau = masked_system(w, tau, keep)
         ws.append(w)
         taus.append(tau)
         rows.append(slice(start, start + w.shape[0]))
@@ -112,8 +167,8 @@ def stacked_system(
     return np.vstack(ws), np.concatenate(taus), rows
 
 
-def segments_velocity_noise(segments: list[ExperimentData], prepared: PreparedSegments
-                            ) -> np.ndarray:
+def segments_velocity_noise(segments: list[ExperimentData],
+                            prepared: PreparedSegments | PlannedSegments) -> np.ndarray:
     """Per-joint standard deviation (rad/s) of the noise in the velocity estimates, the
     sample-weighted RMS over the filtered segments (zeros if nothing was filtered)."""
     total, weight = None, 0
@@ -135,7 +190,12 @@ def segments_velocity_noise(segments: list[ExperimentData], prepared: PreparedSe
 def motion_span(prepared: PreparedData, speed: float) -> tuple[float, float] | None:
     """Times (s) of the first and last kept sample where some joint moves faster than
     ``speed`` (rad/s); None if the robot never does (it rests the whole segment)."""
-    moving = np.flatnonzero(np.any(np.abs(prepared.dq) > speed, axis=1))
+    return motion_span_of(prepared.t, prepared.dq, speed)
+
+
+def motion_span_of(t: np.ndarray, dq: np.ndarray, speed: float) -> tuple[float, float] | None:
+    """``motion_span`` of kept times ``t`` (s) and velocities ``dq`` (rad/s)."""
+    moving = np.flatnonzero(np.any(np.abs(dq) > speed, axis=1))
     if not moving.size:
         return None
-    return float(prepared.t[moving[0]]), float(prepared.t[moving[-1]])
+    return float(t[moving[0]]), float(t[moving[-1]])

@@ -38,6 +38,7 @@ from identification.data import (
     noise_bandwidth,
     sampling_rate,
 )
+from identification.friction import smooth_sign
 from identification.reduction import QRAccumulator, ReducedSystem
 from identification.regressor import ColumnSet, extra_columns
 
@@ -129,10 +130,10 @@ class Progress:
     seconds_left: float
 
 
-def stderr_progress(label: str, delay: float = 3.0, every: float = 2.0
-                    ) -> Callable[[Progress], None]:
-    """A progress callback printing one line on stderr at most every ``every`` s, once
-    the work has run ``delay`` s (short work prints nothing)."""
+def stderr_progress(label: str, delay: float = 3.0, every: float = 2.0,
+                    write: Callable[[str], None] | None = None) -> Callable[[Progress], None]:
+    """A progress callback printing one line on stderr (or passing it to ``write``) at most
+    every ``every`` s, once the work has run ``delay`` s (short work prints nothing)."""
     started = time.perf_counter()
     last = [-math.inf]
 
@@ -142,15 +143,19 @@ def stderr_progress(label: str, delay: float = 3.0, every: float = 2.0
         if now - started < delay or (now - last[0] < every and not final):
             return
         last[0] = now
-        print(f"{label}: {p.done}/{p.total} samples ({100.0 * p.done / max(p.total, 1):.0f}%),"
-              f" {p.rate:.3g} samples/s, {p.seconds_left:.0f} s left", file=sys.stderr,
-              flush=True)
+        line = (f"{label}: {p.done}/{p.total} samples ({100.0 * p.done / max(p.total, 1):.0f}%),"
+                f" {p.rate:.3g} samples/s, {p.seconds_left:.0f} s left")
+        if write is not None:
+            write(line)
+        else:
+            print(line, file=sys.stderr, flush=True)
 
     return report
 
 
-class _Clock:
-    """Turns samples done into ``Progress`` for a callback (offset over several segments)."""
+class ProgressClock:
+    """Turns samples done into ``Progress`` for a callback (offset over several segments:
+    ``offset`` samples done before, ``grand_total`` in all)."""
 
     def __init__(self, callback: Callable[[Progress], None] | None, total: int, offset: int = 0,
                  grand_total: int | None = None):
@@ -167,6 +172,7 @@ class _Clock:
         rate = done / elapsed
         left = (self.grand_total - self.offset - done) / rate if rate > 0 else math.inf
         self.callback(Progress(self.offset + done, self.grand_total, rate, left))
+
 
 
 # ---------------------------------------------------------------- regressor blocks
@@ -234,8 +240,8 @@ class _Channels:
         self.extra_positions = np.flatnonzero(~rigid)
         n_extra = self.n_columns - self.n_rigid
         self.extra_flat = joint[~rigid] * n_extra + (column[~rigid] - self.n_rigid)
-        # extra column c of joint j: fv_i, fc_i, Ia_i act on joint i only (value from dq_i,
-        # sign(dq_i) or ddq_i); the pattern keeps (j, c) only where i == j
+        # extra column c of joint j: fv_i, fc_i, f0_i, Ia_i act on joint i only (value dq_i,
+        # s(dq_i), 1 or ddq_i); the pattern keeps (j, c) only where i == j
         names = columns.names(nv)
         self.extra_sources = [(names[c][:2], j) for j, c in zip(joint[~rigid], column[~rigid],
                                                                 strict=True)]
@@ -256,8 +262,14 @@ class _Channels:
         rigid = rigid.reshape(n, -1)
         out[:, self.rigid_positions] = rigid[:, self.rigid_flat]
         for position, (kind, j) in zip(self.extra_positions, self.extra_sources, strict=True):
-            out[:, position] = (dq[:, j] if kind == "fv" else np.sign(dq[:, j]) if kind == "fc"
-                                else ddq[:, j])
+            if kind == "fv":
+                out[:, position] = dq[:, j]
+            elif kind == "fc":
+                out[:, position] = smooth_sign(dq[:, j], self.columns_set.coulomb_speed)
+            elif kind == "f0":
+                out[:, position] = 1.0
+            else:
+                out[:, position] = ddq[:, j]
         if check:
             extra = (extra_columns(dq, ddq, self.columns_set).reshape(n, -1)
                      if self.n_columns > self.n_rigid else None)
@@ -289,18 +301,23 @@ def _gradient(f: np.ndarray, dx: float | np.ndarray) -> np.ndarray:
 
 class _FilteredStates:
     """Low-passed positions and their central-difference derivatives, in blocks:
-    ``push(q_block)`` returns ``(first, q_f, dq, ddq)`` for the samples now final."""
+    ``push(q_block)`` returns ``(first, q_f, dq, ddq)`` for the samples now final.
+    ``velocities``: the pushed blocks are ``[q | dq_measured]`` (2 n channels); dq is then
+    the low-passed measured velocity and ddq its central differences (as ``prepare``)."""
 
     def __init__(self, t: np.ndarray, info: SegmentInfo, n_channels: int,
-                 block: int | None = None):
+                 block: int | None = None, velocities: bool = False):
         self.t = t
         self.n = len(t)
-        self.filter = BlockFiltFilt(self.n, n_channels, info.rate, info.cutoff, info.order,
+        self.velocities = velocities
+        self.nv = n_channels
+        width = 2 * n_channels if velocities else n_channels
+        self.filter = BlockFiltFilt(self.n, width, info.rate, info.cutoff, info.order,
                                     block)
         steps = np.diff(t)
         self.uniform = bool(np.all(steps == steps[0]))
         self.step = float(steps[0])
-        self.buffer = np.zeros((0, n_channels))  # filtered samples [buffer_start, available)
+        self.buffer = np.zeros((0, width))  # filtered samples [buffer_start, available)
         self.buffer_start = 0
         self.next = 0  # first sample whose derivatives are not yet returned
 
@@ -312,20 +329,81 @@ class _FilteredStates:
         end = self.n if available == self.n else available - 2
         a = self.next
         if end <= a:
-            empty = np.zeros((0, self.buffer.shape[1]))
+            empty = np.zeros((0, self.nv))
             return a, empty, empty, empty
         lo, hi = max(a - 2, 0), min(end + 2, self.n)
         window = self.buffer[lo - self.buffer_start: hi - self.buffer_start]
         dx = self.step if self.uniform else np.diff(self.t[lo:hi])
-        dq = _gradient(window, dx)
+        if self.velocities:
+            q_f, dq = window[:, : self.nv], window[:, self.nv:]
+        else:
+            q_f, dq = window, _gradient(window, dx)
         ddq = _gradient(dq, dx)
         sl = slice(a - lo, end - lo)
-        out = (a, window[sl], dq[sl], ddq[sl])
+        out = (a, q_f[sl], dq[sl], ddq[sl])
         self.next = end
         keep_from = max(end - 2, 0)
         self.buffer = self.buffer[keep_from - self.buffer_start:]
         self.buffer_start = keep_from
         return out
+
+
+def _measured_velocities(data: ExperimentData) -> bool:
+    """True when only velocities were measured (``prepare`` low-passes them)."""
+    return data.dq is not None and data.ddq is None
+
+
+def _raw_states(data: ExperimentData, rows: slice) -> np.ndarray:
+    """The signals ``_FilteredStates`` filters for ``rows``: q, or ``[q | dq]``."""
+    if _measured_velocities(data):
+        return np.hstack([data.q[rows], data.dq[rows]])
+    return data.q[rows]
+
+
+def derivative_sources(data: ExperimentData, info: SegmentInfo) -> dict[str, str]:
+    """Where q, dq, ddq and tau come from (as ``PreparedData.sources``)."""
+    if not info.filtered:
+        return {"q": "measured", "dq": "measured", "ddq": "measured", "tau": "measured"}
+    filtered = f"low-passed at {info.cutoff:g} Hz"
+    if _measured_velocities(data):
+        sources = {"dq": f"measured, {filtered}",
+                   "ddq": "central differences of the low-passed measured velocities"}
+    else:
+        sources = {"dq": "central differences of the low-passed positions",
+                   "ddq": "central differences of dq (positions differentiated twice)"}
+    return {"q": f"measured, {filtered}", **sources, "tau": f"measured, {filtered}"}
+
+
+def kept_velocities(data: ExperimentData, info: SegmentInfo, block: int | None = None
+                    ) -> np.ndarray:
+    """The velocities (rad/s) at the samples ``info`` keeps, (n_kept, nv): those of
+    ``prepare`` (low-passed and differentiated in blocks when estimated)."""
+    if not info.filtered:
+        return np.array(data.dq[info.indices], dtype=float)
+    nv = data.q.shape[1]
+    out = np.empty((info.n_samples, nv))
+    states = _FilteredStates(data.t, info, nv, block, velocities=_measured_velocities(data))
+    chunk = min(CHUNK, block or CHUNK)
+    for start in range(0, info.n_rows, chunk):
+        first, _, dq, _ = states.push(_raw_states(data, slice(start, start + chunk)))
+        _copy_kept(out, info, first, dq)
+    return out
+
+
+def _kept_range(info: SegmentInfo, first: int, count: int) -> tuple[int, int, int]:
+    """For rows ``first .. first + count``: the first kept row, the end, and the kept index
+    of the first kept row; empty when ``hi <= lo``."""
+    lo = max(first, info.start)
+    lo += (-(lo - info.start)) % info.decimate
+    hi = min(first + count, info.stop)
+    return lo, hi, (lo - info.start) // info.decimate
+
+
+def _copy_kept(out: np.ndarray, info: SegmentInfo, first: int, values: np.ndarray) -> None:
+    lo, hi, k = _kept_range(info, first, values.shape[0])
+    if hi > lo:
+        kept = values[lo - first: hi - first: info.decimate]
+        out[k: k + kept.shape[0]] = kept
 
 
 # ---------------------------------------------------------------- identification stream
@@ -352,22 +430,32 @@ def reduce_segment(
     progress: Callable[[Progress], None] | None = None,
     pin_data: pin.Data | None = None,
     block: int | None = None,
-    _clock: _Clock | None = None,
+    keep: np.ndarray | None = None,
+    clock: ProgressClock | None = None,
 ) -> SegmentInfo:
     """Fold one uniformly sampled segment into ``accumulator`` (``new_accumulator``):
     the rows ``regression_system(model, ..., prepare(data, cutoff, decimate, order, trim,
     estimate_derivatives), columns)`` restricted to the base columns would give, without
-    building them all. Returns the segment's ``SegmentInfo``."""
+    building them all. ``keep`` (n_kept, nv) booleans: joint j's equation of kept sample k
+    is folded only where ``keep[k, j]`` (``friction.speed_mask``; the samples still count
+    in ``n_samples``, as the zero rows of ``friction.masked_system`` do). Returns the
+    segment's ``SegmentInfo``. ``clock``: progress over several segments (instead of
+    ``progress``)."""
     info = plan_segment(data, cutoff, decimate, order, trim, estimate_derivatives)
     pin_data = pin_data or model.createData()
     channels = _Channels(base, _pattern_of(accumulator, base.n_base), model.nv, columns)
-    clock = _clock or _Clock(progress, info.n_rows)
+    clock = clock or ProgressClock(progress, info.n_rows)
+    if keep is not None:
+        keep = np.asarray(keep, dtype=bool)
+        if keep.shape != (info.n_samples, model.nv):
+            raise ValueError(f"{data.source}: equation mask has shape {keep.shape}, expected "
+                             f"({info.n_samples}, {model.nv})")
     if info.filtered:
         _reduce_filtered(model, pin_data, data, info, columns, channels, accumulator, clock,
-                         block)
+                         block, keep)
     else:
         _reduce_measured(model, pin_data, data, info, columns, channels, accumulator, clock,
-                         block)
+                         block, keep)
     clock(info.n_rows)
     return info
 
@@ -380,8 +468,9 @@ def _pattern_of(accumulator: QRAccumulator, n_base: int) -> np.ndarray:
 
 
 def _fold_rows(accumulator: QRAccumulator, channels: _Channels, w: np.ndarray,
-               tau: np.ndarray) -> None:
-    """Add kept samples: ``w`` (n, channels), ``tau`` (n, nv)."""
+               tau: np.ndarray, keep: np.ndarray | None = None) -> None:
+    """Add kept samples: ``w`` (n, channels), ``tau`` (n, nv); ``keep`` (n, nv): which
+    joints' equations (default all)."""
     if not w.shape[0]:
         return
     if not (np.all(np.isfinite(w)) and np.all(np.isfinite(tau))):
@@ -390,11 +479,15 @@ def _fold_rows(accumulator: QRAccumulator, channels: _Channels, w: np.ndarray,
         rows = np.empty((w.shape[0], sl.stop - sl.start + 1))
         rows[:, :-1] = w[:, sl]
         rows[:, -1] = tau[:, j]
-        accumulator.add_joint_rows(j, rows)
+        if keep is not None and not keep[:, j].all():
+            rows = rows[keep[:, j]]
+        if rows.shape[0]:
+            accumulator.add_joint_rows(j, rows)
     accumulator.count(w.shape[0])
 
 
-def _reduce_measured(model, pin_data, data, info, columns, channels, accumulator, clock, block):
+def _reduce_measured(model, pin_data, data, info, columns, channels, accumulator, clock, block,
+                     keep=None):
     idx = info.indices
     chunk = min(CHUNK, block or CHUNK)
     for start in range(0, len(idx), chunk):
@@ -402,18 +495,20 @@ def _reduce_measured(model, pin_data, data, info, columns, channels, accumulator
         block = np.empty((len(k), channels.n))
         channels.build(model, pin_data, data.q[k], data.dq[k], data.ddq[k], block, data.source,
                        check=start == 0)
-        _fold_rows(accumulator, channels, block, data.tau[k])
+        _fold_rows(accumulator, channels, block, data.tau[k],
+                   None if keep is None else keep[start:start + len(k)])
         clock(int(k[-1]) + 1)
 
 
-def _reduce_filtered(model, pin_data, data, info, columns, channels, accumulator, clock, block):
+def _reduce_filtered(model, pin_data, data, info, columns, channels, accumulator, clock, block,
+                     keep=None):
     nv = model.nv
     n = info.n_rows
     chunk = min(CHUNK, block or CHUNK)
-    states = _FilteredStates(data.t, info, nv, block)
+    states = _FilteredStates(data.t, info, nv, block, velocities=_measured_velocities(data))
     w_filter = BlockFiltFilt(n, channels.n + nv, info.rate, info.cutoff, info.order, block)
     for start in range(0, n, chunk):
-        first, q_f, dq, ddq = states.push(data.q[start:start + chunk])
+        first, q_f, dq, ddq = states.push(_raw_states(data, slice(start, start + chunk)))
         for sub in range(0, q_f.shape[0], chunk):
             sl = slice(sub, sub + chunk)
             rows = slice(first + sub, first + sub + q_f[sl].shape[0])
@@ -422,21 +517,20 @@ def _reduce_filtered(model, pin_data, data, info, columns, channels, accumulator
                            check=rows.start == 0)
             block[:, channels.n:] = data.tau[rows]
             done, filtered = w_filter.push(block)
-            _fold_kept(accumulator, channels, info, done, filtered)
+            _fold_kept(accumulator, channels, info, done, filtered, keep)
         clock(min(start + chunk, n))
 
 
-def _fold_kept(accumulator, channels, info, first, filtered):
+def _fold_kept(accumulator, channels, info, first, filtered, keep=None):
     """Fold the kept (trimmed, decimated) samples among rows ``first ..`` of filtered W."""
     if not filtered.shape[0]:
         return
-    lo = max(first, info.start)
-    lo += (-(lo - info.start)) % info.decimate
-    hi = min(first + filtered.shape[0], info.stop)
+    lo, hi, k = _kept_range(info, first, filtered.shape[0])
     if hi <= lo:
         return
     kept = filtered[lo - first: hi - first: info.decimate]
-    _fold_rows(accumulator, channels, kept[:, : channels.n], kept[:, channels.n:])
+    _fold_rows(accumulator, channels, kept[:, : channels.n], kept[:, channels.n:],
+               None if keep is None else keep[k: k + kept.shape[0]])
 
 
 def reduce_segments(
@@ -445,20 +539,23 @@ def reduce_segments(
     base: BaseParameters,
     columns: ColumnSet,
     progress: Callable[[Progress], None] | None = None,
+    keeps: Sequence[np.ndarray | None] | None = None,
     **options: Any,
 ) -> tuple[ReducedSystem, list[SegmentInfo]]:
     """All segments (of one or several files) folded into one reduced system;
     ``options``: those of ``reduce_segment`` (cutoff, decimate, order, trim,
-    estimate_derivatives). Progress counts the samples of all segments."""
+    estimate_derivatives); ``keeps``: each segment's equation mask (``reduce_segment``'s
+    ``keep``) or None. Progress counts the samples of all segments."""
     accumulator = new_accumulator(model, base, columns)
     pin_data = model.createData()
     total = sum(s.n_samples for s in segments)
     infos = []
     offset = 0
-    for segment in segments:
-        clock = _Clock(progress, segment.n_samples, offset, total)
+    for index, segment in enumerate(segments):
+        clock = ProgressClock(progress, segment.n_samples, offset, total)
+        keep = None if keeps is None else keeps[index]
         infos.append(reduce_segment(model, segment, base, columns, accumulator,
-                                    pin_data=pin_data, _clock=clock, **options))
+                                    pin_data=pin_data, keep=keep, clock=clock, **options))
         offset += segment.n_samples
     return accumulator.system(), infos
 
@@ -534,10 +631,12 @@ def predict_segment(
     keep_series: bool = True,
     progress: Callable[[Progress], None] | None = None,
     pin_data: pin.Data | None = None,
+    clock: ProgressClock | None = None,
 ) -> Prediction:
     """``W(q, dq, ddq) @ theta`` at the samples ``prepare(data, decimate=1)`` keeps, compared
     with the file's torques as it goes. ``keep_series``: also return the predicted (and
-    low-passed) torques, 48 bytes per sample each for 6 joints; otherwise only metrics."""
+    low-passed) torques, 48 bytes per sample each for 6 joints; otherwise only metrics.
+    ``clock``: progress over several segments (instead of ``progress``)."""
     info = plan_segment(data, cutoff, 1, order, trim, estimate_derivatives)
     pin_data = pin_data or model.createData()
     theta = np.asarray(theta, dtype=float)
@@ -547,7 +646,7 @@ def predict_segment(
     n_kept = info.n_samples
     predicted = np.empty((n_kept, nv)) if keep_series else None
     tau_f_all = np.empty((n_kept, nv)) if keep_series and info.filtered else None
-    clock = _Clock(progress, info.n_rows)
+    clock = clock or ProgressClock(progress, info.n_rows)
 
     def consume(first: int, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray,
                 tau_f: np.ndarray | None) -> None:
@@ -570,13 +669,13 @@ def predict_segment(
             consume(start, data.q[sl], data.dq[sl], data.ddq[sl], None)
             clock(min(start + CHUNK, info.n_rows))
     else:
-        states = _FilteredStates(data.t, info, nv)
+        states = _FilteredStates(data.t, info, nv, velocities=_measured_velocities(data))
         tau_filter = BlockFiltFilt(info.n_rows, nv, info.rate, info.cutoff, info.order)
         pending = np.zeros((0, nv))  # filtered torques not yet matched with states
         pending_start = 0
         for start in range(0, info.n_rows, CHUNK):
             sl = slice(start, start + CHUNK)
-            first, q_f, dq, ddq = states.push(data.q[sl])
+            first, q_f, dq, ddq = states.push(_raw_states(data, sl))
             _, tau_f = tau_filter.push(data.tau[sl])
             pending = np.concatenate([pending, tau_f])
             # the torque filter is never behind the state filter (same delays), so

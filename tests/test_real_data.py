@@ -607,16 +607,15 @@ def test_cli_point_to_point_and_sample(tmp_path):
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1
 
 
-def test_a_log_too_long_for_memory_is_resampled_lower(hubo, real_logs, monkeypatch, tmp_path):
+def test_a_long_log_keeps_its_rate(hubo, real_logs, tmp_path):
+    """The stream reduces W as it goes: no memory budget lowers the rate any more."""
     from hubo_arm.stages import identify
 
     folder, _, _ = real_logs
-    monkeypatch.setattr(identify, "REGRESSOR_BUDGET", 250_000)  # half the log's matrix
-    messages = []
+    assert not hasattr(identify, "REGRESSOR_BUDGET")
+    assert not hasattr(identify, "MAX_REGRESSOR_ENTRIES")
     identify.run_identify(hubo, folder / "b.csv", tmp_path / "p.json", cutoff=2.0,
-                          drive_gains=str(folder / "gains.json"), progress=messages.append)
+                          drive_gains=str(folder / "gains.json"))
     params = json.loads((tmp_path / "p.json").read_text())
-    lowered = params["import"]["rate_lowered_for_memory_hz"]
-    assert 20 * params["cutoff"] <= lowered < 83
-    assert params["import"]["files"][0]["rate_hz"] == lowered
-    assert any("resampling at" in m for m in messages)
+    assert "rate_lowered_for_memory_hz" not in params["import"]
+    assert abs(params["import"]["files"][0]["rate_hz"] - 1 / 0.012) < 0.5  # the log's own

@@ -6,8 +6,11 @@ gains: ``identification.log_import``), estimates missing velocities and
 accelerations per segment, builds the observation matrix over the standard
 parameters plus the friction model's columns (default ``viscous-coulomb-offset``
 with a smooth sign; ``identification.friction``) and rotor inertia when asked,
-drops the equations of slow samples (``min_speed``), stacks the segments, computes
-the base parameters, estimates them, and writes ``params.json`` (see the contracts:
+drops the equations of slow samples (``min_speed``), computes the base parameters,
+streams every segment into a reduced system (``identification.streaming``: the
+observation matrix is built, filtered and decimated in blocks and folded into per-joint
+QR factors, so memory does not grow with the log beyond its raw signals), estimates
+them from it, and writes ``params.json`` (see the contracts:
 ``robot``, ``joint_names``, ``method``, ``friction``, ``armature``,
 ``column_names``, ``base_indices``, ``base_parameters``, ``standard_estimate``,
 ``classification``, ``condition_number``, ``residual_rms``, ``n_samples``).
@@ -35,14 +38,7 @@ from hubo_arm.truth_file import true_vector
 from identification.atomic import OutputSet
 from identification.base_parameters import BaseParameters, compute_base_parameters
 from identification.data import DEFAULT_CUTOFF
-from identification.estimators import (
-    DEFAULT_MAX_CONDITION,
-    METHODS,
-    Estimate,
-    check_conditioning,
-    estimate,
-    ols,
-)
+from identification.estimators import DEFAULT_MAX_CONDITION, METHODS, Estimate
 from identification.friction import (
     COULOMB_SPEED_NOISE_FACTOR,
     MIN_SPEED_FLOOR,
@@ -65,19 +61,27 @@ from identification.log_import import (
     parse_drive_gains,
 )
 from identification.provenance import check_outputs, inputs_record
+from identification.reduced_estimators import check_conditioning, estimate, ols
+from identification.reduction import ReducedSystem
 from identification.regressor import ColumnSet
 from identification.segments import (
-    PreparedSegments,
-    motion_span,
-    prepare_segments,
+    PlannedSegments,
+    motion_span_of,
+    plan_segments,
+    segment_mask,
     segments_velocity_noise,
-    stacked_system,
+)
+from identification.streaming import (
+    ProgressClock,
+    derivative_sources,
+    kept_velocities,
+    new_accumulator,
+    reduce_segment,
+    stderr_progress,
 )
 
 ALL_METHODS = (*METHODS, "physical")
 POORLY_IDENTIFIED_PERCENT = 20.0  # base parameters with a larger relative std are listed
-# Largest observation matrix built (rows x columns): 3e8 doubles are 2.4 GB.
-MAX_REGRESSOR_ENTRIES = 300_000_000
 
 
 def _finite_or_none(value: float) -> float | None:
@@ -92,17 +96,17 @@ def prior_vector(robot: Robot, columns: ColumnSet) -> np.ndarray:
 
 
 def _physical(
-    w: np.ndarray, tau: np.ndarray, base: BaseParameters, robot: Robot, columns: ColumnSet,
+    system: ReducedSystem, base: BaseParameters, robot: Robot, columns: ColumnSet,
     options: dict[str, Any],
 ) -> tuple[Estimate, np.ndarray, list[dict[str, Any]], dict[str, Any]]:
     from identification.physical import physical_estimate
 
-    w_base = base.base_regressor(w)
-    first = ols(w_base, tau, robot.nv)
-    result = physical_estimate(w, tau, base, prior_vector(robot, columns), robot.nv, **options)
+    first = ols(system)
+    result = physical_estimate(None, None, base, prior_vector(robot, columns), robot.nv,
+                               factor=system.physical_factor(base.projection),
+                               n_rows=system.rows, **options)
     theta = np.asarray(result.theta, dtype=float)
     values = np.asarray(result.base_values, dtype=float)
-    residual = tau - w @ theta
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         rel = np.where(values != 0.0, 100.0 * first.base_std / np.abs(values), np.inf)
     est = Estimate(
@@ -110,7 +114,7 @@ def _physical(
         base_values=values,
         base_std=first.base_std,
         relative_std_percent=rel,
-        residual_rms=np.sqrt(np.mean(residual.reshape(-1, robot.nv) ** 2, axis=0)),
+        residual_rms=system.residual_rms(base.project(theta)),
         condition_number=first.condition_number,
         covariance=first.covariance,
         extras={"success": bool(result.success), "cost": float(result.cost),
@@ -135,57 +139,98 @@ def _base_entries(
     } for i, name in enumerate(base.names)]
 
 
-def _regression_data(
+@dataclass
+class StreamedData:
+    """The streamed regression data: the reduced system of all files, that of each file
+    (None when none of its segments was kept), and per kept segment the times (s) of its
+    first and last kept sample and its motion span (``motion_span_of``)."""
+
+    system: ReducedSystem
+    files: list[ReducedSystem | None]
+    bounds: list[tuple[float, float]]
+    spans: list[tuple[float, float] | None]
+    sources: dict[str, str]
+
+
+def _stream_data(
     robot: Robot, logs: LogImport, base: BaseParameters, columns: ColumnSet,
-    prepared: PreparedSegments, min_speed: float, max_cond: float, where: str,
-    say: Callable[[str], None],
-) -> tuple[np.ndarray, np.ndarray, list[slice]]:
-    """The stacked regression system ``(W, tau, rows)`` of the prepared segments, refused
-    when too large or when its base regressor is rank deficient or ill-conditioned."""
-    n_samples = prepared.n_samples
+    plans: PlannedSegments, cutoff: float | None, decimate: int | None, min_speed: float,
+    max_cond: float, where: str, say: Callable[[str], None], verbose: bool,
+) -> StreamedData:
+    """Every kept segment folded into per-file reduced systems (the equations of slow
+    samples left out per joint, as ``segments.stacked_system`` zeroes them), refused when
+    the base regressor is rank deficient or ill-conditioned."""
+    n_samples = plans.n_samples
     say(f"identify: {n_samples} samples from {len(logs.files)} file(s), "
-        f"{len(prepared.prepared)} segment(s)")
+        f"{len(plans.prepared)} segment(s)")
     if n_samples * robot.nv < base.n_base:
         raise HuboArmError(f"{where}: {n_samples} samples left after filtering and decimation, "
                            f"too few for {base.n_base} base parameters")
-    rows = sum(p.full_q.shape[0] if p.filtered else p.n_samples for p in prepared.prepared)
-    n_columns = len(base.column_names)
-    if rows * robot.nv * n_columns > MAX_REGRESSOR_ENTRIES:
-        raise HuboArmError(
-            f"{where}: {rows} samples x {robot.nv} joints x {n_columns} columns make an "
-            f"observation matrix larger than {MAX_REGRESSOR_ENTRIES:.0e} values; use shorter "
-            "data (a time window file@T0:T1) or a lower rate"
-        )
-    w, tau, row_slices = stacked_system(robot.model, robot.data, prepared, columns, min_speed)
+    accumulators = [new_accumulator(robot.model, base, columns) for _ in logs.files]
+    used = [False] * len(logs.files)
+    # progress lines (samples, rate, time left) go where the stage's messages go
+    callback = stderr_progress("identify", write=say) if verbose else None
+    total = sum(logs.segments[i].n_samples for i in plans.indices)
+    offset = 0
+    bounds, spans = [], []
     try:
-        check_conditioning(base.base_regressor(w), max_cond)
+        for info, index in zip(plans.prepared, plans.indices, strict=True):
+            segment = logs.segments[index]
+            t = segment.t[info.indices]
+            dq = kept_velocities(segment, info)
+            keep = segment_mask(t, dq, info.filtered, info.cutoff, min_speed)
+            bounds.append((float(t[0]), float(t[-1])))
+            spans.append(motion_span_of(t, dq, IDLE_SPEED))
+            del t, dq
+            file_index = logs.segment_files[index]
+            clock = ProgressClock(callback, segment.n_samples, offset, total)
+            reduce_segment(robot.model, segment, base, columns, accumulators[file_index],
+                           cutoff=cutoff, decimate=decimate, keep=keep, pin_data=robot.data,
+                           clock=clock)
+            used[file_index] = True
+            offset += segment.n_samples
+    except ValueError as exc:
+        raise HuboArmError(str(exc)) from exc
+    files = [a.system() if u else None for a, u in zip(accumulators, used, strict=True)]
+    kept = [f for f in files if f is not None]
+    system = kept[0]
+    for other in kept[1:]:
+        system = system.combine(other)
+    try:
+        check_conditioning(system, max_cond)
     except ValueError as exc:
         hint = "" if "rank deficient" in str(exc) else ", or accept it with a larger max_cond"
         slow = "" if min_speed <= 0 else f" (or a lower min_speed than {min_speed:.3g} rad/s)"
         raise HuboArmError(f"{where}: {exc}; use a richer excitation trajectory{slow}{hint}") \
             from exc
-    return w, tau, row_slices
+    first = logs.segments[plans.indices[0]]
+    return StreamedData(system, files, bounds, spans, derivative_sources(first, plans.prepared[0]))
 
 
-def _file_residuals(logs: LogImport, prepared: PreparedSegments, residual: np.ndarray,
-                    kept: np.ndarray, row_slices: list[slice], n_joints: int
-                    ) -> list[dict[str, Any]]:
-    """Per file: samples used, equations kept per joint and the residual RMS per joint."""
+def _joint_rms(system: ReducedSystem, values: np.ndarray) -> list[float | None]:
+    """Per joint: RMS of the residual over the equations kept (N m), None if none."""
+    energy = system.joint_residual_energy(values)
+    count = system.joint_equations()
+    return [float(np.sqrt(energy[j] / count[j])) if count[j] else None
+            for j in range(system.n_joints)]
+
+
+def _file_residuals(logs: LogImport, plans: PlannedSegments, data: StreamedData,
+                    values: np.ndarray, n_joints: int) -> list[dict[str, Any]]:
+    """Per file: samples used, equations kept per joint and the residual RMS per joint
+    (``values``: the base parameters whose residual is taken)."""
     out = []
     for index, summary in enumerate(logs.files):
-        mine = [k for k, seg in enumerate(prepared.indices) if logs.segment_files[seg] == index]
-        samples = int(sum(prepared.prepared[k].n_samples for k in mine))
-        if mine:
-            r = np.concatenate([residual[row_slices[k]] for k in mine]).reshape(-1, n_joints)
-            m = np.concatenate([kept[row_slices[k]] for k in mine]).reshape(-1, n_joints)
-            count = m.sum(axis=0)
-            rms = [float(np.sqrt(np.sum(r[m[:, j], j] ** 2) / count[j])) if count[j] else None
-                   for j in range(n_joints)]
+        mine = [k for k, seg in enumerate(plans.indices) if logs.segment_files[seg] == index]
+        samples = int(sum(plans.prepared[k].n_samples for k in mine))
+        system = data.files[index]
+        if system is not None:
+            count, rms = system.joint_equations(), _joint_rms(system, values)
         else:
             count, rms = np.zeros(n_joints, int), [None] * n_joints
         out.append({"file": summary["file"], "window": summary["window"], "rows": samples,
                     "equations_kept": [int(c) for c in count], "residual_rms": rms,
-                    **idle_parts(prepared, mine)})
+                    **idle_parts(data, mine)})
     return out
 
 
@@ -193,14 +238,14 @@ IDLE_SPEED = 0.01  # rad/s: below this on every joint the robot is taken to rest
 IDLE_HINT = 1.0  # s: idle parts longer than this are pointed out
 
 
-def idle_parts(prepared: PreparedSegments, mine: list[int]) -> dict[str, Any]:
+def idle_parts(data: StreamedData, mine: list[int]) -> dict[str, Any]:
     """Rest at the start and end of a file's kept samples (s), and the motion's span."""
-    spans = [motion_span(prepared.prepared[k], IDLE_SPEED) for k in mine]
+    spans = [data.spans[k] for k in mine]
     spans = [s for s in spans if s is not None]
     if not mine:
         return {}
-    t_first = prepared.prepared[mine[0]].t[0]
-    t_last = prepared.prepared[mine[-1]].t[-1]
+    t_first = data.bounds[mine[0]][0]
+    t_last = data.bounds[mine[-1]][1]
     if not spans:
         return {"motion": None, "idle_start_s": float(t_last - t_first), "idle_end_s": 0.0}
     start, end = spans[0][0], spans[-1][1]
@@ -295,52 +340,25 @@ def data_specs(data_path: Any) -> list[DataSpec]:
         raise HuboArmError(str(exc)) from exc
 
 
-# Observation matrix built at once (entries): 3e7 doubles are 240 MB, about three times that
-# at the peak of the column filtering. A log whose full-rate matrix is larger (a long 1 kHz
-# log) is resampled at a lower rate, never below 20 x the cut-off (the filter keeps nothing
-# above the cut-off; the kept samples are 10 per cut-off period anyway).
-REGRESSOR_BUDGET = 30_000_000
-
-
-def memory_rate(logs: LogImport, n_joints: int, n_columns: int, cutoff: float | None
-                ) -> float | None:
-    """A lower resampling rate (Hz) that fits ``REGRESSOR_BUDGET``, or None if it fits."""
-    rows = sum(segment.n_samples for segment in logs.segments)
-    entries = rows * n_joints * n_columns
-    rate = min(f["rate_hz"] for f in logs.files)
-    if entries <= REGRESSOR_BUDGET or cutoff is None:
-        return None
-    lower = max(rate * REGRESSOR_BUDGET / entries, 20.0 * cutoff)
-    return float(math.floor(lower)) if lower < 0.9 * rate else None
-
-
 def import_data(robot: Robot, specs: list[DataSpec], s: Any, cutoff: float | None,
-                decimate: int | None, n_columns: int = 0,
-                say: Callable[[str], None] | None = None,
-                ) -> tuple[LogImport, PreparedSegments, np.ndarray]:
-    """Read, resample and prepare every log: the import, the prepared segments and the
-    per-joint velocity noise (rad/s). Without a given rate, logs too long for the
-    observation matrix's memory budget are resampled lower (``memory_rate``)."""
+                decimate: int | None, say: Callable[[str], None] | None = None,
+                ) -> tuple[LogImport, PlannedSegments, np.ndarray]:
+    """Read, resample and plan every log: the import, the planned segments
+    (``segments.plan_segments``; nothing filtered yet) and the per-joint velocity noise
+    (rad/s)."""
     try:
         gains = parse_drive_gains(s.drive_gains, robot.joint_names)
         options = dict(drive_gains=gains, torque_source=s.torque_source,
                        gap_factor=s.gap_factor, stamps=getattr(s, "stamps", "auto"))
         logs = import_logs(specs, robot.joint_names, rate=s.rate, **options)
-        lower = memory_rate(logs, robot.nv, n_columns, cutoff) if s.rate is None else None
-        if lower is not None:
-            if say is not None:
-                say(f"resampling at {lower:g} Hz: at the logs' rate the observation matrix "
-                    f"would exceed {REGRESSOR_BUDGET:.0e} values (choose with the rate option)")
-            logs = import_logs(specs, robot.joint_names, rate=lower, **options)
-            logs.summary["rate_lowered_for_memory_hz"] = lower
-        prepared = prepare_segments(logs.segments, cutoff=cutoff, decimate=decimate)
+        plans = plan_segments(logs.segments, cutoff=cutoff, decimate=decimate)
     except ValueError as exc:
         raise HuboArmError(str(exc)) from exc
     for segment in logs.segments:  # wrong units (degrees, N mm) show as data beyond limits
         if segment.locate is None:  # resampled: the file's lines are gone, its times are not
             segment.locate = lambda row, t=segment.t: f"t = {t[row]:.6g} s"
         warn_data_limits(robot, segment)
-    return logs, prepared, segments_velocity_noise(logs.segments, prepared)
+    return logs, plans, segments_velocity_noise(logs.segments, plans)
 
 
 def run_identify(
@@ -383,10 +401,7 @@ def run_identify(
         raise HuboArmError(str(exc)) from exc
     robot = resolve_robot(robot)
     started = time.perf_counter()
-    n_columns = len(ColumnSet(armature=bool(armature), friction_model=friction_model)
-                    .names(robot.nv))
-    logs, prepared, velocity_noise = import_data(robot, specs, s, cutoff, decimate, n_columns,
-                                                 say)
+    logs, plans, velocity_noise = import_data(robot, specs, s, cutoff, decimate, say)
     where = specs[0].text if len(specs) == 1 else f"{len(specs)} data files"
     coulomb_speed = (default_coulomb_speed(velocity_noise) if s.coulomb_speed is None
                      else float(s.coulomb_speed))
@@ -402,20 +417,20 @@ def run_identify(
     say(f"identify: {len(names)} parameters, {base.n_base} base parameters, friction "
         f"{friction_model}" + (f" (Coulomb speed {columns.coulomb_speed:.3g} rad/s)"
                                if columns.coulomb else ""))
-    w, tau, row_slices = _regression_data(robot, logs, base, columns, prepared, min_speed,
-                                          max_cond, where, say)
-    kept = np.any(w != 0.0, axis=1)
+    streamed = _stream_data(robot, logs, base, columns, plans, cutoff, decimate, min_speed,
+                            max_cond, where, say, verbose=progress is not None)
+    system = streamed.system
     links: list[dict[str, Any]] | None = None
     try:
         if method == "physical":
-            est, theta, links, _ = _physical(w, tau, base, robot, columns, method_options)
+            est, theta, links, _ = _physical(system, base, robot, columns, method_options)
         else:
-            est = estimate(method, base.base_regressor(w), tau, robot.nv, **method_options)
+            est = estimate(method, system, **method_options)
             theta = base.standard_from_base(est.base_values)
     except ValueError as exc:
         raise HuboArmError(f"{where}: {exc}") from exc
-    inflation = prepared.prepared[0].variance_inflation
-    n_kept, n_rows = int(kept.sum()), int(kept.shape[0])
+    inflation = plans.prepared[0].variance_inflation
+    n_kept, n_rows = int(system.joint_equations().sum()), int(system.rows)
     if n_kept < n_rows and n_kept > base.n_base:  # zeroed rows counted as equations
         inflation *= (n_rows - base.n_base) / (n_kept - base.n_base)
     if inflation > 1.0:
@@ -425,12 +440,9 @@ def run_identify(
              f"{est.extras['rtol']:.3g}): {est.extras['dropped']} directions of the base "
              "parameters are not identified (the minimum-norm estimate has no component along "
              f"them); truncated condition number {est.extras['truncated_condition_number']:.4g}")
-    residual = tau - w @ theta
-    files = _file_residuals(logs, prepared, residual, kept, row_slices, robot.nv)
-    kept_joint = kept.reshape(-1, robot.nv)
-    residual_rms = [float(np.sqrt(np.mean(residual.reshape(-1, robot.nv)[kept_joint[:, j], j]
-                                           ** 2))) if kept_joint[:, j].any() else None
-                    for j in range(robot.nv)]
+    values = base.project(theta)  # W theta = W_base values
+    files = _file_residuals(logs, plans, streamed, values, robot.nv)
+    residual_rms = _joint_rms(system, values)
     elapsed = time.perf_counter() - started
     for f in files:
         if f.get("idle_start_s", 0) > IDLE_HINT or f.get("idle_end_s", 0) > IDLE_HINT:
@@ -448,7 +460,7 @@ def run_identify(
     poorly = [e["name"] for e in entries if e["relative_std_percent"] is None
               or e["relative_std_percent"] > POORLY_IDENTIFIED_PERCENT]
     options = to_jsonable(est.extras)
-    first = prepared.prepared[0]
+    first = plans.prepared[0]
     params: dict[str, Any] = {
         "robot": robot_source(robot),
         "joint_names": robot.joint_names,
@@ -464,7 +476,7 @@ def run_identify(
                              f"{MIN_SPEED_FLOOR:g} rad/s" if has_coulomb else
                              "none without a Coulomb term"),
         "velocity_noise": [float(v) for v in velocity_noise],
-        "equations_kept_fraction": float(kept.mean()),
+        "equations_kept_fraction": float(n_kept / n_rows),
         "armature": bool(armature),
         "column_names": names,
         "base_indices": [int(i) for i in base.base_indices],
@@ -475,14 +487,14 @@ def run_identify(
         "condition_number": _finite_or_none(est.condition_number),
         "max_condition_number": _finite_or_none(max_cond),
         "residual_rms": residual_rms,
-        "n_samples": int(prepared.n_samples),
+        "n_samples": int(plans.n_samples),
         "data": specs[0].text if len(specs) == 1 else [spec.text for spec in specs],
         "files": files,
         "derivatives": first.derivatives,
-        "derivative_sources": first.sources,
+        "derivative_sources": streamed.sources,
         "cutoff": first.cutoff,
         "decimate": int(first.decimate),
-        "import": {**logs.summary, "files": logs.files, "segments_dropped": prepared.dropped},
+        "import": {**logs.summary, "files": logs.files, "segments_dropped": plans.dropped},
         "estimator": options,
         "seed": int(seed),
         "inputs": inputs_record([spec.path for spec in specs]),
@@ -502,7 +514,7 @@ def run_identify(
         "coulomb_speed": float(columns.coulomb_speed),
         "min_speed": float(min_speed),
         "n_base": base.n_base,
-        "n_samples": int(prepared.n_samples),
+        "n_samples": int(plans.n_samples),
         "files": [{"file": f["file"], "rows": f["rows"]} for f in files],
         "condition_number": params["condition_number"],
         "residual_rms": params["residual_rms"],

@@ -4,9 +4,10 @@ The predicted torque is ``W(q, dq, ddq) @ standard_estimate`` over the columns o
 ``params.json`` (its friction model and Coulomb speed included); it is compared with
 the measured torque of one or more logs, read like ``identify`` reads them (windows,
 resampling, gaps, currents), at the samples kept after derivative estimation (raw,
-resampled values). Writes ``report.json`` (per-joint metrics of
-``identification.validation`` over all samples, over the samples where each joint
-moves, and per file) and two PNG figures:
+resampled values). The torques are predicted in blocks (``streaming.predict_segment``):
+no observation matrix is held, only the torque and velocity series. Writes
+``report.json`` (per-joint metrics of ``identification.validation`` over all samples,
+over the samples where each joint moves, and per file) and two PNG figures:
 ``torque.png`` (measured and estimated) and ``torque_error.png``. The parameters file
 is read by ``hubo_arm.params_file.read_params`` (robot reloaded with its joints); the
 output paths are checked and the figures rendered before anything is written, so a
@@ -34,7 +35,13 @@ from identification.data import DEFAULT_CUTOFF
 from identification.json_file import to_jsonable
 from identification.log_import import DEFAULT_GAP_FACTOR
 from identification.provenance import check_outputs, inputs_record
-from identification.regressor import observation_matrix
+from identification.streaming import (
+    ProgressClock,
+    derivative_sources,
+    kept_velocities,
+    predict_segment,
+    stderr_progress,
+)
 from identification.validation import torque_metrics
 
 DEFAULT_MOVING_SPEED = 0.05  # rad/s: a joint "moves" above this speed (about 3 deg/s)
@@ -129,20 +136,35 @@ def run_validate(
     cutoff = params.raw.get("cutoff") or DEFAULT_CUTOFF
     if isinstance(cutoff, bool) or not isinstance(cutoff, (int, float)):
         raise HuboArmError(f"{params_path}: 'cutoff' must be a number of Hz, got {cutoff!r}")
-    logs, prepared, _ = import_data(robot, specs, s, cutoff, 1, len(columns.names(robot.nv)),
-                                    say)
-    say(f"validate: predicting the torques of {sum(p.n_samples for p in prepared.prepared)} "
+    logs, prepared, _ = import_data(robot, specs, s, cutoff, 1, say)
+    say(f"validate: predicting the torques of {prepared.n_samples} "
         f"samples in {len(prepared.prepared)} segment(s)")
-    parts = []
-    for p in prepared.prepared:
-        w = observation_matrix(robot.model, robot.data, p.q, p.dq, p.ddq, columns)
-        parts.append((w @ theta).reshape(p.n_samples, robot.nv))
+    callback = stderr_progress("validate", write=say) if progress is not None else None
+    total = sum(logs.segments[i].n_samples for i in prepared.indices)
+    offset = 0
+    parts, measured_parts, tau_parts, dq_parts, t_parts = [], [], [], [], []
+    try:
+        for info, index in zip(prepared.prepared, prepared.indices, strict=True):
+            segment = logs.segments[index]
+            clock = ProgressClock(callback, segment.n_samples, offset, total)
+            prediction = predict_segment(robot.model, segment, theta, columns, cutoff=cutoff,
+                                         pin_data=robot.data, clock=clock)
+            offset += segment.n_samples
+            parts.append(prediction.predicted)
+            measured_parts.append(segment.tau[info.indices])
+            tau_parts.append(prediction.tau_filtered)
+            dq_parts.append(kept_velocities(segment, info))
+            t_parts.append(prediction.t)
+    except ValueError as exc:
+        raise HuboArmError(str(exc)) from exc
     predicted = np.concatenate(parts)
-    measured = prepared.stacked("tau_measured")
-    dq = prepared.stacked("dq")
+    measured = np.concatenate(measured_parts)
+    dq = np.concatenate(dq_parts)
+    del dq_parts
     moving = np.abs(dq) > s.moving_speed
     metrics = torque_metrics(predicted, measured, robot.joint_names)
     first = prepared.prepared[0]
+    first_sources = derivative_sources(logs.segments[prepared.indices[0]], first)
     files = []
     start = 0
     for index, summary in enumerate(logs.files):
@@ -165,7 +187,7 @@ def run_validate(
         "coulomb_speed": columns.coulomb_speed,
         "n_samples": int(predicted.shape[0]),
         "derivatives": first.derivatives,
-        "derivative_sources": first.sources,
+        "derivative_sources": first_sources,
         "cutoff": first.cutoff,
         "joints": metrics["joints"],
         "overall": metrics["overall"],
@@ -176,13 +198,13 @@ def run_validate(
         "inputs": inputs_record(inputs),
     }
     if first.derivatives == "estimated":
-        filtered = torque_metrics(predicted, prepared.stacked("tau"), robot.joint_names)
+        filtered = torque_metrics(predicted, np.concatenate(tau_parts), robot.joint_names)
         report["against_filtered_torque"] = filtered
     t_plot = []
     offset = 0.0
-    for p in prepared.prepared:  # several segments one after the other on the time axis
-        t_plot.append(p.t - p.t[0] + offset)
-        offset = t_plot[-1][-1] + (p.t[1] - p.t[0] if p.n_samples > 1 else 0.0)
+    for t in t_parts:  # several segments one after the other on the time axis
+        t_plot.append(t - t[0] + offset)
+        offset = t_plot[-1][-1] + (t[1] - t[0] if t.shape[0] > 1 else 0.0)
     t_plot = np.concatenate(t_plot)
     pngs: list[tuple[Path, bytes]] = []
     if plot_dir is not None:
