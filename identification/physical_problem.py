@@ -11,9 +11,10 @@ the friction and armature values). Cost (dimensionless, chi-square units)::
   torque noise variance ``sigma^2 = E_ols / (rows - n_base)``, estimated from the residual
   ``E_ols`` of ordinary least squares on the same columns; ``excess`` is how much worse
   than OLS ``theta`` fits (1 = one noise variance). ``A`` is the R factor of a QR of
-  ``sqrt(w) [W | tau]`` divided by sigma (the same quadratic form in p + 1 rows), so an
-  iteration costs the same for any number of samples. On noise-free data ``E_ols`` is
-  floored at ``RESIDUAL_FLOOR`` times the torque energy.
+  ``sqrt(w) [W_base | tau]`` times the base projection, divided by sigma (the same
+  quadratic form in p + 1 rows; ``compress_base``), so an iteration costs the same for
+  any number of samples, and a streamed reduction gives the same factor. On noise-free
+  data ``E_ols`` is floored at ``RESIDUAL_FLOOR`` times the torque energy.
 - ``D(J || J0) = tr(J0^-1 J) - log det(J0^-1 J) - 4``: log-det divergence of a link's
   pseudo-inertia ``J`` (linear in the link's ten parameters) from the nominal one. It is
   convex in theta and infinite on the boundary of the consistent set, so it is also the
@@ -122,6 +123,26 @@ def compress(w: np.ndarray, tau: np.ndarray, sqrt_w: np.ndarray) -> np.ndarray:
     return np.linalg.qr(np.hstack([w, tau[:, None]]) * sqrt_w[:, None], mode="r")
 
 
+def compress_base(w: np.ndarray, tau: np.ndarray, sqrt_w: np.ndarray,
+                  base: BaseParameters) -> np.ndarray:
+    """``compress`` through the base columns: ``[R_b K | Q_b^T tau; 0 | rho]`` from a QR of
+    ``sqrt(w) [W_base | tau]``, with ``K = base.projection`` (``W = W_base K``).
+
+    The full W holds the dependent directions only as round-off (singular values near
+    1e-14 of the largest), which a least-squares solve on ``compress(w, ...)`` may fit,
+    lowering the OLS residual energy by a few percent; here they are exactly absent, so
+    the OLS energy is that of the base regression, and the factor is the one a streamed
+    reduction gives (``reduction.ReducedSystem.physical_factor``).
+    """
+    p = base.n_base
+    r = np.linalg.qr(np.hstack([base.base_regressor(w), tau[:, None]]) * sqrt_w[:, None],
+                     mode="r")
+    out = np.zeros((r.shape[0], w.shape[1] + 1))
+    out[:, :-1] = r[:, :p] @ base.projection
+    out[:, -1] = r[:, p]
+    return out
+
+
 def ols_solution(r: np.ndarray) -> tuple[np.ndarray, float]:
     """Minimum-norm least-squares solution of the compressed system and its residual energy."""
     theta = np.linalg.lstsq(r[:, :-1], r[:, -1], rcond=None)[0]
@@ -183,7 +204,7 @@ class PhysicalProblem:
             w, tau, theta_prior, sqrt_w = check_inputs(w, tau, base, theta_prior, n_joints,
                                                        weights)
             rows = int(np.count_nonzero(sqrt_w))
-            r = compress(w, tau, sqrt_w)
+            r = compress_base(w, tau, sqrt_w, base)
         else:
             r, rows, theta_prior = check_factor(factor, n_rows, base, theta_prior, n_joints,
                                                 (w, tau, weights))

@@ -1,0 +1,198 @@
+"""The streamed ``identify`` and ``validate`` stages against the dense path they replace.
+
+The oracle is the in-memory computation the stages did before: ``prepare_segments`` +
+``stacked_system`` (observation matrix filtered as a whole, slow equations zeroed) and
+the dense estimators of ``identification.estimators`` / ``physical_estimate`` on it.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from hubo_arm.stages.identify import prior_vector, run_identify
+from hubo_arm.stages.validate import run_validate
+from identification.base_parameters import compute_base_parameters
+from identification.data import write_data
+from identification.estimators import estimate, ols
+from identification.log_import import import_logs, parse_data_spec
+from identification.measurement import harmonic_drive_friction, simulate_measurement
+from identification.physical import physical_estimate
+from identification.reduction import reduce_dense
+from identification.regressor import ColumnSet, observation_matrix
+from identification.segments import prepare_segments, stacked_system
+from identification.validation import torque_metrics
+from tests.test_identify import fourier_trajectory
+
+CUTOFF = 4.0  # Hz
+COULOMB_SPEED = 0.02  # rad/s
+
+
+@pytest.fixture(scope="module")
+def logs(hubo, tmp_path_factory):
+    """Two short noisy logs (100 Hz, positions and torques only) with joint friction."""
+    folder = tmp_path_factory.mktemp("stream_stages")
+    friction = harmonic_drive_friction([145, 100, 100, 100, 100, 100], armature=False)
+    paths = []
+    for k, seed in enumerate((3, 4)):
+        data = simulate_measurement(hubo.model, fourier_trajectory(hubo, seed=seed),
+                                    hubo.joint_names, rate=100.0, torque_noise=0.05,
+                                    position_noise=1e-4, friction=friction,
+                                    rng=np.random.default_rng(seed))
+        paths.append(write_data(folder / f"run{k}.npz", data))
+    return paths
+
+
+def dense_reference(robot, paths, method, friction_model, min_speed, options):
+    """Base values, std, per-joint residual RMS over kept equations, and the full vector,
+    computed as the stage did with the whole observation matrix in memory."""
+    specs = [parse_data_spec(p) for p in paths]
+    imported = import_logs(specs, robot.joint_names)
+    prepared = prepare_segments(imported.segments, cutoff=CUTOFF)
+    columns = ColumnSet(friction_model=friction_model,
+                        coulomb_speed=COULOMB_SPEED if "coulomb" in friction_model else 0.0)
+    base = compute_base_parameters(robot.model, robot.q_lower, robot.q_upper, columns, seed=0)
+    w, tau, _ = stacked_system(robot.model, robot.data, prepared, columns, min_speed)
+    kept = np.any(w != 0.0, axis=1)
+    if method == "physical":
+        result = physical_estimate(w, tau, base, prior_vector(robot, columns), robot.nv,
+                                   **options)
+        theta = np.asarray(result.theta)
+        values = np.asarray(result.base_values)
+        est = ols(base.base_regressor(w), tau, robot.nv)
+    else:
+        est = estimate(method, base.base_regressor(w), tau, robot.nv, **options)
+        values = est.base_values
+        theta = base.standard_from_base(values)
+    inflation = prepared.prepared[0].variance_inflation
+    n_kept, n_rows = int(kept.sum()), kept.shape[0]
+    if n_kept < n_rows:
+        inflation *= (n_rows - base.n_base) / (n_kept - base.n_base)
+    std = est.base_std * np.sqrt(max(inflation, 1.0))
+    residual = (tau - w @ theta).reshape(-1, robot.nv)
+    mask = kept.reshape(-1, robot.nv)
+    rms = np.sqrt([np.mean(residual[mask[:, j], j] ** 2) for j in range(robot.nv)])
+    return values, std, rms, theta, mask.sum(axis=0), est
+
+
+def close(a, b, rtol=1e-10):
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    np.testing.assert_allclose(a, b, rtol=rtol, atol=rtol * np.abs(b).max())
+
+
+CASES = [  # method, friction model, min_speed (rad/s), files, options
+    ("ols", "viscous", 0.0, 1, {}),
+    ("ols", "viscous-coulomb-offset", 0.05, 2, {}),
+    ("wls", "viscous-coulomb-offset", 0.05, 2, {}),
+    ("ridge", "viscous-coulomb", 0.0, 1, {"epsilon": 1e-3}),
+    ("ridge", "viscous-coulomb-offset", 0.05, 1, {}),
+    ("svd", "viscous-coulomb", 0.05, 2, {"rtol": 1e-3}),
+    ("physical", "viscous-coulomb-offset", 0.05, 2, {}),
+    ("physical", "viscous", 0.0, 1, {"prior_weight": 10.0}),
+]
+
+
+@pytest.mark.parametrize("method,friction_model,min_speed,n_files,options", CASES)
+def test_streamed_identify_equals_the_dense_path(hubo, logs, tmp_path, method, friction_model,
+                                                 min_speed, n_files, options):
+    paths = logs[:n_files]
+    out = tmp_path / "params.json"
+    run_identify(hubo, paths if n_files > 1 else paths[0], out, method=method, cutoff=CUTOFF,
+                 friction_model=friction_model, coulomb_speed=COULOMB_SPEED,
+                 min_speed=min_speed, **options)
+    params = json.loads(out.read_text())
+    values, std, rms, theta, kept, est = dense_reference(hubo, paths, method, friction_model,
+                                                         min_speed, options)
+    entries = params["base_parameters"]
+    gcv = method == "ridge" and "epsilon" not in options
+    rtol = 1e-8 if gcv else 1e-10  # GCV's minimiser stops at its own tolerance (1e-5 on eps)
+    if gcv:
+        assert params["estimator"]["epsilon"] == pytest.approx(est.extras["epsilon"], rel=1e-5)
+    close([e["value"] for e in entries], values, rtol)
+    close([e["std"] for e in entries], std, max(rtol, 1e-10))
+    close(params["standard_estimate"], theta, rtol)
+    close(params["residual_rms"], rms, rtol)
+    assert sum(f["equations_kept"][j] for f in params["files"] for j in range(hubo.nv)) \
+        == int(kept.sum())
+    assert [sum(f["equations_kept"][j] for f in params["files"]) for j in range(hubo.nv)] \
+        == [int(k) for k in kept]
+    if min_speed > 0:
+        assert params["equations_kept_fraction"] < 1.0
+
+
+def test_physical_problem_from_the_factor_equals_the_dense_one(hubo, logs):
+    """``physical_estimate(factor=..., n_rows=...)`` gives the dense numbers, noise variance
+    and prior weight included (the row count, not the factor's p + 1 rows)."""
+    imported = import_logs([parse_data_spec(logs[0])], hubo.joint_names)
+    prepared = prepare_segments(imported.segments, cutoff=CUTOFF)
+    columns = ColumnSet(friction_model="viscous-coulomb", coulomb_speed=COULOMB_SPEED)
+    base = compute_base_parameters(hubo.model, hubo.q_lower, hubo.q_upper, columns, seed=0)
+    w, tau, _ = stacked_system(hubo.model, hubo.data, prepared, columns, 0.05)
+    prior = prior_vector(hubo, columns)
+    dense = physical_estimate(w, tau, base, prior, hubo.nv)
+    system = reduce_dense(base.base_regressor(w), tau, hubo.nv)
+    factor = system.physical_factor(base.projection)
+    streamed = physical_estimate(None, None, base, prior, hubo.nv, factor=factor,
+                                 n_rows=system.rows)
+    assert streamed.noise_variance == pytest.approx(dense.noise_variance, rel=1e-10)
+    assert streamed.prior_weight == pytest.approx(dense.prior_weight, rel=1e-10)
+    close(streamed.theta, dense.theta)
+    with pytest.raises(ValueError, match="n_rows"):
+        physical_estimate(None, None, base, prior, hubo.nv, factor=factor, n_rows=0)
+    with pytest.raises(ValueError, match="not both"):
+        physical_estimate(w, tau, base, prior, hubo.nv, factor=factor, n_rows=system.rows)
+
+
+def test_streamed_validate_equals_the_dense_prediction(hubo, logs, tmp_path):
+    params_path = tmp_path / "params.json"
+    run_identify(hubo, logs[0], params_path, cutoff=CUTOFF, coulomb_speed=COULOMB_SPEED)
+    report = run_validate(hubo, params_path, logs, out_path=tmp_path / "report.json")
+    params = json.loads(params_path.read_text())
+    columns = ColumnSet(friction_model=params["friction_model"],
+                        coulomb_speed=params["coulomb_speed"])
+    imported = import_logs([parse_data_spec(p) for p in logs], hubo.joint_names)
+    prepared = prepare_segments(imported.segments, cutoff=params["cutoff"], decimate=1)
+    theta = np.asarray(params["standard_estimate"])
+    predicted = np.concatenate([
+        (observation_matrix(hubo.model, hubo.data, p.q, p.dq, p.ddq, columns) @ theta)
+        .reshape(p.n_samples, hubo.nv) for p in prepared.prepared])
+    measured = prepared.stacked("tau_measured")
+    metrics = torque_metrics(predicted, measured, hubo.joint_names)
+    assert report["n_samples"] == predicted.shape[0]
+    for name in hubo.joint_names:
+        for key in ("rms_error", "max_error", "normalised_rms"):
+            assert report["joints"][name][key] == pytest.approx(metrics["joints"][name][key],
+                                                                rel=1e-10)
+    filtered = torque_metrics(predicted, prepared.stacked("tau"), hubo.joint_names)
+    assert report["against_filtered_torque"]["overall"]["rms_error"] == pytest.approx(
+        filtered["overall"]["rms_error"], rel=1e-10)
+    moving = np.abs(prepared.stacked("dq")) > report["moving_speed"]
+    for j, name in enumerate(hubo.joint_names):
+        assert report["moving"]["joints"][name]["n_samples"] == int(moving[:, j].sum())
+    assert [f["rows"] for f in report["files"]] == [p.n_samples for p in prepared.prepared]
+
+
+def test_identify_reports_stream_progress(hubo, logs, tmp_path, monkeypatch):
+    """Progress lines of the stream go through the stage's progress callback."""
+    import identification.streaming as streaming
+
+    monkeypatch.setattr(streaming.time, "perf_counter", _fast_clock())
+    messages: list[str] = []
+    run_identify(hubo, logs[0], tmp_path / "p.json", cutoff=CUTOFF, progress=messages.append)
+    lines = [m for m in messages if "samples/s" in m]
+    assert lines and lines[-1].startswith("identify: ") and "(100%)" in lines[-1]
+    quiet = tmp_path / "q.json"
+    run_identify(hubo, logs[0], quiet, cutoff=CUTOFF)  # no callback: nothing to print
+
+
+def _fast_clock():
+    """A perf_counter that advances 5 s per call (every progress line is due)."""
+    state = [0.0]
+
+    def tick() -> float:
+        state[0] += 5.0
+        return state[0]
+
+    return tick
