@@ -8,7 +8,10 @@ peak RSS:
 - identify: read_data (identification.table_reader) -> base parameters ->
   streaming.reduce_segments (filter, derivatives, regressor, parallel filtering,
   decimation, incremental QR) -> reduced_estimators.check_conditioning + estimate (ols);
-- validate: read_data -> streaming.predict_segment (predicted torques kept, as for plots).
+- validate: read_data -> streaming.predict_segment (predicted torques kept, as for plots);
+- the stages themselves (path "stage"): ``run_identify`` (log import, velocity noise, plans,
+  the speed mask, the stream, ols, params.json) and ``run_validate`` (report.json, no
+  plots) on the same file, which use the streaming library since issue 12.
 
 Times are divided by the time of N ``pin.computeJointTorqueRegressor`` calls measured in
 the same process (min(N, 1e5) calls before and after, scaled to N). The old dense path
@@ -116,6 +119,8 @@ def child(path: Path, mode: str) -> dict[str, Any]:
     base = compute_base_parameters(robot.model, robot.q_lower, robot.q_upper, columns)
     import scipy.signal  # noqa: F401  (imports are not part of the work)
 
+    if mode.startswith("stage-"):
+        return stage_child(robot, path, mode)
     out: dict[str, Any] = {"rss_start_mb": peak_rss_mb()}
     started = time.perf_counter()
     data = read_data(path, robot.joint_names)
@@ -159,6 +164,34 @@ def child(path: Path, mode: str) -> dict[str, Any]:
     out["ratio_without_read"] = out["work_s"] / out["pin_s"]
     out["peak_rss_mb"] = peak_rss_mb()
     out["raw_signal_mb"] = n_rows * 13 * 8 / 1e6
+    return out
+
+
+def stage_child(robot: Any, path: Path, mode: str) -> dict[str, Any]:
+    """``run_identify`` (ols, viscous-coulomb friction and rotor inertia, default min_speed)
+    or ``run_validate`` with its parameters, timed whole (the read is inside)."""
+    from hubo_arm.stages.identify import run_identify
+    from hubo_arm.stages.validate import run_validate
+
+    params = path.with_suffix(".params.json")
+    out: dict[str, Any] = {"rss_start_mb": peak_rss_mb(), "read_s": 0.0}
+    started = time.perf_counter()
+    if mode == "stage-identify":
+        summary = run_identify(robot, path, params, method="ols", friction_model="viscous-coulomb",
+                               armature=True, max_cond=1e4)
+        out["n"] = summary["n_samples"]
+        out["residual_rms"] = summary["residual_rms"]
+    else:
+        report = run_validate(robot, params, path)
+        out["n"] = report["n_samples"]
+        out["rms_error"] = report["overall"]["rms_error"]
+    out["work_s"] = time.perf_counter() - started
+    n_rows = int(json.loads(params.read_text())["import"]["rows"]) \
+        if params.is_file() else out["n"]
+    pin_s = pin_seconds(robot, n_rows)
+    out.update(wall_s=out["work_s"], pin_s=pin_s, pin_s_spread=[pin_s, pin_s],
+               ratio=out["work_s"] / pin_s, ratio_without_read=out["work_s"] / pin_s,
+               peak_rss_mb=peak_rss_mb(), raw_signal_mb=n_rows * 13 * 8 / 1e6)
     return out
 
 
@@ -379,7 +412,9 @@ def main() -> None:
             written = run_child(path, f"write:{n}")  # in its own process: RSS stays low here
             if "error" in written:
                 raise SystemExit(f"bench_scale: could not write {path}: {written['error']}")
-            runs = [("identify", "streaming", "identify"), ("validate", "streaming", "validate")]
+            runs = [("identify", "streaming", "identify"), ("validate", "streaming", "validate"),
+                    ("identify", "stage", "stage-identify"),
+                    ("validate", "stage", "stage-validate")]
             if n <= args.dense_max_n:
                 runs.append(("identify", "dense (old)", "dense"))
             for stage, label, mode in runs:

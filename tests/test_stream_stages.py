@@ -174,8 +174,9 @@ def test_streamed_validate_equals_the_dense_prediction(hubo, logs, tmp_path):
     assert [f["rows"] for f in report["files"]] == [p.n_samples for p in prepared.prepared]
 
 
-def test_identify_reports_stream_progress(hubo, logs, tmp_path, monkeypatch):
-    """Progress lines of the stream go through the stage's progress callback."""
+def test_identify_reports_stream_progress(hubo, logs, tmp_path, monkeypatch, capsys):
+    """Progress lines of the stream go through the stage's progress callback (so --quiet
+    and --json silence them); without a callback nothing is printed."""
     import identification.streaming as streaming
 
     monkeypatch.setattr(streaming.time, "perf_counter", _fast_clock())
@@ -183,8 +184,9 @@ def test_identify_reports_stream_progress(hubo, logs, tmp_path, monkeypatch):
     run_identify(hubo, logs[0], tmp_path / "p.json", cutoff=CUTOFF, progress=messages.append)
     lines = [m for m in messages if "samples/s" in m]
     assert lines and lines[-1].startswith("identify: ") and "(100%)" in lines[-1]
-    quiet = tmp_path / "q.json"
-    run_identify(hubo, logs[0], quiet, cutoff=CUTOFF)  # no callback: nothing to print
+    capsys.readouterr()
+    run_identify(hubo, logs[0], tmp_path / "q.json", cutoff=CUTOFF)
+    assert "samples/s" not in capsys.readouterr().err
 
 
 def _fast_clock():
@@ -196,3 +198,25 @@ def _fast_clock():
         return state[0]
 
     return tick
+
+
+def test_measured_velocities_stream_as_prepare_filters_them(hubo):
+    """Logs with velocities but no accelerations: dq is the low-passed measured velocity
+    and ddq its central differences, in the stream as in ``prepare``."""
+    from identification import reduced_estimators
+    from identification.data import ExperimentData, prepare, regression_system
+    from identification.streaming import kept_velocities, plan_segment, reduce_segments
+
+    rng = np.random.default_rng(7)
+    exact = simulate_measurement(hubo.model, fourier_trajectory(hubo, seed=7), hubo.joint_names,
+                                 rate=100.0, torque_noise=0.05, with_derivatives=True, rng=rng)
+    data = ExperimentData(exact.t, exact.q, exact.tau, hubo.joint_names,
+                          dq=exact.dq + 0.01 * rng.standard_normal(exact.dq.shape))
+    prepared = prepare(data, cutoff=CUTOFF)
+    close(kept_velocities(data, plan_segment(data, cutoff=CUTOFF)), prepared.dq, 1e-12)
+    columns = ColumnSet(friction_model="viscous-coulomb", coulomb_speed=COULOMB_SPEED)
+    base = compute_base_parameters(hubo.model, hubo.q_lower, hubo.q_upper, columns, seed=0)
+    system, _ = reduce_segments(hubo.model, [data], base, columns, cutoff=CUTOFF)
+    w, tau = regression_system(hubo.model, hubo.data, prepared, columns)
+    dense = ols(base.base_regressor(w), tau, hubo.nv)
+    close(reduced_estimators.ols(system).base_values, dense.base_values)
