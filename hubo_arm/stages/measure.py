@@ -41,8 +41,7 @@ from identification.provenance import file_sha256
 from identification.trajectory_file import load_any_trajectory
 
 # Largest simulated data set: samples x joints. 3e6 values is 5e5 HUBO samples (83 min at
-# 100 Hz), a CSV of ~200 MB; identify builds a 60-78 column regressor row per value, which
-# stays within its own bound (hubo_arm.stages.identify.MAX_REGRESSOR_ENTRIES).
+# 100 Hz), a CSV of ~200 MB (identify streams it in bounded memory).
 MAX_VALUES = 3_000_000
 
 

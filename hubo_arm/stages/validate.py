@@ -95,6 +95,11 @@ def moving_metrics(predicted: np.ndarray, measured: np.ndarray, moving: np.ndarr
     return {"joints": joints, "overall": overall}
 
 
+def _joined(parts: list[np.ndarray]) -> np.ndarray:
+    """The series of the segments one after the other (no copy for a single segment)."""
+    return parts[0] if len(parts) == 1 else np.concatenate(parts)
+
+
 def run_validate(
     robot: Robot | str | None,
     params_path: str | os.PathLike,
@@ -151,16 +156,14 @@ def run_validate(
                                          pin_data=robot.data, clock=clock)
             offset += segment.n_samples
             parts.append(prediction.predicted)
-            measured_parts.append(segment.tau[info.indices])
+            measured_parts.append(segment.tau[info.start:info.stop])  # decimate 1: a view
             tau_parts.append(prediction.tau_filtered)
             dq_parts.append(kept_velocities(segment, info))
             t_parts.append(prediction.t)
     except ValueError as exc:
         raise HuboArmError(str(exc)) from exc
-    predicted = np.concatenate(parts)
-    measured = np.concatenate(measured_parts)
-    dq = np.concatenate(dq_parts)
-    del dq_parts
+    predicted, measured, dq = _joined(parts), _joined(measured_parts), _joined(dq_parts)
+    del parts, measured_parts, dq_parts
     moving = np.abs(dq) > s.moving_speed
     metrics = torque_metrics(predicted, measured, robot.joint_names)
     first = prepared.prepared[0]
@@ -198,7 +201,7 @@ def run_validate(
         "inputs": inputs_record(inputs),
     }
     if first.derivatives == "estimated":
-        filtered = torque_metrics(predicted, np.concatenate(tau_parts), robot.joint_names)
+        filtered = torque_metrics(predicted, _joined(tau_parts), robot.joint_names)
         report["against_filtered_torque"] = filtered
     t_plot = []
     offset = 0.0
