@@ -172,6 +172,28 @@ def _delimiter(header: str) -> str:
     return ","
 
 
+def _read_plain_csv(path: Path) -> tuple[dict[str, np.ndarray], np.ndarray] | None:
+    """A plain CSV (a header, then one full row of numbers per line: no comment, blank or
+    incomplete lines) read in blocks by ``table_reader.read_csv``, memory the table plus
+    one block; None for anything else, which the text path below reads (and explains)."""
+    from identification.table_reader import read_csv
+
+    try:
+        table = read_csv(path, note=lambda _message: None)
+    except (ValueError, OSError):
+        return None
+    columns = table.columns
+    n = len(next(iter(columns.values())))
+    with open(path, "rb") as handle:  # every line a row: then row k is file line k + 2
+        handle.readline()
+        lines = sum(chunk.count(b"\n") for chunk in iter(lambda: handle.read(1 << 24), b""))
+        handle.seek(-1, os.SEEK_END)
+        lines += handle.read(1) != b"\n"
+    if lines != n or any(name.startswith("#") for name in columns):
+        return None
+    return columns, np.arange(2, n + 2)
+
+
 def read_table(path: str | os.PathLike) -> tuple[dict[str, np.ndarray], np.ndarray]:
     """Columns of a CSV or NPZ log and the file line (CSV) or sample number (NPZ) of
     each row; one-line ValueError naming the file and line on a bad row."""
@@ -199,6 +221,9 @@ def read_table(path: str | os.PathLike) -> tuple[dict[str, np.ndarray], np.ndarr
         return columns, np.arange(1, n + 1)
     if suffix not in (".csv", ".txt", ".tsv"):
         raise ValueError(f"{path}: unknown data format '{path.suffix}' (use .csv or .npz)")
+    fast = _read_plain_csv(path)
+    if fast is not None:
+        return fast
     try:
         text = path.read_text(encoding="utf-8")
     except UnicodeDecodeError as exc:

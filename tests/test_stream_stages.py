@@ -220,3 +220,27 @@ def test_measured_velocities_stream_as_prepare_filters_them(hubo):
     w, tau = regression_system(hubo.model, hubo.data, prepared, columns)
     dense = ols(base.base_regressor(w), tau, hubo.nv)
     close(reduced_estimators.ols(system).base_values, dense.base_values)
+
+
+def test_log_reader_reads_plain_csv_in_blocks_like_the_text_path(tmp_path, monkeypatch):
+    """A plain CSV goes through the block reader with the text path's columns and line
+    numbers; comment and blank lines still get their own file line numbers."""
+    import identification.log_import as log_import
+
+    rows = np.random.default_rng(0).standard_normal((50, 3))
+    body = "\n".join(",".join(f"{v:.17g}" for v in row) for row in rows)
+    plain = tmp_path / "plain.csv"
+    plain.write_text("t,q_a,tau_a\n" + body + "\n")
+    commented = tmp_path / "commented.csv"
+    commented.write_text("t,q_a,tau_a\n# a comment\n\n" + body)
+    fast, fast_lines = log_import.read_table(plain)
+    assert log_import._read_plain_csv(plain) is not None
+    monkeypatch.setattr(log_import, "_read_plain_csv", lambda _path: None)
+    slow, slow_lines = log_import.read_table(plain)
+    for name in ("t", "q_a", "tau_a"):
+        assert np.array_equal(fast[name], slow[name])
+    assert np.array_equal(fast_lines, slow_lines)
+    monkeypatch.undo()
+    assert log_import._read_plain_csv(commented) is None
+    columns, lines = log_import.read_table(commented)
+    assert lines[0] == 4 and np.array_equal(columns["q_a"], rows[:, 1])
