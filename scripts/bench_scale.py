@@ -316,6 +316,14 @@ def markdown(result: dict[str, Any]) -> str:
         "included) / time of N `pin.computeJointTorqueRegressor` calls in the same process; "
         "peak RSS includes the interpreter, Pinocchio and SciPy (*start* column).",
         "",
+        "Paths: *streaming* is the library called directly (`data.read_data`, then "
+        "`reduce_segments` + ols, or `predict_segment`); *stage* is `run_identify` (ols, "
+        "viscous-coulomb friction, rotor inertia, default minimum speed: the log import, "
+        "velocity noise, kept-velocity pass, speed mask, stream and params.json, all in the "
+        "wall time, read included) and `run_validate` on its parameters (report only, no "
+        "plots); *dense (old)* is the in-memory path the stage used before (prepare + "
+        "regression_system + estimators).",
+        "",
         "| N | stage | path | wall (s) | read (s) | N pin calls (s) | ratio | ratio without "
         "read | peak RSS (MB) | start RSS (MB) | raw signals (MB) | run (UTC) |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|",
@@ -335,10 +343,14 @@ def markdown(result: dict[str, Any]) -> str:
         lines += ["", note]
     growth = result.get("rss_growth")
     if growth:
-        lines += ["", "Peak RSS growth per sample between the two largest streamed runs: "
+        lines += ["", "Peak RSS growth per sample between the two largest runs of each path: "
                   + ", ".join(f"{k} {v:.0f} bytes/sample" for k, v in growth.items())
-                  + " (the raw signals t, q, tau are 104 bytes/sample; `read_data` briefly "
-                  "holds them twice, as file columns and stacked)."]
+                  + " (the raw signals t, q, tau are 104 bytes/sample; the stage holds the "
+                  "file's columns and the stacked signals, and validate keeps the predicted, "
+                  "filtered and velocity series for its metrics). At 1e6 the *streaming* rows' "
+                  "peak is `data.read_data`, which main's merge left on the whole-file "
+                  "`numpy.loadtxt` (the block reader is wired into the stages' log reader "
+                  "only)."]
     acc = result["accuracy"]
     lines += ["", "## Accuracy", "",
               "Streaming against the dense path (same data; normwise relative difference of the "
@@ -369,6 +381,22 @@ def markdown(result: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def rss_growth(runs: list[dict[str, Any]]) -> dict[str, float]:
+    """Peak RSS growth (bytes per sample) between the two largest runs of each stage and
+    streamed path (N of the file, not of the kept samples)."""
+    out = {}
+    for path in ("streaming", "stage"):
+        for stage in ("identify", "validate"):
+            rows = [r for r in runs if r["path"] == path and r["stage"] == stage
+                    and "error" not in r["result"]]
+            if len(rows) >= 2:
+                a, b = rows[-2], rows[-1]
+                out[f"{stage} ({path})"] = ((b["result"]["peak_rss_mb"]
+                                             - a["result"]["peak_rss_mb"]) * 2**20
+                                            / (b["n"] - a["n"]))
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--max-n", type=float, default=1e7, help="largest N (default 1e7)")
@@ -380,6 +408,8 @@ def main() -> None:
                         help="keep the other sizes, the accuracy and reader results of the "
                         "existing docs/benchmarks/scale.json (re-measure only --sizes)")
     parser.add_argument("--out", default=None, help="scratch folder (default: a temporary one)")
+    parser.add_argument("--render", action="store_true",
+                        help="only rewrite docs/benchmarks/scale.md from scale.json")
     parser.add_argument("--child", nargs=2, metavar=("MODE", "PATH"), help=argparse.SUPPRESS)
     add_output_options(parser)
     args = parser.parse_args()
@@ -390,6 +420,14 @@ def main() -> None:
             print(json.dumps({"written": target}))
         else:
             print(json.dumps(child(Path(target), mode)))
+        return
+    if args.render:
+        from identification.atomic import atomic_write_text
+
+        docs = ROOT / "docs" / "benchmarks"
+        result = json.loads((docs / "scale.json").read_text())
+        result["rss_growth"] = rss_growth(result["runs"])
+        atomic_write_text(docs / "scale.md", markdown(result))
         return
     say = progress(args)
     started = time.perf_counter()
@@ -432,14 +470,7 @@ def main() -> None:
         result["reader"] = previous["reader"]
     if max(r["n"] for r in result["runs"]) < 1e7:
         result["notes"].append(f"N = 1e7 not run in this benchmark (--max-n {args.max_n:.0e}).")
-    streamed = {}
-    for stage in ("identify", "validate"):
-        rows = [r for r in result["runs"] if r["path"] == "streaming" and r["stage"] == stage
-                and "error" not in r["result"]]
-        if len(rows) >= 2:
-            a, b = rows[-2]["result"], rows[-1]["result"]
-            streamed[stage] = (b["peak_rss_mb"] - a["peak_rss_mb"]) * 2**20 / (b["n"] - a["n"])
-    result["rss_growth"] = streamed
+    result["rss_growth"] = rss_growth(result["runs"])
     if "accuracy" in previous:
         result["accuracy"] = previous["accuracy"]
     else:
