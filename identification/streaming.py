@@ -136,13 +136,15 @@ def stderr_progress(label: str, delay: float = 3.0, every: float = 2.0,
     every ``every`` s, once the work has run ``delay`` s (short work prints nothing)."""
     started = time.perf_counter()
     last = [-math.inf]
+    finished = [False]
 
     def report(p: Progress) -> None:
         now = time.perf_counter()
         final = p.done >= p.total
-        if now - started < delay or (now - last[0] < every and not final):
+        if finished[0] or now - started < delay or (now - last[0] < every and not final):
             return
         last[0] = now
+        finished[0] = final
         line = (f"{label}: {p.done}/{p.total} samples ({100.0 * p.done / max(p.total, 1):.0f}%),"
                 f" {p.rate:.3g} samples/s, {p.seconds_left:.0f} s left")
         if write is not None:

@@ -244,3 +244,17 @@ def test_log_reader_reads_plain_csv_in_blocks_like_the_text_path(tmp_path, monke
     assert log_import._read_plain_csv(commented) is None
     columns, lines = log_import.read_table(commented)
     assert lines[0] == 4 and np.array_equal(columns["q_a"], rows[:, 1])
+
+
+def test_plot_rows_keep_every_extreme_of_a_long_series():
+    from hubo_arm.stages.validate import plot_rows
+
+    rng = np.random.default_rng(1)
+    error = rng.standard_normal((100_003, 2))
+    error[77_777, 1] = 50.0  # a spike
+    rows = plot_rows(error, buckets=1000)
+    assert rows.size <= (2 * 2 + 1) * 1000 + 101 and np.all(np.diff(rows) > 0)  # 5 per bucket
+    assert 77_777 in rows and rows[0] == 0 and rows[-1] == 100_002
+    assert np.max(error[rows], axis=0).tolist() == np.max(error, axis=0).tolist()
+    assert np.min(error[rows], axis=0).tolist() == np.min(error, axis=0).tolist()
+    assert np.array_equal(plot_rows(error[:3000], buckets=1000), np.arange(3000))

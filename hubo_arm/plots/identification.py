@@ -36,13 +36,16 @@ def torque_error_figure(
     error: np.ndarray,
     joint_names: Sequence[str],
     title: str = "Torque estimation error (estimated - measured)",
+    rms: Sequence[float] | None = None,
 ) -> Figure:
-    """One subplot per joint: estimated minus measured torque (N m), with its RMS."""
+    """One subplot per joint: estimated minus measured torque (N m), with its RMS (``rms``
+    per joint when ``error`` is only the drawn part of a longer series)."""
     fig, axes = joint_grid(joint_names, title, "error (N m)")
     for j, ax in enumerate(axes):
         ax.plot(t, error[:, j], "-", color="tab:purple", lw=1.0)
-        rms = float(np.sqrt(np.mean(error[:, j] ** 2)))
-        ax.text(0.01, 0.95, f"RMS {rms:.3g} N m", transform=ax.transAxes, va="top", fontsize=8)
+        value = float(np.sqrt(np.mean(error[:, j] ** 2))) if rms is None else float(rms[j])
+        ax.text(0.01, 0.95, f"RMS {value:.3g} N m", transform=ax.transAxes, va="top",
+                fontsize=8)
     return fig
 
 

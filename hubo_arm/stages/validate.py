@@ -45,6 +45,7 @@ from identification.streaming import (
 from identification.validation import torque_metrics
 
 DEFAULT_MOVING_SPEED = 0.05  # rad/s: a joint "moves" above this speed (about 3 deg/s)
+PLOT_BUCKETS = 4000  # longer series are plotted as the extremes of this many time buckets
 
 
 def check_output_path(path: str | os.PathLike) -> Path:
@@ -93,6 +94,22 @@ def moving_metrics(predicted: np.ndarray, measured: np.ndarray, moving: np.ndarr
     overall = (torque_metrics(pooled_p[:, None], pooled_m[:, None], ["all"])["overall"]
                if pooled_p.size else None)
     return {"joints": joints, "overall": overall}
+
+
+def plot_rows(error: np.ndarray, buckets: int = PLOT_BUCKETS) -> np.ndarray:
+    """Rows to draw of a long series: all when short, else per bucket of consecutive
+    samples those where some joint's ``error`` (n, nv) is smallest or largest, so spikes
+    stay visible (a figure of 1e6 points per line costs hundreds of MB to draw)."""
+    n = error.shape[0]
+    if n <= 4 * buckets:
+        return np.arange(n)
+    size = -(-n // buckets)
+    full = (n // size) * size
+    blocks = error[:full].reshape(-1, size, error.shape[1])
+    starts = (np.arange(blocks.shape[0]) * size)[:, None]
+    picked = [starts + blocks.argmin(axis=1), starts + blocks.argmax(axis=1), starts,
+              np.arange(full, n)[None, :]]
+    return np.unique(np.concatenate([p.reshape(-1) for p in picked] + [np.array([n - 1])]))
 
 
 def _joined(parts: list[np.ndarray]) -> np.ndarray:
@@ -214,14 +231,17 @@ def run_validate(
         from hubo_arm.plots.identification import figure_png, torque_error_figure, torque_fit_figure
 
         say(f"validate: drawing {fit_path.name} and {error_path.name}")
+        rows = plot_rows(predicted - measured)
+        t_drawn, measured_drawn, predicted_drawn = t_plot[rows], measured[rows], predicted[rows]
         # Rendered before any file is written: a plotting failure leaves nothing behind.
         name = ", ".join(spec.path.name for spec in specs)
         pngs.append((fit_path, figure_png(torque_fit_figure(
-            t_plot, measured, predicted, robot.joint_names,
+            t_drawn, measured_drawn, predicted_drawn, robot.joint_names,
             title=f"Measured and estimated torque ({name})"))))
         pngs.append((error_path, figure_png(torque_error_figure(
-            t_plot, predicted - measured, robot.joint_names,
-            title=f"Torque error, estimated - measured ({name})"))))
+            t_drawn, predicted_drawn - measured_drawn, robot.joint_names,
+            title=f"Torque error, estimated - measured ({name})",
+            rms=[metrics["joints"][j]["rms_error"] for j in robot.joint_names]))))
         report["plots"] = [str(fit_path), str(error_path)]
     else:
         report["plots"] = []
