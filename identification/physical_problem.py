@@ -11,9 +11,10 @@ the friction and armature values). Cost (dimensionless, chi-square units)::
   torque noise variance ``sigma^2 = E_ols / (rows - n_base)``, estimated from the residual
   ``E_ols`` of ordinary least squares on the same columns; ``excess`` is how much worse
   than OLS ``theta`` fits (1 = one noise variance). ``A`` is the R factor of a QR of
-  ``sqrt(w) [W | tau]`` divided by sigma (the same quadratic form in p + 1 rows), so an
-  iteration costs the same for any number of samples. On noise-free data ``E_ols`` is
-  floored at ``RESIDUAL_FLOOR`` times the torque energy.
+  ``sqrt(w) [W_base | tau]`` times the base projection, divided by sigma (the same
+  quadratic form in p + 1 rows; ``compress_base``), so an iteration costs the same for
+  any number of samples, and a streamed reduction gives the same factor. On noise-free
+  data ``E_ols`` is floored at ``RESIDUAL_FLOOR`` times the torque energy.
 - ``D(J || J0) = tr(J0^-1 J) - log det(J0^-1 J) - 4``: log-det divergence of a link's
   pseudo-inertia ``J`` (linear in the link's ten parameters) from the nominal one. It is
   convex in theta and infinite on the boundary of the consistent set, so it is also the
@@ -94,12 +95,52 @@ def check_inputs(
     return w, tau, theta_prior, sqrt_w
 
 
+def check_factor(
+    factor: np.ndarray,
+    n_rows: int | None,
+    base: BaseParameters,
+    theta_prior: np.ndarray,
+    n_joints: int,
+    dense: tuple,
+) -> tuple[np.ndarray, int, np.ndarray]:
+    """Validated ``(factor, n_rows, theta_prior)`` of a compressed problem."""
+    if any(x is not None for x in dense):
+        raise ValueError("give either the observation matrix and torques or a factor, not both")
+    r = np.asarray(factor, dtype=float)
+    if r.ndim != 2 or r.shape[1] < 2:
+        raise ValueError(f"factor has shape {r.shape}, expected (k, n_columns + 1)")
+    _, _, theta_prior, _ = check_inputs(r[:, :-1], r[:, -1], base, theta_prior, n_joints, None)
+    if isinstance(n_rows, bool) or not isinstance(n_rows, (int, np.integer)) or n_rows < 1:
+        raise ValueError(f"n_rows must be the whole number of equations >= 1, got {n_rows!r}")
+    return r, int(n_rows), theta_prior
+
+
 def compress(w: np.ndarray, tau: np.ndarray, sqrt_w: np.ndarray) -> np.ndarray:
     """R of a thin QR of ``sqrt(w) [W | tau]``: the same quadratic form in at most p+1 rows.
 
     ``||sqrt(w) (W theta - tau)||^2 = ||R[:, :-1] theta - R[:, -1]||^2`` exactly.
     """
     return np.linalg.qr(np.hstack([w, tau[:, None]]) * sqrt_w[:, None], mode="r")
+
+
+def compress_base(w: np.ndarray, tau: np.ndarray, sqrt_w: np.ndarray,
+                  base: BaseParameters) -> np.ndarray:
+    """``compress`` through the base columns: ``[R_b K | Q_b^T tau; 0 | rho]`` from a QR of
+    ``sqrt(w) [W_base | tau]``, with ``K = base.projection`` (``W = W_base K``).
+
+    The full W holds the dependent directions only as round-off (singular values near
+    1e-14 of the largest), which a least-squares solve on ``compress(w, ...)`` may fit,
+    lowering the OLS residual energy by a few percent; here they are exactly absent, so
+    the OLS energy is that of the base regression, and the factor is the one a streamed
+    reduction gives (``reduction.ReducedSystem.physical_factor``).
+    """
+    p = base.n_base
+    r = np.linalg.qr(np.hstack([base.base_regressor(w), tau[:, None]]) * sqrt_w[:, None],
+                     mode="r")
+    out = np.zeros((r.shape[0], w.shape[1] + 1))
+    out[:, :-1] = r[:, :p] @ base.projection
+    out[:, -1] = r[:, p]
+    return out
 
 
 def ols_solution(r: np.ndarray) -> tuple[np.ndarray, float]:
@@ -140,25 +181,39 @@ class SolveResult:
 class PhysicalProblem:
     """``f = excess + prior_weight * prior`` of the module docstring, its derivatives and
     its solver. ``prior_weight`` may change between solves (the data are compressed once).
+
+    The data are ``(w, tau, weights)``, or already compressed: ``factor`` (k, n_columns + 1)
+    with ``||factor [theta; -1]|| = ||sqrt(w) (W theta - tau)||`` for every theta (e.g.
+    ``reduction.ReducedSystem.physical_factor``) and ``n_rows``, the number of equations
+    it stands for (``w`` and ``tau`` then None).
     """
 
     def __init__(
         self,
-        w: np.ndarray,
-        tau: np.ndarray,
+        w: np.ndarray | None,
+        tau: np.ndarray | None,
         base: BaseParameters,
         theta_prior: np.ndarray,
         n_joints: int,
         weights: np.ndarray | None = None,
+        *,
+        factor: np.ndarray | None = None,
+        n_rows: int | None = None,
     ):
-        w, tau, theta_prior, sqrt_w = check_inputs(w, tau, base, theta_prior, n_joints, weights)
+        if factor is None:
+            w, tau, theta_prior, sqrt_w = check_inputs(w, tau, base, theta_prior, n_joints,
+                                                       weights)
+            rows = int(np.count_nonzero(sqrt_w))
+            r = compress_base(w, tau, sqrt_w, base)
+        else:
+            r, rows, theta_prior = check_factor(factor, n_rows, base, theta_prior, n_joints,
+                                                (w, tau, weights))
         self.base = base
         self.n_joints = n_joints
         self.n_columns = len(base.column_names)
         self.n_std = N_LINK * n_joints
-        self.n_rows = int(np.count_nonzero(sqrt_w))
+        self.n_rows = rows
         self.degrees_of_freedom = max(self.n_rows - base.n_base, 1)
-        r = compress(w, tau, sqrt_w)
         self.theta_ols, self.ols_energy = ols_solution(r)
         tau_energy = float(r[:, -1] @ r[:, -1])
         floored = max(self.ols_energy, RESIDUAL_FLOOR * tau_energy)

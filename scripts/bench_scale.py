@@ -8,7 +8,10 @@ peak RSS:
 - identify: read_data (identification.table_reader) -> base parameters ->
   streaming.reduce_segments (filter, derivatives, regressor, parallel filtering,
   decimation, incremental QR) -> reduced_estimators.check_conditioning + estimate (ols);
-- validate: read_data -> streaming.predict_segment (predicted torques kept, as for plots).
+- validate: read_data -> streaming.predict_segment (predicted torques kept, as for plots);
+- the stages themselves (path "stage"): ``run_identify`` (log import, velocity noise, plans,
+  the speed mask, the stream, ols, params.json) and ``run_validate`` (report.json, no
+  plots) on the same file, which use the streaming library since issue 12.
 
 Times are divided by the time of N ``pin.computeJointTorqueRegressor`` calls measured in
 the same process (min(N, 1e5) calls before and after, scaled to N). The old dense path
@@ -116,6 +119,8 @@ def child(path: Path, mode: str) -> dict[str, Any]:
     base = compute_base_parameters(robot.model, robot.q_lower, robot.q_upper, columns)
     import scipy.signal  # noqa: F401  (imports are not part of the work)
 
+    if mode.startswith("stage-"):
+        return stage_child(robot, path, mode)
     out: dict[str, Any] = {"rss_start_mb": peak_rss_mb()}
     started = time.perf_counter()
     data = read_data(path, robot.joint_names)
@@ -159,6 +164,34 @@ def child(path: Path, mode: str) -> dict[str, Any]:
     out["ratio_without_read"] = out["work_s"] / out["pin_s"]
     out["peak_rss_mb"] = peak_rss_mb()
     out["raw_signal_mb"] = n_rows * 13 * 8 / 1e6
+    return out
+
+
+def stage_child(robot: Any, path: Path, mode: str) -> dict[str, Any]:
+    """``run_identify`` (ols, viscous-coulomb friction and rotor inertia, default min_speed)
+    or ``run_validate`` with its parameters, timed whole (the read is inside)."""
+    from hubo_arm.stages.identify import run_identify
+    from hubo_arm.stages.validate import run_validate
+
+    params = path.with_suffix(".params.json")
+    out: dict[str, Any] = {"rss_start_mb": peak_rss_mb(), "read_s": 0.0}
+    started = time.perf_counter()
+    if mode == "stage-identify":
+        summary = run_identify(robot, path, params, method="ols", friction_model="viscous-coulomb",
+                               armature=True, max_cond=1e4)
+        out["n"] = summary["n_samples"]
+        out["residual_rms"] = summary["residual_rms"]
+    else:
+        report = run_validate(robot, params, path)
+        out["n"] = report["n_samples"]
+        out["rms_error"] = report["overall"]["rms_error"]
+    out["work_s"] = time.perf_counter() - started
+    n_rows = int(json.loads(params.read_text())["import"]["rows"]) \
+        if params.is_file() else out["n"]
+    pin_s = pin_seconds(robot, n_rows)
+    out.update(wall_s=out["work_s"], pin_s=pin_s, pin_s_spread=[pin_s, pin_s],
+               ratio=out["work_s"] / pin_s, ratio_without_read=out["work_s"] / pin_s,
+               peak_rss_mb=peak_rss_mb(), raw_signal_mb=n_rows * 13 * 8 / 1e6)
     return out
 
 
@@ -283,6 +316,14 @@ def markdown(result: dict[str, Any]) -> str:
         "included) / time of N `pin.computeJointTorqueRegressor` calls in the same process; "
         "peak RSS includes the interpreter, Pinocchio and SciPy (*start* column).",
         "",
+        "Paths: *streaming* is the library called directly (`data.read_data`, then "
+        "`reduce_segments` + ols, or `predict_segment`); *stage* is `run_identify` (ols, "
+        "viscous-coulomb friction, rotor inertia, default minimum speed: the log import, "
+        "velocity noise, kept-velocity pass, speed mask, stream and params.json, all in the "
+        "wall time, read included) and `run_validate` on its parameters (report only, no "
+        "plots); *dense (old)* is the in-memory path the stage used before (prepare + "
+        "regression_system + estimators).",
+        "",
         "| N | stage | path | wall (s) | read (s) | N pin calls (s) | ratio | ratio without "
         "read | peak RSS (MB) | start RSS (MB) | raw signals (MB) | run (UTC) |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|",
@@ -302,10 +343,14 @@ def markdown(result: dict[str, Any]) -> str:
         lines += ["", note]
     growth = result.get("rss_growth")
     if growth:
-        lines += ["", "Peak RSS growth per sample between the two largest streamed runs: "
+        lines += ["", "Peak RSS growth per sample between the two largest runs of each path: "
                   + ", ".join(f"{k} {v:.0f} bytes/sample" for k, v in growth.items())
-                  + " (the raw signals t, q, tau are 104 bytes/sample; `read_data` briefly "
-                  "holds them twice, as file columns and stacked)."]
+                  + " (the raw signals t, q, tau are 104 bytes/sample; the stage holds the "
+                  "file's columns and the stacked signals, and validate keeps the predicted, "
+                  "filtered and velocity series for its metrics). At 1e6 the *streaming* rows' "
+                  "peak is `data.read_data`, which main's merge left on the whole-file "
+                  "`numpy.loadtxt` (the block reader is wired into the stages' log reader "
+                  "only)."]
     acc = result["accuracy"]
     lines += ["", "## Accuracy", "",
               "Streaming against the dense path (same data; normwise relative difference of the "
@@ -336,6 +381,22 @@ def markdown(result: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def rss_growth(runs: list[dict[str, Any]]) -> dict[str, float]:
+    """Peak RSS growth (bytes per sample) between the two largest runs of each stage and
+    streamed path (N of the file, not of the kept samples)."""
+    out = {}
+    for path in ("streaming", "stage"):
+        for stage in ("identify", "validate"):
+            rows = [r for r in runs if r["path"] == path and r["stage"] == stage
+                    and "error" not in r["result"]]
+            if len(rows) >= 2:
+                a, b = rows[-2], rows[-1]
+                out[f"{stage} ({path})"] = ((b["result"]["peak_rss_mb"]
+                                             - a["result"]["peak_rss_mb"]) * 2**20
+                                            / (b["n"] - a["n"]))
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--max-n", type=float, default=1e7, help="largest N (default 1e7)")
@@ -347,6 +408,8 @@ def main() -> None:
                         help="keep the other sizes, the accuracy and reader results of the "
                         "existing docs/benchmarks/scale.json (re-measure only --sizes)")
     parser.add_argument("--out", default=None, help="scratch folder (default: a temporary one)")
+    parser.add_argument("--render", action="store_true",
+                        help="only rewrite docs/benchmarks/scale.md from scale.json")
     parser.add_argument("--child", nargs=2, metavar=("MODE", "PATH"), help=argparse.SUPPRESS)
     add_output_options(parser)
     args = parser.parse_args()
@@ -357,6 +420,14 @@ def main() -> None:
             print(json.dumps({"written": target}))
         else:
             print(json.dumps(child(Path(target), mode)))
+        return
+    if args.render:
+        from identification.atomic import atomic_write_text
+
+        docs = ROOT / "docs" / "benchmarks"
+        result = json.loads((docs / "scale.json").read_text())
+        result["rss_growth"] = rss_growth(result["runs"])
+        atomic_write_text(docs / "scale.md", markdown(result))
         return
     say = progress(args)
     started = time.perf_counter()
@@ -379,7 +450,9 @@ def main() -> None:
             written = run_child(path, f"write:{n}")  # in its own process: RSS stays low here
             if "error" in written:
                 raise SystemExit(f"bench_scale: could not write {path}: {written['error']}")
-            runs = [("identify", "streaming", "identify"), ("validate", "streaming", "validate")]
+            runs = [("identify", "streaming", "identify"), ("validate", "streaming", "validate"),
+                    ("identify", "stage", "stage-identify"),
+                    ("validate", "stage", "stage-validate")]
             if n <= args.dense_max_n:
                 runs.append(("identify", "dense (old)", "dense"))
             for stage, label, mode in runs:
@@ -397,14 +470,7 @@ def main() -> None:
         result["reader"] = previous["reader"]
     if max(r["n"] for r in result["runs"]) < 1e7:
         result["notes"].append(f"N = 1e7 not run in this benchmark (--max-n {args.max_n:.0e}).")
-    streamed = {}
-    for stage in ("identify", "validate"):
-        rows = [r for r in result["runs"] if r["path"] == "streaming" and r["stage"] == stage
-                and "error" not in r["result"]]
-        if len(rows) >= 2:
-            a, b = rows[-2]["result"], rows[-1]["result"]
-            streamed[stage] = (b["peak_rss_mb"] - a["peak_rss_mb"]) * 2**20 / (b["n"] - a["n"])
-    result["rss_growth"] = streamed
+    result["rss_growth"] = rss_growth(result["runs"])
     if "accuracy" in previous:
         result["accuracy"] = previous["accuracy"]
     else:

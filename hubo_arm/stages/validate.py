@@ -4,9 +4,10 @@ The predicted torque is ``W(q, dq, ddq) @ standard_estimate`` over the columns o
 ``params.json`` (its friction model and Coulomb speed included); it is compared with
 the measured torque of one or more logs, read like ``identify`` reads them (windows,
 resampling, gaps, currents), at the samples kept after derivative estimation (raw,
-resampled values). Writes ``report.json`` (per-joint metrics of
-``identification.validation`` over all samples, over the samples where each joint
-moves, and per file) and two PNG figures:
+resampled values). The torques are predicted in blocks (``streaming.predict_segment``):
+no observation matrix is held, only the torque and velocity series. Writes
+``report.json`` (per-joint metrics of ``identification.validation`` over all samples,
+over the samples where each joint moves, and per file) and two PNG figures:
 ``torque.png`` (measured and estimated) and ``torque_error.png``. The parameters file
 is read by ``hubo_arm.params_file.read_params`` (robot reloaded with its joints); the
 output paths are checked and the figures rendered before anything is written, so a
@@ -34,10 +35,17 @@ from identification.data import DEFAULT_CUTOFF
 from identification.json_file import to_jsonable
 from identification.log_import import DEFAULT_GAP_FACTOR
 from identification.provenance import check_outputs, inputs_record
-from identification.regressor import observation_matrix
+from identification.streaming import (
+    ProgressClock,
+    derivative_sources,
+    kept_velocities,
+    predict_segment,
+    stderr_progress,
+)
 from identification.validation import torque_metrics
 
 DEFAULT_MOVING_SPEED = 0.05  # rad/s: a joint "moves" above this speed (about 3 deg/s)
+PLOT_BUCKETS = 4000  # longer series are plotted as the extremes of this many time buckets
 
 
 def check_output_path(path: str | os.PathLike) -> Path:
@@ -88,6 +96,27 @@ def moving_metrics(predicted: np.ndarray, measured: np.ndarray, moving: np.ndarr
     return {"joints": joints, "overall": overall}
 
 
+def plot_rows(error: np.ndarray, buckets: int = PLOT_BUCKETS) -> np.ndarray:
+    """Rows to draw of a long series: all when short, else per bucket of consecutive
+    samples those where some joint's ``error`` (n, nv) is smallest or largest, so spikes
+    stay visible (a figure of 1e6 points per line costs hundreds of MB to draw)."""
+    n = error.shape[0]
+    if n <= 4 * buckets:
+        return np.arange(n)
+    size = -(-n // buckets)
+    full = (n // size) * size
+    blocks = error[:full].reshape(-1, size, error.shape[1])
+    starts = (np.arange(blocks.shape[0]) * size)[:, None]
+    picked = [starts + blocks.argmin(axis=1), starts + blocks.argmax(axis=1), starts,
+              np.arange(full, n)[None, :]]
+    return np.unique(np.concatenate([p.reshape(-1) for p in picked] + [np.array([n - 1])]))
+
+
+def _joined(parts: list[np.ndarray]) -> np.ndarray:
+    """The series of the segments one after the other (no copy for a single segment)."""
+    return parts[0] if len(parts) == 1 else np.concatenate(parts)
+
+
 def run_validate(
     robot: Robot | str | None,
     params_path: str | os.PathLike,
@@ -130,8 +159,7 @@ def run_validate(
     if isinstance(cutoff, bool) or not isinstance(cutoff, (int, float)):
         raise HuboArmError(f"{params_path}: 'cutoff' must be a number of Hz, got {cutoff!r}")
     try:
-        logs, prepared, _ = import_data(robot, specs, s, cutoff, 1,
-                                        len(columns.names(robot.nv)), say)
+        logs, prepared, _ = import_data(robot, specs, s, cutoff, 1, say)
     except HuboArmError as exc:
         if "cut-off" not in str(exc) or "cutoff" not in params.raw:
             raise
@@ -139,18 +167,32 @@ def run_validate(
         raise HuboArmError(f"{exc} (the cutoff {cutoff:g} Hz of {params_path}, used when the "
                            "parameters were identified; this data file is sampled too slowly "
                            "for it)") from exc
-    say(f"validate: predicting the torques of {sum(p.n_samples for p in prepared.prepared)} "
+    say(f"validate: predicting the torques of {prepared.n_samples} "
         f"samples in {len(prepared.prepared)} segment(s)")
-    parts = []
-    for p in prepared.prepared:
-        w = observation_matrix(robot.model, robot.data, p.q, p.dq, p.ddq, columns)
-        parts.append((w @ theta).reshape(p.n_samples, robot.nv))
-    predicted = np.concatenate(parts)
-    measured = prepared.stacked("tau_measured")
-    dq = prepared.stacked("dq")
+    callback = stderr_progress("validate", write=say) if progress is not None else None
+    total = sum(logs.segments[i].n_samples for i in prepared.indices)
+    offset = 0
+    parts, measured_parts, tau_parts, dq_parts, t_parts = [], [], [], [], []
+    try:
+        for info, index in zip(prepared.prepared, prepared.indices, strict=True):
+            segment = logs.segments[index]
+            clock = ProgressClock(callback, segment.n_samples, offset, total)
+            prediction = predict_segment(robot.model, segment, theta, columns, cutoff=cutoff,
+                                         pin_data=robot.data, clock=clock)
+            offset += segment.n_samples
+            parts.append(prediction.predicted)
+            measured_parts.append(segment.tau[info.start:info.stop])  # decimate 1: a view
+            tau_parts.append(prediction.tau_filtered)
+            dq_parts.append(kept_velocities(segment, info))
+            t_parts.append(prediction.t)
+    except ValueError as exc:
+        raise HuboArmError(str(exc)) from exc
+    predicted, measured, dq = _joined(parts), _joined(measured_parts), _joined(dq_parts)
+    del parts, measured_parts, dq_parts
     moving = np.abs(dq) > s.moving_speed
     metrics = torque_metrics(predicted, measured, robot.joint_names)
     first = prepared.prepared[0]
+    first_sources = derivative_sources(logs.segments[prepared.indices[0]], first)
     files = []
     start = 0
     for index, summary in enumerate(logs.files):
@@ -173,7 +215,7 @@ def run_validate(
         "coulomb_speed": columns.coulomb_speed,
         "n_samples": int(predicted.shape[0]),
         "derivatives": first.derivatives,
-        "derivative_sources": first.sources,
+        "derivative_sources": first_sources,
         "cutoff": first.cutoff,
         "joints": metrics["joints"],
         "overall": metrics["overall"],
@@ -184,27 +226,30 @@ def run_validate(
         "inputs": inputs_record(inputs),
     }
     if first.derivatives == "estimated":
-        filtered = torque_metrics(predicted, prepared.stacked("tau"), robot.joint_names)
+        filtered = torque_metrics(predicted, _joined(tau_parts), robot.joint_names)
         report["against_filtered_torque"] = filtered
     t_plot = []
     offset = 0.0
-    for p in prepared.prepared:  # several segments one after the other on the time axis
-        t_plot.append(p.t - p.t[0] + offset)
-        offset = t_plot[-1][-1] + (p.t[1] - p.t[0] if p.n_samples > 1 else 0.0)
+    for t in t_parts:  # several segments one after the other on the time axis
+        t_plot.append(t - t[0] + offset)
+        offset = t_plot[-1][-1] + (t[1] - t[0] if t.shape[0] > 1 else 0.0)
     t_plot = np.concatenate(t_plot)
     pngs: list[tuple[Path, bytes]] = []
     if plot_dir is not None:
         from hubo_arm.plots.identification import figure_png, torque_error_figure, torque_fit_figure
 
         say(f"validate: drawing {fit_path.name} and {error_path.name}")
+        rows = plot_rows(predicted - measured)
+        t_drawn, measured_drawn, predicted_drawn = t_plot[rows], measured[rows], predicted[rows]
         # Rendered before any file is written: a plotting failure leaves nothing behind.
         name = ", ".join(spec.path.name for spec in specs)
         pngs.append((fit_path, figure_png(torque_fit_figure(
-            t_plot, measured, predicted, robot.joint_names,
+            t_drawn, measured_drawn, predicted_drawn, robot.joint_names,
             title=f"Measured and estimated torque ({name})"))))
         pngs.append((error_path, figure_png(torque_error_figure(
-            t_plot, predicted - measured, robot.joint_names,
-            title=f"Torque error, estimated - measured ({name})"))))
+            t_drawn, predicted_drawn - measured_drawn, robot.joint_names,
+            title=f"Torque error, estimated - measured ({name})",
+            rms=[metrics["joints"][j]["rms_error"] for j in robot.joint_names]))))
         report["plots"] = [str(fit_path), str(error_path)]
     else:
         report["plots"] = []
