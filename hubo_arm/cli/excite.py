@@ -89,6 +89,7 @@ def run(args: argparse.Namespace) -> int:
     from hubo_arm.stages.excite import run_excite
 
     robot = common.load_robot_from_args(args)
+    note = (args.target_cond == 130.0 and args.preset is None)
     summary = run_excite(
         robot,
         args.out,
@@ -110,6 +111,11 @@ def run(args: argparse.Namespace) -> int:
         obstacles=args.obstacles,
         jobs=args.jobs,
     )
+    if note:  # said once, after the work: the stand-alone default is not the pipeline's
+        common.Progress(args)(
+            "excite: note: the swarm stops once it reaches the paper's target, cond < 130; the "
+            "pipeline lets it run 100 iterations without a target (--target-cond 0 "
+            "--iterations 100) for a better-conditioned trajectory")
     if args.json:
         common.print_json(summary)
     return 0

@@ -69,9 +69,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     add_data_options(parser)
     common.add_robot_option(parser)
-    parser.add_argument("--method", default="ols",
+    parser.add_argument("--method", default="ridge",
                         choices=("ols", "wls", "ridge", "svd", "physical"),
-                        help="estimator (default ols)")
+                        help="estimator (default ridge, the paper's eq. 26 with its weight "
+                        "chosen by generalised cross-validation, as in the pipeline)")
     add_friction_options(parser)
     parser.add_argument("--armature", action="store_true",
                         help="identify rotor inertia per joint (Ia_j)")

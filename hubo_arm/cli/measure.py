@@ -89,6 +89,14 @@ def run(args: argparse.Namespace) -> int:
         allow_limit_violation=args.allow_limit_violation,
         progress=common.Progress(args),
     )
+    ideal = not (args.torque_noise or args.position_noise or args.hand_mass or args.friction
+                 or args.armature)
+    if ideal:  # said once, after the work: the stand-alone default is not the pipeline's
+        common.Progress(args)(
+            "measure: note: by default the simulated robot is the URDF itself, without sensor "
+            "noise, hand or friction (the paper's setting); the pipeline's has --torque-noise "
+            "0.05 --position-noise 1e-4 --hand-mass 0.25 --friction --friction-offset 0.25 "
+            "--armature, as a real arm differs from its URDF")
     if args.json:
         common.print_json(summary)
     elif not args.quiet:

@@ -27,13 +27,16 @@ def register(subparsers) -> None:
                         help="output folder, created if missing; its stage files are overwritten "
                         "(default: hubo_arm_run)")
     parser.add_argument("--quick", action="store_true",
-                        help="a much smaller run (short trajectories, few swarm iterations, "
-                        "0.5 s of control) for tests: seconds instead of about a minute")
+                        help="a much smaller run (3 harmonics, 8 particles x 4 swarm "
+                        "iterations, 50 Hz, 0.5 s of control) for tests and a first look: "
+                        "about 13 s where the default run takes about 30 s (HUBO on a "
+                        "2-core Intel Xeon, 2026-12-16; 2-3x that on a slower or busy machine)")
     parser.add_argument("--noise-free", action="store_true",
-                        help="the paper's simulation: the URDF's own dynamics, exact torques, "
-                        "velocities and accelerations (default: 0.05 N m torque noise, 1e-4 rad "
-                        "position noise, derivatives estimated from the positions, and a "
-                        "0.25 kg hand at the palm that the URDF lacks)")
+                        help="the paper's simulation: the URDF's own dynamics, no friction, "
+                        "exact torques, velocities and accelerations (default: 0.05 N m torque "
+                        "noise, 1e-4 rad position noise, derivatives estimated from the "
+                        "positions, a 0.25 kg hand at the palm, and joint friction, a 0.25 N m "
+                        "offset and rotor inertia, which the URDF lacks)")
     common.add_seed_option(parser)
     common.add_output_options(parser)
     parser.set_defaults(func=run)

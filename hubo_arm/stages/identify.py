@@ -280,7 +280,7 @@ class IdentifySettings:
     (every method; ``inf`` refuses only rank deficiency).
     """
 
-    method: str = "ols"
+    method: str = "ridge"  # the paper's estimator (eq. 26), as in the pipeline
     friction: bool = False
     armature: bool = False
     cutoff: float = DEFAULT_CUTOFF
@@ -453,6 +453,13 @@ def run_identify(
                 f"{f['idle_end_s']:.3g} s at the end; a time window can cut them{window}")
 
     single = len(specs) == 1 and specs[0].t_start is None and specs[0].t_end is None
+    try:
+        simulated = load_truth(specs[0].path) if single else None
+    except (ValueError, OSError):
+        simulated = None  # true_vector below names a malformed sidecar
+    if isinstance(simulated, dict) and simulated.get("armature_enabled") and not armature:
+        warn(f"{specs[0].path}: the simulated robot has rotor inertia (its truth sidecar says "
+             "so) and the model has none: add the armature option (the pipeline does)")
     true_full = (true_vector(specs[0].path, robot, columns, warn, load_truth,
                              truth_path(specs[0].path)) if single else None)
     true_base = base.project(true_full) if true_full is not None else None
