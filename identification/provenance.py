@@ -31,7 +31,8 @@ def inputs_record(paths: Iterable[str | os.PathLike | None]) -> list[dict[str, s
 
 def stale_inputs(record: Any, base: str | os.PathLike | None = None) -> list[str]:
     """The inputs of a stage file's ``inputs`` record that changed or vanished since it was
-    written (relative paths are tried as given, then against ``base``); [] when all match."""
+    written; [] when all match. A path is tried as recorded, then its tails below ``base``
+    (the run folder), so a moved folder or another working directory still matches."""
     if not isinstance(record, list):
         return []
     stale = []
@@ -39,7 +40,11 @@ def stale_inputs(record: Any, base: str | os.PathLike | None = None) -> list[str
         if not isinstance(entry, dict) or "path" not in entry or "sha256" not in entry:
             continue
         path = Path(str(entry["path"]))
-        candidates = [path] if path.is_absolute() or base is None else [path, Path(base) / path]
+        candidates = [path]
+        if base is not None:  # a folder moved, or read from another working directory:
+            # the recorded path's tail below ``base`` (runs/q/measure/x.csv -> measure/x.csv)
+            parts = path.parts[1:] if path.is_absolute() else path.parts
+            candidates += [Path(base).joinpath(*parts[k:]) for k in range(len(parts))]
         found = next((c for c in candidates if c.is_file()), None)
         if found is None or file_sha256(found) != entry["sha256"]:
             stale.append(str(entry["path"]))

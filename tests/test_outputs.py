@@ -86,3 +86,17 @@ def test_json_helper_never_emits_nan():
     value = {"a": np.array([1.0, np.nan]), "b": np.float64(np.inf), (1, 2): np.int64(3)}
     assert to_jsonable(value) == {"a": [1.0, None], "b": None, "(1, 2)": 3}
     assert "NaN" not in dumps(value) and "Infinity" not in dumps(value)
+
+
+def test_provenance_finds_inputs_of_a_moved_folder_or_another_working_directory(tmp_path):
+    run = tmp_path / "runs" / "q"
+    (run / "measure").mkdir(parents=True)
+    data = run / "measure" / "d.csv"
+    data.write_text("t\n0\n")
+    record = [{"path": "runs/q/measure/d.csv", "sha256": file_sha256(data)}]  # written from tmp
+    assert stale_inputs(record, base=run) == []  # read from elsewhere: found below the run
+    moved = tmp_path / "moved"
+    run.rename(moved)
+    assert stale_inputs(record, base=moved) == []
+    (moved / "measure" / "d.csv").write_text("t\n1\n")
+    assert stale_inputs(record, base=moved) == ["runs/q/measure/d.csv"]
