@@ -18,8 +18,6 @@ from __future__ import annotations
 import io
 import math
 import os
-import zipfile
-import zlib
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -213,26 +211,9 @@ def _read_csv(path: Path) -> tuple[dict[str, np.ndarray], Callable[[int], str]]:
 
 
 def _read_npz(path: Path) -> dict[str, np.ndarray]:
-    if not zipfile.is_zipfile(path):
-        raise ValueError(f"{path}: not a readable NPZ file (not a zip archive)")
-    try:
-        with np.load(path, allow_pickle=False) as archive:
-            out = {}
-            for key in archive.files:
-                value = np.asarray(archive[key])
-                if value.ndim != 1:
-                    raise ValueError(f"{path}: array {key!r} must be 1-D, got shape {value.shape}")
-                if not np.issubdtype(value.dtype, np.number) or np.iscomplexobj(value):
-                    raise ValueError(f"{path}: array {key!r} is not real-valued numeric")
-                out[key] = value.astype(float)
-            return out
-    except (zipfile.BadZipFile, OSError, EOFError, RuntimeError, NotImplementedError,
-            zlib.error) as exc:  # damaged archives: CRC, "encrypted" and compression flags
-        raise ValueError(f"{path}: not a readable NPZ file") from exc
-    except ValueError as exc:  # e.g. object arrays, which need pickle
-        if str(exc).startswith(str(path)):
-            raise
-        raise ValueError(f"{path}: not a readable NPZ file (only numeric arrays)") from exc
+    from identification.table_reader import read_npz
+
+    return read_npz(path).columns
 
 
 def _joints_in(columns: dict[str, np.ndarray]) -> list[str]:

@@ -307,12 +307,21 @@ def estimate(
 ) -> Estimate:
     """Dispatch to ``ols``, ``wls`` (``iterations``), ``ridge`` (``epsilon``) or ``svd``
     (``rtol``); options that do not apply to the method are refused."""
-    allowed = {"ols": (), "wls": ("iterations",), "ridge": ("epsilon",), "svd": ("rtol",)}
-    if method not in allowed:
-        raise ValueError(f"unknown estimation method '{method}' (known: {', '.join(METHODS)})")
-    given = {k: v for k, v in options.items() if v is not None}
-    extra = sorted(set(given) - set(allowed[method]))
-    if extra:
-        raise ValueError(f"option '{extra[0]}' does not apply to method '{method}'")
+    given = method_options(method, options)
     function = {"ols": ols, "wls": wls, "ridge": ridge, "svd": truncated_svd}[method]
     return function(w_base, tau, n_joints, **given)
+
+
+METHOD_OPTIONS = {"ols": (), "wls": ("iterations",), "ridge": ("epsilon",), "svd": ("rtol",)}
+
+
+def method_options(method: str, options: dict[str, Any]) -> dict[str, Any]:
+    """The options given (not None) for ``method``; ValueError for an unknown method or an
+    option that does not apply to it."""
+    if method not in METHOD_OPTIONS:
+        raise ValueError(f"unknown estimation method '{method}' (known: {', '.join(METHODS)})")
+    given = {k: v for k, v in options.items() if v is not None}
+    extra = sorted(set(given) - set(METHOD_OPTIONS[method]))
+    if extra:
+        raise ValueError(f"option '{extra[0]}' does not apply to method '{method}'")
+    return given

@@ -38,7 +38,6 @@ import io
 import math
 import os
 import re
-import zipfile
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -202,18 +201,9 @@ def read_table(path: str | os.PathLike) -> tuple[dict[str, np.ndarray], np.ndarr
         raise ValueError(f"{path}: data file not found")
     suffix = path.suffix.lower()
     if suffix == ".npz":
-        if not zipfile.is_zipfile(path):
-            raise ValueError(f"{path}: not a readable NPZ file (not a zip archive)")
-        try:
-            with np.load(path, allow_pickle=False) as archive:
-                columns = {}
-                for key in archive.files:
-                    array = np.asarray(archive[key])
-                    if array.ndim != 1 or not np.issubdtype(array.dtype, np.number):
-                        raise ValueError(f"{path}: array '{key}' must be a 1-D numeric array")
-                    columns[key] = array.astype(float)
-        except (zipfile.BadZipFile, OSError, EOFError) as exc:
-            raise ValueError(f"{path}: not a readable NPZ file") from exc
+        from identification.table_reader import read_npz
+
+        columns = read_npz(path).columns
         lengths = {len(v) for v in columns.values()}
         if len(lengths) > 1:
             raise ValueError(f"{path}: arrays have different lengths {sorted(lengths)}")

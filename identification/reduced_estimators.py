@@ -16,6 +16,7 @@ import numpy as np
 from identification.estimators import (
     Estimate,
     gcv_epsilon,
+    method_options,
     numerical_rank,
 )
 from identification.reduction import ReducedSystem
@@ -174,13 +175,7 @@ def truncated_svd(system: ReducedSystem, rtol: float = 1e-8) -> Estimate:
 
 def estimate(method: str, system: ReducedSystem, **options: Any) -> Estimate:
     """``estimators.estimate`` on a reduced system (same methods and options)."""
-    allowed = {"ols": (), "wls": ("iterations",), "ridge": ("epsilon",), "svd": ("rtol",)}
-    if method not in allowed:
-        raise ValueError(f"unknown estimation method '{method}' (known: {', '.join(allowed)})")
-    given = {k: v for k, v in options.items() if v is not None}
-    extra = sorted(set(given) - set(allowed[method]))
-    if extra:
-        raise ValueError(f"option '{extra[0]}' does not apply to method '{method}'")
+    given = method_options(method, options)
     function = {"ols": ols, "wls": wls, "ridge": ridge, "svd": truncated_svd}[method]
     return function(system, **given)
 

@@ -64,7 +64,15 @@ def prepare_segments(
 ) -> PreparedSegments:
     """``prepare`` every segment on its own; segments too short to filter are dropped
     (listed with the reason); ValueError if none is left."""
-    prepared, indices, dropped = [], [], []
+    return PreparedSegments(*_each_kept(segments, prepare, cutoff, decimate, order, trim))
+
+
+def _each_kept(segments: list[ExperimentData], step, cutoff: float | None,
+               decimate: int | None, order: int, trim: int | None
+               ) -> tuple[list, list[int], list[dict]]:
+    """``step(segment, ...)`` for every segment long enough to filter at ``cutoff``, their
+    indices, and the segments dropped (with the reason); ValueError if none is kept."""
+    results, indices, dropped = [], [], []
     for index, segment in enumerate(segments):
         if not segment.has_derivatives and cutoff is not None:
             rate = sampling_rate(segment.t, segment.source)
@@ -73,14 +81,13 @@ def prepare_segments(
                 dropped.append({"source": segment.source, "rows": segment.n_samples,
                                 "reason": f"too short to filter at {cutoff:g} Hz"})
                 continue
-        prepared.append(prepare(segment, cutoff=cutoff, decimate=decimate, order=order,
-                                trim=trim))
+        results.append(step(segment, cutoff=cutoff, decimate=decimate, order=order, trim=trim))
         indices.append(index)
-    if not prepared:
+    if not results:
         sources = ", ".join(d["source"] for d in dropped)
         raise ValueError(f"{sources}: every segment is too short to filter and differentiate "
                          f"at a {cutoff} Hz cut-off (need {3 / cutoff * 2:.3g} s or more each)")
-    return PreparedSegments(prepared, indices, dropped)
+    return results, indices, dropped
 
 
 @dataclass
@@ -107,23 +114,7 @@ def plan_segments(
     trim: int | None = None,
 ) -> PlannedSegments:
     """``prepare_segments``' choices, drops and errors (same messages) as plans only."""
-    plans, indices, dropped = [], [], []
-    for index, segment in enumerate(segments):
-        if not segment.has_derivatives and cutoff is not None:
-            rate = sampling_rate(segment.t, segment.source)
-            if 0 < cutoff < 0.5 * rate and segment.n_samples < min_samples(rate, cutoff, order,
-                                                                           trim):
-                dropped.append({"source": segment.source, "rows": segment.n_samples,
-                                "reason": f"too short to filter at {cutoff:g} Hz"})
-                continue
-        plans.append(plan_segment(segment, cutoff=cutoff, decimate=decimate, order=order,
-                                  trim=trim))
-        indices.append(index)
-    if not plans:
-        sources = ", ".join(d["source"] for d in dropped)
-        raise ValueError(f"{sources}: every segment is too short to filter and differentiate "
-                         f"at a {cutoff} Hz cut-off (need {3 / cutoff * 2:.3g} s or more each)")
-    return PlannedSegments(plans, indices, dropped)
+    return PlannedSegments(*_each_kept(segments, plan_segment, cutoff, decimate, order, trim))
 
 
 def segment_mask(t: np.ndarray, dq: np.ndarray, filtered: bool, cutoff: float | None,

@@ -17,6 +17,7 @@ import io
 import os
 import sys
 import zipfile
+import zlib
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -178,7 +179,8 @@ def _parse_block(path: Path, data: bytes, first_line: int, names: list[str],
 
 
 def read_npz(path: str | os.PathLike) -> Table:
-    """Read an NPZ table (one 1-D numeric array per column), float64 without extra copy."""
+    """Read an NPZ table (one 1-D real numeric array per column) as float64 without an extra
+    copy; one-line ValueError for anything else, damaged archives included."""
     path = Path(path)
     if not zipfile.is_zipfile(path):
         raise ValueError(f"{path}: not a readable NPZ file (not a zip archive)")
@@ -188,11 +190,12 @@ def read_npz(path: str | os.PathLike) -> Table:
             for key in archive.files:
                 value = np.asarray(archive[key])
                 if value.ndim != 1:
-                    raise ValueError(f"{path}: array '{key}' must be 1-D, got shape {value.shape}")
-                if not np.issubdtype(value.dtype, np.number):
-                    raise ValueError(f"{path}: array '{key}' is not numeric")
+                    raise ValueError(f"{path}: array {key!r} must be 1-D, got shape {value.shape}")
+                if not np.issubdtype(value.dtype, np.number) or np.iscomplexobj(value):
+                    raise ValueError(f"{path}: array {key!r} is not real-valued numeric")
                 out[key] = value.astype(float, copy=False)
-    except (zipfile.BadZipFile, OSError, EOFError) as exc:
+    except (zipfile.BadZipFile, OSError, EOFError, RuntimeError, NotImplementedError,
+            zlib.error) as exc:  # damaged archives: CRC, "encrypted" and compression flags
         raise ValueError(f"{path}: not a readable NPZ file") from exc
     except ValueError as exc:  # e.g. object arrays, which need pickle
         if str(exc).startswith(str(path)):
