@@ -171,10 +171,22 @@ def velocity_noise_std(
     """Per-joint standard deviation (rad/s) of the noise left in the velocity estimate.
 
     ``raw`` (n_samples, n) are the signals the velocity comes from: measured
-    velocities (rad/s, ``differentiate`` False) or positions (rad, True). The white
-    noise of ``raw`` is measured robustly above the cut-off (median absolute
+    velocities (rad/s, ``differentiate`` False) or positions (rad, True). See
+    ``filtered_noise_std``.
+    """
+    return filtered_noise_std(raw, rate, cutoff, order, 1 if differentiate else 0)
+
+
+def filtered_noise_std(
+    raw: np.ndarray, rate: float, cutoff: float, order: int, derivatives: int = 0
+) -> np.ndarray:
+    """Per-channel standard deviation of the white noise of ``raw`` (n_samples, n) left
+    after the zero-phase low-pass at ``cutoff`` Hz and ``derivatives`` (0, 1 or 2) time
+    derivatives (units of ``raw`` per s^derivatives).
+
+    The white noise of ``raw`` is measured robustly above the cut-off (median absolute
     deviation of ``raw - lowpass(raw)``, corrected for the part of the spectrum that
-    difference keeps), then propagated through the zero-phase low-pass (and the
+    difference keeps), then propagated through the zero-phase low-pass (and each
     derivative, gain ``2 pi f``) on its frequency response.
     """
     import scipy.signal
@@ -192,5 +204,5 @@ def velocity_noise_std(
     residual = raw - lowpass(raw, rate, cutoff, order)
     mad = np.median(np.abs(residual - np.median(residual, axis=0)), axis=0)
     sigma_raw = 1.4826 * mad / math.sqrt(max(kept_fraction, 1e-12))
-    gain = power * (2.0 * math.pi * f) ** 2 if differentiate else power
+    gain = power * (2.0 * math.pi * f) ** (2 * int(derivatives))
     return sigma_raw * math.sqrt(float(np.trapezoid(gain, f)) / nyquist)

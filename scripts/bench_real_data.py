@@ -44,6 +44,7 @@ from hubo_arm.stages.measure import gear_ratios  # noqa: E402
 from identification.atomic import atomic_write_json, atomic_write_text  # noqa: E402
 from identification.base_parameters import compute_base_parameters  # noqa: E402
 from identification.estimators import estimate  # noqa: E402
+from identification.data import DEFAULT_CUTOFF  # noqa: E402
 from identification.excitation import ExcitationLimits  # noqa: E402
 from identification.friction import FRICTION_MODELS, default_min_speed  # noqa: E402
 from identification.log_import import import_logs  # noqa: E402
@@ -57,6 +58,7 @@ from identification.measurement import (  # noqa: E402
 from identification.parameters import standard_parameters  # noqa: E402
 from identification.point_to_point import point_to_point  # noqa: E402
 from identification.regressor import ColumnSet, observation_matrix  # noqa: E402
+from identification.velocity_source import choose_velocity_source  # noqa: E402
 from identification.segments import (  # noqa: E402
     prepare_segments,
     segments_velocity_noise,
@@ -75,6 +77,7 @@ OFFSET_FRACTION = 0.3  # f0_j = +-0.3 fc_j, alternating sign
 MOVING_SPEED = 0.05  # rad/s: a joint "moves" faster than this
 SPEED_FACTORS = (0.0, 1.0, 3.0, 10.0, 30.0)  # Coulomb speed / velocity noise
 METHOD = "ols"  # the identify default (wls measured no better here: 1.27 vs 1.24 worst)
+VELOCITY_SOURCE = os.environ.get("BENCH_VELOCITY_SOURCE", "auto")
 DEFAULT_LABEL = "viscous-coulomb-offset v_s=3 sigma_v, min-speed auto"
 
 
@@ -136,9 +139,13 @@ def one_seed(robot: Robot, seed: int, folder: Path, quick: bool, say) -> dict[st
     make_log(robot, true_model, check, 1, friction, gains, sigma_tau, check_path, seed + 1000)
     fit = import_logs([fit_path], robot.joint_names, drive_gains=gains)
     check_log = import_logs([check_path], robot.joint_names, drive_gains=gains)
-    fit_prep = prepare_segments(fit.segments)
-    check_prep = prepare_segments(check_log.segments, decimate=1)
-    sigma_v = segments_velocity_noise(fit.segments, fit_prep)
+    fit_segments, fit_choice = choose_velocity_source(fit.segments, DEFAULT_CUTOFF,
+                                                      VELOCITY_SOURCE)
+    check_segments, _ = choose_velocity_source(check_log.segments, DEFAULT_CUTOFF,
+                                               VELOCITY_SOURCE)
+    fit_prep = prepare_segments(fit_segments)
+    check_prep = prepare_segments(check_segments, decimate=1)
+    sigma_v = segments_velocity_noise(fit_segments, fit_prep)
     p = check_prep.prepared[0]
     measured = p.tau_measured
     moving = np.abs(p.dq) > MOVING_SPEED
@@ -163,6 +170,7 @@ def one_seed(robot: Robot, seed: int, folder: Path, quick: bool, say) -> dict[st
         "zero_torque": {"all": rms(measured), "moving": rms(measured, moving)},
         "moving_fraction": moving.mean(axis=0),
         "import_summary": {"fit": fit.files[0], "check": check_log.files[0]},
+        "velocity_source": fit_choice.to_dict() if fit_choice is not None else None,
         "runs": [],
     }
     configs = []

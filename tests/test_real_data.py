@@ -539,7 +539,13 @@ def test_cli_identify_and_validate_real_logs(hubo, real_logs):
     assert [f["file"] for f in params["files"]] == [str(folder / "a.csv"), str(folder / "b.csv")]
     assert all(f["rows"] > 100 for f in params["files"])
     assert params["files"][0]["window"] == [0.5, None]
-    assert "measured velocities" in params["derivative_sources"]["ddq"]
+    # 0.1 mrad encoder noise differentiated leaves less noise than 0.01 rad/s measured
+    # velocities: the positions are chosen for every joint, and the summary says so
+    chosen = params["import"]["velocity_source"]
+    assert chosen["mode"] == "auto" and set(chosen["joints"].values()) == {"positions"}
+    assert all(a < b for a, b in zip(chosen["velocity_noise_positions"],
+                                     chosen["velocity_noise_measured"], strict=True))
+    assert "positions differentiated twice" in params["derivative_sources"]["ddq"]
     values = {p["name"]: p["value"] for p in params["base_parameters"]}
     for j in range(1, hubo.nv + 1):
         assert values[f"fv_{j}"] == pytest.approx(friction.viscous[j - 1], abs=0.1)

@@ -33,6 +33,11 @@ def add_data_options(parser: argparse.ArgumentParser) -> None:
                         help="time stamps: measured (samples taken at the stamped times), clock "
                         "(taken on a regular clock, stamped with noise: the fitted clock is used) "
                         "or auto (clock when the stamps fit one; default)")
+    parser.add_argument("--velocity-source", default="auto",
+                        choices=("auto", "measured", "positions"),
+                        help="with measured dq_ columns: take each joint's velocity and "
+                        "acceleration from them (measured), from the positions, or from "
+                        "whichever leaves less noise, measured in the log (auto; default)")
     parser.add_argument("--gap-factor", type=float, default=DEFAULT_GAP_FACTOR,
                         help="a time step longer than this many median steps splits a log into "
                         f"segments (default {DEFAULT_GAP_FACTOR:g})")
@@ -51,8 +56,8 @@ def add_friction_options(parser: argparse.ArgumentParser) -> None:
                         "the velocity noise measured in the data)")
     parser.add_argument("--min-speed", type=float, default=None, metavar="V",
                         help="drop a joint's equations where it moves slower than V rad/s (and "
-                        "one filter period around); 0 keeps all (default: 5 x the velocity "
-                        "noise, at least 0.01)")
+                        "one filter period around, and around every velocity reversal); 0 keeps "
+                        "all (default: 5 x the velocity noise, at least 0.01)")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -150,6 +155,7 @@ def run(args: argparse.Namespace) -> int:
         torque_source=args.torque_source,
         gap_factor=args.gap_factor,
         stamps=args.stamps,
+        velocity_source=args.velocity_source,
         armature=args.armature,
         cutoff=args.cutoff,
         decimate=args.decimate,

@@ -79,6 +79,11 @@ from identification.streaming import (
     reduce_segment,
     stderr_progress,
 )
+from identification.velocity_source import (
+    VELOCITY_SOURCES,
+    choose_velocity_source,
+    velocity_sources_text,
+)
 
 ALL_METHODS = (*METHODS, "physical")
 POORLY_IDENTIFIED_PERCENT = 20.0  # base parameters with a larger relative std are listed
@@ -204,7 +209,9 @@ def _stream_data(
         raise HuboArmError(f"{where}: {exc}; use a richer excitation trajectory{slow}{hint}") \
             from exc
     first = logs.segments[plans.indices[0]]
-    return StreamedData(system, files, bounds, spans, derivative_sources(first, plans.prepared[0]))
+    sources = velocity_sources_text(derivative_sources(first, plans.prepared[0]),
+                                    logs.summary.get("velocity_source", {}).get("joints"))
+    return StreamedData(system, files, bounds, spans, sources)
 
 
 def _joint_rms(system: ReducedSystem, values: np.ndarray) -> list[float | None]:
@@ -273,7 +280,9 @@ class IdentifySettings:
     "G1,...,Gn" or a JSON file path) turn ``current_`` columns into torques;
     ``torque_source``: auto (tau_ when present), tau or current. ``gap_factor``: a step
     longer than that many median steps splits a file. ``stamps``: auto, measured or
-    clock (see ``identification.log_import``). ``cutoff`` (Hz) and ``decimate``
+    clock (see ``identification.log_import``). ``velocity_source``: auto (per joint, the
+    measured dq_ or the positions, whichever leaves less noise), measured or positions
+    (``identification.velocity_source``). ``cutoff`` (Hz) and ``decimate``
     apply when derivatives are estimated.
     ``seed`` drives the random states of the base parameter computation. Data whose base
     regressor is rank deficient or has a condition number above ``max_cond`` are refused
@@ -296,6 +305,7 @@ class IdentifySettings:
     torque_source: str = "auto"
     gap_factor: float = DEFAULT_GAP_FACTOR
     stamps: str = "auto"
+    velocity_source: str = "auto"
 
     def resolved_friction_model(self) -> str:
         """The friction model used: the given one, else the default (see the class)."""
@@ -321,6 +331,9 @@ def check_log_settings(s: Any) -> None:
     if getattr(s, "stamps", "auto") not in STAMP_MODES:
         raise HuboArmError(f"unknown time-stamp mode '{s.stamps}' (choose from "
                            f"{', '.join(STAMP_MODES)})")
+    if getattr(s, "velocity_source", "auto") not in VELOCITY_SOURCES:
+        raise HuboArmError(f"unknown velocity source '{s.velocity_source}' (choose from "
+                           f"{', '.join(VELOCITY_SOURCES)})")
     if s.torque_source not in TORQUE_SOURCES:
         raise HuboArmError(f"unknown torque source '{s.torque_source}' "
                            f"(choose from {', '.join(TORQUE_SOURCES)})")
@@ -345,12 +358,18 @@ def import_data(robot: Robot, specs: list[DataSpec], s: Any, cutoff: float | Non
                 ) -> tuple[LogImport, PlannedSegments, np.ndarray]:
     """Read, resample and plan every log: the import, the planned segments
     (``segments.plan_segments``; nothing filtered yet) and the per-joint velocity noise
-    (rad/s)."""
+    (rad/s). With measured velocities, each joint's velocity source (the measured dq_ or
+    the positions, ``velocity_source.choose_velocity_source``) is chosen first and stated
+    in the import summary (``velocity_source``)."""
     try:
         gains = parse_drive_gains(s.drive_gains, robot.joint_names)
         options = dict(drive_gains=gains, torque_source=s.torque_source,
                        gap_factor=s.gap_factor, stamps=getattr(s, "stamps", "auto"))
         logs = import_logs(specs, robot.joint_names, rate=s.rate, **options)
+        logs.segments, choice = choose_velocity_source(
+            logs.segments, cutoff, getattr(s, "velocity_source", "auto"))
+        if choice is not None:
+            logs.summary["velocity_source"] = {**choice.to_dict(), "text": choice.describe()}
         plans = plan_segments(logs.segments, cutoff=cutoff, decimate=decimate)
     except ValueError as exc:
         raise HuboArmError(str(exc)) from exc

@@ -43,6 +43,7 @@ from identification.streaming import (
     stderr_progress,
 )
 from identification.validation import torque_metrics
+from identification.velocity_source import velocity_sources_text
 
 DEFAULT_MOVING_SPEED = 0.05  # rad/s: a joint "moves" above this speed (about 3 deg/s)
 PLOT_BUCKETS = 4000  # longer series are plotted as the extremes of this many time buckets
@@ -67,8 +68,9 @@ def check_output_path(path: str | os.PathLike) -> Path:
 class ValidateSettings:
     """How the validation logs are read (as in ``IdentifySettings``): ``rate`` (Hz,
     resampling; None: the median step), ``drive_gains`` (N m per A) for ``current_``
-    columns, ``torque_source``, ``gap_factor``, ``stamps``; ``moving_speed`` (rad/s): a joint moves
-    where its estimated speed exceeds this (the "moving" metrics)."""
+    columns, ``torque_source``, ``gap_factor``, ``stamps``, ``velocity_source``;
+    ``moving_speed`` (rad/s): a joint moves where its estimated speed exceeds this (the
+    "moving" metrics)."""
 
     rate: float | None = None
     drive_gains: Any = None
@@ -76,6 +78,7 @@ class ValidateSettings:
     gap_factor: float = DEFAULT_GAP_FACTOR
     moving_speed: float = DEFAULT_MOVING_SPEED
     stamps: str = "auto"
+    velocity_source: str = "auto"
 
 
 def moving_metrics(predicted: np.ndarray, measured: np.ndarray, moving: np.ndarray,
@@ -192,7 +195,9 @@ def run_validate(
     moving = np.abs(dq) > s.moving_speed
     metrics = torque_metrics(predicted, measured, robot.joint_names)
     first = prepared.prepared[0]
-    first_sources = derivative_sources(logs.segments[prepared.indices[0]], first)
+    first_sources = velocity_sources_text(
+        derivative_sources(logs.segments[prepared.indices[0]], first),
+        logs.summary.get("velocity_source", {}).get("joints"))
     files = []
     start = 0
     for index, summary in enumerate(logs.files):
