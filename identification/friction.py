@@ -131,13 +131,23 @@ def default_min_speed(velocity_noise: np.ndarray | float) -> float:
 def speed_mask(dq: np.ndarray, min_speed: float, widen: int = 0) -> np.ndarray:
     """Boolean (n_samples, n): True where ``|dq_j| >= min_speed`` (the equations kept).
 
+    With ``min_speed`` > 0 the two samples on either side of a velocity reversal
+    (``dq_j`` changes sign between them) count as slow too, however fast they are
+    sampled: a fast reversal can pass ``+-min_speed`` between two samples, and its
+    Coulomb step is what the mask is for.
+
     ``widen`` (samples): also drop that many samples on each side of every slow
     sample of the joint. With filtered data each row mixes the raw rows within the
-    filter's impulse response, so the rows next to a rest or a slow reversal carry
-    its friction error (stiction, the breakaway) too.
+    filter's impulse response, so the rows next to a rest or a reversal carry
+    its friction error (stiction, the breakaway, the step's timing) too.
     """
     dq = np.atleast_2d(np.asarray(dq, dtype=float))
-    keep = np.abs(dq) >= check_min_speed(min_speed)
+    threshold = check_min_speed(min_speed)
+    keep = np.abs(dq) >= threshold
+    if threshold > 0 and dq.shape[0] > 1:
+        reversal = np.signbit(dq[1:]) != np.signbit(dq[:-1])
+        keep[1:] &= ~reversal
+        keep[:-1] &= ~reversal
     width = int(widen)
     if width > 0 and not keep.all():
         slow = (~keep).astype(float)

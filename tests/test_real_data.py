@@ -348,7 +348,13 @@ def test_smooth_sign_and_speed_mask():
     assert np.allclose(smooth, np.tanh(dq / 0.01))
     assert np.allclose(friction_torque(dq, 2.0, 0.0, 0.5), 2 * dq + 0.5)
     keep = speed_mask(dq, 0.5)
-    assert keep.tolist() == [[True, False], [False, True]]
+    # joint 1: -1 -> 1e-4 is a reversal (both samples dropped); joint 2: 0 is slow
+    assert keep.tolist() == [[False, False], [False, True]]
+    fast_reversal = np.array([[2.0], [1.0], [-1.0], [-2.0], [-2.0]])  # never below 0.5
+    assert speed_mask(fast_reversal, 0.5)[:, 0].tolist() == [True, False, False, True, True]
+    assert speed_mask(fast_reversal, 0.5, widen=1)[:, 0].tolist() == [
+        False, False, False, False, True]
+    assert speed_mask(fast_reversal, 0.0).all()  # min speed 0 keeps everything
     slow_in_middle = np.array([[1.0], [1.0], [1.0], [0.0], [1.0], [1.0], [1.0], [1.0]])
     assert speed_mask(slow_in_middle, 0.5, widen=2)[:, 0].tolist() == [
         True, False, False, False, False, False, True, True]
@@ -356,7 +362,7 @@ def test_smooth_sign_and_speed_mask():
     assert default_min_speed(0.0) == pytest.approx(0.01)
     w = np.arange(8.0).reshape(4, 2) + 1
     wm, taum = masked_system(w, np.ones(4), keep)
-    assert np.array_equal(wm[[1, 2]], np.zeros((2, 2))) and taum.tolist() == [1, 0, 0, 1]
+    assert np.array_equal(wm[[0, 1, 2]], np.zeros((3, 2))) and taum.tolist() == [0, 0, 0, 1]
 
 
 def test_velocity_noise_estimate_and_default_coulomb_speed():
