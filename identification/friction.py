@@ -42,6 +42,10 @@ MIN_COULOMB_SPEED = 1e-3
 MIN_SPEED_NOISE_FACTOR = 5.0
 # ... and at least this (rad/s).
 MIN_SPEED_FLOOR = 0.01
+# A torque burst: the torque above the cut-off beyond this many robust standard
+# deviations (see ``torque_bursts``; measured in docs/benchmarks/real-data.md).
+BURST_FACTOR = 10.0
+ROUND_OFF = 1e-6  # a robust sigma below this fraction of the largest residual is round-off
 
 
 def check_friction_model(name: str) -> str:
@@ -128,7 +132,8 @@ def default_min_speed(velocity_noise: np.ndarray | float) -> float:
     return max(MIN_SPEED_NOISE_FACTOR * top, MIN_SPEED_FLOOR)
 
 
-def speed_mask(dq: np.ndarray, min_speed: float, widen: int = 0) -> np.ndarray:
+def speed_mask(dq: np.ndarray, min_speed: float, widen: int = 0,
+               also_drop: np.ndarray | None = None) -> np.ndarray:
     """Boolean (n_samples, n): True where ``|dq_j| >= min_speed`` (the equations kept).
 
     With ``min_speed`` > 0 the two samples on either side of a velocity reversal
@@ -140,6 +145,8 @@ def speed_mask(dq: np.ndarray, min_speed: float, widen: int = 0) -> np.ndarray:
     sample of the joint. With filtered data each row mixes the raw rows within the
     filter's impulse response, so the rows next to a rest or a reversal carry
     its friction error (stiction, the breakaway, the step's timing) too.
+    ``also_drop`` (n_samples, n, bool): more samples to drop (and widen), e.g.
+    ``torque_bursts``.
     """
     dq = np.atleast_2d(np.asarray(dq, dtype=float))
     threshold = check_min_speed(min_speed)
@@ -148,6 +155,8 @@ def speed_mask(dq: np.ndarray, min_speed: float, widen: int = 0) -> np.ndarray:
         reversal = np.signbit(dq[1:]) != np.signbit(dq[:-1])
         keep[1:] &= ~reversal
         keep[:-1] &= ~reversal
+    if also_drop is not None:
+        keep &= ~np.asarray(also_drop, dtype=bool).reshape(keep.shape)
     width = int(widen)
     if width > 0 and not keep.all():
         slow = (~keep).astype(float)
@@ -156,6 +165,22 @@ def speed_mask(dq: np.ndarray, min_speed: float, widen: int = 0) -> np.ndarray:
                                   for j in range(slow.shape[1])])
         keep = spread < 0.5
     return keep
+
+
+def torque_bursts(residual: np.ndarray, factor: float = BURST_FACTOR) -> np.ndarray:
+    """Boolean (n_samples, n): True where the torque's part above the filter cut-off,
+    ``residual`` = raw minus low-passed torque (N m), exceeds ``factor`` times its robust
+    standard deviation (1.4826 x the median absolute deviation, per joint).
+
+    White measurement noise never gets there; a step the states cannot show does (a
+    Coulomb step at a reversal, a velocity jump at the start of a run, an impact): the
+    low-passed torque rings around it for a filter length, where no band-limited model
+    can follow, so those rows are left out like the slow ones."""
+    r = np.atleast_2d(np.asarray(residual, dtype=float))
+    sigma = 1.4826 * np.median(np.abs(r - np.median(r, axis=0)), axis=0)
+    # noise-free data: a residual at round-off is no burst
+    sigma = np.maximum(sigma, ROUND_OFF * np.max(np.abs(r), axis=0, initial=0.0))
+    return np.abs(r) > factor * np.where(sigma > 0, sigma, np.inf)
 
 
 def masked_system(

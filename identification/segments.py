@@ -24,7 +24,12 @@ from identification.data import (
     regression_system,
     sampling_rate,
 )
-from identification.friction import masked_system, speed_mask, velocity_noise_std
+from identification.friction import (
+    masked_system,
+    speed_mask,
+    torque_bursts,
+    velocity_noise_std,
+)
 from identification.regressor import ColumnSet
 from identification.streaming import SegmentInfo, plan_segment
 
@@ -118,16 +123,21 @@ def plan_segments(
 
 
 def segment_mask(t: np.ndarray, dq: np.ndarray, filtered: bool, cutoff: float | None,
-                 min_speed: float, widen: float | None = None) -> np.ndarray | None:
+                 min_speed: float, widen: float | None = None,
+                 torque_residual: np.ndarray | None = None) -> np.ndarray | None:
     """The equations ``stacked_system`` keeps for one segment with kept times ``t`` (s)
     and velocities ``dq`` (rad/s): ``speed_mask`` widened by ``widen`` s (default one
-    cut-off period on filtered segments); None when ``min_speed`` is 0 (all kept)."""
+    cut-off period on filtered segments); None when ``min_speed`` is 0 (all kept). With
+    ``torque_residual`` (N m, the raw minus the low-passed torques at the kept samples of a
+    filtered segment) the ``friction.torque_bursts`` are dropped too (same widening)."""
     if min_speed <= 0:
         return None
     seconds = (1.0 / cutoff if filtered else 0.0) if widen is None else float(widen)
     step = float(np.median(np.diff(t))) if t.shape[0] > 1 else 1.0
     samples = int(math.ceil(seconds / step - 1e-9)) if seconds > 0 else 0
-    return speed_mask(dq, min_speed, samples)
+    bursts = (torque_bursts(torque_residual) if filtered and torque_residual is not None
+              else None)
+    return speed_mask(dq, min_speed, samples, bursts)
 
 
 def stacked_system(
@@ -140,15 +150,17 @@ def stacked_system(
 ) -> tuple[np.ndarray, np.ndarray, list[slice]]:
     """``(W, tau, rows)``: the segments' regression systems stacked, and the slice of
     the stacked rows of each segment. With ``min_speed`` > 0 (rad/s), the equations of
-    joint j at samples where ``|dq_j| < min_speed`` are zeroed (``masked_system``), and
-    so are those within ``widen`` s of such a sample (default: one cut-off period,
-    ``1 / cutoff``, on filtered segments, none on measured derivatives)."""
+    joint j at samples where ``|dq_j| < min_speed``, next to a reversal of joint j, or in
+    a burst of its torque above the cut-off (``friction.torque_bursts``) are zeroed
+    (``masked_system``), and so are those within ``widen`` s of such a sample (default:
+    one cut-off period, ``1 / cutoff``, on filtered segments, none on measured
+    derivatives)."""
     ws, taus, rows = [], [], []
     start = 0
     for prepared in segments.prepared:
         w, tau = regression_system(model, pin_data, prepared, columns)
         keep = segment_mask(prepared.t, prepared.dq, prepared.filtered, prepared.cutoff,
-                            min_speed, widen)
+                            min_speed, widen, prepared.tau_measured - prepared.tau)
         if keep is not None:
             w, tau = masked_system(w, tau, keep)
         ws.append(w)

@@ -21,6 +21,7 @@ from identification.friction import (
     friction_torque,
     masked_system,
     speed_mask,
+    torque_bursts,
     velocity_noise_std,
 )
 from identification.log_import import (
@@ -40,7 +41,7 @@ from identification.measurement import (
 from identification.parameters import standard_parameters
 from identification.point_to_point import PointToPointTrajectory, point_to_point
 from identification.regressor import ColumnSet, observation_matrix
-from identification.segments import prepare_segments, stacked_system
+from identification.segments import prepare_segments, segment_mask, stacked_system
 from identification.trajectory_file import load_any_trajectory
 from identification.trajectory_sampling import (
     joint_trajectory,
@@ -363,6 +364,28 @@ def test_smooth_sign_and_speed_mask():
     w = np.arange(8.0).reshape(4, 2) + 1
     wm, taum = masked_system(w, np.ones(4), keep)
     assert np.array_equal(wm[[0, 1, 2]], np.zeros((3, 2))) and taum.tolist() == [0, 0, 0, 1]
+
+
+def test_torque_bursts_find_steps_not_noise():
+    rng = np.random.default_rng(4)
+    rate, cutoff = 100.0, 5.0
+    t = np.arange(3000) / rate
+    smooth = np.sin(2 * np.pi * 0.3 * t)
+    noisy = smooth + 0.01 * rng.standard_normal(t.shape)
+    stepped = noisy + np.where(t > 15.005, 1.0, 0.0)  # a 1 N m step between two samples
+    tau = np.column_stack([noisy, stepped])
+    residual = tau - lowpass(tau, rate, cutoff)
+    bursts = torque_bursts(residual)
+    assert not bursts[:, 0].any()  # white noise alone: never 10 sigma
+    hits = t[bursts[:, 1]]
+    assert hits.size and np.all(np.abs(hits - 15.0) < 1.0 / cutoff)  # only around the step
+    # segment_mask drops them (widened) on filtered data only, and not with min speed 0
+    dq = np.ones_like(tau)
+    keep = segment_mask(t, dq, True, cutoff, 0.01, torque_residual=residual)
+    assert keep[:, 0].all() and not keep[np.abs(t - 15.0) < 0.05, 1].any()
+    assert keep[np.abs(t - 15.0) > 1.5, 1].all()
+    assert segment_mask(t, dq, False, None, 0.01, torque_residual=residual).all()
+    assert segment_mask(t, dq, True, cutoff, 0.0, torque_residual=residual) is None
 
 
 def test_velocity_noise_estimate_and_default_coulomb_speed():

@@ -50,7 +50,10 @@ def files(hubo, tmp_path_factory):
                 with_derivatives=True)
     run_measure(hubo, folder / "other.json", folder / "other.csv", rate=40.0,
                 with_derivatives=True)
-    run_identify(hubo, folder / "excite.csv", folder / "params.json", method="ridge")
+    # min_speed 0: every equation kept, so that validate's residuals on the same data are
+    # identify's (the default drops the rows around velocity reversals)
+    run_identify(hubo, folder / "excite.csv", folder / "params.json", method="ridge",
+                 min_speed=0.0)
     return folder
 
 
@@ -89,7 +92,9 @@ def test_validate_on_the_identification_data_gives_the_residuals(hubo, files):
     params = json.loads((files / "params.json").read_text())
     report = run_validate(None, files / "params.json", files / "excite.csv")
     rms = [report["joints"][j]["rms_error"] for j in hubo.joint_names]
-    np.testing.assert_allclose(rms, params["residual_rms"], rtol=1e-6, atol=1e-15)
+    # noise-free data: both are round-off (~1e-14 N m), the reduced system's residual
+    # energy agrees to a few 1e-15
+    np.testing.assert_allclose(rms, params["residual_rms"], rtol=1e-6, atol=5e-15)
 
 
 def test_bad_params_are_refused(hubo, panda, files, tmp_path):

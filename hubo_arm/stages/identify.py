@@ -37,7 +37,7 @@ from hubo_arm.stages.measure import load_truth, robot_source, truth_path
 from hubo_arm.truth_file import true_vector
 from identification.atomic import OutputSet
 from identification.base_parameters import BaseParameters, compute_base_parameters
-from identification.data import DEFAULT_CUTOFF
+from identification.data import DEFAULT_CUTOFF, lowpass
 from identification.estimators import DEFAULT_MAX_CONDITION, METHODS, Estimate
 from identification.friction import (
     COULOMB_SPEED_NOISE_FACTOR,
@@ -183,7 +183,13 @@ def _stream_data(
             segment = logs.segments[index]
             t = segment.t[info.indices]
             dq = kept_velocities(segment, info)
-            keep = segment_mask(t, dq, info.filtered, info.cutoff, min_speed)
+            residual = None
+            if info.filtered and min_speed > 0:  # the torque above the cut-off (bursts)
+                residual = (segment.tau - lowpass(segment.tau, info.rate, info.cutoff,
+                                                  info.order))[info.indices]
+            keep = segment_mask(t, dq, info.filtered, info.cutoff, min_speed,
+                                torque_residual=residual)
+            del residual
             bounds.append((float(t[0]), float(t[-1])))
             spans.append(motion_span_of(t, dq, IDLE_SPEED))
             del t, dq
