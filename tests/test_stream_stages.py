@@ -108,8 +108,8 @@ def test_streamed_identify_equals_the_dense_path(hubo, logs, tmp_path, method, f
     entries = params["base_parameters"]
     gcv = method == "ridge" and "epsilon" not in options
     rtol = 1e-8 if gcv else 1e-10  # GCV's minimiser stops at its own tolerance (1e-5 on eps)
-    if gcv:
-        assert params["estimator"]["epsilon"] == pytest.approx(est.extras["epsilon"], rel=1e-5)
+    if gcv:  # two minimisations, each within 1e-5 of the optimum
+        assert params["estimator"]["epsilon"] == pytest.approx(est.extras["epsilon"], rel=2e-5)
     close([e["value"] for e in entries], values, rtol)
     close([e["std"] for e in entries], std, max(rtol, 1e-10))
     close(params["standard_estimate"], theta, rtol)
@@ -138,7 +138,7 @@ def test_physical_problem_from_the_factor_equals_the_dense_one(hubo, logs):
                                  n_rows=system.rows)
     assert streamed.noise_variance == pytest.approx(dense.noise_variance, rel=1e-10)
     assert streamed.prior_weight == pytest.approx(dense.prior_weight, rel=1e-10)
-    close(streamed.theta, dense.theta)
+    close(streamed.theta, dense.theta, rtol=1e-9)  # an iterative solve on the same system
     with pytest.raises(ValueError, match="n_rows"):
         physical_estimate(None, None, base, prior, hubo.nv, factor=factor, n_rows=0)
     with pytest.raises(ValueError, match="not both"):
