@@ -76,7 +76,7 @@ HAND_MASS = 0.25  # kg
 OFFSET_FRACTION = 0.3  # f0_j = +-0.3 fc_j, alternating sign
 MOVING_SPEED = 0.05  # rad/s: a joint "moves" faster than this
 SPEED_FACTORS = (0.0, 1.0, 3.0, 10.0, 30.0)  # Coulomb speed / velocity noise
-METHOD = "ols"  # the identify default (wls measured no better here: 1.27 vs 1.24 worst)
+METHOD = "ols"  # wls measured no better here (1.27 vs 1.24 worst, before 2026-12-16)
 VELOCITY_SOURCE = os.environ.get("BENCH_VELOCITY_SOURCE", "auto")
 DEFAULT_LABEL = "viscous-coulomb-offset v_s=3 sigma_v, min-speed auto"
 
@@ -268,10 +268,13 @@ def markdown(result: dict[str, Any]) -> str:
         f"before and after, motor currents through drive gains ({TORQUE_CONSTANT} N m/A x gear "
         f"ratio) with {CURRENT_NOISE * 100:g} % noise (of each joint's peak current), encoder "
         f"noise {POSITION_NOISE:g} rad, measured velocities with {VELOCITY_NOISE:g} rad/s noise "
-        "(no accelerations: they come from the filtered measured velocities).",
+        "(no accelerations).",
         "- Identify: one Fourier run (paper Table III trajectory, "
         f"{2 if result['quick'] else 3} periods of 10 s), OLS, 5 Hz zero-phase filter with "
-        "parallel filtering. Validate: a point-to-point run through "
+        "parallel filtering; each joint's velocity and acceleration from the measured "
+        "velocities or from the positions, whichever leaves less noise (velocity source "
+        f"`{VELOCITY_SOURCE}`); slow samples, velocity reversals and torque bursts masked "
+        "(min-speed). Validate: a point-to-point run through "
         f"{4 if result['quick'] else 8} random poses with 1 s rests (half the velocity and "
         "acceleration limits), predicted from the filtered states and compared with the raw "
         "(resampled) torques.",
@@ -341,6 +344,11 @@ def markdown(result: dict[str, Any]) -> str:
                            / np.asarray(s["noise_floor"]["moving"]) for s in result["seeds"]],
                           axis=0)
     excess = np.asarray(default_row["moving_over_floor"]) / truth_ratio
+    no_mask = next(r for r in result["table"] if r["label"].endswith("no min-speed"))
+    choice = first.get("velocity_source") or {}
+    noise_measured = np.asarray(choice.get("velocity_noise_measured", [np.nan]))
+    noise_positions = np.asarray(choice.get("velocity_noise_positions", [np.nan]))
+    n_positions = sum(1 for v in choice.get("joints", {}).values() if v == "positions")
     lines += [
         "",
         "## Reading",
@@ -350,19 +358,53 @@ def markdown(result: dict[str, Any]) -> str:
         f"{fmt(float(np.min(default_row['moving_over_floor'])))}-"
         f"{fmt(float(np.max(default_row['moving_over_floor'])))} x.",
         "- Dropping slow samples (min-speed, widened by one cut-off period) is the second: "
-        "without it the default model is 3.5-12.6 x the floor.",
-        "- The Coulomb speed: 0-3 sigma_v give the same moving-sample error; 3 sigma_v halves "
-        "the error at rest against the hard sign (column 'all samples'); 10 sigma_v and more "
-        "bias the fit.",
-        "- The target (1.10 x on every joint) is missed: the worst joint is "
-        f"{fmt(default_row['worst_moving'])} x. Even the true parameters, predicting from the "
-        "same filtered states, are "
-        f"{fmt(float(np.min(truth_ratio)))}-{fmt(float(np.max(truth_ratio)))} x the floor "
-        "(the filtered velocity near a Coulomb step, the resampled current around it); the "
-        "identified model adds "
+        "without it the default model is "
+        f"{fmt(float(np.min(no_mask['moving_over_floor'])))}-"
+        f"{fmt(float(np.max(no_mask['moving_over_floor'])))} x the floor. Since "
+        "2026-12-16 the mask also drops the two samples around every velocity reversal "
+        "(a fast reversal passes +-min-speed between two samples, and its Coulomb step, "
+        "smeared by the filter, is what the mask is for) and the rows where a joint's "
+        "torque above the cut-off exceeds 10 robust sigma (a step the band-limited states "
+        "cannot show: a Coulomb step, the velocity step where this benchmark's Fourier run "
+        "starts and stops), both widened by one cut-off period like the slow samples.",
+        "- Velocity source: measured velocities with 0.01 rad/s noise leave "
+        f"{fmt(float(np.max(noise_measured)))} rad/s after the 5 Hz filter; the positions "
+        f"with {POSITION_NOISE:g} rad encoder noise, differentiated, leave "
+        f"{fmt(float(np.max(noise_positions)))} rad/s (largest joint, estimated from the "
+        "log), so `auto` takes the positions on "
+        f"{n_positions} of {len(names)} joints. Before (accelerations from the low-passed "
+        "measured velocities) the true parameters on the estimated states were 1.04-1.13 x "
+        "the floor; now "
+        f"{float(np.min(truth_ratio)):.3f}-{float(np.max(truth_ratio)):.3f} x.",
+        "- The Coulomb speed (3 sigma_v default) hardly matters on moving samples up to 10 "
+        "sigma_v; 3 sigma_v more than halves the error at rest against the hard sign "
+        "(column 'all samples'); 30 sigma_v biases the fit.",
+        "- Steps, measured on 2026-12-16 (3 seeds, default row, worst joint): before "
+        "1.245 (LWY); velocities from the positions alone 1.33 (LEP: with less velocity "
+        "noise the automatic min-speed fell to its 0.01 rad/s floor and fast reversals "
+        "slipped through it); + reversal mask 1.171; + torque-burst mask "
+        f"{default_row['worst_moving']:.3f}. Burst threshold 8 / 10 / 15 / 20 / 30 sigma "
+        "(a prototype of the mask): 1.108 / 1.105 / 1.102 / 1.12 / 1.178 worst (10 chosen as "
+        "a level white noise does not reach, not as the best here). Not adopted: widening "
+        "around the slow samples by 1.5 or 2 cut-off periods (1.185, 1.476: too many "
+        "equations lost); resampling the Coulomb column like the currents, sign at the "
+        "raw stamps then the same spline (1.171 to 1.154 before the burst mask: small).",
+        "- "
+        + ("The target (1.10 x on every joint) is met." if default_row["meets_target"] else
+           "The target (1.10 x on every joint) is missed by "
+           f"{default_row['worst_moving'] - 1.10:.3f}: the worst joint is "
+           f"{names[int(np.argmax(default_row['moving_over_floor']))]} at "
+           f"{default_row['worst_moving']:.3f} x, the others "
+           f"{float(np.sort(default_row['moving_over_floor'])[0]):.3f}-"
+           f"{float(np.sort(default_row['moving_over_floor'])[-2]):.3f} x.")
+        + " The true parameters on the same estimated states are "
+        f"{float(np.min(truth_ratio)):.3f}-{float(np.max(truth_ratio)):.3f} x, so what is "
+        "left is the identified parameters' error ("
         f"{fmt(float(100 * (np.min(excess) - 1)))}-{fmt(float(100 * (np.max(excess) - 1)))} % "
-        "to that. Longer runs (8 periods) and WLS did not close the gap (measured: 1.29 and "
-        "1.27 worst), nor did a wider slow-sample mask (0.4 s: 2.6 worst).",
+        "over the truth): torque noise through the 30 s fit, and the rows next to the "
+        "fit run's velocity steps at its start and end (a window cutting the idle parts "
+        "and 0.6 s more takes LEP to 1.098 before the burst mask, but costs the other "
+        "joints data).",
         "- 'All samples' includes the rests, where the true robot holds stiction that no "
         "velocity-driven model predicts: judge a model on moving samples.",
         "",
