@@ -376,6 +376,10 @@ def import_data(robot: Robot, specs: list[DataSpec], s: Any, cutoff: float | Non
             logs.segments, cutoff, getattr(s, "velocity_source", "auto"))
         if choice is not None:
             logs.summary["velocity_source"] = {**choice.to_dict(), "text": choice.describe()}
+            if say is not None:
+                say(f"{choice.describe()} (velocity noise {choice.noise_measured[0].max():.3g} "
+                    f"rad/s from dq_, {choice.noise_positions[0].max():.3g} rad/s from the "
+                    "positions, largest joint)")
         plans = plan_segments(logs.segments, cutoff=cutoff, decimate=decimate)
     except ValueError as exc:
         raise HuboArmError(str(exc)) from exc
