@@ -42,6 +42,10 @@ MIN_COULOMB_SPEED = 1e-3
 MIN_SPEED_NOISE_FACTOR = 5.0
 # ... and at least this (rad/s).
 MIN_SPEED_FLOOR = 0.01
+# A torque burst: the torque above the cut-off beyond this many robust standard
+# deviations (see ``torque_bursts``; measured in docs/benchmarks/real-data.md).
+BURST_FACTOR = 10.0
+ROUND_OFF = 1e-6  # a robust sigma below this fraction of the largest residual is round-off
 
 
 def check_friction_model(name: str) -> str:
@@ -128,16 +132,31 @@ def default_min_speed(velocity_noise: np.ndarray | float) -> float:
     return max(MIN_SPEED_NOISE_FACTOR * top, MIN_SPEED_FLOOR)
 
 
-def speed_mask(dq: np.ndarray, min_speed: float, widen: int = 0) -> np.ndarray:
+def speed_mask(dq: np.ndarray, min_speed: float, widen: int = 0,
+               also_drop: np.ndarray | None = None) -> np.ndarray:
     """Boolean (n_samples, n): True where ``|dq_j| >= min_speed`` (the equations kept).
+
+    With ``min_speed`` > 0 the two samples on either side of a velocity reversal
+    (``dq_j`` changes sign between them) count as slow too, however fast they are
+    sampled: a fast reversal can pass ``+-min_speed`` between two samples, and its
+    Coulomb step is what the mask is for.
 
     ``widen`` (samples): also drop that many samples on each side of every slow
     sample of the joint. With filtered data each row mixes the raw rows within the
-    filter's impulse response, so the rows next to a rest or a slow reversal carry
-    its friction error (stiction, the breakaway) too.
+    filter's impulse response, so the rows next to a rest or a reversal carry
+    its friction error (stiction, the breakaway, the step's timing) too.
+    ``also_drop`` (n_samples, n, bool): more samples to drop (and widen), e.g.
+    ``torque_bursts``.
     """
     dq = np.atleast_2d(np.asarray(dq, dtype=float))
-    keep = np.abs(dq) >= check_min_speed(min_speed)
+    threshold = check_min_speed(min_speed)
+    keep = np.abs(dq) >= threshold
+    if threshold > 0 and dq.shape[0] > 1:
+        reversal = np.signbit(dq[1:]) != np.signbit(dq[:-1])
+        keep[1:] &= ~reversal
+        keep[:-1] &= ~reversal
+    if also_drop is not None:
+        keep &= ~np.asarray(also_drop, dtype=bool).reshape(keep.shape)
     width = int(widen)
     if width > 0 and not keep.all():
         slow = (~keep).astype(float)
@@ -146,6 +165,22 @@ def speed_mask(dq: np.ndarray, min_speed: float, widen: int = 0) -> np.ndarray:
                                   for j in range(slow.shape[1])])
         keep = spread < 0.5
     return keep
+
+
+def torque_bursts(residual: np.ndarray, factor: float = BURST_FACTOR) -> np.ndarray:
+    """Boolean (n_samples, n): True where the torque's part above the filter cut-off,
+    ``residual`` = raw minus low-passed torque (N m), exceeds ``factor`` times its robust
+    standard deviation (1.4826 x the median absolute deviation, per joint).
+
+    White measurement noise never gets there; a step the states cannot show does (a
+    Coulomb step at a reversal, a velocity jump at the start of a run, an impact): the
+    low-passed torque rings around it for a filter length, where no band-limited model
+    can follow, so those rows are left out like the slow ones."""
+    r = np.atleast_2d(np.asarray(residual, dtype=float))
+    sigma = 1.4826 * np.median(np.abs(r - np.median(r, axis=0)), axis=0)
+    # noise-free data: a residual at round-off is no burst
+    sigma = np.maximum(sigma, ROUND_OFF * np.max(np.abs(r), axis=0, initial=0.0))
+    return np.abs(r) > factor * np.where(sigma > 0, sigma, np.inf)
 
 
 def masked_system(
@@ -171,10 +206,22 @@ def velocity_noise_std(
     """Per-joint standard deviation (rad/s) of the noise left in the velocity estimate.
 
     ``raw`` (n_samples, n) are the signals the velocity comes from: measured
-    velocities (rad/s, ``differentiate`` False) or positions (rad, True). The white
-    noise of ``raw`` is measured robustly above the cut-off (median absolute
+    velocities (rad/s, ``differentiate`` False) or positions (rad, True). See
+    ``filtered_noise_std``.
+    """
+    return filtered_noise_std(raw, rate, cutoff, order, 1 if differentiate else 0)
+
+
+def filtered_noise_std(
+    raw: np.ndarray, rate: float, cutoff: float, order: int, derivatives: int = 0
+) -> np.ndarray:
+    """Per-channel standard deviation of the white noise of ``raw`` (n_samples, n) left
+    after the zero-phase low-pass at ``cutoff`` Hz and ``derivatives`` (0, 1 or 2) time
+    derivatives (units of ``raw`` per s^derivatives).
+
+    The white noise of ``raw`` is measured robustly above the cut-off (median absolute
     deviation of ``raw - lowpass(raw)``, corrected for the part of the spectrum that
-    difference keeps), then propagated through the zero-phase low-pass (and the
+    difference keeps), then propagated through the zero-phase low-pass (and each
     derivative, gain ``2 pi f``) on its frequency response.
     """
     import scipy.signal
@@ -192,5 +239,5 @@ def velocity_noise_std(
     residual = raw - lowpass(raw, rate, cutoff, order)
     mad = np.median(np.abs(residual - np.median(residual, axis=0)), axis=0)
     sigma_raw = 1.4826 * mad / math.sqrt(max(kept_fraction, 1e-12))
-    gain = power * (2.0 * math.pi * f) ** 2 if differentiate else power
+    gain = power * (2.0 * math.pi * f) ** (2 * int(derivatives))
     return sigma_raw * math.sqrt(float(np.trapezoid(gain, f)) / nyquist)

@@ -21,6 +21,7 @@ from identification.friction import (
     friction_torque,
     masked_system,
     speed_mask,
+    torque_bursts,
     velocity_noise_std,
 )
 from identification.log_import import (
@@ -40,7 +41,7 @@ from identification.measurement import (
 from identification.parameters import standard_parameters
 from identification.point_to_point import PointToPointTrajectory, point_to_point
 from identification.regressor import ColumnSet, observation_matrix
-from identification.segments import prepare_segments, stacked_system
+from identification.segments import prepare_segments, segment_mask, stacked_system
 from identification.trajectory_file import load_any_trajectory
 from identification.trajectory_sampling import (
     joint_trajectory,
@@ -348,7 +349,13 @@ def test_smooth_sign_and_speed_mask():
     assert np.allclose(smooth, np.tanh(dq / 0.01))
     assert np.allclose(friction_torque(dq, 2.0, 0.0, 0.5), 2 * dq + 0.5)
     keep = speed_mask(dq, 0.5)
-    assert keep.tolist() == [[True, False], [False, True]]
+    # joint 1: -1 -> 1e-4 is a reversal (both samples dropped); joint 2: 0 is slow
+    assert keep.tolist() == [[False, False], [False, True]]
+    fast_reversal = np.array([[2.0], [1.0], [-1.0], [-2.0], [-2.0]])  # never below 0.5
+    assert speed_mask(fast_reversal, 0.5)[:, 0].tolist() == [True, False, False, True, True]
+    assert speed_mask(fast_reversal, 0.5, widen=1)[:, 0].tolist() == [
+        False, False, False, False, True]
+    assert speed_mask(fast_reversal, 0.0).all()  # min speed 0 keeps everything
     slow_in_middle = np.array([[1.0], [1.0], [1.0], [0.0], [1.0], [1.0], [1.0], [1.0]])
     assert speed_mask(slow_in_middle, 0.5, widen=2)[:, 0].tolist() == [
         True, False, False, False, False, False, True, True]
@@ -356,7 +363,29 @@ def test_smooth_sign_and_speed_mask():
     assert default_min_speed(0.0) == pytest.approx(0.01)
     w = np.arange(8.0).reshape(4, 2) + 1
     wm, taum = masked_system(w, np.ones(4), keep)
-    assert np.array_equal(wm[[1, 2]], np.zeros((2, 2))) and taum.tolist() == [1, 0, 0, 1]
+    assert np.array_equal(wm[[0, 1, 2]], np.zeros((3, 2))) and taum.tolist() == [0, 0, 0, 1]
+
+
+def test_torque_bursts_find_steps_not_noise():
+    rng = np.random.default_rng(4)
+    rate, cutoff = 100.0, 5.0
+    t = np.arange(3000) / rate
+    smooth = np.sin(2 * np.pi * 0.3 * t)
+    noisy = smooth + 0.01 * rng.standard_normal(t.shape)
+    stepped = noisy + np.where(t > 15.005, 1.0, 0.0)  # a 1 N m step between two samples
+    tau = np.column_stack([noisy, stepped])
+    residual = tau - lowpass(tau, rate, cutoff)
+    bursts = torque_bursts(residual)
+    assert not bursts[:, 0].any()  # white noise alone: never 10 sigma
+    hits = t[bursts[:, 1]]
+    assert hits.size and np.all(np.abs(hits - 15.0) < 1.0 / cutoff)  # only around the step
+    # segment_mask drops them (widened) on filtered data only, and not with min speed 0
+    dq = np.ones_like(tau)
+    keep = segment_mask(t, dq, True, cutoff, 0.01, torque_residual=residual)
+    assert keep[:, 0].all() and not keep[np.abs(t - 15.0) < 0.05, 1].any()
+    assert keep[np.abs(t - 15.0) > 1.5, 1].all()
+    assert segment_mask(t, dq, False, None, 0.01, torque_residual=residual).all()
+    assert segment_mask(t, dq, True, cutoff, 0.0, torque_residual=residual) is None
 
 
 def test_velocity_noise_estimate_and_default_coulomb_speed():
@@ -539,7 +568,13 @@ def test_cli_identify_and_validate_real_logs(hubo, real_logs):
     assert [f["file"] for f in params["files"]] == [str(folder / "a.csv"), str(folder / "b.csv")]
     assert all(f["rows"] > 100 for f in params["files"])
     assert params["files"][0]["window"] == [0.5, None]
-    assert "measured velocities" in params["derivative_sources"]["ddq"]
+    # 0.1 mrad encoder noise differentiated leaves less noise than 0.01 rad/s measured
+    # velocities: the positions are chosen for every joint, and the summary says so
+    chosen = params["import"]["velocity_source"]
+    assert chosen["mode"] == "auto" and set(chosen["joints"].values()) == {"positions"}
+    assert all(a < b for a, b in zip(chosen["velocity_noise_positions"],
+                                     chosen["velocity_noise_measured"], strict=True))
+    assert "positions differentiated twice" in params["derivative_sources"]["ddq"]
     values = {p["name"]: p["value"] for p in params["base_parameters"]}
     for j in range(1, hubo.nv + 1):
         assert values[f"fv_{j}"] == pytest.approx(friction.viscous[j - 1], abs=0.1)

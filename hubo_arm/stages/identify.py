@@ -37,7 +37,7 @@ from hubo_arm.stages.measure import load_truth, robot_source, truth_path
 from hubo_arm.truth_file import true_vector
 from identification.atomic import OutputSet
 from identification.base_parameters import BaseParameters, compute_base_parameters
-from identification.data import DEFAULT_CUTOFF
+from identification.data import DEFAULT_CUTOFF, lowpass
 from identification.estimators import DEFAULT_MAX_CONDITION, METHODS, Estimate
 from identification.friction import (
     COULOMB_SPEED_NOISE_FACTOR,
@@ -78,6 +78,11 @@ from identification.streaming import (
     new_accumulator,
     reduce_segment,
     stderr_progress,
+)
+from identification.velocity_source import (
+    VELOCITY_SOURCES,
+    choose_velocity_source,
+    velocity_sources_text,
 )
 
 ALL_METHODS = (*METHODS, "physical")
@@ -178,7 +183,13 @@ def _stream_data(
             segment = logs.segments[index]
             t = segment.t[info.indices]
             dq = kept_velocities(segment, info)
-            keep = segment_mask(t, dq, info.filtered, info.cutoff, min_speed)
+            residual = None
+            if info.filtered and min_speed > 0:  # the torque above the cut-off (bursts)
+                residual = (segment.tau - lowpass(segment.tau, info.rate, info.cutoff,
+                                                  info.order))[info.indices]
+            keep = segment_mask(t, dq, info.filtered, info.cutoff, min_speed,
+                                torque_residual=residual)
+            del residual
             bounds.append((float(t[0]), float(t[-1])))
             spans.append(motion_span_of(t, dq, IDLE_SPEED))
             del t, dq
@@ -204,7 +215,9 @@ def _stream_data(
         raise HuboArmError(f"{where}: {exc}; use a richer excitation trajectory{slow}{hint}") \
             from exc
     first = logs.segments[plans.indices[0]]
-    return StreamedData(system, files, bounds, spans, derivative_sources(first, plans.prepared[0]))
+    sources = velocity_sources_text(derivative_sources(first, plans.prepared[0]),
+                                    logs.summary.get("velocity_source", {}).get("joints"))
+    return StreamedData(system, files, bounds, spans, sources)
 
 
 def _joint_rms(system: ReducedSystem, values: np.ndarray) -> list[float | None]:
@@ -273,7 +286,9 @@ class IdentifySettings:
     "G1,...,Gn" or a JSON file path) turn ``current_`` columns into torques;
     ``torque_source``: auto (tau_ when present), tau or current. ``gap_factor``: a step
     longer than that many median steps splits a file. ``stamps``: auto, measured or
-    clock (see ``identification.log_import``). ``cutoff`` (Hz) and ``decimate``
+    clock (see ``identification.log_import``). ``velocity_source``: auto (per joint, the
+    measured dq_ or the positions, whichever leaves less noise), measured or positions
+    (``identification.velocity_source``). ``cutoff`` (Hz) and ``decimate``
     apply when derivatives are estimated.
     ``seed`` drives the random states of the base parameter computation. Data whose base
     regressor is rank deficient or has a condition number above ``max_cond`` are refused
@@ -296,6 +311,7 @@ class IdentifySettings:
     torque_source: str = "auto"
     gap_factor: float = DEFAULT_GAP_FACTOR
     stamps: str = "auto"
+    velocity_source: str = "auto"
 
     def resolved_friction_model(self) -> str:
         """The friction model used: the given one, else the default (see the class)."""
@@ -321,6 +337,9 @@ def check_log_settings(s: Any) -> None:
     if getattr(s, "stamps", "auto") not in STAMP_MODES:
         raise HuboArmError(f"unknown time-stamp mode '{s.stamps}' (choose from "
                            f"{', '.join(STAMP_MODES)})")
+    if getattr(s, "velocity_source", "auto") not in VELOCITY_SOURCES:
+        raise HuboArmError(f"unknown velocity source '{s.velocity_source}' (choose from "
+                           f"{', '.join(VELOCITY_SOURCES)})")
     if s.torque_source not in TORQUE_SOURCES:
         raise HuboArmError(f"unknown torque source '{s.torque_source}' "
                            f"(choose from {', '.join(TORQUE_SOURCES)})")
@@ -345,12 +364,22 @@ def import_data(robot: Robot, specs: list[DataSpec], s: Any, cutoff: float | Non
                 ) -> tuple[LogImport, PlannedSegments, np.ndarray]:
     """Read, resample and plan every log: the import, the planned segments
     (``segments.plan_segments``; nothing filtered yet) and the per-joint velocity noise
-    (rad/s)."""
+    (rad/s). With measured velocities, each joint's velocity source (the measured dq_ or
+    the positions, ``velocity_source.choose_velocity_source``) is chosen first and stated
+    in the import summary (``velocity_source``)."""
     try:
         gains = parse_drive_gains(s.drive_gains, robot.joint_names)
         options = dict(drive_gains=gains, torque_source=s.torque_source,
                        gap_factor=s.gap_factor, stamps=getattr(s, "stamps", "auto"))
         logs = import_logs(specs, robot.joint_names, rate=s.rate, **options)
+        logs.segments, choice = choose_velocity_source(
+            logs.segments, cutoff, getattr(s, "velocity_source", "auto"))
+        if choice is not None:
+            logs.summary["velocity_source"] = {**choice.to_dict(), "text": choice.describe()}
+            if say is not None:
+                say(f"{choice.describe()} (velocity noise {choice.noise_measured[0].max():.3g} "
+                    f"rad/s from dq_, {choice.noise_positions[0].max():.3g} rad/s from the "
+                    "positions, largest joint)")
         plans = plan_segments(logs.segments, cutoff=cutoff, decimate=decimate)
     except ValueError as exc:
         raise HuboArmError(str(exc)) from exc
