@@ -23,7 +23,7 @@ import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
-from functools import partial
+from itertools import repeat
 from typing import Any
 
 import numpy as np
@@ -95,16 +95,6 @@ class ExcitationLimits:
         """JSON-able lists."""
         return {k: getattr(self, k).tolist()
                 for k in ("q_lower", "q_upper", "v_max", "a_max", "tau_max")}
-
-
-def _gram(wb: np.ndarray) -> np.ndarray:
-    """``wb.T @ wb`` summed over row chunks small enough for single-threaded BLAS calls."""
-    rows_per_chunk = max(1, 200_000 // max(1, wb.shape[1] ** 2))
-    gram = np.zeros((wb.shape[1], wb.shape[1]))
-    for start in range(0, wb.shape[0], rows_per_chunk):
-        chunk = wb[start:start + rows_per_chunk]
-        gram += chunk.T @ chunk
-    return gram
 
 
 def singular_values(wb: np.ndarray) -> np.ndarray:
@@ -210,7 +200,7 @@ class ExcitationProblem:
             raise ValueError("the base parameters must be of the rigid-body columns only "
                              f"({10 * self.n} columns), got {len(base.column_names)}")
         self.base = base
-        self.base_indices = np.asarray(base.base_indices)
+        self.base_indices = np.asarray(base.base_indices, dtype=np.intp)
         self.theta = standard_parameters(model) if theta is None else np.asarray(theta, float)
         self.armature = np.asarray(model.armature, dtype=float).copy()
 
@@ -243,7 +233,8 @@ class ExcitationProblem:
         self._blocks = np.empty((self.n_samples, self.n, 10 * self.n))
         # particles evaluated per batch (bounded memory of the stacked signals)
         self._batch = max(1, _BATCH_VALUES // (self.n_samples * self.n * 10))
-        self._w_buffer: np.ndarray | None = None
+        self._w_buffer: np.ndarray | None = None  # see _workspace
+        self._wb_buffer: np.ndarray | None = None
         self.evaluations = 0
         self._pool = None
         self.jobs = 1
@@ -297,10 +288,12 @@ class ExcitationProblem:
         """Stacked joint torque regressor (T n, 10 n) of one sampled trajectory ((T, n) each)."""
         blocks = self._blocks if out is None else out
         stacked = blocks.reshape(q.shape[0] * self.n, 10 * self.n)
-        # map + one concatenate into the buffer: less Python per call than a loop of
-        # item assignments (Pinocchio returns a new array per call)
-        call = partial(pin.computeJointTorqueRegressor, self.model, self.data)
-        np.concatenate(list(map(call, q, qd, qdd)), out=stacked)
+        # map over the rows + one concatenate into the buffer: the least Python per call
+        # (Pinocchio returns a new array per call); repeat() instead of a partial saves
+        # one call layer per sample
+        count = q.shape[0]
+        np.concatenate(list(map(pin.computeJointTorqueRegressor, repeat(self.model, count),
+                                repeat(self.data, count), q, qd, qdd)), out=stacked)
         return stacked
 
     def evaluate_one(self, q, qd, qdd) -> tuple[float, float]:
@@ -308,32 +301,43 @@ class ExcitationProblem:
         values, violations = self._evaluate_batch(q[None], qd[None], qdd[None])
         return float(values[0]), float(violations[0])
 
+    def _workspace(self, t: int) -> tuple[np.ndarray, np.ndarray]:
+        """Buffers for ``t`` samples, kept between calls (a fresh array costs its page
+        faults every time): the regressor (t, n, 10 n) and its base columns (t n, c)."""
+        if self._w_buffer is None or self._w_buffer.shape[0] != t:
+            n, c = self.n, len(self.base_indices)
+            self._w_buffer = np.empty((t, n, 10 * n))
+            self._wb_buffer = np.empty((t * n, c))
+        return self._w_buffer, self._wb_buffer
+
     def _evaluate_batch(self, q, qd, qdd) -> tuple[np.ndarray, np.ndarray]:
         """Criteria and torque (+ distance) violations of trajectories q, qd, qdd (P, T, n).
 
         One particle at a time while its regressor is in the cache: the torques (one
-        matrix-vector product), its base columns (one gather) and their Gram matrix; then
-        the eigenvalues of all the Gram matrices in one call (LAPACK per matrix). Every
+        matrix-vector product with the nominal parameters), its base columns (one gather
+        into a reused buffer) and their Gram matrix (one symmetric rank-k product);
+        then the criteria of all the Gram matrices in one call (LAPACK per matrix). Every
         particle's numbers come from operations on that particle alone, so they do not
         depend on the batch it is in.
         """
         count, t, n = q.shape
-        if self._w_buffer is None or self._w_buffer.shape[0] != t:
-            # kept between calls: a fresh array costs its page faults every time
-            self._w_buffer = np.empty((t, n, 10 * n))
-        w = self._w_buffer.reshape(t * n, 10 * n)
-        c = len(self.base_indices)
+        w3, wb = self._workspace(t)
+        w = w3.reshape(t * n, 10 * n)
+        c = wb.shape[1]
         tau = np.empty((count, t * n))
-        gram = np.zeros((count, c, c))
+        gram = np.empty((count, c, c))
+        wb_t = wb.T
         for i in range(count):
-            self.regressor(q[i], qd[i], qdd[i], out=self._w_buffer)
+            self.regressor(q[i], qd[i], qdd[i], out=w3)
             np.matmul(w, self.theta, out=tau[i])
-            gram[i] = _gram(w[:, self.base_indices])
+            # mode="clip": no bounds check (the indices are in range by construction)
+            np.take(w, self.base_indices, axis=1, out=wb, mode="clip")
+            np.matmul(wb_t, wb, out=gram[i])  # numpy calls BLAS syrk for X.T @ X
         tau = tau.reshape(count, t, n) + self.armature * qdd
         violations = np.maximum(np.abs(tau).max(axis=1) / self._tau_lim - 1.0, 0.0).sum(axis=1)
         values = criteria_from_grams(gram, self.criterion, t)
         for i in np.flatnonzero(np.isnan(values)):
-            self.regressor(q[i], qd[i], qdd[i], out=self._w_buffer)
+            self.regressor(q[i], qd[i], qdd[i], out=w3)
             values[i] = criterion_value(w[:, self.base_indices], self.criterion, t)
         if self.collision is not None:
             violations = violations + np.array([self.collision.violation(q[i])
@@ -395,7 +399,7 @@ class ExcitationProblem:
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
         state["_pool"], state["jobs"], state["data"] = None, 1, None
-        state["_w_buffer"] = None
+        state["_w_buffer"] = state["_wb_buffer"] = None
         return state
 
     def __setstate__(self, state: dict[str, Any]) -> None:
@@ -428,17 +432,54 @@ def _evaluate_in_worker(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def criteria_from_grams(grams: np.ndarray, criterion: str, n_samples: int) -> np.ndarray:
-    """:func:`criterion_from_gram` of a stack of Gram matrices (P, c, c); nan: use the SVD."""
+    """:func:`criterion_from_gram` of a stack of Gram matrices (P, c, c), all at once;
+    nan: use the SVD. ``logdet`` from Cholesky factors (a tenth of the cost of the
+    eigenvalues; the same value to rounding)."""
+    if criterion == "logdet":
+        return _logdet_criteria(grams, n_samples)
     if criterion == "cond-scaled":
-        return np.array([criterion_from_gram(g, criterion, n_samples) for g in grams])
+        d = np.sqrt(np.diagonal(grams, axis1=1, axis2=2))  # (P, c) column norms
+        usable = np.all(d > 0, axis=1)
+        d = np.where(usable[:, None], d, 1.0)
+        values = _cond_criteria(grams / (d[:, :, None] * d[:, None, :]))
+        return np.where(usable, values, math.inf)
+    return _cond_criteria(grams)
+
+
+def _cond_criteria(grams: np.ndarray) -> np.ndarray:
+    """sqrt(lambda_max / lambda_min) per Gram matrix (P,); nan below the trusted ratio."""
     eig = np.linalg.eigvalsh(grams)  # (P, c), increasing; LAPACK per matrix
     lo, hi = eig[:, 0], eig[:, -1]
     with np.errstate(divide="ignore", invalid="ignore"):
-        if criterion == "logdet":
-            values = -np.sum(np.log(np.where(eig > 0, eig, 1.0) / n_samples), axis=1)
-            return np.where(lo > 0, values, math.inf)
         values = np.sqrt(hi / lo)
     return np.where(lo <= _GRAM_RATIO_FLOOR * hi, math.nan, values)
+
+
+def _logdet_criteria(grams: np.ndarray, n_samples: int) -> np.ndarray:
+    """-log det(G / n_samples) per Gram matrix (P,) from its Cholesky factor; nan (the
+    caller's SVD decides) where it fails or a pivot is too small to trust."""
+    values = np.full(grams.shape[0], math.nan)
+    try:
+        factors = np.linalg.cholesky(grams)
+        usable = np.ones(grams.shape[0], dtype=bool)
+    except np.linalg.LinAlgError:  # one matrix fails the whole stack: one at a time
+        factors = np.ones_like(grams)
+        usable = np.zeros(grams.shape[0], dtype=bool)
+        for i, gram in enumerate(grams):
+            try:
+                factors[i] = np.linalg.cholesky(gram)
+                usable[i] = True
+            except np.linalg.LinAlgError:
+                pass
+    diag = np.diagonal(factors, axis1=1, axis2=2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        logdet = 2.0 * np.sum(np.log(diag), axis=1) - grams.shape[1] * math.log(n_samples)
+    values[usable] = -logdet[usable]
+    # a pivot this small next to the largest diagonal entry: the Gram matrix has lost the
+    # digits that matter, as in _cond_criteria; the caller falls back on the SVD
+    scale = np.max(np.diagonal(grams, axis1=1, axis2=2), axis=1)
+    untrusted = usable & (np.min(diag, axis=1) ** 2 <= _GRAM_RATIO_FLOOR * scale)
+    return np.where(untrusted, math.nan, values)
 
 
 # --- verification on a dense grid ----------------------------------------------------------
