@@ -97,6 +97,20 @@ class ExcitationLimits:
                 for k in ("q_lower", "q_upper", "v_max", "a_max", "tau_max")}
 
 
+def _gram(wb: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """``wb.T @ wb`` summed over row chunks small enough for single-threaded BLAS calls
+    (OpenBLAS threads a syrk above (c + 1) c rows ~ 262144): the same rounding whatever
+    the process's BLAS thread count, so workers and the main process agree bit for bit."""
+    rows_per_chunk = max(1, 200_000 // max(1, wb.shape[1] ** 2))
+    gram = np.zeros((wb.shape[1], wb.shape[1])) if out is None else out
+    if out is not None:
+        gram[...] = 0.0
+    for start in range(0, wb.shape[0], rows_per_chunk):
+        chunk = wb[start:start + rows_per_chunk]
+        gram += chunk.T @ chunk  # numpy calls BLAS syrk for X.T @ X
+    return gram
+
+
 def singular_values(wb: np.ndarray) -> np.ndarray:
     """Singular values of a tall matrix, decreasing: QR over row chunks (each small enough
     for single-threaded LAPACK), then the SVD of the small triangular factor."""
@@ -315,7 +329,7 @@ class ExcitationProblem:
 
         One particle at a time while its regressor is in the cache: the torques (one
         matrix-vector product with the nominal parameters), its base columns (one gather
-        into a reused buffer) and their Gram matrix (one symmetric rank-k product);
+        into a reused buffer) and their Gram matrix (symmetric rank-k products);
         then the criteria of all the Gram matrices in one call (LAPACK per matrix). Every
         particle's numbers come from operations on that particle alone, so they do not
         depend on the batch it is in.
@@ -326,13 +340,12 @@ class ExcitationProblem:
         c = wb.shape[1]
         tau = np.empty((count, t * n))
         gram = np.empty((count, c, c))
-        wb_t = wb.T
         for i in range(count):
             self.regressor(q[i], qd[i], qdd[i], out=w3)
             np.matmul(w, self.theta, out=tau[i])
             # mode="clip": no bounds check (the indices are in range by construction)
             np.take(w, self.base_indices, axis=1, out=wb, mode="clip")
-            np.matmul(wb_t, wb, out=gram[i])  # numpy calls BLAS syrk for X.T @ X
+            _gram(wb, out=gram[i])
         tau = tau.reshape(count, t, n) + self.armature * qdd
         violations = np.maximum(np.abs(tau).max(axis=1) / self._tau_lim - 1.0, 0.0).sum(axis=1)
         values = criteria_from_grams(gram, self.criterion, t)
