@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import math
 import os
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -236,18 +237,31 @@ class CollisionChecker:
     grid_margin: float = DEFAULT_GRID_MARGIN  # m, added to the thresholds by ``shortfall``
 
     def __post_init__(self) -> None:
-        self.data = self.model.createData()
-        self.geometry_data = pin.GeometryData(self.geometry_model)
         if self.thresholds is None:
             self.thresholds = np.full(self.n_pairs, self.min_distance)
         self.thresholds = np.asarray(self.thresholds, dtype=float)
         if not (math.isfinite(self.grid_margin) and self.grid_margin >= 0):
             raise ValueError(f"grid margin must be a finite value >= 0 m, got {self.grid_margin}")
         self._grid_thresholds = self.thresholds + self.grid_margin
+        self._new_data()
+
+    def _new_data(self) -> None:
+        """Pinocchio and geometry data; collision requests with the grid thresholds as
+        security margins, and no GJK guess cached from the previous query: with it, a
+        distance depended (to the GJK tolerance, ~1e-6 m) on the configurations computed
+        before, so the numbers of a particle depended on its batch and on ``jobs``."""
+        self.data = self.model.createData()
+        self.geometry_data = pin.GeometryData(self.geometry_model)
         for request, margin in zip(self.geometry_data.collisionRequests, self._grid_thresholds,
                                    strict=True):
             request.security_margin = float(margin)
             request.enable_contact = False
+        with warnings.catch_warnings():  # the flag is deprecated, yet on by default
+            warnings.simplefilter("ignore", DeprecationWarning)
+            for request in (*self.geometry_data.collisionRequests,
+                            *self.geometry_data.distanceRequests):
+                request.enable_cached_gjk_guess = False
+                request.gjk_initial_guess = coal.GJKInitialGuess.DefaultGuess
 
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
@@ -257,12 +271,7 @@ class CollisionChecker:
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
-        self.data = self.model.createData()
-        self.geometry_data = pin.GeometryData(self.geometry_model)
-        for request, margin in zip(self.geometry_data.collisionRequests, self._grid_thresholds,
-                                   strict=True):
-            request.security_margin = float(margin)
-            request.enable_contact = False
+        self._new_data()
 
     @property
     def n_pairs(self) -> int:

@@ -383,6 +383,18 @@ class ExcitationProblem:
         self.evaluations += z.shape[0]
         return values, violations
 
+    def collision_distances(self, q: np.ndarray) -> np.ndarray:
+        """Signed distances (m) of the collision pairs at the configurations q (T, n),
+        (T, pairs): split over the worker processes inside :meth:`parallel` (the same
+        numbers as ``collision.distances(q)``, one configuration at a time)."""
+        if self.collision is None:
+            raise ValueError("the excitation problem has no collision checker")
+        q = np.atleast_2d(np.asarray(q, dtype=float))
+        if self._pool is None or q.shape[0] < 2:
+            return self.collision.distances(q)
+        chunks = [c for c in np.array_split(q, self.jobs) if len(c)]
+        return np.concatenate(self._pool.map(_distances_in_worker, chunks))
+
     @contextmanager
     def parallel(self, jobs: int = 1) -> Iterator[ExcitationProblem]:
         """Evaluate in ``jobs`` worker processes inside the ``with`` block (1: in this one)."""
@@ -442,6 +454,10 @@ def _set_worker_problem(problem: ExcitationProblem | None) -> None:
 
 def _evaluate_in_worker(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return _WORKER_PROBLEM.evaluate(z)
+
+
+def _distances_in_worker(q: np.ndarray) -> np.ndarray:
+    return _WORKER_PROBLEM.collision.distances(q)
 
 
 def criteria_from_grams(grams: np.ndarray, criterion: str, n_samples: int) -> np.ndarray:
@@ -509,6 +525,7 @@ def verify_trajectory(
     rate: float = 1000.0,
     joint_names: list[str] | None = None,
     collision: CollisionChecker | None = None,
+    distances: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> dict[str, Any]:
     """Margins per joint and constraint on a dense grid (``rate`` Hz, torques by rnea).
 
@@ -516,6 +533,8 @@ def verify_trajectory(
     With ``collision``, the distances of its pairs at every dense sample too: the
     closest approach (distance, pair, time) under ``collision``, and a ``distance``
     violation (naming the pair and the time) where a pair comes closer than its threshold.
+    ``distances`` (default ``collision.distances``) computes them, e.g. in worker
+    processes (:meth:`ExcitationProblem.collision_distances`).
     """
     if trajectory.n_joints != model.nv:
         raise ValueError(f"trajectory has {trajectory.n_joints} joints, the model {model.nv}")
@@ -552,7 +571,7 @@ def verify_trajectory(
             worst_key, worst_j, worst_rel = key, j, float(rel[j])
     collision_report = None
     if collision is not None:
-        collision_report = dense_collision_check(collision, q, t)
+        collision_report = dense_collision_check(collision, q, t, distances)
         if collision_report["worst_clearance"] < -1e-9:
             pair = collision_report["worst"]["pair"]
             violations.append({
@@ -593,16 +612,18 @@ def verify_trajectory(
     return report
 
 
-def dense_collision_check(collision: CollisionChecker, q: np.ndarray,
-                          times: np.ndarray) -> dict[str, Any]:
+def dense_collision_check(collision: CollisionChecker, q: np.ndarray, times: np.ndarray,
+                          distances: Callable[[np.ndarray], np.ndarray] | None = None,
+                          ) -> dict[str, Any]:
     """Distances of every checked pair at every configuration of ``q`` (T, n) at ``times``:
     the closest approach, and the pair and time with the least clearance (distance minus
-    its threshold; differs from the closest one only for pairs with a reduced threshold)."""
+    its threshold; differs from the closest one only for pairs with a reduced threshold).
+    ``distances`` (default ``collision.distances``): q (T, n) -> (T, pairs), in metres."""
     if collision.n_pairs == 0:
         return {"min_distance": collision.min_distance, "pairs_checked": 0,
                 "closest": None, "worst": None, "worst_clearance": math.inf,
                 "excluded": collision.excluded, "reduced_thresholds": collision.reduced}
-    distances = collision.distances(q)  # (T, pairs)
+    distances = (collision.distances if distances is None else distances)(q)  # (T, pairs)
     k, j = (int(i) for i in np.unravel_index(int(np.argmin(distances)), distances.shape))
     clearance = distances - collision.thresholds
     kw, jw = (int(i) for i in np.unravel_index(int(np.argmin(clearance)), clearance.shape))
@@ -796,9 +817,11 @@ def optimise_excitation(
         if polish_steps and swarm.stop_reason != "target":
             _polish(problem, swarm, polish_steps, particles, rng, target, progress,
                     s.polish_sigma)
-    trajectory = problem.trajectory(swarm.x)
-    margins = verify_trajectory(model, trajectory, limits, dense_factor * identification_rate,
-                                joint_names, collision)
+        trajectory = problem.trajectory(swarm.x)
+        # the dense-grid distances in the workers too (the longest serial part otherwise)
+        margins = verify_trajectory(model, trajectory, limits,
+                                    dense_factor * identification_rate, joint_names, collision,
+                                    problem.collision_distances)
     value = trajectory_criterion(model, problem.base, trajectory, n_samples, criterion)
     n_ident = max(2, int(round(trajectory.period * identification_rate)))
     value_ident = trajectory_criterion(model, problem.base, trajectory, n_ident, criterion)

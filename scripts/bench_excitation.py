@@ -4,17 +4,22 @@
   default), several seeds per robot, for the criteria cond and logdet; best, median and
   worst of the final criterion in one fixed set of base columns per robot (those of
   ``compute_base_parameters(model, excitation limits, seed=0)``), and the wall time.
-- Cost of one evaluation over its 200 ``pin.computeJointTorqueRegressor`` calls.
+- Cost of one evaluation over its 200 ``pin.computeJointTorqueRegressor`` calls (CPU time
+  of this thread, so that other processes on a shared machine do not count).
 - Cost of the distance constraint: evaluations per second with and without it.
-- ``jobs=2`` over ``jobs=1`` (same result, checked bit for bit).
+- ``jobs=2`` over ``jobs=1`` (same result, checked bit for bit), beside what two processes
+  of plain regressor calls gain at the same moments, and the serial fraction of a run.
 
 Writes docs/benchmarks/excitation.md and docs/benchmarks/excitation.json.
-Run: python scripts/bench_excitation.py [--quick] [--quiet] [--json]
+Run: python scripts/bench_excitation.py [--quick] [--quiet] [--json] [--parts PARTS]
+The parallel part alone, kept with the other parts of the saved JSON:
+    python scripts/bench_excitation.py --parts jobs
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import multiprocessing
 import os
 import statistics
@@ -97,17 +102,19 @@ def run_seeds(case: dict, criterion: str, polish: float, seeds: list[int], itera
             "all_feasible": all(r["feasible"] for r in runs)}
 
 
-def raw_regressor_time(robot, q, qd, qdd) -> float:
+def raw_regressor_time(robot, q, qd, qdd, clock=time.perf_counter) -> float:
+    """Time (s, of ``clock``) per trajectory of the bare regressor calls."""
     model, data = robot.model, robot.model.createData()
-    started = time.perf_counter()
+    started = clock()
     for i in range(q.shape[0]):
         qi, qdi, qddi = q[i], qd[i], qdd[i]
         for k in range(qi.shape[0]):
             pin.computeJointTorqueRegressor(model, data, qi[k], qdi[k], qddi[k])
-    return (time.perf_counter() - started) / q.shape[0]
+    return (clock() - started) / q.shape[0]
 
 
-OLD_COMMIT = "5ce8855"  # main before issue 15: the previous evaluation, for comparison
+OLD_COMMIT = "bcdcd29"  # main before the evaluation work of issue 12, for comparison
+CLOCK = time.thread_time  # CPU time of this thread: preemption by other work not counted
 
 
 def old_problem_class():
@@ -136,7 +143,7 @@ def old_problem_class():
 def evaluation_costs(case: dict, repeats: int) -> dict:
     """Per evaluation: raw regressor calls, without and with the distance constraint, on
     the initial swarm (random, many samples within the margin) and near a feasible point
-    (the polish phase). Interleaved, best of ``repeats``."""
+    (the polish phase). Interleaved, best of ``repeats``, in CPU time of this thread."""
     robot, limits, base, checker = case["robot"], case["limits"], case["base"], case["checker"]
     plain = ExcitationProblem(robot.model, limits, base=base)
     with_distance = ExcitationProblem(robot.model, limits, base=base, collision=checker)
@@ -157,15 +164,16 @@ def evaluation_costs(case: dict, repeats: int) -> dict:
         problems.append(("previous", old_class(robot.model, limits, base=base), few))
     best = {key: np.inf for key in ("raw_regressor", *(p[0] for p in problems))}
     for _ in range(repeats):
-        best["raw_regressor"] = min(best["raw_regressor"], raw_regressor_time(robot, q, qd, qdd))
+        best["raw_regressor"] = min(best["raw_regressor"],
+                                    raw_regressor_time(robot, q, qd, qdd, CLOCK))
         for key, problem, z in problems:
-            started = time.perf_counter()
+            started = CLOCK()
             problem(z)
-            best[key] = min(best[key], (time.perf_counter() - started) / len(z))
+            best[key] = min(best[key], (CLOCK() - started) / len(z))
     return {
         "joints": robot.nv, "samples": plain.n_samples, "pairs": checker.n_pairs,
         "excluded_pairs": checker.excluded, "reduced_thresholds": checker.reduced,
-        "ms": {k: 1e3 * v for k, v in best.items()},
+        "ms": {k: 1e3 * v for k, v in best.items()}, "clock": "thread CPU time",
         "evaluation_over_regressor": best["plain"] / best["raw_regressor"],
         "previous_over_regressor": (best["previous"] / best["raw_regressor"]
                                     if "previous" in best else None),
@@ -208,28 +216,74 @@ def machine_parallelism(model: pin.Model, repeats: int = 3) -> float:
     return best1 / best2
 
 
-def jobs_speedup(case: dict, iterations: int, repeats: int) -> dict:
+def _excite(case: dict, iterations: int, jobs: int):
     robot, base, checker = case["robot"], case["base"], case["checker"]
+    return optimise_excitation(
+        robot.model, robot.q_exc_lower, robot.q_exc_upper, robot.v_max, robot.tau_max,
+        particles=PARTICLES, iterations=iterations, stagnation_iterations=None,
+        seed=0, base=base, collision=checker, jobs=jobs, identification_rate=20.0)
+
+
+def serial_fraction(case: dict, iterations: int) -> dict:
+    """CPU time of a jobs=1 run outside the work the pool shares (the swarm's and the
+    polish's batch evaluations, the dense-grid distances): what Amdahl's law keeps serial."""
+    import identification.excitation as excitation
+
+    shared = {"s": 0.0}
+    originals = {name: getattr(excitation.ExcitationProblem, name)
+                 for name in ("__call__", "collision_distances")}
+
+    def timed(function):
+        def wrapper(*args, **kwargs):
+            started = CLOCK()
+            try:
+                return function(*args, **kwargs)
+            finally:
+                shared["s"] += CLOCK() - started
+        return wrapper
+
+    try:
+        for name, function in originals.items():
+            setattr(excitation.ExcitationProblem, name, timed(function))
+        started = CLOCK()
+        _excite(case, iterations, 1)
+        total = CLOCK() - started
+    finally:
+        for name, function in originals.items():
+            setattr(excitation.ExcitationProblem, name, function)
+    fraction = (total - shared["s"]) / total
+    return {"cpu_s": total, "parallel_cpu_s": shared["s"], "serial_fraction": fraction,
+            "amdahl_limit_2": 1.0 / (fraction + (1.0 - fraction) / 2.0)}
+
+
+def jobs_speedup(case: dict, iterations: int, repeats: int, say=lambda _m: None) -> dict:
+    """Wall time of jobs=1 and jobs=2 runs, interleaved; before each pair, what two
+    processes of plain regressor calls gain right now (the machine's share for us)."""
     times = {1: [], 2: []}
     results = {}
     capacity = []
-    for _ in range(repeats):
-        capacity.append(machine_parallelism(robot.model))
+    for repeat in range(repeats):
+        capacity.append(machine_parallelism(case["robot"].model))
         for jobs in (1, 2):
             started = time.perf_counter()
-            result = optimise_excitation(
-                robot.model, robot.q_exc_lower, robot.q_exc_upper, robot.v_max, robot.tau_max,
-                particles=PARTICLES, iterations=iterations, stagnation_iterations=None,
-                seed=0, base=base, collision=checker, jobs=jobs, identification_rate=20.0)
+            results[jobs] = _excite(case, iterations, jobs)
             times[jobs].append(time.perf_counter() - started)
-            results[jobs] = result
+        say(f"jobs repeat {repeat + 1}/{repeats}: jobs=1 {times[1][-1]:.2f} s, jobs=2 "
+            f"{times[2][-1]:.2f} s, two processes of regressor calls {capacity[-1]:.2f}x")
     identical = all(np.array_equal(getattr(results[1].trajectory, k),
                                    getattr(results[2].trajectory, k)) for k in ("q0", "a", "b"))
-    return {"robot": robot.name, "iterations": iterations, "with_distance": True,
+    identical = identical and results[1].margins == results[2].margins
+    paired = [t1 / t2 for t1, t2 in zip(times[1], times[2], strict=True)]
+    return {"robot": case["robot"].name, "iterations": iterations, "with_distance": True,
             "wall_time": {str(k): min(v) for k, v in times.items()},
+            "wall_times": {str(k): v for k, v in times.items()},
             "speedup": min(times[1]) / min(times[2]), "identical": identical,
+            "paired_speedups": paired,
+            "speedup_over_machine": statistics.median(
+                s / c for s, c in zip(paired, capacity, strict=True)),
             "evaluations": results[1].evaluations,
-            "machine_parallelism": capacity}
+            "machine_parallelism": capacity,
+            "serial": serial_fraction(case, iterations)}
 
 
 def dip_between_samples(case: dict, seeds: list[int], iterations: int) -> dict:
@@ -308,15 +362,23 @@ def markdown(report: dict) -> str:
                 f"| {row['best']:.4g} | {row['median']:.4g} | {row['worst']:.4g} | {spread} | "
                 f"{row['median_wall_time']:.1f} | "
                 f"{sum(r['feasible'] for r in row['runs'])}/{len(row['runs'])} |")
+    first_cost = report["evaluation_cost"][0]
     lines += ["", "## Cost of one evaluation", "",
               "Per evaluation (one trajectory, 200 samples), best of 60 interleaved repeats "
-              "on 10 trajectories; 'raw' is the loop of 200 "
+              "on 10 trajectories, in "
+              + first_cost.get("clock", "wall time")
+              + (" (the CPU time of the benchmark's thread does not count the time other "
+                 "processes of the shared machine take the core)"
+                 if "clock" in first_cost else "")
+              + "; 'raw' is the loop of 200 "
               "`pin.computeJointTorqueRegressor` calls alone. 'initial swarm': the random "
               "starting points, many of which pass "
               "within the minimum distance at many samples (exact distances computed there); "
               "'near a clear point': small perturbations of a collision-free trajectory, "
               "as in the polish phase (the margin check alone at most samples). 'previous': "
-              f"the evaluation of commit {OLD_COMMIT} (before this work) on the same swarm, "
+              "the evaluation of commit "
+              + (first_cost.get("previous_commit") or "5ce8855")
+              + " (before this work) on the same swarm, "
               f"measured in the same loop. Minimum distance {DEFAULT_MIN_DISTANCE} m, meshes "
               "as convex hulls.", "",
               "| robot | joints | pairs | raw regressor (ms) | evaluation (ms) | evaluation / "
@@ -343,15 +405,28 @@ def markdown(report: dict) -> str:
         lines.append(f"- {c['robot']}: excluded {excluded}; reduced {reduced}.")
     j = report["jobs"]
     lines += ["", "## Parallel evaluation", "",
-              f"{j['robot']}, {j['evaluations']} evaluations with the distance constraint: "
+              f"{j['robot']}, {j['evaluations']} evaluations with the distance constraint "
+              "(dense-grid check at 200 Hz): "
               f"jobs=1 {j['wall_time']['1']:.2f} s, jobs=2 {j['wall_time']['2']:.2f} s, "
-              f"speed-up **{j['speedup']:.2f}** (best of the repeats; the 2 cores were shared "
-              f"with other work); trajectories bit-identical: {j['identical']}. What two "
-              "processes could get at the same moments: 2 x 20 000 calls of "
-              "`pin.computeJointTorqueRegressor` ran "
+              f"speed-up **{j['speedup']:.2f}** (best of {len(j['machine_parallelism'])} "
+              "interleaved repeats); trajectories and dense-grid margins bit-identical: "
+              f"{j['identical']}. What two processes could get at the same moments: 2 x "
+              "20 000 calls of `pin.computeJointTorqueRegressor` ran "
               + ", ".join(f"{v:.2f}" for v in j.get("machine_parallelism", []))
               + "x faster in 2 processes than in one (2.0 on two idle cores), measured "
-              "before each repeat."]
+              "before each repeat"
+              + ("; the paired speed-ups were "
+                 + ", ".join(f"{v:.2f}" for v in j["paired_speedups"])
+                 + f", a median {j['speedup_over_machine']:.2f} of what the plain calls got"
+                 if j.get("paired_speedups") else "") + "."]
+    if j.get("serial"):
+        sf = j["serial"]
+        lines += ["", f"Serial part of the jobs=1 run (CPU time outside the batch evaluations "
+                  f"and the dense-grid distances, which the workers share): "
+                  f"{100 * sf['serial_fraction']:.1f} % of {sf['cpu_s']:.2f} s, so Amdahl's "
+                  f"law allows at most {sf['amdahl_limit_2']:.2f}x with 2 processes. Re-run "
+                  "this part alone (on a quiet machine): `python scripts/bench_excitation.py "
+                  "--parts jobs`."]
     d = report["dip"]
     lines += ["", "## Distances between the grid samples", "",
               f"{d['robot']}, optimised with the distance constraint: smallest clearance "
@@ -389,8 +464,12 @@ def reading_lines(report: dict) -> list[str]:
         out.append(f"- {c['robot']}: one evaluation costs {c['evaluation_over_regressor']:.2f}x "
                    f"its 200 regressor calls; the distance constraint multiplies it by "
                    f"{c['distance_cost_near']:.1f} near a clear point.")
-    out.append(f"- jobs=2 over jobs=1: {report['jobs']['speedup']:.2f}x, identical result: "
-               f"{report['jobs']['identical']}.")
+    j = report["jobs"]
+    out.append(f"- jobs=2 over jobs=1: {j['speedup']:.2f}x, identical result: "
+               f"{j['identical']}; two processes of plain regressor calls got "
+               f"{max(j.get('machine_parallelism') or [math.nan]):.2f}x at best meanwhile"
+               + (f"; Amdahl limit of the run's serial part {j['serial']['amdahl_limit_2']:.2f}x"
+                  if j.get("serial") else "") + ".")
     spreads = {r["robot"]: row["worst_over_best"] for r in report["seed_robustness"]
                for row in r["rows"] if row["criterion"] == "cond" and row["polish_fraction"] > 0}
     met = [k for k, v in spreads.items() if v <= 1.15]
@@ -401,7 +480,9 @@ def reading_lines(report: dict) -> list[str]:
                "One evaluation <= 1.15x its regressor calls: not met ("
                + ", ".join(f"{c['evaluation_over_regressor']:.2f}"
                            for c in report["evaluation_cost"])
-               + "). jobs=2 >= 1.7x: not shown on this shared machine (see above).")
+               + "). jobs=2 >= 1.7x: "
+               + ("met" if j["speedup"] >= 1.7 else "not shown on this shared machine (see "
+                  "above: compare with what plain regressor calls got)") + ".")
     return out
 
 
@@ -412,10 +493,11 @@ def main() -> int:
     parser.add_argument("--from-json", default=None,
                         help="only re-render the markdown from a saved excitation.json")
     parser.add_argument("--parts", default="cost,jobs,dip,seeds",
-                        help="parts to run (cost, jobs, dip, seeds); the others are taken "
-                        "from --merge")
+                        help="parts to run (cost, jobs, dip, seeds; 'jobs' is the parallel "
+                        "part); the others are taken from --merge")
     parser.add_argument("--merge", default=None,
-                        help="a saved excitation.json whose parts not run are kept")
+                        help="a saved excitation.json whose parts not run are kept (default "
+                        "with --parts: the output's own .json, when it exists)")
     parser.add_argument("--out", default=str(ROOT / "docs" / "benchmarks" / "excitation"),
                         help="output path without suffix")
     add_output_options(parser)
@@ -431,13 +513,23 @@ def main() -> int:
     seeds = [0, 1] if args.quick else [0, 1, 2, 3, 4]
     iterations = 20 if args.quick else 100
     parts = set(args.parts.split(","))
+    unknown = sorted(parts - {"cost", "jobs", "dip", "seeds"})
+    if unknown:
+        parser.error(f"unknown part '{unknown[0]}' (choose from cost, jobs, dip, seeds)")
+    merge = args.merge
+    if merge is None and parts != {"cost", "jobs", "dip", "seeds"} \
+            and Path(args.out + ".json").exists():
+        merge = args.out + ".json"
     previous = {}
-    if args.merge:
+    if merge:
         import json
 
-        previous = json.loads(Path(args.merge).read_text())
+        previous = json.loads(Path(merge).read_text())
     machine = machine_info() | {"scipy": scipy.__version__}
-    cases = {name: setup(name) for name in args.robots.split(",")}
+    names = args.robots.split(",")
+    if not parts & {"cost", "seeds"}:
+        names = names[:1]  # the parallel and dip parts use the first robot only
+    cases = {name: setup(name) for name in names}
     first = next(iter(cases.values()))
 
     costs = previous.get("evaluation_cost")
@@ -451,7 +543,8 @@ def main() -> int:
                 f"x{cost['distance_cost_initial']:.1f} initial")
     jobs = previous.get("jobs")
     if "jobs" in parts:
-        jobs = jobs_speedup(first, 5 if args.quick else 30, repeats=2 if args.quick else 3)
+        jobs = jobs_speedup(first, 5 if args.quick else 30, repeats=2 if args.quick else 5,
+                            say=say)
         say(f"jobs 2 speed-up {jobs['speedup']:.2f}, identical {jobs['identical']}")
     dip = previous.get("dip")
     if "dip" in parts:
@@ -481,6 +574,7 @@ def main() -> int:
                      "polish_sigma": DEFAULT_POLISH_SIGMA,
                      "min_distance": DEFAULT_MIN_DISTANCE,
                      "grid_margin": first["checker"].grid_margin},
+        "parts_run_last": sorted(parts),
         "seed_robustness": robustness,
         "evaluation_cost": costs,
         "jobs": jobs,

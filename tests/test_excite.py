@@ -251,6 +251,27 @@ def test_problem_criterion_and_torques_match_independent_computations(hubo, hubo
                                np.broadcast_to(problem._centre, (3, 6)), atol=1e-12)
 
 
+@pytest.mark.parametrize("criterion", ["cond", "cond-scaled", "logdet"])
+def test_batch_criteria_equal_an_svd_of_the_base_regressor(hubo, hubo_base, criterion):
+    # the fast path (base columns gathered into a buffer, chunked Gram, eigenvalues or
+    # Cholesky of the whole batch) against an SVD of the base regressor built apart
+    problem = ExcitationProblem(hubo.model, hubo_limits(hubo), base=hubo_base, n_samples=50,
+                                criterion=criterion)
+    z = problem.initial_swarm(4, np.random.default_rng(3))
+    z = np.vstack([z, 1e-6 * z[:1]])  # almost still: a near-singular regressor
+    values, _ = problem(z)
+    _, q, qd, qdd = problem.kinematics(z)
+    data = hubo.model.createData()
+    for i in range(len(z)):
+        w = observation_matrix(hubo.model, data, q[i], qd[i], qdd[i])
+        expected = criterion_value(hubo_base.base_regressor(w), criterion, q.shape[1])
+        assert values[i] == pytest.approx(expected, rel=1e-10)
+    assert values[-1] > 100 * values[:-1].max()  # the still one is far worse
+    # the same numbers one particle at a time (no batch effect)
+    for i in range(len(z)):
+        assert problem(z[i:i + 1])[0][0] == values[i]
+
+
 def test_constraint_checks_catch_violations(hubo, hubo_base):
     limits = hubo_limits(hubo)
     problem = ExcitationProblem(hubo.model, limits, base=hubo_base, n_samples=100)
@@ -633,6 +654,7 @@ def test_two_jobs_give_bit_identical_trajectories(hubo, hubo_base):
     assert runs[0].history == runs[1].history
     assert runs[0].history_violation == runs[1].history_violation
     assert runs[0].evaluations == runs[1].evaluations == 9 * 6
+    assert runs[0].margins == runs[1].margins  # the dense-grid check ran in the workers
     # a particle's numbers do not depend on the batch it is evaluated in
     problem = ExcitationProblem(hubo.model, hubo_limits(hubo), base=hubo_base, n_samples=40,
                                 collision=checker)
@@ -642,6 +664,15 @@ def test_two_jobs_give_bit_identical_trajectories(hubo, hubo_base):
         v, h = problem(z[part])
         np.testing.assert_array_equal(v, values[part])
         np.testing.assert_array_equal(h, violations[part])
+    # a distance does not depend on the configurations computed before it (no GJK guess
+    # cached between queries), so neither on the batch nor on the worker
+    q_all = problem.kinematics(z[:2])[1].reshape(-1, hubo.nv)
+    np.testing.assert_array_equal(checker.distances(q_all[37:])[0], checker.distances(q_all)[37])
+    # the dense-grid distances split over the workers: the checker's own numbers
+    q_dense = problem.kinematics(z[:2])[1].reshape(-1, hubo.nv)
+    with problem.parallel(2):
+        np.testing.assert_array_equal(problem.collision_distances(q_dense),
+                                      checker.distances(q_dense))
     # where processes are spawned (no fork), the problem travels by pickle: same numbers
     import pickle
 
