@@ -246,26 +246,44 @@ class CollisionChecker:
         self._new_data()
 
     def _new_data(self) -> None:
-        """Pinocchio and geometry data; collision requests with the grid thresholds as
-        security margins, and no GJK guess cached from the previous query: with it, a
-        distance depended (to the GJK tolerance, ~1e-6 m) on the configurations computed
-        before, so the numbers of a particle depended on its batch and on ``jobs``."""
+        """Pinocchio and geometry data. Two geometry data: one for the margin check of
+        :meth:`shortfall`, whose collision requests carry the grid thresholds as security
+        margins and keep GJK's guess from one configuration to the next (2x faster along
+        a trajectory; reset at the start of each call, so a trajectory's shortfall does
+        not depend on what was computed before); one for the exact distances of
+        :meth:`distances`, without a cached guess (with it, a distance depended on the
+        configurations computed before, to the GJK tolerance ~1e-6 m, so on how a dense
+        grid was split over worker processes)."""
         self.data = self.model.createData()
         self.geometry_data = pin.GeometryData(self.geometry_model)
         for request, margin in zip(self.geometry_data.collisionRequests, self._grid_thresholds,
                                    strict=True):
             request.security_margin = float(margin)
             request.enable_contact = False
+        self._guessing_requests = [*self.geometry_data.collisionRequests,
+                                   *self.geometry_data.distanceRequests]
+        self._initial_guess = [(np.array(r.cached_gjk_guess),
+                                np.array(r.cached_support_func_guess))
+                               for r in self._guessing_requests]
+        self.exact_data = pin.GeometryData(self.geometry_model)
         with warnings.catch_warnings():  # the flag is deprecated, yet on by default
             warnings.simplefilter("ignore", DeprecationWarning)
-            for request in (*self.geometry_data.collisionRequests,
-                            *self.geometry_data.distanceRequests):
+            for request in (*self.exact_data.collisionRequests,
+                            *self.exact_data.distanceRequests):
                 request.enable_cached_gjk_guess = False
                 request.gjk_initial_guess = coal.GJKInitialGuess.DefaultGuess
 
+    def _reset_guesses(self) -> None:
+        """GJK's cached guesses of the margin-check data back to their initial values."""
+        for request, (guess, support) in zip(self._guessing_requests, self._initial_guess,
+                                             strict=True):
+            request.cached_gjk_guess = guess
+            request.cached_support_func_guess = support
+
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
-        for key in ("data", "geometry_data"):  # rebuilt on unpickling (spawned workers)
+        for key in ("data", "geometry_data", "exact_data", "_guessing_requests",
+                    "_initial_guess"):  # rebuilt on unpickling (spawned workers)
             state.pop(key, None)
         return state
 
@@ -287,7 +305,7 @@ class CollisionChecker:
         """Signed distance (m) of every pair at every configuration, (T, n_pairs)."""
         q = np.atleast_2d(np.asarray(q, dtype=float))
         out = np.empty((q.shape[0], self.n_pairs))
-        model, data, gm, gd = self.model, self.data, self.geometry_model, self.geometry_data
+        model, data, gm, gd = self.model, self.data, self.geometry_model, self.exact_data
         for k in range(q.shape[0]):
             pin.computeDistances(model, data, gm, gd, q[k])
             out[k] = [r.min_distance for r in gd.distanceResults]
@@ -298,7 +316,7 @@ class CollisionChecker:
         q = np.atleast_2d(np.asarray(q, dtype=float))
         dmin = np.empty(q.shape[0])
         which = np.empty(q.shape[0], dtype=int)
-        model, data, gm, gd = self.model, self.data, self.geometry_model, self.geometry_data
+        model, data, gm, gd = self.model, self.data, self.geometry_model, self.exact_data
         results = gd.distanceResults
         for k in range(q.shape[0]):
             index = pin.computeDistances(model, data, gm, gd, q[k])
@@ -323,6 +341,7 @@ class CollisionChecker:
             return 0.0
         model, data, gm, gd = self.model, self.data, self.geometry_model, self.geometry_data
         results, thresholds = gd.distanceResults, self._grid_thresholds
+        self._reset_guesses()
         worst = 0.0
         for k in range(q.shape[0]):
             if pin.computeCollisions(model, data, gm, gd, q[k], True):
