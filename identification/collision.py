@@ -336,20 +336,42 @@ class CollisionChecker:
     def shortfall(self, q: np.ndarray) -> float:
         """Largest ``threshold + grid_margin - distance`` over pairs and configurations
         ``q`` (m), or 0 when every pair keeps it everywhere. Exact distances are computed
-        only at the configurations the margin check (``pin.computeCollisions``) flags."""
+        only where the margin check (``pin.computeCollisions``) flags a pair; pairs it
+        flags at the first configuration (e.g. those with a reduced threshold, which may
+        stay within the margin all along) are left out of the check and get their exact
+        distance at every configuration, so that one such pair does not cost the exact
+        distances of all the others at every sample."""
         if self.n_pairs == 0:
             return 0.0
         model, data, gm, gd = self.model, self.data, self.geometry_model, self.geometry_data
         results, thresholds = gd.distanceResults, self._grid_thresholds
         self._reset_guesses()
+        q = np.atleast_2d(np.asarray(q, dtype=float))
         worst = 0.0
-        for k in range(q.shape[0]):
-            if pin.computeCollisions(model, data, gm, gd, q[k], True):
-                pin.computeDistances(gm, gd)  # placements already updated
-                gaps = thresholds - np.fromiter((r.min_distance for r in results), float,
-                                                self.n_pairs)
-                worst = max(worst, float(gaps.max()))
-        return worst
+        if not pin.computeCollisions(model, data, gm, gd, q[0], False):
+            close: list[int] = []
+        else:
+            pin.computeDistances(gm, gd)
+            worst = max(worst, float((thresholds - np.fromiter(
+                (r.min_distance for r in results), float, self.n_pairs)).max()))
+            close = [j for j, r in enumerate(gd.collisionResults) if r.isCollision()]
+        for j in close:
+            gd.deactivateCollisionPair(j)
+        try:
+            for k in range(1, q.shape[0]):
+                if pin.computeCollisions(model, data, gm, gd, q[k], True):
+                    pin.computeDistances(gm, gd)  # the active pairs (placements updated)
+                    # a left-out pair's entry is stale: a distance already counted, or
+                    # the largest float
+                    gaps = thresholds - np.fromiter((r.min_distance for r in results), float,
+                                                    self.n_pairs)
+                    worst = max(worst, float(gaps.max()))
+                for j in close:
+                    worst = max(worst, thresholds[j] - pin.computeDistance(gm, gd, j).min_distance)
+        finally:
+            for j in close:
+                gd.activateCollisionPair(j)
+        return float(worst)
 
     def clearances(self, q: np.ndarray) -> np.ndarray:
         """Per configuration, the smallest ``distance - threshold`` over the pairs (m)."""

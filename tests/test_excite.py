@@ -508,6 +508,22 @@ def through_torso(hubo):
     return FourierTrajectory((clear + inside) / 2, a, b, omega)
 
 
+def test_shortfall_equals_exact_distances_with_pairs_close_from_the_first_sample(hubo,
+                                                                               hubo_base):
+    # at 8 cm several pairs are within threshold + grid margin at the first sample: they
+    # get exact distances at every sample, the margin check covers the others
+    checker = build_collision_checker(hubo.model, hubo.collision_model, min_distance=0.08)
+    problem = ExcitationProblem(hubo.model, hubo_limits(hubo), base=hubo_base, n_samples=40)
+    _, q, _, _ = problem.kinematics(problem.initial_swarm(4, np.random.default_rng(0)))
+    for x in q:
+        gaps = (checker.thresholds + checker.grid_margin) - checker.distances(x)
+        shortfall = checker.shortfall(x)
+        assert shortfall > 0.0
+        assert shortfall == pytest.approx(gaps.max(), abs=2e-6)  # GJK tolerance 1e-6 m
+        assert checker.shortfall(x) == shortfall  # depends on the trajectory alone
+    assert all(checker.geometry_data.activeCollisionPairs)  # left-out pairs restored
+
+
 def test_dense_check_refuses_a_trajectory_through_the_torso_naming_the_pair(hubo, hubo_checker,
                                                                             hubo_base):
     traj = through_torso(hubo)
