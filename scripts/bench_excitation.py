@@ -520,6 +520,9 @@ def main() -> int:
     if merge is None and parts != {"cost", "jobs", "dip", "seeds"} \
             and Path(args.out + ".json").exists():
         merge = args.out + ".json"
+    if merge is None and parts != {"cost", "jobs", "dip", "seeds"}:
+        parser.error(f"--parts {args.parts}: no saved {args.out}.json to take the other parts "
+                     "from; give --merge FILE or run every part")
     previous = {}
     if merge:
         import json
