@@ -9,6 +9,8 @@ workers x two OpenBLAS threads on two cores ran slower than one process); settin
 from __future__ import annotations
 
 import ctypes
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 _SETTERS = ("scipy_openblas_set_num_threads64_", "scipy_openblas_set_num_threads",
@@ -40,3 +42,40 @@ def limit_blas_threads(threads: int = 1) -> bool:
                 done = True
                 break
     return done
+
+
+_GETTERS = ("scipy_openblas_get_num_threads64_", "scipy_openblas_get_num_threads",
+            "openblas_get_num_threads64_", "openblas_get_num_threads")
+
+
+def blas_threads() -> dict[str, int]:
+    """Threads of every loaded OpenBLAS, by library path (empty when none is found)."""
+    threads = {}
+    for path in _loaded_openblas():
+        try:
+            library = ctypes.CDLL(path)
+        except OSError:
+            continue
+        for name in _GETTERS:
+            getter = getattr(library, name, None)
+            if getter is not None:
+                threads[path] = int(getter())
+                break
+    return threads
+
+
+@contextmanager
+def single_blas_thread() -> Iterator[None]:
+    """Every loaded OpenBLAS at one thread inside the block, as it was after."""
+    before = blas_threads()
+    limit_blas_threads(1)
+    try:
+        yield
+    finally:
+        for path, count in before.items():
+            library = ctypes.CDLL(path)
+            for name in _SETTERS:
+                setter = getattr(library, name, None)
+                if setter is not None:
+                    setter(count)
+                    break

@@ -30,7 +30,7 @@ import numpy as np
 import pinocchio as pin
 
 from identification.base_parameters import BaseParameters, compute_base_parameters
-from identification.blas import limit_blas_threads
+from identification.blas import limit_blas_threads, single_blas_thread
 from identification.collision import CollisionChecker
 from identification.fourier import (
     FourierTrajectory,
@@ -375,9 +375,10 @@ class ExcitationProblem:
         z = np.atleast_2d(np.asarray(z, dtype=float))
         if self._pool is None or z.shape[0] < 2:
             values, violations = self.evaluate(z)
-        else:
+        else:  # one chunk per process: the first here, the others in the workers
             chunks = [c for c in np.array_split(z, self.jobs) if len(c)]
-            parts = self._pool.map(_evaluate_in_worker, chunks)
+            pending = self._pool.map_async(_evaluate_in_worker, chunks[1:])
+            parts = [self.evaluate(chunks[0]), *pending.get()]
             values = np.concatenate([p[0] for p in parts])
             violations = np.concatenate([p[1] for p in parts])
         self.evaluations += z.shape[0]
@@ -393,11 +394,15 @@ class ExcitationProblem:
         if self._pool is None or q.shape[0] < 2:
             return self.collision.distances(q)
         chunks = [c for c in np.array_split(q, self.jobs) if len(c)]
-        return np.concatenate(self._pool.map(_distances_in_worker, chunks))
+        pending = self._pool.map_async(_distances_in_worker, chunks[1:])
+        return np.concatenate([self.collision.distances(chunks[0]), *pending.get()])
 
     @contextmanager
     def parallel(self, jobs: int = 1) -> Iterator[ExcitationProblem]:
-        """Evaluate in ``jobs`` worker processes inside the ``with`` block (1: in this one)."""
+        """Evaluate in ``jobs`` processes inside the ``with`` block (1: in this one): this
+        process and ``jobs - 1`` workers, each a chunk of every batch; every process's
+        OpenBLAS at one thread meanwhile (restored after), so they do not oversubscribe
+        the cores."""
         if isinstance(jobs, bool) or int(jobs) != jobs or jobs < 1:
             raise ValueError(f"jobs must be an integer >= 1, got {jobs}")
         if jobs == 1 or self._pool is not None:
@@ -405,21 +410,23 @@ class ExcitationProblem:
             return
         global _WORKER_PROBLEM
         methods = multiprocessing.get_all_start_methods()
-        if "fork" in methods:
-            context = multiprocessing.get_context("fork")
-            _WORKER_PROBLEM = self
-            pool = context.Pool(int(jobs), initializer=_set_worker_problem, initargs=(None,))
-        else:  # the problem travels to each worker by pickle
-            context = multiprocessing.get_context("spawn")
-            pool = context.Pool(int(jobs), initializer=_set_worker_problem, initargs=(self,))
-        self._pool, self.jobs = pool, int(jobs)
-        try:
-            yield self
-        finally:
-            self._pool, self.jobs = None, 1
-            _WORKER_PROBLEM = None
-            pool.close()
-            pool.join()
+        workers = int(jobs) - 1
+        with single_blas_thread():
+            if "fork" in methods:
+                context = multiprocessing.get_context("fork")
+                _WORKER_PROBLEM = self
+                pool = context.Pool(workers, initializer=_set_worker_problem, initargs=(None,))
+            else:  # the problem travels to each worker by pickle
+                context = multiprocessing.get_context("spawn")
+                pool = context.Pool(workers, initializer=_set_worker_problem, initargs=(self,))
+            self._pool, self.jobs = pool, int(jobs)
+            try:
+                yield self
+            finally:
+                self._pool, self.jobs = None, 1
+                _WORKER_PROBLEM = None
+                pool.close()
+                pool.join()
 
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()

@@ -685,10 +685,16 @@ def test_two_jobs_give_bit_identical_trajectories(hubo, hubo_base):
     q_all = problem.kinematics(z[:2])[1].reshape(-1, hubo.nv)
     np.testing.assert_array_equal(checker.distances(q_all[37:])[0], checker.distances(q_all)[37])
     # the dense-grid distances split over the workers: the checker's own numbers
+    from identification.blas import blas_threads
+
     q_dense = problem.kinematics(z[:2])[1].reshape(-1, hubo.nv)
+    threads = blas_threads()
     with problem.parallel(2):
         np.testing.assert_array_equal(problem.collision_distances(q_dense),
                                       checker.distances(q_dense))
+        # this process evaluates a chunk too: its BLAS at one thread meanwhile
+        assert all(count == 1 for count in blas_threads().values())
+    assert blas_threads() == threads
     # where processes are spawned (no fork), the problem travels by pickle: same numbers
     import pickle
 
