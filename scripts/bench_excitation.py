@@ -259,15 +259,28 @@ def serial_fraction(case: dict, iterations: int) -> dict:
 def jobs_speedup(case: dict, iterations: int, repeats: int, say=lambda _m: None) -> dict:
     """Wall time of jobs=1 and jobs=2 runs, interleaved; before each pair, what two
     processes of plain regressor calls gain right now (the machine's share for us)."""
+    import resource
+
+    def children_cpu() -> float:
+        usage = resource.getrusage(resource.RUSAGE_CHILDREN)  # reaped workers
+        return usage.ru_utime + usage.ru_stime
+
     times = {1: [], 2: []}
     results = {}
     capacity = []
+    cpu = {"1": [], "2_main": [], "2_worker": []}
     for repeat in range(repeats):
         capacity.append(machine_parallelism(case["robot"].model))
         for jobs in (1, 2):
+            cpu_main, cpu_children = time.process_time(), children_cpu()
             started = time.perf_counter()
             results[jobs] = _excite(case, iterations, jobs)
             times[jobs].append(time.perf_counter() - started)
+            if jobs == 1:
+                cpu["1"].append(time.process_time() - cpu_main)
+            else:
+                cpu["2_main"].append(time.process_time() - cpu_main)
+                cpu["2_worker"].append(children_cpu() - cpu_children)
         say(f"jobs repeat {repeat + 1}/{repeats}: jobs=1 {times[1][-1]:.2f} s, jobs=2 "
             f"{times[2][-1]:.2f} s, two processes of regressor calls {capacity[-1]:.2f}x")
     identical = all(np.array_equal(getattr(results[1].trajectory, k),
@@ -283,6 +296,12 @@ def jobs_speedup(case: dict, iterations: int, repeats: int, say=lambda _m: None)
                 s / c for s, c in zip(paired, capacity, strict=True)),
             "evaluations": results[1].evaluations,
             "machine_parallelism": capacity,
+            "cpu_s": cpu,
+            # jobs=1 CPU time over the busier process of the jobs=2 run: the speed-up two
+            # idle cores would give if no process ever waited for the other
+            "cpu_bound_speedup": statistics.median(
+                c1 / max(m, w) for c1, m, w in zip(cpu["1"], cpu["2_main"], cpu["2_worker"],
+                                                   strict=True)),
             "serial": serial_fraction(case, iterations)}
 
 
@@ -419,6 +438,14 @@ def markdown(report: dict) -> str:
                  + ", ".join(f"{v:.2f}" for v in j["paired_speedups"])
                  + f", a median {j['speedup_over_machine']:.2f} of what the plain calls got"
                  if j.get("paired_speedups") else "") + "."]
+    if j.get("cpu_bound_speedup"):
+        lines += ["", "CPU time (not disturbed by the other work as much as wall time): the "
+                  f"jobs=1 runs took {statistics.median(j['cpu_s']['1']):.2f} s, the jobs=2 "
+                  f"runs {statistics.median(j['cpu_s']['2_main']):.2f} s in the calling "
+                  f"process and {statistics.median(j['cpu_s']['2_worker']):.2f} s in the "
+                  "worker (medians): on two idle cores, and without the waits between the "
+                  f"processes, jobs=2 would be **{j['cpu_bound_speedup']:.2f}x** faster "
+                  "(jobs=1 CPU time over the busier process's)."]
     if j.get("serial"):
         sf = j["serial"]
         lines += ["", f"Serial part of the jobs=1 run (CPU time outside the batch evaluations "
