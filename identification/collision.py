@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import math
 import os
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -236,33 +237,59 @@ class CollisionChecker:
     grid_margin: float = DEFAULT_GRID_MARGIN  # m, added to the thresholds by ``shortfall``
 
     def __post_init__(self) -> None:
-        self.data = self.model.createData()
-        self.geometry_data = pin.GeometryData(self.geometry_model)
         if self.thresholds is None:
             self.thresholds = np.full(self.n_pairs, self.min_distance)
         self.thresholds = np.asarray(self.thresholds, dtype=float)
         if not (math.isfinite(self.grid_margin) and self.grid_margin >= 0):
             raise ValueError(f"grid margin must be a finite value >= 0 m, got {self.grid_margin}")
         self._grid_thresholds = self.thresholds + self.grid_margin
-        for request, margin in zip(self.geometry_data.collisionRequests, self._grid_thresholds,
-                                   strict=True):
-            request.security_margin = float(margin)
-            request.enable_contact = False
+        self._new_data()
 
-    def __getstate__(self) -> dict[str, Any]:
-        state = self.__dict__.copy()
-        for key in ("data", "geometry_data"):  # rebuilt on unpickling (spawned workers)
-            state.pop(key, None)
-        return state
-
-    def __setstate__(self, state: dict[str, Any]) -> None:
-        self.__dict__.update(state)
+    def _new_data(self) -> None:
+        """Pinocchio and geometry data. Two geometry data: one for the margin check of
+        :meth:`shortfall`, whose collision requests carry the grid thresholds as security
+        margins and keep GJK's guess from one configuration to the next (2x faster along
+        a trajectory; reset at the start of each call, so a trajectory's shortfall does
+        not depend on what was computed before); one for the exact distances of
+        :meth:`distances`, without a cached guess (with it, a distance depended on the
+        configurations computed before, to the GJK tolerance ~1e-6 m, so on how a dense
+        grid was split over worker processes)."""
         self.data = self.model.createData()
         self.geometry_data = pin.GeometryData(self.geometry_model)
         for request, margin in zip(self.geometry_data.collisionRequests, self._grid_thresholds,
                                    strict=True):
             request.security_margin = float(margin)
             request.enable_contact = False
+        self._guessing_requests = [*self.geometry_data.collisionRequests,
+                                   *self.geometry_data.distanceRequests]
+        self._initial_guess = [(np.array(r.cached_gjk_guess),
+                                np.array(r.cached_support_func_guess))
+                               for r in self._guessing_requests]
+        self.exact_data = pin.GeometryData(self.geometry_model)
+        with warnings.catch_warnings():  # the flag is deprecated, yet on by default
+            warnings.simplefilter("ignore", DeprecationWarning)
+            for request in (*self.exact_data.collisionRequests,
+                            *self.exact_data.distanceRequests):
+                request.enable_cached_gjk_guess = False
+                request.gjk_initial_guess = coal.GJKInitialGuess.DefaultGuess
+
+    def _reset_guesses(self) -> None:
+        """GJK's cached guesses of the margin-check data back to their initial values."""
+        for request, (guess, support) in zip(self._guessing_requests, self._initial_guess,
+                                             strict=True):
+            request.cached_gjk_guess = guess
+            request.cached_support_func_guess = support
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        for key in ("data", "geometry_data", "exact_data", "_guessing_requests",
+                    "_initial_guess"):  # rebuilt on unpickling (spawned workers)
+            state.pop(key, None)
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._new_data()
 
     @property
     def n_pairs(self) -> int:
@@ -278,7 +305,7 @@ class CollisionChecker:
         """Signed distance (m) of every pair at every configuration, (T, n_pairs)."""
         q = np.atleast_2d(np.asarray(q, dtype=float))
         out = np.empty((q.shape[0], self.n_pairs))
-        model, data, gm, gd = self.model, self.data, self.geometry_model, self.geometry_data
+        model, data, gm, gd = self.model, self.data, self.geometry_model, self.exact_data
         for k in range(q.shape[0]):
             pin.computeDistances(model, data, gm, gd, q[k])
             out[k] = [r.min_distance for r in gd.distanceResults]
@@ -289,7 +316,7 @@ class CollisionChecker:
         q = np.atleast_2d(np.asarray(q, dtype=float))
         dmin = np.empty(q.shape[0])
         which = np.empty(q.shape[0], dtype=int)
-        model, data, gm, gd = self.model, self.data, self.geometry_model, self.geometry_data
+        model, data, gm, gd = self.model, self.data, self.geometry_model, self.exact_data
         results = gd.distanceResults
         for k in range(q.shape[0]):
             index = pin.computeDistances(model, data, gm, gd, q[k])
@@ -309,19 +336,42 @@ class CollisionChecker:
     def shortfall(self, q: np.ndarray) -> float:
         """Largest ``threshold + grid_margin - distance`` over pairs and configurations
         ``q`` (m), or 0 when every pair keeps it everywhere. Exact distances are computed
-        only at the configurations the margin check (``pin.computeCollisions``) flags."""
+        only where the margin check (``pin.computeCollisions``) flags a pair; pairs it
+        flags at the first configuration (e.g. those with a reduced threshold, which may
+        stay within the margin all along) are left out of the check and get their exact
+        distance at every configuration, so that one such pair does not cost the exact
+        distances of all the others at every sample."""
         if self.n_pairs == 0:
             return 0.0
         model, data, gm, gd = self.model, self.data, self.geometry_model, self.geometry_data
         results, thresholds = gd.distanceResults, self._grid_thresholds
+        self._reset_guesses()
+        q = np.atleast_2d(np.asarray(q, dtype=float))
         worst = 0.0
-        for k in range(q.shape[0]):
-            if pin.computeCollisions(model, data, gm, gd, q[k], True):
-                pin.computeDistances(gm, gd)  # placements already updated
-                gaps = thresholds - np.fromiter((r.min_distance for r in results), float,
-                                                self.n_pairs)
-                worst = max(worst, float(gaps.max()))
-        return worst
+        if not pin.computeCollisions(model, data, gm, gd, q[0], False):
+            close: list[int] = []
+        else:
+            pin.computeDistances(gm, gd)
+            worst = max(worst, float((thresholds - np.fromiter(
+                (r.min_distance for r in results), float, self.n_pairs)).max()))
+            close = [j for j, r in enumerate(gd.collisionResults) if r.isCollision()]
+        for j in close:
+            gd.deactivateCollisionPair(j)
+        try:
+            for k in range(1, q.shape[0]):
+                if pin.computeCollisions(model, data, gm, gd, q[k], True):
+                    pin.computeDistances(gm, gd)  # the active pairs (placements updated)
+                    # a left-out pair's entry is stale: a distance already counted, or
+                    # the largest float
+                    gaps = thresholds - np.fromiter((r.min_distance for r in results), float,
+                                                    self.n_pairs)
+                    worst = max(worst, float(gaps.max()))
+                for j in close:
+                    worst = max(worst, thresholds[j] - pin.computeDistance(gm, gd, j).min_distance)
+        finally:
+            for j in close:
+                gd.activateCollisionPair(j)
+        return float(worst)
 
     def clearances(self, q: np.ndarray) -> np.ndarray:
         """Per configuration, the smallest ``distance - threshold`` over the pairs (m)."""

@@ -23,14 +23,14 @@ import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
-from functools import partial
+from itertools import repeat
 from typing import Any
 
 import numpy as np
 import pinocchio as pin
 
 from identification.base_parameters import BaseParameters, compute_base_parameters
-from identification.blas import limit_blas_threads
+from identification.blas import limit_blas_threads, single_blas_thread
 from identification.collision import CollisionChecker
 from identification.fourier import (
     FourierTrajectory,
@@ -97,13 +97,17 @@ class ExcitationLimits:
                 for k in ("q_lower", "q_upper", "v_max", "a_max", "tau_max")}
 
 
-def _gram(wb: np.ndarray) -> np.ndarray:
-    """``wb.T @ wb`` summed over row chunks small enough for single-threaded BLAS calls."""
+def _gram(wb: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """``wb.T @ wb`` summed over row chunks small enough for single-threaded BLAS calls
+    (OpenBLAS threads a syrk above (c + 1) c rows ~ 262144): the same rounding whatever
+    the process's BLAS thread count, so workers and the main process agree bit for bit."""
     rows_per_chunk = max(1, 200_000 // max(1, wb.shape[1] ** 2))
-    gram = np.zeros((wb.shape[1], wb.shape[1]))
+    gram = np.zeros((wb.shape[1], wb.shape[1])) if out is None else out
+    if out is not None:
+        gram[...] = 0.0
     for start in range(0, wb.shape[0], rows_per_chunk):
         chunk = wb[start:start + rows_per_chunk]
-        gram += chunk.T @ chunk
+        gram += chunk.T @ chunk  # numpy calls BLAS syrk for X.T @ X
     return gram
 
 
@@ -210,7 +214,7 @@ class ExcitationProblem:
             raise ValueError("the base parameters must be of the rigid-body columns only "
                              f"({10 * self.n} columns), got {len(base.column_names)}")
         self.base = base
-        self.base_indices = np.asarray(base.base_indices)
+        self.base_indices = np.asarray(base.base_indices, dtype=np.intp)
         self.theta = standard_parameters(model) if theta is None else np.asarray(theta, float)
         self.armature = np.asarray(model.armature, dtype=float).copy()
 
@@ -243,7 +247,8 @@ class ExcitationProblem:
         self._blocks = np.empty((self.n_samples, self.n, 10 * self.n))
         # particles evaluated per batch (bounded memory of the stacked signals)
         self._batch = max(1, _BATCH_VALUES // (self.n_samples * self.n * 10))
-        self._w_buffer: np.ndarray | None = None
+        self._w_buffer: np.ndarray | None = None  # see _workspace
+        self._wb_buffer: np.ndarray | None = None
         self.evaluations = 0
         self._pool = None
         self.jobs = 1
@@ -297,10 +302,12 @@ class ExcitationProblem:
         """Stacked joint torque regressor (T n, 10 n) of one sampled trajectory ((T, n) each)."""
         blocks = self._blocks if out is None else out
         stacked = blocks.reshape(q.shape[0] * self.n, 10 * self.n)
-        # map + one concatenate into the buffer: less Python per call than a loop of
-        # item assignments (Pinocchio returns a new array per call)
-        call = partial(pin.computeJointTorqueRegressor, self.model, self.data)
-        np.concatenate(list(map(call, q, qd, qdd)), out=stacked)
+        # map over the rows + one concatenate into the buffer: the least Python per call
+        # (Pinocchio returns a new array per call); repeat() instead of a partial saves
+        # one call layer per sample
+        count = q.shape[0]
+        np.concatenate(list(map(pin.computeJointTorqueRegressor, repeat(self.model, count),
+                                repeat(self.data, count), q, qd, qdd)), out=stacked)
         return stacked
 
     def evaluate_one(self, q, qd, qdd) -> tuple[float, float]:
@@ -308,32 +315,42 @@ class ExcitationProblem:
         values, violations = self._evaluate_batch(q[None], qd[None], qdd[None])
         return float(values[0]), float(violations[0])
 
+    def _workspace(self, t: int) -> tuple[np.ndarray, np.ndarray]:
+        """Buffers for ``t`` samples, kept between calls (a fresh array costs its page
+        faults every time): the regressor (t, n, 10 n) and its base columns (t n, c)."""
+        if self._w_buffer is None or self._w_buffer.shape[0] != t:
+            n, c = self.n, len(self.base_indices)
+            self._w_buffer = np.empty((t, n, 10 * n))
+            self._wb_buffer = np.empty((t * n, c))
+        return self._w_buffer, self._wb_buffer
+
     def _evaluate_batch(self, q, qd, qdd) -> tuple[np.ndarray, np.ndarray]:
         """Criteria and torque (+ distance) violations of trajectories q, qd, qdd (P, T, n).
 
         One particle at a time while its regressor is in the cache: the torques (one
-        matrix-vector product), its base columns (one gather) and their Gram matrix; then
-        the eigenvalues of all the Gram matrices in one call (LAPACK per matrix). Every
+        matrix-vector product with the nominal parameters), its base columns (one gather
+        into a reused buffer) and their Gram matrix (symmetric rank-k products);
+        then the criteria of all the Gram matrices in one call (LAPACK per matrix). Every
         particle's numbers come from operations on that particle alone, so they do not
         depend on the batch it is in.
         """
         count, t, n = q.shape
-        if self._w_buffer is None or self._w_buffer.shape[0] != t:
-            # kept between calls: a fresh array costs its page faults every time
-            self._w_buffer = np.empty((t, n, 10 * n))
-        w = self._w_buffer.reshape(t * n, 10 * n)
-        c = len(self.base_indices)
+        w3, wb = self._workspace(t)
+        w = w3.reshape(t * n, 10 * n)
+        c = wb.shape[1]
         tau = np.empty((count, t * n))
-        gram = np.zeros((count, c, c))
+        gram = np.empty((count, c, c))
         for i in range(count):
-            self.regressor(q[i], qd[i], qdd[i], out=self._w_buffer)
+            self.regressor(q[i], qd[i], qdd[i], out=w3)
             np.matmul(w, self.theta, out=tau[i])
-            gram[i] = _gram(w[:, self.base_indices])
+            # mode="clip": no bounds check (the indices are in range by construction)
+            np.take(w, self.base_indices, axis=1, out=wb, mode="clip")
+            _gram(wb, out=gram[i])
         tau = tau.reshape(count, t, n) + self.armature * qdd
         violations = np.maximum(np.abs(tau).max(axis=1) / self._tau_lim - 1.0, 0.0).sum(axis=1)
         values = criteria_from_grams(gram, self.criterion, t)
         for i in np.flatnonzero(np.isnan(values)):
-            self.regressor(q[i], qd[i], qdd[i], out=self._w_buffer)
+            self.regressor(q[i], qd[i], qdd[i], out=w3)
             values[i] = criterion_value(w[:, self.base_indices], self.criterion, t)
         if self.collision is not None:
             violations = violations + np.array([self.collision.violation(q[i])
@@ -358,17 +375,34 @@ class ExcitationProblem:
         z = np.atleast_2d(np.asarray(z, dtype=float))
         if self._pool is None or z.shape[0] < 2:
             values, violations = self.evaluate(z)
-        else:
+        else:  # one chunk per process: the first here, the others in the workers
             chunks = [c for c in np.array_split(z, self.jobs) if len(c)]
-            parts = self._pool.map(_evaluate_in_worker, chunks)
+            pending = self._pool.map_async(_evaluate_in_worker, chunks[1:])
+            parts = [self.evaluate(chunks[0]), *pending.get()]
             values = np.concatenate([p[0] for p in parts])
             violations = np.concatenate([p[1] for p in parts])
         self.evaluations += z.shape[0]
         return values, violations
 
+    def collision_distances(self, q: np.ndarray) -> np.ndarray:
+        """Signed distances (m) of the collision pairs at the configurations q (T, n),
+        (T, pairs): split over the worker processes inside :meth:`parallel` (the same
+        numbers as ``collision.distances(q)``, one configuration at a time)."""
+        if self.collision is None:
+            raise ValueError("the excitation problem has no collision checker")
+        q = np.atleast_2d(np.asarray(q, dtype=float))
+        if self._pool is None or q.shape[0] < 2:
+            return self.collision.distances(q)
+        chunks = [c for c in np.array_split(q, self.jobs) if len(c)]
+        pending = self._pool.map_async(_distances_in_worker, chunks[1:])
+        return np.concatenate([self.collision.distances(chunks[0]), *pending.get()])
+
     @contextmanager
     def parallel(self, jobs: int = 1) -> Iterator[ExcitationProblem]:
-        """Evaluate in ``jobs`` worker processes inside the ``with`` block (1: in this one)."""
+        """Evaluate in ``jobs`` processes inside the ``with`` block (1: in this one): this
+        process and ``jobs - 1`` workers, each a chunk of every batch; every process's
+        OpenBLAS at one thread meanwhile (restored after), so they do not oversubscribe
+        the cores."""
         if isinstance(jobs, bool) or int(jobs) != jobs or jobs < 1:
             raise ValueError(f"jobs must be an integer >= 1, got {jobs}")
         if jobs == 1 or self._pool is not None:
@@ -376,26 +410,28 @@ class ExcitationProblem:
             return
         global _WORKER_PROBLEM
         methods = multiprocessing.get_all_start_methods()
-        if "fork" in methods:
-            context = multiprocessing.get_context("fork")
-            _WORKER_PROBLEM = self
-            pool = context.Pool(int(jobs), initializer=_set_worker_problem, initargs=(None,))
-        else:  # the problem travels to each worker by pickle
-            context = multiprocessing.get_context("spawn")
-            pool = context.Pool(int(jobs), initializer=_set_worker_problem, initargs=(self,))
-        self._pool, self.jobs = pool, int(jobs)
-        try:
-            yield self
-        finally:
-            self._pool, self.jobs = None, 1
-            _WORKER_PROBLEM = None
-            pool.close()
-            pool.join()
+        workers = int(jobs) - 1
+        with single_blas_thread():
+            if "fork" in methods:
+                context = multiprocessing.get_context("fork")
+                _WORKER_PROBLEM = self
+                pool = context.Pool(workers, initializer=_set_worker_problem, initargs=(None,))
+            else:  # the problem travels to each worker by pickle
+                context = multiprocessing.get_context("spawn")
+                pool = context.Pool(workers, initializer=_set_worker_problem, initargs=(self,))
+            self._pool, self.jobs = pool, int(jobs)
+            try:
+                yield self
+            finally:
+                self._pool, self.jobs = None, 1
+                _WORKER_PROBLEM = None
+                pool.close()
+                pool.join()
 
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
         state["_pool"], state["jobs"], state["data"] = None, 1, None
-        state["_w_buffer"] = None
+        state["_w_buffer"] = state["_wb_buffer"] = None
         return state
 
     def __setstate__(self, state: dict[str, Any]) -> None:
@@ -427,18 +463,59 @@ def _evaluate_in_worker(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return _WORKER_PROBLEM.evaluate(z)
 
 
+def _distances_in_worker(q: np.ndarray) -> np.ndarray:
+    return _WORKER_PROBLEM.collision.distances(q)
+
+
 def criteria_from_grams(grams: np.ndarray, criterion: str, n_samples: int) -> np.ndarray:
-    """:func:`criterion_from_gram` of a stack of Gram matrices (P, c, c); nan: use the SVD."""
+    """:func:`criterion_from_gram` of a stack of Gram matrices (P, c, c), all at once;
+    nan: use the SVD. ``logdet`` from Cholesky factors (a tenth of the cost of the
+    eigenvalues; the same value to rounding)."""
+    if criterion == "logdet":
+        return _logdet_criteria(grams, n_samples)
     if criterion == "cond-scaled":
-        return np.array([criterion_from_gram(g, criterion, n_samples) for g in grams])
+        d = np.sqrt(np.diagonal(grams, axis1=1, axis2=2))  # (P, c) column norms
+        usable = np.all(d > 0, axis=1)
+        d = np.where(usable[:, None], d, 1.0)
+        values = _cond_criteria(grams / (d[:, :, None] * d[:, None, :]))
+        return np.where(usable, values, math.inf)
+    return _cond_criteria(grams)
+
+
+def _cond_criteria(grams: np.ndarray) -> np.ndarray:
+    """sqrt(lambda_max / lambda_min) per Gram matrix (P,); nan below the trusted ratio."""
     eig = np.linalg.eigvalsh(grams)  # (P, c), increasing; LAPACK per matrix
     lo, hi = eig[:, 0], eig[:, -1]
     with np.errstate(divide="ignore", invalid="ignore"):
-        if criterion == "logdet":
-            values = -np.sum(np.log(np.where(eig > 0, eig, 1.0) / n_samples), axis=1)
-            return np.where(lo > 0, values, math.inf)
         values = np.sqrt(hi / lo)
     return np.where(lo <= _GRAM_RATIO_FLOOR * hi, math.nan, values)
+
+
+def _logdet_criteria(grams: np.ndarray, n_samples: int) -> np.ndarray:
+    """-log det(G / n_samples) per Gram matrix (P,) from its Cholesky factor; nan (the
+    caller's SVD decides) where it fails or a pivot is too small to trust."""
+    values = np.full(grams.shape[0], math.nan)
+    try:
+        factors = np.linalg.cholesky(grams)
+        usable = np.ones(grams.shape[0], dtype=bool)
+    except np.linalg.LinAlgError:  # one matrix fails the whole stack: one at a time
+        factors = np.ones_like(grams)
+        usable = np.zeros(grams.shape[0], dtype=bool)
+        for i, gram in enumerate(grams):
+            try:
+                factors[i] = np.linalg.cholesky(gram)
+                usable[i] = True
+            except np.linalg.LinAlgError:
+                pass
+    diag = np.diagonal(factors, axis1=1, axis2=2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        logdet = 2.0 * np.sum(np.log(diag), axis=1) - grams.shape[1] * math.log(n_samples)
+    values[usable] = -logdet[usable]
+    # a pivot this small next to the largest diagonal entry: the Gram matrix has lost the
+    # digits that matter, as in _cond_criteria; the caller falls back on the SVD
+    scale = np.max(np.diagonal(grams, axis1=1, axis2=2), axis=1)
+    untrusted = usable & (np.min(diag, axis=1) ** 2 <= _GRAM_RATIO_FLOOR * scale)
+    return np.where(untrusted, math.nan, values)
 
 
 # --- verification on a dense grid ----------------------------------------------------------
@@ -455,6 +532,7 @@ def verify_trajectory(
     rate: float = 1000.0,
     joint_names: list[str] | None = None,
     collision: CollisionChecker | None = None,
+    distances: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> dict[str, Any]:
     """Margins per joint and constraint on a dense grid (``rate`` Hz, torques by rnea).
 
@@ -462,6 +540,8 @@ def verify_trajectory(
     With ``collision``, the distances of its pairs at every dense sample too: the
     closest approach (distance, pair, time) under ``collision``, and a ``distance``
     violation (naming the pair and the time) where a pair comes closer than its threshold.
+    ``distances`` (default ``collision.distances``) computes them, e.g. in worker
+    processes (:meth:`ExcitationProblem.collision_distances`).
     """
     if trajectory.n_joints != model.nv:
         raise ValueError(f"trajectory has {trajectory.n_joints} joints, the model {model.nv}")
@@ -498,7 +578,7 @@ def verify_trajectory(
             worst_key, worst_j, worst_rel = key, j, float(rel[j])
     collision_report = None
     if collision is not None:
-        collision_report = dense_collision_check(collision, q, t)
+        collision_report = dense_collision_check(collision, q, t, distances)
         if collision_report["worst_clearance"] < -1e-9:
             pair = collision_report["worst"]["pair"]
             violations.append({
@@ -539,16 +619,18 @@ def verify_trajectory(
     return report
 
 
-def dense_collision_check(collision: CollisionChecker, q: np.ndarray,
-                          times: np.ndarray) -> dict[str, Any]:
+def dense_collision_check(collision: CollisionChecker, q: np.ndarray, times: np.ndarray,
+                          distances: Callable[[np.ndarray], np.ndarray] | None = None,
+                          ) -> dict[str, Any]:
     """Distances of every checked pair at every configuration of ``q`` (T, n) at ``times``:
     the closest approach, and the pair and time with the least clearance (distance minus
-    its threshold; differs from the closest one only for pairs with a reduced threshold)."""
+    its threshold; differs from the closest one only for pairs with a reduced threshold).
+    ``distances`` (default ``collision.distances``): q (T, n) -> (T, pairs), in metres."""
     if collision.n_pairs == 0:
         return {"min_distance": collision.min_distance, "pairs_checked": 0,
                 "closest": None, "worst": None, "worst_clearance": math.inf,
                 "excluded": collision.excluded, "reduced_thresholds": collision.reduced}
-    distances = collision.distances(q)  # (T, pairs)
+    distances = (collision.distances if distances is None else distances)(q)  # (T, pairs)
     k, j = (int(i) for i in np.unravel_index(int(np.argmin(distances)), distances.shape))
     clearance = distances - collision.thresholds
     kw, jw = (int(i) for i in np.unravel_index(int(np.argmin(clearance)), clearance.shape))
@@ -742,9 +824,11 @@ def optimise_excitation(
         if polish_steps and swarm.stop_reason != "target":
             _polish(problem, swarm, polish_steps, particles, rng, target, progress,
                     s.polish_sigma)
-    trajectory = problem.trajectory(swarm.x)
-    margins = verify_trajectory(model, trajectory, limits, dense_factor * identification_rate,
-                                joint_names, collision)
+        trajectory = problem.trajectory(swarm.x)
+        # the dense-grid distances in the workers too (the longest serial part otherwise)
+        margins = verify_trajectory(model, trajectory, limits,
+                                    dense_factor * identification_rate, joint_names, collision,
+                                    problem.collision_distances)
     value = trajectory_criterion(model, problem.base, trajectory, n_samples, criterion)
     n_ident = max(2, int(round(trajectory.period * identification_rate)))
     value_ident = trajectory_criterion(model, problem.base, trajectory, n_ident, criterion)
