@@ -13,9 +13,11 @@ pairs to keep apart:
   their distance, since no motion could keep them apart.
 
 A pair closer than the minimum distance D at the neutral pose (UR5's upper arm is 1.4 cm
-from its base there, with the generous meshes of example-robot-data) keeps its neutral
-distance as its own threshold instead of D (``thresholds``; listed in ``reduced``): the
-rest pose must be allowed, and the pair must still never come closer than it is at rest.
+from its base there, with the generous meshes of example-robot-data) gets half its
+neutral distance as its own threshold instead of D (``thresholds``; listed in
+``reduced``): the rest pose must be allowed, such pairs are links built close together
+whose distance changes with the joints between them (UR5's wrist 1 / wrist 3: 13.5 to
+14.3 mm, largest at rest), and they must still never touch.
 
 Distances are signed (negative: penetration depth for convex shapes), in m, computed by
 ``pin.computeDistances``; the fast check of a whole trajectory first runs
@@ -42,6 +44,8 @@ DEFAULT_MIN_DISTANCE = 0.02  # m between any two non-adjacent bodies, and to any
 # m added to every threshold on the (coarse) optimisation grid: between two samples 50 ms
 # apart a distance can dip below its sampled values (measured in the benchmark)
 DEFAULT_GRID_MARGIN = 0.002
+# A pair closer than D at the neutral pose keeps this fraction of its distance there.
+REDUCED_FRACTION = 0.5
 OBSTACLE_KINDS = ("box", "sphere", "halfspace")
 VIOLATION_SCALE_FLOOR = 0.01  # m: a shortfall counts relative to max(D, 1 cm)
 
@@ -451,11 +455,15 @@ def build_collision_checker(
                              "reason": "in contact at the neutral pose"})
         else:
             keep.append((i, j))
-            thresholds.append(min(float(min_distance), float(distance)))
+            threshold = float(min_distance)
             if distance < min_distance:
-                reduced.append({"pair": pair, "threshold": float(distance),
+                threshold = REDUCED_FRACTION * float(distance)
+            thresholds.append(threshold)
+            if distance < min_distance:
+                reduced.append({"pair": pair, "threshold": threshold,
+                                "neutral_distance": float(distance),
                                 "reason": "closer than the minimum distance at the neutral "
-                                "pose: may not come closer than there"})
+                                "pose: keeps half its distance there"})
     gm.removeAllCollisionPairs()
     for i, j in keep:
         gm.addCollisionPair(pin.CollisionPair(i, j))

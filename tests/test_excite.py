@@ -497,6 +497,22 @@ def test_collision_pairs_skip_adjacent_bodies_and_list_the_neutral_overlaps(hubo
     assert checker.n_pairs > 20 and checker.clearances(np.zeros((1, 6)))[0] > 0
 
 
+def test_pairs_closer_than_the_minimum_at_rest_keep_half_their_rest_distance(hubo):
+    # at 8 cm some HUBO pairs are closer than D at q = 0: their threshold is half the
+    # distance there (measured here with Pinocchio's own distances), the others keep D
+    checker = build_collision_checker(hubo.model, hubo.collision_model, min_distance=0.08)
+    at_rest = dict(zip(checker.pair_names, checker.distances(np.zeros((1, 6)))[0], strict=True))
+    reduced = {tuple(entry["pair"]): entry for entry in checker.reduced}
+    assert reduced
+    for pair, threshold in zip(checker.pair_names, checker.thresholds, strict=True):
+        if pair in reduced:
+            assert at_rest[pair] < 0.08
+            assert threshold == pytest.approx(0.5 * at_rest[pair], abs=2e-6)
+            assert reduced[pair]["threshold"] == threshold
+        else:
+            assert at_rest[pair] >= 0.08 and threshold == 0.08
+
+
 def through_torso(hubo):
     """Elbow bent 90 deg, the shoulder yaw swinging the forearm from in front of the chest
     (clear) to across it (through the torso) and back: eq. 18 with one harmonic on LSY."""
