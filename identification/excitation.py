@@ -38,7 +38,7 @@ from identification.fourier import (
     rest_basis,
 )
 from identification.parameters import standard_parameters
-from identification.pso import SwarmState, local_polish, minimize
+from identification.pso import SwarmResult, SwarmState, better, local_polish, minimize
 
 CRITERIA = ("cond", "cond-scaled", "logdet")
 DEFAULT_ACCEL_LIMIT = 10.0  # rad/s^2, every joint (see docs/design/excitation.md)
@@ -50,6 +50,7 @@ CONSTRAINTS = ("position", "velocity", "acceleration", "torque")
 _GRAM_RATIO_FLOOR = 1e-13  # below this eigenvalue ratio the Gram matrix is not trusted
 DEFAULT_POLISH_FRACTION = 0.3  # last 30 % of the iterations: local polish (benchmark)
 DEFAULT_POLISH_SIGMA = 0.05  # first polish step: 5 % of the box width per coordinate
+DEFAULT_RESTARTS = 3  # independent swarms sharing the swarm's iterations (benchmark)
 
 
 @dataclass(frozen=True)
@@ -606,10 +607,51 @@ class ExcitationResult:
         return bool(self.margins["feasible"])
 
 
-def _polish(problem: ExcitationProblem, swarm, steps: int, particles: int,
-            rng: np.random.Generator, target: float | None,
+def scale_to_limits(problem: ExcitationProblem, z: np.ndarray) -> np.ndarray:
+    """Points z (P, dim) with each joint's coefficients scaled by one factor (per point and
+    joint) so that the joint just meets its tightest position, velocity or acceleration
+    limit on the optimisation grid: the same shape of motion at the largest amplitude the
+    limits allow (capped at the search box; a joint that does not move is left as is).
+
+    The three limits are per joint and scale linearly with the joint's coefficients, so
+    the scaled point meets all of them (torques and distances are left to the violation).
+    Each row depends on that row alone.
+    """
+    z = np.atleast_2d(np.asarray(z, dtype=float))
+    _, q, qd, qdd = problem.signals(z)  # (P, n, T)
+    ratio = np.maximum.reduce([(q.max(axis=2) - q.min(axis=2)) / problem._width,
+                               np.abs(qd).max(axis=2) / problem._v_lim,
+                               np.abs(qdd).max(axis=2) / problem._a_lim])  # (P, n)
+    per_joint = z.reshape(z.shape[0], problem.n, problem.free_per_joint)
+    bound = problem.upper.reshape(problem.n, problem.free_per_joint)
+    magnitude = np.abs(per_joint)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        # just inside: a point exactly at a limit may round to a violation of 1e-16
+        factor = np.where(ratio > 0, (1.0 - 1e-9) / ratio, 1.0)
+        box = np.min(np.where(magnitude > 0, bound / magnitude, np.inf), axis=2)
+    factor = np.minimum(factor, box)
+    factor = np.where(np.isfinite(factor) & (factor > 0), factor, 1.0)
+    return (per_joint * factor[:, :, None]).reshape(z.shape)
+
+
+class ScaledObjective:
+    """The problem's batch objective at the points scaled by :func:`scale_to_limits`: the
+    swarm and the polish search the shape of the motion, every candidate at its joints'
+    limits (the optimum of every criterion here lies there: larger motion, better
+    conditioned regressor). Evaluates through the problem, so in its worker pool."""
+
+    def __init__(self, problem: ExcitationProblem) -> None:
+        self.problem = problem
+
+    def __call__(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return self.problem(scale_to_limits(self.problem, z))
+
+
+def _polish(problem: ExcitationProblem, objective: Callable, swarm, steps: int,
+            particles: int, rng: np.random.Generator, target: float | None,
             progress: Callable[[SwarmState], None] | None, sigma0: float) -> None:
-    """Refine the swarm's best point in place (``swarm`` is updated, history extended)."""
+    """Refine the swarm's best point in place (``swarm`` is updated, history extended);
+    ``objective`` is the batch objective the swarm used."""
     started = time.perf_counter() - swarm.wall_time
 
     def report(step: int, value: float, violation: float) -> None:
@@ -619,7 +661,7 @@ def _polish(problem: ExcitationProblem, swarm, steps: int, particles: int,
             progress(SwarmState(swarm.iterations + step, problem.evaluations, value, violation,
                                 time.perf_counter() - started))
 
-    x, value, violation, _ = local_polish(problem, swarm.x, swarm.value, swarm.violation,
+    x, value, violation, _ = local_polish(objective, swarm.x, swarm.value, swarm.violation,
                                           problem.lower, problem.upper, steps=steps,
                                           samples=particles, rng=rng, sigma0=sigma0,
                                           progress=report)
@@ -632,6 +674,73 @@ def _polish(problem: ExcitationProblem, swarm, steps: int, particles: int,
         swarm.stop_reason = f"{swarm.stop_reason}, then polish"
     if target is not None and violation <= 0.0 and value <= target:
         swarm.stop_reason = "target"
+
+
+def _beats(value: float, violation: float, other_value: float, other_violation: float) -> bool:
+    """Is (value, violation) strictly better than the other under the feasible-first rules?"""
+    return bool(better(np.array([value]), np.array([violation]), np.array([other_value]),
+                       np.array([other_violation]))[0])
+
+
+def _restarted_swarm(problem: ExcitationProblem, objective: Callable, particles: int,
+                     iterations: int, restarts: int, target: float | None,
+                     stagnation_iterations: int | None, rng: np.random.Generator,
+                     progress: Callable[[SwarmState], None] | None) -> SwarmResult:
+    """``restarts`` independent swarms sharing ``iterations + 1`` swarm evaluations of the
+    whole swarm (the initial one included; at least two per swarm, so fewer swarms on a
+    small budget), one after the other; the best of them, with the history of the best
+    so far. Stops at the first swarm that reaches ``target``."""
+    generations = iterations + 1
+    count = max(1, min(int(restarts), generations // 2))
+    sizes = [len(part) for part in np.array_split(np.arange(generations), count)]
+    started = time.perf_counter()
+    best: SwarmResult | None = None
+    done_iterations = done_evaluations = 0
+    history_value: list[float] = []
+    history_violation: list[float] = []
+    for size in sizes:
+        offset = done_iterations + (1 if best is not None else 0)
+
+        def report(state: SwarmState, offset: int = offset,
+                   previous: SwarmResult | None = best) -> None:
+            if progress is None:
+                return
+            value, violation = state.best_value, state.best_violation
+            if previous is not None and not _beats(value, violation, previous.value,
+                                                   previous.violation):
+                value, violation = previous.value, previous.violation
+            progress(SwarmState(offset + state.iteration, problem.evaluations, value,
+                                violation, time.perf_counter() - started))
+
+        initial = problem.initial_swarm(particles, rng)
+        run = minimize(objective, problem.lower, problem.upper, particles=particles,
+                       max_iterations=size - 1, target=target,
+                       stagnation_iterations=stagnation_iterations, rng=rng,
+                       initial=initial, vectorized=True, progress=report)
+        for value, violation in zip(run.history_value, run.history_violation, strict=True):
+            if history_value and not _beats(value, violation, history_value[-1],
+                                            history_violation[-1]):
+                value, violation = history_value[-1], history_violation[-1]
+            history_value.append(value)
+            history_violation.append(violation)
+        if best is not None:
+            done_iterations += 1  # the new swarm's initial evaluation
+        done_iterations += run.iterations
+        done_evaluations += run.evaluations
+        if best is None or _beats(run.value, run.violation, best.value, best.violation):
+            best = run
+        if run.stop_reason == "target":
+            best = run
+            best.evaluations_to_target = done_evaluations
+            best.time_to_target = time.perf_counter() - started
+            break
+    best = dataclasses.replace(best, iterations=done_iterations, evaluations=done_evaluations,
+                               history_value=history_value,
+                               history_violation=history_violation,
+                               wall_time=time.perf_counter() - started)
+    if best.stop_reason != "target":
+        best.stop_reason = run.stop_reason
+    return best
 
 
 def default_iterations() -> int:
@@ -649,7 +758,11 @@ class ExcitationSettings:
     by this fraction on the grid). Swarm: ``criterion``, ``particles``, ``iterations``
     (None: :func:`default_iterations`), ``target`` (None: none), ``stagnation_iterations``
     (None: never). Polish: the last ``polish_fraction`` of the iterations refine the best
-    point (``polish_sigma``: first step, fraction of the box width). Checks: the dense grid
+    point (``polish_sigma``: first step, fraction of the box width). ``scale_to_limits``:
+    every candidate is scaled, joint by joint, to its position, velocity and acceleration
+    limits before it is evaluated (:func:`scale_to_limits`). ``restarts``: the swarm's share
+    of the iterations is split between this many independent swarms, and the best of
+    them is polished. Checks: the dense grid
     at ``dense_factor * identification_rate`` Hz. ``jobs``: worker processes (the result
     does not depend on it).
     """
@@ -668,6 +781,8 @@ class ExcitationSettings:
     safety: float = DEFAULT_SAFETY
     polish_fraction: float = DEFAULT_POLISH_FRACTION
     polish_sigma: float = DEFAULT_POLISH_SIGMA
+    scale_to_limits: bool = True
+    restarts: int = DEFAULT_RESTARTS
     jobs: int = 1
 
 
@@ -728,21 +843,23 @@ def optimise_excitation(
         raise ValueError(f"period must be positive and finite (s), got {period}")
     if not 0.0 <= polish_fraction < 1.0:
         raise ValueError(f"polish_fraction must be in [0, 1), got {polish_fraction}")
+    restarts = s.restarts
+    if isinstance(restarts, bool) or int(restarts) != restarts or restarts < 1:
+        raise ValueError(f"restarts must be an integer >= 1, got {restarts}")
     problem = ExcitationProblem(model, limits, harmonics=harmonics, period=float(period),
                                 n_samples=n_samples, criterion=criterion, base=base,
                                 safety=safety, collision=collision)
     rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
     polish_steps = int(round(polish_fraction * iterations))
+    objective = ScaledObjective(problem) if s.scale_to_limits else problem
     with problem.parallel(jobs):
-        initial = problem.initial_swarm(particles, rng)
-        swarm = minimize(problem, problem.lower, problem.upper, particles=particles,
-                         max_iterations=iterations - polish_steps, target=target,
-                         stagnation_iterations=stagnation_iterations, rng=rng,
-                         initial=initial, vectorized=True, progress=progress)
+        swarm = _restarted_swarm(problem, objective, particles, iterations - polish_steps,
+                                 restarts, target, stagnation_iterations, rng, progress)
         if polish_steps and swarm.stop_reason != "target":
-            _polish(problem, swarm, polish_steps, particles, rng, target, progress,
+            _polish(problem, objective, swarm, polish_steps, particles, rng, target, progress,
                     s.polish_sigma)
-    trajectory = problem.trajectory(swarm.x)
+    best = scale_to_limits(problem, swarm.x)[0] if s.scale_to_limits else swarm.x
+    trajectory = problem.trajectory(best)
     margins = verify_trajectory(model, trajectory, limits, dense_factor * identification_rate,
                                 joint_names, collision)
     value = trajectory_criterion(model, problem.base, trajectory, n_samples, criterion)

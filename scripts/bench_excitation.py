@@ -1,15 +1,17 @@
 """Benchmark the excitation optimiser on HUBO, UR5 and Panda.
 
-- Seed robustness: the swarm alone and the swarm with the final local polish (the
-  default), several seeds per robot, for the criteria cond and logdet; best, median and
-  worst of the final criterion in one fixed set of base columns per robot (those of
+- Seed robustness: the previous default (swarm + local polish) and the default (every
+  candidate scaled to the joints' limits, restarts, polish), or the swarm alone
+  (``--methods``), several seeds per robot, for the criteria cond and logdet, and cond on
+  extra seeds (``--extra-seeds``); best, median and worst of the final criterion in one
+  fixed set of base columns per robot (those of
   ``compute_base_parameters(model, excitation limits, seed=0)``), and the wall time.
 - Cost of one evaluation over its 200 ``pin.computeJointTorqueRegressor`` calls.
 - Cost of the distance constraint: evaluations per second with and without it.
 - ``jobs=2`` over ``jobs=1`` (same result, checked bit for bit).
 
 Writes docs/benchmarks/excitation.md and docs/benchmarks/excitation.json.
-Run: python scripts/bench_excitation.py [--quick] [--quiet] [--json]
+Run: python scripts/bench_excitation.py [--quick] [--parts seeds] [--robots ur5] [--quiet] [--json]
 """
 
 from __future__ import annotations
@@ -45,6 +47,7 @@ from identification.excitation import (  # noqa: E402
     DEFAULT_ACCEL_LIMIT,
     DEFAULT_POLISH_FRACTION,
     DEFAULT_POLISH_SIGMA,
+    DEFAULT_RESTARTS,
     ExcitationLimits,
     ExcitationProblem,
     optimise_excitation,
@@ -68,16 +71,51 @@ def setup(name: str) -> dict:
     return {"robot": robot, "limits": limits, "base": base, "checker": checker}
 
 
-def run_seeds(case: dict, criterion: str, polish: float, seeds: list[int], iterations: int,
-              say) -> dict:
+# the strategies compared: changes to the library's ExcitationSettings
+METHODS = {
+    "swarm-only": {"polish_fraction": 0.0, "scale_to_limits": False, "restarts": 1},
+    "before": {"polish_fraction": 0.3, "scale_to_limits": False, "restarts": 1},
+    "default": {},
+}
+METHOD_LABELS = {
+    "swarm-only": "swarm only",
+    "before": "swarm + polish (before)",
+    "default": f"scaled, {DEFAULT_RESTARTS} swarm(s) + polish (default)",
+}
+
+
+def seed_range(text: str) -> list[int]:
+    """'0-4' or '0,1,2' -> a list of seeds ('' -> none)."""
+    if not text:
+        return []
+    if "-" in text:
+        first, last = (int(v) for v in text.split("-"))
+        return list(range(first, last + 1))
+    return [int(v) for v in text.split(",")]
+
+
+def spread_stats(runs: list[dict], criterion: str) -> dict:
+    finals = [r[criterion] for r in runs]
+    return {"seeds": [r["seed"] for r in runs], "best": min(finals),
+            "median": statistics.median(finals), "worst": max(finals),
+            "worst_over_best": max(finals) / min(finals) if criterion == "cond" else None,
+            "worst_minus_best": max(finals) - min(finals),
+            "median_wall_time": statistics.median(r["wall_time"] for r in runs),
+            "all_feasible": all(r["feasible"] for r in runs)}
+
+
+def run_seeds(case: dict, criterion: str, method: str, seeds: list[int], extra: list[int],
+              iterations: int, say) -> dict:
+    """Runs of one method on ``seeds`` (the table) and ``extra`` seeds (the check that the
+    spread holds beyond them); statistics of the table seeds and of all of them."""
     robot, base = case["robot"], case["base"]
     runs = []
-    for seed in seeds:
+    for seed in [*seeds, *extra]:
         started = time.perf_counter()
         result = optimise_excitation(
             robot.model, robot.q_exc_lower, robot.q_exc_upper, robot.v_max, robot.tau_max,
             particles=PARTICLES, iterations=iterations, stagnation_iterations=None,
-            criterion=criterion, seed=seed, base=base, polish_fraction=polish)
+            criterion=criterion, seed=seed, base=base, **METHODS[method])
         wall = time.perf_counter() - started
         traj = result.trajectory
         runs.append({
@@ -86,15 +124,14 @@ def run_seeds(case: dict, criterion: str, polish: float, seeds: list[int], itera
             "cond": trajectory_criterion(robot.model, base, traj, 200, "cond"),
             "logdet": trajectory_criterion(robot.model, base, traj, 200, "logdet"),
         })
-        say(f"{robot.name} {criterion} polish {polish}: seed {seed} cond "
+        say(f"{robot.name} {criterion} {method}: seed {seed} cond "
             f"{runs[-1]['cond']:.4g} logdet {runs[-1]['logdet']:.4g} {wall:.1f} s")
-    finals = [r[criterion] for r in runs]
-    return {"criterion": criterion, "polish_fraction": polish, "runs": runs,
-            "best": min(finals), "median": statistics.median(finals), "worst": max(finals),
-            "worst_over_best": max(finals) / min(finals) if criterion == "cond" else None,
-            "worst_minus_best": max(finals) - min(finals),
-            "median_wall_time": statistics.median(r["wall_time"] for r in runs),
-            "all_feasible": all(r["feasible"] for r in runs)}
+    table = [r for r in runs if r["seed"] in seeds]
+    row = {"criterion": criterion, "method": method, "settings": METHODS[method],
+           "runs": runs, **spread_stats(table, criterion)}
+    if extra:
+        row["all_seeds"] = spread_stats(runs, criterion)
+    return row
 
 
 def raw_regressor_time(robot, q, qd, qdd) -> float:
@@ -282,9 +319,16 @@ def markdown(report: dict) -> str:
         f"{s['accel_limit']} rad/s^2, excitation position limits, URDF velocity and effort "
         f"limits. Budget per run: {s['particles']} particles x {s['iterations'] + 1} "
         f"iterations = {s['particles'] * (s['iterations'] + 1)} evaluations (no stagnation "
-        f"stop). Polish: the last {100 * s['polish_fraction']:.0f} % of the iterations "
-        f"(same evaluations per iteration), first step {100 * s['polish_sigma']:.0f} % of the "
-        f"box. Seeds {s['seeds']}.",
+        f"stop). Methods (changes to the library's `ExcitationSettings`): 'swarm only' "
+        "(no polish); 'swarm + polish (before)': the previous default, the swarm then the last "
+        f"{100 * s['polish_fraction']:.0f} % of the iterations on a local polish of its best "
+        f"point (same evaluations per iteration, first step {100 * s['polish_sigma']:.0f} % of "
+        "the box); 'default': every candidate scaled, joint by joint, to its position, "
+        "velocity and acceleration limits before it is evaluated (`scale_to_limits`), the "
+        f"swarm's iterations split between {s.get('restarts', 1)} independent swarm(s) "
+        "(`restarts`), the best one polished as before. Seeds "
+        f"{s['seeds']}" + (f"; for cond also seeds {s['extra_seeds']} (below)"
+                           if s.get("extra_seeds") else "") + ".",
         "",
         "## As good on every seed",
         "",
@@ -302,12 +346,25 @@ def markdown(report: dict) -> str:
         for row in robot["rows"]:
             spread = (f"{row['worst_over_best']:.3f}" if row["criterion"] == "cond"
                       else f"{row['worst_minus_best']:.3g}")
-            method = "swarm + polish" if row["polish_fraction"] > 0 else "swarm only"
+            table = [r for r in row["runs"] if r["seed"] in row.get("seeds", s["seeds"])]
             lines.append(
-                f"| {robot['robot']} | {robot['base_columns']} | {row['criterion']} | {method} "
-                f"| {row['best']:.4g} | {row['median']:.4g} | {row['worst']:.4g} | {spread} | "
-                f"{row['median_wall_time']:.1f} | "
-                f"{sum(r['feasible'] for r in row['runs'])}/{len(row['runs'])} |")
+                f"| {robot['robot']} | {robot['base_columns']} | {row['criterion']} | "
+                f"{method_label(row)} | {row['best']:.4g} | {row['median']:.4g} | "
+                f"{row['worst']:.4g} | {spread} | {row['median_wall_time']:.1f} | "
+                f"{sum(r['feasible'] for r in table)}/{len(table)} |")
+    extra = [(robot, row) for robot in report["seed_robustness"] for row in robot["rows"]
+             if row.get("all_seeds")]
+    if extra:
+        lines += ["", "### Beyond the reported seeds", "",
+                  f"cond over seeds {s['seeds']} and {s['extra_seeds']} together (the same "
+                  "runs as above plus the extra seeds; same columns):", "",
+                  "| robot | method | seeds | best | median | worst | worst / best | "
+                  "median wall time (s) |", "|---|---|---|---|---|---|---|---|"]
+        for robot, row in extra:
+            a = row["all_seeds"]
+            lines.append(f"| {robot['robot']} | {method_label(row)} | {len(a['seeds'])} | "
+                         f"{a['best']:.4g} | {a['median']:.4g} | {a['worst']:.4g} | "
+                         f"{a['worst_over_best']:.3f} | {a['median_wall_time']:.1f} |")
     lines += ["", "## Cost of one evaluation", "",
               "Per evaluation (one trajectory, 200 samples), best of 60 interleaved repeats "
               "on 10 trajectories; 'raw' is the loop of 200 "
@@ -370,34 +427,48 @@ def markdown(report: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def method_label(row: dict) -> str:
+    """The table's name of a row's method (older reports: by their polish fraction)."""
+    if "method" in row:
+        return METHOD_LABELS.get(row["method"], row["method"])
+    return "swarm + polish" if row.get("polish_fraction", 0) > 0 else "swarm only"
+
+
 def reading_lines(report: dict) -> list[str]:
     out = []
     for robot in report["seed_robustness"]:
-        rows = {(r["criterion"], r["polish_fraction"] > 0): r for r in robot["rows"]}
-        if ("cond", True) in rows and ("cond", False) in rows:
-            a, b = rows[("cond", False)], rows[("cond", True)]
-            out.append(
-                f"- {robot['robot']} cond: worst/best {a['worst_over_best']:.3f} (swarm only) "
-                f"-> {b['worst_over_best']:.3f} (with polish), median {a['median']:.4g} -> "
-                f"{b['median']:.4g}, median wall time {a['median_wall_time']:.1f} -> "
-                f"{b['median_wall_time']:.1f} s.")
-        if ("logdet", True) in rows and ("logdet", False) in rows:
-            a, b = rows[("logdet", False)], rows[("logdet", True)]
-            out.append(f"- {robot['robot']} logdet: {a['best']:.4g} .. {a['worst']:.4g} -> "
-                       f"{b['best']:.4g} .. {b['worst']:.4g}.")
+        rows = {(r["criterion"], r.get("method")): r for r in robot["rows"]}
+        for criterion in ("cond", "logdet"):
+            a, b = rows.get((criterion, "before")), rows.get((criterion, "default"))
+            if a is None or b is None:
+                continue
+            if criterion == "cond":
+                out.append(
+                    f"- {robot['robot']} cond: worst/best {a['worst_over_best']:.3f} (before) "
+                    f"-> {b['worst_over_best']:.3f} (default), median {a['median']:.4g} -> "
+                    f"{b['median']:.4g}, worst {a['worst']:.4g} -> {b['worst']:.4g}, median "
+                    f"wall time {a['median_wall_time']:.1f} -> {b['median_wall_time']:.1f} s"
+                    + (f"; over {len(b['all_seeds']['seeds'])} seeds "
+                       f"{a['all_seeds']['worst_over_best']:.3f} -> "
+                       f"{b['all_seeds']['worst_over_best']:.3f}"
+                       if a.get("all_seeds") and b.get("all_seeds") else "") + ".")
+            else:
+                out.append(f"- {robot['robot']} logdet: {a['best']:.4g} .. {a['worst']:.4g} "
+                           f"(before) -> {b['best']:.4g} .. {b['worst']:.4g} (default).")
     for c in report["evaluation_cost"]:
         out.append(f"- {c['robot']}: one evaluation costs {c['evaluation_over_regressor']:.2f}x "
                    f"its 200 regressor calls; the distance constraint multiplies it by "
                    f"{c['distance_cost_near']:.1f} near a clear point.")
     out.append(f"- jobs=2 over jobs=1: {report['jobs']['speedup']:.2f}x, identical result: "
                f"{report['jobs']['identical']}.")
-    spreads = {r["robot"]: row["worst_over_best"] for r in report["seed_robustness"]
-               for row in r["rows"] if row["criterion"] == "cond" and row["polish_fraction"] > 0}
-    met = [k for k, v in spreads.items() if v <= 1.15]
-    out.append("- Targets: worst cond within 15 % of the best: met on "
-               + (", ".join(met) or "none") + "; not on "
+    spreads = {r["robot"]: row for r in report["seed_robustness"] for row in r["rows"]
+               if row["criterion"] == "cond" and row.get("method", "default") == "default"}
+    met = [k for k, row in spreads.items() if row["worst_over_best"] <= 1.15
+           and row.get("all_seeds", row)["worst_over_best"] <= 1.15]
+    out.append("- Targets: worst cond within 15 % of the best (on the reported seeds and "
+               "the extra ones): met on " + (", ".join(met) or "none") + "; not on "
                + (", ".join(k for k in spreads if k not in met) or "none")
-               + " (same evaluations per run, so the same wall time up to the machine's noise). "
+               + " (same evaluations per run as before). "
                "One evaluation <= 1.15x its regressor calls: not met ("
                + ", ".join(f"{c['evaluation_over_regressor']:.2f}"
                            for c in report["evaluation_cost"])
@@ -409,6 +480,11 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="2 seeds, 20 iterations")
     parser.add_argument("--robots", default=",".join(ROBOTS))
+    parser.add_argument("--seeds", default="0-4", help="seeds of the seed table (0-4)")
+    parser.add_argument("--extra-seeds", default="5-9",
+                        help="more seeds, cond only, to check that the spread holds ('' none)")
+    parser.add_argument("--methods", default="before,default",
+                        help=f"methods of the seed table ({', '.join(METHODS)})")
     parser.add_argument("--from-json", default=None,
                         help="only re-render the markdown from a saved excitation.json")
     parser.add_argument("--parts", default="cost,jobs,dip,seeds",
@@ -428,7 +504,12 @@ def main() -> int:
         atomic_write_text(args.out + ".md", markdown(report))
         report_results(args, report, reading_lines(report) + [f"wrote {args.out}.md"])
         return 0
-    seeds = [0, 1] if args.quick else [0, 1, 2, 3, 4]
+    seeds = [0, 1] if args.quick else seed_range(args.seeds)
+    extra = [] if args.quick else seed_range(args.extra_seeds)
+    methods = args.methods.split(",")
+    unknown = sorted(set(methods) - set(METHODS))
+    if unknown:
+        parser.error(f"unknown method '{unknown[0]}' (choose from {', '.join(METHODS)})")
     iterations = 20 if args.quick else 100
     parts = set(args.parts.split(","))
     previous = {}
@@ -463,10 +544,16 @@ def main() -> int:
         for name, case in cases.items():
             rows = []
             for criterion in ("cond", "logdet"):
-                for polish in (0.0, DEFAULT_POLISH_FRACTION):
-                    rows.append(run_seeds(case, criterion, polish, seeds, iterations, say))
+                for method in methods:
+                    rows.append(run_seeds(case, criterion, method, seeds,
+                                          extra if criterion == "cond" else [], iterations,
+                                          say))
             robustness.append({"robot": name, "base_columns": case["base"].n_base,
                                "base_column_names": case["base"].names, "rows": rows})
+        # robots not run this time keep their rows from --merge
+        kept = [r for r in previous.get("seed_robustness") or [] if r["robot"] not in cases]
+        order = {name: i for i, name in enumerate(ROBOTS)}
+        robustness = sorted(kept + robustness, key=lambda r: order.get(r["robot"], len(order)))
 
     machine["load_average_after"] = list(os.getloadavg())
     if previous and parts != {"cost", "jobs", "dip", "seeds"}:
@@ -478,7 +565,8 @@ def main() -> int:
         "settings": {"accel_limit": DEFAULT_ACCEL_LIMIT, "particles": PARTICLES,
                      "iterations": iterations, "seeds": seeds, "quick": args.quick,
                      "polish_fraction": DEFAULT_POLISH_FRACTION,
-                     "polish_sigma": DEFAULT_POLISH_SIGMA,
+                     "polish_sigma": DEFAULT_POLISH_SIGMA, "restarts": DEFAULT_RESTARTS,
+                     "extra_seeds": extra, "methods": methods,
                      "min_distance": DEFAULT_MIN_DISTANCE,
                      "grid_margin": first["checker"].grid_margin},
         "seed_robustness": robustness,

@@ -52,6 +52,7 @@ def test_help_defaults_equal_the_library_defaults():
     from identification.excitation import (
         CRITERIA,
         DEFAULT_ACCEL_LIMIT,
+        DEFAULT_RESTARTS,
         DEFAULT_SAMPLES,
         default_iterations,
     )
@@ -60,6 +61,7 @@ def test_help_defaults_equal_the_library_defaults():
     assert defaults.DEFAULT_ACCEL_LIMIT == DEFAULT_ACCEL_LIMIT
     assert defaults.DEFAULT_SAMPLES == DEFAULT_SAMPLES
     assert defaults.DEFAULT_ITERATIONS == default_iterations()
+    assert defaults.DEFAULT_RESTARTS == DEFAULT_RESTARTS
     assert defaults.DEFAULT_MAX_COND == DEFAULT_MAX_COND
     from identification.collision import DEFAULT_MIN_DISTANCE
 

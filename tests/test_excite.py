@@ -17,9 +17,11 @@ from identification.base_parameters import compute_base_parameters
 from identification.excitation import (
     ExcitationLimits,
     ExcitationProblem,
+    ScaledObjective,
     criterion_from_gram,
     criterion_value,
     optimise_excitation,
+    scale_to_limits,
     verify_trajectory,
 )
 from identification.fourier import (
@@ -30,7 +32,7 @@ from identification.fourier import (
     load_trajectory,
     rest_basis,
 )
-from identification.pso import minimize
+from identification.pso import local_polish, minimize
 from identification.regressor import observation_matrix
 
 
@@ -320,6 +322,89 @@ def test_optimised_hubo_trajectory_meets_target_and_every_limit(hubo, hubo_base)
     assert again[0].history == again[1].history
 
 
+def test_scale_to_limits_puts_every_joint_at_its_tightest_limit(hubo, hubo_base):
+    limits = hubo_limits(hubo)
+    problem = ExcitationProblem(hubo.model, limits, base=hubo_base, n_samples=60)
+    rng = np.random.default_rng(5)
+    z = rng.uniform(problem.lower, problem.upper, size=(5, problem.dim))
+    z[:2] *= 0.05  # small motions: scaled up
+    z[1, :problem.free_per_joint] = 0.0  # a joint that does not move stays still
+    scaled = scale_to_limits(problem, z)
+    for i in range(len(z)):  # each row depends on itself alone
+        np.testing.assert_array_equal(scale_to_limits(problem, z[i:i + 1])[0], scaled[i])
+    assert np.all(np.abs(scaled) <= problem.upper * (1 + 1e-12))  # inside the search box
+    per_joint = scaled.reshape(len(z), problem.n, -1)
+    original = z.reshape(len(z), problem.n, -1)
+    shrink = 1.0 - problem.safety
+    for i in range(len(z)):
+        q, qd, qdd = problem.trajectory(scaled[i]).evaluate(problem.times)
+        ratio = np.max([(q.max(0) - q.min(0)) / ((limits.q_upper - limits.q_lower) * shrink),
+                        np.abs(qd).max(0) / (limits.v_max * shrink),
+                        np.abs(qdd).max(0) / (limits.a_max * shrink)], axis=0)
+        assert np.all(ratio <= 1.0)
+        for j in range(problem.n):
+            if not np.any(original[i, j]):
+                assert not np.any(per_joint[i, j]) and ratio[j] == 0.0
+                continue
+            factor = per_joint[i, j] / np.where(original[i, j] != 0, original[i, j], np.nan)
+            np.testing.assert_allclose(factor, np.nanmean(factor), rtol=1e-12)  # same shape
+            at_box = np.max(np.abs(per_joint[i, j]) / problem.upper.reshape(problem.n, -1)[j])
+            assert ratio[j] == pytest.approx(1.0, abs=1e-8) or at_box == pytest.approx(1.0)
+    # the scaled points meet the kinematic limits: only torques could be violated
+    _, violations = ScaledObjective(problem)(z)
+    tight = ExcitationLimits.build(hubo.nv, limits.q_lower, limits.q_upper, limits.v_max,
+                                   1e6, limits.a_max, hubo.joint_names)
+    _, kinematic = ScaledObjective(ExcitationProblem(hubo.model, tight, base=hubo_base,
+                                                     n_samples=60))(z)
+    np.testing.assert_array_equal(kinematic, 0.0)
+    assert np.all(violations >= 0.0)
+
+
+def test_restarts_share_the_budget_and_keep_the_best_swarm(hubo, hubo_base):
+    args = (hubo.model, hubo.q_exc_lower, hubo.q_exc_upper, hubo.v_max, hubo.tau_max)
+    kw = {"particles": 6, "iterations": 11, "seed": 2, "base": hubo_base,
+          "stagnation_iterations": None, "identification_rate": 20.0, "n_samples": 60}
+    three = optimise_excitation(*args, restarts=3, polish_fraction=0.0, **kw)
+    assert three.evaluations == 6 * 12 and len(three.history) == 12
+    assert all(b <= a for a, b in zip(three.history, three.history[1:], strict=False))
+    assert three.history[-1] == pytest.approx(three.criterion_value, rel=1e-6)
+    # the same three swarms by hand (4 swarm evaluations each): the result is their best
+    problem = ExcitationProblem(hubo.model, hubo_limits(hubo), base=hubo_base, n_samples=60)
+    objective, rng, values = ScaledObjective(problem), np.random.default_rng(2), []
+    for _ in range(3):
+        run = minimize(objective, problem.lower, problem.upper, particles=6, max_iterations=3,
+                       stagnation_iterations=None, rng=rng,
+                       initial=problem.initial_swarm(6, rng), vectorized=True)
+        assert run.feasible
+        values.append(run.value)
+    assert three.criterion_value == pytest.approx(min(values), rel=1e-6)
+    assert len(set(values)) == 3  # three different swarms
+    # too small a budget for three swarms of two iterations: fewer swarms, same budget
+    small = optimise_excitation(*args, restarts=3, polish_fraction=0.0,
+                                **{**kw, "iterations": 2})
+    assert small.evaluations == 6 * 3
+    with pytest.raises(ValueError, match="restarts must be an integer >= 1, got 0"):
+        optimise_excitation(*args, restarts=0, **kw)
+
+
+def test_without_scaling_and_restarts_the_previous_strategy_is_unchanged(hubo, hubo_base):
+    """scale_to_limits=False, restarts=1: the swarm then the polish of its best (the
+    benchmark's 'before' method), rebuilt from the public pieces."""
+    args = (hubo.model, hubo.q_exc_lower, hubo.q_exc_upper, hubo.v_max, hubo.tau_max)
+    result = optimise_excitation(*args, particles=6, iterations=10, seed=7, base=hubo_base,
+                                 n_samples=60, identification_rate=20.0, restarts=1,
+                                 scale_to_limits=False, stagnation_iterations=None)
+    problem = ExcitationProblem(hubo.model, hubo_limits(hubo), base=hubo_base, n_samples=60)
+    rng = np.random.default_rng(7)
+    swarm = minimize(problem, problem.lower, problem.upper, particles=6, max_iterations=7,
+                     stagnation_iterations=None, rng=rng,
+                     initial=problem.initial_swarm(6, rng), vectorized=True)
+    x, _, _, _ = local_polish(problem, swarm.x, swarm.value, swarm.violation, problem.lower,
+                              problem.upper, steps=3, samples=6, rng=rng, sigma0=0.05)
+    np.testing.assert_array_equal(result.trajectory.a, problem.trajectory(x).a)
+    assert result.evaluations == 6 * 11
+
+
 @pytest.mark.parametrize("criterion", ["cond-scaled", "logdet"])
 def test_other_criteria_optimise_and_are_reported_by_svd(hubo, hubo_base, criterion):
     result = optimise_excitation(
@@ -414,6 +499,7 @@ def test_paper_table3_preset_is_written_in_chain_order(hubo, tmp_path):
     (["--period", "1e6"], "period 1e+06 s: the 100 Hz identification grid would have"),
     (["--min-distance", "-0.01"], "min_distance must be between 0 and 1 m, got -0.01"),
     (["--jobs", "0"], "jobs must be an integer >= 1"),
+    (["--restarts", "0"], "restarts must be an integer >= 1, got 0"),
     (["--obstacles", "/no/such/obstacles.json"], "obstacles.json: obstacle file not found"),
     (["--obstacles", "/dev/null", "--no-collision"], "/dev/null: not valid JSON"),
     # 1 ms period: 200 samples of an almost still robot, a near-singular regressor

@@ -11,6 +11,7 @@ from hubo_arm.cli.defaults import (
     DEFAULT_ITERATIONS,
     DEFAULT_MAX_COND,
     DEFAULT_MIN_DISTANCE,
+    DEFAULT_RESTARTS,
     DEFAULT_SAMPLES,
 )
 
@@ -44,6 +45,13 @@ def register(subparsers) -> None:
     parser.add_argument("--particles", type=int, default=50, help="swarm size")
     parser.add_argument("--iterations", type=int, default=DEFAULT_ITERATIONS,
                         help="maximum number of swarm iterations")
+    parser.add_argument("--restarts", type=int, default=DEFAULT_RESTARTS,
+                        help="independent swarms sharing the swarm's iterations; the best "
+                        "is polished (docs/benchmarks/excitation.md)")
+    parser.add_argument("--no-scale-to-limits", action="store_true",
+                        help="evaluate the candidates as the swarm moves them, instead of "
+                        "scaling each joint's motion to its position, velocity and "
+                        "acceleration limits first")
     parser.add_argument("--target-cond", type=float, default=130.0,
                         help="stop once the criterion is below this (cond, cond-scaled); "
                         "0 = no target, run to --iterations or stagnation")
@@ -110,6 +118,8 @@ def run(args: argparse.Namespace) -> int:
         min_distance=args.min_distance,
         obstacles=args.obstacles,
         jobs=args.jobs,
+        restarts=args.restarts,
+        scale_to_limits=not args.no_scale_to_limits,
     )
     if note:  # said once, after the work: the stand-alone default is not the pipeline's
         common.Progress(args)(

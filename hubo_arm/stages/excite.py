@@ -29,6 +29,7 @@ from identification.collision import DEFAULT_MIN_DISTANCE, CollisionChecker, loa
 from identification.excitation import (
     CRITERIA,
     DEFAULT_ACCEL_LIMIT,
+    DEFAULT_RESTARTS,
     DEFAULT_SAMPLES,
     ExcitationLimits,
     ExcitationResult,
@@ -120,7 +121,7 @@ def check_settings(
     harmonics: int, period: float, particles: int, iterations: int | None,
     target_cond: float | None, criterion: str, preset: str | None, accel_limit: float,
     n_samples: int, max_cond: float, min_distance: float = DEFAULT_MIN_DISTANCE,
-    jobs: int | None = None,
+    jobs: int | None = None, restarts: int = DEFAULT_RESTARTS,
 ) -> None:
     """Raise a one-line HuboArmError naming the first bad setting."""
     if isinstance(min_distance, bool) or not isinstance(min_distance, (int, float)) or not (
@@ -144,6 +145,8 @@ def check_settings(
         raise HuboArmError(f"samples per period must be >= 2, got {n_samples}")
     if iterations is not None and iterations < 0:
         raise HuboArmError(f"iterations must be >= 0, got {iterations}")
+    if isinstance(restarts, bool) or int(restarts) != restarts or restarts < 1:
+        raise HuboArmError(f"restarts must be an integer >= 1, got {restarts}")
     if target_cond is not None and not (math.isfinite(target_cond) and target_cond >= 0):
         raise HuboArmError(f"target_cond must be >= 0 (0: no target), got {target_cond}")
     if math.isnan(max_cond) or max_cond <= 1:
@@ -242,7 +245,7 @@ def _optimised_run(
     robot: Robot, limits: ExcitationLimits, base, *, harmonics: int, period: float,
     particles: int, iterations: int | None, target: float | None, criterion: str, seed: int,
     n_samples: int, say: Callable[[str], None], collision: CollisionChecker | None = None,
-    jobs: int = 1,
+    jobs: int = 1, restarts: int = DEFAULT_RESTARTS, scale_to_limits: bool = True,
 ) -> dict[str, Any]:
     """Run the swarm; raise when no feasible trajectory comes out."""
     iteration_cap = default_iterations() if iterations is None else iterations
@@ -263,7 +266,7 @@ def _optimised_run(
         criterion=criterion, particles=particles, iterations=iteration_cap, target=target,
         seed=seed, identification_rate=IDENTIFICATION_RATE, dense_factor=DENSE_FACTOR,
         base=base, joint_names=robot.joint_names, progress=on_iteration, collision=collision,
-        jobs=jobs,
+        jobs=jobs, restarts=restarts, scale_to_limits=scale_to_limits,
     )
     if not result.feasible:
         if result.stop_reason == "infeasible":
@@ -310,7 +313,9 @@ class ExciteSettings:
     ``min_distance`` (m) apart at every sample (checked again on the dense grid);
     ``obstacles``: a JSON file of boxes, spheres and half-spaces in the base frame (None:
     none); ``jobs``: processes evaluating the swarm (None: all cores; the result does not
-    depend on it).
+    depend on it). ``restarts``: independent swarms sharing the swarm's iterations (the best
+    is polished); ``scale_to_limits``: every candidate scaled, joint by joint, to its
+    position, velocity and acceleration limits (see ``identification.excitation``).
     """
 
     harmonics: int = 5
@@ -329,6 +334,8 @@ class ExciteSettings:
     min_distance: float = DEFAULT_MIN_DISTANCE
     obstacles: str | None = None
     jobs: int | None = None
+    restarts: int = DEFAULT_RESTARTS
+    scale_to_limits: bool = True
 
 
 def run_excite(
@@ -351,7 +358,7 @@ def run_excite(
     target_cond, criterion, seed, preset = s.target_cond, s.criterion, s.seed, s.preset
     accel_limit, n_samples, plot, max_cond = s.accel_limit, s.n_samples, s.plot, s.max_cond
     check_settings(harmonics, period, particles, iterations, target_cond, criterion, preset,
-                   accel_limit, n_samples, max_cond, s.min_distance, s.jobs)
+                   accel_limit, n_samples, max_cond, s.min_distance, s.jobs, s.restarts)
     robot = resolve_robot(robot)
     check_sizes(robot.nv, period, n_samples, particles, harmonics)
     if preset == "paper-table3":
@@ -395,7 +402,8 @@ def run_excite(
         run = _optimised_run(robot, limits, base, harmonics=harmonics, period=period,
                              particles=particles, iterations=iterations, target=target,
                              criterion=criterion, seed=seed, n_samples=n_samples, say=say,
-                             collision=collision, jobs=jobs)
+                             collision=collision, jobs=jobs, restarts=s.restarts,
+                             scale_to_limits=s.scale_to_limits)
     trajectory, margins, value = run["trajectory"], run["margins"], run["value"]
     cond = check_conditioning(robot, base, trajectory, n_samples, max_cond,
                               "preset" if preset else "optimised")
@@ -418,6 +426,8 @@ def run_excite(
         "preset": preset,
         "seed": seed,
         "particles": particles if preset is None else None,
+        "restarts": s.restarts if preset is None else None,
+        "scale_to_limits": s.scale_to_limits if preset is None else None,
         "limits": {**limits.to_dict(), "units": {"q": "rad", "v_max": "rad/s",
                                                  "a_max": "rad/s^2", "tau_max": "N m"}},
         "accel_limit": float(accel_limit),
