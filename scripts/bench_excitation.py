@@ -104,34 +104,38 @@ def spread_stats(runs: list[dict], criterion: str) -> dict:
             "all_feasible": all(r["feasible"] for r in runs)}
 
 
-def run_seeds(case: dict, criterion: str, method: str, seeds: list[int], extra: list[int],
-              iterations: int, say) -> dict:
-    """Runs of one method on ``seeds`` (the table) and ``extra`` seeds (the check that the
-    spread holds beyond them); statistics of the table seeds and of all of them."""
+def run_seeds(case: dict, criterion: str, methods: list[str], seeds: list[int],
+              extra: list[int], iterations: int, say) -> list[dict]:
+    """One row per method: runs on ``seeds`` (the table) and ``extra`` seeds (the check that
+    the spread holds beyond them), the methods taking turns on each seed (so they see the
+    same load on a shared machine); statistics of the table seeds and of all of them."""
     robot, base = case["robot"], case["base"]
-    runs = []
+    runs: dict[str, list[dict]] = {method: [] for method in methods}
     for seed in [*seeds, *extra]:
-        started = time.perf_counter()
-        result = optimise_excitation(
-            robot.model, robot.q_exc_lower, robot.q_exc_upper, robot.v_max, robot.tau_max,
-            particles=PARTICLES, iterations=iterations, stagnation_iterations=None,
-            criterion=criterion, seed=seed, base=base, **METHODS[method])
-        wall = time.perf_counter() - started
-        traj = result.trajectory
-        runs.append({
-            "seed": seed, "wall_time": wall, "feasible": result.feasible,
-            "evaluations": result.evaluations,
-            "cond": trajectory_criterion(robot.model, base, traj, 200, "cond"),
-            "logdet": trajectory_criterion(robot.model, base, traj, 200, "logdet"),
-        })
-        say(f"{robot.name} {criterion} {method}: seed {seed} cond "
-            f"{runs[-1]['cond']:.4g} logdet {runs[-1]['logdet']:.4g} {wall:.1f} s")
-    table = [r for r in runs if r["seed"] in seeds]
-    row = {"criterion": criterion, "method": method, "settings": METHODS[method],
-           "runs": runs, **spread_stats(table, criterion)}
-    if extra:
-        row["all_seeds"] = spread_stats(runs, criterion)
-    return row
+        for method in methods:
+            started = time.perf_counter()
+            result = optimise_excitation(
+                robot.model, robot.q_exc_lower, robot.q_exc_upper, robot.v_max, robot.tau_max,
+                particles=PARTICLES, iterations=iterations, stagnation_iterations=None,
+                criterion=criterion, seed=seed, base=base, **METHODS[method])
+            wall = time.perf_counter() - started
+            traj = result.trajectory
+            run = {"seed": seed, "wall_time": wall, "feasible": result.feasible,
+                   "evaluations": result.evaluations,
+                   "cond": trajectory_criterion(robot.model, base, traj, 200, "cond"),
+                   "logdet": trajectory_criterion(robot.model, base, traj, 200, "logdet")}
+            runs[method].append(run)
+            say(f"{robot.name} {criterion} {method}: seed {seed} cond {run['cond']:.4g} "
+                f"logdet {run['logdet']:.4g} {wall:.1f} s")
+    rows = []
+    for method in methods:
+        table = [r for r in runs[method] if r["seed"] in seeds]
+        row = {"criterion": criterion, "method": method, "settings": METHODS[method],
+               "runs": runs[method], **spread_stats(table, criterion)}
+        if extra:
+            row["all_seeds"] = spread_stats(runs[method], criterion)
+        rows.append(row)
+    return rows
 
 
 def raw_regressor_time(robot, q, qd, qdd) -> float:
@@ -336,7 +340,8 @@ def markdown(report: dict) -> str:
         "report logdet = -log det(Wb^T Wb / n), lower is better) and measured on 200 samples "
         "in one fixed set of base columns per robot: those chosen by "
         "`compute_base_parameters(model, excitation limits, seed=0)` (the stage's default "
-        "seed). Wall time: median per run, one process, no distance constraint.",
+        "seed). Wall time: median per run, one process, no distance constraint; the methods "
+        "take turns on each seed, so they share the machine's load.",
         "",
         "| robot | base columns | criterion | method | best | median | worst | worst / best "
         "(cond) or worst - best (logdet) | median wall time (s) | dense-grid feasible |",
@@ -346,7 +351,8 @@ def markdown(report: dict) -> str:
         for row in robot["rows"]:
             spread = (f"{row['worst_over_best']:.3f}" if row["criterion"] == "cond"
                       else f"{row['worst_minus_best']:.3g}")
-            table = [r for r in row["runs"] if r["seed"] in row.get("seeds", s["seeds"])]
+            table = ([r for r in row["runs"] if r["seed"] in row["seeds"]] if "seeds" in row
+                     else row["runs"])
             lines.append(
                 f"| {robot['robot']} | {robot['base_columns']} | {row['criterion']} | "
                 f"{method_label(row)} | {row['best']:.4g} | {row['median']:.4g} | "
@@ -544,10 +550,8 @@ def main() -> int:
         for name, case in cases.items():
             rows = []
             for criterion in ("cond", "logdet"):
-                for method in methods:
-                    rows.append(run_seeds(case, criterion, method, seeds,
-                                          extra if criterion == "cond" else [], iterations,
-                                          say))
+                rows += run_seeds(case, criterion, methods, seeds,
+                                  extra if criterion == "cond" else [], iterations, say)
             robustness.append({"robot": name, "base_columns": case["base"].n_base,
                                "base_column_names": case["base"].names, "rows": rows})
         # robots not run this time keep their rows from --merge
