@@ -317,7 +317,8 @@ def markdown(report: dict) -> str:
         + (" The parts were run at different times: " + "; ".join(
             f"{part} {run['date_utc']} (load average "
             f"{', '.join(f'{v:.2f}' for v in run['load_average_at_start'])} at start)"
-            for part, run in m["part_runs"].items()) + "." if m.get("part_runs") else ""),
+            for part, run in m["part_runs"].items()) + "." if m.get("part_runs") else "")
+        + (f" {m['note']}" if m.get("note") else ""),
         "",
         f"Problem: 5 harmonics, period 10 s, rest-to-rest, 200 samples, |qdd| <= "
         f"{s['accel_limit']} rad/s^2, excitation position limits, URDF velocity and effort "
@@ -458,6 +459,12 @@ def reading_lines(report: dict) -> list[str]:
                        f"{a['all_seeds']['worst_over_best']:.3f} -> "
                        f"{b['all_seeds']['worst_over_best']:.3f}"
                        if a.get("all_seeds") and b.get("all_seeds") else "") + ".")
+                if a.get("all_seeds") and b.get("all_seeds"):
+                    aa, bb = a["all_seeds"], b["all_seeds"]
+                    out.append(
+                        f"- {robot['robot']} cond over {len(bb['seeds'])} seeds: the default's "
+                        f"worst {bb['worst']:.4g} against the previous default's best "
+                        f"{aa['best']:.4g}, median {aa['median']:.4g} and worst {aa['worst']:.4g}.")
             else:
                 out.append(f"- {robot['robot']} logdet: {a['best']:.4g} .. {a['worst']:.4g} "
                            f"(before) -> {b['best']:.4g} .. {b['worst']:.4g} (default).")
