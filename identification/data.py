@@ -79,7 +79,7 @@ class ExperimentData:
             setattr(self, label, array)
         for label in ("t", "q", "tau", "dq", "ddq"):
             array = getattr(self, label)
-            if array is None:
+            if array is None or np.isfinite(array).all():  # no flattened copy when all finite
                 continue
             bad = np.flatnonzero(~np.isfinite(array.reshape(-1)))
             if bad.size:

@@ -22,7 +22,8 @@ def _first_beyond(values: np.ndarray, low: float, high: float) -> int | None:
 
 
 def estimated_speeds(t: np.ndarray, q: np.ndarray, window: float = VELOCITY_WINDOW) -> np.ndarray:
-    """Speeds (per s) from positions by central differences over about ``2 window`` s.
+    """Speeds (per s) from positions ``q`` (n,) or (n, k) by central differences over about
+    ``2 window`` s.
 
     The wide window keeps sensor noise small next to a real limit violation.
     """
@@ -34,7 +35,8 @@ def estimated_speeds(t: np.ndarray, q: np.ndarray, window: float = VELOCITY_WIND
     half = min(half, max(1, (n - 1) // 2))
     ahead = np.minimum(np.arange(n) + half, n - 1)
     behind = np.maximum(np.arange(n) - half, 0)
-    return (q[ahead] - q[behind]) / (t[ahead] - t[behind])[:, None]
+    span = t[ahead] - t[behind]
+    return (q[ahead] - q[behind]) / (span if q.ndim == 1 else span[:, None])
 
 
 def limit_warnings(
@@ -63,14 +65,15 @@ def limit_warnings(
     effort = np.abs(np.asarray(tau_max, dtype=float).reshape(n))
     span = upper - lower
     measured_speed = data.dq is not None
-    dq = data.dq if measured_speed else estimated_speeds(data.t, data.q)
     out = []
     for j, name in enumerate(data.joint_names):
         unit = units[j]
+        # one joint at a time: temporaries of one column, not of the whole log
+        speed_j = data.dq[:, j] if measured_speed else estimated_speeds(data.t, data.q[:, j])
         checks = [
             (f"q_{name}", data.q[:, j], lower[j] - margin * span[j], upper[j] + margin * span[j],
              f"position limits [{lower[j]:.6g}, {upper[j]:.6g}] {unit['position']}"),
-            (f"dq_{name}" if measured_speed else f"speed of q_{name}", dq[:, j],
+            (f"dq_{name}" if measured_speed else f"speed of q_{name}", speed_j,
              -(1 + margin) * speed[j], (1 + margin) * speed[j],
              f"velocity limit {speed[j]:.6g} {unit['velocity']}"),
             (f"tau_{name}", data.tau[:, j], -(1 + margin) * effort[j], (1 + margin) * effort[j],

@@ -189,8 +189,11 @@ def velocity_noise_std(
     power = np.abs(h) ** 4  # filtfilt applies |h|^2, the power gain is its square
     nyquist = 0.5 * rate
     kept_fraction = float(np.trapezoid((1.0 - np.abs(h) ** 2) ** 2, f)) / nyquist
-    residual = raw - lowpass(raw, rate, cutoff, order)
-    mad = np.median(np.abs(residual - np.median(residual, axis=0)), axis=0)
+    mad = np.empty(raw.shape[1])
+    for j in range(raw.shape[1]):  # one column at a time: temporaries of one signal
+        residual = raw[:, j] - lowpass(raw[:, j], rate, cutoff, order)
+        residual -= np.median(residual)
+        mad[j] = np.median(np.abs(residual, out=residual))
     sigma_raw = 1.4826 * mad / math.sqrt(max(kept_fraction, 1e-12))
     gain = power * (2.0 * math.pi * f) ** 2 if differentiate else power
     return sigma_raw * math.sqrt(float(np.trapezoid(gain, f)) / nyquist)

@@ -183,12 +183,8 @@ def _read_plain_csv(path: Path) -> tuple[dict[str, np.ndarray], np.ndarray] | No
         return None
     columns = table.columns
     n = len(next(iter(columns.values())))
-    with open(path, "rb") as handle:  # every line a row: then row k is file line k + 2
-        handle.readline()
-        lines = sum(chunk.count(b"\n") for chunk in iter(lambda: handle.read(1 << 24), b""))
-        handle.seek(-1, os.SEEK_END)
-        lines += handle.read(1) != b"\n"
-    if lines != n or any(name.startswith("#") for name in columns):
+    # every line a row (the reader counted the lines): then row k is file line k + 2
+    if table.lines != n or any(name.startswith("#") for name in columns):
         return None
     return columns, np.arange(2, n + 2)
 
@@ -374,7 +370,25 @@ def _stack(columns: dict[str, np.ndarray], prefix: str, joints: list[str], where
         return None
     if not all(present):
         raise ValueError(f"{where}: missing column {prefix}_{joints[present.index(False)]}")
-    return np.column_stack([columns[f"{prefix}_{j}"] for j in joints])
+    return _side_by_side([columns[f"{prefix}_{j}"] for j in joints])
+
+
+def _side_by_side(arrays: list[np.ndarray]) -> np.ndarray:
+    """``numpy.column_stack(arrays)``, as a view when they are consecutive columns of one
+    column-major table (the block reader's: no copy of the signals)."""
+    first = arrays[0]
+    table = first.base
+    if (isinstance(table, np.ndarray) and table.ndim == 2 and table.flags.f_contiguous
+            and first.dtype == np.float64 and all(a.base is table for a in arrays)):
+        column = table.strides[1]
+        origin = table.__array_interface__["data"][0]
+        starts = [(a.__array_interface__["data"][0] - origin) for a in arrays]
+        if (starts[0] % column == 0 and all(a.shape == (table.shape[0],) and a.strides == (8,)
+                                            for a in arrays)
+                and all(b - a == column for a, b in zip(starts[:-1], starts[1:], strict=True))):
+            i = starts[0] // column
+            return table[:, i: i + len(arrays)]
+    return np.column_stack(arrays)
 
 
 def _joints(columns: dict[str, np.ndarray], joint_names: Sequence[str] | None, where: str
@@ -496,25 +510,34 @@ def import_log(
         raise ValueError(f"{where}: has ddq_ columns but no dq_ columns")
     tau, torque_from = _torques(columns, joints, drive_gains, torque_source, where)
     t_all = (t[0], t[-1])
-    inside = keep.copy()
+    rows_read = int(len(columns["t"]))
+    del columns  # the signals hold what is used (views of the table when they can)
+    inside = keep
     if spec.t_start is not None:
-        inside &= t >= spec.t_start
+        inside = inside & (t >= spec.t_start)
     if spec.t_end is not None:
-        inside &= t <= spec.t_end
+        inside = inside & (t <= spec.t_end)
     if np.count_nonzero(inside) < 2:
         raise ValueError(f"{spec.text}: the window keeps {np.count_nonzero(inside)} samples: it "
                          f"is outside the data (t from {t_all[0]:.6g} to {t_all[1]:.6g} s)")
-    t = t[inside]
-    q = q[inside]
-    wrapped = np.abs(np.diff(q, axis=0)) > math.pi  # a joint cannot move pi in one step
-    unwrapped = [joints[j] for j in np.flatnonzero(wrapped.any(axis=0))]
+    every = bool(inside.all())  # then no copies: the signals as read
+
+    def within(values: np.ndarray) -> np.ndarray:
+        return values if every else values[inside]
+
+    t = within(t)
+    q = within(q)
+    # a joint cannot move pi in one step (per joint: small temporaries)
+    unwrapped = [joints[j] for j in range(q.shape[1])
+                 if np.any(np.abs(np.diff(q[:, j])) > math.pi)]
     if unwrapped:
         q = np.unwrap(q, axis=0)
-    signals = {"q": q, "tau": tau[inside]}
+    signals = {"q": q, "tau": within(tau)}
     if dq is not None:
-        signals["dq"] = dq[inside]
+        signals["dq"] = within(dq)
     if ddq is not None:
-        signals["ddq"] = ddq[inside]
+        signals["ddq"] = within(ddq)
+    del tau, dq, ddq
     steps = np.diff(t)
     stats = StepStatistics.of(steps)
     if not MIN_STEP <= stats.median <= MAX_STEP:
@@ -558,7 +581,9 @@ def import_log(
             from identification.data import lowpass
 
             raw = {k: lowpass(v, original_rate, 0.4 * float(rate)) for k, v in raw.items()}
-        values = {k: resample(t_piece, v, grid) for k, v in raw.items()}
+        # already uniform: the samples as they are (views, not copies)
+        values = raw if uniform_already else {k: resample(t_piece, v, grid)
+                                              for k, v in raw.items()}
         source = where if len(pieces) == 1 else f"{where} (segment {number + 1})"
         segments.append(ExperimentData(
             t=grid + origin, q=values["q"], tau=values["tau"], joint_names=joints,
@@ -571,7 +596,7 @@ def import_log(
         "file": str(spec.path),
         "window": None if (spec.t_start is None and spec.t_end is None)
         else [spec.t_start, spec.t_end],
-        "rows_read": int(len(columns["t"])),
+        "rows_read": rows_read,
         "rows_in_window": int(t.shape[0]),
         "repeated_stamps_dropped": repeated,
         "incomplete_rows_dropped": incomplete,
@@ -588,8 +613,8 @@ def import_log(
         "rate_hz": float(grid_rate),
         "segments": segment_info,
         "torque_source": torque_from,
-        "velocity_source": "measured (dq_ columns)" if dq is not None else "estimated",
-        "acceleration_source": "measured (ddq_ columns)" if ddq is not None else "estimated",
+        "velocity_source": "measured (dq_ columns)" if "dq" in signals else "estimated",
+        "acceleration_source": "measured (ddq_ columns)" if "ddq" in signals else "estimated",
     }
     if not segments:
         raise ValueError(f"{where}: no two consecutive samples closer than the gap threshold "

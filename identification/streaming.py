@@ -566,28 +566,60 @@ def reduce_segments(
 
 
 class MetricsAccumulator:
-    """``validation.torque_metrics`` accumulated over blocks of (predicted, measured)."""
+    """``validation.torque_metrics`` accumulated over blocks of (predicted, measured),
+    optionally over the samples a mask selects per joint (``add(..., mask)``)."""
 
     def __init__(self, n_joints: int):
-        self.n = 0
+        self.n = 0  # samples added (masked or not)
+        self.counts = np.zeros(n_joints, dtype=int)  # samples counted per joint
         self.error2 = np.zeros(n_joints)
         self.error_max = np.zeros(n_joints)
         self.measured2 = np.zeros(n_joints)
         self.measured_max = np.zeros(n_joints)
 
-    def add(self, predicted: np.ndarray, measured: np.ndarray) -> None:
-        """Add samples, both (n, n_joints) in N m."""
+    def add(self, predicted: np.ndarray, measured: np.ndarray,
+            mask: np.ndarray | None = None) -> None:
+        """Add samples, both (n, n_joints) in N m; ``mask`` (n, n_joints) booleans: count
+        joint j's sample only where True (default all)."""
         if not predicted.shape[0]:
             return
         e = predicted - measured
         self.n += e.shape[0]
+        if mask is None:
+            self.counts += e.shape[0]
+            self.error2 += np.sum(e**2, axis=0)
+            self.error_max = np.maximum(self.error_max, np.max(np.abs(e), axis=0))
+            self.measured2 += np.sum(measured**2, axis=0)
+            self.measured_max = np.maximum(self.measured_max, np.max(np.abs(measured), axis=0))
+            return
+        self.counts += np.count_nonzero(mask, axis=0)
+        e = np.where(mask, e, 0.0)
+        m = np.where(mask, measured, 0.0)
         self.error2 += np.sum(e**2, axis=0)
         self.error_max = np.maximum(self.error_max, np.max(np.abs(e), axis=0))
-        self.measured2 += np.sum(measured**2, axis=0)
-        self.measured_max = np.maximum(self.measured_max, np.max(np.abs(measured), axis=0))
+        self.measured2 += np.sum(m**2, axis=0)
+        self.measured_max = np.maximum(self.measured_max, np.max(np.abs(m), axis=0))
 
-    def metrics(self, joint_names: list[str]) -> dict[str, Any]:
-        """Per-joint and overall metrics, as ``torque_metrics``."""
+    def merge(self, other: MetricsAccumulator) -> MetricsAccumulator:
+        """The accumulator of both sets of samples (a new one)."""
+        out = MetricsAccumulator(len(self.counts))
+        out.n = self.n + other.n
+        out.counts = self.counts + other.counts
+        out.error2 = self.error2 + other.error2
+        out.error_max = np.maximum(self.error_max, other.error_max)
+        out.measured2 = self.measured2 + other.measured2
+        out.measured_max = np.maximum(self.measured_max, other.measured_max)
+        return out
+
+    def rms_error(self) -> np.ndarray:
+        """RMS error per joint (N m) over the samples counted."""
+        return np.sqrt(self.error2 / np.maximum(self.counts, 1))
+
+    def metrics(self, joint_names: list[str], counted: bool = False) -> dict[str, Any]:
+        """Per-joint and overall metrics, as ``torque_metrics``. ``counted``: over the
+        masked samples (as ``torque_metrics`` on each joint's selected samples, plus
+        ``n_samples``; a joint with none, and the overall entry when there are none,
+        is None)."""
         if self.n == 0:
             raise ValueError("no samples to compare")
 
@@ -598,12 +630,20 @@ class MetricsAccumulator:
                     "normalised_rms": float(rms / m_rms) if m_rms > 0 else None,
                     "relative_error": float(emax / mmax) if mmax > 0 else None}
 
-        joints = {name: entry(self.error2[j], self.error_max[j], self.measured2[j],
-                              self.measured_max[j], self.n)
-                  for j, name in enumerate(joint_names)}
-        overall = entry(float(np.sum(self.error2)), float(np.max(self.error_max)),
-                        float(np.sum(self.measured2)), float(np.max(self.measured_max)),
-                        self.n * len(joint_names))
+        joints: dict[str, Any] = {}
+        for j, name in enumerate(joint_names):
+            count = int(self.counts[j])
+            if counted and count == 0:
+                joints[name] = None
+                continue
+            joints[name] = entry(self.error2[j], self.error_max[j], self.measured2[j],
+                                 self.measured_max[j], count)
+            if counted:
+                joints[name]["n_samples"] = count
+        total = int(self.counts.sum())
+        overall = None if total == 0 else entry(
+            float(np.sum(self.error2)), float(np.max(self.error_max)),
+            float(np.sum(self.measured2)), float(np.max(self.measured_max)), total)
         return {"joints": joints, "overall": overall}
 
 
@@ -619,6 +659,7 @@ class Prediction:
     predicted: np.ndarray | None = None  # N m, (n_kept, nv)
     tau_filtered: np.ndarray | None = None  # N m, when estimated
     extras: dict[str, Any] = field(default_factory=dict)
+    moving: MetricsAccumulator | None = None  # where |dq_j| > moving_speed, if asked
 
 
 def predict_segment(
@@ -634,10 +675,13 @@ def predict_segment(
     progress: Callable[[Progress], None] | None = None,
     pin_data: pin.Data | None = None,
     clock: ProgressClock | None = None,
+    moving_speed: float | None = None,
 ) -> Prediction:
     """``W(q, dq, ddq) @ theta`` at the samples ``prepare(data, decimate=1)`` keeps, compared
     with the file's torques as it goes. ``keep_series``: also return the predicted (and
     low-passed) torques, 48 bytes per sample each for 6 joints; otherwise only metrics.
+    ``moving_speed`` (rad/s): also the metrics of each joint over the samples where it
+    moves faster (``|dq_j| > moving_speed``, dq as ``kept_velocities``), in ``moving``.
     ``clock``: progress over several segments (instead of ``progress``)."""
     info = plan_segment(data, cutoff, 1, order, trim, estimate_derivatives)
     pin_data = pin_data or model.createData()
@@ -645,6 +689,7 @@ def predict_segment(
     nv = model.nv
     measured = MetricsAccumulator(nv)
     filtered = MetricsAccumulator(nv) if info.filtered else None
+    moving = MetricsAccumulator(nv) if moving_speed is not None else None
     n_kept = info.n_samples
     predicted = np.empty((n_kept, nv)) if keep_series else None
     tau_f_all = np.empty((n_kept, nv)) if keep_series and info.filtered else None
@@ -658,6 +703,8 @@ def predict_segment(
         sl = slice(lo - first, hi - first)
         tau_hat = _predict_block(model, pin_data, q[sl], dq[sl], ddq[sl], columns, theta)
         measured.add(tau_hat, data.tau[lo:hi])
+        if moving is not None:
+            moving.add(tau_hat, data.tau[lo:hi], np.abs(dq[sl]) > moving_speed)
         if keep_series:
             predicted[lo - info.start: hi - info.start] = tau_hat
         if tau_f is not None:
@@ -689,7 +736,7 @@ def predict_segment(
             clock(min(start + CHUNK, info.n_rows))
     clock(info.n_rows)
     t = data.t[info.start: info.stop] if keep_series else None
-    return Prediction(info, measured, filtered, t, predicted, tau_f_all)
+    return Prediction(info, measured, filtered, t, predicted, tau_f_all, moving=moving)
 
 
 def predict_segments(

@@ -35,6 +35,7 @@ class Table:
     columns: dict[str, np.ndarray]
     delimiter: str | None  # None for NPZ
     where: Callable[[int], str]  # data row index (0-based) -> "line 12" or "sample 11"
+    lines: int | None = None  # CSV: lines after the header (blank ones too); None for NPZ
 
 
 def _stderr_note(message: str) -> None:
@@ -159,7 +160,7 @@ def read_csv(path: str | os.PathLike, note: Callable[[str], None] | None = None,
     if rows < capacity:
         table = np.asfortranarray(table[:rows])
     return Table({name: table[:, i] for i, name in enumerate(names)}, delimiter,
-                 _data_line_numbers(path))
+                 _data_line_numbers(path), capacity)
 
 
 def _parse_block(path: Path, data: bytes, first_line: int, names: list[str],

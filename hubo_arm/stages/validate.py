@@ -4,8 +4,10 @@ The predicted torque is ``W(q, dq, ddq) @ standard_estimate`` over the columns o
 ``params.json`` (its friction model and Coulomb speed included); it is compared with
 the measured torque of one or more logs, read like ``identify`` reads them (windows,
 resampling, gaps, currents), at the samples kept after derivative estimation (raw,
-resampled values). The torques are predicted in blocks (``streaming.predict_segment``):
-no observation matrix is held, only the torque and velocity series. Writes
+resampled values). The torques are predicted in blocks (``streaming.predict_segment``)
+and the metrics accumulated as they go: no observation matrix and, without plots, no
+series is held (with plots the predicted torques, 48 bytes per sample for 6 joints, are
+kept to pick the samples drawn). Writes
 ``report.json`` (per-joint metrics of ``identification.validation`` over all samples,
 over the samples where each joint moves, and per file) and two PNG figures:
 ``torque.png`` (measured and estimated) and ``torque_error.png``. The parameters file
@@ -36,9 +38,9 @@ from identification.json_file import to_jsonable
 from identification.log_import import DEFAULT_GAP_FACTOR
 from identification.provenance import check_outputs, inputs_record
 from identification.streaming import (
+    MetricsAccumulator,
     ProgressClock,
     derivative_sources,
-    kept_velocities,
     predict_segment,
     stderr_progress,
 )
@@ -112,6 +114,14 @@ def plot_rows(error: np.ndarray, buckets: int = PLOT_BUCKETS) -> np.ndarray:
     return np.unique(np.concatenate([p.reshape(-1) for p in picked] + [np.array([n - 1])]))
 
 
+def _merged(parts: list[MetricsAccumulator]) -> MetricsAccumulator:
+    """The metrics of all the segments' samples."""
+    out = parts[0]
+    for other in parts[1:]:
+        out = out.merge(other)
+    return out
+
+
 def _joined(parts: list[np.ndarray]) -> np.ndarray:
     """The series of the segments one after the other (no copy for a single segment)."""
     return parts[0] if len(parts) == 1 else np.concatenate(parts)
@@ -172,38 +182,34 @@ def run_validate(
     callback = stderr_progress("validate", write=say) if progress is not None else None
     total = sum(logs.segments[i].n_samples for i in prepared.indices)
     offset = 0
-    parts, measured_parts, tau_parts, dq_parts, t_parts = [], [], [], [], []
+    plotting = plot_dir is not None
+    # metrics accumulate in the stream; the series are kept only to draw them
+    predictions, measured_parts = [], []
     try:
         for info, index in zip(prepared.prepared, prepared.indices, strict=True):
             segment = logs.segments[index]
             clock = ProgressClock(callback, segment.n_samples, offset, total)
-            prediction = predict_segment(robot.model, segment, theta, columns, cutoff=cutoff,
-                                         pin_data=robot.data, clock=clock)
+            predictions.append(predict_segment(
+                robot.model, segment, theta, columns, cutoff=cutoff, pin_data=robot.data,
+                clock=clock, keep_series=plotting, moving_speed=float(s.moving_speed)))
             offset += segment.n_samples
-            parts.append(prediction.predicted)
-            measured_parts.append(segment.tau[info.start:info.stop])  # decimate 1: a view
-            tau_parts.append(prediction.tau_filtered)
-            dq_parts.append(kept_velocities(segment, info))
-            t_parts.append(prediction.t)
+            if plotting:
+                measured_parts.append(segment.tau[info.start:info.stop])  # decimate 1: a view
     except ValueError as exc:
         raise HuboArmError(str(exc)) from exc
-    predicted, measured, dq = _joined(parts), _joined(measured_parts), _joined(dq_parts)
-    del parts, measured_parts, dq_parts
-    moving = np.abs(dq) > s.moving_speed
-    metrics = torque_metrics(predicted, measured, robot.joint_names)
+    measured_all = _merged([p.measured for p in predictions])
+    metrics = measured_all.metrics(robot.joint_names)
+    n_samples = int(measured_all.n)
     first = prepared.prepared[0]
     first_sources = derivative_sources(logs.segments[prepared.indices[0]], first)
     files = []
-    start = 0
     for index, summary in enumerate(logs.files):
         mine = [k for k, seg in enumerate(prepared.indices) if logs.segment_files[seg] == index]
         n = int(sum(prepared.prepared[k].n_samples for k in mine))
-        rows = slice(start, start + n)
-        start += n
         entry: dict[str, Any] = {"file": summary["file"], "window": summary["window"], "rows": n}
         if n:
-            entry["rms_error"] = np.sqrt(np.mean((predicted[rows] - measured[rows]) ** 2,
-                                                 axis=0)).tolist()
+            entry["rms_error"] = _merged([predictions[k].measured for k in mine]
+                                         ).rms_error().tolist()
         files.append(entry)
     report: dict[str, Any] = {
         "robot": params.robot,
@@ -213,32 +219,34 @@ def run_validate(
         "method": params.method or None,
         "friction_model": columns.model,
         "coulomb_speed": columns.coulomb_speed,
-        "n_samples": int(predicted.shape[0]),
+        "n_samples": n_samples,
         "derivatives": first.derivatives,
         "derivative_sources": first_sources,
         "cutoff": first.cutoff,
         "joints": metrics["joints"],
         "overall": metrics["overall"],
         "moving_speed": float(s.moving_speed),
-        "moving": moving_metrics(predicted, measured, moving, robot.joint_names),
+        "moving": _merged([p.moving for p in predictions]).metrics(robot.joint_names,
+                                                                   counted=True),
         "files": files,
         "import": {**logs.summary, "files": logs.files, "segments_dropped": prepared.dropped},
         "inputs": inputs_record(inputs),
     }
     if first.derivatives == "estimated":
-        filtered = torque_metrics(predicted, _joined(tau_parts), robot.joint_names)
-        report["against_filtered_torque"] = filtered
-    t_plot = []
-    offset = 0.0
-    for t in t_parts:  # several segments one after the other on the time axis
-        t_plot.append(t - t[0] + offset)
-        offset = t_plot[-1][-1] + (t[1] - t[0] if t.shape[0] > 1 else 0.0)
-    t_plot = np.concatenate(t_plot)
+        filtered = _merged([p.filtered for p in predictions if p.filtered is not None])
+        report["against_filtered_torque"] = filtered.metrics(robot.joint_names)
     pngs: list[tuple[Path, bytes]] = []
     if plot_dir is not None:
         from hubo_arm.plots.identification import figure_png, torque_error_figure, torque_fit_figure
 
         say(f"validate: drawing {fit_path.name} and {error_path.name}")
+        predicted, measured = _joined([p.predicted for p in predictions]), _joined(measured_parts)
+        t_plot = []
+        shift = 0.0
+        for t in (p.t for p in predictions):  # segments one after the other on the time axis
+            t_plot.append(t - t[0] + shift)
+            shift = t_plot[-1][-1] + (t[1] - t[0] if t.shape[0] > 1 else 0.0)
+        t_plot = np.concatenate(t_plot)
         rows = plot_rows(predicted - measured)
         t_drawn, measured_drawn, predicted_drawn = t_plot[rows], measured[rows], predicted[rows]
         # Rendered before any file is written: a plotting failure leaves nothing behind.
@@ -260,7 +268,7 @@ def run_validate(
             out.json(out_path, to_jsonable(report))
     overall = metrics["overall"]
     moving_overall = report["moving"]["overall"]
-    say(f"validate: {predicted.shape[0]} samples, RMS error {overall['rms_error']:.4g} N m, "
+    say(f"validate: {n_samples} samples, RMS error {overall['rms_error']:.4g} N m, "
         f"max {overall['max_error']:.4g} N m"
         + (f", moving samples {moving_overall['rms_error']:.4g} N m" if moving_overall else "")
         + (f", wrote {out_path}" if out_path else ""))
