@@ -20,7 +20,10 @@ Both report progress (``Progress``: samples done, rate, time left) to a callback
 from __future__ import annotations
 
 import math
+import os
+import queue
 import sys
+import threading
 import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
@@ -43,6 +46,7 @@ from identification.reduction import QRAccumulator, ReducedSystem
 from identification.regressor import ColumnSet, extra_columns
 
 CHUNK = 4096  # samples per regressor batch
+GATHER_ROWS = 256  # rows per copy of the regressor's base entries into a block
 
 
 # ---------------------------------------------------------------- plan and progress
@@ -252,17 +256,24 @@ class _Channels:
         outside[:, np.setdiff1d(np.arange(self.n_columns), base.base_indices)] = False
         self.outside_rigid = np.flatnonzero(outside[:, : self.n_rigid].reshape(-1))
         self.outside_extra = np.flatnonzero(outside[:, self.n_rigid:].reshape(-1))
+        self._rigid = np.empty((0, nv, self.n_rigid))  # regressor buffer, reused per block
 
     def build(self, model: pin.Model, data: pin.Data, q: np.ndarray, dq: np.ndarray,
               ddq: np.ndarray, out: np.ndarray, where: str, check: bool = False) -> None:
         """Write the channels of samples (q, dq, ddq) into ``out[:, :self.n]``; ``check``:
         refuse entries that are non-zero where the structural pattern says zero."""
         n = q.shape[0]
-        rigid = np.empty((n, self.nv, self.n_rigid))
+        if self._rigid.shape[0] < n:
+            self._rigid = np.empty((n, self.nv, self.n_rigid))
+        rigid = self._rigid[:n]
         for k in range(n):
             rigid[k] = pin.computeJointTorqueRegressor(model, data, q[k], dq[k], ddq[k])
         rigid = rigid.reshape(n, -1)
-        out[:, self.rigid_positions] = rigid[:, self.rigid_flat]
+        # gathered in runs of rows that stay in cache (``out`` is usually column-major):
+        # 3x faster than one fancy-indexed copy of the whole block
+        for r in range(0, n, GATHER_ROWS):
+            out[r: r + GATHER_ROWS, self.rigid_positions] = rigid[r: r + GATHER_ROWS,
+                                                                   self.rigid_flat]
         for position, (kind, j) in zip(self.extra_positions, self.extra_sources, strict=True):
             if kind == "fv":
                 out[:, position] = dq[:, j]
@@ -509,18 +520,82 @@ def _reduce_filtered(model, pin_data, data, info, columns, channels, accumulator
     chunk = min(CHUNK, block or CHUNK)
     states = _FilteredStates(data.t, info, nv, block, velocities=_measured_velocities(data))
     w_filter = BlockFiltFilt(n, channels.n + nv, info.rate, info.cutoff, info.order, block)
-    for start in range(0, n, chunk):
-        first, q_f, dq, ddq = states.push(_raw_states(data, slice(start, start + chunk)))
-        for sub in range(0, q_f.shape[0], chunk):
-            sl = slice(sub, sub + chunk)
-            rows = slice(first + sub, first + sub + q_f[sl].shape[0])
-            block = np.empty((rows.stop - rows.start, channels.n + nv), order="F")
-            channels.build(model, pin_data, q_f[sl], dq[sl], ddq[sl], block, data.source,
-                           check=rows.start == 0)
-            block[:, channels.n:] = data.tau[rows]
-            done, filtered = w_filter.push(block)
-            _fold_kept(accumulator, channels, info, done, filtered, keep)
-        clock(min(start + chunk, n))
+
+    def filter_and_fold(w_block: np.ndarray) -> None:
+        done, filtered = w_filter.push(w_block)
+        _fold_kept(accumulator, channels, info, done, filtered, keep)
+
+    with _Pipeline(filter_and_fold, threaded=THREADED) as send:
+        for start in range(0, n, chunk):
+            first, q_f, dq, ddq = states.push(_raw_states(data, slice(start, start + chunk)))
+            for sub in range(0, q_f.shape[0], chunk):
+                sl = slice(sub, sub + chunk)
+                rows = slice(first + sub, first + sub + q_f[sl].shape[0])
+                w_block = np.empty((rows.stop - rows.start, channels.n + nv), order="F")
+                channels.build(model, pin_data, q_f[sl], dq[sl], ddq[sl], w_block, data.source,
+                               check=rows.start == 0)
+                w_block[:, channels.n:] = data.tau[rows]
+                send(w_block)
+            clock(min(start + chunk, n))
+
+
+def _available_cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on every platform
+        return os.cpu_count() or 1
+
+
+# Filter and fold W's blocks in a second thread while the next ones are built: scipy's
+# lfilter and LAPACK's QR release the GIL, Pinocchio's regressor does not, so on two or
+# more cores the filtering hides behind the regressor calls. The blocks are consumed in
+# order by one thread: the numbers are the same either way.
+THREADED = _available_cores() > 1
+PIPELINE_DEPTH = 2  # blocks waiting for the filter thread (memory: a few blocks of W)
+
+
+class _Pipeline:
+    """``with _Pipeline(consume) as send: send(item)...``: ``consume(item)`` for every item
+    in order, in a worker thread when ``threaded`` (at most ``PIPELINE_DEPTH`` waiting),
+    else at once. An exception of ``consume`` is raised in the sender (at the next
+    ``send`` or at the end of the block), the same exception object."""
+
+    def __init__(self, consume: Callable[[Any], None], threaded: bool = True):
+        self.consume = consume
+        self.threaded = threaded
+        self.error: BaseException | None = None
+
+    def __enter__(self) -> Callable[[Any], None]:
+        if not self.threaded:
+            return self.consume
+        self.queue: queue.Queue = queue.Queue(maxsize=PIPELINE_DEPTH)
+        self.worker = threading.Thread(target=self._run, daemon=True)
+        self.worker.start()
+        return self._send
+
+    def _run(self) -> None:
+        while True:
+            item = self.queue.get()
+            if item is None:
+                return
+            if self.error is None:
+                try:
+                    self.consume(item)
+                except BaseException as exc:  # handed to the sender
+                    self.error = exc
+
+    def _send(self, item: Any) -> None:
+        if self.error is not None:
+            raise self.error
+        self.queue.put(item)
+
+    def __exit__(self, kind, value, traceback) -> None:
+        if not self.threaded:
+            return
+        self.queue.put(None)
+        self.worker.join()
+        if kind is None and self.error is not None:
+            raise self.error
 
 
 def _fold_kept(accumulator, channels, info, first, filtered, keep=None):
