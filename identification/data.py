@@ -148,27 +148,6 @@ def data_writer(path: str | os.PathLike, columns: dict[str, np.ndarray]
 # ---------------------------------------------------------------- reading
 
 
-def _data_lines(body: str) -> list[tuple[int, str]]:
-    """(file line number, text) of the data rows after the header (line 1); blank lines,
-    which ``numpy.loadtxt`` skips, are left out too."""
-    return [(n + 2, line) for n, line in enumerate(body.splitlines()) if line.strip()]
-
-
-def _csv_problem(path: Path, body: str, names: list[str]) -> str:
-    """A one-line description of the first unreadable data row, by file line number."""
-    for line_no, line in _data_lines(body):
-        fields = line.split(",")
-        if len(fields) != len(names):
-            return (f"{path}: line {line_no} has {len(fields)} values, the header has "
-                    f"{len(names)} columns")
-        for name, value in zip(names, fields, strict=True):
-            try:
-                float(value)
-            except ValueError:
-                return f"{path}: line {line_no}, column {name}: {value.strip()!r} is not a number"
-    return f"{path}: unreadable data rows (expected {len(names)} comma-separated numbers per line)"
-
-
 def _unquoted(name: str) -> str:
     """A header name without surrounding blanks and one pair of quotes (``"q_1"`` -> q_1)."""
     name = name.strip()
@@ -178,10 +157,14 @@ def _unquoted(name: str) -> str:
 
 
 def _read_csv(path: Path) -> tuple[dict[str, np.ndarray], Callable[[int], str]]:
+    """The columns of a comma-separated file and where each row is (``line 12``): the
+    header checked here, the body read in blocks by ``table_reader.read_csv`` (memory the
+    table plus one block, never the file's text)."""
+    from identification.table_reader import read_csv
+
     try:
         with open(path, encoding="utf-8-sig") as handle:  # -sig: a UTF-8 BOM is skipped
             header = handle.readline()
-            body = handle.read()
     except UnicodeDecodeError as exc:
         raise ValueError(f"{path}: not a text CSV file") from exc
     if "," not in header:
@@ -195,19 +178,8 @@ def _read_csv(path: Path) -> tuple[dict[str, np.ndarray], Callable[[int], str]]:
     duplicates = sorted({n for n in names if names.count(n) > 1})
     if duplicates:
         raise ValueError(f"{path}: column '{duplicates[0]}' appears more than once")
-    if not body.strip():
-        raise ValueError(f"{path}: no data rows")
-    try:
-        table = np.loadtxt(io.StringIO(body), delimiter=",", ndmin=2, dtype=float, comments=None)
-    except ValueError as exc:
-        raise ValueError(_csv_problem(path, body, names)) from exc
-    if table.shape[1] != len(names):
-        raise ValueError(f"{path}: header has {len(names)} columns but rows have {table.shape[1]}")
-
-    def where(row: int) -> str:
-        return f"line {_data_lines(body)[row][0]}"
-
-    return {name: table[:, i] for i, name in enumerate(names)}, where
+    table = read_csv(path, note=lambda _message: None)  # commas: no note to give
+    return table.columns, table.where
 
 
 def _read_npz(path: Path) -> dict[str, np.ndarray]:

@@ -218,9 +218,26 @@ def _predict_block(model: pin.Model, data: pin.Data, q: np.ndarray, dq: np.ndarr
         rigid[k] = pin.computeJointTorqueRegressor(model, data, q[k], dq[k], ddq[k])
     tau = rigid @ theta[: 10 * nv]
     if len(theta) > 10 * nv:
-        extra = extra_columns(dq, ddq, columns).reshape(n, nv, -1)
-        tau += extra @ theta[10 * nv:]
+        tau += _extra_torques(dq, ddq, columns, theta[10 * nv:])
     return tau
+
+
+def _extra_torques(dq: np.ndarray, ddq: np.ndarray, columns: ColumnSet,
+                   theta_extra: np.ndarray) -> np.ndarray:
+    """``extra_columns(dq, ddq, columns) @ theta_extra`` per sample and joint, (n, nv) N m,
+    without the (mostly zero) columns: joint j's friction and rotor inertia act on joint
+    j only."""
+    nv = dq.shape[1]
+    out = np.zeros_like(dq)
+    parts = [(columns.viscous, lambda: dq), (columns.coulomb,
+                                              lambda: smooth_sign(dq, columns.coulomb_speed)),
+             (columns.offset, lambda: 1.0), (columns.armature, lambda: ddq)]
+    block = 0
+    for present, value in parts:
+        if present:
+            out += value() * theta_extra[block * nv: (block + 1) * nv]
+            block += 1
+    return out
 
 
 class _Channels:
