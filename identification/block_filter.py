@@ -91,6 +91,16 @@ class BlockFiltFilt:
         """Feed the next samples (n, n_channels); returns the newly final outputs (a view,
         valid until the next call). Fastest with Fortran-ordered blocks (each channel
         contiguous along time)."""
+        pieces = self.push_pieces(x)
+        if not pieces:
+            return self._emitted, np.zeros((0, self.n_channels))
+        if len(pieces) == 1:
+            return pieces[0]
+        return pieces[0][0], np.concatenate([values for _, values in pieces])
+
+    def push_pieces(self, x: np.ndarray) -> list[tuple[int, np.ndarray]]:
+        """As ``push``, the outputs as consecutive pieces ``(first_index, values)`` (views,
+        valid until the next call): no copy of the forward outputs into one array."""
         x = np.asarray(x, dtype=float)
         if x.ndim != 2 or x.shape[1] != self.n_channels:
             raise ValueError(f"expected blocks of shape (n, {self.n_channels}), got {x.shape}")
@@ -102,7 +112,7 @@ class BlockFiltFilt:
             self._head.append(xt)
             have = sum(h.shape[1] for h in self._head)
             if have < self.padlen + 1 and self._pushed < self.n_samples:
-                return self._emitted, np.zeros((0, self.n_channels))
+                return []
             xt = np.concatenate(self._head, axis=1)
             self._head = []
             start = 2.0 * xt[:, :1] - xt[:, self.padlen:0:-1]
@@ -111,33 +121,57 @@ class BlockFiltFilt:
         keep = self.padlen + 1
         self._tail = (xt[:, -keep:].copy() if xt.shape[1] >= keep
                       else np.concatenate([self._tail, xt], axis=1)[:, -keep:])
-        self._forward.append(self._run_forward(xt))
-        self._n_forward += xt.shape[1]
+        if xt.shape[1]:
+            self._forward.append(self._run_forward(xt))
+            self._n_forward += xt.shape[1]
         if self._pushed == self.n_samples:
             return self._finish()
         if self._n_forward < self.block + self.lookahead:
-            return self._emitted, np.zeros((0, self.n_channels))
-        forward = np.concatenate(self._forward, axis=1)
-        ready = forward.shape[1] - self.lookahead
-        y = self._backward(forward)[:, :ready]
-        self._forward, self._n_forward = [forward[:, ready:]], self.lookahead
-        return self._emit(y)
+            return []
+        ready = self._n_forward - self.lookahead
+        pieces = self._backward_pieces(self._forward, ready)
+        self._forward = _last_columns(self._forward, self.lookahead)
+        self._n_forward = self.lookahead
+        return pieces
 
-    def _backward(self, forward: np.ndarray) -> np.ndarray:
-        reverse = forward[:, ::-1]
-        y, _ = self._lfilter(self.b, self.a, reverse, axis=-1,
-                             zi=self.zi[None, :] * reverse[:, :1])
-        return y[:, ::-1]
+    def _backward_pieces(self, chunks: list[np.ndarray], count: int
+                         ) -> list[tuple[int, np.ndarray]]:
+        """The backward pass over the forward outputs ``chunks`` (one after the other,
+        started at the end of the last from the steady state), chunk by chunk with the
+        filter state carried over (lfilter's numbers on the whole, exactly); the outputs
+        of the first ``count`` columns as pieces in time order."""
+        pieces = []
+        state = None
+        position = sum(chunk.shape[1] for chunk in chunks)
+        for chunk in reversed(chunks):
+            reverse = chunk[:, ::-1]
+            if state is None:
+                state = self.zi[None, :] * reverse[:, :1]
+            y, state = self._lfilter(self.b, self.a, reverse, axis=-1, zi=state)
+            position -= chunk.shape[1]
+            wanted = min(chunk.shape[1], count - position)
+            if wanted > 0:  # (n, n_channels), channels contiguous along time
+                pieces.append((self._emitted + position, y[:, ::-1][:, :wanted].T))
+        pieces.reverse()
+        self._emitted += count
+        return pieces
 
-    def _finish(self) -> tuple[int, np.ndarray]:
+    def _finish(self) -> list[tuple[int, np.ndarray]]:
         tail = self._tail
         end = 2.0 * tail[:, -1:] - tail[:, -2:-(self.padlen + 2):-1]
         n = self._n_forward
-        y = self._backward(np.concatenate([*self._forward, self._run_forward(end)], axis=1))
+        chunks = [*self._forward, self._run_forward(end)]
         self._forward, self._n_forward = [], 0
-        return self._emit(y[:, :n])
+        return self._backward_pieces(chunks, n)
 
-    def _emit(self, y: np.ndarray) -> tuple[int, np.ndarray]:
-        first = self._emitted
-        self._emitted += y.shape[1]
-        return first, y.T  # a view: (n, n_channels), channels contiguous along time
+
+def _last_columns(chunks: list[np.ndarray], count: int) -> list[np.ndarray]:
+    """The last ``count`` columns of the chunks (views), as chunks."""
+    out = []
+    for chunk in reversed(chunks):
+        if count <= 0:
+            break
+        take = min(count, chunk.shape[1])
+        out.append(chunk[:, chunk.shape[1] - take:])
+        count -= take
+    return out[::-1]

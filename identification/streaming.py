@@ -539,8 +539,14 @@ def _reduce_filtered(model, pin_data, data, info, columns, channels, accumulator
     w_filter = BlockFiltFilt(n, channels.n + nv, info.rate, info.cutoff, info.order, block)
 
     def filter_and_fold(w_block: np.ndarray) -> None:
-        done, filtered = w_filter.push(w_block)
-        _fold_kept(accumulator, channels, info, done, filtered, keep)
+        kept = [_kept_rows(info, first, filtered, keep)
+                for first, filtered in w_filter.push_pieces(w_block)]
+        kept = [k for k in kept if k is not None]
+        if kept:  # the pieces' kept rows folded at once (fewer, taller QR updates)
+            rows = np.concatenate([k[0] for k in kept])
+            mask = None if keep is None else np.concatenate([k[1] for k in kept])
+            _fold_rows(accumulator, channels, rows[:, : channels.n], rows[:, channels.n:],
+                       mask)
 
     with _Pipeline(filter_and_fold, threaded=THREADED) as send:
         for start in range(0, n, chunk):
@@ -615,16 +621,16 @@ class _Pipeline:
             raise self.error
 
 
-def _fold_kept(accumulator, channels, info, first, filtered, keep=None):
-    """Fold the kept (trimmed, decimated) samples among rows ``first ..`` of filtered W."""
+def _kept_rows(info, first, filtered, keep=None):
+    """The kept (trimmed, decimated) samples among rows ``first ..`` of filtered W (a copy)
+    and their equation mask (None: all), or None if there are none."""
     if not filtered.shape[0]:
-        return
+        return None
     lo, hi, k = _kept_range(info, first, filtered.shape[0])
     if hi <= lo:
-        return
+        return None
     kept = filtered[lo - first: hi - first: info.decimate]
-    _fold_rows(accumulator, channels, kept[:, : channels.n], kept[:, channels.n:],
-               None if keep is None else keep[k: k + kept.shape[0]])
+    return kept, None if keep is None else keep[k: k + kept.shape[0]]
 
 
 def reduce_segments(
