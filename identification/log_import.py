@@ -378,16 +378,18 @@ def _side_by_side(arrays: list[np.ndarray]) -> np.ndarray:
     column-major table (the block reader's: no copy of the signals)."""
     first = arrays[0]
     table = first.base
+    n = first.shape[0]
     if (isinstance(table, np.ndarray) and table.ndim == 2 and table.flags.f_contiguous
-            and first.dtype == np.float64 and all(a.base is table for a in arrays)):
+            and table.dtype == np.float64
+            and all(a.base is table and a.shape == (n,) and a.strides == (8,)
+                    for a in arrays)):
         column = table.strides[1]
         origin = table.__array_interface__["data"][0]
-        starts = [(a.__array_interface__["data"][0] - origin) for a in arrays]
-        if (starts[0] % column == 0 and all(a.shape == (table.shape[0],) and a.strides == (8,)
-                                            for a in arrays)
-                and all(b - a == column for a, b in zip(starts[:-1], starts[1:], strict=True))):
-            i = starts[0] // column
-            return table[:, i: i + len(arrays)]
+        starts = [a.__array_interface__["data"][0] - origin for a in arrays]
+        i, row = divmod(starts[0], column)
+        if (all(b - a == column for a, b in zip(starts[:-1], starts[1:], strict=True))
+                and row % 8 == 0 and row // 8 + n <= table.shape[0]):
+            return table[row // 8: row // 8 + n, i: i + len(arrays)]
     return np.column_stack(arrays)
 
 

@@ -127,40 +127,61 @@ def read_csv(path: str | os.PathLike, note: Callable[[str], None] | None = None,
             note(f"{path}: columns are separated by {SEPARATORS[delimiter]}s "
                  f"({delimiter!r}), not commas; read as such")
         body_start = handle.tell()
-        newlines = 0
-        last = b"\n"
-        while chunk := handle.read(block_bytes):
-            newlines += chunk.count(b"\n")
-            last = chunk[-1:]
-        capacity = newlines + (last != b"\n")
-        if capacity == 0 or size == body_start:
+        if size == body_start:
             raise ValueError(f"{path}: no data rows")
-        table = np.empty((capacity, len(names)), order="F")
+        # one pass: the table is sized from the first block's bytes per row (unused rows
+        # are never touched, so never resident) and grown in the rare case it is short
+        table = np.empty((0, len(names)), order="F")
         rows = 0
         line_no = 2
-        handle.seek(body_start)
-        rest = b""
+        last = b"\n"
+        position = body_start
         while True:
-            chunk = handle.read(block_bytes)
-            data = rest + chunk
-            if chunk:
-                cut = data.rfind(b"\n") + 1
-                data, rest = data[:cut], data[cut:]
-            else:
-                rest = b""
-            if data.strip():
-                block = _parse_block(path, data, line_no, names, delimiter)
-                table[rows: rows + block.shape[0]] = block
-                rows += block.shape[0]
-            line_no += data.count(b"\n")
-            if not chunk:
+            data = handle.read(block_bytes)
+            if not data:
                 break
+            last = data[-1:]
+            cut = data.rfind(b"\n") + 1
+            if 0 < cut < len(data) and position + len(data) < size:
+                data = data[:cut]  # the cut line is read again with the next block
+                handle.seek(position + cut)
+            elif cut == 0 and position + len(data) < size:  # a line longer than a block
+                data += handle.readline()
+                last = data[-1:]
+            position += len(data)
+            newlines = data.count(b"\n")
+            if not data.isspace():
+                block = _parse_block(path, data, line_no, names, delimiter)
+                if rows + block.shape[0] > table.shape[0]:
+                    per_row = len(data) / max(block.shape[0], 1)
+                    table = _grown(table, rows, rows + block.shape[0],
+                                   int(1.1 * (size - body_start) / per_row) + 16)
+                _copy_rows(table, rows, block)
+                rows += block.shape[0]
+            line_no += newlines
     if rows == 0:
         raise ValueError(f"{path}: no data rows")
-    if rows < capacity:
-        table = np.asfortranarray(table[:rows])
+    lines = line_no - 2 + (last != b"\n")  # lines after the header, blank ones too
+    table = table[:rows]  # a view: each column stays contiguous
     return Table({name: table[:, i] for i, name in enumerate(names)}, delimiter,
-                 _data_line_numbers(path), capacity)
+                 _data_line_numbers(path), lines)
+
+
+def _grown(table: np.ndarray, rows: int, needed: int, estimate: int) -> np.ndarray:
+    """A column-major table of at least ``needed`` rows holding the first ``rows`` of
+    ``table``: ``estimate`` rows the first time, then 1.5 times larger."""
+    capacity = max(needed, estimate if table.shape[0] == 0 else int(1.5 * table.shape[0]))
+    out = np.empty((capacity, table.shape[1]), order="F")
+    out[:rows] = table[:rows]
+    return out
+
+
+def _copy_rows(table: np.ndarray, start: int, block: np.ndarray, run: int = 4096) -> None:
+    """``table[start: start + len(block)] = block`` in runs of rows that stay in cache
+    (a row-major block into a column-major table)."""
+    n = block.shape[0]
+    for r in range(0, n, run):
+        table[start + r: start + min(r + run, n)] = block[r: r + run]
 
 
 def _parse_block(path: Path, data: bytes, first_line: int, names: list[str],

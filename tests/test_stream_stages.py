@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from hubo_arm.stages.identify import prior_vector, run_identify
-from hubo_arm.stages.validate import run_validate
+from hubo_arm.stages.validate import moving_metrics, run_validate
 from identification.base_parameters import compute_base_parameters
 from identification.data import write_data
 from identification.estimators import estimate, ols
@@ -172,6 +172,54 @@ def test_streamed_validate_equals_the_dense_prediction(hubo, logs, tmp_path):
     for j, name in enumerate(hubo.joint_names):
         assert report["moving"]["joints"][name]["n_samples"] == int(moving[:, j].sum())
     assert [f["rows"] for f in report["files"]] == [p.n_samples for p in prepared.prepared]
+    # the metrics accumulated in the stream are those of the whole series
+    want = moving_metrics(predicted, measured, moving, hubo.joint_names)
+    for name in hubo.joint_names:
+        for key, value in want["joints"][name].items():
+            assert report["moving"]["joints"][name][key] == pytest.approx(value, rel=1e-10)
+    for key, value in want["overall"].items():
+        assert report["moving"]["overall"][key] == pytest.approx(value, rel=1e-10)
+    start = 0
+    for entry, p in zip(report["files"], prepared.prepared, strict=True):
+        rows = slice(start, start + p.n_samples)
+        start += p.n_samples
+        np.testing.assert_allclose(entry["rms_error"], np.sqrt(np.mean(
+            (predicted[rows] - measured[rows]) ** 2, axis=0)), rtol=1e-10)
+
+
+def test_log_import_keeps_the_file_columns_without_copies(tmp_path):
+    """A uniformly sampled CSV whose joints' columns are side by side: the segment's q and
+    tau are views of the table read (no stacked copy); other orders are stacked."""
+    from identification.log_import import _side_by_side, import_log
+
+    rng = np.random.default_rng(2)
+    n = 400
+    values = 0.1 * rng.standard_normal((n, 4))  # small steps: nothing to unwrap
+    header = "t,q_a,q_b,tau_a,tau_b"
+    body = "\n".join(",".join(f"{v:.17g}" for v in [k * 0.01, *row])
+                     for k, row in enumerate(values))
+    path = tmp_path / "side.csv"
+    path.write_text(header + "\n" + body + "\n")
+    segments, summary = import_log(path)
+    data = segments[0]
+
+    def owner(array):
+        while isinstance(array.base, np.ndarray):
+            array = array.base
+        return array
+
+    assert not summary["resampled"] and owner(data.q) is owner(data.tau)
+    assert owner(data.q).shape[1] == 5  # the table read: t and the four signals
+    np.testing.assert_array_equal(data.q, values[:, :2])
+    np.testing.assert_array_equal(data.tau, values[:, 2:])
+    table = np.asfortranarray(rng.standard_normal((10, 3)))
+    apart = [table[:, 0], table[:, 2]]
+    stacked = _side_by_side(apart)
+    assert stacked.base is None or stacked.base is not table
+    np.testing.assert_array_equal(stacked, np.column_stack(apart))
+    together = _side_by_side([table[:, 1], table[:, 2]])
+    assert owner(together) is table
+    np.testing.assert_array_equal(together, table[:, 1:])
 
 
 def test_identify_reports_stream_progress(hubo, logs, tmp_path, monkeypatch, capsys):

@@ -60,6 +60,50 @@ def test_block_filter_equals_whole_signal_lowpass(rate, n, push, block):
     assert np.max(np.abs(out - whole)) < 1e-12 * np.max(np.abs(whole))
 
 
+def test_block_filter_pieces_are_the_push_outputs_in_order():
+    """``push_pieces`` (the backward pass chunk by chunk, its state carried) gives the very
+    numbers of one backward pass over the whole forward output, in consecutive pieces."""
+    rng = np.random.default_rng(5)
+    n = 6000
+    x = np.asfortranarray(np.cumsum(rng.standard_normal((n, 4)), axis=0))
+    whole = lowpass(x, 100.0, 5.0)
+    filt = BlockFiltFilt(n, 4, 100.0, 5.0, 4, block=900)
+    done = 0
+    for k in range(0, n, 250):
+        for first, values in filt.push_pieces(x[k:k + 250]):
+            assert first == done
+            np.testing.assert_allclose(values, whole[first:first + len(values)], rtol=0,
+                                       atol=1e-12 * np.max(np.abs(whole)))
+            done += len(values)
+    assert done == n and filt.done
+
+
+def test_threaded_stream_is_the_serial_one_and_passes_errors_on(hubo, problems, monkeypatch):
+    """W's blocks filtered and folded in a second thread: the same factors, bit for bit,
+    and an error in that thread is raised to the caller as it is."""
+    import identification.streaming as streaming
+
+    experiment, columns, options = problems["noisy-friction"]
+    base = compute_base_parameters(hubo.model, hubo.q_lower, hubo.q_upper, columns)
+    factors = {}
+    for threaded in (False, True):
+        monkeypatch.setattr(streaming, "THREADED", threaded)
+        system, _ = reduce_segments(hubo.model, [experiment], base, columns, block=700,
+                                    **options)
+        factors[threaded] = system.factors
+    for a, b in zip(factors[False], factors[True], strict=True):
+        np.testing.assert_array_equal(a, b)
+
+    def consume(item):
+        if item == 3:
+            raise ValueError("third block is bad")
+
+    with pytest.raises(ValueError, match="third block is bad"):
+        with streaming._Pipeline(consume, threaded=True) as send:
+            for item in range(50):
+                send(item)
+
+
 def test_block_filter_refuses_bad_blocks():
     filt = BlockFiltFilt(500, 2, 100.0, 5.0, 4)
     with pytest.raises(ValueError, match="shape"):
@@ -206,7 +250,11 @@ def test_normal_equations_lose_the_accuracy_the_reduction_keeps(hubo):
     assert normal_error > 100 * qr_error
 
 
-def test_memory_does_not_grow_with_the_number_of_samples(hubo):
+def test_memory_does_not_grow_with_the_number_of_samples(hubo, monkeypatch):
+    import identification.streaming as streaming
+
+    # one thread: the filter thread's lag (a few blocks, bounded) would make peaks vary
+    monkeypatch.setattr(streaming, "THREADED", False)
     trajectory = fourier_trajectory(hubo, seed=5)
     columns = ColumnSet(friction=True)
     base = compute_base_parameters(hubo.model, hubo.q_lower, hubo.q_upper, columns)
@@ -303,6 +351,21 @@ def test_reader_blocks_give_the_whole_table_and_file_line_numbers(tmp_path):
     path.write_text("\n".join(lines))
     with pytest.raises(ValueError, match=r"line 1801, column q_A: 'x.*' is not a number"):
         read_csv(path, block_bytes=997)
+
+
+def test_reader_grows_its_table_when_later_rows_are_shorter(tmp_path):
+    """The table is sized from the first block's bytes per row: short rows after long
+    ones make it grow, with every row kept in order."""
+    long_rows = np.random.default_rng(1).standard_normal((60, 3))
+    lines = ["t,q_A,tau_A"] + [",".join(f"{v:.17g}" for v in row) for row in long_rows]
+    lines += [f"{k},{k % 7},{k % 3}" for k in range(3000)]
+    path = tmp_path / "grow.csv"
+    path.write_text("\n".join(lines) + "\n")
+    table = read_csv(path, block_bytes=2000)
+    got = np.column_stack(list(table.columns.values()))
+    want = np.vstack([long_rows, [[k, k % 7, k % 3] for k in range(3000)]])
+    np.testing.assert_array_equal(got, want)
+    assert table.lines == 3060 and table.where(3059) == "line 3061"
 
 
 def test_read_data_and_the_block_reader_agree_on_a_comma_file(tmp_path):
