@@ -8,7 +8,8 @@ in one line through ``note``). The body is parsed in blocks of about 16 MB by
 is the table plus one block, never the file's text. Line numbers in messages are file
 lines (the header is line 1; blank lines, which are skipped, still count).
 
-NPZ: one 1-D numeric array per column, loaded without extra copies.
+NPZ: one 1-D numeric array per column, each copied into the columns of one column-major
+table as it is loaded (memory: the table plus one array).
 """
 
 from __future__ import annotations
@@ -201,21 +202,31 @@ def _parse_block(path: Path, data: bytes, first_line: int, names: list[str],
 
 
 def read_npz(path: str | os.PathLike) -> Table:
-    """Read an NPZ table (one 1-D real numeric array per column) as float64 without an extra
-    copy; one-line ValueError for anything else, damaged archives included."""
+    """Read an NPZ table (one 1-D real numeric array per column) as float64 columns of one
+    column-major table (memory: the table plus the array being loaded); one-line
+    ValueError for anything else, damaged archives included."""
     path = Path(path)
     if not zipfile.is_zipfile(path):
         raise ValueError(f"{path}: not a readable NPZ file (not a zip archive)")
     try:
         with np.load(path, allow_pickle=False) as archive:
             out = {}
-            for key in archive.files:
+            table = None  # column-major: one array of the file's length per column
+            keys = archive.files
+            for index, key in enumerate(keys):
                 value = np.asarray(archive[key])
                 if value.ndim != 1:
                     raise ValueError(f"{path}: array {key!r} must be 1-D, got shape {value.shape}")
                 if not np.issubdtype(value.dtype, np.number) or np.iscomplexobj(value):
                     raise ValueError(f"{path}: array {key!r} is not real-valued numeric")
-                out[key] = value.astype(float, copy=False)
+                if table is None:
+                    table = np.empty((value.shape[0], len(keys)), order="F")
+                if value.shape[0] == table.shape[0]:  # copied in, the loaded array freed
+                    table[:, index] = value
+                    out[key] = table[:, index]
+                else:  # a length the others do not have: kept apart (read_table refuses)
+                    out[key] = value.astype(float, copy=False)
+                del value
     except (zipfile.BadZipFile, OSError, EOFError, RuntimeError, NotImplementedError,
             zlib.error) as exc:  # damaged archives: CRC, "encrypted" and compression flags
         raise ValueError(f"{path}: not a readable NPZ file") from exc

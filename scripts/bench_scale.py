@@ -120,6 +120,11 @@ def child(path: Path, mode: str) -> dict[str, Any]:
     import scipy.signal  # noqa: F401  (imports are not part of the work)
 
     if mode.startswith("stage-"):
+        if mode.endswith("-1t"):  # the identify stream without its filter thread
+            import identification.streaming as streaming
+
+            streaming.THREADED = False
+            mode = mode[:-3]
         return stage_child(robot, path, mode)
     out: dict[str, Any] = {"rss_start_mb": peak_rss_mb()}
     started = time.perf_counter()
@@ -321,8 +326,10 @@ def markdown(result: dict[str, Any]) -> str:
         "viscous-coulomb friction, rotor inertia, default minimum speed: the log import, "
         "velocity noise, kept-velocity pass, speed mask, stream and params.json, all in the "
         "wall time, read included) and `run_validate` on its parameters (report only, no "
-        "plots); *dense (old)* is the in-memory path the stage used before (prepare + "
-        "regression_system + estimators).",
+        "plots); *stage, 1 thread* is `run_identify` with the stream's filter thread off "
+        "(`identification.streaming.THREADED = False`: W's blocks filtered and folded in the "
+        "main thread; the numbers are the same bit for bit); *dense (old)* is the in-memory "
+        "path the stage used before (prepare + regression_system + estimators).",
         "",
         "| N | stage | path | wall (s) | read (s) | N pin calls (s) | ratio | ratio without "
         "read | peak RSS (MB) | start RSS (MB) | raw signals (MB) | run (UTC) |",
@@ -345,12 +352,9 @@ def markdown(result: dict[str, Any]) -> str:
     if growth:
         lines += ["", "Peak RSS growth per sample between the two largest runs of each path: "
                   + ", ".join(f"{k} {v:.0f} bytes/sample" for k, v in growth.items())
-                  + " (the raw signals t, q, tau are 104 bytes/sample; the stage holds the "
-                  "file's columns and the stacked signals, and validate keeps the predicted, "
-                  "filtered and velocity series for its metrics). At 1e6 the *streaming* rows' "
-                  "peak is `data.read_data`, which main's merge left on the whole-file "
-                  "`numpy.loadtxt` (the block reader is wired into the stages' log reader "
-                  "only)."]
+                  + ". " + RSS_NOTE]
+    if result.get("findings"):
+        lines += ["", "## Where the time goes", "", result["findings"]]
     acc = result["accuracy"]
     lines += ["", "## Accuracy", "",
               "Streaming against the dense path (same data; normwise relative difference of the "
@@ -381,11 +385,19 @@ def markdown(result: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+RSS_NOTE = (
+    "The raw signals t, q, tau are 104 bytes/sample: the log import keeps the file's table "
+    "(13 columns here) and hands its columns on as views (no stacked, windowed or resampled "
+    "copies when none is needed), the limit check and the velocity noise work one joint "
+    "at a time, and validate accumulates every metric in the stream (series are kept only "
+    "to draw plots). `data.read_data` (the *streaming* rows) reads CSV in blocks too.")
+
+
 def rss_growth(runs: list[dict[str, Any]]) -> dict[str, float]:
     """Peak RSS growth (bytes per sample) between the two largest runs of each stage and
     streamed path (N of the file, not of the kept samples)."""
     out = {}
-    for path in ("streaming", "stage"):
+    for path in ("streaming", "stage", "stage, 1 thread"):
         for stage in ("identify", "validate"):
             rows = [r for r in runs if r["path"] == path and r["stage"] == stage
                     and "error" not in r["result"]]
@@ -452,6 +464,7 @@ def main() -> None:
                 raise SystemExit(f"bench_scale: could not write {path}: {written['error']}")
             runs = [("identify", "streaming", "identify"), ("validate", "streaming", "validate"),
                     ("identify", "stage", "stage-identify"),
+                    ("identify", "stage, 1 thread", "stage-identify-1t"),
                     ("validate", "stage", "stage-validate")]
             if n <= args.dense_max_n:
                 runs.append(("identify", "dense (old)", "dense"))
@@ -471,6 +484,8 @@ def main() -> None:
     if max(r["n"] for r in result["runs"]) < 1e7:
         result["notes"].append(f"N = 1e7 not run in this benchmark (--max-n {args.max_n:.0e}).")
     result["rss_growth"] = rss_growth(result["runs"])
+    if previous.get("findings"):
+        result["findings"] = previous["findings"]
     if "accuracy" in previous:
         result["accuracy"] = previous["accuracy"]
     else:
