@@ -200,7 +200,10 @@ def _stack(path: Path, columns: dict[str, np.ndarray], prefix: str, joints: list
     if not all(present):
         missing = joints[present.index(False)]
         raise ValueError(f"{path}: missing column {prefix}_{missing}")
-    return np.column_stack([columns[f"{prefix}_{j}"] for j in joints])
+    from identification.table_reader import side_by_side
+
+    # a view of the table read when the joints' columns are side by side (no copy)
+    return side_by_side([columns[f"{prefix}_{j}"] for j in joints])
 
 
 def read_data(

@@ -47,6 +47,7 @@ import numpy as np
 
 from identification.data import ExperimentData
 from identification.json_file import read_json_object
+from identification.table_reader import side_by_side
 
 DEFAULT_GAP_FACTOR = 5.0  # a step longer than 5 median steps splits the file
 TORQUE_SOURCES = ("auto", "tau", "current")
@@ -370,27 +371,7 @@ def _stack(columns: dict[str, np.ndarray], prefix: str, joints: list[str], where
         return None
     if not all(present):
         raise ValueError(f"{where}: missing column {prefix}_{joints[present.index(False)]}")
-    return _side_by_side([columns[f"{prefix}_{j}"] for j in joints])
-
-
-def _side_by_side(arrays: list[np.ndarray]) -> np.ndarray:
-    """``numpy.column_stack(arrays)``, as a view when they are consecutive columns of one
-    column-major table (the block reader's: no copy of the signals)."""
-    first = arrays[0]
-    table = first.base
-    n = first.shape[0]
-    if (isinstance(table, np.ndarray) and table.ndim == 2 and table.flags.f_contiguous
-            and table.dtype == np.float64
-            and all(a.base is table and a.shape == (n,) and a.strides == (8,)
-                    for a in arrays)):
-        column = table.strides[1]
-        origin = table.__array_interface__["data"][0]
-        starts = [a.__array_interface__["data"][0] - origin for a in arrays]
-        i, row = divmod(starts[0], column)
-        if (all(b - a == column for a, b in zip(starts[:-1], starts[1:], strict=True))
-                and row % 8 == 0 and row // 8 + n <= table.shape[0]):
-            return table[row // 8: row // 8 + n, i: i + len(arrays)]
-    return np.column_stack(arrays)
+    return side_by_side([columns[f"{prefix}_{j}"] for j in joints])
 
 
 def _joints(columns: dict[str, np.ndarray], joint_names: Sequence[str] | None, where: str

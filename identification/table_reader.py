@@ -237,6 +237,26 @@ def read_npz(path: str | os.PathLike) -> Table:
     return Table(out, None, lambda row: f"sample {row + 1}")
 
 
+def side_by_side(arrays: list[np.ndarray]) -> np.ndarray:
+    """``numpy.column_stack(arrays)``, as a view when they are consecutive columns of one
+    column-major table (the block reader's: no copy of the signals)."""
+    first = arrays[0]
+    table = first.base
+    n = first.shape[0]
+    if (isinstance(table, np.ndarray) and table.ndim == 2 and table.flags.f_contiguous
+            and table.dtype == np.float64
+            and all(a.base is table and a.shape == (n,) and a.strides == (8,)
+                    for a in arrays)):
+        column = table.strides[1]
+        origin = table.__array_interface__["data"][0]
+        starts = [a.__array_interface__["data"][0] - origin for a in arrays]
+        i, row = divmod(starts[0], column)
+        if (all(b - a == column for a, b in zip(starts[:-1], starts[1:], strict=True))
+                and row % 8 == 0 and row // 8 + n <= table.shape[0]):
+            return table[row // 8: row // 8 + n, i: i + len(arrays)]
+    return np.column_stack(arrays)
+
+
 def read_table(path: str | os.PathLike, note: Callable[[str], None] | None = None) -> Table:
     """A CSV (``.csv``) or NPZ (``.npz``) table, by suffix."""
     path = Path(path)

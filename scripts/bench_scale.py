@@ -386,11 +386,12 @@ def markdown(result: dict[str, Any]) -> str:
 
 
 RSS_NOTE = (
-    "The raw signals t, q, tau are 104 bytes/sample: the log import keeps the file's table "
-    "(13 columns here) and hands its columns on as views (no stacked, windowed or resampled "
-    "copies when none is needed), the limit check and the velocity noise work one joint "
-    "at a time, and validate accumulates every metric in the stream (series are kept only "
-    "to draw plots). `data.read_data` (the *streaming* rows) reads CSV in blocks too.")
+    "The raw signals t, q, tau are 104 bytes/sample. The readers (CSV and NPZ) build one "
+    "column-major table, and `read_data` and the log import hand its columns on as views "
+    "(no stacked, windowed or resampled copies when none is needed); the limit check and "
+    "the velocity noise work one joint at a time; validate accumulates every metric in the "
+    "stream (the stage keeps no series without plots; the *streaming* validate rows keep "
+    "the predicted and low-passed torques, 96 bytes/sample, as for plots).")
 
 
 def rss_growth(runs: list[dict[str, Any]]) -> dict[str, float]:

@@ -190,7 +190,8 @@ def test_streamed_validate_equals_the_dense_prediction(hubo, logs, tmp_path):
 def test_log_import_keeps_the_file_columns_without_copies(tmp_path):
     """A uniformly sampled CSV whose joints' columns are side by side: the segment's q and
     tau are views of the table read (no stacked copy); other orders are stacked."""
-    from identification.log_import import _side_by_side, import_log
+    from identification.log_import import import_log
+    from identification.table_reader import side_by_side
 
     rng = np.random.default_rng(2)
     n = 400
@@ -214,10 +215,10 @@ def test_log_import_keeps_the_file_columns_without_copies(tmp_path):
     np.testing.assert_array_equal(data.tau, values[:, 2:])
     table = np.asfortranarray(rng.standard_normal((10, 3)))
     apart = [table[:, 0], table[:, 2]]
-    stacked = _side_by_side(apart)
+    stacked = side_by_side(apart)
     assert stacked.base is None or stacked.base is not table
     np.testing.assert_array_equal(stacked, np.column_stack(apart))
-    together = _side_by_side([table[:, 1], table[:, 2]])
+    together = side_by_side([table[:, 1], table[:, 2]])
     assert owner(together) is table
     np.testing.assert_array_equal(together, table[:, 1:])
 
