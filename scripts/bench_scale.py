@@ -22,7 +22,8 @@ compared with ``numpy.loadtxt`` on the 1e6-row file.
 
 Writes docs/benchmarks/scale.md and docs/benchmarks/scale.json.
 
-    python scripts/bench_scale.py [--max-n 1e7] [--dense-max-n 1e5] [--out DIR] [--quiet] [--json]
+    python scripts/bench_scale.py [--max-n 1e7] [--dense-max-n 1e5] [--sizes N,...] [--merge]
+        [--repeats R] [--out DIR] [--quiet] [--json]
 """
 
 from __future__ import annotations
@@ -332,20 +333,22 @@ def markdown(result: dict[str, Any]) -> str:
         "path the stage used before (prepare + regression_system + estimators).",
         "",
         "| N | stage | path | wall (s) | read (s) | N pin calls (s) | ratio | ratio without "
-        "read | peak RSS (MB) | start RSS (MB) | raw signals (MB) | run (UTC) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "read | peak RSS (MB) | start RSS (MB) | raw signals (MB) | run (UTC) | ratios of the "
+        "repeats |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for row in result["runs"]:
         r = row["result"]
         if "error" in r:
             lines.append(f"| {row['n']:.0e} | {row['stage']} | {row['path']} | failed: "
-                         f"{r['error']} | | | | | | | |")
+                         f"{r['error']} | | | | | | | | |")
             continue
         lines.append(
             f"| {row['n']:.0e} | {row['stage']} | {row['path']} | {r['wall_s']:.2f} | "
             f"{r['read_s']:.2f} | {r['pin_s']:.2f} | **{r['ratio']:.2f}** | "
             f"{r['ratio_without_read']:.2f} | {r['peak_rss_mb']:.0f} | {r['rss_start_mb']:.0f} | "
-            f"{r['raw_signal_mb']:.0f} | {row.get('date_utc', '')[11:16]} |")
+            f"{r['raw_signal_mb']:.0f} | {row.get('date_utc', '')[11:16]} | "
+            f"{', '.join(f'{x:.2f}' for x in r.get('ratios', [])) or '-'} |")
     for note in result.get("notes", []):
         lines += ["", note]
     growth = result.get("rss_growth")
@@ -420,6 +423,9 @@ def main() -> None:
     parser.add_argument("--merge", action="store_true",
                         help="keep the other sizes, the accuracy and reader results of the "
                         "existing docs/benchmarks/scale.json (re-measure only --sizes)")
+    parser.add_argument("--repeats", type=int, default=1,
+                        help="runs of each measurement (fresh processes); the row keeps the one "
+                        "with the lowest ratio and lists all ratios (default 1)")
     parser.add_argument("--out", default=None, help="scratch folder (default: a temporary one)")
     parser.add_argument("--render", action="store_true",
                         help="only rewrite docs/benchmarks/scale.md from scale.json")
@@ -471,7 +477,11 @@ def main() -> None:
                 runs.append(("identify", "dense (old)", "dense"))
             for stage, label, mode in runs:
                 say(f"bench_scale: N = {n:.0e}, {stage} ({label})")
-                r = run_child(path, mode)
+                tries = [run_child(path, mode) for _ in range(max(1, args.repeats))]
+                good = [t for t in tries if "error" not in t]
+                r = min(good, key=lambda t: t["ratio"]) if good else tries[0]
+                if len(good) > 1:  # best of the repeats; all ratios kept
+                    r = {**r, "ratios": [t["ratio"] for t in good]}
                 result["runs"].append({"n": n, "stage": stage, "path": label, "result": r,
                                        "date_utc": result["machine"]["date_utc"]})
                 say(f"bench_scale:   {json.dumps({k: v for k, v in r.items() if k != 'values'})}")
