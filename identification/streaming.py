@@ -20,7 +20,10 @@ Both report progress (``Progress``: samples done, rate, time left) to a callback
 from __future__ import annotations
 
 import math
+import os
+import queue
 import sys
+import threading
 import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
@@ -43,6 +46,7 @@ from identification.reduction import QRAccumulator, ReducedSystem
 from identification.regressor import ColumnSet, extra_columns
 
 CHUNK = 4096  # samples per regressor batch
+GATHER_ROWS = 256  # rows per copy of the regressor's base entries into a block
 
 
 # ---------------------------------------------------------------- plan and progress
@@ -214,9 +218,26 @@ def _predict_block(model: pin.Model, data: pin.Data, q: np.ndarray, dq: np.ndarr
         rigid[k] = pin.computeJointTorqueRegressor(model, data, q[k], dq[k], ddq[k])
     tau = rigid @ theta[: 10 * nv]
     if len(theta) > 10 * nv:
-        extra = extra_columns(dq, ddq, columns).reshape(n, nv, -1)
-        tau += extra @ theta[10 * nv:]
+        tau += _extra_torques(dq, ddq, columns, theta[10 * nv:])
     return tau
+
+
+def _extra_torques(dq: np.ndarray, ddq: np.ndarray, columns: ColumnSet,
+                   theta_extra: np.ndarray) -> np.ndarray:
+    """``extra_columns(dq, ddq, columns) @ theta_extra`` per sample and joint, (n, nv) N m,
+    without the (mostly zero) columns: joint j's friction and rotor inertia act on joint
+    j only."""
+    nv = dq.shape[1]
+    out = np.zeros_like(dq)
+    parts = [(columns.viscous, lambda: dq), (columns.coulomb,
+                                              lambda: smooth_sign(dq, columns.coulomb_speed)),
+             (columns.offset, lambda: 1.0), (columns.armature, lambda: ddq)]
+    block = 0
+    for present, value in parts:
+        if present:
+            out += value() * theta_extra[block * nv: (block + 1) * nv]
+            block += 1
+    return out
 
 
 class _Channels:
@@ -252,17 +273,24 @@ class _Channels:
         outside[:, np.setdiff1d(np.arange(self.n_columns), base.base_indices)] = False
         self.outside_rigid = np.flatnonzero(outside[:, : self.n_rigid].reshape(-1))
         self.outside_extra = np.flatnonzero(outside[:, self.n_rigid:].reshape(-1))
+        self._rigid = np.empty((0, nv, self.n_rigid))  # regressor buffer, reused per block
 
     def build(self, model: pin.Model, data: pin.Data, q: np.ndarray, dq: np.ndarray,
               ddq: np.ndarray, out: np.ndarray, where: str, check: bool = False) -> None:
         """Write the channels of samples (q, dq, ddq) into ``out[:, :self.n]``; ``check``:
         refuse entries that are non-zero where the structural pattern says zero."""
         n = q.shape[0]
-        rigid = np.empty((n, self.nv, self.n_rigid))
+        if self._rigid.shape[0] < n:
+            self._rigid = np.empty((n, self.nv, self.n_rigid))
+        rigid = self._rigid[:n]
         for k in range(n):
             rigid[k] = pin.computeJointTorqueRegressor(model, data, q[k], dq[k], ddq[k])
         rigid = rigid.reshape(n, -1)
-        out[:, self.rigid_positions] = rigid[:, self.rigid_flat]
+        # gathered in runs of rows that stay in cache (``out`` is usually column-major):
+        # 3x faster than one fancy-indexed copy of the whole block
+        for r in range(0, n, GATHER_ROWS):
+            out[r: r + GATHER_ROWS, self.rigid_positions] = rigid[r: r + GATHER_ROWS,
+                                                                   self.rigid_flat]
         for position, (kind, j) in zip(self.extra_positions, self.extra_sources, strict=True):
             if kind == "fv":
                 out[:, position] = dq[:, j]
@@ -509,30 +537,100 @@ def _reduce_filtered(model, pin_data, data, info, columns, channels, accumulator
     chunk = min(CHUNK, block or CHUNK)
     states = _FilteredStates(data.t, info, nv, block, velocities=_measured_velocities(data))
     w_filter = BlockFiltFilt(n, channels.n + nv, info.rate, info.cutoff, info.order, block)
-    for start in range(0, n, chunk):
-        first, q_f, dq, ddq = states.push(_raw_states(data, slice(start, start + chunk)))
-        for sub in range(0, q_f.shape[0], chunk):
-            sl = slice(sub, sub + chunk)
-            rows = slice(first + sub, first + sub + q_f[sl].shape[0])
-            block = np.empty((rows.stop - rows.start, channels.n + nv), order="F")
-            channels.build(model, pin_data, q_f[sl], dq[sl], ddq[sl], block, data.source,
-                           check=rows.start == 0)
-            block[:, channels.n:] = data.tau[rows]
-            done, filtered = w_filter.push(block)
-            _fold_kept(accumulator, channels, info, done, filtered, keep)
-        clock(min(start + chunk, n))
+
+    def filter_and_fold(w_block: np.ndarray) -> None:
+        kept = [_kept_rows(info, first, filtered, keep)
+                for first, filtered in w_filter.push_pieces(w_block)]
+        kept = [k for k in kept if k is not None]
+        if kept:  # the pieces' kept rows folded at once (fewer, taller QR updates)
+            rows = np.concatenate([k[0] for k in kept])
+            mask = None if keep is None else np.concatenate([k[1] for k in kept])
+            _fold_rows(accumulator, channels, rows[:, : channels.n], rows[:, channels.n:],
+                       mask)
+
+    with _Pipeline(filter_and_fold, threaded=THREADED) as send:
+        for start in range(0, n, chunk):
+            first, q_f, dq, ddq = states.push(_raw_states(data, slice(start, start + chunk)))
+            for sub in range(0, q_f.shape[0], chunk):
+                sl = slice(sub, sub + chunk)
+                rows = slice(first + sub, first + sub + q_f[sl].shape[0])
+                w_block = np.empty((rows.stop - rows.start, channels.n + nv), order="F")
+                channels.build(model, pin_data, q_f[sl], dq[sl], ddq[sl], w_block, data.source,
+                               check=rows.start == 0)
+                w_block[:, channels.n:] = data.tau[rows]
+                send(w_block)
+            clock(min(start + chunk, n))
 
 
-def _fold_kept(accumulator, channels, info, first, filtered, keep=None):
-    """Fold the kept (trimmed, decimated) samples among rows ``first ..`` of filtered W."""
+def _available_cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on every platform
+        return os.cpu_count() or 1
+
+
+# Filter and fold W's blocks in a second thread while the next ones are built: scipy's
+# lfilter and LAPACK's QR release the GIL, Pinocchio's regressor does not, so on two or
+# more cores the filtering hides behind the regressor calls. The blocks are consumed in
+# order by one thread: the numbers are the same either way.
+THREADED = _available_cores() > 1
+PIPELINE_DEPTH = 2  # blocks waiting for the filter thread (memory: a few blocks of W)
+
+
+class _Pipeline:
+    """``with _Pipeline(consume) as send: send(item)...``: ``consume(item)`` for every item
+    in order, in a worker thread when ``threaded`` (at most ``PIPELINE_DEPTH`` waiting),
+    else at once. An exception of ``consume`` is raised in the sender (at the next
+    ``send`` or at the end of the block), the same exception object."""
+
+    def __init__(self, consume: Callable[[Any], None], threaded: bool = True):
+        self.consume = consume
+        self.threaded = threaded
+        self.error: BaseException | None = None
+
+    def __enter__(self) -> Callable[[Any], None]:
+        if not self.threaded:
+            return self.consume
+        self.queue: queue.Queue = queue.Queue(maxsize=PIPELINE_DEPTH)
+        self.worker = threading.Thread(target=self._run, daemon=True)
+        self.worker.start()
+        return self._send
+
+    def _run(self) -> None:
+        while True:
+            item = self.queue.get()
+            if item is None:
+                return
+            if self.error is None:
+                try:
+                    self.consume(item)
+                except BaseException as exc:  # handed to the sender
+                    self.error = exc
+
+    def _send(self, item: Any) -> None:
+        if self.error is not None:
+            raise self.error
+        self.queue.put(item)
+
+    def __exit__(self, kind, value, traceback) -> None:
+        if not self.threaded:
+            return
+        self.queue.put(None)
+        self.worker.join()
+        if kind is None and self.error is not None:
+            raise self.error
+
+
+def _kept_rows(info, first, filtered, keep=None):
+    """The kept (trimmed, decimated) samples among rows ``first ..`` of filtered W (a copy)
+    and their equation mask (None: all), or None if there are none."""
     if not filtered.shape[0]:
-        return
+        return None
     lo, hi, k = _kept_range(info, first, filtered.shape[0])
     if hi <= lo:
-        return
+        return None
     kept = filtered[lo - first: hi - first: info.decimate]
-    _fold_rows(accumulator, channels, kept[:, : channels.n], kept[:, channels.n:],
-               None if keep is None else keep[k: k + kept.shape[0]])
+    return kept, None if keep is None else keep[k: k + kept.shape[0]]
 
 
 def reduce_segments(
@@ -566,28 +664,60 @@ def reduce_segments(
 
 
 class MetricsAccumulator:
-    """``validation.torque_metrics`` accumulated over blocks of (predicted, measured)."""
+    """``validation.torque_metrics`` accumulated over blocks of (predicted, measured),
+    optionally over the samples a mask selects per joint (``add(..., mask)``)."""
 
     def __init__(self, n_joints: int):
-        self.n = 0
+        self.n = 0  # samples added (masked or not)
+        self.counts = np.zeros(n_joints, dtype=int)  # samples counted per joint
         self.error2 = np.zeros(n_joints)
         self.error_max = np.zeros(n_joints)
         self.measured2 = np.zeros(n_joints)
         self.measured_max = np.zeros(n_joints)
 
-    def add(self, predicted: np.ndarray, measured: np.ndarray) -> None:
-        """Add samples, both (n, n_joints) in N m."""
+    def add(self, predicted: np.ndarray, measured: np.ndarray,
+            mask: np.ndarray | None = None) -> None:
+        """Add samples, both (n, n_joints) in N m; ``mask`` (n, n_joints) booleans: count
+        joint j's sample only where True (default all)."""
         if not predicted.shape[0]:
             return
         e = predicted - measured
         self.n += e.shape[0]
+        if mask is None:
+            self.counts += e.shape[0]
+            self.error2 += np.sum(e**2, axis=0)
+            self.error_max = np.maximum(self.error_max, np.max(np.abs(e), axis=0))
+            self.measured2 += np.sum(measured**2, axis=0)
+            self.measured_max = np.maximum(self.measured_max, np.max(np.abs(measured), axis=0))
+            return
+        self.counts += np.count_nonzero(mask, axis=0)
+        e = np.where(mask, e, 0.0)
+        m = np.where(mask, measured, 0.0)
         self.error2 += np.sum(e**2, axis=0)
         self.error_max = np.maximum(self.error_max, np.max(np.abs(e), axis=0))
-        self.measured2 += np.sum(measured**2, axis=0)
-        self.measured_max = np.maximum(self.measured_max, np.max(np.abs(measured), axis=0))
+        self.measured2 += np.sum(m**2, axis=0)
+        self.measured_max = np.maximum(self.measured_max, np.max(np.abs(m), axis=0))
 
-    def metrics(self, joint_names: list[str]) -> dict[str, Any]:
-        """Per-joint and overall metrics, as ``torque_metrics``."""
+    def merge(self, other: MetricsAccumulator) -> MetricsAccumulator:
+        """The accumulator of both sets of samples (a new one)."""
+        out = MetricsAccumulator(len(self.counts))
+        out.n = self.n + other.n
+        out.counts = self.counts + other.counts
+        out.error2 = self.error2 + other.error2
+        out.error_max = np.maximum(self.error_max, other.error_max)
+        out.measured2 = self.measured2 + other.measured2
+        out.measured_max = np.maximum(self.measured_max, other.measured_max)
+        return out
+
+    def rms_error(self) -> np.ndarray:
+        """RMS error per joint (N m) over the samples counted."""
+        return np.sqrt(self.error2 / np.maximum(self.counts, 1))
+
+    def metrics(self, joint_names: list[str], counted: bool = False) -> dict[str, Any]:
+        """Per-joint and overall metrics, as ``torque_metrics``. ``counted``: over the
+        masked samples (as ``torque_metrics`` on each joint's selected samples, plus
+        ``n_samples``; a joint with none, and the overall entry when there are none,
+        is None)."""
         if self.n == 0:
             raise ValueError("no samples to compare")
 
@@ -598,12 +728,20 @@ class MetricsAccumulator:
                     "normalised_rms": float(rms / m_rms) if m_rms > 0 else None,
                     "relative_error": float(emax / mmax) if mmax > 0 else None}
 
-        joints = {name: entry(self.error2[j], self.error_max[j], self.measured2[j],
-                              self.measured_max[j], self.n)
-                  for j, name in enumerate(joint_names)}
-        overall = entry(float(np.sum(self.error2)), float(np.max(self.error_max)),
-                        float(np.sum(self.measured2)), float(np.max(self.measured_max)),
-                        self.n * len(joint_names))
+        joints: dict[str, Any] = {}
+        for j, name in enumerate(joint_names):
+            count = int(self.counts[j])
+            if counted and count == 0:
+                joints[name] = None
+                continue
+            joints[name] = entry(self.error2[j], self.error_max[j], self.measured2[j],
+                                 self.measured_max[j], count)
+            if counted:
+                joints[name]["n_samples"] = count
+        total = int(self.counts.sum())
+        overall = None if total == 0 else entry(
+            float(np.sum(self.error2)), float(np.max(self.error_max)),
+            float(np.sum(self.measured2)), float(np.max(self.measured_max)), total)
         return {"joints": joints, "overall": overall}
 
 
@@ -619,6 +757,7 @@ class Prediction:
     predicted: np.ndarray | None = None  # N m, (n_kept, nv)
     tau_filtered: np.ndarray | None = None  # N m, when estimated
     extras: dict[str, Any] = field(default_factory=dict)
+    moving: MetricsAccumulator | None = None  # where |dq_j| > moving_speed, if asked
 
 
 def predict_segment(
@@ -634,10 +773,13 @@ def predict_segment(
     progress: Callable[[Progress], None] | None = None,
     pin_data: pin.Data | None = None,
     clock: ProgressClock | None = None,
+    moving_speed: float | None = None,
 ) -> Prediction:
     """``W(q, dq, ddq) @ theta`` at the samples ``prepare(data, decimate=1)`` keeps, compared
     with the file's torques as it goes. ``keep_series``: also return the predicted (and
     low-passed) torques, 48 bytes per sample each for 6 joints; otherwise only metrics.
+    ``moving_speed`` (rad/s): also the metrics of each joint over the samples where it
+    moves faster (``|dq_j| > moving_speed``, dq as ``kept_velocities``), in ``moving``.
     ``clock``: progress over several segments (instead of ``progress``)."""
     info = plan_segment(data, cutoff, 1, order, trim, estimate_derivatives)
     pin_data = pin_data or model.createData()
@@ -645,6 +787,7 @@ def predict_segment(
     nv = model.nv
     measured = MetricsAccumulator(nv)
     filtered = MetricsAccumulator(nv) if info.filtered else None
+    moving = MetricsAccumulator(nv) if moving_speed is not None else None
     n_kept = info.n_samples
     predicted = np.empty((n_kept, nv)) if keep_series else None
     tau_f_all = np.empty((n_kept, nv)) if keep_series and info.filtered else None
@@ -658,6 +801,8 @@ def predict_segment(
         sl = slice(lo - first, hi - first)
         tau_hat = _predict_block(model, pin_data, q[sl], dq[sl], ddq[sl], columns, theta)
         measured.add(tau_hat, data.tau[lo:hi])
+        if moving is not None:
+            moving.add(tau_hat, data.tau[lo:hi], np.abs(dq[sl]) > moving_speed)
         if keep_series:
             predicted[lo - info.start: hi - info.start] = tau_hat
         if tau_f is not None:
@@ -689,7 +834,7 @@ def predict_segment(
             clock(min(start + CHUNK, info.n_rows))
     clock(info.n_rows)
     t = data.t[info.start: info.stop] if keep_series else None
-    return Prediction(info, measured, filtered, t, predicted, tau_f_all)
+    return Prediction(info, measured, filtered, t, predicted, tau_f_all, moving=moving)
 
 
 def predict_segments(

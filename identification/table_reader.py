@@ -8,7 +8,8 @@ in one line through ``note``). The body is parsed in blocks of about 16 MB by
 is the table plus one block, never the file's text. Line numbers in messages are file
 lines (the header is line 1; blank lines, which are skipped, still count).
 
-NPZ: one 1-D numeric array per column, loaded without extra copies.
+NPZ: one 1-D numeric array per column, each copied into the columns of one column-major
+table as it is loaded (memory: the table plus one array).
 """
 
 from __future__ import annotations
@@ -35,6 +36,7 @@ class Table:
     columns: dict[str, np.ndarray]
     delimiter: str | None  # None for NPZ
     where: Callable[[int], str]  # data row index (0-based) -> "line 12" or "sample 11"
+    lines: int | None = None  # CSV: lines after the header (blank ones too); None for NPZ
 
 
 def _stderr_note(message: str) -> None:
@@ -126,40 +128,61 @@ def read_csv(path: str | os.PathLike, note: Callable[[str], None] | None = None,
             note(f"{path}: columns are separated by {SEPARATORS[delimiter]}s "
                  f"({delimiter!r}), not commas; read as such")
         body_start = handle.tell()
-        newlines = 0
-        last = b"\n"
-        while chunk := handle.read(block_bytes):
-            newlines += chunk.count(b"\n")
-            last = chunk[-1:]
-        capacity = newlines + (last != b"\n")
-        if capacity == 0 or size == body_start:
+        if size == body_start:
             raise ValueError(f"{path}: no data rows")
-        table = np.empty((capacity, len(names)), order="F")
+        # one pass: the table is sized from the first block's bytes per row (unused rows
+        # are never touched, so never resident) and grown in the rare case it is short
+        table = np.empty((0, len(names)), order="F")
         rows = 0
         line_no = 2
-        handle.seek(body_start)
-        rest = b""
+        last = b"\n"
+        position = body_start
         while True:
-            chunk = handle.read(block_bytes)
-            data = rest + chunk
-            if chunk:
-                cut = data.rfind(b"\n") + 1
-                data, rest = data[:cut], data[cut:]
-            else:
-                rest = b""
-            if data.strip():
-                block = _parse_block(path, data, line_no, names, delimiter)
-                table[rows: rows + block.shape[0]] = block
-                rows += block.shape[0]
-            line_no += data.count(b"\n")
-            if not chunk:
+            data = handle.read(block_bytes)
+            if not data:
                 break
+            last = data[-1:]
+            cut = data.rfind(b"\n") + 1
+            if 0 < cut < len(data) and position + len(data) < size:
+                data = data[:cut]  # the cut line is read again with the next block
+                handle.seek(position + cut)
+            elif cut == 0 and position + len(data) < size:  # a line longer than a block
+                data += handle.readline()
+                last = data[-1:]
+            position += len(data)
+            newlines = data.count(b"\n")
+            if not data.isspace():
+                block = _parse_block(path, data, line_no, names, delimiter)
+                if rows + block.shape[0] > table.shape[0]:
+                    per_row = len(data) / max(block.shape[0], 1)
+                    table = _grown(table, rows, rows + block.shape[0],
+                                   int(1.1 * (size - body_start) / per_row) + 16)
+                _copy_rows(table, rows, block)
+                rows += block.shape[0]
+            line_no += newlines
     if rows == 0:
         raise ValueError(f"{path}: no data rows")
-    if rows < capacity:
-        table = np.asfortranarray(table[:rows])
+    lines = line_no - 2 + (last != b"\n")  # lines after the header, blank ones too
+    table = table[:rows]  # a view: each column stays contiguous
     return Table({name: table[:, i] for i, name in enumerate(names)}, delimiter,
-                 _data_line_numbers(path))
+                 _data_line_numbers(path), lines)
+
+
+def _grown(table: np.ndarray, rows: int, needed: int, estimate: int) -> np.ndarray:
+    """A column-major table of at least ``needed`` rows holding the first ``rows`` of
+    ``table``: ``estimate`` rows the first time, then 1.5 times larger."""
+    capacity = max(needed, estimate if table.shape[0] == 0 else int(1.5 * table.shape[0]))
+    out = np.empty((capacity, table.shape[1]), order="F")
+    out[:rows] = table[:rows]
+    return out
+
+
+def _copy_rows(table: np.ndarray, start: int, block: np.ndarray, run: int = 4096) -> None:
+    """``table[start: start + len(block)] = block`` in runs of rows that stay in cache
+    (a row-major block into a column-major table)."""
+    n = block.shape[0]
+    for r in range(0, n, run):
+        table[start + r: start + min(r + run, n)] = block[r: r + run]
 
 
 def _parse_block(path: Path, data: bytes, first_line: int, names: list[str],
@@ -179,21 +202,31 @@ def _parse_block(path: Path, data: bytes, first_line: int, names: list[str],
 
 
 def read_npz(path: str | os.PathLike) -> Table:
-    """Read an NPZ table (one 1-D real numeric array per column) as float64 without an extra
-    copy; one-line ValueError for anything else, damaged archives included."""
+    """Read an NPZ table (one 1-D real numeric array per column) as float64 columns of one
+    column-major table (memory: the table plus the array being loaded); one-line
+    ValueError for anything else, damaged archives included."""
     path = Path(path)
     if not zipfile.is_zipfile(path):
         raise ValueError(f"{path}: not a readable NPZ file (not a zip archive)")
     try:
         with np.load(path, allow_pickle=False) as archive:
             out = {}
-            for key in archive.files:
+            table = None  # column-major: one array of the file's length per column
+            keys = archive.files
+            for index, key in enumerate(keys):
                 value = np.asarray(archive[key])
                 if value.ndim != 1:
                     raise ValueError(f"{path}: array {key!r} must be 1-D, got shape {value.shape}")
                 if not np.issubdtype(value.dtype, np.number) or np.iscomplexobj(value):
                     raise ValueError(f"{path}: array {key!r} is not real-valued numeric")
-                out[key] = value.astype(float, copy=False)
+                if table is None:
+                    table = np.empty((value.shape[0], len(keys)), order="F")
+                if value.shape[0] == table.shape[0]:  # copied in, the loaded array freed
+                    table[:, index] = value
+                    out[key] = table[:, index]
+                else:  # a length the others do not have: kept apart (read_table refuses)
+                    out[key] = value.astype(float, copy=False)
+                del value
     except (zipfile.BadZipFile, OSError, EOFError, RuntimeError, NotImplementedError,
             zlib.error) as exc:  # damaged archives: CRC, "encrypted" and compression flags
         raise ValueError(f"{path}: not a readable NPZ file") from exc
@@ -202,6 +235,26 @@ def read_npz(path: str | os.PathLike) -> Table:
             raise
         raise ValueError(f"{path}: not a readable NPZ file (only numeric arrays)") from exc
     return Table(out, None, lambda row: f"sample {row + 1}")
+
+
+def side_by_side(arrays: list[np.ndarray]) -> np.ndarray:
+    """``numpy.column_stack(arrays)``, as a view when they are consecutive columns of one
+    column-major table (the block reader's: no copy of the signals)."""
+    first = arrays[0]
+    table = first.base
+    n = first.shape[0]
+    if (isinstance(table, np.ndarray) and table.ndim == 2 and table.flags.f_contiguous
+            and table.dtype == np.float64
+            and all(a.base is table and a.shape == (n,) and a.strides == (8,)
+                    for a in arrays)):
+        column = table.strides[1]
+        origin = table.__array_interface__["data"][0]
+        starts = [a.__array_interface__["data"][0] - origin for a in arrays]
+        i, row = divmod(starts[0], column)
+        if (all(b - a == column for a, b in zip(starts[:-1], starts[1:], strict=True))
+                and row % 8 == 0 and row // 8 + n <= table.shape[0]):
+            return table[row // 8: row // 8 + n, i: i + len(arrays)]
+    return np.column_stack(arrays)
 
 
 def read_table(path: str | os.PathLike, note: Callable[[str], None] | None = None) -> Table:

@@ -22,7 +22,8 @@ compared with ``numpy.loadtxt`` on the 1e6-row file.
 
 Writes docs/benchmarks/scale.md and docs/benchmarks/scale.json.
 
-    python scripts/bench_scale.py [--max-n 1e7] [--dense-max-n 1e5] [--out DIR] [--quiet] [--json]
+    python scripts/bench_scale.py [--max-n 1e7] [--dense-max-n 1e5] [--sizes N,...] [--merge]
+        [--repeats R] [--out DIR] [--quiet] [--json]
 """
 
 from __future__ import annotations
@@ -120,6 +121,11 @@ def child(path: Path, mode: str) -> dict[str, Any]:
     import scipy.signal  # noqa: F401  (imports are not part of the work)
 
     if mode.startswith("stage-"):
+        if mode.endswith("-1t"):  # the identify stream without its filter thread
+            import identification.streaming as streaming
+
+            streaming.THREADED = False
+            mode = mode[:-3]
         return stage_child(robot, path, mode)
     out: dict[str, Any] = {"rss_start_mb": peak_rss_mb()}
     started = time.perf_counter()
@@ -321,36 +327,37 @@ def markdown(result: dict[str, Any]) -> str:
         "viscous-coulomb friction, rotor inertia, default minimum speed: the log import, "
         "velocity noise, kept-velocity pass, speed mask, stream and params.json, all in the "
         "wall time, read included) and `run_validate` on its parameters (report only, no "
-        "plots); *dense (old)* is the in-memory path the stage used before (prepare + "
-        "regression_system + estimators).",
+        "plots); *stage, 1 thread* is `run_identify` with the stream's filter thread off "
+        "(`identification.streaming.THREADED = False`: W's blocks filtered and folded in the "
+        "main thread; the numbers are the same bit for bit); *dense (old)* is the in-memory "
+        "path the stage used before (prepare + regression_system + estimators).",
         "",
         "| N | stage | path | wall (s) | read (s) | N pin calls (s) | ratio | ratio without "
-        "read | peak RSS (MB) | start RSS (MB) | raw signals (MB) | run (UTC) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "read | peak RSS (MB) | start RSS (MB) | raw signals (MB) | run (UTC) | ratios of the "
+        "repeats |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for row in result["runs"]:
         r = row["result"]
         if "error" in r:
             lines.append(f"| {row['n']:.0e} | {row['stage']} | {row['path']} | failed: "
-                         f"{r['error']} | | | | | | | |")
+                         f"{r['error']} | | | | | | | | |")
             continue
         lines.append(
             f"| {row['n']:.0e} | {row['stage']} | {row['path']} | {r['wall_s']:.2f} | "
             f"{r['read_s']:.2f} | {r['pin_s']:.2f} | **{r['ratio']:.2f}** | "
             f"{r['ratio_without_read']:.2f} | {r['peak_rss_mb']:.0f} | {r['rss_start_mb']:.0f} | "
-            f"{r['raw_signal_mb']:.0f} | {row.get('date_utc', '')[11:16]} |")
+            f"{r['raw_signal_mb']:.0f} | {row.get('date_utc', '')[11:16]} | "
+            f"{', '.join(f'{x:.2f}' for x in r.get('ratios', [])) or '-'} |")
     for note in result.get("notes", []):
         lines += ["", note]
     growth = result.get("rss_growth")
     if growth:
         lines += ["", "Peak RSS growth per sample between the two largest runs of each path: "
                   + ", ".join(f"{k} {v:.0f} bytes/sample" for k, v in growth.items())
-                  + " (the raw signals t, q, tau are 104 bytes/sample; the stage holds the "
-                  "file's columns and the stacked signals, and validate keeps the predicted, "
-                  "filtered and velocity series for its metrics). At 1e6 the *streaming* rows' "
-                  "peak is `data.read_data`, which main's merge left on the whole-file "
-                  "`numpy.loadtxt` (the block reader is wired into the stages' log reader "
-                  "only)."]
+                  + ". " + RSS_NOTE]
+    if result.get("findings"):
+        lines += ["", "## Where the time goes", "", result["findings"]]
     acc = result["accuracy"]
     lines += ["", "## Accuracy", "",
               "Streaming against the dense path (same data; normwise relative difference of the "
@@ -381,11 +388,20 @@ def markdown(result: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+RSS_NOTE = (
+    "The raw signals t, q, tau are 104 bytes/sample. The readers (CSV and NPZ) build one "
+    "column-major table, and `read_data` and the log import hand its columns on as views "
+    "(no stacked, windowed or resampled copies when none is needed); the limit check and "
+    "the velocity noise work one joint at a time; validate accumulates every metric in the "
+    "stream (the stage keeps no series without plots; the *streaming* validate rows keep "
+    "the predicted and low-passed torques, 96 bytes/sample, as for plots).")
+
+
 def rss_growth(runs: list[dict[str, Any]]) -> dict[str, float]:
     """Peak RSS growth (bytes per sample) between the two largest runs of each stage and
     streamed path (N of the file, not of the kept samples)."""
     out = {}
-    for path in ("streaming", "stage"):
+    for path in ("streaming", "stage", "stage, 1 thread"):
         for stage in ("identify", "validate"):
             rows = [r for r in runs if r["path"] == path and r["stage"] == stage
                     and "error" not in r["result"]]
@@ -407,6 +423,9 @@ def main() -> None:
     parser.add_argument("--merge", action="store_true",
                         help="keep the other sizes, the accuracy and reader results of the "
                         "existing docs/benchmarks/scale.json (re-measure only --sizes)")
+    parser.add_argument("--repeats", type=int, default=1,
+                        help="runs of each measurement (fresh processes); the row keeps the one "
+                        "with the lowest ratio and lists all ratios (default 1)")
     parser.add_argument("--out", default=None, help="scratch folder (default: a temporary one)")
     parser.add_argument("--render", action="store_true",
                         help="only rewrite docs/benchmarks/scale.md from scale.json")
@@ -452,12 +471,17 @@ def main() -> None:
                 raise SystemExit(f"bench_scale: could not write {path}: {written['error']}")
             runs = [("identify", "streaming", "identify"), ("validate", "streaming", "validate"),
                     ("identify", "stage", "stage-identify"),
+                    ("identify", "stage, 1 thread", "stage-identify-1t"),
                     ("validate", "stage", "stage-validate")]
             if n <= args.dense_max_n:
                 runs.append(("identify", "dense (old)", "dense"))
             for stage, label, mode in runs:
                 say(f"bench_scale: N = {n:.0e}, {stage} ({label})")
-                r = run_child(path, mode)
+                tries = [run_child(path, mode) for _ in range(max(1, args.repeats))]
+                good = [t for t in tries if "error" not in t]
+                r = min(good, key=lambda t: t["ratio"]) if good else tries[0]
+                if len(good) > 1:  # best of the repeats; all ratios kept
+                    r = {**r, "ratios": [t["ratio"] for t in good]}
                 result["runs"].append({"n": n, "stage": stage, "path": label, "result": r,
                                        "date_utc": result["machine"]["date_utc"]})
                 say(f"bench_scale:   {json.dumps({k: v for k, v in r.items() if k != 'values'})}")
@@ -471,6 +495,8 @@ def main() -> None:
     if max(r["n"] for r in result["runs"]) < 1e7:
         result["notes"].append(f"N = 1e7 not run in this benchmark (--max-n {args.max_n:.0e}).")
     result["rss_growth"] = rss_growth(result["runs"])
+    if previous.get("findings"):
+        result["findings"] = previous["findings"]
     if "accuracy" in previous:
         result["accuracy"] = previous["accuracy"]
     else:
