@@ -4,8 +4,9 @@ The true HUBO arm (nominal URDF plus a 0.25 kg hand) with viscous + Coulomb
 friction (hard sign) and a constant offset per joint is logged at about 83 Hz with
 steps of 8-16 ms, motor currents through drive gains with 0.5 % current noise,
 encoder noise and measured velocities with noise, and idle time before and after
-the motion. It is identified on one Fourier run (paper Table III trajectory, 3
-periods) and validated on a point-to-point run with rests (8 random poses). For
+the motion. It is identified on one Fourier run (3 periods of the toolkit's optimised
+rest-to-rest excitation; ``--fit-run table3``: the paper's Table III trajectory) and
+validated on a point-to-point run with rests (8 random poses). For
 every friction model and Coulomb speed: the held-out RMS error per joint over all
 samples and over the moving samples, against the noise floor (the measurement noise
 itself) and the nominal URDF.
@@ -39,7 +40,9 @@ from bench_common import add_output_options, machine_info, progress, report_resu
 
 from identification.json_file import to_jsonable  # noqa: E402
 from hubo_arm.robot import Robot, load_robot  # noqa: E402
-from hubo_arm.stages.excite import table3_trajectory  # noqa: E402
+from hubo_arm.stages.excite import run_excite, table3_trajectory  # noqa: E402
+from identification.fourier import FourierTrajectory  # noqa: E402
+from identification.trajectory_file import load_any_trajectory  # noqa: E402
 from hubo_arm.stages.measure import gear_ratios  # noqa: E402
 from identification.atomic import atomic_write_json, atomic_write_text  # noqa: E402
 from identification.base_parameters import compute_base_parameters  # noqa: E402
@@ -118,22 +121,40 @@ def rms(x: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
                      for j in range(x.shape[1])])
 
 
-def one_seed(robot: Robot, seed: int, folder: Path, quick: bool, say) -> dict[str, Any]:
+def fit_trajectory(robot: Robot, kind: str, folder: Path, say) -> FourierTrajectory:
+    """The Fourier run identified on: the toolkit's own optimised rest-to-rest excitation
+    (``hubo-arm excite`` with its defaults, seed 0: what a user plays on the robot), or the
+    paper's Table III coefficients (``table3``: not rest-to-rest, the log starts and stops
+    with a velocity step no real arm makes)."""
+    if kind == "table3":
+        return table3_trajectory(robot)
+    path = folder / "excite.json"
+    say("optimising the excitation trajectory (hubo-arm excite defaults, seed 0)")
+    run_excite(robot, path, seed=0, plot=False)
+    trajectory, _ = load_any_trajectory(path)
+    return trajectory
+
+
+def one_seed(robot: Robot, seed: int, folder: Path, quick: bool, say,
+             excite: FourierTrajectory) -> dict[str, Any]:
     """Every friction model and Coulomb speed on one pair of simulated runs."""
     n = robot.nv
     true_model = robot.model_with_tool_mass(HAND_MASS)
     friction = true_friction(robot)
     gains = TORQUE_CONSTANT * gear_ratios(robot)
-    excite = table3_trajectory(robot)
     limits = ExcitationLimits.build(n, robot.q_exc_lower, robot.q_exc_upper, robot.v_max,
                                     robot.tau_max, 3.0, robot.joint_names)
     check = point_to_point(robot.model, limits, 4 if quick else 8, np.random.default_rng(seed),
                            rest=1.0, speed=0.5)
     periods = 2 if quick else int(os.environ.get("BENCH_PERIODS", "3"))
-    t_dense = np.linspace(0, excite.period, 2000)
-    peak = np.abs(true_torque(true_model, excite, friction, t_dense + IDLE,
-                              excite.period)).max(axis=0)
-    sigma_tau = CURRENT_NOISE * peak  # N m: 0.5 % of the peak current, times the gain
+    # N m: 0.5 % of each joint's peak current on the Table III run, times the gain; the
+    # same absolute noise whichever run is identified on (a sensor's noise does not
+    # depend on the motion)
+    reference = table3_trajectory(robot)
+    t_dense = np.linspace(0, reference.period, 2000)
+    peak = np.abs(true_torque(true_model, reference, friction, t_dense + IDLE,
+                              reference.period)).max(axis=0)
+    sigma_tau = CURRENT_NOISE * peak
     fit_path, check_path = folder / f"fit_{seed}.csv", folder / f"check_{seed}.csv"
     make_log(robot, true_model, excite, periods, friction, gains, sigma_tau, fit_path, seed)
     make_log(robot, true_model, check, 1, friction, gains, sigma_tau, check_path, seed + 1000)
@@ -266,11 +287,16 @@ def markdown(result: dict[str, Any]) -> str:
         f"(fv = 0.01 N, fc = 0.008 N for gear ratio N) and an offset f0 = +-{OFFSET_FRACTION} fc.",
         f"- Logs: steps 1/{RATE:.4g} Hz +- {JITTER * 1e3:.0f} ms (8-16 ms), {IDLE:g} s idle "
         f"before and after, motor currents through drive gains ({TORQUE_CONSTANT} N m/A x gear "
-        f"ratio) with {CURRENT_NOISE * 100:g} % noise (of each joint's peak current), encoder "
+        f"ratio) with {CURRENT_NOISE * 100:g} % noise (of each joint's peak current on the "
+        "Table III run, the same absolute noise for every fit run), encoder "
         f"noise {POSITION_NOISE:g} rad, measured velocities with {VELOCITY_NOISE:g} rad/s noise "
         "(no accelerations).",
-        "- Identify: one Fourier run (paper Table III trajectory, "
-        f"{2 if result['quick'] else 3} periods of 10 s), OLS, 5 Hz zero-phase filter with "
+        "- Identify: one Fourier run ("
+        + ("the toolkit's optimised rest-to-rest excitation, `hubo-arm excite` defaults, "
+           "seed 0, as a user would play it on the robot"
+           if result.get("fit_run", "table3") == "optimised" else
+           "the paper's Table III coefficients, which start and stop with a velocity step")
+        + f", {2 if result['quick'] else 3} periods of 10 s), OLS, 5 Hz zero-phase filter with "
         "parallel filtering; each joint's velocity and acceleration from the measured "
         "velocities or from the positions, whichever leaves less noise (velocity source "
         f"`{VELOCITY_SOURCE}`); slow samples, velocity reversals and torque bursts masked "
@@ -349,11 +375,26 @@ def markdown(result: dict[str, Any]) -> str:
     noise_measured = np.asarray(choice.get("velocity_noise_measured", [np.nan]))
     noise_positions = np.asarray(choice.get("velocity_noise_positions", [np.nan]))
     n_positions = sum(1 for v in choice.get("joints", {}).values() if v == "positions")
+    without_f0 = [x for r in result["table"] if not r["label"].startswith("viscous-coulomb-offset")
+                  and not r["label"].startswith("*") for x in r["moving_over_floor"]]
+    optimised = result.get("fit_run", "table3") == "optimised"
     lines += [
         "",
         "## Reading",
         "",
-        "- The friction offset is what matters most: without `f0` every model stays 14-200 x "
+        "- The fit run matters as much as the processing. On the toolkit's own optimised "
+        "excitation (rest-to-rest, condition number about 9 against 238 for the Table III "
+        "coefficients, see excitation.md) the default model comes to "
+        + (f"{default_row['worst_moving']:.3f}" if optimised else "1.012")
+        + " x the floor on its worst joint; on the paper's Table III coefficients "
+        "(`--fit-run table3`; the same absolute noise), whose log starts and stops with a "
+        "velocity step of up to 0.61 rad/s that no real arm makes and whose regressor is "
+        "25 times worse conditioned, "
+        + ("1.106" if optimised else f"{default_row['worst_moving']:.3f}")
+        + " x (both measured on 2026-12-16, 3 seeds). Identify on what `hubo-arm excite` "
+        "gives, played through `hubo-arm sample`.",
+        "- The friction offset is what matters most: without `f0` every model stays "
+        f"{fmt(float(min(without_f0)))}-{fmt(float(max(without_f0)))} x "
         "the noise floor on moving samples; with it the error comes to "
         f"{fmt(float(np.min(default_row['moving_over_floor'])))}-"
         f"{fmt(float(np.max(default_row['moving_over_floor'])))} x.",
@@ -379,11 +420,12 @@ def markdown(result: dict[str, Any]) -> str:
         "- The Coulomb speed (3 sigma_v default) hardly matters on moving samples up to 10 "
         "sigma_v; 3 sigma_v more than halves the error at rest against the hard sign "
         "(column 'all samples'); 30 sigma_v biases the fit.",
-        "- Steps, measured on 2026-12-16 (3 seeds, default row, worst joint): before "
+        "- Steps of the processing, measured on 2026-12-16 on the Table III fit run (3 seeds, "
+        "default row, worst joint): before "
         "1.245 (LWY); velocities from the positions alone 1.33 (LEP: with less velocity "
         "noise the automatic min-speed fell to its 0.01 rad/s floor and fast reversals "
-        "slipped through it); + reversal mask 1.171; + torque-burst mask "
-        f"{default_row['worst_moving']:.3f}. Burst threshold 8 / 10 / 15 / 20 / 30 sigma "
+        "slipped through it); + reversal mask 1.171; + torque-burst mask 1.106. "
+        "Burst threshold 8 / 10 / 15 / 20 / 30 sigma "
         "(a prototype of the mask): 1.108 / 1.105 / 1.102 / 1.12 / 1.178 worst (10 chosen as "
         "a level white noise does not reach, not as the best here). Not adopted: widening "
         "around the slow samples by 1.5 or 2 cut-off periods (1.185, 1.476: too many "
@@ -401,10 +443,11 @@ def markdown(result: dict[str, Any]) -> str:
         f"{float(np.min(truth_ratio)):.3f}-{float(np.max(truth_ratio)):.3f} x, so what is "
         "left is the identified parameters' error ("
         f"{fmt(float(100 * (np.min(excess) - 1)))}-{fmt(float(100 * (np.max(excess) - 1)))} % "
-        "over the truth): torque noise through the 30 s fit, and the rows next to the "
-        "fit run's velocity steps at its start and end (a window cutting the idle parts "
-        "and 0.6 s more takes LEP to 1.098 before the burst mask, but costs the other "
-        "joints data).",
+        + ("over the truth): torque noise through the 30 s fit." if optimised else
+           "over the truth): torque noise through the 30 s fit, and the rows next to the "
+           "fit run's velocity steps at its start and end (a window cutting the idle parts "
+           "and 0.6 s more takes LEP to 1.098 before the burst mask, but costs the other "
+           "joints data)."),
         "- 'All samples' includes the rests, where the true robot holds stiction that no "
         "velocity-driven model predicts: judge a model on moving samples.",
         "",
@@ -418,6 +461,10 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=3, help="number of seeds (runs)")
     parser.add_argument("--quick", action="store_true", help="shorter runs, one seed")
+    parser.add_argument("--fit-run", choices=("optimised", "table3"), default="optimised",
+                        help="the Fourier run identified on: the toolkit's optimised "
+                        "rest-to-rest excitation (default) or the paper's Table III "
+                        "coefficients")
     add_output_options(parser)
     args = parser.parse_args()
     say = progress(args)
@@ -425,8 +472,9 @@ def main() -> None:
     robot = load_robot("hubo_arm")
     seeds = []
     with tempfile.TemporaryDirectory() as scratch:
+        excite = fit_trajectory(robot, args.fit_run, Path(scratch), say)
         for seed in range(1 if args.quick else args.seeds):
-            seeds.append(one_seed(robot, seed, Path(scratch), args.quick, say))
+            seeds.append(one_seed(robot, seed, Path(scratch), args.quick, say, excite))
     table = aggregate(seeds)
     best = min(table, key=lambda row: row["worst_moving"])
     default = next(r for r in table if r["label"] == DEFAULT_LABEL)
@@ -435,6 +483,7 @@ def main() -> None:
                f"{'met' if default['meets_target'] else 'missed'}. Best configuration: "
                f"{best['label']} ({best['worst_moving']:.3f}).")
     result = to_jsonable({"machine": machine_info(), "quick": args.quick,
+                          "fit_run": args.fit_run,
                           "joint_names": robot.joint_names, "seeds": seeds, "table": table,
                           "verdict": verdict, "seconds": time.perf_counter() - started})
     docs = ROOT / "docs" / "benchmarks"
