@@ -39,6 +39,7 @@ from identification.fourier import (
 )
 from identification.parameters import standard_parameters
 from identification.pso import SwarmResult, SwarmState, better, local_polish, minimize
+from identification.worker_group import WorkerGroup
 
 CRITERIA = ("cond", "cond-scaled", "logdet")
 DEFAULT_ACCEL_LIMIT = 10.0  # rad/s^2, every joint (see docs/design/excitation.md)
@@ -378,8 +379,8 @@ class ExcitationProblem:
             values, violations = self.evaluate(z)
         else:  # one chunk per process: the first here, the others in the workers
             chunks = [c for c in np.array_split(z, self.jobs) if len(c)]
-            pending = self._pool.map_async(_evaluate_in_worker, chunks[1:])
-            parts = [self.evaluate(chunks[0]), *pending.get()]
+            self._pool.submit(_evaluate_in_worker, chunks[1:])
+            parts = [self.evaluate(chunks[0]), *self._pool.collect()]
             values = np.concatenate([p[0] for p in parts])
             violations = np.concatenate([p[1] for p in parts])
         self.evaluations += z.shape[0]
@@ -395,8 +396,8 @@ class ExcitationProblem:
         if self._pool is None or q.shape[0] < 2:
             return self.collision.distances(q)
         chunks = [c for c in np.array_split(q, self.jobs) if len(c)]
-        pending = self._pool.map_async(_distances_in_worker, chunks[1:])
-        return np.concatenate([self.collision.distances(chunks[0]), *pending.get()])
+        self._pool.submit(_distances_in_worker, chunks[1:])
+        return np.concatenate([self.collision.distances(chunks[0]), *self._pool.collect()])
 
     @contextmanager
     def parallel(self, jobs: int = 1) -> Iterator[ExcitationProblem]:
@@ -410,16 +411,13 @@ class ExcitationProblem:
             yield self
             return
         global _WORKER_PROBLEM
-        methods = multiprocessing.get_all_start_methods()
         workers = int(jobs) - 1
         with single_blas_thread():
-            if "fork" in methods:
-                context = multiprocessing.get_context("fork")
-                _WORKER_PROBLEM = self
-                pool = context.Pool(workers, initializer=_set_worker_problem, initargs=(None,))
+            if "fork" in multiprocessing.get_all_start_methods():
+                _WORKER_PROBLEM = self  # inherited by the forked workers
+                pool = WorkerGroup(workers, _set_worker_problem, (None,))
             else:  # the problem travels to each worker by pickle
-                context = multiprocessing.get_context("spawn")
-                pool = context.Pool(workers, initializer=_set_worker_problem, initargs=(self,))
+                pool = WorkerGroup(workers, _set_worker_problem, (self,))
             self._pool, self.jobs = pool, int(jobs)
             try:
                 yield self
@@ -427,7 +425,6 @@ class ExcitationProblem:
                 self._pool, self.jobs = None, 1
                 _WORKER_PROBLEM = None
                 pool.close()
-                pool.join()
 
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
