@@ -165,7 +165,8 @@ class SlotineLiController:
         self._none_over = bytes(n)  # self._over.tobytes() when no joint saturates
         self._grad = np.empty(n_theta)
         # Y[:, base_indices] in the F order numpy's fancy indexing gives (same products)
-        self._y_base_t = None if self.base_indices is None else np.empty((n_theta, n))
+        self._y_base_t = (None if self.base_indices is None
+                          else np.empty((len(self.base_indices), n)))
         self._rows = np.arange(n)
         self._y_ext = np.zeros((n, n_theta)) if self.joint_terms else None
         self.composite: CompositePredictor | None = None

@@ -170,6 +170,28 @@ def test_sampled_controller_base_coordinates_equal_standard(hubo):
     np.testing.assert_allclose(ctrl_std.theta_hat, estimate + 1e-3 * theta_dot, atol=1e-15)
 
 
+def test_base_coordinates_with_joint_terms_equal_standard(hubo):
+    # the base columns followed by friction and rotor-inertia columns: the same torque as
+    # the standard coordinates with the same joint terms (a buffer once sized for both
+    # made every such step fail)
+    params = truth_params(hubo)
+    base = np.array(params["base_indices"])
+    estimate = np.array(params["standard_estimate"])
+    terms = ("fv", "fc", "f0", "Ia")
+    extra = np.concatenate([np.full(hubo.nv, 0.5), np.full(hubo.nv, 0.3),
+                            np.full(hubo.nv, 0.1), np.full(hubo.nv, 0.02)])
+    ctrl_std = SlotineLiController(hubo.model, 0.1, 2.0, 1e-6, np.concatenate([estimate, extra]),
+                                   joint_terms=terms)
+    ctrl_base = SlotineLiController(hubo.model, 0.1, 2.0, 1e-6,
+                                    np.concatenate([estimate[base], extra]),
+                                    base_indices=base, joint_terms=terms)
+    rng = np.random.default_rng(5)
+    q, qd, q_d, qd_d, qdd_d = (rng.uniform(-1, 1, hubo.nv) for _ in range(5))
+    tau_std, _ = ctrl_std.step(q, qd, q_d, qd_d, qdd_d, 1e-3)
+    tau_base, _ = ctrl_base.step(q, qd, q_d, qd_d, qdd_d, 1e-3)
+    np.testing.assert_allclose(tau_base, tau_std, atol=1e-10)
+
+
 class _GeneralStep(SlotineLiController):
     """The same controller through the general path: simulate() skips step_stacked
     for a subclass that overrides step()."""
