@@ -114,6 +114,7 @@ class _Run:
     def __init__(self, robot: Robot, out: Path, settings: PipelineSettings, seed: int,
                  say: Callable[[str], None]) -> None:
         self.robot, self.out, self.s, self.seed, self.say = robot, out, settings, seed, say
+        self.physical_written = False  # by this run (a file of an earlier run does not count)
 
     def path(self, key: str) -> Path:
         return stage_path(self.out, key)
@@ -171,10 +172,13 @@ class _Run:
                             self.s.identify, seed=self.seed, progress=self.say)
 
     def identify_physical(self) -> dict[str, Any]:
-        """A physically consistent estimate (positive masses, valid inertias) for the export."""
-        return run_identify(self.robot, self.path("excitation_data"),
-                            self.path("physical_params"), self.s.identify, method="physical",
-                            seed=self.seed, progress=self.say)
+        """A physically consistent estimate (positive masses, valid inertias) for the export
+        and the controller's start."""
+        summary = run_identify(self.robot, self.path("excitation_data"),
+                               self.path("physical_params"), self.s.identify,
+                               method="physical", seed=self.seed, progress=self.say)
+        self.physical_written = True
+        return summary
 
     def _validate(self, data_key: str, report_key: str, plots_key: str) -> dict[str, Any]:
         report = run_validate(self.robot, self.path("params"), self.path(data_key),
@@ -189,12 +193,27 @@ class _Run:
     def validate(self) -> dict[str, Any]:
         return self._validate("validation_data", "validation_report", "validation_plots")
 
+    def control_params(self, init: str) -> Path:
+        """The parameters file of a control start. The identified start: the physically
+        consistent estimate when that step succeeded in this run, else the base estimate.
+        Both predict the identification data alike, but in the directions the data barely
+        see the base estimate (ridge) is shrunk towards zero and the physical one towards
+        the URDF, and only a physical model gives the gain rule its inertia (rotor inertia
+        included; the base estimate falls back on the URDF's). From the base estimate the
+        composite adaptation drifted on the default run (model error 0.04 -> 0.76 N m over
+        20 s, with joint-limit violations), from the physical one it stays at 0.0065-0.0069
+        N m (measured 2026-12-16). The zero start keeps the base estimate's file, whose
+        rigid-body values it does not use: its gains come from the URDF, as a user without
+        an identified model would have them."""
+        if init == "identified" and self.physical_written:
+            return self.path("physical_params")
+        return self.path("params")
+
     def _control(self, init: str) -> dict[str, Any]:
-        # Both starts get the params file (gains from the identified inertia, its friction
-        # and rotor-inertia columns) and run on the robot measure simulated (its truth
-        # sidecar: hand, friction, rotor inertia, encoder noise), as 'hubo-arm control
-        # --params <run>/identify/params.json' alone does.
-        return dict(run_control(self.robot, self.path("params"), self.s.control, init=init,
+        # Run on the robot measure simulated (its truth sidecar: hand, friction, rotor
+        # inertia, encoder noise), as 'hubo-arm control --params <file>' alone does.
+        return dict(run_control(self.robot, self.control_params(init), self.s.control,
+                                init=init,
                                 truth_path=self.path("excitation_data"), seed=self.seed,
                                 out_dir=self.path(f"control_{init}"), progress=self.say) or {})
 

@@ -411,7 +411,10 @@ def test_control_alone_reproduces_the_pipeline_control_summary(run, tmp_path):
     out, _, _ = run
     pipeline = json.loads((out / LAYOUT["control_identified"] / "summary.json").read_text())
     assert pipeline["settings"]["plant"]["kind"] == "measured"  # the robot measure simulated
-    code = main(["control", "--params", str(out / LAYOUT["params"]), "--duration",
+    # the identified start is the physically consistent estimate (its step ran)
+    start = out / LAYOUT["physical_params"]
+    assert pipeline["settings"]["initial_parameters"].endswith(str(LAYOUT["physical_params"]))
+    code = main(["control", "--params", str(start), "--duration",
                  str(pipeline["settings"]["duration"]), "--out", str(tmp_path / "c"),
                  "--no-plots", "--quiet"])
     assert code == 0
