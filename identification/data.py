@@ -377,6 +377,79 @@ def lowpass(x: np.ndarray, rate: float, cutoff: float, order: int = DEFAULT_ORDE
     return scipy.signal.filtfilt(b, a, x, axis=0, padlen=padlen)
 
 
+@dataclass(frozen=True)
+class SegmentInfo:
+    """What ``prepare`` decides for one uniformly sampled segment (no arrays)."""
+
+    source: str
+    n_rows: int  # samples in the segment
+    start: int  # first kept row
+    stop: int  # end of the kept rows (exclusive)
+    decimate: int
+    derivatives: str  # "measured" or "estimated"
+    cutoff: float | None = None  # Hz
+    rate: float | None = None  # Hz
+    order: int = DEFAULT_ORDER
+
+    @property
+    def indices(self) -> np.ndarray:
+        """Rows kept (as ``PreparedData.indices``)."""
+        return np.arange(self.start, self.stop, self.decimate)
+
+    @property
+    def n_samples(self) -> int:
+        """Number of samples kept."""
+        return len(range(self.start, self.stop, self.decimate))
+
+    @property
+    def filtered(self) -> bool:
+        """True if positions, torques and regressor columns are low-passed."""
+        return self.derivatives == "estimated"
+
+    @property
+    def variance_inflation(self) -> float:
+        """As ``PreparedData.variance_inflation``."""
+        if not self.filtered:
+            return 1.0
+        bandwidth = noise_bandwidth(self.rate, self.cutoff, self.order)
+        return max(1.0, self.rate / self.decimate / (2.0 * bandwidth))
+
+
+def plan_segment(
+    data: ExperimentData,
+    cutoff: float | None = DEFAULT_CUTOFF,
+    decimate: int | None = None,
+    order: int = DEFAULT_ORDER,
+    trim: int | None = None,
+    estimate_derivatives: bool | None = None,
+) -> SegmentInfo:
+    """The choices and checks of ``prepare``, without the arrays (the streaming path
+    plans its blocks from them)."""
+    source = data.source
+    if decimate is not None and (int(decimate) != decimate or decimate < 1):
+        raise ValueError(f"decimation factor must be a whole number >= 1, got {decimate}")
+    estimate = (not data.has_derivatives) if estimate_derivatives is None else estimate_derivatives
+    n = data.n_samples
+    if not estimate:
+        return SegmentInfo(source, n, 0, n, int(decimate or 1), "measured")
+    rate = sampling_rate(data.t, source)
+    if cutoff is None or not (math.isfinite(cutoff) and 0 < cutoff < 0.5 * rate):
+        raise ValueError(
+            f"{source}: filter cut-off must be between 0 and the Nyquist frequency "
+            f"{0.5 * rate:.6g} Hz, got {cutoff}"
+        )
+    edge = int(math.ceil(3 * rate / cutoff - 1e-6)) if trim is None else int(trim)
+    edge = max(edge, 2)  # samples using one-sided differences are always dropped
+    padlen = 3 * (order + 1)
+    if n <= max(padlen, 2 * edge + 2):
+        raise ValueError(
+            f"{source}: {n} samples are too few to filter and differentiate "
+            f"(need more than {max(padlen, 2 * edge + 2)} at {rate:.6g} Hz, cut-off {cutoff} Hz)"
+        )
+    step = int(decimate) if decimate is not None else max(1, int(rate // (10.0 * cutoff)))
+    return SegmentInfo(source, n, edge, n - edge, step, "estimated", float(cutoff), rate, order)
+
+
 def prepare(
     data: ExperimentData,
     cutoff: float | None = DEFAULT_CUTOFF,
@@ -397,32 +470,14 @@ def prepare(
     and every ``decimate``-th sample is kept
     (default: the largest factor keeping 10 samples per cut-off period).
     """
-    source = data.source
-    if decimate is not None and (int(decimate) != decimate or decimate < 1):
-        raise ValueError(f"decimation factor must be a whole number >= 1, got {decimate}")
-    estimate = (not data.has_derivatives) if estimate_derivatives is None else estimate_derivatives
-    if not estimate:
-        step = int(decimate or 1)
-        idx = np.arange(0, data.n_samples, step)
+    plan = plan_segment(data, cutoff, decimate, order, trim, estimate_derivatives)
+    idx, step = plan.indices, plan.decimate
+    if not plan.filtered:
         return PreparedData(data.t[idx], data.q[idx], data.dq[idx], data.ddq[idx],
                             data.tau[idx], data.tau[idx], idx, "measured", None, step,
                             sources={"q": "measured", "dq": "measured", "ddq": "measured",
                                      "tau": "measured"})
-
-    rate = sampling_rate(data.t, source)
-    if cutoff is None or not (math.isfinite(cutoff) and 0 < cutoff < 0.5 * rate):
-        raise ValueError(
-            f"{source}: filter cut-off must be between 0 and the Nyquist frequency "
-            f"{0.5 * rate:.6g} Hz, got {cutoff}"
-        )
-    edge = int(math.ceil(3 * rate / cutoff - 1e-6)) if trim is None else int(trim)
-    edge = max(edge, 2)  # samples using one-sided differences are always dropped
-    padlen = 3 * (order + 1)
-    if data.n_samples <= max(padlen, 2 * edge + 2):
-        raise ValueError(
-            f"{source}: {data.n_samples} samples are too few to filter and differentiate "
-            f"(need more than {max(padlen, 2 * edge + 2)} at {rate:.6g} Hz, cut-off {cutoff} Hz)"
-        )
+    rate = plan.rate
     q_f = lowpass(data.q, rate, cutoff, order)
     tau_f = lowpass(data.tau, rate, cutoff, order)
     filtered = f"low-passed at {cutoff:g} Hz"
@@ -436,8 +491,6 @@ def prepare(
                    "ddq": "central differences of dq (positions differentiated twice)"}
     ddq = np.gradient(dq, data.t, axis=0)
     sources = {"q": f"measured, {filtered}", **sources, "tau": f"measured, {filtered}"}
-    step = int(decimate) if decimate is not None else max(1, int(rate // (10.0 * cutoff)))
-    idx = np.arange(edge, data.n_samples - edge, step)
     return PreparedData(data.t[idx], q_f[idx], dq[idx], ddq[idx], tau_f[idx], data.tau[idx],
                         idx, "estimated", float(cutoff), step, rate=rate, order=order,
                         full_q=q_f, full_dq=dq, full_ddq=ddq, sources=sources)

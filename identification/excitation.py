@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import multiprocessing
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -39,7 +38,7 @@ from identification.fourier import (
 )
 from identification.parameters import standard_parameters
 from identification.pso import SwarmResult, SwarmState, better, local_polish, minimize
-from identification.worker_group import WorkerGroup
+from identification.worker_group import WorkerGroup, fork_available
 
 CRITERIA = ("cond", "cond-scaled", "logdet")
 DEFAULT_ACCEL_LIMIT = 10.0  # rad/s^2, every joint (see docs/design/excitation.md)
@@ -413,7 +412,7 @@ class ExcitationProblem:
         global _WORKER_PROBLEM
         workers = int(jobs) - 1
         with single_blas_thread():
-            if "fork" in multiprocessing.get_all_start_methods():
+            if fork_available():
                 _WORKER_PROBLEM = self  # inherited by the forked workers
                 pool = WorkerGroup(workers, _set_worker_problem, (None,))
             else:  # the problem travels to each worker by pickle

@@ -20,6 +20,8 @@ from identification.data import (
     DEFAULT_ORDER,
     ExperimentData,
     PreparedData,
+    SegmentInfo,
+    plan_segment,
     prepare,
     regression_system,
     sampling_rate,
@@ -31,7 +33,6 @@ from identification.friction import (
     velocity_noise_std,
 )
 from identification.regressor import ColumnSet
-from identification.streaming import SegmentInfo, plan_segment
 
 
 @dataclass
@@ -98,7 +99,7 @@ def _each_kept(segments: list[ExperimentData], step, cutoff: float | None,
 @dataclass
 class PlannedSegments:
     """What ``prepare_segments`` decides, without preparing: each kept segment's
-    ``streaming.SegmentInfo`` (``prepared``, named as in ``PreparedSegments``), its index in
+    ``data.SegmentInfo`` (``prepared``, named as in ``PreparedSegments``), its index in
     the input list, and the segments left out."""
 
     prepared: list[SegmentInfo]

@@ -38,8 +38,8 @@ from identification.data import (
     DEFAULT_CUTOFF,
     DEFAULT_ORDER,
     ExperimentData,
-    noise_bandwidth,
-    sampling_rate,
+    SegmentInfo,
+    plan_segment,
 )
 from identification.friction import smooth_sign
 from identification.reduction import QRAccumulator, ReducedSystem
@@ -50,78 +50,6 @@ GATHER_ROWS = 256  # rows per copy of the regressor's base entries into a block
 
 
 # ---------------------------------------------------------------- plan and progress
-
-
-@dataclass(frozen=True)
-class SegmentInfo:
-    """What ``data.prepare`` decides for one uniformly sampled segment (no arrays)."""
-
-    source: str
-    n_rows: int  # samples in the segment
-    start: int  # first kept row
-    stop: int  # end of the kept rows (exclusive)
-    decimate: int
-    derivatives: str  # "measured" or "estimated"
-    cutoff: float | None = None  # Hz
-    rate: float | None = None  # Hz
-    order: int = DEFAULT_ORDER
-
-    @property
-    def indices(self) -> np.ndarray:
-        """Rows kept (as ``PreparedData.indices``)."""
-        return np.arange(self.start, self.stop, self.decimate)
-
-    @property
-    def n_samples(self) -> int:
-        """Number of samples kept."""
-        return len(range(self.start, self.stop, self.decimate))
-
-    @property
-    def filtered(self) -> bool:
-        """True if positions, torques and regressor columns are low-passed."""
-        return self.derivatives == "estimated"
-
-    @property
-    def variance_inflation(self) -> float:
-        """As ``PreparedData.variance_inflation``."""
-        if not self.filtered:
-            return 1.0
-        bandwidth = noise_bandwidth(self.rate, self.cutoff, self.order)
-        return max(1.0, self.rate / self.decimate / (2.0 * bandwidth))
-
-
-def plan_segment(
-    data: ExperimentData,
-    cutoff: float | None = DEFAULT_CUTOFF,
-    decimate: int | None = None,
-    order: int = DEFAULT_ORDER,
-    trim: int | None = None,
-    estimate_derivatives: bool | None = None,
-) -> SegmentInfo:
-    """The choices and checks of ``data.prepare`` (same rules, same messages)."""
-    source = data.source
-    if decimate is not None and (int(decimate) != decimate or decimate < 1):
-        raise ValueError(f"decimation factor must be a whole number >= 1, got {decimate}")
-    estimate = (not data.has_derivatives) if estimate_derivatives is None else estimate_derivatives
-    n = data.n_samples
-    if not estimate:
-        return SegmentInfo(source, n, 0, n, int(decimate or 1), "measured")
-    rate = sampling_rate(data.t, source)
-    if cutoff is None or not (math.isfinite(cutoff) and 0 < cutoff < 0.5 * rate):
-        raise ValueError(
-            f"{source}: filter cut-off must be between 0 and the Nyquist frequency "
-            f"{0.5 * rate:.6g} Hz, got {cutoff}"
-        )
-    edge = int(math.ceil(3 * rate / cutoff - 1e-6)) if trim is None else int(trim)
-    edge = max(edge, 2)
-    padlen = 3 * (order + 1)
-    if n <= max(padlen, 2 * edge + 2):
-        raise ValueError(
-            f"{source}: {n} samples are too few to filter and differentiate "
-            f"(need more than {max(padlen, 2 * edge + 2)} at {rate:.6g} Hz, cut-off {cutoff} Hz)"
-        )
-    step = int(decimate) if decimate is not None else max(1, int(rate // (10.0 * cutoff)))
-    return SegmentInfo(source, n, edge, n - edge, step, "estimated", float(cutoff), rate, order)
 
 
 @dataclass(frozen=True)

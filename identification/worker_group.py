@@ -17,6 +17,12 @@ from multiprocessing.connection import Connection
 from typing import Any
 
 
+def fork_available() -> bool:
+    """True where workers start by ``fork`` (they inherit the caller's memory); else they
+    start by ``spawn`` and get everything by pickle."""
+    return "fork" in multiprocessing.get_all_start_methods()
+
+
 def _serve(connection: Connection, initializer: Callable[..., None] | None,
            initargs: tuple) -> None:
     """Worker loop: run ``function(argument)`` for each message until ``None`` arrives;
@@ -45,8 +51,7 @@ class WorkerGroup:
                  initargs: tuple = ()) -> None:
         if count < 1:
             raise ValueError(f"a worker group needs at least 1 worker, got {count}")
-        methods = multiprocessing.get_all_start_methods()
-        context = multiprocessing.get_context("fork" if "fork" in methods else "spawn")
+        context = multiprocessing.get_context("fork" if fork_available() else "spawn")
         self._connections: list[Connection] = []
         self._pending = 0
         self._processes = []

@@ -253,8 +253,8 @@ def test_measured_velocities_stream_as_prepare_filters_them(hubo):
     """Logs with velocities but no accelerations: dq is the low-passed measured velocity
     and ddq its central differences, in the stream as in ``prepare``."""
     from identification import reduced_estimators
-    from identification.data import ExperimentData, prepare, regression_system
-    from identification.streaming import kept_velocities, plan_segment, reduce_segments
+    from identification.data import ExperimentData, plan_segment, prepare, regression_system
+    from identification.streaming import kept_velocities, reduce_segments
 
     rng = np.random.default_rng(7)
     exact = simulate_measurement(hubo.model, fourier_trajectory(hubo, seed=7), hubo.joint_names,
