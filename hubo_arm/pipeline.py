@@ -34,6 +34,7 @@ from hubo_arm.stages.identify import DEFAULT_FRICTION_MODEL, IdentifySettings, r
 from hubo_arm.stages.measure import MeasureSettings, run_measure
 from hubo_arm.stages.validate import run_validate
 from identification.atomic import atomic_write_json
+from identification.collision import load_obstacles
 from identification.excitation import DEFAULT_ACCEL_LIMIT, ExcitationLimits
 from identification.random_trajectory import random_test_trajectory
 
@@ -137,9 +138,14 @@ class _Run:
                                         robot.v_max, robot.tau_max, DEFAULT_ACCEL_LIMIT,
                                         robot.joint_names)
         try:
+            # played on the robot too: clear of the body and obstacles, as the excitation
+            collision = (robot.collision_checker(e.min_distance, load_obstacles(e.obstacles)
+                                                 if e.obstacles is not None else [])
+                         if e.collision else None)
             trajectory, margins, cond = random_test_trajectory(
                 robot.model, limits, e.harmonics, e.period, seed,
-                dense_rate=10 * self.s.measure.rate, draws=self.s.validation_draws)
+                dense_rate=10 * self.s.measure.rate, draws=self.s.validation_draws,
+                collision=collision)
         except ValueError as exc:
             raise HuboArmError(f"{robot.name}: {exc}") from exc
         path = self.path("validation_trajectory")
@@ -154,7 +160,11 @@ class _Run:
             "generator": "random within the excitation limits (not optimised)",
             "seed": seed,
         })
-        self.say(f"validation trajectory: random, condition number {cond:.4g}, wrote {path}")
+        closest = (margins.get("collision") or {}).get("closest")
+        clear = (f", closest approach {closest['distance']:.3f} m ({' / '.join(closest['pair'])})"
+                 if closest else "")
+        self.say(f"validation trajectory: random, condition number {cond:.4g}{clear}, "
+                 f"wrote {path}")
         return {"trajectory": str(path), "criterion_value": cond}
 
     def _measure(self, which: str, trajectory_key: str, seed: int) -> dict[str, Any]:

@@ -166,3 +166,36 @@ def test_a_failing_report_path_leaves_no_plots(files, tmp_path):
         run_validate(None, files / "params.json", files / "other.csv",
                      out_path=tmp_path / "plots" / "torque.png", plot_dir=tmp_path / "plots")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]
+
+
+def test_random_test_trajectory_keeps_clear_of_the_body_when_asked(hubo):
+    # a random test motion is played on the robot too: among a few seeds one passes the
+    # torso or its own links without the checker; with it, the same seed's trajectory
+    # keeps every threshold on a dense grid (Pinocchio's distances, computed apart)
+    from identification.collision import build_collision_checker
+    from identification.excitation import ExcitationLimits, dense_times
+    from identification.random_trajectory import random_test_trajectory
+
+    checker = build_collision_checker(hubo.model, hubo.collision_model, min_distance=0.02)
+    limits = ExcitationLimits.build(6, hubo.q_exc_lower, hubo.q_exc_upper, hubo.v_max,
+                                    hubo.tau_max, 10.0, hubo.joint_names)
+    times = dense_times(10.0, 200.0)
+
+    def clearance(trajectory: FourierTrajectory) -> float:
+        q, _, _ = trajectory.evaluate(times)
+        return float(np.min(checker.distances(q) - checker.thresholds))
+
+    for seed in range(16):
+        free, _, _ = random_test_trajectory(hubo.model, limits, 5, 10.0, seed, 200.0)
+        if clearance(free) < 0:
+            break
+    else:
+        pytest.fail("no random trajectory of seeds 0-15 comes too close: the test shows nothing")
+    checked, margins, _ = random_test_trajectory(hubo.model, limits, 5, 10.0, seed, 200.0,
+                                                 collision=checker)
+    assert margins["feasible"] and clearance(checked) >= 0
+    assert margins["collision"]["closest"]["distance"] >= 0.02 - 1e-12
+    with pytest.raises(ValueError, match="clear of collisions in 3 draws"):
+        tight = build_collision_checker(hubo.model, hubo.collision_model, min_distance=0.5)
+        random_test_trajectory(hubo.model, limits, 5, 10.0, seed, 200.0, draws=3,
+                               collision=tight)
