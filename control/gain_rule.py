@@ -67,6 +67,28 @@ def mass_matrices(model: pin.Model, poses: np.ndarray) -> np.ndarray:
     return np.array(out)
 
 
+def mass_matrices_from_parameters(model: pin.Model, theta: np.ndarray, armature: np.ndarray,
+                                  poses: np.ndarray) -> np.ndarray:
+    """M(q) (n, n) at each pose predicted by the standard parameters ``theta`` (10 n, any
+    vector with the estimate's base projection: M depends on the base parameters alone)
+    and the rotor inertia ``armature`` (kg m^2, n): column j is the joint torque regressor
+    at (q, 0, e_j) minus its gravity part, times theta. No inertia is built from theta, so
+    a projection with zero or negative masses (no centre of mass) works too."""
+    data = model.createData()
+    theta = np.asarray(theta, dtype=float)
+    zero = np.zeros(model.nv)
+    unit = np.eye(model.nv)
+    out = []
+    for q in np.atleast_2d(poses):
+        q = np.asarray(q, dtype=float)
+        gravity = pin.computeJointTorqueRegressor(model, data, q, zero, zero) @ theta
+        columns = [pin.computeJointTorqueRegressor(model, data, q, zero, unit[j]) @ theta
+                   - gravity for j in range(model.nv)]
+        m = np.array(columns).T + np.diag(np.asarray(armature, dtype=float))
+        out.append(0.5 * (m + m.T))
+    return np.array(out)
+
+
 def largest_loop_gain(masses: np.ndarray, kd: np.ndarray, control_dt: float) -> float:
     """max over poses of the largest eig(M^-1 K_D) T (real: K_D^1/2 M^-1 K_D^1/2 is symmetric)."""
     root = np.sqrt(kd)
@@ -133,17 +155,34 @@ def gains_from_inertia(
     ``control_dt`` (s) the controller period; ``loop_gain`` rho in (0, 1]; see the
     module docstring for the rule. ValueError on a bad setting or a singular M.
     """
+    return gains_from_masses(mass_matrices(model, poses), control_dt, lam, loop_gain,
+                             separation, lambda_max)
+
+
+def gains_from_masses(
+    masses: np.ndarray,
+    control_dt: float,
+    lam: np.ndarray | float | None = None,
+    loop_gain: float = DEFAULT_LOOP_GAIN,
+    separation: float = DEFAULT_SEPARATION,
+    lambda_max: float = DEFAULT_LAMBDA_MAX,
+) -> GainChoice:
+    """:func:`gains_from_inertia` from the inertia matrices M(q) (poses, n, n) themselves
+    (e.g. :func:`mass_matrices_from_parameters`). ValueError when one is not positive
+    definite (or not finite)."""
     if not (np.isfinite(control_dt) and control_dt > 0):
         raise ValueError(f"control period must be > 0 s, got {control_dt}")
     if not (0 < loop_gain <= 1):
         raise ValueError(f"loop gain rho must be in (0, 1], got {loop_gain}")
     if not separation >= 1:
         raise ValueError(f"loop separation must be >= 1, got {separation}")
-    masses = mass_matrices(model, poses)
+    masses = np.asarray(masses, dtype=float)
     if masses.size == 0:
         raise ValueError("the gain rule needs at least one pose")
-    n = model.nv
+    n = masses.shape[1]
     diagonal = masses[:, np.arange(n), np.arange(n)]
+    if not np.all(np.isfinite(masses)):
+        raise ValueError("the model's inertia matrix is not finite at a pose")
     if not np.all(np.linalg.eigvalsh(masses)[:, 0] > 0):
         raise ValueError("the model's inertia matrix is not positive definite at a pose")
     inertia_min, inertia_max = diagonal.min(axis=0), diagonal.max(axis=0)

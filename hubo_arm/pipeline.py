@@ -208,13 +208,11 @@ class _Run:
         consistent estimate when that step succeeded in this run, else the base estimate.
         Both predict the identification data alike, but in the directions the data barely
         see the base estimate (ridge) is shrunk towards zero and the physical one towards
-        the URDF, and only a physical model gives the gain rule its inertia (rotor inertia
-        included; the base estimate falls back on the URDF's). From the base estimate the
-        composite adaptation drifted on the default run (model error 0.04 -> 0.76 N m over
-        20 s, with joint-limit violations), from the physical one it stays at 0.0065-0.0069
-        N m (measured 2026-12-16). The zero start keeps the base estimate's file, whose
-        rigid-body values it does not use: its gains come from the URDF, as a user without
-        an identified model would have them."""
+        the URDF: on the default run the model error at the start is 0.042 N m from the
+        base estimate and 0.0065 N m from the physical one (measured 2026-12-16; both
+        keep it over the 20 s). The zero start keeps the base estimate's file, whose
+        rigid-body values it does not use; both starts take their gains from the
+        identified inertia."""
         if init == "identified" and self.physical_written:
             return self.path("physical_params")
         return self.path("params")

@@ -17,6 +17,7 @@ from control import (
     simulate,
     slotine_li_regressor,
 )
+from control.gain_rule import mass_matrices_from_parameters
 from control.recursive_regressor import (
     forward_pass,
     recursive_torque,
@@ -473,6 +474,28 @@ def _rule_gains(robot, traj, duration: float = 2.0, dt: float = 1e-3):
     return gains_from_inertia(robot.model, poses, dt)
 
 
+def test_inertia_of_a_base_estimate_equals_crba(robot):
+    # the gain rule's identified M(q) comes from the parameters through the regressor: any
+    # standard vector with the true base projection (here the base values alone, zeros
+    # elsewhere: no link has a mass) gives the true robot's crba, rotor inertia included
+    from identification.base_parameters import compute_base_parameters
+    from identification.parameters import standard_parameters
+
+    model = robot.model.copy()
+    rng = np.random.default_rng(4)
+    model.armature = rng.uniform(0.01, 0.1, model.nv)
+    base = compute_base_parameters(model, robot.q_lower, robot.q_upper, seed=0)
+    theta = standard_parameters(model)
+    projected = base.standard_from_base(base.project(theta))
+    assert np.any(projected[::10] == 0.0)  # masses the inertia could not be built from
+    poses = rng.uniform(robot.q_lower, robot.q_upper, size=(5, model.nv))
+    data = model.createData()
+    expected = [full_mass_matrix(model, data, q) for q in poses]
+    for vector in (theta, projected):
+        masses = mass_matrices_from_parameters(model, vector, model.armature, poses)
+        np.testing.assert_allclose(masses, expected, rtol=1e-10, atol=1e-12)
+
+
 def test_limit_violations_are_counted_and_can_stop_the_run(hubo):
     n = hubo.nv
     j = hubo.joint_names.index("LEP")
@@ -773,6 +796,8 @@ def test_stage_compensates_the_identified_friction_and_rotor_inertia(hubo, tmp_p
     on, off = runs[True], runs[False]
     assert on["settings"]["joint_terms"] == ["fv", "fc", "Ia"] and not off["settings"][
         "joint_terms"]
+    # the gains come from the identified inertia (rotor inertia included), not the URDF's
+    assert on["settings"]["gains_source"].endswith("(inertia of the identified model)")
     plant = on["settings"]["plant"]
     assert plant["kind"] == "measured" and plant["friction"] and plant["armature"]
     n = hubo.nv

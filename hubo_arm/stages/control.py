@@ -28,7 +28,12 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from control.gain_rule import gains_from_inertia, largest_loop_gain, mass_matrices
+from control.gain_rule import (
+    gains_from_masses,
+    largest_loop_gain,
+    mass_matrices,
+    mass_matrices_from_parameters,
+)
 from control.gains import cap_kd
 from control.joint_terms import terms_from_names
 from control.metrics import convergence_time, rms, torque_prediction_error
@@ -388,21 +393,22 @@ class Gains:
         return bool(not np.allclose(self.kd, self.kd_requested))
 
 
-def gain_model(robot: Robot, params: ParamsFile | None) -> tuple[pin.Model, str]:
-    """The model whose inertia the gain rule uses: the identified one (the params file's
-    standard estimate and rotor inertia) when there is one, else the URDF. (The base
-    projection has the identified M(q): M is determined by the base parameters.)"""
-    model = robot.model.copy()
+def gain_masses(robot: Robot, params: ParamsFile | None,
+                poses: np.ndarray) -> tuple[np.ndarray, str]:
+    """The inertia matrices M(q) at ``poses`` that the gain rule uses, and their source:
+    the identified model's (predicted by the params file's parameters and rotor inertia,
+    through the regressor: right for a base estimate too, whose standard projection has
+    no physical inertias) when there is one, else the URDF's."""
     if params is None:
-        return model, "the URDF"
-    theta = params.standard_estimate
-    for j in range(1, model.njoints):
-        k = N_LINK_PARAMETERS * (j - 1)
-        model.inertias[j] = pin.Inertia.FromDynamicParameters(theta[k:k + N_LINK_PARAMETERS])
+        return mass_matrices(robot.model, poses), "the URDF"
+    n = robot.nv
+    theta = params.standard_estimate[:N_LINK_PARAMETERS * n]
+    armature = np.array(robot.model.armature, dtype=float)
     if "Ia_1" in params.column_names:
         k = params.column_names.index("Ia_1")
-        model.armature = np.maximum(theta[k:k + robot.nv], 0.0)
-    return model, "the identified model"
+        armature = np.array(params.standard_estimate[k:k + n], dtype=float)
+    return mass_matrices_from_parameters(robot.model, theta, armature, poses), \
+        "the identified model"
 
 
 def choose_gains(
@@ -428,21 +434,21 @@ def choose_gains(
         kd = kd_capped if settings.cap_gains else kd_req
         loop = largest_loop_gain(mass_matrices(robot.model, poses), kd, control_dt)
         return Gains(kd_req, kd, lam, gamma, f"preset: {preset.source}", before, loop)
-    model, label = gain_model(robot, params)
+    masses, label = gain_masses(robot, params, poses)
     try:
-        choice = gains_from_inertia(model, poses, control_dt, lam=lam_given)
+        choice = gains_from_masses(masses, control_dt, lam=lam_given)
     except ValueError as exc:
         if label == "the URDF":
             raise HuboArmError(f"gain rule: {exc}") from exc
         say(f"gain rule: {exc} for the identified model; using the URDF's inertia")
-        model, label = robot.model, "the URDF"
-        choice = gains_from_inertia(model, poses, control_dt, lam=lam_given)
+        masses, label = mass_matrices(robot.model, poses), "the URDF"
+        choice = gains_from_masses(masses, control_dt, lam=lam_given)
     kd = choice.kd if settings.kd is None else np.asarray(settings.kd, float) * np.ones(n)
     lam = choice.lam
     if lam_given is None and initial_error is not None:
         with np.errstate(divide="ignore"):
             lam = np.minimum(lam, 0.5 * robot.v_max / np.abs(initial_error))
-    loop = largest_loop_gain(mass_matrices(model, poses), kd, control_dt)
+    loop = largest_loop_gain(masses, kd, control_dt)
     source = (f"rule: K_D = 0.5 min M_jj / T, coupled eig(M^-1 K_D) T <= 0.5, "
               f"Lambda = slowest velocity mode / 2 (inertia of {label})")
     return Gains(kd, kd, lam, gamma, source, loop, loop)
