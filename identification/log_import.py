@@ -45,6 +45,7 @@ from typing import Any
 
 import numpy as np
 
+from identification.column_map import ColumnMap
 from identification.data import ExperimentData
 from identification.json_file import read_json_object
 from identification.table_reader import side_by_side
@@ -445,6 +446,7 @@ def import_log(
     torque_source: str = "auto",
     gap_factor: float = DEFAULT_GAP_FACTOR,
     stamps: str = "auto",
+    column_map: ColumnMap | None = None,
 ) -> tuple[list[ExperimentData], dict[str, Any]]:
     """One log as uniform segments plus its summary (see the module docstring).
 
@@ -453,7 +455,8 @@ def import_log(
     steps split the file. ``stamps``: ``measured`` (the samples were taken at the
     stamped times), ``clock`` (taken on a regular clock, stamped with noise: the
     stamps are replaced by the fitted clock, ``regular_clock``) or ``auto`` (clock
-    when the stamps fit one, else measured).
+    when the stamps fit one, else measured). ``column_map``: the file's own column
+    names and units (``identification.column_map``; templates need ``joint_names``).
     """
     if stamps not in STAMP_MODES:
         raise ValueError(f"unknown time-stamp mode '{stamps}' (choose from "
@@ -466,6 +469,11 @@ def import_log(
         raise ValueError(f"gap factor must be > 1 median step, got {gap_factor}")
     columns, rows = read_table(spec.path)
     npz = spec.path.suffix.lower() == ".npz"
+    if column_map is not None:
+        if joint_names is None and any("{" in e.target for e in column_map.entries):
+            raise ValueError(f"{where}: column map: per-joint templates need the robot's "
+                             "joint names")
+        columns = column_map.apply(columns, list(joint_names or []), where)
     if "t" not in columns:
         raise ValueError(f"{where}: missing column t (time stamps, s)")
     joints = _joints(columns, joint_names, where)
@@ -596,6 +604,7 @@ def import_log(
         "rate_hz": float(grid_rate),
         "segments": segment_info,
         "torque_source": torque_from,
+        "column_map": column_map.to_dict() if column_map is not None else None,
         "velocity_source": "measured (dq_ columns)" if "dq" in signals else "estimated",
         "acceleration_source": "measured (ddq_ columns)" if "ddq" in signals else "estimated",
     }
@@ -613,6 +622,7 @@ def import_logs(
     torque_source: str = "auto",
     gap_factor: float = DEFAULT_GAP_FACTOR,
     stamps: str = "auto",
+    column_map: ColumnMap | None = None,
 ) -> LogImport:
     """Every log of ``specs`` (``import_log`` each, on its own), segments in order."""
     if not specs:
@@ -623,7 +633,7 @@ def import_logs(
     joints = list(joint_names) if joint_names is not None else None
     for index, spec in enumerate(specs):
         pieces, summary = import_log(spec, joints, rate, drive_gains, torque_source, gap_factor,
-                                     stamps)
+                                     stamps, column_map)
         joints = pieces[0].joint_names if joints is None else joints
         segments += pieces
         segment_files += [index] * len(pieces)

@@ -29,6 +29,7 @@ from identification.log_import import (
     import_logs,
     parse_data_spec,
     parse_drive_gains,
+    read_table,
     resample,
     uniform_grid,
 )
@@ -654,3 +655,69 @@ def test_a_long_log_keeps_its_rate(hubo, real_logs, tmp_path):
     params = json.loads((tmp_path / "p.json").read_text())
     assert "rate_lowered_for_memory_hz" not in params["import"]
     assert abs(params["import"]["files"][0]["rate_hz"] - 1 / 0.012) < 0.5  # the log's own
+
+
+def test_a_log_in_its_own_names_and_units_identifies_like_the_toolkits(hubo, real_logs):
+    # b.csv rewritten as a UR-like controller log: time in ns, angles in degrees,
+    # velocities in deg/s, currents of the opposite sign, columns numbered from 0; the
+    # column map undoes it and the parameters are those of the original file
+    from hubo_arm.cli import main
+
+    folder, _, _ = real_logs
+    columns, _ = read_table(folder / "b.csv")
+    degrees = 180.0 / np.pi
+    foreign = {"timestamp": columns["t"] * 1e9}
+    for index, joint in enumerate(hubo.joint_names):
+        foreign[f"actual_q_{index}"] = columns[f"q_{joint}"] * degrees
+        foreign[f"actual_qd_{index}"] = columns[f"dq_{joint}"] * degrees
+        foreign[f"motor_current_{index + 1}"] = -columns[f"current_{joint}"]
+    foreign["unused"] = np.zeros_like(columns["t"])
+    write_columns(folder / "ur_like.csv", foreign)
+    rad = 1.0 / degrees
+    mapping = (f"t=timestamp*1e-9, q_{{joint}}=actual_q_{{index}}*{rad!r}, "
+               f"dq_{{joint}}=actual_qd_{{index}}*{rad!r}, "
+               "current_{joint}=motor_current_{number}*-1")
+    gains = ["--drive-gains", str(folder / "gains.json"), "--quiet"]
+    assert main(["identify", "--data", str(folder / "b.csv"), *gains,
+                 "--out", str(folder / "own.json")]) == 0
+    assert main(["identify", "--data", str(folder / "ur_like.csv"), "--columns", mapping,
+                 *gains, "--out", str(folder / "mapped.json")]) == 0
+    own, mapped = (json.loads((folder / f"{name}.json").read_text())
+                   for name in ("own", "mapped"))
+    values = {name: np.array([p["value"] for p in doc["base_parameters"]])
+              for name, doc in (("own", own), ("mapped", mapped))}
+    np.testing.assert_allclose(values["mapped"], values["own"], rtol=1e-6, atol=1e-9)
+    assert mapped["import"]["files"][0]["column_map"]["t"] == "timestamp*1e-09"
+    # the same map as a JSON file, for validate
+    (folder / "map.json").write_text(json.dumps({
+        "t": "timestamp*1e-9", "q_{joint}": f"actual_q_{{index}}*{rad!r}",
+        "dq_{joint}": f"actual_qd_{{index}}*{rad!r}",
+        "current_{joint}": "motor_current_{number}*-1"}))
+    assert main(["validate", "--params", str(folder / "own.json"), "--data",
+                 str(folder / "ur_like.csv"), "--columns", str(folder / "map.json"), *gains,
+                 "--out", str(folder / "mapped_report.json"), "--plots", str(folder / "mp")]) == 0
+    assert main(["validate", "--params", str(folder / "own.json"), "--data",
+                 str(folder / "b.csv"), *gains, "--out", str(folder / "own_report.json"),
+                 "--plots", str(folder / "op")]) == 0
+    reports = [json.loads((folder / f"{name}_report.json").read_text())["overall"]
+               for name in ("mapped", "own")]
+    assert reports[0]["rms_error"] == pytest.approx(reports[1]["rms_error"], rel=1e-6)
+
+
+@pytest.mark.parametrize("mapping, message", [
+    ("q_{joint}=actual_q_{index}", "no column 'actual_q_0' for q_LSP"),
+    ("q_{joint}=pos_{index}*deg", "the factor 'deg' is not a number"),
+    ("position_{joint}=pos_{index}", "'position_{joint}' is not a column the toolkit reads"),
+    ("q_{joint}=pos_{axis}", "unknown field '{axis}'"),
+    ("t", "'t' is not target=source"),
+])
+def test_cli_bad_column_map_gets_one_line(real_logs, mapping, message, capsys):
+    from hubo_arm.cli import main
+
+    folder, _, _ = real_logs
+    code = main(["identify", "--data", str(folder / "b.csv"), "--columns", mapping,
+                 "--drive-gains", str(folder / "gains.json"), "--out", str(folder / "bad.json")])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert err.count("\n") == 1 and message in err, err
+    assert not (folder / "bad.json").exists()

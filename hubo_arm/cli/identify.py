@@ -38,6 +38,12 @@ def add_data_options(parser: argparse.ArgumentParser) -> None:
                         help="with measured dq_ columns: take each joint's velocity and "
                         "acceleration from them (measured), from the positions, or from "
                         "whichever leaves less noise, measured in the log (auto; default)")
+    parser.add_argument("--columns", default=None, metavar="MAP",
+                        help="the log's own column names and units: "
+                        "'t=timestamp*1e-9,q_{joint}=actual_q_{index},current_{joint}="
+                        "actual_current_{index}*-1' ({joint}: URDF joint name, {index} from 0, "
+                        "{number} from 1; *factor converts units or signs) or a JSON file of "
+                        "the same pairs")
     parser.add_argument("--gap-factor", type=float, default=DEFAULT_GAP_FACTOR,
                         help="a time step longer than this many median steps splits a log into "
                         f"segments (default {DEFAULT_GAP_FACTOR:g})")
@@ -156,6 +162,7 @@ def run(args: argparse.Namespace) -> int:
         gap_factor=args.gap_factor,
         stamps=args.stamps,
         velocity_source=args.velocity_source,
+        columns=args.columns,
         armature=args.armature,
         cutoff=args.cutoff,
         decimate=args.decimate,

@@ -49,7 +49,8 @@ def run(args: argparse.Namespace) -> int:
                           progress=common.Progress(args), rate=args.rate,
                           drive_gains=args.drive_gains, torque_source=args.torque_source,
                           gap_factor=args.gap_factor, moving_speed=args.moving_speed,
-                          stamps=args.stamps, velocity_source=args.velocity_source)
+                          stamps=args.stamps, velocity_source=args.velocity_source,
+                          columns=args.columns)
     if args.json:
         common.print_json(report)
     elif not args.quiet:

@@ -37,6 +37,7 @@ from hubo_arm.stages.measure import load_truth, robot_source, truth_path
 from hubo_arm.truth_file import true_vector
 from identification.atomic import OutputSet
 from identification.base_parameters import BaseParameters, compute_base_parameters
+from identification.column_map import parse_column_map
 from identification.data import DEFAULT_CUTOFF, lowpass
 from identification.estimators import DEFAULT_MAX_CONDITION, METHODS, Estimate
 from identification.friction import (
@@ -288,7 +289,9 @@ class IdentifySettings:
     longer than that many median steps splits a file. ``stamps``: auto, measured or
     clock (see ``identification.log_import``). ``velocity_source``: auto (per joint, the
     measured dq_ or the positions, whichever leaves less noise), measured or positions
-    (``identification.velocity_source``). ``cutoff`` (Hz) and ``decimate``
+    (``identification.velocity_source``). ``columns``: the logs' own column names and
+    units (inline ``q_{joint}=their_q_{index}*factor,...``, a dict or a JSON file;
+    ``identification.column_map``). ``cutoff`` (Hz) and ``decimate``
     apply when derivatives are estimated.
     ``seed`` drives the random states of the base parameter computation. Data whose base
     regressor is rank deficient or has a condition number above ``max_cond`` are refused
@@ -312,6 +315,7 @@ class IdentifySettings:
     gap_factor: float = DEFAULT_GAP_FACTOR
     stamps: str = "auto"
     velocity_source: str = "auto"
+    columns: Any = None  # column map: the log's own names and units (identification.column_map)
 
     def resolved_friction_model(self) -> str:
         """The friction model used: the given one, else the default (see the class)."""
@@ -340,6 +344,10 @@ def check_log_settings(s: Any) -> None:
     if getattr(s, "velocity_source", "auto") not in VELOCITY_SOURCES:
         raise HuboArmError(f"unknown velocity source '{s.velocity_source}' (choose from "
                            f"{', '.join(VELOCITY_SOURCES)})")
+    try:
+        parse_column_map(getattr(s, "columns", None))
+    except ValueError as exc:
+        raise HuboArmError(str(exc)) from exc
     if s.torque_source not in TORQUE_SOURCES:
         raise HuboArmError(f"unknown torque source '{s.torque_source}' "
                            f"(choose from {', '.join(TORQUE_SOURCES)})")
@@ -370,7 +378,8 @@ def import_data(robot: Robot, specs: list[DataSpec], s: Any, cutoff: float | Non
     try:
         gains = parse_drive_gains(s.drive_gains, robot.joint_names)
         options = dict(drive_gains=gains, torque_source=s.torque_source,
-                       gap_factor=s.gap_factor, stamps=getattr(s, "stamps", "auto"))
+                       gap_factor=s.gap_factor, stamps=getattr(s, "stamps", "auto"),
+                       column_map=parse_column_map(getattr(s, "columns", None)))
         logs = import_logs(specs, robot.joint_names, rate=s.rate, **options)
         logs.segments, choice = choose_velocity_source(
             logs.segments, cutoff, getattr(s, "velocity_source", "auto"))

@@ -70,7 +70,8 @@ def check_output_path(path: str | os.PathLike) -> Path:
 class ValidateSettings:
     """How the validation logs are read (as in ``IdentifySettings``): ``rate`` (Hz,
     resampling; None: the median step), ``drive_gains`` (N m per A) for ``current_``
-    columns, ``torque_source``, ``gap_factor``, ``stamps``, ``velocity_source``;
+    columns, ``torque_source``, ``gap_factor``, ``stamps``, ``velocity_source``,
+    ``columns`` (the logs' own column names and units);
     ``moving_speed`` (rad/s): a joint moves where its estimated speed exceeds this (the
     "moving" metrics)."""
 
@@ -81,6 +82,7 @@ class ValidateSettings:
     moving_speed: float = DEFAULT_MOVING_SPEED
     stamps: str = "auto"
     velocity_source: str = "auto"
+    columns: Any = None  # column map (identification.column_map)
 
 
 def moving_metrics(predicted: np.ndarray, measured: np.ndarray, moving: np.ndarray,

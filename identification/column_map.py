@@ -1,0 +1,155 @@
+"""A robot log's own column names and units mapped onto the toolkit's (``t``, ``q_<joint>``...).
+
+A real log rarely names its columns ``q_<joint>``: a UR controller writes ``actual_q_0``, a
+ROS bag exported to CSV ``position_0``, time may be in nanoseconds, angles in degrees and
+currents of the opposite sign. A column map says, per toolkit column, which column of the
+file to take and by what factor to multiply it::
+
+    t=timestamp*1e-9, q_{joint}=actual_q_{index}, dq_{joint}=actual_qd_{index},
+    current_{joint}=actual_current_{index}*-1
+
+``{joint}`` is the URDF joint name, ``{index}`` its position among the identified joints
+from 0 and ``{number}`` from 1; a template entry stands for one column per joint. The same
+map is given as a JSON object ``{"t": "timestamp*1e-9", "q_{joint}": "actual_q_{index}"}``
+in a file. Mapped columns replace the file's columns of the same name; the file's source
+columns are no longer seen under their own names.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+SIGNALS = ("t", "q", "dq", "ddq", "tau", "current")  # what a map may produce
+_FIELDS = ("joint", "index", "number")
+_TEMPLATE = re.compile(r"\{([^{}]*)\}")
+
+
+@dataclass(frozen=True)
+class ColumnMapEntry:
+    """One toolkit column (or template) taken from a file column (or template) x factor."""
+
+    target: str  # e.g. "q_{joint}" or "t"
+    source: str  # e.g. "actual_q_{index}"
+    factor: float = 1.0
+
+
+@dataclass(frozen=True)
+class ColumnMap:
+    """The entries of a column map, in the order given (``parse_column_map``)."""
+
+    entries: tuple[ColumnMapEntry, ...]
+    text: str  # as given, for the provenance of the outputs
+
+    def resolve(self, joint_names: list[str]) -> dict[str, tuple[str, float]]:
+        """Toolkit column -> (file column, factor), templates expanded over the joints."""
+        out: dict[str, tuple[str, float]] = {}
+        for entry in self.entries:
+            templated = "{" in entry.target
+            for index, joint in enumerate(joint_names if templated else [None]):
+                fields = {"joint": joint, "index": index, "number": index + 1}
+                target = entry.target.format(**fields) if templated else entry.target
+                source = entry.source.format(**fields) if templated else entry.source
+                if target in out:
+                    raise ValueError(f"column map: '{target}' is mapped twice")
+                out[target] = (source, entry.factor)
+        return out
+
+    def apply(self, columns: dict[str, np.ndarray], joint_names: list[str],
+              where: str) -> dict[str, np.ndarray]:
+        """The file's ``columns`` renamed and scaled; a one-line ValueError naming the file
+        and the missing column."""
+        mapping = self.resolve(joint_names)
+        sources = {source for source, _ in mapping.values()}
+        out = {name: values for name, values in columns.items()
+               if name not in sources and name not in mapping}
+        for target, (source, factor) in mapping.items():
+            if source not in columns:
+                raise ValueError(f"{where}: column map: no column '{source}' for {target}")
+            values = columns[source]
+            out[target] = values if factor == 1.0 else values * factor
+        return out
+
+    def to_dict(self) -> dict[str, str]:
+        """The JSON-object form (for the outputs' provenance)."""
+        return {e.target: e.source + ("" if e.factor == 1.0 else f"*{e.factor!r}")
+                for e in self.entries}
+
+
+def parse_column_map(spec: str | dict[str, Any] | ColumnMap | None) -> ColumnMap | None:
+    """A column map from ``spec``: None, a JSON file, a JSON object (dict) or the inline form
+    ``target=source[*factor],...`` (see the module docstring). One-line ValueError on a bad
+    entry, naming it."""
+    if spec is None or isinstance(spec, ColumnMap):
+        return spec
+    if isinstance(spec, dict):
+        pairs = list(spec.items())
+        text = json.dumps(spec)
+    else:
+        text = str(spec).strip()
+        path = Path(text)
+        if text.endswith(".json") or path.is_file():
+            try:
+                raw = json.loads(path.read_text(encoding="utf-8"))
+            except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+                raise ValueError(f"{path}: column map: not a readable JSON file ({exc})") from exc
+            if not isinstance(raw, dict):
+                raise ValueError(f"{path}: column map: expected a JSON object "
+                                 "{\"q_{joint}\": \"their_q_{index}\", ...}")
+            pairs = list(raw.items())
+        else:
+            pairs = []
+            for item in (part.strip() for part in text.split(",")):
+                if not item:
+                    continue
+                target, sep, source = item.partition("=")
+                if not sep:
+                    raise ValueError(f"column map: '{item}' is not target=source")
+                pairs.append((target, source))
+    entries = tuple(_entry(str(target).strip(), source) for target, source in pairs)
+    if not entries:
+        raise ValueError("column map: no entries")
+    return ColumnMap(entries, text)
+
+
+def _entry(target: str, source: Any) -> ColumnMapEntry:
+    """One checked entry; ``source`` is ``name`` or ``name*factor``."""
+    if not isinstance(source, str) or not source.strip():
+        raise ValueError(f"column map: '{target}' needs a source column name")
+    name, star, factor_text = source.strip().rpartition("*") if "*" in source else \
+        (source.strip(), "", "")
+    factor = 1.0
+    if star:
+        try:
+            factor = float(factor_text)
+        except ValueError:
+            raise ValueError(f"column map: '{target}={source}': the factor '{factor_text}' "
+                             "is not a number") from None
+        if not math.isfinite(factor) or factor == 0.0:
+            raise ValueError(f"column map: '{target}={source}': the factor must be finite "
+                             "and non-zero")
+    name = name.strip()
+    signal = target.split("_", 1)[0] if target != "t" else "t"
+    if signal not in SIGNALS or (signal != "t" and "_" not in target):
+        raise ValueError(f"column map: '{target}' is not a column the toolkit reads "
+                         "(t, q_<joint>, dq_<joint>, ddq_<joint>, tau_<joint>, "
+                         "current_<joint>)")
+    for side, text in (("target", target), ("source", name)):
+        unknown = [f for f in _TEMPLATE.findall(text) if f not in _FIELDS]
+        if unknown:
+            raise ValueError(f"column map: '{target}={source}': unknown field "
+                             f"'{{{unknown[0]}}}' in the {side} (use {{joint}}, {{index}} "
+                             "or {number})")
+    if ("{" in name) and "{" not in target:
+        raise ValueError(f"column map: '{target}={source}': a template source needs a "
+                         "template target such as q_{joint}")
+    if target != "t" and "{" in target and "{joint}" not in target:
+        raise ValueError(f"column map: '{target}': a per-joint target is named by "
+                         "{joint}, e.g. q_{joint}")
+    return ColumnMapEntry(target, name, factor)
