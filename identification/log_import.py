@@ -38,7 +38,7 @@ import io
 import math
 import os
 import re
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -166,11 +166,20 @@ def parse_drive_gains(
 # ---------------------------------------------------------------- reading
 
 
-def _delimiter(header: str) -> str:
+TOOLKIT_COLUMN = re.compile(r"^(t|(q|dq|ddq|tau|current)_.+)$")  # names the import reads
+
+
+def _delimiter(header: str) -> str | None:
+    """The header's field separator: ``,``, ``;`` or tab, else None (runs of white space)
+    when the header has several words."""
     for candidate in (",", ";", "\t"):
         if candidate in header:
             return candidate
-    return ","
+    return None if len(header.split()) > 1 else ","
+
+
+def _split(line: str, sep: str | None) -> list[str]:
+    return line.split(sep) if sep is not None else line.split()
 
 
 def _read_plain_csv(path: Path) -> tuple[dict[str, np.ndarray], np.ndarray] | None:
@@ -191,9 +200,14 @@ def _read_plain_csv(path: Path) -> tuple[dict[str, np.ndarray], np.ndarray] | No
     return columns, np.arange(2, n + 2)
 
 
-def read_table(path: str | os.PathLike) -> tuple[dict[str, np.ndarray], np.ndarray]:
+def read_table(path: str | os.PathLike, needed: Callable[[str], bool] | None = None,
+               ) -> tuple[dict[str, np.ndarray], np.ndarray]:
     """Columns of a CSV or NPZ log and the file line (CSV) or sample number (NPZ) of
-    each row; one-line ValueError naming the file and line on a bad row."""
+    each row; one-line ValueError naming the file and line on a bad row. A CSV column
+    whose first value is not a number (a joint name, a status word) is left out unless
+    ``needed(name)`` (default: the toolkit's own names, ``t``, ``q_<joint>``...), which
+    makes it an error naming the line and column."""
+    needed = needed or (lambda name: bool(TOOLKIT_COLUMN.match(name)))
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"{path}: data file not found")
@@ -221,7 +235,7 @@ def read_table(path: str | os.PathLike) -> tuple[dict[str, np.ndarray], np.ndarr
     if not lines:
         raise ValueError(f"{path}: empty file (expected a header of column names)")
     sep = _delimiter(lines[0][1])
-    names = [name.strip().strip('"') for name in lines[0][1].split(sep)]
+    names = [name.strip().strip('"') for name in _split(lines[0][1], sep)]
     if any(not name for name in names):
         raise ValueError(f"{path}: line {lines[0][0]}: the header has an empty column name")
     duplicates = sorted({n for n in names if names.count(n) > 1})
@@ -231,30 +245,66 @@ def read_table(path: str | os.PathLike) -> tuple[dict[str, np.ndarray], np.ndarr
     if not body:
         raise ValueError(f"{path}: no data rows")
     text_rows = [line for _, line in body]
-    if any(sep + sep in line or line.rstrip().endswith(sep) or line.lstrip().startswith(sep)
-           for line in text_rows):  # empty fields (a log merged from several streams): NaN
+    if sep is not None and any(sep + sep in line or line.rstrip().endswith(sep)
+                               or line.lstrip().startswith(sep) for line in text_rows):
+        # empty fields (a log merged from several streams): NaN
         text_rows = [sep.join(f if f.strip() else "nan" for f in line.split(sep))
                      for line in text_rows]
-    try:
-        table = np.loadtxt(io.StringIO("\n".join(text_rows)), delimiter=sep,
-                           ndmin=2, dtype=float, comments=None)
-        if table.shape[1] != len(names):
-            raise ValueError
-    except ValueError as exc:
-        for (line_no, _), line in zip(body, text_rows, strict=True):
-            fields = line.split(sep)
-            if len(fields) != len(names):
-                raise ValueError(f"{path}: line {line_no} has {len(fields)} values, the header "
-                                 f"has {len(names)} columns") from exc
-            for name, value in zip(names, fields, strict=True):
-                try:
-                    float(value)
-                except ValueError:
-                    raise ValueError(f"{path}: line {line_no}, column {name}: "
-                                     f"{value.strip()!r} is not a number") from exc
-        raise ValueError(f"{path}: unreadable data rows") from exc
-    return ({name: table[:, i] for i, name in enumerate(names)},
+    first = _split(text_rows[0], sep)
+    numeric = list(range(len(names)))
+    if len(first) == len(names):  # text columns the import does not read are left out
+        numeric = [i for i in numeric if needed(names[i]) or _is_number(first[i])]
+    table = _numeric_table(path, names, body, text_rows, sep, numeric, needed)
+    return ({names[i]: table[:, k] for k, i in enumerate(numeric)},
             np.array([n for n, _ in body]))
+
+
+def _numeric_table(path: Path, names: list[str], body: list[tuple[int, str]],
+                   text_rows: list[str], sep: str | None, numeric: list[int],
+                   needed: Callable[[str], bool]) -> np.ndarray:
+    """The ``numeric`` columns (updated in place) of the text rows as one table. A column
+    the import does not need that holds a non-number further down is left out too; one
+    it needs is an error naming the line and column, as is a row of the wrong length."""
+    while True:
+        try:
+            table = np.loadtxt(io.StringIO("\n".join(text_rows)), delimiter=sep, ndmin=2,
+                               dtype=float, comments=None, usecols=numeric)
+            if table.shape[1] == len(numeric) and len(_split(text_rows[0], sep)) == len(names):
+                return table
+            raise ValueError("wrong number of columns")
+        except ValueError as exc:
+            bad = _first_bad_field(path, names, body, text_rows, sep, numeric)
+            if bad is None:
+                raise ValueError(f"{path}: unreadable data rows") from exc
+            line_no, column, value = bad
+            if needed(names[column]):
+                raise ValueError(f"{path}: line {line_no}, column {names[column]}: "
+                                 f"{value.strip()!r} is not a number") from exc
+            numeric.remove(column)
+
+
+def _first_bad_field(path: Path, names: list[str], body: list[tuple[int, str]],
+                     text_rows: list[str], sep: str | None,
+                     numeric: list[int]) -> tuple[int, int, str] | None:
+    """(file line, column, text) of the first non-number among the ``numeric`` columns,
+    None if there is none; a one-line ValueError for a row of the wrong length."""
+    for (line_no, _), line in zip(body, text_rows, strict=True):
+        fields = _split(line, sep)
+        if len(fields) != len(names):
+            raise ValueError(f"{path}: line {line_no} has {len(fields)} values, the header "
+                             f"has {len(names)} columns")
+        for i in numeric:
+            if not _is_number(fields[i]):
+                return line_no, i, fields[i]
+    return None
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
 
 
 # ---------------------------------------------------------------- time stamps
@@ -467,12 +517,16 @@ def import_log(
         raise ValueError(f"resampling rate must be positive (Hz), got {rate}")
     if not (math.isfinite(gap_factor) and gap_factor > 1):
         raise ValueError(f"gap factor must be > 1 median step, got {gap_factor}")
-    columns, rows = read_table(spec.path)
-    npz = spec.path.suffix.lower() == ".npz"
+    sources: set[str] = set()
     if column_map is not None:
         if joint_names is None and any("{" in e.target for e in column_map.entries):
             raise ValueError(f"{where}: column map: per-joint templates need the robot's "
                              "joint names")
+        sources = {source for source, _ in column_map.resolve(list(joint_names or [])).values()}
+    columns, rows = read_table(spec.path, lambda name: bool(TOOLKIT_COLUMN.match(name))
+                               or name in sources)
+    npz = spec.path.suffix.lower() == ".npz"
+    if column_map is not None:
         columns = column_map.apply(columns, list(joint_names or []), where)
     if "t" not in columns:
         raise ValueError(f"{where}: missing column t (time stamps, s)")

@@ -132,6 +132,32 @@ def test_rows_with_missing_values_are_dropped_and_counted(tmp_path):
         import_log(tmp_path / "inf.csv")
 
 
+def test_text_columns_and_white_space_separated_logs(tmp_path):
+    # a joint-state export: a name column of text and a status that turns to text later
+    # are not read; white space separates the fields of another logger; a text value in a
+    # column the import needs is an error naming the line and column
+    rows = [(0.01 * k, 0.1 * k, 0.5 * k) for k in range(6)]
+    csv = tmp_path / "names.csv"
+    csv.write_text("t,name,q_a,tau_a,status\n" + "".join(
+        f"{t},joint_a,{q},{tau},{'0' if k < 3 else 'FAULT'}\n"
+        for k, (t, q, tau) in enumerate(rows)))
+    spaced = tmp_path / "spaced.txt"
+    spaced.write_text("# logger v2\nt   q_a  tau_a\n" + "".join(f"{t}  {q}\t{tau}\n"
+                                                          for t, q, tau in rows))
+    expected = np.array(rows)
+    for path in (csv, spaced):
+        columns, _ = read_table(path)
+        assert sorted(columns) == ["q_a", "t", "tau_a"]
+        np.testing.assert_array_equal(np.column_stack([columns[k] for k in ("t", "q_a",
+                                                                            "tau_a")]),
+                                      expected)
+        assert import_log(path)[1]["rows_read"] == len(rows)
+    bad = tmp_path / "bad.csv"
+    bad.write_text("t,q_a,tau_a\n0,0,0\n0.01,0.1,0\n0.02,stuck,0\n")
+    with pytest.raises(ValueError, match="line 4, column q_a: 'stuck' is not a number"):
+        import_log(bad)
+
+
 def test_noisy_stamps_of_a_regular_clock_are_replaced_by_the_clock(hubo, trajectory, tmp_path):
     names = hubo.joint_names
     noisy = simulate_log(hubo.model, trajectory, names, rate=100.0, stamp_noise=0.003,
