@@ -215,11 +215,13 @@ def read_table(path: str | os.PathLike, needed: Callable[[str], bool] | None = N
     if suffix == ".npz":
         from identification.table_reader import read_npz
 
-        columns = read_npz(path).columns
-        lengths = {len(v) for v in columns.values()}
+        columns = read_npz(path, needed).columns
+        lengths = {len(v) for k, v in columns.items() if needed(k)}
         if len(lengths) > 1:
             raise ValueError(f"{path}: arrays have different lengths {sorted(lengths)}")
         n = lengths.pop() if lengths else 0
+        # arrays of another length the import does not read (settings, a calibration)
+        columns = {k: v for k, v in columns.items() if len(v) == n}
         return columns, np.arange(1, n + 1)
     if suffix not in (".csv", ".txt", ".tsv"):
         raise ValueError(f"{path}: unknown data format '{path.suffix}' (use .csv or .npz)")

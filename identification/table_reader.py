@@ -201,10 +201,11 @@ def _parse_block(path: Path, data: bytes, first_line: int, names: list[str],
     return block
 
 
-def read_npz(path: str | os.PathLike) -> Table:
+def read_npz(path: str | os.PathLike, needed: Callable[[str], bool] | None = None) -> Table:
     """Read an NPZ table (one 1-D real numeric array per column) as float64 columns of one
     column-major table (memory: the table plus the array being loaded); one-line
-    ValueError for anything else, damaged archives included."""
+    ValueError for anything else, damaged archives included. With ``needed``, an array
+    it does not need that is not a 1-D real numeric one (names, settings) is left out."""
     path = Path(path)
     if not zipfile.is_zipfile(path):
         raise ValueError(f"{path}: not a readable NPZ file (not a zip archive)")
@@ -215,6 +216,10 @@ def read_npz(path: str | os.PathLike) -> Table:
             keys = archive.files
             for index, key in enumerate(keys):
                 value = np.asarray(archive[key])
+                if needed is not None and not needed(key) and (
+                        value.ndim != 1 or not np.issubdtype(value.dtype, np.number)
+                        or np.iscomplexobj(value)):
+                    continue
                 if value.ndim != 1:
                     raise ValueError(f"{path}: array {key!r} must be 1-D, got shape {value.shape}")
                 if not np.issubdtype(value.dtype, np.number) or np.iscomplexobj(value):

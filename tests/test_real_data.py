@@ -152,6 +152,14 @@ def test_text_columns_and_white_space_separated_logs(tmp_path):
                                                                             "tau_a")]),
                                       expected)
         assert import_log(path)[1]["rows_read"] == len(rows)
+    archive = tmp_path / "names.npz"  # and an NPZ with names and a setting beside
+    np.savez(archive, t=expected[:, 0], q_a=expected[:, 1], tau_a=expected[:, 2],
+             name=np.array(["joint_a"] * len(rows)), gain=np.array(14.5), poses=np.eye(3))
+    columns, _ = read_table(archive)
+    assert sorted(columns) == ["q_a", "t", "tau_a"]
+    np.savez(archive, t=expected[:, 0], q_a=np.array(["x"] * len(rows)), tau_a=expected[:, 2])
+    with pytest.raises(ValueError, match="array 'q_a' is not real-valued numeric"):
+        read_table(archive)
     bad = tmp_path / "bad.csv"
     bad.write_text("t,q_a,tau_a\n0,0,0\n0.01,0.1,0\n0.02,stuck,0\n")
     with pytest.raises(ValueError, match="line 4, column q_a: 'stuck' is not a number"):
