@@ -28,6 +28,7 @@ and each joint's position loop is slower than the velocity modes that move it.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -141,22 +142,16 @@ def slowest_modes(masses: np.ndarray, kd: np.ndarray) -> np.ndarray:
     return out
 
 
-def gains_from_inertia(
-    model: pin.Model,
-    poses: np.ndarray,
-    control_dt: float,
-    lam: np.ndarray | float | None = None,
-    loop_gain: float = DEFAULT_LOOP_GAIN,
-    separation: float = DEFAULT_SEPARATION,
-    lambda_max: float = DEFAULT_LAMBDA_MAX,
-) -> GainChoice:
+def gains_from_inertia(model: pin.Model, poses: np.ndarray, control_dt: float,
+                       **options: Any) -> GainChoice:
     """K_D (and Lambda unless given) per joint from ``model``'s inertia at ``poses``.
 
-    ``control_dt`` (s) the controller period; ``loop_gain`` rho in (0, 1]; see the
-    module docstring for the rule. ValueError on a bad setting or a singular M.
+    ``control_dt`` (s) the controller period; ``options`` those of
+    :func:`gains_from_masses` (``lam``, ``loop_gain`` rho in (0, 1], ``separation``,
+    ``lambda_max``); see the module docstring for the rule. ValueError on a bad setting
+    or a singular M.
     """
-    return gains_from_masses(mass_matrices(model, poses), control_dt, lam, loop_gain,
-                             separation, lambda_max)
+    return gains_from_masses(mass_matrices(model, poses), control_dt, **options)
 
 
 def gains_from_masses(
