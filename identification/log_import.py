@@ -588,8 +588,12 @@ def import_log(
     steps = np.diff(t)
     stats = StepStatistics.of(steps)
     if not MIN_STEP <= stats.median <= MAX_STEP:
+        # a 100 Hz - 1 kHz log stamped in ms, us or ns (steps of 1-10, 1e3-1e4, 1e6-1e7)
+        hint = next((f"; in {unit}? --columns 't=<its column>*{factor}'" for unit, factor, low
+                     in (("ns", "1e-9", 1e5), ("us", "1e-6", 100.0), ("ms", "1e-3", MAX_STEP))
+                     if stats.median > low), "")
         raise ValueError(f"{where}: the median time step is {stats.median:.6g} in column t: t "
-                         "must be in seconds (a log between 1 Hz and 100 kHz)")
+                         f"must be in seconds (a log between 1 Hz and 100 kHz){hint}")
     gap = gap_factor * stats.median
     pieces = split_at_gaps(t, gap)
     grid_rate = float(rate) if rate is not None else 1.0 / float(np.median(
