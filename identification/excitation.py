@@ -38,6 +38,7 @@ from identification.fourier import (
 )
 from identification.parameters import standard_parameters
 from identification.pso import SwarmResult, SwarmState, better, local_polish, minimize
+from identification.regressor_gram import RowSupport, row_supports, sparse_gram, supports_hold
 from identification.worker_group import WorkerGroup, fork_available
 
 CRITERIA = ("cond", "cond-scaled", "logdet")
@@ -96,20 +97,6 @@ class ExcitationLimits:
         """JSON-able lists."""
         return {k: getattr(self, k).tolist()
                 for k in ("q_lower", "q_upper", "v_max", "a_max", "tau_max")}
-
-
-def _gram(wb: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-    """``wb.T @ wb`` summed over row chunks small enough for single-threaded BLAS calls
-    (OpenBLAS threads a syrk above (c + 1) c rows ~ 262144): the same rounding whatever
-    the process's BLAS thread count, so workers and the main process agree bit for bit."""
-    rows_per_chunk = max(1, 200_000 // max(1, wb.shape[1] ** 2))
-    gram = np.zeros((wb.shape[1], wb.shape[1])) if out is None else out
-    if out is not None:
-        gram[...] = 0.0
-    for start in range(0, wb.shape[0], rows_per_chunk):
-        chunk = wb[start:start + rows_per_chunk]
-        gram += chunk.T @ chunk  # numpy calls BLAS syrk for X.T @ X
-    return gram
 
 
 def singular_values(wb: np.ndarray) -> np.ndarray:
@@ -218,6 +205,7 @@ class ExcitationProblem:
         self.base_indices = np.asarray(base.base_indices, dtype=np.intp)
         self.theta = standard_parameters(model) if theta is None else np.asarray(theta, float)
         self.armature = np.asarray(model.armature, dtype=float).copy()
+        self._supports = self._row_supports()
 
         self.basis = rest_basis(self.harmonics)  # (2N, 2N-2)
         self.free_per_joint = self.basis.shape[1]
@@ -311,6 +299,22 @@ class ExcitationProblem:
                                 repeat(self.data, count), q, qd, qdd)), out=stacked)
         return stacked
 
+    def _row_supports(self) -> list[RowSupport]:
+        """The base columns each regressor row can reach (its joint's subtree), checked on
+        one regressor sample at a fixed generic state; every column for every row if the
+        check fails (then the Gram matrix is the dense product)."""
+        supports = row_supports(self.model, self.base_indices)
+        state = np.random.default_rng(12345).uniform(-1.0, 1.0, size=(3, self.n))
+        q = pin.neutral(self.model)
+        if self.model.nq == self.n:  # revolute and prismatic joints: away from zero too
+            q = q + state[0]
+        sample = pin.computeJointTorqueRegressor(self.model, self.data, q, state[1], state[2])
+        if supports_hold(sample, self.base_indices, supports):
+            return supports
+        everything = np.arange(len(self.base_indices))
+        block = slice(0, len(self.base_indices))
+        return [RowSupport(row, everything, block) for row in range(self.n)]
+
     def evaluate_one(self, q, qd, qdd) -> tuple[float, float]:
         """Criterion and torque violation of one sampled trajectory ((T, n) arrays)."""
         values, violations = self._evaluate_batch(q[None], qd[None], qdd[None])
@@ -330,7 +334,8 @@ class ExcitationProblem:
 
         One particle at a time while its regressor is in the cache: the torques (one
         matrix-vector product with the nominal parameters), its base columns (one gather
-        into a reused buffer) and their Gram matrix (symmetric rank-k products);
+        into a reused buffer) and their Gram matrix (symmetric rank-k products, each
+        joint's rows only into the block of the columns they reach: ``regressor_gram``);
         then the criteria of all the Gram matrices in one call (LAPACK per matrix). Every
         particle's numbers come from operations on that particle alone, so they do not
         depend on the batch it is in.
@@ -346,7 +351,7 @@ class ExcitationProblem:
             np.matmul(w, self.theta, out=tau[i])
             # mode="clip": no bounds check (the indices are in range by construction)
             np.take(w, self.base_indices, axis=1, out=wb, mode="clip")
-            _gram(wb, out=gram[i])
+            sparse_gram(wb.reshape(t, n, c), self._supports, gram[i])
         tau = tau.reshape(count, t, n) + self.armature * qdd
         violations = np.maximum(np.abs(tau).max(axis=1) / self._tau_lim - 1.0, 0.0).sum(axis=1)
         values = criteria_from_grams(gram, self.criterion, t)

@@ -274,6 +274,42 @@ def test_batch_criteria_equal_an_svd_of_the_base_regressor(hubo, hubo_base, crit
         assert problem(z[i:i + 1])[0][0] == values[i]
 
 
+@pytest.mark.parametrize("order", ["sorted", "shuffled"])
+def test_gram_of_the_reachable_blocks_equals_the_dense_product(order):
+    # a branched robot with a free-flyer (rows of 6 dofs per root joint, subtrees of
+    # several legs): the rows' supports against the dense Gram of a random state's rows;
+    # shuffled columns make the supports non-contiguous (the fancy-index path)
+    from identification.regressor_gram import row_supports, sparse_gram, supports_hold
+
+    model = pin.buildSampleModelHumanoidRandom(True)
+    data = model.createData()
+    rng = np.random.default_rng(5)
+    columns = np.arange(10 * (model.njoints - 1))
+    if order == "shuffled":
+        columns = rng.permutation(columns)
+    supports = row_supports(model, columns)
+    samples = []
+    for _ in range(30):
+        q = pin.integrate(model, pin.neutral(model), rng.standard_normal(model.nv))
+        sample = pin.computeJointTorqueRegressor(model, data, q, rng.standard_normal(model.nv),
+                                                 rng.standard_normal(model.nv))
+        assert supports_hold(sample, columns, supports)
+        samples.append(sample[:, columns])
+    wb = np.stack(samples)  # (samples, nv, c)
+    dense = wb.reshape(-1, len(columns)).T @ wb.reshape(-1, len(columns))
+    gram = sparse_gram(wb, supports, np.full_like(dense, np.nan))
+    assert np.max(np.abs(gram - dense)) <= 1e-13 * np.max(np.abs(dense))
+    assert any(s.block is None for s in supports) == (order == "shuffled")
+    # a row reaching a column outside its support is caught
+    broken = samples[0].copy()
+    last = supports[-1]
+    outside = np.setdiff1d(np.arange(len(columns)), last.columns)[0]
+    broken[last.row, outside] = 1.0
+    full = np.zeros((model.nv, 10 * (model.njoints - 1)))
+    full[:, columns] = broken
+    assert not supports_hold(full, columns, supports)
+
+
 def test_constraint_checks_catch_violations(hubo, hubo_base):
     limits = hubo_limits(hubo)
     problem = ExcitationProblem(hubo.model, limits, base=hubo_base, n_samples=100)
