@@ -55,10 +55,12 @@ from identification.excitation import (  # noqa: E402
     DEFAULT_RESTARTS,
     ExcitationLimits,
     ExcitationProblem,
+    criteria_from_grams,
     optimise_excitation,
     trajectory_criterion,
 )
 from identification.json_file import to_jsonable  # noqa: E402
+from identification.regressor_gram import sparse_gram  # noqa: E402
 
 ROBOTS = ("hubo_arm", "ur5", "panda")
 PARTICLES = 50
@@ -203,7 +205,8 @@ def evaluation_costs(case: dict, repeats: int) -> dict:
                 ("distance_near", with_distance, near[:10])]
     if old_class is not None:
         problems.append(("previous", old_class(robot.model, limits, base=base), few))
-    best = {key: np.inf for key in ("raw_regressor", *(p[0] for p in problems))}
+    parts = ("regressor_into_array", "gather", "gram", "eigenvalues")
+    best = {key: np.inf for key in ("raw_regressor", *(p[0] for p in problems), *parts)}
     for _ in range(repeats):
         best["raw_regressor"] = min(best["raw_regressor"],
                                     raw_regressor_time(robot, q, qd, qdd, CLOCK))
@@ -211,6 +214,8 @@ def evaluation_costs(case: dict, repeats: int) -> dict:
             started = CLOCK()
             problem(z)
             best[key] = min(best[key], (CLOCK() - started) / len(z))
+        for key, seconds in evaluation_parts(plain, q, qd, qdd).items():
+            best[key] = min(best[key], seconds)
     return {
         "joints": robot.nv, "samples": plain.n_samples, "pairs": checker.n_pairs,
         "excluded_pairs": checker.excluded, "reduced_thresholds": checker.reduced,
@@ -223,7 +228,33 @@ def evaluation_costs(case: dict, repeats: int) -> dict:
                               if k not in ("raw_regressor", "previous")},
         "distance_cost_initial": best["distance_initial"] / best["plain"],
         "distance_cost_near": best["distance_near"] / best["plain"],
+        "parts_over_regressor": {k: best[k] / best["raw_regressor"] for k in parts},
     }
+
+
+def evaluation_parts(problem: ExcitationProblem, q, qd, qdd) -> dict[str, float]:
+    """Seconds per trajectory of the evaluation's unavoidable steps, each alone on the
+    same trajectories: the regressor calls into the evaluation's array, the gather of
+    the base columns, their Gram matrix and its eigenvalues (the criterion)."""
+    t, n = q.shape[1], q.shape[2]
+    w3, wb = problem._workspace(t)
+    w = w3.reshape(t * n, -1)
+    grams = np.empty((len(q), wb.shape[1], wb.shape[1]))
+    seconds = dict.fromkeys(("regressor_into_array", "gather", "gram", "eigenvalues"), 0.0)
+    for i in range(len(q)):
+        started = CLOCK()
+        problem.regressor(q[i], qd[i], qdd[i], out=w3)
+        done = CLOCK()
+        seconds["regressor_into_array"] += done - started
+        np.take(w, problem.base_indices, axis=1, out=wb, mode="clip")
+        started = CLOCK()
+        seconds["gather"] += started - done
+        sparse_gram(wb.reshape(t, n, -1), problem._supports, grams[i])
+        seconds["gram"] += CLOCK() - started
+    started = CLOCK()
+    criteria_from_grams(grams, problem.criterion, t)
+    seconds["eigenvalues"] = CLOCK() - started
+    return {k: v / len(q) for k, v in seconds.items()}
 
 
 _CAPACITY_MODEL = None
@@ -478,6 +509,18 @@ def markdown(report: dict) -> str:
             f"{ms['distance_near']:.3f} ({c['distance_cost_near']:.1f}x) | "
             f"{c['evaluations_per_s']['plain']:.0f} / "
             f"{c['evaluations_per_s']['distance_near']:.0f} |")
+    if all("parts_over_regressor" in c for c in report["evaluation_cost"]):
+        lines += ["", "Where an evaluation's time goes: its unavoidable steps, each timed alone "
+                  "on the same trajectories in the same loop, over the raw regressor calls "
+                  "(the rest of the evaluation: the Fourier signals, the limit checks, the "
+                  "torques):", "",
+                  "| robot | regressor calls into one array | gather of the base columns | "
+                  "Gram matrix | eigenvalues | sum | evaluation |", "|---|---|---|---|---|---|---|"]
+        for c in report["evaluation_cost"]:
+            p = c["parts_over_regressor"]
+            lines.append(f"| {c['robot']} | {p['regressor_into_array']:.2f} | "
+                         f"{p['gather']:.2f} | {p['gram']:.2f} | {p['eigenvalues']:.2f} | "
+                         f"{sum(p.values()):.2f} | {c['evaluation_over_regressor']:.2f} |")
     lines += ["", "Pairs excluded (in contact at the neutral pose) or with a reduced threshold "
               "(closer than the minimum distance at the neutral pose):", ""]
     for c in report["evaluation_cost"]:
