@@ -365,16 +365,20 @@ def noise_bandwidth(rate: float, cutoff: float, order: int = DEFAULT_ORDER) -> f
 
 
 def lowpass(x: np.ndarray, rate: float, cutoff: float, order: int = DEFAULT_ORDER) -> np.ndarray:
-    """Zero-phase Butterworth low-pass along axis 0 (``filtfilt``); rate, cutoff in Hz.
+    """Zero-phase Butterworth low-pass along axis 0 (``sosfiltfilt``); rate, cutoff in Hz.
 
+    Second-order sections: the ``ba`` form's recursion (``filtfilt``) loses accuracy at
+    low cut-offs (3e-10 of the signal at 5 Hz and 1 kHz, order 4; 5e-6 at order 6).
     The ends are padded by odd reflection over three cut-off periods (scipy's default
     of 3 (order + 1) samples leaves a longer start-up transient).
     """
     import scipy.signal  # slow to import: only when filtering
 
-    b, a = scipy.signal.butter(order, cutoff, btype="low", fs=rate)
-    padlen = min(x.shape[0] - 1, max(3 * (order + 1), int(math.ceil(3 * rate / cutoff - 1e-6))))
-    return scipy.signal.filtfilt(b, a, x, axis=0, padlen=padlen)
+    from identification.block_filter import filter_sections, pad_length
+
+    padlen = pad_length(x.shape[0], rate, cutoff, order)
+    return scipy.signal.sosfiltfilt(filter_sections(rate, cutoff, order), x, axis=0,
+                                    padlen=padlen)
 
 
 @dataclass(frozen=True)

@@ -33,7 +33,7 @@ import numpy as np
 import pinocchio as pin
 
 from identification.base_parameters import BaseParameters, random_states
-from identification.block_filter import BlockFiltFilt
+from identification.block_filter import BlockFiltFilt, SampledFiltFilt
 from identification.data import (
     DEFAULT_CUTOFF,
     DEFAULT_ORDER,
@@ -464,15 +464,18 @@ def _reduce_filtered(model, pin_data, data, info, columns, channels, accumulator
     n = info.n_rows
     chunk = min(CHUNK, block or CHUNK)
     states = _FilteredStates(data.t, info, nv, block, velocities=_measured_velocities(data))
-    w_filter = BlockFiltFilt(n, channels.n + nv, info.rate, info.cutoff, info.order, block)
+    # W and the torques are needed at the kept rows only: filtered there (the same
+    # numbers as the whole-signal low-pass at those rows, to round-off)
+    w_filter = SampledFiltFilt(n, channels.n + nv, info.rate, info.cutoff, info.order,
+                               range(info.start, info.stop, info.decimate), block)
 
     def filter_and_fold(w_block: np.ndarray) -> None:
-        kept = [_kept_rows(info, first, filtered, keep)
-                for first, filtered in w_filter.push_pieces(w_block)]
-        kept = [k for k in kept if k is not None]
-        if kept:  # the pieces' kept rows folded at once (fewer, taller QR updates)
-            rows = np.concatenate([k[0] for k in kept])
-            mask = None if keep is None else np.concatenate([k[1] for k in kept])
+        pieces = w_filter.push(w_block)
+        if pieces:  # the pieces' kept rows folded at once (fewer, taller QR updates)
+            rows = np.concatenate([values for _, values in pieces]) if len(pieces) > 1 \
+                else pieces[0][1]
+            mask = None if keep is None else np.concatenate(
+                [keep[k: k + values.shape[0]] for k, values in pieces])
             _fold_rows(accumulator, channels, rows[:, : channels.n], rows[:, channels.n:],
                        mask)
 
@@ -497,9 +500,10 @@ def _available_cores() -> int:
         return os.cpu_count() or 1
 
 
-# Filter and fold W's blocks in a second thread while the next ones are built: scipy's
-# lfilter and LAPACK's QR release the GIL, Pinocchio's regressor does not, so on two or
-# more cores the filtering hides behind the regressor calls. The blocks are consumed in
+# Filter and fold W's blocks in a second thread while the next ones are built: the
+# filter's matrix products and LAPACK's QR release the GIL (its small per-block steps
+# do not), Pinocchio's regressor does not, so on two or more cores most of the
+# filtering hides behind the regressor calls. The blocks are consumed in
 # order by one thread: the numbers are the same either way.
 THREADED = _available_cores() > 1
 PIPELINE_DEPTH = 2  # blocks waiting for the filter thread (memory: a few blocks of W)
@@ -547,18 +551,6 @@ class _Pipeline:
         self.worker.join()
         if kind is None and self.error is not None:
             raise self.error
-
-
-def _kept_rows(info, first, filtered, keep=None):
-    """The kept (trimmed, decimated) samples among rows ``first ..`` of filtered W (a copy)
-    and their equation mask (None: all), or None if there are none."""
-    if not filtered.shape[0]:
-        return None
-    lo, hi, k = _kept_range(info, first, filtered.shape[0])
-    if hi <= lo:
-        return None
-    kept = filtered[lo - first: hi - first: info.decimate]
-    return kept, None if keep is None else keep[k: k + kept.shape[0]]
 
 
 def reduce_segments(

@@ -129,7 +129,12 @@ def problems(hubo):
     measured = simulate_measurement(hubo.model, trajectory, hubo.joint_names, rate=50.0,
                                     torque_noise=0.03, friction=friction,
                                     with_derivatives=True, rng=np.random.default_rng(4))
+    # the ill-conditioned filter: 1 kHz, 5 Hz cut-off, order 4, decimation 20
+    fast = simulate_measurement(hubo.model, trajectory, hubo.joint_names, rate=1000.0,
+                                torque_noise=0.05, position_noise=1e-4, friction=friction,
+                                rng=np.random.default_rng(5))
     return {
+        "noisy-1khz": (fast, ColumnSet(friction=True, armature=True), {}),
         "noise-free": (exact, ColumnSet(), {}),
         "noisy-friction": (noisy, ColumnSet(friction=True, armature=True), {}),
         "noisy-friction-cutoff": (noisy, ColumnSet(friction=True), {"cutoff": 8.0,
@@ -147,7 +152,7 @@ def _dense_and_streamed(robot, experiment, columns, options):
 
 
 @pytest.mark.parametrize("name", ["noise-free", "noisy-friction", "noisy-friction-cutoff",
-                                  "measured-derivatives"])
+                                  "measured-derivatives", "noisy-1khz"])
 def test_streamed_estimates_equal_the_dense_ones(hubo, problems, name):
     experiment, columns, options = problems[name]
     base, prepared, w, tau, system, info = _dense_and_streamed(hubo, experiment, columns,
