@@ -6,10 +6,10 @@ Layout (CSV with a header row, or NPZ with the same keys, one 1-D array each):
 
 When velocities and accelerations are absent they are estimated (``prepare``):
 positions and torques go through the same zero-phase Butterworth low-pass
-(``scipy.signal.butter`` + ``filtfilt``, "parallel filtering", so the torque and
-the regressor see the same filter), velocities and accelerations are central
-differences of the filtered positions, the filter's edge transients are trimmed,
-and the result is decimated. The regressor columns are low-passed with the same
+(``scipy.signal.butter`` as second-order sections + ``sosfiltfilt``, "parallel
+filtering", so the torque and the regressor see the same filter), velocities and
+accelerations are central differences of the filtered positions, the filter's edge
+transients are trimmed, and the result is decimated. The regressor columns are low-passed with the same
 filter as the torques (``regression_system``), so filtering never biases the fit.
 """
 
@@ -30,7 +30,7 @@ from identification.regressor import ColumnSet, observation_matrix, stack_torque
 
 PREFIXES = ("q", "dq", "ddq", "tau")
 DEFAULT_CUTOFF = 5.0  # Hz: 10x the top harmonic of a 5-harmonic, 10 s Fourier trajectory
-DEFAULT_ORDER = 4  # Butterworth order (applied twice by filtfilt)
+DEFAULT_ORDER = 4  # Butterworth order (applied twice by the zero-phase filter)
 
 
 @dataclass
