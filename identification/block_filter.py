@@ -197,7 +197,7 @@ class BlockFiltFilt:
         return self._backward_pieces(chunks, n)
 
 
-def _checked_block(filt, x: np.ndarray) -> np.ndarray:
+def _checked_block(filt: BlockFiltFilt | SampledFiltFilt, x: np.ndarray) -> np.ndarray:
     """``x`` (n, n_channels) as (n_channels, n), checked against what ``filt`` expects."""
     x = np.asarray(x, dtype=float)
     if x.ndim != 2 or x.shape[1] != filt.n_channels:

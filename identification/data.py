@@ -9,8 +9,9 @@ positions and torques go through the same zero-phase Butterworth low-pass
 (``scipy.signal.butter`` as second-order sections + ``sosfiltfilt``, "parallel
 filtering", so the torque and the regressor see the same filter), velocities and
 accelerations are central differences of the filtered positions, the filter's edge
-transients are trimmed, and the result is decimated. The regressor columns are low-passed with the same
-filter as the torques (``regression_system``), so filtering never biases the fit.
+transients are trimmed, and the result is decimated. The regressor columns are
+low-passed with the same filter as the torques (``regression_system``), so filtering
+never biases the fit.
 """
 
 from __future__ import annotations

@@ -23,7 +23,7 @@ compared with ``numpy.loadtxt`` on the 1e6-row file.
 Writes docs/benchmarks/scale.md and docs/benchmarks/scale.json.
 
     python scripts/bench_scale.py [--max-n 1e7] [--dense-max-n 1e5] [--sizes N,...] [--merge]
-        [--repeats R] [--out DIR] [--quiet] [--json]
+        [--accuracy] [--repeats R] [--out DIR] [--quiet] [--json]
 """
 
 from __future__ import annotations
@@ -181,6 +181,9 @@ def stage_child(robot: Any, path: Path, mode: str) -> dict[str, Any]:
 
     params = path.with_suffix(".params.json")
     out: dict[str, Any] = {"rss_start_mb": peak_rss_mb(), "read_s": 0.0}
+    # the reference before and after (their mean), as for the streaming rows: on the shared
+    # machine one measurement alone moved the ratio by up to 40 %
+    per_call_before = pin_seconds(robot, PIN_CALLS_MAX) / PIN_CALLS_MAX
     started = time.perf_counter()
     if mode == "stage-identify":
         summary = run_identify(robot, path, params, method="ols", friction_model="viscous-coulomb",
@@ -194,8 +197,10 @@ def stage_child(robot: Any, path: Path, mode: str) -> dict[str, Any]:
     out["work_s"] = time.perf_counter() - started
     n_rows = int(json.loads(params.read_text())["import"]["rows"]) \
         if params.is_file() else out["n"]
-    pin_s = pin_seconds(robot, n_rows)
-    out.update(wall_s=out["work_s"], pin_s=pin_s, pin_s_spread=[pin_s, pin_s],
+    pin_after = pin_seconds(robot, n_rows)
+    pin_before = per_call_before * n_rows
+    pin_s = 0.5 * (pin_before + pin_after)
+    out.update(wall_s=out["work_s"], pin_s=pin_s, pin_s_spread=[pin_before, pin_after],
                ratio=out["work_s"] / pin_s, ratio_without_read=out["work_s"] / pin_s,
                peak_rss_mb=peak_rss_mb(), raw_signal_mb=n_rows * 13 * 8 / 1e6)
     return out
@@ -319,8 +324,10 @@ def markdown(result: dict[str, Any]) -> str:
         "1e-4 rad, friction and rotor inertia columns (54 base parameters, the largest "
         "regressor), estimated derivatives (5 Hz cut-off, decimation 20). CSV up to 1e6 samples, "
         "NPZ at 1e7. Each measurement runs in a fresh process; *ratio* = wall time (read "
-        "included) / time of N `pin.computeJointTorqueRegressor` calls in the same process; "
-        "peak RSS includes the interpreter, Pinocchio and SciPy (*start* column).",
+        "included) / time of N `pin.computeJointTorqueRegressor` calls in the same process "
+        "(the mean of a measurement before and one after the work; stage rows before 08:20 "
+        "UTC of 2026-12-16 took the one after only); peak RSS includes the interpreter, "
+        "Pinocchio and SciPy (*start* column).",
         "",
         "Paths: *streaming* is the library called directly (`data.read_data`, then "
         "`reduce_segments` + ols, or `predict_segment`); *stage* is `run_identify` (ols, "
@@ -397,6 +404,97 @@ RSS_NOTE = (
     "the predicted and low-passed torques, 96 bytes/sample, as for plots).")
 
 
+# "Where the time goes" and "Targets" on the benchmark page (from the runs it describes)
+FINDINGS = (
+    'Profiled with cProfile and tracemalloc on `run_identify` / `run_validate` at 1e5 and 1e6'
+    ' samples (the machine is shared: load average 1-4 on its 2 cores during these runs, so '
+    'the splits are indicative). Before the issue-12 work (main, 04:17-04:24 UTC: stage '
+    'identify 6.00 / 5.06 and validate 5.39 / 4.56 times the Pinocchio calls at 1e5 / 1e6; '
+    "peak RSS at 1e6 578 / 638 MB, growth 225 / 308 bytes per sample; the *streaming* rows' "
+    '`read_data` peaked at 1505 MB):'
+    '\n\n'
+    '- **Memory.** The peak was the log import (tracemalloc: 399 bytes per sample at 1e6): '
+    'the table read, the stacked q and tau, their windowed copies (made even when the window '
+    'kept every row) and the "resampled" copies of an already uniform log. Now the table\'s '
+    'columns go on as views (`table_reader.side_by_side`), nothing is copied when no window, '
+    'gap, jitter or unwrapping needs it, and the table is freed as soon as nothing uses it: '
+    '161 bytes per sample during the import (the table, row numbers and one 16 MB block), 112'
+    ' after. The limit check and the velocity noise work one joint at a time (their '
+    'temporaries were 120 and 150 bytes per sample above the signals, now 48 and 32). '
+    'Validate kept three full series (predicted, low-passed torque, velocities: 144 bytes per'
+    ' sample) for its metrics: every metric is now accumulated in the stream '
+    '(`MetricsAccumulator` with a per-joint mask for the moving samples, merged per file), '
+    'and a series is kept only when plots are drawn. NPZ files are read into one column-major'
+    ' table too (memory: the table plus one array).\n- **Time, identify (earlier steps).** At '
+    "1e6 the stage had spent 4.8 s in the log import (3.7 s in `loadtxt`'s C parser), 7.7 s "
+    'in the stream and 2.7 s would be the Pinocchio calls. Then: the CSV reader makes one '
+    "pass instead of three and no longer copies each 16 MB block twice; the regressor's 159 "
+    'base entries per sample are copied into the filter block in runs of 256 rows (0.68 -> '
+    "0.20 microseconds per sample); and W's blocks are filtered and folded in a second thread"
+    ' while the main thread calls Pinocchio (one consumer, in order: bit-identical factors, '
+    "tested).\n- **Time, identify: W's filter (this run).** W's 159 base entries and the 6 "
+    'torques were low-passed by lfilter (`ba` form) over every sample, forward and backward: '
+    'about 10-15 ns per sample and channel and pass, 1.2 times the Pinocchio calls when no '
+    'second core was free, though only every 20th sample (the kept rows) is used. Now '
+    '`block_filter.SampledFiltFilt` does both passes as block matrix products over all '
+    'channels at once, for second-order sections (well-conditioned states, where the `ba` '
+    "form's state jump was off by up to 6e-7 of the signal): a block of 260 samples is "
+    "reduced by one product to 22 numbers per channel (the forward and backward states' "
+    "inputs, the 13 kept rows' inputs, the last forward output), only the 4 states per "
+    'channel and pass are carried from block to block, and only the kept rows are formed. On '
+    '165 channels: 3.6-4 ns per sample and channel for everything, against 15-23 ns for '
+    "lfilter's two passes (same process, loaded machine). In the 1e5 profile (one thread) W's"
+    " filter took 0.10 s where lfilter's passes took 0.61 s (Pinocchio calls about 0.6 s); at"
+    ' 1e6, 0.49 s. The positions keep a per-channel recursion (`BlockFiltFilt`, now '
+    '`sosfilt`: every sample is needed and they are differentiated twice, which multiplies '
+    "round-off by 4 / dt^2, so they get the dense path's own numbers bit for bit). The dense "
+    'path (`data.lowpass`) is `sosfiltfilt` with the same padding; the sampled rows equal it '
+    'to 2e-13 of the signal at 1 kHz, 5 Hz, order 4, decimation 20 (as close to an '
+    'extended-precision filter as `sosfiltfilt` itself, 1.1e-13 against 1.2e-13; the old `ba`'
+    ' filtfilt was 3e-10 off), and the streamed estimates equal the dense ones to 6e-14 '
+    '(accuracy table below, was 6e-11). Old against new in the same session, alternating '
+    'fresh processes (08:00-08:10 UTC, load 1-3): stage identify at 1e5 median ratio 4.28 -> '
+    '3.46 (5 runs each; wall 1.16 -> 1.01 s), one thread 4.21 -> 3.37; at 1e6 4.61 -> 3.42 (3'
+    ' runs; wall 12.8 -> 9.9 s), one thread 4.13 -> 3.43 (wall 11.7 -> 10.6 s).\n- **Time, '
+    'validate.** The friction and rotor-inertia torques are added per joint instead of '
+    'multiplying the (mostly zero) extra columns (0.34 s at 1e5 before, now negligible); the '
+    "kept-velocity pass is gone (the moving mask comes from the stream's own velocities). "
+    'Validate needs every sample, so its filters stay per-channel recursions; `sosfilt` is '
+    '10-30 % slower per sample than `lfilter` on 6 channels (about 0.1 s at 1e6), within the '
+    'noise: old against new at 1e6, alternating fresh processes (08:17-08:21 UTC, load '
+    '2.6-2.8), wall 10.07, 9.05, 9.80 s against 9.09, 9.56, 10.77 s (the ratios, 2.06-2.82 '
+    'against 2.86-3.57, moved mostly with the Pinocchio reference, 2.7-4.4 s in the same '
+    'runs: hence the reference is now measured before and after the work, as for the '
+    'streaming rows).\n- **What is left, and why.** In the 1e6 profile (one thread, 10.1 s): '
+    'the regressor blocks 4.2 s, of which the Pinocchio calls are about 3 s and the copies of'
+    ' its results (`rigid[k] = ...`, 0.6 microseconds per sample, and the gather of the 143 '
+    'rigid base entries, 0.35-0.5) the rest; the CSV read 3.2 s (`loadtxt` 2.6 s: about 200 '
+    "ns per number; numpy's other parsers were 10-60 % slower, and no faster parser is among "
+    "the allowed packages); W's filter 0.5 s; the rest (positions filtered twice, for the "
+    'speed mask and in the stream, derivatives, velocity noise, a dense low-pass of the '
+    "torques for the burst mask, the file's hash) about 2 s. Computing the regressor only at "
+    "decimated samples would need the states, not W's columns, filtered: a different "
+    'estimator (parallel filtering exists because W is nonlinear in q and dq), so not done.'
+    '\n\n'
+    '**Targets.** Re-measured at 08:23 UTC (load average 0.5 at the start, up to 1.8 during '
+    'the run), three fresh processes per row (all three ratios in the last column; the row '
+    'shows the lowest): stage identify 2.46 (1e5) and 2.73 (1e6, CSV), one thread 2.51 and '
+    '2.07, validate 2.95 and 2.12. The Pinocchio reference itself moved between 0.27 and 0.49'
+    ' s for 1e5 calls within these minutes (2.8-4.8 s at 1e6), so single ratios move by up to'
+    ' 40 % and the lowest flatters: the medians of the three are 2.57 and 3.30 for identify, '
+    '2.56 and 2.53 with one thread, 3.02 and 2.89 for validate. Old against new alternating '
+    "in one session (above): identify's median ratio 4.28 -> 3.46 at 1e5 and 4.61 -> 3.42 at "
+    '1e6, wall time -13 % and -23 %. So identify reaches the target of 3 in the best runs at '
+    '1e5 and 1e6 and in the median at 1e5, not reliably at 1e6 with a CSV, where the parse '
+    'alone is 1.1-1.2 times the Pinocchio calls (reader below) and the copies of the '
+    "regressor's results about 0.3; validate is at 3 (median 3.0 and 2.9). Peak RSS at 1e6: "
+    '468 MB identify, 410 MB validate (target <= 1 GB; before 578 and 638); growth per sample'
+    ' of the stages 142-149 bytes (target about 200). The 1e4 and 1e7 rows are single runs of'
+    ' 06:11 UTC, before the new filter (1e7 took 6 minutes in all); the accuracy tables below'
+    ' were re-run at 08:23 with it.'
+)
+
+
 def rss_growth(runs: list[dict[str, Any]]) -> dict[str, float]:
     """Peak RSS growth (bytes per sample) between the two largest runs of each stage and
     streamed path (N of the file, not of the kept samples)."""
@@ -426,9 +524,13 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=1,
                         help="runs of each measurement (fresh processes); the row keeps the one "
                         "with the lowest ratio and lists all ratios (default 1)")
+    parser.add_argument("--accuracy", action="store_true",
+                        help="with --merge: re-measure the accuracy tables too (they are "
+                        "kept otherwise)")
     parser.add_argument("--out", default=None, help="scratch folder (default: a temporary one)")
     parser.add_argument("--render", action="store_true",
-                        help="only rewrite docs/benchmarks/scale.md from scale.json")
+                        help="only rewrite docs/benchmarks/scale.md from scale.json (and "
+                        "the findings text in both from this script)")
     parser.add_argument("--child", nargs=2, metavar=("MODE", "PATH"), help=argparse.SUPPRESS)
     add_output_options(parser)
     args = parser.parse_args()
@@ -441,11 +543,13 @@ def main() -> None:
             print(json.dumps(child(Path(target), mode)))
         return
     if args.render:
-        from identification.atomic import atomic_write_text
+        from identification.atomic import atomic_write_json, atomic_write_text
 
         docs = ROOT / "docs" / "benchmarks"
         result = json.loads((docs / "scale.json").read_text())
+        result["findings"] = FINDINGS
         result["rss_growth"] = rss_growth(result["runs"])
+        atomic_write_json(docs / "scale.json", result)
         atomic_write_text(docs / "scale.md", markdown(result))
         return
     say = progress(args)
@@ -495,9 +599,8 @@ def main() -> None:
     if max(r["n"] for r in result["runs"]) < 1e7:
         result["notes"].append(f"N = 1e7 not run in this benchmark (--max-n {args.max_n:.0e}).")
     result["rss_growth"] = rss_growth(result["runs"])
-    if previous.get("findings"):
-        result["findings"] = previous["findings"]
-    if "accuracy" in previous:
+    result["findings"] = FINDINGS
+    if "accuracy" in previous and not args.accuracy:
         result["accuracy"] = previous["accuracy"]
     else:
         say("bench_scale: accuracy")
