@@ -470,11 +470,15 @@ FINDINGS = (
     ' its results (`rigid[k] = ...`, 0.6 microseconds per sample, and the gather of the 143 '
     'rigid base entries, 0.35-0.5) the rest; the CSV read 3.2 s (`loadtxt` 2.6 s: about 200 '
     "ns per number; numpy's other parsers were 10-60 % slower, and no faster parser is among "
-    "the allowed packages); W's filter 0.5 s; the rest (positions filtered twice, for the "
-    'speed mask and in the stream, derivatives, velocity noise, a dense low-pass of the '
-    "torques for the burst mask, the file's hash) about 2 s. Computing the regressor only at "
-    "decimated samples would need the states, not W's columns, filtered: a different "
-    'estimator (parallel filtering exists because W is nonlinear in q and dq), so not done.'
+    "the allowed packages: pandas 3.1's `read_csv`, C engine, measured in a separate "
+    "environment at 08:36 UTC, parsed the same 1e6-row file in 0.63 s against `loadtxt`'s "
+    '2.72 s, best of three each, the same numbers bit for bit; it would take about 0.7 off '
+    "identify's ratio at 1e6, but it is a new dependency of some 60 MB, so it was not added);"
+    " W's filter 0.5 s; the rest (positions filtered twice, for the speed mask and in the "
+    'stream, derivatives, velocity noise, a dense low-pass of the torques for the burst mask,'
+    " the file's hash) about 2 s. Computing the regressor only at decimated samples would "
+    "need the states, not W's columns, filtered: a different estimator (parallel filtering "
+    'exists because W is nonlinear in q and dq), so not done.'
     '\n\n'
     '**Targets.** Re-measured at 08:23 UTC (load average 0.5 at the start, up to 1.8 during '
     'the run), three fresh processes per row (all three ratios in the last column; the row '
