@@ -37,7 +37,14 @@ from identification.fourier import (
     rest_basis,
 )
 from identification.parameters import standard_parameters
-from identification.pso import SwarmResult, SwarmState, better, local_polish, minimize
+from identification.pso import (
+    SwarmResult,
+    SwarmState,
+    better,
+    cma_polish,
+    local_polish,
+    minimize,
+)
 from identification.worker_group import WorkerGroup, fork_available
 
 CRITERIA = ("cond", "cond-scaled", "logdet")
@@ -48,9 +55,11 @@ DEFAULT_SAMPLES = 200  # optimisation grid over one period
 DEFAULT_SAFETY = 0.01  # limits are shrunk by 1 % on the optimisation grid
 CONSTRAINTS = ("position", "velocity", "acceleration", "torque")
 _GRAM_RATIO_FLOOR = 1e-13  # below this eigenvalue ratio the Gram matrix is not trusted
-DEFAULT_POLISH_FRACTION = 0.3  # last 30 % of the iterations: local polish (benchmark)
+DEFAULT_POLISH_FRACTION = 0.7  # last 70 % of the iterations: local polish (benchmark)
 DEFAULT_POLISH_SIGMA = 0.05  # first polish step: 5 % of the box width per coordinate
 DEFAULT_RESTARTS = 3  # independent swarms sharing the swarm's iterations (benchmark)
+POLISH_METHODS = ("cma", "es")  # CMA-ES, or the (1, particles) evolution strategy
+DEFAULT_POLISH_METHOD = "cma"  # benchmark
 
 
 @dataclass(frozen=True)
@@ -727,9 +736,12 @@ class ScaledObjective:
 
 def _polish(problem: ExcitationProblem, objective: Callable, swarm, steps: int,
             particles: int, rng: np.random.Generator, target: float | None,
-            progress: Callable[[SwarmState], None] | None, sigma0: float) -> None:
+            progress: Callable[[SwarmState], None] | None, sigma0: float,
+            method: str = DEFAULT_POLISH_METHOD) -> None:
     """Refine the swarm's best point in place (``swarm`` is updated, history extended);
-    ``objective`` is the batch objective the swarm used."""
+    ``objective`` is the batch objective the swarm used, ``method`` one of
+    :data:`POLISH_METHODS` (:func:`identification.pso.cma_polish` or
+    :func:`identification.pso.local_polish`)."""
     started = time.perf_counter() - swarm.wall_time
 
     def report(step: int, value: float, violation: float) -> None:
@@ -739,10 +751,14 @@ def _polish(problem: ExcitationProblem, objective: Callable, swarm, steps: int,
             progress(SwarmState(swarm.iterations + step, problem.evaluations, value, violation,
                                 time.perf_counter() - started))
 
-    x, value, violation, _ = local_polish(objective, swarm.x, swarm.value, swarm.violation,
-                                          problem.lower, problem.upper, steps=steps,
-                                          samples=particles, rng=rng, sigma0=sigma0,
-                                          progress=report)
+    search = cma_polish if method == "cma" else local_polish
+    # one BLAS thread for the search's own small products and eigenvalues: the same
+    # rounding with or without the worker pool (which sets it too), so any jobs agree
+    with single_blas_thread():
+        x, value, violation, _ = search(objective, swarm.x, swarm.value, swarm.violation,
+                                        problem.lower, problem.upper, steps=steps,
+                                        samples=particles, rng=rng, sigma0=sigma0,
+                                        progress=report)
     swarm.x, swarm.value, swarm.violation = x, value, violation
     swarm.iterations += steps
     swarm.evaluations += steps * particles
@@ -836,7 +852,9 @@ class ExcitationSettings:
     by this fraction on the grid). Swarm: ``criterion``, ``particles``, ``iterations``
     (None: :func:`default_iterations`), ``target`` (None: none), ``stagnation_iterations``
     (None: never). Polish: the last ``polish_fraction`` of the iterations refine the best
-    point (``polish_sigma``: first step, fraction of the box width). ``scale_to_limits``:
+    point (``polish_sigma``: first step, fraction of the box width) with ``polish_method``:
+    ``"cma"`` (:func:`identification.pso.cma_polish`) or ``"es"`` (the (1, particles)
+    evolution strategy :func:`identification.pso.local_polish`). ``scale_to_limits``:
     every candidate is scaled, joint by joint, to its position, velocity and acceleration
     limits before it is evaluated (:func:`scale_to_limits`). ``restarts``: the swarm's share
     of the iterations is split between this many independent swarms, and the best of
@@ -859,6 +877,7 @@ class ExcitationSettings:
     safety: float = DEFAULT_SAFETY
     polish_fraction: float = DEFAULT_POLISH_FRACTION
     polish_sigma: float = DEFAULT_POLISH_SIGMA
+    polish_method: str = DEFAULT_POLISH_METHOD
     scale_to_limits: bool = True
     restarts: int = DEFAULT_RESTARTS
     jobs: int = 1
@@ -889,7 +908,8 @@ def optimise_excitation(
     processes evaluate the swarm (the result does not depend on it). The last
     ``polish_fraction`` of the iterations refine the swarm's best point with
     :func:`identification.pso.local_polish` (the same number of evaluations per
-    iteration; skipped when the swarm reaches ``target``).
+    iteration; skipped when the swarm reaches ``target``), or with
+    :func:`identification.pso.cma_polish` (``polish_method``).
     """
     settings = settings if settings is not None else ExcitationSettings()
     known = {f.name for f in dataclasses.fields(ExcitationSettings)}
@@ -921,6 +941,9 @@ def optimise_excitation(
         raise ValueError(f"period must be positive and finite (s), got {period}")
     if not 0.0 <= polish_fraction < 1.0:
         raise ValueError(f"polish_fraction must be in [0, 1), got {polish_fraction}")
+    if s.polish_method not in POLISH_METHODS:
+        raise ValueError(f"unknown polish method '{s.polish_method}' "
+                         f"(choose from {', '.join(POLISH_METHODS)})")
     restarts = s.restarts
     if isinstance(restarts, bool) or int(restarts) != restarts or restarts < 1:
         raise ValueError(f"restarts must be an integer >= 1, got {restarts}")
@@ -935,7 +958,7 @@ def optimise_excitation(
                                  restarts, target, stagnation_iterations, rng, progress)
         if polish_steps and swarm.stop_reason != "target":
             _polish(problem, objective, swarm, polish_steps, particles, rng, target, progress,
-                    s.polish_sigma)
+                    s.polish_sigma, s.polish_method)
         best = scale_to_limits(problem, swarm.x)[0] if s.scale_to_limits else swarm.x
         trajectory = problem.trajectory(best)
         # the dense-grid distances in the workers too (the longest serial part otherwise)

@@ -79,7 +79,8 @@ def setup(name: str) -> dict:
 # the strategies compared: changes to the library's ExcitationSettings
 METHODS = {
     "swarm-only": {"polish_fraction": 0.0, "scale_to_limits": False, "restarts": 1},
-    "before": {"polish_fraction": 0.3, "scale_to_limits": False, "restarts": 1},
+    "before": {"polish_fraction": 0.3, "polish_method": "es", "scale_to_limits": False,
+               "restarts": 1},
     "default": {},
 }
 METHOD_LABELS = {

@@ -32,7 +32,7 @@ from identification.fourier import (
     load_trajectory,
     rest_basis,
 )
-from identification.pso import local_polish, minimize
+from identification.pso import cma_polish, local_polish, minimize
 from identification.regressor import observation_matrix
 
 
@@ -215,6 +215,60 @@ def test_pso_feasible_first_constraints_target_and_stagnation():
     assert not never.feasible and never.violation >= 1.0
     with pytest.raises(ValueError, match="empty search space"):
         minimize(lambda x: 0.0, [0.0, 1.0], [1.0, 1.0])
+
+
+def test_cma_polish_finds_the_minimum_of_a_rotated_ill_conditioned_ellipsoid():
+    """CMA-ES learns the ellipsoid's axes; the (1, samples) strategy at the same number of
+    evaluations does not get near (why the excitation polish uses it)."""
+    d = 10
+    rotation, _ = np.linalg.qr(np.random.default_rng(3).standard_normal((d, d)))
+    hessian = rotation @ np.diag(np.logspace(0, 3, d)) @ rotation.T  # cond 1e3
+    centre = np.linspace(-1.0, 1.5, d)
+    calls = []
+
+    def ellipsoid(x):
+        calls.append(len(x))
+        e = x - centre
+        return np.einsum("pi,ij,pj->p", e, hessian, e), np.zeros(len(x))
+
+    lower, upper, start = -5 * np.ones(d), 5 * np.ones(d), np.full(d, 4.0)
+    value0 = float(ellipsoid(start[None])[0][0])
+    calls.clear()
+    runs = [cma_polish(ellipsoid, start, value0, 0.0, lower, upper, steps=200, samples=20,
+                       rng=np.random.default_rng(5), sigma0=0.1) for _ in range(2)]
+    x, value, violation, history = runs[0]
+    assert sum(calls) == 2 * 200 * 20  # exactly steps x samples evaluations per run
+    assert value < 1e-6 and violation == 0.0
+    np.testing.assert_allclose(x, centre, atol=1e-4)
+    assert len(history) == 200 and history[-1] == (value, 0.0)
+    assert all(b[0] <= a[0] for a, b in zip(history, history[1:], strict=False))
+    np.testing.assert_array_equal(runs[1][0], x)  # the same generator: the same search
+    _, es_value, _, _ = local_polish(ellipsoid, start, value0, 0.0, lower, upper, steps=200,
+                                     samples=20, rng=np.random.default_rng(5), sigma0=0.1)
+    assert es_value > 1e3 * value
+
+
+def test_cma_polish_is_feasible_first_stays_in_the_box_and_keeps_an_unbeaten_start():
+    seen = []
+
+    def constrained(x):  # min |x|^2 subject to x0 >= 1: optimum (1, 0, 0) on the boundary
+        seen.append(x.copy())
+        return (x**2).sum(axis=1), np.maximum(1.0 - x[:, 0], 0.0)
+
+    lower, upper = np.array([-3.0, -3.0, -3.0]), np.array([3.0, 0.5, 3.0])
+    start = np.array([-2.0, 0.4, 2.0])  # infeasible
+    x, value, violation, _ = cma_polish(constrained, start, 8.16, 3.0, lower, upper,
+                                        steps=150, samples=12, rng=np.random.default_rng(0))
+    assert violation == 0.0
+    np.testing.assert_allclose(x, [1.0, 0.0, 0.0], atol=1e-4)
+    assert value == pytest.approx(float((x**2).sum()))
+    points = np.concatenate(seen)
+    assert np.all(points >= lower) and np.all(points <= upper)
+    # nothing beats the start: it is returned as it was
+    flat = cma_polish(lambda z: (np.ones(len(z)), np.zeros(len(z))), start, 0.5, 0.0, lower,
+                      upper, steps=5, samples=4, rng=np.random.default_rng(0))
+    np.testing.assert_array_equal(flat[0], start)
+    assert flat[1:3] == (0.5, 0.0)
 
 
 # --- excitation problem --------------------------------------------------------------------
@@ -409,12 +463,14 @@ def test_restarts_share_the_budget_and_keep_the_best_swarm(hubo, hubo_base):
 
 
 def test_without_scaling_and_restarts_the_previous_strategy_is_unchanged(hubo, hubo_base):
-    """scale_to_limits=False, restarts=1: the swarm then the polish of its best (the
-    benchmark's 'before' method), rebuilt from the public pieces."""
+    """scale_to_limits=False, restarts=1, the evolution strategy on the last 30 %: the
+    swarm then the polish of its best (the benchmark's 'before' method), rebuilt from the
+    public pieces."""
     args = (hubo.model, hubo.q_exc_lower, hubo.q_exc_upper, hubo.v_max, hubo.tau_max)
     result = optimise_excitation(*args, particles=6, iterations=10, seed=7, base=hubo_base,
                                  n_samples=60, identification_rate=20.0, restarts=1,
-                                 scale_to_limits=False, stagnation_iterations=None)
+                                 scale_to_limits=False, stagnation_iterations=None,
+                                 polish_fraction=0.3, polish_method="es")
     problem = ExcitationProblem(hubo.model, hubo_limits(hubo), base=hubo_base, n_samples=60)
     rng = np.random.default_rng(7)
     swarm = minimize(problem, problem.lower, problem.upper, particles=6, max_iterations=7,
@@ -424,6 +480,32 @@ def test_without_scaling_and_restarts_the_previous_strategy_is_unchanged(hubo, h
                               problem.upper, steps=3, samples=6, rng=rng, sigma0=0.05)
     np.testing.assert_array_equal(result.trajectory.a, problem.trajectory(x).a)
     assert result.evaluations == 6 * 11
+
+
+def test_default_polish_is_cma_on_the_last_70_percent_of_the_iterations(hubo, hubo_base):
+    """The default: the scaled swarm(s), then CMA-ES from the best point for 70 % of the
+    iterations at the same evaluations per iteration, rebuilt from the public pieces."""
+    args = (hubo.model, hubo.q_exc_lower, hubo.q_exc_upper, hubo.v_max, hubo.tau_max)
+    result = optimise_excitation(*args, particles=6, iterations=10, seed=3, base=hubo_base,
+                                 n_samples=60, identification_rate=20.0, restarts=1,
+                                 stagnation_iterations=None)
+    problem = ExcitationProblem(hubo.model, hubo_limits(hubo), base=hubo_base, n_samples=60)
+    objective, rng = ScaledObjective(problem), np.random.default_rng(3)
+    swarm = minimize(objective, problem.lower, problem.upper, particles=6, max_iterations=3,
+                     stagnation_iterations=None, rng=rng,
+                     initial=problem.initial_swarm(6, rng), vectorized=True)
+    x, value, _, _ = cma_polish(objective, swarm.x, swarm.value, swarm.violation,
+                                problem.lower, problem.upper, steps=7, samples=6, rng=rng,
+                                sigma0=0.05)
+    np.testing.assert_array_equal(result.trajectory.a,
+                                  problem.trajectory(scale_to_limits(problem, x)[0]).a)
+    assert result.evaluations == 6 * 11 and result.iterations == 10
+    assert value <= swarm.value and result.history[-1] == pytest.approx(value, rel=1e-9)
+    es = optimise_excitation(*args, particles=6, iterations=10, seed=3, base=hubo_base,
+                             n_samples=60, identification_rate=20.0, restarts=1,
+                             stagnation_iterations=None, polish_method="es")
+    assert es.evaluations == 6 * 11 and not np.array_equal(es.trajectory.a,
+                                                            result.trajectory.a)
 
 
 @pytest.mark.parametrize("criterion", ["cond-scaled", "logdet"])
@@ -456,6 +538,8 @@ def test_bad_input_gets_clear_errors(hubo, hubo_base, tmp_path):
         optimise_excitation(*args, particle=3, base=hubo_base)
     with pytest.raises(ValueError, match="polish_fraction must be in"):
         optimise_excitation(*args, polish_fraction=1.0, base=hubo_base)
+    with pytest.raises(ValueError, match="unknown polish method 'nelder' "):
+        optimise_excitation(*args, polish_method="nelder", base=hubo_base)
     upper = hubo.q_exc_upper.copy()
     upper[3] = hubo.q_exc_lower[3]
     with pytest.raises(ValueError, match="infeasible limits: LEP position limits are empty"):
