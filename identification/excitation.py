@@ -38,10 +38,12 @@ from identification.fourier import (
 )
 from identification.parameters import standard_parameters
 from identification.pso import (
+    CMASearch,
     SwarmResult,
     SwarmState,
     better,
     cma_polish,
+    feasible_first_order,
     local_polish,
     minimize,
 )
@@ -57,9 +59,11 @@ CONSTRAINTS = ("position", "velocity", "acceleration", "torque")
 _GRAM_RATIO_FLOOR = 1e-13  # below this eigenvalue ratio the Gram matrix is not trusted
 DEFAULT_POLISH_FRACTION = 0.7  # last 70 % of the iterations: local polish (benchmark)
 DEFAULT_POLISH_SIGMA = 0.05  # first polish step: 5 % of the box width per coordinate
-DEFAULT_RESTARTS = 3  # independent swarms sharing the swarm's iterations (benchmark)
+DEFAULT_RESTARTS = 5  # independent swarms sharing the swarm's iterations (benchmark)
 POLISH_METHODS = ("cma", "es")  # CMA-ES, or the (1, particles) evolution strategy
 DEFAULT_POLISH_METHOD = "cma"  # benchmark
+DEFAULT_POLISH_RACE = 2  # the best points of this many swarms start a CMA polish each
+DEFAULT_POLISH_RACE_FRACTION = 0.14  # of the polish's iterations, per raced start
 
 
 @dataclass(frozen=True)
@@ -770,6 +774,74 @@ def _polish(problem: ExcitationProblem, objective: Callable, swarm, steps: int,
         swarm.stop_reason = "target"
 
 
+def _raced_polish(problem: ExcitationProblem, objective: Callable, swarm: SwarmResult,
+                  starts: list[SwarmResult], steps: int, race_steps: int, particles: int,
+                  rng: np.random.Generator, target: float | None,
+                  progress: Callable[[SwarmState], None] | None, sigma0: float) -> None:
+    """A CMA-ES polish from each of ``starts`` (the best points of the best swarms, in
+    the order the swarms ran) for ``race_steps`` iterations each, taking turns; then the
+    one with the best point so far alone for the rest of the ``steps`` iterations. One
+    iteration is one batch of ``particles`` candidates of one search; ``swarm`` (the best
+    swarm) is updated in place as :func:`_polish` does, with the best over the searches
+    after each iteration in its history."""
+    started = time.perf_counter() - swarm.wall_time
+    searches = [CMASearch(s.x, s.value, s.violation, problem.lower, problem.upper,
+                          samples=particles, sigma0=sigma0) for s in starts]
+    done = 0
+
+    def step(search: CMASearch) -> None:
+        nonlocal done
+        search.tell(*objective(search.ask(rng)))
+        done += 1
+        leader = _best_search(searches)
+        swarm.history_value.append(leader.best_value)
+        swarm.history_violation.append(leader.best_violation)
+        if progress is not None:
+            progress(SwarmState(swarm.iterations + done, problem.evaluations,
+                                leader.best_value, leader.best_violation,
+                                time.perf_counter() - started))
+
+    with single_blas_thread():  # as in _polish: the same rounding for any jobs
+        for _ in range(race_steps):
+            for search in searches:
+                step(search)
+        winner = _best_search(searches)
+        searches = [winner]
+        while done < steps:
+            step(winner)
+    swarm.x, swarm.value, swarm.violation = winner.best_x, winner.best_value, \
+        winner.best_violation
+    swarm.iterations += steps
+    swarm.evaluations += steps * particles
+    if swarm.stop_reason == "max_iterations":
+        swarm.stop_reason = "max_iterations (with polish)"
+    else:
+        swarm.stop_reason = f"{swarm.stop_reason}, then polish"
+    if target is not None and winner.best_violation <= 0.0 and winner.best_value <= target:
+        swarm.stop_reason = "target"
+
+
+def _best_search(searches: list[CMASearch]) -> CMASearch:
+    """The search with the best point so far (feasible-first; the first on a tie)."""
+    best = searches[0]
+    for search in searches[1:]:
+        if _beats(search.best_value, search.best_violation, best.best_value,
+                  best.best_violation):
+            best = search
+    return best
+
+
+def race_plan(steps: int, race: int, race_fraction: float) -> tuple[int, int]:
+    """(starts, iterations per start) of the polish race over ``steps`` iterations:
+    ``race`` starts for ``round(race_fraction * steps)`` iterations each (at least one),
+    fewer starts or iterations when the budget is short; (1, 0): no race."""
+    race_steps = max(1, int(round(race_fraction * steps)))
+    race = min(int(race), steps // race_steps)
+    if race < 2:
+        return 1, 0
+    return race, race_steps
+
+
 def _beats(value: float, violation: float, other_value: float, other_violation: float) -> bool:
     """Is (value, violation) strictly better than the other under the feasible-first rules?"""
     return bool(better(np.array([value]), np.array([violation]), np.array([other_value]),
@@ -779,16 +851,19 @@ def _beats(value: float, violation: float, other_value: float, other_violation: 
 def _restarted_swarm(problem: ExcitationProblem, objective: Callable, particles: int,
                      iterations: int, restarts: int, target: float | None,
                      stagnation_iterations: int | None, rng: np.random.Generator,
-                     progress: Callable[[SwarmState], None] | None) -> SwarmResult:
+                     progress: Callable[[SwarmState], None] | None,
+                     ) -> tuple[SwarmResult, list[SwarmResult]]:
     """``restarts`` independent swarms sharing ``iterations + 1`` swarm evaluations of the
     whole swarm (the initial one included; at least two per swarm, so fewer swarms on a
     small budget), one after the other; the best of them, with the history of the best
-    so far. Stops at the first swarm that reaches ``target``."""
+    so far, and every swarm's own result (in the order they ran). Stops at the first
+    swarm that reaches ``target``."""
     generations = iterations + 1
     count = max(1, min(int(restarts), generations // 2))
     sizes = [len(part) for part in np.array_split(np.arange(generations), count)]
     started = time.perf_counter()
     best: SwarmResult | None = None
+    runs: list[SwarmResult] = []
     done_iterations = done_evaluations = 0
     history_value: list[float] = []
     history_violation: list[float] = []
@@ -811,6 +886,7 @@ def _restarted_swarm(problem: ExcitationProblem, objective: Callable, particles:
                        max_iterations=size - 1, target=target,
                        stagnation_iterations=stagnation_iterations, rng=rng,
                        initial=initial, vectorized=True, progress=report)
+        runs.append(run)
         for value, violation in zip(run.history_value, run.history_violation, strict=True):
             if history_value and not _beats(value, violation, history_value[-1],
                                             history_violation[-1]):
@@ -834,7 +910,7 @@ def _restarted_swarm(problem: ExcitationProblem, objective: Callable, particles:
                                wall_time=time.perf_counter() - started)
     if best.stop_reason != "target":
         best.stop_reason = run.stop_reason
-    return best
+    return best, runs
 
 
 def default_iterations() -> int:
@@ -851,14 +927,17 @@ class ExcitationSettings:
     period), ``accel_max`` (rad/s^2, one value or one per joint), ``safety`` (limits shrunk
     by this fraction on the grid). Swarm: ``criterion``, ``particles``, ``iterations``
     (None: :func:`default_iterations`), ``target`` (None: none), ``stagnation_iterations``
-    (None: never). Polish: the last ``polish_fraction`` of the iterations refine the best
-    point (``polish_sigma``: first step, fraction of the box width) with ``polish_method``:
-    ``"cma"`` (:func:`identification.pso.cma_polish`) or ``"es"`` (the (1, particles)
-    evolution strategy :func:`identification.pso.local_polish`). ``scale_to_limits``:
-    every candidate is scaled, joint by joint, to its position, velocity and acceleration
-    limits before it is evaluated (:func:`scale_to_limits`). ``restarts``: the swarm's share
-    of the iterations is split between this many independent swarms, and the best of
-    them is polished. Checks: the dense grid
+    (None: never). Polish: the last ``polish_fraction`` of the iterations + 1 batches
+    refine the best point (``polish_sigma``: first step, fraction of the box width) with
+    ``polish_method``: ``"cma"`` (:class:`identification.pso.CMASearch`) or ``"es"`` (the
+    (1, particles) evolution strategy :func:`identification.pso.local_polish`). With
+    ``"cma"`` and several swarms, the best points of the best ``polish_race`` swarms each
+    start a search, taking turns for ``polish_race_fraction`` of the polish's iterations
+    each (:func:`race_plan`), and the search with the best point so far takes the rest.
+    ``scale_to_limits``: every candidate is scaled, joint by joint, to its position,
+    velocity and acceleration limits before it is evaluated (:func:`scale_to_limits`).
+    ``restarts``: the swarm's share of the iterations is split between this many
+    independent swarms. Checks: the dense grid
     at ``dense_factor * identification_rate`` Hz. ``jobs``: worker processes (the result
     does not depend on it).
     """
@@ -878,6 +957,8 @@ class ExcitationSettings:
     polish_fraction: float = DEFAULT_POLISH_FRACTION
     polish_sigma: float = DEFAULT_POLISH_SIGMA
     polish_method: str = DEFAULT_POLISH_METHOD
+    polish_race: int = DEFAULT_POLISH_RACE
+    polish_race_fraction: float = DEFAULT_POLISH_RACE_FRACTION
     scale_to_limits: bool = True
     restarts: int = DEFAULT_RESTARTS
     jobs: int = 1
@@ -906,10 +987,10 @@ def optimise_excitation(
     on a dense grid at ``dense_factor * identification_rate`` Hz; check ``.feasible``.
     ``collision`` adds the distance constraint (and its dense check). ``jobs`` worker
     processes evaluate the swarm (the result does not depend on it). The last
-    ``polish_fraction`` of the iterations refine the swarm's best point with
-    :func:`identification.pso.local_polish` (the same number of evaluations per
-    iteration; skipped when the swarm reaches ``target``), or with
-    :func:`identification.pso.cma_polish` (``polish_method``).
+    ``polish_fraction`` of the iterations refine the best swarms' best points by CMA-ES,
+    raced (see :class:`ExcitationSettings`), or the best one with
+    :func:`identification.pso.local_polish` (``polish_method="es"``); the same number of
+    evaluations per iteration; skipped when the swarm reaches ``target``.
     """
     settings = settings if settings is not None else ExcitationSettings()
     known = {f.name for f in dataclasses.fields(ExcitationSettings)}
@@ -944,6 +1025,12 @@ def optimise_excitation(
     if s.polish_method not in POLISH_METHODS:
         raise ValueError(f"unknown polish method '{s.polish_method}' "
                          f"(choose from {', '.join(POLISH_METHODS)})")
+    race = s.polish_race
+    if isinstance(race, bool) or int(race) != race or race < 1:
+        raise ValueError(f"polish_race must be an integer >= 1, got {race}")
+    if not 0.0 < s.polish_race_fraction <= 0.5:
+        raise ValueError(f"polish_race_fraction must be in (0, 0.5], got "
+                         f"{s.polish_race_fraction}")
     restarts = s.restarts
     if isinstance(restarts, bool) or int(restarts) != restarts or restarts < 1:
         raise ValueError(f"restarts must be an integer >= 1, got {restarts}")
@@ -951,12 +1038,23 @@ def optimise_excitation(
                                 n_samples=n_samples, criterion=criterion, base=base,
                                 safety=safety, collision=collision)
     rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
-    polish_steps = int(round(polish_fraction * iterations))
+    # the polish's share of the iterations + 1 batches (the initial swarm's included)
+    polish_steps = min(iterations, int(round(polish_fraction * (iterations + 1))))
     objective = ScaledObjective(problem) if s.scale_to_limits else problem
     with problem.parallel(jobs):
-        swarm = _restarted_swarm(problem, objective, particles, iterations - polish_steps,
-                                 restarts, target, stagnation_iterations, rng, progress)
-        if polish_steps and swarm.stop_reason != "target":
+        swarm, runs = _restarted_swarm(problem, objective, particles,
+                                       iterations - polish_steps, restarts, target,
+                                       stagnation_iterations, rng, progress)
+        race, race_steps = race_plan(polish_steps, min(s.polish_race, len(runs)),
+                                     s.polish_race_fraction) \
+            if s.polish_method == "cma" else (1, 0)
+        if polish_steps and swarm.stop_reason != "target" and race > 1:
+            order = feasible_first_order(np.array([r.value for r in runs]),
+                                         np.array([r.violation for r in runs]))
+            starts = [runs[i] for i in sorted(order[:race])]
+            _raced_polish(problem, objective, swarm, starts, polish_steps, race_steps,
+                          particles, rng, target, progress, s.polish_sigma)
+        elif polish_steps and swarm.stop_reason != "target":
             _polish(problem, objective, swarm, polish_steps, particles, rng, target, progress,
                     s.polish_sigma, s.polish_method)
         best = scale_to_limits(problem, swarm.x)[0] if s.scale_to_limits else swarm.x

@@ -325,10 +325,94 @@ def local_polish(
     return x, value, violation, history
 
 
-def _feasible_first_order(values: np.ndarray, violations: np.ndarray) -> np.ndarray:
+def feasible_first_order(values: np.ndarray, violations: np.ndarray) -> np.ndarray:
     """Indices from best to worst under the feasible-first rules (stable on ties)."""
     infeasible = violations > 0.0
     return np.lexsort((np.where(infeasible, violations, values), infeasible))
+
+
+class CMASearch:
+    """CMA-ES (covariance matrix adaptation) from one point inside a box, step by step.
+
+    Coordinates are scaled to the box (0 at ``lower``, 1 at ``upper``); the search starts
+    at ``x`` with step ``sigma0`` (fraction of the box width) and the identity covariance.
+    :meth:`ask` draws ``samples`` candidates from the current Gaussian, clipped to the box;
+    :meth:`tell` takes their values and violations: the best half, ranked feasible-first,
+    moves the mean (log weights) and adapts the covariance (rank-one and rank-mu updates)
+    and the step (cumulative step-size adaptation), with the constants of Hansen's
+    tutorial (arXiv:1604.00772). ``best_x``, ``best_value``, ``best_violation``: the best
+    point seen (the start until a candidate beats it under the feasible-first rules).
+    """
+
+    def __init__(self, x: np.ndarray, value: float, violation: float, lower: np.ndarray,
+                 upper: np.ndarray, *, samples: int, sigma0: float = 0.05) -> None:
+        self.lower = np.asarray(lower, dtype=float)
+        self.width = np.asarray(upper, dtype=float) - self.lower
+        self.best_x = np.array(x, dtype=float)
+        self.best_value, self.best_violation = float(value), float(violation)
+        n = self.n = self.best_x.size
+        self.samples = int(samples)
+        self.mean = (self.best_x - self.lower) / self.width
+        self.sigma = float(sigma0)
+        self.mu = max(1, self.samples // 2)
+        weights = math.log(self.mu + 0.5) - np.log(np.arange(1, self.mu + 1))
+        self.weights = weights / weights.sum()
+        mueff = self.mueff = 1.0 / float(np.sum(self.weights**2))
+        self.c_sigma = (mueff + 2.0) / (n + mueff + 5.0)
+        self.d_sigma = 1.0 + 2.0 * max(0.0, math.sqrt((mueff - 1.0) / (n + 1.0)) - 1.0) \
+            + self.c_sigma
+        self.c_c = (4.0 + mueff / n) / (n + 4.0 + 2.0 * mueff / n)
+        self.c_1 = 2.0 / ((n + 1.3) ** 2 + mueff)
+        self.c_mu = min(1.0 - self.c_1,
+                        2.0 * (mueff - 2.0 + 1.0 / mueff) / ((n + 2.0) ** 2 + mueff))
+        self.chi_n = math.sqrt(n) * (1.0 - 1.0 / (4.0 * n) + 1.0 / (21.0 * n * n))
+        self.p_sigma, self.p_c = np.zeros(n), np.zeros(n)
+        self.cov, self.basis, self.scales = np.eye(n), np.eye(n), np.ones(n)
+        self.steps = 0
+        self._u: np.ndarray | None = None
+
+    def ask(self, rng: np.random.Generator) -> np.ndarray:
+        """The next ``samples`` candidates (samples, d), inside the box."""
+        y = (rng.standard_normal((self.samples, self.n)) * self.scales) @ self.basis.T
+        self._u = np.clip(self.mean + self.sigma * y, 0.0, 1.0)
+        return self.lower + self._u * self.width
+
+    def tell(self, values: np.ndarray, violations: np.ndarray) -> None:
+        """Update from the values and violations (samples,) of the last :meth:`ask`."""
+        n, c_sigma, c_c, mueff = self.n, self.c_sigma, self.c_c, self.mueff
+        u = self._u
+        values = np.where(np.isnan(values), np.inf, np.asarray(values, dtype=float))
+        violations = np.where(np.isnan(violations), np.inf,
+                              np.maximum(np.asarray(violations, dtype=float), 0.0))
+        order = feasible_first_order(values, violations)
+        first = int(order[0])
+        if better(values[first:first + 1], violations[first:first + 1],
+                  np.array([self.best_value]), np.array([self.best_violation]))[0]:
+            self.best_x = self.lower + u[first] * self.width
+            self.best_value, self.best_violation = float(values[first]), \
+                float(violations[first])
+        # the steps actually taken (after clipping), best mu first
+        selected = (u[order[:self.mu]] - self.mean) / self.sigma
+        step_mean = self.weights @ selected
+        self.mean = self.mean + self.sigma * step_mean
+        whitened = self.basis @ ((self.basis.T @ step_mean) / self.scales)  # C^(-1/2) step
+        self.p_sigma = (1.0 - c_sigma) * self.p_sigma \
+            + math.sqrt(c_sigma * (2.0 - c_sigma) * mueff) * whitened
+        self.steps += 1
+        norm = float(np.linalg.norm(self.p_sigma))
+        stalled = norm / math.sqrt(1.0 - (1.0 - c_sigma) ** (2 * self.steps)) \
+            < (1.4 + 2.0 / (n + 1.0)) * self.chi_n
+        self.p_c = (1.0 - c_c) * self.p_c + stalled * math.sqrt(c_c * (2.0 - c_c) * mueff) \
+            * step_mean
+        cov = ((1.0 - self.c_1 - self.c_mu) * self.cov
+               + self.c_1 * (np.outer(self.p_c, self.p_c)
+                             + (not stalled) * c_c * (2.0 - c_c) * self.cov)
+               + self.c_mu * (selected.T * self.weights) @ selected)
+        self.cov = np.triu(cov) + np.triu(cov, 1).T
+        self.sigma = min(1.0, self.sigma * math.exp((c_sigma / self.d_sigma)
+                                                    * (norm / self.chi_n - 1.0)))
+        eigenvalues, self.basis = np.linalg.eigh(self.cov)
+        self.scales = np.sqrt(np.maximum(eigenvalues, 1e-20))
 
 
 def cma_polish(
@@ -345,72 +429,16 @@ def cma_polish(
     sigma0: float = 0.05,
     progress: Callable[[int, float, float], None] | None = None,
 ) -> tuple[np.ndarray, float, float, list[tuple[float, float]]]:
-    """Refine a point by CMA-ES (covariance matrix adaptation) inside the box.
-
-    Coordinates are scaled to the box (0 at ``lower``, 1 at ``upper``); the search starts
-    at ``x`` with step ``sigma0`` (fraction of the box width) and the identity covariance.
-    Each step draws ``samples`` candidates from the current Gaussian, clipped to the box,
-    and evaluates them in one batch (``objective`` takes (samples, d) and returns values
-    and violations); the best half, ranked feasible-first, moves the mean (log weights)
-    and adapts the covariance (rank-one and rank-mu updates) and the step (cumulative
-    step-size adaptation), with the constants of Hansen's tutorial (arXiv:1604.00772).
-    Returns the best point seen (``x`` itself if none is better), its value and
-    violation, and the best (value, violation) after each step.
+    """Refine a point by ``steps`` steps of :class:`CMASearch` (``samples`` candidates per
+    step, evaluated in one batch: ``objective`` takes (samples, d) and returns values and
+    violations). Returns the best point seen (``x`` itself if none is better), its value
+    and violation, and the best (value, violation) after each step.
     """
-    lower = np.asarray(lower, dtype=float)
-    upper = np.asarray(upper, dtype=float)
-    width = upper - lower
-    best_x = np.array(x, dtype=float)
-    best_value, best_violation = float(value), float(violation)
-    n = best_x.size
-    mean = (best_x - lower) / width
-    sigma = float(sigma0)
-    mu = max(1, samples // 2)
-    weights = math.log(mu + 0.5) - np.log(np.arange(1, mu + 1))
-    weights /= weights.sum()
-    mueff = 1.0 / float(np.sum(weights**2))
-    c_sigma = (mueff + 2.0) / (n + mueff + 5.0)
-    d_sigma = 1.0 + 2.0 * max(0.0, math.sqrt((mueff - 1.0) / (n + 1.0)) - 1.0) + c_sigma
-    c_c = (4.0 + mueff / n) / (n + 4.0 + 2.0 * mueff / n)
-    c_1 = 2.0 / ((n + 1.3) ** 2 + mueff)
-    c_mu = min(1.0 - c_1, 2.0 * (mueff - 2.0 + 1.0 / mueff) / ((n + 2.0) ** 2 + mueff))
-    chi_n = math.sqrt(n) * (1.0 - 1.0 / (4.0 * n) + 1.0 / (21.0 * n * n))
-    p_sigma, p_c = np.zeros(n), np.zeros(n)
-    cov, basis, scales = np.eye(n), np.eye(n), np.ones(n)
+    search = CMASearch(x, value, violation, lower, upper, samples=samples, sigma0=sigma0)
     history = []
     for step in range(steps):
-        y = (rng.standard_normal((samples, n)) * scales) @ basis.T
-        u = np.clip(mean + sigma * y, 0.0, 1.0)
-        candidates = lower + u * width
-        values, violations = objective(candidates)
-        values = np.where(np.isnan(values), np.inf, np.asarray(values, dtype=float))
-        violations = np.where(np.isnan(violations), np.inf,
-                              np.maximum(np.asarray(violations, dtype=float), 0.0))
-        order = _feasible_first_order(values, violations)
-        first = int(order[0])
-        if better(values[first:first + 1], violations[first:first + 1],
-                  np.array([best_value]), np.array([best_violation]))[0]:
-            best_x = candidates[first].copy()
-            best_value, best_violation = float(values[first]), float(violations[first])
-        # the steps actually taken (after clipping), best mu first
-        selected = (u[order[:mu]] - mean) / sigma
-        step_mean = weights @ selected
-        mean = mean + sigma * step_mean
-        whitened = basis @ ((basis.T @ step_mean) / scales)  # C^(-1/2) step_mean
-        p_sigma = (1.0 - c_sigma) * p_sigma + math.sqrt(c_sigma * (2.0 - c_sigma) * mueff) \
-            * whitened
-        norm = float(np.linalg.norm(p_sigma))
-        stalled = norm / math.sqrt(1.0 - (1.0 - c_sigma) ** (2 * (step + 1))) \
-            < (1.4 + 2.0 / (n + 1.0)) * chi_n
-        p_c = (1.0 - c_c) * p_c + stalled * math.sqrt(c_c * (2.0 - c_c) * mueff) * step_mean
-        cov = ((1.0 - c_1 - c_mu) * cov
-               + c_1 * (np.outer(p_c, p_c) + (not stalled) * c_c * (2.0 - c_c) * cov)
-               + c_mu * (selected.T * weights) @ selected)
-        cov = np.triu(cov) + np.triu(cov, 1).T
-        sigma = min(1.0, sigma * math.exp((c_sigma / d_sigma) * (norm / chi_n - 1.0)))
-        eigenvalues, basis = np.linalg.eigh(cov)
-        scales = np.sqrt(np.maximum(eigenvalues, 1e-20))
-        history.append((best_value, best_violation))
+        search.tell(*objective(search.ask(rng)))
+        history.append((search.best_value, search.best_violation))
         if progress is not None:
-            progress(step + 1, best_value, best_violation)
-    return best_x, best_value, best_violation, history
+            progress(step + 1, search.best_value, search.best_violation)
+    return search.best_x, search.best_value, search.best_violation, history

@@ -51,6 +51,7 @@ from identification.collision import (  # noqa: E402
 from identification.excitation import (  # noqa: E402
     DEFAULT_ACCEL_LIMIT,
     DEFAULT_POLISH_FRACTION,
+    DEFAULT_POLISH_METHOD,
     DEFAULT_POLISH_SIGMA,
     DEFAULT_RESTARTS,
     ExcitationLimits,
@@ -86,7 +87,8 @@ METHODS = {
 METHOD_LABELS = {
     "swarm-only": "swarm only",
     "before": "swarm + polish (before)",
-    "default": f"scaled, {DEFAULT_RESTARTS} swarm(s) + polish (default)",
+    "default": f"scaled, {DEFAULT_RESTARTS} swarm(s) + {DEFAULT_POLISH_METHOD.upper()} polish "
+               "(default)",
 }
 
 
@@ -399,13 +401,18 @@ def markdown(report: dict) -> str:
         f"limits. Budget per run: {s['particles']} particles x {s['iterations'] + 1} "
         f"iterations = {s['particles'] * (s['iterations'] + 1)} evaluations (no stagnation "
         f"stop). Methods (changes to the library's `ExcitationSettings`): 'swarm only' "
-        "(no polish); 'swarm + polish (before)': the previous default, the swarm then the last "
-        f"{100 * s['polish_fraction']:.0f} % of the iterations on a local polish of its best "
-        f"point (same evaluations per iteration, first step {100 * s['polish_sigma']:.0f} % of "
-        "the box); 'default': every candidate scaled, joint by joint, to its position, "
-        "velocity and acceleration limits before it is evaluated (`scale_to_limits`), the "
-        f"swarm's iterations split between {s.get('restarts', 1)} independent swarm(s) "
-        "(`restarts`), the best one polished as before. Seeds "
+        "(no polish); 'swarm + polish (before)': the default of the issue, the swarm then the "
+        "last 30 % of the iterations on a local polish of its best point by a (1, 50) "
+        "evolution strategy (same evaluations per iteration, first step "
+        f"{100 * s['polish_sigma']:.0f} % of the box); 'default': every candidate scaled, "
+        "joint by joint, to its position, velocity and acceleration limits before it is "
+        f"evaluated (`scale_to_limits`), {s.get('restarts', 1)} independent swarm(s) sharing "
+        f"the first {100 - 100 * s['polish_fraction']:.0f} % of the iterations (`restarts`), "
+        f"the best point then polished for the last {100 * s['polish_fraction']:.0f} % by "
+        + ("CMA-ES (`polish_method='cma'`, first step "
+           f"{100 * s['polish_sigma']:.0f} % of the box, 50 candidates per iteration)"
+           if s.get("polish_method", "es") == "cma" else "the evolution strategy")
+        + ". Seeds "
         f"{s['seeds']}" + (f"; for cond also seeds {s['extra_seeds']} (below)"
                            if s.get("extra_seeds") else "") + ".",
         "",
@@ -583,11 +590,16 @@ def reading_lines(report: dict) -> list[str]:
                   if j.get("serial") else "") + ".")
     spreads = {r["robot"]: row for r in report["seed_robustness"] for row in r["rows"]
                if row["criterion"] == "cond" and row.get("method", "default") == "default"}
-    met = [k for k, row in spreads.items() if row["worst_over_best"] <= 1.15
-           and row.get("all_seeds", row)["worst_over_best"] <= 1.15]
-    out.append("- Targets: worst cond within 15 % of the best (on the reported seeds and "
-               "the extra ones): met on " + (", ".join(met) or "none") + "; not on "
+    met = [k for k, row in spreads.items() if row["worst_over_best"] <= 1.15]
+    met_all = [k for k, row in spreads.items()
+               if row.get("all_seeds", row)["worst_over_best"] <= 1.15]
+    n_all = max((len(row.get("all_seeds", row)["seeds"]) for row in spreads.values()),
+                default=0)
+    out.append("- Targets: worst cond within 15 % of the best on the reported seeds: met on "
+               + (", ".join(met) or "none") + "; not on "
                + (", ".join(k for k in spreads if k not in met) or "none")
+               + f"; over all {n_all} seeds: met on " + (", ".join(met_all) or "none")
+               + "; not on " + (", ".join(k for k in spreads if k not in met_all) or "none")
                + " (same evaluations per run as before). "
                "One evaluation <= 1.15x its regressor calls: not met ("
                + ", ".join(f"{c['evaluation_over_regressor']:.2f}"
@@ -701,6 +713,7 @@ def main() -> int:
                      "iterations": iterations, "seeds": seeds, "quick": args.quick,
                      "polish_fraction": DEFAULT_POLISH_FRACTION,
                      "polish_sigma": DEFAULT_POLISH_SIGMA, "restarts": DEFAULT_RESTARTS,
+                     "polish_method": DEFAULT_POLISH_METHOD,
                      "extra_seeds": extra, "methods": methods,
                      "min_distance": DEFAULT_MIN_DISTANCE,
                      "grid_margin": first["checker"].grid_margin},

@@ -21,6 +21,7 @@ from identification.excitation import (
     criterion_from_gram,
     criterion_value,
     optimise_excitation,
+    race_plan,
     scale_to_limits,
     verify_trajectory,
 )
@@ -32,7 +33,7 @@ from identification.fourier import (
     load_trajectory,
     rest_basis,
 )
-from identification.pso import cma_polish, local_polish, minimize
+from identification.pso import CMASearch, cma_polish, local_polish, minimize
 from identification.regressor import observation_matrix
 
 
@@ -483,19 +484,19 @@ def test_without_scaling_and_restarts_the_previous_strategy_is_unchanged(hubo, h
 
 
 def test_default_polish_is_cma_on_the_last_70_percent_of_the_iterations(hubo, hubo_base):
-    """The default: the scaled swarm(s), then CMA-ES from the best point for 70 % of the
-    iterations at the same evaluations per iteration, rebuilt from the public pieces."""
+    """One swarm: the scaled swarm, then CMA-ES from its best point for 70 % of the 11
+    batches (8) at the same evaluations per iteration, rebuilt from the public pieces."""
     args = (hubo.model, hubo.q_exc_lower, hubo.q_exc_upper, hubo.v_max, hubo.tau_max)
     result = optimise_excitation(*args, particles=6, iterations=10, seed=3, base=hubo_base,
                                  n_samples=60, identification_rate=20.0, restarts=1,
                                  stagnation_iterations=None)
     problem = ExcitationProblem(hubo.model, hubo_limits(hubo), base=hubo_base, n_samples=60)
     objective, rng = ScaledObjective(problem), np.random.default_rng(3)
-    swarm = minimize(objective, problem.lower, problem.upper, particles=6, max_iterations=3,
+    swarm = minimize(objective, problem.lower, problem.upper, particles=6, max_iterations=2,
                      stagnation_iterations=None, rng=rng,
                      initial=problem.initial_swarm(6, rng), vectorized=True)
     x, value, _, _ = cma_polish(objective, swarm.x, swarm.value, swarm.violation,
-                                problem.lower, problem.upper, steps=7, samples=6, rng=rng,
+                                problem.lower, problem.upper, steps=8, samples=6, rng=rng,
                                 sigma0=0.05)
     np.testing.assert_array_equal(result.trajectory.a,
                                   problem.trajectory(scale_to_limits(problem, x)[0]).a)
@@ -506,6 +507,50 @@ def test_default_polish_is_cma_on_the_last_70_percent_of_the_iterations(hubo, hu
                              stagnation_iterations=None, polish_method="es")
     assert es.evaluations == 6 * 11 and not np.array_equal(es.trajectory.a,
                                                             result.trajectory.a)
+
+
+def test_polish_race_polishes_the_best_two_swarms_then_only_the_leader(hubo, hubo_base):
+    """3 swarms; the best points of the best two start a CMA search each, taking turns for
+    3 iterations each; then the search with the better point alone for the other 9
+    iterations: rebuilt by hand, with every evaluation counted."""
+    assert race_plan(15, 2, 0.2) == (2, 3) and race_plan(3, 2, 0.14) == (2, 1)
+    assert race_plan(1, 2, 0.14) == (1, 0) and race_plan(0, 2, 0.14) == (1, 0)
+    assert race_plan(15, 8, 0.2) == (5, 3)  # no more starts than the budget holds
+    args = (hubo.model, hubo.q_exc_lower, hubo.q_exc_upper, hubo.v_max, hubo.tau_max)
+    kw = {"particles": 6, "iterations": 20, "seed": 5, "base": hubo_base, "n_samples": 60,
+          "identification_rate": 20.0, "stagnation_iterations": None, "restarts": 3}
+    result = optimise_excitation(*args, polish_race=2, polish_race_fraction=0.2, **kw)
+    problem = ExcitationProblem(hubo.model, hubo_limits(hubo), base=hubo_base, n_samples=60)
+    objective, rng = ScaledObjective(problem), np.random.default_rng(5)
+    runs = [minimize(objective, problem.lower, problem.upper, particles=6, max_iterations=1,
+                     stagnation_iterations=None, rng=rng,
+                     initial=problem.initial_swarm(6, rng), vectorized=True)
+            for _ in range(3)]  # 6 batches of the 21: 15 for the polish
+    assert all(run.feasible for run in runs) and len({run.value for run in runs}) == 3
+    worst = int(np.argmax([run.value for run in runs]))
+    starts = [run for i, run in enumerate(runs) if i != worst]  # the best two, in run order
+    searches = [CMASearch(run.x, run.value, run.violation, problem.lower, problem.upper,
+                          samples=6, sigma0=0.05) for run in starts]
+    for _ in range(3):
+        for search in searches:
+            search.tell(*objective(search.ask(rng)))
+    leader = min(searches, key=lambda search: search.best_value)
+    for _ in range(9):
+        leader.tell(*objective(leader.ask(rng)))
+    assert problem.evaluations == result.evaluations == 6 * 21
+    assert result.iterations == 20 and len(result.history) == 21
+    np.testing.assert_array_equal(
+        result.trajectory.a, problem.trajectory(scale_to_limits(problem, leader.best_x)[0]).a)
+    assert result.history[-1] == leader.best_value <= min(run.value for run in runs)
+    assert all(b <= a for a, b in zip(result.history, result.history[1:], strict=False))
+    # the race's batches split over two processes: the same search, bit for bit
+    two = optimise_excitation(*args, polish_race=2, polish_race_fraction=0.2, jobs=2, **kw)
+    np.testing.assert_array_equal(two.trajectory.a, result.trajectory.a)
+    assert two.history == result.history
+    # without the race (one start): a different search, the same evaluations
+    single = optimise_excitation(*args, polish_race=1, **kw)
+    assert single.evaluations == 6 * 21
+    assert not np.array_equal(single.trajectory.a, result.trajectory.a)
 
 
 @pytest.mark.parametrize("criterion", ["cond-scaled", "logdet"])
@@ -540,6 +585,10 @@ def test_bad_input_gets_clear_errors(hubo, hubo_base, tmp_path):
         optimise_excitation(*args, polish_fraction=1.0, base=hubo_base)
     with pytest.raises(ValueError, match="unknown polish method 'nelder' "):
         optimise_excitation(*args, polish_method="nelder", base=hubo_base)
+    with pytest.raises(ValueError, match="polish_race must be an integer >= 1, got 0"):
+        optimise_excitation(*args, polish_race=0, base=hubo_base)
+    with pytest.raises(ValueError, match="polish_race_fraction must be in"):
+        optimise_excitation(*args, polish_race_fraction=0.7, base=hubo_base)
     upper = hubo.q_exc_upper.copy()
     upper[3] = hubo.q_exc_lower[3]
     with pytest.raises(ValueError, match="infeasible limits: LEP position limits are empty"):

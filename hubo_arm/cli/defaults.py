@@ -9,7 +9,7 @@ CRITERIA = ("cond", "cond-scaled", "logdet")
 DEFAULT_ACCEL_LIMIT = 10.0  # rad/s^2
 DEFAULT_SAMPLES = 200  # points of the optimisation grid
 DEFAULT_ITERATIONS = 150  # identification.excitation.default_iterations()
-DEFAULT_RESTARTS = 3  # independent swarms sharing the swarm's iterations
+DEFAULT_RESTARTS = 5  # independent swarms sharing the swarm's iterations
 # hubo_arm.stages.excite
 DEFAULT_MAX_COND = 1e8
 # identification.collision

@@ -46,8 +46,9 @@ def register(subparsers) -> None:
     parser.add_argument("--iterations", type=int, default=DEFAULT_ITERATIONS,
                         help="maximum number of swarm iterations")
     parser.add_argument("--restarts", type=int, default=DEFAULT_RESTARTS,
-                        help="independent swarms sharing the swarm's iterations; the best "
-                        "is polished (docs/benchmarks/excitation.md)")
+                        help="independent swarms sharing the first 30 %% of the iterations; "
+                        "the best points of the best two start a CMA-ES polish each, and "
+                        "the better one takes the rest (docs/benchmarks/excitation.md)")
     parser.add_argument("--no-scale-to-limits", action="store_true",
                         help="evaluate the candidates as the swarm moves them, instead of "
                         "scaling each joint's motion to its position, velocity and "

@@ -314,7 +314,8 @@ class ExciteSettings:
     ``obstacles``: a JSON file of boxes, spheres and half-spaces in the base frame (None:
     none); ``jobs``: processes evaluating the swarm (None: all cores; the result does not
     depend on it). ``restarts``: independent swarms sharing the swarm's iterations (the best
-    is polished); ``scale_to_limits``: every candidate scaled, joint by joint, to its
+    points of the best two are polished by CMA-ES, the better one to the end);
+    ``scale_to_limits``: every candidate scaled, joint by joint, to its
     position, velocity and acceleration limits (see ``identification.excitation``).
     """
 
