@@ -1,7 +1,8 @@
 """Benchmark the excitation optimiser on HUBO, UR5 and Panda.
 
-- Seed robustness: the previous default (swarm + local polish) and the default (every
-  candidate scaled to the joints' limits, restarts, polish), or the swarm alone
+- Seed robustness: the issue's default (swarm + local polish) and the default (every
+  candidate scaled to the joints' limits, five swarms, a CMA-ES polish raced between the
+  best two), or the swarm alone
   (``--methods``), several seeds per robot, for the criteria cond and logdet, and cond on
   extra seeds (``--extra-seeds``); best, median and worst of the final criterion in one
   fixed set of base columns per robot (those of
@@ -52,6 +53,8 @@ from identification.excitation import (  # noqa: E402
     DEFAULT_ACCEL_LIMIT,
     DEFAULT_POLISH_FRACTION,
     DEFAULT_POLISH_METHOD,
+    DEFAULT_POLISH_RACE,
+    DEFAULT_POLISH_RACE_FRACTION,
     DEFAULT_POLISH_SIGMA,
     DEFAULT_RESTARTS,
     ExcitationLimits,
@@ -408,10 +411,17 @@ def markdown(report: dict) -> str:
         "joint by joint, to its position, velocity and acceleration limits before it is "
         f"evaluated (`scale_to_limits`), {s.get('restarts', 1)} independent swarm(s) sharing "
         f"the first {100 - 100 * s['polish_fraction']:.0f} % of the iterations (`restarts`), "
-        f"the best point then polished for the last {100 * s['polish_fraction']:.0f} % by "
-        + ("CMA-ES (`polish_method='cma'`, first step "
-           f"{100 * s['polish_sigma']:.0f} % of the box, 50 candidates per iteration)"
-           if s.get("polish_method", "es") == "cma" else "the evolution strategy")
+        + (f"then the last {100 * s['polish_fraction']:.0f} % on a CMA-ES polish "
+           "(`polish_method='cma'`, first step "
+           f"{100 * s['polish_sigma']:.0f} % of the box, 50 candidates per iteration), raced: "
+           f"the best points of the best {s.get('polish_race', DEFAULT_POLISH_RACE)} swarms "
+           "each start a search, the searches take turns for "
+           f"{100 * s.get('polish_race_fraction', DEFAULT_POLISH_RACE_FRACTION):.0f} % of the "
+           "polish's iterations each, then the one with the best point so far takes the "
+           "rest (`polish_race`, `polish_race_fraction`)"
+           if s.get("polish_method", "es") == "cma" else
+           f"the best point then polished for the last {100 * s['polish_fraction']:.0f} % "
+           "by the evolution strategy")
         + ". Seeds "
         f"{s['seeds']}" + (f"; for cond also seeds {s['extra_seeds']} (below)"
                            if s.get("extra_seeds") else "") + ".",
@@ -595,11 +605,13 @@ def reading_lines(report: dict) -> list[str]:
                if row.get("all_seeds", row)["worst_over_best"] <= 1.15]
     n_all = max((len(row.get("all_seeds", row)["seeds"]) for row in spreads.values()),
                 default=0)
-    out.append("- Targets: worst cond within 15 % of the best on the reported seeds: met on "
-               + (", ".join(met) or "none") + "; not on "
-               + (", ".join(k for k in spreads if k not in met) or "none")
-               + f"; over all {n_all} seeds: met on " + (", ".join(met_all) or "none")
-               + "; not on " + (", ".join(k for k in spreads if k not in met_all) or "none")
+    def met_text(names: list[str]) -> str:
+        missed = [k for k in spreads if k not in names]
+        return "met on " + (", ".join(names) or "none") + (
+            "; not on " + ", ".join(missed) if missed else "")
+
+    out.append("- Targets: worst cond within 15 % of the best on the reported seeds: "
+               + met_text(met) + f"; over all {n_all} seeds: " + met_text(met_all)
                + " (same evaluations per run as before). "
                "One evaluation <= 1.15x its regressor calls: not met ("
                + ", ".join(f"{c['evaluation_over_regressor']:.2f}"
@@ -714,6 +726,8 @@ def main() -> int:
                      "polish_fraction": DEFAULT_POLISH_FRACTION,
                      "polish_sigma": DEFAULT_POLISH_SIGMA, "restarts": DEFAULT_RESTARTS,
                      "polish_method": DEFAULT_POLISH_METHOD,
+                     "polish_race": DEFAULT_POLISH_RACE,
+                     "polish_race_fraction": DEFAULT_POLISH_RACE_FRACTION,
                      "extra_seeds": extra, "methods": methods,
                      "min_distance": DEFAULT_MIN_DISTANCE,
                      "grid_margin": first["checker"].grid_margin},
