@@ -448,7 +448,8 @@ def run_excite(
                          else None)
             title = (f"{robot.name}: {'paper Table III' if preset else 'optimised'} "
                      f"excitation trajectory, {criterion} = {value:.4g}")
-            distances = _distance_curve(collision, trajectory)
+            distances = _distance_curve(collision, trajectory,
+                                        (margins.get("collision") or {}).get("closest"))
             outputs.write(png_path, lambda tmp: plot_excitation(
                 robot.model, trajectory, robot.joint_names, limits,
                 _jsonable_history(run["history"]), tmp, criterion=criterion, target=target,
@@ -493,13 +494,18 @@ def _collision_document(collision: CollisionChecker | None, margins: dict[str, A
     }
 
 
-def _distance_curve(collision: CollisionChecker | None,
-                    trajectory: FourierTrajectory) -> dict[str, Any] | None:
-    """The smallest distance over the checked pairs along the trajectory, for the plot."""
+def _distance_curve(collision: CollisionChecker | None, trajectory: FourierTrajectory,
+                    closest: dict[str, Any] | None = None) -> dict[str, Any] | None:
+    """The smallest distance over the checked pairs along the trajectory, for the plot,
+    with the closest approach marked: the dense grid's (``closest``, as in traj.json and
+    the report) when given, else this curve's own."""
     if collision is None or collision.n_pairs == 0:
         return None
     t = np.linspace(0.0, trajectory.period, 501)
     distances = collision.distances(trajectory.evaluate(t)[0])
     k, j = (int(i) for i in np.unravel_index(int(np.argmin(distances)), distances.shape))
+    mark = (float(t[k]), float(distances[k, j]), collision.pair_names[j])
+    if closest is not None:
+        mark = (float(closest["time"]), float(closest["distance"]), tuple(closest["pair"]))
     return {"t": t, "distance": distances.min(axis=1), "min_distance": collision.min_distance,
-            "closest": (float(t[k]), float(distances[k, j]), collision.pair_names[j])}
+            "closest": mark}
