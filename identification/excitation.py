@@ -12,6 +12,10 @@ Constraints (on the optimisation grid, with a small safety factor, then verified
 dense grid): positions within limits, |qd| <= v_max, |qdd| <= a_max, |tau| <= tau_max
 with tau from the nominal model (``W @ theta + armature * qdd``, which is Pinocchio's rnea).
 Units: rad, rad/s, rad/s^2, N m, s.
+
+The criteria live in ``excitation_criteria``, the search strategy (scaling, restarts,
+polish) in ``excitation_search``, the dense-grid check in ``excitation_check``; their
+public names are importable from here too.
 """
 
 from __future__ import annotations
@@ -31,40 +35,50 @@ import pinocchio as pin
 from identification.base_parameters import BaseParameters, compute_base_parameters
 from identification.blas import limit_blas_threads, single_blas_thread
 from identification.collision import CollisionChecker
+from identification.excitation_check import (  # noqa: F401 - this module's API too
+    dense_collision_check,
+    dense_times,
+    trajectory_criterion,
+    verify_trajectory,
+)
+from identification.excitation_criteria import (  # noqa: F401 - this module's API too
+    CRITERIA,
+    criteria_from_grams,
+    criterion_from_gram,
+    criterion_value,
+    singular_values,
+)
+from identification.excitation_search import (  # noqa: F401 - this module's API too
+    DEFAULT_POLISH_FRACTION,
+    DEFAULT_POLISH_METHOD,
+    DEFAULT_POLISH_RACE,
+    DEFAULT_POLISH_RACE_FRACTION,
+    DEFAULT_POLISH_SIGMA,
+    DEFAULT_RESTARTS,
+    POLISH_METHODS,
+    ScaledObjective,
+    polish_swarm,
+    race_plan,
+    raced_polish,
+    restarted_swarm,
+    scale_to_limits,
+)
 from identification.fourier import (
     FourierTrajectory,
     coefficients_from_free,
     rest_basis,
 )
 from identification.parameters import standard_parameters
-from identification.pso import (
-    CMASearch,
-    SwarmResult,
-    SwarmState,
-    better,
-    cma_polish,
-    feasible_first_order,
-    local_polish,
-    minimize,
-)
+from identification.pso import SwarmState, feasible_first_order
 from identification.regressor_gram import RowSupport, row_supports, sparse_gram, supports_hold
 from identification.worker_group import WorkerGroup, fork_available
 
-CRITERIA = ("cond", "cond-scaled", "logdet")
 DEFAULT_ACCEL_LIMIT = 10.0  # rad/s^2, every joint (see docs/design/excitation.md)
 DEFAULT_PERIOD = 10.0  # s (omega_f = 0.2 pi rad/s, the paper's)
 DEFAULT_HARMONICS = 5
 DEFAULT_SAMPLES = 200  # optimisation grid over one period
 DEFAULT_SAFETY = 0.01  # limits are shrunk by 1 % on the optimisation grid
 CONSTRAINTS = ("position", "velocity", "acceleration", "torque")
-_GRAM_RATIO_FLOOR = 1e-13  # below this eigenvalue ratio the Gram matrix is not trusted
-DEFAULT_POLISH_FRACTION = 0.7  # last 70 % of the iterations: local polish (benchmark)
-DEFAULT_POLISH_SIGMA = 0.05  # first polish step: 5 % of the box width per coordinate
-DEFAULT_RESTARTS = 5  # independent swarms sharing the swarm's iterations (benchmark)
-POLISH_METHODS = ("cma", "es")  # CMA-ES, or the (1, particles) evolution strategy
-DEFAULT_POLISH_METHOD = "cma"  # benchmark
-DEFAULT_POLISH_RACE = 2  # the best points of this many swarms start a CMA polish each
-DEFAULT_POLISH_RACE_FRACTION = 0.14  # of the polish's iterations, per raced start
 
 
 @dataclass(frozen=True)
@@ -110,53 +124,6 @@ class ExcitationLimits:
         """JSON-able lists."""
         return {k: getattr(self, k).tolist()
                 for k in ("q_lower", "q_upper", "v_max", "a_max", "tau_max")}
-
-
-def singular_values(wb: np.ndarray) -> np.ndarray:
-    """Singular values of a tall matrix, decreasing: QR over row chunks (each small enough
-    for single-threaded LAPACK), then the SVD of the small triangular factor."""
-    ncol = wb.shape[1]
-    rows = max(ncol, 200_000 // max(1, ncol**2))
-    r = np.zeros((0, ncol))
-    for start in range(0, wb.shape[0], rows):
-        r = np.linalg.qr(np.vstack([r, wb[start:start + rows]]), mode="r")
-    return np.linalg.svd(r, compute_uv=False)
-
-
-def criterion_from_gram(gram: np.ndarray, criterion: str, n_samples: int) -> float:
-    """The criterion from ``Wb^T Wb`` (fast path); inf when Wb is rank deficient."""
-    if criterion == "cond-scaled":
-        d = np.sqrt(np.diag(gram))
-        if np.any(d <= 0):
-            return math.inf
-        gram = gram / np.outer(d, d)
-    eig = np.linalg.eigvalsh(gram)
-    if criterion == "logdet":
-        if eig[0] <= 0:
-            return math.inf
-        return float(-np.sum(np.log(eig / n_samples)))
-    if eig[0] <= _GRAM_RATIO_FLOOR * eig[-1]:
-        return math.nan  # caller falls back on the SVD
-    return float(math.sqrt(eig[-1] / eig[0]))
-
-
-def criterion_value(wb: np.ndarray, criterion: str, n_samples: int) -> float:
-    """The criterion from the base regressor itself (SVD; exact, for reporting)."""
-    if criterion not in CRITERIA:
-        raise ValueError(f"unknown criterion '{criterion}' (choose from {', '.join(CRITERIA)})")
-    if wb.shape[0] < wb.shape[1]:
-        return math.inf  # fewer rows than columns: rank deficient
-    if criterion == "cond-scaled":
-        norms = np.linalg.norm(wb, axis=0)
-        if np.any(norms <= 0):
-            return math.inf
-        wb = wb / norms
-    s = singular_values(wb)
-    if criterion == "logdet":
-        if s[-1] <= 0:
-            return math.inf
-        return float(-np.sum(np.log(s**2 / n_samples)))
-    return float(s[0] / s[-1]) if s[-1] > 0 else math.inf
 
 
 class ExcitationProblem:
@@ -483,198 +450,6 @@ def _distances_in_worker(q: np.ndarray) -> np.ndarray:
     return _WORKER_PROBLEM.collision.distances(q)
 
 
-def criteria_from_grams(grams: np.ndarray, criterion: str, n_samples: int) -> np.ndarray:
-    """:func:`criterion_from_gram` of a stack of Gram matrices (P, c, c), all at once;
-    nan: use the SVD. ``logdet`` from Cholesky factors (a tenth of the cost of the
-    eigenvalues; the same value to rounding)."""
-    if criterion == "logdet":
-        return _logdet_criteria(grams, n_samples)
-    if criterion == "cond-scaled":
-        d = np.sqrt(np.diagonal(grams, axis1=1, axis2=2))  # (P, c) column norms
-        usable = np.all(d > 0, axis=1)
-        d = np.where(usable[:, None], d, 1.0)
-        values = _cond_criteria(grams / (d[:, :, None] * d[:, None, :]))
-        return np.where(usable, values, math.inf)
-    return _cond_criteria(grams)
-
-
-def _cond_criteria(grams: np.ndarray) -> np.ndarray:
-    """sqrt(lambda_max / lambda_min) per Gram matrix (P,); nan below the trusted ratio."""
-    eig = np.linalg.eigvalsh(grams)  # (P, c), increasing; LAPACK per matrix
-    lo, hi = eig[:, 0], eig[:, -1]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        values = np.sqrt(hi / lo)
-    return np.where(lo <= _GRAM_RATIO_FLOOR * hi, math.nan, values)
-
-
-def _logdet_criteria(grams: np.ndarray, n_samples: int) -> np.ndarray:
-    """-log det(G / n_samples) per Gram matrix (P,) from its Cholesky factor; nan (the
-    caller's SVD decides) where it fails or a pivot is too small to trust."""
-    values = np.full(grams.shape[0], math.nan)
-    try:
-        factors = np.linalg.cholesky(grams)
-        usable = np.ones(grams.shape[0], dtype=bool)
-    except np.linalg.LinAlgError:  # one matrix fails the whole stack: one at a time
-        factors = np.ones_like(grams)
-        usable = np.zeros(grams.shape[0], dtype=bool)
-        for i, gram in enumerate(grams):
-            try:
-                factors[i] = np.linalg.cholesky(gram)
-                usable[i] = True
-            except np.linalg.LinAlgError:
-                pass
-    diag = np.diagonal(factors, axis1=1, axis2=2)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        logdet = 2.0 * np.sum(np.log(diag), axis=1) - grams.shape[1] * math.log(n_samples)
-    values[usable] = -logdet[usable]
-    # a pivot this small next to the largest diagonal entry: the Gram matrix has lost the
-    # digits that matter, as in _cond_criteria; the caller falls back on the SVD
-    scale = np.max(np.diagonal(grams, axis1=1, axis2=2), axis=1)
-    untrusted = usable & (np.min(diag, axis=1) ** 2 <= _GRAM_RATIO_FLOOR * scale)
-    return np.where(untrusted, math.nan, values)
-
-
-# --- verification on a dense grid ----------------------------------------------------------
-def dense_times(period: float, rate: float) -> np.ndarray:
-    """Times 0 .. period inclusive at ``rate`` Hz (at least)."""
-    count = int(math.ceil(period * rate))
-    return np.linspace(0.0, period, count + 1)
-
-
-def verify_trajectory(
-    model: pin.Model,
-    trajectory: FourierTrajectory,
-    limits: ExcitationLimits,
-    rate: float = 1000.0,
-    joint_names: list[str] | None = None,
-    collision: CollisionChecker | None = None,
-    distances: Callable[[np.ndarray], np.ndarray] | None = None,
-) -> dict[str, Any]:
-    """Margins per joint and constraint on a dense grid (``rate`` Hz, torques by rnea).
-
-    A margin is limit minus peak (rad, rad/s, rad/s^2, N m): negative means violated.
-    With ``collision``, the distances of its pairs at every dense sample too: the
-    closest approach (distance, pair, time) under ``collision``, and a ``distance``
-    violation (naming the pair and the time) where a pair comes closer than its threshold.
-    ``distances`` (default ``collision.distances``) computes them, e.g. in worker
-    processes (:meth:`ExcitationProblem.collision_distances`).
-    """
-    if trajectory.n_joints != model.nv:
-        raise ValueError(f"trajectory has {trajectory.n_joints} joints, the model {model.nv}")
-    names = joint_names or [model.names[j] for j in range(1, model.njoints)]
-    t = dense_times(trajectory.period, rate)
-    q, qd, qdd = trajectory.evaluate(t)
-    data = model.createData()
-    tau = np.array([pin.rnea(model, data, q[k], qd[k], qdd[k]) for k in range(len(t))])
-    margins = {
-        "position_lower": q.min(axis=0) - limits.q_lower,
-        "position_upper": limits.q_upper - q.max(axis=0),
-        "velocity": limits.v_max - np.abs(qd).max(axis=0),
-        "acceleration": limits.a_max - np.abs(qdd).max(axis=0),
-        "torque": limits.tau_max - np.abs(tau).max(axis=0),
-    }
-    peaks = {
-        "position_min": q.min(axis=0), "position_max": q.max(axis=0),
-        "velocity": np.abs(qd).max(axis=0), "acceleration": np.abs(qdd).max(axis=0),
-        "torque": np.abs(tau).max(axis=0),
-    }
-    scale = {"position_lower": limits.q_upper - limits.q_lower,
-             "position_upper": limits.q_upper - limits.q_lower,
-             "velocity": limits.v_max, "acceleration": limits.a_max, "torque": limits.tau_max}
-    violations = []
-    for key, margin in margins.items():
-        for j in np.flatnonzero(margin < -1e-9):
-            violations.append({"joint": names[j], "constraint": key, "margin": float(margin[j]),
-                               "relative": float(margin[j] / scale[key][j])})
-    worst_key, worst_j, worst_rel = None, None, math.inf
-    for key, margin in margins.items():
-        rel = margin / scale[key]
-        j = int(np.argmin(rel))
-        if rel[j] < worst_rel:
-            worst_key, worst_j, worst_rel = key, j, float(rel[j])
-    collision_report = None
-    if collision is not None:
-        collision_report = dense_collision_check(collision, q, t, distances)
-        if collision_report["worst_clearance"] < -1e-9:
-            pair = collision_report["worst"]["pair"]
-            violations.append({
-                "joint": f"{pair[0]} / {pair[1]}", "constraint": "distance",
-                "margin": collision_report["worst_clearance"],
-                "relative": collision_report["worst_clearance"] / collision.violation_scale,
-                "pair": pair, "time": collision_report["worst"]["time"],
-                "distance": collision_report["worst"]["distance"],
-                "threshold": collision_report["worst"]["threshold"]})
-            rel = collision_report["worst_clearance"] / collision.violation_scale
-            if rel < worst_rel:
-                worst_key, worst_j, worst_rel = "distance", None, float(rel)
-    rest = {
-        "qd_start": float(np.abs(qd[0]).max()), "qdd_start": float(np.abs(qdd[0]).max()),
-        "qd_end": float(np.abs(qd[-1]).max()), "qdd_end": float(np.abs(qdd[-1]).max()),
-    }
-    if worst_key == "distance":
-        pair = collision_report["worst"]["pair"]
-        worst = {"joint": f"{pair[0]} / {pair[1]}", "constraint": "distance",
-                 "relative_margin": worst_rel}
-    else:
-        worst = {"joint": names[worst_j], "constraint": worst_key, "relative_margin": worst_rel}
-    report = {
-        "rate_hz": float(rate),
-        "n_samples": int(len(t)),
-        "joint_names": list(names),
-        "units": {"position_lower": "rad", "position_upper": "rad", "velocity": "rad/s",
-                  "acceleration": "rad/s^2", "torque": "N m", "distance": "m"},
-        "margins": {k: v.tolist() for k, v in margins.items()},
-        "peaks": {k: v.tolist() for k, v in peaks.items()},
-        "worst": worst,
-        "violations": violations,
-        "rest": rest,
-        "feasible": not violations,
-    }
-    if collision_report is not None:
-        report["collision"] = collision_report
-    return report
-
-
-def dense_collision_check(collision: CollisionChecker, q: np.ndarray, times: np.ndarray,
-                          distances: Callable[[np.ndarray], np.ndarray] | None = None,
-                          ) -> dict[str, Any]:
-    """Distances of every checked pair at every configuration of ``q`` (T, n) at ``times``:
-    the closest approach, and the pair and time with the least clearance (distance minus
-    its threshold; differs from the closest one only for pairs with a reduced threshold).
-    ``distances`` (default ``collision.distances``): q (T, n) -> (T, pairs), in metres."""
-    if collision.n_pairs == 0:
-        return {"min_distance": collision.min_distance, "pairs_checked": 0,
-                "closest": None, "worst": None, "worst_clearance": math.inf,
-                "excluded": collision.excluded, "reduced_thresholds": collision.reduced}
-    distances = (collision.distances if distances is None else distances)(q)  # (T, pairs)
-    k, j = (int(i) for i in np.unravel_index(int(np.argmin(distances)), distances.shape))
-    clearance = distances - collision.thresholds
-    kw, jw = (int(i) for i in np.unravel_index(int(np.argmin(clearance)), clearance.shape))
-
-    def entry(k: int, j: int) -> dict[str, Any]:
-        return {"distance": float(distances[k, j]), "pair": list(collision.pair_names[j]),
-                "time": float(times[k]), "threshold": float(collision.thresholds[j])}
-
-    return {"min_distance": collision.min_distance, "pairs_checked": collision.n_pairs,
-            "closest": entry(k, j), "worst": entry(kw, jw),
-            "worst_clearance": float(clearance[kw, jw]),
-            "excluded": collision.excluded, "reduced_thresholds": collision.reduced}
-
-
-def trajectory_criterion(
-    model: pin.Model, base: BaseParameters, trajectory: FourierTrajectory, n_samples: int,
-    criterion: str,
-) -> float:
-    """The criterion of a trajectory sampled at ``n_samples`` points over one period."""
-    t = np.linspace(0.0, trajectory.period, n_samples, endpoint=False)
-    q, qd, qdd = trajectory.evaluate(t)
-    data = model.createData()
-    blocks = np.array([pin.computeJointTorqueRegressor(model, data, q[k], qd[k], qdd[k])
-                       for k in range(n_samples)])
-    w = blocks.reshape(n_samples * model.nv, -1)
-    return criterion_value(w[:, base.base_indices], criterion, n_samples)
-
-
 @dataclass
 class ExcitationResult:
     """An optimised excitation trajectory and how it was found."""
@@ -702,221 +477,6 @@ class ExcitationResult:
     def feasible(self) -> bool:
         """True when every constraint holds on the dense grid."""
         return bool(self.margins["feasible"])
-
-
-def scale_to_limits(problem: ExcitationProblem, z: np.ndarray) -> np.ndarray:
-    """Points z (P, dim) with each joint's coefficients scaled by one factor (per point and
-    joint) so that the joint just meets its tightest position, velocity or acceleration
-    limit on the optimisation grid: the same shape of motion at the largest amplitude the
-    limits allow (capped at the search box; a joint that does not move is left as is).
-
-    The three limits are per joint and scale linearly with the joint's coefficients, so
-    the scaled point meets all of them (torques and distances are left to the violation).
-    Each row depends on that row alone.
-    """
-    z = np.atleast_2d(np.asarray(z, dtype=float))
-    _, q, qd, qdd = problem.signals(z)  # (P, n, T)
-    ratio = np.maximum.reduce([(q.max(axis=2) - q.min(axis=2)) / problem._width,
-                               np.abs(qd).max(axis=2) / problem._v_lim,
-                               np.abs(qdd).max(axis=2) / problem._a_lim])  # (P, n)
-    per_joint = z.reshape(z.shape[0], problem.n, problem.free_per_joint)
-    bound = problem.upper.reshape(problem.n, problem.free_per_joint)
-    magnitude = np.abs(per_joint)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        # just inside: a point exactly at a limit may round to a violation of 1e-16
-        factor = np.where(ratio > 0, (1.0 - 1e-9) / ratio, 1.0)
-        box = np.min(np.where(magnitude > 0, bound / magnitude, np.inf), axis=2)
-    factor = np.minimum(factor, box)
-    factor = np.where(np.isfinite(factor) & (factor > 0), factor, 1.0)
-    return (per_joint * factor[:, :, None]).reshape(z.shape)
-
-
-class ScaledObjective:
-    """The problem's batch objective at the points scaled by :func:`scale_to_limits`: the
-    swarm and the polish search the shape of the motion, every candidate at its joints'
-    limits (the optimum of every criterion here lies there: larger motion, better
-    conditioned regressor). Evaluates through the problem, so in its worker pool."""
-
-    def __init__(self, problem: ExcitationProblem) -> None:
-        self.problem = problem
-
-    def __call__(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        return self.problem(scale_to_limits(self.problem, z))
-
-
-def _polish(problem: ExcitationProblem, objective: Callable, swarm, steps: int,
-            particles: int, rng: np.random.Generator, target: float | None,
-            progress: Callable[[SwarmState], None] | None, sigma0: float,
-            method: str = DEFAULT_POLISH_METHOD) -> None:
-    """Refine the swarm's best point in place (``swarm`` is updated, history extended);
-    ``objective`` is the batch objective the swarm used, ``method`` one of
-    :data:`POLISH_METHODS` (:func:`identification.pso.cma_polish` or
-    :func:`identification.pso.local_polish`)."""
-    started = time.perf_counter() - swarm.wall_time
-
-    def report(step: int, value: float, violation: float) -> None:
-        swarm.history_value.append(value)
-        swarm.history_violation.append(violation)
-        if progress is not None:
-            progress(SwarmState(swarm.iterations + step, problem.evaluations, value, violation,
-                                time.perf_counter() - started))
-
-    search = cma_polish if method == "cma" else local_polish
-    # one BLAS thread for the search's own small products and eigenvalues: the same
-    # rounding with or without the worker pool (which sets it too), so any jobs agree
-    with single_blas_thread():
-        x, value, violation, _ = search(objective, swarm.x, swarm.value, swarm.violation,
-                                        problem.lower, problem.upper, steps=steps,
-                                        samples=particles, rng=rng, sigma0=sigma0,
-                                        progress=report)
-    swarm.x, swarm.value, swarm.violation = x, value, violation
-    swarm.iterations += steps
-    swarm.evaluations += steps * particles
-    if swarm.stop_reason == "max_iterations":
-        swarm.stop_reason = "max_iterations (with polish)"
-    else:
-        swarm.stop_reason = f"{swarm.stop_reason}, then polish"
-    if target is not None and violation <= 0.0 and value <= target:
-        swarm.stop_reason = "target"
-
-
-def _raced_polish(problem: ExcitationProblem, objective: Callable, swarm: SwarmResult,
-                  starts: list[SwarmResult], steps: int, race_steps: int, particles: int,
-                  rng: np.random.Generator, target: float | None,
-                  progress: Callable[[SwarmState], None] | None, sigma0: float) -> None:
-    """A CMA-ES polish from each of ``starts`` (the best points of the best swarms, in
-    the order the swarms ran) for ``race_steps`` iterations each, taking turns; then the
-    one with the best point so far alone for the rest of the ``steps`` iterations. One
-    iteration is one batch of ``particles`` candidates of one search; ``swarm`` (the best
-    swarm) is updated in place as :func:`_polish` does, with the best over the searches
-    after each iteration in its history."""
-    started = time.perf_counter() - swarm.wall_time
-    searches = [CMASearch(s.x, s.value, s.violation, problem.lower, problem.upper,
-                          samples=particles, sigma0=sigma0) for s in starts]
-    done = 0
-
-    def step(search: CMASearch) -> None:
-        nonlocal done
-        search.tell(*objective(search.ask(rng)))
-        done += 1
-        leader = _best_search(searches)
-        swarm.history_value.append(leader.best_value)
-        swarm.history_violation.append(leader.best_violation)
-        if progress is not None:
-            progress(SwarmState(swarm.iterations + done, problem.evaluations,
-                                leader.best_value, leader.best_violation,
-                                time.perf_counter() - started))
-
-    with single_blas_thread():  # as in _polish: the same rounding for any jobs
-        for _ in range(race_steps):
-            for search in searches:
-                step(search)
-        winner = _best_search(searches)
-        searches = [winner]
-        while done < steps:
-            step(winner)
-    swarm.x, swarm.value, swarm.violation = winner.best_x, winner.best_value, \
-        winner.best_violation
-    swarm.iterations += steps
-    swarm.evaluations += steps * particles
-    if swarm.stop_reason == "max_iterations":
-        swarm.stop_reason = "max_iterations (with polish)"
-    else:
-        swarm.stop_reason = f"{swarm.stop_reason}, then polish"
-    if target is not None and winner.best_violation <= 0.0 and winner.best_value <= target:
-        swarm.stop_reason = "target"
-
-
-def _best_search(searches: list[CMASearch]) -> CMASearch:
-    """The search with the best point so far (feasible-first; the first on a tie)."""
-    best = searches[0]
-    for search in searches[1:]:
-        if _beats(search.best_value, search.best_violation, best.best_value,
-                  best.best_violation):
-            best = search
-    return best
-
-
-def race_plan(steps: int, race: int, race_fraction: float) -> tuple[int, int]:
-    """(starts, iterations per start) of the polish race over ``steps`` iterations:
-    ``race`` starts for ``round(race_fraction * steps)`` iterations each (at least one),
-    fewer starts or iterations when the budget is short; (1, 0): no race."""
-    race_steps = max(1, int(round(race_fraction * steps)))
-    race = min(int(race), steps // race_steps)
-    if race < 2:
-        return 1, 0
-    return race, race_steps
-
-
-def _beats(value: float, violation: float, other_value: float, other_violation: float) -> bool:
-    """Is (value, violation) strictly better than the other under the feasible-first rules?"""
-    return bool(better(np.array([value]), np.array([violation]), np.array([other_value]),
-                       np.array([other_violation]))[0])
-
-
-def _restarted_swarm(problem: ExcitationProblem, objective: Callable, particles: int,
-                     iterations: int, restarts: int, target: float | None,
-                     stagnation_iterations: int | None, rng: np.random.Generator,
-                     progress: Callable[[SwarmState], None] | None,
-                     ) -> tuple[SwarmResult, list[SwarmResult]]:
-    """``restarts`` independent swarms sharing ``iterations + 1`` swarm evaluations of the
-    whole swarm (the initial one included; at least two per swarm, so fewer swarms on a
-    small budget), one after the other; the best of them, with the history of the best
-    so far, and every swarm's own result (in the order they ran). Stops at the first
-    swarm that reaches ``target``."""
-    generations = iterations + 1
-    count = max(1, min(int(restarts), generations // 2))
-    sizes = [len(part) for part in np.array_split(np.arange(generations), count)]
-    started = time.perf_counter()
-    best: SwarmResult | None = None
-    runs: list[SwarmResult] = []
-    done_iterations = done_evaluations = 0
-    history_value: list[float] = []
-    history_violation: list[float] = []
-    for size in sizes:
-        offset = done_iterations + (1 if best is not None else 0)
-
-        def report(state: SwarmState, offset: int = offset,
-                   previous: SwarmResult | None = best) -> None:
-            if progress is None:
-                return
-            value, violation = state.best_value, state.best_violation
-            if previous is not None and not _beats(value, violation, previous.value,
-                                                   previous.violation):
-                value, violation = previous.value, previous.violation
-            progress(SwarmState(offset + state.iteration, problem.evaluations, value,
-                                violation, time.perf_counter() - started))
-
-        initial = problem.initial_swarm(particles, rng)
-        run = minimize(objective, problem.lower, problem.upper, particles=particles,
-                       max_iterations=size - 1, target=target,
-                       stagnation_iterations=stagnation_iterations, rng=rng,
-                       initial=initial, vectorized=True, progress=report)
-        runs.append(run)
-        for value, violation in zip(run.history_value, run.history_violation, strict=True):
-            if history_value and not _beats(value, violation, history_value[-1],
-                                            history_violation[-1]):
-                value, violation = history_value[-1], history_violation[-1]
-            history_value.append(value)
-            history_violation.append(violation)
-        if best is not None:
-            done_iterations += 1  # the new swarm's initial evaluation
-        done_iterations += run.iterations
-        done_evaluations += run.evaluations
-        if best is None or _beats(run.value, run.violation, best.value, best.violation):
-            best = run
-        if run.stop_reason == "target":
-            best = run
-            best.evaluations_to_target = done_evaluations
-            best.time_to_target = time.perf_counter() - started
-            break
-    best = dataclasses.replace(best, iterations=done_iterations, evaluations=done_evaluations,
-                               history_value=history_value,
-                               history_violation=history_violation,
-                               wall_time=time.perf_counter() - started)
-    if best.stop_reason != "target":
-        best.stop_reason = run.stop_reason
-    return best, runs
 
 
 def default_iterations() -> int:
@@ -1048,7 +608,7 @@ def optimise_excitation(
     polish_steps = min(iterations, int(round(polish_fraction * (iterations + 1))))
     objective = ScaledObjective(problem) if s.scale_to_limits else problem
     with problem.parallel(jobs):
-        swarm, runs = _restarted_swarm(problem, objective, particles,
+        swarm, runs = restarted_swarm(problem, objective, particles,
                                        iterations - polish_steps, restarts, target,
                                        stagnation_iterations, rng, progress)
         race, race_steps = race_plan(polish_steps, min(s.polish_race, len(runs)),
@@ -1058,10 +618,10 @@ def optimise_excitation(
             order = feasible_first_order(np.array([r.value for r in runs]),
                                          np.array([r.violation for r in runs]))
             starts = [runs[i] for i in sorted(order[:race])]
-            _raced_polish(problem, objective, swarm, starts, polish_steps, race_steps,
+            raced_polish(problem, objective, swarm, starts, polish_steps, race_steps,
                           particles, rng, target, progress, s.polish_sigma)
         elif polish_steps and swarm.stop_reason != "target":
-            _polish(problem, objective, swarm, polish_steps, particles, rng, target, progress,
+            polish_swarm(problem, objective, swarm, polish_steps, particles, rng, target, progress,
                     s.polish_sigma, s.polish_method)
         best = scale_to_limits(problem, swarm.x)[0] if s.scale_to_limits else swarm.x
         trajectory = problem.trajectory(best)
