@@ -30,6 +30,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import Any
 
 import numpy as np
 
@@ -141,12 +142,9 @@ class BlockFiltFilt:
         valid until the next call): no copy of the forward outputs into one array."""
         xt = _checked_block(self, x)
         if self._state is None:  # still collecting the first padlen + 1 samples
-            self._head.append(xt)
-            have = sum(h.shape[1] for h in self._head)
-            if have < self.padlen + 1 and self._pushed < self.n_samples:
+            xt = _first_samples(self, xt)
+            if xt is None:
                 return []
-            xt = np.concatenate(self._head, axis=1)
-            self._head = []
             start = 2.0 * xt[:, :1] - xt[:, self.padlen:0:-1]
             self._state = self._steady(start[:, 0])
             self._run_forward(start)
@@ -195,6 +193,19 @@ class BlockFiltFilt:
         chunks = [*self._forward, self._run_forward(end)]
         self._forward, self._n_forward = [], 0
         return self._backward_pieces(chunks, n)
+
+
+def _first_samples(filt: Any, xt: np.ndarray) -> np.ndarray | None:
+    """The block ``xt`` (channels, samples) added to the filter's first samples; all of
+    them (and the store emptied) once the padding can be built (padlen + 1 samples, or
+    the whole signal), else None."""
+    filt._head.append(xt)
+    have = sum(h.shape[1] for h in filt._head)
+    if have < filt.padlen + 1 and filt._pushed < filt.n_samples:
+        return None
+    xt = np.concatenate(filt._head, axis=1)
+    filt._head = []
+    return xt
 
 
 def _checked_block(filt: BlockFiltFilt | SampledFiltFilt, x: np.ndarray) -> np.ndarray:
@@ -344,12 +355,9 @@ class SampledFiltFilt:
         ``(k, values)`` in order (fastest with Fortran-ordered blocks)."""
         xt = _checked_block(self, x)
         if self._state is None:
-            self._head.append(xt)
-            have = sum(h.shape[1] for h in self._head)
-            if have < self.padlen + 1 and self._pushed < self.n_samples:
+            xt = _first_samples(self, xt)
+            if xt is None:
                 return []
-            xt = np.concatenate(self._head, axis=1)
-            self._head = []
             start = 2.0 * xt[:, :1] - xt[:, self.padlen:0:-1]
             self._state = self._forward_state(start[:, :1] * self.zi[None, :], start)
         keep = self.padlen + 1

@@ -78,6 +78,21 @@ class ScaledObjective:
         return self.problem(scale_to_limits(self.problem, z))
 
 
+def _polished(swarm: SwarmResult, x: np.ndarray, value: float, violation: float,
+              evaluations: int, steps: int, target: float | None) -> None:
+    """Record a polish's result in the swarm's (in place): its best point, the iterations
+    and evaluations it took, and the stop reason."""
+    swarm.x, swarm.value, swarm.violation = x, value, violation
+    swarm.iterations += steps
+    swarm.evaluations += evaluations
+    if swarm.stop_reason == "max_iterations":
+        swarm.stop_reason = "max_iterations (with polish)"
+    else:
+        swarm.stop_reason = f"{swarm.stop_reason}, then polish"
+    if target is not None and violation <= 0.0 and value <= target:
+        swarm.stop_reason = "target"
+
+
 def polish_swarm(problem: ExcitationProblem, objective: Callable, swarm, steps: int,
             particles: int, rng: np.random.Generator, target: float | None,
             progress: Callable[[SwarmState], None] | None, sigma0: float,
@@ -103,15 +118,7 @@ def polish_swarm(problem: ExcitationProblem, objective: Callable, swarm, steps: 
                                         problem.lower, problem.upper, steps=steps,
                                         samples=particles, rng=rng, sigma0=sigma0,
                                         progress=report)
-    swarm.x, swarm.value, swarm.violation = x, value, violation
-    swarm.iterations += steps
-    swarm.evaluations += steps * particles
-    if swarm.stop_reason == "max_iterations":
-        swarm.stop_reason = "max_iterations (with polish)"
-    else:
-        swarm.stop_reason = f"{swarm.stop_reason}, then polish"
-    if target is not None and violation <= 0.0 and value <= target:
-        swarm.stop_reason = "target"
+    _polished(swarm, x, value, violation, steps * particles, steps, target)
 
 
 def raced_polish(problem: ExcitationProblem, objective: Callable, swarm: SwarmResult,
@@ -149,16 +156,8 @@ def raced_polish(problem: ExcitationProblem, objective: Callable, swarm: SwarmRe
         searches = [winner]
         while done < steps:
             step(winner)
-    swarm.x, swarm.value, swarm.violation = winner.best_x, winner.best_value, \
-        winner.best_violation
-    swarm.iterations += steps
-    swarm.evaluations += steps * particles
-    if swarm.stop_reason == "max_iterations":
-        swarm.stop_reason = "max_iterations (with polish)"
-    else:
-        swarm.stop_reason = f"{swarm.stop_reason}, then polish"
-    if target is not None and winner.best_violation <= 0.0 and winner.best_value <= target:
-        swarm.stop_reason = "target"
+    _polished(swarm, winner.best_x, winner.best_value, winner.best_violation,
+              steps * particles, steps, target)
 
 
 def _best_search(searches: list[CMASearch]) -> CMASearch:
