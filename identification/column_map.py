@@ -12,7 +12,8 @@ file to take and by what factor to multiply it::
 from 0 and ``{number}`` from 1; a template entry stands for one column per joint. The same
 map is given as a JSON object ``{"t": "timestamp*1e-9", "q_{joint}": "actual_q_{index}"}``
 in a file. Mapped columns replace the file's columns of the same name; the file's source
-columns are no longer seen under their own names.
+columns are no longer seen under their own names. The same map also writes a trajectory
+the robot's way (:meth:`ColumnMap.export`, ``hubo-arm sample --columns``).
 """
 
 from __future__ import annotations
@@ -74,6 +75,29 @@ class ColumnMap:
                 raise ValueError(f"{where}: column map: no column '{source}' for {target}")
             values = columns[source]
             out[target] = values if factor == 1.0 else values * factor
+        return out
+
+    def export(self, columns: dict[str, np.ndarray],
+               joint_names: list[str]) -> dict[str, np.ndarray]:
+        """The toolkit's ``columns`` written the log's way (the inverse of :meth:`apply`:
+        the same map reads the file back): each mapped column under its source name,
+        divided by its factor; unmapped columns keep their names."""
+        mapping = {target: pair for target, pair in self.resolve(joint_names).items()
+                   if target in columns}
+        names = [source for source, _ in mapping.values()]
+        twice = sorted({n for n in names if names.count(n) > 1})
+        if twice:
+            raise ValueError(f"column map: '{twice[0]}' would be written twice")
+        out = {}
+        for name, values in columns.items():
+            if name in mapping:
+                source, factor = mapping[name]
+                out[source] = values if factor == 1.0 else values / factor
+            else:
+                out[name] = values
+        if len(out) != len(columns):  # a source name is also an unmapped column's
+            clash = sorted(set(names) & (set(columns) - set(mapping)))
+            raise ValueError(f"column map: '{clash[0]}' would be written twice")
         return out
 
     def to_dict(self) -> dict[str, str]:

@@ -675,6 +675,23 @@ def test_cli_point_to_point_and_sample(tmp_path):
     assert len(points) == int(np.floor(loaded.period * 50 + 1e-9)) + 1
     bad = run_cli("sample", "--trajectory", str(motion), "--rate", "-1", "--out", str(csv))
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1
+    # in the robot's names and units (ms, degrees as A1..An): the map that reads the
+    # robot's logs gives the toolkit's columns back
+    mapping = "t=time*0.001,q_{joint}=A{number}*0.017453292519943295"
+    robot_csv = tmp_path / "p2p_robot.csv"
+    assert run_cli("sample", "--trajectory", str(motion), "--rate", "200", "--columns",
+                   mapping, "--out", str(robot_csv), "--quiet").returncode == 0
+    own, _ = read_table(csv)
+    written, _ = read_table(robot_csv)
+    assert "A1" in written and "q_LSP" not in written
+    assert written["time"][1] == pytest.approx(5.0)  # ms
+    from identification.column_map import parse_column_map
+
+    joints = [name[2:] for name in own if name.startswith("q_")]
+    back = parse_column_map(mapping).apply(written, joints, str(robot_csv))
+    assert sorted(back) == sorted(own)
+    for name, values in own.items():
+        np.testing.assert_allclose(back[name], values, rtol=1e-12, atol=1e-12)
 
 
 def test_a_long_log_keeps_its_rate(hubo, real_logs, tmp_path):

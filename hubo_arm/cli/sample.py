@@ -26,6 +26,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="trajectory periods (1)")
     parser.add_argument("--format", default="csv", choices=("csv", "joint-trajectory"),
                         help="csv (default) or joint-trajectory (JSON)")
+    parser.add_argument("--columns", default=None, metavar="MAP",
+                        help="write the CSV in the robot's own column names and units: the "
+                        "map that reads its logs back (identify --columns), e.g. "
+                        "'q_{joint}=A{number}*0.017453292519943295' writes degrees as A1..An")
     parser.add_argument("--out", required=True, help="output file (.csv, or .json)")
     common.add_output_options(parser)
     parser.set_defaults(func=run)
@@ -37,7 +41,8 @@ def run(args: argparse.Namespace) -> int:
 
     robot = common.load_robot_from_args(args)
     summary = run_sample(robot, args.trajectory, args.out, rate=args.rate, periods=args.periods,
-                         format=args.format, progress=common.Progress(args))
+                         format=args.format, columns=args.columns,
+                         progress=common.Progress(args))
     if args.json:
         common.print_json(summary)
     elif not args.quiet:

@@ -19,6 +19,7 @@ from hubo_arm.errors import HuboArmError
 from hubo_arm.robot import Robot, resolve_robot
 from hubo_arm.settings import with_changes
 from identification.atomic import OutputSet
+from identification.column_map import parse_column_map
 from identification.json_file import to_jsonable
 from identification.provenance import check_outputs
 from identification.trajectory_file import load_any_trajectory
@@ -33,11 +34,14 @@ MAX_ROWS = 2_000_000
 
 @dataclass(frozen=True)
 class SampleSettings:
-    """``rate`` (Hz) of the controller, ``periods`` K, ``format`` csv or joint-trajectory."""
+    """``rate`` (Hz) of the controller, ``periods`` K, ``format`` csv or joint-trajectory,
+    ``columns``: a column map (``identification.column_map``) whose names and units the CSV
+    is written in (the map that reads the robot's logs back)."""
 
     rate: float = 500.0
     periods: int = 1
     format: str = "csv"
+    columns: Any = None  # column map: the robot's own names and units (csv only)
 
 
 def run_sample(
@@ -59,7 +63,11 @@ def run_sample(
     if isinstance(s.periods, bool) or int(s.periods) != s.periods or s.periods < 1:
         raise HuboArmError(f"number of periods must be a whole number >= 1, got {s.periods}")
     suffixes = (".csv", ".npz") if s.format == "csv" else (".json", ".yaml", ".yml")
+    if s.columns is not None and s.format != "csv":
+        raise HuboArmError("a column map applies to the CSV format, not to "
+                           f"'{s.format}' (its field names are fixed)")
     try:
+        column_map = parse_column_map(s.columns)
         check_outputs({out_path: suffixes}, [trajectory_path])
         trajectory, data = load_any_trajectory(trajectory_path)
     except ValueError as exc:
@@ -78,11 +86,17 @@ def run_sample(
                            f"are {rows:.3g} rows, more than {MAX_ROWS:.0e}")
     samples = sample_trajectory(trajectory, float(s.rate), robot.joint_names, int(s.periods),
                                 model=robot.model)
+    columns = samples.columns() if s.format == "csv" else None
+    if column_map is not None:
+        try:
+            columns = column_map.export(columns, robot.joint_names)
+        except ValueError as exc:
+            raise HuboArmError(str(exc)) from exc
     with OutputSet() as out:
-        if s.format == "csv":
+        if columns is not None:
             from identification.measurement import write_columns
 
-            out.write(out_path, lambda tmp: write_columns(tmp, samples.columns()))
+            out.write(out_path, lambda tmp: write_columns(tmp, columns))
         else:
             out.json(out_path, to_jsonable(joint_trajectory(samples)))
     say(f"sample: {samples.t.shape[0]} rows at {s.rate:g} Hz, wrote {out_path}")
