@@ -146,8 +146,7 @@ def _entry(target: str, source: Any) -> ColumnMapEntry:
     """One checked entry; ``source`` is ``name`` or ``name*factor``."""
     if not isinstance(source, str) or not source.strip():
         raise ValueError(f"column map: '{target}' needs a source column name")
-    name, star, factor_text = source.strip().rpartition("*") if "*" in source else \
-        (source.strip(), "", "")
+    name, star, factor_text = source.strip().partition("*")
     factor = 1.0
     if star:
         try:
