@@ -33,6 +33,7 @@ import numpy as np
 import pinocchio as pin
 
 from identification.base_parameters import BaseParameters, compute_base_parameters
+from identification.batch_regressor import BatchRegressor, supports
 from identification.blas import limit_blas_threads, single_blas_thread
 from identification.collision import CollisionChecker
 from identification.excitation_check import (  # noqa: F401 - this module's API too
@@ -70,7 +71,13 @@ from identification.fourier import (
 )
 from identification.parameters import standard_parameters
 from identification.pso import SwarmState, feasible_first_order
-from identification.regressor_gram import RowSupport, row_supports, sparse_gram, supports_hold
+from identification.regressor_gram import (
+    RowSupport,
+    row_supports,
+    sparse_gram,
+    sparse_gram_of_rows,
+    supports_hold,
+)
 from identification.worker_group import WorkerGroup, fork_available
 
 DEFAULT_ACCEL_LIMIT = 10.0  # rad/s^2, every joint (see docs/design/excitation.md)
@@ -186,6 +193,10 @@ class ExcitationProblem:
         self.theta = standard_parameters(model) if theta is None else np.asarray(theta, float)
         self.armature = np.asarray(model.armature, dtype=float).copy()
         self._supports = self._row_supports()
+        # the base columns of many samples at once (numpy), when the joints allow it
+        self._batch_regressor = (BatchRegressor(model, self.base_indices)
+                                 if supports(model) else None)
+        self._theta_base = base.project(self.theta)
 
         self.basis = rest_basis(self.harmonics)  # (2N, 2N-2)
         self.free_per_joint = self.basis.shape[1]
@@ -218,6 +229,7 @@ class ExcitationProblem:
         self._batch = max(1, _BATCH_VALUES // (self.n_samples * self.n * 10))
         self._w_buffer: np.ndarray | None = None  # see _workspace
         self._wb_buffer: np.ndarray | None = None
+        self._rows_buffer: np.ndarray | None = None  # see base_rows
         self.evaluations = 0
         self._pool = None
         self.jobs = 1
@@ -310,17 +322,56 @@ class ExcitationProblem:
             self._wb_buffer = np.empty((t * n, c))
         return self._w_buffer, self._wb_buffer
 
+    def base_rows(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+        """Base columns of the regressor of trajectories q, qd, qdd (P, T, n), by the batch
+        regressor: (n, c, P T), row i and base column c of sample p T + t (a buffer reused
+        by the next call)."""
+        count, t, n = q.shape
+        shape = (n, len(self.base_indices), count * t)
+        if self._rows_buffer is None or self._rows_buffer.shape != shape:
+            self._rows_buffer = np.empty(shape)
+        return self._batch_regressor.compute(q.reshape(-1, n), qd.reshape(-1, n),
+                                             qdd.reshape(-1, n), out=self._rows_buffer)
+
     def _evaluate_batch(self, q, qd, qdd) -> tuple[np.ndarray, np.ndarray]:
         """Criteria and torque (+ distance) violations of trajectories q, qd, qdd (P, T, n).
 
-        One particle at a time while its regressor is in the cache: the torques (one
-        matrix-vector product with the nominal parameters), its base columns (one gather
-        into a reused buffer) and their Gram matrix (symmetric rank-k products, each
+        The base columns of every sample at once (:meth:`base_rows`; Pinocchio one
+        sample at a time when the batch regressor does not take the model's joints);
+        the torques from them and the base parameters (``W theta = Wb theta_b``); per
+        particle the Gram matrix of its base columns (symmetric rank-k products, each
         joint's rows only into the block of the columns they reach: ``regressor_gram``);
         then the criteria of all the Gram matrices in one call (LAPACK per matrix). Every
         particle's numbers come from operations on that particle alone, so they do not
         depend on the batch it is in.
         """
+        if self._batch_regressor is None:
+            values, tau = self._criteria_by_pinocchio(q, qd, qdd)
+        else:
+            count, t, n = q.shape
+            rows = self.base_rows(q, qd, qdd)
+            tau = np.matmul(self._theta_base, rows).reshape(n, count, t).transpose(1, 2, 0)
+            gram = np.empty((count, rows.shape[1], rows.shape[1]))
+            for i in range(count):
+                sparse_gram_of_rows(rows, slice(i * t, (i + 1) * t), self._supports, gram[i])
+            values = criteria_from_grams(gram, self.criterion, t)
+        t = q.shape[1]
+        tau = tau + self.armature * qdd
+        violations = np.maximum(np.abs(tau).max(axis=1) / self._tau_lim - 1.0, 0.0).sum(axis=1)
+        if np.any(np.isnan(values)):
+            w3, _ = self._workspace(t)
+            w = w3.reshape(t * q.shape[2], -1)
+            for i in np.flatnonzero(np.isnan(values)):
+                self.regressor(q[i], qd[i], qdd[i], out=w3)
+                values[i] = criterion_value(w[:, self.base_indices], self.criterion, t)
+        if self.collision is not None:
+            violations = violations + np.array([self.collision.violation(q[i])
+                                                for i in range(len(q))])
+        return values, violations
+
+    def _criteria_by_pinocchio(self, q, qd, qdd) -> tuple[np.ndarray, np.ndarray]:
+        """Criteria (nan: use the SVD) and rigid-body torques (P, T, n) with Pinocchio's
+        regressor, one particle at a time while its regressor is in the cache."""
         count, t, n = q.shape
         w3, wb = self._workspace(t)
         w = w3.reshape(t * n, 10 * n)
@@ -333,16 +384,7 @@ class ExcitationProblem:
             # mode="clip": no bounds check (the indices are in range by construction)
             np.take(w, self.base_indices, axis=1, out=wb, mode="clip")
             sparse_gram(wb.reshape(t, n, c), self._supports, gram[i])
-        tau = tau.reshape(count, t, n) + self.armature * qdd
-        violations = np.maximum(np.abs(tau).max(axis=1) / self._tau_lim - 1.0, 0.0).sum(axis=1)
-        values = criteria_from_grams(gram, self.criterion, t)
-        for i in np.flatnonzero(np.isnan(values)):
-            self.regressor(q[i], qd[i], qdd[i], out=w3)
-            values[i] = criterion_value(w[:, self.base_indices], self.criterion, t)
-        if self.collision is not None:
-            violations = violations + np.array([self.collision.violation(q[i])
-                                                for i in range(count)])
-        return values, violations
+        return criteria_from_grams(gram, self.criterion, t), tau.reshape(count, t, n)
 
     def evaluate(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Values and total violations (P,) of z (P, dim), in this process."""
@@ -414,7 +456,7 @@ class ExcitationProblem:
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
         state["_pool"], state["jobs"], state["data"] = None, 1, None
-        state["_w_buffer"] = state["_wb_buffer"] = None
+        state["_w_buffer"] = state["_wb_buffer"] = state["_rows_buffer"] = None
         return state
 
     def __setstate__(self, state: dict[str, Any]) -> None:

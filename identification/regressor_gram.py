@@ -72,6 +72,31 @@ def sparse_gram(wb: np.ndarray, supports: list[RowSupport], out: np.ndarray) -> 
     return out
 
 
+def add_gram_of_rows(x: np.ndarray, out: np.ndarray) -> None:
+    """``out += x @ x.T`` for x (columns, samples), in sample chunks small enough for
+    single-threaded BLAS (as :func:`add_gram`)."""
+    step = max(1, _SYRK_VALUES // max(1, x.shape[0] ** 2))
+    for start in range(0, x.shape[1], step):
+        chunk = x[:, start:start + step]
+        out += chunk @ chunk.T  # numpy calls BLAS syrk for X @ X.T
+
+
+def sparse_gram_of_rows(rows: np.ndarray, samples: slice, supports: list[RowSupport],
+                        out: np.ndarray) -> np.ndarray:
+    """``out = Wb^T Wb`` of the samples ``samples`` of base regressor rows laid out as
+    (nv, c, samples) (the batch regressor's layout), block by block as :func:`sparse_gram`."""
+    out[...] = 0.0
+    for support in supports:
+        row = rows[support.row]
+        if support.block is not None:
+            add_gram_of_rows(row[support.block, samples], out[support.block, support.block])
+        else:
+            part = np.zeros((support.columns.size, support.columns.size))
+            add_gram_of_rows(row[support.columns, samples], part)
+            out[np.ix_(support.columns, support.columns)] += part
+    return out
+
+
 def supports_hold(regressor: np.ndarray, base_indices: np.ndarray,
                   supports: list[RowSupport]) -> bool:
     """Is a regressor sample (nv, 10 njoints) exactly zero outside the supports? (Rows

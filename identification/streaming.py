@@ -33,6 +33,8 @@ import numpy as np
 import pinocchio as pin
 
 from identification.base_parameters import BaseParameters, random_states
+from identification.batch_regressor import BatchEntries, BatchTorques
+from identification.batch_regressor import supports as batch_regressor_supports
 from identification.block_filter import BlockFiltFilt, SampledFiltFilt
 from identification.data import (
     DEFAULT_CUTOFF,
@@ -47,6 +49,7 @@ from identification.regressor import ColumnSet, extra_columns
 
 CHUNK = 4096  # samples per regressor batch
 GATHER_ROWS = 256  # rows per copy of the regressor's base entries into a block
+CHECKED_SAMPLES = 64  # first samples of a stream checked against Pinocchio's regressor
 
 
 # ---------------------------------------------------------------- plan and progress
@@ -141,10 +144,13 @@ def _predict_block(model: pin.Model, data: pin.Data, q: np.ndarray, dq: np.ndarr
                    ddq: np.ndarray, columns: ColumnSet, theta: np.ndarray) -> np.ndarray:
     """``W @ theta`` for a block of samples, (n, nv) N m."""
     n, nv = q.shape
-    rigid = np.empty((n, nv, 10 * nv))
-    for k in range(n):
-        rigid[k] = pin.computeJointTorqueRegressor(model, data, q[k], dq[k], ddq[k])
-    tau = rigid @ theta[: 10 * nv]
+    if batch_regressor_supports(model):
+        tau = np.array(BatchTorques(model, theta[: 10 * nv]).compute(q, dq, ddq))
+    else:
+        rigid = np.empty((n, nv, 10 * nv))
+        for k in range(n):
+            rigid[k] = pin.computeJointTorqueRegressor(model, data, q[k], dq[k], ddq[k])
+        tau = rigid @ theta[: 10 * nv]
     if len(theta) > 10 * nv:
         tau += _extra_torques(dq, ddq, columns, theta[10 * nv:])
     return tau
@@ -202,23 +208,27 @@ class _Channels:
         self.outside_rigid = np.flatnonzero(outside[:, : self.n_rigid].reshape(-1))
         self.outside_extra = np.flatnonzero(outside[:, self.n_rigid:].reshape(-1))
         self._rigid = np.empty((0, nv, self.n_rigid))  # regressor buffer, reused per block
+        # (row, standard column) of each rigid channel, for the batch regressor (None: not
+        # built yet; False: the model's joints need Pinocchio's, one sample at a time)
+        self.rigid_entries = list(zip(joint[rigid].tolist(), column[rigid].tolist(),
+                                      strict=True))
+        self._batch: BatchEntries | None | bool = None
 
     def build(self, model: pin.Model, data: pin.Data, q: np.ndarray, dq: np.ndarray,
               ddq: np.ndarray, out: np.ndarray, where: str, check: bool = False) -> None:
-        """Write the channels of samples (q, dq, ddq) into ``out[:, :self.n]``; ``check``:
-        refuse entries that are non-zero where the structural pattern says zero."""
+        """Write the channels of samples (q, dq, ddq) into ``out[:, :self.n]`` (best
+        column-major); ``check``: refuse entries that are non-zero where the structural
+        pattern says zero (on the block's first samples)."""
         n = q.shape[0]
-        if self._rigid.shape[0] < n:
-            self._rigid = np.empty((n, self.nv, self.n_rigid))
-        rigid = self._rigid[:n]
-        for k in range(n):
-            rigid[k] = pin.computeJointTorqueRegressor(model, data, q[k], dq[k], ddq[k])
-        rigid = rigid.reshape(n, -1)
-        # gathered in runs of rows that stay in cache (``out`` is usually column-major):
-        # 3x faster than one fancy-indexed copy of the whole block
-        for r in range(0, n, GATHER_ROWS):
-            out[r: r + GATHER_ROWS, self.rigid_positions] = rigid[r: r + GATHER_ROWS,
-                                                                   self.rigid_flat]
+        if self._batch is None:
+            self._batch = (BatchEntries(model, self.rigid_entries)
+                           if batch_regressor_supports(model) else False)
+        if self._batch:
+            self._batch.compute_into(q, dq, ddq, [out[:, p] for p in self.rigid_positions])
+            if check:
+                self._check_rigid(model, data, q, dq, ddq, out, where)
+        else:
+            self._rigid_by_pinocchio(model, data, q, dq, ddq, out, where, check)
         for position, (kind, j) in zip(self.extra_positions, self.extra_sources, strict=True):
             if kind == "fv":
                 out[:, position] = dq[:, j]
@@ -228,14 +238,46 @@ class _Channels:
                 out[:, position] = 1.0
             else:
                 out[:, position] = ddq[:, j]
-        if check:
-            extra = (extra_columns(dq, ddq, self.columns_set).reshape(n, -1)
-                     if self.n_columns > self.n_rigid else None)
-            if np.any(rigid[:, self.outside_rigid]) or (
-                    extra is not None and (np.any(extra[:, self.outside_extra])
-                                           or np.any(extra[:, self.extra_flat]
-                                                     != out[:, self.extra_positions]))):
+        if check and self.n_columns > self.n_rigid:
+            extra = extra_columns(dq, ddq, self.columns_set).reshape(n, -1)
+            if np.any(extra[:, self.outside_extra]) or np.any(
+                    extra[:, self.extra_flat] != out[:, self.extra_positions]):
                 raise ValueError(f"{where}: regressor entries outside the structural pattern")
+
+    def _pinocchio_rigid(self, model, data, q, dq, ddq) -> np.ndarray:
+        """Pinocchio's rigid-body regressor of the samples, flat (n, nv 10 nv)."""
+        n = q.shape[0]
+        if self._rigid.shape[0] < n:
+            self._rigid = np.empty((n, self.nv, self.n_rigid))
+        rigid = self._rigid[:n]
+        for k in range(n):
+            rigid[k] = pin.computeJointTorqueRegressor(model, data, q[k], dq[k], ddq[k])
+        return rigid.reshape(n, -1)
+
+    def _rigid_by_pinocchio(self, model, data, q, dq, ddq, out, where, check) -> None:
+        rigid = self._pinocchio_rigid(model, data, q, dq, ddq)
+        # gathered in runs of rows that stay in cache (``out`` is usually column-major):
+        # 3x faster than one fancy-indexed copy of the whole block
+        for r in range(0, q.shape[0], GATHER_ROWS):
+            out[r: r + GATHER_ROWS, self.rigid_positions] = rigid[r: r + GATHER_ROWS,
+                                                                   self.rigid_flat]
+        if check and np.any(rigid[:, self.outside_rigid]):
+            raise ValueError(f"{where}: regressor entries outside the structural pattern")
+
+    def _check_rigid(self, model, data, q, dq, ddq, out, where) -> None:
+        """Pinocchio's regressor on the block's first samples: zero outside the pattern,
+        and equal to the batch regressor's channels (else the block is redone by
+        Pinocchio, and so are the later ones)."""
+        k = slice(0, min(q.shape[0], CHECKED_SAMPLES))
+        rigid = self._pinocchio_rigid(model, data, q[k], dq[k], ddq[k])
+        if np.any(rigid[:, self.outside_rigid]):
+            raise ValueError(f"{where}: regressor entries outside the structural pattern")
+        expected = rigid[:, self.rigid_flat]
+        got = out[k][:, self.rigid_positions]
+        if np.max(np.abs(got - expected), initial=0.0) > 1e-9 * max(
+                1.0, np.max(np.abs(expected), initial=0.0)):
+            self._batch = False
+            self._rigid_by_pinocchio(model, data, q, dq, ddq, out, where, False)
 
 
 def _gradient(f: np.ndarray, dx: float | np.ndarray) -> np.ndarray:
@@ -450,7 +492,7 @@ def _reduce_measured(model, pin_data, data, info, columns, channels, accumulator
     chunk = min(CHUNK, block or CHUNK)
     for start in range(0, len(idx), chunk):
         k = idx[start:start + chunk]
-        block = np.empty((len(k), channels.n))
+        block = np.empty((len(k), channels.n), order="F")
         channels.build(model, pin_data, data.q[k], data.dq[k], data.ddq[k], block, data.source,
                        check=start == 0)
         _fold_rows(accumulator, channels, block, data.tau[k],

@@ -64,7 +64,7 @@ from identification.excitation import (  # noqa: E402
     trajectory_criterion,
 )
 from identification.json_file import to_jsonable  # noqa: E402
-from identification.regressor_gram import sparse_gram  # noqa: E402
+from identification.regressor_gram import sparse_gram_of_rows  # noqa: E402
 
 ROBOTS = ("hubo_arm", "ur5", "panda")
 PARTICLES = 50
@@ -209,9 +209,12 @@ def evaluation_costs(case: dict, repeats: int) -> dict:
     old_class = old_problem_class()
     problems = [("plain", plain, few), ("distance_initial", with_distance, initial[:10]),
                 ("distance_near", with_distance, near[:10])]
+    pinocchio_path = ExcitationProblem(robot.model, limits, base=base)
+    pinocchio_path._batch_regressor = None  # one Pinocchio call per sample, as before
+    problems += [("pinocchio_path", pinocchio_path, few), ("plain_swarm", plain, initial)]
     if old_class is not None:
         problems.append(("previous", old_class(robot.model, limits, base=base), few))
-    parts = ("regressor_into_array", "gather", "gram", "eigenvalues")
+    parts = ("batch_regressor", "torques", "gram", "eigenvalues")
     best = {key: np.inf for key in ("raw_regressor", *(p[0] for p in problems), *parts)}
     for _ in range(repeats):
         best["raw_regressor"] = min(best["raw_regressor"],
@@ -227,6 +230,8 @@ def evaluation_costs(case: dict, repeats: int) -> dict:
         "excluded_pairs": checker.excluded, "reduced_thresholds": checker.reduced,
         "ms": {k: 1e3 * v for k, v in best.items()}, "clock": "thread CPU time",
         "evaluation_over_regressor": best["plain"] / best["raw_regressor"],
+        "swarm_evaluation_over_regressor": best["plain_swarm"] / best["raw_regressor"],
+        "pinocchio_path_over_regressor": best["pinocchio_path"] / best["raw_regressor"],
         "previous_over_regressor": (best["previous"] / best["raw_regressor"]
                                     if "previous" in best else None),
         "previous_commit": OLD_COMMIT if "previous" in best else None,
@@ -240,27 +245,24 @@ def evaluation_costs(case: dict, repeats: int) -> dict:
 
 def evaluation_parts(problem: ExcitationProblem, q, qd, qdd) -> dict[str, float]:
     """Seconds per trajectory of the evaluation's unavoidable steps, each alone on the
-    same trajectories: the regressor calls into the evaluation's array, the gather of
-    the base columns, their Gram matrix and its eigenvalues (the criterion)."""
-    t, n = q.shape[1], q.shape[2]
-    w3, wb = problem._workspace(t)
-    w = w3.reshape(t * n, -1)
-    grams = np.empty((len(q), wb.shape[1], wb.shape[1]))
-    seconds = dict.fromkeys(("regressor_into_array", "gather", "gram", "eigenvalues"), 0.0)
-    for i in range(len(q)):
-        started = CLOCK()
-        problem.regressor(q[i], qd[i], qdd[i], out=w3)
-        done = CLOCK()
-        seconds["regressor_into_array"] += done - started
-        np.take(w, problem.base_indices, axis=1, out=wb, mode="clip")
-        started = CLOCK()
-        seconds["gather"] += started - done
-        sparse_gram(wb.reshape(t, n, -1), problem._supports, grams[i])
-        seconds["gram"] += CLOCK() - started
+    same trajectories: the base columns of all of them by the batch regressor, the
+    torques from them, their Gram matrices and the eigenvalues (the criterion)."""
+    count, t, n = q.shape
     started = CLOCK()
+    rows = problem.base_rows(q, qd, qdd)
+    done = CLOCK()
+    seconds = {"batch_regressor": done - started}
+    np.matmul(problem._theta_base, rows)
+    started = CLOCK()
+    seconds["torques"] = started - done
+    grams = np.empty((count, rows.shape[1], rows.shape[1]))
+    for i in range(count):
+        sparse_gram_of_rows(rows, slice(i * t, (i + 1) * t), problem._supports, grams[i])
+    done = CLOCK()
+    seconds["gram"] = done - started
     criteria_from_grams(grams, problem.criterion, t)
-    seconds["eigenvalues"] = CLOCK() - started
-    return {k: v / len(q) for k, v in seconds.items()}
+    seconds["eigenvalues"] = CLOCK() - done
+    return {k: v / count for k, v in seconds.items()}
 
 
 _CAPACITY_MODEL = None
@@ -514,14 +516,17 @@ def markdown(report: dict) -> str:
               f"measured in the same loop. Minimum distance {DEFAULT_MIN_DISTANCE} m, meshes "
               "as convex hulls.", "",
               "| robot | joints | pairs | raw regressor (ms) | evaluation (ms) | evaluation / "
-              "raw | previous evaluation / raw | with distance, initial swarm (ms) | with "
+              "raw | whole swarm / raw | Pinocchio path / raw | previous evaluation / raw | "
+              "with distance, initial swarm (ms) | with "
               "distance, near a clear point (ms) | evaluations/s without / with (near) |",
-              "|---|---|---|---|---|---|---|---|---|---|"]
+              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for c in report["evaluation_cost"]:
         ms = c["ms"]
         lines.append(
             f"| {c['robot']} | {c['joints']} | {c['pairs']} | {ms['raw_regressor']:.3f} | "
             f"{ms['plain']:.3f} | **{c['evaluation_over_regressor']:.2f}** | "
+            f"{fmt(c.get('swarm_evaluation_over_regressor'), 3)} | "
+            f"{fmt(c.get('pinocchio_path_over_regressor'), 3)} | "
             f"{fmt(c.get('previous_over_regressor'), 3)} | "
             f"{ms['distance_initial']:.3f} ({c['distance_cost_initial']:.1f}x) | "
             f"{ms['distance_near']:.3f} ({c['distance_cost_near']:.1f}x) | "
@@ -532,12 +537,12 @@ def markdown(report: dict) -> str:
                   "on the same trajectories in the same loop, over the raw regressor calls "
                   "(the rest of the evaluation: the Fourier signals, the limit checks, the "
                   "torques):", "",
-                  "| robot | regressor calls into one array | gather of the base columns | "
+                  "| robot | batch regressor (base columns) | torques | "
                   "Gram matrix | eigenvalues | sum | evaluation |", "|---|---|---|---|---|---|---|"]
         for c in report["evaluation_cost"]:
             p = c["parts_over_regressor"]
-            lines.append(f"| {c['robot']} | {p['regressor_into_array']:.2f} | "
-                         f"{p['gather']:.2f} | {p['gram']:.2f} | {p['eigenvalues']:.2f} | "
+            lines.append(f"| {c['robot']} | {p['batch_regressor']:.2f} | "
+                         f"{p['torques']:.2f} | {p['gram']:.2f} | {p['eigenvalues']:.2f} | "
                          f"{sum(p.values()):.2f} | {c['evaluation_over_regressor']:.2f} |")
     lines += ["", "Pairs excluded (in contact at the neutral pose) or with a reduced threshold "
               "(closer than the minimum distance at the neutral pose):", ""]
@@ -656,9 +661,11 @@ def reading_lines(report: dict) -> list[str]:
     out.append("- Targets: worst cond within 15 % of the best on the reported seeds: "
                + met_text(met) + f"; over all {n_all} seeds: " + met_text(met_all)
                + " (same evaluations per run as before). "
-               "One evaluation <= 1.15x its regressor calls: not met ("
-               + ", ".join(f"{c['evaluation_over_regressor']:.2f}"
-                           for c in report["evaluation_cost"])
+               "One evaluation <= 1.15x its regressor calls: "
+               + ("met" if all(c["evaluation_over_regressor"] <= 1.15
+                               for c in report["evaluation_cost"]) else "not met")
+               + " (" + ", ".join(f"{c['evaluation_over_regressor']:.2f}"
+                                  for c in report["evaluation_cost"])
                + "). jobs=2 >= 1.7x: "
                + ("met" if j["speedup"] >= 1.7 else "not shown on this shared machine (see "
                   "above: compare with what plain regressor calls got)") + ".")

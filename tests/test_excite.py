@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
@@ -308,12 +309,17 @@ def test_problem_criterion_and_torques_match_independent_computations(hubo, hubo
                                np.broadcast_to(problem._centre, (3, 6)), atol=1e-12)
 
 
+@pytest.mark.parametrize("path", ["batch regressor", "pinocchio"])
 @pytest.mark.parametrize("criterion", ["cond", "cond-scaled", "logdet"])
-def test_batch_criteria_equal_an_svd_of_the_base_regressor(hubo, hubo_base, criterion):
-    # the fast path (base columns gathered into a buffer, chunked Gram, eigenvalues or
-    # Cholesky of the whole batch) against an SVD of the base regressor built apart
+def test_batch_criteria_equal_an_svd_of_the_base_regressor(hubo, hubo_base, criterion, path):
+    # the fast path (the batch regressor's base columns, or Pinocchio's gathered into a
+    # buffer; chunked Gram, eigenvalues or Cholesky of the whole batch) against an SVD of
+    # the base regressor built apart
     problem = ExcitationProblem(hubo.model, hubo_limits(hubo), base=hubo_base, n_samples=50,
                                 criterion=criterion)
+    assert problem._batch_regressor is not None
+    if path == "pinocchio":
+        problem._batch_regressor = None
     z = problem.initial_swarm(4, np.random.default_rng(3))
     z = np.vstack([z, 1e-6 * z[:1]])  # almost still: a near-singular regressor
     values, _ = problem(z)
@@ -363,6 +369,34 @@ def test_gram_of_the_reachable_blocks_equals_the_dense_product(order):
     full = np.zeros((model.nv, 10 * (model.njoints - 1)))
     full[:, columns] = broken
     assert not supports_hold(full, columns, supports)
+
+
+@pytest.mark.parametrize("path", ["batch regressor", "pinocchio"])
+def test_torque_violations_equal_those_of_rnea(hubo, hubo_base, path):
+    # torque limits at half the swarm's peak torques: every particle violates; the
+    # problem's violations (torques from the base parameters on the batch path) against
+    # Pinocchio's rnea with the rotor inertias
+    model = pin.Model(hubo.model)
+    model.armature[:] = np.linspace(0.01, 0.06, model.nv)
+    problem = ExcitationProblem(model, hubo_limits(hubo), base=hubo_base, n_samples=40)
+    if path == "pinocchio":
+        problem._batch_regressor = None
+    z = problem.initial_swarm(4, np.random.default_rng(8))
+    _, q, qd, qdd = problem.kinematics(z)
+    data = model.createData()
+    peaks = np.array([[np.abs(pin.rnea(model, data, q[i, k], qd[i, k], qdd[i, k]))
+                       for k in range(q.shape[1])] for i in range(len(z))]).max(axis=1)
+    for scale in (0.5, 2.0):
+        limits = dataclasses.replace(problem.limits, tau_max=scale * peaks.max(axis=0))
+        torque_only = ExcitationProblem(model, limits, base=hubo_base, n_samples=40,
+                                        safety=0.0)
+        if path == "pinocchio":
+            torque_only._batch_regressor = None
+        _, violations = torque_only(z)
+        expected = np.maximum(peaks / limits.tau_max - 1.0, 0.0).sum(axis=1) \
+            + torque_only.kinematic_violation(q, qd, qdd)
+        np.testing.assert_allclose(violations, expected, rtol=1e-10, atol=1e-12)
+        assert np.all(violations > 0) == (scale < 1)
 
 
 def test_constraint_checks_catch_violations(hubo, hubo_base):

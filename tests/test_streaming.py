@@ -104,6 +104,38 @@ def test_threaded_stream_is_the_serial_one_and_passes_errors_on(hubo, problems, 
                 send(item)
 
 
+@pytest.mark.parametrize("path", ["pinocchio", "batch regressor gone wrong"])
+def test_pinocchio_regressor_path_gives_the_batch_regressors_numbers(hubo, problems,
+                                                                     monkeypatch, path):
+    """Models whose joints the batch regressor does not take get Pinocchio's regressor, one
+    sample at a time: the same reduction and predictions to rounding. A batch regressor
+    that disagrees with Pinocchio on a stream's first samples is dropped for Pinocchio's."""
+    import identification.batch_regressor as batch_regressor
+    import identification.streaming as streaming
+
+    experiment, columns, options = problems["noisy-friction"]
+    base = compute_base_parameters(hubo.model, hubo.q_lower, hubo.q_upper, columns)
+    theta = base.standard_from_base(base.project(np.concatenate(
+        [hubo.parameters(), np.full(len(base.column_names) - 60, 0.1)])))
+    results = []
+    for other in (False, True):
+        if other and path == "pinocchio":
+            monkeypatch.setattr(streaming, "batch_regressor_supports", lambda model: False)
+        elif other:
+            compute_into = batch_regressor.BatchEntries.compute_into
+
+            def wrong(self, q, qd, qdd, outputs, original=compute_into):
+                original(self, q, qd, qdd, outputs)
+                outputs[3][:] += 1e-3
+            monkeypatch.setattr(batch_regressor.BatchEntries, "compute_into", wrong)
+        system, _ = reduce_segments(hubo.model, [experiment], base, columns, block=700,
+                                    **options)
+        predicted = predict_segment(hubo.model, experiment, theta, columns).predicted
+        results.append((reduced.estimate("ols", system).base_values, predicted))
+    assert rel(results[1][0], results[0][0]) < 1e-12
+    assert rel(results[1][1], results[0][1]) < 1e-13
+
+
 def test_block_filter_refuses_bad_blocks():
     filt = BlockFiltFilt(500, 2, 100.0, 5.0, 4)
     with pytest.raises(ValueError, match="shape"):
