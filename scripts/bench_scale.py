@@ -465,37 +465,51 @@ FINDINGS = (
     '2.6-2.8), wall 10.07, 9.05, 9.80 s against 9.09, 9.56, 10.77 s (the ratios, 2.06-2.82 '
     'against 2.86-3.57, moved mostly with the Pinocchio reference, 2.7-4.4 s in the same '
     'runs: hence the reference is now measured before and after the work, as for the '
-    'streaming rows).\n- **What is left, and why.** In the 1e6 profile (one thread, 10.1 s): '
-    'the regressor blocks 4.2 s, of which the Pinocchio calls are about 3 s and the copies of'
-    ' its results (`rigid[k] = ...`, 0.6 microseconds per sample, and the gather of the 143 '
-    'rigid base entries, 0.35-0.5) the rest; the CSV read 3.2 s (`loadtxt` 2.6 s: about 200 '
-    "ns per number; numpy's other parsers were 10-60 % slower, and no faster parser is among "
-    "the allowed packages: pandas 3.1's `read_csv`, C engine, measured in a separate "
+    'streaming rows).\n- **Time: the batch regressor (10:15 run).** After the filter, the '
+    'regressor was the largest part: in the 1e6 profile (one thread, 10.1 s) 4.2 s, of which '
+    'about 3 s were the Pinocchio calls and the rest the copies of their results '
+    '(`rigid[k] = ...`, 0.6 microseconds per sample, and the gather of the 143 rigid base '
+    'entries, 0.35-0.5). The stream now computes its channels with '
+    '`identification.batch_regressor.BatchEntries`: the regressor of a whole block of samples '
+    'at once, a compiled straight-line numpy program of the recursion (see '
+    '`docs/design/excitation.md`), each channel written straight into its column of the '
+    'column-major filter block, so there are no copies; about 0.35 times the Pinocchio calls '
+    'on 4096-sample chunks. The first samples of each stream are checked against Pinocchio '
+    "(the structural zeros, and the channels to 1e-9; a disagreement hands the stream to "
+    "Pinocchio's regressor). Validate's torques come from `BatchTorques` (W theta without "
+    "forming W). Models with joints the batch regressor does not take keep Pinocchio, one "
+    "sample at a time (tested to give the same estimates to 1e-12). The *streaming* identify "
+    'at 1e6 went from 3.09 to 1.63 times the Pinocchio calls (without the read 2.01 -> 0.62).'
+    '\n- **Memory: the burst mask.** The stage at 1e7 peaked at 2.65 GB (254 bytes per '
+    'sample) in the dense low-pass of all the torques for the burst mask (`sosfiltfilt` '
+    'pads and copies the whole (N, 6) array several times); it now filters one joint at a '
+    'time (the same numbers bit for bit): 1.69 GB, 156 bytes per sample; 350 MB at 1e6 '
+    '(was 470).'
+    '\n- **What is left, and why.** At 1e6 with a CSV the parse is now the largest part: '
+    "`loadtxt` about 200 ns per number, 1.0-1.2 times the Pinocchio calls. numpy's other "
+    'parsers were 10-60 % slower (`numpy.fromstring` on a whole block, checked per line, was '
+    'measured at 10:05 UTC: 0.20 s against 0.17 s for a 16 MB block), and no faster parser is '
+    "among the allowed packages: pandas 3.1's `read_csv`, C engine, measured in a separate "
     "environment at 08:36 UTC, parsed the same 1e6-row file in 0.63 s against `loadtxt`'s "
-    '2.72 s, best of three each, the same numbers bit for bit; it would take about 0.7 off '
-    "identify's ratio at 1e6, but it is a new dependency of some 60 MB, so it was not added);"
-    " W's filter 0.5 s; the rest (positions filtered twice, for the speed mask and in the "
-    'stream, derivatives, velocity noise, a dense low-pass of the torques for the burst mask,'
-    " the file's hash) about 2 s. Computing the regressor only at decimated samples would "
-    "need the states, not W's columns, filtered: a different estimator (parallel filtering "
-    'exists because W is nonlinear in q and dq), so not done.'
+    '2.72 s, best of three each, the same numbers bit for bit; with the stage now at about 2 '
+    'times the Pinocchio calls that is not worth a new dependency of some 60 MB. An NPZ reads '
+    'in 0.1-0.2 times. Computing the regressor only at decimated samples would need the '
+    "states, not W's columns, filtered: a different estimator (parallel filtering exists "
+    'because W is nonlinear in q and dq), so not done.'
     '\n\n'
-    '**Targets.** Re-measured at 08:23 UTC (load average 0.5 at the start, up to 1.8 during '
-    'the run), three fresh processes per row (all three ratios in the last column; the row '
-    'shows the lowest): stage identify 2.46 (1e5) and 2.73 (1e6, CSV), one thread 2.51 and '
-    '2.07, validate 2.95 and 2.12. The Pinocchio reference itself moved between 0.27 and 0.49'
-    ' s for 1e5 calls within these minutes (2.8-4.8 s at 1e6), so single ratios move by up to'
-    ' 40 % and the lowest flatters: the medians of the three are 2.57 and 3.30 for identify, '
-    '2.56 and 2.53 with one thread, 3.02 and 2.89 for validate. Old against new alternating '
-    "in one session (above): identify's median ratio 4.28 -> 3.46 at 1e5 and 4.61 -> 3.42 at "
-    '1e6, wall time -13 % and -23 %. So identify reaches the target of 3 in the best runs at '
-    '1e5 and 1e6 and in the median at 1e5, not reliably at 1e6 with a CSV, where the parse '
-    'alone is 1.1-1.2 times the Pinocchio calls (reader below) and the copies of the '
-    "regressor's results about 0.3; validate is at 3 (median 3.0 and 2.9). Peak RSS at 1e6: "
-    '468 MB identify, 410 MB validate (target <= 1 GB; before 578 and 638); growth per sample'
-    ' of the stages 142-149 bytes (target about 200). The 1e4 and 1e7 rows are single runs of'
-    ' 06:11 UTC, before the new filter (1e7 took 6 minutes in all); the accuracy tables below'
-    ' were re-run at 08:23 with it.'
+    '**Targets.** Re-measured at 10:15-10:23 UTC (load average 1-2: the Pinocchio reference '
+    'moved between 2.9 and 5.2 s for 1e6 calls within these minutes), three fresh processes '
+    'per row at 1e4-1e6 (all three ratios in the last column; the row shows the lowest), one '
+    'at 1e7: stage identify 2.35 (median 2.40) at 1e5, 1.67 (median 2.39) at 1e6 with a CSV, '
+    '1.07 at 1e7 from an NPZ; one thread 1.96 / 1.64 / 0.94; validate 2.07 / 2.00 / 0.74 '
+    '(medians 2.08 and 2.04). The run of 09:57 UTC, on a quieter machine, gave the same '
+    'picture: identify 2.12 / 2.16 (medians 2.18 and 2.18), validate 1.98 / 1.97. So every '
+    'stage ratio is below the target of 3 at 1e5 and above, in the median too (at 08:23, '
+    'before the batch regressor, the medians were 2.57 / 3.30 for identify and 3.02 / 2.89 '
+    'for validate). Peak RSS at 1e6: 350 MB identify, 334 MB validate (target <= 1 GB); growth'
+    ' per sample of the stages 156-158 bytes (target about 200). At 1e4 the fixed costs '
+    '(base parameters, plans, the file hash, the compiled program: 42 ms for Panda, cached '
+    'per model) still show: 3.6-4.8 times.'
 )
 
 

@@ -158,6 +158,16 @@ class StreamedData:
     sources: dict[str, str]
 
 
+def _torque_above_cutoff(tau: np.ndarray, info) -> np.ndarray:
+    """``tau - lowpass(tau)`` at the kept rows (n_kept, nv), N m: one joint at a time, so
+    the filter's padded copies are of one column (the same numbers as all at once)."""
+    out = np.empty((len(info.indices), tau.shape[1]))
+    for j in range(tau.shape[1]):
+        column = tau[:, j]
+        out[:, j] = (column - lowpass(column, info.rate, info.cutoff, info.order))[info.indices]
+    return out
+
+
 def _stream_data(
     robot: Robot, logs: LogImport, base: BaseParameters, columns: ColumnSet,
     plans: PlannedSegments, cutoff: float | None, decimate: int | None, min_speed: float,
@@ -186,8 +196,7 @@ def _stream_data(
             dq = kept_velocities(segment, info)
             residual = None
             if info.filtered and min_speed > 0:  # the torque above the cut-off (bursts)
-                residual = (segment.tau - lowpass(segment.tau, info.rate, info.cutoff,
-                                                  info.order))[info.indices]
+                residual = _torque_above_cutoff(segment.tau, info)
             keep = segment_mask(t, dq, info.filtered, info.cutoff, min_speed,
                                 torque_residual=residual)
             del residual
