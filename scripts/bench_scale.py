@@ -18,12 +18,14 @@ the same process (min(N, 1e5) calls before and after, scaled to N). The old dens
 (prepare + regression_system + estimators) is run at the sizes it can take, for the same
 ratio and memory. Accuracy: streaming against dense estimates at 1e4 and 1e5 samples, and
 QR against the normal equations on an ill-conditioned problem. The CSV reader's rate is
-compared with ``numpy.loadtxt`` on the 1e6-row file.
+compared with ``numpy.loadtxt`` on the 1e6-row file. The CLI start-up: ``hubo-arm --help``
+and each ``hubo-arm <stage> --help`` against ``python -c "import pinocchio"``.
 
 Writes docs/benchmarks/scale.md and docs/benchmarks/scale.json.
 
     python scripts/bench_scale.py [--max-n 1e7] [--dense-max-n 1e5] [--sizes N,...] [--merge]
         [--accuracy] [--repeats R] [--out DIR] [--quiet] [--json]
+    python scripts/bench_scale.py --cli-only   # the CLI start-up alone (hubo-arm --help)
 """
 
 from __future__ import annotations
@@ -308,6 +310,36 @@ def reader_rate(path: Path, repeats: int = 2) -> dict[str, Any]:
 # ---------------------------------------------------------------- report
 
 
+def cli_startup(repeats: int = 7) -> dict[str, Any]:
+    """Wall time of ``hubo-arm --help`` and of every ``hubo-arm <stage> --help`` against
+    ``python -c "import pinocchio"``, each in a fresh process, interleaved; best and median
+    of ``repeats`` (s), and the ratios of the best and of the medians."""
+    import statistics
+
+    from hubo_arm.cli import build_parser
+
+    subcommands = next(action for action in build_parser()._actions  # noqa: SLF001
+                       if isinstance(action, argparse._SubParsersAction))  # noqa: SLF001
+    stages = sorted(subcommands.choices)
+    commands = {"import pinocchio": [sys.executable, "-c", "import pinocchio"],
+                "hubo-arm --help": [sys.executable, "-m", "hubo_arm", "--help"]}
+    for stage in stages:
+        commands[f"hubo-arm {stage} --help"] = [sys.executable, "-m", "hubo_arm", stage, "--help"]
+    times: dict[str, list[float]] = {name: [] for name in commands}
+    for _ in range(repeats):
+        for name, command in commands.items():
+            started = time.perf_counter()
+            subprocess.run(command, cwd=ROOT, capture_output=True, check=True)
+            times[name].append(time.perf_counter() - started)
+    reference_best = min(times["import pinocchio"])
+    reference_median = statistics.median(times["import pinocchio"])
+    rows = {name: {"best_s": min(t), "median_s": statistics.median(t),
+                   "ratio_best": min(t) / reference_best,
+                   "ratio_median": statistics.median(t) / reference_median}
+            for name, t in times.items()}
+    return {"repeats": repeats, "commands": rows, "date_utc": machine_info()["date_utc"]}
+
+
 def markdown(result: dict[str, Any]) -> str:
     """The benchmark page."""
     m = result["machine"]
@@ -391,6 +423,24 @@ def markdown(result: dict[str, Any]) -> str:
                   f"(ratio {reader['ratio']:.2f}; best of two each, alternating, warm page "
                   "cache). Memory: the table plus one 16 MB block (`loadtxt` on the whole file "
                   "holds its own buffers too)."]
+    cli = result.get("cli")
+    if cli:
+        rows = cli["commands"]
+        helps = [name for name in rows if name != "import pinocchio"]
+        worst = max(helps, key=lambda name: rows[name]["ratio_median"])
+        lines += ["", "## A CLI that starts at once", "",
+                  f"Wall time of each command in a fresh process, {cli['repeats']} "
+                  f"interleaved runs (run {cli['date_utc']}); the ratio is over "
+                  '`python -c "import pinocchio"` in the same runs (target <= 1.5). '
+                  "`--help` imports no library (tested with `sys.modules` in a subprocess): "
+                  "not even Pinocchio, so it starts faster than the reference.", "",
+                  "| command | best (s) | median (s) | ratio (best) | ratio (median) |",
+                  "|---|---|---|---|---|"]
+        for name, row in rows.items():
+            lines.append(f"| `{name}` | {row['best_s']:.3f} | {row['median_s']:.3f} | "
+                         f"{row['ratio_best']:.2f} | {row['ratio_median']:.2f} |")
+        lines += ["", f"Slowest help: `{worst}`, {rows[worst]['ratio_median']:.2f} times the "
+                  "reference (median)."]
     lines += ["", f"Total benchmark time {result['seconds']:.0f} s.", ""]
     return "\n".join(lines)
 
@@ -546,6 +596,9 @@ def main() -> None:
                         help="with --merge: re-measure the accuracy tables too (they are "
                         "kept otherwise)")
     parser.add_argument("--out", default=None, help="scratch folder (default: a temporary one)")
+    parser.add_argument("--cli-only", action="store_true",
+                        help="only measure the CLI start-up (kept with the other results of "
+                        "scale.json)")
     parser.add_argument("--render", action="store_true",
                         help="only rewrite docs/benchmarks/scale.md from scale.json (and "
                         "the findings text in both from this script)")
@@ -572,6 +625,17 @@ def main() -> None:
         return
     say = progress(args)
     started = time.perf_counter()
+    if args.cli_only:
+        from identification.atomic import atomic_write_json, atomic_write_text
+
+        docs = ROOT / "docs" / "benchmarks"
+        result = json.loads((docs / "scale.json").read_text())
+        say("bench_scale: CLI start-up")
+        result["cli"] = cli_startup()
+        atomic_write_json(docs / "scale.json", result)
+        atomic_write_text(docs / "scale.md", markdown(result))
+        report_results(args, result["cli"], [f"wrote {docs / 'scale.md'}"])
+        return
     result: dict[str, Any] = {"machine": machine_info(), "runs": [], "notes": []}
     sizes = [n for n in (10_000, 100_000, 1_000_000, 10_000_000) if n <= args.max_n]
     if args.sizes:
@@ -618,6 +682,8 @@ def main() -> None:
         result["notes"].append(f"N = 1e7 not run in this benchmark (--max-n {args.max_n:.0e}).")
     result["rss_growth"] = rss_growth(result["runs"])
     result["findings"] = FINDINGS
+    say("bench_scale: CLI start-up")
+    result["cli"] = cli_startup()
     if "accuracy" in previous and not args.accuracy:
         result["accuracy"] = previous["accuracy"]
     else:

@@ -59,6 +59,47 @@ def test_equals_pinocchio_on_a_tree_of_every_joint_type(seed):
     assert largest_error(branched_model(seed), seed=seed) < 1e-14
 
 
+def _link(name: str, xyz: str, rpy: str, mass: float, inertia: str) -> str:
+    ixx, ixy, ixz, iyy, iyz, izz = inertia.split()
+    return (f'<link name="{name}"><inertial><origin xyz="{xyz}" rpy="{rpy}"/>'
+            f'<mass value="{mass}"/><inertia ixx="{ixx}" ixy="{ixy}" ixz="{ixz}" '
+            f'iyy="{iyy}" iyz="{iyz}" izz="{izz}"/></inertial></link>')
+
+
+def _joint(name: str, kind: str, parent: str, child: str, xyz: str, rpy: str, axis: str,
+           limit: str) -> str:
+    return (f'<joint name="{name}" type="{kind}"><parent link="{parent}"/>'
+            f'<child link="{child}"/><origin xyz="{xyz}" rpy="{rpy}"/><axis xyz="{axis}"/>'
+            f'<limit {limit}/></joint>')
+
+
+ODD_ARM_URDF = "\n".join([
+    '<robot name="odd">', '<link name="base"/>',
+    _link("l1", "0.01 0.02 0.1", "0.1 0.2 0.3", 2.0, "0.02 0.001 0.002 0.03 0.003 0.02"),
+    _link("l2", "0.1 0 0.02", "0 0 0", 1.5, "0.01 0 0 0.02 0 0.015"),
+    _link("l3", "0 0.05 0", "0 0 0", 1.0, "0.005 0 0 0.004 0 0.006"),
+    _link("l4", "0 0 0.03", "0 0 0", 0.5, "0.001 0 0 0.002 0 0.001"),
+    _joint("j1", "revolute", "base", "l1", "0 0 0.2", "0.3 -0.2 0.5", "0 0 -1",
+           'lower="-2" upper="2" velocity="2" effort="50"'),
+    _joint("j2", "continuous", "l1", "l2", "0.05 0 0.3", "1.5708 0 0", "0.6 0.8 0",
+           'velocity="2" effort="30"'),
+    _joint("j3", "prismatic", "l2", "l3", "0.2 0 0", "0 0 0", "0 -1 0",
+           'lower="-0.1" upper="0.1" velocity="0.5" effort="100"'),
+    _joint("j4", "revolute", "l3", "l4", "0 0.1 0", "0 0.4 0", "1 0 0",
+           'lower="-2" upper="2" velocity="2" effort="10"'),
+    "</robot>"])
+
+
+def test_equals_pinocchio_on_a_urdf_with_negative_skewed_and_prismatic_axes(tmp_path):
+    # a -z axis, a skewed axis on a continuous joint (made revolute by the loader), a
+    # prismatic joint along -y, rotated origins: as a real robot's URDF may have them
+    path = tmp_path / "odd.urdf"
+    path.write_text(ODD_ARM_URDF)
+    model = load_robot(path).model
+    assert supports(model)
+    assert largest_error(model) < 1e-14
+
+
 def test_selected_columns_in_any_order_and_another_gravity():
     model = branched_model(4)
     model.gravity = pin.Motion(np.array([1.0, -2.0, -9.0, 0.0, 0.0, 0.0]))

@@ -13,7 +13,7 @@ from hubo_arm.cli import defaults
 
 HEAVY = ("matplotlib", "scipy.signal", "scipy.optimize", "meshcat", "pinocchio")
 STAGES = ("excite", "measure", "identify", "validate", "control", "export", "info", "view",
-          "pipeline")
+          "pipeline", "model", "point-to-point", "sample")
 
 
 def modules_after(args: list[str]) -> set[str]:
