@@ -324,14 +324,15 @@ class ExcitationProblem:
 
     def base_rows(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
         """Base columns of the regressor of trajectories q, qd, qdd (P, T, n), by the batch
-        regressor: (n, c, P T), row i and base column c of sample p T + t (a buffer reused
-        by the next call)."""
+        regressor: (n, c, P T), row i and base column c of sample p T + t (a view of a
+        buffer kept for the next calls: a fresh array costs its page faults every time)."""
         count, t, n = q.shape
-        shape = (n, len(self.base_indices), count * t)
-        if self._rows_buffer is None or self._rows_buffer.shape != shape:
-            self._rows_buffer = np.empty(shape)
+        samples = count * t
+        if self._rows_buffer is None or self._rows_buffer.shape[2] < samples:
+            self._rows_buffer = np.empty((n, len(self.base_indices), samples))
         return self._batch_regressor.compute(q.reshape(-1, n), qd.reshape(-1, n),
-                                             qdd.reshape(-1, n), out=self._rows_buffer)
+                                             qdd.reshape(-1, n),
+                                             out=self._rows_buffer[:, :, :samples])
 
     def _evaluate_batch(self, q, qd, qdd) -> tuple[np.ndarray, np.ndarray]:
         """Criteria and torque (+ distance) violations of trajectories q, qd, qdd (P, T, n).
