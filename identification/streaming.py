@@ -141,11 +141,13 @@ def _regressor_block(model: pin.Model, data: pin.Data, q: np.ndarray, dq: np.nda
 
 
 def _predict_block(model: pin.Model, data: pin.Data, q: np.ndarray, dq: np.ndarray,
-                   ddq: np.ndarray, columns: ColumnSet, theta: np.ndarray) -> np.ndarray:
-    """``W @ theta`` for a block of samples, (n, nv) N m."""
+                   ddq: np.ndarray, columns: ColumnSet, theta: np.ndarray,
+                   rigid_torques: BatchTorques | None = None) -> np.ndarray:
+    """``W @ theta`` for a block of samples, (n, nv) N m; ``rigid_torques``: the batch
+    program of ``theta``'s rigid part (else Pinocchio's regressor, one sample at a time)."""
     n, nv = q.shape
-    if batch_regressor_supports(model):
-        tau = np.array(BatchTorques(model, theta[: 10 * nv]).compute(q, dq, ddq))
+    if rigid_torques is not None:
+        tau = np.array(rigid_torques.compute(q, dq, ddq))
     else:
         rigid = np.empty((n, nv, 10 * nv))
         for k in range(n):
@@ -747,6 +749,8 @@ def predict_segment(
     pin_data = pin_data or model.createData()
     theta = np.asarray(theta, dtype=float)
     nv = model.nv
+    rigid_torques = (BatchTorques(model, theta[: 10 * nv])
+                     if batch_regressor_supports(model) else None)
     measured = MetricsAccumulator(nv)
     filtered = MetricsAccumulator(nv) if info.filtered else None
     moving = MetricsAccumulator(nv) if moving_speed is not None else None
@@ -761,7 +765,8 @@ def predict_segment(
         if hi <= lo:
             return
         sl = slice(lo - first, hi - first)
-        tau_hat = _predict_block(model, pin_data, q[sl], dq[sl], ddq[sl], columns, theta)
+        tau_hat = _predict_block(model, pin_data, q[sl], dq[sl], ddq[sl], columns, theta,
+                                 rigid_torques)
         measured.add(tau_hat, data.tau[lo:hi])
         if moving is not None:
             moving.add(tau_hat, data.tau[lo:hi], np.abs(dq[sl]) > moving_speed)
