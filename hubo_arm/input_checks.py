@@ -17,10 +17,10 @@ import pinocchio as pin
 
 from hubo_arm.errors import HuboArmError
 from hubo_arm.robot import Robot
-from identification.data import ExperimentData
-from identification.data_limits import DEFAULT_MARGIN, limit_warnings
-from identification.fourier import FourierTrajectory, check_trajectory_limits
-from identification.urdf_checks import joint_units
+from identification.logs.data import ExperimentData
+from identification.logs.data_limits import DEFAULT_MARGIN, limit_warnings
+from identification.trajectories.fourier import FourierTrajectory, check_trajectory_limits
+from identification.urdf.checks import joint_units
 
 MAX_WARNINGS = 3  # data-limit warnings shown per file; the rest are counted
 

@@ -9,8 +9,8 @@ import pinocchio as pin
 
 from hubo_arm.dh import ModifiedDH, from_joint_axes
 from hubo_arm.robot import Robot
-from identification.base_parameters import compute_base_parameters
-from identification.urdf_checks import joint_units
+from identification.regressor.base_parameters import compute_base_parameters
+from identification.urdf.checks import joint_units
 
 
 def joint_kind(model: pin.Model, joint_id: int) -> str:

@@ -16,9 +16,9 @@ import numpy as np
 
 from hubo_arm.errors import HuboArmError
 from hubo_arm.robot import Robot, load_robot
-from identification.base_parameters import compute_base_parameters
-from identification.json_file import read_json_object
-from identification.regressor import ColumnSet
+from identification.io.json_file import read_json_object
+from identification.regressor.base_parameters import compute_base_parameters
+from identification.regressor.observation import ColumnSet
 
 CONSISTENCY_RTOL = 1e-6  # relative, base values against the projection of the standard estimate
 REQUIRED_KEYS = (
@@ -50,7 +50,7 @@ class ParamsFile:
     def columns(self) -> ColumnSet:
         """Which friction and armature columns the estimate has."""
         names = set(self.column_names)
-        from identification.friction import model_from_terms
+        from identification.regressor.friction import model_from_terms
 
         try:
             model = model_from_terms("fv_1" in names, "fc_1" in names, "f0_1" in names)

@@ -33,10 +33,10 @@ from hubo_arm.stages.export import run_export
 from hubo_arm.stages.identify import DEFAULT_FRICTION_MODEL, IdentifySettings, run_identify
 from hubo_arm.stages.measure import MeasureSettings, run_measure
 from hubo_arm.stages.validate import run_validate
-from identification.atomic import atomic_write_json
-from identification.collision import load_obstacles
-from identification.excitation import DEFAULT_ACCEL_LIMIT, ExcitationLimits
-from identification.random_trajectory import random_test_trajectory
+from identification.excitation.collision import load_obstacles
+from identification.excitation.problem import DEFAULT_ACCEL_LIMIT, ExcitationLimits
+from identification.excitation.random_trajectory import random_test_trajectory
+from identification.io.atomic import atomic_write_json
 
 FRICTION_OFFSET = 0.25  # N m, the true robot's constant friction torque per joint
 

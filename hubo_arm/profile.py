@@ -121,12 +121,3 @@ class RobotProfile:
 
 
 GENERIC = RobotProfile()
-
-
-def profile_for(name: str) -> RobotProfile:
-    """The profile of a robot by its name: the HUBO arm's, or ``GENERIC``."""
-    if name == "hubo_arm":
-        from hubo_arm.hubo.profile import HUBO
-
-        return HUBO
-    return GENERIC

@@ -20,7 +20,7 @@ from typing import Any
 
 from hubo_arm.errors import HuboArmError
 from hubo_arm.layout import FILE_STEP, LAYOUT
-from identification.atomic import atomic_write_text
+from identification.io.atomic import atomic_write_text
 
 CLASS_LABELS = {
     "identifiable": "fully identifiable",
@@ -647,7 +647,7 @@ def _nominal_links(robot_name: Any, joints: list[str]) -> list[tuple[float, list
 
 def _provenance(report: Report, root: Path, layout: dict[str, str]) -> None:
     """A warning for every stage file whose recorded inputs changed since it was written."""
-    from identification.provenance import stale_inputs
+    from identification.io.provenance import stale_inputs
 
     rows = []
     for rel in layout.values():

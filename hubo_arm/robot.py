@@ -24,10 +24,11 @@ import pinocchio as pin
 from lxml import etree
 
 from hubo_arm.errors import HuboArmError
-from hubo_arm.profile import GENERIC, RobotProfile, profile_for
-from identification.parameters import standard_parameter_names, standard_parameters
-from identification.urdf_checks import check_urdf, joint_kinds
-from identification.urdf_reader import read_armature, revolute_urdf_text
+from hubo_arm.profile import GENERIC, RobotProfile
+from hubo_arm.profiles import profile_for
+from identification.regressor.parameters import standard_parameter_names, standard_parameters
+from identification.urdf.checks import check_urdf, joint_kinds
+from identification.urdf.reader import read_armature, revolute_urdf_text
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -125,10 +126,10 @@ class Robot:
 
     def collision_checker(self, min_distance: float | None = None, obstacles=()):
         """Self-collision and workspace distances of this arm
-        (``identification.collision.CollisionChecker``): its own collision geometry, meshes
+        (an ``excitation.collision.CollisionChecker``): its own collision geometry, meshes
         as convex hulls, non-adjacent pairs, and ``obstacles`` (base frame).
         ``min_distance`` in m (None: the library default)."""
-        from identification.collision import (
+        from identification.excitation.collision import (
             DEFAULT_MIN_DISTANCE,
             build_collision_checker,
             convex_collision_model,

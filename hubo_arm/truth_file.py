@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from hubo_arm.robot import Robot
-from identification.regressor import ColumnSet
+from identification.regressor.observation import ColumnSet
 
 FRICTION_KEYS = {"fv": "viscous friction", "fc": "Coulomb friction", "f0": "friction offset",
                  "Ia": "rotor inertia"}

@@ -29,7 +29,7 @@ import numpy as np
 import pinocchio as pin
 
 from hubo_arm.errors import HuboArmError
-from identification.atomic import atomic_write_text
+from identification.io.atomic import atomic_write_text
 
 FPS = 30.0  # frames per second of the animation
 MAX_FRAMES = 3600  # an HTML animation longer than this is sampled more coarsely
@@ -81,7 +81,7 @@ def trajectory_samples(path: str | os.PathLike, robot, rate: float = 2 * FPS) ->
 ]:
     """One period of the trajectory file ``path`` (Fourier or point-to-point) sampled at
     ``rate`` Hz: (t, q)."""
-    from identification.trajectory_file import load_any_trajectory
+    from identification.trajectories.trajectory_file import load_any_trajectory
 
     trajectory, data = load_any_trajectory(path)
     names = data.get("joint_names")
@@ -186,7 +186,7 @@ class SceneExtras:
     by a line, where they are at that moment; see :func:`closest_approach`)."""
 
     show_collision: bool = False
-    obstacles: list = field(default_factory=list)  # identification.collision.Obstacle
+    obstacles: list = field(default_factory=list)  # identification.excitation.collision.Obstacle
     closest: dict[str, Any] | None = None
 
 

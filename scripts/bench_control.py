@@ -40,8 +40,8 @@ from control.simulation import simulate
 from control.trajectories import sample
 from hubo_arm.robot import load_robot
 from hubo_arm.stages.control import default_trajectory
-from identification.atomic import atomic_write_json, atomic_write_text
-from identification.json_file import to_jsonable
+from identification.io.atomic import atomic_write_json, atomic_write_text
+from identification.io.json_file import to_jsonable
 from tests.helpers import truth_params
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -149,7 +149,7 @@ def identified_estimate(robot, out: Path, say: Callable[[str], None]) -> np.ndar
     from hubo_arm.hubo.paper import TABLE3_OMEGA_F, table3_coefficients
     from hubo_arm.stages.identify import run_identify
     from hubo_arm.stages.measure import run_measure
-    from identification.fourier import FourierTrajectory
+    from identification.trajectories.fourier import FourierTrajectory
 
     a, b = table3_coefficients()
     q0 = 0.5 * (robot.q_exc_lower + robot.q_exc_upper)

@@ -42,29 +42,31 @@ sys.path.insert(0, str(ROOT))
 from bench_common import add_output_options, machine_info, progress, report_results  # noqa: E402
 
 from hubo_arm.robot import load_robot  # noqa: E402
-from identification.atomic import atomic_write_json, atomic_write_text  # noqa: E402
-from identification.base_parameters import compute_base_parameters  # noqa: E402
-from identification.collision import (  # noqa: E402
+from identification.excitation.check import trajectory_criterion  # noqa: E402
+from identification.excitation.collision import (  # noqa: E402
     DEFAULT_MIN_DISTANCE,
     build_collision_checker,
     convex_collision_model,
 )
-from identification.excitation import (  # noqa: E402
+from identification.excitation.criteria import criteria_from_grams  # noqa: E402
+from identification.excitation.gram import sparse_gram_of_rows  # noqa: E402
+from identification.excitation.optimiser import optimise_excitation  # noqa: E402
+from identification.excitation.problem import (  # noqa: E402
     DEFAULT_ACCEL_LIMIT,
+    ExcitationLimits,
+    ExcitationProblem,
+)
+from identification.excitation.search import (  # noqa: E402
     DEFAULT_POLISH_FRACTION,
     DEFAULT_POLISH_METHOD,
     DEFAULT_POLISH_RACE,
     DEFAULT_POLISH_RACE_FRACTION,
     DEFAULT_POLISH_SIGMA,
     DEFAULT_RESTARTS,
-    ExcitationLimits,
-    ExcitationProblem,
-    criteria_from_grams,
-    optimise_excitation,
-    trajectory_criterion,
 )
-from identification.json_file import to_jsonable  # noqa: E402
-from identification.regressor_gram import sparse_gram_of_rows  # noqa: E402
+from identification.io.atomic import atomic_write_json, atomic_write_text  # noqa: E402
+from identification.io.json_file import to_jsonable  # noqa: E402
+from identification.regressor.base_parameters import compute_base_parameters  # noqa: E402
 
 ROBOTS = ("hubo_arm", "ur5", "panda")
 PARTICLES = 50
@@ -173,7 +175,7 @@ def old_problem_class():
     import tempfile
 
     try:
-        text = subprocess.run(["git", "show", f"{OLD_COMMIT}:identification/excitation.py"],
+        text = subprocess.run(["git", "show", f"{OLD_COMMIT}:identification/excitation/problem.py"],
                               cwd=ROOT, capture_output=True, text=True, check=True).stdout
     except (OSError, subprocess.CalledProcessError):
         return None
@@ -307,7 +309,7 @@ def _excite(case: dict, iterations: int, jobs: int):
 def serial_fraction(case: dict, iterations: int) -> dict:
     """CPU time of a jobs=1 run outside the work the pool shares (the swarm's and the
     polish's batch evaluations, the dense-grid distances): what Amdahl's law keeps serial."""
-    import identification.excitation as excitation
+    import identification.excitation.problem as excitation
 
     shared = {"s": 0.0}
     originals = {name: getattr(excitation.ExcitationProblem, name)

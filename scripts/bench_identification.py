@@ -46,14 +46,14 @@ from hubo_arm.robot import Robot, load_robot
 from hubo_arm.stages.excite import table3_trajectory
 from hubo_arm.stages.identify import run_identify
 from hubo_arm.stages.measure import run_measure, true_friction
-from identification.atomic import atomic_write_json, atomic_write_text
-from identification.base_parameters import BaseParameters, compute_base_parameters
-from identification.data import ExperimentData, prepare, regression_system
-from identification.estimators import estimate, truncated_svd
-from identification.fourier import FourierTrajectory, centred_offsets
-from identification.json_file import to_jsonable
-from identification.measurement import simulate_measurement
-from identification.regressor import ColumnSet, observation_matrix, stack_torques
+from identification.estimation.estimators import estimate, truncated_svd
+from identification.io.atomic import atomic_write_json, atomic_write_text
+from identification.io.json_file import to_jsonable
+from identification.logs.data import ExperimentData, prepare, regression_system
+from identification.logs.measurement import simulate_measurement
+from identification.regressor.base_parameters import BaseParameters, compute_base_parameters
+from identification.regressor.observation import ColumnSet, observation_matrix, stack_torques
+from identification.trajectories.fourier import FourierTrajectory, centred_offsets
 
 ROOT = Path(__file__).resolve().parents[1]
 METHODS = ("ols", "wls", "ridge", "svd")

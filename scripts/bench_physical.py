@@ -50,20 +50,26 @@ from bench_common import (  # noqa: E402
 from hubo_arm.robot import Robot, load_robot  # noqa: E402
 from hubo_arm.stages.excite import table3_trajectory  # noqa: E402
 from hubo_arm.stages.measure import gear_ratios  # noqa: E402
-from identification import log_cholesky as lc  # noqa: E402
-from identification.atomic import atomic_write_json, atomic_write_text  # noqa: E402
-from identification.base_parameters import BaseParameters, compute_base_parameters  # noqa: E402
-from identification.data import prepare, regression_system  # noqa: E402
-from identification.fourier import FourierTrajectory, centred_offsets  # noqa: E402
-from identification.json_file import to_jsonable  # noqa: E402
-from identification.measurement import (  # noqa: E402
+from identification.io.atomic import atomic_write_json, atomic_write_text  # noqa: E402
+from identification.io.json_file import to_jsonable  # noqa: E402
+from identification.logs.data import prepare, regression_system  # noqa: E402
+from identification.logs.measurement import (  # noqa: E402
     harmonic_drive_friction,
     inverse_dynamics,
     simulate_measurement,
 )
-from identification.parameters import set_standard_parameters, standard_parameters  # noqa: E402
-from identification.physical import FIT_TOLERANCE, physical_estimate  # noqa: E402
-from identification.regressor import ColumnSet, observation_matrix  # noqa: E402
+from identification.physical import log_cholesky as lc  # noqa: E402
+from identification.physical.estimate import FIT_TOLERANCE, physical_estimate  # noqa: E402
+from identification.regressor.base_parameters import (  # noqa: E402
+    BaseParameters,
+    compute_base_parameters,
+)
+from identification.regressor.observation import ColumnSet, observation_matrix  # noqa: E402
+from identification.regressor.parameters import (  # noqa: E402
+    set_standard_parameters,
+    standard_parameters,
+)
+from identification.trajectories.fourier import FourierTrajectory, centred_offsets  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 PAYLOAD_CASES = (  # robot, tool mass (kg), what it is
@@ -444,7 +450,7 @@ def write_markdown(path: Path, report: dict[str, Any]) -> None:
         f"({report['seconds']:.0f} s in all). The machine is shared: times are ratios "
         "measured in the same draw.",
         "",
-        "The physical estimate (`identification.physical.physical_estimate`, automatic "
+        "The physical estimate (`identification.physical.estimate.physical_estimate`, automatic "
         f"weight): the largest prior weight on a path of weights whose fit is within "
         f"{FIT_TOLERANCE:g} noise variance of the best consistent fit (see "
         "docs/design/physical.md).",

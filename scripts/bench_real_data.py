@@ -38,31 +38,31 @@ sys.path.insert(0, str(ROOT / "scripts"))
 
 from bench_common import add_output_options, machine_info, progress, report_results  # noqa: E402, I001
 
-from identification.json_file import to_jsonable  # noqa: E402
+from identification.io.json_file import to_jsonable  # noqa: E402
 from hubo_arm.robot import Robot, load_robot  # noqa: E402
 from hubo_arm.stages.excite import run_excite, table3_trajectory  # noqa: E402
-from identification.fourier import FourierTrajectory  # noqa: E402
-from identification.trajectory_file import load_any_trajectory  # noqa: E402
+from identification.trajectories.fourier import FourierTrajectory  # noqa: E402
+from identification.trajectories.trajectory_file import load_any_trajectory  # noqa: E402
 from hubo_arm.stages.measure import gear_ratios  # noqa: E402
-from identification.atomic import atomic_write_json, atomic_write_text  # noqa: E402
-from identification.base_parameters import compute_base_parameters  # noqa: E402
-from identification.estimators import estimate  # noqa: E402
-from identification.data import DEFAULT_CUTOFF  # noqa: E402
-from identification.excitation import ExcitationLimits  # noqa: E402
-from identification.friction import FRICTION_MODELS, default_min_speed  # noqa: E402
-from identification.log_import import import_logs  # noqa: E402
-from identification.measurement import (  # noqa: E402
+from identification.io.atomic import atomic_write_json, atomic_write_text  # noqa: E402
+from identification.regressor.base_parameters import compute_base_parameters  # noqa: E402
+from identification.estimation.estimators import estimate  # noqa: E402
+from identification.signal.filters import DEFAULT_CUTOFF  # noqa: E402
+from identification.excitation.problem import ExcitationLimits  # noqa: E402
+from identification.regressor.friction import FRICTION_MODELS, default_min_speed  # noqa: E402
+from identification.logs.log_import import import_logs  # noqa: E402
+from identification.logs.measurement import (  # noqa: E402
     JointFriction,
     harmonic_drive_friction,
     inverse_dynamics,
     simulate_log,
     write_columns,
 )
-from identification.parameters import standard_parameters  # noqa: E402
-from identification.point_to_point import point_to_point  # noqa: E402
-from identification.regressor import ColumnSet, observation_matrix  # noqa: E402
-from identification.velocity_source import choose_velocity_source  # noqa: E402
-from identification.segments import (  # noqa: E402
+from identification.regressor.parameters import standard_parameters  # noqa: E402
+from identification.trajectories.point_to_point import point_to_point  # noqa: E402
+from identification.regressor.observation import ColumnSet, observation_matrix  # noqa: E402
+from identification.logs.velocity_source import choose_velocity_source  # noqa: E402
+from identification.logs.segments import (  # noqa: E402
     prepare_segments,
     segments_velocity_noise,
     stacked_system,

@@ -5,7 +5,7 @@ position noise, friction and rotor inertia; CSV up to 1e6 samples, NPZ for 1e7),
 fresh process runs the streaming library path end to end and reports its wall times and
 peak RSS:
 
-- identify: read_data (identification.table_reader) -> base parameters ->
+- identify: read_data (identification.io.table_reader) -> base parameters ->
   streaming.reduce_segments (filter, derivatives, regressor, parallel filtering,
   decimation, incremental QR) -> reduced_estimators.check_conditioning + estimate (ols);
 - validate: read_data -> streaming.predict_segment (predicted torques kept, as for plots);
@@ -71,8 +71,8 @@ def write_data_file(path: Path, n: int, seed: int = 0) -> None:
     """N samples at 1 kHz: one exact period of a Fourier trajectory (with friction and rotor
     inertia) repeated, plus fresh Gaussian noise on every sample (0.05 N m, 1e-4 rad)."""
     from hubo_arm.robot import load_robot
-    from identification.data import ExperimentData, write_data
-    from identification.measurement import harmonic_drive_friction, simulate_measurement
+    from identification.logs.data import ExperimentData, write_data
+    from identification.logs.measurement import harmonic_drive_friction, simulate_measurement
     from tests.test_identify import fourier_trajectory
 
     robot = load_robot("hubo_arm")
@@ -111,11 +111,11 @@ def pin_seconds(robot: Any, n: int) -> float:
 def child(path: Path, mode: str) -> dict[str, Any]:
     """One measurement in this (fresh) process; returns times (s) and peak RSS (MB)."""
     from hubo_arm.robot import load_robot
-    from identification import reduced_estimators
-    from identification.base_parameters import compute_base_parameters
-    from identification.data import read_data
-    from identification.regressor import ColumnSet
-    from identification.streaming import predict_segment, reduce_segments
+    from identification.logs.data import read_data
+    from identification.regressor.base_parameters import compute_base_parameters
+    from identification.regressor.observation import ColumnSet
+    from identification.streaming import reduced_estimators
+    from identification.streaming.stream import predict_segment, reduce_segments
 
     robot = load_robot("hubo_arm")
     columns = ColumnSet(**COLUMNS)
@@ -124,7 +124,7 @@ def child(path: Path, mode: str) -> dict[str, Any]:
 
     if mode.startswith("stage-"):
         if mode.endswith("-1t"):  # the identify stream without its filter thread
-            import identification.streaming as streaming
+            import identification.streaming.stream as streaming
 
             streaming.THREADED = False
             mode = mode[:-3]
@@ -152,8 +152,8 @@ def child(path: Path, mode: str) -> dict[str, Any]:
         result = predict_segment(robot.model, data, theta, columns, keep_series=True)
         out["rms_error"] = result.measured.metrics(robot.joint_names)["overall"]["rms_error"]
     elif mode == "dense":
-        from identification.data import prepare, regression_system
-        from identification.estimators import check_conditioning, estimate
+        from identification.estimation.estimators import check_conditioning, estimate
+        from identification.logs.data import prepare, regression_system
 
         prepared = prepare(data)
         w, tau = regression_system(robot.model, robot.data, prepared, columns)
@@ -225,15 +225,15 @@ def accuracy() -> dict[str, Any]:
     """Streaming vs dense estimates (all methods) at 1e4 and 1e5 samples, 1 kHz and 100 Hz;
     QR vs normal equations on a 1%-motion (condition ~1e7) noise-free problem."""
     from hubo_arm.robot import load_robot
-    from identification import estimators as dense
-    from identification import reduced_estimators as reduced
-    from identification.base_parameters import compute_base_parameters
-    from identification.data import prepare, regression_system
-    from identification.fourier import FourierTrajectory
-    from identification.measurement import harmonic_drive_friction, simulate_measurement
-    from identification.reduction import reduce_dense
-    from identification.regressor import ColumnSet, observation_matrix, stack_torques
-    from identification.streaming import reduce_segments
+    from identification.estimation import estimators as dense
+    from identification.logs.data import prepare, regression_system
+    from identification.logs.measurement import harmonic_drive_friction, simulate_measurement
+    from identification.regressor.base_parameters import compute_base_parameters
+    from identification.regressor.observation import ColumnSet, observation_matrix, stack_torques
+    from identification.streaming import reduced_estimators as reduced
+    from identification.streaming.reduction import reduce_dense
+    from identification.streaming.stream import reduce_segments
+    from identification.trajectories.fourier import FourierTrajectory
     from tests.test_identify import fourier_trajectory
 
     robot = load_robot("hubo_arm")
@@ -288,7 +288,7 @@ def accuracy() -> dict[str, Any]:
 def reader_rate(path: Path, repeats: int = 2) -> dict[str, Any]:
     """Seconds to read the CSV with the table reader and with numpy.loadtxt (same file,
     alternating, best of ``repeats`` each, after one untimed read to warm the page cache)."""
-    from identification.table_reader import read_csv
+    from identification.io.table_reader import read_csv
 
     np.loadtxt(path, delimiter=",", skiprows=1, max_rows=10)
     path.read_bytes()
@@ -367,7 +367,8 @@ def markdown(result: dict[str, Any]) -> str:
         "velocity noise, kept-velocity pass, speed mask, stream and params.json, all in the "
         "wall time, read included) and `run_validate` on its parameters (report only, no "
         "plots); *stage, 1 thread* is `run_identify` with the stream's filter thread off "
-        "(`identification.streaming.THREADED = False`: W's blocks filtered and folded in the "
+        "(`identification.streaming.stream.THREADED = False`: W's blocks filtered and folded "
+        "in the "
         "main thread; the numbers are the same bit for bit); *dense (old)* is the in-memory "
         "path the stage used before (prepare + regression_system + estimators).",
         "",
@@ -520,7 +521,7 @@ FINDINGS = (
     'about 3 s were the Pinocchio calls and the rest the copies of their results '
     '(`rigid[k] = ...`, 0.6 microseconds per sample, and the gather of the 143 rigid base '
     'entries, 0.35-0.5). The stream now computes its channels with '
-    '`identification.batch_regressor.BatchEntries`: the regressor of a whole block of samples '
+    '`identification.regressor.batch.BatchEntries`: the regressor of a whole block of samples '
     'at once, a compiled straight-line numpy program of the recursion (see '
     '`docs/design/excitation.md`), each channel written straight into its column of the '
     'column-major filter block, so there are no copies; about 0.35 times the Pinocchio calls '
@@ -614,7 +615,7 @@ def main() -> None:
             print(json.dumps(child(Path(target), mode)))
         return
     if args.render:
-        from identification.atomic import atomic_write_json, atomic_write_text
+        from identification.io.atomic import atomic_write_json, atomic_write_text
 
         docs = ROOT / "docs" / "benchmarks"
         result = json.loads((docs / "scale.json").read_text())
@@ -626,7 +627,7 @@ def main() -> None:
     say = progress(args)
     started = time.perf_counter()
     if args.cli_only:
-        from identification.atomic import atomic_write_json, atomic_write_text
+        from identification.io.atomic import atomic_write_json, atomic_write_text
 
         docs = ROOT / "docs" / "benchmarks"
         result = json.loads((docs / "scale.json").read_text())
@@ -690,8 +691,8 @@ def main() -> None:
         say("bench_scale: accuracy")
         result["accuracy"] = accuracy()
     result["seconds"] = time.perf_counter() - started
-    from identification.atomic import atomic_write_json, atomic_write_text
-    from identification.json_file import to_jsonable
+    from identification.io.atomic import atomic_write_json, atomic_write_text
+    from identification.io.json_file import to_jsonable
 
     result = to_jsonable(result)
     atomic_write_json(docs / "scale.json", result)

@@ -203,7 +203,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help="output URDF path")
     args = parser.parse_args(argv)
-    from identification.atomic import atomic_write_text
+    from identification.io.atomic import atomic_write_text
 
     atomic_write_text(args.out, build_urdf_string())
     print(f"wrote {args.out}")

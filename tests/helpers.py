@@ -5,7 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 from hubo_arm.robot import Robot
-from identification.base_parameters import compute_base_parameters
+from identification.regressor.base_parameters import compute_base_parameters
 
 
 def truth_params(robot: Robot, seed: int = 0) -> dict[str, Any]:

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from identification import array_program as ap
+from identification.regressor import array_program as ap
 
 
 def expression(x, y, z):

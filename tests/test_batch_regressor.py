@@ -9,7 +9,7 @@ import pinocchio as pin
 import pytest
 
 from hubo_arm.robot import load_robot
-from identification.batch_regressor import BatchEntries, BatchRegressor, BatchTorques, supports
+from identification.regressor.batch import BatchEntries, BatchRegressor, BatchTorques, supports
 
 
 def _unit(rng: np.random.Generator) -> np.ndarray:

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 import scipy.signal
 
-from identification.block_filter import BlockFiltFilt, SampledFiltFilt, pad_length
-from identification.data import lowpass
+from identification.signal.block_filter import BlockFiltFilt, SampledFiltFilt, pad_length
+from identification.signal.filters import lowpass
 
 
 def scipy_lowpass(x: np.ndarray, rate: float, cutoff: float, order: int) -> np.ndarray:

@@ -47,15 +47,12 @@ def test_the_probe_sees_heavy_imports():
 def test_help_defaults_equal_the_library_defaults():
     from hubo_arm.stages.control import DEFAULT_DURATION, DEFAULT_RATE
     from hubo_arm.stages.excite import DEFAULT_MAX_COND
-    from identification.data import DEFAULT_CUTOFF
-    from identification.estimators import DEFAULT_MAX_CONDITION
-    from identification.excitation import (
-        CRITERIA,
-        DEFAULT_ACCEL_LIMIT,
-        DEFAULT_RESTARTS,
-        DEFAULT_SAMPLES,
-        default_iterations,
-    )
+    from identification.estimation.estimators import DEFAULT_MAX_CONDITION
+    from identification.excitation.criteria import CRITERIA
+    from identification.excitation.optimiser import default_iterations
+    from identification.excitation.problem import DEFAULT_ACCEL_LIMIT, DEFAULT_SAMPLES
+    from identification.excitation.search import DEFAULT_RESTARTS
+    from identification.signal.filters import DEFAULT_CUTOFF
 
     assert defaults.CRITERIA == CRITERIA
     assert defaults.DEFAULT_ACCEL_LIMIT == DEFAULT_ACCEL_LIMIT
@@ -63,7 +60,7 @@ def test_help_defaults_equal_the_library_defaults():
     assert defaults.DEFAULT_ITERATIONS == default_iterations()
     assert defaults.DEFAULT_RESTARTS == DEFAULT_RESTARTS
     assert defaults.DEFAULT_MAX_COND == DEFAULT_MAX_COND
-    from identification.collision import DEFAULT_MIN_DISTANCE
+    from identification.excitation.collision import DEFAULT_MIN_DISTANCE
 
     assert defaults.DEFAULT_MIN_DISTANCE == DEFAULT_MIN_DISTANCE
     assert defaults.DEFAULT_CUTOFF == DEFAULT_CUTOFF
@@ -79,8 +76,8 @@ def test_help_defaults_equal_the_library_defaults():
     assert defaults.DEFAULT_GAINS == ControlSettings().gains
     assert defaults.DEFAULT_PLANT == ControlSettings().plant
     from hubo_arm.stages.identify import DEFAULT_FRICTION_MODEL
-    from identification.friction import FRICTION_MODELS
-    from identification.log_import import DEFAULT_GAP_FACTOR
+    from identification.logs.log_import import DEFAULT_GAP_FACTOR
+    from identification.regressor.friction import FRICTION_MODELS
 
     assert defaults.FRICTION_MODELS == FRICTION_MODELS
     assert defaults.DEFAULT_FRICTION_MODEL == DEFAULT_FRICTION_MODEL

@@ -27,7 +27,7 @@ from control.simulation import Payload, with_point_mass
 from control.trajectories import fit_sinusoid_to_limits
 from hubo_arm.cli import main
 from hubo_arm.stages.control import parse_payload, run_control
-from identification.atomic import atomic_write_json
+from identification.io.atomic import atomic_write_json
 from tests.conftest import run_cli
 from tests.helpers import truth_params
 
@@ -403,7 +403,7 @@ def test_params_file_is_checked_by_the_shared_reader(hubo, tmp_path, capsys):
 
 def test_trajectory_file_is_tracked(hubo, tmp_path):
     from hubo_arm.hubo.paper import TABLE3_OMEGA_F, table3_coefficients
-    from identification.fourier import FourierTrajectory
+    from identification.trajectories.fourier import FourierTrajectory
 
     a, b = table3_coefficients()
     q0 = 0.5 * (hubo.q_exc_lower + hubo.q_exc_upper)
@@ -478,8 +478,8 @@ def test_inertia_of_a_base_estimate_equals_crba(robot):
     # the gain rule's identified M(q) comes from the parameters through the regressor: any
     # standard vector with the true base projection (here the base values alone, zeros
     # elsewhere: no link has a mass) gives the true robot's crba, rotor inertia included
-    from identification.base_parameters import compute_base_parameters
-    from identification.parameters import standard_parameters
+    from identification.regressor.base_parameters import compute_base_parameters
+    from identification.regressor.parameters import standard_parameters
 
     model = robot.model.copy()
     rng = np.random.default_rng(4)
@@ -683,7 +683,7 @@ def test_an_unmodelled_hand_no_longer_loses_the_arm_without_adaptation(hubo, tmp
     from hubo_arm.hubo.paper import TABLE3_OMEGA_F, table3_coefficients
     from hubo_arm.stages.identify import run_identify
     from hubo_arm.stages.measure import run_measure
-    from identification.fourier import FourierTrajectory
+    from identification.trajectories.fourier import FourierTrajectory
 
     a, b = table3_coefficients()
     traj = FourierTrajectory(0.5 * (hubo.q_exc_lower + hubo.q_exc_upper), a, b, TABLE3_OMEGA_F)
@@ -706,7 +706,7 @@ def test_an_unmodelled_hand_no_longer_loses_the_arm_without_adaptation(hubo, tmp
 
 
 def test_cli_stop_at_limit_ends_the_run_at_the_first_violation(hubo, tmp_path):
-    from identification.fourier import FourierTrajectory
+    from identification.trajectories.fourier import FourierTrajectory
 
     n = hubo.nv
     j = hubo.joint_names.index("LEP")
@@ -775,7 +775,7 @@ def test_stage_compensates_the_identified_friction_and_rotor_inertia(hubo, tmp_p
     from hubo_arm.hubo.paper import TABLE3_OMEGA_F, table3_coefficients
     from hubo_arm.stages.identify import run_identify
     from hubo_arm.stages.measure import run_measure
-    from identification.fourier import FourierTrajectory
+    from identification.trajectories.fourier import FourierTrajectory
 
     a, b = table3_coefficients()
     traj = FourierTrajectory(0.5 * (hubo.q_exc_lower + hubo.q_exc_upper), a, b, TABLE3_OMEGA_F)

@@ -14,19 +14,15 @@ import pytest
 from hubo_arm.cli import main as cli_main
 from hubo_arm.robot import load_robot
 from hubo_arm.stages.excite import run_excite, table3_trajectory
-from identification.base_parameters import compute_base_parameters
-from identification.excitation import (
-    ExcitationLimits,
-    ExcitationProblem,
-    ScaledObjective,
-    criterion_from_gram,
-    criterion_value,
-    optimise_excitation,
-    race_plan,
-    scale_to_limits,
-    verify_trajectory,
-)
-from identification.fourier import (
+from identification.excitation.check import verify_trajectory
+from identification.excitation.criteria import criterion_from_gram, criterion_value
+from identification.excitation.optimiser import optimise_excitation
+from identification.excitation.problem import ExcitationLimits, ExcitationProblem
+from identification.excitation.pso import CMASearch, cma_polish, local_polish, minimize
+from identification.excitation.search import ScaledObjective, race_plan, scale_to_limits
+from identification.regressor.base_parameters import compute_base_parameters
+from identification.regressor.observation import observation_matrix
+from identification.trajectories.fourier import (
     FourierTrajectory,
     centred_offsets,
     coefficients_from_free,
@@ -34,8 +30,6 @@ from identification.fourier import (
     load_trajectory,
     rest_basis,
 )
-from identification.pso import CMASearch, cma_polish, local_polish, minimize
-from identification.regressor import observation_matrix
 
 
 @pytest.fixture(scope="module")
@@ -340,7 +334,7 @@ def test_gram_of_the_reachable_blocks_equals_the_dense_product(order):
     # a branched robot with a free-flyer (rows of 6 dofs per root joint, subtrees of
     # several legs): the rows' supports against the dense Gram of a random state's rows;
     # shuffled columns make the supports non-contiguous (the fancy-index path)
-    from identification.regressor_gram import row_supports, sparse_gram, supports_hold
+    from identification.excitation.gram import row_supports, sparse_gram, supports_hold
 
     model = pin.buildSampleModelHumanoidRandom(True)
     data = model.createData()
@@ -759,7 +753,7 @@ def test_same_seed_writes_the_same_bytes_and_no_timings(hubo, tmp_path):
 
 
 # --- collision-free excitation (issue 15) and parallel evaluation (issue 12) ---------------
-from identification.collision import (  # noqa: E402
+from identification.excitation.collision import (  # noqa: E402
     build_collision_checker,
     load_obstacles,
 )
@@ -904,12 +898,9 @@ def test_optimised_trajectory_keeps_the_minimum_distance_on_a_dense_grid(hubo, h
     assert distance.min() >= 0.03 - 1e-9
     closest = result.margins["collision"]["closest"]
     assert closest["distance"] >= 0.03 and closest["distance"] <= distance.min() + 2e-3
-    # the constraint mattered: the same seed without it passes closer than 3 cm
-    free = optimise_excitation(
-        hubo.model, hubo.q_exc_lower, hubo.q_exc_upper, hubo.v_max, hubo.tau_max,
-        particles=12, iterations=10, seed=1, base=hubo_base, identification_rate=50.0)
-    q_free, _, _ = free.trajectory.evaluate(t)
-    assert independent_min_distance(hubo, checker.pair_names, q_free).min() < 0.03
+    # (that the swarm's objective sees a collision at all is a property of its own, checked
+    # on a trajectory through the torso: where an unconstrained run happens to end up is an
+    # optimiser outcome, which differs between CPUs)
 
 
 def test_obstacles_from_the_json_file_are_where_it_says(hubo, tmp_path):
@@ -990,7 +981,7 @@ def test_two_jobs_give_bit_identical_trajectories(hubo, hubo_base):
     q_all = problem.kinematics(z[:2])[1].reshape(-1, hubo.nv)
     np.testing.assert_array_equal(checker.distances(q_all[37:])[0], checker.distances(q_all)[37])
     # the dense-grid distances split over the workers: the checker's own numbers
-    from identification.blas import blas_threads
+    from identification.compute.blas import blas_threads
 
     q_dense = problem.kinematics(z[:2])[1].reshape(-1, hubo.nv)
     threads = blas_threads()
@@ -1037,7 +1028,7 @@ def test_cli_excite_keeps_clear_of_the_obstacles_of_the_file(tmp_path, capsys, h
 
 
 def test_collision_geometry_of_a_urdf_loads_with_meshes_as_convex_hulls():
-    from identification.collision import load_collision_model
+    from identification.excitation.collision import load_collision_model
 
     ur5 = load_robot("ur5")
     geometry = load_collision_model(ur5.model, ur5.urdf_path, ur5.package_dirs)

@@ -11,16 +11,12 @@ from lxml import etree
 
 from hubo_arm.robot import load_robot
 from hubo_arm.stages.export import run_export
-from identification import log_cholesky as lc
-from identification.base_parameters import compute_base_parameters, random_states
-from identification.physical import physical_estimate
-from identification.regressor import ColumnSet, observation_matrix
-from identification.urdf_export import (
-    export_identified_urdf,
-    load_identified_model,
-    model_torques,
-)
-from identification.urdf_reader import read_armature
+from identification.physical import log_cholesky as lc
+from identification.physical.estimate import physical_estimate
+from identification.regressor.base_parameters import compute_base_parameters, random_states
+from identification.regressor.observation import ColumnSet, observation_matrix
+from identification.urdf.export import export_identified_urdf, load_identified_model, model_torques
+from identification.urdf.reader import read_armature
 from tests.conftest import run_cli
 
 PARITY = 1e-9

@@ -24,12 +24,12 @@ from hypothesis import strategies as st
 
 from hubo_arm.params_file import read_params
 from hubo_arm.robot import load_robot
-from identification.base_parameters import compute_base_parameters
-from identification.data import ExperimentData, read_data
-from identification.data_limits import limit_warnings
-from identification.fourier import limit_violations, load_trajectory
-from identification.regressor import ColumnSet
-from identification.urdf_checks import check_urdf
+from identification.logs.data import ExperimentData, read_data
+from identification.logs.data_limits import limit_warnings
+from identification.regressor.base_parameters import compute_base_parameters
+from identification.regressor.observation import ColumnSet
+from identification.trajectories.fourier import limit_violations, load_trajectory
+from identification.urdf.checks import check_urdf
 
 CASES = 1000
 FUZZ = settings(

@@ -10,15 +10,7 @@ import pytest
 
 from hubo_arm.stages.identify import run_identify
 from hubo_arm.stages.measure import run_measure
-from identification.base_parameters import (
-    COMBINATION,
-    IDENTIFIABLE,
-    UNIDENTIFIABLE,
-    compute_base_parameters,
-    random_states,
-)
-from identification.data import prepare, read_data, regression_system
-from identification.estimators import (
+from identification.estimation.estimators import (
     check_conditioning,
     estimate,
     ols,
@@ -26,9 +18,17 @@ from identification.estimators import (
     truncated_svd,
     wls,
 )
-from identification.fourier import FourierTrajectory, centred_offsets
-from identification.measurement import harmonic_drive_friction, simulate_measurement
-from identification.regressor import ColumnSet, observation_matrix, stack_torques
+from identification.logs.data import prepare, read_data, regression_system
+from identification.logs.measurement import harmonic_drive_friction, simulate_measurement
+from identification.regressor.base_parameters import (
+    COMBINATION,
+    IDENTIFIABLE,
+    UNIDENTIFIABLE,
+    compute_base_parameters,
+    random_states,
+)
+from identification.regressor.observation import ColumnSet, observation_matrix, stack_torques
+from identification.trajectories.fourier import FourierTrajectory, centred_offsets
 from tests.conftest import run_cli
 
 

@@ -2,7 +2,10 @@
 
 identification/ and control/ never import hubo_arm, nor each other; inside hubo_arm the
 library (robot, profile, stages, pipeline, report, ...) never imports the CLI, and the stages
-never import the pipeline or the report.
+never import the pipeline or the report. identification/ is a stack of subpackages
+(``IDENTIFICATION_LAYERS``, lowest first): a module imports its own subpackage or lower
+ones. No module of the three packages is part of an import circle (every import counts,
+those inside functions and under ``TYPE_CHECKING`` too).
 """
 
 from __future__ import annotations
@@ -30,6 +33,19 @@ def imports_of(path: Path) -> list[tuple[int, str]]:
                 module = ".".join([*base, module]) if module else ".".join(base)
             found.append((node.lineno, module))
     return found
+
+
+# identification's subpackages, lowest first (docs/design/architecture.md)
+IDENTIFICATION_LAYERS = (
+    "io", "compute", "signal", "regressor", "estimation", "logs", "streaming", "physical",
+    "trajectories", "excitation", "urdf",
+)
+MAX_MODULES_PER_FOLDER = 12
+
+
+def module_name(path: Path) -> str:
+    parts = path.relative_to(ROOT).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
 
 
 def sources(folder: str) -> list[Path]:
@@ -85,3 +101,120 @@ def test_the_checker_sees_a_violation(tmp_path):
             "identification/_layering_probe.py:1 imports hubo_arm.robot"]
     finally:
         bad.unlink()
+
+
+def layer_violations() -> list[str]:
+    """Imports of identification's modules that reach a higher subpackage."""
+    out = []
+    for path in sources("identification"):
+        parts = path.relative_to(ROOT / "identification").parts
+        if len(parts) == 1:
+            continue
+        own = IDENTIFICATION_LAYERS.index(parts[0])
+        for line, module in imports_of(path):
+            names = module.split(".")
+            if names[0] != "identification" or len(names) < 2:
+                continue
+            if IDENTIFICATION_LAYERS.index(names[1]) > own:
+                out.append(f"{path.relative_to(ROOT)}:{line} imports {module}")
+    return out
+
+
+def import_graph(folders: tuple[str, ...] = ("identification", "hubo_arm", "control")
+                 ) -> dict[str, set[str]]:
+    """Module -> the modules of ``folders`` it imports (``from a import b`` counts a.b when
+    b is a module)."""
+    paths = [p for folder in folders for p in sources(folder)]
+    modules = {module_name(p) for p in paths}
+    graph: dict[str, set[str]] = {}
+    for path in paths:
+        name = module_name(path)
+        deps = set()
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        deps.update(module for _, module in imports_of(path))
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom) and node.module and not node.level:
+                deps.update(f"{node.module}.{alias.name}" for alias in node.names)
+        graph[name] = {d for d in deps if d in modules and d != name}
+    return graph
+
+
+def import_circles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The strongly connected components of more than one module (Tarjan)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    circles: list[list[str]] = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on_stack.add(v)
+        for w in sorted(graph[v]):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on_stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = []
+            while True:
+                w = stack.pop()
+                on_stack.discard(w)
+                component.append(w)
+                if w == v:
+                    break
+            if len(component) > 1:
+                circles.append(sorted(component))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return circles
+
+
+def test_identification_is_its_subpackages_only():
+    loose = [p.name for p in (ROOT / "identification").glob("*.py") if p.name != "__init__.py"]
+    assert loose == []
+    folders = sorted(p.name for p in (ROOT / "identification").iterdir()
+                     if p.is_dir() and (p / "__init__.py").exists())
+    assert folders == sorted(IDENTIFICATION_LAYERS)
+
+
+@pytest.mark.parametrize("folder", ["identification", "hubo_arm", "control"])
+def test_every_package_says_what_it_owns(folder):
+    for init in (ROOT / folder).rglob("__init__.py"):
+        assert ast.get_docstring(ast.parse(init.read_text())), init.relative_to(ROOT)
+
+
+@pytest.mark.parametrize("layer", IDENTIFICATION_LAYERS)
+def test_identification_subpackages_are_small(layer):
+    modules = [p for p in (ROOT / "identification" / layer).glob("*.py")
+               if p.name != "__init__.py"]
+    assert 1 <= len(modules) <= MAX_MODULES_PER_FOLDER
+
+
+def test_identification_subpackages_import_only_their_own_layer_or_lower():
+    assert layer_violations() == []
+
+
+def test_no_import_circles():
+    assert import_circles(import_graph()) == []
+
+
+def test_the_checkers_see_a_planted_circle_and_an_upward_import():
+    """Both rules can fail: a circle of two probe modules and an upward import are found."""
+    probe_a = ROOT / "identification" / "io" / "_probe_a.py"
+    probe_b = ROOT / "identification" / "io" / "_probe_b.py"
+    probe_a.write_text("from identification.io import _probe_b\n")
+    probe_b.write_text("def f():\n    from identification.io._probe_a import g\n"
+                       "    from identification.excitation.pso import SwarmState\n")
+    try:
+        assert ["identification.io._probe_a", "identification.io._probe_b"] in \
+            import_circles(import_graph(("identification",)))
+        assert layer_violations() == [
+            "identification/io/_probe_b.py:3 imports identification.excitation.pso"]
+    finally:
+        probe_a.unlink()
+        probe_b.unlink()

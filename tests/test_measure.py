@@ -10,13 +10,13 @@ import pinocchio as pin
 import pytest
 
 from hubo_arm.stages.measure import load_truth, run_measure, truth_path
-from identification.data import ExperimentData, prepare, read_data, write_data
-from identification.fourier import FourierTrajectory
-from identification.measurement import (
+from identification.logs.data import ExperimentData, prepare, read_data, write_data
+from identification.logs.measurement import (
     JointFriction,
     harmonic_drive_friction,
     simulate_measurement,
 )
+from identification.trajectories.fourier import FourierTrajectory
 from tests.conftest import run_cli
 
 JOINTS = ["LSP", "LSR", "LSY", "LEP", "LWY", "LWP"]

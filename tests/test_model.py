@@ -17,7 +17,7 @@ from hubo_arm.dh import axes_at_zero, from_joint_axes, to_urdf
 from hubo_arm.hubo.data import CHAIN, PALM_CENTER, PALM_MASS
 from hubo_arm.hubo.dh_table import B1, B2, B3, dh_inertias, hubo_dh
 from hubo_arm.robot import HUBO_URDF, load_robot
-from identification.parameters import standard_parameters
+from identification.regressor.parameters import standard_parameters
 from tests.conftest import ROOT, run_cli
 
 DATA_SHEET = ROOT.parent / "shared" / "reference" / "hubo_arm_data.md"

@@ -8,9 +8,9 @@ import sys
 
 import pytest
 
-from identification.atomic import OutputSet, atomic_write_text, remove_orphans
-from identification.json_file import dumps, to_jsonable
-from identification.provenance import check_outputs, file_sha256, inputs_record, stale_inputs
+from identification.io.atomic import OutputSet, atomic_write_text, remove_orphans
+from identification.io.json_file import dumps, to_jsonable
+from identification.io.provenance import check_outputs, file_sha256, inputs_record, stale_inputs
 
 
 def test_output_set_writes_all_files_at_the_end(tmp_path):

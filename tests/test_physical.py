@@ -8,11 +8,12 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from identification import log_cholesky as lc
-from identification.base_parameters import compute_base_parameters, random_states
-from identification.physical import FIT_TOLERANCE, PhysicalProblem, physical_estimate
-from identification.regressor import ColumnSet, observation_matrix
-from identification.urdf_export import check_exportable, split_parameters
+from identification.physical import log_cholesky as lc
+from identification.physical.estimate import FIT_TOLERANCE, physical_estimate
+from identification.physical.problem import PhysicalProblem
+from identification.regressor.base_parameters import compute_base_parameters, random_states
+from identification.regressor.observation import ColumnSet, observation_matrix
+from identification.urdf.export import check_exportable, split_parameters
 
 
 def random_consistent_inertia(rng: np.random.Generator) -> np.ndarray:
@@ -220,7 +221,7 @@ def payload_problem(robot, payload: float, noise: float, seed: int) -> dict:
     n = robot.nv
     columns = ColumnSet(friction=True)
     base = compute_base_parameters(robot.model, robot.q_lower, robot.q_upper, columns)
-    from identification.parameters import standard_parameters
+    from identification.regressor.parameters import standard_parameters
 
     true = np.concatenate([standard_parameters(robot.model_with_tool_mass(payload)),
                            rng.uniform(0.2, 1.0, n), rng.uniform(0.1, 0.5, n)])
@@ -376,7 +377,7 @@ def test_bad_inputs_are_refused(hubo_problem, change, message):
 def measured(hubo, tmp_path_factory):
     """A noisy HUBO measurement with friction and rotor inertia (measure stage)."""
     from hubo_arm.stages.measure import run_measure
-    from identification.fourier import FourierTrajectory, centred_offsets
+    from identification.trajectories.fourier import FourierTrajectory, centred_offsets
 
     folder = tmp_path_factory.mktemp("physical_cli")
     rng = np.random.default_rng(31)

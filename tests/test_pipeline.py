@@ -117,7 +117,7 @@ def test_every_stage_ran_and_wrote_its_files(run):
 
 
 def test_trajectory_files_are_loadable_and_within_limits(run, hubo):
-    from identification.fourier import load_trajectory
+    from identification.trajectories.fourier import load_trajectory
 
     out, _, _ = run
     for key in ("trajectory", "validation_trajectory", "table3"):
@@ -390,7 +390,7 @@ def test_report_warns_about_files_whose_inputs_changed(run, tmp_path):
     import shutil
 
     from hubo_arm.report import write_report
-    from identification.provenance import inputs_record
+    from identification.io.provenance import inputs_record
 
     out, _, _ = run
     copy = tmp_path / "run"

@@ -9,22 +9,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from identification.base_parameters import compute_base_parameters
-from identification.data import ExperimentData, lowpass, prepare
-from identification.estimators import ols
-from identification.excitation import ExcitationLimits
-from identification.fourier import FourierTrajectory
-from identification.friction import (
-    FRICTION_MODELS,
-    default_coulomb_speed,
-    default_min_speed,
-    friction_torque,
-    masked_system,
-    speed_mask,
-    torque_bursts,
-    velocity_noise_std,
-)
-from identification.log_import import (
+from identification.estimation.estimators import ols
+from identification.excitation.problem import ExcitationLimits
+from identification.logs.data import ExperimentData, prepare
+from identification.logs.log_import import (
     import_log,
     import_logs,
     parse_data_spec,
@@ -33,30 +21,42 @@ from identification.log_import import (
     resample,
     uniform_grid,
 )
-from identification.measurement import (
+from identification.logs.measurement import (
     JointFriction,
     simulate_log,
     simulate_measurement,
     write_columns,
 )
-from identification.parameters import standard_parameters
-from identification.point_to_point import PointToPointTrajectory, point_to_point
-from identification.regressor import ColumnSet, observation_matrix
-from identification.segments import prepare_segments, segment_mask, stacked_system
-from identification.trajectory_file import load_any_trajectory
-from identification.trajectory_sampling import (
+from identification.logs.segments import prepare_segments, segment_mask, stacked_system
+from identification.regressor.base_parameters import compute_base_parameters
+from identification.regressor.friction import (
+    FRICTION_MODELS,
+    default_coulomb_speed,
+    default_min_speed,
+    friction_torque,
+    masked_system,
+    speed_mask,
+    torque_bursts,
+)
+from identification.regressor.observation import ColumnSet, observation_matrix
+from identification.regressor.parameters import standard_parameters
+from identification.signal.filters import lowpass, velocity_noise_std
+from identification.trajectories.fourier import FourierTrajectory
+from identification.trajectories.point_to_point import PointToPointTrajectory, point_to_point
+from identification.trajectories.sampling import (
     joint_trajectory,
     sample_trajectory,
     write_joint_trajectory,
     write_samples_csv,
 )
+from identification.trajectories.trajectory_file import load_any_trajectory
 
 
 @pytest.fixture(scope="module")
 def trajectory(hubo) -> FourierTrajectory:
     """A 5-harmonic, 10 s trajectory at rest at both ends, centred in the limits."""
     rng = np.random.default_rng(3)
-    from identification.fourier import coefficients_from_free, rest_basis
+    from identification.trajectories.fourier import coefficients_from_free, rest_basis
 
     basis = rest_basis(5)
     a, b = coefficients_from_free(0.25 * rng.standard_normal(hubo.nv * 8), basis, hubo.nv)
@@ -685,7 +685,7 @@ def test_cli_point_to_point_and_sample(tmp_path):
     written, _ = read_table(robot_csv)
     assert "A1" in written and "q_LSP" not in written
     assert written["time"][1] == pytest.approx(5.0)  # ms
-    from identification.column_map import parse_column_map
+    from identification.logs.column_map import parse_column_map
 
     joints = [name[2:] for name in own if name.startswith("q_")]
     back = parse_column_map(mapping).apply(written, joints, str(robot_csv))

@@ -23,12 +23,16 @@ from hubo_arm.cli import main
 from hubo_arm.params_file import read_params
 from hubo_arm.robot import load_robot
 from hubo_arm.truth_file import true_vector
-from identification.base_parameters import compute_base_parameters
-from identification.data import ExperimentData, read_data
-from identification.data_limits import limit_warnings
-from identification.fourier import FourierTrajectory, check_trajectory_limits, load_trajectory
-from identification.regressor import ColumnSet, observation_matrix
-from identification.urdf_checks import check_urdf
+from identification.logs.data import ExperimentData, read_data
+from identification.logs.data_limits import limit_warnings
+from identification.regressor.base_parameters import compute_base_parameters
+from identification.regressor.observation import ColumnSet, observation_matrix
+from identification.trajectories.fourier import (
+    FourierTrajectory,
+    check_trajectory_limits,
+    load_trajectory,
+)
+from identification.urdf.checks import check_urdf
 from tests.conftest import ROOT
 from tests.test_fuzz import TWO_LINK, VALID_URDF, valid_params
 
@@ -166,7 +170,7 @@ def test_item8_data_beyond_the_urdf_limits_are_warned_about(hubo, tmp_path):
     limits = (hubo.q_lower, hubo.q_upper, hubo.v_max, hubo.tau_max)
     good = ExperimentData(t, q, tau, hubo.joint_names)
     assert limit_warnings(good, *limits) == []
-    from identification.data import write_data
+    from identification.logs.data import write_data
 
     write_data(tmp_path / "deg.csv", ExperimentData(t, np.degrees(q), tau, hubo.joint_names))
     lines = limit_warnings(read_data(tmp_path / "deg.csv", hubo.joint_names), *limits)

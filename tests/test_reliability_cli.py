@@ -20,9 +20,9 @@ from hubo_arm.stages import identify as identify_stage
 from hubo_arm.stages import measure as measure_stage
 from hubo_arm.stages.identify import run_identify
 from hubo_arm.stages.measure import run_measure
-from identification.data import ExperimentData, read_data, write_data
-from identification.fourier import FourierTrajectory
-from identification.provenance import file_sha256, stale_inputs
+from identification.io.provenance import file_sha256, stale_inputs
+from identification.logs.data import ExperimentData, read_data, write_data
+from identification.trajectories.fourier import FourierTrajectory
 from tests.test_fuzz import TWO_LINK, VALID_URDF
 
 

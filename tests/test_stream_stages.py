@@ -2,7 +2,7 @@
 
 The oracle is the in-memory computation the stages did before: ``prepare_segments`` +
 ``stacked_system`` (observation matrix filtered as a whole, slow equations zeroed) and
-the dense estimators of ``identification.estimators`` / ``physical_estimate`` on it.
+the dense estimators of ``identification.estimation.estimators`` / ``physical_estimate`` on it.
 """
 
 from __future__ import annotations
@@ -14,16 +14,16 @@ import pytest
 
 from hubo_arm.stages.identify import prior_vector, run_identify
 from hubo_arm.stages.validate import moving_metrics, run_validate
-from identification.base_parameters import compute_base_parameters
-from identification.data import write_data
-from identification.estimators import estimate, ols
-from identification.log_import import import_logs, parse_data_spec
-from identification.measurement import harmonic_drive_friction, simulate_measurement
-from identification.physical import physical_estimate
-from identification.reduction import reduce_dense
-from identification.regressor import ColumnSet, observation_matrix
-from identification.segments import prepare_segments, stacked_system
-from identification.validation import torque_metrics
+from identification.estimation.estimators import estimate, ols, ridge_gcv_score
+from identification.estimation.validation import torque_metrics
+from identification.logs.data import write_data
+from identification.logs.log_import import import_logs, parse_data_spec
+from identification.logs.measurement import harmonic_drive_friction, simulate_measurement
+from identification.logs.segments import prepare_segments, stacked_system
+from identification.physical.estimate import physical_estimate
+from identification.regressor.base_parameters import compute_base_parameters
+from identification.regressor.observation import ColumnSet, observation_matrix
+from identification.streaming.reduction import reduce_dense
 from tests.test_identify import fourier_trajectory
 
 CUTOFF = 4.0  # Hz
@@ -74,7 +74,7 @@ def dense_reference(robot, paths, method, friction_model, min_speed, options):
     residual = (tau - w @ theta).reshape(-1, robot.nv)
     mask = kept.reshape(-1, robot.nv)
     rms = np.sqrt([np.mean(residual[mask[:, j], j] ** 2) for j in range(robot.nv)])
-    return values, std, rms, theta, mask.sum(axis=0), est
+    return values, std, rms, theta, mask.sum(axis=0), est, (base.base_regressor(w), tau)
 
 
 def close(a, b, rtol=1e-10):
@@ -103,13 +103,19 @@ def test_streamed_identify_equals_the_dense_path(hubo, logs, tmp_path, method, f
                  friction_model=friction_model, coulomb_speed=COULOMB_SPEED,
                  min_speed=min_speed, **options)
     params = json.loads(out.read_text())
-    values, std, rms, theta, kept, est = dense_reference(hubo, paths, method, friction_model,
-                                                         min_speed, options)
+    values, std, rms, theta, kept, est, gcv_system = dense_reference(
+        hubo, paths, method, friction_model, min_speed, options)
     entries = params["base_parameters"]
     gcv = method == "ridge" and "epsilon" not in options
     rtol = 1e-8 if gcv else 1e-10  # GCV's minimiser stops at its own tolerance (1e-5 on eps)
-    if gcv:  # two minimisations, each within 1e-5 of the optimum
-        assert params["estimator"]["epsilon"] == pytest.approx(est.extras["epsilon"], rel=2e-5)
+    if gcv:  # two minimisations of one flat score: both epsilons score as its minimum
+        w_base, tau = gcv_system
+        chosen, dense_eps = params["estimator"]["epsilon"], est.extras["epsilon"]
+        assert chosen == pytest.approx(dense_eps, rel=1e-3)
+        scores = [ridge_gcv_score(w_base, tau, hubo.nv, e) for e in (chosen, dense_eps)]
+        assert scores[0] == pytest.approx(scores[1], rel=1e-9)
+        off = ridge_gcv_score(w_base, tau, hubo.nv, 1.5 * dense_eps)  # the test can fail
+        assert off > scores[1] * (1 + 1e-9)
     close([e["value"] for e in entries], values, rtol)
     close([e["std"] for e in entries], std, max(rtol, 1e-10))
     close(params["standard_estimate"], theta, rtol)
@@ -190,8 +196,8 @@ def test_streamed_validate_equals_the_dense_prediction(hubo, logs, tmp_path):
 def test_log_import_keeps_the_file_columns_without_copies(tmp_path):
     """A uniformly sampled CSV whose joints' columns are side by side: the segment's q and
     tau are views of the table read (no stacked copy); other orders are stacked."""
-    from identification.log_import import import_log
-    from identification.table_reader import side_by_side
+    from identification.io.table_reader import side_by_side
+    from identification.logs.log_import import import_log
 
     rng = np.random.default_rng(2)
     n = 400
@@ -226,7 +232,7 @@ def test_log_import_keeps_the_file_columns_without_copies(tmp_path):
 def test_identify_reports_stream_progress(hubo, logs, tmp_path, monkeypatch, capsys):
     """Progress lines of the stream go through the stage's progress callback (so --quiet
     and --json silence them); without a callback nothing is printed."""
-    import identification.streaming as streaming
+    import identification.streaming.stream as streaming
 
     monkeypatch.setattr(streaming.time, "perf_counter", _fast_clock())
     messages: list[str] = []
@@ -252,9 +258,9 @@ def _fast_clock():
 def test_measured_velocities_stream_as_prepare_filters_them(hubo):
     """Logs with velocities but no accelerations: dq is the low-passed measured velocity
     and ddq its central differences, in the stream as in ``prepare``."""
-    from identification import reduced_estimators
-    from identification.data import ExperimentData, plan_segment, prepare, regression_system
-    from identification.streaming import kept_velocities, reduce_segments
+    from identification.logs.data import ExperimentData, plan_segment, prepare, regression_system
+    from identification.streaming import reduced_estimators
+    from identification.streaming.stream import kept_velocities, reduce_segments
 
     rng = np.random.default_rng(7)
     exact = simulate_measurement(hubo.model, fourier_trajectory(hubo, seed=7), hubo.joint_names,
@@ -274,7 +280,7 @@ def test_measured_velocities_stream_as_prepare_filters_them(hubo):
 def test_log_reader_reads_plain_csv_in_blocks_like_the_text_path(tmp_path, monkeypatch):
     """A plain CSV goes through the block reader with the text path's columns and line
     numbers; comment and blank lines still get their own file line numbers."""
-    import identification.log_import as log_import
+    import identification.logs.log_import as log_import
 
     rows = np.random.default_rng(0).standard_normal((50, 3))
     body = "\n".join(",".join(f"{v:.17g}" for v in row) for row in rows)

@@ -8,25 +8,26 @@ import tracemalloc
 import numpy as np
 import pytest
 
-from identification import estimators as dense
-from identification import reduced_estimators as reduced
-from identification.base_parameters import compute_base_parameters
-from identification.block_filter import BlockFiltFilt
-from identification.data import ExperimentData, lowpass, prepare, read_data, regression_system
-from identification.fourier import FourierTrajectory
-from identification.measurement import harmonic_drive_friction, simulate_measurement
-from identification.physical_problem import PhysicalProblem, compress
-from identification.reduction import reduce_dense
-from identification.regressor import ColumnSet, observation_matrix, stack_torques
-from identification.streaming import (
+from identification.estimation import estimators as dense
+from identification.estimation.validation import torque_metrics
+from identification.io.table_reader import read_csv
+from identification.logs.data import ExperimentData, prepare, read_data, regression_system
+from identification.logs.measurement import harmonic_drive_friction, simulate_measurement
+from identification.physical.problem import PhysicalProblem, compress
+from identification.regressor.base_parameters import compute_base_parameters
+from identification.regressor.observation import ColumnSet, observation_matrix, stack_torques
+from identification.signal.block_filter import BlockFiltFilt
+from identification.signal.filters import lowpass
+from identification.streaming import reduced_estimators as reduced
+from identification.streaming.reduction import reduce_dense
+from identification.streaming.stream import (
     Progress,
     new_accumulator,
     predict_segment,
     reduce_segment,
     reduce_segments,
 )
-from identification.table_reader import read_csv
-from identification.validation import torque_metrics
+from identification.trajectories.fourier import FourierTrajectory
 from tests.test_identify import fourier_trajectory
 
 
@@ -81,7 +82,7 @@ def test_block_filter_pieces_are_the_push_outputs_in_order():
 def test_threaded_stream_is_the_serial_one_and_passes_errors_on(hubo, problems, monkeypatch):
     """W's blocks filtered and folded in a second thread: the same factors, bit for bit,
     and an error in that thread is raised to the caller as it is."""
-    import identification.streaming as streaming
+    import identification.streaming.stream as streaming
 
     experiment, columns, options = problems["noisy-friction"]
     base = compute_base_parameters(hubo.model, hubo.q_lower, hubo.q_upper, columns)
@@ -110,8 +111,8 @@ def test_pinocchio_regressor_path_gives_the_batch_regressors_numbers(hubo, probl
     """Models whose joints the batch regressor does not take get Pinocchio's regressor, one
     sample at a time: the same reduction and predictions to rounding. A batch regressor
     that disagrees with Pinocchio on a stream's first samples is dropped for Pinocchio's."""
-    import identification.batch_regressor as batch_regressor
-    import identification.streaming as streaming
+    import identification.regressor.batch as batch_regressor
+    import identification.streaming.stream as streaming
 
     experiment, columns, options = problems["noisy-friction"]
     base = compute_base_parameters(hubo.model, hubo.q_lower, hubo.q_upper, columns)
@@ -288,7 +289,7 @@ def test_normal_equations_lose_the_accuracy_the_reduction_keeps(hubo):
 
 
 def test_memory_does_not_grow_with_the_number_of_samples(hubo, monkeypatch):
-    import identification.streaming as streaming
+    import identification.streaming.stream as streaming
 
     # one thread: the filter thread's lag (a few blocks, bounded) would make peaks vary
     monkeypatch.setattr(streaming, "THREADED", False)

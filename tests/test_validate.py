@@ -10,8 +10,8 @@ import pytest
 from hubo_arm.stages.identify import run_identify
 from hubo_arm.stages.measure import run_measure
 from hubo_arm.stages.validate import run_validate
-from identification.fourier import FourierTrajectory
-from identification.validation import torque_metrics
+from identification.estimation.validation import torque_metrics
+from identification.trajectories.fourier import FourierTrajectory
 from tests.conftest import run_cli
 
 
@@ -172,9 +172,10 @@ def test_random_test_trajectory_keeps_clear_of_the_body_when_asked(hubo):
     # a random test motion is played on the robot too: among a few seeds one passes the
     # torso or its own links without the checker; with it, the same seed's trajectory
     # keeps every threshold on a dense grid (Pinocchio's distances, computed apart)
-    from identification.collision import build_collision_checker
-    from identification.excitation import ExcitationLimits, dense_times
-    from identification.random_trajectory import random_test_trajectory
+    from identification.excitation.check import dense_times
+    from identification.excitation.collision import build_collision_checker
+    from identification.excitation.problem import ExcitationLimits
+    from identification.excitation.random_trajectory import random_test_trajectory
 
     checker = build_collision_checker(hubo.model, hubo.collision_model, min_distance=0.02)
     limits = ExcitationLimits.build(6, hubo.q_exc_lower, hubo.q_exc_upper, hubo.v_max,

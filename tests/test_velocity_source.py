@@ -5,13 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from identification.data import ExperimentData, lowpass, prepare
-from identification.friction import filtered_noise_std
-from identification.velocity_source import (
+from identification.logs.data import ExperimentData, prepare
+from identification.logs.velocity_source import (
     check_velocity_source,
     choose_velocity_source,
     velocity_sources_text,
 )
+from identification.signal.filters import filtered_noise_std, lowpass
 
 RATE, CUTOFF = 100.0, 5.0
 

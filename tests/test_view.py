@@ -21,7 +21,7 @@ import pytest
 from hubo_arm import viewer
 from hubo_arm.cli import main
 from hubo_arm.errors import HuboArmError
-from identification.fourier import FourierTrajectory
+from identification.trajectories.fourier import FourierTrajectory
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 needs_chromium = pytest.mark.skipif(
@@ -314,7 +314,7 @@ def test_live_viewer_shows_the_arm_in_chromium(hubo, hubo_page, empty_screenshot
 
 
 def test_collision_shapes_obstacles_and_closest_approach_are_drawn(hubo, tmp_path, capsys):
-    from identification.collision import parse_obstacles
+    from identification.excitation.collision import parse_obstacles
 
     obstacles = parse_obstacles({"obstacles": [
         {"name": "table", "type": "box", "size": [0.5, 0.6, 0.02], "position": [0.45, 0.25, -0.4]},

@@ -6,7 +6,7 @@ import os
 
 import pytest
 
-from identification.worker_group import WorkerGroup
+from identification.compute.worker_group import WorkerGroup
 
 
 def _square_and_pid(x: float) -> tuple[float, int]:

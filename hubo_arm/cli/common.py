@@ -77,7 +77,7 @@ class Progress:
 
 def print_json(obj: Any) -> None:
     """Print ``obj`` as JSON on stdout."""
-    from identification.json_file import dumps
+    from identification.io.json_file import dumps
 
     print(dumps(obj))
 

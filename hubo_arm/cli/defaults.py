@@ -4,26 +4,26 @@ value here equals the library's own."""
 
 from __future__ import annotations
 
-# identification.excitation
+# identification.excitation.problem
 CRITERIA = ("cond", "cond-scaled", "logdet")
 DEFAULT_ACCEL_LIMIT = 10.0  # rad/s^2
 DEFAULT_SAMPLES = 200  # points of the optimisation grid
-DEFAULT_ITERATIONS = 150  # identification.excitation.default_iterations()
+DEFAULT_ITERATIONS = 150  # identification.excitation.optimiser.default_iterations()
 DEFAULT_RESTARTS = 5  # independent swarms sharing the swarm's iterations
 # hubo_arm.stages.excite
 DEFAULT_MAX_COND = 1e8
-# identification.collision
+# identification.excitation.collision
 DEFAULT_MIN_DISTANCE = 0.02  # m
-# identification.data
+# identification.logs.data
 DEFAULT_CUTOFF = 5.0  # Hz
-# identification.friction and hubo_arm.stages.identify
+# identification.regressor.friction and hubo_arm.stages.identify
 FRICTION_MODELS = ("none", "viscous", "coulomb", "viscous-coulomb", "viscous-coulomb-offset")
 DEFAULT_FRICTION_MODEL = "viscous-coulomb-offset"
 # hubo_arm.stages.validate
 DEFAULT_MOVING_SPEED = 0.05  # rad/s
-# identification.log_import
+# identification.logs.log_import
 DEFAULT_GAP_FACTOR = 5.0
-# identification.estimators
+# identification.estimation.estimators
 DEFAULT_MAX_CONDITION = 1e4
 # hubo_arm.stages.control
 DEFAULT_DURATION = 20.0  # s

@@ -127,7 +127,7 @@ def scene_extras(args: argparse.Namespace, robot, t, q):
 
     from hubo_arm import viewer
     from hubo_arm.errors import HuboArmError
-    from identification.collision import load_obstacles, parse_obstacles
+    from identification.excitation.collision import load_obstacles, parse_obstacles
 
     obstacles = []
     if args.obstacles:

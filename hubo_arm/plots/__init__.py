@@ -17,7 +17,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib.axes import Axes  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
-from identification.atomic import atomic_write  # noqa: E402
+from identification.io.atomic import atomic_write  # noqa: E402
 
 
 def joint_grid(

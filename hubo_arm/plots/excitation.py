@@ -12,8 +12,8 @@ import pinocchio as pin
 from matplotlib.ticker import FormatStrFormatter, MaxNLocator
 
 from hubo_arm.plots import save_figure
-from identification.excitation import ExcitationLimits
-from identification.fourier import FourierTrajectory
+from identification.excitation.problem import ExcitationLimits
+from identification.trajectories.fourier import FourierTrajectory
 
 QUANTITIES = (("q", "position", "rad"), ("qd", "velocity", "rad/s"),
               ("qdd", "acceleration", "rad/s^2"), ("tau", "torque (nominal model)", "N m"))

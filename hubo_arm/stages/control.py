@@ -52,11 +52,11 @@ from hubo_arm.layout import LAYOUT
 from hubo_arm.params_file import ParamsFile, read_params
 from hubo_arm.robot import Robot, resolve_robot
 from hubo_arm.settings import with_changes
-from identification.atomic import OutputSet
-from identification.base_parameters import compute_base_parameters
-from identification.json_file import to_jsonable
-from identification.parameters import N_LINK_PARAMETERS, standard_parameters
-from identification.provenance import check_outputs, inputs_record
+from identification.io.atomic import OutputSet
+from identification.io.json_file import to_jsonable
+from identification.io.provenance import check_outputs, inputs_record
+from identification.regressor.base_parameters import compute_base_parameters
+from identification.regressor.parameters import N_LINK_PARAMETERS, standard_parameters
 
 INITS = ("identified", "zero", "cad")
 COORDINATES = ("standard", "base")
@@ -302,7 +302,7 @@ def default_trajectory(robot: Robot) -> tuple[Trajectory, dict[str, Any]]:
 
 def file_trajectory(path: str | os.PathLike, robot: Robot) -> tuple[Trajectory, dict[str, Any]]:
     """A ``traj.json`` Fourier trajectory, checked against the robot's joints."""
-    from identification.fourier import load_trajectory
+    from identification.trajectories.fourier import load_trajectory
 
     traj, data = load_trajectory(path)
     names = data.get("joint_names")

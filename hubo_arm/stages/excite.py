@@ -23,25 +23,26 @@ from hubo_arm.errors import HuboArmError
 from hubo_arm.profile import FourierPreset
 from hubo_arm.robot import Robot, resolve_robot
 from hubo_arm.settings import with_changes
-from identification.atomic import OutputSet
-from identification.base_parameters import compute_base_parameters
-from identification.collision import DEFAULT_MIN_DISTANCE, CollisionChecker, load_obstacles
-from identification.excitation import (
-    CRITERIA,
-    DEFAULT_ACCEL_LIMIT,
-    DEFAULT_RESTARTS,
-    DEFAULT_SAMPLES,
-    ExcitationLimits,
+from identification.excitation.check import trajectory_criterion, verify_trajectory
+from identification.excitation.collision import (
+    DEFAULT_MIN_DISTANCE,
+    CollisionChecker,
+    load_obstacles,
+)
+from identification.excitation.criteria import CRITERIA
+from identification.excitation.optimiser import (
     ExcitationResult,
     default_iterations,
     optimise_excitation,
-    trajectory_criterion,
-    verify_trajectory,
 )
-from identification.fourier import FourierTrajectory, centred_offsets
-from identification.json_file import to_jsonable
-from identification.provenance import check_outputs, inputs_record
-from identification.pso import SwarmState
+from identification.excitation.problem import DEFAULT_ACCEL_LIMIT, DEFAULT_SAMPLES, ExcitationLimits
+from identification.excitation.pso import SwarmState
+from identification.excitation.search import DEFAULT_RESTARTS
+from identification.io.atomic import OutputSet
+from identification.io.json_file import to_jsonable
+from identification.io.provenance import check_outputs, inputs_record
+from identification.regressor.base_parameters import compute_base_parameters
+from identification.trajectories.fourier import FourierTrajectory, centred_offsets
 
 TABLE3_PRESET = "paper-table3"
 PRESETS = (TABLE3_PRESET,)
@@ -316,7 +317,7 @@ class ExciteSettings:
     depend on it). ``restarts``: independent swarms sharing the swarm's iterations (the best
     points of the best two are polished by CMA-ES, the better one to the end);
     ``scale_to_limits``: every candidate scaled, joint by joint, to its
-    position, velocity and acceleration limits (see ``identification.excitation``).
+    position, velocity and acceleration limits (see ``identification.excitation.problem``).
     """
 
     harmonics: int = 5

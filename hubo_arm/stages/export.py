@@ -4,7 +4,7 @@ Reads ``params.json`` with ``hubo_arm.params_file.read_params`` (the robot is th
 given one or the file's ``robot``, loaded with the file's joints), refuses a physically
 inconsistent estimate (naming the link and the violated condition), and writes the
 URDF with the identified masses, CoMs, inertias, friction and rotor inertia (see
-``identification.urdf_export``).
+``identification.urdf.export``).
 """
 
 from __future__ import annotations
@@ -16,8 +16,8 @@ from typing import Any
 from hubo_arm.errors import HuboArmError
 from hubo_arm.params_file import read_params
 from hubo_arm.robot import Robot
-from identification.provenance import check_outputs
-from identification.urdf_export import export_identified_urdf, load_identified_model
+from identification.io.provenance import check_outputs
+from identification.urdf.export import export_identified_urdf, load_identified_model
 
 
 def run_export(

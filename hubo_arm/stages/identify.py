@@ -2,12 +2,12 @@
 
 Reads every log (``file`` or ``file@T0:T1``, validated against the robot's joints;
 jittery stamps resampled, gaps split, currents turned into torques with the drive
-gains: ``identification.log_import``), estimates missing velocities and
+gains: ``identification.logs.log_import``), estimates missing velocities and
 accelerations per segment, builds the observation matrix over the standard
 parameters plus the friction model's columns (default ``viscous-coulomb-offset``
-with a smooth sign; ``identification.friction``) and rotor inertia when asked,
+with a smooth sign; ``identification.regressor.friction``) and rotor inertia when asked,
 drops the equations of slow samples (``min_speed``), computes the base parameters,
-streams every segment into a reduced system (``identification.streaming``: the
+streams every segment into a reduced system (``identification.streaming.stream``: the
 observation matrix is built, filtered and decimated in blocks and folded into per-joint
 QR factors, so memory does not grow with the log beyond its raw signals), estimates
 them from it, and writes ``params.json`` (see the contracts:
@@ -35,23 +35,12 @@ from hubo_arm.robot import Robot, resolve_robot
 from hubo_arm.settings import with_changes
 from hubo_arm.stages.measure import load_truth, robot_source, truth_path
 from hubo_arm.truth_file import true_vector
-from identification.atomic import OutputSet
-from identification.base_parameters import BaseParameters, compute_base_parameters
-from identification.column_map import parse_column_map
-from identification.data import DEFAULT_CUTOFF, lowpass
-from identification.estimators import DEFAULT_MAX_CONDITION, METHODS, Estimate
-from identification.friction import (
-    COULOMB_SPEED_NOISE_FACTOR,
-    MIN_SPEED_FLOOR,
-    MIN_SPEED_NOISE_FACTOR,
-    check_coulomb_speed,
-    check_friction_model,
-    check_min_speed,
-    default_coulomb_speed,
-    default_min_speed,
-)
-from identification.json_file import to_jsonable
-from identification.log_import import (
+from identification.estimation.estimators import DEFAULT_MAX_CONDITION, METHODS, Estimate
+from identification.io.atomic import OutputSet
+from identification.io.json_file import to_jsonable
+from identification.io.provenance import check_outputs, inputs_record
+from identification.logs.column_map import parse_column_map
+from identification.logs.log_import import (
     DEFAULT_GAP_FACTOR,
     STAMP_MODES,
     TORQUE_SOURCES,
@@ -61,29 +50,40 @@ from identification.log_import import (
     parse_data_spec,
     parse_drive_gains,
 )
-from identification.provenance import check_outputs, inputs_record
-from identification.reduced_estimators import check_conditioning, estimate, ols
-from identification.reduction import ReducedSystem
-from identification.regressor import ColumnSet
-from identification.segments import (
+from identification.logs.segments import (
     PlannedSegments,
     motion_span_of,
     plan_segments,
     segment_mask,
     segments_velocity_noise,
 )
-from identification.streaming import (
+from identification.logs.velocity_source import (
+    VELOCITY_SOURCES,
+    choose_velocity_source,
+    velocity_sources_text,
+)
+from identification.regressor.base_parameters import BaseParameters, compute_base_parameters
+from identification.regressor.friction import (
+    COULOMB_SPEED_NOISE_FACTOR,
+    MIN_SPEED_FLOOR,
+    MIN_SPEED_NOISE_FACTOR,
+    check_coulomb_speed,
+    check_friction_model,
+    check_min_speed,
+    default_coulomb_speed,
+    default_min_speed,
+)
+from identification.regressor.observation import ColumnSet
+from identification.signal.filters import DEFAULT_CUTOFF, lowpass
+from identification.streaming.reduced_estimators import check_conditioning, estimate, ols
+from identification.streaming.reduction import ReducedSystem
+from identification.streaming.stream import (
     ProgressClock,
     derivative_sources,
     kept_velocities,
     new_accumulator,
     reduce_segment,
     stderr_progress,
-)
-from identification.velocity_source import (
-    VELOCITY_SOURCES,
-    choose_velocity_source,
-    velocity_sources_text,
 )
 
 ALL_METHODS = (*METHODS, "physical")
@@ -105,7 +105,7 @@ def _physical(
     system: ReducedSystem, base: BaseParameters, robot: Robot, columns: ColumnSet,
     options: dict[str, Any],
 ) -> tuple[Estimate, np.ndarray, list[dict[str, Any]], dict[str, Any]]:
-    from identification.physical import physical_estimate
+    from identification.physical.estimate import physical_estimate
 
     first = ols(system)
     result = physical_estimate(None, None, base, prior_vector(robot, columns), robot.nv,
@@ -284,7 +284,7 @@ class IdentifySettings:
     """The identification stage's options.
 
     ``method``: ols, wls, ridge (option ``epsilon``), svd (option ``rtol``) or physical
-    (options passed to ``identification.physical.physical_estimate``), with
+    (options passed to ``identification.physical.estimate.physical_estimate``), with
     ``method_options``. ``friction_model``: none, viscous, coulomb, viscous-coulomb or
     viscous-coulomb-offset (None: the default ``viscous-coulomb-offset``, or
     ``viscous-coulomb`` when the older ``friction`` is True); ``armature`` adds rotor
@@ -296,11 +296,11 @@ class IdentifySettings:
     "G1,...,Gn" or a JSON file path) turn ``current_`` columns into torques;
     ``torque_source``: auto (tau_ when present), tau or current. ``gap_factor``: a step
     longer than that many median steps splits a file. ``stamps``: auto, measured or
-    clock (see ``identification.log_import``). ``velocity_source``: auto (per joint, the
+    clock (see ``identification.logs.log_import``). ``velocity_source``: auto (per joint, the
     measured dq_ or the positions, whichever leaves less noise), measured or positions
-    (``identification.velocity_source``). ``columns``: the logs' own column names and
+    (``identification.logs.velocity_source``). ``columns``: the logs' own column names and
     units (inline ``q_{joint}=their_q_{index}*factor,...``, a dict or a JSON file;
-    ``identification.column_map``). ``cutoff`` (Hz) and ``decimate``
+    ``identification.logs.column_map``). ``cutoff`` (Hz) and ``decimate``
     apply when derivatives are estimated.
     ``seed`` drives the random states of the base parameter computation. Data whose base
     regressor is rank deficient or has a condition number above ``max_cond`` are refused
@@ -324,7 +324,7 @@ class IdentifySettings:
     gap_factor: float = DEFAULT_GAP_FACTOR
     stamps: str = "auto"
     velocity_source: str = "auto"
-    columns: Any = None  # column map: the log's own names and units (identification.column_map)
+    columns: Any = None  # column map: the log's own names and units (logs.column_map)
 
     def resolved_friction_model(self) -> str:
         """The friction model used: the given one, else the default (see the class)."""

@@ -5,7 +5,7 @@ Writes the data file (CSV or NPZ: ``t``, ``q_*``, ``tau_*``, and with
 sidecar ``<data file name>.truth.json`` (true standard parameters, friction,
 noise levels, and the SHA-256 of the data file it belongs to) so that
 ``identify`` can report true base parameter values. What a real log has can be
-simulated too (``identification.measurement.simulate_log``): jittery time stamps,
+simulated too (``identification.logs.measurement.simulate_log``): jittery time stamps,
 motor currents through drive gains instead of torques, a friction offset, measured
 velocities with noise (``dq_`` without ``ddq_``) and idle time before and after the
 motion. Fourier and point-to-point trajectory files are both accepted.
@@ -26,18 +26,18 @@ from hubo_arm.errors import HuboArmError
 from hubo_arm.input_checks import check_trajectory_for
 from hubo_arm.robot import Robot, resolve_robot
 from hubo_arm.settings import with_changes
-from identification.atomic import OutputSet
-from identification.data import ExperimentData, data_writer
-from identification.log_import import parse_drive_gains
-from identification.measurement import (
+from identification.io.atomic import OutputSet
+from identification.io.provenance import check_outputs, file_sha256, inputs_record
+from identification.logs.data import ExperimentData, data_writer
+from identification.logs.log_import import parse_drive_gains
+from identification.logs.measurement import (
     JointFriction,
     harmonic_drive_friction,
     simulate_log,
     simulate_measurement,
 )
-from identification.parameters import standard_parameters
-from identification.provenance import check_outputs, file_sha256, inputs_record
-from identification.trajectory_file import load_any_trajectory
+from identification.regressor.parameters import standard_parameters
+from identification.trajectories.trajectory_file import load_any_trajectory
 
 # Largest simulated data set: samples x joints. 3e6 values is 5e5 HUBO samples (83 min at
 # 100 Hz), a CSV of ~200 MB (identify streams it in bounded memory).

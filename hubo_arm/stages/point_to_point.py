@@ -2,7 +2,7 @@
 
 Smooth minimum-jerk moves from the middle of the excitation limits through N random
 poses and back, with rests at every pose, within the position, velocity,
-acceleration and (nominal model) torque limits (``identification.point_to_point``).
+acceleration and (nominal model) torque limits (``identification.trajectories.point_to_point``).
 Writes a trajectory file (JSON, ``"kind": "point-to-point"``) that ``measure``,
 ``view``, ``sample`` and ``validate`` (through ``measure``) accept, with the margins
 of every limit checked on a dense grid.
@@ -22,9 +22,10 @@ from hubo_arm.errors import HuboArmError
 from hubo_arm.robot import Robot, resolve_robot
 from hubo_arm.settings import with_changes
 from hubo_arm.stages.measure import robot_source
-from identification.atomic import OutputSet
-from identification.excitation import ExcitationLimits, verify_trajectory
-from identification.point_to_point import point_to_point
+from identification.excitation.check import verify_trajectory
+from identification.excitation.problem import ExcitationLimits
+from identification.io.atomic import OutputSet
+from identification.trajectories.point_to_point import point_to_point
 
 DEFAULT_POINTS = 8
 DEFAULT_REST = 1.0  # s

@@ -4,7 +4,7 @@ Evaluates a trajectory file (Fourier or point-to-point) at the controller's rate
 K periods from t = 0 (the rest pose the robot must hold before it starts) and writes
 either a CSV (``t, q_<joint>, dq_<joint>, ddq_<joint>, tau_<joint>``, tau from the
 nominal model) or, with ``format="joint-trajectory"``, a JSON file shaped like ROS
-``trajectory_msgs/JointTrajectory`` (``identification.trajectory_sampling``).
+``trajectory_msgs/JointTrajectory`` (``identification.trajectories.sampling``).
 """
 
 from __future__ import annotations
@@ -18,16 +18,12 @@ from typing import Any
 from hubo_arm.errors import HuboArmError
 from hubo_arm.robot import Robot, resolve_robot
 from hubo_arm.settings import with_changes
-from identification.atomic import OutputSet
-from identification.column_map import parse_column_map
-from identification.json_file import to_jsonable
-from identification.provenance import check_outputs
-from identification.trajectory_file import load_any_trajectory
-from identification.trajectory_sampling import (
-    FORMATS,
-    joint_trajectory,
-    sample_trajectory,
-)
+from identification.io.atomic import OutputSet
+from identification.io.json_file import to_jsonable
+from identification.io.provenance import check_outputs
+from identification.logs.column_map import parse_column_map
+from identification.trajectories.sampling import FORMATS, joint_trajectory, sample_trajectory
+from identification.trajectories.trajectory_file import load_any_trajectory
 
 MAX_ROWS = 2_000_000
 
@@ -35,7 +31,7 @@ MAX_ROWS = 2_000_000
 @dataclass(frozen=True)
 class SampleSettings:
     """``rate`` (Hz) of the controller, ``periods`` K, ``format`` csv or joint-trajectory,
-    ``columns``: a column map (``identification.column_map``) whose names and units the CSV
+    ``columns``: a column map (``identification.logs.column_map``) whose names and units the CSV
     is written in (the map that reads the robot's logs back)."""
 
     rate: float = 500.0
@@ -94,7 +90,7 @@ def run_sample(
             raise HuboArmError(str(exc)) from exc
     with OutputSet() as out:
         if columns is not None:
-            from identification.measurement import write_columns
+            from identification.logs.measurement import write_columns
 
             out.write(out_path, lambda tmp: write_columns(tmp, columns))
         else:

@@ -8,7 +8,7 @@ resampled values). The torques are predicted in blocks (``streaming.predict_segm
 and the metrics accumulated as they go: no observation matrix and, without plots, no
 series is held (with plots the predicted torques, 48 bytes per sample for 6 joints, are
 kept to pick the samples drawn). Writes
-``report.json`` (per-joint metrics of ``identification.validation`` over all samples,
+``report.json`` (per-joint metrics of ``identification.estimation.validation`` over all samples,
 over the samples where each joint moves, and per file) and two PNG figures:
 ``torque.png`` (measured and estimated) and ``torque_error.png``. The parameters file
 is read by ``hubo_arm.params_file.read_params`` (robot reloaded with its joints); the
@@ -32,20 +32,20 @@ from hubo_arm.params_file import read_params
 from hubo_arm.robot import Robot
 from hubo_arm.settings import with_changes
 from hubo_arm.stages.identify import check_log_settings, data_specs, import_data
-from identification.atomic import OutputSet
-from identification.data import DEFAULT_CUTOFF
-from identification.json_file import to_jsonable
-from identification.log_import import DEFAULT_GAP_FACTOR
-from identification.provenance import check_outputs, inputs_record
-from identification.streaming import (
+from identification.estimation.validation import torque_metrics
+from identification.io.atomic import OutputSet
+from identification.io.json_file import to_jsonable
+from identification.io.provenance import check_outputs, inputs_record
+from identification.logs.log_import import DEFAULT_GAP_FACTOR
+from identification.logs.velocity_source import velocity_sources_text
+from identification.signal.filters import DEFAULT_CUTOFF
+from identification.streaming.stream import (
     MetricsAccumulator,
     ProgressClock,
     derivative_sources,
     predict_segment,
     stderr_progress,
 )
-from identification.validation import torque_metrics
-from identification.velocity_source import velocity_sources_text
 
 DEFAULT_MOVING_SPEED = 0.05  # rad/s: a joint "moves" above this speed (about 3 deg/s)
 PLOT_BUCKETS = 4000  # longer series are plotted as the extremes of this many time buckets
@@ -82,7 +82,7 @@ class ValidateSettings:
     moving_speed: float = DEFAULT_MOVING_SPEED
     stamps: str = "auto"
     velocity_source: str = "auto"
-    columns: Any = None  # column map (identification.column_map)
+    columns: Any = None  # column map (identification.logs.column_map)
 
 
 def moving_metrics(predicted: np.ndarray, measured: np.ndarray, moving: np.ndarray,

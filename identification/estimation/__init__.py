@@ -1,0 +1,6 @@
+"""Least-squares estimators of the base parameters on a dense system (``estimators``: OLS,
+weighted LS, ridge of paper eq. 26, truncated SVD of eq. 25) and the torque-prediction
+error metrics (``validation``).
+
+May import ``io``, ``compute``, ``signal`` and ``regressor``.
+"""

@@ -1,0 +1,162 @@
+"""Verification of an excitation trajectory on a dense grid: every limit's margin, the
+distances of the collision pairs, and the criterion at a given sampling.
+
+Units: rad, rad/s, rad/s^2, N m, m, s.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import pinocchio as pin
+
+from identification.excitation.collision import CollisionChecker
+from identification.excitation.criteria import criterion_value
+from identification.regressor.base_parameters import BaseParameters
+from identification.trajectories.fourier import FourierTrajectory
+
+if TYPE_CHECKING:
+    from identification.excitation.problem import ExcitationLimits
+
+
+def dense_times(period: float, rate: float) -> np.ndarray:
+    """Times 0 .. period inclusive at ``rate`` Hz (at least)."""
+    count = int(math.ceil(period * rate))
+    return np.linspace(0.0, period, count + 1)
+
+
+def verify_trajectory(
+    model: pin.Model,
+    trajectory: FourierTrajectory,
+    limits: ExcitationLimits,
+    rate: float = 1000.0,
+    joint_names: list[str] | None = None,
+    collision: CollisionChecker | None = None,
+    distances: Callable[[np.ndarray], np.ndarray] | None = None,
+) -> dict[str, Any]:
+    """Margins per joint and constraint on a dense grid (``rate`` Hz, torques by rnea).
+
+    A margin is limit minus peak (rad, rad/s, rad/s^2, N m): negative means violated.
+    With ``collision``, the distances of its pairs at every dense sample too: the
+    closest approach (distance, pair, time) under ``collision``, and a ``distance``
+    violation (naming the pair and the time) where a pair comes closer than its threshold.
+    ``distances`` (default ``collision.distances``) computes them, e.g. in worker
+    processes (:meth:`ExcitationProblem.collision_distances`).
+    """
+    if trajectory.n_joints != model.nv:
+        raise ValueError(f"trajectory has {trajectory.n_joints} joints, the model {model.nv}")
+    names = joint_names or [model.names[j] for j in range(1, model.njoints)]
+    t = dense_times(trajectory.period, rate)
+    q, qd, qdd = trajectory.evaluate(t)
+    data = model.createData()
+    tau = np.array([pin.rnea(model, data, q[k], qd[k], qdd[k]) for k in range(len(t))])
+    margins = {
+        "position_lower": q.min(axis=0) - limits.q_lower,
+        "position_upper": limits.q_upper - q.max(axis=0),
+        "velocity": limits.v_max - np.abs(qd).max(axis=0),
+        "acceleration": limits.a_max - np.abs(qdd).max(axis=0),
+        "torque": limits.tau_max - np.abs(tau).max(axis=0),
+    }
+    peaks = {
+        "position_min": q.min(axis=0), "position_max": q.max(axis=0),
+        "velocity": np.abs(qd).max(axis=0), "acceleration": np.abs(qdd).max(axis=0),
+        "torque": np.abs(tau).max(axis=0),
+    }
+    scale = {"position_lower": limits.q_upper - limits.q_lower,
+             "position_upper": limits.q_upper - limits.q_lower,
+             "velocity": limits.v_max, "acceleration": limits.a_max, "torque": limits.tau_max}
+    violations = []
+    for key, margin in margins.items():
+        for j in np.flatnonzero(margin < -1e-9):
+            violations.append({"joint": names[j], "constraint": key, "margin": float(margin[j]),
+                               "relative": float(margin[j] / scale[key][j])})
+    worst_key, worst_j, worst_rel = None, None, math.inf
+    for key, margin in margins.items():
+        rel = margin / scale[key]
+        j = int(np.argmin(rel))
+        if rel[j] < worst_rel:
+            worst_key, worst_j, worst_rel = key, j, float(rel[j])
+    collision_report = None
+    if collision is not None:
+        collision_report = dense_collision_check(collision, q, t, distances)
+        if collision_report["worst_clearance"] < -1e-9:
+            pair = collision_report["worst"]["pair"]
+            violations.append({
+                "joint": f"{pair[0]} / {pair[1]}", "constraint": "distance",
+                "margin": collision_report["worst_clearance"],
+                "relative": collision_report["worst_clearance"] / collision.violation_scale,
+                "pair": pair, "time": collision_report["worst"]["time"],
+                "distance": collision_report["worst"]["distance"],
+                "threshold": collision_report["worst"]["threshold"]})
+            rel = collision_report["worst_clearance"] / collision.violation_scale
+            if rel < worst_rel:
+                worst_key, worst_j, worst_rel = "distance", None, float(rel)
+    rest = {
+        "qd_start": float(np.abs(qd[0]).max()), "qdd_start": float(np.abs(qdd[0]).max()),
+        "qd_end": float(np.abs(qd[-1]).max()), "qdd_end": float(np.abs(qdd[-1]).max()),
+    }
+    if worst_key == "distance":
+        pair = collision_report["worst"]["pair"]
+        worst = {"joint": f"{pair[0]} / {pair[1]}", "constraint": "distance",
+                 "relative_margin": worst_rel}
+    else:
+        worst = {"joint": names[worst_j], "constraint": worst_key, "relative_margin": worst_rel}
+    report = {
+        "rate_hz": float(rate),
+        "n_samples": int(len(t)),
+        "joint_names": list(names),
+        "units": {"position_lower": "rad", "position_upper": "rad", "velocity": "rad/s",
+                  "acceleration": "rad/s^2", "torque": "N m", "distance": "m"},
+        "margins": {k: v.tolist() for k, v in margins.items()},
+        "peaks": {k: v.tolist() for k, v in peaks.items()},
+        "worst": worst,
+        "violations": violations,
+        "rest": rest,
+        "feasible": not violations,
+    }
+    if collision_report is not None:
+        report["collision"] = collision_report
+    return report
+
+
+def dense_collision_check(collision: CollisionChecker, q: np.ndarray, times: np.ndarray,
+                          distances: Callable[[np.ndarray], np.ndarray] | None = None,
+                          ) -> dict[str, Any]:
+    """Distances of every checked pair at every configuration of ``q`` (T, n) at ``times``:
+    the closest approach, and the pair and time with the least clearance (distance minus
+    its threshold; differs from the closest one only for pairs with a reduced threshold).
+    ``distances`` (default ``collision.distances``): q (T, n) -> (T, pairs), in metres."""
+    if collision.n_pairs == 0:
+        return {"min_distance": collision.min_distance, "pairs_checked": 0,
+                "closest": None, "worst": None, "worst_clearance": math.inf,
+                "excluded": collision.excluded, "reduced_thresholds": collision.reduced}
+    distances = (collision.distances if distances is None else distances)(q)  # (T, pairs)
+    k, j = (int(i) for i in np.unravel_index(int(np.argmin(distances)), distances.shape))
+    clearance = distances - collision.thresholds
+    kw, jw = (int(i) for i in np.unravel_index(int(np.argmin(clearance)), clearance.shape))
+
+    def entry(k: int, j: int) -> dict[str, Any]:
+        return {"distance": float(distances[k, j]), "pair": list(collision.pair_names[j]),
+                "time": float(times[k]), "threshold": float(collision.thresholds[j])}
+
+    return {"min_distance": collision.min_distance, "pairs_checked": collision.n_pairs,
+            "closest": entry(k, j), "worst": entry(kw, jw),
+            "worst_clearance": float(clearance[kw, jw]),
+            "excluded": collision.excluded, "reduced_thresholds": collision.reduced}
+
+
+def trajectory_criterion(
+    model: pin.Model, base: BaseParameters, trajectory: FourierTrajectory, n_samples: int,
+    criterion: str,
+) -> float:
+    """The criterion of a trajectory sampled at ``n_samples`` points over one period."""
+    t = np.linspace(0.0, trajectory.period, n_samples, endpoint=False)
+    q, qd, qdd = trajectory.evaluate(t)
+    data = model.createData()
+    blocks = np.array([pin.computeJointTorqueRegressor(model, data, q[k], qd[k], qdd[k])
+                       for k in range(n_samples)])
+    w = blocks.reshape(n_samples * model.nv, -1)
+    return criterion_value(w[:, base.base_indices], criterion, n_samples)

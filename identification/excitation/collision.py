@@ -1,0 +1,474 @@
+"""Self-collision and workspace distances of a serial arm, with Pinocchio's coal functions.
+
+A :class:`CollisionChecker` holds the robot's collision geometry (a ``pin.GeometryModel``;
+meshes replaced by their convex hulls, which contain them), the obstacles of a workspace
+(boxes, spheres, half-spaces in the base frame, from a small JSON file) and the list of
+pairs to keep apart:
+
+- every pair of bodies that are not adjacent in the chain (a body is the set of geometry
+  objects moved by one joint; the base is body 0), and every moving body against every
+  obstacle;
+- minus the pairs already in contact at the neutral pose (the model's own overlaps, such
+  as the housings of intersecting shoulder axes): they are listed in ``excluded`` with
+  their distance, since no motion could keep them apart.
+
+A pair closer than the minimum distance D at the neutral pose (UR5's upper arm is 1.4 cm
+from its base there, with the generous meshes of example-robot-data) gets half its
+neutral distance as its own threshold instead of D (``thresholds``; listed in
+``reduced``): the rest pose must be allowed, such pairs are links built close together
+whose distance changes with the joints between them (UR5's wrist 1 / wrist 3: 13.5 to
+14.3 mm, largest at rest), and they must still never touch.
+
+Distances are signed (negative: penetration depth for convex shapes), in m, computed by
+``pin.computeDistances``; the fast check of a whole trajectory first runs
+``pin.computeCollisions`` with a security margin equal to each threshold (plus a small grid
+margin) and asks for exact distances only at the samples it flags.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import coal
+import numpy as np
+import pinocchio as pin
+
+from identification.io.json_file import read_json_object
+
+DEFAULT_MIN_DISTANCE = 0.02  # m between any two non-adjacent bodies, and to any obstacle
+# m added to every threshold on the (coarse) optimisation grid: between two samples 50 ms
+# apart a distance can dip below its sampled values (measured in the benchmark)
+DEFAULT_GRID_MARGIN = 0.002
+# A pair closer than D at the neutral pose keeps this fraction of its distance there.
+REDUCED_FRACTION = 0.5
+OBSTACLE_KINDS = ("box", "sphere", "halfspace")
+VIOLATION_SCALE_FLOOR = 0.01  # m: a shortfall counts relative to max(D, 1 cm)
+
+
+# --- obstacles -----------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Obstacle:
+    """A fixed obstacle in the base frame (m).
+
+    ``box``: ``size`` (3 edge lengths), ``position`` (centre), ``rpy`` (rad, fixed axes x-y-z);
+    ``sphere``: ``radius``, ``position``; ``halfspace``: the solid ``{x : normal . x <= offset}``
+    (``normal`` points into free space, e.g. a floor at z = -0.8: normal (0, 0, 1), offset -0.8).
+    """
+
+    name: str
+    kind: str
+    size: tuple[float, float, float] | None = None
+    radius: float | None = None
+    position: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    normal: tuple[float, float, float] | None = None
+    offset: float | None = None
+
+    def placement(self) -> pin.SE3:
+        """Pose of the shape in the base frame."""
+        if self.kind == "halfspace":
+            return pin.SE3.Identity()
+        return pin.SE3(pin.rpy.rpyToMatrix(*self.rpy), np.array(self.position, dtype=float))
+
+    def geometry(self) -> coal.CollisionGeometry:
+        """The coal shape."""
+        if self.kind == "box":
+            return coal.Box(*self.size)
+        if self.kind == "sphere":
+            return coal.Sphere(self.radius)
+        return coal.Halfspace(np.array(self.normal, dtype=float), float(self.offset))
+
+    def distance_to_point(self, point: np.ndarray) -> float:
+        """Signed distance (m) of a point in the base frame to the obstacle (an oracle)."""
+        p = np.asarray(point, dtype=float)
+        if self.kind == "sphere":
+            return float(np.linalg.norm(p - np.array(self.position)) - self.radius)
+        if self.kind == "halfspace":
+            return float(np.dot(self.normal, p) - self.offset)
+        local = self.placement().actInv(p)
+        half = 0.5 * np.array(self.size)
+        outside = np.maximum(np.abs(local) - half, 0.0)
+        inside = min(float(np.max(np.abs(local) - half)), 0.0)
+        return float(np.linalg.norm(outside)) + inside
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON form (as read by :func:`load_obstacles`)."""
+        out: dict[str, Any] = {"name": self.name, "type": self.kind}
+        if self.kind == "box":
+            out |= {"size": list(self.size), "position": list(self.position),
+                    "rpy": list(self.rpy)}
+        elif self.kind == "sphere":
+            out |= {"radius": self.radius, "position": list(self.position)}
+        else:
+            out |= {"normal": list(self.normal), "offset": self.offset}
+        return out
+
+
+def _vector(where: str, entry: dict, key: str, default=None, positive: bool = False):
+    if key not in entry:
+        if default is None:
+            raise ValueError(f"{where}: missing key '{key}'")
+        return default
+    value = entry[key]
+    if (not isinstance(value, list) or len(value) != 3
+            or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)):
+        raise ValueError(f"{where}: '{key}' must be a list of 3 numbers, got {value!r}")
+    if not all(math.isfinite(v) for v in value):
+        raise ValueError(f"{where}: '{key}' has non-finite values")
+    if positive and not all(v > 0 for v in value):
+        raise ValueError(f"{where}: '{key}' must be positive (m), got {value}")
+    return tuple(float(v) for v in value)
+
+
+def _number(where: str, entry: dict, key: str, positive: bool = False) -> float:
+    if key not in entry:
+        raise ValueError(f"{where}: missing key '{key}'")
+    value = entry[key]
+    if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
+        raise ValueError(f"{where}: '{key}' must be a finite number, got {value!r}")
+    if positive and value <= 0:
+        raise ValueError(f"{where}: '{key}' must be positive (m), got {value}")
+    return float(value)
+
+
+def parse_obstacles(doc: dict[str, Any], source: str = "obstacles") -> list[Obstacle]:
+    """Obstacles from ``{"obstacles": [{"type": "box"|"sphere"|"halfspace", ...}, ...]}``."""
+    items = doc.get("obstacles")
+    if not isinstance(items, list):
+        raise ValueError(f"{source}: expected a list under the key 'obstacles'")
+    obstacles, names = [], set()
+    for index, entry in enumerate(items):
+        where = f"{source}: obstacle {index}"
+        if not isinstance(entry, dict):
+            raise ValueError(f"{where}: must be an object")
+        kind = entry.get("type")
+        if kind not in OBSTACLE_KINDS:
+            raise ValueError(f"{where}: unknown type {kind!r} (choose from "
+                             f"{', '.join(OBSTACLE_KINDS)})")
+        name = str(entry.get("name", f"obstacle_{index}"))
+        if name in names:
+            raise ValueError(f"{where}: duplicate name '{name}'")
+        names.add(name)
+        where = f"{source}: obstacle '{name}'"
+        if kind == "box":
+            obstacles.append(Obstacle(name, kind, size=_vector(where, entry, "size", positive=True),
+                                      position=_vector(where, entry, "position"),
+                                      rpy=_vector(where, entry, "rpy", (0.0, 0.0, 0.0))))
+        elif kind == "sphere":
+            obstacles.append(Obstacle(name, kind, radius=_number(where, entry, "radius", True),
+                                      position=_vector(where, entry, "position")))
+        else:
+            normal = np.array(_vector(where, entry, "normal"))
+            length = float(np.linalg.norm(normal))
+            if length <= 1e-12:
+                raise ValueError(f"{where}: 'normal' must not be zero")
+            offset = _number(where, entry, "offset") / length
+            obstacles.append(Obstacle(name, kind, normal=tuple((normal / length).tolist()),
+                                      offset=offset))
+    return obstacles
+
+
+def load_obstacles(path: str | os.PathLike) -> list[Obstacle]:
+    """Read an obstacle file (JSON, base frame, m); one-line errors naming the file."""
+    return parse_obstacles(read_json_object(path, "obstacle file"), str(path))
+
+
+# --- geometry ------------------------------------------------------------------------------
+def convex_collision_model(geometry_model: pin.GeometryModel) -> pin.GeometryModel:
+    """A copy whose meshes are replaced by their convex hulls (which contain them; GJK on a
+    hull costs microseconds where a mesh-to-mesh distance costs about 0.5 ms)."""
+    out = geometry_model.copy()
+    for obj in out.geometryObjects:
+        geometry = obj.geometry
+        if isinstance(geometry, coal.BVHModelBase):
+            geometry.buildConvexHull(True, "Qt")
+            if geometry.convex is None:
+                raise ValueError(f"collision mesh '{obj.name}': cannot build its convex hull")
+            obj.geometry = geometry.convex
+    return out
+
+
+def load_collision_model(model: pin.Model, urdf_path: str | os.PathLike,
+                         package_dirs: Sequence[str] = ()) -> pin.GeometryModel:
+    """The collision geometry of a URDF for ``model`` (same joints), meshes as convex hulls.
+
+    For a model reduced from the URDF (locked joints), build the geometry with the full
+    model and reduce both together instead (``pin.buildReducedModel``).
+    """
+    try:
+        geometry = pin.buildGeomFromUrdf(model, str(urdf_path), pin.GeometryType.COLLISION,
+                                         package_dirs=list(package_dirs))
+    except (RuntimeError, ValueError) as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise ValueError(f"{urdf_path}: cannot load its collision geometry: {first}") from exc
+    return convex_collision_model(geometry)
+
+
+# --- the checker ---------------------------------------------------------------------------
+@dataclass
+class ClosestApproach:
+    """The smallest distance over a set of configurations: where, between what, when."""
+
+    distance: float  # m (negative: penetration)
+    pair: tuple[str, str]
+    sample: int
+    time: float | None = None  # s, when the samples are times
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-able."""
+        return {"distance": self.distance, "pair": list(self.pair), "sample": self.sample,
+                "time": self.time}
+
+
+@dataclass
+class CollisionChecker:
+    """Pairs to keep ``min_distance`` apart, and distances over batches of configurations."""
+
+    model: pin.Model
+    geometry_model: pin.GeometryModel  # robot geometry and obstacles, with the active pairs
+    min_distance: float
+    obstacles: list[Obstacle] = field(default_factory=list)
+    excluded: list[dict[str, Any]] = field(default_factory=list)
+    pair_names: list[tuple[str, str]] = field(default_factory=list)
+
+    thresholds: np.ndarray | None = None  # m, per pair (D, or less for pairs close at rest)
+    reduced: list[dict[str, Any]] = field(default_factory=list)
+    grid_margin: float = DEFAULT_GRID_MARGIN  # m, added to the thresholds by ``shortfall``
+
+    def __post_init__(self) -> None:
+        if self.thresholds is None:
+            self.thresholds = np.full(self.n_pairs, self.min_distance)
+        self.thresholds = np.asarray(self.thresholds, dtype=float)
+        if not (math.isfinite(self.grid_margin) and self.grid_margin >= 0):
+            raise ValueError(f"grid margin must be a finite value >= 0 m, got {self.grid_margin}")
+        self._grid_thresholds = self.thresholds + self.grid_margin
+        self._new_data()
+
+    def _new_data(self) -> None:
+        """Pinocchio and geometry data. Two geometry data: one for the margin check of
+        :meth:`shortfall`, whose collision requests carry the grid thresholds as security
+        margins and keep GJK's guess from one configuration to the next (2x faster along
+        a trajectory; reset at the start of each call, so a trajectory's shortfall does
+        not depend on what was computed before); one for the exact distances of
+        :meth:`distances`, without a cached guess (with it, a distance depended on the
+        configurations computed before, to the GJK tolerance ~1e-6 m, so on how a dense
+        grid was split over worker processes)."""
+        self.data = self.model.createData()
+        self.geometry_data = pin.GeometryData(self.geometry_model)
+        for request, margin in zip(self.geometry_data.collisionRequests, self._grid_thresholds,
+                                   strict=True):
+            request.security_margin = float(margin)
+            request.enable_contact = False
+        self._guessing_requests = [*self.geometry_data.collisionRequests,
+                                   *self.geometry_data.distanceRequests]
+        self._initial_guess = [(np.array(r.cached_gjk_guess),
+                                np.array(r.cached_support_func_guess))
+                               for r in self._guessing_requests]
+        self.exact_data = pin.GeometryData(self.geometry_model)
+        with warnings.catch_warnings():  # the flag is deprecated, yet on by default
+            warnings.simplefilter("ignore", DeprecationWarning)
+            for request in (*self.exact_data.collisionRequests,
+                            *self.exact_data.distanceRequests):
+                request.enable_cached_gjk_guess = False
+                request.gjk_initial_guess = coal.GJKInitialGuess.DefaultGuess
+
+    def _reset_guesses(self) -> None:
+        """GJK's cached guesses of the margin-check data back to their initial values."""
+        for request, (guess, support) in zip(self._guessing_requests, self._initial_guess,
+                                             strict=True):
+            request.cached_gjk_guess = guess
+            request.cached_support_func_guess = support
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        for key in ("data", "geometry_data", "exact_data", "_guessing_requests",
+                    "_initial_guess"):  # rebuilt on unpickling (spawned workers)
+            state.pop(key, None)
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._new_data()
+
+    @property
+    def n_pairs(self) -> int:
+        """Number of pairs checked."""
+        return len(self.pair_names)
+
+    @property
+    def violation_scale(self) -> float:
+        """Length (m) a distance shortfall is divided by in the constraint violation."""
+        return max(self.min_distance, VIOLATION_SCALE_FLOOR)
+
+    def distances(self, q: np.ndarray) -> np.ndarray:
+        """Signed distance (m) of every pair at every configuration, (T, n_pairs)."""
+        q = np.atleast_2d(np.asarray(q, dtype=float))
+        out = np.empty((q.shape[0], self.n_pairs))
+        model, data, gm, gd = self.model, self.data, self.geometry_model, self.exact_data
+        for k in range(q.shape[0]):
+            pin.computeDistances(model, data, gm, gd, q[k])
+            out[k] = [r.min_distance for r in gd.distanceResults]
+        return out
+
+    def min_distances(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Per configuration: the smallest distance (m) and the index of its pair, (T,) each."""
+        q = np.atleast_2d(np.asarray(q, dtype=float))
+        dmin = np.empty(q.shape[0])
+        which = np.empty(q.shape[0], dtype=int)
+        model, data, gm, gd = self.model, self.data, self.geometry_model, self.exact_data
+        results = gd.distanceResults
+        for k in range(q.shape[0]):
+            index = pin.computeDistances(model, data, gm, gd, q[k])
+            which[k] = index
+            dmin[k] = results[index].min_distance
+        return dmin, which
+
+    def closest(self, q: np.ndarray, times: np.ndarray | None = None) -> ClosestApproach:
+        """The closest approach over the configurations ``q`` (T, n)."""
+        if self.n_pairs == 0:
+            return ClosestApproach(math.inf, ("", ""), -1, None)
+        dmin, which = self.min_distances(q)
+        k = int(np.argmin(dmin))
+        return ClosestApproach(float(dmin[k]), self.pair_names[which[k]], k,
+                               None if times is None else float(times[k]))
+
+    def shortfall(self, q: np.ndarray) -> float:
+        """Largest ``threshold + grid_margin - distance`` over pairs and configurations
+        ``q`` (m), or 0 when every pair keeps it everywhere. Exact distances are computed
+        only where the margin check (``pin.computeCollisions``) flags a pair; pairs it
+        flags at the first configuration (e.g. those with a reduced threshold, which may
+        stay within the margin all along) are left out of the check and get their exact
+        distance at every configuration, so that one such pair does not cost the exact
+        distances of all the others at every sample."""
+        if self.n_pairs == 0:
+            return 0.0
+        model, data, gm, gd = self.model, self.data, self.geometry_model, self.geometry_data
+        results, thresholds = gd.distanceResults, self._grid_thresholds
+        self._reset_guesses()
+        q = np.atleast_2d(np.asarray(q, dtype=float))
+        worst = 0.0
+        if not pin.computeCollisions(model, data, gm, gd, q[0], False):
+            close: list[int] = []
+        else:
+            pin.computeDistances(gm, gd)
+            worst = max(worst, float((thresholds - np.fromiter(
+                (r.min_distance for r in results), float, self.n_pairs)).max()))
+            close = [j for j, r in enumerate(gd.collisionResults) if r.isCollision()]
+        for j in close:
+            gd.deactivateCollisionPair(j)
+        try:
+            for k in range(1, q.shape[0]):
+                if pin.computeCollisions(model, data, gm, gd, q[k], True):
+                    pin.computeDistances(gm, gd)  # the active pairs (placements updated)
+                    # a left-out pair's entry is stale: a distance already counted, or
+                    # the largest float
+                    gaps = thresholds - np.fromiter((r.min_distance for r in results), float,
+                                                    self.n_pairs)
+                    worst = max(worst, float(gaps.max()))
+                for j in close:
+                    worst = max(worst, thresholds[j] - pin.computeDistance(gm, gd, j).min_distance)
+        finally:
+            for j in close:
+                gd.activateCollisionPair(j)
+        return float(worst)
+
+    def clearances(self, q: np.ndarray) -> np.ndarray:
+        """Per configuration, the smallest ``distance - threshold`` over the pairs (m)."""
+        return (self.distances(q) - self.thresholds).min(axis=1)
+
+    def violation(self, q: np.ndarray) -> float:
+        """The constraint violation of a sampled trajectory (shortfall / scale, >= 0)."""
+        return self.shortfall(q) / self.violation_scale
+
+    def describe(self) -> dict[str, Any]:
+        """JSON-able summary: minimum distance, pairs checked, pairs excluded and why."""
+        return {"min_distance": self.min_distance, "pairs": [list(p) for p in self.pair_names],
+                "excluded": self.excluded, "reduced_thresholds": self.reduced,
+                "obstacles": [o.to_dict() for o in self.obstacles]}
+
+
+def body_of(model: pin.Model, geometry: pin.GeometryObject) -> int:
+    """The joint that moves a geometry object (0: the fixed base)."""
+    return int(geometry.parentJoint)
+
+
+def adjacent(model: pin.Model, a: int, b: int) -> bool:
+    """True when bodies (joint ids) are the same or one is the other's parent."""
+    return a == b or model.parents[a] == b or model.parents[b] == a
+
+
+def build_collision_checker(
+    model: pin.Model,
+    geometry_model: pin.GeometryModel,
+    *,
+    min_distance: float = DEFAULT_MIN_DISTANCE,
+    obstacles: Sequence[Obstacle] = (),
+    q_neutral: np.ndarray | None = None,
+    grid_margin: float = DEFAULT_GRID_MARGIN,
+) -> CollisionChecker:
+    """Collision pairs of ``geometry_model`` (a robot's collision geometry) plus obstacles.
+
+    Pairs: non-adjacent bodies, and moving bodies against obstacles; pairs whose distance
+    at ``q_neutral`` (default ``pin.neutral``) is <= 0 are excluded and listed, as are
+    obstacles touching the fixed base. Meshes should already be convex
+    (:func:`convex_collision_model`).
+    """
+    if not (isinstance(min_distance, (int, float)) and math.isfinite(min_distance)
+            and min_distance >= 0):
+        raise ValueError(f"minimum distance must be a finite value >= 0 m, got {min_distance}")
+    gm = geometry_model.copy()
+    gm.removeAllCollisionPairs()
+    n_robot = gm.ngeoms
+    for obstacle in obstacles:
+        if any(gm.geometryObjects[i].name == obstacle.name for i in range(gm.ngeoms)):
+            raise ValueError(f"obstacle name '{obstacle.name}' is already a robot geometry name")
+        obj = pin.GeometryObject(obstacle.name, 0, 0, obstacle.placement(), obstacle.geometry())
+        gm.addGeometryObject(obj)
+    robot_bodies = [body_of(model, gm.geometryObjects[i]) for i in range(n_robot)]
+    candidates: list[tuple[int, int, str]] = []
+    for i in range(n_robot):
+        for j in range(i + 1, n_robot):
+            if not adjacent(model, robot_bodies[i], robot_bodies[j]):
+                candidates.append((i, j, "self"))
+        for k in range(n_robot, gm.ngeoms):
+            candidates.append((i, k, "obstacle"))
+    for i, j, _ in candidates:
+        gm.addCollisionPair(pin.CollisionPair(i, j))
+    q0 = pin.neutral(model) if q_neutral is None else np.asarray(q_neutral, dtype=float)
+    data, gd = model.createData(), pin.GeometryData(gm)
+    pin.computeDistances(model, data, gm, gd, q0)
+    neutral = [r.min_distance for r in gd.distanceResults]
+    keep, thresholds, excluded, reduced = [], [], [], []
+    names = [gm.geometryObjects[i].name for i in range(gm.ngeoms)]
+    for (i, j, kind), distance in zip(candidates, neutral, strict=True):
+        pair = [names[i], names[j]]
+        if kind == "obstacle" and robot_bodies[i] == 0:
+            excluded.append({"pair": pair, "distance": float(distance),
+                             "reason": "the fixed base does not move relative to obstacles"})
+        elif distance <= 0.0:
+            excluded.append({"pair": pair, "distance": float(distance),
+                             "reason": "in contact at the neutral pose"})
+        else:
+            keep.append((i, j))
+            threshold = float(min_distance)
+            if distance < min_distance:
+                threshold = REDUCED_FRACTION * float(distance)
+            thresholds.append(threshold)
+            if distance < min_distance:
+                reduced.append({"pair": pair, "threshold": threshold,
+                                "neutral_distance": float(distance),
+                                "reason": "closer than the minimum distance at the neutral "
+                                "pose: keeps half its distance there"})
+    gm.removeAllCollisionPairs()
+    for i, j in keep:
+        gm.addCollisionPair(pin.CollisionPair(i, j))
+    return CollisionChecker(model=model, geometry_model=gm, min_distance=float(min_distance),
+                            obstacles=list(obstacles), excluded=excluded,
+                            pair_names=[(names[i], names[j]) for i, j in keep],
+                            thresholds=np.array(thresholds), reduced=reduced,
+                            grid_margin=float(grid_margin))
