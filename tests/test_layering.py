@@ -113,7 +113,7 @@ def layer_violations() -> list[str]:
         own = IDENTIFICATION_LAYERS.index(parts[0])
         for line, module in imports_of(path):
             names = module.split(".")
-            if names[0] != "identification" or len(names) < 2:
+            if names[0] != "identification" or len(names) < 2 or names[1] == "errors":
                 continue
             if IDENTIFICATION_LAYERS.index(names[1]) > own:
                 out.append(f"{path.relative_to(ROOT)}:{line} imports {module}")
@@ -175,8 +175,12 @@ def import_circles(graph: dict[str, set[str]]) -> list[list[str]]:
 
 
 def test_identification_is_its_subpackages_only():
-    loose = [p.name for p in (ROOT / "identification").glob("*.py") if p.name != "__init__.py"]
-    assert loose == []
+    """Besides the subpackages, only ``errors`` (the base of every layer: it imports nothing
+    of the project)."""
+    loose = sorted(p.name for p in (ROOT / "identification").glob("*.py"))
+    assert loose == ["__init__.py", "errors.py"]
+    assert [m for _, m in imports_of(ROOT / "identification" / "errors.py")
+            if m.startswith(("identification", "hubo_arm", "control"))] == []
     folders = sorted(p.name for p in (ROOT / "identification").iterdir()
                      if p.is_dir() and (p / "__init__.py").exists())
     assert folders == sorted(IDENTIFICATION_LAYERS)
