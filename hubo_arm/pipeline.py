@@ -208,10 +208,9 @@ class _Run:
         consistent estimate when that step succeeded in this run, else the base estimate.
         Both predict the identification data alike, but in the directions the data barely
         see the base estimate (ridge) is shrunk towards zero and the physical one towards
-        the URDF: on the default run the model error at the start is 0.042 N m from the
-        base estimate and 0.0065 N m from the physical one (measured 2026-12-16; both
-        keep it over the 20 s). The zero start keeps the base estimate's file, whose
-        rigid-body values it does not use; both starts take their gains from the
+        the URDF, so the physical start begins with the smaller model error (both starts'
+        errors are in the run's report). The zero start keeps the base estimate's file,
+        whose rigid-body values it does not use; both starts take their gains from the
         identified inertia."""
         if init == "identified" and self.physical_written:
             return self.path("physical_params")

@@ -43,8 +43,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="initial parameter estimate (default identified: needs --params)")
     parser.add_argument("--duration", type=float, default=DEFAULT_DURATION,
                         help=f"simulated time, s (default {DEFAULT_DURATION:g}, as in the "
-                        "pipeline; 20 s of HUBO take about 3 s of CPU with composite "
-                        "adaptation, 1 s with gradient, plus about 5 s for the plots)")
+                        "pipeline)")
     parser.add_argument("--payload", default=None, metavar="KG@SECONDS",
                         help="point mass grasped at the tool frame at that time (before the "
                         "end of the run), e.g. 0.5@5; default: none")

@@ -29,8 +29,8 @@ def register(subparsers) -> None:
     parser.add_argument("--quick", action="store_true",
                         help="a much smaller run (3 harmonics, 8 particles x 4 swarm "
                         "iterations, 50 Hz, 0.5 s of control) for tests and a first look: "
-                        "about 13 s where the default run takes about 30 s (HUBO on a "
-                        "2-core Intel Xeon, 2026-12-16; 2-3x that on a slower or busy machine)")
+                        "every stage and every file of a default run, in a fraction of its "
+                        "time")
     parser.add_argument("--noise-free", action="store_true",
                         help="the paper's simulation: the URDF's own dynamics, no friction, "
                         "exact torques, velocities and accelerations (default: 0.05 N m torque "

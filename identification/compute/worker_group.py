@@ -2,11 +2,11 @@
 
 ``multiprocessing.Pool`` hands tasks and results over through two helper threads of the
 calling process; while the caller computes its own share of a batch those threads wait
-for the GIL (Python's switch interval, 5 ms), so a worker started its chunk late: on the
-excitation swarm (batches of about 90 ms) that cost a fifth of the two-process speed-up
-(1.37x against 1.87x for plain regressor calls, measured 2026-12-16). Here the caller
-writes each worker's task to its pipe before it starts its own chunk, and reads the
-results after: no helper thread, no waiting for the GIL.
+for the GIL (Python's switch interval), so a worker starts its chunk late and a good part
+of the two-process speed-up is lost (measured in docs/benchmarks/excitation.md, "Parallel
+evaluation"; the story in docs/design/excitation.md). Here the caller writes each
+worker's task to its pipe before it starts its own chunk, and reads the results after: no
+helper thread, no waiting for the GIL.
 """
 
 from __future__ import annotations
