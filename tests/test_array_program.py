@@ -57,3 +57,21 @@ def test_constants_are_folded():
     (x,) = tape.inputs("x", 1)
     assert ap.mul(x, 1.0) is x and ap.add(0.0, x) is x and ap.mul(x, 0.0) == 0.0
     assert len(tape.nodes) == 1
+
+
+def test_the_compiled_form_is_integer_tables():
+    tape = ap.Tape()
+    x = tape.inputs("x", 3)
+    program = ap.Program(tape, expression(x[0], x[1], x[2]))
+    assert program.instructions and program.inputs == ["x"]
+    for operation, operands, target in program.instructions:
+        assert isinstance(operation, int) and 0 <= operation <= ap.COPY
+        for kind, index, row in (*operands, target):
+            assert all(isinstance(v, int) for v in (kind, index, row))
+            if kind == ap.CONSTANT:
+                assert isinstance(program.constants[index], float)
+            elif kind == ap.SLOT:
+                assert 0 <= index < program.n_slots
+        assert target[0] in (ap.SLOT, ap.OUTPUT)
+    # every output row is written: computed in place, filled with a constant or copied
+    assert {t[1] for _, _, t in program.instructions if t[0] == ap.OUTPUT} == set(range(8))

@@ -126,9 +126,21 @@ def test_pickled_regressor_gives_the_same_numbers():
     assert np.array_equal(copy.compute(q, qd, qdd), batch.compute(q, qd, qdd))
 
 
-def test_other_joints_are_refused():
+def test_other_joints_are_refused_and_the_fallback_warned_once_per_model():
+    import warnings
+
+    from identification.regressor.batch import FallbackWarning
+
     humanoid = pin.buildSampleModelHumanoidRandom(True)  # free-flyer, spherical joints
-    assert not supports(humanoid)
+    humanoid.name = "sample humanoid (batch fallback test)"
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        assert not supports(humanoid)
+        assert not supports(humanoid)  # the same model again: no second warning
+    fallback = [w for w in caught if issubclass(w.category, FallbackWarning)]
+    assert len(fallback) == 1
+    assert "JointModelFreeFlyer" in str(fallback[0].message)
+    assert "one sample at a time" in str(fallback[0].message)
     with pytest.raises(ValueError, match="revolute and prismatic"):
         BatchRegressor(humanoid)
     assert supports(load_robot("panda").model)

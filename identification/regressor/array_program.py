@@ -110,18 +110,46 @@ def total(*terms):
     return result
 
 
+# Where a value lives while the program runs: an input row, a scratch buffer, an output row
+# or a constant. A location is (kind, index, row): (INPUT, array, row) is row ``row`` of the
+# ``array``-th input array (names sorted), (SLOT, k, 0) buffer k, (OUTPUT, r, 0) output row r,
+# (CONSTANT, k, 0) constant k of the program's table of constants.
+INPUT, SLOT, OUTPUT, CONSTANT = range(4)
+OPERATIONS = ("add", "subtract", "multiply", "negative", "cos", "sin")  # numpy ufuncs
+FILL, COPY = len(OPERATIONS), len(OPERATIONS) + 1  # output row set to a constant, copied
+
+Location = tuple[int, int, int]
+
+
 class Program:
     """The compiled computation of ``outputs`` (one value, a Node or a constant, per
-    output row): see :meth:`run`."""
+    output row): see :meth:`run`.
+
+    ``instructions`` is the compiled form, integer tables only: one
+    ``(operation, operands, target)`` per step, ``operation`` an index into
+    ``OPERATIONS`` (or ``FILL``, ``COPY``) and operands and target locations (see
+    ``INPUT``); ``constants`` the constant operands; ``inputs`` the input arrays' names.
+    The function that runs it is generated from these tables."""
 
     def __init__(self, tape: Tape, outputs: Sequence) -> None:
         self.n_outputs = len(outputs)
-        self.n_operations = 0
+        self.inputs = sorted({node.args[0] for node in tape.nodes if node.op == "input"})
+        self.constants: list[float] = []
+        self.instructions: list[tuple[int, tuple[Location, ...], Location]] = []
         self.n_slots = 0
-        self._function = self._compile(tape, list(outputs))
+        self._allocate(tape, list(outputs))
+        self.n_operations = len(self.instructions)
+        self.source = self._source()
+        self._function = self._compiled(self.source)
         self._local = threading.local()  # each thread its own buffers
 
-    def _compile(self, tape: Tape, outputs: list) -> Callable:
+    def _constant(self, value: float) -> Location:
+        self.constants.append(float(value))
+        return (CONSTANT, len(self.constants) - 1, 0)
+
+    def _allocate(self, tape: Tape, outputs: list) -> None:
+        """Fill ``instructions``: dead operations left out, each value computed into its
+        output row when it is one (else into a buffer, reused once its last use is past)."""
         needed = [False] * len(tape.nodes)
         for value in outputs:
             if isinstance(value, Node):
@@ -141,49 +169,65 @@ class Program:
         for row, value in enumerate(outputs):
             if isinstance(value, Node) and value.op != "input":
                 home.setdefault(value.index, row)
-        location: dict[int, str] = {}
+        array_number = {name: k for k, name in enumerate(self.inputs)}
+        location: dict[int, Location] = {}
         free: list[int] = []
-        lines = []
-        slots = 0
         for node in tape.nodes:
             if not needed[node.index]:
                 continue
             if node.op == "input":
-                location[node.index] = f"{node.args[0]}[{node.args[1]}]"
+                location[node.index] = (INPUT, array_number[node.args[0]], node.args[1])
                 continue
-            operands = [location[a.index] if isinstance(a, Node) else repr(float(a))
-                        for a in node.args]
+            operands = tuple(location[a.index] if isinstance(a, Node) else self._constant(a)
+                             for a in node.args)
             for arg in node.args:  # operands used for the last time: their slots are free
                 if isinstance(arg, Node) and last_use.get(arg.index) == node.index \
-                        and arg.index not in home and arg.op != "input" \
-                        and location[arg.index].startswith("b["):
-                    slot = int(location[arg.index][2:-1])
+                        and arg.index not in home and location[arg.index][0] == SLOT:
+                    slot = location[arg.index][1]
                     if slot not in free:
                         free.append(slot)
             if node.index in home:
-                target = f"o[{home[node.index]}]"
+                target = (OUTPUT, home[node.index], 0)
             else:
                 if free:
                     slot = free.pop()
                 else:
-                    slot, slots = slots, slots + 1
-                target = f"b[{slot}]"
+                    slot, self.n_slots = self.n_slots, self.n_slots + 1
+                target = (SLOT, slot, 0)
             location[node.index] = target
-            lines.append(f"    {node.op}({', '.join(operands)}, out={target})")
+            self.instructions.append((OPERATIONS.index(node.op), operands, target))
         for row, value in enumerate(outputs):
             if not isinstance(value, Node):
-                lines.append(f"    o[{row}].fill({float(value)!r})")
+                self.instructions.append((FILL, (self._constant(value),), (OUTPUT, row, 0)))
             elif home.get(value.index) != row:
-                lines.append(f"    copyto(o[{row}], {location[value.index]})")
-        self.n_operations = len(lines)
-        self.n_slots = slots
-        names = sorted({node.args[0] for node in tape.nodes if node.op == "input"})
-        source = (f"def program({', '.join(names)}, o, b):\n" + "\n".join(lines or ["    pass"])
-                  + "\n")
-        namespace = {name: getattr(np, name) for name in
-                     ("add", "subtract", "multiply", "negative", "cos", "sin", "copyto")}
+                self.instructions.append((COPY, (location[value.index],), (OUTPUT, row, 0)))
+
+    def _text(self, where: Location) -> str:
+        kind, index, row = where
+        if kind == INPUT:
+            return f"{self.inputs[index]}[{row}]"
+        if kind == CONSTANT:
+            return repr(self.constants[index])
+        return f"{'b' if kind == SLOT else 'o'}[{index}]"
+
+    def _source(self) -> str:
+        """The Python function of the instruction table: one numpy call per instruction."""
+        lines = []
+        for operation, operands, target in self.instructions:
+            if operation == FILL:
+                lines.append(f"    {self._text(target)}.fill({self._text(operands[0])})")
+            elif operation == COPY:
+                lines.append(f"    copyto({self._text(target)}, {self._text(operands[0])})")
+            else:
+                args = ", ".join(self._text(a) for a in operands)
+                lines.append(f"    {OPERATIONS[operation]}({args}, out={self._text(target)})")
+        return (f"def program({', '.join(self.inputs)}, o, b):\n"
+                + "\n".join(lines or ["    pass"]) + "\n")
+
+    @staticmethod
+    def _compiled(source: str) -> Callable:
+        namespace = {name: getattr(np, name) for name in (*OPERATIONS, "copyto")}
         exec(compile(source, "<array program>", "exec"), namespace)  # noqa: S102
-        self.source = source
         return namespace["program"]
 
     def run(self, arrays: dict[str, np.ndarray], rows: Sequence[np.ndarray]) -> None:

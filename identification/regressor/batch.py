@@ -19,6 +19,7 @@ columns, whose structure is known.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -99,10 +100,30 @@ def _joints(model: pin.Model) -> list[_Joint] | None:
     return joints
 
 
+class FallbackWarning(RuntimeWarning):
+    """A model the batch regressor cannot take: its callers use Pinocchio's regressor one
+    sample at a time instead (the same numbers, more Python overhead per sample)."""
+
+
+_WARNED: set[tuple] = set()  # the models already warned about (name and joint types)
+
+
 def supports(model: pin.Model) -> bool:
     """Can :class:`BatchRegressor` compute this model's regressor? (Every joint a 1-DoF
-    revolute or prismatic joint.)"""
-    return model.nq == model.nv and _joints(model) is not None
+    revolute or prismatic joint.) When not, its callers fall back on Pinocchio's
+    regressor, one sample at a time: a ``FallbackWarning`` says so, once per model."""
+    if model.nq == model.nv and _joints(model) is not None:
+        return True
+    kinds = tuple(model.joints[j].shortname() for j in range(1, model.njoints))
+    if (model.name, kinds) not in _WARNED:
+        _WARNED.add((model.name, kinds))
+        other = sorted({k for k in kinds if k not in _REVOLUTE and k not in _PRISMATIC
+                        and k not in _UNALIGNED} or set(kinds))
+        warnings.warn(f"model '{model.name}': the batch regressor takes 1-DoF revolute and "
+                      f"prismatic joints only, not {', '.join(other)}; Pinocchio's regressor "
+                      "is used one sample at a time (same numbers, slower)",
+                      FallbackWarning, stacklevel=2)
+    return False
 
 
 @dataclass(frozen=True)
@@ -359,4 +380,5 @@ def _entry(parameter: int, sl: Vector, sa: Vector, terms: _LinkTerms):
     return _dot(sa, terms.b[parameter - 4])
 
 
-__all__ = ["BatchEntries", "BatchRegressor", "BatchTorques", "supports"]
+__all__ = ["BatchEntries", "BatchRegressor", "BatchTorques", "FallbackWarning",
+           "supports"]
