@@ -27,6 +27,8 @@ from typing import Any
 import numpy as np
 import scipy.optimize
 
+from identification.errors import DataError, InputError
+
 METHODS = ("ols", "wls", "ridge", "svd")
 # Well-excited runs give condition numbers of about 10-450 (HUBO, panda, ur5, with and without
 # friction columns); data that do not excite the robot give 1e7 and more, and with realistic
@@ -83,7 +85,7 @@ def _check(w_base: np.ndarray, tau: np.ndarray, n_joints: int) -> tuple[np.ndarr
             f"{w.shape[0]} equations for {w.shape[1]} base parameters: need at least as many"
         )
     if not (np.all(np.isfinite(w)) and np.all(np.isfinite(y))):
-        raise ValueError("regressor or torques contain NaN or inf")
+        raise DataError("regressor or torques contain NaN or inf")
     return w, y
 
 
@@ -110,20 +112,21 @@ def check_conditioning(w_base: np.ndarray, max_cond: float = DEFAULT_MAX_CONDITI
     """The condition number of the base regressor; ValueError if it is rank deficient or
     its condition number exceeds ``max_cond`` (``inf``: only rank deficiency is refused)."""
     if not (isinstance(max_cond, (int, float)) and max_cond >= 1):
-        raise ValueError(f"maximum condition number must be a number >= 1, got {max_cond}")
+        raise InputError(f"maximum condition number must be a number >= 1, got {max_cond}",
+                         value=max_cond)
     w = np.asarray(w_base, dtype=float)
     s = np.linalg.svd(w, compute_uv=False)
     rank = numerical_rank(s, w.shape)
     cond = float(s[0] / s[-1]) if s.size and s[-1] > 0 else float("inf")
     if rank < w.shape[1]:
-        raise ValueError(
+        raise DataError(
             f"base regressor is rank deficient (rank {rank} of {w.shape[1]}, condition number "
-            f"{cond:.3g}): the data do not excite every base parameter"
+            f"{cond:.3g}): the data do not excite every base parameter", value=cond
         )
     if cond > max_cond:
-        raise ValueError(
+        raise DataError(
             f"base regressor is ill-conditioned (condition number {cond:.3g} > {max_cond:.3g}): "
-            "the data do not excite every base parameter well enough"
+            "the data do not excite every base parameter well enough", value=cond, limit=max_cond
         )
     return cond
 
@@ -169,7 +172,7 @@ def ols(w_base: np.ndarray, tau: np.ndarray, n_joints: int) -> Estimate:
     w, y = _check(w_base, tau, n_joints)
     u, s, vt = _svd(w)
     if s[-1] <= s[0] * 1e-14:
-        raise ValueError(
+        raise DataError(
             f"base regressor is rank deficient (condition number {s[0] / max(s[-1], 1e-300):.3g});"
             " the data do not excite every base parameter"
         )
@@ -277,7 +280,8 @@ def ridge(
         chosen_by = "gcv"
     epsilon = float(epsilon)
     if not (np.isfinite(epsilon) and epsilon >= 0):
-        raise ValueError(f"ridge epsilon must be a finite number >= 0, got {epsilon}")
+        raise InputError(f"ridge epsilon must be a finite number >= 0, got {epsilon}",
+                         value=epsilon)
     g = s / (s**2 + epsilon)
     values = vt.T @ (g * beta)
     trace_h = float(np.sum(s**2 / (s**2 + epsilon)))
@@ -299,10 +303,10 @@ def truncated_svd(
     the whole matrix."""
     w, y = _check(w_base, tau, n_joints)
     if not (np.isfinite(rtol) and 0 <= rtol < 1):
-        raise ValueError(f"svd relative tolerance must be in [0, 1), got {rtol}")
+        raise InputError(f"svd relative tolerance must be in [0, 1), got {rtol}", value=rtol)
     u, s, vt = _svd(w)
     if not s[0] > 0:
-        raise ValueError("base regressor is zero: the data do not excite any parameter")
+        raise DataError("base regressor is zero: the data do not excite any parameter")
     cond = float(s[0] / s[-1]) if s[-1] > 0 else float("inf")
     keep = s > rtol * s[0]
     rank = int(np.sum(keep))
@@ -334,9 +338,11 @@ def method_options(method: str, options: dict[str, Any]) -> dict[str, Any]:
     """The options given (not None) for ``method``; ValueError for an unknown method or an
     option that does not apply to it."""
     if method not in METHOD_OPTIONS:
-        raise ValueError(f"unknown estimation method '{method}' (known: {', '.join(METHODS)})")
+        raise InputError(f"unknown estimation method '{method}' (known: {', '.join(METHODS)})",
+                         value=method)
     given = {k: v for k, v in options.items() if v is not None}
     extra = sorted(set(given) - set(METHOD_OPTIONS[method]))
     if extra:
-        raise ValueError(f"option '{extra[0]}' does not apply to method '{method}'")
+        raise InputError(f"option '{extra[0]}' does not apply to method '{method}'",
+                         value=extra[0])
     return given

@@ -9,23 +9,27 @@ from typing import Any
 
 import numpy as np
 
+from identification.errors import DataError, InputError
+
 
 def read_json_object(path: str | os.PathLike, what: str = "file") -> dict[str, Any]:
-    """The JSON object in ``path``; ValueError naming the file if it is missing or not JSON."""
+    """The JSON object in ``path``; InputError naming the file if it is missing, DataError if
+    it is not a JSON object."""
     where = str(path)
     try:
         with open(path, encoding="utf-8") as handle:
             data = json.load(handle)
     except FileNotFoundError as exc:
-        raise ValueError(f"{where}: {what} not found") from exc
+        raise InputError(f"{where}: {what} not found", file=where) from exc
     except IsADirectoryError as exc:
-        raise ValueError(f"{where}: is a folder, not a {what}") from exc
+        raise InputError(f"{where}: is a folder, not a {what}", file=where) from exc
     except UnicodeDecodeError as exc:
-        raise ValueError(f"{where}: not a text (UTF-8) {what}") from exc
+        raise DataError(f"{where}: not a text (UTF-8) {what}", file=where) from exc
     except json.JSONDecodeError as exc:
-        raise ValueError(f"{where}: not valid JSON ({exc.msg}, line {exc.lineno})") from exc
+        raise DataError(f"{where}: not valid JSON ({exc.msg}, line {exc.lineno})", file=where,
+                        line=exc.lineno) from exc
     if not isinstance(data, dict):
-        raise ValueError(f"{where}: expected a JSON object in the {what}")
+        raise DataError(f"{where}: expected a JSON object in the {what}", file=where)
     return data
 
 

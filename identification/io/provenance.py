@@ -9,6 +9,8 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
+from identification.errors import InputError
+
 
 def file_sha256(path: str | os.PathLike) -> str:
     """SHA-256 hex digest of a file's bytes."""
@@ -70,11 +72,11 @@ def check_outputs(
     for out, suffixes in outputs.items():
         out_path = Path(out)
         if out_path.is_dir():
-            raise ValueError(f"{out_path}: is a folder, not a file name")
+            raise InputError(f"{out_path}: is a folder, not a file name", file=str(out_path))
         for source in given:
             if out_path.resolve() == source.resolve() or _same_file(out_path, source):
-                raise ValueError(f"{out_path}: the output would overwrite the input {source}; "
-                                 "give another output name")
+                raise InputError(f"{out_path}: the output would overwrite the input {source}; "
+                                 "give another output name", file=str(out_path))
         if suffixes and out_path.suffix.lower() not in suffixes:
-            raise ValueError(f"{out_path}: this output is written as {suffixes[0]}; give a name "
-                             f"ending in {' or '.join(suffixes)}")
+            raise InputError(f"{out_path}: this output is written as {suffixes[0]}; give a name "
+                             f"ending in {' or '.join(suffixes)}", file=str(out_path))

@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from identification.errors import InputError
 from identification.io.atomic import atomic_write
 from identification.regressor.observation import ColumnSet, observation_matrix, stack_torques
 from identification.signal.filters import (
@@ -406,9 +407,9 @@ def plan_segment(
         return SegmentInfo(source, n, 0, n, int(decimate or 1), "measured")
     rate = sampling_rate(data.t, source)
     if cutoff is None or not (math.isfinite(cutoff) and 0 < cutoff < 0.5 * rate):
-        raise ValueError(
+        raise InputError(
             f"{source}: filter cut-off must be between 0 and the Nyquist frequency "
-            f"{0.5 * rate:.6g} Hz, got {cutoff}"
+            f"{0.5 * rate:.6g} Hz, got {cutoff}", file=source, value=cutoff, limit=0.5 * rate
         )
     edge = int(math.ceil(3 * rate / cutoff - 1e-6)) if trim is None else int(trim)
     edge = max(edge, 2)  # samples using one-sided differences are always dropped

@@ -24,6 +24,8 @@ import math
 
 import numpy as np
 
+from identification.errors import InputError
+
 FRICTION_MODELS = ("none", "viscous", "coulomb", "viscous-coulomb", "viscous-coulomb-offset")
 # Which terms each model has: (viscous fv, Coulomb fc, offset f0).
 _TERMS = {
@@ -51,8 +53,8 @@ ROUND_OFF = 1e-6  # a robust sigma below this fraction of the largest residual i
 def check_friction_model(name: str) -> str:
     """``name`` if it is a known friction model; a one-line ValueError otherwise."""
     if name not in _TERMS:
-        raise ValueError(f"unknown friction model '{name}' "
-                         f"(choose from {', '.join(FRICTION_MODELS)})")
+        raise InputError(f"unknown friction model '{name}' "
+                         f"(choose from {', '.join(FRICTION_MODELS)})", value=name)
     return name
 
 
@@ -66,7 +68,7 @@ def model_from_terms(viscous: bool, coulomb: bool, offset: bool) -> str:
     for name, terms in _TERMS.items():
         if terms == (bool(viscous), bool(coulomb), bool(offset)):
             return name
-    raise ValueError("an offset term needs viscous and Coulomb friction too "
+    raise InputError("an offset term needs viscous and Coulomb friction too "
                      f"(models: {', '.join(FRICTION_MODELS)})")
 
 
@@ -75,9 +77,9 @@ def check_coulomb_speed(v_s: float) -> float:
     try:
         value = float(v_s)
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"Coulomb speed must be a number (rad/s), got {v_s!r}") from exc
+        raise InputError(f"Coulomb speed must be a number (rad/s), got {v_s!r}", value=v_s) from exc
     if not (math.isfinite(value) and value >= 0):
-        raise ValueError(f"Coulomb speed must be finite and >= 0 rad/s, got {v_s}")
+        raise InputError(f"Coulomb speed must be finite and >= 0 rad/s, got {v_s}", value=v_s)
     return value
 
 
@@ -117,9 +119,11 @@ def check_min_speed(min_speed: float | None) -> float:
     try:
         value = float(min_speed)
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"minimum speed must be a number (rad/s), got {min_speed!r}") from exc
+        raise InputError(f"minimum speed must be a number (rad/s), got {min_speed!r}",
+                         value=min_speed) from exc
     if not (math.isfinite(value) and value >= 0):
-        raise ValueError(f"minimum speed must be finite and >= 0 rad/s, got {min_speed}")
+        raise InputError(f"minimum speed must be finite and >= 0 rad/s, got {min_speed}",
+                         value=min_speed)
     return value
 
 

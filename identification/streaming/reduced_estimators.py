@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from identification.errors import DataError, InputError
 from identification.estimation.estimators import (
     Estimate,
     gcv_epsilon,
@@ -36,7 +37,7 @@ def _svd(r: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
 
 def _check(system: ReducedSystem) -> None:
     if system.rows < system.n_base:
-        raise ValueError(
+        raise DataError(
             f"{system.rows} equations for {system.n_base} base parameters: need at least as many"
         )
 
@@ -70,19 +71,20 @@ def condition_number(system: ReducedSystem) -> float:
 def check_conditioning(system: ReducedSystem, max_cond: float) -> float:
     """``estimators.check_conditioning`` on the reduced system."""
     if not (isinstance(max_cond, (int, float)) and max_cond >= 1):
-        raise ValueError(f"maximum condition number must be a number >= 1, got {max_cond}")
+        raise InputError(f"maximum condition number must be a number >= 1, got {max_cond}",
+                         value=max_cond)
     s = singular_values(system)
     rank = numerical_rank(s, (system.rows, system.n_base))
     cond = float(s[0] / s[-1]) if s.size and s[-1] > 0 else float("inf")
     if rank < system.n_base:
-        raise ValueError(
+        raise DataError(
             f"base regressor is rank deficient (rank {rank} of {system.n_base}, condition "
-            f"number {cond:.3g}): the data do not excite every base parameter"
+            f"number {cond:.3g}): the data do not excite every base parameter", value=cond
         )
     if cond > max_cond:
-        raise ValueError(
+        raise DataError(
             f"base regressor is ill-conditioned (condition number {cond:.3g} > {max_cond:.3g}): "
-            "the data do not excite every base parameter well enough"
+            "the data do not excite every base parameter well enough", value=cond, limit=max_cond
         )
     return cond
 
@@ -92,7 +94,7 @@ def ols(system: ReducedSystem) -> Estimate:
     _check(system)
     s, vt, beta, _ = _svd(system.factor())
     if s[-1] <= s[0] * 1e-14:
-        raise ValueError(
+        raise DataError(
             f"base regressor is rank deficient (condition number {s[0] / max(s[-1], 1e-300):.3g});"
             " the data do not excite every base parameter"
         )
@@ -139,7 +141,8 @@ def ridge(system: ReducedSystem, epsilon: float | None = None) -> Estimate:
         chosen_by = "gcv"
     epsilon = float(epsilon)
     if not (np.isfinite(epsilon) and epsilon >= 0):
-        raise ValueError(f"ridge epsilon must be a finite number >= 0, got {epsilon}")
+        raise InputError(f"ridge epsilon must be a finite number >= 0, got {epsilon}",
+                         value=epsilon)
     g = s / (s**2 + epsilon)
     values = vt.T @ (g * beta)
     trace_h = float(np.sum(s**2 / (s**2 + epsilon)))
@@ -155,10 +158,10 @@ def truncated_svd(system: ReducedSystem, rtol: float = 1e-8) -> Estimate:
     """``estimators.truncated_svd`` (eq. 25): singular values below ``rtol s_max`` dropped."""
     _check(system)
     if not (np.isfinite(rtol) and 0 <= rtol < 1):
-        raise ValueError(f"svd relative tolerance must be in [0, 1), got {rtol}")
+        raise InputError(f"svd relative tolerance must be in [0, 1), got {rtol}", value=rtol)
     s, vt, beta, _ = _svd(system.factor())
     if not s[0] > 0:
-        raise ValueError("base regressor is zero: the data do not excite any parameter")
+        raise DataError("base regressor is zero: the data do not excite any parameter")
     cond = float(s[0] / s[-1]) if s[-1] > 0 else float("inf")
     keep = s > rtol * s[0]
     rank = int(np.sum(keep))

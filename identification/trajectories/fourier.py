@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from identification.errors import DataError, LimitError
 from identification.io.json_file import read_json_object
 
 PERIOD_RTOL = 1e-9  # a 'period' key must equal 2 pi / omega_f to this relative tolerance
@@ -34,9 +35,10 @@ def _finite_array(value: Any, name: str, where: str) -> np.ndarray:
     try:
         array = np.asarray(value, dtype=float)
     except (TypeError, ValueError, OverflowError) as exc:
-        raise ValueError(f"{where}: '{name}' is not numeric (or beyond the float range)") from exc
+        raise DataError(f"{where}: '{name}' is not numeric (or beyond the float range)",
+                        file=where) from exc
     if not np.all(np.isfinite(array)):
-        raise ValueError(f"{where}: '{name}' has non-finite values")
+        raise DataError(f"{where}: '{name}' has non-finite values", file=where)
     return array
 
 
@@ -55,19 +57,21 @@ class FourierTrajectory:
         a = np.atleast_2d(_finite_array(self.a, "a", where))
         b = np.atleast_2d(_finite_array(self.b, "b", where))
         if q0.ndim != 1:
-            raise ValueError(f"{where}: 'q0' must be one value per joint, got shape {q0.shape}")
+            raise DataError(f"{where}: 'q0' must be one value per joint, got shape {q0.shape}",
+                            file=where)
         n = q0.shape[0]
         for name, coef in (("a", a), ("b", b)):
             if coef.ndim != 2 or coef.shape[1] != n or coef.shape[0] < 1:
-                raise ValueError(
+                raise DataError(
                     f"{where}: '{name}' must have shape (harmonics >= 1, {n} joints), "
-                    f"got {coef.shape}"
+                    f"got {coef.shape}", file=where
                 )
         if a.shape != b.shape:
-            raise ValueError(f"{where}: 'a' {a.shape} and 'b' {b.shape} differ in shape")
+            raise DataError(f"{where}: 'a' {a.shape} and 'b' {b.shape} differ in shape", file=where)
         omega = float(self.omega_f)
         if not (math.isfinite(omega) and omega > 0 and math.isfinite(omega * a.shape[0])):
-            raise ValueError(f"{where}: omega_f must be positive and finite, got {self.omega_f}")
+            raise DataError(f"{where}: omega_f must be positive and finite, got {self.omega_f}",
+                            file=where)
         object.__setattr__(self, "q0", q0)
         object.__setattr__(self, "a", a)
         object.__setattr__(self, "b", b)
@@ -121,42 +125,43 @@ class FourierTrajectory:
     def from_dict(cls, data: dict[str, Any], where: str = "trajectory") -> FourierTrajectory:
         """Build from ``to_dict`` output; ``where`` (e.g. a file name) prefixes error messages."""
         if not isinstance(data, dict):
-            raise ValueError(f"{where}: expected a JSON object")
+            raise DataError(f"{where}: expected a JSON object", file=where)
         for key in ("omega_f", "q0", "a", "b"):
             if key not in data:
-                raise ValueError(f"{where}: missing key '{key}'")
+                raise DataError(f"{where}: missing key '{key}'", file=where)
         q0 = _finite_array(data["q0"], "q0", where)
         a = _finite_array(data["a"], "a", where)
         b = _finite_array(data["b"], "b", where)
         omega = _finite_array(data["omega_f"], "omega_f", where)
         if omega.ndim != 0 or float(omega) <= 0:
-            raise ValueError(f"{where}: 'omega_f' must be one positive number (rad/s)")
+            raise DataError(f"{where}: 'omega_f' must be one positive number (rad/s)", file=where)
         if q0.ndim != 1 or q0.size == 0:
-            raise ValueError(f"{where}: 'q0' must be a list of one value per joint")
+            raise DataError(f"{where}: 'q0' must be a list of one value per joint", file=where)
         for key, coef in (("a", a), ("b", b)):
             if coef.ndim != 2 or coef.shape[0] < 1 or coef.shape[1] < 1:
-                raise ValueError(
+                raise DataError(
                     f"{where}: '{key}' must be a list of harmonics, each a list of one value "
-                    f"per joint, got shape {coef.shape}"
+                    f"per joint, got shape {coef.shape}", file=where
                 )
         if a.shape != b.shape:
-            raise ValueError(f"{where}: 'a' {a.shape} and 'b' {b.shape} differ in shape")
+            raise DataError(f"{where}: 'a' {a.shape} and 'b' {b.shape} differ in shape", file=where)
         if q0.size != a.shape[1]:
-            raise ValueError(
+            raise DataError(
                 f"{where}: 'q0' has {q0.size} values but 'a' and 'b' have {a.shape[1]} joints "
-                "per harmonic"
+                "per harmonic", file=where
             )
         if "harmonics" in data and data["harmonics"] != a.shape[0]:
-            raise ValueError(
-                f"{where}: 'harmonics' is {data['harmonics']} but 'a' has {a.shape[0]} rows"
+            raise DataError(
+                f"{where}: 'harmonics' is {data['harmonics']} but 'a' has {a.shape[0]} rows",
+                file=where
             )
         if "period" in data:
             period = _finite_array(data["period"], "period", where)
             expected = 2.0 * math.pi / float(omega)
             if period.ndim != 0 or abs(float(period) - expected) > PERIOD_RTOL * expected:
-                raise ValueError(
+                raise DataError(
                     f"{where}: 'period' is {data['period']!r} s but 'omega_f' = "
-                    f"{float(omega):.9g} rad/s gives 2 pi / omega_f = {expected:.9g} s"
+                    f"{float(omega):.9g} rad/s gives 2 pi / omega_f = {expected:.9g} s", file=where
                 )
         return cls(q0, a, b, float(omega))
 
@@ -169,8 +174,9 @@ def load_trajectory(path: str | os.PathLike) -> tuple[FourierTrajectory, dict[st
     names = data.get("joint_names")
     if names is not None and (not isinstance(names, list) or len(names) != trajectory.n_joints
                               or not all(isinstance(name, str) for name in names)):
-        raise ValueError(
-            f"{where}: 'joint_names' must list {trajectory.n_joints} names (one per joint of 'q0')"
+        raise DataError(
+            f"{where}: 'joint_names' must list {trajectory.n_joints} names (one per joint of 'q0')",
+            file=where
         )
     return trajectory, data
 
@@ -300,8 +306,8 @@ def check_trajectory_limits(
                              torques, units=units)
     if found and not allow:
         more = f" (and {len(found) - 1} more)" if len(found) > 1 else ""
-        raise ValueError(f"{where}: the trajectory leaves the robot's limits: {found[0]}{more}; "
-                         "fix the file or accept it with --allow-limit-violation")
+        raise LimitError(f"{where}: the trajectory leaves the robot's limits: {found[0]}{more}; "
+                         "fix the file or accept it with --allow-limit-violation", file=where)
     for line in found:
         (warn or (lambda _m: None))(f"{where}: {line} (allowed by --allow-limit-violation)")
     return found

@@ -26,6 +26,8 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from identification.errors import DataError
+
 KIND = "point-to-point"
 PEAK_VELOCITY = 1.875  # max of d/ds (10 s^3 - 15 s^4 + 6 s^5)
 PEAK_ACCELERATION = 10.0 / math.sqrt(3.0)  # max of |d2/ds2|, 5.7735
@@ -50,18 +52,18 @@ class PointToPointTrajectory:
         poses = np.asarray(self.poses, dtype=float)
         durations = np.asarray(self.durations, dtype=float).reshape(-1)
         if poses.ndim != 2 or poses.shape[0] < 2 or poses.shape[1] < 1:
-            raise ValueError(f"{where}: 'poses' must be a list of at least 2 poses, each a list "
-                             f"of one value per joint, got shape {poses.shape}")
+            raise DataError(f"{where}: 'poses' must be a list of at least 2 poses, each a list "
+                             f"of one value per joint, got shape {poses.shape}", file=where)
         if durations.shape != (poses.shape[0] - 1,):
-            raise ValueError(f"{where}: {durations.size} durations for {poses.shape[0] - 1} "
-                             "moves (one per move between consecutive poses)")
+            raise DataError(f"{where}: {durations.size} durations for {poses.shape[0] - 1} "
+                             "moves (one per move between consecutive poses)", file=where)
         if not (np.all(np.isfinite(poses)) and np.all(np.isfinite(durations))):
-            raise ValueError(f"{where}: poses and durations must be finite")
+            raise DataError(f"{where}: poses and durations must be finite", file=where)
         if np.any(durations <= 0):
-            raise ValueError(f"{where}: every move duration must be positive (s)")
+            raise DataError(f"{where}: every move duration must be positive (s)", file=where)
         rest = float(self.rest)
         if not (math.isfinite(rest) and rest >= 0):
-            raise ValueError(f"{where}: 'rest' must be >= 0 s, got {self.rest}")
+            raise DataError(f"{where}: 'rest' must be >= 0 s, got {self.rest}", file=where)
         object.__setattr__(self, "poses", poses)
         object.__setattr__(self, "durations", durations)
         object.__setattr__(self, "rest", rest)
@@ -122,10 +124,10 @@ class PointToPointTrajectory:
     def from_dict(cls, data: dict[str, Any], where: str = "trajectory") -> PointToPointTrajectory:
         """Build from ``to_dict`` output; one-line errors prefixed by ``where``."""
         if data.get("kind") != KIND:
-            raise ValueError(f"{where}: 'kind' must be '{KIND}'")
+            raise DataError(f"{where}: 'kind' must be '{KIND}'", file=where)
         for key in ("poses", "durations", "rest"):
             if key not in data:
-                raise ValueError(f"{where}: missing key '{key}'")
+                raise DataError(f"{where}: missing key '{key}'", file=where)
         try:
             return cls(np.asarray(data["poses"], dtype=float),
                        np.asarray(data["durations"], dtype=float), float(data["rest"]))

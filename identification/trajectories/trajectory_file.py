@@ -11,6 +11,7 @@ from __future__ import annotations
 import os
 from typing import Any
 
+from identification.errors import DataError
 from identification.io.json_file import read_json_object
 from identification.trajectories.fourier import FourierTrajectory
 from identification.trajectories.point_to_point import KIND as POINT_TO_POINT
@@ -27,7 +28,8 @@ def trajectory_from_dict(data: dict[str, Any], where: str = "trajectory"
         return PointToPointTrajectory.from_dict(data, where)
     if kind == "fourier":
         return FourierTrajectory.from_dict(data, where)
-    raise ValueError(f"{where}: unknown trajectory kind '{kind}' (known: {', '.join(KINDS)})")
+    raise DataError(f"{where}: unknown trajectory kind '{kind}' (known: {', '.join(KINDS)})",
+                    file=where)
 
 
 def load_any_trajectory(path: str | os.PathLike
@@ -39,6 +41,6 @@ def load_any_trajectory(path: str | os.PathLike
     names = data.get("joint_names")
     if names is not None and (not isinstance(names, list) or len(names) != trajectory.n_joints
                               or not all(isinstance(name, str) for name in names)):
-        raise ValueError(f"{where}: 'joint_names' must list {trajectory.n_joints} names "
-                         "(one per joint of the trajectory)")
+        raise DataError(f"{where}: 'joint_names' must list {trajectory.n_joints} names "
+                         "(one per joint of the trajectory)", file=where)
     return trajectory, data
