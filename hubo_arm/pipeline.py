@@ -25,6 +25,12 @@ from hubo_arm.errors import HuboArmError
 from hubo_arm.layout import LAYOUT, STEPS, Step, stage_path
 from hubo_arm.profile import RobotProfile
 from hubo_arm.report import write_report
+from hubo_arm.results.control import ControlResult
+from hubo_arm.results.excite import ExciteResult, TestTrajectoryResult
+from hubo_arm.results.export import ExportResult
+from hubo_arm.results.identify import IdentifyResult
+from hubo_arm.results.measure import MeasureResult
+from hubo_arm.results.validate import ValidateResult
 from hubo_arm.robot import Robot, resolve_robot
 from hubo_arm.settings import settings_dict
 from hubo_arm.stages.control import ControlSettings, run_control
@@ -36,7 +42,7 @@ from hubo_arm.stages.validate import run_validate
 from identification.excitation.collision import load_obstacles
 from identification.excitation.problem import DEFAULT_ACCEL_LIMIT, ExcitationLimits
 from identification.excitation.random_trajectory import random_test_trajectory
-from identification.io.atomic import atomic_write_json
+from identification.io.atomic import OutputSet, atomic_write_json
 
 FRICTION_OFFSET = 0.25  # N m, the true robot's constant friction torque per joint
 
@@ -109,6 +115,30 @@ class PipelineSettings:
 # ----------------------------------------------------------------------------- steps
 
 
+@dataclass(frozen=True)
+class Skipped:
+    """A step that does not apply to this run (e.g. Table III on another robot), and why."""
+
+    why: str
+
+    def summary(self) -> dict[str, Any]:
+        return {"skipped": self.why}
+
+
+@dataclass(frozen=True)
+class StepFiles:
+    """The files a pipeline step wrote beyond the stages' own (figures, pages), by name."""
+
+    files: dict[str, Any]
+
+    def summary(self) -> dict[str, Any]:
+        return dict(self.files)
+
+
+StepResult = (ExciteResult | TestTrajectoryResult | MeasureResult | IdentifyResult
+              | ValidateResult | ControlResult | ExportResult | Skipped | StepFiles)
+
+
 class _Run:
     """One pipeline run: the robot, the output folder, the settings, the seed."""
 
@@ -120,68 +150,60 @@ class _Run:
     def path(self, key: str) -> Path:
         return stage_path(self.out, key)
 
-    def excite(self) -> dict[str, Any]:
-        return dict(run_excite(self.robot, self.path("trajectory"), self.s.excite,
-                               seed=self.seed, progress=self.say) or {})
+    def excite(self) -> ExciteResult:
+        return run_excite(self.robot, self.path("trajectory"), self.s.excite, seed=self.seed,
+                          progress=self.say)
 
-    def table3(self) -> dict[str, Any]:
+    def table3(self) -> ExciteResult | Skipped:
         """The paper's Table III trajectory evaluated on our model (robots that have it)."""
         if not has_table3(self.robot):
-            return {"skipped": f"Table III is for the HUBO arm, not {self.robot.name}"}
-        return dict(run_excite(self.robot, self.path("table3"), ExciteSettings(),
-                               criterion="cond", seed=self.seed, preset="paper-table3",
-                               progress=self.say) or {})
+            return Skipped(f"Table III is for the HUBO arm, not {self.robot.name}")
+        return run_excite(self.robot, self.path("table3"), ExciteSettings(), criterion="cond",
+                          seed=self.seed, preset="paper-table3", progress=self.say)
 
-    def validation_trajectory(self) -> dict[str, Any]:
+    def validation_trajectory(self) -> TestTrajectoryResult:
+        """A random test trajectory within the excitation limits, played on the robot too
+        (clear of the body and obstacles, as the excitation), drawn with seed + 1."""
         robot, e, seed = self.robot, self.s.excite, self.seed + 1
         limits = ExcitationLimits.build(robot.nv, robot.q_exc_lower, robot.q_exc_upper,
                                         robot.v_max, robot.tau_max, DEFAULT_ACCEL_LIMIT,
                                         robot.joint_names)
-        try:
-            # played on the robot too: clear of the body and obstacles, as the excitation
-            collision = (robot.collision_checker(e.min_distance, load_obstacles(e.obstacles)
-                                                 if e.obstacles is not None else [])
-                         if e.collision else None)
-            trajectory, margins, cond = random_test_trajectory(
-                robot.model, limits, e.harmonics, e.period, seed,
-                dense_rate=10 * self.s.measure.rate, draws=self.s.validation_draws,
-                collision=collision)
-        except ValueError as exc:
-            raise HuboArmError(f"{robot.name}: {exc}") from exc
-        path = self.path("validation_trajectory")
-        atomic_write_json(path, {
-            "robot": robot.name,
-            "joint_names": robot.joint_names,
-            **trajectory.to_dict(),
-            "criterion": "cond",
-            "criterion_value": cond,
-            "margins": margins,
-            "history": [],
-            "generator": "random within the excitation limits (not optimised)",
-            "seed": seed,
-        })
-        closest = (margins.get("collision") or {}).get("closest")
+        collision = (robot.collision_checker(e.min_distance, load_obstacles(e.obstacles)
+                                             if e.obstacles is not None else [])
+                     if e.collision else None)
+        trajectory, margins, cond = random_test_trajectory(
+            robot.model, limits, e.harmonics, e.period, seed,
+            dense_rate=10 * self.s.measure.rate, draws=self.s.validation_draws,
+            collision=collision)
+        result = TestTrajectoryResult(
+            robot=robot.name, joint_names=robot.joint_names, **trajectory.to_dict(),
+            criterion="cond", criterion_value=cond, margins=margins, history=[],
+            generator="random within the excitation limits (not optimised)", seed=seed,
+            path=self.path("validation_trajectory"))
+        with OutputSet() as out:
+            out.json(result.path, result.to_json())
+        closest = result.closest_approach
         clear = (f", closest approach {closest['distance']:.3f} m ({' / '.join(closest['pair'])})"
                  if closest else "")
         self.say(f"validation trajectory: random, condition number {cond:.4g}{clear}, "
-                 f"wrote {path}")
-        return {"trajectory": str(path), "criterion_value": cond}
+                 f"wrote {result.path}")
+        return result
 
-    def _measure(self, which: str, trajectory_key: str, seed: int) -> dict[str, Any]:
+    def _measure(self, which: str, trajectory_key: str, seed: int) -> MeasureResult:
         return run_measure(self.robot, self.path(trajectory_key), self.path(f"{which}_data"),
                            self.s.measure, seed=seed, progress=self.say)
 
-    def measure_excitation(self) -> dict[str, Any]:
+    def measure_excitation(self) -> MeasureResult:
         return self._measure("excitation", "trajectory", self.seed)
 
-    def measure_validation(self) -> dict[str, Any]:
+    def measure_validation(self) -> MeasureResult:
         return self._measure("validation", "validation_trajectory", self.seed + 1)
 
-    def identify(self) -> dict[str, Any]:
+    def identify(self) -> IdentifyResult:
         return run_identify(self.robot, self.path("excitation_data"), self.path("params"),
                             self.s.identify, seed=self.seed, progress=self.say)
 
-    def identify_physical(self) -> dict[str, Any]:
+    def identify_physical(self) -> IdentifyResult:
         """A physically consistent estimate (positive masses, valid inertias) for the export
         and the controller's start."""
         summary = run_identify(self.robot, self.path("excitation_data"),
@@ -190,17 +212,15 @@ class _Run:
         self.physical_written = True
         return summary
 
-    def _validate(self, data_key: str, report_key: str, plots_key: str) -> dict[str, Any]:
-        report = run_validate(self.robot, self.path("params"), self.path(data_key),
-                              out_path=self.path(report_key), plot_dir=self.path(plots_key),
-                              progress=self.say)
-        return {"report": str(self.path(report_key)), "overall": report["overall"],
-                "plots": report.get("plots", [])}
+    def _validate(self, data_key: str, report_key: str, plots_key: str) -> ValidateResult:
+        return run_validate(self.robot, self.path("params"), self.path(data_key),
+                            out_path=self.path(report_key), plot_dir=self.path(plots_key),
+                            progress=self.say)
 
-    def validate_fit(self) -> dict[str, Any]:
+    def validate_fit(self) -> ValidateResult:
         return self._validate("excitation_data", "fit_report", "fit_plots")
 
-    def validate(self) -> dict[str, Any]:
+    def validate(self) -> ValidateResult:
         return self._validate("validation_data", "validation_report", "validation_plots")
 
     def control_params(self, init: str) -> Path:
@@ -216,21 +236,20 @@ class _Run:
             return self.path("physical_params")
         return self.path("params")
 
-    def _control(self, init: str) -> dict[str, Any]:
+    def _control(self, init: str) -> ControlResult:
         # Run on the robot measure simulated (its truth sidecar: hand, friction, rotor
         # inertia, encoder noise), as 'hubo-arm control --params <file>' alone does.
-        return dict(run_control(self.robot, self.control_params(init), self.s.control,
-                                init=init,
-                                truth_path=self.path("excitation_data"), seed=self.seed,
-                                out_dir=self.path(f"control_{init}"), progress=self.say) or {})
+        return run_control(self.robot, self.control_params(init), self.s.control, init=init,
+                           truth_path=self.path("excitation_data"), seed=self.seed,
+                           out_dir=self.path(f"control_{init}"), progress=self.say)
 
-    def control_identified(self) -> dict[str, Any]:
+    def control_identified(self) -> ControlResult:
         return self._control("identified")
 
-    def control_zero(self) -> dict[str, Any]:
+    def control_zero(self) -> ControlResult:
         return self._control("zero")
 
-    def control_comparison(self) -> dict[str, Any]:
+    def control_comparison(self) -> StepFiles:
         """Torque (paper Fig. 11-12) and tracking error of the two starts, overlaid per joint."""
         from hubo_arm.plots.control import plot_error_comparison, plot_torque_comparison
 
@@ -244,15 +263,15 @@ class _Run:
                                tau_max=np.asarray(self.robot.tau_max))
         plot_error_comparison(runs, tracking, self.robot.joint_names)
         self.say(f"control: wrote {torque} and {tracking}")
-        return {"plots": [str(torque), str(tracking)]}
+        return StepFiles({"plots": [str(torque), str(tracking)]})
 
-    def export(self) -> dict[str, Any]:
+    def export(self) -> ExportResult:
         """The URDF with the physically consistent estimate (the base estimate of ``params``
         has zeros for the unidentifiable parameters, which no URDF can hold)."""
-        return dict(run_export(self.robot, self.path("physical_params"), self.path("export"),
-                               progress=self.say) or {})
+        return run_export(self.robot, self.path("physical_params"), self.path("export"),
+                          progress=self.say)
 
-    def view(self) -> dict[str, Any]:
+    def view(self) -> StepFiles:
         robot, written = self.robot, {}
         t, q = viewer.trajectory_samples(self.path("trajectory"), robot)
         path = viewer.export_html(robot, t, q, self.path("view_excitation"),
@@ -265,7 +284,7 @@ class _Run:
                                       title=f"{robot.name}: adaptive control (identified start)")
             written["control"] = str(path)
         self.say(f"view: wrote {', '.join(written.values())}")
-        return written
+        return StepFiles(written)
 
 
 # ----------------------------------------------------------------------------- driver
@@ -288,18 +307,17 @@ def _run_step(run: _Run, step: Step, manifest: dict[str, Any], index: int) -> No
         return
     say(f"pipeline [{index}/{total}] {step.name}")
     tic = time.perf_counter()
+    summary = None
     try:
-        summary = getattr(run, step.name)()
+        result: StepResult = getattr(run, step.name)()
     except (ValueError, OSError, KeyError) as exc:
         if step.required:
             raise
-        summary = None
         status = f"failed: {str(exc).strip().splitlines()[0] if str(exc).strip() else exc}"
         say(f"pipeline: {step.name} {status}")
     else:
-        status = "done"
-        if isinstance(summary, dict) and isinstance(summary.get("skipped"), str):
-            status = f"skipped: {summary['skipped']}"
+        status = f"skipped: {result.why}" if isinstance(result, Skipped) else "done"
+        summary = result.summary()
     manifest["stages"][step.name] = {"status": status, "seconds": time.perf_counter() - tic,
                                      "summary": summary}
 

@@ -1,10 +1,11 @@
 """The run report of a pipeline folder: ``report.md`` and a self-contained ``report.html``.
 
-Every number is read from the stage files (``pipeline.json``, ``traj.json``,
-``params.json``, the validation reports, the control summaries); nothing is typed
-twice. The report is built once as a list of blocks (headings, paragraphs, tables,
-images) and rendered to Markdown (images linked) and HTML (PNG images embedded as
-base64, no external resource).
+Every number is read from the stage files: ``pipeline.json``, and ``traj.json``,
+``params.json``, the validation reports and the control summaries through their result
+types (``hubo_arm.results``), whose fields the report uses; nothing is typed twice. The
+report is built once as a list of blocks (headings, paragraphs, tables, images) and
+rendered to Markdown (images linked) and HTML (PNG images embedded as base64, no external
+resource).
 """
 
 from __future__ import annotations
@@ -20,6 +21,10 @@ from typing import Any
 
 from hubo_arm.errors import HuboArmError
 from hubo_arm.layout import FILE_STEP, LAYOUT
+from hubo_arm.results.control import ControlResult
+from hubo_arm.results.excite import ExciteResult, TestTrajectoryResult
+from hubo_arm.results.identify import IdentifyResult
+from hubo_arm.results.validate import TorqueMetrics, ValidateResult
 from identification.io.atomic import atomic_write_text
 
 CLASS_LABELS = {
@@ -275,69 +280,97 @@ def _overview(report: Report, manifest: dict[str, Any]) -> None:
     ))
 
 
-def _key_results(report: Report, root: Path, layout: dict[str, str]) -> None:
+@dataclass
+class RunFiles:
+    """The stage files of a run folder, read through their result types (None: absent, or
+    its step did not finish in this run: see ``current_layout``)."""
+
+    root: Path
+    layout: dict[str, str]
+    trajectory: ExciteResult | None
+    table3: ExciteResult | None
+    test_trajectory: TestTrajectoryResult | None
+    params: IdentifyResult | None
+    physical: IdentifyResult | None
+    fit: ValidateResult | None
+    validation: ValidateResult | None
+    control: dict[str, ControlResult]  # by start: identified, zero
+
+    @classmethod
+    def read(cls, root: Path, layout: dict[str, str]) -> RunFiles:
+        def path(key: str) -> Path:
+            return root / layout[key]
+
+        control = {init: ControlResult.read_if_present(path(f"control_{init}") / "summary.json")
+                   for init in ("identified", "zero")}
+        return cls(
+            root, layout,
+            trajectory=ExciteResult.read_if_present(path("trajectory")),
+            table3=ExciteResult.read_if_present(path("table3")),
+            test_trajectory=TestTrajectoryResult.read_if_present(path("validation_trajectory")),
+            params=IdentifyResult.read_if_present(path("params")),
+            physical=IdentifyResult.read_if_present(path("physical_params")),
+            fit=ValidateResult.read_if_present(path("fit_report")),
+            validation=ValidateResult.read_if_present(path("validation_report")),
+            control={k: v for k, v in control.items() if v is not None},
+        )
+
+
+def _key_results(report: Report, files: RunFiles) -> None:
     """One table of the headline numbers, each with the file it comes from."""
     rows: list[list[str]] = []
+    layout = files.layout
 
     def add(label: str, value: Any, unit: str, key: str) -> None:
         if value is not None:
             rows.append([label, fmt(value), unit, f"`{layout[key]}`"])
 
-    traj = read_json(root / layout["trajectory"]) or {}
-    table3 = read_json(root / layout["table3"]) or {}
-    params = read_json(root / layout["params"]) or {}
-    test = read_json(root / layout["validation_report"]) or {}
-    add("condition number, our excitation trajectory", traj.get("criterion_value"), "",
-        "trajectory")
-    add("condition number, the paper's Table III trajectory on our model",
-        table3.get("criterion_value"), "", "table3")
-    if params:
-        add("base parameters (of the standard columns)", len(params.get("base_parameters", [])),
-            f"of {len(params.get('column_names', []))}", "params")
-    overall = test.get("overall") or {}
-    add("torque error RMS on the test trajectory", overall.get("rms_error"), "N m",
-        "validation_report")
-    add("torque error max on the test trajectory", overall.get("max_error"), "N m",
-        "validation_report")
-    for init in ("identified", "zero"):
-        summary = read_json(root / layout[f"control_{init}"] / "summary.json")
-        if summary is None:
-            continue
-        key = f"control_{init}"
+    if files.trajectory is not None:
+        add("condition number, our excitation trajectory", files.trajectory.criterion_value,
+            "", "trajectory")
+    if files.table3 is not None:
+        add("condition number, the paper's Table III trajectory on our model",
+            files.table3.criterion_value, "", "table3")
+    if files.params is not None:
+        add("base parameters (of the standard columns)", files.params.n_base,
+            f"of {len(files.params.column_names)}", "params")
+    if files.validation is not None:
+        overall = files.validation.overall
+        add("torque error RMS on the test trajectory", overall.rms_error, "N m",
+            "validation_report")
+        add("torque error max on the test trajectory", overall.max_error, "N m",
+            "validation_report")
+    for init, summary in files.control.items():
+        source = f"`{layout[f'control_{init}']}/summary.json`"
         rows.append([f"control, {init} start: convergence time", "not within the run"
-                     if summary.get("convergence_time") is None
-                     else fmt(summary["convergence_time"]), "s",
-                     f"`{layout[key]}/summary.json`"])
-        final = _lookup(summary, "parameter_error.final")
-        if final is not None:
-            rows.append([f"control, {init} start: model torque error at the end", fmt(final),
-                         "N m", f"`{layout[key]}/summary.json`"])
-        rows += _control_limit_rows(summary, init, f"`{layout[key]}/summary.json`")
+                     if summary.convergence_time is None else fmt(summary.convergence_time),
+                     "s", source])
+        if summary.parameter_error.final is not None:
+            rows.append([f"control, {init} start: model torque error at the end",
+                         fmt(summary.parameter_error.final), "N m", source])
+        rows += _control_limit_rows(summary, init, source)
     if rows:
         report.add(Heading("Key results"))
         report.add(Table(["quantity", "value", "unit", "from"], rows, anchor="key-results"))
 
 
-def _control_limit_rows(summary: dict[str, Any], init: str, source: str) -> list[list[str]]:
+def _control_limit_rows(summary: ControlResult, init: str, source: str) -> list[list[str]]:
     """Key-result rows of one control run: torque saturation and joint-limit violations,
     each followed by a warning row when it is not zero."""
-    rows = []
-    saturated = summary.get("saturation_total")
-    if saturated is not None:
-        rows.append([f"control, {init} start: torque saturation", fmt(saturated),
-                     "controller steps x joints", source])
-        if saturated:
-            joints = {k: v for k, v in (summary.get("saturation_count") or {}).items() if v}
-            rows.append([f"WARNING: control, {init} start: the torque saturates",
-                         ", ".join(f"{k} {v}" for k, v in joints.items()), "steps", source])
-    limits = summary.get("limit_violations")
-    if isinstance(limits, dict):
-        rows.append([f"control, {init} start: joint limit violations",
-                     fmt(limits.get("total")), "joint-steps", source])
-        if limits.get("total"):
+    saturated = summary.saturation_total
+    rows = [[f"control, {init} start: torque saturation", fmt(saturated),
+             "controller steps x joints", source]]
+    if saturated:
+        joints = {k: v for k, v in summary.saturation_count.items() if v}
+        rows.append([f"WARNING: control, {init} start: the torque saturates",
+                     ", ".join(f"{k} {v}" for k, v in joints.items()), "steps", source])
+    limits = summary.limit_violations
+    if limits is not None:
+        rows.append([f"control, {init} start: joint limit violations", fmt(limits.total),
+                     "joint-steps", source])
+        if limits.total:
             rows.append([f"WARNING: control, {init} start: joint limits violated",
-                         str(limits.get("message")) + (" (run stopped there)"
-                                                       if limits.get("stopped") else ""),
+                         limits.message + (" (run stopped there)" if limits.stopped else ""),
                          "", source])
     return rows
 
@@ -362,30 +395,44 @@ def _run_details(report: Report, manifest: dict[str, Any], layout: dict[str, str
                                         if (report.root / v).exists()], anchor="files"))
 
 
-def _excitation(report: Report, root: Path, layout: dict[str, str]) -> None:
-    traj = read_json(root / layout["trajectory"])
+def _trajectory_row(label: str, key: str, layout: dict[str, str],
+                    record: ExciteResult | TestTrajectoryResult) -> list[str]:
+    return [label, f"`{layout[key]}`", record.criterion, fmt(record.criterion_value),
+            fmt(getattr(record, "criterion_value_identification_rate", None)),
+            fmt(record.feasible)]
+
+
+def _distance_table(report: Report, collision: dict[str, Any]) -> None:
+    """The distance constraint of traj.json (its ``collision`` record) as a table."""
+    closest = collision.get("closest") or {}
+    excluded = ", ".join(" / ".join(e.get("pair", [])) for e in collision.get("excluded", [])
+                         if e.get("reason", "").startswith("in contact"))
+    obstacles = ", ".join(o.get("name", "?") for o in collision.get("obstacles", []))
+    pair = " / ".join(closest.get("pair", [])) or "-"
+    report.add(Table(["distance constraint", "value"], [
+        ["minimum distance (m)", fmt(collision.get("min_distance"))],
+        ["pairs checked", fmt(len(collision.get("pairs", [])))],
+        ["obstacles", obstacles or "none"],
+        ["closest approach (m)", fmt(closest.get("distance"))],
+        ["closest pair, time (s)", f"{pair}, {fmt(closest.get('time'))}"],
+        ["excluded (in contact at the neutral pose)", excluded or "none"],
+    ], anchor="distance-constraint"))
+
+
+def _excitation(report: Report, files: RunFiles) -> None:
+    traj, layout = files.trajectory, files.layout
     if traj is None:
         return
     report.add(Heading("Exciting trajectory"))
-    table3 = read_json(root / layout["table3"])
-    test = read_json(root / layout["validation_trajectory"])
-    rows = [["ours (PSO)", f"`{layout['trajectory']}`", traj.get("criterion", "-"),
-             fmt(traj.get("criterion_value")),
-             fmt(traj.get("criterion_value_identification_rate")),
-             fmt((traj.get("margins") or {}).get("feasible"))]]
-    if table3 is not None:
-        rows.append(["paper Table III", f"`{layout['table3']}`", table3.get("criterion", "-"),
-                     fmt(table3.get("criterion_value")),
-                     fmt(table3.get("criterion_value_identification_rate")),
-                     fmt((table3.get("margins") or {}).get("feasible"))])
-    if test is not None:
-        rows.append(["test trajectory (random)", f"`{layout['validation_trajectory']}`",
-                     test.get("criterion", "-"), fmt(test.get("criterion_value")),
-                     fmt(test.get("criterion_value_identification_rate")),
-                     fmt((test.get("margins") or {}).get("feasible"))])
+    rows = [_trajectory_row("ours (PSO)", "trajectory", layout, traj)]
+    if files.table3 is not None:
+        rows.append(_trajectory_row("paper Table III", "table3", layout, files.table3))
+    if files.test_trajectory is not None:
+        rows.append(_trajectory_row("test trajectory (random)", "validation_trajectory", layout,
+                                    files.test_trajectory))
     report.add(Para(
-        f"Fourier series of {traj.get('harmonics')} harmonics, fundamental "
-        f"{fmt(traj.get('omega_f'))} rad/s. Condition number of the base-parameter "
+        f"Fourier series of {traj.harmonics} harmonics, fundamental "
+        f"{fmt(traj.omega_f)} rad/s. Condition number of the base-parameter "
         "regressor on our model (the paper stops its swarm below 130); "
         "'feasible' means every position, velocity, acceleration and torque limit holds "
         "on the dense check grid."
@@ -393,57 +440,40 @@ def _excitation(report: Report, root: Path, layout: dict[str, str]) -> None:
     report.add(Table(["trajectory", "file", "criterion", "value (optimisation grid)",
                       "value (identification rate)", "feasible"], rows,
                      anchor="condition-numbers"))
-    collision = traj.get("collision")
-    if isinstance(collision, dict):
-        closest = collision.get("closest") or {}
-        excluded = ", ".join(" / ".join(e.get("pair", [])) for e in collision.get("excluded", [])
-                             if e.get("reason", "").startswith("in contact"))
-        obstacles = ", ".join(o.get("name", "?") for o in collision.get("obstacles", []))
-        pair = " / ".join(closest.get("pair", [])) or "-"
-        report.add(Table(["distance constraint", "value"], [
-            ["minimum distance (m)", fmt(collision.get("min_distance"))],
-            ["pairs checked", fmt(len(collision.get("pairs", [])))],
-            ["obstacles", obstacles or "none"],
-            ["closest approach (m)", fmt(closest.get("distance"))],
-            ["closest pair, time (s)", f"{pair}, {fmt(closest.get('time'))}"],
-            ["excluded (in contact at the neutral pose)", excluded or "none"],
-        ], anchor="distance-constraint"))
-    _images(report, root / layout["excite_plots"])
+    if isinstance(traj.collision, dict):
+        _distance_table(report, traj.collision)
+    _images(report, files.root / layout["excite_plots"])
 
 
-def _parameters(report: Report, root: Path, layout: dict[str, str]) -> None:
-    params = read_json(root / layout["params"])
+def _parameters(report: Report, files: RunFiles) -> None:
+    params, layout = files.params, files.layout
     if params is None:
         return
     report.add(Heading("Identified base parameters"))
-    classification: dict[str, str] = params.get("classification", {})
-    base = params.get("base_parameters", [])
     report.add(Para(
-        f"Method `{params.get('method')}` on {params.get('n_samples')} samples "
-        f"(`{layout['params']}`): {len(base)} base parameters out of "
-        f"{len(params.get('column_names', []))} columns, condition number of the base "
-        f"regressor {fmt(params.get('condition_number'))}. The class is the paper's "
+        f"Method `{params.method}` on {params.n_samples} samples "
+        f"(`{layout['params']}`): {params.n_base} base parameters out of "
+        f"{len(params.column_names)} columns, condition number of the base "
+        f"regressor {fmt(params.condition_number)}. The class is the paper's "
         "(section III.E): a fully identifiable column, or the independent column of a linear "
         "combination; the expression is the combination of standard parameters the value "
         "stands for (SI units: kg, kg m, kg m^2)."
     ))
     rows, poor = [], []
-    for i, entry in enumerate(base, start=1):
-        name = entry.get("name", "")
-        true_value, value = entry.get("true_value"), entry.get("value")
-        error = (value - true_value) if isinstance(true_value, (int, float)) and \
-            isinstance(value, (int, float)) else None
-        relative = entry.get("relative_std_percent")
+    for i, entry in enumerate(params.base_parameters, start=1):
+        error = None if entry.true_value is None else entry.value - entry.true_value
+        relative = entry.relative_std_percent
         flag = ""
-        if not isinstance(relative, (int, float)) or relative > POOR_RELATIVE_STD:
+        if relative is None or relative > POOR_RELATIVE_STD:
             flag = "poorly identified"
-            poor.append(name)
-        rows.append([str(i), name, CLASS_LABELS.get(classification.get(name, ""), "-"),
-                     entry.get("expression", ""), fmt(value), fmt(entry.get("std")),
-                     fmt(relative), fmt(true_value), fmt(error), flag])
+            poor.append(entry.name)
+        rows.append([str(i), entry.name,
+                     CLASS_LABELS.get(params.classification.get(entry.name, ""), "-"),
+                     entry.expression, fmt(entry.value), fmt(entry.std), fmt(relative),
+                     fmt(entry.true_value), fmt(error), flag])
     report.add(Para(
         f"Flagged 'poorly identified': a relative standard deviation above "
-        f"{POOR_RELATIVE_STD:g} % (or none): {len(poor)} of {len(base)} base parameters"
+        f"{POOR_RELATIVE_STD:g} % (or none): {len(poor)} of {params.n_base} base parameters"
         + (f" ({', '.join(poor)}). Their values are small against their uncertainty: the "
            "data barely see them, and a model built on them should not rely on them."
            if poor else ".")
@@ -452,19 +482,26 @@ def _parameters(report: Report, root: Path, layout: dict[str, str]) -> None:
                       "relative std (%)", "true value", "error", "flag"], rows,
                      anchor="base-parameters"))
     groups: dict[str, list[str]] = {key: [] for key in CLASS_LABELS}
-    for name in params.get("column_names", []):
-        groups.setdefault(classification.get(name, "unknown"), []).append(name)
+    for name in params.column_names:
+        groups.setdefault(params.classification.get(name, "unknown"), []).append(name)
     report.add(Table(["class", "count", "columns"],
                      [[CLASS_LABELS.get(k, k), str(len(v)), ", ".join(v)]
                       for k, v in groups.items()], anchor="classification"))
 
 
-def _validation(report: Report, root: Path, layout: dict[str, str]) -> None:
-    reports = [("fit", "excitation data (the fit)", layout["fit_report"], layout["fit_plots"]),
-               ("validation", "test trajectory (new data)", layout["validation_report"],
-                layout["validation_plots"])]
-    present = [(k, label, read_json(root / p), p, d) for k, label, p, d in reports]
-    present = [r for r in present if r[2] is not None]
+def _poor_fit(metrics: TorqueMetrics) -> str:
+    value = metrics.normalised_rms
+    return "poor fit" if value is not None and value > POOR_NORMALISED_RMS else ""
+
+
+def _validation(report: Report, files: RunFiles) -> None:
+    layout = files.layout
+    present = [(key, label, result, layout[path], layout[plots])
+               for key, label, result, path, plots in (
+                   ("fit", "excitation data (the fit)", files.fit, "fit_report", "fit_plots"),
+                   ("validation", "test trajectory (new data)", files.validation,
+                    "validation_report", "validation_plots"))
+               if result is not None]
     if not present:
         return
     report.add(Heading("Torque estimation and validation"))
@@ -480,29 +517,23 @@ def _validation(report: Report, root: Path, layout: dict[str, str]) -> None:
         "sensor noise against a small torque rather than a wrong model: compare the RMS "
         "error with the torque noise."
     ))
-    for key, label, data, path, folder in present:
+    for key, label, result, path, folder in present:
         report.add(Heading(f"On the {label}", level=3))
-
-        def flag(m: dict[str, Any]) -> str:
-            value = m.get("normalised_rms")
-            return "poor fit" if isinstance(value, (int, float)) and \
-                value > POOR_NORMALISED_RMS else ""
-
-        rows = [[name, fmt(m.get("rms_error")), fmt(m.get("max_error")),
-                 fmt(m.get("normalised_rms")), fmt(m.get("relative_error")), flag(m)]
-                for name, m in [*data.get("joints", {}).items(), ("all", data.get("overall",
-                                                                                 {}))]]
-        report.add(Para(f"`{path}`: {data.get('n_samples')} samples of "
-                        f"`{_rel(root, Path(data['data'])) if data.get('data') else '-'}`."))
+        rows = [[name, fmt(m.rms_error), fmt(m.max_error), fmt(m.normalised_rms),
+                 fmt(m.relative_error), _poor_fit(m)]
+                for name, m in [*result.joints.items(), ("all", result.overall)]]
+        data = result.data if isinstance(result.data, str) else result.data[0]
+        report.add(Para(f"`{path}`: {result.n_samples} samples of "
+                        f"`{_rel(files.root, Path(data)) if data else '-'}`."))
         report.add(Table(["joint", "RMS error (N m)", "max error (N m)", "normalised RMS",
                           "relative error", "flag"], rows, anchor=f"validation-{key}"))
         figures = ("Fig. 4", "Fig. 5") if key == "fit" else ("Fig. 6", "Fig. 7")
-        _images(report, root / folder, {
+        _images(report, files.root / folder, {
             "torque.png": f"Measured and estimated torque (paper {figures[0]})",
             "torque_error.png": f"Torque estimation error (paper {figures[1]})"})
 
 
-# Per-joint metrics of a control summary: key -> (label, unit).
+# Per-joint metrics of a control summary: field -> (label, unit).
 CONTROL_JOINT_METRICS = {
     "tracking_rms_first_s": ("tracking error RMS, first 1 s", "rad"),
     "tracking_rms_last_s": ("tracking error RMS, last 1 s", "rad"),
@@ -530,46 +561,39 @@ CONTROL_SCALARS = {
 }
 
 
-def _lookup(data: dict[str, Any], dotted: str) -> Any:
-    value: Any = data
+def field_at(record: Any, dotted: str) -> Any:
+    """The field of a result at a dotted path (``settings.plant.description``), None when
+    a part is absent."""
+    value = record
     for part in dotted.split("."):
-        if not isinstance(value, dict) or part not in value:
+        value = getattr(value, part, None)
+        if value is None:
             return None
-        value = value[part]
     return value
 
 
-def _control(report: Report, root: Path, layout: dict[str, str]) -> None:
-    summaries = {}
-    for init in ("identified", "zero"):
-        data = read_json(root / layout[f"control_{init}"] / "summary.json")
-        if data is not None:
-            summaries[init] = data
+def _control_paragraph(first: ControlResult) -> str:
+    settings = first.settings
+    how = [f"{settings.adaptation} adaptation",
+           "gains from the model's inertia at the control rate" if settings.gains == "rule"
+           else "the preset gains"]
+    return ("The adaptive controller tracks the desired trajectory (the paper's eq. 62 on "
+            "HUBO), once starting from the identified parameters and once from zero parameters "
+            f"(paper section V.D), with {' and '.join(how)}; plant: "
+            f"{settings.plant.description}. Numbers from `control/<start>/summary.json`; "
+            f"model torque error: {first.parameter_error.metric}.")
+
+
+def _control(report: Report, files: RunFiles) -> None:
+    summaries, layout = files.control, files.layout
     if not summaries:
         return
     starts = list(summaries)
     report.add(Heading("Recursive adaptive control"))
-    first = summaries[starts[0]]
-    metric = _lookup(first, "parameter_error.metric")
-    settings = first.get("settings") or {}
-    how = []
-    if settings.get("adaptation"):
-        how.append(f"{settings['adaptation']} adaptation")
-    if settings.get("gains"):
-        how.append("gains from the model's inertia at the control rate"
-                   if settings["gains"] == "rule" else "the preset gains")
-    plant = _lookup(first, "settings.plant.description")
-    report.add(Para(
-        "The adaptive controller tracks the desired trajectory (the paper's eq. 62 on HUBO), "
-        "once starting from the identified parameters and once from zero parameters (paper "
-        "section V.D)" + (f", with {' and '.join(how)}" if how else "")
-        + (f"; plant: {plant}" if plant else "")
-        + ". Numbers from `control/<start>/summary.json`"
-        + (f"; model torque error: {metric}." if metric else ".")
-    ))
+    report.add(Para(_control_paragraph(summaries[starts[0]])))
     rows = []
     for key, (label, unit) in CONTROL_SCALARS.items():
-        values = [_lookup(summaries[k], key) for k in starts]
+        values = [field_at(summaries[k], key) for k in starts]
         if key == "convergence_time":
             cells = ["not within the run" if v is None else fmt(v) for v in values]
         elif all(v is None for v in values):
@@ -580,43 +604,40 @@ def _control(report: Report, root: Path, layout: dict[str, str]) -> None:
     report.add(Table(["metric", "unit", *[f"{k} start" for k in starts]], rows,
                      anchor="control"))
     for key, (label, unit) in CONTROL_JOINT_METRICS.items():
-        per_start = [_lookup(summaries[k], key) for k in starts]
+        per_start = [field_at(summaries[k], key) for k in starts]
         if not all(isinstance(v, dict) for v in per_start):
             continue
-        joints = list(per_start[0])
-        rows = [[j, *[fmt(v.get(j)) for v in per_start]] for j in joints]
+        rows = [[j, *[fmt(v.get(j)) for v in per_start]] for j in per_start[0]]
         report.add(Table([f"joint: {label} ({unit})", *[f"{k} start" for k in starts]], rows,
                          anchor=f"control-{key}"))
     for key in ("control_comparison_plot", "control_tracking_comparison_plot"):
-        png = root / layout[key]
+        png = files.root / layout[key]
         if png.is_file():
             report.add(Image(png, f"{CAPTIONS.get(png.name, png.stem)} ({layout[key]})"))
     for init in starts:
         report.add(Heading(f"{init.capitalize()} start", level=3))
-        _images(report, root / layout[f"control_{init}"])
+        _images(report, files.root / layout[f"control_{init}"])
 
 
-def _export(report: Report, root: Path, layout: dict[str, str],
-            manifest: dict[str, Any]) -> None:
-    urdf = root / layout["export"]
-    physical = read_json(root / layout["physical_params"])
-    if not urdf.is_file() or physical is None:
+def _export(report: Report, files: RunFiles, manifest: dict[str, Any]) -> None:
+    layout, physical = files.layout, files.physical
+    if not (files.root / layout["export"]).is_file() or physical is None:
         return
     summary = (manifest.get("stages", {}).get("export") or {}).get("summary") or {}
     report.add(Heading("Exported model"))
     report.add(Para(
         f"`{layout['export']}`: the robot's URDF with a physically consistent estimate "
-        f"(`{layout['physical_params']}`, method `{physical.get('method')}`: positive masses, "
+        f"(`{layout['physical_params']}`, method `{physical.method}`: positive masses, "
         "valid inertias; the base estimate above sets the unidentifiable parameters to "
         "zero, which no URDF can hold). The data fix only the base parameters; the rest "
         "comes from a prior toward the robot's nominal (URDF) model. Reloaded in Pinocchio, "
         "the URDF's parameters differ from the estimate by "
         f"{fmt(summary.get('reload_relative_difference'))} (relative)."
     ))
-    joints = physical.get("joint_names", [])
-    nominal = _nominal_links(manifest.get("robot"), joints)
+    joints = list(physical.joint_names)
+    nominal = _nominal_links(physical.robot, joints)
     rows = []
-    for i, link in enumerate(physical.get("links") or []):
+    for i, link in enumerate(physical.links or []):
         joint = joints[i] if i < len(joints) else str(link.get("link"))
         com = link.get("com") or []
         mass, com_nominal = nominal[i] if i < len(nominal) else (None, [])
@@ -706,12 +727,13 @@ def build_report(out_dir: str | os.PathLike) -> Report:
         report.add(Para(f"`pipeline.json` says the run is '{status}': the folder may hold files "
                         "of this run beside files of an earlier one. Re-run the pipeline."))
     _provenance(report, root, layout)
-    _key_results(report, root, layout)
-    _excitation(report, root, layout)
-    _parameters(report, root, layout)
-    _validation(report, root, layout)
-    _control(report, root, layout)
-    _export(report, root, layout, manifest)
+    files = RunFiles.read(root, layout)
+    _key_results(report, files)
+    _excitation(report, files)
+    _parameters(report, files)
+    _validation(report, files)
+    _control(report, files)
+    _export(report, files, manifest)
     _viewer(report, root, layout)
     _run_details(report, manifest, layout)
     return report

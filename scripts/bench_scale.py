@@ -190,12 +190,12 @@ def stage_child(robot: Any, path: Path, mode: str) -> dict[str, Any]:
     if mode == "stage-identify":
         summary = run_identify(robot, path, params, method="ols", friction_model="viscous-coulomb",
                                armature=True, max_cond=1e4)
-        out["n"] = summary["n_samples"]
-        out["residual_rms"] = summary["residual_rms"]
+        out["n"] = summary.n_samples
+        out["residual_rms"] = list(summary.residual_rms)
     else:
         report = run_validate(robot, params, path)
-        out["n"] = report["n_samples"]
-        out["rms_error"] = report["overall"]["rms_error"]
+        out["n"] = report.n_samples
+        out["rms_error"] = report.overall.rms_error
     out["work_s"] = time.perf_counter() - started
     n_rows = int(json.loads(params.read_text())["import"]["rows"]) \
         if params.is_file() else out["n"]

@@ -276,16 +276,16 @@ def test_identified_start_converges_faster_than_zero_start(hubo, tmp_path):
         runs[tag] = run_control(hubo, params_path=params_path, init=init, duration=3.0,
                                 adaptation=law, out_dir=tmp_path / tag, plots=False)
     ident, zero, grad = runs["identified"], runs["zero"], runs["zero_gradient"]
-    assert ident["settings"]["trajectory"]["kind"] == "paper eq. 62"
-    assert ident["settings"]["trajectory"]["clipped_to_limits"]
-    assert ident["sliding_convergence_time"] is not None
-    assert ident["sliding_convergence_time"] < 1.0
+    assert ident.settings.trajectory["kind"] == "paper eq. 62"
+    assert ident.settings.trajectory["clipped_to_limits"]
+    assert ident.sliding_convergence_time is not None
+    assert ident.sliding_convergence_time < 1.0
     # the paper's gradient law never gets there from zero; composite adaptation does
-    assert grad["sliding_convergence_time"] is None
-    assert zero["parameter_error"]["final"] < 0.1 * grad["parameter_error"]["final"]
-    last = lambda run: np.linalg.norm(list(run["tracking_rms_last_s"].values()))  # noqa: E731
+    assert grad.sliding_convergence_time is None
+    assert zero.parameter_error.final < 0.1 * grad.parameter_error.final
+    last = lambda run: np.linalg.norm(list(run.tracking_rms_last_s.values()))  # noqa: E731
     assert last(ident) < 0.75 * last(grad)
-    assert ident["parameter_error"]["initial"] < 1e-8 < zero["parameter_error"]["initial"]
+    assert ident.parameter_error.initial < 1e-8 < zero.parameter_error.initial
     data = np.load(tmp_path / "identified" / "control.npz")
     for key in ("t", "q", "q_d", "qd", "tau", "theta_hat", "s"):
         assert np.all(np.isfinite(data[key]))
@@ -333,8 +333,8 @@ def test_payload_loads_the_palm_and_plots_are_written(hubo, tmp_path):
                                                  frame.parentJoint))
     # after the grasp the plant is the loaded model: its torque differs from the CAD one,
     # so the fixed (CAD) controller now has a model error (N m) it had not before
-    assert summary["parameter_error"]["initial"] < 1e-12 < summary["parameter_error"]["final"]
-    assert np.all(np.isfinite(data["q"])) and summary["saturation_total"] == 0
+    assert summary.parameter_error.initial < 1e-12 < summary.parameter_error.final
+    assert np.all(np.isfinite(data["q"])) and summary.saturation_total == 0
     # the 0.5 kg at the palm centre (7.7 cm from the wrist pitch axis) loads LWP: its
     # gravity torque reaches m g r ~ 0.38 N m over random poses
     rng = np.random.default_rng(0)
@@ -345,7 +345,7 @@ def test_payload_loads_the_palm_and_plots_are_written(hubo, tmp_path):
     names = sorted(p.name for p in out.glob("*.png"))
     assert names == ["parameters.png", "torques.png", "tracking.png", "tracking_error.png"]
     assert all((out / name).stat().st_size > 10_000 for name in names)
-    assert sorted(Path(p).name for p in summary["plots"]) == names
+    assert sorted(Path(p).name for p in summary.plots) == names
 
 
 def test_same_seed_writes_the_same_bytes_without_timings(hubo, tmp_path):
@@ -357,7 +357,7 @@ def test_same_seed_writes_the_same_bytes_without_timings(hubo, tmp_path):
     for name, content in before.items():
         assert (out / name).read_bytes() == content, name
     assert "timing" not in json.loads(before["summary.json"])
-    assert first["timing"]["simulation_s"] > 0
+    assert first.timing["simulation_s"] > 0
 
 
 @pytest.mark.parametrize(
@@ -413,13 +413,13 @@ def test_trajectory_file_is_tracked(hubo, tmp_path):
                              **traj.to_dict()})
     summary = run_control(hubo, init="cad", duration=0.5, trajectory_path=path,
                           adapt=False, out_dir=tmp_path / "run", plots=False)
-    assert summary["settings"]["trajectory"]["kind"] == "file"
-    assert summary["settings"]["start"] == "desired"  # not q = 0, far from the trajectory
+    assert summary.settings.trajectory["kind"] == "file"
+    assert summary.settings.start == "desired"  # not q = 0, far from the trajectory
     data = np.load(tmp_path / "run" / "control.npz")
     q_d, _, _ = traj.evaluate(data["t"])
     np.testing.assert_allclose(data["q_d"], q_d, atol=1e-12)
     np.testing.assert_allclose(data["q"][0], q_d[0], atol=1e-12)
-    assert max(summary["tracking_rms_last_s"].values()) < 1e-3
+    assert max(summary.tracking_rms_last_s.values()) < 1e-3
     # a trajectory for other joints is refused with the file named
     atomic_write_json(path, {"joint_names": [f"j{k}" for k in range(6)], **traj.to_dict()})
     with pytest.raises(ValueError, match="traj.json"):
@@ -698,11 +698,10 @@ def test_an_unmodelled_hand_no_longer_loses_the_arm_without_adaptation(hubo, tmp
                                payload=(0.25, 0.0), plant="nominal", duration=20.0,
                                gains=gains, out_dir=tmp_path / gains, plots=False)
             for gains in ("rule", "preset")}
-    worst = {k: max(v["tracking_max_last_s"].values()) for k, v in runs.items()}
-    assert worst["preset"] > 2.0 and runs["preset"]["tracking_max_last_s"]["LWP"] > 2.0
-    assert worst["rule"] < 0.8 and runs["rule"]["tracking_max_last_s"]["LWP"] < 0.2
-    assert runs["rule"]["limit_violations"]["total"] < 0.2 * \
-        runs["preset"]["limit_violations"]["total"]
+    worst = {k: max(v.tracking_max_last_s.values()) for k, v in runs.items()}
+    assert worst["preset"] > 2.0 and runs["preset"].tracking_max_last_s["LWP"] > 2.0
+    assert worst["rule"] < 0.8 and runs["rule"].tracking_max_last_s["LWP"] < 0.2
+    assert runs["rule"].limit_violations.total < 0.2 * runs["preset"].limit_violations.total
 
 
 def test_cli_stop_at_limit_ends_the_run_at_the_first_violation(hubo, tmp_path):
@@ -794,18 +793,17 @@ def test_stage_compensates_the_identified_friction_and_rotor_inertia(hubo, tmp_p
                                out_dir=tmp_path / str(terms), plots=False)
             for terms in (True, False)}
     on, off = runs[True], runs[False]
-    assert on["settings"]["joint_terms"] == ["fv", "fc", "Ia"] and not off["settings"][
-        "joint_terms"]
+    assert on.settings.joint_terms == ("fv", "fc", "Ia") and not off.settings.joint_terms
     # the gains come from the identified inertia (rotor inertia included), not the URDF's
-    assert on["settings"]["gains_source"].endswith("(inertia of the identified model)")
-    plant = on["settings"]["plant"]
-    assert plant["kind"] == "measured" and plant["friction"] and plant["armature"]
+    assert on.settings.gains_source.endswith("(inertia of the identified model)")
+    plant = on.settings.plant
+    assert plant.kind == "measured" and plant.friction and plant.armature
     n = hubo.nv
-    start = on["joint_terms"]["initial"]
+    start = on.joint_terms["initial"]
     np.testing.assert_allclose(start["fv"], params["standard_estimate"][10 * n:11 * n])
     np.testing.assert_allclose(start["Ia"], params["standard_estimate"][12 * n:13 * n])
     # the identified friction is close to the plant's, and compensating it pays
     np.testing.assert_allclose(start["fv"], truth["friction"]["fv"], rtol=0.1)
-    assert all(min(v) >= 0 for v in on["joint_terms"]["final"].values())
-    last = lambda run: np.linalg.norm(list(run["tracking_rms_last_s"].values()))  # noqa: E731
+    assert all(min(v) >= 0 for v in on.joint_terms["final"].values())
+    last = lambda run: np.linalg.norm(list(run.tracking_rms_last_s.values()))  # noqa: E731
     assert last(on) < 0.5 * last(off)

@@ -701,7 +701,7 @@ def test_paper_table3_preset_is_written_in_chain_order(hubo, tmp_path):
     np.testing.assert_array_equal(traj.b, b)
     assert doc["preset"] == "paper-table3" and doc["rest_to_rest"] is False
     np.testing.assert_allclose(traj.q0, table3_trajectory(hubo).q0)
-    assert summary["criterion_value"] == pytest.approx(doc["paper_table3"]["criteria"]["cond"])
+    assert summary.criterion_value == pytest.approx(doc["paper_table3"]["criteria"]["cond"])
 
 
 @pytest.mark.parametrize("argv, message", [
@@ -747,8 +747,8 @@ def test_same_seed_writes_the_same_bytes_and_no_timings(hubo, tmp_path):
     assert (tmp_path / "a.json").read_bytes() == (tmp_path / "b.json").read_bytes()
     doc = json.loads((tmp_path / "a.json").read_text())
     assert "wall_time" not in doc and "time_to_target" not in doc
-    assert first["wall_time"] > 0  # timings stay in the returned summary
-    assert doc["condition_number"] == pytest.approx(first["condition_number"])
+    assert first.wall_time > 0  # timings stay in the returned result
+    assert doc["condition_number"] == pytest.approx(first.condition_number)
     assert 1 < doc["condition_number"] <= doc["max_cond"]
 
 

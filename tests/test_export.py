@@ -178,8 +178,8 @@ def test_stage_writes_the_urdf(hubo_identified, tmp_path):
     _params_file(params, hubo_identified, hubo_identified["est"].theta, "physical")
     messages: list[str] = []
     summary = run_export(None, params, tmp_path / "id.urdf", progress=messages.append)
-    assert summary["robot"] == "hubo_arm" and summary["method"] == "physical"
-    assert summary["masses"] == list(hubo_identified["est"].theta[0:60:10])
+    assert summary.robot == "hubo_arm" and summary.method == "physical"
+    assert summary.masses == tuple(hubo_identified["est"].theta[0:60:10])
     assert messages and all(m.startswith("export:") for m in messages)
     model = load_identified_model(tmp_path / "id.urdf", hubo_identified["robot"].joint_names)
     assert relative_parity(hubo_identified, model) < PARITY
@@ -219,7 +219,7 @@ def test_export_of_a_robot_identified_on_some_joints(tmp_path):
     _params_file(params, case, case["est"].theta, "physical")
     assert json.loads(params.read_text())["robot"] == "hubo_arm"  # the joints say the rest
     summary = run_export(None, params, tmp_path / "id.urdf")
-    assert summary["joint_names"] == ["LSP", "LSR", "LEP"] and summary["nv"] == 3
+    assert summary.joint_names == ("LSP", "LSR", "LEP") and summary.nv == 3
     model = load_identified_model(tmp_path / "id.urdf", arm.joint_names)
     assert relative_parity(case, model) < PARITY
     with pytest.raises(ValueError, match="parameters are for joints LSP, LSR, LEP"):

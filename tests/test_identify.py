@@ -291,7 +291,7 @@ def test_params_file_follows_the_contract(hubo, hubo_files):
         assert key in params, key
     assert params["robot"] == "hubo_arm" and params["joint_names"] == hubo.joint_names
     assert params["column_names"] == hubo.parameter_names
-    assert len(params["base_parameters"]) == summary["n_base"] == 38
+    assert len(params["base_parameters"]) == summary.n_base == 38
     assert set(params["classification"]) == set(params["column_names"])
     entry = params["base_parameters"][0]
     assert set(entry) >= {"name", "expression", "value", "std", "relative_std_percent",
@@ -461,14 +461,16 @@ def test_svd_truncation_is_reported_and_warned(hubo, hubo_files, tmp_path):
                            warn=warnings.append)
     params = json.loads(out.read_text())
     estimator = params["estimator"]
-    assert summary["rank"] == estimator["rank"] < 38 and summary["dropped"] == 38 - summary["rank"]
-    assert len(warnings) == 1 and f"kept {summary['rank']} of 38" in warnings[0]
+    rank = summary.estimator["rank"]
+    assert rank == estimator["rank"] < 38 and summary.estimator["dropped"] == 38 - rank
+    assert summary.summary()["rank"] == rank  # the --json summary says so too
+    assert len(warnings) == 1 and f"kept {rank} of 38" in warnings[0]
     prepared = prepare(read_data(hubo_files / "exact.csv", hubo.joint_names))
     w, _ = regression_system(hubo.model, hubo.data, prepared)
     s = np.linalg.svd(w[:, params["base_indices"]], compute_uv=False)  # the oracle
     kept = s[s > 0.5 * s[0]]
-    assert len(kept) == summary["rank"]
-    assert summary["truncated_condition_number"] == pytest.approx(kept[0] / kept[-1])
+    assert len(kept) == rank
+    assert summary.estimator["truncated_condition_number"] == pytest.approx(kept[0] / kept[-1])
     assert params["condition_number"] == pytest.approx(s[0] / s[-1])
     quiet: list[str] = []
     run_identify(hubo, hubo_files / "exact.csv", out, method="svd", warn=quiet.append,

@@ -257,7 +257,7 @@ def test_run_measure_writes_data_and_truth(hubo, trajectory_file, tmp_path):
     out = tmp_path / "data.csv"
     summary = run_measure(hubo, trajectory_file, out, rate=20.0, periods=2, torque_noise=0.01,
                           friction=True, seed=4)
-    assert summary["n_samples"] == 400 and summary["duration"] == pytest.approx(20.0)
+    assert summary.n_samples == 400 and summary.duration == pytest.approx(20.0)
     data = read_data(out, hubo.joint_names)
     assert not data.has_derivatives
     truth = load_truth(out)

@@ -416,7 +416,7 @@ def test_cli_reports_the_automatic_weight_accepts_a_given_one_and_exports(measur
 
     again = run_identify("hubo_arm", data, tmp_path / "again.json", method="physical",
                          friction=True, armature=True)
-    assert again["prior_weight"] == summary["prior_weight"]
+    assert again.estimator["prior_weight"] == summary["prior_weight"]
     assert (json.loads((tmp_path / "again.json").read_text())["standard_estimate"]
             == params["standard_estimate"])
     given = run_cli(*common, "--prior-weight", "2.5", "--out", str(tmp_path / "given.json"))

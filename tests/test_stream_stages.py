@@ -166,27 +166,27 @@ def test_streamed_validate_equals_the_dense_prediction(hubo, logs, tmp_path):
         .reshape(p.n_samples, hubo.nv) for p in prepared.prepared])
     measured = prepared.stacked("tau_measured")
     metrics = torque_metrics(predicted, measured, hubo.joint_names)
-    assert report["n_samples"] == predicted.shape[0]
+    assert report.n_samples == predicted.shape[0]
     for name in hubo.joint_names:
         for key in ("rms_error", "max_error", "normalised_rms"):
-            assert report["joints"][name][key] == pytest.approx(metrics["joints"][name][key],
-                                                                rel=1e-10)
+            assert getattr(report.joints[name], key) == pytest.approx(
+                metrics["joints"][name][key], rel=1e-10)
     filtered = torque_metrics(predicted, prepared.stacked("tau"), hubo.joint_names)
-    assert report["against_filtered_torque"]["overall"]["rms_error"] == pytest.approx(
+    assert report.against_filtered_torque.overall.rms_error == pytest.approx(
         filtered["overall"]["rms_error"], rel=1e-10)
-    moving = np.abs(prepared.stacked("dq")) > report["moving_speed"]
+    moving = np.abs(prepared.stacked("dq")) > report.moving_speed
     for j, name in enumerate(hubo.joint_names):
-        assert report["moving"]["joints"][name]["n_samples"] == int(moving[:, j].sum())
-    assert [f["rows"] for f in report["files"]] == [p.n_samples for p in prepared.prepared]
+        assert report.moving.joints[name].n_samples == int(moving[:, j].sum())
+    assert [f["rows"] for f in report.files] == [p.n_samples for p in prepared.prepared]
     # the metrics accumulated in the stream are those of the whole series
     want = moving_metrics(predicted, measured, moving, hubo.joint_names)
     for name in hubo.joint_names:
         for key, value in want["joints"][name].items():
-            assert report["moving"]["joints"][name][key] == pytest.approx(value, rel=1e-10)
+            assert getattr(report.moving.joints[name], key) == pytest.approx(value, rel=1e-10)
     for key, value in want["overall"].items():
-        assert report["moving"]["overall"][key] == pytest.approx(value, rel=1e-10)
+        assert getattr(report.moving.overall, key) == pytest.approx(value, rel=1e-10)
     start = 0
-    for entry, p in zip(report["files"], prepared.prepared, strict=True):
+    for entry, p in zip(report.files, prepared.prepared, strict=True):
         rows = slice(start, start + p.n_samples)
         start += p.n_samples
         np.testing.assert_allclose(entry["rms_error"], np.sqrt(np.mean(

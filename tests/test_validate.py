@@ -61,14 +61,14 @@ def test_noise_free_parameters_predict_another_trajectory(hubo, files, tmp_path)
     out = tmp_path / "report.json"
     report = run_validate(hubo, files / "params.json", files / "other.csv", out_path=out,
                           plot_dir=tmp_path / "plots")
-    assert json.loads(out.read_text()) == report
-    assert report["n_samples"] == 400 and list(report["joints"]) == hubo.joint_names
-    for metrics in report["joints"].values():
-        assert metrics["max_error"] < 1e-9
+    assert json.loads(out.read_text()) == report.to_json()
+    assert report.n_samples == 400 and list(report.joints) == hubo.joint_names
+    for metrics in report.joints.values():
+        assert metrics.max_error < 1e-9
     # the prediction is not trivially small: the measured torques are N m
-    peak = max(m["max_error"] / m["relative_error"] for m in report["joints"].values())
+    peak = max(m.max_error / m.relative_error for m in report.joints.values())
     assert peak > 1.0
-    for path in report["plots"]:
+    for path in report.plots:
         assert open(path, "rb").read(8) == b"\x89PNG\r\n\x1a\n"
 
 
@@ -82,16 +82,16 @@ def test_wrong_parameters_show_up_in_the_metrics(hubo, files, tmp_path):
     wrong = tmp_path / "wrong.json"
     wrong.write_text(json.dumps(params))
     report = run_validate(hubo, wrong, files / "other.csv")
-    lsp = report["joints"]["LSP"]
-    assert lsp["max_error"] == pytest.approx(0.01 * 9.81, rel=0.05)  # g mx_1 at most
-    assert report["joints"]["LWP"]["max_error"] < 1e-9  # link 1 does not act on the wrist
-    assert report["plots"] == []
+    lsp = report.joints["LSP"]
+    assert lsp.max_error == pytest.approx(0.01 * 9.81, rel=0.05)  # g mx_1 at most
+    assert report.joints["LWP"].max_error < 1e-9  # link 1 does not act on the wrist
+    assert report.plots == ()
 
 
 def test_validate_on_the_identification_data_gives_the_residuals(hubo, files):
     params = json.loads((files / "params.json").read_text())
     report = run_validate(None, files / "params.json", files / "excite.csv")
-    rms = [report["joints"][j]["rms_error"] for j in hubo.joint_names]
+    rms = [report.joints[j].rms_error for j in hubo.joint_names]
     # noise-free data: both are round-off (~1e-14 N m), the reduced system's residual
     # energy agrees to a few 1e-15
     np.testing.assert_allclose(rms, params["residual_rms"], rtol=1e-6, atol=5e-15)
@@ -144,7 +144,7 @@ def test_validate_reloads_a_robot_identified_on_some_joints(tmp_path):
                          "--quiet")
     assert identified.returncode == 0, identified.stderr
     report = run_validate(None, tmp_path / "p.json", tmp_path / "other.csv")
-    assert report["joint_names"] == joints and report["overall"]["max_error"] < 1e-9
+    assert list(report.joint_names) == joints and report.overall.max_error < 1e-9
     done = run_cli("validate", "--params", str(tmp_path / "p.json"), "--data",
                    str(tmp_path / "other.csv"), "--out", str(tmp_path / "r.json"), "--quiet")
     assert done.returncode == 0, done.stderr

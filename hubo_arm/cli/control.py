@@ -123,30 +123,29 @@ def run(args: argparse.Namespace) -> int:
         start=args.start, noise_std=noise, friction=friction, dead_zone=args.dead_zone,
         plots=not args.no_plots,
     )
-    limits = summary["limit_violations"]
-    if limits["stopped"]:  # one line on stderr, also with --json and --quiet
-        print(f"hubo-arm: control stopped at the first limit violation: {limits['message']}",
+    limits = summary.limit_violations
+    if limits.stopped:  # one line on stderr, also with --json and --quiet
+        print(f"hubo-arm: control stopped at the first limit violation: {limits.message}",
               file=sys.stderr)
     if args.json:
-        common.print_json(summary)
+        common.print_json(summary.summary())
     elif not args.quiet:
-        names = summary["settings"]["joint_names"]
-        first, last = summary["tracking_rms_first_s"], summary["tracking_rms_last_s"]
-        converged = summary["convergence_time"]
+        first, last = summary.tracking_rms_first_s, summary.tracking_rms_last_s
+        converged = summary.convergence_time
         converged = "never" if converged is None else f"{converged:.2f} s"
-        settings = summary["settings"]
-        print(f"control: {settings['robot']}, init={args.init}, {args.duration:g} s, "
-              f"adaptation {settings['adaptation'] if settings['adapt'] else 'off'}, gains "
-              f"{settings['gains']}, convergence time {converged} "
-              f"(||q - q_d|| < {summary['convergence_tolerance']} rad)")
-        print(f"plant: {settings['plant']['description']}")
-        if limits["total"]:
-            print(f"joint limits: {limits['total']} joint-steps outside; first: "
-                  f"{limits['message']}" + (" (run stopped there)" if limits["stopped"] else ""))
+        settings = summary.settings
+        print(f"control: {settings.robot}, init={args.init}, {args.duration:g} s, "
+              f"adaptation {settings.adaptation if settings.adapt else 'off'}, gains "
+              f"{settings.gains}, convergence time {converged} "
+              f"(||q - q_d|| < {summary.convergence_tolerance} rad)")
+        print(f"plant: {settings.plant.description}")
+        if limits.total:
+            print(f"joint limits: {limits.total} joint-steps outside; first: "
+                  f"{limits.message}" + (" (run stopped there)" if limits.stopped else ""))
         print(f"{'joint':>14} {'rms 1st s':>10} {'rms last s':>10} {'peak tau':>9} {'sat':>6} "
               f"{'q lim':>6} {'v lim':>6}")
-        for name in names:
+        for name in settings.joint_names:
             print(f"{name:>14} {first[name]:10.4g} {last[name]:10.4g} "
-                  f"{summary['peak_torque'][name]:9.3g} {summary['saturation_count'][name]:6d} "
-                  f"{limits['position'][name]:6d} {limits['velocity'][name]:6d}")
+                  f"{summary.peak_torque[name]:9.3g} {summary.saturation_count[name]:6d} "
+                  f"{limits.position[name]:6d} {limits.velocity[name]:6d}")
     return 0

@@ -128,5 +128,5 @@ def run(args: argparse.Namespace) -> int:
             "pipeline lets it run 100 iterations without a target (--target-cond 0 "
             "--iterations 100) for a better-conditioned trajectory")
     if args.json:
-        common.print_json(summary)
+        common.print_json(summary.summary())
     return 0

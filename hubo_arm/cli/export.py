@@ -33,9 +33,9 @@ def run(args: argparse.Namespace) -> int:
 
     summary = run_export(args.robot, args.params, args.out, progress=common.Progress(args))
     if args.json:
-        common.print_json(summary)
+        common.print_json(summary.summary())
     elif not args.quiet:
-        masses = ", ".join(f"{m:.3g}" for m in summary["masses"])
-        print(f"wrote {summary['urdf']}: {len(summary['joint_names'])} links, masses (kg) "
-              f"[{masses}], total {summary['total_mass']:.3g} kg")
+        masses = ", ".join(f"{m:.3g}" for m in summary.masses)
+        print(f"wrote {summary.urdf}: {len(summary.joint_names)} links, masses (kg) "
+              f"[{masses}], total {summary.total_mass:.3g} kg")
     return 0

@@ -127,25 +127,11 @@ def _prior_weight(text: str) -> float | None:
 
 def run(args: argparse.Namespace) -> int:
     """Identify and write params.json."""
-    from hubo_arm.errors import HuboArmError
     from hubo_arm.stages.identify import run_identify
 
-    options = {}
-    if args.epsilon is not None:
-        if args.method != "ridge":
-            raise HuboArmError("--epsilon applies to --method ridge only")
-        options["epsilon"] = args.epsilon
-    if args.rtol is not None:
-        if args.method != "svd":
-            raise HuboArmError("--rtol applies to --method svd only")
-        options["rtol"] = args.rtol
-    if args.prior_weight is not None:
-        if args.method != "physical":
-            raise HuboArmError("--prior-weight applies to --method physical only")
-        options["prior_weight"] = args.prior_weight
-    if args.friction and args.friction_model not in (None, "viscous-coulomb"):
-        raise HuboArmError(f"--friction means --friction-model viscous-coulomb; it contradicts "
-                           f"--friction-model {args.friction_model}")
+    # the method options given (None: not given); the settings refuse one that does not
+    # apply to the method (estimators.method_options)
+    options = {"epsilon": args.epsilon, "rtol": args.rtol, "prior_weight": args.prior_weight}
     robot = common.load_robot_from_args(args)
     summary = run_identify(
         robot,
@@ -172,24 +158,33 @@ def run(args: argparse.Namespace) -> int:
         **options,
     )
     if args.json:
-        common.print_json(summary)
+        common.print_json(summary.summary())
     elif not args.quiet:
-        rms = ", ".join(f"{v:.3g}" for v in summary["residual_rms"])
-        print(f"wrote {summary['params']}: {summary['n_base']} base parameters by "
-              f"{summary['method']} from {summary['n_samples']} samples, condition number "
-              f"{summary['condition_number']:.4g}, residual RMS (N m) [{rms}]")
-        if args.method == "physical":
-            how = "automatic" if summary["prior_weight_automatic"] else "given"
-            print(f"prior weight {summary['prior_weight']:.4g} ({how}), fit "
-                  f"{summary['fit_excess']:.3g} noise variances above least squares")
-        print(f"friction {summary['friction_model']}, Coulomb speed "
-              f"{summary['coulomb_speed']:.3g} rad/s, min speed {summary['min_speed']:.3g} rad/s; "
-              + "; ".join(f"{f['file']}: {f['rows']} samples" for f in summary["files"]))
-        if summary["poorly_identified"]:
-            print(f"{len(summary['poorly_identified'])} base parameters have a relative std above "
-                  f"20 %: {', '.join(summary['poorly_identified'][:8])}"
-                  + (" ..." if len(summary["poorly_identified"]) > 8 else ""))
-        if summary.get("dropped"):
-            print(f"svd kept rank {summary['rank']} of {summary['n_base']} (truncated condition "
-                  f"number {summary['truncated_condition_number']:.4g})")
+        print_summary(summary)
     return 0
+
+
+def print_summary(result) -> None:
+    """The identification in a few lines (``result``: an ``IdentifyResult``)."""
+    from hubo_arm.stages.identify import POORLY_IDENTIFIED_PERCENT
+
+    rms = ", ".join("-" if v is None else f"{v:.3g}" for v in result.residual_rms)
+    print(f"wrote {result.path}: {result.n_base} base parameters by "
+          f"{result.method} from {result.n_samples} samples, condition number "
+          f"{result.condition_number:.4g}, residual RMS (N m) [{rms}]")
+    estimator = result.estimator
+    if result.method == "physical":
+        how = "automatic" if estimator["prior_weight_automatic"] else "given"
+        print(f"prior weight {estimator['prior_weight']:.4g} ({how}), fit "
+              f"{estimator['fit_excess']:.3g} noise variances above least squares")
+    print(f"friction {result.friction_model}, Coulomb speed "
+          f"{result.coulomb_speed:.3g} rad/s, min speed {result.min_speed:.3g} rad/s; "
+          + "; ".join(f"{f['file']}: {f['rows']} samples" for f in result.files))
+    poorly = result.poorly_identified
+    if poorly:
+        print(f"{len(poorly)} base parameters have a relative std above "
+              f"{POORLY_IDENTIFIED_PERCENT:g} %: {', '.join(poorly[:8])}"
+              + (" ..." if len(poorly) > 8 else ""))
+    if estimator.get("dropped"):
+        print(f"svd kept rank {estimator['rank']} of {result.n_base} (truncated condition "
+              f"number {estimator['truncated_condition_number']:.4g})")

@@ -98,8 +98,8 @@ def run(args: argparse.Namespace) -> int:
             "0.05 --position-noise 1e-4 --hand-mass 0.25 --friction --friction-offset 0.25 "
             "--armature, as a real arm differs from its URDF")
     if args.json:
-        common.print_json(summary)
+        common.print_json(summary.summary())
     elif not args.quiet:
-        print(f"wrote {summary['data']}: {summary['n_samples']} samples over "
-              f"{summary['duration']:.6g} s (truth in {summary['truth']})")
+        print(f"wrote {summary.data}: {summary.n_samples} samples over "
+              f"{summary.duration:.6g} s (truth in {summary.truth})")
     return 0

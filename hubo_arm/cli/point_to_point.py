@@ -42,8 +42,8 @@ def run(args: argparse.Namespace) -> int:
                                  speed=args.speed, accel_limit=args.accel_limit, seed=args.seed,
                                  progress=common.Progress(args))
     if args.json:
-        common.print_json(summary)
+        common.print_json(summary.summary())
     elif not args.quiet:
-        print(f"wrote {summary['trajectory']}: {summary['points']} poses over "
-              f"{summary['period']:.4g} s, within every limit: {summary['feasible']}")
+        print(f"wrote {summary.path}: {summary.points} poses over "
+              f"{summary.period:.4g} s, within every limit: {summary.feasible}")
     return 0

@@ -44,9 +44,9 @@ def run(args: argparse.Namespace) -> int:
                          format=args.format, columns=args.columns,
                          progress=common.Progress(args))
     if args.json:
-        common.print_json(summary)
+        common.print_json(summary.summary())
     elif not args.quiet:
-        print(f"wrote {summary['out']}: {summary['rows']} rows at {summary['rate']:g} Hz over "
-              f"{summary['duration']:.6g} s; start at rest at "
-              f"[{', '.join(f'{v:.4g}' for v in summary['rest_pose'])}] rad")
+        print(f"wrote {summary.out}: {summary.rows} rows at {summary.rate:g} Hz over "
+              f"{summary.duration:.6g} s; start at rest at "
+              f"[{', '.join(f'{v:.4g}' for v in summary.rest_pose)}] rad")
     return 0

@@ -52,21 +52,21 @@ def run(args: argparse.Namespace) -> int:
                           stamps=args.stamps, velocity_source=args.velocity_source,
                           columns=args.columns)
     if args.json:
-        common.print_json(report)
+        common.print_json(report.to_json())
     elif not args.quiet:
         print(f"{'joint':>14} {'RMS (N m)':>11} {'max (N m)':>11} {'norm. RMS':>10} "
               f"{'rel. err':>10} {'RMS moving':>11} {'norm. mov.':>10}")
-        moving = report["moving"]
-        rows = [(k, v, moving["joints"][k]) for k, v in report["joints"].items()]
-        rows.append(("all", report["overall"], moving["overall"]))
+        moving = report.moving
+        rows = [(k, v, moving.joints[k]) for k, v in report.joints.items()]
+        rows.append(("all", report.overall, moving.overall))
         for name, m, mv in rows:
-            nrms = "-" if m["normalised_rms"] is None else f"{m['normalised_rms']:.3g}"
-            rel = "-" if m["relative_error"] is None else f"{m['relative_error']:.3g}"
-            mrms = "-" if mv is None else f"{mv['rms_error']:.4g}"
-            mnorm = "-" if mv is None or mv["normalised_rms"] is None else \
-                f"{mv['normalised_rms']:.3g}"
-            print(f"{name:>14} {m['rms_error']:11.4g} {m['max_error']:11.4g} {nrms:>10} "
+            nrms = "-" if m.normalised_rms is None else f"{m.normalised_rms:.3g}"
+            rel = "-" if m.relative_error is None else f"{m.relative_error:.3g}"
+            mrms = "-" if mv is None else f"{mv.rms_error:.4g}"
+            mnorm = "-" if mv is None or mv.normalised_rms is None else \
+                f"{mv.normalised_rms:.3g}"
+            print(f"{name:>14} {m.rms_error:11.4g} {m.max_error:11.4g} {nrms:>10} "
                   f"{rel:>10} {mrms:>11} {mnorm:>10}")
-        print(f"moving: |dq| > {report['moving_speed']:g} rad/s")
-        print(f"plots: {', '.join(report['plots'])}")
+        print(f"moving: |dq| > {report.moving_speed:g} rad/s")
+        print(f"plots: {', '.join(report.plots)}")
     return 0

@@ -126,15 +126,11 @@ def scene_extras(args: argparse.Namespace, robot, t, q):
     import numpy as np
 
     from hubo_arm import viewer
-    from hubo_arm.errors import HuboArmError
     from identification.excitation.collision import load_obstacles, parse_obstacles
 
     obstacles = []
     if args.obstacles:
-        try:
-            obstacles = load_obstacles(args.obstacles)
-        except ValueError as exc:
-            raise HuboArmError(str(exc)) from exc
+        obstacles = load_obstacles(args.obstacles)
     elif args.collision and args.trajectory:
         try:
             record = json.loads(open(args.trajectory, encoding="utf-8").read()).get("collision")

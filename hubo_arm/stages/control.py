@@ -21,7 +21,7 @@ import os
 import re
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -50,10 +50,16 @@ from control.trajectories import Trajectory, fit_sinusoid_to_limits, sample
 from hubo_arm.errors import HuboArmError
 from hubo_arm.layout import LAYOUT
 from hubo_arm.params_file import ParamsFile, read_params
+from hubo_arm.results.control import (
+    ControlResult,
+    ControlRunSettings,
+    LimitViolations,
+    ParameterError,
+)
 from hubo_arm.robot import Robot, resolve_robot
-from hubo_arm.settings import with_changes
+from hubo_arm.settings import check_choice, with_changes
+from identification.errors import InputError
 from identification.io.atomic import OutputSet
-from identification.io.json_file import to_jsonable
 from identification.io.provenance import check_outputs, inputs_record
 from identification.regressor.base_parameters import compute_base_parameters
 from identification.regressor.parameters import N_LINK_PARAMETERS, standard_parameters
@@ -437,9 +443,9 @@ def choose_gains(
     masses, label = gain_masses(robot, params, poses)
     try:
         choice = gains_from_masses(masses, control_dt, lam=lam_given)
-    except ValueError as exc:
+    except ValueError as exc:  # not positive definite: the URDF's inertia instead
         if label == "the URDF":
-            raise HuboArmError(f"gain rule: {exc}") from exc
+            raise
         say(f"gain rule: {exc} for the identified model; using the URDF's inertia")
         masses, label = mass_matrices(robot.model, poses), "the URDF"
         choice = gains_from_masses(masses, control_dt, lam=lam_given)
@@ -513,17 +519,168 @@ class ControlSettings:
     convergence_tol: float = CONVERGENCE_TOL
     plots: bool = True
 
+    def __post_init__(self) -> None:
+        check_choices(self)
+
 
 def check_choices(s: ControlSettings) -> None:
-    """One-line HuboArmError for an unknown gains, adaptation or plant choice."""
-    if s.gains not in GAIN_SOURCES:
-        raise HuboArmError(f"unknown gains '{s.gains}' (rule or preset)")
-    if s.adaptation not in ADAPTATIONS:
-        raise HuboArmError(f"unknown adaptation '{s.adaptation}' (gradient or composite)")
-    if s.plant not in PLANTS:
-        raise HuboArmError(f"unknown plant '{s.plant}' (measured or nominal)")
+    """One-line InputError for an unknown init, gains, adaptation, plant, start or
+    coordinates choice, or a negative dead zone."""
+    for name, value, choices in (("init", s.init, INITS), ("gains", s.gains, GAIN_SOURCES),
+                                 ("adaptation", s.adaptation, ADAPTATIONS),
+                                 ("plant", s.plant, PLANTS),
+                                 ("coordinates", s.coordinates, COORDINATES)):
+        check_choice(name, value, choices)
+    if s.start is not None:
+        check_choice("start", s.start, ("zero", "desired"))
     if not (math.isfinite(s.dead_zone) and s.dead_zone >= 0):
-        raise HuboArmError(f"dead zone must be >= 0 rad/s, got {s.dead_zone}")
+        raise InputError(f"dead zone must be >= 0 rad/s, got {s.dead_zone}", value=s.dead_zone)
+
+
+# ----------------------------------------------------------------------------- the steps
+
+
+def _messages(progress: Callable[[str], None] | None) -> Callable[[str], None]:
+    report = progress or (lambda _msg: None)
+    return lambda message: report(f"control: {message}")
+
+
+@dataclass
+class StartingPoint:
+    """The controller's initial estimate: the parameters it starts from, the params file
+    (None: none), the adapted vector ``theta0`` and its base columns (None: standard)."""
+
+    params: InitialParameters
+    params_file: ParamsFile | None
+    theta0: np.ndarray
+    base_indices: np.ndarray | None
+
+
+def starting_point(robot: Robot, s: ControlSettings,
+                   params_path: str | os.PathLike | None) -> StartingPoint:
+    """The initial parameters of ``s.init`` in the adapted coordinates, with the params
+    file's joint terms appended."""
+    params = initial_parameters(robot, s.init, params_path, s.joint_terms)
+    params_file = None if params_path is None else load_params(params_path, robot)
+    theta0, base_indices = params.standard, None
+    if s.coordinates == "base":
+        if s.init == "cad" or params.base_indices is None:
+            base = compute_base_parameters(robot.model, robot.q_lower, robot.q_upper,
+                                           seed=s.seed)
+            base_indices, theta0 = base.base_indices, base.project(params.standard)
+        else:
+            base_indices, theta0 = params.base_indices, params.base_values
+    if params.joint_terms:
+        theta0 = np.concatenate([theta0, params.joint_values])
+    return StartingPoint(params, params_file, theta0, base_indices)
+
+
+def choose_plant(robot: Robot, s: ControlSettings, params_path: str | os.PathLike | None,
+                 truth_path: str | os.PathLike | None, say: Callable[[str], None]
+                 ) -> tuple[Plant, tuple[Path, dict[str, Any]] | None]:
+    """The plant of ``s.plant`` (the measured robot when its truth sidecar is found) and
+    the sidecar used (None: none)."""
+    truth = find_truth(params_path, truth_path) if s.plant == "measured" else None
+    if s.plant == "measured" and truth is None:
+        say("no truth sidecar of 'hubo-arm measure' found for the params file: the plant is "
+            "the bare URDF (give the data file's truth to simulate the measured robot)")
+    return make_plant(robot, s.plant, truth), truth
+
+
+@dataclass
+class DesiredMotion:
+    """The desired trajectory and what summary.json says of it, the initial state (None:
+    at rest on the trajectory), the poses the gains and the stiffness are judged at, and
+    the initial tracking error (rad; None when starting on the trajectory)."""
+
+    trajectory: Trajectory
+    info: dict[str, Any]
+    q0: np.ndarray | None
+    poses: np.ndarray
+    initial_error: np.ndarray | None
+
+
+def desired_motion(robot: Robot, s: ControlSettings, trajectory_path: str | os.PathLike | None,
+                   start: str) -> DesiredMotion:
+    """The file's trajectory (default: the profile's), the start and 40 poses along it."""
+    if trajectory_path is not None:
+        trajectory, info = file_trajectory(trajectory_path, robot)
+    else:
+        trajectory, info = default_trajectory(robot)
+    q0 = np.clip(np.zeros(robot.nv), robot.q_lower, robot.q_upper) if start == "zero" else None
+    poses = sample(trajectory, np.linspace(0.0, s.duration, 40), robot.nv)[0]
+    if q0 is not None:
+        poses = np.vstack([q0, poses])
+    e0 = None if q0 is None else q0 - sample(trajectory, np.array([0.0]), robot.nv)[0][0]
+    return DesiredMotion(trajectory, info, q0, poses, e0)
+
+
+def plant_friction(robot: Robot, s: ControlSettings, plant: Plant) -> Friction | None:
+    """The plant's friction: the settings' (viscous, Coulomb) for every joint, else the
+    measured robot's."""
+    if s.friction is None:
+        return plant.friction
+    return Friction(np.full(robot.nv, float(s.friction[0])),
+                    np.full(robot.nv, float(s.friction[1])))
+
+
+def integration_rate(robot: Robot, s: ControlSettings, plant: Plant, friction: Friction | None,
+                     poses: np.ndarray, sim_rate: float, say: Callable[[str], None]) -> float:
+    """The RK4 rate (Hz): the given one, else raised when the plant's viscous friction is
+    stiff on its lightest joints."""
+    if s.sim_rate is not None or friction is None:
+        return sim_rate
+    stiff = stiff_rate(plant.model, friction.viscous, poses, s.rate)
+    if stiff <= sim_rate:
+        return sim_rate
+    say(f"RK4 at {stiff:g} Hz instead of {sim_rate:g} Hz: the plant's viscous friction "
+        "is stiff on its lightest joints")
+    return check_run_settings(robot, s.duration, s.rate, stiff, s.noise_std or (0.0, 0.0),
+                              s.friction, s.convergence_tol, s.coordinates, s.payload)
+
+
+def make_controller(robot: Robot, s: ControlSettings, start: StartingPoint, gains: Gains
+                    ) -> SlotineLiController:
+    """The Slotine-Li controller with the gains, from the starting point."""
+    return SlotineLiController(
+        robot.model, gains.kd, gains.lam, gains.gamma, start.theta0,
+        base_indices=start.base_indices, tau_max=robot.tau_max, adapt=s.adapt,
+        dead_zone=s.dead_zone, joint_terms=start.params.joint_terms, adaptation=s.adaptation,
+    )
+
+
+def run_settings(robot: Robot, s: ControlSettings, start: StartingPoint,
+                 controller: SlotineLiController, gains: Gains, sim_rate: float, begin: str,
+                 motion: DesiredMotion, payload: Payload | None, plant: Plant,
+                 noise_std: tuple[float, float], q0: np.ndarray,
+                 params_path: str | os.PathLike | None) -> ControlRunSettings:
+    """How the run was made, as summary.json's ``settings`` holds it."""
+    return ControlRunSettings(
+        robot=robot.name, joint_names=robot.joint_names, init=s.init,
+        initial_parameters=start.params.source, adapt=s.adapt, adaptation=s.adaptation,
+        coordinates=s.coordinates, n_adapted=controller.n_theta,
+        joint_terms=start.params.joint_terms, duration=s.duration, control_rate=s.rate,
+        integration_rate=sim_rate, integrator="RK4, zero-order hold on the torque",
+        gains=s.gains, gains_source=gains.source, kd_requested=gains.kd_requested,
+        kd=gains.kd, lam=gains.lam, gamma=gains.gamma, kd_capped=gains.capped,
+        kd_stability_before_cap=gains.stability_before_cap, loop_gain=gains.loop_gain,
+        start=begin, q0=q0, trajectory=motion.info,
+        payload=None if payload is None else {
+            "mass": payload.mass, "time": payload.time, "frame": robot.tool_frame,
+            "position_in_joint_frame": payload.position},
+        plant=plant.info, friction=s.friction, noise_std=list(noise_std),
+        dead_zone=s.dead_zone, stop_at_limit=s.stop_at_limit, seed=s.seed,
+        params_path=None if params_path is None else str(params_path),
+    )
+
+
+def say_limits(result: SimulationResult, robot: Robot, say: Callable[[str], None]) -> None:
+    """One line when the run stopped at a limit or crossed one."""
+    if result.limits.stopped:
+        say(f"stopped at the first limit violation: {result.limits.message(robot.joint_names)}")
+    elif result.limits.total:
+        say(f"joint limits violated in {result.limits.total} joint-steps; first: "
+            f"{result.limits.message(robot.joint_names)}")
 
 
 def run_control(
@@ -536,159 +693,86 @@ def run_control(
     out_dir: str | os.PathLike = "control_out",
     progress: Callable[[str], None] | None = None,
     **changes: Any,
-) -> dict[str, Any]:
-    """Simulate the adaptive controller on the robot and write npz, summary.json and plots.
+) -> ControlResult:
+    """Simulate the adaptive controller on the robot, write control.npz, summary.json and
+    plots, and return the result.
 
     ``params_path``: the identified ``params.json``; ``trajectory_path``: a desired
     trajectory file (default: the profile's, or a sinusoid inside the limits);
     ``truth_path``: the data file of 'hubo-arm measure' (or its ``.truth.json``) whose
     simulated robot is the plant (default: found from the params file);
     ``settings`` (default ``ControlSettings()``) with ``changes`` to its fields applied.
-    summary.json holds no timings (the same seed writes the same bytes); the returned
-    summary does.
+    summary.json holds no timings (the same seed writes the same bytes); the result does.
     """
     s = with_changes(ControlSettings, settings, changes)
-    init, duration, payload, seed, adapt = s.init, s.duration, s.payload, s.seed, s.adapt
-    rate, sim_rate, coordinates, start = s.rate, s.sim_rate, s.coordinates, s.start
-    friction, dead_zone = s.friction, s.dead_zone
-    convergence_tol, plots = s.convergence_tol, s.plots
-    report = progress or (lambda _msg: None)
-
-    def say(message: str) -> None:
-        report(f"control: {message}")
-
-    started = time.perf_counter()
+    say, started = _messages(progress), time.perf_counter()
     robot = resolve_robot(robot)
     out = Path(out_dir)
-    npz_path, summary_path = out / "control.npz", out / "summary.json"
-    inputs = [params_path, trajectory_path, truth_path]
-    try:
-        check_outputs({npz_path: (".npz",), summary_path: (".json",)}, inputs)
-    except ValueError as exc:
-        raise HuboArmError(str(exc)) from exc
-    check_choices(s)
-    sim_rate = check_run_settings(robot, duration, rate, sim_rate, s.noise_std or (0.0, 0.0),
-                                  friction, convergence_tol, coordinates, payload)
-    dt, control_dt = 1.0 / sim_rate, 1.0 / rate
-    start = start or default_start(robot, trajectory_path)
-    if start not in ("zero", "desired"):
-        raise HuboArmError(f"unknown start '{start}' (zero or desired)")
-
-    params = initial_parameters(robot, init, params_path, s.joint_terms)
-    params_file = None if params_path is None else load_params(params_path, robot)
-    truth = find_truth(params_path, truth_path) if s.plant == "measured" else None
-    plant = make_plant(robot, s.plant, truth)
+    check_outputs({out / "control.npz": (".npz",), out / "summary.json": (".json",)},
+                  [params_path, trajectory_path, truth_path])
+    sim_rate = check_run_settings(robot, s.duration, s.rate, s.sim_rate,
+                                  s.noise_std or (0.0, 0.0), s.friction, s.convergence_tol,
+                                  s.coordinates, s.payload)
+    begin = s.start or default_start(robot, trajectory_path)
+    start = starting_point(robot, s, params_path)
+    plant, truth = choose_plant(robot, s, params_path, truth_path, say)
     noise_std = plant.noise_std if s.noise_std is None else tuple(s.noise_std)
-    if s.plant == "measured" and truth is None:
-        say("no truth sidecar of 'hubo-arm measure' found for the params file: the plant is "
-            "the bare URDF (give the data file's truth to simulate the measured robot)")
-    theta0, base_indices = params.standard, None
-    if coordinates == "base":
-        if init == "cad" or params.base_indices is None:
-            base = compute_base_parameters(robot.model, robot.q_lower, robot.q_upper,
-                                           seed=seed)
-            base_indices, theta0 = base.base_indices, base.project(params.standard)
-        else:
-            base_indices, theta0 = params.base_indices, params.base_values
-    if params.joint_terms:
-        theta0 = np.concatenate([theta0, params.joint_values])
-
-    if trajectory_path is not None:
-        trajectory, traj_info = file_trajectory(trajectory_path, robot)
-    else:
-        trajectory, traj_info = default_trajectory(robot)
-    q0 = np.clip(np.zeros(robot.nv), robot.q_lower, robot.q_upper) if start == "zero" else None
-    poses = sample(trajectory, np.linspace(0.0, duration, 40), robot.nv)[0]
-    if q0 is not None:
-        poses = np.vstack([q0, poses])
-    e0 = None if q0 is None else q0 - sample(trajectory, np.array([0.0]), robot.nv)[0][0]
-    gains = choose_gains(robot, params_file, poses, control_dt, s, say, e0)
+    motion = desired_motion(robot, s, trajectory_path, begin)
+    gains = choose_gains(robot, start.params_file, motion.poses, 1.0 / s.rate, s, say,
+                         motion.initial_error)
     if gains.capped:
-        say(f"K_D capped for a stable {rate:g} Hz loop (eig(M^-1 K_D) dt was "
+        say(f"K_D capped for a stable {s.rate:g} Hz loop (eig(M^-1 K_D) dt was "
             f"{gains.stability_before_cap:.2g}): {np.round(gains.kd, 4).tolist()}")
-    try:
-        controller = SlotineLiController(
-            robot.model, gains.kd, gains.lam, gains.gamma, theta0, base_indices=base_indices,
-            tau_max=robot.tau_max, adapt=adapt, dead_zone=dead_zone,
-            joint_terms=params.joint_terms, adaptation=s.adaptation,
-        )
-    except ValueError as exc:
-        raise HuboArmError(f"controller: {exc}") from exc
-    payload_obj = make_payload(robot, payload)
-    friction_obj = plant.friction
-    if friction is not None:
-        friction_obj = Friction(np.full(robot.nv, float(friction[0])),
-                                np.full(robot.nv, float(friction[1])))
-    if s.sim_rate is None and friction_obj is not None:
-        stiff = stiff_rate(plant.model, friction_obj.viscous, poses, rate)
-        if stiff > sim_rate:
-            say(f"RK4 at {stiff:g} Hz instead of {sim_rate:g} Hz: the plant's viscous friction "
-                "is stiff on its lightest joints")
-            sim_rate = check_run_settings(robot, duration, rate, stiff, s.noise_std or (0.0, 0.0),
-                                          friction, convergence_tol, coordinates, payload)
-            dt = 1.0 / sim_rate
-    limits = JointLimits(robot.q_lower, robot.q_upper, robot.v_max)
-    say(f"simulating {duration:g} s of {robot.name} at {rate:g} Hz on {plant.info['kind']} "
-        f"plant, init={init}, adaptation={s.adaptation if adapt else 'off'}, "
-        f"gains={s.gains}, start={start}")
-    sim_started = time.perf_counter()
+    controller = make_controller(robot, s, start, gains)
+    payload, friction = make_payload(robot, s.payload), plant_friction(robot, s, plant)
+    sim_rate = integration_rate(robot, s, plant, friction, motion.poses, sim_rate, say)
+    result, sim_seconds = simulate_run(robot, s, plant, controller, motion, friction, payload,
+                                       noise_std, sim_rate, begin, say)
+    record = run_settings(robot, s, start, controller, gains, sim_rate, begin, motion, payload,
+                          plant, noise_std, result.q[0], params_path)
+    summary = ControlResult(
+        **summarize(robot, result, controller, s.convergence_tol, s.seed, payload, plant.model),
+        settings=record,
+        inputs=inputs_record([params_path, trajectory_path, None if truth is None else truth[0]]),
+        files={"npz": str(out / "control.npz"), "summary": str(out / "summary.json")},
+        path=out / "summary.json")
+    summary = write_outputs(out, result, robot, summary, s.plots)
+    say(f"wrote {out / 'control.npz'}, {out / 'summary.json'}"
+        + (f" and {len(summary.plots or ())} plots" if s.plots else ""))
+    return replace(summary, timing={
+        "simulation_s": sim_seconds, "real_time_factor": s.duration / max(sim_seconds, 1e-12),
+        "total_s": time.perf_counter() - started})
+
+
+def simulate_run(robot: Robot, s: ControlSettings, plant: Plant, controller: SlotineLiController,
+                 motion: DesiredMotion, friction: Friction | None, payload: Payload | None,
+                 noise_std: tuple[float, float], sim_rate: float, begin: str,
+                 say: Callable[[str], None]) -> tuple[SimulationResult, float]:
+    """The closed loop on the plant (RK4 at ``sim_rate`` Hz, joint limits checked at every
+    step) and its wall time (s)."""
+    say(f"simulating {s.duration:g} s of {robot.name} at {s.rate:g} Hz on {plant.info['kind']} "
+        f"plant, init={s.init}, adaptation={s.adaptation if s.adapt else 'off'}, "
+        f"gains={s.gains}, start={begin}")
+    started = time.perf_counter()
     result = simulate(
-        plant.model, controller, trajectory, duration, dt=dt, control_dt=control_dt, q0=q0,
-        friction=friction_obj, payload=payload_obj, noise_std=noise_std,
-        rng=np.random.default_rng(seed), qd_limit=10.0 * robot.v_max,
-        joint_names=robot.joint_names, progress=say, limits=limits,
+        plant.model, controller, motion.trajectory, s.duration, dt=1.0 / sim_rate,
+        control_dt=1.0 / s.rate, q0=motion.q0, friction=friction, payload=payload,
+        noise_std=noise_std, rng=np.random.default_rng(s.seed), qd_limit=10.0 * robot.v_max,
+        joint_names=robot.joint_names, progress=say,
+        limits=JointLimits(robot.q_lower, robot.q_upper, robot.v_max),
         stop_at_limit=s.stop_at_limit,
     )
-    sim_seconds = time.perf_counter() - sim_started
-    if result.limits.stopped:
-        say(f"stopped at the first limit violation: {result.limits.message(robot.joint_names)}")
-    elif result.limits.total:
-        say(f"joint limits violated in {result.limits.total} joint-steps; first: "
-            f"{result.limits.message(robot.joint_names)}")
-
-    summary = summarize(robot, result, controller, convergence_tol, seed, payload_obj,
-                        plant.model)
-    summary["settings"] = {
-        "robot": robot.name, "joint_names": robot.joint_names, "init": init,
-        "initial_parameters": params.source, "adapt": adapt, "adaptation": s.adaptation,
-        "coordinates": coordinates, "n_adapted": controller.n_theta,
-        "joint_terms": list(params.joint_terms), "duration": duration, "control_rate": rate,
-        "integration_rate": sim_rate, "integrator": "RK4, zero-order hold on the torque",
-        "gains": s.gains, "gains_source": gains.source, "kd_requested": gains.kd_requested,
-        "kd": gains.kd, "lambda": gains.lam, "gamma": gains.gamma, "kd_capped": gains.capped,
-        "kd_stability_before_cap": gains.stability_before_cap,
-        "loop_gain": gains.loop_gain, "start": start,
-        "q0": result.q[0], "trajectory": traj_info, "payload": None if payload_obj is None else {
-            "mass": payload_obj.mass, "time": payload_obj.time, "frame": robot.tool_frame,
-            "position_in_joint_frame": payload_obj.position},
-        "plant": plant.info, "friction": friction, "noise_std": list(noise_std),
-        "dead_zone": dead_zone, "stop_at_limit": s.stop_at_limit, "seed": seed,
-        "params_path": None if params_path is None else str(params_path),
-    }
-    summary["inputs"] = inputs_record(
-        [params_path, trajectory_path, None if truth is None else truth[0]])
-    summary["files"] = {"npz": str(npz_path), "summary": str(summary_path)}
-    write_outputs(out, result, robot, summary, plots)
-    say(f"wrote {npz_path}, {summary_path}"
-        + (f" and {len(summary.get('plots', []))} plots" if plots else ""))
-    summary["timing"] = {"simulation_s": sim_seconds,
-                         "real_time_factor": duration / max(sim_seconds, 1e-12),
-                         "total_s": time.perf_counter() - started}
-    return to_jsonable(summary)
+    seconds = time.perf_counter() - started
+    say_limits(result, robot, say)
+    return result, seconds
 
 
-def summarize(
-    robot: Robot, result: SimulationResult, controller: SlotineLiController, tol: float,
-    seed: int, payload: Payload | None = None, plant_model: pin.Model | None = None,
-) -> dict[str, Any]:
-    """The numbers of summary.json from one run (model errors against ``plant_model``,
-    default the URDF, with the payload once grasped)."""
-    names = robot.joint_names
+def _model_errors(robot: Robot, result: SimulationResult, controller: SlotineLiController,
+                  seed: int, payload: Payload | None, plant_model: pin.Model | None
+                  ) -> ParameterError:
+    """The controller's model error at the start and the end, each against the plant at
+    that time (with the payload once grasped)."""
     t = result.t
-    e = result.q - result.q_d
-    first = t <= t[0] + 1.0
-    last = t >= t[-1] - 1.0
-    per_joint = lambda values: {name: float(v) for name, v in zip(names, values, strict=True)}  # noqa: E731
     theta_first = controller.standard_estimate(result.theta_hat[0])
     theta_last = controller.standard_estimate(result.theta_hat[-1])
     base_model = robot.model if plant_model is None else plant_model
@@ -700,60 +784,69 @@ def summarize(
     initial_err, final_err = torque_prediction_error(
         robot.model, robot.q_lower, robot.q_upper,
         [(theta_first, truth), (theta_last, truth_end)], seed)
+    return ParameterError(
+        metric="RMS of Y (theta_hat - theta_true) over 50 random states, N m, each against "
+               "the plant at that time (with the payload once grasped)",
+        initial=initial_err, final=final_err)
+
+
+def _limit_violations(result: SimulationResult, names: list[str]) -> LimitViolations | None:
+    """The joint-limit counts and the first violation (None: not checked)."""
     lim = result.limits
-    out = {
+    if lim is None:
+        return None
+    return LimitViolations(
+        position=dict(zip(names, lim.position_count.tolist(), strict=True)),
+        velocity=dict(zip(names, lim.velocity_count.tolist(), strict=True)),
+        total=lim.total, first_time=lim.first_time,
+        first_joint=None if lim.first_joint is None else names[lim.first_joint],
+        first_kind=lim.first_kind, first_value=lim.first_value, first_limit=lim.first_limit,
+        message=lim.message(names), stopped=lim.stopped,
+        unit="integration steps (states) outside the position range or speed limit")
+
+
+def summarize(
+    robot: Robot, result: SimulationResult, controller: SlotineLiController, tol: float,
+    seed: int, payload: Payload | None = None, plant_model: pin.Model | None = None,
+) -> dict[str, Any]:
+    """The numbers of summary.json from one run, as ``ControlResult`` fields (model errors
+    against ``plant_model``, default the URDF, with the payload once grasped)."""
+    names = robot.joint_names
+    t, e = result.t, result.q - result.q_d
+    first, last = t <= t[0] + 1.0, t >= t[-1] - 1.0
+
+    def per_joint(values: np.ndarray) -> dict[str, float]:
+        return {name: float(v) for name, v in zip(names, values, strict=True)}
+
+    joint_terms = None
+    if controller.joint_terms:
+        joint_terms = {when: {k: v.tolist() for k, v in
+                              controller.joint_estimate(result.theta_hat[row]).items()}
+                       for when, row in (("initial", 0), ("final", -1))}
+    return {
         "tracking_rms_first_s": per_joint(rms(e[first])),
         "tracking_rms_last_s": per_joint(rms(e[last])),
         "tracking_max_last_s": per_joint(np.max(np.abs(e[last]), axis=0)),
-        "convergence_time": convergence_time(t, e, tol),
-        "convergence_tolerance": tol,
+        "convergence_time": convergence_time(t, e, tol), "convergence_tolerance": tol,
         "sliding_convergence_time": convergence_time(t, result.s, SLIDING_TOL),
-        "sliding_tolerance": SLIDING_TOL,
-        "sliding_rms_last_s": per_joint(rms(result.s[last])),
+        "sliding_tolerance": SLIDING_TOL, "sliding_rms_last_s": per_joint(rms(result.s[last])),
         "peak_torque": per_joint(np.max(np.abs(result.tau), axis=0)),
         "rms_torque": per_joint(rms(result.tau)),
-        "saturation_count": {name: int(v) for name, v in
-                             zip(names, result.saturation_count, strict=True)},
+        "saturation_count": dict(zip(names, result.saturation_count.tolist(), strict=True)),
         "saturation_total": int(result.saturation_count.sum()),
         "controller_steps": result.controller_steps,
-        "parameter_error": {
-            "metric": "RMS of Y (theta_hat - theta_true) over 50 random states, N m, "
-                      "each against the plant at that time (with the payload once grasped)",
-            "initial": initial_err,
-            "final": final_err,
-        },
+        "parameter_error": _model_errors(robot, result, controller, seed, payload, plant_model),
+        "limit_violations": _limit_violations(result, names), "joint_terms": joint_terms,
     }
-    if lim is not None:
-        out["limit_violations"] = {
-            "position": {n: int(v) for n, v in zip(names, lim.position_count, strict=True)},
-            "velocity": {n: int(v) for n, v in zip(names, lim.velocity_count, strict=True)},
-            "total": lim.total,
-            "first_time": lim.first_time,
-            "first_joint": None if lim.first_joint is None else names[lim.first_joint],
-            "first_kind": lim.first_kind,
-            "first_value": lim.first_value,
-            "first_limit": lim.first_limit,
-            "message": lim.message(names),
-            "stopped": lim.stopped,
-            "unit": "integration steps (states) outside the position range or speed limit",
-        }
-    if controller.joint_terms:
-        out["joint_terms"] = {
-            "initial": {k: v.tolist() for k, v in
-                        controller.joint_estimate(result.theta_hat[0]).items()},
-            "final": {k: v.tolist() for k, v in
-                      controller.joint_estimate(result.theta_hat[-1]).items()},
-        }
-    return out
 
 
-def write_outputs(
-    out: Path, result: SimulationResult, robot: Robot, summary: dict[str, Any], plots: bool
-) -> None:
-    """control.npz, summary.json and the PNG plots, all or none."""
+def write_outputs(out: Path, result: SimulationResult, robot: Robot, summary: ControlResult,
+                  plots: bool) -> ControlResult:
+    """control.npz, summary.json and the PNG plots, all or none; returns the summary with
+    the plots written."""
     arrays = result.arrays()
     arrays["joint_names"] = np.array(robot.joint_names)
-    arrays["joint_terms"] = np.array(summary["settings"]["joint_terms"], dtype=str)
+    arrays["joint_terms"] = np.array(summary.settings.joint_terms, dtype=str)
 
     def write_npz(tmp: Path) -> None:
         buffer = io.BytesIO()
@@ -769,5 +862,6 @@ def write_outputs(
             for name, draw in run_plots(arrays, robot.joint_names, tau_max=robot.tau_max,
                                         q_limits=(robot.q_lower, robot.q_upper)).items():
                 written.append(files.write(out / name, draw))
-            summary["plots"] = [str(p) for p in written]
-        files.json(out / "summary.json", to_jsonable(summary))
+            summary = replace(summary, plots=[str(p) for p in written])
+        files.json(out / "summary.json", summary.to_json())
+    return summary

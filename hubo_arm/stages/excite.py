@@ -1,10 +1,13 @@
 """Excite stage: optimise (or take the paper's) excitation trajectory and write ``traj.json``.
 
-The file holds the eq. 18 trajectory (``harmonics``, ``omega_f``, ``q0``, ``a``, ``b``; rad,
-rad/s), the criterion and its value, the dense-grid constraint margins, the swarm history
-and, for the HUBO arm, the paper's Table III trajectory evaluated on our model
-(``paper_table3``). A PNG with the same stem shows the trajectory and the convergence.
-The file holds no timings (the same seed writes the same bytes); they are in the summary.
+The steps of ``run_excite``: check the settings and the output paths, set the problem up
+(limits, base parameters, the distance constraint, the paper's Table III on our model),
+run the swarm (or evaluate the preset), check the result's conditioning, then write
+``traj.json`` from the ``ExciteResult`` and the PNG of the same stem. The file holds the
+eq. 18 trajectory (``harmonics``, ``omega_f``, ``q0``, ``a``, ``b``; rad, rad/s), the
+criterion and its value, the dense-grid constraint margins, the swarm history and, for the
+HUBO arm, the paper's Table III trajectory evaluated on our model (``paper_table3``); no
+timings (the same seed writes the same bytes): those are the result's only.
 """
 
 from __future__ import annotations
@@ -13,7 +16,7 @@ import math
 import os
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -21,8 +24,10 @@ import numpy as np
 
 from hubo_arm.errors import HuboArmError
 from hubo_arm.profile import FourierPreset
+from hubo_arm.results.excite import ExciteResult
 from hubo_arm.robot import Robot, resolve_robot
 from hubo_arm.settings import with_changes
+from identification.errors import InputError, LimitError, SolverError
 from identification.excitation.check import trajectory_criterion, verify_trajectory
 from identification.excitation.collision import (
     DEFAULT_MIN_DISTANCE,
@@ -39,9 +44,8 @@ from identification.excitation.problem import DEFAULT_ACCEL_LIMIT, DEFAULT_SAMPL
 from identification.excitation.pso import SwarmState
 from identification.excitation.search import DEFAULT_RESTARTS
 from identification.io.atomic import OutputSet
-from identification.io.json_file import to_jsonable
 from identification.io.provenance import check_outputs, inputs_record
-from identification.regressor.base_parameters import compute_base_parameters
+from identification.regressor.base_parameters import BaseParameters, compute_base_parameters
 from identification.trajectories.fourier import FourierTrajectory, centred_offsets
 
 TABLE3_PRESET = "paper-table3"
@@ -220,9 +224,24 @@ def check_conditioning(robot: Robot, base, trajectory: FourierTrajectory, n_samp
     return cond
 
 
+@dataclass
+class ExcitationRun:
+    """What the swarm (or the preset) gave: the trajectory, its dense-grid margins, the
+    swarm's history, the criterion on the optimisation grid and at the identification
+    rate, the swarm's counts and stop reason (``extra``) and its timings (s)."""
+
+    trajectory: FourierTrajectory
+    margins: dict[str, Any]
+    history: list[float]
+    value: float
+    value_ident: float
+    extra: dict[str, Any]
+    timing: dict[str, Any] = field(default_factory=dict)
+
+
 def _preset_run(robot: Robot, limits: ExcitationLimits, base, criterion: str, n_samples: int,
                 say: Callable[[str], None],
-                collision: CollisionChecker | None = None) -> dict[str, Any]:
+                collision: CollisionChecker | None = None) -> ExcitationRun:
     """The paper's Table III trajectory, evaluated (no optimisation)."""
     trajectory = table3_trajectory(robot)
     margins = verify_trajectory(robot.model, trajectory, limits,
@@ -232,56 +251,63 @@ def _preset_run(robot: Robot, limits: ExcitationLimits, base, criterion: str, n_
     if not margins["feasible"]:
         say(f"excite: warning: the preset violates {len(margins['violations'])} "
             f"constraint(s), worst: {_describe_worst(margins)}")
-    return {
-        "trajectory": trajectory, "margins": margins, "history": [],
-        "value": trajectory_criterion(robot.model, base, trajectory, n_samples, criterion),
-        "value_ident": trajectory_criterion(robot.model, base, trajectory, n_ident, criterion),
-        "extra": {"evaluations": 0, "iterations": 0, "stop_reason": "preset",
-                  "target_reached": None},
-        "timing": {"wall_time": 0.0},
-    }
+    return ExcitationRun(
+        trajectory, margins, [],
+        trajectory_criterion(robot.model, base, trajectory, n_samples, criterion),
+        trajectory_criterion(robot.model, base, trajectory, n_ident, criterion),
+        {"evaluations": 0, "iterations": 0, "stop_reason": "preset", "target_reached": None,
+         "evaluations_to_target": None},
+        {"wall_time": 0.0})
 
 
-def _optimised_run(
-    robot: Robot, limits: ExcitationLimits, base, *, harmonics: int, period: float,
-    particles: int, iterations: int | None, target: float | None, criterion: str, seed: int,
-    n_samples: int, say: Callable[[str], None], collision: CollisionChecker | None = None,
-    jobs: int = 1, restarts: int = DEFAULT_RESTARTS, scale_to_limits: bool = True,
-) -> dict[str, Any]:
-    """Run the swarm; raise when no feasible trajectory comes out."""
-    iteration_cap = default_iterations() if iterations is None else iterations
+def _progress_line(criterion: str, cap: int, say: Callable[[str], None]
+                   ) -> Callable[[SwarmState], None]:
+    """The swarm's progress: its first and last iteration and one line per 0.5 s."""
     last = [0.0]
 
     def on_iteration(state: SwarmState) -> None:
         now = time.perf_counter()
-        if state.iteration in (0, iteration_cap) or now - last[0] >= 0.5:
+        if state.iteration in (0, cap) or now - last[0] >= 0.5:
             last[0] = now
             best = (f"best {criterion} {state.best_value:.5g}" if state.feasible
                     else f"no feasible point yet (violation {state.best_violation:.3g})")
-            say(f"excite: iteration {state.iteration}/{iteration_cap}, {best}, "
+            say(f"excite: iteration {state.iteration}/{cap}, {best}, "
                 f"{state.evaluations} evaluations, {state.elapsed:.1f} s")
 
+    return on_iteration
+
+
+def _refuse_infeasible(result: ExcitationResult) -> None:
+    """SolverError when the swarm found no trajectory meeting every limit, or its result
+    fails the dense-grid check."""
+    if result.feasible:
+        return
+    if result.stop_reason == "infeasible":
+        raise SolverError(
+            f"no trajectory meeting every limit found after {result.evaluations} "
+            f"evaluations (worst: {_describe_worst(result.margins)}); relax the limits "
+            "(e.g. accel_limit) or raise iterations")
+    raise LimitError(f"the optimised trajectory fails the dense-grid check: "
+                     f"{_describe_worst(result.margins)}")
+
+
+def _optimised_run(robot: Robot, setup: ExcitationSetup, s: ExciteSettings,
+                   say: Callable[[str], None]) -> ExcitationRun:
+    """Run the swarm; raise when no feasible trajectory comes out."""
+    limits = setup.limits
+    cap = default_iterations() if s.iterations is None else s.iterations
     result: ExcitationResult = optimise_excitation(
         robot.model, limits.q_lower, limits.q_upper, limits.v_max, limits.tau_max,
-        accel_max=limits.a_max, harmonics=harmonics, period=period, n_samples=n_samples,
-        criterion=criterion, particles=particles, iterations=iteration_cap, target=target,
-        seed=seed, identification_rate=IDENTIFICATION_RATE, dense_factor=DENSE_FACTOR,
-        base=base, joint_names=robot.joint_names, progress=on_iteration, collision=collision,
-        jobs=jobs, restarts=restarts, scale_to_limits=scale_to_limits,
+        accel_max=limits.a_max, harmonics=s.harmonics, period=s.period, n_samples=s.n_samples,
+        criterion=s.criterion, particles=s.particles, iterations=cap, target=setup.target,
+        seed=s.seed, identification_rate=IDENTIFICATION_RATE, dense_factor=DENSE_FACTOR,
+        base=setup.base, joint_names=robot.joint_names,
+        progress=_progress_line(s.criterion, cap, say), collision=setup.collision,
+        jobs=setup.jobs, restarts=s.restarts, scale_to_limits=s.scale_to_limits,
     )
-    if not result.feasible:
-        if result.stop_reason == "infeasible":
-            raise HuboArmError(
-                f"no trajectory meeting every limit found after {result.evaluations} "
-                f"evaluations (worst: {_describe_worst(result.margins)}); relax the limits "
-                "(e.g. accel_limit) or raise iterations"
-            )
-        raise HuboArmError(
-            f"the optimised trajectory fails the dense-grid check: "
-            f"{_describe_worst(result.margins)}"
-        )
+    _refuse_infeasible(result)
     margins = result.margins
-    say(f"excite: {criterion} {result.criterion_value:.5g} after {result.evaluations} "
+    say(f"excite: {s.criterion} {result.criterion_value:.5g} after {result.evaluations} "
         f"evaluations ({result.stop_reason}), {result.wall_time:.1f} s; worst margin "
         f"{margins['worst']['relative_margin'] * 100:.2f} % "
         f"({margins['worst']['joint']} {margins['worst']['constraint']})")
@@ -289,29 +315,27 @@ def _optimised_run(
     if closest is not None:
         say(f"excite: closest approach {closest['distance']:.4g} m "
             f"({closest['pair'][0]} / {closest['pair'][1]} at t = {closest['time']:.3f} s)")
-    return {
-        "trajectory": result.trajectory, "margins": margins, "history": result.history,
-        "value": result.criterion_value,
-        "value_ident": result.criterion_value_identification_rate,
-        "extra": {"evaluations": result.evaluations, "iterations": result.iterations,
-                  "stop_reason": result.stop_reason, "target_reached": result.target_reached,
-                  "evaluations_to_target": result.evaluations_to_target},
-        "timing": {"wall_time": result.wall_time, "time_to_target": result.time_to_target},
-    }
+    return ExcitationRun(
+        result.trajectory, margins, result.history, result.criterion_value,
+        result.criterion_value_identification_rate,
+        {"evaluations": result.evaluations, "iterations": result.iterations,
+         "stop_reason": result.stop_reason, "target_reached": result.target_reached,
+         "evaluations_to_target": result.evaluations_to_target},
+        {"wall_time": result.wall_time, "time_to_target": result.time_to_target})
 
 
 @dataclass(frozen=True)
 class ExciteSettings:
-    """The excitation stage's options.
+    """The excitation stage's options, checked when made.
 
     ``harmonics`` and ``period`` (s) of the Fourier series; ``particles`` and
-    ``iterations`` (None: the default cap) of the swarm; ``target_cond`` stops the swarm at a
-    criterion <= it for ``cond`` and ``cond-scaled`` (None or 0: no target; ``logdet`` has
-    none); ``preset`` a published trajectory instead of the swarm; ``accel_limit`` in
-    rad/s^2; ``n_samples`` points of the optimisation grid; ``max_cond`` refuses a
-    trajectory whose base regressor (at the identification rate) is worse conditioned.
-    ``collision``: keep every pair of non-adjacent bodies, and every body and obstacle,
-    ``min_distance`` (m) apart at every sample (checked again on the dense grid);
+    ``iterations`` (None: the optimiser's default cap) of the swarm; ``target_cond`` stops
+    the swarm at a criterion <= it for ``cond`` and ``cond-scaled`` (None or 0: no target;
+    ``logdet`` has none); ``preset`` a published trajectory instead of the swarm;
+    ``accel_limit`` in rad/s^2; ``n_samples`` points of the optimisation grid; ``max_cond``
+    refuses a trajectory whose base regressor (at the identification rate) is worse
+    conditioned. ``collision``: keep every pair of non-adjacent bodies, and every body and
+    obstacle, ``min_distance`` (m) apart at every sample (checked again on the dense grid);
     ``obstacles``: a JSON file of boxes, spheres and half-spaces in the base frame (None:
     none); ``jobs``: processes evaluating the swarm (None: all cores; the result does not
     depend on it). ``restarts``: independent swarms sharing the swarm's iterations (the best
@@ -339,6 +363,123 @@ class ExciteSettings:
     restarts: int = DEFAULT_RESTARTS
     scale_to_limits: bool = True
 
+    def __post_init__(self) -> None:
+        check_settings(self.harmonics, self.period, self.particles, self.iterations,
+                       self.target_cond, self.criterion, self.preset, self.accel_limit,
+                       self.n_samples, self.max_cond, self.min_distance, self.jobs,
+                       self.restarts)
+
+
+# ----------------------------------------------------------------------------- the steps
+
+
+def output_paths(out_path: str | Path, s: ExciteSettings) -> tuple[Path, Path]:
+    """``traj.json`` and its ``<stem>.png``, checked (neither over the obstacles file)."""
+    out_path = check_out_path(out_path)
+    png_path = out_path.with_suffix(".png")
+    check_outputs({out_path: (".json",), png_path: (".png",)},
+                  [s.obstacles] if s.obstacles is not None else [])
+    return out_path, png_path
+
+
+@dataclass
+class ExcitationSetup:
+    """The problem: the excitation limits, the base parameters the criterion is computed
+    in, the distance constraint (None: off) and its obstacles, the processes, the swarm's
+    target (None: none) and the paper's Table III on our model (None: not this robot)."""
+
+    limits: ExcitationLimits
+    base: BaseParameters
+    collision: CollisionChecker | None
+    obstacles: list
+    jobs: int
+    target: float | None
+    table3: dict[str, Any] | None
+
+
+def _collision_checker(robot: Robot, s: ExciteSettings, say: Callable[[str], None]
+                       ) -> tuple[CollisionChecker | None, list]:
+    """The distance constraint of the settings (None: off) and its obstacles."""
+    obstacles = load_obstacles(s.obstacles) if s.obstacles is not None else []
+    if obstacles and not s.collision:
+        raise InputError("obstacles are given but the distance constraint is off "
+                         "(collision = False)", file=s.obstacles)
+    if not s.collision:
+        return None, obstacles
+    collision = robot.collision_checker(s.min_distance, obstacles)
+    say(f"excite: distance constraint {s.min_distance:g} m over {collision.n_pairs} "
+        f"pairs ({len(obstacles)} obstacle(s)); {len(collision.excluded)} pair(s) "
+        "excluded (in contact at the neutral pose"
+        + (": " + ", ".join(" / ".join(e["pair"]) for e in collision.excluded)
+           if collision.excluded else "") + ")")
+    return collision, obstacles
+
+
+def excitation_setup(robot: Robot, s: ExciteSettings, say: Callable[[str], None]
+                     ) -> ExcitationSetup:
+    """The limits, base parameters, distance constraint and Table III of the problem."""
+    collision, obstacles = _collision_checker(robot, s, say)
+    limits = ExcitationLimits.build(robot.nv, robot.q_exc_lower, robot.q_exc_upper,
+                                    robot.v_max, robot.tau_max, s.accel_limit, robot.joint_names)
+    base = compute_base_parameters(robot.model, limits.q_lower, limits.q_upper, seed=s.seed)
+    say(f"excite: {robot.name}, {robot.nv} joints, {base.n_base} base parameters, "
+        f"criterion {s.criterion}")
+    target = (s.target_cond if s.criterion != "logdet" and s.target_cond and s.target_cond > 0
+              else None)
+    table3 = None
+    if has_table3(robot):
+        table3 = table3_report(robot, limits, base, s.n_samples)
+        say(f"excite: paper Table III on our model: cond {table3['criteria']['cond']:.4g}, "
+            f"{len(table3['violations'])} constraint violation(s)")
+    jobs = (os.cpu_count() or 1) if s.jobs is None else int(s.jobs)
+    return ExcitationSetup(limits, base, collision, obstacles, jobs, target, table3)
+
+
+def excite_result(robot: Robot, s: ExciteSettings, setup: ExcitationSetup, run: ExcitationRun,
+                  cond: float, out_path: Path, png_path: Path) -> ExciteResult:
+    """The result of the steps, as traj.json holds it."""
+    optimised = s.preset is None
+    return ExciteResult(
+        robot=robot.name, joint_names=robot.joint_names, **run.trajectory.to_dict(),
+        criterion=s.criterion, criterion_value=run.value, criterion_samples=s.n_samples,
+        criterion_value_identification_rate=run.value_ident, condition_number=cond,
+        max_cond=s.max_cond, identification_rate=IDENTIFICATION_RATE, target=setup.target,
+        margins=run.margins, history=_jsonable_history(run.history), rest_to_rest=optimised,
+        preset=s.preset, seed=s.seed, particles=s.particles if optimised else None,
+        restarts=s.restarts if optimised else None,
+        scale_to_limits=s.scale_to_limits if optimised else None,
+        limits={**setup.limits.to_dict(), "units": {"q": "rad", "v_max": "rad/s",
+                                                    "a_max": "rad/s^2", "tau_max": "N m"}},
+        accel_limit=float(s.accel_limit), base_parameter_names=setup.base.names, **run.extra,
+        paper_table3=setup.table3,
+        collision=_collision_document(setup.collision, run.margins, s.obstacles),
+        plot=png_path.name if s.plot else None,
+        inputs=inputs_record([s.obstacles] if s.obstacles is not None else []),
+        path=out_path, jobs=setup.jobs,
+        wall_time=run.timing.get("wall_time"), time_to_target=run.timing.get("time_to_target"),
+    )
+
+
+def write_excite(result: ExciteResult, robot: Robot, setup: ExcitationSetup,
+                 run: ExcitationRun, s: ExciteSettings) -> None:
+    """traj.json and, with ``s.plot``, its PNG: both or neither."""
+    with OutputSet() as outputs:
+        outputs.json(result.path, result.to_json())
+        if not s.plot:
+            return
+        from hubo_arm.plots.excitation import plot_excitation
+
+        reference = (table3_trajectory(robot) if setup.table3 is not None and s.preset is None
+                     else None)
+        title = (f"{robot.name}: {'paper Table III' if s.preset else 'optimised'} "
+                 f"excitation trajectory, {s.criterion} = {run.value:.4g}")
+        distances = _distance_curve(setup.collision, run.trajectory,
+                                    (run.margins.get("collision") or {}).get("closest"))
+        outputs.write(result.plot_path, lambda tmp: plot_excitation(
+            robot.model, run.trajectory, robot.joint_names, setup.limits,
+            _jsonable_history(run.history), tmp, criterion=s.criterion, target=setup.target,
+            title=title, reference=reference, distances=distances))
+
 
 def run_excite(
     robot: Robot | str,
@@ -347,8 +488,8 @@ def run_excite(
     *,
     progress: Callable[[str], None] | None = None,
     **changes: Any,
-) -> dict[str, Any]:
-    """Write ``traj.json`` (and ``<stem>.png``); return a JSON-able summary.
+) -> ExciteResult:
+    """Write ``traj.json`` (and ``<stem>.png``); return its result.
 
     ``settings`` (default ``ExciteSettings()``) with ``changes`` to its fields applied. A
     trajectory above ``max_cond`` is refused: nothing is written.
@@ -356,122 +497,21 @@ def run_excite(
     started = time.perf_counter()
     say = progress or (lambda message: None)
     s = with_changes(ExciteSettings, settings, changes)
-    harmonics, period, particles, iterations = s.harmonics, s.period, s.particles, s.iterations
-    target_cond, criterion, seed, preset = s.target_cond, s.criterion, s.seed, s.preset
-    accel_limit, n_samples, plot, max_cond = s.accel_limit, s.n_samples, s.plot, s.max_cond
-    check_settings(harmonics, period, particles, iterations, target_cond, criterion, preset,
-                   accel_limit, n_samples, max_cond, s.min_distance, s.jobs, s.restarts)
     robot = resolve_robot(robot)
-    check_sizes(robot.nv, period, n_samples, particles, harmonics)
-    if preset == "paper-table3":
+    check_sizes(robot.nv, s.period, s.n_samples, s.particles, s.harmonics)
+    if s.preset == TABLE3_PRESET:
         table3_trajectory(robot)  # fails early on a robot other than the HUBO arm
-    out_path = check_out_path(out_path)
-    png_path = out_path.with_suffix(".png")
-    inputs = [s.obstacles] if s.obstacles is not None else []
-    try:
-        check_outputs({out_path: (".json",), png_path: (".png",)}, inputs)
-        obstacles = load_obstacles(s.obstacles) if s.obstacles is not None else []
-    except ValueError as exc:
-        raise HuboArmError(str(exc)) from exc
-    if obstacles and not s.collision:
-        raise HuboArmError("obstacles are given but the distance constraint is off "
-                           "(collision = False)")
-    collision = robot.collision_checker(s.min_distance, obstacles) if s.collision else None
-    jobs = (os.cpu_count() or 1) if s.jobs is None else int(s.jobs)
-    if collision is not None:
-        say(f"excite: distance constraint {s.min_distance:g} m over {collision.n_pairs} "
-            f"pairs ({len(obstacles)} obstacle(s)); {len(collision.excluded)} pair(s) "
-            "excluded (in contact at the neutral pose"
-            + (": " + ", ".join(" / ".join(e["pair"]) for e in collision.excluded)
-               if collision.excluded else "") + ")")
-
-    limits = ExcitationLimits.build(robot.nv, robot.q_exc_lower, robot.q_exc_upper,
-                                    robot.v_max, robot.tau_max, accel_limit, robot.joint_names)
-    base = compute_base_parameters(robot.model, limits.q_lower, limits.q_upper, seed=seed)
-    say(f"excite: {robot.name}, {robot.nv} joints, {base.n_base} base parameters, "
-        f"criterion {criterion}")
-    target = target_cond if criterion != "logdet" and target_cond and target_cond > 0 else None
-
-    table3 = None
-    if has_table3(robot):
-        table3 = table3_report(robot, limits, base, n_samples)
-        say(f"excite: paper Table III on our model: cond {table3['criteria']['cond']:.4g}, "
-            f"{len(table3['violations'])} constraint violation(s)")
-
-    if preset == "paper-table3":
-        run = _preset_run(robot, limits, base, criterion, n_samples, say, collision)
-    else:
-        run = _optimised_run(robot, limits, base, harmonics=harmonics, period=period,
-                             particles=particles, iterations=iterations, target=target,
-                             criterion=criterion, seed=seed, n_samples=n_samples, say=say,
-                             collision=collision, jobs=jobs, restarts=s.restarts,
-                             scale_to_limits=s.scale_to_limits)
-    trajectory, margins, value = run["trajectory"], run["margins"], run["value"]
-    cond = check_conditioning(robot, base, trajectory, n_samples, max_cond,
-                              "preset" if preset else "optimised")
-
-    document: dict[str, Any] = {
-        "robot": robot.name,
-        "joint_names": robot.joint_names,
-        **trajectory.to_dict(),
-        "criterion": criterion,
-        "criterion_value": value,
-        "criterion_samples": n_samples,
-        "criterion_value_identification_rate": run["value_ident"],
-        "condition_number": cond,
-        "max_cond": max_cond,
-        "identification_rate": IDENTIFICATION_RATE,
-        "target": target,
-        "margins": margins,
-        "history": _jsonable_history(run["history"]),
-        "rest_to_rest": preset is None,
-        "preset": preset,
-        "seed": seed,
-        "particles": particles if preset is None else None,
-        "restarts": s.restarts if preset is None else None,
-        "scale_to_limits": s.scale_to_limits if preset is None else None,
-        "limits": {**limits.to_dict(), "units": {"q": "rad", "v_max": "rad/s",
-                                                 "a_max": "rad/s^2", "tau_max": "N m"}},
-        "accel_limit": float(accel_limit),
-        "base_parameter_names": base.names,
-        **run["extra"],
-        "paper_table3": table3,
-        "collision": _collision_document(collision, margins, s.obstacles),
-        "plot": png_path.name if plot else None,
-        "inputs": inputs_record(inputs),
-    }
-    with OutputSet() as outputs:
-        outputs.json(out_path, to_jsonable(document))
-        if plot:
-            from hubo_arm.plots.excitation import plot_excitation
-
-            reference = (table3_trajectory(robot) if table3 is not None and preset is None
-                         else None)
-            title = (f"{robot.name}: {'paper Table III' if preset else 'optimised'} "
-                     f"excitation trajectory, {criterion} = {value:.4g}")
-            distances = _distance_curve(collision, trajectory,
-                                        (margins.get("collision") or {}).get("closest"))
-            outputs.write(png_path, lambda tmp: plot_excitation(
-                robot.model, trajectory, robot.joint_names, limits,
-                _jsonable_history(run["history"]), tmp, criterion=criterion, target=target,
-                title=title, reference=reference, distances=distances))
-    say(f"excite: wrote {out_path}" + (f" and {png_path}" if plot else ""))
-    return to_jsonable({
-        "out": str(out_path),
-        "plot": str(png_path) if plot else None,
-        "robot": robot.name,
-        "criterion": criterion,
-        "criterion_value": value,
-        "condition_number": cond,
-        "feasible": margins["feasible"],
-        "worst_margin": margins["worst"],
-        "closest_approach": (margins.get("collision") or {}).get("closest"),
-        "jobs": jobs,
-        "paper_table3_cond": table3["criteria"]["cond"] if table3 else None,
-        "total_time": time.perf_counter() - started,
-        **run["extra"],
-        **run["timing"],
-    })
+    out_path, png_path = output_paths(out_path, s)
+    setup = excitation_setup(robot, s, say)
+    run = (_preset_run(robot, setup.limits, setup.base, s.criterion, s.n_samples, say,
+                       setup.collision)
+           if s.preset == TABLE3_PRESET else _optimised_run(robot, setup, s, say))
+    cond = check_conditioning(robot, setup.base, run.trajectory, s.n_samples, s.max_cond,
+                              "preset" if s.preset else "optimised")
+    result = excite_result(robot, s, setup, run, cond, out_path, png_path)
+    write_excite(result, robot, setup, run, s)
+    say(f"excite: wrote {out_path}" + (f" and {png_path}" if s.plot else ""))
+    return replace(result, total_time=time.perf_counter() - started)
 
 
 def _collision_document(collision: CollisionChecker | None, margins: dict[str, Any],

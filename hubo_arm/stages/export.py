@@ -11,11 +11,11 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable
-from typing import Any
 
-from hubo_arm.errors import HuboArmError
 from hubo_arm.params_file import read_params
+from hubo_arm.results.export import ExportResult
 from hubo_arm.robot import Robot
+from identification.errors import DataError
 from identification.io.provenance import check_outputs
 from identification.urdf.export import export_identified_urdf, load_identified_model
 
@@ -25,9 +25,9 @@ def run_export(
     params_path: str | os.PathLike,
     out_path: str | os.PathLike,
     progress: Callable[[str], None] | None = None,
-) -> dict[str, Any]:
+) -> ExportResult:
     """Write ``out_path``: the URDF of ``robot`` (default: the params file's ``robot``)
-    with the identified parameters of ``params_path``; returns a summary dict."""
+    with the identified parameters of ``params_path``; returns what it holds."""
     say = progress or (lambda _msg: None)
     params = read_params(params_path)
     robot = params.load_robot(robot if robot is None or isinstance(robot, Robot) else str(robot))
@@ -42,16 +42,11 @@ def run_export(
             robot.urdf_path, out_path, joint_names, theta, params.column_names,
             package_dirs=robot.package_dirs, comment=comment,
         )
-    except ValueError as exc:
-        raise HuboArmError(f"{params_path}: {exc}") from exc
+    except ValueError as exc:  # the exporter judges the numbers; this stage knows the file
+        raise DataError(f"{params_path}: {exc}", file=str(params_path)) from exc
     model = load_identified_model(out_path, joint_names)
     say(f"export: wrote {out_path} (reload relative difference "
         f"{summary['reload_relative_difference']:.2g})")
-    return {
-        **summary,
-        "params": str(params_path),
-        "robot": robot.name,
-        "method": params.method or None,
-        "total_mass": float(sum(summary["masses"])),
-        "nv": int(model.nv),
-    }
+    return ExportResult(**summary, params=str(params_path), robot=robot.name,
+                        method=params.method or None, total_mass=float(sum(summary["masses"])),
+                        nv=int(model.nv))

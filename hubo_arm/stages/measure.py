@@ -1,14 +1,16 @@
 """Stage ``measure``: simulate the true robot running an excitation trajectory.
 
-Writes the data file (CSV or NPZ: ``t``, ``q_*``, ``tau_*``, and with
-``with_derivatives`` the exact ``dq_*``, ``ddq_*``) and, beside it, the truth
-sidecar ``<data file name>.truth.json`` (true standard parameters, friction,
-noise levels, and the SHA-256 of the data file it belongs to) so that
-``identify`` can report true base parameter values. What a real log has can be
-simulated too (``identification.logs.measurement.simulate_log``): jittery time stamps,
-motor currents through drive gains instead of torques, a friction offset, measured
-velocities with noise (``dq_`` without ``ddq_``) and idle time before and after the
-motion. Fourier and point-to-point trajectory files are both accepted.
+The steps of ``run_measure``: check the settings and outputs, read the trajectory (checked
+against the robot's joints and limits), simulate the true robot on it, then write the data
+file and its truth sidecar (the ``MeasureResult``), both or neither. The data file is CSV
+or NPZ (``t``, ``q_*``, ``tau_*``, and with ``with_derivatives`` the exact ``dq_*``,
+``ddq_*``); beside it the truth sidecar ``<data file name>.truth.json`` (true standard
+parameters, friction, noise levels, and the SHA-256 of the data file it belongs to) lets
+``identify`` report true base parameter values. What a real log has can be simulated too
+(``identification.logs.measurement.simulate_log``): jittery time stamps, motor currents
+through drive gains instead of torques, a friction offset, measured velocities with noise
+(``dq_`` without ``ddq_``) and idle time before and after the motion. Fourier and
+point-to-point trajectory files are both accepted.
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ from __future__ import annotations
 import json
 import os
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -24,8 +26,10 @@ import numpy as np
 
 from hubo_arm.errors import HuboArmError
 from hubo_arm.input_checks import check_trajectory_for
+from hubo_arm.results.measure import MeasureResult
 from hubo_arm.robot import Robot, resolve_robot
 from hubo_arm.settings import with_changes
+from identification.errors import DataError, InputError
 from identification.io.atomic import OutputSet
 from identification.io.provenance import check_outputs, file_sha256, inputs_record
 from identification.logs.data import ExperimentData, data_writer
@@ -108,12 +112,12 @@ def _joint_names_check(robot: Robot, names: Any, where: str) -> None:
 
 @dataclass(frozen=True)
 class MeasureSettings:
-    """The simulated experiment: ``rate`` Hz, ``periods`` whole trajectory periods,
-    ``torque_noise`` (N m) and ``position_noise`` (rad) Gaussian standard deviations;
-    ``friction`` adds the true viscous + Coulomb friction, ``armature`` the true rotor
-    inertia; ``hand_mass`` (kg) a point mass at the tool frame that the nominal model lacks
-    (the true robot then differs from its URDF, as a real one does); ``with_derivatives``
-    writes the exact velocities and accelerations too.
+    """The simulated experiment, checked when made: ``rate`` Hz, ``periods`` whole
+    trajectory periods, ``torque_noise`` (N m) and ``position_noise`` (rad) Gaussian
+    standard deviations; ``friction`` adds the true viscous + Coulomb friction, ``armature``
+    the true rotor inertia; ``hand_mass`` (kg) a point mass at the tool frame that the
+    nominal model lacks (the true robot then differs from its URDF, as a real one does);
+    ``with_derivatives`` writes the exact velocities and accelerations too.
 
     Real-log options: ``jitter`` (s): each time step is ``1/rate`` plus uniform noise in
     +-jitter; ``drive_gains`` (N m per A; list, "G1,...,Gn" or a JSON file) writes motor
@@ -141,6 +145,9 @@ class MeasureSettings:
     stamp_noise: float = 0.0  # s, stamps = sample times +- this
     allow_limit_violation: bool = False  # a trajectory beyond the robot's limits: warn, not refuse
 
+    def __post_init__(self) -> None:
+        check_settings(self)
+
     @property
     def realistic(self) -> bool:
         """True if any real-log option is set."""
@@ -155,40 +162,129 @@ def _offsets(value: Any, robot: Robot) -> np.ndarray | None:
             value = [float(v) for v in value.split(",") if v.strip()]
         array = np.asarray(value, dtype=float).reshape(-1)
     except (TypeError, ValueError) as exc:
-        raise HuboArmError(f"friction offset must be numbers (N m), got {value!r}") from exc
+        raise InputError(f"friction offset must be numbers (N m), got {value!r}",
+                         value=value) from exc
     if array.size == 1:
         array = np.full(robot.nv, float(array[0]))
     if array.shape != (robot.nv,) or not np.all(np.isfinite(array)):
-        raise HuboArmError(f"friction offset needs one value or {robot.nv} finite values (N m), "
-                           f"got {array.size}")
+        raise InputError(f"friction offset needs one value or {robot.nv} finite values (N m), "
+                         f"got {array.size}", value=value)
     return array if np.any(array) else None
 
 
-def check_realistic(s: MeasureSettings, robot: Robot) -> tuple[np.ndarray | None,
-                                                                np.ndarray | None]:
-    """The drive gains and friction offsets; HuboArmError for a bad real-log option."""
+def check_settings(s: MeasureSettings) -> None:
+    """InputError naming the first bad setting (those the robot does not decide)."""
     if not (isinstance(s.rate, (int, float)) and np.isfinite(s.rate) and s.rate > 0):
-        raise HuboArmError(f"sampling rate must be a positive number of Hz, got {s.rate}")
+        raise InputError(f"sampling rate must be a positive number of Hz, got {s.rate}",
+                         value=s.rate)
     for name, value in (("jitter", s.jitter), ("idle time", s.idle)):
         if not (isinstance(value, (int, float)) and np.isfinite(value) and value >= 0):
-            raise HuboArmError(f"{name} must be >= 0 s, got {value}")
+            raise InputError(f"{name} must be >= 0 s, got {value}", value=value)
     if not (isinstance(s.stamp_noise, (int, float)) and 0 <= s.stamp_noise < 0.5 / s.rate):
-        raise HuboArmError(f"time-stamp noise must be >= 0 and below half the time step "
-                           f"{0.5 / s.rate:.6g} s, got {s.stamp_noise}")
+        raise InputError(f"time-stamp noise must be >= 0 and below half the time step "
+                         f"{0.5 / s.rate:.6g} s, got {s.stamp_noise}", value=s.stamp_noise)
     if s.jitter >= 1.0 / s.rate:
-        raise HuboArmError(f"jitter {s.jitter:g} s must be below the time step "
-                           f"{1.0 / s.rate:.6g} s")
+        raise InputError(f"jitter {s.jitter:g} s must be below the time step "
+                         f"{1.0 / s.rate:.6g} s", value=s.jitter, limit=1.0 / s.rate)
     if s.velocity_noise is not None and not (np.isfinite(s.velocity_noise)
                                              and s.velocity_noise >= 0):
-        raise HuboArmError(f"velocity noise must be >= 0 rad/s, got {s.velocity_noise}")
+        raise InputError(f"velocity noise must be >= 0 rad/s, got {s.velocity_noise}",
+                         value=s.velocity_noise)
     if s.realistic and s.with_derivatives:
-        raise HuboArmError("with_derivatives writes exact derivatives at uniform steps; it does "
-                           "not combine with jitter, drive gains, velocity noise or idle time")
-    try:
-        gains = parse_drive_gains(s.drive_gains, robot.joint_names)
-    except ValueError as exc:
-        raise HuboArmError(str(exc)) from exc
-    return gains, _offsets(s.friction_offset, robot)
+        raise InputError("with_derivatives writes exact derivatives at uniform steps; it does "
+                         "not combine with jitter, drive gains, velocity noise or idle time")
+
+
+def read_trajectory(robot: Robot, path: str | os.PathLike, s: MeasureSettings) -> Any:
+    """The trajectory file (Fourier or point-to-point), checked against the robot's joints,
+    its limits (unless ``allow_limit_violation``) and the size of the data it gives."""
+    trajectory, file_dict = load_any_trajectory(path)
+    if trajectory.n_joints != robot.nv:
+        raise DataError(f"{path}: trajectory has {trajectory.n_joints} joints, "
+                        f"robot {robot.name} has {robot.nv}", file=str(path))
+    _joint_names_check(robot, file_dict.get("joint_names"), str(path))
+    check_trajectory_for(robot, trajectory, str(path), s.allow_limit_violation)
+    check_size(robot, trajectory.period, s.rate, s.periods)
+    return trajectory
+
+
+def simulated_friction(robot: Robot, s: MeasureSettings) -> JointFriction | None:
+    """The true robot's joint friction, rotor inertia and friction offset (None: none)."""
+    offsets = _offsets(s.friction_offset, robot)
+    joint_friction = true_friction(robot, s.friction, s.armature)
+    if offsets is not None:
+        base = joint_friction or JointFriction.zero(robot.nv)
+        joint_friction = JointFriction(base.viscous, base.coulomb, base.armature, offset=offsets)
+    return joint_friction
+
+
+@dataclass
+class Recording:
+    """What the sensors gave: the file's columns, the samples, the torques (N m) and the
+    recorded duration (s)."""
+
+    columns: dict[str, np.ndarray]
+    n_samples: int
+    torques: np.ndarray
+    duration: float
+
+
+def simulate(robot: Robot, true_model: Any, trajectory: Any, s: MeasureSettings,
+             friction: JointFriction | None, gains: np.ndarray | None) -> Recording:
+    """The true robot on the trajectory: a real robot's log (``simulate_log``) with the
+    real-log options, else the sampled experiment (``simulate_measurement``)."""
+    rng = np.random.default_rng(s.seed)
+    if s.realistic:
+        columns = simulate_log(true_model, trajectory, robot.joint_names, rate=s.rate,
+                               periods=s.periods, torque_noise=s.torque_noise,
+                               position_noise=s.position_noise, velocity_noise=s.velocity_noise,
+                               friction=friction, jitter=s.jitter, idle_before=s.idle,
+                               idle_after=s.idle, drive_gains=gains, rng=rng,
+                               stamp_noise=s.stamp_noise)
+        torques = (np.column_stack([columns[f"current_{j}"] for j in robot.joint_names])
+                   * gains if gains is not None else
+                   np.column_stack([columns[f"tau_{j}"] for j in robot.joint_names]))
+        return Recording(columns, len(columns["t"]), torques,
+                         float(columns["t"][-1] - columns["t"][0]))
+    data: ExperimentData = simulate_measurement(
+        true_model, trajectory, robot.joint_names, rate=s.rate, periods=s.periods,
+        torque_noise=s.torque_noise, position_noise=s.position_noise, friction=friction,
+        with_derivatives=s.with_derivatives, rng=rng)
+    return Recording(data.columns(), data.n_samples, data.tau, float(data.n_samples / s.rate))
+
+
+def measure_result(robot: Robot, true_model: Any, s: MeasureSettings,
+                   friction: JointFriction | None, gains: np.ndarray | None,
+                   recording: Recording, trajectory_path: str | os.PathLike) -> MeasureResult:
+    """The truth sidecar of the recording (its ``data_sha256`` is set when written)."""
+    return MeasureResult(
+        robot=robot_source(robot), joint_names=robot.joint_names,
+        standard_names=robot.parameter_names,
+        standard_parameters=standard_parameters(true_model),
+        hand_mass=float(s.hand_mass),
+        friction=(friction or JointFriction.zero(robot.nv)).to_dict(),
+        friction_enabled=bool(s.friction) or _offsets(s.friction_offset, robot) is not None,
+        jitter=float(s.jitter), idle=float(s.idle), stamp_noise=float(s.stamp_noise),
+        velocity_noise=s.velocity_noise, drive_gains=gains, armature_enabled=bool(s.armature),
+        torque_noise=float(s.torque_noise), position_noise=float(s.position_noise),
+        rate=float(s.rate), periods=int(s.periods), seed=int(s.seed),
+        trajectory=str(trajectory_path), inputs=inputs_record([trajectory_path]),
+        n_samples=int(recording.n_samples), duration=recording.duration,
+        with_derivatives=bool(s.with_derivatives),
+        torque_peak=np.max(np.abs(recording.torques), axis=0), data_sha256="",
+    )
+
+
+def write_measure(result: MeasureResult, columns: dict[str, np.ndarray],
+                  out_path: str | os.PathLike) -> MeasureResult:
+    """The data file and its sidecar, both or neither; the sidecar names the data's
+    SHA-256. Returns the result with its hash and paths."""
+    with OutputSet() as outputs:
+        out = outputs.write(out_path, data_writer(out_path, columns))
+        result = replace(result, data_sha256=file_sha256(outputs.temporary(out)),
+                         data=Path(out), truth=truth_path(out))
+        outputs.json(result.truth, result.to_json())
+    return result
 
 
 def run_measure(
@@ -199,105 +295,23 @@ def run_measure(
     *,
     progress: Callable[[str], None] | None = None,
     **changes: Any,
-) -> dict[str, Any]:
-    """Simulate the experiment and write the data file and its truth sidecar.
-
-    ``settings`` (default ``MeasureSettings()``) with ``changes`` to its fields applied.
-    """
+) -> MeasureResult:
+    """Simulate the experiment, write the data file and its truth sidecar and return the
+    result. ``settings`` (default ``MeasureSettings()``) with ``changes`` to its fields
+    applied."""
     s = with_changes(MeasureSettings, settings, changes)
-    try:
-        check_outputs({out_path: (".csv", ".npz"), truth_path(out_path): (".json",)},
-                      inputs=[trajectory_path])
-    except ValueError as exc:
-        raise HuboArmError(str(exc)) from exc
-    rate, periods, seed = s.rate, s.periods, s.seed
-    torque_noise, position_noise, with_derivatives = (s.torque_noise, s.position_noise,
-                                                      s.with_derivatives)
-    friction, armature, hand_mass = s.friction, s.armature, s.hand_mass
+    check_outputs({out_path: (".csv", ".npz"), truth_path(out_path): (".json",)},
+                  inputs=[trajectory_path])
     say = progress or (lambda _msg: None)
     robot = resolve_robot(robot)
-    gains, offsets = check_realistic(s, robot)
-    try:
-        trajectory, file_dict = load_any_trajectory(trajectory_path)
-    except ValueError as exc:
-        raise HuboArmError(str(exc)) from exc
-    if trajectory.n_joints != robot.nv:
-        raise HuboArmError(
-            f"{trajectory_path}: trajectory has {trajectory.n_joints} joints, "
-            f"robot {robot.name} has {robot.nv}"
-        )
-    _joint_names_check(robot, file_dict.get("joint_names"), str(trajectory_path))
-    check_trajectory_for(robot, trajectory, str(trajectory_path), s.allow_limit_violation)
-    check_size(robot, trajectory.period, rate, periods)
-    joint_friction = true_friction(robot, friction, armature)
-    if offsets is not None:
-        base = joint_friction or JointFriction.zero(robot.nv)
-        joint_friction = JointFriction(base.viscous, base.coulomb, base.armature, offset=offsets)
-    say(f"measure: {robot.name}, {periods} period(s) of {trajectory.period:.6g} s at {rate:g} Hz")
-    true_model = robot.model_with_tool_mass(hand_mass) if hand_mass else robot.model
-    rng = np.random.default_rng(seed)
-    if s.realistic:
-        columns = simulate_log(true_model, trajectory, robot.joint_names, rate=rate,
-                               periods=periods, torque_noise=torque_noise,
-                               position_noise=position_noise, velocity_noise=s.velocity_noise,
-                               friction=joint_friction, jitter=s.jitter, idle_before=s.idle,
-                               idle_after=s.idle, drive_gains=gains, rng=rng,
-                               stamp_noise=s.stamp_noise)
-        n_samples = len(columns["t"])
-        torques = (np.column_stack([columns[f"current_{j}"] for j in robot.joint_names])
-                   * gains if gains is not None else
-                   np.column_stack([columns[f"tau_{j}"] for j in robot.joint_names]))
-        duration = float(columns["t"][-1] - columns["t"][0])
-    else:
-        data: ExperimentData = simulate_measurement(
-            true_model, trajectory, robot.joint_names, rate=rate, periods=periods,
-            torque_noise=torque_noise, position_noise=position_noise, friction=joint_friction,
-            with_derivatives=with_derivatives, rng=rng)
-        columns = data.columns()
-        n_samples, torques = data.n_samples, data.tau
-        duration = float(n_samples / rate)
-    friction_values = joint_friction or JointFriction.zero(robot.nv)
-    truth = {
-        "robot": robot_source(robot),
-        "joint_names": robot.joint_names,
-        "standard_names": robot.parameter_names,
-        "standard_parameters": standard_parameters(true_model).tolist(),
-        "hand_mass": float(hand_mass),
-        "friction": friction_values.to_dict(),
-        "friction_enabled": bool(friction) or offsets is not None,
-        "jitter": float(s.jitter),
-        "idle": float(s.idle),
-        "stamp_noise": float(s.stamp_noise),
-        "velocity_noise": s.velocity_noise,
-        "drive_gains": None if gains is None else gains.tolist(),
-        "armature_enabled": bool(armature),
-        "torque_noise": float(torque_noise),
-        "position_noise": float(position_noise),
-        "rate": float(rate),
-        "periods": int(periods),
-        "seed": int(seed),
-        "trajectory": str(trajectory_path),
-        "inputs": inputs_record([trajectory_path]),
-    }
-    # The data file and its sidecar, both or neither; the sidecar names the data's SHA-256.
-    with OutputSet() as outputs:
-        out = outputs.write(out_path, data_writer(out_path, columns))
-        truth["data_sha256"] = file_sha256(outputs.temporary(out))
-        sidecar = outputs.json(truth_path(out), truth)
-    say(f"measure: wrote {out} ({n_samples} samples) and {sidecar}")
-    return {
-        "data": str(out),
-        "truth": str(sidecar),
-        "robot": robot.name,
-        "joint_names": robot.joint_names,
-        "n_samples": int(n_samples),
-        "duration": duration,
-        "rate": float(rate),
-        "periods": int(periods),
-        "with_derivatives": bool(with_derivatives),
-        "torque_noise": float(torque_noise),
-        "position_noise": float(position_noise),
-        "hand_mass": float(hand_mass),
-        "friction": friction_values.to_dict() if joint_friction is not None else None,
-        "torque_peak": np.max(np.abs(torques), axis=0).tolist(),
-    }
+    gains = parse_drive_gains(s.drive_gains, robot.joint_names)
+    friction = simulated_friction(robot, s)
+    trajectory = read_trajectory(robot, trajectory_path, s)
+    say(f"measure: {robot.name}, {s.periods} period(s) of {trajectory.period:.6g} s at "
+        f"{s.rate:g} Hz")
+    true_model = robot.model_with_tool_mass(s.hand_mass) if s.hand_mass else robot.model
+    recording = simulate(robot, true_model, trajectory, s, friction, gains)
+    result = write_measure(measure_result(robot, true_model, s, friction, gains, recording,
+                                          trajectory_path), recording.columns, out_path)
+    say(f"measure: wrote {result.data} ({recording.n_samples} samples) and {result.truth}")
+    return result

@@ -18,10 +18,11 @@ from typing import Any
 
 import numpy as np
 
-from hubo_arm.errors import HuboArmError
+from hubo_arm.results.point_to_point import PointToPointResult
 from hubo_arm.robot import Robot, resolve_robot
 from hubo_arm.settings import with_changes
 from hubo_arm.stages.measure import robot_source
+from identification.errors import InputError
 from identification.excitation.check import verify_trajectory
 from identification.excitation.problem import ExcitationLimits
 from identification.io.atomic import OutputSet
@@ -46,6 +47,15 @@ class PointToPointSettings:
     margin: float = 0.05
     seed: int = 0
 
+    def __post_init__(self) -> None:
+        if isinstance(self.points, bool) or int(self.points) != self.points or not (
+                1 <= self.points <= 1000):
+            raise InputError(f"number of points must be a whole number from 1 to 1000, got "
+                             f"{self.points}", value=self.points)
+        if not (math.isfinite(self.accel_limit) and self.accel_limit > 0):
+            raise InputError(f"acceleration limit must be positive (rad/s^2), got "
+                             f"{self.accel_limit}", value=self.accel_limit)
+
 
 def run_point_to_point(
     robot: Robot | str,
@@ -54,42 +64,29 @@ def run_point_to_point(
     *,
     progress: Callable[[str], None] | None = None,
     **changes: Any,
-) -> dict[str, Any]:
-    """Plan the point-to-point motion and write ``out_path`` (JSON)."""
+) -> PointToPointResult:
+    """Plan the point-to-point motion, write ``out_path`` (JSON) and return it."""
     say = progress or (lambda _msg: None)
     s = with_changes(PointToPointSettings, settings, changes)
-    if isinstance(s.points, bool) or int(s.points) != s.points or not 1 <= s.points <= 1000:
-        raise HuboArmError(f"number of points must be a whole number from 1 to 1000, got "
-                           f"{s.points}")
-    if not (math.isfinite(s.accel_limit) and s.accel_limit > 0):
-        raise HuboArmError(f"acceleration limit must be positive (rad/s^2), got {s.accel_limit}")
-    if str(out_path).lower().endswith(".json") is False:
-        raise HuboArmError(f"{out_path}: the trajectory is written as JSON; give a name ending "
-                           "in .json")
+    if not str(out_path).lower().endswith(".json"):
+        raise InputError(f"{out_path}: the trajectory is written as JSON; give a name ending "
+                         "in .json", file=str(out_path))
     robot = resolve_robot(robot)
-    try:
-        limits = ExcitationLimits.build(robot.nv, robot.q_exc_lower, robot.q_exc_upper,
-                                        robot.v_max, robot.tau_max, s.accel_limit,
-                                        robot.joint_names)
-        motion = point_to_point(robot.model, limits, int(s.points),
-                                np.random.default_rng(s.seed), rest=s.rest, speed=s.speed,
-                                margin=s.margin)
-    except ValueError as exc:
-        raise HuboArmError(str(exc)) from exc
+    limits = ExcitationLimits.build(robot.nv, robot.q_exc_lower, robot.q_exc_upper,
+                                    robot.v_max, robot.tau_max, s.accel_limit, robot.joint_names)
+    motion = point_to_point(robot.model, limits, int(s.points), np.random.default_rng(s.seed),
+                            rest=s.rest, speed=s.speed, margin=s.margin)
     margins = verify_trajectory(robot.model, motion, limits, rate=500.0,
                                 joint_names=robot.joint_names)
-    document = {
-        **motion.to_dict(),
-        "joint_names": robot.joint_names,
-        "robot": robot_source(robot),
-        "settings": {**s.__dict__},
-        "limits": {**limits.to_dict(), "units": {"q": "rad", "v_max": "rad/s",
-                                                 "a_max": "rad/s^2", "tau_max": "N m"}},
-        "verification": margins,
-        "units": {"poses": "rad", "durations": "s", "rest": "s", "period": "s"},
-    }
+    result = PointToPointResult(
+        **motion.to_dict(), joint_names=robot.joint_names, robot=robot_source(robot),
+        settings={**s.__dict__},
+        limits={**limits.to_dict(), "units": {"q": "rad", "v_max": "rad/s",
+                                              "a_max": "rad/s^2", "tau_max": "N m"}},
+        verification=margins,
+        units={"poses": "rad", "durations": "s", "rest": "s", "period": "s"},
+        path=out_path)
     with OutputSet() as out:
-        out.json(out_path, document)
+        out.json(out_path, result.to_json())
     say(f"point-to-point: {s.points} poses, {motion.period:.4g} s, wrote {out_path}")
-    return {"trajectory": str(out_path), "points": int(s.points), "period": motion.period,
-            "feasible": bool(margins["feasible"]), "worst": margins["worst"]}
+    return result

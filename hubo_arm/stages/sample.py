@@ -15,9 +15,10 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from hubo_arm.errors import HuboArmError
+from hubo_arm.results.sample import SampleResult
 from hubo_arm.robot import Robot, resolve_robot
 from hubo_arm.settings import with_changes
+from identification.errors import DataError, InputError, LimitError
 from identification.io.atomic import OutputSet
 from identification.io.json_file import to_jsonable
 from identification.io.provenance import check_outputs
@@ -39,6 +40,23 @@ class SampleSettings:
     format: str = "csv"
     columns: Any = None  # column map: the robot's own names and units (csv only)
 
+    def __post_init__(self) -> None:
+        if self.format not in FORMATS:
+            raise InputError(f"unknown format '{self.format}' (choose from "
+                             f"{', '.join(FORMATS)})", value=self.format)
+        if not (isinstance(self.rate, (int, float)) and math.isfinite(self.rate)
+                and self.rate > 0):
+            raise InputError(f"controller rate must be a positive number of Hz, got "
+                             f"{self.rate}", value=self.rate)
+        if isinstance(self.periods, bool) or int(self.periods) != self.periods or \
+                self.periods < 1:
+            raise InputError(f"number of periods must be a whole number >= 1, got "
+                             f"{self.periods}", value=self.periods)
+        if self.columns is not None and self.format != "csv":
+            raise InputError("a column map applies to the CSV format, not to "
+                             f"'{self.format}' (its field names are fixed)")
+        parse_column_map(self.columns)
+
 
 def run_sample(
     robot: Robot | str,
@@ -48,46 +66,33 @@ def run_sample(
     *,
     progress: Callable[[str], None] | None = None,
     **changes: Any,
-) -> dict[str, Any]:
-    """Sample the trajectory and write ``out_path``."""
+) -> SampleResult:
+    """Sample the trajectory, write ``out_path`` and say what it holds."""
     say = progress or (lambda _msg: None)
     s = with_changes(SampleSettings, settings, changes)
-    if s.format not in FORMATS:
-        raise HuboArmError(f"unknown format '{s.format}' (choose from {', '.join(FORMATS)})")
-    if not (isinstance(s.rate, (int, float)) and math.isfinite(s.rate) and s.rate > 0):
-        raise HuboArmError(f"controller rate must be a positive number of Hz, got {s.rate}")
-    if isinstance(s.periods, bool) or int(s.periods) != s.periods or s.periods < 1:
-        raise HuboArmError(f"number of periods must be a whole number >= 1, got {s.periods}")
     suffixes = (".csv", ".npz") if s.format == "csv" else (".json", ".yaml", ".yml")
-    if s.columns is not None and s.format != "csv":
-        raise HuboArmError("a column map applies to the CSV format, not to "
-                           f"'{s.format}' (its field names are fixed)")
-    try:
-        column_map = parse_column_map(s.columns)
-        check_outputs({out_path: suffixes}, [trajectory_path])
-        trajectory, data = load_any_trajectory(trajectory_path)
-    except ValueError as exc:
-        raise HuboArmError(str(exc)) from exc
+    check_outputs({out_path: suffixes}, [trajectory_path])
+    trajectory, data = load_any_trajectory(trajectory_path)
     robot = resolve_robot(robot)
     if trajectory.n_joints != robot.nv:
-        raise HuboArmError(f"{trajectory_path}: trajectory has {trajectory.n_joints} joints, "
-                           f"robot {robot.name} has {robot.nv}")
+        raise DataError(f"{trajectory_path}: trajectory has {trajectory.n_joints} joints, "
+                        f"robot {robot.name} has {robot.nv}", file=str(trajectory_path))
     names = data.get("joint_names")
     if names is not None and list(names) != robot.joint_names:
-        raise HuboArmError(f"{trajectory_path}: trajectory joints {', '.join(names)} do not "
-                           f"match the robot ({', '.join(robot.joint_names)})")
+        raise DataError(f"{trajectory_path}: trajectory joints {', '.join(names)} do not "
+                        f"match the robot ({', '.join(robot.joint_names)})",
+                        file=str(trajectory_path))
     rows = s.periods * trajectory.period * s.rate
     if rows > MAX_ROWS:
-        raise HuboArmError(f"{s.periods} period(s) of {trajectory.period:.4g} s at {s.rate:g} Hz "
-                           f"are {rows:.3g} rows, more than {MAX_ROWS:.0e}")
+        raise LimitError(f"{s.periods} period(s) of {trajectory.period:.4g} s at {s.rate:g} Hz "
+                         f"are {rows:.3g} rows, more than {MAX_ROWS:.0e}", value=rows,
+                         limit=MAX_ROWS)
     samples = sample_trajectory(trajectory, float(s.rate), robot.joint_names, int(s.periods),
                                 model=robot.model)
     columns = samples.columns() if s.format == "csv" else None
+    column_map = parse_column_map(s.columns)
     if column_map is not None:
-        try:
-            columns = column_map.export(columns, robot.joint_names)
-        except ValueError as exc:
-            raise HuboArmError(str(exc)) from exc
+        columns = column_map.export(columns, robot.joint_names)
     with OutputSet() as out:
         if columns is not None:
             from identification.logs.measurement import write_columns
@@ -96,6 +101,6 @@ def run_sample(
         else:
             out.json(out_path, to_jsonable(joint_trajectory(samples)))
     say(f"sample: {samples.t.shape[0]} rows at {s.rate:g} Hz, wrote {out_path}")
-    return {"out": str(out_path), "rows": int(samples.t.shape[0]), "rate": float(s.rate),
-            "duration": float(samples.t[-1]), "format": s.format,
-            "rest_pose": samples.q[0].tolist()}
+    return SampleResult(out=str(out_path), rows=int(samples.t.shape[0]), rate=float(s.rate),
+                        duration=float(samples.t[-1]), format=s.format,
+                        rest_pose=samples.q[0])

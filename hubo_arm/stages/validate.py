@@ -1,88 +1,83 @@
 """Stage ``validate``: predict the torques of another experiment with identified parameters.
 
 The predicted torque is ``W(q, dq, ddq) @ standard_estimate`` over the columns of
-``params.json`` (its friction model and Coulomb speed included); it is compared with
-the measured torque of one or more logs, read like ``identify`` reads them (windows,
-resampling, gaps, currents), at the samples kept after derivative estimation (raw,
-resampled values). The torques are predicted in blocks (``streaming.predict_segment``)
-and the metrics accumulated as they go: no observation matrix and, without plots, no
-series is held (with plots the predicted torques, 48 bytes per sample for 6 joints, are
-kept to pick the samples drawn). Writes
-``report.json`` (per-joint metrics of ``identification.estimation.validation`` over all samples,
-over the samples where each joint moves, and per file) and two PNG figures:
-``torque.png`` (measured and estimated) and ``torque_error.png``. The parameters file
-is read by ``hubo_arm.params_file.read_params`` (robot reloaded with its joints); the
-output paths are checked and the figures rendered before anything is written, so a
-failure leaves no partial output.
+``params.json`` (its friction model and Coulomb speed included); it is compared with the
+measured torque of one or more logs, read like ``identify`` reads them
+(``log_reading.read_logs``: windows, resampling, gaps, currents), at the samples kept after
+derivative estimation (raw, resampled values). The steps of ``run_validate``: read the
+parameters (``hubo_arm.params_file.read_params``, robot reloaded with its joints), check
+the outputs, read the logs, predict the torques in blocks (``streaming.predict_segment``,
+the metrics accumulated as they go: no observation matrix and, without plots, no series is
+held; with plots the predicted torques, 48 bytes per sample for 6 joints, are kept to pick
+the samples drawn), render the figures, then write ``report.json`` (the ``ValidateResult``:
+per-joint metrics of ``identification.estimation.validation`` over all samples, over the
+samples where each joint moves, and per file) and the PNGs ``torque.png`` (measured and
+estimated) and ``torque_error.png``, all or none.
 """
 
 from __future__ import annotations
 
-import math
 import os
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from hubo_arm.errors import HuboArmError
-from hubo_arm.params_file import read_params
+from hubo_arm.params_file import ParamsFile, read_params
+from hubo_arm.results.validate import ValidateResult
 from hubo_arm.robot import Robot
-from hubo_arm.settings import with_changes
-from hubo_arm.stages.identify import check_log_settings, data_specs, import_data
+from hubo_arm.settings import is_number, with_changes
+from hubo_arm.stages.log_reading import LogSettings, ReadLogs, data_specs, data_text, read_logs
+from identification.errors import InputError
 from identification.estimation.validation import torque_metrics
 from identification.io.atomic import OutputSet
-from identification.io.json_file import to_jsonable
 from identification.io.provenance import check_outputs, inputs_record
-from identification.logs.log_import import DEFAULT_GAP_FACTOR
-from identification.logs.velocity_source import velocity_sources_text
+from identification.logs.log_import import DataSpec
 from identification.signal.filters import DEFAULT_CUTOFF
 from identification.streaming.stream import (
     MetricsAccumulator,
     ProgressClock,
-    derivative_sources,
     predict_segment,
     stderr_progress,
 )
 
 DEFAULT_MOVING_SPEED = 0.05  # rad/s: a joint "moves" above this speed (about 3 deg/s)
 PLOT_BUCKETS = 4000  # longer series are plotted as the extremes of this many time buckets
+PLOT_NAMES = ("torque.png", "torque_error.png")
+
+
+@dataclass(frozen=True)
+class ValidateSettings:
+    """How the validation logs are read (``log``, a ``LogSettings``, as identify reads
+    them); ``moving_speed`` (rad/s): a joint moves where its estimated speed exceeds this
+    (the "moving" metrics)."""
+
+    log: LogSettings = field(default_factory=LogSettings)
+    moving_speed: float = DEFAULT_MOVING_SPEED
+
+    def __post_init__(self) -> None:
+        if not (is_number(self.moving_speed) and self.moving_speed >= 0):
+            raise InputError(f"moving speed must be >= 0 rad/s, got {self.moving_speed}",
+                             value=self.moving_speed)
 
 
 def check_output_path(path: str | os.PathLike) -> Path:
     """Raise unless ``path`` can be written as a file (its folder exists or can be made)."""
     target = Path(path)
     if target.is_dir():
-        raise HuboArmError(f"{target}: is a folder, not a file name")
+        raise InputError(f"{target}: is a folder, not a file name", file=str(target))
     folder = target.parent
     while not folder.exists() and folder != folder.parent:
         folder = folder.parent
     if not folder.is_dir():
-        raise HuboArmError(f"{folder}: exists and is not a folder (output {target})")
+        raise InputError(f"{folder}: exists and is not a folder (output {target})",
+                         file=str(folder))
     if not os.access(folder, os.W_OK | os.X_OK):
-        raise HuboArmError(f"{folder}: folder is not writable (output {target})")
+        raise InputError(f"{folder}: folder is not writable (output {target})", file=str(folder))
     return target
-
-
-@dataclass(frozen=True)
-class ValidateSettings:
-    """How the validation logs are read (as in ``IdentifySettings``): ``rate`` (Hz,
-    resampling; None: the median step), ``drive_gains`` (N m per A) for ``current_``
-    columns, ``torque_source``, ``gap_factor``, ``stamps``, ``velocity_source``,
-    ``columns`` (the logs' own column names and units);
-    ``moving_speed`` (rad/s): a joint moves where its estimated speed exceeds this (the
-    "moving" metrics)."""
-
-    rate: float | None = None
-    drive_gains: Any = None
-    torque_source: str = "auto"
-    gap_factor: float = DEFAULT_GAP_FACTOR
-    moving_speed: float = DEFAULT_MOVING_SPEED
-    stamps: str = "auto"
-    velocity_source: str = "auto"
-    columns: Any = None  # column map (identification.logs.column_map)
 
 
 def moving_metrics(predicted: np.ndarray, measured: np.ndarray, moving: np.ndarray,
@@ -132,6 +127,155 @@ def _joined(parts: list[np.ndarray]) -> np.ndarray:
     return parts[0] if len(parts) == 1 else np.concatenate(parts)
 
 
+# ----------------------------------------------------------------------------- the steps
+
+
+def output_targets(out_path: str | os.PathLike | None, plot_dir: str | os.PathLike | None,
+                   inputs: list) -> tuple[Path | None, list[Path]]:
+    """The report and plot paths, checked writable, distinct and none of them an input."""
+    report = check_output_path(out_path) if out_path is not None else None
+    plots = ([check_output_path(Path(plot_dir) / name) for name in PLOT_NAMES]
+             if plot_dir is not None else [])
+    targets = ([report] if report is not None else []) + plots
+    if len(set(targets)) < len(targets):
+        raise InputError(f"{out_path}: the report would overwrite a plot of {plot_dir}",
+                         file=str(out_path))
+    check_outputs({t: None for t in targets}, inputs)
+    return report, plots
+
+
+def params_cutoff(params: ParamsFile, params_path: str | os.PathLike) -> float:
+    """The low-pass cut-off (Hz) the parameters were identified with (else the default)."""
+    cutoff = params.raw.get("cutoff") or DEFAULT_CUTOFF
+    if isinstance(cutoff, bool) or not isinstance(cutoff, (int, float)):
+        raise HuboArmError(f"{params_path}: 'cutoff' must be a number of Hz, got {cutoff!r}",
+                           file=str(params_path), value=cutoff)
+    return float(cutoff)
+
+
+def read_validation_logs(robot: Robot, specs: list[DataSpec], s: ValidateSettings,
+                         cutoff: float, params: ParamsFile, params_path: str | os.PathLike,
+                         say: Callable[[str], None]) -> ReadLogs:
+    """The logs, read as identify read its own (at the cut-off of the parameters)."""
+    try:
+        return read_logs(robot, specs, s.log, cutoff, 1, say)
+    except InputError as exc:
+        if exc.value != cutoff or exc.limit is None or "cutoff" not in params.raw:
+            raise
+        # the cut-off is the identification's, recorded in params.json: say so
+        raise InputError(f"{exc} (the cutoff {cutoff:g} Hz of {params_path}, used when the "
+                         "parameters were identified; this data file is sampled too slowly "
+                         "for it)", file=exc.file, value=cutoff, limit=exc.limit) from exc
+
+
+@dataclass
+class Predictions:
+    """Per kept segment: the predicted torques' metrics (and series, with ``plotting``),
+    and the measured torques to draw."""
+
+    parts: list[Any]
+    measured: list[np.ndarray]
+
+    def merged(self, name: str) -> MetricsAccumulator:
+        """The metrics ``name`` (measured, moving, filtered) over every segment."""
+        return _merged([getattr(p, name) for p in self.parts if getattr(p, name) is not None])
+
+
+def predict_torques(robot: Robot, logs: ReadLogs, params: ParamsFile, cutoff: float,
+                    moving_speed: float, plotting: bool, verbose: bool,
+                    say: Callable[[str], None]) -> Predictions:
+    """The torques of every kept segment predicted in blocks, the metrics accumulated as
+    they go (the series kept only to draw them)."""
+    say(f"validate: predicting the torques of {logs.plans.n_samples} "
+        f"samples in {len(logs.plans.prepared)} segment(s)")
+    callback = stderr_progress("validate", write=say) if verbose else None
+    total = sum(logs.segments[i].n_samples for i in logs.plans.indices)
+    offset = 0
+    out = Predictions([], [])
+    for info, index in zip(logs.plans.prepared, logs.plans.indices, strict=True):
+        segment = logs.segments[index]
+        clock = ProgressClock(callback, segment.n_samples, offset, total)
+        out.parts.append(predict_segment(
+            robot.model, segment, params.standard_estimate, params.columns, cutoff=cutoff,
+            pin_data=robot.data, clock=clock, keep_series=plotting,
+            moving_speed=moving_speed))
+        offset += segment.n_samples
+        if plotting:
+            out.measured.append(segment.tau[info.start:info.stop])  # decimate 1: a view
+    return out
+
+
+def file_metrics(logs: ReadLogs, predictions: Predictions) -> list[dict[str, Any]]:
+    """Per file: its window, the samples compared and the RMS error per joint (N m)."""
+    files = []
+    for index, summary in enumerate(logs.imported.files):
+        mine = logs.file_segments(index)
+        n = int(sum(logs.plans.prepared[k].n_samples for k in mine))
+        entry: dict[str, Any] = {"file": summary["file"], "window": summary["window"], "rows": n}
+        if n:
+            entry["rms_error"] = _merged([predictions.parts[k].measured for k in mine]
+                                         ).rms_error().tolist()
+        files.append(entry)
+    return files
+
+
+def validate_result(robot: Robot, params: ParamsFile, params_path: str | os.PathLike,
+                    specs: list[DataSpec], s: ValidateSettings, logs: ReadLogs,
+                    predictions: Predictions, plots: list[Path],
+                    report: Path | None) -> ValidateResult:
+    """The result of the steps, as report.json holds it."""
+    measured = predictions.merged("measured")
+    metrics = measured.metrics(robot.joint_names)
+    first = logs.plans.prepared[0]
+    filtered = (predictions.merged("filtered").metrics(robot.joint_names)
+                if first.derivatives == "estimated" else None)
+    return ValidateResult(
+        robot=params.robot, joint_names=robot.joint_names, params=str(params_path),
+        data=data_text(specs), method=params.method or None,
+        friction_model=params.columns.model, coulomb_speed=params.columns.coulomb_speed,
+        n_samples=int(measured.n), derivatives=first.derivatives,
+        derivative_sources=logs.derivative_sources(), cutoff=first.cutoff,
+        joints=metrics["joints"], overall=metrics["overall"],
+        moving_speed=float(s.moving_speed),
+        moving=predictions.merged("moving").metrics(robot.joint_names, counted=True),
+        files=file_metrics(logs, predictions), import_summary=logs.import_record(),
+        inputs=inputs_record([params_path, *[spec.path for spec in specs]]),
+        against_filtered_torque=filtered, plots=[str(p) for p in plots], path=report,
+    )
+
+
+def render_plots(robot: Robot, result: ValidateResult, predictions: Predictions,
+                 specs: list[DataSpec], plots: list[Path], say: Callable[[str], None]
+                 ) -> list[tuple[Path, bytes]]:
+    """The two figures as PNG bytes, rendered before any file is written (a plotting
+    failure leaves nothing behind); long series drawn by ``plot_rows``."""
+    from hubo_arm.plots.identification import figure_png, torque_error_figure, torque_fit_figure
+
+    fit_path, error_path = plots
+    say(f"validate: drawing {fit_path.name} and {error_path.name}")
+    predicted = _joined([p.predicted for p in predictions.parts])
+    measured = _joined(predictions.measured)
+    t_plot = []
+    shift = 0.0
+    for t in (p.t for p in predictions.parts):  # segments one after the other on the time axis
+        t_plot.append(t - t[0] + shift)
+        shift = t_plot[-1][-1] + (t[1] - t[0] if t.shape[0] > 1 else 0.0)
+    rows = plot_rows(predicted - measured)
+    t_drawn, measured_drawn, predicted_drawn = np.concatenate(t_plot)[rows], measured[rows], \
+        predicted[rows]
+    name = ", ".join(spec.path.name for spec in specs)
+    names = robot.joint_names
+    return [
+        (fit_path, figure_png(torque_fit_figure(
+            t_drawn, measured_drawn, predicted_drawn, names,
+            title=f"Measured and estimated torque ({name})"))),
+        (error_path, figure_png(torque_error_figure(
+            t_drawn, predicted_drawn - measured_drawn, names,
+            title=f"Torque error, estimated - measured ({name})",
+            rms=[result.joints[j].rms_error for j in names]))),
+    ]
+
+
 def run_validate(
     robot: Robot | str | None,
     params_path: str | os.PathLike,
@@ -141,142 +285,36 @@ def run_validate(
     progress: Callable[[str], None] | None = None,
     settings: ValidateSettings | None = None,
     **changes: Any,
-) -> dict[str, Any]:
+) -> ValidateResult:
     """Compare predicted and measured torque on ``data_path`` (one log or a list, each
-    ``file`` or ``file@T0:T1``); returns (and writes to ``out_path``, if given) the
-    report; PNG plots go to ``plot_dir`` (None: no plots). ``robot`` None loads the robot
-    named in the parameters file. ``settings`` / ``changes``: ``ValidateSettings``."""
+    ``file`` or ``file@T0:T1``); returns the result (and writes it to ``out_path``, if
+    given); PNG plots go to ``plot_dir`` (None: no plots). ``robot`` None loads the robot
+    named in the parameters file. ``settings`` / ``changes``: ``ValidateSettings`` (the
+    fields of its ``log`` by their names)."""
     say = progress or (lambda _msg: None)
     s = with_changes(ValidateSettings, settings, changes)
-    check_log_settings(s)
-    if not (isinstance(s.moving_speed, (int, float)) and math.isfinite(s.moving_speed)
-            and s.moving_speed >= 0):
-        raise HuboArmError(f"moving speed must be >= 0 rad/s, got {s.moving_speed}")
     specs = data_specs(data_path)
     params = read_params(params_path)
     robot = params.load_robot(robot)
-    columns, theta = params.columns, params.standard_estimate
-    targets = [check_output_path(out_path)] if out_path is not None else []
-    if plot_dir is not None:
-        folder = Path(plot_dir)
-        fit_path, error_path = folder / "torque.png", folder / "torque_error.png"
-        targets += [check_output_path(fit_path), check_output_path(error_path)]
-    if len(set(targets)) < len(targets):
-        raise HuboArmError(f"{out_path}: the report would overwrite a plot of {plot_dir}")
-    inputs = [params_path, *[spec.path for spec in specs]]
-    try:
-        check_outputs({t: None for t in targets}, inputs)
-    except ValueError as exc:
-        raise HuboArmError(str(exc)) from exc
+    report, plots = output_targets(out_path, plot_dir,
+                                   [params_path, *[spec.path for spec in specs]])
     say(f"validate: {robot.name}, parameters of {params_path} (method "
         f"{params.method or '?'}), reading {len(specs)} data file(s)")
-    cutoff = params.raw.get("cutoff") or DEFAULT_CUTOFF
-    if isinstance(cutoff, bool) or not isinstance(cutoff, (int, float)):
-        raise HuboArmError(f"{params_path}: 'cutoff' must be a number of Hz, got {cutoff!r}")
-    try:
-        logs, prepared, _ = import_data(robot, specs, s, cutoff, 1, say)
-    except HuboArmError as exc:
-        if "cut-off" not in str(exc) or "cutoff" not in params.raw:
-            raise
-        # the cut-off is the identification's, recorded in params.json: say so
-        raise HuboArmError(f"{exc} (the cutoff {cutoff:g} Hz of {params_path}, used when the "
-                           "parameters were identified; this data file is sampled too slowly "
-                           "for it)") from exc
-    say(f"validate: predicting the torques of {prepared.n_samples} "
-        f"samples in {len(prepared.prepared)} segment(s)")
-    callback = stderr_progress("validate", write=say) if progress is not None else None
-    total = sum(logs.segments[i].n_samples for i in prepared.indices)
-    offset = 0
-    plotting = plot_dir is not None
-    # metrics accumulate in the stream; the series are kept only to draw them
-    predictions, measured_parts = [], []
-    try:
-        for info, index in zip(prepared.prepared, prepared.indices, strict=True):
-            segment = logs.segments[index]
-            clock = ProgressClock(callback, segment.n_samples, offset, total)
-            predictions.append(predict_segment(
-                robot.model, segment, theta, columns, cutoff=cutoff, pin_data=robot.data,
-                clock=clock, keep_series=plotting, moving_speed=float(s.moving_speed)))
-            offset += segment.n_samples
-            if plotting:
-                measured_parts.append(segment.tau[info.start:info.stop])  # decimate 1: a view
-    except ValueError as exc:
-        raise HuboArmError(str(exc)) from exc
-    measured_all = _merged([p.measured for p in predictions])
-    metrics = measured_all.metrics(robot.joint_names)
-    n_samples = int(measured_all.n)
-    first = prepared.prepared[0]
-    first_sources = velocity_sources_text(
-        derivative_sources(logs.segments[prepared.indices[0]], first),
-        logs.summary.get("velocity_source", {}).get("joints"))
-    files = []
-    for index, summary in enumerate(logs.files):
-        mine = [k for k, seg in enumerate(prepared.indices) if logs.segment_files[seg] == index]
-        n = int(sum(prepared.prepared[k].n_samples for k in mine))
-        entry: dict[str, Any] = {"file": summary["file"], "window": summary["window"], "rows": n}
-        if n:
-            entry["rms_error"] = _merged([predictions[k].measured for k in mine]
-                                         ).rms_error().tolist()
-        files.append(entry)
-    report: dict[str, Any] = {
-        "robot": params.robot,
-        "joint_names": robot.joint_names,
-        "params": str(params_path),
-        "data": specs[0].text if len(specs) == 1 else [spec.text for spec in specs],
-        "method": params.method or None,
-        "friction_model": columns.model,
-        "coulomb_speed": columns.coulomb_speed,
-        "n_samples": n_samples,
-        "derivatives": first.derivatives,
-        "derivative_sources": first_sources,
-        "cutoff": first.cutoff,
-        "joints": metrics["joints"],
-        "overall": metrics["overall"],
-        "moving_speed": float(s.moving_speed),
-        "moving": _merged([p.moving for p in predictions]).metrics(robot.joint_names,
-                                                                   counted=True),
-        "files": files,
-        "import": {**logs.summary, "files": logs.files, "segments_dropped": prepared.dropped},
-        "inputs": inputs_record(inputs),
-    }
-    if first.derivatives == "estimated":
-        filtered = _merged([p.filtered for p in predictions if p.filtered is not None])
-        report["against_filtered_torque"] = filtered.metrics(robot.joint_names)
-    pngs: list[tuple[Path, bytes]] = []
-    if plot_dir is not None:
-        from hubo_arm.plots.identification import figure_png, torque_error_figure, torque_fit_figure
-
-        say(f"validate: drawing {fit_path.name} and {error_path.name}")
-        predicted, measured = _joined([p.predicted for p in predictions]), _joined(measured_parts)
-        t_plot = []
-        shift = 0.0
-        for t in (p.t for p in predictions):  # segments one after the other on the time axis
-            t_plot.append(t - t[0] + shift)
-            shift = t_plot[-1][-1] + (t[1] - t[0] if t.shape[0] > 1 else 0.0)
-        t_plot = np.concatenate(t_plot)
-        rows = plot_rows(predicted - measured)
-        t_drawn, measured_drawn, predicted_drawn = t_plot[rows], measured[rows], predicted[rows]
-        # Rendered before any file is written: a plotting failure leaves nothing behind.
-        name = ", ".join(spec.path.name for spec in specs)
-        pngs.append((fit_path, figure_png(torque_fit_figure(
-            t_drawn, measured_drawn, predicted_drawn, robot.joint_names,
-            title=f"Measured and estimated torque ({name})"))))
-        pngs.append((error_path, figure_png(torque_error_figure(
-            t_drawn, predicted_drawn - measured_drawn, robot.joint_names,
-            title=f"Torque error, estimated - measured ({name})",
-            rms=[metrics["joints"][j]["rms_error"] for j in robot.joint_names]))))
-        report["plots"] = [str(fit_path), str(error_path)]
-    else:
-        report["plots"] = []
+    cutoff = params_cutoff(params, params_path)
+    logs = read_validation_logs(robot, specs, s, cutoff, params, params_path, say)
+    predictions = predict_torques(robot, logs, params, cutoff, float(s.moving_speed),
+                                  bool(plots), progress is not None, say)
+    result = validate_result(robot, params, params_path, specs, s, logs, predictions, plots,
+                             report)
+    pngs = render_plots(robot, result, predictions, specs, plots, say) if plots else []
     with OutputSet() as out:
         for path, payload in pngs:
             out.bytes(path, payload)
-        if out_path is not None:
-            out.json(out_path, to_jsonable(report))
-    overall = metrics["overall"]
-    moving_overall = report["moving"]["overall"]
-    say(f"validate: {n_samples} samples, RMS error {overall['rms_error']:.4g} N m, "
-        f"max {overall['max_error']:.4g} N m"
-        + (f", moving samples {moving_overall['rms_error']:.4g} N m" if moving_overall else "")
+        if report is not None:
+            out.json(report, result.to_json())
+    moving = result.moving.overall
+    say(f"validate: {result.n_samples} samples, RMS error {result.overall.rms_error:.4g} N m, "
+        f"max {result.overall.max_error:.4g} N m"
+        + (f", moving samples {moving.rms_error:.4g} N m" if moving else "")
         + (f", wrote {out_path}" if out_path else ""))
-    return to_jsonable(report)
+    return result

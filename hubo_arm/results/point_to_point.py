@@ -1,0 +1,41 @@
+"""The point-to-point stage's result: the validation motion's file."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from hubo_arm.results.record import Json, Record, not_in_file
+
+
+@dataclass(frozen=True, kw_only=True)
+class PointToPointResult(Record):
+    """The point-to-point trajectory file: rest poses (rad), move durations and rests (s),
+    the settings, the limits and the dense-grid verification; ``path`` the file."""
+
+    kind: str
+    poses: tuple[tuple[float, ...], ...]
+    durations: tuple[float, ...]
+    rest: float
+    period: float
+    rest_intervals: tuple[tuple[float, ...], ...]
+    joint_names: tuple[str, ...]
+    robot: str
+    settings: Json
+    limits: Json
+    verification: Json
+    units: Json
+    path: Path | None = not_in_file()
+
+    @property
+    def points(self) -> int:
+        """The number of random poses (the first and last pose are the start)."""
+        return int(self.settings["points"])
+
+    def summary(self) -> dict[str, Any]:
+        """What ``hubo-arm point-to-point --json`` shows."""
+        return {"trajectory": None if self.path is None else str(self.path),
+                "points": self.points, "period": self.period,
+                "feasible": bool(self.verification["feasible"]),
+                "worst": self.verification["worst"]}

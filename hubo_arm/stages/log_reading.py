@@ -1,0 +1,147 @@
+"""How a robot's log is read, shared by the stages that read logs (identify, validate).
+
+``LogSettings`` says how: the log's own column names and units (a column map), the
+resampling rate, the gap that splits a log, the time stamps, the drive gains of
+``current_`` columns, the torque source and the velocity source; it is checked once when
+made. A time window belongs to its file: ``file@T0:T1`` in the data paths (``data_specs``).
+``read_logs`` reads every log (``identification.logs.log_import``: jittery stamps
+resampled, gaps split, currents turned into torques), chooses each joint's velocity source,
+plans the segments (``identification.logs.segments.plan_segments``) and warns about data
+beyond the robot's limits (wrong units).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import numpy as np
+
+from hubo_arm.input_checks import warn_data_limits
+from hubo_arm.robot import Robot
+from hubo_arm.settings import check_choice, is_number
+from identification.errors import InputError
+from identification.logs.column_map import parse_column_map
+from identification.logs.log_import import (
+    DEFAULT_GAP_FACTOR,
+    DataSpec,
+    LogImport,
+    import_logs,
+    parse_data_spec,
+    parse_drive_gains,
+)
+from identification.logs.segments import PlannedSegments, plan_segments, segments_velocity_noise
+from identification.logs.velocity_source import choose_velocity_source, velocity_sources_text
+from identification.streaming.stream import derivative_sources
+
+Stamps = Literal["auto", "measured", "clock"]  # identification.logs.log_import.STAMP_MODES
+TorqueSource = Literal["auto", "tau", "current"]  # log_import.TORQUE_SOURCES
+VelocitySource = Literal["auto", "measured", "positions"]  # velocity_source.VELOCITY_SOURCES
+
+
+@dataclass(frozen=True)
+class LogSettings:
+    """How a log is read (SI units).
+
+    ``columns``: the log's own column names and units (inline
+    ``q_{joint}=their_q_{index}*factor,...``, a dict or a JSON file;
+    ``identification.logs.column_map``); ``rate`` (Hz): resample at this rate (None: the
+    median step); ``gap_factor``: a step longer than that many median steps splits a file;
+    ``stamps``: auto, measured or clock (``identification.logs.log_import``);
+    ``drive_gains`` (N m per A; list, "G1,...,Gn", a dict or a JSON file) turn ``current_``
+    columns into torques; ``torque_source``: auto (tau_ when present), tau or current;
+    ``velocity_source``: auto (per joint, the measured dq_ or the positions, whichever
+    leaves less noise), measured or positions (``identification.logs.velocity_source``).
+    """
+
+    columns: Any = None
+    rate: float | None = None  # Hz
+    gap_factor: float = DEFAULT_GAP_FACTOR
+    stamps: Stamps = "auto"
+    drive_gains: Any = None  # N m per A
+    torque_source: TorqueSource = "auto"
+    velocity_source: VelocitySource = "auto"
+
+    def __post_init__(self) -> None:
+        if self.rate is not None and not (is_number(self.rate) and self.rate > 0):
+            raise InputError(f"resampling rate must be a positive number of Hz, got {self.rate}",
+                             value=self.rate)
+        if not (is_number(self.gap_factor) and self.gap_factor > 1):
+            raise InputError(f"gap factor must be a number of median steps > 1, got "
+                             f"{self.gap_factor}", value=self.gap_factor)
+        check_choice("time-stamp mode", self.stamps, Stamps)
+        check_choice("torque source", self.torque_source, TorqueSource)
+        check_choice("velocity source", self.velocity_source, VelocitySource)
+        parse_column_map(self.columns)  # a one-line error for a malformed map
+
+
+def data_specs(data_path: Any) -> list[DataSpec]:
+    """One or more ``file`` / ``file@T0:T1`` as DataSpecs (InputError: none given)."""
+    paths = [data_path] if isinstance(data_path, (str, os.PathLike, DataSpec)) else list(data_path)
+    if not paths:
+        raise InputError("no data file given")
+    return [parse_data_spec(p) for p in paths]
+
+
+def data_text(specs: list[DataSpec]) -> str | list[str]:
+    """The data files as the stage files record them: one name, or a list."""
+    return specs[0].text if len(specs) == 1 else [spec.text for spec in specs]
+
+
+@dataclass
+class ReadLogs:
+    """The logs read: the import, the planned segments (``plans.prepared`` and
+    ``plans.indices``; nothing filtered yet) and the per-joint velocity noise (rad/s)."""
+
+    imported: LogImport
+    plans: PlannedSegments
+    velocity_noise: np.ndarray
+
+    @property
+    def segments(self) -> list:
+        return self.imported.segments
+
+    def file_segments(self, file_index: int) -> list[int]:
+        """The planned segments (indices into ``plans.prepared``) of file ``file_index``."""
+        return [k for k, seg in enumerate(self.plans.indices)
+                if self.imported.segment_files[seg] == file_index]
+
+    def derivative_sources(self) -> dict[str, str]:
+        """Where q, dq, ddq and tau come from (the first kept segment's, with the per-joint
+        velocity choice)."""
+        first = self.imported.segments[self.plans.indices[0]]
+        return velocity_sources_text(
+            derivative_sources(first, self.plans.prepared[0]),
+            self.imported.summary.get("velocity_source", {}).get("joints"))
+
+    def import_record(self) -> dict[str, Any]:
+        """The ``import`` record of the stage files: the import summary, per-file summaries
+        and the segments dropped."""
+        return {**self.imported.summary, "files": self.imported.files,
+                "segments_dropped": self.plans.dropped}
+
+
+def read_logs(robot: Robot, specs: list[DataSpec], log: LogSettings, cutoff: float | None,
+              decimate: int | None, say: Callable[[str], None] | None = None) -> ReadLogs:
+    """Read, resample and plan every log. With measured velocities, each joint's velocity
+    source (the measured dq_ or the positions, ``choose_velocity_source``) is chosen first
+    and stated in the import summary (``velocity_source``)."""
+    gains = parse_drive_gains(log.drive_gains, robot.joint_names)
+    logs = import_logs(specs, robot.joint_names, rate=log.rate, drive_gains=gains,
+                       torque_source=log.torque_source, gap_factor=log.gap_factor,
+                       stamps=log.stamps, column_map=parse_column_map(log.columns))
+    logs.segments, choice = choose_velocity_source(logs.segments, cutoff, log.velocity_source)
+    if choice is not None:
+        logs.summary["velocity_source"] = {**choice.to_dict(), "text": choice.describe()}
+        if say is not None:
+            say(f"{choice.describe()} (velocity noise {choice.noise_measured[0].max():.3g} "
+                f"rad/s from dq_, {choice.noise_positions[0].max():.3g} rad/s from the "
+                "positions, largest joint)")
+    plans = plan_segments(logs.segments, cutoff=cutoff, decimate=decimate)
+    for segment in logs.segments:  # wrong units (degrees, N mm) show as data beyond limits
+        if segment.locate is None:  # resampled: the file's lines are gone, its times are not
+            segment.locate = lambda row, t=segment.t: f"t = {t[row]:.6g} s"
+        warn_data_limits(robot, segment)
+    return ReadLogs(logs, plans, segments_velocity_noise(logs.segments, plans))
