@@ -55,18 +55,15 @@ def check_trajectory_for(
     allow: bool = False,
     warn: Callable[[str], None] | None = None,
 ) -> list[str]:
-    """Refuse (HuboArmError naming ``where`` and the joint) a trajectory that leaves the
+    """Refuse (LimitError naming ``where`` and the joint) a trajectory that leaves the
     robot's limits; with ``allow``, warn about each violation instead. Returns them."""
     if trajectory.n_joints != robot.nv:
         raise HuboArmError(f"{where}: trajectory has {trajectory.n_joints} joints, "
                            f"robot {robot.name} has {robot.nv}")
-    try:
-        return check_trajectory_limits(
-            trajectory, where, robot.q_lower, robot.q_upper, robot.v_max, robot.joint_names,
-            robot.tau_max, inverse_dynamics(robot), allow=allow, warn=warn or _warn,
-            units=units_of(robot))
-    except ValueError as exc:
-        raise HuboArmError(str(exc)) from exc
+    return check_trajectory_limits(
+        trajectory, where, robot.q_lower, robot.q_upper, robot.v_max, robot.joint_names,
+        robot.tau_max, inverse_dynamics(robot), allow=allow, warn=warn or _warn,
+        units=units_of(robot))
 
 
 def warn_data_limits(

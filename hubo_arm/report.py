@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import base64
 import html
-import json
 import math
 import os
 from dataclasses import dataclass, field
@@ -26,6 +25,7 @@ from hubo_arm.results.excite import ExciteResult, TestTrajectoryResult
 from hubo_arm.results.identify import IdentifyResult
 from hubo_arm.results.validate import TorqueMetrics, ValidateResult
 from identification.io.atomic import atomic_write_text
+from identification.io.json_file import read_json_object
 
 CLASS_LABELS = {
     "identifiable": "fully identifiable",
@@ -194,16 +194,9 @@ def render_html(report: Report, title: str) -> str:
 
 
 def read_json(path: Path) -> dict[str, Any] | None:
-    """The JSON object in ``path``, or None if the file is absent; one-line error if broken."""
-    if not path.is_file():
-        return None
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except json.JSONDecodeError as exc:
-        raise HuboArmError(f"{path}: not valid JSON ({exc.msg}, line {exc.lineno})") from exc
-    if not isinstance(data, dict):
-        raise HuboArmError(f"{path}: expected a JSON object")
-    return data
+    """The JSON object in ``path``, or None if the file is absent; one-line DataError naming
+    the file if it is broken."""
+    return read_json_object(path) if path.is_file() else None
 
 
 def _images(report: Report, folder: Path, captions: dict[str, str] | None = None) -> None:

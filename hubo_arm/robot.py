@@ -411,13 +411,10 @@ def _check_content(text: str, urdf_path: Path, joints: list[str] | None) -> list
     """``check_urdf`` on the joints that stay free: refuses mimic joints and non-finite
     inertials (HuboArmError naming the joint or link); warns once per process about
     physically inconsistent nominal inertials, and returns those warnings."""
-    try:
-        movable = [n for n, kind in joint_kinds(text, str(urdf_path)).items() if kind != "fixed"]
-        moving = list(joints) if joints is not None else [
-            n for n in movable if not LOCKED_BY_DEFAULT.search(n)]
-        warnings = check_urdf(text, str(urdf_path), moving_joints=moving).warnings
-    except ValueError as exc:
-        raise HuboArmError(str(exc)) from exc
+    movable = [n for n, kind in joint_kinds(text, str(urdf_path)).items() if kind != "fixed"]
+    moving = list(joints) if joints is not None else [
+        n for n in movable if not LOCKED_BY_DEFAULT.search(n)]
+    warnings = check_urdf(text, str(urdf_path), moving_joints=moving).warnings
     for warning in warnings:
         if warning not in _WARNED:
             _WARNED.add(warning)

@@ -22,6 +22,8 @@ from dataclasses import dataclass
 import numpy as np
 from lxml import etree
 
+from identification.errors import DataError
+
 INERTIA_KEYS = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
 TRIANGLE_TOLERANCE = 1e-9  # relative to the trace of the inertia
 
@@ -47,10 +49,10 @@ def _parse(text: str | bytes, where: str) -> etree._Element:
         root = etree.fromstring(text, parser=etree.XMLParser(resolve_entities=False,
                                                               no_network=True))
     except etree.XMLSyntaxError as exc:
-        raise ValueError(f"{where}: malformed URDF: {exc}") from exc
+        raise DataError(f"{where}: malformed URDF: {exc}", file=where) from exc
     if root is None or root.tag != "robot":
         tag = None if root is None else root.tag
-        raise ValueError(f"{where}: not a URDF (root element is <{tag}>, not <robot>)")
+        raise DataError(f"{where}: not a URDF (root element is <{tag}>, not <robot>)", file=where)
     return root
 
 
@@ -60,27 +62,27 @@ def _numbers(text: str | None, count: int, default: float, what: str, where: str
         return np.full(count, default)
     fields = text.split()
     if len(fields) != count:
-        raise ValueError(f"{where}: {what} needs {count} numbers, got {text!r}")
+        raise DataError(f"{where}: {what} needs {count} numbers, got {text!r}", file=where)
     try:
         values = np.array([float(f) for f in fields])
     except ValueError as exc:
-        raise ValueError(f"{where}: {what} is not numeric: {text!r}") from exc
+        raise DataError(f"{where}: {what} is not numeric: {text!r}", file=where) from exc
     if not np.all(np.isfinite(values)):
-        raise ValueError(f"{where}: {what} is not finite: {text!r}")
+        raise DataError(f"{where}: {what} is not finite: {text!r}", file=where)
     return values
 
 
 def _number(text: str | None, what: str, where: str, default: float | None = None) -> float:
     if text is None:
         if default is None:
-            raise ValueError(f"{where}: {what} is missing")
+            raise DataError(f"{where}: {what} is missing", file=where)
         return default
     try:
         value = float(text)
     except ValueError as exc:
-        raise ValueError(f"{where}: {what} is not a number: {text!r}") from exc
+        raise DataError(f"{where}: {what} is not a number: {text!r}", file=where) from exc
     if not math.isfinite(value):
-        raise ValueError(f"{where}: {what} is not finite: {text!r}")
+        raise DataError(f"{where}: {what} is not finite: {text!r}", file=where)
     return value
 
 
@@ -143,7 +145,7 @@ def _check_joint(joint: etree._Element, where: str) -> None:
     if axis is not None and joint.get("type") in ("revolute", "continuous", "prismatic"):
         values = _numbers(axis.get("xyz"), 3, 0.0, "axis xyz", place)
         if not np.any(values):
-            raise ValueError(f"{place}: axis is the zero vector")
+            raise DataError(f"{place}: axis is the zero vector")
 
 
 def check_urdf(
@@ -164,9 +166,10 @@ def check_urdf(
         name = joint.get("name", "?")
         if moving_joints is None or name in moving_joints:
             leader = joint.find("mimic").get("joint", "?")
-            raise ValueError(
+            raise DataError(
                 f"{where}: joint '{name}' mimics joint '{leader}' (<mimic>): coupled joints "
-                "are not supported; lock it (leave it out of the joints) or remove the tag"
+                "are not supported; lock it (leave it out of the joints) or remove the tag",
+                file=where
             )
     warnings = [w for w in (_check_link(link, where) for link in root.findall("link")) if w]
     return UrdfReport(warnings=warnings)
