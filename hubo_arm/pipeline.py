@@ -36,15 +36,13 @@ from hubo_arm.settings import settings_dict
 from hubo_arm.stages.control import ControlSettings, run_control
 from hubo_arm.stages.excite import ExciteSettings, has_table3, run_excite
 from hubo_arm.stages.export import run_export
-from hubo_arm.stages.identify import DEFAULT_FRICTION_MODEL, IdentifySettings, run_identify
+from hubo_arm.stages.identify import IdentifySettings, run_identify
 from hubo_arm.stages.measure import MeasureSettings, run_measure
 from hubo_arm.stages.validate import run_validate
 from identification.excitation.collision import load_obstacles
 from identification.excitation.problem import DEFAULT_ACCEL_LIMIT, ExcitationLimits
 from identification.excitation.random_trajectory import random_test_trajectory
 from identification.io.atomic import OutputSet, atomic_write_json
-
-FRICTION_OFFSET = 0.25  # N m, the true robot's constant friction torque per joint
 
 
 @dataclass(frozen=True)
@@ -58,58 +56,31 @@ class PipelineSettings:
     validation_draws: int = 200  # random draws allowed to find a feasible test trajectory
 
     @classmethod
-    def for_run(cls, quick: bool = False, noise_free: bool = False,
+    def for_run(cls, quick: bool = False, ideal: bool = False,
                 profile: RobotProfile | None = None) -> PipelineSettings:
-        """Default settings, or the small ``quick`` run used by the tests (seconds).
+        """The stages' own defaults (a stage run alone with no options gives what its step
+        gives), or the small ``quick`` run used by the tests (seconds).
 
-        Realistic sensors by default: joint torque noise (0.05 N m, about 0.2 % of the
-        25-35 N m shoulder range), encoder noise (1e-4 rad), and velocities and
-        accelerations estimated from the positions as on a real robot; the true robot
-        holds the profile's simulated hand (HUBO: 0.25 kg at the palm centre, which the
-        URDF lacks), so identification has something to find that the CAD model gets
-        wrong. ``noise_free`` gives the paper's setting: the URDF's own dynamics, exact
-        torques and derivatives.
+        The defaults are the realistic robot (``MeasureSettings``: sensor noise, the
+        profile's simulated hand, friction and rotor inertia; ``IdentifySettings``: the
+        friction and rotor-inertia columns that find them), the swarm's budget
+        (``ExciteSettings``) and 20 s of control from rest on the desired trajectory
+        (``ControlSettings``). ``ideal`` gives the paper's setting: the stages' ``ideal()``
+        (the URDF's own dynamics, exact torques and derivatives, rigid bodies only).
+        ``profile``: the robot's, whose simulated hand the settings then name (kg).
         """
-        hand = profile.simulated_hand_mass if profile is not None else 0.0
-        # The paper stops its swarm once cond < 130; on our model random starts are already
-        # below that, so the pipeline lets the swarm run 100 iterations (no target).
-        excite = ExciteSettings(harmonics=5, period=10.0, particles=50, iterations=100,
-                                target_cond=None, criterion="cond")
-        # The true robot's joints are harmonic drives, as a real arm's are: viscous
-        # fv = 0.01 N N m s/rad and Coulomb fc = 0.008 N N m (gear ratio N: 1.45 and 1.16 at
-        # 145:1, 1.0 and 0.8 at 100:1), a constant offset f0 = FRICTION_OFFSET N m on every
-        # joint, and the motor's rotor inertia reflected through the gear, Ia = N^2 5e-6 kg m^2
-        # (0.105 and 0.05 kg m^2). The two come together: friction this large on the light
-        # wrist links without the rotor's inertia would be a robot no one builds (and a stiff
-        # plant). identify finds them with its default friction model
-        # (viscous-coulomb-offset) and the rotor-inertia columns.
-        measure = MeasureSettings(rate=100.0, periods=1, torque_noise=0.05,
-                                  position_noise=1e-4, with_derivatives=False, hand_mass=hand,
-                                  friction=True, friction_offset=FRICTION_OFFSET, armature=True)
-        # the paper's estimator (eq. 26), with the identify stage's default friction model
-        identify = IdentifySettings(method="ridge", friction_model=DEFAULT_FRICTION_MODEL,
-                                    armature=True)
-        if noise_free:  # the paper's setting: no friction, exact torques and derivatives
-            measure = dataclasses.replace(measure, torque_noise=0.0, position_noise=0.0,
-                                          with_derivatives=True, hand_mass=0.0, friction=False,
-                                          friction_offset=0.0, armature=False)
-            identify = dataclasses.replace(identify, friction_model="none", armature=False)
-        # 20 s of control per start (the stand-alone default): gains from the rule, composite
-        # adaptation, the measured robot as the plant. The arm starts at rest on the desired
-        # trajectory: from the paper's q = 0 the initial error of eq. 62 (up to 90 degrees)
-        # drives the wrists past their speed limits and the elbow past its range within
-        # 0.1 s, which no one would do to a real arm ('hubo-arm control --start zero' shows it).
-        control = ControlSettings(duration=20.0, start="desired")
+        excite, control = ExciteSettings(), ControlSettings()
+        if ideal:
+            measure, identify = MeasureSettings.ideal(), IdentifySettings.ideal()
+        else:
+            hand = profile.simulated_hand_mass if profile is not None else None
+            measure, identify = MeasureSettings(hand_mass=hand), IdentifySettings()
         if quick:
             excite = dataclasses.replace(excite, harmonics=3, period=4.0, particles=8,
                                          iterations=4)
             measure = dataclasses.replace(measure, rate=50.0)
             control = dataclasses.replace(control, duration=0.5)
         return cls(excite=excite, measure=measure, identify=identify, control=control)
-
-    def hand(self) -> tuple[float, float] | None:
-        """The simulated hand as a control payload (kg, grasped at 0 s), or None."""
-        return (self.measure.hand_mass, 0.0) if self.measure.hand_mass else None
 
 
 # ----------------------------------------------------------------------------- steps
@@ -328,7 +299,7 @@ def run_pipeline(
     quick: bool = False,
     seed: int = 0,
     progress: Callable[[str], None] | None = None,
-    noise_free: bool = False,
+    ideal: bool = False,
     settings: PipelineSettings | None = None,
 ) -> dict[str, Any]:
     """Run every step into ``out_dir`` and write the report; returns the manifest.
@@ -337,7 +308,8 @@ def run_pipeline(
     status (``done``, ``skipped: <why>``, ``failed: <why>``) and summary, and the paths of
     the report. A required step that fails stops the run; an optional one is recorded as
     failed and the steps that need it are skipped. ``settings`` default to
-    ``PipelineSettings.for_run(quick, noise_free, robot.profile)``.
+    ``PipelineSettings.for_run(quick, ideal, robot.profile)`` (``ideal``: the paper's
+    setting, the CLI's ``--ideal``, formerly ``--noise-free``).
     """
     say = progress or (lambda _msg: None)
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
@@ -348,14 +320,14 @@ def run_pipeline(
         raise HuboArmError(f"{out}: exists and is not a folder")
     out.mkdir(parents=True, exist_ok=True)
     if settings is None:
-        settings = PipelineSettings.for_run(quick, noise_free=noise_free, profile=robot.profile)
+        settings = PipelineSettings.for_run(quick, ideal=ideal, profile=robot.profile)
     started = time.perf_counter()
     manifest: dict[str, Any] = {
         "robot": robot.name,
         "joint_names": robot.joint_names,
         "seed": int(seed),
         "quick": bool(quick),
-        "noise_free": bool(noise_free),
+        "ideal": bool(ideal),
         "settings": settings_dict(settings),
         "layout": LAYOUT,
         "machine": _machine(),

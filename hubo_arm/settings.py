@@ -59,6 +59,16 @@ def with_changes(cls: type[S], settings: S | None, changes: dict[str, Any]) -> S
     return dataclasses.replace(base, **top) if top else base
 
 
+def baseline(cls: type[S], settings: S | None, ideal: bool) -> S | None:
+    """The settings a stage call starts from: ``cls.ideal()`` (the paper's idealised
+    setting) with ``ideal``, else ``settings`` (None: the defaults); InputError for both."""
+    if not ideal:
+        return settings
+    if settings is not None:
+        raise InputError(f"give {cls.__name__} or ideal=True, not both")
+    return cls.ideal()
+
+
 def settings_dict(settings: Any) -> dict[str, Any]:
     """A settings dataclass as a plain dict (for the files a stage writes)."""
     return dataclasses.asdict(settings)

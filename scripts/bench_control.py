@@ -159,10 +159,11 @@ def identified_estimate(robot, out: Path, say: Callable[[str], None]) -> np.ndar
     atomic_write_json(traj_path, {"robot": robot.name, "joint_names": robot.joint_names,
                                   **traj.to_dict()})
     data = out / "data.csv"
-    run_measure(robot, traj_path, data, rate=100.0, periods=1, torque_noise=0.05,
+    run_measure(robot, traj_path, data, ideal=True, with_derivatives=False, rate=100.0,
+                periods=1, torque_noise=0.05,
                 position_noise=1e-4, hand_mass=HAND_MASS, seed=0)
     params = out / "params.json"
-    run_identify(robot, data, params, method="ridge", seed=0, warn=say)
+    run_identify(robot, data, params, method="ridge", seed=0, armature=False, warn=say)
     doc = json.loads(params.read_text(encoding="utf-8"))
     say(f"bench_control: identified {params} (condition number {doc['condition_number']:.3g})")
     return np.array(doc["standard_estimate"], dtype=float)[:10 * robot.nv]

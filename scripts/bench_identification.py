@@ -293,9 +293,10 @@ def timing(robot: Robot, excite, folder: Path) -> dict[str, Any]:
     traj.write_text(json.dumps(excite.to_dict() | {"joint_names": robot.joint_names}))
     out: dict[str, Any] = {}
     # 10 000 samples: 100 Hz over 10 periods of 10 s
-    run_measure(robot, traj, folder / "exact.csv", rate=100.0, periods=10,
+    run_measure(robot, traj, folder / "exact.csv", ideal=True, rate=100.0, periods=10,
                 with_derivatives=True, torque_noise=0.05)
-    run_measure(robot, traj, folder / "noisy.csv", rate=100.0, periods=10, torque_noise=0.05,
+    run_measure(robot, traj, folder / "noisy.csv", ideal=True, with_derivatives=False,
+                rate=100.0, periods=10, torque_noise=0.05,
                 position_noise=1e-4, friction=True, armature=True)
     for label, name, friction in (("exact derivatives", "exact.csv", False),
                                   ("estimated derivatives, friction + armature", "noisy.csv",

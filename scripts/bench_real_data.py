@@ -123,14 +123,16 @@ def rms(x: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
 
 def fit_trajectory(robot: Robot, kind: str, folder: Path, say) -> FourierTrajectory:
     """The Fourier run identified on: the toolkit's own optimised rest-to-rest excitation
-    (``hubo-arm excite`` with its defaults, seed 0: what a user plays on the robot), or the
+    (``hubo-arm excite``, seed 0, with the swarm settings its numbers in
+    docs/benchmarks/real-data.md were measured with: 150 iterations, stopped at the paper's
+    cond < 130; the stage's default is now the pipeline's budget), or the
     paper's Table III coefficients (``table3``: not rest-to-rest, the log starts and stops
     with a velocity step no real arm makes)."""
     if kind == "table3":
         return table3_trajectory(robot)
     path = folder / "excite.json"
-    say("optimising the excitation trajectory (hubo-arm excite defaults, seed 0)")
-    run_excite(robot, path, seed=0, plot=False)
+    say("optimising the excitation trajectory (seed 0, 150 iterations, target cond 130)")
+    run_excite(robot, path, seed=0, plot=False, iterations=None, target_cond=130.0)
     trajectory, _ = load_any_trajectory(path)
     return trajectory
 

@@ -46,10 +46,10 @@ def test_the_probe_sees_heavy_imports():
 
 def test_help_defaults_equal_the_library_defaults():
     from hubo_arm.stages.control import DEFAULT_DURATION, DEFAULT_RATE
-    from hubo_arm.stages.excite import DEFAULT_MAX_COND
+    from hubo_arm.stages.excite import DEFAULT_MAX_COND, PAPER_TARGET_COND, ExciteSettings
+    from hubo_arm.stages.measure import MeasureSettings
     from identification.estimation.estimators import DEFAULT_MAX_CONDITION
     from identification.excitation.criteria import CRITERIA
-    from identification.excitation.optimiser import default_iterations
     from identification.excitation.problem import DEFAULT_ACCEL_LIMIT, DEFAULT_SAMPLES
     from identification.excitation.search import DEFAULT_RESTARTS
     from identification.signal.filters import DEFAULT_CUTOFF
@@ -57,7 +57,12 @@ def test_help_defaults_equal_the_library_defaults():
     assert defaults.CRITERIA == CRITERIA
     assert defaults.DEFAULT_ACCEL_LIMIT == DEFAULT_ACCEL_LIMIT
     assert defaults.DEFAULT_SAMPLES == DEFAULT_SAMPLES
-    assert defaults.DEFAULT_ITERATIONS == default_iterations()
+    assert defaults.DEFAULT_ITERATIONS == ExciteSettings().iterations
+    assert defaults.PAPER_TARGET_COND == PAPER_TARGET_COND and ExciteSettings().target_cond is None
+    measure = MeasureSettings()
+    assert (defaults.MEASURE_RATE, defaults.TORQUE_NOISE, defaults.POSITION_NOISE,
+            defaults.FRICTION_OFFSET) == (measure.rate, measure.torque_noise,
+                                          measure.position_noise, measure.friction_offset)
     assert defaults.DEFAULT_RESTARTS == DEFAULT_RESTARTS
     assert defaults.DEFAULT_MAX_COND == DEFAULT_MAX_COND
     from identification.excitation.collision import DEFAULT_MIN_DISTANCE

@@ -690,10 +690,10 @@ def test_an_unmodelled_hand_no_longer_loses_the_arm_without_adaptation(hubo, tmp
     atomic_write_json(tmp_path / "traj.json", {"robot": hubo.name,
                                                "joint_names": hubo.joint_names,
                                                **traj.to_dict()})
-    run_measure(hubo, tmp_path / "traj.json", tmp_path / "data.csv", torque_noise=0.05,
-                position_noise=1e-4, hand_mass=0.25)
+    run_measure(hubo, tmp_path / "traj.json", tmp_path / "data.csv", ideal=True,
+                with_derivatives=False, torque_noise=0.05, position_noise=1e-4, hand_mass=0.25)
     run_identify(hubo, tmp_path / "data.csv", tmp_path / "params.json", method="ridge",
-                 friction_model="none", warn=lambda _m: None)  # the data have no friction
+                 ideal=True, warn=lambda _m: None)  # the data have no friction
     runs = {gains: run_control(hubo, tmp_path / "params.json", init="identified", adapt=False,
                                payload=(0.25, 0.0), plant="nominal", duration=20.0,
                                gains=gains, out_dir=tmp_path / gains, plots=False)
@@ -782,7 +782,7 @@ def test_stage_compensates_the_identified_friction_and_rotor_inertia(hubo, tmp_p
                                                "joint_names": hubo.joint_names,
                                                **traj.to_dict()})
     data = tmp_path / "data.csv"
-    run_measure(hubo, tmp_path / "traj.json", data, friction=True, armature=True,
+    run_measure(hubo, tmp_path / "traj.json", data, ideal=True, friction=True, armature=True,
                 with_derivatives=True)
     run_identify(hubo, data, tmp_path / "params.json", friction=True, armature=True,
                  warn=lambda _m: None)

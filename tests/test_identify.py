@@ -273,17 +273,18 @@ def test_estimator_inputs_are_checked(hubo_system):
 def hubo_files(hubo, tmp_path_factory):
     folder = tmp_path_factory.mktemp("identify")
     write_trajectory(hubo, folder / "traj.json", seed=21)
-    run_measure(hubo, folder / "traj.json", folder / "exact.csv", rate=50.0,
+    run_measure(hubo, folder / "traj.json", folder / "exact.csv", ideal=True, rate=50.0,
                 with_derivatives=True)
-    run_measure(hubo, folder / "traj.json", folder / "noisy.npz", rate=100.0,
-                torque_noise=0.02, position_noise=2e-5, friction=True, armature=True, seed=3)
+    run_measure(hubo, folder / "traj.json", folder / "noisy.npz", ideal=True,
+                with_derivatives=False, rate=100.0, torque_noise=0.02, position_noise=2e-5,
+                friction=True, armature=True, seed=3)
     return folder
 
 
 def test_params_file_follows_the_contract(hubo, hubo_files):
     out = hubo_files / "params.json"
     summary = run_identify(hubo, hubo_files / "exact.csv", out, method="ols",
-                           friction_model="none")
+                           ideal=True)
     params = json.loads(out.read_text())
     for key in ("robot", "joint_names", "method", "friction", "armature", "column_names",
                 "base_indices", "base_parameters", "standard_estimate", "classification",
@@ -326,7 +327,7 @@ def test_noisy_friction_identification_is_consistent(hubo, hubo_files, method, t
 
 def test_physical_method_reports_a_consistent_full_vector(hubo, hubo_files, tmp_path):
     out = tmp_path / "params.json"
-    run_identify(hubo, hubo_files / "exact.csv", out, method="physical", friction_model="none")
+    run_identify(hubo, hubo_files / "exact.csv", out, method="physical", ideal=True)
     params = json.loads(out.read_text())
     theta = np.array(params["standard_estimate"])
     assert params["method"] == "physical" and len(params["links"]) == hubo.nv
@@ -358,7 +359,7 @@ def test_failed_identification_leaves_the_old_output(hubo, hubo_files, tmp_path)
     text = (hubo_files / "exact.csv").read_text().splitlines()
     bad.write_text("\n".join(text[:4]) + "\n")
     with pytest.raises(ValueError, match="too few for 38 base parameters"):
-        run_identify(hubo, bad, out, friction_model="none")
+        run_identify(hubo, bad, out, ideal=True)
     assert out.read_text() == "old"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.csv", "params.json"]
 
@@ -366,7 +367,7 @@ def test_failed_identification_leaves_the_old_output(hubo, hubo_files, tmp_path)
 def test_cli_identify(hubo_files, tmp_path):
     out = tmp_path / "p.json"
     result = run_cli("identify", "--data", str(hubo_files / "exact.csv"), "--method", "ridge",
-                     "--epsilon", "1e-12", "--friction-model", "none", "--out", str(out), "--json")
+                     "--epsilon", "1e-12", "--ideal", "--out", str(out), "--json")
     assert result.returncode == 0, result.stderr
     summary = json.loads(result.stdout)
     assert summary["method"] == "ridge" and summary["n_base"] == 38
@@ -406,7 +407,7 @@ def _scaled_trajectory_data(hubo, folder, scale: float, name: str):
                               trajectory.omega_f)
     path = folder / f"{name}.json"
     path.write_text(json.dumps(small.to_dict() | {"joint_names": hubo.joint_names}))
-    run_measure(hubo, path, folder / f"{name}.csv", rate=50.0, with_derivatives=True)
+    run_measure(hubo, path, folder / f"{name}.csv", ideal=True, rate=50.0, with_derivatives=True)
     return folder / f"{name}.csv"
 
 
@@ -421,10 +422,10 @@ def poor_files(hubo, tmp_path_factory):
 def test_poorly_excited_data_are_refused_by_every_method(hubo, poor_files, method, tmp_path):
     out = tmp_path / "p.json"
     with pytest.raises(ValueError, match=r"rank deficient \(rank 6 of 38"):
-        run_identify(hubo, poor_files["still"], out, method=method, friction_model="none")
+        run_identify(hubo, poor_files["still"], out, method=method, ideal=True)
     too_high = r"ill-conditioned \(condition number 1\.\d+e\+07 > 1e\+04"
     with pytest.raises(ValueError, match=too_high):
-        run_identify(hubo, poor_files["small"], out, method=method, friction_model="none")
+        run_identify(hubo, poor_files["small"], out, method=method, ideal=True)
     assert not out.exists()
 
 
@@ -457,7 +458,7 @@ def test_svd_truncation_is_reported_and_warned(hubo, hubo_files, tmp_path):
     out = tmp_path / "p.json"
     warnings: list[str] = []
     summary = run_identify(hubo, hubo_files / "exact.csv", out, method="svd", rtol=0.5,
-                           friction_model="none",
+                           ideal=True,
                            warn=warnings.append)
     params = json.loads(out.read_text())
     estimator = params["estimator"]
@@ -474,7 +475,7 @@ def test_svd_truncation_is_reported_and_warned(hubo, hubo_files, tmp_path):
     assert params["condition_number"] == pytest.approx(s[0] / s[-1])
     quiet: list[str] = []
     run_identify(hubo, hubo_files / "exact.csv", out, method="svd", warn=quiet.append,
-                 friction_model="none")
+                 ideal=True)
     assert quiet == []  # the default rtol keeps every singular value of good data
 
 

@@ -255,7 +255,8 @@ def test_non_uniform_sampling_is_refused_when_differentiating():
 
 def test_run_measure_writes_data_and_truth(hubo, trajectory_file, tmp_path):
     out = tmp_path / "data.csv"
-    summary = run_measure(hubo, trajectory_file, out, rate=20.0, periods=2, torque_noise=0.01,
+    summary = run_measure(hubo, trajectory_file, out, ideal=True, with_derivatives=False,
+                          rate=20.0, periods=2, torque_noise=0.01,
                           friction=True, seed=4)
     assert summary.n_samples == 400 and summary.duration == pytest.approx(20.0)
     data = read_data(out, hubo.joint_names)
@@ -266,7 +267,8 @@ def test_run_measure_writes_data_and_truth(hubo, trajectory_file, tmp_path):
     np.testing.assert_allclose(truth["friction"]["fv"], [1.45, 1, 1, 1, 1, 1])
     assert truth["friction"]["Ia"] == [0.0] * 6  # rotor inertia only with armature=True
     again = tmp_path / "again.csv"
-    run_measure(hubo, trajectory_file, again, rate=20.0, periods=2, torque_noise=0.01,
+    run_measure(hubo, trajectory_file, again, ideal=True, with_derivatives=False,
+                rate=20.0, periods=2, torque_noise=0.01,
                 friction=True, seed=4)
     assert again.read_bytes() == out.read_bytes()
     assert truth_path(again).read_bytes() == truth_path(out).read_bytes()  # same seed, same bytes
@@ -318,7 +320,8 @@ def test_joint_friction_zero():
 
 def test_hand_mass_makes_the_true_robot_heavier_at_the_palm(hubo, trajectory_file, tmp_path):
     out = tmp_path / "hand.csv"
-    run_measure(hubo, trajectory_file, out, rate=20.0, hand_mass=0.25, with_derivatives=True)
+    run_measure(hubo, trajectory_file, out, ideal=True,
+                rate=20.0, hand_mass=0.25, with_derivatives=True)
     data = read_data(out, hubo.joint_names)
     # Oracle: rnea of the URDF model with a 0.25 kg point added at the palm centre, built
     # here from the palm frame's placement in its parent joint.
@@ -339,4 +342,5 @@ def test_hand_mass_makes_the_true_robot_heavier_at_the_palm(hubo, trajectory_fil
     result = run_cli("measure", "--trajectory", str(trajectory_file), "--out",
                      str(tmp_path / "bad.csv"), "--hand-mass", "-1")
     assert result.returncode == 2 and "tool mass" in result.stderr
+    assert result.stderr.count("\n") == 1
     assert not (tmp_path / "bad.csv").exists()

@@ -391,7 +391,8 @@ def measured(hubo, tmp_path_factory):
     trajectory = FourierTrajectory(q0, a * scale, b * scale, omega)
     content = trajectory.to_dict() | {"robot": hubo.name, "joint_names": hubo.joint_names}
     (folder / "traj.json").write_text(json.dumps(content))
-    run_measure(hubo, folder / "traj.json", folder / "data.npz", rate=100.0, torque_noise=0.05,
+    run_measure(hubo, folder / "traj.json", folder / "data.npz", ideal=True,
+                rate=100.0, torque_noise=0.05,
                 friction=True, armature=True, with_derivatives=True, seed=4)
     return folder
 

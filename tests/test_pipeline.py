@@ -4,6 +4,7 @@ parsed back and compared with the stage files they come from."""
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import re
 from html.parser import HTMLParser
@@ -296,6 +297,61 @@ def test_a_stage_reruns_alone_on_the_files_of_the_one_before(run, tmp_path):
     assert code == 0
     first, second = load(out, "validation_report"), json.loads(again.read_text())
     assert first["overall"] == second["overall"]
+
+
+def test_the_pipeline_runs_the_stages_own_defaults(hubo):
+    """One set of defaults: each step's settings are its stage's defaults (a stage run alone
+    with no options gives what the step gives); --quick only shrinks the work, --ideal is
+    the stages' ideal()."""
+    from hubo_arm.pipeline import PipelineSettings
+    from hubo_arm.stages.control import ControlSettings
+    from hubo_arm.stages.excite import ExciteSettings
+    from hubo_arm.stages.identify import IdentifySettings
+    from hubo_arm.stages.measure import MeasureSettings
+
+    default = PipelineSettings.for_run(profile=hubo.profile)
+    assert default.excite == ExciteSettings() and default.control == ControlSettings()
+    assert default.identify == IdentifySettings()
+    # the hand is named in pipeline.json; alone, the stage takes the same from the profile
+    assert default.measure == MeasureSettings(hand_mass=0.25)
+    assert MeasureSettings().hand(hubo) == 0.25
+    quick = PipelineSettings.for_run(quick=True, profile=hubo.profile)
+    assert quick.identify == default.identify
+    assert dataclasses.replace(quick.excite, harmonics=5, period=10.0, particles=50,
+                               iterations=ExciteSettings().iterations) == default.excite
+    assert dataclasses.replace(quick.measure, rate=100.0) == default.measure
+    ideal = PipelineSettings.for_run(ideal=True, profile=hubo.profile)
+    assert ideal.measure == MeasureSettings.ideal() and ideal.identify == IdentifySettings.ideal()
+
+
+def test_identify_alone_with_no_options_reproduces_the_pipeline_params(run, tmp_path):
+    out, _, _ = run
+    alone = tmp_path / "p.json"
+    code = main(["identify", "--data", str(out / LAYOUT["excitation_data"]), "--out",
+                 str(alone), "--quiet"])
+    assert code == 0
+    # every field equal, provenance too: the same data file, the same SHA-256
+    assert json.loads(alone.read_text()) == load(out, "params")
+
+
+def test_excite_and_measure_alone_reproduce_the_pipeline_files(run, tmp_path):
+    """With the quick run's search size and the pipeline's seed, excite alone writes the
+    pipeline's traj.json; measure alone on it, at the quick run's rate, its data file."""
+    out, manifest, _ = run
+    quick = manifest["settings"]["excite"]
+    code = main(["excite", "--harmonics", str(quick["harmonics"]), "--period",
+                 str(quick["period"]), "--particles", str(quick["particles"]), "--iterations",
+                 str(quick["iterations"]), "--seed", str(manifest["seed"]), "--quiet", "--out",
+                 str(tmp_path / "traj.json")])
+    assert code == 0
+    assert json.loads((tmp_path / "traj.json").read_text()) == load(out, "trajectory")
+    data = tmp_path / "excitation.csv"
+    code = main(["measure", "--trajectory", str(out / LAYOUT["trajectory"]), "--rate",
+                 str(manifest["settings"]["measure"]["rate"]), "--out", str(data), "--quiet"])
+    assert code == 0
+    assert data.read_bytes() == (out / LAYOUT["excitation_data"]).read_bytes()
+    truth = json.loads((tmp_path / "excitation.csv.truth.json").read_text())
+    assert truth == json.loads((out / (LAYOUT["excitation_data"] + ".truth.json")).read_text())
 
 
 def test_pipeline_cli_rejects_bad_input_in_one_line(tmp_path, capsys):

@@ -43,9 +43,11 @@ def trajectory_file(robot, path, scale: float = 0.1, seed: int = 1) -> None:
 def files(hubo, tmp_path_factory):
     folder = tmp_path_factory.mktemp("reliability")
     trajectory_file(hubo, folder / "traj.json")
-    run_measure(hubo, folder / "traj.json", folder / "d.csv", rate=40.0, with_derivatives=True)
+    run_measure(hubo, folder / "traj.json", folder / "d.csv", ideal=True,
+                rate=40.0, with_derivatives=True)
     trajectory_file(hubo, folder / "other.json", seed=2)
-    run_measure(hubo, folder / "other.json", folder / "v.csv", rate=40.0, with_derivatives=True)
+    run_measure(hubo, folder / "other.json", folder / "v.csv", ideal=True,
+                rate=40.0, with_derivatives=True)
     run_identify(hubo, folder / "d.csv", folder / "p.json", method="ridge")
     return folder
 
@@ -270,7 +272,8 @@ def test_item13_a_negative_seed_names_the_option(stage, tmp_path, capsys):
 
 
 def test_item13_validate_names_params_json_for_its_cutoff(hubo, files, tmp_path, capsys):
-    run_measure(hubo, files / "traj.json", tmp_path / "d.csv", rate=40.0)  # positions only
+    run_measure(hubo, files / "traj.json", tmp_path / "d.csv", ideal=True, with_derivatives=False,
+                rate=40.0)  # positions only
     assert main(["identify", "--data", str(tmp_path / "d.csv"), "--method", "ridge",
                  "--quiet", "--out", str(tmp_path / "p.json")]) == 0
     capsys.readouterr()

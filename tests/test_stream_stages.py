@@ -100,7 +100,7 @@ def test_streamed_identify_equals_the_dense_path(hubo, logs, tmp_path, method, f
     paths = logs[:n_files]
     out = tmp_path / "params.json"
     run_identify(hubo, paths if n_files > 1 else paths[0], out, method=method, cutoff=CUTOFF,
-                 friction_model=friction_model, coulomb_speed=COULOMB_SPEED,
+                 friction_model=friction_model, coulomb_speed=COULOMB_SPEED, armature=False,
                  min_speed=min_speed, **options)
     params = json.loads(out.read_text())
     values, std, rms, theta, kept, est, gcv_system = dense_reference(
@@ -153,7 +153,8 @@ def test_physical_problem_from_the_factor_equals_the_dense_one(hubo, logs):
 
 def test_streamed_validate_equals_the_dense_prediction(hubo, logs, tmp_path):
     params_path = tmp_path / "params.json"
-    run_identify(hubo, logs[0], params_path, cutoff=CUTOFF, coulomb_speed=COULOMB_SPEED)
+    run_identify(hubo, logs[0], params_path, cutoff=CUTOFF, coulomb_speed=COULOMB_SPEED,
+                 armature=False)
     report = run_validate(hubo, params_path, logs, out_path=tmp_path / "report.json")
     params = json.loads(params_path.read_text())
     columns = ColumnSet(friction_model=params["friction_model"],

@@ -46,14 +46,14 @@ def files(hubo, tmp_path_factory):
     folder = tmp_path_factory.mktemp("validate")
     _trajectory_file(hubo, folder / "excite.json", seed=1, amplitude=0.1)
     _trajectory_file(hubo, folder / "other.json", seed=2, amplitude=0.08)
-    run_measure(hubo, folder / "excite.json", folder / "excite.csv", rate=40.0,
+    run_measure(hubo, folder / "excite.json", folder / "excite.csv", ideal=True, rate=40.0,
                 with_derivatives=True)
-    run_measure(hubo, folder / "other.json", folder / "other.csv", rate=40.0,
+    run_measure(hubo, folder / "other.json", folder / "other.csv", ideal=True, rate=40.0,
                 with_derivatives=True)
     # min_speed 0: every equation kept, so that validate's residuals on the same data are
     # identify's (the default drops the rows around velocity reversals)
     run_identify(hubo, folder / "excite.csv", folder / "params.json", method="ridge",
-                 min_speed=0.0)
+                 min_speed=0.0, armature=False)
     return folder
 
 
@@ -135,9 +135,9 @@ def test_validate_reloads_a_robot_identified_on_some_joints(tmp_path):
     arm = load_robot("hubo_arm", joints=joints)
     _trajectory_file(arm, tmp_path / "excite.json", seed=3, amplitude=0.1)
     _trajectory_file(arm, tmp_path / "other.json", seed=4, amplitude=0.08)
-    run_measure(arm, tmp_path / "excite.json", tmp_path / "excite.csv", rate=40.0,
+    run_measure(arm, tmp_path / "excite.json", tmp_path / "excite.csv", ideal=True, rate=40.0,
                 with_derivatives=True)
-    run_measure(arm, tmp_path / "other.json", tmp_path / "other.csv", rate=40.0,
+    run_measure(arm, tmp_path / "other.json", tmp_path / "other.csv", ideal=True, rate=40.0,
                 with_derivatives=True)
     identified = run_cli("identify", "--joints", ",".join(joints), "--data",
                          str(tmp_path / "excite.csv"), "--out", str(tmp_path / "p.json"),

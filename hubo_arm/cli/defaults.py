@@ -8,10 +8,16 @@ from __future__ import annotations
 CRITERIA = ("cond", "cond-scaled", "logdet")
 DEFAULT_ACCEL_LIMIT = 10.0  # rad/s^2
 DEFAULT_SAMPLES = 200  # points of the optimisation grid
-DEFAULT_ITERATIONS = 150  # identification.excitation.optimiser.default_iterations()
+DEFAULT_ITERATIONS = 100  # hubo_arm.stages.excite.DEFAULT_ITERATIONS (the swarm's budget)
 DEFAULT_RESTARTS = 5  # independent swarms sharing the swarm's iterations
 # hubo_arm.stages.excite
 DEFAULT_MAX_COND = 1e8
+PAPER_TARGET_COND = 130.0
+# hubo_arm.stages.measure.MeasureSettings (the realistic robot)
+MEASURE_RATE = 100.0  # Hz
+TORQUE_NOISE = 0.05  # N m
+POSITION_NOISE = 1e-4  # rad
+FRICTION_OFFSET = 0.25  # N m
 # identification.excitation.collision
 DEFAULT_MIN_DISTANCE = 0.02  # m
 # identification.logs.data

@@ -13,6 +13,7 @@ from hubo_arm.cli.defaults import (
     DEFAULT_MIN_DISTANCE,
     DEFAULT_RESTARTS,
     DEFAULT_SAMPLES,
+    PAPER_TARGET_COND,
 )
 
 
@@ -44,7 +45,8 @@ def register(subparsers) -> None:
                         help="period T = 2 pi / omega_f (s)")
     parser.add_argument("--particles", type=int, default=50, help="swarm size")
     parser.add_argument("--iterations", type=int, default=DEFAULT_ITERATIONS,
-                        help="maximum number of swarm iterations")
+                        help="swarm iterations (the swarm also stops on stagnation; the "
+                        "pipeline's budget)")
     parser.add_argument("--restarts", type=int, default=DEFAULT_RESTARTS,
                         help="independent swarms sharing the first 30 %% of the iterations; "
                         "the best points of the best two start a CMA-ES polish each, and "
@@ -53,9 +55,10 @@ def register(subparsers) -> None:
                         help="evaluate the candidates as the swarm moves them, instead of "
                         "scaling each joint's motion to its position, velocity and "
                         "acceleration limits first")
-    parser.add_argument("--target-cond", type=float, default=130.0,
-                        help="stop once the criterion is below this (cond, cond-scaled); "
-                        "0 = no target, run to --iterations or stagnation")
+    parser.add_argument("--target-cond", type=float, default=0.0,
+                        help="stop once the criterion is below this (cond, cond-scaled; the "
+                        f"paper's is {PAPER_TARGET_COND:g}); default 0: no target, run to "
+                        "--iterations or stagnation, as the pipeline does")
     parser.add_argument("--max-cond", type=float, default=DEFAULT_MAX_COND,
                         help="refuse a result whose base regressor (sampled at the "
                         "identification rate) has a larger condition number (inf: never)")
@@ -98,7 +101,6 @@ def run(args: argparse.Namespace) -> int:
     from hubo_arm.stages.excite import run_excite
 
     robot = common.load_robot_from_args(args)
-    note = (args.target_cond == 130.0 and args.preset is None)
     summary = run_excite(
         robot,
         args.out,
@@ -106,7 +108,7 @@ def run(args: argparse.Namespace) -> int:
         period=args.period,
         particles=args.particles,
         iterations=args.iterations,
-        target_cond=args.target_cond,
+        target_cond=args.target_cond or None,
         criterion=args.criterion,
         seed=args.seed,
         preset=args.preset,
@@ -122,11 +124,6 @@ def run(args: argparse.Namespace) -> int:
         restarts=args.restarts,
         scale_to_limits=not args.no_scale_to_limits,
     )
-    if note:  # said once, after the work: the stand-alone default is not the pipeline's
-        common.Progress(args)(
-            "excite: note: the swarm stops once it reaches the paper's target, cond < 130; the "
-            "pipeline lets it run 100 iterations without a target (--target-cond 0 "
-            "--iterations 100) for a better-conditioned trajectory")
     if args.json:
         common.print_json(summary.summary())
     return 0

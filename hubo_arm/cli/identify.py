@@ -76,7 +76,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "uniform grid, split at gaps, estimate missing velocities and accelerations "
         "(zero-phase low-pass then central differences), build the observation matrix with "
         "the friction model, compute the base parameters and estimate them; write "
-        "params.json. See docs/guide/real-robot.md.",
+        "params.json. With no options it does what the pipeline's identify step does. See "
+        "docs/guide/real-robot.md.",
     )
     add_data_options(parser)
     common.add_robot_option(parser)
@@ -85,8 +86,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="estimator (default ridge, the paper's eq. 26 with its weight "
                         "chosen by generalised cross-validation, as in the pipeline)")
     add_friction_options(parser)
-    parser.add_argument("--armature", action="store_true",
-                        help="identify rotor inertia per joint (Ia_j)")
+    parser.add_argument("--armature", action=argparse.BooleanOptionalAction, default=None,
+                        help="identify rotor inertia per joint, Ia_j (default on, as in the "
+                        "pipeline; --ideal off)")
+    parser.add_argument("--ideal", action="store_true",
+                        help="the paper's setting: rigid bodies only (friction model none, no "
+                        "rotor inertia), for data of the URDF itself ('measure --ideal'); the "
+                        "options above change it")
     parser.add_argument("--epsilon", type=float, default=None,
                         help="ridge parameter (units of W^T W); default: chosen by GCV")
     parser.add_argument("--rtol", type=float, default=None,
@@ -125,38 +131,23 @@ def _prior_weight(text: str) -> float | None:
     return value
 
 
+# options that change a setting of IdentifySettings (or its LogSettings) when given
+SETTINGS = ("method", "friction", "friction_model", "coulomb_speed", "min_speed", "rate",
+            "drive_gains", "torque_source", "gap_factor", "stamps", "velocity_source",
+            "columns", "armature", "cutoff", "decimate", "seed", "max_cond")
+
+
 def run(args: argparse.Namespace) -> int:
     """Identify and write params.json."""
     from hubo_arm.stages.identify import run_identify
 
-    # the method options given (None: not given); the settings refuse one that does not
-    # apply to the method (estimators.method_options)
+    # the settings given (None: the default's, or --ideal's); the method options too: the
+    # settings refuse one that does not apply to the method (estimators.method_options)
+    given = {name: getattr(args, name) for name in SETTINGS if getattr(args, name) is not None}
     options = {"epsilon": args.epsilon, "rtol": args.rtol, "prior_weight": args.prior_weight}
     robot = common.load_robot_from_args(args)
-    summary = run_identify(
-        robot,
-        args.data,
-        args.out,
-        method=args.method,
-        friction=args.friction,
-        friction_model=args.friction_model,
-        coulomb_speed=args.coulomb_speed,
-        min_speed=args.min_speed,
-        rate=args.rate,
-        drive_gains=args.drive_gains,
-        torque_source=args.torque_source,
-        gap_factor=args.gap_factor,
-        stamps=args.stamps,
-        velocity_source=args.velocity_source,
-        columns=args.columns,
-        armature=args.armature,
-        cutoff=args.cutoff,
-        decimate=args.decimate,
-        seed=args.seed,
-        max_cond=args.max_cond,
-        progress=common.Progress(args),
-        **options,
-    )
+    summary = run_identify(robot, args.data, args.out, ideal=args.ideal,
+                           progress=common.Progress(args), **given, **options)
     if args.json:
         common.print_json(summary.summary())
     elif not args.quiet:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from hubo_arm.cli import common
+from hubo_arm.cli.defaults import FRICTION_OFFSET, MEASURE_RATE, POSITION_NOISE, TORQUE_NOISE
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -13,48 +14,62 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "measure",
         help="simulate the experiment: torques and positions of the true robot on a trajectory",
         description="Run the true robot model along a trajectory file (traj.json) and write what "
-        "its sensors would give: t (s), q_<joint> (rad) and tau_<joint> (N m), with Gaussian "
-        "sensor noise; --with-derivatives adds the exact dq_ (rad/s) and ddq_ (rad/s^2). The "
-        "output is CSV or NPZ by suffix; the truth (true parameters, friction) goes to "
-        "<out>.truth.json beside it.",
+        "its sensors would give: t (s), q_<joint> (rad) and tau_<joint> (N m). By default the "
+        "true robot is the pipeline's: the URDF plus the robot's simulated hand (0.25 kg on "
+        "HUBO), joint friction, a friction offset and rotor inertia, with sensor noise; "
+        "--ideal gives the paper's setting (the URDF itself, exact torques, exact dq_ and "
+        "ddq_). The output is CSV or NPZ by suffix; the truth (true parameters, friction) goes "
+        "to <out>.truth.json beside it.",
     )
     parser.add_argument("--trajectory", required=True, help="trajectory file (traj.json)")
     common.add_robot_option(parser)
-    parser.add_argument("--rate", type=float, default=100.0,
-                        help="sampling rate, Hz (100); at most 3e6 samples x joints in all")
-    parser.add_argument("--periods", type=int, default=1, help="trajectory periods to run (1)")
-    parser.add_argument("--torque-noise", type=float, default=0.0,
-                        help="torque noise standard deviation, N m (0)")
-    parser.add_argument("--position-noise", type=float, default=0.0,
-                        help="position noise standard deviation, rad (0)")
-    parser.add_argument("--friction", action="store_true",
-                        help="add the true viscous and Coulomb joint friction")
-    parser.add_argument("--armature", action="store_true",
-                        help="add the true rotor inertia (gear ratio^2 x rotor inertia)")
-    parser.add_argument("--hand-mass", type=float, default=0.0, metavar="KG",
+    parser.add_argument("--ideal", action="store_true",
+                        help="the paper's setting: the URDF's own dynamics (no hand, friction, "
+                        "offset or rotor inertia), no noise, exact derivatives; the options "
+                        "below change it")
+    parser.add_argument("--rate", type=float, default=None,
+                        help=f"sampling rate, Hz (default {MEASURE_RATE:g}); at most 3e6 "
+                        "samples x joints in all")
+    parser.add_argument("--periods", type=int, default=None,
+                        help="trajectory periods to run (default 1)")
+    parser.add_argument("--torque-noise", type=float, default=None,
+                        help=f"torque noise standard deviation, N m (default {TORQUE_NOISE:g}, "
+                        "--ideal 0)")
+    parser.add_argument("--position-noise", type=float, default=None,
+                        help=f"position noise standard deviation, rad (default "
+                        f"{POSITION_NOISE:g}, --ideal 0)")
+    parser.add_argument("--friction", action=argparse.BooleanOptionalAction, default=None,
+                        help="the true viscous and Coulomb joint friction (default on, --ideal "
+                        "off)")
+    parser.add_argument("--armature", action=argparse.BooleanOptionalAction, default=None,
+                        help="the true rotor inertia, gear ratio^2 x rotor inertia (default "
+                        "on, --ideal off)")
+    parser.add_argument("--hand-mass", type=float, default=None, metavar="KG",
                         help="the true robot carries this point mass at the tool frame (a hand "
-                        "the URDF lacks), kg (0)")
-    parser.add_argument("--with-derivatives", action="store_true",
-                        help="also write the exact velocities and accelerations")
+                        "the URDF lacks), kg (default: the robot's simulated hand, 0.25 on "
+                        "HUBO, 0 elsewhere; --ideal 0)")
+    parser.add_argument("--with-derivatives", action=argparse.BooleanOptionalAction,
+                        default=None, help="also write the exact velocities and accelerations "
+                        "(default off, --ideal on)")
     parser.add_argument("--allow-limit-violation", action="store_true",
                         help="run a trajectory that leaves the robot's position, velocity or "
                         "effort limits (checked on a 1 kHz grid) with a warning, not an error")
     real = parser.add_argument_group("a log as a real robot records it")
-    real.add_argument("--jitter", type=float, default=0.0, metavar="S",
+    real.add_argument("--jitter", type=float, default=None, metavar="S",
                       help="random time-stamp error: each step is 1/rate +- up to S s (0)")
-    real.add_argument("--stamp-noise", type=float, default=0.0, metavar="S",
+    real.add_argument("--stamp-noise", type=float, default=None, metavar="S",
                       help="samples on a regular clock, stamped with +- up to S s of noise (0)")
     real.add_argument("--drive-gains", default=None, metavar="G1,...,Gn",
                       help="write motor currents current_<joint> = tau / gain (A) instead of "
                       "tau_ columns; gains in N m per A (joint side), or a JSON file "
                       "{\"joint\": gain}")
-    real.add_argument("--friction-offset", default="0", metavar="F0",
+    real.add_argument("--friction-offset", default=None, metavar="F0",
                       help="constant friction torque f0 per joint, N m: one value or "
-                      "F1,...,Fn (0)")
+                      f"F1,...,Fn (default {FRICTION_OFFSET:g}, --ideal 0)")
     real.add_argument("--velocity-noise", type=float, default=None, metavar="RAD_S",
                       help="write measured velocities dq_<joint> with this noise (rad/s, "
                       "1 sigma) and no accelerations")
-    real.add_argument("--idle", type=float, default=0.0, metavar="S",
+    real.add_argument("--idle", type=float, default=None, metavar="S",
                       help="rest S seconds before and after the motion (0)")
     common.add_seed_option(parser)
     parser.add_argument("--out", required=True, help="output data file (.csv or .npz)")
@@ -62,41 +77,21 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.set_defaults(func=run)
 
 
+# options that change a setting of MeasureSettings when given (None: the default's)
+SETTINGS = ("rate", "periods", "torque_noise", "position_noise", "friction", "armature",
+            "hand_mass", "with_derivatives", "jitter", "drive_gains", "friction_offset",
+            "velocity_noise", "idle", "stamp_noise")
+
+
 def run(args: argparse.Namespace) -> int:
     """Simulate and write the data file."""
     from hubo_arm.stages.measure import run_measure
 
     robot = common.load_robot_from_args(args)
-    summary = run_measure(
-        robot,
-        args.trajectory,
-        args.out,
-        rate=args.rate,
-        periods=args.periods,
-        torque_noise=args.torque_noise,
-        position_noise=args.position_noise,
-        friction=args.friction,
-        armature=args.armature,
-        hand_mass=args.hand_mass,
-        with_derivatives=args.with_derivatives,
-        jitter=args.jitter,
-        drive_gains=args.drive_gains,
-        friction_offset=args.friction_offset,
-        velocity_noise=args.velocity_noise,
-        idle=args.idle,
-        stamp_noise=args.stamp_noise,
-        seed=args.seed,
-        allow_limit_violation=args.allow_limit_violation,
-        progress=common.Progress(args),
-    )
-    ideal = not (args.torque_noise or args.position_noise or args.hand_mass or args.friction
-                 or args.armature)
-    if ideal:  # said once, after the work: the stand-alone default is not the pipeline's
-        common.Progress(args)(
-            "measure: note: by default the simulated robot is the URDF itself, without sensor "
-            "noise, hand or friction (the paper's setting); the pipeline's has --torque-noise "
-            "0.05 --position-noise 1e-4 --hand-mass 0.25 --friction --friction-offset 0.25 "
-            "--armature, as a real arm differs from its URDF")
+    changes = {name: getattr(args, name) for name in SETTINGS if getattr(args, name) is not None}
+    summary = run_measure(robot, args.trajectory, args.out, ideal=args.ideal, seed=args.seed,
+                          allow_limit_violation=args.allow_limit_violation,
+                          progress=common.Progress(args), **changes)
     if args.json:
         common.print_json(summary.summary())
     elif not args.quiet:

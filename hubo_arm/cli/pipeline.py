@@ -31,12 +31,14 @@ def register(subparsers) -> None:
                         "iterations, 50 Hz, 0.5 s of control) for tests and a first look: "
                         "every stage and every file of a default run, in a fraction of its "
                         "time")
-    parser.add_argument("--noise-free", action="store_true",
-                        help="the paper's simulation: the URDF's own dynamics, no friction, "
-                        "exact torques, velocities and accelerations (default: 0.05 N m torque "
-                        "noise, 1e-4 rad position noise, derivatives estimated from the "
-                        "positions, a 0.25 kg hand at the palm, and joint friction, a 0.25 N m "
-                        "offset and rotor inertia, which the URDF lacks)")
+    parser.add_argument("--ideal", "--noise-free", dest="ideal", action="store_true",
+                        help="the paper's simulation, as 'measure --ideal' and 'identify "
+                        "--ideal' give it: the URDF's own dynamics, no friction, exact "
+                        "torques, velocities and accelerations (default: the stages' "
+                        "defaults, 0.05 N m torque noise, 1e-4 rad position noise, "
+                        "derivatives estimated from the positions, the robot's simulated "
+                        "hand, 0.25 kg on HUBO, and joint friction, a 0.25 N m offset and "
+                        "rotor inertia, which the URDF lacks)")
     common.add_seed_option(parser)
     common.add_output_options(parser)
     parser.set_defaults(func=run)
@@ -48,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
 
     robot = common.load_robot_from_args(args)
     manifest = run_pipeline(robot, args.out, quick=args.quick, seed=args.seed,
-                            progress=common.Progress(args), noise_free=args.noise_free)
+                            progress=common.Progress(args), ideal=args.ideal)
     if args.json:
         common.print_json(manifest)
     elif not args.quiet:

@@ -487,8 +487,8 @@ class ControlSettings:
     "gradient" (the paper's law). ``plant``: "measured" (the robot 'hubo-arm measure'
     simulated, when its truth sidecar is found) or "nominal" (the bare URDF).
     ``joint_terms``: compensate and adapt the params file's friction and rotor-inertia
-    columns. ``start``: "zero" (the paper's, default with the profile's own trajectory)
-    or "desired". ``noise_std``: (rad, rad/s) measurement noise (default: the measured
+    columns. ``start``: "desired" (at rest on the desired trajectory, the default) or
+    "zero" (the paper's q = 0). ``noise_std``: (rad, rad/s) measurement noise (default: the measured
     robot's encoder noise, else none); ``friction``: (viscous N m s/rad, Coulomb N m) of
     the plant, replacing the measured robot's; ``dead_zone``: no tracking-error
     adaptation while |s| is below it (rad/s); ``stop_at_limit``: end the run at the first
@@ -511,7 +511,7 @@ class ControlSettings:
     adaptation: str = "composite"
     plant: str = "measured"
     joint_terms: bool = True
-    start: str | None = None
+    start: str | None = "desired"  # None: default_start
     noise_std: tuple[float, float] | None = None
     friction: tuple[float, float] | None = None
     dead_zone: float = 0.0

@@ -53,6 +53,12 @@ PRESETS = (TABLE3_PRESET,)
 IDENTIFICATION_RATE = 100.0  # Hz, the identification stage's default sample rate
 DENSE_FACTOR = 10.0  # the dense verification grid is 10x the identification rate
 DEFAULT_MAX_COND = 1e8  # a trajectory whose base regressor is worse than this is refused
+# The swarm's budget: a fixed number of iterations, no target. A target (the paper stops at
+# cond < 130) ends the search when a robot-specific number is met (on our HUBO model the
+# random initial swarm is already below 130, so the swarm would stop at iteration 0); a
+# budget gives every robot the same search. ``target_cond`` sets one.
+DEFAULT_ITERATIONS = 100
+PAPER_TARGET_COND = 130.0  # the paper's stopping rule, for reference
 MAX_REGRESSOR_VALUES = 10_000_000  # largest stacked regressor (values) the stage builds
 MAX_DENSE_SAMPLES = 1_000_000  # largest dense verification grid (samples)
 
@@ -329,9 +335,10 @@ class ExciteSettings:
     """The excitation stage's options, checked when made.
 
     ``harmonics`` and ``period`` (s) of the Fourier series; ``particles`` and
-    ``iterations`` (None: the optimiser's default cap) of the swarm; ``target_cond`` stops
-    the swarm at a criterion <= it for ``cond`` and ``cond-scaled`` (None or 0: no target;
-    ``logdet`` has none); ``preset`` a published trajectory instead of the swarm;
+    ``iterations`` (None: the optimiser's default cap) of the swarm, by default the
+    pipeline's budget; ``target_cond`` stops the swarm at a criterion <= it for ``cond`` and
+    ``cond-scaled`` (None or 0, the default: no target; the paper's is 130; ``logdet`` has
+    none); ``preset`` a published trajectory instead of the swarm;
     ``accel_limit`` in rad/s^2; ``n_samples`` points of the optimisation grid; ``max_cond``
     refuses a trajectory whose base regressor (at the identification rate) is worse
     conditioned. ``collision``: keep every pair of non-adjacent bodies, and every body and
@@ -347,8 +354,8 @@ class ExciteSettings:
     harmonics: int = 5
     period: float = 10.0
     particles: int = 50
-    iterations: int | None = None
-    target_cond: float | None = 130.0
+    iterations: int | None = DEFAULT_ITERATIONS
+    target_cond: float | None = None
     criterion: str = "cond"
     seed: int = 0
     preset: str | None = None

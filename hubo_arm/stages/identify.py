@@ -26,7 +26,7 @@ import numpy as np
 
 from hubo_arm.results.identify import BaseParameter, IdentifyResult
 from hubo_arm.robot import Robot, resolve_robot
-from hubo_arm.settings import check_choice, is_number, setting_names, with_changes
+from hubo_arm.settings import baseline, check_choice, is_number, setting_names, with_changes
 from hubo_arm.stages.log_reading import LogSettings, ReadLogs, data_specs, data_text, read_logs
 from hubo_arm.stages.measure import load_truth, robot_source, truth_path
 from hubo_arm.truth_file import true_vector
@@ -99,12 +99,13 @@ class IdentifySettings:
     derivatives are estimated. ``seed`` drives the random states of the base parameter
     computation. Data whose base regressor is rank deficient or has a condition number
     above ``max_cond`` are refused (every method; ``inf`` refuses only rank deficiency).
-    ``log``: how the logs are read (``LogSettings``).
+    ``log``: how the logs are read (``LogSettings``). The defaults are the pipeline's (a
+    real arm has friction and rotor inertia); ``ideal()`` is the paper's setting.
     """
 
     method: Method = "ridge"  # the paper's estimator (eq. 26), as in the pipeline
     friction: bool = False
-    armature: bool = False
+    armature: bool = True
     cutoff: float = DEFAULT_CUTOFF
     seed: int = 0
     decimate: int | None = None
@@ -134,6 +135,11 @@ class IdentifySettings:
             raise InputError(f"cut-off must be a positive number of Hz, got {self.cutoff}",
                              value=self.cutoff)
 
+    @classmethod
+    def ideal(cls, **changes: Any) -> IdentifySettings:
+        """The paper's setting: rigid bodies only (no friction, no rotor inertia)."""
+        return cls(**{"friction_model": "none", "armature": False, **changes})
+
     def resolved_friction_model(self) -> str:
         """The friction model used: the given one, else the default (see the class)."""
         if self.friction_model is not None:
@@ -141,10 +147,11 @@ class IdentifySettings:
         return "viscous-coulomb" if self.friction else DEFAULT_FRICTION_MODEL
 
 
-def identify_settings(settings: IdentifySettings | None, changes: dict[str, Any]
-                      ) -> IdentifySettings:
-    """``settings`` with ``changes``; a change that is not a setting (``epsilon``, ``rtol``,
-    ``prior_weight``, ...) is a method option."""
+def identify_settings(settings: IdentifySettings | None, changes: dict[str, Any],
+                      ideal: bool = False) -> IdentifySettings:
+    """``settings`` (or ``IdentifySettings.ideal()``) with ``changes``; a change that is not
+    a setting (``epsilon``, ``rtol``, ``prior_weight``, ...) is a method option."""
+    settings = baseline(IdentifySettings, settings, ideal)
     names = setting_names(settings or IdentifySettings())
     options = {k: v for k, v in changes.items() if k not in names}
     s = with_changes(IdentifySettings, settings,
@@ -502,17 +509,19 @@ def run_identify(
     *,
     progress: Callable[[str], None] | None = None,
     warn: Callable[[str], None] | None = None,
+    ideal: bool = False,
     **changes: Any,
 ) -> IdentifyResult:
     """Identify the base parameters from ``data_path`` (one log or a list; each ``file``
     or ``file@T0:T1``), write ``out_path`` (params.json) and return its result.
 
-    ``settings`` (default ``IdentifySettings()``) with ``changes`` to its fields (and to
+    ``settings`` (default ``IdentifySettings()``, the pipeline's; ``ideal``:
+    ``IdentifySettings.ideal()``, the paper's) with ``changes`` to its fields (and to
     those of its ``log``) applied; a change that is not a field (``epsilon``, ``rtol``,
     ``prior_weight``, ...) is a method option. ``warn`` gets warnings (default: printed on
     stderr), e.g. when svd drops singular values.
     """
-    s = identify_settings(settings, changes)
+    s = identify_settings(settings, changes, ideal)
     say, warn = progress or (lambda _msg: None), warn or _stderr_warning
     specs = data_specs(data_path)
     check_outputs({out_path: (".json",)},

@@ -28,7 +28,7 @@ from hubo_arm.errors import HuboArmError
 from hubo_arm.input_checks import check_trajectory_for
 from hubo_arm.results.measure import MeasureResult
 from hubo_arm.robot import Robot, resolve_robot
-from hubo_arm.settings import with_changes
+from hubo_arm.settings import baseline, with_changes
 from identification.errors import DataError, InputError
 from identification.io.atomic import OutputSet
 from identification.io.provenance import check_outputs, file_sha256, inputs_record
@@ -110,13 +110,27 @@ def _joint_names_check(robot: Robot, names: Any, where: str) -> None:
         )
 
 
+# The simulated robot's defaults: a real arm differs from its URDF and its sensors are not
+# perfect, so by default the true robot is the URDF plus what a real one has (docs/design/
+# pipeline.md, "Measurements"): joint torque noise (about 0.2 % of HUBO's 25-35 N m
+# shoulder range) and encoder noise, 1 sigma; harmonic-drive friction and the motors'
+# reflected rotor inertia (``measurement.harmonic_drive_friction``, from the gear ratios) and
+# a constant friction offset on every joint; the profile's simulated hand (HUBO: 0.25 kg at
+# the palm centre, which the URDF lacks). ``MeasureSettings.ideal()`` is the paper's setting.
+TORQUE_NOISE = 0.05  # N m
+POSITION_NOISE = 1e-4  # rad
+FRICTION_OFFSET = 0.25  # N m, per joint
+
+
 @dataclass(frozen=True)
 class MeasureSettings:
-    """The simulated experiment, checked when made: ``rate`` Hz, ``periods`` whole
+    """The simulated experiment, checked when made; the defaults are the realistic robot
+    the pipeline measures (``ideal()``: the paper's setting). ``rate`` Hz, ``periods`` whole
     trajectory periods, ``torque_noise`` (N m) and ``position_noise`` (rad) Gaussian
     standard deviations; ``friction`` adds the true viscous + Coulomb friction, ``armature``
     the true rotor inertia; ``hand_mass`` (kg) a point mass at the tool frame that the
-    nominal model lacks (the true robot then differs from its URDF, as a real one does);
+    nominal model lacks (the true robot then differs from its URDF, as a real one does;
+    None: the robot profile's simulated hand, 0.25 kg on HUBO, none on other arms);
     ``with_derivatives`` writes the exact velocities and accelerations too.
 
     Real-log options: ``jitter`` (s): each time step is ``1/rate`` plus uniform noise in
@@ -130,16 +144,16 @@ class MeasureSettings:
 
     rate: float = 100.0
     periods: int = 1
-    torque_noise: float = 0.0
-    position_noise: float = 0.0
-    friction: bool = False
+    torque_noise: float = TORQUE_NOISE
+    position_noise: float = POSITION_NOISE
+    friction: bool = True
     with_derivatives: bool = False
     seed: int = 0
-    armature: bool = False
-    hand_mass: float = 0.0
+    armature: bool = True
+    hand_mass: float | None = None  # kg; None: the profile's simulated hand
     jitter: float = 0.0  # s
     drive_gains: Any = None  # N m per A
-    friction_offset: Any = 0.0  # N m, scalar or per joint
+    friction_offset: Any = FRICTION_OFFSET  # N m, scalar or per joint
     velocity_noise: float | None = None  # rad/s
     idle: float = 0.0  # s before and after
     stamp_noise: float = 0.0  # s, stamps = sample times +- this
@@ -148,11 +162,25 @@ class MeasureSettings:
     def __post_init__(self) -> None:
         check_settings(self)
 
+    @classmethod
+    def ideal(cls, **changes: Any) -> MeasureSettings:
+        """The paper's simulation: the URDF's own dynamics (no hand, friction, offset or
+        rotor inertia), exact torques and exact derivatives."""
+        return cls(**{**IDEAL, **changes})
+
+    def hand(self, robot: Robot) -> float:
+        """The hand's mass (kg): the setting, else the robot profile's simulated hand."""
+        return robot.profile.simulated_hand_mass if self.hand_mass is None else self.hand_mass
+
     @property
     def realistic(self) -> bool:
         """True if any real-log option is set."""
         return bool(self.jitter or self.drive_gains is not None or self.velocity_noise is not None
                     or self.idle or self.stamp_noise)
+
+
+IDEAL = dict(torque_noise=0.0, position_noise=0.0, with_derivatives=True, hand_mass=0.0,
+             friction=False, friction_offset=0.0, armature=False)
 
 
 def _offsets(value: Any, robot: Robot) -> np.ndarray | None:
@@ -190,6 +218,10 @@ def check_settings(s: MeasureSettings) -> None:
                                              and s.velocity_noise >= 0):
         raise InputError(f"velocity noise must be >= 0 rad/s, got {s.velocity_noise}",
                          value=s.velocity_noise)
+    if s.hand_mass is not None and not (isinstance(s.hand_mass, (int, float))
+                                        and np.isfinite(s.hand_mass) and s.hand_mass >= 0):
+        raise InputError(f"hand mass (a tool mass at the tool frame) must be a finite value "
+                         f">= 0 kg, got {s.hand_mass}", value=s.hand_mass)
     if s.realistic and s.with_derivatives:
         raise InputError("with_derivatives writes exact derivatives at uniform steps; it does "
                          "not combine with jitter, drive gains, velocity noise or idle time")
@@ -261,7 +293,7 @@ def measure_result(robot: Robot, true_model: Any, s: MeasureSettings,
         robot=robot_source(robot), joint_names=robot.joint_names,
         standard_names=robot.parameter_names,
         standard_parameters=standard_parameters(true_model),
-        hand_mass=float(s.hand_mass),
+        hand_mass=float(s.hand(robot)),
         friction=(friction or JointFriction.zero(robot.nv)).to_dict(),
         friction_enabled=bool(s.friction) or _offsets(s.friction_offset, robot) is not None,
         jitter=float(s.jitter), idle=float(s.idle), stamp_noise=float(s.stamp_noise),
@@ -294,12 +326,14 @@ def run_measure(
     settings: MeasureSettings | None = None,
     *,
     progress: Callable[[str], None] | None = None,
+    ideal: bool = False,
     **changes: Any,
 ) -> MeasureResult:
     """Simulate the experiment, write the data file and its truth sidecar and return the
-    result. ``settings`` (default ``MeasureSettings()``) with ``changes`` to its fields
-    applied."""
-    s = with_changes(MeasureSettings, settings, changes)
+    result. ``settings`` (default ``MeasureSettings()``: the realistic robot the pipeline
+    measures; ``ideal``: ``MeasureSettings.ideal()``, the paper's setting) with ``changes``
+    to its fields applied."""
+    s = with_changes(MeasureSettings, baseline(MeasureSettings, settings, ideal), changes)
     check_outputs({out_path: (".csv", ".npz"), truth_path(out_path): (".json",)},
                   inputs=[trajectory_path])
     say = progress or (lambda _msg: None)
@@ -309,7 +343,8 @@ def run_measure(
     trajectory = read_trajectory(robot, trajectory_path, s)
     say(f"measure: {robot.name}, {s.periods} period(s) of {trajectory.period:.6g} s at "
         f"{s.rate:g} Hz")
-    true_model = robot.model_with_tool_mass(s.hand_mass) if s.hand_mass else robot.model
+    hand = s.hand(robot)
+    true_model = robot.model_with_tool_mass(hand) if hand else robot.model
     recording = simulate(robot, true_model, trajectory, s, friction, gains)
     result = write_measure(measure_result(robot, true_model, s, friction, gains, recording,
                                           trajectory_path), recording.columns, out_path)
