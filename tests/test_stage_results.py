@@ -120,3 +120,57 @@ def test_the_length_check_sees_a_long_function():
     assert long_functions(f"def too_long():\n{body}\n") == [
         ("too_long", MAX_STAGE_FUNCTION_LINES + 1)]
     assert long_functions("def short():\n    return 1\n") == []
+
+
+def test_one_log_settings_checked_once_shared_by_identify_and_validate():
+    from typing import get_args
+
+    from hubo_arm.errors import HuboArmError
+    from hubo_arm.settings import with_changes
+    from hubo_arm.stages.identify import IdentifySettings
+    from hubo_arm.stages.log_reading import LogSettings, Stamps, TorqueSource, VelocitySource
+    from hubo_arm.stages.validate import ValidateSettings
+    from identification.errors import InputError
+    from identification.logs.log_import import STAMP_MODES, TORQUE_SOURCES
+    from identification.logs.velocity_source import VELOCITY_SOURCES
+
+    assert (get_args(Stamps), get_args(TorqueSource), get_args(VelocitySource)) == (
+        STAMP_MODES, TORQUE_SOURCES, VELOCITY_SOURCES)
+    for bad, message in (({"stamps": "wall"}, "unknown time-stamp mode 'wall'"),
+                         ({"rate": -1.0}, "resampling rate must be a positive"),
+                         ({"gap_factor": 1.0}, "gap factor must be"),
+                         ({"velocity_source": "tacho"}, "unknown velocity source 'tacho'")):
+        with pytest.raises(InputError, match=message):
+            LogSettings(**bad)
+        with pytest.raises(InputError, match=message):  # through either stage's changes
+            with_changes(ValidateSettings, None, bad)
+    identify = with_changes(IdentifySettings, None, {"rate": 50.0, "stamps": "clock"})
+    validate = with_changes(ValidateSettings, None, {"rate": 50.0, "stamps": "clock"})
+    assert identify.log == validate.log == LogSettings(rate=50.0, stamps="clock")
+    with pytest.raises(HuboArmError, match="unknown ValidateSettings setting 'rat'"):
+        with_changes(ValidateSettings, None, {"rat": 50.0})
+    # the validate stage takes its log helpers from their own module, not from identify
+    source = (ROOT / "hubo_arm" / "stages" / "validate.py").read_text(encoding="utf-8")
+    imported = {node.module for node in ast.walk(ast.parse(source))
+                if isinstance(node, ast.ImportFrom)}
+    assert "hubo_arm.stages.identify" not in imported
+    assert "hubo_arm.stages.log_reading" in imported
+
+
+def test_identify_settings_refuse_what_does_not_apply(tmp_path, capsys):
+    from hubo_arm.cli import main
+    from hubo_arm.stages.identify import IdentifySettings
+    from identification.errors import InputError
+
+    with pytest.raises(InputError, match="option 'epsilon' does not apply to method 'ols'"):
+        IdentifySettings(method="ols", method_options={"epsilon": 1.0})
+    with pytest.raises(InputError, match="option 'rtol' does not apply to method 'physical'"):
+        IdentifySettings(method="physical", method_options={"rtol": 0.1})
+    with pytest.raises(InputError, match="contradicts friction model 'none'"):
+        IdentifySettings(friction=True, friction_model="none")
+    # the command line says the same in one line, before reading any data
+    code = main(["identify", "--data", str(tmp_path / "none.csv"), "--method", "ols",
+                 "--epsilon", "1", "--out", str(tmp_path / "p.json")])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1
+    assert "option 'epsilon' does not apply to method 'ols'" in err
