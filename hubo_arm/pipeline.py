@@ -293,6 +293,32 @@ def _run_step(run: _Run, step: Step, manifest: dict[str, Any], index: int) -> No
                                      "summary": summary}
 
 
+def _output_folder(out_dir: str | os.PathLike) -> Path:
+    """The run folder, made if missing (HuboArmError when it is a file)."""
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise HuboArmError(f"{out}: exists and is not a folder", file=str(out))
+    out.mkdir(parents=True, exist_ok=True)
+    return out
+
+
+def _start_manifest(out: Path, robot: Robot, settings: PipelineSettings, seed: int,
+                    quick: bool, ideal: bool) -> dict[str, Any]:
+    """The manifest of a run that starts, written with status ``running`` (a run that dies
+    midway must not leave the last run's manifest and report behind, as if they described
+    the files now in the folder), the last run's report removed."""
+    manifest: dict[str, Any] = {
+        "robot": robot.name, "joint_names": robot.joint_names, "seed": int(seed),
+        "quick": bool(quick), "ideal": bool(ideal), "settings": settings_dict(settings),
+        "layout": LAYOUT, "machine": _machine(),
+        "started": time.strftime("%Y-%m-%d %H:%M:%S %Z"), "stages": {}, "status": "running",
+    }
+    atomic_write_json(stage_path(out, "manifest"), manifest)
+    for key in ("report_md", "report_html"):
+        stage_path(out, key).unlink(missing_ok=True)
+    return manifest
+
+
 def run_pipeline(
     robot_name: str | os.PathLike | Robot = "hubo_arm",
     out_dir: str | os.PathLike = "hubo_arm_run",
@@ -313,33 +339,13 @@ def run_pipeline(
     """
     say = progress or (lambda _msg: None)
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise HuboArmError(f"seed must be a non-negative integer, got {seed}")
+        raise HuboArmError(f"seed must be a non-negative integer, got {seed}", value=seed)
     robot = resolve_robot(robot_name)
-    out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise HuboArmError(f"{out}: exists and is not a folder")
-    out.mkdir(parents=True, exist_ok=True)
+    out = _output_folder(out_dir)
     if settings is None:
         settings = PipelineSettings.for_run(quick, ideal=ideal, profile=robot.profile)
     started = time.perf_counter()
-    manifest: dict[str, Any] = {
-        "robot": robot.name,
-        "joint_names": robot.joint_names,
-        "seed": int(seed),
-        "quick": bool(quick),
-        "ideal": bool(ideal),
-        "settings": settings_dict(settings),
-        "layout": LAYOUT,
-        "machine": _machine(),
-        "started": time.strftime("%Y-%m-%d %H:%M:%S %Z"),
-        "stages": {},
-    }
-    # A run that dies midway must not leave the last run's manifest and report behind, as
-    # if they described the files now in the folder: mark the folder as being rewritten.
-    manifest["status"] = "running"
-    atomic_write_json(stage_path(out, "manifest"), manifest)
-    for key in ("report_md", "report_html"):
-        stage_path(out, key).unlink(missing_ok=True)
+    manifest = _start_manifest(out, robot, settings, seed, quick, ideal)
     run = _Run(robot, out, settings, int(seed), say)
     try:
         for index, step in enumerate(STEPS, start=1):
@@ -350,10 +356,9 @@ def run_pipeline(
         manifest["seconds"] = time.perf_counter() - started
         atomic_write_json(stage_path(out, "manifest"), manifest)
         raise
-    manifest["status"] = "done"
-    manifest["seconds"] = time.perf_counter() - started
-    manifest["report"] = {"markdown": str(stage_path(out, "report_md")),
-                          "html": str(stage_path(out, "report_html"))}
+    manifest.update(status="done", seconds=time.perf_counter() - started,
+                    report={"markdown": str(stage_path(out, "report_md")),
+                            "html": str(stage_path(out, "report_html"))})
     atomic_write_json(stage_path(out, "manifest"), manifest)
     tic = time.perf_counter()
     write_report(out)
