@@ -280,7 +280,7 @@ def test_measured_velocities_stream_as_prepare_filters_them(hubo):
 def test_log_reader_reads_plain_csv_in_blocks_like_the_text_path(tmp_path, monkeypatch):
     """A plain CSV goes through the block reader with the text path's columns and line
     numbers; comment and blank lines still get their own file line numbers."""
-    import identification.logs.log_import as log_import
+    import identification.logs.log_files as log_import  # the reader lives there
 
     rows = np.random.default_rng(0).standard_normal((50, 3))
     body = "\n".join(",".join(f"{v:.17g}" for v in row) for row in rows)

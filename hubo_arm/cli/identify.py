@@ -20,9 +20,11 @@ def add_data_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--data", required=True, action="append", metavar="FILE[@T0:T1]",
                         help="robot log (.csv or .npz); repeat for several runs, each filtered "
                         "on its own; @T0:T1 keeps only T0 <= t <= T1 s (either side may be "
-                        "omitted)")
+                        "omitted; seconds after the first stamp when the stamps are dates); "
+                        "q.csv+tau.csv: one run in several files, joined by their stamps")
     parser.add_argument("--rate", type=float, default=None, metavar="HZ",
-                        help="resample the logs at this rate (default: 1 / the median time step)")
+                        help="resample the logs at this rate (default: 1 / the median time step); "
+                        "for a log without a time column: its sampling rate (stamps k / HZ)")
     parser.add_argument("--drive-gains", default=None, metavar="G1,...,Gn",
                         help="N m per A on the joint side (torque constant x gear ratio), one per "
                         "joint or a JSON file {\"joint\": gain}: turns current_<joint> columns "

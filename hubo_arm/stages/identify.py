@@ -49,6 +49,7 @@ from identification.logs.log_import import (
     import_logs,
     parse_data_spec,
     parse_drive_gains,
+    window_text,
 )
 from identification.logs.segments import (
     PlannedSegments,
@@ -443,7 +444,8 @@ def run_identify(
     specs = data_specs(data_path)
     try:
         check_outputs({out_path: (".json",)},
-                      [spec.path for spec in specs] + [truth_path(spec.path) for spec in specs])
+                      [p for spec in specs for p in spec.paths]
+                      + [truth_path(spec.path) for spec in specs])
     except ValueError as exc:
         raise HuboArmError(str(exc)) from exc
     robot = resolve_robot(robot)
@@ -494,8 +496,7 @@ def run_identify(
     for f in files:
         if f.get("idle_start_s", 0) > IDLE_HINT or f.get("idle_end_s", 0) > IDLE_HINT:
             motion = f.get("motion")
-            window = ("" if motion is None else
-                      f" (e.g. {f['file']}@{motion[0]:.4g}:{motion[1]:.4g})")
+            window = "" if motion is None else f" (e.g. {window_text(f['file'], *motion)})"
             say(f"identify: {f['file']} rests {f['idle_start_s']:.3g} s at the start and "
                 f"{f['idle_end_s']:.3g} s at the end; a time window can cut them{window}")
 
@@ -551,7 +552,7 @@ def run_identify(
         "import": {**logs.summary, "files": logs.files, "segments_dropped": plans.dropped},
         "estimator": options,
         "seed": int(seed),
-        "inputs": inputs_record([spec.path for spec in specs]),
+        "inputs": inputs_record([p for spec in specs for p in spec.paths]),
     }
     if links is not None:
         params["links"] = to_jsonable(links)

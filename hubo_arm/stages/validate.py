@@ -163,7 +163,7 @@ def run_validate(
         targets += [check_output_path(fit_path), check_output_path(error_path)]
     if len(set(targets)) < len(targets):
         raise HuboArmError(f"{out_path}: the report would overwrite a plot of {plot_dir}")
-    inputs = [params_path, *[spec.path for spec in specs]]
+    inputs = [params_path, *[p for spec in specs for p in spec.paths]]
     try:
         check_outputs({t: None for t in targets}, inputs)
     except ValueError as exc:

@@ -8,7 +8,8 @@ in one line through ``note``). The body is parsed in blocks of about 16 MB by
 is the table plus one block, never the file's text. Line numbers in messages are file
 lines (the header is line 1; blank lines, which are skipped, still count).
 
-NPZ: one 1-D numeric array per column, each copied into the columns of one column-major
+NPZ: one 1-D numeric array per column, or one N x k array per quantity (rows are samples:
+columns ``name[0]`` .. ``name[k-1]``), each copied into the columns of one column-major
 table as it is loaded (memory: the table plus one array).
 """
 
@@ -201,36 +202,91 @@ def _parse_block(path: Path, data: bytes, first_line: int, names: list[str],
     return block
 
 
-def read_npz(path: str | os.PathLike, needed: Callable[[str], bool] | None = None) -> Table:
-    """Read an NPZ table (one 1-D real numeric array per column) as float64 columns of one
-    column-major table (memory: the table plus the array being loaded); one-line
-    ValueError for anything else, damaged archives included. With ``needed``, an array
-    it does not need that is not a 1-D real numeric one (names, settings) is left out."""
+def npz_shapes(path: str | os.PathLike) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
+    """Shape and dtype of every array of an NPZ archive, read from the array headers (no
+    array is loaded); an array whose header cannot be read (pickled objects) is left out.
+    One-line ValueError when the file is not a zip archive."""
     path = Path(path)
     if not zipfile.is_zipfile(path):
         raise ValueError(f"{path}: not a readable NPZ file (not a zip archive)")
+    out = {}
+    try:
+        with zipfile.ZipFile(path) as archive:
+            for member in archive.namelist():
+                if not member.endswith(".npy"):
+                    continue
+                with archive.open(member) as handle:
+                    try:
+                        version = np.lib.format.read_magic(handle)
+                        if version == (1, 0):
+                            shape, _, dtype = np.lib.format.read_array_header_1_0(handle)
+                        else:
+                            shape, _, dtype = np.lib.format.read_array_header_2_0(handle)
+                    except ValueError:
+                        continue
+                out[member[:-4]] = (tuple(shape), dtype)
+    except (zipfile.BadZipFile, OSError, EOFError, RuntimeError, NotImplementedError,
+            zlib.error) as exc:
+        raise ValueError(f"{path}: not a readable NPZ file") from exc
+    return out
+
+
+def column_names(key: str, shape: tuple[int, ...]) -> list[str]:
+    """The table columns of an NPZ array: ``key`` for a 1-D array, ``key[0]`` ..
+    ``key[k-1]`` for an N x k one (rows are samples), none for other shapes."""
+    if len(shape) == 1:
+        return [key]
+    if len(shape) == 2:
+        return [f"{key}[{i}]" for i in range(shape[1])]
+    return []
+
+
+def read_npz(path: str | os.PathLike, needed: Callable[[str], bool] | None = None) -> Table:
+    """Read an NPZ table as float64 columns of one column-major table (memory: the table
+    plus the array being loaded); one-line ValueError for anything else, damaged archives
+    included. A 1-D real numeric array is one column; an N x k array (rows are samples,
+    e.g. ``positions`` of N samples x k joints) is k columns ``name[0]`` .. ``name[k-1]``,
+    copied bit for bit. Without ``needed`` every array must be a 1-D or 2-D real numeric
+    one; with it, an array none of whose columns it needs is left out unless it is a 1-D
+    real numeric one (names, settings, calibrations are left out)."""
+    path = Path(path)
+    shapes = npz_shapes(path)
     try:
         with np.load(path, allow_pickle=False) as archive:
-            out = {}
-            table = None  # column-major: one array of the file's length per column
             keys = archive.files
-            for index, key in enumerate(keys):
-                value = np.asarray(archive[key])
-                if needed is not None and not needed(key) and (
-                        value.ndim != 1 or not np.issubdtype(value.dtype, np.number)
-                        or np.iscomplexobj(value)):
+            planned = {}  # key -> its column names, for the arrays to load
+            for key in keys:
+                shape, dtype = shapes.get(key, ((), np.dtype(object)))
+                names = column_names(key, shape)
+                numeric = np.issubdtype(dtype, np.number) and not np.issubdtype(
+                    dtype, np.complexfloating)
+                if needed is not None and not any(needed(n) for n in names) and not (
+                        len(shape) == 1 and numeric):
                     continue
-                if value.ndim != 1:
-                    raise ValueError(f"{path}: array {key!r} must be 1-D, got shape {value.shape}")
-                if not np.issubdtype(value.dtype, np.number) or np.iscomplexobj(value):
+                if len(shape) not in (1, 2):
+                    raise ValueError(f"{path}: array {key!r} must be 1-D (a column) or 2-D "
+                                     f"(samples x columns), got shape {shape}")
+                if not numeric:
                     raise ValueError(f"{path}: array {key!r} is not real-valued numeric")
-                if table is None:
-                    table = np.empty((value.shape[0], len(keys)), order="F")
-                if value.shape[0] == table.shape[0]:  # copied in, the loaded array freed
-                    table[:, index] = value
-                    out[key] = table[:, index]
+                planned[key] = names
+            lengths = [shapes[k][0][0] for k in planned]
+            n = max(set(lengths), key=lengths.count) if lengths else 0  # the usual length
+            width = sum(len(names) for k, names in planned.items() if shapes[k][0][0] == n)
+            table = np.empty((n, width), order="F")  # column-major, the usual length
+            out = {}
+            column = 0
+            for key, names in planned.items():
+                value = np.asarray(archive[key])
+                if value.shape != shapes[key][0]:
+                    raise ValueError(f"{path}: array {key!r} is not readable")
+                if value.shape[0] == n:  # copied in, the loaded array freed
+                    block = table[:, column: column + len(names)]
+                    block[...] = value.reshape(n, len(names))
+                    out.update({name: table[:, column + i] for i, name in enumerate(names)})
+                    column += len(names)
                 else:  # a length the others do not have: kept apart (read_table refuses)
-                    out[key] = value.astype(float, copy=False)
+                    value = value.astype(float, copy=False).reshape(value.shape[0], -1)
+                    out.update({name: value[:, i] for i, name in enumerate(names)})
                 del value
     except (zipfile.BadZipFile, OSError, EOFError, RuntimeError, NotImplementedError,
             zlib.error) as exc:  # damaged archives: CRC, "encrypted" and compression flags

@@ -11,7 +11,15 @@ file to take and by what factor to multiply it::
 ``{joint}`` is the URDF joint name, ``{index}`` its position among the identified joints
 from 0 and ``{number}`` from 1; a template entry stands for one column per joint. The same
 map is given as a JSON object ``{"t": "timestamp*1e-9", "q_{joint}": "actual_q_{index}"}``
-in a file. Mapped columns replace the file's columns of the same name; the file's source
+in a file.
+
+A source may address a column of a 2-D array (an NPZ holding one N x k array per
+quantity; ``table_reader.read_npz`` names its columns ``name[0]`` .. ``name[k-1]``):
+``name[K]`` is column K counted from 0, K an integer, ``{index}``, ``{number}`` or either
+plus or minus an integer (``data[{number}+7]``); numpy's ``name[:, K]`` means the same::
+
+    t=times, q_{joint}=positions[{index}], tau_{joint}=torques[{index}]
+ Mapped columns replace the file's columns of the same name; the file's source
 columns are no longer seen under their own names. The same map also writes a trajectory
 the robot's way (:meth:`ColumnMap.export`, ``hubo-arm sample --columns``).
 """
@@ -27,9 +35,50 @@ from typing import Any
 
 import numpy as np
 
+from identification.errors import DataError, InputError
+
 SIGNALS = ("t", "q", "dq", "ddq", "tau", "current")  # what a map may produce
 _FIELDS = ("joint", "index", "number")
 _TEMPLATE = re.compile(r"\{([^{}]*)\}")
+# ``name[K]`` (or numpy's ``name[:, K]``): K an integer, {index} or {number}, +- an integer
+_COLUMN = re.compile(r"^(?P<array>.*?)\[\s*(?::\s*,\s*)?(?P<k>[^\[\]]*?)\s*\]$")
+_COLUMN_NUMBER = re.compile(r"^(?:\d+|\{index\}|\{number\})(?:\s*[-+]\s*\d+)?$")
+_SUM = re.compile(r"^(\d+)(?:\s*([-+])\s*(\d+))?$")
+
+
+def array_column(name: str, k: int) -> str:
+    """The name of column ``k`` (from 0) of a 2-D array ``name``: ``name[k]``."""
+    return f"{name}[{k}]"
+
+
+def split_array_column(source: str) -> tuple[str, int] | None:
+    """``(array, k)`` of a resolved source ``array[k]``, None for a plain column name."""
+    match = _COLUMN.match(source)
+    if match is None:
+        return None
+    found = _SUM.match(match.group("k"))
+    if found is None:
+        return None
+    k = int(found.group(1))
+    if found.group(2):
+        k = k + int(found.group(3)) if found.group(2) == "+" else k - int(found.group(3))
+    return match.group("array").strip(), k
+
+
+def _canonical(source: str, where: str) -> str:
+    """A resolved source with ``[K +- L]`` evaluated (``positions[3+7]`` -> ``positions[10]``);
+    a negative column is an error."""
+    match = _COLUMN.match(source)
+    if match is None:
+        return source
+    parts = split_array_column(source)
+    if parts is None:
+        return source
+    array, k = parts
+    if k < 0:
+        raise InputError(f"column map: '{where}': column {k} of array '{array}' (columns "
+                         "count from 0)", column=source)
+    return array_column(array, k)
 
 
 @dataclass(frozen=True)
@@ -57,22 +106,27 @@ class ColumnMap:
                 fields = {"joint": joint, "index": index, "number": index + 1}
                 target = entry.target.format(**fields) if templated else entry.target
                 source = entry.source.format(**fields) if templated else entry.source
+                source = _canonical(source, f"{target}={entry.source}")
                 if target in out:
                     raise ValueError(f"column map: '{target}' is mapped twice")
                 out[target] = (source, entry.factor)
         return out
 
     def apply(self, columns: dict[str, np.ndarray], joint_names: list[str],
-              where: str) -> dict[str, np.ndarray]:
-        """The file's ``columns`` renamed and scaled; a one-line ValueError naming the file
-        and the missing column."""
+              where: str, partial: bool = False) -> dict[str, np.ndarray]:
+        """The file's ``columns`` renamed and scaled; a one-line error naming the file
+        and the missing column. ``partial``: the targets whose source the file lacks are
+        left out instead (one file of a run given as several, ``log_import``)."""
         mapping = self.resolve(joint_names)
         sources = {source for source, _ in mapping.values()}
         out = {name: values for name, values in columns.items()
                if name not in sources and name not in mapping}
         for target, (source, factor) in mapping.items():
             if source not in columns:
-                raise ValueError(f"{where}: column map: no column '{source}' for {target}")
+                if partial:
+                    continue
+                raise DataError(f"{where}: column map: {missing_source(source, columns)} "
+                                f"for {target}", file=where, column=source)
             values = columns[source]
             out[target] = values if factor == 1.0 else values * factor
         return out
@@ -106,6 +160,37 @@ class ColumnMap:
                 for e in self.entries}
 
 
+def missing_source(source: str, columns: dict[str, np.ndarray]) -> str:
+    """Why ``source`` is not among ``columns``, in words: ``no column 'x'``, or for an array
+    column how many columns the array has (or that it is 1-D)."""
+    parts = split_array_column(source)
+    if parts is not None:
+        array, k = parts
+        width = sum(1 for name in columns if split_array_column(name) is not None
+                    and split_array_column(name)[0] == array)
+        if width:
+            return (f"array '{array}' has {width} columns (0 to {width - 1}), no column {k}")
+        if array in columns:
+            return f"array '{array}' is 1-D: name it without [{k}]"
+    return f"no column '{source}'"
+
+
+def _items(text: str) -> list[str]:
+    """The comma-separated entries of an inline map; commas inside ``[...]`` (numpy's
+    ``positions[:, 0]``) do not separate."""
+    items, depth, start = [], 0, 0
+    for i, char in enumerate(text):
+        if char == "[":
+            depth += 1
+        elif char == "]":
+            depth = max(depth - 1, 0)
+        elif char == "," and depth == 0:
+            items.append(text[start:i])
+            start = i + 1
+    items.append(text[start:])
+    return [item.strip() for item in items]
+
+
 def parse_column_map(spec: str | dict[str, Any] | ColumnMap | None) -> ColumnMap | None:
     """A column map from ``spec``: None, a JSON file, a JSON object (dict) or the inline form
     ``target=source[*factor],...`` (see the module docstring). One-line ValueError on a bad
@@ -129,7 +214,7 @@ def parse_column_map(spec: str | dict[str, Any] | ColumnMap | None) -> ColumnMap
             pairs = list(raw.items())
         else:
             pairs = []
-            for item in (part.strip() for part in text.split(",")):
+            for item in _items(text):
                 if not item:
                     continue
                 target, sep, source = item.partition("=")
@@ -169,6 +254,18 @@ def _entry(target: str, source: Any) -> ColumnMapEntry:
             raise ValueError(f"column map: '{target}={source}': unknown field "
                              f"'{{{unknown[0]}}}' in the {side} (use {{joint}}, {{index}} "
                              "or {number})")
+    column = _COLUMN.match(name)
+    if column is not None and "[" in name:
+        selector = column.group("k").strip()
+        if not _COLUMN_NUMBER.match(selector):
+            raise InputError(f"column map: '{target}={source}': '[{selector}]' is not a column "
+                             "of a 2-D array (use [K] from 0, [{index}], [{number}], or one of "
+                             "them +- an integer)", column=name)
+        compact = re.sub(r"\s+", "", selector)
+        name = f"{column.group('array').strip()}[{compact}]"
+    elif "[" in name or "]" in name:
+        raise InputError(f"column map: '{target}={source}': unbalanced brackets (a column of "
+                         "a 2-D array is name[K])", column=name)
     if ("{" in name) and "{" not in target:
         raise ValueError(f"column map: '{target}={source}': a template source needs a "
                          "template target such as q_{joint}")

@@ -4,7 +4,10 @@ A log is a CSV (header row; ``,``, ``;`` or tab separated; ``#`` lines skipped) 
 NPZ file with a time column ``t`` (s), positions ``q_<joint>`` (rad), optional
 measured velocities ``dq_<joint>`` (rad/s) and accelerations ``ddq_<joint>``
 (rad/s^2), and joint torques ``tau_<joint>`` (N m) or motor currents
-``current_<joint>`` (A). Other columns are ignored. ``import_logs`` turns any
+``current_<joint>`` (A), under those names or through a column map (an NPZ's 2-D arrays
+by column: ``positions[{index}]``); one run may be several files ``a.csv+b.csv``, and a
+log without time stamps takes them from ``rate`` (``log_files``). Other columns are
+ignored. ``import_logs`` turns any
 number of them into uniformly sampled segments (``ExperimentData``) that
 ``identification.logs.data.prepare`` can filter and differentiate, and a summary:
 
@@ -27,28 +30,38 @@ number of them into uniformly sampled segments (``ExperimentData``) that
 - **Currents.** ``tau_j = gain_j current_j`` with the drive gains (N m per A on the
   joint side: torque constant times gear ratio). ``tau_`` columns are preferred when
   both kinds are present unless ``torque_source="current"``.
-- **Windows.** ``run.csv@T0:T1`` keeps ``T0 <= t <= T1`` (the file's own seconds;
-  either side may be omitted).
+- **Windows.** ``run.csv@T0:T1`` keeps ``T0 <= t <= T1`` (the file's own seconds, or
+  seconds after its first stamp when the stamps are dates, Unix epoch; either side may be
+  omitted). ``window_text`` writes one to type back.
 - **Several files.** Each file is read, trimmed, split and resampled on its own.
 """
 
 from __future__ import annotations
 
-import io
 import math
 import os
 import re
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from identification.errors import DataError, InputError
 from identification.io.json_file import read_json_object
 from identification.io.table_reader import side_by_side
 from identification.logs.column_map import ColumnMap
 from identification.logs.data import ExperimentData
+from identification.logs.log_files import (  # noqa: F401 - read_table, TOOLKIT_COLUMN: here too
+    ABSOLUTE_STAMPS,
+    TOOLKIT_COLUMN,
+    array_hint,
+    read_run,
+    read_table,
+    resample,
+    split_at_gaps,
+)
 
 DEFAULT_GAP_FACTOR = 5.0  # a step longer than 5 median steps splits the file
 TORQUE_SOURCES = ("auto", "tau", "current")
@@ -61,29 +74,73 @@ _WINDOW = re.compile(rf"^\s*({_NUMBER})?\s*:\s*({_NUMBER})?\s*$")
 # ---------------------------------------------------------------- data specs
 
 
+def seconds_text(value: float) -> str:
+    """Seconds as a user types them: fixed point, no exponent, no trailing zeros
+    (``2.5``, ``1700000000.123``)."""
+    text = repr(float(value))
+    if "e" in text or "E" in text:
+        text = np.format_float_positional(float(value), trim="-")
+    return text[:-2] if text.endswith(".0") else text
+
+
+def window_text(name: str, start: float | None, end: float | None) -> str:
+    """``name@T0:T1`` to type back (``--data``): the times rounded outwards to the
+    millisecond, so the window still holds ``[start, end]``; either side may be None."""
+    low = "" if start is None else seconds_text(math.floor(start * 1e3 + 1e-6) / 1e3)
+    high = "" if end is None else seconds_text(math.ceil(end * 1e3 - 1e-6) / 1e3)
+    return f"{name}@{low}:{high}"
+
+
 @dataclass(frozen=True)
 class DataSpec:
-    """A data file and an optional time window ``[t_start, t_end]`` (s, None: open)."""
+    """A data file (or the files of one run, ``parts``) and an optional time window
+    ``[t_start, t_end]`` (s, None: open). ``path`` is the (first) file."""
 
     path: Path
     t_start: float | None = None
     t_end: float | None = None
+    parts: tuple[Path, ...] = ()  # the files of a run given as several (``a.csv+b.csv``)
+
+    @property
+    def paths(self) -> tuple[Path, ...]:
+        """Every file of the run (one, or its ``parts``)."""
+        return self.parts or (self.path,)
+
+    @property
+    def name(self) -> str:
+        """The file, or the run's files joined by ``+``, as the user wrote them."""
+        return "+".join(str(p) for p in self.paths)
 
     @property
     def text(self) -> str:
         """``path`` or ``path@T0:T1`` as the user wrote it (normalised)."""
         if self.t_start is None and self.t_end is None:
-            return str(self.path)
-        start = "" if self.t_start is None else f"{self.t_start:g}"
-        end = "" if self.t_end is None else f"{self.t_end:g}"
-        return f"{self.path}@{start}:{end}"
+            return self.name
+        start = "" if self.t_start is None else seconds_text(self.t_start)
+        end = "" if self.t_end is None else seconds_text(self.t_end)
+        return f"{self.name}@{start}:{end}"
+
+
+def _run_files(name: str) -> tuple[Path, tuple[Path, ...]]:
+    """``(first file, parts)`` of ``a.csv`` or ``a.csv+b.csv`` (a name holding ``+`` that is
+    an existing file is that file)."""
+    if "+" not in name or Path(name).exists():
+        return Path(name), ()
+    parts = tuple(Path(part.strip()) for part in name.split("+"))
+    if any(not str(part) or str(part) == "." for part in parts):
+        raise InputError(f"{name}: a run given as several files is 'a.csv+b.csv' (a file "
+                         "name on each side of every '+')", file=name)
+    return parts[0], parts
 
 
 def parse_data_spec(spec: str | os.PathLike | DataSpec) -> DataSpec:
-    """``file``, ``file@T0:T1``, ``file@T0:`` or ``file@:T1`` (seconds) as a ``DataSpec``.
+    """``file``, ``file@T0:T1``, ``file@T0:`` or ``file@:T1`` (seconds) as a ``DataSpec``;
+    ``a.csv+b.csv[@T0:T1]``: one run recorded in several files (``import_log`` joins them).
 
     A name that contains ``@`` but no valid window after the last one is taken as a
-    plain file name if that file exists; otherwise it is an error.
+    plain file name if that file exists; otherwise it is an error. Window times are the
+    log's own seconds, or seconds after its first stamp when its stamps are dates
+    (Unix epoch; a window time above ``ABSOLUTE_STAMPS`` is then a date too).
     """
     if isinstance(spec, DataSpec):
         return spec
@@ -94,17 +151,18 @@ def parse_data_spec(spec: str | os.PathLike | DataSpec) -> DataSpec:
         if match is None:
             if Path(text).exists():
                 return DataSpec(Path(text))
-            raise ValueError(
+            raise InputError(
                 f"{text}: the time window after '@' must be T0:T1 in seconds (either side may "
-                "be omitted), e.g. run.csv@2.5:30"
-            )
+                "be omitted), e.g. run.csv@2.5:30", file=text)
         start = float(match.group(1)) if match.group(1) is not None else None
         end = float(match.group(2)) if match.group(2) is not None else None
         if start is not None and end is not None and not end > start:
-            raise ValueError(f"{text}: the window's end {end:g} s is not after its start "
-                             f"{start:g} s")
-        return DataSpec(Path(name), start, end)
-    return DataSpec(Path(text))
+            raise InputError(f"{text}: the window's end {end:g} s is not after its start "
+                             f"{start:g} s", file=text)
+        path, parts = _run_files(name)
+        return DataSpec(path, start, end, parts)
+    path, parts = _run_files(text)
+    return DataSpec(path, parts=parts)
 
 
 # ---------------------------------------------------------------- drive gains
@@ -163,152 +221,6 @@ def parse_drive_gains(
     return array
 
 
-# ---------------------------------------------------------------- reading
-
-
-TOOLKIT_COLUMN = re.compile(r"^(t|(q|dq|ddq|tau|current)_.+)$")  # names the import reads
-
-
-def _delimiter(header: str) -> str | None:
-    """The header's field separator: ``,``, ``;`` or tab, else None (runs of white space)
-    when the header has several words."""
-    for candidate in (",", ";", "\t"):
-        if candidate in header:
-            return candidate
-    return None if len(header.split()) > 1 else ","
-
-
-def _split(line: str, sep: str | None) -> list[str]:
-    return line.split(sep) if sep is not None else line.split()
-
-
-def _read_plain_csv(path: Path) -> tuple[dict[str, np.ndarray], np.ndarray] | None:
-    """A plain CSV (a header, then one full row of numbers per line: no comment, blank or
-    incomplete lines) read in blocks by ``table_reader.read_csv``, memory the table plus
-    one block; None for anything else, which the text path below reads (and explains)."""
-    from identification.io.table_reader import read_csv
-
-    try:
-        table = read_csv(path, note=lambda _message: None)
-    except (ValueError, OSError):
-        return None
-    columns = table.columns
-    n = len(next(iter(columns.values())))
-    # every line a row (the reader counted the lines): then row k is file line k + 2
-    if table.lines != n or any(name.startswith("#") for name in columns):
-        return None
-    return columns, np.arange(2, n + 2)
-
-
-def read_table(path: str | os.PathLike, needed: Callable[[str], bool] | None = None,
-               ) -> tuple[dict[str, np.ndarray], np.ndarray]:
-    """Columns of a CSV or NPZ log and the file line (CSV) or sample number (NPZ) of
-    each row; one-line ValueError naming the file and line on a bad row. A CSV column
-    whose first value is not a number (a joint name, a status word) is left out unless
-    ``needed(name)`` (default: the toolkit's own names, ``t``, ``q_<joint>``...), which
-    makes it an error naming the line and column."""
-    needed = needed or (lambda name: bool(TOOLKIT_COLUMN.match(name)))
-    path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"{path}: data file not found")
-    suffix = path.suffix.lower()
-    if suffix == ".npz":
-        from identification.io.table_reader import read_npz
-
-        columns = read_npz(path, needed).columns
-        lengths = {len(v) for k, v in columns.items() if needed(k)}
-        if len(lengths) > 1:
-            raise ValueError(f"{path}: arrays have different lengths {sorted(lengths)}")
-        n = lengths.pop() if lengths else 0
-        # arrays of another length the import does not read (settings, a calibration)
-        columns = {k: v for k, v in columns.items() if len(v) == n}
-        return columns, np.arange(1, n + 1)
-    if suffix not in (".csv", ".txt", ".tsv"):
-        raise ValueError(f"{path}: unknown data format '{path.suffix}' (use .csv or .npz)")
-    fast = _read_plain_csv(path)
-    if fast is not None:
-        return fast
-    try:
-        text = path.read_text(encoding="utf-8")
-    except UnicodeDecodeError as exc:
-        raise ValueError(f"{path}: not a text CSV file") from exc
-    lines = [(n + 1, line) for n, line in enumerate(text.splitlines())
-             if line.strip() and not line.lstrip().startswith("#")]
-    if not lines:
-        raise ValueError(f"{path}: empty file (expected a header of column names)")
-    sep = _delimiter(lines[0][1])
-    names = [name.strip().strip('"') for name in _split(lines[0][1], sep)]
-    if any(not name for name in names):
-        raise ValueError(f"{path}: line {lines[0][0]}: the header has an empty column name")
-    duplicates = sorted({n for n in names if names.count(n) > 1})
-    if duplicates:
-        raise ValueError(f"{path}: column '{duplicates[0]}' appears more than once")
-    body = lines[1:]
-    if not body:
-        raise ValueError(f"{path}: no data rows")
-    text_rows = [line for _, line in body]
-    if sep is not None and any(sep + sep in line or line.rstrip().endswith(sep)
-                               or line.lstrip().startswith(sep) for line in text_rows):
-        # empty fields (a log merged from several streams): NaN
-        text_rows = [sep.join(f if f.strip() else "nan" for f in line.split(sep))
-                     for line in text_rows]
-    first = _split(text_rows[0], sep)
-    numeric = list(range(len(names)))
-    if len(first) == len(names):  # text columns the import does not read are left out
-        numeric = [i for i in numeric if needed(names[i]) or _is_number(first[i])]
-    table = _numeric_table(path, names, body, text_rows, sep, numeric, needed)
-    return ({names[i]: table[:, k] for k, i in enumerate(numeric)},
-            np.array([n for n, _ in body]))
-
-
-def _numeric_table(path: Path, names: list[str], body: list[tuple[int, str]],
-                   text_rows: list[str], sep: str | None, numeric: list[int],
-                   needed: Callable[[str], bool]) -> np.ndarray:
-    """The ``numeric`` columns (updated in place) of the text rows as one table. A column
-    the import does not need that holds a non-number further down is left out too; one
-    it needs is an error naming the line and column, as is a row of the wrong length."""
-    while True:
-        try:
-            table = np.loadtxt(io.StringIO("\n".join(text_rows)), delimiter=sep, ndmin=2,
-                               dtype=float, comments=None, usecols=numeric)
-            if table.shape[1] == len(numeric) and len(_split(text_rows[0], sep)) == len(names):
-                return table
-            raise ValueError("wrong number of columns")
-        except ValueError as exc:
-            bad = _first_bad_field(path, names, body, text_rows, sep, numeric)
-            if bad is None:
-                raise ValueError(f"{path}: unreadable data rows") from exc
-            line_no, column, value = bad
-            if needed(names[column]):
-                raise ValueError(f"{path}: line {line_no}, column {names[column]}: "
-                                 f"{value.strip()!r} is not a number") from exc
-            numeric.remove(column)
-
-
-def _first_bad_field(path: Path, names: list[str], body: list[tuple[int, str]],
-                     text_rows: list[str], sep: str | None,
-                     numeric: list[int]) -> tuple[int, int, str] | None:
-    """(file line, column, text) of the first non-number among the ``numeric`` columns,
-    None if there is none; a one-line ValueError for a row of the wrong length."""
-    for (line_no, _), line in zip(body, text_rows, strict=True):
-        fields = _split(line, sep)
-        if len(fields) != len(names):
-            raise ValueError(f"{path}: line {line_no} has {len(fields)} values, the header "
-                             f"has {len(names)} columns")
-        for i in numeric:
-            if not _is_number(fields[i]):
-                return line_no, i, fields[i]
-    return None
-
-
-def _is_number(text: str) -> bool:
-    try:
-        float(text)
-    except ValueError:
-        return False
-    return True
-
-
 # ---------------------------------------------------------------- time stamps
 
 
@@ -334,19 +246,6 @@ class StepStatistics:
     def to_dict(self) -> dict[str, float]:
         """JSON-able values (s)."""
         return dict(self.__dict__)
-
-
-def resample(t: np.ndarray, values: np.ndarray, t_uniform: np.ndarray) -> np.ndarray:
-    """``values`` (n, k) at times ``t`` (increasing) interpolated at ``t_uniform``: a cubic
-    spline (not-a-knot) through the samples, linear with fewer than 4 samples."""
-    if t.shape == t_uniform.shape and np.allclose(t, t_uniform, rtol=0, atol=1e-12):
-        return values.copy()
-    if t.shape[0] < 4:
-        return np.column_stack([np.interp(t_uniform, t, values[:, k])
-                                for k in range(values.shape[1])])
-    from scipy.interpolate import CubicSpline
-
-    return CubicSpline(t, values, axis=0)(t_uniform)
 
 
 def uniform_grid(t_start: float, t_end: float, rate: float) -> np.ndarray:
@@ -397,13 +296,6 @@ def regular_clock(t: np.ndarray, step: float) -> tuple[np.ndarray | None, float]
     return a + b * k, scatter
 
 
-def split_at_gaps(t: np.ndarray, gap: float) -> list[slice]:
-    """Slices of ``t`` between steps longer than ``gap`` (s)."""
-    cuts = np.flatnonzero(np.diff(t) > gap) + 1
-    bounds = [0, *cuts.tolist(), t.shape[0]]
-    return [slice(a, b) for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
-
-
 # ---------------------------------------------------------------- import
 
 
@@ -427,11 +319,11 @@ def _stack(columns: dict[str, np.ndarray], prefix: str, joints: list[str], where
     return side_by_side([columns[f"{prefix}_{j}"] for j in joints])
 
 
-def _joints(columns: dict[str, np.ndarray], joint_names: Sequence[str] | None, where: str
-            ) -> list[str]:
+def _joints(columns: dict[str, np.ndarray], joint_names: Sequence[str] | None, where: str,
+            paths: Sequence[Path] = ()) -> list[str]:
     file_joints = [name[2:] for name in columns if name.startswith("q_")]
     if not file_joints:
-        raise ValueError(f"{where}: no q_<joint> columns")
+        raise DataError(f"{where}: no q_<joint> columns" + array_hint(paths), file=where)
     if joint_names is None:
         return file_joints
     joints = list(joint_names)
@@ -470,7 +362,7 @@ def _torques(columns: dict[str, np.ndarray], joints: list[str], gains: np.ndarra
 
 
 def _complete_rows(columns: dict[str, np.ndarray], used: list[str], rows: np.ndarray,
-                   where: str, npz: bool) -> np.ndarray:
+                   where: str, line: str) -> np.ndarray:
     """Rows where every used column has a value (missing values are NaN, e.g. a log merged
     from streams at different rates); an infinite value or an empty column is an error."""
     complete = np.ones(len(rows), dtype=bool)
@@ -478,8 +370,8 @@ def _complete_rows(columns: dict[str, np.ndarray], used: list[str], rows: np.nda
         values = columns[name]
         bad = np.flatnonzero(np.isinf(values))
         if bad.size:
-            at = f"sample {rows[bad[0]]}" if npz else f"line {rows[bad[0]]}"
-            raise ValueError(f"{where}: inf in column {name} at {at}")
+            raise DataError(f"{where}: inf in column {name} at {line} {rows[bad[0]]}",
+                            file=where, column=name, line=int(rows[bad[0]]))
         missing = np.isnan(values)
         if missing.all():
             raise ValueError(f"{where}: column {name} has no values")
@@ -488,6 +380,19 @@ def _complete_rows(columns: dict[str, np.ndarray], used: list[str], rows: np.nda
         raise ValueError(f"{where}: fewer than 2 rows have a value in every used column "
                          f"({', '.join(used[:4])}{', ...' if len(used) > 4 else ''})")
     return complete
+
+
+def _relative(value: float | None, origin: float | None) -> float | None:
+    """A window time in the log's (relative) seconds: a date (above ``ABSOLUTE_STAMPS``)
+    becomes seconds after the first stamp ``origin``."""
+    if value is None or origin is None or value < ABSOLUTE_STAMPS:
+        return value
+    return value - origin
+
+
+def _stamp(value: float, origin: float | None) -> str:
+    """A time for a message: ``12.5 s`` (or ``12.5 s after the first stamp``)."""
+    return f"{value:.9g} s" + ("" if origin is None else " after the first stamp")
 
 
 def import_log(
@@ -502,7 +407,8 @@ def import_log(
 ) -> tuple[list[ExperimentData], dict[str, Any]]:
     """One log as uniform segments plus its summary (see the module docstring).
 
-    ``rate`` (Hz): the resampling rate (default: 1 / median step). ``drive_gains``:
+    ``rate`` (Hz): the resampling rate (default: 1 / median step); for a log without a
+    time column, its own sampling rate (the stamps are ``k / rate``). ``drive_gains``:
     from ``parse_drive_gains``. ``gap_factor``: steps longer than this many median
     steps split the file. ``stamps``: ``measured`` (the samples were taken at the
     stamped times), ``clock`` (taken on a regular clock, stamped with noise: the
@@ -514,59 +420,52 @@ def import_log(
         raise ValueError(f"unknown time-stamp mode '{stamps}' (choose from "
                          f"{', '.join(STAMP_MODES)})")
     spec = parse_data_spec(spec)
-    where = str(spec.path)
+    where = spec.name
     if rate is not None and not (math.isfinite(rate) and rate > 0):
-        raise ValueError(f"resampling rate must be positive (Hz), got {rate}")
+        raise InputError(f"resampling rate must be positive (Hz), got {rate}", value=rate)
     if not (math.isfinite(gap_factor) and gap_factor > 1):
-        raise ValueError(f"gap factor must be > 1 median step, got {gap_factor}")
-    sources: set[str] = set()
-    if column_map is not None:
-        if joint_names is None and any("{" in e.target for e in column_map.entries):
-            raise ValueError(f"{where}: column map: per-joint templates need the robot's "
-                             "joint names")
-        sources = {source for source, _ in column_map.resolve(list(joint_names or [])).values()}
-    columns, rows = read_table(spec.path, lambda name: bool(TOOLKIT_COLUMN.match(name))
-                               or name in sources)
-    npz = spec.path.suffix.lower() == ".npz"
-    if column_map is not None:
-        columns = column_map.apply(columns, list(joint_names or []), where)
-    if "t" not in columns:
-        raise ValueError(f"{where}: missing column t (time stamps, s)")
-    joints = _joints(columns, joint_names, where)
+        raise InputError(f"gap factor must be > 1 median step, got {gap_factor}",
+                         value=gap_factor)
+    run = read_run(spec.paths, joint_names, column_map, rate, gap_factor)
+    columns, rows, line = run.columns, run.rows, run.line
+    joints = _joints(columns, joint_names, where, spec.paths)
     used = ["t"] + [f"{p}_{j}" for p in ("q", "dq", "ddq", "tau", "current") for j in joints
                     if f"{p}_{j}" in columns]
-    complete = _complete_rows(columns, used, rows, where, npz)
+    complete = _complete_rows(columns, used, rows, where, line)
     incomplete = int(np.count_nonzero(~complete))
     if incomplete:
         columns = {k: v[complete] for k, v in columns.items()}
         rows = rows[complete]
     t = columns["t"]
-    line = "sample" if npz else "line"
     steps = np.diff(t)
     back = np.flatnonzero(steps < 0)
     if back.size:
         k = int(back[0]) + 1
-        raise ValueError(f"{where}: time goes backwards at {line} {rows[k]} "
-                         f"(t = {t[k]:.9g} s after {t[k - 1]:.9g} s)")
+        raise DataError(f"{where}: time goes backwards at {line} {rows[k]} "
+                        f"(t = {_stamp(t[k], run.origin)} after {_stamp(t[k - 1], run.origin)})",
+                        file=where, line=int(rows[k]))
     keep = np.concatenate([[True], steps > 0])
     repeated = int(np.count_nonzero(~keep))
     q = _stack(columns, "q", joints, where)
     dq = _stack(columns, "dq", joints, where)
     ddq = _stack(columns, "ddq", joints, where)
     if ddq is not None and dq is None:
-        raise ValueError(f"{where}: has ddq_ columns but no dq_ columns")
+        raise DataError(f"{where}: has ddq_ columns but no dq_ columns", file=where)
     tau, torque_from = _torques(columns, joints, drive_gains, torque_source, where)
     t_all = (t[0], t[-1])
     rows_read = int(len(columns["t"]))
     del columns  # the signals hold what is used (views of the table when they can)
     inside = keep
-    if spec.t_start is not None:
-        inside = inside & (t >= spec.t_start)
-    if spec.t_end is not None:
-        inside = inside & (t <= spec.t_end)
+    start, end = (_relative(spec.t_start, run.origin), _relative(spec.t_end, run.origin))
+    if start is not None:
+        inside = inside & (t >= start)
+    if end is not None:
+        inside = inside & (t <= end)
     if np.count_nonzero(inside) < 2:
-        raise ValueError(f"{spec.text}: the window keeps {np.count_nonzero(inside)} samples: it "
-                         f"is outside the data (t from {t_all[0]:.6g} to {t_all[1]:.6g} s)")
+        after = "" if run.origin is None else " after the first stamp"
+        raise DataError(f"{spec.text}: the window keeps {np.count_nonzero(inside)} samples: it "
+                        f"is outside the data (t from {seconds_text(t_all[0])} to "
+                        f"{seconds_text(t_all[1])} s{after})", file=where)
     every = bool(inside.all())  # then no copies: the signals as read
 
     def within(values: np.ndarray) -> np.ndarray:
@@ -605,7 +504,9 @@ def import_log(
     segment_info = []
     clock_used: list[bool] = []
     clock_scatter: list[float] = []
-    uniform_already = rate is None and stats.max - stats.min <= 1e-6 * stats.median
+    from_rate = run.summary["time_source"] != "column t"  # stamps k / rate: uniform
+    uniform_already = ((rate is None or from_rate)
+                       and stats.max - stats.min <= 1e-6 * stats.median)
     for number, piece in enumerate(pieces):
         t_piece = t[piece] - origin
         if t_piece.shape[0] < 2:
@@ -644,9 +545,13 @@ def import_log(
     gaps = [{"after_t": float(t[p.stop - 1]), "length_s": float(t[p.stop] - t[p.stop - 1])}
             for p in pieces[:-1]]
     summary = {
-        "file": str(spec.path),
+        "file": spec.name,
         "window": None if (spec.t_start is None and spec.t_end is None)
         else [spec.t_start, spec.t_end],
+        "time_source": run.summary["time_source"],
+        "time_origin_s": run.origin,  # the first stamp when it is a date: times are after it
+        **({"files": [str(p) for p in spec.paths], **run.summary} if len(spec.paths) > 1
+           else {}),
         "rows_read": rows_read,
         "rows_in_window": int(t.shape[0]),
         "repeated_stamps_dropped": repeated,
