@@ -38,7 +38,7 @@ def imports_of(path: Path) -> list[tuple[int, str]]:
 # identification's subpackages, lowest first (docs/design/architecture.md)
 IDENTIFICATION_LAYERS = (
     "io", "compute", "signal", "regressor", "estimation", "logs", "streaming", "physical",
-    "trajectories", "excitation", "urdf",
+    "trajectories", "excitation", "urdf", "payload",
 )
 MAX_MODULES_PER_FOLDER = 12
 

@@ -252,12 +252,16 @@ def test_files_without_stamps_of_different_lengths_name_both(hubo, log, tmp_path
 def test_a_column_in_two_files_and_a_file_of_nothing_are_errors(tmp_path):
     write_columns(tmp_path / "a.csv", {"t": np.arange(5.0), "q_x": np.zeros(5),
                                        "tau_x": np.zeros(5)})
+    write_columns(tmp_path / "q.csv", {"t": np.arange(5.0) * 0.5, "q_x": np.zeros(5)})
     write_columns(tmp_path / "b.csv", {"t": np.arange(5.0), "tau_x": np.ones(5)})
     write_columns(tmp_path / "c.csv", {"t": np.arange(5.0), "seq": np.ones(5)})
     with pytest.raises(DataError, match="column tau_x is in both .*a.csv and .*b.csv"):
         import_log(f"{tmp_path / 'a.csv'}+{tmp_path / 'b.csv'}", ["x"])
     with pytest.raises(DataError, match="c.csv: none of its columns is read"):
         import_log(f"{tmp_path / 'a.csv'}+{tmp_path / 'c.csv'}", ["x"])
+    write_columns(tmp_path / "late.csv", {"t": np.arange(5.0) + 100, "tau_x": np.ones(5)})
+    with pytest.raises(DataError, match="the stamps of .*late.csv .100 to 104 s. do not overlap"):
+        import_log(f"{tmp_path / 'q.csv'}+{tmp_path / 'late.csv'}", ["x"])
     with pytest.raises(ValueError, match="nope.csv: data file not found"):
         import_log(f"{tmp_path / 'a.csv'}+{tmp_path / 'nope.csv'}", ["x"])
 

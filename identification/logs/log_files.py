@@ -428,6 +428,11 @@ def _by_stamps(parts: list, where: str, gap_factor: float, files: list[dict[str,
             inside = np.flatnonzero((t_ref >= t_piece[0]) & (t_ref <= t_piece[-1]))
             if inside.size:
                 joined[inside] = resample(t_piece, values[piece], t_ref[inside])
+        if np.isnan(joined).all():
+            finite = t_ref[np.isfinite(t_ref)]
+            raise DataError(f"{where}: the stamps of {name} ({t[0]:.9g} to {t[-1]:.9g} s) do "
+                            f"not overlap those of {ref_name} ({finite[0]:.9g} to "
+                            f"{finite[-1]:.9g} s)", file=name, column="t")
         outside |= np.isnan(joined).any(axis=1) & np.isfinite(t_ref)
         for k, column in enumerate(c for c in own if c != "t"):
             columns[column] = joined[:, k]

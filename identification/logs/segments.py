@@ -28,6 +28,7 @@ from identification.regressor.observation import ColumnSet
 from identification.signal.filters import (
     DEFAULT_CUTOFF,
     DEFAULT_ORDER,
+    lowpass,
     sampling_rate,
     velocity_noise_std,
 )
@@ -119,6 +120,17 @@ def plan_segments(
 ) -> PlannedSegments:
     """``prepare_segments``' choices, drops and errors (same messages) as plans only."""
     return PlannedSegments(*_each_kept(segments, plan_segment, cutoff, decimate, order, trim))
+
+
+def torque_above_cutoff(tau: np.ndarray, info: SegmentInfo) -> np.ndarray:
+    """``tau - lowpass(tau)`` at the rows ``info`` keeps (n_kept, nv), N m: the torque above
+    the cut-off, whose bursts ``segment_mask`` drops; one joint at a time, so the filter's
+    padded copies are of one column."""
+    out = np.empty((len(info.indices), tau.shape[1]))
+    for j in range(tau.shape[1]):
+        column = tau[:, j]
+        out[:, j] = (column - lowpass(column, info.rate, info.cutoff, info.order))[info.indices]
+    return out
 
 
 def segment_mask(t: np.ndarray, dq: np.ndarray, filtered: bool, cutoff: float | None,

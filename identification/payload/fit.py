@@ -1,0 +1,422 @@
+"""The payload's inertia at a frame from loaded logs and the unloaded model.
+
+With the unloaded model ``theta0`` (a full parameter vector: the identified standard
+estimate, friction, rotor inertia) the loaded logs' torques are
+
+    tau = W (theta0 + E phi + F df) + noise,
+
+``phi`` the payload's ten parameters at FRAME (``inertia.frame_transform`` is E's block),
+``df`` new friction values when they are re-fitted (a load changes friction: ``F`` selects
+the ``fv_``, ``fc_``, ``f0_`` columns, whose unloaded values are then replaced). On the
+``system.LoadedSystem`` this is a small least-squares problem per joint:
+
+1. **Weighted least squares.** Ordinary least squares first, then each joint weighted by
+   ``1 / sigma_j``, its residual's RMS (joints differ in noise and in unmodelled effects).
+   The covariance is ``s^2 (A^T A)^-1`` times the filter's variance inflation (``s^2``: the
+   weighted residual per degree of freedom): the standard deviations count the loaded logs'
+   noise, not the unloaded model's errors (recorded on the same trajectory as the unloaded
+   run, those cancel: the model's residual there is orthogonal to every column of W).
+2. **What the data see.** The mass and the centre of mass must be determined (else an error
+   names the frame). The inertia about the centre of mass is *seen* when it differs from
+   zero beyond the noise: its Wald statistic ``g^T cov(g)^-1 g`` (delta method) exceeds the
+   99 % point of chi-square with 6 degrees of freedom, ``INERTIA_CHI2`` -- the test of the
+   point-mass model against the full one. Otherwise the payload is fitted as a **point
+   mass** (mass >= 0 and centre of mass, 4 parameters, bounded nonlinear least squares) and
+   the estimate says so.
+3. **Physically consistent.** A seen inertia whose least-squares values are not a physical
+   body (pseudo-inertia not positive definite) is fitted again in the log-Cholesky
+   parameters (``physical.log_cholesky``: every value is a physical body), from the nearest
+   consistent one; a point mass of positive mass is one by construction.
+
+The reported standard deviations of mass, centre of mass and inertia come from the
+covariance of the fitted parameters (point mass: of its 4, from the nonlinear fit's
+Jacobian) by the delta method.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from identification.errors import DataError, InputError
+from identification.payload.inertia import (
+    N_PAYLOAD,
+    PayloadInertia,
+    frame_transform,
+    inertia_vector,
+    payload_frame,
+    point_mass_inertia,
+)
+from identification.payload.system import LoadedSystem
+from identification.physical.log_cholesky import (
+    from_dynamic_parameters,
+    is_physically_consistent,
+    jacobian,
+    nearest_consistent,
+    rotational_inertia,
+    to_dynamic_parameters,
+)
+
+INERTIA_CHI2 = 16.811893829770927  # chi-square, 6 degrees of freedom, 99 % (scipy.stats.chi2)
+MASS_SIGMAS = 3.0  # a mass within 3 standard deviations of 0: no payload seen
+RANK_RTOL = 1e-9  # relative singular value of the column-scaled system below which: unseen
+FRICTION_PREFIXES = ("fv", "fc", "f0")
+LOG_BOUND = 30.0  # |log| of the log-Cholesky scale and diagonal (e^30: far beyond any body)
+PARAMETER_NAMES = ("m", "mx", "my", "mz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")
+
+
+@dataclass
+class PayloadEstimate:
+    """The payload at ``frame``, its standard deviations, what the logs saw, the friction
+    re-fit and the fit's residuals (see the module docstring; SI units)."""
+
+    frame: str
+    joint: str  # the frame's parent joint
+    payload: PayloadInertia
+    mass_std: float
+    com_std: np.ndarray
+    inertia_std: np.ndarray | None  # 3 x 3, None for a point mass
+    inertia_identified: bool
+    inertia_note: str
+    inertia_wald: float | None
+    consistent: bool
+    projected: bool  # the least-squares values were not a physical body: fitted again
+    least_squares: np.ndarray  # the ten parameters at FRAME, weighted least squares
+    least_squares_std: np.ndarray
+    residual_rms_unloaded: np.ndarray  # N m per joint: the unloaded model on the loaded logs
+    residual_rms: np.ndarray  # N m per joint, with the payload (and the friction re-fit)
+    joint_weights: np.ndarray  # 1 / N m
+    equations: np.ndarray  # kept per joint
+    friction: dict[str, Any] | None = None
+    extras: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def mass_seen(self) -> bool:
+        """True if the mass is more than ``MASS_SIGMAS`` standard deviations above 0."""
+        return self.payload.mass > MASS_SIGMAS * self.mass_std
+
+    def lines(self) -> list[str]:
+        """One-line messages for the user: the payload, its inertia, the friction, the fit."""
+        p = self.payload
+        com = ", ".join(f"{v:.4g}" for v in p.com)
+        com_std = ", ".join(f"{v:.2g}" for v in self.com_std)
+        out = [f"payload at {self.frame}: {p.mass:.4g} +- {self.mass_std:.2g} kg, centre of "
+               f"mass ({com}) +- ({com_std}) m in {self.frame}"]
+        if not self.mass_seen:
+            out.append(f"the loaded logs do not see a payload at {self.frame}: its mass is "
+                       f"within {MASS_SIGMAS:g} standard deviations of 0")
+        if self.inertia_identified:
+            moments = np.linalg.eigvalsh(p.inertia)
+            out.append("inertia about the centre of mass: principal moments "
+                       + ", ".join(f"{v:.3g}" for v in moments) + " kg m^2"
+                       + (" (fitted again as a physical body)" if self.projected else ""))
+        else:
+            out.append(self.inertia_note)
+        if self.friction is not None:
+            percent = [abs(v) if v is not None else -1.0 for v in self.friction["change_percent"]]
+            k = int(np.argmax(percent))
+            change = self.friction["change_percent"][k]
+            name = self.friction["names"][k]
+            out.append(f"friction re-fitted: largest change {name} "
+                       + (f"{change:+.3g} % " if change is not None else "")
+                       + f"({self.friction['before'][k]:.4g} -> "
+                       f"{self.friction['after'][k]:.4g})")
+        out.append(f"residual RMS on the loaded logs (largest joint): unloaded model "
+                   f"{self.residual_rms_unloaded.max():.3g} N m, with the payload "
+                   f"{self.residual_rms.max():.3g} N m")
+        return out
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-able fields (``payload.json``)."""
+        def vector(values: np.ndarray | None) -> list | None:
+            return None if values is None else np.asarray(values, dtype=float).tolist()
+
+        return {
+            "frame": self.frame,
+            "joint": self.joint,
+            **self.payload.to_dict(),
+            "mass_std": float(self.mass_std),
+            "com_std": vector(self.com_std),
+            "inertia_std": vector(self.inertia_std),
+            "mass_seen": bool(self.mass_seen),
+            "inertia_identified": bool(self.inertia_identified),
+            "point_mass": not self.inertia_identified,
+            "inertia_note": self.inertia_note,
+            "inertia_wald": self.inertia_wald,
+            "inertia_wald_threshold": INERTIA_CHI2,
+            "parameter_names": list(PARAMETER_NAMES),
+            "parameters": vector(self.payload.parameters()),
+            "consistent": bool(self.consistent),
+            "projected": bool(self.projected),
+            "least_squares": {"parameters": vector(self.least_squares),
+                              "std": vector(self.least_squares_std)},
+            "friction": None if self.friction is None else {
+                k: (v if isinstance(v, list) else vector(v)) for k, v in self.friction.items()},
+            "residual_rms_unloaded": vector(self.residual_rms_unloaded),
+            "residual_rms": vector(self.residual_rms),
+            "joint_weights": vector(self.joint_weights),
+            "equations_kept": [int(v) for v in self.equations],
+            **self.extras,
+        }
+
+
+# ---------------------------------------------------------------- the small system
+
+
+@dataclass
+class _Blocks:
+    """Per joint ``(A_j, b_j)`` with ``||A_j p - b_j||^2`` joint j's residual energy for
+    ``p = [phi; friction]``, the equations per joint and the friction columns."""
+
+    a: list[np.ndarray]
+    b: list[np.ndarray]
+    equations: np.ndarray
+    friction: list[int]
+    friction_before: np.ndarray
+
+    @property
+    def n(self) -> int:
+        return self.a[0].shape[1]
+
+    def stacked(self, weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return (np.vstack([w * a for w, a in zip(weights, self.a, strict=True)]),
+                np.concatenate([w * b for w, b in zip(weights, self.b, strict=True)]))
+
+    def joint_energy(self, p: np.ndarray) -> np.ndarray:
+        return np.array([float(np.sum((a @ p - b) ** 2)) for a, b in
+                         zip(self.a, self.b, strict=True)])
+
+    def joint_rms(self, p: np.ndarray) -> np.ndarray:
+        return np.sqrt(self.joint_energy(p) / np.maximum(self.equations, 1))
+
+
+def _blocks(system: LoadedSystem, model: pin.Model, frame: str, theta0: np.ndarray,
+            refit_friction: bool) -> tuple[_Blocks, int]:
+    joint, placement = payload_frame(model, frame)
+    names = system.column_names
+    theta0 = np.asarray(theta0, dtype=float)
+    if theta0.shape != (len(names),):
+        raise InputError(f"payload: the unloaded model has {theta0.size} parameters, its "
+                         f"columns {len(names)} ({names[0]} .. {names[-1]})", value=theta0.size)
+    friction = ([i for i, name in enumerate(names) if name.split("_")[0] in FRICTION_PREFIXES]
+                if refit_friction else [])
+    if refit_friction and not friction:
+        raise InputError("payload: the unloaded model has no friction columns (fv_, fc_, f0_) "
+                         "to re-fit")
+    design = np.zeros((len(names), N_PAYLOAD + len(friction)))
+    design[N_PAYLOAD * (joint - 1): N_PAYLOAD * joint, :N_PAYLOAD] = frame_transform(placement)
+    design[friction, N_PAYLOAD + np.arange(len(friction))] = 1.0
+    fixed = theta0.copy()
+    fixed[friction] = 0.0
+    a, b = [], []
+    for j in range(system.reduced.n_joints):
+        r, z, cols = system.joint_system(j)
+        a.append(r @ design[cols])
+        b.append(z - r @ fixed[cols])
+    return _Blocks(a, b, system.reduced.joint_equations(), friction, theta0[friction]), joint
+
+
+def _scaled_svd(a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``(scale, U, S, Vt)`` of ``a / scale`` (columns scaled to unit norm)."""
+    scale = np.linalg.norm(a, axis=0)
+    scale[scale == 0] = 1.0
+    u, s, vt = np.linalg.svd(a / scale, full_matrices=False)
+    return scale, u, s, vt
+
+
+def _rank(a: np.ndarray) -> int:
+    _, _, s, _ = _scaled_svd(a)
+    return int(np.sum(s > RANK_RTOL * s[0])) if s.size and s[0] > 0 else 0
+
+
+def _covariance(a: np.ndarray, residual: np.ndarray, dof: int, inflation: float) -> np.ndarray:
+    """``s^2 (A^T A)^+ x inflation`` with ``s^2 = |residual|^2 / dof`` (column-scaled SVD)."""
+    scale, _, s, vt = _scaled_svd(a)
+    keep = s > RANK_RTOL * s[0]
+    inverse = (vt[keep].T / s[keep] ** 2) @ vt[keep]
+    s2 = float(residual @ residual) / max(dof, 1)
+    return s2 * inflation * inverse / np.outer(scale, scale)
+
+
+# ---------------------------------------------------------------- derived quantities
+
+
+def inertia_about_com_vector(phi: np.ndarray) -> np.ndarray:
+    """The six inertia values about the centre of mass of the ten parameters ``phi``."""
+    m, h = phi[0], phi[1:4]
+    return inertia_vector(rotational_inertia(phi) - point_mass_inertia(1.0 / m, h))
+
+
+def outputs(phi: np.ndarray) -> np.ndarray:
+    """``[m, c (3), I_c (6)]`` of the ten parameters ``phi`` (mass > 0)."""
+    return np.concatenate([[phi[0]], phi[1:4] / phi[0], inertia_about_com_vector(phi)])
+
+
+def outputs_jacobian(phi: np.ndarray) -> np.ndarray:
+    """d outputs / d phi (10 x 10), analytic."""
+    m, h = float(phi[0]), np.asarray(phi[1:4], dtype=float)
+    out = np.zeros((10, 10))
+    out[0, 0] = 1.0
+    out[1:4, 0] = -h / m**2
+    out[1:4, 1:4] = np.eye(3) / m
+    out[4:, 4:] = np.eye(6)
+    out[4:, 0] = inertia_vector(point_mass_inertia(1.0, h)) / m**2
+    for k in range(3):
+        e = np.zeros(3)
+        e[k] = 1.0
+        derivative = 2.0 * h[k] * np.eye(3) - (np.outer(e, h) + np.outer(h, e))
+        out[4:, 1 + k] = -inertia_vector(derivative) / m
+    return out
+
+
+def _symmetric(six: np.ndarray) -> np.ndarray:
+    xx, xy, yy, xz, yz, zz = six
+    return np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
+
+
+def _point_mass_parameters(m: float, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The ten parameters of a point mass and their Jacobian (10 x 4) in ``[m, c]``."""
+    phi = np.concatenate([[m], m * c, inertia_vector(point_mass_inertia(m, c))])
+    jac = np.zeros((10, 4))
+    jac[:, 0] = np.concatenate([[1.0], c, inertia_vector(point_mass_inertia(1.0, c))])
+    for k in range(3):
+        e = np.zeros(3)
+        e[k] = 1.0
+        jac[1 + k, 1 + k] = m
+        jac[4:, 1 + k] = m * inertia_vector(2.0 * c[k] * np.eye(3) - (np.outer(e, c)
+                                                                      + np.outer(c, e)))
+    return phi, jac
+
+
+# ---------------------------------------------------------------- the estimate
+
+
+def estimate_payload(model: pin.Model, system: LoadedSystem, frame: str, theta0: np.ndarray,
+                     refit_friction: bool = False) -> PayloadEstimate:
+    """The payload at ``frame`` (module docstring) from the loaded logs' ``system``
+    (``system.reduce_loaded``) and the unloaded model's full parameter vector ``theta0``
+    (over ``system.column_names``); ``refit_friction``: fit the friction columns again."""
+    from scipy.optimize import least_squares
+
+    blocks, joint = _blocks(system, model, frame, theta0, refit_friction)
+    n_p = blocks.n
+    start = np.concatenate([np.zeros(N_PAYLOAD), blocks.friction_before])
+    dof = int(blocks.equations.sum()) - n_p
+    if dof <= 0:
+        raise DataError(f"payload: {int(blocks.equations.sum())} equations kept for {n_p} "
+                        "parameters: record a longer loaded run")
+    weights = (blocks.equations > 0).astype(float)
+    p = start
+    for _ in range(2):  # ordinary, then weighted by each joint's residual RMS
+        a, b = blocks.stacked(weights)
+        scale = np.linalg.norm(a, axis=0)
+        scale[scale == 0] = 1.0
+        p = np.linalg.lstsq(a / scale, b, rcond=None)[0] / scale
+        sigma = blocks.joint_rms(p)
+        floor = max(1e-9 * float(sigma.max()), 1e-15)
+        weights = np.where(blocks.equations > 0, 1.0 / np.maximum(sigma, floor), 0.0)
+    a, b = blocks.stacked(weights)
+    # the mass and centre of mass (with the friction re-fit) must be determined
+    point_columns = [0, 1, 2, 3, *range(N_PAYLOAD, n_p)]
+    rank = _rank(a[:, point_columns])
+    if rank < len(point_columns):
+        raise DataError(f"payload: the loaded logs do not determine the mass and centre of "
+                        f"mass at {frame} (rank {rank} of {len(point_columns)}): move the "
+                        f"joints between the base and {frame} more", value=frame)
+    covariance = _covariance(a, a @ p - b, dof, system.inflation)
+    phi = p[:N_PAYLOAD]
+    phi_std = np.sqrt(np.diag(covariance)[:N_PAYLOAD])
+    full_rank = _rank(a) == n_p
+    wald, note = None, ""
+    if not full_rank:
+        note = (f"the loaded logs do not determine the payload's inertia at {frame} (rank "
+                f"{_rank(a)} of {n_p}): a point mass is used")
+    elif not phi[0] > MASS_SIGMAS * phi_std[0]:
+        note = "no inertia without a mass seen: a point mass is used"
+    else:
+        g = inertia_about_com_vector(phi)
+        jac = outputs_jacobian(phi)[4:]
+        cov_g = jac @ covariance[:N_PAYLOAD, :N_PAYLOAD] @ jac.T
+        wald = float(g @ np.linalg.lstsq(cov_g, g, rcond=None)[0])
+        if wald <= INERTIA_CHI2:
+            note = (f"the loaded logs do not see the payload's inertia about its centre of mass "
+                    f"(Wald statistic {wald:.3g} <= {INERTIA_CHI2:.3g}, chi-square 6 dof at 99 "
+                    "%): a point mass is used")
+    seen = not note
+    projected = False
+    if seen:
+        ok, _ = is_physically_consistent(phi)
+        if not ok:  # fitted again where every value is a physical body
+            projected = True
+            eta0 = from_dynamic_parameters(nearest_consistent(phi))
+
+            def residual(x: np.ndarray) -> np.ndarray:
+                return a @ np.concatenate([to_dynamic_parameters(x[:N_PAYLOAD]),
+                                           x[N_PAYLOAD:]]) - b
+
+            def derivative(x: np.ndarray) -> np.ndarray:
+                return np.hstack([a[:, :N_PAYLOAD] @ jacobian(x[:N_PAYLOAD]), a[:, N_PAYLOAD:]])
+
+            x0 = np.concatenate([eta0, p[N_PAYLOAD:]])
+            bound = np.full(x0.shape, np.inf)
+            bound[:4] = LOG_BOUND  # alpha, d1..d3 are logarithms: no overflow of exp
+            x0[:4] = np.clip(x0[:4], -0.9 * LOG_BOUND, 0.9 * LOG_BOUND)
+            found = least_squares(residual, x0, jac=derivative, bounds=(-bound, bound),
+                                  x_scale="jac", method="trf", max_nfev=500)
+            p = np.concatenate([to_dynamic_parameters(found.x[:N_PAYLOAD]),
+                                found.x[N_PAYLOAD:]])
+        values = outputs(p[:N_PAYLOAD])
+        jac = outputs_jacobian(p[:N_PAYLOAD])
+        std = np.sqrt(np.maximum(np.diag(jac @ covariance[:N_PAYLOAD, :N_PAYLOAD] @ jac.T), 0))
+        payload = PayloadInertia(float(values[0]), values[1:4], _symmetric(values[4:]))
+        com_std, inertia_std = std[1:4], _symmetric(std[4:])
+        mass_std = float(std[0])
+        friction_std = np.sqrt(np.diag(covariance)[N_PAYLOAD:])
+    else:
+        m0 = max(float(phi[0]), 1e-6)
+        c0 = phi[1:4] / m0 if phi[0] > 0 else np.zeros(3)
+        x0 = np.concatenate([[m0], c0, p[N_PAYLOAD:]])
+
+        def residual(x: np.ndarray) -> np.ndarray:
+            values, _ = _point_mass_parameters(x[0], x[1:4])
+            return a @ np.concatenate([values, x[4:]]) - b
+
+        def derivative(x: np.ndarray) -> np.ndarray:
+            _, jac = _point_mass_parameters(x[0], x[1:4])
+            return np.hstack([a[:, :N_PAYLOAD] @ jac, a[:, N_PAYLOAD:]])
+
+        lower = np.full(x0.shape, -np.inf)
+        lower[0] = 0.0
+        found = least_squares(residual, x0, jac=derivative, bounds=(lower, np.inf),
+                              x_scale="jac", method="trf", max_nfev=500)
+        x = found.x
+        values, _ = _point_mass_parameters(x[0], x[1:4])
+        p = np.concatenate([values, x[4:]])
+        cov_x = _covariance(derivative(x), residual(x), int(blocks.equations.sum()) - len(x),
+                            system.inflation)
+        std = np.sqrt(np.maximum(np.diag(cov_x), 0))
+        payload = PayloadInertia.point_mass(float(x[0]), x[1:4])
+        mass_std, com_std, inertia_std = float(std[0]), std[1:4], None
+        friction_std = std[4:]
+    friction = None
+    if blocks.friction:
+        after = p[N_PAYLOAD:]
+        before = blocks.friction_before
+        percent = [100.0 * float(x - y) / abs(float(y)) if y != 0 else None
+                   for x, y in zip(after, before, strict=True)]
+        friction = {"names": [system.column_names[i] for i in blocks.friction],
+                    "before": before, "after": after, "std": friction_std,
+                    "change": after - before, "change_percent": percent}
+    ok, _ = payload.consistent()
+    return PayloadEstimate(
+        frame=frame, joint=str(model.names[joint]), payload=payload, mass_std=mass_std,
+        com_std=np.asarray(com_std), inertia_std=inertia_std, inertia_identified=seen,
+        inertia_note=note or "inertia about the centre of mass identified", inertia_wald=wald,
+        consistent=ok, projected=projected, least_squares=phi, least_squares_std=phi_std,
+        residual_rms_unloaded=blocks.joint_rms(start), residual_rms=blocks.joint_rms(p),
+        joint_weights=weights, equations=blocks.equations, friction=friction,
+        extras={"n_samples": int(system.n_samples), "min_speed": float(system.min_speed),
+                "variance_inflation": float(system.inflation)})
