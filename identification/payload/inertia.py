@@ -21,9 +21,14 @@ import numpy as np
 import pinocchio as pin
 
 from identification.errors import InputError
-from identification.physical.log_cholesky import is_physically_consistent, rotational_inertia
+from identification.physical.log_cholesky import (
+    is_physically_consistent,
+    pseudo_inertia,
+    rotational_inertia,
+)
 
 N_PAYLOAD = 10
+BOUNDARY_RTOL = 1e-9  # pseudo-inertia eigenvalues down to -1e-9 x the largest: on the boundary
 
 
 def inertia_vector(matrix: np.ndarray) -> np.ndarray:
@@ -70,11 +75,14 @@ class PayloadInertia:
                                inertia_vector(about_origin)])
 
     def consistent(self) -> tuple[bool, str]:
-        """Whether some mass density gives this payload (a point mass is, on the boundary)."""
-        if not self.mass > 0:
+        """Whether some mass density gives this payload: mass > 0 and a positive
+        semi-definite pseudo-inertia (to ``BOUNDARY_RTOL`` of its largest eigenvalue: a
+        point mass, a rod or a plate lie on the boundary and are bodies too)."""
+        if not (np.isfinite(self.mass) and self.mass > 0):
             return False, f"mass not positive (m = {self.mass:.6g} kg)"
-        if not np.any(self.inertia):
-            return True, "point mass"
+        values = np.linalg.eigvalsh(pseudo_inertia(self.parameters()))
+        if values[0] >= -BOUNDARY_RTOL * values[-1]:
+            return True, "consistent"
         return is_physically_consistent(self.parameters())
 
     def to_dict(self) -> dict[str, object]:
