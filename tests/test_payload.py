@@ -184,8 +184,11 @@ def test_a_box_with_inertia_and_more_friction_is_recovered(hubo, excitation, tmp
     assert friction["change_percent"][k] == pytest.approx(20.0, abs=2.0)
     assert friction["after"][k] == pytest.approx(heavier.viscous[0], abs=4 * friction["std"][k])
     assert any(line.startswith("friction re-fitted: largest change") for line in found.lines())
-    stale = estimate_payload(hubo.model, system, hubo.tool_frame, true_theta(hubo))
+    stale = estimate_payload(hubo.model, system, hubo.tool_frame, true_theta(hubo),
+                             unloaded_rms=np.full(6, NOISE))
     assert abs(stale.payload.mass - BOX.mass) > 4 * stale.mass_std
+    assert any("more changed than the payload (friction under the load?)" in line
+               for line in stale.lines())
     # the biased least-squares values are no physical body: fitted again as one, which
     # fits worse than them (they are the unconstrained optimum) but is consistent
     assert stale.projected and stale.consistent and stale.payload.consistent()[0]
@@ -243,7 +246,17 @@ def test_payload_from_an_identified_unloaded_model(hubo, excitation, tmp_path):
     params = json.loads((tmp_path / "params.json").read_text())
     point = PayloadInertia.point_mass(1.0, [0.02, -0.01, 0.05])
     system = loaded_system(hubo, excitation, point, tmp_path, seed=12)
-    found = estimate_payload(hubo.model, system, hubo.tool_frame,
-                             np.array(params["standard_estimate"]))
+    theta = np.array(params["standard_estimate"])
+    alone = estimate_payload(hubo.model, system, hubo.tool_frame, theta)
+    std = (params["base_indices"], [p["std"] for p in params["base_parameters"]])
+    found = estimate_payload(hubo.model, system, hubo.tool_frame, theta, unloaded_std=std,
+                             unloaded_rms=params["residual_rms"])
     assert abs(found.payload.mass - 1.0) < 0.03
     assert np.linalg.norm(found.payload.com - point.com) < 0.005
+    # the unloaded model's uncertainty (from a log as noisy as the loaded one) is added:
+    # about sqrt(2) the loaded noise's alone, and the errors are within it
+    assert 1.2 * alone.mass_std < found.mass_std < 2.0 * alone.mass_std
+    assert abs(found.payload.mass - 1.0) < 4 * found.mass_std
+    assert np.all(np.abs(found.payload.com - point.com) < 4 * found.com_std)
+    assert found.extras["uncertainty_from"].endswith("the unloaded model's standard deviations")
+    assert not any("more changed than the payload" in line for line in found.lines())

@@ -13,9 +13,12 @@ the ``fv_``, ``fc_``, ``f0_`` columns, whose unloaded values are then replaced).
 1. **Weighted least squares.** Ordinary least squares first, then each joint weighted by
    ``1 / sigma_j``, its residual's RMS (joints differ in noise and in unmodelled effects).
    The covariance is ``s^2 (A^T A)^-1`` times the filter's variance inflation (``s^2``: the
-   weighted residual per degree of freedom): the standard deviations count the loaded logs'
-   noise, not the unloaded model's errors (recorded on the same trajectory as the unloaded
-   run, those cancel: the model's residual there is orthogonal to every column of W).
+   weighted residual per degree of freedom), plus, given the unloaded estimate's standard
+   deviations, its error carried through the fit (``_unloaded_covariance``): the unloaded
+   model's parameters are estimated from a log as noisy, and their error moves the payload
+   as much as the loaded log's noise does. (What the unloaded model lacks altogether -- its
+   residual on its own run -- is orthogonal to every column of W: on the same motion it
+   does not move the payload.)
 2. **What the data see.** The mass and the centre of mass must be determined (else an error
    names the frame). The inertia about the centre of mass is *seen* when it differs from
    zero beyond the noise: its Wald statistic ``g^T cov(g)^-1 g`` (delta method) exceeds the
@@ -62,6 +65,7 @@ from identification.physical.log_cholesky import (
 
 INERTIA_CHI2 = 16.811893829770927  # chi-square, 6 degrees of freedom, 99 % (scipy.stats.chi2)
 MASS_SIGMAS = 3.0  # a mass within 3 standard deviations of 0: no payload seen
+RESIDUAL_HINT = 1.5  # loaded residual over the unloaded fit's (per joint): something else changed
 RANK_RTOL = 1e-9  # relative singular value of the column-scaled system below which: unseen
 FRICTION_PREFIXES = ("fv", "fc", "f0")
 LOG_BOUND = 30.0  # |log| of the log-Cholesky scale and diagonal (e^30: far beyond any body)
@@ -127,6 +131,17 @@ class PayloadEstimate:
         out.append(f"residual RMS on the loaded logs (largest joint): unloaded model "
                    f"{self.residual_rms_unloaded.max():.3g} N m, with the payload "
                    f"{self.residual_rms.max():.3g} N m")
+        own = self.extras.get("unloaded_fit_rms")
+        if own is not None:
+            ratio = np.asarray(self.residual_rms) / np.maximum(np.asarray(own, dtype=float),
+                                                               1e-300)
+            j = int(np.argmax(ratio))
+            if ratio[j] > RESIDUAL_HINT:
+                out.append(f"the loaded fit leaves {ratio[j]:.3g} x the unloaded fit's residual "
+                           f"on joint {j + 1} ({self.residual_rms[j]:.3g} against {own[j]:.3g} "
+                           "N m): more changed than the payload"
+                           + ("" if self.friction is not None else
+                              " (friction under the load?): try re-fitting the friction"))
         return out
 
     def to_dict(self) -> dict[str, Any]:
@@ -176,6 +191,7 @@ class _Blocks:
     equations: np.ndarray
     friction: list[int]
     friction_before: np.ndarray
+    base: list[np.ndarray] | None = None  # per joint: the base regressor's rows (R_j S_j)
 
     @property
     def n(self) -> int:
@@ -184,6 +200,9 @@ class _Blocks:
     def stacked(self, weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return (np.vstack([w * a for w, a in zip(weights, self.a, strict=True)]),
                 np.concatenate([w * b for w, b in zip(weights, self.b, strict=True)]))
+
+    def stacked_base(self, weights: np.ndarray) -> np.ndarray:
+        return np.vstack([w * r for w, r in zip(weights, self.base, strict=True)])
 
     def joint_energy(self, p: np.ndarray) -> np.ndarray:
         return np.array([float(np.sum((a @ p - b) ** 2)) for a, b in
@@ -194,7 +213,8 @@ class _Blocks:
 
 
 def _blocks(system: LoadedSystem, model: pin.Model, frame: str, theta0: np.ndarray,
-            refit_friction: bool) -> tuple[_Blocks, int]:
+            refit_friction: bool, base_indices: np.ndarray | None = None
+            ) -> tuple[_Blocks, int]:
     joint, placement = payload_frame(model, frame)
     names = system.column_names
     theta0 = np.asarray(theta0, dtype=float)
@@ -211,12 +231,19 @@ def _blocks(system: LoadedSystem, model: pin.Model, frame: str, theta0: np.ndarr
     design[friction, N_PAYLOAD + np.arange(len(friction))] = 1.0
     fixed = theta0.copy()
     fixed[friction] = 0.0
-    a, b = [], []
+    select = None
+    if base_indices is not None:
+        select = np.zeros((len(names), len(base_indices)))
+        select[np.asarray(base_indices, dtype=int), np.arange(len(base_indices))] = 1.0
+    a, b, base = [], [], []
     for j in range(system.reduced.n_joints):
         r, z, cols = system.joint_system(j)
         a.append(r @ design[cols])
         b.append(z - r @ fixed[cols])
-    return _Blocks(a, b, system.reduced.joint_equations(), friction, theta0[friction]), joint
+        if select is not None:
+            base.append(r @ select[cols])
+    return _Blocks(a, b, system.reduced.joint_equations(), friction, theta0[friction],
+                   base if select is not None else None), joint
 
 
 def _scaled_svd(a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -239,6 +266,35 @@ def _covariance(a: np.ndarray, residual: np.ndarray, dof: int, inflation: float)
     inverse = (vt[keep].T / s[keep] ** 2) @ vt[keep]
     s2 = float(residual @ residual) / max(dof, 1)
     return s2 * inflation * inverse / np.outer(scale, scale)
+
+
+def _unloaded_covariance(blocks: _Blocks, weights: np.ndarray, base_std: np.ndarray
+                         ) -> np.ndarray | None:
+    """The unloaded estimate's base-parameter covariance, approximated: its shape that of a
+    fit on the loaded log's motion (``(B^T B)^-1`` of the weighted base regressor, exact
+    when the unloaded run is the same motion), its scale matched to the standard
+    deviations ``base_std`` it recorded (the median ratio). None without them."""
+    std = np.asarray(base_std, dtype=float)
+    if blocks.base is None or not np.all(np.isfinite(std)) or not np.any(std > 0):
+        return None
+    rows = blocks.stacked_base(weights)
+    scale, _, s, vt = _scaled_svd(rows)
+    keep = s > RANK_RTOL * s[0]
+    shape = ((vt[keep].T / s[keep] ** 2) @ vt[keep]) / np.outer(scale, scale)
+    diagonal = np.diag(shape)
+    usable = (diagonal > 0) & (std > 0)
+    ratio = float(np.median(std[usable] ** 2 / diagonal[usable]))
+    return ratio * shape
+
+
+def _propagated(design: np.ndarray, base_rows: np.ndarray, covariance: np.ndarray
+                ) -> np.ndarray:
+    """Covariance of a least-squares solution of ``design`` whose right-hand side moves by
+    ``base_rows @ d`` with ``cov(d) = covariance`` (the unloaded model's error)."""
+    scale = np.linalg.norm(design, axis=0)
+    scale[scale == 0] = 1.0
+    gain = np.linalg.lstsq(design / scale, base_rows, rcond=None)[0] / scale[:, None]
+    return gain @ covariance @ gain.T
 
 
 # ---------------------------------------------------------------- derived quantities
@@ -295,13 +351,22 @@ def _point_mass_parameters(m: float, c: np.ndarray) -> tuple[np.ndarray, np.ndar
 
 
 def estimate_payload(model: pin.Model, system: LoadedSystem, frame: str, theta0: np.ndarray,
-                     refit_friction: bool = False) -> PayloadEstimate:
+                     refit_friction: bool = False,
+                     unloaded_std: tuple[np.ndarray, np.ndarray] | None = None,
+                     unloaded_rms: np.ndarray | None = None) -> PayloadEstimate:
     """The payload at ``frame`` (module docstring) from the loaded logs' ``system``
     (``system.reduce_loaded``) and the unloaded model's full parameter vector ``theta0``
-    (over ``system.column_names``); ``refit_friction``: fit the friction columns again."""
+    (over ``system.column_names``); ``refit_friction``: fit the friction columns again.
+    ``unloaded_std``: the unloaded estimate's ``(base_indices, base std)`` (params.json):
+    its uncertainty is then added to the payload's (``_unloaded_covariance``), in the
+    standard deviations and in the test of the inertia; without it they count the loaded
+    logs' noise only. ``unloaded_rms``: the unloaded fit's residual RMS per joint (N m,
+    params.json ``residual_rms``): a loaded fit leaving more than ``RESIDUAL_HINT`` times it
+    is pointed out (``lines``)."""
     from scipy.optimize import least_squares
 
-    blocks, joint = _blocks(system, model, frame, theta0, refit_friction)
+    base_indices = None if unloaded_std is None else np.asarray(unloaded_std[0], dtype=int)
+    blocks, joint = _blocks(system, model, frame, theta0, refit_friction, base_indices)
     n_p = blocks.n
     start = np.concatenate([np.zeros(N_PAYLOAD), blocks.friction_before])
     dof = int(blocks.equations.sum()) - n_p
@@ -327,6 +392,11 @@ def estimate_payload(model: pin.Model, system: LoadedSystem, frame: str, theta0:
                         f"mass at {frame} (rank {rank} of {len(point_columns)}): move the "
                         f"joints between the base and {frame} more", value=frame)
     covariance = _covariance(a, a @ p - b, dof, system.inflation)
+    unloaded = (None if unloaded_std is None else
+                _unloaded_covariance(blocks, weights, np.asarray(unloaded_std[1], dtype=float)))
+    noise_std = np.sqrt(np.diag(covariance)[:N_PAYLOAD])
+    if unloaded is not None:
+        covariance = covariance + _propagated(a, blocks.stacked_base(weights), unloaded)
     phi = p[:N_PAYLOAD]
     phi_std = np.sqrt(np.diag(covariance)[:N_PAYLOAD])
     full_rank = _rank(a) == n_p
@@ -397,6 +467,8 @@ def estimate_payload(model: pin.Model, system: LoadedSystem, frame: str, theta0:
         p = np.concatenate([values, x[4:]])
         cov_x = _covariance(derivative(x), residual(x), int(blocks.equations.sum()) - len(x),
                             system.inflation)
+        if unloaded is not None:
+            cov_x = cov_x + _propagated(derivative(x), blocks.stacked_base(weights), unloaded)
         std = np.sqrt(np.maximum(np.diag(cov_x), 0))
         payload = PayloadInertia.point_mass(float(x[0]), x[1:4])
         mass_std, com_std, inertia_std = float(std[0]), std[1:4], None
@@ -419,4 +491,10 @@ def estimate_payload(model: pin.Model, system: LoadedSystem, frame: str, theta0:
         residual_rms_unloaded=blocks.joint_rms(start), residual_rms=blocks.joint_rms(p),
         joint_weights=weights, equations=blocks.equations, friction=friction,
         extras={"n_samples": int(system.n_samples), "min_speed": float(system.min_speed),
-                "variance_inflation": float(system.inflation)})
+                "variance_inflation": float(system.inflation),
+                "uncertainty_from": ("the loaded logs' noise and the unloaded model's "
+                                     "standard deviations" if unloaded is not None else
+                                     "the loaded logs' noise only"),
+                "least_squares_noise_std": noise_std.tolist(),
+                "unloaded_fit_rms": (None if unloaded_rms is None else
+                                     [float(v) for v in unloaded_rms])})
