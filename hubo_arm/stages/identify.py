@@ -34,8 +34,8 @@ from identification.errors import DataError, InputError
 from identification.estimation.estimators import DEFAULT_MAX_CONDITION, Estimate, method_options
 from identification.io.atomic import OutputSet
 from identification.io.provenance import check_outputs, inputs_record
-from identification.logs.log_import import DataSpec
-from identification.logs.segments import motion_span_of, segment_mask
+from identification.logs.log_import import DataSpec, window_text
+from identification.logs.segments import motion_span_of, segment_mask, torque_above_cutoff
 from identification.regressor.base_parameters import BaseParameters, compute_base_parameters
 from identification.regressor.friction import (
     COULOMB_SPEED_NOISE_FACTOR,
@@ -48,7 +48,7 @@ from identification.regressor.friction import (
     default_min_speed,
 )
 from identification.regressor.observation import ColumnSet
-from identification.signal.filters import DEFAULT_CUTOFF, lowpass
+from identification.signal.filters import DEFAULT_CUTOFF
 from identification.streaming.reduced_estimators import check_conditioning, estimate, ols
 from identification.streaming.reduction import ReducedSystem
 from identification.streaming.stream import (
@@ -227,16 +227,6 @@ class StreamedData:
     spans: list[tuple[float, float] | None]
 
 
-def _torque_above_cutoff(tau: np.ndarray, info) -> np.ndarray:
-    """``tau - lowpass(tau)`` at the kept rows (n_kept, nv), N m: one joint at a time, so
-    the filter's padded copies are of one column (the same numbers as all at once)."""
-    out = np.empty((len(info.indices), tau.shape[1]))
-    for j in range(tau.shape[1]):
-        column = tau[:, j]
-        out[:, j] = (column - lowpass(column, info.rate, info.cutoff, info.order))[info.indices]
-    return out
-
-
 def _reduce_segments(robot: Robot, logs: ReadLogs, model: RegressionModel, s: IdentifySettings,
                      say: Callable[[str], None], verbose: bool) -> StreamedData:
     """Every kept segment folded into its file's reduced system, the equations of slow
@@ -256,7 +246,7 @@ def _reduce_segments(robot: Robot, logs: ReadLogs, model: RegressionModel, s: Id
         dq = kept_velocities(segment, info)
         residual = None
         if info.filtered and model.min_speed > 0:  # the torque above the cut-off (bursts)
-            residual = _torque_above_cutoff(segment.tau, info)
+            residual = torque_above_cutoff(segment.tau, info)
         keep = segment_mask(t, dq, info.filtered, info.cutoff, model.min_speed,
                             torque_residual=residual)
         del residual
@@ -423,8 +413,7 @@ def say_idle_parts(files: list[dict[str, Any]], say: Callable[[str], None]) -> N
     for f in files:
         if f.get("idle_start_s", 0) > IDLE_HINT or f.get("idle_end_s", 0) > IDLE_HINT:
             motion = f.get("motion")
-            window = ("" if motion is None else
-                      f" (e.g. {f['file']}@{motion[0]:.4g}:{motion[1]:.4g})")
+            window = "" if motion is None else f" (e.g. {window_text(f['file'], *motion)})"
             say(f"identify: {f['file']} rests {f['idle_start_s']:.3g} s at the start and "
                 f"{f['idle_end_s']:.3g} s at the end; a time window can cut them{window}")
 
@@ -489,7 +478,8 @@ def identify_result(robot: Robot, specs: list[DataSpec], s: IdentifySettings, lo
         data=data_text(specs), files=files,
         derivatives=first.derivatives, derivative_sources=logs.derivative_sources(),
         cutoff=first.cutoff, decimate=first.decimate, import_summary=logs.import_record(),
-        estimator=est.extras, seed=s.seed, inputs=inputs_record([spec.path for spec in specs]),
+        estimator=est.extras, seed=s.seed,
+        inputs=inputs_record([p for spec in specs for p in spec.paths]),
         links=fit.links,
         true_base_error_max=(None if truth is None
                              else float(np.max(np.abs(est.base_values - truth)))),
@@ -525,7 +515,8 @@ def run_identify(
     say, warn = progress or (lambda _msg: None), warn or _stderr_warning
     specs = data_specs(data_path)
     check_outputs({out_path: (".json",)},
-                  [spec.path for spec in specs] + [truth_path(spec.path) for spec in specs])
+                  [p for spec in specs for p in spec.paths]
+                  + [truth_path(spec.path) for spec in specs])
     robot = resolve_robot(robot)
     started = time.perf_counter()
     where = specs[0].text if len(specs) == 1 else f"{len(specs)} data files"

@@ -239,7 +239,7 @@ def validate_result(robot: Robot, params: ParamsFile, params_path: str | os.Path
         moving_speed=float(s.moving_speed),
         moving=predictions.merged("moving").metrics(robot.joint_names, counted=True),
         files=file_metrics(logs, predictions), import_summary=logs.import_record(),
-        inputs=inputs_record([params_path, *[spec.path for spec in specs]]),
+        inputs=inputs_record([params_path, *[p for spec in specs for p in spec.paths]]),
         against_filtered_torque=filtered, plots=[str(p) for p in plots], path=report,
     )
 
@@ -297,7 +297,7 @@ def run_validate(
     params = read_params(params_path)
     robot = params.load_robot(robot)
     report, plots = output_targets(out_path, plot_dir,
-                                   [params_path, *[spec.path for spec in specs]])
+                                   [params_path, *[p for spec in specs for p in spec.paths]])
     say(f"validate: {robot.name}, parameters of {params_path} (method "
         f"{params.method or '?'}), reading {len(specs)} data file(s)")
     cutoff = params_cutoff(params, params_path)
