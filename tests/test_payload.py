@@ -242,7 +242,7 @@ def test_payload_from_an_identified_unloaded_model(hubo, excitation, tmp_path):
                             jitter=0.001, rng=np.random.default_rng(11))
     write_columns(tmp_path / "unloaded.csv", unloaded)
     run_identify(hubo, str(tmp_path / "unloaded.csv"), tmp_path / "params.json", method="ols",
-                 coulomb_speed=0.01)
+                 coulomb_speed=0.01, armature=False)  # the simulated drives have none
     params = json.loads((tmp_path / "params.json").read_text())
     point = PayloadInertia.point_mass(1.0, [0.02, -0.01, 0.05])
     system = loaded_system(hubo, excitation, point, tmp_path, seed=12)
