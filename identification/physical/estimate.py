@@ -1,38 +1,44 @@
 """Physically consistent estimate of the full parameter vector (``--method physical``).
 
 Every link of the estimate has mass > 0 and a positive-definite pseudo-inertia (the
-log-det divergence is the barrier, ``physical_problem``); friction and rotor inertia
-are >= 0.
+log-det divergence is the barrier, ``problem``); friction and rotor inertia are >= 0.
 The data fix only the base parameters, and some of those only weakly; a prior toward
-the nominal (CAD) parameters fixes the rest. The two are kept apart:
+the nominal (CAD) parameters fixes the rest. The estimate minimises
+``chi2 + lambda * divergence`` (``problem``) at a weight ``lambda`` found on a path of
+decreasing weights ``lambda_0, lambda_0 / sqrt(10), ...`` (each solve warm-started from
+the previous one: the central path of the divergence as a barrier). Which weight of the
+path is kept (``weight_rule`` in the result):
 
-1. *Fit first.* The estimate fits the data as well as physical consistency allows: its
-   residual exceeds the best consistent fit's by at most ``FIT_TOLERANCE`` noise
-   variances (``physical_problem``: chi-square units, the noise estimated from the OLS
-   residual). When the OLS base estimate belongs to some consistent robot, the best
-   consistent fit *is* the OLS fit, so the estimate predicts torques like OLS.
-2. *Prior second.* Among the consistent estimates that fit that well, it is the one
-   closest to the prior (log-det divergence per link): the prior decides only what the
-   data do not, the regressor's null space and its weakly excited directions.
+- ``held-out blocks`` (automatic, when ``blocks`` are given): the largest weight whose
+  prediction of held-out blocks of the log is within one standard error of the best
+  (``selection``). It measures what the data can see on this log, model error
+  included; the noise variance only sets the unit.
+- ``fit tolerance`` (automatic, without blocks): the largest weight whose fit is within
+  ``FIT_TOLERANCE`` noise variances of the best consistent fit on the path (the
+  discrepancy principle). Right for white noise; on real logs, whose residual is model
+  error, it trusts the data far too much (design note): give blocks.
+- ``given``: ``prior_weight`` (noise variances per unit of divergence), the path run
+  down to it.
 
-This is the Lagrangian form ``chi2 + lambda * divergence`` with the weight ``lambda``
-chosen from the data (the discrepancy principle): a path of decreasing weights
-``lambda_0, lambda_0 / sqrt(10), ...`` is solved, each warm-started from the previous
-one (the central path of the divergence as a barrier), and the largest weight whose fit
-is within ``FIT_TOLERANCE`` of the best on the path is kept and reported. The path
-stops as soon as a weight fits within the tolerance of OLS's fit (no consistent
-estimate fits better than OLS), or when the fit stops improving (the best
-consistent fit is worse than OLS's: its value is then the plateau). An explicit
-``prior_weight`` overrides the choice; the path then runs down to it.
+The path stops when a weight fits within ``FIT_TOLERANCE`` of OLS (no consistent
+estimate fits better), when the fit stops improving (a plateau), when the held-out
+error has risen for two steps past its minimum, or when a solve does not converge (the
+weights below are then not candidates). The estimate is the converged solve at the
+chosen weight; if there is none, ``SolverError`` names the solver's status: a solve
+that did not converge is never returned as an estimate.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
+from identification.errors import InputError, SolverError
 from identification.physical import log_cholesky
+from identification.physical.blocks import block_factor, check_blocks
 from identification.physical.log_cholesky import N_LINK
 from identification.physical.problem import (
     RESIDUAL_FLOOR,
@@ -40,7 +46,9 @@ from identification.physical.problem import (
     SolveResult,
     check_inputs,
 )
+from identification.physical.selection import HeldOutPrediction, one_standard_error
 from identification.regressor.base_parameters import BaseParameters
+from identification.streaming.reduction import ReducedSystem
 
 __all__ = ["FIT_TOLERANCE", "PATH_STEP", "RESIDUAL_FLOOR", "PhysicalEstimate",
            "PhysicalProblem", "check_inputs", "link_report", "physical_estimate"]
@@ -50,6 +58,11 @@ PATH_STEP = float(np.sqrt(10.0))  # ratio of successive weights on the path
 PLATEAU = 0.1  # the fit improved by less over the last two steps (a factor 10 in weight)
 MAX_PATH_STEPS = 60
 FAR = 1e3  # while the fit is this many tolerances off, the weight falls by 10 per step
+RISEN_STEPS = 2  # the held-out error rose this many steps past its minimum: stop
+FLAT = 0.1  # ... or fell by less than this many standard errors over as many steps
+RULE_BLOCKS = "held-out blocks"
+RULE_TOLERANCE = "fit tolerance"
+RULE_GIVEN = "given"
 
 
 @dataclass
@@ -60,25 +73,37 @@ class PhysicalEstimate:
     theta: np.ndarray  # full vector over column_names
     base_values: np.ndarray  # base.project(theta)
     links: list[dict]  # per link: link, mass, com, principal_moments, min eig, distance
-    success: bool
-    cost: float  # chi2 + prior_weight * prior_cost at the estimate
+    success: bool  # the solve at the chosen weight converged (always, else SolverError)
+    cost: float  # chi2 excess + prior_weight * prior_cost at the estimate
     message: str
     prior_weight: float = float("nan")  # the weight used (chosen or given)
     prior_weight_automatic: bool = True
+    weight_rule: str = RULE_TOLERANCE  # held-out blocks | fit tolerance | given
+    solver_status: str = "converged"  # of the solve at the chosen weight
+    solver_iterations: int = 0  # Newton iterations of that solve
     fit_excess: float = float("nan")  # chi2 - chi2 of OLS (noise variances, >= 0)
     best_fit_excess: float = float("nan")  # the smallest fit_excess on the path
     prior_cost: float = float("nan")  # sum of link divergences (+ the extras' term)
     noise_variance: float = float("nan")  # OLS residual energy / (rows - n_base), N^2 m^2
     degrees_of_freedom: int = 0
-    n_iterations: int = 0  # Newton iterations over the whole path
+    n_iterations: int = 0  # Newton iterations over the whole path (folds included)
+    n_blocks: int = 0  # held-out blocks (0: none)
+    heldout_error: float = float("nan")  # total held-out energy at the weight (noise var.)
+    heldout_best: float = float("nan")  # the smallest total on the path
+    heldout_best_weight: float = float("nan")
+    heldout_standard_error: float = float("nan")  # of the difference (noise variances)
+    path_stop: str = ""  # why the path ended
     path: list[dict] = field(default_factory=list)  # weight, fit_excess, prior_cost, ...
     column_names: list[str] = field(default_factory=list)
 
     def summary(self) -> dict:
-        """The prior-weight record for a report (JSON-able scalars)."""
+        """The record of the weight choice and the solve (JSON-able scalars)."""
         return {
             "prior_weight": self.prior_weight,
             "prior_weight_automatic": self.prior_weight_automatic,
+            "weight_rule": self.weight_rule,
+            "solver_status": self.solver_status,
+            "solver_iterations": self.solver_iterations,
             "fit_excess": self.fit_excess,
             "best_fit_excess": self.best_fit_excess,
             "fit_tolerance": FIT_TOLERANCE,
@@ -87,7 +112,17 @@ class PhysicalEstimate:
             "degrees_of_freedom": self.degrees_of_freedom,
             "n_iterations": self.n_iterations,
             "path_steps": len(self.path),
+            "path_stop": self.path_stop,
+            "heldout_blocks": self.n_blocks,
+            "heldout_error": _finite_or_none(self.heldout_error),
+            "heldout_best": _finite_or_none(self.heldout_best),
+            "heldout_best_weight": _finite_or_none(self.heldout_best_weight),
+            "heldout_standard_error": _finite_or_none(self.heldout_standard_error),
         }
+
+
+def _finite_or_none(value: float) -> float | None:
+    return float(value) if np.isfinite(value) else None
 
 
 def _step_record(problem: PhysicalProblem, weight: float, result: SolveResult) -> dict:
@@ -97,7 +132,14 @@ def _step_record(problem: PhysicalProblem, weight: float, result: SolveResult) -
         "prior_cost": problem.prior(result.theta),
         "iterations": int(result.iterations),
         "converged": bool(result.converged),
+        "status": result.status,
     }
+
+
+def _check_weight(prior_weight: float | None) -> None:
+    if prior_weight is not None and not (np.isfinite(prior_weight) and prior_weight > 0):
+        raise InputError(f"prior_weight must be positive, got {prior_weight}",
+                         value=prior_weight)
 
 
 def physical_estimate(
@@ -113,92 +155,183 @@ def physical_estimate(
     *,
     factor: np.ndarray | None = None,
     n_rows: int | None = None,
+    blocks: Sequence[Any] | None = None,
 ) -> PhysicalEstimate:
     """Physically consistent estimate of the full parameter vector (see the module docstring).
 
     ``w`` (rows, n_columns) is the observation matrix over ``base.column_names``, ``tau``
     the stacked torques (N m), ``theta_prior`` the nominal full vector (friction and
     armature priors are usually 0; an inconsistent nominal link is first moved to the
-    nearest consistent one), ``weights`` optional per-row weights. ``prior_weight``:
-    ``None`` chooses it from the data (reported in ``PhysicalEstimate.prior_weight``),
-    a positive value is used as given (noise variances per unit of divergence).
-    ``tol`` (noise variances) and ``max_iterations`` apply to each Newton solve of the
-    path. Deterministic. Instead of ``(w, tau, weights)`` (then None), the compressed data
-    ``factor`` and ``n_rows`` (see ``PhysicalProblem``), e.g. from a streamed reduction:
-    ``factor = system.physical_factor(base.projection)``, ``n_rows = system.rows``.
+    nearest consistent one), ``weights`` optional per-row weights. Instead of
+    ``(w, tau, weights)`` (then None), the compressed data ``factor`` and ``n_rows``
+    (``PhysicalProblem``), e.g. ``factor = system.physical_factor(base.projection)``,
+    ``n_rows = system.rows`` of a streamed reduction.
+
+    ``blocks``: held-out blocks whose rows together are the system's (``blocks``:
+    ReducedSystems or ``(factor, n_rows)`` pairs, in the same weighted units), at least
+    two; with them the automatic weight is chosen by held-out prediction. ``prior_weight``:
+    ``None`` chooses it, a positive value is used as given (noise variances per unit of
+    divergence). ``tol`` (noise variances) and ``max_iterations`` apply to each Newton
+    solve. Deterministic. Raises ``SolverError`` when no solve converged at a weight that
+    could be kept.
     """
-    if prior_weight is not None and not (np.isfinite(prior_weight) and prior_weight > 0):
-        raise ValueError(f"prior_weight must be positive, got {prior_weight}")
+    _check_weight(prior_weight)
+    if not (isinstance(max_iterations, (int, np.integer)) and max_iterations >= 1):
+        raise InputError(f"max_iterations must be a whole number >= 1, got {max_iterations!r}",
+                         value=max_iterations)
     problem = PhysicalProblem(w, tau, base, theta_prior, n_joints, weights, factor=factor,
                               n_rows=n_rows)
+    heldout = None
+    if blocks is not None and prior_weight is None:
+        parts = [block_factor(b, base.projection) for b in blocks]
+        check_blocks(parts, problem.factor, problem.n_rows)
+        systems = [b if isinstance(b, ReducedSystem) else None for b in blocks]
+        heldout = HeldOutPrediction(parts, base, theta_prior, n_joints,
+                                    problem.noise_variance, problem.n_rows, systems)
+    rule = RULE_GIVEN if prior_weight is not None else (
+        RULE_BLOCKS if heldout is not None else RULE_TOLERANCE)
+    path, solutions, table, stop = _run_path(problem, heldout, prior_weight, tol,
+                                             max_iterations)
+    return _result(problem, base, n_joints, rule, path, solutions, table, stop,
+                   max_iterations)
+
+
+def _run_path(problem: PhysicalProblem, heldout: HeldOutPrediction | None,
+              prior_weight: float | None, tol: float, max_iterations: int,
+              ) -> tuple[list[dict], list[np.ndarray], list[np.ndarray], str]:
+    """The weight path: records, solutions, held-out energies per step and why it ended."""
     weight = max(problem.excess(problem.theta0), 1.0)
     if prior_weight is not None:
         weight = max(weight, float(prior_weight))
     theta = problem.theta0
     path: list[dict] = []
     solutions: list[np.ndarray] = []
+    table: list[np.ndarray] = []
     while True:
         problem.prior_weight = weight
         result = problem.solve(theta, tol, max_iterations)
         theta = result.theta
-        path.append(_step_record(problem, weight, result))
+        record = _step_record(problem, weight, result)
+        if heldout is not None:
+            energies, folds = heldout.energies(weight, tol, max_iterations)
+            record["heldout"] = float(energies.sum())
+            record["heldout_blocks"] = [float(e) for e in energies]
+            record["fold_iterations"] = int(sum(f.iterations for f in folds))
+            unconverged = [k + 1 for k, f in enumerate(folds) if not f.converged]
+            if unconverged:
+                record["converged"] = False
+                record["status"] = (f"fold {unconverged[0]}: "
+                                    f"{folds[unconverged[0] - 1].status}")
+            table.append(energies)
+        path.append(record)
         solutions.append(theta)
-        if _path_done(path, prior_weight):
-            break
-        weight = weight / (PATH_STEP**2 if path[-1]["fit_excess"] > FAR * FIT_TOLERANCE
-                           else PATH_STEP)
+        stop = _path_done(path, table, prior_weight)
+        if stop:
+            return path, solutions, table, stop
+        far = heldout is None and record["fit_excess"] > FAR * FIT_TOLERANCE
+        weight = weight / (PATH_STEP**2 if far else PATH_STEP)
         if prior_weight is not None and weight < prior_weight:
             weight = float(prior_weight)
-    best = min(step["fit_excess"] for step in path)
-    # every solution is strictly inside the consistent set (Cholesky); the check below
+
+
+def _path_done(path: list[dict], table: list[np.ndarray], prior_weight: float | None) -> str:
+    """Why the weight path can stop here ('' to go on; see the module docstring)."""
+    last = path[-1]
+    if prior_weight is not None:
+        return "at the given weight" if last["weight"] <= prior_weight else ""
+    if not last["converged"]:
+        return f"the solve at weight {last['weight']:.4g} did not converge ({last['status']})"
+    if last["fit_excess"] <= FIT_TOLERANCE:
+        return f"the fit is within {FIT_TOLERANCE:g} noise variance of OLS's"
+    if len(path) >= MAX_PATH_STEPS:
+        return f"{MAX_PATH_STEPS} steps"
+    if table:
+        totals = np.array([float(np.sum(e)) for e in table])
+        if len(totals) - 1 - int(np.argmin(totals)) >= RISEN_STEPS:
+            return f"the held-out error rose for {RISEN_STEPS} steps past its minimum"
+        chosen, best, se = one_standard_error(np.array(table))
+        if (best - chosen >= RISEN_STEPS and len(totals) > RISEN_STEPS
+                and totals[-1 - RISEN_STEPS] - totals[-1] < FLAT * se):
+            return "the held-out error stopped improving"
+    if len(path) >= 3 and path[-3]["fit_excess"] - last["fit_excess"] < PLATEAU:
+        return "the fit stopped improving (plateau)"
+    return ""
+
+
+def _result(problem: PhysicalProblem, base: BaseParameters, n_joints: int, rule: str,
+            path: list[dict], solutions: list[np.ndarray], table: list[np.ndarray],
+            stop: str, max_iterations: int) -> PhysicalEstimate:
+    """The estimate at the weight the rule keeps among the converged steps."""
+    # every solution is strictly inside the consistent set (Cholesky); the check
     # (principal moments, triangle inequalities) guards against rounding at its boundary
-    consistent = [not log_cholesky.inconsistent_links(t, n_joints) for t in solutions]
-    if prior_weight is None:
-        chosen = next((i for i, step in enumerate(path)
-                       if step["fit_excess"] <= max(best, 0.0) + FIT_TOLERANCE
-                       and consistent[i]), 0)
+    usable = [step["converged"] and not log_cholesky.inconsistent_links(t, n_joints)
+              for step, t in zip(path, solutions, strict=True)]
+    if rule == RULE_GIVEN:
+        candidates = [len(path) - 1] if usable[-1] else []
     else:
-        chosen = len(path) - 1
+        candidates = [i for i, ok in enumerate(usable) if ok]
+        candidates = candidates[: next((i for i, ok in enumerate(usable) if not ok),
+                                       len(usable))]
+    if not candidates:
+        last = path[-1]
+        raise SolverError(
+            f"physical estimate: the Newton solve at prior weight {last['weight']:.6g} "
+            f"ended with status '{last['status']}' after {last['iterations']} iterations "
+            f"(limit {max_iterations}); no converged estimate to keep",
+            value=last["status"], limit=max_iterations)
+    fits = [path[i]["fit_excess"] for i in candidates]
+    best_fit = min(fits)
+    se = best_heldout = best_weight = chosen_heldout = float("nan")
+    if rule == RULE_BLOCKS:
+        sub = np.array([table[i] for i in candidates])
+        pick, best, se = one_standard_error(sub)
+        chosen = candidates[pick]
+        best_heldout = float(sub[best].sum())
+        best_weight = path[candidates[best]]["weight"]
+        chosen_heldout = float(sub[pick].sum())
+    elif rule == RULE_TOLERANCE:
+        chosen = next(i for i, f in zip(candidates, fits, strict=True)
+                      if f <= max(best_fit, 0.0) + FIT_TOLERANCE)
+    else:
+        chosen = candidates[-1]
     theta = solutions[chosen]
     step = path[chosen]
     problem.prior_weight = step["weight"]
-    bad = log_cholesky.inconsistent_links(theta, n_joints)
-    success = step["converged"] and not bad
-    how = "automatic" if prior_weight is None else "given"
+    how = "given" if rule == RULE_GIVEN else f"automatic, {rule}"
     message = (f"prior weight {step['weight']:.6g} ({how}), fit {step['fit_excess']:.4g} "
-               f"noise variances above OLS's, best consistent fit {best:.4g}, "
-               f"{len(path)} path steps")
-    if not step["converged"]:
-        message += f"; the solve at that weight stopped after {step['iterations']} iterations"
-    if bad:
-        message += "; " + "; ".join(f"link {k}: {why}" for k, why in bad)
+               f"noise variances above OLS's (best consistent fit on the path "
+               f"{best_fit:.4g})")
+    if rule == RULE_BLOCKS:
+        message += (f", held-out error {chosen_heldout - best_heldout:.4g} above the best "
+                    f"on the path (standard error {se:.4g}) over {len(table[0])} blocks")
+    message += f"; solver {step['status']}, {len(path)} path steps ({stop})"
     return PhysicalEstimate(
         theta=theta,
         base_values=base.project(theta),
         links=link_report(theta, problem.nominal, n_joints),
-        success=success,
+        success=True,
         cost=problem.value(theta),
         message=message,
         prior_weight=step["weight"],
-        prior_weight_automatic=prior_weight is None,
+        prior_weight_automatic=rule != RULE_GIVEN,
+        weight_rule=rule,
+        solver_status=step["status"],
+        solver_iterations=int(step["iterations"]),
         fit_excess=step["fit_excess"],
-        best_fit_excess=best,
+        best_fit_excess=best_fit,
         prior_cost=step["prior_cost"],
         noise_variance=problem.noise_variance,
         degrees_of_freedom=problem.degrees_of_freedom,
-        n_iterations=sum(s["iterations"] for s in path),
+        n_iterations=int(sum(s["iterations"] + s.get("fold_iterations", 0) for s in path)),
+        n_blocks=len(table[0]) if table else 0,
+        heldout_error=chosen_heldout,
+        heldout_best=best_heldout,
+        heldout_best_weight=best_weight,
+        heldout_standard_error=se,
+        path_stop=stop,
         path=path,
         column_names=list(base.column_names),
     )
-
-
-def _path_done(path: list[dict], prior_weight: float | None) -> bool:
-    """Whether the weight path can stop (see the module docstring)."""
-    if prior_weight is not None:
-        return path[-1]["weight"] <= prior_weight
-    if path[-1]["fit_excess"] <= FIT_TOLERANCE or len(path) >= MAX_PATH_STEPS:
-        return True
-    return len(path) >= 3 and path[-3]["fit_excess"] - path[-1]["fit_excess"] < PLATEAU
 
 
 def link_report(theta: np.ndarray, nominal: np.ndarray, n_joints: int) -> list[dict]:

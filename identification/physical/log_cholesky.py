@@ -28,13 +28,15 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from identification.errors import InputError
+
 N_LINK = 10
 
 
 def _as_link_vector(theta10: np.ndarray) -> np.ndarray:
     theta10 = np.asarray(theta10, dtype=float)
     if theta10.shape != (N_LINK,):
-        raise ValueError(f"expected 10 link parameters, got shape {theta10.shape}")
+        raise InputError(f"expected 10 link parameters, got shape {theta10.shape}")
     return theta10
 
 
@@ -79,7 +81,7 @@ def inertia_about_com(theta10: np.ndarray) -> tuple[float, np.ndarray, np.ndarra
     theta10 = _as_link_vector(theta10)
     mass = float(theta10[0])
     if mass == 0.0 or not np.isfinite(mass):
-        raise ValueError(f"mass is {mass}: the centre of mass is undefined")
+        raise InputError(f"mass is {mass}: the centre of mass is undefined")
     com = theta10[1:4] / mass
     inertia_c = rotational_inertia(theta10) - mass * (com @ com * np.eye(3) - np.outer(com, com))
     return mass, com, 0.5 * (inertia_c + inertia_c.T)
@@ -126,7 +128,7 @@ def inconsistent_links(theta: np.ndarray, n_joints: int) -> list[tuple[int, str]
     """
     theta = np.asarray(theta, dtype=float)
     if theta.ndim != 1 or theta.size < N_LINK * n_joints:
-        raise ValueError(
+        raise InputError(
             f"expected at least {N_LINK * n_joints} parameters for {n_joints} links, "
             f"got shape {theta.shape}"
         )
@@ -142,7 +144,7 @@ def to_dynamic_parameters(eta: np.ndarray) -> np.ndarray:
     """Forward map: log-Cholesky parameters -> the ten standard parameters."""
     eta = np.asarray(eta, dtype=float)
     if eta.shape != (N_LINK,):
-        raise ValueError(f"expected 10 log-Cholesky parameters, got shape {eta.shape}")
+        raise InputError(f"expected 10 log-Cholesky parameters, got shape {eta.shape}")
     return np.array(pin.LogCholeskyParameters(eta).toDynamicParameters())
 
 
@@ -150,7 +152,7 @@ def jacobian(eta: np.ndarray) -> np.ndarray:
     """d theta10 / d eta (10 x 10) at ``eta``."""
     eta = np.asarray(eta, dtype=float)
     if eta.shape != (N_LINK,):
-        raise ValueError(f"expected 10 log-Cholesky parameters, got shape {eta.shape}")
+        raise InputError(f"expected 10 log-Cholesky parameters, got shape {eta.shape}")
     return np.array(pin.LogCholeskyParameters(eta).calculateJacobian())
 
 
@@ -167,15 +169,15 @@ def upper_cholesky(j: np.ndarray) -> np.ndarray:
 def from_dynamic_parameters(theta10: np.ndarray) -> np.ndarray:
     """Inverse map: the log-Cholesky parameters of a physically consistent ``theta10``.
 
-    Raises ``ValueError`` naming the violated condition if ``theta10`` is not consistent.
+    Raises ``InputError`` naming the violated condition if ``theta10`` is not consistent.
     """
     ok, reason = is_physically_consistent(theta10)
     if not ok:
-        raise ValueError(f"no log-Cholesky parameters: {reason}")
+        raise InputError(f"no log-Cholesky parameters: {reason}")
     try:
         u = upper_cholesky(pseudo_inertia(theta10))
     except np.linalg.LinAlgError as exc:  # numerically semi-definite
-        raise ValueError(
+        raise InputError(
             "no log-Cholesky parameters: pseudo-inertia not positive definite"
         ) from exc
     alpha = np.log(u[3, 3])

@@ -40,6 +40,7 @@ import numpy as np
 import scipy.linalg
 import scipy.optimize
 
+from identification.errors import InputError
 from identification.physical import log_cholesky
 from identification.physical.log_cholesky import N_LINK
 from identification.regressor.base_parameters import BaseParameters
@@ -60,37 +61,37 @@ def check_inputs(
     n_joints: int,
     weights: np.ndarray | None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Validated arrays ``(w, tau, theta_prior, sqrt_weights)``; ValueError naming the fault."""
+    """Validated arrays ``(w, tau, theta_prior, sqrt_weights)``; InputError naming the fault."""
     names = list(base.column_names)
     n_columns = len(names)
     w = np.asarray(w, dtype=float)
     tau = np.asarray(tau, dtype=float).reshape(-1)
     theta_prior = np.asarray(theta_prior, dtype=float).reshape(-1)
     if w.ndim != 2 or w.shape[1] != n_columns:
-        raise ValueError(
+        raise InputError(
             f"observation matrix has shape {w.shape}, expected (rows, {n_columns}) "
             "over the base parameters' column names"
         )
     if tau.shape[0] != w.shape[0]:
-        raise ValueError(f"{tau.shape[0]} torques for {w.shape[0]} observation rows")
+        raise InputError(f"{tau.shape[0]} torques for {w.shape[0]} observation rows")
     if theta_prior.shape[0] != n_columns:
-        raise ValueError(f"theta_prior has {theta_prior.shape[0]} values, expected {n_columns}")
+        raise InputError(f"theta_prior has {theta_prior.shape[0]} values, expected {n_columns}")
     if n_joints < 1 or names[: N_LINK * n_joints] != standard_parameter_names(n_joints):
-        raise ValueError(f"the first {N_LINK * n_joints} columns must be m_1 ... Izz_{n_joints}")
+        raise InputError(f"the first {N_LINK * n_joints} columns must be m_1 ... Izz_{n_joints}")
     for name in names[N_LINK * n_joints :]:
         if not name.startswith(EXTRA_PREFIXES):
-            raise ValueError(f"unknown column '{name}' (expected fv_j, fc_j, f0_j or Ia_j)")
+            raise InputError(f"unknown column '{name}' (expected fv_j, fc_j, f0_j or Ia_j)")
     for label, array in (("observation matrix", w), ("torque", tau), ("theta_prior", theta_prior)):
         if not np.all(np.isfinite(array)):
-            raise ValueError(f"{label} has a NaN or infinite value")
+            raise InputError(f"{label} has a NaN or infinite value")
     if weights is None:
         sqrt_w = np.ones(w.shape[0])
     else:
         weights = np.asarray(weights, dtype=float).reshape(-1)
         if weights.shape[0] != w.shape[0]:
-            raise ValueError(f"{weights.shape[0]} weights for {w.shape[0]} observation rows")
+            raise InputError(f"{weights.shape[0]} weights for {w.shape[0]} observation rows")
         if not np.all(np.isfinite(weights)) or np.any(weights < 0):
-            raise ValueError("weights must be finite and non-negative")
+            raise InputError("weights must be finite and non-negative")
         sqrt_w = np.sqrt(weights)
     return w, tau, theta_prior, sqrt_w
 
@@ -105,13 +106,13 @@ def check_factor(
 ) -> tuple[np.ndarray, int, np.ndarray]:
     """Validated ``(factor, n_rows, theta_prior)`` of a compressed problem."""
     if any(x is not None for x in dense):
-        raise ValueError("give either the observation matrix and torques or a factor, not both")
+        raise InputError("give either the observation matrix and torques or a factor, not both")
     r = np.asarray(factor, dtype=float)
     if r.ndim != 2 or r.shape[1] < 2:
-        raise ValueError(f"factor has shape {r.shape}, expected (k, n_columns + 1)")
+        raise InputError(f"factor has shape {r.shape}, expected (k, n_columns + 1)")
     _, _, theta_prior, _ = check_inputs(r[:, :-1], r[:, -1], base, theta_prior, n_joints, None)
     if isinstance(n_rows, bool) or not isinstance(n_rows, (int, np.integer)) or n_rows < 1:
-        raise ValueError(f"n_rows must be the whole number of equations >= 1, got {n_rows!r}")
+        raise InputError(f"n_rows must be the whole number of equations >= 1, got {n_rows!r}")
     return r, int(n_rows), theta_prior
 
 
@@ -176,6 +177,13 @@ class SolveResult:
     theta: np.ndarray
     iterations: int
     converged: bool  # the Newton decrement fell below the tolerance
+    decrement: float = 0.0  # half the last Newton decrement (noise variances)
+    status: str = "converged"  # converged | iteration limit | line search stalled
+
+    def describe(self) -> str:
+        """One line: the status, iterations and the last Newton decrement."""
+        return (f"{self.status} after {self.iterations} Newton iterations "
+                f"(predicted decrease {self.decrement:.3g} noise variances)")
 
 
 class PhysicalProblem:
@@ -185,7 +193,9 @@ class PhysicalProblem:
     The data are ``(w, tau, weights)``, or already compressed: ``factor`` (k, n_columns + 1)
     with ``||factor [theta; -1]|| = ||sqrt(w) (W theta - tau)||`` for every theta (e.g.
     ``reduction.ReducedSystem.physical_factor``) and ``n_rows``, the number of equations
-    it stands for (``w`` and ``tau`` then None).
+    it stands for (``w`` and ``tau`` then None). ``noise_variance`` (weighted N^2 m^2):
+    the unit of ``excess`` if given (a fold of a cross-validation shares the whole
+    problem's), else estimated from the OLS residual.
     """
 
     def __init__(
@@ -199,6 +209,7 @@ class PhysicalProblem:
         *,
         factor: np.ndarray | None = None,
         n_rows: int | None = None,
+        noise_variance: float | None = None,
     ):
         if factor is None:
             w, tau, theta_prior, sqrt_w = check_inputs(w, tau, base, theta_prior, n_joints,
@@ -214,11 +225,17 @@ class PhysicalProblem:
         self.n_std = N_LINK * n_joints
         self.n_rows = rows
         self.degrees_of_freedom = max(self.n_rows - base.n_base, 1)
+        self.factor = r  # ||r [theta; -1]||^2: the weighted residual energy (N^2 m^2)
         self.theta_ols, self.ols_energy = ols_solution(r)
         tau_energy = float(r[:, -1] @ r[:, -1])
         floored = max(self.ols_energy, RESIDUAL_FLOOR * tau_energy)
         # noise variance per row in the weighted units; 1 if there is no torque at all
         self.noise_variance = floored / self.degrees_of_freedom if floored > 0 else 1.0
+        if noise_variance is not None:  # a fold of a larger problem keeps its units
+            if not (np.isfinite(noise_variance) and noise_variance > 0):
+                raise InputError(f"noise_variance must be positive, got {noise_variance}",
+                                 value=noise_variance)
+            self.noise_variance = float(noise_variance)
         self.a = r[:, :-1] / np.sqrt(self.noise_variance)
         self.data_hessian = 2.0 * self.a.T @ self.a
         self.chi2_ols = self.ols_energy / self.noise_variance
@@ -351,12 +368,12 @@ class PhysicalProblem:
         n_std = self.n_std
         value = self.value(theta)
         if not np.isfinite(value):
-            raise ValueError("the start of the solve is not physically consistent")
+            raise InputError("the start of the solve is not physically consistent")
         for iteration in range(1, max_iterations + 1):
             step, grad, decrement = self.newton_step(theta)
             stall = 2.0 * max(stall_tol, 1e-9 * value)  # rounding level of the decrement
             if decrement <= 2.0 * tol:
-                return SolveResult(theta, iteration - 1, True)
+                return SolveResult(theta, iteration - 1, True, 0.5 * decrement)
             t = 1.0
             for _ in range(60):
                 trial = theta + t * step
@@ -367,13 +384,24 @@ class PhysicalProblem:
                     break
                 t *= 0.5
             else:  # no decrease along the step: rounding level
-                return SolveResult(theta, iteration, decrement <= stall)
+                return _stalled(theta, iteration, decrement, stall)
             if value - trial_value <= 0.0 or (t < 1.0 and decrement <= stall):
                 # near the optimum a full Newton step is accepted unless rounding interferes
-                return SolveResult(trial if trial_value <= value else theta, iteration,
-                                   decrement <= stall)
+                return _stalled(trial if trial_value <= value else theta, iteration,
+                                decrement, stall)
             theta, value = trial, trial_value
-        return SolveResult(theta, max_iterations, False)
+        _, _, decrement = self.newton_step(theta)
+        if decrement <= 2.0 * tol:
+            return SolveResult(theta, max_iterations, True, 0.5 * decrement)
+        return SolveResult(theta, max_iterations, False, 0.5 * decrement, "iteration limit")
+
+
+def _stalled(theta: np.ndarray, iterations: int, decrement: float, stall: float) -> SolveResult:
+    """The result when the line search cannot decrease f: converged at the rounding level
+    (``decrement <= stall``) or stalled."""
+    converged = decrement <= stall
+    return SolveResult(theta, iterations, converged, 0.5 * decrement,
+                       "converged" if converged else "line search stalled")
 
 
 def _initial_extras(r: np.ndarray, theta_std: np.ndarray, n_std: int,
