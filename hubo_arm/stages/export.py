@@ -18,6 +18,7 @@ from hubo_arm.params_file import read_params
 from hubo_arm.robot import Robot
 from identification.io.provenance import check_outputs
 from identification.urdf.export import export_identified_urdf, load_identified_model
+from identification.urdf.sidecar import sidecar_path
 
 
 def run_export(
@@ -31,7 +32,8 @@ def run_export(
     say = progress or (lambda _msg: None)
     params = read_params(params_path)
     robot = params.load_robot(robot if robot is None or isinstance(robot, Robot) else str(robot))
-    check_outputs({out_path: (".urdf",)}, inputs=[params_path, robot.urdf_path])
+    check_outputs({out_path: (".urdf",), sidecar_path(out_path): (".json",)},
+                  inputs=[params_path, robot.urdf_path])
     joint_names = params.joint_names
     theta = params.standard_estimate
     say(f"export: {robot.name}, {len(joint_names)} joints, method {params.method or '?'}")
@@ -41,12 +43,14 @@ def run_export(
         summary = export_identified_urdf(
             robot.urdf_path, out_path, joint_names, theta, params.column_names,
             package_dirs=robot.package_dirs, comment=comment,
+            coulomb_speed=float(params.raw.get("coulomb_speed") or 0.0),
         )
     except ValueError as exc:
         raise HuboArmError(f"{params_path}: {exc}") from exc
     model = load_identified_model(out_path, joint_names)
     say(f"export: wrote {out_path} (reload relative difference "
-        f"{summary['reload_relative_difference']:.2g})")
+        f"{summary['reload_relative_difference']:.2g}) and {summary['sidecar']} "
+        f"({', '.join(summary['in_sidecar'])})")
     return {
         **summary,
         "params": str(params_path),

@@ -103,14 +103,14 @@ def prior_vector(robot: Robot, columns: ColumnSet) -> np.ndarray:
 
 def _physical(
     system: ReducedSystem, base: BaseParameters, robot: Robot, columns: ColumnSet,
-    options: dict[str, Any],
+    options: dict[str, Any], blocks: list[ReducedSystem] | None = None,
 ) -> tuple[Estimate, np.ndarray, list[dict[str, Any]], dict[str, Any]]:
     from identification.physical.estimate import physical_estimate
 
     first = ols(system)
     result = physical_estimate(None, None, base, prior_vector(robot, columns), robot.nv,
                                factor=system.physical_factor(base.projection),
-                               n_rows=system.rows, **options)
+                               n_rows=system.rows, blocks=blocks, **options)
     theta = np.asarray(result.theta, dtype=float)
     values = np.asarray(result.base_values, dtype=float)
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
@@ -470,7 +470,9 @@ def run_identify(
     links: list[dict[str, Any]] | None = None
     try:
         if method == "physical":
-            est, theta, links, _ = _physical(system, base, robot, columns, method_options)
+            runs = [f for f in streamed.files if f is not None]  # held-out blocks: the runs
+            est, theta, links, _ = _physical(system, base, robot, columns, method_options,
+                                             blocks=runs if len(runs) > 1 else None)
         else:
             est = estimate(method, system, **method_options)
             theta = base.standard_from_base(est.base_values)

@@ -87,7 +87,7 @@ class PhysicalEstimate:
     noise_variance: float = float("nan")  # OLS residual energy / (rows - n_base), N^2 m^2
     degrees_of_freedom: int = 0
     n_iterations: int = 0  # Newton iterations over the whole path (folds included)
-    n_blocks: int = 0  # held-out blocks (0: none)
+    n_blocks: int = 0  # held-out blocks (0: none); the standard error is over their joints
     heldout_error: float = float("nan")  # total held-out energy at the weight (noise var.)
     heldout_best: float = float("nan")  # the smallest total on the path
     heldout_best_weight: float = float("nan")
@@ -193,7 +193,7 @@ def physical_estimate(
     path, solutions, table, stop = _run_path(problem, heldout, prior_weight, tol,
                                              max_iterations)
     return _result(problem, base, n_joints, rule, path, solutions, table, stop,
-                   max_iterations)
+                   max_iterations, heldout.n_blocks if heldout is not None else 0)
 
 
 def _run_path(problem: PhysicalProblem, heldout: HeldOutPrediction | None,
@@ -260,7 +260,7 @@ def _path_done(path: list[dict], table: list[np.ndarray], prior_weight: float | 
 
 def _result(problem: PhysicalProblem, base: BaseParameters, n_joints: int, rule: str,
             path: list[dict], solutions: list[np.ndarray], table: list[np.ndarray],
-            stop: str, max_iterations: int) -> PhysicalEstimate:
+            stop: str, max_iterations: int, n_blocks: int) -> PhysicalEstimate:
     """The estimate at the weight the rule keeps among the converged steps."""
     # every solution is strictly inside the consistent set (Cholesky); the check
     # (principal moments, triangle inequalities) guards against rounding at its boundary
@@ -303,7 +303,7 @@ def _result(problem: PhysicalProblem, base: BaseParameters, n_joints: int, rule:
                f"{best_fit:.4g})")
     if rule == RULE_BLOCKS:
         message += (f", held-out error {chosen_heldout - best_heldout:.4g} above the best "
-                    f"on the path (standard error {se:.4g}) over {len(table[0])} blocks")
+                    f"on the path (standard error {se:.4g}) over {n_blocks} blocks")
     message += f"; solver {step['status']}, {len(path)} path steps ({stop})"
     return PhysicalEstimate(
         theta=theta,
@@ -323,7 +323,7 @@ def _result(problem: PhysicalProblem, base: BaseParameters, n_joints: int, rule:
         noise_variance=problem.noise_variance,
         degrees_of_freedom=problem.degrees_of_freedom,
         n_iterations=int(sum(s["iterations"] + s.get("fold_iterations", 0) for s in path)),
-        n_blocks=len(table[0]) if table else 0,
+        n_blocks=n_blocks,
         heldout_error=chosen_heldout,
         heldout_best=best_heldout,
         heldout_best_weight=best_weight,

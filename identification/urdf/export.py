@@ -1,4 +1,5 @@
-"""Write a robot's URDF with identified inertial parameters, friction and rotor inertia.
+"""Write a robot's URDF with identified inertial parameters, friction and rotor inertia,
+and the sidecar JSON with what a URDF cannot hold; reload both.
 
 Robot-agnostic. For every moving joint j of the identified model:
 
@@ -14,29 +15,51 @@ Robot-agnostic. For every moving joint j of the identified model:
   ``model.friction``); URDF has no rotor-inertia tag, so ``armature`` (kg m^2) is an
   extra attribute that URDF parsers ignore and ``load_identified_model`` applies to
   ``model.armature``. Joints without identified friction get 0.
+- the sidecar ``<out>.dynamics.json`` (``sidecar``) holds the friction offsets ``f0``,
+  the Coulomb smoothing speed (the URDF's ``friction`` is a Coulomb coefficient; which
+  sign function goes with it is not URDF) and the rotor inertia again as the portable
+  record. ``load_identified_dynamics`` reads the pair and ``IdentifiedDynamics.torques``
+  gives the estimate's torques; the export checks that to ``TORQUE_TOLERANCE`` on random
+  states before writing.
 
 Relative and ``package://`` mesh file names are made absolute (when the file is
 found), so the written URDF loads from any folder. The export refuses a physically
 inconsistent estimate or negative friction, naming the link or joint, and reloads
-its own output to check it before writing (atomically).
+its own output to check it before writing both files (atomically, both or neither).
 """
 
 from __future__ import annotations
 
+import hashlib
 import os
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
 from lxml import etree
 
-from identification.io.atomic import atomic_write_text
+from identification.errors import DataError, InputError
+from identification.io.atomic import OutputSet
+from identification.io.json_file import dumps
+from identification.io.provenance import file_sha256
 from identification.physical.log_cholesky import N_LINK, inconsistent_links, inertia_about_com
+from identification.regressor.friction import smooth_sign
+from identification.regressor.observation import ColumnSet, observation_matrix
 from identification.regressor.parameters import standard_parameter_names, standard_parameters
 from identification.urdf.reader import armature_of, parse_urdf, revolute_urdf_text
+from identification.urdf.sidecar import (
+    IN_SIDECAR,
+    IN_URDF,
+    read_sidecar,
+    sidecar_content,
+    sidecar_path,
+)
 
 PARITY_TOLERANCE = 1e-10  # relative, on the reloaded parameters
+TORQUE_TOLERANCE = 1e-12  # relative to the largest torque: URDF + sidecar against W theta
+TORQUE_CHECK_STATES = 50  # random states of the torque check (seeded)
 
 
 @dataclass(frozen=True)
@@ -47,6 +70,12 @@ class IdentifiedParameters:
     viscous: np.ndarray  # N m s/rad
     coulomb: np.ndarray  # N m
     armature: np.ndarray  # kg m^2
+    offset: np.ndarray | None = None  # f0, N m (None: 0)
+
+    @property
+    def offsets(self) -> np.ndarray:
+        """The friction offsets f0 (N m), zeros when none were identified."""
+        return np.zeros(self.n_joints) if self.offset is None else self.offset
 
     @property
     def n_joints(self) -> int:
@@ -57,8 +86,9 @@ class IdentifiedParameters:
 def split_parameters(
     theta: np.ndarray, column_names: list[str], n_joints: int
 ) -> IdentifiedParameters:
-    """A full vector over ``column_names`` (``m_1..Izz_n`` then ``fv_*``, ``fc_*``, ``Ia_*``)
-    as standard parameters plus friction and armature (0 where a column is absent)."""
+    """A full vector over ``column_names`` (``m_1..Izz_n`` then ``fv_*``, ``fc_*``, ``f0_*``,
+    ``Ia_*``) as standard parameters plus friction, offsets and armature (0 where a column
+    is absent)."""
     theta = np.asarray(theta, dtype=float).reshape(-1)
     if theta.shape[0] != len(column_names):
         raise ValueError(f"{theta.shape[0]} parameter values for {len(column_names)} columns")
@@ -66,7 +96,7 @@ def split_parameters(
     if list(column_names[: N_LINK * n_joints]) != expected:
         raise ValueError(f"the first {N_LINK * n_joints} columns must be m_1 ... Izz_{n_joints}")
     extras = {"fv": np.zeros(n_joints), "fc": np.zeros(n_joints), "Ia": np.zeros(n_joints),
-              "f0": np.zeros(n_joints)}  # f0 (friction offset): URDF has no tag for it
+              "f0": np.zeros(n_joints)}  # f0 (friction offset): the sidecar holds it
     for name, value in zip(column_names[N_LINK * n_joints :], theta[N_LINK * n_joints :],
                            strict=True):
         prefix, _, index = name.partition("_")
@@ -77,7 +107,7 @@ def split_parameters(
         bad = column_names[int(np.flatnonzero(~np.isfinite(theta))[0])]
         raise ValueError(f"parameter {bad} is not finite")
     return IdentifiedParameters(theta[: N_LINK * n_joints].copy(), extras["fv"], extras["fc"],
-                                extras["Ia"])
+                                extras["Ia"], extras["f0"])
 
 
 def check_exportable(parameters: IdentifiedParameters, joint_names: list[str],
@@ -175,8 +205,10 @@ def identified_urdf_text(
     parameters: IdentifiedParameters,
     package_dirs: list[str] | None = None,
     comment: str | None = None,
+    sidecar_name: str | None = None,
 ) -> str:
-    """The URDF of ``urdf_path`` with ``parameters`` on the moving joints ``joint_names``."""
+    """The URDF of ``urdf_path`` with ``parameters`` on the moving joints ``joint_names``
+    (``sidecar_name``: the sidecar file the header comment points to)."""
     where = str(urdf_path)
     if len(joint_names) != parameters.n_joints:
         raise ValueError(f"{len(joint_names)} joint names for {parameters.n_joints} joints")
@@ -217,7 +249,11 @@ def identified_urdf_text(
     root.insert(0, etree.Comment(
         f" {note}. Inertials of the moving joints' child links are the identified (merged) "
         "bodies; <dynamics armature> is the rotor inertia (kg m^2), not standard URDF: "
-        "identification.urdf.export.load_identified_model applies it. "
+        "identification.urdf.export.load_identified_model applies it."
+        + ("" if sidecar_name is None else
+           f" The friction offsets, the Coulomb smoothing speed and the rotor inertia are in "
+           f"the sidecar {sidecar_name} beside this file "
+           "(identification.urdf.export.load_identified_dynamics reads both).") + " "
     ))
     return etree.tostring(root, pretty_print=True, xml_declaration=True,
                           encoding="utf-8").decode("utf-8")
@@ -271,6 +307,85 @@ def reloaded_parameters(model: pin.Model) -> IdentifiedParameters:
                                 np.array(model.armature, dtype=float))
 
 
+@dataclass
+class IdentifiedDynamics:
+    """An exported model reloaded: the Pinocchio model (inertials, ``armature``,
+    ``damping`` = fv, ``friction`` = fc) plus the sidecar's offsets and Coulomb speed."""
+
+    model: pin.Model
+    joint_names: list[str]
+    coulomb_speed: float  # rad/s; 0: hard sign
+    offset: np.ndarray  # f0, N m
+    sidecar: str | None  # the sidecar read (None: the URDF alone)
+
+    def torques(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> np.ndarray:
+        """Joint torques (n_samples, nv), N m: ``rnea`` (with ``armature * ddq``) +
+        ``damping * dq + friction * s(dq) + offset`` (``sidecar`` module docstring)."""
+        q, dq, ddq = (np.atleast_2d(np.asarray(a, dtype=float)) for a in (q, dq, ddq))
+        data = self.model.createData()
+        tau = np.empty_like(dq)
+        for k in range(q.shape[0]):
+            tau[k] = pin.rnea(self.model, data, q[k], dq[k], ddq[k])
+        return (tau + np.asarray(self.model.damping) * dq
+                + np.asarray(self.model.friction) * smooth_sign(dq, self.coulomb_speed)
+                + self.offset)
+
+
+def load_identified_dynamics(urdf: str | os.PathLike, sidecar: str | os.PathLike | None = None,
+                             joint_names: list[str] | None = None,
+                             require_sidecar: bool = True) -> IdentifiedDynamics:
+    """An exported URDF and its sidecar (default ``sidecar.sidecar_path(urdf)``) as one
+    model whose ``torques`` are the identified ones. The sidecar must belong to this URDF
+    (SHA-256) and name its joints; ``joint_names`` (default the sidecar's) must agree.
+    Without a sidecar (``require_sidecar=False`` and none found): the URDF alone, offsets
+    0 and the hard sign. The rotor inertia is the sidecar's; if the URDF's
+    ``<dynamics armature>`` differs, DataError names the joint."""
+    urdf = Path(urdf)
+    path = Path(sidecar) if sidecar is not None else sidecar_path(urdf)
+    if not path.is_file():
+        if sidecar is not None or require_sidecar:
+            raise InputError(f"{path}: no sidecar beside {urdf.name} (export writes one; "
+                             "it holds the friction offsets and the Coulomb speed)",
+                             file=str(path))
+        names = list(joint_names or [])
+        model = load_identified_model(urdf, names)
+        return IdentifiedDynamics(model, names, 0.0, np.zeros(model.nv), None)
+    content = read_sidecar(path, urdf_sha256=file_sha256(urdf))
+    names = content["joint_names"]
+    if joint_names is not None and list(joint_names) != names:
+        raise DataError(f"{path}: joints {names} differ from the {list(joint_names)} asked for",
+                        file=str(path), column="joint_names")
+    model = load_identified_model(urdf, names)
+    for j, name in enumerate(names):
+        if model.armature[j] != 0.0 and model.armature[j] != content["armature"][j]:
+            raise DataError(f"{urdf}: joint {name}: <dynamics armature> {model.armature[j]!r} "
+                            f"differs from the sidecar's {content['armature'][j]!r}",
+                            file=str(urdf), joint=name, value=float(model.armature[j]))
+    model.armature = content["armature"].copy()
+    return IdentifiedDynamics(model, names, content["coulomb_speed"], content["offset"],
+                              str(path))
+
+
+def estimate_torques(model: pin.Model, parameters: IdentifiedParameters, coulomb_speed: float,
+                     q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> np.ndarray:
+    """The estimate's own torques (n_samples, nv), N m: the standard regressor times the
+    identified links plus ``fv dq + fc s(dq) + f0 + Ia ddq`` (no rnea: the oracle of the
+    export's torque check)."""
+    w = observation_matrix(model, model.createData(), q, dq, ddq, ColumnSet())
+    rigid = (w @ parameters.standard).reshape(q.shape[0], -1)
+    return (rigid + parameters.viscous * dq + parameters.coulomb * smooth_sign(dq, coulomb_speed)
+            + parameters.offsets + parameters.armature * ddq)
+
+
+def _check_states(model: pin.Model, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Seeded states of the torque check: positions within the limits (or +-pi)."""
+    rng = np.random.default_rng(0)
+    lower = np.where(np.isfinite(model.lowerPositionLimit), model.lowerPositionLimit, -np.pi)
+    upper = np.where(np.isfinite(model.upperPositionLimit), model.upperPositionLimit, np.pi)
+    q = rng.uniform(lower, upper, (n, model.nq))
+    return q, rng.normal(0.0, 1.0, (n, model.nv)), rng.normal(0.0, 3.0, (n, model.nv))
+
+
 def export_identified_urdf(
     urdf_path: str | os.PathLike,
     out_path: str | os.PathLike,
@@ -279,14 +394,29 @@ def export_identified_urdf(
     column_names: list[str],
     package_dirs: list[str] | None = None,
     comment: str | None = None,
+    *,
+    coulomb_speed: float = 0.0,
+    sidecar: str | os.PathLike | None = None,
+    source: dict[str, Any] | None = None,
 ) -> dict:
-    """Write ``out_path``: the URDF of ``urdf_path`` with the identified full vector ``theta``
-    (over ``column_names``). Checks that reloading reproduces the parameters (relative
-    ``PARITY_TOLERANCE`` per link) before writing atomically; returns a summary dict.
+    """Write ``out_path``, the URDF of ``urdf_path`` with the identified full vector
+    ``theta`` (over ``column_names``), and its sidecar (default
+    ``sidecar.sidecar_path(out_path)``) with the offsets, ``coulomb_speed`` (rad/s, the
+    estimate's smooth sign; 0 the hard sign) and the rotor inertia; ``source``: provenance
+    recorded in the sidecar. Before writing (both files atomically, or neither), checks
+    that reloading reproduces the parameters (relative ``PARITY_TOLERANCE`` per link) and
+    the estimate's torques (relative ``TORQUE_TOLERANCE`` on seeded random states).
+    Returns a summary: what went where (``in_urdf``, ``in_sidecar``), the masses,
+    friction, offsets, rotor inertia and both check results.
     """
     parameters = split_parameters(theta, column_names, len(joint_names))
-    text = identified_urdf_text(urdf_path, joint_names, parameters, package_dirs, comment)
-    reloaded = reloaded_parameters(load_identified_model(text, joint_names))
+    side = Path(sidecar) if sidecar is not None else sidecar_path(out_path)
+    if side.resolve() == Path(out_path).resolve():
+        raise InputError(f"{side}: the sidecar cannot be the URDF itself", file=str(side))
+    text = identified_urdf_text(urdf_path, joint_names, parameters, package_dirs, comment,
+                                sidecar_name=side.name)
+    model = load_identified_model(text, joint_names)
+    reloaded = reloaded_parameters(model)
     worst = 0.0
     for j in range(len(joint_names)):
         sl = slice(N_LINK * j, N_LINK * (j + 1))
@@ -300,20 +430,44 @@ def export_identified_urdf(
         worst = max(worst, float(np.max(np.abs(got - want))) / scale if np.any(want) else
                     float(np.max(np.abs(got))))
     if worst > PARITY_TOLERANCE:
-        raise ValueError(
+        raise InputError(
             f"{urdf_path}: the exported URDF does not reload to the identified parameters "
             f"(relative difference {worst:.3g}); its structure is not a serial chain of "
-            f"{', '.join(joint_names)}"
-        )
-    atomic_write_text(out_path, text)
+            f"{', '.join(joint_names)}", file=str(urdf_path), value=worst,
+            limit=PARITY_TOLERANCE)
+    encoded = text.encode("utf-8")
+    content = sidecar_content(joint_names, parameters.offsets, parameters.armature,
+                              float(coulomb_speed), Path(out_path).name,
+                              hashlib.sha256(encoded).hexdigest(), source)
+    dynamics = IdentifiedDynamics(model, list(joint_names), float(coulomb_speed),
+                                  parameters.offsets.copy(), str(side))
+    dynamics.model.armature = parameters.armature.copy()
+    states = _check_states(model, TORQUE_CHECK_STATES)
+    want = estimate_torques(model, parameters, float(coulomb_speed), *states)
+    got = dynamics.torques(*states)
+    torque_difference = float(np.max(np.abs(got - want)) / max(np.max(np.abs(want)), 1e-300))
+    if torque_difference > TORQUE_TOLERANCE:
+        raise InputError(
+            f"{urdf_path}: the exported URDF and sidecar do not reproduce the estimate's "
+            f"torques (relative difference {torque_difference:.3g})", file=str(urdf_path),
+            value=torque_difference, limit=TORQUE_TOLERANCE)
+    with OutputSet() as out:
+        out.bytes(out_path, encoded)
+        out.text(side, dumps(content) + "\n")
     masses = parameters.standard[0::N_LINK]
     return {
         "urdf": str(out_path),
+        "sidecar": str(side),
         "source_urdf": str(urdf_path),
         "joint_names": list(joint_names),
         "masses": [float(m) for m in masses],
         "viscous": parameters.viscous.tolist(),
         "coulomb": parameters.coulomb.tolist(),
+        "offset": parameters.offsets.tolist(),
         "armature": parameters.armature.tolist(),
+        "coulomb_speed": float(coulomb_speed),
+        "in_urdf": sorted(IN_URDF),
+        "in_sidecar": sorted(IN_SIDECAR),
         "reload_relative_difference": worst,
+        "torque_relative_difference": torque_difference,
     }
