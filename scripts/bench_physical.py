@@ -1,28 +1,38 @@
-"""Benchmark: OLS against the physically consistent estimate (automatic prior weight).
+"""Benchmark: the physically consistent estimate on robots with model error and on real logs.
 
-Part 1, a wrong prior (issue 16): the true robot carries a point mass at its tool
-frame that its URDF lacks (UR5 + 2 kg, Panda + 1 kg, HUBO + its 0.25 kg hand), plus
-the joint friction and rotor inertia of ``hubo-arm measure --friction --armature``
-(``harmonic_drive_friction`` on the robot's gear ratios); the prior is the plain URDF
-(zero friction). Data: 10 000 samples of a 5-harmonic rest-to-rest Fourier trajectory
-(10 s at 1 kHz) with exact derivatives and Gaussian torque noise at two levels;
-columns: rigid body + friction + armature. Held-out: another trajectory (2 000
-samples), against the noise-free torque. Per robot and noise level: held-out error
-against OLS's, worst link-mass error (kg), share of consistent links, the chosen prior
-weight, and the time against OLS's (same run), for the automatic weight and for the
-old fixed weights (0.1 and 1e-3 relative to the OLS residual, i.e. weights
-``0.1 * dof / n`` and ``1e-3 * dof / n`` in today's units).
+Part 1, simulated arms whose torques hold effects that no estimator's model contains.
+The estimators fit rigid bodies + ``viscous-coulomb-offset`` friction (smooth sign,
+``COULOMB_SPEED``) + rotor inertia; the prior is the plain URDF (zero friction):
 
-Part 2, a good prior with estimated derivatives (the HUBO setup of earlier runs): the
-truth is the HUBO CAD model with every link perturbed (seeded, consistent) plus the
-friction and rotor inertia; the prior is the unperturbed CAD model. Data: the paper's
-Table III trajectory (2 periods, 200 Hz) with torque and position noise, derivatives
-estimated as ``hubo-arm identify`` does. Column sets none / friction / friction +
-armature; then fixed prior weights against the automatic one.
+- kinova + 1 kg payload, with model error: Stribeck friction (the Coulomb level rises
+  to 1.6 x at rest, Stribeck speed 0.15 rad/s), a load-dependent Coulomb term (5 % of
+  the joint's rigid-body torque), a torque-sensor offset per joint that drifts linearly
+  over the run (up to 3 % of the joint's largest torque) on top of a constant one;
+- ur5 + 2 kg, panda + 1 kg, hubo_arm + 0.25 kg hand (the tool mass only).
+
+Friction and rotor inertia of every arm: ``harmonic_drive_friction`` on its gear ratios.
+Data: 10 000 samples of a 5-harmonic Fourier trajectory (one 10 s period at 1 kHz), exact
+derivatives, Gaussian torque noise at two levels. Held-out: another trajectory (2 000
+samples) against the noise-free true torque (every effect, no sensor offset). Per case:
+held-out error against OLS's (the unconstrained estimate; target <= 1.02), the worst
+link-mass ratio to the truth ``max(m / m_true, m_true / m)`` (target <= 3.33, i.e.
+0.3x-3x), the total-mass error (target within 10 %), the solver status, the prior weight
+and the time against OLS's (same run). Estimators: the default (held-out blocks: 5
+contiguous time blocks of the run) and the old automatic rule (fit tolerance, no blocks).
+
+Part 2, the real KUKA LWR4+ logs (``shared/data/kuka_lwr4``, skipped when absent):
+identify on measurements_2 + 3, validate on measurements_1, (a) through the stages
+(``run_identify`` / ``run_validate``, default settings, the arrays written as the
+toolkit's 1-D columns in a temporary NPZ): ridge and physical; (b) the same regression
+in memory (measured derivatives, the stage's default friction model and slow-sample
+mask), to compare the weight rules on one system: held-out blocks = the runs, 5 time
+blocks per run, and the fit tolerance. Every link mass against the URDF's, the total,
+the held-out RMS (N m) against the default ridge estimate's.
 
 Writes docs/benchmarks/physical.md and docs/benchmarks/physical.json.
 
-    python scripts/bench_physical.py [--runs N] [--seed S] [--out DIR] [--quiet] [--json]
+    python scripts/bench_physical.py [--runs N] [--seed S] [--out DIR] [--kuka DIR]
+                                     [--quiet] [--json]
 """
 
 from __future__ import annotations
@@ -33,13 +43,16 @@ os.environ["OPENBLAS_NUM_THREADS"] = os.environ.get("HUBO_BENCH_BLAS_THREADS", "
 os.environ["OMP_NUM_THREADS"] = os.environ["OPENBLAS_NUM_THREADS"]
 
 import argparse  # noqa: E402
+import json  # noqa: E402
 import sys  # noqa: E402
+import tempfile  # noqa: E402
 import time  # noqa: E402
 from collections.abc import Callable  # noqa: E402
 from pathlib import Path  # noqa: E402
 from typing import Any  # noqa: E402
 
 import numpy as np  # noqa: E402
+import pinocchio as pin  # noqa: E402
 from bench_common import (  # noqa: E402
     add_output_options,
     machine_info,
@@ -48,63 +61,55 @@ from bench_common import (  # noqa: E402
 )
 
 from hubo_arm.robot import Robot, load_robot  # noqa: E402
-from hubo_arm.stages.excite import table3_trajectory  # noqa: E402
+from hubo_arm.stages.identify import run_identify  # noqa: E402
 from hubo_arm.stages.measure import gear_ratios  # noqa: E402
+from hubo_arm.stages.validate import run_validate  # noqa: E402
 from identification.io.atomic import atomic_write_json, atomic_write_text  # noqa: E402
 from identification.io.json_file import to_jsonable  # noqa: E402
-from identification.logs.data import prepare, regression_system  # noqa: E402
-from identification.logs.measurement import (  # noqa: E402
-    harmonic_drive_friction,
-    inverse_dynamics,
-    simulate_measurement,
+from identification.logs.measurement import harmonic_drive_friction  # noqa: E402
+from identification.physical.blocks import DEFAULT_BLOCKS, dense_blocks  # noqa: E402
+from identification.physical.estimate import physical_estimate  # noqa: E402
+from identification.physical.plausibility import (  # noqa: E402
+    MASS_RATIO_RANGE,
+    TOTAL_MASS_TOLERANCE,
+    plausibility_report,
 )
-from identification.physical import log_cholesky as lc  # noqa: E402
-from identification.physical.estimate import FIT_TOLERANCE, physical_estimate  # noqa: E402
-from identification.regressor.base_parameters import (  # noqa: E402
-    BaseParameters,
-    compute_base_parameters,
+from identification.regressor.base_parameters import compute_base_parameters  # noqa: E402
+from identification.regressor.friction import (  # noqa: E402
+    default_coulomb_speed,
+    default_min_speed,
+    speed_mask,
 )
 from identification.regressor.observation import ColumnSet, observation_matrix  # noqa: E402
-from identification.regressor.parameters import (  # noqa: E402
-    set_standard_parameters,
-    standard_parameters,
-)
+from identification.regressor.parameters import standard_parameters  # noqa: E402
+from identification.streaming.reduction import reduce_dense  # noqa: E402
 from identification.trajectories.fourier import FourierTrajectory, centred_offsets  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-PAYLOAD_CASES = (  # robot, tool mass (kg), what it is
-    ("ur5", 2.0, "2 kg payload at the tool"),
-    ("panda", 1.0, "1 kg payload at the tool"),
-    ("hubo_arm", 0.25, "0.25 kg hand at the palm"),
+COULOMB_SPEED = 0.01  # rad/s, the estimators' smooth sign (and the truth's Coulomb term)
+COLUMNS = ColumnSet(friction_model="viscous-coulomb-offset", coulomb_speed=COULOMB_SPEED,
+                    armature=True)
+SIM_CASES = (  # robot, tool mass (kg), model error, what it is
+    ("kinova", 1.0, True, "1 kg payload; Stribeck and load-dependent Coulomb friction, "
+     "torque-sensor offset drift"),
+    ("ur5", 2.0, False, "2 kg payload at the tool"),
+    ("panda", 1.0, False, "1 kg payload at the tool"),
+    ("hubo_arm", 0.25, False, "0.25 kg hand at the palm"),
 )
-PAYLOAD_NOISE = (0.05, 0.5)  # torque noise, N m
-PAYLOAD_SAMPLES = 10_000
-OLD_WEIGHTS = (0.1, 1e-3)  # the old prior weights (relative to the OLS residual)
-NOISE_LEVELS = {  # part 2: torque noise (N m), position noise (rad)
-    "very low": (0.002, 1e-6),
-    "low": (0.02, 1e-5),
-    "high": (0.2, 1e-3),
-}
-COLUMN_SETS = {
-    "none": ColumnSet(),
-    "friction": ColumnSet(friction=True),
-    "friction+armature": ColumnSet(friction=True, armature=True),
-}
-PRIOR_WEIGHTS = (0.1, 1.0, 10.0, 100.0, 1e3, 1e4)  # part 2 sweep, today's units
-ALL_COLUMNS = ColumnSet(friction=True, armature=True)
-
-
-def true_links(robot: Robot, rng: np.random.Generator, size: float = 0.1) -> np.ndarray:
-    """The CAD links perturbed in log-Cholesky coordinates (always consistent)."""
-    theta = robot.parameters()
-    blocks = []
-    for k in range(robot.nv):
-        block = theta[10 * k : 10 * k + 10]
-        radius = np.sqrt(0.5 * (block[4] + block[6] + block[9]) / block[0])
-        scale = size * np.r_[np.ones(4), np.full(6, radius)]
-        blocks.append(lc.to_dynamic_parameters(
-            lc.from_dynamic_parameters(block) + scale * rng.standard_normal(10)))
-    return np.concatenate(blocks)
+NOISE = (0.05, 0.5)  # torque noise, N m
+SAMPLES = 10_000
+HELDOUT_SAMPLES = 2_000
+STRIBECK_RATIO = 1.6  # Coulomb level at rest over the sliding one
+STRIBECK_SPEED = 0.15  # rad/s
+LOAD_COULOMB = 0.05  # Coulomb torque per N m of rigid-body torque
+OFFSET = 0.2  # N m, constant sensor offset (uniform +-)
+DRIFT = 0.03  # of the joint's largest torque, linear over the run (uniform +-)
+TARGET_HELDOUT = 1.02
+TARGET_RATIO = 1.0 / MASS_RATIO_RANGE[0]
+TARGET_TOTAL_SIM = 0.10
+ESTIMATORS = {"physical": "physical, held-out blocks (default)",
+              "physical_tolerance": "physical, fit tolerance (old automatic rule)"}
+KUKA_RIDGE_README = 0.266  # N m, the data's README (ridge, 2026-12-16 main)
 
 
 def fourier_trajectory(robot: Robot, seed: int, fraction: float = 0.6,
@@ -121,342 +126,417 @@ def fourier_trajectory(robot: Robot, seed: int, fraction: float = 0.6,
     return FourierTrajectory(q0, a * scale, b * scale, omega)
 
 
-def parameter_scales(theta_true: np.ndarray, n: int) -> np.ndarray:
-    """Per standard parameter: m, m r, m r^2 of the true link (r: radius of gyration)."""
-    scales = np.empty(10 * n)
-    for k in range(n):
-        block = theta_true[10 * k : 10 * k + 10]
-        r2 = 0.5 * (block[4] + block[6] + block[9]) / block[0]
-        scales[10 * k] = block[0]
-        scales[10 * k + 1 : 10 * k + 4] = block[0] * np.sqrt(r2)
-        scales[10 * k + 4 : 10 * k + 10] = block[0] * r2
-    return scales
+def rigid_torque(model: pin.Model, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray
+                 ) -> np.ndarray:
+    """rnea per sample (n, nv), N m."""
+    data = model.createData()
+    return np.array([pin.rnea(model, data, q[k], dq[k], ddq[k]) for k in range(q.shape[0])])
 
 
-def prior_completed(base: BaseParameters, base_values: np.ndarray,
-                    prior: np.ndarray) -> np.ndarray:
-    """The full vector nearest the prior (Euclidean) whose base projection is ``base_values``."""
-    k = base.projection
-    return prior + np.linalg.pinv(k) @ (base_values - k @ prior)
+class SimulatedArm:
+    """The true robot of a case: URDF + tool mass, friction, rotor inertia, model error."""
+
+    def __init__(self, robot: Robot, tool_mass: float, model_error: bool):
+        self.model = robot.model_with_tool_mass(tool_mass)
+        self.friction = harmonic_drive_friction(gear_ratios(robot))
+        self.model_error = model_error
+        self.masses = standard_parameters(self.model)[0::10]
+
+    def torque(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> np.ndarray:
+        """The joint torque (n, nv), N m, without sensor effects."""
+        f = self.friction
+        rigid = rigid_torque(self.model, q, dq, ddq)
+        coulomb = np.broadcast_to(f.coulomb, dq.shape)
+        if self.model_error:
+            rest = (STRIBECK_RATIO - 1.0) * f.coulomb * np.exp(-((dq / STRIBECK_SPEED) ** 2))
+            coulomb = coulomb + rest + LOAD_COULOMB * np.abs(rigid)
+        return (rigid + f.armature * ddq + f.viscous * dq
+                + coulomb * np.tanh(dq / COULOMB_SPEED))
+
+    def sensor(self, tau: np.ndarray, t: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """What a torque sensor reads: a constant offset and a linear drift per joint."""
+        if not self.model_error:
+            return tau
+        n = tau.shape[1]
+        offset = OFFSET * rng.uniform(-1.0, 1.0, n)
+        drift = DRIFT * np.max(np.abs(tau), axis=0) * rng.uniform(-1.0, 1.0, n)
+        return tau + offset + np.outer(t / t[-1], drift)
 
 
-def metrics(theta: np.ndarray, truth: np.ndarray, w_val: np.ndarray, tau_val: np.ndarray,
-            n: int) -> dict[str, Any]:
-    """Held-out RMS, parameter distance, mass errors, consistent links, extras error."""
-    truth_std = truth[: 10 * n]
-    std_error = (theta[: 10 * n] - truth_std) / parameter_scales(truth_std, n)
-    mass_error = np.abs(theta[0 : 10 * n : 10] - truth_std[0::10])
-    out = {
-        "heldout_rms": float(np.sqrt(np.mean((w_val @ theta - tau_val) ** 2))),
-        "parameter_distance": float(np.sqrt(np.mean(std_error**2))),
-        "mass_error_max_kg": float(np.max(mass_error)),
-        "mass_error_max": float(np.max(mass_error / truth_std[0::10])),
-        "consistent_share": (n - len(lc.inconsistent_links(theta, n))) / n,
-    }
-    extras = truth[10 * n :]
-    if extras.size:
-        out["extra_error"] = float(np.sqrt(np.mean(((theta[10 * n :] - extras) / extras) ** 2)))
-    return out
-
-
-def physical_entry(w: np.ndarray, tau: np.ndarray, base: BaseParameters, prior: np.ndarray,
-                   n: int, truth: np.ndarray, w_val: np.ndarray, tau_val: np.ndarray,
-                   weight: float | None, ols_seconds: float) -> dict[str, Any]:
-    """Metrics of one physical estimate, with its weight, fit and time."""
-    started = time.perf_counter()
-    est = physical_estimate(w, tau, base, prior, n, prior_weight=weight)
-    seconds = time.perf_counter() - started
-    entry = metrics(est.theta, truth, w_val, tau_val, n)
-    entry.update(prior_weight=est.prior_weight, fit_excess=est.fit_excess,
-                 best_fit_excess=est.best_fit_excess, seconds=seconds,
-                 time_vs_ols=seconds / ols_seconds, success=bool(est.success),
-                 iterations=est.n_iterations, path_steps=len(est.path),
-                 extras_non_negative=bool(np.all(est.theta[10 * n :] >= 0.0)))
-    return entry
-
-
-def ols_entry(w: np.ndarray, tau: np.ndarray, base: BaseParameters, truth: np.ndarray,
-              w_val: np.ndarray, tau_val: np.ndarray, n: int) -> tuple[dict, np.ndarray]:
-    """Metrics and base estimate of OLS (zeros off the base columns), with its time."""
-    started = time.perf_counter()
-    base_ols = np.linalg.lstsq(base.base_regressor(w), tau, rcond=None)[0]
-    seconds = time.perf_counter() - started
-    entry = metrics(base.standard_from_base(base_ols), truth, w_val, tau_val, n)
-    entry["seconds"] = seconds
-    return entry, base_ols
+def mass_metrics(theta: np.ndarray, true_masses: np.ndarray) -> dict[str, float]:
+    """Worst link-mass ratio to the truth (max(r, 1/r)) and the relative total error."""
+    masses = theta[0 : 10 * true_masses.size : 10]
+    ratio = masses / true_masses
+    return {"worst_mass_ratio": float(np.max(np.maximum(ratio, 1.0 / ratio))),
+            "total_mass_error": float(masses.sum() / true_masses.sum() - 1.0)}
 
 
 def summarise(runs: list[dict[str, Any]]) -> dict[str, Any]:
-    """Mean, standard deviation and worst (max) of every metric over the runs."""
+    """Mean, standard deviation, min and max of every numeric metric over the runs."""
     out: dict[str, Any] = {}
     for method in runs[0]:
         out[method] = {}
-        for key in runs[0][method]:
+        for key, value in runs[0][method].items():
+            if isinstance(value, str):
+                out[method][key] = sorted({run[method][key] for run in runs})
+                continue
             values = np.array([float(run[method][key]) for run in runs])
             out[method][key] = {"mean": float(values.mean()), "std": float(values.std()),
                                 "max": float(values.max()), "min": float(values.min())}
     return out
 
 
-def payload_case(name: str, mass: float, runs: int, seed: int,
-                 say: Callable[[str], None]) -> dict[str, Any]:
-    """Part 1 for one robot: both noise levels, ``runs`` noise draws each."""
+def simulated_case(name: str, tool_mass: float, model_error: bool, runs: int, seed: int,
+                   say: Callable[[str], None]) -> dict[str, Any]:
+    """Part 1 for one robot: both noise levels, ``runs`` draws each."""
     robot = load_robot(name)
     n = robot.nv
-    base = compute_base_parameters(robot.model, robot.q_lower, robot.q_upper, ALL_COLUMNS)
-    friction = harmonic_drive_friction(gear_ratios(robot))
-    truth = np.concatenate([standard_parameters(robot.model_with_tool_mass(mass)),
-                            friction.column_values(ALL_COLUMNS)])
+    arm = SimulatedArm(robot, tool_mass, model_error)
+    base = compute_base_parameters(robot.model, robot.q_lower, robot.q_upper, COLUMNS)
     train = fourier_trajectory(robot, seed + 1)
-    t = np.arange(PAYLOAD_SAMPLES) * train.period / PAYLOAD_SAMPLES
-    w = observation_matrix(robot.model, robot.data, *train.evaluate(t), ALL_COLUMNS)
+    t = np.arange(SAMPLES) * train.period / SAMPLES
+    q, dq, ddq = train.evaluate(t)
+    w = observation_matrix(robot.model, robot.data, q, dq, ddq, COLUMNS)
+    tau_true = arm.torque(q, dq, ddq)
     val = fourier_trajectory(robot, seed + 2)
-    t_val = np.arange(2000) * val.period / 2000
-    w_val = observation_matrix(robot.model, robot.data, *val.evaluate(t_val), ALL_COLUMNS)
-    tau_clean, tau_val = w @ truth, w_val @ truth
+    t_val = np.arange(HELDOUT_SAMPLES) * val.period / HELDOUT_SAMPLES
+    q_val, dq_val, ddq_val = val.evaluate(t_val)
+    w_val = observation_matrix(robot.model, robot.data, q_val, dq_val, ddq_val, COLUMNS)
+    tau_val = arm.torque(q_val, dq_val, ddq_val).reshape(-1)
     prior = np.concatenate([robot.parameters(), np.zeros(len(base.column_names) - 10 * n)])
-    dof = w.shape[0] - base.n_base
     out: dict[str, Any] = {
-        "robot": name, "tool_mass": mass, "joints": n, "n_base": base.n_base,
-        "n_samples": PAYLOAD_SAMPLES, "heldout_torque_rms": float(np.sqrt(np.mean(tau_val**2))),
-        "true_masses": truth[0 : 10 * n : 10].tolist(),
-        "urdf_masses": prior[0 : 10 * n : 10].tolist(), "results": {},
+        "robot": name, "tool_mass": tool_mass, "model_error": model_error, "joints": n,
+        "n_base": base.n_base, "true_masses": arm.masses.tolist(),
+        "urdf_masses": prior[0 : 10 * n : 10].tolist(),
+        "heldout_torque_rms": float(np.sqrt(np.mean(tau_val**2))), "results": {},
     }
-    for noise in PAYLOAD_NOISE:
+    for noise in NOISE:
         per_run = []
         for i in range(runs):
             rng = np.random.default_rng([seed, i, int(noise * 1e6)])
-            tau = tau_clean + noise * rng.standard_normal(tau_clean.shape)
-            ols, _ = ols_entry(w, tau, base, truth, w_val, tau_val, n)
-            result = {"ols": ols, "cad": metrics(prior, truth, w_val, tau_val, n)}
-            result["physical_auto"] = physical_entry(w, tau, base, prior, n, truth, w_val,
-                                                     tau_val, None, ols["seconds"])
-            for old in OLD_WEIGHTS:
-                result[f"physical_old_{old:g}"] = physical_entry(
-                    w, tau, base, prior, n, truth, w_val, tau_val, old * dof / n,
-                    ols["seconds"])
-            for _key, entry in result.items():
-                entry["heldout_vs_ols"] = entry["heldout_rms"] / ols["heldout_rms"]
+            tau = (arm.sensor(tau_true, t, rng) + noise * rng.standard_normal(tau_true.shape)
+                   ).reshape(-1)
+            started = time.perf_counter()
+            base_ols = np.linalg.lstsq(base.base_regressor(w), tau, rcond=None)[0]
+            ols_seconds = time.perf_counter() - started
+            ols_theta = base.standard_from_base(base_ols)
+            ols_heldout = float(np.sqrt(np.mean((w_val @ ols_theta - tau_val) ** 2)))
+            result = {"ols": {"heldout_rms": ols_heldout, "seconds": ols_seconds}}
+            for key in ESTIMATORS:
+                started = time.perf_counter()
+                blocks = dense_blocks(w, tau, base, n) if key == "physical" else None
+                est = physical_estimate(w, tau, base, prior, n, blocks=blocks)
+                seconds = time.perf_counter() - started
+                heldout = float(np.sqrt(np.mean((w_val @ est.theta - tau_val) ** 2)))
+                plaus = plausibility_report(est.theta, prior, robot.model,
+                                            robot.collision_model)
+                result[key] = {
+                    "heldout_rms": heldout, "heldout_vs_ols": heldout / ols_heldout,
+                    **mass_metrics(est.theta, arm.masses),
+                    "prior_weight": est.prior_weight, "solver_status": est.solver_status,
+                    "weight_rule": est.weight_rule, "seconds": seconds,
+                    "time_vs_ols": seconds / ols_seconds, "path_steps": len(est.path),
+                    "plausibility_flags": len(plaus.flags),
+                }
             per_run.append(result)
         out["results"][f"{noise:g}"] = summarise(per_run)
-        say(f"bench_physical: {name} + {mass:g} kg, noise {noise:g} N m: done")
+        say(f"bench_physical: {name} + {tool_mass:g} kg, noise {noise:g} N m: done")
     return out
 
 
-def hubo_good_prior(runs: int, seed: int, say: Callable[[str], None]) -> dict[str, Any]:
-    """Part 2: HUBO, perturbed truth, CAD prior, estimated derivatives."""
-    robot = load_robot("hubo_arm")
+# ------------------------------------------------------------------ part 2: KUKA LWR4+
+
+
+def find_kuka(given: str | None) -> Path | None:
+    """The KUKA data folder: the given one, else ``shared/data/kuka_lwr4`` beside a parent
+    of the repository (None when absent)."""
+    if given:
+        return Path(given)
+    for parent in ROOT.parents:
+        candidate = parent / "shared" / "data" / "kuka_lwr4"
+        if (candidate / "measurements_1.npz").is_file():
+            return candidate
+    return None
+
+
+def kuka_joint_names(count: int) -> list[str]:
+    return [f"lwr_{j}_joint" for j in range(count)]
+
+
+def write_columns(source: Path, target: Path) -> None:
+    """The 2-D arrays of a KUKA NPZ as the toolkit's 1-D columns (t, q_, dq_, ddq_, tau_)."""
+    with np.load(source) as data:
+        names = kuka_joint_names(data["positions"].shape[1])
+        out = {"t": data["times"] - data["times"][0]}
+        for j, name in enumerate(names):
+            out[f"q_{name}"] = data["positions"][:, j]
+            out[f"dq_{name}"] = data["velocities"][:, j]
+            out[f"ddq_{name}"] = data["accelerations"][:, j]
+            out[f"tau_{name}"] = data["torques"][:, j]
+    np.savez(target, **out)
+
+
+def kuka_link_record(theta: np.ndarray, prior: np.ndarray, robot: Robot) -> dict[str, Any]:
+    """Masses against the URDF's and the plausibility flags."""
+    report = plausibility_report(theta, prior, robot.model, robot.collision_model,
+                                 robot.joint_names)
+    return {"masses": [k.mass for k in report.links], "total_mass": report.total_mass,
+            "worst_mass_ratio": report.worst_mass_ratio,
+            "total_mass_error": report.total_mass_error, "flags": report.flags}
+
+
+def kuka_stages(folder: Path, robot: Robot, tmp: Path) -> dict[str, Any]:
+    """(a): ridge and physical through the identify and validate stages."""
+    for i in (1, 2, 3):
+        write_columns(folder / f"measurements_{i}.npz", tmp / f"m{i}.npz")
+    train = [str(tmp / "m2.npz"), str(tmp / "m3.npz")]
+    out: dict[str, Any] = {}
+    prior = robot.parameters()
+    for method in ("ridge", "physical"):
+        started = time.perf_counter()
+        run_identify(robot, train, tmp / f"{method}.json", method=method)
+        seconds = time.perf_counter() - started
+        report = run_validate(robot, tmp / f"{method}.json", str(tmp / "m1.npz"))
+        params = json.loads((tmp / f"{method}.json").read_text())
+        entry = {"heldout_rms": float(report["overall"]["rms_error"]), "seconds": seconds}
+        if method == "physical":
+            entry.update(kuka_link_record(np.asarray(params["standard_estimate"]), prior,
+                                          robot))
+            estimator = params["estimator"]
+            entry.update({k: estimator[k] for k in (
+                "prior_weight", "weight_rule", "solver_status", "heldout_blocks",
+                "path_steps", "path_stop")})
+        out[method] = entry
+    out["physical"]["heldout_vs_ridge"] = (out["physical"]["heldout_rms"]
+                                           / out["ridge"]["heldout_rms"])
+    return out
+
+
+def kuka_dense_run(path: Path, robot: Robot, columns: ColumnSet, min_speed: float
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """The regression of one KUKA run in memory: measured derivatives, the slow-sample
+    mask (zero rows) of ``min_speed``."""
+    with np.load(path) as data:
+        q, dq, ddq = data["positions"], data["velocities"], data["accelerations"]
+        tau = data["torques"]
+    w = observation_matrix(robot.model, robot.data, q, dq, ddq, columns)
+    keep = speed_mask(dq, min_speed).reshape(-1) if min_speed > 0 else np.ones(w.shape[0], bool)
+    return np.where(keep[:, None], w, 0.0), np.where(keep, tau.reshape(-1), 0.0)
+
+
+def kuka_rules(folder: Path, robot: Robot) -> dict[str, Any]:
+    """(b): the weight rules on one system in memory."""
     n = robot.nv
-    rng = np.random.default_rng(seed)
-    truth_std = true_links(robot, rng)
-    truth_model = set_standard_parameters(robot.model, truth_std)
-    friction = harmonic_drive_friction(gear_ratios(robot))
-    val = fourier_trajectory(robot, seed + 1000)
-    t_val = np.arange(0.0, val.period, 0.01)
-    q_val, dq_val, ddq_val = val.evaluate(t_val)
-    tau_val = inverse_dynamics(truth_model, q_val, dq_val, ddq_val, friction).reshape(-1)
-    out: dict[str, Any] = {
-        "true_masses": truth_std[0::10].tolist(), "cad_masses": robot.parameters()[0::10].tolist(),
-        "true_friction": {k: [round(v, 4) for v in vals]
-                          for k, vals in friction.to_dict().items()},
-        "heldout_torque_rms": float(np.sqrt(np.mean(tau_val**2))), "results": {},
-        "sweep": {},
-    }
-    bases = {name: compute_base_parameters(robot.model, robot.q_lower, robot.q_upper, cols)
-             for name, cols in COLUMN_SETS.items()}
-    w_vals = {name: observation_matrix(robot.model, robot.data, q_val, dq_val, ddq_val, cols)
-              for name, cols in COLUMN_SETS.items()}
-    datasets = {}
-    for noise, (sigma_tau, sigma_q) in NOISE_LEVELS.items():
-        datasets[noise] = []
-        for i in range(runs):
-            data = simulate_measurement(
-                truth_model, table3_trajectory(robot), robot.joint_names, rate=200.0,
-                periods=2, torque_noise=sigma_tau, position_noise=sigma_q, friction=friction,
-                rng=np.random.default_rng(seed + 1 + i))
-            datasets[noise].append(prepare(data))
-    out["n_samples"] = datasets["low"][0].n_samples
-    for noise in NOISE_LEVELS:
-        out["results"][noise] = {}
-        for name, cols in COLUMN_SETS.items():
-            base = bases[name]
-            truth = np.concatenate([truth_std, friction.column_values(cols)])
-            prior = np.concatenate([robot.parameters(),
-                                    np.zeros(len(base.column_names) - 10 * n)])
-            weights: tuple[float | None, ...] = (None,)
-            if name == "friction+armature":
-                weights = (None, *PRIOR_WEIGHTS)
-            per_run = []
-            for prepared in datasets[noise]:
-                w, tau = regression_system(robot.model, robot.data, prepared, cols)
-                ols, base_ols = ols_entry(w, tau, base, truth, w_vals[name], tau_val, n)
-                result = {
-                    "cad": metrics(prior, truth, w_vals[name], tau_val, n), "ols_zeros": ols,
-                    "ols_prior": metrics(prior_completed(base, base_ols, prior), truth,
-                                         w_vals[name], tau_val, n),
-                }
-                for weight in weights:
-                    key = "physical_auto" if weight is None else f"physical_{weight:g}"
-                    result[key] = physical_entry(w, tau, base, prior, n, truth, w_vals[name],
-                                                 tau_val, weight, ols["seconds"])
-                per_run.append(result)
-            out["results"][noise][name] = summarise(per_run)
-            say(f"bench_physical: HUBO good prior, noise {noise}, columns {name}: done")
+    coulomb_speed = default_coulomb_speed(np.zeros(n))  # measured velocities: no noise seen
+    columns = ColumnSet(friction_model="viscous-coulomb-offset", coulomb_speed=coulomb_speed)
+    base = compute_base_parameters(robot.model, robot.q_lower, robot.q_upper, columns)
+    runs = [kuka_dense_run(folder / f"measurements_{i}.npz", robot, columns,
+                           default_min_speed(np.zeros(n))) for i in (2, 3)]
+    w = np.vstack([r[0] for r in runs])
+    tau = np.concatenate([r[1] for r in runs])
+    w_val, tau_val = kuka_dense_run(folder / "measurements_1.npz", robot, columns, 0.0)
+    prior = np.concatenate([robot.parameters(), np.zeros(len(base.column_names) - 10 * n)])
+    started = time.perf_counter()
+    base_ols = np.linalg.lstsq(base.base_regressor(w), tau, rcond=None)[0]
+    ols_seconds = time.perf_counter() - started
+    heldout = lambda theta: float(np.sqrt(np.mean((w_val @ theta - tau_val) ** 2)))  # noqa: E731
+    ols_heldout = heldout(base.standard_from_base(base_ols))
+    by_run = [reduce_dense(base.base_regressor(r[0]), r[1], n) for r in runs]
+    by_window = [b for r in runs for b in dense_blocks(r[0], r[1], base, n)]
+    rules = {"runs": by_run, f"{DEFAULT_BLOCKS} time blocks per run": by_window,
+             "fit tolerance (no blocks)": None}
+    out: dict[str, Any] = {"ols": {"heldout_rms": ols_heldout, "seconds": ols_seconds},
+                           "coulomb_speed": coulomb_speed, "rules": {}}
+    for label, blocks in rules.items():
+        started = time.perf_counter()
+        est = physical_estimate(w, tau, base, prior, n, blocks=blocks)
+        seconds = time.perf_counter() - started
+        out["rules"][label] = {
+            "heldout_rms": heldout(est.theta), "heldout_vs_ols": heldout(est.theta) / ols_heldout,
+            "prior_weight": est.prior_weight, "solver_status": est.solver_status,
+            "time_vs_ols": seconds / ols_seconds,
+            **kuka_link_record(est.theta, prior, robot),
+        }
     return out
 
 
-def _cell(stats: dict[str, Any], key: str, fmt: str) -> str:
-    if key not in stats:
-        return "-"
-    return f"{stats[key]['mean']:{fmt}} ({stats[key]['std']:{fmt}})"
+def kuka_part(folder: Path | None, say: Callable[[str], None]) -> dict[str, Any] | None:
+    """Part 2, or None when the logs are absent."""
+    if folder is None or not (folder / "measurements_1.npz").is_file():
+        say("bench_physical: KUKA logs not found, part 2 skipped")
+        return None
+    robot = load_robot(str(folder / "kuka_lwr4.urdf"))
+    out: dict[str, Any] = {"folder": str(folder), "urdf_masses": robot.parameters()[0::10].tolist(),
+                           "urdf_total": float(robot.parameters()[0::10].sum())}
+    with tempfile.TemporaryDirectory(prefix="bench_physical_") as tmp:
+        out["stages"] = kuka_stages(folder, robot, Path(tmp))
+    say("bench_physical: KUKA stages: done")
+    out["dense"] = kuka_rules(folder, robot)
+    say("bench_physical: KUKA weight rules: done")
+    return out
 
 
-PAYLOAD_LABELS = {
-    "ols": "OLS",
-    "physical_auto": "physical, automatic weight",
-    **{f"physical_old_{w:g}": f"physical, old fixed weight {w:g}" for w in OLD_WEIGHTS},
-    "cad": "URDF prior itself (reference)",
-}
+# ------------------------------------------------------------------ report
 
 
-def payload_markdown(report: dict[str, Any]) -> list[str]:
+def _cell(stats: dict[str, Any], key: str, fmt: str, scale: float = 1.0) -> str:
+    s = stats[key]
+    return f"{scale * s['mean']:{fmt}} ({scale * s['std']:{fmt}})"
+
+
+def simulated_markdown(report: dict[str, Any]) -> list[str]:
     lines = [
-        "## Part 1: a wrong prior (unmodelled tool mass), issue 16",
+        "## Part 1: simulated arms (payloads, and model error no estimator has)",
         "",
-        f"Data: {PAYLOAD_SAMPLES} samples of a 5-harmonic Fourier trajectory (10 s at "
-        "1 kHz), exact derivatives; columns rigid body + friction + armature; the truth "
-        "adds the tool mass to the URDF and the friction / rotor inertia of `hubo-arm measure "
-        "--friction --armature`; the prior is the plain URDF. Held-out: another trajectory "
-        f"(2000 samples) against the noise-free torque. {report['runs']} noise draws per "
-        "line: mean (standard deviation); *worst* columns give the worst draw.",
+        f"Data: {SAMPLES} samples of a 5-harmonic Fourier trajectory (10 s at 1 kHz), exact "
+        "derivatives; the estimators fit rigid bodies + viscous-Coulomb-offset friction "
+        f"(smooth sign, {COULOMB_SPEED:g} rad/s) + rotor inertia; the prior is the plain URDF. "
+        f"Held-out: another trajectory ({HELDOUT_SAMPLES} samples) against the noise-free "
+        f"true torque. {report['runs']} noise draws per line: mean (standard deviation), "
+        "*worst* = the worst draw. The kinova case adds Stribeck friction "
+        f"(x{STRIBECK_RATIO:g} at rest, {STRIBECK_SPEED:g} rad/s), a load-dependent Coulomb term "
+        f"({100 * LOAD_COULOMB:g} % of the rigid-body torque) and a torque-sensor offset "
+        f"(+-{OFFSET:g} N m) drifting linearly by up to {100 * DRIFT:g} % of each joint's "
+        "largest torque over the run.",
         "",
-        "- *held-out / OLS*: held-out torque RMS divided by OLS's on the same draw "
-        "(target <= 1.02);",
-        "- *mass error*: the worst link-mass error (kg) against the true robot "
-        "(the tool mass belongs to the last link);",
-        "- *valid*: share of physically consistent links;",
-        "- *weight*: the prior weight used (noise variances per unit of log-det divergence; "
-        "the old fixed weights w are `w * dof / n` in these units);",
-        "- *fit excess*: residual above OLS's, in noise variances;",
-        "- *time / OLS*: wall time of the estimate divided by OLS's (`lstsq` on the base "
-        "regressor) in the same draw.",
+        f"Targets: held-out / OLS <= {TARGET_HELDOUT}; worst link-mass ratio to the truth "
+        f"<= {TARGET_RATIO:.3g} (every link within {MASS_RATIO_RANGE[0]:g}x-"
+        f"{MASS_RATIO_RANGE[1]:g}x); total mass within {100 * TARGET_TOTAL_SIM:g} %.",
         "",
     ]
-    for case in report["payload"]:
+    for case in report["simulated"]:
         lines += [
-            f"### {case['robot']} + {case['tool_mass']:g} kg ({case['joints']} joints, "
-            f"{case['n_base']} base parameters; held-out torque RMS "
-            f"{case['heldout_torque_rms']:.3f} N m)",
+            f"### {case['robot']} + {case['tool_mass']:g} kg"
+            + (", model error" if case["model_error"] else "")
+            + f" ({case['joints']} joints, {case['n_base']} base parameters; held-out torque "
+            f"RMS {case['heldout_torque_rms']:.3f} N m)",
             "",
             "True link masses " + ", ".join(f"{v:.3f}" for v in case["true_masses"])
             + " kg; URDF " + ", ".join(f"{v:.3f}" for v in case["urdf_masses"]) + " kg.",
             "",
-            "| noise (N m) | estimate | held-out RMS (N m) | held-out / OLS | worst | "
-            "mass error (kg) | valid | weight | fit excess | time / OLS |",
-            "|---|---|---|---|---|---|---|---|---|---|",
+            "| noise (N m) | estimate | held-out / OLS | worst | worst mass ratio | worst | "
+            "total mass error (%) | worst | solver | weight | time / OLS |",
+            "|---|---|---|---|---|---|---|---|---|---|---|",
         ]
         for noise, summary in case["results"].items():
-            for key, label in PAYLOAD_LABELS.items():
+            ols = summary["ols"]
+            lines.append(f"| {noise} | OLS (held-out RMS {ols['heldout_rms']['mean']:.3e} N m) "
+                         "| 1 | 1 | (not physical) | | | | | | 1 |")
+            for key, label in ESTIMATORS.items():
                 s = summary[key]
-                physical = key.startswith("physical")
+                worst_total = max(abs(s["total_mass_error"]["max"]),
+                                  abs(s["total_mass_error"]["min"]))
                 lines.append(
-                    f"| {noise} | {label} | {_cell(s, 'heldout_rms', '.3e')} | "
-                    f"{_cell(s, 'heldout_vs_ols', '.4f')} | {s['heldout_vs_ols']['max']:.4f} | "
-                    + (f"{_cell(s, 'mass_error_max_kg', '.3f')} | " if key != "ols" else
-                       "(not physical) | ")
-                    + f"{100 * s['consistent_share']['mean']:.0f} % | "
-                    + (f"{s['prior_weight']['mean']:.3g} | {_cell(s, 'fit_excess', '.3g')} | "
-                       f"{_cell(s, 'time_vs_ols', '.2f')} |" if physical else "- | - | - |")
-                )
+                    f"| {noise} | {label} | {_cell(s, 'heldout_vs_ols', '.4f')} | "
+                    f"{s['heldout_vs_ols']['max']:.4f} | {_cell(s, 'worst_mass_ratio', '.2f')} | "
+                    f"{s['worst_mass_ratio']['max']:.2f} | "
+                    f"{_cell(s, 'total_mass_error', '+.1f', 100)} | {100 * worst_total:.1f} | "
+                    f"{', '.join(s['solver_status'])} | {s['prior_weight']['min']:.3g}-"
+                    f"{s['prior_weight']['max']:.3g} | {_cell(s, 'time_vs_ols', '.1f')} |")
         lines.append("")
     return lines
 
 
-def hubo_markdown(part: dict[str, Any], runs: int) -> list[str]:
+def kuka_markdown(part: dict[str, Any] | None) -> list[str]:
+    if part is None:
+        return ["## Part 2: real KUKA LWR4+ logs", "", "Skipped: the logs were not found.", ""]
+    stages, dense = part["stages"], part["dense"]
+    phys = stages["physical"]
+    urdf = part["urdf_masses"]
     lines = [
-        "## Part 2: a good prior, estimated derivatives (HUBO)",
+        "## Part 2: real KUKA LWR4+ logs (identify on measurements_2 + 3, validate on 1)",
         "",
-        "The truth is the HUBO CAD model with every link perturbed (consistent; masses "
-        + ", ".join(f"{v:.3f}" for v in part["true_masses"]) + " kg against CAD "
-        + ", ".join(f"{v:.3f}" for v in part["cad_masses"]) + " kg) plus friction and rotor "
-        f"inertia (fv = {part['true_friction']['fv']} N m s/rad, fc = "
-        f"{part['true_friction']['fc']} N m, Ia = {part['true_friction']['Ia']} kg m^2); the "
-        "prior is the CAD model. Data: the paper's Table III trajectory, 2 periods at 200 Hz, "
-        "derivatives estimated as `hubo-arm identify` does (5 Hz zero-phase low-pass, central "
-        f"differences, parallel filtering), {part['n_samples']} samples kept. Held-out: "
-        "another rest-to-rest trajectory against the true torque (RMS "
-        f"{part['heldout_torque_rms']:.3f} N m). {runs} runs: mean (standard deviation). "
-        "*distance*: RMS over the 60 standard parameters of (estimate - truth) / scale (the "
-        "true link's m, m r or m r^2); *max mass error*: the largest relative error of a link "
-        "mass; *friction error*: RMS relative error of the friction / armature values.",
+        f"URDF link masses {', '.join(f'{m:.2f}' for m in urdf)} kg (total "
+        f"{part['urdf_total']:.2f} kg). Targets: every link within {MASS_RATIO_RANGE[0]:g}x-"
+        f"{MASS_RATIO_RANGE[1]:g}x of the URDF's, the total within "
+        f"{100 * TOTAL_MASS_TOLERANCE:.0f} %, the held-out RMS within 2 % of the default ridge "
+        f"estimate's (the data's README: {KUKA_RIDGE_README} N m).",
         "",
-    ]
-    labels = {"cad": "CAD prior (reference)", "ols_zeros": "OLS, zeros",
-              "ols_prior": "OLS, nearest CAD", "physical_auto": "physical (automatic)"}
-    for noise, (sigma_tau, sigma_q) in NOISE_LEVELS.items():
-        lines += [
-            f"### Noise '{noise}': torque {sigma_tau} N m, position {sigma_q} rad",
-            "",
-            "| columns | estimate | held-out RMS (N m) | distance | max mass error | "
-            "valid links | friction error | weight |",
-            "|---|---|---|---|---|---|---|---|",
-        ]
-        for name in COLUMN_SETS:
-            summary = part["results"][noise][name]
-            for key, label in labels.items():
-                s = summary[key]
-                weight = f"{s['prior_weight']['mean']:.3g}" if "prior_weight" in s else "-"
-                lines.append(
-                    f"| {name} | {label} | {_cell(s, 'heldout_rms', '.4f')} | "
-                    f"{_cell(s, 'parameter_distance', '.3f')} | "
-                    f"{_cell(s, 'mass_error_max', '.3f')} | "
-                    f"{_cell(s, 'consistent_share', '.2f')} | "
-                    f"{_cell(s, 'extra_error', '.3f')} | {weight} |"
-                )
-        lines.append("")
-    lines += [
-        "### Fixed prior weights against the automatic one (columns friction+armature)",
+        "### (a) Through the stages, default settings",
         "",
-        "| noise | prior weight | held-out RMS (N m) | distance | max mass error | "
-        "friction error | fit excess | Newton iterations | seconds |",
+        "| estimate | held-out RMS (N m) | / ridge | link masses (kg) | total (kg) | worst ratio "
+        "to URDF | weight (rule) | solver | identify time (s) |",
+        "|---|---|---|---|---|---|---|---|---|",
+        f"| ridge (default) | {stages['ridge']['heldout_rms']:.4f} | 1 | - | - | - | - | - | "
+        f"{stages['ridge']['seconds']:.2f} |",
+        f"| physical | {phys['heldout_rms']:.4f} | {phys['heldout_vs_ridge']:.4f} | "
+        + ", ".join(f"{m:.2f}" for m in phys["masses"])
+        + f" | {phys['total_mass']:.2f} | {phys['worst_mass_ratio']:.2f} | "
+        f"{phys['prior_weight']:.4g} ({phys['weight_rule']}, {phys['heldout_blocks']} runs) | "
+        f"{phys['solver_status']} | {phys['seconds']:.2f} |",
+        "",
+        "Plausibility flags of the physical estimate: "
+        + ("none." if not phys["flags"] else "; ".join(phys["flags"]) + "."),
+        "",
+        "### (b) The weight rules on one system in memory",
+        "",
+        f"Measured derivatives, Coulomb speed {dense['coulomb_speed']:g} rad/s, the stage's "
+        f"slow-sample mask; OLS held-out RMS {dense['ols']['heldout_rms']:.4f} N m.",
+        "",
+        "| held-out blocks | held-out RMS (N m) | / OLS | link masses (kg) | total (kg) | "
+        "worst ratio to URDF | weight | solver | time / OLS |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
-    for noise in NOISE_LEVELS:
-        summary = part["results"][noise]["friction+armature"]
-        for key in ["physical_auto", *[f"physical_{w:g}" for w in PRIOR_WEIGHTS]]:
-            s = summary[key]
-            label = (f"automatic ({s['prior_weight']['mean']:.3g})" if key == "physical_auto"
-                     else key.removeprefix("physical_"))
-            lines.append(
-                f"| {noise} | {label} | {_cell(s, 'heldout_rms', '.4f')} | "
-                f"{_cell(s, 'parameter_distance', '.3f')} | "
-                f"{_cell(s, 'mass_error_max', '.3f')} | {_cell(s, 'extra_error', '.3f')} | "
-                f"{_cell(s, 'fit_excess', '.3g')} | {s['iterations']['mean']:.0f} | "
-                f"{s['seconds']['mean']:.3f} |"
-            )
+    for label, r in dense["rules"].items():
+        lines.append(
+            f"| {label} | {r['heldout_rms']:.4f} | {r['heldout_vs_ols']:.4f} | "
+            + ", ".join(f"{m:.2f}" for m in r["masses"])
+            + f" | {r['total_mass']:.2f} | {r['worst_mass_ratio']:.2f} | "
+            f"{r['prior_weight']:.4g} | {r['solver_status']} | {r['time_vs_ols']:.1f} |")
     lines.append("")
     return lines
+
+
+def reading(report: dict[str, Any]) -> list[str]:
+    """Plain statements computed from this run's numbers."""
+    out = []
+    for case in report["simulated"]:
+        for noise, s in case["results"].items():
+            d = s["physical"]
+            worst_total = max(abs(d["total_mass_error"]["max"]), abs(d["total_mass_error"]["min"]))
+            met = (d["heldout_vs_ols"]["max"] <= TARGET_HELDOUT
+                   and d["worst_mass_ratio"]["max"] <= TARGET_RATIO
+                   and worst_total <= TARGET_TOTAL_SIM)
+            out.append(
+                f"- {case['robot']} + {case['tool_mass']:g} kg"
+                + (" (model error)" if case["model_error"] else "")
+                + f", noise {noise} N m: held-out {d['heldout_vs_ols']['mean']:.3f} x OLS's "
+                f"(worst {d['heldout_vs_ols']['max']:.3f}), worst link-mass ratio "
+                f"{d['worst_mass_ratio']['max']:.2f}, total within {100 * worst_total:.1f} %, "
+                f"time {d['time_vs_ols']['mean']:.1f} x OLS's; old rule: held-out "
+                f"{s['physical_tolerance']['heldout_vs_ols']['mean']:.3f} x, worst ratio "
+                f"{s['physical_tolerance']['worst_mass_ratio']['max']:.2f}; targets "
+                + ("met." if met else "NOT all met."))
+    part = report.get("kuka")
+    if part is not None:
+        p = part["stages"]["physical"]
+        out.append(
+            f"- KUKA (stages): physical {p['total_mass']:.2f} kg against the URDF's "
+            f"{part['urdf_total']:.2f} kg, worst link ratio {p['worst_mass_ratio']:.2f}, held-out "
+            f"{p['heldout_rms']:.4f} N m = {p['heldout_vs_ridge']:.3f} x ridge's "
+            f"{part['stages']['ridge']['heldout_rms']:.4f}; {len(p['flags'])} plausibility "
+            "flag(s).")
+    return out
 
 
 def write_markdown(path: Path, report: dict[str, Any]) -> None:
     m = report["machine"]
     lines = [
-        "# Physically consistent identification: OLS against the physical estimate",
+        "# Physically consistent identification: plausible on model error and real logs",
         "",
         f"Run on {m['date_utc']}, {m['cpu']} ({m['cores']} cores, load average at start "
         f"{', '.join(f'{v:.2f}' for v in m['load_average_at_start'])}), Python {m['python']}, "
         f"Pinocchio {m['pinocchio']}, one BLAS thread; `scripts/bench_physical.py "
-        f"--runs {report['runs']} --seed {report['seed']}` "
-        f"({report['seconds']:.0f} s in all). The machine is shared: times are ratios "
-        "measured in the same draw.",
+        f"--runs {report['runs']} --seed {report['seed']}` ({report['seconds']:.0f} s in all). "
+        "The machine is shared: times are ratios measured in the same draw.",
         "",
-        "The physical estimate (`identification.physical.estimate.physical_estimate`, automatic "
-        f"weight): the largest prior weight on a path of weights whose fit is within "
-        f"{FIT_TOLERANCE:g} noise variance of the best consistent fit (see "
-        "docs/design/physical.md).",
+        "The physical estimate (`identification.physical.estimate.physical_estimate`): the "
+        "largest prior weight whose prediction of held-out blocks of the log is within one "
+        "standard error of the best (see docs/design/physical.md); the old automatic rule "
+        "(fit within 1 noise variance of the best consistent fit) for comparison.",
         "",
-        *payload_markdown(report),
-        *hubo_markdown(report["hubo_good_prior"], report["runs"]),
+        *simulated_markdown(report),
+        *kuka_markdown(report.get("kuka")),
         "## Reading",
         "",
         *report["reading"],
@@ -464,55 +544,29 @@ def write_markdown(path: Path, report: dict[str, Any]) -> None:
     atomic_write_text(path, "\n".join(lines) + "\n")
 
 
-def reading(report: dict[str, Any]) -> list[str]:
-    """Plain statements computed from this run's numbers."""
-    out = []
-    for case in report["payload"]:
-        for noise, s in case["results"].items():
-            auto = s["physical_auto"]
-            old = s[f"physical_old_{OLD_WEIGHTS[0]:g}"]
-            out.append(
-                f"- {case['robot']} + {case['tool_mass']:g} kg, noise {noise} N m: held-out "
-                f"error {auto['heldout_vs_ols']['mean']:.4f} x OLS's (worst draw "
-                f"{auto['heldout_vs_ols']['max']:.4f}; old fixed weight "
-                f"{old['heldout_vs_ols']['mean']:.3f} x), worst link-mass error "
-                f"{auto['mass_error_max_kg']['mean']:.3f} kg, valid links "
-                f"{100 * auto['consistent_share']['min']:.0f} % in every draw, weight "
-                f"{auto['prior_weight']['min']:.3g} to {auto['prior_weight']['max']:.3g}, "
-                f"time {auto['time_vs_ols']['mean']:.1f} x OLS's."
-            )
-    part = report["hubo_good_prior"]
-    for noise in NOISE_LEVELS:
-        s = part["results"][noise]["friction+armature"]
-        best = min(PRIOR_WEIGHTS,
-                   key=lambda w: s[f"physical_{w:g}"]["heldout_rms"]["mean"])
-        out.append(
-            f"- HUBO good prior, {noise} noise (friction+armature): held-out RMS OLS "
-            f"{s['ols_zeros']['heldout_rms']['mean']:.4f} N m, physical (automatic, weight "
-            f"{s['physical_auto']['prior_weight']['mean']:.3g}) "
-            f"{s['physical_auto']['heldout_rms']['mean']:.4f} N m; best fixed weight "
-            f"{best:g}: {s[f'physical_{best:g}']['heldout_rms']['mean']:.4f} N m."
-        )
-    return out
-
-
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--runs", type=int, default=5, help="noise draws per case (5)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the truth and noise (0)")
+    parser.add_argument("--runs", type=int, default=3, help="noise draws per case (3)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the trajectories and noise")
     parser.add_argument("--out", default=str(ROOT / "docs" / "benchmarks"),
                         help="output folder (docs/benchmarks)")
+    parser.add_argument("--kuka", default=None,
+                        help="folder of the KUKA LWR4+ logs (default: shared/data/kuka_lwr4 "
+                        "beside a parent folder; skipped when absent)")
+    parser.add_argument("--cases", default=None,
+                        help="comma-separated robots of part 1 (default all)")
     add_output_options(parser)
     args = parser.parse_args(argv)
     if args.runs < 1:
         parser.error(f"--runs must be >= 1, got {args.runs}")
     say = progress(args)
     started = time.perf_counter()
-    report: dict[str, Any] = {"machine": machine_info(), "runs": args.runs, "seed": args.seed,
-                              "fit_tolerance": FIT_TOLERANCE}
-    report["payload"] = [payload_case(name, mass, args.runs, args.seed, say)
-                         for name, mass, _ in PAYLOAD_CASES]
-    report["hubo_good_prior"] = hubo_good_prior(args.runs, args.seed, say)
+    report: dict[str, Any] = {"machine": machine_info(), "runs": args.runs, "seed": args.seed}
+    chosen = None if args.cases is None else set(args.cases.split(","))
+    report["simulated"] = [simulated_case(name, mass, error, args.runs, args.seed, say)
+                           for name, mass, error, _ in SIM_CASES
+                           if chosen is None or name in chosen]
+    report["kuka"] = kuka_part(find_kuka(args.kuka), say)
     report["seconds"] = time.perf_counter() - started
     report["reading"] = reading(report)
     out = Path(args.out)

@@ -8,8 +8,9 @@ error. The weight kept is the largest whose total held-out error is within one s
 error of the smallest on the path (the one-standard-error rule of cross-validation):
 estimates that predict equally well, within what the blocks can tell apart, are
 equally good, and the one closest to the prior is preferred. The standard error is
-that of the paired differences ``E_k(lambda) - E_k(lambda_best)`` over the blocks,
-``sqrt(K) * std_k``.
+that of the paired differences ``E_u(lambda) - E_u(lambda_best)`` over the units u of
+the held-out error, ``sqrt(U) * std_u``: the joints of every block when the blocks are
+ReducedSystems (per-joint energies; two runs still give 2 n units), else the blocks.
 """
 
 from __future__ import annotations
@@ -52,8 +53,9 @@ class HeldOutPrediction:
 
     def energies(self, weight: float, tol: float,
                  max_iterations: int) -> tuple[np.ndarray, list[SolveResult]]:
-        """Held-out residual energy of every block (noise variances) at ``weight`` and the
-        fold solves (each warm-started from its solve at the previous weight)."""
+        """Held-out residual energy of every unit (a block's joints, or the block) in noise
+        variances at ``weight``, and the fold solves (each warm-started from its solve at
+        the previous weight)."""
         out = []
         results = []
         for k, fold in enumerate(self.folds):
@@ -72,14 +74,14 @@ class HeldOutPrediction:
 
 
 def standard_error(table: np.ndarray, i: int, best: int) -> float:
-    """Standard error of ``sum_k (E_k[i] - E_k[best])`` over the blocks (noise variances)."""
+    """Standard error of ``sum_u (E_u[i] - E_u[best])`` over the units (noise variances)."""
     d = np.asarray(table[i]) - np.asarray(table[best])
     return float(np.sqrt(d.size) * np.std(d, ddof=1)) if d.size > 1 else 0.0
 
 
 def one_standard_error(table: np.ndarray) -> tuple[int, int, float]:
     """``(chosen, best, se)`` for held-out energies ``table`` (steps in order of
-    decreasing weight, blocks): ``best`` has the smallest total, ``chosen`` is the first
+    decreasing weight, units): ``best`` has the smallest total, ``chosen`` is the first
     step (largest weight) whose total exceeds it by at most its standard error ``se``."""
     table = np.asarray(table, dtype=float)
     totals = table.sum(axis=1)
