@@ -108,6 +108,7 @@ TARGET_HELDOUT = 1.02
 TARGET_RATIO = 1.0 / MASS_RATIO_RANGE[0]
 TARGET_TOTAL_SIM = 0.10
 ESTIMATORS = {"physical": "physical, held-out blocks (default)",
+              "physical_min": "physical, held-out minimum (no one-SE step)",
               "physical_tolerance": "physical, fit tolerance (old automatic rule)"}
 KUKA_RIDGE_README = 0.266  # N m, the data's README (ridge, 2026-12-16 main)
 
@@ -224,8 +225,12 @@ def simulated_case(name: str, tool_mass: float, model_error: bool, runs: int, se
             result = {"ols": {"heldout_rms": ols_heldout, "seconds": ols_seconds}}
             for key in ESTIMATORS:
                 started = time.perf_counter()
-                blocks = dense_blocks(w, tau, base, n) if key == "physical" else None
-                est = physical_estimate(w, tau, base, prior, n, blocks=blocks)
+                if key == "physical_min":  # the held-out minimum of the default's path
+                    est = physical_estimate(w, tau, base, prior, n,
+                                            prior_weight=result["physical"]["best_weight"])
+                else:
+                    blocks = dense_blocks(w, tau, base, n) if key == "physical" else None
+                    est = physical_estimate(w, tau, base, prior, n, blocks=blocks)
                 seconds = time.perf_counter() - started
                 heldout = float(np.sqrt(np.mean((w_val @ est.theta - tau_val) ** 2)))
                 plaus = plausibility_report(est.theta, prior, robot.model,
@@ -237,6 +242,7 @@ def simulated_case(name: str, tool_mass: float, model_error: bool, runs: int, se
                     "weight_rule": est.weight_rule, "seconds": seconds,
                     "time_vs_ols": seconds / ols_seconds, "path_steps": len(est.path),
                     "plausibility_flags": len(plaus.flags),
+                    "best_weight": est.heldout_best_weight if key == "physical" else 0.0,
                 }
             per_run.append(result)
         out["results"][f"{noise:g}"] = summarise(per_run)

@@ -7,12 +7,18 @@ import json
 import numpy as np
 import pinocchio as pin
 import pytest
+import scipy.linalg
 
+from identification.errors import InputError, SolverError
 from identification.physical import log_cholesky as lc
+from identification.physical.blocks import BlockedAccumulator, dense_blocks
 from identification.physical.estimate import FIT_TOLERANCE, physical_estimate
+from identification.physical.plausibility import plausibility_report
 from identification.physical.problem import PhysicalProblem
+from identification.physical.selection import one_standard_error
 from identification.regressor.base_parameters import compute_base_parameters, random_states
 from identification.regressor.observation import ColumnSet, observation_matrix
+from identification.streaming.reduction import reduce_dense
 from identification.urdf.export import check_exportable, split_parameters
 
 
@@ -430,3 +436,232 @@ def test_cli_reports_the_automatic_weight_accepts_a_given_one_and_exports(measur
                        str(tmp_path / "robot.urdf"), "--quiet")
     assert exported.returncode == 0, exported.stderr
     assert (tmp_path / "robot.urdf").is_file()
+
+
+# ---------------------------------------------------------------- issue 25: plausible
+
+
+def rigid_problem(robot, true_links: np.ndarray, seed: int, samples: int = 300) -> dict:
+    """Noise-free data of a consistent robot, rigid-body columns only (no friction)."""
+    rng = np.random.default_rng(seed)
+    base = compute_base_parameters(robot.model, robot.q_lower, robot.q_upper)
+    q, dq, ddq = random_states(rng, robot.q_lower, robot.q_upper, samples)
+    w = observation_matrix(robot.model, robot.data, q, dq, ddq)
+    return {"base": base, "w": w, "tau": w @ true_links, "n": robot.nv, "true": true_links}
+
+
+@pytest.fixture(scope="module")
+def hubo_rigid(hubo):
+    true = perturbed_links(hubo.parameters(), hubo.nv, np.random.default_rng(41))
+    return rigid_problem(hubo, true, seed=42)
+
+
+def test_perfect_prior_and_no_noise_give_the_truth_with_held_out_blocks(hubo_problem):
+    p = hubo_problem
+    blocks = dense_blocks(p["w"], p["tau"], p["base"], p["n"])
+    est = physical_estimate(p["w"], p["tau"], p["base"], p["true"], p["n"], blocks=blocks)
+    assert est.weight_rule == "held-out blocks" and est.n_blocks == len(blocks) == 5
+    assert est.solver_status == "converged"
+    np.testing.assert_allclose(est.theta, p["true"], rtol=1e-6,
+                               atol=1e-9 * np.abs(p["true"]).max())
+
+
+def divergence_gradient(theta: np.ndarray, prior: np.ndarray, n: int) -> np.ndarray:
+    """d/dtheta sum_k D(J_k || J0_k) by central differences of ``log_det_divergence``
+    (eigenvalues of J0^-1 J: an implementation independent of the solver's)."""
+    grad = np.empty(10 * n)
+    for i in range(10 * n):
+        k = i // 10
+        h = 1e-6 * max(abs(theta[i]), 1e-3)
+        up, down = theta[10 * k : 10 * k + 10].copy(), theta[10 * k : 10 * k + 10].copy()
+        up[i % 10] += h
+        down[i % 10] -= h
+        reference = prior[10 * k : 10 * k + 10]
+        grad[i] = (lc.log_det_divergence(up, reference)
+                   - lc.log_det_divergence(down, reference)) / (2 * h)
+    return grad
+
+
+def test_doubled_prior_masses_leave_the_identifiable_part_to_the_data(hubo_rigid):
+    """A prior whose links are twice as heavy (the whole body scaled, so it stays
+    consistent): the base parameters are still OLS's, and in the regressor's null space
+    the estimate is the point closest to the prior (the divergence's gradient has no
+    component there: first-order optimality of 'closest to the prior among the
+    estimates that fit')."""
+    p = hubo_rigid
+    base, n = p["base"], p["n"]
+    prior = 2.0 * p["true"]
+    ols = np.linalg.lstsq(base.base_regressor(p["w"]), p["tau"], rcond=None)[0]
+    blocks = dense_blocks(p["w"], p["tau"], base, n)
+    est = physical_estimate(p["w"], p["tau"], base, prior, n, blocks=blocks)
+    assert np.linalg.norm(est.base_values - ols) <= 0.02 * np.linalg.norm(ols)
+    null = scipy.linalg.null_space(base.projection)
+    assert null.shape[1] == 10 * n - base.n_base
+    grad = divergence_gradient(est.theta, prior, n)
+    assert np.linalg.norm(null.T @ grad) <= 1e-3 * np.linalg.norm(grad)
+    # the prior moved: the null-space part is not the truth's
+    assert np.linalg.norm(null.T @ (est.theta - p["true"])) > 1e-3 * np.linalg.norm(p["true"])
+
+
+def test_a_prior_off_the_truth_only_in_the_null_space_is_kept(hubo_rigid):
+    p = hubo_rigid
+    base, n = p["base"], p["n"]
+    null = scipy.linalg.null_space(base.projection)
+    # a consistent prior that fits the data exactly: a body-shaped change of every link
+    # (log-Cholesky perturbation) with its identifiable part removed
+    shaped = perturbed_links(p["true"], n, np.random.default_rng(43), 0.3) - p["true"]
+    direction = null @ (null.T @ shaped)
+    step = 1.0
+    while lc.inconsistent_links(p["true"] + step * direction, n):
+        step /= 2.0
+    prior = p["true"] + step * direction
+    atol = 1e-8 * np.abs(prior).max()
+    assert np.abs(prior - p["true"]).max() > 1e4 * atol
+    np.testing.assert_allclose(base.project(prior), base.project(p["true"]), rtol=1e-10,
+                               atol=1e-12)
+    est = physical_estimate(p["w"], p["tau"], base, prior, n,
+                            blocks=dense_blocks(p["w"], p["tau"], base, n))
+    np.testing.assert_allclose(est.theta, prior, rtol=1e-6, atol=atol)
+
+
+def test_one_standard_error_rule_against_brute_force():
+    rng = np.random.default_rng(44)
+    for _ in range(50):
+        table = rng.uniform(0.0, 10.0, (8, 6)) + np.linspace(5.0, 0.0, 8)[:, None] ** 2
+        chosen, best, se = one_standard_error(table)
+        totals = table.sum(axis=1)
+        assert best == int(np.argmin(totals)) and chosen <= best
+        errors = [np.sqrt(6) * np.std(table[i] - table[best], ddof=1) for i in range(8)]
+        qualifying = [i for i in range(best + 1) if totals[i] - totals[best] <= errors[i]]
+        assert chosen == qualifying[0] and se == pytest.approx(errors[chosen])
+
+
+def test_held_out_weight_is_the_largest_within_one_standard_error(hubo_problem):
+    p = hubo_problem
+    tau = p["tau"] + 0.2 * np.random.default_rng(45).standard_normal(p["tau"].shape)
+    blocks = dense_blocks(p["w"], tau, p["base"], p["n"])
+    est = physical_estimate(p["w"], tau, p["base"], p["prior"], p["n"], blocks=blocks)
+    assert est.weight_rule == "held-out blocks" and est.prior_weight_automatic
+    table = np.array([step["heldout_blocks"] for step in est.path])
+    assert table.shape[1] == 5 * p["n"]  # per block and joint
+    totals = table.sum(axis=1)
+    fits = np.array([step["fit_excess"] for step in est.path])
+    chosen = [s["weight"] for s in est.path].index(est.prior_weight)
+    best = int(np.argmin(totals))
+    assert est.heldout_best == pytest.approx(totals[best])
+    assert est.fit_limit == pytest.approx(fits.min() + max(FIT_TOLERANCE, fits.min()))
+    assert fits[chosen] <= est.fit_limit
+    # every larger weight predicts worse by more than its standard error, or fits worse
+    # than the bound; the chosen one does neither (or is the first within the bound)
+    for i in range(chosen):
+        d = table[i] - table[best]
+        assert d.sum() > np.sqrt(d.size) * np.std(d, ddof=1) or fits[i] > est.fit_limit
+    d = table[chosen] - table[best]
+    assert (d.sum() <= np.sqrt(d.size) * np.std(d, ddof=1) + 1e-9
+            or fits[chosen - 1] > est.fit_limit)
+    summary = est.summary()
+    assert summary["weight_rule"] == "held-out blocks" and summary["heldout_blocks"] == 5
+    assert summary["solver_status"] == "converged"
+
+
+def test_blocks_that_are_not_the_system_are_refused(hubo_problem):
+    p = hubo_problem
+    args = (p["w"], p["tau"], p["base"], p["prior"], p["n"])
+    blocks = dense_blocks(p["w"], p["tau"], p["base"], p["n"])
+    with pytest.raises(InputError, match="at least 2 needed"):
+        physical_estimate(*args, blocks=blocks[:1])
+    with pytest.raises(InputError, match="rows, the system"):
+        physical_estimate(*args, blocks=blocks[:3])
+    other = dense_blocks(p["w"], 2.0 * p["tau"], p["base"], p["n"])
+    with pytest.raises(InputError, match="not the system's rows"):
+        physical_estimate(*args, blocks=other)
+    with pytest.raises(InputError, match="n_blocks"):
+        dense_blocks(p["w"], p["tau"], p["base"], p["n"], n_blocks=1)
+
+
+@pytest.mark.parametrize("how", ["tolerance", "blocks", "given"])
+def test_a_solve_that_does_not_converge_is_never_returned(hubo_problem, how):
+    p = hubo_problem
+    tau = p["tau"] + 0.1 * np.random.default_rng(46).standard_normal(p["tau"].shape)
+    kwargs = {"blocks": dense_blocks(p["w"], tau, p["base"], p["n"])} if how == "blocks" \
+        else {"prior_weight": 3.0} if how == "given" else {}
+    with pytest.raises(SolverError, match=r"ended with status '(fold \d: )?iteration limit' "
+                                          r"after 1 iterations \(limit 1\)") as caught:
+        physical_estimate(p["w"], tau, p["base"], p["prior"], p["n"], max_iterations=1,
+                          **kwargs)
+    assert caught.value.limit == 1 and "\n" not in str(caught.value)
+    with pytest.raises(InputError, match="max_iterations"):
+        physical_estimate(p["w"], tau, p["base"], p["prior"], p["n"], max_iterations=0)
+
+
+def test_blocked_accumulator_keeps_the_stream_apart_in_blocks(hubo):
+    """Streaming a segment through ``BlockedAccumulator``: the whole system is the plain
+    accumulator's, and each block is the reduction of its own samples."""
+    from identification.logs.data import prepare, regression_system
+    from identification.logs.measurement import simulate_measurement
+    from identification.streaming.stream import new_accumulator, reduce_segment
+    from identification.trajectories.fourier import FourierTrajectory
+
+    rng = np.random.default_rng(47)
+    trajectory = FourierTrajectory(np.zeros(hubo.nv), 0.05 * rng.standard_normal((3, hubo.nv)),
+                                   0.05 * rng.standard_normal((3, hubo.nv)), 2 * np.pi / 4.0)
+    data = simulate_measurement(hubo.model, trajectory, hubo.joint_names, rate=100.0,
+                                periods=2, torque_noise=0.01, rng=rng)
+    columns = ColumnSet()
+    base = compute_base_parameters(hubo.model, hubo.q_lower, hubo.q_upper, columns)
+    plain = new_accumulator(hubo.model, base, columns)
+    reduce_segment(hubo.model, data, base, columns, plain, cutoff=5.0, block=70)
+    blocked = BlockedAccumulator(new_accumulator(hubo.model, base, columns), 70)
+    reduce_segment(hubo.model, data, base, columns, blocked, cutoff=5.0, block=70)
+    whole, parts = plain.system(), blocked.block_systems()
+    assert len(parts) >= 3 and sum(b.n_samples for b in parts) == whole.n_samples
+    k = base.projection
+    gram = whole.physical_factor(k).T @ whole.physical_factor(k)
+    np.testing.assert_allclose(sum(b.physical_factor(k).T @ b.physical_factor(k) for b in parts),
+                               gram, rtol=1e-9, atol=1e-9 * np.abs(gram).max())
+    combined = blocked.system()
+    np.testing.assert_allclose(combined.physical_factor(k).T @ combined.physical_factor(k),
+                               gram, rtol=1e-9, atol=1e-9 * np.abs(gram).max())
+    # the first block alone: the dense reduction of its samples, the first ones kept
+    w, tau = regression_system(hubo.model, hubo.data, prepare(data, cutoff=5.0), columns)
+    rows = parts[0].n_samples * hubo.nv
+    first = reduce_dense(base.base_regressor(w[:rows]), tau[:rows], hubo.nv)
+    np.testing.assert_allclose(parts[0].physical_factor(k).T @ parts[0].physical_factor(k),
+                               first.physical_factor(k).T @ first.physical_factor(k),
+                               rtol=1e-9, atol=1e-9 * np.abs(gram).max())
+
+
+def test_plausibility_flags_heavy_links_far_centres_of_mass_and_the_total(hubo):
+    prior = hubo.parameters()
+    n = hubo.nv
+    clean = plausibility_report(prior, prior, hubo.model, hubo.collision_model)
+    assert clean.plausible and clean.worst_mass_ratio == 1.0
+    assert all(k.extent_source == "collision shapes" for k in clean.links)
+    theta = prior.copy()
+    theta[10:20] *= 4.0  # link 2 four times heavier (same shape: still consistent)
+    mass, com, inertia_c = lc.inertia_about_com(theta[40:50])
+    far = com + np.array([0.0, 0.0, 2.0])  # link 5's CoM 2 m away
+    theta[40:50] = pin.Inertia(mass, far, inertia_c).toDynamicParameters()
+    report = plausibility_report(theta, prior, hubo.model, hubo.collision_model,
+                                 hubo.joint_names)
+    flagged = {k.link: k.flags for k in report.links if k.flags}
+    assert set(flagged) == {2, 5}
+    assert "link 2 (LSR): mass" in flagged[2][0] and "4x the prior's" in flagged[2][0]
+    assert "centre of mass" in flagged[5][0] and report.links[4].com_outside > 1.5
+    total = float(theta[0 : 10 * n : 10].sum())
+    assert report.total_mass == pytest.approx(total)
+    assert report.total_mass_error == pytest.approx(total / prior[0::10].sum() - 1.0)
+    assert any(f.startswith("total moving mass") for f in report.flags)
+    assert json.dumps(report.to_dict())  # JSON-able record
+    # without collision shapes the extent comes from the joint placements: it holds the
+    # joint origin and every child joint's origin
+    bare = plausibility_report(prior, prior, hubo.model, None)
+    assert bare.plausible
+    for k, link in enumerate(bare.links, start=1):
+        assert link.extent_source == "joint placements"
+        lower, upper = np.array(link.extent_lower), np.array(link.extent_upper)
+        assert np.all(lower <= 0.0) and np.all(upper >= 0.0)
+        for child in range(1, hubo.model.njoints):
+            if hubo.model.parents[child] == k:
+                origin = hubo.model.jointPlacements[child].translation
+                assert np.all(origin >= lower - 1e-12) and np.all(origin <= upper + 1e-12)

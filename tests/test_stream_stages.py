@@ -54,11 +54,14 @@ def dense_reference(robot, paths, method, friction_model, min_speed, options):
     columns = ColumnSet(friction_model=friction_model,
                         coulomb_speed=COULOMB_SPEED if "coulomb" in friction_model else 0.0)
     base = compute_base_parameters(robot.model, robot.q_lower, robot.q_upper, columns, seed=0)
-    w, tau, _ = stacked_system(robot.model, robot.data, prepared, columns, min_speed)
+    w, tau, rows = stacked_system(robot.model, robot.data, prepared, columns, min_speed)
     kept = np.any(w != 0.0, axis=1)
     if method == "physical":
+        # the stage holds out each run (here one segment per file) to choose the weight
+        blocks = None if len(paths) < 2 else [
+            reduce_dense(base.base_regressor(w[r]), tau[r], robot.nv) for r in rows]
         result = physical_estimate(w, tau, base, prior_vector(robot, columns), robot.nv,
-                                   **options)
+                                   blocks=blocks, **options)
         theta = np.asarray(result.theta)
         values = np.asarray(result.base_values)
         est = ols(base.base_regressor(w), tau, robot.nv)

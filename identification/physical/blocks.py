@@ -102,13 +102,13 @@ def dense_blocks(w: np.ndarray, tau: np.ndarray, base: BaseParameters, n_joints:
 
 
 class BlockedAccumulator:
-    """A ``QRAccumulator`` for ``streaming.stream.reduce_segment`` that also keeps the rows
-    of every ``block_samples`` consecutive samples apart: ``system()`` is the whole
-    reduction, ``block_systems()`` one ReducedSystem per block of samples (the last may be
-    shorter). The stream adds a chunk of samples as each joint's rows
-    (``add_joint_rows``) then their count (``count``); a chunk goes to the block its
-    first sample falls in, so give ``reduce_segment`` ``block=`` at most ``block_samples``
-    to keep the blocks to their length."""
+    """A ``QRAccumulator`` for ``streaming.stream.reduce_segment`` that keeps contiguous
+    blocks of about ``block_samples`` samples apart: ``system()`` is the whole reduction,
+    ``block_systems()`` one ReducedSystem per block, in time order. The stream adds a
+    chunk of samples as each joint's rows (``add_joint_rows``) then their count
+    (``count``); a chunk goes whole to the block its first sample falls in, so a block
+    holds whole chunks: give ``reduce_segment`` ``block=`` well below ``block_samples``
+    (the filtered stream may fold a few of its blocks at once)."""
 
     def __init__(self, template: QRAccumulator, block_samples: int):
         if not (isinstance(block_samples, (int, np.integer)) and block_samples >= 1):

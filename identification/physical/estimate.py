@@ -11,8 +11,14 @@ path is kept (``weight_rule`` in the result):
 
 - ``held-out blocks`` (automatic, when ``blocks`` are given): the largest weight whose
   prediction of held-out blocks of the log is within one standard error of the best
-  (``selection``). It measures what the data can see on this log, model error
-  included; the noise variance only sets the unit.
+  (``selection``), and whose fit is at most ``max(FIT_TOLERANCE, b)`` noise variances
+  worse than the best consistent fit on the path, ``b`` being that best fit's own excess
+  over OLS. The held-out blocks measure what this log can see, model error included;
+  the fit bound keeps the estimate at the data where the residual is white: when a
+  rigid body fits as well as OLS (``b`` ~ 0) a loss of one noise variance is already
+  visible in the fit although held-out blocks, noisy themselves, cannot resolve it;
+  when no rigid body fits (``b`` large: the residual holds effects no model has, or
+  noise in weakly excited directions) a loss of the order of ``b`` is no evidence.
 - ``fit tolerance`` (automatic, without blocks): the largest weight whose fit is within
   ``FIT_TOLERANCE`` noise variances of the best consistent fit on the path (the
   discrepancy principle). Right for white noise; on real logs, whose residual is model
@@ -92,6 +98,7 @@ class PhysicalEstimate:
     heldout_best: float = float("nan")  # the smallest total on the path
     heldout_best_weight: float = float("nan")
     heldout_standard_error: float = float("nan")  # of the difference (noise variances)
+    fit_limit: float = float("nan")  # the largest fit excess the weight may have (blocks)
     path_stop: str = ""  # why the path ended
     path: list[dict] = field(default_factory=list)  # weight, fit_excess, prior_cost, ...
     column_names: list[str] = field(default_factory=list)
@@ -118,6 +125,7 @@ class PhysicalEstimate:
             "heldout_best": _finite_or_none(self.heldout_best),
             "heldout_best_weight": _finite_or_none(self.heldout_best_weight),
             "heldout_standard_error": _finite_or_none(self.heldout_standard_error),
+            "fit_limit": _finite_or_none(self.fit_limit),
         }
 
 
@@ -218,7 +226,7 @@ def _run_path(problem: PhysicalProblem, heldout: HeldOutPrediction | None,
             record["heldout_blocks"] = [float(e) for e in energies]
             record["fold_iterations"] = int(sum(f.iterations for f in folds))
             unconverged = [k + 1 for k, f in enumerate(folds) if not f.converged]
-            if unconverged:
+            if unconverged and record["converged"]:  # the held-out fold that failed
                 record["converged"] = False
                 record["status"] = (f"fold {unconverged[0]}: "
                                     f"{folds[unconverged[0] - 1].status}")
@@ -282,9 +290,14 @@ def _result(problem: PhysicalProblem, base: BaseParameters, n_joints: int, rule:
     fits = [path[i]["fit_excess"] for i in candidates]
     best_fit = min(fits)
     se = best_heldout = best_weight = chosen_heldout = float("nan")
+    fit_limit = float("nan")
     if rule == RULE_BLOCKS:
         sub = np.array([table[i] for i in candidates])
         pick, best, se = one_standard_error(sub)
+        # the fit bound: at most max(FIT_TOLERANCE, best_fit) above the best consistent fit
+        fit_limit = max(best_fit, 0.0) + max(FIT_TOLERANCE, best_fit)
+        bound = next(k for k, f in enumerate(fits) if f <= fit_limit)
+        pick = max(pick, bound)
         chosen = candidates[pick]
         best_heldout = float(sub[best].sum())
         best_weight = path[candidates[best]]["weight"]
@@ -303,7 +316,8 @@ def _result(problem: PhysicalProblem, base: BaseParameters, n_joints: int, rule:
                f"{best_fit:.4g})")
     if rule == RULE_BLOCKS:
         message += (f", held-out error {chosen_heldout - best_heldout:.4g} above the best "
-                    f"on the path (standard error {se:.4g}) over {n_blocks} blocks")
+                    f"on the path (standard error {se:.4g}) over {n_blocks} blocks, fit "
+                    f"bound {fit_limit:.4g}")
     message += f"; solver {step['status']}, {len(path)} path steps ({stop})"
     return PhysicalEstimate(
         theta=theta,
@@ -328,6 +342,7 @@ def _result(problem: PhysicalProblem, base: BaseParameters, n_joints: int, rule:
         heldout_best=best_heldout,
         heldout_best_weight=best_weight,
         heldout_standard_error=se,
+        fit_limit=fit_limit,
         path_stop=stop,
         path=path,
         column_names=list(base.column_names),
