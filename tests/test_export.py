@@ -11,12 +11,19 @@ from lxml import etree
 
 from hubo_arm.robot import load_robot
 from hubo_arm.stages.export import run_export
+from identification.errors import DataError, InputError
 from identification.physical import log_cholesky as lc
 from identification.physical.estimate import physical_estimate
 from identification.regressor.base_parameters import compute_base_parameters, random_states
 from identification.regressor.observation import ColumnSet, observation_matrix
-from identification.urdf.export import export_identified_urdf, load_identified_model, model_torques
+from identification.urdf.export import (
+    export_identified_urdf,
+    load_identified_dynamics,
+    load_identified_model,
+    model_torques,
+)
 from identification.urdf.reader import read_armature
+from identification.urdf.sidecar import sidecar_path
 from tests.conftest import run_cli
 
 PARITY = 1e-9
@@ -225,3 +232,109 @@ def test_export_of_a_robot_identified_on_some_joints(tmp_path):
     with pytest.raises(ValueError, match="parameters are for joints LSP, LSR, LEP"):
         run_export(load_robot("hubo_arm"), params, tmp_path / "full.urdf")
     assert not (tmp_path / "full.urdf").exists()
+
+
+# ---------------------------------------------------------------- the sidecar (issue 25)
+
+OFFSET_COLUMNS = ColumnSet(friction_model="viscous-coulomb-offset", coulomb_speed=0.02,
+                           armature=True)
+
+
+@pytest.fixture(scope="module")
+def hubo_offsets(hubo):
+    """A physical estimate with offsets f0 (either sign), a smooth Coulomb sign and Ia."""
+    case = identified(hubo, OFFSET_COLUMNS, seed=6)
+    n = hubo.nv
+    theta = case["est"].theta.copy()
+    f0 = [case["base"].column_names.index(f"f0_{j}") for j in range(1, n + 1)]
+    assert np.any(theta[f0] < 0) or np.any(theta[f0] > 0)
+    return case
+
+
+def test_urdf_and_sidecar_reload_to_the_estimate_torques(hubo_offsets, tmp_path):
+    case = hubo_offsets
+    robot, base, est = case["robot"], case["base"], case["est"]
+    out = tmp_path / "identified.urdf"
+    summary = export_identified_urdf(robot.urdf_path, out, robot.joint_names, est.theta,
+                                     base.column_names, package_dirs=robot.package_dirs,
+                                     coulomb_speed=0.02)
+    side = sidecar_path(out)
+    assert summary["sidecar"] == str(side) and side.name == "identified.urdf.dynamics.json"
+    assert summary["in_sidecar"] == ["Ia", "coulomb_speed", "f0"]
+    assert {"inertials", "fv", "fc"} <= set(summary["in_urdf"])
+    assert summary["torque_relative_difference"] <= 1e-12
+    dynamics = load_identified_dynamics(out)
+    assert dynamics.joint_names == robot.joint_names and dynamics.coulomb_speed == 0.02
+    n = robot.nv
+    index = {name: i for i, name in enumerate(base.column_names)}
+    np.testing.assert_array_equal(dynamics.offset, [est.theta[index[f"f0_{j}"]]
+                                                    for j in range(1, n + 1)])
+    # the oracle: the estimate's own prediction, base regressor x base values, new states
+    q, dq, ddq = random_states(np.random.default_rng(61), robot.q_lower, robot.q_upper, 100)
+    w = observation_matrix(robot.model, robot.data, q, dq, ddq, OFFSET_COLUMNS)
+    predicted = (base.base_regressor(w) @ est.base_values).reshape(-1, n)
+    reloaded = dynamics.torques(q, dq, ddq)
+    assert np.max(np.abs(reloaded - predicted)) <= 1e-12 * np.max(np.abs(predicted))
+    # the URDF alone misses what only the sidecar holds
+    alone = model_torques(load_identified_model(out, robot.joint_names), q, dq, ddq)
+    assert np.max(np.abs(alone - predicted)) > 1e-3 * np.max(np.abs(predicted))
+    record = json.loads(side.read_text())
+    assert record["coulomb_sign"] == "tanh(dq / coulomb_speed)"
+    assert record["urdf"] == "identified.urdf" and len(record["urdf_sha256"]) == 64
+
+
+def test_a_sidecar_that_does_not_belong_to_the_urdf_is_refused(hubo_offsets, tmp_path):
+    case = hubo_offsets
+    robot, base, est = case["robot"], case["base"], case["est"]
+    out = tmp_path / "identified.urdf"
+    export_identified_urdf(robot.urdf_path, out, robot.joint_names, est.theta,
+                           base.column_names, coulomb_speed=0.02)
+    other = tmp_path / "other.urdf"
+    export_identified_urdf(robot.urdf_path, other, robot.joint_names, 1.01 * est.theta,
+                           base.column_names, coulomb_speed=0.02)
+    with pytest.raises(DataError, match="written for another URDF"):
+        load_identified_dynamics(out, sidecar=sidecar_path(other))
+    with pytest.raises(InputError, match="no sidecar beside"):
+        load_identified_dynamics(out, sidecar=tmp_path / "missing.json")
+    found = load_identified_dynamics(out, joint_names=robot.joint_names)
+    assert found.sidecar == str(sidecar_path(out))
+    broken = json.loads(sidecar_path(out).read_text())
+    broken["offset"] = broken["offset"][:-1]
+    sidecar_path(out).write_text(json.dumps(broken))
+    with pytest.raises(DataError, match="'offset' must be a list of 6 numbers"):
+        load_identified_dynamics(out)
+    export_identified_urdf(robot.urdf_path, out, robot.joint_names, est.theta,
+                           base.column_names, coulomb_speed=0.02)  # a matching pair again
+    with pytest.raises(DataError, match="joints .* differ"):
+        load_identified_dynamics(out, joint_names=robot.joint_names[::-1])
+
+
+def test_a_refused_export_writes_neither_file(hubo_offsets, tmp_path):
+    case = hubo_offsets
+    robot, base, est = case["robot"], case["base"], case["est"]
+    out = tmp_path / "refused.urdf"
+    theta = est.theta.copy()
+    theta[base.column_names.index("fc_3")] = -0.2
+    with pytest.raises(ValueError, match="negative Coulomb friction fc_3"):
+        export_identified_urdf(robot.urdf_path, out, robot.joint_names, theta,
+                               base.column_names, coulomb_speed=0.02)
+    assert not out.exists() and not sidecar_path(out).exists()
+    with pytest.raises(InputError, match="Coulomb speed must be finite"):
+        export_identified_urdf(robot.urdf_path, out, robot.joint_names, est.theta,
+                               base.column_names, coulomb_speed=-1.0)
+    assert not out.exists() and not sidecar_path(out).exists()
+
+
+def test_stage_export_names_the_sidecar_and_keeps_the_coulomb_speed(hubo_offsets, tmp_path):
+    case = hubo_offsets
+    params = tmp_path / "params.json"
+    _params_file(params, case, case["est"].theta, "physical")
+    record = json.loads(params.read_text())
+    record |= {"friction_model": "viscous-coulomb-offset", "coulomb_speed": 0.02}
+    params.write_text(json.dumps(record))
+    messages: list[str] = []
+    summary = run_export(None, params, tmp_path / "id.urdf", progress=messages.append)
+    side = tmp_path / "id.urdf.dynamics.json"
+    assert summary["sidecar"] == str(side) and side.is_file()
+    assert any(str(side) in m and "f0" in m for m in messages)
+    assert load_identified_dynamics(tmp_path / "id.urdf").coulomb_speed == 0.02
