@@ -18,7 +18,8 @@ held-out error against OLS's (the unconstrained estimate; target <= 1.02), the w
 link-mass ratio to the truth ``max(m / m_true, m_true / m)`` (target <= 3.33, i.e.
 0.3x-3x), the total-mass error (target within 10 %), the solver status, the prior weight
 and the time against OLS's (same run). Estimators: the default (held-out blocks: 5
-contiguous time blocks of the run) and the old automatic rule (fit tolerance, no blocks).
+contiguous time blocks of the run), the held-out minimum of its path, and the old
+automatic rule (fit tolerance, no blocks).
 
 Part 2, the real KUKA LWR4+ logs (``shared/data/kuka_lwr4``, skipped when absent):
 identify on measurements_2 + 3, validate on measurements_1, (a) through the stages
@@ -26,7 +27,7 @@ identify on measurements_2 + 3, validate on measurements_1, (a) through the stag
 toolkit's 1-D columns in a temporary NPZ): ridge and physical; (b) the same regression
 in memory (measured derivatives, the stage's default friction model and slow-sample
 mask), to compare the weight rules on one system: held-out blocks = the runs, 5 time
-blocks per run, and the fit tolerance. Every link mass against the URDF's, the total,
+blocks per run, and the fit tolerance (no blocks). Every link mass against the URDF's, the total,
 the held-out RMS (N m) against the default ridge estimate's.
 
 Writes docs/benchmarks/physical.md and docs/benchmarks/physical.json.
@@ -108,7 +109,7 @@ TARGET_HELDOUT = 1.02
 TARGET_RATIO = 1.0 / MASS_RATIO_RANGE[0]
 TARGET_TOTAL_SIM = 0.10
 ESTIMATORS = {"physical": "physical, held-out blocks (default)",
-              "physical_min": "physical, held-out minimum (no one-SE step)",
+              "physical_min": "physical, held-out minimum",
               "physical_tolerance": "physical, fit tolerance (old automatic rule)"}
 KUKA_RIDGE_README = 0.266  # N m, the data's README (ridge, 2026-12-16 main)
 
@@ -538,8 +539,11 @@ def write_markdown(path: Path, report: dict[str, Any]) -> None:
         "",
         "The physical estimate (`identification.physical.estimate.physical_estimate`): the "
         "largest prior weight whose prediction of held-out blocks of the log is within one "
-        "standard error of the best (see docs/design/physical.md); the old automatic rule "
-        "(fit within 1 noise variance of the best consistent fit) for comparison.",
+        "standard error of the best and whose fit is at most max(1, b) noise variances "
+        "above the best consistent fit (b: that fit's own excess over OLS; see "
+        "docs/design/physical.md). For comparison: the held-out minimum (the same path, "
+        "without the one-standard-error step and the fit bound) and the old automatic rule "
+        "(fit within 1 noise variance of the best consistent fit, no blocks).",
         "",
         *simulated_markdown(report),
         *kuka_markdown(report.get("kuka")),
