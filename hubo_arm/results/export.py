@@ -10,20 +10,29 @@ from hubo_arm.results.record import Record
 
 @dataclass(frozen=True, kw_only=True)
 class ExportResult(Record):
-    """The identified URDF (``urdf``) made from ``source_urdf`` and the params file
-    ``params``: per link mass (kg), per joint viscous (N m s/rad) and Coulomb (N m)
-    friction and rotor inertia (kg m^2), the largest relative difference of the reloaded
-    URDF's parameters from the estimate, the total mass (kg). The stage writes a URDF, no
-    JSON file of its own: ``to_json`` is what ``pipeline.json`` records."""
+    """The identified URDF (``urdf``) and its sidecar (``sidecar``: what a URDF cannot hold)
+    made from ``source_urdf`` and the params file ``params``: per link mass (kg), per joint
+    viscous (N m s/rad), Coulomb (N m) and offset (N m) friction and rotor inertia
+    (kg m^2), the Coulomb smoothing speed (rad/s), which quantities went into the URDF
+    (``in_urdf``) and which into the sidecar (``in_sidecar``), the largest relative
+    difference of the reloaded URDF's parameters and of the reloaded pair's torques from
+    the estimate, the total mass (kg). The stage writes a URDF and its sidecar, no result
+    file of its own: ``to_json`` is what ``pipeline.json`` records."""
 
     urdf: str
+    sidecar: str
     source_urdf: str
     joint_names: tuple[str, ...]
     masses: tuple[float, ...]
     viscous: tuple[float, ...]
     coulomb: tuple[float, ...]
+    offset: tuple[float, ...]
     armature: tuple[float, ...]
+    coulomb_speed: float
+    in_urdf: tuple[str, ...]
+    in_sidecar: tuple[str, ...]
     reload_relative_difference: float
+    torque_relative_difference: float
     params: str
     robot: str
     method: str | None

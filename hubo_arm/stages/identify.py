@@ -308,14 +308,16 @@ class Fit:
 
 
 def _physical(system: ReducedSystem, base: BaseParameters, robot: Robot, columns: ColumnSet,
-              options: dict[str, Any]) -> tuple[Estimate, np.ndarray, list[dict[str, Any]]]:
-    """The physically consistent estimate on the reduced system, its uncertainty from OLS."""
+              options: dict[str, Any], blocks: list[ReducedSystem] | None = None,
+              ) -> tuple[Estimate, np.ndarray, list[dict[str, Any]]]:
+    """The physically consistent estimate on the reduced system, its uncertainty from OLS;
+    ``blocks``: the held-out blocks its prior weight is chosen on."""
     from identification.physical.estimate import physical_estimate
 
     first = ols(system)
     result = physical_estimate(None, None, base, prior_vector(robot, columns), robot.nv,
                                factor=system.physical_factor(base.projection),
-                               n_rows=system.rows, **options)
+                               n_rows=system.rows, blocks=blocks, **options)
     theta = np.asarray(result.theta, dtype=float)
     values = np.asarray(result.base_values, dtype=float)
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
@@ -342,7 +344,9 @@ def fit_parameters(robot: Robot, model: RegressionModel, streamed: StreamedData,
     options = {k: v for k, v in s.method_options.items() if v is not None}  # None: not given
     try:
         if s.method == "physical":
-            est, theta, links = _physical(system, base, robot, model.columns, options)
+            runs = [f for f in streamed.files if f is not None]  # held-out blocks: the runs
+            est, theta, links = _physical(system, base, robot, model.columns, options,
+                                          blocks=runs if len(runs) > 1 else None)
         else:
             est = estimate(s.method, system, **options)
             theta = base.standard_from_base(est.base_values)
