@@ -645,6 +645,51 @@ def _export(report: Report, files: RunFiles, manifest: dict[str, Any]) -> None:
                           "physically consistent"], rows, anchor="export"))
 
 
+def _plausibility(report: Report, files: RunFiles) -> None:
+    """Per link of the physical estimate: its mass against the prior's (the URDF's), its
+    centre of mass against the link's extent, the flags; and the total moving mass."""
+    physical, layout = files.physical, files.layout
+    check = None if physical is None else physical.plausibility
+    if not isinstance(check, dict) or not check.get("links"):
+        return
+    low, high = check.get("mass_ratio_range") or (None, None)
+    report.add(Heading("Plausibility of the physical estimate"))
+    report.add(Para(
+        f"`{layout['physical_params']}` against the prior (the robot's URDF): a link whose "
+        f"mass is outside {fmt(low)}x-{fmt(high)}x of the prior's, a centre of mass more than "
+        f"{fmt(100 * (check.get('com_margin') or 0))} % of the link's extent (its diagonal) "
+        f"outside it, or a total moving mass off by more than "
+        f"{fmt(100 * (check.get('total_mass_tolerance') or 0))} % is flagged. A flag is a "
+        "warning, not a refusal: physically consistent bodies that no robot of this shape "
+        "has, in directions the data barely see. Identify on several runs (they predict "
+        "each other when the weight of the prior is chosen) or give `--prior-weight`."))
+    rows = []
+    for link in check["links"]:
+        extent = (f"{link.get('extent_source', '-')}, diagonal "
+                  f"{fmt(_diagonal(link.get('extent_lower'), link.get('extent_upper')))} m")
+        rows.append([f"{link.get('link')} ({link.get('joint')})", fmt(link.get("prior_mass")),
+                     fmt(link.get("mass")), fmt(link.get("mass_ratio")),
+                     fmt(link.get("com_outside")), extent,
+                     "; ".join(flag.split(": ", 1)[-1] for flag in link.get("flags") or [])
+                     or "-"])
+    error = check.get("total_mass_error")
+    rows.append(["total moving mass", fmt(check.get("prior_total_mass")),
+                 fmt(check.get("total_mass")), "-",
+                 "-", "-", f"{fmt(None if error is None else 100 * error)} % from the prior"
+                 + (" (flagged)" if any(f.startswith("total") for f in check["flags"]) else "")])
+    report.add(Table(["link (joint)", "prior mass (kg)", "mass (kg)", "mass / prior",
+                      "CoM outside its extent (m)", "extent (joint frame)", "flags"], rows,
+                     anchor="plausibility"))
+
+
+def _diagonal(lower: Any, upper: Any) -> float | None:
+    """Length of a box's diagonal (m), None when the corners are not given."""
+    try:
+        return float(math.dist(lower, upper))
+    except (TypeError, ValueError):
+        return None
+
+
 def _nominal_links(robot_name: Any, joints: list[str]) -> list[tuple[float, list[float]]]:
     """Mass (kg) and CoM (m, joint frame) of each moving link in the robot's URDF, or []."""
     if not isinstance(robot_name, str) or not joints:
@@ -726,6 +771,7 @@ def build_report(out_dir: str | os.PathLike) -> Report:
     _parameters(report, files)
     _validation(report, files)
     _control(report, files)
+    _plausibility(report, files)
     _export(report, files, manifest)
     _viewer(report, root, layout)
     _run_details(report, manifest, layout)

@@ -28,6 +28,11 @@ def _pair(text: str, option: str) -> tuple[float, float]:
         raise ValueError(f"{option} '{text}': expected two numbers A,B") from exc
 
 
+def is_payload_file(text: str | None) -> bool:
+    """Whether ``--payload`` names a payload.json (else it is KG@SECONDS)."""
+    return text is not None and text.strip().lower().endswith(".json")
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``control`` subcommand."""
     parser = subparsers.add_parser(
@@ -44,9 +49,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--duration", type=float, default=DEFAULT_DURATION,
                         help=f"simulated time, s (default {DEFAULT_DURATION:g}, as in the "
                         "pipeline)")
-    parser.add_argument("--payload", default=None, metavar="KG@SECONDS",
-                        help="point mass grasped at the tool frame at that time (before the "
-                        "end of the run), e.g. 0.5@5; default: none")
+    parser.add_argument("--payload", default=None, metavar="KG@SECONDS|payload.json",
+                        help="KG@SECONDS: a point mass grasped at the tool frame at that time "
+                        "(before the end of the run), e.g. 0.5@5; payload.json (of 'hubo-arm "
+                        "payload'): the plant carries that payload at its frame from the "
+                        "start; default: none")
     parser.add_argument("--trajectory", default=None, metavar="traj.json",
                         help="desired trajectory (default: the paper's eq. 62 on HUBO, "
                         "a sinusoid inside the limits otherwise)")
@@ -108,7 +115,9 @@ def run(args: argparse.Namespace) -> int:
     """Run the stage from parsed arguments; exit code 0."""
     from hubo_arm.stages.control import parse_payload, run_control
 
-    payload = parse_payload(args.payload) if args.payload is not None else None
+    payload_file = args.payload if is_payload_file(args.payload) else None
+    payload = (parse_payload(args.payload) if args.payload is not None and payload_file is None
+               else None)
     noise = _pair(args.noise, "--noise") if args.noise else None
     friction = _pair(args.friction, "--friction") if args.friction else None
     robot = common.load_robot_from_args(args)
@@ -121,7 +130,7 @@ def run(args: argparse.Namespace) -> int:
         gains=args.gains, adaptation=args.adaptation, plant=args.plant,
         joint_terms=not args.no_joint_terms, stop_at_limit=args.stop_at_limit,
         start=args.start, noise_std=noise, friction=friction, dead_zone=args.dead_zone,
-        plots=not args.no_plots,
+        plots=not args.no_plots, payload_path=payload_file,
     )
     limits = summary.limit_violations
     if limits.stopped:  # one line on stderr, also with --json and --quiet

@@ -102,8 +102,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--prior-weight", type=_prior_weight, default=None,
                         help="physical: weight of the pull toward the nominal (URDF) parameters, "
                         "in noise variances per unit of log-det divergence, or 'auto' (default: "
-                        "the largest weight whose fit stays within one noise variance of the "
-                        "best physically consistent fit; reported in params.json)")
+                        "chosen by prediction of held-out blocks of the log, the runs or, with "
+                        "one run, 5 time windows of it; reported in params.json)")
     parser.add_argument("--cutoff", type=float, default=DEFAULT_CUTOFF,
                         help=f"low-pass cut-off when derivatives are estimated, Hz "
                         f"(default {DEFAULT_CUTOFF:g})")
@@ -167,9 +167,13 @@ def print_summary(result) -> None:
           f"{result.condition_number:.4g}, residual RMS (N m) [{rms}]")
     estimator = result.estimator
     if result.method == "physical":
-        how = "automatic" if estimator["prior_weight_automatic"] else "given"
-        print(f"prior weight {estimator['prior_weight']:.4g} ({how}), fit "
-              f"{estimator['fit_excess']:.3g} noise variances above least squares")
+        check = result.plausibility
+        flags = len(check["flags"])
+        print(f"physical: prior weight {estimator['prior_weight']:.4g} ({estimator['weight_rule']}"
+              + (f", {estimator['heldout_from']}" if estimator.get("heldout_blocks") else "")
+              + f"), solver {estimator['solver_status']}; total moving mass "
+              f"{check['total_mass']:.4g} kg (prior {check['prior_total_mass']:.4g} kg), "
+              + (f"{flags} plausibility flag(s) (warnings above)" if flags else "plausible"))
     print(f"friction {result.friction_model}, Coulomb speed "
           f"{result.coulomb_speed:.3g} rad/s, min speed {result.min_speed:.3g} rad/s; "
           + "; ".join(f"{f['file']}: {f['rows']} samples" for f in result.files))

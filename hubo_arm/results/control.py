@@ -15,7 +15,8 @@ PerJoint = dict[str, float | None]
 class PlantInfo(Record):
     """The simulated robot the controller ran on: ``nominal`` (the bare URDF) or
     ``measured`` (the robot of a measure truth sidecar: hand kg, friction, rotor inertia,
-    encoder noise rad)."""
+    encoder noise rad), and the payload it carries from the start (``payload``: the
+    payload.json, frame, joint, mass kg, CoM m; None: none)."""
 
     kind: str
     truth: str | None = json_field(omit_none=True, default=None)
@@ -23,6 +24,7 @@ class PlantInfo(Record):
     friction: bool | None = json_field(omit_none=True, default=None)
     armature: bool | None = json_field(omit_none=True, default=None)
     position_noise: float | None = json_field(omit_none=True, default=None)
+    payload: Json = json_field(omit_none=True, default=None)
     description: str
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from hubo_arm.results.record import Record
+from hubo_arm.results.record import Json, Record, json_field
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -16,8 +16,11 @@ class ExportResult(Record):
     (kg m^2), the Coulomb smoothing speed (rad/s), which quantities went into the URDF
     (``in_urdf``) and which into the sidecar (``in_sidecar``), the largest relative
     difference of the reloaded URDF's parameters and of the reloaded pair's torques from
-    the estimate, the total mass (kg). The stage writes a URDF and its sidecar, no result
-    file of its own: ``to_json`` is what ``pipeline.json`` records."""
+    the estimate, the total mass (kg, the payload included), the plausibility record of
+    the unloaded estimate against the robot's URDF (``identification.physical.
+    plausibility``) and the payload attached (file, frame, joint, mass kg, CoM m; None:
+    none). The stage writes a URDF and its sidecar, no result file of its own: ``to_json``
+    is what ``pipeline.json`` records."""
 
     urdf: str
     sidecar: str
@@ -38,6 +41,8 @@ class ExportResult(Record):
     method: str | None
     total_mass: float
     nv: int
+    plausibility: Json = json_field(omit_none=True, default=None)
+    payload: Json = json_field(omit_none=True, default=None)
 
     def summary(self) -> dict[str, Any]:
         """What ``pipeline.json`` and ``hubo-arm export --json`` show."""

@@ -62,6 +62,7 @@ class IdentifyResult(Record):
     seed: int
     inputs: tuple[Json, ...]
     links: Json = json_field(omit_none=True, default=None)  # physical only
+    plausibility: Json = json_field(omit_none=True, default=None)  # physical only
     true_base_error_max: float | None = json_field(omit_none=True, default=None)
     path: Path | None = not_in_file()
     seconds: float | None = not_in_file(compare=False)
@@ -79,7 +80,8 @@ class IdentifyResult(Record):
     def summary(self) -> dict[str, Any]:
         """What ``pipeline.json`` and ``hubo-arm identify --json`` show."""
         extras = {"svd": ("rank", "dropped", "truncated_condition_number"),
-                  "physical": ("prior_weight", "prior_weight_automatic", "fit_excess")}
+                  "physical": ("prior_weight", "prior_weight_automatic", "weight_rule",
+                               "heldout_from", "solver_status", "fit_excess")}
         return {
             "params": None if self.path is None else str(self.path),
             "method": self.method, "friction_model": self.friction_model,
@@ -92,4 +94,7 @@ class IdentifyResult(Record):
             **{k: self.estimator.get(k) for k in extras.get(self.method, ())},
             **({"true_base_error_max": self.true_base_error_max}
                if self.true_base_error_max is not None else {}),
+            **({"total_mass": self.plausibility["total_mass"],
+                "plausibility_flags": list(self.plausibility["flags"])}
+               if self.plausibility is not None else {}),
         }

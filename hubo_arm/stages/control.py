@@ -575,16 +575,48 @@ def starting_point(robot: Robot, s: ControlSettings,
     return StartingPoint(params, params_file, theta0, base_indices)
 
 
+def carry_payload(plant: Plant, robot: Robot, payload_path: str | os.PathLike) -> Plant:
+    """The plant carrying the payload of ``payload_path`` (payload.json of 'hubo-arm
+    payload') fixed to its frame from the start: the loaded robot, which the controller,
+    started from the unloaded parameters, has to adapt to."""
+    from hubo_arm.results.payload import PayloadResult
+    from identification.payload.inertia import PayloadInertia, attach_payload
+
+    payload = PayloadResult.read(payload_path)
+    if list(payload.joint_names) != robot.joint_names:
+        raise HuboArmError(f"{payload_path}: the payload was estimated for joints "
+                           f"{', '.join(payload.joint_names)}; robot {robot.name} has "
+                           f"{', '.join(robot.joint_names)}", file=str(payload_path))
+    mass, com, inertia = payload.inertia_values()
+    body = PayloadInertia(float(mass), np.asarray(com, dtype=float),
+                          np.asarray(inertia, dtype=float))
+    try:
+        model = attach_payload(plant.model, payload.frame, body)
+    except ValueError as exc:
+        raise HuboArmError(f"{payload_path}: {exc}", file=str(payload_path),
+                           value=payload.frame) from exc
+    record = {"file": str(payload_path), "frame": payload.frame, "joint": payload.joint,
+              "mass": payload.mass, "com": list(payload.com), "point_mass": payload.point_mass}
+    info = {**plant.info, "payload": record,
+            "description": f"{plant.info['description']}, carrying the payload of "
+                           f"{payload_path} ({payload.mass:.4g} kg at {payload.frame}) from "
+                           "the start"}
+    return replace(plant, model=model, parameters=standard_parameters(model), info=info)
+
+
 def choose_plant(robot: Robot, s: ControlSettings, params_path: str | os.PathLike | None,
-                 truth_path: str | os.PathLike | None, say: Callable[[str], None]
+                 truth_path: str | os.PathLike | None, say: Callable[[str], None],
+                 payload_path: str | os.PathLike | None = None,
                  ) -> tuple[Plant, tuple[Path, dict[str, Any]] | None]:
-    """The plant of ``s.plant`` (the measured robot when its truth sidecar is found) and
-    the sidecar used (None: none)."""
+    """The plant of ``s.plant`` (the measured robot when its truth sidecar is found),
+    carrying the payload of ``payload_path`` when given, and the sidecar used (None:
+    none)."""
     truth = find_truth(params_path, truth_path) if s.plant == "measured" else None
     if s.plant == "measured" and truth is None:
         say("no truth sidecar of 'hubo-arm measure' found for the params file: the plant is "
             "the bare URDF (give the data file's truth to simulate the measured robot)")
-    return make_plant(robot, s.plant, truth), truth
+    plant = make_plant(robot, s.plant, truth)
+    return (plant if payload_path is None else carry_payload(plant, robot, payload_path)), truth
 
 
 @dataclass
@@ -692,30 +724,29 @@ def run_control(
     truth_path: str | os.PathLike | None = None,
     out_dir: str | os.PathLike = "control_out",
     progress: Callable[[str], None] | None = None,
+    payload_path: str | os.PathLike | None = None,
     **changes: Any,
 ) -> ControlResult:
     """Simulate the adaptive controller on the robot, write control.npz, summary.json and
-    plots, and return the result.
-
-    ``params_path``: the identified ``params.json``; ``trajectory_path``: a desired
-    trajectory file (default: the profile's, or a sinusoid inside the limits);
-    ``truth_path``: the data file of 'hubo-arm measure' (or its ``.truth.json``) whose
-    simulated robot is the plant (default: found from the params file);
-    ``settings`` (default ``ControlSettings()``) with ``changes`` to its fields applied.
-    summary.json holds no timings (the same seed writes the same bytes); the result does.
-    """
+    plots, and return the result. ``params_path``: the identified ``params.json``;
+    ``trajectory_path``: a desired trajectory file (default: the profile's, or a sinusoid
+    inside the limits); ``truth_path``: the data file of 'hubo-arm measure' (or its
+    ``.truth.json``) whose simulated robot is the plant (default: found from the params
+    file), ``payload_path`` a payload.json it carries from the start; ``settings`` (default
+    ``ControlSettings()``) with ``changes`` to its fields applied. summary.json holds no
+    timings (the same seed writes the same bytes); the result does."""
     s = with_changes(ControlSettings, settings, changes)
     say, started = _messages(progress), time.perf_counter()
     robot = resolve_robot(robot)
     out = Path(out_dir)
     check_outputs({out / "control.npz": (".npz",), out / "summary.json": (".json",)},
-                  [params_path, trajectory_path, truth_path])
+                  [params_path, trajectory_path, truth_path, payload_path])
     sim_rate = check_run_settings(robot, s.duration, s.rate, s.sim_rate,
                                   s.noise_std or (0.0, 0.0), s.friction, s.convergence_tol,
                                   s.coordinates, s.payload)
     begin = s.start or default_start(robot, trajectory_path)
     start = starting_point(robot, s, params_path)
-    plant, truth = choose_plant(robot, s, params_path, truth_path, say)
+    plant, truth = choose_plant(robot, s, params_path, truth_path, say, payload_path)
     noise_std = plant.noise_std if s.noise_std is None else tuple(s.noise_std)
     motion = desired_motion(robot, s, trajectory_path, begin)
     gains = choose_gains(robot, start.params_file, motion.poses, 1.0 / s.rate, s, say,
@@ -733,7 +764,7 @@ def run_control(
     summary = ControlResult(
         **summarize(robot, result, controller, s.convergence_tol, s.seed, payload, plant.model),
         settings=record,
-        inputs=inputs_record([params_path, trajectory_path, None if truth is None else truth[0]]),
+        inputs=inputs_record([params_path, trajectory_path, truth and truth[0], payload_path]),
         files={"npz": str(out / "control.npz"), "summary": str(out / "summary.json")},
         path=out / "summary.json")
     summary = write_outputs(out, result, robot, summary, s.plots)

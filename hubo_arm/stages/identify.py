@@ -36,6 +36,8 @@ from identification.io.atomic import OutputSet
 from identification.io.provenance import check_outputs, inputs_record
 from identification.logs.log_import import DataSpec, window_text
 from identification.logs.segments import motion_span_of, segment_mask, torque_above_cutoff
+from identification.physical.blocks import DEFAULT_BLOCKS, BlockedAccumulator
+from identification.physical.plausibility import plausibility_report
 from identification.regressor.base_parameters import BaseParameters, compute_base_parameters
 from identification.regressor.friction import (
     COULOMB_SPEED_NOISE_FACTOR,
@@ -50,7 +52,7 @@ from identification.regressor.friction import (
 from identification.regressor.observation import ColumnSet
 from identification.signal.filters import DEFAULT_CUTOFF
 from identification.streaming.reduced_estimators import check_conditioning, estimate, ols
-from identification.streaming.reduction import ReducedSystem
+from identification.streaming.reduction import QRAccumulator, ReducedSystem
 from identification.streaming.stream import (
     ProgressClock,
     kept_velocities,
@@ -67,6 +69,7 @@ DEFAULT_FRICTION_MODEL = "viscous-coulomb-offset"
 POORLY_IDENTIFIED_PERCENT = 20.0  # base parameters with a larger relative std are listed
 IDLE_SPEED = 0.01  # rad/s: below this on every joint the robot is taken to rest
 IDLE_HINT = 1.0  # s: idle parts longer than this are pointed out
+WINDOW_CHUNKS = 10  # stream blocks per held-out time window (physical, one run)
 
 assert get_args(FrictionModel) == FRICTION_MODELS  # one list of friction models
 
@@ -218,13 +221,25 @@ def regression_model(robot: Robot, s: IdentifySettings, velocity_noise: np.ndarr
 @dataclass
 class StreamedData:
     """The streamed regression data: the reduced system of all files, that of each file
-    (None when none of its segments was kept), and per kept segment the times (s) of its
-    first and last kept sample and its motion span (``motion_span_of``)."""
+    (None when none of its segments was kept), per kept segment the times (s) of its
+    first and last kept sample and its motion span (``motion_span_of``), and for the
+    physical estimate of one run its time windows."""
 
     system: ReducedSystem
     files: list[ReducedSystem | None]
     bounds: list[tuple[float, float]]
     spans: list[tuple[float, float] | None]
+    windows: list[ReducedSystem] | None = None  # time windows of a single run (physical)
+
+    def heldout_blocks(self) -> tuple[list[ReducedSystem] | None, str]:
+        """The held-out blocks of the physical estimate and what they are: the runs when
+        there are several, else the time windows of the one run (None: neither)."""
+        runs = [f for f in self.files if f is not None]
+        if len(runs) > 1:
+            return runs, f"{len(runs)} runs"
+        if self.windows is not None and len(self.windows) > 1:
+            return self.windows, f"{len(self.windows)} time windows of one run"
+        return None, "none"
 
 
 def _reduce_segments(robot: Robot, logs: ReadLogs, model: RegressionModel, s: IdentifySettings,
@@ -232,8 +247,7 @@ def _reduce_segments(robot: Robot, logs: ReadLogs, model: RegressionModel, s: Id
     """Every kept segment folded into its file's reduced system, the equations of slow
     samples left out per joint (as ``segments.stacked_system`` zeroes them)."""
     imported, plans = logs.imported, logs.plans
-    accumulators = [new_accumulator(robot.model, model.base, model.columns)
-                    for _ in imported.files]
+    accumulators = file_accumulators(robot, logs, model, blocked=s.method == "physical")
     used = [False] * len(imported.files)
     # progress lines (samples, rate, time left) go where the stage's messages go
     callback = stderr_progress("identify", write=say) if verbose else None
@@ -255,9 +269,10 @@ def _reduce_segments(robot: Robot, logs: ReadLogs, model: RegressionModel, s: Id
         del t, dq
         file_index = imported.segment_files[index]
         clock = ProgressClock(callback, segment.n_samples, offset, total)
-        reduce_segment(robot.model, segment, model.base, model.columns, accumulators[file_index],
+        accumulator = accumulators[file_index]
+        reduce_segment(robot.model, segment, model.base, model.columns, accumulator,
                        cutoff=s.cutoff, decimate=s.decimate, keep=keep, pin_data=robot.data,
-                       clock=clock)
+                       clock=clock, block=stream_block(accumulator, info.decimate))
         used[file_index] = True
         offset += segment.n_samples
     files = [a.system() if u else None for a, u in zip(accumulators, used, strict=True)]
@@ -265,7 +280,34 @@ def _reduce_segments(robot: Robot, logs: ReadLogs, model: RegressionModel, s: Id
     system = kept[0]
     for other in kept[1:]:
         system = system.combine(other)
-    return StreamedData(system, files, bounds, spans)
+    runs = [a for a, u in zip(accumulators, used, strict=True) if u]
+    windows = (runs[0].block_systems() if len(runs) == 1 and isinstance(runs[0],
+                                                                         BlockedAccumulator)
+               else None)
+    return StreamedData(system, files, bounds, spans, windows)
+
+
+def file_accumulators(robot: Robot, logs: ReadLogs, model: RegressionModel, blocked: bool
+                      ) -> list[QRAccumulator | BlockedAccumulator]:
+    """One accumulator per file; ``blocked`` (the physical estimate, one run): each keeps
+    ``DEFAULT_BLOCKS`` contiguous time windows of its samples apart, the held-out blocks
+    of a log of one run (``identification.physical.blocks``)."""
+    out: list[QRAccumulator | BlockedAccumulator] = []
+    for index in range(len(logs.imported.files)):
+        accumulator = new_accumulator(robot.model, model.base, model.columns)
+        samples = sum(logs.plans.prepared[k].n_samples for k in logs.file_segments(index))
+        if blocked and samples >= DEFAULT_BLOCKS:
+            accumulator = BlockedAccumulator(accumulator, math.ceil(samples / DEFAULT_BLOCKS))
+        out.append(accumulator)
+    return out
+
+
+def stream_block(accumulator: QRAccumulator | BlockedAccumulator, decimate: int) -> int | None:
+    """The stream's block (raw samples) for ``accumulator``: a tenth of a time window, so
+    that a window holds whole blocks of nearly equal count (None: the stream's own)."""
+    if not isinstance(accumulator, BlockedAccumulator):
+        return None
+    return max(1, accumulator.block_samples * decimate // WINDOW_CHUNKS)
 
 
 def stream_data(robot: Robot, logs: ReadLogs, model: RegressionModel, s: IdentifySettings,
@@ -297,7 +339,8 @@ def stream_data(robot: Robot, logs: ReadLogs, model: RegressionModel, s: Identif
 class Fit:
     """The estimate, the full parameter vector reproducing it (``theta``), the base
     parameters whose residual is reported (``values = base.project(theta)``), the physical
-    estimate's links (None for the other methods) and the equations kept / stacked."""
+    estimate's links and plausibility (None for the other methods) and the equations kept
+    / stacked."""
 
     estimate: Estimate
     theta: np.ndarray
@@ -305,13 +348,16 @@ class Fit:
     links: list[dict[str, Any]] | None
     n_kept: int
     n_rows: int
+    plausibility: dict[str, Any] | None = None  # physical only: plausibility_report's record
 
 
 def _physical(system: ReducedSystem, base: BaseParameters, robot: Robot, columns: ColumnSet,
               options: dict[str, Any], blocks: list[ReducedSystem] | None = None,
+              blocks_text: str = "none",
               ) -> tuple[Estimate, np.ndarray, list[dict[str, Any]]]:
     """The physically consistent estimate on the reduced system, its uncertainty from OLS;
-    ``blocks``: the held-out blocks its prior weight is chosen on."""
+    ``blocks``: the held-out blocks its prior weight is chosen on (``blocks_text``: what
+    they are, recorded as ``heldout_from``)."""
     from identification.physical.estimate import physical_estimate
 
     first = ols(system)
@@ -328,6 +374,7 @@ def _physical(system: ReducedSystem, base: BaseParameters, robot: Robot, columns
         condition_number=first.condition_number, covariance=first.covariance,
         extras={"success": bool(result.success), "cost": float(result.cost),
                 "uncertainty_from": "ols", **result.summary(),
+                "heldout_from": blocks_text if result.n_blocks else "none",
                 "path": [dict(step) for step in result.path]},
     )
     return est, theta, list(result.links)
@@ -344,9 +391,9 @@ def fit_parameters(robot: Robot, model: RegressionModel, streamed: StreamedData,
     options = {k: v for k, v in s.method_options.items() if v is not None}  # None: not given
     try:
         if s.method == "physical":
-            runs = [f for f in streamed.files if f is not None]  # held-out blocks: the runs
+            blocks, blocks_text = streamed.heldout_blocks()
             est, theta, links = _physical(system, base, robot, model.columns, options,
-                                          blocks=runs if len(runs) > 1 else None)
+                                          blocks=blocks, blocks_text=blocks_text)
         else:
             est = estimate(s.method, system, **options)
             theta = base.standard_from_base(est.base_values)
@@ -364,7 +411,32 @@ def fit_parameters(robot: Robot, model: RegressionModel, streamed: StreamedData,
              f"{extras['rtol']:.3g}): {extras['dropped']} directions of the base "
              "parameters are not identified (the minimum-norm estimate has no component along "
              f"them); truncated condition number {extras['truncated_condition_number']:.4g}")
-    return Fit(est, theta, base.project(theta), links, n_kept, n_rows)  # W theta = W_base v
+    plausibility = None
+    if s.method == "physical":
+        plausibility = plausibility_report(theta, prior_vector(robot, model.columns), robot.model,
+                                           robot.collision_model, robot.joint_names).to_dict()
+    return Fit(est, theta, base.project(theta), links, n_kept, n_rows,  # W theta = W_base v
+               plausibility)
+
+
+def say_physical(fit: Fit, say: Callable[[str], None], warn: Callable[[str], None]) -> None:
+    """The physical estimate's weight, its solver and its plausibility: the weight and why,
+    the solver's status, one warning per plausibility flag (on stderr whatever the
+    progress setting: the user decides), the total moving mass against the prior's."""
+    extras, check = fit.estimate.extras, fit.plausibility
+    rule = extras["weight_rule"]
+    why = {"held-out blocks": f"held-out blocks, {extras.get('heldout_from')}",
+           "given": "given"}.get(rule, f"{rule}, no held-out blocks")
+    say(f"identify: physical: prior weight {extras['prior_weight']:.4g} ({why}), solver "
+        f"{extras['solver_status']} ({extras['solver_iterations']} Newton iterations)")
+    for flag in check["flags"]:
+        warn(flag)
+    say(f"identify: total moving mass {check['total_mass']:.4g} kg (prior "
+        f"{check['prior_total_mass']:.4g} kg, {100 * check['total_mass_error']:+.1f} %)")
+    if check["flags"] and "time windows" in str(extras.get("heldout_from")):
+        say("identify: the prior weight was chosen on time windows of one run, which share "
+            "what the run shares (offsets, temperature): identify on several runs (repeat "
+            "--data) so that runs predict each other, or give --prior-weight")
 
 
 # ----------------------------------------------------------------------------- the result
@@ -484,7 +556,7 @@ def identify_result(robot: Robot, specs: list[DataSpec], s: IdentifySettings, lo
         cutoff=first.cutoff, decimate=first.decimate, import_summary=logs.import_record(),
         estimator=est.extras, seed=s.seed,
         inputs=inputs_record([p for spec in specs for p in spec.paths]),
-        links=fit.links,
+        links=fit.links, plausibility=fit.plausibility,
         true_base_error_max=(None if truth is None
                              else float(np.max(np.abs(est.base_values - truth)))),
         path=out_path, seconds=seconds,
@@ -528,6 +600,8 @@ def run_identify(
     model = regression_model(robot, s, logs.velocity_noise, say)
     streamed = stream_data(robot, logs, model, s, where, say, verbose=progress is not None)
     fit = fit_parameters(robot, model, streamed, logs, s, where, warn)
+    if fit.plausibility is not None:
+        say_physical(fit, say, warn)
     files = file_records(logs, streamed, fit.values, robot.nv)
     seconds = time.perf_counter() - started
     say_idle_parts(files, say)

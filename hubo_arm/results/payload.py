@@ -1,0 +1,89 @@
+"""The payload stage's result (``payload.json``): the payload at a frame, its uncertainty,
+what the loaded logs saw, the friction re-fit and the drive gains' scale."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from hubo_arm.results.record import Json, Record, json_field, not_in_file
+
+Matrix = tuple[tuple[float, ...], ...]
+
+
+@dataclass(frozen=True, kw_only=True)
+class PayloadResult(Record):
+    """``payload.json`` (every field in docs/reference/file-formats.md; SI units): the
+    robot and the unloaded parameters it was estimated against, the payload at ``frame``
+    (mass kg, centre of mass m in ``frame``, inertia about it kg m^2 in ``frame``'s
+    axes) with standard deviations, the fields of
+    ``identification.payload.fit.PayloadEstimate.to_dict``, the drive gains' scale from a
+    known mass (or null), the messages printed, how the logs were read and the inputs
+    with their SHA-256; ``path`` the file, ``seconds`` the stage's wall time."""
+
+    robot: str
+    joint_names: tuple[str, ...]
+    params: str
+    params_method: str | None
+    data: str | tuple[str, ...]
+    frame: str
+    joint: str
+    mass: float
+    com: tuple[float, ...]
+    inertia: Matrix
+    mass_std: float
+    com_std: tuple[float, ...]
+    inertia_std: Matrix | None
+    mass_seen: bool
+    inertia_identified: bool
+    point_mass: bool
+    inertia_note: str
+    inertia_wald: float | None
+    inertia_wald_threshold: float
+    parameter_names: tuple[str, ...]
+    parameters: tuple[float, ...]
+    consistent: bool
+    projected: bool
+    least_squares: Json
+    friction: Json
+    residual_rms_unloaded: tuple[float, ...]
+    residual_rms: tuple[float, ...]
+    joint_weights: tuple[float, ...]
+    equations_kept: tuple[int, ...]
+    n_samples: int
+    min_speed: float
+    variance_inflation: float
+    uncertainty_from: str
+    least_squares_noise_std: tuple[float, ...]
+    unloaded_fit_rms: tuple[float, ...] | None
+    drive_gain_scale: Json
+    messages: tuple[str, ...]
+    cutoff: float | None
+    decimate: int | None
+    refit_friction: bool
+    known_mass: float | None
+    import_summary: Json = json_field(key="import")
+    inputs: tuple[Json, ...]
+    path: Path | None = not_in_file()
+    seconds: float | None = not_in_file(compare=False)
+
+    def inertia_values(self) -> tuple[Any, ...]:
+        """``(mass, com, inertia)`` as ``identification.payload.inertia.PayloadInertia``
+        takes them."""
+        return self.mass, list(self.com), [list(row) for row in self.inertia]
+
+    def summary(self) -> dict[str, Any]:
+        """What ``hubo-arm payload --json`` shows."""
+        return {
+            "payload": None if self.path is None else str(self.path),
+            "frame": self.frame, "joint": self.joint, "mass": self.mass,
+            "mass_std": self.mass_std, "com": list(self.com), "com_std": list(self.com_std),
+            "mass_seen": self.mass_seen, "point_mass": self.point_mass,
+            "inertia": [list(row) for row in self.inertia],
+            "residual_rms_unloaded": list(self.residual_rms_unloaded),
+            "residual_rms": list(self.residual_rms),
+            "friction_refitted": self.friction is not None,
+            "drive_gain_scale": self.drive_gain_scale, "messages": list(self.messages),
+            "seconds": self.seconds,
+        }
