@@ -416,7 +416,12 @@ def test_cli_reports_the_automatic_weight_accepts_a_given_one_and_exports(measur
     record = params["estimator"]
     assert summary["prior_weight_automatic"] is True and record["prior_weight_automatic"]
     assert summary["prior_weight"] == record["prior_weight"] > 0
-    assert record["fit_excess"] <= max(record["best_fit_excess"], 0.0) + FIT_TOLERANCE
+    # one run: the weight is chosen on time windows of it, within the fit bound
+    assert record["weight_rule"] == "held-out blocks" and record["heldout_blocks"] == 5
+    assert record["heldout_from"] == "5 time windows of one run"
+    assert record["fit_excess"] <= record["fit_limit"]
+    assert record["fit_limit"] == max(record["best_fit_excess"], 0.0) + max(
+        FIT_TOLERANCE, record["best_fit_excess"])
     assert record["path"][-1]["weight"] <= record["prior_weight"]
     # the same data and seed give the same weight and estimate (library call)
     from hubo_arm.stages.identify import run_identify

@@ -141,9 +141,10 @@ def run_export(
     summary = write_urdf(robot, params, params_path, out_path, loaded_theta(robot, params, payload),
                          payload, payload_path)
     model = load_identified_model(out_path, params.joint_names)
-    say(f"export: wrote {out_path} (reload relative difference "
-        f"{summary['reload_relative_difference']:.2g}, torques of URDF + sidecar "
-        f"{summary['torque_relative_difference']:.2g}) and its sidecar {summary['sidecar']}")
+    say(f"export: wrote {out_path} ({', '.join(summary['in_urdf'])}) and its sidecar "
+        f"{summary['sidecar']} ({', '.join(summary['in_sidecar'])}); reloaded, the pair "
+        f"gives the estimate's torques to {summary['torque_relative_difference']:.2g} "
+        "(relative)")
     check = plausibility(robot, params)
     for flag in check["flags"]:
         warn(f"{flag} (exported as identified: the user decides)")
