@@ -671,3 +671,80 @@ def test_plausibility_flags_heavy_links_far_centres_of_mass_and_the_total(hubo):
             if hubo.model.parents[child] == k:
                 origin = hubo.model.jointPlacements[child].translation
                 assert np.all(origin >= lower - 1e-12) and np.all(origin <= upper + 1e-12)
+
+
+# ---------------------------------------------------------------- issue 25: the stages
+
+
+def scaled_urdf(robot, factor: float, path) -> str:
+    """A copy of the robot's URDF whose masses and inertias are ``factor`` times its own:
+    a prior that is wrong about the robot."""
+    import re
+
+    def times(match: re.Match) -> str:
+        return f'{match.group(1)}="{float(match.group(2)) * factor!r}"'
+
+    text = robot.urdf_path.read_text()
+    text = re.sub(r'(<mass value)="([^"]+)"', times, text)
+    text = re.sub(r"<inertia [^>]*>", lambda m: re.sub(r'(i[xyz]{2})="([^"]+)"', times,
+                                                       m.group(0)), text)
+    path.write_text(text)
+    return str(path)
+
+
+def test_an_implausible_estimate_is_flagged_in_params_json_on_stderr_and_by_export(
+        measured, hubo, tmp_path, capsys):
+    """Data of the HUBO arm, prior from a URDF whose masses are 0.4 x the robot's: the data
+    see the masses (gravity), so the total is flagged; params.json holds the plausibility
+    report of its own estimate, every flag is one warning line, and export repeats them
+    and still writes the URDF."""
+    from hubo_arm.cli import main
+    from hubo_arm.robot import load_robot
+    from hubo_arm.stages.export import run_export
+
+    light = scaled_urdf(hubo, 0.4, tmp_path / "light.urdf")
+    out = tmp_path / "params.json"
+    code = main(["identify", "--robot", light, "--data", str(measured / "data.npz"), "--method",
+                 "physical", "--friction", "--armature", "--out", str(out)])
+    assert code == 0
+    stdout, stderr = capsys.readouterr()
+    params = json.loads(out.read_text())
+    check = params["plausibility"]
+    robot = load_robot(light)
+    prior = np.concatenate([robot.parameters(), np.zeros(len(params["column_names"]) - 60)])
+    expected = plausibility_report(np.array(params["standard_estimate"]), prior, robot.model,
+                                   robot.collision_model, robot.joint_names).to_dict()
+    assert json.loads(json.dumps(expected)) == check
+    assert check["total_mass"] == pytest.approx(sum(params["standard_estimate"][0:60:10]))
+    assert check["prior_total_mass"] == pytest.approx(0.4 * hubo.parameters()[0::10].sum())
+    assert any(flag.startswith("total moving mass") for flag in check["flags"])
+    warnings = [line for line in stderr.splitlines() if line.startswith("hubo-arm: warning:")]
+    assert warnings == [f"hubo-arm: warning: {flag}" for flag in check["flags"]]
+    estimator = params["estimator"]
+    assert (f"identify: physical: prior weight {estimator['prior_weight']:.4g} (held-out "
+            f"blocks, 5 time windows of one run), solver converged "
+            f"({estimator['solver_iterations']} Newton iterations)") in stderr
+    assert (f"identify: total moving mass {check['total_mass']:.4g} kg (prior "
+            f"{check['prior_total_mass']:.4g} kg, +") in stderr
+    assert f"{len(check['flags'])} plausibility flag(s)" in stdout
+    # --quiet silences the progress, not the flags
+    main(["identify", "--robot", light, "--data", str(measured / "data.npz"), "--method",
+          "physical", "--friction", "--armature", "--quiet", "--out", str(tmp_path / "q.json")])
+    assert capsys.readouterr().err.splitlines() == warnings
+    repeated: list[str] = []
+    summary = run_export(light, out, tmp_path / "light_id.urdf", warn=repeated.append)
+    assert repeated == [f"{flag} (exported as identified: the user decides)"
+                        for flag in check["flags"]]
+    assert (tmp_path / "light_id.urdf").is_file() and summary.plausibility == check
+
+
+def test_a_physical_solve_that_does_not_converge_fails_the_stage_in_one_line(
+        measured, hubo, tmp_path):
+    from hubo_arm.stages.identify import run_identify
+
+    out = tmp_path / "params.json"
+    with pytest.raises(SolverError, match="ended with status 'iteration limit' after 1 "
+                                          r"iterations \(limit 1\)") as caught:
+        run_identify(hubo, measured / "data.npz", out, method="physical", friction=True,
+                     armature=True, max_iterations=1)
+    assert "\n" not in str(caught.value) and not out.exists()

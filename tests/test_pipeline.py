@@ -442,6 +442,28 @@ def test_exported_urdf_holds_the_reported_physical_estimate(run, hubo):
         assert close(row[2], mass)
 
 
+def test_report_plausibility_table_comes_from_the_physical_estimate(run, hubo):
+    """One row per link (its mass against the URDF's, its centre of mass against its
+    extent, its flags) and the total, from physical.json's plausibility record."""
+    out, manifest, _ = run
+    if manifest["stages"]["identify_physical"]["status"] != "done":
+        pytest.skip(manifest["stages"]["identify_physical"]["status"])
+    physical = load(out, "physical_params")
+    check = physical["plausibility"]
+    rows = md_tables((out / LAYOUT["report_md"]).read_text())["plausibility"]
+    assert len(rows) == 1 + hubo.nv + 1  # header, the links, the total
+    nominal = [hubo.model.inertias[hubo.model.getJointId(j)].mass for j in hubo.joint_names]
+    masses = physical["standard_estimate"][0:10 * hubo.nv:10]
+    for k, row in enumerate(rows[1:-1]):
+        assert row[0] == f"{k + 1} ({hubo.joint_names[k]})"
+        assert close(row[1], nominal[k]) and close(row[2], masses[k])
+        assert close(row[3], masses[k] / nominal[k])
+        assert close(row[4], check["links"][k]["com_outside"])
+        assert (row[6] == "-") == (not check["links"][k]["flags"])
+    assert rows[-1][0] == "total moving mass"
+    assert close(rows[-1][1], sum(nominal)) and close(rows[-1][2], sum(masses))
+
+
 def test_report_warns_about_files_whose_inputs_changed(run, tmp_path):
     import shutil
 

@@ -239,6 +239,8 @@ class StreamedData:
             return runs, f"{len(runs)} runs"
         if self.windows is not None and len(self.windows) > 1:
             return self.windows, f"{len(self.windows)} time windows of one run"
+        if self.windows is not None:  # the filter emits the rows of a short run at once
+            return None, "none (the run is too short to be cut into time windows)"
         return None, "none"
 
 
@@ -374,7 +376,8 @@ def _physical(system: ReducedSystem, base: BaseParameters, robot: Robot, columns
         condition_number=first.condition_number, covariance=first.covariance,
         extras={"success": bool(result.success), "cost": float(result.cost),
                 "uncertainty_from": "ols", **result.summary(),
-                "heldout_from": blocks_text if result.n_blocks else "none",
+                "heldout_from": (blocks_text if result.n_blocks or blocks is None
+                                 else "not used (the weight was given)"),
                 "path": [dict(step) for step in result.path]},
     )
     return est, theta, list(result.links)
@@ -426,7 +429,7 @@ def say_physical(fit: Fit, say: Callable[[str], None], warn: Callable[[str], Non
     extras, check = fit.estimate.extras, fit.plausibility
     rule = extras["weight_rule"]
     why = {"held-out blocks": f"held-out blocks, {extras.get('heldout_from')}",
-           "given": "given"}.get(rule, f"{rule}, no held-out blocks")
+           "given": "given"}.get(rule, f"{rule}, held-out blocks {extras.get('heldout_from')}")
     say(f"identify: physical: prior weight {extras['prior_weight']:.4g} ({why}), solver "
         f"{extras['solver_status']} ({extras['solver_iterations']} Newton iterations)")
     for flag in check["flags"]:
