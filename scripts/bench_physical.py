@@ -22,9 +22,10 @@ contiguous time blocks of the run), the held-out minimum of its path, and the ol
 automatic rule (fit tolerance, no blocks).
 
 Part 2, the real KUKA LWR4+ logs (``shared/data/kuka_lwr4``, skipped when absent):
-identify on measurements_2 + 3, validate on measurements_1, (a) through the stages
-(``run_identify`` / ``run_validate``, default settings, the arrays written as the
-toolkit's 1-D columns in a temporary NPZ): ridge and physical; (b) the same regression
+identify on measurements_2 + 3 (and, through the stages, on measurements_2 alone),
+validate on measurements_1, (a) through the stages (``run_identify`` / ``run_validate``,
+default settings, the arrays written as the toolkit's 1-D columns in a temporary NPZ):
+ridge and physical; (b) the same regression
 in memory (measured derivatives, the stage's default friction model and slow-sample
 mask), to compare the weight rules on one system: held-out blocks = the runs, 5 time
 blocks per run, and the fit tolerance (no blocks). Every link mass against the URDF's, the total,
@@ -292,30 +293,38 @@ def kuka_link_record(theta: np.ndarray, prior: np.ndarray, robot: Robot) -> dict
             "total_mass_error": report.total_mass_error, "flags": report.flags}
 
 
+KUKA_TRAINING = {"2 + 3": (2, 3), "2 alone": (2,)}  # the runs identified on, by label
+
+
 def kuka_stages(folder: Path, robot: Robot, tmp: Path) -> dict[str, Any]:
-    """(a): ridge and physical through the identify and validate stages."""
+    """(a): ridge and physical through the identify and validate stages, on runs 2 and 3
+    (the runs are the held-out blocks) and on run 2 alone (time windows of it)."""
     for i in (1, 2, 3):
         write_columns(folder / f"measurements_{i}.npz", tmp / f"m{i}.npz")
-    train = [str(tmp / "m2.npz"), str(tmp / "m3.npz")]
     out: dict[str, Any] = {}
     prior = robot.parameters()
-    for method in ("ridge", "physical"):
-        started = time.perf_counter()
-        run_identify(robot, train, tmp / f"{method}.json", method=method)
-        seconds = time.perf_counter() - started
-        report = run_validate(robot, tmp / f"{method}.json", str(tmp / "m1.npz"))
-        params = json.loads((tmp / f"{method}.json").read_text())
-        entry = {"heldout_rms": float(report["overall"]["rms_error"]), "seconds": seconds}
-        if method == "physical":
-            entry.update(kuka_link_record(np.asarray(params["standard_estimate"]), prior,
-                                          robot))
-            estimator = params["estimator"]
-            entry.update({k: estimator[k] for k in (
-                "prior_weight", "weight_rule", "solver_status", "heldout_blocks",
-                "path_steps", "path_stop")})
-        out[method] = entry
-    out["physical"]["heldout_vs_ridge"] = (out["physical"]["heldout_rms"]
-                                           / out["ridge"]["heldout_rms"])
+    for label, runs in KUKA_TRAINING.items():
+        train = [str(tmp / f"m{i}.npz") for i in runs]
+        entries: dict[str, Any] = {}
+        for method in ("ridge", "physical"):
+            path = tmp / f"{method}_{len(runs)}.json"
+            started = time.perf_counter()
+            run_identify(robot, train, path, method=method, warn=lambda _m: None)
+            seconds = time.perf_counter() - started
+            report = run_validate(robot, path, str(tmp / "m1.npz"))
+            params = json.loads(path.read_text())
+            entry = {"heldout_rms": float(report.overall.rms_error), "seconds": seconds}
+            if method == "physical":
+                entry.update(kuka_link_record(np.asarray(params["standard_estimate"]), prior,
+                                              robot))
+                estimator = params["estimator"]
+                entry.update({k: estimator[k] for k in (
+                    "prior_weight", "weight_rule", "solver_status", "heldout_blocks",
+                    "heldout_from", "path_steps", "path_stop")})
+            entries[method] = entry
+        entries["physical"]["heldout_vs_ridge"] = (entries["physical"]["heldout_rms"]
+                                                   / entries["ridge"]["heldout_rms"])
+        out[label] = entries
     return out
 
 
@@ -448,7 +457,6 @@ def kuka_markdown(part: dict[str, Any] | None) -> list[str]:
     if part is None:
         return ["## Part 2: real KUKA LWR4+ logs", "", "Skipped: the logs were not found.", ""]
     stages, dense = part["stages"], part["dense"]
-    phys = stages["physical"]
     urdf = part["urdf_masses"]
     lines = [
         "## Part 2: real KUKA LWR4+ logs (identify on measurements_2 + 3, validate on 1)",
@@ -461,20 +469,29 @@ def kuka_markdown(part: dict[str, Any] | None) -> list[str]:
         "",
         "### (a) Through the stages, default settings",
         "",
-        "| estimate | held-out RMS (N m) | / ridge | link masses (kg) | total (kg) | worst ratio "
-        "to URDF | weight (rule) | solver | identify time (s) |",
-        "|---|---|---|---|---|---|---|---|---|",
-        f"| ridge (default) | {stages['ridge']['heldout_rms']:.4f} | 1 | - | - | - | - | - | "
-        f"{stages['ridge']['seconds']:.2f} |",
-        f"| physical | {phys['heldout_rms']:.4f} | {phys['heldout_vs_ridge']:.4f} | "
-        + ", ".join(f"{m:.2f}" for m in phys["masses"])
-        + f" | {phys['total_mass']:.2f} | {phys['worst_mass_ratio']:.2f} | "
-        f"{phys['prior_weight']:.4g} ({phys['weight_rule']}, {phys['heldout_blocks']} runs) | "
-        f"{phys['solver_status']} | {phys['seconds']:.2f} |",
+        "Identified on runs 2 and 3 (the held-out blocks of the prior weight: the runs) and "
+        "on run 2 alone (its blocks: 5 time windows of it); the held-out RMS is on run 1.",
         "",
-        "Plausibility flags of the physical estimate: "
-        + ("none." if not phys["flags"] else "; ".join(phys["flags"]) + "."),
-        "",
+        "| runs | estimate | held-out RMS (N m) | / ridge | link masses (kg) | total (kg) | "
+        "worst ratio to URDF | weight (rule, blocks) | solver | identify time (s) |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for label, entries in stages.items():
+        ridge, phys = entries["ridge"], entries["physical"]
+        lines += [
+            f"| {label} | ridge (default) | {ridge['heldout_rms']:.4f} | 1 | - | - | - | - | - "
+            f"| {ridge['seconds']:.2f} |",
+            f"| {label} | physical | {phys['heldout_rms']:.4f} | {phys['heldout_vs_ridge']:.4f} "
+            "| " + ", ".join(f"{m:.2f}" for m in phys["masses"])
+            + f" | {phys['total_mass']:.2f} | {phys['worst_mass_ratio']:.2f} | "
+            f"{phys['prior_weight']:.4g} ({phys['weight_rule']}, {phys['heldout_from']}) | "
+            f"{phys['solver_status']} | {phys['seconds']:.2f} |"]
+    lines.append("")
+    for label, entries in stages.items():
+        flags = entries["physical"]["flags"]
+        lines += [f"Plausibility flags of the physical estimate on {label}: "
+                  + ("none." if not flags else "; ".join(flags) + "."), ""]
+    lines += [
         "### (b) The weight rules on one system in memory",
         "",
         f"Measured derivatives, Coulomb speed {dense['coulomb_speed']:g} rad/s, the stage's "
@@ -516,13 +533,14 @@ def reading(report: dict[str, Any]) -> list[str]:
                 + ("met." if met else "NOT all met."))
     part = report.get("kuka")
     if part is not None:
-        p = part["stages"]["physical"]
-        out.append(
-            f"- KUKA (stages): physical {p['total_mass']:.2f} kg against the URDF's "
-            f"{part['urdf_total']:.2f} kg, worst link ratio {p['worst_mass_ratio']:.2f}, held-out "
-            f"{p['heldout_rms']:.4f} N m = {p['heldout_vs_ridge']:.3f} x ridge's "
-            f"{part['stages']['ridge']['heldout_rms']:.4f}; {len(p['flags'])} plausibility "
-            "flag(s).")
+        for label, entries in part["stages"].items():
+            p = entries["physical"]
+            out.append(
+                f"- KUKA (stages, runs {label}): physical {p['total_mass']:.2f} kg against the "
+                f"URDF's {part['urdf_total']:.2f} kg, worst link ratio "
+                f"{p['worst_mass_ratio']:.2f}, held-out {p['heldout_rms']:.4f} N m = "
+                f"{p['heldout_vs_ridge']:.3f} x ridge's {entries['ridge']['heldout_rms']:.4f}; "
+                f"{len(p['flags'])} plausibility flag(s).")
     return out
 
 
