@@ -1,28 +1,47 @@
-"""Input files checked against their robot: one call per stage (issue 11).
+"""Input files checked against their robot: one call per stage (issues 11 and 22).
 
-``check_trajectory_for``: a Fourier trajectory against the robot's position, velocity
-and effort limits on a dense grid (inverse dynamics of the nominal model), whatever
-the file's own ``margins`` / ``feasible`` fields say. ``warn_data_limits``: measured
-data beyond the URDF's limits by more than a margin (wrong units). Both speak in the
+``check_trajectory_for``: a trajectory (Fourier or point-to-point) against the robot's
+position, velocity, acceleration and effort limits and its clearances (its own bodies and
+the obstacles) on a dense grid (inverse dynamics of the nominal model), whatever the file's
+own ``margins`` / ``feasible`` fields say: the one check of every file meant for the robot
+(``measure``, ``sample``, ``point-to-point``, ``excite``), written or read. A violation is a
+``LimitError`` naming the joint (or the bodies), the value, the limit and the time; with
+``allow`` (``--allow-limit-violation``) each is a warning on stderr that ``--quiet`` does not
+silence, and the caller records them in its file. ``warn_data_limits``: measured data beyond
+the URDF's limits by more than a margin (wrong units), position jumps faster than the
+velocity limit between two samples, and torques that explain no gravity. All speak in the
 joint's units (rad or m, rad/s or m/s, N m or N).
 """
 
 from __future__ import annotations
 
+import math
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
 
 from hubo_arm.errors import HuboArmError
 from hubo_arm.robot import Robot
+from identification.excitation.check import clearance_violations
+from identification.excitation.collision import CollisionChecker, parse_obstacles
 from identification.logs.data import ExperimentData
 from identification.logs.data_limits import DEFAULT_MARGIN, limit_warnings
-from identification.trajectories.fourier import FourierTrajectory, check_trajectory_limits
+from identification.trajectories.fourier import (
+    LimitViolation,
+    find_limit_violations,
+    raise_or_warn,
+)
 from identification.urdf.checks import joint_units
 
 MAX_WARNINGS = 3  # data-limit warnings shown per file; the rest are counted
+
+
+def warn_always(message: str) -> None:
+    """A ``hubo-arm: warning:`` line on stderr (not silenced by ``--quiet``)."""
+    print(f"hubo-arm: warning: {message}", file=sys.stderr, flush=True)
 
 
 def _warn(message: str) -> None:
@@ -48,22 +67,60 @@ def inverse_dynamics(robot: Robot) -> Callable[[np.ndarray, np.ndarray, np.ndarr
     return torques
 
 
+def clearance_checker(robot: Robot, record: Any = None, obstacles: Sequence[Any] = (),
+                      min_distance: float | None = None) -> CollisionChecker | None:
+    """The clearances a trajectory of ``robot`` must keep: its own non-adjacent bodies and
+    the obstacles, ``min_distance`` (m) apart; by default the distance and the obstacles the
+    file's ``collision`` record was planned with (``record``), else contact (0 m: bodies
+    never touch). None when the robot has no collision geometry."""
+    listed = list(obstacles)
+    distance = min_distance
+    if isinstance(record, dict):
+        recorded = record.get("min_distance")
+        if distance is None and isinstance(recorded, (int, float)) and not isinstance(
+                recorded, bool) and math.isfinite(recorded) and recorded >= 0:
+            distance = float(recorded)
+        if isinstance(record.get("obstacles"), list) and record["obstacles"]:
+            known = {o.name for o in listed}
+            listed += [o for o in parse_obstacles({"obstacles": record["obstacles"]},
+                                                  "the trajectory's collision record")
+                       if o.name not in known]
+    checker = robot.collision_checker(0.0 if distance is None else distance, listed,
+                                      grid_margin=0.0)
+    return checker if checker.n_pairs else None
+
+
 def check_trajectory_for(
     robot: Robot,
-    trajectory: FourierTrajectory,
+    trajectory: Any,
     where: str,
     allow: bool = False,
     warn: Callable[[str], None] | None = None,
-) -> list[str]:
-    """Refuse (LimitError naming ``where`` and the joint) a trajectory that leaves the
-    robot's limits; with ``allow``, warn about each violation instead. Returns them."""
+    accel_limit: float | np.ndarray | None = None,
+    collision: CollisionChecker | None = None,
+) -> list[LimitViolation]:
+    """Refuse (LimitError naming ``where``, the joint, value, limit and time) a trajectory
+    that leaves the robot's position, velocity, acceleration (``accel_limit``, rad/s^2;
+    default the robot's, ``DEFAULT_ACCELERATION_LIMIT``) or effort limits, or comes closer
+    than ``collision``'s clearances; with ``allow``, warn about each violation instead
+    (stderr, whatever ``--quiet`` says). Returns the violations."""
     if trajectory.n_joints != robot.nv:
         raise HuboArmError(f"{where}: trajectory has {trajectory.n_joints} joints, "
                            f"robot {robot.name} has {robot.nv}")
-    return check_trajectory_limits(
-        trajectory, where, robot.q_lower, robot.q_upper, robot.v_max, robot.joint_names,
-        robot.tau_max, inverse_dynamics(robot), allow=allow, warn=warn or _warn,
-        units=units_of(robot))
+    a_max = robot.a_max if accel_limit is None else np.broadcast_to(
+        np.asarray(accel_limit, dtype=float), (robot.nv,))
+    found = find_limit_violations(
+        trajectory, robot.q_lower, robot.q_upper, robot.v_max, robot.joint_names,
+        robot.tau_max, inverse_dynamics(robot), units=units_of(robot), a_max=a_max)
+    if collision is not None and not (found and found[0].value == math.inf):
+        found += clearance_violations(collision, trajectory)
+    return raise_or_warn(found, where, allow, warn or _warn)
+
+
+def violations_record(found: Sequence[LimitViolation]) -> list[dict[str, Any]]:
+    """The violations allowed by ``--allow-limit-violation``, as a file records them."""
+    return [{"joint": v.joint, "quantity": v.quantity, "value": v.value, "limit": v.limit,
+             "time": v.time, "text": v.text} for v in found]
 
 
 def warn_data_limits(

@@ -53,6 +53,9 @@ LOCKED_BY_DEFAULT = re.compile(r"finger|gripper|hand", re.IGNORECASE)
 # Used where a URDF gives no limit (position: +-pi). Reported in Robot.defaulted_limits.
 DEFAULT_VELOCITY_LIMIT = 2.0  # rad/s
 DEFAULT_EFFORT_LIMIT = 50.0  # N m
+# No URDF gives an acceleration limit: files meant for the robot are checked against this
+# (excite's default acceleration limit) unless a stage is given the robot's own.
+DEFAULT_ACCELERATION_LIMIT = 10.0  # rad/s^2
 
 
 @dataclass(frozen=True)
@@ -107,6 +110,12 @@ class Robot:
         return self.model.nv
 
     @property
+    def a_max(self) -> np.ndarray:
+        """Acceleration limit per joint (rad/s^2): ``DEFAULT_ACCELERATION_LIMIT`` (no URDF
+        has one)."""
+        return np.full(self.nv, DEFAULT_ACCELERATION_LIMIT)
+
+    @property
     def joint_names(self) -> list[str]:
         """Joint names in chain order."""
         return [self.model.names[j] for j in range(1, self.model.njoints)]
@@ -124,12 +133,15 @@ class Robot:
         """Pinocchio frame id of the tool (palm, flange)."""
         return self.model.getFrameId(self.tool_frame)
 
-    def collision_checker(self, min_distance: float | None = None, obstacles=()):
+    def collision_checker(self, min_distance: float | None = None, obstacles=(),
+                          grid_margin: float | None = None):
         """Self-collision and workspace distances of this arm
         (an ``excitation.collision.CollisionChecker``): its own collision geometry, meshes
         as convex hulls, non-adjacent pairs, and ``obstacles`` (base frame).
-        ``min_distance`` in m (None: the library default)."""
+        ``min_distance`` in m (None: the library default); ``grid_margin`` (m, None: the
+        library default) is added to every threshold by the optimiser's coarse check."""
         from identification.excitation.collision import (
+            DEFAULT_GRID_MARGIN,
             DEFAULT_MIN_DISTANCE,
             build_collision_checker,
             convex_collision_model,
@@ -139,7 +151,8 @@ class Robot:
             return build_collision_checker(
                 self.model, convex_collision_model(self.collision_model),
                 min_distance=DEFAULT_MIN_DISTANCE if min_distance is None else min_distance,
-                obstacles=obstacles)
+                obstacles=obstacles,
+                grid_margin=DEFAULT_GRID_MARGIN if grid_margin is None else grid_margin)
         except ValueError as exc:
             raise HuboArmError(f"{self.name}: {exc}") from exc
 

@@ -300,7 +300,7 @@ def test_cli_measure(trajectory_file, tmp_path):
 
 def test_sizes_that_do_not_fit_in_memory_are_refused(hubo, trajectory_file, tmp_path):
     out = tmp_path / "huge.csv"
-    with pytest.raises(ValueError, match=r"more than 3e\+06 values; lower rate or periods"):
+    with pytest.raises(ValueError, match=r"more than 3e\+06 values; lower the rate"):
         run_measure(hubo, trajectory_file, out, rate=1e9)
     with pytest.raises(ValueError, match="more than 3e"):
         run_measure(hubo, trajectory_file, out, rate=100.0, periods=10**7)

@@ -2,8 +2,11 @@
 
 Each module in this package that defines ``register(subparsers)`` adds its
 subcommand; the parser it adds sets ``func`` (called with the parsed args,
-returns an exit code). Library errors (``ValueError``, ``OSError``) become one
-line on stderr and exit code 2, never a traceback.
+returns an exit code) and declares its path options (``paths.declare``), which are
+checked together before it runs. Library errors (``ValueError``, ``OSError``) become one
+line on stderr and exit code 2, never a traceback. SIGTERM, like Ctrl-C, interrupts the
+command as an exception (``Interrupted``), so every file being written is discarded and
+nothing is left half-written; the exit code is 128 + the signal number.
 """
 
 from __future__ import annotations
@@ -17,15 +20,36 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import argparse  # noqa: E402
 import importlib  # noqa: E402
 import pkgutil  # noqa: E402
+import re  # noqa: E402
+import signal  # noqa: E402
 import sys  # noqa: E402
+import threading  # noqa: E402
 from collections.abc import Sequence  # noqa: E402
 from typing import NoReturn  # noqa: E402
 
-from hubo_arm.cli import common  # noqa: E402
+from hubo_arm.cli import common, paths  # noqa: E402
+
+# A value that starts with a minus sign and is a number or a list of numbers
+# (``--drive-gains -10,-12.5,3e1``) is a value, not an option.
+_NUMBER = r"-?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
+NEGATIVE_NUMBERS = re.compile(rf"^-(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?(?:\s*,\s*{_NUMBER})*,?$")
+
+
+class Interrupted(KeyboardInterrupt):
+    """The command was stopped by a signal (SIGTERM, SIGINT): its ``signum``."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
 
 
 class OneLineParser(argparse.ArgumentParser):
-    """An argument parser whose usage errors are one line: ``hubo-arm: error: ...``."""
+    """An argument parser whose usage errors are one line: ``hubo-arm: error: ...``, and
+    which reads negative numbers and lists of numbers as values."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = NEGATIVE_NUMBERS
 
     def error(self, message: str) -> NoReturn:
         stage = self.prog.removeprefix("hubo-arm").strip()
@@ -42,7 +66,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     subparsers = parser.add_subparsers(dest="command", metavar="<stage>")
     for info in sorted(pkgutil.iter_modules(__path__), key=lambda m: m.name):
-        if info.name in ("common", "defaults"):
+        if info.name in ("common", "defaults", "paths"):
             continue
         module = importlib.import_module(f"{__name__}.{info.name}")
         register = getattr(module, "register", None)
@@ -58,11 +82,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
+    restore = _stop_on_signals()
     try:
-        return int(args.func(args) or 0)
-    except KeyboardInterrupt:
-        print("hubo-arm: interrupted", file=sys.stderr)
-        return 130
+        with paths.guard(args):
+            return int(args.func(args) or 0)
+    except KeyboardInterrupt as exc:
+        signum = exc.signum if isinstance(exc, Interrupted) else signal.SIGINT
+        print(f"hubo-arm: interrupted ({signal.Signals(signum).name})", file=sys.stderr)
+        return 128 + int(signum)
     except BrokenPipeError:
         # The reader of stdout went away (``hubo-arm info | head``): stop quietly.
         devnull = os.open(os.devnull, os.O_WRONLY)
@@ -71,6 +98,31 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ValueError, OSError, KeyError) as exc:  # HuboArmError is a ValueError
         common.fail(exc)
         return 2
+    finally:
+        restore()
+
+
+def _stop_on_signals():
+    """SIGTERM and SIGINT raise ``Interrupted`` in the main thread while the command runs;
+    returns the function that puts the previous handlers back."""
+    if threading.current_thread() is not threading.main_thread():
+        return lambda: None
+
+    def stop(signum, _frame):
+        raise Interrupted(signum)
+
+    previous = {}
+    for signum in (signal.SIGTERM, signal.SIGINT):
+        try:
+            previous[signum] = signal.signal(signum, stop)
+        except (ValueError, OSError):  # pragma: no cover - not the main interpreter
+            pass
+
+    def restore() -> None:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+
+    return restore
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -16,6 +16,7 @@ from hubo_arm.cli.defaults import (
     GAIN_SOURCES,
     PLANTS,
 )
+from hubo_arm.cli.paths import Input, Output, Paths, declare
 
 
 def _pair(text: str, option: str) -> tuple[float, float]:
@@ -26,6 +27,14 @@ def _pair(text: str, option: str) -> tuple[float, float]:
         return float(parts[0]), float(parts[1])
     except ValueError as exc:
         raise ValueError(f"{option} '{text}': expected two numbers A,B") from exc
+
+
+# every path option of the subcommand, by role (hubo_arm.cli.paths)
+PATHS = Paths(
+    inputs=(Input("robot", "robot"), Input("params"), Input("trajectory"), Input("truth", "data")),
+    outputs=(Output("out", folder=True, writes=("control.npz", "summary.json", "*.png")),),
+    values=("joints", "payload", "noise", "friction"),
+)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -102,6 +111,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     common.add_output_options(parser)
     parser.add_argument("--out", required=True, help="output folder")
     parser.set_defaults(func=run)
+    declare(parser, PATHS)
 
 
 def run(args: argparse.Namespace) -> int:

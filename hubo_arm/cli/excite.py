@@ -15,6 +15,7 @@ from hubo_arm.cli.defaults import (
     DEFAULT_SAMPLES,
     PAPER_TARGET_COND,
 )
+from hubo_arm.cli.paths import Input, Output, Paths, declare, with_suffix
 
 
 class _DefaultsHelp(argparse.ArgumentDefaultsHelpFormatter):
@@ -25,6 +26,14 @@ class _DefaultsHelp(argparse.ArgumentDefaultsHelpFormatter):
         if action.default in (None, False, argparse.SUPPRESS) or "default" in text:
             return text
         return super()._get_help_string(action)
+
+
+# every path option of the subcommand, by role (hubo_arm.cli.paths)
+PATHS = Paths(
+    inputs=(Input("robot", "robot"), Input("obstacles")),
+    outputs=(Output("out", suffixes=(".json",), also=with_suffix(".png", unless="no_plot")),),
+    values=("joints", "criterion", "preset"),
+)
 
 
 def register(subparsers) -> None:
@@ -88,12 +97,17 @@ def register(subparsers) -> None:
                         help="processes evaluating the swarm (default: all cores; the result "
                         "does not depend on it)")
     parser.add_argument("--no-plot", action="store_true", help="do not write the PNG")
+    parser.add_argument("--allow-limit-violation", action="store_true",
+                        help="write a trajectory (e.g. a preset) that leaves the robot's "
+                        "position, velocity, acceleration or effort limits or its clearances, "
+                        "with a warning (written into the file too), instead of an error")
     common.add_seed_option(parser)
     common.add_output_options(parser)
     parser.add_argument("--out", required=True,
                         help="output trajectory file, ending in .json (e.g. traj.json); the "
                         "plot goes next to it as <name>.png")
     parser.set_defaults(func=run)
+    declare(parser, PATHS)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -123,6 +137,7 @@ def run(args: argparse.Namespace) -> int:
         jobs=args.jobs,
         restarts=args.restarts,
         scale_to_limits=not args.no_scale_to_limits,
+        allow_limit_violation=args.allow_limit_violation,
     )
     if args.json:
         common.print_json(summary.summary())

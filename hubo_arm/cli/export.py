@@ -5,6 +5,13 @@ from __future__ import annotations
 import argparse
 
 from hubo_arm.cli import common
+from hubo_arm.cli.paths import Input, Output, Paths, beside, declare
+
+# every path option of the subcommand, by role (hubo_arm.cli.paths)
+PATHS = Paths(
+    inputs=(Input("robot", "robot"), Input("params")),
+    outputs=(Output("out", suffixes=(".urdf",), also=beside(".dynamics.json")),),
+)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -25,6 +32,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--out", required=True, help="output URDF (identified.urdf)")
     common.add_output_options(parser)
     parser.set_defaults(func=run)
+    declare(parser, PATHS)
 
 
 def run(args: argparse.Namespace) -> int:

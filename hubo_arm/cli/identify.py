@@ -12,6 +12,7 @@ from hubo_arm.cli.defaults import (
     DEFAULT_MAX_CONDITION,
     FRICTION_MODELS,
 )
+from hubo_arm.cli.paths import Input, Output, Paths, declare
 
 
 def add_data_options(parser: argparse.ArgumentParser) -> None:
@@ -68,6 +69,17 @@ def add_friction_options(parser: argparse.ArgumentParser) -> None:
                         "all (default: 5 x the velocity noise, at least 0.01)")
 
 
+# the path options of add_data_options, shared with validate
+DATA_INPUTS = (Input("data", "data"), Input("drive_gains", "file-or-value"),
+               Input("columns", "file-or-value"))
+# every path option of the subcommand, by role (hubo_arm.cli.paths)
+PATHS = Paths(
+    inputs=(*DATA_INPUTS, Input("robot", "robot")),
+    outputs=(Output("out", suffixes=(".json",)),),
+    values=("joints",),
+)
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``identify`` subcommand."""
     parser = subparsers.add_parser(
@@ -118,6 +130,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--out", required=True, help="output parameters file (params.json)")
     common.add_output_options(parser)
     parser.set_defaults(func=run)
+    declare(parser, PATHS)
 
 
 def _prior_weight(text: str) -> float | None:

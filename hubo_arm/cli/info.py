@@ -5,6 +5,10 @@ from __future__ import annotations
 import argparse
 
 from hubo_arm.cli import common
+from hubo_arm.cli.paths import Input, Paths, declare
+
+# every path option of the subcommand, by role (hubo_arm.cli.paths)
+PATHS = Paths(inputs=(Input("robot", "robot"),), values=("joints",))
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -20,6 +24,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     common.add_robot_option(parser)
     parser.add_argument("--json", action="store_true", help="print JSON (SI units, rad)")
     parser.set_defaults(func=run)
+    declare(parser, PATHS)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -6,6 +6,14 @@ import argparse
 
 from hubo_arm.cli import common
 from hubo_arm.cli.defaults import FRICTION_OFFSET, MEASURE_RATE, POSITION_NOISE, TORQUE_NOISE
+from hubo_arm.cli.paths import Input, Output, Paths, beside, declare
+
+# every path option of the subcommand, by role (hubo_arm.cli.paths)
+PATHS = Paths(
+    inputs=(Input("robot", "robot"), Input("trajectory"), Input("drive_gains", "file-or-value")),
+    outputs=(Output("out", suffixes=(".csv", ".npz"), also=beside(".truth.json")),),
+    values=("joints", "friction_offset"),
+)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -52,8 +60,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         default=None, help="also write the exact velocities and accelerations "
                         "(default off, --ideal on)")
     parser.add_argument("--allow-limit-violation", action="store_true",
-                        help="run a trajectory that leaves the robot's position, velocity or "
-                        "effort limits (checked on a 1 kHz grid) with a warning, not an error")
+                        help="run a trajectory that leaves the robot's position, velocity, "
+                        "acceleration or effort limits or its clearances (checked on a 1 kHz "
+                        "grid) with a warning (recorded in the truth sidecar), not an error")
+    parser.add_argument("--accel-limit", type=float, default=None, metavar="RAD_S2",
+                        help="joint acceleration limit the trajectory is checked against "
+                        "(default: the robot's, 10 rad/s^2: no URDF gives one)")
     real = parser.add_argument_group("a log as a real robot records it")
     real.add_argument("--jitter", type=float, default=None, metavar="S",
                       help="random time-stamp error: each step is 1/rate +- up to S s (0)")
@@ -75,12 +87,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--out", required=True, help="output data file (.csv or .npz)")
     common.add_output_options(parser)
     parser.set_defaults(func=run)
+    declare(parser, PATHS)
 
 
 # options that change a setting of MeasureSettings when given (None: the default's)
 SETTINGS = ("rate", "periods", "torque_noise", "position_noise", "friction", "armature",
             "hand_mass", "with_derivatives", "jitter", "drive_gains", "friction_offset",
-            "velocity_noise", "idle", "stamp_noise")
+            "velocity_noise", "idle", "stamp_noise", "accel_limit")
 
 
 def run(args: argparse.Namespace) -> int:

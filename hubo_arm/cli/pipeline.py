@@ -5,6 +5,23 @@ from __future__ import annotations
 import argparse
 
 from hubo_arm.cli import common
+from hubo_arm.cli.paths import Input, Output, Paths, declare
+
+
+def _written() -> tuple[str, ...]:
+    """What the pipeline writes in its folder: the files of the layout, all of its folders."""
+    from hubo_arm.layout import LAYOUT
+
+    return tuple(path if "." in path.rsplit("/", 1)[-1] else f"{path}/**"
+                 for path in LAYOUT.values())
+
+
+# every path option of the subcommand, by role (hubo_arm.cli.paths)
+PATHS = Paths(
+    inputs=(Input("robot", "robot"),),
+    outputs=(Output("out", folder=True, writes=_written),),
+    values=("joints",),
+)
 
 
 def register(subparsers) -> None:
@@ -42,6 +59,7 @@ def register(subparsers) -> None:
     common.add_seed_option(parser)
     common.add_output_options(parser)
     parser.set_defaults(func=run)
+    declare(parser, PATHS)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -5,6 +5,14 @@ from __future__ import annotations
 import argparse
 
 from hubo_arm.cli import common
+from hubo_arm.cli.paths import Input, Output, Paths, declare
+
+# every path option of the subcommand, by role (hubo_arm.cli.paths)
+PATHS = Paths(
+    inputs=(Input("robot", "robot"), Input("obstacles")),
+    outputs=(Output("out", suffixes=(".json",)),),
+    values=("joints",),
+)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -27,10 +35,23 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         "(0.5)")
     parser.add_argument("--accel-limit", type=float, default=3.0,
                         help="joint acceleration limit, rad/s^2 (3)")
+    parser.add_argument("--obstacles", default=None, metavar="FILE",
+                        help="JSON file of obstacles in the base frame (as for 'excite'): the "
+                        "poses and moves keep --min-distance from them")
+    parser.add_argument("--min-distance", type=float, default=0.02, metavar="M",
+                        help="distance kept between non-adjacent bodies and to every obstacle, "
+                        "m (0.02)")
+    parser.add_argument("--no-collision", action="store_true",
+                        help="no clearance check while planning (the written file is still "
+                        "checked against contact)")
+    parser.add_argument("--allow-limit-violation", action="store_true",
+                        help="write a motion that leaves the robot's limits or clearances with "
+                        "a warning (written into the file too) instead of an error")
     common.add_seed_option(parser)
     parser.add_argument("--out", required=True, help="output trajectory file (.json)")
     common.add_output_options(parser)
     parser.set_defaults(func=run)
+    declare(parser, PATHS)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -40,6 +61,9 @@ def run(args: argparse.Namespace) -> int:
     robot = common.load_robot_from_args(args)
     summary = run_point_to_point(robot, args.out, points=args.points, rest=args.rest,
                                  speed=args.speed, accel_limit=args.accel_limit, seed=args.seed,
+                                 obstacles=args.obstacles, min_distance=args.min_distance,
+                                 collision=not args.no_collision,
+                                 allow_limit_violation=args.allow_limit_violation,
                                  progress=common.Progress(args))
     if args.json:
         common.print_json(summary.summary())

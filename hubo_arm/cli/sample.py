@@ -5,6 +5,14 @@ from __future__ import annotations
 import argparse
 
 from hubo_arm.cli import common
+from hubo_arm.cli.paths import Input, Output, Paths, declare
+
+# every path option of the subcommand, by role (hubo_arm.cli.paths)
+PATHS = Paths(
+    inputs=(Input("robot", "robot"), Input("trajectory"), Input("columns", "file-or-value")),
+    outputs=(Output("out", suffixes=(".csv", ".npz", ".json", ".yaml", ".yml")),),
+    values=("joints",),
+)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -30,9 +38,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="write the CSV in the robot's own column names and units: the "
                         "map that reads its logs back (identify --columns), e.g. "
                         "'q_{joint}=A{number}*0.017453292519943295' writes degrees as A1..An")
+    parser.add_argument("--accel-limit", type=float, default=None, metavar="RAD_S2",
+                        help="joint acceleration limit the trajectory is checked against "
+                        "(default: the robot's, 10 rad/s^2: no URDF gives one)")
+    parser.add_argument("--allow-limit-violation", action="store_true",
+                        help="write a trajectory that leaves the robot's position, velocity, "
+                        "acceleration or effort limits or its clearances, with a warning "
+                        "(written into the file too), instead of an error")
     parser.add_argument("--out", required=True, help="output file (.csv, or .json)")
     common.add_output_options(parser)
     parser.set_defaults(func=run)
+    declare(parser, PATHS)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -42,7 +58,8 @@ def run(args: argparse.Namespace) -> int:
     robot = common.load_robot_from_args(args)
     summary = run_sample(robot, args.trajectory, args.out, rate=args.rate, periods=args.periods,
                          format=args.format, columns=args.columns,
-                         progress=common.Progress(args))
+                         allow_limit_violation=args.allow_limit_violation,
+                         accel_limit=args.accel_limit, progress=common.Progress(args))
     if args.json:
         common.print_json(summary.summary())
     elif not args.quiet:

@@ -7,7 +7,24 @@ from pathlib import Path
 
 from hubo_arm.cli import common
 from hubo_arm.cli.defaults import DEFAULT_MOVING_SPEED
-from hubo_arm.cli.identify import add_data_options
+from hubo_arm.cli.identify import DATA_INPUTS, add_data_options
+from hubo_arm.cli.paths import Input, Output, Paths, declare
+
+
+def plot_folder(args: argparse.Namespace) -> Path:
+    """``--plots``, else 'validation_plots' beside the report, or beside the parameters."""
+    if args.plots is not None:
+        return Path(args.plots)
+    anchor = Path(args.out) if args.out else Path(args.params)
+    return anchor.parent / "validation_plots"
+
+
+# every path option of the subcommand, by role (hubo_arm.cli.paths)
+PATHS = Paths(
+    inputs=(Input("params"), *DATA_INPUTS, Input("robot", "robot")),
+    outputs=(Output("out"), Output("plots", folder=True, writes=("*.png",), default=plot_folder)),
+    values=("joints",),
+)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -33,6 +50,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         "report, or beside the parameters file)")
     common.add_output_options(parser)
     parser.set_defaults(func=run)
+    declare(parser, PATHS)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -40,11 +58,7 @@ def run(args: argparse.Namespace) -> int:
     from hubo_arm.stages.validate import run_validate
 
     robot = common.load_robot_from_args(args) if args.robot is not None else None
-    if args.plots is not None:
-        plot_dir = Path(args.plots)
-    else:
-        anchor = Path(args.out) if args.out else Path(args.params)
-        plot_dir = anchor.parent / "validation_plots"
+    plot_dir = plot_folder(args)
     report = run_validate(robot, args.params, args.data, out_path=args.out, plot_dir=plot_dir,
                           progress=common.Progress(args), rate=args.rate,
                           drive_gains=args.drive_gains, torque_source=args.torque_source,

@@ -5,6 +5,15 @@ from __future__ import annotations
 import argparse
 
 from hubo_arm.cli import common
+from hubo_arm.cli.paths import Input, Output, Paths, declare
+
+# every path option of the subcommand, by role (hubo_arm.cli.paths)
+PATHS = Paths(
+    inputs=(Input("trajectory"), Input("run", "run"), Input("robot", "robot"),
+            Input("obstacles")),
+    outputs=(Output("html", suffixes=(".html", ".htm")),),
+    values=("joints", "host"),
+)
 
 
 def register(subparsers) -> None:
@@ -46,6 +55,7 @@ def register(subparsers) -> None:
                         "file")
     common.add_output_options(parser)
     parser.set_defaults(func=run)
+    declare(parser, PATHS)
 
 
 def robot_named_by(args: argparse.Namespace) -> str:

@@ -76,6 +76,8 @@ class ExciteResult(FourierRecord):
     collision: Json
     plot: str | None
     inputs: tuple[Json, ...]
+    # the robot's limits or clearances left, allowed by --allow-limit-violation (None: none)
+    limit_violations: Json = json_field(omit_none=True, default=None)
     path: Path | None = not_in_file()
     jobs: int | None = not_in_file(compare=False)  # processes that evaluated the swarm
     wall_time: float | None = not_in_file(compare=False)  # s, the swarm's

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Self
 
-from hubo_arm.results.record import Json, Record, not_in_file
+from hubo_arm.results.record import Json, Record, json_field, not_in_file
 
 TRUTH_SUFFIX = ".truth.json"
 
@@ -44,6 +44,8 @@ class MeasureResult(Record):
     with_derivatives: bool
     torque_peak: tuple[float, ...]
     data_sha256: str
+    # the trajectory's limit violations allowed by --allow-limit-violation (None: none)
+    limit_violations: tuple[Json, ...] | None = json_field(omit_none=True, default=None)
     data: Path | None = not_in_file()
     truth: Path | None = not_in_file()
 

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from hubo_arm.results.record import Json, Record, not_in_file
+from hubo_arm.results.record import Json, Record, json_field, not_in_file
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -26,6 +26,10 @@ class PointToPointResult(Record):
     limits: Json
     verification: Json
     units: Json
+    # the clearances kept (as excite records them: min_distance, obstacles); None: none
+    collision: Json = json_field(omit_none=True, default=None)
+    # violations allowed by --allow-limit-violation (None: none)
+    limit_violations: Json = json_field(omit_none=True, default=None)
     path: Path | None = not_in_file()
 
     @property

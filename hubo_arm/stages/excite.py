@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from hubo_arm.errors import HuboArmError
+from hubo_arm.input_checks import check_trajectory_for, clearance_checker, violations_record
 from hubo_arm.profile import FourierPreset
 from hubo_arm.results.excite import ExciteResult
 from hubo_arm.robot import Robot, resolve_robot
@@ -369,6 +370,7 @@ class ExciteSettings:
     jobs: int | None = None
     restarts: int = DEFAULT_RESTARTS
     scale_to_limits: bool = True
+    allow_limit_violation: bool = False  # write a file beyond the robot's limits (warned)
 
     def __post_init__(self) -> None:
         check_settings(self.harmonics, self.period, self.particles, self.iterations,
@@ -515,10 +517,26 @@ def run_excite(
            if s.preset == TABLE3_PRESET else _optimised_run(robot, setup, s, say))
     cond = check_conditioning(robot, setup.base, run.trajectory, s.n_samples, s.max_cond,
                               "preset" if s.preset else "optimised")
+    allowed = check_for_robot(robot, run.trajectory, s, setup, out_path)
     result = excite_result(robot, s, setup, run, cond, out_path, png_path)
+    if allowed:
+        result = replace(result, limit_violations={"allowed_by": "--allow-limit-violation",
+                                                   "violations": violations_record(allowed)})
     write_excite(result, robot, setup, run, s)
     say(f"excite: wrote {out_path}" + (f" and {png_path}" if s.plot else ""))
     return replace(result, total_time=time.perf_counter() - started)
+
+
+def check_for_robot(robot: Robot, trajectory: FourierTrajectory, s: ExciteSettings,
+                    setup: ExcitationSetup, out_path: Path) -> list:
+    """The check of every file meant for the robot (``input_checks.check_trajectory_for``):
+    its position, velocity, acceleration (``accel_limit``) and effort limits and clearances
+    (the distance constraint's, else contact); LimitError unless ``allow_limit_violation``,
+    which warns and returns the violations for the file."""
+    collision = clearance_checker(robot, None, setup.obstacles,
+                                  s.min_distance if s.collision else 0.0)
+    return check_trajectory_for(robot, trajectory, str(out_path), s.allow_limit_violation,
+                                accel_limit=s.accel_limit, collision=collision)
 
 
 def _collision_document(collision: CollisionChecker | None, margins: dict[str, Any],

@@ -25,11 +25,11 @@ from typing import Any
 import numpy as np
 
 from hubo_arm.errors import HuboArmError
-from hubo_arm.input_checks import check_trajectory_for
+from hubo_arm.input_checks import check_trajectory_for, clearance_checker, violations_record
 from hubo_arm.results.measure import MeasureResult
 from hubo_arm.robot import Robot, resolve_robot
 from hubo_arm.settings import baseline, with_changes
-from identification.errors import DataError, InputError
+from identification.errors import DataError, InputError, LimitError
 from identification.io.atomic import OutputSet
 from identification.io.provenance import check_outputs, file_sha256, inputs_record
 from identification.logs.data import ExperimentData, data_writer
@@ -54,19 +54,26 @@ def robot_source(robot: Robot) -> str:
     return robot.name
 
 
-def check_size(robot: Robot, period: float, rate: float, periods: int) -> int:
-    """The number of samples ``periods`` periods at ``rate`` Hz give; HuboArmError above
-    ``MAX_VALUES`` samples x joints (the run would not fit in memory)."""
+def check_size(robot: Robot, period: float, rate: float, periods: int,
+               idle: float = 0.0) -> int:
+    """The number of samples ``periods`` periods at ``rate`` Hz give, with ``idle`` s of rest
+    in all; LimitError above ``MAX_VALUES`` samples x joints (the run would not fit in
+    memory), checked before anything is allocated, or below 2 samples."""
     if not (np.isfinite(rate) and rate > 0):
         raise HuboArmError(f"sampling rate must be a positive number of Hz, got {rate}")
     if int(periods) != periods or periods < 1:
         raise HuboArmError(f"number of periods must be a whole number >= 1, got {periods}")
-    n = periods * period * rate
-    if n * robot.nv > MAX_VALUES:
-        raise HuboArmError(
-            f"{periods} period(s) of {period:.6g} s at {rate:g} Hz give {n:.3g} samples x "
-            f"{robot.nv} joints, more than {MAX_VALUES:.0e} values; lower rate or periods"
-        )
+    n = (periods * period + idle) * rate
+    if not n * robot.nv <= MAX_VALUES:
+        idle_text = f" and {idle:.6g} s of rest" if idle else ""
+        raise LimitError(
+            f"{periods} period(s) of {period:.6g} s{idle_text} at {rate:g} Hz give {n:.3g} "
+            f"samples x {robot.nv} joints, more than {MAX_VALUES:.0e} values; lower the rate, "
+            "the periods or the idle time", value=float(n * robot.nv), limit=MAX_VALUES)
+    if periods * period * rate < 1:
+        raise InputError(f"{periods} period(s) of {period:.6g} s at {rate:g} Hz give "
+                         f"{periods * period * rate:.3g} time steps: fewer than 2 samples; "
+                         "raise the rate", value=float(periods * period * rate))
     return int(round(n))
 
 
@@ -158,6 +165,7 @@ class MeasureSettings:
     idle: float = 0.0  # s before and after
     stamp_noise: float = 0.0  # s, stamps = sample times +- this
     allow_limit_violation: bool = False  # a trajectory beyond the robot's limits: warn, not refuse
+    accel_limit: float | None = None  # rad/s^2 the trajectory is checked against (None: robot's)
 
     def __post_init__(self) -> None:
         check_settings(self)
@@ -222,22 +230,32 @@ def check_settings(s: MeasureSettings) -> None:
                                         and np.isfinite(s.hand_mass) and s.hand_mass >= 0):
         raise InputError(f"hand mass (a tool mass at the tool frame) must be a finite value "
                          f">= 0 kg, got {s.hand_mass}", value=s.hand_mass)
+    if s.accel_limit is not None and not (isinstance(s.accel_limit, (int, float))
+                                          and np.isfinite(s.accel_limit) and s.accel_limit > 0):
+        raise InputError(f"acceleration limit must be a positive number of rad/s^2, got "
+                         f"{s.accel_limit}", value=s.accel_limit)
     if s.realistic and s.with_derivatives:
         raise InputError("with_derivatives writes exact derivatives at uniform steps; it does "
                          "not combine with jitter, drive gains, velocity noise or idle time")
 
 
-def read_trajectory(robot: Robot, path: str | os.PathLike, s: MeasureSettings) -> Any:
+def read_trajectory(robot: Robot, path: str | os.PathLike, s: MeasureSettings
+                    ) -> tuple[Any, list[dict[str, Any]]]:
     """The trajectory file (Fourier or point-to-point), checked against the robot's joints,
-    its limits (unless ``allow_limit_violation``) and the size of the data it gives."""
+    the size of the data it gives and its limits and clearances (the robot's position,
+    velocity, acceleration and effort limits; the file's clearances); with
+    ``allow_limit_violation`` the violations are warned about and returned (recorded in
+    the truth sidecar)."""
     trajectory, file_dict = load_any_trajectory(path)
     if trajectory.n_joints != robot.nv:
         raise DataError(f"{path}: trajectory has {trajectory.n_joints} joints, "
                         f"robot {robot.name} has {robot.nv}", file=str(path))
     _joint_names_check(robot, file_dict.get("joint_names"), str(path))
-    check_trajectory_for(robot, trajectory, str(path), s.allow_limit_violation)
-    check_size(robot, trajectory.period, s.rate, s.periods)
-    return trajectory
+    check_size(robot, trajectory.period, s.rate, s.periods, 2 * s.idle)
+    allowed = check_trajectory_for(robot, trajectory, str(path), s.allow_limit_violation,
+                                   accel_limit=s.accel_limit,
+                                   collision=clearance_checker(robot, file_dict.get("collision")))
+    return trajectory, violations_record(allowed)
 
 
 def simulated_friction(robot: Robot, s: MeasureSettings) -> JointFriction | None:
@@ -340,13 +358,15 @@ def run_measure(
     robot = resolve_robot(robot)
     gains = parse_drive_gains(s.drive_gains, robot.joint_names)
     friction = simulated_friction(robot, s)
-    trajectory = read_trajectory(robot, trajectory_path, s)
+    trajectory, allowed = read_trajectory(robot, trajectory_path, s)
     say(f"measure: {robot.name}, {s.periods} period(s) of {trajectory.period:.6g} s at "
         f"{s.rate:g} Hz")
     hand = s.hand(robot)
     true_model = robot.model_with_tool_mass(hand) if hand else robot.model
     recording = simulate(robot, true_model, trajectory, s, friction, gains)
-    result = write_measure(measure_result(robot, true_model, s, friction, gains, recording,
-                                          trajectory_path), recording.columns, out_path)
+    result = measure_result(robot, true_model, s, friction, gains, recording, trajectory_path)
+    if allowed:
+        result = replace(result, limit_violations=tuple(allowed))
+    result = write_measure(result, recording.columns, out_path)
     say(f"measure: wrote {result.data} ({recording.n_samples} samples) and {result.truth}")
     return result

@@ -3,9 +3,11 @@
 Smooth minimum-jerk moves from the middle of the excitation limits through N random
 poses and back, with rests at every pose, within the position, velocity,
 acceleration and (nominal model) torque limits (``identification.trajectories.point_to_point``).
-Writes a trajectory file (JSON, ``"kind": "point-to-point"``) that ``measure``,
-``view``, ``sample`` and ``validate`` (through ``measure``) accept, with the margins
-of every limit checked on a dense grid.
+Poses and moves keep the robot's clearances (its own bodies and the obstacles of
+``obstacles``, ``min_distance`` apart; ``collision=False``: none). Writes a trajectory file
+(JSON, ``"kind": "point-to-point"``) that ``measure``, ``view``, ``sample`` and ``validate``
+(through ``measure``) accept, with the margins of every limit checked on a dense grid, after
+the check every file meant for the robot gets (``input_checks.check_trajectory_for``).
 """
 
 from __future__ import annotations
@@ -18,14 +20,17 @@ from typing import Any
 
 import numpy as np
 
+from hubo_arm.input_checks import check_trajectory_for, clearance_checker, violations_record
 from hubo_arm.results.point_to_point import PointToPointResult
 from hubo_arm.robot import Robot, resolve_robot
-from hubo_arm.settings import with_changes
+from hubo_arm.settings import is_number, with_changes
 from hubo_arm.stages.measure import robot_source
 from identification.errors import InputError
 from identification.excitation.check import verify_trajectory
+from identification.excitation.collision import DEFAULT_MIN_DISTANCE, load_obstacles
 from identification.excitation.problem import ExcitationLimits
 from identification.io.atomic import OutputSet
+from identification.io.provenance import check_outputs
 from identification.trajectories.point_to_point import point_to_point
 
 DEFAULT_POINTS = 8
@@ -46,6 +51,10 @@ class PointToPointSettings:
     accel_limit: float = DEFAULT_ACCEL
     margin: float = 0.05
     seed: int = 0
+    collision: bool = True
+    min_distance: float = DEFAULT_MIN_DISTANCE  # m
+    obstacles: str | None = None  # JSON file of obstacles (base frame)
+    allow_limit_violation: bool = False
 
     def __post_init__(self) -> None:
         if isinstance(self.points, bool) or int(self.points) != self.points or not (
@@ -55,6 +64,12 @@ class PointToPointSettings:
         if not (math.isfinite(self.accel_limit) and self.accel_limit > 0):
             raise InputError(f"acceleration limit must be positive (rad/s^2), got "
                              f"{self.accel_limit}", value=self.accel_limit)
+        if not (is_number(self.min_distance) and 0 <= self.min_distance <= 1.0):
+            raise InputError(f"min_distance must be between 0 and 1 m, got {self.min_distance}",
+                             value=self.min_distance)
+        if self.obstacles is not None and not self.collision:
+            raise InputError("obstacles are given but the clearances are off (collision = "
+                             "False)", file=str(self.obstacles))
 
 
 def run_point_to_point(
@@ -68,16 +83,24 @@ def run_point_to_point(
     """Plan the point-to-point motion, write ``out_path`` (JSON) and return it."""
     say = progress or (lambda _msg: None)
     s = with_changes(PointToPointSettings, settings, changes)
-    if not str(out_path).lower().endswith(".json"):
-        raise InputError(f"{out_path}: the trajectory is written as JSON; give a name ending "
-                         "in .json", file=str(out_path))
+    check_outputs({out_path: (".json",)}, [s.obstacles])
     robot = resolve_robot(robot)
     limits = ExcitationLimits.build(robot.nv, robot.q_exc_lower, robot.q_exc_upper,
                                     robot.v_max, robot.tau_max, s.accel_limit, robot.joint_names)
+    collision = None
+    if s.collision:
+        obstacles = load_obstacles(s.obstacles) if s.obstacles is not None else []
+        collision = robot.collision_checker(s.min_distance, obstacles, grid_margin=0.0)
+        if collision.n_pairs == 0:
+            collision = None
+    clear = None if collision is None else (lambda q: collision.shortfall(q) <= 0.0)
     motion = point_to_point(robot.model, limits, int(s.points), np.random.default_rng(s.seed),
-                            rest=s.rest, speed=s.speed, margin=s.margin)
+                            rest=s.rest, speed=s.speed, margin=s.margin, clear=clear)
     margins = verify_trajectory(robot.model, motion, limits, rate=500.0,
                                 joint_names=robot.joint_names)
+    allowed = check_trajectory_for(robot, motion, str(out_path), s.allow_limit_violation,
+                                   accel_limit=s.accel_limit,
+                                   collision=collision or clearance_checker(robot))
     result = PointToPointResult(
         **motion.to_dict(), joint_names=robot.joint_names, robot=robot_source(robot),
         settings={**s.__dict__},
@@ -85,6 +108,12 @@ def run_point_to_point(
                                               "a_max": "rad/s^2", "tau_max": "N m"}},
         verification=margins,
         units={"poses": "rad", "durations": "s", "rest": "s", "period": "s"},
+        collision=None if collision is None else {
+            "min_distance": collision.min_distance, "units": "m",
+            "obstacles": [o.to_dict() for o in collision.obstacles],
+            "obstacles_file": s.obstacles, "excluded": collision.excluded},
+        limit_violations=({"allowed_by": "--allow-limit-violation",
+                           "violations": violations_record(allowed)} if allowed else None),
         path=out_path)
     with OutputSet() as out:
         out.json(out_path, result.to_json())

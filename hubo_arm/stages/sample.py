@@ -5,6 +5,12 @@ K periods from t = 0 (the rest pose the robot must hold before it starts) and wr
 either a CSV (``t, q_<joint>, dq_<joint>, ddq_<joint>, tau_<joint>``, tau from the
 nominal model) or, with ``format="joint-trajectory"``, a JSON file shaped like ROS
 ``trajectory_msgs/JointTrajectory`` (``identification.trajectories.sampling``).
+
+The file goes to the robot, so the trajectory is first checked against the robot's
+position, velocity, acceleration and effort limits and its clearances
+(``input_checks.check_trajectory_for``, the check ``measure`` makes); a violation is an
+error, or with ``allow_limit_violation`` a warning that is also written into the file (CSV:
+``#`` lines above the header; JSON: ``limit_violations``).
 """
 
 from __future__ import annotations
@@ -15,9 +21,10 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+from hubo_arm.input_checks import check_trajectory_for, clearance_checker, violations_record
 from hubo_arm.results.sample import SampleResult
 from hubo_arm.robot import Robot, resolve_robot
-from hubo_arm.settings import with_changes
+from hubo_arm.settings import is_number, with_changes
 from identification.errors import DataError, InputError, LimitError
 from identification.io.atomic import OutputSet
 from identification.io.json_file import to_jsonable
@@ -39,6 +46,8 @@ class SampleSettings:
     periods: int = 1
     format: str = "csv"
     columns: Any = None  # column map: the robot's own names and units (csv only)
+    allow_limit_violation: bool = False  # beyond the limits: warn and record, not refuse
+    accel_limit: float | None = None  # rad/s^2; None: the robot's (DEFAULT_ACCELERATION_LIMIT)
 
     def __post_init__(self) -> None:
         if self.format not in FORMATS:
@@ -56,6 +65,10 @@ class SampleSettings:
             raise InputError("a column map applies to the CSV format, not to "
                              f"'{self.format}' (its field names are fixed)")
         parse_column_map(self.columns)
+        if self.accel_limit is not None and not (
+                is_number(self.accel_limit) and self.accel_limit > 0):
+            raise InputError(f"acceleration limit must be a positive number of rad/s^2, got "
+                             f"{self.accel_limit}", value=self.accel_limit)
 
 
 def run_sample(
@@ -87,6 +100,16 @@ def run_sample(
         raise LimitError(f"{s.periods} period(s) of {trajectory.period:.4g} s at {s.rate:g} Hz "
                          f"are {rows:.3g} rows, more than {MAX_ROWS:.0e}", value=rows,
                          limit=MAX_ROWS)
+    if rows < 1:
+        raise InputError(f"{trajectory_path}: {s.periods} period(s) of {trajectory.period:.4g} s "
+                         f"at {s.rate:g} Hz give no sample after the start (at least one step "
+                         f"of {1 / s.rate:.4g} s is needed); raise the rate",
+                         file=str(trajectory_path), value=rows)
+    allowed = check_trajectory_for(robot, trajectory, str(trajectory_path),
+                                   s.allow_limit_violation, accel_limit=s.accel_limit,
+                                   collision=clearance_checker(robot, data.get("collision")))
+    notes = ([f"hubo-arm sample: WARNING: this trajectory leaves the robot's limits (allowed "
+              f"by --allow-limit-violation): {v.text}" for v in allowed])
     samples = sample_trajectory(trajectory, float(s.rate), robot.joint_names, int(s.periods),
                                 model=robot.model)
     columns = samples.columns() if s.format == "csv" else None
@@ -97,9 +120,13 @@ def run_sample(
         if columns is not None:
             from identification.logs.measurement import write_columns
 
-            out.write(out_path, lambda tmp: write_columns(tmp, columns))
+            out.write(out_path, lambda tmp: write_columns(tmp, columns, notes))
         else:
-            out.json(out_path, to_jsonable(joint_trajectory(samples)))
+            message = joint_trajectory(samples)
+            if allowed:
+                message["limit_violations"] = {"allowed_by": "--allow-limit-violation",
+                                               "violations": violations_record(allowed)}
+            out.json(out_path, to_jsonable(message))
     say(f"sample: {samples.t.shape[0]} rows at {s.rate:g} Hz, wrote {out_path}")
     return SampleResult(out=str(out_path), rows=int(samples.t.shape[0]), rate=float(s.rate),
                         duration=float(samples.t[-1]), format=s.format,

@@ -16,7 +16,12 @@ import pinocchio as pin
 from identification.excitation.collision import CollisionChecker
 from identification.excitation.criteria import criterion_value
 from identification.regressor.base_parameters import BaseParameters
-from identification.trajectories.fourier import FourierTrajectory
+from identification.trajectories.fourier import (
+    LIMIT_CHECK_RATE,
+    MAX_CHECK_SAMPLES,
+    FourierTrajectory,
+    LimitViolation,
+)
 
 if TYPE_CHECKING:
     from identification.excitation.problem import ExcitationLimits
@@ -160,3 +165,34 @@ def trajectory_criterion(
                        for k in range(n_samples)])
     w = blocks.reshape(n_samples * model.nv, -1)
     return criterion_value(w[:, base.base_indices], criterion, n_samples)
+
+
+CLEARANCE_TOLERANCE = 1e-6  # m: a shortfall below this is the distance solver's rounding
+
+
+def clearance_violations(collision: CollisionChecker, trajectory: Any,
+                         rate: float = LIMIT_CHECK_RATE) -> list[LimitViolation]:
+    """Where one period of ``trajectory`` on a grid at ``rate`` Hz brings two bodies (or a
+    body and an obstacle) closer than ``collision``'s threshold for them: the pair with the
+    least clearance, its distance, threshold and time (m, s); empty when every pair keeps
+    its distance. A fast margin check screens the grid; exact distances follow only when it
+    flags a sample."""
+    if collision.n_pairs == 0:
+        return []
+    count = trajectory.period * rate
+    if not count <= MAX_CHECK_SAMPLES:
+        return []  # the limit check already refused such a period
+    t = np.linspace(0.0, trajectory.period, int(math.ceil(count)) + 1)
+    with np.errstate(all="ignore"):
+        q = trajectory.evaluate(t)[0]
+    if collision.shortfall(q) - collision.grid_margin <= CLEARANCE_TOLERANCE:
+        return []
+    report = dense_collision_check(collision, q, t)
+    if not report["worst_clearance"] < -CLEARANCE_TOLERANCE:
+        return []
+    worst = report["worst"]
+    a, b = worst["pair"]
+    text = (f"bodies {a} and {b} come {worst['distance']:.4g} m apart at "
+            f"t = {worst['time']:.4g} s, closer than their clearance {worst['threshold']:.4g} m")
+    return [LimitViolation(f"{a} / {b}", "clearance", float(worst["distance"]),
+                           float(worst["threshold"]), float(worst["time"]), text)]

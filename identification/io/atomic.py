@@ -10,12 +10,14 @@ from __future__ import annotations
 
 import os
 import re
+import stat
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
 from types import TracebackType
 from typing import Any
 
+from identification.errors import InputError
 from identification.io.json_file import dumps
 
 
@@ -51,10 +53,36 @@ def remove_orphans(target: str | os.PathLike) -> list[Path]:
     return removed
 
 
+def output_target(path: str | os.PathLike) -> Path:
+    """``path`` as an output file: InputError unless it names a regular file or a new one
+    (an empty name, a folder, a device node, a pipe or a socket are refused: replacing one
+    by a regular file, e.g. ``/dev/null``, is never what was meant)."""
+    text = os.fspath(path)
+    if not str(text).strip():
+        raise InputError("an empty output file name", file=str(text))
+    target = Path(text)
+    try:
+        mode = os.stat(target).st_mode
+    except FileNotFoundError:
+        return target
+    except OSError as exc:  # e.g. a parent that is a file: the write says it better
+        if isinstance(exc, NotADirectoryError):
+            raise InputError(f"{target}: a parent of this output is a file, not a folder",
+                             file=str(target)) from exc
+        return target
+    if stat.S_ISDIR(mode):
+        raise InputError(f"{target}: is a folder, not a file name", file=str(target))
+    if not stat.S_ISREG(mode):
+        kind = ("a device node" if stat.S_ISCHR(mode) or stat.S_ISBLK(mode) else
+                "a named pipe" if stat.S_ISFIFO(mode) else
+                "a socket" if stat.S_ISSOCK(mode) else "not a regular file")
+        raise InputError(f"{target}: is {kind}; an output must be a regular file (or a new "
+                         "one)", file=str(target))
+    return target
+
+
 def _prepare_target(path: str | os.PathLike) -> Path:
-    target = Path(path)
-    if target.is_dir():
-        raise IsADirectoryError(f"{target}: is a folder, not a file name")
+    target = output_target(path)
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
     except (FileExistsError, NotADirectoryError) as exc:

@@ -19,7 +19,7 @@ from __future__ import annotations
 import io
 import math
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -130,20 +130,28 @@ def write_data(path: str | os.PathLike, data: ExperimentData) -> Path:
     return atomic_write(path, data_writer(path, data.columns()))
 
 
-def data_writer(path: str | os.PathLike, columns: dict[str, np.ndarray]
-                ) -> Callable[[Path], None]:
+def data_writer(path: str | os.PathLike, columns: dict[str, np.ndarray],
+                notes: Sequence[str] = ()) -> Callable[[Path], None]:
     """A writer of named 1-D ``columns`` as CSV or NPZ by the suffix of ``path`` (for
-    ``atomic_write`` or ``OutputSet.write``); ValueError for another suffix."""
+    ``atomic_write`` or ``OutputSet.write``); ValueError for another suffix. ``notes``: lines
+    the file must carry (e.g. limit violations allowed by the user): ``# `` comment lines
+    above the CSV header, a text array ``notes`` in an NPZ."""
     target = Path(path)
     suffix = target.suffix.lower()
+    lines = [" ".join(str(note).split()) for note in notes]
     if suffix == ".npz":
         def writer(tmp: Path) -> None:
+            arrays = {k: np.asarray(v, dtype=float) for k, v in columns.items()}
+            if lines:
+                arrays["notes"] = np.array(lines)
             with open(tmp, "wb") as handle:
-                np.savez(handle, **{k: np.asarray(v, dtype=float) for k, v in columns.items()})
+                np.savez(handle, **arrays)
     elif suffix == ".csv":
         def writer(tmp: Path) -> None:
             table = np.column_stack(list(columns.values()))
             buffer = io.StringIO()
+            for line in lines:
+                buffer.write(f"# {line}\n")
             np.savetxt(buffer, table, delimiter=",", fmt="%.17g",
                        header=",".join(columns), comments="")
             tmp.write_text(buffer.getvalue(), encoding="utf-8")

@@ -280,6 +280,8 @@ def simulate_log(
     return columns
 
 
-def write_columns(path: str | os.PathLike, columns: dict[str, np.ndarray]) -> Path:
-    """Write named 1-D columns atomically as CSV (``.csv``) or NPZ (``.npz``)."""
-    return atomic_write(path, data_writer(path, columns))
+def write_columns(path: str | os.PathLike, columns: dict[str, np.ndarray],
+                  notes: Sequence[str] = ()) -> Path:
+    """Write named 1-D columns atomically as CSV (``.csv``) or NPZ (``.npz``), with
+    ``notes`` (``data.data_writer``)."""
+    return atomic_write(path, data_writer(path, columns, notes))

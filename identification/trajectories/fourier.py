@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from identification.errors import DataError, LimitError
-from identification.io.json_file import read_json_object
+from identification.io.json_file import numbers, read_json_object
 
 PERIOD_RTOL = 1e-9  # a 'period' key must equal 2 pi / omega_f to this relative tolerance
 LIMIT_CHECK_RATE = 1000.0  # Hz, the dense grid on which a trajectory is checked when read
@@ -32,11 +32,7 @@ LIMIT_TOLERANCE = 1e-6  # relative to the limit (or the position range): roundin
 
 
 def _finite_array(value: Any, name: str, where: str) -> np.ndarray:
-    try:
-        array = np.asarray(value, dtype=float)
-    except (TypeError, ValueError, OverflowError) as exc:
-        raise DataError(f"{where}: '{name}' is not numeric (or beyond the float range)",
-                        file=where) from exc
+    array = numbers(value, name, where)  # no booleans or text where numbers belong
     if not np.all(np.isfinite(array)):
         raise DataError(f"{where}: '{name}' has non-finite values", file=where)
     return array
@@ -150,7 +146,8 @@ class FourierTrajectory:
                 f"{where}: 'q0' has {q0.size} values but 'a' and 'b' have {a.shape[1]} joints "
                 "per harmonic", file=where
             )
-        if "harmonics" in data and data["harmonics"] != a.shape[0]:
+        if "harmonics" in data and (isinstance(data["harmonics"], bool)
+                                    or data["harmonics"] != a.shape[0]):
             raise DataError(
                 f"{where}: 'harmonics' is {data['harmonics']} but 'a' has {a.shape[0]} rows",
                 file=where
@@ -223,8 +220,25 @@ def centred_offsets(
     return 0.5 * (np.asarray(q_lower) + np.asarray(q_upper)) - middle_of_motion
 
 
-def limit_violations(
-    trajectory: FourierTrajectory,
+@dataclass(frozen=True)
+class LimitViolation:
+    """Where a motion leaves a limit: the joint (or the pair of bodies), the quantity
+    (``position``, ``speed``, ``acceleration``, ``effort``, ``clearance``), the value and the
+    limit in the joint's units, the time (s) and the sentence that says so."""
+
+    joint: str
+    quantity: str
+    value: float
+    limit: float
+    time: float
+    text: str
+
+    def __str__(self) -> str:
+        return self.text
+
+
+def find_limit_violations(
+    trajectory: Any,
     q_lower: np.ndarray,
     q_upper: np.ndarray,
     v_max: np.ndarray,
@@ -233,14 +247,16 @@ def limit_violations(
     torques: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray] | None = None,
     rate: float = LIMIT_CHECK_RATE,
     units: list[dict[str, str]] | None = None,
-) -> list[str]:
-    """Where one period of ``trajectory``, on a grid at ``rate`` Hz, leaves the limits.
+    a_max: np.ndarray | None = None,
+) -> list[LimitViolation]:
+    """Where one period of ``trajectory`` (any with ``period``, ``n_joints``, ``evaluate``),
+    on a grid at ``rate`` Hz, leaves the limits.
 
-    Positions against ``q_lower`` / ``q_upper``, speeds against ``v_max`` and, when
-    ``torques(q, qd, qdd)`` (N m, one row per sample, e.g. inverse dynamics) and
-    ``tau_max`` are given, efforts against ``tau_max``. One line per joint and limit,
-    with the peak, the limit and the time; empty when the motion fits. Any stored
-    ``margins`` or ``feasible`` field of the file is ignored: this is recomputed.
+    Positions against ``q_lower`` / ``q_upper``, speeds against ``v_max``, accelerations
+    against ``a_max`` (when given) and, when ``torques(q, qd, qdd)`` (N m, one row per
+    sample, e.g. inverse dynamics) and ``tau_max`` are given, efforts against ``tau_max``.
+    One entry per joint and limit, at its worst sample; empty when the motion fits. Any
+    stored ``margins`` or ``feasible`` field of a file is ignored: this is recomputed.
     """
     n = trajectory.n_joints
     names = list(joint_names)
@@ -252,43 +268,99 @@ def limit_violations(
     speed = np.asarray(v_max, dtype=float).reshape(n)
     count = trajectory.period * rate
     if not count <= MAX_CHECK_SAMPLES:
-        raise ValueError(
+        raise LimitError(
             f"trajectory period {trajectory.period:.6g} s is too long to check at {rate:g} Hz "
-            f"(more than {MAX_CHECK_SAMPLES:.0e} samples); is omega_f in rad/s?"
-        )
+            f"(more than {MAX_CHECK_SAMPLES:.0e} samples); is omega_f in rad/s?",
+            value=float(trajectory.period), limit=MAX_CHECK_SAMPLES / rate)
     t = np.linspace(0.0, trajectory.period, int(math.ceil(count)) + 1)
     with np.errstate(all="ignore"):
         q, qd, qdd = trajectory.evaluate(t)
     if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd)) and np.all(np.isfinite(qdd))):
-        return ["the motion is not finite (coefficients beyond the float range)"]
+        return [LimitViolation(names[0], "position", math.inf, math.inf, 0.0,
+                               "the motion is not finite (coefficients beyond the float range)")]
     span = np.maximum(upper - lower, 1e-12)
     out = []
+
+    def found(j: int, quantity: str, value: float, limit: float, k: int, text: str) -> None:
+        out.append(LimitViolation(names[j], quantity, float(value), float(limit),
+                                  float(t[k]), text))
+
     for j, name in enumerate(names):
         unit = units[j]
         low_k, high_k = int(np.argmin(q[:, j])), int(np.argmax(q[:, j]))
         if q[low_k, j] < lower[j] - LIMIT_TOLERANCE * span[j]:
-            out.append(f"joint {name}: position {q[low_k, j]:.6g} {unit['position']} at "
-                       f"t = {t[low_k]:.4g} s is below its lower limit {lower[j]:.6g}")
+            found(j, "position", q[low_k, j], lower[j], low_k,
+                  f"joint {name}: position {q[low_k, j]:.6g} {unit['position']} at "
+                  f"t = {t[low_k]:.4g} s is below its lower limit {lower[j]:.6g}")
         if q[high_k, j] > upper[j] + LIMIT_TOLERANCE * span[j]:
-            out.append(f"joint {name}: position {q[high_k, j]:.6g} {unit['position']} at "
-                       f"t = {t[high_k]:.4g} s is above its upper limit {upper[j]:.6g}")
+            found(j, "position", q[high_k, j], upper[j], high_k,
+                  f"joint {name}: position {q[high_k, j]:.6g} {unit['position']} at "
+                  f"t = {t[high_k]:.4g} s is above its upper limit {upper[j]:.6g}")
         k = int(np.argmax(np.abs(qd[:, j])))
         if abs(qd[k, j]) > speed[j] * (1 + LIMIT_TOLERANCE):
-            out.append(f"joint {name}: speed {abs(qd[k, j]):.6g} {unit['velocity']} at "
-                       f"t = {t[k]:.4g} s is above its velocity limit {speed[j]:.6g}")
+            found(j, "speed", abs(qd[k, j]), speed[j], k,
+                  f"joint {name}: speed {abs(qd[k, j]):.6g} {unit['velocity']} at "
+                  f"t = {t[k]:.4g} s is above its velocity limit {speed[j]:.6g}")
+    if a_max is not None:
+        accel = np.asarray(a_max, dtype=float).reshape(n)
+        for j, name in enumerate(names):
+            k = int(np.argmax(np.abs(qdd[:, j])))
+            if abs(qdd[k, j]) > accel[j] * (1 + LIMIT_TOLERANCE):
+                unit = units[j]["velocity"] + "^2" if "/" not in units[j]["velocity"] else \
+                    units[j]["velocity"] + "^2"
+                found(j, "acceleration", abs(qdd[k, j]), accel[j], k,
+                      f"joint {name}: acceleration {abs(qdd[k, j]):.6g} {unit} at "
+                      f"t = {t[k]:.4g} s is above its acceleration limit {accel[j]:.6g}")
     if torques is not None and tau_max is not None:
         effort = np.asarray(tau_max, dtype=float).reshape(n)
         tau = np.asarray(torques(q, qd, qdd), dtype=float)
         for j, name in enumerate(names):
             k = int(np.argmax(np.abs(tau[:, j])))
             if not abs(tau[k, j]) <= effort[j] * (1 + LIMIT_TOLERANCE):
-                out.append(f"joint {name}: effort {abs(tau[k, j]):.6g} {units[j]['effort']} at "
-                           f"t = {t[k]:.4g} s is above its effort limit {effort[j]:.6g}")
+                found(j, "effort", abs(tau[k, j]), effort[j], k,
+                      f"joint {name}: effort {abs(tau[k, j]):.6g} {units[j]['effort']} at "
+                      f"t = {t[k]:.4g} s is above its effort limit {effort[j]:.6g}")
     return out
 
 
+def limit_violations(
+    trajectory: Any,
+    q_lower: np.ndarray,
+    q_upper: np.ndarray,
+    v_max: np.ndarray,
+    joint_names: list[str],
+    tau_max: np.ndarray | None = None,
+    torques: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray] | None = None,
+    rate: float = LIMIT_CHECK_RATE,
+    units: list[dict[str, str]] | None = None,
+    a_max: np.ndarray | None = None,
+) -> list[str]:
+    """``find_limit_violations`` as sentences, one per joint and limit."""
+    return [v.text for v in find_limit_violations(trajectory, q_lower, q_upper, v_max,
+                                                  joint_names, tau_max, torques, rate, units,
+                                                  a_max)]
+
+
+def raise_or_warn(found: list[LimitViolation], where: str, allow: bool = False,
+                  warn: Callable[[str], None] | None = None) -> list[LimitViolation]:
+    """The check of a list of violations: LimitError naming ``where`` and the first one
+    (its joint, value, limit and time as fields), or, with ``allow``, each one passed to
+    ``warn``; returns them."""
+    if found and not allow:
+        first = found[0]
+        more = f" (and {len(found) - 1} more)" if len(found) > 1 else ""
+        raise LimitError(f"{where}: the trajectory leaves the robot's limits: {first.text}{more}; "
+                         "fix the file or accept it with --allow-limit-violation", file=where,
+                         joint=first.joint, value=first.value, limit=first.limit,
+                         time=first.time)
+    for violation in found:
+        (warn or (lambda _m: None))(f"{where}: {violation.text} (allowed by "
+                                    "--allow-limit-violation)")
+    return found
+
+
 def check_trajectory_limits(
-    trajectory: FourierTrajectory,
+    trajectory: Any,
     where: str,
     q_lower: np.ndarray,
     q_upper: np.ndarray,
@@ -299,15 +371,9 @@ def check_trajectory_limits(
     allow: bool = False,
     warn: Callable[[str], None] | None = None,
     units: list[dict[str, str]] | None = None,
+    a_max: np.ndarray | None = None,
 ) -> list[str]:
-    """``limit_violations`` as a check: ValueError naming ``where`` and the first violation,
-    or, with ``allow``, each violation passed to ``warn``; returns the violations."""
-    found = limit_violations(trajectory, q_lower, q_upper, v_max, joint_names, tau_max,
-                             torques, units=units)
-    if found and not allow:
-        more = f" (and {len(found) - 1} more)" if len(found) > 1 else ""
-        raise LimitError(f"{where}: the trajectory leaves the robot's limits: {found[0]}{more}; "
-                         "fix the file or accept it with --allow-limit-violation", file=where)
-    for line in found:
-        (warn or (lambda _m: None))(f"{where}: {line} (allowed by --allow-limit-violation)")
-    return found
+    """``find_limit_violations`` as a check (``raise_or_warn``); returns the sentences."""
+    found = find_limit_violations(trajectory, q_lower, q_upper, v_max, joint_names, tau_max,
+                                  torques, units=units, a_max=a_max)
+    return [v.text for v in raise_or_warn(found, where, allow, warn)]

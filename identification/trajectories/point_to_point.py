@@ -20,6 +20,7 @@ last equals it; one duration per move, s).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -27,6 +28,7 @@ import numpy as np
 import pinocchio as pin
 
 from identification.errors import DataError
+from identification.io.json_file import numbers
 
 KIND = "point-to-point"
 PEAK_VELOCITY = 1.875  # max of d/ds (10 s^3 - 15 s^4 + 6 s^5)
@@ -128,9 +130,11 @@ class PointToPointTrajectory:
         for key in ("poses", "durations", "rest"):
             if key not in data:
                 raise DataError(f"{where}: missing key '{key}'", file=where)
+        values = {key: numbers(data[key], key, where) for key in ("poses", "durations", "rest")}
+        if values["rest"].ndim != 0:
+            raise DataError(f"{where}: 'rest' must be one number (s)", file=where)
         try:
-            return cls(np.asarray(data["poses"], dtype=float),
-                       np.asarray(data["durations"], dtype=float), float(data["rest"]))
+            return cls(values["poses"], values["durations"], float(values["rest"]))
         except (TypeError, ValueError) as exc:
             message = str(exc).replace("point-to-point trajectory", where)
             raise ValueError(message if message.startswith(where)
@@ -161,6 +165,7 @@ def point_to_point(
     start: np.ndarray | None = None,
     check_rate: float = 200.0,
     max_draws: int = 200,
+    clear: Callable[[np.ndarray], bool] | None = None,
 ) -> PointToPointTrajectory:
     """A point-to-point motion through ``n_points`` random poses and back to ``start``.
 
@@ -168,7 +173,10 @@ def point_to_point(
     velocities rad/s, accelerations rad/s^2, torques N m). ``speed`` (0, 1]: fraction
     of the velocity and acceleration limits a move may use. Torques (``pinocchio.rnea``
     of ``model``) are checked at ``check_rate`` Hz; a move is slowed down until they
-    fit, a pose whose static torque does not fit is drawn again (``max_draws``).
+    fit, a pose whose static torque does not fit is drawn again (``max_draws``), as is one
+    for which ``clear(q)`` (configurations (T, n) -> True when every clearance is kept, e.g.
+    no self-collision) fails at the pose or along the straight joint-space move to it (and,
+    for the last pose, back to the start).
     """
     if int(n_points) != n_points or n_points < 1:
         raise ValueError(f"number of points must be a whole number >= 1, got {n_points}")
@@ -193,14 +201,25 @@ def point_to_point(
 
     if not static_ok(q_start):
         raise ValueError("the start pose needs more torque than the limits allow at rest")
+    def path_clear(a: np.ndarray, b: np.ndarray) -> bool:
+        if clear is None:
+            return True
+        steps = max(2, int(math.ceil(np.max(np.abs(b - a)) / 0.01)) + 1)  # 0.01 rad apart
+        return bool(clear(a + np.linspace(0.0, 1.0, steps)[:, None] * (b - a)))
+
+    if clear is not None and not clear(q_start[None]):
+        raise ValueError("the start pose does not keep the clearances")
     poses = [q_start]
-    for _ in range(int(n_points)):
+    for index in range(int(n_points)):
+        last = index == int(n_points) - 1
         for _draw in range(max_draws):
             q = rng.uniform(low, high)
-            if static_ok(q):
+            if static_ok(q) and (clear is None or clear(q[None])) and path_clear(
+                    poses[-1], q) and (not last or path_clear(q, q_start)):
                 break
         else:
-            raise ValueError(f"no random pose within the torque limits after {max_draws} draws")
+            raise ValueError(f"no random pose within the torque limits and clearances after "
+                             f"{max_draws} draws")
         poses.append(q)
     poses.append(q_start.copy())
     durations = []
