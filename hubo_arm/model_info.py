@@ -8,7 +8,7 @@ import numpy as np
 import pinocchio as pin
 
 from hubo_arm.dh import ModifiedDH, from_joint_axes
-from hubo_arm.robot import Robot
+from hubo_arm.robot import DEFAULT_EFFORT_LIMIT, DEFAULT_VELOCITY_LIMIT, Robot
 from identification.regressor.base_parameters import compute_base_parameters
 from identification.urdf.checks import joint_units
 
@@ -26,6 +26,7 @@ def joint_kinds(robot: Robot) -> list[str]:
 
 def _motion_part(jac: np.ndarray, kind: str, column: int) -> np.ndarray:
     """A joint's axis from its Jacobian column: angular part, linear for a slider."""
+    jac = np.asarray(jac).reshape(6, -1)  # a one-joint model's Jacobian comes as (6,)
     return (jac[:3] if kind == "prismatic" else jac[3:])[:, column].copy()
 
 
@@ -105,6 +106,8 @@ def describe(robot: Robot, seed: int = 0) -> dict[str, Any]:
         "n_standard_parameters": 10 * robot.nv,
         "n_base_parameters": base.n_base,
         "defaulted_limits": robot.defaulted_limits,
+        "fixed_by_limits": dict(robot.fixed_by_limits),
+        "acceleration_limit": robot.a_max.tolist(),  # rad/s^2: no URDF gives one
         "urdf_warnings": list(robot.urdf_warnings),
         "joints": joints,
         "dh": dh_table,
@@ -143,9 +146,20 @@ def format_text(info: dict[str, Any]) -> str:
         lines.append("note: prismatic joints are in m, m/s and N (marked)")
     for warning in info.get("urdf_warnings", []):
         lines.append(f"warning: {warning}")
+    defaults = {"position": "+-180 deg (+-pi rad; m for a prismatic joint)",
+                "velocity": f"{DEFAULT_VELOCITY_LIMIT:g} rad/s",
+                "effort": f"{DEFAULT_EFFORT_LIMIT:g} N m"}
     for kind, names in info.get("defaulted_limits", {}).items():
         joints = ", ".join(names)
-        lines.append(f"note: the URDF gives no {kind} limit for {joints}; a default is used")
+        lines.append(f"note: the URDF gives no {kind} limit for {joints}: missing; "
+                     f"{defaults.get(kind, 'a default')} used")
+    for name, value in info.get("fixed_by_limits", {}).items():
+        lines.append(f"note: joint {name} has equal lower and upper position limits "
+                     f"({value:.6g}): a fixed joint, locked there")
+    accel = info.get("acceleration_limit")
+    if accel:
+        lines.append(f"note: no URDF gives an acceleration limit; files meant for the robot "
+                     f"are checked against {max(accel):g} rad/s^2 (--accel-limit)")
     lines += ["", "link inertia about the CoM (kg m^2): Ixx Ixy Ixz Iyy Iyz Izz; CoM (m)"]
     for j in info["joints"]:
         i = np.asarray(j["link_inertia_about_com"])

@@ -27,7 +27,7 @@ from hubo_arm.errors import HuboArmError
 from hubo_arm.profile import GENERIC, RobotProfile
 from hubo_arm.profiles import profile_for
 from identification.regressor.parameters import standard_parameter_names, standard_parameters
-from identification.urdf.checks import check_urdf, joint_kinds
+from identification.urdf.checks import UrdfReport, check_urdf, joint_kinds
 from identification.urdf.reader import read_armature, revolute_urdf_text
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -95,6 +95,8 @@ class Robot:
     joints: list[str] | None = None  # the joints= given to load_robot (None: the default set)
     # Limits the URDF lacks, filled with defaults: {"velocity": [joint, ...], ...}
     defaulted_limits: dict[str, list[str]] = field(default_factory=dict)
+    # Joints whose URDF position limits are equal, locked there (joint -> position)
+    fixed_by_limits: dict[str, float] = field(default_factory=dict)
     # What is known beyond the URDF (excitation limits, gains, presets): hubo_arm.profile
     profile: RobotProfile = GENERIC
     # Nominal inertials that no rigid body has, one line each (naming the link).
@@ -289,8 +291,14 @@ def load_robot(name_or_path: str | Path = "hubo_arm", joints: list[str] | None =
     Gravity is -9.81 m/s^2 along the base z axis.
     """
     name, urdf_path, tool_frame, package_dirs = _resolve(name_or_path)
+    if joints is not None:
+        twice = sorted({n for n in joints if list(joints).count(n) > 1})
+        if twice:
+            raise HuboArmError(f"{urdf_path}: joint '{twice[0]}' is given twice in the joints "
+                               "to keep", joint=twice[0])
     text = _urdf_text(urdf_path)
-    urdf_warnings = _check_content(text, urdf_path, joints)
+    report = _check_content(text, urdf_path, joints)
+    urdf_warnings = report.warnings
     geometry_text, missing, total = without_missing_meshes(text, urdf_path, package_dirs)
     if missing and str(urdf_path) not in _WARNED_MESHES:  # once per file and process
         _WARNED_MESHES.add(str(urdf_path))
@@ -321,8 +329,20 @@ def load_robot(name_or_path: str | Path = "hubo_arm", joints: list[str] | None =
                 f"{urdf_path}: unknown joint '{unknown[0]}' (joints: {', '.join(all_names)})"
             )
         locked = [n for n in all_names if n not in joints]
+        cannot = [n for n in joints if n in report.fixed_by_limits]
+        if cannot:
+            value = report.fixed_by_limits[cannot[0]]
+            raise HuboArmError(
+                f"{urdf_path}: joint '{cannot[0]}' cannot move: its lower and upper position "
+                f"limits are both {value:.6g}; leave it out of the joints (it is then locked "
+                "there) or give it a range", joint=cannot[0], value=value)
     else:
         locked = [n for n in all_names if LOCKED_BY_DEFAULT.search(n)]
+        fixed = [n for n in all_names if n in report.fixed_by_limits and n not in locked]
+        locked += fixed
+        _warn_once(urdf_path, "fixed", fixed, lambda names: (
+            f"{urdf_path}: joint{'s' if len(names) > 1 else ''} {', '.join(names)} cannot move "
+            "(lower and upper position limits equal): locked there as fixed joints"))
     for jid in range(1, model.njoints):
         if model.joints[jid].nv != 1 or model.joints[jid].nq != 1:
             if model.names[jid] not in locked:
@@ -346,6 +366,9 @@ def load_robot(name_or_path: str | Path = "hubo_arm", joints: list[str] | None =
 
     q_lower = np.array(model.lowerPositionLimit, dtype=float)
     q_upper = np.array(model.upperPositionLimit, dtype=float)
+    # Missing position limits (neither lower nor upper in the URDF; Pinocchio reads 0, 0):
+    # +-pi. Equal limits are locked above and lower > upper refused by check_urdf, so a
+    # bound is never dropped silently: each default is warned about and listed by info.
     bad = ~(np.isfinite(q_lower) & np.isfinite(q_upper)) | (q_lower >= q_upper)
     q_lower[bad], q_upper[bad] = -math.pi, math.pi
     v_max, v_missing = _limits_or(model.velocityLimit, DEFAULT_VELOCITY_LIMIT)
@@ -356,6 +379,13 @@ def load_robot(name_or_path: str | Path = "hubo_arm", joints: list[str] | None =
         "velocity": [n for n, b in zip(names, v_missing, strict=True) if b],
         "effort": [n for n, b in zip(names, tau_missing, strict=True) if b],
     }
+    defaults = {"position": "+-pi (rad, or m for a prismatic joint)",
+                "velocity": f"{DEFAULT_VELOCITY_LIMIT:g} rad/s", "effort":
+                f"{DEFAULT_EFFORT_LIMIT:g} N m"}
+    for kind, joints_missing in defaulted.items():
+        _warn_once(urdf_path, kind, joints_missing, lambda names, k=kind: (
+            f"{urdf_path}: the URDF gives no {k} limit for joint"
+            f"{'s' if len(names) > 1 else ''} {', '.join(names)}: {defaults[k]} used"))
     profile = profile_for(name)
     excitation = profile.excitation_limits(names)
     if excitation is not None:
@@ -380,6 +410,7 @@ def load_robot(name_or_path: str | Path = "hubo_arm", joints: list[str] | None =
         package_dirs=package_dirs,
         joints=list(joints) if joints is not None else None,
         defaulted_limits={kind: n for kind, n in defaulted.items() if n},
+        fixed_by_limits={n: v for n, v in report.fixed_by_limits.items() if n in locked},
         profile=profile,
         urdf_warnings=urdf_warnings,
     )
@@ -420,19 +451,28 @@ def _native_stderr() -> Iterator[list[str]]:
                 sys.stderr.write(text)
 
 
-def _check_content(text: str, urdf_path: Path, joints: list[str] | None) -> list[str]:
-    """``check_urdf`` on the joints that stay free: refuses mimic joints and non-finite
-    inertials (HuboArmError naming the joint or link); warns once per process about
-    physically inconsistent nominal inertials, and returns those warnings."""
+def _warn_once(urdf_path: Path, kind: str, names: list[str], message) -> None:
+    """``message(names)`` as a warning once per URDF, kind and joints in this process."""
+    key = f"{urdf_path}|{kind}|{','.join(names)}"
+    if names and key not in _WARNED:
+        _WARNED.add(key)
+        print(f"hubo-arm: warning: {message(names)}", file=sys.stderr, flush=True)
+
+
+def _check_content(text: str, urdf_path: Path, joints: list[str] | None) -> UrdfReport:
+    """``check_urdf`` on the joints that stay free: refuses mimic joints, non-finite
+    inertials and limits that would drop a bound (HuboArmError naming the joint or link);
+    warns once per process about physically inconsistent nominal inertials; returns the
+    report (warnings, missing limits, joints fixed by equal limits)."""
     movable = [n for n, kind in joint_kinds(text, str(urdf_path)).items() if kind != "fixed"]
     moving = list(joints) if joints is not None else [
         n for n in movable if not LOCKED_BY_DEFAULT.search(n)]
-    warnings = check_urdf(text, str(urdf_path), moving_joints=moving).warnings
-    for warning in warnings:
+    report = check_urdf(text, str(urdf_path), moving_joints=moving)
+    for warning in report.warnings:
         if warning not in _WARNED:
             _WARNED.add(warning)
             print(f"hubo-arm: warning: {warning}", file=sys.stderr, flush=True)
-    return warnings
+    return report
 
 
 def resolve_robot(robot: Robot | str | Path, joints: list[str] | None = None) -> Robot:

@@ -201,7 +201,7 @@ def test_item7_urdf_content_through_info(tmp_path, capfd):
     assert "-1.500 .. 1.500 m" in capfd.readouterr().out
     bad = {"mimic.urdf": ({"mimic": '<mimic joint="j2"/>'}, "joint 'j1' mimics joint 'j2'"),
            "nan.urdf": ({"mass": "nan"}, "link 'l1': mass is not finite"),
-           "limit.urdf": ({"lower": "abc"}, "Pinocchio cannot load it: joint [j1]")}
+           "limit.urdf": ({"lower": "abc"}, "joint 'j1': lower position limit is not a number")}
     for name, (fields, expected) in bad.items():
         (tmp_path / name).write_text(TWO_LINK.format(**(VALID_URDF | fields)))
         code = main(["info", "--robot", str(tmp_path / name)])

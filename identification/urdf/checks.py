@@ -4,7 +4,11 @@ Robot-agnostic, on the URDF text. ``check_urdf`` refuses (ValueError naming the 
 or link) what would give a wrong model: a ``<mimic>`` joint among the moving joints
 (Pinocchio would make it an independent degree of freedom), a non-finite mass,
 inertia, centre of mass, joint origin or axis (Pinocchio turns ``nan`` into 0 or
-prints C++ errors). It returns warnings for nominal inertials that no rigid body has
+prints C++ errors), and limits of a moving joint that would remove a safety limit: a lower
+position limit above the upper one, a limit that is not a finite number, a negative
+velocity or effort limit. It reports the limits a moving joint does not give (the loader
+says which default it uses) and the joints whose position limits are equal (they cannot
+move: the loader locks them). It returns warnings for nominal inertials that no rigid body has
 (negative mass, an inertia matrix that is not positive semi-definite or breaks the
 triangle inequality of its principal moments), which identification does not need
 but a simulation on the nominal model does.
@@ -17,7 +21,7 @@ prismatic ones.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from lxml import etree
@@ -37,9 +41,48 @@ JOINT_UNITS: dict[str, dict[str, str]] = {
 
 @dataclass(frozen=True)
 class UrdfReport:
-    """What ``check_urdf`` found: warnings (one line each, naming the link)."""
+    """What ``check_urdf`` found: warnings (one line each, naming the link); per moving
+    joint, the limits it does not give (``missing_limits``: ``position`` when neither
+    ``lower`` nor ``upper`` is written, ``velocity`` / ``effort`` when absent or 0) and the
+    joints whose position limits are equal (``fixed_by_limits``: joint -> position)."""
 
     warnings: list[str]
+    missing_limits: dict[str, list[str]] = field(default_factory=dict)
+    fixed_by_limits: dict[str, float] = field(default_factory=dict)
+
+
+def _check_limits(joint: etree._Element, where: str) -> tuple[list[str], float | None]:
+    """The limits a moving joint's ``<limit>`` does not give, and its position when
+    ``lower == upper``; DataError naming the joint for ``lower > upper``, a limit that is
+    not a finite number, or a negative velocity or effort limit (a typo must never remove
+    a safety limit)."""
+    name = joint.get("name", "?")
+    place = f"{where}: joint '{name}'"
+    limit = joint.find("limit")
+    if limit is None:
+        return ["position", "velocity", "effort"], None
+    missing = []
+    lower_text, upper_text = limit.get("lower"), limit.get("upper")
+    fixed = None
+    if lower_text is None and upper_text is None:
+        missing.append("position")
+    else:
+        lower = _number(lower_text, "lower position limit", place, 0.0)
+        upper = _number(upper_text, "upper position limit", place, 0.0)
+        if lower > upper:
+            raise DataError(f"{place}: its lower position limit {lower:.6g} is above its upper "
+                            f"limit {upper:.6g} (swapped?); a joint's range is lower <= upper",
+                            file=where, joint=name, value=lower, limit=upper)
+        if lower == upper:
+            fixed = lower
+    for kind in ("velocity", "effort"):
+        value = _number(limit.get(kind), f"{kind} limit", place, 0.0)
+        if value < 0:
+            raise DataError(f"{place}: its {kind} limit {value:.6g} is negative (a limit is a "
+                            "magnitude)", file=where, joint=name, value=value)
+        if value == 0:
+            missing.append(kind)
+    return missing, fixed
 
 
 def _parse(text: str | bytes, where: str) -> etree._Element:
@@ -159,12 +202,21 @@ def check_urdf(
     """
     root = _parse(text, where)
     joints = root.findall("joint")
+    missing: dict[str, list[str]] = {}
+    fixed: dict[str, float] = {}
     for joint in joints:
         _check_joint(joint, where)
+        name = joint.get("name", "?")
+        moving = moving_joints is None or name in moving_joints
+        if moving and joint.get("type") in ("revolute", "prismatic"):
+            absent, position = _check_limits(joint, where)
+            if absent:
+                missing[name] = absent
+            if position is not None:
+                fixed[name] = position
         if joint.find("mimic") is None or joint.get("type") == "fixed":
             continue
-        name = joint.get("name", "?")
-        if moving_joints is None or name in moving_joints:
+        if moving:
             leader = joint.find("mimic").get("joint", "?")
             raise DataError(
                 f"{where}: joint '{name}' mimics joint '{leader}' (<mimic>): coupled joints "
@@ -172,7 +224,7 @@ def check_urdf(
                 file=where
             )
     warnings = [w for w in (_check_link(link, where) for link in root.findall("link")) if w]
-    return UrdfReport(warnings=warnings)
+    return UrdfReport(warnings=warnings, missing_limits=missing, fixed_by_limits=fixed)
 
 
 def joint_kinds(text: str | bytes, where: str = "URDF") -> dict[str, str]:
