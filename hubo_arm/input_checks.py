@@ -98,17 +98,19 @@ def check_trajectory_for(
     warn: Callable[[str], None] | None = None,
     accel_limit: float | np.ndarray | None = None,
     collision: CollisionChecker | None = None,
+    acceleration: bool = True,
 ) -> list[LimitViolation]:
     """Refuse (LimitError naming ``where``, the joint, value, limit and time) a trajectory
     that leaves the robot's position, velocity, acceleration (``accel_limit``, rad/s^2;
-    default the robot's, ``DEFAULT_ACCELERATION_LIMIT``) or effort limits, or comes closer
+    default the robot's, ``DEFAULT_ACCELERATION_LIMIT``; ``acceleration=False`` and no
+    ``accel_limit``: not checked, as for a simulation) or effort limits, or comes closer
     than ``collision``'s clearances; with ``allow``, warn about each violation instead
     (stderr, whatever ``--quiet`` says). Returns the violations."""
     if trajectory.n_joints != robot.nv:
         raise HuboArmError(f"{where}: trajectory has {trajectory.n_joints} joints, "
                            f"robot {robot.name} has {robot.nv}")
-    a_max = robot.a_max if accel_limit is None else np.broadcast_to(
-        np.asarray(accel_limit, dtype=float), (robot.nv,))
+    a_max = (np.broadcast_to(np.asarray(accel_limit, dtype=float), (robot.nv,))
+             if accel_limit is not None else robot.a_max if acceleration else None)
     found = find_limit_violations(
         trajectory, robot.q_lower, robot.q_upper, robot.v_max, robot.joint_names,
         robot.tau_max, inverse_dynamics(robot), units=units_of(robot), a_max=a_max)
@@ -139,3 +141,80 @@ def warn_data_limits(
     if len(found) > MAX_WARNINGS:
         warn(f"{data.source}: {len(found) - MAX_WARNINGS} more columns beyond the limits")
     return found
+
+
+def warn_position_jumps(files: Sequence[dict[str, Any]], warn: Callable[[str], None] | None = None
+                        ) -> list[str]:
+    """Warn about the position jumps the log import flagged (``position_jumps`` of each
+    file's summary): a step between two samples faster than the velocity limit allows."""
+    warn = warn or _warn
+    lines = []
+    for summary in files:
+        for jump in summary.get("position_jumps") or []:
+            more = (f" ({jump['count'] - 1} more such steps in the column)"
+                    if jump["count"] > 1 else "")
+            lines.append(
+                f"{jump['file']}: column {jump['column']} jumps {jump['step']:.6g} between two "
+                f"samples at {jump['line_kind']} {jump['line']} (t = {jump['time']:.6g} s): its "
+                f"velocity limit {jump['velocity_limit']:.4g} allows {jump['allowed']:.3g}{more}; "
+                "an encoder glitch or a unit error? cut it out with a time window "
+                "(--data file@T0:T1) or fix the file")
+    for line in lines[:MAX_WARNINGS]:
+        warn(line)
+    if len(lines) > MAX_WARNINGS:
+        warn(f"{len(lines) - MAX_WARNINGS} more columns jump faster than their velocity limit")
+    return lines
+
+
+GRAVITY_SAMPLES = 2000  # samples (spread over the logs) the gravity check looks at
+GRAVITY_SIGNIFICANT = 0.05  # of the largest joint's gravity torque RMS: below it, not judged
+ZERO_TORQUE = 0.01  # a measured torque RMS below this fraction of the gravity torque's
+SIGN_CORRELATION = -0.5  # a correlation with the gravity torque below this: a flipped sign
+
+
+def warn_gravity(robot: Robot, segments: Sequence[ExperimentData],
+                 warn: Callable[[str], None] | None = None) -> list[str]:
+    """Warn about torque columns that explain no gravity: (near) zero where the nominal
+    model needs a clear torque to hold the arm, or running against it (a flipped sign),
+    judged on up to ``GRAVITY_SAMPLES`` samples against ``pinocchio``'s gravity torque of
+    the nominal model. Joints whose gravity torque stays small (an axis along gravity) are
+    not judged. Returns the warnings."""
+    warn = warn or _warn
+    total = sum(s.n_samples for s in segments)
+    if total < 10:
+        return []
+    stride = max(1, total // GRAVITY_SAMPLES)
+    q = np.concatenate([s.q[::stride] for s in segments])
+    tau = np.concatenate([s.tau[::stride] for s in segments])
+    model, data = robot.model, robot.model.createData()
+    gravity = np.array([pin.computeGeneralizedGravity(model, data, qk) for qk in q])
+    g_rms = np.sqrt(np.mean(gravity**2, axis=0))
+    if not np.any(g_rms > 0):
+        return []
+    out = []
+    source = segments[0].source.split(" (segment")[0]
+    units = units_of(robot)
+    for j, name in enumerate(robot.joint_names):
+        if g_rms[j] < GRAVITY_SIGNIFICANT * g_rms.max():
+            continue
+        measured = tau[:, j]
+        rms = float(np.sqrt(np.mean(measured**2)))
+        unit = units[j]["effort"]
+        if rms < ZERO_TORQUE * g_rms[j]:
+            out.append(f"{source}: tau_{name} is {'zero' if rms == 0 else 'near zero'} (RMS "
+                       f"{rms:.3g} {unit}) where the nominal model needs {g_rms[j]:.3g} {unit} "
+                       "RMS against gravity: the fit explains no gravity; are these the "
+                       "joint torques (units, columns)?")
+            continue
+        g = gravity[:, j] - gravity[:, j].mean()
+        m = measured - measured.mean()
+        denominator = float(np.linalg.norm(g) * np.linalg.norm(m))
+        correlation = float(g @ m) / denominator if denominator > 0 else 0.0
+        if correlation < SIGN_CORRELATION:
+            out.append(f"{source}: tau_{name} runs against gravity (correlation "
+                       f"{correlation:.2f} with the nominal model's gravity torque): a flipped "
+                       "sign? the fit would explain no gravity (a factor -1 in --columns, or "
+                       "the drive gain's sign, turns it)")
+    for line in out:
+        warn(line)
+    return out

@@ -249,8 +249,10 @@ def test_tau_columns_are_preferred_unless_told(tmp_path):
 
 @pytest.mark.parametrize("value, message", [
     ("1,2", "2 gains for 3 joints"),
-    ("1,-2,3", "gain of joint 'b' must be positive"),
+    ("1,0,3", "gain of joint 'b' must be a finite, non-zero number"),
     ("1,x,3", "'x' is not a number"),
+    ("1,1_000,3", "'1_000' is not a number"),
+    ({"a": 1, "b": True, "c": 3}, "True is not a number"),
     ({"a": 1, "b": 2}, "no gain for joint 'c'"),
     ({"a": 1, "b": 2, "c": 3, "d": 4}, "'d' is not a joint"),
 ])
@@ -258,6 +260,17 @@ def test_bad_drive_gains_get_one_line(value, message):
     with pytest.raises(ValueError, match=message) as info:
         parse_drive_gains(value, ["a", "b", "c"])
     assert "\n" not in str(info.value)
+
+
+def test_a_negative_drive_gain_is_a_mirrored_drive(tmp_path):
+    """A negative gain turns the current's sign (a drive mounted mirrored): the torques are
+    gain x current, as with a positive gain."""
+    assert parse_drive_gains("-10,2.5,-1e1", ["a", "b", "c"]).tolist() == [-10, 2.5, -10]
+    t = np.arange(100) * 0.01
+    path = tmp_path / "current.csv"
+    write_columns(path, {"t": t, "q_a": t, "current_a": np.full(100, 0.5)})
+    segments, _ = import_log(path, drive_gains=parse_drive_gains("-4", ["a"]))
+    assert np.allclose(segments[0].tau, -2.0)
 
 
 # ---------------------------------------------------------------- derivatives
@@ -630,7 +643,7 @@ def test_cli_identify_and_validate_real_logs(hubo, real_logs):
 
 @pytest.mark.parametrize("args, message", [
     (["--drive-gains", "1,2"], "2 gains for 6 joints"),
-    (["--drive-gains", "1,1,1,1,1,-1"], "gain of joint 'LWP' must be positive"),
+    (["--drive-gains", "1,1,1,1,1,0"], "gain of joint 'LWP' must be a finite, non-zero"),
     ([], "no drive gains: add --drive-gains"),
     (["--friction-model", "stribeck"], "invalid choice: 'stribeck'"),
     (["--window"], "outside the data"),

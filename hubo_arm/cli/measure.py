@@ -64,8 +64,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         "acceleration or effort limits or its clearances (checked on a 1 kHz "
                         "grid) with a warning (recorded in the truth sidecar), not an error")
     parser.add_argument("--accel-limit", type=float, default=None, metavar="RAD_S2",
-                        help="joint acceleration limit the trajectory is checked against "
-                        "(default: the robot's, 10 rad/s^2: no URDF gives one)")
+                        help="also check the trajectory against this joint acceleration limit "
+                        "(default: not checked: a simulation; sample, point-to-point and "
+                        "excite check the robot's, 10 rad/s^2)")
     real = parser.add_argument_group("a log as a real robot records it")
     real.add_argument("--jitter", type=float, default=None, metavar="S",
                       help="random time-stamp error: each step is 1/rate +- up to S s (0)")

@@ -7,7 +7,8 @@ made. A time window belongs to its file: ``file@T0:T1`` in the data paths (``dat
 ``read_logs`` reads every log (``identification.logs.log_import``: jittery stamps
 resampled, gaps split, currents turned into torques), chooses each joint's velocity source,
 plans the segments (``identification.logs.segments.plan_segments``) and warns about data
-beyond the robot's limits (wrong units).
+beyond the robot's limits (wrong units), positions that jump faster than the velocity limit
+allows, and torques that explain no gravity (zero, or of the wrong sign).
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from hubo_arm.input_checks import warn_data_limits
+from hubo_arm.input_checks import warn_data_limits, warn_gravity, warn_position_jumps
 from hubo_arm.robot import Robot
 from hubo_arm.settings import check_choice, is_number
 from identification.errors import InputError
@@ -131,7 +132,12 @@ def read_logs(robot: Robot, specs: list[DataSpec], log: LogSettings, cutoff: flo
     gains = parse_drive_gains(log.drive_gains, robot.joint_names)
     logs = import_logs(specs, robot.joint_names, rate=log.rate, drive_gains=gains,
                        torque_source=log.torque_source, gap_factor=log.gap_factor,
-                       stamps=log.stamps, column_map=parse_column_map(log.columns))
+                       stamps=log.stamps, column_map=parse_column_map(log.columns),
+                       velocity_limits=robot.v_max)
+    warn_position_jumps(logs.files)
+    for index in range(len(logs.files)):  # torques that explain no gravity, per file
+        warn_gravity(robot, [seg for seg, f in zip(logs.segments, logs.segment_files,
+                                                   strict=True) if f == index])
     logs.segments, choice = choose_velocity_source(logs.segments, cutoff, log.velocity_source)
     if choice is not None:
         logs.summary["velocity_source"] = {**choice.to_dict(), "text": choice.describe()}

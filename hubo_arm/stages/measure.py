@@ -243,7 +243,8 @@ def read_trajectory(robot: Robot, path: str | os.PathLike, s: MeasureSettings
                     ) -> tuple[Any, list[dict[str, Any]]]:
     """The trajectory file (Fourier or point-to-point), checked against the robot's joints,
     the size of the data it gives and its limits and clearances (the robot's position,
-    velocity, acceleration and effort limits; the file's clearances); with
+    velocity and effort limits, the acceleration limit when one is given: a simulation; the
+    file's clearances, else contact); with
     ``allow_limit_violation`` the violations are warned about and returned (recorded in
     the truth sidecar)."""
     trajectory, file_dict = load_any_trajectory(path)
@@ -253,7 +254,7 @@ def read_trajectory(robot: Robot, path: str | os.PathLike, s: MeasureSettings
     _joint_names_check(robot, file_dict.get("joint_names"), str(path))
     check_size(robot, trajectory.period, s.rate, s.periods, 2 * s.idle)
     allowed = check_trajectory_for(robot, trajectory, str(path), s.allow_limit_violation,
-                                   accel_limit=s.accel_limit,
+                                   accel_limit=s.accel_limit, acceleration=False,
                                    collision=clearance_checker(robot, file_dict.get("collision")))
     return trajectory, violations_record(allowed)
 

@@ -73,6 +73,19 @@ def parse_header(path: Path, line: bytes) -> tuple[list[str], str]:
     return names, delimiter
 
 
+def is_number(text: str) -> bool:
+    """True when ``text`` is a number as a data file writes it (``1.5``, ``-2e-3``, ``nan``,
+    ``inf``; blanks around it allowed): what ``float`` reads, without Python's digit
+    separators (``1_000``), which no CSV writer uses and numpy does not read."""
+    if "_" in text:
+        return False
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
 def _line_problem(path: Path, text: str, first_line: int, names: list[str],
                   delimiter: str) -> str | None:
     """A one-line description of the first unreadable row of ``text`` (file line
@@ -86,12 +99,12 @@ def _line_problem(path: Path, text: str, first_line: int, names: list[str],
             return (f"{path}: line {line_no} has {len(fields)} values, the header has "
                     f"{len(names)} columns")
         for name, field in zip(names, fields, strict=True):
-            try:
-                float(field)
-            except ValueError:
+            if not is_number(field):
                 hint = ""
                 if delimiter != "," and "," in field:
                     hint = " (decimal commas are not read: use a point)"
+                elif "_" in field:
+                    hint = " (digit separators '_' are not read: write 1000, not 1_000)"
                 return (f"{path}: line {line_no}, column {name}: {field.strip()!r} is not a "
                         f"number{hint}")
     return None

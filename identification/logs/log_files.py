@@ -156,6 +156,11 @@ def read_table(path: str | os.PathLike, needed: Callable[[str], bool] | None = N
         # empty fields (a log merged from several streams): NaN
         text_rows = [sep.join(f if f.strip() else "nan" for f in line.split(sep))
                      for line in text_rows]
+    for (line_no, _), row in zip(body, text_rows, strict=True):  # ragged rows: never shifted
+        count = len(_split(row, sep))
+        if count != len(names):
+            raise DataError(f"{path}: line {line_no} has {count} values, the header has "
+                            f"{len(names)} columns", file=str(path), line=line_no)
     first = _split(text_rows[0], sep)
     numeric = list(range(len(names)))
     if len(first) == len(names):  # text columns the import does not read are left out
@@ -184,8 +189,11 @@ def _numeric_table(path: Path, names: list[str], body: list[tuple[int, str]],
                 raise ValueError(f"{path}: unreadable data rows") from exc
             line_no, column, value = bad
             if needed(names[column]):
-                raise ValueError(f"{path}: line {line_no}, column {names[column]}: "
-                                 f"{value.strip()!r} is not a number") from exc
+                hint = (" (digit separators '_' are not read: write 1000, not 1_000)"
+                        if "_" in value else "")
+                raise DataError(f"{path}: line {line_no}, column {names[column]}: "
+                                f"{value.strip()!r} is not a number{hint}", file=str(path),
+                                line=line_no, column=names[column]) from exc
             numeric.remove(column)
 
 
@@ -206,11 +214,9 @@ def _first_bad_field(path: Path, names: list[str], body: list[tuple[int, str]],
 
 
 def _is_number(text: str) -> bool:
-    try:
-        float(text)
-    except ValueError:
-        return False
-    return True
+    from identification.io.table_reader import is_number
+
+    return is_number(text)
 
 
 

@@ -25,8 +25,17 @@ number of them into uniformly sampled segments (``ExperimentData``) that
   uniform grid (cubic spline through the samples; the grid step is the median step,
   or ``1 / rate``; a rate below the log's is preceded by a low-pass at 0.4 x the new
   rate, so noise does not fold into the band). The summary gives the original step
-  statistics. Positions that jump by more than pi between two samples (angles
-  wrapped to +-pi) are unwrapped.
+  statistics. Positions wrapped to +-pi (every sample within +-pi, and every jump of
+  more than pi between two samples a wrap of 2 pi, after which no step exceeds pi / 2)
+  are unwrapped; any other jump is kept as it is (a glitch is never made plausible).
+- **Jumps.** With the velocity limits (``velocity_limits``), a position step between two
+  samples larger than ``JUMP_FACTOR`` x the limit x the time step (the median step at
+  least) plus ``JUMP_FLOOR`` is flagged in the summary (``position_jumps``: the column,
+  the file line or sample, the step and what the limit allows): an encoder glitch, or
+  positions in the wrong unit.
+- **Same data twice.** A file given twice with overlapping windows, or two files with
+  the same content, is refused: stacked, the same samples would count twice and the
+  standard deviations shrink as if there were twice the data.
 - **Currents.** ``tau_j = gain_j current_j`` with the drive gains (N m per A on the
   joint side: torque constant times gear ratio). ``tau_`` columns are preferred when
   both kinds are present unless ``torque_source="current"``.
@@ -50,7 +59,7 @@ import numpy as np
 
 from identification.errors import DataError, InputError
 from identification.io.json_file import read_json_object
-from identification.io.table_reader import side_by_side
+from identification.io.table_reader import is_number, side_by_side
 from identification.logs.column_map import ColumnMap
 from identification.logs.data import ExperimentData
 from identification.logs.log_files import (  # noqa: F401 - read_table, TOOLKIT_COLUMN: here too
@@ -64,6 +73,8 @@ from identification.logs.log_files import (  # noqa: F401 - read_table, TOOLKIT_
 )
 
 DEFAULT_GAP_FACTOR = 5.0  # a step longer than 5 median steps splits the file
+JUMP_FACTOR = 2.0  # a position step above twice what the velocity limit allows is flagged
+JUMP_FLOOR = 1e-3  # rad (or m): steps below this are never flagged (encoder resolution)
 TORQUE_SOURCES = ("auto", "tau", "current")
 STAMP_MODES = ("auto", "measured", "clock")
 MIN_STEP, MAX_STEP = 1e-5, 1.0  # s: median time steps of a log in seconds (100 kHz to 1 Hz)
@@ -176,7 +187,9 @@ def parse_drive_gains(
 
     ``value``: a list of numbers, a string ``"G1,...,Gn"``, a dict ``{joint: gain}``,
     or the path of a JSON file holding such a dict (or ``{"drive_gains": dict}``).
-    Every gain must be finite and positive; one-line ValueError otherwise.
+    Every gain must be a finite, non-zero number (a JSON ``true`` is not one); a negative
+    gain is a motor whose positive current turns the joint the negative way (a drive
+    mounted mirrored). One-line InputError otherwise.
     """
     if value is None:
         return None
@@ -188,16 +201,16 @@ def parse_drive_gains(
         data = read_json_object(value, "drive-gains file")
         value = data.get("drive_gains", data)
         if not isinstance(value, dict):
-            raise ValueError(f"{where}: expected a JSON object {{joint: gain}}")
+            raise InputError(f"{where}: expected a JSON object {{joint: gain}}", file=where)
     if isinstance(value, dict):
         unknown = [k for k in value if k not in names]
         if unknown:
-            raise ValueError(f"{where}: '{unknown[0]}' is not a joint of the robot "
-                             f"(joints: {', '.join(names)})")
+            raise InputError(f"{where}: '{unknown[0]}' is not a joint of the robot "
+                             f"(joints: {', '.join(names)})", joint=str(unknown[0]))
         missing = [j for j in names if j not in value]
         if missing:
-            raise ValueError(f"{where}: no gain for joint '{missing[0]}' "
-                             f"(give one per joint: {', '.join(names)})")
+            raise InputError(f"{where}: no gain for joint '{missing[0]}' "
+                             f"(give one per joint: {', '.join(names)})", joint=missing[0])
         raw: list[Any] = [value[j] for j in names]
     elif isinstance(value, str):
         raw = [part.strip() for part in value.split(",") if part.strip()]
@@ -205,19 +218,29 @@ def parse_drive_gains(
         raw = list(value)
     gains = []
     for item in raw:
-        try:
-            gains.append(float(item))
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"{where}: {item!r} is not a number (N m per A)") from exc
+        number = None
+        if isinstance(item, str):
+            if is_number(item):
+                number = float(item)
+        elif isinstance(item, (int, float, np.number)) and not isinstance(item, (bool, np.bool_)):
+            try:
+                number = float(item)
+            except OverflowError:
+                number = math.inf
+        if number is None:
+            raise InputError(f"{where}: {item!r} is not a number (N m per A)", file=where,
+                             value=str(item)[:40])
+        gains.append(number)
     if len(gains) != len(names):
-        raise ValueError(f"{where}: {len(gains)} gains for {len(names)} joints "
-                         f"({', '.join(names)}); give one per joint, N m per A")
+        raise InputError(f"{where}: {len(gains)} gains for {len(names)} joints "
+                         f"({', '.join(names)}); give one per joint, N m per A", file=where)
     array = np.asarray(gains, dtype=float)
-    bad = np.flatnonzero(~np.isfinite(array) | (array <= 0))
+    bad = np.flatnonzero(~np.isfinite(array) | (array == 0))
     if bad.size:
         j = int(bad[0])
-        raise ValueError(f"{where}: the gain of joint '{names[j]}' must be positive and finite "
-                         f"(N m per A), got {array[j]:g}")
+        raise InputError(f"{where}: the gain of joint '{names[j]}' must be a finite, non-zero "
+                         f"number (N m per A), got {array[j]:g}", joint=names[j],
+                         value=float(array[j]))
     return array
 
 
@@ -294,6 +317,89 @@ def regular_clock(t: np.ndarray, step: float) -> tuple[np.ndarray | None, float]
     if np.percentile(np.abs(residual), 99) >= 0.45 * b or correlation > 0.5:
         return None, scatter
     return a + b * k, scatter
+
+
+# ---------------------------------------------------------------- checks of the samples
+
+
+def _wrapped(q: np.ndarray) -> bool:
+    """True when a joint's positions are angles wrapped to +-pi: they jump by more than pi
+    somewhere, every sample lies within +-pi (a little rounding allowed), and once
+    unwrapped no step exceeds pi / 2 (each jump was a wrap of 2 pi, not a glitch)."""
+    steps = np.abs(np.diff(q))
+    if not np.any(steps > math.pi):
+        return False
+    if np.max(np.abs(q)) > math.pi * (1 + 1e-6):
+        return False
+    return bool(np.max(np.abs(np.diff(np.unwrap(q)))) <= 0.5 * math.pi)
+
+
+def position_jumps(t: np.ndarray, q: np.ndarray, rows: np.ndarray, joints: Sequence[str],
+                   v_max: Sequence[float], where: str, line: str) -> list[dict[str, Any]]:
+    """Per joint, the first position step faster than the velocity limit allows
+    (``JUMP_FACTOR`` x limit x step, the median step at least, plus ``JUMP_FLOOR``), with
+    how many such steps the joint has: ``column``, ``line`` (file line or sample of the
+    sample after the step), ``time`` (s), ``step`` and ``allowed`` (rad or m)."""
+    limits = np.asarray(v_max, dtype=float).reshape(-1)
+    if t.shape[0] < 2 or limits.shape[0] != len(joints):
+        return []
+    dt = np.diff(t)
+    dt = np.maximum(dt, float(np.median(dt)))
+    out = []
+    for j, name in enumerate(joints):
+        if not (math.isfinite(limits[j]) and limits[j] > 0):
+            continue
+        steps = np.abs(np.diff(q[:, j]))
+        allowed = JUMP_FACTOR * limits[j] * dt + JUMP_FLOOR
+        bad = np.flatnonzero(steps > allowed)
+        if not bad.size:
+            continue
+        k = int(bad[0])
+        out.append({"column": f"q_{name}", "file": where, "line_kind": line,
+                    "line": int(rows[k + 1]), "time": float(t[k + 1]),
+                    "step": float(steps[k]), "allowed": float(allowed[k]),
+                    "velocity_limit": float(limits[j]), "count": int(bad.size)})
+    return out
+
+
+def check_distinct(specs: Sequence[DataSpec]) -> None:
+    """InputError when the same data is given twice: one file twice with overlapping time
+    windows (also through a link or another spelling), or two files with the same bytes."""
+    entries = [(path, spec) for spec in specs for path in spec.paths]
+    for a in range(len(entries)):
+        for b in range(a + 1, len(entries)):
+            (path_a, spec_a), (path_b, spec_b) = entries[a], entries[b]
+            if not (path_a.is_file() and path_b.is_file()):
+                continue
+            same = os.path.samefile(path_a, path_b)
+            if same and spec_a is spec_b:
+                raise InputError(f"{spec_a.name}: the file {path_a} is given twice in one run",
+                                 file=str(path_a))
+            if same and not _overlap(spec_a, spec_b):
+                continue  # two windows of one file
+            if not same and (path_a.stat().st_size != path_b.stat().st_size
+                             or _digest(path_a) != _digest(path_b)):
+                continue
+            how = "the same file" if same else "files with the same content"
+            raise InputError(f"{spec_b.text}: {how} as {spec_a.text}: the same samples would "
+                             "count twice (the standard deviations shrink as if there were "
+                             "twice the data); give each log once (or disjoint windows of one "
+                             "file)", file=str(path_b))
+
+
+def _overlap(a: DataSpec, b: DataSpec) -> bool:
+    """True when two time windows share a time (None: open)."""
+    low = max(a.t_start if a.t_start is not None else -math.inf,
+              b.t_start if b.t_start is not None else -math.inf)
+    high = min(a.t_end if a.t_end is not None else math.inf,
+               b.t_end if b.t_end is not None else math.inf)
+    return low <= high
+
+
+def _digest(path: Path) -> str:
+    from identification.io.provenance import file_sha256
+
+    return file_sha256(path)
 
 
 # ---------------------------------------------------------------- import
@@ -404,6 +510,7 @@ def import_log(
     gap_factor: float = DEFAULT_GAP_FACTOR,
     stamps: str = "auto",
     column_map: ColumnMap | None = None,
+    velocity_limits: Sequence[float] | None = None,
 ) -> tuple[list[ExperimentData], dict[str, Any]]:
     """One log as uniform segments plus its summary (see the module docstring).
 
@@ -415,6 +522,8 @@ def import_log(
     stamps are replaced by the fitted clock, ``regular_clock``) or ``auto`` (clock
     when the stamps fit one, else measured). ``column_map``: the file's own column
     names and units (``identification.logs.column_map``; templates need ``joint_names``).
+    ``velocity_limits`` (rad/s per joint, as ``joint_names``): position steps beyond them
+    are flagged in the summary (``position_jumps``).
     """
     if stamps not in STAMP_MODES:
         raise ValueError(f"unknown time-stamp mode '{stamps}' (choose from "
@@ -473,11 +582,15 @@ def import_log(
 
     t = within(t)
     q = within(q)
-    # a joint cannot move pi in one step (per joint: small temporaries)
-    unwrapped = [joints[j] for j in range(q.shape[1])
-                 if np.any(np.abs(np.diff(q[:, j])) > math.pi)]
+    rows_in = within(rows)
+    # angles wrapped to +-pi are unwrapped; a jump that is no wrap stays (and is flagged)
+    unwrapped = [joints[j] for j in range(q.shape[1]) if _wrapped(q[:, j])]
     if unwrapped:
-        q = np.unwrap(q, axis=0)
+        q = q.copy()
+        for j in (joints.index(name) for name in unwrapped):
+            q[:, j] = np.unwrap(q[:, j])
+    jumps = ([] if velocity_limits is None else
+             position_jumps(t, q, rows_in, joints, velocity_limits, where, line))
     signals = {"q": q, "tau": within(tau)}
     if dq is not None:
         signals["dq"] = within(dq)
@@ -566,6 +679,7 @@ def import_log(
                             if any(np.isfinite(c) for c in clock_scatter) else None),
         "anti_alias_cutoff_hz": 0.4 * float(rate) if anti_alias else None,
         "unwrapped_joints": unwrapped,
+        "position_jumps": jumps,
         "rate_hz": float(grid_rate),
         "segments": segment_info,
         "torque_source": torque_from,
@@ -588,17 +702,20 @@ def import_logs(
     gap_factor: float = DEFAULT_GAP_FACTOR,
     stamps: str = "auto",
     column_map: ColumnMap | None = None,
+    velocity_limits: Sequence[float] | None = None,
 ) -> LogImport:
-    """Every log of ``specs`` (``import_log`` each, on its own), segments in order."""
+    """Every log of ``specs`` (``import_log`` each, on its own), segments in order; the same
+    data given twice is refused (``check_distinct``)."""
     if not specs:
         raise ValueError("no data file given")
+    check_distinct([parse_data_spec(spec) for spec in specs])
     segments: list[ExperimentData] = []
     segment_files: list[int] = []
     files = []
     joints = list(joint_names) if joint_names is not None else None
     for index, spec in enumerate(specs):
         pieces, summary = import_log(spec, joints, rate, drive_gains, torque_source, gap_factor,
-                                     stamps, column_map)
+                                     stamps, column_map, velocity_limits)
         joints = pieces[0].joint_names if joints is None else joints
         segments += pieces
         segment_files += [index] * len(pieces)
