@@ -150,13 +150,25 @@ class Robot:
         )
 
         try:
-            return build_collision_checker(
+            checker = build_collision_checker(
                 self.model, convex_collision_model(self.collision_model),
                 min_distance=DEFAULT_MIN_DISTANCE if min_distance is None else min_distance,
                 obstacles=obstacles,
                 grid_margin=DEFAULT_GRID_MARGIN if grid_margin is None else grid_margin)
         except ValueError as exc:
             raise HuboArmError(f"{self.name}: {exc}") from exc
+        for contact in checker.obstacle_contacts:  # kept in the check; said, even with --quiet
+            body, obstacle = contact["pair"]
+            key = f"{self.name}|{body}|{obstacle}|{contact['min_distance']}"
+            if key not in _WARNED:
+                _WARNED.add(key)
+                where = ("overlaps" if contact["distance"] < 0 else "touches" if
+                         contact["distance"] == 0 else "is closer than the minimum distance to")
+                print(f"hubo-arm: warning: obstacle '{obstacle}' {where} {body} at the "
+                      f"neutral pose (distance {contact['distance']:.4g} m, minimum "
+                      f"{contact['min_distance']:.4g} m): it stays in the check, so every "
+                      "trajectory must keep clear of it", file=sys.stderr, flush=True)
+        return checker
 
     def model_with_tool_mass(self, mass: float) -> pin.Model:
         """A copy of the model carrying a point mass (kg) at the tool frame, e.g. a hand."""

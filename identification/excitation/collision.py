@@ -8,12 +8,16 @@ pairs to keep apart:
 - every pair of bodies that are not adjacent in the chain (a body is the set of geometry
   objects moved by one joint; the base is body 0), and every moving body against every
   obstacle;
-- minus the pairs already in contact at the neutral pose (the model's own overlaps, such
-  as the housings of intersecting shoulder axes): they are listed in ``excluded`` with
-  their distance, since no motion could keep them apart.
+- minus the pairs of the robot's own bodies already in contact at the neutral pose (the
+  model's own overlaps, such as the housings of intersecting shoulder axes): they are
+  listed in ``excluded`` with their distance, since no motion could keep them apart. An
+  obstacle is never dropped for a moving body: one that touches or overlaps the arm at the
+  neutral pose stays checked at the full minimum distance (so a trajectory must keep clear
+  of it wherever it goes) and is listed in ``obstacle_contacts`` for the caller to warn
+  about; only its pairs with the fixed base, which no motion changes, are excluded.
 
-A pair closer than the minimum distance D at the neutral pose (UR5's upper arm is 1.4 cm
-from its base there, with the generous meshes of example-robot-data) gets half its
+A pair of the robot's own bodies closer than the minimum distance D at the neutral pose
+(UR5's upper arm is 1.4 cm from its base there, with the generous meshes of example-robot-data) gets half its
 neutral distance as its own threshold instead of D (``thresholds``; listed in
 ``reduced``): the rest pose must be allowed, such pairs are links built close together
 whose distance changes with the joints between them (UR5's wrist 1 / wrist 3: 13.5 to
@@ -235,6 +239,8 @@ class CollisionChecker:
     obstacles: list[Obstacle] = field(default_factory=list)
     excluded: list[dict[str, Any]] = field(default_factory=list)
     pair_names: list[tuple[str, str]] = field(default_factory=list)
+    # obstacles within the minimum distance of a moving body at the neutral pose (kept)
+    obstacle_contacts: list[dict[str, Any]] = field(default_factory=list)
 
     thresholds: np.ndarray | None = None  # m, per pair (D, or less for pairs close at rest)
     reduced: list[dict[str, Any]] = field(default_factory=list)
@@ -389,6 +395,7 @@ class CollisionChecker:
         """JSON-able summary: minimum distance, pairs checked, pairs excluded and why."""
         return {"min_distance": self.min_distance, "pairs": [list(p) for p in self.pair_names],
                 "excluded": self.excluded, "reduced_thresholds": self.reduced,
+                "obstacle_contacts": self.obstacle_contacts,
                 "obstacles": [o.to_dict() for o in self.obstacles]}
 
 
@@ -413,9 +420,10 @@ def build_collision_checker(
 ) -> CollisionChecker:
     """Collision pairs of ``geometry_model`` (a robot's collision geometry) plus obstacles.
 
-    Pairs: non-adjacent bodies, and moving bodies against obstacles; pairs whose distance
-    at ``q_neutral`` (default ``pin.neutral``) is <= 0 are excluded and listed, as are
-    obstacles touching the fixed base. Meshes should already be convex
+    Pairs: non-adjacent bodies, and moving bodies against obstacles; pairs of the robot's
+    own bodies whose distance at ``q_neutral`` (default ``pin.neutral``) is <= 0 are
+    excluded and listed, as are obstacles against the fixed base; obstacles within the
+    minimum distance of a moving body there are kept and listed in ``obstacle_contacts``. Meshes should already be convex
     (:func:`convex_collision_model`).
     """
     if not (isinstance(min_distance, (int, float)) and math.isfinite(min_distance)
@@ -443,13 +451,19 @@ def build_collision_checker(
     data, gd = model.createData(), pin.GeometryData(gm)
     pin.computeDistances(model, data, gm, gd, q0)
     neutral = [r.min_distance for r in gd.distanceResults]
-    keep, thresholds, excluded, reduced = [], [], [], []
+    keep, thresholds, excluded, reduced, contacts = [], [], [], [], []
     names = [gm.geometryObjects[i].name for i in range(gm.ngeoms)]
     for (i, j, kind), distance in zip(candidates, neutral, strict=True):
         pair = [names[i], names[j]]
         if kind == "obstacle" and robot_bodies[i] == 0:
             excluded.append({"pair": pair, "distance": float(distance),
                              "reason": "the fixed base does not move relative to obstacles"})
+        elif kind == "obstacle":  # never dropped: a trajectory must keep clear of it
+            keep.append((i, j))
+            thresholds.append(float(min_distance))
+            if distance < min_distance:
+                contacts.append({"pair": pair, "distance": float(distance),
+                                 "min_distance": float(min_distance)})
         elif distance <= 0.0:
             excluded.append({"pair": pair, "distance": float(distance),
                              "reason": "in contact at the neutral pose"})
@@ -471,4 +485,4 @@ def build_collision_checker(
                             obstacles=list(obstacles), excluded=excluded,
                             pair_names=[(names[i], names[j]) for i, j in keep],
                             thresholds=np.array(thresholds), reduced=reduced,
-                            grid_margin=float(grid_margin))
+                            grid_margin=float(grid_margin), obstacle_contacts=contacts)
