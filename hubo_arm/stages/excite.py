@@ -163,6 +163,11 @@ def check_settings(
         raise HuboArmError(f"target_cond must be >= 0 (0: no target), got {target_cond}")
     if math.isnan(max_cond) or max_cond <= 1:
         raise HuboArmError(f"max_cond must be > 1, got {max_cond}")
+    if preset is None and harmonics > n_samples // 2:
+        raise HuboArmError(
+            f"harmonics {harmonics}: at most samples / 2 = {n_samples // 2} (the optimisation "
+            f"grid of {n_samples} samples per period cannot resolve a higher harmonic, "
+            "Nyquist); raise --samples or lower --harmonics")
     if preset is None and harmonics < 2:
         raise HuboArmError(
             f"harmonics must be >= 2: with {harmonics} harmonic the rest constraints "
@@ -182,7 +187,8 @@ def check_sizes(nv: int, period: float, n_samples: int, particles: int = 1,
             f"{MAX_REGRESSOR_VALUES // per_sample} samples"
         )
     for label, count in (("particles", particles * n_samples * nv),
-                         ("harmonics", harmonics * n_samples)):
+                         ("harmonics", harmonics * n_samples),
+                         ("harmonics (the rest-to-rest basis)", (2 * harmonics) ** 2)):
         if count > MAX_REGRESSOR_VALUES:
             raise HuboArmError(
                 f"{label}: the swarm's sampled signals would have {count:.3g} values "

@@ -17,11 +17,11 @@ pairs to keep apart:
   about; only its pairs with the fixed base, which no motion changes, are excluded.
 
 A pair of the robot's own bodies closer than the minimum distance D at the neutral pose
-(UR5's upper arm is 1.4 cm from its base there, with the generous meshes of example-robot-data) gets half its
-neutral distance as its own threshold instead of D (``thresholds``; listed in
-``reduced``): the rest pose must be allowed, such pairs are links built close together
-whose distance changes with the joints between them (UR5's wrist 1 / wrist 3: 13.5 to
-14.3 mm, largest at rest), and they must still never touch.
+(UR5's upper arm is 1.4 cm from its base there, with the generous meshes of
+example-robot-data) gets half its neutral distance as its own threshold instead of D
+(``thresholds``; listed in ``reduced``): the rest pose must be allowed, such pairs are
+links built close together whose distance changes with the joints between them (UR5's
+wrist 1 / wrist 3: 13.5 to 14.3 mm, largest at rest), and they must still never touch.
 
 Distances are signed (negative: penetration depth for convex shapes), in m, computed by
 ``pin.computeDistances``; the fast check of a whole trajectory first runs
@@ -423,8 +423,8 @@ def build_collision_checker(
     Pairs: non-adjacent bodies, and moving bodies against obstacles; pairs of the robot's
     own bodies whose distance at ``q_neutral`` (default ``pin.neutral``) is <= 0 are
     excluded and listed, as are obstacles against the fixed base; obstacles within the
-    minimum distance of a moving body there are kept and listed in ``obstacle_contacts``. Meshes should already be convex
-    (:func:`convex_collision_model`).
+    minimum distance of a moving body there are kept and listed in ``obstacle_contacts``.
+    Meshes should already be convex (:func:`convex_collision_model`).
     """
     if not (isinstance(min_distance, (int, float)) and math.isfinite(min_distance)
             and min_distance >= 0):

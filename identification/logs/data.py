@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from identification.errors import InputError
+from identification.errors import DataError, InputError
 from identification.io.atomic import atomic_write
 from identification.regressor.observation import ColumnSet, observation_matrix, stack_torques
 from identification.signal.filters import (
@@ -38,6 +38,8 @@ from identification.signal.filters import (
 )
 
 PREFIXES = ("q", "dq", "ddq", "tau")
+# Largest magnitude of a data value: sums of squares of larger ones overflow the fit.
+MAX_MAGNITUDE = 1e150
 
 
 @dataclass
@@ -94,6 +96,17 @@ class ExperimentData:
                 column = label if array.ndim == 1 else \
                     f"{label}_{names[int(bad[0]) % array.shape[1]]}"
                 raise ValueError(f"{where}: non-finite value in {column} at sample {row + 1}")
+        for label in ("q", "tau", "dq", "ddq"):
+            array = getattr(self, label)
+            if array is None or not array.size or float(np.max(np.abs(array))) <= MAX_MAGNITUDE:
+                continue
+            flat = int(np.argmax(np.abs(array).reshape(-1)))
+            row, j = divmod(flat, array.shape[1])
+            raise DataError(f"{where}: {label}_{names[j]} at sample {row + 1} is "
+                            f"{array.reshape(-1)[flat]:.3g}, beyond {MAX_MAGNITUDE:.0e} (its "
+                            "square overflows the fit): a unit or format error?", file=where,
+                            column=f"{label}_{names[j]}", value=float(array.reshape(-1)[flat]),
+                            limit=MAX_MAGNITUDE)
 
     @property
     def n_samples(self) -> int:

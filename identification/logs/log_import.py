@@ -57,11 +57,11 @@ from typing import Any
 
 import numpy as np
 
-from identification.errors import DataError, InputError
+from identification.errors import DataError, InputError, LimitError
 from identification.io.json_file import read_json_object
 from identification.io.table_reader import is_number, side_by_side
 from identification.logs.column_map import ColumnMap
-from identification.logs.data import ExperimentData
+from identification.logs.data import MAX_MAGNITUDE, ExperimentData
 from identification.logs.log_files import (  # noqa: F401 - read_table, TOOLKIT_COLUMN: here too
     ABSOLUTE_STAMPS,
     TOOLKIT_COLUMN,
@@ -73,6 +73,7 @@ from identification.logs.log_files import (  # noqa: F401 - read_table, TOOLKIT_
 )
 
 DEFAULT_GAP_FACTOR = 5.0  # a step longer than 5 median steps splits the file
+MAX_RESAMPLED_VALUES = 100_000_000  # values of the uniform grids of one log (800 MB)
 JUMP_FACTOR = 2.0  # a position step above twice what the velocity limit allows is flagged
 JUMP_FLOOR = 1e-3  # rad (or m): steps below this are never flagged (encoder resolution)
 TORQUE_SOURCES = ("auto", "tau", "current")
@@ -478,6 +479,14 @@ def _complete_rows(columns: dict[str, np.ndarray], used: list[str], rows: np.nda
         if bad.size:
             raise DataError(f"{where}: inf in column {name} at {line} {rows[bad[0]]}",
                             file=where, column=name, line=int(rows[bad[0]]))
+        with np.errstate(invalid="ignore"):
+            huge = np.flatnonzero(np.abs(values) > MAX_MAGNITUDE)
+        if huge.size:
+            raise DataError(f"{where}: column {name} at {line} {rows[huge[0]]} is "
+                            f"{values[huge[0]]:.3g}, beyond {MAX_MAGNITUDE:.0e} (its square "
+                            "overflows the fit): a unit or format error?", file=where,
+                            column=name, line=int(rows[huge[0]]), value=float(values[huge[0]]),
+                            limit=MAX_MAGNITUDE)
         missing = np.isnan(values)
         if missing.all():
             raise ValueError(f"{where}: column {name} has no values")
@@ -610,6 +619,16 @@ def import_log(
     pieces = split_at_gaps(t, gap)
     grid_rate = float(rate) if rate is not None else 1.0 / float(np.median(
         steps[steps <= gap]))
+    if rate is not None:  # the grids' size, before anything is allocated
+        grid_samples = sum((t[p.stop - 1] - t[p.start]) * grid_rate + 1 for p in pieces)
+        values = grid_samples * len(joints) * len(signals)
+        if not values <= MAX_RESAMPLED_VALUES:
+            raise LimitError(
+                f"{where}: resampled at {grid_rate:g} Hz, its {t[-1] - t[0]:.6g} s would hold "
+                f"{values:.3g} values, more than {MAX_RESAMPLED_VALUES:.0e} (about "
+                f"{MAX_RESAMPLED_VALUES * 8 / 1e9:.1g} GB); the log's own rate is "
+                f"{1.0 / stats.median:.4g} Hz: give a lower --rate", file=where,
+                value=float(values), limit=MAX_RESAMPLED_VALUES)
     origin = t[0]
     original_rate = 1.0 / stats.median
     anti_alias = rate is not None and rate < 0.8 * original_rate
