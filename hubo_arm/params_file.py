@@ -54,7 +54,10 @@ class ParamsFile:
 
         try:
             model = model_from_terms("fv_1" in names, "fc_1" in names, "f0_1" in names)
-            speed = float(self.raw.get("coulomb_speed") or 0.0)
+            speed = self.raw.get("coulomb_speed") or 0.0
+            if isinstance(speed, bool) or not isinstance(speed, (int, float)):
+                raise TypeError(f"'coulomb_speed' is {speed!r}, not a number (rad/s)")
+            speed = float(speed)
             return ColumnSet(armature="Ia_1" in names, friction_model=model, coulomb_speed=speed)
         except (TypeError, ValueError) as exc:
             raise HuboArmError(f"{self.path}: friction columns or 'coulomb_speed' are not "

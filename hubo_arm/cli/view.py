@@ -60,8 +60,9 @@ def register(subparsers) -> None:
 
 def robot_named_by(args: argparse.Namespace) -> str:
     """The robot of ``--robot``, else the one the input file names, else ``hubo_arm``."""
-    import json
     from pathlib import Path
+
+    from identification.io.json_file import read_json
 
     if args.robot:
         return args.robot
@@ -74,7 +75,7 @@ def robot_named_by(args: argparse.Namespace) -> str:
                       folder / "control" / "identified" / "summary.json"]
     for path in candidates:
         try:
-            data = json.loads(path.read_text(encoding="utf-8"))
+            data = read_json(path)
         except (OSError, ValueError):
             continue
         if not isinstance(data, dict):
@@ -131,20 +132,19 @@ def run(args: argparse.Namespace) -> int:
 
 def scene_extras(args: argparse.Namespace, robot, t, q):
     """The collision shapes, obstacles and closest approach asked for (None: none)."""
-    import json
-
     import numpy as np
 
     from hubo_arm import viewer
     from identification.excitation.collision import load_obstacles, parse_obstacles
+    from identification.io.json_file import read_json
 
     obstacles = []
     if args.obstacles:
         obstacles = load_obstacles(args.obstacles)
     elif args.collision and args.trajectory:
         try:
-            record = json.loads(open(args.trajectory, encoding="utf-8").read()).get("collision")
-        except (OSError, ValueError):
+            record = read_json(args.trajectory).get("collision")
+        except (OSError, ValueError, AttributeError):
             record = None
         if isinstance(record, dict) and record.get("obstacles"):
             obstacles = parse_obstacles({"obstacles": record["obstacles"]}, args.trajectory)

@@ -15,7 +15,6 @@ Units: s, rad, rad/s, N m, kg.
 from __future__ import annotations
 
 import io
-import json
 import math
 import os
 import re
@@ -60,6 +59,7 @@ from hubo_arm.robot import Robot, resolve_robot
 from hubo_arm.settings import check_choice, with_changes
 from identification.errors import InputError
 from identification.io.atomic import OutputSet
+from identification.io.json_file import read_json
 from identification.io.provenance import check_outputs, inputs_record
 from identification.regressor.base_parameters import compute_base_parameters
 from identification.regressor.parameters import N_LINK_PARAMETERS, standard_parameters
@@ -183,7 +183,7 @@ def find_truth(
     params_file = Path(params_path)
     candidates: list[Path] = []
     try:
-        doc = json.loads(params_file.read_text(encoding="utf-8"))
+        doc = read_json(params_file, "parameters file")
         for entry in doc.get("inputs") or []:
             if isinstance(entry, dict) and "path" in entry:
                 path = Path(str(entry["path"]))

@@ -15,7 +15,6 @@ point-to-point trajectory files are both accepted.
 
 from __future__ import annotations
 
-import json
 import os
 from collections.abc import Callable
 from dataclasses import dataclass, replace
@@ -31,6 +30,7 @@ from hubo_arm.robot import Robot, resolve_robot
 from hubo_arm.settings import baseline, with_changes
 from identification.errors import DataError, InputError, LimitError
 from identification.io.atomic import OutputSet
+from identification.io.json_file import read_json
 from identification.io.provenance import check_outputs, file_sha256, inputs_record
 from identification.logs.data import ExperimentData, data_writer
 from identification.logs.log_import import parse_drive_gains
@@ -101,8 +101,8 @@ def load_truth(data_path: str | os.PathLike) -> dict[str, Any] | None:
     if not sidecar.is_file():
         return None
     try:
-        truth = json.loads(sidecar.read_text(encoding="utf-8"))
-    except (OSError, json.JSONDecodeError):
+        truth = read_json(sidecar, "truth sidecar")
+    except (OSError, ValueError):
         return None
     if not isinstance(truth, dict) or truth.get("data_sha256") != file_sha256(data_path):
         return None  # stale: the data file was rewritten by something else

@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from identification.errors import DataError, InputError
+from identification.io.json_file import read_json
 
 SIGNALS = ("t", "q", "dq", "ddq", "tau", "current")  # what a map may produce
 _FIELDS = ("joint", "index", "number")
@@ -205,9 +206,10 @@ def parse_column_map(spec: str | dict[str, Any] | ColumnMap | None) -> ColumnMap
         path = Path(text)
         if text.endswith(".json") or path.is_file():
             try:
-                raw = json.loads(path.read_text(encoding="utf-8"))
-            except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-                raise ValueError(f"{path}: column map: not a readable JSON file ({exc})") from exc
+                raw = read_json(path, "column map")
+            except OSError as exc:
+                raise InputError(f"{path}: column map: cannot read it ({exc.strerror or exc})",
+                                 file=str(path)) from exc
             if not isinstance(raw, dict):
                 raise ValueError(f"{path}: column map: expected a JSON object "
                                  "{\"q_{joint}\": \"their_q_{index}\", ...}")

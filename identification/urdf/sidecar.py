@@ -26,7 +26,6 @@ File fields: ``format`` (``FORMAT``), ``version``, ``urdf`` (file name), ``urdf_
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from pathlib import Path
@@ -35,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from identification.errors import DataError, InputError
+from identification.io.json_file import read_json
 
 FORMAT = "hubo-arm identified dynamics"
 VERSION = 1
@@ -111,13 +111,10 @@ def read_sidecar(path: str | os.PathLike, urdf_sha256: str | None = None) -> dic
     ``armature`` as arrays. ``urdf_sha256``: the URDF it must belong to (DataError if not)."""
     where = str(path)
     try:
-        content = json.loads(Path(path).read_text(encoding="utf-8"))
+        content = read_json(path, "sidecar")
     except OSError as exc:
         raise InputError(f"{where}: cannot read the sidecar: {exc.strerror or exc}",
                          file=where) from exc
-    except json.JSONDecodeError as exc:
-        raise DataError(f"{where}: not JSON (line {exc.lineno}: {exc.msg})", file=where,
-                        line=exc.lineno) from exc
     if not isinstance(content, dict) or content.get("format") != FORMAT:
         raise DataError(f"{where}: not an identified-dynamics sidecar (format is not "
                         f"'{FORMAT}')", file=where, column="format")
