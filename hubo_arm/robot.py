@@ -262,11 +262,43 @@ def _mesh_file(filename: str, urdf_path: Path, package_dirs: list[str]) -> Path 
     return path if path.is_file() else None
 
 
+MESH_SUFFIXES = (".stl", ".dae", ".obj", ".ply", ".3ds", ".fbx", ".glb", ".gltf", ".off")
+
+
+def mesh_problem(path: Path) -> str | None:
+    """Why ``path`` is not a mesh file Pinocchio (assimp) reads, or None: an unknown suffix,
+    or content that does not look like its format (binary or text STL, COLLADA, OBJ, PLY)."""
+    suffix = path.suffix.lower()
+    if suffix not in MESH_SUFFIXES:
+        return f"not a mesh file ('{path.suffix}': use {', '.join(MESH_SUFFIXES)})"
+    try:
+        size = path.stat().st_size
+        with open(path, "rb") as handle:
+            head = handle.read(1 << 16)
+    except OSError as exc:
+        return f"cannot be read ({exc.strerror or exc})"
+    if size == 0:
+        return "is empty"
+    if suffix == ".stl":
+        binary = size >= 84 and 84 + 50 * int.from_bytes(head[80:84], "little") == size
+        text = head.lstrip()[:5].lower() == b"solid"
+        return None if binary or text else "is not an STL mesh (neither binary nor text STL)"
+    if suffix == ".dae" and b"collada" not in head[:4096].lower():
+        return "is not a COLLADA mesh (no <COLLADA> element)"
+    if suffix == ".ply" and not head.startswith(b"ply"):
+        return "is not a PLY mesh (no 'ply' header)"
+    if suffix == ".obj" and not any(line.strip().startswith((b"v ", b"f "))
+                                    for line in head.splitlines()):
+        return "is not an OBJ mesh (no vertex or face lines)"
+    return None
+
+
 def without_missing_meshes(text: str, urdf_path: Path, package_dirs: list[str]
                            ) -> tuple[str, list[str], int]:
     """The URDF text without the ``<visual>``/``<collision>`` elements whose mesh file
-    cannot be found, the missing mesh names and the number of mesh references. Identification
-    needs no geometry: a URDF whose mesh package is not installed still loads."""
+    cannot be found or is not a mesh (``mesh_problem``), the missing mesh names (with the
+    problem for those found) and the number of mesh references. Identification needs no
+    geometry: a URDF whose mesh package is not installed still loads."""
     try:
         root = etree.fromstring(text.encode("utf-8"))
     except etree.XMLSyntaxError:
@@ -275,8 +307,10 @@ def without_missing_meshes(text: str, urdf_path: Path, package_dirs: list[str]
     missing = []
     for mesh in meshes:
         filename = mesh.get("filename", "")
-        if _mesh_file(filename, urdf_path, package_dirs) is None:
-            missing.append(filename)
+        found = _mesh_file(filename, urdf_path, package_dirs)
+        problem = None if found is None else mesh_problem(found)
+        if found is None or problem is not None:
+            missing.append(filename if problem is None else f"{filename} ({problem})")
             owner = mesh.getparent()
             while owner is not None and owner.tag not in ("visual", "collision"):
                 owner = owner.getparent()
@@ -314,12 +348,15 @@ def load_robot(name_or_path: str | Path = "hubo_arm", joints: list[str] | None =
     geometry_text, missing, total = without_missing_meshes(text, urdf_path, package_dirs)
     if missing and str(urdf_path) not in _WARNED_MESHES:  # once per file and process
         _WARNED_MESHES.add(str(urdf_path))
-        print(f"hubo-arm: warning: {urdf_path}: {len(missing)} of {total} meshes not found "
-              f"(first: {missing[0]}); those links have no geometry (kinematics and dynamics "
-              "are complete)", file=sys.stderr, flush=True)
+        print(f"hubo-arm: warning: {urdf_path}: {len(missing)} of {total} meshes not found or "
+              f"not meshes (first: {missing[0]}); those links have no geometry (kinematics "
+              "and dynamics are complete; no clearance is checked for them)", file=sys.stderr,
+              flush=True)
+    stage = "model"
     try:
         with _native_stderr() as native:  # the URDF parser's own "Error: ..." lines
             model = pin.buildModelFromXML(text)
+            stage = "geometry"
             visual = pin.buildGeomFromUrdfString(
                 model, geometry_text, pin.GeometryType.VISUAL, package_dirs=package_dirs
             )
@@ -327,10 +364,16 @@ def load_robot(name_or_path: str | Path = "hubo_arm", joints: list[str] | None =
                 model, geometry_text, pin.GeometryType.COLLISION, package_dirs=package_dirs
             )
     except (RuntimeError, ValueError) as exc:
-        said = [line.strip() for line in native if line.strip()]
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        said = [line.strip() for line in native if line.strip()
+                and not line.strip().startswith(("From file", "at line", "in "))]
+        lines = [line.strip() for line in str(exc).strip().splitlines()
+                 if line.strip() and not line.strip().startswith(("From file", "at line"))]
+        first = lines[0] if lines else type(exc).__name__
         if said:  # the parser's first complaint names the joint or link
             first = said[0].removeprefix("Error:").strip()
+        if stage == "geometry":
+            raise HuboArmError(f"{urdf_path}: a mesh or shape of its geometry cannot be read "
+                               f"(Pinocchio: {first})") from exc
         raise HuboArmError(f"{urdf_path}: Pinocchio cannot load it: {first}") from exc
 
     all_names = [model.names[j] for j in range(1, model.njoints)]
