@@ -33,6 +33,7 @@ from hubo_arm.results.measure import MeasureResult
 from hubo_arm.results.validate import ValidateResult
 from hubo_arm.robot import Robot, resolve_robot
 from hubo_arm.settings import settings_dict
+from hubo_arm.signals import signal_name, stop_on_signals
 from hubo_arm.stages.control import ControlSettings, run_control
 from hubo_arm.stages.excite import ExciteSettings, has_table3, run_excite
 from hubo_arm.stages.export import run_export
@@ -43,6 +44,7 @@ from identification.excitation.collision import load_obstacles
 from identification.excitation.problem import DEFAULT_ACCEL_LIMIT, ExcitationLimits
 from identification.excitation.random_trajectory import random_test_trajectory
 from identification.io.atomic import OutputSet, atomic_write_json
+from identification.io.lock import FolderLock
 
 
 @dataclass(frozen=True)
@@ -344,6 +346,22 @@ def run_pipeline(
     out = _output_folder(out_dir)
     if settings is None:
         settings = PipelineSettings.for_run(quick, ideal=ideal, profile=robot.profile)
+    # one writer per run folder (a second pipeline into it gets one line naming this PID);
+    # SIGTERM, like Ctrl-C, ends the run as an exception: the manifest says "interrupted"
+    with FolderLock(out), stop_on_signals():
+        manifest = _run_steps(robot, out, settings, seed, quick, ideal, say)
+        tic = time.perf_counter()
+        write_report(out)
+    say(f"pipeline: report in {stage_path(out, 'report_md')} and "
+        f"{stage_path(out, 'report_html')} ({time.perf_counter() - tic:.1f} s)")
+    say(f"pipeline: done in {manifest['seconds']:.1f} s")
+    return manifest
+
+
+def _run_steps(robot: Robot, out: Path, settings: PipelineSettings, seed: int, quick: bool,
+               ideal: bool, say: Callable[[str], None]) -> dict[str, Any]:
+    """Every step into ``out``, the manifest kept up to date (``running``, then ``done``,
+    ``failed: <why>`` or ``interrupted (<signal>)``); returns it."""
     started = time.perf_counter()
     manifest = _start_manifest(out, robot, settings, seed, quick, ideal)
     run = _Run(robot, out, settings, int(seed), say)
@@ -352,7 +370,10 @@ def run_pipeline(
             _run_step(run, step, manifest, index)
     except BaseException as exc:
         text = str(exc).strip()
-        manifest["status"] = f"failed: {text.splitlines()[0] if text else type(exc).__name__}"
+        if isinstance(exc, KeyboardInterrupt):
+            manifest["status"] = f"interrupted ({signal_name(exc)})"
+        else:
+            manifest["status"] = f"failed: {text.splitlines()[0] if text else type(exc).__name__}"
         manifest["seconds"] = time.perf_counter() - started
         atomic_write_json(stage_path(out, "manifest"), manifest)
         raise
@@ -360,9 +381,4 @@ def run_pipeline(
                     report={"markdown": str(stage_path(out, "report_md")),
                             "html": str(stage_path(out, "report_html"))})
     atomic_write_json(stage_path(out, "manifest"), manifest)
-    tic = time.perf_counter()
-    write_report(out)
-    say(f"pipeline: report in {stage_path(out, 'report_md')} and "
-        f"{stage_path(out, 'report_html')} ({time.perf_counter() - tic:.1f} s)")
-    say(f"pipeline: done in {manifest['seconds']:.1f} s")
     return manifest

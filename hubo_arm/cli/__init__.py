@@ -23,24 +23,16 @@ import pkgutil  # noqa: E402
 import re  # noqa: E402
 import signal  # noqa: E402
 import sys  # noqa: E402
-import threading  # noqa: E402
 from collections.abc import Sequence  # noqa: E402
 from typing import NoReturn  # noqa: E402
 
 from hubo_arm.cli import common, paths  # noqa: E402
+from hubo_arm.signals import Interrupted, stop_on_signals  # noqa: E402
 
 # A value that starts with a minus sign and is a number or a list of numbers
 # (``--drive-gains -10,-12.5,3e1``) is a value, not an option.
 _NUMBER = r"-?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
 NEGATIVE_NUMBERS = re.compile(rf"^-(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?(?:\s*,\s*{_NUMBER})*,?$")
-
-
-class Interrupted(KeyboardInterrupt):
-    """The command was stopped by a signal (SIGTERM, SIGINT): its ``signum``."""
-
-    def __init__(self, signum: int) -> None:
-        super().__init__(signal.Signals(signum).name)
-        self.signum = signum
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -82,9 +74,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
-    restore = _stop_on_signals()
     try:
-        with paths.guard(args):
+        with stop_on_signals(), paths.guard(args):
             return int(args.func(args) or 0)
     except KeyboardInterrupt as exc:
         signum = exc.signum if isinstance(exc, Interrupted) else signal.SIGINT
@@ -98,31 +89,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ValueError, OSError, KeyError) as exc:  # HuboArmError is a ValueError
         common.fail(exc)
         return 2
-    finally:
-        restore()
-
-
-def _stop_on_signals():
-    """SIGTERM and SIGINT raise ``Interrupted`` in the main thread while the command runs;
-    returns the function that puts the previous handlers back."""
-    if threading.current_thread() is not threading.main_thread():
-        return lambda: None
-
-    def stop(signum, _frame):
-        raise Interrupted(signum)
-
-    previous = {}
-    for signum in (signal.SIGTERM, signal.SIGINT):
-        try:
-            previous[signum] = signal.signal(signum, stop)
-        except (ValueError, OSError):  # pragma: no cover - not the main interpreter
-            pass
-
-    def restore() -> None:
-        for signum, handler in previous.items():
-            signal.signal(signum, handler)
-
-    return restore
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -237,6 +237,8 @@ def _entry(target: str, source: Any) -> ColumnMapEntry:
     factor = 1.0
     if star:
         try:
+            if "_" in factor_text:
+                raise ValueError(factor_text)
             factor = float(factor_text)
         except ValueError:
             raise ValueError(f"column map: '{target}={source}': the factor '{factor_text}' "
@@ -251,6 +253,10 @@ def _entry(target: str, source: Any) -> ColumnMapEntry:
                          "(t, q_<joint>, dq_<joint>, ddq_<joint>, tau_<joint>, "
                          "current_<joint>)")
     for side, text in (("target", target), ("source", name)):
+        if _TEMPLATE.sub("", text).count("{") or _TEMPLATE.sub("", text).count("}"):
+            raise InputError(f"column map: '{target}={source}': unbalanced braces in the "
+                             f"{side} '{text}' (a field is {{joint}}, {{index}} or {{number}})",
+                             column=text)
         unknown = [f for f in _TEMPLATE.findall(text) if f not in _FIELDS]
         if unknown:
             raise ValueError(f"column map: '{target}={source}': unknown field "
