@@ -16,6 +16,7 @@ from hubo_arm.cli.defaults import (
     GAIN_SOURCES,
     PLANTS,
 )
+from hubo_arm.cli.paths import Input, Output, Paths, declare
 
 
 def _pair(text: str, option: str) -> tuple[float, float]:
@@ -31,6 +32,15 @@ def _pair(text: str, option: str) -> tuple[float, float]:
 def is_payload_file(text: str | None) -> bool:
     """Whether ``--payload`` names a payload.json (else it is KG@SECONDS)."""
     return text is not None and text.strip().lower().endswith(".json")
+
+
+# every path option of the subcommand, by role (hubo_arm.cli.paths)
+PATHS = Paths(
+    inputs=(Input("robot", "robot"), Input("params"), Input("trajectory"), Input("truth", "data"),
+            Input("payload", "file-or-value")),
+    outputs=(Output("out", folder=True, writes=("control.npz", "summary.json", "*.png")),),
+    values=("joints", "noise", "friction"),
+)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -109,6 +119,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     common.add_output_options(parser)
     parser.add_argument("--out", required=True, help="output folder")
     parser.set_defaults(func=run)
+    declare(parser, PATHS)
 
 
 def run(args: argparse.Namespace) -> int:

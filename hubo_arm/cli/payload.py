@@ -5,7 +5,15 @@ from __future__ import annotations
 import argparse
 
 from hubo_arm.cli import common
-from hubo_arm.cli.identify import add_data_options
+from hubo_arm.cli.identify import DATA_INPUTS, add_data_options
+from hubo_arm.cli.paths import Input, Output, Paths, declare
+
+# every path option of the subcommand, by role (hubo_arm.cli.paths)
+PATHS = Paths(
+    inputs=(*DATA_INPUTS, Input("params"), Input("robot", "robot")),
+    outputs=(Output("out", suffixes=(".json",)),),
+    values=("link",),
+)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -48,6 +56,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--out", required=True, help="output payload file (payload.json)")
     common.add_output_options(parser)
     parser.set_defaults(func=run)
+    declare(parser, PATHS)
 
 
 # options that change a setting of PayloadSettings (or its LogSettings)

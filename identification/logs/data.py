@@ -19,14 +19,14 @@ from __future__ import annotations
 import io
 import math
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 
-from identification.errors import InputError
+from identification.errors import DataError, InputError
 from identification.io.atomic import atomic_write
 from identification.regressor.observation import ColumnSet, observation_matrix, stack_torques
 from identification.signal.filters import (
@@ -38,6 +38,8 @@ from identification.signal.filters import (
 )
 
 PREFIXES = ("q", "dq", "ddq", "tau")
+# Largest magnitude of a data value: sums of squares of larger ones overflow the fit.
+MAX_MAGNITUDE = 1e150
 
 
 @dataclass
@@ -94,6 +96,17 @@ class ExperimentData:
                 column = label if array.ndim == 1 else \
                     f"{label}_{names[int(bad[0]) % array.shape[1]]}"
                 raise ValueError(f"{where}: non-finite value in {column} at sample {row + 1}")
+        for label in ("q", "tau", "dq", "ddq"):
+            array = getattr(self, label)
+            if array is None or not array.size or float(np.max(np.abs(array))) <= MAX_MAGNITUDE:
+                continue
+            flat = int(np.argmax(np.abs(array).reshape(-1)))
+            row, j = divmod(flat, array.shape[1])
+            raise DataError(f"{where}: {label}_{names[j]} at sample {row + 1} is "
+                            f"{array.reshape(-1)[flat]:.3g}, beyond {MAX_MAGNITUDE:.0e} (its "
+                            "square overflows the fit): a unit or format error?", file=where,
+                            column=f"{label}_{names[j]}", value=float(array.reshape(-1)[flat]),
+                            limit=MAX_MAGNITUDE)
 
     @property
     def n_samples(self) -> int:
@@ -130,20 +143,28 @@ def write_data(path: str | os.PathLike, data: ExperimentData) -> Path:
     return atomic_write(path, data_writer(path, data.columns()))
 
 
-def data_writer(path: str | os.PathLike, columns: dict[str, np.ndarray]
-                ) -> Callable[[Path], None]:
+def data_writer(path: str | os.PathLike, columns: dict[str, np.ndarray],
+                notes: Sequence[str] = ()) -> Callable[[Path], None]:
     """A writer of named 1-D ``columns`` as CSV or NPZ by the suffix of ``path`` (for
-    ``atomic_write`` or ``OutputSet.write``); ValueError for another suffix."""
+    ``atomic_write`` or ``OutputSet.write``); ValueError for another suffix. ``notes``: lines
+    the file must carry (e.g. limit violations allowed by the user): ``# `` comment lines
+    above the CSV header, a text array ``notes`` in an NPZ."""
     target = Path(path)
     suffix = target.suffix.lower()
+    lines = [" ".join(str(note).split()) for note in notes]
     if suffix == ".npz":
         def writer(tmp: Path) -> None:
+            arrays = {k: np.asarray(v, dtype=float) for k, v in columns.items()}
+            if lines:
+                arrays["notes"] = np.array(lines)
             with open(tmp, "wb") as handle:
-                np.savez(handle, **{k: np.asarray(v, dtype=float) for k, v in columns.items()})
+                np.savez(handle, **arrays)
     elif suffix == ".csv":
         def writer(tmp: Path) -> None:
             table = np.column_stack(list(columns.values()))
             buffer = io.StringIO()
+            for line in lines:
+                buffer.write(f"# {line}\n")
             np.savetxt(buffer, table, delimiter=",", fmt="%.17g",
                        header=",".join(columns), comments="")
             tmp.write_text(buffer.getvalue(), encoding="utf-8")
