@@ -41,6 +41,23 @@ PREFIXES = ("q", "dq", "ddq", "tau")
 
 
 @dataclass
+class LogRows:
+    """The rows of a segment as logged (``log_import.import_log(keep_rows=True)``): times
+    (s; stamps replaced by the fitted clock when they were) and the raw values, arrays
+    (n_rows, n_joints) except ``t`` (n_rows,). Not resampled: the rows validate scores."""
+
+    t: np.ndarray  # s
+    q: np.ndarray  # rad
+    tau: np.ndarray  # N m
+    dq: np.ndarray | None = None  # rad/s
+    ddq: np.ndarray | None = None  # rad/s^2
+
+    @property
+    def n_rows(self) -> int:
+        return int(self.t.shape[0])
+
+
+@dataclass
 class ExperimentData:
     """Samples of one experiment, all arrays (n_samples, n_joints) except ``t`` (n_samples,)."""
 
@@ -53,6 +70,8 @@ class ExperimentData:
     source: str = "data"
     # Where sample k is in the file ("line 12", "sample 12"): for messages only.
     locate: Callable[[int], str] | None = field(default=None, repr=False, compare=False)
+    # The rows as logged, when the import keeps them (``LogRows``; validate scores them).
+    rows: LogRows | None = field(default=None, repr=False, compare=False)
 
     def where(self, row: int) -> str:
         """Where sample ``row`` (0-based) is in the source file, e.g. ``line 12``."""

@@ -13,6 +13,9 @@ number of them into uniformly sampled segments (``ExperimentData``) that
 
 - **Missing values** (empty fields or NaN, as in a log merged from streams at different
   rates): the rows without a value in every used column are dropped and counted.
+- **Stale rows**: a row that repeats the row before exactly in every used column but the
+  time (a logger writing its last sample again) is dropped and counted
+  (``stale_rows_dropped``); a robot at rest with coarse sensors can repeat a row too.
 - **Time stamps.** Two kinds of jitter: samples taken at irregular times and stamped
   right, or samples taken on a regular clock and stamped with noise (a logger stamping
   on arrival). Stamps that scatter around a regular clock (99 % within 0.45 step,
@@ -52,7 +55,7 @@ from identification.errors import DataError, InputError
 from identification.io.json_file import read_json_object
 from identification.io.table_reader import side_by_side
 from identification.logs.column_map import ColumnMap
-from identification.logs.data import ExperimentData
+from identification.logs.data import ExperimentData, LogRows
 from identification.logs.log_files import (  # noqa: F401 - read_table, TOOLKIT_COLUMN: here too
     ABSOLUTE_STAMPS,
     TOOLKIT_COLUMN,
@@ -395,6 +398,36 @@ def _stamp(value: float, origin: float | None) -> str:
     return f"{value:.9g} s" + ("" if origin is None else " after the first stamp")
 
 
+def stale_rows(signals: Sequence[np.ndarray | None]) -> np.ndarray:
+    """Rows that repeat the row before exactly in every signal (``signals``: arrays of n rows,
+    None skipped; the time stamp is not compared): a logger writing its last sample again.
+    (n,) booleans, the first row never stale."""
+    present = [np.asarray(s) for s in signals if s is not None]
+    stale = np.zeros(present[0].shape[0], dtype=bool)
+    if stale.shape[0] < 2:
+        return stale
+    same = np.ones(stale.shape[0] - 1, dtype=bool)
+    for values in present:
+        two_d = values.reshape(values.shape[0], -1)
+        for j in range(two_d.shape[1]):  # per column: temporaries of one signal
+            same &= two_d[1:, j] == two_d[:-1, j]
+    stale[1:] = same
+    return stale
+
+
+def _piece_rows(scored: dict[str, np.ndarray], owner: np.ndarray, piece: slice,
+                stamps: np.ndarray) -> LogRows:
+    """The logged rows of one segment: those whose stamp is among the segment's samples
+    ``piece`` (``owner``: each row's stamp position), at the segment's ``stamps`` (s; the
+    fitted clock when the stamps were replaced), raw values (views when contiguous)."""
+    lo = int(np.searchsorted(owner, piece.start, side="left"))
+    hi = int(np.searchsorted(owner, piece.stop, side="left"))
+    times = stamps[owner[lo:hi] - piece.start]
+    return LogRows(t=times, q=scored["q"][lo:hi], tau=scored["tau"][lo:hi],
+                   dq=scored["dq"][lo:hi] if "dq" in scored else None,
+                   ddq=scored["ddq"][lo:hi] if "ddq" in scored else None)
+
+
 def import_log(
     spec: str | os.PathLike | DataSpec,
     joint_names: Sequence[str] | None = None,
@@ -404,6 +437,7 @@ def import_log(
     gap_factor: float = DEFAULT_GAP_FACTOR,
     stamps: str = "auto",
     column_map: ColumnMap | None = None,
+    keep_rows: bool = False,
 ) -> tuple[list[ExperimentData], dict[str, Any]]:
     """One log as uniform segments plus its summary (see the module docstring).
 
@@ -415,6 +449,10 @@ def import_log(
     stamps are replaced by the fitted clock, ``regular_clock``) or ``auto`` (clock
     when the stamps fit one, else measured). ``column_map``: the file's own column
     names and units (``identification.logs.column_map``; templates need ``joint_names``).
+    ``keep_rows``: each segment also carries its rows as logged (``ExperimentData.rows``,
+    ``data.LogRows``: every row of the window but the stale ones, at their stamps, with the
+    raw values; rows with a repeated stamp included, at that stamp), and a single sample
+    between gaps is kept as a segment of its own: the rows validate scores.
     """
     if stamps not in STAMP_MODES:
         raise ValueError(f"unknown time-stamp mode '{stamps}' (choose from "
@@ -444,8 +482,6 @@ def import_log(
         raise DataError(f"{where}: time goes backwards at {line} {rows[k]} "
                         f"(t = {_stamp(t[k], run.origin)} after {_stamp(t[k - 1], run.origin)})",
                         file=where, line=int(rows[k]))
-    keep = np.concatenate([[True], steps > 0])
-    repeated = int(np.count_nonzero(~keep))
     q = _stack(columns, "q", joints, where)
     dq = _stack(columns, "dq", joints, where)
     ddq = _stack(columns, "ddq", joints, where)
@@ -455,23 +491,27 @@ def import_log(
     t_all = (t[0], t[-1])
     rows_read = int(len(columns["t"]))
     del columns  # the signals hold what is used (views of the table when they can)
-    inside = keep
+    fresh = ~stale_rows([q, dq, ddq, tau])  # a logger's repeats of the row before
+    stale = int(fresh.shape[0] - np.count_nonzero(fresh))
+    repeated = int(np.count_nonzero(np.diff(t[fresh]) == 0))  # same stamp, other values
+    inside = fresh
     start, end = (_relative(spec.t_start, run.origin), _relative(spec.t_end, run.origin))
     if start is not None:
         inside = inside & (t >= start)
     if end is not None:
         inside = inside & (t <= end)
-    if np.count_nonzero(inside) < 2:
-        after = "" if run.origin is None else " after the first stamp"
-        raise DataError(f"{spec.text}: the window keeps {np.count_nonzero(inside)} samples: it "
-                        f"is outside the data (t from {seconds_text(t_all[0])} to "
-                        f"{seconds_text(t_all[1])} s{after})", file=where)
     every = bool(inside.all())  # then no copies: the signals as read
 
     def within(values: np.ndarray) -> np.ndarray:
         return values if every else values[inside]
 
     t = within(t)
+    distinct = np.concatenate([[True], np.diff(t) > 0]) if t.shape[0] else np.zeros(0, bool)
+    if np.count_nonzero(distinct) < 2:
+        after = "" if run.origin is None else " after the first stamp"
+        raise DataError(f"{spec.text}: the window keeps {np.count_nonzero(distinct)} samples: "
+                        f"it is outside the data (t from {seconds_text(t_all[0])} to "
+                        f"{seconds_text(t_all[1])} s{after})", file=where)
     q = within(q)
     # a joint cannot move pi in one step (per joint: small temporaries)
     unwrapped = [joints[j] for j in range(q.shape[1])
@@ -484,6 +524,15 @@ def import_log(
     if ddq is not None:
         signals["ddq"] = within(ddq)
     del tau, dq, ddq
+    # ``rows``: every row in the window but the stale ones, each scored by validate at its
+    # stamp; the uniform segments are made of the rows with a stamp of their own (the first
+    # of a repeated stamp), ``owner``: the position of each row's stamp among them
+    scored = {"t": t, **signals} if keep_rows else None
+    all_distinct = bool(distinct.all())
+    if not all_distinct:
+        t = t[distinct]
+        signals = {k: v[distinct] for k, v in signals.items()}
+    owner = np.cumsum(distinct) - 1
     steps = np.diff(t)
     stats = StepStatistics.of(steps)
     if not MIN_STEP <= stats.median <= MAX_STEP:
@@ -509,10 +558,18 @@ def import_log(
                        and stats.max - stats.min <= 1e-6 * stats.median)
     for number, piece in enumerate(pieces):
         t_piece = t[piece] - origin
+        source = where if len(pieces) == 1 else f"{where} (segment {number + 1})"
         if t_piece.shape[0] < 2:
             segment_info.append({"t_start": float(t_piece[0] + origin),
                                  "t_end": float(t_piece[-1] + origin), "rows": 1,
                                  "dropped": "a single sample between gaps"})
+            if keep_rows:  # its rows are scored all the same
+                values = {k: v[piece] for k, v in signals.items()}
+                segment = ExperimentData(t=t_piece + origin, q=values["q"], tau=values["tau"],
+                                         joint_names=joints, dq=values.get("dq"),
+                                         ddq=values.get("ddq"), source=source)
+                segment.rows = _piece_rows(scored, owner, piece, t_piece + origin)
+                segments.append(segment)
             continue
         if stamps != "measured" and not uniform_already and t_piece.shape[0] >= 8:
             clock, scatter = regular_clock(t_piece, stats.median)
@@ -536,10 +593,12 @@ def import_log(
         # already uniform: the samples as they are (views, not copies)
         values = raw if uniform_already else {k: resample(t_piece, v, grid)
                                               for k, v in raw.items()}
-        source = where if len(pieces) == 1 else f"{where} (segment {number + 1})"
-        segments.append(ExperimentData(
+        segment = ExperimentData(
             t=grid + origin, q=values["q"], tau=values["tau"], joint_names=joints,
-            dq=values.get("dq"), ddq=values.get("ddq"), source=source))
+            dq=values.get("dq"), ddq=values.get("ddq"), source=source)
+        if keep_rows:
+            segment.rows = _piece_rows(scored, owner, piece, t_piece + origin)
+        segments.append(segment)
         segment_info.append({"t_start": float(grid[0] + origin),
                              "t_end": float(grid[-1] + origin), "rows": int(grid.shape[0])})
     gaps = [{"after_t": float(t[p.stop - 1]), "length_s": float(t[p.stop] - t[p.stop - 1])}
@@ -555,6 +614,8 @@ def import_log(
         "rows_read": rows_read,
         "rows_in_window": int(t.shape[0]),
         "repeated_stamps_dropped": repeated,
+        "stale_rows_dropped": stale,
+        **({"rows_scored": int(scored["t"].shape[0])} if keep_rows else {}),
         "incomplete_rows_dropped": incomplete,
         "original_steps_s": stats.to_dict(),
         "gap_threshold_s": float(gap),
@@ -588,6 +649,7 @@ def import_logs(
     gap_factor: float = DEFAULT_GAP_FACTOR,
     stamps: str = "auto",
     column_map: ColumnMap | None = None,
+    keep_rows: bool = False,
 ) -> LogImport:
     """Every log of ``specs`` (``import_log`` each, on its own), segments in order."""
     if not specs:
@@ -598,7 +660,7 @@ def import_logs(
     joints = list(joint_names) if joint_names is not None else None
     for index, spec in enumerate(specs):
         pieces, summary = import_log(spec, joints, rate, drive_gains, torque_source, gap_factor,
-                                     stamps, column_map)
+                                     stamps, column_map, keep_rows)
         joints = pieces[0].joint_names if joints is None else joints
         segments += pieces
         segment_files += [index] * len(pieces)
