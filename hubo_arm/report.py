@@ -24,6 +24,7 @@ from hubo_arm.results.control import ControlResult
 from hubo_arm.results.excite import ExciteResult, TestTrajectoryResult
 from hubo_arm.results.identify import IdentifyResult
 from hubo_arm.results.validate import TorqueMetrics, ValidateResult
+from identification.estimation.estimators import POORLY_IDENTIFIED_PERCENT, poorly_identified
 from identification.io.atomic import atomic_write_text
 from identification.io.json_file import read_json_object
 
@@ -212,8 +213,8 @@ def _images(report: Report, folder: Path, captions: dict[str, str] | None = None
 # ----------------------------------------------------------------------------- sections
 
 
-# What the report flags (stated in the report beside each table).
-POOR_RELATIVE_STD = 50.0  # %: a base parameter whose std is above half its value
+# What the report flags (stated in the report beside each table); a poorly identified base
+# parameter: identification.estimation.estimators.poorly_identified, params.json's rule.
 POOR_NORMALISED_RMS = 0.2  # a joint whose torque error RMS is above 20 % of its torque RMS
 
 SETTING_UNITS = {"period": "s", "target_cond": "", "rate": "Hz", "torque_noise": "N m",
@@ -457,7 +458,7 @@ def _parameters(report: Report, files: RunFiles) -> None:
         error = None if entry.true_value is None else entry.value - entry.true_value
         relative = entry.relative_std_percent
         flag = ""
-        if relative is None or relative > POOR_RELATIVE_STD:
+        if poorly_identified(relative):
             flag = "poorly identified"
             poor.append(entry.name)
         rows.append([str(i), entry.name,
@@ -465,8 +466,9 @@ def _parameters(report: Report, files: RunFiles) -> None:
                      entry.expression, fmt(entry.value), fmt(entry.std), fmt(relative),
                      fmt(entry.true_value), fmt(error), flag])
     report.add(Para(
-        f"Flagged 'poorly identified': a relative standard deviation above "
-        f"{POOR_RELATIVE_STD:g} % (or none): {len(poor)} of {params.n_base} base parameters"
+        f"Flagged 'poorly identified' (as in `{files.layout['params']}`): a relative standard "
+        f"deviation above {POORLY_IDENTIFIED_PERCENT:g} % (or none), the value within two "
+        f"standard deviations of zero: {len(poor)} of {params.n_base} base parameters"
         + (f" ({', '.join(poor)}). Their values are small against their uncertainty: the "
            "data barely see them, and a model built on them should not rely on them."
            if poor else ".")
@@ -487,6 +489,15 @@ def _poor_fit(metrics: TorqueMetrics) -> str:
     return "poor fit" if value is not None and value > POOR_NORMALISED_RMS else ""
 
 
+VALIDATION_HEADER = ["RMS error (N m)", "normalised RMS", "max error (N m)",
+                     "variance explained", "flag"]
+
+
+def _metric_cells(m: TorqueMetrics) -> list[str]:
+    return [fmt(m.rms_error), fmt(m.normalised_rms), fmt(m.max_error),
+            fmt(m.variance_explained), _poor_fit(m)]
+
+
 def _validation(report: Report, files: RunFiles) -> None:
     layout = files.layout
     present = [(key, label, result, layout[path], layout[plots])
@@ -499,10 +510,13 @@ def _validation(report: Report, files: RunFiles) -> None:
         return
     report.add(Heading("Torque estimation and validation"))
     report.add(Para(
-        "Estimated (identified parameters) against measured joint torque: RMS and maximum "
-        "error in N m, normalised RMS (error RMS / measured RMS) and relative error "
-        "(max error / max |measured|). The paper reports errors below 5e-7 N m on "
-        "noise-free simulated data."
+        "Predicted (identified parameters) against measured joint torque, on every logged "
+        "row (stale repeats of the row before dropped) with validate's own state estimate, "
+        "the same for every model: RMS error and maximum error in N m, normalised RMS "
+        "(error RMS / measured torque RMS) and the fraction of the measured torque's "
+        "variance explained (1 - error energy / the energy of the torque about its mean); "
+        "'all' pools the joints. The paper reports errors below 5e-7 N m on noise-free "
+        "simulated data."
     ))
     report.add(Para(
         f"Flagged 'poor fit': a normalised RMS above {POOR_NORMALISED_RMS:g} (the error is "
@@ -512,14 +526,24 @@ def _validation(report: Report, files: RunFiles) -> None:
     ))
     for key, label, result, path, folder in present:
         report.add(Heading(f"On the {label}", level=3))
-        rows = [[name, fmt(m.rms_error), fmt(m.max_error), fmt(m.normalised_rms),
-                 fmt(m.relative_error), _poor_fit(m)]
-                for name, m in [*result.joints.items(), ("all", result.overall)]]
         data = result.data if isinstance(result.data, str) else result.data[0]
+        states = result.states
+        how = (f"estimated at {fmt(states.get('cutoff_hz'))} Hz"
+               if states.get("derivatives") == "estimated"
+               else f"{states.get('derivatives')} (as logged)")
         report.add(Para(f"`{path}`: {result.n_samples} samples of "
-                        f"`{_rel(files.root, Path(data)) if data else '-'}`."))
-        report.add(Table(["joint", "RMS error (N m)", "max error (N m)", "normalised RMS",
-                          "relative error", "flag"], rows, anchor=f"validation-{key}"))
+                        f"`{_rel(files.root, Path(data)) if data else '-'}`, states {how}."))
+        if len(result.models) > 1:
+            rows = [[m.name, *_metric_cells(m.overall)] for m in result.models]
+            report.add(Table(["model (all joints)", *VALIDATION_HEADER], rows,
+                             anchor=f"validation-{key}-models"))
+        for model in result.models:
+            rows = [[name, *_metric_cells(m)]
+                    for name, m in [*model.joints.items(), ("all", model.overall)]]
+            suffix = "" if len(result.models) == 1 else f"-{model.name}"
+            title = "joint" if len(result.models) == 1 else f"joint ({model.name})"
+            report.add(Table([title, *VALIDATION_HEADER], rows,
+                             anchor=f"validation-{key}{suffix}"))
         figures = ("Fig. 4", "Fig. 5") if key == "fit" else ("Fig. 6", "Fig. 7")
         _images(report, files.root / folder, {
             "torque.png": f"Measured and estimated torque (paper {figures[0]})",

@@ -150,7 +150,7 @@ def child(path: Path, mode: str) -> dict[str, Any]:
         theta = base.standard_from_base(base.project(np.concatenate(
             [robot.parameters(), np.zeros(len(base.column_names) - 10 * robot.nv)])))
         result = predict_segment(robot.model, data, theta, columns, keep_series=True)
-        out["rms_error"] = result.measured.metrics(robot.joint_names)["overall"]["rms_error"]
+        out["rms_error"] = result.measured.score(robot.joint_names).overall.rms_error
     elif mode == "dense":
         from identification.estimation.estimators import check_conditioning, estimate
         from identification.logs.data import prepare, regression_system

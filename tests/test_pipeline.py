@@ -16,7 +16,7 @@ import pytest
 
 from hubo_arm.cli import main
 from hubo_arm.pipeline import LAYOUT, run_pipeline
-from hubo_arm.report import CLASS_LABELS, POOR_NORMALISED_RMS, POOR_RELATIVE_STD
+from hubo_arm.report import CLASS_LABELS, POOR_NORMALISED_RMS
 from hubo_arm.viewer import unpack_commands
 
 REL = 1e-5  # the report prints 6 significant digits
@@ -221,8 +221,8 @@ def test_report_base_parameters_come_from_params_json(run):
                            ("relative std (%)", "relative_std_percent"),
                            ("true value", "true_value")):
             assert close(row[col[key]], entry[field]), (entry["name"], key)
-        poor = entry["relative_std_percent"] is None or \
-            entry["relative_std_percent"] > POOR_RELATIVE_STD
+        # one rule: the report flags what params.json lists
+        poor = entry["name"] in params["poorly_identified"]
         assert row[header.index("flag")] == ("poorly identified" if poor else "")
     groups = md_tables((out / LAYOUT["report_md"]).read_text())["classification"]
     for label, count, columns in groups[1:]:
@@ -240,14 +240,14 @@ def test_report_validation_errors_come_from_the_validation_reports(run):
                         ("validation-validation", "validation_report")):
         report = load(out, key)
         rows = tables[anchor]
-        assert rows[0] == ["joint", "RMS error (N m)", "max error (N m)", "normalised RMS",
-                           "relative error", "flag"]
-        for joint, rms, peak, nrms, rel, flag in rows[1:]:
+        assert rows[0] == ["joint", "RMS error (N m)", "normalised RMS", "max error (N m)",
+                           "variance explained", "flag"]
+        for joint, rms, nrms, peak, explained, flag in rows[1:]:
             metrics = report["overall"] if joint == "all" else report["joints"][joint]
             assert close(rms, metrics["rms_error"])
             assert close(peak, metrics["max_error"])
             assert close(nrms, metrics["normalised_rms"])
-            assert close(rel, metrics["relative_error"])
+            assert close(explained, metrics["variance_explained"])
             assert flag == ("poor fit" if metrics["normalised_rms"] > POOR_NORMALISED_RMS
                             else "")
         assert len(rows) == len(report["joints"]) + 2

@@ -93,22 +93,14 @@ def test_log_with_jitter_gap_repeats_is_split_and_resampled(tmp_path):
     t[800:] += 0.5  # a 0.5 s gap after row 800
     q = np.sin(t)[:, None] * [1.0, 0.5]
     tau = q.copy()
-    # a repeated stamp with other values (kept: the first), and a stale row (the row
-    # before written again, at a later stamp: dropped)
+    # a repeated stamp with other values: identify keeps the first
     t, q, tau = (np.insert(x, 101, x[100] if x is t else x[100] + 1e-3, axis=0)
-                 for x in (t, q, tau))
-    t, q, tau = (np.insert(x, 300, x[299] if x is not t else 0.5 * (x[299] + x[300]), axis=0)
                  for x in (t, q, tau))
     path = tmp_path / "log.csv"
     write_columns(path, {"t": t, "q_a": q[:, 0], "q_b": q[:, 1], "tau_a": tau[:, 0],
                          "tau_b": tau[:, 1]})
     segments, summary = import_log(path)
-    assert summary["repeated_stamps_dropped"] == 1 and summary["stale_rows_dropped"] == 1
-    rows, rows_summary = import_log(path, keep_rows=True)
-    # validate's rows: all but the stale one, the repeated stamp included
-    assert rows_summary["rows_scored"] == len(t) - 1
-    assert sum(s.rows.n_rows for s in rows) == len(t) - 1
-    assert all(np.array_equal(a.q, b.q) for a, b in zip(rows, segments, strict=True))
+    assert summary["repeated_stamps_dropped"] == 1 and "stale_rows_dropped" not in summary
     assert len(segments) == 2 and len(summary["gaps"]) == 1
     assert summary["gaps"][0]["length_s"] > 0.5
     assert 0.004 < summary["original_steps_s"]["min"] < summary["original_steps_s"]["median"]
@@ -116,7 +108,21 @@ def test_log_with_jitter_gap_repeats_is_split_and_resampled(tmp_path):
         steps = np.diff(segment.t)
         assert np.allclose(steps, 1.0 / summary["rate_hz"])
         assert np.max(np.abs(segment.q[:, 0] - np.sin(segment.t))) < 1e-6
-    assert segments[0].t[-1] <= t[801] and segments[1].t[0] >= t[802]  # nothing across the gap
+    assert segments[0].t[-1] <= t[800] and segments[1].t[0] >= t[801]  # nothing across the gap
+    # validate's rows: a stale row (the row before written again at a later stamp) is
+    # dropped and counted; the repeated stamp is scored, at its stamp; the uniform
+    # segments are those of identify (the stale row's value never enters them)
+    t, q, tau = (np.insert(x, 300, x[299] if x is not t else 0.5 * (x[299] + x[300]), axis=0)
+                 for x in (t, q, tau))
+    write_columns(path, {"t": t, "q_a": q[:, 0], "q_b": q[:, 1], "tau_a": tau[:, 0],
+                         "tau_b": tau[:, 1]})
+    rows, rows_summary = import_log(path, keep_rows=True)
+    assert rows_summary["stale_rows_dropped"] == 1 and rows_summary["rows_scored"] == len(t) - 1
+    assert sum(s.rows.n_rows for s in rows) == len(t) - 1
+    scored_times = np.concatenate([s.rows.t for s in rows])
+    assert not np.isin(t[300], scored_times) and np.count_nonzero(scored_times == t[100]) == 2
+    for mine, theirs in zip(rows, segments, strict=True):
+        np.testing.assert_allclose(mine.q, theirs.q, rtol=0, atol=1e-12)
 
 
 def test_stamps_not_in_seconds_wrapped_angles_and_lower_rate(tmp_path):

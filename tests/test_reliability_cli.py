@@ -271,15 +271,26 @@ def test_item13_a_negative_seed_names_the_option(stage, tmp_path, capsys):
     assert "--seed: seed must be a non-negative integer, got -1" in err
 
 
-def test_item13_validate_names_params_json_for_its_cutoff(hubo, files, tmp_path, capsys):
+def test_item13_validate_uses_its_own_cutoff_and_names_it(hubo, files, tmp_path, capsys):
+    """validate estimates the states at its own --cutoff, whatever the parameters were
+    identified with: a params.json cut-off beyond the log's Nyquist frequency changes
+    nothing; validate's own one is refused in one line naming it."""
     run_measure(hubo, files / "traj.json", tmp_path / "d.csv", ideal=True, with_derivatives=False,
                 rate=40.0)  # positions only
     assert main(["identify", "--data", str(tmp_path / "d.csv"), "--method", "ridge",
                  "--quiet", "--out", str(tmp_path / "p.json")]) == 0
-    capsys.readouterr()
     params = json.loads((tmp_path / "p.json").read_text())
-    params["cutoff"] = 1e4  # beyond the data's Nyquist frequency
-    (tmp_path / "p.json").write_text(json.dumps(params))
+    params["cutoff"] = 1e4  # beyond the data's Nyquist frequency: not validate's business
+    (tmp_path / "edited.json").write_text(json.dumps(params))
+    for name in ("p.json", "edited.json"):
+        assert main(["validate", "--params", str(tmp_path / name), "--data",
+                     str(tmp_path / "d.csv"), "--quiet", "--out",
+                     str(tmp_path / f"r_{name}")]) == 0
+    first, second = (json.loads((tmp_path / f"r_{n}").read_text())
+                     for n in ("p.json", "edited.json"))
+    assert first["overall"] == second["overall"] and first["states"]["cutoff_hz"] == 5.0
+    capsys.readouterr()
     err = one_line_error(capsys, main(["validate", "--params", str(tmp_path / "p.json"),
-                                       "--data", str(tmp_path / "d.csv"), "--quiet"]))
-    assert "Nyquist" in err and f"of {tmp_path / 'p.json'}" in err
+                                       "--data", str(tmp_path / "d.csv"), "--cutoff", "30",
+                                       "--quiet"]))
+    assert "Nyquist frequency 20 Hz" in err and "cut-off 30 Hz" in err and "--cutoff" in err

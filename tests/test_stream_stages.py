@@ -13,16 +13,17 @@ import numpy as np
 import pytest
 
 from hubo_arm.stages.identify import prior_vector, run_identify
-from hubo_arm.stages.validate import moving_metrics, run_validate
+from hubo_arm.stages.validate import run_validate
 from identification.estimation.estimators import estimate, ols, ridge_gcv_score
-from identification.estimation.validation import torque_metrics
-from identification.logs.data import write_data
+from identification.estimation.validation import validation_metrics
+from identification.logs.data import read_data, write_data
 from identification.logs.log_import import import_logs, parse_data_spec
 from identification.logs.measurement import harmonic_drive_friction, simulate_measurement
 from identification.logs.segments import prepare_segments, stacked_system
 from identification.physical.estimate import physical_estimate
 from identification.regressor.base_parameters import compute_base_parameters
 from identification.regressor.observation import ColumnSet, observation_matrix
+from identification.signal.filters import lowpass
 from identification.streaming.reduction import reduce_dense
 from tests.test_identify import fourier_trajectory
 
@@ -155,46 +156,46 @@ def test_physical_problem_from_the_factor_equals_the_dense_one(hubo, logs):
 
 
 def test_streamed_validate_equals_the_dense_prediction(hubo, logs, tmp_path):
+    """validate in blocks gives the numbers of the whole signals in memory: every row of
+    each log, states from the whole-signal low-pass at validate's cut-off and numpy's
+    gradient (one-sided at the ends), the raw torques."""
     params_path = tmp_path / "params.json"
     run_identify(hubo, logs[0], params_path, cutoff=CUTOFF, coulomb_speed=COULOMB_SPEED,
                  armature=False)
-    report = run_validate(hubo, params_path, logs, out_path=tmp_path / "report.json")
+    report = run_validate(hubo, params_path, logs, out_path=tmp_path / "report.json",
+                          cutoff=3.0)
     params = json.loads(params_path.read_text())
     columns = ColumnSet(friction_model=params["friction_model"],
                         coulomb_speed=params["coulomb_speed"])
-    imported = import_logs([parse_data_spec(p) for p in logs], hubo.joint_names)
-    prepared = prepare_segments(imported.segments, cutoff=params["cutoff"], decimate=1)
     theta = np.asarray(params["standard_estimate"])
-    predicted = np.concatenate([
-        (observation_matrix(hubo.model, hubo.data, p.q, p.dq, p.ddq, columns) @ theta)
-        .reshape(p.n_samples, hubo.nv) for p in prepared.prepared])
-    measured = prepared.stacked("tau_measured")
-    metrics = torque_metrics(predicted, measured, hubo.joint_names)
-    assert report.n_samples == predicted.shape[0]
-    for name in hubo.joint_names:
-        for key in ("rms_error", "max_error", "normalised_rms"):
-            assert getattr(report.joints[name], key) == pytest.approx(
-                metrics["joints"][name][key], rel=1e-10)
-    filtered = torque_metrics(predicted, prepared.stacked("tau"), hubo.joint_names)
-    assert report.against_filtered_torque.overall.rms_error == pytest.approx(
-        filtered["overall"]["rms_error"], rel=1e-10)
-    moving = np.abs(prepared.stacked("dq")) > report.moving_speed
-    for j, name in enumerate(hubo.joint_names):
-        assert report.moving.joints[name].n_samples == int(moving[:, j].sum())
-    assert [f["rows"] for f in report.files] == [p.n_samples for p in prepared.prepared]
-    # the metrics accumulated in the stream are those of the whole series
-    want = moving_metrics(predicted, measured, moving, hubo.joint_names)
-    for name in hubo.joint_names:
-        for key, value in want["joints"][name].items():
-            assert getattr(report.moving.joints[name], key) == pytest.approx(value, rel=1e-10)
-    for key, value in want["overall"].items():
-        assert getattr(report.moving.overall, key) == pytest.approx(value, rel=1e-10)
+    predicted, measured, velocities, rows = [], [], [], []
+    for path in logs:
+        data = read_data(path, hubo.joint_names)
+        q = lowpass(data.q, 100.0, 3.0)
+        dq = np.gradient(q, data.t, axis=0)
+        ddq = np.gradient(dq, data.t, axis=0)
+        w = observation_matrix(hubo.model, hubo.data, q, dq, ddq, columns)
+        predicted.append((w @ theta).reshape(-1, hubo.nv))
+        measured.append(data.tau)
+        velocities.append(dq)
+        rows.append(data.n_samples)
+    predicted, measured = np.concatenate(predicted), np.concatenate(measured)
+    moving = np.abs(np.concatenate(velocities)) > report.moving_speed
+    want = validation_metrics(measured, predicted, moving, hubo.joint_names)
+    assert report.n_samples == predicted.shape[0] == sum(rows)
+    for got, table in ((report.model, want.all), (report.moving, want.moving)):
+        for name in hubo.joint_names:
+            for key, value in table.joints[name].to_dict().items():
+                assert getattr(got.joints[name], key) == pytest.approx(value, rel=1e-9)
+        for key, value in table.overall.to_dict().items():
+            assert getattr(got.overall, key) == pytest.approx(value, rel=1e-9)
+    assert [f["rows"] for f in report.files] == rows
     start = 0
-    for entry, p in zip(report.files, prepared.prepared, strict=True):
-        rows = slice(start, start + p.n_samples)
-        start += p.n_samples
+    for entry, n in zip(report.files, rows, strict=True):
+        part = slice(start, start + n)
+        start += n
         np.testing.assert_allclose(entry["rms_error"], np.sqrt(np.mean(
-            (predicted[rows] - measured[rows]) ** 2, axis=0)), rtol=1e-10)
+            (predicted[part] - measured[part]) ** 2, axis=0)), rtol=1e-9)
 
 
 def test_log_import_keeps_the_file_columns_without_copies(tmp_path):

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from identification.estimation import estimators as dense
-from identification.estimation.validation import torque_metrics
+from identification.estimation.validation import validation_metrics
 from identification.io.table_reader import read_csv
 from identification.logs.data import ExperimentData, prepare, read_data, regression_system
 from identification.logs.measurement import harmonic_drive_friction, simulate_measurement
@@ -327,18 +327,18 @@ def test_validation_stream_equals_the_dense_prediction(hubo, problems, name):
     result = predict_segment(hubo.model, experiment, theta, columns)
     assert rel(result.predicted, predicted) < 1e-12
     np.testing.assert_array_equal(result.t, prepared.t)
-    want = torque_metrics(predicted, prepared.tau_measured, hubo.joint_names)
-    got = result.measured.metrics(hubo.joint_names)
-    for key, value in want["overall"].items():
-        assert got["overall"][key] == pytest.approx(value, rel=1e-10)
+    want = validation_metrics(prepared.tau_measured, predicted, joint_names=hubo.joint_names).all
+    got = result.measured.score(hubo.joint_names)
+    for key, value in want.overall.to_dict().items():
+        assert getattr(got.overall, key) == pytest.approx(value, rel=1e-10)
     for joint in hubo.joint_names:
-        assert got["joints"][joint]["rms_error"] == pytest.approx(
-            want["joints"][joint]["rms_error"], rel=1e-10)
+        assert got.joints[joint].rms_error == pytest.approx(want.joints[joint].rms_error,
+                                                            rel=1e-10)
     if prepared.filtered:
         assert rel(result.tau_filtered, prepared.tau) < 1e-12
-        filtered = torque_metrics(predicted, prepared.tau, hubo.joint_names)
-        assert result.filtered.metrics(hubo.joint_names)["overall"]["rms_error"] == \
-            pytest.approx(filtered["overall"]["rms_error"], rel=1e-10)
+        filtered = validation_metrics(prepared.tau, predicted).all
+        assert result.filtered.score(hubo.joint_names).overall.rms_error == \
+            pytest.approx(filtered.overall.rms_error, rel=1e-10)
 
 
 # ---------------------------------------------------------------- table reader

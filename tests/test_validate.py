@@ -10,7 +10,7 @@ import pytest
 from hubo_arm.stages.identify import run_identify
 from hubo_arm.stages.measure import run_measure
 from hubo_arm.stages.validate import run_validate
-from identification.estimation.validation import torque_metrics
+from identification.estimation.validation import ErrorSums, validation_metrics
 from identification.trajectories.fourier import FourierTrajectory
 from tests.conftest import run_cli
 
@@ -18,18 +18,60 @@ from tests.conftest import run_cli
 def test_metrics_against_hand_computation():
     measured = np.array([[1.0, 0.0], [-3.0, 0.0], [2.0, 0.0], [0.0, 0.0]])
     predicted = measured + np.array([[0.1, 0.0], [-0.1, 1e-3], [0.3, 0.0], [0.1, 0.0]])
-    m = torque_metrics(predicted, measured, ["a", "b"])
-    a = m["joints"]["a"]
-    assert a["rms_error"] == pytest.approx(np.sqrt((0.01 + 0.01 + 0.09 + 0.01) / 4))
-    assert a["max_error"] == pytest.approx(0.3)
-    assert a["normalised_rms"] == pytest.approx(a["rms_error"] / np.sqrt(14 / 4))
-    assert a["relative_error"] == pytest.approx(0.3 / 3.0)
-    b = m["joints"]["b"]
-    assert b["max_error"] == pytest.approx(1e-3)
-    assert b["normalised_rms"] is None and b["relative_error"] is None  # zero torque
-    assert m["overall"]["max_error"] == pytest.approx(0.3)
+    moving = np.array([[True, False], [True, False], [False, False], [True, False]])
+    m = validation_metrics(measured, predicted, moving, ["a", "b"])
+    a = m.all.joints["a"]
+    assert a.rms_error == pytest.approx(np.sqrt((0.01 + 0.01 + 0.09 + 0.01) / 4))
+    assert a.max_error == pytest.approx(0.3)
+    assert a.normalised_rms == pytest.approx(a.rms_error / np.sqrt(14 / 4))
+    # the variance about the mean 0: 14; explained 1 - 0.12 / 14
+    assert a.variance_explained == pytest.approx(1 - 0.12 / 14)
+    assert a.n_samples == 4
+    b = m.all.joints["b"]
+    assert b.max_error == pytest.approx(1e-3)
+    assert b.normalised_rms is None and b.variance_explained is None  # zero torque
+    pooled = m.all.overall
+    assert pooled.max_error == pytest.approx(0.3) and pooled.n_samples == 8
+    assert pooled.rms_error == pytest.approx(np.sqrt((0.12 + 1e-6) / 8))
+    assert pooled.variance_explained == pytest.approx(1 - (0.12 + 1e-6) / 14)
+    # the moving samples: joint a at rows 0, 1, 3 (mean -2/3), joint b never
+    moved = m.moving.joints["a"]
+    assert moved.n_samples == 3 and m.moving.joints["b"] is None
+    assert moved.rms_error == pytest.approx(np.sqrt(0.03 / 3))
+    centred = np.sum((np.array([1.0, -3.0, 0.0]) + 2 / 3) ** 2)
+    assert moved.variance_explained == pytest.approx(1 - 0.03 / centred)
+    assert m.moving.overall.n_samples == 3
     with pytest.raises(ValueError, match="differ in shape"):
-        torque_metrics(predicted[:2], measured, ["a", "b"])
+        validation_metrics(measured[:2], predicted)
+    with pytest.raises(ValueError, match="no samples"):
+        validation_metrics(measured[:0], predicted[:0])
+
+
+def test_metrics_streamed_in_blocks_equal_the_whole():
+    """``ErrorSums`` over blocks (the stream) gives ``validation_metrics`` of the whole, the
+    centred sums included (a large mean torque, a small variance: no cancellation)."""
+    rng = np.random.default_rng(3)
+    measured = 40.0 + rng.standard_normal((1001, 3))
+    predicted = measured + 0.1 * rng.standard_normal((1001, 3))
+    moving = rng.random((1001, 3)) > 0.4
+    whole = validation_metrics(measured, predicted, moving)
+    every, moved = ErrorSums(3), ErrorSums(3)
+    for start in range(0, 1001, 97):
+        sl = slice(start, start + 97)
+        every.add(measured[sl], predicted[sl])
+        moved.add(measured[sl], predicted[sl], moving[sl])
+    for streamed, want in ((every.score(["0", "1", "2"]), whole.all),
+                           (moved.score(["0", "1", "2"]), whole.moving)):
+        for name in ("0", "1", "2"):
+            for key, value in want.joints[name].to_dict().items():
+                assert getattr(streamed.joints[name], key) == pytest.approx(value, rel=1e-12)
+        assert streamed.overall.variance_explained == pytest.approx(
+            want.overall.variance_explained, rel=1e-12)
+    # and the hand formula of the variance explained, on a mean far from zero
+    e = predicted - measured
+    want = 1 - np.sum(e**2, axis=0) / np.sum((measured - measured.mean(axis=0)) ** 2, axis=0)
+    got = [whole.all.joints[n].variance_explained for n in ("0", "1", "2")]
+    np.testing.assert_allclose(got, want, rtol=1e-12)
 
 
 def _trajectory_file(robot, path, seed: int, amplitude: float) -> None:
@@ -66,8 +108,9 @@ def test_noise_free_parameters_predict_another_trajectory(hubo, files, tmp_path)
     for metrics in report.joints.values():
         assert metrics.max_error < 1e-9
     # the prediction is not trivially small: the measured torques are N m
-    peak = max(m.max_error / m.relative_error for m in report.joints.values())
-    assert peak > 1.0
+    # (the error's RMS over its normalised RMS is the measured torque's RMS)
+    assert max(m.rms_error / m.normalised_rms for m in report.joints.values()) > 1.0
+    assert report.overall.variance_explained == pytest.approx(1.0, abs=1e-12)
     for path in report.plots:
         assert open(path, "rb").read(8) == b"\x89PNG\r\n\x1a\n"
 

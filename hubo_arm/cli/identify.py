@@ -159,7 +159,7 @@ def run(args: argparse.Namespace) -> int:
 
 def print_summary(result) -> None:
     """The identification in a few lines (``result``: an ``IdentifyResult``)."""
-    from hubo_arm.stages.identify import POORLY_IDENTIFIED_PERCENT
+    from identification.estimation.estimators import POORLY_IDENTIFIED_PERCENT
 
     rms = ", ".join("-" if v is None else f"{v:.3g}" for v in result.residual_rms)
     print(f"wrote {result.path}: {result.n_base} base parameters by "
@@ -175,8 +175,8 @@ def print_summary(result) -> None:
           + "; ".join(f"{f['file']}: {f['rows']} samples" for f in result.files))
     poorly = result.poorly_identified
     if poorly:
-        print(f"{len(poorly)} base parameters have a relative std above "
-              f"{POORLY_IDENTIFIED_PERCENT:g} %: {', '.join(poorly[:8])}"
+        print(f"{len(poorly)} base parameters poorly identified (relative std above "
+              f"{POORLY_IDENTIFIED_PERCENT:g} %): {', '.join(poorly[:8])}"
               + (" ..." if len(poorly) > 8 else ""))
     if estimator.get("dropped"):
         print(f"svd kept rank {estimator['rank']} of {result.n_base} (truncated condition "

@@ -1,4 +1,4 @@
-"""``hubo-arm validate``: predicted against measured torque on another data file."""
+"""``hubo-arm validate``: one or more models scored on the same samples of other logs."""
 
 from __future__ import annotations
 
@@ -6,22 +6,34 @@ import argparse
 from pathlib import Path
 
 from hubo_arm.cli import common
-from hubo_arm.cli.defaults import DEFAULT_MOVING_SPEED
+from hubo_arm.cli.defaults import DEFAULT_CUTOFF, DEFAULT_MOVING_SPEED
 from hubo_arm.cli.identify import add_data_options
+
+METRICS_HELP = ("RMS error (N m), normalised RMS (error RMS / measured torque RMS), max error "
+                "(N m) and the fraction of the measured torque's variance explained")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``validate`` subcommand."""
     parser = subparsers.add_parser(
         "validate",
-        help="check identified parameters on another data file: torque error metrics and plots",
-        description="Predict the joint torques of a data file with the parameters of params.json "
-        "and compare them with the measured torques: per-joint RMS and max error (N m), "
-        "normalised RMS (error RMS / measured torque RMS) and relative error (max error / max "
-        "|measured torque|); PNG plots of measured vs estimated torque and of the error.",
+        help="score identified parameters on other logs: torque error metrics and plots",
+        description="Predict the joint torques of logs with the parameters of params.json (or "
+        "several, side by side, on the same samples) and compare them with the raw measured "
+        f"torques of every logged row (stale repeats of a row dropped): {METRICS_HELP}, per "
+        "joint and pooled, over all samples and over the samples where a joint moves; PNG "
+        "plots of measured vs predicted torque and of the error; the predictions in a file.",
     )
-    parser.add_argument("--params", required=True, help="parameters file (params.json)")
+    parser.add_argument("--params", required=True, action="append", metavar="FILE",
+                        help="parameters file (params.json), or 'nominal' (the URDF's own "
+                        "inertials and rotor inertia, no friction); repeat to compare models "
+                        "on the same samples")
     add_data_options(parser)
+    parser.add_argument("--cutoff", type=float, default=DEFAULT_CUTOFF, metavar="HZ",
+                        help="low-pass of validate's own state estimate (velocities and "
+                        "accelerations from the positions or measured velocities; the same "
+                        "for every model, whatever cut-off it was identified with; default "
+                        f"{DEFAULT_CUTOFF:g} Hz); measured dq_ and ddq_ are used as logged")
     parser.add_argument("--moving-speed", type=float, default=DEFAULT_MOVING_SPEED, metavar="V",
                         help="the 'moving' metrics keep the samples where a joint moves faster "
                         f"than V rad/s (default {DEFAULT_MOVING_SPEED:g})")
@@ -30,43 +42,73 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--out", default=None, help="report file (report.json); default: none")
     parser.add_argument("--plots", default=None,
                         help="folder of the PNG plots (default: 'validation_plots' beside the "
-                        "report, or beside the parameters file)")
+                        "report, or beside the first parameters file)")
+    parser.add_argument("--predictions", default=None, metavar="FILE",
+                        help="write t, the measured tau_<joint>, the states used (q_, dq_, "
+                        "ddq_) and pred_<model>_<joint> per model, one row per scored "
+                        "sample (.csv or .npz); default: none")
     common.add_output_options(parser)
     parser.set_defaults(func=run)
 
 
+def _cell(value: float | None, digits: int = 4) -> str:
+    return "-" if value is None else f"{value:.{digits}g}"
+
+
+def print_table(report) -> None:
+    """One row per joint (one model) or per model (several): the metrics over all samples
+    and over the moving samples."""
+    several = len(report.models) > 1
+    label = "model" if several else "joint"
+    print(f"{label:>14} {'RMS (N m)':>10} {'norm. RMS':>9} {'max (N m)':>10} {'var. expl.':>10}"
+          f" {'RMS mov.':>10} {'norm. mov.':>10} {'var. mov.':>10}")
+    if several:
+        rows = [(m.name, m.overall, m.moving.overall) for m in report.models]
+    else:
+        model = report.model
+        rows = [(k, v, model.moving.joints[k]) for k, v in model.joints.items()]
+        rows.append(("all", model.overall, model.moving.overall))
+    for name, m, mv in rows:
+        print(f"{name:>14} {m.rms_error:10.4g} {_cell(m.normalised_rms, 3):>9} "
+              f"{m.max_error:10.4g} {_cell(m.variance_explained, 4):>10} "
+              f"{_cell(None if mv is None else mv.rms_error):>10} "
+              f"{_cell(None if mv is None else mv.normalised_rms, 3):>10} "
+              f"{_cell(None if mv is None else mv.variance_explained, 4):>10}")
+    samples = report.samples
+    stale = sum(f["stale_rows_dropped"] for f in samples["files"])
+    states = report.states
+    how = (f"estimated, low-pass {states['cutoff_hz']:g} Hz" if states["derivatives"] ==
+           "estimated" else f"{states['derivatives']} (dq_, ddq_ as logged)")
+    print(f"{report.n_samples} samples (every logged row; {stale} stale rows dropped); "
+          f"states {how}; moving: |dq| > {report.moving_speed:g} rad/s")
+    if several:
+        print("pooled over the joints; per joint: report.json (--out) or --json")
+    if report.plots:
+        print(f"plots: {', '.join(report.plots)}")
+    if report.predictions:
+        print(f"predictions: {report.predictions}")
+
+
 def run(args: argparse.Namespace) -> int:
-    """Validate and print the per-joint metrics."""
-    from hubo_arm.stages.validate import run_validate
+    """Validate and print the metrics."""
+    from hubo_arm.stages.validate import is_nominal, run_validate
 
     robot = common.load_robot_from_args(args) if args.robot is not None else None
     if args.plots is not None:
         plot_dir = Path(args.plots)
     else:
-        anchor = Path(args.out) if args.out else Path(args.params)
+        files = [p for p in args.params if not is_nominal(p)]
+        anchor = Path(args.out) if args.out else Path(files[0]) if files else Path("x")
         plot_dir = anchor.parent / "validation_plots"
     report = run_validate(robot, args.params, args.data, out_path=args.out, plot_dir=plot_dir,
+                          predictions_path=args.predictions,
                           progress=common.Progress(args), rate=args.rate,
                           drive_gains=args.drive_gains, torque_source=args.torque_source,
                           gap_factor=args.gap_factor, moving_speed=args.moving_speed,
-                          stamps=args.stamps, velocity_source=args.velocity_source,
-                          columns=args.columns)
+                          cutoff=args.cutoff, stamps=args.stamps,
+                          velocity_source=args.velocity_source, columns=args.columns)
     if args.json:
         common.print_json(report.to_json())
     elif not args.quiet:
-        print(f"{'joint':>14} {'RMS (N m)':>11} {'max (N m)':>11} {'norm. RMS':>10} "
-              f"{'rel. err':>10} {'RMS moving':>11} {'norm. mov.':>10}")
-        moving = report.moving
-        rows = [(k, v, moving.joints[k]) for k, v in report.joints.items()]
-        rows.append(("all", report.overall, moving.overall))
-        for name, m, mv in rows:
-            nrms = "-" if m.normalised_rms is None else f"{m.normalised_rms:.3g}"
-            rel = "-" if m.relative_error is None else f"{m.relative_error:.3g}"
-            mrms = "-" if mv is None else f"{mv.rms_error:.4g}"
-            mnorm = "-" if mv is None or mv.normalised_rms is None else \
-                f"{mv.normalised_rms:.3g}"
-            print(f"{name:>14} {m.rms_error:11.4g} {m.max_error:11.4g} {nrms:>10} "
-                  f"{rel:>10} {mrms:>11} {mnorm:>10}")
-        print(f"moving: |dq| > {report.moving_speed:g} rad/s")
-        print(f"plots: {', '.join(report.plots)}")
+        print_table(report)
     return 0

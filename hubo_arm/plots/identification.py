@@ -4,48 +4,73 @@ from __future__ import annotations
 
 import io
 import os
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 from matplotlib.figure import Figure
 
 from hubo_arm.plots import joint_grid, save_figure
 
+MODEL_COLOURS = ("tab:blue", "tab:green", "tab:orange", "tab:purple", "tab:brown", "tab:olive",
+                 "tab:cyan", "tab:pink")
+
+
+def _by_model(values: np.ndarray | Mapping[str, np.ndarray], label: str
+              ) -> dict[str, np.ndarray]:
+    """One array, or arrays by model name, as a dict."""
+    return dict(values) if isinstance(values, Mapping) else {label: values}
+
 
 def torque_fit_figure(
     t: np.ndarray,
     measured: np.ndarray,
-    estimated: np.ndarray,
+    estimated: np.ndarray | Mapping[str, np.ndarray],
     joint_names: Sequence[str],
     title: str = "Measured and estimated joint torque",
 ) -> Figure:
-    """One subplot per joint: measured torque (light dots, underneath) and estimated torque
-    (solid line on top), N m, so that both stay visible where they overlap."""
+    """One subplot per joint: measured torque (light dots, underneath) and the estimated
+    torque of each model (``estimated``: one array, or arrays by model name, overlaid as
+    lines on top), N m, so that all stay visible where they overlap."""
+    models = _by_model(estimated, "estimated")
     fig, axes = joint_grid(joint_names, title, "torque (N m)")
     for j, ax in enumerate(axes):
         ax.plot(t, measured[:, j], ".", color="tab:red", ms=2.0, alpha=0.35, zorder=1,
                 label="measured")
-        ax.plot(t, estimated[:, j], "-", color="tab:blue", lw=1.3, zorder=2,
-                label="estimated")
+        for k, (name, values) in enumerate(models.items()):
+            ax.plot(t, values[:, j], "-", color=MODEL_COLOURS[k % len(MODEL_COLOURS)],
+                    lw=1.3 if len(models) == 1 else 1.0, zorder=2 + k, label=name)
     axes[0].legend(loc="upper right", fontsize=8)
     return fig
 
 
 def torque_error_figure(
     t: np.ndarray,
-    error: np.ndarray,
+    error: np.ndarray | Mapping[str, np.ndarray],
     joint_names: Sequence[str],
     title: str = "Torque estimation error (estimated - measured)",
-    rms: Sequence[float] | None = None,
+    rms: Sequence[float] | Mapping[str, Sequence[float]] | None = None,
 ) -> Figure:
-    """One subplot per joint: estimated minus measured torque (N m), with its RMS (``rms``
-    per joint when ``error`` is only the drawn part of a longer series)."""
+    """One subplot per joint: estimated minus measured torque (N m) of each model
+    (``error``: one array, or arrays by model name, overlaid), with its RMS (``rms`` per
+    joint, by model when several, when ``error`` is only the drawn part of a longer
+    series)."""
+    models = _by_model(error, "error")
+    several = len(models) > 1
+    given = None if rms is None else (dict(rms) if isinstance(rms, Mapping)
+                                      else {next(iter(models)): rms})
     fig, axes = joint_grid(joint_names, title, "error (N m)")
     for j, ax in enumerate(axes):
-        ax.plot(t, error[:, j], "-", color="tab:purple", lw=1.0)
-        value = float(np.sqrt(np.mean(error[:, j] ** 2))) if rms is None else float(rms[j])
-        ax.text(0.01, 0.95, f"RMS {value:.3g} N m", transform=ax.transAxes, va="top",
-                fontsize=8)
+        lines = []
+        for k, (name, values) in enumerate(models.items()):
+            colour = MODEL_COLOURS[k % len(MODEL_COLOURS)] if several else "tab:purple"
+            ax.plot(t, values[:, j], "-", color=colour, lw=1.0, label=name, zorder=2 + k)
+            value = (float(np.sqrt(np.mean(values[:, j] ** 2))) if given is None
+                     else float(given[name][j]))
+            lines.append(f"{name}: RMS {value:.3g} N m" if several else f"RMS {value:.3g} N m")
+        ax.text(0.01, 0.95, "\n".join(lines), transform=ax.transAxes, va="top", fontsize=8,
+                zorder=10, bbox={"facecolor": "white", "alpha": 0.75, "edgecolor": "none"})
+    if several:
+        axes[0].legend(loc="upper right", fontsize=8)
     return fig
 
 

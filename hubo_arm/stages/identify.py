@@ -31,7 +31,12 @@ from hubo_arm.stages.log_reading import LogSettings, ReadLogs, data_specs, data_
 from hubo_arm.stages.measure import load_truth, robot_source, truth_path
 from hubo_arm.truth_file import true_vector
 from identification.errors import DataError, InputError
-from identification.estimation.estimators import DEFAULT_MAX_CONDITION, Estimate, method_options
+from identification.estimation.estimators import (
+    DEFAULT_MAX_CONDITION,
+    Estimate,
+    method_options,
+    poorly_identified,
+)
 from identification.io.atomic import OutputSet
 from identification.io.provenance import check_outputs, inputs_record
 from identification.logs.log_import import DataSpec, window_text
@@ -64,7 +69,6 @@ FrictionModel = Literal["none", "viscous", "coulomb", "viscous-coulomb", "viscou
 ALL_METHODS = get_args(Method)
 PHYSICAL_OPTIONS = ("prior_weight", "tol", "max_iterations")  # physical_estimate's
 DEFAULT_FRICTION_MODEL = "viscous-coulomb-offset"
-POORLY_IDENTIFIED_PERCENT = 20.0  # base parameters with a larger relative std are listed
 IDLE_SPEED = 0.01  # rad/s: below this on every joint the robot is taken to rest
 IDLE_HINT = 1.0  # s: idle parts longer than this are pointed out
 
@@ -464,8 +468,7 @@ def identify_result(robot: Robot, specs: list[DataSpec], s: IdentifySettings, lo
     """The result of the steps, as params.json holds it (``files``: ``file_records``)."""
     columns, base, est, first = model.columns, model.base, fit.estimate, logs.plans.prepared[0]
     entries = base_entries(base, est, truth)
-    poorly = [e.name for e in entries if e.relative_std_percent is None
-              or e.relative_std_percent > POORLY_IDENTIFIED_PERCENT]
+    poorly = [e.name for e in entries if poorly_identified(e.relative_std_percent)]
     return IdentifyResult(
         robot=robot_source(robot), joint_names=robot.joint_names, method=s.method,
         friction=columns.viscous or columns.coulomb or columns.offset,

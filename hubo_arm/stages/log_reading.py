@@ -4,10 +4,11 @@
 resampling rate, the gap that splits a log, the time stamps, the drive gains of
 ``current_`` columns, the torque source and the velocity source; it is checked once when
 made. A time window belongs to its file: ``file@T0:T1`` in the data paths (``data_specs``).
-``read_logs`` reads every log (``identification.logs.log_import``: jittery stamps
-resampled, gaps split, currents turned into torques), chooses each joint's velocity source,
-plans the segments (``identification.logs.segments.plan_segments``) and warns about data
-beyond the robot's limits (wrong units).
+``read_logs`` reads every log for identify (``identification.logs.log_import``: jittery
+stamps resampled, gaps split, currents turned into torques), chooses each joint's velocity
+source, plans the segments (``identification.logs.segments.plan_segments``) and warns about
+data beyond the robot's limits (wrong units); ``read_rows`` reads them for validate (the
+rows as logged beside the uniform segments; validate estimates its own states).
 """
 
 from __future__ import annotations
@@ -121,6 +122,22 @@ class ReadLogs:
         and the segments dropped."""
         return {**self.imported.summary, "files": self.imported.files,
                 "segments_dropped": self.plans.dropped}
+
+
+def read_rows(robot: Robot, specs: list[DataSpec], log: LogSettings) -> LogImport:
+    """Every log as validate scores it: its uniform segments for the state estimate, each
+    with its rows as logged (``import_logs(keep_rows=True)``); data beyond the robot's limits
+    (wrong units) warned about."""
+    gains = parse_drive_gains(log.drive_gains, robot.joint_names)
+    logs = import_logs(specs, robot.joint_names, rate=log.rate, drive_gains=gains,
+                       torque_source=log.torque_source, gap_factor=log.gap_factor,
+                       stamps=log.stamps, column_map=parse_column_map(log.columns),
+                       keep_rows=True)
+    for segment in logs.segments:
+        if segment.locate is None:
+            segment.locate = lambda row, t=segment.t: f"t = {t[row]:.6g} s"
+        warn_data_limits(robot, segment)
+    return logs
 
 
 def read_logs(robot: Robot, specs: list[DataSpec], log: LogSettings, cutoff: float | None,

@@ -1,23 +1,28 @@
-"""Stage ``validate``: predict the torques of another experiment with identified parameters.
+"""Stage ``validate``: score one or more models on the same logged samples.
 
-The predicted torque is ``W(q, dq, ddq) @ standard_estimate`` over the columns of
-``params.json`` (its friction model and Coulomb speed included); it is compared with the
-measured torque of one or more logs, read like ``identify`` reads them
-(``log_reading.read_logs``: windows, resampling, gaps, currents), at the samples kept after
-derivative estimation (raw, resampled values). The steps of ``run_validate``: read the
-parameters (``hubo_arm.params_file.read_params``, robot reloaded with its joints), check
-the outputs, read the logs, predict the torques in blocks (``streaming.predict_segment``,
-the metrics accumulated as they go: no observation matrix and, without plots, no series is
-held; with plots the predicted torques, 48 bytes per sample for 6 joints, are kept to pick
-the samples drawn), render the figures, then write ``report.json`` (the ``ValidateResult``:
-per-joint metrics of ``identification.estimation.validation`` over all samples, over the
-samples where each joint moves, and per file) and the PNGs ``torque.png`` (measured and
-estimated) and ``torque_error.png``, all or none.
+What is scored (docs/design/validation.md): every row of each log but a logger's stale
+repeats and the rows outside a ``file@T0:T1`` window, against its raw measured torque, on
+states from validate's own estimator (``identification.streaming.scoring``: measured
+velocities and accelerations as logged, else the zero-phase low-pass at validate's
+``cutoff`` and central differences, per segment between gaps, interpolated back to each
+row's stamp). The samples and states depend on the logs and validate's options only, so
+every model is scored on the same ones.
+
+A model is a ``params.json`` (``W(q, dq, ddq) @ standard_estimate`` over its columns, its
+friction model and Coulomb speed included) or ``nominal`` (the URDF's own inertials and
+rotor inertia, no friction: Pinocchio's ``rnea``). The steps of ``run_validate``: read the
+models (the robot from the first parameters file), check the outputs, read the logs with
+their rows, choose the states, score every model in blocks (the metrics of
+``identification.estimation.validation`` accumulated as they go; nothing of the log's size
+kept unless plots are drawn or predictions written, the predictions written in blocks),
+draw the figures (the models overlaid), then write ``report.json`` (``ValidateResult``),
+the PNGs ``torque.png`` and ``torque_error.png`` and the predictions file, all or none.
 """
 
 from __future__ import annotations
 
 import os
+import re
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,40 +33,55 @@ import numpy as np
 from hubo_arm.errors import HuboArmError
 from hubo_arm.params_file import ParamsFile, read_params
 from hubo_arm.results.validate import ValidateResult
-from hubo_arm.robot import Robot
+from hubo_arm.robot import Robot, resolve_robot
 from hubo_arm.settings import is_number, with_changes
-from hubo_arm.stages.log_reading import LogSettings, ReadLogs, data_specs, data_text, read_logs
+from hubo_arm.stages.log_reading import LogSettings, data_specs, data_text, read_rows
 from identification.errors import InputError
-from identification.estimation.validation import torque_metrics
+from identification.estimation.validation import ErrorSums
 from identification.io.atomic import OutputSet
 from identification.io.provenance import check_outputs, inputs_record
-from identification.logs.log_import import DataSpec
-from identification.signal.filters import DEFAULT_CUTOFF
-from identification.streaming.stream import (
-    MetricsAccumulator,
-    ProgressClock,
-    predict_segment,
-    stderr_progress,
+from identification.io.table_writer import BlockTable
+from identification.logs.log_import import DataSpec, LogImport
+from identification.regressor.observation import ColumnSet
+from identification.regressor.parameters import standard_parameters
+from identification.signal.filters import DEFAULT_CUTOFF, DEFAULT_ORDER
+from identification.streaming.scoring import (
+    ModelSums,
+    ScoredBlock,
+    ScoredModel,
+    estimated,
+    score_segments,
+    scored_rows,
+    state_segments,
+    state_sources,
 )
+from identification.streaming.stream import stderr_progress
 
 DEFAULT_MOVING_SPEED = 0.05  # rad/s: a joint "moves" above this speed (about 3 deg/s)
+NOMINAL = "nominal"  # --params nominal: the URDF's own inertials, no friction
 PLOT_BUCKETS = 4000  # longer series are plotted as the extremes of this many time buckets
 PLOT_NAMES = ("torque.png", "torque_error.png")
+PREDICTION_SUFFIXES = (".csv", ".npz")
 
 
 @dataclass(frozen=True)
 class ValidateSettings:
     """How the validation logs are read (``log``, a ``LogSettings``, as identify reads
-    them); ``moving_speed`` (rad/s): a joint moves where its estimated speed exceeds this
-    (the "moving" metrics)."""
+    them); ``cutoff`` (Hz): the low-pass of validate's own state estimate (not the
+    parameters file's); ``moving_speed`` (rad/s): a joint moves where its estimated speed
+    exceeds this (the "moving" metrics)."""
 
     log: LogSettings = field(default_factory=LogSettings)
+    cutoff: float = DEFAULT_CUTOFF
     moving_speed: float = DEFAULT_MOVING_SPEED
 
     def __post_init__(self) -> None:
         if not (is_number(self.moving_speed) and self.moving_speed >= 0):
             raise InputError(f"moving speed must be >= 0 rad/s, got {self.moving_speed}",
                              value=self.moving_speed)
+        if not (is_number(self.cutoff) and self.cutoff > 0):
+            raise InputError(f"validation cut-off must be a positive number of Hz, got "
+                             f"{self.cutoff}", value=self.cutoff)
 
 
 def check_output_path(path: str | os.PathLike) -> Path:
@@ -80,27 +100,9 @@ def check_output_path(path: str | os.PathLike) -> Path:
     return target
 
 
-def moving_metrics(predicted: np.ndarray, measured: np.ndarray, moving: np.ndarray,
-                   joint_names: list[str]) -> dict[str, Any]:
-    """``torque_metrics`` per joint over the samples where that joint moves (``moving``
-    (n, nv) boolean), with the sample count; joints that never move get None."""
-    joints: dict[str, Any] = {}
-    for j, name in enumerate(joint_names):
-        mask = moving[:, j]
-        if not mask.any():
-            joints[name] = None
-            continue
-        m = torque_metrics(predicted[mask, j:j + 1], measured[mask, j:j + 1], [name])
-        joints[name] = {**m["joints"][name], "n_samples": int(mask.sum())}
-    pooled_p, pooled_m = predicted[moving], measured[moving]
-    overall = (torque_metrics(pooled_p[:, None], pooled_m[:, None], ["all"])["overall"]
-               if pooled_p.size else None)
-    return {"joints": joints, "overall": overall}
-
-
 def plot_rows(error: np.ndarray, buckets: int = PLOT_BUCKETS) -> np.ndarray:
     """Rows to draw of a long series: all when short, else per bucket of consecutive
-    samples those where some joint's ``error`` (n, nv) is smallest or largest, so spikes
+    samples those where some column of ``error`` (n, k) is smallest or largest, so spikes
     stay visible (a figure of 1e6 points per line costs hundreds of MB to draw)."""
     n = error.shape[0]
     if n <= 4 * buckets:
@@ -114,207 +116,390 @@ def plot_rows(error: np.ndarray, buckets: int = PLOT_BUCKETS) -> np.ndarray:
     return np.unique(np.concatenate([p.reshape(-1) for p in picked] + [np.array([n - 1])]))
 
 
-def _merged(parts: list[MetricsAccumulator]) -> MetricsAccumulator:
-    """The metrics of all the segments' samples."""
-    out = parts[0]
-    for other in parts[1:]:
-        out = out.merge(other)
-    return out
+# ----------------------------------------------------------------------------- the models
 
 
-def _joined(parts: list[np.ndarray]) -> np.ndarray:
-    """The series of the segments one after the other (no copy for a single segment)."""
-    return parts[0] if len(parts) == 1 else np.concatenate(parts)
+@dataclass(frozen=True)
+class Model:
+    """A model to validate: its name (the predictions' ``pred_<name>_<joint>``), where it
+    comes from (a parameters file or ``nominal``) and what it predicts with."""
+
+    name: str
+    source: str
+    params: ParamsFile | None  # None: the nominal model
+    scored: ScoredModel
+
+    @property
+    def method(self) -> str | None:
+        return (self.params.method or None) if self.params is not None else None
+
+
+def is_nominal(path: Any) -> bool:
+    """True for ``nominal`` (the URDF's model), not a file."""
+    return isinstance(path, str) and path == NOMINAL
+
+
+def model_names(sources: list[str]) -> list[str]:
+    """A short distinct name per model: ``nominal``, or the file's stem (its folder's name
+    in front when two stems are equal, then numbered); letters, digits, ``_`` and ``-``."""
+    def clean(text: str) -> str:
+        return re.sub(r"[^A-Za-z0-9_-]+", "_", text).strip("_") or "model"
+
+    stems = [NOMINAL if is_nominal(s) else clean(Path(s).stem) for s in sources]
+    names = []
+    for source, stem in zip(sources, stems, strict=True):
+        name = stem
+        if stems.count(stem) > 1 and not is_nominal(source):
+            name = clean(f"{Path(source).resolve().parent.name}_{stem}")
+        base, k = name, 2
+        while name in names:
+            name, k = f"{base}_{k}", k + 1
+        names.append(name)
+    return names
+
+
+def nominal_model(robot: Robot) -> ScoredModel:
+    """The URDF's own model: its link inertials and its joints' rotor inertia (armature,
+    when it has some), no friction: the torques of Pinocchio's ``rnea``."""
+    armature = np.asarray(robot.model.armature, dtype=float)
+    columns = ColumnSet(armature=bool(np.any(armature != 0.0)))
+    theta = standard_parameters(robot.model)
+    if columns.armature:
+        theta = np.concatenate([theta, armature])
+    return ScoredModel(NOMINAL, theta, columns)
+
+
+def read_models(robot: Robot | str | None, params_paths: list) -> tuple[Robot, list[Model]]:
+    """The robot and every model of ``params_paths`` (files or ``nominal``): the robot is
+    the given one or the first file's, and every file must fit it."""
+    sources = [p if is_nominal(p) else os.fspath(p) for p in params_paths]
+    if not sources:
+        raise InputError("no parameters given (--params params.json, or nominal)")
+    files = {s: read_params(s) for s in sources if not is_nominal(s)}
+    if files:
+        robot = next(iter(files.values())).load_robot(robot)
+        for params in files.values():
+            params.check_robot(robot)
+    elif robot is None:
+        raise HuboArmError("--params nominal needs the robot: give --robot (or a parameters "
+                           "file)")
+    else:
+        robot = resolve_robot(robot)
+    models = []
+    for name, source in zip(model_names(sources), sources, strict=True):
+        if is_nominal(source):
+            models.append(Model(name, NOMINAL, None, nominal_model(robot)))
+            continue
+        params = files[source]
+        models.append(Model(name, source, params, ScoredModel(
+            name, params.standard_estimate, params.columns)))
+    return robot, models
 
 
 # ----------------------------------------------------------------------------- the steps
 
 
 def output_targets(out_path: str | os.PathLike | None, plot_dir: str | os.PathLike | None,
-                   inputs: list) -> tuple[Path | None, list[Path]]:
-    """The report and plot paths, checked writable, distinct and none of them an input."""
+                   predictions: str | os.PathLike | None, inputs: list
+                   ) -> tuple[Path | None, list[Path], Path | None]:
+    """The report, plot and predictions paths, checked writable, distinct and none of them
+    an input (the predictions a .csv or .npz)."""
     report = check_output_path(out_path) if out_path is not None else None
     plots = ([check_output_path(Path(plot_dir) / name) for name in PLOT_NAMES]
              if plot_dir is not None else [])
+    table = check_output_path(predictions) if predictions is not None else None
     targets = ([report] if report is not None else []) + plots
-    if len(set(targets)) < len(targets):
+    if len({t.resolve() for t in targets}) < len(targets):
         raise InputError(f"{out_path}: the report would overwrite a plot of {plot_dir}",
                          file=str(out_path))
-    check_outputs({t: None for t in targets}, inputs)
-    return report, plots
-
-
-def params_cutoff(params: ParamsFile, params_path: str | os.PathLike) -> float:
-    """The low-pass cut-off (Hz) the parameters were identified with (else the default)."""
-    cutoff = params.raw.get("cutoff") or DEFAULT_CUTOFF
-    if isinstance(cutoff, bool) or not isinstance(cutoff, (int, float)):
-        raise HuboArmError(f"{params_path}: 'cutoff' must be a number of Hz, got {cutoff!r}",
-                           file=str(params_path), value=cutoff)
-    return float(cutoff)
-
-
-def read_validation_logs(robot: Robot, specs: list[DataSpec], s: ValidateSettings,
-                         cutoff: float, params: ParamsFile, params_path: str | os.PathLike,
-                         say: Callable[[str], None]) -> ReadLogs:
-    """The logs, read as identify read its own (at the cut-off of the parameters)."""
-    try:
-        return read_logs(robot, specs, s.log, cutoff, 1, say)
-    except InputError as exc:
-        if exc.value != cutoff or exc.limit is None or "cutoff" not in params.raw:
-            raise
-        # the cut-off is the identification's, recorded in params.json: say so
-        raise InputError(f"{exc} (the cutoff {cutoff:g} Hz of {params_path}, used when the "
-                         "parameters were identified; this data file is sampled too slowly "
-                         "for it)", file=exc.file, value=cutoff, limit=exc.limit) from exc
+    if table is not None and table.resolve() in {t.resolve() for t in targets}:
+        raise InputError(f"{predictions}: the predictions would overwrite another output",
+                         file=str(predictions))
+    outputs: dict[Any, tuple[str, ...] | None] = {t: None for t in targets}
+    if table is not None:
+        outputs[table] = PREDICTION_SUFFIXES
+    check_outputs(outputs, inputs)
+    return report, plots, table
 
 
 @dataclass
-class Predictions:
-    """Per kept segment: the predicted torques' metrics (and series, with ``plotting``),
-    and the measured torques to draw."""
+class ValidationLogs:
+    """The logs read (``imported``) and the segments as the states are estimated."""
 
-    parts: list[Any]
-    measured: list[np.ndarray]
+    imported: LogImport
+    segments: list
+    velocity_choice: Any
 
-    def merged(self, name: str) -> MetricsAccumulator:
-        """The metrics ``name`` (measured, moving, filtered) over every segment."""
-        return _merged([getattr(p, name) for p in self.parts if getattr(p, name) is not None])
+    @property
+    def n_rows(self) -> int:
+        return scored_rows(self.segments)
 
 
-def predict_torques(robot: Robot, logs: ReadLogs, params: ParamsFile, cutoff: float,
-                    moving_speed: float, plotting: bool, verbose: bool,
-                    say: Callable[[str], None]) -> Predictions:
-    """The torques of every kept segment predicted in blocks, the metrics accumulated as
-    they go (the series kept only to draw them)."""
-    say(f"validate: predicting the torques of {logs.plans.n_samples} "
-        f"samples in {len(logs.plans.prepared)} segment(s)")
+def read_validation_logs(robot: Robot, specs: list[DataSpec], s: ValidateSettings,
+                         say: Callable[[str], None]) -> ValidationLogs:
+    """The logs with their rows (``read_rows``) and the segments the states come from
+    (``state_segments``: validate's cut-off and velocity source)."""
+    imported = read_rows(robot, specs, s.log)
+    segments, choice = state_segments(imported.segments, float(s.cutoff),
+                                      s.log.velocity_source)
+    if choice is not None:
+        say(f"validate: {choice.describe()}")
+    return ValidationLogs(imported, segments, choice)
+
+
+def prediction_columns(joints: list[str], models: list[Model], several_logs: bool) -> list[str]:
+    """The predictions file's columns: t, (log,) tau_, q_, dq_, ddq_ per joint, then
+    pred_<model>_<joint> per model."""
+    names = ["t"] + (["log"] if several_logs else [])
+    for prefix in ("tau", "q", "dq", "ddq"):
+        names += [f"{prefix}_{j}" for j in joints]
+    for model in models:
+        names += [f"pred_{model.name}_{j}" for j in joints]
+    return names
+
+
+@dataclass
+class Series:
+    """The scored rows kept to draw them (only with plots)."""
+
+    file: list[np.ndarray] = field(default_factory=list)
+    t: list[np.ndarray] = field(default_factory=list)
+    measured: list[np.ndarray] = field(default_factory=list)
+    predicted: list[list[np.ndarray]] = field(default_factory=list)
+
+    def add(self, block: ScoredBlock) -> None:
+        self.file.append(np.full(block.states.n, block.file))
+        self.t.append(block.states.t)
+        self.measured.append(block.states.tau)
+        self.predicted.append(block.predicted)
+
+
+def score_models(robot: Robot, logs: ValidationLogs, models: list[Model], s: ValidateSettings,
+                 series: Series | None, table: BlockTable | None, verbose: bool,
+                 say: Callable[[str], None]) -> list[ModelSums]:
+    """Every model scored on every logged row, in blocks (predictions written and series
+    kept as they go, when asked)."""
+    n_files = len(logs.imported.files)
+    say(f"validate: scoring {len(models)} model(s) on {logs.n_rows} samples of {n_files} "
+        f"log(s), {len(logs.segments)} segment(s)")
+
+    def on_block(block: ScoredBlock) -> None:
+        if series is not None:
+            series.add(block)
+        if table is not None:
+            st = block.states
+            parts = [st.t[:, None]] + ([np.full((st.n, 1), float(block.file))]
+                                       if n_files > 1 else [])
+            parts += [st.tau, st.q, st.dq, st.ddq, *block.predicted]
+            table.add(np.hstack(parts))
+
     callback = stderr_progress("validate", write=say) if verbose else None
-    total = sum(logs.segments[i].n_samples for i in logs.plans.indices)
-    offset = 0
-    out = Predictions([], [])
-    for info, index in zip(logs.plans.prepared, logs.plans.indices, strict=True):
-        segment = logs.segments[index]
-        clock = ProgressClock(callback, segment.n_samples, offset, total)
-        out.parts.append(predict_segment(
-            robot.model, segment, params.standard_estimate, params.columns, cutoff=cutoff,
-            pin_data=robot.data, clock=clock, keep_series=plotting,
-            moving_speed=moving_speed))
-        offset += segment.n_samples
-        if plotting:
-            out.measured.append(segment.tau[info.start:info.stop])  # decimate 1: a view
+    return score_segments(robot.model, logs.segments, logs.imported.segment_files, n_files,
+                          [m.scored for m in models], cutoff=float(s.cutoff),
+                          moving_speed=float(s.moving_speed), on_block=on_block,
+                          progress=callback)
+
+
+def sample_record(logs: ValidationLogs) -> dict[str, Any]:
+    """How the samples were chosen, per file: the rows read, stale rows dropped, rows
+    outside the window, rows scored (rows with a repeated stamp among them)."""
+    files = []
+    for index, summary in enumerate(logs.imported.files):
+        scored = sum(seg.rows.n_rows for seg, f in zip(logs.segments,
+                                                       logs.imported.segment_files,
+                                                       strict=True) if f == index)
+        read, stale = int(summary["rows_read"]), int(summary["stale_rows_dropped"])
+        files.append({
+            "file": summary["file"], "window": summary["window"], "rows_read": read,
+            "incomplete_rows_dropped": summary["incomplete_rows_dropped"],
+            "stale_rows_dropped": stale, "rows_outside_window": read - stale - scored,
+            "repeated_stamps_scored": scored - int(summary["rows_in_window"]),
+            "rows_scored": scored,
+            "segments": sum(1 for f in logs.imported.segment_files if f == index)})
+    return {"rows_scored": logs.n_rows,
+            "rule": "every row of the window but stale rows (exact repeats of the row before)",
+            "files": files}
+
+
+def states_record(logs: ValidationLogs, s: ValidateSettings) -> dict[str, Any]:
+    """How the states were estimated (the same for every model)."""
+    kinds = {estimated(seg) for seg in logs.segments}
+    derivatives = ("estimated" if kinds == {True} else "measured" if kinds == {False}
+                   else "measured in part")
+    first = next((seg for seg in logs.segments if estimated(seg) == (True in kinds)),
+                 logs.segments[0])
+    resampled = any(f["resampled"] for f in logs.imported.files)
+    out: dict[str, Any] = {
+        "estimator": "validate (docs/design/validation.md)",
+        "derivatives": derivatives,
+        "sources": state_sources(first, float(s.cutoff)),
+        "cutoff_hz": float(s.cutoff),
+        "filter": f"Butterworth order {DEFAULT_ORDER}, zero phase (forward and backward), odd "
+                  "padding over three cut-off periods at each segment end",
+        "differences": "central, one-sided at each segment's first and last sample",
+        "rows": ("resampled to a uniform grid (cubic spline) for the estimate; the states "
+                 "at each row's stamp by 4-point Lagrange interpolation" if resampled
+                 else "the uniform samples themselves"),
+        "velocity_source": s.log.velocity_source,
+        "segments": len(logs.segments),
+        "segments_of_one_row": sum(1 for seg in logs.segments if seg.n_samples == 1),
+    }
+    if logs.velocity_choice is not None:
+        out["velocity_choice"] = {**logs.velocity_choice.to_dict(),
+                                  "text": logs.velocity_choice.describe()}
+    if derivatives != "estimated":
+        out["measured"] = "measured dq_ and ddq_ as logged (velocity_source positions: " \
+                          "estimated instead)"
     return out
 
 
-def file_metrics(logs: ReadLogs, predictions: Predictions) -> list[dict[str, Any]]:
-    """Per file: its window, the samples compared and the RMS error per joint (N m)."""
+def _table(sums: ErrorSums | None, names: list[str]) -> dict[str, Any] | None:
+    return None if sums is None or sums.n_counted == 0 else sums.score(names).to_dict()
+
+
+def model_entry(model: Model, sums: ModelSums, logs: ValidationLogs,
+                names: list[str]) -> dict[str, Any]:
+    """One model's entry of report.json."""
+    every = sums.total("all").score(names)
     files = []
     for index, summary in enumerate(logs.imported.files):
-        mine = logs.file_segments(index)
-        n = int(sum(logs.plans.prepared[k].n_samples for k in mine))
-        entry: dict[str, Any] = {"file": summary["file"], "window": summary["window"], "rows": n}
-        if n:
-            entry["rms_error"] = _merged([predictions.parts[k].measured for k in mine]
-                                         ).rms_error().tolist()
+        part = sums.all[index]
+        entry: dict[str, Any] = {"file": summary["file"], "window": summary["window"],
+                                 "rows": int(part.count[0])}
+        if part.count[0]:
+            score = part.score(names)
+            entry["rms_error"] = part.rms_error().tolist()
+            entry["overall"] = score.overall.to_dict()
         files.append(entry)
-    return files
+    columns = model.scored.columns
+    return {
+        "name": model.name, "params": model.source, "method": model.method,
+        "friction_model": columns.model, "coulomb_speed": columns.coulomb_speed,
+        "joints": every.to_dict()["joints"], "overall": every.overall.to_dict(),
+        "moving": _table(sums.total("moving"), names) or {
+            "joints": dict.fromkeys(names), "overall": None},
+        "files": files,
+        "against_filtered_torque": _table(sums.total("filtered"), names),
+    }
 
 
-def validate_result(robot: Robot, params: ParamsFile, params_path: str | os.PathLike,
-                    specs: list[DataSpec], s: ValidateSettings, logs: ReadLogs,
-                    predictions: Predictions, plots: list[Path],
-                    report: Path | None) -> ValidateResult:
+def validate_result(robot: Robot, models: list[Model], specs: list[DataSpec],
+                    s: ValidateSettings, logs: ValidationLogs, sums: list[ModelSums],
+                    plots: list[Path], report: Path | None, predictions: Path | None
+                    ) -> ValidateResult:
     """The result of the steps, as report.json holds it."""
-    measured = predictions.merged("measured")
-    metrics = measured.metrics(robot.joint_names)
-    first = logs.plans.prepared[0]
-    filtered = (predictions.merged("filtered").metrics(robot.joint_names)
-                if first.derivatives == "estimated" else None)
+    names = robot.joint_names
+    urdf = [robot.urdf_path] if any(m.params is None for m in models) else []
+    sources = [m.source for m in models if m.params is not None]
     return ValidateResult(
-        robot=params.robot, joint_names=robot.joint_names, params=str(params_path),
-        data=data_text(specs), method=params.method or None,
-        friction_model=params.columns.model, coulomb_speed=params.columns.coulomb_speed,
-        n_samples=int(measured.n), derivatives=first.derivatives,
-        derivative_sources=logs.derivative_sources(), cutoff=first.cutoff,
-        joints=metrics["joints"], overall=metrics["overall"],
+        robot=next((m.params.robot for m in models if m.params is not None and m.params.robot),
+                   robot.name),
+        joint_names=names, data=data_text(specs), n_samples=logs.n_rows,
+        samples=sample_record(logs), states=states_record(logs, s),
         moving_speed=float(s.moving_speed),
-        moving=predictions.merged("moving").metrics(robot.joint_names, counted=True),
-        files=file_metrics(logs, predictions), import_summary=logs.import_record(),
-        inputs=inputs_record([params_path, *[p for spec in specs for p in spec.paths]]),
-        against_filtered_torque=filtered, plots=[str(p) for p in plots], path=report,
+        models=[model_entry(m, own, logs, names) for m, own in zip(models, sums, strict=True)],
+        import_summary={**logs.imported.summary, "files": logs.imported.files},
+        inputs=inputs_record([*dict.fromkeys(sources), *urdf,
+                              *[p for spec in specs for p in spec.paths]]),
+        plots=[str(p) for p in plots],
+        predictions=None if predictions is None else str(predictions), path=report,
     )
 
 
-def render_plots(robot: Robot, result: ValidateResult, predictions: Predictions,
-                 specs: list[DataSpec], plots: list[Path], say: Callable[[str], None]
-                 ) -> list[tuple[Path, bytes]]:
-    """The two figures as PNG bytes, rendered before any file is written (a plotting
-    failure leaves nothing behind); long series drawn by ``plot_rows``."""
+def render_plots(robot: Robot, result: ValidateResult, series: Series, specs: list[DataSpec],
+                 plots: list[Path], say: Callable[[str], None]) -> list[tuple[Path, bytes]]:
+    """The two figures as PNG bytes (every model overlaid), rendered before any file is
+    written (a plotting failure leaves nothing behind); long series drawn by ``plot_rows``."""
     from hubo_arm.plots.identification import figure_png, torque_error_figure, torque_fit_figure
 
     fit_path, error_path = plots
     say(f"validate: drawing {fit_path.name} and {error_path.name}")
-    predicted = _joined([p.predicted for p in predictions.parts])
-    measured = _joined(predictions.measured)
-    t_plot = []
+    files = np.concatenate(series.file)
+    t = np.concatenate(series.t)
+    measured = np.concatenate(series.measured)
+    predicted = [np.concatenate([block[k] for block in series.predicted])
+                 for k in range(len(result.models))]
+    t_plot = np.empty_like(t)
     shift = 0.0
-    for t in (p.t for p in predictions.parts):  # segments one after the other on the time axis
-        t_plot.append(t - t[0] + shift)
-        shift = t_plot[-1][-1] + (t[1] - t[0] if t.shape[0] > 1 else 0.0)
-    rows = plot_rows(predicted - measured)
-    t_drawn, measured_drawn, predicted_drawn = np.concatenate(t_plot)[rows], measured[rows], \
-        predicted[rows]
-    name = ", ".join(spec.path.name for spec in specs)
+    for index in np.unique(files):  # the logs one after the other on the time axis
+        mine = files == index
+        t_plot[mine] = t[mine] - t[mine][0] + shift
+        shift = t_plot[mine][-1] + (float(np.median(np.diff(t[mine])))
+                                    if np.count_nonzero(mine) > 1 else 0.0)
+    errors = [p - measured for p in predicted]
+    rows = plot_rows(np.hstack(errors))
     names = robot.joint_names
+    labels = [m.name for m in result.models]
+    drawn = {label: p[rows] for label, p in zip(labels, predicted, strict=True)}
+    drawn_errors = {label: e[rows] for label, e in zip(labels, errors, strict=True)}
+    rms = {m.name: [m.joints[j].rms_error for j in names] for m in result.models}
+    name = ", ".join(spec.path.name for spec in specs)
     return [
         (fit_path, figure_png(torque_fit_figure(
-            t_drawn, measured_drawn, predicted_drawn, names,
-            title=f"Measured and estimated torque ({name})"))),
+            t_plot[rows], measured[rows], drawn, names,
+            title=f"Measured and predicted torque ({name})"))),
         (error_path, figure_png(torque_error_figure(
-            t_drawn, predicted_drawn - measured_drawn, names,
-            title=f"Torque error, estimated - measured ({name})",
-            rms=[result.joints[j].rms_error for j in names]))),
+            t_plot[rows], drawn_errors, names,
+            title=f"Torque error, predicted - measured ({name})", rms=rms))),
     ]
 
 
 def run_validate(
     robot: Robot | str | None,
-    params_path: str | os.PathLike,
+    params_path: str | os.PathLike | list,
     data_path: str | os.PathLike | list,
     out_path: str | os.PathLike | None = None,
     plot_dir: str | os.PathLike | None = None,
     progress: Callable[[str], None] | None = None,
     settings: ValidateSettings | None = None,
+    predictions_path: str | os.PathLike | None = None,
     **changes: Any,
 ) -> ValidateResult:
-    """Compare predicted and measured torque on ``data_path`` (one log or a list, each
-    ``file`` or ``file@T0:T1``); returns the result (and writes it to ``out_path``, if
-    given); PNG plots go to ``plot_dir`` (None: no plots). ``robot`` None loads the robot
-    named in the parameters file. ``settings`` / ``changes``: ``ValidateSettings`` (the
-    fields of its ``log`` by their names)."""
+    """Score the models ``params_path`` (a ``params.json``, ``"nominal"`` or a list of them)
+    on ``data_path`` (one log or a list, each ``file`` or ``file@T0:T1``); returns the result
+    (and writes it to ``out_path``, if given); PNG plots go to ``plot_dir`` (None: no
+    plots), the predictions to ``predictions_path`` (.csv or .npz; None: none). ``robot``
+    None loads the robot named in the first parameters file. ``settings`` / ``changes``:
+    ``ValidateSettings`` (the fields of its ``log`` by their names)."""
     say = progress or (lambda _msg: None)
     s = with_changes(ValidateSettings, settings, changes)
     specs = data_specs(data_path)
-    params = read_params(params_path)
-    robot = params.load_robot(robot)
-    report, plots = output_targets(out_path, plot_dir,
-                                   [params_path, *[p for spec in specs for p in spec.paths]])
-    say(f"validate: {robot.name}, parameters of {params_path} (method "
-        f"{params.method or '?'}), reading {len(specs)} data file(s)")
-    cutoff = params_cutoff(params, params_path)
-    logs = read_validation_logs(robot, specs, s, cutoff, params, params_path, say)
-    predictions = predict_torques(robot, logs, params, cutoff, float(s.moving_speed),
-                                  bool(plots), progress is not None, say)
-    result = validate_result(robot, params, params_path, specs, s, logs, predictions, plots,
-                             report)
-    pngs = render_plots(robot, result, predictions, specs, plots, say) if plots else []
-    with OutputSet() as out:
-        for path, payload in pngs:
-            out.bytes(path, payload)
-        if report is not None:
-            out.json(report, result.to_json())
-    moving = result.moving.overall
-    say(f"validate: {result.n_samples} samples, RMS error {result.overall.rms_error:.4g} N m, "
-        f"max {result.overall.max_error:.4g} N m"
-        + (f", moving samples {moving.rms_error:.4g} N m" if moving else "")
-        + (f", wrote {out_path}" if out_path else ""))
+    paths = list(params_path) if isinstance(params_path, (list, tuple)) else [params_path]
+    robot, models = read_models(robot, paths)
+    inputs = [*[m.source for m in models if m.params is not None],
+              *[p for spec in specs for p in spec.paths]]
+    report, plots, table_path = output_targets(out_path, plot_dir, predictions_path, inputs)
+    say(f"validate: {robot.name}, model(s) {', '.join(m.name for m in models)}, reading "
+        f"{len(specs)} data file(s)")
+    logs = read_validation_logs(robot, specs, s, say)
+    series = Series() if plots else None
+    table = (BlockTable(table_path, prediction_columns(robot.joint_names, models,
+                                                       len(specs) > 1), logs.n_rows)
+             if table_path is not None else None)
+    try:
+        sums = score_models(robot, logs, models, s, series, table, progress is not None, say)
+        result = validate_result(robot, models, specs, s, logs, sums, plots, report,
+                                 table_path)
+        pngs = render_plots(robot, result, series, specs, plots, say) if plots else []
+        with OutputSet() as out:
+            for path, payload in pngs:
+                out.bytes(path, payload)
+            if table is not None:
+                out.write(table_path, table.writer())
+            if report is not None:
+                out.json(report, result.to_json())
+    finally:
+        if table is not None:
+            table.close()
+    for model in result.models:
+        moving = model.moving.overall
+        say(f"validate: {model.name}: {result.n_samples} samples, RMS error "
+            f"{model.overall.rms_error:.4g} N m (normalised {_text(model.overall.normalised_rms)})"
+            + (f", moving samples {moving.rms_error:.4g} N m" if moving else ""))
+    if out_path or table_path:
+        say("validate: wrote " + ", ".join(str(p) for p in (out_path, table_path) if p))
     return result
+
+
+def _text(value: float | None) -> str:
+    return "-" if value is None else f"{value:.4g}"

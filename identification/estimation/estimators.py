@@ -35,6 +35,20 @@ METHODS = ("ols", "wls", "ridge", "svd")
 # torque noise the estimates are already off by several times their size from 1e4 on (see
 # docs/design/identification.md). 1e4 leaves a factor of 20 above the well-excited runs.
 DEFAULT_MAX_CONDITION = 1e4
+# A base parameter is "poorly identified" when its standard deviation is more than half its
+# magnitude: the value is within two standard deviations of zero, so the data do not tell
+# it from zero at the usual 95 % level (docs/design/identification.md, "Poorly identified").
+POORLY_IDENTIFIED_PERCENT = 50.0  # relative standard deviation, %
+
+
+def poorly_identified(relative_std_percent: float | None) -> bool:
+    """True when a base parameter's relative standard deviation (%, ``100 std / |value|``)
+    is above ``POORLY_IDENTIFIED_PERCENT`` or unknown (None, infinite or NaN): the one rule
+    of params.json's ``poorly_identified``, the CLI and the report."""
+    if relative_std_percent is None:
+        return True
+    value = float(relative_std_percent)
+    return not value <= POORLY_IDENTIFIED_PERCENT
 
 
 @dataclass

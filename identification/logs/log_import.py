@@ -13,9 +13,10 @@ number of them into uniformly sampled segments (``ExperimentData``) that
 
 - **Missing values** (empty fields or NaN, as in a log merged from streams at different
   rates): the rows without a value in every used column are dropped and counted.
-- **Stale rows**: a row that repeats the row before exactly in every used column but the
-  time (a logger writing its last sample again) is dropped and counted
-  (``stale_rows_dropped``); a robot at rest with coarse sensors can repeat a row too.
+- **Stale rows** (``keep_rows``, validate's rows): a row that repeats the row before
+  exactly in every used column but the time (a logger writing its last sample again) is
+  dropped and counted (``stale_rows_dropped``); a robot at rest with coarse sensors, or a
+  noise-free simulation at rest, repeats rows too. Identify keeps them.
 - **Time stamps.** Two kinds of jitter: samples taken at irregular times and stamped
   right, or samples taken on a regular clock and stamped with noise (a logger stamping
   on arrival). Stamps that scatter around a regular clock (99 % within 0.45 step,
@@ -449,10 +450,11 @@ def import_log(
     stamps are replaced by the fitted clock, ``regular_clock``) or ``auto`` (clock
     when the stamps fit one, else measured). ``column_map``: the file's own column
     names and units (``identification.logs.column_map``; templates need ``joint_names``).
-    ``keep_rows``: each segment also carries its rows as logged (``ExperimentData.rows``,
-    ``data.LogRows``: every row of the window but the stale ones, at their stamps, with the
-    raw values; rows with a repeated stamp included, at that stamp), and a single sample
-    between gaps is kept as a segment of its own: the rows validate scores.
+    ``keep_rows``: stale rows are dropped and counted, each segment also carries its rows as
+    logged (``ExperimentData.rows``, ``data.LogRows``: every row of the window but the
+    stale ones, at their stamps, with the raw values; rows with a repeated stamp included,
+    at that stamp), and a single sample between gaps is kept as a segment of its own: the
+    rows validate scores.
     """
     if stamps not in STAMP_MODES:
         raise ValueError(f"unknown time-stamp mode '{stamps}' (choose from "
@@ -491,7 +493,8 @@ def import_log(
     t_all = (t[0], t[-1])
     rows_read = int(len(columns["t"]))
     del columns  # the signals hold what is used (views of the table when they can)
-    fresh = ~stale_rows([q, dq, ddq, tau])  # a logger's repeats of the row before
+    # validate's rows: a logger's repeats of the row before are not samples
+    fresh = ~stale_rows([q, dq, ddq, tau]) if keep_rows else np.ones(t.shape[0], dtype=bool)
     stale = int(fresh.shape[0] - np.count_nonzero(fresh))
     repeated = int(np.count_nonzero(np.diff(t[fresh]) == 0))  # same stamp, other values
     inside = fresh
@@ -614,8 +617,8 @@ def import_log(
         "rows_read": rows_read,
         "rows_in_window": int(t.shape[0]),
         "repeated_stamps_dropped": repeated,
-        "stale_rows_dropped": stale,
-        **({"rows_scored": int(scored["t"].shape[0])} if keep_rows else {}),
+        **({"stale_rows_dropped": stale, "rows_scored": int(scored["t"].shape[0])}
+           if keep_rows else {}),
         "incomplete_rows_dropped": incomplete,
         "original_steps_s": stats.to_dict(),
         "gap_threshold_s": float(gap),

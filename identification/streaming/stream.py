@@ -10,9 +10,10 @@ filtering"), the edges trimmed and every k-th sample kept. The numbers equal the
 whole-signal ones to round-off; memory is a few blocks of W (tens of MB), whatever the
 number of samples. With measured derivatives the kept samples go straight in.
 
-``predict_segment`` is the validation stream: the torques predicted by a full parameter
-vector at the samples ``prepare(decimate=1)`` keeps, with the metrics of
-``validation.torque_metrics`` accumulated as it goes.
+``predict_segment``: the torques predicted by a full parameter vector at the samples
+``prepare(decimate=1)`` keeps (identify's own samples and states), with the sums of
+``estimation.validation`` accumulated as it goes. The validate stage scores every logged
+row on its own states instead (``streaming.scoring``).
 
 Both report progress (``Progress``: samples done, rate, time left) to a callback.
 """
@@ -32,6 +33,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from identification.estimation.validation import ErrorSums
 from identification.logs.data import ExperimentData, SegmentInfo, plan_segment
 from identification.regressor.base_parameters import BaseParameters, random_states
 from identification.regressor.batch import BatchEntries, BatchTorques
@@ -135,7 +137,7 @@ def _regressor_block(model: pin.Model, data: pin.Data, q: np.ndarray, dq: np.nda
     return out
 
 
-def _predict_block(model: pin.Model, data: pin.Data, q: np.ndarray, dq: np.ndarray,
+def predict_block(model: pin.Model, data: pin.Data, q: np.ndarray, dq: np.ndarray,
                    ddq: np.ndarray, columns: ColumnSet, theta: np.ndarray,
                    rigid_torques: BatchTorques | None = None) -> np.ndarray:
     """``W @ theta`` for a block of samples, (n, nv) N m; ``rigid_torques``: the batch
@@ -277,7 +279,7 @@ class _Channels:
             self._rigid_by_pinocchio(model, data, q, dq, ddq, out, where, False)
 
 
-def _gradient(f: np.ndarray, dx: float | np.ndarray) -> np.ndarray:
+def central_differences(f: np.ndarray, dx: float | np.ndarray) -> np.ndarray:
     """``numpy.gradient(f, axis=0)`` (edge order 1) with ``dx`` the scalar step or the
     steps of the window, so that windows of a signal give the whole signal's numbers."""
     out = np.empty_like(f)
@@ -334,8 +336,8 @@ class _FilteredStates:
         if self.velocities:
             q_f, dq = window[:, : self.nv], window[:, self.nv:]
         else:
-            q_f, dq = window, _gradient(window, dx)
-        ddq = _gradient(dq, dx)
+            q_f, dq = window, central_differences(window, dx)
+        ddq = central_differences(dq, dx)
         sl = slice(a - lo, end - lo)
         out = (a, q_f[sl], dq[sl], ddq[sl])
         self.next = end
@@ -622,101 +624,19 @@ def reduce_segments(
 # ---------------------------------------------------------------- validation stream
 
 
-class MetricsAccumulator:
-    """``validation.torque_metrics`` accumulated over blocks of (predicted, measured),
-    optionally over the samples a mask selects per joint (``add(..., mask)``)."""
-
-    def __init__(self, n_joints: int):
-        self.n = 0  # samples added (masked or not)
-        self.counts = np.zeros(n_joints, dtype=int)  # samples counted per joint
-        self.error2 = np.zeros(n_joints)
-        self.error_max = np.zeros(n_joints)
-        self.measured2 = np.zeros(n_joints)
-        self.measured_max = np.zeros(n_joints)
-
-    def add(self, predicted: np.ndarray, measured: np.ndarray,
-            mask: np.ndarray | None = None) -> None:
-        """Add samples, both (n, n_joints) in N m; ``mask`` (n, n_joints) booleans: count
-        joint j's sample only where True (default all)."""
-        if not predicted.shape[0]:
-            return
-        e = predicted - measured
-        self.n += e.shape[0]
-        if mask is None:
-            self.counts += e.shape[0]
-            self.error2 += np.sum(e**2, axis=0)
-            self.error_max = np.maximum(self.error_max, np.max(np.abs(e), axis=0))
-            self.measured2 += np.sum(measured**2, axis=0)
-            self.measured_max = np.maximum(self.measured_max, np.max(np.abs(measured), axis=0))
-            return
-        self.counts += np.count_nonzero(mask, axis=0)
-        e = np.where(mask, e, 0.0)
-        m = np.where(mask, measured, 0.0)
-        self.error2 += np.sum(e**2, axis=0)
-        self.error_max = np.maximum(self.error_max, np.max(np.abs(e), axis=0))
-        self.measured2 += np.sum(m**2, axis=0)
-        self.measured_max = np.maximum(self.measured_max, np.max(np.abs(m), axis=0))
-
-    def merge(self, other: MetricsAccumulator) -> MetricsAccumulator:
-        """The accumulator of both sets of samples (a new one)."""
-        out = MetricsAccumulator(len(self.counts))
-        out.n = self.n + other.n
-        out.counts = self.counts + other.counts
-        out.error2 = self.error2 + other.error2
-        out.error_max = np.maximum(self.error_max, other.error_max)
-        out.measured2 = self.measured2 + other.measured2
-        out.measured_max = np.maximum(self.measured_max, other.measured_max)
-        return out
-
-    def rms_error(self) -> np.ndarray:
-        """RMS error per joint (N m) over the samples counted."""
-        return np.sqrt(self.error2 / np.maximum(self.counts, 1))
-
-    def metrics(self, joint_names: list[str], counted: bool = False) -> dict[str, Any]:
-        """Per-joint and overall metrics, as ``torque_metrics``. ``counted``: over the
-        masked samples (as ``torque_metrics`` on each joint's selected samples, plus
-        ``n_samples``; a joint with none, and the overall entry when there are none,
-        is None)."""
-        if self.n == 0:
-            raise ValueError("no samples to compare")
-
-        def entry(e2: float, emax: float, m2: float, mmax: float, count: int) -> dict[str, Any]:
-            rms = float(np.sqrt(e2 / count))
-            m_rms = float(np.sqrt(m2 / count))
-            return {"rms_error": rms, "max_error": float(emax),
-                    "normalised_rms": float(rms / m_rms) if m_rms > 0 else None,
-                    "relative_error": float(emax / mmax) if mmax > 0 else None}
-
-        joints: dict[str, Any] = {}
-        for j, name in enumerate(joint_names):
-            count = int(self.counts[j])
-            if counted and count == 0:
-                joints[name] = None
-                continue
-            joints[name] = entry(self.error2[j], self.error_max[j], self.measured2[j],
-                                 self.measured_max[j], count)
-            if counted:
-                joints[name]["n_samples"] = count
-        total = int(self.counts.sum())
-        overall = None if total == 0 else entry(
-            float(np.sum(self.error2)), float(np.max(self.error_max)),
-            float(np.sum(self.measured2)), float(np.max(self.measured_max)), total)
-        return {"joints": joints, "overall": overall}
-
-
 @dataclass
 class Prediction:
     """The validation stream's result for one segment: metrics against the measured (raw)
     torques and, when estimated, against the low-passed ones; the series if kept."""
 
     info: SegmentInfo
-    measured: MetricsAccumulator
-    filtered: MetricsAccumulator | None
+    measured: ErrorSums
+    filtered: ErrorSums | None
     t: np.ndarray | None = None  # s, at the kept samples
     predicted: np.ndarray | None = None  # N m, (n_kept, nv)
     tau_filtered: np.ndarray | None = None  # N m, when estimated
     extras: dict[str, Any] = field(default_factory=dict)
-    moving: MetricsAccumulator | None = None  # where |dq_j| > moving_speed, if asked
+    moving: ErrorSums | None = None  # where |dq_j| > moving_speed, if asked
 
 
 def predict_segment(
@@ -746,9 +666,9 @@ def predict_segment(
     nv = model.nv
     rigid_torques = (BatchTorques(model, theta[: 10 * nv])
                      if batch_regressor_supports(model) else None)
-    measured = MetricsAccumulator(nv)
-    filtered = MetricsAccumulator(nv) if info.filtered else None
-    moving = MetricsAccumulator(nv) if moving_speed is not None else None
+    measured = ErrorSums(nv)
+    filtered = ErrorSums(nv) if info.filtered else None
+    moving = ErrorSums(nv) if moving_speed is not None else None
     n_kept = info.n_samples
     predicted = np.empty((n_kept, nv)) if keep_series else None
     tau_f_all = np.empty((n_kept, nv)) if keep_series and info.filtered else None
@@ -760,15 +680,15 @@ def predict_segment(
         if hi <= lo:
             return
         sl = slice(lo - first, hi - first)
-        tau_hat = _predict_block(model, pin_data, q[sl], dq[sl], ddq[sl], columns, theta,
+        tau_hat = predict_block(model, pin_data, q[sl], dq[sl], ddq[sl], columns, theta,
                                  rigid_torques)
-        measured.add(tau_hat, data.tau[lo:hi])
+        measured.add(data.tau[lo:hi], tau_hat)
         if moving is not None:
-            moving.add(tau_hat, data.tau[lo:hi], np.abs(dq[sl]) > moving_speed)
+            moving.add(data.tau[lo:hi], tau_hat, np.abs(dq[sl]) > moving_speed)
         if keep_series:
             predicted[lo - info.start: hi - info.start] = tau_hat
         if tau_f is not None:
-            filtered.add(tau_hat, tau_f[sl])
+            filtered.add(tau_f[sl], tau_hat)
             if keep_series:
                 tau_f_all[lo - info.start: hi - info.start] = tau_f[sl]
 
