@@ -11,6 +11,16 @@ every friction model and Coulomb speed: the held-out RMS error per joint over al
 samples and over the moving samples, against the noise floor (the measurement noise
 itself) and the nominal URDF.
 
+Validation (issue 24): each check log made real-like (logger pauses, a lone row between
+two, stale rows), two models identified with different cut-offs and Coulomb speeds are
+validated together and alone: the scored sample count must be the same and equal the rows
+minus the stale rows, the states identical, and each score equal to the one of a
+plain-numpy predictor written here (Pinocchio's regressor times the standard estimate plus
+the friction terms, on the same states) to 1e-9. On the KUKA LWR4+ recordings (when
+``shared/data/kuka_lwr4`` is there): identified on 2 and 3 with two settings, validated
+with the nominal URDF on 1: the same 5027 samples, and each pooled normalised RMS within
+5 % of the plain-numpy evaluation on the raw arrays and of the data README's numbers.
+
 Writes docs/benchmarks/real-data.md and docs/benchmarks/real-data.json.
 
     python scripts/bench_real_data.py [--seeds 3] [--quick] [--quiet] [--json]
@@ -24,6 +34,7 @@ os.environ["OPENBLAS_NUM_THREADS"] = os.environ.get("HUBO_BENCH_BLAS_THREADS", "
 os.environ["OMP_NUM_THREADS"] = os.environ["OPENBLAS_NUM_THREADS"]
 
 import argparse  # noqa: E402
+import json  # noqa: E402
 import sys  # noqa: E402
 import tempfile  # noqa: E402
 import time  # noqa: E402
@@ -93,14 +104,17 @@ def true_friction(robot: Robot) -> JointFriction:
 
 
 def make_log(robot: Robot, true_model, trajectory, periods: int, friction: JointFriction,
-             gains: np.ndarray, sigma_tau: np.ndarray, path: Path, seed: int) -> None:
-    """Write one simulated log (currents, measured velocities, jitter, idle parts)."""
+             gains: np.ndarray, sigma_tau: np.ndarray, path: Path, seed: int
+             ) -> dict[str, np.ndarray]:
+    """Write one simulated log (currents, measured velocities, jitter, idle parts); returns
+    its columns."""
     columns = simulate_log(true_model, trajectory, robot.joint_names, rate=RATE, periods=periods,
                            torque_noise=sigma_tau, position_noise=POSITION_NOISE,
                            velocity_noise=VELOCITY_NOISE, friction=friction, jitter=JITTER,
                            idle_before=IDLE, idle_after=IDLE, drive_gains=gains,
                            rng=np.random.default_rng(seed))
     write_columns(path, columns)
+    return columns
 
 
 def true_torque(true_model, trajectory, friction: JointFriction, t: np.ndarray,
@@ -159,7 +173,8 @@ def one_seed(robot: Robot, seed: int, folder: Path, quick: bool, say,
     sigma_tau = CURRENT_NOISE * peak
     fit_path, check_path = folder / f"fit_{seed}.csv", folder / f"check_{seed}.csv"
     make_log(robot, true_model, excite, periods, friction, gains, sigma_tau, fit_path, seed)
-    make_log(robot, true_model, check, 1, friction, gains, sigma_tau, check_path, seed + 1000)
+    check_columns = make_log(robot, true_model, check, 1, friction, gains, sigma_tau, check_path,
+                             seed + 1000)
     fit = import_logs([fit_path], robot.joint_names, drive_gains=gains)
     check_log = import_logs([check_path], robot.joint_names, drive_gains=gains)
     fit_segments, fit_choice = choose_velocity_source(fit.segments, DEFAULT_CUTOFF,
@@ -229,9 +244,233 @@ def one_seed(robot: Robot, seed: int, folder: Path, quick: bool, say,
         out["runs"][-1]["label"] = label(out["runs"][-1])
         say(f"bench_real_data: seed {seed} {model} v_s={v_s:.3g} min_speed={min_speed}: "
             f"moving RMS / floor max {np.nanmax(rms(error, moving) / floor['moving']):.3f}")
+    out["validation"] = validation_check(robot, fit_path, check_columns, gains, folder, seed,
+                                         say)
     out["true_friction"] = friction.to_dict()
     out["drive_gains"] = gains
     out["current_noise_torque_sigma"] = sigma_tau
+    return out
+
+
+# ---------------------------------------------------------------- validation (issue 24)
+
+PAUSES = ((0.3, 0.25), (0.55, 0.15))  # (where, as a fraction of the rows; seconds): pauses
+LONE_ROW = 0.8  # a single row between two 0.2 s pauses, at this fraction of the rows
+STALE_EVERY = 53  # the logger writes every 53rd row twice (at a later stamp)
+ALT_CUTOFF = 10.0  # Hz: the second model's filter (the first: identify's default)
+ALT_SPEED_FACTOR = 10.0  # the second model's Coulomb speed, x the velocity noise
+SCORE_TOLERANCE = 1e-9  # relative: validate's score against the plain-numpy one
+KUKA = next((folder / "shared" / "data" / "kuka_lwr4" for folder in ROOT.parents
+             if (folder / "shared" / "data" / "kuka_lwr4").is_dir()), ROOT / "missing")
+KUKA_MAP = ("t=times,q_{joint}=positions[{index}],dq_{joint}=velocities[{index}],"
+            "ddq_{joint}=accelerations[{index}],tau_{joint}=torques[{index}]")
+KUKA_VELOCITIES_MAP = ("t=times,q_{joint}=positions[{index}],dq_{joint}=velocities[{index}],"
+                       "tau_{joint}=torques[{index}]")
+# pooled RMS (N m) on all 5027 rows of measurements_1 with the recorded states, from the
+# data's README (an independent script): the URDF's nominal model, this toolkit's default
+# identification on recordings 2 and 3, and the same with the accelerations not given
+KUKA_README = {"nominal": 1.084, "default": 0.266, "velocities_only": 0.315}
+RELATIVE_TARGET = 0.05  # the pooled normalised RMS within 5 % of the independent one
+
+
+def real_like(columns: dict[str, np.ndarray]) -> tuple[dict[str, np.ndarray], int]:
+    """The check log as a real logger writes it: two pauses, a lone row between two more,
+    and stale rows (a row written again, midway to the next stamp); and the stale count."""
+    t = columns["t"].copy()
+    n = t.shape[0]
+    for where, seconds in PAUSES:
+        t[int(where * n):] += seconds
+    lone = int(LONE_ROW * n)
+    t[lone:] += 0.2
+    t[lone + 1:] += 0.2
+    rows = np.arange(STALE_EVERY, n - 1, STALE_EVERY)
+    stamps = 0.5 * (t[rows] + t[rows + 1])
+    out = {k: np.insert(v, rows + 1, stamps if k == "t" else v[rows])
+           for k, v in {**columns, "t": t}.items()}
+    return out, int(rows.size)
+
+
+def plain_prediction(model, params: dict[str, Any], q: np.ndarray, dq: np.ndarray,
+                     ddq: np.ndarray) -> np.ndarray:
+    """A params.json's torques, written apart from the toolkit: Pinocchio's regressor times
+    the standard estimate's rigid part, plus each friction and rotor-inertia column by
+    its name (fv dq, fc tanh(dq / v_s) or sign(dq), f0, Ia ddq)."""
+    import pinocchio as pin
+
+    nv = model.nv
+    theta = np.asarray(params["standard_estimate"], dtype=float)
+    data = model.createData()
+    tau = np.array([pin.computeJointTorqueRegressor(model, data, q[k], dq[k], ddq[k])
+                    @ theta[:10 * nv] for k in range(q.shape[0])])
+    speed = float(params.get("coulomb_speed") or 0.0)
+    for name, value in zip(params["column_names"][10 * nv:], theta[10 * nv:], strict=True):
+        kind, joint = name.split("_")
+        j = int(joint) - 1
+        if kind == "fv":
+            term = dq[:, j]
+        elif kind == "fc":
+            term = np.tanh(dq[:, j] / speed) if speed > 0 else np.sign(dq[:, j])
+        elif kind == "f0":
+            term = np.ones(q.shape[0])
+        else:  # Ia
+            term = ddq[:, j]
+        tau[:, j] += value * term
+    return tau
+
+
+def plain_scores(measured: np.ndarray, predicted: np.ndarray, moving: np.ndarray
+                 ) -> dict[str, dict[str, float]]:
+    """Pooled RMS, normalised RMS, max error and variance explained, over all samples and
+    over the moving ones, in plain numpy."""
+    out = {}
+    for key, mask in (("all", np.ones_like(moving)), ("moving", moving)):
+        e, m = (predicted - measured), measured
+        centred = sum(float(np.sum((m[mask[:, j], j] - m[mask[:, j], j].mean()) ** 2))
+                      for j in range(m.shape[1]) if mask[:, j].any())
+        e, m = e[mask], m[mask]
+        out[key] = {"rms_error": float(np.sqrt(np.mean(e**2))),
+                    "normalised_rms": float(np.sqrt(np.sum(e**2) / np.sum(m**2))),
+                    "max_error": float(np.max(np.abs(e))),
+                    "variance_explained": 1.0 - float(np.sum(e**2)) / centred}
+    return out
+
+
+def score_difference(report_model: dict[str, Any], plain: dict[str, dict[str, float]]
+                     ) -> float:
+    """The largest relative difference between validate's pooled metrics and the plain ones."""
+    worst = 0.0
+    for key in ("all", "moving"):
+        got = report_model["overall"] if key == "all" else report_model["moving"]["overall"]
+        for name, value in plain[key].items():
+            worst = max(worst, abs(got[name] - value) / max(abs(value), 1e-300))
+    return worst
+
+
+def predictions_table(path: Path) -> dict[str, np.ndarray]:
+    with np.load(path) as table:
+        return {k: table[k] for k in table.files}
+
+
+def joined(table: dict[str, np.ndarray], prefix: str, joints: list[str]) -> np.ndarray:
+    return np.column_stack([table[f"{prefix}_{j}"] for j in joints])
+
+
+def validation_check(robot: Robot, fit_path: Path, check_columns: dict[str, np.ndarray],
+                     gains: np.ndarray, folder: Path, seed: int, say) -> dict[str, Any]:
+    """Two models identified with different cut-offs and Coulomb speeds, validated on the
+    check log made real-like: the same sample count (rows minus stale rows) together and
+    alone, the same states, and each score against the plain-numpy predictor's."""
+    from hubo_arm.stages.identify import run_identify
+    from hubo_arm.stages.validate import run_validate
+
+    log, n_stale = real_like(check_columns)
+    path = folder / f"check_{seed}_real.csv"
+    write_columns(path, log)
+    first, second = folder / f"default_{seed}.json", folder / f"alt_{seed}.json"
+    run_identify(robot, fit_path, first, drive_gains=gains)
+    sigma_v = max(json.loads(first.read_text())["velocity_noise"])
+    run_identify(robot, fit_path, second, drive_gains=gains, cutoff=ALT_CUTOFF,
+                 coulomb_speed=ALT_SPEED_FACTOR * sigma_v)
+    both = run_validate(robot, [first, second], path, drive_gains=gains,
+                        predictions_path=folder / "both.npz")
+    table = predictions_table(folder / "both.npz")
+    names = robot.joint_names
+    states = {p: joined(table, p, names) for p in ("q", "dq", "ddq", "tau")}
+    alone = []
+    for params_path in (first, second):
+        own = run_validate(robot, params_path, path, drive_gains=gains,
+                           predictions_path=folder / "alone.npz")
+        mine = predictions_table(folder / "alone.npz")
+        alone.append({"n_samples": own.n_samples, "same_states": all(
+            np.array_equal(joined(mine, p, names), states[p]) for p in states)})
+    moving = np.abs(states["dq"]) > both.moving_speed
+    report = both.to_json()
+    models = []
+    for params_path, entry in zip((first, second), report["models"], strict=True):
+        params = json.loads(params_path.read_text())
+        plain = plain_prediction(robot.model, params, states["q"], states["dq"],
+                                 states["ddq"])
+        scores = plain_scores(states["tau"], plain, moving)
+        models.append({"name": entry["name"], "cutoff": params["cutoff"],
+                       "coulomb_speed": params["coulomb_speed"],
+                       "overall": entry["overall"], "moving": entry["moving"]["overall"],
+                       "plain": scores, "difference": score_difference(entry, scores),
+                       "prediction_difference": float(np.max(np.abs(
+                           plain - joined(table, f"pred_{entry['name']}", names))))})
+    rows = int(log["t"].shape[0])
+    out = {"rows": rows, "stale_rows": n_stale, "n_samples": both.n_samples,
+           "model_samples": [m.overall.n_samples // robot.nv for m in both.models],
+           "alone": alone, "segments": both.samples["files"][0]["segments"],
+           "stale_rows_dropped": both.samples["files"][0]["stale_rows_dropped"],
+           "states": both.states["derivatives"], "models": models}
+    out["same_samples"] = bool(
+        both.n_samples == rows - n_stale and len(set(out["model_samples"])) == 1
+        and all(a["n_samples"] == both.n_samples and a["same_states"] for a in alone))
+    out["scores_match"] = bool(all(m["difference"] <= SCORE_TOLERANCE for m in models))
+    say(f"bench_real_data: seed {seed} validation: {both.n_samples} of {rows} rows scored "
+        f"({n_stale} stale), same samples {out['same_samples']}, score vs plain numpy "
+        f"{max(m['difference'] for m in models):.2g}")
+    return out
+
+
+def kuka_check(folder: Path, say) -> dict[str, Any] | None:
+    """The KUKA LWR4+ recordings: identified on 2 and 3 with two settings (the defaults;
+    the accelerations not given), validated with the nominal URDF on 1: the same samples
+    (all 5027 rows), and each pooled normalised RMS against the plain-numpy one on the raw
+    arrays; the pooled RMS beside the README's."""
+    if not (KUKA / "measurements_1.npz").is_file():
+        say("bench_real_data: the KUKA LWR4+ recordings are not here: skipped")
+        return None
+    from hubo_arm.stages.identify import run_identify
+    from hubo_arm.stages.validate import run_validate
+
+    robot = load_robot(str(KUKA / "kuka_lwr4.urdf"))
+    fit = [KUKA / "measurements_2.npz", KUKA / "measurements_3.npz"]
+    settings = {"default": KUKA_MAP, "velocities_only": KUKA_VELOCITIES_MAP}
+    paths = {}
+    for name, columns in settings.items():
+        paths[name] = folder / f"kuka_{name}.json"
+        run_identify(robot, fit, paths[name], columns=columns)
+    result = run_validate(robot, [paths["default"], paths["velocities_only"], "nominal"],
+                          KUKA / "measurements_1.npz", columns=KUKA_MAP)
+    with np.load(KUKA / "measurements_1.npz") as raw:
+        q, dq, ddq, tau = (raw[k] for k in ("positions", "velocities", "accelerations",
+                                            "torques"))
+    moving = np.abs(dq) > result.moving_speed
+    import pinocchio as pin
+
+    data = robot.model.createData()
+    rnea = np.array([pin.rnea(robot.model, data, q[k], dq[k], ddq[k])
+                     for k in range(q.shape[0])])
+    models = []
+    for model in result.to_json()["models"]:
+        key = "velocities_only" if model["name"] == "kuka_velocities_only" else \
+            "default" if model["name"] == "kuka_default" else "nominal"
+        plain = rnea if key == "nominal" else plain_prediction(
+            robot.model, json.loads(paths[key].read_text()), q, dq, ddq)
+        scores = plain_scores(tau, plain, moving)
+        got = model["overall"]["normalised_rms"]
+        want = scores["all"]["normalised_rms"]
+        models.append({"name": model["name"], "setting": key,
+                       "n_samples": model["overall"]["n_samples"] // robot.nv,
+                       "overall": model["overall"], "plain": scores,
+                       "normalised_rms_difference": abs(got - want) / want,
+                       "readme_pooled_rms": KUKA_README[key],
+                       "readme_difference": model["overall"]["rms_error"] / KUKA_README[key]
+                       - 1.0})
+    out = {"rows": int(q.shape[0]), "n_samples": result.n_samples,
+           "states": result.states["derivatives"], "models": models}
+    out["same_samples"] = bool(all(m["n_samples"] == q.shape[0] for m in models)
+                               and result.n_samples == q.shape[0])
+    # the normalised RMS of validate against the plain-numpy one on the raw arrays, and
+    # against the README's (the same measured torque: the ratio of normalised RMS is that
+    # of the pooled RMS)
+    out["within_target"] = bool(all(m["normalised_rms_difference"] <= RELATIVE_TARGET
+                                    and abs(m["readme_difference"]) <= RELATIVE_TARGET
+                                    for m in models))
+    say(f"bench_real_data: KUKA validation: {result.n_samples} of {q.shape[0]} rows, "
+        + ", ".join(f"{m['name']} {m['overall']['rms_error']:.4g} N m (README "
+                    f"{m['readme_pooled_rms']})" for m in models))
     return out
 
 
@@ -453,10 +692,75 @@ def markdown(result: dict[str, Any]) -> str:
         "- 'All samples' includes the rests, where the true robot holds stiction that no "
         "velocity-driven model predicts: judge a model on moving samples.",
         "",
+        *validation_markdown(result),
         result["verdict"],
         "",
     ]
     return "\n".join(lines)
+
+
+def validation_markdown(result: dict[str, Any]) -> list[str]:
+    """The validation section: sample sets, states and scores (issue 24)."""
+    lines = [
+        "## Validation: one sample set and one state estimate for every model",
+        "",
+        "Each seed's point-to-point check log made real-like: two logger pauses (0.25 and "
+        f"0.15 s), a lone row between two 0.2 s pauses, one row in {STALE_EVERY} written "
+        "twice, the second time at a later stamp (stale rows), on top of the "
+        "jitter and the motor currents. Two models identified on the fit log with "
+        f"`run_identify`: the defaults (5 Hz, Coulomb speed 3 sigma_v) and {ALT_CUTOFF:g} Hz "
+        f"with {ALT_SPEED_FACTOR:g} sigma_v. `run_validate` scores both on one pass and "
+        "each alone; 'plain numpy' is the benchmark's own predictor (Pinocchio's regressor "
+        "times the standard estimate, plus each friction column by its name) on the states "
+        "of the predictions file, scored with the metrics' formulas in numpy.",
+        "",
+        "| seed | rows | stale | scored | segments | samples per model (together / alone) "
+        "| same states | model | cut-off (Hz) | v_s (rad/s) | norm. RMS | norm. RMS moving "
+        "| variance explained | difference to plain numpy (pooled metrics, relative) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for seed in result["seeds"]:
+        v = seed["validation"]
+        for k, m in enumerate(v["models"]):
+            head = ([str(seed["seed"]), str(v["rows"]), str(v["stale_rows"]),
+                     str(v["n_samples"]), str(v["segments"]),
+                     " / ".join(str(x) for x in v["model_samples"]) + " ; "
+                     + " / ".join(str(a["n_samples"]) for a in v["alone"]),
+                     "yes" if all(a["same_states"] for a in v["alone"]) else "no"]
+                    if k == 0 else [""] * 7)
+            lines.append("| " + " | ".join(head + [
+                m["name"], fmt(m["cutoff"]), fmt(m["coulomb_speed"]),
+                fmt(m["overall"]["normalised_rms"]), fmt(m["moving"]["normalised_rms"]),
+                f"{m['overall']['variance_explained']:.5f}",
+                f"{m['difference']:.2g}"]) + " |")
+    kuka = result.get("kuka")
+    lines.append("")
+    if kuka is None:
+        lines += ["The KUKA LWR4+ recordings were not found: not run.", ""]
+        return lines
+    lines += [
+        "KUKA LWR4+ (`shared/data/kuka_lwr4`, real torque-sensor logs): identified on "
+        "recordings 2 and 3 with the defaults (dq_ and ddq_ as recorded) and with the "
+        "accelerations not given (states estimated from the velocities, 5 Hz), validated "
+        "with the nominal URDF on recording 1 "
+        f"({kuka['rows']} rows; validate's states: {kuka['states']}, the recorded ones). "
+        "'Plain numpy' is the benchmark's predictor on the raw arrays of the NPZ (not read "
+        "by the toolkit); 'README' the pooled RMS the data's README gives for the same "
+        "setting (an independent script, all rows, recorded states).",
+        "",
+        "| model | samples | pooled RMS (N m) | README | validate / README - 1 | norm. RMS "
+        "| norm. RMS, plain numpy | difference | variance explained |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for m in kuka["models"]:
+        lines.append(f"| {m['name']} | {m['n_samples']} | {fmt(m['overall']['rms_error'])} "
+                     f"| {m['readme_pooled_rms']} | {100 * m['readme_difference']:+.2f} % "
+                     f"| {fmt(m['overall']['normalised_rms'])} "
+                     f"| {fmt(m['plain']['all']['normalised_rms'])} "
+                     f"| {m['normalised_rms_difference']:.2g} "
+                     f"| {m['overall']['variance_explained']:.5f} |")
+    lines.append("")
+    return lines
 
 
 def main() -> None:
@@ -477,16 +781,25 @@ def main() -> None:
         excite = fit_trajectory(robot, args.fit_run, Path(scratch), say)
         for seed in range(1 if args.quick else args.seeds):
             seeds.append(one_seed(robot, seed, Path(scratch), args.quick, say, excite))
+        kuka = kuka_check(Path(scratch), say)
     table = aggregate(seeds)
     best = min(table, key=lambda row: row["worst_moving"])
     default = next(r for r in table if r["label"] == DEFAULT_LABEL)
+    checks = [s["validation"] for s in seeds]
+    validated = all(c["same_samples"] and c["scores_match"] for c in checks) and (
+        kuka is None or (kuka["same_samples"] and kuka["within_target"]))
     verdict = (f"Default ({DEFAULT_LABEL}): worst joint "
                f"{default['worst_moving']:.3f} x the noise floor on moving samples: target "
                f"{'met' if default['meets_target'] else 'missed'}. Best configuration: "
-               f"{best['label']} ({best['worst_moving']:.3f}).")
+               f"{best['label']} ({best['worst_moving']:.3f}). Validation: the same samples "
+               "(rows minus stale rows) and states for models of different cut-offs and "
+               f"Coulomb speeds, scores equal to the plain-numpy ones to {SCORE_TOLERANCE:g}"
+               + ("" if kuka is None else ", the KUKA logs within 5 % of the independent "
+                  "evaluation") + f": {'met' if validated else 'missed'}.")
     result = to_jsonable({"machine": machine_info(), "quick": args.quick,
                           "fit_run": args.fit_run,
                           "joint_names": robot.joint_names, "seeds": seeds, "table": table,
+                          "kuka": kuka,
                           "verdict": verdict, "seconds": time.perf_counter() - started})
     docs = ROOT / "docs" / "benchmarks"
     atomic_write_json(docs / "real-data.json", result)
