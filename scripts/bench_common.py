@@ -58,3 +58,27 @@ def report_results(args: argparse.Namespace, results: Any, summary: list[str]) -
         print(json.dumps(results, indent=2, allow_nan=False))
     else:
         print("\n".join(summary))
+
+
+def machine_text(machine: dict[str, Any]) -> str:
+    """``<date> on <cpu> (<cores> cores, load average at start a, b, c`` for a report's first
+    line (the caller closes the bracket, after what it adds)."""
+    load = ", ".join(f"{v:.2f}" for v in machine["load_average_at_start"])
+    return (f"{machine['date_utc']} on {machine['cpu']} ({machine['cores']} cores, load average "
+            f"at start {load}")
+
+
+def write_results(args: argparse.Namespace, path_stem: Path, results: Any,
+                  markdown: Callable[[Any], str], summary: list[str],
+                  write_json: bool = True) -> None:
+    """Write ``<stem>.json`` (``results``, unless ``write_json`` is off) and ``<stem>.md``
+    (``markdown(results)``) atomically, then report (``report_results``) the summary lines
+    and where they went."""
+    from identification.io.atomic import atomic_write_json, atomic_write_text
+
+    json_path, md_path = path_stem.with_suffix(".json"), path_stem.with_suffix(".md")
+    if write_json:
+        atomic_write_json(json_path, results)
+    atomic_write_text(md_path, markdown(results))
+    wrote = f"{md_path} and {json_path}" if write_json else f"{md_path}"
+    report_results(args, results, summary + [f"wrote {wrote}"])

@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 import pinocchio as pin
-from bench_common import add_output_options, machine_info, progress, report_results
+from bench_common import add_output_options, machine_info, machine_text, progress, write_results
 
 from control import (
     JointLimits,
@@ -40,7 +40,7 @@ from control.simulation import simulate
 from control.trajectories import sample
 from hubo_arm.robot import load_robot
 from hubo_arm.stages.control import default_trajectory
-from identification.io.atomic import atomic_write_json, atomic_write_text
+from identification.io.atomic import atomic_write_json
 from identification.io.json_file import to_jsonable
 from tests.helpers import truth_params
 
@@ -298,8 +298,7 @@ def markdown(res: dict[str, Any]) -> str:
     lines = [
         "# Control benchmark",
         "",
-        f"Run {m['date_utc']} on {m['cpu']} ({m['cores']} cores, load average at start "
-        f"{', '.join(f'{x:.2f}' for x in m['load_average_at_start'])}), Python {m['python']}, "
+        f"Run {machine_text(m)}), Python {m['python']}, "
         f"Pinocchio {m['pinocchio']}, numpy {m['numpy']}. Produced by "
         "`scripts/bench_control.py`; raw numbers in `control.json`. Times from Python: wall "
         "clock median (best) of 5 batches, and in brackets the CPU time of this process per "
@@ -442,10 +441,7 @@ def main() -> None:
         say("bench_control: adaptation runs ...")
         res["adaptation"] = adaptation_runs(out, args.duration, say)
     res = to_jsonable(res)
-    atomic_write_json(docs / "control.json", res)
-    atomic_write_text(docs / "control.md", markdown(res))
-    report_results(args, res, summary_lines(res) + [
-        f"wrote {docs / 'control.md'} and {docs / 'control.json'}; runs in {out}"])
+    write_results(args, docs / "control", res, markdown, summary_lines(res) + [f"runs in {out}"])
 
 
 if __name__ == "__main__":

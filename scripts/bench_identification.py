@@ -38,8 +38,9 @@ import pinocchio as pin  # noqa: E402
 from bench_common import (  # noqa: E402
     add_output_options,
     machine_info,
+    machine_text,
     progress,
-    report_results,
+    write_results,
 )
 
 from hubo_arm.robot import Robot, load_robot
@@ -47,7 +48,6 @@ from hubo_arm.stages.excite import table3_trajectory
 from hubo_arm.stages.identify import run_identify
 from hubo_arm.stages.measure import run_measure, true_friction
 from identification.estimation.estimators import estimate, truncated_svd
-from identification.io.atomic import atomic_write_json, atomic_write_text
 from identification.io.json_file import to_jsonable
 from identification.logs.data import ExperimentData, prepare, regression_system
 from identification.logs.measurement import simulate_measurement
@@ -378,8 +378,7 @@ def markdown(result: dict[str, Any]) -> str:
     lines = [
         "# Identification benchmark (HUBO arm)",
         "",
-        f"Run {m['date_utc']} on {m['cpu']} ({m['cores']} cores, load average at start "
-        f"{', '.join(f'{v:.2f}' for v in m['load_average_at_start'])}), Python {m['python']}, "
+        f"Run {machine_text(m)}), Python {m['python']}, "
         f"Pinocchio {m['pinocchio']}, NumPy {m['numpy']}. Total run time "
         f"{result['seconds']:.0f} s. Produced by `scripts/bench_identification.py`"
         + (" with `--quick`" if result["quick"] else "") + "; raw numbers in "
@@ -567,10 +566,7 @@ def main() -> None:
     result["seconds"] = time.perf_counter() - started
     docs = ROOT / "docs" / "benchmarks"
     result = to_jsonable(result)
-    atomic_write_json(docs / "identification.json", result)
-    atomic_write_text(docs / "identification.md", markdown(result))
-    report_results(args, result, summary_lines(result) + [
-        f"wrote {docs / 'identification.md'} and {docs / 'identification.json'}"])
+    write_results(args, docs / "identification", result, markdown, summary_lines(result))
 
 
 if __name__ == "__main__":

@@ -45,13 +45,12 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "scripts"))
 
-from bench_common import add_output_options, machine_info, progress, report_results  # noqa: E402, I001
+from bench_common import add_output_options, machine_info, machine_text, progress, write_results  # noqa: E402, I001
 
 from hubo_arm.robot import Robot, load_robot  # noqa: E402
 from hubo_arm.stages.excite import run_excite  # noqa: E402
 from hubo_arm.stages.identify import run_identify  # noqa: E402
 from hubo_arm.stages.measure import gear_ratios  # noqa: E402
-from identification.io.atomic import atomic_write_json, atomic_write_text  # noqa: E402
 from identification.io.json_file import to_jsonable  # noqa: E402
 from identification.logs.log_import import import_logs  # noqa: E402
 from identification.logs.measurement import (  # noqa: E402
@@ -278,8 +277,7 @@ def markdown(result: dict[str, Any]) -> str:
     lines = [
         "# Payload benchmark: a payload's inertia and the drive gains from loaded logs",
         "",
-        f"Run {m['date_utc']} on {m['cpu']} ({m['cores']} cores, shared; load average at "
-        f"start {', '.join(f'{v:.2f}' for v in m['load_average_at_start'])}), Python "
+        f"Run {machine_text(m)}; shared), Python "
         f"{m['python']}, numpy {m['numpy']}, Pinocchio {m['pinocchio']}; "
         f"{result['seconds']:.0f} s, seeds 0-{result['seeds'] - 1}. "
         "`python scripts/bench_payload.py`; raw numbers in `payload.json`.",
@@ -479,9 +477,7 @@ def main() -> None:
     result = to_jsonable(result)
     result["reading"] = reading(result)
     docs = ROOT / "docs" / "benchmarks"
-    atomic_write_json(docs / "payload.json", result)
-    atomic_write_text(docs / "payload.md", markdown(result))
-    report_results(args, result, [result["verdict"], f"wrote {docs / 'payload.md'}"])
+    write_results(args, docs / "payload", result, markdown, [result["verdict"]])
 
 
 if __name__ == "__main__":

@@ -46,7 +46,7 @@ from pathlib import Path  # noqa: E402
 from typing import Any  # noqa: E402
 
 import numpy as np  # noqa: E402
-from bench_common import add_output_options, machine_info, progress, report_results  # noqa: E402
+from bench_common import add_output_options, machine_info, progress, write_results  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))  # this worktree's packages, not an installed copy
@@ -614,34 +614,25 @@ def main() -> None:
         else:
             print(json.dumps(child(Path(target), mode)))
         return
+    docs = ROOT / "docs" / "benchmarks"
     if args.render:
-        from identification.io.atomic import atomic_write_json, atomic_write_text
-
-        docs = ROOT / "docs" / "benchmarks"
         result = json.loads((docs / "scale.json").read_text())
         result["findings"] = FINDINGS
         result["rss_growth"] = rss_growth(result["runs"])
-        atomic_write_json(docs / "scale.json", result)
-        atomic_write_text(docs / "scale.md", markdown(result))
+        write_results(args, docs / "scale", result, markdown, [])
         return
     say = progress(args)
     started = time.perf_counter()
     if args.cli_only:
-        from identification.io.atomic import atomic_write_json, atomic_write_text
-
-        docs = ROOT / "docs" / "benchmarks"
         result = json.loads((docs / "scale.json").read_text())
         say("bench_scale: CLI start-up")
         result["cli"] = cli_startup()
-        atomic_write_json(docs / "scale.json", result)
-        atomic_write_text(docs / "scale.md", markdown(result))
-        report_results(args, result["cli"], [f"wrote {docs / 'scale.md'}"])
+        write_results(args, docs / "scale", result, markdown, [])
         return
     result: dict[str, Any] = {"machine": machine_info(), "runs": [], "notes": []}
     sizes = [n for n in (10_000, 100_000, 1_000_000, 10_000_000) if n <= args.max_n]
     if args.sizes:
         sizes = [int(float(v)) for v in args.sizes.split(",")]
-    docs = ROOT / "docs" / "benchmarks"
     previous: dict[str, Any] = {}
     if args.merge and (docs / "scale.json").is_file():
         previous = json.loads((docs / "scale.json").read_text())
@@ -691,15 +682,12 @@ def main() -> None:
         say("bench_scale: accuracy")
         result["accuracy"] = accuracy()
     result["seconds"] = time.perf_counter() - started
-    from identification.io.atomic import atomic_write_json, atomic_write_text
     from identification.io.json_file import to_jsonable
 
     result = to_jsonable(result)
-    atomic_write_json(docs / "scale.json", result)
-    atomic_write_text(docs / "scale.md", markdown(result))
     summary = [f"N={r['n']:.0e} {r['stage']} {r['path']}: ratio {r['result'].get('ratio', 0):.2f}, "
                f"peak RSS {r['result'].get('peak_rss_mb', 0):.0f} MB" for r in result["runs"]]
-    report_results(args, result, summary + [f"wrote {docs / 'scale.md'}"])
+    write_results(args, docs / "scale", result, markdown, summary)
 
 
 if __name__ == "__main__":

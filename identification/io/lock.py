@@ -85,11 +85,14 @@ def check_unlocked(path: str | os.PathLike) -> None:
 
 
 class FolderLock:
-    """Hold ``<folder>/.hubo-arm.lock`` (see the module); the folder is made if missing.
-    InputError naming the holder's PID when another live process holds it."""
+    """Hold ``<folder>/.hubo-arm.lock`` (see the module); the folder is made if missing, and
+    removed again on release when nothing was written into it (a command that failed leaves
+    no empty folder behind). InputError naming the holder's PID when another live process
+    holds it."""
 
     def __init__(self, folder: str | os.PathLike) -> None:
         self.folder = Path(folder)
+        self.made: list[Path] = []  # the folders acquire made, deepest first
 
     def acquire(self) -> FolderLock:
         key = _resolved(self.folder)
@@ -97,6 +100,7 @@ class FolderLock:
             _HELD[key] += 1
             return self
         check_unlocked(key.parent)
+        self.made = [p for p in (self.folder, *self.folder.parents) if not p.exists()]
         self.folder.mkdir(parents=True, exist_ok=True)
         lock = self.folder / LOCK_NAME
         for _ in range(10):  # a lock file replaced while we opened it: open the new one
@@ -139,6 +143,12 @@ class FolderLock:
         except OSError:
             pass
         os.close(fd)
+        for folder in self.made:  # deepest first; a folder with anything in it stays
+            try:
+                folder.rmdir()
+            except OSError:
+                break
+        self.made = []
 
     def __enter__(self) -> FolderLock:
         return self.acquire()
