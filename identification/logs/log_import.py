@@ -544,6 +544,220 @@ def _piece_rows(scored: dict[str, np.ndarray], owner: np.ndarray, piece: slice,
                    ddq=scored["ddq"][lo:hi] if "ddq" in scored else None)
 
 
+@dataclass
+class _Signals:
+    """A log's used columns after reading (rows without a value in every used column
+    dropped), in row order: time (s), positions, velocities, accelerations, torques."""
+
+    t: np.ndarray
+    rows: np.ndarray  # each sample's line or row in the file
+    signals: dict[str, np.ndarray | None]  # q, dq, ddq, tau
+    torque_from: str
+    rows_read: int
+    incomplete: int
+
+
+def _read_signals(spec: DataSpec, run: Any, joints: list[str], drive_gains: np.ndarray | None,
+                  torque_source: str) -> _Signals:
+    """The used columns of ``run`` (``read_run``), checked: complete rows, time never going
+    backwards, ddq_ only with dq_, torques from tau_ or currents."""
+    where = spec.name
+    columns, rows, line = run.columns, run.rows, run.line
+    used = ["t"] + [f"{p}_{j}" for p in ("q", "dq", "ddq", "tau", "current") for j in joints
+                    if f"{p}_{j}" in columns]
+    complete = _complete_rows(columns, used, rows, where, line)
+    incomplete = int(np.count_nonzero(~complete))
+    if incomplete:
+        columns = {k: v[complete] for k, v in columns.items()}
+        rows = rows[complete]
+    t = columns["t"]
+    back = np.flatnonzero(np.diff(t) < 0)
+    if back.size:
+        k = int(back[0]) + 1
+        raise DataError(f"{where}: time goes backwards at {line} {rows[k]} "
+                        f"(t = {_stamp(t[k], run.origin)} after {_stamp(t[k - 1], run.origin)})",
+                        file=where, line=int(rows[k]))
+    dq = _stack(columns, "dq", joints, where)
+    ddq = _stack(columns, "ddq", joints, where)
+    if ddq is not None and dq is None:
+        raise DataError(f"{where}: has ddq_ columns but no dq_ columns", file=where)
+    tau, torque_from = _torques(columns, joints, drive_gains, torque_source, where)
+    signals = {"q": _stack(columns, "q", joints, where), "dq": dq, "ddq": ddq, "tau": tau}
+    return _Signals(t, rows, signals, torque_from, int(len(t)), incomplete)
+
+
+@dataclass
+class _Window:
+    """The rows of the user's window (stale repeats out with ``keep_rows``), positions
+    unwrapped, one sample per distinct stamp; ``scored``: every row validate scores,
+    ``owner``: the position of each scored row's stamp among the samples."""
+
+    t: np.ndarray
+    signals: dict[str, np.ndarray]
+    scored: dict[str, np.ndarray] | None
+    owner: np.ndarray
+    stale: int
+    repeated: int
+    unwrapped: list[str]
+    jumps: list[dict[str, Any]]
+
+
+def _window(spec: DataSpec, run: Any, read: _Signals, joints: list[str],
+            velocity_limits: Sequence[float] | None, keep_rows: bool) -> _Window:
+    """The samples in ``spec``'s window (see ``_Window``); DataError when it keeps fewer
+    than two."""
+    where, t = spec.name, read.t
+    fresh = (~stale_rows(list(read.signals.values())) if keep_rows
+             else np.ones(t.shape[0], dtype=bool))
+    stale = int(fresh.shape[0] - np.count_nonzero(fresh))
+    repeated = int(np.count_nonzero(np.diff(t[fresh]) == 0))  # same stamp, other values
+    inside = fresh
+    start, end = (_relative(spec.t_start, run.origin), _relative(spec.t_end, run.origin))
+    if start is not None:
+        inside = inside & (t >= start)
+    if end is not None:
+        inside = inside & (t <= end)
+    every = bool(inside.all())  # then no copies: the signals as read
+
+    def within(values: np.ndarray) -> np.ndarray:
+        return values if every else values[inside]
+
+    t_in = within(t)
+    distinct = (np.concatenate([[True], np.diff(t_in) > 0]) if t_in.shape[0]
+                else np.zeros(0, bool))
+    if np.count_nonzero(distinct) < 2:
+        after = "" if run.origin is None else " after the first stamp"
+        raise DataError(f"{spec.text}: the window keeps {np.count_nonzero(distinct)} samples: "
+                        f"it is outside the data (t from {seconds_text(t[0])} to "
+                        f"{seconds_text(t[-1])} s{after})", file=where)
+    q = within(read.signals["q"])
+    # angles wrapped to +-pi are unwrapped; a jump that is no wrap stays (and is flagged)
+    unwrapped = [joints[j] for j in range(q.shape[1]) if _wrapped(q[:, j])]
+    if unwrapped:
+        q = q.copy()
+        for j in (joints.index(name) for name in unwrapped):
+            q[:, j] = np.unwrap(q[:, j])
+    jumps = ([] if velocity_limits is None else
+             position_jumps(t_in, q, within(read.rows), joints, velocity_limits, where,
+                            run.line))
+    signals = {"q": q, "tau": within(read.signals["tau"])}
+    for name in ("dq", "ddq"):
+        if read.signals[name] is not None:
+            signals[name] = within(read.signals[name])
+    # ``scored``: every row in the window but the stale ones, each scored by validate at its
+    # stamp; the uniform segments are made of the rows with a stamp of their own (the first
+    # of a repeated stamp)
+    scored = {"t": t_in, **signals} if keep_rows else None
+    if not bool(distinct.all()):
+        t_in = t_in[distinct]
+        signals = {k: v[distinct] for k, v in signals.items()}
+    return _Window(t_in, signals, scored, np.cumsum(distinct) - 1, stale, repeated, unwrapped,
+                   jumps)
+
+
+def _check_seconds(where: str, stats: StepStatistics) -> None:
+    """ValueError when the median step says the stamps are not in seconds."""
+    if not MIN_STEP <= stats.median <= MAX_STEP:
+        # a 100 Hz - 1 kHz log stamped in ms, us or ns (steps of 1-10, 1e3-1e4, 1e6-1e7)
+        hint = next((f"; in {unit}? --columns 't=<its column>*{factor}'" for unit, factor, low
+                     in (("ns", "1e-9", 1e5), ("us", "1e-6", 100.0), ("ms", "1e-3", MAX_STEP))
+                     if stats.median > low), "")
+        raise ValueError(f"{where}: the median time step is {stats.median:.6g} in column t: t "
+                         f"must be in seconds (a log between 1 Hz and 100 kHz){hint}")
+
+
+def _grid_rate(where: str, t: np.ndarray, stats: StepStatistics, pieces: list[slice],
+               rate: float | None, gap: float, n_values_per_sample: int) -> float:
+    """The segments' sampling rate (Hz): ``rate`` or the log's median rate; LimitError when
+    the resampled grids would be too big (checked before anything is allocated)."""
+    if rate is None:
+        steps = np.diff(t)
+        return 1.0 / float(np.median(steps[steps <= gap]))
+    grid_samples = sum((t[p.stop - 1] - t[p.start]) * float(rate) + 1 for p in pieces)
+    values = grid_samples * n_values_per_sample
+    if not values <= MAX_RESAMPLED_VALUES:
+        raise LimitError(
+            f"{where}: resampled at {float(rate):g} Hz, its {t[-1] - t[0]:.6g} s would hold "
+            f"{values:.3g} values, more than {MAX_RESAMPLED_VALUES:.0e} (about "
+            f"{MAX_RESAMPLED_VALUES * 8 / 1e9:.1g} GB); the log's own rate is "
+            f"{1.0 / stats.median:.4g} Hz: give a lower --rate", file=where,
+            value=float(values), limit=MAX_RESAMPLED_VALUES)
+    return float(rate)
+
+
+@dataclass
+class _Segmenter:
+    """Makes the uniform segments of one log's pieces between gaps (see the module)."""
+
+    where: str
+    joints: list[str]
+    window: _Window
+    stats: StepStatistics
+    grid_rate: float
+    rate: float | None
+    stamps: str
+    uniform_already: bool
+    keep_rows: bool
+    clock_used: list[bool] = field(default_factory=list)
+    clock_scatter: list[float] = field(default_factory=list)
+
+    def segment(self, number: int, pieces: int, piece: slice
+                ) -> tuple[ExperimentData | None, dict[str, Any]]:
+        """The segment of ``piece`` (None for a single sample, unless ``keep_rows``) and
+        its entry of the summary's ``segments``."""
+        w = self.window
+        origin = w.t[0]
+        t_piece = w.t[piece] - origin
+        source = self.where if pieces == 1 else f"{self.where} (segment {number + 1})"
+        if t_piece.shape[0] < 2:
+            info = {"t_start": float(t_piece[0] + origin), "t_end": float(t_piece[-1] + origin),
+                    "rows": 1, "dropped": "a single sample between gaps"}
+            if not self.keep_rows:
+                return None, info
+            values = {k: v[piece] for k, v in w.signals.items()}  # its rows are scored
+            return self._made(t_piece + origin, values, source, piece, t_piece + origin), info
+        if self.stamps != "measured" and not self.uniform_already and t_piece.shape[0] >= 8:
+            clock, scatter = regular_clock(t_piece, self.stats.median)
+            if clock is None and self.stamps == "clock":
+                raise ValueError(f"{self.where}: the time stamps do not scatter around a "
+                                 f"regular clock (RMS {scatter:.3g} s from the best one); use "
+                                 "the measured stamps")
+            self.clock_used.append(clock is not None)
+            self.clock_scatter.append(scatter)
+            if clock is not None:
+                t_piece = clock
+        grid = (t_piece if self.uniform_already
+                else uniform_grid(t_piece[0], t_piece[-1], self.grid_rate))
+        raw = {k: v[piece] for k, v in w.signals.items()}
+        original_rate = 1.0 / self.stats.median
+        if self.rate is not None and self.rate < 0.8 * original_rate and t_piece.shape[0] > 30:
+            from identification.signal.filters import lowpass  # no noise folded into the rate
+
+            raw = {k: lowpass(v, original_rate, 0.4 * float(self.rate)) for k, v in raw.items()}
+        # already uniform: the samples as they are (views, not copies)
+        values = raw if self.uniform_already else {k: resample(t_piece, v, grid)
+                                                   for k, v in raw.items()}
+        info = {"t_start": float(grid[0] + origin), "t_end": float(grid[-1] + origin),
+                "rows": int(grid.shape[0])}
+        return self._made(grid + origin, values, source, piece, t_piece + origin), info
+
+    def _made(self, t: np.ndarray, values: dict[str, np.ndarray], source: str, piece: slice,
+              stamps: np.ndarray) -> ExperimentData:
+        segment = ExperimentData(t=t, q=values["q"], tau=values["tau"], joint_names=self.joints,
+                                 dq=values.get("dq"), ddq=values.get("ddq"), source=source)
+        if self.keep_rows:
+            segment.rows = _piece_rows(self.window.scored, self.window.owner, piece, stamps)
+        return segment
+
+    def stamps_summary(self) -> dict[str, Any]:
+        """How the stamps were read: ``stamps`` and ``stamp_scatter_s`` of the summary."""
+        used, scatter = self.clock_used, self.clock_scatter
+        finite = [c for c in scatter if np.isfinite(c)]
+        return {"stamps": ("clock" if used and all(used) else
+                           "clock in part" if any(used) else "measured"),
+                "stamp_scatter_s": float(np.max(finite)) if finite else None}
+
+
 def import_log(
     spec: str | os.PathLike | DataSpec,
     joint_names: Sequence[str] | None = None,
@@ -585,159 +799,31 @@ def import_log(
         raise InputError(f"gap factor must be > 1 median step, got {gap_factor}",
                          value=gap_factor)
     run = read_run(spec.paths, joint_names, column_map, rate, gap_factor)
-    columns, rows, line = run.columns, run.rows, run.line
-    joints = _joints(columns, joint_names, where, spec.paths)
-    used = ["t"] + [f"{p}_{j}" for p in ("q", "dq", "ddq", "tau", "current") for j in joints
-                    if f"{p}_{j}" in columns]
-    complete = _complete_rows(columns, used, rows, where, line)
-    incomplete = int(np.count_nonzero(~complete))
-    if incomplete:
-        columns = {k: v[complete] for k, v in columns.items()}
-        rows = rows[complete]
-    t = columns["t"]
-    steps = np.diff(t)
-    back = np.flatnonzero(steps < 0)
-    if back.size:
-        k = int(back[0]) + 1
-        raise DataError(f"{where}: time goes backwards at {line} {rows[k]} "
-                        f"(t = {_stamp(t[k], run.origin)} after {_stamp(t[k - 1], run.origin)})",
-                        file=where, line=int(rows[k]))
-    q = _stack(columns, "q", joints, where)
-    dq = _stack(columns, "dq", joints, where)
-    ddq = _stack(columns, "ddq", joints, where)
-    if ddq is not None and dq is None:
-        raise DataError(f"{where}: has ddq_ columns but no dq_ columns", file=where)
-    tau, torque_from = _torques(columns, joints, drive_gains, torque_source, where)
-    t_all = (t[0], t[-1])
-    rows_read = int(len(columns["t"]))
-    del columns  # the signals hold what is used (views of the table when they can)
-    # validate's rows: a logger's repeats of the row before are not samples
-    fresh = ~stale_rows([q, dq, ddq, tau]) if keep_rows else np.ones(t.shape[0], dtype=bool)
-    stale = int(fresh.shape[0] - np.count_nonzero(fresh))
-    repeated = int(np.count_nonzero(np.diff(t[fresh]) == 0))  # same stamp, other values
-    inside = fresh
-    start, end = (_relative(spec.t_start, run.origin), _relative(spec.t_end, run.origin))
-    if start is not None:
-        inside = inside & (t >= start)
-    if end is not None:
-        inside = inside & (t <= end)
-    every = bool(inside.all())  # then no copies: the signals as read
-
-    def within(values: np.ndarray) -> np.ndarray:
-        return values if every else values[inside]
-
-    t = within(t)
-    distinct = np.concatenate([[True], np.diff(t) > 0]) if t.shape[0] else np.zeros(0, bool)
-    if np.count_nonzero(distinct) < 2:
-        after = "" if run.origin is None else " after the first stamp"
-        raise DataError(f"{spec.text}: the window keeps {np.count_nonzero(distinct)} samples: "
-                        f"it is outside the data (t from {seconds_text(t_all[0])} to "
-                        f"{seconds_text(t_all[1])} s{after})", file=where)
-    q = within(q)
-    rows_in = within(rows)
-    # angles wrapped to +-pi are unwrapped; a jump that is no wrap stays (and is flagged)
-    unwrapped = [joints[j] for j in range(q.shape[1]) if _wrapped(q[:, j])]
-    if unwrapped:
-        q = q.copy()
-        for j in (joints.index(name) for name in unwrapped):
-            q[:, j] = np.unwrap(q[:, j])
-    jumps = ([] if velocity_limits is None else
-             position_jumps(t, q, rows_in, joints, velocity_limits, where, line))
-    signals = {"q": q, "tau": within(tau)}
-    if dq is not None:
-        signals["dq"] = within(dq)
-    if ddq is not None:
-        signals["ddq"] = within(ddq)
-    del tau, dq, ddq
-    # ``rows``: every row in the window but the stale ones, each scored by validate at its
-    # stamp; the uniform segments are made of the rows with a stamp of their own (the first
-    # of a repeated stamp), ``owner``: the position of each row's stamp among them
-    scored = {"t": t, **signals} if keep_rows else None
-    all_distinct = bool(distinct.all())
-    if not all_distinct:
-        t = t[distinct]
-        signals = {k: v[distinct] for k, v in signals.items()}
-    owner = np.cumsum(distinct) - 1
-    steps = np.diff(t)
-    stats = StepStatistics.of(steps)
-    if not MIN_STEP <= stats.median <= MAX_STEP:
-        # a 100 Hz - 1 kHz log stamped in ms, us or ns (steps of 1-10, 1e3-1e4, 1e6-1e7)
-        hint = next((f"; in {unit}? --columns 't=<its column>*{factor}'" for unit, factor, low
-                     in (("ns", "1e-9", 1e5), ("us", "1e-6", 100.0), ("ms", "1e-3", MAX_STEP))
-                     if stats.median > low), "")
-        raise ValueError(f"{where}: the median time step is {stats.median:.6g} in column t: t "
-                         f"must be in seconds (a log between 1 Hz and 100 kHz){hint}")
+    joints = _joints(run.columns, joint_names, where, spec.paths)
+    read = _read_signals(spec, run, joints, drive_gains, torque_source)
+    window = _window(spec, run, read, joints, velocity_limits, keep_rows)
+    t = window.t
+    stats = StepStatistics.of(np.diff(t))
+    _check_seconds(where, stats)
     gap = gap_factor * stats.median
     pieces = split_at_gaps(t, gap)
-    grid_rate = float(rate) if rate is not None else 1.0 / float(np.median(
-        steps[steps <= gap]))
-    if rate is not None:  # the grids' size, before anything is allocated
-        grid_samples = sum((t[p.stop - 1] - t[p.start]) * grid_rate + 1 for p in pieces)
-        values = grid_samples * len(joints) * len(signals)
-        if not values <= MAX_RESAMPLED_VALUES:
-            raise LimitError(
-                f"{where}: resampled at {grid_rate:g} Hz, its {t[-1] - t[0]:.6g} s would hold "
-                f"{values:.3g} values, more than {MAX_RESAMPLED_VALUES:.0e} (about "
-                f"{MAX_RESAMPLED_VALUES * 8 / 1e9:.1g} GB); the log's own rate is "
-                f"{1.0 / stats.median:.4g} Hz: give a lower --rate", file=where,
-                value=float(values), limit=MAX_RESAMPLED_VALUES)
-    origin = t[0]
-    original_rate = 1.0 / stats.median
-    anti_alias = rate is not None and rate < 0.8 * original_rate
-    segments: list[ExperimentData] = []
-    segment_info = []
-    clock_used: list[bool] = []
-    clock_scatter: list[float] = []
+    grid_rate = _grid_rate(where, t, stats, pieces, rate, gap,
+                           len(joints) * len(window.signals))
     from_rate = run.summary["time_source"] != "column t"  # stamps k / rate: uniform
     uniform_already = ((rate is None or from_rate)
                        and stats.max - stats.min <= 1e-6 * stats.median)
+    segmenter = _Segmenter(where, joints, window, stats, grid_rate, rate, stamps,
+                           uniform_already, keep_rows)
+    segments, segment_info = [], []
     for number, piece in enumerate(pieces):
-        t_piece = t[piece] - origin
-        source = where if len(pieces) == 1 else f"{where} (segment {number + 1})"
-        if t_piece.shape[0] < 2:
-            segment_info.append({"t_start": float(t_piece[0] + origin),
-                                 "t_end": float(t_piece[-1] + origin), "rows": 1,
-                                 "dropped": "a single sample between gaps"})
-            if keep_rows:  # its rows are scored all the same
-                values = {k: v[piece] for k, v in signals.items()}
-                segment = ExperimentData(t=t_piece + origin, q=values["q"], tau=values["tau"],
-                                         joint_names=joints, dq=values.get("dq"),
-                                         ddq=values.get("ddq"), source=source)
-                segment.rows = _piece_rows(scored, owner, piece, t_piece + origin)
-                segments.append(segment)
-            continue
-        if stamps != "measured" and not uniform_already and t_piece.shape[0] >= 8:
-            clock, scatter = regular_clock(t_piece, stats.median)
-            if clock is None and stamps == "clock":
-                raise ValueError(f"{where}: the time stamps do not scatter around a regular "
-                                 f"clock (RMS {scatter:.3g} s from the best one); use the "
-                                 "measured stamps")
-            clock_used.append(clock is not None)
-            clock_scatter.append(scatter)
-            if clock is not None:
-                t_piece = clock
-        if uniform_already:
-            grid = t_piece
-        else:
-            grid = uniform_grid(t_piece[0], t_piece[-1], grid_rate)
-        raw = {k: v[piece] for k, v in signals.items()}
-        if anti_alias and t_piece.shape[0] > 30:  # no noise folded into the lower rate
-            from identification.signal.filters import lowpass
-
-            raw = {k: lowpass(v, original_rate, 0.4 * float(rate)) for k, v in raw.items()}
-        # already uniform: the samples as they are (views, not copies)
-        values = raw if uniform_already else {k: resample(t_piece, v, grid)
-                                              for k, v in raw.items()}
-        segment = ExperimentData(
-            t=grid + origin, q=values["q"], tau=values["tau"], joint_names=joints,
-            dq=values.get("dq"), ddq=values.get("ddq"), source=source)
-        if keep_rows:
-            segment.rows = _piece_rows(scored, owner, piece, t_piece + origin)
-        segments.append(segment)
-        segment_info.append({"t_start": float(grid[0] + origin),
-                             "t_end": float(grid[-1] + origin), "rows": int(grid.shape[0])})
-    gaps = [{"after_t": float(t[p.stop - 1]), "length_s": float(t[p.stop] - t[p.stop - 1])}
-            for p in pieces[:-1]]
+        segment, info = segmenter.segment(number, len(pieces), piece)
+        segment_info.append(info)
+        if segment is not None:
+            segments.append(segment)
+    if not segments:
+        raise ValueError(f"{where}: no two consecutive samples closer than the gap threshold "
+                         f"{gap:.6g} s")
+    anti_alias = rate is not None and rate < 0.8 / stats.median
     summary = {
         "file": spec.name,
         "window": None if (spec.t_start is None and spec.t_end is None)
@@ -746,33 +832,29 @@ def import_log(
         "time_origin_s": run.origin,  # the first stamp when it is a date: times are after it
         **({"files": [str(p) for p in spec.paths], **run.summary} if len(spec.paths) > 1
            else {}),
-        "rows_read": rows_read,
+        "rows_read": read.rows_read,
         "rows_in_window": int(t.shape[0]),
-        "repeated_stamps_dropped": repeated,
-        **({"stale_rows_dropped": stale, "rows_scored": int(scored["t"].shape[0])}
+        "repeated_stamps_dropped": window.repeated,
+        **({"stale_rows_dropped": window.stale, "rows_scored": int(window.scored["t"].shape[0])}
            if keep_rows else {}),
-        "incomplete_rows_dropped": incomplete,
+        "incomplete_rows_dropped": read.incomplete,
         "original_steps_s": stats.to_dict(),
         "gap_threshold_s": float(gap),
-        "gaps": gaps,
+        "gaps": [{"after_t": float(t[p.stop - 1]), "length_s": float(t[p.stop] - t[p.stop - 1])}
+                 for p in pieces[:-1]],
         "resampled": not uniform_already,
-        "stamps": ("clock" if clock_used and all(clock_used) else
-                   "clock in part" if any(clock_used) else "measured"),
-        "stamp_scatter_s": (float(np.max([c for c in clock_scatter if np.isfinite(c)]))
-                            if any(np.isfinite(c) for c in clock_scatter) else None),
+        **segmenter.stamps_summary(),
         "anti_alias_cutoff_hz": 0.4 * float(rate) if anti_alias else None,
-        "unwrapped_joints": unwrapped,
-        "position_jumps": jumps,
+        "unwrapped_joints": window.unwrapped,
+        "position_jumps": window.jumps,
         "rate_hz": float(grid_rate),
         "segments": segment_info,
-        "torque_source": torque_from,
+        "torque_source": read.torque_from,
         "column_map": column_map.to_dict() if column_map is not None else None,
-        "velocity_source": "measured (dq_ columns)" if "dq" in signals else "estimated",
-        "acceleration_source": "measured (ddq_ columns)" if "ddq" in signals else "estimated",
+        "velocity_source": "measured (dq_ columns)" if "dq" in window.signals else "estimated",
+        "acceleration_source": ("measured (ddq_ columns)" if "ddq" in window.signals
+                                else "estimated"),
     }
-    if not segments:
-        raise ValueError(f"{where}: no two consecutive samples closer than the gap threshold "
-                         f"{gap:.6g} s")
     return segments, summary
 
 
