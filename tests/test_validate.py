@@ -203,7 +203,8 @@ def test_a_failing_report_path_leaves_no_plots(files, tmp_path):
                      str(files / "other.csv"), "--out", str(blocker / "report.json"),
                      "--plots", str(tmp_path / "plots"))
     assert result.returncode == 2 and result.stderr.count("\n") == 1
-    assert "is a file, not a folder" in result.stderr or "exists and is not a folder" in result.stderr
+    assert ("is a file, not a folder" in result.stderr
+            or "exists and is not a folder" in result.stderr)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]
     with pytest.raises(ValueError, match="would overwrite a plot"):
         run_validate(None, files / "params.json", files / "other.csv",

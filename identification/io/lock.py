@@ -24,6 +24,7 @@ from identification.errors import InputError
 LOCK_NAME = ".hubo-arm.lock"
 _HELD: dict[Path, int] = {}  # folder (resolved) -> nesting count, in this process
 _FILES: dict[Path, int] = {}  # folder -> the open lock file descriptor
+_MADE: dict[Path, list[Path]] = {}  # folder -> the folders its lock made (deepest first)
 
 
 def _resolved(folder: str | os.PathLike) -> Path:
@@ -85,8 +86,9 @@ def check_unlocked(path: str | os.PathLike) -> None:
 
 
 class FolderLock:
-    """Hold ``<folder>/.hubo-arm.lock`` (see the module); the folder is made if missing.
-    InputError naming the holder's PID when another live process holds it."""
+    """Hold ``<folder>/.hubo-arm.lock`` (see the module); the folder is made if missing, and
+    removed again on release if the command left it empty. InputError naming the holder's
+    PID when another live process holds it."""
 
     def __init__(self, folder: str | os.PathLike) -> None:
         self.folder = Path(folder)
@@ -97,6 +99,11 @@ class FolderLock:
             _HELD[key] += 1
             return self
         check_unlocked(key.parent)
+        made = []  # the folders made here: removed again if the command leaves them empty
+        for folder in (self.folder, *self.folder.parents):
+            if folder.exists():
+                break
+            made.append(folder)
         self.folder.mkdir(parents=True, exist_ok=True)
         lock = self.folder / LOCK_NAME
         for _ in range(10):  # a lock file replaced while we opened it: open the new one
@@ -122,7 +129,7 @@ class FolderLock:
                            for i, a in enumerate(sys.argv)).replace("\n", " ")
         os.ftruncate(fd, 0)  # a stale holder's PID is cleared
         os.write(fd, f"{os.getpid()}\n{socket.gethostname()}\n{command}\n".encode())
-        _HELD[key], _FILES[key] = 1, fd
+        _HELD[key], _FILES[key], _MADE[key] = 1, fd, made
         return self
 
     def release(self) -> None:
@@ -139,6 +146,11 @@ class FolderLock:
         except OSError:
             pass
         os.close(fd)
+        for folder in _MADE.pop(key, []):  # a failed command leaves no empty folder behind
+            try:
+                folder.rmdir()
+            except OSError:
+                break  # not empty: the command wrote there
 
     def __enter__(self) -> FolderLock:
         return self.acquire()
