@@ -213,7 +213,10 @@ def parse_column_map(spec: str | dict[str, Any] | ColumnMap | None) -> ColumnMap
             if not isinstance(raw, dict):
                 raise ValueError(f"{path}: column map: expected a JSON object "
                                  "{\"q_{joint}\": \"their_q_{index}\", ...}")
-            pairs = list(raw.items())
+            try:
+                return _column_map(list(raw.items()), text)
+            except ValueError as exc:
+                raise InputError(f"{path}: {exc}", file=str(path)) from exc
         else:
             pairs = []
             for item in _items(text):
@@ -222,10 +225,23 @@ def parse_column_map(spec: str | dict[str, Any] | ColumnMap | None) -> ColumnMap
                 target, sep, source = item.partition("=")
                 if not sep:
                     raise ValueError(f"column map: '{item}' is not target=source")
+                if source.lstrip().startswith("="):
+                    raise InputError(f"column map: '{item}': one '=' separates the target and "
+                                     "the source", column=target.strip())
                 pairs.append((target, source))
+    return _column_map(pairs, text)
+
+
+def _column_map(pairs: list[tuple[Any, Any]], text: str) -> ColumnMap:
+    """The checked entries of ``pairs`` (target, source) as a map; a target given twice is
+    an error (which one was meant?)."""
     entries = tuple(_entry(str(target).strip(), source) for target, source in pairs)
     if not entries:
         raise ValueError("column map: no entries")
+    targets = [entry.target for entry in entries]
+    twice = next((t for t in targets if targets.count(t) > 1), None)
+    if twice is not None:
+        raise InputError(f"column map: '{twice}' is given twice; keep one", column=twice)
     return ColumnMap(entries, text)
 
 

@@ -141,6 +141,10 @@ def read_table(path: str | os.PathLike, needed: Callable[[str], bool] | None = N
     if not lines:
         raise ValueError(f"{path}: empty file (expected a header of column names)")
     sep = _delimiter(lines[0][1])
+    if sep == "," and "," not in lines[0][1] and "|" in lines[0][1]:
+        raise DataError(f"{path}: line {lines[0][0]}: the header's columns are separated by "
+                        "'|'; use commas, semicolons, tabs or spaces", file=str(path),
+                        line=lines[0][0])
     names = [name.strip().strip('"') for name in _split(lines[0][1], sep)]
     if any(not name for name in names):
         raise ValueError(f"{path}: line {lines[0][0]}: the header has an empty column name")
@@ -190,7 +194,8 @@ def _numeric_table(path: Path, names: list[str], body: list[tuple[int, str]],
             line_no, column, value = bad
             if needed(names[column]):
                 hint = (" (digit separators '_' are not read: write 1000, not 1_000)"
-                        if "_" in value else "")
+                        if "_" in value else " (decimal commas are not read: use a point)"
+                        if sep != "," and "," in value else "")
                 raise DataError(f"{path}: line {line_no}, column {names[column]}: "
                                 f"{value.strip()!r} is not a number{hint}", file=str(path),
                                 line=line_no, column=names[column]) from exc

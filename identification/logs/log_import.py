@@ -218,7 +218,11 @@ def parse_drive_gains(
                              f"(give one per joint: {', '.join(names)})", joint=missing[0])
         raw: list[Any] = [value[j] for j in names]
     elif isinstance(value, str):
-        raw = [part.strip() for part in value.split(",") if part.strip()]
+        raw = [part.strip() for part in value.strip().removesuffix(",").split(",")]
+        if "" in raw and raw != [""]:  # "1,,2": a gain left out, the rest would shift joints
+            raise InputError(f"{where}: '{value}': gain {raw.index('') + 1} is empty; give one "
+                             "number per joint, N m per A", value=value)
+        raw = [part for part in raw if part]
     else:
         raw = list(value)
     gains = []

@@ -28,6 +28,7 @@ from identification.io.json_file import numbers, read_json_object
 PERIOD_RTOL = 1e-9  # a 'period' key must equal 2 pi / omega_f to this relative tolerance
 LIMIT_CHECK_RATE = 1000.0  # Hz, the dense grid on which a trajectory is checked when read
 MAX_CHECK_SAMPLES = 2_000_000  # grid points at most (a 2000 s period at 1 kHz)
+MAX_CHECK_VALUES = 20_000_000  # grid points x harmonics (160 MB per array of the evaluation)
 LIMIT_TOLERANCE = 1e-6  # relative to the limit (or the position range): rounding, not motion
 
 
@@ -272,6 +273,20 @@ def find_limit_violations(
             f"trajectory period {trajectory.period:.6g} s is too long to check at {rate:g} Hz "
             f"(more than {MAX_CHECK_SAMPLES:.0e} samples); is omega_f in rad/s?",
             value=float(trajectory.period), limit=MAX_CHECK_SAMPLES / rate)
+    harmonics = getattr(trajectory, "harmonics", None)
+    if isinstance(harmonics, int):  # a Fourier series: its grid is (samples, harmonics)
+        top = harmonics * float(trajectory.omega_f) / (2.0 * math.pi)
+        if top > rate / 2:
+            raise LimitError(
+                f"trajectory harmonic {harmonics} is at {top:.6g} Hz, above half the {rate:g} Hz "
+                "grid its limits are checked on (it cannot be resolved there); use fewer "
+                "harmonics or a lower omega_f", value=top, limit=rate / 2)
+        if (count + 1) * harmonics > MAX_CHECK_VALUES:
+            raise LimitError(
+                f"trajectory of {harmonics} harmonics over {trajectory.period:.6g} s is too large "
+                f"to check at {rate:g} Hz ({(count + 1) * harmonics:.3g} values, more than "
+                f"{MAX_CHECK_VALUES:.0e}); use fewer harmonics", value=float(harmonics),
+                limit=MAX_CHECK_VALUES / (count + 1))
     t = np.linspace(0.0, trajectory.period, int(math.ceil(count)) + 1)
     with np.errstate(all="ignore"):
         q, qd, qdd = trajectory.evaluate(t)
