@@ -34,7 +34,7 @@ from identification.trajectories.fourier import (
 )
 from identification.urdf.checks import check_urdf
 from tests.conftest import ROOT
-from tests.test_fuzz import TWO_LINK, VALID_URDF, valid_params
+from tests.fuzz_cases import two_link_text, valid_params
 
 
 def rnea_of(robot):
@@ -116,7 +116,7 @@ def test_item5_trajectory_is_checked_on_a_dense_grid_against_the_limits(hubo, tm
 @pytest.fixture(scope="module")
 def two_link(tmp_path_factory):
     path = tmp_path_factory.mktemp("two") / "two.urdf"
-    path.write_text(TWO_LINK.format(**VALID_URDF))
+    path.write_text(two_link_text())
     return load_robot(path)
 
 
@@ -138,7 +138,7 @@ def test_item6_params_base_values_must_be_the_projection_of_the_standard_estimat
 
 
 def urdf(**fields) -> str:
-    return TWO_LINK.format(**(VALID_URDF | fields))
+    return two_link_text(**fields)
 
 
 def test_item7_urdf_content_is_checked(hubo):

@@ -23,7 +23,7 @@ from hubo_arm.stages.measure import run_measure
 from identification.io.provenance import file_sha256, stale_inputs
 from identification.logs.data import ExperimentData, read_data, write_data
 from identification.trajectories.fourier import FourierTrajectory
-from tests.test_fuzz import TWO_LINK, VALID_URDF
+from tests.fuzz_cases import two_link_text
 
 
 def _wired(module, name: str) -> bool:
@@ -185,7 +185,7 @@ def test_item6_validate_refuses_edited_base_values(files, tmp_path, capsys):
 
 
 def test_item7_urdf_content_through_info(tmp_path, capfd):
-    prismatic = TWO_LINK.format(**(VALID_URDF | {"type1": "prismatic", "axis": "1 0 0"}))
+    prismatic = two_link_text(**{"type1": "prismatic", "axis": "1 0 0"})
     (tmp_path / "slide.urdf").write_text(prismatic)
     assert main(["info", "--robot", str(tmp_path / "slide.urdf"), "--json"]) == 0
 
@@ -203,11 +203,11 @@ def test_item7_urdf_content_through_info(tmp_path, capfd):
            "nan.urdf": ({"mass": "nan"}, "link 'l1': mass is not finite"),
            "limit.urdf": ({"lower": "abc"}, "joint 'j1': lower position limit is not a number")}
     for name, (fields, expected) in bad.items():
-        (tmp_path / name).write_text(TWO_LINK.format(**(VALID_URDF | fields)))
+        (tmp_path / name).write_text(two_link_text(**fields))
         code = main(["info", "--robot", str(tmp_path / name)])
         err = capfd.readouterr().err  # file-descriptor level: Pinocchio's C++ output too
         assert code == 2 and err.count("\n") == 1 and expected in err, err
-    (tmp_path / "neg.urdf").write_text(TWO_LINK.format(**(VALID_URDF | {"ixx": "-0.01"})))
+    (tmp_path / "neg.urdf").write_text(two_link_text(**{"ixx": "-0.01"}))
     assert main(["info", "--robot", str(tmp_path / "neg.urdf")]) == 0
     assert "link 'l1': nominal inertial is not physically consistent" in capfd.readouterr().err
 
