@@ -1173,14 +1173,14 @@ def run_log(case: dict, ws: Workspace) -> Outcome:
 # ------------------------------------------------------------------------ deep and huge JSON
 
 JSON_READERS = ("trajectory", "params", "obstacles", "column map", "drive gains")
+JSON_KINDS = ("deep list", "deep object", "deep inside a key", "huge integer", "1e999",
+              "NaN token", "long list", "long string", "empty", "BOM")
 
 
 @st.composite
 def json_cases(draw) -> dict:
     return {"reader": draw(st.sampled_from(JSON_READERS)),
-            "kind": draw(st.sampled_from(["deep list", "deep object", "deep inside a key",
-                                          "huge integer", "1e999", "NaN token", "long list",
-                                          "long string", "empty", "BOM"])),
+            "kind": draw(st.sampled_from(JSON_KINDS)),
             "depth": draw(st.sampled_from([63, 65, 1000, 100_000])),
             "digits": draw(st.sampled_from([300, 310, 4000, 100_000]))}
 
@@ -1455,7 +1455,7 @@ def run_gains(case: dict, ws: Workspace) -> Outcome:
 
     if "text" in case:
         value: Any = case["text"]
-        numbers = [_number(f.strip()) for f in value.split(",")]
+        numbers = [_number(f.strip()) for f in value.strip().removesuffix(",").split(",")]
         expected = numbers if len(numbers) == 2 and None not in numbers and 0.0 not in numbers \
             else None
     else:

@@ -53,6 +53,37 @@ def test_case_class(workspace, case_class):
     one()
 
 
+def every_kind() -> list[tuple[str, object, dict]]:
+    """One input of each kind the generators choose from (their draws favour the first
+    ones): every log defect, URDF limit typo, size, output target, obstacle typo, JSON
+    shape; so each rule is tried in CI whatever the derandomized draws are."""
+    from tests import fuzz_cases as fc
+
+    cases = [("log", fc.run_log, {"defect": d, "seed": 1, "row": 50, "joint": "j2",
+                                  "glitch": 5.0}) for d in fc.LOG_DEFECTS]
+    cases += [("limits", fc.run_urdf_limits, {"type": t, "kind": k, "lower": -1.0,
+                                              "upper": 1.2, "velocity": 2.5, "effort": 20.0})
+              for k in fc.LIMIT_KINDS for t in ("revolute", "prismatic")]
+    cases += [("size", fc.run_size, {"kind": k, "huge": h, "exponent": 0.5})
+              for k in fc.SIZE_KINDS for h in (False, True)]
+    cases += [("path", fc.run_output_path, {"command": c, "target": t, "input": "trajectory"})
+              for t in fc.TARGETS for c in ("sample", "excite", "control")]
+    cases += [("obstacles", fc.run_obstacles,
+               {"items": [{"type": "sphere", "position": [0.0, 0.0, 0.0], "radius": 0.2}],
+                "typo": t}) for t in dict.fromkeys(fc.OBSTACLE_TYPOS)]
+    cases += [("json", fc.run_json, {"reader": r, "kind": k, "depth": 100_000,
+                                     "digits": 4000})
+              for r in fc.JSON_READERS for k in fc.JSON_KINDS]
+    return cases
+
+
+@pytest.mark.parametrize("name, run, case", every_kind(),
+                         ids=lambda v: v if isinstance(v, str) else "")
+def test_every_kind_of_input(workspace, name, run, case):
+    outcome = run(case, workspace)
+    assert outcome.good, f"{outcome.kind}: {outcome.detail} <- {case}"
+
+
 def test_params_reader_accepts_the_consistent_file(workspace):
     from hubo_arm.params_file import read_params
 
