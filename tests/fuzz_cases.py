@@ -898,7 +898,8 @@ COMMANDS = {  # argv of each command (its inputs in the case folder), its output
 TARGETS = ("fresh", "fresh, wrong suffix", "an input", "an input, ./ spelling",
            "an input, absolute", "a symlink to an input", "a hard link to an input",
            "the robot", "a device", "a folder", "empty", "blank", "its plot onto an input",
-           "the data's truth sidecar", "in a locked folder", "in a stale-locked folder")
+           "the data's truth sidecar", "in a locked folder", "in a stale-locked folder",
+           "a folder holding an input under a name written there")
 
 
 @st.composite
@@ -948,7 +949,13 @@ def _target(case: dict, folder: Path, ws: Workspace, argv: list[str], suffix: st
         return "plot.json", "its plot plot.png is the obstacles input"
     if target == "the data's truth sidecar" and "data.csv" in argv:
         return "data.csv.truth.json", "data.csv.truth.json is read as the data's truth"
-    if target in ("its plot onto an input", "the data's truth sidecar"):
+    if target == "a folder holding an input under a name written there" and \
+            case["command"] == "control":
+        shutil.copy(folder / "traj.json", folder / "summary.json")
+        argv[argv.index("traj.json")] = "summary.json"
+        return str(folder), "the trajectory summary.json is where control writes its summary"
+    if target in ("its plot onto an input", "the data's truth sidecar",
+                  "a folder holding an input under a name written there"):
         return str(folder / f"other{ext}"), None
     if target == "an input":
         return name, f"{name} is an input"
