@@ -773,6 +773,46 @@ def current_layout(manifest: dict[str, Any]) -> dict[str, str]:
     return layout
 
 
+SELECTION_PLOT = "settings_selection.png"  # beside report.md, drawn by write_report
+
+
+def _settings_selection(report: Report, files: RunFiles) -> None:
+    """The settings identify chose by cross-validation: per setting the candidates and
+    their scores, and the figure of the scores."""
+    params = files.params
+    record = None if params is None else params.settings_selection
+    if record is None:
+        return
+    report.add(Heading("Settings chosen by cross-validation"))
+    report.add(Para(
+        f"identify chose its settings on the identification log itself: {record.folds} folds "
+        f"({record.blocks}), each fitted ({record.method}) on the other blocks and scored on "
+        f"the left-out one by the {record.metric}."))
+    rows = []
+    for c in record.choices:
+        tried = ", ".join(f"{v if isinstance(v, str) else fmt(v)}: {fmt(s)}"
+                          for v, s in zip(c.candidates, c.scores, strict=True))
+        rows.append([c.setting, fmt(c.chosen), c.source, tried or "-"])
+    report.add(Table(["setting", "chosen", "how", "candidates: score"], rows,
+                     anchor="settings-selection"))
+    plot = report.root / SELECTION_PLOT
+    if plot.is_file():
+        report.add(Image(plot, f"Cross-validated score against the candidates ({SELECTION_PLOT})"))
+
+
+def draw_selection_plot(root: Path, files: RunFiles) -> None:
+    """Draw (or remove) the figure of the settings selection beside the report."""
+    plot = root / SELECTION_PLOT
+    record = None if files.params is None else files.params.settings_selection
+    if record is None:
+        plot.unlink(missing_ok=True)
+        return
+    from hubo_arm.plots import save_figure
+    from hubo_arm.plots.identification import settings_selection_figure
+
+    save_figure(settings_selection_figure(record.choices), plot)
+
+
 def build_report(out_dir: str | os.PathLike) -> Report:
     """The report blocks of the pipeline folder ``out_dir`` (needs ``pipeline.json``)."""
     root = Path(out_dir).resolve()
@@ -793,6 +833,7 @@ def build_report(out_dir: str | os.PathLike) -> Report:
     _key_results(report, files)
     _excitation(report, files)
     _parameters(report, files)
+    _settings_selection(report, files)
     _validation(report, files)
     _control(report, files)
     _plausibility(report, files)
@@ -803,7 +844,12 @@ def build_report(out_dir: str | os.PathLike) -> Report:
 
 
 def write_report(out_dir: str | os.PathLike) -> tuple[Path, Path]:
-    """Write ``report.md`` and ``report.html`` into ``out_dir``; returns their paths."""
+    """Write ``report.md`` and ``report.html`` into ``out_dir`` (and the settings
+    selection's figure beside them); returns their paths."""
+    root = Path(out_dir).resolve()
+    manifest = read_json(root / LAYOUT["manifest"])
+    if manifest is not None:
+        draw_selection_plot(root, RunFiles.read(root, current_layout(manifest)))
     report = build_report(out_dir)
     title = report.blocks[0].text
     md = atomic_write_text(report.root / LAYOUT["report_md"], render_markdown(report))

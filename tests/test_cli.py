@@ -69,6 +69,10 @@ def test_help_defaults_equal_the_library_defaults():
 
     assert defaults.DEFAULT_MIN_DISTANCE == DEFAULT_MIN_DISTANCE
     assert defaults.DEFAULT_CUTOFF == DEFAULT_CUTOFF
+    from identification.streaming.cross_validation import COULOMB_SPEEDS, cutoff_candidates
+
+    assert defaults.COULOMB_SPEEDS == COULOMB_SPEEDS
+    assert defaults.CUTOFF_CANDIDATES == cutoff_candidates(1e9)
     assert defaults.DEFAULT_MAX_CONDITION == DEFAULT_MAX_CONDITION
     assert defaults.DEFAULT_DURATION == DEFAULT_DURATION
     assert defaults.DEFAULT_RATE == DEFAULT_RATE

@@ -629,7 +629,12 @@ def test_cli_identify_and_validate_real_logs(hubo, real_logs):
     assert result.returncode == 0, result.stderr
     params = json.loads(out.read_text())
     assert params["friction_model"] == "viscous-coulomb-offset"
-    assert params["coulomb_speed"] == pytest.approx(3 * max(params["velocity_noise"]))
+    # chosen by cross-validation on the two runs (issue 26), one of the candidates
+    from identification.streaming.cross_validation import COULOMB_SPEEDS
+
+    assert params["coulomb_speed_source"] == "cross-validated"
+    assert params["coulomb_speed"] in COULOMB_SPEEDS
+    assert params["settings_selection"]["blocks"] == "5 time blocks of each of 2 runs"
     assert [f["file"] for f in params["files"]] == [str(folder / "a.csv"), str(folder / "b.csv")]
     assert all(f["rows"] > 100 for f in params["files"])
     assert params["files"][0]["window"] == [0.5, None]

@@ -151,7 +151,9 @@ def test_bad_params_are_refused(hubo, panda, files, tmp_path):
         run_validate(hubo, bad, files / "other.csv")
     params["standard_estimate"] = [0.0] * 5
     bad.write_text(json.dumps(params))
-    with pytest.raises(ValueError, match="'standard_estimate' has 5 values for 78 columns"):
+    columns = len(params["column_names"])
+    with pytest.raises(ValueError, match=f"'standard_estimate' has 5 values for {columns} "
+                       "columns"):
         run_validate(hubo, bad, files / "other.csv")
 
 
@@ -203,7 +205,8 @@ def test_a_failing_report_path_leaves_no_plots(files, tmp_path):
                      str(files / "other.csv"), "--out", str(blocker / "report.json"),
                      "--plots", str(tmp_path / "plots"))
     assert result.returncode == 2 and result.stderr.count("\n") == 1
-    assert "is a file, not a folder" in result.stderr or "exists and is not a folder" in result.stderr
+    assert ("is a file, not a folder" in result.stderr
+            or "exists and is not a folder" in result.stderr)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]
     with pytest.raises(ValueError, match="would overwrite a plot"):
         run_validate(None, files / "params.json", files / "other.csv",

@@ -25,6 +25,9 @@ DEFAULT_CUTOFF = 5.0  # Hz
 # identification.regressor.friction and hubo_arm.stages.identify
 FRICTION_MODELS = ("none", "viscous", "coulomb", "viscous-coulomb", "viscous-coulomb-offset")
 DEFAULT_FRICTION_MODEL = "viscous-coulomb-offset"
+# identification.streaming.cross_validation (identify's settings chosen by the log)
+COULOMB_SPEEDS = (0.001, 0.00316, 0.01, 0.0316, 0.1)  # rad/s
+CUTOFF_CANDIDATES = (5.0, 10.0, 20.0)  # Hz, those at most a quarter of the sampling rate
 # hubo_arm.stages.validate
 DEFAULT_MOVING_SPEED = 0.05  # rad/s
 # identification.logs.log_import

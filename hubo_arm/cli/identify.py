@@ -6,7 +6,8 @@ import argparse
 
 from hubo_arm.cli import common
 from hubo_arm.cli.defaults import (
-    DEFAULT_CUTOFF,
+    COULOMB_SPEEDS,
+    CUTOFF_CANDIDATES,
     DEFAULT_FRICTION_MODEL,
     DEFAULT_GAP_FACTOR,
     DEFAULT_MAX_CONDITION,
@@ -55,14 +56,16 @@ def add_data_options(parser: argparse.ArgumentParser) -> None:
 def add_friction_options(parser: argparse.ArgumentParser) -> None:
     """``--friction-model``, ``--friction`` (old), ``--coulomb-speed``, ``--min-speed``."""
     parser.add_argument("--friction-model", default=None, choices=FRICTION_MODELS,
-                        help=f"friction per joint (default {DEFAULT_FRICTION_MODEL}: fv dq + fc "
-                        "tanh(dq / v_s) + f0)")
+                        help=f"friction per joint ({DEFAULT_FRICTION_MODEL}: fv dq + fc "
+                        "tanh(dq / v_s) + f0; default: chosen by cross-validation on the log "
+                        "among them)")
     parser.add_argument("--friction", action="store_true",
                         help="older flag: viscous and Coulomb friction (--friction-model "
                         "viscous-coulomb)")
     parser.add_argument("--coulomb-speed", type=float, default=None, metavar="V_S",
-                        help="rad/s of the smooth sign tanh(dq / v_s); 0: hard sign (default: 3 x "
-                        "the velocity noise measured in the data)")
+                        help="rad/s of the smooth sign tanh(dq / v_s); 0: hard sign (default: "
+                        "chosen by cross-validation on the log among "
+                        f"{', '.join(f'{v:g}' for v in COULOMB_SPEEDS)})")
     parser.add_argument("--min-speed", type=float, default=None, metavar="V",
                         help="drop a joint's equations where it moves slower than V rad/s (and "
                         "one filter period around, and around every velocity reversal); 0 keeps "
@@ -116,9 +119,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         "in noise variances per unit of log-det divergence, or 'auto' (default: "
                         "chosen by prediction of held-out blocks of the log, the runs or, with "
                         "one run, 5 time windows of it; reported in params.json)")
-    parser.add_argument("--cutoff", type=float, default=DEFAULT_CUTOFF,
-                        help=f"low-pass cut-off when derivatives are estimated, Hz "
-                        f"(default {DEFAULT_CUTOFF:g})")
+    parser.add_argument("--cutoff", type=float, default=None,
+                        help="low-pass cut-off when derivatives are estimated, Hz (default: "
+                        "chosen by cross-validation on the log among "
+                        f"{', '.join(f'{c:g}' for c in CUTOFF_CANDIDATES)} Hz, those "
+                        "below a quarter of the sampling rate)")
     parser.add_argument("--decimate", type=int, default=None,
                         help="keep every DECIMATE-th sample (default: 10 samples per cut-off "
                         "period when derivatives are estimated, else 1)")
@@ -171,7 +176,9 @@ def run(args: argparse.Namespace) -> int:
 
 
 def print_summary(result) -> None:
-    """The identification in a few lines (``result``: an ``IdentifyResult``)."""
+    """The identification in a few lines (``result``: an ``IdentifyResult``); one line per
+    setting chosen by cross-validation."""
+    from hubo_arm.stages.settings_choice import choice_line
     from identification.estimation.estimators import POORLY_IDENTIFIED_PERCENT
 
     rms = ", ".join("-" if v is None else f"{v:.3g}" for v in result.residual_rms)
@@ -187,6 +194,9 @@ def print_summary(result) -> None:
               + f"), solver {estimator['solver_status']}; total moving mass "
               f"{check['total_mass']:.4g} kg (prior {check['prior_total_mass']:.4g} kg), "
               + (f"{flags} plausibility flag(s) (warnings above)" if flags else "plausible"))
+    if result.settings_selection is not None:
+        for choice in result.settings_selection.choices:
+            print(choice_line(choice))
     print(f"friction {result.friction_model}, Coulomb speed "
           f"{result.coulomb_speed:.3g} rad/s, min speed {result.min_speed:.3g} rad/s; "
           + "; ".join(f"{f['file']}: {f['rows']} samples" for f in result.files))

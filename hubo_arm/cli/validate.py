@@ -115,7 +115,7 @@ def print_table(report) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Validate and print the metrics."""
-    from hubo_arm.stages.validate import is_nominal, run_validate
+    from hubo_arm.stages.validate import run_validate
 
     robot = common.load_robot_from_args(args) if args.robot is not None else None
     plot_dir = plot_folder(args)

@@ -108,3 +108,37 @@ def plot_torque_error(
 ) -> None:
     """``torque_error_figure`` saved as a PNG file."""
     save_figure(torque_error_figure(t, error, joint_names, title), path)
+
+
+def settings_selection_figure(choices: Sequence, title: str = "Settings chosen by "
+                              "cross-validation") -> Figure:
+    """One panel per setting with candidates (``SettingChoice`` records): the
+    cross-validated score (pooled normalised RMS of the left-out blocks) against the
+    candidates, the chosen one marked; numbers on a log axis, names as bars."""
+    shown = [c for c in choices if c.candidates]
+    fig = Figure(figsize=(4.0 * max(len(shown), 1), 3.4))
+    for k, choice in enumerate(shown):
+        ax = fig.add_subplot(1, max(len(shown), 1), k + 1)
+        scores = [np.nan if s is None else s for s in choice.scores]
+        if all(isinstance(c, str) for c in choice.candidates):
+            x = np.arange(len(choice.candidates))
+            colours = ["tab:orange" if c == choice.chosen else "tab:blue"
+                       for c in choice.candidates]
+            ax.bar(x, scores, color=colours)
+            ax.set_xticks(x, choice.candidates, rotation=30, ha="right", fontsize=7)
+        else:
+            values = [float(c) for c in choice.candidates]
+            ax.plot(values, scores, "o-", color="tab:blue")
+            if choice.chosen in choice.candidates:
+                i = list(choice.candidates).index(choice.chosen)
+                ax.plot([values[i]], [scores[i]], "o", color="tab:orange", ms=10,
+                        label="chosen")
+                ax.legend(fontsize=8)
+            if min(values) > 0:
+                ax.set_xscale("log")
+        unit = {"cutoff": " (Hz)", "coulomb_speed": " (rad/s)"}.get(choice.setting, "")
+        ax.set_xlabel(choice.setting.replace("_", " ") + unit)
+        ax.set_ylabel("cross-validated normalised RMS")
+        ax.grid(True, alpha=0.3)
+    fig.suptitle(title)
+    return fig

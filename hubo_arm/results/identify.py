@@ -25,6 +25,40 @@ class BaseParameter(Record):
 
 
 @dataclass(frozen=True, kw_only=True)
+class SettingChoice(Record):
+    """One setting chosen by cross-validation (or given): ``setting`` (``coulomb_speed``
+    rad/s, ``cutoff`` Hz, ``friction_model``), the value used, how it was decided
+    (``cross-validated``, ``given``, or why it was not searched), the candidates tried and
+    per candidate its cross-validated score (the best over the other settings; the
+    pooled normalised RMS of the left-out blocks, dimensionless)."""
+
+    setting: str
+    chosen: float | str | None
+    source: str
+    candidates: tuple[float | str, ...]
+    scores: tuple[float | None, ...]
+
+
+@dataclass(frozen=True, kw_only=True)
+class SettingsSelection(Record):
+    """``settings_selection`` of params.json: the blocked cross-validation identify ran
+    (``identification.streaming.cross_validation``): the metric, the blocks and folds,
+    the estimator the folds used, one ``SettingChoice`` per setting and the score of every
+    combination tried (``grid``: cutoff, friction_model, coulomb_speed, score)."""
+
+    metric: str
+    blocks: str
+    folds: int
+    method: str
+    choices: tuple[SettingChoice, ...]
+    grid: tuple[Json, ...]
+
+    def choice(self, setting: str) -> SettingChoice | None:
+        """The entry of ``setting`` (None if absent)."""
+        return next((c for c in self.choices if c.setting == setting), None)
+
+
+@dataclass(frozen=True, kw_only=True)
 class IdentifyResult(Record):
     """``params.json`` (every field in docs/reference/file-formats.md); ``path`` the file,
     ``seconds`` the stage's wall time."""
@@ -64,6 +98,7 @@ class IdentifyResult(Record):
     links: Json = json_field(omit_none=True, default=None)  # physical only
     plausibility: Json = json_field(omit_none=True, default=None)  # physical only
     true_base_error_max: float | None = json_field(omit_none=True, default=None)
+    settings_selection: SettingsSelection | None = json_field(omit_none=True, default=None)
     path: Path | None = not_in_file()
     seconds: float | None = not_in_file(compare=False)
 

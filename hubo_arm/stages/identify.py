@@ -24,11 +24,18 @@ from typing import Any, Literal, get_args
 
 import numpy as np
 
-from hubo_arm.results.identify import BaseParameter, IdentifyResult
+from hubo_arm.results.identify import BaseParameter, IdentifyResult, SettingsSelection
 from hubo_arm.robot import Robot, resolve_robot
 from hubo_arm.settings import baseline, check_choice, is_number, setting_names, with_changes
-from hubo_arm.stages.log_reading import LogSettings, ReadLogs, data_specs, data_text, read_logs
+from hubo_arm.stages.log_reading import (
+    LogSettings,
+    ReadLogs,
+    data_specs,
+    data_text,
+    import_for_identify,
+)
 from hubo_arm.stages.measure import load_truth, robot_source, truth_path
+from hubo_arm.stages.settings_choice import choose_settings
 from hubo_arm.truth_file import true_vector
 from identification.errors import DataError, InputError
 from identification.estimation.estimators import (
@@ -97,13 +104,15 @@ class IdentifySettings:
     (options ``prior_weight``, ``tol``, ``max_iterations`` of
     ``identification.physical.estimate.physical_estimate``), with ``method_options``.
     ``friction_model``: none, viscous, coulomb, viscous-coulomb or viscous-coulomb-offset
-    (None: the default ``viscous-coulomb-offset``, or ``viscous-coulomb`` when the older
-    ``friction`` is True); ``armature`` adds rotor inertia. ``coulomb_speed`` (rad/s): the
-    v_s of ``tanh(dq / v_s)``, 0 the hard sign, None 3 x the velocity noise measured in the
-    data. ``min_speed`` (rad/s): equations of a joint slower than this (and one cut-off
+    (None: chosen by cross-validation among them, ``settings_choice``; ``viscous-coulomb``
+    when the older ``friction`` is True); ``armature`` adds rotor inertia.
+    ``coulomb_speed`` (rad/s): the v_s of ``tanh(dq / v_s)``, 0 the hard sign, None
+    cross-validated (3 x the velocity noise measured in the data where cross-validation
+    cannot run). ``min_speed`` (rad/s): equations of a joint slower than this (and one cut-off
     period around) are dropped; None: 5 x the velocity noise, at least 0.01, with a
-    Coulomb term (else 0); 0: none. ``cutoff`` (Hz) and ``decimate`` apply when
-    derivatives are estimated. ``seed`` drives the random states of the base parameter
+    Coulomb term (else 0); 0: none. ``cutoff`` (Hz; None: cross-validated) and
+    ``decimate`` apply when derivatives are estimated. ``seed`` drives the random states
+    of the base parameter
     computation. Data whose base regressor is rank deficient or has a condition number
     above ``max_cond`` are refused (every method; ``inf`` refuses only rank deficiency).
     ``log``: how the logs are read (``LogSettings``). The defaults are the pipeline's (a
@@ -113,7 +122,7 @@ class IdentifySettings:
     method: Method = "ridge"  # the paper's estimator (eq. 26), as in the pipeline
     friction: bool = False
     armature: bool = True
-    cutoff: float = DEFAULT_CUTOFF
+    cutoff: float | None = None  # Hz; None: cross-validated (settings_choice)
     seed: int = 0
     decimate: int | None = None
     max_cond: float = DEFAULT_MAX_CONDITION
@@ -138,14 +147,16 @@ class IdentifySettings:
             check_coulomb_speed(self.coulomb_speed)
         if self.min_speed is not None:
             check_min_speed(self.min_speed)
-        if not (is_number(self.cutoff) and self.cutoff > 0):
+        if self.cutoff is not None and not (is_number(self.cutoff) and self.cutoff > 0):
             raise InputError(f"cut-off must be a positive number of Hz, got {self.cutoff}",
                              value=self.cutoff)
 
     @classmethod
     def ideal(cls, **changes: Any) -> IdentifySettings:
-        """The paper's setting: rigid bodies only (no friction, no rotor inertia)."""
-        return cls(**{"friction_model": "none", "armature": False, **changes})
+        """The paper's setting: rigid bodies only (no friction, no rotor inertia), its fixed
+        5 Hz filter (nothing cross-validated)."""
+        return cls(**{"friction_model": "none", "armature": False, "cutoff": DEFAULT_CUTOFF,
+                      **changes})
 
     def resolved_friction_model(self) -> str:
         """The friction model used: the given one, else the default (see the class)."""
@@ -192,10 +203,12 @@ class RegressionModel:
 
 
 def regression_model(robot: Robot, s: IdentifySettings, velocity_noise: np.ndarray,
-                     say: Callable[[str], None]) -> RegressionModel:
+                     say: Callable[[str], None], coulomb_source: str | None = None
+                     ) -> RegressionModel:
     """The columns of the settings' friction model and rotor inertia, the Coulomb and
     minimum speeds (given, or from the velocity noise measured in the data) and the base
-    parameters over the robot's position range."""
+    parameters over the robot's position range; ``coulomb_source``: where a Coulomb speed
+    in ``s`` came from (None: given)."""
     friction_model = s.resolved_friction_model()
     has_coulomb = ColumnSet(friction_model=friction_model).coulomb
     coulomb_speed = (default_coulomb_speed(velocity_noise) if s.coulomb_speed is None
@@ -211,8 +224,9 @@ def regression_model(robot: Robot, s: IdentifySettings, velocity_noise: np.ndarr
     say(f"identify: {len(columns.names(robot.nv))} parameters, {base.n_base} base parameters, "
         f"friction {friction_model}" + (f" (Coulomb speed {columns.coulomb_speed:.3g} rad/s)"
                                         if columns.coulomb else ""))
-    coulomb_source = ("given" if s.coulomb_speed is not None else
-                      f"{COULOMB_SPEED_NOISE_FACTOR:g} x the velocity noise")
+    coulomb_source = coulomb_source or (
+        "given" if s.coulomb_speed is not None else
+        f"{COULOMB_SPEED_NOISE_FACTOR:g} x the velocity noise")
     min_source = ("given" if s.min_speed is not None else
                   f"{MIN_SPEED_NOISE_FACTOR:g} x the velocity noise, at least "
                   f"{MIN_SPEED_FLOOR:g} rad/s" if has_coulomb else "none without a Coulomb term")
@@ -539,7 +553,8 @@ def base_entries(base: BaseParameters, est: Estimate, truth: np.ndarray | None
 def identify_result(robot: Robot, specs: list[DataSpec], s: IdentifySettings, logs: ReadLogs,
                     model: RegressionModel, streamed: StreamedData, fit: Fit,
                     files: list[dict[str, Any]], truth: np.ndarray | None,
-                    out_path: str | os.PathLike, seconds: float) -> IdentifyResult:
+                    out_path: str | os.PathLike, seconds: float,
+                    selection: SettingsSelection | None = None) -> IdentifyResult:
     """The result of the steps, as params.json holds it (``files``: ``file_records``)."""
     columns, base, est, first = model.columns, model.base, fit.estimate, logs.plans.prepared[0]
     entries = base_entries(base, est, truth)
@@ -562,7 +577,7 @@ def identify_result(robot: Robot, specs: list[DataSpec], s: IdentifySettings, lo
         cutoff=first.cutoff, decimate=first.decimate, import_summary=logs.import_record(),
         estimator=est.extras, seed=s.seed,
         inputs=inputs_record([p for spec in specs for p in spec.paths]),
-        links=fit.links, plausibility=fit.plausibility,
+        links=fit.links, plausibility=fit.plausibility, settings_selection=selection,
         true_base_error_max=(None if truth is None
                              else float(np.max(np.abs(est.base_values - truth)))),
         path=out_path, seconds=seconds,
@@ -602,8 +617,9 @@ def run_identify(
     robot = resolve_robot(robot)
     started = time.perf_counter()
     where = specs[0].text if len(specs) == 1 else f"{len(specs)} data files"
-    logs = read_logs(robot, specs, s.log, s.cutoff, s.decimate, say)
-    model = regression_model(robot, s, logs.velocity_noise, say)
+    choice = choose_settings(robot, import_for_identify(robot, specs, s.log), s, say)
+    s, logs = choice.settings, choice.logs
+    model = regression_model(robot, s, logs.velocity_noise, say, choice.coulomb_source)
     streamed = stream_data(robot, logs, model, s, where, say, verbose=progress is not None)
     fit = fit_parameters(robot, model, streamed, logs, s, where, warn)
     if fit.plausibility is not None:
@@ -613,7 +629,7 @@ def run_identify(
     say_idle_parts(files, say)
     truth = true_base(specs, robot, model, s.armature, warn)
     result = identify_result(robot, specs, s, logs, model, streamed, fit, files, truth,
-                             out_path, seconds)
+                             out_path, seconds, choice.record)
     with OutputSet() as out:
         out.json(out_path, result.to_json())
     say(f"identify: {s.method}, condition number {fit.estimate.condition_number:.4g}, "

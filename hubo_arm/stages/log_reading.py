@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Literal
 
 import numpy as np
@@ -142,11 +142,9 @@ def read_rows(robot: Robot, specs: list[DataSpec], log: LogSettings) -> LogImpor
     return logs
 
 
-def read_logs(robot: Robot, specs: list[DataSpec], log: LogSettings, cutoff: float | None,
-              decimate: int | None, say: Callable[[str], None] | None = None) -> ReadLogs:
-    """Read, resample and plan every log. With measured velocities, each joint's velocity
-    source (the measured dq_ or the positions, ``choose_velocity_source``) is chosen first
-    and stated in the import summary (``velocity_source``)."""
+def import_for_identify(robot: Robot, specs: list[DataSpec], log: LogSettings) -> LogImport:
+    """Every log read and resampled (nothing chosen or planned yet), with the warnings about
+    position jumps, torques that explain no gravity and data beyond the robot's limits."""
     gains = parse_drive_gains(log.drive_gains, robot.joint_names)
     logs = import_logs(specs, robot.joint_names, rate=log.rate, drive_gains=gains,
                        torque_source=log.torque_source, gap_factor=log.gap_factor,
@@ -156,7 +154,21 @@ def read_logs(robot: Robot, specs: list[DataSpec], log: LogSettings, cutoff: flo
     for index in range(len(logs.files)):  # torques that explain no gravity, per file
         warn_gravity(robot, [seg for seg, f in zip(logs.segments, logs.segment_files,
                                                    strict=True) if f == index])
-    logs.segments, choice = choose_velocity_source(logs.segments, cutoff, log.velocity_source)
+    for segment in logs.segments:  # wrong units (degrees, N mm) show as data beyond limits
+        if segment.locate is None:  # resampled: the file's lines are gone, its times are not
+            segment.locate = lambda row, t=segment.t: f"t = {t[row]:.6g} s"
+        warn_data_limits(robot, segment)
+    return logs
+
+
+def plan_logs(imported: LogImport, log: LogSettings, cutoff: float | None,
+              decimate: int | None, say: Callable[[str], None] | None = None) -> ReadLogs:
+    """The logs as identify at ``cutoff`` (Hz) uses them: with measured velocities each
+    joint's velocity source chosen (``choose_velocity_source``, stated in the import
+    summary's ``velocity_source``), the segments planned. ``imported`` is left as it is."""
+    logs = replace(imported, summary=dict(imported.summary))
+    logs.segments, choice = choose_velocity_source(imported.segments, cutoff,
+                                                   log.velocity_source)
     if choice is not None:
         logs.summary["velocity_source"] = {**choice.to_dict(), "text": choice.describe()}
         if say is not None:
@@ -164,8 +176,10 @@ def read_logs(robot: Robot, specs: list[DataSpec], log: LogSettings, cutoff: flo
                 f"rad/s from dq_, {choice.noise_positions[0].max():.3g} rad/s from the "
                 "positions, largest joint)")
     plans = plan_segments(logs.segments, cutoff=cutoff, decimate=decimate)
-    for segment in logs.segments:  # wrong units (degrees, N mm) show as data beyond limits
-        if segment.locate is None:  # resampled: the file's lines are gone, its times are not
-            segment.locate = lambda row, t=segment.t: f"t = {t[row]:.6g} s"
-        warn_data_limits(robot, segment)
     return ReadLogs(logs, plans, segments_velocity_noise(logs.segments, plans))
+
+
+def read_logs(robot: Robot, specs: list[DataSpec], log: LogSettings, cutoff: float | None,
+              decimate: int | None, say: Callable[[str], None] | None = None) -> ReadLogs:
+    """Read, resample and plan every log (``import_for_identify`` then ``plan_logs``)."""
+    return plan_logs(import_for_identify(robot, specs, log), log, cutoff, decimate, say)

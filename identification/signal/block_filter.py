@@ -27,6 +27,7 @@ Memory: the channels times ``block + lookahead`` samples, whatever the signal le
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from functools import lru_cache
@@ -41,7 +42,12 @@ MAX_ROWS_PER_SPAN = 16  # at most this many kept rows per block (their outputs c
 
 def filter_sections(rate: float, cutoff: float, order: int) -> np.ndarray:
     """Butterworth low-pass as second-order sections, (n_sections, 6), as in
-    ``data.lowpass`` (rate, cutoff in Hz)."""
+    ``data.lowpass`` (rate, cutoff in Hz); a fresh copy of the cached design."""
+    return _sections(float(rate), float(cutoff), int(order)).copy()
+
+
+@functools.lru_cache(maxsize=64)
+def _sections(rate: float, cutoff: float, order: int) -> np.ndarray:
     import scipy.signal  # slow to import: only when filtering
 
     return scipy.signal.butter(order, cutoff, btype="low", fs=rate, output="sos")

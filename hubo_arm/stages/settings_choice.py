@@ -1,0 +1,177 @@
+"""Identify's settings chosen by the log itself: the Coulomb speed, the filter cut-off and
+the friction model by blocked cross-validation (``identification.streaming.cross_validation``)
+unless given; the result is the settings to identify with, the logs planned at the chosen
+cut-off and the ``settings_selection`` record of params.json."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from typing import Any
+
+from hubo_arm.results.identify import SettingChoice, SettingsSelection
+from hubo_arm.robot import Robot
+from hubo_arm.stages.log_reading import ReadLogs, plan_logs
+from identification.errors import DataError, InputError
+from identification.logs.log_import import LogImport
+from identification.regressor.base_parameters import compute_base_parameters
+from identification.regressor.friction import (
+    COULOMB_SPEED_NOISE_FACTOR,
+    FRICTION_MODELS,
+    default_min_speed,
+)
+from identification.regressor.observation import ColumnSet
+from identification.signal.filters import DEFAULT_CUTOFF
+from identification.streaming.cross_validation import (
+    COULOMB_SPEEDS,
+    CutoffPass,
+    Selection,
+    Superset,
+    candidates,
+    cross_validate,
+    cutoff_candidates,
+    has_coulomb,
+    reduce_blocks,
+    split_blocks,
+)
+
+METRIC = ("pooled normalised RMS (estimation.validation) of the left-out blocks against the "
+          "raw measured torque, on the rows every candidate keeps")
+SETTINGS = ("friction_model", "coulomb_speed", "cutoff")
+
+
+@dataclass(frozen=True)
+class Choice:
+    """The settings to identify with (every searched setting fixed), the logs planned at
+    its cut-off, the record (None when nothing was searched) and the Coulomb speed's
+    source (None: as the settings say)."""
+
+    settings: Any  # IdentifySettings
+    logs: ReadLogs
+    record: SettingsSelection | None
+    coulomb_source: str | None
+
+
+def _fallback(s: Any, logs: ReadLogs, cutoff: float, say: Callable[[str], None],
+              why: str) -> Choice:
+    """The documented defaults when cross-validation cannot run."""
+    say(f"identify: settings not cross-validated ({why}): the defaults are used")
+    return Choice(replace(s, cutoff=cutoff), logs, None,
+                  None if s.coulomb_speed is not None else
+                  f"{COULOMB_SPEED_NOISE_FACTOR:g} x the velocity noise (not cross-validated: "
+                  f"{why})")
+
+
+def choose_settings(robot: Robot, imported: LogImport, s: Any, say: Callable[[str], None]
+                    ) -> Choice:
+    """Cross-validate what ``s`` leaves open (None: ``cutoff``, ``coulomb_speed``,
+    ``friction_model``; the cut-off only where derivatives are estimated)."""
+    reading = DEFAULT_CUTOFF if s.cutoff is None else float(s.cutoff)
+    logs = plan_logs(imported, s.log, reading, s.decimate, say)
+    estimated = [p for p in logs.plans.prepared if p.filtered]
+    model_given = s.friction_model is not None or s.friction
+    models = (s.resolved_friction_model(),) if model_given else FRICTION_MODELS
+    coulomb = any(has_coulomb(m) for m in models)
+    speeds = (float(s.coulomb_speed),) if s.coulomb_speed is not None else COULOMB_SPEEDS
+    if not estimated:
+        cutoffs: tuple[float | None, ...] = (None,)
+    elif s.cutoff is not None:
+        cutoffs = (reading,)
+    else:
+        cutoffs = cutoff_candidates(min(p.rate for p in estimated))
+    searched = {"friction_model": len(models) > 1,
+                "coulomb_speed": coulomb and s.coulomb_speed is None,
+                "cutoff": len(cutoffs) > 1}
+    if not any(searched.values()):
+        cutoff = reading if cutoffs[0] is None else cutoffs[0]
+        if cutoff != reading:
+            logs = plan_logs(imported, s.log, cutoff, s.decimate)
+        return Choice(replace(s, cutoff=cutoff), logs, None, None)
+    columns = ColumnSet(armature=bool(s.armature), friction_model="viscous-coulomb-offset",
+                        coulomb_speed=speeds[0])
+    base = compute_base_parameters(robot.model, robot.q_lower, robot.q_upper, columns,
+                                   seed=s.seed)
+    try:
+        superset = Superset(base, columns, robot.nv, speeds)
+    except InputError as exc:
+        return _fallback(s, logs, reading, say, str(exc))
+    read = {c: logs if c in (None, reading) else plan_logs(imported, s.log, c, s.decimate)
+            for c in cutoffs}
+    passes, blocks_text = cutoff_passes(read, s.min_speed, coulomb)
+    grid = candidates(cutoffs, models, speeds)
+    say(f"identify: cross-validating {len(grid)} settings on {blocks_text} "
+        f"({len(cutoffs)} regressor pass(es))")
+    try:
+        reduced = reduce_blocks(robot.model, superset, passes, s.decimate)
+        selection = cross_validate(reduced, superset, grid, blocks_text)
+    except (DataError, ValueError) as exc:
+        return _fallback(s, logs, reading, say, str(exc))
+    chosen = selection.chosen
+    cutoff = reading if chosen.cutoff is None else chosen.cutoff
+    settings = replace(s, cutoff=cutoff, friction_model=chosen.friction_model,
+                       coulomb_speed=(chosen.coulomb_speed if has_coulomb(chosen.friction_model)
+                                      else s.coulomb_speed))
+    record = selection_record(selection, searched, estimated=bool(estimated))
+    say("identify: chose " + ", ".join(
+        f"{c.setting.replace('_', ' ')} {c.chosen:g}" if isinstance(c.chosen, float) else
+        f"{c.setting.replace('_', ' ')} {c.chosen}" for c in record.choices
+        if c.chosen is not None) + f" (cross-validated on {blocks_text})")
+    source = "cross-validated" if searched["coulomb_speed"] else None
+    return Choice(settings, read[chosen.cutoff], record, source)
+
+
+def cutoff_passes(read: dict[float | None, ReadLogs], min_speed: float | None, coulomb: bool
+                  ) -> tuple[list[CutoffPass], str]:
+    """Per cut-off candidate its blocks (the logs as planned at it) and the Coulomb mask's
+    minimum speed (given, else from its velocity noise); and what the blocks are."""
+    passes, text = [], ""
+    for c, r in read.items():
+        speed = (float(min_speed) if min_speed is not None else
+                 default_min_speed(r.velocity_noise) if coulomb else 0.0)
+        kept = r.plans.indices
+        blocks, text = split_blocks([r.imported.segments[i] for i in kept],
+                                    [r.imported.segment_files[i] for i in kept])
+        passes.append(CutoffPass(c, blocks, speed))
+    return passes, text
+
+
+def selection_record(selection: Selection, searched: dict[str, bool], estimated: bool
+                     ) -> SettingsSelection:
+    """``settings_selection`` of params.json."""
+    chosen = selection.chosen
+    choices = []
+    for setting in SETTINGS:
+        profile = selection.profile(setting)
+        value: Any = getattr(chosen, setting)
+        if setting == "cutoff" and not estimated:
+            source = "not searched: the derivatives are measured (no filter)"
+        elif setting == "coulomb_speed" and not has_coulomb(chosen.friction_model):
+            source = ("cross-validated (the chosen friction model has no Coulomb term)"
+                      if searched[setting] else "not used (no Coulomb term)")
+        else:
+            source = "cross-validated" if searched[setting] else "given"
+        choices.append(SettingChoice(
+            setting=setting, chosen=value, source=source,
+            candidates=tuple(v for v, _ in profile if v is not None),
+            scores=tuple(score for v, score in profile if v is not None)))
+    grid = tuple({"cutoff": c.cutoff, "friction_model": c.friction_model,
+                  "coulomb_speed": c.coulomb_speed,
+                  "score": score if math.isfinite(score) else None}
+                 for c, score in selection.scores.items())
+    return SettingsSelection(metric=METRIC, blocks=selection.blocks, folds=selection.folds,
+                             method=selection.method, choices=tuple(choices), grid=grid)
+
+
+def choice_line(choice: SettingChoice) -> str:
+    """The CLI's line for one setting."""
+    unit = {"cutoff": " Hz", "coulomb_speed": " rad/s"}.get(choice.setting, "")
+    name = choice.setting.replace("_", " ")
+    value = choice.chosen if isinstance(choice.chosen, str) or choice.chosen is None \
+        else f"{choice.chosen:.3g}"
+    if not choice.candidates:
+        return f"identify: {name} {value}{unit} ({choice.source})"
+    best = dict(zip(choice.candidates, choice.scores, strict=True)).get(choice.chosen)
+    tried = ", ".join(c if isinstance(c, str) else f"{c:g}" for c in choice.candidates)
+    score = "" if best is None else f", score {best:.4g}"
+    return (f"identify: {name} {value}{unit} ({choice.source}{score}; candidates {tried})")

@@ -1,0 +1,537 @@
+"""Settings chosen by the log itself: blocked cross-validation of the Coulomb speed, the
+filter cut-off and the friction model.
+
+**Folds.** Each run (file) of the identification log is cut on its own into ``FOLDS``
+contiguous time blocks (a segment crossing a block edge is split there; each piece is
+filtered on its own, so no filtered sample of a training block sees the left-out one, and
+no block straddles two runs). Fold k fits on every block but the k-th of each run and
+predicts those. Leaving whole runs out instead was measured and not kept: on the KUKA
+logs (two runs, one predicted 6 x worse from the other than the held-out run is) it chose
+settings 24-75 % worse on the held-out run (docs/design/identification.md).
+
+**One regressor pass per cut-off.** Each block is streamed once per cut-off candidate
+(``reduce_blocks``): the regressor of the full friction model (viscous, Coulomb at the
+first candidate speed, offset, and rotor inertia when asked) plus one extra Coulomb column
+per further candidate speed (``tanh(dq / v_s)``), filtered in parallel and folded into
+per-block QR factors (``reduction``), exactly as the identification stream folds its rows.
+A fold's training system is the left-out block's factors left out of the combination
+(``ReducedSystem.combine``); a candidate friction model and Coulomb speed is a subset of
+the columns, whose factor is the QR of those columns of the combined factor. No candidate
+rebuilds the regressor.
+
+**The score** is ``estimation.validation``'s pooled normalised RMS (sqrt(sum e^2 / sum
+tau^2)) of every left-out block together, against the raw measured torque, on one fixed
+set of rows and states for every candidate, as validate scores models: the measured
+derivatives, or the states estimated at the highest candidate cut-off
+(``scoring_cutoff``; a candidate's own states would score the filter with the model). The
+rows being the same, the denominator is the same for every candidate and the choice is the
+one pooled RMS (N m) would make; normalised, the score compares across logs. The fit of
+each candidate uses the equations identify keeps (slow samples left out for the Coulomb
+term's sake, ``min_speed``); the scoring uses every row, as validate does.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+import scipy.linalg
+
+from identification.errors import DataError, InputError
+from identification.logs.data import ExperimentData, SegmentInfo, plan_segment
+from identification.logs.segments import segment_mask, torque_above_cutoff
+from identification.regressor.base_parameters import BaseParameters
+from identification.regressor.friction import FRICTION_MODELS
+from identification.regressor.observation import ColumnSet
+from identification.signal.block_filter import SampledFiltFilt
+from identification.signal.filters import DEFAULT_CUTOFF, DEFAULT_ORDER
+from identification.streaming.reduction import QRAccumulator, ReducedSystem, _fold
+from identification.streaming.stream import (
+    CHUNK,
+    THREADED,
+    _Channels,
+    _FilteredStates,
+    _measured_velocities,
+    _Pipeline,
+    _raw_states,
+    kept_velocities,
+    nonzero_pattern,
+)
+
+FOLDS = 5  # contiguous time blocks of a single run
+# rad/s: half decades from about a hard sign (below any speed an arm's encoders resolve
+# usefully in its gears) to a smooth law over a tenth of a rad/s
+COULOMB_SPEEDS = (0.001, 0.00316, 0.01, 0.0316, 0.1)
+# octaves around the documented default cut-off (Hz): an arm's motion is slow whatever its
+# logger's rate, and each candidate costs one regressor pass
+CUTOFF_FACTORS = (1.0, 2.0, 4.0)
+# the folds are fitted by least squares whatever identify's estimator: the settings act
+# through the data; a ridge's own choice of its weight per fold (GCV) would cost an SVD each
+CV_METHOD = "ols"
+MAX_CUTOFF_FRACTION = 0.25  # of the sampling rate: at most half the Nyquist frequency
+SCORE_SAMPLES_PER_PERIOD = 10  # scored rows per period of the default cut-off
+
+
+def cutoff_candidates(rate: float) -> tuple[float, ...]:
+    """The cut-off candidates (Hz) for a log sampled at ``rate`` Hz (``CUTOFF_FACTORS`` x
+    ``DEFAULT_CUTOFF`` up to ``MAX_CUTOFF_FRACTION`` of the rate; at least the lowest)."""
+    out = tuple(DEFAULT_CUTOFF * f for f in CUTOFF_FACTORS
+                if DEFAULT_CUTOFF * f <= MAX_CUTOFF_FRACTION * rate)
+    return out or (min(DEFAULT_CUTOFF * CUTOFF_FACTORS[0], 0.4 * rate),)
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """One combination of settings: cut-off (Hz, None with measured derivatives), friction
+    model and Coulomb speed (rad/s; 0 when the model has no Coulomb term)."""
+
+    cutoff: float | None
+    friction_model: str
+    coulomb_speed: float
+
+
+def has_coulomb(friction_model: str) -> bool:
+    return ColumnSet(friction_model=friction_model).coulomb
+
+
+def candidates(cutoffs: Sequence[float | None], models: Sequence[str],
+               speeds: Sequence[float]) -> list[Candidate]:
+    """Every combination, in a fixed order (cut-offs, models, speeds)."""
+    out = []
+    for c in cutoffs:
+        for m in models:
+            for v in (speeds if has_coulomb(m) else (0.0,)):
+                out.append(Candidate(c, m, float(v)))
+    return out
+
+
+# ---------------------------------------------------------------- the superset of columns
+
+
+@dataclass
+class Superset:
+    """The base columns of the full model plus one extra Coulomb column per joint and
+    further candidate speed: column ``n_base + i * nv + j`` is joint j's ``tanh(dq_j /
+    speeds[i + 1])``; the base's own ``fc_j`` is at ``speeds[0]``."""
+
+    base: BaseParameters
+    columns: ColumnSet
+    nv: int
+    speeds: tuple[float, ...]
+    joint_columns: list[np.ndarray] = field(init=False)
+    kinds: dict[str, list[int]] = field(init=False)
+
+    def __post_init__(self) -> None:
+        names = self.columns.names(self.nv)
+        base_names = [names[i] for i in self.base.base_indices]
+        self.kinds = {}
+        for kind in ("fv", "fc", "f0"):
+            positions = []
+            for j in range(self.nv):
+                name = f"{kind}_{j + 1}"
+                if name not in base_names:
+                    raise InputError(f"friction column {name} is not a base parameter of its "
+                                     "own; the friction model cannot be chosen by subsets",
+                                     value=name)
+                row = self.base.projection[base_names.index(name)] if hasattr(
+                    self.base, "projection") else None
+                if row is not None and np.count_nonzero(np.abs(row) > 1e-12) != 1:
+                    raise InputError(f"friction column {name} is grouped with others in the "
+                                     "base parameters", value=name)
+                positions.append(base_names.index(name))
+            self.kinds[kind] = positions
+
+    @property
+    def n_extra(self) -> int:
+        return self.nv * (len(self.speeds) - 1)
+
+    @property
+    def n(self) -> int:
+        return self.base.n_base + self.n_extra
+
+    def extra_index(self, j: int, i: int) -> int:
+        """The superset column of joint j's Coulomb column at ``speeds[i]`` (i >= 1)."""
+        return self.base.n_base + (i - 1) * self.nv + j
+
+    def subset(self, candidate: Candidate) -> list[int]:
+        """Superset columns of ``candidate``'s model, in base order (the Coulomb column of
+        joint j at the base's ``fc_j`` position)."""
+        columns = ColumnSet(friction_model=candidate.friction_model)
+        drop = set()
+        if not columns.viscous:
+            drop |= set(self.kinds["fv"])
+        if not columns.offset:
+            drop |= set(self.kinds["f0"])
+        fc = self.kinds["fc"]
+        swap: dict[int, int] = {}
+        if not columns.coulomb:
+            drop |= set(fc)
+        else:
+            i = self.speeds.index(candidate.coulomb_speed)
+            if i:
+                swap = {p: self.extra_index(j, i) for j, p in enumerate(fc)}
+        return [swap.get(p, p) for p in range(self.base.n_base) if p not in drop]
+
+
+def sub_system(system: ReducedSystem, subset: list[int]) -> ReducedSystem:
+    """The reduced system of the columns ``subset`` (superset indices, in their order) of a
+    superset system: per joint the QR of those columns of its factor."""
+    position = {c: k for k, c in enumerate(subset)}
+    columns, factors = [], []
+    for j in range(system.n_joints):
+        mine = [(position[c], k) for k, c in enumerate(system.columns[j]) if c in position]
+        mine.sort()
+        r = system.factors[j]
+        cols = [k for _, k in mine]
+        part = np.empty((r.shape[0], len(cols) + 1))
+        part[:, :-1] = r[:, cols]
+        part[:, -1] = r[:, -1]
+        columns.append(np.array([p for p, _ in mine], dtype=int))
+        factors.append(_fold(np.zeros((0, len(cols) + 1)), part))
+    return ReducedSystem(len(subset), system.n_joints, system.n_samples, columns, factors,
+                         system.joint_equations())
+
+
+def residual_energy(system: ReducedSystem, subset: list[int], values: np.ndarray
+                    ) -> tuple[float, float]:
+    """``sum_j ||W_j x - tau_j||^2`` and ``sum_j ||tau_j||^2`` of a superset system for the
+    subset's values ``values``."""
+    position = {c: k for k, c in enumerate(subset)}
+    error = torque = 0.0
+    for j in range(system.n_joints):
+        r = system.factors[j]
+        cols = [k for k, c in enumerate(system.columns[j]) if c in position]
+        x = values[[position[system.columns[j][k]] for k in cols]]
+        v = r[:, cols] @ x - r[:, -1]
+        error += float(v @ v)
+        torque += float(r[:, -1] @ r[:, -1])
+    return error, torque
+
+
+# ---------------------------------------------------------------- one pass over a block
+
+
+@dataclass
+class BlockPass:
+    """One block through one cut-off candidate: the superset system fitted on (filtered,
+    slow samples left out) and the one scored on (raw torque, every scored row)."""
+
+    fit: ReducedSystem
+    score: ReducedSystem
+
+
+def _fold_rows(acc: QRAccumulator, w: np.ndarray, channels: _Channels, superset: Superset,
+               n_channels: int, keep: np.ndarray | None) -> None:
+    nv = superset.nv
+    if not w.shape[0]:
+        return
+    if not np.all(np.isfinite(w)):
+        raise ValueError("regressor or torques contain NaN or inf")
+    k = len(superset.speeds) - 1
+    for j, sl in enumerate(channels.slices):
+        extra = [n_channels + i * nv + j for i in range(k)]
+        width = sl.stop - sl.start
+        rows = np.empty((w.shape[0], width + k + 1))
+        rows[:, :width] = w[:, sl]
+        rows[:, width: width + k] = w[:, extra]
+        rows[:, -1] = w[:, n_channels + superset.n_extra + j]
+        if keep is not None and not keep[:, j].all():
+            rows = rows[keep[:, j]]
+        if rows.shape[0]:
+            acc.add_joint_rows(j, rows)
+    acc.count(w.shape[0])
+
+
+def reduce_piece(model: pin.Model, pin_data: pin.Data, piece: ExperimentData,
+                 info: SegmentInfo, superset: Superset, channels: _Channels,
+                 fit: QRAccumulator, score: QRAccumulator, keep: np.ndarray | None,
+                 scored: np.ndarray) -> None:
+    """Fold one piece of a block: its kept samples (``info``, equations ``keep``) into
+    ``fit`` as the identification stream does, and its rows ``scored`` (indices into the
+    piece) with the raw torque and unfiltered regressor into ``score``."""
+    nv = model.nv
+    n_ch = channels.n
+    width = n_ch + superset.n_extra + nv
+    speeds = superset.speeds
+
+    def build(q, dq, ddq, out, check):
+        channels.build(model, pin_data, q, dq, ddq, out, piece.source, check=check)
+        for i, v in enumerate(speeds[1:]):  # the extra speeds are the positive candidates
+            np.tanh(dq / v, out=out[:, n_ch + i * nv: n_ch + (i + 1) * nv])
+
+    if not info.filtered:
+        idx = info.indices
+        is_scored = np.zeros(piece.n_samples, bool)
+        is_scored[scored] = True
+        for start in range(0, len(idx), CHUNK):
+            k = idx[start: start + CHUNK]
+            w = np.empty((len(k), width), order="F")
+            build(piece.q[k], piece.dq[k], piece.ddq[k], w, start == 0)
+            w[:, n_ch + superset.n_extra:] = piece.tau[k]
+            _fold_rows(fit, w, channels, superset, n_ch,
+                       None if keep is None else keep[start: start + len(k)])
+            sel = is_scored[k]
+            _fold_rows(score, w[sel], channels, superset, n_ch, None)
+        return
+    n = info.n_rows
+    is_scored = np.zeros(n, bool)
+    is_scored[scored] = True
+    states = _FilteredStates(piece.t, info, nv, None, velocities=_measured_velocities(piece))
+    w_filter = SampledFiltFilt(n, width, info.rate, info.cutoff, info.order,
+                               range(info.start, info.stop, info.decimate), None)
+
+    def filter_and_fold(w_block: np.ndarray) -> None:
+        pieces = w_filter.push(w_block)
+        for first, values in pieces:
+            mask = None if keep is None else keep[first: first + values.shape[0]]
+            _fold_rows(fit, values, channels, superset, n_ch, mask)
+
+    with _Pipeline(filter_and_fold, threaded=THREADED) as send:
+        for start in range(0, n, CHUNK):
+            first, q_f, dq, ddq = states.push(_raw_states(piece, slice(start, start + CHUNK)))
+            for sub in range(0, q_f.shape[0], CHUNK):
+                sl = slice(sub, sub + CHUNK)
+                rows = slice(first + sub, first + sub + q_f[sl].shape[0])
+                w = np.empty((rows.stop - rows.start, width), order="F")
+                build(q_f[sl], dq[sl], ddq[sl], w, rows.start == 0)
+                w[:, n_ch + superset.n_extra:] = piece.tau[rows]
+                sel = is_scored[rows]
+                if sel.any():
+                    _fold_rows(score, w[sel], channels, superset, n_ch, None)
+                send(w)
+
+
+def piece_mask(piece: ExperimentData, info: SegmentInfo, min_speed: float
+               ) -> np.ndarray | None:
+    """The equations identify keeps of a piece (``segments.segment_mask``)."""
+    if min_speed <= 0:
+        return None
+    residual = torque_above_cutoff(piece.tau, info) if info.filtered else None
+    return segment_mask(piece.t[info.indices], kept_velocities(piece, info), info.filtered,
+                        info.cutoff, min_speed, torque_residual=residual)
+
+
+# ---------------------------------------------------------------- blocks and folds
+
+
+def split_blocks(segments: Sequence[ExperimentData], segment_files: Sequence[int],
+                 n_folds: int = FOLDS) -> tuple[list[list[ExperimentData]], str]:
+    """The blocks of the logs: each run (file) cut on its own into ``n_folds`` contiguous
+    pieces of equal sample count (segments cut at the edges); block k holds the k-th piece
+    of every run. And what they are."""
+    files = sorted(set(segment_files))
+    blocks: list[list[ExperimentData]] = [[] for _ in range(n_folds)]
+    for index in files:
+        mine = [s for s, f in zip(segments, segment_files, strict=True) if f == index]
+        total = sum(s.n_samples for s in mine)
+        edges = np.linspace(0, total, n_folds + 1).round().astype(int)
+        offset = 0
+        for s in mine:
+            for b in range(n_folds):
+                lo, hi = max(edges[b], offset), min(edges[b + 1], offset + s.n_samples)
+                if hi - lo >= 2:
+                    blocks[b].append(_piece(s, lo - offset, hi - offset, b))
+            offset += s.n_samples
+    runs = "one run" if len(files) == 1 else f"each of {len(files)} runs"
+    return blocks, f"{n_folds} time blocks of {runs}"
+
+
+def _piece(s: ExperimentData, lo: int, hi: int, b: int) -> ExperimentData:
+    if lo == 0 and hi == s.n_samples:
+        return s
+    cut = slice(lo, hi)
+    return replace(s, t=s.t[cut], q=s.q[cut], tau=s.tau[cut],
+                   dq=None if s.dq is None else s.dq[cut],
+                   ddq=None if s.ddq is None else s.ddq[cut],
+                   source=f"{s.source} (block {b + 1})", locate=None, rows=None)
+
+
+@dataclass
+class CutoffPass:
+    """What a cut-off candidate needs: the blocks as it reads them (``split_blocks``; the
+    same cuts for every candidate, the velocity source chosen at its cut-off) and the
+    Coulomb mask's minimum speed (rad/s)."""
+
+    cutoff: float | None
+    blocks: list[list[ExperimentData]]
+    min_speed: float
+
+
+def plan_pieces(blocks: Sequence[Sequence[ExperimentData]], cutoff: float | None,
+                decimate: int | None, order: int = DEFAULT_ORDER) -> list[list[SegmentInfo | None]]:
+    """Each piece's plan at ``cutoff`` (None where the piece is too short to filter)."""
+    out = []
+    for block in blocks:
+        plans = []
+        for piece in block:
+            try:
+                plans.append(plan_segment(piece, cutoff, decimate, order))
+            except (ValueError, InputError):
+                plans.append(None)
+        out.append(plans)
+    return out
+
+
+def scoring_cutoff(passes: Sequence[CutoffPass]) -> float | None:
+    """The cut-off whose state estimate every candidate is scored on: the highest candidate
+    (None with measured derivatives). A state estimate that cuts into the motion makes
+    every model look alike (none can predict what the states lost); the noise the widest
+    band lets in is the same for every candidate."""
+    cutoffs = [p.cutoff for p in passes]
+    return None if None in cutoffs else max(cutoffs)
+
+
+def reduce_blocks(model: pin.Model, superset: Superset, passes: Sequence[CutoffPass],
+                  decimate: int | None, say: Callable[[str], None] | None = None,
+                  ) -> dict[float | None, list[BlockPass]]:
+    """Every block through every cut-off candidate (one regressor pass each), on pieces
+    every candidate can filter; the rows scored (every ``step``-th kept row of the
+    scoring cut-off's pass, ``scoring_cutoff``) are the same for every candidate."""
+    blocks = passes[0].blocks
+    if any(len(p.blocks) != len(blocks) or [len(b) for b in p.blocks] != [len(b) for b in blocks]
+           for p in passes):
+        raise ValueError("the cut-off candidates' blocks are not the same pieces")
+    plans = {p.cutoff: plan_pieces(p.blocks, p.cutoff, decimate) for p in passes}
+    usable = [[all(plans[p.cutoff][b][k] is not None for p in passes)
+               for k in range(len(block))] for b, block in enumerate(blocks)]
+    scoring = scoring_cutoff(passes)
+    scored = []
+    for b, block in enumerate(blocks):
+        rows = []
+        for k in range(len(block)):
+            if not usable[b][k]:
+                continue
+            info = plans[scoring][b][k]
+            step = (max(1, int(info.rate // (SCORE_SAMPLES_PER_PERIOD * DEFAULT_CUTOFF)))
+                    if info.filtered else info.decimate)  # measured: the fit's own rows
+            rows.append(np.arange(info.start, info.stop, step))
+        scored.append(rows)
+    pattern = nonzero_pattern(model, superset.base, superset.columns)
+    base_cols = [np.flatnonzero(row) for row in pattern]
+    joint_cols = [np.concatenate([c, [superset.extra_index(j, i)
+                                      for i in range(1, len(superset.speeds))]]).astype(int)
+                  for j, c in enumerate(base_cols)]
+    pin_data = model.createData()
+    out: dict[float | None, list[BlockPass]] = {}
+    scores: list[ReducedSystem] = []
+    for p in sorted(passes, key=lambda p: p.cutoff != scoring):  # the scoring pass first
+        channels = _Channels(superset.base, pattern, model.nv, superset.columns)
+        results = []
+        for b, block in enumerate(p.blocks):
+            fit = QRAccumulator(superset.n, model.nv, joint_cols)
+            score = QRAccumulator(superset.n, model.nv, joint_cols)
+            pieces = [(k, piece) for k, piece in enumerate(block) if usable[b][k]]
+            for (k, piece), rows in zip(pieces, scored[b], strict=True):
+                info = plans[p.cutoff][b][k]
+                reduce_piece(model, pin_data, piece, info, superset, channels, fit, score,
+                             piece_mask(piece, info, p.min_speed),
+                             rows if p.cutoff == scoring else rows[:0])
+            if p.cutoff == scoring:
+                scores.append(score.system())
+            results.append(BlockPass(fit.system(), scores[b]))
+        out[p.cutoff] = results
+        if say is not None:
+            say(f"identify: cross-validation pass at cut-off "
+                f"{'measured' if p.cutoff is None else f'{p.cutoff:g} Hz'} done")
+    return {p.cutoff: out[p.cutoff] for p in passes}
+
+
+# ---------------------------------------------------------------- scoring and choice
+
+
+@dataclass(frozen=True)
+class Selection:
+    """The cross-validated scores of every candidate (pooled normalised RMS over the
+    left-out blocks) and the best one (lowest score; the first in candidate order on a
+    tie)."""
+
+    scores: dict[Candidate, float]
+    chosen: Candidate
+    folds: int
+    blocks: str
+    method: str
+
+    def profile(self, setting: str) -> list[tuple[Any, float]]:
+        """Per value of ``setting`` (cutoff, friction_model, coulomb_speed) the best score
+        over the other settings, in candidate order."""
+        best: dict[Any, float] = {}
+        for c, v in self.scores.items():
+            if setting == "coulomb_speed" and not has_coulomb(c.friction_model):
+                continue
+            key = getattr(c, setting)
+            best[key] = min(best.get(key, math.inf), v)
+        return list(best.items())
+
+
+def subset_factor(system: ReducedSystem, subset: list[int]) -> np.ndarray:
+    """R ((p + 1) square) of the columns ``subset`` of a superset system, all joints
+    stacked: ``sub_system(system, subset).factor()`` with one QR."""
+    position = {c: k for k, c in enumerate(subset)}
+    p = len(subset)
+    parts = []
+    for j in range(system.n_joints):
+        r = system.factors[j]
+        mine = [(k, position[c]) for k, c in enumerate(system.columns[j]) if c in position]
+        part = np.zeros((r.shape[0], p + 1))
+        part[:, [q for _, q in mine]] = r[:, [k for k, _ in mine]]
+        part[:, -1] = r[:, -1]
+        parts.append(part)
+    return _fold(np.zeros((0, p + 1)), np.vstack(parts))
+
+
+def least_squares(r: np.ndarray) -> np.ndarray:
+    """The least-squares values of the system whose R factor (last column ``Q^T tau``) is
+    ``r`` (the minimum-norm one when the regressor is rank deficient)."""
+    p = r.shape[0] - 1
+    diagonal = np.abs(np.diag(r[:p, :p]))
+    if diagonal.size and diagonal.min() > 1e-10 * diagonal.max():
+        return scipy.linalg.solve_triangular(r[:p, :p], r[:p, p])
+    return np.linalg.lstsq(r[:p, :p], r[:p, p], rcond=None)[0]
+
+
+def cross_validate(passes: dict[float | None, list[BlockPass]], superset: Superset,
+                   grid: Sequence[Candidate], blocks_text: str) -> Selection:
+    """Every candidate of ``grid`` fitted by least squares on each fold's training blocks
+    (``CV_METHOD``) and scored on its left-out block."""
+    scores: dict[Candidate, float] = {}
+    n_folds = len(next(iter(passes.values())))
+    if n_folds < 2:
+        raise DataError(f"cross-validation needs at least 2 blocks, got {n_folds}",
+                        value=n_folds, limit=2)
+    subsets = {c: superset.subset(c) for c in grid}
+    error = {c: 0.0 for c in grid}
+    torque = {c: 0.0 for c in grid}
+    for cutoff, results in passes.items():
+        mine = [c for c in grid if c.cutoff == cutoff]
+        for k in range(n_folds):
+            train = None
+            for b, r in enumerate(results):
+                if b != k and r.fit.n_samples:
+                    train = r.fit if train is None else train.combine(r.fit)
+            held = results[k].score
+            if train is None or not held.n_samples:
+                continue
+            for c in mine:
+                try:
+                    values = least_squares(subset_factor(train, subsets[c]))
+                except np.linalg.LinAlgError:
+                    error[c] = math.inf
+                    continue
+                e, t = residual_energy(held, subsets[c], values)
+                error[c] += e
+                torque[c] += t
+    for c in grid:
+        scores[c] = math.sqrt(error[c] / torque[c]) if torque[c] > 0 else math.inf
+    chosen = min(grid, key=lambda c: (scores[c], grid.index(c)))
+    if not math.isfinite(scores[chosen]):
+        raise DataError("cross-validation: no candidate could be fitted on the folds")
+    return Selection(scores, chosen, n_folds, blocks_text, CV_METHOD)
+
+
+def friction_candidates(given: str | None) -> tuple[str, ...]:
+    """The friction models searched: the given one, else every documented one."""
+    return (given,) if given is not None else FRICTION_MODELS
