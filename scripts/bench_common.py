@@ -1,19 +1,30 @@
-"""What every benchmark shares: the machine it ran on, ``--quiet`` / ``--json`` and progress."""
+"""What every benchmark shares: one BLAS thread and this worktree's packages on the path
+(import this module first), the machine it ran on, ``--quiet`` / ``--json`` and progress."""
 
 from __future__ import annotations
 
-import argparse
-import datetime
-import json
 import os
-import platform
-import sys
-from collections.abc import Callable
-from pathlib import Path
-from typing import Any
 
-import numpy as np
-import pinocchio as pin
+# one BLAS thread unless asked (HUBO_BENCH_BLAS_THREADS): timings comparable from run to
+# run; set before numpy is imported, so a benchmark imports this module first
+os.environ["OPENBLAS_NUM_THREADS"] = os.environ.get("HUBO_BENCH_BLAS_THREADS", "1")
+os.environ["OMP_NUM_THREADS"] = os.environ["OPENBLAS_NUM_THREADS"]
+
+import argparse  # noqa: E402
+import datetime  # noqa: E402
+import json  # noqa: E402
+import platform  # noqa: E402
+import sys  # noqa: E402
+from collections.abc import Callable  # noqa: E402
+from pathlib import Path  # noqa: E402
+from typing import Any  # noqa: E402
+
+import numpy as np  # noqa: E402
+import pinocchio as pin  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]  # the worktree whose packages a benchmark runs
+sys.path.insert(0, str(ROOT / "scripts"))
+sys.path.insert(0, str(ROOT))  # this worktree's packages, not an installed copy
 
 
 def machine_info() -> dict[str, Any]:

@@ -26,48 +26,40 @@ Writes docs/benchmarks/payload.md and docs/benchmarks/payload.json.
 
 from __future__ import annotations
 
-import os
+# first: one BLAS thread and this worktree on the path, before numpy
+from bench_common import ROOT, add_output_options, machine_info, progress, report_results
 
-os.environ["OPENBLAS_NUM_THREADS"] = os.environ.get("HUBO_BENCH_BLAS_THREADS", "1")
-os.environ["OMP_NUM_THREADS"] = os.environ["OPENBLAS_NUM_THREADS"]
+# isort: split
+import argparse
+import json
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
 
-import argparse  # noqa: E402
-import json  # noqa: E402
-import sys  # noqa: E402
-import tempfile  # noqa: E402
-import time  # noqa: E402
-from pathlib import Path  # noqa: E402
-from typing import Any  # noqa: E402
+import numpy as np
 
-import numpy as np  # noqa: E402
-
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(ROOT / "scripts"))
-
-from bench_common import add_output_options, machine_info, progress, report_results  # noqa: E402, I001
-
-from hubo_arm.robot import Robot, load_robot  # noqa: E402
-from hubo_arm.stages.excite import run_excite  # noqa: E402
-from hubo_arm.stages.identify import run_identify  # noqa: E402
-from hubo_arm.stages.measure import gear_ratios  # noqa: E402
-from identification.io.atomic import atomic_write_json, atomic_write_text  # noqa: E402
-from identification.io.json_file import to_jsonable  # noqa: E402
-from identification.logs.log_import import import_logs  # noqa: E402
-from identification.logs.measurement import (  # noqa: E402
+from hubo_arm.robot import Robot, load_robot
+from hubo_arm.stages.excite import run_excite
+from hubo_arm.stages.identify import run_identify
+from hubo_arm.stages.measure import gear_ratios
+from identification.io.atomic import atomic_write_json, atomic_write_text
+from identification.io.json_file import to_jsonable
+from identification.logs.log_import import import_logs
+from identification.logs.measurement import (
     JointFriction,
     harmonic_drive_friction,
     inverse_dynamics,
     simulate_log,
     write_columns,
 )
-from identification.logs.velocity_source import choose_velocity_source  # noqa: E402
-from identification.payload.fit import estimate_payload  # noqa: E402
-from identification.payload.gains import drive_gain_scale  # noqa: E402
-from identification.payload.inertia import PayloadInertia, attach_payload  # noqa: E402
-from identification.payload.system import reduce_loaded  # noqa: E402
-from identification.regressor.observation import ColumnSet  # noqa: E402
-from identification.trajectories.trajectory_file import load_any_trajectory  # noqa: E402
+from identification.logs.velocity_source import choose_velocity_source
+from identification.payload.fit import estimate_payload
+from identification.payload.gains import drive_gain_scale
+from identification.payload.inertia import PayloadInertia, attach_payload
+from identification.payload.system import reduce_loaded
+from identification.regressor.observation import ColumnSet
+from identification.trajectories.trajectory_file import load_any_trajectory
 
 RATE = 1 / 0.012  # Hz: 12 ms median step
 JITTER = 0.004  # s

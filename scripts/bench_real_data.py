@@ -28,56 +28,49 @@ Writes docs/benchmarks/real-data.md and docs/benchmarks/real-data.json.
 
 from __future__ import annotations
 
+# first: one BLAS thread and this worktree on the path, before numpy
+from bench_common import ROOT, add_output_options, machine_info, progress, report_results
+
+# isort: split
+import argparse
+import json
 import os
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
 
-os.environ["OPENBLAS_NUM_THREADS"] = os.environ.get("HUBO_BENCH_BLAS_THREADS", "1")
-os.environ["OMP_NUM_THREADS"] = os.environ["OPENBLAS_NUM_THREADS"]
+import numpy as np
 
-import argparse  # noqa: E402
-import json  # noqa: E402
-import sys  # noqa: E402
-import tempfile  # noqa: E402
-import time  # noqa: E402
-from pathlib import Path  # noqa: E402
-from typing import Any  # noqa: E402
-
-import numpy as np  # noqa: E402
-
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(ROOT / "scripts"))
-
-from bench_common import add_output_options, machine_info, progress, report_results  # noqa: E402, I001
-
-from identification.io.json_file import to_jsonable  # noqa: E402
-from hubo_arm.robot import Robot, load_robot  # noqa: E402
-from hubo_arm.stages.excite import run_excite, table3_trajectory  # noqa: E402
-from identification.trajectories.fourier import FourierTrajectory  # noqa: E402
-from identification.trajectories.trajectory_file import load_any_trajectory  # noqa: E402
-from hubo_arm.stages.measure import gear_ratios  # noqa: E402
-from identification.io.atomic import atomic_write_json, atomic_write_text  # noqa: E402
-from identification.regressor.base_parameters import compute_base_parameters  # noqa: E402
-from identification.estimation.estimators import estimate  # noqa: E402
-from identification.signal.filters import DEFAULT_CUTOFF  # noqa: E402
-from identification.excitation.problem import ExcitationLimits  # noqa: E402
-from identification.regressor.friction import FRICTION_MODELS, default_min_speed  # noqa: E402
-from identification.logs.log_import import import_logs  # noqa: E402
-from identification.logs.measurement import (  # noqa: E402
+from hubo_arm.robot import Robot, load_robot
+from hubo_arm.stages.excite import run_excite, table3_trajectory
+from hubo_arm.stages.measure import gear_ratios
+from identification.estimation.estimators import estimate
+from identification.excitation.problem import ExcitationLimits
+from identification.io.atomic import atomic_write_json, atomic_write_text
+from identification.io.json_file import to_jsonable
+from identification.logs.log_import import import_logs
+from identification.logs.measurement import (
     JointFriction,
     harmonic_drive_friction,
     inverse_dynamics,
     simulate_log,
     write_columns,
 )
-from identification.regressor.parameters import standard_parameters  # noqa: E402
-from identification.trajectories.point_to_point import point_to_point  # noqa: E402
-from identification.regressor.observation import ColumnSet, observation_matrix  # noqa: E402
-from identification.logs.velocity_source import choose_velocity_source  # noqa: E402
-from identification.logs.segments import (  # noqa: E402
+from identification.logs.segments import (
     prepare_segments,
     segments_velocity_noise,
     stacked_system,
 )
+from identification.logs.velocity_source import choose_velocity_source
+from identification.regressor.base_parameters import compute_base_parameters
+from identification.regressor.friction import FRICTION_MODELS, default_min_speed
+from identification.regressor.observation import ColumnSet, observation_matrix
+from identification.regressor.parameters import standard_parameters
+from identification.signal.filters import DEFAULT_CUTOFF
+from identification.trajectories.fourier import FourierTrajectory
+from identification.trajectories.point_to_point import point_to_point
+from identification.trajectories.trajectory_file import load_any_trajectory
 
 RATE = 1 / 0.012  # Hz: 12 ms median step
 JITTER = 0.004  # s: steps from 8 to 16 ms
@@ -367,7 +360,9 @@ def validation_check(robot: Robot, fit_path: Path, check_columns: dict[str, np.n
     path = folder / f"check_{seed}_real.csv"
     write_columns(path, log)
     first, second = folder / f"default_{seed}.json", folder / f"alt_{seed}.json"
-    run_identify(robot, fit_path, first, drive_gains=gains)
+    run_identify(robot, fit_path, first, drive_gains=gains, cutoff=DEFAULT_CUTOFF,
+                 friction_model="viscous-coulomb-offset",
+                 coulomb_speed=noise_rule_speed(robot, [fit_path], drive_gains=gains))
     sigma_v = max(json.loads(first.read_text())["velocity_noise"])
     run_identify(robot, fit_path, second, drive_gains=gains, cutoff=ALT_CUTOFF,
                  coulomb_speed=ALT_SPEED_FACTOR * sigma_v)
@@ -430,7 +425,9 @@ def kuka_check(folder: Path, say) -> dict[str, Any] | None:
     paths = {}
     for name, columns in settings.items():
         paths[name] = folder / f"kuka_{name}.json"
-        run_identify(robot, fit, paths[name], columns=columns)
+        run_identify(robot, fit, paths[name], columns=columns, cutoff=DEFAULT_CUTOFF,
+                     friction_model="viscous-coulomb-offset",
+                     coulomb_speed=noise_rule_speed(robot, fit, columns=columns))
     result = run_validate(robot, [paths["default"], paths["velocities_only"], "nominal"],
                           KUKA / "measurements_1.npz", columns=KUKA_MAP)
     with np.load(KUKA / "measurements_1.npz") as raw:
@@ -471,6 +468,194 @@ def kuka_check(folder: Path, say) -> dict[str, Any] | None:
     say(f"bench_real_data: KUKA validation: {result.n_samples} of {q.shape[0]} rows, "
         + ", ".join(f"{m['name']} {m['overall']['rms_error']:.4g} N m (README "
                     f"{m['readme_pooled_rms']})" for m in models))
+    return out
+
+
+# ---------------------------------------------------------------- settings selection (issue 26)
+
+GRID_SPEEDS = (0.001, 0.002, 0.005, 0.01, 0.02, 0.05)  # rad/s: the issue's grid
+GRID_CUTOFFS = (2.0, 3.0, 5.0, 7.0, 10.0, 14.0, 20.0)  # Hz
+SELECTION_TARGET = 0.02  # the default within 2 % of the grid's best held-out score
+COST_TARGET = 3.0  # the whole selection against one plain identify, at 1e5 samples
+STRIBECK = {"static_factor": 1.5, "speed": 0.05, "sign_speed": 0.002}  # fs/fc, rad/s
+VELOCITY_FILTER_HZ = 20.0  # the controller's causal first-order low-pass of dq (and ddq)
+SELECTION_LOGS = ((100.0, False), (100.0, True), (1000.0, False), (1000.0, True))
+
+
+def stribeck_torque(dq: np.ndarray, friction: JointFriction) -> np.ndarray:
+    """Viscous, Stribeck (static 1.5 x Coulomb, decaying over 0.05 rad/s) with a nearly
+    hard sign, and the offset: a friction law no model of the toolkit has (N m)."""
+    fc = friction.coulomb
+    fs = STRIBECK["static_factor"] * fc
+    level = fc + (fs - fc) * np.exp(-(dq / STRIBECK["speed"]) ** 2)
+    return (friction.viscous * dq + level * np.tanh(dq / STRIBECK["sign_speed"])
+            + (0.0 if friction.offset is None else friction.offset))
+
+
+def causal_lowpass(x: np.ndarray, rate: float, cutoff: float) -> np.ndarray:
+    """A controller's first-order causal low-pass (phase lag included), along axis 0."""
+    import scipy.signal
+
+    alpha = 1.0 - np.exp(-2.0 * np.pi * cutoff / rate)
+    return scipy.signal.lfilter([alpha], [1.0, alpha - 1.0], x, axis=0,
+                                zi=(1.0 - alpha) * x[:1])[0]
+
+
+def selection_log(robot: Robot, true_model, trajectory, rate: float, periods: int,
+                  accelerations: bool, sigma_tau: np.ndarray, path: Path, seed: int) -> None:
+    """A torque-sensor log: encoder noise, velocities (and accelerations) pre-filtered by
+    the controller, Stribeck friction, rotor inertia."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(int(round(periods * trajectory.period * rate))) / rate
+    q, dq, ddq = trajectory.evaluate(t)
+    friction = true_friction(robot)
+    armature = harmonic_drive_friction(gear_ratios(robot)).armature
+    tau = (inverse_dynamics(true_model, q, dq, ddq) + stribeck_torque(dq, friction)
+           + armature * ddq)
+    tau += sigma_tau * rng.standard_normal(tau.shape)
+    q_meas = q + POSITION_NOISE * rng.standard_normal(q.shape)
+    dq_meas = causal_lowpass(dq + VELOCITY_NOISE * rng.standard_normal(dq.shape), rate,
+                             VELOCITY_FILTER_HZ)
+    columns: dict[str, np.ndarray] = {"t": t}
+    for j, name in enumerate(robot.joint_names):
+        columns[f"q_{name}"] = q_meas[:, j]
+        columns[f"dq_{name}"] = dq_meas[:, j]
+        if accelerations:
+            columns[f"ddq_{name}"] = causal_lowpass(np.gradient(dq_meas[:, j], t), rate,
+                                                    VELOCITY_FILTER_HZ)
+        columns[f"tau_{name}"] = tau[:, j]
+    write_columns(path, columns)
+
+
+def grid_scores(robot: Robot | str, fit: list[Path], check: Path, folder: Path, tag: str,
+                estimated: bool, say, check_log: dict[str, Any] | None = None,
+                **log) -> dict[str, Any]:
+    """The default (cross-validated) identify and the grid (viscous-coulomb-offset, each
+    Coulomb speed x each cut-off where derivatives are estimated), all validated together
+    on the held-out run; the identify times of the default and of one plain identify at
+    its chosen settings."""
+    from hubo_arm.stages.identify import run_identify
+    from hubo_arm.stages.validate import run_validate
+
+    paths, labels = [], []
+    started = time.perf_counter()
+    default = run_identify(robot, fit, folder / f"{tag}_default.json", **log)
+    cv_seconds = time.perf_counter() - started
+    started = time.perf_counter()
+    run_identify(robot, fit, folder / f"{tag}_plain.json",
+                 cutoff=default.cutoff or DEFAULT_CUTOFF, coulomb_speed=default.coulomb_speed,
+                 friction_model=default.friction_model, **log)
+    plain_seconds = time.perf_counter() - started
+    paths.append(folder / f"{tag}_default.json")
+    labels.append({"setting": "default"})
+    for cutoff in (GRID_CUTOFFS if estimated else (None,)):
+        for speed in GRID_SPEEDS:
+            path = folder / f"{tag}_{cutoff}_{speed}.json"
+            run_identify(robot, fit, path, coulomb_speed=speed,
+                         friction_model="viscous-coulomb-offset",
+                         **({} if cutoff is None else {"cutoff": cutoff}), **log)
+            paths.append(path)
+            labels.append({"setting": "grid", "cutoff": cutoff, "coulomb_speed": speed})
+    result = run_validate(robot, paths, check, **(log if check_log is None else check_log))
+    scores = [m.overall.normalised_rms for m in result.models]
+    grid = [dict(label, score=s) for label, s in zip(labels, scores, strict=True)][1:]
+    best = min(grid, key=lambda g: g["score"])
+    record = default.settings_selection
+    out = {"default": {"cutoff": default.cutoff, "coulomb_speed": default.coulomb_speed,
+                       "friction_model": default.friction_model, "score": scores[0],
+                       "selection": None if record is None else record.to_json()},
+           "best": best, "grid": grid, "rows_scored": result.n_samples,
+           "ratio_to_best": scores[0] / best["score"],
+           "within_target": scores[0] <= (1.0 + SELECTION_TARGET) * best["score"],
+           "identify_seconds": {"cross_validated": cv_seconds, "plain": plain_seconds,
+                                "ratio": cv_seconds / plain_seconds}}
+    say(f"bench_real_data: selection {tag}: default {fmt(scores[0])} (cut-off "
+        f"{default.cutoff}, v_s {default.coulomb_speed:.3g}, {default.friction_model}), best "
+        f"of grid {fmt(best['score'])} (cut-off {best['cutoff']}, v_s {best['coulomb_speed']})"
+        f", ratio {out['ratio_to_best']:.4f}; cost {out['identify_seconds']['ratio']:.2f} x")
+    return out
+
+
+def selection_check(robot: Robot, folder: Path, quick: bool, say) -> dict[str, Any]:
+    """Issue 26 on simulated torque-sensor logs: Stribeck friction, pre-filtered velocities,
+    with and without accelerations, 100 Hz and 1 kHz; fit on a Fourier run, held out on
+    another; and the cost at 1e5 samples."""
+    true_model = robot.model_with_tool_mass(HAND_MASS)
+    reference = table3_trajectory(robot)
+    t_dense = np.linspace(0, reference.period, 2000)
+    peak = np.abs(true_torque(true_model, reference, true_friction(robot), t_dense + IDLE,
+                              reference.period)).max(axis=0)
+    sigma_tau = CURRENT_NOISE * peak
+    from tests.test_identify import fourier_trajectory
+
+    fit_run = fourier_trajectory(robot, seed=11, harmonics=5, period=10.0, fraction=0.6)
+    check_run = fourier_trajectory(robot, seed=12, harmonics=5, period=10.0, fraction=0.6)
+    logs = []
+    for rate, accelerations in (SELECTION_LOGS[:2] if quick else SELECTION_LOGS):
+        tag = f"sim_{rate:g}hz_{'acc' if accelerations else 'vel'}"
+        fit, check = folder / f"{tag}_fit.csv", folder / f"{tag}_check.csv"
+        selection_log(robot, true_model, fit_run, rate, 2 if quick else 3, accelerations,
+                      sigma_tau, fit, 21)
+        selection_log(robot, true_model, check_run, rate, 1, accelerations, sigma_tau, check,
+                      22)
+        entry = grid_scores(robot, [fit], check, folder, tag, not accelerations, say)
+        logs.append({"log": tag, "rate": rate, "accelerations": accelerations, **entry})
+    return {"logs": logs, "cost": selection_cost(folder, say),
+            "within_target": all(g["within_target"] for g in logs)}
+
+
+def selection_cost(folder: Path, say, repeats: int = 3) -> dict[str, Any]:
+    """The whole selection (a default identify) against one plain identify at its chosen
+    settings, on bench_scale's 1e5-sample log (1 kHz): best of ``repeats`` each,
+    alternating, in one process."""
+    from bench_scale import write_data_file
+
+    from hubo_arm.stages.identify import run_identify
+
+    path = folder / "n1e5.csv"
+    write_data_file(path, 100_000)
+    chosen = run_identify("hubo_arm", path, folder / "cost_cv.json")  # warm-up, the choice
+    fixed = {"cutoff": chosen.cutoff, "coulomb_speed": chosen.coulomb_speed,
+             "friction_model": chosen.friction_model}
+    times: dict[str, list[float]] = {"cross_validated": [], "plain": []}
+    for _ in range(repeats):
+        for name, options in (("plain", fixed), ("cross_validated", {})):
+            started = time.perf_counter()
+            run_identify("hubo_arm", path, folder / f"cost_{name}.json", **options)
+            times[name].append(time.perf_counter() - started)
+    best = {k: min(v) for k, v in times.items()}
+    out = {"samples": 100_000, "rate": 1000.0, "chosen": fixed, "seconds": times,
+           "ratio": best["cross_validated"] / best["plain"],
+           "passes": len(chosen.settings_selection.choice("cutoff").candidates),
+           "within_target": best["cross_validated"] <= COST_TARGET * best["plain"]}
+    say(f"bench_real_data: selection cost at 1e5 samples: {out['ratio']:.2f} x one identify")
+    return out
+
+
+def noise_rule_speed(robot: Robot, paths: list[Path], **log) -> float:
+    """The old default Coulomb speed (3 x the velocity noise at the default cut-off)."""
+    from hubo_arm.stages.log_reading import LogSettings, data_specs, read_logs
+    from identification.regressor.friction import default_coulomb_speed
+
+    logs = read_logs(robot, data_specs(paths), LogSettings(**log), DEFAULT_CUTOFF, None)
+    return float(default_coulomb_speed(logs.velocity_noise))
+
+
+def kuka_selection(folder: Path, say) -> dict[str, Any] | None:
+    """Issue 26 on the KUKA LWR4+ recordings: identified on 2 and 3 (two runs: two
+    folds), with and without the recorded accelerations, held out on 1 with its recorded
+    states: the default against the grid."""
+    if not (KUKA / "measurements_1.npz").is_file():
+        return None
+    robot = load_robot(str(KUKA / "kuka_lwr4.urdf"))
+    fit = [KUKA / "measurements_2.npz", KUKA / "measurements_3.npz"]
+    check = KUKA / "measurements_1.npz"
+    out = {}
+    for name, columns in (("accelerations", KUKA_MAP), ("velocities_only",
+                                                        KUKA_VELOCITIES_MAP)):
+        entry = grid_scores(robot, fit, check, folder, f"kuka_{name}", name != "accelerations",
+                            say, check_log={"columns": KUKA_MAP}, columns=columns)
+        out[name] = entry
     return out
 
 
@@ -693,10 +878,92 @@ def markdown(result: dict[str, Any]) -> str:
         "velocity-driven model predicts: judge a model on moving samples.",
         "",
         *validation_markdown(result),
+        *selection_markdown(result),
         result["verdict"],
         "",
     ]
     return "\n".join(lines)
+
+
+def selection_verdict(selection: dict[str, Any]) -> str:
+    """One sentence: the default against the grid on every log, and the cost."""
+    logs = selection["logs"] + [dict(v, log=f"KUKA {k}") for k, v in
+                                (selection.get("kuka") or {}).items()]
+    worst = max(logs, key=lambda g: g["ratio_to_best"])
+    cost = selection["cost"]
+    return (f"Settings selection (issue 26): the cross-validated default within "
+            f"{100 * SELECTION_TARGET:g} % of the grid's best held-out score on "
+            f"{sum(g['within_target'] for g in logs)} of {len(logs)} logs (worst "
+            f"{worst['log']}: {100 * (worst['ratio_to_best'] - 1):+.2f} %); the whole "
+            f"selection {cost['ratio']:.2f} x one identify at 1e5 samples (target "
+            f"{COST_TARGET:g} x: {'met' if cost['within_target'] else 'missed'}).")
+
+
+def selection_markdown(result: dict[str, Any]) -> list[str]:
+    """The settings selection section (issue 26)."""
+    sel = result["selection"]
+    lines = [
+        "## Settings chosen by the log itself (issue 26)",
+        "",
+        "Simulated torque-sensor logs whose truth differs from every model of the toolkit: "
+        "the HUBO arm with a 0.25 kg hand, Stribeck friction (static "
+        f"{STRIBECK['static_factor']:g} x Coulomb, decaying over {STRIBECK['speed']:g} rad/s, "
+        f"nearly hard sign) with viscous friction, offsets and rotor inertia; velocities "
+        f"measured with {VELOCITY_NOISE:g} rad/s noise and low-passed by the controller "
+        f"(causal first order, {VELOCITY_FILTER_HZ:g} Hz: phase lag), accelerations (when "
+        "logged) the controller's filtered difference of them; encoder noise "
+        f"{POSITION_NOISE:g} rad, torque noise 0.5 % of each joint's peak. Fit: 3 periods of "
+        "a 10 s Fourier run; held out: 1 period of another. Each log identified with the "
+        "defaults (cross-validated settings) and with the grid (viscous-coulomb-offset, "
+        f"Coulomb speed {', '.join(f'{v:g}' for v in GRID_SPEEDS)} rad/s x cut-off "
+        f"{', '.join(f'{c:g}' for c in GRID_CUTOFFS)} Hz where derivatives are estimated); "
+        "all validated together on the held-out run (validate's pooled normalised RMS, "
+        "every row, validate's own states). KUKA: identified on recordings 2 and 3 (two "
+        "runs: two folds), held out on recording 1 with its recorded states.",
+        "",
+        "| log | chosen cut-off (Hz) | chosen v_s (rad/s) | chosen friction | default score "
+        "| best of grid (cut-off, v_s) | default / best - 1 | within 2 % | identify time, "
+        "cross-validated / plain |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    logs = sel["logs"] + [dict(v, log=f"KUKA, {k.replace('_', ' ')}") for k, v in
+                          (sel.get("kuka") or {}).items()]
+    for g in logs:
+        d, b = g["default"], g["best"]
+        lines.append(
+            f"| {g['log']} | {fmt(d['cutoff'])} | {fmt(d['coulomb_speed'])} "
+            f"| {d['friction_model']} | {fmt(d['score'])} | {fmt(b['score'])} "
+            f"({fmt(b['cutoff'])}, {fmt(b['coulomb_speed'])}) "
+            f"| {100 * (g['ratio_to_best'] - 1):+.2f} % | {'yes' if g['within_target'] else 'no'} "
+            f"| {g['identify_seconds']['ratio']:.2f} |")
+    cost = sel["cost"]
+    lines += [
+        "",
+        f"Cost at 1e5 samples (bench_scale's 1 kHz log): the whole selection "
+        f"{min(cost['seconds']['cross_validated']):.2f} s against one plain identify at the "
+        f"chosen settings {min(cost['seconds']['plain']):.2f} s (best of "
+        f"{len(cost['seconds']['plain'])}, alternating, one process): "
+        f"**{cost['ratio']:.2f} x** (target {COST_TARGET:g} x: "
+        f"{'met' if cost['within_target'] else 'missed'}); {cost['passes']} regressor "
+        "passes (one per cut-off candidate) plus the final identify's.",
+        "",
+        "Cross-validated scores of the settings on each log (the best over the other "
+        "settings per candidate; the pooled normalised RMS of the left-out blocks):",
+        "",
+    ]
+    for g in logs:
+        record = g["default"]["selection"]
+        if record is None:
+            continue
+        parts = []
+        for c in record["choices"]:
+            if c["candidates"]:
+                parts.append(f"{c['setting']}: " + ", ".join(
+                    f"{v if isinstance(v, str) else f'{v:g}'} {fmt(s)}"
+                    for v, s in zip(c["candidates"], c["scores"], strict=True)))
+        lines.append(f"- {g['log']} ({record['blocks']}): " + "; ".join(parts))
+    lines.append("")
+    return lines
 
 
 def validation_markdown(result: dict[str, Any]) -> list[str]:
@@ -771,6 +1038,8 @@ def main() -> None:
                         help="the Fourier run identified on: the toolkit's optimised "
                         "rest-to-rest excitation (default) or the paper's Table III "
                         "coefficients")
+    parser.add_argument("--selection-only", action="store_true",
+                        help="only the settings selection part (issue 26); writes nothing")
     add_output_options(parser)
     args = parser.parse_args()
     say = progress(args)
@@ -778,6 +1047,11 @@ def main() -> None:
     robot = load_robot("hubo_arm")
     seeds = []
     with tempfile.TemporaryDirectory() as scratch:
+        selection = selection_check(robot, Path(scratch), args.quick, say)
+        selection["kuka"] = kuka_selection(Path(scratch), say)
+        if args.selection_only:
+            print("\n".join(selection_markdown({"selection": selection})))
+            return
         excite = fit_trajectory(robot, args.fit_run, Path(scratch), say)
         for seed in range(1 if args.quick else args.seeds):
             seeds.append(one_seed(robot, seed, Path(scratch), args.quick, say, excite))
@@ -796,7 +1070,9 @@ def main() -> None:
                f"Coulomb speeds, scores equal to the plain-numpy ones to {SCORE_TOLERANCE:g}"
                + ("" if kuka is None else ", the KUKA logs within 5 % of the independent "
                   "evaluation") + f": {'met' if validated else 'missed'}.")
+    verdict += " " + selection_verdict(selection)
     result = to_jsonable({"machine": machine_info(), "quick": args.quick,
+                          "selection": selection,
                           "fit_run": args.fit_run,
                           "joint_names": robot.joint_names, "seeds": seeds, "table": table,
                           "kuka": kuka,
