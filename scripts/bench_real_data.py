@@ -21,9 +21,18 @@ the friction terms, on the same states) to 1e-9. On the KUKA LWR4+ recordings (w
 with the nominal URDF on 1: the same 5027 samples, and each pooled normalised RMS within
 5 % of the plain-numpy evaluation on the raw arrays and of the data README's numbers.
 
+Settings selection (issue 26): torque-sensor logs whose truth differs from the model as
+real ones do (Stribeck friction, velocities pre-filtered by the controller, with and
+without accelerations, 100 Hz and 1 kHz), identified with the defaults (the settings
+cross-validated on the log) and with a grid (Coulomb speed 0.001-0.05 rad/s x cut-off
+2-20 Hz), all validated on a separate held-out run (target: the default within 2 % of the
+grid's best); the same on the KUKA recordings with and without their accelerations; and
+the cost of the whole selection against one plain identify at 1e5 samples (target 3 x).
+
 Writes docs/benchmarks/real-data.md and docs/benchmarks/real-data.json.
 
-    python scripts/bench_real_data.py [--seeds 3] [--quick] [--quiet] [--json]
+    python scripts/bench_real_data.py [--seeds 3] [--quick] [--selection-only] [--quiet]
+        [--json]
 """
 
 from __future__ import annotations
@@ -604,7 +613,7 @@ def selection_check(robot: Robot, folder: Path, quick: bool, say) -> dict[str, A
             "within_target": all(g["within_target"] for g in logs)}
 
 
-def selection_cost(folder: Path, say, repeats: int = 3) -> dict[str, Any]:
+def selection_cost(folder: Path, say, repeats: int = 5) -> dict[str, Any]:
     """The whole selection (a default identify) against one plain identify at its chosen
     settings, on bench_scale's 1e5-sample log (1 kHz): best of ``repeats`` each,
     alternating, in one process."""
@@ -918,8 +927,8 @@ def selection_markdown(result: dict[str, Any]) -> list[str]:
         f"Coulomb speed {', '.join(f'{v:g}' for v in GRID_SPEEDS)} rad/s x cut-off "
         f"{', '.join(f'{c:g}' for c in GRID_CUTOFFS)} Hz where derivatives are estimated); "
         "all validated together on the held-out run (validate's pooled normalised RMS, "
-        "every row, validate's own states). KUKA: identified on recordings 2 and 3 (two "
-        "runs: two folds), held out on recording 1 with its recorded states.",
+        "every row, validate's own states). KUKA: identified on recordings 2 and 3 (5 time "
+        "blocks of each run: 5 folds), held out on recording 1 with its recorded states.",
         "",
         "| log | chosen cut-off (Hz) | chosen v_s (rad/s) | chosen friction | default score "
         "| best of grid (cut-off, v_s) | default / best - 1 | within 2 % | identify time, "
@@ -975,7 +984,8 @@ def validation_markdown(result: dict[str, Any]) -> list[str]:
         f"0.15 s), a lone row between two 0.2 s pauses, one row in {STALE_EVERY} written "
         "twice, the second time at a later stamp (stale rows), on top of the "
         "jitter and the motor currents. Two models identified on the fit log with "
-        f"`run_identify`: the defaults (5 Hz, Coulomb speed 3 sigma_v) and {ALT_CUTOFF:g} Hz "
+        f"`run_identify`: 5 Hz with Coulomb speed 3 sigma_v (the former defaults, given) and "
+        f"{ALT_CUTOFF:g} Hz "
         f"with {ALT_SPEED_FACTOR:g} sigma_v. `run_validate` scores both on one pass and "
         "each alone; 'plain numpy' is the benchmark's own predictor (Pinocchio's regressor "
         "times the standard estimate, plus each friction column by its name) on the states "
@@ -1007,7 +1017,8 @@ def validation_markdown(result: dict[str, Any]) -> list[str]:
         return lines
     lines += [
         "KUKA LWR4+ (`shared/data/kuka_lwr4`, real torque-sensor logs): identified on "
-        "recordings 2 and 3 with the defaults (dq_ and ddq_ as recorded) and with the "
+        "recordings 2 and 3 with the former defaults, given (5 Hz, Coulomb speed 3 x the "
+        "velocity noise; dq_ and ddq_ as recorded) and with the "
         "accelerations not given (states estimated from the velocities, 5 Hz), validated "
         "with the nominal URDF on recording 1 "
         f"({kuka['rows']} rows; validate's states: {kuka['states']}, the recorded ones). "

@@ -136,6 +136,8 @@ def settings_selection_figure(choices: Sequence, title: str = "Settings chosen b
                 ax.legend(fontsize=8)
             if min(values) > 0:
                 ax.set_xscale("log")
+                ax.set_xticks(values, [f"{v:g}" for v in values], fontsize=7)
+                ax.minorticks_off()
         unit = {"cutoff": " (Hz)", "coulomb_speed": " (rad/s)"}.get(choice.setting, "")
         ax.set_xlabel(choice.setting.replace("_", " ") + unit)
         ax.set_ylabel("cross-validated normalised RMS")
