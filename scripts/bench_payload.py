@@ -27,7 +27,14 @@ Writes docs/benchmarks/payload.md and docs/benchmarks/payload.json.
 from __future__ import annotations
 
 # first: one BLAS thread and this worktree on the path, before numpy
-from bench_common import ROOT, add_output_options, machine_info, progress, report_results
+from bench_common import (
+    ROOT,
+    add_output_options,
+    machine_info,
+    machine_text,
+    progress,
+    write_results,
+)
 
 # isort: split
 import argparse
@@ -43,7 +50,6 @@ from hubo_arm.robot import Robot, load_robot
 from hubo_arm.stages.excite import run_excite
 from hubo_arm.stages.identify import run_identify
 from hubo_arm.stages.measure import gear_ratios
-from identification.io.atomic import atomic_write_json, atomic_write_text
 from identification.io.json_file import to_jsonable
 from identification.logs.log_import import import_logs
 from identification.logs.measurement import (
@@ -270,8 +276,7 @@ def markdown(result: dict[str, Any]) -> str:
     lines = [
         "# Payload benchmark: a payload's inertia and the drive gains from loaded logs",
         "",
-        f"Run {m['date_utc']} on {m['cpu']} ({m['cores']} cores, shared; load average at "
-        f"start {', '.join(f'{v:.2f}' for v in m['load_average_at_start'])}), Python "
+        f"Run {machine_text(m)}; shared), Python "
         f"{m['python']}, numpy {m['numpy']}, Pinocchio {m['pinocchio']}; "
         f"{result['seconds']:.0f} s, seeds 0-{result['seeds'] - 1}. "
         "`python scripts/bench_payload.py`; raw numbers in `payload.json`.",
@@ -471,9 +476,7 @@ def main() -> None:
     result = to_jsonable(result)
     result["reading"] = reading(result)
     docs = ROOT / "docs" / "benchmarks"
-    atomic_write_json(docs / "payload.json", result)
-    atomic_write_text(docs / "payload.md", markdown(result))
-    report_results(args, result, [result["verdict"], f"wrote {docs / 'payload.md'}"])
+    write_results(args, docs / "payload", result, markdown, [result["verdict"]])
 
 
 if __name__ == "__main__":
