@@ -151,7 +151,9 @@ def test_bad_params_are_refused(hubo, panda, files, tmp_path):
         run_validate(hubo, bad, files / "other.csv")
     params["standard_estimate"] = [0.0] * 5
     bad.write_text(json.dumps(params))
-    with pytest.raises(ValueError, match="'standard_estimate' has 5 values for 78 columns"):
+    columns = len(params["column_names"])  # the friction model the log chose (issue 26)
+    with pytest.raises(ValueError, match=f"'standard_estimate' has 5 values for {columns} "
+                       "columns"):
         run_validate(hubo, bad, files / "other.csv")
 
 

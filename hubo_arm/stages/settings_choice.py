@@ -113,10 +113,12 @@ def choose_settings(robot: Robot, imported: LogImport, s: Any, say: Callable[[st
                        coulomb_speed=(chosen.coulomb_speed if has_coulomb(chosen.friction_model)
                                       else s.coulomb_speed))
     record = selection_record(selection, searched, estimated=bool(estimated))
+    units = {"cutoff": " Hz", "coulomb_speed": " rad/s"}
     say("identify: chose " + ", ".join(
-        f"{c.setting.replace('_', ' ')} {c.chosen:g}" if isinstance(c.chosen, float) else
-        f"{c.setting.replace('_', ' ')} {c.chosen}" for c in record.choices
-        if c.chosen is not None) + f" (cross-validated on {blocks_text})")
+        f"{c.setting.replace('_', ' ')} {c.chosen:g}{units.get(c.setting, '')}"
+        if isinstance(c.chosen, float) else f"{c.setting.replace('_', ' ')} {c.chosen}"
+        for c in record.choices if c.chosen is not None)
+        + f" (cross-validated on {blocks_text})")
     source = "cross-validated" if searched["coulomb_speed"] else None
     return Choice(settings, read[chosen.cutoff], record, source)
 
