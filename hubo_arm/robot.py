@@ -57,18 +57,33 @@ DEFAULT_EFFORT_LIMIT = 50.0  # N m
 
 @dataclass(frozen=True)
 class KnownRobot:
-    """Where an example-robot-data robot lives inside the package, and its tool frame."""
+    """Where an example-robot-data robot lives inside the package, its tool frame and, for
+    a robot with more than one arm (or a torso, head, wheels), the joints of the arm kept
+    (None: every joint but the gripper's)."""
 
     urdf: str
     tool_frame: str
+    joints: tuple[str, ...] | None = None
 
 
 KNOWN_ROBOTS: dict[str, KnownRobot] = {
     "panda": KnownRobot("panda_description/urdf/panda.urdf", "panda_hand_tcp"),
+    "ur3": KnownRobot("ur_description/urdf/ur3_robot.urdf", "tool0"),
     "ur5": KnownRobot("ur_description/urdf/ur5_robot.urdf", "tool0"),
     "ur5_limited": KnownRobot("ur_description/urdf/ur5_joint_limited_robot.urdf", "tool0"),
+    "ur10": KnownRobot("ur_description/urdf/ur10_robot.urdf", "tool0"),
     "talos_left_arm": KnownRobot("talos_data/robots/talos_left_arm.urdf", "arm_left_7_link"),
     "kinova": KnownRobot("kinova_description/robots/kinova.urdf", "j2s6s200_end_effector"),
+    "xarm7": KnownRobot("xarm_description/urdf/xarm7.urdf", "link7"),
+    "z1": KnownRobot("z1_description/urdf/z1.urdf", "gripperStator"),
+    "so100": KnownRobot("so_arm_description/urdf/so100.urdf", "gripper_link"),
+    "so101": KnownRobot("so_arm_description/urdf/so101.urdf", "gripper_link"),
+    "baxter_left_arm": KnownRobot(
+        "baxter_description/urdf/baxter.urdf", "left_gripper",
+        ("left_s0", "left_s1", "left_e0", "left_e1", "left_w0", "left_w1", "left_w2")),
+    "tiago_arm": KnownRobot(
+        "tiago_description/robots/tiago_no_hand.urdf", "arm_tool_link",
+        tuple(f"arm_{k}_joint" for k in range(1, 8))),
 }
 
 
@@ -183,7 +198,25 @@ def _urdf_text(path: Path) -> str:
         raise HuboArmError(f"{path}: malformed URDF: {exc}") from exc
     if root.tag != "robot":
         raise HuboArmError(f"{path}: not a URDF (root element is <{root.tag}>, not <robot>)")
+    _rename_links_named_like_joints(root)
     return revolute_urdf_text(root)
+
+
+def _rename_links_named_like_joints(root: etree._Element) -> None:
+    """A link named like a joint becomes ``<name>_link`` (SO-100's 'gripper' is both):
+    Pinocchio cannot lock a joint whose frame name another frame shares."""
+    joints = {joint.get("name") for joint in root.findall("joint")}
+    links = {link.get("name") for link in root.findall("link")}
+    for name in sorted(joints & links):
+        new = f"{name}_link"
+        while new in links or new in joints:
+            new += "_"
+        root.find(f"link[@name='{name}']").set("name", new)
+        for joint in root.findall("joint"):
+            for tag in ("parent", "child"):
+                element = joint.find(tag)
+                if element is not None and element.get("link") == name:
+                    element.set("link", new)
 
 
 def _resolve(name_or_path: str | Path) -> tuple[str, Path, str | None, list[str]]:
@@ -276,6 +309,8 @@ def load_robot(name_or_path: str | Path = "hubo_arm", joints: list[str] | None =
     Gravity is -9.81 m/s^2 along the base z axis.
     """
     name, urdf_path, tool_frame, package_dirs = _resolve(name_or_path)
+    if joints is None and name in KNOWN_ROBOTS and KNOWN_ROBOTS[name].joints is not None:
+        joints = list(KNOWN_ROBOTS[name].joints)  # the arm of a robot with more than one
     text = _urdf_text(urdf_path)
     urdf_warnings = _check_content(text, urdf_path, joints)
     geometry_text, missing, total = without_missing_meshes(text, urdf_path, package_dirs)

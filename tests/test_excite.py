@@ -14,8 +14,10 @@ import pytest
 from hubo_arm.cli import main as cli_main
 from hubo_arm.robot import load_robot
 from hubo_arm.stages.excite import run_excite, table3_trajectory
+from identification.errors import LimitError
 from identification.excitation.check import verify_trajectory
 from identification.excitation.criteria import criterion_from_gram, criterion_value
+from identification.excitation.feasibility import FeasibleObjective
 from identification.excitation.optimiser import optimise_excitation
 from identification.excitation.problem import ExcitationLimits, ExcitationProblem
 from identification.excitation.pso import CMASearch, cma_polish, local_polish, minimize
@@ -510,7 +512,8 @@ def test_restarts_share_the_budget_and_keep_the_best_swarm(hubo, hubo_base):
     assert three.history[-1] == pytest.approx(three.criterion_value, rel=1e-6)
     # the same three swarms by hand (4 swarm evaluations each): the result is their best
     problem = ExcitationProblem(hubo.model, hubo_limits(hubo), base=hubo_base, n_samples=60)
-    objective, rng, values = ScaledObjective(problem), np.random.default_rng(2), []
+    objective = FeasibleObjective(problem, scale_to_limits)
+    rng, values = np.random.default_rng(2), []
     for _ in range(3):
         run = minimize(objective, problem.lower, problem.upper, particles=6, max_iterations=3,
                        stagnation_iterations=None, rng=rng,
@@ -528,14 +531,15 @@ def test_restarts_share_the_budget_and_keep_the_best_swarm(hubo, hubo_base):
 
 
 def test_without_scaling_and_restarts_the_previous_strategy_is_unchanged(hubo, hubo_base):
-    """scale_to_limits=False, restarts=1, the evolution strategy on the last 30 %: the
-    swarm then the polish of its best (the benchmark's 'before' method), rebuilt from the
-    public pieces."""
+    """scale_to_limits=False, restarts=1, the evolution strategy on the last 30 %, no
+    shrinking towards the rest pose: the swarm then the polish of its best (the
+    benchmark's 'before' method), rebuilt from the public pieces."""
     args = (hubo.model, hubo.q_exc_lower, hubo.q_exc_upper, hubo.v_max, hubo.tau_max)
     result = optimise_excitation(*args, particles=6, iterations=10, seed=7, base=hubo_base,
                                  n_samples=60, identification_rate=20.0, restarts=1,
                                  scale_to_limits=False, stagnation_iterations=None,
-                                 polish_fraction=0.3, polish_method="es")
+                                 polish_fraction=0.3, polish_method="es",
+                                 feasible_first=False)
     problem = ExcitationProblem(hubo.model, hubo_limits(hubo), base=hubo_base, n_samples=60)
     rng = np.random.default_rng(7)
     swarm = minimize(problem, problem.lower, problem.upper, particles=6, max_iterations=7,
@@ -555,15 +559,14 @@ def test_default_polish_is_cma_on_the_last_70_percent_of_the_iterations(hubo, hu
                                  n_samples=60, identification_rate=20.0, restarts=1,
                                  stagnation_iterations=None)
     problem = ExcitationProblem(hubo.model, hubo_limits(hubo), base=hubo_base, n_samples=60)
-    objective, rng = ScaledObjective(problem), np.random.default_rng(3)
+    objective, rng = FeasibleObjective(problem, scale_to_limits), np.random.default_rng(3)
     swarm = minimize(objective, problem.lower, problem.upper, particles=6, max_iterations=2,
                      stagnation_iterations=None, rng=rng,
                      initial=problem.initial_swarm(6, rng), vectorized=True)
     x, value, _, _ = cma_polish(objective, swarm.x, swarm.value, swarm.violation,
                                 problem.lower, problem.upper, steps=8, samples=6, rng=rng,
                                 sigma0=0.05)
-    np.testing.assert_array_equal(result.trajectory.a,
-                                  problem.trajectory(scale_to_limits(problem, x)[0]).a)
+    np.testing.assert_array_equal(result.trajectory.a, problem.trajectory(objective.point(x)).a)
     assert result.evaluations == 6 * 11 and result.iterations == 10
     assert value <= swarm.value and result.history[-1] == pytest.approx(value, rel=1e-9)
     es = optimise_excitation(*args, particles=6, iterations=10, seed=3, base=hubo_base,
@@ -585,7 +588,7 @@ def test_polish_race_polishes_the_best_two_swarms_then_only_the_leader(hubo, hub
           "identification_rate": 20.0, "stagnation_iterations": None, "restarts": 3}
     result = optimise_excitation(*args, polish_race=2, polish_race_fraction=0.2, **kw)
     problem = ExcitationProblem(hubo.model, hubo_limits(hubo), base=hubo_base, n_samples=60)
-    objective, rng = ScaledObjective(problem), np.random.default_rng(5)
+    objective, rng = FeasibleObjective(problem, scale_to_limits), np.random.default_rng(5)
     runs = [minimize(objective, problem.lower, problem.upper, particles=6, max_iterations=1,
                      stagnation_iterations=None, rng=rng,
                      initial=problem.initial_swarm(6, rng), vectorized=True)
@@ -601,10 +604,10 @@ def test_polish_race_polishes_the_best_two_swarms_then_only_the_leader(hubo, hub
     leader = min(searches, key=lambda search: search.best_value)
     for _ in range(9):
         leader.tell(*objective(leader.ask(rng)))
-    assert problem.evaluations == result.evaluations == 6 * 21
+    assert problem.evaluations - objective.shrink_evaluations == result.evaluations == 6 * 21
     assert result.iterations == 20 and len(result.history) == 21
     np.testing.assert_array_equal(
-        result.trajectory.a, problem.trajectory(scale_to_limits(problem, leader.best_x)[0]).a)
+        result.trajectory.a, problem.trajectory(objective.point(leader.best_x)).a)
     assert result.history[-1] == leader.best_value <= min(run.value for run in runs)
     assert all(b <= a for a, b in zip(result.history, result.history[1:], strict=False))
     # the race's batches split over two processes: the same search, bit for bit
@@ -663,8 +666,10 @@ def test_bad_input_gets_clear_errors(hubo, hubo_base, tmp_path):
     # limits no trajectory can meet: the shoulder cannot even hold the arm against gravity
     weak = load_robot("hubo_arm")
     weak.tau_max = np.full(6, 0.01)
-    with pytest.raises(ValueError, match="no trajectory meeting every limit .* torque"):
+    with pytest.raises(LimitError, match="no feasible rest pose: .* LSR needs [0-9.]+ N m to "
+                       "hold the arm still there, above its limit 0.01 N m") as caught:
         run_excite(weak, tmp_path / "t.json", particles=8, iterations=5, plot=False)
+    assert caught.value.joint == "LSR" and caught.value.limit == pytest.approx(0.01)
     assert not (tmp_path / "t.json").exists()
 
 

@@ -16,6 +16,7 @@ import pinocchio as pin
 from identification.excitation.collision import CollisionChecker
 from identification.excitation.criteria import criterion_value
 from identification.regressor.base_parameters import BaseParameters
+from identification.regressor.observation import ColumnSet, extra_columns
 from identification.trajectories.fourier import FourierTrajectory
 
 if TYPE_CHECKING:
@@ -150,13 +151,16 @@ def dense_collision_check(collision: CollisionChecker, q: np.ndarray, times: np.
 
 def trajectory_criterion(
     model: pin.Model, base: BaseParameters, trajectory: FourierTrajectory, n_samples: int,
-    criterion: str,
+    criterion: str, columns: ColumnSet | None = None,
 ) -> float:
-    """The criterion of a trajectory sampled at ``n_samples`` points over one period."""
+    """The criterion of a trajectory sampled at ``n_samples`` points over one period, over
+    the base columns of ``columns`` (default: the rigid body's)."""
     t = np.linspace(0.0, trajectory.period, n_samples, endpoint=False)
     q, qd, qdd = trajectory.evaluate(t)
     data = model.createData()
     blocks = np.array([pin.computeJointTorqueRegressor(model, data, q[k], qd[k], qdd[k])
                        for k in range(n_samples)])
     w = blocks.reshape(n_samples * model.nv, -1)
+    if columns is not None and columns.has_extra:
+        w = np.hstack([w, extra_columns(qd, qdd, columns)])
     return criterion_value(w[:, base.base_indices], criterion, n_samples)

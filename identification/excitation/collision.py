@@ -38,6 +38,9 @@ import coal
 import numpy as np
 import pinocchio as pin
 
+from identification.errors import InputError
+from identification.excitation.bounds import DistanceBounds
+from identification.excitation.bounds import supports as bounds_support
 from identification.io.json_file import read_json_object
 
 DEFAULT_MIN_DISTANCE = 0.02  # m between any two non-adjacent bodies, and to any obstacle
@@ -138,7 +141,7 @@ def _number(where: str, entry: dict, key: str, positive: bool = False) -> float:
 
 def parse_obstacles(doc: dict[str, Any], source: str = "obstacles") -> list[Obstacle]:
     """Obstacles from ``{"obstacles": [{"type": "box"|"sphere"|"halfspace", ...}, ...]}``."""
-    items = doc.get("obstacles")
+    items = doc.get("obstacles", [] if "allowed_pairs" in doc else None)
     if not isinstance(items, list):
         raise ValueError(f"{source}: expected a list under the key 'obstacles'")
     obstacles, names = [], set()
@@ -176,6 +179,37 @@ def parse_obstacles(doc: dict[str, Any], source: str = "obstacles") -> list[Obst
 def load_obstacles(path: str | os.PathLike) -> list[Obstacle]:
     """Read an obstacle file (JSON, base frame, m); one-line errors naming the file."""
     return parse_obstacles(read_json_object(path, "obstacle file"), str(path))
+
+
+def parse_allowed_pairs(doc: dict[str, Any], source: str = "obstacles"
+                        ) -> list[tuple[str, str]]:
+    """The optional ``"allowed_pairs": [["LINK_A", "LINK_B"], ...]`` of an obstacle file:
+    pairs the user lets come closer than the minimum distance (not checked)."""
+    items = doc.get("allowed_pairs", [])
+    if not isinstance(items, list):
+        raise InputError(f"{source}: 'allowed_pairs' must be a list of [name, name] pairs",
+                         file=source)
+    out = []
+    for index, entry in enumerate(items):
+        if (not isinstance(entry, list) or len(entry) != 2
+                or not all(isinstance(x, str) and x.strip() for x in entry)):
+            raise InputError(f"{source}: allowed pair {index} must be two names, got "
+                             f"{entry!r}", file=source, value=entry)
+        out.append((entry[0].strip(), entry[1].strip()))
+    return out
+
+
+def load_allowed_pairs(path: str | os.PathLike) -> list[tuple[str, str]]:
+    """The ``allowed_pairs`` of an obstacle file (none when the key is absent)."""
+    return parse_allowed_pairs(read_json_object(path, "obstacle file"), str(path))
+
+
+def parse_pair(text: str) -> tuple[str, str]:
+    """``"LINK_A,LINK_B"`` (the command line's ``--allow-pair``) -> (LINK_A, LINK_B)."""
+    parts = [x.strip() for x in str(text).split(",")]
+    if len(parts) != 2 or not all(parts):
+        raise InputError(f"allowed pair '{text}': expected LINK_A,LINK_B", value=text)
+    return parts[0], parts[1]
 
 
 # --- geometry ------------------------------------------------------------------------------
@@ -239,6 +273,13 @@ class CollisionChecker:
     thresholds: np.ndarray | None = None  # m, per pair (D, or less for pairs close at rest)
     reduced: list[dict[str, Any]] = field(default_factory=list)
     grid_margin: float = DEFAULT_GRID_MARGIN  # m, added to the thresholds by ``shortfall``
+    # pairs the user allowed to come closer (not checked): {"pair", "reason"} each
+    allowed: list[dict[str, Any]] = field(default_factory=list)
+    # m per pair: the grid margin each pair gets (None: ``grid_margin`` for every pair;
+    # less for a pair whose clearance at the rest pose is smaller: :meth:`fit_margins`)
+    pair_margins: np.ndarray | None = None
+    # the broad phase (None: every pair at every configuration, with Pinocchio)
+    use_bounds: bool = True
 
     def __post_init__(self) -> None:
         if self.thresholds is None:
@@ -246,8 +287,24 @@ class CollisionChecker:
         self.thresholds = np.asarray(self.thresholds, dtype=float)
         if not (math.isfinite(self.grid_margin) and self.grid_margin >= 0):
             raise ValueError(f"grid margin must be a finite value >= 0 m, got {self.grid_margin}")
-        self._grid_thresholds = self.thresholds + self.grid_margin
+        if self.pair_margins is None:
+            self.pair_margins = np.full(self.n_pairs, float(self.grid_margin))
+        self.pair_margins = np.asarray(self.pair_margins, dtype=float)
+        self._grid_thresholds = self.thresholds + self.pair_margins
         self._new_data()
+
+    def fit_margins(self, rest: np.ndarray) -> np.ndarray:
+        """Grid margins that the rest pose ``rest`` (rad) keeps: per pair the smaller of
+        ``grid_margin`` and half the pair's clearance there (distance minus threshold, when
+        positive), so that motions shrunk towards the rest pose meet the grid check; set
+        in place and returned (m)."""
+        if self.n_pairs == 0:
+            return self.pair_margins
+        clearance = self.distances(np.asarray(rest, dtype=float)[None])[0] - self.thresholds
+        self.pair_margins = np.minimum(self.grid_margin, np.maximum(0.5 * clearance, 0.0))
+        self._grid_thresholds = self.thresholds + self.pair_margins
+        self._new_data()
+        return self.pair_margins
 
     def _new_data(self) -> None:
         """Pinocchio and geometry data. Two geometry data: one for the margin check of
@@ -276,6 +333,10 @@ class CollisionChecker:
                             *self.exact_data.distanceRequests):
                 request.enable_cached_gjk_guess = False
                 request.gjk_initial_guess = coal.GJKInitialGuess.DefaultGuess
+        self.bounds = None
+        if self.use_bounds and self.n_pairs and bounds_support(self.model):
+            pairs = [(int(c.first), int(c.second)) for c in self.geometry_model.collisionPairs]
+            self.bounds = DistanceBounds(self.model, self.geometry_model, pairs)
 
     def _reset_guesses(self) -> None:
         """GJK's cached guesses of the margin-check data back to their initial values."""
@@ -287,7 +348,7 @@ class CollisionChecker:
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
         for key in ("data", "geometry_data", "exact_data", "_guessing_requests",
-                    "_initial_guess"):  # rebuilt on unpickling (spawned workers)
+                    "_initial_guess", "bounds"):  # rebuilt on unpickling (spawned workers)
             state.pop(key, None)
         return state
 
@@ -337,9 +398,56 @@ class CollisionChecker:
         return ClosestApproach(float(dmin[k]), self.pair_names[which[k]], k,
                                None if times is None else float(times[k]))
 
+    def shortfalls(self, q: np.ndarray) -> np.ndarray:
+        """:meth:`shortfall` of each trajectory of q (P, T, n), (P,) in m. With the broad
+        phase (:class:`.bounds.DistanceBounds`) on every configuration at once: exact
+        distances only for the (configuration, pair) items the bounds cannot clear, each
+        computed alone (so a trajectory's value does not depend on the batch)."""
+        q = np.asarray(q, dtype=float)
+        if q.ndim == 2:
+            q = q[None]
+        if self.n_pairs == 0:
+            return np.zeros(q.shape[0])
+        if self.bounds is None:
+            return np.array([self._shortfall_by_pairs(x) for x in q])
+        count, t = q.shape[0], q.shape[1]
+        flat = q.reshape(count * t, -1)
+        sample, pair = self.bounds.candidates(flat, self._grid_thresholds)
+        worst = np.zeros(count)
+        if sample.size == 0:
+            return worst
+        # GJK starts each distance from the pair's last one along the trajectory (about
+        # 1.3x faster), reset at each trajectory's first item: its value depends on it alone
+        model, data, gm, gd = self.model, self.data, self.geometry_model, self.geometry_data
+        requests, initial = gd.distanceRequests, self._initial_guess[self.n_pairs:]
+        thresholds = self._grid_thresholds
+        starts = np.flatnonzero(np.r_[True, sample[1:] != sample[:-1]])
+        ends = np.r_[starts[1:], sample.size]
+        current = -1
+        for begin, end in zip(starts, ends, strict=True):
+            k = int(sample[begin])
+            trajectory = k // t
+            if trajectory != current:
+                current = trajectory
+                last = np.searchsorted(sample, (trajectory + 1) * t)
+                for j in np.unique(pair[begin:last]):
+                    request = requests[int(j)]
+                    request.cached_gjk_guess, request.cached_support_func_guess = initial[j]
+            pin.updateGeometryPlacements(model, data, gm, gd, flat[k])
+            gap = max(thresholds[j] - pin.computeDistance(gm, gd, int(j)).min_distance
+                      for j in pair[begin:end])
+            if gap > worst[trajectory]:
+                worst[trajectory] = gap
+        return worst
+
     def shortfall(self, q: np.ndarray) -> float:
-        """Largest ``threshold + grid_margin - distance`` over pairs and configurations
-        ``q`` (m), or 0 when every pair keeps it everywhere. Exact distances are computed
+        """Largest ``threshold + grid margin - distance`` over pairs and configurations
+        ``q`` (T, n) (m), or 0 when every pair keeps it everywhere (see :meth:`shortfalls`;
+        the pair-by-pair path without the broad phase: :meth:`_shortfall_by_pairs`)."""
+        return float(self.shortfalls(np.asarray(q, dtype=float)[None])[0])
+
+    def _shortfall_by_pairs(self, q: np.ndarray) -> float:
+        """:meth:`shortfall` without the broad phase. Exact distances are computed
         only where the margin check (``pin.computeCollisions``) flags a pair; pairs it
         flags at the first configuration (e.g. those with a reduced threshold, which may
         stay within the margin all along) are left out of the check and get their exact
@@ -385,10 +493,15 @@ class CollisionChecker:
         """The constraint violation of a sampled trajectory (shortfall / scale, >= 0)."""
         return self.shortfall(q) / self.violation_scale
 
+    def violations(self, q: np.ndarray) -> np.ndarray:
+        """:meth:`violation` of each trajectory of q (P, T, n), (P,)."""
+        return self.shortfalls(q) / self.violation_scale
+
     def describe(self) -> dict[str, Any]:
         """JSON-able summary: minimum distance, pairs checked, pairs excluded and why."""
         return {"min_distance": self.min_distance, "pairs": [list(p) for p in self.pair_names],
-                "excluded": self.excluded, "reduced_thresholds": self.reduced,
+                "excluded": self.excluded, "allowed": self.allowed,
+                "reduced_thresholds": self.reduced,
                 "obstacles": [o.to_dict() for o in self.obstacles]}
 
 
@@ -410,13 +523,18 @@ def build_collision_checker(
     obstacles: Sequence[Obstacle] = (),
     q_neutral: np.ndarray | None = None,
     grid_margin: float = DEFAULT_GRID_MARGIN,
+    allowed_pairs: Sequence[Sequence[str]] = (),
+    use_bounds: bool = True,
 ) -> CollisionChecker:
     """Collision pairs of ``geometry_model`` (a robot's collision geometry) plus obstacles.
 
     Pairs: non-adjacent bodies, and moving bodies against obstacles; pairs whose distance
     at ``q_neutral`` (default ``pin.neutral``) is <= 0 are excluded and listed, as are
-    obstacles touching the fixed base. Meshes should already be convex
-    (:func:`convex_collision_model`).
+    obstacles touching the fixed base. ``allowed_pairs``: (name, name) pairs the user lets
+    come closer, each name a link, a geometry or an obstacle (every geometry pair between
+    the two is left out, and listed in ``allowed``); InputError naming a name that is none
+    of these. Meshes should already be convex (:func:`convex_collision_model`).
+    ``use_bounds``: the broad phase of :mod:`.bounds` (the same distances, faster).
     """
     if not (isinstance(min_distance, (int, float)) and math.isfinite(min_distance)
             and min_distance >= 0):
@@ -437,6 +555,10 @@ def build_collision_checker(
                 candidates.append((i, j, "self"))
         for k in range(n_robot, gm.ngeoms):
             candidates.append((i, k, "obstacle"))
+    names = [gm.geometryObjects[i].name for i in range(gm.ngeoms)]
+    owners = [_owner_names(model, gm.geometryObjects[i]) for i in range(gm.ngeoms)]
+    allowed, allowed_rows = _allowed(allowed_pairs, candidates, names, owners)
+    candidates = [c for k, c in enumerate(candidates) if k not in allowed_rows]
     for i, j, _ in candidates:
         gm.addCollisionPair(pin.CollisionPair(i, j))
     q0 = pin.neutral(model) if q_neutral is None else np.asarray(q_neutral, dtype=float)
@@ -444,7 +566,6 @@ def build_collision_checker(
     pin.computeDistances(model, data, gm, gd, q0)
     neutral = [r.min_distance for r in gd.distanceResults]
     keep, thresholds, excluded, reduced = [], [], [], []
-    names = [gm.geometryObjects[i].name for i in range(gm.ngeoms)]
     for (i, j, kind), distance in zip(candidates, neutral, strict=True):
         pair = [names[i], names[j]]
         if kind == "obstacle" and robot_bodies[i] == 0:
@@ -471,4 +592,42 @@ def build_collision_checker(
                             obstacles=list(obstacles), excluded=excluded,
                             pair_names=[(names[i], names[j]) for i, j in keep],
                             thresholds=np.array(thresholds), reduced=reduced,
-                            grid_margin=float(grid_margin))
+                            grid_margin=float(grid_margin), allowed=allowed,
+                            use_bounds=use_bounds)
+
+
+def _owner_names(model: pin.Model, geometry: pin.GeometryObject) -> set[str]:
+    """The names a geometry answers to in an allowed pair: its own, and its link's."""
+    names = {geometry.name}
+    frame = int(geometry.parentFrame)
+    if 0 < frame < len(model.frames):
+        names.add(model.frames[frame].name)
+    return names
+
+
+def _allowed(pairs: Sequence[Sequence[str]], candidates: list[tuple[int, int, str]],
+             names: list[str], owners: list[set[str]]) -> tuple[list[dict[str, Any]], set[int]]:
+    """The allowed pairs as records, and the rows of ``candidates`` they leave out."""
+    known = set().union(*owners) if owners else set()
+    records, rows = [], set()
+    for entry in pairs:
+        if isinstance(entry, str) or len(entry) != 2 or not all(isinstance(x, str) for x in entry):
+            raise InputError(f"allowed pair {entry!r}: expected two names (LINK_A,LINK_B)",
+                             value=entry)
+        first, second = (x.strip() for x in entry)
+        for name in (first, second):
+            if name not in known:
+                links = sorted(known - set(names)) + [n for n in names if n not in known]
+                raise InputError(f"allowed pair {first},{second}: '{name}' is not a link, "
+                                 f"geometry or obstacle of the robot (links: "
+                                 f"{', '.join(links[:40]) or 'none'})", value=name)
+        left = [k for k, (i, j, _) in enumerate(candidates)
+                if (first in owners[i] and second in owners[j])
+                or (second in owners[i] and first in owners[j])]
+        rows.update(left)
+        records.append({"pair": [first, second],
+                        "geometry_pairs": [[names[candidates[k][0]], names[candidates[k][1]]]
+                                           for k in left],
+                        "reason": "allowed by the user (not checked)" if left else
+                        "allowed by the user (not a checked pair: adjacent or the same body)"})
+    return records, rows

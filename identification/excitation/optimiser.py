@@ -4,6 +4,7 @@ its workers, and the result verified on a dense grid (``optimise_excitation``)."
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 import time
@@ -22,6 +23,7 @@ from identification.excitation.collision import CollisionChecker
 from identification.excitation.criteria import (
     CRITERIA,
 )
+from identification.excitation.feasibility import FeasibleObjective, choose_rest_pose
 from identification.excitation.problem import (
     DEFAULT_ACCEL_LIMIT,
     DEFAULT_HARMONICS,
@@ -48,6 +50,7 @@ from identification.excitation.search import (
     scale_to_limits,
 )
 from identification.regressor.base_parameters import BaseParameters
+from identification.regressor.observation import ColumnSet
 from identification.trajectories.fourier import (
     FourierTrajectory,
 )
@@ -75,11 +78,18 @@ class ExcitationResult:
     time_to_target: float | None
     limits: ExcitationLimits
     base_names: list[str] = field(default_factory=list)
+    rest_pose: list[float] = field(default_factory=list)  # rad: what the motion shrinks to
+    shrink_evaluations: int = 0  # evaluations of candidates shrunk towards the rest pose
+    dense_shrink: float = 1.0  # factor the best was shrunk by for the dense-grid check
 
     @property
     def feasible(self) -> bool:
         """True when every constraint holds on the dense grid."""
         return bool(self.margins["feasible"])
+
+
+DENSE_SHRINK_STEP = 0.9  # the best shrunk by this factor until the dense check holds
+DENSE_SHRINK_MIN = 0.05  # ... down to this fraction of its amplitude
 
 
 def default_iterations() -> int:
@@ -108,7 +118,11 @@ class ExcitationSettings:
     ``restarts``: the swarm's share of the iterations is split between this many
     independent swarms. Checks: the dense grid
     at ``dense_factor * identification_rate`` Hz. ``jobs``: worker processes (the result
-    does not depend on it).
+    does not depend on it). ``feasible_first``: every candidate is shrunk towards the rest
+    pose until it meets every constraint (:mod:`.feasibility`), so any budget ends
+    feasible; ``rest_pose`` (rad; None: chosen by
+    :func:`.feasibility.choose_rest_pose`). ``columns``: the columns the criterion covers
+    (identify's: ``ColumnSet`` with friction, offset, rotor inertia; None: rigid body).
     """
 
     accel_max: float | tuple[float, ...] = DEFAULT_ACCEL_LIMIT
@@ -131,6 +145,9 @@ class ExcitationSettings:
     scale_to_limits: bool = True
     restarts: int = DEFAULT_RESTARTS
     jobs: int = 1
+    feasible_first: bool = True
+    rest_pose: tuple[float, ...] | None = None
+    columns: ColumnSet | None = None
 
 
 def optimise_excitation(
@@ -203,13 +220,24 @@ def optimise_excitation(
     restarts = s.restarts
     if isinstance(restarts, bool) or int(restarts) != restarts or restarts < 1:
         raise ValueError(f"restarts must be an integer >= 1, got {restarts}")
+    rest = None
+    if s.feasible_first or s.rest_pose is not None:
+        rest = choose_rest_pose(model, limits, collision, safety, joint_names, s.rest_pose,
+                                seed=seed if isinstance(seed, (int, np.integer)) else 0)
+        if collision is not None:  # grid margins the rest pose keeps (the caller's intact)
+            collision = copy.copy(collision)
+            collision.fit_margins(rest)
     problem = ExcitationProblem(model, limits, harmonics=harmonics, period=float(period),
                                 n_samples=n_samples, criterion=criterion, base=base,
-                                safety=safety, collision=collision)
+                                safety=safety, collision=collision, rest_pose=rest,
+                                columns=s.columns)
     rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
     # the polish's share of the iterations + 1 batches (the initial swarm's included)
     polish_steps = min(iterations, int(round(polish_fraction * (iterations + 1))))
-    objective = ScaledObjective(problem) if s.scale_to_limits else problem
+    if s.feasible_first:
+        objective = FeasibleObjective(problem, scale_to_limits if s.scale_to_limits else None)
+    else:
+        objective = ScaledObjective(problem) if s.scale_to_limits else problem
     with problem.parallel(jobs):
         swarm, runs = restarted_swarm(problem, objective, particles,
                                        iterations - polish_steps, restarts, target,
@@ -226,15 +254,28 @@ def optimise_excitation(
         elif polish_steps and swarm.stop_reason != "target":
             polish_swarm(problem, objective, swarm, polish_steps, particles, rng, target, progress,
                     s.polish_sigma, s.polish_method)
-        best = scale_to_limits(problem, swarm.x)[0] if s.scale_to_limits else swarm.x
+        if s.feasible_first:
+            best = objective.point(swarm.x)
+        else:
+            best = scale_to_limits(problem, swarm.x)[0] if s.scale_to_limits else swarm.x
         trajectory = problem.trajectory(best)
         # the dense-grid distances in the workers too (the longest serial part otherwise)
         margins = verify_trajectory(model, trajectory, limits,
                                     dense_factor * identification_rate, joint_names, collision,
                                     problem.collision_distances)
-    value = trajectory_criterion(model, problem.base, trajectory, n_samples, criterion)
+        dense_shrink = 1.0
+        while s.feasible_first and not margins["feasible"] and dense_shrink > DENSE_SHRINK_MIN:
+            # a peak between the grid's samples: the same motion, a little smaller
+            dense_shrink *= DENSE_SHRINK_STEP
+            trajectory = problem.trajectory(best * dense_shrink)
+            margins = verify_trajectory(model, trajectory, limits,
+                                        dense_factor * identification_rate, joint_names,
+                                        collision, problem.collision_distances)
+    value = trajectory_criterion(model, problem.base, trajectory, n_samples, criterion,
+                                 problem.columns)
     n_ident = max(2, int(round(trajectory.period * identification_rate)))
-    value_ident = trajectory_criterion(model, problem.base, trajectory, n_ident, criterion)
+    value_ident = trajectory_criterion(model, problem.base, trajectory, n_ident, criterion,
+                                       problem.columns)
     history = [v if h <= 0 else math.inf
                for v, h in zip(swarm.history_value, swarm.history_violation, strict=True)]
     return ExcitationResult(
@@ -256,4 +297,7 @@ def optimise_excitation(
         time_to_target=swarm.time_to_target,
         limits=limits,
         base_names=problem.base.names,
+        rest_pose=problem.rest_pose.tolist(),
+        shrink_evaluations=getattr(objective, "shrink_evaluations", 0),
+        dense_shrink=dense_shrink,
     )

@@ -47,6 +47,8 @@ from identification.excitation.gram import (
 )
 from identification.regressor.base_parameters import BaseParameters, compute_base_parameters
 from identification.regressor.batch import BatchRegressor, supports
+from identification.regressor.friction import smooth_sign
+from identification.regressor.observation import ColumnSet, extra_columns
 from identification.regressor.parameters import standard_parameters
 from identification.trajectories.fourier import (
     FourierTrajectory,
@@ -114,6 +116,14 @@ class ExcitationProblem:
     constraint: at every sample of the grid every checked pair keeps its threshold.
     ``parallel(jobs)`` evaluates the swarm in ``jobs`` processes; each particle's result
     does not depend on how the swarm is split, so any ``jobs`` gives the same numbers.
+
+    ``rest_pose`` (rad; default the middle of the limits): the middle of every joint's
+    motion, so the position constraint is ``range_j <= 2 min(upper_j - r_j, r_j - lower_j)``
+    and a decision vector scaled towards 0 shrinks the motion towards the arm held still
+    there (:mod:`.feasibility`). ``columns``: the columns the criterion covers, as
+    identify fits them (``identification.regressor.observation.ColumnSet``: rigid body,
+    then friction, offset and rotor inertia per joint; default the rigid body alone); the
+    base parameters are those of these columns.
     """
 
     def __init__(
@@ -130,6 +140,8 @@ class ExcitationProblem:
         safety: float = DEFAULT_SAFETY,
         base_seed: int = 0,
         collision: CollisionChecker | None = None,
+        rest_pose: np.ndarray | None = None,
+        columns: ColumnSet | None = None,
     ) -> None:
         if criterion not in CRITERIA:
             raise ValueError(f"unknown criterion '{criterion}' (choose from {', '.join(CRITERIA)})")
@@ -157,20 +169,36 @@ class ExcitationProblem:
         self.criterion = criterion
         self.safety = float(safety)
         self.collision = collision
+        self.columns = ColumnSet() if columns is None else columns
+        column_names = self.columns.names(self.n)
         if base is None:
-            base = compute_base_parameters(model, limits.q_lower, limits.q_upper, seed=base_seed)
-        if len(base.column_names) != 10 * self.n:
-            raise ValueError("the base parameters must be of the rigid-body columns only "
-                             f"({10 * self.n} columns), got {len(base.column_names)}")
+            base = compute_base_parameters(model, limits.q_lower, limits.q_upper,
+                                           columns=self.columns, seed=base_seed)
+        if list(base.column_names) != column_names:
+            raise ValueError(f"the base parameters must be of the {len(column_names)} columns "
+                             f"{column_names[0]} .. {column_names[-1]} (the criterion's), got "
+                             f"{len(base.column_names)}")
         self.base = base
         self.base_indices = np.asarray(base.base_indices, dtype=np.intp)
         self.theta = standard_parameters(model) if theta is None else np.asarray(theta, float)
         self.armature = np.asarray(model.armature, dtype=float).copy()
+        n10 = 10 * self.n
+        # base columns beyond the rigid body: (position among the base columns, joint,
+        # kind), each non-zero in its joint's row only
+        self._rigid_count = int(np.sum(self.base_indices < n10))
+        self._extras = [(k, *_extra_column(column_names[int(i)]))
+                        for k, i in enumerate(self.base_indices) if i >= n10]
+        # the nominal model's values of every column: no friction, its rotor inertia
+        theta_columns = np.zeros(len(column_names))
+        theta_columns[:n10] = self.theta
+        if self.columns.armature:
+            theta_columns[column_names.index("Ia_1"):][:self.n] = self.armature
+        self._armature_in_base = self.columns.armature
         self._supports = self._row_supports()
-        # the base columns of many samples at once (numpy), when the joints allow it
-        self._batch_regressor = (BatchRegressor(model, self.base_indices)
+        # the rigid base columns of many samples at once (numpy), when the joints allow it
+        self._batch_regressor = (BatchRegressor(model, self.base_indices[:self._rigid_count])
                                  if supports(model) else None)
-        self._theta_base = base.project(self.theta)
+        self._theta_base = base.project(theta_columns)
 
         self.basis = rest_basis(self.harmonics)  # (2N, 2N-2)
         self.free_per_joint = self.basis.shape[1]
@@ -186,15 +214,26 @@ class ExcitationProblem:
         self._acc = -(s * kw) @ a_part + (c * kw) @ b_part
         # one product per particle gives all three signals: (2N-2, 3T)
         self._signals = np.ascontiguousarray(np.vstack([self._pos, self._vel, self._acc]).T)
-        self._width = (limits.q_upper - limits.q_lower) * (1.0 - self.safety)
-        self._centre = 0.5 * (limits.q_upper + limits.q_lower)
+        if rest_pose is None:  # the middle of the limits: the whole range
+            rest_pose = 0.5 * (limits.q_upper + limits.q_lower)
+            room = limits.q_upper - limits.q_lower
+        else:
+            rest_pose = np.asarray(rest_pose, dtype=float).reshape(-1)
+            if rest_pose.shape != (self.n,) or not np.all(
+                    (rest_pose >= limits.q_lower) & (rest_pose <= limits.q_upper)):
+                raise ValueError(f"rest pose must be {self.n} values within the position "
+                                 f"limits (rad), got {np.asarray(rest_pose).tolist()}")
+            room = 2.0 * np.minimum(limits.q_upper - rest_pose, rest_pose - limits.q_lower)
+        self.rest_pose = rest_pose
+        self._width = room * (1.0 - self.safety)
+        self._centre = rest_pose
         self._v_lim = limits.v_max * (1.0 - self.safety)
         self._a_lim = limits.a_max * (1.0 - self.safety)
         self._tau_lim = limits.tau_max * (1.0 - self.safety)
         bound = np.minimum.reduce([
             limits.v_max,
             limits.a_max / self.omega_f,
-            self.omega_f * (limits.q_upper - limits.q_lower) / 2.0,
+            self.omega_f * np.maximum(room, 1e-12) / 2.0,
         ])
         self.upper = np.repeat(bound, self.free_per_joint)  # rad/s, joint-major
         self.lower = -self.upper
@@ -267,20 +306,53 @@ class ExcitationProblem:
         return blocks.reshape(count * self.n, 10 * self.n)
 
     def _row_supports(self) -> list[RowSupport]:
-        """The base columns each regressor row can reach (its joint's subtree), checked on
-        one regressor sample at a fixed generic state; every column for every row if the
-        check fails (then the Gram matrix is the dense product)."""
-        supports = row_supports(self.model, self.base_indices)
+        """The rigid base columns each regressor row can reach (its joint's subtree),
+        checked on one regressor sample at a fixed generic state; every rigid column for
+        every row if the check fails (then the Gram matrix is the dense product). The
+        friction and rotor-inertia columns reach their own joint's row only."""
+        rigid = self.base_indices[:self._rigid_count]
+        supports = row_supports(self.model, rigid)
         state = np.random.default_rng(12345).uniform(-1.0, 1.0, size=(3, self.n))
         q = pin.neutral(self.model)
         if self.model.nq == self.n:  # revolute and prismatic joints: away from zero too
             q = q + state[0]
         sample = pin.computeJointTorqueRegressor(self.model, self.data, q, state[1], state[2])
-        if supports_hold(sample, self.base_indices, supports):
+        if supports_hold(sample, rigid, supports):
             return supports
-        everything = np.arange(len(self.base_indices))
-        block = slice(0, len(self.base_indices))
+        everything = np.arange(len(rigid))
+        block = slice(0, len(rigid))
         return [RowSupport(row, everything, block) for row in range(self.n)]
+
+    def _extra_values(self, qd: np.ndarray, qdd: np.ndarray, out: np.ndarray) -> None:
+        """The friction and rotor-inertia base columns into ``out`` (n, c, S) (their
+        joint's row; zero elsewhere) from qd, qdd (S, n)."""
+        for k, joint, kind in self._extras:
+            out[:, k, :] = 0.0
+            if kind == "fv":
+                out[joint, k, :] = qd[:, joint]
+            elif kind == "fc":
+                out[joint, k, :] = smooth_sign(qd[:, joint], self.columns.coulomb_speed)
+            elif kind == "f0":
+                out[joint, k, :] = 1.0
+            else:  # Ia
+                out[joint, k, :] = qdd[:, joint]
+
+    def _gram_extras(self, rows: np.ndarray, samples: slice, out: np.ndarray) -> None:
+        """The friction and rotor-inertia rows and columns of one trajectory's Gram matrix
+        (``out``, its rigid block already filled): each extra column meets the rigid
+        columns in its joint's row only, and the other extras of that joint."""
+        c_r = self._rigid_count
+        by_joint: dict[int, list[int]] = {}
+        for k, joint, _ in self._extras:
+            by_joint.setdefault(joint, []).append(k)
+        out[c_r:, :] = 0.0
+        out[:, c_r:] = 0.0
+        for joint, positions in by_joint.items():
+            values = rows[joint, positions, samples]  # (k, T)
+            cross = rows[joint, :c_r, samples] @ values.T  # (c_r, k)
+            out[:c_r, positions] = cross
+            out[positions, :c_r] = cross.T
+            out[np.ix_(positions, positions)] = values @ values.T
 
     def evaluate_one(self, q, qd, qdd) -> tuple[float, float]:
         """Criterion and torque violation of one sampled trajectory ((T, n) arrays)."""
@@ -304,9 +376,14 @@ class ExcitationProblem:
         samples = count * t
         if self._rows_buffer is None or self._rows_buffer.shape[2] < samples:
             self._rows_buffer = np.empty((n, len(self.base_indices), samples))
-        return self._batch_regressor.compute(q.reshape(-1, n), qd.reshape(-1, n),
-                                             qdd.reshape(-1, n),
-                                             out=self._rows_buffer[:, :, :samples])
+        rows = self._rows_buffer[:, :, :samples]
+        qd2, qdd2 = qd.reshape(-1, n), qdd.reshape(-1, n)
+        self._batch_regressor.compute(q.reshape(-1, n), qd2, qdd2,
+                                      out=rows[:, :self._rigid_count]
+                                      if self._extras else rows)
+        if self._extras:
+            self._extra_values(qd2, qdd2, rows)
+        return rows
 
     def _evaluate_batch(self, q, qd, qdd) -> tuple[np.ndarray, np.ndarray]:
         """Criteria and torque (+ distance) violations of trajectories q, qd, qdd (P, T, n).
@@ -326,23 +403,36 @@ class ExcitationProblem:
             count, t, n = q.shape
             rows = self.base_rows(q, qd, qdd)
             tau = np.matmul(self._theta_base, rows).reshape(n, count, t).transpose(1, 2, 0)
-            gram = np.empty((count, rows.shape[1], rows.shape[1]))
+            c, c_r = rows.shape[1], self._rigid_count
+            gram = np.empty((count, c, c))
             for i in range(count):
-                sparse_gram_of_rows(rows, slice(i * t, (i + 1) * t), self._supports, gram[i])
+                part = slice(i * t, (i + 1) * t)
+                sparse_gram_of_rows(rows[:, :c_r] if self._extras else rows, part,
+                                    self._supports, gram[i, :c_r, :c_r])
+                if self._extras:
+                    self._gram_extras(rows, part, gram[i])
             values = criteria_from_grams(gram, self.criterion, t)
         t = q.shape[1]
-        tau = tau + self.armature * qdd
+        if not self._armature_in_base:  # else in the rotor-inertia columns already
+            tau = tau + self.armature * qdd
         violations = np.maximum(np.abs(tau).max(axis=1) / self._tau_lim - 1.0, 0.0).sum(axis=1)
         if np.any(np.isnan(values)):
             w3, _ = self._workspace(t)
             w = w3.reshape(t * q.shape[2], -1)
             for i in np.flatnonzero(np.isnan(values)):
                 self.regressor(q[i], qd[i], qdd[i], out=w3)
-                values[i] = criterion_value(w[:, self.base_indices], self.criterion, t)
+                values[i] = criterion_value(self._with_extras(w, qd[i], qdd[i]),
+                                            self.criterion, t)
         if self.collision is not None:
-            violations = violations + np.array([self.collision.violation(q[i])
-                                                for i in range(len(q))])
+            violations = violations + self.collision.violations(q)
         return values, violations
+
+    def _with_extras(self, w: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+        """The base columns of a stacked rigid-body regressor w (T n, 10 n) of samples
+        qd, qdd (T, n), with the friction and rotor-inertia columns when there are any."""
+        if not self.columns.has_extra:
+            return w[:, self.base_indices]
+        return np.hstack([w, extra_columns(qd, qdd, self.columns)])[:, self.base_indices]
 
     def _criteria_by_pinocchio(self, q, qd, qdd) -> tuple[np.ndarray, np.ndarray]:
         """Criteria (nan: use the SVD) and rigid-body torques (P, T, n) with Pinocchio's
@@ -356,6 +446,12 @@ class ExcitationProblem:
         for i in range(count):
             self.regressor(q[i], qd[i], qdd[i], out=w3)
             np.matmul(w, self.theta, out=tau[i])
+            if self._extras:  # friction and rotor inertia: the dense product
+                wb_i = self._with_extras(w, qd[i], qdd[i])
+                gram[i] = wb_i.T @ wb_i
+                if self._armature_in_base:
+                    tau[i] += (self.armature * qdd[i]).reshape(-1)
+                continue
             # mode="clip": no bounds check (the indices are in range by construction)
             np.take(w, self.base_indices, axis=1, out=wb, mode="clip")
             sparse_gram(wb.reshape(t, n, c), self._supports, gram[i])
@@ -444,6 +540,12 @@ class ExcitationProblem:
         z = rng.uniform(self.lower, self.upper, size=(particles, self.dim))
         scale = np.minimum(self.kinematic_scale(z), 1.0)
         return z * (scale * rng.uniform(0.5, 1.0, size=particles))[:, None]
+
+
+def _extra_column(name: str) -> tuple[int, str]:
+    """(joint index from 0, kind) of a friction or rotor-inertia column name (``fv_3``)."""
+    kind, _, joint = name.partition("_")
+    return int(joint) - 1, kind
 
 
 _BATCH_VALUES = 2_000_000  # regressor values held at once per process (16 MB)

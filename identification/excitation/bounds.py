@@ -1,0 +1,435 @@
+"""Lower bounds of the distances between collision geometries over many configurations at
+once: the broad phase of the distance constraint.
+
+Each geometry is enclosed in a capsule (a segment and a radius, in its own frame; exact
+for spheres and capsules, fitted around the corners of a box and the vertices of a convex
+hull, which the capsule then contains), and its placement is computed for every
+configuration by a traced forward-kinematics program (numpy, one ufunc per operation for
+all configurations: :mod:`identification.regressor.array_program`). A pair is cleared at a
+configuration in three steps, each on what the one before left:
+
+1. the spheres round the two capsules are farther apart than the limit;
+2. the capsules are (segment-to-segment distance minus both radii);
+3. the separating-plane bound along the direction between the capsules' closest points,
+   ``min_b u.b - max_a u.a`` with each shape's exact support function (sphere, capsule,
+   cylinder, box, convex hull; the capsule's for other shapes): for convex shapes it is
+   never above the signed distance (penetration depth included), and equal to it along the
+   best direction.
+
+What is left is returned: the (configuration, pair) items whose distance must be computed
+exactly. Every bound is at or below the true signed distance, so a cleared item's distance
+is above the limit; the items returned do not depend on how the configurations are batched
+(every operation is element-wise). Units: m, rad.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import coal
+import numpy as np
+import pinocchio as pin
+
+from identification.regressor.array_program import Program, Tape, add, cos, mul, sin, sub, total
+
+_REVOLUTE = {"JointModelRX": 0, "JointModelRY": 1, "JointModelRZ": 2}
+_PRISMATIC = {"JointModelPX": 0, "JointModelPY": 1, "JointModelPZ": 2}
+_UNALIGNED = {"JointModelRevoluteUnaligned": True, "JointModelPrismaticUnaligned": False}
+_CHUNK = 4096  # configurations per run of the program
+SLACK = 1e-9  # m: a bound must clear the limit by this much (rounding of the bounds)
+_CAPSULE_STEPS = 11  # trial segment ends per side when fitting a capsule round points
+
+
+@dataclass(frozen=True)
+class Capsule:
+    """A segment ``start`` - ``end`` and a radius (m), in a geometry's own frame."""
+
+    start: np.ndarray
+    end: np.ndarray
+    radius: float
+
+
+def _points(geometry: coal.CollisionGeometry) -> np.ndarray | None:
+    """The corners of a box or the vertices of a convex polytope (its own frame), else None."""
+    if isinstance(geometry, coal.Box):
+        half = np.asarray(geometry.halfSide, dtype=float)
+        signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)])
+        return signs * half
+    if isinstance(geometry, coal.ConvexBase):
+        return np.asarray(geometry.points(), dtype=float).reshape(-1, 3)
+    return None
+
+
+def capsule_around(points: np.ndarray) -> Capsule:
+    """A capsule containing the points (so their convex hull): axis along their principal
+    direction, segment ends chosen among a few trials for the smallest volume, radius the
+    largest distance of a point to the segment (inflated by the rounding slack)."""
+    points = np.asarray(points, dtype=float)
+    centre = points.mean(axis=0)
+    spread = points - centre
+    if not np.any(spread):
+        return Capsule(centre, centre.copy(), SLACK)
+    axis = np.linalg.svd(spread, full_matrices=False)[2][0]
+    along = spread @ axis
+    low, high = float(along.min()), float(along.max())
+    best = None
+    for first in np.linspace(0.0, 0.5, _CAPSULE_STEPS):
+        for last in np.linspace(0.0, 0.5, _CAPSULE_STEPS):
+            a, b = low + first * (high - low), high - last * (high - low)
+            if b < a:
+                continue
+            nearest = np.clip(along, a, b)
+            radius = float(np.sqrt(np.max(np.sum((spread - nearest[:, None] * axis) ** 2,
+                                                 axis=1))))
+            volume = math.pi * radius**2 * (b - a) + 4.0 / 3.0 * math.pi * radius**3
+            if best is None or volume < best[0]:
+                best = (volume, a, b, radius)
+    _, a, b, radius = best
+    return Capsule(centre + a * axis, centre + b * axis, radius * (1 + 1e-9) + SLACK)
+
+
+def capsule_of(geometry: coal.CollisionGeometry) -> Capsule:
+    """A capsule containing a coal shape (its own frame): exact for a sphere and a capsule,
+    the segment of the axis for a cylinder, fitted round a box's corners or a convex
+    polytope's vertices, else the sphere of the shape's bounding box; every radius grown
+    by the shape's swept-sphere radius."""
+    core = _core_capsule(geometry)
+    return Capsule(core.start, core.end, core.radius + _swept(geometry))
+
+
+def _core_capsule(geometry: coal.CollisionGeometry) -> Capsule:
+    """:func:`capsule_of` without the swept-sphere radius."""
+    if isinstance(geometry, coal.Sphere):
+        return Capsule(np.zeros(3), np.zeros(3), float(geometry.radius))
+    if isinstance(geometry, (coal.Capsule, coal.Cylinder)):
+        half = float(geometry.halfLength)
+        return Capsule(np.array([0.0, 0.0, -half]), np.array([0.0, 0.0, half]),
+                       float(geometry.radius) * (1 + 1e-12) + SLACK)
+    points = _points(geometry)
+    if points is not None:
+        return capsule_around(points)
+    geometry.computeLocalAABB()
+    centre = np.asarray(geometry.aabb_center, dtype=float)
+    return Capsule(centre, centre.copy(), float(geometry.aabb_radius) + SLACK)
+
+
+def _joint_axes(model: pin.Model) -> list[tuple[int, pin.SE3, np.ndarray, bool, int]] | None:
+    """Per joint (parent, placement, axis, revolute, q index), or None when a joint is not a
+    1-DoF revolute or prismatic joint."""
+    out = []
+    for j in range(1, model.njoints):
+        name = model.joints[j].shortname()
+        if name in _REVOLUTE or name in _PRISMATIC:
+            axis = np.zeros(3)
+            axis[_REVOLUTE.get(name, _PRISMATIC.get(name))] = 1.0
+            revolute = name in _REVOLUTE
+        elif name in _UNALIGNED:
+            axis = np.asarray(model.joints[j].extract().axis, dtype=float).copy()
+            revolute = _UNALIGNED[name]
+        else:
+            return None
+        if model.nqs[j] != 1 or model.nvs[j] != 1:
+            return None
+        out.append((int(model.parents[j]), model.jointPlacements[j], axis, revolute,
+                    int(model.idx_qs[j])))
+    return out
+
+
+def supports(model: pin.Model) -> bool:
+    """Can :class:`DistanceBounds` compute this model's placements (1-DoF revolute and
+    prismatic joints only)?"""
+    return model.nq == model.nv and _joint_axes(model) is not None
+
+
+def _matmul(a, b):
+    """3 x 3 product of nested tuples of values (floats or program nodes)."""
+    return tuple(tuple(total(*(mul(a[i][k], b[k][j]) for k in range(3))) for j in range(3))
+                 for i in range(3))
+
+
+def _apply(r, p, x):
+    """``r x + p`` for a rotation and translation of nested tuples and a constant x."""
+    return tuple(add(total(*(mul(r[i][k], float(x[k])) for k in range(3))), p[i])
+                 for i in range(3))
+
+
+def _trace(model: pin.Model, frames: list[tuple[int, pin.SE3]],
+           ) -> tuple[Tape, list, list]:
+    """Program nodes of each frame's rotation and translation in the base frame (a frame:
+    its joint and its placement in the joint's frame), from the inputs ``q``."""
+    tape = Tape()
+    q = tape.inputs("q", model.nq)
+    identity = tuple(tuple(1.0 if i == j else 0.0 for j in range(3)) for i in range(3))
+    rotations = [identity]
+    translations = [(0.0, 0.0, 0.0)]
+    for parent, placement, axis, revolute, index in _joint_axes(model):
+        rp = tuple(tuple(float(x) for x in row) for row in np.asarray(placement.rotation))
+        tp = tuple(float(x) for x in placement.translation)
+        if revolute:
+            k = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]],
+                          [-axis[1], axis[0], 0.0]])
+            s, c = sin(q[index]), cos(q[index])
+            one_minus = sub(1.0, c)
+            b, c2 = np.asarray(placement.rotation) @ k, np.asarray(placement.rotation) @ k @ k
+            local = tuple(tuple(add(add(rp[i][j], mul(float(b[i, j]), s)),
+                                    mul(float(c2[i, j]), one_minus)) for j in range(3))
+                          for i in range(3))
+            offset = tp
+        else:
+            local = rp
+            moved = np.asarray(placement.rotation) @ axis
+            offset = tuple(add(tp[i], mul(float(moved[i]), q[index])) for i in range(3))
+        r_parent, p_parent = rotations[parent], translations[parent]
+        rotations.append(_matmul(r_parent, local))
+        translations.append(tuple(add(total(*(mul(r_parent[i][k], offset[k])
+                                               for k in range(3))), p_parent[i])
+                                  for i in range(3)))
+    frame_rotations, frame_translations = [], []
+    for joint, placement in frames:
+        rg = tuple(tuple(float(x) for x in row) for row in np.asarray(placement.rotation))
+        frame_rotations.append(_matmul(rotations[joint], rg))
+        frame_translations.append(_apply(rotations[joint], translations[joint],
+                                         placement.translation))
+    return tape, frame_rotations, frame_translations
+
+
+class DistanceBounds:
+    """The broad phase of a geometry model's collision pairs (see the module docstring).
+
+    ``pairs``: (geometry index, geometry index) per pair; ``halfspaces``: the geometry
+    indices that are coal half-spaces (fixed obstacles), which only step 3 treats (exactly).
+    """
+
+    def __init__(self, model: pin.Model, geometry_model: pin.GeometryModel,
+                 pairs: list[tuple[int, int]]) -> None:
+        if not supports(model):
+            raise ValueError("distance bounds need 1-DoF revolute and prismatic joints only")
+        self.n_pairs = len(pairs)
+        objects = list(geometry_model.geometryObjects)
+        self.geometries = [o.geometry for o in objects]
+        self.halfspace = np.array([isinstance(g, coal.Halfspace) for g in self.geometries])
+        self.capsules = [None if h else capsule_of(g)
+                         for g, h in zip(self.geometries, self.halfspace, strict=True)]
+        used_now = {int(i) for pair in pairs for i in pair}
+        self.supports = {g: SupportMap(self.geometries[g], self.capsules[g])
+                         for g in used_now if not self.halfspace[g]}
+        self.pairs = np.asarray(pairs, dtype=np.intp).reshape(-1, 2)
+        used = sorted({int(i) for i in self.pairs.ravel()})
+        self._slot = {g: k for k, g in enumerate(used)}  # geometry -> frame slot
+        frames = [(int(objects[g].parentJoint), objects[g].placement) for g in used]
+        tape, rotations, translations = _trace(model, frames)
+        outputs: list = []
+        middles = []
+        for g, rotation, translation in zip(used, rotations, translations, strict=True):
+            outputs += [x for row in rotation for x in row] + list(translation)
+            cap = self.capsules[g]
+            middle = (0.5 * (cap.start + cap.end) if cap is not None else np.zeros(3))
+            middles.append(tuple(add(total(*(mul(rotation[i][k], float(middle[k]))
+                                              for k in range(3))), translation[i])
+                                 for i in range(3)))
+        self._n_frame_rows = len(outputs)
+        # step 1 in the program: squared distance of the two capsules' middles per pair
+        # (a half-space pair gets 0: always passed on)
+        for a, b in self.pairs:
+            if self.halfspace[a] or self.halfspace[b]:
+                outputs.append(0.0)
+                continue
+            ma, mb = middles[self._slot[int(a)]], middles[self._slot[int(b)]]
+            diff = [sub(ma[i], mb[i]) for i in range(3)]
+            outputs.append(total(*(mul(d, d) for d in diff)))
+        self.program = Program(tape, outputs)
+        self.nq = model.nq
+        self._reach = np.array([0.0 if self.halfspace[a] or self.halfspace[b] else
+                                _half_length(self.capsules[a]) + self.capsules[a].radius
+                                + _half_length(self.capsules[b]) + self.capsules[b].radius
+                                for a, b in self.pairs])
+
+    def _frames(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Rows of the program over configurations q (S, nq): (frames (slots, 12, S),
+        squared middle distances (pairs, S))."""
+        count = q.shape[0]
+        rows = np.empty((self.program.n_outputs, count))
+        for start in range(0, count, _CHUNK):
+            part = slice(start, min(count, start + _CHUNK))
+            self.program.run({"q": np.ascontiguousarray(q[part].T)}, list(rows[:, part]))
+        frames = rows[:self._n_frame_rows].reshape(-1, 12, count)
+        return frames, rows[self._n_frame_rows:]
+
+    def candidates(self, q: np.ndarray, limits: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(configuration indices, pair indices) of the items whose distance may be below
+        ``limits`` (m, per pair): every other item's distance is at least its limit plus
+        :data:`SLACK`. Sorted by configuration, then pair."""
+        q = np.atleast_2d(np.asarray(q, dtype=float))
+        limits = np.asarray(limits, dtype=float) + SLACK
+        if self.n_pairs == 0 or q.shape[0] == 0:
+            return np.zeros(0, np.intp), np.zeros(0, np.intp)
+        frames, middle_sq = self._frames(q)
+        reach = self._reach + limits
+        near = middle_sq < (reach * reach)[:, None]  # step 1 (half-space pairs: always)
+        near[self._reach == 0.0] = True
+        pair, sample = np.nonzero(near)
+        order = np.lexsort((pair, sample))
+        sample, pair = sample[order], pair[order]
+        keep = self._capsule_and_plane_test(frames, sample, pair, limits[pair])
+        return sample[keep], pair[keep]
+
+    def _placement(self, frames: np.ndarray, geometry: int, sample: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray]:
+        """Rotation (3, 3, k) and translation (3, k) of a geometry at the samples
+        (component-major: each entry a row of k values)."""
+        block = frames[self._slot[geometry]]  # (12, S)
+        if sample.size != block.shape[1]:  # every sample: views of the rows, no copy
+            block = block[:, sample]
+        return block[:9].reshape(3, 3, -1), block[9:]
+
+    def _capsule_and_plane_test(self, frames, sample, pair, limits) -> np.ndarray:
+        """Steps 2 and 3 for the items (sample, pair): True where the item is not cleared."""
+        keep = np.ones(sample.size, dtype=bool)
+        if sample.size == 0:
+            return keep
+        order = np.argsort(pair, kind="stable")
+        bounds = np.cumsum(np.bincount(pair, minlength=self.n_pairs))
+        count = frames.shape[2]
+        begin = 0
+        for index, end in enumerate(bounds):
+            if end > begin:
+                items = order[begin:end]
+                a, b = (int(x) for x in self.pairs[index])
+                if 4 * items.size >= count:  # most samples: on every one, rows as views
+                    every = np.arange(count)
+                    cleared = self._pair_test(frames, a, b, every,
+                                              np.full(count, limits[items[0]]))
+                    keep[items] = cleared[sample[items]]
+                else:
+                    keep[items] = self._pair_test(frames, a, b, sample[items], limits[items])
+            begin = end
+        return keep
+
+    def _pair_test(self, frames, a: int, b: int, sample: np.ndarray, limits: np.ndarray
+                   ) -> np.ndarray:
+        """Steps 2 and 3 for one pair of geometries at the samples: True where not cleared."""
+        if self.halfspace[a] or self.halfspace[b]:
+            plane, shape = (a, b) if self.halfspace[a] else (b, a)
+            r, p = self._placement(frames, shape, sample)
+            rh, ph = self._placement(frames, plane, sample)
+            half = self.geometries[plane]
+            normal = _rotate(rh, np.asarray(half.n, dtype=float))  # solid: normal . x <= d
+            offset = float(half.d) + np.sum(normal * ph, axis=0)
+            # the shape's lowest point along the normal: minus its support along -normal
+            low = -self.supports[shape](r, p, -normal)
+            return low - offset - _swept(half) < limits
+        ra, pa = self._placement(frames, a, sample)
+        rb, pb = self._placement(frames, b, sample)
+        ca, cb = self.capsules[a], self.capsules[b]
+        on_a, on_b = closest_points(_world(ra, pa, ca.start), _world(ra, pa, ca.end),
+                                    _world(rb, pb, cb.start), _world(rb, pb, cb.end))
+        gap = on_b - on_a
+        length = np.sqrt(np.sum(gap * gap, axis=0))
+        keep = length - ca.radius - cb.radius < limits  # step 2
+        idx = np.flatnonzero(keep & (length > 0.0))
+        if idx.size == 0:
+            return keep
+        u = gap[:, idx] / length[idx]  # from a towards b
+        keep[idx] = self._plane_test(a, b, ra[:, :, idx], pa[:, idx], rb[:, :, idx],
+                                     pb[:, idx], u, limits[idx])
+        return keep
+
+    def _plane_test(self, a: int, b: int, ra, pa, rb, pb, u, limits) -> np.ndarray:
+        """Step 3: True where the separating-plane bound along u (from a towards b),
+        ``u . (s_b(-u) - s_a(u))`` with each shape's support point, cannot clear the item.
+        (Improving u by Frank-Wolfe iterations cleared more items, but in numpy each one
+        cleared cost more than its exact distance: measured on UR5's close pairs.)"""
+        plane = -self.supports[b](rb, pb, -u) - self.supports[a](ra, pa, u)
+        return plane < limits
+
+
+def _half_length(capsule: Capsule) -> float:
+    return 0.5 * float(np.linalg.norm(capsule.end - capsule.start))
+
+
+def _world(r: np.ndarray, p: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``r x + p`` per sample for a constant point x, (3, k)."""
+    return r[:, 0] * x[0] + r[:, 1] * x[1] + r[:, 2] * x[2] + p
+
+
+def _rotate(r: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``r x`` per sample for a constant vector x, (3, k)."""
+    return r[:, 0] * x[0] + r[:, 1] * x[1] + r[:, 2] * x[2]
+
+
+class SupportMap:
+    """A shape's support function ``h(u) = max_{x in shape} u . x`` (m, base frame) for many
+    placements and directions at once: closed forms for a sphere, capsule, cylinder and
+    box, the best vertex of a convex polytope (centred, one matrix product), the
+    capsule's for other shapes (it contains them). Swept-sphere radii included."""
+
+    def __init__(self, geometry, capsule: Capsule) -> None:
+        self.geometry = geometry
+        self.capsule = capsule
+        self.swept = _swept(geometry)
+        self.kind = type(geometry).__name__
+        points = _points(geometry)
+        if isinstance(geometry, coal.Box):
+            self.half = np.asarray(geometry.halfSide, dtype=float)
+        elif points is not None:
+            self.kind = "points"
+            self.centre = points.mean(axis=0)
+            self.points = points - self.centre
+
+    def __call__(self, r: np.ndarray, p: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """``h(u)`` (k,) of the shape at rotations r (3, 3, k) and translations p (3, k)
+        along unit directions u (3, k) of the base frame."""
+        local = r[0] * u[0] + r[1] * u[1] + r[2] * u[2]  # r^T u
+        offset = np.sum(u * p, axis=0) + self.swept
+        g = self.geometry
+        if self.kind == "Sphere":
+            return offset + float(g.radius)
+        if self.kind == "Capsule":
+            return offset + float(g.halfLength) * np.abs(local[2]) + float(g.radius)
+        if self.kind == "Cylinder":
+            radial = np.sqrt(local[0] ** 2 + local[1] ** 2)
+            return offset + float(g.halfLength) * np.abs(local[2]) + float(g.radius) * radial
+        if self.kind == "Box":
+            return offset + self.half @ np.abs(local)
+        if self.kind == "points":
+            return offset + self.centre @ local + np.max(self.points @ local, axis=0)
+        cap = self.capsule  # contains the shape (its radius holds the swept radius)
+        return (offset - self.swept + np.maximum(cap.start @ local, cap.end @ local)
+                + cap.radius)
+
+
+def _swept(geometry) -> float:
+    """The shape's swept-sphere radius (m; coal inflates a shape by it), 0 if none."""
+    getter = getattr(geometry, "getSweptSphereRadius", None)
+    return float(getter()) if getter is not None else 0.0
+
+
+def closest_points(p1: np.ndarray, q1: np.ndarray, p2: np.ndarray, q2: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """The closest points of segments p1-q1 and p2-q2 ((3, k) each, component-major;
+    degenerate segments allowed), after Ericson, *Real-Time Collision Detection*, 5.1.9."""
+    d1, d2, r = q1 - p1, q2 - p2, p1 - p2
+    a = np.sum(d1 * d1, axis=0)
+    e = np.sum(d2 * d2, axis=0)
+    f = np.sum(d2 * r, axis=0)
+    c = np.sum(d1 * r, axis=0)
+    b = np.sum(d1 * d2, axis=0)
+    tiny = 1e-30
+    long1, long2 = a > tiny, e > tiny
+    safe_a, safe_e = np.where(long1, a, 1.0), np.where(long2, e, 1.0)
+    denominator = a * e - b * b
+    positive = denominator > 0.0
+    s = np.where(positive, np.clip((b * f - c * e) / np.where(positive, denominator, 1.0),
+                                   0.0, 1.0), 0.0)
+    t = (b * s + f) / safe_e
+    s = np.where(t < 0.0, np.clip(-c / safe_a, 0.0, 1.0),
+                 np.where(t > 1.0, np.clip((b - c) / safe_a, 0.0, 1.0), s))
+    t = np.clip(t, 0.0, 1.0)
+    # a point for a segment: the nearest point of the other
+    s = np.where(long2, s, np.clip(-c / safe_a, 0.0, 1.0))
+    t = np.where(long2, t, 0.0)
+    t = np.where(long1, t, np.clip(f / safe_e, 0.0, 1.0))
+    s = np.where(long1, s, 0.0)
+    t = np.where(long1 | long2, t, 0.0)
+    return p1 + d1 * s, p2 + d2 * t
