@@ -139,10 +139,12 @@ class Robot:
         """Pinocchio frame id of the tool (palm, flange)."""
         return self.model.getFrameId(self.tool_frame)
 
-    def collision_checker(self, min_distance: float | None = None, obstacles=()):
+    def collision_checker(self, min_distance: float | None = None, obstacles=(),
+                          allowed_pairs=()):
         """Self-collision and workspace distances of this arm
         (an ``excitation.collision.CollisionChecker``): its own collision geometry, meshes
-        as convex hulls, non-adjacent pairs, and ``obstacles`` (base frame).
+        as convex hulls, non-adjacent pairs, and ``obstacles`` (base frame), less the
+        ``allowed_pairs`` (link, geometry or obstacle names) the user lets come closer.
         ``min_distance`` in m (None: the library default)."""
         from identification.excitation.collision import (
             DEFAULT_MIN_DISTANCE,
@@ -154,7 +156,7 @@ class Robot:
             return build_collision_checker(
                 self.model, convex_collision_model(self.collision_model),
                 min_distance=DEFAULT_MIN_DISTANCE if min_distance is None else min_distance,
-                obstacles=obstacles)
+                obstacles=obstacles, allowed_pairs=allowed_pairs)
         except ValueError as exc:
             raise HuboArmError(f"{self.name}: {exc}") from exc
 

@@ -78,6 +78,10 @@ def register(subparsers) -> None:
     parser.add_argument("--min-distance", type=float, default=DEFAULT_MIN_DISTANCE,
                         help="smallest distance (m) kept between non-adjacent bodies and to "
                         "every obstacle, at every sample")
+    parser.add_argument("--allow-pair", action="append", default=[], metavar="LINK_A,LINK_B",
+                        help="let two links (or geometries, or an obstacle) come closer than "
+                        "--min-distance: the pair is not checked (repeatable; also the "
+                        "obstacle file's 'allowed_pairs': [[LINK_A, LINK_B], ...])")
     parser.add_argument("--no-collision", action="store_true",
                         help="no distance constraint (the robot's own body and obstacles "
                         "are not checked)")
@@ -96,8 +100,10 @@ def register(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run the stage; exit code 0."""
     from hubo_arm.stages.excite import run_excite
+    from identification.excitation.collision import parse_pair
 
     robot = common.load_robot_from_args(args)
+    allow_pairs = tuple(parse_pair(text) for text in args.allow_pair)
     note = (args.target_cond == 130.0 and args.preset is None)
     summary = run_excite(
         robot,
@@ -121,6 +127,7 @@ def run(args: argparse.Namespace) -> int:
         jobs=args.jobs,
         restarts=args.restarts,
         scale_to_limits=not args.no_scale_to_limits,
+        allow_pairs=allow_pairs,
     )
     if note:  # said once, after the work: the stand-alone default is not the pipeline's
         common.Progress(args)(

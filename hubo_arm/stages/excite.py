@@ -27,6 +27,7 @@ from identification.excitation.check import trajectory_criterion, verify_traject
 from identification.excitation.collision import (
     DEFAULT_MIN_DISTANCE,
     CollisionChecker,
+    load_allowed_pairs,
     load_obstacles,
 )
 from identification.excitation.criteria import CRITERIA
@@ -318,6 +319,8 @@ class ExciteSettings:
     points of the best two are polished by CMA-ES, the better one to the end);
     ``scale_to_limits``: every candidate scaled, joint by joint, to its
     position, velocity and acceleration limits (see ``identification.excitation.problem``).
+    ``allow_pairs``: (link, link) pairs let come closer than ``min_distance`` (not
+    checked), with those of the obstacle file's ``allowed_pairs``.
     """
 
     harmonics: int = 5
@@ -338,6 +341,7 @@ class ExciteSettings:
     jobs: int | None = None
     restarts: int = DEFAULT_RESTARTS
     scale_to_limits: bool = True
+    allow_pairs: tuple[tuple[str, str], ...] = ()
 
 
 def run_excite(
@@ -371,12 +375,15 @@ def run_excite(
     try:
         check_outputs({out_path: (".json",), png_path: (".png",)}, inputs)
         obstacles = load_obstacles(s.obstacles) if s.obstacles is not None else []
+        allowed = [*(load_allowed_pairs(s.obstacles) if s.obstacles is not None else []),
+                   *(tuple(pair) for pair in s.allow_pairs)]
     except ValueError as exc:
         raise HuboArmError(str(exc)) from exc
-    if obstacles and not s.collision:
-        raise HuboArmError("obstacles are given but the distance constraint is off "
-                           "(collision = False)")
-    collision = robot.collision_checker(s.min_distance, obstacles) if s.collision else None
+    if (obstacles or allowed) and not s.collision:
+        raise HuboArmError("obstacles or allowed pairs are given but the distance constraint "
+                           "is off (collision = False)")
+    collision = (robot.collision_checker(s.min_distance, obstacles, allowed)
+                 if s.collision else None)
     jobs = (os.cpu_count() or 1) if s.jobs is None else int(s.jobs)
     if collision is not None:
         say(f"excite: distance constraint {s.min_distance:g} m over {collision.n_pairs} "
@@ -488,6 +495,7 @@ def _collision_document(collision: CollisionChecker | None, margins: dict[str, A
         "excluded_note": "pairs in contact at the neutral pose (the model's own overlaps) "
                          "cannot be kept apart and are not checked",
         "reduced_thresholds": collision.reduced,
+        "allowed": collision.allowed,
         "obstacles": [o.to_dict() for o in collision.obstacles],
         "obstacles_file": obstacles_path,
         "closest": checked.get("closest"),

@@ -33,6 +33,7 @@ from identification.excitation.collision import CollisionChecker
 if TYPE_CHECKING:
     from identification.excitation.problem import ExcitationLimits, ExcitationProblem
 
+REST_MARGIN_FRACTION = 0.25  # a rest pose keeps min(grid margin, 1/4 distance) per pair
 HALVINGS = 12  # shrink factors 1/2 .. 1/4096 before a candidate counts as infeasible
 BISECTION_STEPS = 20  # rest pose: bisection steps on the way towards the zero pose
 PATH_POINTS = 16  # rest pose: points tried on the way from the middle to the zero pose
@@ -53,10 +54,12 @@ class RestCheck:
 
 def check_pose(model: pin.Model, limits: ExcitationLimits, pose: np.ndarray,
                collision: CollisionChecker | None = None, safety: float = 0.0,
-               joint_names: list[str] | None = None) -> RestCheck:
+               joint_names: list[str] | None = None, margin: bool = False) -> RestCheck:
     """Does the arm held still at ``pose`` meet its limits: positions, the torque that
     holds it against gravity (within ``1 - safety`` of the limits, as the grid check) and,
-    with ``collision``, every pair's threshold?"""
+    with ``collision``, every pair's threshold? With ``margin``, strictly, so that small
+    motions round the pose meet them too: the torque within ``1 - 2 safety``, each pair
+    ``min(grid margin, distance / 4)`` clear of its threshold (:data:`REST_MARGIN_FRACTION`)."""
     names = joint_names or [model.names[j] for j in range(1, model.njoints)]
     pose = np.asarray(pose, dtype=float)
     worst, message, facts = 0.0, "", {}
@@ -68,7 +71,7 @@ def check_pose(model: pin.Model, limits: ExcitationLimits, pose: np.ndarray,
                          names[j], float(pose[j]), float(limits.q_upper[j]))
     zero = np.zeros(model.nv)
     tau = np.abs(pin.rnea(model, model.createData(), pose, zero, zero))
-    bound = limits.tau_max * (1.0 - safety)
+    bound = limits.tau_max * (1.0 - (2.0 if margin else 1.0) * safety)
     excess = tau / bound - 1.0
     j = int(np.argmax(excess))
     if excess[j] > 0:
@@ -79,13 +82,20 @@ def check_pose(model: pin.Model, limits: ExcitationLimits, pose: np.ndarray,
         facts = {"joint": names[j], "value": float(tau[j]), "limit": float(limits.tau_max[j])}
     if collision is not None and collision.n_pairs:
         distance = collision.distances(pose[None])[0]
-        short = (collision.thresholds - distance) / collision.violation_scale
+        need = collision.thresholds.copy()
+        if margin:
+            need += np.minimum(collision.grid_margin,
+                               REST_MARGIN_FRACTION * np.maximum(distance, 0.0))
+        short = (need - distance) / collision.violation_scale
         k = int(np.argmax(short))
         if short[k] > 0 and short[k] > worst:
             worst = float(short[k])
             a, b = collision.pair_names[k]
             message = (f"{a} and {b} are {distance[k]:.4g} m apart there, under their minimum "
-                       f"{collision.thresholds[k]:.4g} m (--allow-pair to let them come closer)")
+                       f"{collision.thresholds[k]:.4g} m" + (" and its margin" if margin and
+                                                           distance[k] >= collision.thresholds[k]
+                                                           else "")
+                       + " (--allow-pair to let them come closer)")
             facts = {"joint": f"{a} / {b}", "value": float(distance[k]),
                      "limit": float(collision.thresholds[k])}
     return RestCheck(worst <= 0.0, worst, message, **facts)
@@ -96,7 +106,8 @@ def choose_rest_pose(model: pin.Model, limits: ExcitationLimits,
                      joint_names: list[str] | None = None,
                      given: np.ndarray | None = None, seed: int = 0) -> np.ndarray:
     """The rest pose of the excitation (rad): ``given`` if any (LimitError if it is not
-    feasible), else the middle of the limits if it is feasible, else the feasible pose
+    feasible), else the middle of the limits if it is feasible (strictly: ``check_pose``
+    with ``margin``, so that motions round it are too), else the feasible pose
     nearest to it (in fractions of each joint's range) among the points of the way from
     there to the URDF's zero (clipped into the limits; bisected to
     :data:`BISECTION_STEPS` steps) and :data:`RANDOM_POSES` poses drawn within the limits
@@ -106,18 +117,19 @@ def choose_rest_pose(model: pin.Model, limits: ExcitationLimits,
         if pose.shape != (model.nv,) or not np.all(np.isfinite(pose)):
             raise LimitError(f"rest pose must be {model.nv} finite values (rad), got "
                              f"{pose.tolist()}", value=pose.tolist())
-        check = check_pose(model, limits, pose, collision, safety, joint_names)
+        check = check_pose(model, limits, pose, collision, safety, joint_names, margin=True)
         if not check.feasible:
             raise LimitError(f"the rest pose is not feasible: {check.message}",
                              joint=check.joint, value=check.value, limit=check.limit)
         return pose
     middle = 0.5 * (limits.q_lower + limits.q_upper)
-    first = check_pose(model, limits, middle, collision, safety, joint_names)
+    first = check_pose(model, limits, middle, collision, safety, joint_names, margin=True)
     if first.feasible:
         return middle
 
     def feasible(pose: np.ndarray) -> bool:
-        return check_pose(model, limits, pose, collision, safety, joint_names).feasible
+        return check_pose(model, limits, pose, collision, safety, joint_names,
+                          margin=True).feasible
 
     width = limits.q_upper - limits.q_lower
     found: list[np.ndarray] = []
