@@ -90,6 +90,59 @@ def mass_matrices_from_parameters(model: pin.Model, theta: np.ndarray, armature:
     return np.array(out)
 
 
+DEFAULT_CONFIDENCE = 3.0  # standard deviations an inertia direction must clear zero by
+
+
+def mass_sensitivities(model: pin.Model, units: list[tuple[np.ndarray, np.ndarray]],
+                       poses: np.ndarray) -> np.ndarray:
+    """dM/dp (poses, k, n, n) of k parameters, each given as its unit contribution
+    (standard parameters 10 n, rotor inertia n): M(q) is linear in both
+    (:func:`mass_matrices_from_parameters`)."""
+    if not units:
+        return np.zeros((len(np.atleast_2d(poses)), 0, model.nv, model.nv))
+    return np.stack([mass_matrices_from_parameters(model, theta, armature, poses)
+                     for theta, armature in units], axis=1)
+
+
+@dataclass(frozen=True)
+class ResolvedMasses:
+    """Inertia matrices with the directions the data do not determine taken elsewhere."""
+
+    masses: np.ndarray  # (poses, n, n), kg m^2
+    replaced: int  # eigen-directions (over all poses) taken from the prior
+    directions: int  # eigen-directions in all
+
+
+def resolve_masses(estimate: np.ndarray, sensitivities: np.ndarray, std: np.ndarray,
+                   prior: np.ndarray, confidence: float = DEFAULT_CONFIDENCE) -> ResolvedMasses:
+    """An identified M(q) (poses, n, n) in which each eigen-direction v whose value
+    ``v^T M v`` is below ``confidence`` standard deviations (from the parameters' ``std``
+    through ``sensitivities`` (poses, k, n, n), taken as independent) is not determined by
+    the data: there the larger of the estimate and the ``prior`` (e.g. the URDF's M) is
+    used. A least-squares (ridge) estimate shrinks such directions towards zero, and the
+    gain rule, which keeps the fastest mode of ``M^-1 K_D`` stable, would then lower K_D
+    a hundredfold on the joints of one undetermined direction."""
+    estimate = np.asarray(estimate, dtype=float)
+    prior = np.asarray(prior, dtype=float)
+    std = np.asarray(std, dtype=float)
+    if not (np.isfinite(confidence) and confidence > 0):
+        raise ValueError(f"confidence must be > 0 standard deviations, got {confidence}")
+    out = estimate.copy()
+    replaced = 0
+    for i, m in enumerate(estimate):
+        values, vectors = np.linalg.eigh(0.5 * (m + m.T))
+        along = np.einsum("kab,aj,bj->kj", sensitivities[i], vectors, vectors)  # (k, n)
+        sigma = np.sqrt(np.sum((along * std[:, None]) ** 2, axis=0))
+        undetermined = values < confidence * sigma
+        if not np.any(undetermined):
+            continue
+        from_prior = np.einsum("ab,aj,bj->j", prior[i], vectors, vectors)
+        values = np.where(undetermined, np.maximum(values, from_prior), values)
+        replaced += int(np.sum(undetermined))
+        out[i] = (vectors * values) @ vectors.T
+    return ResolvedMasses(out, replaced, estimate.shape[0] * estimate.shape[1])
+
+
 def largest_loop_gain(masses: np.ndarray, kd: np.ndarray, control_dt: float) -> float:
     """max over poses of the largest eig(M^-1 K_D) T (real: K_D^1/2 M^-1 K_D^1/2 is symmetric)."""
     root = np.sqrt(kd)
@@ -98,6 +151,29 @@ def largest_loop_gain(masses: np.ndarray, kd: np.ndarray, control_dt: float) -> 
         sym = root[:, None] * np.linalg.inv(m) * root[None, :]
         worst = max(worst, float(np.linalg.eigvalsh(0.5 * (sym + sym.T))[-1]))
     return worst * control_dt
+
+
+def check_sampled_loop(masses: np.ndarray, kd: np.ndarray, control_dt: float,
+                       joint_names: list[str] | None = None) -> float:
+    """The largest ``eig(M^-1 K_D) T`` over the poses; ValueError when it reaches 2 (the
+    sampled velocity loop is unstable for this inertia), naming the joint that carries
+    most of the fastest mode."""
+    kd = np.asarray(kd, dtype=float)
+    root = np.sqrt(kd)
+    worst, mode = -1.0, np.zeros(len(kd))
+    for m in np.asarray(masses, dtype=float):
+        values, vectors = np.linalg.eigh(root[:, None] * np.linalg.inv(m) * root[None, :])
+        if values[-1] > worst:
+            worst, mode = float(values[-1]), vectors[:, -1]
+    loop = worst * control_dt
+    if loop >= 2.0:
+        j = int(np.argmax(mode**2))
+        name = joint_names[j] if joint_names is not None else f"joint {j + 1}"
+        raise ValueError(
+            f"K_D makes the sampled velocity loop unstable: eig(M^-1 K_D) T reaches "
+            f"{loop:.3g} (stable below 2) on the mode carried most by {name} (K_D "
+            f"{kd[j]:.4g} N m s/rad at {1.0 / control_dt:g} Hz); lower K_D or raise the rate")
+    return loop
 
 
 def lower_coupled(

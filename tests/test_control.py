@@ -293,13 +293,24 @@ def test_identified_start_converges_faster_than_zero_start(hubo, tmp_path):
     assert set(summary["tracking_rms_first_s"]) == set(hubo.joint_names)
 
 
-def test_diverging_simulation_stops_with_a_clear_message_and_writes_nothing(hubo, tmp_path):
+def test_unstable_gains_are_refused_and_a_diverging_simulation_stops_clearly(hubo, tmp_path):
     strong = dataclasses.replace(hubo, tau_max=np.full(hubo.nv, 1e9))
     out = tmp_path / "run"
-    with pytest.raises(ValueError, match=r"diverged at t = [0-9.]+ s: (LSP|LSR|LSY|LEP|LWY|LWP)"):
+    # the user's K_D of 100 N m s/rad: the sampled loop is unstable on the light wrist
+    # (eig(M^-1 K_D) T far above 2, from crba): refused before any work, one line
+    with pytest.raises(ValueError, match=r"gains: K_D makes the sampled velocity loop "
+                       r"unstable: eig\(M\^-1 K_D\) T reaches [0-9.e+]+ \(stable below 2\) "
+                       r"on the mode carried most by (LSP|LSR|LSY|LEP|LWY|LWP)"):
         run_control(strong, init="cad", duration=1.0, kd=np.full(hubo.nv, 100.0),
                     cap_gains=False, out_dir=out, plots=False)
     assert not out.exists() or not any(out.iterdir())
+    # gains past the stable range in the library's simulation: it stops at the divergence
+    traj = Sinusoid(0.5 * (hubo.q_exc_lower + hubo.q_exc_upper), 0.3 * np.ones(6), 2.0)
+    ctrl = SlotineLiController(hubo.model, 5.0, 5.0, 0.0, hubo.parameters(), adapt=False)
+    with pytest.raises(ValueError, match=r"diverged at t = [0-9.]+ s: (LSP|LSR|LSY|LEP|LWY|"
+                       r"LWP)"):
+        simulate(hubo.model, ctrl, traj, 1.0, qd_limit=10 * hubo.v_max,
+                 joint_names=hubo.joint_names, q0=traj(0.0)[0] + 0.01)
 
 
 def test_payload_string():
@@ -809,3 +820,54 @@ def test_stage_compensates_the_identified_friction_and_rotor_inertia(hubo, tmp_p
     assert all(min(v) >= 0 for v in on["joint_terms"]["final"].values())
     last = lambda run: np.linalg.norm(list(run["tracking_rms_last_s"].values()))  # noqa: E731
     assert last(on) < 0.5 * last(off)
+
+
+# --- issue 27: every arm from zero ---------------------------------------------------------
+def test_inertia_directions_the_data_do_not_determine_come_from_the_prior(hubo):
+    """An identified M(q) with one direction shrunk 25x (as a ridge estimate does where the
+    data are silent) and a parameter uncertainty there 3x the shrunk value: that direction
+    comes from the prior (the URDF's crba), the others are kept; the gain rule on it
+    gives the gains of the true inertia within 10 %, on the shrunk one far lower ones."""
+    from control.gain_rule import gains_from_masses, mass_matrices, resolve_masses
+
+    traj = Sinusoid(0.5 * (hubo.q_exc_lower + hubo.q_exc_upper), 0.3 * np.ones(6), 2.0)
+    poses = traj(np.linspace(0.0, 2.0, 12))[0]
+    truth = mass_matrices(hubo.model, poses)
+    shrunk, sensitivities = truth.copy(), np.zeros((len(poses), 2, 6, 6))
+    for i, m in enumerate(truth):
+        values, vectors = np.linalg.eigh(m)
+        v = vectors[:, 0]
+        shrunk[i] = m - (1 - 1 / 25) * values[0] * np.outer(v, v)
+        sensitivities[i, 0] = np.outer(v, v)  # a parameter that moves that direction only
+        sensitivities[i, 1] = np.outer(vectors[:, -1], vectors[:, -1])
+    std = np.array([3.0 * np.linalg.eigvalsh(shrunk[0])[0], 1e-9])
+    resolved = resolve_masses(shrunk, sensitivities, std, truth)
+    assert resolved.replaced >= 1 and resolved.directions == 6 * len(poses)
+    for r, t in zip(resolved.masses, truth, strict=True):
+        np.testing.assert_allclose(np.linalg.eigvalsh(r), np.linalg.eigvalsh(t), rtol=1e-9)
+    good = gains_from_masses(truth, 1e-3).kd
+    assert np.all(np.abs(gains_from_masses(resolved.masses, 1e-3).kd / good - 1) < 0.1)
+    assert np.min(gains_from_masses(shrunk, 1e-3).kd / good) < 0.3
+    # no uncertainty: nothing replaced
+    assert resolve_masses(shrunk, sensitivities, np.zeros(2), truth).replaced == 0
+
+
+@pytest.mark.parametrize("name", ["ur5", "panda"])
+def test_zero_start_with_default_settings_ends_within_the_limits(name, tmp_path):
+    """Two arms of the zoo, the control stage from zero parameters with every default
+    (composite adaptation, gains from the identified inertia; here an exact
+    identification): no divergence, and at the end every joint inside its position
+    range and below its speed limit, the model error a fraction of the start's."""
+    from hubo_arm.robot import load_robot
+
+    robot = load_robot(name)
+    params = tmp_path / "params.json"
+    atomic_write_json(params, truth_params(robot))
+    summary = run_control(robot, params, init="zero", duration=3.0, out_dir=tmp_path / "c",
+                          plots=False)
+    data = np.load(tmp_path / "c" / "control.npz")
+    q, qd = data["q"][-1], data["qd"][-1]
+    assert np.all((q >= robot.q_lower) & (q <= robot.q_upper))
+    assert np.all(np.abs(qd) <= robot.v_max)
+    error = summary["parameter_error"]
+    assert error["final"] < 0.5 * error["initial"]

@@ -29,10 +29,13 @@ import numpy as np
 import pinocchio as pin
 
 from control.gain_rule import (
+    check_sampled_loop,
     gains_from_masses,
     largest_loop_gain,
     mass_matrices,
     mass_matrices_from_parameters,
+    mass_sensitivities,
+    resolve_masses,
 )
 from control.gains import cap_kd
 from control.joint_terms import terms_from_names
@@ -407,8 +410,27 @@ def gain_masses(robot: Robot, params: ParamsFile | None,
     if "Ia_1" in params.column_names:
         k = params.column_names.index("Ia_1")
         armature = np.array(params.standard_estimate[k:k + n], dtype=float)
-    return mass_matrices_from_parameters(robot.model, theta, armature, poses), \
-        "the identified model"
+    masses = mass_matrices_from_parameters(robot.model, theta, armature, poses)
+    if params.base_std is None:
+        return masses, "the identified model"
+    # the directions the data do not determine (3 sigma): the URDF's (control/gain_rule.py)
+    units, std = [], []
+    for k, index in enumerate(params.base_indices):
+        name, unit_theta, unit_armature = params.column_names[index], np.zeros(theta.size), \
+            np.zeros(n)
+        if index < theta.size:
+            unit_theta[index] = 1.0
+        elif name.startswith("Ia_"):
+            unit_armature[int(name[3:]) - 1] = 1.0
+        else:
+            continue
+        units.append((unit_theta, unit_armature))
+        std.append(params.base_std[k])
+    resolved = resolve_masses(masses, mass_sensitivities(robot.model, units, poses),
+                              np.array(std), mass_matrices(robot.model, poses))
+    return resolved.masses, ("the identified model" if not resolved.replaced else
+                             f"the identified model, the URDF's in {resolved.replaced} of "
+                             f"{resolved.directions} directions its data do not determine")
 
 
 def choose_gains(
@@ -432,7 +454,7 @@ def choose_gains(
             else lam_given
         kd_capped, before = cap_kd(robot.model, kd_req, poses, control_dt)
         kd = kd_capped if settings.cap_gains else kd_req
-        loop = largest_loop_gain(mass_matrices(robot.model, poses), kd, control_dt)
+        loop = _checked_loop(mass_matrices(robot.model, poses), kd, control_dt, robot)
         return Gains(kd_req, kd, lam, gamma, f"preset: {preset.source}", before, loop)
     masses, label = gain_masses(robot, params, poses)
     try:
@@ -448,10 +470,19 @@ def choose_gains(
     if lam_given is None and initial_error is not None:
         with np.errstate(divide="ignore"):
             lam = np.minimum(lam, 0.5 * robot.v_max / np.abs(initial_error))
-    loop = largest_loop_gain(masses, kd, control_dt)
+    loop = (_checked_loop(masses, kd, control_dt, robot) if settings.kd is not None
+            else largest_loop_gain(masses, kd, control_dt))
     source = (f"rule: K_D = 0.5 min M_jj / T, coupled eig(M^-1 K_D) T <= 0.5, "
               f"Lambda = slowest velocity mode / 2 (inertia of {label})")
     return Gains(kd, kd, lam, gamma, source, loop, loop)
+
+
+def _checked_loop(masses: np.ndarray, kd: np.ndarray, control_dt: float, robot: Robot) -> float:
+    """The loop gain of gains the user chose; a one-line error when they are unstable."""
+    try:
+        return check_sampled_loop(masses, kd, control_dt, robot.joint_names)
+    except ValueError as exc:
+        raise HuboArmError(f"gains: {exc}") from exc
 
 
 def make_payload(robot: Robot, payload: tuple[float, float] | None) -> Payload | None:

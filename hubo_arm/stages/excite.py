@@ -296,7 +296,10 @@ def _optimised_run(
         "value_ident": result.criterion_value_identification_rate,
         "extra": {"evaluations": result.evaluations, "iterations": result.iterations,
                   "stop_reason": result.stop_reason, "target_reached": result.target_reached,
-                  "evaluations_to_target": result.evaluations_to_target},
+                  "evaluations_to_target": result.evaluations_to_target,
+                  "rest_pose": result.rest_pose,
+                  "shrink_evaluations": result.shrink_evaluations,
+                  "dense_shrink": result.dense_shrink},
         "timing": {"wall_time": result.wall_time, "time_to_target": result.time_to_target},
     }
 

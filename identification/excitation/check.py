@@ -134,18 +134,25 @@ def dense_collision_check(collision: CollisionChecker, q: np.ndarray, times: np.
         return {"min_distance": collision.min_distance, "pairs_checked": 0,
                 "closest": None, "worst": None, "worst_clearance": math.inf,
                 "excluded": collision.excluded, "reduced_thresholds": collision.reduced}
-    distances = (collision.distances if distances is None else distances)(q)  # (T, pairs)
-    k, j = (int(i) for i in np.unravel_index(int(np.argmin(distances)), distances.shape))
-    clearance = distances - collision.thresholds
-    kw, jw = (int(i) for i in np.unravel_index(int(np.argmin(clearance)), clearance.shape))
+    if distances is None or collision.bounds is not None:
+        # the broad phase: exact distances only near the closest approach (far cheaper)
+        (k, j, closest), (kw, jw, clearance) = collision.extremes(q)
+        worst_distance = clearance + float(collision.thresholds[jw])
+    else:  # every distance, e.g. in the worker processes
+        table = distances(q)  # (T, pairs)
+        k, j = (int(i) for i in np.unravel_index(int(np.argmin(table)), table.shape))
+        gaps = table - collision.thresholds
+        kw, jw = (int(i) for i in np.unravel_index(int(np.argmin(gaps)), gaps.shape))
+        closest, clearance = float(table[k, j]), float(gaps[kw, jw])
+        worst_distance = float(table[kw, jw])
 
-    def entry(k: int, j: int) -> dict[str, Any]:
-        return {"distance": float(distances[k, j]), "pair": list(collision.pair_names[j]),
+    def entry(k: int, j: int, distance: float) -> dict[str, Any]:
+        return {"distance": float(distance), "pair": list(collision.pair_names[j]),
                 "time": float(times[k]), "threshold": float(collision.thresholds[j])}
 
     return {"min_distance": collision.min_distance, "pairs_checked": collision.n_pairs,
-            "closest": entry(k, j), "worst": entry(kw, jw),
-            "worst_clearance": float(clearance[kw, jw]),
+            "closest": entry(k, j, closest), "worst": entry(kw, jw, worst_distance),
+            "worst_clearance": float(clearance),
             "excluded": collision.excluded, "reduced_thresholds": collision.reduced}
 
 

@@ -303,10 +303,10 @@ class CollisionChecker:
         clearance = self.distances(np.asarray(rest, dtype=float)[None])[0] - self.thresholds
         self.pair_margins = np.minimum(self.grid_margin, np.maximum(0.5 * clearance, 0.0))
         self._grid_thresholds = self.thresholds + self.pair_margins
-        self._new_data()
+        self._new_data(keep_bounds=True)  # new data (a copy's are shared), the same bounds
         return self.pair_margins
 
-    def _new_data(self) -> None:
+    def _new_data(self, keep_bounds: bool = False) -> None:
         """Pinocchio and geometry data. Two geometry data: one for the margin check of
         :meth:`shortfall`, whose collision requests carry the grid thresholds as security
         margins and keep GJK's guess from one configuration to the next (2x faster along
@@ -333,6 +333,8 @@ class CollisionChecker:
                             *self.exact_data.distanceRequests):
                 request.enable_cached_gjk_guess = False
                 request.gjk_initial_guess = coal.GJKInitialGuess.DefaultGuess
+        if keep_bounds and getattr(self, "bounds", None) is not None:
+            return
         self.bounds = None
         if self.use_bounds and self.n_pairs and bounds_support(self.model):
             pairs = [(int(c.first), int(c.second)) for c in self.geometry_model.collisionPairs]
@@ -440,6 +442,45 @@ class CollisionChecker:
                 worst[trajectory] = gap
         return worst
 
+    def extremes(self, q: np.ndarray) -> tuple[tuple[int, int, float], tuple[int, int, float]]:
+        """The closest approach and the least clearance over configurations q (T, n):
+        ((sample, pair, distance), (sample, pair, distance - threshold)), in m. With the
+        broad phase, exact distances only for the items the bounds cannot put above a
+        level, raised (x4 from 1 cm) until the best exact value is below it: the same
+        answer as every distance, at a fraction of the cost on a dense grid."""
+        q = np.atleast_2d(np.asarray(q, dtype=float))
+        if self.bounds is None:
+            return _extremes_of(self.distances(q), self.thresholds)
+        best: dict[str, tuple[int, int, float]] = {}
+        exact: dict[tuple[int, int], float] = {}
+        level = EXTREMES_FIRST_LEVEL
+        while True:
+            for key, limits in (("closest", np.full(self.n_pairs, level)),
+                                ("worst", self.thresholds + level)):
+                if key in best and best[key][2] < level:
+                    continue
+                sample, pair = self.bounds.candidates(q, limits)
+                found = None
+                for k, j in zip(sample.tolist(), pair.tolist(), strict=True):
+                    if (k, j) not in exact:
+                        exact[(k, j)] = self._exact_distance(q[k], j)
+                    value = exact[(k, j)] - (0.0 if key == "closest" else self.thresholds[j])
+                    if found is None or value < found[2]:
+                        found = (k, j, value)
+                if found is not None:
+                    best[key] = found
+            if all(key in best and best[key][2] < level for key in ("closest", "worst")):
+                return best["closest"], best["worst"]
+            if level > EXTREMES_LAST_LEVEL:  # every pair far: every distance, once
+                return _extremes_of(self.distances(q), self.thresholds)
+            level *= 4.0
+
+    def _exact_distance(self, q: np.ndarray, pair: int) -> float:
+        """The distance (m) of one pair at one configuration (no cached GJK guess)."""
+        model, data, gm, gd = self.model, self.data, self.geometry_model, self.exact_data
+        pin.updateGeometryPlacements(model, data, gm, gd, q)
+        return float(pin.computeDistance(gm, gd, int(pair)).min_distance)
+
     def shortfall(self, q: np.ndarray) -> float:
         """Largest ``threshold + grid margin - distance`` over pairs and configurations
         ``q`` (T, n) (m), or 0 when every pair keeps it everywhere (see :meth:`shortfalls`;
@@ -503,6 +544,19 @@ class CollisionChecker:
                 "excluded": self.excluded, "allowed": self.allowed,
                 "reduced_thresholds": self.reduced,
                 "obstacles": [o.to_dict() for o in self.obstacles]}
+
+
+EXTREMES_FIRST_LEVEL = 0.01  # m: the first level of :meth:`CollisionChecker.extremes`
+EXTREMES_LAST_LEVEL = 2.0  # m: beyond it every distance is computed
+
+
+def _extremes_of(distances: np.ndarray, thresholds: np.ndarray
+                 ) -> tuple[tuple[int, int, float], tuple[int, int, float]]:
+    """(sample, pair, value) of the smallest distance and of the least clearance."""
+    k, j = (int(i) for i in np.unravel_index(int(np.argmin(distances)), distances.shape))
+    clearance = distances - thresholds
+    kw, jw = (int(i) for i in np.unravel_index(int(np.argmin(clearance)), clearance.shape))
+    return (k, j, float(distances[k, j])), (kw, jw, float(clearance[kw, jw]))
 
 
 def body_of(model: pin.Model, geometry: pin.GeometryObject) -> int:
@@ -579,12 +633,20 @@ def build_collision_checker(
             threshold = float(min_distance)
             if distance < min_distance:
                 threshold = REDUCED_FRACTION * float(distance)
-            thresholds.append(threshold)
-            if distance < min_distance:
                 reduced.append({"pair": pair, "threshold": threshold,
                                 "neutral_distance": float(distance),
                                 "reason": "closer than the minimum distance at the neutral "
                                 "pose: keeps half its distance there"})
+            elif distance < min_distance + 2.0 * grid_margin:
+                # at the minimum, or just above: the neutral pose keeps twice the grid
+                # margin (a rest pose there must keep the grid check, with room to move)
+                threshold = max(REDUCED_FRACTION * float(distance),
+                                float(distance) - 2.0 * float(grid_margin))
+                reduced.append({"pair": pair, "threshold": threshold,
+                                "neutral_distance": float(distance),
+                                "reason": "within twice the grid margin of the minimum "
+                                "distance at the neutral pose: keeps that much clear there"})
+            thresholds.append(threshold)
     gm.removeAllCollisionPairs()
     for i, j in keep:
         gm.addCollisionPair(pin.CollisionPair(i, j))

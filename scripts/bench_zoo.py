@@ -1,0 +1,252 @@
+"""The zoo: every serial arm example-robot-data ships (grippers locked) through the command
+line as a new user would run it: ``excite --iterations 20``, ``pipeline --quick`` and the
+full ``pipeline``. Per arm and run: pass/fail (and the first failing step's one line), the
+excitation's and identification's condition numbers, the held-out torque error against
+the simulated noise, control from both starts (saturation, limit violations, divergence,
+the model error at the end) and the wall time, with the CPU named.
+
+Writes docs/benchmarks/zoo.md and docs/benchmarks/zoo.json; the runs' folders go to --work.
+
+    python scripts/bench_zoo.py [--robots ur5,panda] [--quick-only] [--skip-excite]
+                                [--seed 0] [--work DIR] [--quiet] [--json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from bench_common import add_output_options, machine_info, progress, report_results  # noqa: E402
+
+from identification.io.atomic import atomic_write_json, atomic_write_text  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+# every serial arm of example-robot-data 6.0 (hubo_arm.robot.KNOWN_ROBOTS), and HUBO
+ROBOTS = ("hubo_arm", "ur3", "ur5", "ur10", "panda", "kinova", "talos_left_arm", "xarm7",
+          "z1", "so100", "so101", "baxter_left_arm", "tiago_arm")
+RUNS = ("excite", "quick", "full")
+
+
+def _command(args: list[str], timeout: float) -> tuple[int, str, str, float]:
+    """Run ``hubo-arm ARGS`` (this interpreter): exit code, stdout, last stderr line, s."""
+    started = time.perf_counter()
+    try:
+        done = subprocess.run([sys.executable, "-m", "hubo_arm", *args], capture_output=True,
+                              text=True, timeout=timeout, check=False)
+        code, out, err = done.returncode, done.stdout, done.stderr
+    except subprocess.TimeoutExpired as exc:
+        code, out, err = -1, "", f"timed out after {exc.timeout:.0f} s"
+    lines = [line for line in err.splitlines() if line.strip() and "warning" not in line]
+    return code, out, (lines[-1] if lines else ""), time.perf_counter() - started
+
+
+def excite_run(robot: str, folder: Path, seed: int, timeout: float) -> dict[str, Any]:
+    """``excite --iterations 20`` with every other default."""
+    out = folder / "excite20.json"
+    code, stdout, err, seconds = _command(
+        ["excite", "--robot", robot, "--iterations", "20", "--seed", str(seed), "--no-plot",
+         "--quiet", "--json", "--out", str(out)], timeout)
+    row: dict[str, Any] = {"passed": code == 0, "seconds": seconds,
+                           "error": None if code == 0 else err}
+    if code == 0:
+        summary = json.loads(stdout)
+        row |= {"condition_number": summary.get("condition_number"),
+                "evaluations": summary.get("evaluations"),
+                "closest": (summary.get("closest_approach") or {}).get("distance")}
+        doc = json.loads(out.read_text())
+        row["rest_pose"] = doc.get("rest_pose")
+        row["shrink_evaluations"] = doc.get("shrink_evaluations")
+    return row
+
+
+def _control(stage: dict[str, Any]) -> dict[str, Any]:
+    """What a control step's manifest entry says: ran or diverged, saturation, limits."""
+    status = stage.get("status", "not run")
+    summary = stage.get("summary") or {}
+    limits = summary.get("limit_violations") or {}
+    error = (summary.get("parameter_error") or {})
+    return {"status": status, "passed": status == "done",
+            "diverged": "diverged" in status,
+            "saturation": summary.get("saturation_total"),
+            "limit_violations": limits.get("total"),
+            "first_violation": limits.get("message") if limits.get("total") else None,
+            "model_error_start": error.get("initial"), "model_error_end": error.get("final"),
+            "convergence_time": summary.get("convergence_time")}
+
+
+def pipeline_run(robot: str, folder: Path, seed: int, quick: bool,
+                 timeout: float) -> dict[str, Any]:
+    """``pipeline [--quick]``; the numbers from its pipeline.json."""
+    out = folder / ("quick" if quick else "full")
+    if out.exists():
+        shutil.rmtree(out)
+    code, _, err, seconds = _command(
+        ["pipeline", "--robot", robot, "--out", str(out), "--seed", str(seed), "--quiet",
+         *(["--quick"] if quick else [])], timeout)
+    row: dict[str, Any] = {"passed": code == 0, "seconds": seconds,
+                           "error": None if code == 0 else err}
+    manifest_path = out / "pipeline.json"
+    if not manifest_path.is_file():
+        return row
+    manifest = json.loads(manifest_path.read_text())
+    stages = manifest.get("stages", {})
+    failed = [f"{name}: {entry['status']}" for name, entry in stages.items()
+              if not str(entry.get("status", "")).startswith(("done", "skipped: Table"))]
+    row["failed_steps"] = failed
+    row["passed"] = code == 0 and manifest.get("status") == "done" and not failed
+    excite = (stages.get("excite") or {}).get("summary") or {}
+    identify = (stages.get("identify") or {}).get("summary") or {}
+    validate = (stages.get("validate") or {}).get("summary") or {}
+    measure = (stages.get("measure_excitation") or {}).get("summary") or {}
+    noise = measure.get("torque_noise")
+    held_out = (validate.get("overall") or {}).get("rms_error")
+    row |= {
+        "excite_condition_number": excite.get("condition_number"),
+        "identify_condition_number": identify.get("condition_number"),
+        "n_base": identify.get("n_base"), "samples_kept": identify.get("n_samples"),
+        "samples": measure.get("n_samples"),
+        "held_out_rms": held_out, "torque_noise": noise,
+        "held_out_over_noise": (held_out / noise if held_out is not None and noise else None),
+        "control_identified": _control(stages.get("control_identified") or {}),
+        "control_zero": _control(stages.get("control_zero") or {}),
+        "step_seconds": {name: entry.get("seconds") for name, entry in stages.items()},
+    }
+    return row
+
+
+def _number(value: Any, digits: int = 3) -> str:
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return "-"
+    return f"{value:.{digits}g}"
+
+
+def _control_cell(entry: dict[str, Any] | None) -> str:
+    if not entry:
+        return "-"
+    if entry.get("diverged"):
+        return "DIVERGED"
+    if not entry.get("passed"):
+        return "fail"
+    return (f"sat {entry.get('saturation')}, lim {entry.get('limit_violations')}, "
+            f"err {_number(entry.get('model_error_end'), 2)}")
+
+
+def markdown(report: dict[str, Any]) -> str:
+    """The zoo table and what still fails."""
+    machine = report["machine"]
+    lines = [
+        "# The zoo: every serial arm of example-robot-data through the command line", "",
+        f"Run {machine['date_utc']} on {machine['cpu']} ({machine['cores']} cores, shared; "
+        f"load average at start {machine['load_average_at_start'][0]:.1f}), seed "
+        f"{report['settings']['seed']}, `python scripts/bench_zoo.py`. Each cell is a new "
+        "process of `hubo-arm` with every default: `excite --iterations 20`, `pipeline "
+        "--quick`, `pipeline`. cond: condition number of the base regressor (the "
+        "excitation's at the identification rate; identify's of the samples it kept); "
+        "held-out / noise: the validation trajectory's RMS torque error over the simulated "
+        "torque noise (1 is the noise floor); control: saturated controller samples, "
+        "states outside the position or speed limits, model error at the end (RMS of "
+        "Y (theta_hat - theta), N m), from the identified and the zero start.", "",
+    ]
+    for run, title in (("excite", "excite --iterations 20"), ("quick", "pipeline --quick"),
+                       ("full", "pipeline")):
+        rows = [(r["robot"], r.get(run)) for r in report["robots"] if r.get(run)]
+        if not rows:
+            continue
+        lines += [f"## {title}", ""]
+        if run == "excite":
+            lines += ["| robot | pass | cond | evaluations (shrunk) | closest (m) | time (s) |",
+                      "|---|---|---|---|---|---|"]
+            for robot, row in rows:
+                lines.append(
+                    f"| {robot} | {'yes' if row['passed'] else 'NO'} | "
+                    f"{_number(row.get('condition_number'))} | {row.get('evaluations', '-')} "
+                    f"({row.get('shrink_evaluations', '-')}) | {_number(row.get('closest'))} "
+                    f"| {row['seconds']:.1f} |")
+        else:
+            lines += ["| robot | pass | cond excite / identify | samples kept | held-out / "
+                      "noise | control identified | control zero | time (s) |",
+                      "|---|---|---|---|---|---|---|---|"]
+            for robot, row in rows:
+                lines.append(
+                    f"| {robot} | {'yes' if row['passed'] else 'NO'} | "
+                    f"{_number(row.get('excite_condition_number'))} / "
+                    f"{_number(row.get('identify_condition_number'))} | "
+                    f"{row.get('samples_kept', '-')} / {row.get('samples', '-')} | "
+                    f"{_number(row.get('held_out_over_noise'))} | "
+                    f"{_control_cell(row.get('control_identified'))} | "
+                    f"{_control_cell(row.get('control_zero'))} | {row['seconds']:.1f} |")
+        failures = [(robot, row) for robot, row in rows if not row["passed"]]
+        if failures:
+            lines += ["", "What failed:", ""]
+            for robot, row in failures:
+                what = "; ".join(row.get("failed_steps") or []) or row.get("error") or "?"
+                lines.append(f"- {robot}: {what}")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--robots", default=",".join(ROBOTS),
+                        help=f"comma-separated robot names (default: all {len(ROBOTS)})")
+    parser.add_argument("--quick-only", action="store_true",
+                        help="excite and pipeline --quick only (no full pipeline)")
+    parser.add_argument("--skip-excite", action="store_true", help="no excite --iterations 20")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--timeout", type=float, default=1800.0,
+                        help="seconds allowed per command")
+    parser.add_argument("--work", default="/tmp/bench_zoo", help="folder for the runs' files")
+    parser.add_argument("--out", default=str(ROOT / "docs" / "benchmarks" / "zoo"),
+                        help="output path without suffix")
+    parser.add_argument("--from-json", default=None,
+                        help="only re-render the markdown from a saved zoo.json")
+    add_output_options(parser)
+    args = parser.parse_args()
+    say = progress(args)
+    if args.from_json:
+        report = json.loads(Path(args.from_json).read_text())
+        atomic_write_text(args.out + ".md", markdown(report))
+        report_results(args, report, [f"wrote {args.out}.md"])
+        return 0
+    names = [n.strip() for n in args.robots.split(",") if n.strip()]
+    runs = [r for r in RUNS if not (r == "excite" and args.skip_excite)
+            and not (r == "full" and args.quick_only)]
+    machine = machine_info()
+    rows = []
+    for name in names:
+        folder = Path(args.work) / name
+        folder.mkdir(parents=True, exist_ok=True)
+        row: dict[str, Any] = {"robot": name}
+        for run in runs:
+            if run == "excite":
+                row[run] = excite_run(name, folder, args.seed, args.timeout)
+            else:
+                row[run] = pipeline_run(name, folder, args.seed, run == "quick", args.timeout)
+            entry = row[run]
+            why = entry.get("error") or entry.get("failed_steps")
+            say(f"{name} {run}: {'pass' if entry['passed'] else 'FAIL'} in "
+                f"{entry['seconds']:.1f} s" + ("" if entry["passed"] else f" ({why})"))
+        rows.append(row)
+    machine["load_average_after"] = list(os.getloadavg())
+    report = {"machine": machine, "settings": {"seed": args.seed, "runs": runs},
+              "robots": rows}
+    atomic_write_json(args.out + ".json", report)
+    atomic_write_text(args.out + ".md", markdown(report))
+    passed = sum(1 for r in rows for run in runs if r[run]["passed"])
+    report_results(args, report, [f"{passed} of {len(rows) * len(runs)} cells pass",
+                                  f"wrote {args.out}.md and {args.out}.json"])
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
