@@ -22,6 +22,7 @@ The parallel part alone, kept with the other parts of the saved JSON:
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import multiprocessing
 import os
@@ -49,6 +50,7 @@ from identification.excitation.collision import (  # noqa: E402
     convex_collision_model,
 )
 from identification.excitation.criteria import criteria_from_grams  # noqa: E402
+from identification.excitation.feasibility import FeasibleObjective  # noqa: E402
 from identification.excitation.gram import sparse_gram_of_rows  # noqa: E402
 from identification.excitation.optimiser import optimise_excitation  # noqa: E402
 from identification.excitation.problem import (  # noqa: E402
@@ -198,10 +200,15 @@ def evaluation_costs(case: dict, repeats: int) -> dict:
     robot, limits, base, checker = case["robot"], case["limits"], case["base"], case["checker"]
     plain = ExcitationProblem(robot.model, limits, base=base)
     with_distance = ExcitationProblem(robot.model, limits, base=base, collision=checker)
+    # the same checker without the broad phase (every pair, Pinocchio's margin check)
+    by_pairs = ExcitationProblem(robot.model, limits, base=base,
+                                 collision=dataclasses.replace(checker, use_bounds=False))
     rng = np.random.default_rng(0)
     initial = plain.initial_swarm(PARTICLES, rng)
     _, violations = with_distance(initial)
-    clear = initial[int(np.argmin(violations))]
+    # a clear point: the least violating of the swarm, shrunk towards the rest pose until
+    # it keeps every threshold (feasible first)
+    clear = FeasibleObjective(with_distance).point(initial[int(np.argmin(violations))])
     near = np.clip(clear + 0.01 * (plain.upper - plain.lower)
                    * rng.standard_normal((PARTICLES, plain.dim)), plain.lower, plain.upper)
     # short interleaved repeats (10 trajectories each), best of each: on a shared machine
@@ -210,7 +217,8 @@ def evaluation_costs(case: dict, repeats: int) -> dict:
     _, q, qd, qdd = plain.kinematics(few)
     old_class = old_problem_class()
     problems = [("plain", plain, few), ("distance_initial", with_distance, initial[:10]),
-                ("distance_near", with_distance, near[:10])]
+                ("distance_near", with_distance, near[:10]),
+                ("distance_near_by_pairs", by_pairs, near[:10])]
     pinocchio_path = ExcitationProblem(robot.model, limits, base=base)
     pinocchio_path._batch_regressor = None  # one Pinocchio call per sample, as before
     problems += [("pinocchio_path", pinocchio_path, few), ("plain_swarm", plain, initial)]
@@ -241,8 +249,19 @@ def evaluation_costs(case: dict, repeats: int) -> dict:
                               if k not in ("raw_regressor", "previous")},
         "distance_cost_initial": best["distance_initial"] / best["plain"],
         "distance_cost_near": best["distance_near"] / best["plain"],
+        "distance_cost_near_by_pairs": best["distance_near_by_pairs"] / best["plain"],
+        "near_candidates_per_trajectory": _candidates(checker, plain, near[:10]),
         "parts_over_regressor": {k: best[k] / best["raw_regressor"] for k in parts},
     }
+
+
+def _candidates(checker, problem: ExcitationProblem, z: np.ndarray) -> float | None:
+    """Per trajectory, the (sample, pair) items the broad phase leaves to exact distances."""
+    if checker.bounds is None:
+        return None
+    _, q, _, _ = problem.kinematics(z)
+    sample, _ = checker.bounds.candidates(q.reshape(-1, q.shape[2]), checker._grid_thresholds)
+    return sample.size / len(z)
 
 
 def evaluation_parts(problem: ExcitationProblem, q, qd, qdd) -> dict[str, float]:
@@ -520,8 +539,9 @@ def markdown(report: dict) -> str:
               "| robot | joints | pairs | raw regressor (ms) | evaluation (ms) | evaluation / "
               "raw | whole swarm / raw | Pinocchio path / raw | previous evaluation / raw | "
               "with distance, initial swarm (ms) | with "
-              "distance, near a clear point (ms) | evaluations/s without / with (near) |",
-              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+              "distance, near a clear point (ms) | the same, every pair (no broad phase) | "
+              "items left to exact distances (near) | evaluations/s without / with (near) |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for c in report["evaluation_cost"]:
         ms = c["ms"]
         lines.append(
@@ -532,6 +552,9 @@ def markdown(report: dict) -> str:
             f"{fmt(c.get('previous_over_regressor'), 3)} | "
             f"{ms['distance_initial']:.3f} ({c['distance_cost_initial']:.1f}x) | "
             f"{ms['distance_near']:.3f} ({c['distance_cost_near']:.1f}x) | "
+            + (f"{ms['distance_near_by_pairs']:.3f} ({c['distance_cost_near_by_pairs']:.1f}x)"
+               if "distance_near_by_pairs" in ms else "-") + " | "
+            + fmt(c.get("near_candidates_per_trajectory"), 3) + " | "
             f"{c['evaluations_per_s']['plain']:.0f} / "
             f"{c['evaluations_per_s']['distance_near']:.0f} |")
     if all("parts_over_regressor" in c for c in report["evaluation_cost"]):

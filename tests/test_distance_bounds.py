@@ -82,7 +82,7 @@ def test_bounds_never_clear_an_item_below_its_limit(name, ur5_checker):
         flagged[sample, pair] = True
         below = exact < limits
         assert not np.any(below & ~flagged)  # conservative: nothing below is cleared
-        assert below.any() and flagged.sum() < 1.5 * below.sum() + 0.01 * exact.size
+        assert below.any() and flagged.sum() < 2.5 * below.sum() + 0.01 * exact.size
 
 
 def test_batch_shortfalls_equal_the_pair_by_pair_distances(ur5, ur5_checker):

@@ -375,7 +375,9 @@ class SupportMap:
         elif points is not None:
             self.kind = "points"
             self.centre = points.mean(axis=0)
-            self.points = points - self.centre
+            # a large polytope: a spread subset of its vertices, and the largest distance
+            # of any vertex to that subset added (every vertex is that close to one kept)
+            self.points, self.slack = spread_subset(points - self.centre, SUPPORT_POINTS)
 
     def __call__(self, r: np.ndarray, p: np.ndarray, u: np.ndarray) -> np.ndarray:
         """``h(u)`` (k,) of the shape at rotations r (3, 3, k) and translations p (3, k)
@@ -393,10 +395,29 @@ class SupportMap:
         if self.kind == "Box":
             return offset + self.half @ np.abs(local)
         if self.kind == "points":
-            return offset + self.centre @ local + np.max(self.points @ local, axis=0)
+            return (offset + self.slack + self.centre @ local
+                    + np.max(self.points @ local, axis=0))
         cap = self.capsule  # contains the shape (its radius holds the swept radius)
         return (offset - self.swept + np.maximum(cap.start @ local, cap.end @ local)
                 + cap.radius)
+
+
+SUPPORT_POINTS = 128  # vertices a polytope's support function looks at, at most
+
+
+def spread_subset(points: np.ndarray, count: int) -> tuple[np.ndarray, float]:
+    """At most ``count`` of the points, each next one the farthest from those chosen
+    (the first: the farthest from their mean), and the largest distance (m) of any point
+    to the nearest chosen one (0 when all are kept)."""
+    points = np.asarray(points, dtype=float)
+    if len(points) <= count:
+        return points, 0.0
+    chosen = [int(np.argmax(np.sum((points - points.mean(axis=0)) ** 2, axis=1)))]
+    nearest = np.sum((points - points[chosen[0]]) ** 2, axis=1)
+    for _ in range(count - 1):
+        chosen.append(int(np.argmax(nearest)))
+        nearest = np.minimum(nearest, np.sum((points - points[chosen[-1]]) ** 2, axis=1))
+    return points[chosen], float(np.sqrt(nearest.max())) * (1 + 1e-9) + SLACK
 
 
 def _swept(geometry) -> float:

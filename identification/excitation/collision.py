@@ -422,6 +422,8 @@ class CollisionChecker:
         # 1.3x faster), reset at each trajectory's first item: its value depends on it alone
         model, data, gm, gd = self.model, self.data, self.geometry_model, self.geometry_data
         requests, initial = gd.distanceRequests, self._initial_guess[self.n_pairs:]
+        collision_requests = gd.collisionRequests
+        collision_initial = self._initial_guess[:self.n_pairs]
         thresholds = self._grid_thresholds
         starts = np.flatnonzero(np.r_[True, sample[1:] != sample[:-1]])
         ends = np.r_[starts[1:], sample.size]
@@ -432,14 +434,18 @@ class CollisionChecker:
             if trajectory != current:
                 current = trajectory
                 last = np.searchsorted(sample, (trajectory + 1) * t)
-                for j in np.unique(pair[begin:last]):
-                    request = requests[int(j)]
-                    request.cached_gjk_guess, request.cached_support_func_guess = initial[j]
+                for j in np.unique(pair[begin:last]).tolist():
+                    for request, guess in ((requests[j], initial[j]),
+                                           (collision_requests[j], collision_initial[j])):
+                        request.cached_gjk_guess, request.cached_support_func_guess = guess
             pin.updateGeometryPlacements(model, data, gm, gd, flat[k])
-            gap = max(thresholds[j] - pin.computeDistance(gm, gd, int(j)).min_distance
-                      for j in pair[begin:end])
-            if gap > worst[trajectory]:
-                worst[trajectory] = gap
+            for j in pair[begin:end].tolist():
+                # the margin check first (GJK stops once the pair is proven that far
+                # apart, 3-4x cheaper than its distance); the distance where it fails
+                if pin.computeCollision(gm, gd, j):
+                    gap = thresholds[j] - pin.computeDistance(gm, gd, j).min_distance
+                    if gap > worst[trajectory]:
+                        worst[trajectory] = gap
         return worst
 
     def extremes(self, q: np.ndarray) -> tuple[tuple[int, int, float], tuple[int, int, float]]:
