@@ -131,10 +131,12 @@ def _number(value: Any, digits: int = 3) -> str:
 
 
 def _control_cell(entry: dict[str, Any] | None) -> str:
-    if not entry:
+    if not entry or entry.get("status") == "not run":
         return "-"
     if entry.get("diverged"):
         return "DIVERGED"
+    if str(entry.get("status", "")).startswith("skipped"):
+        return "skipped"
     if not entry.get("passed"):
         return "fail"
     return (f"sat {entry.get('saturation')}, lim {entry.get('limit_violations')}, "
@@ -181,7 +183,7 @@ def markdown(report: dict[str, Any]) -> str:
                     f"| {robot} | {'yes' if row['passed'] else 'NO'} | "
                     f"{_number(row.get('excite_condition_number'))} / "
                     f"{_number(row.get('identify_condition_number'))} | "
-                    f"{row.get('samples_kept', '-')} / {row.get('samples', '-')} | "
+                    f"{row.get('samples_kept') or '-'} / {row.get('samples') or '-'} | "
                     f"{_number(row.get('held_out_over_noise'))} | "
                     f"{_control_cell(row.get('control_identified'))} | "
                     f"{_control_cell(row.get('control_zero'))} | {row['seconds']:.1f} |")

@@ -519,9 +519,9 @@ def test_restarts_share_the_budget_and_keep_the_best_swarm(hubo, hubo_base):
     objective = FeasibleObjective(problem, scale_to_limits)
     rng, values = np.random.default_rng(2), []
     for _ in range(3):
-        run = minimize(objective, problem.lower, problem.upper, particles=6, max_iterations=3,
+        run = minimize(objective, objective.lower, objective.upper, particles=6, max_iterations=3,
                        stagnation_iterations=None, rng=rng,
-                       initial=problem.initial_swarm(6, rng), vectorized=True)
+                       initial=objective.initial_swarm(6, rng), vectorized=True)
         assert run.feasible
         values.append(run.value)
     assert three.criterion_value == pytest.approx(min(values), rel=1e-6)
@@ -564,11 +564,11 @@ def test_default_polish_is_cma_on_the_last_70_percent_of_the_iterations(hubo, hu
                                  stagnation_iterations=None)
     problem = ExcitationProblem(hubo.model, hubo_limits(hubo), base=hubo_base, n_samples=60)
     objective, rng = FeasibleObjective(problem, scale_to_limits), np.random.default_rng(3)
-    swarm = minimize(objective, problem.lower, problem.upper, particles=6, max_iterations=2,
+    swarm = minimize(objective, objective.lower, objective.upper, particles=6, max_iterations=2,
                      stagnation_iterations=None, rng=rng,
-                     initial=problem.initial_swarm(6, rng), vectorized=True)
+                     initial=objective.initial_swarm(6, rng), vectorized=True)
     x, value, _, _ = cma_polish(objective, swarm.x, swarm.value, swarm.violation,
-                                problem.lower, problem.upper, steps=8, samples=6, rng=rng,
+                                objective.lower, objective.upper, steps=8, samples=6, rng=rng,
                                 sigma0=0.05)
     np.testing.assert_array_equal(result.trajectory.a, problem.trajectory(objective.point(x)).a)
     assert result.evaluations == 6 * 11 and result.iterations == 10
@@ -593,14 +593,14 @@ def test_polish_race_polishes_the_best_two_swarms_then_only_the_leader(hubo, hub
     result = optimise_excitation(*args, polish_race=2, polish_race_fraction=0.2, **kw)
     problem = ExcitationProblem(hubo.model, hubo_limits(hubo), base=hubo_base, n_samples=60)
     objective, rng = FeasibleObjective(problem, scale_to_limits), np.random.default_rng(5)
-    runs = [minimize(objective, problem.lower, problem.upper, particles=6, max_iterations=1,
+    runs = [minimize(objective, objective.lower, objective.upper, particles=6, max_iterations=1,
                      stagnation_iterations=None, rng=rng,
-                     initial=problem.initial_swarm(6, rng), vectorized=True)
+                     initial=objective.initial_swarm(6, rng), vectorized=True)
             for _ in range(3)]  # 6 batches of the 21: 15 for the polish
     assert all(run.feasible for run in runs) and len({run.value for run in runs}) == 3
     worst = int(np.argmax([run.value for run in runs]))
     starts = [run for i, run in enumerate(runs) if i != worst]  # the best two, in run order
-    searches = [CMASearch(run.x, run.value, run.violation, problem.lower, problem.upper,
+    searches = [CMASearch(run.x, run.value, run.violation, objective.lower, objective.upper,
                           samples=6, sigma0=0.05) for run in starts]
     for _ in range(3):
         for search in searches:

@@ -153,3 +153,24 @@ def test_traj_json_records_the_rest_pose(tmp_path):
     doc = json.loads(out.read_text())
     assert doc["shrink_evaluations"] >= 0 and doc["dense_shrink"] <= 1.0
     assert len(doc["rest_pose"]) == 6
+
+
+def test_joint_amplitudes_scale_each_joint_and_stay_in_their_box(hubo):
+    """With the distance constraint the search also carries one amplitude per joint: the
+    point evaluated is the scaled candidate with each joint's coefficients times its
+    amplitude (then shrunk as a whole only if a limit still breaks)."""
+    from identification.excitation.search import scale_to_limits
+
+    problem = ExcitationProblem(hubo.model, limits_of(hubo), collision=hubo.collision_checker())
+    objective = FeasibleObjective(problem, scale_to_limits, amplitudes=True)
+    assert objective.lower.size == problem.dim + 6 and np.all(objective.upper[-6:] == 1.0)
+    start = objective.initial_swarm(4, np.random.default_rng(1))
+    assert np.all(start[:, -6:] == 1.0)
+    x = start.copy()
+    x[:, -6:] = np.linspace(0.1, 1.0, 6)
+    points, _, violations = objective.points(x)
+    full = scale_to_limits(problem, x[:, :problem.dim]).reshape(4, 6, -1)
+    expected = (full * np.linspace(0.1, 1.0, 6)[None, :, None]).reshape(4, -1)
+    factor = np.linalg.norm(points, axis=1) / np.linalg.norm(expected, axis=1)
+    np.testing.assert_allclose(points, expected * factor[:, None], rtol=1e-12)
+    assert np.all(violations == 0) and np.all(factor <= 1.0)

@@ -34,6 +34,7 @@ if TYPE_CHECKING:
     from identification.excitation.problem import ExcitationLimits, ExcitationProblem
 
 REST_MARGIN_FRACTION = 0.25  # a rest pose keeps min(grid margin, 1/4 distance) per pair
+AMPLITUDE_MIN = 0.05  # smallest per-joint amplitude the search may choose
 HALVINGS = 12  # shrink factors 1/2 .. 1/4096 before a candidate counts as infeasible
 BISECTION_STEPS = 20  # rest pose: bisection steps on the way towards the zero pose
 PATH_POINTS = 16  # rest pose: points tried on the way from the middle to the zero pose
@@ -163,20 +164,46 @@ class FeasibleObjective:
     meet every constraint on the grid (see the module docstring); ``scale`` (e.g.
     :func:`.search.scale_to_limits`) maps a candidate to the point shrunk, first. Each
     row's result depends on that row alone. ``shrink_evaluations`` counts the extra
-    evaluations."""
+    evaluations.
+
+    ``amplitudes``: a candidate also carries one amplitude per joint, in
+    [:data:`AMPLITUDE_MIN`, 1] (the last n coordinates; ``lower``, ``upper`` and
+    :meth:`initial_swarm` give the box and a start with every amplitude 1), which scales
+    that joint's motion after ``scale``: the search can keep the joints at their limits
+    and shrink only the one that brings two links together (UR5's shoulder lift swings
+    the upper arm through its base over its whole range), where the shrinking towards
+    the rest pose shrinks every joint alike.
+    """
 
     def __init__(self, problem: ExcitationProblem,
                  scale: Callable[[ExcitationProblem, np.ndarray], np.ndarray] | None = None,
-                 halvings: int = HALVINGS) -> None:
+                 halvings: int = HALVINGS, amplitudes: bool = False) -> None:
         self.problem = problem
         self.scale = scale
         self.halvings = int(halvings)
+        self.amplitudes = bool(amplitudes)
         self.shrink_evaluations = 0
+        self.lower, self.upper = problem.lower, problem.upper  # the box searched
+        if self.amplitudes:
+            self.lower = np.concatenate([problem.lower, np.full(problem.n, AMPLITUDE_MIN)])
+            self.upper = np.concatenate([problem.upper, np.ones(problem.n)])
+
+    def initial_swarm(self, particles: int, rng: np.random.Generator) -> np.ndarray:
+        """The problem's initial swarm, with every joint's amplitude 1."""
+        z = self.problem.initial_swarm(particles, rng)
+        return np.hstack([z, np.ones((len(z), self.problem.n))]) if self.amplitudes else z
 
     def points(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(points evaluated (P, dim), values (P,), violations (P,)) of candidates z."""
         z = np.atleast_2d(np.asarray(z, dtype=float))
-        x = self.scale(self.problem, z) if self.scale is not None else z.copy()
+        problem = self.problem
+        amplitude = None
+        if self.amplitudes:
+            z, amplitude = z[:, :problem.dim], np.clip(z[:, problem.dim:], AMPLITUDE_MIN, 1.0)
+        x = self.scale(problem, z) if self.scale is not None else z.copy()
+        if amplitude is not None:
+            x = (x.reshape(len(x), problem.n, problem.free_per_joint)
+                 * amplitude[:, :, None]).reshape(x.shape)
         values, violations = self.problem(x)
         factor = np.ones(len(x))
         bad = np.flatnonzero(violations > 0)

@@ -120,7 +120,11 @@ class ExcitationSettings:
     at ``dense_factor * identification_rate`` Hz. ``jobs``: worker processes (the result
     does not depend on it). ``feasible_first``: every candidate is shrunk towards the rest
     pose until it meets every constraint (:mod:`.feasibility`), so any budget ends
-    feasible; ``rest_pose`` (rad; None: chosen by
+    feasible; ``joint_amplitudes``: the search also chooses each joint's amplitude (a
+    fraction of its largest; None: with the distance constraint, whose pairs one joint's
+    full range may bring together, as UR5's shoulder does; without it the extra
+    coordinates cost 2-12 % of the median criterion on HUBO, UR5 and Panda, five seeds);
+    ``rest_pose`` (rad; None: chosen by
     :func:`.feasibility.choose_rest_pose`). ``columns``: the columns the criterion covers
     (identify's: ``ColumnSet`` with friction, offset, rotor inertia; None: rigid body).
     """
@@ -146,6 +150,7 @@ class ExcitationSettings:
     restarts: int = DEFAULT_RESTARTS
     jobs: int = 1
     feasible_first: bool = True
+    joint_amplitudes: bool | None = None
     rest_pose: tuple[float, ...] | None = None
     columns: ColumnSet | None = None
 
@@ -235,7 +240,10 @@ def optimise_excitation(
     # the polish's share of the iterations + 1 batches (the initial swarm's included)
     polish_steps = min(iterations, int(round(polish_fraction * (iterations + 1))))
     if s.feasible_first:
-        objective = FeasibleObjective(problem, scale_to_limits if s.scale_to_limits else None)
+        amplitudes = (collision is not None if s.joint_amplitudes is None
+                      else bool(s.joint_amplitudes))
+        objective = FeasibleObjective(problem, scale_to_limits if s.scale_to_limits else None,
+                                      amplitudes=amplitudes)
     else:
         objective = ScaledObjective(problem) if s.scale_to_limits else problem
     with problem.parallel(jobs):

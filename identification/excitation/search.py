@@ -65,6 +65,12 @@ def scale_to_limits(problem: ExcitationProblem, z: np.ndarray) -> np.ndarray:
     return (per_joint * factor[:, :, None]).reshape(z.shape)
 
 
+def search_box(problem: ExcitationProblem, objective: Callable) -> tuple[np.ndarray, np.ndarray]:
+    """The box the swarm and the polish search: the objective's own when it has one (e.g.
+    with per-joint amplitudes, :class:`.feasibility.FeasibleObjective`), else the problem's."""
+    return (getattr(objective, "lower", problem.lower), getattr(objective, "upper", problem.upper))
+
+
 class ScaledObjective:
     """The problem's batch objective at the points scaled by :func:`scale_to_limits`: the
     swarm and the polish search the shape of the motion, every candidate at its joints'
@@ -114,8 +120,9 @@ def polish_swarm(problem: ExcitationProblem, objective: Callable, swarm, steps: 
     # one BLAS thread for the search's own small products and eigenvalues: the same
     # rounding with or without the worker pool (which sets it too), so any jobs agree
     with single_blas_thread():
+        lower, upper = search_box(problem, objective)
         x, value, violation, _ = search(objective, swarm.x, swarm.value, swarm.violation,
-                                        problem.lower, problem.upper, steps=steps,
+                                        lower, upper, steps=steps,
                                         samples=particles, rng=rng, sigma0=sigma0,
                                         progress=report)
     _polished(swarm, x, value, violation, steps * particles, steps, target)
@@ -132,7 +139,8 @@ def raced_polish(problem: ExcitationProblem, objective: Callable, swarm: SwarmRe
     swarm) is updated in place as :func:`_polish` does, with the best over the searches
     after each iteration in its history."""
     started = time.perf_counter() - swarm.wall_time
-    searches = [CMASearch(s.x, s.value, s.violation, problem.lower, problem.upper,
+    lower, upper = search_box(problem, objective)
+    searches = [CMASearch(s.x, s.value, s.violation, lower, upper,
                           samples=particles, sigma0=sigma0) for s in starts]
     done = 0
 
@@ -220,8 +228,9 @@ def restarted_swarm(problem: ExcitationProblem, objective: Callable, particles: 
             progress(SwarmState(offset + state.iteration, problem.evaluations, value,
                                 violation, time.perf_counter() - started))
 
-        initial = problem.initial_swarm(particles, rng)
-        run = minimize(objective, problem.lower, problem.upper, particles=particles,
+        initial = getattr(objective, "initial_swarm", problem.initial_swarm)(particles, rng)
+        lower, upper = search_box(problem, objective)
+        run = minimize(objective, lower, upper, particles=particles,
                        max_iterations=size - 1, target=target,
                        stagnation_iterations=stagnation_iterations, rng=rng,
                        initial=initial, vectorized=True, progress=report)
