@@ -25,20 +25,26 @@ from hubo_arm.errors import HuboArmError
 from hubo_arm.layout import LAYOUT, STEPS, Step, stage_path
 from hubo_arm.profile import RobotProfile
 from hubo_arm.report import write_report
+from hubo_arm.results.control import ControlResult
+from hubo_arm.results.excite import ExciteResult, TestTrajectoryResult
+from hubo_arm.results.export import ExportResult
+from hubo_arm.results.identify import IdentifyResult
+from hubo_arm.results.measure import MeasureResult
+from hubo_arm.results.validate import ValidateResult
 from hubo_arm.robot import Robot, resolve_robot
 from hubo_arm.settings import settings_dict
+from hubo_arm.signals import signal_name, stop_on_signals
 from hubo_arm.stages.control import ControlSettings, run_control
 from hubo_arm.stages.excite import ExciteSettings, has_table3, run_excite
 from hubo_arm.stages.export import run_export
-from hubo_arm.stages.identify import DEFAULT_FRICTION_MODEL, IdentifySettings, run_identify
+from hubo_arm.stages.identify import IdentifySettings, run_identify
 from hubo_arm.stages.measure import MeasureSettings, run_measure
 from hubo_arm.stages.validate import run_validate
 from identification.excitation.collision import load_obstacles
 from identification.excitation.problem import DEFAULT_ACCEL_LIMIT, ExcitationLimits
 from identification.excitation.random_trajectory import random_test_trajectory
-from identification.io.atomic import atomic_write_json
-
-FRICTION_OFFSET = 0.25  # N m, the true robot's constant friction torque per joint
+from identification.io.atomic import OutputSet, atomic_write_json
+from identification.io.lock import FolderLock
 
 
 @dataclass(frozen=True)
@@ -52,48 +58,25 @@ class PipelineSettings:
     validation_draws: int = 200  # random draws allowed to find a feasible test trajectory
 
     @classmethod
-    def for_run(cls, quick: bool = False, noise_free: bool = False,
+    def for_run(cls, quick: bool = False, ideal: bool = False,
                 profile: RobotProfile | None = None) -> PipelineSettings:
-        """Default settings, or the small ``quick`` run used by the tests (seconds).
+        """The stages' own defaults (a stage run alone with no options gives what its step
+        gives), or the small ``quick`` run used by the tests (seconds).
 
-        Realistic sensors by default: joint torque noise (0.05 N m, about 0.2 % of the
-        25-35 N m shoulder range), encoder noise (1e-4 rad), and velocities and
-        accelerations estimated from the positions as on a real robot; the true robot
-        holds the profile's simulated hand (HUBO: 0.25 kg at the palm centre, which the
-        URDF lacks), so identification has something to find that the CAD model gets
-        wrong. ``noise_free`` gives the paper's setting: the URDF's own dynamics, exact
-        torques and derivatives.
+        The defaults are the realistic robot (``MeasureSettings``: sensor noise, the
+        profile's simulated hand, friction and rotor inertia; ``IdentifySettings``: the
+        friction and rotor-inertia columns that find them), the swarm's budget
+        (``ExciteSettings``) and 20 s of control from rest on the desired trajectory
+        (``ControlSettings``). ``ideal`` gives the paper's setting: the stages' ``ideal()``
+        (the URDF's own dynamics, exact torques and derivatives, rigid bodies only).
+        ``profile``: the robot's, whose simulated hand the settings then name (kg).
         """
-        hand = profile.simulated_hand_mass if profile is not None else 0.0
-        # The paper stops its swarm once cond < 130; on our model random starts are already
-        # below that, so the pipeline lets the swarm run 100 iterations (no target).
-        excite = ExciteSettings(harmonics=5, period=10.0, particles=50, iterations=100,
-                                target_cond=None, criterion="cond")
-        # The true robot's joints are harmonic drives, as a real arm's are: viscous
-        # fv = 0.01 N N m s/rad and Coulomb fc = 0.008 N N m (gear ratio N: 1.45 and 1.16 at
-        # 145:1, 1.0 and 0.8 at 100:1), a constant offset f0 = FRICTION_OFFSET N m on every
-        # joint, and the motor's rotor inertia reflected through the gear, Ia = N^2 5e-6 kg m^2
-        # (0.105 and 0.05 kg m^2). The two come together: friction this large on the light
-        # wrist links without the rotor's inertia would be a robot no one builds (and a stiff
-        # plant). identify finds them with its default friction model
-        # (viscous-coulomb-offset) and the rotor-inertia columns.
-        measure = MeasureSettings(rate=100.0, periods=1, torque_noise=0.05,
-                                  position_noise=1e-4, with_derivatives=False, hand_mass=hand,
-                                  friction=True, friction_offset=FRICTION_OFFSET, armature=True)
-        # the paper's estimator (eq. 26), with the identify stage's default friction model
-        identify = IdentifySettings(method="ridge", friction_model=DEFAULT_FRICTION_MODEL,
-                                    armature=True)
-        if noise_free:  # the paper's setting: no friction, exact torques and derivatives
-            measure = dataclasses.replace(measure, torque_noise=0.0, position_noise=0.0,
-                                          with_derivatives=True, hand_mass=0.0, friction=False,
-                                          friction_offset=0.0, armature=False)
-            identify = dataclasses.replace(identify, friction_model="none", armature=False)
-        # 20 s of control per start (the stand-alone default): gains from the rule, composite
-        # adaptation, the measured robot as the plant. The arm starts at rest on the desired
-        # trajectory: from the paper's q = 0 the initial error of eq. 62 (up to 90 degrees)
-        # drives the wrists past their speed limits and the elbow past its range within
-        # 0.1 s, which no one would do to a real arm ('hubo-arm control --start zero' shows it).
-        control = ControlSettings(duration=20.0, start="desired")
+        excite, control = ExciteSettings(), ControlSettings()
+        if ideal:
+            measure, identify = MeasureSettings.ideal(), IdentifySettings.ideal()
+        else:
+            hand = profile.simulated_hand_mass if profile is not None else None
+            measure, identify = MeasureSettings(hand_mass=hand), IdentifySettings()
         if quick:
             excite = dataclasses.replace(excite, harmonics=3, period=4.0, particles=8,
                                          iterations=4)
@@ -101,12 +84,32 @@ class PipelineSettings:
             control = dataclasses.replace(control, duration=0.5)
         return cls(excite=excite, measure=measure, identify=identify, control=control)
 
-    def hand(self) -> tuple[float, float] | None:
-        """The simulated hand as a control payload (kg, grasped at 0 s), or None."""
-        return (self.measure.hand_mass, 0.0) if self.measure.hand_mass else None
-
 
 # ----------------------------------------------------------------------------- steps
+
+
+@dataclass(frozen=True)
+class Skipped:
+    """A step that does not apply to this run (e.g. Table III on another robot), and why."""
+
+    why: str
+
+    def summary(self) -> dict[str, Any]:
+        return {"skipped": self.why}
+
+
+@dataclass(frozen=True)
+class StepFiles:
+    """The files a pipeline step wrote beyond the stages' own (figures, pages), by name."""
+
+    files: dict[str, Any]
+
+    def summary(self) -> dict[str, Any]:
+        return dict(self.files)
+
+
+StepResult = (ExciteResult | TestTrajectoryResult | MeasureResult | IdentifyResult
+              | ValidateResult | ControlResult | ExportResult | Skipped | StepFiles)
 
 
 class _Run:
@@ -120,68 +123,60 @@ class _Run:
     def path(self, key: str) -> Path:
         return stage_path(self.out, key)
 
-    def excite(self) -> dict[str, Any]:
-        return dict(run_excite(self.robot, self.path("trajectory"), self.s.excite,
-                               seed=self.seed, progress=self.say) or {})
+    def excite(self) -> ExciteResult:
+        return run_excite(self.robot, self.path("trajectory"), self.s.excite, seed=self.seed,
+                          progress=self.say)
 
-    def table3(self) -> dict[str, Any]:
+    def table3(self) -> ExciteResult | Skipped:
         """The paper's Table III trajectory evaluated on our model (robots that have it)."""
         if not has_table3(self.robot):
-            return {"skipped": f"Table III is for the HUBO arm, not {self.robot.name}"}
-        return dict(run_excite(self.robot, self.path("table3"), ExciteSettings(),
-                               criterion="cond", seed=self.seed, preset="paper-table3",
-                               progress=self.say) or {})
+            return Skipped(f"Table III is for the HUBO arm, not {self.robot.name}")
+        return run_excite(self.robot, self.path("table3"), ExciteSettings(), criterion="cond",
+                          seed=self.seed, preset="paper-table3", progress=self.say)
 
-    def validation_trajectory(self) -> dict[str, Any]:
+    def validation_trajectory(self) -> TestTrajectoryResult:
+        """A random test trajectory within the excitation limits, played on the robot too
+        (clear of the body and obstacles, as the excitation), drawn with seed + 1."""
         robot, e, seed = self.robot, self.s.excite, self.seed + 1
         limits = ExcitationLimits.build(robot.nv, robot.q_exc_lower, robot.q_exc_upper,
                                         robot.v_max, robot.tau_max, DEFAULT_ACCEL_LIMIT,
                                         robot.joint_names)
-        try:
-            # played on the robot too: clear of the body and obstacles, as the excitation
-            collision = (robot.collision_checker(e.min_distance, load_obstacles(e.obstacles)
-                                                 if e.obstacles is not None else [])
-                         if e.collision else None)
-            trajectory, margins, cond = random_test_trajectory(
-                robot.model, limits, e.harmonics, e.period, seed,
-                dense_rate=10 * self.s.measure.rate, draws=self.s.validation_draws,
-                collision=collision)
-        except ValueError as exc:
-            raise HuboArmError(f"{robot.name}: {exc}") from exc
-        path = self.path("validation_trajectory")
-        atomic_write_json(path, {
-            "robot": robot.name,
-            "joint_names": robot.joint_names,
-            **trajectory.to_dict(),
-            "criterion": "cond",
-            "criterion_value": cond,
-            "margins": margins,
-            "history": [],
-            "generator": "random within the excitation limits (not optimised)",
-            "seed": seed,
-        })
-        closest = (margins.get("collision") or {}).get("closest")
+        collision = (robot.collision_checker(e.min_distance, load_obstacles(e.obstacles)
+                                             if e.obstacles is not None else [])
+                     if e.collision else None)
+        trajectory, margins, cond = random_test_trajectory(
+            robot.model, limits, e.harmonics, e.period, seed,
+            dense_rate=10 * self.s.measure.rate, draws=self.s.validation_draws,
+            collision=collision)
+        result = TestTrajectoryResult(
+            robot=robot.name, joint_names=robot.joint_names, **trajectory.to_dict(),
+            criterion="cond", criterion_value=cond, margins=margins, history=[],
+            generator="random within the excitation limits (not optimised)", seed=seed,
+            path=self.path("validation_trajectory"))
+        with OutputSet() as out:
+            out.json(result.path, result.to_json())
+        closest = result.closest_approach
         clear = (f", closest approach {closest['distance']:.3f} m ({' / '.join(closest['pair'])})"
                  if closest else "")
         self.say(f"validation trajectory: random, condition number {cond:.4g}{clear}, "
-                 f"wrote {path}")
-        return {"trajectory": str(path), "criterion_value": cond}
+                 f"wrote {result.path}")
+        return result
 
-    def _measure(self, which: str, trajectory_key: str, seed: int) -> dict[str, Any]:
+    def _measure(self, which: str, trajectory_key: str, seed: int) -> MeasureResult:
         return run_measure(self.robot, self.path(trajectory_key), self.path(f"{which}_data"),
                            self.s.measure, seed=seed, progress=self.say)
 
-    def measure_excitation(self) -> dict[str, Any]:
+    def measure_excitation(self) -> MeasureResult:
         return self._measure("excitation", "trajectory", self.seed)
 
-    def measure_validation(self) -> dict[str, Any]:
+    def measure_validation(self) -> MeasureResult:
         return self._measure("validation", "validation_trajectory", self.seed + 1)
 
-    def identify(self) -> dict[str, Any]:
+    def identify(self) -> IdentifyResult:
         return run_identify(self.robot, self.path("excitation_data"), self.path("params"),
                             self.s.identify, seed=self.seed, progress=self.say)
 
-    def identify_physical(self) -> dict[str, Any]:
+    def identify_physical(self) -> IdentifyResult:
         """A physically consistent estimate (positive masses, valid inertias) for the export
         and the controller's start."""
         summary = run_identify(self.robot, self.path("excitation_data"),
@@ -190,17 +185,15 @@ class _Run:
         self.physical_written = True
         return summary
 
-    def _validate(self, data_key: str, report_key: str, plots_key: str) -> dict[str, Any]:
-        report = run_validate(self.robot, self.path("params"), self.path(data_key),
-                              out_path=self.path(report_key), plot_dir=self.path(plots_key),
-                              progress=self.say)
-        return {"report": str(self.path(report_key)), "overall": report["overall"],
-                "plots": report.get("plots", [])}
+    def _validate(self, data_key: str, report_key: str, plots_key: str) -> ValidateResult:
+        return run_validate(self.robot, self.path("params"), self.path(data_key),
+                            out_path=self.path(report_key), plot_dir=self.path(plots_key),
+                            progress=self.say)
 
-    def validate_fit(self) -> dict[str, Any]:
+    def validate_fit(self) -> ValidateResult:
         return self._validate("excitation_data", "fit_report", "fit_plots")
 
-    def validate(self) -> dict[str, Any]:
+    def validate(self) -> ValidateResult:
         return self._validate("validation_data", "validation_report", "validation_plots")
 
     def control_params(self, init: str) -> Path:
@@ -208,30 +201,28 @@ class _Run:
         consistent estimate when that step succeeded in this run, else the base estimate.
         Both predict the identification data alike, but in the directions the data barely
         see the base estimate (ridge) is shrunk towards zero and the physical one towards
-        the URDF: on the default run the model error at the start is 0.042 N m from the
-        base estimate and 0.0065 N m from the physical one (measured 2026-12-16; both
-        keep it over the 20 s). The zero start keeps the base estimate's file, whose
-        rigid-body values it does not use; both starts take their gains from the
+        the URDF, so the physical start begins with the smaller model error (both starts'
+        errors are in the run's report). The zero start keeps the base estimate's file,
+        whose rigid-body values it does not use; both starts take their gains from the
         identified inertia."""
         if init == "identified" and self.physical_written:
             return self.path("physical_params")
         return self.path("params")
 
-    def _control(self, init: str) -> dict[str, Any]:
+    def _control(self, init: str) -> ControlResult:
         # Run on the robot measure simulated (its truth sidecar: hand, friction, rotor
         # inertia, encoder noise), as 'hubo-arm control --params <file>' alone does.
-        return dict(run_control(self.robot, self.control_params(init), self.s.control,
-                                init=init,
-                                truth_path=self.path("excitation_data"), seed=self.seed,
-                                out_dir=self.path(f"control_{init}"), progress=self.say) or {})
+        return run_control(self.robot, self.control_params(init), self.s.control, init=init,
+                           truth_path=self.path("excitation_data"), seed=self.seed,
+                           out_dir=self.path(f"control_{init}"), progress=self.say)
 
-    def control_identified(self) -> dict[str, Any]:
+    def control_identified(self) -> ControlResult:
         return self._control("identified")
 
-    def control_zero(self) -> dict[str, Any]:
+    def control_zero(self) -> ControlResult:
         return self._control("zero")
 
-    def control_comparison(self) -> dict[str, Any]:
+    def control_comparison(self) -> StepFiles:
         """Torque (paper Fig. 11-12) and tracking error of the two starts, overlaid per joint."""
         from hubo_arm.plots.control import plot_error_comparison, plot_torque_comparison
 
@@ -245,15 +236,15 @@ class _Run:
                                tau_max=np.asarray(self.robot.tau_max))
         plot_error_comparison(runs, tracking, self.robot.joint_names)
         self.say(f"control: wrote {torque} and {tracking}")
-        return {"plots": [str(torque), str(tracking)]}
+        return StepFiles({"plots": [str(torque), str(tracking)]})
 
-    def export(self) -> dict[str, Any]:
+    def export(self) -> ExportResult:
         """The URDF with the physically consistent estimate (the base estimate of ``params``
         has zeros for the unidentifiable parameters, which no URDF can hold)."""
-        return dict(run_export(self.robot, self.path("physical_params"), self.path("export"),
-                               progress=self.say) or {})
+        return run_export(self.robot, self.path("physical_params"), self.path("export"),
+                          progress=self.say)
 
-    def view(self) -> dict[str, Any]:
+    def view(self) -> StepFiles:
         robot, written = self.robot, {}
         t, q = viewer.trajectory_samples(self.path("trajectory"), robot)
         path = viewer.export_html(robot, t, q, self.path("view_excitation"),
@@ -266,7 +257,7 @@ class _Run:
                                       title=f"{robot.name}: adaptive control (identified start)")
             written["control"] = str(path)
         self.say(f"view: wrote {', '.join(written.values())}")
-        return written
+        return StepFiles(written)
 
 
 # ----------------------------------------------------------------------------- driver
@@ -289,20 +280,45 @@ def _run_step(run: _Run, step: Step, manifest: dict[str, Any], index: int) -> No
         return
     say(f"pipeline [{index}/{total}] {step.name}")
     tic = time.perf_counter()
+    summary = None
     try:
-        summary = getattr(run, step.name)()
+        result: StepResult = getattr(run, step.name)()
     except (ValueError, OSError, KeyError) as exc:
         if step.required:
             raise
-        summary = None
         status = f"failed: {str(exc).strip().splitlines()[0] if str(exc).strip() else exc}"
         say(f"pipeline: {step.name} {status}")
     else:
-        status = "done"
-        if isinstance(summary, dict) and isinstance(summary.get("skipped"), str):
-            status = f"skipped: {summary['skipped']}"
+        status = f"skipped: {result.why}" if isinstance(result, Skipped) else "done"
+        summary = result.summary()
     manifest["stages"][step.name] = {"status": status, "seconds": time.perf_counter() - tic,
                                      "summary": summary}
+
+
+def _output_folder(out_dir: str | os.PathLike) -> Path:
+    """The run folder, made if missing (HuboArmError when it is a file)."""
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise HuboArmError(f"{out}: exists and is not a folder", file=str(out))
+    out.mkdir(parents=True, exist_ok=True)
+    return out
+
+
+def _start_manifest(out: Path, robot: Robot, settings: PipelineSettings, seed: int,
+                    quick: bool, ideal: bool) -> dict[str, Any]:
+    """The manifest of a run that starts, written with status ``running`` (a run that dies
+    midway must not leave the last run's manifest and report behind, as if they described
+    the files now in the folder), the last run's report removed."""
+    manifest: dict[str, Any] = {
+        "robot": robot.name, "joint_names": robot.joint_names, "seed": int(seed),
+        "quick": bool(quick), "ideal": bool(ideal), "settings": settings_dict(settings),
+        "layout": LAYOUT, "machine": _machine(),
+        "started": time.strftime("%Y-%m-%d %H:%M:%S %Z"), "stages": {}, "status": "running",
+    }
+    atomic_write_json(stage_path(out, "manifest"), manifest)
+    for key in ("report_md", "report_html"):
+        stage_path(out, key).unlink(missing_ok=True)
+    return manifest
 
 
 def run_pipeline(
@@ -311,7 +327,7 @@ def run_pipeline(
     quick: bool = False,
     seed: int = 0,
     progress: Callable[[str], None] | None = None,
-    noise_free: bool = False,
+    ideal: bool = False,
     settings: PipelineSettings | None = None,
 ) -> dict[str, Any]:
     """Run every step into ``out_dir`` and write the report; returns the manifest.
@@ -320,55 +336,49 @@ def run_pipeline(
     status (``done``, ``skipped: <why>``, ``failed: <why>``) and summary, and the paths of
     the report. A required step that fails stops the run; an optional one is recorded as
     failed and the steps that need it are skipped. ``settings`` default to
-    ``PipelineSettings.for_run(quick, noise_free, robot.profile)``.
+    ``PipelineSettings.for_run(quick, ideal, robot.profile)`` (``ideal``: the paper's
+    setting, the CLI's ``--ideal``, formerly ``--noise-free``).
     """
     say = progress or (lambda _msg: None)
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise HuboArmError(f"seed must be a non-negative integer, got {seed}")
+        raise HuboArmError(f"seed must be a non-negative integer, got {seed}", value=seed)
     robot = resolve_robot(robot_name)
-    out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise HuboArmError(f"{out}: exists and is not a folder")
-    out.mkdir(parents=True, exist_ok=True)
+    out = _output_folder(out_dir)
     if settings is None:
-        settings = PipelineSettings.for_run(quick, noise_free=noise_free, profile=robot.profile)
+        settings = PipelineSettings.for_run(quick, ideal=ideal, profile=robot.profile)
+    # one writer per run folder (a second pipeline into it gets one line naming this PID);
+    # SIGTERM, like Ctrl-C, ends the run as an exception: the manifest says "interrupted"
+    with FolderLock(out), stop_on_signals():
+        manifest = _run_steps(robot, out, settings, seed, quick, ideal, say)
+        tic = time.perf_counter()
+        write_report(out)
+    say(f"pipeline: report in {stage_path(out, 'report_md')} and "
+        f"{stage_path(out, 'report_html')} ({time.perf_counter() - tic:.1f} s)")
+    say(f"pipeline: done in {manifest['seconds']:.1f} s")
+    return manifest
+
+
+def _run_steps(robot: Robot, out: Path, settings: PipelineSettings, seed: int, quick: bool,
+               ideal: bool, say: Callable[[str], None]) -> dict[str, Any]:
+    """Every step into ``out``, the manifest kept up to date (``running``, then ``done``,
+    ``failed: <why>`` or ``interrupted (<signal>)``); returns it."""
     started = time.perf_counter()
-    manifest: dict[str, Any] = {
-        "robot": robot.name,
-        "joint_names": robot.joint_names,
-        "seed": int(seed),
-        "quick": bool(quick),
-        "noise_free": bool(noise_free),
-        "settings": settings_dict(settings),
-        "layout": LAYOUT,
-        "machine": _machine(),
-        "started": time.strftime("%Y-%m-%d %H:%M:%S %Z"),
-        "stages": {},
-    }
-    # A run that dies midway must not leave the last run's manifest and report behind, as
-    # if they described the files now in the folder: mark the folder as being rewritten.
-    manifest["status"] = "running"
-    atomic_write_json(stage_path(out, "manifest"), manifest)
-    for key in ("report_md", "report_html"):
-        stage_path(out, key).unlink(missing_ok=True)
+    manifest = _start_manifest(out, robot, settings, seed, quick, ideal)
     run = _Run(robot, out, settings, int(seed), say)
     try:
         for index, step in enumerate(STEPS, start=1):
             _run_step(run, step, manifest, index)
     except BaseException as exc:
         text = str(exc).strip()
-        manifest["status"] = f"failed: {text.splitlines()[0] if text else type(exc).__name__}"
+        if isinstance(exc, KeyboardInterrupt):
+            manifest["status"] = f"interrupted ({signal_name(exc)})"
+        else:
+            manifest["status"] = f"failed: {text.splitlines()[0] if text else type(exc).__name__}"
         manifest["seconds"] = time.perf_counter() - started
         atomic_write_json(stage_path(out, "manifest"), manifest)
         raise
-    manifest["status"] = "done"
-    manifest["seconds"] = time.perf_counter() - started
-    manifest["report"] = {"markdown": str(stage_path(out, "report_md")),
-                          "html": str(stage_path(out, "report_html"))}
+    manifest.update(status="done", seconds=time.perf_counter() - started,
+                    report={"markdown": str(stage_path(out, "report_md")),
+                            "html": str(stage_path(out, "report_html"))})
     atomic_write_json(stage_path(out, "manifest"), manifest)
-    tic = time.perf_counter()
-    write_report(out)
-    say(f"pipeline: report in {stage_path(out, 'report_md')} and "
-        f"{stage_path(out, 'report_html')} ({time.perf_counter() - tic:.1f} s)")
-    say(f"pipeline: done in {manifest['seconds']:.1f} s")
     return manifest

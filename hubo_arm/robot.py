@@ -27,7 +27,7 @@ from hubo_arm.errors import HuboArmError
 from hubo_arm.profile import GENERIC, RobotProfile
 from hubo_arm.profiles import profile_for
 from identification.regressor.parameters import standard_parameter_names, standard_parameters
-from identification.urdf.checks import check_urdf, joint_kinds
+from identification.urdf.checks import UrdfReport, check_urdf, joint_kinds
 from identification.urdf.reader import read_armature, revolute_urdf_text
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -53,6 +53,9 @@ LOCKED_BY_DEFAULT = re.compile(r"finger|gripper|hand", re.IGNORECASE)
 # Used where a URDF gives no limit (position: +-pi). Reported in Robot.defaulted_limits.
 DEFAULT_VELOCITY_LIMIT = 2.0  # rad/s
 DEFAULT_EFFORT_LIMIT = 50.0  # N m
+# No URDF gives an acceleration limit: files meant for the robot are checked against this
+# (excite's default acceleration limit) unless a stage is given the robot's own.
+DEFAULT_ACCELERATION_LIMIT = 10.0  # rad/s^2
 
 
 @dataclass(frozen=True)
@@ -107,6 +110,8 @@ class Robot:
     joints: list[str] | None = None  # the joints= given to load_robot (None: the default set)
     # Limits the URDF lacks, filled with defaults: {"velocity": [joint, ...], ...}
     defaulted_limits: dict[str, list[str]] = field(default_factory=dict)
+    # Joints whose URDF position limits are equal, locked there (joint -> position)
+    fixed_by_limits: dict[str, float] = field(default_factory=dict)
     # What is known beyond the URDF (excitation limits, gains, presets): hubo_arm.profile
     profile: RobotProfile = GENERIC
     # Nominal inertials that no rigid body has, one line each (naming the link).
@@ -120,6 +125,12 @@ class Robot:
     def nv(self) -> int:
         """Number of joints (one velocity each)."""
         return self.model.nv
+
+    @property
+    def a_max(self) -> np.ndarray:
+        """Acceleration limit per joint (rad/s^2): ``DEFAULT_ACCELERATION_LIMIT`` (no URDF
+        has one)."""
+        return np.full(self.nv, DEFAULT_ACCELERATION_LIMIT)
 
     @property
     def joint_names(self) -> list[str]:
@@ -140,25 +151,40 @@ class Robot:
         return self.model.getFrameId(self.tool_frame)
 
     def collision_checker(self, min_distance: float | None = None, obstacles=(),
-                          allowed_pairs=()):
+                          grid_margin: float | None = None, allowed_pairs=()):
         """Self-collision and workspace distances of this arm
         (an ``excitation.collision.CollisionChecker``): its own collision geometry, meshes
         as convex hulls, non-adjacent pairs, and ``obstacles`` (base frame), less the
         ``allowed_pairs`` (link, geometry or obstacle names) the user lets come closer.
-        ``min_distance`` in m (None: the library default)."""
+        ``min_distance`` in m (None: the library default); ``grid_margin`` (m, None: the
+        library default) is added to every threshold by the optimiser's coarse check."""
         from identification.excitation.collision import (
+            DEFAULT_GRID_MARGIN,
             DEFAULT_MIN_DISTANCE,
             build_collision_checker,
             convex_collision_model,
         )
 
         try:
-            return build_collision_checker(
+            checker = build_collision_checker(
                 self.model, convex_collision_model(self.collision_model),
                 min_distance=DEFAULT_MIN_DISTANCE if min_distance is None else min_distance,
-                obstacles=obstacles, allowed_pairs=allowed_pairs)
+                obstacles=obstacles, allowed_pairs=allowed_pairs,
+                grid_margin=DEFAULT_GRID_MARGIN if grid_margin is None else grid_margin)
         except ValueError as exc:
             raise HuboArmError(f"{self.name}: {exc}") from exc
+        for contact in checker.obstacle_contacts:  # kept in the check; said, even with --quiet
+            body, obstacle = contact["pair"]
+            key = f"{self.name}|{body}|{obstacle}|{contact['min_distance']}"
+            if key not in _WARNED:
+                _WARNED.add(key)
+                where = ("overlaps" if contact["distance"] < 0 else "touches" if
+                         contact["distance"] == 0 else "is closer than the minimum distance to")
+                print(f"hubo-arm: warning: obstacle '{obstacle}' {where} {body} at the "
+                      f"neutral pose (distance {contact['distance']:.4g} m, minimum "
+                      f"{contact['min_distance']:.4g} m): it stays in the check, so every "
+                      "trajectory must keep clear of it", file=sys.stderr, flush=True)
+        return checker
 
     def model_with_tool_mass(self, mass: float) -> pin.Model:
         """A copy of the model carrying a point mass (kg) at the tool frame, e.g. a hand."""
@@ -270,11 +296,43 @@ def _mesh_file(filename: str, urdf_path: Path, package_dirs: list[str]) -> Path 
     return path if path.is_file() else None
 
 
+MESH_SUFFIXES = (".stl", ".dae", ".obj", ".ply", ".3ds", ".fbx", ".glb", ".gltf", ".off")
+
+
+def mesh_problem(path: Path) -> str | None:
+    """Why ``path`` is not a mesh file Pinocchio (assimp) reads, or None: an unknown suffix,
+    or content that does not look like its format (binary or text STL, COLLADA, OBJ, PLY)."""
+    suffix = path.suffix.lower()
+    if suffix not in MESH_SUFFIXES:
+        return f"not a mesh file ('{path.suffix}': use {', '.join(MESH_SUFFIXES)})"
+    try:
+        size = path.stat().st_size
+        with open(path, "rb") as handle:
+            head = handle.read(1 << 16)
+    except OSError as exc:
+        return f"cannot be read ({exc.strerror or exc})"
+    if size == 0:
+        return "is empty"
+    if suffix == ".stl":
+        binary = size >= 84 and 84 + 50 * int.from_bytes(head[80:84], "little") == size
+        text = head.lstrip()[:5].lower() == b"solid"
+        return None if binary or text else "is not an STL mesh (neither binary nor text STL)"
+    if suffix == ".dae" and b"collada" not in head[:4096].lower():
+        return "is not a COLLADA mesh (no <COLLADA> element)"
+    if suffix == ".ply" and not head.startswith(b"ply"):
+        return "is not a PLY mesh (no 'ply' header)"
+    if suffix == ".obj" and not any(line.strip().startswith((b"v ", b"f "))
+                                    for line in head.splitlines()):
+        return "is not an OBJ mesh (no vertex or face lines)"
+    return None
+
+
 def without_missing_meshes(text: str, urdf_path: Path, package_dirs: list[str]
                            ) -> tuple[str, list[str], int]:
     """The URDF text without the ``<visual>``/``<collision>`` elements whose mesh file
-    cannot be found, the missing mesh names and the number of mesh references. Identification
-    needs no geometry: a URDF whose mesh package is not installed still loads."""
+    cannot be found or is not a mesh (``mesh_problem``), the missing mesh names (with the
+    problem for those found) and the number of mesh references. Identification needs no
+    geometry: a URDF whose mesh package is not installed still loads."""
     try:
         root = etree.fromstring(text.encode("utf-8"))
     except etree.XMLSyntaxError:
@@ -283,8 +341,10 @@ def without_missing_meshes(text: str, urdf_path: Path, package_dirs: list[str]
     missing = []
     for mesh in meshes:
         filename = mesh.get("filename", "")
-        if _mesh_file(filename, urdf_path, package_dirs) is None:
-            missing.append(filename)
+        found = _mesh_file(filename, urdf_path, package_dirs)
+        problem = None if found is None else mesh_problem(found)
+        if found is None or problem is not None:
+            missing.append(filename if problem is None else f"{filename} ({problem})")
             owner = mesh.getparent()
             while owner is not None and owner.tag not in ("visual", "collision"):
                 owner = owner.getparent()
@@ -313,17 +373,26 @@ def load_robot(name_or_path: str | Path = "hubo_arm", joints: list[str] | None =
     name, urdf_path, tool_frame, package_dirs = _resolve(name_or_path)
     if joints is None and name in KNOWN_ROBOTS and KNOWN_ROBOTS[name].joints is not None:
         joints = list(KNOWN_ROBOTS[name].joints)  # the arm of a robot with more than one
+    if joints is not None:
+        twice = sorted({n for n in joints if list(joints).count(n) > 1})
+        if twice:
+            raise HuboArmError(f"{urdf_path}: joint '{twice[0]}' is given twice in the joints "
+                               "to keep", joint=twice[0])
     text = _urdf_text(urdf_path)
-    urdf_warnings = _check_content(text, urdf_path, joints)
+    report = _check_content(text, urdf_path, joints)
+    urdf_warnings = report.warnings
     geometry_text, missing, total = without_missing_meshes(text, urdf_path, package_dirs)
     if missing and str(urdf_path) not in _WARNED_MESHES:  # once per file and process
         _WARNED_MESHES.add(str(urdf_path))
-        print(f"hubo-arm: warning: {urdf_path}: {len(missing)} of {total} meshes not found "
-              f"(first: {missing[0]}); those links have no geometry (kinematics and dynamics "
-              "are complete)", file=sys.stderr, flush=True)
+        print(f"hubo-arm: warning: {urdf_path}: {len(missing)} of {total} meshes not found or "
+              f"not meshes (first: {missing[0]}); those links have no geometry (kinematics "
+              "and dynamics are complete; no clearance is checked for them)", file=sys.stderr,
+              flush=True)
+    stage = "model"
     try:
         with _native_stderr() as native:  # the URDF parser's own "Error: ..." lines
             model = pin.buildModelFromXML(text)
+            stage = "geometry"
             visual = pin.buildGeomFromUrdfString(
                 model, geometry_text, pin.GeometryType.VISUAL, package_dirs=package_dirs
             )
@@ -331,10 +400,16 @@ def load_robot(name_or_path: str | Path = "hubo_arm", joints: list[str] | None =
                 model, geometry_text, pin.GeometryType.COLLISION, package_dirs=package_dirs
             )
     except (RuntimeError, ValueError) as exc:
-        said = [line.strip() for line in native if line.strip()]
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        said = [line.strip() for line in native if line.strip()
+                and not line.strip().startswith(("From file", "at line", "in "))]
+        lines = [line.strip() for line in str(exc).strip().splitlines()
+                 if line.strip() and not line.strip().startswith(("From file", "at line"))]
+        first = lines[0] if lines else type(exc).__name__
         if said:  # the parser's first complaint names the joint or link
             first = said[0].removeprefix("Error:").strip()
+        if stage == "geometry":
+            raise HuboArmError(f"{urdf_path}: a mesh or shape of its geometry cannot be read "
+                               f"(Pinocchio: {first})") from exc
         raise HuboArmError(f"{urdf_path}: Pinocchio cannot load it: {first}") from exc
 
     all_names = [model.names[j] for j in range(1, model.njoints)]
@@ -345,8 +420,20 @@ def load_robot(name_or_path: str | Path = "hubo_arm", joints: list[str] | None =
                 f"{urdf_path}: unknown joint '{unknown[0]}' (joints: {', '.join(all_names)})"
             )
         locked = [n for n in all_names if n not in joints]
+        cannot = [n for n in joints if n in report.fixed_by_limits]
+        if cannot:
+            value = report.fixed_by_limits[cannot[0]]
+            raise HuboArmError(
+                f"{urdf_path}: joint '{cannot[0]}' cannot move: its lower and upper position "
+                f"limits are both {value:.6g}; leave it out of the joints (it is then locked "
+                "there) or give it a range", joint=cannot[0], value=value)
     else:
         locked = [n for n in all_names if LOCKED_BY_DEFAULT.search(n)]
+        fixed = [n for n in all_names if n in report.fixed_by_limits and n not in locked]
+        locked += fixed
+        _warn_once(urdf_path, "fixed", fixed, lambda names: (
+            f"{urdf_path}: joint{'s' if len(names) > 1 else ''} {', '.join(names)} cannot move "
+            "(lower and upper position limits equal): locked there as fixed joints"))
     for jid in range(1, model.njoints):
         if model.joints[jid].nv != 1 or model.joints[jid].nq != 1:
             if model.names[jid] not in locked:
@@ -370,6 +457,9 @@ def load_robot(name_or_path: str | Path = "hubo_arm", joints: list[str] | None =
 
     q_lower = np.array(model.lowerPositionLimit, dtype=float)
     q_upper = np.array(model.upperPositionLimit, dtype=float)
+    # Missing position limits (neither lower nor upper in the URDF; Pinocchio reads 0, 0):
+    # +-pi. Equal limits are locked above and lower > upper refused by check_urdf, so a
+    # bound is never dropped silently: each default is warned about and listed by info.
     bad = ~(np.isfinite(q_lower) & np.isfinite(q_upper)) | (q_lower >= q_upper)
     q_lower[bad], q_upper[bad] = -math.pi, math.pi
     v_max, v_missing = _limits_or(model.velocityLimit, DEFAULT_VELOCITY_LIMIT)
@@ -380,6 +470,13 @@ def load_robot(name_or_path: str | Path = "hubo_arm", joints: list[str] | None =
         "velocity": [n for n, b in zip(names, v_missing, strict=True) if b],
         "effort": [n for n, b in zip(names, tau_missing, strict=True) if b],
     }
+    defaults = {"position": "+-pi (rad, or m for a prismatic joint)",
+                "velocity": f"{DEFAULT_VELOCITY_LIMIT:g} rad/s", "effort":
+                f"{DEFAULT_EFFORT_LIMIT:g} N m"}
+    for kind, joints_missing in defaulted.items():
+        _warn_once(urdf_path, kind, joints_missing, lambda names, k=kind: (
+            f"{urdf_path}: the URDF gives no {k} limit for joint"
+            f"{'s' if len(names) > 1 else ''} {', '.join(names)}: {defaults[k]} used"))
     profile = profile_for(name)
     excitation = profile.excitation_limits(names)
     if excitation is not None:
@@ -404,6 +501,7 @@ def load_robot(name_or_path: str | Path = "hubo_arm", joints: list[str] | None =
         package_dirs=package_dirs,
         joints=list(joints) if joints is not None else None,
         defaulted_limits={kind: n for kind, n in defaulted.items() if n},
+        fixed_by_limits={n: v for n, v in report.fixed_by_limits.items() if n in locked},
         profile=profile,
         urdf_warnings=urdf_warnings,
     )
@@ -444,22 +542,28 @@ def _native_stderr() -> Iterator[list[str]]:
                 sys.stderr.write(text)
 
 
-def _check_content(text: str, urdf_path: Path, joints: list[str] | None) -> list[str]:
-    """``check_urdf`` on the joints that stay free: refuses mimic joints and non-finite
-    inertials (HuboArmError naming the joint or link); warns once per process about
-    physically inconsistent nominal inertials, and returns those warnings."""
-    try:
-        movable = [n for n, kind in joint_kinds(text, str(urdf_path)).items() if kind != "fixed"]
-        moving = list(joints) if joints is not None else [
-            n for n in movable if not LOCKED_BY_DEFAULT.search(n)]
-        warnings = check_urdf(text, str(urdf_path), moving_joints=moving).warnings
-    except ValueError as exc:
-        raise HuboArmError(str(exc)) from exc
-    for warning in warnings:
+def _warn_once(urdf_path: Path, kind: str, names: list[str], message) -> None:
+    """``message(names)`` as a warning once per URDF, kind and joints in this process."""
+    key = f"{urdf_path}|{kind}|{','.join(names)}"
+    if names and key not in _WARNED:
+        _WARNED.add(key)
+        print(f"hubo-arm: warning: {message(names)}", file=sys.stderr, flush=True)
+
+
+def _check_content(text: str, urdf_path: Path, joints: list[str] | None) -> UrdfReport:
+    """``check_urdf`` on the joints that stay free: refuses mimic joints, non-finite
+    inertials and limits that would drop a bound (HuboArmError naming the joint or link);
+    warns once per process about physically inconsistent nominal inertials; returns the
+    report (warnings, missing limits, joints fixed by equal limits)."""
+    movable = [n for n, kind in joint_kinds(text, str(urdf_path)).items() if kind != "fixed"]
+    moving = list(joints) if joints is not None else [
+        n for n in movable if not LOCKED_BY_DEFAULT.search(n)]
+    report = check_urdf(text, str(urdf_path), moving_joints=moving)
+    for warning in report.warnings:
         if warning not in _WARNED:
             _WARNED.add(warning)
             print(f"hubo-arm: warning: {warning}", file=sys.stderr, flush=True)
-    return warnings
+    return report
 
 
 def resolve_robot(robot: Robot | str | Path, joints: list[str] | None = None) -> Robot:

@@ -150,7 +150,7 @@ def child(path: Path, mode: str) -> dict[str, Any]:
         theta = base.standard_from_base(base.project(np.concatenate(
             [robot.parameters(), np.zeros(len(base.column_names) - 10 * robot.nv)])))
         result = predict_segment(robot.model, data, theta, columns, keep_series=True)
-        out["rms_error"] = result.measured.metrics(robot.joint_names)["overall"]["rms_error"]
+        out["rms_error"] = result.measured.score(robot.joint_names).overall.rms_error
     elif mode == "dense":
         from identification.estimation.estimators import check_conditioning, estimate
         from identification.logs.data import prepare, regression_system
@@ -190,12 +190,12 @@ def stage_child(robot: Any, path: Path, mode: str) -> dict[str, Any]:
     if mode == "stage-identify":
         summary = run_identify(robot, path, params, method="ols", friction_model="viscous-coulomb",
                                armature=True, max_cond=1e4)
-        out["n"] = summary["n_samples"]
-        out["residual_rms"] = summary["residual_rms"]
+        out["n"] = summary.n_samples
+        out["residual_rms"] = list(summary.residual_rms)
     else:
         report = run_validate(robot, params, path)
-        out["n"] = report["n_samples"]
-        out["rms_error"] = report["overall"]["rms_error"]
+        out["n"] = report.n_samples
+        out["rms_error"] = report.overall.rms_error
     out["work_s"] = time.perf_counter() - started
     n_rows = int(json.loads(params.read_text())["import"]["rows"]) \
         if params.is_file() else out["n"]

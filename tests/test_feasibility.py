@@ -40,7 +40,7 @@ def test_one_iteration_gives_a_trajectory_within_every_limit(name, tmp_path):
     robot = load_robot(name)
     out = tmp_path / "traj.json"
     summary = run_excite(robot, out, iterations=1, particles=8, plot=False, jobs=1)
-    assert summary["feasible"]
+    assert summary.feasible
     traj, doc = load_trajectory(out)
     t = dense_times(traj.period, 500.0)
     q, qd, qdd = traj.evaluate(t)

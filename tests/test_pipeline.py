@@ -4,6 +4,7 @@ parsed back and compared with the stage files they come from."""
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import re
 from html.parser import HTMLParser
@@ -15,7 +16,7 @@ import pytest
 
 from hubo_arm.cli import main
 from hubo_arm.pipeline import LAYOUT, run_pipeline
-from hubo_arm.report import CLASS_LABELS, POOR_NORMALISED_RMS, POOR_RELATIVE_STD
+from hubo_arm.report import CLASS_LABELS, POOR_NORMALISED_RMS
 from hubo_arm.viewer import unpack_commands
 
 REL = 1e-5  # the report prints 6 significant digits
@@ -220,8 +221,8 @@ def test_report_base_parameters_come_from_params_json(run):
                            ("relative std (%)", "relative_std_percent"),
                            ("true value", "true_value")):
             assert close(row[col[key]], entry[field]), (entry["name"], key)
-        poor = entry["relative_std_percent"] is None or \
-            entry["relative_std_percent"] > POOR_RELATIVE_STD
+        # one rule: the report flags what params.json lists
+        poor = entry["name"] in params["poorly_identified"]
         assert row[header.index("flag")] == ("poorly identified" if poor else "")
     groups = md_tables((out / LAYOUT["report_md"]).read_text())["classification"]
     for label, count, columns in groups[1:]:
@@ -239,14 +240,14 @@ def test_report_validation_errors_come_from_the_validation_reports(run):
                         ("validation-validation", "validation_report")):
         report = load(out, key)
         rows = tables[anchor]
-        assert rows[0] == ["joint", "RMS error (N m)", "max error (N m)", "normalised RMS",
-                           "relative error", "flag"]
-        for joint, rms, peak, nrms, rel, flag in rows[1:]:
+        assert rows[0] == ["joint", "RMS error (N m)", "normalised RMS", "max error (N m)",
+                           "variance explained", "flag"]
+        for joint, rms, nrms, peak, explained, flag in rows[1:]:
             metrics = report["overall"] if joint == "all" else report["joints"][joint]
             assert close(rms, metrics["rms_error"])
             assert close(peak, metrics["max_error"])
             assert close(nrms, metrics["normalised_rms"])
-            assert close(rel, metrics["relative_error"])
+            assert close(explained, metrics["variance_explained"])
             assert flag == ("poor fit" if metrics["normalised_rms"] > POOR_NORMALISED_RMS
                             else "")
         assert len(rows) == len(report["joints"]) + 2
@@ -296,6 +297,61 @@ def test_a_stage_reruns_alone_on_the_files_of_the_one_before(run, tmp_path):
     assert code == 0
     first, second = load(out, "validation_report"), json.loads(again.read_text())
     assert first["overall"] == second["overall"]
+
+
+def test_the_pipeline_runs_the_stages_own_defaults(hubo):
+    """One set of defaults: each step's settings are its stage's defaults (a stage run alone
+    with no options gives what the step gives); --quick only shrinks the work, --ideal is
+    the stages' ideal()."""
+    from hubo_arm.pipeline import PipelineSettings
+    from hubo_arm.stages.control import ControlSettings
+    from hubo_arm.stages.excite import ExciteSettings
+    from hubo_arm.stages.identify import IdentifySettings
+    from hubo_arm.stages.measure import MeasureSettings
+
+    default = PipelineSettings.for_run(profile=hubo.profile)
+    assert default.excite == ExciteSettings() and default.control == ControlSettings()
+    assert default.identify == IdentifySettings()
+    # the hand is named in pipeline.json; alone, the stage takes the same from the profile
+    assert default.measure == MeasureSettings(hand_mass=0.25)
+    assert MeasureSettings().hand(hubo) == 0.25
+    quick = PipelineSettings.for_run(quick=True, profile=hubo.profile)
+    assert quick.identify == default.identify
+    assert dataclasses.replace(quick.excite, harmonics=5, period=10.0, particles=50,
+                               iterations=ExciteSettings().iterations) == default.excite
+    assert dataclasses.replace(quick.measure, rate=100.0) == default.measure
+    ideal = PipelineSettings.for_run(ideal=True, profile=hubo.profile)
+    assert ideal.measure == MeasureSettings.ideal() and ideal.identify == IdentifySettings.ideal()
+
+
+def test_identify_alone_with_no_options_reproduces_the_pipeline_params(run, tmp_path):
+    out, _, _ = run
+    alone = tmp_path / "p.json"
+    code = main(["identify", "--data", str(out / LAYOUT["excitation_data"]), "--out",
+                 str(alone), "--quiet"])
+    assert code == 0
+    # every field equal, provenance too: the same data file, the same SHA-256
+    assert json.loads(alone.read_text()) == load(out, "params")
+
+
+def test_excite_and_measure_alone_reproduce_the_pipeline_files(run, tmp_path):
+    """With the quick run's search size and the pipeline's seed, excite alone writes the
+    pipeline's traj.json; measure alone on it, at the quick run's rate, its data file."""
+    out, manifest, _ = run
+    quick = manifest["settings"]["excite"]
+    code = main(["excite", "--harmonics", str(quick["harmonics"]), "--period",
+                 str(quick["period"]), "--particles", str(quick["particles"]), "--iterations",
+                 str(quick["iterations"]), "--seed", str(manifest["seed"]), "--quiet", "--out",
+                 str(tmp_path / "traj.json")])
+    assert code == 0
+    assert json.loads((tmp_path / "traj.json").read_text()) == load(out, "trajectory")
+    data = tmp_path / "excitation.csv"
+    code = main(["measure", "--trajectory", str(out / LAYOUT["trajectory"]), "--rate",
+                 str(manifest["settings"]["measure"]["rate"]), "--out", str(data), "--quiet"])
+    assert code == 0
+    assert data.read_bytes() == (out / LAYOUT["excitation_data"]).read_bytes()
+    truth = json.loads((tmp_path / "excitation.csv.truth.json").read_text())
+    assert truth == json.loads((out / (LAYOUT["excitation_data"] + ".truth.json")).read_text())
 
 
 def test_pipeline_cli_rejects_bad_input_in_one_line(tmp_path, capsys):
@@ -384,6 +440,28 @@ def test_exported_urdf_holds_the_reported_physical_estimate(run, hubo):
     for row, mass, mass_nominal in zip(rows[1:], masses, nominal, strict=True):
         assert close(row[1], mass_nominal)
         assert close(row[2], mass)
+
+
+def test_report_plausibility_table_comes_from_the_physical_estimate(run, hubo):
+    """One row per link (its mass against the URDF's, its centre of mass against its
+    extent, its flags) and the total, from physical.json's plausibility record."""
+    out, manifest, _ = run
+    if manifest["stages"]["identify_physical"]["status"] != "done":
+        pytest.skip(manifest["stages"]["identify_physical"]["status"])
+    physical = load(out, "physical_params")
+    check = physical["plausibility"]
+    rows = md_tables((out / LAYOUT["report_md"]).read_text())["plausibility"]
+    assert len(rows) == 1 + hubo.nv + 1  # header, the links, the total
+    nominal = [hubo.model.inertias[hubo.model.getJointId(j)].mass for j in hubo.joint_names]
+    masses = physical["standard_estimate"][0:10 * hubo.nv:10]
+    for k, row in enumerate(rows[1:-1]):
+        assert row[0] == f"{k + 1} ({hubo.joint_names[k]})"
+        assert close(row[1], nominal[k]) and close(row[2], masses[k])
+        assert close(row[3], masses[k] / nominal[k])
+        assert close(row[4], check["links"][k]["com_outside"])
+        assert (row[6] == "-") == (not check["links"][k]["flags"])
+    assert rows[-1][0] == "total moving mass"
+    assert close(rows[-1][1], sum(nominal)) and close(rows[-1][2], sum(masses))
 
 
 def test_report_warns_about_files_whose_inputs_changed(run, tmp_path):

@@ -11,7 +11,7 @@ from hubo_arm.stages.identify import run_identify
 from hubo_arm.stages.measure import run_measure
 from hubo_arm.stages.validate import run_validate
 from identification.errors import LimitError
-from identification.estimation.validation import torque_metrics
+from identification.estimation.validation import ErrorSums, validation_metrics
 from identification.trajectories.fourier import FourierTrajectory
 from tests.conftest import run_cli
 
@@ -19,18 +19,60 @@ from tests.conftest import run_cli
 def test_metrics_against_hand_computation():
     measured = np.array([[1.0, 0.0], [-3.0, 0.0], [2.0, 0.0], [0.0, 0.0]])
     predicted = measured + np.array([[0.1, 0.0], [-0.1, 1e-3], [0.3, 0.0], [0.1, 0.0]])
-    m = torque_metrics(predicted, measured, ["a", "b"])
-    a = m["joints"]["a"]
-    assert a["rms_error"] == pytest.approx(np.sqrt((0.01 + 0.01 + 0.09 + 0.01) / 4))
-    assert a["max_error"] == pytest.approx(0.3)
-    assert a["normalised_rms"] == pytest.approx(a["rms_error"] / np.sqrt(14 / 4))
-    assert a["relative_error"] == pytest.approx(0.3 / 3.0)
-    b = m["joints"]["b"]
-    assert b["max_error"] == pytest.approx(1e-3)
-    assert b["normalised_rms"] is None and b["relative_error"] is None  # zero torque
-    assert m["overall"]["max_error"] == pytest.approx(0.3)
+    moving = np.array([[True, False], [True, False], [False, False], [True, False]])
+    m = validation_metrics(measured, predicted, moving, ["a", "b"])
+    a = m.all.joints["a"]
+    assert a.rms_error == pytest.approx(np.sqrt((0.01 + 0.01 + 0.09 + 0.01) / 4))
+    assert a.max_error == pytest.approx(0.3)
+    assert a.normalised_rms == pytest.approx(a.rms_error / np.sqrt(14 / 4))
+    # the variance about the mean 0: 14; explained 1 - 0.12 / 14
+    assert a.variance_explained == pytest.approx(1 - 0.12 / 14)
+    assert a.n_samples == 4
+    b = m.all.joints["b"]
+    assert b.max_error == pytest.approx(1e-3)
+    assert b.normalised_rms is None and b.variance_explained is None  # zero torque
+    pooled = m.all.overall
+    assert pooled.max_error == pytest.approx(0.3) and pooled.n_samples == 8
+    assert pooled.rms_error == pytest.approx(np.sqrt((0.12 + 1e-6) / 8))
+    assert pooled.variance_explained == pytest.approx(1 - (0.12 + 1e-6) / 14)
+    # the moving samples: joint a at rows 0, 1, 3 (mean -2/3), joint b never
+    moved = m.moving.joints["a"]
+    assert moved.n_samples == 3 and m.moving.joints["b"] is None
+    assert moved.rms_error == pytest.approx(np.sqrt(0.03 / 3))
+    centred = np.sum((np.array([1.0, -3.0, 0.0]) + 2 / 3) ** 2)
+    assert moved.variance_explained == pytest.approx(1 - 0.03 / centred)
+    assert m.moving.overall.n_samples == 3
     with pytest.raises(ValueError, match="differ in shape"):
-        torque_metrics(predicted[:2], measured, ["a", "b"])
+        validation_metrics(measured[:2], predicted)
+    with pytest.raises(ValueError, match="no samples"):
+        validation_metrics(measured[:0], predicted[:0])
+
+
+def test_metrics_streamed_in_blocks_equal_the_whole():
+    """``ErrorSums`` over blocks (the stream) gives ``validation_metrics`` of the whole, the
+    centred sums included (a large mean torque, a small variance: no cancellation)."""
+    rng = np.random.default_rng(3)
+    measured = 40.0 + rng.standard_normal((1001, 3))
+    predicted = measured + 0.1 * rng.standard_normal((1001, 3))
+    moving = rng.random((1001, 3)) > 0.4
+    whole = validation_metrics(measured, predicted, moving)
+    every, moved = ErrorSums(3), ErrorSums(3)
+    for start in range(0, 1001, 97):
+        sl = slice(start, start + 97)
+        every.add(measured[sl], predicted[sl])
+        moved.add(measured[sl], predicted[sl], moving[sl])
+    for streamed, want in ((every.score(["0", "1", "2"]), whole.all),
+                           (moved.score(["0", "1", "2"]), whole.moving)):
+        for name in ("0", "1", "2"):
+            for key, value in want.joints[name].to_dict().items():
+                assert getattr(streamed.joints[name], key) == pytest.approx(value, rel=1e-12)
+        assert streamed.overall.variance_explained == pytest.approx(
+            want.overall.variance_explained, rel=1e-12)
+    # and the hand formula of the variance explained, on a mean far from zero
+    e = predicted - measured
+    want = 1 - np.sum(e**2, axis=0) / np.sum((measured - measured.mean(axis=0)) ** 2, axis=0)
+    got = [whole.all.joints[n].variance_explained for n in ("0", "1", "2")]
+    np.testing.assert_allclose(got, want, rtol=1e-12)
 
 
 def _trajectory_file(robot, path, seed: int, amplitude: float) -> None:
@@ -47,14 +89,14 @@ def files(hubo, tmp_path_factory):
     folder = tmp_path_factory.mktemp("validate")
     _trajectory_file(hubo, folder / "excite.json", seed=1, amplitude=0.1)
     _trajectory_file(hubo, folder / "other.json", seed=2, amplitude=0.08)
-    run_measure(hubo, folder / "excite.json", folder / "excite.csv", rate=40.0,
+    run_measure(hubo, folder / "excite.json", folder / "excite.csv", ideal=True, rate=40.0,
                 with_derivatives=True)
-    run_measure(hubo, folder / "other.json", folder / "other.csv", rate=40.0,
+    run_measure(hubo, folder / "other.json", folder / "other.csv", ideal=True, rate=40.0,
                 with_derivatives=True)
     # min_speed 0: every equation kept, so that validate's residuals on the same data are
     # identify's (the default drops the rows around velocity reversals)
     run_identify(hubo, folder / "excite.csv", folder / "params.json", method="ridge",
-                 min_speed=0.0)
+                 min_speed=0.0, armature=False)
     return folder
 
 
@@ -62,14 +104,15 @@ def test_noise_free_parameters_predict_another_trajectory(hubo, files, tmp_path)
     out = tmp_path / "report.json"
     report = run_validate(hubo, files / "params.json", files / "other.csv", out_path=out,
                           plot_dir=tmp_path / "plots")
-    assert json.loads(out.read_text()) == report
-    assert report["n_samples"] == 400 and list(report["joints"]) == hubo.joint_names
-    for metrics in report["joints"].values():
-        assert metrics["max_error"] < 1e-9
+    assert json.loads(out.read_text()) == report.to_json()
+    assert report.n_samples == 400 and list(report.joints) == hubo.joint_names
+    for metrics in report.joints.values():
+        assert metrics.max_error < 1e-9
     # the prediction is not trivially small: the measured torques are N m
-    peak = max(m["max_error"] / m["relative_error"] for m in report["joints"].values())
-    assert peak > 1.0
-    for path in report["plots"]:
+    # (the error's RMS over its normalised RMS is the measured torque's RMS)
+    assert max(m.rms_error / m.normalised_rms for m in report.joints.values()) > 1.0
+    assert report.overall.variance_explained == pytest.approx(1.0, abs=1e-12)
+    for path in report.plots:
         assert open(path, "rb").read(8) == b"\x89PNG\r\n\x1a\n"
 
 
@@ -83,16 +126,16 @@ def test_wrong_parameters_show_up_in_the_metrics(hubo, files, tmp_path):
     wrong = tmp_path / "wrong.json"
     wrong.write_text(json.dumps(params))
     report = run_validate(hubo, wrong, files / "other.csv")
-    lsp = report["joints"]["LSP"]
-    assert lsp["max_error"] == pytest.approx(0.01 * 9.81, rel=0.05)  # g mx_1 at most
-    assert report["joints"]["LWP"]["max_error"] < 1e-9  # link 1 does not act on the wrist
-    assert report["plots"] == []
+    lsp = report.joints["LSP"]
+    assert lsp.max_error == pytest.approx(0.01 * 9.81, rel=0.05)  # g mx_1 at most
+    assert report.joints["LWP"].max_error < 1e-9  # link 1 does not act on the wrist
+    assert report.plots == ()
 
 
 def test_validate_on_the_identification_data_gives_the_residuals(hubo, files):
     params = json.loads((files / "params.json").read_text())
     report = run_validate(None, files / "params.json", files / "excite.csv")
-    rms = [report["joints"][j]["rms_error"] for j in hubo.joint_names]
+    rms = [report.joints[j].rms_error for j in hubo.joint_names]
     # noise-free data: both are round-off (~1e-14 N m), the reduced system's residual
     # energy agrees to a few 1e-15
     np.testing.assert_allclose(rms, params["residual_rms"], rtol=1e-6, atol=5e-15)
@@ -136,16 +179,16 @@ def test_validate_reloads_a_robot_identified_on_some_joints(tmp_path):
     arm = load_robot("hubo_arm", joints=joints)
     _trajectory_file(arm, tmp_path / "excite.json", seed=3, amplitude=0.1)
     _trajectory_file(arm, tmp_path / "other.json", seed=4, amplitude=0.08)
-    run_measure(arm, tmp_path / "excite.json", tmp_path / "excite.csv", rate=40.0,
+    run_measure(arm, tmp_path / "excite.json", tmp_path / "excite.csv", ideal=True, rate=40.0,
                 with_derivatives=True)
-    run_measure(arm, tmp_path / "other.json", tmp_path / "other.csv", rate=40.0,
+    run_measure(arm, tmp_path / "other.json", tmp_path / "other.csv", ideal=True, rate=40.0,
                 with_derivatives=True)
     identified = run_cli("identify", "--joints", ",".join(joints), "--data",
                          str(tmp_path / "excite.csv"), "--out", str(tmp_path / "p.json"),
                          "--quiet")
     assert identified.returncode == 0, identified.stderr
     report = run_validate(None, tmp_path / "p.json", tmp_path / "other.csv")
-    assert report["joint_names"] == joints and report["overall"]["max_error"] < 1e-9
+    assert list(report.joint_names) == joints and report.overall.max_error < 1e-9
     done = run_cli("validate", "--params", str(tmp_path / "p.json"), "--data",
                    str(tmp_path / "other.csv"), "--out", str(tmp_path / "r.json"), "--quiet")
     assert done.returncode == 0, done.stderr
@@ -161,7 +204,8 @@ def test_a_failing_report_path_leaves_no_plots(files, tmp_path):
                      str(files / "other.csv"), "--out", str(blocker / "report.json"),
                      "--plots", str(tmp_path / "plots"))
     assert result.returncode == 2 and result.stderr.count("\n") == 1
-    assert "exists and is not a folder" in result.stderr
+    assert ("is a file, not a folder" in result.stderr
+            or "exists and is not a folder" in result.stderr)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]
     with pytest.raises(ValueError, match="would overwrite a plot"):
         run_validate(None, files / "params.json", files / "other.csv",

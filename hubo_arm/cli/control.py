@@ -16,6 +16,7 @@ from hubo_arm.cli.defaults import (
     GAIN_SOURCES,
     PLANTS,
 )
+from hubo_arm.cli.paths import Input, Output, Paths, declare
 
 
 def _pair(text: str, option: str) -> tuple[float, float]:
@@ -26,6 +27,20 @@ def _pair(text: str, option: str) -> tuple[float, float]:
         return float(parts[0]), float(parts[1])
     except ValueError as exc:
         raise ValueError(f"{option} '{text}': expected two numbers A,B") from exc
+
+
+def is_payload_file(text: str | None) -> bool:
+    """Whether ``--payload`` names a payload.json (else it is KG@SECONDS)."""
+    return text is not None and text.strip().lower().endswith(".json")
+
+
+# every path option of the subcommand, by role (hubo_arm.cli.paths)
+PATHS = Paths(
+    inputs=(Input("robot", "robot"), Input("params"), Input("trajectory"), Input("truth", "data"),
+            Input("payload", "file-or-value")),
+    outputs=(Output("out", folder=True, writes=("control.npz", "summary.json", "*.png")),),
+    values=("joints", "noise", "friction"),
+)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -43,11 +58,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="initial parameter estimate (default identified: needs --params)")
     parser.add_argument("--duration", type=float, default=DEFAULT_DURATION,
                         help=f"simulated time, s (default {DEFAULT_DURATION:g}, as in the "
-                        "pipeline; 20 s of HUBO take about 3 s of CPU with composite "
-                        "adaptation, 1 s with gradient, plus about 5 s for the plots)")
-    parser.add_argument("--payload", default=None, metavar="KG@SECONDS",
-                        help="point mass grasped at the tool frame at that time (before the "
-                        "end of the run), e.g. 0.5@5; default: none")
+                        "pipeline)")
+    parser.add_argument("--payload", default=None, metavar="KG@SECONDS|payload.json",
+                        help="KG@SECONDS: a point mass grasped at the tool frame at that time "
+                        "(before the end of the run), e.g. 0.5@5; payload.json (of 'hubo-arm "
+                        "payload'): the plant carries that payload at its frame from the "
+                        "start; default: none")
     parser.add_argument("--trajectory", default=None, metavar="traj.json",
                         help="desired trajectory (default: the paper's eq. 62 on HUBO, "
                         "a sinusoid inside the limits otherwise)")
@@ -103,13 +119,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     common.add_output_options(parser)
     parser.add_argument("--out", required=True, help="output folder")
     parser.set_defaults(func=run)
+    declare(parser, PATHS)
 
 
 def run(args: argparse.Namespace) -> int:
     """Run the stage from parsed arguments; exit code 0."""
     from hubo_arm.stages.control import parse_payload, run_control
 
-    payload = parse_payload(args.payload) if args.payload is not None else None
+    payload_file = args.payload if is_payload_file(args.payload) else None
+    payload = (parse_payload(args.payload) if args.payload is not None and payload_file is None
+               else None)
     noise = _pair(args.noise, "--noise") if args.noise else None
     friction = _pair(args.friction, "--friction") if args.friction else None
     robot = common.load_robot_from_args(args)
@@ -122,32 +141,31 @@ def run(args: argparse.Namespace) -> int:
         gains=args.gains, adaptation=args.adaptation, plant=args.plant,
         joint_terms=not args.no_joint_terms, stop_at_limit=args.stop_at_limit,
         start=args.start, noise_std=noise, friction=friction, dead_zone=args.dead_zone,
-        plots=not args.no_plots,
+        plots=not args.no_plots, payload_path=payload_file,
     )
-    limits = summary["limit_violations"]
-    if limits["stopped"]:  # one line on stderr, also with --json and --quiet
-        print(f"hubo-arm: control stopped at the first limit violation: {limits['message']}",
+    limits = summary.limit_violations
+    if limits.stopped:  # one line on stderr, also with --json and --quiet
+        print(f"hubo-arm: control stopped at the first limit violation: {limits.message}",
               file=sys.stderr)
     if args.json:
-        common.print_json(summary)
+        common.print_json(summary.summary())
     elif not args.quiet:
-        names = summary["settings"]["joint_names"]
-        first, last = summary["tracking_rms_first_s"], summary["tracking_rms_last_s"]
-        converged = summary["convergence_time"]
+        first, last = summary.tracking_rms_first_s, summary.tracking_rms_last_s
+        converged = summary.convergence_time
         converged = "never" if converged is None else f"{converged:.2f} s"
-        settings = summary["settings"]
-        print(f"control: {settings['robot']}, init={args.init}, {args.duration:g} s, "
-              f"adaptation {settings['adaptation'] if settings['adapt'] else 'off'}, gains "
-              f"{settings['gains']}, convergence time {converged} "
-              f"(||q - q_d|| < {summary['convergence_tolerance']} rad)")
-        print(f"plant: {settings['plant']['description']}")
-        if limits["total"]:
-            print(f"joint limits: {limits['total']} joint-steps outside; first: "
-                  f"{limits['message']}" + (" (run stopped there)" if limits["stopped"] else ""))
+        settings = summary.settings
+        print(f"control: {settings.robot}, init={args.init}, {args.duration:g} s, "
+              f"adaptation {settings.adaptation if settings.adapt else 'off'}, gains "
+              f"{settings.gains}, convergence time {converged} "
+              f"(||q - q_d|| < {summary.convergence_tolerance} rad)")
+        print(f"plant: {settings.plant.description}")
+        if limits.total:
+            print(f"joint limits: {limits.total} joint-steps outside; first: "
+                  f"{limits.message}" + (" (run stopped there)" if limits.stopped else ""))
         print(f"{'joint':>14} {'rms 1st s':>10} {'rms last s':>10} {'peak tau':>9} {'sat':>6} "
               f"{'q lim':>6} {'v lim':>6}")
-        for name in names:
+        for name in settings.joint_names:
             print(f"{name:>14} {first[name]:10.4g} {last[name]:10.4g} "
-                  f"{summary['peak_torque'][name]:9.3g} {summary['saturation_count'][name]:6d} "
-                  f"{limits['position'][name]:6d} {limits['velocity'][name]:6d}")
+                  f"{summary.peak_torque[name]:9.3g} {summary.saturation_count[name]:6d} "
+                  f"{limits.position[name]:6d} {limits.velocity[name]:6d}")
     return 0

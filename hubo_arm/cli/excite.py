@@ -13,7 +13,9 @@ from hubo_arm.cli.defaults import (
     DEFAULT_MIN_DISTANCE,
     DEFAULT_RESTARTS,
     DEFAULT_SAMPLES,
+    PAPER_TARGET_COND,
 )
+from hubo_arm.cli.paths import Input, Output, Paths, declare, with_suffix
 
 
 class _DefaultsHelp(argparse.ArgumentDefaultsHelpFormatter):
@@ -24,6 +26,14 @@ class _DefaultsHelp(argparse.ArgumentDefaultsHelpFormatter):
         if action.default in (None, False, argparse.SUPPRESS) or "default" in text:
             return text
         return super()._get_help_string(action)
+
+
+# every path option of the subcommand, by role (hubo_arm.cli.paths)
+PATHS = Paths(
+    inputs=(Input("robot", "robot"), Input("obstacles")),
+    outputs=(Output("out", suffixes=(".json",), also=with_suffix(".png", unless="no_plot")),),
+    values=("joints", "criterion", "preset", "allow_pair"),
+)
 
 
 def register(subparsers) -> None:
@@ -44,7 +54,8 @@ def register(subparsers) -> None:
                         help="period T = 2 pi / omega_f (s)")
     parser.add_argument("--particles", type=int, default=50, help="swarm size")
     parser.add_argument("--iterations", type=int, default=DEFAULT_ITERATIONS,
-                        help="maximum number of swarm iterations")
+                        help="swarm iterations (the swarm also stops on stagnation; the "
+                        "pipeline's budget)")
     parser.add_argument("--restarts", type=int, default=DEFAULT_RESTARTS,
                         help="independent swarms sharing the first 30 %% of the iterations; "
                         "the best points of the best two start a CMA-ES polish each, and "
@@ -53,9 +64,10 @@ def register(subparsers) -> None:
                         help="evaluate the candidates as the swarm moves them, instead of "
                         "scaling each joint's motion to its position, velocity and "
                         "acceleration limits first")
-    parser.add_argument("--target-cond", type=float, default=130.0,
-                        help="stop once the criterion is below this (cond, cond-scaled); "
-                        "0 = no target, run to --iterations or stagnation")
+    parser.add_argument("--target-cond", type=float, default=0.0,
+                        help="stop once the criterion is below this (cond, cond-scaled; the "
+                        f"paper's is {PAPER_TARGET_COND:g}); default 0: no target, run to "
+                        "--iterations or stagnation, as the pipeline does")
     parser.add_argument("--max-cond", type=float, default=DEFAULT_MAX_COND,
                         help="refuse a result whose base regressor (sampled at the "
                         "identification rate) has a larger condition number (inf: never)")
@@ -89,12 +101,17 @@ def register(subparsers) -> None:
                         help="processes evaluating the swarm (default: all cores; the result "
                         "does not depend on it)")
     parser.add_argument("--no-plot", action="store_true", help="do not write the PNG")
+    parser.add_argument("--allow-limit-violation", action="store_true",
+                        help="write a trajectory (e.g. a preset) that leaves the robot's "
+                        "position, velocity, acceleration or effort limits or its clearances, "
+                        "with a warning (written into the file too), instead of an error")
     common.add_seed_option(parser)
     common.add_output_options(parser)
     parser.add_argument("--out", required=True,
                         help="output trajectory file, ending in .json (e.g. traj.json); the "
                         "plot goes next to it as <name>.png")
     parser.set_defaults(func=run)
+    declare(parser, PATHS)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -104,7 +121,6 @@ def run(args: argparse.Namespace) -> int:
 
     robot = common.load_robot_from_args(args)
     allow_pairs = tuple(parse_pair(text) for text in args.allow_pair)
-    note = (args.target_cond == 130.0 and args.preset is None)
     summary = run_excite(
         robot,
         args.out,
@@ -112,7 +128,7 @@ def run(args: argparse.Namespace) -> int:
         period=args.period,
         particles=args.particles,
         iterations=args.iterations,
-        target_cond=args.target_cond,
+        target_cond=args.target_cond or None,
         criterion=args.criterion,
         seed=args.seed,
         preset=args.preset,
@@ -128,12 +144,8 @@ def run(args: argparse.Namespace) -> int:
         restarts=args.restarts,
         scale_to_limits=not args.no_scale_to_limits,
         allow_pairs=allow_pairs,
+        allow_limit_violation=args.allow_limit_violation,
     )
-    if note:  # said once, after the work: the stand-alone default is not the pipeline's
-        common.Progress(args)(
-            "excite: note: the swarm stops once it reaches the paper's target, cond < 130; the "
-            "pipeline lets it run 100 iterations without a target (--target-cond 0 "
-            "--iterations 100) for a better-conditioned trajectory")
     if args.json:
-        common.print_json(summary)
+        common.print_json(summary.summary())
     return 0

@@ -12,6 +12,7 @@ from hubo_arm.cli.defaults import (
     DEFAULT_MAX_CONDITION,
     FRICTION_MODELS,
 )
+from hubo_arm.cli.paths import Input, Output, Paths, declare
 
 
 def add_data_options(parser: argparse.ArgumentParser) -> None:
@@ -20,9 +21,11 @@ def add_data_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--data", required=True, action="append", metavar="FILE[@T0:T1]",
                         help="robot log (.csv or .npz); repeat for several runs, each filtered "
                         "on its own; @T0:T1 keeps only T0 <= t <= T1 s (either side may be "
-                        "omitted)")
+                        "omitted; seconds after the first stamp when the stamps are dates); "
+                        "q.csv+tau.csv: one run in several files, joined by their stamps")
     parser.add_argument("--rate", type=float, default=None, metavar="HZ",
-                        help="resample the logs at this rate (default: 1 / the median time step)")
+                        help="resample the logs at this rate (default: 1 / the median time step); "
+                        "for a log without a time column: its sampling rate (stamps k / HZ)")
     parser.add_argument("--drive-gains", default=None, metavar="G1,...,Gn",
                         help="N m per A on the joint side (torque constant x gear ratio), one per "
                         "joint or a JSON file {\"joint\": gain}: turns current_<joint> columns "
@@ -66,6 +69,17 @@ def add_friction_options(parser: argparse.ArgumentParser) -> None:
                         "all (default: 5 x the velocity noise, at least 0.01)")
 
 
+# the path options of add_data_options, shared with validate
+DATA_INPUTS = (Input("data", "data"), Input("drive_gains", "file-or-value"),
+               Input("columns", "file-or-value"))
+# every path option of the subcommand, by role (hubo_arm.cli.paths)
+PATHS = Paths(
+    inputs=(*DATA_INPUTS, Input("robot", "robot")),
+    outputs=(Output("out", suffixes=(".json",)),),
+    values=("joints",),
+)
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``identify`` subcommand."""
     parser = subparsers.add_parser(
@@ -76,7 +90,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "uniform grid, split at gaps, estimate missing velocities and accelerations "
         "(zero-phase low-pass then central differences), build the observation matrix with "
         "the friction model, compute the base parameters and estimate them; write "
-        "params.json. See docs/guide/real-robot.md.",
+        "params.json. With no options it does what the pipeline's identify step does. See "
+        "docs/guide/real-robot.md.",
     )
     add_data_options(parser)
     common.add_robot_option(parser)
@@ -85,8 +100,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="estimator (default ridge, the paper's eq. 26 with its weight "
                         "chosen by generalised cross-validation, as in the pipeline)")
     add_friction_options(parser)
-    parser.add_argument("--armature", action="store_true",
-                        help="identify rotor inertia per joint (Ia_j)")
+    parser.add_argument("--armature", action=argparse.BooleanOptionalAction, default=None,
+                        help="identify rotor inertia per joint, Ia_j (default on, as in the "
+                        "pipeline; --ideal off)")
+    parser.add_argument("--ideal", action="store_true",
+                        help="the paper's setting: rigid bodies only (friction model none, no "
+                        "rotor inertia), for data of the URDF itself ('measure --ideal'); the "
+                        "options above change it")
     parser.add_argument("--epsilon", type=float, default=None,
                         help="ridge parameter (units of W^T W); default: chosen by GCV")
     parser.add_argument("--rtol", type=float, default=None,
@@ -94,8 +114,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--prior-weight", type=_prior_weight, default=None,
                         help="physical: weight of the pull toward the nominal (URDF) parameters, "
                         "in noise variances per unit of log-det divergence, or 'auto' (default: "
-                        "the largest weight whose fit stays within one noise variance of the "
-                        "best physically consistent fit; reported in params.json)")
+                        "chosen by prediction of held-out blocks of the log, the runs or, with "
+                        "one run, 5 time windows of it; reported in params.json)")
     parser.add_argument("--cutoff", type=float, default=DEFAULT_CUTOFF,
                         help=f"low-pass cut-off when derivatives are estimated, Hz "
                         f"(default {DEFAULT_CUTOFF:g})")
@@ -110,6 +130,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--out", required=True, help="output parameters file (params.json)")
     common.add_output_options(parser)
     parser.set_defaults(func=run)
+    declare(parser, PATHS)
 
 
 def _prior_weight(text: str) -> float | None:
@@ -125,71 +146,55 @@ def _prior_weight(text: str) -> float | None:
     return value
 
 
+# options that change a setting of IdentifySettings (or its LogSettings) when given
+SETTINGS = ("method", "friction", "friction_model", "coulomb_speed", "min_speed", "rate",
+            "drive_gains", "torque_source", "gap_factor", "stamps", "velocity_source",
+            "columns", "armature", "cutoff", "decimate", "seed", "max_cond")
+
+
 def run(args: argparse.Namespace) -> int:
     """Identify and write params.json."""
-    from hubo_arm.errors import HuboArmError
     from hubo_arm.stages.identify import run_identify
 
-    options = {}
-    if args.epsilon is not None:
-        if args.method != "ridge":
-            raise HuboArmError("--epsilon applies to --method ridge only")
-        options["epsilon"] = args.epsilon
-    if args.rtol is not None:
-        if args.method != "svd":
-            raise HuboArmError("--rtol applies to --method svd only")
-        options["rtol"] = args.rtol
-    if args.prior_weight is not None:
-        if args.method != "physical":
-            raise HuboArmError("--prior-weight applies to --method physical only")
-        options["prior_weight"] = args.prior_weight
-    if args.friction and args.friction_model not in (None, "viscous-coulomb"):
-        raise HuboArmError(f"--friction means --friction-model viscous-coulomb; it contradicts "
-                           f"--friction-model {args.friction_model}")
+    # the settings given (None: the default's, or --ideal's); the method options too: the
+    # settings refuse one that does not apply to the method (estimators.method_options)
+    given = {name: getattr(args, name) for name in SETTINGS if getattr(args, name) is not None}
+    options = {"epsilon": args.epsilon, "rtol": args.rtol, "prior_weight": args.prior_weight}
     robot = common.load_robot_from_args(args)
-    summary = run_identify(
-        robot,
-        args.data,
-        args.out,
-        method=args.method,
-        friction=args.friction,
-        friction_model=args.friction_model,
-        coulomb_speed=args.coulomb_speed,
-        min_speed=args.min_speed,
-        rate=args.rate,
-        drive_gains=args.drive_gains,
-        torque_source=args.torque_source,
-        gap_factor=args.gap_factor,
-        stamps=args.stamps,
-        velocity_source=args.velocity_source,
-        columns=args.columns,
-        armature=args.armature,
-        cutoff=args.cutoff,
-        decimate=args.decimate,
-        seed=args.seed,
-        max_cond=args.max_cond,
-        progress=common.Progress(args),
-        **options,
-    )
+    summary = run_identify(robot, args.data, args.out, ideal=args.ideal,
+                           progress=common.Progress(args), **given, **options)
     if args.json:
-        common.print_json(summary)
+        common.print_json(summary.summary())
     elif not args.quiet:
-        rms = ", ".join(f"{v:.3g}" for v in summary["residual_rms"])
-        print(f"wrote {summary['params']}: {summary['n_base']} base parameters by "
-              f"{summary['method']} from {summary['n_samples']} samples, condition number "
-              f"{summary['condition_number']:.4g}, residual RMS (N m) [{rms}]")
-        if args.method == "physical":
-            how = "automatic" if summary["prior_weight_automatic"] else "given"
-            print(f"prior weight {summary['prior_weight']:.4g} ({how}), fit "
-                  f"{summary['fit_excess']:.3g} noise variances above least squares")
-        print(f"friction {summary['friction_model']}, Coulomb speed "
-              f"{summary['coulomb_speed']:.3g} rad/s, min speed {summary['min_speed']:.3g} rad/s; "
-              + "; ".join(f"{f['file']}: {f['rows']} samples" for f in summary["files"]))
-        if summary["poorly_identified"]:
-            print(f"{len(summary['poorly_identified'])} base parameters have a relative std above "
-                  f"20 %: {', '.join(summary['poorly_identified'][:8])}"
-                  + (" ..." if len(summary["poorly_identified"]) > 8 else ""))
-        if summary.get("dropped"):
-            print(f"svd kept rank {summary['rank']} of {summary['n_base']} (truncated condition "
-                  f"number {summary['truncated_condition_number']:.4g})")
+        print_summary(summary)
     return 0
+
+
+def print_summary(result) -> None:
+    """The identification in a few lines (``result``: an ``IdentifyResult``)."""
+    from identification.estimation.estimators import POORLY_IDENTIFIED_PERCENT
+
+    rms = ", ".join("-" if v is None else f"{v:.3g}" for v in result.residual_rms)
+    print(f"wrote {result.path}: {result.n_base} base parameters by "
+          f"{result.method} from {result.n_samples} samples, condition number "
+          f"{result.condition_number:.4g}, residual RMS (N m) [{rms}]")
+    estimator = result.estimator
+    if result.method == "physical":
+        check = result.plausibility
+        flags = len(check["flags"])
+        print(f"physical: prior weight {estimator['prior_weight']:.4g} ({estimator['weight_rule']}"
+              + (f", {estimator['heldout_from']}" if estimator.get("heldout_blocks") else "")
+              + f"), solver {estimator['solver_status']}; total moving mass "
+              f"{check['total_mass']:.4g} kg (prior {check['prior_total_mass']:.4g} kg), "
+              + (f"{flags} plausibility flag(s) (warnings above)" if flags else "plausible"))
+    print(f"friction {result.friction_model}, Coulomb speed "
+          f"{result.coulomb_speed:.3g} rad/s, min speed {result.min_speed:.3g} rad/s; "
+          + "; ".join(f"{f['file']}: {f['rows']} samples" for f in result.files))
+    poorly = result.poorly_identified
+    if poorly:
+        print(f"{len(poorly)} base parameters poorly identified (relative std above "
+              f"{POORLY_IDENTIFIED_PERCENT:g} %): {', '.join(poorly[:8])}"
+              + (" ..." if len(poorly) > 8 else ""))
+    if estimator.get("dropped"):
+        print(f"svd kept rank {estimator['rank']} of {result.n_base} (truncated condition "
+              f"number {estimator['truncated_condition_number']:.4g})")

@@ -5,6 +5,23 @@ from __future__ import annotations
 import argparse
 
 from hubo_arm.cli import common
+from hubo_arm.cli.paths import Input, Output, Paths, declare
+
+
+def _written() -> tuple[str, ...]:
+    """What the pipeline writes in its folder: the files of the layout, all of its folders."""
+    from hubo_arm.layout import LAYOUT
+
+    return tuple(path if "." in path.rsplit("/", 1)[-1] else f"{path}/**"
+                 for path in LAYOUT.values())
+
+
+# every path option of the subcommand, by role (hubo_arm.cli.paths)
+PATHS = Paths(
+    inputs=(Input("robot", "robot"),),
+    outputs=(Output("out", folder=True, writes=_written),),
+    values=("joints",),
+)
 
 
 def register(subparsers) -> None:
@@ -29,17 +46,20 @@ def register(subparsers) -> None:
     parser.add_argument("--quick", action="store_true",
                         help="a much smaller run (3 harmonics, 8 particles x 4 swarm "
                         "iterations, 50 Hz, 0.5 s of control) for tests and a first look: "
-                        "about 13 s where the default run takes about 30 s (HUBO on a "
-                        "2-core Intel Xeon, 2026-12-16; 2-3x that on a slower or busy machine)")
-    parser.add_argument("--noise-free", action="store_true",
-                        help="the paper's simulation: the URDF's own dynamics, no friction, "
-                        "exact torques, velocities and accelerations (default: 0.05 N m torque "
-                        "noise, 1e-4 rad position noise, derivatives estimated from the "
-                        "positions, a 0.25 kg hand at the palm, and joint friction, a 0.25 N m "
-                        "offset and rotor inertia, which the URDF lacks)")
+                        "every stage and every file of a default run, in a fraction of its "
+                        "time")
+    parser.add_argument("--ideal", "--noise-free", dest="ideal", action="store_true",
+                        help="the paper's simulation, as 'measure --ideal' and 'identify "
+                        "--ideal' give it: the URDF's own dynamics, no friction, exact "
+                        "torques, velocities and accelerations (default: the stages' "
+                        "defaults, 0.05 N m torque noise, 1e-4 rad position noise, "
+                        "derivatives estimated from the positions, the robot's simulated "
+                        "hand, 0.25 kg on HUBO, and joint friction, a 0.25 N m offset and "
+                        "rotor inertia, which the URDF lacks)")
     common.add_seed_option(parser)
     common.add_output_options(parser)
     parser.set_defaults(func=run)
+    declare(parser, PATHS)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -48,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
 
     robot = common.load_robot_from_args(args)
     manifest = run_pipeline(robot, args.out, quick=args.quick, seed=args.seed,
-                            progress=common.Progress(args), noise_free=args.noise_free)
+                            progress=common.Progress(args), ideal=args.ideal)
     if args.json:
         common.print_json(manifest)
     elif not args.quiet:

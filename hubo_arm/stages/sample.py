@@ -5,6 +5,12 @@ K periods from t = 0 (the rest pose the robot must hold before it starts) and wr
 either a CSV (``t, q_<joint>, dq_<joint>, ddq_<joint>, tau_<joint>``, tau from the
 nominal model) or, with ``format="joint-trajectory"``, a JSON file shaped like ROS
 ``trajectory_msgs/JointTrajectory`` (``identification.trajectories.sampling``).
+
+The file goes to the robot, so the trajectory is first checked against the robot's
+position, velocity, acceleration and effort limits and its clearances
+(``input_checks.check_trajectory_for``, the check ``measure`` makes); a violation is an
+error, or with ``allow_limit_violation`` a warning that is also written into the file (CSV:
+``#`` lines above the header; JSON: ``limit_violations``).
 """
 
 from __future__ import annotations
@@ -15,9 +21,11 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from hubo_arm.errors import HuboArmError
+from hubo_arm.input_checks import check_trajectory_for, clearance_checker, violations_record
+from hubo_arm.results.sample import SampleResult
 from hubo_arm.robot import Robot, resolve_robot
-from hubo_arm.settings import with_changes
+from hubo_arm.settings import is_number, with_changes
+from identification.errors import DataError, InputError, LimitError
 from identification.io.atomic import OutputSet
 from identification.io.json_file import to_jsonable
 from identification.io.provenance import check_outputs
@@ -38,6 +46,29 @@ class SampleSettings:
     periods: int = 1
     format: str = "csv"
     columns: Any = None  # column map: the robot's own names and units (csv only)
+    allow_limit_violation: bool = False  # beyond the limits: warn and record, not refuse
+    accel_limit: float | None = None  # rad/s^2; None: the robot's (DEFAULT_ACCELERATION_LIMIT)
+
+    def __post_init__(self) -> None:
+        if self.format not in FORMATS:
+            raise InputError(f"unknown format '{self.format}' (choose from "
+                             f"{', '.join(FORMATS)})", value=self.format)
+        if not (isinstance(self.rate, (int, float)) and math.isfinite(self.rate)
+                and self.rate > 0):
+            raise InputError(f"controller rate must be a positive number of Hz, got "
+                             f"{self.rate}", value=self.rate)
+        if isinstance(self.periods, bool) or int(self.periods) != self.periods or \
+                self.periods < 1:
+            raise InputError(f"number of periods must be a whole number >= 1, got "
+                             f"{self.periods}", value=self.periods)
+        if self.columns is not None and self.format != "csv":
+            raise InputError("a column map applies to the CSV format, not to "
+                             f"'{self.format}' (its field names are fixed)")
+        parse_column_map(self.columns)
+        if self.accel_limit is not None and not (
+                is_number(self.accel_limit) and self.accel_limit > 0):
+            raise InputError(f"acceleration limit must be a positive number of rad/s^2, got "
+                             f"{self.accel_limit}", value=self.accel_limit)
 
 
 def run_sample(
@@ -48,54 +79,55 @@ def run_sample(
     *,
     progress: Callable[[str], None] | None = None,
     **changes: Any,
-) -> dict[str, Any]:
-    """Sample the trajectory and write ``out_path``."""
+) -> SampleResult:
+    """Sample the trajectory, write ``out_path`` and say what it holds."""
     say = progress or (lambda _msg: None)
     s = with_changes(SampleSettings, settings, changes)
-    if s.format not in FORMATS:
-        raise HuboArmError(f"unknown format '{s.format}' (choose from {', '.join(FORMATS)})")
-    if not (isinstance(s.rate, (int, float)) and math.isfinite(s.rate) and s.rate > 0):
-        raise HuboArmError(f"controller rate must be a positive number of Hz, got {s.rate}")
-    if isinstance(s.periods, bool) or int(s.periods) != s.periods or s.periods < 1:
-        raise HuboArmError(f"number of periods must be a whole number >= 1, got {s.periods}")
     suffixes = (".csv", ".npz") if s.format == "csv" else (".json", ".yaml", ".yml")
-    if s.columns is not None and s.format != "csv":
-        raise HuboArmError("a column map applies to the CSV format, not to "
-                           f"'{s.format}' (its field names are fixed)")
-    try:
-        column_map = parse_column_map(s.columns)
-        check_outputs({out_path: suffixes}, [trajectory_path])
-        trajectory, data = load_any_trajectory(trajectory_path)
-    except ValueError as exc:
-        raise HuboArmError(str(exc)) from exc
+    check_outputs({out_path: suffixes}, [trajectory_path])
+    trajectory, data = load_any_trajectory(trajectory_path)
     robot = resolve_robot(robot)
     if trajectory.n_joints != robot.nv:
-        raise HuboArmError(f"{trajectory_path}: trajectory has {trajectory.n_joints} joints, "
-                           f"robot {robot.name} has {robot.nv}")
+        raise DataError(f"{trajectory_path}: trajectory has {trajectory.n_joints} joints, "
+                        f"robot {robot.name} has {robot.nv}", file=str(trajectory_path))
     names = data.get("joint_names")
     if names is not None and list(names) != robot.joint_names:
-        raise HuboArmError(f"{trajectory_path}: trajectory joints {', '.join(names)} do not "
-                           f"match the robot ({', '.join(robot.joint_names)})")
+        raise DataError(f"{trajectory_path}: trajectory joints {', '.join(names)} do not "
+                        f"match the robot ({', '.join(robot.joint_names)})",
+                        file=str(trajectory_path))
     rows = s.periods * trajectory.period * s.rate
     if rows > MAX_ROWS:
-        raise HuboArmError(f"{s.periods} period(s) of {trajectory.period:.4g} s at {s.rate:g} Hz "
-                           f"are {rows:.3g} rows, more than {MAX_ROWS:.0e}")
+        raise LimitError(f"{s.periods} period(s) of {trajectory.period:.4g} s at {s.rate:g} Hz "
+                         f"are {rows:.3g} rows, more than {MAX_ROWS:.0e}", value=rows,
+                         limit=MAX_ROWS)
+    if rows < 1:
+        raise InputError(f"{trajectory_path}: {s.periods} period(s) of {trajectory.period:.4g} s "
+                         f"at {s.rate:g} Hz give no sample after the start (at least one step "
+                         f"of {1 / s.rate:.4g} s is needed); raise the rate",
+                         file=str(trajectory_path), value=rows)
+    allowed = check_trajectory_for(robot, trajectory, str(trajectory_path),
+                                   s.allow_limit_violation, accel_limit=s.accel_limit,
+                                   collision=clearance_checker(robot, data.get("collision")))
+    notes = ([f"hubo-arm sample: WARNING: this trajectory leaves the robot's limits (allowed "
+              f"by --allow-limit-violation): {v.text}" for v in allowed])
     samples = sample_trajectory(trajectory, float(s.rate), robot.joint_names, int(s.periods),
                                 model=robot.model)
     columns = samples.columns() if s.format == "csv" else None
+    column_map = parse_column_map(s.columns)
     if column_map is not None:
-        try:
-            columns = column_map.export(columns, robot.joint_names)
-        except ValueError as exc:
-            raise HuboArmError(str(exc)) from exc
+        columns = column_map.export(columns, robot.joint_names)
     with OutputSet() as out:
         if columns is not None:
             from identification.logs.measurement import write_columns
 
-            out.write(out_path, lambda tmp: write_columns(tmp, columns))
+            out.write(out_path, lambda tmp: write_columns(tmp, columns, notes))
         else:
-            out.json(out_path, to_jsonable(joint_trajectory(samples)))
+            message = joint_trajectory(samples)
+            if allowed:
+                message["limit_violations"] = {"allowed_by": "--allow-limit-violation",
+                                               "violations": violations_record(allowed)}
+            out.json(out_path, to_jsonable(message))
     say(f"sample: {samples.t.shape[0]} rows at {s.rate:g} Hz, wrote {out_path}")
-    return {"out": str(out_path), "rows": int(samples.t.shape[0]), "rate": float(s.rate),
-            "duration": float(samples.t[-1]), "format": s.format,
-            "rest_pose": samples.q[0].tolist()}
+    return SampleResult(out=str(out_path), rows=int(samples.t.shape[0]), rate=float(s.rate),
+                        duration=float(samples.t[-1]), format=s.format,
+                        rest_pose=samples.q[0])

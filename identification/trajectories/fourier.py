@@ -22,7 +22,8 @@ from typing import Any
 
 import numpy as np
 
-from identification.io.json_file import read_json_object
+from identification.errors import DataError, LimitError
+from identification.io.json_file import numbers, read_json_object
 
 PERIOD_RTOL = 1e-9  # a 'period' key must equal 2 pi / omega_f to this relative tolerance
 LIMIT_CHECK_RATE = 1000.0  # Hz, the dense grid on which a trajectory is checked when read
@@ -31,12 +32,9 @@ LIMIT_TOLERANCE = 1e-6  # relative to the limit (or the position range): roundin
 
 
 def _finite_array(value: Any, name: str, where: str) -> np.ndarray:
-    try:
-        array = np.asarray(value, dtype=float)
-    except (TypeError, ValueError, OverflowError) as exc:
-        raise ValueError(f"{where}: '{name}' is not numeric (or beyond the float range)") from exc
+    array = numbers(value, name, where)  # no booleans or text where numbers belong
     if not np.all(np.isfinite(array)):
-        raise ValueError(f"{where}: '{name}' has non-finite values")
+        raise DataError(f"{where}: '{name}' has non-finite values", file=where)
     return array
 
 
@@ -55,19 +53,21 @@ class FourierTrajectory:
         a = np.atleast_2d(_finite_array(self.a, "a", where))
         b = np.atleast_2d(_finite_array(self.b, "b", where))
         if q0.ndim != 1:
-            raise ValueError(f"{where}: 'q0' must be one value per joint, got shape {q0.shape}")
+            raise DataError(f"{where}: 'q0' must be one value per joint, got shape {q0.shape}",
+                            file=where)
         n = q0.shape[0]
         for name, coef in (("a", a), ("b", b)):
             if coef.ndim != 2 or coef.shape[1] != n or coef.shape[0] < 1:
-                raise ValueError(
+                raise DataError(
                     f"{where}: '{name}' must have shape (harmonics >= 1, {n} joints), "
-                    f"got {coef.shape}"
+                    f"got {coef.shape}", file=where
                 )
         if a.shape != b.shape:
-            raise ValueError(f"{where}: 'a' {a.shape} and 'b' {b.shape} differ in shape")
+            raise DataError(f"{where}: 'a' {a.shape} and 'b' {b.shape} differ in shape", file=where)
         omega = float(self.omega_f)
         if not (math.isfinite(omega) and omega > 0 and math.isfinite(omega * a.shape[0])):
-            raise ValueError(f"{where}: omega_f must be positive and finite, got {self.omega_f}")
+            raise DataError(f"{where}: omega_f must be positive and finite, got {self.omega_f}",
+                            file=where)
         object.__setattr__(self, "q0", q0)
         object.__setattr__(self, "a", a)
         object.__setattr__(self, "b", b)
@@ -121,42 +121,44 @@ class FourierTrajectory:
     def from_dict(cls, data: dict[str, Any], where: str = "trajectory") -> FourierTrajectory:
         """Build from ``to_dict`` output; ``where`` (e.g. a file name) prefixes error messages."""
         if not isinstance(data, dict):
-            raise ValueError(f"{where}: expected a JSON object")
+            raise DataError(f"{where}: expected a JSON object", file=where)
         for key in ("omega_f", "q0", "a", "b"):
             if key not in data:
-                raise ValueError(f"{where}: missing key '{key}'")
+                raise DataError(f"{where}: missing key '{key}'", file=where)
         q0 = _finite_array(data["q0"], "q0", where)
         a = _finite_array(data["a"], "a", where)
         b = _finite_array(data["b"], "b", where)
         omega = _finite_array(data["omega_f"], "omega_f", where)
         if omega.ndim != 0 or float(omega) <= 0:
-            raise ValueError(f"{where}: 'omega_f' must be one positive number (rad/s)")
+            raise DataError(f"{where}: 'omega_f' must be one positive number (rad/s)", file=where)
         if q0.ndim != 1 or q0.size == 0:
-            raise ValueError(f"{where}: 'q0' must be a list of one value per joint")
+            raise DataError(f"{where}: 'q0' must be a list of one value per joint", file=where)
         for key, coef in (("a", a), ("b", b)):
             if coef.ndim != 2 or coef.shape[0] < 1 or coef.shape[1] < 1:
-                raise ValueError(
+                raise DataError(
                     f"{where}: '{key}' must be a list of harmonics, each a list of one value "
-                    f"per joint, got shape {coef.shape}"
+                    f"per joint, got shape {coef.shape}", file=where
                 )
         if a.shape != b.shape:
-            raise ValueError(f"{where}: 'a' {a.shape} and 'b' {b.shape} differ in shape")
+            raise DataError(f"{where}: 'a' {a.shape} and 'b' {b.shape} differ in shape", file=where)
         if q0.size != a.shape[1]:
-            raise ValueError(
+            raise DataError(
                 f"{where}: 'q0' has {q0.size} values but 'a' and 'b' have {a.shape[1]} joints "
-                "per harmonic"
+                "per harmonic", file=where
             )
-        if "harmonics" in data and data["harmonics"] != a.shape[0]:
-            raise ValueError(
-                f"{where}: 'harmonics' is {data['harmonics']} but 'a' has {a.shape[0]} rows"
+        if "harmonics" in data and (isinstance(data["harmonics"], bool)
+                                    or data["harmonics"] != a.shape[0]):
+            raise DataError(
+                f"{where}: 'harmonics' is {data['harmonics']} but 'a' has {a.shape[0]} rows",
+                file=where
             )
         if "period" in data:
             period = _finite_array(data["period"], "period", where)
             expected = 2.0 * math.pi / float(omega)
             if period.ndim != 0 or abs(float(period) - expected) > PERIOD_RTOL * expected:
-                raise ValueError(
+                raise DataError(
                     f"{where}: 'period' is {data['period']!r} s but 'omega_f' = "
-                    f"{float(omega):.9g} rad/s gives 2 pi / omega_f = {expected:.9g} s"
+                    f"{float(omega):.9g} rad/s gives 2 pi / omega_f = {expected:.9g} s", file=where
                 )
         return cls(q0, a, b, float(omega))
 
@@ -169,8 +171,9 @@ def load_trajectory(path: str | os.PathLike) -> tuple[FourierTrajectory, dict[st
     names = data.get("joint_names")
     if names is not None and (not isinstance(names, list) or len(names) != trajectory.n_joints
                               or not all(isinstance(name, str) for name in names)):
-        raise ValueError(
-            f"{where}: 'joint_names' must list {trajectory.n_joints} names (one per joint of 'q0')"
+        raise DataError(
+            f"{where}: 'joint_names' must list {trajectory.n_joints} names (one per joint of 'q0')",
+            file=where
         )
     return trajectory, data
 
@@ -217,8 +220,25 @@ def centred_offsets(
     return 0.5 * (np.asarray(q_lower) + np.asarray(q_upper)) - middle_of_motion
 
 
-def limit_violations(
-    trajectory: FourierTrajectory,
+@dataclass(frozen=True)
+class LimitViolation:
+    """Where a motion leaves a limit: the joint (or the pair of bodies), the quantity
+    (``position``, ``speed``, ``acceleration``, ``effort``, ``clearance``), the value and the
+    limit in the joint's units, the time (s) and the sentence that says so."""
+
+    joint: str
+    quantity: str
+    value: float
+    limit: float
+    time: float
+    text: str
+
+    def __str__(self) -> str:
+        return self.text
+
+
+def find_limit_violations(
+    trajectory: Any,
     q_lower: np.ndarray,
     q_upper: np.ndarray,
     v_max: np.ndarray,
@@ -227,14 +247,16 @@ def limit_violations(
     torques: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray] | None = None,
     rate: float = LIMIT_CHECK_RATE,
     units: list[dict[str, str]] | None = None,
-) -> list[str]:
-    """Where one period of ``trajectory``, on a grid at ``rate`` Hz, leaves the limits.
+    a_max: np.ndarray | None = None,
+) -> list[LimitViolation]:
+    """Where one period of ``trajectory`` (any with ``period``, ``n_joints``, ``evaluate``),
+    on a grid at ``rate`` Hz, leaves the limits.
 
-    Positions against ``q_lower`` / ``q_upper``, speeds against ``v_max`` and, when
-    ``torques(q, qd, qdd)`` (N m, one row per sample, e.g. inverse dynamics) and
-    ``tau_max`` are given, efforts against ``tau_max``. One line per joint and limit,
-    with the peak, the limit and the time; empty when the motion fits. Any stored
-    ``margins`` or ``feasible`` field of the file is ignored: this is recomputed.
+    Positions against ``q_lower`` / ``q_upper``, speeds against ``v_max``, accelerations
+    against ``a_max`` (when given) and, when ``torques(q, qd, qdd)`` (N m, one row per
+    sample, e.g. inverse dynamics) and ``tau_max`` are given, efforts against ``tau_max``.
+    One entry per joint and limit, at its worst sample; empty when the motion fits. Any
+    stored ``margins`` or ``feasible`` field of a file is ignored: this is recomputed.
     """
     n = trajectory.n_joints
     names = list(joint_names)
@@ -246,43 +268,99 @@ def limit_violations(
     speed = np.asarray(v_max, dtype=float).reshape(n)
     count = trajectory.period * rate
     if not count <= MAX_CHECK_SAMPLES:
-        raise ValueError(
+        raise LimitError(
             f"trajectory period {trajectory.period:.6g} s is too long to check at {rate:g} Hz "
-            f"(more than {MAX_CHECK_SAMPLES:.0e} samples); is omega_f in rad/s?"
-        )
+            f"(more than {MAX_CHECK_SAMPLES:.0e} samples); is omega_f in rad/s?",
+            value=float(trajectory.period), limit=MAX_CHECK_SAMPLES / rate)
     t = np.linspace(0.0, trajectory.period, int(math.ceil(count)) + 1)
     with np.errstate(all="ignore"):
         q, qd, qdd = trajectory.evaluate(t)
     if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd)) and np.all(np.isfinite(qdd))):
-        return ["the motion is not finite (coefficients beyond the float range)"]
+        return [LimitViolation(names[0], "position", math.inf, math.inf, 0.0,
+                               "the motion is not finite (coefficients beyond the float range)")]
     span = np.maximum(upper - lower, 1e-12)
     out = []
+
+    def found(j: int, quantity: str, value: float, limit: float, k: int, text: str) -> None:
+        out.append(LimitViolation(names[j], quantity, float(value), float(limit),
+                                  float(t[k]), text))
+
     for j, name in enumerate(names):
         unit = units[j]
         low_k, high_k = int(np.argmin(q[:, j])), int(np.argmax(q[:, j]))
         if q[low_k, j] < lower[j] - LIMIT_TOLERANCE * span[j]:
-            out.append(f"joint {name}: position {q[low_k, j]:.6g} {unit['position']} at "
-                       f"t = {t[low_k]:.4g} s is below its lower limit {lower[j]:.6g}")
+            found(j, "position", q[low_k, j], lower[j], low_k,
+                  f"joint {name}: position {q[low_k, j]:.6g} {unit['position']} at "
+                  f"t = {t[low_k]:.4g} s is below its lower limit {lower[j]:.6g}")
         if q[high_k, j] > upper[j] + LIMIT_TOLERANCE * span[j]:
-            out.append(f"joint {name}: position {q[high_k, j]:.6g} {unit['position']} at "
-                       f"t = {t[high_k]:.4g} s is above its upper limit {upper[j]:.6g}")
+            found(j, "position", q[high_k, j], upper[j], high_k,
+                  f"joint {name}: position {q[high_k, j]:.6g} {unit['position']} at "
+                  f"t = {t[high_k]:.4g} s is above its upper limit {upper[j]:.6g}")
         k = int(np.argmax(np.abs(qd[:, j])))
         if abs(qd[k, j]) > speed[j] * (1 + LIMIT_TOLERANCE):
-            out.append(f"joint {name}: speed {abs(qd[k, j]):.6g} {unit['velocity']} at "
-                       f"t = {t[k]:.4g} s is above its velocity limit {speed[j]:.6g}")
+            found(j, "speed", abs(qd[k, j]), speed[j], k,
+                  f"joint {name}: speed {abs(qd[k, j]):.6g} {unit['velocity']} at "
+                  f"t = {t[k]:.4g} s is above its velocity limit {speed[j]:.6g}")
+    if a_max is not None:
+        accel = np.asarray(a_max, dtype=float).reshape(n)
+        for j, name in enumerate(names):
+            k = int(np.argmax(np.abs(qdd[:, j])))
+            if abs(qdd[k, j]) > accel[j] * (1 + LIMIT_TOLERANCE):
+                unit = units[j]["velocity"] + "^2" if "/" not in units[j]["velocity"] else \
+                    units[j]["velocity"] + "^2"
+                found(j, "acceleration", abs(qdd[k, j]), accel[j], k,
+                      f"joint {name}: acceleration {abs(qdd[k, j]):.6g} {unit} at "
+                      f"t = {t[k]:.4g} s is above its acceleration limit {accel[j]:.6g}")
     if torques is not None and tau_max is not None:
         effort = np.asarray(tau_max, dtype=float).reshape(n)
         tau = np.asarray(torques(q, qd, qdd), dtype=float)
         for j, name in enumerate(names):
             k = int(np.argmax(np.abs(tau[:, j])))
             if not abs(tau[k, j]) <= effort[j] * (1 + LIMIT_TOLERANCE):
-                out.append(f"joint {name}: effort {abs(tau[k, j]):.6g} {units[j]['effort']} at "
-                           f"t = {t[k]:.4g} s is above its effort limit {effort[j]:.6g}")
+                found(j, "effort", abs(tau[k, j]), effort[j], k,
+                      f"joint {name}: effort {abs(tau[k, j]):.6g} {units[j]['effort']} at "
+                      f"t = {t[k]:.4g} s is above its effort limit {effort[j]:.6g}")
     return out
 
 
+def limit_violations(
+    trajectory: Any,
+    q_lower: np.ndarray,
+    q_upper: np.ndarray,
+    v_max: np.ndarray,
+    joint_names: list[str],
+    tau_max: np.ndarray | None = None,
+    torques: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray] | None = None,
+    rate: float = LIMIT_CHECK_RATE,
+    units: list[dict[str, str]] | None = None,
+    a_max: np.ndarray | None = None,
+) -> list[str]:
+    """``find_limit_violations`` as sentences, one per joint and limit."""
+    return [v.text for v in find_limit_violations(trajectory, q_lower, q_upper, v_max,
+                                                  joint_names, tau_max, torques, rate, units,
+                                                  a_max)]
+
+
+def raise_or_warn(found: list[LimitViolation], where: str, allow: bool = False,
+                  warn: Callable[[str], None] | None = None) -> list[LimitViolation]:
+    """The check of a list of violations: LimitError naming ``where`` and the first one
+    (its joint, value, limit and time as fields), or, with ``allow``, each one passed to
+    ``warn``; returns them."""
+    if found and not allow:
+        first = found[0]
+        more = f" (and {len(found) - 1} more)" if len(found) > 1 else ""
+        raise LimitError(f"{where}: the trajectory leaves the robot's limits: {first.text}{more}; "
+                         "fix the file or accept it with --allow-limit-violation", file=where,
+                         joint=first.joint, value=first.value, limit=first.limit,
+                         time=first.time)
+    for violation in found:
+        (warn or (lambda _m: None))(f"{where}: {violation.text} (allowed by "
+                                    "--allow-limit-violation)")
+    return found
+
+
 def check_trajectory_limits(
-    trajectory: FourierTrajectory,
+    trajectory: Any,
     where: str,
     q_lower: np.ndarray,
     q_upper: np.ndarray,
@@ -293,15 +371,9 @@ def check_trajectory_limits(
     allow: bool = False,
     warn: Callable[[str], None] | None = None,
     units: list[dict[str, str]] | None = None,
+    a_max: np.ndarray | None = None,
 ) -> list[str]:
-    """``limit_violations`` as a check: ValueError naming ``where`` and the first violation,
-    or, with ``allow``, each violation passed to ``warn``; returns the violations."""
-    found = limit_violations(trajectory, q_lower, q_upper, v_max, joint_names, tau_max,
-                             torques, units=units)
-    if found and not allow:
-        more = f" (and {len(found) - 1} more)" if len(found) > 1 else ""
-        raise ValueError(f"{where}: the trajectory leaves the robot's limits: {found[0]}{more}; "
-                         "fix the file or accept it with --allow-limit-violation")
-    for line in found:
-        (warn or (lambda _m: None))(f"{where}: {line} (allowed by --allow-limit-violation)")
-    return found
+    """``find_limit_violations`` as a check (``raise_or_warn``); returns the sentences."""
+    found = find_limit_violations(trajectory, q_lower, q_upper, v_max, joint_names, tau_max,
+                                  torques, units=units, a_max=a_max)
+    return [v.text for v in raise_or_warn(found, where, allow, warn)]
