@@ -501,3 +501,57 @@ def test_check_conditioning_on_known_singular_values():
         check_conditioning((u * singular) @ v.T, float("inf"))
     with pytest.raises(ValueError, match="must be a number >= 1"):
         check_conditioning(w, float("nan"))
+
+
+# --- issue 27: the friction masks ----------------------------------------------------------
+def test_counted_mask_is_the_segment_mask_with_its_counts():
+    """The stage's counted mask keeps exactly the equations ``segment_mask`` keeps, and its
+    counts split the dropped ones by mask (slow and reversals, bursts, widening)."""
+    from identification.logs.masks import counted_mask
+    from identification.logs.segments import segment_mask
+    from identification.regressor.friction import speed_mask
+
+    rng = np.random.default_rng(4)
+    t = np.arange(2000) / 200.0
+    dq = np.column_stack([np.sin(2 * np.pi * f * t) for f in (0.3, 0.7, 1.1)])
+    residual = rng.normal(scale=0.01, size=dq.shape)
+    residual[[300, 900, 1500], [0, 1, 2]] = 1.0  # three bursts
+    for filtered in (True, False):
+        expected = segment_mask(t, dq, filtered, 5.0, 0.05, torque_residual=residual)
+        keep, counts = counted_mask(t, dq, filtered, 5.0, 0.05, residual)
+        np.testing.assert_array_equal(keep, expected)
+        assert counts.dropped["slow"] == int((~speed_mask(dq, 0.05)).sum()) > 0
+        assert counts.total_dropped == int((~expected).sum())
+        assert (counts.dropped["bursts"] > 0) == filtered
+        assert (counts.dropped["widened"] > 0) == filtered
+    assert counted_mask(t, dq, True, 5.0, 0.0)[0] is None
+    keep, counts = counted_mask(t, dq, True, 5.0, 0.05, residual, level="slow only")
+    np.testing.assert_array_equal(keep, speed_mask(dq, 0.05))
+    assert counted_mask(t, dq, True, 5.0, 0.05, residual, level="none")[1].total_dropped == 0
+
+
+def test_masks_are_reported_and_never_make_a_well_excited_log_ill_conditioned(hubo, hubo_files,
+                                                                              tmp_path):
+    """params.json says what each friction mask dropped, adding up to the equations the fit
+    left out; a minimum speed so high that the masks leave the base regressor
+    ill-conditioned does not fail a log that is well excited without them: the masks are
+    relaxed with one warning naming the level kept, and the fit is the one without masks."""
+    out, warnings = tmp_path / "p.json", []
+    run_identify(hubo, hubo_files / "noisy.npz", out, friction=True, armature=True,
+                 warn=warnings.append)
+    params = json.loads(out.read_text())
+    masks = params["friction_masks"]
+    assert masks["level"] == "all" and masks["dropped"]["slow"] > 0 and not warnings
+    assert masks["kept"] == masks["equations"] - sum(masks["dropped"].values())
+    kept = sum(sum(f["equations_kept"]) for f in params["files"])
+    assert kept == masks["kept"]
+    fast = hubo.v_max.max()  # no sample of any joint is this fast: every equation dropped
+    relaxed = run_identify(hubo, hubo_files / "noisy.npz", tmp_path / "r.json", friction=True,
+                           armature=True, min_speed=float(fast), warn=warnings.append)
+    none = run_identify(hubo, hubo_files / "noisy.npz", tmp_path / "n.json", friction=True,
+                        armature=True, min_speed=0.0)
+    record = json.loads((tmp_path / "r.json").read_text())["friction_masks"]
+    assert record["level"] == "none" and record["kept"] == record["equations"]
+    assert len(warnings) == 1 and "masks: none" in warnings[0]
+    np.testing.assert_allclose(relaxed.standard_estimate, none.standard_estimate, rtol=1e-12,
+                               atol=1e-12)

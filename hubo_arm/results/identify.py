@@ -40,6 +40,8 @@ class IdentifyResult(Record):
     min_speed_source: str
     velocity_noise: tuple[float, ...]
     equations_kept_fraction: float
+    # what each friction mask dropped (slow, bursts, widened) and the level kept
+    friction_masks: Json = json_field(omit_none=True, default=None)
     armature: bool
     column_names: tuple[str, ...]
     base_indices: tuple[int, ...]

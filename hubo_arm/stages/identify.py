@@ -40,7 +40,8 @@ from identification.estimation.estimators import (
 from identification.io.atomic import OutputSet
 from identification.io.provenance import check_outputs, inputs_record
 from identification.logs.log_import import DataSpec, window_text
-from identification.logs.segments import motion_span_of, segment_mask, torque_above_cutoff
+from identification.logs.masks import MASK_LEVELS, MaskCounts, counted_mask
+from identification.logs.segments import motion_span_of, torque_above_cutoff
 from identification.physical.blocks import DEFAULT_BLOCKS, BlockedAccumulator
 from identification.physical.plausibility import plausibility_report
 from identification.regressor.base_parameters import BaseParameters, compute_base_parameters
@@ -234,6 +235,7 @@ class StreamedData:
     bounds: list[tuple[float, float]]
     spans: list[tuple[float, float] | None]
     windows: list[ReducedSystem] | None = None  # time windows of a single run (physical)
+    masks: MaskCounts = field(default_factory=MaskCounts)  # what each friction mask dropped
 
     def heldout_blocks(self) -> tuple[list[ReducedSystem] | None, str]:
         """The held-out blocks of the physical estimate and what they are: the runs when
@@ -249,9 +251,11 @@ class StreamedData:
 
 
 def _reduce_segments(robot: Robot, logs: ReadLogs, model: RegressionModel, s: IdentifySettings,
-                     say: Callable[[str], None], verbose: bool) -> StreamedData:
+                     say: Callable[[str], None], verbose: bool,
+                     level: str = MASK_LEVELS[0]) -> StreamedData:
     """Every kept segment folded into its file's reduced system, the equations of slow
-    samples left out per joint (as ``segments.stacked_system`` zeroes them)."""
+    samples left out per joint (as ``segments.stacked_system`` zeroes them; ``level``: the
+    masks applied, ``identification.logs.masks``)."""
     imported, plans = logs.imported, logs.plans
     accumulators = file_accumulators(robot, logs, model, blocked=s.method == "physical")
     used = [False] * len(imported.files)
@@ -259,7 +263,7 @@ def _reduce_segments(robot: Robot, logs: ReadLogs, model: RegressionModel, s: Id
     callback = stderr_progress("identify", write=say) if verbose else None
     total = sum(imported.segments[i].n_samples for i in plans.indices)
     offset = 0
-    bounds, spans = [], []
+    bounds, spans, masks = [], [], MaskCounts(level=level)
     for info, index in zip(plans.prepared, plans.indices, strict=True):
         segment = imported.segments[index]
         t = segment.t[info.indices]
@@ -267,8 +271,9 @@ def _reduce_segments(robot: Robot, logs: ReadLogs, model: RegressionModel, s: Id
         residual = None
         if info.filtered and model.min_speed > 0:  # the torque above the cut-off (bursts)
             residual = torque_above_cutoff(segment.tau, info)
-        keep = segment_mask(t, dq, info.filtered, info.cutoff, model.min_speed,
-                            torque_residual=residual)
+        keep, counts = counted_mask(t, dq, info.filtered, info.cutoff, model.min_speed,
+                                    residual, level)
+        masks.add(counts)
         del residual
         bounds.append((float(t[0]), float(t[-1])))
         spans.append(motion_span_of(t, dq, IDLE_SPEED))
@@ -290,7 +295,7 @@ def _reduce_segments(robot: Robot, logs: ReadLogs, model: RegressionModel, s: Id
     windows = (runs[0].block_systems() if len(runs) == 1 and isinstance(runs[0],
                                                                          BlockedAccumulator)
                else None)
-    return StreamedData(system, files, bounds, spans, windows)
+    return StreamedData(system, files, bounds, spans, windows, masks)
 
 
 def file_accumulators(robot: Robot, logs: ReadLogs, model: RegressionModel, blocked: bool
@@ -317,25 +322,39 @@ def stream_block(accumulator: QRAccumulator | BlockedAccumulator, decimate: int)
 
 
 def stream_data(robot: Robot, logs: ReadLogs, model: RegressionModel, s: IdentifySettings,
-                where: str, say: Callable[[str], None], verbose: bool) -> StreamedData:
+                where: str, say: Callable[[str], None], verbose: bool,
+                warn: Callable[[str], None] | None = None) -> StreamedData:
     """The reduced system of every kept segment; DataError when too few samples are left or
-    the base regressor is rank deficient or ill-conditioned (naming the data files)."""
+    the base regressor is rank deficient or ill-conditioned (naming the data files). When
+    the friction masks make it ill-conditioned, the masks are relaxed (``logs.masks``) and
+    ``warn`` says so."""
     n_samples, n_base = logs.plans.n_samples, model.base.n_base
     say(f"identify: {n_samples} samples from {len(logs.imported.files)} file(s), "
         f"{len(logs.plans.prepared)} segment(s)")
     if n_samples * robot.nv < n_base:
         raise DataError(f"{where}: {n_samples} samples left after filtering and decimation, "
                         f"too few for {n_base} base parameters", file=where)
-    streamed = _reduce_segments(robot, logs, model, s, say, verbose)
-    try:
-        check_conditioning(streamed.system, s.max_cond)
-    except DataError as exc:  # this stage knows the files and what to change: it says so
-        hint = "" if exc.limit is None else ", or accept it with a larger max_cond"
-        slow = ("" if model.min_speed <= 0 else
-                f" (or a lower min_speed than {model.min_speed:.3g} rad/s)")
-        raise DataError(f"{where}: {exc}; use a richer excitation trajectory{slow}{hint}",
-                        file=where, value=exc.value, limit=exc.limit) from exc
-    return streamed
+    first: DataError | None = None
+    for level in MASK_LEVELS:  # the masks never make a well-excited log ill-conditioned
+        streamed = _reduce_segments(robot, logs, model, s, say, verbose, level)
+        say(f"identify: friction masks ({level}) dropped {streamed.masks.describe()}")
+        try:
+            cond = check_conditioning(streamed.system, s.max_cond)
+        except DataError as exc:
+            first = first or exc
+            if streamed.masks.total_dropped == 0:
+                break  # ill-conditioned with every equation: the log's own
+            continue
+        if first is not None:
+            (warn or _stderr_warning)(f"{where}: with the friction masks the base regressor is "
+                            f"ill-conditioned ({first}); kept more equations (masks: {level}), "
+                            f"condition number {cond:.3g}")
+        return streamed
+    hint = "" if first.limit is None else ", or accept it with a larger max_cond"
+    slow = ("" if model.min_speed <= 0 else
+            f" (or a lower min_speed than {model.min_speed:.3g} rad/s)")
+    raise DataError(f"{where}: {first}; use a richer excitation trajectory{slow}{hint}",
+                    file=where, value=first.value, limit=first.limit) from first
 
 
 # ----------------------------------------------------------------------------- estimation
@@ -550,7 +569,8 @@ def identify_result(robot: Robot, specs: list[DataSpec], s: IdentifySettings, lo
         friction_model=columns.model, coulomb_speed=float(columns.coulomb_speed),
         coulomb_speed_source=model.coulomb_speed_source, min_speed=float(model.min_speed),
         min_speed_source=model.min_speed_source, velocity_noise=logs.velocity_noise,
-        equations_kept_fraction=fit.n_kept / fit.n_rows, armature=bool(s.armature),
+        equations_kept_fraction=fit.n_kept / fit.n_rows,
+        friction_masks=streamed.masks.to_dict(), armature=bool(s.armature),
         column_names=columns.names(robot.nv), base_indices=base.base_indices,
         base_parameters=entries, poorly_identified=poorly, standard_estimate=fit.theta,
         classification=base.classification(),
@@ -604,7 +624,8 @@ def run_identify(
     where = specs[0].text if len(specs) == 1 else f"{len(specs)} data files"
     logs = read_logs(robot, specs, s.log, s.cutoff, s.decimate, say)
     model = regression_model(robot, s, logs.velocity_noise, say)
-    streamed = stream_data(robot, logs, model, s, where, say, verbose=progress is not None)
+    streamed = stream_data(robot, logs, model, s, where, say, verbose=progress is not None,
+                           warn=warn)
     fit = fit_parameters(robot, model, streamed, logs, s, where, warn)
     if fit.plausibility is not None:
         say_physical(fit, say, warn)
