@@ -10,6 +10,8 @@ the summary of every step.
 from __future__ import annotations
 
 import dataclasses
+import functools
+import math
 import os
 import platform
 import time
@@ -40,11 +42,15 @@ from hubo_arm.stages.export import run_export
 from hubo_arm.stages.identify import IdentifySettings, run_identify
 from hubo_arm.stages.measure import MeasureSettings, run_measure
 from hubo_arm.stages.validate import run_validate
-from identification.excitation.collision import load_obstacles
+from identification.errors import LimitError, SolverError
+from identification.excitation.collision import load_allowed_pairs, load_obstacles
 from identification.excitation.problem import DEFAULT_ACCEL_LIMIT, ExcitationLimits
 from identification.excitation.random_trajectory import random_test_trajectory
 from identification.io.atomic import OutputSet, atomic_write_json
+from identification.io.json_file import read_json_object
 from identification.io.lock import FolderLock
+from identification.regressor.base_parameters import compute_base_parameters
+from identification.regressor.observation import ColumnSet
 
 
 @dataclass(frozen=True)
@@ -59,7 +65,8 @@ class PipelineSettings:
 
     @classmethod
     def for_run(cls, quick: bool = False, ideal: bool = False,
-                profile: RobotProfile | None = None) -> PipelineSettings:
+                profile: RobotProfile | None = None,
+                n_base: int | None = None) -> PipelineSettings:
         """The stages' own defaults (a stage run alone with no options gives what its step
         gives), or the small ``quick`` run used by the tests (seconds).
 
@@ -70,6 +77,9 @@ class PipelineSettings:
         (``ControlSettings``). ``ideal`` gives the paper's setting: the stages' ``ideal()``
         (the URDF's own dynamics, exact torques and derivatives, rigid bodies only).
         ``profile``: the robot's, whose simulated hand the settings then name (kg).
+        ``n_base``: the base parameters identify fits; the quick run then samples at least
+        :data:`QUICK_SAMPLES_PER_BASE` per base parameter (a faster rate over its short
+        period), so a smoke run of a larger model is not a failed fit.
         """
         excite, control = ExciteSettings(), ControlSettings()
         if ideal:
@@ -77,12 +87,42 @@ class PipelineSettings:
         else:
             hand = profile.simulated_hand_mass if profile is not None else None
             measure, identify = MeasureSettings(hand_mass=hand), IdentifySettings()
+        excite = excitation_for(excite, identify)
         if quick:
             excite = dataclasses.replace(excite, harmonics=3, period=4.0, particles=8,
                                          iterations=4)
-            measure = dataclasses.replace(measure, rate=50.0)
+            measure = dataclasses.replace(measure, rate=quick_rate(n_base, excite.period))
             control = dataclasses.replace(control, duration=0.5)
         return cls(excite=excite, measure=measure, identify=identify, control=control)
+
+
+QUICK_RATE = 50.0  # Hz, the quick run's smallest measuring rate
+# samples (of n equations each) per base parameter the quick run measures at least; the full
+# run has 1000 samples, 14-25 per base parameter on the arms of the zoo
+QUICK_SAMPLES_PER_BASE = 5
+
+
+def quick_rate(n_base: int | None, period: float) -> float:
+    """The quick run's measuring rate (Hz): :data:`QUICK_RATE`, or faster so that one
+    ``period`` (s) holds :data:`QUICK_SAMPLES_PER_BASE` samples per base parameter."""
+    if n_base is None:
+        return QUICK_RATE
+    return float(max(QUICK_RATE, math.ceil(QUICK_SAMPLES_PER_BASE * n_base / period)))
+
+
+def identified_base_count(robot: Robot, identify: IdentifySettings) -> int:
+    """The number of base parameters identify fits on ``robot`` with ``identify``."""
+    columns = ColumnSet(friction_model=identify.resolved_friction_model(),
+                        armature=bool(identify.armature))
+    return compute_base_parameters(robot.model, robot.q_lower, robot.q_upper, columns,
+                                   seed=identify.seed).n_base
+
+
+def excitation_for(excite: ExciteSettings, identify: IdentifySettings) -> ExciteSettings:
+    """``excite`` whose criterion covers the columns ``identify`` fits (its friction model
+    and rotor inertia): the trajectory excites every column the fit meets."""
+    return dataclasses.replace(excite, friction_model=identify.resolved_friction_model(),
+                               armature=bool(identify.armature))
 
 
 # ----------------------------------------------------------------------------- steps
@@ -124,7 +164,8 @@ class _Run:
         return stage_path(self.out, key)
 
     def excite(self) -> ExciteResult:
-        return run_excite(self.robot, self.path("trajectory"), self.s.excite, seed=self.seed,
+        return run_excite(self.robot, self.path("trajectory"),
+                          excitation_for(self.s.excite, self.s.identify), seed=self.seed,
                           progress=self.say)
 
     def table3(self) -> ExciteResult | Skipped:
@@ -141,13 +182,13 @@ class _Run:
         limits = ExcitationLimits.build(robot.nv, robot.q_exc_lower, robot.q_exc_upper,
                                         robot.v_max, robot.tau_max, DEFAULT_ACCEL_LIMIT,
                                         robot.joint_names)
+        allowed = [*(load_allowed_pairs(e.obstacles) if e.obstacles is not None else []),
+                   *(tuple(pair) for pair in e.allow_pairs)]
         collision = (robot.collision_checker(e.min_distance, load_obstacles(e.obstacles)
-                                             if e.obstacles is not None else [])
+                                             if e.obstacles is not None else [],
+                                             allowed_pairs=allowed)
                      if e.collision else None)
-        trajectory, margins, cond = random_test_trajectory(
-            robot.model, limits, e.harmonics, e.period, seed,
-            dense_rate=10 * self.s.measure.rate, draws=self.s.validation_draws,
-            collision=collision)
+        trajectory, margins, cond = self._test_draw(limits, collision, seed)
         result = TestTrajectoryResult(
             robot=robot.name, joint_names=robot.joint_names, **trajectory.to_dict(),
             criterion="cond", criterion_value=cond, margins=margins, history=[],
@@ -161,6 +202,34 @@ class _Run:
         self.say(f"validation trajectory: random, condition number {cond:.4g}{clear}, "
                  f"wrote {result.path}")
         return result
+
+    def _test_draw(self, limits: ExcitationLimits, collision: Any, seed: int
+                   ) -> tuple[Any, dict[str, Any], float]:
+        """The random test draw (shrunk towards a rest pose until it meets every limit and
+        clearance): about the excitation's rest pose when it has one that holds here, else
+        about the draw's own (``feasibility.choose_rest_pose``)."""
+        e = self.s.excite
+        draw = functools.partial(random_test_trajectory, self.robot.model, limits, e.harmonics,
+                                 e.period, seed, dense_rate=10 * self.s.measure.rate,
+                                 draws=self.s.validation_draws, collision=collision)
+        rest = self._excitation_rest_pose()
+        if rest is not None:
+            try:
+                return draw(rest_pose=rest)
+            except (LimitError, SolverError) as exc:
+                self.say(f"validation trajectory: the excitation's rest pose does not hold "
+                         f"({str(exc).splitlines()[0]}); drawing about another")
+        return draw()
+
+    def _excitation_rest_pose(self) -> np.ndarray | None:
+        """The rest pose of the excitation written by this run (None: none recorded)."""
+        try:
+            rest = read_json_object(self.path("trajectory"), "trajectory").get("rest_pose")
+        except (OSError, ValueError):
+            return None
+        if not (isinstance(rest, list) and len(rest) == self.robot.nv):
+            return None
+        return np.array(rest, dtype=float)
 
     def _measure(self, which: str, trajectory_key: str, seed: int) -> MeasureResult:
         return run_measure(self.robot, self.path(trajectory_key), self.path(f"{which}_data"),
@@ -346,6 +415,10 @@ def run_pipeline(
     out = _output_folder(out_dir)
     if settings is None:
         settings = PipelineSettings.for_run(quick, ideal=ideal, profile=robot.profile)
+        if quick:  # the quick run's samples scale with the base parameters identify fits
+            settings = PipelineSettings.for_run(
+                quick, ideal=ideal, profile=robot.profile,
+                n_base=identified_base_count(robot, settings.identify))
     # one writer per run folder (a second pipeline into it gets one line naming this PID);
     # SIGTERM, like Ctrl-C, ends the run as an exception: the manifest says "interrupted"
     with FolderLock(out), stop_on_signals():

@@ -5,10 +5,16 @@ excitation's and identification's condition numbers, the held-out torque error a
 the simulated noise, control from both starts (saturation, limit violations, divergence,
 the model error at the end) and the wall time, with the CPU named.
 
+Also (``--broad-phase``) the cost of the distance constraint per excitation evaluation on
+HUBO, UR5 and Panda: one evaluation with it over one without, with the broad phase and
+without it (every pair by Pinocchio's margin check), in thread CPU time, interleaved, best
+of the repeats (ratios of the same run; the shared machine's absolute times are noisy).
+
 Writes docs/benchmarks/zoo.md and docs/benchmarks/zoo.json; the runs' folders go to --work.
 
     python scripts/bench_zoo.py [--robots ur5,panda] [--quick-only] [--skip-excite]
-                                [--seed 0] [--work DIR] [--quiet] [--json]
+                                [--skip-pipeline] [--broad-phase] [--seed 0] [--work DIR]
+                                [--quiet] [--json]
 """
 
 from __future__ import annotations
@@ -35,6 +41,58 @@ ROOT = Path(__file__).resolve().parents[1]
 ROBOTS = ("hubo_arm", "ur3", "ur5", "ur10", "panda", "kinova", "talos_left_arm", "xarm7",
           "z1", "so100", "so101", "baxter_left_arm", "tiago_arm")
 RUNS = ("excite", "quick", "full")
+BROAD_PHASE_ROBOTS = ("hubo_arm", "ur5", "panda")
+
+
+def broad_phase_costs(name: str, repeats: int = 20, particles: int = 50) -> dict[str, Any]:
+    """One excitation evaluation with the distance constraint over one without (the
+    stage's problem: identify's columns, the stage's collision checker), on the random
+    initial swarm and near a clear point (small steps from a trajectory shrunk until it
+    keeps every distance, as in the polish), with and without the broad phase."""
+    import dataclasses
+
+    import numpy as np
+
+    from hubo_arm.robot import load_robot
+    from hubo_arm.stages.excite import ExciteSettings
+    from identification.excitation.feasibility import FeasibleObjective, choose_rest_pose
+    from identification.excitation.problem import (
+        DEFAULT_ACCEL_LIMIT,
+        ExcitationLimits,
+        ExcitationProblem,
+    )
+
+    robot = load_robot(name)
+    limits = ExcitationLimits.build(robot.nv, robot.q_exc_lower, robot.q_exc_upper,
+                                    robot.v_max, robot.tau_max, DEFAULT_ACCEL_LIMIT,
+                                    robot.joint_names)
+    columns = ExciteSettings().columns()
+    checker = robot.collision_checker()
+    rest = choose_rest_pose(robot.model, limits, checker, 0.01)
+    checker.fit_margins(rest)
+    make = lambda collision: ExcitationProblem(robot.model, limits, columns=columns,  # noqa: E731
+                                               collision=collision, rest_pose=rest)
+    plain, with_distance = make(None), make(checker)
+    by_pairs = make(dataclasses.replace(checker, use_bounds=False))
+    rng = np.random.default_rng(0)
+    initial = plain.initial_swarm(particles, rng)
+    _, violations = with_distance(initial)
+    clear = FeasibleObjective(with_distance).point(initial[int(np.argmin(violations))])
+    near = np.clip(clear + 0.01 * (plain.upper - plain.lower)
+                   * rng.standard_normal((particles, plain.dim)), plain.lower, plain.upper)
+    cases = {"plain": (plain, initial[:10]), "initial": (with_distance, initial[:10]),
+             "near": (with_distance, near[:10]), "initial_by_pairs": (by_pairs, initial[:10]),
+             "near_by_pairs": (by_pairs, near[:10])}
+    best = dict.fromkeys(cases, math.inf)
+    for _ in range(repeats):
+        for key, (problem, z) in cases.items():
+            started = time.thread_time()
+            problem(z)
+            best[key] = min(best[key], (time.thread_time() - started) / len(z))
+    return {"robot": name, "pairs": checker.n_pairs, "columns": columns.model,
+            "armature": columns.armature, "repeats": repeats,
+            "ms": {k: 1e3 * v for k, v in best.items()},
+            "ratio": {k: best[k] / best["plain"] for k in cases if k != "plain"}}
 
 
 def _command(args: list[str], timeout: float) -> tuple[int, str, str, float]:
@@ -143,6 +201,24 @@ def _control_cell(entry: dict[str, Any] | None) -> str:
             f"err {_number(entry.get('model_error_end'), 2)}")
 
 
+def _broad_phase_lines(rows: list[dict[str, Any]]) -> list[str]:
+    lines = ["## Cost of the distance constraint per excitation evaluation", "",
+             "One evaluation (200 samples; the stage's problem: identify's columns, the "
+             "minimum distance 0.02 m, meshes as convex hulls) with the distance constraint "
+             "over one without, best of the interleaved repeats in thread CPU time: on the "
+             "random initial swarm and near a clear point (the polish phase), with the broad "
+             "phase (the default) and with every pair by Pinocchio's margin check. Target "
+             "(issue 27): <= 2x.", "",
+             "| robot | pairs | without (ms) | initial swarm | near a clear point | "
+             "initial, no broad phase | near, no broad phase |", "|---|---|---|---|---|---|---|"]
+    for row in rows:
+        r = row["ratio"]
+        lines.append(f"| {row['robot']} | {row['pairs']} | {row['ms']['plain']:.3f} | "
+                     f"{r['initial']:.2f}x | {r['near']:.2f}x | {r['initial_by_pairs']:.2f}x "
+                     f"| {r['near_by_pairs']:.2f}x |")
+    return lines + [""]
+
+
 def markdown(report: dict[str, Any]) -> str:
     """The zoo table and what still fails."""
     machine = report["machine"]
@@ -194,6 +270,8 @@ def markdown(report: dict[str, Any]) -> str:
                 what = "; ".join(row.get("failed_steps") or []) or row.get("error") or "?"
                 lines.append(f"- {robot}: {what}")
         lines.append("")
+    if report.get("broad_phase"):
+        lines += _broad_phase_lines(report["broad_phase"])
     return "\n".join(lines)
 
 
@@ -204,6 +282,11 @@ def main() -> int:
     parser.add_argument("--quick-only", action="store_true",
                         help="excite and pipeline --quick only (no full pipeline)")
     parser.add_argument("--skip-excite", action="store_true", help="no excite --iterations 20")
+    parser.add_argument("--skip-pipeline", action="store_true",
+                        help="no pipeline runs (e.g. the broad phase alone)")
+    parser.add_argument("--broad-phase", action="store_true",
+                        help="also the distance constraint's cost per evaluation (HUBO, UR5, "
+                        "Panda)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--timeout", type=float, default=1800.0,
                         help="seconds allowed per command")
@@ -222,7 +305,8 @@ def main() -> int:
         return 0
     names = [n.strip() for n in args.robots.split(",") if n.strip()]
     runs = [r for r in RUNS if not (r == "excite" and args.skip_excite)
-            and not (r == "full" and args.quick_only)]
+            and not (r == "full" and args.quick_only)
+            and not (r != "excite" and args.skip_pipeline)]
     machine = machine_info()
     rows = []
     for name in names:
@@ -239,9 +323,16 @@ def main() -> int:
             say(f"{name} {run}: {'pass' if entry['passed'] else 'FAIL'} in "
                 f"{entry['seconds']:.1f} s" + ("" if entry["passed"] else f" ({why})"))
         rows.append(row)
+    broad = []
+    if args.broad_phase:
+        for name in BROAD_PHASE_ROBOTS:
+            broad.append(broad_phase_costs(name))
+            say(f"{name} broad phase: " + ", ".join(f"{k} {v:.2f}x"
+                                                    for k, v in broad[-1]["ratio"].items()))
     machine["load_average_after"] = list(os.getloadavg())
-    report = {"machine": machine, "settings": {"seed": args.seed, "runs": runs},
-              "robots": rows}
+    report = {"machine": machine, "settings": {"seed": args.seed, "runs": runs,
+                                               "robots": names},
+              "robots": rows, "broad_phase": broad}
     atomic_write_json(args.out + ".json", report)
     atomic_write_text(args.out + ".md", markdown(report))
     passed = sum(1 for r in rows for run in runs if r[run]["passed"])

@@ -322,6 +322,67 @@ def test_the_pipeline_runs_the_stages_own_defaults(hubo):
     assert dataclasses.replace(quick.measure, rate=100.0) == default.measure
     ideal = PipelineSettings.for_run(ideal=True, profile=hubo.profile)
     assert ideal.measure == MeasureSettings.ideal() and ideal.identify == IdentifySettings.ideal()
+    assert ideal.excite == ExciteSettings.ideal()
+
+
+def test_the_excitation_criterion_covers_identifys_columns(run, hubo):
+    """What the excitation optimises is what identify fits: the pipeline's traj.json names
+    the columns its criterion covered, and they are params.json's (rigid body, friction,
+    offset, rotor inertia); its base columns are identify's too. Whatever identify is
+    set to, the pipeline's excitation follows (the ideal run: the rigid body's alone)."""
+    from hubo_arm.pipeline import PipelineSettings, excitation_for
+    from hubo_arm.stages.identify import IdentifySettings
+
+    out, _, _ = run
+    traj, params = load(out, "trajectory"), load(out, "params")
+    assert traj["column_names"] == params["column_names"]
+    assert {"fv_1", "fc_1", "f0_1", "Ia_1"} <= set(traj["column_names"])
+    assert set(traj["base_parameter_names"]) == {p["name"] for p in params["base_parameters"]}
+    default = PipelineSettings.for_run(profile=hubo.profile)
+    for identify in (IdentifySettings(friction_model="viscous", armature=False),
+                     IdentifySettings.ideal(), IdentifySettings(friction=True)):
+        excite = excitation_for(default.excite, identify)
+        names = excite.columns().names(hubo.nv)
+        assert names == identify_columns(identify).names(hubo.nv)
+
+
+def identify_columns(identify):
+    """identify's columns as its stage builds them (hubo_arm.stages.identify)."""
+    from identification.regressor.observation import ColumnSet
+
+    return ColumnSet(friction_model=identify.resolved_friction_model(),
+                     armature=bool(identify.armature))
+
+
+def test_quick_samples_scale_with_the_base_parameters(hubo):
+    """--quick is a smoke run, not a failure: it measures at least QUICK_SAMPLES_PER_BASE
+    samples per base parameter over its period (a larger model, a faster rate), never
+    fewer than at its smallest rate; the counts come from the base parameters identify
+    fits (checked against an SVD of identify's observation matrix on random samples)."""
+    from hubo_arm.pipeline import (
+        QUICK_RATE,
+        QUICK_SAMPLES_PER_BASE,
+        PipelineSettings,
+        identified_base_count,
+    )
+    from hubo_arm.robot import load_robot
+    from identification.regressor.observation import observation_matrix
+
+    for robot in (hubo, load_robot("panda")):
+        default = PipelineSettings.for_run(profile=robot.profile)
+        n_base = identified_base_count(robot, default.identify)
+        rng = np.random.default_rng(0)
+        data = robot.model.createData()
+        rows = [observation_matrix(robot.model, data, rng.uniform(robot.q_lower, robot.q_upper),
+                                   rng.normal(size=robot.nv), rng.normal(size=robot.nv),
+                                   identify_columns(default.identify)) for _ in range(60)]
+        assert np.linalg.matrix_rank(np.vstack(rows)) == n_base
+        quick = PipelineSettings.for_run(quick=True, profile=robot.profile, n_base=n_base)
+        samples = quick.measure.rate * quick.excite.period * quick.measure.periods
+        assert samples >= QUICK_SAMPLES_PER_BASE * n_base
+        assert quick.measure.rate >= QUICK_RATE
+        few = PipelineSettings.for_run(quick=True, profile=robot.profile, n_base=2)
+        assert few.measure.rate == QUICK_RATE
 
 
 def test_identify_alone_with_no_options_reproduces_the_pipeline_params(run, tmp_path):

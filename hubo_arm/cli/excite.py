@@ -8,11 +8,13 @@ from hubo_arm.cli import common
 from hubo_arm.cli.defaults import (
     CRITERIA,
     DEFAULT_ACCEL_LIMIT,
+    DEFAULT_FRICTION_MODEL,
     DEFAULT_ITERATIONS,
     DEFAULT_MAX_COND,
     DEFAULT_MIN_DISTANCE,
     DEFAULT_RESTARTS,
     DEFAULT_SAMPLES,
+    FRICTION_MODELS,
     PAPER_TARGET_COND,
 )
 from hubo_arm.cli.paths import Input, Output, Paths, declare, with_suffix
@@ -32,7 +34,7 @@ class _DefaultsHelp(argparse.ArgumentDefaultsHelpFormatter):
 PATHS = Paths(
     inputs=(Input("robot", "robot"), Input("obstacles")),
     outputs=(Output("out", suffixes=(".json",), also=with_suffix(".png", unless="no_plot")),),
-    values=("joints", "criterion", "preset", "allow_pair"),
+    values=("joints", "criterion", "preset", "allow_pair", "friction_model"),
 )
 
 
@@ -90,6 +92,13 @@ def register(subparsers) -> None:
     parser.add_argument("--min-distance", type=float, default=DEFAULT_MIN_DISTANCE,
                         help="smallest distance (m) kept between non-adjacent bodies and to "
                         "every obstacle, at every sample")
+    parser.add_argument("--friction-model", default=DEFAULT_FRICTION_MODEL,
+                        choices=FRICTION_MODELS,
+                        help="friction columns the criterion covers beyond the rigid body "
+                        "(identify's; none: the rigid body's only, the paper's)")
+    parser.add_argument("--armature", action=argparse.BooleanOptionalAction, default=True,
+                        help="the criterion covers the rotor-inertia columns too (identify's "
+                        "default)")
     parser.add_argument("--allow-pair", action="append", default=[], metavar="LINK_A,LINK_B",
                         help="let two links (or geometries, or an obstacle) come closer than "
                         "--min-distance: the pair is not checked (repeatable; also the "
@@ -144,6 +153,8 @@ def run(args: argparse.Namespace) -> int:
         restarts=args.restarts,
         scale_to_limits=not args.no_scale_to_limits,
         allow_pairs=allow_pairs,
+        friction_model=args.friction_model,
+        armature=args.armature,
         allow_limit_violation=args.allow_limit_violation,
     )
     if args.json:

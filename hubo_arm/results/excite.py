@@ -67,6 +67,8 @@ class ExciteResult(FourierRecord):
     limits: Json
     accel_limit: float
     base_parameter_names: tuple[str, ...]
+    # every column the criterion covers (identify's params.json names them alike)
+    column_names: tuple[str, ...] | None = json_field(omit_none=True, default=None)
     evaluations: int
     iterations: int
     stop_reason: str

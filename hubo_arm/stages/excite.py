@@ -48,6 +48,8 @@ from identification.excitation.search import DEFAULT_RESTARTS
 from identification.io.atomic import OutputSet
 from identification.io.provenance import check_outputs, inputs_record
 from identification.regressor.base_parameters import BaseParameters, compute_base_parameters
+from identification.regressor.friction import FRICTION_MODELS
+from identification.regressor.observation import ColumnSet
 from identification.trajectories.fourier import FourierTrajectory, centred_offsets
 
 TABLE3_PRESET = "paper-table3"
@@ -63,6 +65,8 @@ DEFAULT_ITERATIONS = 100
 PAPER_TARGET_COND = 130.0  # the paper's stopping rule, for reference
 MAX_REGRESSOR_VALUES = 10_000_000  # largest stacked regressor (values) the stage builds
 MAX_DENSE_SAMPLES = 1_000_000  # largest dense verification grid (samples)
+# the columns the criterion covers by default: identify's (hubo_arm.stages.identify)
+DEFAULT_FRICTION_MODEL = "viscous-coulomb-offset"
 
 
 def _jsonable_history(values: list[float]) -> list[float | None]:
@@ -79,13 +83,15 @@ def _describe_worst(margins: dict[str, Any]) -> str:
             f"{-worst['margin']:.4g} {units}")
 
 
-def table3_report(robot: Robot, limits: ExcitationLimits, base, n_samples: int) -> dict[str, Any]:
-    """The paper's Table III trajectory on our model: criteria, margins, rest violation."""
+def table3_report(robot: Robot, limits: ExcitationLimits, base, n_samples: int,
+                  columns: ColumnSet | None = None) -> dict[str, Any]:
+    """The paper's Table III trajectory on our model: criteria (over ``columns``, None: the
+    rigid body's), margins, rest violation."""
     preset = _table3_preset(robot)
     trajectory = table3_trajectory(robot)
     margins = verify_trajectory(robot.model, trajectory, limits,
                                 DENSE_FACTOR * IDENTIFICATION_RATE, robot.joint_names)
-    criteria = {c: trajectory_criterion(robot.model, base, trajectory, n_samples, c)
+    criteria = {c: trajectory_criterion(robot.model, base, trajectory, n_samples, c, columns)
                 for c in CRITERIA}
     a, b, omega_f = preset.a, preset.b, preset.omega_f
     k = np.arange(1, a.shape[0] + 1)[:, None]
@@ -221,12 +227,12 @@ def check_out_path(out_path: str | Path) -> Path:
 
 
 def check_conditioning(robot: Robot, base, trajectory: FourierTrajectory, n_samples: int,
-                       max_cond: float, what: str) -> float:
-    """Condition number of the base regressor, the worse of the identification-rate and
-    the ``n_samples`` grids; raise above ``max_cond`` (such data cannot identify the base
-    parameters)."""
+                       max_cond: float, what: str, columns: ColumnSet | None = None) -> float:
+    """Condition number of the base regressor (over ``columns``), the worse of the
+    identification-rate and the ``n_samples`` grids; raise above ``max_cond`` (such data
+    cannot identify the base parameters)."""
     n_ident = max(2, int(round(trajectory.period * IDENTIFICATION_RATE)))
-    cond = max(trajectory_criterion(robot.model, base, trajectory, n, "cond")
+    cond = max(trajectory_criterion(robot.model, base, trajectory, n, "cond", columns)
                for n in (n_ident, n_samples))
     if not cond <= max_cond:
         raise HuboArmError(
@@ -254,8 +260,8 @@ class ExcitationRun:
 
 
 def _preset_run(robot: Robot, limits: ExcitationLimits, base, criterion: str, n_samples: int,
-                say: Callable[[str], None],
-                collision: CollisionChecker | None = None) -> ExcitationRun:
+                say: Callable[[str], None], collision: CollisionChecker | None = None,
+                columns: ColumnSet | None = None) -> ExcitationRun:
     """The paper's Table III trajectory, evaluated (no optimisation)."""
     trajectory = table3_trajectory(robot)
     margins = verify_trajectory(robot.model, trajectory, limits,
@@ -267,8 +273,8 @@ def _preset_run(robot: Robot, limits: ExcitationLimits, base, criterion: str, n_
             f"constraint(s), worst: {_describe_worst(margins)}")
     return ExcitationRun(
         trajectory, margins, [],
-        trajectory_criterion(robot.model, base, trajectory, n_samples, criterion),
-        trajectory_criterion(robot.model, base, trajectory, n_ident, criterion),
+        trajectory_criterion(robot.model, base, trajectory, n_samples, criterion, columns),
+        trajectory_criterion(robot.model, base, trajectory, n_ident, criterion, columns),
         {"evaluations": 0, "iterations": 0, "stop_reason": "preset", "target_reached": None,
          "evaluations_to_target": None},
         {"wall_time": 0.0})
@@ -318,6 +324,7 @@ def _optimised_run(robot: Robot, setup: ExcitationSetup, s: ExciteSettings,
         base=setup.base, joint_names=robot.joint_names,
         progress=_progress_line(s.criterion, cap, say), collision=setup.collision,
         jobs=setup.jobs, restarts=s.restarts, scale_to_limits=s.scale_to_limits,
+        columns=setup.columns,
     )
     _refuse_infeasible(result)
     margins = result.margins
@@ -361,7 +368,11 @@ class ExciteSettings:
     ``scale_to_limits``: every candidate scaled, joint by joint, to its
     position, velocity and acceleration limits (see ``identification.excitation.problem``).
     ``allow_pairs``: (link, link) pairs let come closer than ``min_distance`` (not
-    checked), with those of the obstacle file's ``allowed_pairs``.
+    checked), with those of the obstacle file's ``allowed_pairs``. ``friction_model`` and
+    ``armature``: the columns the criterion covers beyond the rigid body, by default
+    identify's (friction ``viscous-coulomb-offset``, rotor inertia; the Coulomb column as
+    the hard sign), so the trajectory excites every column identify fits; the pipeline
+    passes its identify's.
     """
 
     harmonics: int = 5
@@ -383,6 +394,8 @@ class ExciteSettings:
     restarts: int = DEFAULT_RESTARTS
     scale_to_limits: bool = True
     allow_pairs: tuple[tuple[str, str], ...] = ()
+    friction_model: str = DEFAULT_FRICTION_MODEL
+    armature: bool = True
     allow_limit_violation: bool = False  # write a file beyond the robot's limits (warned)
 
     def __post_init__(self) -> None:
@@ -390,6 +403,19 @@ class ExciteSettings:
                        self.target_cond, self.criterion, self.preset, self.accel_limit,
                        self.n_samples, self.max_cond, self.min_distance, self.jobs,
                        self.restarts)
+        if self.friction_model not in FRICTION_MODELS:
+            raise InputError(f"unknown friction model '{self.friction_model}' (choose from "
+                             f"{', '.join(FRICTION_MODELS)})", value=self.friction_model)
+
+    @classmethod
+    def ideal(cls, **changes: Any) -> ExciteSettings:
+        """The paper's setting: the criterion over the rigid body's columns only."""
+        return cls(**{"friction_model": "none", "armature": False, **changes})
+
+    def columns(self) -> ColumnSet:
+        """The columns the criterion covers (the Coulomb column as the hard sign: no data
+        say the velocity noise yet)."""
+        return ColumnSet(friction_model=self.friction_model, armature=bool(self.armature))
 
 
 # ----------------------------------------------------------------------------- the steps
@@ -419,6 +445,7 @@ class ExcitationSetup:
     target: float | None
     table3: dict[str, Any] | None
     allowed: list = field(default_factory=list)
+    columns: ColumnSet = field(default_factory=ColumnSet)
 
 
 def _collision_checker(robot: Robot, s: ExciteSettings, say: Callable[[str], None]
@@ -449,18 +476,22 @@ def excitation_setup(robot: Robot, s: ExciteSettings, say: Callable[[str], None]
     collision, obstacles, allowed = _collision_checker(robot, s, say)
     limits = ExcitationLimits.build(robot.nv, robot.q_exc_lower, robot.q_exc_upper,
                                     robot.v_max, robot.tau_max, s.accel_limit, robot.joint_names)
-    base = compute_base_parameters(robot.model, limits.q_lower, limits.q_upper, seed=s.seed)
-    say(f"excite: {robot.name}, {robot.nv} joints, {base.n_base} base parameters, "
+    columns = s.columns()
+    base = compute_base_parameters(robot.model, limits.q_lower, limits.q_upper, columns,
+                                   seed=s.seed)
+    say(f"excite: {robot.name}, {robot.nv} joints, {base.n_base} base parameters "
+        f"(friction {columns.model}{', rotor inertia' if columns.armature else ''}), "
         f"criterion {s.criterion}")
     target = (s.target_cond if s.criterion != "logdet" and s.target_cond and s.target_cond > 0
               else None)
     table3 = None
     if has_table3(robot):
-        table3 = table3_report(robot, limits, base, s.n_samples)
+        table3 = table3_report(robot, limits, base, s.n_samples, columns)
         say(f"excite: paper Table III on our model: cond {table3['criteria']['cond']:.4g}, "
             f"{len(table3['violations'])} constraint violation(s)")
     jobs = (os.cpu_count() or 1) if s.jobs is None else int(s.jobs)
-    return ExcitationSetup(limits, base, collision, obstacles, jobs, target, table3, allowed)
+    return ExcitationSetup(limits, base, collision, obstacles, jobs, target, table3, allowed,
+                           columns)
 
 
 def excite_result(robot: Robot, s: ExciteSettings, setup: ExcitationSetup, run: ExcitationRun,
@@ -478,7 +509,8 @@ def excite_result(robot: Robot, s: ExciteSettings, setup: ExcitationSetup, run: 
         scale_to_limits=s.scale_to_limits if optimised else None,
         limits={**setup.limits.to_dict(), "units": {"q": "rad", "v_max": "rad/s",
                                                     "a_max": "rad/s^2", "tau_max": "N m"}},
-        accel_limit=float(s.accel_limit), base_parameter_names=setup.base.names, **run.extra,
+        accel_limit=float(s.accel_limit), base_parameter_names=setup.base.names,
+        column_names=tuple(setup.columns.names(robot.nv)), **run.extra,
         paper_table3=setup.table3,
         collision=_collision_document(setup.collision, run.margins, s.obstacles),
         plot=png_path.name if s.plot else None,
@@ -532,10 +564,10 @@ def run_excite(
     out_path, png_path = output_paths(out_path, s)
     setup = excitation_setup(robot, s, say)
     run = (_preset_run(robot, setup.limits, setup.base, s.criterion, s.n_samples, say,
-                       setup.collision)
+                       setup.collision, setup.columns)
            if s.preset == TABLE3_PRESET else _optimised_run(robot, setup, s, say))
     cond = check_conditioning(robot, setup.base, run.trajectory, s.n_samples, s.max_cond,
-                              "preset" if s.preset else "optimised")
+                              "preset" if s.preset else "optimised", setup.columns)
     allowed = check_for_robot(robot, run.trajectory, s, setup, out_path)
     result = excite_result(robot, s, setup, run, cond, out_path, png_path)
     if allowed:

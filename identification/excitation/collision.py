@@ -219,7 +219,7 @@ def parse_pair(text: str) -> tuple[str, str]:
 # --- geometry ------------------------------------------------------------------------------
 def convex_collision_model(geometry_model: pin.GeometryModel) -> pin.GeometryModel:
     """A copy whose meshes are replaced by their convex hulls (which contain them; GJK on a
-    hull costs microseconds where a mesh-to-mesh distance costs about 0.5 ms)."""
+    hull is orders of magnitude cheaper than a mesh-to-mesh distance)."""
     out = geometry_model.copy()
     for obj in out.geometryObjects:
         geometry = obj.geometry

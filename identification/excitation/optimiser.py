@@ -93,8 +93,8 @@ DENSE_SHRINK_MIN = 0.05  # ... down to this fraction of its amplitude
 
 
 def default_iterations() -> int:
-    """Default swarm iteration cap: 150 (HUBO, 50 particles, no target: 7550 evaluations,
-    about 11-16 s of CPU on a 2-core machine)."""
+    """Default swarm iteration cap: 150 (50 particles, no target: 7550 evaluations; the
+    time it takes per robot is in docs/benchmarks/excitation.md and zoo.md)."""
     return 150
 
 
