@@ -174,3 +174,29 @@ def test_joint_amplitudes_scale_each_joint_and_stay_in_their_box(hubo):
     factor = np.linalg.norm(points, axis=1) / np.linalg.norm(expected, axis=1)
     np.testing.assert_allclose(points, expected * factor[:, None], rtol=1e-12)
     assert np.all(violations == 0) and np.all(factor <= 1.0)
+
+
+def test_an_allowed_pair_reaches_traj_json_and_the_robot_check(tmp_path):
+    """--allow-pair on the command line: traj.json lists the pair under collision.allowed,
+    and the check of a file meant for the robot (measure's, from that record) leaves the
+    pair out too, so a motion planned with it is not refused later; a malformed pair is
+    one line, exit 2, no file."""
+    from hubo_arm.cli import main
+    from hubo_arm.input_checks import clearance_checker
+
+    out = tmp_path / "traj.json"
+    code = main(["excite", "--robot", "ur5", "--iterations", "1", "--particles", "8",
+                 "--jobs", "1", "--no-plot", "--quiet", "--allow-pair",
+                 "upper_arm_link,base_link", "--out", str(out)])
+    assert code == 0
+    record = json.loads(out.read_text())["collision"]
+    assert [a["pair"] for a in record["allowed"]] == [["upper_arm_link", "base_link"]]
+    assert ["base_link_0", "upper_arm_link_0"] not in record["pairs"]
+    robot = load_robot("ur5")
+    checker = clearance_checker(robot, record)
+    assert ("base_link_0", "upper_arm_link_0") not in checker.pair_names
+    assert ("base_link_0", "upper_arm_link_0") in clearance_checker(robot).pair_names
+    bad = tmp_path / "bad.json"
+    assert main(["excite", "--robot", "ur5", "--allow-pair", "upper_arm_link",
+                 "--out", str(bad)]) == 2
+    assert not bad.exists()

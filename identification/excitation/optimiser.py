@@ -122,8 +122,8 @@ class ExcitationSettings:
     pose until it meets every constraint (:mod:`.feasibility`), so any budget ends
     feasible; ``joint_amplitudes``: the search also chooses each joint's amplitude (a
     fraction of its largest; None: with the distance constraint, whose pairs one joint's
-    full range may bring together, as UR5's shoulder does; without it the extra
-    coordinates cost 2-12 % of the median criterion on HUBO, UR5 and Panda, five seeds);
+    full range may bring together, as UR5's shoulder does; measured in
+    docs/design/excitation.md);
     ``rest_pose`` (rad; None: chosen by
     :func:`.feasibility.choose_rest_pose`). ``columns``: the columns the criterion covers
     (identify's: ``ColumnSet`` with friction, offset, rotor inertia; None: rigid body).
