@@ -323,6 +323,10 @@ def main() -> int:
             say(f"{name} {run}: {'pass' if entry['passed'] else 'FAIL'} in "
                 f"{entry['seconds']:.1f} s" + ("" if entry["passed"] else f" ({why})"))
         rows.append(row)
+        partial = {"machine": machine, "settings": {"seed": args.seed, "runs": runs,
+                                                    "robots": names, "partial": True},
+                   "robots": rows, "broad_phase": []}
+        atomic_write_json(args.out + ".json", partial)  # a long run keeps what it has
     broad = []
     if args.broad_phase:
         for name in BROAD_PHASE_ROBOTS:
