@@ -77,6 +77,9 @@ class PipelineSettings:
         (``ControlSettings``). ``ideal`` gives the paper's setting: the stages' ``ideal()``
         (the URDF's own dynamics, exact torques and derivatives, rigid bodies only).
         ``profile``: the robot's, whose simulated hand the settings then name (kg).
+        The quick swarm (8 particles, 3 harmonics over 4 s) stops at a condition number
+        :data:`QUICK_COND_MARGIN` times below identify's ``max_cond``, or after
+        :data:`QUICK_ITERATIONS`.
         ``n_base``: the base parameters identify fits; the quick run then samples at least
         :data:`QUICK_SAMPLES_PER_BASE` per base parameter (a faster rate over its short
         period), so a smoke run of a larger model is not a failed fit.
@@ -90,13 +93,20 @@ class PipelineSettings:
         excite = excitation_for(excite, identify)
         if quick:
             excite = dataclasses.replace(excite, harmonics=3, period=4.0, particles=8,
-                                         iterations=4)
+                                         iterations=QUICK_ITERATIONS,
+                                         target_cond=identify.max_cond / QUICK_COND_MARGIN)
             measure = dataclasses.replace(measure, rate=quick_rate(n_base, excite.period))
             control = dataclasses.replace(control, duration=0.5)
         return cls(excite=excite, measure=measure, identify=identify, control=control)
 
 
 QUICK_RATE = 50.0  # Hz, the quick run's smallest measuring rate
+# The quick run's small swarm stops once its trajectory is this many times better conditioned
+# than identify accepts (the measured data's filter, noise and friction masks cost 1.2-7.5x:
+# HUBO 177 -> 1336, UR5 5522 -> 7600, UR3 4599 -> 5646 on 2026-12-23), else after
+# QUICK_ITERATIONS; the arms whose first swarm is already there stop at once.
+QUICK_COND_MARGIN = 10.0
+QUICK_ITERATIONS = 25
 # samples (of n equations each) per base parameter the quick run measures at least; the full
 # run has 1000 samples, 14-25 per base parameter on the arms of the zoo
 QUICK_SAMPLES_PER_BASE = 5

@@ -241,6 +241,11 @@ def markdown(report: dict[str, Any]) -> str:
         if not rows:
             continue
         lines += [f"## {title}", ""]
+        earlier = next((row["from"] for _, row in rows if row.get("from")), None)
+        if earlier:
+            lines += [f"(This column from the run of {earlier['date_utc']}, load average at "
+                      f"start {earlier['load_average_at_start'][0]:.1f}, on the same code for "
+                      "this stage.)", ""]
         if run == "excite":
             lines += ["| robot | pass | cond | evaluations (shrunk) | closest (m) | time (s) |",
                       "|---|---|---|---|---|---|"]
@@ -293,6 +298,9 @@ def main() -> int:
     parser.add_argument("--work", default="/tmp/bench_zoo", help="folder for the runs' files")
     parser.add_argument("--out", default=str(ROOT / "docs" / "benchmarks" / "zoo"),
                         help="output path without suffix")
+    parser.add_argument("--keep-from", default=None,
+                        help="a zoo.json whose cells (and broad phase) this run does not "
+                        "redo are kept (e.g. --skip-excite after a run of the excite column)")
     parser.add_argument("--from-json", default=None,
                         help="only re-render the markdown from a saved zoo.json")
     add_output_options(parser)
@@ -334,12 +342,21 @@ def main() -> int:
             say(f"{name} broad phase: " + ", ".join(f"{k} {v:.2f}x"
                                                     for k, v in broad[-1]["ratio"].items()))
     machine["load_average_after"] = list(os.getloadavg())
+    if args.keep_from:  # the cells of an earlier run that this one did not redo
+        kept = json.loads(Path(args.keep_from).read_text())
+        earlier = {row["robot"]: row for row in kept.get("robots", [])}
+        for row in rows:
+            for run in RUNS:
+                if run not in runs and run in earlier.get(row["robot"], {}):
+                    row[run] = earlier[row["robot"]][run] | {"from": kept["machine"]}
+        broad = broad or kept.get("broad_phase", [])
+        runs = [r for r in RUNS if any(r in row for row in rows)]
     report = {"machine": machine, "settings": {"seed": args.seed, "runs": runs,
                                                "robots": names},
               "robots": rows, "broad_phase": broad}
     atomic_write_json(args.out + ".json", report)
     atomic_write_text(args.out + ".md", markdown(report))
-    passed = sum(1 for r in rows for run in runs if r[run]["passed"])
+    passed = sum(1 for r in rows for run in runs if run in r and r[run]["passed"])
     report_results(args, report, [f"{passed} of {len(rows) * len(runs)} cells pass",
                                   f"wrote {args.out}.md and {args.out}.json"])
     return 0

@@ -318,7 +318,10 @@ def test_the_pipeline_runs_the_stages_own_defaults(hubo):
     quick = PipelineSettings.for_run(quick=True, profile=hubo.profile)
     assert quick.identify == default.identify
     assert dataclasses.replace(quick.excite, harmonics=5, period=10.0, particles=50,
-                               iterations=ExciteSettings().iterations) == default.excite
+                               iterations=ExciteSettings().iterations,
+                               target_cond=None) == default.excite
+    # the quick swarm stops well below identify's bound (a smoke run, not a failed fit)
+    assert quick.excite.target_cond < quick.identify.max_cond
     assert dataclasses.replace(quick.measure, rate=100.0) == default.measure
     ideal = PipelineSettings.for_run(ideal=True, profile=hubo.profile)
     assert ideal.measure == MeasureSettings.ideal() and ideal.identify == IdentifySettings.ideal()
@@ -402,7 +405,8 @@ def test_excite_and_measure_alone_reproduce_the_pipeline_files(run, tmp_path):
     quick = manifest["settings"]["excite"]
     code = main(["excite", "--harmonics", str(quick["harmonics"]), "--period",
                  str(quick["period"]), "--particles", str(quick["particles"]), "--iterations",
-                 str(quick["iterations"]), "--seed", str(manifest["seed"]), "--quiet", "--out",
+                 str(quick["iterations"]), "--target-cond", str(quick["target_cond"]),
+                 "--seed", str(manifest["seed"]), "--quiet", "--out",
                  str(tmp_path / "traj.json")])
     assert code == 0
     assert json.loads((tmp_path / "traj.json").read_text()) == load(out, "trajectory")
