@@ -335,6 +335,7 @@ def stream_data(robot: Robot, logs: ReadLogs, model: RegressionModel, s: Identif
         raise DataError(f"{where}: {n_samples} samples left after filtering and decimation, "
                         f"too few for {n_base} base parameters", file=where)
     first: DataError | None = None
+    tried: list[str] = []  # per mask level: what it dropped and the condition number
     for level in MASK_LEVELS:  # the masks never make a well-excited log ill-conditioned
         streamed = _reduce_segments(robot, logs, model, s, say, verbose, level)
         say(f"identify: friction masks ({level}) dropped {streamed.masks.describe()}")
@@ -342,6 +343,8 @@ def stream_data(robot: Robot, logs: ReadLogs, model: RegressionModel, s: Identif
             cond = check_conditioning(streamed.system, s.max_cond)
         except DataError as exc:
             first = first or exc
+            tried.append(f"masks {level} (dropped {streamed.masks.describe()}): condition "
+                         f"number {exc.value:.3g}" if isinstance(exc.value, float) else level)
             if streamed.masks.total_dropped == 0:
                 break  # ill-conditioned with every equation: the log's own
             continue
@@ -351,10 +354,9 @@ def stream_data(robot: Robot, logs: ReadLogs, model: RegressionModel, s: Identif
                             f"condition number {cond:.3g}")
         return streamed
     hint = "" if first.limit is None else ", or accept it with a larger max_cond"
-    slow = ("" if model.min_speed <= 0 else
-            f" (or a lower min_speed than {model.min_speed:.3g} rad/s)")
-    raise DataError(f"{where}: {first}; use a richer excitation trajectory{slow}{hint}",
-                    file=where, value=first.value, limit=first.limit) from first
+    raise DataError(f"{where}: {first}; use a richer excitation trajectory{hint} (tried "
+                    f"{'; '.join(tried)})", file=where, value=first.value,
+                    limit=first.limit) from first
 
 
 # ----------------------------------------------------------------------------- estimation
