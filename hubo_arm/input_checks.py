@@ -68,12 +68,15 @@ def inverse_dynamics(robot: Robot) -> Callable[[np.ndarray, np.ndarray, np.ndarr
 
 
 def clearance_checker(robot: Robot, record: Any = None, obstacles: Sequence[Any] = (),
-                      min_distance: float | None = None) -> CollisionChecker | None:
+                      min_distance: float | None = None,
+                      allowed_pairs: Sequence[Sequence[str]] = ()) -> CollisionChecker | None:
     """The clearances a trajectory of ``robot`` must keep: its own non-adjacent bodies and
-    the obstacles, ``min_distance`` (m) apart; by default the distance and the obstacles the
-    file's ``collision`` record was planned with (``record``), else contact (0 m: bodies
-    never touch). None when the robot has no collision geometry."""
+    the obstacles, ``min_distance`` (m) apart, less the ``allowed_pairs`` the user lets come
+    closer; by default the distance, obstacles and allowed pairs the file's ``collision``
+    record was planned with (``record``), else contact (0 m: bodies never touch). None when
+    the robot has no collision geometry."""
     listed = list(obstacles)
+    allowed = [tuple(pair) for pair in allowed_pairs]
     distance = min_distance
     if isinstance(record, dict):
         recorded = record.get("min_distance")
@@ -85,8 +88,13 @@ def clearance_checker(robot: Robot, record: Any = None, obstacles: Sequence[Any]
             listed += [o for o in parse_obstacles({"obstacles": record["obstacles"]},
                                                   "the trajectory's collision record")
                        if o.name not in known]
+        for entry in record.get("allowed") or []:
+            pair = entry.get("pair") if isinstance(entry, dict) else None
+            if (isinstance(pair, list) and len(pair) == 2
+                    and all(isinstance(x, str) for x in pair) and tuple(pair) not in allowed):
+                allowed.append(tuple(pair))
     checker = robot.collision_checker(0.0 if distance is None else distance, listed,
-                                      grid_margin=0.0)
+                                      grid_margin=0.0, allowed_pairs=allowed)
     return checker if checker.n_pairs else None
 
 

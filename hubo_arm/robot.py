@@ -60,18 +60,33 @@ DEFAULT_ACCELERATION_LIMIT = 10.0  # rad/s^2
 
 @dataclass(frozen=True)
 class KnownRobot:
-    """Where an example-robot-data robot lives inside the package, and its tool frame."""
+    """Where an example-robot-data robot lives inside the package, its tool frame and, for
+    a robot with more than one arm (or a torso, head, wheels), the joints of the arm kept
+    (None: every joint but the gripper's)."""
 
     urdf: str
     tool_frame: str
+    joints: tuple[str, ...] | None = None
 
 
 KNOWN_ROBOTS: dict[str, KnownRobot] = {
     "panda": KnownRobot("panda_description/urdf/panda.urdf", "panda_hand_tcp"),
+    "ur3": KnownRobot("ur_description/urdf/ur3_robot.urdf", "tool0"),
     "ur5": KnownRobot("ur_description/urdf/ur5_robot.urdf", "tool0"),
     "ur5_limited": KnownRobot("ur_description/urdf/ur5_joint_limited_robot.urdf", "tool0"),
+    "ur10": KnownRobot("ur_description/urdf/ur10_robot.urdf", "tool0"),
     "talos_left_arm": KnownRobot("talos_data/robots/talos_left_arm.urdf", "arm_left_7_link"),
     "kinova": KnownRobot("kinova_description/robots/kinova.urdf", "j2s6s200_end_effector"),
+    "xarm7": KnownRobot("xarm_description/urdf/xarm7.urdf", "link7"),
+    "z1": KnownRobot("z1_description/urdf/z1.urdf", "gripperStator"),
+    "so100": KnownRobot("so_arm_description/urdf/so100.urdf", "gripper_link"),
+    "so101": KnownRobot("so_arm_description/urdf/so101.urdf", "gripper_link"),
+    "baxter_left_arm": KnownRobot(
+        "baxter_description/urdf/baxter.urdf", "left_gripper",
+        ("left_s0", "left_s1", "left_e0", "left_e1", "left_w0", "left_w1", "left_w2")),
+    "tiago_arm": KnownRobot(
+        "tiago_description/robots/tiago_no_hand.urdf", "arm_tool_link",
+        tuple(f"arm_{k}_joint" for k in range(1, 8))),
 }
 
 
@@ -136,10 +151,11 @@ class Robot:
         return self.model.getFrameId(self.tool_frame)
 
     def collision_checker(self, min_distance: float | None = None, obstacles=(),
-                          grid_margin: float | None = None):
+                          grid_margin: float | None = None, allowed_pairs=()):
         """Self-collision and workspace distances of this arm
         (an ``excitation.collision.CollisionChecker``): its own collision geometry, meshes
-        as convex hulls, non-adjacent pairs, and ``obstacles`` (base frame).
+        as convex hulls, non-adjacent pairs, and ``obstacles`` (base frame), less the
+        ``allowed_pairs`` (link, geometry or obstacle names) the user lets come closer.
         ``min_distance`` in m (None: the library default); ``grid_margin`` (m, None: the
         library default) is added to every threshold by the optimiser's coarse check."""
         from identification.excitation.collision import (
@@ -153,7 +169,7 @@ class Robot:
             checker = build_collision_checker(
                 self.model, convex_collision_model(self.collision_model),
                 min_distance=DEFAULT_MIN_DISTANCE if min_distance is None else min_distance,
-                obstacles=obstacles,
+                obstacles=obstacles, allowed_pairs=allowed_pairs,
                 grid_margin=DEFAULT_GRID_MARGIN if grid_margin is None else grid_margin)
         except ValueError as exc:
             raise HuboArmError(f"{self.name}: {exc}") from exc
@@ -210,7 +226,25 @@ def _urdf_text(path: Path) -> str:
         raise HuboArmError(f"{path}: malformed URDF: {exc}") from exc
     if root.tag != "robot":
         raise HuboArmError(f"{path}: not a URDF (root element is <{root.tag}>, not <robot>)")
+    _rename_links_named_like_joints(root)
     return revolute_urdf_text(root)
+
+
+def _rename_links_named_like_joints(root: etree._Element) -> None:
+    """A link named like a joint becomes ``<name>_link`` (SO-100's 'gripper' is both):
+    Pinocchio cannot lock a joint whose frame name another frame shares."""
+    joints = {joint.get("name") for joint in root.findall("joint")}
+    links = {link.get("name") for link in root.findall("link")}
+    for name in sorted(joints & links):
+        new = f"{name}_link"
+        while new in links or new in joints:
+            new += "_"
+        root.find(f"link[@name='{name}']").set("name", new)
+        for joint in root.findall("joint"):
+            for tag in ("parent", "child"):
+                element = joint.find(tag)
+                if element is not None and element.get("link") == name:
+                    element.set("link", new)
 
 
 def _resolve(name_or_path: str | Path) -> tuple[str, Path, str | None, list[str]]:
@@ -337,6 +371,8 @@ def load_robot(name_or_path: str | Path = "hubo_arm", joints: list[str] | None =
     Gravity is -9.81 m/s^2 along the base z axis.
     """
     name, urdf_path, tool_frame, package_dirs = _resolve(name_or_path)
+    if joints is None and name in KNOWN_ROBOTS and KNOWN_ROBOTS[name].joints is not None:
+        joints = list(KNOWN_ROBOTS[name].joints)  # the arm of a robot with more than one
     if joints is not None:
         twice = sorted({n for n in joints if list(joints).count(n) > 1})
         if twice:

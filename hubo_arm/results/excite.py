@@ -67,11 +67,18 @@ class ExciteResult(FourierRecord):
     limits: Json
     accel_limit: float
     base_parameter_names: tuple[str, ...]
+    # every column the criterion covers (identify's params.json names them alike)
+    column_names: tuple[str, ...] | None = json_field(omit_none=True, default=None)
     evaluations: int
     iterations: int
     stop_reason: str
     target_reached: bool | None
     evaluations_to_target: int | None = json_field(default=None)
+    # feasible first (optimised runs; None: a preset): the pose the motion is centred on and
+    # shrinks towards (rad), the shrunk candidates' evaluations, the dense check's shrink
+    rest_pose: tuple[float, ...] | None = json_field(omit_none=True, default=None)
+    shrink_evaluations: int | None = json_field(omit_none=True, default=None)
+    dense_shrink: float | None = json_field(omit_none=True, default=None)
     paper_table3: Json
     collision: Json
     plot: str | None

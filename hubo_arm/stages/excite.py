@@ -33,6 +33,7 @@ from identification.excitation.check import trajectory_criterion, verify_traject
 from identification.excitation.collision import (
     DEFAULT_MIN_DISTANCE,
     CollisionChecker,
+    load_allowed_pairs,
     load_obstacles,
 )
 from identification.excitation.criteria import CRITERIA
@@ -47,6 +48,8 @@ from identification.excitation.search import DEFAULT_RESTARTS
 from identification.io.atomic import OutputSet
 from identification.io.provenance import check_outputs, inputs_record
 from identification.regressor.base_parameters import BaseParameters, compute_base_parameters
+from identification.regressor.friction import FRICTION_MODELS
+from identification.regressor.observation import ColumnSet
 from identification.trajectories.fourier import FourierTrajectory, centred_offsets
 
 TABLE3_PRESET = "paper-table3"
@@ -62,6 +65,8 @@ DEFAULT_ITERATIONS = 100
 PAPER_TARGET_COND = 130.0  # the paper's stopping rule, for reference
 MAX_REGRESSOR_VALUES = 10_000_000  # largest stacked regressor (values) the stage builds
 MAX_DENSE_SAMPLES = 1_000_000  # largest dense verification grid (samples)
+# the columns the criterion covers by default: identify's (hubo_arm.stages.identify)
+DEFAULT_FRICTION_MODEL = "viscous-coulomb-offset"
 
 
 def _jsonable_history(values: list[float]) -> list[float | None]:
@@ -78,13 +83,15 @@ def _describe_worst(margins: dict[str, Any]) -> str:
             f"{-worst['margin']:.4g} {units}")
 
 
-def table3_report(robot: Robot, limits: ExcitationLimits, base, n_samples: int) -> dict[str, Any]:
-    """The paper's Table III trajectory on our model: criteria, margins, rest violation."""
+def table3_report(robot: Robot, limits: ExcitationLimits, base, n_samples: int,
+                  columns: ColumnSet | None = None) -> dict[str, Any]:
+    """The paper's Table III trajectory on our model: criteria (over ``columns``, None: the
+    rigid body's), margins, rest violation."""
     preset = _table3_preset(robot)
     trajectory = table3_trajectory(robot)
     margins = verify_trajectory(robot.model, trajectory, limits,
                                 DENSE_FACTOR * IDENTIFICATION_RATE, robot.joint_names)
-    criteria = {c: trajectory_criterion(robot.model, base, trajectory, n_samples, c)
+    criteria = {c: trajectory_criterion(robot.model, base, trajectory, n_samples, c, columns)
                 for c in CRITERIA}
     a, b, omega_f = preset.a, preset.b, preset.omega_f
     k = np.arange(1, a.shape[0] + 1)[:, None]
@@ -220,12 +227,12 @@ def check_out_path(out_path: str | Path) -> Path:
 
 
 def check_conditioning(robot: Robot, base, trajectory: FourierTrajectory, n_samples: int,
-                       max_cond: float, what: str) -> float:
-    """Condition number of the base regressor, the worse of the identification-rate and
-    the ``n_samples`` grids; raise above ``max_cond`` (such data cannot identify the base
-    parameters)."""
+                       max_cond: float, what: str, columns: ColumnSet | None = None) -> float:
+    """Condition number of the base regressor (over ``columns``), the worse of the
+    identification-rate and the ``n_samples`` grids; raise above ``max_cond`` (such data
+    cannot identify the base parameters)."""
     n_ident = max(2, int(round(trajectory.period * IDENTIFICATION_RATE)))
-    cond = max(trajectory_criterion(robot.model, base, trajectory, n, "cond")
+    cond = max(trajectory_criterion(robot.model, base, trajectory, n, "cond", columns)
                for n in (n_ident, n_samples))
     if not cond <= max_cond:
         raise HuboArmError(
@@ -253,8 +260,8 @@ class ExcitationRun:
 
 
 def _preset_run(robot: Robot, limits: ExcitationLimits, base, criterion: str, n_samples: int,
-                say: Callable[[str], None],
-                collision: CollisionChecker | None = None) -> ExcitationRun:
+                say: Callable[[str], None], collision: CollisionChecker | None = None,
+                columns: ColumnSet | None = None) -> ExcitationRun:
     """The paper's Table III trajectory, evaluated (no optimisation)."""
     trajectory = table3_trajectory(robot)
     margins = verify_trajectory(robot.model, trajectory, limits,
@@ -266,8 +273,8 @@ def _preset_run(robot: Robot, limits: ExcitationLimits, base, criterion: str, n_
             f"constraint(s), worst: {_describe_worst(margins)}")
     return ExcitationRun(
         trajectory, margins, [],
-        trajectory_criterion(robot.model, base, trajectory, n_samples, criterion),
-        trajectory_criterion(robot.model, base, trajectory, n_ident, criterion),
+        trajectory_criterion(robot.model, base, trajectory, n_samples, criterion, columns),
+        trajectory_criterion(robot.model, base, trajectory, n_ident, criterion, columns),
         {"evaluations": 0, "iterations": 0, "stop_reason": "preset", "target_reached": None,
          "evaluations_to_target": None},
         {"wall_time": 0.0})
@@ -317,6 +324,7 @@ def _optimised_run(robot: Robot, setup: ExcitationSetup, s: ExciteSettings,
         base=setup.base, joint_names=robot.joint_names,
         progress=_progress_line(s.criterion, cap, say), collision=setup.collision,
         jobs=setup.jobs, restarts=s.restarts, scale_to_limits=s.scale_to_limits,
+        columns=setup.columns,
     )
     _refuse_infeasible(result)
     margins = result.margins
@@ -333,7 +341,10 @@ def _optimised_run(robot: Robot, setup: ExcitationSetup, s: ExciteSettings,
         result.criterion_value_identification_rate,
         {"evaluations": result.evaluations, "iterations": result.iterations,
          "stop_reason": result.stop_reason, "target_reached": result.target_reached,
-         "evaluations_to_target": result.evaluations_to_target},
+         "evaluations_to_target": result.evaluations_to_target,
+         "rest_pose": tuple(float(x) for x in result.rest_pose),
+         "shrink_evaluations": result.shrink_evaluations,
+         "dense_shrink": result.dense_shrink},
         {"wall_time": result.wall_time, "time_to_target": result.time_to_target})
 
 
@@ -356,6 +367,12 @@ class ExciteSettings:
     points of the best two are polished by CMA-ES, the better one to the end);
     ``scale_to_limits``: every candidate scaled, joint by joint, to its
     position, velocity and acceleration limits (see ``identification.excitation.problem``).
+    ``allow_pairs``: (link, link) pairs let come closer than ``min_distance`` (not
+    checked), with those of the obstacle file's ``allowed_pairs``. ``friction_model`` and
+    ``armature``: the columns the criterion covers beyond the rigid body, by default
+    identify's (friction ``viscous-coulomb-offset``, rotor inertia; the Coulomb column as
+    the hard sign), so the trajectory excites every column identify fits; the pipeline
+    passes its identify's.
     """
 
     harmonics: int = 5
@@ -376,6 +393,9 @@ class ExciteSettings:
     jobs: int | None = None
     restarts: int = DEFAULT_RESTARTS
     scale_to_limits: bool = True
+    allow_pairs: tuple[tuple[str, str], ...] = ()
+    friction_model: str = DEFAULT_FRICTION_MODEL
+    armature: bool = True
     allow_limit_violation: bool = False  # write a file beyond the robot's limits (warned)
 
     def __post_init__(self) -> None:
@@ -383,6 +403,19 @@ class ExciteSettings:
                        self.target_cond, self.criterion, self.preset, self.accel_limit,
                        self.n_samples, self.max_cond, self.min_distance, self.jobs,
                        self.restarts)
+        if self.friction_model not in FRICTION_MODELS:
+            raise InputError(f"unknown friction model '{self.friction_model}' (choose from "
+                             f"{', '.join(FRICTION_MODELS)})", value=self.friction_model)
+
+    @classmethod
+    def ideal(cls, **changes: Any) -> ExciteSettings:
+        """The paper's setting: the criterion over the rigid body's columns only."""
+        return cls(**{"friction_model": "none", "armature": False, **changes})
+
+    def columns(self) -> ColumnSet:
+        """The columns the criterion covers (the Coulomb column as the hard sign: no data
+        say the velocity noise yet)."""
+        return ColumnSet(friction_model=self.friction_model, armature=bool(self.armature))
 
 
 # ----------------------------------------------------------------------------- the steps
@@ -400,8 +433,9 @@ def output_paths(out_path: str | Path, s: ExciteSettings) -> tuple[Path, Path]:
 @dataclass
 class ExcitationSetup:
     """The problem: the excitation limits, the base parameters the criterion is computed
-    in, the distance constraint (None: off) and its obstacles, the processes, the swarm's
-    target (None: none) and the paper's Table III on our model (None: not this robot)."""
+    in, the distance constraint (None: off), its obstacles and allowed pairs, the
+    processes, the swarm's target (None: none) and the paper's Table III on our model
+    (None: not this robot)."""
 
     limits: ExcitationLimits
     base: BaseParameters
@@ -410,44 +444,54 @@ class ExcitationSetup:
     jobs: int
     target: float | None
     table3: dict[str, Any] | None
+    allowed: list = field(default_factory=list)
+    columns: ColumnSet = field(default_factory=ColumnSet)
 
 
 def _collision_checker(robot: Robot, s: ExciteSettings, say: Callable[[str], None]
-                       ) -> tuple[CollisionChecker | None, list]:
-    """The distance constraint of the settings (None: off) and its obstacles."""
+                       ) -> tuple[CollisionChecker | None, list, list]:
+    """The distance constraint of the settings (None: off), its obstacles and the pairs
+    allowed to come closer (the obstacle file's ``allowed_pairs`` and ``allow_pairs``)."""
     obstacles = load_obstacles(s.obstacles) if s.obstacles is not None else []
-    if obstacles and not s.collision:
-        raise InputError("obstacles are given but the distance constraint is off "
-                         "(collision = False)", file=s.obstacles)
+    allowed = [*(load_allowed_pairs(s.obstacles) if s.obstacles is not None else []),
+               *(tuple(pair) for pair in s.allow_pairs)]
+    if (obstacles or allowed) and not s.collision:
+        raise InputError("obstacles or allowed pairs are given but the distance constraint "
+                         "is off (collision = False)", file=s.obstacles)
     if not s.collision:
-        return None, obstacles
-    collision = robot.collision_checker(s.min_distance, obstacles)
+        return None, obstacles, allowed
+    collision = robot.collision_checker(s.min_distance, obstacles, allowed_pairs=allowed)
     say(f"excite: distance constraint {s.min_distance:g} m over {collision.n_pairs} "
         f"pairs ({len(obstacles)} obstacle(s)); {len(collision.excluded)} pair(s) "
         "excluded (in contact at the neutral pose"
         + (": " + ", ".join(" / ".join(e["pair"]) for e in collision.excluded)
-           if collision.excluded else "") + ")")
-    return collision, obstacles
+           if collision.excluded else "") + ")"
+        + (f"; {len(allowed)} pair(s) allowed" if allowed else ""))
+    return collision, obstacles, allowed
 
 
 def excitation_setup(robot: Robot, s: ExciteSettings, say: Callable[[str], None]
                      ) -> ExcitationSetup:
     """The limits, base parameters, distance constraint and Table III of the problem."""
-    collision, obstacles = _collision_checker(robot, s, say)
+    collision, obstacles, allowed = _collision_checker(robot, s, say)
     limits = ExcitationLimits.build(robot.nv, robot.q_exc_lower, robot.q_exc_upper,
                                     robot.v_max, robot.tau_max, s.accel_limit, robot.joint_names)
-    base = compute_base_parameters(robot.model, limits.q_lower, limits.q_upper, seed=s.seed)
-    say(f"excite: {robot.name}, {robot.nv} joints, {base.n_base} base parameters, "
+    columns = s.columns()
+    base = compute_base_parameters(robot.model, limits.q_lower, limits.q_upper, columns,
+                                   seed=s.seed)
+    say(f"excite: {robot.name}, {robot.nv} joints, {base.n_base} base parameters "
+        f"(friction {columns.model}{', rotor inertia' if columns.armature else ''}), "
         f"criterion {s.criterion}")
     target = (s.target_cond if s.criterion != "logdet" and s.target_cond and s.target_cond > 0
               else None)
     table3 = None
     if has_table3(robot):
-        table3 = table3_report(robot, limits, base, s.n_samples)
+        table3 = table3_report(robot, limits, base, s.n_samples, columns)
         say(f"excite: paper Table III on our model: cond {table3['criteria']['cond']:.4g}, "
             f"{len(table3['violations'])} constraint violation(s)")
     jobs = (os.cpu_count() or 1) if s.jobs is None else int(s.jobs)
-    return ExcitationSetup(limits, base, collision, obstacles, jobs, target, table3)
+    return ExcitationSetup(limits, base, collision, obstacles, jobs, target, table3, allowed,
+                           columns)
 
 
 def excite_result(robot: Robot, s: ExciteSettings, setup: ExcitationSetup, run: ExcitationRun,
@@ -465,7 +509,8 @@ def excite_result(robot: Robot, s: ExciteSettings, setup: ExcitationSetup, run: 
         scale_to_limits=s.scale_to_limits if optimised else None,
         limits={**setup.limits.to_dict(), "units": {"q": "rad", "v_max": "rad/s",
                                                     "a_max": "rad/s^2", "tau_max": "N m"}},
-        accel_limit=float(s.accel_limit), base_parameter_names=setup.base.names, **run.extra,
+        accel_limit=float(s.accel_limit), base_parameter_names=setup.base.names,
+        column_names=tuple(setup.columns.names(robot.nv)), **run.extra,
         paper_table3=setup.table3,
         collision=_collision_document(setup.collision, run.margins, s.obstacles),
         plot=png_path.name if s.plot else None,
@@ -519,10 +564,10 @@ def run_excite(
     out_path, png_path = output_paths(out_path, s)
     setup = excitation_setup(robot, s, say)
     run = (_preset_run(robot, setup.limits, setup.base, s.criterion, s.n_samples, say,
-                       setup.collision)
+                       setup.collision, setup.columns)
            if s.preset == TABLE3_PRESET else _optimised_run(robot, setup, s, say))
     cond = check_conditioning(robot, setup.base, run.trajectory, s.n_samples, s.max_cond,
-                              "preset" if s.preset else "optimised")
+                              "preset" if s.preset else "optimised", setup.columns)
     allowed = check_for_robot(robot, run.trajectory, s, setup, out_path)
     result = excite_result(robot, s, setup, run, cond, out_path, png_path)
     if allowed:
@@ -540,7 +585,7 @@ def check_for_robot(robot: Robot, trajectory: FourierTrajectory, s: ExciteSettin
     (the distance constraint's, else contact); LimitError unless ``allow_limit_violation``,
     which warns and returns the violations for the file."""
     collision = clearance_checker(robot, None, setup.obstacles,
-                                  s.min_distance if s.collision else 0.0)
+                                  s.min_distance if s.collision else 0.0, setup.allowed)
     return check_trajectory_for(robot, trajectory, str(out_path), s.allow_limit_violation,
                                 accel_limit=s.accel_limit, collision=collision)
 
@@ -559,6 +604,7 @@ def _collision_document(collision: CollisionChecker | None, margins: dict[str, A
         "excluded_note": "pairs in contact at the neutral pose (the model's own overlaps) "
                          "cannot be kept apart and are not checked",
         "reduced_thresholds": collision.reduced,
+        "allowed": collision.allowed,
         "obstacles": [o.to_dict() for o in collision.obstacles],
         "obstacles_file": obstacles_path,
         "closest": checked.get("closest"),

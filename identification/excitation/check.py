@@ -16,6 +16,7 @@ import pinocchio as pin
 from identification.excitation.collision import CollisionChecker
 from identification.excitation.criteria import criterion_value
 from identification.regressor.base_parameters import BaseParameters
+from identification.regressor.observation import ColumnSet, extra_columns
 from identification.trajectories.fourier import (
     LIMIT_CHECK_RATE,
     MAX_CHECK_SAMPLES,
@@ -138,32 +139,42 @@ def dense_collision_check(collision: CollisionChecker, q: np.ndarray, times: np.
         return {"min_distance": collision.min_distance, "pairs_checked": 0,
                 "closest": None, "worst": None, "worst_clearance": math.inf,
                 "excluded": collision.excluded, "reduced_thresholds": collision.reduced}
-    distances = (collision.distances if distances is None else distances)(q)  # (T, pairs)
-    k, j = (int(i) for i in np.unravel_index(int(np.argmin(distances)), distances.shape))
-    clearance = distances - collision.thresholds
-    kw, jw = (int(i) for i in np.unravel_index(int(np.argmin(clearance)), clearance.shape))
+    if distances is None or collision.bounds is not None:
+        # the broad phase: exact distances only near the closest approach (far cheaper)
+        (k, j, closest), (kw, jw, clearance) = collision.extremes(q)
+        worst_distance = clearance + float(collision.thresholds[jw])
+    else:  # every distance, e.g. in the worker processes
+        table = distances(q)  # (T, pairs)
+        k, j = (int(i) for i in np.unravel_index(int(np.argmin(table)), table.shape))
+        gaps = table - collision.thresholds
+        kw, jw = (int(i) for i in np.unravel_index(int(np.argmin(gaps)), gaps.shape))
+        closest, clearance = float(table[k, j]), float(gaps[kw, jw])
+        worst_distance = float(table[kw, jw])
 
-    def entry(k: int, j: int) -> dict[str, Any]:
-        return {"distance": float(distances[k, j]), "pair": list(collision.pair_names[j]),
+    def entry(k: int, j: int, distance: float) -> dict[str, Any]:
+        return {"distance": float(distance), "pair": list(collision.pair_names[j]),
                 "time": float(times[k]), "threshold": float(collision.thresholds[j])}
 
     return {"min_distance": collision.min_distance, "pairs_checked": collision.n_pairs,
-            "closest": entry(k, j), "worst": entry(kw, jw),
-            "worst_clearance": float(clearance[kw, jw]),
+            "closest": entry(k, j, closest), "worst": entry(kw, jw, worst_distance),
+            "worst_clearance": float(clearance),
             "excluded": collision.excluded, "reduced_thresholds": collision.reduced}
 
 
 def trajectory_criterion(
     model: pin.Model, base: BaseParameters, trajectory: FourierTrajectory, n_samples: int,
-    criterion: str,
+    criterion: str, columns: ColumnSet | None = None,
 ) -> float:
-    """The criterion of a trajectory sampled at ``n_samples`` points over one period."""
+    """The criterion of a trajectory sampled at ``n_samples`` points over one period, over
+    the base columns of ``columns`` (default: the rigid body's)."""
     t = np.linspace(0.0, trajectory.period, n_samples, endpoint=False)
     q, qd, qdd = trajectory.evaluate(t)
     data = model.createData()
     blocks = np.array([pin.computeJointTorqueRegressor(model, data, q[k], qd[k], qdd[k])
                        for k in range(n_samples)])
     w = blocks.reshape(n_samples * model.nv, -1)
+    if columns is not None and columns.has_extra:
+        w = np.hstack([w, extra_columns(qd, qdd, columns)])
     return criterion_value(w[:, base.base_indices], criterion, n_samples)
 
 
