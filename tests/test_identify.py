@@ -546,10 +546,12 @@ def test_masks_are_reported_and_never_make_a_well_excited_log_ill_conditioned(hu
     kept = sum(sum(f["equations_kept"]) for f in params["files"])
     assert kept == masks["kept"]
     fast = hubo.v_max.max()  # no sample of any joint is this fast: every equation dropped
-    relaxed = run_identify(hubo, hubo_files / "noisy.npz", tmp_path / "r.json", friction=True,
-                           armature=True, min_speed=float(fast), warn=warnings.append)
-    none = run_identify(hubo, hubo_files / "noisy.npz", tmp_path / "n.json", friction=True,
-                        armature=True, min_speed=0.0)
+    fixed = {"friction": True, "armature": True, "coulomb_speed": 0.01, "cutoff": 5.0}
+    # (the settings fixed: a cross-validated choice may differ with the masks)
+    relaxed = run_identify(hubo, hubo_files / "noisy.npz", tmp_path / "r.json",
+                           min_speed=float(fast), warn=warnings.append, **fixed)
+    none = run_identify(hubo, hubo_files / "noisy.npz", tmp_path / "n.json", min_speed=0.0,
+                        **fixed)
     record = json.loads((tmp_path / "r.json").read_text())["friction_masks"]
     assert record["level"] == "none" and record["kept"] == record["equations"]
     assert len(warnings) == 1 and "masks: none" in warnings[0]

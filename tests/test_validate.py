@@ -10,6 +10,7 @@ import pytest
 from hubo_arm.stages.identify import run_identify
 from hubo_arm.stages.measure import run_measure
 from hubo_arm.stages.validate import run_validate
+from identification.errors import LimitError
 from identification.estimation.validation import ErrorSums, validation_metrics
 from identification.trajectories.fourier import FourierTrajectory
 from tests.conftest import run_cli
@@ -241,7 +242,17 @@ def test_random_test_trajectory_keeps_clear_of_the_body_when_asked(hubo):
                                                  collision=checker)
     assert margins["feasible"] and clearance(checked) >= 0
     assert margins["collision"]["closest"]["distance"] >= 0.02 - 1e-12
-    with pytest.raises(ValueError, match="clear of collisions in 3 draws"):
-        tight = build_collision_checker(hubo.model, hubo.collision_model, min_distance=0.5)
-        random_test_trajectory(hubo.model, limits, 5, 10.0, seed, 200.0, draws=3,
-                               collision=tight)
+    # a minimum distance no full-size draw keeps: the draws are shrunk towards the rest
+    # pose until they keep it (a motion always exists while the rest pose keeps it)
+    tight = build_collision_checker(hubo.model, hubo.collision_model, min_distance=0.5)
+    small, margins, _ = random_test_trajectory(hubo.model, limits, 5, 10.0, seed, 200.0,
+                                               draws=3, collision=tight)
+    q, _, _ = small.evaluate(times)
+    assert margins["feasible"] and np.min(tight.distances(q) - tight.thresholds) >= 0
+    q_free, _, _ = free.evaluate(times)
+    assert np.ptp(q, axis=0).max() < np.ptp(q_free, axis=0).max()
+    # only a rest pose that breaks a limit leaves no test motion: one line naming it
+    weak = ExcitationLimits.build(6, hubo.q_exc_lower, hubo.q_exc_upper, hubo.v_max,
+                                  np.full(6, 0.01), 10.0, hubo.joint_names)
+    with pytest.raises(LimitError, match="no feasible rest pose: .* needs [0-9.]+ N m to hold"):
+        random_test_trajectory(hubo.model, weak, 5, 10.0, seed, 200.0, draws=3)
