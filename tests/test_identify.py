@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pinocchio as pin
@@ -12,6 +13,7 @@ from hubo_arm.stages.identify import run_identify
 from hubo_arm.stages.measure import run_measure
 from identification.estimation.estimators import (
     check_conditioning,
+    equilibrated_condition,
     estimate,
     ols,
     ridge,
@@ -423,7 +425,8 @@ def test_poorly_excited_data_are_refused_by_every_method(hubo, poor_files, metho
     out = tmp_path / "p.json"
     with pytest.raises(ValueError, match=r"rank deficient \(rank 6 of 38"):
         run_identify(hubo, poor_files["still"], out, method=method, ideal=True)
-    too_high = r"ill-conditioned \(condition number 1\.\d+e\+07 > 1e\+04"
+    too_high = (r"ill-conditioned \(condition number 1\.\d+e\+07, \S+ with its columns scaled "
+                r"to unit norm > 1e\+04")
     with pytest.raises(ValueError, match=too_high):
         run_identify(hubo, poor_files["small"], out, method=method, ideal=True)
     assert not out.exists()
@@ -436,7 +439,8 @@ def test_max_cond_overrides_the_refusal(hubo, poor_files, tmp_path):
     refused = run_cli("identify", "--friction-model", "none", "--data", str(poor_files["small"]),
                       "--method", "ridge", "--out", str(out), "--quiet")
     assert refused.returncode == 2 and refused.stderr.count("\n") == 1
-    assert "condition number 1.14e+07 > 1e+04" in refused.stderr and "max_cond" in refused.stderr
+    assert "condition number 1.14e+07, " in refused.stderr and "max_cond" in refused.stderr
+    assert "with its columns scaled to unit norm > 1e+04" in refused.stderr
     assert not out.exists()
     done = run_cli("identify", "--friction-model", "none", "--data", str(poor_files["small"]),
                    "--method", "ols", "--max-cond", "1e8", "--out", str(out), "--json")
@@ -494,13 +498,33 @@ def test_check_conditioning_on_known_singular_values():
     singular = np.array([3.0, 1.0, 0.5, 0.1, 3e-4])  # condition number 1e4
     w = (u * singular) @ v.T
     assert check_conditioning(w, 2e4) == pytest.approx(1e4, rel=1e-9)
-    with pytest.raises(ValueError, match=r"ill-conditioned \(condition number 1e\+04 > 5e\+03\)"):
-        check_conditioning(w, 5e3)
+    scaled = equilibrated_condition(w)
+    assert 1.0 <= scaled <= 1e4 * np.sqrt(5)  # van der Sluis: unit columns are near-best
+    with pytest.raises(ValueError, match=re.escape(
+            f"ill-conditioned (condition number 1e+04, {scaled:.3g} with its columns scaled "
+            "to unit norm > 1e+03)")):
+        check_conditioning(w, 1e3)
     singular[-1] = 0.0
     with pytest.raises(ValueError, match=r"rank deficient \(rank 4 of 5"):
         check_conditioning((u * singular) @ v.T, float("inf"))
     with pytest.raises(ValueError, match="must be a number >= 1"):
         check_conditioning(w, float("nan"))
+
+
+def test_a_parameters_size_alone_is_no_ill_conditioning():
+    """Columns of very different sizes (a tiny link's inertia next to a mass) but well
+    excited: raw condition number above 1e7, accepted and reported as it is; two columns
+    nearly parallel: refused, naming both numbers."""
+    rng = np.random.default_rng(1)
+    w = rng.standard_normal((200, 4)) * np.array([1.0, 3.0, 1e-4, 1e-8])
+    raw = np.linalg.cond(w)
+    assert raw > 1e7 and equilibrated_condition(w) < 10
+    assert check_conditioning(w, 1e4) == pytest.approx(raw, rel=1e-9)
+    near = w.copy()
+    near[:, 1] = 3.0 * near[:, 0] + 1e-6 * rng.standard_normal(200)
+    assert equilibrated_condition(near) > 1e5
+    with pytest.raises(ValueError, match="with its columns scaled to unit norm > 1e"):
+        check_conditioning(near, 1e4)
 
 
 # --- issue 27: the friction masks ----------------------------------------------------------

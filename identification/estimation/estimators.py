@@ -16,7 +16,13 @@ sensitivity matrix.
 
 ``check_conditioning`` refuses a base regressor that is rank deficient or whose
 condition number exceeds a threshold (``DEFAULT_MAX_CONDITION``): such data do not
-excite every base parameter, and any estimator's answer would be noise.
+excite every base parameter, and any estimator's answer would be noise. The threshold
+applies to the smaller of the raw condition number and the one with the columns scaled
+to unit norm (``equilibrated_condition``): a parameter's unit or size (the inertia of a 20 g wrist
+link, in kg m^2, next to a 2 kg mass) says nothing about how well the data excite it,
+and unit columns are within a factor sqrt(columns) of the best scaling (van der Sluis),
+so a log refused by it is ill-conditioned in every unit. The raw condition number is
+the one reported.
 """
 
 from __future__ import annotations
@@ -122,9 +128,31 @@ def numerical_rank(s: np.ndarray, shape: tuple[int, int]) -> int:
     return int(np.sum(s > s[0] * max(shape) * np.finfo(float).eps))
 
 
+def equilibrated_condition(w: np.ndarray) -> float:
+    """Condition number of ``w`` with each column scaled to unit norm (inf when a column is
+    zero or the scaled matrix is rank deficient)."""
+    w = np.asarray(w, dtype=float)
+    norms = np.linalg.norm(w, axis=0)
+    if not np.all(norms > 0):
+        return float("inf")
+    s = np.linalg.svd(w / norms, compute_uv=False)
+    return float(s[0] / s[-1]) if s[-1] > 0 else float("inf")
+
+
+def refuse_ill_conditioned(cond: float, scaled: float, max_cond: float) -> None:
+    """DataError when the column-scaled condition number ``scaled`` exceeds ``max_cond``."""
+    if scaled > max_cond:
+        raise DataError(
+            f"base regressor is ill-conditioned (condition number {cond:.3g}, {scaled:.3g} with "
+            f"its columns scaled to unit norm > {max_cond:.3g}): the data do not excite every "
+            "base parameter well enough", value=scaled, limit=max_cond
+        )
+
+
 def check_conditioning(w_base: np.ndarray, max_cond: float = DEFAULT_MAX_CONDITION) -> float:
     """The condition number of the base regressor; ValueError if it is rank deficient or
-    its condition number exceeds ``max_cond`` (``inf``: only rank deficiency is refused)."""
+    both its condition number and the one with unit columns (``equilibrated_condition``)
+    exceed ``max_cond`` (``inf``: only rank deficiency is refused)."""
     if not (isinstance(max_cond, (int, float)) and max_cond >= 1):
         raise InputError(f"maximum condition number must be a number >= 1, got {max_cond}",
                          value=max_cond)
@@ -138,10 +166,7 @@ def check_conditioning(w_base: np.ndarray, max_cond: float = DEFAULT_MAX_CONDITI
             f"{cond:.3g}): the data do not excite every base parameter", value=cond
         )
     if cond > max_cond:
-        raise DataError(
-            f"base regressor is ill-conditioned (condition number {cond:.3g} > {max_cond:.3g}): "
-            "the data do not excite every base parameter well enough", value=cond, limit=max_cond
-        )
+        refuse_ill_conditioned(cond, equilibrated_condition(w), max_cond)
     return cond
 
 

@@ -16,9 +16,11 @@ import numpy as np
 from identification.errors import DataError, InputError
 from identification.estimation.estimators import (
     Estimate,
+    equilibrated_condition,
     gcv_epsilon,
     method_options,
     numerical_rank,
+    refuse_ill_conditioned,
 )
 from identification.streaming.reduction import ReducedSystem
 
@@ -81,11 +83,9 @@ def check_conditioning(system: ReducedSystem, max_cond: float) -> float:
             f"base regressor is rank deficient (rank {rank} of {system.n_base}, condition "
             f"number {cond:.3g}): the data do not excite every base parameter", value=cond
         )
-    if cond > max_cond:
-        raise DataError(
-            f"base regressor is ill-conditioned (condition number {cond:.3g} > {max_cond:.3g}): "
-            "the data do not excite every base parameter well enough", value=cond, limit=max_cond
-        )
+    if cond > max_cond:  # the factor's columns have the regressor's norms
+        refuse_ill_conditioned(cond, equilibrated_condition(_split(system.factor())[0]),
+                               max_cond)
     return cond
 
 
