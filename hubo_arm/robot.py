@@ -28,7 +28,11 @@ from hubo_arm.profile import GENERIC, RobotProfile
 from hubo_arm.profiles import profile_for
 from identification.regressor.parameters import standard_parameter_names, standard_parameters
 from identification.urdf.checks import UrdfReport, check_urdf, joint_kinds
-from identification.urdf.reader import read_armature, revolute_urdf_text
+from identification.urdf.reader import (
+    read_armature,
+    rename_links_named_like_joints,
+    revolute_urdf_text,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -226,25 +230,8 @@ def _urdf_text(path: Path) -> str:
         raise HuboArmError(f"{path}: malformed URDF: {exc}") from exc
     if root.tag != "robot":
         raise HuboArmError(f"{path}: not a URDF (root element is <{root.tag}>, not <robot>)")
-    _rename_links_named_like_joints(root)
+    rename_links_named_like_joints(root)
     return revolute_urdf_text(root)
-
-
-def _rename_links_named_like_joints(root: etree._Element) -> None:
-    """A link named like a joint becomes ``<name>_link`` (SO-100's 'gripper' is both):
-    Pinocchio cannot lock a joint whose frame name another frame shares."""
-    joints = {joint.get("name") for joint in root.findall("joint")}
-    links = {link.get("name") for link in root.findall("link")}
-    for name in sorted(joints & links):
-        new = f"{name}_link"
-        while new in links or new in joints:
-            new += "_"
-        root.find(f"link[@name='{name}']").set("name", new)
-        for joint in root.findall("joint"):
-            for tag in ("parent", "child"):
-                element = joint.find(tag)
-                if element is not None and element.get("link") == name:
-                    element.set("link", new)
 
 
 def _resolve(name_or_path: str | Path) -> tuple[str, Path, str | None, list[str]]:

@@ -349,6 +349,12 @@ def main() -> int:
             for run in RUNS:
                 if run not in runs and run in earlier.get(row["robot"], {}):
                     row[run] = earlier[row["robot"]][run] | {"from": kept["machine"]}
+        done = {row["robot"] for row in rows}  # the robots not run now keep their rows
+        rows += [row | {"from": kept["machine"]} for name, row in earlier.items()
+                 if name not in done]
+        order = list(earlier) + [name for name in names if name not in earlier]
+        rows.sort(key=lambda row: order.index(row["robot"]))
+        names = [row["robot"] for row in rows]
         broad = broad or kept.get("broad_phase", [])
         runs = [r for r in RUNS if any(r in row for row in rows)]
     report = {"machine": machine, "settings": {"seed": args.seed, "runs": runs,

@@ -338,3 +338,22 @@ def test_stage_export_names_the_sidecar_and_keeps_the_coulomb_speed(hubo_offsets
     assert summary.sidecar == str(side) and side.is_file()
     assert any(str(side) in m and "f0" in m for m in messages)
     assert load_identified_dynamics(tmp_path / "id.urdf").coulomb_speed == 0.02
+
+
+def test_a_joint_named_like_a_link_exports_and_reloads(tmp_path):
+    """SO-100's 'gripper' names both a joint (locked) and a link: the export reloads with
+    the gripper locked, to the loader's own rigid-body torques (Pinocchio's rnea)."""
+    arm = load_robot("so100")
+    assert "gripper" not in arm.joint_names
+    theta = arm.parameters()
+    names = [f"{p}_{j + 1}" for j in range(arm.nv) for p in
+             ("m", "mx", "my", "mz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")]
+    out = tmp_path / "so100_identified.urdf"
+    export_identified_urdf(arm.urdf_path, out, arm.joint_names, theta, names)
+    model = load_identified_model(out, arm.joint_names)
+    rng = np.random.default_rng(0)
+    q = rng.uniform(arm.q_lower, arm.q_upper)
+    dq, ddq = rng.standard_normal((2, arm.nv))
+    expected = pin.rnea(arm.model, arm.data, q, dq, ddq)
+    got = pin.rnea(model, model.createData(), q, dq, ddq)
+    np.testing.assert_allclose(got, expected, rtol=1e-9, atol=1e-12)

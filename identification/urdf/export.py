@@ -48,7 +48,12 @@ from identification.physical.log_cholesky import N_LINK, inconsistent_links, ine
 from identification.regressor.friction import smooth_sign
 from identification.regressor.observation import ColumnSet, observation_matrix
 from identification.regressor.parameters import standard_parameter_names, standard_parameters
-from identification.urdf.reader import armature_of, parse_urdf, revolute_urdf_text
+from identification.urdf.reader import (
+    armature_of,
+    parse_urdf,
+    rename_links_named_like_joints,
+    revolute_urdf_text,
+)
 from identification.urdf.sidecar import (
     IN_SIDECAR,
     IN_URDF,
@@ -267,6 +272,7 @@ def load_identified_model(urdf: str | os.PathLike, joint_names: list[str]) -> pi
     Gravity is -9.81 m/s^2 along z.
     """
     root, where = parse_urdf(urdf)
+    rename_links_named_like_joints(root)  # Pinocchio cannot lock a joint named like a link
     try:
         model = pin.buildModelFromXML(revolute_urdf_text(root))
     except (RuntimeError, ValueError) as exc:

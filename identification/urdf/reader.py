@@ -23,6 +23,23 @@ def revolute_urdf_text(root: etree._Element) -> str:
     return etree.tostring(root, encoding="unicode")
 
 
+def rename_links_named_like_joints(root: etree._Element) -> None:
+    """A link named like a joint becomes ``<name>_link`` (SO-100's 'gripper' is both):
+    Pinocchio cannot lock a joint whose frame name another frame shares."""
+    joints = {joint.get("name") for joint in root.findall("joint")}
+    links = {link.get("name") for link in root.findall("link")}
+    for name in sorted(joints & links):
+        new = f"{name}_link"
+        while new in links or new in joints:
+            new += "_"
+        root.find(f"link[@name='{name}']").set("name", new)
+        for joint in root.findall("joint"):
+            for tag in ("parent", "child"):
+                element = joint.find(tag)
+                if element is not None and element.get("link") == name:
+                    element.set("link", new)
+
+
 def parse_urdf(urdf: str | os.PathLike) -> tuple[etree._Element, str]:
     """The root element of a URDF given as a path or as text, and how to name it."""
     text = str(urdf)
