@@ -618,3 +618,38 @@ def test_a_run_that_dies_midway_leaves_no_report_and_says_so(tmp_path, monkeypat
     assert manifest["status"] == "failed: killed" and manifest["seed"] == 1
     text = write_report(out)[0].read_text()
     assert "this run did not finish" in text and "failed: killed" in text
+
+
+def test_sigterm_marks_the_run_interrupted_and_leaves_no_temporaries(tmp_path):
+    """A pipeline stopped by SIGTERM while it works: exit code non-zero, pipeline.json
+    says 'interrupted (SIGTERM)', no temporary file (``.<name>.<pid>.*``) and no lock
+    is left in the run folder."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "hubo_arm", "pipeline", "--quick", "--out",
+                             str(out), "--quiet"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        manifest = out / "pipeline.json"
+        while time.monotonic() < deadline and proc.poll() is None:
+            if manifest.is_file() and (out / "excite").is_dir():
+                break
+            time.sleep(0.05)
+        assert proc.poll() is None, "the pipeline ended before it could be interrupted"
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode != 0
+    status = json.loads(manifest.read_text())["status"]
+    assert status.startswith("interrupted") and "SIGTERM" in status, (status, err)
+    pid = str(proc.pid)
+    left = [p for p in out.rglob("*") if f".{pid}." in p.name or p.name == ".hubo-arm.lock"]
+    assert not left, left
