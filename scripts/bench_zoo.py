@@ -241,11 +241,14 @@ def markdown(report: dict[str, Any]) -> str:
         if not rows:
             continue
         lines += [f"## {title}", ""]
-        earlier = next((row["from"] for _, row in rows if row.get("from")), None)
-        if earlier:
-            lines += [f"(This column from the run of {earlier['date_utc']}, load average at "
-                      f"start {earlier['load_average_at_start'][0]:.1f}, on the same code for "
-                      "this stage.)", ""]
+        dates = {}  # the earlier runs the column's cells come from, by date
+        for name, cell in rows:
+            if cell.get("from"):
+                dates.setdefault(cell["from"]["date_utc"], (cell["from"], []))[1].append(name)
+        for date, (earlier, names) in sorted(dates.items()):
+            which = "This column" if len(names) == len(rows) else ", ".join(names)
+            lines += [f"({which} from the run of {date}, load average at start "
+                      f"{earlier['load_average_at_start'][0]:.1f}.)", ""]
         if run == "excite":
             lines += ["| robot | pass | cond | evaluations (shrunk) | closest (m) | time (s) |",
                       "|---|---|---|---|---|---|"]
@@ -345,13 +348,16 @@ def main() -> int:
     if args.keep_from:  # the cells of an earlier run that this one did not redo
         kept = json.loads(Path(args.keep_from).read_text())
         earlier = {row["robot"]: row for row in kept.get("robots", [])}
+        def dated(cell: dict[str, Any]) -> dict[str, Any]:  # the run it came from
+            return {"from": kept["machine"]} | cell
+
         for row in rows:
             for run in RUNS:
                 if run not in runs and run in earlier.get(row["robot"], {}):
-                    row[run] = earlier[row["robot"]][run] | {"from": kept["machine"]}
+                    row[run] = dated(earlier[row["robot"]][run])
         done = {row["robot"] for row in rows}  # the robots not run now keep their rows
-        rows += [row | {"from": kept["machine"]} for name, row in earlier.items()
-                 if name not in done]
+        rows += [{k: dated(v) if k in RUNS else v for k, v in row.items()}
+                 for name, row in earlier.items() if name not in done]
         order = list(earlier) + [name for name in names if name not in earlier]
         rows.sort(key=lambda row: order.index(row["robot"]))
         names = [row["robot"] for row in rows]
