@@ -251,14 +251,9 @@ def simulate(
     steps, hold = step_counts(duration, dt, control_dt, noise_std, rng)
     noise_q, noise_qd = (float(x) for x in noise_std)
     qd_limit = np.full(n, 1000.0) if qd_limit is None else np.asarray(qd_limit, dtype=float)
-
     t = np.arange(steps + 1) * dt
-    fine = sample(trajectory, np.arange(2 * steps + 1) * (0.5 * dt), n)
+    fine, q, qd = _desired_and_initial(trajectory, steps, dt, n, q0, qd0)
     q_des, qd_des, qdd_des = (a[::2] for a in fine)
-    q = np.array(q_des[0] if q0 is None else q0, dtype=float)
-    qd = np.array(qd_des[0] if qd0 is None else qd0, dtype=float)
-    if q.shape != (n,) or qd.shape != (n,):
-        raise ValueError(f"initial state must have {n} joint values")
 
     plant = model
     plant_data = plant.createData()
@@ -321,26 +316,49 @@ def simulate(
             break
         if (k + 1) % report_every == 0:
             progress(f"simulated {t[k + 1]:.2f} / {t[-1]:.2f} s")
-    if stopped:  # the run ends at the first state outside the limits
-        t, q_des, qd_des = t[:steps + 1], q_des[:steps + 1], qd_des[:steps + 1]
-        out_q, out_qd, out_theta = out_q[:steps + 1], out_qd[:steps + 1], out_theta[:steps + 1]
     _check_state(t[steps], q, qd, qd_limit, joint_names)
     out_theta[steps] = controller.theta_hat
     taus.append(taus[-1] if steps else tau)
-    out_tau = np.array(taus, dtype=float).reshape(steps + 1, n)
-    out_q, out_qd = np.ascontiguousarray(out_q), np.ascontiguousarray(out_qd)
-    if not (np.isfinite(out_q).all() and np.isfinite(out_qd).all() and
-            np.isfinite(out_tau).all() and np.isfinite(out_theta).all()):
-        k = int(np.argmax(~np.isfinite(np.hstack([out_q, out_qd, out_tau, out_theta])).any(1)))
+    m = steps + 1  # rows kept: all of them, or up to the first state outside the limits
+    return _result(controller, t[:m], out_q[:m], out_qd[:m], q_des[:m], qd_des[:m],
+                   np.array(taus, dtype=float).reshape(m, n), out_theta[:m], limits, stopped)
+
+
+def _desired_and_initial(
+    trajectory: Trajectory, steps: int, dt: float, n: int,
+    q0: np.ndarray | None, qd0: np.ndarray | None,
+) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray], np.ndarray, np.ndarray]:
+    """The desired (q, qd, qdd) at every half step (rad, rad/s, rad/s^2) and the
+    initial state (default: on the desired trajectory at t = 0); ValueError on a
+    wrong-sized initial state."""
+    fine = sample(trajectory, np.arange(2 * steps + 1) * (0.5 * dt), n)
+    q = np.array(fine[0][0] if q0 is None else q0, dtype=float)
+    qd = np.array(fine[1][0] if qd0 is None else qd0, dtype=float)
+    if q.shape != (n,) or qd.shape != (n,):
+        raise ValueError(f"initial state must have {n} joint values")
+    return fine, q, qd
+
+
+def _result(
+    controller: SlotineLiController, t: np.ndarray, q: np.ndarray, qd: np.ndarray,
+    q_des: np.ndarray, qd_des: np.ndarray, tau: np.ndarray, theta: np.ndarray,
+    limits: JointLimits | None, stopped: bool,
+) -> SimulationResult:
+    """The run's time series with its sliding variable and limit report; ValueError
+    naming the first time with a non-finite state, torque or parameter."""
+    q, qd = np.ascontiguousarray(q), np.ascontiguousarray(qd)
+    if not (np.isfinite(q).all() and np.isfinite(qd).all() and
+            np.isfinite(tau).all() and np.isfinite(theta).all()):
+        k = int(np.argmax(~np.isfinite(np.hstack([q, qd, tau, theta])).any(1)))
         raise ValueError(f"simulation diverged at t = {t[k]:.3f} s: non-finite state or torque")
-    e = out_q - q_des
+    e = q - q_des
     lam = controller.lam
-    s = out_qd - qd_des + (e * lam if lam.ndim == 1 else e @ lam.T)
+    s = qd - qd_des + (e * lam if lam.ndim == 1 else e @ lam.T)
     return SimulationResult(
-        t=t, q=out_q, qd=out_qd, q_d=q_des, qd_d=qd_des, tau=out_tau, theta_hat=out_theta,
+        t=t, q=q, qd=qd, q_d=q_des, qd_d=qd_des, tau=tau, theta_hat=theta,
         s=s, saturation_count=controller.saturation_count.copy(),
         controller_steps=controller.steps,
-        limits=None if limits is None else limit_report(t, out_q, out_qd, limits, stopped),
+        limits=None if limits is None else limit_report(t, q, qd, limits, stopped),
     )
 
 
