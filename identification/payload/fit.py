@@ -350,6 +350,20 @@ def _point_mass_parameters(m: float, c: np.ndarray) -> tuple[np.ndarray, np.ndar
 # ---------------------------------------------------------------- the estimate
 
 
+@dataclass
+class _Fitted:
+    """A fit of the payload (the ten parameters at FRAME, then the friction re-fit) with
+    its standard deviations (SI units)."""
+
+    p: np.ndarray
+    payload: PayloadInertia
+    mass_std: float
+    com_std: np.ndarray
+    inertia_std: np.ndarray | None
+    friction_std: np.ndarray
+    projected: bool = False
+
+
 def estimate_payload(model: pin.Model, system: LoadedSystem, frame: str, theta0: np.ndarray,
                      refit_friction: bool = False,
                      unloaded_std: tuple[np.ndarray, np.ndarray] | None = None,
@@ -363,35 +377,14 @@ def estimate_payload(model: pin.Model, system: LoadedSystem, frame: str, theta0:
     logs' noise only. ``unloaded_rms``: the unloaded fit's residual RMS per joint (N m,
     params.json ``residual_rms``): a loaded fit leaving more than ``RESIDUAL_HINT`` times it
     is pointed out (``lines``)."""
-    from scipy.optimize import least_squares
-
     base_indices = None if unloaded_std is None else np.asarray(unloaded_std[0], dtype=int)
     blocks, joint = _blocks(system, model, frame, theta0, refit_friction, base_indices)
-    n_p = blocks.n
     start = np.concatenate([np.zeros(N_PAYLOAD), blocks.friction_before])
-    dof = int(blocks.equations.sum()) - n_p
-    if dof <= 0:
-        raise DataError(f"payload: {int(blocks.equations.sum())} equations kept for {n_p} "
-                        "parameters: record a longer loaded run")
-    weights = (blocks.equations > 0).astype(float)
-    p = start
-    for _ in range(2):  # ordinary, then weighted by each joint's residual RMS
-        a, b = blocks.stacked(weights)
-        scale = np.linalg.norm(a, axis=0)
-        scale[scale == 0] = 1.0
-        p = np.linalg.lstsq(a / scale, b, rcond=None)[0] / scale
-        sigma = blocks.joint_rms(p)
-        floor = max(1e-9 * float(sigma.max()), 1e-15)
-        weights = np.where(blocks.equations > 0, 1.0 / np.maximum(sigma, floor), 0.0)
+    p, weights = _weighted_least_squares(blocks, start)
     a, b = blocks.stacked(weights)
-    # the mass and centre of mass (with the friction re-fit) must be determined
-    point_columns = [0, 1, 2, 3, *range(N_PAYLOAD, n_p)]
-    rank = _rank(a[:, point_columns])
-    if rank < len(point_columns):
-        raise DataError(f"payload: the loaded logs do not determine the mass and centre of "
-                        f"mass at {frame} (rank {rank} of {len(point_columns)}): move the "
-                        f"joints between the base and {frame} more", value=frame)
-    covariance = _covariance(a, a @ p - b, dof, system.inflation)
+    _check_point_determined(a, blocks.n, frame)
+    covariance = _covariance(a, a @ p - b, int(blocks.equations.sum()) - blocks.n,
+                             system.inflation)
     unloaded = (None if unloaded_std is None else
                 _unloaded_covariance(blocks, weights, np.asarray(unloaded_std[1], dtype=float)))
     noise_std = np.sqrt(np.diag(covariance)[:N_PAYLOAD])
@@ -399,97 +392,22 @@ def estimate_payload(model: pin.Model, system: LoadedSystem, frame: str, theta0:
         covariance = covariance + _propagated(a, blocks.stacked_base(weights), unloaded)
     phi = p[:N_PAYLOAD]
     phi_std = np.sqrt(np.diag(covariance)[:N_PAYLOAD])
-    full_rank = _rank(a) == n_p
-    wald, note = None, ""
-    if not full_rank:
-        note = (f"the loaded logs do not determine the payload's inertia at {frame} (rank "
-                f"{_rank(a)} of {n_p}): a point mass is used")
-    elif not phi[0] > MASS_SIGMAS * phi_std[0]:
-        note = "no inertia without a mass seen: a point mass is used"
+    note, wald = _inertia_unseen(a, phi, phi_std, covariance, frame)
+    if note:
+        fitted = _point_mass_fit(a, b, p, blocks, weights, system.inflation, unloaded)
     else:
-        g = inertia_about_com_vector(phi)
-        jac = outputs_jacobian(phi)[4:]
-        cov_g = jac @ covariance[:N_PAYLOAD, :N_PAYLOAD] @ jac.T
-        wald = float(g @ np.linalg.lstsq(cov_g, g, rcond=None)[0])
-        if wald <= INERTIA_CHI2:
-            note = (f"the loaded logs do not see the payload's inertia about its centre of mass "
-                    f"(Wald statistic {wald:.3g} <= {INERTIA_CHI2:.3g}, chi-square 6 dof at 99 "
-                    "%): a point mass is used")
-    seen = not note
-    projected = False
-    if seen:
-        ok, _ = is_physically_consistent(phi)
-        if not ok:  # fitted again where every value is a physical body
-            projected = True
-            eta0 = from_dynamic_parameters(nearest_consistent(phi))
-
-            def residual(x: np.ndarray) -> np.ndarray:
-                return a @ np.concatenate([to_dynamic_parameters(x[:N_PAYLOAD]),
-                                           x[N_PAYLOAD:]]) - b
-
-            def derivative(x: np.ndarray) -> np.ndarray:
-                return np.hstack([a[:, :N_PAYLOAD] @ jacobian(x[:N_PAYLOAD]), a[:, N_PAYLOAD:]])
-
-            x0 = np.concatenate([eta0, p[N_PAYLOAD:]])
-            bound = np.full(x0.shape, np.inf)
-            bound[:4] = LOG_BOUND  # alpha, d1..d3 are logarithms: no overflow of exp
-            x0[:4] = np.clip(x0[:4], -0.9 * LOG_BOUND, 0.9 * LOG_BOUND)
-            found = least_squares(residual, x0, jac=derivative, bounds=(-bound, bound),
-                                  x_scale="jac", method="trf", max_nfev=500)
-            p = np.concatenate([to_dynamic_parameters(found.x[:N_PAYLOAD]),
-                                found.x[N_PAYLOAD:]])
-        values = outputs(p[:N_PAYLOAD])
-        jac = outputs_jacobian(p[:N_PAYLOAD])
-        std = np.sqrt(np.maximum(np.diag(jac @ covariance[:N_PAYLOAD, :N_PAYLOAD] @ jac.T), 0))
-        payload = PayloadInertia(float(values[0]), values[1:4], _symmetric(values[4:]))
-        com_std, inertia_std = std[1:4], _symmetric(std[4:])
-        mass_std = float(std[0])
-        friction_std = np.sqrt(np.diag(covariance)[N_PAYLOAD:])
-    else:
-        m0 = max(float(phi[0]), 1e-6)
-        c0 = phi[1:4] / m0 if phi[0] > 0 else np.zeros(3)
-        x0 = np.concatenate([[m0], c0, p[N_PAYLOAD:]])
-
-        def residual(x: np.ndarray) -> np.ndarray:
-            values, _ = _point_mass_parameters(x[0], x[1:4])
-            return a @ np.concatenate([values, x[4:]]) - b
-
-        def derivative(x: np.ndarray) -> np.ndarray:
-            _, jac = _point_mass_parameters(x[0], x[1:4])
-            return np.hstack([a[:, :N_PAYLOAD] @ jac, a[:, N_PAYLOAD:]])
-
-        lower = np.full(x0.shape, -np.inf)
-        lower[0] = 0.0
-        found = least_squares(residual, x0, jac=derivative, bounds=(lower, np.inf),
-                              x_scale="jac", method="trf", max_nfev=500)
-        x = found.x
-        values, _ = _point_mass_parameters(x[0], x[1:4])
-        p = np.concatenate([values, x[4:]])
-        cov_x = _covariance(derivative(x), residual(x), int(blocks.equations.sum()) - len(x),
-                            system.inflation)
-        if unloaded is not None:
-            cov_x = cov_x + _propagated(derivative(x), blocks.stacked_base(weights), unloaded)
-        std = np.sqrt(np.maximum(np.diag(cov_x), 0))
-        payload = PayloadInertia.point_mass(float(x[0]), x[1:4])
-        mass_std, com_std, inertia_std = float(std[0]), std[1:4], None
-        friction_std = std[4:]
-    friction = None
-    if blocks.friction:
-        after = p[N_PAYLOAD:]
-        before = blocks.friction_before
-        percent = [100.0 * float(x - y) / abs(float(y)) if y != 0 else None
-                   for x, y in zip(after, before, strict=True)]
-        friction = {"names": [system.column_names[i] for i in blocks.friction],
-                    "before": before, "after": after, "std": friction_std,
-                    "change": after - before, "change_percent": percent}
-    ok, _ = payload.consistent()
+        fitted = _inertia_fit(a, b, p, covariance)
+    ok, _ = fitted.payload.consistent()
     return PayloadEstimate(
-        frame=frame, joint=str(model.names[joint]), payload=payload, mass_std=mass_std,
-        com_std=np.asarray(com_std), inertia_std=inertia_std, inertia_identified=seen,
+        frame=frame, joint=str(model.names[joint]), payload=fitted.payload,
+        mass_std=fitted.mass_std, com_std=np.asarray(fitted.com_std),
+        inertia_std=fitted.inertia_std, inertia_identified=not note,
         inertia_note=note or "inertia about the centre of mass identified", inertia_wald=wald,
-        consistent=ok, projected=projected, least_squares=phi, least_squares_std=phi_std,
-        residual_rms_unloaded=blocks.joint_rms(start), residual_rms=blocks.joint_rms(p),
-        joint_weights=weights, equations=blocks.equations, friction=friction,
+        consistent=ok, projected=fitted.projected, least_squares=phi,
+        least_squares_std=phi_std, residual_rms_unloaded=blocks.joint_rms(start),
+        residual_rms=blocks.joint_rms(fitted.p), joint_weights=weights,
+        equations=blocks.equations,
+        friction=_friction_change(blocks, system.column_names, fitted),
         extras={"n_samples": int(system.n_samples), "min_speed": float(system.min_speed),
                 "variance_inflation": float(system.inflation),
                 "uncertainty_from": ("the loaded logs' noise and the unloaded model's "
@@ -498,3 +416,138 @@ def estimate_payload(model: pin.Model, system: LoadedSystem, frame: str, theta0:
                 "least_squares_noise_std": noise_std.tolist(),
                 "unloaded_fit_rms": (None if unloaded_rms is None else
                                      [float(v) for v in unloaded_rms])})
+
+
+def _weighted_least_squares(blocks: _Blocks, start: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Ordinary least squares, then weighted by each joint's residual RMS: the
+    parameters and the joints' weights (1 / N m); DataError when too few equations."""
+    n_p = blocks.n
+    if int(blocks.equations.sum()) - n_p <= 0:
+        raise DataError(f"payload: {int(blocks.equations.sum())} equations kept for {n_p} "
+                        "parameters: record a longer loaded run")
+    weights = (blocks.equations > 0).astype(float)
+    p = start
+    for _ in range(2):
+        a, b = blocks.stacked(weights)
+        scale = np.linalg.norm(a, axis=0)
+        scale[scale == 0] = 1.0
+        p = np.linalg.lstsq(a / scale, b, rcond=None)[0] / scale
+        sigma = blocks.joint_rms(p)
+        floor = max(1e-9 * float(sigma.max()), 1e-15)
+        weights = np.where(blocks.equations > 0, 1.0 / np.maximum(sigma, floor), 0.0)
+    return p, weights
+
+
+def _check_point_determined(a: np.ndarray, n_p: int, frame: str) -> None:
+    """DataError unless the mass and centre of mass (with any friction re-fit) are
+    determined by the weighted system ``a``."""
+    point_columns = [0, 1, 2, 3, *range(N_PAYLOAD, n_p)]
+    rank = _rank(a[:, point_columns])
+    if rank < len(point_columns):
+        raise DataError(f"payload: the loaded logs do not determine the mass and centre of "
+                        f"mass at {frame} (rank {rank} of {len(point_columns)}): move the "
+                        f"joints between the base and {frame} more", value=frame)
+
+
+def _inertia_unseen(a: np.ndarray, phi: np.ndarray, phi_std: np.ndarray,
+                    covariance: np.ndarray, frame: str) -> tuple[str, float | None]:
+    """Why a point mass is used (``''``: the inertia about the centre of mass is seen) and
+    the Wald statistic of that inertia (None when not computed)."""
+    n_p = a.shape[1]
+    if _rank(a) != n_p:
+        return (f"the loaded logs do not determine the payload's inertia at {frame} (rank "
+                f"{_rank(a)} of {n_p}): a point mass is used"), None
+    if not phi[0] > MASS_SIGMAS * phi_std[0]:
+        return "no inertia without a mass seen: a point mass is used", None
+    g = inertia_about_com_vector(phi)
+    jac = outputs_jacobian(phi)[4:]
+    cov_g = jac @ covariance[:N_PAYLOAD, :N_PAYLOAD] @ jac.T
+    wald = float(g @ np.linalg.lstsq(cov_g, g, rcond=None)[0])
+    if wald <= INERTIA_CHI2:
+        return (f"the loaded logs do not see the payload's inertia about its centre of mass "
+                f"(Wald statistic {wald:.3g} <= {INERTIA_CHI2:.3g}, chi-square 6 dof at 99 "
+                "%): a point mass is used"), wald
+    return "", wald
+
+
+def _inertia_fit(a: np.ndarray, b: np.ndarray, p: np.ndarray,
+                 covariance: np.ndarray) -> _Fitted:
+    """The seen inertia: the least-squares values, fitted again in log-Cholesky
+    parameters (every value a physical body) when they are not a physical body."""
+    from scipy.optimize import least_squares
+
+    projected = not is_physically_consistent(p[:N_PAYLOAD])[0]
+    if projected:
+        eta0 = from_dynamic_parameters(nearest_consistent(p[:N_PAYLOAD]))
+
+        def residual(x: np.ndarray) -> np.ndarray:
+            return a @ np.concatenate([to_dynamic_parameters(x[:N_PAYLOAD]),
+                                       x[N_PAYLOAD:]]) - b
+
+        def derivative(x: np.ndarray) -> np.ndarray:
+            return np.hstack([a[:, :N_PAYLOAD] @ jacobian(x[:N_PAYLOAD]), a[:, N_PAYLOAD:]])
+
+        x0 = np.concatenate([eta0, p[N_PAYLOAD:]])
+        bound = np.full(x0.shape, np.inf)
+        bound[:4] = LOG_BOUND  # alpha, d1..d3 are logarithms: no overflow of exp
+        x0[:4] = np.clip(x0[:4], -0.9 * LOG_BOUND, 0.9 * LOG_BOUND)
+        found = least_squares(residual, x0, jac=derivative, bounds=(-bound, bound),
+                              x_scale="jac", method="trf", max_nfev=500)
+        p = np.concatenate([to_dynamic_parameters(found.x[:N_PAYLOAD]), found.x[N_PAYLOAD:]])
+    values = outputs(p[:N_PAYLOAD])
+    jac = outputs_jacobian(p[:N_PAYLOAD])
+    std = np.sqrt(np.maximum(np.diag(jac @ covariance[:N_PAYLOAD, :N_PAYLOAD] @ jac.T), 0))
+    return _Fitted(p=p, payload=PayloadInertia(float(values[0]), values[1:4],
+                                               _symmetric(values[4:])),
+                   mass_std=float(std[0]), com_std=std[1:4], inertia_std=_symmetric(std[4:]),
+                   friction_std=np.sqrt(np.diag(covariance)[N_PAYLOAD:]), projected=projected)
+
+
+def _point_mass_fit(a: np.ndarray, b: np.ndarray, p: np.ndarray, blocks: _Blocks,
+                    weights: np.ndarray, inflation: float,
+                    unloaded: np.ndarray | None) -> _Fitted:
+    """A point mass (mass >= 0 and centre of mass, with any friction re-fit) by bounded
+    nonlinear least squares from the least-squares values ``p``."""
+    from scipy.optimize import least_squares
+
+    phi = p[:N_PAYLOAD]
+    m0 = max(float(phi[0]), 1e-6)
+    c0 = phi[1:4] / m0 if phi[0] > 0 else np.zeros(3)
+    x0 = np.concatenate([[m0], c0, p[N_PAYLOAD:]])
+
+    def residual(x: np.ndarray) -> np.ndarray:
+        values, _ = _point_mass_parameters(x[0], x[1:4])
+        return a @ np.concatenate([values, x[4:]]) - b
+
+    def derivative(x: np.ndarray) -> np.ndarray:
+        _, jac = _point_mass_parameters(x[0], x[1:4])
+        return np.hstack([a[:, :N_PAYLOAD] @ jac, a[:, N_PAYLOAD:]])
+
+    lower = np.full(x0.shape, -np.inf)
+    lower[0] = 0.0
+    x = least_squares(residual, x0, jac=derivative, bounds=(lower, np.inf),
+                      x_scale="jac", method="trf", max_nfev=500).x
+    values, _ = _point_mass_parameters(x[0], x[1:4])
+    cov_x = _covariance(derivative(x), residual(x), int(blocks.equations.sum()) - len(x),
+                        inflation)
+    if unloaded is not None:
+        cov_x = cov_x + _propagated(derivative(x), blocks.stacked_base(weights), unloaded)
+    std = np.sqrt(np.maximum(np.diag(cov_x), 0))
+    return _Fitted(p=np.concatenate([values, x[4:]]),
+                   payload=PayloadInertia.point_mass(float(x[0]), x[1:4]),
+                   mass_std=float(std[0]), com_std=std[1:4], inertia_std=None,
+                   friction_std=std[4:])
+
+
+def _friction_change(blocks: _Blocks, column_names: list[str],
+                     fitted: _Fitted) -> dict[str, Any] | None:
+    """The re-fitted friction values against the unloaded ones (None without a re-fit)."""
+    if not blocks.friction:
+        return None
+    after = fitted.p[N_PAYLOAD:]
+    before = blocks.friction_before
+    percent = [100.0 * float(x - y) / abs(float(y)) if y != 0 else None
+               for x, y in zip(after, before, strict=True)]
+    return {"names": [column_names[i] for i in blocks.friction], "before": before,
+            "after": after, "std": fitted.friction_std, "change": after - before,
+            "change_percent": percent}
