@@ -211,6 +211,13 @@ def test_bad_npz_and_unknown_format(tmp_path):
     (tmp_path / "x.npz").write_text("not a zip")
     with pytest.raises(ValueError, match="not a readable NPZ"):
         read_data(tmp_path / "x.npz", JOINTS)
+    # a member name flagged UTF-8 whose bytes are not (one byte of the archive damaged)
+    np.savez(tmp_path / "u.npz", **{"t": np.arange(3.0), "q_\u00e9": np.zeros(3)})
+    raw = (tmp_path / "u.npz").read_bytes()
+    assert raw.count("\u00e9".encode()) == 2  # the local header's and the directory's
+    (tmp_path / "u.npz").write_bytes(raw.replace("\u00e9".encode(), b"\xc3\x28"))
+    with pytest.raises(ValueError, match="u.npz: not a readable NPZ"):
+        read_data(tmp_path / "u.npz", JOINTS)
     (tmp_path / "d.txt").write_text("t\n0\n")
     with pytest.raises(ValueError, match="unknown data format '.txt'"):
         read_data(tmp_path / "d.txt", JOINTS)

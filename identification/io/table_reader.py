@@ -239,7 +239,7 @@ def npz_shapes(path: str | os.PathLike) -> dict[str, tuple[tuple[int, ...], np.d
                         continue
                 out[member[:-4]] = (tuple(shape), dtype)
     except (zipfile.BadZipFile, OSError, EOFError, RuntimeError, NotImplementedError,
-            zlib.error) as exc:
+            zlib.error, ValueError) as exc:  # ValueError: e.g. a member name not UTF-8
         raise ValueError(f"{path}: not a readable NPZ file") from exc
     return out
 
