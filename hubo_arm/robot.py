@@ -367,7 +367,48 @@ def load_robot(name_or_path: str | Path = "hubo_arm", joints: list[str] | None =
                                "to keep", joint=twice[0])
     text = _urdf_text(urdf_path)
     report = _check_content(text, urdf_path, joints)
-    urdf_warnings = report.warnings
+    model, visual, collision = _build_models(text, urdf_path, package_dirs)
+    locked = _locked_joints(model, urdf_path, joints, report.fixed_by_limits)
+    model, visual, collision = _serial_chain(model, visual, collision, urdf_path, locked)
+    model.gravity = pin.Motion(np.array([0, 0, -9.81, 0, 0, 0]))
+    names = [model.names[j] for j in range(1, model.njoints)]
+    model.armature = read_armature(text, names)  # <dynamics armature> of exported URDFs
+    q_lower, q_upper, v_max, tau_max, defaulted = _limits_with_defaults(model, urdf_path)
+    profile = profile_for(name)
+    excitation = profile.excitation_limits(names)
+    if excitation is not None:
+        q_exc_lower, q_exc_upper = excitation
+    else:
+        q_exc_lower, q_exc_upper = q_lower.copy(), q_upper.copy()
+    if tool_frame is None or not model.existFrame(tool_frame):
+        tool_frame = model.frames[len(model.frames) - 1].name
+    return Robot(
+        name=name,
+        urdf_path=urdf_path,
+        model=model,
+        visual_model=visual,
+        collision_model=collision,
+        q_lower=q_lower,
+        q_upper=q_upper,
+        v_max=v_max,
+        tau_max=tau_max,
+        q_exc_lower=q_exc_lower,
+        q_exc_upper=q_exc_upper,
+        tool_frame=tool_frame,
+        package_dirs=package_dirs,
+        joints=list(joints) if joints is not None else None,
+        defaulted_limits=defaulted,
+        fixed_by_limits={n: v for n, v in report.fixed_by_limits.items() if n in locked},
+        profile=profile,
+        urdf_warnings=report.warnings,
+    )
+
+
+def _build_models(text: str, urdf_path: Path, package_dirs: list[str]
+                  ) -> tuple[pin.Model, pin.GeometryModel, pin.GeometryModel]:
+    """The kinematic and dynamic model and the visual and collision geometry of the URDF
+    ``text`` (missing meshes warned about once and left out); HuboArmError with the
+    parser's first complaint when Pinocchio cannot read it."""
     geometry_text, missing, total = without_missing_meshes(text, urdf_path, package_dirs)
     if missing and str(urdf_path) not in _WARNED_MESHES:  # once per file and process
         _WARNED_MESHES.add(str(urdf_path))
@@ -398,7 +439,14 @@ def load_robot(name_or_path: str | Path = "hubo_arm", joints: list[str] | None =
             raise HuboArmError(f"{urdf_path}: a mesh or shape of its geometry cannot be read "
                                f"(Pinocchio: {first})") from exc
         raise HuboArmError(f"{urdf_path}: Pinocchio cannot load it: {first}") from exc
+    return model, visual, collision
 
+
+def _locked_joints(model: pin.Model, urdf_path: Path, joints: list[str] | None,
+                   fixed_by_limits: dict[str, float]) -> list[str]:
+    """The joints to lock: those not in ``joints``, or by default the gripper, finger and
+    hand joints and those whose limits are equal (warned about); HuboArmError for an
+    unknown joint or a kept joint that cannot move."""
     all_names = [model.names[j] for j in range(1, model.njoints)]
     if joints is not None:
         unknown = [n for n in joints if n not in all_names]
@@ -406,21 +454,27 @@ def load_robot(name_or_path: str | Path = "hubo_arm", joints: list[str] | None =
             raise HuboArmError(
                 f"{urdf_path}: unknown joint '{unknown[0]}' (joints: {', '.join(all_names)})"
             )
-        locked = [n for n in all_names if n not in joints]
-        cannot = [n for n in joints if n in report.fixed_by_limits]
+        cannot = [n for n in joints if n in fixed_by_limits]
         if cannot:
-            value = report.fixed_by_limits[cannot[0]]
+            value = fixed_by_limits[cannot[0]]
             raise HuboArmError(
                 f"{urdf_path}: joint '{cannot[0]}' cannot move: its lower and upper position "
                 f"limits are both {value:.6g}; leave it out of the joints (it is then locked "
                 "there) or give it a range", joint=cannot[0], value=value)
-    else:
-        locked = [n for n in all_names if LOCKED_BY_DEFAULT.search(n)]
-        fixed = [n for n in all_names if n in report.fixed_by_limits and n not in locked]
-        locked += fixed
-        _warn_once(urdf_path, "fixed", fixed, lambda names: (
-            f"{urdf_path}: joint{'s' if len(names) > 1 else ''} {', '.join(names)} cannot move "
-            "(lower and upper position limits equal): locked there as fixed joints"))
+        return [n for n in all_names if n not in joints]
+    locked = [n for n in all_names if LOCKED_BY_DEFAULT.search(n)]
+    fixed = [n for n in all_names if n in fixed_by_limits and n not in locked]
+    _warn_once(urdf_path, "fixed", fixed, lambda names: (
+        f"{urdf_path}: joint{'s' if len(names) > 1 else ''} {', '.join(names)} cannot move "
+        "(lower and upper position limits equal): locked there as fixed joints"))
+    return locked + fixed
+
+
+def _serial_chain(model: pin.Model, visual: pin.GeometryModel, collision: pin.GeometryModel,
+                  urdf_path: Path, locked: list[str]
+                  ) -> tuple[pin.Model, pin.GeometryModel, pin.GeometryModel]:
+    """The models with the ``locked`` joints fixed at their neutral value (clipped to the
+    limits); HuboArmError unless the rest is a serial chain of 1-DOF joints."""
     for jid in range(1, model.njoints):
         if model.joints[jid].nv != 1 or model.joints[jid].nq != 1:
             if model.names[jid] not in locked:
@@ -438,10 +492,13 @@ def load_robot(name_or_path: str | Path = "hubo_arm", joints: list[str] | None =
         model.parents[j] != j - 1 for j in range(1, model.njoints)
     ):
         raise HuboArmError(f"{urdf_path}: the kept joints do not form a serial chain")
-    model.gravity = pin.Motion(np.array([0, 0, -9.81, 0, 0, 0]))
-    kept = [model.names[j] for j in range(1, model.njoints)]
-    model.armature = read_armature(text, kept)  # <dynamics armature> of exported URDFs
+    return model, visual, collision
 
+
+def _limits_with_defaults(model: pin.Model, urdf_path: Path) -> tuple[
+        np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, list[str]]]:
+    """Position (rad or m), velocity and effort limits with the defaults where the URDF
+    gives none (each warned about once), and the joints defaulted per kind."""
     q_lower = np.array(model.lowerPositionLimit, dtype=float)
     q_upper = np.array(model.upperPositionLimit, dtype=float)
     # Missing position limits (neither lower nor upper in the URDF; Pinocchio reads 0, 0):
@@ -464,34 +521,7 @@ def load_robot(name_or_path: str | Path = "hubo_arm", joints: list[str] | None =
         _warn_once(urdf_path, kind, joints_missing, lambda names, k=kind: (
             f"{urdf_path}: the URDF gives no {k} limit for joint"
             f"{'s' if len(names) > 1 else ''} {', '.join(names)}: {defaults[k]} used"))
-    profile = profile_for(name)
-    excitation = profile.excitation_limits(names)
-    if excitation is not None:
-        q_exc_lower, q_exc_upper = excitation
-    else:
-        q_exc_lower, q_exc_upper = q_lower.copy(), q_upper.copy()
-    if tool_frame is None or not model.existFrame(tool_frame):
-        tool_frame = model.frames[len(model.frames) - 1].name
-    return Robot(
-        name=name,
-        urdf_path=urdf_path,
-        model=model,
-        visual_model=visual,
-        collision_model=collision,
-        q_lower=q_lower,
-        q_upper=q_upper,
-        v_max=v_max,
-        tau_max=tau_max,
-        q_exc_lower=q_exc_lower,
-        q_exc_upper=q_exc_upper,
-        tool_frame=tool_frame,
-        package_dirs=package_dirs,
-        joints=list(joints) if joints is not None else None,
-        defaulted_limits={kind: n for kind, n in defaulted.items() if n},
-        fixed_by_limits={n: v for n, v in report.fixed_by_limits.items() if n in locked},
-        profile=profile,
-        urdf_warnings=urdf_warnings,
-    )
+    return q_lower, q_upper, v_max, tau_max, {k: n for k, n in defaulted.items() if n}
 
 
 _WARNED: set[str] = set()
