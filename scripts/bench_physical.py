@@ -22,14 +22,17 @@ contiguous time blocks of the run), the held-out minimum of its path, and the ol
 automatic rule (fit tolerance, no blocks).
 
 Part 2, the real KUKA LWR4+ logs (``shared/data/kuka_lwr4``, skipped when absent):
-identify on measurements_2 + 3 (and, through the stages, on measurements_2 alone),
-validate on measurements_1, (a) through the stages (``run_identify`` / ``run_validate``,
-default settings, the arrays written as the toolkit's 1-D columns in a temporary NPZ):
-ridge and physical; (b) the same regression
+identify on measurements_2 + 3 (and, through the stages, on measurements_2 alone and on
+measurements_3 alone), validate on measurements_1, (a) through the stages
+(``run_identify`` / ``run_validate``, default settings, the arrays written as the
+toolkit's 1-D columns in a temporary NPZ): ridge and physical; (b) the same regression
 in memory (measured derivatives, the stage's default friction model and slow-sample
 mask), to compare the weight rules on one system: held-out blocks = the runs, 5 time
-blocks per run, and the fit tolerance (no blocks). Every link mass against the URDF's, the total,
-the held-out RMS (N m) against the default ridge estimate's.
+blocks per run, and the fit tolerance (no blocks); (c) where the consistency cost comes
+from: the problem of runs 2 + 3 with rotor inertia solved at given weights with one
+family of constraints released (the signs of Ia, fv, fc; one link's pseudo-inertia;
+all of them). Every link mass against the URDF's, the total, the held-out RMS (N m)
+against the default ridge estimate's (or OLS's).
 
 Writes docs/benchmarks/physical.md and docs/benchmarks/physical.json.
 
@@ -70,12 +73,13 @@ from identification.io.atomic import atomic_write_json, atomic_write_text  # noq
 from identification.io.json_file import to_jsonable  # noqa: E402
 from identification.logs.measurement import harmonic_drive_friction  # noqa: E402
 from identification.physical.blocks import DEFAULT_BLOCKS, dense_blocks  # noqa: E402
-from identification.physical.estimate import physical_estimate  # noqa: E402
+from identification.physical.estimate import PATH_STEP, physical_estimate  # noqa: E402
 from identification.physical.plausibility import (  # noqa: E402
     MASS_RATIO_RANGE,
     TOTAL_MASS_TOLERANCE,
     plausibility_report,
 )
+from identification.physical.problem import PhysicalProblem, nominal_links  # noqa: E402
 from identification.regressor.base_parameters import compute_base_parameters  # noqa: E402
 from identification.regressor.friction import (  # noqa: E402
     default_coulomb_speed,
@@ -293,7 +297,8 @@ def kuka_link_record(theta: np.ndarray, prior: np.ndarray, robot: Robot) -> dict
             "total_mass_error": report.total_mass_error, "flags": report.flags}
 
 
-KUKA_TRAINING = {"2 + 3": (2, 3), "2 alone": (2,)}  # the runs identified on, by label
+# the runs identified on, by label
+KUKA_TRAINING = {"2 + 3": (2, 3), "2 alone": (2,), "3 alone": (3,)}
 
 
 def kuka_stages(folder: Path, robot: Robot, tmp: Path) -> dict[str, Any]:
@@ -307,7 +312,7 @@ def kuka_stages(folder: Path, robot: Robot, tmp: Path) -> dict[str, Any]:
         train = [str(tmp / f"m{i}.npz") for i in runs]
         entries: dict[str, Any] = {}
         for method in ("ridge", "physical"):
-            path = tmp / f"{method}_{len(runs)}.json"
+            path = tmp / f"{method}_{'_'.join(map(str, runs))}.json"
             started = time.perf_counter()
             run_identify(robot, train, path, method=method, warn=lambda _m: None)
             seconds = time.perf_counter() - started
@@ -320,7 +325,7 @@ def kuka_stages(folder: Path, robot: Robot, tmp: Path) -> dict[str, Any]:
                 estimator = params["estimator"]
                 entry.update({k: estimator[k] for k in (
                     "prior_weight", "weight_rule", "solver_status", "heldout_blocks",
-                    "heldout_from", "path_steps", "path_stop")})
+                    "heldout_from", "path_steps", "path_stop", "plausibility_step")})
             entries[method] = entry
         entries["physical"]["heldout_vs_ridge"] = (entries["physical"]["heldout_rms"]
                                                    / entries["ridge"]["heldout_rms"])
@@ -376,6 +381,90 @@ def kuka_rules(folder: Path, robot: Robot) -> dict[str, Any]:
     return out
 
 
+KUKA_JOINTS = 7
+RELEASE_SCALE = 1e3  # a released link only has to keep J > -RELEASE_SCALE J0
+DIAGNOSIS_WEIGHTS = (2000.0, 0.1)  # about the default's weight on runs 2 + 3; a vanishing prior
+RELEASES: dict[str, tuple[tuple[str, ...], tuple[int, ...] | None]] = {
+    # label: (extras whose sign is released, links (0-based) whose pseudo-inertia is;
+    # None: every link)
+    "every constraint (the estimate)": ((), ()),
+    "Ia >= 0 released": (("Ia_",), ()),
+    "fv >= 0 released": (("fv_",), ()),
+    "fc >= 0 released": (("fc_",), ()),
+    "Ia, fv >= 0 released": (("Ia_", "fv_"), ()),
+    **{f"link {k + 1} pseudo-inertia released": ((), (k,)) for k in range(KUKA_JOINTS)},
+    "every pseudo-inertia released (signs kept)": ((), None),
+    "everything released (= OLS)": (("Ia_", "fv_", "fc_"), None),
+}
+
+
+def released_fit(w: np.ndarray, tau: np.ndarray, base: Any, prior: np.ndarray, n: int,
+                 weight: float, signed: tuple[str, ...], free_links: tuple[int, ...] | None
+                 ) -> np.ndarray:
+    """The physical problem's minimiser at ``weight`` with some constraints released: the
+    extras named by ``signed`` may be negative, and the links ``free_links`` (None: all) only
+    have to keep ``J > -RELEASE_SCALE J0`` (the variables shifted by ``-RELEASE_SCALE`` times the
+    nominal link: the prior's barrier then sits far outside the consistent set). Solved on
+    the weight path down to ``weight`` (warm starts), as the estimate is."""
+    shift = np.zeros(w.shape[1])
+    prior = prior.copy()
+    nominal = nominal_links(prior, n)
+    for k in range(n) if free_links is None else free_links:
+        shift[10 * k : 10 * k + 10] = -RELEASE_SCALE * nominal[k]
+        prior[10 * k : 10 * k + 10] = (1.0 + RELEASE_SCALE) * nominal[k]
+    problem = PhysicalProblem(w, tau - w @ shift, base, prior, n)
+    names = list(base.column_names)[10 * n :]
+    if signed:
+        problem.nonnegative &= np.array([not name.startswith(signed) for name in names])
+    theta = problem.theta0
+    current = max(problem.excess(theta), 1.0)
+    while True:
+        current = max(current, weight)
+        problem.prior_weight = current
+        theta = problem.solve(theta, 1e-9, 400).theta
+        if current <= weight:
+            return theta + shift
+        current /= PATH_STEP
+
+
+def kuka_constraints(folder: Path, robot: Robot) -> dict[str, Any]:
+    """(c): where the consistency cost comes from: the fit (training, noise variances
+    above OLS) and the prediction of run 1 (RMS against OLS's) of runs 2 + 3 with the
+    stage's columns (rotor inertia included), with one family of constraints released."""
+    n = robot.nv
+    coulomb_speed = default_coulomb_speed(np.zeros(n))
+    columns = ColumnSet(friction_model="viscous-coulomb-offset", coulomb_speed=coulomb_speed,
+                        armature=True)
+    base = compute_base_parameters(robot.model, robot.q_lower, robot.q_upper, columns)
+    runs = [kuka_dense_run(folder / f"measurements_{i}.npz", robot, columns,
+                           default_min_speed(np.zeros(n))) for i in (2, 3)]
+    w = np.vstack([r[0] for r in runs])
+    tau = np.concatenate([r[1] for r in runs])
+    w_val, tau_val = kuka_dense_run(folder / "measurements_1.npz", robot, columns, 0.0)
+    prior = np.concatenate([robot.parameters(), np.zeros(len(base.column_names) - 10 * n)])
+    reference = PhysicalProblem(w, tau, base, prior, n)
+    ols_theta = base.standard_from_base(
+        np.linalg.lstsq(base.base_regressor(w), tau, rcond=None)[0])
+    heldout = lambda theta: float(np.sqrt(np.mean((w_val @ theta - tau_val) ** 2)))  # noqa: E731
+    out: dict[str, Any] = {"ols_heldout_rms": heldout(ols_theta), "weights": DIAGNOSIS_WEIGHTS,
+                           "noise_variance": reference.noise_variance,
+                           "ols_chi2": reference.chi2_ols, "rows": []}
+    names = list(base.column_names)
+    for label, (signed, free_links) in RELEASES.items():
+        row: dict[str, Any] = {"label": label, "by_weight": []}
+        for weight in DIAGNOSIS_WEIGHTS:
+            theta = released_fit(w, tau, base, prior, n, weight, signed, free_links)
+            extras = {name: float(v) for name, v in zip(names[10 * n :], theta[10 * n :],
+                                                          strict=True)
+                      if name.startswith(("Ia_", "fv_")) and v < 0}
+            row["by_weight"].append({
+                "weight": weight, "fit_excess": reference.excess(theta),
+                "heldout_vs_ols": heldout(theta) / out["ols_heldout_rms"],
+                "total_mass": float(theta[0 : 10 * n : 10].sum()), "negative": extras})
+        out["rows"].append(row)
+    return out
+
+
 def kuka_part(folder: Path | None, say: Callable[[str], None]) -> dict[str, Any] | None:
     """Part 2, or None when the logs are absent."""
     if folder is None or not (folder / "measurements_1.npz").is_file():
@@ -389,6 +478,8 @@ def kuka_part(folder: Path | None, say: Callable[[str], None]) -> dict[str, Any]
     say("bench_physical: KUKA stages: done")
     out["dense"] = kuka_rules(folder, robot)
     say("bench_physical: KUKA weight rules: done")
+    out["constraints"] = kuka_constraints(folder, robot)
+    say("bench_physical: KUKA constraint families: done")
     return out
 
 
@@ -459,7 +550,7 @@ def kuka_markdown(part: dict[str, Any] | None) -> list[str]:
     stages, dense = part["stages"], part["dense"]
     urdf = part["urdf_masses"]
     lines = [
-        "## Part 2: real KUKA LWR4+ logs (identify on measurements_2 + 3, validate on 1)",
+        "## Part 2: real KUKA LWR4+ logs (identify on measurements_2 + 3, 2, 3; validate on 1)",
         "",
         f"URDF link masses {', '.join(f'{m:.2f}' for m in urdf)} kg (total "
         f"{part['urdf_total']:.2f} kg). Targets: every link within {MASS_RATIO_RANGE[0]:g}x-"
@@ -469,8 +560,9 @@ def kuka_markdown(part: dict[str, Any] | None) -> list[str]:
         "",
         "### (a) Through the stages, default settings",
         "",
-        "Identified on runs 2 and 3 (the held-out blocks of the prior weight: the runs) and "
-        "on run 2 alone (its blocks: 5 time windows of it); the held-out RMS is on run 1.",
+        "Identified on runs 2 and 3 (the held-out blocks of the prior weight: the runs), "
+        "on run 2 alone and on run 3 alone (their blocks: 5 time windows of the run); the "
+        "held-out RMS is on run 1.",
         "",
         "| runs | estimate | held-out RMS (N m) | / ridge | link masses (kg) | total (kg) | "
         "worst ratio to URDF | weight (rule, blocks) | solver | identify time (s) |",
@@ -508,6 +600,32 @@ def kuka_markdown(part: dict[str, Any] | None) -> list[str]:
             + f" | {r['total_mass']:.2f} | {r['worst_mass_ratio']:.2f} | "
             f"{r['prior_weight']:.4g} | {r['solver_status']} | {r['time_vs_ols']:.1f} |")
     lines.append("")
+    c = part.get("constraints")
+    if c is not None:
+        lines += [
+            "### (c) Where the consistency cost comes from: one family of constraints released",
+            "",
+            "Runs 2 + 3 in memory with the stage's columns (rotor inertia included), the "
+            "physical problem solved at a given prior weight with some constraints released "
+            "(a released link only has to keep its pseudo-inertia above -"
+            f"{RELEASE_SCALE:g} times the prior's). Fit: noise variances above OLS's "
+            f"(OLS: {c['ols_chi2']:.0f}); held-out: RMS on run 1 against OLS's "
+            f"{c['ols_heldout_rms']:.4f} N m.",
+            "",
+            "| constraints | " + " | ".join(
+                f"fit, w = {w:g} | held-out / OLS, w = {w:g} | total (kg), w = {w:g}"
+                for w in c["weights"]) + " | negative Ia, fv (w = "
+            f"{c['weights'][-1]:g}) |",
+            "|---|" + "---|---|---|" * len(c["weights"]) + "---|",
+        ]
+        for row in c["rows"]:
+            cells = " | ".join(f"{b['fit_excess']:.0f} | {b['heldout_vs_ols']:.4f} | "
+                               f"{b['total_mass']:.2f}" for b in row["by_weight"])
+            negative = row["by_weight"][-1]["negative"]
+            lines.append(f"| {row['label']} | {cells} | "
+                         + (", ".join(f"{k} {v:.3g}" for k, v in negative.items()) or "-")
+                         + " |")
+        lines.append("")
     return lines
 
 
@@ -559,7 +677,10 @@ def write_markdown(path: Path, report: dict[str, Any]) -> None:
         "largest prior weight whose prediction of held-out blocks of the log is within one "
         "standard error of the best and whose fit is at most max(1, b) noise variances "
         "above the best consistent fit (b: that fit's own excess over OLS; see "
-        "docs/design/physical.md). For comparison: the held-out minimum (the same path, "
+        "docs/design/physical.md), moved, when its masses are not plausible (a link outside "
+        "0.3x-3x of the URDF's or the total off by more than 25 %), to the best-predicting "
+        "weight within that fit bound whose masses are. For comparison: the held-out "
+        "minimum (the same path, "
         "without the one-standard-error step and the fit bound) and the old automatic rule "
         "(fit within 1 noise variance of the best consistent fit, no blocks).",
         "",

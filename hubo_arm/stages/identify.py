@@ -471,6 +471,8 @@ def say_physical(fit: Fit, say: Callable[[str], None], warn: Callable[[str], Non
            "given": "given"}.get(rule, f"{rule}, held-out blocks {extras.get('heldout_from')}")
     say(f"identify: physical: prior weight {extras['prior_weight']:.4g} ({why}), solver "
         f"{extras['solver_status']} ({extras['solver_iterations']} Newton iterations)")
+    if extras.get("plausibility_step"):  # the held-out choice's masses were implausible
+        say(f"identify: physical: {extras['plausibility_step']}")
     for flag in check["flags"]:
         warn(flag)
     say(f"identify: total moving mass {check['total_mass']:.4g} kg (prior "

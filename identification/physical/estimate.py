@@ -19,6 +19,14 @@ path is kept (``weight_rule`` in the result):
   visible in the fit although held-out blocks, noisy themselves, cannot resolve it;
   when no rigid body fits (``b`` large: the residual holds effects no model has, or
   noise in weakly excited directions) a loss of the order of ``b`` is no evidence.
+  Then plausibility: when the masses at that weight are not plausible
+  (``plausibility.masses_plausible``: a link outside 0.3x-3x of its prior's, or the total
+  off by more than 25 %), the weight kept is the best-predicting one within the fit
+  bound whose masses are plausible, if there is one (``plausibility_step`` says what
+  was done). Within the bound the fit is no evidence against the prior, and on real
+  logs the held-out error keeps falling a little as the weight falls while the masses
+  run away in directions the data hardly see (KUKA: design note); beyond the bound the
+  data decide, and an implausible estimate is kept and flagged.
 - ``fit tolerance`` (automatic, without blocks): the largest weight whose fit is within
   ``FIT_TOLERANCE`` noise variances of the best consistent fit on the path (the
   discrepancy principle). Right for white noise; on real logs, whose residual is model
@@ -46,6 +54,7 @@ from identification.errors import InputError, SolverError
 from identification.physical import log_cholesky
 from identification.physical.blocks import block_factor, check_blocks
 from identification.physical.log_cholesky import N_LINK
+from identification.physical.plausibility import masses_plausible
 from identification.physical.problem import (
     RESIDUAL_FLOOR,
     PhysicalProblem,
@@ -99,6 +108,7 @@ class PhysicalEstimate:
     heldout_best_weight: float = float("nan")
     heldout_standard_error: float = float("nan")  # of the difference (noise variances)
     fit_limit: float = float("nan")  # the largest fit excess the weight may have (blocks)
+    plausibility_step: str = ""  # blocks: what the mass plausibility of the choice did
     path_stop: str = ""  # why the path ended
     path: list[dict] = field(default_factory=list)  # weight, fit_excess, prior_cost, ...
     column_names: list[str] = field(default_factory=list)
@@ -126,6 +136,7 @@ class PhysicalEstimate:
             "heldout_best_weight": _finite_or_none(self.heldout_best_weight),
             "heldout_standard_error": _finite_or_none(self.heldout_standard_error),
             "fit_limit": _finite_or_none(self.fit_limit),
+            "plausibility_step": self.plausibility_step,
         }
 
 
@@ -134,10 +145,14 @@ def _finite_or_none(value: float) -> float | None:
 
 
 def _step_record(problem: PhysicalProblem, weight: float, result: SolveResult) -> dict:
+    masses = result.theta[0 : problem.n_std : N_LINK]
     return {
         "weight": float(weight),
         "fit_excess": problem.excess(result.theta),
         "prior_cost": problem.prior(result.theta),
+        "masses": [float(m) for m in masses],  # kg per link
+        "masses_plausible": masses_plausible(result.theta, problem.prior_vector,
+                                             problem.n_joints),
         "iterations": int(result.iterations),
         "converged": bool(result.converged),
         "status": result.status,
@@ -291,6 +306,7 @@ def _result(problem: PhysicalProblem, base: BaseParameters, n_joints: int, rule:
     best_fit = min(fits)
     se = best_heldout = best_weight = chosen_heldout = float("nan")
     fit_limit = float("nan")
+    plausible_step = ""
     if rule == RULE_BLOCKS:
         sub = np.array([table[i] for i in candidates])
         pick, best, se = one_standard_error(sub)
@@ -298,6 +314,9 @@ def _result(problem: PhysicalProblem, base: BaseParameters, n_joints: int, rule:
         fit_limit = max(best_fit, 0.0) + max(FIT_TOLERANCE, best_fit)
         bound = next(k for k, f in enumerate(fits) if f <= fit_limit)
         pick = max(pick, bound)
+        pick, plausible_step = _plausible_pick(
+            pick, bound, [solutions[i] for i in candidates], sub.sum(axis=1),
+            problem.prior_vector, n_joints, [path[i]["weight"] for i in candidates])
         chosen = candidates[pick]
         best_heldout = float(sub[best].sum())
         best_weight = path[candidates[best]]["weight"]
@@ -318,6 +337,8 @@ def _result(problem: PhysicalProblem, base: BaseParameters, n_joints: int, rule:
         message += (f", held-out error {chosen_heldout - best_heldout:.4g} above the best "
                     f"on the path (standard error {se:.4g}) over {n_blocks} blocks, fit "
                     f"bound {fit_limit:.4g}")
+        if plausible_step:
+            message += f"; {plausible_step}"
     message += f"; solver {step['status']}, {len(path)} path steps ({stop})"
     return PhysicalEstimate(
         theta=theta,
@@ -343,10 +364,33 @@ def _result(problem: PhysicalProblem, base: BaseParameters, n_joints: int, rule:
         heldout_best_weight=best_weight,
         heldout_standard_error=se,
         fit_limit=fit_limit,
+        plausibility_step=plausible_step,
         path_stop=stop,
         path=path,
         column_names=list(base.column_names),
     )
+
+
+def _plausible_pick(pick: int, bound: int, solutions: list[np.ndarray], heldout: np.ndarray,
+                    prior: np.ndarray, n_joints: int, weights: list[float]) -> tuple[int, str]:
+    """The held-out choice ``pick`` among the candidates (steps in order of decreasing
+    weight), or, when its masses are not plausible (``plausibility.masses_plausible``), the
+    plausible candidate within the fit bound (index >= ``bound``) with the smallest
+    held-out error ``heldout``; and what was done (one phrase; "" when ``pick`` was
+    plausible). Within the fit bound a loss of fit is no evidence against the prior, so
+    the prior's plausibility range decides among those; beyond it the data do."""
+    if masses_plausible(solutions[pick], prior, n_joints):
+        return pick, ""
+    plausible = [k for k in range(bound, len(solutions))
+                 if masses_plausible(solutions[k], prior, n_joints)]
+    if not plausible:
+        return pick, (f"the masses at weight {weights[pick]:.4g} are not plausible and no "
+                      "weight within the fit bound has plausible masses: kept")
+    k = min(plausible, key=lambda i: float(heldout[i]))
+    return k, (f"the masses at weight {weights[pick]:.4g} are not plausible: kept the "
+               f"best-predicting weight within the fit bound whose masses are "
+               f"({weights[k]:.4g}, held-out error {float(heldout[k] - heldout[pick]):.4g} "
+               "above)")
 
 
 def link_report(theta: np.ndarray, nominal: np.ndarray, n_joints: int) -> list[dict]:

@@ -148,6 +148,21 @@ def link_extents(model: pin.Model, theta_prior: np.ndarray,
     return out
 
 
+def masses_plausible(theta: np.ndarray, theta_prior: np.ndarray, n_joints: int) -> bool:
+    """Every link's mass within ``MASS_RATIO_RANGE`` of its prior's and the total within
+    ``TOTAL_MASS_TOLERANCE`` (the mass flags of ``plausibility_report``; links whose prior
+    mass is not positive cannot be judged and are skipped)."""
+    masses = np.asarray(theta, dtype=float)[0 : N_LINK * n_joints : N_LINK]
+    prior = np.asarray(theta_prior, dtype=float)[0 : N_LINK * n_joints : N_LINK]
+    judged = prior > 0
+    if not np.any(judged):
+        return True
+    low, high = MASS_RATIO_RANGE
+    ratio = masses[judged] / prior[judged]
+    total = float(masses[judged].sum()) / float(prior[judged].sum()) - 1.0
+    return bool(np.all((ratio >= low) & (ratio <= high)) and abs(total) <= TOTAL_MASS_TOLERANCE)
+
+
 def plausibility_report(theta: np.ndarray, theta_prior: np.ndarray, model: pin.Model,
                         geometry: pin.GeometryModel | None = None,
                         joint_names: list[str] | None = None) -> PlausibilityReport:

@@ -243,6 +243,7 @@ class PhysicalProblem:
         # which extras must stay >= 0 (viscous, Coulomb, rotor inertia; not the offset)
         self.nonnegative = np.array([not name.startswith(SIGNED_PREFIXES)
                                      for name in base.column_names[self.n_std:]], dtype=bool)
+        self.prior_vector = theta_prior  # the prior as given (full vector)
         self.extra_prior = theta_prior[self.n_std :]
         self.nominal = nominal_links(theta_prior, n_joints)
         j0 = np.array([log_cholesky.pseudo_inertia(b) for b in self.nominal])
