@@ -489,6 +489,9 @@ COST_TARGET = 3.0  # the whole selection against one plain identify, at 1e5 samp
 STRIBECK = {"static_factor": 1.5, "speed": 0.05, "sign_speed": 0.002}  # fs/fc, rad/s
 VELOCITY_FILTER_HZ = 20.0  # the controller's causal first-order low-pass of dq (and ddq)
 SELECTION_LOGS = ((100.0, False), (100.0, True), (1000.0, False), (1000.0, True))
+# trajectories of further held-out runs (the judge run's is 12): the same models scored on
+# each, to show how much the grid's best depends on which run judges
+OTHER_CHECK_SEEDS = (13, 14, 15)
 
 
 def stribeck_torque(dq: np.ndarray, friction: JointFriction) -> np.ndarray:
@@ -538,7 +541,7 @@ def selection_log(robot: Robot, true_model, trajectory, rate: float, periods: in
 
 def grid_scores(robot: Robot | str, fit: list[Path], check: Path, folder: Path, tag: str,
                 estimated: bool, say, check_log: dict[str, Any] | None = None,
-                **log) -> dict[str, Any]:
+                other_checks: list[Path] = (), **log) -> dict[str, Any]:
     """The default (cross-validated) identify and the grid (viscous-coulomb-offset, each
     Coulomb speed x each cut-off where derivatives are estimated), all validated together
     on the held-out run; the identify times of the default and of one plain identify at
@@ -569,11 +572,20 @@ def grid_scores(robot: Robot | str, fit: list[Path], check: Path, folder: Path, 
     scores = [m.overall.normalised_rms for m in result.models]
     grid = [dict(label, score=s) for label, s in zip(labels, scores, strict=True)][1:]
     best = min(grid, key=lambda g: g["score"])
+    others = []  # the same models on other held-out runs: how much the judge run decides
+    for other in other_checks:
+        scored = [m.overall.normalised_rms for m in run_validate(
+            robot, paths, other, **(log if check_log is None else check_log)).models]
+        cells = [dict(label, score=s) for label, s in zip(labels, scored, strict=True)][1:]
+        top = min(cells, key=lambda g: g["score"])
+        others.append({"check": other.name, "default": scored[0], "best": top,
+                       "ratio_to_best": scored[0] / top["score"]})
     record = default.settings_selection
     out = {"default": {"cutoff": default.cutoff, "coulomb_speed": default.coulomb_speed,
                        "friction_model": default.friction_model, "score": scores[0],
                        "selection": None if record is None else record.to_json()},
            "best": best, "grid": grid, "rows_scored": result.n_samples,
+           "other_held_out": others,
            "ratio_to_best": scores[0] / best["score"],
            "within_target": scores[0] <= (1.0 + SELECTION_TARGET) * best["score"],
            "identify_seconds": {"cross_validated": cv_seconds, "plain": plain_seconds,
@@ -607,7 +619,14 @@ def selection_check(robot: Robot, folder: Path, quick: bool, say) -> dict[str, A
                       sigma_tau, fit, 21)
         selection_log(robot, true_model, check_run, rate, 1, accelerations, sigma_tau, check,
                       22)
-        entry = grid_scores(robot, [fit], check, folder, tag, not accelerations, say)
+        others = []
+        for seed in OTHER_CHECK_SEEDS:
+            others.append(folder / f"{tag}_check{seed}.csv")
+            selection_log(robot, true_model, fourier_trajectory(
+                robot, seed=seed, harmonics=5, period=10.0, fraction=0.6), rate, 1,
+                accelerations, sigma_tau, others[-1], 22 + seed)
+        entry = grid_scores(robot, [fit], check, folder, tag, not accelerations, say,
+                            other_checks=[] if quick else others)
         logs.append({"log": tag, "rate": rate, "accelerations": accelerations, **entry})
     return {"logs": logs, "cost": selection_cost(folder, say),
             "within_target": all(g["within_target"] for g in logs)}
@@ -900,12 +919,24 @@ def selection_verdict(selection: dict[str, Any]) -> str:
                                 (selection.get("kuka") or {}).items()]
     worst = max(logs, key=lambda g: g["ratio_to_best"])
     cost = selection["cost"]
+    others = [o for g in selection["logs"] for o in g.get("other_held_out") or []]
+    within = sum(o["ratio_to_best"] <= 1.0 + SELECTION_TARGET for o in others)
+    other = (f" (on the simulated logs' {len(others)} other held-out runs: within "
+             f"{100 * SELECTION_TARGET:g} % of that run's best {within} times)" if others else "")
     return (f"Settings selection (issue 26): the cross-validated default within "
             f"{100 * SELECTION_TARGET:g} % of the grid's best held-out score on "
             f"{sum(g['within_target'] for g in logs)} of {len(logs)} logs (worst "
-            f"{worst['log']}: {100 * (worst['ratio_to_best'] - 1):+.2f} %); the whole "
+            f"{worst['log']}: {100 * (worst['ratio_to_best'] - 1):+.2f} %){other}; the whole "
             f"selection {cost['ratio']:.2f} x one identify at 1e5 samples (target "
             f"{COST_TARGET:g} x: {'met' if cost['within_target'] else 'missed'}).")
+
+
+def other_cell(others: list[dict[str, Any]]) -> str:
+    """The default against each other held-out run's own best of the grid."""
+    if not others:
+        return "-"
+    return ", ".join(f"{100 * (o['ratio_to_best'] - 1):+.2f} % ({fmt(o['best']['coulomb_speed'])})"
+                     for o in others)
 
 
 def selection_markdown(result: dict[str, Any]) -> list[str]:
@@ -922,7 +953,10 @@ def selection_markdown(result: dict[str, Any]) -> list[str]:
         f"(causal first order, {VELOCITY_FILTER_HZ:g} Hz: phase lag), accelerations (when "
         "logged) the controller's filtered difference of them; encoder noise "
         f"{POSITION_NOISE:g} rad, torque noise 0.5 % of each joint's peak. Fit: 3 periods of "
-        "a 10 s Fourier run; held out: 1 period of another. Each log identified with the "
+        "a 10 s Fourier run; held out: 1 period of another (the target's judge); the same "
+        "models also scored on 1 period of each of three further runs (trajectory seeds "
+        f"{', '.join(str(x) for x in OTHER_CHECK_SEEDS)}; not part of the target: they show "
+        "how much the grid's best depends on the run that judges). Each log identified with the "
         "defaults (cross-validated settings) and with the grid (viscous-coulomb-offset, "
         f"Coulomb speed {', '.join(f'{v:g}' for v in GRID_SPEEDS)} rad/s x cut-off "
         f"{', '.join(f'{c:g}' for c in GRID_CUTOFFS)} Hz where derivatives are estimated); "
@@ -931,9 +965,10 @@ def selection_markdown(result: dict[str, Any]) -> list[str]:
         "blocks of each run: 5 folds), held out on recording 1 with its recorded states.",
         "",
         "| log | chosen cut-off (Hz) | chosen v_s (rad/s) | chosen friction | default score "
-        "| best of grid (cut-off, v_s) | default / best - 1 | within 2 % | identify time, "
+        "| best of grid (cut-off, v_s) | default / best - 1 | within 2 % | other held-out "
+        "runs: default / their best - 1 (their best v_s) | identify time, "
         "cross-validated / plain |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     logs = sel["logs"] + [dict(v, log=f"KUKA, {k.replace('_', ' ')}") for k, v in
                           (sel.get("kuka") or {}).items()]
@@ -944,6 +979,7 @@ def selection_markdown(result: dict[str, Any]) -> list[str]:
             f"| {d['friction_model']} | {fmt(d['score'])} | {fmt(b['score'])} "
             f"({fmt(b['cutoff'])}, {fmt(b['coulomb_speed'])}) "
             f"| {100 * (g['ratio_to_best'] - 1):+.2f} % | {'yes' if g['within_target'] else 'no'} "
+            f"| {other_cell(g.get('other_held_out') or [])} "
             f"| {g['identify_seconds']['ratio']:.2f} |")
     cost = sel["cost"]
     lines += [
@@ -957,7 +993,9 @@ def selection_markdown(result: dict[str, Any]) -> list[str]:
         "passes (one per cut-off candidate) plus the final identify's.",
         "",
         "Cross-validated scores of the settings on each log (the best over the other "
-        "settings per candidate; the pooled normalised RMS of the left-out blocks):",
+        "settings per candidate; the pooled normalised RMS of the left-out blocks; the "
+        "friction model and Coulomb speed at the chosen cut-off on validate's states, the "
+        "cut-off on the widest candidate band's, docs/design/identification.md):",
         "",
     ]
     for g in logs:

@@ -106,9 +106,9 @@ def _count_passes(monkeypatch) -> list[list]:
     calls: list[list] = []
     real = settings_choice.reduce_blocks
 
-    def counting(model, superset, passes, decimate, say=None):
+    def counting(model, superset, passes, decimate, say=None, states=None):
         calls.append([p.cutoff for p in passes])
-        return real(model, superset, passes, decimate, say)
+        return real(model, superset, passes, decimate, say, states=states)
 
     monkeypatch.setattr(settings_choice, "reduce_blocks", counting)
     return calls
@@ -210,3 +210,64 @@ def test_blocks_are_contiguous_pieces_of_each_run(robot):
         assert np.all(np.diff(times) > 0)  # contiguous, in order, no overlap
     for block in blocks:  # every block has a piece of both runs
         assert {p.source[0] for p in block} == {"a", "b"}
+
+
+def test_score_only_states_pass_equals_the_pass_at_that_cutoff(robot, tmp_path):
+    """The Coulomb speed and friction model are scored on validate's states (the low-pass
+    at ``scoring_cutoff``) whatever cut-offs are fitted: the scored systems built by a
+    states-only pass (regressor of the scored rows only, no regressor filter) equal those
+    of a fitted pass at that cut-off, and differ from the scores on a wider band's states."""
+    from hubo_arm.stages.log_reading import LogSettings, data_specs, import_for_identify
+    from hubo_arm.stages.settings_choice import cutoff_passes, plan_logs
+    from identification.regressor.base_parameters import compute_base_parameters
+    from identification.regressor.observation import ColumnSet
+
+    path = _log(robot, tmp_path / "log.csv", rate=100.0, period=10.0, harmonics=5,
+                periods=1, friction=_friction(robot, 0.01), derivatives=False,
+                torque_noise=0.05, position_noise=1e-4, seed=8)
+    imported = import_for_identify(robot, data_specs(path), LogSettings())
+    at = cv.scoring_cutoff(100.0)
+    assert at == 5.0  # validate's default cut-off
+    read = {c: plan_logs(imported, LogSettings(), c, None) for c in (at, 20.0)}
+    speeds = (0.002, 0.02)
+    columns = ColumnSet(armature=False, friction_model="viscous-coulomb-offset",
+                        coulomb_speed=speeds[0])
+    base = compute_base_parameters(robot.model, robot.q_lower, robot.q_upper, columns, seed=0)
+    superset = cv.Superset(base, columns, robot.nv, speeds)
+    (low, high), _ = cutoff_passes(read, None, True)
+    fitted = cv.reduce_blocks(robot.model, superset, [low], None)
+    scored_only = cv.reduce_blocks(robot.model, superset, [high], None, states=low)
+    wide = cv.reduce_blocks(robot.model, superset, [high], None)
+    x = np.random.default_rng(0).standard_normal(superset.n)
+    every = list(range(superset.n))
+    for a, b, c in zip(fitted[at], scored_only[20.0], wide[20.0], strict=True):
+        assert a.score.n_samples == b.score.n_samples > 0
+        e_a, t_a = cv.residual_energy(a.score, every, x)
+        e_b, t_b = cv.residual_energy(b.score, every, x)
+        assert e_b == pytest.approx(e_a, rel=1e-9) and t_b == pytest.approx(t_a, rel=1e-9)
+        e_c, _ = cv.residual_energy(c.score, every, x)
+        assert abs(e_c - e_a) > 1e-6 * e_a  # other states, other scores
+        assert b.fit.n_samples == c.fit.n_samples  # the fit is the 20 Hz pass's
+
+
+def test_chosen_speed_validates_near_the_best_candidate(robot, tmp_path):
+    """Scored as validate scores (its states, every row): the cross-validated Coulomb speed
+    predicts a held-out run of another trajectory within 2 % of the best candidate speed
+    (validate's pooled normalised RMS; the other settings as chosen)."""
+    friction = _friction(robot, 0.003)
+    kwargs = dict(rate=100.0, period=10.0, harmonics=5, friction=friction,
+                  derivatives=False, torque_noise=0.05, position_noise=2e-4)
+    fit = _log(robot, tmp_path / "fit.csv", periods=3, seed=9, **kwargs)
+    check = _log(robot, tmp_path / "check.csv", periods=1, seed=10, **kwargs)
+    from hubo_arm.stages.validate import run_validate
+
+    chosen = run_identify(robot, fit, tmp_path / "default.json", armature=False)
+    assert chosen.settings_selection.choice("coulomb_speed").source == "cross-validated"
+    paths = []
+    for i, v in enumerate(cv.COULOMB_SPEEDS):
+        paths.append(tmp_path / f"v{i}.json")
+        run_identify(robot, fit, paths[-1], armature=False, cutoff=chosen.cutoff,
+                     coulomb_speed=v, friction_model=chosen.friction_model)
+    scores = [m.overall.normalised_rms for m in run_validate(robot, paths, check).models]
+    mine = scores[cv.COULOMB_SPEEDS.index(chosen.coulomb_speed)]
+    assert mine <= 1.02 * min(scores)

@@ -26,7 +26,7 @@ DEFAULT_CUTOFF = 5.0  # Hz
 FRICTION_MODELS = ("none", "viscous", "coulomb", "viscous-coulomb", "viscous-coulomb-offset")
 DEFAULT_FRICTION_MODEL = "viscous-coulomb-offset"
 # identification.streaming.cross_validation (identify's settings chosen by the log)
-COULOMB_SPEEDS = (0.001, 0.00316, 0.01, 0.0316, 0.1)  # rad/s
+COULOMB_SPEEDS = (0.001, 0.00178, 0.00316, 0.00562, 0.01, 0.0178, 0.0316, 0.0562, 0.1)  # rad/s
 CUTOFF_CANDIDATES = (5.0, 10.0, 20.0)  # Hz, those at most a quarter of the sampling rate
 # hubo_arm.stages.validate
 DEFAULT_MOVING_SPEED = 0.05  # rad/s

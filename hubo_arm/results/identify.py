@@ -44,7 +44,8 @@ class SettingsSelection(Record):
     """``settings_selection`` of params.json: the blocked cross-validation identify ran
     (``identification.streaming.cross_validation``): the metric, the blocks and folds,
     the estimator the folds used, one ``SettingChoice`` per setting and the score of every
-    combination tried (``grid``: cutoff, friction_model, coulomb_speed, score)."""
+    combination tried (``grid``: cutoff, friction_model, coulomb_speed, score and, with several
+    cut-offs, band_score)."""
 
     metric: str
     blocks: str

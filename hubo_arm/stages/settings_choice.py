@@ -33,11 +33,14 @@ from identification.streaming.cross_validation import (
     cutoff_candidates,
     has_coulomb,
     reduce_blocks,
+    scoring_cutoff,
     split_blocks,
 )
 
 METRIC = ("pooled normalised RMS (estimation.validation) of the left-out blocks against the "
-          "raw measured torque, on the rows every candidate keeps")
+          "raw measured torque, on the same rows for every candidate: the friction model and "
+          "Coulomb speed on validate's states (measured, or low-passed at its default "
+          "cut-off), the cut-off on the widest candidate band's states (band_score)")
 SETTINGS = ("friction_model", "coulomb_speed", "cutoff")
 
 
@@ -99,11 +102,12 @@ def choose_settings(robot: Robot, imported: LogImport, s: Any, say: Callable[[st
     read = {c: logs if c in (None, reading) else plan_logs(imported, s.log, c, s.decimate)
             for c in cutoffs}
     passes, blocks_text = cutoff_passes(read, s.min_speed, coulomb)
+    states = validate_states(imported, s, read, estimated)
     grid = candidates(cutoffs, models, speeds)
     say(f"identify: cross-validating {len(grid)} settings on {blocks_text} "
         f"({len(cutoffs)} regressor pass(es))")
     try:
-        reduced = reduce_blocks(robot.model, superset, passes, s.decimate)
+        reduced = reduce_blocks(robot.model, superset, passes, s.decimate, states=states)
         selection = cross_validate(reduced, superset, grid, blocks_text)
     except (DataError, ValueError) as exc:
         return _fallback(s, logs, reading, say, str(exc))
@@ -121,6 +125,18 @@ def choose_settings(robot: Robot, imported: LogImport, s: Any, say: Callable[[st
         + f" (cross-validated on {blocks_text})")
     source = "cross-validated" if searched["coulomb_speed"] else None
     return Choice(settings, read[chosen.cutoff], record, source)
+
+
+def validate_states(imported: LogImport, s: Any, read: dict[float | None, ReadLogs],
+                    estimated: list) -> CutoffPass | None:
+    """The blocks as validate's own state estimate reads them (the low-pass at
+    ``scoring_cutoff``), on which the Coulomb speed and friction model are scored; None
+    with measured derivatives (the first pass's states are validate's)."""
+    if not estimated:
+        return None
+    at = scoring_cutoff(min(p.rate for p in estimated))
+    logs = read.get(at) or plan_logs(imported, s.log, at, s.decimate)
+    return cutoff_passes({at: logs}, 0.0, False)[0][0]
 
 
 def cutoff_passes(read: dict[float | None, ReadLogs], min_speed: float | None, coulomb: bool
@@ -157,9 +173,14 @@ def selection_record(selection: Selection, searched: dict[str, bool], estimated:
             setting=setting, chosen=value, source=source,
             candidates=tuple(v for v, _ in profile if v is not None),
             scores=tuple(score for v, score in profile if v is not None)))
+    band = selection.band_scores
+
+    def finite(x: float) -> float | None:
+        return x if math.isfinite(x) else None
+
     grid = tuple({"cutoff": c.cutoff, "friction_model": c.friction_model,
-                  "coulomb_speed": c.coulomb_speed,
-                  "score": score if math.isfinite(score) else None}
+                  "coulomb_speed": c.coulomb_speed, "score": finite(score),
+                  **({} if band is None else {"band_score": finite(band[c])})}
                  for c, score in selection.scores.items())
     return SettingsSelection(metric=METRIC, blocks=selection.blocks, folds=selection.folds,
                              method=selection.method, choices=tuple(choices), grid=grid)

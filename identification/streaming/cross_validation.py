@@ -21,13 +21,26 @@ rebuilds the regressor.
 
 **The score** is ``estimation.validation``'s pooled normalised RMS (sqrt(sum e^2 / sum
 tau^2)) of every left-out block together, against the raw measured torque, on one fixed
-set of rows and states for every candidate, as validate scores models: the measured
-derivatives, or the states estimated at the highest candidate cut-off
-(``scoring_cutoff``; a candidate's own states would score the filter with the model). The
-rows being the same, the denominator is the same for every candidate and the choice is the
-one pooled RMS (N m) would make; normalised, the score compares across logs. The fit of
-each candidate uses the equations identify keeps (slow samples left out for the Coulomb
-term's sake, ``min_speed``); the scoring uses every row, as validate does.
+set of rows for every candidate, on two state estimates (``reduce_blocks``):
+
+- validate's own (the measured derivatives, else the low-pass at validate's default
+  cut-off, ``scoring_cutoff``) for the friction model and the Coulomb speed: a Coulomb
+  term's best smoothness is set by the noise and lag of the velocities it is evaluated on,
+  so they are chosen on the states they will be judged on (on the widest band's noisier
+  states the search chose 0.00316-0.01 rad/s where validate's states, on the fit log and
+  on held-out runs alike, reward 0.001-0.002: docs/design/identification.md);
+- the widest candidate band's (``band_cutoff``) for the cut-off: validate's 5 Hz states
+  cut into a motion with content above 5 Hz, and no candidate can predict what they lost.
+
+The cut-off is the one whose best band score is lowest; at it, the friction model and
+Coulomb speed of the lowest score on validate's states. When validate's cut-off is not a
+candidate (a given ``--cutoff``), its scored rows are built in a pass of their own that
+estimates the states and builds the regressor of those rows only (no filter of the
+regressor, no fit). The rows being the same, the denominator is the same for every
+candidate and the choice is the one pooled RMS (N m) would make; normalised, the score
+compares across logs. The fit of each candidate uses the equations identify keeps (slow
+samples left out for the Coulomb term's sake, ``min_speed``); the scoring uses every
+``step``-th row, as validate scores every row.
 """
 
 from __future__ import annotations
@@ -63,9 +76,11 @@ from identification.streaming.stream import (
 )
 
 FOLDS = 5  # contiguous time blocks of a single run
-# rad/s: half decades from about a hard sign (below any speed an arm's encoders resolve
-# usefully in its gears) to a smooth law over a tenth of a rad/s
-COULOMB_SPEEDS = (0.001, 0.00316, 0.01, 0.0316, 0.1)
+# rad/s: quarter decades from about a hard sign (below any speed an arm's encoders resolve
+# usefully in its gears) to a smooth law over a tenth of a rad/s. Quarter, not half: near
+# its minimum the held-out error changes by 2-5 % per half decade of the speed, so a half-
+# decade grid alone can miss a 2 % target; the extra speeds are columns, not passes
+COULOMB_SPEEDS = (0.001, 0.00178, 0.00316, 0.00562, 0.01, 0.0178, 0.0316, 0.0562, 0.1)
 # octaves around the documented default cut-off (Hz): an arm's motion is slow whatever its
 # logger's rate, and each candidate costs one regressor pass
 CUTOFF_FACTORS = (1.0, 2.0, 4.0)
@@ -218,10 +233,28 @@ def residual_energy(system: ReducedSystem, subset: list[int], values: np.ndarray
 @dataclass
 class BlockPass:
     """One block through one cut-off candidate: the superset system fitted on (filtered,
-    slow samples left out) and the one scored on (raw torque, every scored row)."""
+    slow samples left out), the one scored on (raw torque, validate's states: the Coulomb
+    speed and friction model are chosen on it) and the one the cut-off is chosen on (the
+    widest band's states; the same object when they are the same states)."""
 
     fit: ReducedSystem
     score: ReducedSystem
+    band: ReducedSystem
+
+
+SIGN_CLIP = 40.0  # |dq / v| beyond which tanh is +-1 in double precision
+
+
+def smooth_sign_into(dq: np.ndarray, speed: float, out: np.ndarray) -> None:
+    """``out = tanh(dq / speed)`` (``regressor.friction``'s smooth sign) as ``1 - 2 / (exp(2
+    dq / speed) + 1)``: the same to a few 1e-16, at half of ``np.tanh``'s cost (the extra
+    Coulomb columns are a good part of a pass)."""
+    x = np.multiply(dq, 2.0 / speed)
+    np.clip(x, -SIGN_CLIP, SIGN_CLIP, out=x)
+    np.exp(x, out=x)
+    x += 1.0
+    np.divide(-2.0, x, out=out)
+    out += 1.0
 
 
 def _fold_rows(acc: QRAccumulator, w: np.ndarray, channels: _Channels, superset: Superset,
@@ -246,41 +279,86 @@ def _fold_rows(acc: QRAccumulator, w: np.ndarray, channels: _Channels, superset:
     acc.count(w.shape[0])
 
 
+Scored = Sequence[tuple[QRAccumulator, np.ndarray]]  # (accumulator, rows of the piece)
+
+
 def reduce_piece(model: pin.Model, pin_data: pin.Data, piece: ExperimentData,
                  info: SegmentInfo, superset: Superset, channels: _Channels,
-                 fit: QRAccumulator, score: QRAccumulator, keep: np.ndarray | None,
-                 scored: np.ndarray) -> None:
-    """Fold one piece of a block: its kept samples (``info``, equations ``keep``) into
-    ``fit`` as the identification stream does, and its rows ``scored`` (indices into the
-    piece) with the raw torque and unfiltered regressor into ``score``."""
+                 fit: QRAccumulator | None, scored: Scored, min_speed: float = 0.0) -> None:
+    """Fold one piece of a block: its kept samples (``info``; the equations identify
+    keeps at ``min_speed``, ``piece_mask``) into ``fit`` as the identification stream does
+    (None: not fitted, only scored), and per ``(accumulator, rows)`` of ``scored`` those
+    rows (indices into the piece) with the raw torque and the unfiltered regressor on
+    ``info``'s states (estimated once for the mask, the fit and the scores)."""
     nv = model.nv
     n_ch = channels.n
     width = n_ch + superset.n_extra + nv
     speeds = superset.speeds
+    marks = []
+    for acc, rows in scored:
+        mark = np.zeros(piece.n_samples if not info.filtered else info.n_rows, bool)
+        mark[rows] = True
+        marks.append((acc, mark))
+    any_scored = np.zeros_like(marks[0][1]) if marks else None
+    for _, mark in marks:
+        any_scored |= mark
 
-    def build(q, dq, ddq, out, check):
-        channels.build(model, pin_data, q, dq, ddq, out, piece.source, check=check)
+    def build(q, dq, ddq, tau, check):
+        w = np.empty((q.shape[0], width), order="F")
+        channels.build(model, pin_data, q, dq, ddq, w, piece.source, check=check)
         for i, v in enumerate(speeds[1:]):  # the extra speeds are the positive candidates
-            np.tanh(dq / v, out=out[:, n_ch + i * nv: n_ch + (i + 1) * nv])
+            smooth_sign_into(dq, v, w[:, n_ch + i * nv: n_ch + (i + 1) * nv])
+        w[:, n_ch + superset.n_extra:] = tau
+        return w
+
+    def score_rows(w: np.ndarray, rows: slice | np.ndarray) -> None:
+        for acc, mark in marks:
+            sel = np.flatnonzero(mark[rows])
+            if not sel.size:
+                continue
+            steps = np.diff(sel)
+            if sel.size == 1 or np.all(steps == steps[0]):  # every step-th row: a view
+                part = w[sel[0]: sel[-1] + 1: int(steps[0]) if sel.size > 1 else 1]
+            else:
+                part = w[sel]
+            _fold_rows(acc, part, channels, superset, n_ch, None)
 
     if not info.filtered:
         idx = info.indices
-        is_scored = np.zeros(piece.n_samples, bool)
-        is_scored[scored] = True
+        keep = None if fit is None else piece_mask(piece, info, min_speed)
         for start in range(0, len(idx), CHUNK):
             k = idx[start: start + CHUNK]
-            w = np.empty((len(k), width), order="F")
-            build(piece.q[k], piece.dq[k], piece.ddq[k], w, start == 0)
-            w[:, n_ch + superset.n_extra:] = piece.tau[k]
-            _fold_rows(fit, w, channels, superset, n_ch,
-                       None if keep is None else keep[start: start + len(k)])
-            sel = is_scored[k]
-            _fold_rows(score, w[sel], channels, superset, n_ch, None)
+            if fit is None:
+                sel_any = any_scored[k]
+                if not sel_any.any():
+                    continue
+                k = k[sel_any]
+            w = build(piece.q[k], piece.dq[k], piece.ddq[k], piece.tau[k], start == 0)
+            if fit is not None:
+                _fold_rows(fit, w, channels, superset, n_ch,
+                           None if keep is None else keep[start: start + len(k)])
+            score_rows(w, k)
         return
     n = info.n_rows
-    is_scored = np.zeros(n, bool)
-    is_scored[scored] = True
     states = _FilteredStates(piece.t, info, nv, None, velocities=_measured_velocities(piece))
+    if fit is None:  # only the scored rows' regressor: no regressor filter
+        for start in range(0, n, CHUNK):
+            first, q_f, dq, ddq = states.push(_raw_states(piece, slice(start, start + CHUNK)))
+            rows = np.arange(first, first + q_f.shape[0])
+            sel = any_scored[rows]
+            if not sel.any():
+                continue
+            w = build(q_f[sel], dq[sel], ddq[sel], piece.tau[rows[sel]], rows[0] == 0)
+            for acc, mark in marks:
+                mine = mark[rows[sel]]
+                _fold_rows(acc, w[mine], channels, superset, n_ch, None)
+        return
+    parts = [states.push(_raw_states(piece, slice(start, start + CHUNK)))
+             for start in range(0, n, CHUNK)]
+    q_f, dq, ddq = (np.concatenate([p[i] for p in parts]) for i in (1, 2, 3))
+    if q_f.shape[0] != n:
+        raise ValueError(f"{piece.source}: {q_f.shape[0]} states estimated for {n} rows")
+    keep = piece_mask(piece, info, min_speed, dq[info.indices])
     w_filter = SampledFiltFilt(n, width, info.rate, info.cutoff, info.order,
                                range(info.start, info.stop, info.decimate), None)
 
@@ -292,27 +370,22 @@ def reduce_piece(model: pin.Model, pin_data: pin.Data, piece: ExperimentData,
 
     with _Pipeline(filter_and_fold, threaded=THREADED) as send:
         for start in range(0, n, CHUNK):
-            first, q_f, dq, ddq = states.push(_raw_states(piece, slice(start, start + CHUNK)))
-            for sub in range(0, q_f.shape[0], CHUNK):
-                sl = slice(sub, sub + CHUNK)
-                rows = slice(first + sub, first + sub + q_f[sl].shape[0])
-                w = np.empty((rows.stop - rows.start, width), order="F")
-                build(q_f[sl], dq[sl], ddq[sl], w, rows.start == 0)
-                w[:, n_ch + superset.n_extra:] = piece.tau[rows]
-                sel = is_scored[rows]
-                if sel.any():
-                    _fold_rows(score, w[sel], channels, superset, n_ch, None)
-                send(w)
+            rows = slice(start, min(start + CHUNK, n))
+            w = build(q_f[rows], dq[rows], ddq[rows], piece.tau[rows], start == 0)
+            score_rows(w, rows)
+            send(w)
 
 
-def piece_mask(piece: ExperimentData, info: SegmentInfo, min_speed: float
-               ) -> np.ndarray | None:
-    """The equations identify keeps of a piece (``segments.segment_mask``)."""
+def piece_mask(piece: ExperimentData, info: SegmentInfo, min_speed: float,
+               velocities: np.ndarray | None = None) -> np.ndarray | None:
+    """The equations identify keeps of a piece (``segments.segment_mask``); ``velocities``
+    the kept samples' (``kept_velocities``, estimated here when not given)."""
     if min_speed <= 0:
         return None
     residual = torque_above_cutoff(piece.tau, info) if info.filtered else None
-    return segment_mask(piece.t[info.indices], kept_velocities(piece, info), info.filtered,
-                        info.cutoff, min_speed, torque_residual=residual)
+    dq = kept_velocities(piece, info) if velocities is None else velocities
+    return segment_mask(piece.t[info.indices], dq, info.filtered, info.cutoff, min_speed,
+                        torque_residual=residual)
 
 
 # ---------------------------------------------------------------- blocks and folds
@@ -376,68 +449,107 @@ def plan_pieces(blocks: Sequence[Sequence[ExperimentData]], cutoff: float | None
     return out
 
 
-def scoring_cutoff(passes: Sequence[CutoffPass]) -> float | None:
-    """The cut-off whose state estimate every candidate is scored on: the highest candidate
-    (None with measured derivatives). A state estimate that cuts into the motion makes
-    every model look alike (none can predict what the states lost); the noise the widest
-    band lets in is the same for every candidate."""
+def band_cutoff(passes: Sequence[CutoffPass]) -> float | None:
+    """The cut-off whose state estimate the cut-off candidates are scored on: the highest
+    candidate (None with measured derivatives). A state estimate that cuts into the motion
+    makes every cut-off look alike (none can predict what the states lost); the noise the
+    widest band lets in is the same for every candidate."""
     cutoffs = [p.cutoff for p in passes]
     return None if None in cutoffs else max(cutoffs)
 
 
+def scoring_cutoff(rate: float) -> float:
+    """The cut-off of validate's own state estimate (``DEFAULT_CUTOFF``, validate's default;
+    below the highest cut-off a log of ``rate`` Hz allows, as ``cutoff_candidates``) on
+    which the Coulomb speed and the friction model are scored. A Coulomb term's best
+    smoothness is set by the noise and lag of the velocities it is evaluated on (a sign of
+    noisy velocities flips at random near a reversal): scored on the widest band's noisier
+    states, the search prefers a smoother law than validate's states reward."""
+    return min(DEFAULT_CUTOFF, 0.4 * rate)
+
+
+def _scored_rows(info: SegmentInfo) -> np.ndarray:
+    """Every ``step``-th kept row of a piece (the fit's own rows when measured)."""
+    step = (max(1, int(info.rate // (SCORE_SAMPLES_PER_PERIOD * DEFAULT_CUTOFF)))
+            if info.filtered else info.decimate)
+    return np.arange(info.start, info.stop, step)
+
+
 def reduce_blocks(model: pin.Model, superset: Superset, passes: Sequence[CutoffPass],
                   decimate: int | None, say: Callable[[str], None] | None = None,
+                  states: CutoffPass | None = None,
                   ) -> dict[float | None, list[BlockPass]]:
     """Every block through every cut-off candidate (one regressor pass each), on pieces
-    every candidate can filter; the rows scored (every ``step``-th kept row of the
-    scoring cut-off's pass, ``scoring_cutoff``) are the same for every candidate."""
+    every candidate can filter. Two sets of scored rows, each the same for every candidate
+    (every ``step``-th kept row of its state estimate): validate's states (``states``, the
+    pieces planned at ``scoring_cutoff``; None: the first pass's) and, when there are
+    several cut-offs, the widest band's (``band_cutoff``). The ``states`` rows are folded
+    in the pass at the same cut-off, else in a pass of their own that builds the regressor
+    of the scored rows only (no regressor filter, no fit)."""
     blocks = passes[0].blocks
+    everything = list(passes) + ([states] if states is not None else [])
     if any(len(p.blocks) != len(blocks) or [len(b) for b in p.blocks] != [len(b) for b in blocks]
-           for p in passes):
+           for p in everything):
         raise ValueError("the cut-off candidates' blocks are not the same pieces")
-    plans = {p.cutoff: plan_pieces(p.blocks, p.cutoff, decimate) for p in passes}
-    usable = [[all(plans[p.cutoff][b][k] is not None for p in passes)
+    if states is None:
+        states = passes[0]
+    plans = {p.cutoff: plan_pieces(p.blocks, p.cutoff, decimate) for p in everything}
+    usable = [[all(plans[p.cutoff][b][k] is not None for p in everything)
                for k in range(len(block))] for b, block in enumerate(blocks)]
-    scoring = scoring_cutoff(passes)
-    scored = []
-    for b, block in enumerate(blocks):
-        rows = []
-        for k in range(len(block)):
-            if not usable[b][k]:
-                continue
-            info = plans[scoring][b][k]
-            step = (max(1, int(info.rate // (SCORE_SAMPLES_PER_PERIOD * DEFAULT_CUTOFF)))
-                    if info.filtered else info.decimate)  # measured: the fit's own rows
-            rows.append(np.arange(info.start, info.stop, step))
-        scored.append(rows)
+    band = band_cutoff(passes) if len(passes) > 1 else states.cutoff
+
+    def rows_of(cutoff: float | None) -> list[list[np.ndarray]]:
+        return [[_scored_rows(plans[cutoff][b][k]) for k in range(len(block)) if usable[b][k]]
+                for b, block in enumerate(blocks)]
+
+    score_rows = rows_of(states.cutoff)
+    band_rows = score_rows if band == states.cutoff else rows_of(band)
     pattern = nonzero_pattern(model, superset.base, superset.columns)
     base_cols = [np.flatnonzero(row) for row in pattern]
     joint_cols = [np.concatenate([c, [superset.extra_index(j, i)
                                       for i in range(1, len(superset.speeds))]]).astype(int)
                   for j, c in enumerate(base_cols)]
     pin_data = model.createData()
-    out: dict[float | None, list[BlockPass]] = {}
-    scores: list[ReducedSystem] = []
-    for p in sorted(passes, key=lambda p: p.cutoff != scoring):  # the scoring pass first
-        channels = _Channels(superset.base, pattern, model.nv, superset.columns)
+    channels = _Channels(superset.base, pattern, model.nv, superset.columns)
+
+    def new() -> QRAccumulator:
+        return QRAccumulator(superset.n, model.nv, joint_cols)
+
+    score_acc = [new() for _ in blocks]
+    band_acc = score_acc if band == states.cutoff else [new() for _ in blocks]
+    order = list(passes)
+    if all(p.cutoff != states.cutoff for p in passes):
+        order = [states, *order]
+    fits: dict[float | None, list[ReducedSystem]] = {}
+    for p in order:
+        fitted = any(p is q for q in passes)
         results = []
         for b, block in enumerate(p.blocks):
-            fit = QRAccumulator(superset.n, model.nv, joint_cols)
-            score = QRAccumulator(superset.n, model.nv, joint_cols)
+            fit = new() if fitted else None
             pieces = [(k, piece) for k, piece in enumerate(block) if usable[b][k]]
-            for (k, piece), rows in zip(pieces, scored[b], strict=True):
+            for i, (k, piece) in enumerate(pieces):
                 info = plans[p.cutoff][b][k]
-                reduce_piece(model, pin_data, piece, info, superset, channels, fit, score,
-                             piece_mask(piece, info, p.min_speed),
-                             rows if p.cutoff == scoring else rows[:0])
-            if p.cutoff == scoring:
-                scores.append(score.system())
-            results.append(BlockPass(fit.system(), scores[b]))
-        out[p.cutoff] = results
+                scored = []
+                if p.cutoff == states.cutoff:
+                    scored.append((score_acc[b], score_rows[b][i]))
+                if p.cutoff == band and band != states.cutoff:
+                    scored.append((band_acc[b], band_rows[b][i]))
+                if fit is None and not scored:
+                    continue
+                reduce_piece(model, pin_data, piece, info, superset, channels, fit, scored,
+                             p.min_speed if fitted else 0.0)
+            if fit is not None:
+                results.append(fit.system())
+        if fitted:
+            fits[p.cutoff] = results
         if say is not None:
             say(f"identify: cross-validation pass at cut-off "
-                f"{'measured' if p.cutoff is None else f'{p.cutoff:g} Hz'} done")
-    return {p.cutoff: out[p.cutoff] for p in passes}
+                f"{'measured' if p.cutoff is None else f'{p.cutoff:g} Hz'} done"
+                + ("" if fitted else " (validate's states only)"))
+    score = [a.system() for a in score_acc]
+    band_systems = score if band_acc is score_acc else [a.system() for a in band_acc]
+    return {p.cutoff: [BlockPass(f, score[b], band_systems[b])
+                       for b, f in enumerate(fits[p.cutoff])] for p in passes}
 
 
 # ---------------------------------------------------------------- scoring and choice
@@ -446,20 +558,28 @@ def reduce_blocks(model: pin.Model, superset: Superset, passes: Sequence[CutoffP
 @dataclass(frozen=True)
 class Selection:
     """The cross-validated scores of every candidate (pooled normalised RMS over the
-    left-out blocks) and the best one (lowest score; the first in candidate order on a
-    tie)."""
+    left-out blocks) on validate's states (``scores``) and on the widest band's
+    (``band_scores``; None when there is one cut-off) and the best one: the cut-off whose
+    best band score is lowest, then at it the friction model and Coulomb speed of the
+    lowest score (the first in candidate order on a tie)."""
 
     scores: dict[Candidate, float]
     chosen: Candidate
     folds: int
     blocks: str
     method: str
+    band_scores: dict[Candidate, float] | None = None
 
     def profile(self, setting: str) -> list[tuple[Any, float]]:
         """Per value of ``setting`` (cutoff, friction_model, coulomb_speed) the best score
-        over the other settings, in candidate order."""
+        over the other settings, in candidate order: the cut-off's on the band scores, the
+        others' on the scores at the chosen cut-off."""
         best: dict[Any, float] = {}
-        for c, v in self.scores.items():
+        if setting == "cutoff":
+            table = self.band_scores if self.band_scores is not None else self.scores
+        else:
+            table = {c: v for c, v in self.scores.items() if c.cutoff == self.chosen.cutoff}
+        for c, v in table.items():
             if setting == "coulomb_speed" and not has_coulomb(c.friction_model):
                 continue
             key = getattr(c, setting)
@@ -467,20 +587,20 @@ class Selection:
         return list(best.items())
 
 
-def subset_factor(system: ReducedSystem, subset: list[int]) -> np.ndarray:
-    """R ((p + 1) square) of the columns ``subset`` of a superset system, all joints
-    stacked: ``sub_system(system, subset).factor()`` with one QR."""
-    position = {c: k for k, c in enumerate(subset)}
+def stacked_factor(system: ReducedSystem) -> np.ndarray:
+    """Every joint's factor over all superset columns plus tau, stacked: a matrix ``A``
+    whose ``||A[:, S] x - A[:, -1]||^2`` is the system's residual energy of the columns S
+    at values x (``residual_energy``)."""
+    return np.vstack([system.joint_factor(j) for j in range(system.n_joints)])
+
+
+def subset_factor(system: ReducedSystem | np.ndarray, subset: list[int]) -> np.ndarray:
+    """R ((p + 1) square) of the columns ``subset`` of a superset system (or its
+    ``stacked_factor``), all joints stacked: ``sub_system(system, subset).factor()`` with
+    one QR."""
+    stacked = system if isinstance(system, np.ndarray) else stacked_factor(system)
     p = len(subset)
-    parts = []
-    for j in range(system.n_joints):
-        r = system.factors[j]
-        mine = [(k, position[c]) for k, c in enumerate(system.columns[j]) if c in position]
-        part = np.zeros((r.shape[0], p + 1))
-        part[:, [q for _, q in mine]] = r[:, [k for k, _ in mine]]
-        part[:, -1] = r[:, -1]
-        parts.append(part)
-    return _fold(np.zeros((0, p + 1)), np.vstack(parts))
+    return _fold(np.zeros((0, p + 1)), stacked[:, [*subset, stacked.shape[1] - 1]])
 
 
 def least_squares(r: np.ndarray) -> np.ndarray:
@@ -496,15 +616,18 @@ def least_squares(r: np.ndarray) -> np.ndarray:
 def cross_validate(passes: dict[float | None, list[BlockPass]], superset: Superset,
                    grid: Sequence[Candidate], blocks_text: str) -> Selection:
     """Every candidate of ``grid`` fitted by least squares on each fold's training blocks
-    (``CV_METHOD``) and scored on its left-out block."""
-    scores: dict[Candidate, float] = {}
+    (``CV_METHOD``) and scored on its left-out block (on validate's states and on the
+    widest band's); the choice as ``Selection`` says."""
     n_folds = len(next(iter(passes.values())))
     if n_folds < 2:
         raise DataError(f"cross-validation needs at least 2 blocks, got {n_folds}",
                         value=n_folds, limit=2)
+    several = len(passes) > 1
     subsets = {c: superset.subset(c) for c in grid}
-    error = {c: 0.0 for c in grid}
-    torque = {c: 0.0 for c in grid}
+    sums = {name: ({c: 0.0 for c in grid}, {c: 0.0 for c in grid})
+            for name in (("score", "band") if several else ("score",))}
+    held = {name: [stacked_factor(getattr(r, name)) for r in next(iter(passes.values()))]
+            for name in sums}  # the same scored systems in every pass
     for cutoff, results in passes.items():
         mine = [c for c in grid if c.cutoff == cutoff]
         for k in range(n_folds):
@@ -512,24 +635,36 @@ def cross_validate(passes: dict[float | None, list[BlockPass]], superset: Supers
             for b, r in enumerate(results):
                 if b != k and r.fit.n_samples:
                     train = r.fit if train is None else train.combine(r.fit)
-            held = results[k].score
-            if train is None or not held.n_samples:
+            if train is None or not results[k].score.n_samples:
                 continue
+            stacked = _fold(np.zeros((0, superset.n + 1)), stacked_factor(train))
             for c in mine:
                 try:
-                    values = least_squares(subset_factor(train, subsets[c]))
+                    values = least_squares(subset_factor(stacked, subsets[c]))
                 except np.linalg.LinAlgError:
-                    error[c] = math.inf
+                    for error, _ in sums.values():
+                        error[c] = math.inf
                     continue
-                e, t = residual_energy(held, subsets[c], values)
-                error[c] += e
-                torque[c] += t
-    for c in grid:
-        scores[c] = math.sqrt(error[c] / torque[c]) if torque[c] > 0 else math.inf
-    chosen = min(grid, key=lambda c: (scores[c], grid.index(c)))
+                for name, (error, torque) in sums.items():
+                    a = held[name][k]
+                    v = a[:, subsets[c]] @ values - a[:, -1]
+                    error[c] += float(v @ v)
+                    torque[c] += float(a[:, -1] @ a[:, -1])
+    tables = {name: {c: math.sqrt(error[c] / torque[c]) if torque[c] > 0 else math.inf
+                     for c in grid} for name, (error, torque) in sums.items()}
+    scores, band = tables["score"], tables.get("band")
+
+    def first_best(table: dict[Candidate, float], among: list[Candidate]) -> Candidate:
+        return min(among, key=lambda c: (table[c], grid.index(c)))
+
+    among = list(grid)
+    if band is not None:
+        cutoff = first_best(band, among).cutoff
+        among = [c for c in grid if c.cutoff == cutoff]
+    chosen = first_best(scores, among)
     if not math.isfinite(scores[chosen]):
         raise DataError("cross-validation: no candidate could be fitted on the folds")
-    return Selection(scores, chosen, n_folds, blocks_text, CV_METHOD)
+    return Selection(scores, chosen, n_folds, blocks_text, CV_METHOD, band)
 
 
 def friction_candidates(given: str | None) -> tuple[str, ...]:
