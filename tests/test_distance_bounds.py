@@ -5,6 +5,7 @@ equals Pinocchio's distances pair by pair."""
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
 import pytest
 from scipy.optimize import minimize
 
@@ -17,6 +18,7 @@ from identification.excitation.collision import (
     convex_collision_model,
     parse_allowed_pairs,
 )
+from identification.excitation.problem import ExcitationProblem
 
 OBSTACLES = [Obstacle("table", "box", size=(1.0, 1.0, 0.05), position=(0.5, 0.0, -0.6)),
              Obstacle("ball", "sphere", radius=0.1, position=(0.4, 0.3, 0.2)),
@@ -119,3 +121,153 @@ def test_a_pair_allowed_by_name_is_not_checked(ur5):
     assert parse_allowed_pairs({"allowed_pairs": [["a", "b"]]}) == [("a", "b")]
     with pytest.raises(InputError, match="allowed pair 0 must be two names"):
         parse_allowed_pairs({"allowed_pairs": [["a"]]}, "obstacles.json")
+
+
+# --- the exact rounds of the shortfall (conservative advancement) ---------------------------
+@pytest.fixture(scope="module")
+def arms():
+    """HUBO (with a box, a ball and a floor), UR5 and Panda, each with its checker."""
+    out = {}
+    for name in ("hubo_arm", "ur5", "panda"):
+        robot = load_robot(name)
+        obstacles = OBSTACLES if name == "hubo_arm" else ()
+        out[name] = (robot, robot.collision_checker(obstacles=obstacles))
+    return out
+
+
+def _trajectories(robot, checker, count: int, rng) -> np.ndarray:
+    """Rest-to-rest Fourier trajectories of the excitation problem (200 samples), at full
+    amplitude and shrunk towards their centre: far, near and past the thresholds."""
+    from identification.excitation.problem import DEFAULT_ACCEL_LIMIT, ExcitationLimits
+
+    limits = ExcitationLimits.build(robot.nv, robot.q_exc_lower, robot.q_exc_upper,
+                                    robot.v_max, robot.tau_max, DEFAULT_ACCEL_LIMIT,
+                                    robot.joint_names)
+    problem = ExcitationProblem(robot.model, limits, collision=checker)
+    z = problem.initial_swarm(count, rng)
+    z = z * np.repeat([1.0, 0.3, 0.1], count // 3 + 1)[:count, None]
+    _, q, _, _ = problem.kinematics(z)
+    return q
+
+
+def _brute_force(checker, q: np.ndarray) -> np.ndarray:
+    """Every pair at every configuration: the largest threshold + margin - distance."""
+    limits = checker.thresholds + checker.pair_margins
+    return np.array([max(float((limits - checker.distances(x)).max()), 0.0) for x in q])
+
+
+@pytest.mark.parametrize("name", ["hubo_arm", "ur5", "panda"])
+def test_lever_arms_bound_the_change_of_every_distance(name, arms):
+    """|d(q') - d(q)| <= sum_i L_i |q'_i - q_i| for every pair, near and far apart."""
+    robot, checker = arms[name]
+    levers = checker.bounds.levers
+    rng = np.random.default_rng(11)
+    q = rng.uniform(robot.q_exc_lower, robot.q_exc_upper, size=(60, robot.nv))
+    for step in (0.02, 0.3):
+        moved = q + step * rng.standard_normal(q.shape)
+        change = np.abs(checker.distances(moved) - checker.distances(q))
+        bound = np.abs(moved - q) @ levers.T
+        assert np.all(change <= bound + 2e-6)  # GJK's tolerance on each distance
+        assert np.median(change / bound) > 0.02  # a bound, not a wall
+
+
+@pytest.mark.parametrize("name", ["hubo_arm", "ur5"])
+def test_plane_along_a_direction_is_below_the_distance_and_equal_along_the_normal(name, arms):
+    robot, checker = arms[name]
+    rng = np.random.default_rng(12)
+    q = rng.uniform(robot.q_exc_lower, robot.q_exc_upper, size=(40, robot.nv))
+    frames, _ = checker.bounds.frames(q)
+    gm, gd = checker.geometry_model, checker.exact_data
+    sample, pair, normal, exact = [], [], [], []
+    for k in range(q.shape[0]):
+        pin.computeDistances(robot.model, checker.data, gm, gd, q[k])
+        for j, result in enumerate(gd.distanceResults):
+            sample.append(k)
+            pair.append(j)
+            normal.append(np.asarray(result.normal) / np.linalg.norm(result.normal))
+            exact.append(result.min_distance)
+    sample, pair, exact = np.array(sample), np.array(pair), np.array(exact)
+    normal = np.array(normal).T
+    along = checker.bounds.plane_bounds(frames, sample, pair, normal)
+    shapes = np.isfinite(along)  # half-space pairs: -inf (their own bound is exact)
+    assert np.all(along[shapes] <= exact[shapes] + 2e-6)
+    separated = shapes & (exact > 1e-4)
+    # along GJK's normal (exact for polytopes, to its tolerance on curved shapes): tight
+    assert np.all(exact[separated] - along[separated] <= 1e-4)
+    assert np.median(exact[separated] - along[separated]) <= 2e-6
+    random = rng.standard_normal(normal.shape)
+    random /= np.linalg.norm(random, axis=0)
+    assert np.all(checker.bounds.plane_bounds(frames, sample, pair, random)[shapes]
+                  <= exact[shapes] + 2e-6)
+    # carried from another configuration with the first geometry: still a lower bound
+    other = (sample + 1) % q.shape[0]
+    carried = checker.bounds.plane_bounds(frames, sample, pair,
+                                          normal[:, other * checker.n_pairs + pair], other)
+    assert np.all(carried[shapes] <= exact[shapes] + 2e-6)
+
+
+@pytest.mark.parametrize("name", ["hubo_arm", "ur5", "panda"])
+def test_shortfalls_equal_every_pair_at_every_sample(name, arms, monkeypatch):
+    """Random excitation trajectories (full, 30 % and 10 % amplitude): the shortfall
+    equals the brute force's to GJK's tolerance, alone or in a batch, while exact
+    distances are computed for a small part of the items."""
+    robot, checker = arms[name]
+    q = _trajectories(robot, checker, 9, np.random.default_rng(13))
+    computed = []
+    original = type(checker)._exact_round
+
+    def counting(self, flat, sample, *args):
+        computed.append(sample.size)
+        return original(self, flat, sample, *args)
+
+    monkeypatch.setattr(type(checker), "_exact_round", counting)
+    found = checker.shortfalls(q)
+    brute = _brute_force(checker, q)
+    assert found == pytest.approx(brute, abs=2e-6)
+    assert sum(computed) < 0.1 * q.shape[0] * q.shape[1] * checker.n_pairs
+    assert checker.shortfall(q[2]) == found[2]  # alone or in a batch: the same
+    if name == "ur5":  # some trajectories keep every distance, some do not
+        assert (brute > 1e-3).any() and (brute == 0.0).any()
+
+
+def _planted(ur5) -> tuple[np.ndarray, int]:
+    """UR5 swinging its shoulder slowly (clear of everything), with one sample, between
+    those the coarse rounds compute, where the upper arm drops into the base."""
+    t = np.linspace(0.0, 1.0, 200)
+    q = np.zeros((200, 6))
+    q[:, 0] = 0.4 * np.sin(2 * np.pi * t)
+    q[:, 1] = -0.6 + 0.2 * np.sin(2 * np.pi * t)
+    k = 103  # not a multiple of the rounds' strides
+    q[k, 1] = 1.5  # the upper arm swung down into the base (see the allowed-pair test)
+    return q, k
+
+
+def test_a_close_approach_planted_between_computed_samples_is_found(ur5, arms, monkeypatch):
+    """The planted sample is the trajectory's only shortfall: found with every way of
+    leaving items out, and with each alone (the change bound from the neighbours, the
+    plane along their normals). With lever arms of zero (a distance assumed not to change
+    between samples) the rounds leave it out and miss it: this test checks the skips."""
+    from identification.excitation import collision
+
+    checker = arms["ur5"][1]
+    q, k = _planted(ur5)
+    brute = _brute_force(checker, q[None])[0]
+    alone = _brute_force(checker, np.delete(q, k, axis=0)[None])[0]
+    assert brute > 0.01 and alone == 0.0
+    assert checker.shortfall(q) == pytest.approx(brute, abs=2e-6)
+    monkeypatch.setattr(collision._Rounds, "least", lambda self, value: np.zeros(0, np.intp))
+    levers = checker.bounds.levers
+    try:
+        # the plane along the normals off: only the change bound
+        monkeypatch.setattr(type(checker), "_along_normals",
+                            lambda self, rounds, rest, *a: np.full(rest.size, -np.inf))
+        assert checker.shortfall(q) == pytest.approx(brute, abs=2e-6)
+        checker.bounds.levers = np.zeros_like(levers)
+        assert checker.shortfall(q) < brute - 0.005  # missed
+        monkeypatch.undo()
+        monkeypatch.setattr(collision._Rounds, "least",
+                            lambda self, value: np.zeros(0, np.intp))
+        checker.bounds.levers = np.full_like(levers, 1e6)  # the plane alone
+        assert checker.shortfall(q) == pytest.approx(brute, abs=2e-6)
+    finally:
+        checker.bounds.levers = levers

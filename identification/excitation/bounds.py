@@ -244,6 +244,7 @@ class DistanceBounds:
                                 _half_length(self.capsules[a]) + self.capsules[a].radius
                                 + _half_length(self.capsules[b]) + self.capsules[b].radius
                                 for a, b in self.pairs])
+        self.levers = lever_arms(model, objects, self.capsules, self.pairs)
 
     def _frames(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Rows of the program over configurations q (S, nq): (frames (slots, 12, S),
@@ -265,14 +266,56 @@ class DistanceBounds:
         if self.n_pairs == 0 or q.shape[0] == 0:
             return np.zeros(0, np.intp), np.zeros(0, np.intp)
         frames, middle_sq = self._frames(q)
+        sample, pair = self.near(middle_sq, limits)
+        order = np.lexsort((pair, sample))
+        sample, pair = sample[order], pair[order]
+        keep = self.item_bounds(frames, sample, pair, limits[pair]) < limits[pair]
+        return sample[keep], pair[keep]
+
+    def frames(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Every geometry's placement at the configurations q (S, nq), and step 1's lower
+        bound per (pair, configuration) (pairs, S), m (-inf for a half-space pair)."""
+        frames, middle_sq = self._frames(np.atleast_2d(np.asarray(q, dtype=float)))
+        with np.errstate(invalid="ignore"):
+            first = np.sqrt(middle_sq) - self._reach[:, None]
+        first[self._reach == 0.0] = -np.inf
+        return frames, first
+
+    def near(self, middle_sq: np.ndarray, limits: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Step 1: (samples, pairs) of the items whose capsules' spheres are within the
+        limits (m, per pair, slack included), sorted by pair then sample."""
         reach = self._reach + limits
         near = middle_sq < (reach * reach)[:, None]  # step 1 (half-space pairs: always)
         near[self._reach == 0.0] = True
         pair, sample = np.nonzero(near)
-        order = np.lexsort((pair, sample))
-        sample, pair = sample[order], pair[order]
-        keep = self._capsule_and_plane_test(frames, sample, pair, limits[pair])
-        return sample[keep], pair[keep]
+        return sample, pair
+
+    def item_bounds(self, frames: np.ndarray, sample: np.ndarray, pair: np.ndarray,
+                    limits: np.ndarray) -> np.ndarray:
+        """Steps 2 and 3 for the items (sample, pair): a lower bound (m) of each item's
+        signed distance; the plane of step 3 only where the capsules' bound is below the
+        item's limit (m), so a value at or above its limit may be the capsules' alone."""
+        values = np.full(sample.size, -np.inf)
+        if sample.size == 0:
+            return values
+        order = np.argsort(pair, kind="stable")
+        bounds = np.cumsum(np.bincount(pair, minlength=self.n_pairs))
+        count = frames.shape[2]
+        begin = 0
+        for index, end in enumerate(bounds):
+            if end > begin:
+                items = order[begin:end]
+                a, b = (int(x) for x in self.pairs[index])
+                if 4 * items.size >= count and np.all(limits[items] == limits[items[0]]):
+                    every = np.arange(count)  # most samples: on every one, rows as views
+                    found = self._pair_bounds(frames, a, b, every,
+                                              np.full(count, limits[items[0]]))
+                    values[items] = found[sample[items]]
+                else:
+                    values[items] = self._pair_bounds(frames, a, b, sample[items],
+                                                      limits[items])
+            begin = end
+        return values
 
     def _placement(self, frames: np.ndarray, geometry: int, sample: np.ndarray
                    ) -> tuple[np.ndarray, np.ndarray]:
@@ -283,32 +326,9 @@ class DistanceBounds:
             block = block[:, sample]
         return block[:9].reshape(3, 3, -1), block[9:]
 
-    def _capsule_and_plane_test(self, frames, sample, pair, limits) -> np.ndarray:
-        """Steps 2 and 3 for the items (sample, pair): True where the item is not cleared."""
-        keep = np.ones(sample.size, dtype=bool)
-        if sample.size == 0:
-            return keep
-        order = np.argsort(pair, kind="stable")
-        bounds = np.cumsum(np.bincount(pair, minlength=self.n_pairs))
-        count = frames.shape[2]
-        begin = 0
-        for index, end in enumerate(bounds):
-            if end > begin:
-                items = order[begin:end]
-                a, b = (int(x) for x in self.pairs[index])
-                if 4 * items.size >= count:  # most samples: on every one, rows as views
-                    every = np.arange(count)
-                    cleared = self._pair_test(frames, a, b, every,
-                                              np.full(count, limits[items[0]]))
-                    keep[items] = cleared[sample[items]]
-                else:
-                    keep[items] = self._pair_test(frames, a, b, sample[items], limits[items])
-            begin = end
-        return keep
-
-    def _pair_test(self, frames, a: int, b: int, sample: np.ndarray, limits: np.ndarray
-                   ) -> np.ndarray:
-        """Steps 2 and 3 for one pair of geometries at the samples: True where not cleared."""
+    def _pair_bounds(self, frames, a: int, b: int, sample: np.ndarray, limits: np.ndarray
+                     ) -> np.ndarray:
+        """Steps 2 and 3 for one pair of geometries at the samples: lower bounds (m)."""
         if self.halfspace[a] or self.halfspace[b]:
             plane, shape = (a, b) if self.halfspace[a] else (b, a)
             r, p = self._placement(frames, shape, sample)
@@ -318,7 +338,7 @@ class DistanceBounds:
             offset = float(half.d) + np.sum(normal * ph, axis=0)
             # the shape's lowest point along the normal: minus its support along -normal
             low = -self.supports[shape](r, p, -normal)
-            return low - offset - _swept(half) < limits
+            return low - offset - _swept(half)
         ra, pa = self._placement(frames, a, sample)
         rb, pb = self._placement(frames, b, sample)
         ca, cb = self.capsules[a], self.capsules[b]
@@ -326,22 +346,153 @@ class DistanceBounds:
                                     _world(rb, pb, cb.start), _world(rb, pb, cb.end))
         gap = on_b - on_a
         length = np.sqrt(np.sum(gap * gap, axis=0))
-        keep = length - ca.radius - cb.radius < limits  # step 2
-        idx = np.flatnonzero(keep & (length > 0.0))
+        values = length - ca.radius - cb.radius  # step 2
+        idx = np.flatnonzero((values < limits) & (length > 0.0))
         if idx.size == 0:
-            return keep
+            return values
         u = gap[:, idx] / length[idx]  # from a towards b
-        keep[idx] = self._plane_test(a, b, ra[:, :, idx], pa[:, idx], rb[:, :, idx],
-                                     pb[:, idx], u, limits[idx])
-        return keep
+        plane = self._plane(a, b, ra[:, :, idx], pa[:, idx], rb[:, :, idx], pb[:, idx], u)
+        values[idx] = np.maximum(values[idx], plane)
+        return values
 
-    def _plane_test(self, a: int, b: int, ra, pa, rb, pb, u, limits) -> np.ndarray:
-        """Step 3: True where the separating-plane bound along u (from a towards b),
-        ``u . (s_b(-u) - s_a(u))`` with each shape's support point, cannot clear the item.
-        (Improving u by Frank-Wolfe iterations cleared more items, but in numpy each one
-        cleared cost more than its exact distance: measured on UR5's close pairs.)"""
-        plane = -self.supports[b](rb, pb, -u) - self.supports[a](ra, pa, u)
-        return plane < limits
+    def _plane(self, a: int, b: int, ra, pa, rb, pb, u, exact: bool = False) -> np.ndarray:
+        """Step 3: the separating-plane bound along u (from a towards b),
+        ``u . (s_b(-u) - s_a(u))`` with each shape's support point (``exact``: every
+        vertex of a polytope, not the spread subset). (Improving u by Frank-Wolfe
+        iterations cleared more items, but in numpy each one cleared cost more than its
+        exact distance: measured on UR5's close pairs.)"""
+        return (-self.supports[b](rb, pb, -u, exact) - self.supports[a](ra, pa, u, exact))
+
+    def plane_bounds(self, frames: np.ndarray, sample: np.ndarray, pair: np.ndarray,
+                     directions: np.ndarray, origin: np.ndarray | None = None) -> np.ndarray:
+        """The separating-plane bound (m) of the items (sample, pair) along given unit
+        directions (3, k) of the base frame, from each pair's first geometry to its second
+        (every vertex of a polytope): a lower bound of the signed distance for any
+        direction, equal to it along the closest points' normal; -inf for a half-space
+        pair (its bound of :meth:`item_bounds` is exact). With ``origin`` (samples, k),
+        each direction is the one of that sample, carried to the item's sample with the
+        first geometry (held in its frame: the motion common to the two leaves it as
+        it was relative to them)."""
+        values = np.full(sample.size, -np.inf)
+        order = np.argsort(pair, kind="stable")
+        bounds = np.cumsum(np.bincount(pair, minlength=self.n_pairs))
+        begin = 0
+        for index, end in enumerate(bounds):
+            a, b = (int(x) for x in self.pairs[index])
+            if end > begin and not (self.halfspace[a] or self.halfspace[b]):
+                items = order[begin:end]
+                ra, pa = self._placement(frames, a, sample[items])
+                rb, pb = self._placement(frames, b, sample[items])
+                u = directions[:, items]
+                if origin is not None:
+                    r0, _ = self._placement(frames, a, origin[items])
+                    local = r0[0] * u[0] + r0[1] * u[1] + r0[2] * u[2]  # r0^T u
+                    u = _rotate(ra, local)
+                values[items] = self._plane(a, b, ra, pa, rb, pb, u, exact=True)
+            begin = end
+        return values
+
+
+def lever_arms(model: pin.Model, objects: list, capsules: list, pairs: np.ndarray
+               ) -> np.ndarray | None:
+    """Per pair and joint (pairs, nq), a bound L (m/rad) such that the pair's signed
+    distance at two configurations differs by at most ``sum_i L_i |q_i - q'_i|``; None
+    when a joint is prismatic (its chain lengths would depend on q).
+
+    Why: change one joint at a time. Turning joint i by an angle t moves the bodies on
+    one side of it rigidly about its axis, each point by at most t times its distance
+    from the axis; the distance of the pair is the same whether the side holding the
+    pair's second geometry turns by t or the side holding its first turns by -t, so L_i
+    is the smaller of the two geometries' reaches from the joint: along the chain, the
+    lengths of the joint offsets in between plus the geometry's reach from its own joint
+    (its capsule's), or the distance from the axis itself when the axis is fixed in the
+    geometry's frame (the joint that moves it, or the first joint past a geometry on the
+    common body). A signed distance (penetration included, convex shapes) moves by at
+    most the largest displacement of the two shapes' points."""
+    axes = _joint_axes(model)
+    if axes is None or not all(revolute for _, _, _, revolute, _ in axes):
+        return None
+    parents = [int(p) for p in model.parents]
+    offsets = [0.0] + [float(np.linalg.norm(pl.translation)) for _, pl, _, _, _ in axes]
+    # axis of joint j (line through the origin of its frame) in its parent's frame
+    points = [None] + [np.asarray(pl.translation, dtype=float) for _, pl, _, _, _ in axes]
+    directions = [None] + [np.asarray(pl.rotation, dtype=float) @ axis
+                           for _, pl, axis, _, _ in axes]
+    own = [None] + [axis for _, _, axis, _, _ in axes]  # in the joint's own frame
+
+    def ancestors(joint: int) -> list[int]:
+        out = [joint]
+        while out[-1] != 0:
+            out.append(parents[out[-1]])
+        return out
+
+    def ends(g: int) -> tuple[np.ndarray, float] | None:  # capsule ends in the joint frame
+        cap = capsules[g]
+        if cap is None:
+            return None
+        placement = objects[g].placement
+        return np.array([placement.act(cap.start), placement.act(cap.end)]), cap.radius
+
+    def off_line(g: int, point: np.ndarray, direction: np.ndarray) -> float:
+        """Largest distance of the geometry (its capsule) from a line of its joint frame."""
+        found = ends(g)
+        if found is None:
+            return math.inf
+        corners, radius = found
+        rel = corners - point
+        perpendicular = rel - np.outer(rel @ direction, direction)
+        return float(np.max(np.linalg.norm(perpendicular, axis=1))) + radius
+
+    def reach(g: int) -> float:
+        """Largest distance of the geometry from its joint's origin."""
+        return off_line(g, np.zeros(3), np.zeros(3))
+
+    def chain(top: int, joint: int, axis_of: int | None = None) -> float:
+        """Bound of the distance between the origins of joint ``top`` and its descendant
+        ``joint``; with ``axis_of`` (``top`` or ``joint``), of the distance from that
+        joint's axis to the other origin: the offset next to the axis counts only its part
+        across the axis (the axis is fixed in the frame it is written in)."""
+        lengths, at = [], joint
+        while at != top:
+            lengths.append((at, offsets[at]))
+            at = parents[at]
+        total_length = sum(length for _, length in lengths)
+        if lengths and axis_of == joint:  # joint's own offset, in its parent's frame
+            t = points[joint]
+            total_length += across(t, directions[joint]) - offsets[joint]
+        elif lengths and axis_of == top:  # the first offset below top, in top's frame
+            first = lengths[-1][0]
+            t = points[first]
+            total_length += across(t, own[top]) - offsets[first]
+        return total_length
+
+    def across(t: np.ndarray, direction: np.ndarray) -> float:
+        return float(np.linalg.norm(t - (t @ direction) * direction))
+
+    def side(g: int, body: int, joint: int, common: int) -> float:
+        """Distance bound of geometry g (on ``body``) from the axis of ``joint``, a joint
+        on the other branch below ``common`` (the geometry turning by -t about it)."""
+        if body == common and parents[joint] == common:  # the axis is fixed in g's frame
+            return off_line(g, points[joint], directions[joint])
+        return chain(common, body) + reach(g) + chain(common, joint, axis_of=joint)
+
+    def moving(g: int, body: int, joint: int) -> float:
+        """Distance bound of geometry g from the axis of ``joint`` (g's ancestor or own)."""
+        if joint == body:
+            return off_line(g, np.zeros(3), own[joint])
+        return chain(joint, body, axis_of=joint) + reach(g)
+
+    out = np.zeros((len(pairs), model.nq))
+    for row, (a, b) in enumerate(pairs):
+        bodies = (int(objects[a].parentJoint), int(objects[b].parentJoint))
+        up = [ancestors(x) for x in bodies]
+        common = next(x for x in up[0] if x in up[1])
+        for this, other in ((0, 1), (1, 0)):
+            g, h = (a, b) if this == 0 else (b, a)
+            for joint in up[this][:up[this].index(common)]:
+                arm = min(moving(g, bodies[this], joint), side(h, bodies[other], joint, common))
+                out[row, axes[joint - 1][4]] = arm * (1.0 + 1e-9) + SLACK
+    return out
 
 
 def _half_length(capsule: Capsule) -> float:
@@ -378,10 +529,13 @@ class SupportMap:
             # a large polytope: a spread subset of its vertices, and the largest distance
             # of any vertex to that subset added (every vertex is that close to one kept)
             self.points, self.slack = spread_subset(points - self.centre, SUPPORT_POINTS)
+            self.every_point = points - self.centre
 
-    def __call__(self, r: np.ndarray, p: np.ndarray, u: np.ndarray) -> np.ndarray:
+    def __call__(self, r: np.ndarray, p: np.ndarray, u: np.ndarray, exact: bool = False
+                 ) -> np.ndarray:
         """``h(u)`` (k,) of the shape at rotations r (3, 3, k) and translations p (3, k)
-        along unit directions u (3, k) of the base frame."""
+        along unit directions u (3, k) of the base frame (``exact``: a polytope's every
+        vertex, not the spread subset plus its slack)."""
         local = r[0] * u[0] + r[1] * u[1] + r[2] * u[2]  # r^T u
         offset = np.sum(u * p, axis=0) + self.swept
         g = self.geometry
@@ -395,6 +549,8 @@ class SupportMap:
         if self.kind == "Box":
             return offset + self.half @ np.abs(local)
         if self.kind == "points":
+            if exact:
+                return offset + self.centre @ local + np.max(self.every_point @ local, axis=0)
             return (offset + self.slack + self.centre @ local
                     + np.max(self.points @ local, axis=0))
         cap = self.capsule  # contains the shape (its radius holds the swept radius)
@@ -402,7 +558,7 @@ class SupportMap:
                 + cap.radius)
 
 
-SUPPORT_POINTS = 128  # vertices a polytope's support function looks at, at most
+SUPPORT_POINTS = 256  # vertices a polytope's support function looks at, at most
 
 
 def spread_subset(points: np.ndarray, count: int) -> tuple[np.ndarray, float]:

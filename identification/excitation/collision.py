@@ -43,7 +43,7 @@ import numpy as np
 import pinocchio as pin
 
 from identification.errors import InputError
-from identification.excitation.bounds import DistanceBounds
+from identification.excitation.bounds import SLACK, DistanceBounds
 from identification.excitation.bounds import supports as bounds_support
 from identification.io.json_file import read_json_object
 
@@ -339,12 +339,12 @@ class CollisionChecker:
                             *self.exact_data.distanceRequests):
                 request.enable_cached_gjk_guess = False
                 request.gjk_initial_guess = coal.GJKInitialGuess.DefaultGuess
-        if keep_bounds and getattr(self, "bounds", None) is not None:
-            return
-        self.bounds = None
-        if self.use_bounds and self.n_pairs and bounds_support(self.model):
-            pairs = [(int(c.first), int(c.second)) for c in self.geometry_model.collisionPairs]
-            self.bounds = DistanceBounds(self.model, self.geometry_model, pairs)
+        if not (keep_bounds and getattr(self, "bounds", None) is not None):
+            self.bounds = None
+            if self.use_bounds and self.n_pairs and bounds_support(self.model):
+                pairs = [(int(c.first), int(c.second))
+                         for c in self.geometry_model.collisionPairs]
+                self.bounds = DistanceBounds(self.model, self.geometry_model, pairs)
 
     def _reset_guesses(self) -> None:
         """GJK's cached guesses of the margin-check data back to their initial values."""
@@ -418,41 +418,157 @@ class CollisionChecker:
             return np.zeros(q.shape[0])
         if self.bounds is None:
             return np.array([self._shortfall_by_pairs(x) for x in q])
+        return self._advancing_shortfalls(q)
+
+    def _advancing_shortfalls(self, q: np.ndarray) -> np.ndarray:
+        """:meth:`shortfalls` with the broad phase, then exact distances coarse to fine.
+
+        The bounds (:class:`.bounds.DistanceBounds`, steps 1 to 3) clear most
+        (configuration, pair) items. The items left, per group (one pair along one
+        trajectory), get exact distances in rounds: first each group's item of least
+        bound, then every f^2-th, every f-th item, then the rest, f the cube root of the
+        longest group's length (rounded; 6 for 200 samples: strides falling
+        geometrically from about that length to 1, the Lipschitz and plane bounds
+        being worth little beyond a few dozen samples).
+        After each round an item is left out when it cannot raise its trajectory's
+        shortfall found so far, that is when a lower bound of its distance is at or above
+        its threshold minus that shortfall (plus :data:`EXACT_SLACK`): its own bound, the
+        exact distance of its nearest computed neighbour on either side minus the most
+        the distance can change between the two configurations
+        (:attr:`.bounds.DistanceBounds.levers` times the joints' differences), or the
+        separating plane along that neighbour's closest points' normal (carried with the
+        pair's first geometry). Every bound is rigorous, so the value is the largest gap
+        over every pair and configuration (the brute force's to GJK's tolerance); what is
+        computed depends on the trajectory alone."""
         count, t = q.shape[0], q.shape[1]
         flat = q.reshape(count * t, -1)
-        sample, pair = self.bounds.candidates(flat, self._grid_thresholds)
+        bounds, thresholds = self.bounds, self._grid_thresholds
+        limits = thresholds + SLACK
+        frames, first = bounds.frames(flat)
+        pair, sample = np.nonzero(first < limits[:, None])  # by pair, then sample
         worst = np.zeros(count)
         if sample.size == 0:
             return worst
-        # GJK starts each distance from the pair's last one along the trajectory (about
-        # 1.3x faster), reset at each trajectory's first item: its value depends on it alone
+        # steps 2 and 3 of the bounds on what step 1 left, each pair on all at once
+        # (one pass: clearing some items first by the change from others cost more)
+        value = first[pair, sample]  # a lower bound of each item's distance (m)
+        rest = np.arange(sample.size)
+        value[rest] = np.maximum(value[rest], bounds.item_bounds(
+            frames, sample[rest], pair[rest], limits[pair[rest]]))
+        left = value < limits[pair]
+        pair, sample, value = pair[left], sample[left], value[left]
+        if sample.size == 0:
+            return worst
+        exact = np.full(sample.size, np.nan)
+        normals = np.full((3, sample.size), np.nan)
+        rounds = _Rounds(pair, sample, t, count)
+        # first the item of least bound in each group: most likely the group's closest,
+        # it sets the shortfall that lets the bounds clear the others
+        least = rounds.least(value)
+        self._exact_round(flat, sample[least], pair[least], True, t, exact, normals, least)
+        np.maximum.at(worst, sample[least] // t, thresholds[pair[least]] - exact[least])
+        rounds.take(least)
+        for stride, pick in rounds:
+            self._exact_round(flat, sample[pick], pair[pick], stride > 1, t, exact,
+                              normals, pick)
+            gaps = thresholds[pair[pick]] - exact[pick]
+            np.maximum.at(worst, sample[pick] // t, gaps)
+            rounds.settle(pick, np.ones(pick.size, dtype=bool))
+            rest = rounds.open()
+            if stride == 1 or rest.size == 0:
+                break
+            need = thresholds[pair[rest]] - worst[sample[rest] // t] + EXACT_SLACK
+            for bound in (lambda items: value[items],
+                          lambda items: self._advanced(rounds, items, exact, flat),
+                          lambda items: self._along_normals(rounds, items, normals, frames)):
+                if rest.size:
+                    clear = bound(rest) >= need
+                    rounds.settle(rest[clear], clear[clear])
+                    rest, need = rest[~clear], need[~clear]
+        return np.maximum(worst, 0.0)
+
+    def _advanced(self, rounds: _Rounds, rest: np.ndarray, value: np.ndarray,
+                  flat: np.ndarray) -> np.ndarray:
+        """Lower bounds (m) of the items ``rest`` from the values of their nearest
+        computed neighbours (either side, same pair and trajectory) minus the most the
+        distance can change between the configurations (-inf without a neighbour)."""
+        if self.bounds.levers is None:
+            return np.full(rest.size, -np.inf)
+        near = np.concatenate(rounds.neighbours(rest))
+        items = np.concatenate([rest, rest])
+        ok = near >= 0
+        items, sources = items[ok], near[ok]
+        moved = np.abs(flat[rounds.sample[items]] - flat[rounds.sample[sources]])
+        change = np.einsum("ij,ij->i", moved, self.bounds.levers[rounds.pair[items]])
+        out = np.full(2 * rest.size, -np.inf)
+        out[np.flatnonzero(ok)] = value[sources] - change
+        return np.maximum(out[:rest.size], out[rest.size:])
+
+    def _along_normals(self, rounds: _Rounds, rest: np.ndarray, normals: np.ndarray,
+                       frames: np.ndarray) -> np.ndarray:
+        """Lower bounds (m) of the items ``rest``: the separating plane along the closest
+        points' normals of their nearest computed neighbours (either side; -inf without
+        one)."""
+        near = np.concatenate(rounds.neighbours(rest))
+        items = np.concatenate([rest, rest])
+        ok = near >= 0
+        ok[ok] = np.isfinite(normals[0, near[ok]])
+        out = np.full(2 * rest.size, -np.inf)
+        if ok.any():
+            out[ok] = self.bounds.plane_bounds(frames, rounds.sample[items[ok]],
+                                               rounds.pair[items[ok]], normals[:, near[ok]],
+                                               rounds.sample[near[ok]])
+        return np.maximum(out[:rest.size], out[rest.size:])
+
+    def _exact_round(self, flat: np.ndarray, sample: np.ndarray, pair: np.ndarray,
+                     with_normals: bool, t: int, exact: np.ndarray, normals: np.ndarray,
+                     where: np.ndarray) -> None:
+        """Distances (m) of the items (sample, pair) into ``exact[where]`` (and their
+        closest points' unit normals into ``normals[:, where]`` when asked); without
+        normals the margin check first (GJK stops once the pair is proven farther than
+        its threshold; such an item gets +inf). GJK starts each from the pair's last one
+        in this round of the trajectory (about 1.3x faster), reset at the trajectory's
+        first item of the round."""
+        if sample.size == 0:
+            return
         model, data, gm, gd = self.model, self.data, self.geometry_model, self.geometry_data
         requests, initial = gd.distanceRequests, self._initial_guess[self.n_pairs:]
         collision_requests = gd.collisionRequests
         collision_initial = self._initial_guess[:self.n_pairs]
-        thresholds = self._grid_thresholds
-        starts = np.flatnonzero(np.r_[True, sample[1:] != sample[:-1]])
-        ends = np.r_[starts[1:], sample.size]
-        current = -1
-        for begin, end in zip(starts, ends, strict=True):
-            k = int(sample[begin])
-            trajectory = k // t
-            if trajectory != current:
-                current = trajectory
-                last = np.searchsorted(sample, (trajectory + 1) * t)
-                for j in np.unique(pair[begin:last]).tolist():
-                    for request, guess in ((requests[j], initial[j]),
-                                           (collision_requests[j], collision_initial[j])):
+        order = np.lexsort((pair, sample))
+        sample, pair, where = sample[order], pair[order], where[order]
+        trajectory = sample // t
+        fresh = np.r_[True, sample[1:] != sample[:-1]].tolist()
+        starts = np.flatnonzero(np.r_[True, trajectory[1:] != trajectory[:-1]])
+        resets = dict.fromkeys(starts.tolist())
+        for begin, end in zip(starts, np.r_[starts[1:], sample.size], strict=True):
+            resets[int(begin)] = np.unique(pair[begin:end]).tolist()
+        values, found = [], []
+        update, distance, collide = (pin.updateGeometryPlacements, pin.computeDistance,
+                                     pin.computeCollision)
+        for index, (k, j, new) in enumerate(zip(sample.tolist(), pair.tolist(), fresh,
+                                                strict=True)):
+            if index in resets:
+                for m in resets[index]:
+                    for request, guess in ((requests[m], initial[m]),
+                                           (collision_requests[m], collision_initial[m])):
                         request.cached_gjk_guess, request.cached_support_func_guess = guess
-            pin.updateGeometryPlacements(model, data, gm, gd, flat[k])
-            for j in pair[begin:end].tolist():
-                # the margin check first (GJK stops once the pair is proven that far
-                # apart, 3-4x cheaper than its distance); the distance where it fails
-                if pin.computeCollision(gm, gd, j):
-                    gap = thresholds[j] - pin.computeDistance(gm, gd, j).min_distance
-                    if gap > worst[trajectory]:
-                        worst[trajectory] = gap
-        return worst
+            if new:
+                update(model, data, gm, gd, flat[k])
+            if with_normals:
+                result = distance(gm, gd, j)
+                values.append(result.min_distance)
+                found.append(result.normal)
+            elif collide(gm, gd, j):
+                values.append(distance(gm, gd, j).min_distance)
+            else:
+                values.append(math.inf)
+        exact[where] = values
+        if with_normals:
+            normal = np.array(found, dtype=float).T
+            size = np.sqrt(np.sum(normal * normal, axis=0))
+            normal = normal / np.where(size > 0.5, size, np.nan)
+            normals[:, where] = normal
 
     def extremes(self, q: np.ndarray) -> tuple[tuple[int, int, float], tuple[int, int, float]]:
         """The closest approach and the least clearance over configurations q (T, n):
@@ -557,6 +673,76 @@ class CollisionChecker:
                 "reduced_thresholds": self.reduced,
                 "obstacle_contacts": self.obstacle_contacts,
                 "obstacles": [o.to_dict() for o in self.obstacles]}
+
+
+# m: an item is left out of the exact round when a lower bound of its distance stays this
+# much above what would raise the shortfall (twice GJK's tolerance of 1e-6 m: the value of
+# an item left out is at most that far above the brute force's of the same item)
+EXACT_SLACK = 2e-6
+
+
+class _Rounds:
+    """The coarse-to-fine rounds over items sorted by (pair, sample): groups are the
+    items of one pair in one trajectory; a round takes the open items whose rank in
+    their group is a multiple of its stride (each group's last item too), the strides
+    f^2, f, 1 with f the cube root of the longest group's length (rounded, >= 2)."""
+
+    def __init__(self, pair: np.ndarray, sample: np.ndarray, t: int, count: int) -> None:
+        self.pair, self.sample = pair, sample
+        group = pair * count + sample // t
+        starts = np.r_[0, np.flatnonzero(np.diff(group)) + 1]
+        lengths = np.diff(np.r_[starts, group.size])
+        self.first = np.repeat(starts, lengths)  # index of the group's first item
+        self.end = np.repeat(starts + lengths, lengths)  # one past its last
+        self.rank = np.arange(group.size) - self.first
+        self.open_mask = np.ones(group.size, dtype=bool)
+        self.done = np.zeros(group.size, dtype=bool)  # computed
+        factor = max(2, round(float(lengths.max()) ** (1.0 / 3.0)))
+        self.strides = [f for f in (factor * factor, factor) if f < lengths.max()] + [1]
+
+    def __iter__(self):
+        for stride in self.strides:
+            last = self.rank == (self.end - self.first - 1)
+            pick = np.flatnonzero(self.open_mask & ((self.rank % stride == 0) | last))
+            if pick.size == 0:
+                continue
+            self.done[pick] = True
+            yield stride, pick
+            if not self.open_mask.any():
+                return
+
+    def least(self, value: np.ndarray) -> np.ndarray:
+        """Per group, the item of least value."""
+        starts = np.flatnonzero(self.rank == 0)
+        group = np.cumsum(self.rank == 0) - 1
+        order = np.lexsort((value, group))
+        return order[np.searchsorted(group[order], np.arange(starts.size))]
+
+    def take(self, items: np.ndarray) -> None:
+        """Mark items computed (and closed) outside the rounds."""
+        self.done[items] = True
+        self.open_mask[items] = False
+
+    def settle(self, items: np.ndarray, cleared: np.ndarray) -> None:
+        """Close the items given (computed ones always; others where ``cleared``)."""
+        self.open_mask[items[cleared | self.done[items]]] = False
+
+    def open(self) -> np.ndarray:
+        """The items not computed nor cleared yet."""
+        return np.flatnonzero(self.open_mask)
+
+    def neighbours(self, items: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The nearest computed item before and after each of ``items`` in its group
+        (-1: none)."""
+        computed = np.flatnonzero(self.done)
+        at = np.searchsorted(computed, items)
+        before = computed[np.maximum(at - 1, 0)] if computed.size else np.zeros(0, np.intp)
+        after = computed[np.minimum(at, computed.size - 1)] if computed.size else before
+        if computed.size == 0:
+            return np.full(items.size, -1), np.full(items.size, -1)
+        before = np.where((at > 0) & (before >= self.first[items]), before, -1)
+        after = np.where((at < computed.size) & (after < self.end[items]), after, -1)
+        return before, after
 
 
 EXTREMES_FIRST_LEVEL = 0.01  # m: the first level of :meth:`CollisionChecker.extremes`
