@@ -437,7 +437,8 @@ class CollisionChecker:
         the distance can change between the two configurations
         (:attr:`.bounds.DistanceBounds.levers` times the joints' differences), or the
         separating plane along that neighbour's closest points' normal (carried with the
-        pair's first geometry). Every bound is rigorous, so the value is the largest gap
+        pair's first geometry; tried up to the next round's stride away, see
+        :meth:`_Rounds.reach`). Every bound is rigorous, so the value is the largest gap
         over every pair and configuration (the brute force's to GJK's tolerance); what is
         computed depends on the trajectory alone."""
         count, t = q.shape[0], q.shape[1]
@@ -477,14 +478,23 @@ class CollisionChecker:
             rest = rounds.open()
             if stride == 1 or rest.size == 0:
                 break
+            # leave out what cannot raise the shortfall found: by the item's own bound,
+            # by its computed neighbours' distances minus the change, by the plane
+            # along their normals (the cheapest first)
             need = thresholds[pair[rest]] - worst[sample[rest] // t] + EXACT_SLACK
-            for bound in (lambda items: value[items],
-                          lambda items: self._advanced(rounds, items, exact, flat),
-                          lambda items: self._along_normals(rounds, items, normals, frames)):
-                if rest.size:
-                    clear = bound(rest) >= need
-                    rounds.settle(rest[clear], clear[clear])
-                    rest, need = rest[~clear], need[~clear]
+            for way in range(3):
+                if rest.size == 0:
+                    break
+                if way == 0:
+                    found = value[rest]
+                elif way == 1:
+                    found = self._advanced(rounds, rest, exact, flat)
+                else:
+                    found = self._along_normals(rounds, rest, normals, frames,
+                                                rounds.reach(stride))
+                clear = found >= need
+                rounds.settle(rest[clear], clear[clear])
+                rest, need = rest[~clear], need[~clear]
         return np.maximum(worst, 0.0)
 
     def _advanced(self, rounds: _Rounds, rest: np.ndarray, value: np.ndarray,
@@ -505,13 +515,13 @@ class CollisionChecker:
         return np.maximum(out[:rest.size], out[rest.size:])
 
     def _along_normals(self, rounds: _Rounds, rest: np.ndarray, normals: np.ndarray,
-                       frames: np.ndarray) -> np.ndarray:
+                       frames: np.ndarray, reach: int) -> np.ndarray:
         """Lower bounds (m) of the items ``rest``: the separating plane along the closest
-        points' normals of their nearest computed neighbours (either side; -inf without
-        one)."""
+        points' normals of their nearest computed neighbours (either side, at most
+        ``reach`` samples away; -inf without one)."""
         near = np.concatenate(rounds.neighbours(rest))
         items = np.concatenate([rest, rest])
-        ok = near >= 0
+        ok = (near >= 0) & (np.abs(rounds.sample[near] - rounds.sample[items]) <= reach)
         ok[ok] = np.isfinite(normals[0, near[ok]])
         out = np.full(2 * rest.size, -np.inf)
         if ok.any():
@@ -710,6 +720,14 @@ class _Rounds:
             yield stride, pick
             if not self.open_mask.any():
                 return
+
+    def reach(self, stride: int) -> int:
+        """How far (samples) the plane along a neighbour's normal is tried after the
+        round of ``stride``: up to the next round's stride (farther items get nearer
+        neighbours there, the plane's bound loosening with the distance), or the whole
+        stride before the last round."""
+        after = self.strides[self.strides.index(stride) + 1]
+        return after if after > 1 else stride
 
     def least(self, value: np.ndarray) -> np.ndarray:
         """Per group, the item of least value."""
