@@ -207,8 +207,9 @@ def _broad_phase_lines(rows: list[dict[str, Any]]) -> list[str]:
              "minimum distance 0.02 m, meshes as convex hulls) with the distance constraint "
              "over one without, best of the interleaved repeats in thread CPU time: on the "
              "random initial swarm and near a clear point (the polish phase), with the broad "
-             "phase (the default) and with every pair by Pinocchio's margin check. Target "
-             "(issue 27): <= 2x.", "",
+             "phase (the default: the bounds, then exact distances coarse to fine along each "
+             "trajectory, items that cannot raise its shortfall left out) and with every "
+             "pair by Pinocchio's margin check. Target (issue 27): <= 2x.", "",
              "| robot | pairs | without (ms) | initial swarm | near a clear point | "
              "initial, no broad phase | near, no broad phase |", "|---|---|---|---|---|---|---|"]
     for row in rows:
@@ -319,6 +320,8 @@ def main() -> int:
             and not (r == "full" and args.quick_only)
             and not (r != "excite" and args.skip_pipeline)]
     machine = machine_info()
+    # read before the partial files of this run overwrite it (the same zoo.json, usually)
+    kept = json.loads(Path(args.keep_from).read_text()) if args.keep_from else None
     rows = []
     for name in names:
         folder = Path(args.work) / name
@@ -345,8 +348,7 @@ def main() -> int:
             say(f"{name} broad phase: " + ", ".join(f"{k} {v:.2f}x"
                                                     for k, v in broad[-1]["ratio"].items()))
     machine["load_average_after"] = list(os.getloadavg())
-    if args.keep_from:  # the cells of an earlier run that this one did not redo
-        kept = json.loads(Path(args.keep_from).read_text())
+    if kept is not None:  # the cells of an earlier run that this one did not redo
         earlier = {row["robot"]: row for row in kept.get("robots", [])}
         def dated(cell: dict[str, Any]) -> dict[str, Any]:  # the run it came from
             return {"from": kept["machine"]} | cell

@@ -462,6 +462,11 @@ class CollisionChecker:
             return worst
         exact = np.full(sample.size, np.nan)
         normals = np.full((3, sample.size), np.nan)
+        if sample.size < FEW_ITEMS:  # the rounds' own cost would exceed what they save
+            every = np.arange(sample.size)
+            self._exact_round(flat, sample, pair, False, t, exact, normals, every)
+            np.maximum.at(worst, sample // t, thresholds[pair] - exact)
+            return np.maximum(worst, 0.0)
         rounds = _Rounds(pair, sample, t, count)
         # first the item of least bound in each group: most likely the group's closest,
         # it sets the shortfall that lets the bounds clear the others
@@ -689,6 +694,9 @@ class CollisionChecker:
 # much above what would raise the shortfall (twice GJK's tolerance of 1e-6 m: the value of
 # an item left out is at most that far above the brute force's of the same item)
 EXACT_SLACK = 2e-6
+# items: below this many left by the bounds, every one gets its margin check directly (the
+# rounds' numpy calls cost about 0.5 ms, some 60 exact distances of a convex hull)
+FEW_ITEMS = 64
 
 
 class _Rounds:
