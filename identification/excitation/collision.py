@@ -345,6 +345,19 @@ class CollisionChecker:
                 pairs = [(int(c.first), int(c.second))
                          for c in self.geometry_model.collisionPairs]
                 self.bounds = DistanceBounds(self.model, self.geometry_model, pairs)
+        self._later, self._looseness = None, None
+        if self.bounds is not None:
+            # pairs the bounds' steps 2 and 3 do not clear at the neutral pose (built
+            # close together): those steps wait until a trajectory falls short by more
+            # than their looseness there (distance minus bound), which lowers the level a
+            # bound must reach enough for them to clear items; else the exact rounds do
+            q0 = pin.neutral(self.model)[None]
+            frames, _ = self.bounds.frames(q0)
+            limits = self._grid_thresholds + SLACK
+            found = self.bounds.item_bounds(frames, np.zeros(self.n_pairs, np.intp),
+                                            np.arange(self.n_pairs), limits)
+            self._later = found < limits
+            self._looseness = np.maximum(self.distances(q0)[0] - found, 0.0)
 
     def _reset_guesses(self) -> None:
         """GJK's cached guesses of the margin-check data back to their initial values."""
@@ -424,12 +437,13 @@ class CollisionChecker:
         """:meth:`shortfalls` with the broad phase, then exact distances coarse to fine.
 
         The bounds (:class:`.bounds.DistanceBounds`, steps 1 to 3) clear most
-        (configuration, pair) items. The items left, per group (one pair along one
-        trajectory), get exact distances in rounds: first each group's item of least
-        bound, then every f^2-th, every f-th item, then the rest, f the cube root of the
-        longest group's length (rounded; 6 for 200 samples: strides falling
-        geometrically from about that length to 1, the Lipschitz and plane bounds
-        being worth little beyond a few dozen samples).
+        (configuration, pair) items (steps 2 and 3 of a pair they do not clear at the
+        neutral pose wait for a trajectory whose shortfall found exceeds their looseness
+        there). The items left, per group (one pair along one trajectory), get exact
+        distances in rounds: first each group's item of least bound, then every f^2-th,
+        every f-th item, then the rest, f the cube root of the longest group's length
+        (rounded; 6 for 200 samples: strides falling geometrically from about that length
+        to 1, the change and plane bounds being worth little beyond a few dozen samples).
         After each round an item is left out when it cannot raise its trajectory's
         shortfall found so far, that is when a lower bound of its distance is at or above
         its threshold minus that shortfall (plus :data:`EXACT_SLACK`): its own bound, the
@@ -454,9 +468,10 @@ class CollisionChecker:
         # (one pass: clearing some items first by the change from others cost more)
         value = first[pair, sample]  # a lower bound of each item's distance (m)
         rest = np.arange(sample.size)
+        rest = rest[~self._later[pair]]  # steps 2 and 3 now for the pairs they clear at rest
         value[rest] = np.maximum(value[rest], bounds.item_bounds(
             frames, sample[rest], pair[rest], limits[pair[rest]]))
-        left = value < limits[pair]
+        left = (value < limits[pair]) | self._later[pair]
         pair, sample, value = pair[left], sample[left], value[left]
         if sample.size == 0:
             return worst
@@ -474,6 +489,12 @@ class CollisionChecker:
         self._exact_round(flat, sample[least], pair[least], True, t, exact, normals, least)
         np.maximum.at(worst, sample[least] // t, thresholds[pair[least]] - exact[least])
         rounds.take(least)
+        later = rounds.open()  # steps 2 and 3 for the others where they can clear items
+        later = later[self._later[pair[later]]
+                      & (worst[sample[later] // t] > self._looseness[pair[later]])]
+        if later.size:
+            value[later] = np.maximum(value[later], bounds.item_bounds(
+                frames, sample[later], pair[later], limits[pair[later]]))
         for stride, pick in rounds:
             self._exact_round(flat, sample[pick], pair[pick], stride > 1, t, exact,
                               normals, pick)
