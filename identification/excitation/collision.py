@@ -24,9 +24,14 @@ links built close together whose distance changes with the joints between them (
 wrist 1 / wrist 3: 13.5 to 14.3 mm, largest at rest), and they must still never touch.
 
 Distances are signed (negative: penetration depth for convex shapes), in m, computed by
-``pin.computeDistances``; the fast check of a whole trajectory first runs
-``pin.computeCollisions`` with a security margin equal to each threshold (plus a small grid
-margin) and asks for exact distances only at the samples it flags.
+``pin.computeDistances``. The constraint's value along a trajectory (its shortfall, the
+largest gap below the thresholds plus a small grid margin) takes the broad phase of
+:mod:`.bounds` first, then exact distances coarse to fine along the trajectory, leaving out
+the items that rigorous bounds (how far a pair's distance can change between two
+configurations, the separating plane along a computed neighbour's normal) show cannot
+raise it (:meth:`CollisionChecker._advancing_shortfalls`); without the broad phase,
+``pin.computeCollisions`` with a security margin equal to each threshold flags the samples
+that get exact distances.
 """
 
 from __future__ import annotations
