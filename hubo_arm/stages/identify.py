@@ -354,7 +354,7 @@ def stream_data(robot: Robot, logs: ReadLogs, model: RegressionModel, s: Identif
         streamed = _reduce_segments(robot, logs, model, s, say, verbose, level)
         say(f"identify: friction masks ({level}) dropped {streamed.masks.describe()}")
         try:
-            cond = check_conditioning(streamed.system, s.max_cond)
+            cond = check_conditioning(streamed.system, s.max_cond, model.base.names)
         except DataError as exc:
             first = first or exc
             tried.append(f"masks {level} (dropped {streamed.masks.describe()}): condition "

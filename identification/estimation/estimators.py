@@ -139,20 +139,52 @@ def equilibrated_condition(w: np.ndarray) -> float:
     return float(s[0] / s[-1]) if s[-1] > 0 else float("inf")
 
 
-def refuse_ill_conditioned(cond: float, scaled: float, max_cond: float) -> None:
-    """DataError when the column-scaled condition number ``scaled`` exceeds ``max_cond``."""
+def weakest_combination(w: np.ndarray, names: list[str] | None, terms: int = 4) -> str:
+    """The base parameter combination the data excite least, as text: the right singular
+    vector of the smallest singular value of ``w`` with unit columns, its ``terms`` largest
+    entries (coefficients of the unit columns, the largest 1 in size), e.g.
+    ``Izz_2 - 0.998 Ia_2 (+2 smaller terms; singular value 4.1e-06 of the unit columns)``;
+    "" without ``names``."""
+    w = np.asarray(w, dtype=float)
+    if names is None or len(names) != w.shape[1] or not w.size:
+        return ""
+    norms = np.linalg.norm(w, axis=0)
+    _, s, vt = np.linalg.svd(w / np.where(norms > 0, norms, 1.0), full_matrices=False)
+    v = vt[-1] / np.abs(vt[-1]).max()
+    if v[np.argmax(np.abs(v))] < 0:
+        v = -v
+    order = [int(j) for j in np.argsort(-np.abs(v)) if abs(v[j]) >= 1e-3]
+    text = ""
+    for k, j in enumerate(order[:terms]):
+        size = abs(v[j])
+        sign = "-" if v[j] < 0 else ("+" if k else "")
+        coefficient = "" if abs(size - 1.0) < 5e-4 else f"{size:.3g} "
+        text += f"{' ' if k else ''}{sign}{' ' if k else ''}{coefficient}{names[j]}"
+    rest = len(order) - terms
+    more = f"+{rest} smaller term{'s' if rest > 1 else ''}; " if rest > 0 else ""
+    return f"{text} ({more}singular value {s[-1]:.2g} of the unit columns)"
+
+
+def refuse_ill_conditioned(cond: float, scaled: float, max_cond: float,
+                           weakest: str = "") -> None:
+    """DataError when the column-scaled condition number ``scaled`` exceeds ``max_cond``;
+    ``weakest``: the least excited combination (``weakest_combination``), named."""
     if scaled > max_cond:
         raise DataError(
             f"base regressor is ill-conditioned (condition number {cond:.3g}, {scaled:.3g} with "
-            f"its columns scaled to unit norm > {max_cond:.3g}): the data do not excite every "
-            "base parameter well enough", value=scaled, limit=max_cond
+            f"its columns scaled to unit norm > {max_cond:.3g}"
+            + (f"; least excited: {weakest}" if weakest else "")
+            + "): the data do not excite every base parameter well enough",
+            value=scaled, limit=max_cond
         )
 
 
-def check_conditioning(w_base: np.ndarray, max_cond: float = DEFAULT_MAX_CONDITION) -> float:
+def check_conditioning(w_base: np.ndarray, max_cond: float = DEFAULT_MAX_CONDITION,
+                       names: list[str] | None = None) -> float:
     """The condition number of the base regressor; ValueError if it is rank deficient or
     both its condition number and the one with unit columns (``equilibrated_condition``)
-    exceed ``max_cond`` (``inf``: only rank deficiency is refused)."""
+    exceed ``max_cond`` (``inf``: only rank deficiency is refused); ``names``: the base
+    parameters', so that the refusal names the least excited combination."""
     if not (isinstance(max_cond, (int, float)) and max_cond >= 1):
         raise InputError(f"maximum condition number must be a number >= 1, got {max_cond}",
                          value=max_cond)
@@ -166,7 +198,9 @@ def check_conditioning(w_base: np.ndarray, max_cond: float = DEFAULT_MAX_CONDITI
             f"{cond:.3g}): the data do not excite every base parameter", value=cond
         )
     if cond > max_cond:
-        refuse_ill_conditioned(cond, equilibrated_condition(w), max_cond)
+        scaled = equilibrated_condition(w)
+        refuse_ill_conditioned(cond, scaled, max_cond,
+                               weakest_combination(w, names) if scaled > max_cond else "")
     return cond
 
 

@@ -7,6 +7,18 @@ the base columns are the first independent columns in Pinocchio's order (a QR
 without pivoting, which keeps the expressions readable); every other column is
 ``W_dep = W_base @ beta``, so the base parameters are
 ``theta_base = theta[base] + beta @ theta[dep]``.
+
+The rank is a physical decision, not only a numerical one (:data:`NEGLIGIBLE`): each
+column is measured in units of the largest column of the same unit (a mass column against
+the largest mass column, and so on: one arm's parameters of one kind share a scale), and
+a column is dependent when its torques outside the span of the columns before it are
+under ``NEGLIGIBLE`` there (a zero column is the extreme case). Such parts come from the
+rounding of URDF numbers, not from the robot: ``rpy="1.57079 0 0"`` misses pi/2 by
+6.3e-6 rad, which gives xArm7's ``Ia_2`` a part 4.7e-6 of its column outside ``Izz_2``'s
+and SO-100's ``mx_1`` a column 3.3e-6 of the largest first moment's (SO-100 has 29 base
+parameters with pi/2 exact, 31 with the numerical rank of its file). No joint torque
+sensor resolves them, and kept as base parameters they make every regressor
+ill-conditioned.
 """
 
 from __future__ import annotations
@@ -18,6 +30,19 @@ import pinocchio as pin
 import scipy.linalg
 
 from identification.regressor.observation import ColumnSet, observation_matrix
+
+# Relative size under which a column's torques outside the span of the columns before it,
+# against the largest column of its unit, count as nothing: joint torque sensing resolves
+# 1e-3 to 1e-4 of its range, URDF numbers written with four or five decimals are off by up
+# to 5e-5, and a base regressor holding a column with that little of its own has a
+# condition number (columns scaled to unit norm) of at least 1/NEGLIGIBLE = 1e4, the limit
+# above which the identification refuses a log
+# (``estimation.estimators.DEFAULT_MAX_CONDITION``).
+NEGLIGIBLE = 1e-4
+# The unit of a column from its name's prefix (columns of one unit are compared).
+_UNIT_OF_PREFIX = {"m": "kg", "mx": "kg m", "my": "kg m", "mz": "kg m", "Ixx": "kg m^2",
+                   "Ixy": "kg m^2", "Iyy": "kg m^2", "Ixz": "kg m^2", "Iyz": "kg m^2",
+                   "Izz": "kg m^2", "Ia": "kg m^2 (rotor)"}
 
 IDENTIFIABLE = "identifiable"
 COMBINATION = "combination"
@@ -118,29 +143,65 @@ def random_states(
     return q, dq, ddq
 
 
-def base_from_matrix(
-    w: np.ndarray, column_names: list[str], tol: float = 1e-8, beta_tol: float = 1e-9
-) -> BaseParameters:
-    """Base parameters of a (well-excited) observation matrix ``w``."""
+def column_units(column_names: list[str]) -> list[str]:
+    """The unit group of each column (by its name's prefix: ``mx_3`` -> kg m); a friction
+    column (``fv_j``, ``fc_j``, ``f0_j``) is a group of its own kind."""
+    return [_UNIT_OF_PREFIX.get(name.rsplit("_", 1)[0], name.rsplit("_", 1)[0])
+            for name in column_names]
+
+
+def unit_scales(w: np.ndarray, column_names: list[str]) -> np.ndarray:
+    """Per column, the largest norm among the columns of its unit (``column_units``): the
+    scale against which the rank decision judges the column's torques (1 for an all-zero
+    unit)."""
     norms = np.linalg.norm(w, axis=0)
-    scale = max(float(norms.max()), 1e-300)
-    _, r_piv, _ = scipy.linalg.qr(w, mode="economic", pivoting=True)
-    diag = np.abs(np.diag(r_piv))
-    rank = int(np.sum(diag > tol * diag[0])) if diag.size and diag[0] > 0 else 0
-    _, r_seq = scipy.linalg.qr(w, mode="economic")
-    # Sequential choice: column j is independent if |R_jj| is not negligible w.r.t. its norm.
-    independent = np.abs(np.diag(r_seq)) > tol * np.maximum(norms, tol * scale)
-    independent &= norms > tol * scale
-    base = np.flatnonzero(independent)
-    if len(base) != rank:
-        # Fall back on the pivoted choice if the sequential test disagrees with the rank.
-        _, _, piv = scipy.linalg.qr(w, mode="economic", pivoting=True)
-        base = np.sort(piv[:rank])
-    dependent = np.setdiff1d(np.arange(w.shape[1]), base)
+    units = np.array(column_units(list(column_names)))
+    largest = np.array([norms[units == unit].max() for unit in units])
+    return np.where(largest > 0, largest, 1.0)
+
+
+def base_from_matrix(
+    w: np.ndarray, column_names: list[str], tol: float = NEGLIGIBLE, beta_tol: float = 1e-9
+) -> BaseParameters:
+    """Base parameters of a (well-excited) observation matrix ``w``.
+
+    Each column is measured in units of the largest column of its unit (``unit_scales``);
+    a column is independent when its part outside the span of the independent columns
+    before it (Pinocchio's order) exceeds ``tol`` there (:data:`NEGLIGIBLE`), and the
+    rank is the number of pivots above ``tol`` of a QR with column pivoting of the same
+    matrix. So the decision does not depend on the parameters' units, and a column that
+    only the rounding of URDF numbers makes independent (or non-zero) is folded.
+    """
+    w = np.asarray(w, dtype=float)
+    n_cols = w.shape[1]
+    scaled = w / unit_scales(w, column_names)
+    base = np.zeros(0, dtype=int)
+    if n_cols:
+        _, r_piv, piv = scipy.linalg.qr(scaled, mode="economic", pivoting=True)
+        rank = int(np.sum(np.abs(np.diag(r_piv)) > tol))
+        # Sequential choice (Pinocchio's order): a column is independent if its part outside
+        # the span of the independent columns before it is not negligible.
+        chosen: list[int] = []
+        basis = np.zeros((w.shape[0], 0))
+        for k in range(n_cols):
+            residual = scaled[:, k] - basis @ (basis.T @ scaled[:, k])
+            residual -= basis @ (basis.T @ residual)  # twice is enough (Kahan)
+            size = float(np.linalg.norm(residual))
+            if size > tol and len(chosen) < rank:
+                chosen.append(k)
+                basis = np.hstack([basis, (residual / size)[:, None]])
+        if len(chosen) != rank:
+            # Fall back on the pivoted choice if the sequential test disagrees with the rank.
+            chosen = sorted(piv[:rank].tolist())
+        base = np.asarray(chosen, dtype=int)
+    dependent = np.setdiff1d(np.arange(n_cols), base)
     w_base = w[:, base]
     if len(dependent):
         beta, *_ = np.linalg.lstsq(w_base, w[:, dependent], rcond=None)
         beta[np.abs(beta) < beta_tol] = 0.0
+        # a column whose torques are negligible altogether folds into nothing
+        zero = np.linalg.norm(scaled[:, dependent], axis=0) <= tol
+        beta[:, zero] = 0.0
     else:
         beta = np.zeros((len(base), 0))
     return BaseParameters(list(column_names), base, dependent, beta)
@@ -171,9 +232,10 @@ def compute_base_parameters(
     columns: ColumnSet = ColumnSet(),
     n_samples: int = 200,
     seed: int = 0,
-    tol: float = 1e-8,
+    tol: float = NEGLIGIBLE,
 ) -> BaseParameters:
-    """Base parameters of ``model`` from W on ``n_samples`` random states (seeded).
+    """Base parameters of ``model`` from W on ``n_samples`` random states (seeded); ``tol``
+    as in ``base_from_matrix``.
 
     ``q_lower``, ``q_upper``: ``model.nv`` finite position limits (rad) with
     ``q_lower <= q_upper``; ValueError naming the joint otherwise.

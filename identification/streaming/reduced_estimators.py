@@ -21,6 +21,7 @@ from identification.estimation.estimators import (
     method_options,
     numerical_rank,
     refuse_ill_conditioned,
+    weakest_combination,
 )
 from identification.streaming.reduction import ReducedSystem
 
@@ -70,8 +71,10 @@ def condition_number(system: ReducedSystem) -> float:
     return float(s[0] / s[-1]) if s[-1] > 0 else float("inf")
 
 
-def check_conditioning(system: ReducedSystem, max_cond: float) -> float:
-    """``estimators.check_conditioning`` on the reduced system."""
+def check_conditioning(system: ReducedSystem, max_cond: float,
+                       names: list[str] | None = None) -> float:
+    """``estimators.check_conditioning`` on the reduced system (``names``: the base
+    parameters', named in a refusal)."""
     if not (isinstance(max_cond, (int, float)) and max_cond >= 1):
         raise InputError(f"maximum condition number must be a number >= 1, got {max_cond}",
                          value=max_cond)
@@ -84,8 +87,10 @@ def check_conditioning(system: ReducedSystem, max_cond: float) -> float:
             f"number {cond:.3g}): the data do not excite every base parameter", value=cond
         )
     if cond > max_cond:  # the factor's columns have the regressor's norms
-        refuse_ill_conditioned(cond, equilibrated_condition(_split(system.factor())[0]),
-                               max_cond)
+        factor = _split(system.factor())[0]
+        scaled = equilibrated_condition(factor)
+        refuse_ill_conditioned(cond, scaled, max_cond,
+                               weakest_combination(factor, names) if scaled > max_cond else "")
     return cond
 
 
