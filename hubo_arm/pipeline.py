@@ -24,6 +24,7 @@ import numpy as np
 
 from hubo_arm import viewer
 from hubo_arm.errors import HuboArmError
+from hubo_arm.input_checks import check_trajectory_for, clearance_checker
 from hubo_arm.layout import LAYOUT, STEPS, Step, stage_path
 from hubo_arm.profile import RobotProfile
 from hubo_arm.report import write_report
@@ -32,6 +33,7 @@ from hubo_arm.results.excite import ExciteResult, TestTrajectoryResult
 from hubo_arm.results.export import ExportResult
 from hubo_arm.results.identify import IdentifyResult
 from hubo_arm.results.measure import MeasureResult
+from hubo_arm.results.point_to_point import PointToPointResult
 from hubo_arm.results.validate import ValidateResult
 from hubo_arm.robot import Robot, resolve_robot
 from hubo_arm.settings import settings_dict
@@ -43,14 +45,16 @@ from hubo_arm.stages.identify import IdentifySettings, run_identify
 from hubo_arm.stages.measure import MeasureSettings, run_measure
 from hubo_arm.stages.validate import run_validate
 from identification.errors import LimitError, SolverError
+from identification.excitation.check import verify_trajectory
 from identification.excitation.collision import load_allowed_pairs, load_obstacles
 from identification.excitation.problem import DEFAULT_ACCEL_LIMIT, ExcitationLimits
-from identification.excitation.random_trajectory import random_test_trajectory
+from identification.excitation.random_trajectory import DENSE_SHRINKS, random_test_trajectory
 from identification.io.atomic import OutputSet, atomic_write_json
 from identification.io.json_file import read_json_object
 from identification.io.lock import FolderLock
 from identification.regressor.base_parameters import compute_base_parameters
 from identification.regressor.observation import ColumnSet
+from identification.trajectories.point_to_point import feasible_start, nearby_point_to_point
 
 
 @dataclass(frozen=True)
@@ -158,8 +162,17 @@ class StepFiles:
         return dict(self.files)
 
 
-StepResult = (ExciteResult | TestTrajectoryResult | MeasureResult | IdentifyResult
-              | ValidateResult | ControlResult | ExportResult | Skipped | StepFiles)
+# The validation motion when random draws fail: draws scaled down to this first, then a
+# point-to-point motion through VALIDATION_POINTS poses (rests P2P_REST s, moves at P2P_SPEED
+# of the velocity and acceleration limits: the point-to-point stage's defaults).
+SCALED_DRAW_AMPLITUDE = 0.25
+VALIDATION_POINTS = 8
+P2P_REST = 1.0  # s
+P2P_SPEED = 0.5
+
+StepResult = (ExciteResult | TestTrajectoryResult | PointToPointResult | MeasureResult
+              | IdentifyResult | ValidateResult | ControlResult | ExportResult | Skipped
+              | StepFiles)
 
 
 class _Run:
@@ -185,43 +198,120 @@ class _Run:
         return run_excite(self.robot, self.path("table3"), ExciteSettings(), criterion="cond",
                           seed=self.seed, preset="paper-table3", progress=self.say)
 
-    def validation_trajectory(self) -> TestTrajectoryResult:
-        """A random test trajectory within the excitation limits, played on the robot too
-        (clear of the body and obstacles, as the excitation), drawn with seed + 1."""
+    def validation_trajectory(self) -> TestTrajectoryResult | PointToPointResult:
+        """The validation motion, played on the robot too (clear of the body and obstacles,
+        as the excitation), drawn with seed + 1: a random test trajectory within the
+        excitation limits; when no draw is feasible, draws scaled down to
+        :data:`SCALED_DRAW_AMPLITUDE`; when neither is, a point-to-point motion through
+        feasible poses (``identification.trajectories.point_to_point``). The file records
+        which (``generator``) and why."""
         robot, e, seed = self.robot, self.s.excite, self.seed + 1
         limits = ExcitationLimits.build(robot.nv, robot.q_exc_lower, robot.q_exc_upper,
                                         robot.v_max, robot.tau_max, DEFAULT_ACCEL_LIMIT,
                                         robot.joint_names)
-        allowed = [*(load_allowed_pairs(e.obstacles) if e.obstacles is not None else []),
-                   *(tuple(pair) for pair in e.allow_pairs)]
-        collision = (robot.collision_checker(e.min_distance, load_obstacles(e.obstacles)
-                                             if e.obstacles is not None else [],
-                                             allowed_pairs=allowed)
-                     if e.collision else None)
-        trajectory, margins, cond = self._test_draw(limits, collision, seed)
+        collision = self._validation_checker() if e.collision else None
+        failed: list[str] = []
+        for amplitude in (1.0, SCALED_DRAW_AMPLITUDE):
+            try:
+                trajectory, margins, cond = self._test_draw(limits, collision, seed, amplitude)
+            except (LimitError, SolverError) as exc:
+                failed.append(str(exc).splitlines()[0])
+                self.say(f"validation trajectory: {failed[-1]}")
+                continue
+            break
+        else:
+            return self._point_to_point_validation(limits, seed, failed)
+        generator = "random within the excitation limits (not optimised)"
+        if failed:
+            generator = (f"random within the excitation limits, scaled down to "
+                         f"{SCALED_DRAW_AMPLITUDE:.0%} (not optimised; full-size draws: "
+                         f"{failed[0]})")
         result = TestTrajectoryResult(
             robot=robot.name, joint_names=robot.joint_names, **trajectory.to_dict(),
             criterion="cond", criterion_value=cond, margins=margins, history=[],
-            generator="random within the excitation limits (not optimised)", seed=seed,
-            path=self.path("validation_trajectory"))
+            generator=generator, seed=seed, path=self.path("validation_trajectory"))
         with OutputSet() as out:
             out.json(result.path, result.to_json())
         closest = result.closest_approach
         clear = (f", closest approach {closest['distance']:.3f} m ({' / '.join(closest['pair'])})"
                  if closest else "")
-        self.say(f"validation trajectory: random, condition number {cond:.4g}{clear}, "
+        scaled = f" scaled down to {SCALED_DRAW_AMPLITUDE:.0%}" if failed else ""
+        self.say(f"validation trajectory: random{scaled}, condition number {cond:.4g}{clear}, "
                  f"wrote {result.path}")
         return result
 
-    def _test_draw(self, limits: ExcitationLimits, collision: Any, seed: int
-                   ) -> tuple[Any, dict[str, Any], float]:
-        """The random test draw (shrunk towards a rest pose until it meets every limit and
-        clearance): about the excitation's rest pose when it has one that holds here, else
-        about the draw's own (``feasibility.choose_rest_pose``)."""
+    def _validation_checker(self, grid_margin: float | None = None) -> Any:
+        """The excitation's clearances (its minimum distance, obstacles and allowed pairs)."""
+        robot, e = self.robot, self.s.excite
+        allowed = [*(load_allowed_pairs(e.obstacles) if e.obstacles is not None else []),
+                   *(tuple(pair) for pair in e.allow_pairs)]
+        return robot.collision_checker(e.min_distance, load_obstacles(e.obstacles)
+                                       if e.obstacles is not None else [],
+                                       allowed_pairs=allowed, grid_margin=grid_margin)
+
+    def _point_to_point_validation(self, limits: ExcitationLimits, seed: int,
+                                   failed: list[str]) -> PointToPointResult:
+        """The validation motion when no random draw is feasible: minimum-jerk moves through
+        :data:`VALIDATION_POINTS` random poses about a feasible start, each held still within
+        the torque limits and clear (``point_to_point.nearby_point_to_point``; the start: the
+        excitation's rest pose, the middle of the limits, else the random pose with the most
+        torque left, ``point_to_point.feasible_start``), checked as every file meant for the
+        robot; SolverError naming every attempt when none is found."""
+        robot, e = self.robot, self.s.excite
+        checker = self._validation_checker(grid_margin=0.0) if e.collision else None
+        if checker is not None and checker.n_pairs == 0:
+            checker = None
+        clear = None if checker is None else (lambda q: checker.shortfall(q) <= 0.0)
+        rng = np.random.default_rng(seed)
+        path = self.path("validation_trajectory")
+        try:
+            start = feasible_start(robot.model, limits, clear, rng,
+                                   [self._excitation_rest_pose(),
+                                    0.5 * (limits.q_lower + limits.q_upper)])
+            motion = nearby_point_to_point(robot.model, limits, VALIDATION_POINTS, rng, start,
+                                           rest=P2P_REST, speed=P2P_SPEED, clear=clear)
+        except ValueError as exc:
+            raise SolverError(f"{path}: no validation motion: {'; '.join(failed)}; "
+                              f"point-to-point: {exc}") from exc
+        margins = verify_trajectory(robot.model, motion, limits,
+                                    rate=10 * self.s.measure.rate,
+                                    joint_names=robot.joint_names, collision=checker)
+        check_trajectory_for(robot, motion, str(path), accel_limit=limits.a_max,
+                             collision=checker or clearance_checker(robot))
+        generator = (f"point-to-point through {VALIDATION_POINTS} feasible poses about a "
+                     f"feasible start (random draws failed: {'; '.join(failed)})")
+        result = PointToPointResult(
+            **motion.to_dict(), joint_names=robot.joint_names, robot=robot.name,
+            settings={"points": VALIDATION_POINTS, "rest": P2P_REST, "speed": P2P_SPEED,
+                      "seed": seed, "start": start.tolist(), "collision": checker is not None,
+                      "min_distance": e.min_distance if checker is not None else None},
+            limits={**limits.to_dict(), "units": {"q": "rad", "v_max": "rad/s",
+                                                  "a_max": "rad/s^2", "tau_max": "N m"}},
+            verification=margins,
+            units={"poses": "rad", "durations": "s", "rest": "s", "period": "s"},
+            collision=None if checker is None else {
+                "min_distance": checker.min_distance, "units": "m",
+                "obstacles": [o.to_dict() for o in checker.obstacles],
+                "obstacles_file": e.obstacles, "excluded": checker.excluded},
+            generator=generator, path=path)
+        with OutputSet() as out:
+            out.json(path, result.to_json())
+        self.say(f"validation trajectory: point-to-point through {VALIDATION_POINTS} poses, "
+                 f"{motion.period:.4g} s, wrote {path}")
+        return result
+
+    def _test_draw(self, limits: ExcitationLimits, collision: Any, seed: int,
+                   amplitude: float = 1.0) -> tuple[Any, dict[str, Any], float]:
+        """The random test draw (scaled by ``amplitude``, shrunk towards a rest pose until it
+        meets every limit and clearance): about the excitation's rest pose when it has one
+        that holds here, else about the draw's own (``feasibility.choose_rest_pose``)."""
         e = self.s.excite
         draw = functools.partial(random_test_trajectory, self.robot.model, limits, e.harmonics,
                                  e.period, seed, dense_rate=10 * self.s.measure.rate,
-                                 draws=self.s.validation_draws, collision=collision)
+                                 draws=self.s.validation_draws, collision=collision,
+                                 amplitude=amplitude,
+                                 dense_shrinks=DENSE_SHRINKS if amplitude == 1.0
+                                 else 2 * DENSE_SHRINKS)
         rest = self._excitation_rest_pose()
         if rest is not None:
             try:

@@ -23,10 +23,12 @@ from hubo_arm.layout import FILE_STEP, LAYOUT
 from hubo_arm.results.control import ControlResult
 from hubo_arm.results.excite import ExciteResult, TestTrajectoryResult
 from hubo_arm.results.identify import IdentifyResult
+from hubo_arm.results.point_to_point import PointToPointResult
 from hubo_arm.results.validate import TorqueMetrics, ValidateResult
 from identification.estimation.estimators import POORLY_IDENTIFIED_PERCENT, poorly_identified
 from identification.io.atomic import atomic_write_text
 from identification.io.json_file import read_json_object
+from identification.trajectories.point_to_point import KIND as POINT_TO_POINT
 
 CLASS_LABELS = {
     "identifiable": "fully identifiable",
@@ -283,7 +285,7 @@ class RunFiles:
     layout: dict[str, str]
     trajectory: ExciteResult | None
     table3: ExciteResult | None
-    test_trajectory: TestTrajectoryResult | None
+    test_trajectory: TestTrajectoryResult | PointToPointResult | None
     params: IdentifyResult | None
     physical: IdentifyResult | None
     fit: ValidateResult | None
@@ -301,7 +303,7 @@ class RunFiles:
             root, layout,
             trajectory=ExciteResult.read_if_present(path("trajectory")),
             table3=ExciteResult.read_if_present(path("table3")),
-            test_trajectory=TestTrajectoryResult.read_if_present(path("validation_trajectory")),
+            test_trajectory=_validation_motion(path("validation_trajectory")),
             params=IdentifyResult.read_if_present(path("params")),
             physical=IdentifyResult.read_if_present(path("physical_params")),
             fit=ValidateResult.read_if_present(path("fit_report")),
@@ -389,8 +391,22 @@ def _run_details(report: Report, manifest: dict[str, Any], layout: dict[str, str
                                         if (report.root / v).exists()], anchor="files"))
 
 
+def _validation_motion(path: Path) -> TestTrajectoryResult | PointToPointResult | None:
+    """The pipeline's validation motion: a random test trajectory or, when no random draw
+    was feasible, a point-to-point motion (None: no file)."""
+    if not path.is_file():
+        return None
+    if read_json_object(path, "validation trajectory").get("kind") == POINT_TO_POINT:
+        return PointToPointResult.read(path)
+    return TestTrajectoryResult.read(path)
+
+
 def _trajectory_row(label: str, key: str, layout: dict[str, str],
-                    record: ExciteResult | TestTrajectoryResult) -> list[str]:
+                    record: ExciteResult | TestTrajectoryResult | PointToPointResult
+                    ) -> list[str]:
+    if isinstance(record, PointToPointResult):
+        return [label.replace("(random)", "(point-to-point)"), f"`{layout[key]}`", "-", "-",
+                "-", fmt(bool(record.verification.get("feasible")))]
     return [label, f"`{layout[key]}`", record.criterion, fmt(record.criterion_value),
             fmt(getattr(record, "criterion_value_identification_rate", None)),
             fmt(record.feasible)]

@@ -136,4 +136,4 @@ class TestTrajectoryResult(FourierRecord):
     def summary(self) -> dict[str, Any]:
         """What ``pipeline.json`` shows."""
         return {"trajectory": None if self.path is None else str(self.path),
-                "criterion_value": self.criterion_value}
+                "criterion_value": self.criterion_value, "generator": self.generator}

@@ -30,6 +30,9 @@ class PointToPointResult(Record):
     collision: Json = json_field(omit_none=True, default=None)
     # violations allowed by --allow-limit-violation (None: none)
     limit_violations: Json = json_field(omit_none=True, default=None)
+    # why this motion (the pipeline's validation motion when random draws failed; None: the
+    # point-to-point stage's own)
+    generator: str | None = json_field(omit_none=True, default=None)
     path: Path | None = not_in_file()
 
     @property
@@ -42,4 +45,5 @@ class PointToPointResult(Record):
         return {"trajectory": None if self.path is None else str(self.path),
                 "points": self.points, "period": self.period,
                 "feasible": bool(self.verification["feasible"]),
-                "worst": self.verification["worst"]}
+                "worst": self.verification["worst"],
+                **({"generator": self.generator} if self.generator else {})}

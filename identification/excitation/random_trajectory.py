@@ -36,6 +36,8 @@ def random_test_trajectory(
     draws: int = 200,
     collision: CollisionChecker | None = None,
     rest_pose: np.ndarray | None = None,
+    amplitude: float = 1.0,
+    dense_shrinks: int = DENSE_SHRINKS,
 ) -> tuple[FourierTrajectory, dict, float]:
     """A trajectory drawn at random within ``limits`` (``harmonics``, ``period`` s), verified
     on a grid at ``dense_rate`` Hz; with ``collision``, clear of the body and obstacles
@@ -43,7 +45,11 @@ def random_test_trajectory(
     default :func:`.feasibility.choose_rest_pose`) until it meets every one. Returns
     (trajectory, margins, condition number); LimitError when the rest pose is not
     feasible, SolverError when none of ``draws`` draws is (not seen while the rest pose
-    is)."""
+    is). ``amplitude`` (0, 1]: every draw scaled down by it first (the motion about the
+    rest pose); ``dense_shrinks``: shrinks by :data:`DENSE_SHRINK_STEP` a draw whose dense
+    check fails may take."""
+    if not (np.isfinite(amplitude) and 0 < amplitude <= 1):
+        raise ValueError(f"amplitude must be in (0, 1], got {amplitude}")
     rest = choose_rest_pose(model, limits, collision, 0.01, given=rest_pose, seed=seed)
     if collision is not None:
         collision = copy.copy(collision)
@@ -53,12 +59,12 @@ def random_test_trajectory(
     objective = FeasibleObjective(problem)
     rng = np.random.default_rng(seed)
     for _ in range(draws):
-        z = problem.initial_swarm(1, rng)
+        z = amplitude * problem.initial_swarm(1, rng)
         points, values, violations = objective.points(z)
         if violations[0] > 0:
             continue
         point = points[0]
-        for _ in range(DENSE_SHRINKS + 1):
+        for _ in range(int(dense_shrinks) + 1):
             trajectory = problem.trajectory(point)
             margins = verify_trajectory(model, trajectory, limits, dense_rate,
                                         collision=collision)
@@ -68,5 +74,6 @@ def random_test_trajectory(
                 return trajectory, margins, float(value)
             point = point * DENSE_SHRINK_STEP
     clear = " and clear of collisions" if collision is not None else ""
-    raise SolverError(f"no random test trajectory within the limits{clear} in {draws} draws "
-                      f"(seed {seed}), even shrunk towards the rest pose", value=draws)
+    scaled = f" scaled down to {amplitude:.0%}" if amplitude < 1 else ""
+    raise SolverError(f"no random test trajectory within the limits{clear} in {draws} draws"
+                      f"{scaled} (seed {seed}), even shrunk towards the rest pose", value=draws)

@@ -19,6 +19,7 @@ last equals it; one duration per move, s).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -152,6 +153,60 @@ def _move_duration(delta: np.ndarray, v_max: np.ndarray, a_max: np.ndarray) -> f
 def _torques(model: pin.Model, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
     data = model.createData()
     return np.array([pin.rnea(model, data, q[k], qd[k], qdd[k]) for k in range(q.shape[0])])
+
+
+START_DRAWS = 1000  # random poses feasible_start tries after the candidates given
+
+
+def static_margin(model: pin.Model, limits, q: np.ndarray) -> np.ndarray:
+    """Per pose of q (P, n): the smallest fraction of a torque limit left when the arm is
+    held still there (1 - max_j |g_j(q)| / tau_max_j; negative: over a limit)."""
+    data = model.createData()
+    q = np.atleast_2d(np.asarray(q, dtype=float))
+    gravity = np.array([pin.computeGeneralizedGravity(model, data, pose) for pose in q])
+    return 1.0 - np.max(np.abs(gravity) / limits.tau_max, axis=1)
+
+
+def feasible_start(model: pin.Model, limits, clear: Callable[[np.ndarray], bool] | None,
+                   rng: np.random.Generator, candidates=(), draws: int = START_DRAWS
+                   ) -> np.ndarray:
+    """A pose to start a point-to-point motion at (rad), held still within the position and
+    torque limits and keeping ``clear``: the first of ``candidates`` (None skipped) that
+    is, else of ``draws`` poses drawn within the limits the one with the most torque left
+    (``static_margin``) that keeps ``clear``; ValueError when none does."""
+    listed = [np.asarray(q, dtype=float) for q in candidates if q is not None]
+    for q in listed:
+        if (q.shape == (model.nv,) and np.all(q >= limits.q_lower) and np.all(q <= limits.q_upper)
+                and static_margin(model, limits, q)[0] >= 0 and (clear is None or clear(q[None]))):
+            return q
+    poses = rng.uniform(limits.q_lower, limits.q_upper, size=(int(draws), model.nv))
+    margins = static_margin(model, limits, poses)
+    for k in np.argsort(-margins):
+        if margins[k] < 0:
+            break
+        if clear is None or clear(poses[k][None]):
+            return poses[k]
+    raise ValueError(f"no start pose within the torque limits and clearances among "
+                     f"{len(listed)} candidates and {draws} random poses")
+
+
+def nearby_point_to_point(model: pin.Model, limits, n_points: int, rng: np.random.Generator,
+                          start: np.ndarray, widths=(0.25, 0.1, 0.03, 0.01), **options: Any
+                          ) -> PointToPointTrajectory:
+    """``point_to_point`` from the feasible pose ``start`` through poses within a box about
+    it, ``widths`` (fractions of each joint's range, tried in turn) on either side: a
+    smaller box keeps the poses and moves nearer the start, which is feasible, so one of
+    them is. ValueError naming the last failure when none is."""
+    span = limits.q_upper - limits.q_lower
+    error: ValueError | None = None
+    for width in widths:
+        box = dataclasses.replace(limits, q_lower=np.maximum(limits.q_lower, start - width * span),
+                                  q_upper=np.minimum(limits.q_upper, start + width * span))
+        try:
+            return point_to_point(model, box, n_points, rng, start=start, margin=0.0, **options)
+        except ValueError as exc:
+            error = exc
+    raise ValueError(f"{error} (poses within {widths[-1]:.0%} of each range about the start)")
 
 
 def point_to_point(
