@@ -13,9 +13,10 @@ column is measured in units of the largest column of the same unit (a mass colum
 the largest mass column, and so on: one arm's parameters of one kind share a scale), and
 a column is dependent when its torques outside the span of the columns before it are
 under ``NEGLIGIBLE`` there (a zero column is the extreme case). Such parts come from the
-rounding of URDF numbers, not from the robot: ``rpy="1.57079 0 0"`` misses pi/2 by
-6.3e-6 rad, which gives xArm7's ``Ia_2`` a part 4.7e-6 of its column outside ``Izz_2``'s
-and SO-100's ``mx_1`` a column 3.3e-6 of the largest first moment's (SO-100 has 29 base
+rounding of URDF numbers, not from the robot: xArm7's ``rpy="-1.5708 0 0"`` misses pi/2
+by 3.7e-6 rad, which gives its ``Ia_2`` a part 4.7e-6 of its column outside ``Izz_2``'s;
+SO-100's ``1.57079`` (6.3e-6 rad off) gives its ``mx_1`` a column 3.3e-6 of the largest
+first moment's (SO-100 has 29 base
 parameters with pi/2 exact, 31 with the numerical rank of its file). No joint torque
 sensor resolves them, and kept as base parameters they make every regressor
 ill-conditioned.
