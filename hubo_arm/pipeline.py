@@ -54,7 +54,11 @@ from identification.io.json_file import read_json_object
 from identification.io.lock import FolderLock
 from identification.regressor.base_parameters import compute_base_parameters
 from identification.regressor.observation import ColumnSet
-from identification.trajectories.point_to_point import feasible_start, nearby_point_to_point
+from identification.trajectories.point_to_point import (
+    NEARBY_WIDTHS,
+    feasible_start,
+    nearby_point_to_point,
+)
 
 
 @dataclass(frozen=True)
@@ -261,23 +265,19 @@ class _Run:
         checker = self._validation_checker(grid_margin=0.0) if e.collision else None
         if checker is not None and checker.n_pairs == 0:
             checker = None
-        clear = None if checker is None else (lambda q: checker.shortfall(q) <= 0.0)
+        guard = checker or clearance_checker(robot)  # without the constraint: contact
+        clear = None if guard is None else (lambda q: guard.shortfall(q) <= 0.0)
         rng = np.random.default_rng(seed)
         path = self.path("validation_trajectory")
         try:
             start = feasible_start(robot.model, limits, clear, rng,
                                    [self._excitation_rest_pose(),
                                     0.5 * (limits.q_lower + limits.q_upper)])
-            motion = nearby_point_to_point(robot.model, limits, VALIDATION_POINTS, rng, start,
-                                           rest=P2P_REST, speed=P2P_SPEED, clear=clear)
+            motion, margins = self._checked_motion(limits, rng, start, clear, checker, guard,
+                                                   path)
         except ValueError as exc:
             raise SolverError(f"{path}: no validation motion: {'; '.join(failed)}; "
                               f"point-to-point: {exc}") from exc
-        margins = verify_trajectory(robot.model, motion, limits,
-                                    rate=10 * self.s.measure.rate,
-                                    joint_names=robot.joint_names, collision=checker)
-        check_trajectory_for(robot, motion, str(path), accel_limit=limits.a_max,
-                             collision=checker or clearance_checker(robot))
         generator = (f"point-to-point through {VALIDATION_POINTS} feasible poses about a "
                      f"feasible start (random draws failed: {'; '.join(failed)})")
         result = PointToPointResult(
@@ -299,6 +299,30 @@ class _Run:
         self.say(f"validation trajectory: point-to-point through {VALIDATION_POINTS} poses, "
                  f"{motion.period:.4g} s, wrote {path}")
         return result
+
+    def _checked_motion(self, limits: ExcitationLimits, rng: np.random.Generator,
+                        start: np.ndarray, clear: Callable[[np.ndarray], bool] | None,
+                        checker: Any, guard: Any, path: Path) -> tuple[Any, dict[str, Any]]:
+        """A point-to-point motion about ``start`` that passes the dense check and the
+        robot check (poses in boxes shrinking towards the feasible start until one does);
+        the last failure's ValueError when none does."""
+        robot = self.robot
+        error: ValueError | None = None
+        for width in NEARBY_WIDTHS:
+            try:
+                motion = nearby_point_to_point(robot.model, limits, VALIDATION_POINTS, rng,
+                                               start, widths=(width,), rest=P2P_REST,
+                                               speed=P2P_SPEED, clear=clear)
+                margins = verify_trajectory(robot.model, motion, limits,
+                                            rate=10 * self.s.measure.rate,
+                                            joint_names=robot.joint_names, collision=checker)
+                check_trajectory_for(robot, motion, str(path), accel_limit=limits.a_max,
+                                     collision=guard)
+                return motion, margins
+            except ValueError as exc:  # LimitError included
+                error = exc
+        assert error is not None
+        raise error
 
     def _test_draw(self, limits: ExcitationLimits, collision: Any, seed: int,
                    amplitude: float = 1.0) -> tuple[Any, dict[str, Any], float]:

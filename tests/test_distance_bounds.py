@@ -226,6 +226,12 @@ def test_shortfalls_equal_every_pair_at_every_sample(name, arms, monkeypatch):
     assert found == pytest.approx(brute, abs=2e-6)
     assert sum(computed) < 0.1 * q.shape[0] * q.shape[1] * checker.n_pairs
     assert checker.shortfall(q[2]) == found[2]  # alone or in a batch: the same
+    # every trajectory alone, and in the batch reversed or halved, gives its bits again
+    # (rounds and the few-items path are decided per trajectory: jobs never matter)
+    alone = np.array([checker.shortfall(x) for x in q])
+    assert np.array_equal(alone, found)
+    assert np.array_equal(checker.shortfalls(q[::-1])[::-1], found)
+    assert np.array_equal(np.r_[checker.shortfalls(q[:4]), checker.shortfalls(q[4:])], found)
     if name == "ur5":  # some trajectories keep every distance, some do not
         assert (brute > 1e-3).any() and (brute == 0.0).any()
 

@@ -94,8 +94,8 @@ def test_implausible_held_out_choice_gives_way_to_the_best_plausible_weight(arm)
     assert report_mass_flags(np.repeat(path[pick]["masses"], 10), p["prior"], arm)
     assert worst_ratio(path[pick]["masses"], true_masses) > 5.0
     # the weight kept: by brute force over the path, with the report's flags as the oracle
-    plausible = [i for i in range(bound, len(path))
-                 if not report_mass_flags(np.repeat(path[i]["masses"], 10), p["prior"], arm)]
+    plausible = [i for i in range(len(path)) if fits[i] <= est.fit_limit
+                 and not report_mass_flags(np.repeat(path[i]["masses"], 10), p["prior"], arm)]
     assert plausible
     best = min(plausible, key=lambda i: table[i].sum())
     assert est.prior_weight == weights[best] and est.prior_weight > weights[pick]

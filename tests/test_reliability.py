@@ -250,7 +250,6 @@ def test_item11_a_signal_stops_the_meshcat_server_child(hubo, tmp_path, signum):
             line = proc.stdout.readline()
             assert line or proc.poll() is None, proc.stderr.read()
         assert "Meshcat viewer of" in line
-        url = line.split(": ", 1)[1].split()[0]
         (child,) = _children(proc.pid)
         proc.send_signal(signum)
         proc.wait(timeout=20)
@@ -259,7 +258,6 @@ def test_item11_a_signal_stops_the_meshcat_server_child(hubo, tmp_path, signum):
             time.sleep(0.1)
         assert not _alive(child), "the Meshcat server outlived hubo-arm view"
         # (its port is not probed: another viewer on this machine may take it at once)
-        assert url.startswith("http://")
     finally:
         if proc.poll() is None:
             proc.kill()

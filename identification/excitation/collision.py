@@ -446,7 +446,7 @@ class CollisionChecker:
         neutral pose wait for a trajectory whose shortfall found exceeds their looseness
         there). The items left, per group (one pair along one trajectory), get exact
         distances in rounds: first each group's item of least bound, then every f^2-th,
-        every f-th item, then the rest, f the cube root of the longest group's length
+        every f-th item, then the rest, f the cube root of the trajectory's length
         (rounded; 6 for 200 samples: strides falling geometrically from about that length
         to 1, the change and plane bounds being worth little beyond a few dozen samples).
         After each round an item is left out when it cannot raise its trajectory's
@@ -482,11 +482,20 @@ class CollisionChecker:
             return worst
         exact = np.full(sample.size, np.nan)
         normals = np.full((3, sample.size), np.nan)
-        if sample.size < FEW_ITEMS:  # the rounds' own cost would exceed what they save
-            every = np.arange(sample.size)
-            self._exact_round(flat, sample, pair, False, t, exact, normals, every)
-            np.maximum.at(worst, sample // t, thresholds[pair] - exact)
-            return np.maximum(worst, 0.0)
+        # a trajectory with few items left gets its margin checks directly (the rounds'
+        # own cost would exceed what they save); decided per trajectory, as everything
+        # below, so a trajectory's value does not depend on its batch
+        few = np.bincount(sample // t, minlength=count)[sample // t] < FEW_ITEMS
+        if few.any():
+            every = np.flatnonzero(few)
+            self._exact_round(flat, sample[every], pair[every], False, t, exact, normals,
+                              every)
+            np.maximum.at(worst, sample[every] // t, thresholds[pair[every]] - exact[every])
+            if few.all():
+                return np.maximum(worst, 0.0)
+            keep = ~few
+            pair, sample, value = pair[keep], sample[keep], value[keep]
+            exact, normals = exact[keep], normals[:, keep]
         rounds = _Rounds(pair, sample, t, count)
         # first the item of least bound in each group: most likely the group's closest,
         # it sets the shortfall that lets the bounds clear the others
@@ -567,9 +576,12 @@ class CollisionChecker:
         """Distances (m) of the items (sample, pair) into ``exact[where]`` (and their
         closest points' unit normals into ``normals[:, where]`` when asked); without
         normals the margin check first (GJK stops once the pair is proven farther than
-        its threshold; such an item gets +inf). GJK starts each from the pair's last one
-        in this round of the trajectory (about 1.3x faster), reset at the trajectory's
-        first item of the round."""
+        its threshold; such an item gets +inf). GJK starts each from the pair's own guess
+        (not from the item before: which items come before depends on what the bounds
+        cleared, and that on rounding that can differ between batches; from a fixed guess
+        each value is a function of the item alone, so a trajectory's shortfall is the
+        same bits in any batch and with any ``jobs``; measured cost on UR5 near a clear
+        point: 2.73x -> 3.24x an evaluation without the constraint)."""
         if sample.size == 0:
             return
         model, data, gm, gd = self.model, self.data, self.geometry_model, self.geometry_data
@@ -578,22 +590,15 @@ class CollisionChecker:
         collision_initial = self._initial_guess[:self.n_pairs]
         order = np.lexsort((pair, sample))
         sample, pair, where = sample[order], pair[order], where[order]
-        trajectory = sample // t
         fresh = np.r_[True, sample[1:] != sample[:-1]].tolist()
-        starts = np.flatnonzero(np.r_[True, trajectory[1:] != trajectory[:-1]])
-        resets = dict.fromkeys(starts.tolist())
-        for begin, end in zip(starts, np.r_[starts[1:], sample.size], strict=True):
-            resets[int(begin)] = np.unique(pair[begin:end]).tolist()
         values, found = [], []
         update, distance, collide = (pin.updateGeometryPlacements, pin.computeDistance,
                                      pin.computeCollision)
-        for index, (k, j, new) in enumerate(zip(sample.tolist(), pair.tolist(), fresh,
-                                                strict=True)):
-            if index in resets:
-                for m in resets[index]:
-                    for request, guess in ((requests[m], initial[m]),
-                                           (collision_requests[m], collision_initial[m])):
-                        request.cached_gjk_guess, request.cached_support_func_guess = guess
+        for k, j, new in zip(sample.tolist(), pair.tolist(), fresh, strict=True):
+            request, guess = requests[j], initial[j]  # GJK from the pair's own guess:
+            request.cached_gjk_guess, request.cached_support_func_guess = guess  # alone
+            request, guess = collision_requests[j], collision_initial[j]
+            request.cached_gjk_guess, request.cached_support_func_guess = guess
             if new:
                 update(model, data, gm, gd, flat[k])
             if with_normals:
@@ -729,7 +734,7 @@ class _Rounds:
     """The coarse-to-fine rounds over items sorted by (pair, sample): groups are the
     items of one pair in one trajectory; a round takes the open items whose rank in
     their group is a multiple of its stride (each group's last item too), the strides
-    f^2, f, 1 with f the cube root of the longest group's length (rounded, >= 2)."""
+    f^2, f, 1 with f the cube root of the trajectory's length t (rounded, >= 2)."""
 
     def __init__(self, pair: np.ndarray, sample: np.ndarray, t: int, count: int) -> None:
         self.pair, self.sample = pair, sample
@@ -741,8 +746,10 @@ class _Rounds:
         self.rank = np.arange(group.size) - self.first
         self.open_mask = np.ones(group.size, dtype=bool)
         self.done = np.zeros(group.size, dtype=bool)  # computed
-        factor = max(2, round(float(lengths.max()) ** (1.0 / 3.0)))
-        self.strides = [f for f in (factor * factor, factor) if f < lengths.max()] + [1]
+        # from the trajectory's length t, not the batch's longest group: the rounds of a
+        # trajectory do not depend on its batch
+        factor = max(2, round(float(t) ** (1.0 / 3.0)))
+        self.strides = [f for f in (factor * factor, factor) if f < t] + [1]
 
     def __iter__(self):
         for stride in self.strides:

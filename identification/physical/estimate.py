@@ -315,8 +315,9 @@ def _result(problem: PhysicalProblem, base: BaseParameters, n_joints: int, rule:
         bound = next(k for k, f in enumerate(fits) if f <= fit_limit)
         pick = max(pick, bound)
         pick, plausible_step = _plausible_pick(
-            pick, bound, [solutions[i] for i in candidates], sub.sum(axis=1),
-            problem.prior_vector, n_joints, [path[i]["weight"] for i in candidates])
+            pick, [f <= fit_limit for f in fits], [solutions[i] for i in candidates],
+            sub.sum(axis=1), problem.prior_vector, n_joints,
+            [path[i]["weight"] for i in candidates])
         chosen = candidates[pick]
         best_heldout = float(sub[best].sum())
         best_weight = path[candidates[best]]["weight"]
@@ -371,26 +372,29 @@ def _result(problem: PhysicalProblem, base: BaseParameters, n_joints: int, rule:
     )
 
 
-def _plausible_pick(pick: int, bound: int, solutions: list[np.ndarray], heldout: np.ndarray,
-                    prior: np.ndarray, n_joints: int, weights: list[float]) -> tuple[int, str]:
+def _plausible_pick(pick: int, within: list[bool], solutions: list[np.ndarray],
+                    heldout: np.ndarray, prior: np.ndarray, n_joints: int,
+                    weights: list[float]) -> tuple[int, str]:
     """The held-out choice ``pick`` among the candidates (steps in order of decreasing
     weight), or, when its masses are not plausible (``plausibility.masses_plausible``), the
-    plausible candidate within the fit bound (index >= ``bound``) with the smallest
-    held-out error ``heldout``; and what was done (one phrase; "" when ``pick`` was
-    plausible). Within the fit bound a loss of fit is no evidence against the prior, so
-    the prior's plausibility range decides among those; beyond it the data do."""
+    plausible candidate within the fit bound (``within[k]``: its fit excess is at most the
+    bound; the path's fit need not fall monotonically) with the smallest held-out error
+    ``heldout``; and what was done (one phrase; "" when ``pick`` was plausible). Within the
+    fit bound a loss of fit is no evidence against the prior, so the prior's plausibility
+    range decides among those; beyond it the data do."""
     if masses_plausible(solutions[pick], prior, n_joints):
         return pick, ""
-    plausible = [k for k in range(bound, len(solutions))
-                 if masses_plausible(solutions[k], prior, n_joints)]
+    plausible = [k for k in range(len(solutions))
+                 if within[k] and masses_plausible(solutions[k], prior, n_joints)]
     if not plausible:
         return pick, (f"the masses at weight {weights[pick]:.4g} are not plausible and no "
                       "weight within the fit bound has plausible masses: kept")
     k = min(plausible, key=lambda i: float(heldout[i]))
+    change = float(heldout[k] - heldout[pick])
     return k, (f"the masses at weight {weights[pick]:.4g} are not plausible: kept the "
                f"best-predicting weight within the fit bound whose masses are "
-               f"({weights[k]:.4g}, held-out error {float(heldout[k] - heldout[pick]):.4g} "
-               "above)")
+               f"({weights[k]:.4g}, held-out error {abs(change):.4g} "
+               f"{'above' if change >= 0 else 'below'} that of {weights[pick]:.4g})")
 
 
 def link_report(theta: np.ndarray, nominal: np.ndarray, n_joints: int) -> list[dict]:

@@ -35,10 +35,12 @@ from identification.regressor.observation import ColumnSet, observation_matrix
 # Relative size under which a column's torques outside the span of the columns before it,
 # against the largest column of its unit, count as nothing: joint torque sensing resolves
 # 1e-3 to 1e-4 of its range, URDF numbers written with four or five decimals are off by up
-# to 5e-5, and a base regressor holding a column with that little of its own has a
-# condition number (columns scaled to unit norm) of at least 1/NEGLIGIBLE = 1e4, the limit
-# above which the identification refuses a log
-# (``estimation.estimators.DEFAULT_MAX_CONDITION``).
+# to 5e-5, and a base regressor holding a column as large as its unit's largest with that
+# little of its own has a condition number (columns scaled to unit norm) of at least
+# 1/NEGLIGIBLE = 1e4, the limit above which the identification refuses a log
+# (``estimation.estimators.DEFAULT_MAX_CONDITION``). The measure is relative to the unit's
+# largest column on purpose: a column whose whole effect is 1e-4 of its unit's largest is
+# folded too, well conditioned or not (its torques are below what the sensors resolve).
 NEGLIGIBLE = 1e-4
 # The unit of a column from its name's prefix (columns of one unit are compared).
 _UNIT_OF_PREFIX = {"m": "kg", "mx": "kg m", "my": "kg m", "mz": "kg m", "Ixx": "kg m^2",

@@ -190,8 +190,12 @@ def feasible_start(model: pin.Model, limits, clear: Callable[[np.ndarray], bool]
                      f"{len(listed)} candidates and {draws} random poses")
 
 
+NEARBY_WIDTHS = (0.25, 0.1, 0.03, 0.01)  # boxes about a feasible start: fractions of each range
+
+
 def nearby_point_to_point(model: pin.Model, limits, n_points: int, rng: np.random.Generator,
-                          start: np.ndarray, widths=(0.25, 0.1, 0.03, 0.01), **options: Any
+                          start: np.ndarray, widths: tuple[float, ...] = NEARBY_WIDTHS,
+                          **options: Any
                           ) -> PointToPointTrajectory:
     """``point_to_point`` from the feasible pose ``start`` through poses within a box about
     it, ``widths`` (fractions of each joint's range, tried in turn) on either side: a
