@@ -33,7 +33,7 @@ from hubo_arm.results.excite import ExciteResult, TestTrajectoryResult
 from hubo_arm.results.export import ExportResult
 from hubo_arm.results.identify import IdentifyResult
 from hubo_arm.results.measure import MeasureResult
-from hubo_arm.results.point_to_point import PointToPointResult
+from hubo_arm.results.point_to_point import PointToPointResult, motion_fields
 from hubo_arm.results.validate import ValidateResult
 from hubo_arm.robot import Robot, resolve_robot
 from hubo_arm.settings import settings_dict
@@ -285,14 +285,7 @@ class _Run:
             settings={"points": VALIDATION_POINTS, "rest": P2P_REST, "speed": P2P_SPEED,
                       "seed": seed, "start": start.tolist(), "collision": checker is not None,
                       "min_distance": e.min_distance if checker is not None else None},
-            limits={**limits.to_dict(), "units": {"q": "rad", "v_max": "rad/s",
-                                                  "a_max": "rad/s^2", "tau_max": "N m"}},
-            verification=margins,
-            units={"poses": "rad", "durations": "s", "rest": "s", "period": "s"},
-            collision=None if checker is None else {
-                "min_distance": checker.min_distance, "units": "m",
-                "obstacles": [o.to_dict() for o in checker.obstacles],
-                "obstacles_file": e.obstacles, "excluded": checker.excluded},
+            **motion_fields(limits, margins, checker, e.obstacles),
             generator=generator, path=path)
         with OutputSet() as out:
             out.json(path, result.to_json())

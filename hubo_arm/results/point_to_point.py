@@ -47,3 +47,21 @@ class PointToPointResult(Record):
                 "feasible": bool(self.verification["feasible"]),
                 "worst": self.verification["worst"],
                 **({"generator": self.generator} if self.generator else {})}
+
+
+def motion_fields(limits: Any, margins: Json, collision: Any,
+                  obstacles_file: str | None) -> dict[str, Any]:
+    """The fields every point-to-point file has beside its motion and settings: the limits
+    (``ExcitationLimits``, with their units), the dense-grid verification ``margins``, the
+    motion's units and the clearances kept (``collision``, a ``CollisionChecker``; None when
+    none were)."""
+    return {
+        "limits": {**limits.to_dict(), "units": {"q": "rad", "v_max": "rad/s",
+                                                 "a_max": "rad/s^2", "tau_max": "N m"}},
+        "verification": margins,
+        "units": {"poses": "rad", "durations": "s", "rest": "s", "period": "s"},
+        "collision": None if collision is None else {
+            "min_distance": collision.min_distance, "units": "m",
+            "obstacles": [o.to_dict() for o in collision.obstacles],
+            "obstacles_file": obstacles_file, "excluded": collision.excluded},
+    }

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from hubo_arm.input_checks import check_trajectory_for, clearance_checker, violations_record
-from hubo_arm.results.point_to_point import PointToPointResult
+from hubo_arm.results.point_to_point import PointToPointResult, motion_fields
 from hubo_arm.robot import Robot, resolve_robot
 from hubo_arm.settings import is_number, with_changes
 from hubo_arm.stages.measure import robot_source
@@ -104,14 +104,7 @@ def run_point_to_point(
     result = PointToPointResult(
         **motion.to_dict(), joint_names=robot.joint_names, robot=robot_source(robot),
         settings={**s.__dict__},
-        limits={**limits.to_dict(), "units": {"q": "rad", "v_max": "rad/s",
-                                              "a_max": "rad/s^2", "tau_max": "N m"}},
-        verification=margins,
-        units={"poses": "rad", "durations": "s", "rest": "s", "period": "s"},
-        collision=None if collision is None else {
-            "min_distance": collision.min_distance, "units": "m",
-            "obstacles": [o.to_dict() for o in collision.obstacles],
-            "obstacles_file": s.obstacles, "excluded": collision.excluded},
+        **motion_fields(limits, margins, collision, s.obstacles),
         limit_violations=({"allowed_by": "--allow-limit-violation",
                            "violations": violations_record(allowed)} if allowed else None),
         path=out_path)
