@@ -43,6 +43,7 @@ Writes docs/benchmarks/physical.md and docs/benchmarks/physical.json.
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass
 
 os.environ["OPENBLAS_NUM_THREADS"] = os.environ.get("HUBO_BENCH_BLAS_THREADS", "1")
 os.environ["OMP_NUM_THREADS"] = os.environ["OPENBLAS_NUM_THREADS"]
@@ -345,11 +346,29 @@ def kuka_dense_run(path: Path, robot: Robot, columns: ColumnSet, min_speed: floa
     return np.where(keep[:, None], w, 0.0), np.where(keep, tau.reshape(-1), 0.0)
 
 
-def kuka_rules(folder: Path, robot: Robot) -> dict[str, Any]:
-    """(b): the weight rules on one system in memory."""
+@dataclass(frozen=True)
+class KukaSystem:
+    """The dense KUKA system of (b) and (c) (see ``kuka_system``)."""
+
+    base: Any
+    runs: list[tuple[np.ndarray, np.ndarray]]  # runs 2 and 3: masked regressor, torques
+    w: np.ndarray
+    tau: np.ndarray
+    w_val: np.ndarray  # run 1, unmasked
+    tau_val: np.ndarray
+    prior: np.ndarray
+    coulomb_speed: float
+
+
+def kuka_system(folder: Path, robot: Robot, armature: bool) -> KukaSystem:
+    """The dense KUKA system of (b) and (c): the base parameters of the viscous-Coulomb-
+    offset columns (rotor inertia with ``armature``; Coulomb speed for measured velocities),
+    runs 2 + 3 with the slow-sample mask (regressor, torques), run 1 unmasked, the prior
+    (the URDF, zero friction and rotor inertia)."""
     n = robot.nv
     coulomb_speed = default_coulomb_speed(np.zeros(n))  # measured velocities: no noise seen
-    columns = ColumnSet(friction_model="viscous-coulomb-offset", coulomb_speed=coulomb_speed)
+    columns = ColumnSet(friction_model="viscous-coulomb-offset", coulomb_speed=coulomb_speed,
+                        armature=armature)
     base = compute_base_parameters(robot.model, robot.q_lower, robot.q_upper, columns)
     runs = [kuka_dense_run(folder / f"measurements_{i}.npz", robot, columns,
                            default_min_speed(np.zeros(n))) for i in (2, 3)]
@@ -357,6 +376,15 @@ def kuka_rules(folder: Path, robot: Robot) -> dict[str, Any]:
     tau = np.concatenate([r[1] for r in runs])
     w_val, tau_val = kuka_dense_run(folder / "measurements_1.npz", robot, columns, 0.0)
     prior = np.concatenate([robot.parameters(), np.zeros(len(base.column_names) - 10 * n)])
+    return KukaSystem(base, runs, w, tau, w_val, tau_val, prior, coulomb_speed)
+
+
+def kuka_rules(folder: Path, robot: Robot) -> dict[str, Any]:
+    """(b): the weight rules on one system in memory."""
+    n = robot.nv
+    k = kuka_system(folder, robot, armature=False)
+    base, runs, w, tau, prior = k.base, k.runs, k.w, k.tau, k.prior
+    w_val, tau_val, coulomb_speed = k.w_val, k.tau_val, k.coulomb_speed
     started = time.perf_counter()
     base_ols = np.linalg.lstsq(base.base_regressor(w), tau, rcond=None)[0]
     ols_seconds = time.perf_counter() - started
@@ -432,16 +460,8 @@ def kuka_constraints(folder: Path, robot: Robot) -> dict[str, Any]:
     above OLS) and the prediction of run 1 (RMS against OLS's) of runs 2 + 3 with the
     stage's columns (rotor inertia included), with one family of constraints released."""
     n = robot.nv
-    coulomb_speed = default_coulomb_speed(np.zeros(n))
-    columns = ColumnSet(friction_model="viscous-coulomb-offset", coulomb_speed=coulomb_speed,
-                        armature=True)
-    base = compute_base_parameters(robot.model, robot.q_lower, robot.q_upper, columns)
-    runs = [kuka_dense_run(folder / f"measurements_{i}.npz", robot, columns,
-                           default_min_speed(np.zeros(n))) for i in (2, 3)]
-    w = np.vstack([r[0] for r in runs])
-    tau = np.concatenate([r[1] for r in runs])
-    w_val, tau_val = kuka_dense_run(folder / "measurements_1.npz", robot, columns, 0.0)
-    prior = np.concatenate([robot.parameters(), np.zeros(len(base.column_names) - 10 * n)])
+    k = kuka_system(folder, robot, armature=True)
+    base, w, tau, w_val, tau_val, prior = k.base, k.w, k.tau, k.w_val, k.tau_val, k.prior
     reference = PhysicalProblem(w, tau, base, prior, n)
     ols_theta = base.standard_from_base(
         np.linalg.lstsq(base.base_regressor(w), tau, rcond=None)[0])

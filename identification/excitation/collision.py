@@ -488,7 +488,7 @@ class CollisionChecker:
         few = np.bincount(sample // t, minlength=count)[sample // t] < FEW_ITEMS
         if few.any():
             every = np.flatnonzero(few)
-            self._exact_round(flat, sample[every], pair[every], False, t, exact, normals,
+            self._exact_round(flat, sample[every], pair[every], False, exact, normals,
                               every)
             np.maximum.at(worst, sample[every] // t, thresholds[pair[every]] - exact[every])
             if few.all():
@@ -500,7 +500,7 @@ class CollisionChecker:
         # first the item of least bound in each group: most likely the group's closest,
         # it sets the shortfall that lets the bounds clear the others
         least = rounds.least(value)
-        self._exact_round(flat, sample[least], pair[least], True, t, exact, normals, least)
+        self._exact_round(flat, sample[least], pair[least], True, exact, normals, least)
         np.maximum.at(worst, sample[least] // t, thresholds[pair[least]] - exact[least])
         rounds.take(least)
         later = rounds.open()  # steps 2 and 3 for the others where they can clear items
@@ -510,7 +510,7 @@ class CollisionChecker:
             value[later] = np.maximum(value[later], bounds.item_bounds(
                 frames, sample[later], pair[later], limits[pair[later]]))
         for stride, pick in rounds:
-            self._exact_round(flat, sample[pick], pair[pick], stride > 1, t, exact,
+            self._exact_round(flat, sample[pick], pair[pick], stride > 1, exact,
                               normals, pick)
             gaps = thresholds[pair[pick]] - exact[pick]
             np.maximum.at(worst, sample[pick] // t, gaps)
@@ -571,7 +571,7 @@ class CollisionChecker:
         return np.maximum(out[:rest.size], out[rest.size:])
 
     def _exact_round(self, flat: np.ndarray, sample: np.ndarray, pair: np.ndarray,
-                     with_normals: bool, t: int, exact: np.ndarray, normals: np.ndarray,
+                     with_normals: bool, exact: np.ndarray, normals: np.ndarray,
                      where: np.ndarray) -> None:
         """Distances (m) of the items (sample, pair) into ``exact[where]`` (and their
         closest points' unit normals into ``normals[:, where]`` when asked); without
