@@ -263,6 +263,27 @@ def _resolve(name_or_path: str | Path) -> tuple[str, Path, str | None, list[str]
 _WARNED_MESHES: set[str] = set()
 
 
+def ros_package_dirs(text: str, urdf_path: Path) -> list[str]:
+    """Folders that hold the ROS packages the URDF's ``package://NAME/...`` names refer to,
+    found the way a ROS description package is laid out: the URDF inside the package
+    (``NAME/urdf/arm.urdf``: the folder above ``NAME``) or beside it (a folder above the
+    URDF's that contains ``NAME``). Each is the folder *containing* ``NAME``, as Pinocchio's
+    ``package_dirs`` expect; none for a package found nowhere above the URDF."""
+    names = sorted(set(re.findall(r"package://([^/\"'\s]+)/", text)))
+    found: list[str] = []
+    for name in names:
+        if name in (".", ".."):
+            continue
+        for folder in urdf_path.resolve().parents:
+            if folder.name == name:
+                found.append(str(folder.parent))
+                break
+            if (folder / name).is_dir():
+                found.append(str(folder))
+                break
+    return list(dict.fromkeys(found))
+
+
 def _mesh_file(filename: str, urdf_path: Path, package_dirs: list[str]) -> Path | None:
     """Where a URDF mesh reference points to, if that file exists."""
     if filename.startswith("package://"):
@@ -366,6 +387,7 @@ def load_robot(name_or_path: str | Path = "hubo_arm", joints: list[str] | None =
             raise HuboArmError(f"{urdf_path}: joint '{twice[0]}' is given twice in the joints "
                                "to keep", joint=twice[0])
     text = _urdf_text(urdf_path)
+    package_dirs = list(dict.fromkeys([*package_dirs, *ros_package_dirs(text, urdf_path)]))
     report = _check_content(text, urdf_path, joints)
     model, visual, collision = _build_models(text, urdf_path, package_dirs)
     locked = _locked_joints(model, urdf_path, joints, report.fixed_by_limits)

@@ -19,6 +19,7 @@ from hubo_arm.hubo.dh_table import B1, B2, B3, dh_inertias, hubo_dh
 from hubo_arm.robot import HUBO_URDF, load_robot
 from identification.regressor.parameters import standard_parameters
 from tests.conftest import ROOT, run_cli
+from tests.fuzz_cases import two_link_text
 
 DATA_SHEET = ROOT.parent / "shared" / "reference" / "hubo_arm_data.md"
 
@@ -244,3 +245,44 @@ def test_malformed_urdf_gives_one_line(tmp_path: Path) -> None:
     not_urdf.write_text("<sdf/>")
     result = run_cli("info", "--robot", str(not_urdf))
     assert result.returncode == 2 and "not a URDF" in result.stderr
+
+
+def _box_stl(size: float) -> str:
+    """A closed text STL: a cube of edge ``size`` m at the origin (12 facets)."""
+    corners = np.array([[x, y, z] for x in (0, size) for y in (0, size) for z in (0, size)])
+    faces = [(0, 1, 3), (0, 3, 2), (4, 6, 7), (4, 7, 5), (0, 4, 5), (0, 5, 1),
+             (2, 3, 7), (2, 7, 6), (0, 2, 6), (0, 6, 4), (1, 5, 7), (1, 7, 3)]
+    facets = "".join(
+        "facet normal 0 0 0\n outer loop\n"
+        + "".join(f"  vertex {a:g} {b:g} {c:g}\n" for a, b, c in corners[list(f)])
+        + " endloop\nendfacet\n" for f in faces)
+    return f"solid box\n{facets}endsolid box\n"
+
+
+def test_package_meshes_are_found_in_a_ros_workspace_layout(tmp_path: Path) -> None:
+    # a description package (URDF in NAME/urdf/) naming its own meshes and a sibling
+    # package's, as a real arm's URDF does: both found without ROS_PACKAGE_PATH
+    src = tmp_path / "ws" / "src"
+    (src / "arm_description" / "urdf").mkdir(parents=True)
+    (src / "arm_description" / "meshes").mkdir()
+    (src / "arm_meshes" / "collision").mkdir(parents=True)
+    (src / "arm_description" / "meshes" / "l2.stl").write_text(_box_stl(0.05))
+    (src / "arm_meshes" / "collision" / "l1.stl").write_text(_box_stl(0.04))
+    text = two_link_text().replace(
+        '<link name="l1">',
+        '<link name="l1"><collision><geometry><mesh filename='
+        '"package://arm_meshes/collision/l1.stl"/></geometry></collision>').replace(
+        '<link name="l2">',
+        '<link name="l2"><collision><geometry><mesh filename='
+        '"package://arm_description/meshes/l2.stl"/></geometry></collision>')
+    path = src / "arm_description" / "urdf" / "arm.urdf"
+    path.write_text(text)
+    robot = load_robot(path)
+    meshes = sorted(Path(g.meshPath).name for g in robot.collision_model.geometryObjects)
+    assert meshes == ["l1.stl", "l2.stl"]
+    assert str(src) in robot.package_dirs
+    # a package that is nowhere above the URDF stays missing (and is warned about)
+    path.write_text(text.replace("arm_meshes", "not_installed"))
+    robot = load_robot(path)
+    meshes = [Path(g.meshPath).name for g in robot.collision_model.geometryObjects]
+    assert meshes == ["l2.stl"]
