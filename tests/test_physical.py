@@ -257,11 +257,14 @@ def test_wrong_prior_costs_nothing_against_ols_on_a_consistent_robot(name, paylo
         held_out = np.sqrt(np.mean((p["w_val"] @ est.theta - p["tau_val"]) ** 2))
         held_out_ols = np.sqrt(np.mean((p["w_val"] @ ols - p["tau_val"]) ** 2))
         assert held_out <= 1.02 * held_out_ols, (noise, held_out, held_out_ols)
-        # the weight is the largest on the path that fits within the tolerance
+        # the weight is the largest on the path within the fit bound: at most
+        # max(FIT_TOLERANCE, b) noise variances above the best consistent fit b
         assert est.prior_weight_automatic and est.prior_weight > 0
-        assert est.fit_excess <= max(est.best_fit_excess, 0.0) + FIT_TOLERANCE
+        limit = max(est.best_fit_excess, 0.0) + max(FIT_TOLERANCE, est.best_fit_excess)
+        assert est.fit_limit == pytest.approx(limit, rel=1e-12)
+        assert est.fit_excess <= limit
         larger = [s for s in est.path if s["weight"] > est.prior_weight]
-        assert all(s["fit_excess"] > est.best_fit_excess + FIT_TOLERANCE for s in larger)
+        assert all(s["fit_excess"] > limit for s in larger)
         if name == "ur5" and noise == 0.05:  # the old fixed weight (0.1 x OLS residual) loses
             fixed = physical_estimate(p["w"], p["tau"], base, p["prior"], n,
                                       prior_weight=0.1 * est.degrees_of_freedom / n)
@@ -320,7 +323,7 @@ def test_noisy_estimate_is_consistent_with_non_negative_friction(hubo_problem):
     excess = (np.sum((p["w"] @ est.theta - tau) ** 2)
               - np.sum((base.base_regressor(p["w"]) @ ols - tau) ** 2)) / sigma2
     assert excess == pytest.approx(est.fit_excess, rel=1e-6, abs=1e-6)
-    assert excess <= max(est.best_fit_excess, 0.0) + FIT_TOLERANCE + 1e-6
+    assert excess <= est.fit_limit + 1e-6
 
 
 def test_friction_stays_non_negative_where_ols_goes_negative(hubo_problem):
@@ -748,3 +751,29 @@ def test_a_physical_solve_that_does_not_converge_fails_the_stage_in_one_line(
         run_identify(hubo, measured / "data.npz", out, method="physical", friction=True,
                      armature=True, max_iterations=1)
     assert "\n" not in str(caught.value) and not out.exists()
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_short_run_without_blocks_keeps_the_masses_near_the_truth(hubo, seed):
+    # 40 samples: too few to cut into held-out blocks; OLS fits the noise in weakly
+    # excited directions, so no consistent estimate fits as well (b >> 1). The fit bound
+    # max(1, b) keeps every link within 0.3x-3x of the truth; the old bound (one noise
+    # variance above the best consistent fit) let the masses run away on the same path.
+    rng = np.random.default_rng(seed)
+    n = hubo.nv
+    columns = ColumnSet(friction=True)
+    base = compute_base_parameters(hubo.model, hubo.q_lower, hubo.q_upper, columns)
+    true = np.concatenate([perturbed_links(hubo.parameters(), n, rng),
+                           rng.uniform(0.2, 1.0, n), rng.uniform(0.1, 0.5, n)])
+    q, dq, ddq = random_states(rng, hubo.q_lower, hubo.q_upper, 40)
+    w = observation_matrix(hubo.model, hubo.data, q, dq, ddq, columns)
+    tau = w @ true + 0.3 * rng.standard_normal(w.shape[0])
+    prior = np.concatenate([hubo.parameters(), np.zeros(2 * n)])
+    est = physical_estimate(w, tau, base, prior, n)
+    assert est.weight_rule == "fit tolerance" and est.best_fit_excess > 5 * FIT_TOLERANCE
+    true_masses = true[0 : 10 * n : 10]
+    ratio = np.array([link["mass"] for link in est.links]) / true_masses
+    assert np.all((ratio > 1 / 3) & (ratio < 3)), ratio
+    assert abs(est.theta[0 : 10 * n : 10].sum() / true_masses.sum() - 1) < 0.15
+    old = next(s for s in est.path if s["fit_excess"] <= est.best_fit_excess + FIT_TOLERANCE)
+    assert abs(sum(old["masses"]) / true_masses.sum() - 1) > 0.3

@@ -27,10 +27,15 @@ path is kept (``weight_rule`` in the result):
   logs the held-out error keeps falling a little as the weight falls while the masses
   run away in directions the data hardly see (KUKA: design note); beyond the bound the
   data decide, and an implausible estimate is kept and flagged.
-- ``fit tolerance`` (automatic, without blocks): the largest weight whose fit is within
-  ``FIT_TOLERANCE`` noise variances of the best consistent fit on the path (the
-  discrepancy principle). Right for white noise; on real logs, whose residual is model
-  error, it trusts the data far too much (design note): give blocks.
+- ``fit tolerance`` (automatic, without blocks: a run too short to cut): the largest
+  weight within the same fit bound, ``max(FIT_TOLERANCE, b)`` noise variances above the
+  best consistent fit ``b`` (among the estimates that fit equally well, the one closest
+  to the prior), for the same reason: on a short run OLS fits the noise in weakly
+  excited directions, no consistent estimate follows it (``b`` >> 1), and a loss of
+  the order of ``b`` is no evidence. A fixed tolerance of one noise variance there let
+  the masses run away (simulated KUKA, ``pipeline --quick``: 41.9 kg against the true
+  14.4; now 13.6). On real logs, whose residual is model error, give blocks (design
+  note).
 - ``given``: ``prior_weight`` (noise variances per unit of divergence), the path run
   down to it.
 
@@ -107,7 +112,7 @@ class PhysicalEstimate:
     heldout_best: float = float("nan")  # the smallest total on the path
     heldout_best_weight: float = float("nan")
     heldout_standard_error: float = float("nan")  # of the difference (noise variances)
-    fit_limit: float = float("nan")  # the largest fit excess the weight may have (blocks)
+    fit_limit: float = float("nan")  # the largest fit excess the weight may have (automatic rules)
     plausibility_step: str = ""  # blocks: what the mass plausibility of the choice did
     path_stop: str = ""  # why the path ended
     path: list[dict] = field(default_factory=list)  # weight, fit_excess, prior_cost, ...
@@ -323,8 +328,8 @@ def _result(problem: PhysicalProblem, base: BaseParameters, n_joints: int, rule:
         best_weight = path[candidates[best]]["weight"]
         chosen_heldout = float(sub[pick].sum())
     elif rule == RULE_TOLERANCE:
-        chosen = next(i for i, f in zip(candidates, fits, strict=True)
-                      if f <= max(best_fit, 0.0) + FIT_TOLERANCE)
+        fit_limit = max(best_fit, 0.0) + max(FIT_TOLERANCE, best_fit)
+        chosen = next(i for i, f in zip(candidates, fits, strict=True) if f <= fit_limit)
     else:
         chosen = candidates[-1]
     theta = solutions[chosen]
@@ -340,6 +345,8 @@ def _result(problem: PhysicalProblem, base: BaseParameters, n_joints: int, rule:
                     f"bound {fit_limit:.4g}")
         if plausible_step:
             message += f"; {plausible_step}"
+    elif rule == RULE_TOLERANCE:
+        message += f", fit bound {fit_limit:.4g}"
     message += f"; solver {step['status']}, {len(path)} path steps ({stop})"
     return PhysicalEstimate(
         theta=theta,
