@@ -869,3 +869,27 @@ def test_zero_start_with_default_settings_ends_within_the_limits(name, tmp_path)
     assert np.all(np.abs(qd) <= robot.v_max)
     error = summary.parameter_error
     assert error.final < 0.5 * error.initial
+
+
+def test_a_robot_without_inertials_is_refused_naming_a_joint(hubo, tmp_path):
+    import re
+
+    from hubo_arm.errors import HuboArmError
+    from hubo_arm.robot import load_robot
+    from hubo_arm.stages.control import check_simulable
+
+    q = np.zeros(hubo.nv)
+    check_simulable(hubo.model, pin.crba(hubo.model, hubo.data, q), q)  # a real arm: fine
+    text = hubo.urdf_path.read_text()
+    last = text
+    for link in ("Body_LWP", "Body_palm"):  # the last link and the palm fixed to it
+        last = re.sub(rf'(<link name="{link}">.*?)<inertial>.*?</inertial>', r"\1", last,
+                      count=1, flags=re.S)
+    assert last.count("<inertial>") == text.count("<inertial>") - 2
+    (tmp_path / "last.urdf").write_text(last)
+    bare = load_robot(tmp_path / "last.urdf")
+    mass = pin.crba(bare.model, bare.model.createData(), q)
+    with pytest.raises(HuboArmError, match="joint 'LWP' has no inertia of its own"):
+        check_simulable(bare.model, np.triu(mass) + np.triu(mass, 1).T, q)
+    with pytest.raises(HuboArmError, match="not finite"):
+        check_simulable(bare.model, np.full((hubo.nv, hubo.nv), np.nan), q)

@@ -210,6 +210,25 @@ def find_truth(
 STIFF_STEP = 1.0
 
 
+def check_simulable(model: pin.Model, mass: np.ndarray, q: np.ndarray) -> None:
+    """Raise ``HuboArmError`` unless the joint-space inertia ``mass`` (at ``q``, rad) is
+    finite and positive definite: forward dynamics needs its inverse. Names the joint
+    with the least inertia of its own (none: no link mass after it, no rotor inertia)."""
+    finite = bool(np.all(np.isfinite(mass)))
+    if finite:
+        scale = max(float(np.max(np.abs(np.diag(mass)))), 1e-300)
+        if float(np.linalg.eigvalsh(mass)[0]) > 1e-12 * scale:
+            return
+    diagonal = np.where(np.isfinite(np.diag(mass)), np.diag(mass), -np.inf)
+    joint = model.names[int(np.argmin(diagonal)) + 1]
+    raise HuboArmError(
+        f"cannot simulate the robot: its joint-space inertia is "
+        f"{'singular' if finite else 'not finite'} at q = "
+        f"{np.array2string(np.asarray(q), precision=3, separator=', ')} rad; joint "
+        f"'{joint}' has no inertia of its own (the URDF gives the links it moves no mass "
+        "and it no rotor inertia): give the URDF's inertials", joint=joint)
+
+
 def stiff_rate(model: pin.Model, viscous: np.ndarray, poses: np.ndarray, rate: float) -> float:
     """The smallest integer multiple of ``rate`` (Hz) at or above 1 kHz whose RK4 step keeps
     the plant's viscous friction modes stable with margin (``STIFF_STEP``) at ``poses``."""
@@ -222,6 +241,7 @@ def stiff_rate(model: pin.Model, viscous: np.ndarray, poses: np.ndarray, rate: f
     for q in poses:
         mass = pin.crba(model, data, q)
         mass = np.triu(mass) + np.triu(mass, 1).T  # crba includes model.armature
+        check_simulable(model, mass, q)
         fastest = max(fastest, float(np.max(np.linalg.eigvals(
             np.linalg.solve(mass, np.diag(viscous))).real)))
     needed = fastest / STIFF_STEP

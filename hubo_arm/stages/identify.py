@@ -396,14 +396,20 @@ def _physical(system: ReducedSystem, base: BaseParameters, robot: Robot, columns
               options: dict[str, Any], blocks: list[ReducedSystem] | None = None,
               blocks_text: str = "none",
               ) -> tuple[Estimate, np.ndarray, list[dict[str, Any]]]:
-    """The physically consistent estimate on the reduced system, its uncertainty from OLS;
-    ``blocks``: the held-out blocks its prior weight is chosen on (``blocks_text``: what
-    they are, recorded as ``heldout_from``)."""
+    """The physically consistent estimate on the reduced system, its uncertainty from OLS,
+    and the prior it was drawn to (the URDF's; a box of one fitted density for each link
+    the URDF gives no mass, ``missing_prior``); ``blocks``: the held-out blocks its prior
+    weight is chosen on (``blocks_text``: what they are, recorded as ``heldout_from``)."""
     from identification.physical.estimate import physical_estimate
+    from identification.physical.missing_prior import filled_prior
 
     first = ols(system)
-    result = physical_estimate(None, None, base, prior_vector(robot, columns), robot.nv,
-                               factor=system.physical_factor(base.projection),
+    factor = system.physical_factor(base.projection)
+    prior = prior_vector(robot, columns)
+    filled = filled_prior(prior, robot.nv, robot.model, robot.collision_model, factor)
+    if filled is not None:
+        prior = filled.theta
+    result = physical_estimate(None, None, base, prior, robot.nv, factor=factor,
                                n_rows=system.rows, blocks=blocks, **options)
     theta = np.asarray(result.theta, dtype=float)
     values = np.asarray(result.base_values, dtype=float)
@@ -417,9 +423,10 @@ def _physical(system: ReducedSystem, base: BaseParameters, robot: Robot, columns
                 "uncertainty_from": "ols", **result.summary(),
                 "heldout_from": (blocks_text if result.n_blocks or blocks is None
                                  else "not used (the weight was given)"),
+                "prior_from_geometry": filled.summary() if filled is not None else None,
                 "path": [dict(step) for step in result.path]},
     )
-    return est, theta, list(result.links)
+    return est, theta, list(result.links), prior
 
 
 def fit_parameters(robot: Robot, model: RegressionModel, streamed: StreamedData,
@@ -430,12 +437,13 @@ def fit_parameters(robot: Robot, model: RegressionModel, streamed: StreamedData,
     warned about."""
     system, base = streamed.system, model.base
     links = None
+    prior = prior_vector(robot, model.columns)
     options = {k: v for k, v in s.method_options.items() if v is not None}  # None: not given
     try:
         if s.method == "physical":
             blocks, blocks_text = streamed.heldout_blocks()
-            est, theta, links = _physical(system, base, robot, model.columns, options,
-                                          blocks=blocks, blocks_text=blocks_text)
+            est, theta, links, prior = _physical(system, base, robot, model.columns, options,
+                                                 blocks=blocks, blocks_text=blocks_text)
         else:
             est = estimate(s.method, system, **options)
             theta = base.standard_from_base(est.base_values)
@@ -455,8 +463,8 @@ def fit_parameters(robot: Robot, model: RegressionModel, streamed: StreamedData,
              f"them); truncated condition number {extras['truncated_condition_number']:.4g}")
     plausibility = None
     if s.method == "physical":
-        plausibility = plausibility_report(theta, prior_vector(robot, model.columns), robot.model,
-                                           robot.collision_model, robot.joint_names).to_dict()
+        plausibility = plausibility_report(theta, prior, robot.model, robot.collision_model,
+                                           robot.joint_names).to_dict()
     return Fit(est, theta, base.project(theta), links, n_kept, n_rows,  # W theta = W_base v
                plausibility)
 
@@ -473,10 +481,18 @@ def say_physical(fit: Fit, say: Callable[[str], None], warn: Callable[[str], Non
         f"{extras['solver_status']} ({extras['solver_iterations']} Newton iterations)")
     if extras.get("plausibility_step"):  # the held-out choice's masses were implausible
         say(f"identify: physical: {extras['plausibility_step']}")
+    filled = extras.get("prior_from_geometry")
+    if filled:  # on stderr: the prior is not the URDF's for these links
+        warn(f"the URDF gives no mass for link(s) {', '.join(map(str, filled['links']))}: "
+             "their prior is a solid box of each link's extent at "
+             f"{filled['density']:.4g} kg/m^3, the density that fits the log best "
+             f"({sum(b['mass'] for b in filled['boxes']):.4g} kg in all)")
     for flag in check["flags"]:
         warn(flag)
+    error = check["total_mass_error"]
     say(f"identify: total moving mass {check['total_mass']:.4g} kg (prior "
-        f"{check['prior_total_mass']:.4g} kg, {100 * check['total_mass_error']:+.1f} %)")
+        f"{check['prior_total_mass']:.4g} kg"
+        + (f", {100 * error:+.1f} %)" if error is not None else ")"))
     if check["flags"] and "time windows" in str(extras.get("heldout_from")):
         say("identify: the prior weight was chosen on time windows of one run, which share "
             "what the run shares (offsets, temperature): identify on several runs (repeat "

@@ -59,7 +59,7 @@ class LinkPlausibility:
     joint: str
     mass: float
     prior_mass: float
-    mass_ratio: float  # mass / prior_mass
+    mass_ratio: float  # mass / prior_mass (nan: the prior has no mass, not judged)
     com: list[float]
     com_outside: float  # m beyond the extent (0 inside)
     extent_lower: list[float]
@@ -88,14 +88,21 @@ class PlausibilityReport:
 
     @property
     def worst_mass_ratio(self) -> float:
-        """The largest ``max(r, 1/r)`` of the links' mass ratios."""
-        return max(max(r, 1.0 / r) for r in (k.mass_ratio for k in self.links))
+        """The largest ``max(r, 1/r)`` of the links' mass ratios (those judged; nan if none)."""
+        ratios = [k.mass_ratio for k in self.links if np.isfinite(k.mass_ratio)]
+        return max((max(r, 1.0 / r) for r in ratios), default=float("nan"))
 
     def to_dict(self) -> dict:
         """JSON-able record (for params.json and the export summary)."""
         out = asdict(self)
+        for link in out["links"]:  # not judged: null (JSON has no nan)
+            if not np.isfinite(link["mass_ratio"]):
+                link["mass_ratio"] = None
+        if not np.isfinite(self.total_mass_error):
+            out["total_mass_error"] = None
         out["plausible"] = self.plausible
-        out["worst_mass_ratio"] = self.worst_mass_ratio
+        worst = self.worst_mass_ratio
+        out["worst_mass_ratio"] = worst if np.isfinite(worst) else None
         out["mass_ratio_range"] = list(self.mass_ratio_range)
         return out
 
@@ -184,13 +191,13 @@ def plausibility_report(theta: np.ndarray, theta_prior: np.ndarray, model: pin.M
         block = theta[N_LINK * k : N_LINK * (k + 1)]
         prior_mass = float(theta_prior[N_LINK * k])
         mass = float(block[0])
-        ratio = mass / prior_mass if prior_mass > 0 else float("inf")
+        ratio = mass / prior_mass if prior_mass > 0 else float("nan")  # nan: not judged
         com = block[1:4] / mass if mass > 0 else np.full(3, np.nan)
         extent = extents[k]
         outside = extent.outside(com) if mass > 0 else float("inf")
         label = f"link {k + 1} ({names[k]})"
         link_flags = []
-        if not low <= ratio <= high:
+        if np.isfinite(ratio) and not low <= ratio <= high:
             link_flags.append(f"{label}: mass {mass:.4g} kg is {ratio:.3g}x the prior's "
                               f"{prior_mass:.4g} kg (plausible {low:g}x-{high:g}x)")
         if outside > COM_MARGIN * extent.diagonal:
@@ -205,8 +212,8 @@ def plausibility_report(theta: np.ndarray, theta_prior: np.ndarray, model: pin.M
             flags=link_flags))
     total = float(np.sum(theta[0 : N_LINK * n : N_LINK]))
     prior_total = float(np.sum(theta_prior[0 : N_LINK * n : N_LINK]))
-    error = total / prior_total - 1.0 if prior_total > 0 else float("inf")
-    if abs(error) > TOTAL_MASS_TOLERANCE:
+    error = total / prior_total - 1.0 if prior_total > 0 else float("nan")  # nan: not judged
+    if np.isfinite(error) and abs(error) > TOTAL_MASS_TOLERANCE:
         flags.append(f"total moving mass {total:.4g} kg is {100 * error:+.0f} % from the "
                      f"prior's {prior_total:.4g} kg (plausible within "
                      f"{100 * TOTAL_MASS_TOLERANCE:.0f} %)")

@@ -1,0 +1,109 @@
+"""A prior for the links whose URDF gives no mass (no ``<inertial>``, or a zero mass).
+
+Many URDFs of industrial arms carry kinematics and meshes only. For such a link the
+physical estimate's prior (the log-det divergence to the URDF's pseudo-inertia) would pin
+the mass at zero and push the data's mass onto its neighbours; with no link massive the
+Newton solve does not converge at all. A missing inertial means "unknown", not "zero":
+each such link gets a solid box of its extent (``plausibility.link_extents``: its
+collision shapes, else its joint placements), every side at least ``MIN_SIDE_FRACTION`` of
+its longest (a link is a body, not a segment); a link of no size at all (its joints and
+frames coincide) gets a cube of ``EMPTY_LINK_FRACTION`` of the largest link's longest side.
+All of them share one density (kg/m^3), the one whose boxes, with the other links at the
+URDF's values and free friction and rotor inertia, best fit the log (one linear least
+squares on the compressed system). The data see the total masses well (gravity), the
+boxes give the shape; the estimate then moves both as the data ask.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from identification.errors import DataError
+from identification.physical.log_cholesky import N_LINK
+from identification.physical.plausibility import link_extents
+
+MIN_SIDE_FRACTION = 0.2  # of a box's longest side: its shortest
+EMPTY_LINK_FRACTION = 0.1  # of the largest link's longest side: a link of no size
+
+
+@dataclass(frozen=True)
+class FilledPrior:
+    """The prior with a box for every link the URDF gives no mass, and how it was made."""
+
+    theta: np.ndarray  # full prior vector
+    links: list[int]  # 1-based links given a box
+    density: float  # kg/m^3, shared by the boxes
+    boxes: list[dict]  # per box: link, lower, upper (joint frame, m), mass (kg)
+
+    def summary(self) -> dict:
+        """JSON-able record (params.json)."""
+        return {"links": list(self.links), "density": self.density, "boxes": self.boxes,
+                "rule": "a solid box of each link's extent, one density fitted to the log"}
+
+
+def massless_links(theta_prior: np.ndarray, n_joints: int) -> list[int]:
+    """0-based links whose prior mass is not positive (or not finite)."""
+    masses = np.asarray(theta_prior, dtype=float)[0 : N_LINK * n_joints : N_LINK]
+    return [k for k, m in enumerate(masses) if not (np.isfinite(m) and m > 0)]
+
+
+def box_parameters(lower: np.ndarray, upper: np.ndarray, density: float = 1.0) -> np.ndarray:
+    """The 10 parameters (about the frame origin) of a solid box between two corners (m)."""
+    size = np.asarray(upper, dtype=float) - np.asarray(lower, dtype=float)
+    mass = density * float(np.prod(size))
+    a, b, c = size ** 2
+    inertia = mass / 12.0 * np.diag([b + c, a + c, a + b])
+    centre = 0.5 * (np.asarray(lower, dtype=float) + np.asarray(upper, dtype=float))
+    return np.asarray(pin.Inertia(mass, centre, inertia).toDynamicParameters(), dtype=float)
+
+
+def _boxes(model: pin.Model, geometry: pin.GeometryModel | None, theta_prior: np.ndarray,
+           links: list[int]) -> list[tuple[np.ndarray, np.ndarray]]:
+    extents = link_extents(model, theta_prior, geometry)
+    longest = max(float(np.max(e.upper - e.lower)) for e in extents)
+    empty = EMPTY_LINK_FRACTION * longest if longest > 0 else 0.1  # 0.1 m: nothing has size
+    out = []
+    for k in links:
+        lower, upper = extents[k].lower.copy(), extents[k].upper.copy()
+        side = upper - lower
+        floor = MIN_SIDE_FRACTION * float(side.max()) if side.max() > 0 else empty
+        grow = np.maximum(floor - side, 0.0)
+        out.append((lower - 0.5 * grow, upper + 0.5 * grow))
+    return out
+
+
+def filled_prior(theta_prior: np.ndarray, n_joints: int, model: pin.Model,
+                 geometry: pin.GeometryModel | None, factor: np.ndarray) -> FilledPrior | None:
+    """``theta_prior`` with a box (module docstring) for every link whose prior mass is not
+    positive, or None when every link has a mass. ``factor``: the compressed system over
+    the full columns (``ReducedSystem.physical_factor``; ``||factor [theta; -1]||`` is the
+    fit residual). Raises ``DataError`` when the log asks for no positive density."""
+    theta_prior = np.asarray(theta_prior, dtype=float).copy()
+    links = massless_links(theta_prior, n_joints)
+    if not links:
+        return None
+    boxes = _boxes(model, geometry, theta_prior, links)
+    known = theta_prior.copy()
+    unit = np.zeros_like(known)
+    for k, (lower, upper) in zip(links, boxes, strict=True):
+        known[N_LINK * k : N_LINK * (k + 1)] = 0.0
+        unit[N_LINK * k : N_LINK * (k + 1)] = box_parameters(lower, upper)
+    a_theta, f = factor[:, :-1], factor[:, -1]
+    extras = np.eye(len(known))[:, N_LINK * n_joints :]  # friction, rotor inertia: free
+    design = a_theta @ np.column_stack([unit, extras])
+    solution = np.linalg.lstsq(design, f - a_theta @ known, rcond=None)[0]
+    density = float(solution[0])
+    where = ", ".join(str(k + 1) for k in links)
+    if not (np.isfinite(density) and density > 0):
+        raise DataError(f"the URDF gives no mass for link(s) {where} and the log fits no "
+                        f"positive density for them (best fit {density:.4g} kg/m^3): give "
+                        "the URDF's inertials", value=density)
+    theta = known + density * unit
+    records = [{"link": k + 1, "lower": [float(v) for v in lower],
+                "upper": [float(v) for v in upper],
+                "mass": float(theta[N_LINK * k])}
+               for k, (lower, upper) in zip(links, boxes, strict=True)]
+    return FilledPrior(theta, [k + 1 for k in links], density, records)
