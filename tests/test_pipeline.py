@@ -653,3 +653,24 @@ def test_sigterm_marks_the_run_interrupted_and_leaves_no_temporaries(tmp_path):
     pid = str(proc.pid)
     left = [p for p in out.rglob("*") if f".{pid}." in p.name or p.name == ".hubo-arm.lock"]
     assert not left, left
+
+
+def test_cli_exits_1_naming_the_optional_stages_that_failed(tmp_path, monkeypatch, capsys):
+    import hubo_arm.pipeline as pipeline_module
+
+    def fake(robot, out, **_kwargs):
+        stages = {"identify": {"seconds": 1.0, "status": "done"},
+                  "control_zero": {"seconds": 0.5, "status": "failed: simulation diverged"},
+                  "control_comparison": {"seconds": 0.0, "status": "skipped: no control"}}
+        return {"stages": stages, "seconds": 1.5,
+                "report": {"markdown": f"{out}/report.md", "html": f"{out}/report.html"}}
+
+    monkeypatch.setattr(pipeline_module, "run_pipeline", fake)
+    assert main(["pipeline", "--out", str(tmp_path), "--quiet"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("hubo-arm: error: pipeline: 1 stage(s) failed")
+    assert "control_zero (simulation diverged)" in err[0] and "report.md" in err[0]
+    monkeypatch.setattr(pipeline_module, "run_pipeline", lambda robot, out, **kw: {
+        "stages": {"identify": {"seconds": 1.0, "status": "done"}}, "seconds": 1.0,
+        "report": {"markdown": "r.md", "html": "r.html"}})
+    assert main(["pipeline", "--out", str(tmp_path), "--quiet"]) == 0

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
 from hubo_arm.cli import common
 from hubo_arm.cli.paths import Input, Output, Paths, declare
@@ -63,7 +64,9 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run the pipeline; print where the report is (or the manifest as JSON)."""
+    """Run the pipeline; print where the report is (or the manifest as JSON). Exit code 1
+    (one line on stderr naming them) when an optional stage failed: the report and the
+    other stages' files are written, but the run is not complete."""
     from hubo_arm.pipeline import run_pipeline
 
     robot = common.load_robot_from_args(args)
@@ -76,4 +79,11 @@ def run(args: argparse.Namespace) -> int:
             print(f"{name:>22}  {entry['seconds']:7.2f} s  {entry['status']}")
         print(f"total {manifest['seconds']:.1f} s; report: {manifest['report']['markdown']} "
               f"and {manifest['report']['html']}")
+    failed = [f"{name} ({entry['status'][len('failed: '):]})"
+              for name, entry in manifest["stages"].items()
+              if str(entry["status"]).startswith("failed")]
+    if failed:
+        print(f"hubo-arm: error: pipeline: {len(failed)} stage(s) failed: {'; '.join(failed)}; "
+              f"the report has the rest ({manifest['report']['markdown']})", file=sys.stderr)
+        return 1
     return 0
