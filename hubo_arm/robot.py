@@ -222,6 +222,19 @@ def example_robot_data_dir() -> Path:
     raise HuboArmError("cannot find the robots folder of example-robot-data")
 
 
+def _uses_xacro(root: etree._Element) -> bool:
+    """True if the document has xacro elements (``<xacro:macro>``, ...) or ``${...}`` /
+    ``$(...)`` substitutions left (a bare ``xmlns:xacro`` declaration, which expanded
+    URDFs keep, does not count)."""
+    for element in root.iter():
+        if isinstance(element.tag, str) and element.tag.startswith("{") and \
+                "xacro" in element.tag:
+            return True
+        if any("${" in value or "$(" in value for value in element.attrib.values()):
+            return True
+    return False
+
+
 def _urdf_text(path: Path) -> str:
     """The URDF text, continuous joints made revolute (limits +-2 pi) so that nq == nv."""
     try:
@@ -230,6 +243,10 @@ def _urdf_text(path: Path) -> str:
         raise HuboArmError(f"{path}: malformed URDF: {exc}") from exc
     if root.tag != "robot":
         raise HuboArmError(f"{path}: not a URDF (root element is <{root.tag}>, not <robot>)")
+    if _uses_xacro(root):
+        raise HuboArmError(f"{path}: a xacro file, not a URDF: expand it first (ROS: "
+                           f"'xacro {path.name} > {path.name.removesuffix('.xacro')}"
+                           f"{'' if path.name.endswith('.urdf.xacro') else '.urdf'}')")
     rename_links_named_like_joints(root)
     return revolute_urdf_text(root)
 

@@ -286,3 +286,22 @@ def test_package_meshes_are_found_in_a_ros_workspace_layout(tmp_path: Path) -> N
     robot = load_robot(path)
     meshes = [Path(g.meshPath).name for g in robot.collision_model.geometryObjects]
     assert meshes == ["l2.stl"]
+
+
+def test_a_xacro_file_gets_one_line_and_an_expanded_one_loads(tmp_path: Path) -> None:
+    namespace = 'xmlns:xacro="http://www.ros.org/wiki/xacro"'
+    expanded = two_link_text().replace("<robot ", f"<robot {namespace} ", 1)
+    assert namespace in expanded
+    (tmp_path / "expanded.urdf").write_text(expanded)  # xacro's output keeps the namespace
+    assert load_robot(tmp_path / "expanded.urdf").nv == 2
+    macro = expanded.replace('<link name="l1">', '<xacro:property name="l" value="0.3"/>'
+                             '<link name="l1">', 1)
+    (tmp_path / "arm.urdf.xacro").write_text(macro)
+    result = run_cli("info", "--robot", str(tmp_path / "arm.urdf.xacro"))
+    assert result.returncode == 2 and result.stderr.count("\n") == 1
+    assert "a xacro file, not a URDF" in result.stderr
+    assert "xacro arm.urdf.xacro > arm.urdf" in result.stderr
+    substituted = expanded.replace('value="', 'value="${', 1)
+    (tmp_path / "sub.urdf").write_text(substituted)
+    result = run_cli("info", "--robot", str(tmp_path / "sub.urdf"))
+    assert result.returncode == 2 and "a xacro file" in result.stderr
