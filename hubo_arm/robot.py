@@ -420,7 +420,7 @@ def load_robot(name_or_path: str | Path = "hubo_arm", joints: list[str] | None =
     else:
         q_exc_lower, q_exc_upper = q_lower.copy(), q_upper.copy()
     if tool_frame is None or not model.existFrame(tool_frame):
-        tool_frame = model.frames[len(model.frames) - 1].name
+        tool_frame = _chain_end_frame(model)
     return Robot(
         name=name,
         urdf_path=urdf_path,
@@ -509,6 +509,26 @@ def _locked_joints(model: pin.Model, urdf_path: Path, joints: list[str] | None,
     return locked + fixed
 
 
+def _chain_end_frame(model: pin.Model) -> str:
+    """The last frame the last joint carries (a locked side branch, such as a second
+    finger, hangs from an earlier joint and is not the tool)."""
+    last = model.njoints - 1
+    carried = [f.name for f in model.frames if f.parentJoint == last]
+    return carried[-1] if carried else model.frames[len(model.frames) - 1].name
+
+
+def _branch(model: pin.Model) -> str:
+    """Where ``model`` (joints in depth-first order) stops being a chain, in words."""
+    for j in range(2, model.njoints):
+        if model.parents[j] != j - 1:
+            parent = model.parents[j]
+            others = [model.names[c] for c in range(1, j) if model.parents[c] == parent]
+            where = f"joint '{model.names[parent]}'" if parent else "the base"
+            return (f"joints '{others[0]}' and '{model.names[j]}' both hang from {where}"
+                    if others else f"joint '{model.names[j]}' is not after the one before it")
+    return "the first joint does not move the first coordinate"
+
+
 def _serial_chain(model: pin.Model, visual: pin.GeometryModel, collision: pin.GeometryModel,
                   urdf_path: Path, locked: list[str]
                   ) -> tuple[pin.Model, pin.GeometryModel, pin.GeometryModel]:
@@ -530,7 +550,9 @@ def _serial_chain(model: pin.Model, visual: pin.GeometryModel, collision: pin.Ge
     if model.joints[1].idx_q != 0 or any(
         model.parents[j] != j - 1 for j in range(1, model.njoints)
     ):
-        raise HuboArmError(f"{urdf_path}: the kept joints do not form a serial chain")
+        raise HuboArmError(f"{urdf_path}: the kept joints do not form a serial chain "
+                           f"({_branch(model)}): choose one chain with --joints (the others "
+                           "are locked)")
     return model, visual, collision
 
 

@@ -305,3 +305,19 @@ def test_a_xacro_file_gets_one_line_and_an_expanded_one_loads(tmp_path: Path) ->
     (tmp_path / "sub.urdf").write_text(substituted)
     result = run_cli("info", "--robot", str(tmp_path / "sub.urdf"))
     assert result.returncode == 2 and "a xacro file" in result.stderr
+
+
+def test_a_tree_names_its_branch_and_a_chosen_chain_ends_at_its_own_tool(tmp_path: Path) -> None:
+    branch = ('<link name="knuckle"><inertial><mass value="0.1"/><inertia ixx="1e-4" ixy="0" '
+              'ixz="0" iyy="1e-4" iyz="0" izz="1e-4"/></inertial></link><joint '
+              'name="knuckle_joint" type="revolute"><parent link="l1"/><child link="knuckle"/>'
+              '<origin xyz="0.2 0 0"/><axis xyz="0 0 1"/><limit lower="-1" upper="1" '
+              'effort="5" velocity="1"/></joint></robot>')
+    path = tmp_path / "tree.urdf"
+    path.write_text(two_link_text().replace("</robot>", branch))
+    result = run_cli("info", "--robot", str(path))
+    assert result.returncode == 2 and result.stderr.count("\n") == 1
+    assert "both hang from joint 'j1'" in result.stderr and "--joints" in result.stderr
+    robot = load_robot(path, joints=["j1", "j2"])
+    frame = robot.model.frames[robot.tool_frame_id()]
+    assert frame.parentJoint == robot.model.njoints - 1  # not the locked knuckle
