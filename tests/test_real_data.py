@@ -807,3 +807,15 @@ def test_cli_bad_column_map_gets_one_line(real_logs, mapping, message, capsys):
     assert code == 2
     assert err.count("\n") == 1 and message in err, err
     assert not (folder / "bad.json").exists()
+
+
+@pytest.mark.parametrize("suffix", [".bag", ".db3", ".mcap", ".xyz"])
+def test_a_ros_bag_gets_one_line_saying_what_to_export(tmp_path, suffix):
+    from tests.conftest import run_cli
+
+    path = tmp_path / f"run{suffix}"
+    path.write_bytes(b"#ROSBAG V2.0\n\x00\x01")
+    result = run_cli("identify", "--data", str(path), "--out", str(tmp_path / "p.json"))
+    assert result.returncode == 2 and result.stderr.count("\n") == 1
+    assert f"unknown data format '{suffix}'" in result.stderr
+    assert ("export its joint states" in result.stderr) == (suffix != ".xyz")

@@ -331,6 +331,20 @@ def side_by_side(arrays: list[np.ndarray]) -> np.ndarray:
     return np.column_stack(arrays)
 
 
+ROS_BAG_SUFFIXES = (".bag", ".db3", ".mcap")
+
+
+def unknown_format(path: str | os.PathLike) -> str:
+    """The one-line error for a data file of a suffix no reader takes (a ROS bag: what
+    to export from it)."""
+    path = Path(path)
+    text = f"{path}: unknown data format '{path.suffix}' (use .csv or .npz)"
+    if path.suffix.lower() in ROS_BAG_SUFFIXES:
+        text += ("; a ROS bag is not read: export its joint states (time, positions, "
+                 "velocities, efforts) to a CSV file and map its columns with --columns")
+    return text
+
+
 def read_table(path: str | os.PathLike, note: Callable[[str], None] | None = None) -> Table:
     """A CSV (``.csv``) or NPZ (``.npz``) table, by suffix."""
     path = Path(path)
@@ -339,4 +353,4 @@ def read_table(path: str | os.PathLike, note: Callable[[str], None] | None = Non
         return read_csv(path, note)
     if suffix == ".npz":
         return read_npz(path)
-    raise ValueError(f"{path}: unknown data format '{path.suffix}' (use .csv or .npz)")
+    raise ValueError(unknown_format(path))

@@ -28,6 +28,7 @@ import pinocchio as pin
 
 from identification.errors import DataError, InputError
 from identification.io.atomic import atomic_write
+from identification.io.table_reader import unknown_format
 from identification.regressor.observation import ColumnSet, observation_matrix, stack_torques
 from identification.signal.filters import (
     DEFAULT_CUTOFF,
@@ -188,7 +189,7 @@ def data_writer(path: str | os.PathLike, columns: dict[str, np.ndarray],
                        header=",".join(columns), comments="")
             tmp.write_text(buffer.getvalue(), encoding="utf-8")
     else:
-        raise ValueError(f"{target}: unknown data format '{target.suffix}' (use .csv or .npz)")
+        raise ValueError(unknown_format(target))
     return writer
 
 
@@ -277,7 +278,7 @@ def read_data(
         def where(row: int) -> str:
             return f"sample {row + 1}"
     else:
-        raise ValueError(f"{path}: unknown data format '{path.suffix}' (use .csv or .npz)")
+        raise ValueError(unknown_format(path))
 
     if "t" not in columns:
         raise ValueError(f"{path}: missing column t")

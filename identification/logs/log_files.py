@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from identification.errors import DataError
+from identification.io.table_reader import unknown_format
 from identification.logs.column_map import ColumnMap, missing_source
 
 ABSOLUTE_STAMPS = 1e8  # s: a first stamp later than this (3.2 years) is a date (Unix epoch)
@@ -128,7 +129,7 @@ def read_table(path: str | os.PathLike, needed: Callable[[str], bool] | None = N
         columns = {k: v for k, v in columns.items() if len(v) == n}
         return columns, np.arange(1, n + 1)
     if suffix not in (".csv", ".txt", ".tsv"):
-        raise ValueError(f"{path}: unknown data format '{path.suffix}' (use .csv or .npz)")
+        raise ValueError(unknown_format(path))
     fast = _read_plain_csv(path)
     if fast is not None:
         return fast
