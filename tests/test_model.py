@@ -321,3 +321,29 @@ def test_a_tree_names_its_branch_and_a_chosen_chain_ends_at_its_own_tool(tmp_pat
     robot = load_robot(path, joints=["j1", "j2"])
     frame = robot.model.frames[robot.tool_frame_id()]
     assert frame.parentJoint == robot.model.njoints - 1  # not the locked knuckle
+
+
+def test_a_massless_link_round_trips_through_its_parameters(hubo, tmp_path: Path) -> None:
+    from identification.regressor.parameters import (
+        inertia_from_parameters,
+        set_standard_parameters,
+    )
+
+    text = re.sub(r'(<link name="Body_LWY">.*?)<inertial>.*?</inertial>', r"\1",
+                  hubo.urdf_path.read_text(), count=1, flags=re.S)
+    (tmp_path / "dummy.urdf").write_text(text)
+    robot = load_robot(tmp_path / "dummy.urdf")
+    theta = standard_parameters(robot.model)
+    assert theta[40] == 0.0  # link 5 has no mass
+    rebuilt = set_standard_parameters(robot.model, theta)  # FromDynamicParameters: nan
+    q = np.array([0.3, 0.5, -0.2, -0.8, 0.4, 0.1])
+    expected = pin.crba(robot.model, robot.model.createData(), q)
+    got = pin.crba(rebuilt, rebuilt.createData(), q)
+    assert np.all(np.isfinite(got))
+    np.testing.assert_allclose(got, expected, rtol=1e-12, atol=1e-15)
+    rng = np.random.default_rng(0)
+    block = pin.Inertia.Random().toDynamicParameters()
+    np.testing.assert_allclose(inertia_from_parameters(block).toDynamicParameters(), block,
+                               rtol=1e-12)
+    with pytest.raises(ValueError, match="massless link cannot have a first moment"):
+        inertia_from_parameters(np.r_[0.0, rng.uniform(size=9)])

@@ -65,7 +65,11 @@ from identification.io.atomic import OutputSet
 from identification.io.json_file import read_json
 from identification.io.provenance import check_outputs, inputs_record
 from identification.regressor.base_parameters import compute_base_parameters
-from identification.regressor.parameters import N_LINK_PARAMETERS, standard_parameters
+from identification.regressor.parameters import (
+    N_LINK_PARAMETERS,
+    set_standard_parameters,
+    standard_parameters,
+)
 
 INITS = ("identified", "zero", "cad")
 COORDINATES = ("standard", "base")
@@ -264,10 +268,7 @@ def make_plant(robot: Robot, plant: str, truth: tuple[Path, dict[str, Any]] | No
     if theta.shape != (N_LINK_PARAMETERS * robot.nv,) or not np.all(np.isfinite(theta)):
         raise HuboArmError(f"{path}: 'standard_parameters' must hold "
                            f"{N_LINK_PARAMETERS * robot.nv} finite values")
-    model = robot.model.copy()
-    for j in range(1, model.njoints):
-        k = N_LINK_PARAMETERS * (j - 1)
-        model.inertias[j] = pin.Inertia.FromDynamicParameters(theta[k:k + N_LINK_PARAMETERS])
+    model = set_standard_parameters(robot.model, theta)
     fr = doc.get("friction") or {}
     zero = np.zeros(robot.nv)
     values = {key: np.asarray(fr.get(key, zero), dtype=float) for key in ("fv", "fc", "Ia")}

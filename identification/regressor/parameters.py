@@ -39,6 +39,21 @@ def standard_parameters(model: pin.Model) -> np.ndarray:
     )
 
 
+def inertia_from_parameters(block: np.ndarray) -> pin.Inertia:
+    """``pin.Inertia`` of a link's 10 parameters (about the joint frame origin; SI). A
+    zero mass (a massless link: a URDF without ``<inertial>``) gives its rotational
+    inertia alone, where ``FromDynamicParameters`` divides by the mass (nan)."""
+    block = np.asarray(block, dtype=float)
+    if block[0] != 0.0:
+        return pin.Inertia.FromDynamicParameters(block)
+    if np.any(block[1:4] != 0.0):
+        raise ValueError(f"a massless link cannot have a first moment {block[1:4].tolist()} "
+                         "kg m")
+    ixx, ixy, iyy, ixz, iyz, izz = block[4:10]
+    rotational = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+    return pin.Inertia(0.0, np.zeros(3), rotational)
+
+
 def set_standard_parameters(model: pin.Model, theta: np.ndarray) -> pin.Model:
     """A copy of ``model`` whose link inertias are ``theta`` (10 n values)."""
     theta = np.asarray(theta, dtype=float)
@@ -48,5 +63,5 @@ def set_standard_parameters(model: pin.Model, theta: np.ndarray) -> pin.Model:
     out = model.copy()
     for j in range(1, model.njoints):
         block = theta[N_LINK_PARAMETERS * (j - 1) : N_LINK_PARAMETERS * j]
-        out.inertias[j] = pin.Inertia.FromDynamicParameters(block)
+        out.inertias[j] = inertia_from_parameters(block)
     return out
