@@ -507,6 +507,16 @@ def test_check_conditioning_on_known_singular_values():
     singular[-1] = 0.0
     with pytest.raises(ValueError, match=r"rank deficient \(rank 4 of 5"):
         check_conditioning((u * singular) @ v.T, float("inf"))
+    # a column with no signal (a joint that never moves) is named; else the weakest mix
+    names = ["a", "b", "c", "fv_6", "Ia_6"]
+    empty = w.copy()
+    empty[:, 3:] = 0.0
+    with pytest.raises(ValueError, match=r"rank 3 of 5, .*no signal at all in fv_6, Ia_6\)"):
+        check_conditioning(empty, float("inf"), names)
+    mixed = w.copy()
+    mixed[:, 4] = 2.0 * mixed[:, 0]  # Ia_6 = 2 a: the least excited mix names both
+    with pytest.raises(ValueError, match=r"least excited: .*Ia_6.*a|least excited: .*a.*Ia_6"):
+        check_conditioning(mixed, float("inf"), names)
     with pytest.raises(ValueError, match="must be a number >= 1"):
         check_conditioning(w, float("nan"))
 

@@ -165,6 +165,25 @@ def weakest_combination(w: np.ndarray, names: list[str] | None, terms: int = 4) 
     return f"{text} ({more}singular value {s[-1]:.2g} of the unit columns)"
 
 
+def rank_deficient(rank: int, cond: float, w: np.ndarray, names: list[str] | None) -> DataError:
+    """The refusal of a rank-deficient base regressor ``w`` (or its R factor: the same
+    column norms), naming with ``names`` the columns the data leave at zero (a joint that
+    never moves: its friction and rotor-inertia columns) and the least excited combination."""
+    w = np.asarray(w, dtype=float)
+    detail = ""
+    if names is not None and len(names) == w.shape[1] and w.size:
+        norms = np.linalg.norm(w, axis=0)
+        empty = [names[j] for j in np.flatnonzero(norms <= 1e-12 * max(norms.max(), 1e-300))]
+        if empty:
+            shown = ", ".join(empty[:8]) + (f" (+{len(empty) - 8} more)" if len(empty) > 8 else "")
+            detail = f"; no signal at all in {shown}"
+        else:
+            detail = f"; least excited: {weakest_combination(w, names)}"
+    return DataError(f"base regressor is rank deficient (rank {rank} of {w.shape[1]}, "
+                     f"condition number {cond:.3g}{detail}): the data do not excite every "
+                     "base parameter", value=cond)
+
+
 def refuse_ill_conditioned(cond: float, scaled: float, max_cond: float,
                            weakest: str = "") -> None:
     """DataError when the column-scaled condition number ``scaled`` exceeds ``max_cond``;
@@ -193,10 +212,7 @@ def check_conditioning(w_base: np.ndarray, max_cond: float = DEFAULT_MAX_CONDITI
     rank = numerical_rank(s, w.shape)
     cond = float(s[0] / s[-1]) if s.size and s[-1] > 0 else float("inf")
     if rank < w.shape[1]:
-        raise DataError(
-            f"base regressor is rank deficient (rank {rank} of {w.shape[1]}, condition number "
-            f"{cond:.3g}): the data do not excite every base parameter", value=cond
-        )
+        raise rank_deficient(rank, cond, w, names)
     if cond > max_cond:
         scaled = equilibrated_condition(w)
         refuse_ill_conditioned(cond, scaled, max_cond,

@@ -20,6 +20,7 @@ from identification.estimation.estimators import (
     gcv_epsilon,
     method_options,
     numerical_rank,
+    rank_deficient,
     refuse_ill_conditioned,
     weakest_combination,
 )
@@ -82,10 +83,7 @@ def check_conditioning(system: ReducedSystem, max_cond: float,
     rank = numerical_rank(s, (system.rows, system.n_base))
     cond = float(s[0] / s[-1]) if s.size and s[-1] > 0 else float("inf")
     if rank < system.n_base:
-        raise DataError(
-            f"base regressor is rank deficient (rank {rank} of {system.n_base}, condition "
-            f"number {cond:.3g}): the data do not excite every base parameter", value=cond
-        )
+        raise rank_deficient(rank, cond, _split(system.factor())[0], names)
     if cond > max_cond:  # the factor's columns have the regressor's norms
         factor = _split(system.factor())[0]
         scaled = equilibrated_condition(factor)
