@@ -1061,3 +1061,25 @@ def test_collision_geometry_of_a_urdf_loads_with_meshes_as_convex_hulls():
         assert np.all(hull[clear] <= mesh[clear] + 1e-9), k
     with pytest.raises(ValueError, match="cannot load its collision geometry"):
         load_collision_model(ur5.model, "/no/such.urdf")
+
+
+def test_a_trajectory_identify_would_refuse_is_warned_about_naming_the_joint(hubo, capsys):
+    from hubo_arm.stages.excite import warn_if_identify_refuses
+    from identification.estimation.estimators import check_conditioning
+    from identification.excitation.check import trajectory_regressor
+    from identification.regressor.observation import ColumnSet
+
+    columns = ColumnSet(friction=True, armature=True)
+    base = compute_base_parameters(hubo.model, hubo.q_lower, hubo.q_upper, columns)
+    table3 = table3_trajectory(hubo)
+    assert warn_if_identify_refuses(hubo, base, table3, columns) is None
+    a, b = np.array(table3.a), np.array(table3.b)
+    a[:, 5] = 0.0
+    b[:, 5] = 0.0  # LWP never moves: its friction and rotor inertia get no signal
+    still = FourierTrajectory(np.array(table3.q0), a, b, table3.omega_f)
+    message = warn_if_identify_refuses(hubo, base, still, columns)
+    assert message is not None and "identify will refuse" in message and "_6" in message
+    assert capsys.readouterr().err.count("hubo-arm: warning:") == 1
+    w = trajectory_regressor(hubo.model, base, still, 200, columns)
+    with pytest.raises(ValueError, match="rank deficient|ill-conditioned"):  # the oracle
+        check_conditioning(w, names=base.names)

@@ -23,13 +23,27 @@ from typing import Any
 import numpy as np
 
 from hubo_arm.errors import HuboArmError
-from hubo_arm.input_checks import check_trajectory_for, clearance_checker, violations_record
+from hubo_arm.input_checks import (
+    check_trajectory_for,
+    clearance_checker,
+    violations_record,
+    warn_always,
+)
 from hubo_arm.profile import FourierPreset
 from hubo_arm.results.excite import ExciteResult
 from hubo_arm.robot import Robot, resolve_robot
 from hubo_arm.settings import with_changes
 from identification.errors import InputError, LimitError, SolverError
-from identification.excitation.check import trajectory_criterion, verify_trajectory
+from identification.estimation.estimators import (
+    DEFAULT_MAX_CONDITION,
+    equilibrated_condition,
+    weakest_combination,
+)
+from identification.excitation.check import (
+    trajectory_criterion,
+    trajectory_regressor,
+    verify_trajectory,
+)
 from identification.excitation.collision import (
     DEFAULT_MIN_DISTANCE,
     CollisionChecker,
@@ -242,6 +256,31 @@ def check_conditioning(robot: Robot, base, trajectory: FourierTrajectory, n_samp
             "period or accel_limit"
         )
     return cond
+
+
+def warn_if_identify_refuses(robot: Robot, base, trajectory: FourierTrajectory,
+                             columns: ColumnSet | None) -> str | None:
+    """A warning (stderr; returned) when the trajectory's base regressor at the
+    identification rate is above identify's default condition limit both as it is and with
+    unit columns (``estimators.check_conditioning``): identify would refuse its data.
+    Names the least excited combination."""
+    n_ident = max(2, int(round(trajectory.period * IDENTIFICATION_RATE)))
+    w = trajectory_regressor(robot.model, base, trajectory, n_ident, columns)
+    s = np.linalg.svd(w, compute_uv=False)
+    cond = float(s[0] / s[-1]) if s[-1] > 0 else float("inf")
+    if cond <= DEFAULT_MAX_CONDITION:
+        return None
+    scaled = equilibrated_condition(w)
+    if scaled <= DEFAULT_MAX_CONDITION:
+        return None
+    names = list(base.names)
+    message = (f"the trajectory's base regressor has condition number {cond:.4g} ({scaled:.4g} "
+               f"with unit columns), above identify's limit {DEFAULT_MAX_CONDITION:.3g}: "
+               f"identify will refuse its data (least excited: "
+               f"{weakest_combination(w, names) or 'unnamed'}); raise --iterations or "
+               "--period, or widen the joints' ranges")
+    warn_always(message)
+    return message
 
 
 @dataclass
@@ -568,6 +607,7 @@ def run_excite(
            if s.preset == TABLE3_PRESET else _optimised_run(robot, setup, s, say))
     cond = check_conditioning(robot, setup.base, run.trajectory, s.n_samples, s.max_cond,
                               "preset" if s.preset else "optimised", setup.columns)
+    warn_if_identify_refuses(robot, setup.base, run.trajectory, setup.columns)
     allowed = check_for_robot(robot, run.trajectory, s, setup, out_path)
     result = excite_result(robot, s, setup, run, cond, out_path, png_path)
     if allowed:

@@ -161,12 +161,13 @@ def dense_collision_check(collision: CollisionChecker, q: np.ndarray, times: np.
             "excluded": collision.excluded, "reduced_thresholds": collision.reduced}
 
 
-def trajectory_criterion(
+def trajectory_regressor(
     model: pin.Model, base: BaseParameters, trajectory: FourierTrajectory, n_samples: int,
-    criterion: str, columns: ColumnSet | None = None,
-) -> float:
-    """The criterion of a trajectory sampled at ``n_samples`` points over one period, over
-    the base columns of ``columns`` (default: the rigid body's)."""
+    columns: ColumnSet | None = None,
+) -> np.ndarray:
+    """The base regressor (``n_samples * nv`` rows) of a trajectory sampled at ``n_samples``
+    points over one period, over the base columns of ``columns`` (default: the rigid
+    body's)."""
     t = np.linspace(0.0, trajectory.period, n_samples, endpoint=False)
     q, qd, qdd = trajectory.evaluate(t)
     data = model.createData()
@@ -175,7 +176,17 @@ def trajectory_criterion(
     w = blocks.reshape(n_samples * model.nv, -1)
     if columns is not None and columns.has_extra:
         w = np.hstack([w, extra_columns(qd, qdd, columns)])
-    return criterion_value(w[:, base.base_indices], criterion, n_samples)
+    return w[:, base.base_indices]
+
+
+def trajectory_criterion(
+    model: pin.Model, base: BaseParameters, trajectory: FourierTrajectory, n_samples: int,
+    criterion: str, columns: ColumnSet | None = None,
+) -> float:
+    """The criterion of a trajectory sampled at ``n_samples`` points over one period, over
+    the base columns of ``columns`` (default: the rigid body's)."""
+    return criterion_value(trajectory_regressor(model, base, trajectory, n_samples, columns),
+                           criterion, n_samples)
 
 
 CLEARANCE_TOLERANCE = 1e-6  # m: a shortfall below this is the distance solver's rounding
