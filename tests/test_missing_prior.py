@@ -41,7 +41,8 @@ def hubo_system(hubo):
     base = compute_base_parameters(hubo.model, hubo.q_lower, hubo.q_upper, columns)
     zero = np.zeros(len(base.column_names))
     boxes = missing_prior._boxes(hubo.model, hubo.collision_model, zero, list(range(n)))
-    links = np.concatenate([box_parameters(lo, up, 700.0) for lo, up in boxes])
+    assert all(source == "collision shapes" for *_, source in boxes)
+    links = np.concatenate([box_parameters(lo, up, 700.0) for lo, up, _ in boxes])
     rng = np.random.default_rng(3)
     true = np.concatenate([links, rng.uniform(0.2, 1.0, n), rng.uniform(0.1, 0.5, n)])
     q, dq, ddq = random_states(rng, hubo.q_lower, hubo.q_upper, 300)
@@ -73,6 +74,27 @@ def test_density_of_box_shaped_links_is_found_from_the_log(hubo, hubo_system):
                                np.delete(known, np.s_[20:30]), rtol=0, atol=0)
     # every link with a mass: nothing to fill
     assert filled_prior(p["true"], n, hubo.model, hubo.collision_model, p["factor"]) is None
+
+
+def test_links_without_shapes_get_one_mass_each_fitted_to_the_log(hubo):
+    # no geometry at all: the boxes around the joint placements say nothing of the
+    # volume, so each takes one mass; the truth is such boxes of 0.8 kg
+    n = hubo.nv
+    columns = ColumnSet(friction=True)
+    base = compute_base_parameters(hubo.model, hubo.q_lower, hubo.q_upper, columns)
+    zero = np.zeros(len(base.column_names))
+    boxes = missing_prior._boxes(hubo.model, None, zero, list(range(n)))
+    assert all(source == "joint placements" for *_, source in boxes)
+    links = [box_parameters(lo, up) for lo, up, _ in boxes]
+    true = np.concatenate([*(0.8 * b / b[0] for b in links), np.full(2 * n, 0.3)])
+    rng = np.random.default_rng(4)
+    q, dq, ddq = random_states(rng, hubo.q_lower, hubo.q_upper, 300)
+    w = observation_matrix(hubo.model, hubo.data, q, dq, ddq, columns)
+    system = reduce_dense(base.base_regressor(w), w @ true, n)
+    filled = filled_prior(zero, n, hubo.model, None, system.physical_factor(base.projection))
+    assert filled.density is None and filled.shapeless_mass == pytest.approx(0.8, rel=1e-6)
+    np.testing.assert_allclose(filled.theta[: 10 * n], true[: 10 * n], rtol=1e-6, atol=1e-9)
+    assert all(b["source"] == "joint placements" for b in filled.summary()["boxes"])
 
 
 def test_estimate_without_urdf_inertials_converges_to_the_truth(hubo):
