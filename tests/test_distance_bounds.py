@@ -250,9 +250,9 @@ def _planted(ur5) -> tuple[np.ndarray, int]:
 
 def test_a_close_approach_planted_between_computed_samples_is_found(ur5, arms, monkeypatch):
     """The planted sample is the trajectory's only shortfall: found with every way of
-    leaving items out, and with each alone (the change bound from the neighbours, the
-    plane along their normals). With lever arms of zero (a distance assumed not to change
-    between samples) the rounds leave it out and miss it: this test checks the skips."""
+    leaving items out, and with the change bound from the neighbours alone (no first
+    item per group). With lever arms of zero (a distance assumed not to change between
+    samples) the rounds leave it out and miss it: this test checks the skips."""
     from identification.excitation import collision
 
     checker = arms["ur5"][1]
@@ -264,16 +264,75 @@ def test_a_close_approach_planted_between_computed_samples_is_found(ur5, arms, m
     monkeypatch.setattr(collision._Rounds, "least", lambda self, value: np.zeros(0, np.intp))
     levers = checker.bounds.levers
     try:
-        # the plane along the normals off: only the change bound
-        monkeypatch.setattr(type(checker), "_along_normals",
-                            lambda self, rounds, rest, *a: np.full(rest.size, -np.inf))
         assert checker.shortfall(q) == pytest.approx(brute, abs=2e-6)
         checker.bounds.levers = np.zeros_like(levers)
         assert checker.shortfall(q) < brute - 0.005  # missed
-        monkeypatch.undo()
-        monkeypatch.setattr(collision._Rounds, "least",
-                            lambda self, value: np.zeros(0, np.intp))
-        checker.bounds.levers = np.full_like(levers, 1e6)  # the plane alone
-        assert checker.shortfall(q) == pytest.approx(brute, abs=2e-6)
     finally:
         checker.bounds.levers = levers
+
+
+@pytest.mark.parametrize("name", ["hubo_arm", "ur5", "panda"])
+def test_item_bounds_for_any_limits_stay_below_the_distance(name, arms):
+    """Steps 2 and 3 with per-item limits (the rounds pass what each item needs, which
+    skips the plane where the capsules' bound reaches it): never above the exact
+    distance, whatever the limit; at or above the limit wherever the capsules' bound is."""
+    robot, checker = arms[name]
+    rng = np.random.default_rng(21)
+    q = _trajectories(robot, checker, 3, rng).reshape(-1, robot.nv)[::3]
+    exact = checker.distances(q)
+    frames, _ = checker.bounds.frames(q)
+    sample, pair = (x.ravel() for x in np.indices(exact.shape))
+    limits = exact[sample, pair] + rng.uniform(-0.05, 0.05, sample.size)
+    found = checker.bounds.item_bounds(frames, sample, pair, limits)
+    assert np.all(found <= exact[sample, pair] + 2e-6)  # GJK's tolerance
+    every = checker.bounds.item_bounds(frames, sample, pair, np.full(sample.size, np.inf))
+    assert np.all(every <= exact[sample, pair] + 2e-6)
+    assert np.all(every >= found - 1e-12)  # the plane only ever raises the bound
+    assert np.median(exact[sample, pair] - every) < 0.02  # a bound, not a wall
+
+
+def test_support_functions_are_exact_for_few_and_many_directions(arms):
+    """A polytope's support function (direction-major products below a few hundred
+    directions, vertex-major above) equals the largest product over its vertices."""
+    from identification.excitation.bounds import _FEW_DIRECTIONS
+
+    checker = arms["ur5"][1]
+    rng = np.random.default_rng(22)
+    shapes = [s for s in checker.bounds.supports.values() if s.kind == "points"]
+    assert shapes
+    for support in shapes:
+        vertices = support.every_point + support.centre
+        for k in (7, _FEW_DIRECTIONS - 1, _FEW_DIRECTIONS + 5):
+            r = np.stack([np.linalg.qr(rng.standard_normal((3, 3)))[0] for _ in range(k)], -1)
+            p = rng.standard_normal((3, k))
+            u = rng.standard_normal((3, k))
+            u /= np.linalg.norm(u, axis=0)
+            world = np.einsum("ijk,vj->vik", r, vertices) + p  # (vertices, 3, k)
+            brute = np.max(np.einsum("vik,ik->vk", world, u), axis=0) + support.swept
+            assert np.allclose(support(r, p, u, exact=True), brute, rtol=0, atol=1e-12)
+            assert np.all(support(r, p, u) >= brute - 1e-12)  # the spread subset's
+
+
+def test_the_rounds_distances_are_the_exact_ones_bit_for_bit(arms):
+    """Each exact distance of the rounds is a function of its item alone: the same bits
+    as the fixed-guess distance of :meth:`distances` (GJK from coal's default guess, no
+    guess carried from the item before), in any order; the margin check flags exactly
+    the items closer than their grid threshold (away from GJK's tolerance)."""
+    robot, checker = arms["ur5"]
+    rng = np.random.default_rng(23)
+    q = _trajectories(robot, checker, 3, rng).reshape(-1, robot.nv)[::5]
+    exact = checker.distances(q)
+    sample, pair = (x.ravel() for x in np.indices(exact.shape))
+    order = rng.permutation(sample.size)[: sample.size // 2]
+    for chosen in (order, order[::-1]):
+        got = np.full(sample.size, np.nan)
+        checker._exact_round(q, sample[chosen], pair[chosen], True, got, chosen)
+        assert np.array_equal(got[chosen], exact[sample[chosen], pair[chosen]])
+    got = np.full(sample.size, np.nan)
+    everything = np.arange(sample.size)
+    checker._exact_round(q, sample, pair, False, got, everything)
+    limit = checker._grid_thresholds[pair]
+    clear = exact[sample, pair] > limit + 1e-5
+    close = exact[sample, pair] < limit - 1e-5
+    assert np.all(np.isinf(got[clear])) and clear.any()
+    assert np.array_equal(got[close], exact[sample, pair][close]) and close.any()

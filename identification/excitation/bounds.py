@@ -215,6 +215,7 @@ class DistanceBounds:
         self.supports = {g: SupportMap(self.geometries[g], self.capsules[g])
                          for g in used_now if not self.halfspace[g]}
         self.pairs = np.asarray(pairs, dtype=np.intp).reshape(-1, 2)
+        self._pair_list = [(int(a), int(b)) for a, b in self.pairs]
         used = sorted({int(i) for i in self.pairs.ravel()})
         self._slot = {g: k for k, g in enumerate(used)}  # geometry -> frame slot
         frames = [(int(objects[g].parentJoint), objects[g].placement) for g in used]
@@ -298,24 +299,26 @@ class DistanceBounds:
         values = np.full(sample.size, -np.inf)
         if sample.size == 0:
             return values
-        order = np.argsort(pair, kind="stable")
-        bounds = np.cumsum(np.bincount(pair, minlength=self.n_pairs))
         count = frames.shape[2]
-        begin = 0
-        for index, end in enumerate(bounds):
-            if end > begin:
-                items = order[begin:end]
-                a, b = (int(x) for x in self.pairs[index])
-                if 4 * items.size >= count and np.all(limits[items] == limits[items[0]]):
-                    every = np.arange(count)  # most samples: on every one, rows as views
-                    found = self._pair_bounds(frames, a, b, every,
-                                              np.full(count, limits[items[0]]))
-                    values[items] = found[sample[items]]
-                else:
-                    values[items] = self._pair_bounds(frames, a, b, sample[items],
-                                                      limits[items])
-            begin = end
+        for index, items in self._by_pair(pair):
+            a, b = self._pair_list[index]
+            if 4 * items.size >= count and np.all(limits[items] == limits[items[0]]):
+                every = np.arange(count)  # most samples: on every one, rows as views
+                found = self._pair_bounds(frames, a, b, every,
+                                          np.full(count, limits[items[0]]))
+                values[items] = found[sample[items]]
+            else:
+                values[items] = self._pair_bounds(frames, a, b, sample[items],
+                                                  limits[items])
         return values
+
+    def _by_pair(self, pair: np.ndarray) -> list[tuple[int, np.ndarray]]:
+        """(pair index, the positions of its items) of each pair present in ``pair``."""
+        order = np.argsort(pair, kind="stable")
+        counts = np.bincount(pair, minlength=self.n_pairs)
+        ends = np.cumsum(counts).tolist()
+        return [(index, order[ends[index] - counts[index]:ends[index]])
+                for index in np.flatnonzero(counts).tolist()]
 
     def _placement(self, frames: np.ndarray, geometry: int, sample: np.ndarray
                    ) -> tuple[np.ndarray, np.ndarray]:
@@ -372,15 +375,13 @@ class DistanceBounds:
         pair (its bound of :meth:`item_bounds` is exact). With ``origin`` (samples, k),
         each direction is the one of that sample, carried to the item's sample with the
         first geometry (held in its frame: the motion common to the two leaves it as
-        it was relative to them)."""
+        it was relative to them). (Not used by the shortfall's rounds, where it cost
+        more than the exact distances it saved; the check of the support functions
+        that step 3 uses.)"""
         values = np.full(sample.size, -np.inf)
-        order = np.argsort(pair, kind="stable")
-        bounds = np.cumsum(np.bincount(pair, minlength=self.n_pairs))
-        begin = 0
-        for index, end in enumerate(bounds):
-            a, b = (int(x) for x in self.pairs[index])
-            if end > begin and not (self.halfspace[a] or self.halfspace[b]):
-                items = order[begin:end]
+        for index, items in self._by_pair(pair):
+            a, b = self._pair_list[index]
+            if not (self.halfspace[a] or self.halfspace[b]):
                 ra, pa = self._placement(frames, a, sample[items])
                 rb, pb = self._placement(frames, b, sample[items])
                 u = directions[:, items]
@@ -389,7 +390,6 @@ class DistanceBounds:
                     local = r0[0] * u[0] + r0[1] * u[1] + r0[2] * u[2]  # r0^T u
                     u = _rotate(ra, local)
                 values[items] = self._plane(a, b, ra, pa, rb, pb, u, exact=True)
-            begin = end
         return values
 
 
@@ -550,15 +550,23 @@ class SupportMap:
             return offset + self.half @ np.abs(local)
         if self.kind == "points":
             if exact:
-                return offset + self.centre @ local + np.max(self.every_point @ local, axis=0)
-            return (offset + self.slack + self.centre @ local
-                    + np.max(self.points @ local, axis=0))
+                return offset + self.centre @ local + _largest(self.every_point, local)
+            return offset + self.slack + self.centre @ local + _largest(self.points, local)
         cap = self.capsule  # contains the shape (its radius holds the swept radius)
         return (offset - self.swept + np.maximum(cap.start @ local, cap.end @ local)
                 + cap.radius)
 
 
 SUPPORT_POINTS = 256  # vertices a polytope's support function looks at, at most
+_FEW_DIRECTIONS = 512  # below: the products direction-major (numpy's reduction along
+# the first axis of a narrow array costs a call per row)
+
+
+def _largest(points: np.ndarray, local: np.ndarray) -> np.ndarray:
+    """``max_v v . l`` over the rows v of points (N, 3) for each direction of local (3, k)."""
+    if local.shape[1] < _FEW_DIRECTIONS:
+        return np.max(local.T @ points.T, axis=1)
+    return np.max(points @ local, axis=0)
 
 
 def spread_subset(points: np.ndarray, count: int) -> tuple[np.ndarray, float]:

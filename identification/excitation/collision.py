@@ -27,9 +27,9 @@ Distances are signed (negative: penetration depth for convex shapes), in m, comp
 ``pin.computeDistances``. The constraint's value along a trajectory (its shortfall, the
 largest gap below the thresholds plus a small grid margin) takes the broad phase of
 :mod:`.bounds` first, then exact distances coarse to fine along the trajectory, leaving out
-the items that rigorous bounds (how far a pair's distance can change between two
-configurations, the separating plane along a computed neighbour's normal) show cannot
-raise it (:meth:`CollisionChecker._advancing_shortfalls`); without the broad phase,
+the items that rigorous bounds (the broad phase's own, how far a pair's distance can
+change between two configurations) show cannot raise it
+(:meth:`CollisionChecker._advancing_shortfalls`); without the broad phase,
 ``pin.computeCollisions`` with a security margin equal to each threshold flags the samples
 that get exact distances.
 """
@@ -318,14 +318,15 @@ class CollisionChecker:
         return self.pair_margins
 
     def _new_data(self, keep_bounds: bool = False) -> None:
-        """Pinocchio and geometry data. Two geometry data: one for the margin check of
-        :meth:`shortfall`, whose collision requests carry the grid thresholds as security
-        margins and keep GJK's guess from one configuration to the next (2x faster along
-        a trajectory; reset at the start of each call, so a trajectory's shortfall does
-        not depend on what was computed before); one for the exact distances of
-        :meth:`distances`, without a cached guess (with it, a distance depended on the
-        configurations computed before, to the GJK tolerance ~1e-6 m, so on how a dense
-        grid was split over worker processes)."""
+        """Pinocchio and geometry data. Three geometry data: one for the margin check of
+        :meth:`_shortfall_by_pairs`, whose collision requests carry the grid thresholds
+        as security margins and keep GJK's guess from one configuration to the next (2x
+        faster along a trajectory; reset at the start of each call, so a trajectory's
+        shortfall does not depend on what was computed before); one for the exact
+        distances of :meth:`distances`, without a cached guess (with it, a distance
+        depended on the configurations computed before, to the GJK tolerance ~1e-6 m,
+        so on how a dense grid was split over worker processes); one for the exact
+        rounds of the broad phase, the grid thresholds as margins and no cached guess."""
         self.data = self.model.createData()
         self.geometry_data = pin.GeometryData(self.geometry_model)
         for request, margin in zip(self.geometry_data.collisionRequests, self._grid_thresholds,
@@ -337,13 +338,11 @@ class CollisionChecker:
         self._initial_guess = [(np.array(r.cached_gjk_guess),
                                 np.array(r.cached_support_func_guess))
                                for r in self._guessing_requests]
-        self.exact_data = pin.GeometryData(self.geometry_model)
-        with warnings.catch_warnings():  # the flag is deprecated, yet on by default
-            warnings.simplefilter("ignore", DeprecationWarning)
-            for request in (*self.exact_data.collisionRequests,
-                            *self.exact_data.distanceRequests):
-                request.enable_cached_gjk_guess = False
-                request.gjk_initial_guess = coal.GJKInitialGuess.DefaultGuess
+        self.exact_data = _fixed_guess_data(self.geometry_model)
+        # the exact rounds' data: the margin check's security margins, GJK from the fixed
+        # default guess (the values of resetting the cached guess before each item, bit
+        # for bit, without the four Python assignments that cost more than GJK itself)
+        self.round_data = _fixed_guess_data(self.geometry_model, self._grid_thresholds)
         if not (keep_bounds and getattr(self, "bounds", None) is not None):
             self.bounds = None
             if self.use_bounds and self.n_pairs and bounds_support(self.model):
@@ -373,7 +372,7 @@ class CollisionChecker:
 
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
-        for key in ("data", "geometry_data", "exact_data", "_guessing_requests",
+        for key in ("data", "geometry_data", "exact_data", "round_data", "_guessing_requests",
                     "_initial_guess", "bounds"):  # rebuilt on unpickling (spawned workers)
             state.pop(key, None)
         return state
@@ -448,18 +447,21 @@ class CollisionChecker:
         distances in rounds: first each group's item of least bound, then every f^2-th,
         every f-th item, then the rest, f the cube root of the trajectory's length
         (rounded; 6 for 200 samples: strides falling geometrically from about that length
-        to 1, the change and plane bounds being worth little beyond a few dozen samples).
-        After each round an item is left out when it cannot raise its trajectory's
-        shortfall found so far, that is when a lower bound of its distance is at or above
-        its threshold minus that shortfall (plus :data:`EXACT_SLACK`): its own bound, the
-        exact distance of its nearest computed neighbour on either side minus the most
-        the distance can change between the two configurations
-        (:attr:`.bounds.DistanceBounds.levers` times the joints' differences), or the
-        separating plane along that neighbour's closest points' normal (carried with the
-        pair's first geometry; tried up to the next round's stride away, see
-        :meth:`_Rounds.reach`). Every bound is rigorous, so the value is the largest gap
-        over every pair and configuration (the brute force's to GJK's tolerance); what is
-        computed depends on the trajectory alone."""
+        to 1, the change bound being worth little beyond a few dozen samples). After the
+        first item of each group and after each round, an item is left out when it
+        cannot raise its trajectory's shortfall found so far, that is when a lower bound
+        of its distance is at or above its threshold minus that shortfall (plus
+        :data:`EXACT_SLACK`): its own bound, or the exact distance of its nearest
+        computed neighbour on either side minus the most the distance can change
+        between the two configurations (:attr:`.bounds.DistanceBounds.levers` times the
+        joints' differences; see :meth:`_leave_out`). Every bound is rigorous, so the
+        value is the largest gap over every pair and configuration (the brute force's to
+        GJK's tolerance): which bounds are used changes what is computed, never the
+        value. (The separating plane along a computed neighbour's normal cleared items
+        too, but in numpy each plane cost some 1-2 us per item, more than the exact
+        distances it saved once those start from a fixed guess without resetting one:
+        measured on UR5 near a clear point, 2.84x -> 2.56x an evaluation without the
+        constraint when left out.)"""
         count, t = q.shape[0], q.shape[1]
         flat = q.reshape(count * t, -1)
         bounds, thresholds = self.bounds, self._grid_thresholds
@@ -481,61 +483,73 @@ class CollisionChecker:
         if sample.size == 0:
             return worst
         exact = np.full(sample.size, np.nan)
-        normals = np.full((3, sample.size), np.nan)
         # a trajectory with few items left gets its margin checks directly (the rounds'
         # own cost would exceed what they save); decided per trajectory, as everything
         # below, so a trajectory's value does not depend on its batch
         few = np.bincount(sample // t, minlength=count)[sample // t] < FEW_ITEMS
         if few.any():
             every = np.flatnonzero(few)
-            self._exact_round(flat, sample[every], pair[every], False, exact, normals,
-                              every)
+            self._exact_round(flat, sample[every], pair[every], False, exact, every)
             np.maximum.at(worst, sample[every] // t, thresholds[pair[every]] - exact[every])
             if few.all():
                 return np.maximum(worst, 0.0)
             keep = ~few
-            pair, sample, value = pair[keep], sample[keep], value[keep]
-            exact, normals = exact[keep], normals[:, keep]
+            pair, sample, value, exact = pair[keep], sample[keep], value[keep], exact[keep]
         rounds = _Rounds(pair, sample, t, count)
         # first the item of least bound in each group: most likely the group's closest,
         # it sets the shortfall that lets the bounds clear the others
         least = rounds.least(value)
-        self._exact_round(flat, sample[least], pair[least], True, exact, normals, least)
+        self._exact_round(flat, sample[least], pair[least], True, exact, least)
         np.maximum.at(worst, sample[least] // t, thresholds[pair[least]] - exact[least])
         rounds.take(least)
-        later = rounds.open()  # steps 2 and 3 for the others where they can clear items
-        later = later[self._later[pair[later]]
-                      & (worst[sample[later] // t] > self._looseness[pair[later]])]
-        if later.size:
-            value[later] = np.maximum(value[later], bounds.item_bounds(
-                frames, sample[later], pair[later], limits[pair[later]]))
+        pending = self._later[pair].copy()  # items whose steps 2 and 3 wait
+        # what the first items' shortfall already leaves out is not picked by the
+        # first round
+        self._leave_out(rounds, worst, value, exact, frames, flat, t, pending)
         for stride, pick in rounds:
-            self._exact_round(flat, sample[pick], pair[pick], stride > 1, exact,
-                              normals, pick)
+            self._exact_round(flat, sample[pick], pair[pick], stride > 1, exact, pick)
             gaps = thresholds[pair[pick]] - exact[pick]
             np.maximum.at(worst, sample[pick] // t, gaps)
             rounds.settle(pick, np.ones(pick.size, dtype=bool))
-            rest = rounds.open()
-            if stride == 1 or rest.size == 0:
+            if stride == 1 or not rounds.open_mask.any():
                 break
-            # leave out what cannot raise the shortfall found: by the item's own bound,
-            # by its computed neighbours' distances minus the change, by the plane
-            # along their normals (the cheapest first)
-            need = thresholds[pair[rest]] - worst[sample[rest] // t] + EXACT_SLACK
-            for way in range(3):
-                if rest.size == 0:
-                    break
-                if way == 0:
-                    found = value[rest]
-                elif way == 1:
-                    found = self._advanced(rounds, rest, exact, flat)
-                else:
-                    found = self._along_normals(rounds, rest, normals, frames,
-                                                rounds.reach(stride))
-                clear = found >= need
-                rounds.settle(rest[clear], clear[clear])
-                rest, need = rest[~clear], need[~clear]
+            self._leave_out(rounds, worst, value, exact, frames, flat, t, pending)
         return np.maximum(worst, 0.0)
+
+    def _leave_out(self, rounds: _Rounds, worst: np.ndarray, value: np.ndarray,
+                   exact: np.ndarray, frames: np.ndarray, flat: np.ndarray, t: int,
+                   pending: np.ndarray) -> None:
+        """Close the open items that cannot raise their trajectory's shortfall found
+        (``worst``, m), the cheapest bound first: the item's own bound (``value``), its
+        computed neighbours' distances minus the most the distance can change
+        (:meth:`_advanced`), then steps 2 and 3 of the bounds for the ``pending`` items
+        (pairs they do not clear at rest) once the shortfall exceeds their looseness
+        there (into ``value``; once per item, the plane of step 3 only where the
+        capsules' bound is below what the item needs now, which only falls as the
+        shortfall found grows)."""
+        rest = rounds.open()
+        need = (self._grid_thresholds[rounds.pair[rest]] - worst[rounds.sample[rest] // t]
+                + EXACT_SLACK)
+        for way in range(3):
+            if rest.size == 0:
+                return
+            if way == 0:
+                found = value[rest]
+            elif way == 1:
+                found = self._advanced(rounds, rest, exact, flat)
+            else:
+                now = pending[rest] & (worst[rounds.sample[rest] // t]
+                                       > self._looseness[rounds.pair[rest]])
+                if not now.any():
+                    return
+                items = rest[now]
+                pending[items] = False
+                value[items] = np.maximum(value[items], self.bounds.item_bounds(
+                    frames, rounds.sample[items], rounds.pair[items], need[now]))
+                found = value[rest]
+            clear = found >= need
+            rounds.settle(rest[clear], clear[clear])
+            rest, need = rest[~clear], need[~clear]
 
     def _advanced(self, rounds: _Rounds, rest: np.ndarray, value: np.ndarray,
                   flat: np.ndarray) -> np.ndarray:
@@ -554,67 +568,32 @@ class CollisionChecker:
         out[np.flatnonzero(ok)] = value[sources] - change
         return np.maximum(out[:rest.size], out[rest.size:])
 
-    def _along_normals(self, rounds: _Rounds, rest: np.ndarray, normals: np.ndarray,
-                       frames: np.ndarray, reach: int) -> np.ndarray:
-        """Lower bounds (m) of the items ``rest``: the separating plane along the closest
-        points' normals of their nearest computed neighbours (either side, at most
-        ``reach`` samples away; -inf without one)."""
-        near = np.concatenate(rounds.neighbours(rest))
-        items = np.concatenate([rest, rest])
-        ok = (near >= 0) & (np.abs(rounds.sample[near] - rounds.sample[items]) <= reach)
-        ok[ok] = np.isfinite(normals[0, near[ok]])
-        out = np.full(2 * rest.size, -np.inf)
-        if ok.any():
-            out[ok] = self.bounds.plane_bounds(frames, rounds.sample[items[ok]],
-                                               rounds.pair[items[ok]], normals[:, near[ok]],
-                                               rounds.sample[near[ok]])
-        return np.maximum(out[:rest.size], out[rest.size:])
-
     def _exact_round(self, flat: np.ndarray, sample: np.ndarray, pair: np.ndarray,
-                     with_normals: bool, exact: np.ndarray, normals: np.ndarray,
-                     where: np.ndarray) -> None:
-        """Distances (m) of the items (sample, pair) into ``exact[where]`` (and their
-        closest points' unit normals into ``normals[:, where]`` when asked); without
-        normals the margin check first (GJK stops once the pair is proven farther than
-        its threshold; such an item gets +inf). GJK starts each from the pair's own guess
-        (not from the item before: which items come before depends on what the bounds
-        cleared, and that on rounding that can differ between batches; from a fixed guess
-        each value is a function of the item alone, so a trajectory's shortfall is the
-        same bits in any batch and with any ``jobs``; measured cost on UR5 near a clear
-        point: 2.73x -> 3.24x an evaluation without the constraint)."""
+                     distances: bool, exact: np.ndarray, where: np.ndarray) -> None:
+        """Distances (m) of the items (sample, pair) into ``exact[where]``; without
+        ``distances`` the margin check first (GJK stops once the pair is proven farther
+        than its threshold; such an item gets +inf). GJK starts each from the fixed
+        default guess (not from the item before: which items come before depends on
+        what the bounds cleared, and that on rounding that can differ between batches;
+        from a fixed guess each value is a function of the item alone, so a
+        trajectory's shortfall is the same bits in any batch and with any ``jobs``)."""
         if sample.size == 0:
             return
-        model, data, gm, gd = self.model, self.data, self.geometry_model, self.geometry_data
-        requests, initial = gd.distanceRequests, self._initial_guess[self.n_pairs:]
-        collision_requests = gd.collisionRequests
-        collision_initial = self._initial_guess[:self.n_pairs]
+        model, data, gm, gd = self.model, self.data, self.geometry_model, self.round_data
         order = np.lexsort((pair, sample))
         sample, pair, where = sample[order], pair[order], where[order]
         fresh = np.r_[True, sample[1:] != sample[:-1]].tolist()
-        values, found = [], []
+        values = []
         update, distance, collide = (pin.updateGeometryPlacements, pin.computeDistance,
                                      pin.computeCollision)
         for k, j, new in zip(sample.tolist(), pair.tolist(), fresh, strict=True):
-            request, guess = requests[j], initial[j]  # GJK from the pair's own guess:
-            request.cached_gjk_guess, request.cached_support_func_guess = guess  # alone
-            request, guess = collision_requests[j], collision_initial[j]
-            request.cached_gjk_guess, request.cached_support_func_guess = guess
             if new:
                 update(model, data, gm, gd, flat[k])
-            if with_normals:
-                result = distance(gm, gd, j)
-                values.append(result.min_distance)
-                found.append(result.normal)
-            elif collide(gm, gd, j):
+            if distances or collide(gm, gd, j):
                 values.append(distance(gm, gd, j).min_distance)
             else:
                 values.append(math.inf)
         exact[where] = values
-        if with_normals:
-            normal = np.array(found, dtype=float).T
-            size = np.sqrt(np.sum(normal * normal, axis=0))
-            normal = normal / np.where(size > 0.5, size, np.nan)
-            normals[:, where] = normal
 
     def extremes(self, q: np.ndarray) -> tuple[tuple[int, int, float], tuple[int, int, float]]:
         """The closest approach and the least clearance over configurations q (T, n):
@@ -762,14 +741,6 @@ class _Rounds:
             if not self.open_mask.any():
                 return
 
-    def reach(self, stride: int) -> int:
-        """How far (samples) the plane along a neighbour's normal is tried after the
-        round of ``stride``: up to the next round's stride (farther items get nearer
-        neighbours there, the plane's bound loosening with the distance), or the whole
-        stride before the last round."""
-        after = self.strides[self.strides.index(stride) + 1]
-        return after if after > 1 else stride
-
     def least(self, value: np.ndarray) -> np.ndarray:
         """Per group, the item of least value."""
         starts = np.flatnonzero(self.rank == 0)
@@ -815,6 +786,24 @@ def _extremes_of(distances: np.ndarray, thresholds: np.ndarray
     clearance = distances - thresholds
     kw, jw = (int(i) for i in np.unravel_index(int(np.argmin(clearance)), clearance.shape))
     return (k, j, float(distances[k, j])), (kw, jw, float(clearance[kw, jw]))
+
+
+def _fixed_guess_data(geometry_model: pin.GeometryModel,
+                      margins: np.ndarray | None = None) -> pin.GeometryData:
+    """Geometry data whose GJK starts every query from coal's default guess (no guess
+    cached from the query before: each value a function of its configuration and pair
+    alone); ``margins`` (m, per pair): the collision requests' security margins."""
+    out = pin.GeometryData(geometry_model)
+    with warnings.catch_warnings():  # the flag is deprecated, yet on by default
+        warnings.simplefilter("ignore", DeprecationWarning)
+        for request in (*out.collisionRequests, *out.distanceRequests):
+            request.enable_cached_gjk_guess = False
+            request.gjk_initial_guess = coal.GJKInitialGuess.DefaultGuess
+    if margins is not None:
+        for request, margin in zip(out.collisionRequests, margins, strict=True):
+            request.security_margin = float(margin)
+            request.enable_contact = False
+    return out
 
 
 def body_of(model: pin.Model, geometry: pin.GeometryObject) -> int:
