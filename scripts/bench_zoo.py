@@ -11,10 +11,12 @@ without it (every pair by Pinocchio's margin check), in thread CPU time, interle
 of the repeats (ratios of the same run; the shared machine's absolute times are noisy).
 
 Writes docs/benchmarks/zoo.md and docs/benchmarks/zoo.json; the runs' folders go to --work.
+``--parts cost`` runs the cost part alone and keeps every other number of the zoo.json it
+updates (the cost part then quotes its own run: CPU, date, load average).
 
     python scripts/bench_zoo.py [--robots ur5,panda] [--quick-only] [--skip-excite]
-                                [--skip-pipeline] [--broad-phase] [--seed 0] [--work DIR]
-                                [--quiet] [--json]
+                                [--skip-pipeline] [--broad-phase] [--parts runs,cost]
+                                [--seed 0] [--work DIR] [--quiet] [--json]
 """
 
 from __future__ import annotations
@@ -201,17 +203,35 @@ def _control_cell(entry: dict[str, Any] | None) -> str:
             f"err {_number(entry.get('model_error_end'), 2)}")
 
 
-def _broad_phase_lines(rows: list[dict[str, Any]]) -> list[str]:
-    lines = ["## Cost of the distance constraint per excitation evaluation", "",
-             "One evaluation (200 samples; the stage's problem: identify's columns, the "
-             "minimum distance 0.02 m, meshes as convex hulls) with the distance constraint "
-             "over one without, best of the interleaved repeats in thread CPU time: on the "
-             "random initial swarm and near a clear point (the polish phase), with the broad "
-             "phase (the default: the bounds, then exact distances coarse to fine along each "
-             "trajectory, items that cannot raise its shortfall left out) and with every "
-             "pair by Pinocchio's margin check. Target (issue 27): <= 2x.", "",
-             "| robot | pairs | without (ms) | initial swarm | near a clear point | "
-             "initial, no broad phase | near, no broad phase |", "|---|---|---|---|---|---|---|"]
+TARGET = 2.0  # issue 27: an evaluation with the distance constraint over one without
+
+
+def _broad_phase_lines(rows: list[dict[str, Any]], machine: dict[str, Any] | None = None
+                       ) -> list[str]:
+    lines = ["## Cost of the distance constraint per excitation evaluation", ""]
+    if machine is not None:  # the cost part run on its own (--parts cost)
+        after = machine.get("load_average_after")
+        lines += [f"Run {machine['date_utc']} on {machine['cpu']} ({machine['cores']} cores, "
+                  f"shared; load average {machine['load_average_at_start'][0]:.1f} at start"
+                  + (f", {after[0]:.1f} at the end" if after else "")
+                  + "), `python scripts/bench_zoo.py --parts cost`.", ""]
+    lines += ["One evaluation (200 samples; the stage's problem: identify's columns, the "
+              "minimum distance 0.02 m, meshes as convex hulls) with the distance constraint "
+              "over one without, best of the interleaved repeats in thread CPU time: on the "
+              "random initial swarm and near a clear point (the polish phase), with the broad "
+              "phase (the default: the bounds, then exact distances coarse to fine along each "
+              "trajectory, items that cannot raise its shortfall left out) and with every "
+              f"pair by Pinocchio's margin check. Target (issue 27): <= {TARGET:g}x.", ""]
+    within = [row["robot"] for row in rows
+              if max(row["ratio"]["initial"], row["ratio"]["near"]) <= TARGET]
+    missed = [f"{row['robot']} ({row['ratio']['initial']:.2f}x / {row['ratio']['near']:.2f}x)"
+              for row in rows if row["robot"] not in within]
+    if rows:
+        lines += [("Within the target on both columns: " + (", ".join(within) or "none")
+                   + ("; not: " + ", ".join(missed) if missed else "") + "."), ""]
+    lines += ["| robot | pairs | without (ms) | initial swarm | near a clear point | "
+              "initial, no broad phase | near, no broad phase |",
+              "|---|---|---|---|---|---|---|"]
     for row in rows:
         r = row["ratio"]
         lines.append(f"| {row['robot']} | {row['pairs']} | {row['ms']['plain']:.3f} | "
@@ -280,8 +300,28 @@ def markdown(report: dict[str, Any]) -> str:
                 lines.append(f"- {robot}: {what}")
         lines.append("")
     if report.get("broad_phase"):
-        lines += _broad_phase_lines(report["broad_phase"])
+        lines += _broad_phase_lines(report["broad_phase"], report.get("broad_phase_machine"))
     return "\n".join(lines)
+
+
+def cost_only(args: argparse.Namespace, say) -> int:
+    """``--parts cost``: the cost part alone, into the zoo.json at --out (every other
+    number kept, the cost part's own machine, date and load average recorded)."""
+    path = Path(args.out + ".json")
+    report = json.loads(path.read_text()) if path.is_file() else {
+        "machine": machine_info(), "settings": {"seed": args.seed, "runs": [], "robots": []},
+        "robots": []}
+    machine = machine_info()
+    broad = []
+    for name in BROAD_PHASE_ROBOTS:
+        broad.append(broad_phase_costs(name))
+        say(f"{name} cost: " + ", ".join(f"{k} {v:.2f}x" for k, v in broad[-1]["ratio"].items()))
+    machine["load_average_after"] = list(os.getloadavg())
+    report["broad_phase"], report["broad_phase_machine"] = broad, machine
+    atomic_write_json(str(path), report)
+    atomic_write_text(args.out + ".md", markdown(report))
+    report_results(args, report, [f"wrote {args.out}.md and {path} (the cost part)"])
+    return 0
 
 
 def main() -> int:
@@ -296,6 +336,11 @@ def main() -> int:
     parser.add_argument("--broad-phase", action="store_true",
                         help="also the distance constraint's cost per evaluation (HUBO, UR5, "
                         "Panda)")
+    parser.add_argument("--parts", default=None,
+                        help="comma-separated parts to run: runs (the zoo's commands, as the "
+                        "other options choose) and cost (the distance constraint's cost per "
+                        "evaluation, as --broad-phase); 'cost' alone keeps every other number "
+                        "of the zoo.json at --out")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--timeout", type=float, default=1800.0,
                         help="seconds allowed per command")
@@ -315,6 +360,14 @@ def main() -> int:
         atomic_write_text(args.out + ".md", markdown(report))
         report_results(args, report, [f"wrote {args.out}.md"])
         return 0
+    parts = {x.strip() for x in (args.parts or "").split(",") if x.strip()}
+    if parts - {"runs", "cost"}:
+        parser.error(f"--parts: unknown part(s) {', '.join(sorted(parts - {'runs', 'cost'}))} "
+                     "(choose from runs, cost)")
+    if parts == {"cost"}:
+        return cost_only(args, say)
+    if "cost" in parts:
+        args.broad_phase = True
     names = [n.strip() for n in args.robots.split(",") if n.strip()]
     runs = [r for r in RUNS if not (r == "excite" and args.skip_excite)
             and not (r == "full" and args.quick_only)
@@ -348,6 +401,7 @@ def main() -> int:
             say(f"{name} broad phase: " + ", ".join(f"{k} {v:.2f}x"
                                                     for k, v in broad[-1]["ratio"].items()))
     machine["load_average_after"] = list(os.getloadavg())
+    broad_machine = None  # the cost part's own run when it is not this one
     if kept is not None:  # the cells of an earlier run that this one did not redo
         earlier = {row["robot"]: row for row in kept.get("robots", [])}
         def dated(cell: dict[str, Any]) -> dict[str, Any]:  # the run it came from
@@ -363,11 +417,15 @@ def main() -> int:
         order = list(earlier) + [name for name in names if name not in earlier]
         rows.sort(key=lambda row: order.index(row["robot"]))
         names = [row["robot"] for row in rows]
-        broad = broad or kept.get("broad_phase", [])
+        if not broad and kept.get("broad_phase"):  # the earlier run's, with its machine
+            broad = kept["broad_phase"]
+            broad_machine = kept.get("broad_phase_machine", kept["machine"])
         runs = [r for r in RUNS if any(r in row for row in rows)]
     report = {"machine": machine, "settings": {"seed": args.seed, "runs": runs,
                                                "robots": names},
               "robots": rows, "broad_phase": broad}
+    if broad_machine is not None:
+        report["broad_phase_machine"] = broad_machine
     atomic_write_json(args.out + ".json", report)
     atomic_write_text(args.out + ".md", markdown(report))
     passed = sum(1 for r in rows for run in runs if run in r and r[run]["passed"])

@@ -426,15 +426,24 @@ def lever_arms(model: pin.Model, objects: list, capsules: list, pairs: np.ndarra
             out.append(parents[out[-1]])
         return out
 
-    def ends(g: int) -> tuple[np.ndarray, float] | None:  # capsule ends in the joint frame
+    def ends(g: int) -> tuple[np.ndarray, float] | None:
+        """Points in the joint frame and a radius whose balls cover the geometry: a box's
+        corners or a polytope's vertices (a distance from a point or a line is convex,
+        so largest at a vertex of the hull) with the swept-sphere radius, else the
+        capsule's ends and radius."""
         cap = capsules[g]
         if cap is None:
             return None
         placement = objects[g].placement
+        geometry = objects[g].geometry
+        points = _points(geometry)
+        if points is not None:
+            moved = points @ np.asarray(placement.rotation).T + placement.translation
+            return moved, _swept(geometry) * (1.0 + 1e-9) + SLACK
         return np.array([placement.act(cap.start), placement.act(cap.end)]), cap.radius
 
     def off_line(g: int, point: np.ndarray, direction: np.ndarray) -> float:
-        """Largest distance of the geometry (its capsule) from a line of its joint frame."""
+        """Largest distance of the geometry from a line of its joint frame."""
         found = ends(g)
         if found is None:
             return math.inf
