@@ -504,8 +504,9 @@ class CollisionChecker:
         rounds.take(least)
         pending = self._later[pair].copy()  # items whose steps 2 and 3 wait
         # what the first items' shortfall already leaves out is not picked by the
-        # first round
-        self._leave_out(rounds, worst, value, exact, frames, flat, t, pending)
+        # first round (not by the change from them: one per group, far from most of it,
+        # it cleared a few per cent of the items for the cost of the bound on all)
+        self._leave_out(rounds, worst, value, exact, frames, flat, t, pending, levers=False)
         for stride, pick in rounds:
             self._exact_round(flat, sample[pick], pair[pick], stride > 1, exact, pick)
             gaps = thresholds[pair[pick]] - exact[pick]
@@ -518,15 +519,15 @@ class CollisionChecker:
 
     def _leave_out(self, rounds: _Rounds, worst: np.ndarray, value: np.ndarray,
                    exact: np.ndarray, frames: np.ndarray, flat: np.ndarray, t: int,
-                   pending: np.ndarray) -> None:
+                   pending: np.ndarray, levers: bool = True) -> None:
         """Close the open items that cannot raise their trajectory's shortfall found
         (``worst``, m), the cheapest bound first: the item's own bound (``value``), its
         computed neighbours' distances minus the most the distance can change
-        (:meth:`_advanced`), then steps 2 and 3 of the bounds for the ``pending`` items
-        (pairs they do not clear at rest) once the shortfall exceeds their looseness
-        there (into ``value``; once per item, the plane of step 3 only where the
-        capsules' bound is below what the item needs now, which only falls as the
-        shortfall found grows)."""
+        (:meth:`_advanced`; with ``levers``), then steps 2 and 3 of the bounds for the
+        ``pending`` items (pairs they do not clear at rest) once the shortfall exceeds
+        their looseness there (into ``value``; once per item, the plane of step 3 only
+        where the capsules' bound is below what the item needs now, which only falls as
+        the shortfall found grows)."""
         rest = rounds.open()
         need = (self._grid_thresholds[rounds.pair[rest]] - worst[rounds.sample[rest] // t]
                 + EXACT_SLACK)
@@ -536,6 +537,8 @@ class CollisionChecker:
             if way == 0:
                 found = value[rest]
             elif way == 1:
+                if not levers:
+                    continue
                 found = self._advanced(rounds, rest, exact, flat)
             else:
                 now = pending[rest] & (worst[rounds.sample[rest] // t]
