@@ -693,8 +693,10 @@ def write_markdown(path: Path, report: dict[str, Any]) -> None:
         f"--runs {report['runs']} --seed {report['seed']}` ({report['seconds']:.0f} s in all). "
         "The machine is shared: times are ratios measured in the same draw.",
         "",
-        "The physical estimate (`identification.physical.estimate.physical_estimate`): the "
-        "largest prior weight whose prediction of held-out blocks of the log is within one "
+        "The physical estimate (`identification.physical.estimate.physical_estimate`; its "
+        "prior: the symmetrised log-det divergence of each link's pseudo-inertia from the "
+        "URDF's, see docs/design/physical.md): the largest prior weight whose prediction "
+        "of held-out blocks of the log is within one "
         "standard error of the best and whose fit is at most max(1, b) noise variances "
         "above the best consistent fit (b: that fit's own excess over OLS; see "
         "docs/design/physical.md), moved, when its masses are not plausible (a link outside "

@@ -149,6 +149,28 @@ def test_nearest_consistent_makes_any_link_consistent():
     np.testing.assert_array_equal(lc.nearest_consistent(consistent), consistent)
 
 
+def test_symmetric_divergence_prices_a_link_s_times_light_as_one_s_times_heavy():
+    """The prior's divergence S: the mean of the two log-det divergences, symmetric in its
+    arguments, 2 (s + 1/s - 2) for a body scaled by s (so s and 1/s cost the same), and D
+    to second order; the one-sided D prices a link at a third of its prior's mass at less
+    than half a link at three times it."""
+    rng = np.random.default_rng(9)
+    for _ in range(5):
+        a, b = random_consistent_inertia(rng), random_consistent_inertia(rng)
+        d_ab, d_ba = lc.log_det_divergence(a, b), lc.log_det_divergence(b, a)
+        assert lc.symmetric_divergence(a, b) == pytest.approx(0.5 * (d_ab + d_ba), rel=1e-9)
+        assert lc.symmetric_divergence(a, b) == pytest.approx(lc.symmetric_divergence(b, a),
+                                                              rel=1e-9)
+        for s in (1.0 / 3.0, 3.0, 10.0):
+            assert lc.symmetric_divergence(s * a, a) == pytest.approx(2 * (s + 1 / s - 2),
+                                                                      rel=1e-8)
+        near = a + 1e-4 * (b - a)  # the consistent set is convex
+        assert lc.symmetric_divergence(near, a) == pytest.approx(lc.log_det_divergence(near, a),
+                                                                 rel=1e-3)
+        assert lc.log_det_divergence(a / 3, a) < 0.5 * lc.log_det_divergence(3 * a, a)
+    assert lc.symmetric_divergence(np.array([-1.0] + [0.0] * 9), a) == np.inf
+
+
 def test_problem_value_gradient_and_hessian_match_independent_oracles(hubo_problem):
     p = hubo_problem
     n = p["n"]
@@ -158,13 +180,13 @@ def test_problem_value_gradient_and_hessian_match_independent_oracles(hubo_probl
     rng = np.random.default_rng(8)
     theta = np.concatenate([perturbed_links(p["prior"], n, rng, 0.2),
                             rng.uniform(0.1, 1.0, 3 * n)])
-    # value: chi2 from the raw residual, divergences by eigenvalues (log_det_divergence)
+    # value: chi2 from the raw residual, divergences by eigenvalues (symmetric_divergence)
     ols = np.linalg.lstsq(p["w"], noisy, rcond=None)[0]
     sigma2 = np.sum((p["w"] @ ols - noisy) ** 2) / (noisy.size - p["base"].n_base)
     excess = (np.sum((p["w"] @ theta - noisy) ** 2) - np.sum((p["w"] @ ols - noisy) ** 2)) / sigma2
     assert problem.excess(theta) == pytest.approx(excess, rel=1e-7)
-    divergences = [lc.log_det_divergence(theta[10 * k : 10 * k + 10],
-                                         p["prior"][10 * k : 10 * k + 10]) for k in range(n)]
+    divergences = [lc.symmetric_divergence(theta[10 * k : 10 * k + 10],
+                                           p["prior"][10 * k : 10 * k + 10]) for k in range(n)]
     np.testing.assert_allclose(problem.divergences(theta), divergences, rtol=1e-9)
     grad, hess = problem.gradient_hessian(theta)
     steps = 1e-7 * np.maximum(np.abs(theta), 1e-3)
@@ -241,6 +263,31 @@ def payload_problem(robot, payload: float, noise: float, seed: int) -> dict:
             "w_val": w_val, "tau_val": w_val @ true}
 
 
+@pytest.fixture(scope="module")
+def kinova():
+    from hubo_arm.robot import load_robot
+
+    return load_robot("kinova")
+
+
+def test_a_payload_the_prior_lacks_does_not_empty_a_light_link(kinova):
+    """Kinova + 1 kg at the tool, the plain URDF (1 kg light at the last link) as the
+    prior. The data see the payload but not how the wrist's links share their mass (the
+    estimate and the truth differ there by about the noise); the prior decides, and since
+    its divergence is symmetric in scale it does not empty a light link to make room for
+    the payload. With the one-sided log-det divergence a 0.46 kg wrist link came out at
+    0.15 kg (3.2x light) on the first of these draws."""
+    for noise, seed in ((0.05, 20), (0.5, 21)):
+        p = payload_problem(kinova, 1.0, noise, seed)
+        base, n = p["base"], p["n"]
+        est = physical_estimate(p["w"], p["tau"], base, p["prior"], n,
+                                blocks=dense_blocks(p["w"], p["tau"], base, n))
+        ratio = est.theta[0 : 10 * n : 10] / p["true"][0 : 10 * n : 10]
+        assert np.max(np.maximum(ratio, 1.0 / ratio)) <= 2.5, (noise, ratio)
+        assert abs(np.sum(est.theta[0 : 10 * n : 10]) / np.sum(p["true"][0 : 10 * n : 10])
+                   - 1.0) <= 0.1
+
+
 @pytest.mark.parametrize(("name", "payload"), [("ur5", 2.0), ("hubo", 0.25)])
 def test_wrong_prior_costs_nothing_against_ols_on_a_consistent_robot(name, payload, request):
     robot = request.getfixturevalue(name)
@@ -262,9 +309,9 @@ def test_wrong_prior_costs_nothing_against_ols_on_a_consistent_robot(name, paylo
         assert est.fit_excess <= max(est.best_fit_excess, 0.0) + FIT_TOLERANCE
         larger = [s for s in est.path if s["weight"] > est.prior_weight]
         assert all(s["fit_excess"] > est.best_fit_excess + FIT_TOLERANCE for s in larger)
-        if name == "ur5" and noise == 0.05:  # the old fixed weight (0.1 x OLS residual) loses
+        if name == "ur5" and noise == 0.05:  # a fixed weight of the OLS residual's size loses
             fixed = physical_estimate(p["w"], p["tau"], base, p["prior"], n,
-                                      prior_weight=0.1 * est.degrees_of_freedom / n)
+                                      prior_weight=est.degrees_of_freedom / n)
             held_out_fixed = np.sqrt(np.mean((p["w_val"] @ fixed.theta - p["tau_val"]) ** 2))
             assert held_out_fixed > 1.1 * held_out_ols
 
@@ -473,7 +520,7 @@ def test_perfect_prior_and_no_noise_give_the_truth_with_held_out_blocks(hubo_pro
 
 
 def divergence_gradient(theta: np.ndarray, prior: np.ndarray, n: int) -> np.ndarray:
-    """d/dtheta sum_k D(J_k || J0_k) by central differences of ``log_det_divergence``
+    """d/dtheta sum_k S(J_k, J0_k) by central differences of ``symmetric_divergence``
     (eigenvalues of J0^-1 J: an implementation independent of the solver's)."""
     grad = np.empty(10 * n)
     for i in range(10 * n):
@@ -483,8 +530,8 @@ def divergence_gradient(theta: np.ndarray, prior: np.ndarray, n: int) -> np.ndar
         up[i % 10] += h
         down[i % 10] -= h
         reference = prior[10 * k : 10 * k + 10]
-        grad[i] = (lc.log_det_divergence(up, reference)
-                   - lc.log_det_divergence(down, reference)) / (2 * h)
+        grad[i] = (lc.symmetric_divergence(up, reference)
+                   - lc.symmetric_divergence(down, reference)) / (2 * h)
     return grad
 
 

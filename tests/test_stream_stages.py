@@ -148,7 +148,12 @@ def test_physical_problem_from_the_factor_equals_the_dense_one(hubo, logs):
                                  n_rows=system.rows)
     assert streamed.noise_variance == pytest.approx(dense.noise_variance, rel=1e-10)
     assert streamed.prior_weight == pytest.approx(dense.prior_weight, rel=1e-10)
-    close(streamed.theta, dense.theta, rtol=1e-9)  # an iterative solve on the same system
+    # an iterative solve on the same system: each stops where its predicted decrease is
+    # below 1e-9 noise variances, and at the small weights of the fit tolerance (1e-2 to
+    # 1e-3 here) the directions the data hardly see are that flat: the cost agrees to
+    # that, theta to about sqrt(1e-9 / weight) of its scale
+    assert streamed.cost == pytest.approx(dense.cost, abs=1e-8)
+    close(streamed.theta, dense.theta, rtol=1e-6)
     with pytest.raises(ValueError, match="n_rows"):
         physical_estimate(None, None, base, prior, hubo.nv, factor=factor, n_rows=0)
     with pytest.raises(ValueError, match="not both"):

@@ -116,9 +116,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="svd: drop singular values below RTOL x the largest (1e-8)")
     parser.add_argument("--prior-weight", type=_prior_weight, default=None,
                         help="physical: weight of the pull toward the nominal (URDF) parameters, "
-                        "in noise variances per unit of log-det divergence, or 'auto' (default: "
-                        "chosen by prediction of held-out blocks of the log, the runs or, with "
-                        "one run, 5 time windows of it; reported in params.json)")
+                        "in noise variances per unit of symmetrised log-det divergence, or "
+                        "'auto' (default: chosen by prediction of held-out blocks of the log, "
+                        "the runs or, with one run, 5 time windows of it; reported in "
+                        "params.json)")
     parser.add_argument("--cutoff", type=float, default=None,
                         help="low-pass cut-off when derivatives are estimated, Hz (default: "
                         "chosen by cross-validation on the log among "

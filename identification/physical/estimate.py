@@ -1,7 +1,8 @@
 """Physically consistent estimate of the full parameter vector (``--method physical``).
 
 Every link of the estimate has mass > 0 and a positive-definite pseudo-inertia (the
-log-det divergence is the barrier, ``problem``); friction and rotor inertia are >= 0.
+symmetrised log-det divergence to the prior is the barrier, ``problem``); friction and
+rotor inertia are >= 0.
 The data fix only the base parameters, and some of those only weakly; a prior toward
 the nominal (CAD) parameters fixes the rest. The estimate minimises
 ``chi2 + lambda * divergence`` (``problem``) at a weight ``lambda`` found on a path of
@@ -400,7 +401,8 @@ def _plausible_pick(pick: int, within: list[bool], solutions: list[np.ndarray],
 def link_report(theta: np.ndarray, nominal: np.ndarray, n_joints: int) -> list[dict]:
     """Per link (1-based): mass (kg), CoM (m), principal moments about the CoM (kg m^2,
     ascending), the smallest pseudo-inertia eigenvalue, and the distance to the nominal
-    link: ``sqrt(D(J || J0))`` (dimensionless; ``divergence_to_nominal`` is D itself).
+    link: ``sqrt(S(J, J0))``, S the prior's symmetrised log-det divergence (dimensionless;
+    ``divergence_to_nominal`` is S itself).
     """
     out = []
     for k in range(n_joints):
@@ -409,7 +411,7 @@ def link_report(theta: np.ndarray, nominal: np.ndarray, n_joints: int) -> list[d
         if ok:
             _, com, inertia_c = log_cholesky.inertia_about_com(block)
             moments = np.linalg.eigvalsh(inertia_c)
-            divergence = log_cholesky.log_det_divergence(block, nominal[k])
+            divergence = log_cholesky.symmetric_divergence(block, nominal[k])
         else:
             com = np.full(3, np.nan) if block[0] == 0 else block[1:4] / block[0]
             moments = np.full(3, np.nan)

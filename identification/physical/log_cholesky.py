@@ -211,11 +211,28 @@ def nearest_consistent(theta10: np.ndarray, relative_floor: float = 1e-6) -> np.
     return dynamic_parameters_from_pseudo_inertia(0.5 * (clipped + clipped.T))
 
 
-def log_det_divergence(theta10: np.ndarray, theta10_ref: np.ndarray) -> float:
-    """``D(J || J_ref)`` of two consistent inertias (dimensionless; inf if ``theta10`` is not)."""
+def _relative_eigenvalues(theta10: np.ndarray, theta10_ref: np.ndarray) -> np.ndarray:
+    """Eigenvalues of ``J_ref^-1 J`` (real: both symmetric, ``J_ref`` positive definite)."""
     j = pseudo_inertia(theta10)
     j_ref = pseudo_inertia(theta10_ref)
-    values = np.linalg.eigvals(np.linalg.solve(j_ref, j)).real
+    return np.linalg.eigvals(np.linalg.solve(j_ref, j)).real
+
+
+def log_det_divergence(theta10: np.ndarray, theta10_ref: np.ndarray) -> float:
+    """``D(J || J_ref) = tr(J_ref^-1 J) - log det(J_ref^-1 J) - 4`` of two consistent
+    inertias (dimensionless; inf if ``theta10`` is not)."""
+    values = _relative_eigenvalues(theta10, theta10_ref)
     if np.any(values <= 0):
         return float("inf")
     return float(np.sum(values - 1.0 - np.log(values)))
+
+
+def symmetric_divergence(theta10: np.ndarray, theta10_ref: np.ndarray) -> float:
+    """``S(J, J_ref) = [D(J || J_ref) + D(J_ref || J)] / 2 = [tr(J_ref^-1 J) + tr(J^-1 J_ref)]
+    / 2 - 4``, the physical estimate's prior (dimensionless; inf if ``theta10`` is not
+    consistent). A link scaled by s and one scaled by 1/s are equally far:
+    ``S(s J, J) = 2 (s + 1/s - 2)``; to second order it equals ``D``."""
+    values = _relative_eigenvalues(theta10, theta10_ref)
+    if np.any(values <= 0):
+        return float("inf")
+    return float(0.5 * np.sum(values + 1.0 / values - 2.0))

@@ -5,7 +5,7 @@ the friction and armature values). Cost (dimensionless, chi-square units)::
 
     f(theta) = excess(theta) + prior_weight * prior(theta),   extras >= 0 (f0 signed),
     excess(theta) = chi2(theta) - chi2(OLS) = ||A (theta - theta_ols)||^2,
-    prior(theta)  = sum_links D(J_k || J0_k) + sum_extras ((x_i - x0_i) / s_i)^2.
+    prior(theta)  = sum_links S(J_k, J0_k) + sum_extras ((x_i - x0_i) / s_i)^2.
 
 - ``chi2(theta) = ||sqrt(w) (W theta - tau)||^2 / sigma^2``: residual energy in units of the
   torque noise variance ``sigma^2 = E_ols / (rows - n_base)``, estimated from the residual
@@ -15,16 +15,24 @@ the friction and armature values). Cost (dimensionless, chi-square units)::
   quadratic form in p + 1 rows; ``compress_base``), so an iteration costs the same for
   any number of samples, and a streamed reduction gives the same factor. On noise-free
   data ``E_ols`` is floored at ``RESIDUAL_FLOOR`` times the torque energy.
-- ``D(J || J0) = tr(J0^-1 J) - log det(J0^-1 J) - 4``: log-det divergence of a link's
-  pseudo-inertia ``J`` (linear in the link's ten parameters) from the nominal one. It is
-  convex in theta and infinite on the boundary of the consistent set, so it is also the
-  barrier that keeps every link a rigid body: ``f`` is strictly convex on the open set of
-  consistent theta with extras >= 0.
+- ``S(J, J0) = [D(J || J0) + D(J0 || J)] / 2 = [tr(J0^-1 J) + tr(J^-1 J0)] / 2 - 4``: the
+  symmetrised log-det divergence of a link's pseudo-inertia ``J`` (linear in the link's
+  ten parameters) from the nominal one, ``D(J || J0) = tr(J0^-1 J) - log det(J0^-1 J) - 4``
+  (``log_cholesky.symmetric_divergence``). It is convex in theta (``tr(J^-1 J0)`` is) and
+  infinite on the boundary of the consistent set, so it is also the barrier that keeps
+  every link a rigid body: ``f`` is strictly convex on the open set of consistent theta
+  with extras >= 0. Symmetric in scale, ``S(s J0, J0) = 2 (s + 1/s - 2)``: a link 3x too
+  light is as far from its prior as one 3x too heavy, as the plausibility range
+  (0.3x-3x) judges them. The one-sided ``D`` grows only like ``-4 log s`` as a link
+  vanishes (``D(s J0 || J0) = 4 (s - 1 - log s)``: 3x light 1.7, 3x heavy 3.6), so the
+  prior itself preferred emptying a light link to growing another (design note). To
+  second order ``S`` equals ``D`` (the weight keeps its meaning near the prior).
 - ``s_i = ||sqrt(w) tau|| / ||sqrt(w) W_i||``: the friction or armature value that alone
   would explain the whole torque (a tie breaker, e.g. ``Ia_1`` against ``Izz_1``).
 
 ``solve`` minimises ``f`` by damped Newton steps in theta (exact gradient and Hessian;
-Hessian of ``-log det J``: ``tr(J^-1 E_i J^-1 E_j)``), projected on ``extras >= 0`` with
+Hessian of ``tr(J^-1 J0)``: ``tr(F_i F_j G) + tr(F_j F_i G)``, ``F_i = J^-1 E_i``,
+``G = J^-1 J0``), projected on ``extras >= 0`` with
 the extras held at 0 whose gradient pushes them below (projected Newton), and a
 backtracking line search that keeps every pseudo-inertia positive definite. Each step
 is solved as a least-squares problem in the square roots of the data and prior
@@ -246,11 +254,9 @@ class PhysicalProblem:
         self.prior_vector = theta_prior  # the prior as given (full vector)
         self.extra_prior = theta_prior[self.n_std :]
         self.nominal = nominal_links(theta_prior, n_joints)
-        j0 = np.array([log_cholesky.pseudo_inertia(b) for b in self.nominal])
-        j0_inv = np.linalg.inv(j0)
-        # tr(J0^-1 J) = trace_weights[k] @ theta_k; the constant log det(J0) + 4
-        self.trace_weights = np.einsum("kab,iba->ki", j0_inv, BASIS)
-        self.divergence_offset = np.linalg.slogdet(j0)[1] - 4.0
+        self.j0 = np.array([log_cholesky.pseudo_inertia(b) for b in self.nominal])
+        # tr(J0^-1 J) = trace_weights[k] @ theta_k
+        self.trace_weights = np.einsum("kab,iba->ki", np.linalg.inv(self.j0), BASIS)
         self.theta0 = np.concatenate(
             [self.nominal.reshape(-1),
              _initial_extras(r, self.nominal.reshape(-1), self.n_std, self.nonnegative)]
@@ -268,12 +274,16 @@ class PhysicalProblem:
         return float(d @ d)
 
     def divergences(self, theta: np.ndarray) -> np.ndarray:
-        """``D(J_k || J0_k)`` per link (inf where a link is not consistent)."""
+        """``S(J_k, J0_k)`` per link (inf where a link is not consistent)."""
         j = self.pseudo_inertias(theta)
-        sign, logdet = np.linalg.slogdet(j)
         links = np.asarray(theta[: self.n_std]).reshape(self.n_joints, N_LINK)
-        d = np.einsum("ki,ki->k", self.trace_weights, links) - logdet + self.divergence_offset
-        return np.where(sign > 0, d, np.inf)
+        out = np.full(self.n_joints, np.inf)
+        ok = np.linalg.eigvalsh(j)[:, 0] > 0
+        if np.any(ok):
+            back = np.einsum("kaa->k", np.linalg.solve(j[ok], self.j0[ok]))  # tr(J^-1 J0)
+            forth = np.einsum("ki,ki->k", self.trace_weights[ok], links[ok])  # tr(J0^-1 J)
+            out[ok] = 0.5 * (forth + back) - 4.0
+        return out
 
     def prior(self, theta: np.ndarray) -> float:
         """The unweighted prior term: link divergences plus the extras' squares."""
@@ -302,9 +312,12 @@ class PhysicalProblem:
         n_std = self.n_std
         grad = np.empty(self.n_columns)
         j_inv = np.linalg.inv(self.pseudo_inertias(theta))
-        f = np.einsum("kab,ibc->kiac", j_inv, BASIS)  # J^-1 E_i per link
-        grad[:n_std] = (self.trace_weights - np.einsum("kiaa->ki", f)).reshape(-1)
-        link_hess = np.einsum("kiab,kjba->kij", f, f)
+        f = np.einsum("kab,ibc->kiac", j_inv, BASIS)  # F_i = J^-1 E_i per link
+        fg = np.einsum("kiab,kbc->kiac", f, j_inv @ self.j0)  # F_i G, G = J^-1 J0
+        # d tr(J^-1 J0) / d theta_i = -tr(F_i G); its Hessian tr(F_i F_j G) + tr(F_j F_i G)
+        grad[:n_std] = 0.5 * (self.trace_weights - np.einsum("kiaa->ki", fg)).reshape(-1)
+        h = np.einsum("kiab,kjba->kij", f, fg)
+        link_hess = 0.5 * (h + np.transpose(h, (0, 2, 1)))
         inv2 = self.extra_inverse_scales**2
         grad[n_std:] = 2.0 * inv2 * (theta[n_std:] - self.extra_prior)
         return grad, link_hess, 2.0 * inv2
