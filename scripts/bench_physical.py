@@ -706,6 +706,10 @@ def write_markdown(path: Path, report: dict[str, Any]) -> None:
         "without the one-standard-error step and the fit bound) and the old automatic rule "
         "(fit within 1 noise variance of the best consistent fit, no blocks).",
         "",
+        "Why the one-sided log-det prior emptied the kinova's light wrist links, and what the "
+        "held-out ratio measures on a payload arm without model error (the UR5): "
+        "docs/design/physical.md (\"The prior\", \"Limits\").",
+        "",
         *simulated_markdown(report),
         *kuka_markdown(report.get("kuka")),
         "## Reading",
