@@ -18,8 +18,8 @@ held-out error against OLS's (the unconstrained estimate; target <= 1.02), the w
 link-mass ratio to the truth ``max(m / m_true, m_true / m)`` (target <= 3.33, i.e.
 0.3x-3x), the total-mass error (target within 10 %), the solver status, the prior weight
 and the time against OLS's (same run). Estimators: the default (held-out blocks: 5
-contiguous time blocks of the run), the held-out minimum of its path, and the old
-automatic rule (fit tolerance, no blocks).
+contiguous time blocks of the run), the held-out minimum of its path, and the rule
+without blocks (the largest weight within the fit bound; a run too short to cut).
 
 Part 2, the real KUKA LWR4+ logs (``shared/data/kuka_lwr4``, skipped when absent):
 identify on measurements_2 + 3 (and, through the stages, on measurements_2 alone and on
@@ -116,7 +116,7 @@ TARGET_RATIO = 1.0 / MASS_RATIO_RANGE[0]
 TARGET_TOTAL_SIM = 0.10
 ESTIMATORS = {"physical": "physical, held-out blocks (default)",
               "physical_min": "physical, held-out minimum",
-              "physical_tolerance": "physical, fit tolerance (old automatic rule)"}
+              "physical_tolerance": "physical, without blocks (fit bound alone)"}
 KUKA_RIDGE_README = 0.266  # N m, the data's README (ridge, 2026-12-16 main)
 
 
@@ -665,7 +665,7 @@ def reading(report: dict[str, Any]) -> list[str]:
                 + f", noise {noise} N m: held-out {d['heldout_vs_ols']['mean']:.3f} x OLS's "
                 f"(worst {d['heldout_vs_ols']['max']:.3f}), worst link-mass ratio "
                 f"{d['worst_mass_ratio']['max']:.2f}, total within {100 * worst_total:.1f} %, "
-                f"time {d['time_vs_ols']['mean']:.1f} x OLS's; old rule: held-out "
+                f"time {d['time_vs_ols']['mean']:.1f} x OLS's; without blocks: held-out "
                 f"{s['physical_tolerance']['heldout_vs_ols']['mean']:.3f} x, worst ratio "
                 f"{s['physical_tolerance']['worst_mass_ratio']['max']:.2f}; targets "
                 + ("met." if met else "NOT all met."))
@@ -693,16 +693,23 @@ def write_markdown(path: Path, report: dict[str, Any]) -> None:
         f"--runs {report['runs']} --seed {report['seed']}` ({report['seconds']:.0f} s in all). "
         "The machine is shared: times are ratios measured in the same draw.",
         "",
-        "The physical estimate (`identification.physical.estimate.physical_estimate`): the "
-        "largest prior weight whose prediction of held-out blocks of the log is within one "
+        "The physical estimate (`identification.physical.estimate.physical_estimate`; its "
+        "prior: the symmetrised log-det divergence of each link's pseudo-inertia from the "
+        "URDF's, see docs/design/physical.md): the largest prior weight whose prediction "
+        "of held-out blocks of the log is within one "
         "standard error of the best and whose fit is at most max(1, b) noise variances "
         "above the best consistent fit (b: that fit's own excess over OLS; see "
         "docs/design/physical.md), moved, when its masses are not plausible (a link outside "
         "0.3x-3x of the URDF's or the total off by more than 25 %), to the best-predicting "
         "weight within that fit bound whose masses are. For comparison: the held-out "
         "minimum (the same path, "
-        "without the one-standard-error step and the fit bound) and the old automatic rule "
-        "(fit within 1 noise variance of the best consistent fit, no blocks).",
+        "without the one-standard-error step and the fit bound) and the rule without blocks "
+        "(the largest weight within the same fit bound, as for a run too short to cut; "
+        "before 2026-12-24 the fit within 1 noise variance of the best consistent fit).",
+        "",
+        "Why the one-sided log-det prior emptied the kinova's light wrist links, and what the "
+        "held-out ratio measures on a payload arm without model error (the UR5): "
+        "docs/design/physical.md (\"The prior\", \"Limits\").",
         "",
         *simulated_markdown(report),
         *kuka_markdown(report.get("kuka")),
