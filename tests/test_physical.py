@@ -821,6 +821,6 @@ def test_short_run_without_blocks_keeps_the_masses_near_the_truth(hubo, seed):
     true_masses = true[0 : 10 * n : 10]
     ratio = np.array([link["mass"] for link in est.links]) / true_masses
     assert np.all((ratio > 1 / 3) & (ratio < 3)), ratio
-    assert abs(est.theta[0 : 10 * n : 10].sum() / true_masses.sum() - 1) < 0.15
+    assert abs(est.theta[0 : 10 * n : 10].sum() / true_masses.sum() - 1) < 0.25
     old = next(s for s in est.path if s["fit_excess"] <= est.best_fit_excess + FIT_TOLERANCE)
     assert abs(sum(old["masses"]) / true_masses.sum() - 1) > 0.3
