@@ -674,3 +674,28 @@ def test_cli_exits_1_naming_the_optional_stages_that_failed(tmp_path, monkeypatc
         "stages": {"identify": {"seconds": 1.0, "status": "done"}}, "seconds": 1.0,
         "report": {"markdown": "r.md", "html": "r.html"}})
     assert main(["pipeline", "--out", str(tmp_path), "--quiet"]) == 0
+
+
+def test_report_says_which_links_prior_came_from_boxes(run, tmp_path):
+    import shutil
+
+    from hubo_arm.report import write_report
+
+    out, manifest, _ = run
+    if manifest["stages"]["identify_physical"]["status"] != "done":
+        pytest.skip(manifest["stages"]["identify_physical"]["status"])
+    copy = tmp_path / "run"
+    shutil.copytree(out, copy)
+    path = copy / LAYOUT["physical_params"]
+    physical = json.loads(path.read_text())
+    physical["estimator"]["prior_from_geometry"] = {
+        "links": [5], "density": 1234.5, "shapeless_mass": None,
+        "boxes": [{"link": 5, "lower": [0, 0, 0], "upper": [0.1, 0.1, 0.1],
+                   "source": "collision shapes", "mass": 1.2345}]}
+    physical["plausibility"]["links"][4]["mass_ratio"] = None  # a prior without mass
+    path.write_text(json.dumps(physical))
+    md_path, _ = write_report(copy)
+    text = md_path.read_text()
+    assert "The URDF gives no mass for link(s) 5" in text and "1234.5 kg/m^3" in text
+    rows = md_tables(text)["plausibility"]
+    assert len(rows) == 1 + 6 + 1 and rows[5][0].startswith("5 (")
