@@ -824,3 +824,16 @@ def test_short_run_without_blocks_keeps_the_masses_near_the_truth(hubo, seed):
     assert abs(est.theta[0 : 10 * n : 10].sum() / true_masses.sum() - 1) < 0.25
     old = next(s for s in est.path if s["fit_excess"] <= est.best_fit_excess + FIT_TOLERANCE)
     assert abs(sum(old["masses"]) / true_masses.sum() - 1) > 0.3
+
+
+def test_a_stall_below_a_twentieth_of_a_noise_variance_counts_as_converged():
+    # rounding stops the line search; what is left is below anything the weight path
+    # compares (the fit bound is at least one noise variance): converged, else stalled
+    from identification.physical.problem import STALL_TOLERANCE, _stalled
+
+    assert STALL_TOLERANCE <= 0.1 * FIT_TOLERANCE
+    theta = np.zeros(3)
+    done = _stalled(theta, 8, 0.012, 2.0 * STALL_TOLERANCE)  # TIAGo quick: 0.006 left
+    assert done.converged and done.status == "converged" and done.decrement == 0.006
+    stuck = _stalled(theta, 8, 0.5, 2.0 * STALL_TOLERANCE)
+    assert not stuck.converged and stuck.status == "line search stalled"

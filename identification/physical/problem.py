@@ -57,6 +57,10 @@ from identification.regressor.parameters import standard_parameter_names
 EXTRA_PREFIXES = ("fv_", "fc_", "f0_", "Ia_")
 SIGNED_PREFIXES = ("f0_",)  # a constant friction offset may have either sign
 RESIDUAL_FLOOR = 1e-12  # relative to the torque energy: the noise-free case
+# noise variances: a predicted decrease left when rounding stops the line search that
+# no choice on the weight path can see (the fit bound is at least one noise variance,
+# the held-out standard errors of the order of one or more)
+STALL_TOLERANCE = 0.05
 # d J / d theta10: pseudo_inertia is linear in the ten parameters
 BASIS = np.array([log_cholesky.pseudo_inertia(e) for e in np.eye(N_LINK)])  # (10, 4, 4)
 
@@ -370,13 +374,16 @@ class PhysicalProblem:
         return step, grad, -float(grad[free] @ step[free])
 
     def solve(self, theta_start: np.ndarray, tol: float = 1e-9,
-              max_iterations: int = 200, stall_tol: float = 1e-3) -> SolveResult:
+              max_iterations: int = 200, stall_tol: float = STALL_TOLERANCE) -> SolveResult:
         """Minimise ``f`` at the current prior weight from a feasible ``theta_start``.
 
         Converged when half the Newton decrement ``g^T H^-1 g / 2`` (the predicted
         decrease of ``f``, in noise variances) is below ``tol``, or below ``stall_tol``
         (or 1e-9 times ``f``) when rounding makes the line search shorten the step
-        (clean data, where the data term's curvature is 1e10 times the prior's).
+        (clean data, where the data term's curvature is 1e10 times the prior's; or a
+        short run whose Hessian is so ill-conditioned that the decrement itself is
+        rounding: TIAGo's quick pipeline stalled at 0.006 noise variances with steps of
+        5e-10).
         """
         theta = np.array(theta_start, dtype=float)
         n_std = self.n_std
