@@ -819,3 +819,17 @@ def test_a_ros_bag_gets_one_line_saying_what_to_export(tmp_path, suffix):
     assert result.returncode == 2 and result.stderr.count("\n") == 1
     assert f"unknown data format '{suffix}'" in result.stderr
     assert ("export its joint states" in result.stderr) == (suffix != ".xyz")
+
+
+def test_a_utf16_csv_gets_one_line_saying_how_to_save_it(tmp_path):
+    from tests.conftest import run_cli
+
+    text = "t,q_LSP,tau_LSP\n0,0.1,0.2\n0.01,0.1,0.2\n"
+    (tmp_path / "u16.csv").write_text(text, encoding="utf-16")  # with its BOM
+    (tmp_path / "latin.csv").write_bytes(text.replace("0.2", "\xe9").encode("latin-1"))
+    for name, needle in (("u16.csv", "a UTF-16 text file: save it as a UTF-8 CSV file"),
+                         ("latin.csv", "not a text CSV file (not UTF-8)")):
+        result = run_cli("identify", "--data", str(tmp_path / name), "--out",
+                         str(tmp_path / "p.json"))
+        assert result.returncode == 2 and result.stderr.count("\n") == 1, result.stderr
+        assert needle in result.stderr

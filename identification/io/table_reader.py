@@ -44,12 +44,26 @@ def _stderr_note(message: str) -> None:
     print(f"note: {message}", file=sys.stderr, flush=True)
 
 
+def not_text_csv(path: str | os.PathLike) -> str:
+    """The one-line error for a CSV file that is not UTF-8 text: says so of UTF-16 (what
+    spreadsheets on Windows write as "Unicode text"), which can be saved as UTF-8."""
+    path = Path(path)
+    try:
+        with open(path, "rb") as handle:
+            head = handle.read(2)
+    except OSError:
+        head = b""
+    if head in (b"\xff\xfe", b"\xfe\xff"):
+        return f"{path}: a UTF-16 text file: save it as a UTF-8 CSV file"
+    return f"{path}: not a text CSV file (not UTF-8)"
+
+
 def parse_header(path: Path, line: bytes) -> tuple[list[str], str]:
     """Column names and separator of a CSV header line (bytes, BOM and quotes allowed)."""
     try:
         text = line.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
-        raise ValueError(f"{path}: not a text CSV file (the header is not UTF-8)") from exc
+        raise ValueError(not_text_csv(path)) from exc
     text = text.strip("\r\n")
     if "," in text:
         delimiter = ","

@@ -28,7 +28,7 @@ import pinocchio as pin
 
 from identification.errors import DataError, InputError
 from identification.io.atomic import atomic_write
-from identification.io.table_reader import unknown_format
+from identification.io.table_reader import not_text_csv, unknown_format
 from identification.regressor.observation import ColumnSet, observation_matrix, stack_torques
 from identification.signal.filters import (
     DEFAULT_CUTOFF,
@@ -214,7 +214,7 @@ def _read_csv(path: Path) -> tuple[dict[str, np.ndarray], Callable[[int], str]]:
         with open(path, encoding="utf-8-sig") as handle:  # -sig: a UTF-8 BOM is skipped
             header = handle.readline()
     except UnicodeDecodeError as exc:
-        raise ValueError(f"{path}: not a text CSV file") from exc
+        raise ValueError(not_text_csv(path)) from exc
     if "," not in header:
         for separator, label in ((";", "';'"), ("\t", "tabs"), ("|", "'|'")):
             if separator in header:

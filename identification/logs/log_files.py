@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from identification.errors import DataError
-from identification.io.table_reader import unknown_format
+from identification.io.table_reader import not_text_csv, unknown_format
 from identification.logs.column_map import ColumnMap, missing_source
 
 ABSOLUTE_STAMPS = 1e8  # s: a first stamp later than this (3.2 years) is a date (Unix epoch)
@@ -136,7 +136,7 @@ def read_table(path: str | os.PathLike, needed: Callable[[str], bool] | None = N
     try:
         text = path.read_text(encoding="utf-8")
     except UnicodeDecodeError as exc:
-        raise ValueError(f"{path}: not a text CSV file") from exc
+        raise ValueError(not_text_csv(path)) from exc
     lines = [(n + 1, line) for n, line in enumerate(text.splitlines())
              if line.strip() and not line.lstrip().startswith("#")]
     if not lines:
