@@ -705,15 +705,11 @@ def _plausibility(report: Report, files: RunFiles) -> None:
         "each other when the weight of the prior is chosen) or give `--prior-weight`."))
     filled = (physical.estimator or {}).get("prior_from_geometry") if physical else None
     if isinstance(filled, dict) and filled.get("links"):
-        scales = [f"{fmt(filled.get('density'))} kg/m^3 for the links with collision shapes"
-                  if filled.get("density") is not None else "",
-                  f"{fmt(filled.get('shapeless_mass'))} kg each for those without"
-                  if filled.get("shapeless_mass") is not None else ""]
-        report.add(Para(
-            f"The URDF gives no mass for link(s) {', '.join(map(str, filled['links']))}: "
-            "their prior is a solid box of each link's extent, "
-            f"{', '.join(x for x in scales if x)}, the scales that fit the log best "
-            "(`estimator.prior_from_geometry`); their masses are judged against it."))
+        from identification.physical.missing_prior import describe
+
+        text = describe(filled)
+        report.add(Para(f"{text[0].upper()}{text[1:]} (`estimator.prior_from_geometry`); "
+                        "their masses are judged against it."))
     rows = []
     for link in check["links"]:
         extent = (f"{link.get('extent_source', '-')}, diagonal "

@@ -33,12 +33,9 @@ from hubo_arm.profile import FourierPreset
 from hubo_arm.results.excite import ExciteResult
 from hubo_arm.robot import Robot, resolve_robot
 from hubo_arm.settings import with_changes
-from identification.errors import InputError, LimitError, SolverError
-from identification.estimation.estimators import (
-    DEFAULT_MAX_CONDITION,
-    equilibrated_condition,
-    weakest_combination,
-)
+from identification.errors import DataError, InputError, LimitError, SolverError
+from identification.estimation.estimators import DEFAULT_MAX_CONDITION
+from identification.estimation.estimators import check_conditioning as identify_check
 from identification.excitation.check import (
     trajectory_criterion,
     trajectory_regressor,
@@ -260,27 +257,20 @@ def check_conditioning(robot: Robot, base, trajectory: FourierTrajectory, n_samp
 
 def warn_if_identify_refuses(robot: Robot, base, trajectory: FourierTrajectory,
                              columns: ColumnSet | None) -> str | None:
-    """A warning (stderr; returned) when the trajectory's base regressor at the
-    identification rate is above identify's default condition limit both as it is and with
-    unit columns (``estimators.check_conditioning``): identify would refuse its data.
-    Names the least excited combination."""
+    """A warning (stderr; returned) when identify's own check at its default limit
+    (``estimators.check_conditioning``: rank, then the condition number as it is and with
+    unit columns) refuses the trajectory's base regressor at the identification rate;
+    it names the least excited combination."""
     n_ident = max(2, int(round(trajectory.period * IDENTIFICATION_RATE)))
     w = trajectory_regressor(robot.model, base, trajectory, n_ident, columns)
-    s = np.linalg.svd(w, compute_uv=False)
-    cond = float(s[0] / s[-1]) if s[-1] > 0 else float("inf")
-    if cond <= DEFAULT_MAX_CONDITION:
-        return None
-    scaled = equilibrated_condition(w)
-    if scaled <= DEFAULT_MAX_CONDITION:
-        return None
-    names = list(base.names)
-    message = (f"the trajectory's base regressor has condition number {cond:.4g} ({scaled:.4g} "
-               f"with unit columns), above identify's limit {DEFAULT_MAX_CONDITION:.3g}: "
-               f"identify will refuse its data (least excited: "
-               f"{weakest_combination(w, names) or 'unnamed'}); raise --iterations or "
-               "--period, or widen the joints' ranges")
-    warn_always(message)
-    return message
+    try:
+        identify_check(w, DEFAULT_MAX_CONDITION, list(base.names))
+    except DataError as exc:
+        message = (f"identify will refuse this trajectory's data ({exc}); raise --iterations "
+                   "or --period, or widen the joints' ranges")
+        warn_always(message)
+        return message
+    return None
 
 
 @dataclass

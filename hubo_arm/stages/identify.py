@@ -395,7 +395,7 @@ class Fit:
 def _physical(system: ReducedSystem, base: BaseParameters, robot: Robot, columns: ColumnSet,
               options: dict[str, Any], blocks: list[ReducedSystem] | None = None,
               blocks_text: str = "none",
-              ) -> tuple[Estimate, np.ndarray, list[dict[str, Any]]]:
+              ) -> tuple[Estimate, np.ndarray, list[dict[str, Any]], np.ndarray]:
     """The physically consistent estimate on the reduced system, its uncertainty from OLS,
     and the prior it was drawn to (the URDF's; a box of fitted mass for each link the
     URDF gives no mass, ``missing_prior``); ``blocks``: the held-out blocks its prior
@@ -483,14 +483,9 @@ def say_physical(fit: Fit, say: Callable[[str], None], warn: Callable[[str], Non
         say(f"identify: physical: {extras['plausibility_step']}")
     filled = extras.get("prior_from_geometry")
     if filled:  # on stderr: the prior is not the URDF's for these links
-        scales = [f"{filled['density']:.4g} kg/m^3 for those with collision shapes"
-                  if filled.get("density") is not None else "",
-                  f"{filled['shapeless_mass']:.4g} kg each for those without"
-                  if filled.get("shapeless_mass") is not None else ""]
-        warn(f"the URDF gives no mass for link(s) {', '.join(map(str, filled['links']))}: "
-             "their prior is a solid box of each link's extent, "
-             f"{', '.join(x for x in scales if x)}, the scales that fit the log best "
-             f"({sum(b['mass'] for b in filled['boxes']):.4g} kg in all)")
+        from identification.physical.missing_prior import describe
+
+        warn(describe(filled))
     for flag in check["flags"]:
         warn(flag)
     error = check["total_mass_error"]

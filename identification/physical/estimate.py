@@ -311,13 +311,14 @@ def _result(problem: PhysicalProblem, base: BaseParameters, n_joints: int, rule:
     fits = [path[i]["fit_excess"] for i in candidates]
     best_fit = min(fits)
     se = best_heldout = best_weight = chosen_heldout = float("nan")
-    fit_limit = float("nan")
+    # the automatic rules' fit bound: at most max(FIT_TOLERANCE, best_fit) above the best
+    # consistent fit
+    fit_limit = (float("nan") if rule == RULE_GIVEN
+                 else max(best_fit, 0.0) + max(FIT_TOLERANCE, best_fit))
     plausible_step = ""
     if rule == RULE_BLOCKS:
         sub = np.array([table[i] for i in candidates])
         pick, best, se = one_standard_error(sub)
-        # the fit bound: at most max(FIT_TOLERANCE, best_fit) above the best consistent fit
-        fit_limit = max(best_fit, 0.0) + max(FIT_TOLERANCE, best_fit)
         bound = next(k for k, f in enumerate(fits) if f <= fit_limit)
         pick = max(pick, bound)
         pick, plausible_step = _plausible_pick(
@@ -329,7 +330,6 @@ def _result(problem: PhysicalProblem, base: BaseParameters, n_joints: int, rule:
         best_weight = path[candidates[best]]["weight"]
         chosen_heldout = float(sub[pick].sum())
     elif rule == RULE_TOLERANCE:
-        fit_limit = max(best_fit, 0.0) + max(FIT_TOLERANCE, best_fit)
         chosen = next(i for i, f in zip(candidates, fits, strict=True) if f <= fit_limit)
     else:
         chosen = candidates[-1]

@@ -50,6 +50,19 @@ class FilledPrior:
                         "collision shapes, one mass for those without, fitted to the log"}
 
 
+def describe(summary: dict) -> str:
+    """One sentence from a ``FilledPrior.summary()`` record: the links given a box and the
+    scales the log fitted (for stderr and the report)."""
+    scales = [f"{summary['density']:.5g} kg/m^3 for those with collision shapes"
+              if summary.get("density") is not None else "",
+              f"{summary['shapeless_mass']:.5g} kg each for those without"
+              if summary.get("shapeless_mass") is not None else ""]
+    return (f"the URDF gives no mass for link(s) {', '.join(map(str, summary['links']))}: "
+            "their prior is a solid box of each link's extent, "
+            f"{', '.join(x for x in scales if x)}, the scales that fit the log best "
+            f"({sum(b['mass'] for b in summary['boxes']):.4g} kg in all)")
+
+
 def massless_links(theta_prior: np.ndarray, n_joints: int) -> list[int]:
     """0-based links whose prior mass is not positive (or not finite)."""
     masses = np.asarray(theta_prior, dtype=float)[0 : N_LINK * n_joints : N_LINK]
