@@ -27,7 +27,7 @@ from hubo_arm.errors import HuboArmError
 from hubo_arm.profile import GENERIC, RobotProfile
 from hubo_arm.profiles import profile_for
 from identification.regressor.parameters import standard_parameter_names, standard_parameters
-from identification.urdf.checks import UrdfReport, check_urdf, joint_kinds
+from identification.urdf.checks import UrdfReport, check_urdf, end_couplings, joint_kinds
 from identification.urdf.reader import (
     read_armature,
     rename_links_named_like_joints,
@@ -392,7 +392,8 @@ def load_robot(name_or_path: str | Path = "hubo_arm", joints: list[str] | None =
     """Load ``"hubo_arm"``, a URDF path, or an example-robot-data robot name.
 
     Joints not kept are locked at their neutral value (``pinocchio.buildReducedModel``):
-    by default the gripper, finger and hand joints; with ``joints=`` every joint not named.
+    by default the gripper, finger and hand joints and the ``<mimic>`` couplings at the
+    end of the arm (``locked_by_default``); with ``joints=`` every joint not named.
     Gravity is -9.81 m/s^2 along the base z axis.
     """
     name, urdf_path, tool_frame, package_dirs = _resolve(name_or_path)
@@ -405,9 +406,12 @@ def load_robot(name_or_path: str | Path = "hubo_arm", joints: list[str] | None =
                                "to keep", joint=twice[0])
     text = _urdf_text(urdf_path)
     package_dirs = list(dict.fromkeys([*package_dirs, *ros_package_dirs(text, urdf_path)]))
-    report = _check_content(text, urdf_path, joints)
+    kinds = joint_kinds(text, str(urdf_path))
+    coupled = end_couplings(text, str(urdf_path), frozenset(
+        n for n in kinds if LOCKED_BY_DEFAULT.search(n)))
+    report = _check_content(text, urdf_path, joints, coupled)
     model, visual, collision = _build_models(text, urdf_path, package_dirs)
-    locked = _locked_joints(model, urdf_path, joints, report.fixed_by_limits)
+    locked = _locked_joints(model, urdf_path, joints, report.fixed_by_limits, coupled)
     model, visual, collision = _serial_chain(model, visual, collision, urdf_path, locked)
     model.gravity = pin.Motion(np.array([0, 0, -9.81, 0, 0, 0]))
     names = [model.names[j] for j in range(1, model.njoints)]
@@ -420,7 +424,7 @@ def load_robot(name_or_path: str | Path = "hubo_arm", joints: list[str] | None =
     else:
         q_exc_lower, q_exc_upper = q_lower.copy(), q_upper.copy()
     if tool_frame is None or not model.existFrame(tool_frame):
-        tool_frame = _chain_end_frame(model)
+        tool_frame = _chain_end_frame(model, text)
     return Robot(
         name=name,
         urdf_path=urdf_path,
@@ -481,11 +485,18 @@ def _build_models(text: str, urdf_path: Path, package_dirs: list[str]
     return model, visual, collision
 
 
+def locked_by_default(names: list[str], coupled: list[str]) -> list[str]:
+    """The joints locked when no joints are given: gripper, finger and hand joints by
+    name, and the ``coupled`` ones (``end_couplings``: a gripper's mechanism whatever its
+    names, such as a drive joint and its knuckles)."""
+    return [n for n in names if LOCKED_BY_DEFAULT.search(n) or n in coupled]
+
+
 def _locked_joints(model: pin.Model, urdf_path: Path, joints: list[str] | None,
-                   fixed_by_limits: dict[str, float]) -> list[str]:
-    """The joints to lock: those not in ``joints``, or by default the gripper, finger and
-    hand joints and those whose limits are equal (warned about); HuboArmError for an
-    unknown joint or a kept joint that cannot move."""
+                   fixed_by_limits: dict[str, float], coupled: list[str]) -> list[str]:
+    """The joints to lock: those not in ``joints``, or by default ``locked_by_default``'s
+    and those whose limits are equal (warned about); HuboArmError for an unknown joint or
+    a kept joint that cannot move."""
     all_names = [model.names[j] for j in range(1, model.njoints)]
     if joints is not None:
         unknown = [n for n in joints if n not in all_names]
@@ -501,7 +512,7 @@ def _locked_joints(model: pin.Model, urdf_path: Path, joints: list[str] | None,
                 f"limits are both {value:.6g}; leave it out of the joints (it is then locked "
                 "there) or give it a range", joint=cannot[0], value=value)
         return [n for n in all_names if n not in joints]
-    locked = [n for n in all_names if LOCKED_BY_DEFAULT.search(n)]
+    locked = locked_by_default(all_names, coupled)
     fixed = [n for n in all_names if n in fixed_by_limits and n not in locked]
     _warn_once(urdf_path, "fixed", fixed, lambda names: (
         f"{urdf_path}: joint{'s' if len(names) > 1 else ''} {', '.join(names)} cannot move "
@@ -509,12 +520,34 @@ def _locked_joints(model: pin.Model, urdf_path: Path, joints: list[str] | None,
     return locked + fixed
 
 
-def _chain_end_frame(model: pin.Model) -> str:
-    """The last frame the last joint carries (a locked side branch, such as a second
-    finger, hangs from an earlier joint and is not the tool)."""
+def _chain_end_frame(model: pin.Model, text: str) -> str:
+    """The tool frame: from the last joint's child link, down the URDF's fixed joints
+    while they do not branch (a tool0 or TCP link at the end of a chain; a gripper's
+    base where its locked fingers hang from it). A locked moving joint is not followed;
+    a locked side branch hanging from an earlier joint (a second finger) is not carried."""
     last = model.njoints - 1
     carried = [f.name for f in model.frames if f.parentJoint == last]
-    return carried[-1] if carried else model.frames[len(model.frames) - 1].name
+    if not carried:
+        return model.frames[len(model.frames) - 1].name
+    bodies = {f.name for f in model.frames
+              if f.parentJoint == last and f.type == pin.FrameType.BODY}
+    fixed_children: dict[str, list[str]] = {}
+    link = None
+    for joint in etree.fromstring(text.encode("utf-8")).findall("joint"):
+        parent, child = joint.find("parent"), joint.find("child")
+        if parent is None or child is None:
+            continue
+        if joint.get("type") == "fixed":
+            fixed_children.setdefault(parent.get("link", ""), []).append(child.get("link", ""))
+        if joint.get("name") == model.names[last]:
+            link = child.get("link", "")
+    if link not in bodies:
+        return carried[-1]
+    while True:
+        below = [c for c in fixed_children.get(link, []) if c in bodies]
+        if len(below) != 1:
+            return link
+        link = below[0]
 
 
 def _branch(model: pin.Model) -> str:
@@ -628,14 +661,15 @@ def _warn_once(urdf_path: Path, kind: str, names: list[str], message) -> None:
         print(f"hubo-arm: warning: {message(names)}", file=sys.stderr, flush=True)
 
 
-def _check_content(text: str, urdf_path: Path, joints: list[str] | None) -> UrdfReport:
+def _check_content(text: str, urdf_path: Path, joints: list[str] | None,
+                   coupled: list[str]) -> UrdfReport:
     """``check_urdf`` on the joints that stay free: refuses mimic joints, non-finite
     inertials and limits that would drop a bound (HuboArmError naming the joint or link);
     warns once per process about physically inconsistent nominal inertials; returns the
     report (warnings, missing limits, joints fixed by equal limits)."""
     movable = [n for n, kind in joint_kinds(text, str(urdf_path)).items() if kind != "fixed"]
-    moving = list(joints) if joints is not None else [
-        n for n in movable if not LOCKED_BY_DEFAULT.search(n)]
+    locked = locked_by_default(movable, coupled)
+    moving = list(joints) if joints is not None else [n for n in movable if n not in locked]
     report = check_urdf(text, str(urdf_path), moving_joints=moving)
     for warning in report.warnings:
         if warning not in _WARNED:

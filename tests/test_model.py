@@ -323,6 +323,47 @@ def test_a_tree_names_its_branch_and_a_chosen_chain_ends_at_its_own_tool(tmp_pat
     assert frame.parentJoint == robot.model.njoints - 1  # not the locked knuckle
 
 
+GRIPPER = """
+  <joint name="flange_joint" type="fixed"><parent link="l2"/><child link="gripper_base"/>
+    <origin xyz="0.2 0 0"/></joint>
+  <link name="gripper_base"><inertial><mass value="0.3"/>
+    <inertia ixx="1e-4" ixy="0" ixz="0" iyy="1e-4" iyz="0" izz="1e-4"/></inertial></link>
+  <joint name="drive" type="revolute"><parent link="gripper_base"/><child link="knuckle_a"/>
+    <origin xyz="0.05 0.02 0"/><axis xyz="0 0 1"/>
+    <limit lower="0" upper="0.8" effort="5" velocity="1"/></joint>
+  <link name="knuckle_a"><inertial><origin xyz="0.02 0 0"/><mass value="0.05"/>
+    <inertia ixx="1e-5" ixy="0" ixz="0" iyy="1e-5" iyz="0" izz="1e-5"/></inertial></link>
+  <joint name="knuckle_b_joint" type="revolute"><parent link="gripper_base"/>
+    <child link="knuckle_b"/><origin xyz="0.05 -0.02 0"/><axis xyz="0 0 -1"/>
+    <limit lower="0" upper="0.8" effort="5" velocity="1"/><mimic joint="drive"/></joint>
+  <link name="knuckle_b"><inertial><origin xyz="0.02 0 0"/><mass value="0.05"/>
+    <inertia ixx="1e-5" ixy="0" ixz="0" iyy="1e-5" iyz="0" izz="1e-5"/></inertial></link>"""
+
+
+def test_a_coupled_gripper_at_the_end_is_locked_and_the_tool_is_its_base(
+        tmp_path: Path) -> None:
+    path = tmp_path / "gripper.urdf"
+    path.write_text(two_link_text(extra=GRIPPER))
+    robot = load_robot(path)  # 'drive' and 'knuckle_b_joint': no gripper, finger, hand name
+    assert [robot.model.names[j] for j in range(1, robot.model.njoints)] == ["j1", "j2"]
+    assert robot.tool_frame == "gripper_base"  # where the locked knuckles branch
+    chosen = load_robot(path, joints=["j1", "j2"])
+    q, v, a = np.array([0.4, -0.7]), np.array([0.3, 0.2]), np.array([-1.0, 0.5])
+    np.testing.assert_allclose(  # the gripper's mass is carried by link 2
+        pin.rnea(robot.model, robot.model.createData(), q, v, a),
+        pin.rnea(chosen.model, chosen.model.createData(), q, v, a), rtol=1e-12)
+    assert sum(i.mass for i in robot.model.inertias) == pytest.approx(1.0 + 0.5 + 0.4)
+    tcp = ('<joint name="tcp_joint" type="fixed"><parent link="l2"/><child link="tcp"/>'
+           '<origin xyz="0.2 0 0"/></joint><link name="tcp"/>')
+    path.write_text(two_link_text(extra=tcp))
+    assert load_robot(path).tool_frame == "tcp"  # the end of the fixed joints
+    inside = two_link_text(mimic='<mimic joint="j2"/>', extra=GRIPPER.replace(
+        '<mimic joint="drive"/>', ""))  # a coupling inside the arm stays refused
+    path.write_text(inside)
+    with pytest.raises(ValueError, match="joint 'j1' mimics joint 'j2'"):
+        load_robot(path)
+
+
 def test_a_massless_link_round_trips_through_its_parameters(hubo, tmp_path: Path) -> None:
     from identification.regressor.parameters import (
         inertia_from_parameters,

@@ -227,6 +227,54 @@ def check_urdf(
     return UrdfReport(warnings=warnings, missing_limits=missing, fixed_by_limits=fixed)
 
 
+def end_couplings(text: str | bytes, where: str = "URDF",
+                  locked: frozenset[str] = frozenset()) -> list[str]:
+    """The joints of ``<mimic>`` couplings (followers and the joints they follow) that
+    hang beyond every other moving joint not in ``locked``: a mechanism at the end of
+    the arm driven as one (a gripper's drive joint and knuckles), in file order. A
+    coupling inside the arm (a parallelogram linkage) is not one; nor is any when no
+    other joint moves."""
+    root = _parse(text, where)
+    movable = [j for j in root.findall("joint") if j.get("type") != "fixed"]
+    group: dict[str, str] = {}  # joint -> the root of its coupling (union-find)
+
+    def find(name: str) -> str:
+        while group.get(name, name) != name:
+            name = group[name]
+        return name
+
+    for joint in movable:
+        mimic = joint.find("mimic")
+        if mimic is not None and mimic.get("joint"):
+            a, b = find(joint.get("name", "?")), find(mimic.get("joint"))
+            group.setdefault(a, a)
+            group.setdefault(b, b)
+            group[a] = b
+    coupled = {n for n in group}
+    arm = {j.get("name") for j in movable} - coupled - set(locked)
+    if not coupled or not arm:
+        return []
+    parent_joint = {}  # link -> the joint whose child it is
+    parent_link = {}  # joint -> its parent link
+    for joint in root.findall("joint"):
+        parent, child = joint.find("parent"), joint.find("child")
+        if parent is not None and child is not None:
+            parent_joint[child.get("link")] = joint.get("name")
+            parent_link[joint.get("name")] = parent.get("link")
+
+    def ancestors(name: str) -> set[str]:
+        seen: set[str] = set()
+        while name in parent_link and name not in seen:
+            seen.add(name)
+            name = parent_joint.get(parent_link[name], "")
+        return seen
+
+    at_end = {g for g in {find(n) for n in coupled}
+              if all(arm <= ancestors(n) for n in coupled if find(n) == g)}
+    return [j.get("name") for j in movable if j.get("name") in coupled
+            and find(j.get("name")) in at_end]
+
+
 def joint_kinds(text: str | bytes, where: str = "URDF") -> dict[str, str]:
     """Every joint's URDF type by name: ``revolute``, ``continuous``, ``prismatic``, ..."""
     root = _parse(text, where)
