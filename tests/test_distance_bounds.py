@@ -336,3 +336,115 @@ def test_the_rounds_distances_are_the_exact_ones_bit_for_bit(arms):
     close = exact[sample, pair] < limit - 1e-5
     assert np.all(np.isinf(got[clear])) and clear.any()
     assert np.array_equal(got[close], exact[sample, pair][close]) and close.any()
+
+
+# --- the memory of exact distances across evaluations ---------------------------------------
+def _without_memory(checker):
+    import dataclasses
+
+    return dataclasses.replace(checker, use_memory=False)
+
+
+def _dipped(robot, checker, q: np.ndarray, rng) -> tuple[np.ndarray, int]:
+    """q (T, n) with one sample (not on a round's grid) moved to a configuration where a
+    pair falls more than 1 cm short of its grid threshold."""
+    limits = checker.thresholds + checker.pair_margins
+    for _ in range(200):
+        pose = rng.uniform(robot.q_exc_lower, robot.q_exc_upper)
+        if float((limits - checker.distances(pose[None])[0]).max()) > 0.01:
+            out = q.copy()
+            out[103] = pose
+            return out, 103
+    raise AssertionError("no configuration in collision found")
+
+
+@pytest.mark.parametrize("name", ["hubo_arm", "ur5", "panda"])
+def test_a_warm_memory_never_changes_a_shortfall(name, arms, monkeypatch):
+    """With the memory warmed by other evaluations (trajectories a little off the ones
+    checked, and the checked ones themselves), every trajectory's shortfall is the bits
+    of the checker without memory and the brute force's to GJK's tolerance, a trajectory
+    that dips into a collision at one sample included, while the memory leaves exact
+    distances out."""
+    robot, checker = arms[name]
+    import dataclasses
+
+    plain = _without_memory(checker)
+    warm = dataclasses.replace(checker)  # its own memory, empty
+    assert warm.memory is not None and len(warm.memory) == 0
+    rng = np.random.default_rng(31)
+    q = _trajectories(robot, checker, 6, rng)
+    twin = int(np.argmin(plain.shortfalls(q)))  # the clearest (10 % amplitude)
+    dipped, _ = _dipped(robot, checker, q[twin], rng)
+    q = np.concatenate([q, dipped[None]])
+    # nearby particles: each trajectory moved by a few mrad per joint
+    warm.shortfalls(q[:-1] + 0.003 * rng.standard_normal((q.shape[0] - 1, 1, q.shape[2])))
+    warm.shortfalls(q[twin:twin + 1])  # the dipped one's twin: its neighbourhood known
+    computed = []
+    original = type(checker)._exact_round
+
+    def counting(self, flat, sample, *args):
+        computed.append(sample.size)
+        return original(self, flat, sample, *args)
+
+    monkeypatch.setattr(type(checker), "_exact_round", counting)
+    without = plain.shortfalls(q)
+    cold = sum(computed)
+    computed.clear()
+    found = warm.shortfalls(q)
+    assert np.array_equal(found, without)
+    assert found == pytest.approx(_brute_force(checker, q), abs=2e-6)
+    assert found[-1] > 0.01 and found[-1] > found[twin] + 0.005  # the dip is found
+    if name == "ur5":  # its close pairs get exact distances: the memory leaves many out
+        assert len(warm.memory) > 0 and sum(computed) < 0.8 * cold
+    assert np.array_equal(warm.shortfalls(q), without)  # warmer still: the same bits
+
+
+@pytest.mark.parametrize("name", ["hubo_arm", "ur5", "panda"])
+def test_memory_bounds_never_exceed_the_exact_distance(name, arms):
+    """A stored distance minus the most the distance can change is at or below the exact
+    distance (Pinocchio's) at random configurations, near the stored ones and far; equal
+    at the stored configurations themselves; a bound, not a wall, nearby."""
+    from identification.excitation.bounds import DistanceMemory
+
+    robot, checker = arms[name]
+    memory = DistanceMemory(checker.bounds.levers)
+    rng = np.random.default_rng(32)
+    stored = rng.uniform(robot.q_exc_lower, robot.q_exc_upper, size=(40, robot.nv))
+    exact = checker.distances(stored)
+    sample, pair = (x.ravel() for x in np.indices(exact.shape))
+    memory.store(stored, sample, pair, exact[sample, pair])
+    assert 0 < len(memory) <= len(memory.levels) * memory.slots * memory.max_tables
+    active = memory.active[pair] & (exact[sample, pair] > 0)
+    at = memory.bounds(stored, sample, pair)
+    assert np.all(at <= exact[sample, pair] + 1e-12)
+    # its own entry where it kept its cell (another in the same cell may have won)
+    assert np.mean(at[active] == exact[sample, pair][active]) > 0.5
+    for step in (0.003, 0.03, 0.3, None):
+        q = (rng.uniform(robot.q_exc_lower, robot.q_exc_upper, size=stored.shape)
+             if step is None else stored + step * rng.standard_normal(stored.shape))
+        truth = checker.distances(q)
+        bound = memory.bounds(q, sample, pair)
+        assert np.all(bound <= truth[sample, pair] + 2e-6)  # GJK's tolerance
+        if step == 0.003:  # mostly still in the cell of their stored twin: a near bound
+            near = active & np.isfinite(bound)
+            assert np.mean(near[active]) > 0.5
+            assert np.median(truth[sample, pair][near] - bound[near]) < 0.01
+
+
+def test_memory_is_rebuilt_empty_on_pickling_and_never_shared(arms):
+    """A pickled checker (a spawned worker's) starts with an empty memory; a copy's
+    margins fitted start a new one; the shortfalls are the same bits either way."""
+    import copy
+    import pickle
+
+    robot, checker = arms["ur5"]
+    rng = np.random.default_rng(33)
+    q = _trajectories(robot, checker, 3, rng)
+    first = checker.shortfalls(q)
+    assert len(checker.memory) > 0
+    clone = pickle.loads(pickle.dumps(checker))
+    assert clone.memory is not None and len(clone.memory) == 0
+    assert np.array_equal(clone.shortfalls(q), first)
+    other = copy.copy(checker)
+    other.fit_margins(np.zeros(robot.nv))
+    assert other.memory is not checker.memory and len(other.memory) == 0

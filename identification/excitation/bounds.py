@@ -627,3 +627,131 @@ def closest_points(p1: np.ndarray, q1: np.ndarray, p2: np.ndarray, q2: np.ndarra
     s = np.where(long1, s, 0.0)
     t = np.where(long1 | long2, t, 0.0)
     return p1 + d1 * s, p2 + d2 * t
+
+
+# --- a memory of exact distances across evaluations ------------------------------------------
+MEMORY_JOINTS = 3  # a pair whose distance depends on more joints gets no memory
+# m: the cells' sizes, as the most a distance can change across a cell (sum_i L_i h)
+MEMORY_LEVELS = (0.002, 0.008)
+MEMORY_SLOTS = 4096  # cells kept per pair and level (a direct-mapped table)
+MEMORY_TABLES = 64  # pairs with tables, at most (the first that store a distance)
+_CELL_RANGE = 1 << 20  # cell indices per joint in a key (clipped: a key is a hint only)
+
+
+class DistanceMemory:
+    """Exact distances computed before, per pair, as lower bounds of later ones.
+
+    A pair's distance depends only on the joints between its two geometries in the chain
+    (those of nonzero lever arm: for a fixed obstacle, every joint up to the body), and
+    ``|d(q) - d(q')| <= sum_i L_i |q_i - q'_i|`` (:func:`lever_arms`). So a distance d'
+    computed at q' bounds the one at any q by ``d' - sum_i L_i |q_i - q'_i|``. For a pair
+    of at most :data:`MEMORY_JOINTS` such joints, a table per level of
+    :data:`MEMORY_LEVELS` keeps, per cell of those joints quantised at the step
+    h = level / sum_i L_i (rad: across a cell the distance changes by at most the level),
+    one stored (distance, configuration): the one whose bound over the whole cell is the
+    best (its distance minus the change to the cell's centre). An item's bound is the
+    best of its cells' entries. Direct-mapped (a cell's slot is a hash of its indices; a
+    newer cell replaces an older one in its slot), :data:`MEMORY_SLOTS` cells per level
+    for each of at most :data:`MEMORY_TABLES` pairs: bounded (some 0.4 MB a pair).
+    Whatever a slot holds, its bound is valid (a stored distance bounds any configuration
+    of its pair; the cell only makes it tight), so collisions of the hash and the key's
+    clipping cost tightness, never correctness. Units: m, rad.
+    """
+
+    def __init__(self, levers: np.ndarray, levels: tuple[float, ...] = MEMORY_LEVELS,
+                 slots: int = MEMORY_SLOTS, max_joints: int = MEMORY_JOINTS,
+                 max_tables: int = MEMORY_TABLES) -> None:
+        self.levers = np.asarray(levers, dtype=float)
+        self.levels, self.slots, self.max_tables = tuple(levels), int(slots), int(max_tables)
+        self.joints = [np.flatnonzero(row > 0.0) for row in self.levers]
+        self.active = np.array([0 < js.size <= max_joints for js in self.joints], dtype=bool)
+        total_levers = np.where(self.active, self.levers.sum(axis=1), 1.0)
+        # rad, per level and pair
+        self.steps = [np.where(self.active, level / total_levers, np.inf) for level in levels]
+        # per pair with tables: per level (keys (slots,), distances (slots,),
+        # configurations (slots, joints)); empty slots hold -inf
+        self.tables: dict[int, list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {}
+
+    def __len__(self) -> int:
+        """Cells stored (over every pair and level)."""
+        return int(sum(np.count_nonzero(np.isfinite(v)) for tables in self.tables.values()
+                       for _, v, _ in tables))
+
+    def _slots(self, step: float, joints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(keys, slots) of the cells (of side ``step``, rad) of joint values (k, joints)."""
+        cells = np.clip(np.floor(joints / step), -_CELL_RANGE // 2,
+                        _CELL_RANGE // 2 - 1).astype(np.int64) + _CELL_RANGE // 2
+        key = np.zeros(joints.shape[0], dtype=np.uint64)
+        for column in range(cells.shape[1]):
+            key = key * np.uint64(_CELL_RANGE) + cells[:, column].astype(np.uint64)
+        mixed = (key + np.uint64(1)) * np.uint64(0x9E3779B97F4A7C15)  # wraps: a hash
+        return key, ((mixed >> np.uint64(40)) % np.uint64(self.slots)).astype(np.intp)
+
+    def _by_pair(self, pair: np.ndarray, only: dict | None = None):
+        """(pair, positions of its items) for each pair with a memory among ``pair``
+        (with ``only``: those among its keys)."""
+        active = self.active if only is None else np.isin(np.arange(self.active.size),
+                                                          list(only))
+        mine = np.flatnonzero(active[pair])
+        if mine.size == 0:
+            return
+        order = mine[np.argsort(pair[mine], kind="stable")]
+        counts = np.bincount(pair[mine], minlength=self.active.size)
+        ends = np.cumsum(counts).tolist()
+        for index in np.flatnonzero(counts).tolist():
+            yield index, order[ends[index] - counts[index]:ends[index]]
+
+    def bounds(self, q: np.ndarray, sample: np.ndarray, pair: np.ndarray) -> np.ndarray:
+        """Lower bounds (m) of the distances of the items (configurations ``q[sample]``,
+        q (S, nq); pairs (k,)): the best over the item's cells of the stored distance minus
+        the most the distance can change between the two configurations (-inf without
+        one). A bound of the true signed distance; of a computed one (GJK's tolerance,
+        1e-6 m, on both) less 2e-6 m (the caller's slack)."""
+        out = np.full(pair.size, -np.inf)
+        if not self.tables or pair.size == 0:
+            return out
+        for index, items in self._by_pair(pair, self.tables):
+            tables = self.tables[index]
+            joints = q[sample[items][:, None], self.joints[index]]
+            levers = self.levers[index, self.joints[index]]
+            best = np.full(items.size, -np.inf)
+            for steps, (_, stored, where) in zip(self.steps, tables, strict=True):
+                _, slot = self._slots(steps[index], joints)
+                best = np.maximum(best, stored[slot] - np.abs(joints - where[slot]) @ levers)
+            out[items] = best
+        return out
+
+    def store(self, q: np.ndarray, sample: np.ndarray, pair: np.ndarray,
+              distance: np.ndarray) -> None:
+        """Keep the distances (m) computed at configurations ``q[sample]`` for pairs (k,)
+        (only positive, finite ones: a penetration's depth has EPA's tolerance, and only
+        a distance above a threshold clears an item)."""
+        keep = np.isfinite(distance) & (distance > 0.0) & self.active[pair]
+        if not keep.any():
+            return
+        sample, pair, distance = sample[keep], pair[keep], distance[keep]
+        for index, items in self._by_pair(pair):
+            tables = self.tables.get(index)
+            if tables is None:
+                if len(self.tables) >= self.max_tables:
+                    continue
+                tables = [(np.zeros(self.slots, dtype=np.uint64), np.full(self.slots, -np.inf),
+                           np.zeros((self.slots, self.joints[index].size)))
+                          for _ in self.levels]
+                self.tables[index] = tables
+            joints = q[sample[items][:, None], self.joints[index]]
+            levers = self.levers[index, self.joints[index]]
+            for steps, (keys, stored, where) in zip(self.steps, tables, strict=True):
+                step = steps[index]
+                key, slot = self._slots(step, joints)
+                centre = (np.floor(joints / step) + 0.5) * step
+                # what an entry guarantees over its whole cell, less a constant: its
+                # distance minus the change to the cell's centre
+                worth = distance[items] - np.abs(joints - centre) @ levers
+                held = stored[slot] - np.abs(where[slot] - centre) @ levers
+                better = np.flatnonzero((keys[slot] != key) | (worth > held))
+                # several items into one slot: the last one wins, so the best last
+                better = better[np.argsort(worth[better], kind="stable")]
+                at = slot[better]
+                keys[at], stored[at], where[at] = key[better], distance[items][better], \
+                    joints[better]

@@ -48,7 +48,7 @@ import numpy as np
 import pinocchio as pin
 
 from identification.errors import InputError
-from identification.excitation.bounds import SLACK, DistanceBounds
+from identification.excitation.bounds import SLACK, DistanceBounds, DistanceMemory
 from identification.excitation.bounds import supports as bounds_support
 from identification.io.json_file import read_json_object
 
@@ -291,6 +291,9 @@ class CollisionChecker:
     pair_margins: np.ndarray | None = None
     # the broad phase (None: every pair at every configuration, with Pinocchio)
     use_bounds: bool = True
+    # with the broad phase: keep the exact distances computed, as bounds of later ones
+    # (:class:`.bounds.DistanceMemory`; the same values, fewer exact distances)
+    use_memory: bool = True
 
     def __post_init__(self) -> None:
         if self.thresholds is None:
@@ -362,6 +365,9 @@ class CollisionChecker:
                                             np.arange(self.n_pairs), limits)
             self._later = found < limits
             self._looseness = np.maximum(self.distances(q0)[0] - found, 0.0)
+        self.memory = None  # a new one with new data (a copy's own, never shared)
+        if (self.use_memory and self.bounds is not None and self.bounds.levers is not None):
+            self.memory = DistanceMemory(self.bounds.levers)
 
     def _reset_guesses(self) -> None:
         """GJK's cached guesses of the margin-check data back to their initial values."""
@@ -373,7 +379,8 @@ class CollisionChecker:
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
         for key in ("data", "geometry_data", "exact_data", "round_data", "_guessing_requests",
-                    "_initial_guess", "bounds"):  # rebuilt on unpickling (spawned workers)
+                    "_initial_guess", "bounds", "memory"):  # rebuilt on unpickling (spawned
+            # workers; the memory empty)
             state.pop(key, None)
         return state
 
@@ -483,22 +490,43 @@ class CollisionChecker:
         if sample.size == 0:
             return worst
         exact = np.full(sample.size, np.nan)
+        memory = self.memory
+        # the memory's bounds (distances computed before, minus the change), of the
+        # computed distance (GJK's tolerance on both taken off)
+        remembered = (memory.bounds(flat, sample, pair) - EXACT_SLACK if memory is not None
+                      else None)
         # a trajectory with few items left gets its margin checks directly (the rounds'
         # own cost would exceed what they save); decided per trajectory, as everything
-        # below, so a trajectory's value does not depend on its batch
+        # below, so a trajectory's value does not depend on its batch (nor on the memory:
+        # decided before it, as is each item's round, so each item computed is computed
+        # the same way with and without it)
         few = np.bincount(sample // t, minlength=count)[sample // t] < FEW_ITEMS
         if few.any():
             every = np.flatnonzero(few)
+            if remembered is not None:  # at or above its threshold: cannot fall short
+                every = every[remembered[every] < thresholds[pair[every]]]
             self._exact_round(flat, sample[every], pair[every], False, exact, every)
             np.maximum.at(worst, sample[every] // t, thresholds[pair[every]] - exact[every])
+            if memory is not None:
+                memory.store(flat, sample[every], pair[every], exact[every])
             if few.all():
                 return np.maximum(worst, 0.0)
             keep = ~few
             pair, sample, value, exact = pair[keep], sample[keep], value[keep], exact[keep]
+            if remembered is not None:
+                remembered = remembered[keep]
         rounds = _Rounds(pair, sample, t, count)
         # first the item of least bound in each group: most likely the group's closest,
         # it sets the shortfall that lets the bounds clear the others
         least = rounds.least(value)
+        if remembered is not None:
+            # the memory's bounds join the item's own (after the choice of the first
+            # items, which stays the bounds' alone: with the memory, an item is computed
+            # in the same round, so the same way, or not at all); an item they put at or
+            # above its threshold (plus the slack) cannot make its trajectory fall short
+            value = np.maximum(value, remembered)
+            rounds.remember(np.flatnonzero(value >= thresholds[pair] + EXACT_SLACK))
+            least = least[rounds.open_mask[least]]
         self._exact_round(flat, sample[least], pair[least], True, exact, least)
         np.maximum.at(worst, sample[least] // t, thresholds[pair[least]] - exact[least])
         rounds.take(least)
@@ -514,12 +542,16 @@ class CollisionChecker:
             rounds.settle(pick, np.ones(pick.size, dtype=bool))
             if stride == 1 or not rounds.open_mask.any():
                 break
-            self._leave_out(rounds, worst, value, exact, frames, flat, t, pending)
+            self._leave_out(rounds, worst, value, exact, frames, flat, t, pending,
+                            remembered=remembered)
+        if memory is not None:
+            memory.store(flat, sample, pair, exact)
         return np.maximum(worst, 0.0)
 
     def _leave_out(self, rounds: _Rounds, worst: np.ndarray, value: np.ndarray,
                    exact: np.ndarray, frames: np.ndarray, flat: np.ndarray, t: int,
-                   pending: np.ndarray, levers: bool = True) -> None:
+                   pending: np.ndarray, levers: bool = True,
+                   remembered: np.ndarray | None = None) -> None:
         """Close the open items that cannot raise their trajectory's shortfall found
         (``worst``, m), the cheapest bound first: the item's own bound (``value``), its
         computed neighbours' distances minus the most the distance can change
@@ -539,7 +571,7 @@ class CollisionChecker:
             elif way == 1:
                 if not levers:
                     continue
-                found = self._advanced(rounds, rest, exact, flat)
+                found = self._advanced(rounds, rest, exact, flat, remembered)
             else:
                 now = pending[rest] & (worst[rounds.sample[rest] // t]
                                        > self._looseness[rounds.pair[rest]])
@@ -555,7 +587,7 @@ class CollisionChecker:
             rest, need = rest[~clear], need[~clear]
 
     def _advanced(self, rounds: _Rounds, rest: np.ndarray, value: np.ndarray,
-                  flat: np.ndarray) -> np.ndarray:
+                  flat: np.ndarray, remembered: np.ndarray | None = None) -> np.ndarray:
         """Lower bounds (m) of the items ``rest`` from the values of their nearest
         computed neighbours (either side, same pair and trajectory) minus the most the
         distance can change between the configurations (-inf without a neighbour)."""
@@ -568,7 +600,11 @@ class CollisionChecker:
         moved = np.abs(flat[rounds.sample[items]] - flat[rounds.sample[sources]])
         change = np.einsum("ij,ij->i", moved, self.bounds.levers[rounds.pair[items]])
         out = np.full(2 * rest.size, -np.inf)
-        out[np.flatnonzero(ok)] = value[sources] - change
+        # a neighbour the memory closed: its bound (a lower bound minus the change is one)
+        known = value[sources]
+        if remembered is not None:
+            known = np.where(rounds.done[sources], known, remembered[sources])
+        out[np.flatnonzero(ok)] = known - change
         return np.maximum(out[:rest.size], out[rest.size:])
 
     def _exact_round(self, flat: np.ndarray, sample: np.ndarray, pair: np.ndarray,
@@ -728,6 +764,7 @@ class _Rounds:
         self.rank = np.arange(group.size) - self.first
         self.open_mask = np.ones(group.size, dtype=bool)
         self.done = np.zeros(group.size, dtype=bool)  # computed
+        self.known = np.zeros(group.size, dtype=bool)  # computed or bounded by the memory
         # from the trajectory's length t, not the batch's longest group: the rounds of a
         # trajectory do not depend on its batch
         factor = max(2, round(float(t) ** (1.0 / 3.0)))
@@ -740,20 +777,28 @@ class _Rounds:
             if pick.size == 0:
                 continue
             self.done[pick] = True
+            self.known[pick] = True
             yield stride, pick
             if not self.open_mask.any():
                 return
 
     def least(self, value: np.ndarray) -> np.ndarray:
-        """Per group, the item of least value."""
+        """Per group, the item of least value (the first of equal ones; no sort: the
+        groups are contiguous)."""
         starts = np.flatnonzero(self.rank == 0)
-        group = np.cumsum(self.rank == 0) - 1
-        order = np.lexsort((value, group))
-        return order[np.searchsorted(group[order], np.arange(starts.size))]
+        lowest = np.minimum.reduceat(value, starts)
+        at = np.flatnonzero(value == lowest[np.cumsum(self.rank == 0) - 1])
+        return at[np.r_[True, self.first[at[1:]] != self.first[at[:-1]]]]
 
     def take(self, items: np.ndarray) -> None:
         """Mark items computed (and closed) outside the rounds."""
         self.done[items] = True
+        self.known[items] = True
+        self.open_mask[items] = False
+
+    def remember(self, items: np.ndarray) -> None:
+        """Close items the memory bounds (neighbours from then on, by their bound)."""
+        self.known[items] = True
         self.open_mask[items] = False
 
     def settle(self, items: np.ndarray, cleared: np.ndarray) -> None:
@@ -765,9 +810,9 @@ class _Rounds:
         return np.flatnonzero(self.open_mask)
 
     def neighbours(self, items: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The nearest computed item before and after each of ``items`` in its group
-        (-1: none)."""
-        computed = np.flatnonzero(self.done)
+        """The nearest computed (or remembered) item before and after each of ``items``
+        in its group (-1: none)."""
+        computed = np.flatnonzero(self.known)
         at = np.searchsorted(computed, items)
         before = computed[np.maximum(at - 1, 0)] if computed.size else np.zeros(0, np.intp)
         after = computed[np.minimum(at, computed.size - 1)] if computed.size else before
