@@ -8,7 +8,10 @@ the model error at the end) and the wall time, with the CPU named.
 Also (``--broad-phase``) the cost of the distance constraint per excitation evaluation on
 HUBO, UR5 and Panda: one evaluation with it over one without, with the broad phase and
 without it (every pair by Pinocchio's margin check), in thread CPU time, interleaved, best
-of the repeats (ratios of the same run; the shared machine's absolute times are noisy).
+of the repeats (ratios of the same run; the shared machine's absolute times are noisy);
+and over a real optimisation (the batches ``excite --iterations 40`` evaluates, replayed
+in order with and without the constraint and its memory of exact distances:
+:func:`run_costs`).
 
 Writes docs/benchmarks/zoo.md and docs/benchmarks/zoo.json; the runs' folders go to --work.
 ``--parts cost`` runs the cost part alone and keeps every other number of the zoo.json it
@@ -88,6 +91,8 @@ def broad_phase_costs(name: str, repeats: int = 20, particles: int = 50) -> dict
     best = dict.fromkeys(cases, math.inf)
     for _ in range(repeats):
         for key, (problem, z) in cases.items():
+            if problem.collision is not None:  # one batch alone: from an empty memory
+                problem.collision.forget()
             started = time.thread_time()
             problem(z)
             best[key] = min(best[key], (time.thread_time() - started) / len(z))
@@ -95,6 +100,118 @@ def broad_phase_costs(name: str, repeats: int = 20, particles: int = 50) -> dict
             "armature": columns.armature, "repeats": repeats,
             "ms": {k: 1e3 * v for k, v in best.items()},
             "ratio": {k: best[k] / best["plain"] for k in cases if k != "plain"}}
+
+
+RUN_ITERATIONS = 40  # the optimisation whose batches the run costs replay (issue 27's budget)
+RUN_REPEATS = 2  # replays of its batches (each from an empty memory)
+
+
+def recorded_run(name: str, iterations: int = RUN_ITERATIONS, seed: int = 0):
+    """The stage's optimisation (``excite --iterations N --seed S`` with every other
+    default, in this process, jobs 1): its excitation problem and, in order, every batch
+    its swarm, polish and shrinking evaluate with the distance constraint."""
+    import tempfile
+
+    import numpy as np
+
+    from hubo_arm.stages.excite import run_excite
+    from identification.excitation import problem as module
+
+    batches: list = []
+    owner: dict[str, Any] = {}
+    original = module.ExcitationProblem.evaluate
+
+    def recording(self, z):
+        if self.collision is not None and owner.setdefault("problem", self) is self:
+            batches.append(np.array(z, dtype=float))
+        return original(self, z)
+
+    module.ExcitationProblem.evaluate = recording
+    outcome = "feasible"
+    try:
+        with tempfile.TemporaryDirectory() as folder:
+            run_excite(name, Path(folder) / "traj.json", iterations=iterations, seed=seed,
+                       jobs=1, plot=False)
+    except Exception as exc:  # noqa: BLE001 - the batches are what is measured
+        outcome = f"failed: {str(exc).splitlines()[0]}"
+    finally:
+        module.ExcitationProblem.evaluate = original
+    return owner["problem"], batches, outcome
+
+
+def run_costs(name: str, iterations: int = RUN_ITERATIONS, seed: int = 0,
+              repeats: int = RUN_REPEATS) -> dict[str, Any]:
+    """The distance constraint's cost over a real optimisation: the batches of
+    :func:`recorded_run` replayed in order, each evaluated without the constraint, with
+    it (its memory starting empty and kept along the run, as in the stage) and with it
+    without the memory, interleaved (the order turned each batch), thread CPU time; per
+    repeat the ratio of the times per evaluation over the whole run and its first and
+    last thirds of batches (cold and warm memory), and the exact distances per
+    trajectory."""
+    import dataclasses
+    import pickle
+
+    import numpy as np
+
+    from identification.excitation.collision import CollisionChecker
+
+    problem, batches, outcome = recorded_run(name, iterations, seed)
+    blob = pickle.dumps(problem)  # a copy's checker: memory empty
+
+    def fresh(variant: str):
+        copy = pickle.loads(blob)
+        if variant == "plain":
+            copy.collision = None
+        elif variant == "no_memory":
+            copy.collision = dataclasses.replace(copy.collision, use_memory=False)
+        return copy
+
+    sizes = np.array([len(z) for z in batches], dtype=float)
+    n = len(batches)
+    thirds = {"whole": np.arange(n), "first": np.arange(n)[: n // 3],
+              "last": np.arange(n)[n - n // 3:]}
+    counted = {"count": 0}
+    original = CollisionChecker._exact_round
+
+    def counting(self, flat, sample, *args):
+        counted["count"] += sample.size
+        return original(self, flat, sample, *args)
+
+    variants = ("plain", "memory", "no_memory")
+    rows, same = [], True
+    CollisionChecker._exact_round = counting
+    try:
+        for _ in range(repeats):
+            problems = {v: fresh(v) for v in variants}
+            seconds = {v: np.zeros(n) for v in variants}
+            exact = {v: np.zeros(n) for v in variants}
+            for i, z in enumerate(batches):
+                out = {}
+                for v in variants[i % 3:] + variants[:i % 3]:
+                    counted["count"] = 0
+                    started = time.thread_time()
+                    out[v] = problems[v].evaluate(z)
+                    seconds[v][i] = time.thread_time() - started
+                    exact[v][i] = counted["count"]
+                same = same and all(np.array_equal(a, b) for a, b in
+                                    zip(out["memory"], out["no_memory"], strict=True))
+            rows.append({
+                part: {"ms_plain": 1e3 * seconds["plain"][idx].sum() / sizes[idx].sum(),
+                       "ratio": seconds["memory"][idx].sum() / seconds["plain"][idx].sum(),
+                       "ratio_no_memory": (seconds["no_memory"][idx].sum()
+                                           / seconds["plain"][idx].sum()),
+                       "exact_per_trajectory": exact["memory"][idx].sum() / sizes[idx].sum(),
+                       "exact_per_trajectory_no_memory": (exact["no_memory"][idx].sum()
+                                                          / sizes[idx].sum())}
+                for part, idx in thirds.items()})
+            memory = problems["memory"].collision.memory
+    finally:
+        CollisionChecker._exact_round = original
+    return {"robot": name, "iterations": iterations, "seed": seed, "outcome": outcome,
+            "batches": n, "evaluations": int(sizes.sum()), "repeats": rows,
+            "same_values": bool(same),
+            "memory_cells": len(memory) if memory is not None else 0,
+            "memory_pairs": len(memory.tables) if memory is not None else 0}
 
 
 def _command(args: list[str], timeout: float) -> tuple[int, str, str, float]:
@@ -240,6 +357,50 @@ def _broad_phase_lines(rows: list[dict[str, Any]], machine: dict[str, Any] | Non
     return lines + [""]
 
 
+def _range(values: list[float]) -> str:
+    low, high = min(values), max(values)
+    return f"{low:.2f}x" if f"{low:.2f}" == f"{high:.2f}" else f"{low:.2f}-{high:.2f}x"
+
+
+def _run_cost_lines(rows: list[dict[str, Any]]) -> list[str]:
+    if not rows:
+        return []
+    first = rows[0]
+    lines = ["### Over a real optimisation", "",
+             f"The batches that `excite --iterations {first['iterations']} --seed "
+             f"{first['seed']}` (every other default, jobs 1) evaluates, recorded in order "
+             "(its swarms, polish and shrinking), then replayed: each batch without the "
+             "constraint, with it (the memory of exact distances starting empty and kept "
+             "along the run, as in the stage) and with it without the memory, interleaved, "
+             "thread CPU time. The ratio of the times per evaluation over the whole run and "
+             "over its first and last thirds of batches (cold and warm memory); a range "
+             f"over the {len(first['repeats'])} replays. A cache makes the same batch "
+             "evaluated again unfairly cheap: these columns, not the single-batch ones "
+             "above, say what the memory gives (the single batches above start from an "
+             "empty memory each time). Exact: exact distances per trajectory (whole run). "
+             f"Target (issue 27): <= {TARGET:g}x.", "",
+             "| robot | run | evaluations (batches) | without (ms) | whole run | first third "
+             "| last third | no memory: whole / first / last | exact, memory / none | "
+             "same values |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    def get(reps: list[dict[str, Any]], part: str, key: str) -> list[float]:
+        return [r[part][key] for r in reps]
+
+    for row in rows:
+        reps = row["repeats"]
+        lines.append(
+            f"| {row['robot']} | {row['outcome']} | {row['evaluations']} ({row['batches']}) | "
+            f"{min(get(reps, 'whole', 'ms_plain')):.3f} | {_range(get(reps, 'whole', 'ratio'))} | "
+            f"{_range(get(reps, 'first', 'ratio'))} | {_range(get(reps, 'last', 'ratio'))} | "
+            f"{_range(get(reps, 'whole', 'ratio_no_memory'))} / "
+            f"{_range(get(reps, 'first', 'ratio_no_memory'))} / "
+            f"{_range(get(reps, 'last', 'ratio_no_memory'))} | "
+            f"{reps[0]['whole']['exact_per_trajectory']:.1f} / "
+            f"{reps[0]['whole']['exact_per_trajectory_no_memory']:.1f} | "
+            f"{'yes' if row['same_values'] else 'NO'} |")
+    return lines + [""]
+
+
 def markdown(report: dict[str, Any]) -> str:
     """The zoo table and what still fails."""
     machine = report["machine"]
@@ -301,6 +462,7 @@ def markdown(report: dict[str, Any]) -> str:
         lines.append("")
     if report.get("broad_phase"):
         lines += _broad_phase_lines(report["broad_phase"], report.get("broad_phase_machine"))
+        lines += _run_cost_lines(report.get("run_costs") or [])
     return "\n".join(lines)
 
 
@@ -312,12 +474,18 @@ def cost_only(args: argparse.Namespace, say) -> int:
         "machine": machine_info(), "settings": {"seed": args.seed, "runs": [], "robots": []},
         "robots": []}
     machine = machine_info()
-    broad = []
+    broad, runs = [], []
     for name in BROAD_PHASE_ROBOTS:
         broad.append(broad_phase_costs(name))
         say(f"{name} cost: " + ", ".join(f"{k} {v:.2f}x" for k, v in broad[-1]["ratio"].items()))
+    for name in BROAD_PHASE_ROBOTS:
+        runs.append(run_costs(name, seed=args.seed))
+        say(f"{name} run cost: " + ", ".join(
+            f"{part} {r[part]['ratio']:.2f}x" for r in runs[-1]["repeats"]
+            for part in ("whole", "first", "last")))
     machine["load_average_after"] = list(os.getloadavg())
     report["broad_phase"], report["broad_phase_machine"] = broad, machine
+    report["run_costs"] = runs
     atomic_write_json(str(path), report)
     atomic_write_text(args.out + ".md", markdown(report))
     report_results(args, report, [f"wrote {args.out}.md and {path} (the cost part)"])
@@ -394,12 +562,13 @@ def main() -> int:
                                                     "robots": names, "partial": True},
                    "robots": rows, "broad_phase": []}
         atomic_write_json(args.out + ".json", partial)  # a long run keeps what it has
-    broad = []
+    broad, run_rows = [], []
     if args.broad_phase:
         for name in BROAD_PHASE_ROBOTS:
             broad.append(broad_phase_costs(name))
             say(f"{name} broad phase: " + ", ".join(f"{k} {v:.2f}x"
                                                     for k, v in broad[-1]["ratio"].items()))
+            run_rows.append(run_costs(name, seed=args.seed))
     machine["load_average_after"] = list(os.getloadavg())
     broad_machine = None  # the cost part's own run when it is not this one
     if kept is not None:  # the cells of an earlier run that this one did not redo
@@ -419,11 +588,12 @@ def main() -> int:
         names = [row["robot"] for row in rows]
         if not broad and kept.get("broad_phase"):  # the earlier run's, with its machine
             broad = kept["broad_phase"]
+            run_rows = kept.get("run_costs") or []
             broad_machine = kept.get("broad_phase_machine", kept["machine"])
         runs = [r for r in RUNS if any(r in row for row in rows)]
     report = {"machine": machine, "settings": {"seed": args.seed, "runs": runs,
                                                "robots": names},
-              "robots": rows, "broad_phase": broad}
+              "robots": rows, "broad_phase": broad, "run_costs": run_rows}
     if broad_machine is not None:
         report["broad_phase_machine"] = broad_machine
     atomic_write_json(args.out + ".json", report)

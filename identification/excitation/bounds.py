@@ -663,6 +663,7 @@ class DistanceMemory:
                  max_tables: int = MEMORY_TABLES) -> None:
         self.levers = np.asarray(levers, dtype=float)
         self.levels, self.slots, self.max_tables = tuple(levels), int(slots), int(max_tables)
+        self.max_joints = int(max_joints)
         self.joints = [np.flatnonzero(row > 0.0) for row in self.levers]
         self.active = np.array([0 < js.size <= max_joints for js in self.joints], dtype=bool)
         total_levers = np.where(self.active, self.levers.sum(axis=1), 1.0)

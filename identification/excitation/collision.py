@@ -369,6 +369,14 @@ class CollisionChecker:
         if (self.use_memory and self.bounds is not None and self.bounds.levers is not None):
             self.memory = DistanceMemory(self.bounds.levers)
 
+    def forget(self) -> None:
+        """Empty the memory of exact distances (the values stay the same; a benchmark
+        timing one batch again and again starts each time from nothing)."""
+        if self.memory is not None:
+            self.memory = DistanceMemory(self.bounds.levers, self.memory.levels,
+                                         self.memory.slots, self.memory.max_joints,
+                                         self.memory.max_tables)
+
     def _reset_guesses(self) -> None:
         """GJK's cached guesses of the margin-check data back to their initial values."""
         for request, (guess, support) in zip(self._guessing_requests, self._initial_guess,
