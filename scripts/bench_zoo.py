@@ -337,8 +337,10 @@ def _broad_phase_lines(rows: list[dict[str, Any]], machine: dict[str, Any] | Non
               "over one without, best of the interleaved repeats in thread CPU time: on the "
               "random initial swarm and near a clear point (the polish phase), with the broad "
               "phase (the default: the bounds, then exact distances coarse to fine along each "
-              "trajectory, items that cannot raise its shortfall left out) and with every "
-              f"pair by Pinocchio's margin check. Target (issue 27): <= {TARGET:g}x.", ""]
+              "trajectory, items that cannot raise its shortfall left out; its memory of "
+              "exact distances emptied before each timed call, so a batch timed again is "
+              "not helped by its own distances) and with every pair by Pinocchio's margin "
+              f"check. Target (issue 27): <= {TARGET:g}x.", ""]
     within = [row["robot"] for row in rows
               if max(row["ratio"]["initial"], row["ratio"]["near"]) <= TARGET]
     missed = [f"{row['robot']} ({row['ratio']['initial']:.2f}x / {row['ratio']['near']:.2f}x)"
@@ -383,6 +385,7 @@ def _run_cost_lines(rows: list[dict[str, Any]]) -> list[str]:
              "| last third | no memory: whole / first / last | exact, memory / none | "
              "same values |",
              "|---|---|---|---|---|---|---|---|---|---|"]
+
     def get(reps: list[dict[str, Any]], part: str, key: str) -> list[float]:
         return [r[part][key] for r in reps]
 

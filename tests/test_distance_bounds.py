@@ -448,3 +448,6 @@ def test_memory_is_rebuilt_empty_on_pickling_and_never_shared(arms):
     other = copy.copy(checker)
     other.fit_margins(np.zeros(robot.nv))
     assert other.memory is not checker.memory and len(other.memory) == 0
+    checker.forget()
+    assert len(checker.memory) == 0 and np.array_equal(checker.shortfalls(q), first)
+    assert _without_memory(checker).memory is None

@@ -29,7 +29,9 @@ largest gap below the thresholds plus a small grid margin) takes the broad phase
 :mod:`.bounds` first, then exact distances coarse to fine along the trajectory, leaving out
 the items that rigorous bounds (the broad phase's own, how far a pair's distance can
 change between two configurations) show cannot raise it
-(:meth:`CollisionChecker._advancing_shortfalls`); without the broad phase,
+(:meth:`CollisionChecker._advancing_shortfalls`), and exact distances of earlier
+evaluations as bounds of later ones (:class:`.bounds.DistanceMemory`); without the broad
+phase,
 ``pin.computeCollisions`` with a security margin equal to each threshold flags the samples
 that get exact distances.
 """
@@ -472,11 +474,15 @@ class CollisionChecker:
         joints' differences; see :meth:`_leave_out`). Every bound is rigorous, so the
         value is the largest gap over every pair and configuration (the brute force's to
         GJK's tolerance): which bounds are used changes what is computed, never the
-        value. (The separating plane along a computed neighbour's normal cleared items
-        too, but in numpy each plane cost some 1-2 us per item, more than the exact
-        distances it saved once those start from a fixed guess without resetting one:
-        measured on UR5 near a clear point, 2.84x -> 2.56x an evaluation without the
-        constraint when left out.)"""
+        value. The memory (:class:`.bounds.DistanceMemory`: the exact distances of
+        earlier evaluations, minus the change) adds a bound per item after the groups,
+        the ranks and the first items are chosen, so an item it does not close is computed
+        in the same round, by the same call, as without it: the same bits with and
+        without it, whatever was computed before. (The separating plane along a
+        computed neighbour's normal cleared items too, but in numpy each plane cost
+        some 1-2 us per item, more than the exact distances it saved once those start
+        from a fixed guess without resetting one: measured on UR5 near a clear point,
+        2.84x -> 2.56x an evaluation without the constraint when left out.)"""
         count, t = q.shape[0], q.shape[1]
         flat = q.reshape(count * t, -1)
         bounds, thresholds = self.bounds, self._grid_thresholds
