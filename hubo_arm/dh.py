@@ -11,7 +11,7 @@ lines of an arm at its zero configuration.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import pinocchio as pin
@@ -21,25 +21,29 @@ AXIS_TOL = 1e-12
 
 @dataclass(frozen=True)
 class DHRow:
-    """One modified D-H row: a_{i-1} (m), alpha_{i-1} (rad), d_i (m), theta offset (rad)."""
+    """One modified D-H row: a_{i-1} (m), alpha_{i-1} (rad), d_i (m), theta offset (rad);
+    the joint variable is theta_i (revolute) or, for a ``prismatic`` joint, d_i (m)."""
 
     a: float
     alpha: float
     d: float
     theta_offset: float
     joint: str = ""
+    prismatic: bool = False
 
 
 def link_transform(row: DHRow, q: float) -> np.ndarray:
-    """The 4x4 transform from frame i-1 to frame i of eq. 4 at joint angle ``q`` (rad)."""
-    theta = q + row.theta_offset
+    """The 4x4 transform from frame i-1 to frame i of eq. 4 at joint value ``q`` (rad, or
+    m added to d_i for a prismatic joint)."""
+    theta = row.theta_offset if row.prismatic else q + row.theta_offset
+    d = row.d + q if row.prismatic else row.d
     ct, st = np.cos(theta), np.sin(theta)
     ca, sa = np.cos(row.alpha), np.sin(row.alpha)
     return np.array(
         [
             [ct, -st, 0.0, row.a],
-            [st * ca, ct * ca, -sa, -sa * row.d],
-            [st * sa, ct * sa, ca, ca * row.d],
+            [st * ca, ct * ca, -sa, -sa * d],
+            [st * sa, ct * sa, ca, ca * d],
             [0.0, 0.0, 0.0, 1.0],
         ]
     )
@@ -86,14 +90,16 @@ class ModifiedDH:
         tool_frame: str = "tool",
         name: str = "dh_arm",
     ) -> pin.Model:
-        """A Pinocchio model: revolute joints about each z_i, inertias in the D-H frames."""
+        """A Pinocchio model: revolute (or prismatic) joints along each z_i, inertias in the
+        D-H frames."""
         model = pin.Model()
         model.name = name
         parent = 0
         parent_frame = 0
         for i, row in enumerate(self.rows):
             joint_name = row.joint or f"joint{i + 1}"
-            parent = model.addJoint(parent, pin.JointModelRZ(), self.joint_placement(i), joint_name)
+            joint = pin.JointModelPZ() if row.prismatic else pin.JointModelRZ()
+            parent = model.addJoint(parent, joint, self.joint_placement(i), joint_name)
             inertia = inertias[i] if inertias is not None else pin.Inertia.Zero()
             model.appendBodyToJoint(parent, inertia, pin.SE3.Identity())
             joint_frame = model.addJointFrame(parent, parent_frame)
@@ -105,9 +111,10 @@ class ModifiedDH:
         return model
 
     def table(self) -> list[dict[str, float | str]]:
-        """Rows as dictionaries (m, rad)."""
+        """Rows as dictionaries (m, rad); ``variable`` is ``theta`` or ``d`` (prismatic)."""
         return [
-            {"joint": r.joint, "a": r.a, "alpha": r.alpha, "d": r.d, "theta_offset": r.theta_offset}
+            {"joint": r.joint, "a": r.a, "alpha": r.alpha, "d": r.d, "theta_offset": r.theta_offset,
+             "variable": "d" if r.prismatic else "theta"}
             for r in self.rows
         ]
 
@@ -158,6 +165,7 @@ def from_joint_axes(
     tool: np.ndarray,
     base: np.ndarray | None = None,
     joints: Sequence[str] | None = None,
+    prismatic: Sequence[bool] | None = None,
 ) -> ModifiedDH:
     """Derive a modified D-H table from joint axis lines at q = 0 (all in the base frame).
 
@@ -165,7 +173,8 @@ def from_joint_axes(
     so q keeps its sign). Frame i sits at the foot of the common normal to axis i+1,
     x_i along it; for intersecting axes x_i = z_i x z_{i+1} (sign kept close to x_{i-1});
     for parallel axes the normal through the previous origin; frame n has d_n = 0 and
-    theta_n = 0. ``base`` is frame 0 (default: frame 1 at q = 0); ``tool`` the tool pose.
+    theta_n = 0. ``base`` is frame 0 (default: frame 1 at q = 0); ``tool`` the tool pose;
+    ``prismatic[i]``: joint i slides along its axis (its variable is d_i).
     """
     p = [np.asarray(x, dtype=float) for x in points]
     u = [_unit(np.asarray(x, dtype=float)) for x in directions]
@@ -224,7 +233,8 @@ def from_joint_axes(
     rows = []
     parent = frame0
     for i, frame in enumerate(frames):
-        rows.append(extract_row(parent, frame, names[i]))
+        row = extract_row(parent, frame, names[i])
+        rows.append(replace(row, prismatic=bool(prismatic[i])) if prismatic is not None else row)
         parent = frame
     tool_in_n = np.linalg.inv(frames[-1]) @ np.asarray(tool, dtype=float)
     return ModifiedDH(rows=rows, base=np.array(frame0, dtype=float), tool=tool_in_n)
@@ -238,7 +248,8 @@ def to_urdf(
     base_link: str = "base",
     tool_link: str = "tool",
 ) -> str:
-    """URDF text of the D-H arm: one revolute joint about each z_i, the tool as a fixed link.
+    """URDF text of the D-H arm: one revolute (or prismatic) joint along each z_i, the tool
+    as a fixed link.
 
     ``limits[i] = (lower, upper, velocity, effort)`` in rad, rad/s and N m (default: +-pi, 0, 0).
     """
@@ -265,7 +276,7 @@ def to_urdf(
         joints.append(
             yourdfpy.Joint(
                 name=joint_name,
-                type="revolute",
+                type="prismatic" if row.prismatic else "revolute",
                 parent=parent,
                 child=child,
                 origin=dh.joint_placement(i).homogeneous,

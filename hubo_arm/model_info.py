@@ -62,7 +62,8 @@ def dh_description(robot: Robot) -> ModifiedDH:
     data = robot.model.createData()
     pin.framesForwardKinematics(robot.model, data, pin.neutral(robot.model))
     tool = data.oMf[robot.tool_frame_id()].homogeneous
-    return from_joint_axes(points, directions, tool, joints=robot.joint_names)
+    return from_joint_axes(points, directions, tool, joints=robot.joint_names,
+                           prismatic=[k == "prismatic" for k in joint_kinds(robot)])
 
 
 def describe(robot: Robot, seed: int = 0) -> dict[str, Any]:
@@ -168,7 +169,8 @@ def format_text(info: dict[str, Any]) -> str:
         )
         com = " ".join(f"{v:+.4f}" for v in j["link_com"])
         lines.append(f"{j['name']:<20} {values}   CoM {com}")
-    lines += ["", "modified D-H table: a_{i-1} (m), alpha_{i-1} (deg), d_i (m), theta offset (deg)"]
+    lines += ["", "modified D-H table: a_{i-1} (m), alpha_{i-1} (deg), d_i (m), theta offset "
+              "(deg); the joint variable is theta_i, or d_i (+ q) where marked"]
     if isinstance(info["dh"], str):
         lines.append(info["dh"])
     else:
@@ -176,5 +178,6 @@ def format_text(info: dict[str, Any]) -> str:
             lines.append(
                 f"{row['joint']:<20} {row['a']:>+10.6f} {np.degrees(row['alpha']):>+9.3f} "
                 f"{row['d']:>+10.6f} {np.degrees(row['theta_offset']):>+9.3f}"
+                + ("   prismatic: d_i + q" if row.get("variable") == "d" else "")
             )
     return "\n".join(lines)

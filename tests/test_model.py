@@ -178,6 +178,33 @@ def test_derivation_from_axes_works_for_panda_and_ur5(panda) -> None:
             np.testing.assert_allclose(dh.forward_kinematics(q), tip, atol=1e-12)
 
 
+def test_a_prismatic_joint_gets_a_d_h_row_whose_variable_is_d(tmp_path: Path) -> None:
+    from hubo_arm.model_info import describe, dh_description
+
+    slide = two_link_text(type2="prismatic", limit2='<limit lower="-0.1" upper="0.2" '
+                          'velocity="0.5" effort="100"/>')
+    (tmp_path / "slide.urdf").write_text(slide)
+    robot = load_robot(tmp_path / "slide.urdf")
+    dh = dh_description(robot)
+    assert [row.prismatic for row in dh.rows] == [False, True]
+    assert [row["variable"] for row in describe(robot)["dh"]] == ["theta", "d"]
+    data = robot.model.createData()
+    inertias = dh_inertias(robot.model, dh)
+    dh_model = dh.build_model(inertias)
+    reloaded = pin.buildModelFromXML(to_urdf(dh, inertias))
+    rng = np.random.default_rng(5)
+    for _ in range(10):
+        q = rng.uniform(robot.q_lower, robot.q_upper)
+        v, a = rng.standard_normal((2, 2))
+        pin.framesForwardKinematics(robot.model, data, q)
+        tip = data.oMf[robot.tool_frame_id()].homogeneous
+        np.testing.assert_allclose(dh.forward_kinematics(q), tip, atol=1e-12)
+        expected = pin.rnea(robot.model, data, q, v, a)
+        for model in (dh_model, reloaded):
+            np.testing.assert_allclose(
+                pin.rnea(model, model.createData(), q, v, a), expected, atol=1e-12)
+
+
 def test_dh_model_and_dh_urdf_have_the_urdf_dynamics(hubo) -> None:
     dh = hubo_dh()
     inertias = dh_inertias(hubo.model, dh)
