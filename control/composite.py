@@ -36,6 +36,7 @@ import numpy as np
 import pinocchio as pin
 
 from control.joint_terms import smooth_sign
+from control.regressor import torque_regressor
 
 DEFAULT_PREDICTION_WEIGHT = 1e8  # R, 1/(N m)^2 per s (R P0 = 100 with the paper's P0 = 1e-6)
 DEFAULT_FILTER_BANDWIDTH = 2.0  # rad/s (velocity noise enters W times this)
@@ -98,7 +99,7 @@ class CompositePredictor:
 
     def regressors(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(Y_p, Y_h), each (n, p): ``M qd = Y_p theta``, ``g - C^T qd = Y_h theta``."""
-        reg = pin.computeJointTorqueRegressor
+        reg = torque_regressor
         m0, d0, zero = self.model0, self.data0, self._zero
         y_p = np.array(reg(m0, d0, q, zero, qd))
         y_h = np.array(reg(self.model, self.data, q, qd, zero))  # g + C qd

@@ -33,6 +33,8 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from control.regressor import torque_regressor
+
 DEFAULT_LOOP_GAIN = 0.5  # rho: largest eig(M^-1 K_D) T allowed
 DEFAULT_SEPARATION = 2.0  # velocity loop / position loop bandwidth ratio
 DEFAULT_LAMBDA_MAX = 50.0  # 1/s
@@ -82,8 +84,8 @@ def mass_matrices_from_parameters(model: pin.Model, theta: np.ndarray, armature:
     out = []
     for q in np.atleast_2d(poses):
         q = np.asarray(q, dtype=float)
-        gravity = pin.computeJointTorqueRegressor(model, data, q, zero, zero) @ theta
-        columns = [pin.computeJointTorqueRegressor(model, data, q, zero, unit[j]) @ theta
+        gravity = torque_regressor(model, data, q, zero, zero) @ theta
+        columns = [torque_regressor(model, data, q, zero, unit[j]) @ theta
                    - gravity for j in range(model.nv)]
         m = np.array(columns).T + np.diag(np.asarray(armature, dtype=float))
         out.append(0.5 * (m + m.T))

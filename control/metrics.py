@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from control.regressor import torque_regressor
+
 
 def rms(x: np.ndarray, axis: int = 0) -> np.ndarray:
     """Root mean square along ``axis``."""
@@ -33,7 +35,7 @@ def torque_prediction_error(
     ys = []
     for _ in range(n_samples):
         q = rng.uniform(q_lower, q_upper)
-        ys.append(pin.computeJointTorqueRegressor(
+        ys.append(torque_regressor(
             model, data, q, rng.standard_normal(model.nv), rng.standard_normal(model.nv)))
     w = np.vstack(ys)
     return [float(rms(w @ (estimate - truth))) for estimate, truth in pairs]

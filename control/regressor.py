@@ -30,7 +30,17 @@ import pinocchio as pin
 
 _PLUS_SCALE = 1.0 / (2.0 * math.sqrt(2.0))
 _MINUS_SCALE = 0.5
-_torque_regressor = pin.computeJointTorqueRegressor
+
+
+def torque_regressor(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray,
+                     a: np.ndarray) -> np.ndarray:
+    """``pinocchio.computeJointTorqueRegressor`` as an (nv, 10 njoints) array, also for a
+    one-joint arm (Pinocchio returns its single row as a 1-D array)."""
+    y = pin.computeJointTorqueRegressor(model, data, q, v, a)
+    return y if y.ndim == 2 else y.reshape(model.nv, -1)
+
+
+_torque_regressor = torque_regressor
 
 
 def check_state_vectors(model: pin.Model, **vectors: np.ndarray) -> None:

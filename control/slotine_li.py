@@ -36,9 +36,9 @@ from control.joint_terms import (
     control_values,
     lower_bounds,
 )
-from control.regressor import slotine_li_regressor
+from control.regressor import slotine_li_regressor, torque_regressor
 
-_torque_regressor = pin.computeJointTorqueRegressor
+_torque_regressor = torque_regressor
 
 _INV_SQRT2 = 1.0 / math.sqrt(2.0)
 ADAPTATIONS = ("gradient", "composite")

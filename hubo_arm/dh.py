@@ -308,7 +308,7 @@ def to_urdf(
 def axes_at_zero(model: pin.Model) -> tuple[list[np.ndarray], list[np.ndarray]]:
     """A point on and the direction of every joint axis at q = 0, in the base frame."""
     data = model.createData()
-    jac = pin.computeJointJacobians(model, data, pin.neutral(model))
+    jac = pin.computeJointJacobians(model, data, pin.neutral(model)).reshape(6, -1)
     points = [data.oMi[j].translation.copy() for j in range(1, model.njoints)]
     directions = [jac[3:, model.joints[j].idx_v].copy() for j in range(1, model.njoints)]
     return points, directions

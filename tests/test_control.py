@@ -893,3 +893,36 @@ def test_a_robot_without_inertials_is_refused_naming_a_joint(hubo, tmp_path):
         check_simulable(bare.model, np.triu(mass) + np.triu(mass, 1).T, q)
     with pytest.raises(HuboArmError, match="not finite"):
         check_simulable(bare.model, np.full((hubo.nv, hubo.nv), np.nan), q)
+
+
+ONE_JOINT = ('<robot name="one"><link name="a"/><joint name="j" type="revolute"><parent '
+             'link="a"/><child link="b"/><axis xyz="0 1 0"/><limit lower="-1" upper="1" '
+             'effort="10" velocity="1"/></joint><link name="b"><inertial><origin xyz="0.1 0 0"/>'
+             '<mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" '
+             'izz="0.01"/></inertial></link></robot>')
+
+
+def test_a_one_joint_arm_gets_regressors_and_a_trajectory(tmp_path: Path) -> None:
+    from control.regressor import torque_regressor
+    from hubo_arm.robot import load_robot
+    from identification.regressor.parameters import standard_parameters
+
+    (tmp_path / "one.urdf").write_text(ONE_JOINT)
+    robot = load_robot(tmp_path / "one.urdf")  # Pinocchio gives its one row as a 1-D array
+    model, data = robot.model, robot.model.createData()
+    theta = standard_parameters(model)
+    q, qd, qd_r, qdd_r = np.array([0.4]), np.array([0.7]), np.array([-0.3]), np.array([1.2])
+    expected = (pin.crba(model, data, q) @ qdd_r
+                + pin.computeCoriolisMatrix(model, data, q, qd) @ qd_r
+                + pin.computeGeneralizedGravity(model, data, q))
+    for y in (slotine_li_regressor(model, data, q, qd, qd_r, qdd_r),
+              recursive_slotine_li_regressor(model, data, q, qd, qd_r, qdd_r)):
+        assert y.shape == (1, 10)
+        np.testing.assert_allclose(y @ theta, expected, atol=1e-12)
+    assert torque_regressor(model, data, q, qd, qdd_r).shape == (1, 10)
+    np.testing.assert_allclose(mass_matrices_from_parameters(model, theta, np.zeros(1), q),
+                               pin.crba(model, data, q)[None], atol=1e-12)
+    result = run_cli("excite", "--robot", str(tmp_path / "one.urdf"), "--iterations", "1",
+                     "--out", str(tmp_path / "traj.json"), "--quiet")
+    assert result.returncode == 0, result.stderr
+    assert json.loads((tmp_path / "traj.json").read_text())["condition_number"] > 0

@@ -172,7 +172,7 @@ def trajectory_regressor(
     q, qd, qdd = trajectory.evaluate(t)
     data = model.createData()
     blocks = np.array([pin.computeJointTorqueRegressor(model, data, q[k], qd[k], qdd[k])
-                       for k in range(n_samples)])
+                       for k in range(n_samples)]).reshape(n_samples, model.nv, -1)
     w = blocks.reshape(n_samples * model.nv, -1)
     if columns is not None and columns.has_extra:
         w = np.hstack([w, extra_columns(qd, qdd, columns)])

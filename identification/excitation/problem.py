@@ -316,7 +316,8 @@ class ExcitationProblem:
         q = pin.neutral(self.model)
         if self.model.nq == self.n:  # revolute and prismatic joints: away from zero too
             q = q + state[0]
-        sample = pin.computeJointTorqueRegressor(self.model, self.data, q, state[1], state[2])
+        sample = pin.computeJointTorqueRegressor(self.model, self.data, q, state[1], state[2]
+                                                 ).reshape(self.n, -1)  # 1-D for one joint
         if supports_hold(sample, rigid, supports):
             return supports
         everything = np.arange(len(rigid))
