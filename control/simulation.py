@@ -77,8 +77,12 @@ class LimitReport:
             return "no joint limit violated"
         unit = "rad" if self.first_kind == "position" else "rad/s"
         what = "position" if self.first_kind == "position" else "speed"
-        return (f"{_joint_label(names, self.first_joint)} {what} {self.first_value:.4g} {unit} "
-                f"beyond its limit {self.first_limit:.4g} {unit} at t = {self.first_time:.3f} s")
+        value, limit = float(self.first_value), float(self.first_limit)
+        digits = 4  # enough digits to show the two apart
+        while digits < 12 and f"{value:.{digits}g}" == f"{limit:.{digits}g}":
+            digits += 1
+        return (f"{_joint_label(names, self.first_joint)} {what} {value:.{digits}g} {unit} "
+                f"beyond its limit {limit:.{digits}g} {unit} at t = {self.first_time:.3f} s")
 
 
 def limit_report(

@@ -396,7 +396,7 @@ def test_cli_bad_input_is_one_line_and_exit_2(tmp_path, capsys, args, message):
 def test_params_file_is_checked_by_the_shared_reader(hubo, tmp_path, capsys):
     good = truth_params(hubo)
     cases = [
-        ({**good, "joint_names": ["a", "b", "c", "d", "e", "f"]}, "parameters are for joints"),
+        ({**good, "joint_names": ["a", "b", "c", "d", "e", "f"]}, "its joints do not fit robot"),
         ({**good, "standard_estimate": good["standard_estimate"][:-1]},
          "'standard_estimate' has 59 values for 60 columns"),
         ({**good, "base_parameters": good["base_parameters"][::-1]},

@@ -570,10 +570,12 @@ def test_control_alone_reproduces_the_pipeline_control_summary(run, tmp_path):
     assert {k: v for k, v in alone["settings"].items() if k not in paths} == \
         {k: v for k, v in pipeline["settings"].items() if k not in paths}
     # and on the bare URDF (no friction: the identified friction is not compensated, it
-    # would be negative damping there) it is another run
+    # would be negative damping there; the preset gains, capped for the URDF's inertia:
+    # the rule's, from a model with rotor inertia, would not suit it) it is another run
     code = main(["control", "--params", str(out / LAYOUT["params"]), "--duration",
                  str(pipeline["settings"]["duration"]), "--out", str(tmp_path / "n"),
-                 "--no-plots", "--quiet", "--plant", "nominal", "--no-joint-terms"])
+                 "--no-plots", "--quiet", "--plant", "nominal", "--no-joint-terms",
+                 "--gains", "preset"])
     nominal = json.loads((tmp_path / "n" / "summary.json").read_text())
     assert code == 0 and nominal["settings"]["plant"]["kind"] == "nominal"
     assert nominal["tracking_rms_last_s"] != pipeline["tracking_rms_last_s"]
@@ -699,3 +701,33 @@ def test_report_says_which_links_prior_came_from_boxes(run, tmp_path):
     assert "The URDF gives no mass for link(s) 5" in text and "1234.5 kg/m^3" in text
     rows = md_tables(text)["plausibility"]
     assert len(rows) == 1 + 6 + 1 and rows[5][0].startswith("5 (")
+
+
+def test_without_a_truth_the_plant_has_the_identified_joint_terms(run, tmp_path, capsys):
+    import shutil
+
+    from hubo_arm.params_file import read_params
+
+    out, _, _ = run
+    shutil.copy(out / LAYOUT["excitation_data"], tmp_path / "log.csv")  # a real log: no truth
+    assert main(["identify", "--data", str(tmp_path / "log.csv"), "--method", "physical",
+                 "--out", str(tmp_path / "params.json"), "--quiet"]) == 0
+    params = read_params(tmp_path / "params.json")
+    k = params.column_names.index("Ia_1")
+    identified_ia = np.maximum(params.standard_estimate[k:k + 6], 0.0)
+    assert np.all(identified_ia[4:] > 1e-3)  # the wrists' rotor inertia is large
+    capsys.readouterr()
+    code = main(["control", "--params", str(tmp_path / "params.json"), "--duration", "0.3",
+                 "--out", str(tmp_path / "c"), "--no-plots", "--quiet"])
+    assert code == 0
+    plant = json.loads((tmp_path / "c" / "summary.json").read_text())["settings"]["plant"]
+    assert plant["kind"] == "urdf with identified joint terms" and plant["armature"]
+    assert plant["friction"] and "params.json" in plant["description"]
+    # the bare URDF lacks that rotor inertia: the model's gains would make its sampled loop
+    # unstable (eig(M^-1 K_D) T far above 2), said before simulating
+    code = main(["control", "--params", str(tmp_path / "params.json"), "--duration", "0.3",
+                 "--plant", "nominal", "--out", str(tmp_path / "n"), "--no-plots", "--quiet"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1, err
+    assert "the bare URDF" in err and "--plant measured" in err and "unstable" in err
+    assert not (tmp_path / "n").exists()

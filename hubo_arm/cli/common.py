@@ -7,13 +7,17 @@ import sys
 from typing import Any
 
 
-def add_robot_option(parser: argparse.ArgumentParser) -> None:
-    """``--robot``: ``hubo_arm``, a URDF path or an example-robot-data name."""
+def add_robot_option(parser: argparse.ArgumentParser, from_file: str | None = None) -> None:
+    """``--robot``: ``hubo_arm``, a URDF path or an example-robot-data name; ``from_file``
+    names the input whose robot is the default instead (``--robot`` then defaults to
+    None)."""
+    default = "'hubo_arm' (default)" if from_file is None else "'hubo_arm'"
     parser.add_argument(
         "--robot",
-        default="hubo_arm",
-        help="'hubo_arm' (default), a URDF path, or an example-robot-data robot "
-        "such as panda, ur5, talos_left_arm, kinova",
+        default="hubo_arm" if from_file is None else None,
+        help=f"{default}, a URDF path, or an example-robot-data robot such as panda, ur5, "
+        "talos_left_arm, kinova" + ("" if from_file is None else
+                                    f"; default: {from_file}"),
     )
     parser.add_argument(
         "--joints",

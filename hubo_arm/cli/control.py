@@ -52,7 +52,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "dynamics of the robot, started from identified, zero or CAD parameters; write "
         "control.npz, summary.json and plots into --out.",
     )
-    common.add_robot_option(parser)
+    common.add_robot_option(parser, from_file="the params file's robot, else hubo_arm")
     parser.add_argument("--params", default=None, help="params.json from 'hubo-arm identify'")
     parser.add_argument("--init", default="identified", choices=["identified", "zero", "cad"],
                         help="initial parameter estimate (default identified: needs --params)")
@@ -122,6 +122,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     declare(parser, PATHS)
 
 
+def _robot(args: argparse.Namespace):
+    """``--robot`` (with ``--joints``), else the params file's robot, else the HUBO arm."""
+    if args.robot is None and args.params is not None:
+        from hubo_arm.params_file import read_params
+
+        return read_params(args.params).load_robot(None)
+    if args.robot is None:
+        args.robot = "hubo_arm"
+    return common.load_robot_from_args(args)
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the stage from parsed arguments; exit code 0."""
     from hubo_arm.stages.control import parse_payload, run_control
@@ -131,7 +142,7 @@ def run(args: argparse.Namespace) -> int:
                else None)
     noise = _pair(args.noise, "--noise") if args.noise else None
     friction = _pair(args.friction, "--friction") if args.friction else None
-    robot = common.load_robot_from_args(args)
+    robot = _robot(args)
     summary = run_control(
         robot, params_path=args.params, init=args.init, duration=args.duration,
         payload=payload, trajectory_path=args.trajectory, truth_path=args.truth,

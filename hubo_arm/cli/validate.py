@@ -60,8 +60,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--moving-speed", type=float, default=DEFAULT_MOVING_SPEED, metavar="V",
                         help="the 'moving' metrics keep the samples where a joint moves faster "
                         f"than V rad/s (default {DEFAULT_MOVING_SPEED:g})")
-    common.add_robot_option(parser)
-    parser.set_defaults(robot=None)
+    common.add_robot_option(parser, from_file="the (first) params file's robot")
     parser.add_argument("--out", default=None, help="report file (report.json); default: none")
     parser.add_argument("--plots", default=None,
                         help="folder of the PNG plots (default: 'validation_plots' beside the "

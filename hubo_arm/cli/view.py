@@ -34,8 +34,7 @@ def register(subparsers) -> None:
     source.add_argument("--run", metavar="DIR",
                         help="a control run: control.npz, its folder, or a pipeline output "
                         "folder (uses control/identified/control.npz)")
-    common.add_robot_option(parser)
-    parser.set_defaults(robot=None)  # default: the robot named in the input file
+    common.add_robot_option(parser, from_file="the robot the input file names")
     parser.add_argument("--html", metavar="OUT_HTML", default=None,
                         help="write a self-contained HTML animation here instead of serving "
                         "(default: serve in the browser)")

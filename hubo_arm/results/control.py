@@ -13,16 +13,21 @@ PerJoint = dict[str, float | None]
 
 @dataclass(frozen=True, kw_only=True)
 class PlantInfo(Record):
-    """The simulated robot the controller ran on: ``nominal`` (the bare URDF) or
+    """The simulated robot the controller ran on: ``nominal`` (the bare URDF),
     ``measured`` (the robot of a measure truth sidecar: hand kg, friction, rotor inertia,
-    encoder noise rad), and the payload it carries from the start (``payload``: the
-    payload.json, frame, joint, mass kg, CoM m; None: none)."""
+    encoder noise rad) or ``urdf with identified joint terms`` (no truth: the URDF with
+    the ``params`` file's friction and ``rotor_inertia`` kg m^2 per joint, ``clipped``
+    the negative friction values set to zero), and the payload it carries from the start
+    (``payload``: the payload.json, frame, joint, mass kg, CoM m; None: none)."""
 
     kind: str
     truth: str | None = json_field(omit_none=True, default=None)
     hand_mass: float | None = json_field(omit_none=True, default=None)
     friction: bool | None = json_field(omit_none=True, default=None)
     armature: bool | None = json_field(omit_none=True, default=None)
+    params: str | None = json_field(omit_none=True, default=None)
+    rotor_inertia: tuple[float, ...] | None = json_field(omit_none=True, default=None)
+    clipped: tuple[str, ...] | None = json_field(omit_none=True, default=None)
     position_noise: float | None = json_field(omit_none=True, default=None)
     payload: Json = json_field(omit_none=True, default=None)
     description: str

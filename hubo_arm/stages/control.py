@@ -252,10 +252,62 @@ def stiff_rate(model: pin.Model, viscous: np.ndarray, poses: np.ndarray, rate: f
     return max(base, rate * math.ceil(needed / rate - 1e-9))
 
 
-def make_plant(robot: Robot, plant: str, truth: tuple[Path, dict[str, Any]] | None) -> Plant:
-    """The URDF (``nominal``, or ``measured`` without a truth) or the robot measure simulated."""
+def identified_joint_plant(robot: Robot, params: ParamsFile, poses: np.ndarray) -> Plant | None:
+    """The URDF's rigid bodies with the params file's identified friction (viscous,
+    Coulomb, offset; negative values set to zero, a plant cannot have them) and, per
+    joint, the rotor inertia that the identified model's joint-space inertia has beyond
+    the URDF's at ``poses`` (mean of the diagonal difference, at least zero: what a
+    rotor inertia can represent, for a base estimate too, whose own ``Ia`` columns may
+    hold only part of a combination). None when the file has no such columns."""
+    names, values = params.column_names, params.standard_estimate
+    n = robot.nv
+
+    def term(key: str) -> np.ndarray | None:
+        if f"{key}_1" not in names:
+            return None
+        k = names.index(f"{key}_1")
+        return np.array(values[k:k + n], dtype=float)
+
+    fv, fc, f0 = (term(key) for key in ("fv", "fc", "f0"))
+    if fv is None and fc is None and f0 is None and "Ia_1" not in names:
+        return None
+    zero = np.zeros(n)
+    clipped = [f"{key}_{j + 1}" for key, v in (("fv", fv), ("fc", fc))
+               if v is not None for j in np.flatnonzero(v < 0)]
+    fv, fc = (zero if v is None else np.maximum(v, 0.0) for v in (fv, fc))
+    ia = zero
+    if "Ia_1" in names:
+        model_mass = gain_masses(robot, params, poses)[0]
+        urdf_mass = mass_matrices(robot.model, poses)
+        ia = np.maximum(np.mean(np.diagonal(model_mass - urdf_mass, axis1=1, axis2=2),
+                                axis=0), 0.0)
+    model = robot.model.copy()
+    model.armature = ia
+    offset = f0 if f0 is not None and np.any(f0) else None
+    friction = Friction(fv, fc, offset) if np.any(fv) or np.any(fc) or offset is not None \
+        else None
+    parts = [part for part, v in (("friction", friction is not None),
+                                  ("rotor inertia", np.any(ia))) if v]
+    description = (f"the URDF with the identified {' and '.join(parts) or 'joint terms'} of "
+                   f"{params.path} (no truth sidecar of 'hubo-arm measure' found)"
+                   + (f"; negative {', '.join(clipped)} set to 0" if clipped else ""))
+    return Plant(model, robot.parameters(), friction, (0.0, 0.0), {
+        "kind": "urdf with identified joint terms", "params": str(params.path),
+        "friction": friction is not None, "armature": bool(np.any(ia)),
+        "rotor_inertia": [float(v) for v in ia], "clipped": clipped,
+        "description": description})
+
+
+def make_plant(robot: Robot, plant: str, truth: tuple[Path, dict[str, Any]] | None,
+               params: ParamsFile | None = None, poses: np.ndarray | None = None) -> Plant:
+    """The URDF (``nominal``), the robot measure simulated (``measured``), or without its
+    truth the URDF with the params file's identified joint terms (else the bare URDF)."""
     if plant not in PLANTS:
         raise HuboArmError(f"unknown plant '{plant}' (measured or nominal)")
+    if plant == "measured" and truth is None and params is not None and poses is not None:
+        identified = identified_joint_plant(robot, params, poses)
+        if identified is not None:
+            return identified
     if plant == "nominal" or truth is None:
         why = "asked for" if plant == "nominal" else "no truth sidecar of 'hubo-arm measure' found"
         return Plant(robot.model, robot.parameters(), None, (0.0, 0.0),
@@ -504,6 +556,22 @@ def choose_gains(
     return Gains(kd, kd, lam, gamma, source, loop, loop)
 
 
+def check_plant_loop(robot: Robot, plant: Plant, gains: Gains, poses: np.ndarray,
+                     control_dt: float) -> None:
+    """A one-line error before simulating when K_D, chosen for the controller's model, makes
+    the sampled velocity loop unstable on the plant's own inertia (a plant lighter than
+    the model: the bare URDF under a model with rotor inertia)."""
+    try:
+        check_sampled_loop(mass_matrices(plant.model, poses), gains.kd, control_dt,
+                           robot.joint_names)
+    except ValueError as exc:
+        raise HuboArmError(
+            f"the gains ({gains.source.split(':')[0]}, from the controller's model) on the "
+            f"plant, {plant.info['description']}: {str(exc).split('; lower K_D')[0]}; "
+            "simulate a plant with the model's rotor inertia (--plant measured), leave the "
+            "identified joint terms out (--no-joint-terms), or give a lower --kd") from exc
+
+
 def _checked_loop(masses: np.ndarray, kd: np.ndarray, control_dt: float, robot: Robot) -> float:
     """The loop gain of gains the user chose; a one-line error when they are unstable."""
     try:
@@ -659,15 +727,17 @@ def carry_payload(plant: Plant, robot: Robot, payload_path: str | os.PathLike) -
 def choose_plant(robot: Robot, s: ControlSettings, params_path: str | os.PathLike | None,
                  truth_path: str | os.PathLike | None, say: Callable[[str], None],
                  payload_path: str | os.PathLike | None = None,
+                 poses: np.ndarray | None = None,
                  ) -> tuple[Plant, tuple[Path, dict[str, Any]] | None]:
     """The plant of ``s.plant`` (the measured robot when its truth sidecar is found),
     carrying the payload of ``payload_path`` when given, and the sidecar used (None:
     none)."""
     truth = find_truth(params_path, truth_path) if s.plant == "measured" else None
+    params = None if params_path is None else load_params(params_path, robot)
+    plant = make_plant(robot, s.plant, truth, params, poses)
     if s.plant == "measured" and truth is None:
-        say("no truth sidecar of 'hubo-arm measure' found for the params file: the plant is "
-            "the bare URDF (give the data file's truth to simulate the measured robot)")
-    plant = make_plant(robot, s.plant, truth)
+        say(f"the plant is {plant.info['description']} (give the data file's truth to "
+            "simulate the measured robot)")
     return (plant if payload_path is None else carry_payload(plant, robot, payload_path)), truth
 
 
@@ -798,14 +868,16 @@ def run_control(
                                   s.coordinates, s.payload)
     begin = s.start or default_start(robot, trajectory_path)
     start = starting_point(robot, s, params_path)
-    plant, truth = choose_plant(robot, s, params_path, truth_path, say, payload_path)
-    noise_std = plant.noise_std if s.noise_std is None else tuple(s.noise_std)
     motion = desired_motion(robot, s, trajectory_path, begin)
+    plant, truth = choose_plant(robot, s, params_path, truth_path, say, payload_path,
+                                motion.poses)
+    noise_std = plant.noise_std if s.noise_std is None else tuple(s.noise_std)
     gains = choose_gains(robot, start.params_file, motion.poses, 1.0 / s.rate, s, say,
                          motion.initial_error)
     if gains.capped:
         say(f"K_D capped for a stable {s.rate:g} Hz loop (eig(M^-1 K_D) dt was "
             f"{gains.stability_before_cap:.2g}): {np.round(gains.kd, 4).tolist()}")
+    check_plant_loop(robot, plant, gains, motion.poses, 1.0 / s.rate)
     controller = make_controller(robot, s, start, gains)
     payload, friction = make_payload(robot, s.payload), plant_friction(robot, s, plant)
     sim_rate = integration_rate(robot, s, plant, friction, motion.poses, sim_rate, say)
