@@ -417,6 +417,7 @@ def load_robot(name_or_path: str | Path = "hubo_arm", joints: list[str] | None =
     names = [model.names[j] for j in range(1, model.njoints)]
     model.armature = read_armature(text, names)  # <dynamics armature> of exported URDFs
     q_lower, q_upper, v_max, tau_max, defaulted = _limits_with_defaults(model, urdf_path)
+    _warn_about_degrees(model, urdf_path, q_lower, q_upper)
     profile = profile_for(name)
     excitation = profile.excitation_limits(names)
     if excitation is not None:
@@ -587,6 +588,26 @@ def _serial_chain(model: pin.Model, visual: pin.GeometryModel, collision: pin.Ge
                            f"({_branch(model)}): choose one chain with --joints (the others "
                            "are locked)")
     return model, visual, collision
+
+
+# A revolute range beyond this many turns each way reads as degrees (URDF limits are rad);
+# ranges of 1e3 rad and more are a URDF's way of saying "unbounded", not degrees.
+DEGREES_TURNS = 2.0
+UNBOUNDED_RAD = 1e3
+
+
+def _warn_about_degrees(model: pin.Model, urdf_path: Path, q_lower: np.ndarray,
+                        q_upper: np.ndarray) -> None:
+    """One warning naming the revolute joints whose position limits look like degrees."""
+    limit = DEGREES_TURNS * 2.0 * math.pi
+    joints = [(model.names[j], q_lower[j - 1], q_upper[j - 1]) for j in range(1, model.njoints)
+              if not model.joints[j].shortname().startswith("JointModelP")]
+    odd = [f"{name} {lo:g} .. {hi:g}" for name, lo, hi in joints
+           if limit < max(abs(lo), abs(hi)) < UNBOUNDED_RAD]
+    _warn_once(urdf_path, "degrees", odd, lambda items: (
+        f"{urdf_path}: position limits beyond {DEGREES_TURNS:g} turns each way for "
+        f"{', '.join(items)} rad: URDF limits are radians; are these degrees? (times "
+        "0.017453292519943295)"))
 
 
 def _limits_with_defaults(model: pin.Model, urdf_path: Path) -> tuple[

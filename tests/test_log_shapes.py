@@ -85,6 +85,13 @@ def test_npz_of_2d_arrays_equals_the_1d_columns_to_the_last_bit(hubo, log, tmp_p
                                "dq_{joint}=velocities[:, {index}], tau_{joint}=torques[{index}]")
     flat = import_log(tmp_path / "flat.npz", joints)
     assert_same_import(import_log(tmp_path / "arrays.npz", joints, column_map=mapping), flat)
+    # the same map written out per joint, longer than a file name may be, is still a map
+    long = ",".join(["t=times"] + [f"{q}_{j}={a}[{k}]" for k, j in enumerate(joints)
+                                   for q, a in (("q", "positions"), ("dq", "velocities"),
+                                                ("tau", "torques"))])
+    assert len(long) > 255
+    assert_same_import(import_log(tmp_path / "arrays.npz", joints,
+                                  column_map=parse_column_map(long)), flat)
     # one array holding everything, time in its first column: [{number}] counts from 1
     table = np.column_stack([log["t"], as_arrays(log, joints)["positions"],
                              as_arrays(log, joints)["velocities"],

@@ -415,3 +415,27 @@ def test_a_massless_link_round_trips_through_its_parameters(hubo, tmp_path: Path
                                rtol=1e-12)
     with pytest.raises(ValueError, match="massless link cannot have a first moment"):
         inertia_from_parameters(np.r_[0.0, rng.uniform(size=9)])
+
+
+def test_limits_in_degrees_are_warned_about_and_a_fixed_root_link_is_not(tmp_path, capfd):
+    degrees = two_link_text(lower="-170", upper="170")  # j1 in degrees by mistake
+    (tmp_path / "deg.urdf").write_text(degrees)
+    load_robot(tmp_path / "deg.urdf")
+    err = capfd.readouterr().err
+    assert "j1 -170 .. 170 rad" in err and "are these degrees?" in err and "j2" not in err
+    for fine in (two_link_text(lower="-6.3", upper="6.3"),  # one turn each way: radians
+                 two_link_text(type1="prismatic", lower="-170", upper="170"),  # metres
+                 two_link_text(lower="-1e16", upper="1e16")):  # a way to say unbounded
+        (tmp_path / "fine.urdf").write_text(fine)
+        load_robot(tmp_path / "fine.urdf")
+        assert "degrees" not in capfd.readouterr().err
+    # the base link's inertial never enters the dynamics: no consistency warning for it
+    base = ('<link name="base"><inertial><mass value="0"/><inertia ixx="1" ixy="0" ixz="0" '
+            'iyy="1" iyz="0" izz="1"/></inertial></link>')
+    (tmp_path / "base.urdf").write_text(two_link_text().replace('<link name="base"/>', base))
+    load_robot(tmp_path / "base.urdf")
+    assert "link 'base'" not in capfd.readouterr().err
+    moving = two_link_text(mass="0")  # l1 moves: its zero mass with an inertia is warned
+    (tmp_path / "moving.urdf").write_text(moving)
+    load_robot(tmp_path / "moving.urdf")
+    assert "link 'l1': nominal inertial is not physically consistent" in capfd.readouterr().err

@@ -45,10 +45,12 @@ def register(subparsers) -> None:
                         help="output folder, created if missing; its stage files are overwritten "
                         "(default: hubo_arm_run)")
     parser.add_argument("--quick", action="store_true",
-                        help="a much smaller run (3 harmonics, 8 particles x 4 swarm "
-                        "iterations, 50 Hz, 0.5 s of control) for tests and a first look: "
-                        "every stage and every file of a default run, in a fraction of its "
-                        "time")
+                        help="a much smaller run (3 harmonics over 4 s, 8 particles, at "
+                        "most 25 swarm iterations (fewer once the trajectory is 10 times "
+                        "better conditioned than identify accepts), 50 Hz or faster so that "
+                        "every base parameter gets 5 samples, 0.5 s of control) for tests and "
+                        "a first look: every stage and every file of a default run, in a "
+                        "fraction of its time")
     parser.add_argument("--ideal", "--noise-free", dest="ideal", action="store_true",
                         help="the paper's simulation, as 'measure --ideal' and 'identify "
                         "--ideal' give it: the URDF's own dynamics, no friction, exact "

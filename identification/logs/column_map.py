@@ -204,7 +204,7 @@ def parse_column_map(spec: str | dict[str, Any] | ColumnMap | None) -> ColumnMap
     else:
         text = str(spec).strip()
         path = Path(text)
-        if text.endswith(".json") or path.is_file():
+        if text.endswith(".json") or _is_file(path):
             try:
                 raw = read_json(path, "column map")
             except OSError as exc:
@@ -297,3 +297,12 @@ def _entry(target: str, source: Any) -> ColumnMapEntry:
         raise ValueError(f"column map: '{target}': a per-joint target is named by "
                          "{joint}, e.g. q_{joint}")
     return ColumnMapEntry(target, name, factor)
+
+
+def _is_file(path: Path) -> bool:
+    """``path.is_file()``, False for a text no file system takes as a name (an inline map
+    longer than a file name may be)."""
+    try:
+        return path.is_file()
+    except OSError:
+        return False

@@ -254,7 +254,7 @@ def time_hint(names: Sequence[str]) -> str:
     for name in names:
         if name.strip().lower() in TIME_LIKE[1:]:
             return (f"; column '{name}' looks like time stamps: --columns 't={name}' "
-                    "(times 1e-9 for nanoseconds: 't={name}*1e-9')")
+                    f"(times 1e-9 for nanoseconds: 't={name}*1e-9')")
     return ""
 
 

@@ -223,8 +223,36 @@ def check_urdf(
                 "are not supported; lock it (leave it out of the joints) or remove the tag",
                 file=where
             )
-    warnings = [w for w in (_check_link(link, where) for link in root.findall("link")) if w]
+    still = _links_that_never_move(root, moving_joints)
+    warnings = [w for w in (_check_link(link, where) for link in root.findall("link")
+                            if link.get("name") not in still) if w]
     return UrdfReport(warnings=warnings, missing_limits=missing, fixed_by_limits=fixed)
+
+
+def _links_that_never_move(root: etree._Element, moving_joints: list[str] | None) -> set[str]:
+    """The links no moving joint carries (the root and what is fixed to it): their
+    inertials never enter the dynamics, so their consistency is not warned about (their
+    non-finite numbers are still refused)."""
+    moving = set(moving_joints) if moving_joints is not None else {
+        j.get("name") for j in root.findall("joint") if j.get("type") != "fixed"}
+    parent_of: dict[str, tuple[str, str]] = {}  # child link -> (joint, parent link)
+    for joint in root.findall("joint"):
+        parent, child = joint.find("parent"), joint.find("child")
+        if parent is not None and child is not None:
+            parent_of[child.get("link", "")] = (joint.get("name", ""), parent.get("link", ""))
+    still = set()
+    for link in root.findall("link"):
+        name, seen = link.get("name", ""), set()
+        current, carried = name, False
+        while current in parent_of and current not in seen:
+            seen.add(current)
+            joint, current = parent_of[current]
+            if joint in moving:
+                carried = True
+                break
+        if not carried:
+            still.add(name)
+    return still
 
 
 def end_couplings(text: str | bytes, where: str = "URDF",
