@@ -1083,3 +1083,30 @@ def test_a_trajectory_identify_would_refuse_is_warned_about_naming_the_joint(hub
     w = trajectory_regressor(hubo.model, base, still, 200, columns)
     with pytest.raises(ValueError, match="rank deficient|ill-conditioned"):  # the oracle
         check_conditioning(w, names=base.names)
+
+
+def test_a_condition_number_accepted_only_with_unit_columns_is_warned_about(
+        hubo, capsys, monkeypatch):
+    import hubo_arm.stages.excite as excite_stage
+    from identification.estimation.estimators import equilibrated_condition
+    from identification.excitation.check import trajectory_regressor
+    from identification.regressor.observation import ColumnSet
+    from identification.streaming.reduced_estimators import scaled_condition
+    from identification.streaming.reduction import reduce_dense
+
+    columns = ColumnSet(friction=True, armature=True)
+    base = compute_base_parameters(hubo.model, hubo.q_lower, hubo.q_upper, columns)
+    table3 = table3_trajectory(hubo)
+    w = trajectory_regressor(hubo.model, base, table3, 200, columns)
+    s = np.linalg.svd(w, compute_uv=False)
+    raw, unit = s[0] / s[-1], equilibrated_condition(w)
+    assert unit < 0.5 * raw  # the units make part of Table III's condition number
+    limit = float(np.sqrt(raw * unit))  # between the two: identify accepts and warns
+    monkeypatch.setattr(excite_stage, "DEFAULT_MAX_CONDITION", limit)
+    message = excite_stage.warn_if_identify_refuses(hubo, base, table3, columns)
+    assert message is not None and "accepts it only because with unit columns" in message
+    assert capsys.readouterr().err.count("hubo-arm: warning:") == 1
+    rng = np.random.default_rng(0)
+    system = reduce_dense(w, rng.standard_normal(w.shape[0]), hubo.nv)
+    scaled, weakest = scaled_condition(system, list(base.names))
+    assert scaled == pytest.approx(unit, rel=1e-8) and weakest

@@ -130,8 +130,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         "period when derivatives are estimated, else 1)")
     parser.add_argument("--max-cond", type=float, default=DEFAULT_MAX_CONDITION,
                         help="refuse data whose base regressor has a larger condition number "
-                        "(every method; well-excited runs give 10-450; 'inf' refuses only a "
-                        f"rank-deficient regressor; default {DEFAULT_MAX_CONDITION:.0e})")
+                        "both as it is and with every column scaled to unit norm (every "
+                        "method; well-excited runs give 10-450; above it but not scaled: "
+                        "accepted with a warning; 'inf' refuses only a rank-deficient "
+                        f"regressor; default {DEFAULT_MAX_CONDITION:.0e})")
     common.add_seed_option(parser)
     parser.add_argument("--out", required=True, help="output parameters file (params.json)")
     common.add_output_options(parser)

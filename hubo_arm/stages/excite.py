@@ -34,7 +34,7 @@ from hubo_arm.results.excite import ExciteResult
 from hubo_arm.robot import Robot, resolve_robot
 from hubo_arm.settings import with_changes
 from identification.errors import DataError, InputError, LimitError, SolverError
-from identification.estimation.estimators import DEFAULT_MAX_CONDITION
+from identification.estimation.estimators import DEFAULT_MAX_CONDITION, equilibrated_condition
 from identification.estimation.estimators import check_conditioning as identify_check
 from identification.excitation.check import (
     trajectory_criterion,
@@ -264,10 +264,17 @@ def warn_if_identify_refuses(robot: Robot, base, trajectory: FourierTrajectory,
     n_ident = max(2, int(round(trajectory.period * IDENTIFICATION_RATE)))
     w = trajectory_regressor(robot.model, base, trajectory, n_ident, columns)
     try:
-        identify_check(w, DEFAULT_MAX_CONDITION, list(base.names))
+        cond = identify_check(w, DEFAULT_MAX_CONDITION, list(base.names))
     except DataError as exc:
         message = (f"identify will refuse this trajectory's data ({exc}); raise --iterations "
                    "or --period, or widen the joints' ranges")
+        warn_always(message)
+        return message
+    if cond > DEFAULT_MAX_CONDITION:
+        message = (f"this trajectory's base regressor has condition number {cond:.3g}, above "
+                   f"identify's limit {DEFAULT_MAX_CONDITION:.3g}: identify accepts it only "
+                   f"because with unit columns it is {equilibrated_condition(w):.3g}, and "
+                   "warns; raise --iterations or --period for a better-excited one")
         warn_always(message)
         return message
     return None

@@ -64,7 +64,12 @@ from identification.regressor.friction import (
 )
 from identification.regressor.observation import ColumnSet
 from identification.signal.filters import DEFAULT_CUTOFF
-from identification.streaming.reduced_estimators import check_conditioning, estimate, ols
+from identification.streaming.reduced_estimators import (
+    check_conditioning,
+    estimate,
+    ols,
+    scaled_condition,
+)
 from identification.streaming.reduction import QRAccumulator, ReducedSystem
 from identification.streaming.stream import (
     ProgressClock,
@@ -366,6 +371,13 @@ def stream_data(robot: Robot, logs: ReadLogs, model: RegressionModel, s: Identif
             (warn or _stderr_warning)(f"{where}: with the friction masks the base regressor is "
                             f"ill-conditioned ({first}); kept more equations (masks: {level}), "
                             f"condition number {cond:.3g}")
+        if cond > s.max_cond:
+            scaled, weakest = scaled_condition(streamed.system, model.base.names)
+            (warn or _stderr_warning)(
+                f"{where}: condition number {cond:.3g} is above the limit {s.max_cond:.3g}; "
+                f"accepted because with every column scaled to unit norm it is {scaled:.3g} "
+                "(the rest comes from the parameters' units); least excited: "
+                f"{weakest}; check relative_std_percent, or use a richer excitation")
         return streamed
     hint = "" if first.limit is None else ", or accept it with a larger max_cond"
     raise DataError(f"{where}: {first}; use a richer excitation trajectory{hint} (tried "

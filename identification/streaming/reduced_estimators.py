@@ -92,6 +92,14 @@ def check_conditioning(system: ReducedSystem, max_cond: float,
     return cond
 
 
+def scaled_condition(system: ReducedSystem, names: list[str] | None = None
+                     ) -> tuple[float, str]:
+    """The condition number with every column scaled to unit norm, and the combination
+    the data excite least (text; ``names``: the base parameters')."""
+    factor = _split(system.factor())[0]
+    return equilibrated_condition(factor), weakest_combination(factor, names)
+
+
 def ols(system: ReducedSystem) -> Estimate:
     """``estimators.ols``: covariance ``sigma^2 (W^T W)^-1``."""
     _check(system)
