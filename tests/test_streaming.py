@@ -391,6 +391,24 @@ def test_reader_blocks_give_the_whole_table_and_file_line_numbers(tmp_path):
         read_csv(path, block_bytes=997)
 
 
+def test_a_partial_last_line_is_left_out_and_said_a_partial_middle_one_refused(tmp_path):
+    text, values = _csv_text(rows=300)
+    path = tmp_path / "stopped.csv"
+    path.write_text(text.rstrip("\n") + "\n" + "2.99,0.1")  # the logger stopped mid-row
+    notes: list[str] = []
+    for block in (97, 1 << 20):  # the partial row alone in the last block, or not
+        table = read_csv(path, note=notes.append, block_bytes=block)
+        np.testing.assert_array_equal(np.column_stack(list(table.columns.values())), values)
+        assert table.lines == 300
+    assert len(notes) == 2 and "the last line (302) has 2 of" in notes[0]
+    assert "left out" in notes[0]
+    lines = text.splitlines()
+    lines[150] = "0.5,0.1"  # a short row inside the file is no interrupted write
+    path.write_text("\n".join(lines) + "\n")
+    with pytest.raises(ValueError, match="line 151 has 2 values"):
+        read_csv(path, note=notes.append)
+
+
 def test_reader_grows_its_table_when_later_rows_are_shorter(tmp_path):
     """The table is sized from the first block's bytes per row: short rows after long
     ones make it grow, with every row kept in order."""

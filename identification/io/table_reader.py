@@ -178,8 +178,11 @@ def read_csv(path: str | os.PathLike, note: Callable[[str], None] | None = None,
                 data += handle.readline()
                 last = data[-1:]
             position += len(data)
+            if position >= size and last != b"\n":
+                data, last = _without_partial_last_line(path, data, line_no, names,
+                                                        delimiter, note, last)
             newlines = data.count(b"\n")
-            if not data.isspace():
+            if data and not data.isspace():
                 block = _parse_block(path, data, line_no, names, delimiter)
                 if rows + block.shape[0] > table.shape[0]:
                     per_row = len(data) / max(block.shape[0], 1)
@@ -194,6 +197,23 @@ def read_csv(path: str | os.PathLike, note: Callable[[str], None] | None = None,
     table = table[:rows]  # a view: each column stays contiguous
     return Table({name: table[:, i] for i, name in enumerate(names)}, delimiter,
                  _data_line_numbers(path), lines)
+
+
+def _without_partial_last_line(path: Path, data: bytes, first_line: int, names: list[str],
+                               delimiter: str, note: Callable[[str], None], last: bytes
+                               ) -> tuple[bytes, bytes]:
+    """The file's last block without its last line when that line has fewer values than
+    the header and no line end (a logger stopped mid-write), said in one ``note``; else
+    the block as it is. Returns the block and its last byte."""
+    cut = data.rfind(b"\n") + 1
+    tail = data[cut:].decode("latin-1")
+    if not tail.strip() or len(tail.split(delimiter)) >= len(names):
+        return data, last
+    line_no = first_line + data[:cut].count(b"\n")
+    note(f"{path}: the last line ({line_no}) has {len(tail.split(delimiter))} of "
+         f"{len(names)} values and no line end, as a logger stopped mid-write leaves it: "
+         "left out")
+    return data[:cut], b"\n"
 
 
 def _grown(table: np.ndarray, rows: int, needed: int, estimate: int) -> np.ndarray:

@@ -82,7 +82,9 @@ JUMP_FACTOR = 2.0  # a position step above twice what the velocity limit allows 
 JUMP_FLOOR = 1e-3  # rad (or m): steps below this are never flagged (encoder resolution)
 TORQUE_SOURCES = ("auto", "tau", "current")
 STAMP_MODES = ("auto", "measured", "clock")
-MIN_STEP, MAX_STEP = 1e-5, 1.0  # s: median time steps of a log in seconds (100 kHz to 1 Hz)
+# s: median time steps of a log in seconds, 100 kHz to 10 Hz (below 10 Hz no filter cut-off
+# of the toolkit's, 5 Hz by default, fits under Nyquist: such a step is a unit, ms usually)
+MIN_STEP, MAX_STEP = 1e-5, 0.1
 _NUMBER = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
 _WINDOW = re.compile(rf"^\s*({_NUMBER})?\s*:\s*({_NUMBER})?\s*$")
 
@@ -667,7 +669,7 @@ def _check_seconds(where: str, stats: StepStatistics) -> None:
                      in (("ns", "1e-9", 1e5), ("us", "1e-6", 100.0), ("ms", "1e-3", MAX_STEP))
                      if stats.median > low), "")
         raise ValueError(f"{where}: the median time step is {stats.median:.6g} in column t: t "
-                         f"must be in seconds (a log between 1 Hz and 100 kHz){hint}")
+                         f"must be in seconds (a log between 10 Hz and 100 kHz){hint}")
 
 
 def _grid_rate(where: str, t: np.ndarray, stats: StepStatistics, pieces: list[slice],
