@@ -375,3 +375,50 @@ def test_cli_identify_a_run_in_two_files_without_stamps(hubo, log, tmp_path):
     many = import_logs([f"{q_path}+{tau_path}"], hubo.joint_names, rate=100.0,
                        column_map=parse_column_map(SPLIT_MAP[7:]))
     assert many.summary["n_files"] == 1
+
+
+def _rostopic_csv(path: Path, log: dict[str, np.ndarray], order: list[str],
+                  names_per_row=None) -> None:
+    """The log as ``rostopic echo -p /joint_states`` writes it: ns stamps, name columns,
+    the joints in ``order`` (``names_per_row(k)``: that row's order instead)."""
+    k_joints = range(len(order))
+    header = (["%time", "field.header.seq", "field.header.stamp", "field.header.frame_id"]
+              + [f"field.name{k}" for k in k_joints] + [f"field.position{k}" for k in k_joints]
+              + [f"field.effort{k}" for k in k_joints])
+    rows = [",".join(header)]
+    for i, t in enumerate(log["t"]):
+        joints = order if names_per_row is None else names_per_row(i)
+        stamp = f"{int(round(t * 1e9)) + 1_700_000_000_000_000_000}"
+        rows.append(",".join([stamp, str(i), stamp, ""] + joints
+                             + [repr(float(log[f"q_{j}"][i])) for j in joints]
+                             + [repr(float(log[f"tau_{j}"][i])) for j in joints]))
+    path.write_text("\n".join(rows) + "\n")
+
+
+def test_a_ros_log_in_its_own_joint_order_is_refused_and_mapped_by_name(hubo, log, tmp_path):
+    joints = hubo.joint_names
+    order = sorted(joints)  # the publisher's order: alphabetical, not the URDF's
+    assert order != joints
+    path = tmp_path / "joint_states.csv"
+    _rostopic_csv(path, log, order)
+    by_index = parse_column_map("t=field.header.stamp*1e-9,q_{joint}=field.position{index},"
+                                "tau_{joint}=field.effort{index}")
+    with pytest.raises(DataError, match=r"the map reads q_\w+ from field.position0, but "
+                                        rf"column field.name0 says that is joint '{order[0]}'"):
+        import_log(path, joints, column_map=by_index)
+    by_name = {"t": "field.header.stamp*1e-9"}
+    for k, j in enumerate(order):
+        by_name.update({f"q_{j}": f"field.position{k}", f"tau_{j}": f"field.effort{k}"})
+    (segments, _) = import_log(path, joints, column_map=parse_column_map(by_name))
+    stamps = np.array([int(round(t * 1e9)) + 1_700_000_000_000_000_000 for t in log["t"]])
+    plain = {"t": stamps * 1e-9, **{f"q_{j}": log[f"q_{j}"] for j in joints},
+             **{f"tau_{j}": log[f"tau_{j}"] for j in joints}}
+    write_columns(tmp_path / "plain.csv", plain)
+    (expected, _) = import_log(tmp_path / "plain.csv", joints)
+    for got, want in zip(segments, expected, strict=True):
+        np.testing.assert_allclose(got.q, want.q, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(got.tau, want.tau, rtol=0, atol=1e-12)
+    # rows from two publishers in two orders: refused, never mixed
+    _rostopic_csv(path, log, order, lambda i: order if i % 2 else joints)
+    with pytest.raises(DataError, match="changes between rows"):
+        import_log(path, joints, column_map=parse_column_map(by_name))

@@ -38,6 +38,7 @@ import numpy as np
 from identification.errors import DataError
 from identification.io.table_reader import not_text_csv, unknown_format
 from identification.logs.column_map import ColumnMap, missing_source
+from identification.logs.joint_order import check_joint_order
 
 ABSOLUTE_STAMPS = 1e8  # s: a first stamp later than this (3.2 years) is a date (Unix epoch)
 TIME_LIKE = ("t", "time", "times", "timestamp", "timestamps", "stamp", "stamps", "%time",
@@ -297,7 +298,10 @@ def read_run(paths: Sequence[Path], joint_names: Sequence[str] | None,
         if joint_names is None and any("{" in e.target for e in column_map.entries):
             raise DataError(f"{where}: column map: per-joint templates need the robot's "
                             "joint names", file=where)
-        sources = {source for source, _ in column_map.resolve(joints).values()}
+        mapping = column_map.resolve(joints)
+        sources = {source for source, _ in mapping.values()}
+        for path in paths:
+            check_joint_order(path, mapping, joints)
 
     def needed(name: str) -> bool:
         return bool(TOOLKIT_COLUMN.match(name)) or name in sources
