@@ -92,9 +92,10 @@ def test_the_payload_subcommand_recovers_a_1_kg_point_mass(road, hubo, capsys):
     assert max(found.residual_rms) < NOISE < max(found.residual_rms_unloaded)
     assert stdout.startswith(f"wrote {out}: payload at {hubo.tool_frame} ")
     assert "a point mass is used" in stdout
-    # provenance: the unloaded parameters and the log, with their SHA-256
+    # provenance: the unloaded parameters, the log and the robot's URDF, with their SHA-256
     assert [entry["path"] for entry in found.inputs] == [str(folder / "params.json"),
-                                                         str(folder / "loaded.csv")]
+                                                         str(folder / "loaded.csv"),
+                                                         str(hubo.urdf_path)]
     assert all(len(entry["sha256"]) == 64 for entry in found.inputs)
 
 

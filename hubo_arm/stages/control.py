@@ -556,6 +556,18 @@ def choose_gains(
     return Gains(kd, kd, lam, gamma, source, loop, loop)
 
 
+def run_gains(robot: Robot, s: ControlSettings, start: StartingPoint, motion: DesiredMotion,
+              plant: Plant, say: Callable[[str], None]) -> Gains:
+    """``choose_gains`` for the run (a line when K_D was capped), checked on the plant."""
+    gains = choose_gains(robot, start.params_file, motion.poses, 1.0 / s.rate, s, say,
+                         motion.initial_error)
+    if gains.capped:
+        say(f"K_D capped for a stable {s.rate:g} Hz loop (eig(M^-1 K_D) dt was "
+            f"{gains.stability_before_cap:.2g}): {np.round(gains.kd, 4).tolist()}")
+    check_plant_loop(robot, plant, gains, motion.poses, 1.0 / s.rate)
+    return gains
+
+
 def check_plant_loop(robot: Robot, plant: Plant, gains: Gains, poses: np.ndarray,
                      control_dt: float) -> None:
     """A one-line error before simulating when K_D, chosen for the controller's model, makes
@@ -872,12 +884,7 @@ def run_control(
     plant, truth = choose_plant(robot, s, params_path, truth_path, say, payload_path,
                                 motion.poses)
     noise_std = plant.noise_std if s.noise_std is None else tuple(s.noise_std)
-    gains = choose_gains(robot, start.params_file, motion.poses, 1.0 / s.rate, s, say,
-                         motion.initial_error)
-    if gains.capped:
-        say(f"K_D capped for a stable {s.rate:g} Hz loop (eig(M^-1 K_D) dt was "
-            f"{gains.stability_before_cap:.2g}): {np.round(gains.kd, 4).tolist()}")
-    check_plant_loop(robot, plant, gains, motion.poses, 1.0 / s.rate)
+    gains = run_gains(robot, s, start, motion, plant, say)
     controller = make_controller(robot, s, start, gains)
     payload, friction = make_payload(robot, s.payload), plant_friction(robot, s, plant)
     sim_rate = integration_rate(robot, s, plant, friction, motion.poses, sim_rate, say)
@@ -888,7 +895,8 @@ def run_control(
     summary = ControlResult(
         **summarize(robot, result, controller, s.convergence_tol, s.seed, payload, plant.model),
         settings=record,
-        inputs=inputs_record([params_path, trajectory_path, truth and truth[0], payload_path]),
+        inputs=inputs_record([params_path, trajectory_path, truth and truth[0], payload_path,
+                               robot.urdf_path]),
         files={"npz": str(out / "control.npz"), "summary": str(out / "summary.json")},
         path=out / "summary.json")
     summary = write_outputs(out, result, robot, summary, s.plots)

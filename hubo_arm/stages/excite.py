@@ -550,7 +550,8 @@ def excite_result(robot: Robot, s: ExciteSettings, setup: ExcitationSetup, run: 
         paper_table3=setup.table3,
         collision=_collision_document(setup.collision, run.margins, s.obstacles),
         plot=png_path.name if s.plot else None,
-        inputs=inputs_record([s.obstacles] if s.obstacles is not None else []),
+        inputs=inputs_record(([s.obstacles] if s.obstacles is not None else [])
+                              + [robot.urdf_path]),
         path=out_path, jobs=setup.jobs,
         wall_time=run.timing.get("wall_time"), time_to_target=run.timing.get("time_to_target"),
     )

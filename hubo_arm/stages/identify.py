@@ -627,7 +627,8 @@ def identify_result(robot: Robot, specs: list[DataSpec], s: IdentifySettings, lo
         derivatives=first.derivatives, derivative_sources=logs.derivative_sources(),
         cutoff=first.cutoff, decimate=first.decimate, import_summary=logs.import_record(),
         estimator=est.extras, seed=s.seed,
-        inputs=inputs_record([p for spec in specs for p in spec.paths]),
+        inputs=inputs_record([p for spec in specs for p in spec.paths]
+                              + [robot.urdf_path]),
         links=fit.links, plausibility=fit.plausibility, settings_selection=selection,
         true_base_error_max=(None if truth is None
                              else float(np.max(np.abs(est.base_values - truth)))),

@@ -155,7 +155,8 @@ def payload_result(robot: Robot, params: ParamsFile, specs: list[DataSpec], s: P
         drive_gain_scale=None if scale is None else scale.to_dict(), messages=lines,
         cutoff=cutoff, decimate=s.decimate, refit_friction=s.refit_friction,
         known_mass=s.known_mass, import_summary=logs.import_record(),
-        inputs=inputs_record([params.path, *[p for spec in specs for p in spec.paths]]),
+        inputs=inputs_record([params.path, *[p for spec in specs for p in spec.paths],
+                              robot.urdf_path]),
         path=out_path, seconds=seconds)
 
 
