@@ -137,6 +137,10 @@ def test_stamps_not_in_seconds_wrapped_angles_and_lower_rate(tmp_path):
     write_columns(tmp_path / "ms.csv", {"t": t * 1e6, "q_a": t, "tau_a": t})
     with pytest.raises(ValueError, match="t must be in seconds"):
         import_log(tmp_path / "ms.csv")
+    # a stamp column that never changes (a header stamp a logger never set): said so
+    write_columns(tmp_path / "zero.csv", {"t": 0.0 * t, "q_a": t, "tau_a": t})
+    with pytest.raises(ValueError, match="column t holds one value .0 s. in all 2000 rows"):
+        import_log(tmp_path / "zero.csv")
     # a 1 kHz log stamped in whole milliseconds: a step of exactly 1, named as ms
     write_columns(tmp_path / "ms1.csv", {"t": np.round(t * 1e3), "q_a": t, "tau_a": t})
     with pytest.raises(ValueError, match=r"median time step is 1 .* in ms\? --columns "

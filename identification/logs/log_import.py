@@ -631,6 +631,11 @@ def _window(spec: DataSpec, run: Any, read: _Signals, joints: list[str],
     t_in = within(t)
     distinct = (np.concatenate([[True], np.diff(t_in) > 0]) if t_in.shape[0]
                 else np.zeros(0, bool))
+    if np.count_nonzero(distinct) < 2 and start is None and end is None and t.shape[0] > 1:
+        raise DataError(f"{spec.text}: column t holds one value ({seconds_text(t[0])} s) in "
+                        f"all {t.shape[0]} rows: no time stamps (a header stamp a logger never "
+                        "set?); map another time column (--columns 't=...') or give the "
+                        "sampling rate (--rate HZ) without one", file=where, column="t")
     if np.count_nonzero(distinct) < 2:
         after = "" if run.origin is None else " after the first stamp"
         raise DataError(f"{spec.text}: the window keeps {np.count_nonzero(distinct)} samples: "
