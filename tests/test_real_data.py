@@ -137,6 +137,10 @@ def test_stamps_not_in_seconds_wrapped_angles_and_lower_rate(tmp_path):
     write_columns(tmp_path / "ms.csv", {"t": t * 1e6, "q_a": t, "tau_a": t})
     with pytest.raises(ValueError, match="t must be in seconds"):
         import_log(tmp_path / "ms.csv")
+    # whole-second stamps (a ROS 2 stamp's sec alone): the coarse clock is named, not ms
+    write_columns(tmp_path / "sec.csv", {"t": np.floor(t * 5), "q_a": t, "tau_a": t})
+    with pytest.raises(ValueError, match="rows repeat the stamp of the row before"):
+        import_log(tmp_path / "sec.csv")
     # a stamp column that never changes (a header stamp a logger never set): said so
     write_columns(tmp_path / "zero.csv", {"t": 0.0 * t, "q_a": t, "tau_a": t})
     with pytest.raises(ValueError, match="column t holds one value .0 s. in all 2000 rows"):

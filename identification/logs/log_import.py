@@ -666,13 +666,20 @@ def _window(spec: DataSpec, run: Any, read: _Signals, joints: list[str],
                    jumps)
 
 
-def _check_seconds(where: str, stats: StepStatistics) -> None:
-    """ValueError when the median step says the stamps are not in seconds."""
+def _check_seconds(where: str, stats: StepStatistics, repeated: int = 0,
+                   distinct: int = 0) -> None:
+    """ValueError when the median step says the stamps are not in seconds (``repeated``
+    rows repeat the stamp before them, of ``distinct`` stamps: a coarse clock)."""
     if not MIN_STEP <= stats.median <= MAX_STEP:
         # a 100 Hz - 1 kHz log stamped in ms, us or ns (steps of 1-10, 1e3-1e4, 1e6-1e7)
         hint = next((f"; in {unit}? --columns 't=<its column>*{factor}'" for unit, factor, low
                      in (("ns", "1e-9", 1e5), ("us", "1e-6", 100.0), ("ms", "1e-3", MAX_STEP))
                      if stats.median > low), "")
+        if repeated > distinct:  # most rows share a stamp: the clock, not the unit
+            hint = (f"; {repeated} rows repeat the stamp of the row before ({distinct} "
+                    "distinct stamps): a clock coarser than the log (whole seconds, such as "
+                    "a ROS 2 header.stamp.sec without its nanosec column: write the two as "
+                    "one column of seconds), or map another time column")
         raise ValueError(f"{where}: the median time step is {stats.median:.6g} in column t: t "
                          f"must be in seconds (a log between 10 Hz and 100 kHz){hint}")
 
@@ -815,7 +822,7 @@ def import_log(
     window = _window(spec, run, read, joints, velocity_limits, keep_rows)
     t = window.t
     stats = StepStatistics.of(np.diff(t))
-    _check_seconds(where, stats)
+    _check_seconds(where, stats, window.repeated, t.shape[0])
     gap = gap_factor * stats.median
     pieces = split_at_gaps(t, gap)
     grid_rate = _grid_rate(where, t, stats, pieces, rate, gap,
