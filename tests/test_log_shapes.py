@@ -371,7 +371,8 @@ def test_cli_identify_a_run_in_two_files_without_stamps(hubo, log, tmp_path):
     entry = params["import"]["files"][0]
     assert entry["file"] == f"{q_path}+{tau_path}" and entry["joined"]["by"] == "row"
     assert entry["time_source"].startswith("rate 100 Hz")
-    assert [i["path"] for i in params["inputs"]] == [str(q_path), str(tau_path)]
+    assert [i["path"] for i in params["inputs"]] == [str(q_path), str(tau_path),
+                                                     str(hubo.urdf_path)]
     many = import_logs([f"{q_path}+{tau_path}"], hubo.joint_names, rate=100.0,
                        column_map=parse_column_map(SPLIT_MAP[7:]))
     assert many.summary["n_files"] == 1
