@@ -102,3 +102,17 @@ def test_importing_hubo_arm_changes_no_environment():
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           timeout=120, check=True)
     assert done.stdout.strip() == "None"
+
+
+def test_version_names_the_toolkit_and_its_numerics(capsys):
+    from importlib import metadata
+
+    from hubo_arm.cli import main
+
+    with pytest.raises(SystemExit) as stop:
+        main(["--version"])
+    out = capsys.readouterr().out
+    assert stop.value.code == 0
+    assert out.startswith(f"hubo-arm {metadata.version('hubo-arm')} (pin ")
+    assert f"numpy {metadata.version('numpy')}" in out
+    assert main(["info", "--quiet"]) == 0  # accepted like every subcommand's

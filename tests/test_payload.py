@@ -209,6 +209,9 @@ def test_the_drive_gains_scale_is_recovered_from_a_known_mass(hubo, excitation, 
     assert scale.percent_off == pytest.approx(100 * (1 / 1.05 - 1), abs=0.5)
     assert "they are 4.7" in scale.line() or "they are 4.8" in scale.line()
     assert "too low; multiply them by 1.05" in scale.line()
+    sensed = scale.line(from_currents=False)  # torques logged by sensors: no drive gains
+    assert sensed.startswith("torque scale:") and "torque sensors' scale" in sensed
+    assert "drive gains" not in sensed
     with pytest.raises(InputError, match="known payload mass must be a positive number"):
         drive_gain_scale(found, -1.0)
 

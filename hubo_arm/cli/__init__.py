@@ -50,12 +50,27 @@ class OneLineParser(argparse.ArgumentParser):
         raise SystemExit(2)
 
 
+def _versions() -> str:
+    """``hubo-arm X (pinocchio Y, numpy Z)``: the installed versions."""
+    from importlib import metadata
+
+    def version(name: str) -> str:
+        try:
+            return metadata.version(name)
+        except metadata.PackageNotFoundError:
+            return "not installed"
+
+    return (f"hubo-arm {version('hubo-arm')} (pin {version('pin')}, numpy {version('numpy')}, "
+            f"scipy {version('scipy')})")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The top-level parser with every stage's subcommand."""
     parser = OneLineParser(
         prog="hubo-arm",
         description="Identify the dynamic model of a robot arm and use it for adaptive control.",
     )
+    parser.add_argument("--version", action="version", version=_versions())
     subparsers = parser.add_subparsers(dest="command", metavar="<stage>")
     for info in sorted(pkgutil.iter_modules(__path__), key=lambda m: m.name):
         if info.name in ("common", "defaults", "paths"):

@@ -497,11 +497,12 @@ def _collision_checker(robot: Robot, s: ExciteSettings, say: Callable[[str], Non
     if not s.collision:
         return None, obstacles, allowed
     collision = robot.collision_checker(s.min_distance, obstacles, allowed_pairs=allowed)
+    reasons: dict[str, list[str]] = {}
+    for entry in collision.excluded:
+        reasons.setdefault(entry.get("reason", "excluded"), []).append(" / ".join(entry["pair"]))
     say(f"excite: distance constraint {s.min_distance:g} m over {collision.n_pairs} "
-        f"pairs ({len(obstacles)} obstacle(s)); {len(collision.excluded)} pair(s) "
-        "excluded (in contact at the neutral pose"
-        + (": " + ", ".join(" / ".join(e["pair"]) for e in collision.excluded)
-           if collision.excluded else "") + ")"
+        f"pairs ({len(obstacles)} obstacle(s)); {len(collision.excluded)} pair(s) excluded"
+        + "".join(f" ({reason}: {', '.join(pairs)})" for reason, pairs in reasons.items())
         + (f"; {len(allowed)} pair(s) allowed" if allowed else ""))
     return collision, obstacles, allowed
 
@@ -640,7 +641,8 @@ def _collision_document(collision: CollisionChecker | None, margins: dict[str, A
         "pairs": [list(p) for p in collision.pair_names],
         "excluded": collision.excluded,
         "excluded_note": "pairs in contact at the neutral pose (the model's own overlaps) "
-                         "cannot be kept apart and are not checked",
+                         "cannot be kept apart, nor can the fixed base and an obstacle "
+                         "(neither moves): not checked; each entry says why",
         "reduced_thresholds": collision.reduced,
         "allowed": collision.allowed,
         "obstacles": [o.to_dict() for o in collision.obstacles],

@@ -148,7 +148,8 @@ def payload_result(robot: Robot, params: ParamsFile, specs: list[DataSpec], s: P
                    scale: GainScale | None, out_path: str | os.PathLike,
                    seconds: float) -> PayloadResult:
     """The result of the steps, as payload.json holds it."""
-    lines = found.lines() + ([] if scale is None else [scale.line()])
+    from_currents = any(f.get("torque_source", "tau") != "tau" for f in logs.imported.files)
+    lines = found.lines() + ([] if scale is None else [scale.line(from_currents)])
     return PayloadResult(
         robot=params.robot or robot.name, joint_names=robot.joint_names, params=params.path,
         params_method=params.method or None, data=data_text(specs), **found.to_dict(),

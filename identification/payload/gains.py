@@ -36,9 +36,16 @@ class GainScale:
         given gains are too low)."""
         return 100.0 * (1.0 / self.scale - 1.0)
 
-    def line(self) -> str:
-        """One line for the user."""
+    def line(self, from_currents: bool = True) -> str:
+        """One line for the user: about the drive gains (torques from motor currents) or,
+        ``from_currents`` False, about the logged torques' scale (torque sensors)."""
         side = "low" if self.scale > 1 else "high"
+        if not from_currents:
+            return (f"torque scale: the payload of known mass {self.known_mass:.4g} kg weighs "
+                    f"{self.found_mass:.4g} +- {self.found_mass_std:.2g} kg with the logged "
+                    f"torques: they read {abs(self.percent_off):.3g} % too {side}; multiply "
+                    f"them by {self.scale:.4f} +- {self.std:.2g} (the torque sensors' scale) "
+                    "and identify the unloaded robot again")
         return (f"drive gains: the payload of known mass {self.known_mass:.4g} kg weighs "
                 f"{self.found_mass:.4g} +- {self.found_mass_std:.2g} kg with the given gains: "
                 f"they are {abs(self.percent_off):.3g} % too {side}; multiply them by "
