@@ -188,14 +188,20 @@ def test_a_prismatic_joint_gets_a_d_h_row_whose_variable_is_d(tmp_path: Path) ->
     dh = dh_description(robot)
     assert [row.prismatic for row in dh.rows] == [False, True]
     assert [row["variable"] for row in describe(robot)["dh"]] == ["theta", "d"]
+    assert_dh_has_the_urdf_dynamics(robot, dh, seed=5, count=10)
+
+
+def assert_dh_has_the_urdf_dynamics(robot, dh, seed: int, count: int) -> None:
+    """The D-H table's tool pose, and the rnea of its model and of its URDF, equal the
+    robot's at ``count`` random states."""
     data = robot.model.createData()
     inertias = dh_inertias(robot.model, dh)
     dh_model = dh.build_model(inertias)
     reloaded = pin.buildModelFromXML(to_urdf(dh, inertias))
-    rng = np.random.default_rng(5)
-    for _ in range(10):
+    rng = np.random.default_rng(seed)
+    for _ in range(count):
         q = rng.uniform(robot.q_lower, robot.q_upper)
-        v, a = rng.standard_normal((2, 2))
+        v, a = rng.standard_normal((2, robot.nv))
         pin.framesForwardKinematics(robot.model, data, q)
         tip = data.oMf[robot.tool_frame_id()].homogeneous
         np.testing.assert_allclose(dh.forward_kinematics(q), tip, atol=1e-12)
@@ -206,19 +212,7 @@ def test_a_prismatic_joint_gets_a_d_h_row_whose_variable_is_d(tmp_path: Path) ->
 
 
 def test_dh_model_and_dh_urdf_have_the_urdf_dynamics(hubo) -> None:
-    dh = hubo_dh()
-    inertias = dh_inertias(hubo.model, dh)
-    dh_model = dh.build_model(inertias)
-    reloaded = pin.buildModelFromXML(to_urdf(dh, inertias))
-    rng = np.random.default_rng(4)
-    for _ in range(20):
-        q = rng.uniform(hubo.q_lower, hubo.q_upper)
-        v, a = rng.standard_normal((2, 6))
-        expected = pin.rnea(hubo.model, hubo.data, q, v, a)
-        for model in (dh_model, reloaded):
-            np.testing.assert_allclose(
-                pin.rnea(model, model.createData(), q, v, a), expected, atol=1e-12
-            )
+    assert_dh_has_the_urdf_dynamics(hubo, hubo_dh(), seed=4, count=20)
 
 
 def test_load_robot_variants(hubo, panda) -> None:
