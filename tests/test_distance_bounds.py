@@ -206,14 +206,9 @@ def test_plane_along_a_direction_is_below_the_distance_and_equal_along_the_norma
     assert np.all(carried[shapes] <= exact[shapes] + 2e-6)
 
 
-@pytest.mark.parametrize("name", ["hubo_arm", "ur5", "panda"])
-def test_shortfalls_equal_every_pair_at_every_sample(name, arms, monkeypatch):
-    """Random excitation trajectories (full, 30 % and 10 % amplitude): the shortfall
-    equals the brute force's to GJK's tolerance, alone or in a batch, while exact
-    distances are computed for a small part of the items."""
-    robot, checker = arms[name]
-    q = _trajectories(robot, checker, 9, np.random.default_rng(13))
-    computed = []
+def counted_exact_rounds(monkeypatch, checker) -> list[int]:
+    """A list that gets the number of items of every exact round the checker's class runs."""
+    computed: list[int] = []
     original = type(checker)._exact_round
 
     def counting(self, flat, sample, *args):
@@ -221,6 +216,17 @@ def test_shortfalls_equal_every_pair_at_every_sample(name, arms, monkeypatch):
         return original(self, flat, sample, *args)
 
     monkeypatch.setattr(type(checker), "_exact_round", counting)
+    return computed
+
+
+@pytest.mark.parametrize("name", ["hubo_arm", "ur5", "panda"])
+def test_shortfalls_equal_every_pair_at_every_sample(name, arms, monkeypatch):
+    """Random excitation trajectories (full, 30 % and 10 % amplitude): the shortfall
+    equals the brute force's to GJK's tolerance, alone or in a batch, while exact
+    distances are computed for a small part of the items."""
+    robot, checker = arms[name]
+    q = _trajectories(robot, checker, 9, np.random.default_rng(13))
+    computed = counted_exact_rounds(monkeypatch, checker)
     found = checker.shortfalls(q)
     brute = _brute_force(checker, q)
     assert found == pytest.approx(brute, abs=2e-6)
@@ -379,14 +385,7 @@ def test_a_warm_memory_never_changes_a_shortfall(name, arms, monkeypatch):
     # nearby particles: each trajectory moved by a few mrad per joint
     warm.shortfalls(q[:-1] + 0.003 * rng.standard_normal((q.shape[0] - 1, 1, q.shape[2])))
     warm.shortfalls(q[twin:twin + 1])  # the dipped one's twin: its neighbourhood known
-    computed = []
-    original = type(checker)._exact_round
-
-    def counting(self, flat, sample, *args):
-        computed.append(sample.size)
-        return original(self, flat, sample, *args)
-
-    monkeypatch.setattr(type(checker), "_exact_round", counting)
+    computed = counted_exact_rounds(monkeypatch, checker)
     without = plain.shortfalls(q)
     cold = sum(computed)
     computed.clear()
