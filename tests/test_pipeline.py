@@ -731,3 +731,28 @@ def test_without_a_truth_the_plant_has_the_identified_joint_terms(run, tmp_path,
     assert code == 2 and len(err.splitlines()) == 1, err
     assert "the bare URDF" in err and "--plant measured" in err and "unstable" in err
     assert not (tmp_path / "n").exists()
+
+
+def test_gains_too_high_for_the_measured_robot_warn_and_the_run_shows_it(run, tmp_path,
+                                                                          capsys):
+    """A model ten times heavier than the robot: its K_D makes the sampled loop unstable
+    on the measured robot; that is the experiment's result (warned), not a setting error."""
+    out, _, _ = run
+    params = json.loads((out / LAYOUT["params"]).read_text())
+    params["standard_estimate"] = [10.0 * v for v in params["standard_estimate"]]
+    for entry in params["base_parameters"]:  # still one consistent estimate
+        entry["value"] *= 10.0
+    heavy = out / "identify" / "heavy_params.json"  # beside the run's data: its truth found
+    heavy.write_text(json.dumps(params))
+    capsys.readouterr()
+    try:
+        code = main(["control", "--params", str(heavy), "--duration", "0.2", "--out",
+                     str(tmp_path / "h"), "--no-plots", "--quiet"])
+    finally:
+        heavy.unlink()
+    err = capsys.readouterr().err
+    assert code == 0, err
+    assert "on the measured robot" in err and "expect chattering" in err
+    summary = json.loads((tmp_path / "h" / "summary.json").read_text())
+    assert summary["settings"]["plant"]["kind"] == "measured"
+

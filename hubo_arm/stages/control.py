@@ -50,6 +50,7 @@ from control.simulation import (
 from control.slotine_li import ADAPTATIONS, SlotineLiController
 from control.trajectories import Trajectory, fit_sinusoid_to_limits, sample
 from hubo_arm.errors import HuboArmError
+from hubo_arm.input_checks import warn_always
 from hubo_arm.layout import LAYOUT
 from hubo_arm.params_file import ParamsFile, read_params
 from hubo_arm.results.control import (
@@ -570,13 +571,21 @@ def run_gains(robot: Robot, s: ControlSettings, start: StartingPoint, motion: De
 
 def check_plant_loop(robot: Robot, plant: Plant, gains: Gains, poses: np.ndarray,
                      control_dt: float) -> None:
-    """A one-line error before simulating when K_D, chosen for the controller's model, makes
-    the sampled velocity loop unstable on the plant's own inertia (a plant lighter than
-    the model: the bare URDF under a model with rotor inertia)."""
+    """Before simulating: when K_D, chosen for the controller's model, makes the sampled
+    velocity loop unstable on the plant's own inertia, a one-line error for a plant the
+    settings chose (the bare URDF under a model with rotor inertia: a setting that cannot
+    work), a warning for the robot ``measure`` simulated (the experiment: a model that
+    overestimates that inertia chatters at the torque limits, and the run shows it)."""
     try:
         check_sampled_loop(mass_matrices(plant.model, poses), gains.kd, control_dt,
                            robot.joint_names)
     except ValueError as exc:
+        if plant.info.get("kind") == "measured":
+            warn_always(f"the gains ({gains.source.split(':')[0]}, from the controller's "
+                        f"model) on the measured robot: {str(exc).split('; lower K_D')[0]}; "
+                        "expect chattering at the torque limits (the model overestimates that "
+                        "inertia)")
+            return
         raise HuboArmError(
             f"the gains ({gains.source.split(':')[0]}, from the controller's model) on the "
             f"plant, {plant.info['description']}: {str(exc).split('; lower K_D')[0]}; "
