@@ -401,6 +401,12 @@ def _run_cost_lines(rows: list[dict[str, Any]]) -> list[str]:
             f"{reps[0]['whole']['exact_per_trajectory']:.1f} / "
             f"{reps[0]['whole']['exact_per_trajectory_no_memory']:.1f} | "
             f"{'yes' if row['same_values'] else 'NO'} |")
+    whole = {row["robot"]: max(get(row["repeats"], "whole", "ratio")) for row in rows}
+    within = [name for name, ratio in whole.items() if ratio <= TARGET]
+    missed = [f"{name} ({ratio:.2f}x)" for name, ratio in whole.items() if ratio > TARGET]
+    lines += ["", "Per evaluation over the whole run (what `excite` pays), worst replay: "
+              "within the target: " + (", ".join(within) or "none")
+              + ("; not: " + ", ".join(missed) if missed else "") + "."]
     return lines + [""]
 
 
