@@ -256,10 +256,11 @@ def stiff_rate(model: pin.Model, viscous: np.ndarray, poses: np.ndarray, rate: f
 def identified_joint_plant(robot: Robot, params: ParamsFile, poses: np.ndarray) -> Plant | None:
     """The URDF's rigid bodies with the params file's identified friction (viscous,
     Coulomb, offset; negative values set to zero, a plant cannot have them) and, per
-    joint, the rotor inertia that the identified model's joint-space inertia has beyond
-    the URDF's at ``poses`` (mean of the diagonal difference, at least zero: what a
-    rotor inertia can represent, for a base estimate too, whose own ``Ia`` columns may
-    hold only part of a combination). None when the file has no such columns."""
+    joint, the URDF's rotor inertia (``<dynamics armature>``, if any) plus what the
+    identified model's joint-space inertia has beyond the URDF's at ``poses`` (mean of
+    the diagonal difference, at least zero: what a rotor inertia can represent, for a
+    base estimate too, whose own ``Ia`` columns may hold only part of a combination).
+    None when the file has no such columns."""
     names, values = params.column_names, params.standard_estimate
     n = robot.nv
 
@@ -283,6 +284,7 @@ def identified_joint_plant(robot: Robot, params: ParamsFile, poses: np.ndarray) 
         ia = np.maximum(np.mean(np.diagonal(model_mass - urdf_mass, axis1=1, axis2=2),
                                 axis=0), 0.0)
     model = robot.model.copy()
+    ia = np.asarray(robot.model.armature, dtype=float) + ia  # the URDF's own, if any, too
     model.armature = ia
     offset = f0 if f0 is not None and np.any(f0) else None
     friction = Friction(fv, fc, offset) if np.any(fv) or np.any(fc) or offset is not None \
