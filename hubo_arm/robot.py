@@ -27,7 +27,13 @@ from hubo_arm.errors import HuboArmError
 from hubo_arm.profile import GENERIC, RobotProfile
 from hubo_arm.profiles import profile_for
 from identification.regressor.parameters import standard_parameter_names, standard_parameters
-from identification.urdf.checks import UrdfReport, check_urdf, end_couplings, joint_kinds
+from identification.urdf.checks import (
+    UrdfReport,
+    check_urdf,
+    end_couplings,
+    joint_kinds,
+    link_parents,
+)
 from identification.urdf.reader import (
     read_armature,
     rename_links_named_like_joints,
@@ -409,7 +415,7 @@ def load_robot(name_or_path: str | Path = "hubo_arm", joints: list[str] | None =
     kinds = joint_kinds(text, str(urdf_path))
     coupled = end_couplings(text, str(urdf_path), frozenset(
         n for n in kinds if LOCKED_BY_DEFAULT.search(n)))
-    report = _check_content(text, urdf_path, joints, coupled)
+    report = _check_content(text, urdf_path, joints, kinds, coupled)
     model, visual, collision = _build_models(text, urdf_path, package_dirs)
     locked = _locked_joints(model, urdf_path, joints, report.fixed_by_limits, coupled)
     model, visual, collision = _serial_chain(model, visual, collision, urdf_path, locked)
@@ -532,20 +538,13 @@ def _chain_end_frame(model: pin.Model, text: str) -> str:
         return model.frames[len(model.frames) - 1].name
     bodies = {f.name for f in model.frames
               if f.parentJoint == last and f.type == pin.FrameType.BODY}
-    fixed_children: dict[str, list[str]] = {}
-    link = None
-    for joint in etree.fromstring(text.encode("utf-8")).findall("joint"):
-        parent, child = joint.find("parent"), joint.find("child")
-        if parent is None or child is None:
-            continue
-        if joint.get("type") == "fixed":
-            fixed_children.setdefault(parent.get("link", ""), []).append(child.get("link", ""))
-        if joint.get("name") == model.names[last]:
-            link = child.get("link", "")
+    parents = link_parents(etree.fromstring(text.encode("utf-8")))
+    link = next((c for c, (joint, _, _) in parents.items() if joint == model.names[last]), None)
     if link not in bodies:
         return carried[-1]
     while True:
-        below = [c for c in fixed_children.get(link, []) if c in bodies]
+        below = [c for c, (_, kind, parent) in parents.items()
+                 if kind == "fixed" and parent == link and c in bodies]
         if len(below) != 1:
             return link
         link = below[0]
@@ -683,12 +682,13 @@ def _warn_once(urdf_path: Path, kind: str, names: list[str], message) -> None:
 
 
 def _check_content(text: str, urdf_path: Path, joints: list[str] | None,
-                   coupled: list[str]) -> UrdfReport:
+                   kinds: dict[str, str], coupled: list[str]) -> UrdfReport:
     """``check_urdf`` on the joints that stay free: refuses mimic joints, non-finite
     inertials and limits that would drop a bound (HuboArmError naming the joint or link);
     warns once per process about physically inconsistent nominal inertials; returns the
-    report (warnings, missing limits, joints fixed by equal limits)."""
-    movable = [n for n, kind in joint_kinds(text, str(urdf_path)).items() if kind != "fixed"]
+    report (warnings, missing limits, joints fixed by equal limits). ``kinds``: the text's
+    ``joint_kinds``; ``coupled``: its ``end_couplings``."""
+    movable = [n for n, kind in kinds.items() if kind != "fixed"]
     locked = locked_by_default(movable, coupled)
     moving = list(joints) if joints is not None else [n for n in movable if n not in locked]
     report = check_urdf(text, str(urdf_path), moving_joints=moving)

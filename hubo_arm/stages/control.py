@@ -71,6 +71,7 @@ from identification.regressor.parameters import (
     set_standard_parameters,
     standard_parameters,
 )
+from identification.urdf.export import split_parameters
 
 INITS = ("identified", "zero", "cad")
 COORDINATES = ("standard", "base")
@@ -261,23 +262,14 @@ def identified_joint_plant(robot: Robot, params: ParamsFile, poses: np.ndarray) 
     the diagonal difference, at least zero: what a rotor inertia can represent, for a
     base estimate too, whose own ``Ia`` columns may hold only part of a combination).
     None when the file has no such columns."""
-    names, values = params.column_names, params.standard_estimate
-    n = robot.nv
-
-    def term(key: str) -> np.ndarray | None:
-        if f"{key}_1" not in names:
-            return None
-        k = names.index(f"{key}_1")
-        return np.array(values[k:k + n], dtype=float)
-
-    fv, fc, f0 = (term(key) for key in ("fv", "fc", "f0"))
-    if fv is None and fc is None and f0 is None and "Ia_1" not in names:
+    names, n = params.column_names, robot.nv
+    if len(names) == N_LINK_PARAMETERS * n:
         return None
-    zero = np.zeros(n)
-    clipped = [f"{key}_{j + 1}" for key, v in (("fv", fv), ("fc", fc))
-               if v is not None for j in np.flatnonzero(v < 0)]
-    fv, fc = (zero if v is None else np.maximum(v, 0.0) for v in (fv, fc))
-    ia = zero
+    terms = split_parameters(params.standard_estimate, names, n)
+    clipped = [f"{key}_{j + 1}" for key, v in (("fv", terms.viscous), ("fc", terms.coulomb))
+               for j in np.flatnonzero(v < 0)]
+    fv, fc, f0 = np.maximum(terms.viscous, 0.0), np.maximum(terms.coulomb, 0.0), terms.offsets
+    ia = np.zeros(n)
     if "Ia_1" in names:
         model_mass = gain_masses(robot, params, poses)[0]
         urdf_mass = mass_matrices(robot.model, poses)
@@ -286,7 +278,7 @@ def identified_joint_plant(robot: Robot, params: ParamsFile, poses: np.ndarray) 
     model = robot.model.copy()
     ia = np.asarray(robot.model.armature, dtype=float) + ia  # the URDF's own, if any, too
     model.armature = ia
-    offset = f0 if f0 is not None and np.any(f0) else None
+    offset = f0 if np.any(f0) else None
     friction = Friction(fv, fc, offset) if np.any(fv) or np.any(fc) or offset is not None \
         else None
     parts = [part for part, v in (("friction", friction is not None),
@@ -750,13 +742,12 @@ def carry_payload(plant: Plant, robot: Robot, payload_path: str | os.PathLike) -
 def choose_plant(robot: Robot, s: ControlSettings, params_path: str | os.PathLike | None,
                  truth_path: str | os.PathLike | None, say: Callable[[str], None],
                  payload_path: str | os.PathLike | None = None,
-                 poses: np.ndarray | None = None,
+                 poses: np.ndarray | None = None, params: ParamsFile | None = None,
                  ) -> tuple[Plant, tuple[Path, dict[str, Any]] | None]:
-    """The plant of ``s.plant`` (the measured robot when its truth sidecar is found),
-    carrying the payload of ``payload_path`` when given, and the sidecar used (None:
-    none)."""
+    """The plant of ``s.plant`` (the measured robot when its truth sidecar is found; else
+    from ``params``, the file at ``params_path`` read, and ``poses``), carrying the payload
+    of ``payload_path`` when given, and the sidecar used (None: none)."""
     truth = find_truth(params_path, truth_path) if s.plant == "measured" else None
-    params = None if params_path is None else load_params(params_path, robot)
     plant = make_plant(robot, s.plant, truth, params, poses)
     if s.plant == "measured" and truth is None:
         say(f"the plant is {plant.info['description']} (give the data file's truth to "
@@ -893,7 +884,7 @@ def run_control(
     start = starting_point(robot, s, params_path)
     motion = desired_motion(robot, s, trajectory_path, begin)
     plant, truth = choose_plant(robot, s, params_path, truth_path, say, payload_path,
-                                motion.poses)
+                                motion.poses, start.params_file)
     noise_std = plant.noise_std if s.noise_std is None else tuple(s.noise_std)
     gains = run_gains(robot, s, start, motion, plant, say)
     controller = make_controller(robot, s, start, gains)

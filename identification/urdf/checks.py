@@ -229,30 +229,35 @@ def check_urdf(
     return UrdfReport(warnings=warnings, missing_limits=missing, fixed_by_limits=fixed)
 
 
+def link_parents(root: etree._Element) -> dict[str, tuple[str, str, str]]:
+    """The URDF's link tree: child link -> (joint name, joint type, parent link)."""
+    out = {}
+    for joint in root.findall("joint"):
+        parent, child = joint.find("parent"), joint.find("child")
+        if parent is not None and child is not None:
+            out[child.get("link", "")] = (joint.get("name", ""), joint.get("type", ""),
+                                          parent.get("link", ""))
+    return out
+
+
+def joints_above(parents: dict[str, tuple[str, str, str]], link: str) -> list[str]:
+    """The joints from ``link`` up to the root (``link_parents``), nearest first."""
+    joints: list[str] = []
+    while link in parents and parents[link][0] not in joints:
+        joint, _, link = parents[link]
+        joints.append(joint)
+    return joints
+
+
 def _links_that_never_move(root: etree._Element, moving_joints: list[str] | None) -> set[str]:
     """The links no moving joint carries (the root and what is fixed to it): their
     inertials never enter the dynamics, so their consistency is not warned about (their
     non-finite numbers are still refused)."""
     moving = set(moving_joints) if moving_joints is not None else {
         j.get("name") for j in root.findall("joint") if j.get("type") != "fixed"}
-    parent_of: dict[str, tuple[str, str]] = {}  # child link -> (joint, parent link)
-    for joint in root.findall("joint"):
-        parent, child = joint.find("parent"), joint.find("child")
-        if parent is not None and child is not None:
-            parent_of[child.get("link", "")] = (joint.get("name", ""), parent.get("link", ""))
-    still = set()
-    for link in root.findall("link"):
-        name, seen = link.get("name", ""), set()
-        current, carried = name, False
-        while current in parent_of and current not in seen:
-            seen.add(current)
-            joint, current = parent_of[current]
-            if joint in moving:
-                carried = True
-                break
-        if not carried:
-            still.add(name)
-    return still
+    parents = link_parents(root)
+    return {link.get("name", "") for link in root.findall("link")
+            if moving.isdisjoint(joints_above(parents, link.get("name", "")))}
 
 
 def end_couplings(text: str | bytes, where: str = "URDF",
@@ -278,27 +283,15 @@ def end_couplings(text: str | bytes, where: str = "URDF",
             group.setdefault(a, a)
             group.setdefault(b, b)
             group[a] = b
-    coupled = {n for n in group}
+    coupled = set(group)
     arm = {j.get("name") for j in movable} - coupled - set(locked)
     if not coupled or not arm:
         return []
-    parent_joint = {}  # link -> the joint whose child it is
-    parent_link = {}  # joint -> its parent link
-    for joint in root.findall("joint"):
-        parent, child = joint.find("parent"), joint.find("child")
-        if parent is not None and child is not None:
-            parent_joint[child.get("link")] = joint.get("name")
-            parent_link[joint.get("name")] = parent.get("link")
-
-    def ancestors(name: str) -> set[str]:
-        seen: set[str] = set()
-        while name in parent_link and name not in seen:
-            seen.add(name)
-            name = parent_joint.get(parent_link[name], "")
-        return seen
-
+    parents = link_parents(root)
+    child_of = {joint: child for child, (joint, _, _) in parents.items()}
     at_end = {g for g in {find(n) for n in coupled}
-              if all(arm <= ancestors(n) for n in coupled if find(n) == g)}
+              if all(arm <= set(joints_above(parents, child_of.get(n, "")))
+                     for n in coupled if find(n) == g)}
     return [j.get("name") for j in movable if j.get("name") in coupled
             and find(j.get("name")) in at_end]
 
