@@ -492,6 +492,18 @@ def _parameters(report: Report, files: RunFiles) -> None:
     report.add(Table(["#", "name", "class", "expression", "value", "std",
                       "relative std (%)", "true value", "error", "flag"], rows,
                      anchor="base-parameters"))
+    inertia = params.joint_inertia
+    if isinstance(inertia, dict) and inertia.get("poses"):
+        bad = inertia.get("not_positive_definite") or 0
+        report.add(Para(
+            f"Joint-space inertia M(q) of this estimate at {inertia['poses']} poses of the "
+            f"log: least eigenvalue {fmt(inertia.get('least_eigenvalue'))} kg m^2"
+            + (f", not positive definite at {bad} of them (mostly joint "
+               f"`{inertia.get('joint')}`; "
+               + ("the data ask for it: model error no rigid body has" if inertia.get(
+                   "determined") else "a direction the data do not determine")
+               + "): it predicts torques, but cannot be simulated." if bad else
+               ": positive definite at every one, so the model can be simulated.")))
     groups: dict[str, list[str]] = {key: [] for key in CLASS_LABELS}
     for name in params.column_names:
         groups.setdefault(params.classification.get(name, "unknown"), []).append(name)

@@ -319,7 +319,8 @@ def kuka_stages(folder: Path, robot: Robot, tmp: Path) -> dict[str, Any]:
             seconds = time.perf_counter() - started
             report = run_validate(robot, path, str(tmp / "m1.npz"))
             params = json.loads(path.read_text())
-            entry = {"heldout_rms": float(report.overall.rms_error), "seconds": seconds}
+            entry = {"heldout_rms": float(report.overall.rms_error), "seconds": seconds,
+                     "joint_inertia": params.get("joint_inertia")}
             if method == "physical":
                 entry.update(kuka_link_record(np.asarray(params["standard_estimate"]), prior,
                                               robot))
@@ -603,6 +604,19 @@ def kuka_markdown(part: dict[str, Any] | None) -> list[str]:
         flags = entries["physical"]["flags"]
         lines += [f"Plausibility flags of the physical estimate on {label}: "
                   + ("none." if not flags else "; ".join(flags) + "."), ""]
+    for label, entries in stages.items():
+        inertia = entries["ridge"].get("joint_inertia")
+        if inertia:
+            std = inertia["least_eigenvalue_std"]
+            lines += [
+                f"Joint-space inertia M(q) of the ridge estimate on {label} (identify's check, "
+                f"{inertia['poses']} poses of the log): least eigenvalue "
+                f"{inertia['least_eigenvalue']:.3g}"
+                + ("" if std is None else f" +- {std:.2g}")
+                + f" kg m^2, not positive definite at {inertia['not_positive_definite']} "
+                f"of them (mostly {inertia['joint']}"
+                + ("; more than 3 standard deviations below zero: the data's" if
+                   inertia["determined"] else "") + ").", ""]
     lines += [
         "### (b) The weight rules on one system in memory",
         "",

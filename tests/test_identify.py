@@ -469,7 +469,10 @@ def test_svd_truncation_is_reported_and_warned(hubo, hubo_files, tmp_path):
     rank = summary.estimator["rank"]
     assert rank == estimator["rank"] < 38 and summary.estimator["dropped"] == 38 - rank
     assert summary.summary()["rank"] == rank  # the --json summary says so too
-    assert len(warnings) == 1 and f"kept {rank} of 38" in warnings[0]
+    truncation = [w for w in warnings if w.startswith("svd kept")]
+    assert len(truncation) == 1 and f"kept {rank} of 38" in truncation[0]
+    # the dropped directions leave M(q) without inertia there: said, as not determined
+    assert all("do not determine" in w for w in warnings if "joint-space inertia" in w)
     prepared = prepare(read_data(hubo_files / "exact.csv", hubo.joint_names))
     w, _ = regression_system(hubo.model, hubo.data, prepared)
     s = np.linalg.svd(w[:, params["base_indices"]], compute_uv=False)  # the oracle

@@ -100,6 +100,8 @@ class IdentifyResult(Record):
     inputs: tuple[Json, ...]
     links: Json = json_field(omit_none=True, default=None)  # physical only
     plausibility: Json = json_field(omit_none=True, default=None)  # physical only
+    # M(q) at the log's poses (identification/regressor/joint_inertia.py)
+    joint_inertia: Json = json_field(omit_none=True, default=None)
     true_base_error_max: float | None = json_field(omit_none=True, default=None)
     settings_selection: SettingsSelection | None = json_field(omit_none=True, default=None)
     path: Path | None = not_in_file()

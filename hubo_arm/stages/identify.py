@@ -62,6 +62,7 @@ from identification.regressor.friction import (
     default_coulomb_speed,
     default_min_speed,
 )
+from identification.regressor.joint_inertia import check_joint_inertia, spread_poses
 from identification.regressor.observation import ColumnSet
 from identification.signal.filters import DEFAULT_CUTOFF
 from identification.streaming.reduced_estimators import (
@@ -402,6 +403,7 @@ class Fit:
     n_kept: int
     n_rows: int
     plausibility: dict[str, Any] | None = None  # physical only: plausibility_report's record
+    joint_inertia: dict[str, Any] | None = None  # check_joint_inertia's record at the log's poses
 
 
 def _physical(system: ReducedSystem, base: BaseParameters, robot: Robot, columns: ColumnSet,
@@ -477,8 +479,21 @@ def fit_parameters(robot: Robot, model: RegressionModel, streamed: StreamedData,
     if s.method == "physical":
         plausibility = plausibility_report(theta, prior, robot.model, robot.collision_model,
                                            robot.joint_names).to_dict()
-    return Fit(est, theta, base.project(theta), links, n_kept, n_rows,  # W theta = W_base v
-               plausibility)
+    values = base.project(theta)  # W theta = W_base v
+    # no std where it says nothing: the physical estimate's, a truncation's dropped directions
+    std = None if s.method == "physical" or extras.get("dropped") else est.base_std
+    inertia = check_joint_inertia(robot.model, base, values, log_poses(logs), std,
+                                  robot.joint_names)
+    if not inertia.simulable:
+        warn(inertia.describe(s.method))
+    return Fit(est, theta, values, links, n_kept, n_rows, plausibility, inertia.to_dict())
+
+
+def log_poses(logs: ReadLogs) -> np.ndarray:
+    """Poses (rad) spread evenly over the kept segments' samples, for checking M(q)."""
+    rows = [logs.segments[index].q[info.indices]
+            for info, index in zip(logs.plans.prepared, logs.plans.indices, strict=True)]
+    return spread_poses(np.vstack(rows))
 
 
 def say_physical(fit: Fit, say: Callable[[str], None], warn: Callable[[str], None]) -> None:
@@ -629,7 +644,8 @@ def identify_result(robot: Robot, specs: list[DataSpec], s: IdentifySettings, lo
         estimator=est.extras, seed=s.seed,
         inputs=inputs_record([p for spec in specs for p in spec.paths]
                               + [robot.urdf_path]),
-        links=fit.links, plausibility=fit.plausibility, settings_selection=selection,
+        links=fit.links, plausibility=fit.plausibility, joint_inertia=fit.joint_inertia,
+        settings_selection=selection,
         true_base_error_max=(None if truth is None
                              else float(np.max(np.abs(est.base_values - truth)))),
         path=out_path, seconds=seconds,
