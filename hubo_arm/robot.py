@@ -122,6 +122,13 @@ class Robot:
     defaulted_limits: dict[str, list[str]] = field(default_factory=dict)
     # Joints whose URDF position limits are equal, locked there (joint -> position)
     fixed_by_limits: dict[str, float] = field(default_factory=dict)
+    # Every 1-DOF joint of the URDF in its (Pinocchio's depth-first) order when ``joints=``
+    # was given, else None: a log's arrays follow this order whatever the joints kept, so a
+    # column map's {index} counts it (``column_order``)
+    urdf_joints: list[str] | None = None
+    # Where each locked joint is held (joint -> rad or m): its neutral value clipped to the
+    # limits, or the pose a log holds it at (``load_robot(lock_pose=...)``)
+    locked_at: dict[str, float] = field(default_factory=dict)
     # What is known beyond the URDF (excitation limits, gains, presets): hubo_arm.profile
     profile: RobotProfile = GENERIC
     # Nominal inertials that no rigid body has, one line each (naming the link).
@@ -130,6 +137,12 @@ class Robot:
 
     def __post_init__(self) -> None:
         self.data = self.model.createData()
+
+    @property
+    def column_order(self) -> list[str]:
+        """The joints a column map's ``{index}`` counts: the URDF's own order of all its
+        1-DOF joints when ``joints=`` was given (``urdf_joints``), else the kept joints."""
+        return list(self.urdf_joints) if self.urdf_joints is not None else self.joint_names
 
     @property
     def nv(self) -> int:
@@ -394,14 +407,17 @@ def _limits_or(values: np.ndarray, default: float) -> tuple[np.ndarray, np.ndarr
     return values, missing
 
 
-def load_robot(name_or_path: str | Path = "hubo_arm", joints: list[str] | None = None) -> Robot:
+def load_robot(name_or_path: str | Path = "hubo_arm", joints: list[str] | None = None,
+               lock_pose: dict[str, float] | None = None) -> Robot:
     """Load ``"hubo_arm"``, a URDF path, or an example-robot-data robot name.
 
-    Joints not kept are locked at their neutral value (``pinocchio.buildReducedModel``):
+    Joints not kept are locked at their neutral value (``pinocchio.buildReducedModel``),
+    or at ``lock_pose[joint]`` (rad or m, e.g. where a log holds them) when given:
     by default the gripper, finger and hand joints and the ``<mimic>`` couplings at the
     end of the arm (``locked_by_default``); with ``joints=`` every joint not named.
     Gravity is -9.81 m/s^2 along the base z axis.
     """
+    given = joints is not None
     name, urdf_path, tool_frame, package_dirs = _resolve(name_or_path)
     if joints is None and name in KNOWN_ROBOTS and KNOWN_ROBOTS[name].joints is not None:
         joints = list(KNOWN_ROBOTS[name].joints)  # the arm of a robot with more than one
@@ -418,7 +434,14 @@ def load_robot(name_or_path: str | Path = "hubo_arm", joints: list[str] | None =
     report = _check_content(text, urdf_path, joints, kinds, coupled)
     model, visual, collision = _build_models(text, urdf_path, package_dirs)
     locked = _locked_joints(model, urdf_path, joints, report.fixed_by_limits, coupled)
-    model, visual, collision = _serial_chain(model, visual, collision, urdf_path, locked)
+    urdf_joints = [model.names[j] for j in range(1, model.njoints)
+                   if model.joints[j].nv == 1 and model.joints[j].nq == 1]
+    unknown = sorted(set(lock_pose or {}) - set(locked))
+    if unknown:
+        raise HuboArmError(f"{urdf_path}: joint '{unknown[0]}' is given a lock pose but is not "
+                           "locked", joint=unknown[0])
+    model, visual, collision, locked_at = _serial_chain(model, visual, collision, urdf_path,
+                                                        locked, lock_pose or {})
     model.gravity = pin.Motion(np.array([0, 0, -9.81, 0, 0, 0]))
     names = [model.names[j] for j in range(1, model.njoints)]
     model.armature = read_armature(text, names)  # <dynamics armature> of exported URDFs
@@ -449,6 +472,8 @@ def load_robot(name_or_path: str | Path = "hubo_arm", joints: list[str] | None =
         joints=list(joints) if joints is not None else None,
         defaulted_limits=defaulted,
         fixed_by_limits={n: v for n, v in report.fixed_by_limits.items() if n in locked},
+        urdf_joints=urdf_joints if given else None,
+        locked_at=locked_at,
         profile=profile,
         urdf_warnings=report.warnings,
     )
@@ -563,10 +588,11 @@ def _branch(model: pin.Model) -> str:
 
 
 def _serial_chain(model: pin.Model, visual: pin.GeometryModel, collision: pin.GeometryModel,
-                  urdf_path: Path, locked: list[str]
-                  ) -> tuple[pin.Model, pin.GeometryModel, pin.GeometryModel]:
-    """The models with the ``locked`` joints fixed at their neutral value (clipped to the
-    limits); HuboArmError unless the rest is a serial chain of 1-DOF joints."""
+                  urdf_path: Path, locked: list[str], lock_pose: dict[str, float]
+                  ) -> tuple[pin.Model, pin.GeometryModel, pin.GeometryModel, dict[str, float]]:
+    """The models with the ``locked`` joints fixed at ``lock_pose`` or their neutral value
+    (clipped to the limits), and where each 1-DOF locked joint is held; HuboArmError unless
+    the rest is a serial chain of 1-DOF joints."""
     for jid in range(1, model.njoints):
         if model.joints[jid].nv != 1 or model.joints[jid].nq != 1:
             if model.names[jid] not in locked:
@@ -574,9 +600,16 @@ def _serial_chain(model: pin.Model, visual: pin.GeometryModel, collision: pin.Ge
                     f"{urdf_path}: joint '{model.names[jid]}' is not a 1-DOF revolute or "
                     "prismatic joint"
                 )
+    locked_at: dict[str, float] = {}
     if locked:
         ids = [model.getJointId(n) for n in locked]
         q_lock = np.clip(pin.neutral(model), model.lowerPositionLimit, model.upperPositionLimit)
+        for name in locked:
+            joint = model.joints[model.getJointId(name)]
+            if joint.nq == 1:
+                if name in lock_pose:
+                    q_lock[joint.idx_q] = float(lock_pose[name])
+                locked_at[name] = float(q_lock[joint.idx_q])
         model, (visual, collision) = pin.buildReducedModel(model, [visual, collision], ids, q_lock)
     if model.nv == 0:
         raise HuboArmError(f"{urdf_path}: no movable joint left")
@@ -586,7 +619,7 @@ def _serial_chain(model: pin.Model, visual: pin.GeometryModel, collision: pin.Ge
         raise HuboArmError(f"{urdf_path}: the kept joints do not form a serial chain "
                            f"({_branch(model)}): choose one chain with --joints (the others "
                            "are locked)")
-    return model, visual, collision
+    return model, visual, collision, locked_at
 
 
 # A revolute range beyond this many turns each way reads as degrees (URDF limits are rad);

@@ -23,12 +23,13 @@ from typing import Any, Literal
 import numpy as np
 
 from hubo_arm.input_checks import warn_data_limits, warn_gravity, warn_position_jumps
-from hubo_arm.robot import Robot
+from hubo_arm.robot import Robot, load_robot
 from hubo_arm.settings import check_choice, is_number
-from identification.errors import InputError
+from identification.errors import DataError, InputError
 from identification.logs.column_map import parse_column_map
 from identification.logs.log_import import (
     DEFAULT_GAP_FACTOR,
+    JUMP_FLOOR,
     DataSpec,
     LogImport,
     import_logs,
@@ -126,15 +127,62 @@ class ReadLogs:
                 "segments_dropped": self.plans.dropped}
 
 
+# rad (or m): a locked joint whose logged position spans more than this moves in the log;
+# one at rest further than this from its lock pose is locked where the log holds it. The
+# import's encoder-resolution floor (log_import.JUMP_FLOOR), the scale of a real encoder's
+# noise and far below a pose change that matters to gravity.
+LOCK_TOLERANCE = JUMP_FLOOR
+
+
+def check_locked_joints(robot: Robot, logs: LogImport) -> None:
+    """The joints locked by ``--joints`` whose positions the logs hold: DataError when one
+    moves (spans more than ``LOCK_TOLERANCE`` over the logs); those at rest away from their
+    lock pose lock the robot where the log holds them (the median, ``load_robot(lock_pose=)``;
+    ``robot`` is reloaded in place). The lock pose of every locked joint (rad or m) and where
+    it comes from are recorded in the import summary (``locked_joints``)."""
+    if robot.urdf_joints is None:
+        return
+    held: dict[str, list[dict[str, float]]] = {}
+    for summary in logs.files:
+        for joint, values in summary.get("locked_joint_positions", {}).items():
+            held.setdefault(joint, []).append(values)
+    spans = {j: (min(v["min"] for v in vs), max(v["max"] for v in vs)) for j, vs in held.items()}
+    moving = [(j, hi - lo) for j, (lo, hi) in spans.items() if hi - lo > LOCK_TOLERANCE]
+    if moving:
+        names = ", ".join(f"{j} by {span:.3g}" for j, span in moving)
+        kept = [robot.column_order[i] for i in sorted(
+            robot.column_order.index(j) for j in [*robot.joint_names, *(m for m, _ in moving)])]
+        keep = ("leave out --joints" if kept == robot.column_order
+                else f"--joints {','.join(kept)}")
+        raise DataError(
+            f"{logs.files[0]['file']}: the log moves joint{'s' if len(moving) > 1 else ''} "
+            f"locked by --joints ({names} rad peak to peak, more than {LOCK_TOLERANCE:g}): "
+            f"a locked joint would be fitted as if at rest; keep "
+            f"{'them' if len(moving) > 1 else 'it'} ({keep}) or log a run where "
+            f"{'they rest' if len(moving) > 1 else 'it rests'}", file=logs.files[0]["file"],
+            joint=moving[0][0], value=float(moving[0][1]), limit=LOCK_TOLERANCE)
+    rest = {j: float(np.median([v["median"] for v in vs])) for j, vs in held.items()}
+    moved = {j: q for j, q in rest.items() if abs(q - robot.locked_at.get(j, q)) > LOCK_TOLERANCE}
+    if moved:
+        pose = {j: q for j, q in rest.items() if j in robot.locked_at}
+        reloaded = load_robot(robot.name, joints=robot.joints, lock_pose=pose)
+        robot.__dict__.update(reloaded.__dict__)
+    logs.summary["locked_joints"] = {
+        j: {"position": q, "from": "the log (median)" if j in rest else "neutral"}
+        for j, q in robot.locked_at.items()}
+
+
 def read_rows(robot: Robot, specs: list[DataSpec], log: LogSettings) -> LogImport:
     """Every log as validate scores it: its uniform segments for the state estimate, each
     with its rows as logged (``import_logs(keep_rows=True)``); data beyond the robot's limits
-    (wrong units) warned about."""
+    (wrong units) warned about; joints locked by ``--joints`` checked against the log
+    (``check_locked_joints``)."""
     gains = parse_drive_gains(log.drive_gains, robot.joint_names)
     logs = import_logs(specs, robot.joint_names, rate=log.rate, drive_gains=gains,
                        torque_source=log.torque_source, gap_factor=log.gap_factor,
                        stamps=log.stamps, column_map=parse_column_map(log.columns),
-                       keep_rows=True)
+                       keep_rows=True, order=robot.urdf_joints)
+    check_locked_joints(robot, logs)
     for segment in logs.segments:
         if segment.locate is None:
             segment.locate = lambda row, t=segment.t: f"t = {t[row]:.6g} s"
@@ -143,13 +191,16 @@ def read_rows(robot: Robot, specs: list[DataSpec], log: LogSettings) -> LogImpor
 
 
 def import_for_identify(robot: Robot, specs: list[DataSpec], log: LogSettings) -> LogImport:
-    """Every log read and resampled (nothing chosen or planned yet), with the warnings about
-    position jumps, torques that explain no gravity and data beyond the robot's limits."""
+    """Every log read and resampled (nothing chosen or planned yet), joints locked by
+    ``--joints`` checked against the log (``check_locked_joints``: ``robot`` may be locked
+    again where the log holds them), with the warnings about position jumps, torques that
+    explain no gravity and data beyond the robot's limits."""
     gains = parse_drive_gains(log.drive_gains, robot.joint_names)
     logs = import_logs(specs, robot.joint_names, rate=log.rate, drive_gains=gains,
                        torque_source=log.torque_source, gap_factor=log.gap_factor,
                        stamps=log.stamps, column_map=parse_column_map(log.columns),
-                       velocity_limits=robot.v_max)
+                       velocity_limits=robot.v_max, order=robot.urdf_joints)
+    check_locked_joints(robot, logs)
     warn_position_jumps(logs.files)
     for index in range(len(logs.files)):  # torques that explain no gravity, per file
         warn_gravity(robot, [seg for seg, f in zip(logs.segments, logs.segment_files,

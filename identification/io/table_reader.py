@@ -38,6 +38,7 @@ class Table:
     delimiter: str | None  # None for NPZ
     where: Callable[[int], str]  # data row index (0-based) -> "line 12" or "sample 11"
     lines: int | None = None  # CSV: lines after the header (blank ones too); None for NPZ
+    partial: str | None = None  # CSV: why its cut last line was left out (None: none was)
 
 
 def _stderr_note(message: str) -> None:
@@ -79,12 +80,33 @@ def parse_header(path: Path, line: bytes) -> tuple[list[str], str]:
         if len(name) >= 2 and name[0] == name[-1] and name[0] in "\"'":
             name = name[1:-1].strip()
         names.append(name)
-    if not text.strip() or any(not name for name in names):
+    if not text.strip():
         raise ValueError(f"{path}: the first line must be a header of column names (t, q_..., ...)")
+    if any(not name for name in names):
+        raise ValueError(f"{path}: line 1: {unnamed_columns(names)}")
     duplicates = sorted({n for n in names if names.count(n) > 1})
     if duplicates:
         raise ValueError(f"{path}: column '{duplicates[0]}' appears more than once")
     return names, delimiter
+
+
+def unnamed_columns(names: list[str]) -> str:
+    """Why a header with an empty name cannot be read, in words, with the likely cause: a
+    first column without a name (the index pandas writes unless ``index=False``), or
+    separators at the end of the line."""
+    empty = [i for i, name in enumerate(names) if not name]
+    trailing = len(names) - len(empty) if empty == list(range(len(names) - len(empty),
+                                                               len(names))) else None
+    if empty == [0] and len(names) > 1:
+        return ("the first column has no name: a pandas index? write the file with "
+                "index=False (or drop that column), or name it")
+    if trailing:
+        return (f"the header ends in {len(empty)} separator{'s' if len(empty) > 1 else ''} "
+                "(an empty last column name): remove the trailing separators from the lines, "
+                "or name the column")
+    return (f"the header has an empty column name (column {empty[0] + 1}, after "
+            f"'{names[empty[0] - 1]}')" if empty[0] else
+            "the header has an empty column name (column 1)")
 
 
 def is_number(text: str) -> bool:
@@ -161,6 +183,7 @@ def read_csv(path: str | os.PathLike, note: Callable[[str], None] | None = None,
         # one pass: the table is sized from the first block's bytes per row (unused rows
         # are never touched, so never resident) and grown in the rare case it is short
         table = np.empty((0, len(names)), order="F")
+        partial = None
         rows = 0
         line_no = 2
         last = b"\n"
@@ -179,8 +202,8 @@ def read_csv(path: str | os.PathLike, note: Callable[[str], None] | None = None,
                 last = data[-1:]
             position += len(data)
             if position >= size and last != b"\n":
-                data, last = _without_partial_last_line(path, data, line_no, names,
-                                                        delimiter, note, last)
+                data, last, partial = _without_partial_last_line(path, data, line_no, names,
+                                                                 delimiter, note, last)
             newlines = data.count(b"\n")
             if data and not data.isspace():
                 block = _parse_block(path, data, line_no, names, delimiter)
@@ -196,24 +219,46 @@ def read_csv(path: str | os.PathLike, note: Callable[[str], None] | None = None,
     lines = line_no - 2 + (last != b"\n")  # lines after the header, blank ones too
     table = table[:rows]  # a view: each column stays contiguous
     return Table({name: table[:, i] for i, name in enumerate(names)}, delimiter,
-                 _data_line_numbers(path), lines)
+                 _data_line_numbers(path), lines, partial)
+
+
+CUT_ENDINGS = (".", "e", "E", "+", "-")  # a number cut mid-write ends so ("-0.", "1.5e-")
+
+
+def cut_last_line(path: str | os.PathLike, tail: str, line_no: int, n_names: int,
+                  delimiter: str | None) -> str | None:
+    """Why ``tail``, the file's last line (``line_no``) written without a line end, is a
+    line a logger stopped writing mid-way (fewer values than the header's ``n_names``, or
+    a last value that ends in ``CUT_ENDINGS``, such as ``-0.``), in one line; None when it
+    reads as a whole line."""
+    if not tail.strip():
+        return None
+    fields = tail.split(delimiter) if delimiter is not None else tail.split()
+    last = fields[-1].strip()
+    if len(fields) < n_names:
+        why = f"has {len(fields)} of {n_names} values"
+    elif len(fields) == n_names and last.endswith(CUT_ENDINGS):
+        why = f"ends in the cut number {last!r}"
+    else:
+        return None
+    return (f"{path}: the last line ({line_no}) {why} and no line end, as a logger stopped "
+            "mid-write leaves it: left out (counted in incomplete_rows_dropped)")
 
 
 def _without_partial_last_line(path: Path, data: bytes, first_line: int, names: list[str],
                                delimiter: str, note: Callable[[str], None], last: bytes
-                               ) -> tuple[bytes, bytes]:
-    """The file's last block without its last line when that line has fewer values than
-    the header and no line end (a logger stopped mid-write), said in one ``note``; else
-    the block as it is. Returns the block and its last byte."""
+                               ) -> tuple[bytes, bytes, str | None]:
+    """The file's last block without its last line when that line has no line end and was
+    cut mid-write (``cut_last_line``), said in one ``note``; else the block as it is.
+    Returns the block, its last byte and the note (None: nothing left out)."""
     cut = data.rfind(b"\n") + 1
     tail = data[cut:].decode("latin-1")
-    if not tail.strip() or len(tail.split(delimiter)) >= len(names):
-        return data, last
     line_no = first_line + data[:cut].count(b"\n")
-    note(f"{path}: the last line ({line_no}) has {len(tail.split(delimiter))} of "
-         f"{len(names)} values and no line end, as a logger stopped mid-write leaves it: "
-         "left out")
-    return data[:cut], b"\n"
+    message = cut_last_line(path, tail, line_no, len(names), delimiter)
+    if message is None:
+        return data, last, None
+    note(message)
+    return data[:cut], b"\n", message
 
 
 def _grown(table: np.ndarray, rows: int, needed: int, estimate: int) -> np.ndarray:

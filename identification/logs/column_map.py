@@ -8,8 +8,11 @@ file to take and by what factor to multiply it::
     t=timestamp*1e-9, q_{joint}=actual_q_{index}, dq_{joint}=actual_qd_{index},
     current_{joint}=actual_current_{index}*-1
 
-``{joint}`` is the URDF joint name, ``{index}`` its position among the identified joints
-from 0 and ``{number}`` from 1; a template entry stands for one column per joint. The same
+``{joint}`` is the URDF joint name, ``{index}`` its position from 0 in the joint order the
+log follows and ``{number}`` from 1: the identified joints, or, when some of the URDF's
+joints are locked by the user (``--joints``), the URDF's own order of all its joints (a
+log's arrays keep their columns whatever is kept; ``order``); a template entry stands for
+one column per joint. The same
 map is given as a JSON object ``{"t": "timestamp*1e-9", "q_{joint}": "actual_q_{index}"}``
 in a file.
 
@@ -19,7 +22,11 @@ quantity; ``table_reader.read_npz`` names its columns ``name[0]`` .. ``name[k-1]
 plus or minus an integer (``data[{number}+7]``); numpy's ``name[:, K]`` means the same::
 
     t=times, q_{joint}=positions[{index}], tau_{joint}=torques[{index}]
- Mapped columns replace the file's columns of the same name; the file's source
+
+Brackets holding a unit (a letter, no field: ``t [s]``, ``q_{joint} [rad]``) are part of a
+header's column name, which the map then names as it is written.
+
+Mapped columns replace the file's columns of the same name; the file's source
 columns are no longer seen under their own names. The same map also writes a trajectory
 the robot's way (:meth:`ColumnMap.export`, ``hubo-arm sample --columns``).
 """
@@ -98,12 +105,20 @@ class ColumnMap:
     entries: tuple[ColumnMapEntry, ...]
     text: str  # as given, for the provenance of the outputs
 
-    def resolve(self, joint_names: list[str]) -> dict[str, tuple[str, float]]:
-        """Toolkit column -> (file column, factor), templates expanded over the joints."""
+    def resolve(self, joint_names: list[str], order: list[str] | None = None
+                ) -> dict[str, tuple[str, float]]:
+        """Toolkit column -> (file column, factor), templates expanded over the joints;
+        ``{index}`` is a joint's position in ``order`` (default: ``joint_names``)."""
+        order = list(joint_names) if order is None else list(order)
+        outside = [j for j in joint_names if j not in order]
+        if outside:
+            raise ValueError(f"column map: joint '{outside[0]}' is not in the joint order "
+                             f"({', '.join(order)})")
         out: dict[str, tuple[str, float]] = {}
         for entry in self.entries:
             templated = "{" in entry.target
-            for index, joint in enumerate(joint_names if templated else [None]):
+            for joint in (joint_names if templated else [None]):
+                index = order.index(joint) if templated else 0
                 fields = {"joint": joint, "index": index, "number": index + 1}
                 target = entry.target.format(**fields) if templated else entry.target
                 source = entry.source.format(**fields) if templated else entry.source
@@ -114,17 +129,25 @@ class ColumnMap:
         return out
 
     def apply(self, columns: dict[str, np.ndarray], joint_names: list[str],
-              where: str, partial: bool = False) -> dict[str, np.ndarray]:
+              where: str, partial: bool = False, order: list[str] | None = None
+              ) -> dict[str, np.ndarray]:
         """The file's ``columns`` renamed and scaled; a one-line error naming the file
         and the missing column. ``partial``: the targets whose source the file lacks are
-        left out instead (one file of a run given as several, ``log_import``)."""
-        mapping = self.resolve(joint_names)
+        left out instead (one file of a run given as several, ``log_import``). ``order``:
+        the joint order ``{index}`` counts (``resolve``); the joints of ``order`` beyond
+        ``joint_names`` (locked ones) are mapped too when the file has their sources."""
+        mapping = self.resolve(joint_names, order)
+        extra = [j for j in (order or []) if j not in joint_names]
+        optional = set(self.resolve(extra, order)) - set(mapping) if extra else set()
+        if extra:
+            mapping.update({k: v for k, v in self.resolve(extra, order).items()
+                            if k in optional and v[0] in columns})
         sources = {source for source, _ in mapping.values()}
         out = {name: values for name, values in columns.items()
                if name not in sources and name not in mapping}
         for target, (source, factor) in mapping.items():
             if source not in columns:
-                if partial:
+                if partial or target in optional:
                     continue
                 raise DataError(f"{where}: column map: {missing_source(source, columns)} "
                                 f"for {target}", file=where, column=source)
@@ -132,12 +155,12 @@ class ColumnMap:
             out[target] = values if factor == 1.0 else values * factor
         return out
 
-    def export(self, columns: dict[str, np.ndarray],
-               joint_names: list[str]) -> dict[str, np.ndarray]:
+    def export(self, columns: dict[str, np.ndarray], joint_names: list[str],
+               order: list[str] | None = None) -> dict[str, np.ndarray]:
         """The toolkit's ``columns`` written the log's way (the inverse of :meth:`apply`:
         the same map reads the file back): each mapped column under its source name,
         divided by its factor; unmapped columns keep their names."""
-        mapping = {target: pair for target, pair in self.resolve(joint_names).items()
+        mapping = {target: pair for target, pair in self.resolve(joint_names, order).items()
                    if target in columns}
         names = [source for source, _ in mapping.values()]
         twice = sorted({n for n in names if names.count(n) > 1})
@@ -279,7 +302,9 @@ def _entry(target: str, source: Any) -> ColumnMapEntry:
                              f"'{{{unknown[0]}}}' in the {side} (use {{joint}}, {{index}} "
                              "or {number})")
     column = _COLUMN.match(name)
-    if column is not None and "[" in name:
+    if column is not None and "[" in name and is_unit(column.group("k")):
+        pass  # a header name with its unit in brackets (``t [s]``): the column so named
+    elif column is not None and "[" in name:
         selector = column.group("k").strip()
         if not _COLUMN_NUMBER.match(selector):
             raise InputError(f"column map: '{target}={source}': '[{selector}]' is not a column "
@@ -297,6 +322,13 @@ def _entry(target: str, source: Any) -> ColumnMapEntry:
         raise ValueError(f"column map: '{target}': a per-joint target is named by "
                          "{joint}, e.g. q_{joint}")
     return ColumnMapEntry(target, name, factor)
+
+
+def is_unit(selector: str) -> bool:
+    """True when the text between brackets is a unit (``s``, ``rad/s``, ``N m``): it holds a
+    letter and no field, so it is no column of a 2-D array (``name[K]``)."""
+    return (not re.search(r"[{}]", selector) and any(c.isalpha() for c in selector)
+            and ":" not in selector)
 
 
 def _is_file(path: Path) -> bool:

@@ -28,6 +28,7 @@ from __future__ import annotations
 import io
 import os
 import re
+import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -36,7 +37,12 @@ from typing import Any
 import numpy as np
 
 from identification.errors import DataError
-from identification.io.table_reader import not_text_csv, unknown_format
+from identification.io.table_reader import (
+    cut_last_line,
+    not_text_csv,
+    unknown_format,
+    unnamed_columns,
+)
 from identification.logs.column_map import ColumnMap, missing_source
 from identification.logs.joint_order import check_joint_order
 
@@ -73,6 +79,40 @@ def split_at_gaps(t: np.ndarray, gap: float) -> list[slice]:
 
 
 TOOLKIT_COLUMN = re.compile(r"^(t|(q|dq|ddq|tau|current)_.+)$")  # names the import reads
+# a toolkit name with its unit in brackets or parentheses: ``t [s]``, ``q_j1 (rad)``
+_WITH_UNIT = re.compile(r"^(?P<name>t|(?P<signal>q|dq|ddq|tau|current)_\S+?)\s*"
+                        r"(?:\[(?P<b>[^\[\]]*)\]|\((?P<p>[^()]*)\))$")
+# the units the toolkit reads each signal in (SI; a prismatic joint's in m, N)
+SI_UNITS = {"t": ("s",), "q": ("rad", "m"), "dq": ("rad/s", "m/s"),
+            "ddq": ("rad/s^2", "rad/s2", "rad/s**2", "rad/s²", "m/s^2", "m/s2", "m/s²"),
+            "tau": ("nm", "n m", "n*m", "n.m", "n·m", "n"), "current": ("a",)}
+_FACTORS = {"deg": "0.017453292519943295", "ms": "1e-3", "us": "1e-6", "ns": "1e-9",
+            "deg/s": "0.017453292519943295", "mm": "1e-3", "nmm": "1e-3", "n mm": "1e-3",
+            "ma": "1e-3"}
+
+
+def with_units_read(columns: dict[str, np.ndarray], where: str) -> dict[str, np.ndarray]:
+    """``columns`` with each header name that is a toolkit name plus its SI unit in brackets
+    or parentheses (``t [s]``, ``q_j1 (rad)``) read as that name; a toolkit name in another
+    unit (``q_j1 [deg]``) is a DataError naming the column and the factor to map it with.
+    Names already present, and every other column, are left as they are."""
+    out = dict(columns)
+    for name in columns:
+        match = _WITH_UNIT.match(name)
+        if match is None or match.group("name") in out:
+            continue
+        base, signal = match.group("name"), match.group("signal") or "t"
+        unit = (match.group("b") if match.group("b") is not None else match.group("p")).strip()
+        if " ".join(unit.lower().split()) in SI_UNITS[signal]:
+            out[base] = out.pop(name)
+            continue
+        factor = _FACTORS.get(unit.lower(), "F")
+        template = base if signal == "t" else f"{signal}_{{joint}}"
+        source = name if signal == "t" else name.replace(base, template, 1)
+        raise DataError(f"{where}: column '{name}' is in {unit!r}; the toolkit reads "
+                        f"{signal} in {SI_UNITS[signal][0]}: map it with a factor, e.g. "
+                        f"--columns '{template}={source}*{factor}'", file=where, column=name)
+    return out
 
 
 def _delimiter(header: str) -> str | None:
@@ -88,7 +128,7 @@ def _split(line: str, sep: str | None) -> list[str]:
     return line.split(sep) if sep is not None else line.split()
 
 
-def _read_plain_csv(path: Path) -> tuple[dict[str, np.ndarray], np.ndarray] | None:
+def _read_plain_csv(path: Path) -> tuple[dict[str, np.ndarray], np.ndarray, str | None] | None:
     """A plain CSV (a header, then one full row of numbers per line: no comment, blank or
     incomplete lines) read in blocks by ``table_reader.read_csv``, memory the table plus
     one block; None for anything else, which the text path below reads (and explains)."""
@@ -103,16 +143,20 @@ def _read_plain_csv(path: Path) -> tuple[dict[str, np.ndarray], np.ndarray] | No
     # every line a row (the reader counted the lines): then row k is file line k + 2
     if table.lines != n or any(name.startswith("#") for name in columns):
         return None
-    return columns, np.arange(2, n + 2)
+    return columns, np.arange(2, n + 2), table.partial
 
 
 def read_table(path: str | os.PathLike, needed: Callable[[str], bool] | None = None,
+               dropped: list[str] | None = None,
                ) -> tuple[dict[str, np.ndarray], np.ndarray]:
     """Columns of a CSV or NPZ log and the file line (CSV) or sample number (NPZ) of
     each row; one-line ValueError naming the file and line on a bad row. A CSV column
     whose first value is not a number (a joint name, a status word) is left out unless
     ``needed(name)`` (default: the toolkit's own names, ``t``, ``q_<joint>``...), which
-    makes it an error naming the line and column."""
+    makes it an error naming the line and column. A last line without a line end that a
+    logger cut mid-write (``table_reader.cut_last_line``) is left out, and why appended to
+    ``dropped``; a short line elsewhere is an error."""
+    dropped = [] if dropped is None else dropped
     needed = needed or (lambda name: bool(TOOLKIT_COLUMN.match(name)))
     path = Path(path)
     if not path.is_file():
@@ -133,7 +177,9 @@ def read_table(path: str | os.PathLike, needed: Callable[[str], bool] | None = N
         raise ValueError(unknown_format(path))
     fast = _read_plain_csv(path)
     if fast is not None:
-        return fast
+        if fast[2] is not None:
+            dropped.append(fast[2])
+        return fast[0], fast[1]
     try:
         text = path.read_text(encoding="utf-8")
     except UnicodeDecodeError as exc:
@@ -149,11 +195,17 @@ def read_table(path: str | os.PathLike, needed: Callable[[str], bool] | None = N
                         line=lines[0][0])
     names = [name.strip().strip('"') for name in _split(lines[0][1], sep)]
     if any(not name for name in names):
-        raise ValueError(f"{path}: line {lines[0][0]}: the header has an empty column name")
+        raise DataError(f"{path}: line {lines[0][0]}: {unnamed_columns(names)}",
+                        file=str(path), line=lines[0][0])
     duplicates = sorted({n for n in names if names.count(n) > 1})
     if duplicates:
         raise ValueError(f"{path}: column '{duplicates[0]}' appears more than once")
     body = lines[1:]
+    if body and not text.endswith(("\n", "\r")):  # a last line cut mid-write: left out
+        cut = cut_last_line(path, body[-1][1], body[-1][0], len(names), sep)
+        if cut is not None:
+            dropped.append(cut)
+            body = body[:-1]
     if not body:
         raise ValueError(f"{path}: no data rows")
     text_rows = [line for _, line in body]
@@ -243,6 +295,7 @@ class RunColumns:
     where: str  # the file, or the run's files joined by "+"
     origin: float | None = None  # s: the first stamp when the stamps are dates, else None
     summary: dict[str, Any] = field(default_factory=dict)
+    partial_lines: int = 0  # last lines cut mid-write, left out (``read_table``)
 
 
 def _length(columns: dict[str, np.ndarray]) -> int:
@@ -286,36 +339,43 @@ def array_hint(paths: Sequence[Path], names: Sequence[str] = ()) -> str:
 
 def read_run(paths: Sequence[Path], joint_names: Sequence[str] | None,
              column_map: ColumnMap | None, rate: float | None = None,
-             gap_factor: float = 5.0) -> RunColumns:
+             gap_factor: float = 5.0, order: Sequence[str] | None = None) -> RunColumns:
     """The toolkit's columns of one file or of the files of one run (module docstring):
     ``t`` from the file(s) or ``k / rate``, relative to the first stamp when it is a date.
-    One-line errors name the file and the column."""
+    ``order``: the joint order a column map's ``{index}`` counts (all the URDF's joints,
+    locked ones too, whose columns are then read when the file has them; default:
+    ``joint_names``). One-line errors name the file and the column."""
     paths = [Path(p) for p in paths]
     where = "+".join(str(p) for p in paths)
     joints = list(joint_names or [])
+    order = list(order) if order is not None and joint_names is not None else None
     sources: set[str] = set()
     if column_map is not None:
         if joint_names is None and any("{" in e.target for e in column_map.entries):
             raise DataError(f"{where}: column map: per-joint templates need the robot's "
                             "joint names", file=where)
-        mapping = column_map.resolve(joints)
-        sources = {source for source, _ in mapping.values()}
+        mapping = column_map.resolve(joints, order)
+        sources = {source for source, _ in column_map.resolve(order or joints, order).values()}
         for path in paths:
             check_joint_order(path, mapping, joints)
 
     def needed(name: str) -> bool:
         return bool(TOOLKIT_COLUMN.match(name)) or name in sources
 
+    dropped: list[str] = []
     if len(paths) == 1:
-        columns, rows = read_table(paths[0], needed)
+        columns, rows = read_table(paths[0], needed, dropped)
         raw_names = list(columns)
         if column_map is not None:
-            columns = column_map.apply(columns, joints, where)
+            columns = column_map.apply(columns, joints, where, order=order)
+        columns = with_units_read(columns, where)
         line = "sample" if paths[0].suffix.lower() == ".npz" else "line"
         summary: dict[str, Any] = {}
     else:
         columns, rows, line, summary, raw_names = _joined(paths, where, joints, column_map,
-                                                          needed, gap_factor)
+                                                          needed, gap_factor, order, dropped)
+    for message in dropped:  # said once, when read
+        print(f"note: {message}", file=sys.stderr, flush=True)
     if "t" not in columns:
         if rate is None:
             raise DataError(
@@ -333,11 +393,12 @@ def read_run(paths: Sequence[Path], joint_names: Sequence[str] | None,
     if finite.size and t[finite[0]] >= ABSOLUTE_STAMPS:  # a date: seconds from the start
         origin = float(t[finite[0]])
         columns["t"] = t - origin
-    return RunColumns(columns, rows, line, where, origin, summary)
+    return RunColumns(columns, rows, line, where, origin, summary, len(dropped))
 
 
 def _joined(paths: list[Path], where: str, joints: list[str], column_map: ColumnMap | None,
-            needed: Callable[[str], bool], gap_factor: float
+            needed: Callable[[str], bool], gap_factor: float, order: list[str] | None = None,
+            dropped: list[str] | None = None
             ) -> tuple[dict[str, np.ndarray], np.ndarray, str, dict[str, Any], list[str]]:
     """The files of one run joined (module docstring): columns, rows and row label of the
     reference file, the join's summary and every column name the files have."""
@@ -345,10 +406,11 @@ def _joined(paths: list[Path], where: str, joints: list[str], column_map: Column
     raw_names: list[str] = []
     owner: dict[str, str] = {}
     for path in paths:
-        columns, rows = read_table(path, needed)
+        columns, rows = read_table(path, needed, dropped)
         raw_names += [n for n in columns if n not in raw_names]
         if column_map is not None:
-            columns = column_map.apply(columns, joints, str(path), partial=True)
+            columns = column_map.apply(columns, joints, str(path), partial=True, order=order)
+        columns = with_units_read(columns, str(path))
         own = {k: v for k, v in columns.items() if TOOLKIT_COLUMN.match(k)}
         if not any(k != "t" for k in own):
             raise DataError(f"{path}: none of its columns is read (q_<joint>, dq_, ddq_, tau_, "
@@ -363,7 +425,7 @@ def _joined(paths: list[Path], where: str, joints: list[str], column_map: Column
                       else "line"))
     if column_map is not None:
         every = {name: None for name in raw_names}
-        for target, (source, _) in column_map.resolve(joints).items():
+        for target, (source, _) in column_map.resolve(joints, order).items():
             if target not in owner:
                 raise DataError(f"{where}: column map: {missing_source(source, every)} for "
                                 f"{target} in any of its files", file=where, column=source)

@@ -437,21 +437,54 @@ def _stack(columns: dict[str, np.ndarray], prefix: str, joints: list[str], where
 
 
 def _joints(columns: dict[str, np.ndarray], joint_names: Sequence[str] | None, where: str,
-            paths: Sequence[Path] = ()) -> list[str]:
+            paths: Sequence[Path] = (), order: Sequence[str] | None = None) -> list[str]:
+    """The joints of the log: ``joint_names`` (each needs its q_ column); q_ columns of
+    the joints of ``order`` that are not kept (locked ones) are allowed, any other is an
+    error naming it."""
     file_joints = [name[2:] for name in columns if name.startswith("q_")]
     if not file_joints:
         raise DataError(f"{where}: no q_<joint> columns" + array_hint(paths), file=where)
     if joint_names is None:
         return file_joints
     joints = list(joint_names)
-    unknown = [j for j in file_joints if j not in joints]
+    allowed = set(joints) | set(order or ())
+    unknown = [j for j in file_joints if j not in allowed]
     if unknown:
-        raise ValueError(f"{where}: joint '{unknown[0]}' (column q_{unknown[0]}) is not a joint "
-                         f"of the robot (joints: {', '.join(joints)})")
+        raise DataError(f"{where}: joint '{unknown[0]}' (column q_{unknown[0]}) is not a joint "
+                        f"of the robot (joints: {', '.join(order or joints)})", file=where,
+                        column=f"q_{unknown[0]}", joint=unknown[0])
     missing = [j for j in joints if j not in file_joints]
     if missing:
-        raise ValueError(f"{where}: missing column q_{missing[0]}")
+        has = [j for j in joints if j in file_joints]
+        hint = (f"; the log has q_ columns only for {', '.join(has)}: from a --joints run? "
+                f"identify the same joints (--joints {','.join(has)})" if has else "")
+        raise DataError(f"{where}: missing column q_{missing[0]}{hint}", file=where,
+                        column=f"q_{missing[0]}", joint=missing[0])
     return joints
+
+
+def locked_positions(run: Any, joints: Sequence[str], order: Sequence[str] | None,
+                     start: float | None, end: float | None) -> dict[str, dict[str, float]]:
+    """The positions a log holds the joints of ``order`` that are not in ``joints`` (locked)
+    at, for those it has a q_ column of: joint -> min, max and median (rad or m) over the
+    rows of the window ``[start, end]`` (s, None: open) with a value."""
+    out: dict[str, dict[str, float]] = {}
+    t = run.columns["t"]
+    for joint in (j for j in (order or ()) if j not in joints):
+        values = run.columns.get(f"q_{joint}")
+        if values is None:
+            continue
+        keep = np.isfinite(values) & np.isfinite(t)
+        if start is not None:
+            keep &= t >= start
+        if end is not None:
+            keep &= t <= end
+        if not keep.any():
+            continue
+        kept = values[keep]
+        out[joint] = {"min": float(kept.min()), "max": float(kept.max()),
+                      "median": float(np.median(kept))}
+    return out
 
 
 def _torques(columns: dict[str, np.ndarray], joints: list[str], gains: np.ndarray | None,
@@ -787,6 +820,7 @@ def import_log(
     column_map: ColumnMap | None = None,
     velocity_limits: Sequence[float] | None = None,
     keep_rows: bool = False,
+    order: Sequence[str] | None = None,
 ) -> tuple[list[ExperimentData], dict[str, Any]]:
     """One log as uniform segments plus its summary (see the module docstring).
 
@@ -805,6 +839,9 @@ def import_log(
     stale ones, at their stamps, with the raw values; rows with a repeated stamp included,
     at that stamp), and a single sample between gaps is kept as a segment of its own: the
     rows validate scores.
+    ``order``: every joint of the robot's URDF in its order, locked ones too (a column map's
+    ``{index}`` counts it); the positions the log holds the locked joints at, when it has
+    them, are in the summary (``locked_joint_positions``, ``locked_positions``).
     """
     if stamps not in STAMP_MODES:
         raise ValueError(f"unknown time-stamp mode '{stamps}' (choose from "
@@ -816,8 +853,10 @@ def import_log(
     if not (math.isfinite(gap_factor) and gap_factor > 1):
         raise InputError(f"gap factor must be > 1 median step, got {gap_factor}",
                          value=gap_factor)
-    run = read_run(spec.paths, joint_names, column_map, rate, gap_factor)
-    joints = _joints(run.columns, joint_names, where, spec.paths)
+    run = read_run(spec.paths, joint_names, column_map, rate, gap_factor, order)
+    joints = _joints(run.columns, joint_names, where, spec.paths, order)
+    held = locked_positions(run, joints, order if joint_names is not None else None,
+                            _relative(spec.t_start, run.origin), _relative(spec.t_end, run.origin))
     read = _read_signals(spec, run, joints, drive_gains, torque_source)
     window = _window(spec, run, read, joints, velocity_limits, keep_rows)
     t = window.t
@@ -855,7 +894,7 @@ def import_log(
         "repeated_stamps_dropped": window.repeated,
         **({"stale_rows_dropped": window.stale, "rows_scored": int(window.scored["t"].shape[0])}
            if keep_rows else {}),
-        "incomplete_rows_dropped": read.incomplete,
+        "incomplete_rows_dropped": read.incomplete + run.partial_lines,
         "original_steps_s": stats.to_dict(),
         "gap_threshold_s": float(gap),
         "gaps": [{"after_t": float(t[p.stop - 1]), "length_s": float(t[p.stop] - t[p.stop - 1])}
@@ -872,6 +911,8 @@ def import_log(
         "velocity_source": "measured (dq_ columns)" if "dq" in window.signals else "estimated",
         "acceleration_source": ("measured (ddq_ columns)" if "ddq" in window.signals
                                 else "estimated"),
+        **({"locked_joint_positions": held} if order is not None and joint_names is not None
+           else {}),
     }
     return segments, summary
 
@@ -887,9 +928,10 @@ def import_logs(
     column_map: ColumnMap | None = None,
     velocity_limits: Sequence[float] | None = None,
     keep_rows: bool = False,
+    order: Sequence[str] | None = None,
 ) -> LogImport:
     """Every log of ``specs`` (``import_log`` each, on its own), segments in order; the same
-    data given twice is refused (``check_distinct``)."""
+    data given twice is refused (``check_distinct``). ``order``: see ``import_log``."""
     if not specs:
         raise ValueError("no data file given")
     check_distinct([parse_data_spec(spec) for spec in specs])
@@ -899,7 +941,7 @@ def import_logs(
     joints = list(joint_names) if joint_names is not None else None
     for index, spec in enumerate(specs):
         pieces, summary = import_log(spec, joints, rate, drive_gains, torque_source, gap_factor,
-                                     stamps, column_map, velocity_limits, keep_rows)
+                                     stamps, column_map, velocity_limits, keep_rows, order)
         joints = pieces[0].joint_names if joints is None else joints
         segments += pieces
         segment_files += [index] * len(pieces)
