@@ -193,3 +193,49 @@ def test_missing_joint_hints_at_a_joints_run(tmp_path, hubo):
     text = str(caught.value)
     assert "missing column q_LWY" in text and "--joints LSP,LSR,LSY,LEP" in text
     assert "--joints run" in text
+
+
+def test_arrays_of_the_kept_joints_only_get_a_hint(tmp_path, hubo):
+    """Arrays holding only the kept joints (another tool's --joints run): the missing column
+    error says {index} counts the URDF's joints and how to shift it."""
+    arm = load_robot("hubo_arm", joints=["LWY", "LWP"])
+    np.savez(tmp_path / "wrist.npz", **_arrays(_log(arm), arm.joint_names))
+    with pytest.raises(DataError) as caught:
+        import_log(tmp_path / "wrist.npz", arm.joint_names,
+                   column_map=parse_column_map(ARRAY_MAP), order=arm.column_order)
+    text = str(caught.value)
+    assert "has 2 columns" in text and "[{index}-4]" in text
+    shifted = ARRAY_MAP.replace("{index}]", "{index}-4]")
+    (segment,), _ = import_log(tmp_path / "wrist.npz", arm.joint_names,
+                               column_map=parse_column_map(shifted), order=arm.column_order)
+    assert segment.q.shape[1] == 2
+
+
+def test_params_json_records_the_lock_pose(tmp_path):
+    """identify on a log whose wrist rests at (0.4, -0.3) rad writes the lock pose into
+    params.json (import.locked_joints)."""
+    from hubo_arm.stages.identify import run_identify
+
+    pose = {"LWY": 0.4, "LWP": -0.3}
+    path, _ = _resting_wrist_log(tmp_path, pose)
+    robot = load_robot("hubo_arm", joints=["LSP", "LSR", "LSY", "LEP"])
+    run_identify(robot, str(path), tmp_path / "params.json", method="ols", max_cond=1e12,
+                 warn=lambda _message: None)
+    record = json.loads((tmp_path / "params.json").read_text())["import"]["locked_joints"]
+    assert {j: round(v["position"], 3) for j, v in record.items()} == pose
+
+
+def test_locked_joints_at_two_poses_across_files_are_refused(tmp_path):
+    """Two logs holding the wrist at different poses: no one lock pose fits both; refused
+    naming both files."""
+    first, _ = _resting_wrist_log(tmp_path, {"LWY": 0.0, "LWP": 0.0})
+    second = first.with_name("second.csv")
+    first.rename(second)
+    other, _ = _resting_wrist_log(tmp_path, {"LWY": 0.2, "LWP": 0.0})
+    robot = load_robot("hubo_arm", joints=["LSP", "LSR", "LSY", "LEP"])
+    with pytest.raises(DataError) as caught:
+        import_for_identify(robot, [parse_data_spec(second), parse_data_spec(other)],
+                            LogSettings())
+    text = str(caught.value)
+    assert str(second) in text and str(other) in text and "LWY by 0.2" in text
+    assert "LWP" not in text.split("(")[1].split(")")[0]

@@ -143,9 +143,11 @@ def check_locked_joints(robot: Robot, logs: LogImport) -> None:
     if robot.urdf_joints is None:
         return
     held: dict[str, list[dict[str, float]]] = {}
+    files: dict[str, list[str]] = {}  # joint -> the files holding it
     for summary in logs.files:
         for joint, values in summary.get("locked_joint_positions", {}).items():
             held.setdefault(joint, []).append(values)
+            files.setdefault(joint, []).append(summary["file"])
     spans = {j: (min(v["min"] for v in vs), max(v["max"] for v in vs)) for j, vs in held.items()}
     moving = [(j, hi - lo) for j, (lo, hi) in spans.items() if hi - lo > LOCK_TOLERANCE]
     if moving:
@@ -154,12 +156,13 @@ def check_locked_joints(robot: Robot, logs: LogImport) -> None:
             robot.column_order.index(j) for j in [*robot.joint_names, *(m for m, _ in moving)])]
         keep = ("leave out --joints" if kept == robot.column_order
                 else f"--joints {','.join(kept)}")
+        where = " and ".join(dict.fromkeys(f for j, _ in moving for f in files[j]))
         raise DataError(
-            f"{logs.files[0]['file']}: the log moves joint{'s' if len(moving) > 1 else ''} "
+            f"{where}: the log moves joint{'s' if len(moving) > 1 else ''} "
             f"locked by --joints ({names} rad peak to peak, more than {LOCK_TOLERANCE:g}): "
             f"a locked joint would be fitted as if at rest; keep "
             f"{'them' if len(moving) > 1 else 'it'} ({keep}) or log a run where "
-            f"{'they rest' if len(moving) > 1 else 'it rests'}", file=logs.files[0]["file"],
+            f"{'they rest' if len(moving) > 1 else 'it rests'}", file=where,
             joint=moving[0][0], value=float(moving[0][1]), limit=LOCK_TOLERANCE)
     rest = {j: float(np.median([v["median"] for v in vs])) for j, vs in held.items()}
     moved = {j: q for j, q in rest.items() if abs(q - robot.locked_at.get(j, q)) > LOCK_TOLERANCE}

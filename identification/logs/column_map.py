@@ -128,6 +128,18 @@ class ColumnMap:
                 out[target] = (source, entry.factor)
         return out
 
+    def resolve_any(self, joint_names: list[str], order: list[str] | None = None
+                    ) -> dict[str, tuple[str, float]]:
+        """``resolve`` joint by joint, leaving out a joint whose columns the map cannot
+        address (a negative array column: the map shifts ``{index}`` to another layout)."""
+        out: dict[str, tuple[str, float]] = {}
+        for joint in joint_names:
+            try:
+                out.update(self.resolve([joint], order))
+            except InputError:
+                continue
+        return out
+
     def apply(self, columns: dict[str, np.ndarray], joint_names: list[str],
               where: str, partial: bool = False, order: list[str] | None = None
               ) -> dict[str, np.ndarray]:
@@ -138,19 +150,20 @@ class ColumnMap:
         ``joint_names`` (locked ones) are mapped too when the file has their sources."""
         mapping = self.resolve(joint_names, order)
         extra = [j for j in (order or []) if j not in joint_names]
-        optional = set(self.resolve(extra, order)) - set(mapping) if extra else set()
-        if extra:
-            mapping.update({k: v for k, v in self.resolve(extra, order).items()
-                            if k in optional and v[0] in columns})
+        if extra:  # the locked joints' columns, those the file has
+            mapping.update({target: pair for target, pair in self.resolve_any(extra, order).items()
+                            if target not in mapping and pair[0] in columns})
+        required = set(self.resolve(joint_names, order))
         sources = {source for source, _ in mapping.values()}
         out = {name: values for name, values in columns.items()
                if name not in sources and name not in mapping}
         for target, (source, factor) in mapping.items():
             if source not in columns:
-                if partial or target in optional:
+                if partial or target not in required:
                     continue
                 raise DataError(f"{where}: column map: {missing_source(source, columns)} "
-                                f"for {target}", file=where, column=source)
+                                f"for {target}{_order_hint(source, joint_names, order)}",
+                                file=where, column=source)
             values = columns[source]
             out[target] = values if factor == 1.0 else values * factor
         return out
@@ -182,6 +195,19 @@ class ColumnMap:
         """The JSON-object form (for the outputs' provenance)."""
         return {e.target: e.source + ("" if e.factor == 1.0 else f"*{e.factor!r}")
                 for e in self.entries}
+
+
+def _order_hint(source: str, joint_names: list[str], order: list[str] | None) -> str:
+    """`` ({index} counts all 7 joints ...)`` for an array column a map misses when
+    ``{index}`` counts more joints than those kept (``--joints``), else ''."""
+    if not order or len(order) == len(joint_names) or not joint_names:
+        return ""
+    if split_array_column(source) is None:
+        return ""
+    first = order.index(joint_names[0])
+    return (f" ({{index}} counts all {len(order)} joints of the URDF with --joints, "
+            f"{joint_names[0]} is {first}: for arrays of the kept joints only, subtract it, "
+            f"e.g. [{{index}}-{first}])")
 
 
 def missing_source(source: str, columns: dict[str, np.ndarray]) -> str:

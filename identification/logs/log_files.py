@@ -355,7 +355,8 @@ def read_run(paths: Sequence[Path], joint_names: Sequence[str] | None,
             raise DataError(f"{where}: column map: per-joint templates need the robot's "
                             "joint names", file=where)
         mapping = column_map.resolve(joints, order)
-        sources = {source for source, _ in column_map.resolve(order or joints, order).values()}
+        sources = {source for source, _ in mapping.values()} | {
+            source for source, _ in column_map.resolve_any(order or [], order).values()}
         for path in paths:
             check_joint_order(path, mapping, joints)
 
