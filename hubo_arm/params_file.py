@@ -68,6 +68,18 @@ class ParamsFile:
         """Number of rigid-body (10 n) columns."""
         return 10 * len(self.joint_names)
 
+    @property
+    def lock_pose(self) -> dict[str, float] | None:
+        """Where identify held the joints ``--joints`` locked, as the log held them (rad or
+        m; ``import.locked_joints``), None when none was taken from a log."""
+        record = (self.raw.get("import") or {}).get("locked_joints")
+        if not isinstance(record, dict):
+            return None
+        pose = {str(joint): float(entry["position"]) for joint, entry in record.items()
+                if isinstance(entry, dict) and str(entry.get("from", "")).startswith("the log")
+                and isinstance(entry.get("position"), (int, float))}
+        return pose or None
+
     def load_robot(self, robot: Robot | str | None = None) -> Robot:
         """The robot the parameters belong to (the given one, checked, or the file's)."""
         if robot is None:
@@ -76,7 +88,7 @@ class ParamsFile:
             robot = self.robot
         if not isinstance(robot, Robot):
             try:
-                robot = load_robot(robot, joints=self.joint_names)
+                robot = load_robot(robot, joints=self.joint_names, lock_pose=self.lock_pose)
             except HuboArmError as exc:
                 raise HuboArmError(f"{self.path}: its joints do not fit robot '{robot}': {exc}") \
                     from exc

@@ -223,6 +223,16 @@ def test_params_json_records_the_lock_pose(tmp_path):
                  warn=lambda _message: None)
     record = json.loads((tmp_path / "params.json").read_text())["import"]["locked_joints"]
     assert {j: round(v["position"], 3) for j, v in record.items()} == pose
+    # the later stages load the robot from params.json: locked where identify locked it
+    from hubo_arm.params_file import read_params
+
+    again = read_params(tmp_path / "params.json").load_robot(None)
+    assert {j: round(v, 3) for j, v in again.locked_at.items()} == pose
+    q = np.array([0.1, -0.2, 0.3, 0.5])
+    zero = np.zeros(4)
+    assert np.allclose(pin.rnea(again.model, again.model.createData(), q, zero, zero),
+                       pin.rnea(robot.model, robot.model.createData(), q, zero, zero),
+                       atol=1e-12)
 
 
 def test_locked_joints_at_two_poses_across_files_are_refused(tmp_path):

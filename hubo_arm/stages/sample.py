@@ -115,7 +115,7 @@ def run_sample(
     columns = samples.columns() if s.format == "csv" else None
     column_map = parse_column_map(s.columns)
     if column_map is not None:
-        columns = column_map.export(columns, robot.joint_names)
+        columns = column_map.export(columns, robot.joint_names, order=robot.column_order)
     with OutputSet() as out:
         if columns is not None:
             from identification.logs.measurement import write_columns
