@@ -229,7 +229,7 @@ def test_a_payload_the_logs_cannot_see_is_one_clear_error(hubo, excitation, tmp_
     # no payload at all: a mass within its noise of zero, said in one line
     found = estimate_payload(hubo.model, system, hubo.tool_frame, true_theta(hubo))
     assert not found.mass_seen and found.payload.mass < 4 * found.mass_std
-    assert any("do not see a payload" in line for line in found.lines())
+    assert any("no payload detectable" in line for line in found.lines())
     with pytest.raises(DataError, match="not seen in the loaded logs"):
         drive_gain_scale(found, 1.0)
 

@@ -57,6 +57,12 @@ class PayloadResult(Record):
     uncertainty_from: str
     least_squares_noise_std: tuple[float, ...]
     unloaded_fit_rms: tuple[float, ...] | None
+    residual_correlation: Json = json_field(omit_none=True, default=None)
+    # whether a payload is detectable (mass seen, centre of mass plausible) and why not
+    payload_detectable: bool = True
+    no_payload_reason: str | None = json_field(omit_none=True, default=None)
+    com_distance: float | None = json_field(omit_none=True, default=None)  # m from frame
+    com_limit: Json = json_field(omit_none=True, default=None)  # the plausible distance
     drive_gain_scale: Json
     messages: tuple[str, ...]
     cutoff: float | None
@@ -80,6 +86,8 @@ class PayloadResult(Record):
             "frame": self.frame, "joint": self.joint, "mass": self.mass,
             "mass_std": self.mass_std, "com": list(self.com), "com_std": list(self.com_std),
             "mass_seen": self.mass_seen, "point_mass": self.point_mass,
+            "payload_detectable": self.payload_detectable,
+            "no_payload_reason": self.no_payload_reason,
             "inertia": [list(row) for row in self.inertia],
             "residual_rms_unloaded": list(self.residual_rms_unloaded),
             "residual_rms": list(self.residual_rms),

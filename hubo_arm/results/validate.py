@@ -10,10 +10,10 @@ from typing import Any, Self
 from hubo_arm.results.record import Json, Record, json_field, not_in_file
 
 # the fields of a model's entry that a one-model report.json holds at its top level
-MODEL_FIELDS = ("params", "method", "friction_model", "coulomb_speed", "joints", "overall",
-                "moving", "files", "against_filtered_torque")
+MODEL_FIELDS = ("params", "method", "friction_model", "coulomb_speed", "nominal", "joints",
+                "overall", "moving", "files", "against_filtered_torque")
 ONE_MODEL_ORDER = ("robot", "joint_names", "model", "params", "method", "friction_model",
-                   "coulomb_speed", "data", "n_samples", "samples", "states", "joints",
+                   "coulomb_speed", "nominal", "data", "n_samples", "samples", "states", "joints",
                    "overall", "moving_speed", "moving", "files", "against_filtered_torque",
                    "import", "inputs", "plots", "predictions")
 
@@ -56,6 +56,8 @@ class ModelScore(Record):
     moving: MetricsTable
     files: tuple[Json, ...]
     against_filtered_torque: MetricsTable | None = json_field(omit_none=True, default=None)
+    # nominal: what of the URDF (its <dynamics>, an export's sidecar) the model holds
+    nominal: str | None = json_field(omit_none=True, default=None)
 
 
 @dataclass(frozen=True, kw_only=True)

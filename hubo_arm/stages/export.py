@@ -28,6 +28,7 @@ from hubo_arm.params_file import ParamsFile, read_params
 from hubo_arm.results.export import ExportResult
 from hubo_arm.results.payload import PayloadResult
 from hubo_arm.robot import Robot
+from hubo_arm.stages.params_robot import params_robot
 from identification.errors import DataError
 from identification.io.provenance import check_outputs, file_sha256, inputs_record
 from identification.physical.plausibility import plausibility_report
@@ -38,11 +39,16 @@ from identification.urdf.sidecar import sidecar_path
 
 def read_payload(path: str | os.PathLike, robot: Robot, params: ParamsFile,
                  warn: Callable[[str], None]) -> PayloadResult:
-    """``payload.json`` checked against the robot: its joints and its frame; a warning when
-    it was estimated against another params file than the one exported."""
+    """``payload.json`` checked against the robot: its joints and its frame, refused when
+    it says no payload is detectable; a warning when it was estimated against another
+    params file than the one exported."""
     from identification.payload.inertia import payload_frame
 
     payload = PayloadResult.read(path)
+    if not payload.payload_detectable:
+        raise HuboArmError(f"{path}: no payload detectable at {payload.frame} "
+                           f"({payload.no_payload_reason or 'see the file'}): nothing to "
+                           "attach to the URDF (export without --payload)", file=str(path))
     if list(payload.joint_names) != robot.joint_names:
         raise HuboArmError(f"{path}: the payload was estimated for joints "
                            f"{', '.join(payload.joint_names)}; robot {robot.name} has "
@@ -131,7 +137,7 @@ def run_export(
     they hold. ``warn`` gets the plausibility flags (default: printed on stderr)."""
     say, warn = progress or (lambda _msg: None), warn or _stderr_warning
     params = read_params(params_path)
-    robot = params.load_robot(robot if robot is None or isinstance(robot, Robot) else str(robot))
+    robot = params_robot(params, robot, warn, "export")
     payload = None if payload_path is None else read_payload(payload_path, robot, params, warn)
     check_outputs({out_path: (".urdf",), sidecar_path(out_path): (".json",)},
                   inputs=[params_path, robot.urdf_path, payload_path])

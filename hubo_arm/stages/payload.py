@@ -32,14 +32,16 @@ from hubo_arm.results.payload import PayloadResult
 from hubo_arm.robot import Robot
 from hubo_arm.settings import is_number, with_changes
 from hubo_arm.stages.log_reading import LogSettings, ReadLogs, data_specs, data_text, read_logs
+from hubo_arm.stages.params_robot import params_robot
 from identification.errors import InputError
 from identification.io.atomic import OutputSet
 from identification.io.provenance import check_outputs, inputs_record
 from identification.logs.log_import import DataSpec
-from identification.payload.fit import PayloadEstimate, estimate_payload
+from identification.payload.fit import ComLimit, PayloadEstimate, estimate_payload
 from identification.payload.gains import GainScale, drive_gain_scale
 from identification.payload.inertia import payload_frame
 from identification.payload.system import LoadedSystem, reduce_loaded
+from identification.physical.plausibility import link_extents
 from identification.regressor.friction import check_min_speed
 from identification.signal.filters import DEFAULT_CUTOFF
 from identification.streaming.stream import stderr_progress
@@ -131,6 +133,22 @@ def reduce_logs(robot: Robot, params: ParamsFile, logs: ReadLogs, s: PayloadSett
                          decimate=s.decimate, min_speed=s.min_speed, progress=progress)
 
 
+def com_limit(robot: Robot, frame: str) -> ComLimit:
+    """How far from ``frame`` a payload's centre of mass is plausible (``ComLimit``): the
+    farthest point of the frame's link (its collision shapes, else its joint placements;
+    ``plausibility.link_extents`` of the URDF's inertials) from the frame, plus the arm's
+    longest link (consecutive joints' distance, and the frame's from its joint)."""
+    joint, placement = payload_frame(robot.model, frame)
+    origin = np.asarray(placement.translation, dtype=float)
+    extent = link_extents(robot.model, robot.parameters(), robot.collision_model)[joint - 1]
+    corners = np.array([[x, y, z] for x in (extent.lower[0], extent.upper[0])
+                        for y in (extent.lower[1], extent.upper[1])
+                        for z in (extent.lower[2], extent.upper[2])])
+    links = [float(np.linalg.norm(robot.model.jointPlacements[j].translation))
+             for j in range(2, robot.model.njoints)] + [float(np.linalg.norm(origin))]
+    return ComLimit(float(np.linalg.norm(corners - origin, axis=1).max()), max(links))
+
+
 def estimate(robot: Robot, params: ParamsFile, system: LoadedSystem, frame: str,
              s: PayloadSettings) -> tuple[PayloadEstimate, GainScale | None]:
     """The payload at ``frame`` against the unloaded model, and with a known mass the drive
@@ -138,7 +156,7 @@ def estimate(robot: Robot, params: ParamsFile, system: LoadedSystem, frame: str,
     std, rms = unloaded_uncertainty(params)
     found = estimate_payload(robot.model, system, frame, params.standard_estimate,
                              refit_friction=s.refit_friction, unloaded_std=std,
-                             unloaded_rms=rms)
+                             unloaded_rms=rms, com_limit=com_limit(robot, frame))
     scale = None if s.known_mass is None else drive_gain_scale(found, float(s.known_mass))
     return found, scale
 
@@ -151,7 +169,7 @@ def payload_result(robot: Robot, params: ParamsFile, specs: list[DataSpec], s: P
     from_currents = any(f.get("torque_source", "tau") != "tau" for f in logs.imported.files)
     lines = found.lines() + ([] if scale is None else [scale.line(from_currents)])
     return PayloadResult(
-        robot=params.robot or robot.name, joint_names=robot.joint_names, params=params.path,
+        robot=robot.name, joint_names=robot.joint_names, params=params.path,
         params_method=params.method or None, data=data_text(specs), **found.to_dict(),
         drive_gain_scale=None if scale is None else scale.to_dict(), messages=lines,
         cutoff=cutoff, decimate=s.decimate, refit_friction=s.refit_friction,
@@ -165,12 +183,12 @@ def _stderr_warning(message: str) -> None:
     print(f"hubo-arm: warning: {message}", file=sys.stderr, flush=True)
 
 
-WARNINGS = ("do not see a payload", "more changed than the payload")
+WARNINGS = ("no payload detectable", "more changed than the payload")
 
 
 def is_warning(message: str) -> bool:
-    """Whether a message of the estimate is one the user must not miss: no payload seen,
-    or a loaded fit that leaves clearly more than the unloaded one did."""
+    """Whether a message of the estimate is one the user must not miss: no payload
+    detectable, or a loaded fit that leaves clearly more than the unloaded one did."""
     return any(text in message for text in WARNINGS)
 
 
@@ -205,7 +223,7 @@ def run_payload(
     say, warn = progress or (lambda _msg: None), warn or _stderr_warning
     specs = data_specs(data_path)
     params = read_params(params_path)
-    robot = params.load_robot(robot)
+    robot = params_robot(params, robot, warn, "payload")
     frame = check_frame(robot, frame)
     check_outputs({out_path: (".json",)},
                   [params_path, *[p for spec in specs for p in spec.paths]])

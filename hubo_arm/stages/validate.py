@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import os
 import re
+import sys
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -36,14 +37,16 @@ from hubo_arm.results.validate import ValidateResult
 from hubo_arm.robot import Robot, resolve_robot
 from hubo_arm.settings import is_number, with_changes
 from hubo_arm.stages.log_reading import LogSettings, data_specs, data_text, read_rows
+from hubo_arm.stages.params_robot import params_robot
 from identification.errors import InputError
 from identification.estimation.validation import ErrorSums
 from identification.io.atomic import OutputSet
-from identification.io.provenance import check_outputs, inputs_record
+from identification.io.provenance import check_outputs, file_sha256, inputs_record
 from identification.io.table_writer import BlockTable
 from identification.logs.log_import import DataSpec, LogImport
+from identification.regressor.friction import model_from_terms
 from identification.regressor.observation import ColumnSet
-from identification.regressor.parameters import standard_parameters
+from identification.regressor.parameters import N_LINK_PARAMETERS, standard_parameters
 from identification.signal.filters import DEFAULT_CUTOFF, DEFAULT_ORDER
 from identification.streaming.scoring import (
     ModelSums,
@@ -56,6 +59,7 @@ from identification.streaming.scoring import (
     state_sources,
 )
 from identification.streaming.stream import stderr_progress
+from identification.urdf.sidecar import read_sidecar, sidecar_path
 
 DEFAULT_MOVING_SPEED = 0.05  # rad/s: a joint "moves" above this speed (about 3 deg/s)
 NOMINAL = "nominal"  # --params nominal: the URDF's own inertials, no friction
@@ -128,6 +132,8 @@ class Model:
     source: str
     params: ParamsFile | None  # None: the nominal model
     scored: ScoredModel
+    note: str | None = None  # nominal: what of the URDF (and its sidecar) it holds
+    sidecar: str | None = None  # nominal: the export sidecar read beside the URDF
 
     @property
     def method(self) -> str | None:
@@ -158,28 +164,99 @@ def model_names(sources: list[str]) -> list[str]:
     return names
 
 
-def nominal_model(robot: Robot) -> ScoredModel:
-    """The URDF's own model: its link inertials and its joints' rotor inertia (armature,
-    when it has some), no friction: the torques of Pinocchio's ``rnea``."""
-    armature = np.asarray(robot.model.armature, dtype=float)
-    columns = ColumnSet(armature=bool(np.any(armature != 0.0)))
+@dataclass(frozen=True)
+class NominalDynamics:
+    """What ``nominal`` scores beyond the URDF's inertials: its joints' viscous and
+    Coulomb friction (``<dynamics damping friction>``), rotor inertia (``<dynamics
+    armature>``) and, from an export's sidecar beside it, the friction offsets, the
+    Coulomb smoothing speed and the rotor inertia (``identification.urdf.sidecar``)."""
+
+    viscous: np.ndarray  # N m s/rad
+    coulomb: np.ndarray  # N m
+    offset: np.ndarray  # N m
+    armature: np.ndarray  # kg m^2
+    coulomb_speed: float  # rad/s; 0: the hard sign
+    sidecar: str | None  # the sidecar read, None: none beside the URDF
+
+    def columns(self) -> ColumnSet:
+        """The columns that hold these terms (the friction ones a model needs)."""
+        viscous, coulomb = bool(np.any(self.viscous)), bool(np.any(self.coulomb))
+        offset = bool(np.any(self.offset))
+        if offset:
+            viscous = coulomb = True  # an offset comes with both (the friction models)
+        model = model_from_terms(viscous, coulomb, offset)
+        return ColumnSet(armature=bool(np.any(self.armature)), friction_model=model,
+                         coulomb_speed=self.coulomb_speed if coulomb else 0.0)
+
+    def describe(self, urdf: Path) -> str:
+        """One line: what of the URDF (and the sidecar) the nominal model holds."""
+        terms = ["inertials"]
+        terms += ["<dynamics damping> (viscous)"] if np.any(self.viscous) else []
+        terms += ["<dynamics friction> (Coulomb, "
+                  + (f"tanh(dq / {self.coulomb_speed:g} rad/s))" if self.coulomb_speed > 0
+                     else "sign(dq))")] if np.any(self.coulomb) else []
+        terms += ["rotor inertia"] if np.any(self.armature) else []
+        terms += ["friction offsets"] if np.any(self.offset) else []
+        text = f"nominal model of {urdf.name}: its {', '.join(terms)}"
+        if self.sidecar is not None:
+            text += f", with the sidecar {Path(self.sidecar).name} (offsets, Coulomb speed, " \
+                    "rotor inertia)"
+        return text
+
+
+def nominal_dynamics(robot: Robot) -> NominalDynamics:
+    """The URDF's joint dynamics and, when an export's sidecar is beside it (checked
+    against the URDF's SHA-256 and joints), the sidecar's offsets, Coulomb speed and rotor
+    inertia."""
+    model = robot.model
+    n = robot.nv
+    viscous = np.asarray(model.damping, dtype=float).copy()
+    coulomb = np.asarray(model.friction, dtype=float).copy()
+    armature = np.asarray(model.armature, dtype=float).copy()
+    offset, speed, found = np.zeros(n), 0.0, None
+    path = sidecar_path(robot.urdf_path)
+    if path.is_file():
+        content = read_sidecar(path, urdf_sha256=file_sha256(robot.urdf_path))
+        if list(content["joint_names"]) != robot.joint_names:
+            raise InputError(f"{path}: the sidecar is for joints "
+                             f"{', '.join(content['joint_names'])}; robot {robot.name} has "
+                             f"{', '.join(robot.joint_names)}", file=str(path))
+        offset, speed = content["offset"], float(content["coulomb_speed"])
+        armature, found = content["armature"].copy(), str(path)
+    return NominalDynamics(viscous, coulomb, offset, armature, speed, found)
+
+
+def nominal_model(robot: Robot, dynamics: NominalDynamics | None = None) -> ScoredModel:
+    """The URDF's own model: its link inertials, its joints' rotor inertia and friction
+    (``nominal_dynamics``: the URDF's ``<dynamics>`` and an export's sidecar), on the
+    columns of the observation matrix (with neither: Pinocchio's ``rnea``)."""
+    dynamics = nominal_dynamics(robot) if dynamics is None else dynamics
+    columns = dynamics.columns()
     theta = standard_parameters(robot.model)
-    if columns.armature:
-        theta = np.concatenate([theta, armature])
-    return ScoredModel(NOMINAL, theta, columns)
+    n = robot.nv
+    values = {"fv": dynamics.viscous, "fc": dynamics.coulomb, "f0": dynamics.offset,
+              "Ia": dynamics.armature}
+    extra = [values[name.partition("_")[0]][int(name.partition("_")[2]) - 1]
+             for name in columns.names(n)[N_LINK_PARAMETERS * n:]]
+    return ScoredModel(NOMINAL, np.concatenate([theta, np.asarray(extra, dtype=float)]),
+                       columns)
 
 
-def read_models(robot: Robot | str | None, params_paths: list) -> tuple[Robot, list[Model]]:
+def read_models(robot: Robot | str | None, params_paths: list,
+                warn: Callable[[str], None] | None = None,
+                say: Callable[[str], None] | None = None) -> tuple[Robot, list[Model]]:
     """The robot and every model of ``params_paths`` (files or ``nominal``): the robot is
-    the given one or the first file's, and every file must fit it."""
+    the given one or the first file's, and every file must fit it (its joints; another
+    URDF than the identified one is a warning, ``stages.params_robot``)."""
+    warn = warn or _stderr_warning
+    say = say or (lambda _msg: None)
     sources = [p if is_nominal(p) else os.fspath(p) for p in params_paths]
     if not sources:
         raise InputError("no parameters given (--params params.json, or nominal)")
     files = {s: read_params(s) for s in sources if not is_nominal(s)}
     if files:
-        robot = next(iter(files.values())).load_robot(robot)
         for params in files.values():
-            params.check_robot(robot)
+            robot = params_robot(params, robot, warn, "validate")
     elif robot is None:
         raise HuboArmError("--params nominal needs the robot: give --robot (or a parameters "
                            "file)")
@@ -188,12 +265,20 @@ def read_models(robot: Robot | str | None, params_paths: list) -> tuple[Robot, l
     models = []
     for name, source in zip(model_names(sources), sources, strict=True):
         if is_nominal(source):
-            models.append(Model(name, NOMINAL, None, nominal_model(robot)))
+            dynamics = nominal_dynamics(robot)
+            note = dynamics.describe(Path(robot.urdf_path))
+            say(f"validate: {note}")
+            models.append(Model(name, NOMINAL, None, nominal_model(robot, dynamics), note,
+                                dynamics.sidecar))
             continue
         params = files[source]
         models.append(Model(name, source, params, ScoredModel(
             name, params.standard_estimate, params.columns)))
     return robot, models
+
+
+def _stderr_warning(message: str) -> None:
+    print(f"hubo-arm: warning: {message}", file=sys.stderr, flush=True)
 
 
 # ----------------------------------------------------------------------------- the steps
@@ -380,6 +465,7 @@ def model_entry(model: Model, sums: ModelSums, logs: ValidationLogs,
             "joints": dict.fromkeys(names), "overall": None},
         "files": files,
         "against_filtered_torque": _table(sums.total("filtered"), names),
+        "nominal": model.note,
     }
 
 
@@ -389,17 +475,16 @@ def validate_result(robot: Robot, models: list[Model], specs: list[DataSpec],
                     ) -> ValidateResult:
     """The result of the steps, as report.json holds it."""
     names = robot.joint_names
-    urdf = [robot.urdf_path] if any(m.params is None for m in models) else []
+    sidecars = [m.sidecar for m in models if m.sidecar is not None]
     sources = [m.source for m in models if m.params is not None]
     return ValidateResult(
-        robot=next((m.params.robot for m in models if m.params is not None and m.params.robot),
-                   robot.name),
+        robot=robot.name,
         joint_names=names, data=data_text(specs), n_samples=logs.n_rows,
         samples=sample_record(logs), states=states_record(logs, s),
         moving_speed=float(s.moving_speed),
         models=[model_entry(m, own, logs, names) for m, own in zip(models, sums, strict=True)],
         import_summary={**logs.imported.summary, "files": logs.imported.files},
-        inputs=inputs_record([*dict.fromkeys(sources), *urdf,
+        inputs=inputs_record([*dict.fromkeys(sources), robot.urdf_path, *sidecars[:1],
                               *[p for spec in specs for p in spec.paths]]),
         plots=[str(p) for p in plots],
         predictions=None if predictions is None else str(predictions), path=report,
@@ -453,6 +538,7 @@ def run_validate(
     progress: Callable[[str], None] | None = None,
     settings: ValidateSettings | None = None,
     predictions_path: str | os.PathLike | None = None,
+    warn: Callable[[str], None] | None = None,
     **changes: Any,
 ) -> ValidateResult:
     """Score the models ``params_path`` (a ``params.json``, ``"nominal"`` or a list of them)
@@ -460,12 +546,13 @@ def run_validate(
     (and writes it to ``out_path``, if given); PNG plots go to ``plot_dir`` (None: no
     plots), the predictions to ``predictions_path`` (.csv or .npz; None: none). ``robot``
     None loads the robot named in the first parameters file. ``settings`` / ``changes``:
-    ``ValidateSettings`` (the fields of its ``log`` by their names)."""
+    ``ValidateSettings`` (the fields of its ``log`` by their names); ``warn`` gets what
+    the user must not miss (default: printed on stderr)."""
     say = progress or (lambda _msg: None)
     s = with_changes(ValidateSettings, settings, changes)
     specs = data_specs(data_path)
     paths = list(params_path) if isinstance(params_path, (list, tuple)) else [params_path]
-    robot, models = read_models(robot, paths)
+    robot, models = read_models(robot, paths, warn, say)
     inputs = [*[m.source for m in models if m.params is not None],
               *[p for spec in specs for p in spec.paths]]
     report, plots, table_path = output_targets(out_path, plot_dir, predictions_path, inputs)

@@ -72,6 +72,29 @@ LOG_BOUND = 30.0  # |log| of the log-Cholesky scale and diagonal (e^30: far beyo
 PARAMETER_NAMES = ("m", "mx", "my", "mz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")
 
 
+@dataclass(frozen=True)
+class ComLimit:
+    """How far from the frame a payload's centre of mass can plausibly be (m): the
+    extent of the frame's link from the frame (its farthest point) plus the arm's own
+    reach scale, its longest link (the largest distance between consecutive joints, or
+    from the last joint to the frame). A tool or object the arm carries fits within that;
+    a centre farther out is a lever longer than any link of the arm -- what a near-zero
+    mass whose first moments are noise gives (``c = h / m``)."""
+
+    link_extent: float  # m, the frame's link's farthest point from the frame
+    reach: float  # m, the arm's longest link
+
+    @property
+    def distance(self) -> float:
+        return float(self.link_extent + self.reach)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"distance": self.distance, "link_extent": float(self.link_extent),
+                "reach": float(self.reach),
+                "rule": "the frame's link's extent from the frame plus the arm's longest "
+                        "link"}
+
+
 @dataclass
 class PayloadEstimate:
     """The payload at ``frame``, its standard deviations, what the logs saw, the friction
@@ -96,11 +119,44 @@ class PayloadEstimate:
     equations: np.ndarray  # kept per joint
     friction: dict[str, Any] | None = None
     extras: dict[str, Any] = field(default_factory=dict)
+    com_limit: ComLimit | None = None
 
     @property
     def mass_seen(self) -> bool:
         """True if the mass is more than ``MASS_SIGMAS`` standard deviations above 0."""
         return self.payload.mass > MASS_SIGMAS * self.mass_std
+
+    @property
+    def com_distance(self) -> float:
+        """The centre of mass's distance from the frame (m)."""
+        return float(np.linalg.norm(self.payload.com))
+
+    @property
+    def com_plausible(self) -> bool:
+        """True unless the centre of mass is beyond ``com_limit`` (none given: True)."""
+        return self.com_limit is None or self.com_distance <= self.com_limit.distance
+
+    @property
+    def detectable(self) -> bool:
+        """A payload is detectable: its mass seen and its centre of mass plausible."""
+        return self.mass_seen and self.com_plausible
+
+    def no_payload_reason(self) -> str | None:
+        """Why no payload is detectable, one sentence (None when one is)."""
+        reasons = []
+        if not self.mass_seen:
+            factor = float(self.extras.get("residual_correlation", {}).get("factor", 1.0))
+            reasons.append(f"its mass {self.payload.mass:.3g} +- {self.mass_std:.2g} kg is "
+                           f"within {MASS_SIGMAS:g} standard deviations of 0"
+                           + (f" (the residual's correlation in time widens the noise-only "
+                              f"variance {factor:.3g} x)" if factor > 1.0 else ""))
+        if not self.com_plausible:
+            limit = self.com_limit
+            reasons.append(f"its centre of mass is {self.com_distance:.3g} m from "
+                           f"{self.frame}, beyond the plausible {limit.distance:.3g} m (the "
+                           f"link's extent {limit.link_extent:.3g} m + the arm's longest link "
+                           f"{limit.reach:.3g} m)")
+        return "; ".join(reasons) or None
 
     def lines(self) -> list[str]:
         """One-line messages for the user: the payload, its inertia, the friction, the fit."""
@@ -109,9 +165,8 @@ class PayloadEstimate:
         com_std = ", ".join(f"{v:.2g}" for v in self.com_std)
         out = [f"payload at {self.frame}: {p.mass:.4g} +- {self.mass_std:.2g} kg, centre of "
                f"mass ({com}) +- ({com_std}) m in {self.frame}"]
-        if not self.mass_seen:
-            out.append(f"the loaded logs do not see a payload at {self.frame}: its mass is "
-                       f"within {MASS_SIGMAS:g} standard deviations of 0")
+        if not self.detectable:
+            out.append(f"no payload detectable at {self.frame}: {self.no_payload_reason()}")
         if self.inertia_identified:
             moments = np.linalg.eigvalsh(p.inertia)
             out.append("inertia about the centre of mass: principal moments "
@@ -157,6 +212,10 @@ class PayloadEstimate:
             "com_std": vector(self.com_std),
             "inertia_std": vector(self.inertia_std),
             "mass_seen": bool(self.mass_seen),
+            "payload_detectable": bool(self.detectable),
+            "no_payload_reason": self.no_payload_reason(),
+            "com_distance": self.com_distance,
+            "com_limit": None if self.com_limit is None else self.com_limit.to_dict(),
             "inertia_identified": bool(self.inertia_identified),
             "point_mass": not self.inertia_identified,
             "inertia_note": self.inertia_note,
@@ -192,6 +251,8 @@ class _Blocks:
     friction: list[int]
     friction_before: np.ndarray
     base: list[np.ndarray] | None = None  # per joint: the base regressor's rows (R_j S_j)
+    # per block of consecutive samples: per joint (A^T A, A^T b) (the jackknife's)
+    stretches: list[tuple[list[np.ndarray], list[np.ndarray]]] | None = None
 
     @property
     def n(self) -> int:
@@ -242,8 +303,25 @@ def _blocks(system: LoadedSystem, model: pin.Model, frame: str, theta0: np.ndarr
         b.append(z - r @ fixed[cols])
         if select is not None:
             base.append(r @ select[cols])
+    stretches = None if system.blocks is None else [
+        _stretch_equations(part, design, fixed) for part in system.blocks]
     return _Blocks(a, b, system.reduced.joint_equations(), friction, theta0[friction],
-                   base if select is not None else None), joint
+                   base if select is not None else None, stretches), joint
+
+
+def _stretch_equations(part, design: np.ndarray, fixed: np.ndarray
+                       ) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """One block of consecutive samples (a ``ReducedSystem``) as per-joint normal
+    equations ``(A_j^T A_j, A_j^T b_j)`` of the payload's unknowns."""
+    normal, rhs = [], []
+    for j in range(part.n_joints):
+        r = part.factors[j]
+        cols = part.columns[j]
+        a = r[:, :-1] @ design[cols]
+        b = r[:, -1] - r[:, :-1] @ fixed[cols]
+        normal.append(a.T @ a)
+        rhs.append(a.T @ b)
+    return normal, rhs
 
 
 def _scaled_svd(a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -285,6 +363,40 @@ def _unloaded_covariance(blocks: _Blocks, weights: np.ndarray, base_std: np.ndar
     usable = (diagonal > 0) & (std > 0)
     ratio = float(np.median(std[usable] ** 2 / diagonal[usable]))
     return ratio * shape
+
+
+def residual_correlation(blocks: _Blocks, weights: np.ndarray, noise_covariance: np.ndarray
+                         ) -> tuple[float, float | None]:
+    """How much the residual's correlation in time widens the payload's uncertainty: the
+    delete-a-block jackknife variance of the weighted least-squares payload (each of the
+    consecutive blocks of samples left out in turn) over the noise-only variance, the
+    median over the ten payload parameters, at least 1 -- ``(factor, jackknife mass
+    std)``; ``(1, None)`` without blocks. The noise-only covariance assumes independent
+    equations; model error correlated over many samples makes the effective number of
+    independent samples ``n / factor``."""
+    if not blocks.stretches or len(blocks.stretches) < 2:
+        return 1.0, None
+    w2 = np.asarray(weights, dtype=float) ** 2
+    normals = [sum(w * n for w, n in zip(w2, normal, strict=True))
+               for normal, _ in blocks.stretches]
+    rhss = [sum(w * c for w, c in zip(w2, rhs, strict=True)) for _, rhs in blocks.stretches]
+    total_n, total_c = sum(normals), sum(rhss)
+    scale = np.sqrt(np.maximum(np.diag(total_n), 0.0))
+    scale[scale == 0] = 1.0
+    left_out = []
+    for n_k, c_k in zip(normals, rhss, strict=True):
+        m = (total_n - n_k) / np.outer(scale, scale)
+        left_out.append(np.linalg.lstsq(m, (total_c - c_k) / scale, rcond=None)[0] / scale)
+    estimates = np.array(left_out)[:, :N_PAYLOAD]
+    k = estimates.shape[0]
+    spread = estimates - estimates.mean(axis=0)
+    variance = (k - 1) / k * np.sum(spread ** 2, axis=0)
+    noise = np.diag(noise_covariance)[:N_PAYLOAD]
+    usable = noise > 0
+    if not np.any(usable):
+        return 1.0, None
+    factor = max(1.0, float(np.median(variance[usable] / noise[usable])))
+    return factor, float(np.sqrt(variance[0]))
 
 
 def _propagated(design: np.ndarray, base_rows: np.ndarray, covariance: np.ndarray
@@ -367,7 +479,8 @@ class _Fitted:
 def estimate_payload(model: pin.Model, system: LoadedSystem, frame: str, theta0: np.ndarray,
                      refit_friction: bool = False,
                      unloaded_std: tuple[np.ndarray, np.ndarray] | None = None,
-                     unloaded_rms: np.ndarray | None = None) -> PayloadEstimate:
+                     unloaded_rms: np.ndarray | None = None,
+                     com_limit: ComLimit | None = None) -> PayloadEstimate:
     """The payload at ``frame`` (module docstring) from the loaded logs' ``system``
     (``system.reduce_loaded``) and the unloaded model's full parameter vector ``theta0``
     (over ``system.column_names``); ``refit_friction``: fit the friction columns again.
@@ -376,7 +489,9 @@ def estimate_payload(model: pin.Model, system: LoadedSystem, frame: str, theta0:
     standard deviations and in the test of the inertia; without it they count the loaded
     logs' noise only. ``unloaded_rms``: the unloaded fit's residual RMS per joint (N m,
     params.json ``residual_rms``): a loaded fit leaving more than ``RESIDUAL_HINT`` times it
-    is pointed out (``lines``)."""
+    is pointed out (``lines``). ``com_limit``: how far from the frame a centre of mass is
+    plausible (``ComLimit``); beyond it, or with a mass not seen, no payload is
+    detectable (``PayloadEstimate.detectable``)."""
     base_indices = None if unloaded_std is None else np.asarray(unloaded_std[0], dtype=int)
     blocks, joint = _blocks(system, model, frame, theta0, refit_friction, base_indices)
     start = np.concatenate([np.zeros(N_PAYLOAD), blocks.friction_before])
@@ -385,16 +500,19 @@ def estimate_payload(model: pin.Model, system: LoadedSystem, frame: str, theta0:
     _check_point_determined(a, blocks.n, frame)
     covariance = _covariance(a, a @ p - b, int(blocks.equations.sum()) - blocks.n,
                              system.inflation)
+    noise_std = np.sqrt(np.diag(covariance)[:N_PAYLOAD])
+    correlation, jackknife_mass_std = residual_correlation(blocks, weights, covariance)
+    covariance = correlation * covariance
     unloaded = (None if unloaded_std is None else
                 _unloaded_covariance(blocks, weights, np.asarray(unloaded_std[1], dtype=float)))
-    noise_std = np.sqrt(np.diag(covariance)[:N_PAYLOAD])
     if unloaded is not None:
         covariance = covariance + _propagated(a, blocks.stacked_base(weights), unloaded)
     phi = p[:N_PAYLOAD]
     phi_std = np.sqrt(np.diag(covariance)[:N_PAYLOAD])
     note, wald = _inertia_unseen(a, phi, phi_std, covariance, frame)
     if note:
-        fitted = _point_mass_fit(a, b, p, blocks, weights, system.inflation, unloaded)
+        fitted = _point_mass_fit(a, b, p, blocks, weights, system.inflation * correlation,
+                                 unloaded)
     else:
         fitted = _inertia_fit(a, b, p, covariance)
     ok, _ = fitted.payload.consistent()
@@ -407,13 +525,21 @@ def estimate_payload(model: pin.Model, system: LoadedSystem, frame: str, theta0:
         least_squares_std=phi_std, residual_rms_unloaded=blocks.joint_rms(start),
         residual_rms=blocks.joint_rms(fitted.p), joint_weights=weights,
         equations=blocks.equations,
-        friction=_friction_change(blocks, system.column_names, fitted),
+        friction=_friction_change(blocks, system.column_names, fitted), com_limit=com_limit,
         extras={"n_samples": int(system.n_samples), "min_speed": float(system.min_speed),
                 "variance_inflation": float(system.inflation),
                 "uncertainty_from": ("the loaded logs' noise and the unloaded model's "
                                      "standard deviations" if unloaded is not None else
                                      "the loaded logs' noise only"),
                 "least_squares_noise_std": noise_std.tolist(),
+                "residual_correlation": {
+                    "factor": correlation,
+                    "blocks": 0 if not blocks.stretches else len(blocks.stretches),
+                    "effective_equations": float(blocks.equations.sum()) / correlation,
+                    "jackknife_mass_std": jackknife_mass_std,
+                    "rule": "the noise-only covariance times the median ratio of the "
+                            "delete-a-block jackknife variance (consecutive blocks of "
+                            "samples) to it over the ten payload parameters, at least 1"},
                 "unloaded_fit_rms": (None if unloaded_rms is None else
                                      [float(v) for v in unloaded_rms])})
 

@@ -8,6 +8,12 @@ joint by ``segments.segment_mask``), but over *all* columns of the observation m
 ``||W x - tau||^2`` is known for every full vector ``x``, in particular for the unloaded
 model plus a payload at a frame plus new friction values, from per-joint triangular
 factors whose size does not grow with the logs.
+
+The same rows are also folded, in time order, into ``JACKKNIFE_BLOCKS`` consecutive
+blocks of samples (``BlockedAccumulator``), each its own small system: the fit's
+delete-a-block jackknife (``fit.residual_correlation``) measures how much the payload
+moves between stretches of the logs, which counts a residual that is correlated in time
+(model error, not white noise) where the noise-only covariance does not.
 """
 
 from __future__ import annotations
@@ -30,7 +36,7 @@ from identification.regressor.base_parameters import BaseParameters
 from identification.regressor.friction import default_min_speed
 from identification.regressor.observation import ColumnSet
 from identification.signal.filters import DEFAULT_CUTOFF
-from identification.streaming.reduction import ReducedSystem
+from identification.streaming.reduction import QRAccumulator, ReducedSystem
 from identification.streaming.stream import (
     Progress,
     ProgressClock,
@@ -53,12 +59,45 @@ class LoadedSystem:
     min_speed: float
     n_samples: int
     segments_dropped: list[dict]
+    blocks: list[ReducedSystem] | None = None  # consecutive stretches (the jackknife's)
 
     def joint_system(self, j: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Joint j's ``(R, z, columns)``: ``||W_j x - tau_j||^2 = ||R x[columns] - z||^2``
         up to a constant (the residual no ``x`` can remove)."""
         r = self.reduced.factors[j]
         return r[:, :-1], r[:, -1], self.reduced.columns[j]
+
+
+JACKKNIFE_BLOCKS = 20  # consecutive blocks of the delete-a-block jackknife
+MIN_BLOCK_SAMPLES = 10  # fewer per block: no jackknife (one cut-off period at the default
+# decimation, 10 samples per period: a block is longer than the filter's own correlation)
+
+
+class BlockedAccumulator(QRAccumulator):
+    """A ``QRAccumulator`` that also folds every batch of rows into the block of
+    consecutive samples it belongs to (``n_blocks`` blocks of ``block_samples`` samples,
+    by the samples counted before the batch)."""
+
+    def __init__(self, n_base: int, n_joints: int, columns: list[np.ndarray],
+                 n_blocks: int, block_samples: int):
+        super().__init__(n_base, n_joints, columns)
+        self.block_samples = max(int(block_samples), 1)
+        self.parts = [QRAccumulator(n_base, n_joints, columns) for _ in range(n_blocks)]
+
+    def _part(self) -> QRAccumulator:
+        return self.parts[min(self.n_samples // self.block_samples, len(self.parts) - 1)]
+
+    def add_joint_rows(self, j: int, rows: np.ndarray) -> None:
+        super().add_joint_rows(j, rows)
+        self._part().add_joint_rows(j, rows)
+
+    def count(self, n_samples: int) -> None:
+        self._part().count(n_samples)
+        super().count(n_samples)
+
+    def block_systems(self) -> list[ReducedSystem]:
+        """The blocks' systems (those that received samples)."""
+        return [part.system() for part in self.parts if part.n_samples]
 
 
 def all_columns(names: list[str]) -> BaseParameters:
@@ -85,7 +124,12 @@ def reduce_loaded(
                      if columns.coulomb else 0.0)
     names = columns.names(model.nv)
     base = all_columns(names)
-    accumulator = new_accumulator(model, base, columns)
+    plain = new_accumulator(model, base, columns)
+    n_blocks = JACKKNIFE_BLOCKS if plans.n_samples >= JACKKNIFE_BLOCKS * MIN_BLOCK_SAMPLES \
+        else 1
+    block_samples = -(-plans.n_samples // n_blocks)
+    accumulator = BlockedAccumulator(plain.n_base, plain.n_joints, plain.columns, n_blocks,
+                                     block_samples)
     pin_data = model.createData()
     total = sum(segments[i].n_samples for i in plans.indices)
     offset = 0
@@ -100,11 +144,13 @@ def reduce_loaded(
         del t, dq, residual
         clock = ProgressClock(progress, segment.n_samples, offset, total)
         reduce_segment(model, segment, base, columns, accumulator, cutoff=cutoff,
-                       decimate=decimate, keep=keep, pin_data=pin_data, clock=clock)
+                       decimate=decimate, keep=keep, pin_data=pin_data, clock=clock,
+                       block=max(64, block_samples * info.decimate // 4))  # in a block
         offset += segment.n_samples
     system = accumulator.system()
     if not np.any(system.joint_equations()):
         raise DataError(f"{segments[0].source}: no equation left after the minimum speed "
                         f"{min_speed:.3g} rad/s: the loaded logs barely move")
     return LoadedSystem(system, columns, names, plans.prepared[0].variance_inflation,
-                        float(min_speed), plans.n_samples, plans.dropped)
+                        float(min_speed), plans.n_samples, plans.dropped,
+                        accumulator.block_systems() if n_blocks > 1 else None)
