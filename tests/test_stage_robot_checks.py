@@ -92,3 +92,30 @@ def test_export_with_another_urdf_file_warns_and_records_it(case):
 def test_another_joint_set_stays_an_error(case):
     with pytest.raises(HuboArmError, match="joints do not fit robot 'ur5'"):
         run_validate("ur5", case / "params.json", case / "log.csv", warn=lambda _m: None)
+
+
+def test_sample_uses_the_robot_the_trajectory_file_names(tmp_path):
+    """No --robot: the trajectory file's robot and joints (a UR5 file is not read as the
+    six-joint HUBO arm's)."""
+    from hubo_arm.robot import load_robot
+    from identification.trajectories.fourier import (
+        FourierTrajectory,
+        coefficients_from_free,
+        rest_basis,
+    )
+
+    ur5 = load_robot("ur5")
+    rng = np.random.default_rng(5)
+    a, b = coefficients_from_free(0.05 * rng.standard_normal(ur5.nv * 8), rest_basis(5),
+                                  ur5.nv)
+    motion = FourierTrajectory(0.5 * (ur5.q_exc_lower + ur5.q_exc_upper), a, b,
+                               2 * np.pi / 4.0)
+    path = tmp_path / "traj.json"
+    path.write_text(json.dumps({**motion.to_dict(), "robot": "ur5",
+                                "joint_names": ur5.joint_names}))
+    out = tmp_path / "s.csv"
+    assert main(["sample", "--trajectory", str(path), "--out", str(out), "--rate", "50",
+                 "--allow-limit-violation", "--quiet"]) == 0
+    header = out.read_text().splitlines()[0].split(",")
+    assert f"q_{ur5.joint_names[0]}" in header and len(
+        [h for h in header if h.startswith("q_")]) == ur5.nv

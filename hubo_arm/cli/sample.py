@@ -27,7 +27,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "the robot must be in before it starts.",
     )
     parser.add_argument("--trajectory", required=True, help="trajectory file (traj.json)")
-    common.add_robot_option(parser)
+    common.add_robot_option(parser, from_file="the robot (and joints) the trajectory file "
+                            "names, else 'hubo_arm'")
     parser.add_argument("--rate", type=float, default=500.0, metavar="HZ",
                         help="controller rate, Hz (500)")
     parser.add_argument("--periods", type=int, default=1, metavar="K",
@@ -51,11 +52,34 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     declare(parser, PATHS)
 
 
+def trajectory_robot(args: argparse.Namespace):
+    """The robot of ``--robot`` (and ``--joints``), else the one the trajectory file names
+    (its ``robot`` and ``joint_names``, as excite and point-to-point write them), else
+    ``hubo_arm``."""
+    from hubo_arm.robot import load_robot
+    from identification.io.json_file import read_json
+
+    if args.robot:
+        return common.load_robot_from_args(args)
+    try:
+        data = read_json(args.trajectory)
+    except (OSError, ValueError):
+        data = None  # the stage's reader says what is wrong with the file
+    name = data.get("robot") if isinstance(data, dict) else None
+    if not (isinstance(name, str) and name):
+        return load_robot("hubo_arm", joints=common.joints_arg(args))
+    names = data.get("joint_names")
+    joints = common.joints_arg(args) or (
+        list(names) if isinstance(names, list) and all(isinstance(n, str) for n in names)
+        else None)
+    return load_robot(name, joints=joints)
+
+
 def run(args: argparse.Namespace) -> int:
     """Sample and write."""
     from hubo_arm.stages.sample import run_sample
 
-    robot = common.load_robot_from_args(args)
+    robot = trajectory_robot(args)
     summary = run_sample(robot, args.trajectory, args.out, rate=args.rate, periods=args.periods,
                          format=args.format, columns=args.columns,
                          allow_limit_violation=args.allow_limit_violation,
