@@ -180,7 +180,10 @@ def one_robot(name: str, seeds: int, masses: tuple[float, ...], noises: tuple[fl
     robot = load_robot(name)
     say(f"{name}: optimising the excitation (hubo-arm excite defaults, seed 0, no distance "
         "constraint)")
-    run_excite(robot, folder / f"{name}_traj.json", seed=0, plot=False, collision=False)
+    # no distance constraint: the simulated arm's self-contact is not the benchmark's
+    # subject (excite checks contact even so; the file is written with the warning)
+    run_excite(robot, folder / f"{name}_traj.json", seed=0, plot=False, collision=False,
+               allow_limit_violation=True)
     trajectory, _ = load_any_trajectory(folder / f"{name}_traj.json")
     gains = TORQUE_CONSTANT * gear_ratios(robot)
     given = gains / GAIN_ERROR
@@ -415,7 +418,8 @@ def long_log_timing(say) -> dict[str, Any]:
     robot = load_robot("hubo_arm")
     with tempfile.TemporaryDirectory() as scratch:
         folder = Path(scratch)
-        run_excite(robot, folder / "traj.json", seed=0, plot=False, collision=False)
+        run_excite(robot, folder / "traj.json", seed=0, plot=False, collision=False,
+                   allow_limit_violation=True)
         trajectory, _ = load_any_trajectory(folder / "traj.json")
         gains = TORQUE_CONSTANT * gear_ratios(robot)
         friction = true_friction(robot)

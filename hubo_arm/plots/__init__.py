@@ -35,8 +35,9 @@ def joint_grid(
         ax.grid(True, alpha=0.3)
     for ax in flat[n:]:
         ax.set_visible(False)
-    for ax in flat[max(0, n - cols) : n]:
+    for ax in flat[max(0, n - cols) : n]:  # the lowest visible panel of each column
         ax.set_xlabel(xlabel)
+        ax.tick_params(axis="x", labelbottom=True)  # sharex shows them on the last row only
     fig.suptitle(title)
     return fig, flat[:n]
 

@@ -16,7 +16,7 @@ from identification.excitation.problem import ExcitationLimits
 from identification.trajectories.fourier import FourierTrajectory
 
 QUANTITIES = (("q", "position", "rad"), ("qd", "velocity", "rad/s"),
-              ("qdd", "acceleration", "rad/s^2"), ("tau", "torque (nominal model)", "N m"))
+              ("qdd", "acceleration", "rad/s^2"), ("tau", "torque", "N m (nominal model)"))
 
 
 def _signals(model: pin.Model, trajectory: FourierTrajectory, t: np.ndarray) -> dict:
@@ -126,10 +126,18 @@ def _distance_panel(ax, distances: dict) -> None:
                label=f"minimum {distances['min_distance']:g} m")
     t_c, d_c, pair = distances["closest"]
     ax.plot([t_c], [d_c], "o", color="C3", ms=5)
+    # clear of the title: below the point when it is in the upper half of the panel (the
+    # curve's minimum: nothing of the curve lies under it), else above; to the point's
+    # left when it is in the right part of the panel
+    t = np.asarray(distances["t"], dtype=float)
+    right = t.size > 1 and t_c > t.min() + 0.65 * (t.max() - t.min())
+    low, high = ax.get_ylim()
+    below = high > low and (d_c - low) / (high - low) > 0.5
     ax.annotate(f"{pair[0]} / {pair[1]}\n{d_c:.3f} m at {t_c:.2f} s", (t_c, d_c),
-                textcoords="offset points", xytext=(6, 6), fontsize=7)
+                textcoords="offset points", xytext=(-6 if right else 6, -6 if below else 6),
+                va="top" if below else "bottom", ha="right" if right else "left", fontsize=7)
     ax.set_xlabel("time (s)")
     ax.set_ylabel("distance (m)")
     ax.set_title("Closest approach (self and obstacles)", fontsize=10)
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8, loc="upper right")
+    ax.legend(fontsize=8, loc="lower right" if below else "upper right")

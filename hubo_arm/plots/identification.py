@@ -110,6 +110,24 @@ def plot_torque_error(
     save_figure(torque_error_figure(t, error, joint_names, title), path)
 
 
+def tick_labels(values: Sequence[float], slots: int = 8) -> list[str]:
+    """Labels of candidate values on a log axis, thinned so that they do not overlap: a
+    value is labelled when it is at least 1/``slots`` of the axis's log span past the last
+    labelled one (the first and the last always)."""
+    logs = np.log10(np.asarray(values, dtype=float))
+    span = float(logs.max() - logs.min()) if logs.size > 1 else 0.0
+    labels, last = [], None
+    for k, (value, log) in enumerate(zip(values, logs, strict=True)):
+        near_end = span > 0 and logs[-1] - log < 0.9 * span / slots and k != len(values) - 1
+        if k == len(values) - 1 or last is None or (
+                log - last >= 0.9 * span / slots and not near_end):
+            labels.append(f"{value:g}")
+            last = log
+        else:
+            labels.append("")
+    return labels
+
+
 def settings_selection_figure(choices: Sequence, title: str = "Settings chosen by "
                               "cross-validation") -> Figure:
     """One panel per setting with candidates (``SettingChoice`` records): the
@@ -136,7 +154,8 @@ def settings_selection_figure(choices: Sequence, title: str = "Settings chosen b
                 ax.legend(fontsize=8)
             if min(values) > 0:
                 ax.set_xscale("log")
-                ax.set_xticks(values, [f"{v:g}" for v in values], fontsize=7)
+                ax.set_xticks(values, tick_labels(values), fontsize=7, rotation=45,
+                              ha="right", rotation_mode="anchor")
                 ax.minorticks_off()
         unit = {"cutoff": " (Hz)", "coulomb_speed": " (rad/s)"}.get(choice.setting, "")
         ax.set_xlabel(choice.setting.replace("_", " ") + unit)
