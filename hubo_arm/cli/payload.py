@@ -76,9 +76,13 @@ def run(args: argparse.Namespace) -> int:
         common.print_json(result.summary())
     elif not args.quiet:
         com = ", ".join(f"{v:.4g}" for v in result.com)
-        print(f"wrote {result.path}: payload at {result.frame} {result.mass:.4g} +- "
-              f"{result.mass_std:.2g} kg, centre of mass ({com}) m, "
-              + ("point mass" if result.point_mass else "inertia identified"))
+        if not result.payload_detectable:  # the reason was a warning on stderr already
+            print(f"wrote {result.path}: no payload detectable at {result.frame} (fit "
+                  f"{result.mass:.3g} +- {result.mass_std:.2g} kg, centre of mass ({com}) m)")
+        else:
+            print(f"wrote {result.path}: payload at {result.frame} {result.mass:.4g} +- "
+                  f"{result.mass_std:.2g} kg, centre of mass ({com}) m, "
+                  + ("point mass" if result.point_mass else "inertia identified"))
         for line in result.messages[1:]:
             if not is_warning(line):  # those were warnings on stderr already
                 print(line)

@@ -49,8 +49,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("--params", required=True, action="append", metavar="FILE",
                         help="parameters file (params.json), or 'nominal' (the URDF's own "
-                        "inertials and rotor inertia, no friction); repeat to compare models "
-                        "on the same samples")
+                        "inertials, rotor inertia and <dynamics damping friction>, with an "
+                        "exported URDF's sidecar beside it: what export wrote); repeat to "
+                        "compare models on the same samples")
     add_data_options(parser)
     parser.add_argument("--cutoff", type=float, default=DEFAULT_CUTOFF, metavar="HZ",
                         help="low-pass of validate's own state estimate (velocities and "

@@ -9,8 +9,10 @@ row's stamp). The samples and states depend on the logs and validate's options o
 every model is scored on the same ones.
 
 A model is a ``params.json`` (``W(q, dq, ddq) @ standard_estimate`` over its columns, its
-friction model and Coulomb speed included) or ``nominal`` (the URDF's own inertials and
-rotor inertia, no friction: Pinocchio's ``rnea``). The steps of ``run_validate``: read the
+friction model and Coulomb speed included) or ``nominal`` (the URDF's own inertials, rotor
+inertia and ``<dynamics damping friction>``, with an export's sidecar beside it its
+offsets, Coulomb speed and rotor inertia: what export wrote; with none of them
+Pinocchio's ``rnea``). The steps of ``run_validate``: read the
 models (the robot from the first parameters file), check the outputs, read the logs with
 their rows, choose the states, score every model in blocks (the metrics of
 ``identification.estimation.validation`` accumulated as they go; nothing of the log's size
@@ -62,7 +64,7 @@ from identification.streaming.stream import stderr_progress
 from identification.urdf.sidecar import read_sidecar, sidecar_path
 
 DEFAULT_MOVING_SPEED = 0.05  # rad/s: a joint "moves" above this speed (about 3 deg/s)
-NOMINAL = "nominal"  # --params nominal: the URDF's own inertials, no friction
+NOMINAL = "nominal"  # --params nominal: the URDF's own model (and an export's sidecar)
 PLOT_BUCKETS = 4000  # longer series are plotted as the extremes of this many time buckets
 PLOT_NAMES = ("torque.png", "torque_error.png")
 PREDICTION_SUFFIXES = (".csv", ".npz")
