@@ -111,3 +111,8 @@ def test_the_unloaded_kuka_has_no_payload_and_export_refuses_it(tmp_path, capsys
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and "no payload detectable" in err[-1]
     assert err[-1].startswith("hubo-arm: error: ") and not (tmp_path / "x.urdf").exists()
+    code = main(["control", "--params", str(params), "--payload", str(payload), "--duration",
+                 "0.5", "--out", str(tmp_path / "ctl")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and "no payload detectable" in err[-1] and "without --payload" in err[-1]
+    assert not (tmp_path / "ctl").exists()
