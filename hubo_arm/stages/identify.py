@@ -48,7 +48,12 @@ from identification.io.atomic import OutputSet
 from identification.io.provenance import check_outputs, inputs_record
 from identification.logs.log_import import DataSpec, window_text
 from identification.logs.masks import MASK_LEVELS, MaskCounts, counted_mask
-from identification.logs.segments import motion_span_of, torque_above_cutoff
+from identification.logs.segments import (
+    motion_span_of,
+    native_rates,
+    torque_above_cutoff,
+    variance_inflation,
+)
 from identification.physical.blocks import DEFAULT_BLOCKS, BlockedAccumulator
 from identification.physical.plausibility import plausibility_report
 from identification.regressor.base_parameters import BaseParameters, compute_base_parameters
@@ -463,7 +468,8 @@ def fit_parameters(robot: Robot, model: RegressionModel, streamed: StreamedData,
             theta = base.standard_from_base(est.base_values)
     except DataError as exc:  # the estimator sees numbers; this stage knows the files
         raise DataError(f"{where}: {exc}", file=where, value=exc.value) from exc
-    inflation = logs.plans.prepared[0].variance_inflation
+    inflation = variance_inflation(logs.segments, logs.plans,  # filter and upsampling
+                                   native_rates(logs.imported.files, logs.imported.segment_files))
     n_kept, n_rows = int(system.joint_equations().sum()), int(system.rows)
     if base.n_base < n_kept < n_rows:  # zeroed rows counted as equations
         inflation *= (n_rows - base.n_base) / (n_kept - base.n_base)

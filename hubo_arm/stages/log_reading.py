@@ -22,7 +22,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from hubo_arm.input_checks import warn_data_limits, warn_gravity, warn_position_jumps
+from hubo_arm.input_checks import warn_always, warn_data_limits, warn_gravity, warn_position_jumps
 from hubo_arm.robot import Robot
 from hubo_arm.settings import check_choice, is_number
 from identification.errors import InputError
@@ -36,7 +36,12 @@ from identification.logs.log_import import (
     parse_drive_gains,
 )
 from identification.logs.segments import PlannedSegments, plan_segments, segments_velocity_noise
-from identification.logs.velocity_source import choose_velocity_source, velocity_sources_text
+from identification.logs.sensor_checks import warn_sensors
+from identification.logs.velocity_source import (
+    choose_velocity_source,
+    file_sources,
+    velocity_sources_text,
+)
 from identification.streaming.stream import derivative_sources
 
 Stamps = Literal["auto", "measured", "clock"]  # identification.logs.log_import.STAMP_MODES
@@ -135,6 +140,7 @@ def read_rows(robot: Robot, specs: list[DataSpec], log: LogSettings) -> LogImpor
                        torque_source=log.torque_source, gap_factor=log.gap_factor,
                        stamps=log.stamps, column_map=parse_column_map(log.columns),
                        keep_rows=True)
+    warn_sensors(logs, warn_always)
     for segment in logs.segments:
         if segment.locate is None:
             segment.locate = lambda row, t=segment.t: f"t = {t[row]:.6g} s"
@@ -150,6 +156,7 @@ def import_for_identify(robot: Robot, specs: list[DataSpec], log: LogSettings) -
                        torque_source=log.torque_source, gap_factor=log.gap_factor,
                        stamps=log.stamps, column_map=parse_column_map(log.columns),
                        velocity_limits=robot.v_max)
+    warn_sensors(logs, warn_always)
     warn_position_jumps(logs.files)
     for index in range(len(logs.files)):  # torques that explain no gravity, per file
         warn_gravity(robot, [seg for seg, f in zip(logs.segments, logs.segment_files,
@@ -169,6 +176,8 @@ def plan_logs(imported: LogImport, log: LogSettings, cutoff: float | None,
     logs = replace(imported, summary=dict(imported.summary))
     logs.segments, choice = choose_velocity_source(imported.segments, cutoff,
                                                    log.velocity_source)
+    logs.files = file_sources(imported.files, imported.segment_files, imported.segments,
+                              logs.segments, choice)
     if choice is not None:
         logs.summary["velocity_source"] = {**choice.to_dict(), "text": choice.describe()}
         if say is not None:

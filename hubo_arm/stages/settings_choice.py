@@ -10,11 +10,13 @@ from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Any
 
+from hubo_arm.input_checks import warn_always
 from hubo_arm.results.identify import SettingChoice, SettingsSelection
 from hubo_arm.robot import Robot
 from hubo_arm.stages.log_reading import ReadLogs, plan_logs
 from identification.errors import DataError, InputError
 from identification.logs.log_import import LogImport
+from identification.logs.segments import native_rates, upsampling_ratio
 from identification.regressor.base_parameters import compute_base_parameters
 from identification.regressor.friction import (
     COULOMB_SPEED_NOISE_FACTOR,
@@ -66,12 +68,63 @@ def _fallback(s: Any, logs: ReadLogs, cutoff: float, say: Callable[[str], None],
                   f"{why})")
 
 
-def choose_settings(robot: Robot, imported: LogImport, s: Any, say: Callable[[str], None]
-                    ) -> Choice:
+def unused_cutoff(logs: ReadLogs, cutoff: float | None) -> str | None:
+    """The warning when a given ``cutoff`` (Hz) filters none of some files' segments
+    (their accelerations are measured, used as logged), else None.
+
+    The cut-off is the low-pass of the *estimated* derivatives: with measured ddq_ there is
+    nothing to estimate, and cross-validation does not search it either ("not searched: the
+    derivatives are measured"). Applying it anyway would mean discarding the measured
+    derivatives, which is what ``--velocity-source positions`` asks for explicitly; one
+    option never silently switches another, so the cut-off is not applied there and this
+    says so and how."""
+    if cutoff is None:
+        return None
+    files = logs.imported.files
+    measured = sorted({logs.imported.segment_files[index] for info, index in
+                       zip(logs.plans.prepared, logs.plans.indices, strict=True)
+                       if not info.filtered})
+    if not measured:
+        return None
+    names = ", ".join(str(files[f].get("file", f)) for f in measured[:3])
+    more = f" and {len(measured) - 3} more" if len(measured) > 3 else ""
+    return (f"cut-off {cutoff:g} Hz not applied to {names}{more}: the accelerations are "
+            "measured (ddq_ columns) and used as logged, with no filter; --velocity-source "
+            "positions estimates velocities and accelerations from the positions at that "
+            "cut-off")
+
+
+def upsampling_notes(imported: LogImport) -> list[str]:
+    """One line per file resampled above its own rate (its stds count its own samples)."""
+    rates = native_rates(imported.files, list(range(len(imported.files))))
+    lines = []
+    for summary, native in zip(imported.files, rates, strict=True):
+        rate = summary.get("rate_hz")
+        if rate is None or upsampling_ratio(rate, native) == 1.0:
+            continue
+        ratio = upsampling_ratio(rate, native)
+        lines.append(f"{summary.get('file')}: resampled at {rate:g} Hz, {ratio:.3g}x its own "
+                     f"{native:.4g} Hz: the interpolated rows are not independent, so the "
+                     f"standard deviations count the log's own samples (variances inflated "
+                     f"by up to {ratio:.3g})")
+    return lines
+
+
+def warn_reading(logs: ReadLogs, imported: LogImport, cutoff: float | None,
+                 warn: Callable[[str], None]) -> None:
+    """``warn`` a given cut-off that filters nothing and each upsampled file, once."""
+    for line in [unused_cutoff(logs, cutoff), *upsampling_notes(imported)]:
+        if line is not None:
+            warn(line)
+
+
+def choose_settings(robot: Robot, imported: LogImport, s: Any, say: Callable[[str], None],
+                    warn: Callable[[str], None] = warn_always) -> Choice:
     """Cross-validate what ``s`` leaves open (None: ``cutoff``, ``coulomb_speed``,
-    ``friction_model``; the cut-off only where derivatives are estimated)."""
+    ``friction_model``; the cut-off only where derivatives are estimated); ``warn_reading``."""
     reading = DEFAULT_CUTOFF if s.cutoff is None else float(s.cutoff)
     logs = plan_logs(imported, s.log, reading, s.decimate, say)
+    warn_reading(logs, imported, s.cutoff, warn)
     estimated = [p for p in logs.plans.prepared if p.filtered]
     model_given = s.friction_model is not None or s.friction
     models = (s.resolved_friction_model(),) if model_given else FRICTION_MODELS

@@ -29,6 +29,7 @@ from identification.signal.filters import (
     DEFAULT_CUTOFF,
     DEFAULT_ORDER,
     lowpass,
+    noise_bandwidth,
     sampling_rate,
     velocity_noise_std,
 )
@@ -213,3 +214,56 @@ def motion_span_of(t: np.ndarray, dq: np.ndarray, speed: float) -> tuple[float, 
     if not moving.size:
         return None
     return float(t[moving[0]]), float(t[moving[-1]])
+
+
+UPSAMPLING_TOLERANCE = 0.01  # a grid within 1 % of the log's own rate is not upsampled
+
+
+def upsampling_ratio(rate: float, native_rate: float | None) -> float:
+    """``rate / native_rate`` (the resampled grid's rate over the log's own, Hz / Hz) when
+    it is above 1 by more than ``UPSAMPLING_TOLERANCE``, else 1."""
+    if native_rate is None or not native_rate > 0:
+        return 1.0
+    ratio = float(rate) / float(native_rate)
+    return ratio if ratio > 1.0 + UPSAMPLING_TOLERANCE else 1.0
+
+
+def segment_variance_inflation(info: SegmentInfo, segment: ExperimentData,
+                               native_rate: float | None) -> float:
+    """Factor on least-squares variances for one planned segment: kept rows per second
+    over the independent values per second its noise has. White sensor noise sampled at
+    the log's own rate ``native_rate`` (Hz) has at most ``native_rate`` independent values
+    per second, however finely it is interpolated; low-passed to a noise-equivalent
+    bandwidth B, at most ``2 B``. So ``max(1, kept / min(native_rate, 2 B))`` with
+    ``kept = rate / decimate`` (``SegmentInfo.variance_inflation`` when not upsampled)."""
+    rate = info.rate if info.rate is not None else 1.0 / float(np.median(np.diff(segment.t)))
+    kept = rate / info.decimate
+    independent = kept
+    if info.filtered:
+        independent = 2.0 * noise_bandwidth(info.rate, info.cutoff, info.order)
+    ratio = upsampling_ratio(rate, native_rate)
+    if ratio > 1.0:
+        independent = min(independent, rate / ratio)
+    return max(1.0, kept / independent)
+
+
+def variance_inflation(segments: list[ExperimentData], plans: PlannedSegments,
+                       native_rates: list[float | None]) -> float:
+    """``segment_variance_inflation`` averaged over the kept segments, weighted by their
+    kept samples (``native_rates``: the log's own rate, Hz, per segment of ``segments``)."""
+    total = weight = 0.0
+    for info, index in zip(plans.prepared, plans.indices, strict=True):
+        n = info.n_samples
+        total += n * segment_variance_inflation(info, segments[index], native_rates[index])
+        weight += n
+    return total / weight if weight else 1.0
+
+
+def native_rates(files: list[dict], segment_files: list[int]) -> list[float | None]:
+    """The log's own rate (Hz, one over its median original time step) per segment, from
+    the per-file import summaries (``original_steps_s``); None where a summary lacks it."""
+    rates = []
+    for summary in files:
+        median = (summary.get("original_steps_s") or {}).get("median")
+        rates.append(1.0 / median if isinstance(median, (int, float)) and median > 0 else None)
+    return [rates[f] for f in segment_files]

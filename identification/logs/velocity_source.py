@@ -17,6 +17,11 @@ zero-phase low-pass are both linear and time-invariant, so the low-passed column
 the derivative of the low-passed positions away from the (trimmed) edges, and
 ``data.prepare`` and the streaming stages need no change. When every joint takes the
 positions the ``dq_`` columns are dropped altogether.
+
+``mode="positions"`` is honoured on every log with measured velocities, also those with
+measured accelerations ``ddq_``: both are dropped and estimated from the positions (an
+explicit choice is never ignored). ``file_sources`` restates each file's
+``velocity_source`` / ``acceleration_source`` record after the choice.
 """
 
 from __future__ import annotations
@@ -71,27 +76,34 @@ class VelocityChoice:
         """One line: which joints take their velocity from where."""
         if not self.changed:
             return "velocities from the measured dq_ columns"
+        if self.mode == "positions":
+            return ("velocities and accelerations from the positions (velocity source "
+                    "positions: the measured dq_ and ddq_ are not used)")
         if "measured" not in self.sources:
             return "velocities from the positions (less noisy than the measured dq_)"
         own = [n for n, s in zip(self.joint_names, self.sources, strict=True) if s == "positions"]
         return f"velocities of {', '.join(own)} from the positions, the others measured"
 
 
-def _filtered_candidate(segment: ExperimentData, cutoff: float | None, order: int) -> bool:
-    """True if ``segment`` will be filtered with measured velocities only."""
-    return (cutoff is not None and segment.dq is not None and segment.ddq is None
+def _filtered_candidate(segment: ExperimentData, cutoff: float | None, order: int,
+                        accelerations: bool = False) -> bool:
+    """True if ``segment`` will be filtered with measured velocities only (with
+    ``accelerations``: also when it has measured accelerations, which are then dropped)."""
+    return (cutoff is not None and segment.dq is not None
+            and (accelerations or segment.ddq is None)
             and segment.n_samples >= 8 * (order + 1))
 
 
-def source_noise(segments: list[ExperimentData], cutoff: float, order: int = DEFAULT_ORDER
-                 ) -> tuple[np.ndarray, np.ndarray] | None:
+def source_noise(segments: list[ExperimentData], cutoff: float, order: int = DEFAULT_ORDER,
+                 accelerations: bool = False) -> tuple[np.ndarray, np.ndarray] | None:
     """Sample-weighted RMS over the segments with measured velocities of the noise left
     in the velocity and acceleration estimates, ``(from dq_, from q_)``, each (2, n)
-    (rad/s, rad/s^2); None if no segment has measured velocities to filter."""
+    (rad/s, rad/s^2); None if no segment has measured velocities to filter (with
+    ``accelerations``: segments with measured accelerations count too)."""
     sums = np.zeros((2, 2, segments[0].n_joints)) if segments else None
     weight = 0
     for segment in segments:
-        if not _filtered_candidate(segment, cutoff, order):
+        if not _filtered_candidate(segment, cutoff, order, accelerations):
             continue
         rate = sampling_rate(segment.t, segment.source)
         if not 0 < cutoff < 0.5 * rate:
@@ -116,9 +128,13 @@ def choose_velocity_source(
     """The segments with each joint's velocity from the source ``mode`` chooses
     (``auto``: the positions where they leave less noise in both velocity and
     acceleration; ``measured``; ``positions``), and the choice (None when no segment has
-    measured velocities to filter: nothing to choose). Segments with measured
-    accelerations, or not filtered, are returned as they are."""
+    measured velocities to filter: nothing to choose). With ``positions`` every segment's
+    measured velocities and accelerations are dropped (estimated from the positions);
+    otherwise segments with measured accelerations, or not filtered, are returned as they
+    are."""
     check_velocity_source(mode)
+    if mode == "positions":
+        return _from_positions(segments, cutoff, order)
     if cutoff is None or not segments:
         return segments, None
     noise = source_noise(segments, cutoff, order)
@@ -144,6 +160,51 @@ def choose_velocity_source(
             dq[:, use] = np.gradient(segment.q[:, use], segment.t, axis=0)
             out.append(replace(segment, dq=dq))
     return out, choice
+
+
+def _from_positions(segments: list[ExperimentData], cutoff: float | None, order: int
+                    ) -> tuple[list[ExperimentData], VelocityChoice | None]:
+    """Every segment without its measured dq_ and ddq_, and the choice (its noise over the
+    segments that had measured velocities; None when none had or ``cutoff`` is None)."""
+    out = [replace(s, dq=None, ddq=None) if s.dq is not None or s.ddq is not None else s
+           for s in segments]
+    noise = None if cutoff is None or not segments else \
+        source_noise(segments, cutoff, order, accelerations=True)
+    if noise is None:
+        return out, None
+    n = segments[0].n_joints
+    return out, VelocityChoice("positions", list(segments[0].joint_names), ["positions"] * n,
+                               noise[0], noise[1])
+
+
+def file_sources(files: list[dict[str, Any]], segment_files: list[int],
+                 before: list[ExperimentData], after: list[ExperimentData],
+                 choice: VelocityChoice | None) -> list[dict[str, Any]]:
+    """The per-file import summaries with ``velocity_source`` and ``acceleration_source``
+    as the segments ``after`` the choice have them (``before``: as imported): a file whose
+    dq_ (ddq_) columns were dropped says so, and one whose velocities come from the
+    positions for some joints names them."""
+    own = [] if choice is None else [
+        name for name, source in zip(choice.joint_names, choice.sources, strict=True)
+        if source == "positions"]
+    out = []
+    for index, summary in enumerate(files):
+        pairs = [(b, a) for b, a, f in zip(before, after, segment_files, strict=True)
+                 if f == index]
+        record = dict(summary)
+        if any(b.dq is not None and a.dq is None for b, a in pairs):
+            why = ("less noisy than the dq_ columns" if choice is not None
+                   and choice.mode == "auto" else "dq_ columns not used: velocity source "
+                   "positions")
+            record["velocity_source"] = f"estimated from the positions ({why})"
+        elif own and any(b.dq is not None and a.dq is not b.dq for b, a in pairs):
+            record["velocity_source"] = (f"{summary.get('velocity_source', 'measured')}; for "
+                                         f"{', '.join(own)}: from the positions")
+        if any(b.ddq is not None and a.ddq is None for b, a in pairs):
+            record["acceleration_source"] = ("estimated from the positions (ddq_ columns not "
+                                             "used: velocity source positions)")
+        out.append(record)
+    return out
 
 
 def velocity_sources_text(sources: dict[str, str], joints: dict[str, str] | None

@@ -1,0 +1,131 @@
+"""Dead or stuck sensors in a log, found from the log's own signals (no model).
+
+* A torque column (``tau_``, or ``current_`` turned into torque) that is constant over a
+  whole file (to 1e-12 of its magnitude: all zeros, a frozen value) is no sensor reading:
+  a working sensor on a robot that moves shows at least its own noise.
+* Measured velocities ``dq_`` against the derivative of the positions ``q_``: both are
+  low-passed at ``CHECK_CUTOFF`` (Hz, below the log's Nyquist frequency), where the motion
+  lives and the noise is small. A joint is flagged when the two disagree grossly, i.e. the
+  RMS of their difference is more than half the motion's RMS (``GROSS``: a factor of 2 in
+  units, a flipped sign, a stuck signal all leave 0.5 to 2 times the motion) *and* more than
+  ``NOISE_SIGMAS`` times what the two signals' own noise (``filtered_noise_std``, measured
+  above the cut-off) explains. A joint at rest compares noise with noise and is never
+  flagged. A position column that is constant while its dq_ moves is said so.
+
+Each finding is one warning line naming the file, the column and the numbers; nothing is
+refused: the checks know no model, and the data stay usable for what they measure right
+(``--velocity-source positions`` ignores a wrong dq_).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from identification.logs.log_import import LogImport
+from identification.signal.filters import DEFAULT_ORDER, filtered_noise_std, lowpass, sampling_rate
+
+CHECK_CUTOFF = 5.0  # Hz (the default identification cut-off), at most 0.2 x the rate
+GROSS = 0.5  # RMS difference / RMS motion beyond which the two disagree grossly
+NOISE_SIGMAS = 5.0  # the difference must exceed this many times the noise's RMS
+CONSTANT = 1e-12  # relative spread below which a column is constant
+
+
+def _file_segments(logs: LogImport, index: int) -> list:
+    return [s for s, f in zip(logs.segments, logs.segment_files, strict=True) if f == index]
+
+
+def _constant(columns: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """Per joint: whether ``columns`` (one (n, joints) array per segment) are constant over
+    all of them, and their first value."""
+    low = np.min([c.min(axis=0) for c in columns], axis=0)
+    high = np.max([c.max(axis=0) for c in columns], axis=0)
+    scale = np.maximum(np.abs(low), np.abs(high))
+    return high - low <= CONSTANT * scale, columns[0][0]
+
+
+def _velocity_mismatch(segments: list) -> tuple[np.ndarray, ...] | None:
+    """Per joint over the segments with measured velocities: RMS of (measured - derived)
+    velocity, RMS of the motion (the larger of the two), RMS of the noise both carry (rad/s),
+    the gain of measured on derived, and the cut-off (Hz); None without dq_ to check. One
+    joint at a time: the memory beyond the log is a few columns."""
+    n_joints = segments[0].n_joints
+    sums = np.zeros((6, n_joints))  # diff^2, measured^2, derived^2, cross, noise^2, weight
+    cutoff = None
+    for segment in segments:
+        n = segment.n_samples
+        if segment.dq is None or n < 16 * (DEFAULT_ORDER + 1):
+            continue
+        try:
+            rate = sampling_rate(segment.t, segment.source)
+        except ValueError:
+            continue
+        cut = min(CHECK_CUTOFF, 0.2 * rate)
+        cutoff = cut if cutoff is None else min(cutoff, cut)
+        edge = min(int(np.ceil(3 * rate / cut)), n // 4)
+        kept = slice(edge, n - edge)
+        for j in range(n_joints):
+            q, dq = segment.q[:, j:j + 1], segment.dq[:, j:j + 1]
+            m = lowpass(dq, rate, cut)[kept, 0]
+            d = lowpass(np.gradient(q, segment.t, axis=0), rate, cut)[kept, 0]
+            noise = (filtered_noise_std(dq, rate, cut, DEFAULT_ORDER, 0)[0] ** 2
+                     + filtered_noise_std(q, rate, cut, DEFAULT_ORDER, 1)[0] ** 2)
+            sums[:, j] += (np.sum((m - d) ** 2), np.sum(m**2), np.sum(d**2), np.sum(m * d),
+                           m.shape[0] * noise, m.shape[0])
+    weight = sums[5]
+    if not weight.any():
+        return None
+    diff2, measured2, derived2, cross, noise2 = sums[:5] / weight
+    gain = np.divide(cross, derived2, out=np.full_like(cross, np.inf), where=derived2 > 0)
+    return (np.sqrt(diff2), np.sqrt(np.maximum(measured2, derived2)), np.sqrt(noise2), gain,
+            cutoff)
+
+
+def sensor_warnings(logs: LogImport) -> list[str]:
+    """One line per dead or stuck sensor column in every file of ``logs`` (see the
+    module), naming the file, the column and the numbers."""
+    lines = []
+    for index, summary in enumerate(logs.files):
+        segments = _file_segments(logs, index)
+        if not segments:
+            continue
+        where = summary.get("file", segments[0].source)
+        names = segments[0].joint_names
+        torque = "current" if "current" in str(summary.get("torque_source", "")) else "tau"
+        rows = sum(s.n_samples for s in segments)
+        dead, value = _constant([s.tau for s in segments])
+        for j in np.flatnonzero(dead):
+            lines.append(f"{where}: column {torque}_{names[j]} is constant ({value[j]:.6g} "
+                         f"{'N m' if torque == 'tau' else 'N m after the drive gain'} over all "
+                         f"{rows} rows): a dead or disconnected sensor? the equations of "
+                         f"{names[j]} fit it")
+        found = _velocity_mismatch(segments)
+        if found is None:
+            continue
+        diff, motion, noise, gain, cutoff = found
+        still, position = _constant([s.q for s in segments])
+        bad = (diff > GROSS * motion) & (diff > NOISE_SIGMAS * noise)
+        for j in np.flatnonzero(bad):
+            if still[j]:
+                lines.append(f"{where}: column q_{names[j]} is constant ({position[j]:.6g}) "
+                             f"while dq_{names[j]} moves (RMS {motion[j]:.3g} rad/s below "
+                             f"{cutoff:g} Hz): a stuck position sensor?")
+                continue
+            lines.append(f"{where}: column dq_{names[j]} disagrees with the derivative of "
+                         f"q_{names[j]}: RMS difference {diff[j]:.3g} against {motion[j]:.3g} of "
+                         f"motion below {cutoff:g} Hz and {noise[j]:.3g} of noise (per s), gain "
+                         f"{gain[j]:.3g} where 1 is expected: wrong sign, units, or a stuck "
+                         "sensor? (--velocity-source positions does not use dq_)")
+    return lines
+
+
+def warn_sensors(logs: LogImport, warn: Callable[[str], None]) -> list[str]:
+    """``sensor_warnings`` of ``logs``, each passed to ``warn`` and recorded in the
+    import summary (``sensor_warnings``, when there are any); returns them."""
+    lines = sensor_warnings(logs)
+    for line in lines:
+        warn(line)
+    if lines:
+        logs.summary["sensor_warnings"] = lines
+    return lines
