@@ -7,7 +7,6 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from hubo_arm.robot import load_robot
 from identification.errors import DataError
 from identification.estimation.estimators import check_conditioning, equilibrated_condition
 from identification.regressor.base_parameters import (
@@ -17,6 +16,7 @@ from identification.regressor.base_parameters import (
     unit_scales,
 )
 from identification.regressor.observation import ColumnSet, observation_matrix
+from tests.conftest import named_robot
 
 ARMATURE = ColumnSet(armature=True, friction_model="viscous-coulomb-offset")
 LINK = """
@@ -112,7 +112,7 @@ def test_a_real_tilt_is_identified(columns):
 def test_known_arms_keep_their_base_parameters(name, counts):
     """On arms without rounding artefacts the decision is the numerical rank's (same count
     and columns as a 1e-10 tolerance), with and without friction and rotor inertia."""
-    robot = load_robot(name)
+    robot = named_robot(name)
     for columns, count in zip((ColumnSet(), ARMATURE), counts, strict=True):
         base = compute_base_parameters(robot.model, robot.q_lower, robot.q_upper, columns)
         numerical = compute_base_parameters(robot.model, robot.q_lower, robot.q_upper, columns,

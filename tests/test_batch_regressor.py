@@ -10,6 +10,7 @@ import pytest
 
 from hubo_arm.robot import load_robot
 from identification.regressor.batch import BatchEntries, BatchRegressor, BatchTorques, supports
+from tests.conftest import named_robot
 
 
 def _unit(rng: np.random.Generator) -> np.ndarray:
@@ -51,7 +52,7 @@ def largest_error(model: pin.Model, columns=None, n: int = 150, seed: int = 0) -
 
 @pytest.mark.parametrize("robot", ["hubo_arm", "ur5", "panda"])
 def test_equals_pinocchio_on_the_known_robots(robot):
-    assert largest_error(load_robot(robot).model) < 1e-14
+    assert largest_error(named_robot(robot).model) < 1e-14
 
 
 @pytest.mark.parametrize("seed", [1, 2, 3])
@@ -143,7 +144,7 @@ def test_other_joints_are_refused_and_the_fallback_warned_once_per_model():
     assert "one sample at a time" in str(fallback[0].message)
     with pytest.raises(ValueError, match="revolute and prismatic"):
         BatchRegressor(humanoid)
-    assert supports(load_robot("panda").model)
+    assert supports(named_robot("panda").model)
     with pytest.raises(ValueError, match="columns must be in"):
         BatchRegressor(load_robot("hubo_arm").model, [60])
 

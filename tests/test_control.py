@@ -28,7 +28,7 @@ from control.trajectories import fit_sinusoid_to_limits
 from hubo_arm.cli import main
 from hubo_arm.stages.control import parse_payload, run_control
 from identification.io.atomic import atomic_write_json
-from tests.conftest import run_cli
+from tests.conftest import named_robot, run_cli
 from tests.helpers import truth_params
 
 REGRESSORS = [slotine_li_regressor, recursive_slotine_li_regressor]
@@ -557,9 +557,7 @@ def test_limit_violations_are_counted_and_can_stop_the_run(hubo):
 
 @pytest.mark.parametrize("name", ["hubo_arm", "panda", "ur5", "talos_left_arm", "kinova"])
 def test_gain_rule_gives_a_stable_well_damped_sampled_loop(name):
-    from hubo_arm.robot import load_robot
-
-    robot = load_robot(name)
+    robot = named_robot(name)
     n, dt = robot.nv, 1e-3
     offset = 0.5 * (robot.q_exc_lower + robot.q_exc_upper)
     amplitude = np.minimum(0.15 * (robot.q_exc_upper - robot.q_exc_lower), 0.3)
@@ -856,9 +854,7 @@ def test_zero_start_with_default_settings_ends_within_the_limits(name, tmp_path)
     (composite adaptation, gains from the identified inertia; here an exact
     identification): no divergence, and at the end every joint inside its position
     range and below its speed limit, the model error a fraction of the start's."""
-    from hubo_arm.robot import load_robot
-
-    robot = load_robot(name)
+    robot = named_robot(name)
     params = tmp_path / "params.json"
     atomic_write_json(params, truth_params(robot))
     summary = run_control(robot, params, init="zero", duration=3.0, out_dir=tmp_path / "c",

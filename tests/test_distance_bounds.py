@@ -9,7 +9,6 @@ import pinocchio as pin
 import pytest
 from scipy.optimize import minimize
 
-from hubo_arm.robot import load_robot
 from identification.errors import InputError
 from identification.excitation.bounds import DistanceBounds, capsule_around, closest_points
 from identification.excitation.collision import (
@@ -19,6 +18,7 @@ from identification.excitation.collision import (
     parse_allowed_pairs,
 )
 from identification.excitation.problem import ExcitationProblem
+from tests.conftest import named_robot
 
 OBSTACLES = [Obstacle("table", "box", size=(1.0, 1.0, 0.05), position=(0.5, 0.0, -0.6)),
              Obstacle("ball", "sphere", radius=0.1, position=(0.4, 0.3, 0.2)),
@@ -27,7 +27,7 @@ OBSTACLES = [Obstacle("table", "box", size=(1.0, 1.0, 0.05), position=(0.5, 0.0,
 
 @pytest.fixture(scope="module")
 def ur5():
-    return load_robot("ur5")
+    return named_robot("ur5")
 
 
 @pytest.fixture(scope="module")
@@ -70,7 +70,7 @@ def test_a_capsule_contains_the_points_it_is_fitted_round():
 def test_bounds_never_clear_an_item_below_its_limit(name, ur5_checker):
     """Random configurations: every (configuration, pair) whose exact distance (Pinocchio)
     is below the limit is among the candidates, for two limits; most others are not."""
-    robot = load_robot(name)
+    robot = named_robot(name)
     checker = (ur5_checker if name == "ur5" else build_collision_checker(
         robot.model, robot.collision_model, obstacles=OBSTACLES))
     gm = checker.geometry_model
@@ -129,7 +129,7 @@ def arms():
     """HUBO (with a box, a ball and a floor), UR5 and Panda, each with its checker."""
     out = {}
     for name in ("hubo_arm", "ur5", "panda"):
-        robot = load_robot(name)
+        robot = named_robot(name)
         obstacles = OBSTACLES if name == "hubo_arm" else ()
         out[name] = (robot, robot.collision_checker(obstacles=obstacles))
     return out

@@ -32,6 +32,7 @@ from identification.trajectories.fourier import (
     load_trajectory,
     rest_basis,
 )
+from tests.conftest import named_robot
 
 
 @pytest.fixture(scope="module")
@@ -1039,7 +1040,7 @@ def test_cli_excite_keeps_clear_of_the_obstacles_of_the_file(tmp_path, capsys, h
 def test_collision_geometry_of_a_urdf_loads_with_meshes_as_convex_hulls():
     from identification.excitation.collision import load_collision_model
 
-    ur5 = load_robot("ur5")
+    ur5 = named_robot("ur5")
     geometry = load_collision_model(ur5.model, ur5.urdf_path, ur5.package_dirs)
     assert geometry.ngeoms == ur5.collision_model.ngeoms
     kinds = {type(g.geometry).__name__ for g in geometry.geometryObjects}

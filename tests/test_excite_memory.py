@@ -8,13 +8,13 @@ import dataclasses
 
 import numpy as np
 
-from hubo_arm.robot import load_robot
 from identification.excitation.collision import CollisionChecker
 from identification.excitation.optimiser import optimise_excitation
+from tests.conftest import named_robot
 
 
 def test_an_optimisation_is_the_same_with_and_without_the_memory(monkeypatch):
-    robot = load_robot("ur5")
+    robot = named_robot("ur5")
     checker = robot.collision_checker()
     computed = []
     original = CollisionChecker._exact_round

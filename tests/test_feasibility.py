@@ -10,7 +10,6 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from hubo_arm.robot import load_robot
 from hubo_arm.stages.excite import run_excite
 from identification.errors import LimitError
 from identification.excitation.check import dense_times
@@ -24,6 +23,7 @@ from identification.excitation.problem import ExcitationLimits, ExcitationProble
 from identification.regressor.base_parameters import compute_base_parameters
 from identification.regressor.observation import ColumnSet, observation_matrix
 from identification.trajectories.fourier import load_trajectory
+from tests.conftest import named_robot
 
 
 def limits_of(robot, a_max=10.0):
@@ -37,7 +37,7 @@ def test_one_iteration_gives_a_trajectory_within_every_limit(name, tmp_path):
     TALOS's torque, Baxter's middle pose too close): one iteration of a small swarm writes
     a trajectory that an independent check passes on a 500 Hz grid: positions, velocities
     and accelerations against the limits, rnea's torques, Pinocchio's distances."""
-    robot = load_robot(name)
+    robot = named_robot(name)
     out = tmp_path / "traj.json"
     summary = run_excite(robot, out, iterations=1, particles=8, plot=False, jobs=1)
     assert summary.feasible
@@ -192,7 +192,7 @@ def test_an_allowed_pair_reaches_traj_json_and_the_robot_check(tmp_path):
     record = json.loads(out.read_text())["collision"]
     assert [a["pair"] for a in record["allowed"]] == [["upper_arm_link", "base_link"]]
     assert ["base_link_0", "upper_arm_link_0"] not in record["pairs"]
-    robot = load_robot("ur5")
+    robot = named_robot("ur5")
     checker = clearance_checker(robot, record)
     assert ("base_link_0", "upper_arm_link_0") not in checker.pair_names
     assert ("base_link_0", "upper_arm_link_0") in clearance_checker(robot).pair_names

@@ -11,6 +11,7 @@ those inside functions and under ``TYPE_CHECKING`` too).
 from __future__ import annotations
 
 import ast
+import functools
 from pathlib import Path
 
 import pytest
@@ -20,9 +21,17 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def imports_of(path: Path) -> list[tuple[int, str]]:
     """(line, module) of every import in a file, relative imports made absolute."""
-    tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
-    package = ".".join(path.relative_to(ROOT).with_suffix("").parts[:-1])
+    return list(_scan(path.read_text(encoding="utf-8"), str(path))[0])
+
+
+@functools.cache
+def _scan(text: str, filename: str) -> tuple[tuple[tuple[int, str], ...], tuple[str, ...]]:
+    """A file's imports (as ``imports_of``) and the ``a.b`` of each absolute ``from a import
+    b``, by the file's text (so a changed or planted file is read again)."""
+    tree = ast.parse(text, filename=filename)
+    package = ".".join(Path(filename).relative_to(ROOT).with_suffix("").parts[:-1])
     found = []
+    names = []
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
             found += [(node.lineno, alias.name) for alias in node.names]
@@ -32,7 +41,9 @@ def imports_of(path: Path) -> list[tuple[int, str]]:
                 base = package.split(".")[: len(package.split(".")) - node.level + 1]
                 module = ".".join([*base, module]) if module else ".".join(base)
             found.append((node.lineno, module))
-    return found
+            if node.module and not node.level:
+                names += [f"{node.module}.{alias.name}" for alias in node.names]
+    return tuple(found), tuple(names)
 
 
 # identification's subpackages, lowest first (docs/design/architecture.md)
@@ -130,11 +141,9 @@ def import_graph(folders: tuple[str, ...] = ("identification", "hubo_arm", "cont
     for path in paths:
         name = module_name(path)
         deps = set()
-        tree = ast.parse(path.read_text(encoding="utf-8"))
-        deps.update(module for _, module in imports_of(path))
-        for node in ast.walk(tree):
-            if isinstance(node, ast.ImportFrom) and node.module and not node.level:
-                deps.update(f"{node.module}.{alias.name}" for alias in node.names)
+        found, names = _scan(path.read_text(encoding="utf-8"), str(path))
+        deps.update(module for _, module in found)
+        deps.update(names)
         graph[name] = {d for d in deps if d in modules and d != name}
     return graph
 

@@ -18,7 +18,7 @@ from hubo_arm.hubo.data import CHAIN, PALM_CENTER, PALM_MASS
 from hubo_arm.hubo.dh_table import B1, B2, B3, dh_inertias, hubo_dh
 from hubo_arm.robot import HUBO_URDF, load_robot
 from identification.regressor.parameters import standard_parameters
-from tests.conftest import ROOT, run_cli
+from tests.conftest import ROOT, named_robot, run_cli
 from tests.fuzz_cases import two_link_text
 
 DATA_SHEET = ROOT.parent / "shared" / "reference" / "hubo_arm_data.md"
@@ -164,7 +164,7 @@ def test_derivation_from_axes_reproduces_the_hubo_table(hubo) -> None:
 
 
 def test_derivation_from_axes_works_for_panda_and_ur5(panda) -> None:
-    for robot in (panda, load_robot("ur5")):
+    for robot in (panda, named_robot("ur5")):
         points, directions = axes_at_zero(robot.model)
         data = robot.model.createData()
         rng = np.random.default_rng(3)

@@ -20,6 +20,7 @@ from identification.regressor.base_parameters import compute_base_parameters, ra
 from identification.regressor.observation import ColumnSet, observation_matrix
 from identification.streaming.reduction import reduce_dense
 from identification.urdf.export import check_exportable, split_parameters
+from tests.conftest import named_robot
 
 
 def random_consistent_inertia(rng: np.random.Generator) -> np.ndarray:
@@ -237,9 +238,8 @@ def test_noise_free_panda_base_projection_equals_ols(panda):
 
 @pytest.fixture(scope="module")
 def ur5():
-    from hubo_arm.robot import load_robot
 
-    return load_robot("ur5")
+    return named_robot("ur5")
 
 
 def payload_problem(robot, payload: float, noise: float, seed: int) -> dict:
@@ -265,9 +265,8 @@ def payload_problem(robot, payload: float, noise: float, seed: int) -> dict:
 
 @pytest.fixture(scope="module")
 def kinova():
-    from hubo_arm.robot import load_robot
 
-    return load_robot("kinova")
+    return named_robot("kinova")
 
 
 def test_a_payload_the_prior_lacks_does_not_empty_a_light_link(kinova):

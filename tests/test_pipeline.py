@@ -18,6 +18,7 @@ from hubo_arm.cli import main
 from hubo_arm.pipeline import LAYOUT, run_pipeline
 from hubo_arm.report import CLASS_LABELS, POOR_NORMALISED_RMS
 from hubo_arm.viewer import unpack_commands
+from tests.conftest import named_robot
 
 REL = 1e-5  # the report prints 6 significant digits
 
@@ -368,10 +369,9 @@ def test_quick_samples_scale_with_the_base_parameters(hubo):
         PipelineSettings,
         identified_base_count,
     )
-    from hubo_arm.robot import load_robot
     from identification.regressor.observation import observation_matrix
 
-    for robot in (hubo, load_robot("panda")):
+    for robot in (hubo, named_robot("panda")):
         default = PipelineSettings.for_run(profile=robot.profile)
         n_base = identified_base_count(robot, default.identify)
         rng = np.random.default_rng(0)
