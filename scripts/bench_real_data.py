@@ -44,6 +44,7 @@ from bench_common import ROOT, add_output_options, machine_info, progress, repor
 import argparse
 import json
 import os
+import re
 import tempfile
 import time
 from pathlib import Path
@@ -417,6 +418,17 @@ def validation_check(robot: Robot, fit_path: Path, check_columns: dict[str, np.n
     return out
 
 
+def urdf_joint_friction(urdf: Path, joints: list[str]) -> tuple[np.ndarray, np.ndarray]:
+    """Per joint the URDF's ``<dynamics damping friction>`` (N m s/rad, N m; 0 when absent),
+    read with ElementTree (an oracle independent of the toolkit's reader)."""
+    import xml.etree.ElementTree as ElementTree
+
+    found = {j.get("name"): j.find("dynamics") for j in ElementTree.parse(urdf).iter("joint")}
+    values = [(float(found[n].get("damping", 0.0)), float(found[n].get("friction", 0.0)))
+              if found.get(n) is not None else (0.0, 0.0) for n in joints]
+    return np.array([v[0] for v in values]), np.array([v[1] for v in values])
+
+
 def kuka_check(folder: Path, say) -> dict[str, Any] | None:
     """The KUKA LWR4+ recordings: identified on 2 and 3 with two settings (the defaults;
     the accelerations not given), validated with the nominal URDF on 1: the same samples
@@ -439,6 +451,12 @@ def kuka_check(folder: Path, say) -> dict[str, Any] | None:
                      coulomb_speed=noise_rule_speed(robot, fit, columns=columns))
     result = run_validate(robot, [paths["default"], paths["velocities_only"], "nominal"],
                           KUKA / "measurements_1.npz", columns=KUKA_MAP)
+    # the README's nominal is the URDF's inertials alone; validate's nominal also reads the
+    # URDF's <dynamics damping friction>: scored again on a copy without those tags
+    bare = folder / "kuka_lwr4_inertials_only.urdf"
+    bare.write_text(re.sub(r"<dynamics[^>]*/>", "", (KUKA / "kuka_lwr4.urdf").read_text()))
+    bare_result = run_validate(load_robot(str(bare)), ["nominal"], KUKA / "measurements_1.npz",
+                               columns=KUKA_MAP)
     with np.load(KUKA / "measurements_1.npz") as raw:
         q, dq, ddq, tau = (raw[k] for k in ("positions", "velocities", "accelerations",
                                             "torques"))
@@ -448,12 +466,19 @@ def kuka_check(folder: Path, say) -> dict[str, Any] | None:
     data = robot.model.createData()
     rnea = np.array([pin.rnea(robot.model, data, q[k], dq[k], ddq[k])
                      for k in range(q.shape[0])])
+    damping, coulomb = urdf_joint_friction(KUKA / "kuka_lwr4.urdf", robot.joint_names)
     models = []
-    for model in result.to_json()["models"]:
-        key = "velocities_only" if model["name"] == "kuka_velocities_only" else \
-            "default" if model["name"] == "kuka_default" else "nominal"
-        plain = rnea if key == "nominal" else plain_prediction(
-            robot.model, json.loads(paths[key].read_text()), q, dq, ddq)
+    bare_model = {**bare_result.to_json(), "name": "nominal_inertials_only"}
+    for model in [*result.to_json()["models"], bare_model]:
+        key = {"kuka_velocities_only": "velocities_only", "kuka_default": "default",
+               "nominal_inertials_only": "nominal"}.get(model["name"], "nominal_with_tags")
+        if key == "nominal":
+            plain = rnea
+        elif key == "nominal_with_tags":  # the URDF's tags: viscous, Coulomb with a hard sign
+            plain = rnea + damping * dq + coulomb * np.sign(dq)
+        else:
+            plain = plain_prediction(robot.model, json.loads(paths[key].read_text()), q, dq,
+                                     ddq)
         scores = plain_scores(tau, plain, moving)
         got = model["overall"]["normalised_rms"]
         want = scores["all"]["normalised_rms"]
@@ -461,9 +486,9 @@ def kuka_check(folder: Path, say) -> dict[str, Any] | None:
                        "n_samples": model["overall"]["n_samples"] // robot.nv,
                        "overall": model["overall"], "plain": scores,
                        "normalised_rms_difference": abs(got - want) / want,
-                       "readme_pooled_rms": KUKA_README[key],
-                       "readme_difference": model["overall"]["rms_error"] / KUKA_README[key]
-                       - 1.0})
+                       "readme_pooled_rms": KUKA_README.get(key),
+                       "readme_difference": None if key not in KUKA_README else
+                       model["overall"]["rms_error"] / KUKA_README[key] - 1.0})
     out = {"rows": int(q.shape[0]), "n_samples": result.n_samples,
            "states": result.states["derivatives"], "models": models}
     out["same_samples"] = bool(all(m["n_samples"] == q.shape[0] for m in models)
@@ -472,7 +497,8 @@ def kuka_check(folder: Path, say) -> dict[str, Any] | None:
     # against the README's (the same measured torque: the ratio of normalised RMS is that
     # of the pooled RMS)
     out["within_target"] = bool(all(m["normalised_rms_difference"] <= RELATIVE_TARGET
-                                    and abs(m["readme_difference"]) <= RELATIVE_TARGET
+                                    and (m["readme_difference"] is None
+                                         or abs(m["readme_difference"]) <= RELATIVE_TARGET)
                                     for m in models))
     say(f"bench_real_data: KUKA validation: {result.n_samples} of {q.shape[0]} rows, "
         + ", ".join(f"{m['name']} {m['overall']['rms_error']:.4g} N m (README "
@@ -1058,7 +1084,9 @@ def validation_markdown(result: dict[str, Any]) -> list[str]:
         "recordings 2 and 3 with the former defaults, given (5 Hz, Coulomb speed 3 x the "
         "velocity noise; dq_ and ddq_ as recorded) and with the "
         "accelerations not given (states estimated from the velocities, 5 Hz), validated "
-        "with the nominal URDF on recording 1 "
+        "with the nominal URDF on recording 1 (`nominal`: its inertials and its "
+        "<dynamics damping friction> tags, as validate reads it; `nominal_inertials_only`: "
+        "a copy without those tags, the README's setting) "
         f"({kuka['rows']} rows; validate's states: {kuka['states']}, the recorded ones). "
         "'Plain numpy' is the benchmark's predictor on the raw arrays of the NPZ (not read "
         "by the toolkit); 'README' the pooled RMS the data's README gives for the same "
@@ -1070,7 +1098,9 @@ def validation_markdown(result: dict[str, Any]) -> list[str]:
     ]
     for m in kuka["models"]:
         lines.append(f"| {m['name']} | {m['n_samples']} | {fmt(m['overall']['rms_error'])} "
-                     f"| {m['readme_pooled_rms']} | {100 * m['readme_difference']:+.2f} % "
+                     f"| {m['readme_pooled_rms'] or '-'} | "
+                     + ("-" if m["readme_difference"] is None
+                        else f"{100 * m['readme_difference']:+.2f} %") + " "
                      f"| {fmt(m['overall']['normalised_rms'])} "
                      f"| {fmt(m['plain']['all']['normalised_rms'])} "
                      f"| {m['normalised_rms_difference']:.2g} "
