@@ -423,7 +423,8 @@ def urdf_joint_friction(urdf: Path, joints: list[str]) -> tuple[np.ndarray, np.n
     read with ElementTree (an oracle independent of the toolkit's reader)."""
     import xml.etree.ElementTree as ElementTree
 
-    found = {j.get("name"): j.find("dynamics") for j in ElementTree.parse(urdf).iter("joint")}
+    found = {j.get("name"): j.find("dynamics")  # the robot's own joints, not transmissions'
+             for j in ElementTree.parse(urdf).getroot().findall("joint")}
     values = [(float(found[n].get("damping", 0.0)), float(found[n].get("friction", 0.0)))
               if found.get(n) is not None else (0.0, 0.0) for n in joints]
     return np.array([v[0] for v in values]), np.array([v[1] for v in values])
