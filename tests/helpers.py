@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from hubo_arm.robot import Robot
 from identification.regressor.base_parameters import compute_base_parameters
@@ -37,3 +40,18 @@ def truth_params(robot: Robot, seed: int = 0) -> dict[str, Any]:
         "residual_rms": [0.0] * robot.nv,
         "n_samples": 0,
     }
+
+
+KUKA_ARRAYS = (("q", "positions"), ("dq", "velocities"), ("ddq", "accelerations"),
+               ("tau", "torques"))
+
+
+def kuka_flat_columns(path: Path, joints: list[str]) -> dict[str, np.ndarray]:
+    """A KUKA LWR4+ NPZ of N x 7 arrays (joint k in column k) as the toolkit's 1-D columns
+    of ``joints`` (``t`` as stamped), written by hand: the oracle of the column maps."""
+    every = [f"lwr_{k}_joint" for k in range(7)]
+    with np.load(path) as archive:
+        flat = {"t": archive["times"]}
+        for prefix, key in KUKA_ARRAYS:
+            flat.update({f"{prefix}_{j}": archive[key][:, every.index(j)] for j in joints})
+    return flat

@@ -18,6 +18,7 @@ from identification.logs.column_map import parse_column_map
 from identification.logs.log_import import import_log, parse_data_spec
 from identification.logs.measurement import simulate_log, write_columns
 from identification.trajectories.fourier import FourierTrajectory
+from tests.helpers import kuka_flat_columns
 
 ROOT = Path(__file__).resolve().parents[1]
 KUKA = next((folder / "shared" / "data" / "kuka_lwr4" for folder in ROOT.parents
@@ -79,14 +80,7 @@ def test_kuka_wrist_reads_columns_four_to_six(tmp_path):
     every = [f"lwr_{k}_joint" for k in range(7)]
     wrist = every[4:]
     path = KUKA / "measurements_2.npz"
-    with np.load(path) as archive:
-        arrays = {k: archive[k] for k in ("times", "positions", "velocities", "accelerations",
-                                          "torques")}
-    flat = {"t": arrays["times"]}
-    for prefix, key in (("q", "positions"), ("dq", "velocities"), ("ddq", "accelerations"),
-                        ("tau", "torques")):
-        flat.update({f"{prefix}_{j}": arrays[key][:, every.index(j)] for j in wrist})
-    np.savez(tmp_path / "wrist.npz", **flat)
+    np.savez(tmp_path / "wrist.npz", **kuka_flat_columns(path, wrist))
     mapped, summary = import_log(path, wrist, column_map=parse_column_map(KUKA_MAP),
                                  order=every)
     plain, _ = import_log(tmp_path / "wrist.npz", wrist)

@@ -21,6 +21,7 @@ from identification.logs.log_import import (
 )
 from identification.logs.measurement import JointFriction, simulate_log, write_columns
 from identification.trajectories.fourier import FourierTrajectory
+from tests.helpers import kuka_flat_columns
 
 ROOT = Path(__file__).resolve().parents[1]
 KUKA = next((folder / "shared" / "data" / "kuka_lwr4" for folder in ROOT.parents
@@ -141,18 +142,12 @@ def test_the_kuka_recordings_load_with_one_map_and_equal_their_columns(tmp_path)
     same numbers written as 1-D columns by hand, bit for bit; their times start at 0."""
     joints = [f"lwr_{k}_joint" for k in range(7)]
     path = KUKA / "measurements_1.npz"
-    with np.load(path) as archive:
-        arrays = {k: archive[k] for k in ("times", "positions", "velocities", "accelerations",
-                                          "torques")}
-    flat = {"t": arrays["times"]}
-    for prefix, key in (("q", "positions"), ("dq", "velocities"), ("ddq", "accelerations"),
-                        ("tau", "torques")):
-        flat.update({f"{prefix}_{j}": arrays[key][:, k] for k, j in enumerate(joints)})
+    flat = kuka_flat_columns(path, joints)
     np.savez(tmp_path / "flat.npz", **flat)
     mapped = import_log(path, joints, column_map=parse_column_map(KUKA_MAP))
     assert_same_import(mapped, import_log(tmp_path / "flat.npz", joints))
     segments, summary = mapped
-    assert summary["time_origin_s"] == float(arrays["times"][0]) > 1e9
+    assert summary["time_origin_s"] == float(flat["t"][0]) > 1e9
     assert abs(segments[0].t[0]) < 0.01 and 24 < segments[-1].t[-1] < 26
     window = import_log(f"{path}@2:10", joints, column_map=parse_column_map(KUKA_MAP))
     assert 2 <= window[0][0].t[0] < 2.01 and 9.99 < window[0][-1].t[-1] <= 10
