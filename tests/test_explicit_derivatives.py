@@ -156,3 +156,20 @@ def test_upsampling_keeps_the_stds(hubo, logs, tmp_path, capsys, log, options):
     assert np.all(np.abs(ratio - 1.0) < 0.15), (ratio.min(), ratio.max())
     # the estimate is the same within its std
     assert np.all(np.abs(_values(up) - _values(own)) < std_own)
+
+
+def test_payload_warns_about_a_given_cutoff_on_measured_accelerations(hubo, logs, tmp_path):
+    """payload, like identify: a --cutoff given on a log whose accelerations are measured is
+    not applied, and says so once; read from the params file it is not warned about."""
+    from hubo_arm.stages.payload import run_payload
+
+    params = tmp_path / "params.json"
+    run_identify(hubo, logs["full"], params, **GIVEN)
+    for given, expected in ((7.0, 1), (None, 0)):
+        said: list[str] = []
+        run_payload(hubo, params, logs["full"], tmp_path / f"payload_{given}.json",
+                    cutoff=given, warn=said.append)
+        unused = [line for line in said if "not applied to" in line]
+        assert len(unused) == expected
+        assert all("cut-off 7 Hz" in line and "--velocity-source positions" in line
+                   for line in unused)

@@ -126,3 +126,23 @@ def test_the_kuka_logs_raise_no_sensor_warning():
         logs = import_logs([KUKA / f"measurements_{run}.npz"], joints,
                            column_map=parse_column_map(KUKA_MAP))
         assert sensor_warnings(logs) == [], run
+
+
+@pytest.mark.parametrize("scale", [1.0, -1.0, 2.0])
+def test_accelerations_that_disagree_with_the_velocities(hubo, tmp_path, scale):
+    """Measured ddq_ (the true accelerations with noise) against the derivative of dq_:
+    as logged no warning; a flipped sign or a factor of 2 on one joint is named, with its
+    gain."""
+    log = _log(hubo)
+    rng = np.random.default_rng(8)
+    ddq = _trajectory(hubo).evaluate(log["t"])[2] + 0.05 * rng.standard_normal(
+        (len(log["t"]), hubo.nv))
+    ddq[:, 1] *= scale
+    log |= {f"ddq_{j}": ddq[:, k] for k, j in enumerate(hubo.joint_names)}
+    lines = _warnings(hubo, log, tmp_path)
+    if scale == 1.0:
+        assert lines == []
+        return
+    assert len(lines) == 1 and f"column ddq_{hubo.joint_names[1]} disagrees" in lines[0]
+    gain = float(lines[0].split("gain ")[1].split(" ")[0])
+    assert abs(gain - scale) < 0.1

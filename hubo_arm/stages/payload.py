@@ -33,6 +33,7 @@ from hubo_arm.robot import Robot
 from hubo_arm.settings import is_number, with_changes
 from hubo_arm.stages.log_reading import LogSettings, ReadLogs, data_specs, data_text, read_logs
 from hubo_arm.stages.params_robot import params_robot
+from hubo_arm.stages.settings_choice import unused_cutoff
 from identification.errors import InputError
 from identification.io.atomic import OutputSet
 from identification.io.provenance import check_outputs, inputs_record
@@ -232,6 +233,9 @@ def run_payload(
     say(f"payload: {robot.name}, unloaded parameters of {params_path} (method "
         f"{params.method or '?'}), payload at {frame}")
     logs = read_logs(robot, specs, s.log, cutoff, s.decimate, say)
+    unused = unused_cutoff(logs, s.cutoff)  # a --cutoff given, on measured accelerations
+    if unused:
+        warn(unused)
     system = reduce_logs(robot, params, logs, s, cutoff, say, verbose=progress is not None)
     found, scale = estimate(robot, params, system, frame, s)
     result = payload_result(robot, params, specs, s, logs, cutoff, found, scale, out_path,

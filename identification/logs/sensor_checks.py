@@ -3,7 +3,8 @@
 * A torque column (``tau_``, or ``current_`` turned into torque) that is constant over a
   whole file (to 1e-12 of its magnitude: all zeros, a frozen value) is no sensor reading:
   a working sensor on a robot that moves shows at least its own noise.
-* Measured velocities ``dq_`` against the derivative of the positions ``q_``: both are
+* Measured velocities ``dq_`` against the derivative of the positions ``q_`` (and measured
+  accelerations ``ddq_`` against that of ``dq_``, the same way): both are
   low-passed at ``CHECK_CUTOFF`` (Hz, below the log's Nyquist frequency), where the motion
   lives and the noise is small. A joint is flagged when the two disagree grossly, i.e. the
   RMS of their difference is more than half the motion's RMS (``GROSS``: a factor of 2 in
@@ -45,17 +46,20 @@ def _constant(columns: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
     return high - low <= CONSTANT * scale, columns[0][0]
 
 
-def _velocity_mismatch(segments: list) -> tuple[np.ndarray, ...] | None:
-    """Per joint over the segments with measured velocities: RMS of (measured - derived)
-    velocity, RMS of the motion (the larger of the two), RMS of the noise both carry (rad/s),
-    the gain of measured on derived, and the cut-off (Hz); None without dq_ to check. One
-    joint at a time: the memory beyond the log is a few columns."""
+def _derivative_mismatch(segments: list, measured: str = "dq", of: str = "q"
+                         ) -> tuple[np.ndarray, ...] | None:
+    """Per joint over the segments with the ``measured`` derivative (``dq`` or ``ddq``):
+    RMS of (measured - derived from ``of``), RMS of the motion (the larger of the two), RMS
+    of the noise both carry (per s), the gain of measured on derived, and the cut-off
+    (Hz); None without that column to check. One joint at a time: the memory beyond the
+    log is a few columns."""
     n_joints = segments[0].n_joints
     sums = np.zeros((6, n_joints))  # diff^2, measured^2, derived^2, cross, noise^2, weight
     cutoff = None
     for segment in segments:
         n = segment.n_samples
-        if segment.dq is None or n < 16 * (DEFAULT_ORDER + 1):
+        if getattr(segment, measured) is None or getattr(segment, of) is None \
+                or n < 16 * (DEFAULT_ORDER + 1):
             continue
         try:
             rate = sampling_rate(segment.t, segment.source)
@@ -66,11 +70,11 @@ def _velocity_mismatch(segments: list) -> tuple[np.ndarray, ...] | None:
         edge = min(int(np.ceil(3 * rate / cut)), n // 4)
         kept = slice(edge, n - edge)
         for j in range(n_joints):
-            q, dq = segment.q[:, j:j + 1], segment.dq[:, j:j + 1]
-            m = lowpass(dq, rate, cut)[kept, 0]
-            d = lowpass(np.gradient(q, segment.t, axis=0), rate, cut)[kept, 0]
-            noise = (filtered_noise_std(dq, rate, cut, DEFAULT_ORDER, 0)[0] ** 2
-                     + filtered_noise_std(q, rate, cut, DEFAULT_ORDER, 1)[0] ** 2)
+            x, y = getattr(segment, of)[:, j:j + 1], getattr(segment, measured)[:, j:j + 1]
+            m = lowpass(y, rate, cut)[kept, 0]
+            d = lowpass(np.gradient(x, segment.t, axis=0), rate, cut)[kept, 0]
+            noise = (filtered_noise_std(y, rate, cut, DEFAULT_ORDER, 0)[0] ** 2
+                     + filtered_noise_std(x, rate, cut, DEFAULT_ORDER, 1)[0] ** 2)
             sums[:, j] += (np.sum((m - d) ** 2), np.sum(m**2), np.sum(d**2), np.sum(m * d),
                            m.shape[0] * noise, m.shape[0])
     weight = sums[5]
@@ -100,23 +104,34 @@ def sensor_warnings(logs: LogImport) -> list[str]:
                          f"{'N m' if torque == 'tau' else 'N m after the drive gain'} over all "
                          f"{rows} rows): a dead or disconnected sensor? the equations of "
                          f"{names[j]} fit it")
-        found = _velocity_mismatch(segments)
+        lines += _mismatch_lines(where, names, segments)
+    return lines
+
+
+def _mismatch_lines(where: str, names: list[str], segments: list) -> list[str]:
+    """The warnings of measured dq_ against q_ and measured ddq_ against dq_ (a stuck
+    position sensor named as such)."""
+    lines = []
+    for measured, of in (("dq", "q"), ("ddq", "dq")):
+        found = _derivative_mismatch(segments, measured, of)
         if found is None:
             continue
         diff, motion, noise, gain, cutoff = found
-        still, position = _constant([s.q for s in segments])
+        still, value = _constant([getattr(s, of) for s in segments])
         bad = (diff > GROSS * motion) & (diff > NOISE_SIGMAS * noise)
         for j in np.flatnonzero(bad):
             if still[j]:
-                lines.append(f"{where}: column q_{names[j]} is constant ({position[j]:.6g}) "
-                             f"while dq_{names[j]} moves (RMS {motion[j]:.3g} rad/s below "
-                             f"{cutoff:g} Hz): a stuck position sensor?")
+                lines.append(f"{where}: column {of}_{names[j]} is constant ({value[j]:.6g}) "
+                             f"while {measured}_{names[j]} moves (RMS {motion[j]:.3g} per s "
+                             f"below {cutoff:g} Hz): a stuck "
+                             f"{'position' if of == 'q' else 'velocity'} sensor?")
                 continue
-            lines.append(f"{where}: column dq_{names[j]} disagrees with the derivative of "
-                         f"q_{names[j]}: RMS difference {diff[j]:.3g} against {motion[j]:.3g} of "
-                         f"motion below {cutoff:g} Hz and {noise[j]:.3g} of noise (per s), gain "
-                         f"{gain[j]:.3g} where 1 is expected: wrong sign, units, or a stuck "
-                         "sensor? (--velocity-source positions does not use dq_)")
+            lines.append(f"{where}: column {measured}_{names[j]} disagrees with the derivative "
+                         f"of {of}_{names[j]}: RMS difference {diff[j]:.3g} against "
+                         f"{motion[j]:.3g} of motion below {cutoff:g} Hz and {noise[j]:.3g} of "
+                         f"noise (per s), gain {gain[j]:.3g} where 1 is expected: wrong sign, "
+                         f"units, or a stuck sensor? (--velocity-source positions does not use "
+                         f"dq_ or ddq_)")
     return lines
 
 
