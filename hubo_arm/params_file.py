@@ -80,18 +80,24 @@ class ParamsFile:
                 and isinstance(entry.get("position"), (int, float))}
         return pose or None
 
+    def loaded_robot(self, robot: Robot | str | os.PathLike | None = None) -> Robot:
+        """The robot the parameters belong to, not yet checked: the given one, or loaded
+        (the given name or path, else the file's ``robot``) with the file's joints, those
+        locked where identify locked them (``lock_pose``)."""
+        if isinstance(robot, Robot):
+            return robot
+        name = self.robot if robot is None else os.fspath(robot)
+        if not name:
+            raise HuboArmError(f"{self.path}: no 'robot' key; give the robot (--robot)")
+        try:
+            return load_robot(str(name), joints=self.joint_names, lock_pose=self.lock_pose)
+        except HuboArmError as exc:
+            raise HuboArmError(f"{self.path}: its joints do not fit robot '{name}': {exc}") \
+                from exc
+
     def load_robot(self, robot: Robot | str | None = None) -> Robot:
         """The robot the parameters belong to (the given one, checked, or the file's)."""
-        if robot is None:
-            if not self.robot:
-                raise HuboArmError(f"{self.path}: no 'robot' key; give the robot (--robot)")
-            robot = self.robot
-        if not isinstance(robot, Robot):
-            try:
-                robot = load_robot(robot, joints=self.joint_names, lock_pose=self.lock_pose)
-            except HuboArmError as exc:
-                raise HuboArmError(f"{self.path}: its joints do not fit robot '{robot}': {exc}") \
-                    from exc
+        robot = self.loaded_robot(robot)
         self.check_robot(robot)
         return robot
 

@@ -222,6 +222,10 @@ def test_params_json_records_the_lock_pose(tmp_path):
 
     again = read_params(tmp_path / "params.json").load_robot(None)
     assert {j: round(v, 3) for j, v in again.locked_at.items()} == pose
+    from hubo_arm.stages.params_robot import params_robot  # export, validate, payload
+
+    used = params_robot(read_params(tmp_path / "params.json"), None, print, "export")
+    assert {j: round(v, 3) for j, v in used.locked_at.items()} == pose
     q = np.array([0.1, -0.2, 0.3, 0.5])
     zero = np.zeros(4)
     assert np.allclose(pin.rnea(again.model, again.model.createData(), q, zero, zero),

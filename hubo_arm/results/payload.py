@@ -74,6 +74,22 @@ class PayloadResult(Record):
     path: Path | None = not_in_file()
     seconds: float | None = not_in_file(compare=False)
 
+    def check_usable(self, path: str | Path, joint_names: list[str], robot_name: str,
+                     without: str) -> None:
+        """Raise ``HuboArmError`` unless this payload can be attached to the robot of
+        ``joint_names``: it must say a payload is detectable (``without``: how to run the
+        stage with none) and be estimated for those joints."""
+        from hubo_arm.errors import HuboArmError
+
+        if not self.payload_detectable:
+            raise HuboArmError(f"{path}: no payload detectable at {self.frame} "
+                               f"({self.no_payload_reason or 'see the file'}): {without}",
+                               file=str(path))
+        if list(self.joint_names) != list(joint_names):
+            raise HuboArmError(f"{path}: the payload was estimated for joints "
+                               f"{', '.join(self.joint_names)}; robot {robot_name} has "
+                               f"{', '.join(joint_names)}", file=str(path))
+
     def inertia_values(self) -> tuple[Any, ...]:
         """``(mass, com, inertia)`` as ``identification.payload.inertia.PayloadInertia``
         takes them."""

@@ -718,15 +718,8 @@ def carry_payload(plant: Plant, robot: Robot, payload_path: str | os.PathLike) -
     from identification.payload.inertia import PayloadInertia, attach_payload
 
     payload = PayloadResult.read(payload_path)
-    if not payload.payload_detectable:
-        raise HuboArmError(f"{payload_path}: no payload detectable at {payload.frame} "
-                           f"({payload.no_payload_reason or 'see the file'}): nothing for the "
-                           "plant to carry (control without --payload)",
-                           file=str(payload_path))
-    if list(payload.joint_names) != robot.joint_names:
-        raise HuboArmError(f"{payload_path}: the payload was estimated for joints "
-                           f"{', '.join(payload.joint_names)}; robot {robot.name} has "
-                           f"{', '.join(robot.joint_names)}", file=str(payload_path))
+    payload.check_usable(payload_path, robot.joint_names, robot.name,
+                         "nothing for the plant to carry (control without --payload)")
     mass, com, inertia = payload.inertia_values()
     body = PayloadInertia(float(mass), np.asarray(com, dtype=float),
                           np.asarray(inertia, dtype=float))

@@ -45,14 +45,8 @@ def read_payload(path: str | os.PathLike, robot: Robot, params: ParamsFile,
     from identification.payload.inertia import payload_frame
 
     payload = PayloadResult.read(path)
-    if not payload.payload_detectable:
-        raise HuboArmError(f"{path}: no payload detectable at {payload.frame} "
-                           f"({payload.no_payload_reason or 'see the file'}): nothing to "
-                           "attach to the URDF (export without --payload)", file=str(path))
-    if list(payload.joint_names) != robot.joint_names:
-        raise HuboArmError(f"{path}: the payload was estimated for joints "
-                           f"{', '.join(payload.joint_names)}; robot {robot.name} has "
-                           f"{', '.join(robot.joint_names)}", file=str(path))
+    payload.check_usable(path, robot.joint_names, robot.name,
+                         "nothing to attach to the URDF (export without --payload)")
     try:
         payload_frame(robot.model, payload.frame)
     except ValueError as exc:

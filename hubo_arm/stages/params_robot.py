@@ -16,7 +16,7 @@ from pathlib import Path
 
 from hubo_arm.errors import HuboArmError
 from hubo_arm.params_file import ParamsFile
-from hubo_arm.robot import Robot, load_robot
+from hubo_arm.robot import Robot
 from identification.io.json_file import read_json
 from identification.io.provenance import file_sha256
 from identification.urdf.sidecar import sidecar_path
@@ -73,15 +73,7 @@ def params_robot(params: ParamsFile, robot: Robot | str | os.PathLike | None,
     """The robot to use with ``params`` (the given one, else the file's ``robot``), with
     the file's joints, checked against it; a warning when its URDF is another file than
     the identified one, and a refusal saying so when the base parameters no longer fit."""
-    if not isinstance(robot, Robot):
-        name = params.robot if robot is None else os.fspath(robot)
-        if not name:
-            raise HuboArmError(f"{params.path}: no 'robot' key; give the robot (--robot)")
-        try:
-            robot = load_robot(str(name), joints=params.joint_names)
-        except HuboArmError as exc:
-            raise HuboArmError(f"{params.path}: its joints do not fit robot '{name}': {exc}") \
-                from exc
+    robot = params.loaded_robot(robot)
     difference = urdf_difference(params, robot)
     try:
         params.check_robot(robot)

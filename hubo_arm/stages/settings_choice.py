@@ -100,9 +100,9 @@ def upsampling_notes(imported: LogImport) -> list[str]:
     lines = []
     for summary, native in zip(imported.files, rates, strict=True):
         rate = summary.get("rate_hz")
-        if rate is None or upsampling_ratio(rate, native) == 1.0:
+        ratio = 1.0 if rate is None else upsampling_ratio(rate, native)
+        if ratio == 1.0:
             continue
-        ratio = upsampling_ratio(rate, native)
         lines.append(f"{summary.get('file')}: resampled at {rate:g} Hz, {ratio:.3g}x its own "
                      f"{native:.4g} Hz: the interpolated rows are not independent, so the "
                      f"standard deviations count the log's own samples (variances inflated "

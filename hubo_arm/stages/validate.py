@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import os
 import re
-import sys
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -34,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from hubo_arm.errors import HuboArmError
+from hubo_arm.input_checks import warn_always
 from hubo_arm.params_file import ParamsFile, read_params
 from hubo_arm.results.validate import ValidateResult
 from hubo_arm.robot import Robot, resolve_robot
@@ -250,7 +250,7 @@ def read_models(robot: Robot | str | None, params_paths: list,
     """The robot and every model of ``params_paths`` (files or ``nominal``): the robot is
     the given one or the first file's, and every file must fit it (its joints; another
     URDF than the identified one is a warning, ``stages.params_robot``)."""
-    warn = warn or _stderr_warning
+    warn = warn or warn_always
     say = say or (lambda _msg: None)
     sources = [p if is_nominal(p) else os.fspath(p) for p in params_paths]
     if not sources:
@@ -277,10 +277,6 @@ def read_models(robot: Robot | str | None, params_paths: list,
         models.append(Model(name, source, params, ScoredModel(
             name, params.standard_estimate, params.columns)))
     return robot, models
-
-
-def _stderr_warning(message: str) -> None:
-    print(f"hubo-arm: warning: {message}", file=sys.stderr, flush=True)
 
 
 # ----------------------------------------------------------------------------- the steps

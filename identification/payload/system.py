@@ -9,8 +9,9 @@ joint by ``segments.segment_mask``), but over *all* columns of the observation m
 model plus a payload at a frame plus new friction values, from per-joint triangular
 factors whose size does not grow with the logs.
 
-The same rows are also folded, in time order, into ``JACKKNIFE_BLOCKS`` consecutive
-blocks of samples (``BlockedAccumulator``), each its own small system: the fit's
+The rows are folded, in time order, into ``JACKKNIFE_BLOCKS`` consecutive blocks of
+samples (``physical.blocks.BlockedAccumulator``; the whole system is the blocks
+combined), each its own small system: the fit's
 delete-a-block jackknife (``fit.residual_correlation``) measures how much the payload
 moves between stretches of the logs, which counts a residual that is correlated in time
 (model error, not white noise) where the noise-only covariance does not.
@@ -32,11 +33,12 @@ from identification.logs.segments import (
     segments_velocity_noise,
     torque_above_cutoff,
 )
+from identification.physical.blocks import BlockedAccumulator
 from identification.regressor.base_parameters import BaseParameters
 from identification.regressor.friction import default_min_speed
 from identification.regressor.observation import ColumnSet
 from identification.signal.filters import DEFAULT_CUTOFF
-from identification.streaming.reduction import QRAccumulator, ReducedSystem
+from identification.streaming.reduction import ReducedSystem
 from identification.streaming.stream import (
     Progress,
     ProgressClock,
@@ -73,33 +75,6 @@ MIN_BLOCK_SAMPLES = 10  # fewer per block: no jackknife (one cut-off period at t
 # decimation, 10 samples per period: a block is longer than the filter's own correlation)
 
 
-class BlockedAccumulator(QRAccumulator):
-    """A ``QRAccumulator`` that also folds every batch of rows into the block of
-    consecutive samples it belongs to (``n_blocks`` blocks of ``block_samples`` samples,
-    by the samples counted before the batch)."""
-
-    def __init__(self, n_base: int, n_joints: int, columns: list[np.ndarray],
-                 n_blocks: int, block_samples: int):
-        super().__init__(n_base, n_joints, columns)
-        self.block_samples = max(int(block_samples), 1)
-        self.parts = [QRAccumulator(n_base, n_joints, columns) for _ in range(n_blocks)]
-
-    def _part(self) -> QRAccumulator:
-        return self.parts[min(self.n_samples // self.block_samples, len(self.parts) - 1)]
-
-    def add_joint_rows(self, j: int, rows: np.ndarray) -> None:
-        super().add_joint_rows(j, rows)
-        self._part().add_joint_rows(j, rows)
-
-    def count(self, n_samples: int) -> None:
-        self._part().count(n_samples)
-        super().count(n_samples)
-
-    def block_systems(self) -> list[ReducedSystem]:
-        """The blocks' systems (those that received samples)."""
-        return [part.system() for part in self.parts if part.n_samples]
-
-
 def all_columns(names: list[str]) -> BaseParameters:
     """Every column as its own 'base parameter' (no regrouping)."""
     n = len(names)
@@ -128,8 +103,7 @@ def reduce_loaded(
     n_blocks = JACKKNIFE_BLOCKS if plans.n_samples >= JACKKNIFE_BLOCKS * MIN_BLOCK_SAMPLES \
         else 1
     block_samples = -(-plans.n_samples // n_blocks)
-    accumulator = BlockedAccumulator(plain.n_base, plain.n_joints, plain.columns, n_blocks,
-                                     block_samples)
+    accumulator = BlockedAccumulator(plain, block_samples)  # each row folded once
     pin_data = model.createData()
     total = sum(segments[i].n_samples for i in plans.indices)
     offset = 0

@@ -21,8 +21,8 @@ import numpy as np
 import pinocchio as pin
 
 from identification.regressor.base_parameters import BaseParameters
+from identification.regressor.parameters import N_LINK_PARAMETERS as N_LINK
 
-N_LINK = 10
 DETERMINED_SIGMAS = 3.0  # a negative least eigenvalue this many std below zero is the data's
 MAX_POSES = 64  # poses checked (spread evenly over the samples given)
 
