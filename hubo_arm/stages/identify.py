@@ -691,7 +691,8 @@ def run_identify(
     robot = resolve_robot(robot)
     started = time.perf_counter()
     where = specs[0].text if len(specs) == 1 else f"{len(specs)} data files"
-    choice = choose_settings(robot, import_for_identify(robot, specs, s.log), s, say, warn)
+    choice = choose_settings(robot, import_for_identify(robot, specs, s.log), s, say, warn,
+                             cutoff_given="cutoff" in changes or not ideal)  # not --ideal's
     s, logs = choice.settings, choice.logs
     model = regression_model(robot, s, logs.velocity_noise, say, choice.coulomb_source)
     streamed = stream_data(robot, logs, model, s, where, say, verbose=progress is not None,

@@ -119,12 +119,14 @@ def warn_reading(logs: ReadLogs, imported: LogImport, cutoff: float | None,
 
 
 def choose_settings(robot: Robot, imported: LogImport, s: Any, say: Callable[[str], None],
-                    warn: Callable[[str], None] = warn_always) -> Choice:
+                    warn: Callable[[str], None] = warn_always,
+                    cutoff_given: bool = True) -> Choice:
     """Cross-validate what ``s`` leaves open (None: ``cutoff``, ``coulomb_speed``,
-    ``friction_model``; the cut-off only where derivatives are estimated); ``warn_reading``."""
+    ``friction_model``; the cut-off only where derivatives are estimated); ``warn_reading``
+    (an unused cut-off only when the user gave it, ``cutoff_given``: not a preset's)."""
     reading = DEFAULT_CUTOFF if s.cutoff is None else float(s.cutoff)
     logs = plan_logs(imported, s.log, reading, s.decimate, say)
-    warn_reading(logs, imported, s.cutoff, warn)
+    warn_reading(logs, imported, s.cutoff if cutoff_given else None, warn)
     estimated = [p for p in logs.plans.prepared if p.filtered]
     model_given = s.friction_model is not None or s.friction
     models = (s.resolved_friction_model(),) if model_given else FRICTION_MODELS
