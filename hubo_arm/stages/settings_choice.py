@@ -119,11 +119,9 @@ def warn_reading(logs: ReadLogs, imported: LogImport, cutoff: float | None,
 
 
 def choose_settings(robot: Robot, imported: LogImport, s: Any, say: Callable[[str], None],
-                    warn: Callable[[str], None] = warn_always,
-                    cutoff_given: bool = True) -> Choice:
+                    warn: Callable[[str], None] = warn_always, cutoff_given: bool = True) -> Choice:
     """Cross-validate what ``s`` leaves open (None: ``cutoff``, ``coulomb_speed``,
-    ``friction_model``; the cut-off only where derivatives are estimated); ``warn_reading``
-    (an unused cut-off only when the user gave it, ``cutoff_given``: not a preset's)."""
+    ``friction_model``; the cut-off where derivatives are estimated); ``warn_reading``."""
     reading = DEFAULT_CUTOFF if s.cutoff is None else float(s.cutoff)
     logs = plan_logs(imported, s.log, reading, s.decimate, say)
     warn_reading(logs, imported, s.cutoff if cutoff_given else None, warn)
