@@ -38,6 +38,7 @@ from hubo_arm.results.validate import ValidateResult
 from hubo_arm.robot import Robot, resolve_robot
 from hubo_arm.settings import settings_dict
 from hubo_arm.signals import signal_name, stop_on_signals
+from hubo_arm.software import software_versions
 from hubo_arm.stages.control import ControlSettings, run_control
 from hubo_arm.stages.excite import ExciteSettings, has_table3, run_excite
 from hubo_arm.stages.export import run_export
@@ -233,7 +234,8 @@ class _Run:
         result = TestTrajectoryResult(
             robot=robot.name, joint_names=robot.joint_names, **trajectory.to_dict(),
             criterion="cond", criterion_value=cond, margins=margins, history=[],
-            generator=generator, seed=seed, path=self.path("validation_trajectory"))
+            generator=generator, seed=seed, software=software_versions(),
+            path=self.path("validation_trajectory"))
         with OutputSet() as out:
             out.json(result.path, result.to_json())
         closest = result.closest_approach

@@ -377,6 +377,9 @@ def _run_details(report: Report, manifest: dict[str, Any], layout: dict[str, str
         "Every stage can be re-run alone on the files of the one before with its "
         "`hubo-arm <stage>` subcommand."
     ))
+    versions = _software_versions(report.root, layout)
+    if len(versions) == 1:
+        report.add(Para(f"Written by {next(iter(versions))}."))
     rows = []
     for name, entry in manifest.get("stages", {}).items():
         seconds = entry.get("seconds")
@@ -785,6 +788,30 @@ def _provenance(report: Report, root: Path, layout: dict[str, str]) -> None:
         report.add(Table(["file", "changed inputs"], rows, anchor="stale-files"))
 
 
+def _software_versions(root: Path, layout: dict[str, str]) -> dict[str, list[str]]:
+    """The stage files of the run by the versions that wrote them (their ``software``, as
+    text), in layout order; files without the record are left out."""
+    seen: dict[str, list[str]] = {}
+    for rel in layout.values():
+        data = read_json(root / rel) if rel.endswith(".json") and (root / rel).is_file() else None
+        software = data.get("software") if isinstance(data, dict) else None
+        if isinstance(software, dict):
+            text = ", ".join(f"{k} {v}" for k, v in software.items())
+            seen.setdefault(text, []).append(rel)
+    return seen
+
+
+def _mixed_software(report: Report, root: Path, layout: dict[str, str]) -> None:
+    """A warning when the stage files were written by different versions (a stage re-run
+    elsewhere: its numbers may differ in the last digits)."""
+    seen = _software_versions(root, layout)
+    if len(seen) > 1:
+        report.add(Heading("Warning: stage files written by different software"))
+        report.add(Table(["versions", "files"], [
+            [versions, ", ".join(f"`{f}`" for f in files)] for versions, files in seen.items()],
+            anchor="software"))
+
+
 def _viewer(report: Report, root: Path, layout: dict[str, str]) -> None:
     pages = [(k, layout[k]) for k in ("view_excitation", "view_control")
              if (root / layout[k]).is_file()]
@@ -864,6 +891,7 @@ def build_report(out_dir: str | os.PathLike) -> Report:
         report.add(Para(f"`pipeline.json` says the run is '{status}': the folder may hold files "
                         "of this run beside files of an earlier one. Re-run the pipeline."))
     _provenance(report, root, layout)
+    _mixed_software(report, root, layout)
     files = RunFiles.read(root, layout)
     _key_results(report, files)
     _excitation(report, files)

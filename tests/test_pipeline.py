@@ -550,6 +550,27 @@ def test_report_warns_about_files_whose_inputs_changed(run, tmp_path):
                                           f"`{copy / LAYOUT['excitation_data']}`"]]
 
 
+def test_report_names_the_software_and_warns_when_stage_files_mix_versions(run, tmp_path):
+    import shutil
+
+    from hubo_arm.report import write_report
+    from hubo_arm.software import software_versions
+
+    out, _, _ = run
+    text = (out / LAYOUT["report_md"]).read_text()
+    assert "Written by " + ", ".join(f"{k} {v}" for k, v in software_versions().items()) in text
+    assert "software" not in md_tables(text)
+    copy = tmp_path / "run"
+    shutil.copytree(out, copy)
+    params_path = copy / LAYOUT["params"]
+    params = json.loads(params_path.read_text())
+    params["software"] = {**params["software"], "numpy": "0.0.1"}  # re-run elsewhere
+    params_path.write_text(json.dumps(params))
+    rows = md_tables(write_report(copy)[0].read_text())["software"][1:]
+    assert len(rows) == 2
+    assert [r[1] for r in rows if "numpy 0.0.1" in r[0]] == [f"`{LAYOUT['params']}`"]
+
+
 def test_control_alone_reproduces_the_pipeline_control_summary(run, tmp_path):
     out, _, _ = run
     pipeline = json.loads((out / LAYOUT["control_identified"] / "summary.json").read_text())

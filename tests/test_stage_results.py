@@ -174,3 +174,29 @@ def test_identify_settings_refuse_what_does_not_apply(tmp_path, capsys):
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1
     assert "option 'epsilon' does not apply to method 'ols'" in err
+
+
+def test_each_stage_file_names_the_software_that_wrote_it(results):
+    import importlib.metadata
+
+    import numpy
+    import scipy
+
+    expected = {"hubo-arm": importlib.metadata.version("hubo-arm"),
+                "pinocchio": importlib.metadata.version("pin"),
+                "numpy": numpy.__version__, "scipy": scipy.__version__}
+    for cls, _result, path in results:
+        if cls is ValidateResult:  # validate records its inputs' software in its own way
+            continue
+        software = json.loads(path.read_text())["software"]
+        assert {k: software[k] for k in expected} == expected, cls.__name__
+        assert software["python"].count(".") == 2
+
+
+def test_a_stage_file_written_before_the_software_record_still_reads(results, tmp_path):
+    cls, _result, path = next(r for r in results if r[0] is IdentifyResult)
+    document = json.loads(path.read_text())
+    del document["software"]
+    older = tmp_path / "params.json"
+    older.write_text(json.dumps(document))
+    assert cls.read(older).software is None

@@ -126,6 +126,8 @@ class ControlResult(Record):
     joint_terms: Json = json_field(omit_none=True, default=None)
     settings: ControlRunSettings
     inputs: tuple[Json, ...]
+    # the versions that wrote the file (hubo_arm.software); None in files written before
+    software: dict[str, str] | None = json_field(omit_none=True, default=None)
     files: dict[str, str]
     plots: tuple[str, ...] | None = json_field(omit_none=True, default=None)
     path: Path | None = not_in_file()

@@ -83,6 +83,8 @@ class ExciteResult(FourierRecord):
     collision: Json
     plot: str | None
     inputs: tuple[Json, ...]
+    # the versions that wrote the file (hubo_arm.software); None in files written before
+    software: dict[str, str] | None = json_field(omit_none=True, default=None)
     # the robot's limits or clearances left, allowed by --allow-limit-violation (None: none)
     limit_violations: Json = json_field(omit_none=True, default=None)
     path: Path | None = not_in_file()
@@ -131,6 +133,8 @@ class TestTrajectoryResult(FourierRecord):
     history: tuple[float | None, ...]
     generator: str
     seed: int
+    # the versions that wrote the file (hubo_arm.software); None in files written before
+    software: dict[str, str] | None = json_field(omit_none=True, default=None)
     path: Path | None = not_in_file()
 
     def summary(self) -> dict[str, Any]:

@@ -98,6 +98,8 @@ class IdentifyResult(Record):
     estimator: Json
     seed: int
     inputs: tuple[Json, ...]
+    # the versions that wrote the file (hubo_arm.software); None in files written before
+    software: dict[str, str] | None = json_field(omit_none=True, default=None)
     links: Json = json_field(omit_none=True, default=None)  # physical only
     plausibility: Json = json_field(omit_none=True, default=None)  # physical only
     # M(q) at the log's poses (identification/regressor/joint_inertia.py)

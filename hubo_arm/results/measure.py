@@ -39,6 +39,8 @@ class MeasureResult(Record):
     seed: int
     trajectory: str
     inputs: tuple[Json, ...]
+    # the versions that wrote the file (hubo_arm.software); None in files written before
+    software: dict[str, str] | None = json_field(omit_none=True, default=None)
     n_samples: int
     duration: float
     with_derivatives: bool

@@ -33,6 +33,8 @@ class PointToPointResult(Record):
     # why this motion (the pipeline's validation motion when random draws failed; None: the
     # point-to-point stage's own)
     generator: str | None = json_field(omit_none=True, default=None)
+    # the versions that wrote the file (hubo_arm.software); None in files written before
+    software: dict[str, str] | None = json_field(omit_none=True, default=None)
     path: Path | None = not_in_file()
 
     @property

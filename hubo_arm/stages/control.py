@@ -61,6 +61,7 @@ from hubo_arm.results.control import (
 )
 from hubo_arm.robot import Robot, resolve_robot
 from hubo_arm.settings import check_choice, with_changes
+from hubo_arm.software import software_versions
 from identification.errors import InputError
 from identification.io.atomic import OutputSet
 from identification.io.json_file import read_json
@@ -893,6 +894,7 @@ def run_control(
     record = run_settings(robot, s, start, controller, gains, sim_rate, begin, motion, payload,
                           plant, noise_std, result.q[0], params_path)
     summary = ControlResult(
+        software=software_versions(),
         **summarize(robot, result, controller, s.convergence_tol, s.seed, payload, plant.model),
         settings=record,
         inputs=inputs_record([params_path, trajectory_path, truth and truth[0], payload_path,

@@ -33,6 +33,7 @@ from hubo_arm.profile import FourierPreset
 from hubo_arm.results.excite import ExciteResult
 from hubo_arm.robot import Robot, resolve_robot
 from hubo_arm.settings import with_changes
+from hubo_arm.software import software_versions
 from identification.errors import DataError, InputError, LimitError, SolverError
 from identification.estimation.estimators import DEFAULT_MAX_CONDITION, equilibrated_condition
 from identification.estimation.estimators import check_conditioning as identify_check
@@ -536,6 +537,7 @@ def excite_result(robot: Robot, s: ExciteSettings, setup: ExcitationSetup, run: 
     """The result of the steps, as traj.json holds it."""
     optimised = s.preset is None
     return ExciteResult(
+        software=software_versions(),
         robot=robot.name, joint_names=robot.joint_names, **run.trajectory.to_dict(),
         criterion=s.criterion, criterion_value=run.value, criterion_samples=s.n_samples,
         criterion_value_identification_rate=run.value_ident, condition_number=cond,

@@ -27,6 +27,7 @@ import numpy as np
 from hubo_arm.results.identify import BaseParameter, IdentifyResult, SettingsSelection
 from hubo_arm.robot import Robot, resolve_robot
 from hubo_arm.settings import baseline, check_choice, is_number, setting_names, with_changes
+from hubo_arm.software import software_versions
 from hubo_arm.stages.log_reading import (
     LogSettings,
     ReadLogs,
@@ -631,6 +632,7 @@ def identify_result(robot: Robot, specs: list[DataSpec], s: IdentifySettings, lo
     entries = base_entries(base, est, truth)
     poorly = [e.name for e in entries if poorly_identified(e.relative_std_percent)]
     return IdentifyResult(
+        software=software_versions(),
         robot=robot_source(robot), joint_names=robot.joint_names, method=s.method,
         friction=columns.viscous or columns.coulomb or columns.offset,
         friction_model=columns.model, coulomb_speed=float(columns.coulomb_speed),

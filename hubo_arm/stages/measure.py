@@ -28,6 +28,7 @@ from hubo_arm.input_checks import check_trajectory_for, clearance_checker, viola
 from hubo_arm.results.measure import MeasureResult
 from hubo_arm.robot import Robot, resolve_robot
 from hubo_arm.settings import baseline, with_changes
+from hubo_arm.software import software_versions
 from identification.errors import DataError, InputError, LimitError
 from identification.io.atomic import OutputSet
 from identification.io.json_file import read_json
@@ -309,6 +310,7 @@ def measure_result(robot: Robot, true_model: Any, s: MeasureSettings,
                    recording: Recording, trajectory_path: str | os.PathLike) -> MeasureResult:
     """The truth sidecar of the recording (its ``data_sha256`` is set when written)."""
     return MeasureResult(
+        software=software_versions(),
         robot=robot_source(robot), joint_names=robot.joint_names,
         standard_names=robot.parameter_names,
         standard_parameters=standard_parameters(true_model),

@@ -24,6 +24,7 @@ from hubo_arm.input_checks import check_trajectory_for, clearance_checker, viola
 from hubo_arm.results.point_to_point import PointToPointResult, motion_fields
 from hubo_arm.robot import Robot, resolve_robot
 from hubo_arm.settings import is_number, with_changes
+from hubo_arm.software import software_versions
 from hubo_arm.stages.measure import robot_source
 from identification.errors import InputError
 from identification.excitation.check import verify_trajectory
@@ -102,6 +103,7 @@ def run_point_to_point(
                                    accel_limit=s.accel_limit,
                                    collision=collision or clearance_checker(robot))
     result = PointToPointResult(
+        software=software_versions(),
         **motion.to_dict(), joint_names=robot.joint_names, robot=robot_source(robot),
         settings={**s.__dict__},
         **motion_fields(limits, margins, collision, s.obstacles),
