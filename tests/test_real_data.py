@@ -709,6 +709,10 @@ def test_cli_point_to_point_and_sample(tmp_path):
     assert result.returncode == 0, result.stderr
     summary = json.loads(result.stdout)
     assert summary["feasible"] and json.loads(motion.read_text())["kind"] == "point-to-point"
+    said = run_cli("point-to-point", "--points", "2", "--rest", "0.5", "--seed", "4",
+                   "--out", str(tmp_path / "p2p_said.json"))  # the one-line summary
+    assert said.returncode == 0, said.stderr
+    assert said.stdout.strip().endswith("within every limit: True")
     csv = tmp_path / "p2p_200hz.csv"
     assert run_cli("sample", "--trajectory", str(motion), "--rate", "200", "--out", str(csv),
                    "--quiet").returncode == 0

@@ -42,11 +42,16 @@ class PointToPointResult(Record):
         """The number of random poses (the first and last pose are the start)."""
         return int(self.settings["points"])
 
+    @property
+    def feasible(self) -> bool:
+        """Every limit held on the dense verification grid."""
+        return bool(self.verification["feasible"])
+
     def summary(self) -> dict[str, Any]:
         """What ``hubo-arm point-to-point --json`` shows."""
         return {"trajectory": None if self.path is None else str(self.path),
                 "points": self.points, "period": self.period,
-                "feasible": bool(self.verification["feasible"]),
+                "feasible": self.feasible,
                 "worst": self.verification["worst"],
                 **({"generator": self.generator} if self.generator else {})}
 
