@@ -108,6 +108,15 @@ class PipelineSettings:
             control = dataclasses.replace(control, duration=0.5)
         return cls(excite=excite, measure=measure, identify=identify, control=control)
 
+    def seeded(self, seed: int) -> PipelineSettings:
+        """These settings with every stage's ``seed`` the run's (the pipeline passes its
+        seed to each stage, so ``pipeline.json`` records the seeds the stages ran with; the
+        validation measurement draws with ``seed + 1``, docs/design/pipeline.md)."""
+        return dataclasses.replace(self, **{name: dataclasses.replace(getattr(self, name),
+                                                                      seed=int(seed))
+                                            for name in ("excite", "measure", "identify",
+                                                         "control")})
+
 
 QUICK_RATE = 50.0  # Hz, the quick run's smallest measuring rate
 # The quick run's small swarm stops once its trajectory is this many times better conditioned
@@ -538,6 +547,7 @@ def run_pipeline(
             settings = PipelineSettings.for_run(
                 quick, ideal=ideal, profile=robot.profile,
                 n_base=identified_base_count(robot, settings.identify))
+    settings = settings.seeded(seed)
     # one writer per run folder (a second pipeline into it gets one line naming this PID);
     # SIGTERM, like Ctrl-C, ends the run as an exception: the manifest says "interrupted"
     with FolderLock(out), stop_on_signals():

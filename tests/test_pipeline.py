@@ -639,6 +639,10 @@ def test_a_run_that_dies_midway_leaves_no_report_and_says_so(tmp_path, monkeypat
     assert not (out / LAYOUT["report_md"]).exists()
     manifest = load(out, "manifest")
     assert manifest["status"] == "failed: killed" and manifest["seed"] == 1
+    # the settings recorded are those the stages ran with: the run's seed, not their default
+    assert {manifest["settings"][k]["seed"] for k in ("excite", "measure", "identify",
+                                                      "control")} == {1}
+    assert load(out, "trajectory")["seed"] == 1
     text = write_report(out)[0].read_text()
     assert "this run did not finish" in text and "failed: killed" in text
 
