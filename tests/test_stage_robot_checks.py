@@ -119,3 +119,17 @@ def test_sample_uses_the_robot_the_trajectory_file_names(tmp_path):
     header = out.read_text().splitlines()[0].split(",")
     assert f"q_{ur5.joint_names[0]}" in header and len(
         [h for h in header if h.startswith("q_")]) == ur5.nv
+
+
+def test_control_checks_the_urdf_as_validate_and_export_do(case, capsys):
+    from hubo_arm.stages.control import run_control
+
+    with pytest.raises(HuboArmError, match="differs from the one identified") as info:
+        run_control(str(case / "longer.urdf"), case / "params.json", duration=0.05,
+                    plots=False, out_dir=case / "control_longer")
+    assert "edited or mixes" not in str(info.value)
+    capsys.readouterr()
+    run_control(str(case / "comment.urdf"), case / "params.json", duration=0.05, plots=False,
+                out_dir=case / "control_comment")
+    warned = [line for line in capsys.readouterr().err.splitlines() if "is not the URDF" in line]
+    assert len(warned) == 1 and "comment.urdf" in warned[0]

@@ -62,6 +62,7 @@ from hubo_arm.results.control import (
 from hubo_arm.robot import Robot, resolve_robot
 from hubo_arm.settings import check_choice, with_changes
 from hubo_arm.software import software_versions
+from hubo_arm.stages.params_robot import params_robot
 from identification.errors import InputError
 from identification.io.atomic import OutputSet
 from identification.io.json_file import read_json
@@ -117,10 +118,13 @@ class InitialParameters:
     joint_values: np.ndarray | None = None  # n values per term, in that order
 
 
-def load_params(path: str | os.PathLike, robot: Robot) -> ParamsFile:
-    """Read ``params.json`` with the shared checked reader and check it fits ``robot``."""
+def load_params(path: str | os.PathLike, robot: Robot,
+                warn: Callable[[str], None] = lambda _m: None) -> ParamsFile:
+    """Read ``params.json`` with the shared checked reader and check it fits ``robot`` as
+    validate and export do (``stages.params_robot``: another URDF than the identified one
+    is ``warn``-ed, and refused naming both when the base parameters no longer fit)."""
     params = read_params(path)
-    params.check_robot(robot)
+    params_robot(params, robot, warn, "control")
     return params
 
 
@@ -697,7 +701,8 @@ def starting_point(robot: Robot, s: ControlSettings,
     """The initial parameters of ``s.init`` in the adapted coordinates, with the params
     file's joint terms appended."""
     params = initial_parameters(robot, s.init, params_path, s.joint_terms)
-    params_file = None if params_path is None else load_params(params_path, robot)
+    params_file = (None if params_path is None
+                   else load_params(params_path, robot, warn_always))  # warned once, here
     theta0, base_indices = params.standard, None
     if s.coordinates == "base":
         if s.init == "cad" or params.base_indices is None:
