@@ -271,3 +271,33 @@ def test_chosen_speed_validates_near_the_best_candidate(robot, tmp_path):
     scores = [m.overall.normalised_rms for m in run_validate(robot, paths, check).models]
     mine = scores[cv.COULOMB_SPEEDS.index(chosen.coulomb_speed)]
     assert mine <= 1.02 * min(scores)
+
+
+def test_a_cutoff_whose_state_noise_biases_the_fit_is_not_chosen(robot, tmp_path):
+    """Positions only, with encoder noise, of a slow motion: differentiated twice, the widest
+    band's accelerations are noisy enough to bias least squares (errors in the regressor)
+    toward a model that predicts only those noisy states well. Each cut-off scored on its own
+    states, the chosen one predicts a held-out run within 2 % of the best candidate cut-off,
+    both as validate scores a noisy log (its states) and on the true states (a log of the
+    same run with exact derivatives and no noise: the parameters themselves)."""
+    from hubo_arm.stages.validate import run_validate
+
+    kwargs = dict(rate=100.0, period=10.0, harmonics=5, friction=_friction(robot, 0.01))
+    noisy = dict(derivatives=False, torque_noise=0.01, position_noise=5e-4)
+    fit = _log(robot, tmp_path / "fit.csv", periods=3, seed=12, **kwargs, **noisy)
+    check = _log(robot, tmp_path / "check.csv", periods=1, seed=13, **kwargs, **noisy)
+    exact = _log(robot, tmp_path / "exact.csv", periods=1, seed=13, **kwargs,
+                 derivatives=True, torque_noise=0.0, position_noise=0.0)
+    chosen = run_identify(robot, fit, tmp_path / "default.json", armature=False)
+    cutoff = chosen.settings_selection.choice("cutoff")
+    assert cutoff.source == "cross-validated" and len(cutoff.candidates) >= 2
+    paths = []
+    for c in cutoff.candidates:
+        paths.append(tmp_path / f"c{c:g}.json")
+        run_identify(robot, fit, paths[-1], armature=False, cutoff=c,
+                     coulomb_speed=chosen.coulomb_speed, friction_model=chosen.friction_model)
+    mine = cutoff.candidates.index(chosen.cutoff)
+    for log in (check, exact):
+        scores = [m.overall.normalised_rms for m in run_validate(robot, paths, log).models]
+        assert scores[mine] <= 1.02 * min(scores), (log.name, scores)
+        assert max(scores) > 1.1 * min(scores), (log.name, scores)  # the noise matters here

@@ -1,4 +1,4 @@
-"""validate, payload and export use the robot given and record it (``robot``, its URDF's
+"""validate, payload, export (and control) use the robot given and record it (``robot``, its URDF's
 SHA-256 in ``inputs``), checked against the URDF params.json was identified with: another
 URDF file is a one-line warning naming both, a URDF whose kinematics no longer fit the
 base parameters a refusal that says the URDF differs, another joint set an error."""

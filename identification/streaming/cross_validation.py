@@ -234,8 +234,9 @@ def residual_energy(system: ReducedSystem, subset: list[int], values: np.ndarray
 class BlockPass:
     """One block through one cut-off candidate: the superset system fitted on (filtered,
     slow samples left out), the one scored on (raw torque, validate's states: the Coulomb
-    speed and friction model are chosen on it) and the one the cut-off is chosen on (the
-    widest band's states; the same object when they are the same states)."""
+    speed and friction model are chosen on it) and the one the cut-off is chosen on (raw
+    torque, this candidate's own states, on rows every candidate keeps; the same object as
+    ``score`` when there is one cut-off)."""
 
     fit: ReducedSystem
     score: ReducedSystem
@@ -449,15 +450,6 @@ def plan_pieces(blocks: Sequence[Sequence[ExperimentData]], cutoff: float | None
     return out
 
 
-def band_cutoff(passes: Sequence[CutoffPass]) -> float | None:
-    """The cut-off whose state estimate the cut-off candidates are scored on: the highest
-    candidate (None with measured derivatives). A state estimate that cuts into the motion
-    makes every cut-off look alike (none can predict what the states lost); the noise the
-    widest band lets in is the same for every candidate."""
-    cutoffs = [p.cutoff for p in passes]
-    return None if None in cutoffs else max(cutoffs)
-
-
 def scoring_cutoff(rate: float) -> float:
     """The cut-off of validate's own state estimate (``DEFAULT_CUTOFF``, validate's default;
     below the highest cut-off a log of ``rate`` Hz allows, as ``cutoff_candidates``) on
@@ -468,11 +460,14 @@ def scoring_cutoff(rate: float) -> float:
     return min(DEFAULT_CUTOFF, 0.4 * rate)
 
 
-def _scored_rows(info: SegmentInfo) -> np.ndarray:
-    """Every ``step``-th kept row of a piece (the fit's own rows when measured)."""
+def _scored_rows(info: SegmentInfo, among: Sequence[SegmentInfo] = ()) -> np.ndarray:
+    """Every ``step``-th kept row of a piece (the fit's own rows when measured); with
+    ``among``, only the rows every one of those plans keeps (a lower cut-off trims more)."""
     step = (max(1, int(info.rate // (SCORE_SAMPLES_PER_PERIOD * DEFAULT_CUTOFF)))
             if info.filtered else info.decimate)
-    return np.arange(info.start, info.stop, step)
+    start = max([info.start, *[a.start for a in among]])
+    stop = min([info.stop, *[a.stop for a in among]])
+    return np.arange(start, stop, step)
 
 
 def reduce_blocks(model: pin.Model, superset: Superset, passes: Sequence[CutoffPass],
@@ -483,9 +478,9 @@ def reduce_blocks(model: pin.Model, superset: Superset, passes: Sequence[CutoffP
     every candidate can filter. Two sets of scored rows, each the same for every candidate
     (every ``step``-th kept row of its state estimate): validate's states (``states``, the
     pieces planned at ``scoring_cutoff``; None: the first pass's) and, when there are
-    several cut-offs, the widest band's (``band_cutoff``). The ``states`` rows are folded
-    in the pass at the same cut-off, else in a pass of their own that builds the regressor
-    of the scored rows only (no regressor filter, no fit)."""
+    several cut-offs, each candidate's own states (on the rows every candidate keeps). The
+    ``states`` rows are folded in the pass at the same cut-off, else in a pass of their own
+    that builds the regressor of the scored rows only (no regressor filter, no fit)."""
     blocks = passes[0].blocks
     everything = list(passes) + ([states] if states is not None else [])
     if any(len(p.blocks) != len(blocks) or [len(b) for b in p.blocks] != [len(b) for b in blocks]
@@ -496,14 +491,14 @@ def reduce_blocks(model: pin.Model, superset: Superset, passes: Sequence[CutoffP
     plans = {p.cutoff: plan_pieces(p.blocks, p.cutoff, decimate) for p in everything}
     usable = [[all(plans[p.cutoff][b][k] is not None for p in everything)
                for k in range(len(block))] for b, block in enumerate(blocks)]
-    band = band_cutoff(passes) if len(passes) > 1 else states.cutoff
+    several = len(passes) > 1
 
-    def rows_of(cutoff: float | None) -> list[list[np.ndarray]]:
-        return [[_scored_rows(plans[cutoff][b][k]) for k in range(len(block)) if usable[b][k]]
-                for b, block in enumerate(blocks)]
+    def rows_of(cutoff: float | None, among: Sequence[CutoffPass] = ()) -> list[list[np.ndarray]]:
+        return [[_scored_rows(plans[cutoff][b][k], [plans[a.cutoff][b][k] for a in among])
+                 for k in range(len(block)) if usable[b][k]] for b, block in enumerate(blocks)]
 
     score_rows = rows_of(states.cutoff)
-    band_rows = score_rows if band == states.cutoff else rows_of(band)
+    own_rows = rows_of(passes[0].cutoff, passes) if several else score_rows
     pattern = nonzero_pattern(model, superset.base, superset.columns)
     base_cols = [np.flatnonzero(row) for row in pattern]
     joint_cols = [np.concatenate([c, [superset.extra_index(j, i)
@@ -516,7 +511,7 @@ def reduce_blocks(model: pin.Model, superset: Superset, passes: Sequence[CutoffP
         return QRAccumulator(superset.n, model.nv, joint_cols)
 
     score_acc = [new() for _ in blocks]
-    band_acc = score_acc if band == states.cutoff else [new() for _ in blocks]
+    own_acc = {p.cutoff: [new() for _ in blocks] if several else score_acc for p in passes}
     order = list(passes)
     if all(p.cutoff != states.cutoff for p in passes):
         order = [states, *order]
@@ -532,8 +527,8 @@ def reduce_blocks(model: pin.Model, superset: Superset, passes: Sequence[CutoffP
                 scored = []
                 if p.cutoff == states.cutoff:
                     scored.append((score_acc[b], score_rows[b][i]))
-                if p.cutoff == band and band != states.cutoff:
-                    scored.append((band_acc[b], band_rows[b][i]))
+                if several and fitted:
+                    scored.append((own_acc[p.cutoff][b], own_rows[b][i]))
                 if fit is None and not scored:
                     continue
                 reduce_piece(model, pin_data, piece, info, superset, channels, fit, scored,
@@ -547,8 +542,9 @@ def reduce_blocks(model: pin.Model, superset: Superset, passes: Sequence[CutoffP
                 f"{'measured' if p.cutoff is None else f'{p.cutoff:g} Hz'} done"
                 + ("" if fitted else " (validate's states only)"))
     score = [a.system() for a in score_acc]
-    band_systems = score if band_acc is score_acc else [a.system() for a in band_acc]
-    return {p.cutoff: [BlockPass(f, score[b], band_systems[b])
+    own = {c: score if accs is score_acc else [a.system() for a in accs]
+           for c, accs in own_acc.items()}
+    return {p.cutoff: [BlockPass(f, score[b], own[p.cutoff][b])
                        for b, f in enumerate(fits[p.cutoff])] for p in passes}
 
 
@@ -626,10 +622,10 @@ def cross_validate(passes: dict[float | None, list[BlockPass]], superset: Supers
     subsets = {c: superset.subset(c) for c in grid}
     sums = {name: ({c: 0.0 for c in grid}, {c: 0.0 for c in grid})
             for name in (("score", "band") if several else ("score",))}
-    held = {name: [stacked_factor(getattr(r, name)) for r in next(iter(passes.values()))]
-            for name in sums}  # the same scored systems in every pass
+    held_score = [stacked_factor(r.score) for r in next(iter(passes.values()))]  # every pass's
     for cutoff, results in passes.items():
         mine = [c for c in grid if c.cutoff == cutoff]
+        held = {"score": held_score, "band": [stacked_factor(r.band) for r in results]}
         for k in range(n_folds):
             train = None
             for b, r in enumerate(results):
