@@ -45,7 +45,7 @@ class SettingsSelection(Record):
     (``identification.streaming.cross_validation``): the metric, the blocks and folds,
     the estimator the folds used, one ``SettingChoice`` per setting and the score of every
     combination tried (``grid``: cutoff, friction_model, coulomb_speed, score and, with several
-    cut-offs, band_score)."""
+    cut-offs, own_states_score: on the cut-off's own states)."""
 
     metric: str
     blocks: str

@@ -42,7 +42,7 @@ from identification.streaming.cross_validation import (
 METRIC = ("pooled normalised RMS (estimation.validation) of the left-out blocks against the "
           "raw measured torque, on the same rows for every candidate: the friction model and "
           "Coulomb speed on validate's states (measured, or low-passed at its default "
-          "cut-off), the cut-off on the widest candidate band's states (band_score)")
+          "cut-off), the cut-off on each candidate's own states (own_states_score)")
 SETTINGS = ("friction_model", "coulomb_speed", "cutoff")
 
 
@@ -226,14 +226,14 @@ def selection_record(selection: Selection, searched: dict[str, bool], estimated:
             setting=setting, chosen=value, source=source,
             candidates=tuple(v for v, _ in profile if v is not None),
             scores=tuple(score for v, score in profile if v is not None)))
-    band = selection.band_scores
+    own = selection.own_scores
 
     def finite(x: float) -> float | None:
         return x if math.isfinite(x) else None
 
     grid = tuple({"cutoff": c.cutoff, "friction_model": c.friction_model,
                   "coulomb_speed": c.coulomb_speed, "score": finite(score),
-                  **({} if band is None else {"band_score": finite(band[c])})}
+                  **({} if own is None else {"own_states_score": finite(own[c])})}
                  for c, score in selection.scores.items())
     return SettingsSelection(metric=METRIC, blocks=selection.blocks, folds=selection.folds,
                              method=selection.method, choices=tuple(choices), grid=grid)

@@ -29,10 +29,16 @@ set of rows for every candidate, on two state estimates (``reduce_blocks``):
   so they are chosen on the states they will be judged on (on the widest band's noisier
   states the search chose 0.00316-0.01 rad/s where validate's states, on the fit log and
   on held-out runs alike, reward 0.001-0.002: docs/design/identification.md);
-- the widest candidate band's (``band_cutoff``) for the cut-off: validate's 5 Hz states
-  cut into a motion with content above 5 Hz, and no candidate can predict what they lost.
+- each candidate's own (the states low-passed at that cut-off, on the rows every
+  candidate keeps) for the cut-off: the filter is part of what is chosen, so each one is
+  judged with the states it makes. Fixed states favour the candidate that made them:
+  validate's 5 Hz states cut into a motion with content above 5 Hz, which no candidate can
+  predict, so 5 Hz wins; the widest band's noisy states reward the model fitted on the
+  same noise (errors in the regressor attenuate least squares toward what predicts noisy
+  states), so the widest band wins, with parameters far from the truth
+  (docs/design/identification.md).
 
-The cut-off is the one whose best band score is lowest; at it, the friction model and
+The cut-off is the one whose best own-states score is lowest; at it, the friction model and
 Coulomb speed of the lowest score on validate's states. When validate's cut-off is not a
 candidate (a given ``--cutoff``), its scored rows are built in a pass of their own that
 estimates the states and builds the regressor of those rows only (no filter of the
@@ -240,7 +246,7 @@ class BlockPass:
 
     fit: ReducedSystem
     score: ReducedSystem
-    band: ReducedSystem
+    own: ReducedSystem
 
 
 SIGN_CLIP = 40.0  # |dq / v| beyond which tanh is +-1 in double precision
@@ -511,7 +517,12 @@ def reduce_blocks(model: pin.Model, superset: Superset, passes: Sequence[CutoffP
         return QRAccumulator(superset.n, model.nv, joint_cols)
 
     score_acc = [new() for _ in blocks]
-    own_acc = {p.cutoff: [new() for _ in blocks] if several else score_acc for p in passes}
+    same_rows = all(np.array_equal(a, b) for sa, sb in zip(score_rows, own_rows, strict=True)
+                    for a, b in zip(sa, sb, strict=True))
+    # validate's states are the own states of the candidate at its cut-off: on the same
+    # rows, one system serves both
+    own_acc = {p.cutoff: score_acc if not several or (same_rows and p.cutoff == states.cutoff)
+               else [new() for _ in blocks] for p in passes}
     order = list(passes)
     if all(p.cutoff != states.cutoff for p in passes):
         order = [states, *order]
@@ -527,7 +538,7 @@ def reduce_blocks(model: pin.Model, superset: Superset, passes: Sequence[CutoffP
                 scored = []
                 if p.cutoff == states.cutoff:
                     scored.append((score_acc[b], score_rows[b][i]))
-                if several and fitted:
+                if several and fitted and own_acc[p.cutoff] is not score_acc:
                     scored.append((own_acc[p.cutoff][b], own_rows[b][i]))
                 if fit is None and not scored:
                     continue
@@ -554,9 +565,9 @@ def reduce_blocks(model: pin.Model, superset: Superset, passes: Sequence[CutoffP
 @dataclass(frozen=True)
 class Selection:
     """The cross-validated scores of every candidate (pooled normalised RMS over the
-    left-out blocks) on validate's states (``scores``) and on the widest band's
-    (``band_scores``; None when there is one cut-off) and the best one: the cut-off whose
-    best band score is lowest, then at it the friction model and Coulomb speed of the
+    left-out blocks) on validate's states (``scores``) and on each cut-off's own states
+    (``own_scores``; None when there is one cut-off) and the best one: the cut-off whose
+    best own-states score is lowest, then at it the friction model and Coulomb speed of the
     lowest score (the first in candidate order on a tie)."""
 
     scores: dict[Candidate, float]
@@ -564,15 +575,15 @@ class Selection:
     folds: int
     blocks: str
     method: str
-    band_scores: dict[Candidate, float] | None = None
+    own_scores: dict[Candidate, float] | None = None
 
     def profile(self, setting: str) -> list[tuple[Any, float]]:
         """Per value of ``setting`` (cutoff, friction_model, coulomb_speed) the best score
-        over the other settings, in candidate order: the cut-off's on the band scores, the
+        over the other settings, in candidate order: the cut-off's on the own-states scores, the
         others' on the scores at the chosen cut-off."""
         best: dict[Any, float] = {}
         if setting == "cutoff":
-            table = self.band_scores if self.band_scores is not None else self.scores
+            table = self.own_scores if self.own_scores is not None else self.scores
         else:
             table = {c: v for c, v in self.scores.items() if c.cutoff == self.chosen.cutoff}
         for c, v in table.items():
@@ -613,7 +624,7 @@ def cross_validate(passes: dict[float | None, list[BlockPass]], superset: Supers
                    grid: Sequence[Candidate], blocks_text: str) -> Selection:
     """Every candidate of ``grid`` fitted by least squares on each fold's training blocks
     (``CV_METHOD``) and scored on its left-out block (on validate's states and on the
-    widest band's); the choice as ``Selection`` says."""
+    candidate's own states); the choice as ``Selection`` says."""
     n_folds = len(next(iter(passes.values())))
     if n_folds < 2:
         raise DataError(f"cross-validation needs at least 2 blocks, got {n_folds}",
@@ -621,11 +632,11 @@ def cross_validate(passes: dict[float | None, list[BlockPass]], superset: Supers
     several = len(passes) > 1
     subsets = {c: superset.subset(c) for c in grid}
     sums = {name: ({c: 0.0 for c in grid}, {c: 0.0 for c in grid})
-            for name in (("score", "band") if several else ("score",))}
+            for name in (("score", "own") if several else ("score",))}
     held_score = [stacked_factor(r.score) for r in next(iter(passes.values()))]  # every pass's
     for cutoff, results in passes.items():
         mine = [c for c in grid if c.cutoff == cutoff]
-        held = {"score": held_score, "band": [stacked_factor(r.band) for r in results]}
+        held = {"score": held_score, "own": [stacked_factor(r.own) for r in results]}
         for k in range(n_folds):
             train = None
             for b, r in enumerate(results):
@@ -648,19 +659,19 @@ def cross_validate(passes: dict[float | None, list[BlockPass]], superset: Supers
                     torque[c] += float(a[:, -1] @ a[:, -1])
     tables = {name: {c: math.sqrt(error[c] / torque[c]) if torque[c] > 0 else math.inf
                      for c in grid} for name, (error, torque) in sums.items()}
-    scores, band = tables["score"], tables.get("band")
+    scores, own = tables["score"], tables.get("own")
 
     def first_best(table: dict[Candidate, float], among: list[Candidate]) -> Candidate:
         return min(among, key=lambda c: (table[c], grid.index(c)))
 
     among = list(grid)
-    if band is not None:
-        cutoff = first_best(band, among).cutoff
+    if own is not None:
+        cutoff = first_best(own, among).cutoff
         among = [c for c in grid if c.cutoff == cutoff]
     chosen = first_best(scores, among)
     if not math.isfinite(scores[chosen]):
         raise DataError("cross-validation: no candidate could be fitted on the folds")
-    return Selection(scores, chosen, n_folds, blocks_text, CV_METHOD, band)
+    return Selection(scores, chosen, n_folds, blocks_text, CV_METHOD, own)
 
 
 def friction_candidates(given: str | None) -> tuple[str, ...]:
