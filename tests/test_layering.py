@@ -6,6 +6,10 @@ never import the pipeline or the report. identification/ is a stack of subpackag
 (``IDENTIFICATION_LAYERS``, lowest first): a module imports its own subpackage or lower
 ones. No module of the three packages is part of an import circle (every import counts,
 those inside functions and under ``TYPE_CHECKING`` too).
+
+Every checker takes the root folder it reads (the checkout by default), so the negative tests
+plant their probe modules in a small fake package tree under ``tmp_path`` and never write into
+the source tree.
 """
 
 from __future__ import annotations
@@ -19,17 +23,19 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def imports_of(path: Path) -> list[tuple[int, str]]:
-    """(line, module) of every import in a file, relative imports made absolute."""
-    return list(_scan(path.read_text(encoding="utf-8"), str(path))[0])
+def imports_of(path: Path, root: Path = ROOT) -> list[tuple[int, str]]:
+    """(line, module) of every import in a file under ``root``, relative imports made
+    absolute."""
+    return list(_scan(path.read_text(encoding="utf-8"), str(path), str(root))[0])
 
 
 @functools.cache
-def _scan(text: str, filename: str) -> tuple[tuple[tuple[int, str], ...], tuple[str, ...]]:
+def _scan(text: str, filename: str, root: str
+          ) -> tuple[tuple[tuple[int, str], ...], tuple[str, ...]]:
     """A file's imports (as ``imports_of``) and the ``a.b`` of each absolute ``from a import
     b``, by the file's text (so a changed or planted file is read again)."""
     tree = ast.parse(text, filename=filename)
-    package = ".".join(Path(filename).relative_to(ROOT).with_suffix("").parts[:-1])
+    package = ".".join(Path(filename).relative_to(root).with_suffix("").parts[:-1])
     found = []
     names = []
     for node in ast.walk(tree):
@@ -54,21 +60,23 @@ IDENTIFICATION_LAYERS = (
 MAX_MODULES_PER_FOLDER = 12
 
 
-def module_name(path: Path) -> str:
-    parts = path.relative_to(ROOT).with_suffix("").parts
+def module_name(path: Path, root: Path = ROOT) -> str:
+    parts = path.relative_to(root).with_suffix("").parts
     return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
 
 
-def sources(folder: str) -> list[Path]:
-    return sorted((ROOT / folder).rglob("*.py"))
+def sources(folder: str, root: Path = ROOT) -> list[Path]:
+    return sorted((root / folder).rglob("*.py"))
 
 
-def violations(folder: str, forbidden: tuple[str, ...]) -> list[str]:
+def violations(folder: str, forbidden: tuple[str, ...], root: Path = ROOT) -> list[str]:
+    """``file:line imports module`` for each import of a ``forbidden`` package (or one of its
+    submodules) by a module of ``root/folder``."""
     out = []
-    for path in sources(folder):
-        for line, module in imports_of(path):
+    for path in sources(folder, root):
+        for line, module in imports_of(path, root):
             if any(module == f or module.startswith(f + ".") for f in forbidden):
-                out.append(f"{path.relative_to(ROOT)}:{line} imports {module}")
+                out.append(f"{path.relative_to(root).as_posix()}:{line} imports {module}")
     return out
 
 
@@ -103,45 +111,60 @@ def test_layout_and_report_do_not_import_the_pipeline():
         assert "hubo_arm.pipeline" not in mods, name
 
 
+def fake_tree(root: Path, files: dict[str, str]) -> Path:
+    """A package tree under ``root``: each ``relative/path.py`` with its text, and an
+    ``__init__.py`` in every folder on the way. Returns ``root``."""
+    for rel, text in files.items():
+        path = root / rel
+        for folder in path.relative_to(root).parents:
+            if folder != Path("."):
+                (root / folder).mkdir(parents=True, exist_ok=True)
+                init = root / folder / "__init__.py"
+                if not init.exists():
+                    init.write_text('"""A probe package."""\n')
+        path.write_text(text)
+    return root
+
+
 def test_the_checker_sees_a_violation(tmp_path):
-    """The rule can fail: an upward import in a file is found."""
-    bad = ROOT / "identification" / "_layering_probe.py"
-    bad.write_text("from hubo_arm.robot import load_robot\n")
-    try:
-        assert violations("identification", ("hubo_arm",)) == [
-            "identification/_layering_probe.py:1 imports hubo_arm.robot"]
-    finally:
-        bad.unlink()
+    """The rule can fail: an upward import in a file is found (and a clean tree passes)."""
+    root = fake_tree(tmp_path, {"identification/io/clean.py": "import numpy\n"})
+    assert violations("identification", ("hubo_arm",), root) == []
+    fake_tree(root, {"identification/_layering_probe.py":
+                     "from hubo_arm.robot import load_robot\n"})
+    assert violations("identification", ("hubo_arm",), root) == [
+        "identification/_layering_probe.py:1 imports hubo_arm.robot"]
 
 
-def layer_violations() -> list[str]:
-    """Imports of identification's modules that reach a higher subpackage."""
+def layer_violations(root: Path = ROOT) -> list[str]:
+    """Imports of identification's modules (under ``root``) that reach a higher
+    subpackage."""
     out = []
-    for path in sources("identification"):
-        parts = path.relative_to(ROOT / "identification").parts
+    for path in sources("identification", root):
+        parts = path.relative_to(root / "identification").parts
         if len(parts) == 1:
             continue
         own = IDENTIFICATION_LAYERS.index(parts[0])
-        for line, module in imports_of(path):
+        for line, module in imports_of(path, root):
             names = module.split(".")
             if names[0] != "identification" or len(names) < 2 or names[1] == "errors":
                 continue
             if IDENTIFICATION_LAYERS.index(names[1]) > own:
-                out.append(f"{path.relative_to(ROOT)}:{line} imports {module}")
+                out.append(f"{path.relative_to(root).as_posix()}:{line} imports {module}")
     return out
 
 
-def import_graph(folders: tuple[str, ...] = ("identification", "hubo_arm", "control")
-                 ) -> dict[str, set[str]]:
-    """Module -> the modules of ``folders`` it imports (``from a import b`` counts a.b when
-    b is a module)."""
-    paths = [p for folder in folders for p in sources(folder)]
-    modules = {module_name(p) for p in paths}
+def import_graph(folders: tuple[str, ...] = ("identification", "hubo_arm", "control"),
+                 root: Path = ROOT) -> dict[str, set[str]]:
+    """Module -> the modules of ``root/folders`` it imports (``from a import b`` counts a.b
+    when b is a module)."""
+    paths = [p for folder in folders for p in sources(folder, root)]
+    modules = {module_name(p, root) for p in paths}
     graph: dict[str, set[str]] = {}
     for path in paths:
-        name = module_name(path)
+        name = module_name(path, root)
         deps = set()
-        found, names = _scan(path.read_text(encoding="utf-8"), str(path))
+        found, names = _scan(path.read_text(encoding="utf-8"), str(path), str(root))
         deps.update(module for _, module in found)
         deps.update(names)
         graph[name] = {d for d in deps if d in modules and d != name}
@@ -216,18 +239,22 @@ def test_no_import_circles():
     assert import_circles(import_graph()) == []
 
 
-def test_the_checkers_see_a_planted_circle_and_an_upward_import():
-    """Both rules can fail: a circle of two probe modules and an upward import are found."""
-    probe_a = ROOT / "identification" / "io" / "_probe_a.py"
-    probe_b = ROOT / "identification" / "io" / "_probe_b.py"
-    probe_a.write_text("from identification.io import _probe_b\n")
-    probe_b.write_text("def f():\n    from identification.io._probe_a import g\n"
-                       "    from identification.excitation.pso import SwarmState\n")
-    try:
-        assert ["identification.io._probe_a", "identification.io._probe_b"] in \
-            import_circles(import_graph(("identification",)))
-        assert layer_violations() == [
-            "identification/io/_probe_b.py:3 imports identification.excitation.pso"]
-    finally:
-        probe_a.unlink()
-        probe_b.unlink()
+def test_the_checkers_see_a_planted_circle_and_an_upward_import(tmp_path):
+    """Both rules can fail: a circle of two probe modules and an upward import are found in a
+    fake tree (whose downward-only version passes both)."""
+    root = fake_tree(tmp_path, {
+        "identification/excitation/pso.py": "from identification.io import atomic\n"
+                                            "class SwarmState:\n    pass\n",
+        "identification/io/atomic.py": "import os\n",
+        "identification/io/_probe_a.py": "from identification.io import _probe_b\n",
+        "identification/io/_probe_b.py": "import numpy\n",
+    })
+    assert import_circles(import_graph(("identification",), root)) == []
+    assert layer_violations(root) == []
+    fake_tree(root, {"identification/io/_probe_b.py":
+                     "def f():\n    from identification.io._probe_a import g\n"
+                     "    from identification.excitation.pso import SwarmState\n"})
+    assert ["identification.io._probe_a", "identification.io._probe_b"] in \
+        import_circles(import_graph(("identification",), root))
+    assert layer_violations(root) == [
+        "identification/io/_probe_b.py:3 imports identification.excitation.pso"]
