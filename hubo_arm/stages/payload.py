@@ -3,13 +3,14 @@
 The steps of ``run_payload``: read the unloaded parameters (``params.json``, checked
 against the robot: ``hubo_arm.params_file.read_params``), check the payload's frame and
 the outputs, read the loaded logs as identify reads its own (``log_reading.read_logs``:
-column maps, several files, rates, drive gains, windows), fold them into one small system
-over every column of the unloaded model (``identification.payload.system.reduce_loaded``:
-the same filter, decimation and slow-sample masks as identify), estimate the payload
-(``identification.payload.fit.estimate_payload``: mass, centre of mass and inertia at the
-frame, physically consistent, with standard deviations counting the unloaded model's own
-uncertainty; a point mass when the logs do not see the inertia; optionally the friction
-re-fitted), with a known mass the drive gains' common scale
+column maps, several files, rates, drive gains, windows; a file resampled above its own
+rate warned about), fold them into one small system over every column of the unloaded
+model (``identification.payload.system.reduce_loaded``: the same filter, decimation and
+slow-sample masks as identify, the variances counting each log's own samples), estimate
+the payload (``identification.payload.fit.estimate_payload``: mass, centre of mass and
+inertia at the frame, physically consistent, with standard deviations counting the
+unloaded model's own uncertainty; a point mass when the logs do not see the inertia;
+optionally the friction re-fitted), with a known mass the drive gains' common scale
 (``identification.payload.gains.drive_gain_scale``), and write ``payload.json`` from the
 ``PayloadResult`` (docs/reference/file-formats.md).
 """
@@ -33,11 +34,12 @@ from hubo_arm.robot import Robot
 from hubo_arm.settings import is_number, with_changes
 from hubo_arm.stages.log_reading import LogSettings, ReadLogs, data_specs, data_text, read_logs
 from hubo_arm.stages.params_robot import params_robot
-from hubo_arm.stages.settings_choice import unused_cutoff
+from hubo_arm.stages.settings_choice import warn_reading
 from identification.errors import InputError
 from identification.io.atomic import OutputSet
 from identification.io.provenance import check_outputs, inputs_record
 from identification.logs.log_import import DataSpec
+from identification.logs.segments import native_rates
 from identification.payload.fit import ComLimit, PayloadEstimate, estimate_payload
 from identification.payload.gains import GainScale, drive_gain_scale
 from identification.payload.inertia import payload_frame
@@ -130,8 +132,10 @@ def reduce_logs(robot: Robot, params: ParamsFile, logs: ReadLogs, s: PayloadSett
         f"{len(logs.plans.prepared)} segment(s), over the {len(params.column_names)} columns "
         f"of {params.path}")
     progress = stderr_progress("payload", write=say) if verbose else None
+    rates = native_rates(logs.imported.files, logs.imported.segment_files)
     return reduce_loaded(robot.model, logs.segments, params.columns, cutoff=cutoff,
-                         decimate=s.decimate, min_speed=s.min_speed, progress=progress)
+                         decimate=s.decimate, min_speed=s.min_speed, progress=progress,
+                         native_rates=rates)
 
 
 def com_limit(robot: Robot, frame: str) -> ComLimit:
@@ -233,9 +237,7 @@ def run_payload(
     say(f"payload: {robot.name}, unloaded parameters of {params_path} (method "
         f"{params.method or '?'}), payload at {frame}")
     logs = read_logs(robot, specs, s.log, cutoff, s.decimate, say)
-    unused = unused_cutoff(logs, s.cutoff)  # a --cutoff given, on measured accelerations
-    if unused:
-        warn(unused)
+    warn_reading(logs, logs.imported, s.cutoff, warn)  # unused --cutoff, upsampled files
     system = reduce_logs(robot, params, logs, s, cutoff, say, verbose=progress is not None)
     found, scale = estimate(robot, params, system, frame, s)
     result = payload_result(robot, params, specs, s, logs, cutoff, found, scale, out_path,

@@ -32,6 +32,7 @@ from identification.logs.segments import (
     segment_mask,
     segments_velocity_noise,
     torque_above_cutoff,
+    variance_inflation,
 )
 from identification.physical.blocks import BlockedAccumulator
 from identification.regressor.base_parameters import BaseParameters
@@ -52,7 +53,8 @@ from identification.streaming.stream import (
 class LoadedSystem:
     """Per-joint factors of ``[W | tau]`` over every column (``reduced``: its ``n_base``
     is the number of columns), the column set, the equations' variance inflation (filter
-    correlation), the minimum speed used (rad/s) and what was kept."""
+    correlation and upsampling, ``segments.variance_inflation``), the minimum speed used
+    (rad/s) and what was kept."""
 
     reduced: ReducedSystem
     columns: ColumnSet
@@ -89,10 +91,14 @@ def reduce_loaded(
     decimate: int | None = None,
     min_speed: float | None = None,
     progress: Callable[[Progress], None] | None = None,
+    native_rates: list[float | None] | None = None,
 ) -> LoadedSystem:
     """The loaded logs' segments folded into one ``LoadedSystem`` (module docstring).
     ``min_speed`` (rad/s): None is identify's default (5 x the velocity noise measured in
-    the logs, at least 0.01, with a Coulomb term; else 0)."""
+    the logs, at least 0.01, with a Coulomb term; else 0). ``native_rates``: each
+    segment's log's own rate (Hz; ``segments.native_rates``; None: unknown, not
+    upsampled): the variances count the samples a log has, not its interpolated rows, as
+    identify's do (``segments.variance_inflation``)."""
     plans = plan_segments(segments, cutoff=cutoff, decimate=decimate)
     if min_speed is None:
         min_speed = (default_min_speed(segments_velocity_noise(segments, plans))
@@ -125,6 +131,7 @@ def reduce_loaded(
     if not np.any(system.joint_equations()):
         raise DataError(f"{segments[0].source}: no equation left after the minimum speed "
                         f"{min_speed:.3g} rad/s: the loaded logs barely move")
-    return LoadedSystem(system, columns, names, plans.prepared[0].variance_inflation,
+    rates = [None] * len(segments) if native_rates is None else native_rates
+    return LoadedSystem(system, columns, names, variance_inflation(segments, plans, rates),
                         float(min_speed), plans.n_samples, plans.dropped,
                         accumulator.block_systems() if n_blocks > 1 else None)
