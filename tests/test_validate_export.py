@@ -75,3 +75,43 @@ def test_the_urdf_alone_misses_the_sidecar(exported, tmp_path):
     assert "sidecar" not in report["nominal"]
     assert abs(alone.overall.rms_error - estimate.overall.rms_error) > \
         1e-4 * estimate.overall.rms_error
+
+
+def test_a_sidecar_whose_armature_disagrees_with_its_urdf_is_refused(exported, hubo, tmp_path,
+                                                                     capsys):
+    """validate reads the pair with the export's own reader: a sidecar whose rotor inertia
+    differs from its URDF's ``<dynamics armature>`` (the pair edited apart) is refused by
+    both, naming the URDF and the joint; on the command line, one line and exit 2."""
+    from hubo_arm.cli import main
+    from identification.errors import DataError
+    from identification.urdf.export import load_identified_dynamics
+
+    folder = exported
+    urdf, side = tmp_path / "id.urdf", tmp_path / "id.urdf.dynamics.json"
+    urdf.write_bytes((folder / "id.urdf").read_bytes())
+    record = json.loads((folder / "id.urdf.dynamics.json").read_text())
+    # the matching pair reads (validate equals its params' score: the test above)
+    side.write_text(json.dumps(record))
+    run_validate(str(urdf), "nominal", folder / "log.csv")
+    joint = hubo.joint_names[2]
+    assert record["armature"][2] > 0
+    record["armature"][2] *= 1.5
+    side.write_text(json.dumps(record))
+    expected = rf"id\.urdf: joint {joint}: <dynamics armature> .* differs from the sidecar's"
+    for read in (lambda: run_validate(str(urdf), "nominal", folder / "log.csv"),
+                 lambda: load_identified_dynamics(urdf)):
+        with pytest.raises(DataError, match=expected) as caught:
+            read()
+        assert caught.value.joint == joint and caught.value.file == str(urdf)
+    capsys.readouterr()
+    code = main(["validate", "--robot", str(urdf), "--params", "nominal", "--data",
+                 str(folder / "log.csv")])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and err.startswith("hubo-arm: error: ")
+    assert f"joint {joint}" in err and str(urdf) in err
+    # a sidecar for other joints than the robot's is refused by the same reader
+    record["armature"][2] /= 1.5
+    record["joint_names"] = record["joint_names"][::-1]
+    side.write_text(json.dumps(record))
+    with pytest.raises(DataError, match="the sidecar's joints .* differ from the"):
+        run_validate(str(urdf), "nominal", folder / "log.csv")

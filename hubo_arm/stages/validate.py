@@ -43,7 +43,7 @@ from hubo_arm.stages.params_robot import params_robot
 from identification.errors import InputError
 from identification.estimation.validation import ErrorSums
 from identification.io.atomic import OutputSet
-from identification.io.provenance import check_outputs, file_sha256, inputs_record
+from identification.io.provenance import check_outputs, inputs_record
 from identification.io.table_writer import BlockTable
 from identification.logs.log_import import DataSpec, LogImport
 from identification.regressor.friction import model_from_terms
@@ -61,7 +61,7 @@ from identification.streaming.scoring import (
     state_sources,
 )
 from identification.streaming.stream import stderr_progress
-from identification.urdf.sidecar import read_sidecar, sidecar_path
+from identification.urdf.sidecar import read_exported_sidecar, sidecar_path
 
 DEFAULT_MOVING_SPEED = 0.05  # rad/s: a joint "moves" above this speed (about 3 deg/s)
 NOMINAL = "nominal"  # --params nominal: the URDF's own model (and an export's sidecar)
@@ -208,8 +208,9 @@ class NominalDynamics:
 
 def nominal_dynamics(robot: Robot) -> NominalDynamics:
     """The URDF's joint dynamics and, when an export's sidecar is beside it (checked
-    against the URDF's SHA-256 and joints), the sidecar's offsets, Coulomb speed and rotor
-    inertia."""
+    against the URDF's SHA-256, joints and ``<dynamics armature>``:
+    ``sidecar.read_exported_sidecar``, as the export's reload), the sidecar's offsets,
+    Coulomb speed and rotor inertia."""
     model = robot.model
     n = robot.nv
     viscous = np.asarray(model.damping, dtype=float).copy()
@@ -217,12 +218,8 @@ def nominal_dynamics(robot: Robot) -> NominalDynamics:
     armature = np.asarray(model.armature, dtype=float).copy()
     offset, speed, found = np.zeros(n), 0.0, None
     path = sidecar_path(robot.urdf_path)
-    if path.is_file():
-        content = read_sidecar(path, urdf_sha256=file_sha256(robot.urdf_path))
-        if list(content["joint_names"]) != robot.joint_names:
-            raise InputError(f"{path}: the sidecar is for joints "
-                             f"{', '.join(content['joint_names'])}; robot {robot.name} has "
-                             f"{', '.join(robot.joint_names)}", file=str(path))
+    if path.is_file():  # the export's own reader: the pair must match, armature too
+        content = read_exported_sidecar(robot.urdf_path, path, robot.joint_names)
         offset, speed = content["offset"], float(content["coulomb_speed"])
         armature, found = content["armature"].copy(), str(path)
     return NominalDynamics(viscous, coulomb, offset, armature, speed, found)

@@ -40,10 +40,9 @@ import numpy as np
 import pinocchio as pin
 from lxml import etree
 
-from identification.errors import DataError, InputError
+from identification.errors import InputError
 from identification.io.atomic import OutputSet
 from identification.io.json_file import dumps
-from identification.io.provenance import file_sha256
 from identification.physical.log_cholesky import N_LINK, inconsistent_links, inertia_about_com
 from identification.regressor.friction import smooth_sign
 from identification.regressor.observation import ColumnSet, observation_matrix
@@ -57,7 +56,7 @@ from identification.urdf.reader import (
 from identification.urdf.sidecar import (
     IN_SIDECAR,
     IN_URDF,
-    read_sidecar,
+    read_exported_sidecar,
     sidecar_content,
     sidecar_path,
 )
@@ -345,7 +344,8 @@ def load_identified_dynamics(urdf: str | os.PathLike, sidecar: str | os.PathLike
     (SHA-256) and name its joints; ``joint_names`` (default the sidecar's) must agree.
     Without a sidecar (``require_sidecar=False`` and none found): the URDF alone, offsets
     0 and the hard sign. The rotor inertia is the sidecar's; if the URDF's
-    ``<dynamics armature>`` differs, DataError names the joint."""
+    ``<dynamics armature>`` differs, DataError names the joint
+    (``sidecar.read_exported_sidecar``)."""
     urdf = Path(urdf)
     path = Path(sidecar) if sidecar is not None else sidecar_path(urdf)
     if not path.is_file():
@@ -356,17 +356,9 @@ def load_identified_dynamics(urdf: str | os.PathLike, sidecar: str | os.PathLike
         names = list(joint_names or [])
         model = load_identified_model(urdf, names)
         return IdentifiedDynamics(model, names, 0.0, np.zeros(model.nv), None)
-    content = read_sidecar(path, urdf_sha256=file_sha256(urdf))
+    content = read_exported_sidecar(urdf, path, joint_names)
     names = content["joint_names"]
-    if joint_names is not None and list(joint_names) != names:
-        raise DataError(f"{path}: joints {names} differ from the {list(joint_names)} asked for",
-                        file=str(path), column="joint_names")
     model = load_identified_model(urdf, names)
-    for j, name in enumerate(names):
-        if model.armature[j] != 0.0 and model.armature[j] != content["armature"][j]:
-            raise DataError(f"{urdf}: joint {name}: <dynamics armature> {model.armature[j]!r} "
-                            f"differs from the sidecar's {content['armature'][j]!r}",
-                            file=str(urdf), joint=name, value=float(model.armature[j]))
     model.armature = content["armature"].copy()
     return IdentifiedDynamics(model, names, content["coulomb_speed"], content["offset"],
                               str(path))

@@ -22,6 +22,10 @@ File fields: ``format`` (``FORMAT``), ``version``, ``urdf`` (file name), ``urdf_
 (rad/s), ``coulomb_sign`` (``tanh(dq / coulomb_speed)`` or ``sign(dq)``), ``offset``
 (``f0`` per joint, N m), ``armature`` (``Ia`` per joint, kg m^2), ``in_urdf`` and
 ``in_sidecar`` (which quantity went where), ``source`` (free-form provenance).
+
+``read_exported_sidecar`` is the one reader of a URDF's sidecar (the export's reload and
+validate's ``nominal`` both use it): the pair must match (SHA-256, joints) and the rotor
+inertia agree with the URDF's ``<dynamics armature>``.
 """
 
 from __future__ import annotations
@@ -35,6 +39,8 @@ import numpy as np
 
 from identification.errors import DataError, InputError
 from identification.io.json_file import read_json
+from identification.io.provenance import file_sha256
+from identification.urdf.reader import read_armature
 
 FORMAT = "hubo-arm identified dynamics"
 VERSION = 1
@@ -138,3 +144,27 @@ def read_sidecar(path: str | os.PathLike, urdf_sha256: str | None = None) -> dic
     return {"joint_names": names, "coulomb_speed": float(speed),
             "offset": _vector(content, "offset", n, where),
             "armature": _vector(content, "armature", n, where), "raw": content}
+
+
+def read_exported_sidecar(urdf: str | os.PathLike, sidecar: str | os.PathLike,
+                          joint_names: list[str] | None = None) -> dict[str, Any]:
+    """``read_sidecar`` of ``sidecar``, checked against the exported URDF file ``urdf``: it
+    must be written for that URDF (SHA-256), name ``joint_names`` in that order (when
+    given; DataError naming the sidecar), and its rotor inertia equal the URDF's
+    ``<dynamics armature>`` wherever the URDF gives one (not 0; DataError naming the URDF
+    and the joint: the pair was edited apart)."""
+    where = str(sidecar)
+    content = read_sidecar(sidecar, urdf_sha256=file_sha256(urdf))
+    names = content["joint_names"]
+    if joint_names is not None and list(joint_names) != names:
+        raise DataError(f"{where}: the sidecar's joints {', '.join(names)} differ from the "
+                        f"{', '.join(joint_names)} asked for", file=where,
+                        column="joint_names")
+    in_urdf = read_armature(urdf, names)
+    for j, name in enumerate(names):
+        if in_urdf[j] != 0.0 and in_urdf[j] != content["armature"][j]:
+            raise DataError(f"{urdf}: joint {name}: <dynamics armature> {in_urdf[j]!r} kg m^2 "
+                            f"differs from the sidecar's {content['armature'][j]!r} "
+                            f"({Path(sidecar).name}); export again to get a matching pair",
+                            file=str(urdf), joint=name, value=float(in_urdf[j]))
+    return content
