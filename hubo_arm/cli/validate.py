@@ -79,22 +79,41 @@ def _cell(value: float | None, digits: int = 4) -> str:
     return "-" if value is None else f"{value:.{digits}g}"
 
 
+def _pooled_rows(name: str, model) -> list[tuple]:
+    """A model's pooled rows: one, or with joints in N m and in N one per unit, then the
+    unit-free one (RMS and max '-')."""
+    if model.overall_by_unit is None:
+        return [(name, "N m", model.overall, model.moving.overall)]
+    moving = model.moving.overall_by_unit or {}
+    return [*[(name, unit, m, moving.get(unit))
+              for unit, m in model.overall_by_unit.items()],
+            (name, "-", model.overall, model.moving.overall)]
+
+
 def print_table(report) -> None:
     """One row per joint (one model) or per model (several): the metrics over all samples
-    and over the moving samples."""
+    and over the moving samples. On an arm with joints in N m and in N a unit column, and
+    the pooled RMS and max per unit (``overall_by_unit``)."""
     several = len(report.models) > 1
     label = "model" if several else "joint"
-    print(f"{label:>14} {'RMS (N m)':>10} {'norm. RMS':>9} {'max (N m)':>10} {'var. expl.':>10}"
-          f" {'RMS mov.':>10} {'norm. mov.':>10} {'var. mov.':>10}")
+    units = (report.effort_units or {}).get("joints")
+    if units is None:
+        print(f"{label:>14} {'RMS (N m)':>10} {'norm. RMS':>9} {'max (N m)':>10} "
+              f"{'var. expl.':>10} {'RMS mov.':>10} {'norm. mov.':>10} {'var. mov.':>10}")
+    else:
+        print(f"{label:>14} {'unit':>4} {'RMS':>10} {'norm. RMS':>9} {'max':>10} "
+              f"{'var. expl.':>10} {'RMS mov.':>10} {'norm. mov.':>10} {'var. mov.':>10}")
     if several:
-        rows = [(m.name, m.overall, m.moving.overall) for m in report.models]
+        rows = [row for m in report.models for row in _pooled_rows(m.name, m)]
     else:
         model = report.model
-        rows = [(k, v, model.moving.joints[k]) for k, v in model.joints.items()]
-        rows.append(("all", model.overall, model.moving.overall))
-    for name, m, mv in rows:
-        print(f"{name:>14} {m.rms_error:10.4g} {_cell(m.normalised_rms, 3):>9} "
-              f"{m.max_error:10.4g} {_cell(m.variance_explained, 4):>10} "
+        rows = [(k, (units or {}).get(k, "N m"), v, model.moving.joints[k])
+                for k, v in model.joints.items()]
+        rows += _pooled_rows("all", model)
+    for name, unit, m, mv in rows:
+        print(f"{name:>14} " + ("" if units is None else f"{unit:>4} ")
+              + f"{_cell(m.rms_error):>10} {_cell(m.normalised_rms, 3):>9} "
+              f"{_cell(m.max_error):>10} {_cell(m.variance_explained, 4):>10} "
               f"{_cell(None if mv is None else mv.rms_error):>10} "
               f"{_cell(None if mv is None else mv.normalised_rms, 3):>10} "
               f"{_cell(None if mv is None else mv.variance_explained, 4):>10}")
@@ -107,6 +126,9 @@ def print_table(report) -> None:
           f"states {how}; moving: |dq| > {report.moving_speed:g} rad/s")
     if several:
         print("pooled over the joints; per joint: report.json (--out) or --json")
+    if units is not None:
+        print("joints in N m and in N: RMS and max pooled per unit; the unit-free row pools "
+              "the normalised RMS and the variance explained only")
     if report.plots:
         print(f"plots: {', '.join(report.plots)}")
     if report.predictions:

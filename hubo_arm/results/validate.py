@@ -11,32 +11,37 @@ from hubo_arm.results.record import Json, Record, json_field, not_in_file
 
 # the fields of a model's entry that a one-model report.json holds at its top level
 MODEL_FIELDS = ("params", "method", "friction_model", "coulomb_speed", "nominal", "joints",
-                "overall", "moving", "files", "against_filtered_torque")
-ONE_MODEL_ORDER = ("robot", "joint_names", "model", "params", "method", "friction_model",
-                   "coulomb_speed", "nominal", "data", "n_samples", "samples", "states", "joints",
-                   "overall", "moving_speed", "moving", "files", "against_filtered_torque",
-                   "import", "inputs", "plots", "predictions")
+                "overall", "overall_by_unit", "moving", "files", "against_filtered_torque")
+ONE_MODEL_ORDER = ("robot", "joint_names", "effort_units", "model", "params", "method",
+                   "friction_model", "coulomb_speed", "nominal", "data", "n_samples", "samples",
+                   "states", "joints", "overall", "overall_by_unit", "moving_speed", "moving",
+                   "files", "against_filtered_torque", "import", "inputs", "plots",
+                   "predictions")
 
 
 @dataclass(frozen=True, kw_only=True)
 class TorqueMetrics(Record):
-    """Torque error of one joint (or all pooled): RMS and max (N m), RMS over the measured
-    torque's RMS (None when it is zero), the fraction of the measured torque's variance
-    explained (None when it is constant) and the samples counted."""
+    """Torque error of one joint (or all pooled): RMS and max (N m; N for a prismatic
+    joint; pooled over joints in both units: None, see ``overall_by_unit``), RMS over the
+    measured torque's RMS (None when it is zero), the fraction of the measured torque's
+    variance explained (None when it is constant) and the samples counted."""
 
-    rms_error: float
+    rms_error: float | None
     normalised_rms: float | None
-    max_error: float
+    max_error: float | None
     variance_explained: float | None
     n_samples: int
 
 
 @dataclass(frozen=True, kw_only=True)
 class MetricsTable(Record):
-    """Per joint (None: no sample counted) and over all joints."""
+    """Per joint (None: no sample counted) and over all joints (on an arm with joints in
+    N m and in N, also pooled per unit: ``overall_by_unit``)."""
 
     joints: dict[str, TorqueMetrics | None]
     overall: TorqueMetrics | None
+    overall_by_unit: dict[str, TorqueMetrics | None] | None = json_field(omit_none=True,
+                                                                         default=None)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -58,6 +63,9 @@ class ModelScore(Record):
     against_filtered_torque: MetricsTable | None = json_field(omit_none=True, default=None)
     # nominal: what of the URDF (its <dynamics>, an export's sidecar) the model holds
     nominal: str | None = json_field(omit_none=True, default=None)
+    # joints in N m and in N: the pooled entry of each unit's joints ("N m", "N")
+    overall_by_unit: dict[str, TorqueMetrics | None] | None = json_field(omit_none=True,
+                                                                         default=None)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -65,7 +73,9 @@ class ValidateResult(Record):
     """``report.json`` (docs/reference/file-formats.md): the samples scored (``samples``),
     the states they were predicted on (``states``) and each model's metrics (``models``;
     with one model its fields are the file's top level, as before several could be
-    compared); ``path`` the report (None: not written)."""
+    compared); ``effort_units`` (only on an arm with both revolute and prismatic joints):
+    each joint's unit and the rule of the pooled entries; ``path`` the report (None: not
+    written)."""
 
     robot: str
     joint_names: tuple[str, ...]
@@ -79,6 +89,8 @@ class ValidateResult(Record):
     inputs: tuple[Json, ...]
     plots: tuple[str, ...]
     predictions: str | None = json_field(omit_none=True, default=None)
+    # joints in N m and in N: each joint's unit and how the pooled entries treat them
+    effort_units: Json = json_field(omit_none=True, default=None)
     path: Path | None = not_in_file()
 
     def to_json(self) -> dict[str, Any]:
@@ -129,4 +141,7 @@ class ValidateResult(Record):
                 "n_samples": self.n_samples,
                 "overall": {m.name: m.overall.to_json() for m in self.models}
                 if len(self.models) > 1 else self.overall.to_json(),
-                "plots": list(self.plots)}
+                "plots": list(self.plots)} | ({} if self.model.overall_by_unit is None else {
+                    "overall_by_unit": {m.name: m.to_json()["overall_by_unit"]
+                                        for m in self.models} if len(self.models) > 1
+                    else self.model.to_json()["overall_by_unit"]})

@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from hubo_arm.errors import HuboArmError
-from hubo_arm.input_checks import warn_always
+from hubo_arm.input_checks import units_of, warn_always
 from hubo_arm.params_file import ParamsFile, read_params
 from hubo_arm.results.validate import ValidateResult
 from hubo_arm.robot import Robot, resolve_robot
@@ -433,33 +433,62 @@ def states_record(logs: ValidationLogs, s: ValidateSettings) -> dict[str, Any]:
     return out
 
 
-def _table(sums: ErrorSums | None, names: list[str]) -> dict[str, Any] | None:
-    return None if sums is None or sums.n_counted == 0 else sums.score(names).to_dict()
+def unit_groups(robot: Robot) -> dict[str, list[int]] | None:
+    """The joints (indices) of each effort unit -- ``N m`` revolute, ``N`` prismatic --
+    when the arm has both; None when every joint has the same unit."""
+    groups: dict[str, list[int]] = {}
+    for j, units in enumerate(units_of(robot)):
+        groups.setdefault(units["effort"], []).append(j)
+    return groups if len(groups) > 1 else None
 
 
-def model_entry(model: Model, sums: ModelSums, logs: ValidationLogs,
-                names: list[str]) -> dict[str, Any]:
-    """One model's entry of report.json."""
-    every = sums.total("all").score(names)
+POOLED_BY_UNIT = ("the joints are not all in one unit: the pooled RMS and max errors are "
+                  "given per unit (overall_by_unit: N m over the revolute joints, N over the "
+                  "prismatic ones); overall pools only the normalised RMS (sqrt(sum e^2 / "
+                  "sum tau^2)) and the variance explained, which have no unit")
+
+
+def scored(sums: ErrorSums | None, names: list[str],
+           groups: dict[str, list[int]] | None) -> dict[str, Any] | None:
+    """The metrics per joint and pooled (None: nothing counted). With ``groups`` (joints
+    in N m and in N): the pooled RMS and max errors are None, which would add N m to N,
+    and ``overall_by_unit`` holds the pooled entry of each unit's joints."""
+    if sums is None or sums.n_counted == 0:
+        return None
+    out = sums.score(names).to_dict()
+    if groups is not None:
+        out["overall"] |= {"rms_error": None, "max_error": None}
+        out["overall_by_unit"] = {unit: None if (pooled := sums.pooled(joints)) is None
+                                  else pooled.to_dict() for unit, joints in groups.items()}
+    return out
+
+
+def model_entry(model: Model, sums: ModelSums, logs: ValidationLogs, names: list[str],
+                groups: dict[str, list[int]] | None = None) -> dict[str, Any]:
+    """One model's entry of report.json (``groups``: ``unit_groups``)."""
+    every = scored(sums.total("all"), names, groups)
     files = []
     for index, summary in enumerate(logs.imported.files):
         part = sums.all[index]
         entry: dict[str, Any] = {"file": summary["file"], "window": summary["window"],
                                  "rows": int(part.count[0])}
         if part.count[0]:
-            score = part.score(names)
+            score = scored(part, names, groups)
             entry["rms_error"] = part.rms_error().tolist()
-            entry["overall"] = score.overall.to_dict()
+            entry["overall"] = score["overall"]
+            if groups is not None:
+                entry["overall_by_unit"] = score["overall_by_unit"]
         files.append(entry)
     columns = model.scored.columns
     return {
         "name": model.name, "params": model.source, "method": model.method,
         "friction_model": columns.model, "coulomb_speed": columns.coulomb_speed,
-        "joints": every.to_dict()["joints"], "overall": every.overall.to_dict(),
-        "moving": _table(sums.total("moving"), names) or {
+        "joints": every["joints"], "overall": every["overall"],
+        "overall_by_unit": every.get("overall_by_unit"),
+        "moving": scored(sums.total("moving"), names, groups) or {
             "joints": dict.fromkeys(names), "overall": None},
         "files": files,
-        "against_filtered_torque": _table(sums.total("filtered"), names),
+        "against_filtered_torque": scored(sums.total("filtered"), names, groups),
         "nominal": model.note,
     }
 
@@ -470,6 +499,7 @@ def validate_result(robot: Robot, models: list[Model], specs: list[DataSpec],
                     ) -> ValidateResult:
     """The result of the steps, as report.json holds it."""
     names = robot.joint_names
+    groups = unit_groups(robot)
     sidecars = [m.sidecar for m in models if m.sidecar is not None]
     sources = [m.source for m in models if m.params is not None]
     return ValidateResult(
@@ -477,7 +507,12 @@ def validate_result(robot: Robot, models: list[Model], specs: list[DataSpec],
         joint_names=names, data=data_text(specs), n_samples=logs.n_rows,
         samples=sample_record(logs), states=states_record(logs, s),
         moving_speed=float(s.moving_speed),
-        models=[model_entry(m, own, logs, names) for m, own in zip(models, sums, strict=True)],
+        models=[model_entry(m, own, logs, names, groups)
+                for m, own in zip(models, sums, strict=True)],
+        effort_units=None if groups is None else {
+            "joints": {name: units["effort"] for name, units in zip(names, units_of(robot),
+                                                                    strict=True)},
+            "pooled": POOLED_BY_UNIT},
         import_summary={**logs.imported.summary, "files": logs.imported.files},
         inputs=inputs_record([*dict.fromkeys(sources), robot.urdf_path, *sidecars[:1],
                               *[p for spec in specs for p in spec.paths]]),
@@ -574,10 +609,11 @@ def run_validate(
         if table is not None:
             table.close()
     for model in result.models:
-        moving = model.moving.overall
         say(f"validate: {model.name}: {result.n_samples} samples, RMS error "
-            f"{model.overall.rms_error:.4g} N m (normalised {_text(model.overall.normalised_rms)})"
-            + (f", moving samples {moving.rms_error:.4g} N m" if moving else ""))
+            f"{rms_text(model.overall, model.overall_by_unit)} (normalised "
+            f"{_text(model.overall.normalised_rms)})"
+            + (f", moving samples {rms_text(model.moving.overall, model.moving.overall_by_unit)}"
+               if model.moving.overall else ""))
     if out_path or table_path:
         say("validate: wrote " + ", ".join(str(p) for p in (out_path, table_path) if p))
     return result
@@ -585,3 +621,12 @@ def run_validate(
 
 def _text(value: float | None) -> str:
     return "-" if value is None else f"{value:.4g}"
+
+
+def rms_text(overall: Any, by_unit: dict[str, Any] | None) -> str:
+    """The pooled RMS error with its unit: ``0.12 N m``, or per unit (``0.12 N m, 1.5 N``)
+    when the joints are not all in one."""
+    if by_unit is None:
+        return f"{overall.rms_error:.4g} N m"
+    return ", ".join(f"{_text(None if m is None else m.rms_error)} {unit}"
+                     for unit, m in by_unit.items())

@@ -15,7 +15,8 @@ sample, or those a mask selects: the "moving" samples):
 The pooled entry (``overall``) adds the joints' sums: RMS over every (sample, joint) pair,
 normalised RMS sqrt(sum e^2 / sum tau^2), the largest error, and 1 - sum e^2 / the sum of
 each joint's squared deviations from its own mean (a joint's mean torque is not variance
-to explain).
+to explain). ``ErrorSums.pooled`` gives the same over a subset of the joints (those of one
+unit, when an arm's joints are not all in N m).
 
 ``validation_metrics`` is the one function: measured and predicted torques (and a moving
 mask) in, the metrics over all samples and over the moving samples out. ``ErrorSums``
@@ -152,11 +153,19 @@ class ErrorSums:
         joints = {name: _entry(self.error2[j], self.error_max[j], self.measured2[j],
                                self.centred2[j], int(self.count[j])) if self.count[j] else None
                   for j, name in enumerate(names)}
-        total = self.n_counted
-        overall = _entry(float(self.error2.sum()), float(self.error_max.max(initial=0.0)),
-                         float(self.measured2.sum()), float(self.centred2.sum()),
-                         total) if total else None
-        return TorqueScore(joints, overall)
+        return TorqueScore(joints, self.pooled(range(len(names))))
+
+    def pooled(self, joints: Sequence[int]) -> ErrorMetrics | None:
+        """The pooled entry (module docstring) of the joints ``joints`` (column indices)
+        alone, None when none of their samples was counted: e.g. the joints of one unit,
+        N m or N, on an arm with both revolute and prismatic joints."""
+        pick = np.asarray(list(joints), dtype=int)
+        total = int(self.count[pick].sum())
+        if not total:
+            return None
+        return _entry(float(self.error2[pick].sum()), float(self.error_max[pick].max()),
+                      float(self.measured2[pick].sum()), float(self.centred2[pick].sum()),
+                      total)
 
 
 def _entry(error2: float, error_max: float, measured2: float, centred2: float,
