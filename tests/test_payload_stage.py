@@ -97,6 +97,9 @@ def test_the_payload_subcommand_recovers_a_1_kg_point_mass(road, hubo, capsys):
                                                          str(folder / "loaded.csv"),
                                                          str(hubo.urdf_path)]
     assert all(len(entry["sha256"]) == 64 for entry in found.inputs)
+    from hubo_arm.software import software_versions
+
+    assert found.software == software_versions()
 
 
 def test_the_result_round_trips_through_payload_json(road):

@@ -560,6 +560,8 @@ def test_report_names_the_software_and_warns_when_stage_files_mix_versions(run, 
     text = (out / LAYOUT["report_md"]).read_text()
     assert "Written by " + ", ".join(f"{k} {v}" for k, v in software_versions().items()) in text
     assert "software" not in md_tables(text)
+    sidecar = json.loads((out / (LAYOUT["export"] + ".dynamics.json")).read_text())
+    assert sidecar["source"]["software"] == software_versions()
     copy = tmp_path / "run"
     shutil.copytree(out, copy)
     params_path = copy / LAYOUT["params"]

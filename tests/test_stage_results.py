@@ -186,8 +186,6 @@ def test_each_stage_file_names_the_software_that_wrote_it(results):
                 "pinocchio": importlib.metadata.version("pin"),
                 "numpy": numpy.__version__, "scipy": scipy.__version__}
     for cls, _result, path in results:
-        if cls is ValidateResult:  # validate records its inputs' software in its own way
-            continue
         software = json.loads(path.read_text())["software"]
         assert {k: software[k] for k in expected} == expected, cls.__name__
         assert software["python"].count(".") == 2

@@ -71,6 +71,8 @@ class PayloadResult(Record):
     known_mass: float | None
     import_summary: Json = json_field(key="import")
     inputs: tuple[Json, ...]
+    # the versions that wrote the file (hubo_arm.software); None in files written before
+    software: dict[str, str] | None = json_field(omit_none=True, default=None)
     path: Path | None = not_in_file()
     seconds: float | None = not_in_file(compare=False)
 

@@ -15,7 +15,7 @@ MODEL_FIELDS = ("params", "method", "friction_model", "coulomb_speed", "nominal"
 ONE_MODEL_ORDER = ("robot", "joint_names", "effort_units", "model", "params", "method",
                    "friction_model", "coulomb_speed", "nominal", "data", "n_samples", "samples",
                    "states", "joints", "overall", "overall_by_unit", "moving_speed", "moving",
-                   "files", "against_filtered_torque", "import", "inputs", "plots",
+                   "files", "against_filtered_torque", "import", "inputs", "software", "plots",
                    "predictions")
 
 
@@ -87,6 +87,8 @@ class ValidateResult(Record):
     models: tuple[ModelScore, ...]
     import_summary: Json = json_field(key="import")
     inputs: tuple[Json, ...]
+    # the versions that wrote the file (hubo_arm.software); None in files written before
+    software: dict[str, str] | None = json_field(omit_none=True, default=None)
     plots: tuple[str, ...]
     predictions: str | None = json_field(omit_none=True, default=None)
     # joints in N m and in N: each joint's unit and how the pooled entries treat them

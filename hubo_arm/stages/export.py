@@ -28,6 +28,7 @@ from hubo_arm.params_file import ParamsFile, read_params
 from hubo_arm.results.export import ExportResult
 from hubo_arm.results.payload import PayloadResult
 from hubo_arm.robot import Robot
+from hubo_arm.software import software_versions
 from hubo_arm.stages.params_robot import params_robot
 from identification.errors import DataError
 from identification.io.provenance import check_outputs, file_sha256, inputs_record
@@ -101,7 +102,8 @@ def write_urdf(robot: Robot, params: ParamsFile, params_path: str | os.PathLike,
               "payload": None if payload is None else {
                   "file": str(payload_path), "frame": payload.frame, "joint": payload.joint,
                   "mass": payload.mass, "com": list(payload.com)},
-              "inputs": inputs_record([params_path, robot.urdf_path, payload_path])}
+              "inputs": inputs_record([params_path, robot.urdf_path, payload_path]),
+              "software": software_versions()}
     try:
         return export_identified_urdf(
             robot.urdf_path, out_path, params.joint_names, theta, params.column_names,

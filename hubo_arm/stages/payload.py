@@ -32,6 +32,7 @@ from hubo_arm.params_file import ParamsFile, read_params
 from hubo_arm.results.payload import PayloadResult
 from hubo_arm.robot import Robot
 from hubo_arm.settings import is_number, with_changes
+from hubo_arm.software import software_versions
 from hubo_arm.stages.log_reading import LogSettings, ReadLogs, data_specs, data_text, read_logs
 from hubo_arm.stages.params_robot import params_robot
 from hubo_arm.stages.settings_choice import warn_reading
@@ -174,6 +175,7 @@ def payload_result(robot: Robot, params: ParamsFile, specs: list[DataSpec], s: P
     from_currents = any(f.get("torque_source", "tau") != "tau" for f in logs.imported.files)
     lines = found.lines() + ([] if scale is None else [scale.line(from_currents)])
     return PayloadResult(
+        software=software_versions(),
         robot=robot.name, joint_names=robot.joint_names, params=params.path,
         params_method=params.method or None, data=data_text(specs), **found.to_dict(),
         drive_gain_scale=None if scale is None else scale.to_dict(), messages=lines,

@@ -38,6 +38,7 @@ from hubo_arm.params_file import ParamsFile, read_params
 from hubo_arm.results.validate import ValidateResult
 from hubo_arm.robot import Robot, resolve_robot
 from hubo_arm.settings import is_number, with_changes
+from hubo_arm.software import software_versions
 from hubo_arm.stages.log_reading import LogSettings, data_specs, data_text, read_rows
 from hubo_arm.stages.params_robot import params_robot
 from identification.errors import InputError
@@ -503,6 +504,7 @@ def validate_result(robot: Robot, models: list[Model], specs: list[DataSpec],
     sidecars = [m.sidecar for m in models if m.sidecar is not None]
     sources = [m.source for m in models if m.params is not None]
     return ValidateResult(
+        software=software_versions(),
         robot=robot.name,
         joint_names=names, data=data_text(specs), n_samples=logs.n_rows,
         samples=sample_record(logs), states=states_record(logs, s),
