@@ -568,13 +568,22 @@ def _validation(report: Report, files: RunFiles) -> None:
             rows = [[m.name, *_metric_cells(m.overall)] for m in result.models]
             report.add(Table(["model (all joints)", *VALIDATION_HEADER], rows,
                              anchor=f"validation-{key}-models"))
+        units = (result.effort_units or {}).get("joints")  # an arm with N and N m joints
+        if units:
+            report.add(Para("Joints in N m and in N: each joint's RMS and max error is in its "
+                            "own unit (beside its name); 'all' pools the normalised RMS and "
+                            "the variance explained, and the RMS and max error per unit."))
         for model in result.models:
-            rows = [[name, *_metric_cells(m)]
-                    for name, m in [*model.joints.items(), ("all", model.overall)]]
+            rows = [[f"{name} ({units[name]})" if units else name, *_metric_cells(m)]
+                    for name, m in model.joints.items()]
+            rows.append(["all", *_metric_cells(model.overall)])
+            rows += [[f"all in {unit}", *_metric_cells(m)]
+                     for unit, m in (model.overall_by_unit or {}).items() if m is not None]
             suffix = "" if len(result.models) == 1 else f"-{model.name}"
             title = "joint" if len(result.models) == 1 else f"joint ({model.name})"
-            report.add(Table([title, *VALIDATION_HEADER], rows,
-                             anchor=f"validation-{key}{suffix}"))
+            header = [h.replace(" (N m)", "") for h in VALIDATION_HEADER] if units \
+                else VALIDATION_HEADER
+            report.add(Table([title, *header], rows, anchor=f"validation-{key}{suffix}"))
         figures = ("Fig. 4", "Fig. 5") if key == "fit" else ("Fig. 6", "Fig. 7")
         _images(report, files.root / folder, {
             "torque.png": f"Measured and estimated torque (paper {figures[0]})",

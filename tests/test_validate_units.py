@@ -150,3 +150,28 @@ def test_an_all_revolute_arm_reports_as_before(arms, tmp_path, capsys):
     assert [line.split()[0] for line in out[1:5]] == ["j1", "j2", "j3", "all"]
     assert float(out[4].split()[1]) == pytest.approx(report["overall"]["rms_error"],
                                                      rel=1e-3)
+
+
+def test_the_run_report_gives_each_joint_its_unit_on_a_prismatic_arm(arms, tmp_path):
+    """The pipeline report's validation table: the unit beside each joint, no "(N m)" in
+    the header, the unit-free 'all' row and one pooled row per unit (report.json's)."""
+    from dataclasses import replace
+
+    from hubo_arm.layout import LAYOUT
+    from hubo_arm.report import Report, RunFiles, Table, _validation
+
+    _, found = arms
+    robot, log = found["prismatic"]
+    result = run_validate(robot, "nominal", log, out_path=tmp_path / "report.json")
+    files = replace(RunFiles.read(tmp_path, dict(LAYOUT)), validation=result)
+    report = Report(tmp_path)
+    _validation(report, files)
+    table = next(b for b in report.blocks if isinstance(b, Table)
+                 and b.anchor == "validation-validation")
+    assert not any("N m" in h for h in table.header)
+    labels = [row[0] for row in table.rows]
+    assert labels == ["j1 (N)", "j2 (N m)", "j3 (N m)", "all", "all in N", "all in N m"]
+    by_label = dict(zip(labels, table.rows, strict=True))
+    assert by_label["all"][1] == "-"  # no RMS in a mixed unit
+    assert float(by_label["all in N"][1]) == pytest.approx(
+        result.model.overall_by_unit["N"].rms_error, rel=1e-5)
