@@ -50,6 +50,7 @@ from identification.logs.log_import import DataSpec, LogImport
 from identification.regressor.friction import model_from_terms
 from identification.regressor.observation import ColumnSet
 from identification.regressor.parameters import N_LINK_PARAMETERS, standard_parameters
+from identification.signal.attenuation import attenuation_sums
 from identification.signal.filters import DEFAULT_CUTOFF, DEFAULT_ORDER
 from identification.streaming.scoring import (
     ModelSums,
@@ -310,6 +311,7 @@ class ValidationLogs:
     imported: LogImport
     segments: list
     velocity_choice: Any
+    attenuation: dict[str, float] | None = None  # motion_attenuation
 
     @property
     def n_rows(self) -> int:
@@ -325,7 +327,55 @@ def read_validation_logs(robot: Robot, specs: list[DataSpec], s: ValidateSetting
                                       s.log.velocity_source)
     if choice is not None:
         say(f"validate: {choice.describe()}")
-    return ValidationLogs(imported, segments, choice)
+    logs = ValidationLogs(imported, segments, choice)
+    logs.attenuation = motion_attenuation(robot, logs, float(s.cutoff))
+    return logs
+
+
+ATTENUATION_WARNING = 0.02  # of the accelerations' RMS: the filter, not the model, errs
+
+
+def motion_attenuation(robot: Robot, logs: ValidationLogs, cutoff: float
+                       ) -> dict[str, float] | None:
+    """Per joint, the relative RMS error validate's low-pass puts into the estimated
+    accelerations of the logged motion below ``cutoff`` (``signal.attenuation``), over the
+    segments whose states are estimated (None when none is); a ``warn_always`` line when
+    one exceeds ATTENUATION_WARNING, with the cut-off that would keep it below a quarter
+    of that: the score would blame the model for what the filter cut."""
+    lost, total, rates = 0.0, 0.0, []
+    for segment in logs.segments:
+        if not estimated(segment) or segment.q.shape[0] < 8:
+            continue
+        rate = 1.0 / float(np.median(np.diff(segment.t)))
+        if cutoff >= 0.5 * rate:
+            continue
+        a, b = attenuation_sums(segment.q, rate, cutoff)
+        lost, total = lost + a, total + b
+        rates.append(rate)
+    if not rates:
+        return None
+    share = np.sqrt(np.divide(lost, total, out=np.zeros_like(lost), where=total > 0))
+    worst = int(np.argmax(share))
+    if share[worst] > ATTENUATION_WARNING:
+        better = next((c for c in (cutoff * 2 ** k for k in range(1, 6)) if c <= 0.4 * min(rates)
+                       and all(_share(seg, c, cutoff) < ATTENUATION_WARNING / 4
+                               for seg in logs.segments if estimated(seg))), None)
+        warn_always(
+            f"validate: the {cutoff:g} Hz low-pass of the states removes "
+            f"{100 * share[worst]:.1f} % (RMS) of {robot.joint_names[worst]}'s accelerations "
+            "in the logged motion: the score counts that as model error"
+            + (f"; validate with --cutoff {better:g}" if better is not None else ""))
+    return dict(zip(robot.joint_names, (float(x) for x in share), strict=True))
+
+
+def _share(segment: Any, cutoff: float, band: float) -> float:
+    """The worst joint's attenuation of ``segment``'s motion below ``band`` Hz by the
+    low-pass at ``cutoff``."""
+    if segment.q.shape[0] < 8:
+        return 0.0
+    rate = 1.0 / float(np.median(np.diff(segment.t)))
+    a, b = attenuation_sums(segment.q, rate, band, gain_cutoff=cutoff)
+    return float(np.max(np.sqrt(np.divide(a, b, out=np.zeros_like(a), where=b > 0))))
 
 
 def prediction_columns(joints: list[str], models: list[Model], several_logs: bool) -> list[str]:
@@ -415,6 +465,7 @@ def states_record(logs: ValidationLogs, s: ValidateSettings) -> dict[str, Any]:
         "derivatives": derivatives,
         "sources": state_sources(first, float(s.cutoff)),
         "cutoff_hz": float(s.cutoff),
+        **({} if logs.attenuation is None else {"motion_attenuation": logs.attenuation}),
         "filter": f"Butterworth order {DEFAULT_ORDER}, zero phase (forward and backward), odd "
                   "padding over three cut-off periods at each segment end",
         "differences": "central, one-sided at each segment's first and last sample",
