@@ -145,7 +145,7 @@ def check_locked_joints(robot: Robot, logs: LogImport) -> None:
     lock pose lock the robot where the log holds them (the median, ``load_robot(lock_pose=)``;
     ``robot`` is reloaded in place). The lock pose of every locked joint (rad or m) and where
     it comes from are recorded in the import summary (``locked_joints``)."""
-    if robot.urdf_joints is None:
+    if robot.urdf_joints is None or not robot.locked_at:  # no joint locked: nothing recorded
         return
     held: dict[str, list[dict[str, float]]] = {}
     files: dict[str, list[str]] = {}  # joint -> the files holding it
