@@ -29,8 +29,8 @@ def add_data_options(parser: argparse.ArgumentParser) -> None:
                         "for a log without a time column: its sampling rate (stamps k / HZ)")
     parser.add_argument("--drive-gains", default=None, metavar="G1,...,Gn",
                         help="N m per A on the joint side (torque constant x gear ratio), one per "
-                        "joint or a JSON file {\"joint\": gain}: turns current_<joint> columns "
-                        "into torques")
+                        "joint (in the order of --joints as typed) or a JSON file "
+                        "{\"joint\": gain}: turns current_<joint> columns into torques")
     parser.add_argument("--torque-source", default="auto", choices=("auto", "tau", "current"),
                         help="with both tau_ and current_ columns: which to use (auto: tau_)")
     parser.add_argument("--stamps", default="auto", choices=("auto", "measured", "clock"),

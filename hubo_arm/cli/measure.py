@@ -74,11 +74,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                       help="samples on a regular clock, stamped with +- up to S s of noise (0)")
     real.add_argument("--drive-gains", default=None, metavar="G1,...,Gn",
                       help="write motor currents current_<joint> = tau / gain (A) instead of "
-                      "tau_ columns; gains in N m per A (joint side), or a JSON file "
-                      "{\"joint\": gain}")
+                      "tau_ columns; gains in N m per A (joint side), one per joint in the "
+                      "order of --joints as typed, or a JSON file {\"joint\": gain}")
     real.add_argument("--friction-offset", default=None, metavar="F0",
                       help="constant friction torque f0 per joint, N m: one value or "
-                      f"F1,...,Fn (default {FRICTION_OFFSET:g}, --ideal 0)")
+                      "F1,...,Fn in the order of --joints as typed (default "
+                      f"{FRICTION_OFFSET:g}, --ideal 0)")
     real.add_argument("--velocity-noise", type=float, default=None, metavar="RAD_S",
                       help="write measured velocities dq_<joint> with this noise (rad/s, "
                       "1 sigma) and no accelerations")
@@ -99,10 +100,14 @@ SETTINGS = ("rate", "periods", "torque_noise", "position_noise", "friction", "ar
 
 def run(args: argparse.Namespace) -> int:
     """Simulate and write the data file."""
+    from hubo_arm.stages.log_reading import in_robot_order
     from hubo_arm.stages.measure import run_measure
 
     robot = common.load_robot_from_args(args)
     changes = {name: getattr(args, name) for name in SETTINGS if getattr(args, name) is not None}
+    for name in ("drive_gains", "friction_offset"):  # F1,...,Fn follow --joints as typed
+        if name in changes:
+            changes[name] = in_robot_order(changes[name], robot)
     summary = run_measure(robot, args.trajectory, args.out, ideal=args.ideal, seed=args.seed,
                           allow_limit_violation=args.allow_limit_violation,
                           progress=common.Progress(args), **changes)

@@ -26,6 +26,7 @@ from hubo_arm.input_checks import warn_always, warn_data_limits, warn_gravity, w
 from hubo_arm.robot import Robot, load_robot
 from hubo_arm.settings import check_choice, is_number
 from identification.errors import DataError, InputError
+from identification.io.table_reader import is_number as number_text
 from identification.logs.column_map import parse_column_map
 from identification.logs.log_import import (
     DEFAULT_GAP_FACTOR,
@@ -84,6 +85,38 @@ class LogSettings:
         check_choice("torque source", self.torque_source, TorqueSource)
         check_choice("velocity source", self.velocity_source, VelocitySource)
         parse_column_map(self.columns)  # a one-line error for a malformed map
+
+
+def typed_joints(robot: Robot) -> list[str]:
+    """The robot's joints in the order they were named (``load_robot(joints=...)``, as
+    typed in ``--joints``), else in the robot's order: a positional per-joint list
+    (``--drive-gains G1,...,Gn``, ``--friction-offset F1,...,Fn``) pairs its k-th value with
+    the k-th of them."""
+    given = robot.joints if robot.urdf_joints is not None else None
+    if given is None or sorted(given) != sorted(robot.joint_names):
+        return robot.joint_names
+    return list(given)
+
+
+def in_robot_order(value: Any, robot: Robot) -> Any:
+    """A positional per-joint list (``"F1,...,Fn"`` or a sequence of n numbers, one per
+    joint as named, ``typed_joints``) in the robot's joint order; any other value (one
+    number, a dict, a file, a list of another length: the stage explains it) as given."""
+    typed = typed_joints(robot)
+    if value is None or typed == robot.joint_names or isinstance(value, (dict, os.PathLike)):
+        return value
+    if isinstance(value, str):
+        parts = [p.strip() for p in value.strip().removesuffix(",").split(",")]
+    elif isinstance(value, (list, tuple, np.ndarray)):
+        parts = list(value)
+    else:
+        return value
+    if len(parts) != len(typed) or not all(
+            number_text(p) if isinstance(p, str) else is_number(p) for p in parts):
+        return value
+    by_name = dict(zip(typed, parts, strict=True))
+    ordered = [by_name[j] for j in robot.joint_names]
+    return ",".join(str(p) for p in ordered) if isinstance(value, str) else ordered
 
 
 def data_specs(data_path: Any) -> list[DataSpec]:
@@ -185,7 +218,7 @@ def read_rows(robot: Robot, specs: list[DataSpec], log: LogSettings) -> LogImpor
     with its rows as logged (``import_logs(keep_rows=True)``); data beyond the robot's limits
     (wrong units) warned about; joints locked by ``--joints`` checked against the log
     (``check_locked_joints``)."""
-    gains = parse_drive_gains(log.drive_gains, robot.joint_names)
+    gains = parse_drive_gains(log.drive_gains, robot.joint_names, typed_joints(robot))
     logs = import_logs(specs, robot.joint_names, rate=log.rate, drive_gains=gains,
                        torque_source=log.torque_source, gap_factor=log.gap_factor,
                        stamps=log.stamps, column_map=parse_column_map(log.columns),
@@ -204,7 +237,7 @@ def import_for_identify(robot: Robot, specs: list[DataSpec], log: LogSettings) -
     ``--joints`` checked against the log (``check_locked_joints``: ``robot`` may be locked
     again where the log holds them), with the warnings about position jumps, torques that
     explain no gravity and data beyond the robot's limits."""
-    gains = parse_drive_gains(log.drive_gains, robot.joint_names)
+    gains = parse_drive_gains(log.drive_gains, robot.joint_names, typed_joints(robot))
     logs = import_logs(specs, robot.joint_names, rate=log.rate, drive_gains=gains,
                        torque_source=log.torque_source, gap_factor=log.gap_factor,
                        stamps=log.stamps, column_map=parse_column_map(log.columns),

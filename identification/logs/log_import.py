@@ -189,11 +189,15 @@ def parse_data_spec(spec: str | os.PathLike | DataSpec) -> DataSpec:
 def parse_drive_gains(
     value: str | os.PathLike | Sequence[float] | dict[str, float] | None,
     joint_names: Sequence[str],
+    list_order: Sequence[str] | None = None,
 ) -> np.ndarray | None:
     """Drive gains (N m per A, joint side), one per joint in ``joint_names`` order.
 
     ``value``: a list of numbers, a string ``"G1,...,Gn"``, a dict ``{joint: gain}``,
     or the path of a JSON file holding such a dict (or ``{"drive_gains": dict}``).
+    A list pairs its gains with ``list_order`` (the same joints in the order the user named
+    them, e.g. as typed in ``--joints``; default ``joint_names``), then follows
+    ``joint_names``: the k-th gain typed belongs to the k-th joint typed.
     Every gain must be a finite, non-zero number (a JSON ``true`` is not one); a negative
     gain is a motor whose positive current turns the joint the negative way (a drive
     mounted mirrored). One-line InputError otherwise.
@@ -201,6 +205,9 @@ def parse_drive_gains(
     if value is None:
         return None
     names = list(joint_names)
+    typed = list(list_order) if list_order is not None else names
+    if sorted(typed) != sorted(names):
+        raise ValueError(f"list_order {typed} is not an order of the joints {names}")
     where = "drive gains"
     if isinstance(value, os.PathLike) or (isinstance(value, str) and (
             value.strip().lower().endswith(".json") or Path(value).is_file())):
@@ -244,7 +251,10 @@ def parse_drive_gains(
         gains.append(number)
     if len(gains) != len(names):
         raise InputError(f"{where}: {len(gains)} gains for {len(names)} joints "
-                         f"({', '.join(names)}); give one per joint, N m per A", file=where)
+                         f"({', '.join(typed)}); give one per joint, N m per A", file=where)
+    if not isinstance(value, dict):  # a list: its k-th gain is the k-th joint typed
+        by_name = dict(zip(typed, gains, strict=True))
+        gains = [by_name[j] for j in names]
     array = np.asarray(gains, dtype=float)
     bad = np.flatnonzero(~np.isfinite(array) | (array == 0))
     if bad.size:
