@@ -651,7 +651,7 @@ def identify_result(robot: Robot, specs: list[DataSpec], s: IdentifySettings, lo
         cutoff=first.cutoff, decimate=first.decimate, import_summary=logs.import_record(),
         estimator=est.extras, seed=s.seed,
         inputs=inputs_record([p for spec in specs for p in spec.paths]
-                              + [robot.urdf_path]),
+                              + [robot.urdf_path, *s.log.input_files()]),
         links=fit.links, plausibility=fit.plausibility, joint_inertia=fit.joint_inertia,
         settings_selection=selection,
         true_base_error_max=(None if truth is None

@@ -18,6 +18,7 @@ from __future__ import annotations
 import os
 from collections.abc import Callable
 from dataclasses import dataclass, replace
+from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
@@ -85,6 +86,23 @@ class LogSettings:
         check_choice("torque source", self.torque_source, TorqueSource)
         check_choice("velocity source", self.velocity_source, VelocitySource)
         parse_column_map(self.columns)  # a one-line error for a malformed map
+
+    def input_files(self) -> list[Path]:
+        """The files the settings name (a drive-gains or column-map JSON file), for the
+        stage files' ``inputs``."""
+        return [Path(value) for value in (self.drive_gains, self.columns)
+                if isinstance(value, (str, os.PathLike)) and names_file(value)]
+
+
+def names_file(value: str | os.PathLike) -> bool:
+    """True when an option's text names a file (a JSON file, or any existing file), as
+    ``parse_drive_gains`` and ``parse_column_map`` read it, not an inline value."""
+    if isinstance(value, os.PathLike):
+        return True
+    try:
+        return value.strip().lower().endswith(".json") or Path(value).is_file()
+    except OSError:  # a long inline value no file system takes as a name
+        return False
 
 
 def typed_joints(robot: Robot) -> list[str]:

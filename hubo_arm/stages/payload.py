@@ -182,7 +182,7 @@ def payload_result(robot: Robot, params: ParamsFile, specs: list[DataSpec], s: P
         cutoff=cutoff, decimate=s.decimate, refit_friction=s.refit_friction,
         known_mass=s.known_mass, import_summary=logs.import_record(),
         inputs=inputs_record([params.path, *[p for spec in specs for p in spec.paths],
-                              robot.urdf_path]),
+                              robot.urdf_path, *s.log.input_files()]),
         path=out_path, seconds=seconds)
 
 

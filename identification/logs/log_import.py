@@ -941,7 +941,8 @@ def import_logs(
     order: Sequence[str] | None = None,
 ) -> LogImport:
     """Every log of ``specs`` (``import_log`` each, on its own), segments in order; the same
-    data given twice is refused (``check_distinct``). ``order``: see ``import_log``."""
+    data given twice is refused (``check_distinct``). ``order``: see ``import_log``. The
+    summary records the drive gains per joint name (``drive_gains``, N m per A) when given."""
     if not specs:
         raise ValueError("no data file given")
     check_distinct([parse_data_spec(spec) for spec in specs])
@@ -958,4 +959,6 @@ def import_logs(
         files.append(summary)
     summary = {"n_files": len(files), "n_segments": len(segments),
                "rows": int(sum(s.n_samples for s in segments))}
+    if drive_gains is not None and joints is not None:  # N m per A, by joint name
+        summary["drive_gains"] = {j: float(g) for j, g in zip(joints, drive_gains, strict=True)}
     return LogImport(segments, segment_files, files, summary)
