@@ -43,7 +43,7 @@ from identification.io.table_reader import (
     unknown_format,
     unnamed_columns,
 )
-from identification.logs.column_map import ColumnMap, missing_source
+from identification.logs.column_map import ColumnMap, missing_source, split_array_column
 from identification.logs.joint_order import check_joint_order
 
 ABSOLUTE_STAMPS = 1e8  # s: a first stamp later than this (3.2 years) is a date (Unix epoch)
@@ -163,25 +163,17 @@ def read_table(path: str | os.PathLike, needed: Callable[[str], bool] | None = N
         raise ValueError(f"{path}: data file not found")
     suffix = path.suffix.lower()
     if suffix == ".npz":
-        from identification.io.table_reader import read_npz
-
-        columns = read_npz(path, needed).columns
-        lengths = {len(v) for k, v in columns.items() if needed(k)}
-        if len(lengths) > 1:
-            raise ValueError(f"{path}: arrays have different lengths {sorted(lengths)}")
-        n = lengths.pop() if lengths else 0
-        # arrays of another length the import does not read (settings, a calibration)
-        columns = {k: v for k, v in columns.items() if len(v) == n}
-        return columns, np.arange(1, n + 1)
-    if suffix not in (".csv", ".txt", ".tsv"):
+        return _read_npz_table(path, needed)
+    gzipped = suffix == ".gz" and path.with_suffix("").suffix.lower() in TEXT_SUFFIXES
+    if suffix not in TEXT_SUFFIXES and not gzipped:
         raise ValueError(unknown_format(path))
-    fast = _read_plain_csv(path)
+    fast = None if gzipped else _read_plain_csv(path)
     if fast is not None:
         if fast[2] is not None:
             dropped.append(fast[2])
         return fast[0], fast[1]
     try:
-        text = path.read_text(encoding="utf-8")
+        text = _gunzipped_text(path) if gzipped else path.read_text(encoding="utf-8")
     except UnicodeDecodeError as exc:
         raise ValueError(not_text_csv(path)) from exc
     lines = [(n + 1, line) for n, line in enumerate(text.splitlines())
@@ -226,6 +218,59 @@ def read_table(path: str | os.PathLike, needed: Callable[[str], bool] | None = N
     table = _numeric_table(path, names, body, text_rows, sep, numeric, needed)
     return ({names[i]: table[:, k] for k, i in enumerate(numeric)},
             np.array([n for n, _ in body]))
+
+
+TEXT_SUFFIXES = (".csv", ".txt", ".tsv")  # also gzip-compressed: run.csv.gz
+
+
+def _gunzipped_text(path: Path) -> str:
+    """The text of a gzip-compressed CSV (read whole: the text path reads it); one-line
+    ValueError when it is no gzip file."""
+    import gzip
+    import zlib
+
+    try:
+        with gzip.open(path, "rt", encoding="utf-8", newline="") as handle:
+            return handle.read()
+    except (OSError, EOFError, zlib.error) as exc:  # gzip.BadGzipFile is an OSError
+        raise ValueError(f"{path}: not a readable gzip file ({exc})") from exc
+
+
+def _read_npz_table(path: Path, needed: Callable[[str], bool]
+                    ) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """The columns of an NPZ log (``read_table``): an array a column map names that is not
+    1-D or 2-D is an error saying its shape; arrays of the columns read that are shorter
+    or longer than the others are an error naming them."""
+    from identification.io.table_reader import npz_shapes, read_npz
+
+    for key, (shape, _) in npz_shapes(path).items():
+        if len(shape) > 2 and any(needed(f"{key}[{k}]") for k in range(max(shape[1], 1))):
+            raise DataError(
+                f"{path}: array '{key}' has shape {' x '.join(map(str, shape))} ({len(shape)}-D): "
+                f"a column map reads 1-D arrays and the columns of 2-D ones (samples x "
+                f"columns); save it as {shape[0]} x {int(np.prod(shape[1:]))} (e.g. "
+                f"{key}.reshape(len({key}), -1))", file=str(path), column=key)
+    columns = read_npz(path, needed).columns
+    lengths = {k: len(v) for k, v in columns.items() if needed(k)}
+    if len(set(lengths.values())) > 1:
+        counts = list(lengths.values())
+        usual = max(set(counts), key=counts.count)
+        arrays: dict[int, list[str]] = {}
+        for name, n in lengths.items():
+            parts = split_array_column(name)
+            array = parts[0] if parts is not None else name
+            if array not in arrays.setdefault(n, []):
+                arrays[n].append(array)
+        odd = ", ".join(f"'{a}' has {n} rows" for n in sorted(arrays) if n != usual
+                        for a in arrays[n])
+        raise DataError(f"{path}: arrays have different lengths: {odd}, the others "
+                        f"({', '.join(repr(a) for a in arrays[usual][:4])}"
+                        f"{', ...' if len(arrays[usual]) > 4 else ''}) {usual}",
+                        file=str(path))
+    n = next(iter(lengths.values())) if lengths else 0
+    # arrays of another length the import does not read (settings, a calibration)
+    columns = {k: v for k, v in columns.items() if len(v) == n}
+    return columns, np.arange(1, n + 1)
 
 
 def _numeric_table(path: Path, names: list[str], body: list[tuple[int, str]],
