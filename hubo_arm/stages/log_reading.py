@@ -231,6 +231,28 @@ def check_locked_joints(robot: Robot, logs: LogImport) -> None:
         for j, q in robot.locked_at.items()}
 
 
+def warn_repeated_stamps(files: list[dict[str, Any]],
+                         warn: Callable[[str], None] = warn_always) -> list[str]:
+    """One warning per file whose rows repeat the stamp of the row before with other values
+    (``repeated_stamps_other_values`` of its summary): those rows are dropped (the first
+    of each stamp kept), which loses data or keeps a stale sample. Returns the lines."""
+    lines = []
+    for summary in files:
+        found = summary.get("repeated_stamps_other_values")
+        if not found:
+            continue
+        share = 100.0 * found["count"] / max(summary.get("rows_read") or 1, 1)
+        lines.append(
+            f"{summary['file']}: {found['count']} rows repeat the time stamp of the row before "
+            f"with other values (first at {found.get('line_kind', 'line')} {found['first']}, "
+            f"t = {found['time']:.6g} s; {share:.3g} % of the rows): each is dropped and the "
+            "first row of the stamp kept; a clock coarser than the samples or a logging "
+            "fault? fix the stamps, or map another time column (--columns 't=...')")
+    for line in lines:
+        warn(line)
+    return lines
+
+
 def read_rows(robot: Robot, specs: list[DataSpec], log: LogSettings) -> LogImport:
     """Every log as validate scores it: its uniform segments for the state estimate, each
     with its rows as logged (``import_logs(keep_rows=True)``); data beyond the robot's limits
@@ -261,6 +283,7 @@ def import_for_identify(robot: Robot, specs: list[DataSpec], log: LogSettings) -
                        stamps=log.stamps, column_map=parse_column_map(log.columns),
                        velocity_limits=robot.v_max, order=robot.urdf_joints)
     check_locked_joints(robot, logs)
+    warn_repeated_stamps(logs.files)
     warn_sensors(logs, warn_always)
     warn_position_jumps(logs.files)
     for index in range(len(logs.files)):  # torques that explain no gravity, per file

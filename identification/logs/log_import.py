@@ -649,6 +649,28 @@ class _Window:
     repeated: int
     unwrapped: list[str]
     jumps: list[dict[str, Any]]
+    # rows that repeat the stamp of the row before with other values: count, first line
+    conflicts: dict[str, Any] | None = None
+
+
+def repeated_stamp_conflicts(t: np.ndarray, signals: Sequence[np.ndarray | None],
+                             rows: np.ndarray) -> dict[str, Any] | None:
+    """The rows that repeat the stamp of the row before with other values in a used column
+    (a clock coarser than the samples, or a logging fault; an exact repeat is a stale row):
+    ``count``, the ``first`` row's line (or sample) number and its stamp ``time`` (s), None
+    when there is none."""
+    repeat = np.flatnonzero(np.diff(t) == 0) + 1
+    if not repeat.size:
+        return None
+    differs = np.zeros(repeat.size, dtype=bool)
+    for values in signals:
+        if values is not None:
+            a, b = values[repeat], values[repeat - 1]
+            differs |= np.any((a != b) & ~(np.isnan(a) & np.isnan(b)), axis=1)
+    hits = repeat[differs]
+    if not hits.size:
+        return None
+    return {"count": int(hits.size), "first": int(rows[hits[0]]), "time": float(t[hits[0]])}
 
 
 def _window(spec: DataSpec, run: Any, read: _Signals, joints: list[str],
@@ -672,6 +694,8 @@ def _window(spec: DataSpec, run: Any, read: _Signals, joints: list[str],
         return values if every else values[inside]
 
     t_in = within(t)
+    conflicts = repeated_stamp_conflicts(t_in, [within(v) for v in read.signals.values()
+                                                if v is not None], within(read.rows))
     distinct = (np.concatenate([[True], np.diff(t_in) > 0]) if t_in.shape[0]
                 else np.zeros(0, bool))
     if np.count_nonzero(distinct) < 2 and start is None and end is None and t.shape[0] > 1:
@@ -706,7 +730,7 @@ def _window(spec: DataSpec, run: Any, read: _Signals, joints: list[str],
         t_in = t_in[distinct]
         signals = {k: v[distinct] for k, v in signals.items()}
     return _Window(t_in, signals, scored, np.cumsum(distinct) - 1, stale, repeated, unwrapped,
-                   jumps)
+                   jumps, conflicts)
 
 
 def _check_seconds(where: str, stats: StepStatistics, repeated: int = 0,
@@ -902,6 +926,9 @@ def import_log(
         "rows_read": read.rows_read,
         "rows_in_window": int(t.shape[0]),
         "repeated_stamps_dropped": window.repeated,
+        # of those, the rows whose values differ from the row before (count, first, time)
+        "repeated_stamps_other_values": (None if window.conflicts is None else
+                                         {**window.conflicts, "line_kind": run.line}),
         **({"stale_rows_dropped": window.stale, "rows_scored": int(window.scored["t"].shape[0])}
            if keep_rows else {}),
         "incomplete_rows_dropped": read.incomplete + run.partial_lines,
