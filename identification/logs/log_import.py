@@ -39,7 +39,11 @@ number of them into uniformly sampled segments (``ExperimentData``) that
   positions in the wrong unit.
 - **Same data twice.** A file given twice with overlapping windows, or two files with
   the same content, is refused: stacked, the same samples would count twice and the
-  standard deviations shrink as if there were twice the data.
+  standard deviations shrink as if there were twice the data. So are two files holding the
+  same samples under other bytes (another export of one run): at up to
+  ``FINGERPRINT_ROWS`` stamps of one inside the span of the other, the other's stamps and
+  positions and torques equal to ``SAME_RELATIVE`` of their column's magnitude (rounding;
+  sensor noise is far larger).
 - **Currents.** ``tau_j = gain_j current_j`` with the drive gains (N m per A on the
   joint side: torque constant times gear ratio). ``tau_`` columns are preferred when
   both kinds are present unless ``torque_source="current"``.
@@ -406,6 +410,83 @@ def check_distinct(specs: Sequence[DataSpec]) -> None:
                              "count twice (the standard deviations shrink as if there were "
                              "twice the data); give each log once (or disjoint windows of one "
                              "file)", file=str(path_b))
+
+
+# Two files hold the same samples (another export of one run: %.8g instead of %.17g, float32,
+# CSV and NPZ) when, at the sampled stamps of one inside the time span of the other, the
+# other has a stamp (to SAME_RELATIVE of it or of the step) and values equal to
+# SAME_RELATIVE of each column's largest magnitude there (rounding, not noise: two runs of
+# one trajectory differ by their sensors' noise, orders of magnitude more: 1e-4 rad of
+# encoder noise is 3e-5 of a 3 rad range).
+SAME_RELATIVE = 1e-6
+SAME_ABSOLUTE = 1e-12  # the values' floor (zeros written as 1e-17)
+FINGERPRINT_ROWS = 512  # rows of each file kept to compare with the files after it
+
+
+@dataclass(frozen=True)
+class SampleFingerprint:
+    """Rows spread over one file's window (distinct stamps): the stamps (s), the positions
+    and torques, the median step (s), and the file as given (``text``)."""
+
+    text: str
+    t: np.ndarray
+    values: np.ndarray  # rows x (q, tau)
+    step: float
+
+    @classmethod
+    def of(cls, text: str, t: np.ndarray, columns: Sequence[np.ndarray], step: float
+           ) -> SampleFingerprint:
+        """``columns``: arrays (rows x k) of the file's values at the stamps ``t``."""
+        rows = np.unique(np.linspace(0, t.shape[0] - 1, min(t.shape[0], FINGERPRINT_ROWS))
+                         .astype(int))
+        return cls(text, t[rows].copy(), _rows_of(columns, rows), float(step))
+
+    def shared_span(self, t: np.ndarray, columns: Sequence[np.ndarray]
+                    ) -> tuple[float, float] | None:
+        """The span (s) the two files share when another file (its stamps ``t``, increasing,
+        and ``columns`` as ``of`` took them) holds this file's rows in it, stamps and values
+        equal to within rounding; None when they are not the same samples (or share fewer
+        than 2 of the rows kept)."""
+        edge = 0.25 * self.step
+        inside = np.flatnonzero((self.t >= t[0] - edge) & (self.t <= t[-1] + edge))
+        if inside.size < 2:
+            return None
+        mine = self.t[inside]
+        at = np.clip(np.searchsorted(t, mine), 1, t.shape[0] - 1)
+        near = np.where(np.abs(t[at - 1] - mine) <= np.abs(t[at] - mine), at - 1, at)
+        stamp_tol = np.minimum(np.maximum(SAME_RELATIVE * np.abs(mine),
+                                          SAME_RELATIVE * self.step), 0.25 * self.step)
+        if not np.all(np.abs(t[near] - mine) <= stamp_tol):
+            return None
+        a, b = self.values[inside], _rows_of(columns, near)
+        with np.errstate(invalid="ignore"):
+            scale = np.nanmax(np.abs(np.vstack([a, b])), axis=0, initial=0.0)
+            close = np.abs(a - b) <= SAME_RELATIVE * scale + SAME_ABSOLUTE
+        if not np.all(close | (np.isnan(a) & np.isnan(b))):
+            return None
+        return max(float(self.t[0]), float(t[0])), min(float(self.t[-1]), float(t[-1]))
+
+
+def _rows_of(columns: Sequence[np.ndarray], rows: np.ndarray) -> np.ndarray:
+    """The ``rows`` of the 2-D ``columns`` side by side (rows x their columns)."""
+    return np.column_stack([np.asarray(c)[rows].reshape(rows.shape[0], -1) for c in columns])
+
+
+def _check_new_samples(spec: DataSpec, window: Any, step: float,
+                       seen: list[SampleFingerprint]) -> None:
+    """InputError when ``spec``'s window holds the samples of a file read before it (as
+    ``check_distinct`` says for the same bytes); ``seen`` gets this file's fingerprint."""
+    values = [window.signals["q"], window.signals["tau"]]  # never copied whole
+    for other in seen:
+        span = other.shared_span(window.t, values)
+        if span is not None:
+            raise InputError(
+                f"{spec.text}: the same samples as {other.text} (t = {span[0]:.6g} to "
+                f"{span[1]:.6g} s: stamps and values equal to within rounding, another export "
+                "of one run?): they would count twice (the standard deviations shrink as if "
+                "there were twice the data); give each log once (or disjoint windows of one "
+                "run)", file=spec.name)
+    seen.append(SampleFingerprint.of(spec.text, window.t, values, step))
 
 
 def _overlap(a: DataSpec, b: DataSpec) -> bool:
@@ -855,6 +936,7 @@ def import_log(
     velocity_limits: Sequence[float] | None = None,
     keep_rows: bool = False,
     order: Sequence[str] | None = None,
+    seen: list[SampleFingerprint] | None = None,
 ) -> tuple[list[ExperimentData], dict[str, Any]]:
     """One log as uniform segments plus its summary (see the module docstring).
 
@@ -876,6 +958,8 @@ def import_log(
     ``order``: every joint of the robot's URDF in its order, locked ones too (a column map's
     ``{index}`` counts it); the positions the log holds the locked joints at, when it has
     them, are in the summary (``locked_joint_positions``, ``locked_positions``).
+    ``seen``: the fingerprints of the files read before (``import_logs``): a window holding
+    the same samples as one of them is an InputError; this file's is appended.
     """
     if stamps not in STAMP_MODES:
         raise ValueError(f"unknown time-stamp mode '{stamps}' (choose from "
@@ -896,6 +980,8 @@ def import_log(
     t = window.t
     stats = StepStatistics.of(np.diff(t))
     _check_seconds(where, stats, window.repeated, t.shape[0])
+    if seen is not None:
+        _check_new_samples(spec, window, stats.median, seen)
     gap = gap_factor * stats.median
     pieces = split_at_gaps(t, gap)
     grid_rate = _grid_rate(where, t, stats, pieces, rate, gap,
@@ -968,8 +1054,10 @@ def import_logs(
     order: Sequence[str] | None = None,
 ) -> LogImport:
     """Every log of ``specs`` (``import_log`` each, on its own), segments in order; the same
-    data given twice is refused (``check_distinct``). ``order``: see ``import_log``. The
-    summary records the drive gains per joint name (``drive_gains``, N m per A) when given."""
+    data given twice is refused (``check_distinct``: the same file or bytes; then the same
+    samples under other bytes, stamps and values equal to within rounding, ``seen``).
+    ``order``: see ``import_log``. The summary records the drive gains per joint name
+    (``drive_gains``, N m per A) when given."""
     if not specs:
         raise ValueError("no data file given")
     check_distinct([parse_data_spec(spec) for spec in specs])
@@ -977,9 +1065,11 @@ def import_logs(
     segment_files: list[int] = []
     files = []
     joints = list(joint_names) if joint_names is not None else None
+    seen: list[SampleFingerprint] = []  # the same samples under other bytes: refused
     for index, spec in enumerate(specs):
         pieces, summary = import_log(spec, joints, rate, drive_gains, torque_source, gap_factor,
-                                     stamps, column_map, velocity_limits, keep_rows, order)
+                                     stamps, column_map, velocity_limits, keep_rows, order,
+                                     seen)
         joints = pieces[0].joint_names if joints is None else joints
         segments += pieces
         segment_files += [index] * len(pieces)
