@@ -298,6 +298,9 @@ def test_a_stage_reruns_alone_on_the_files_of_the_one_before(run, tmp_path):
     assert code == 0
     first, second = load(out, "validation_report"), json.loads(again.read_text())
     assert first["overall"] == second["overall"]
+    # every field as the pipeline wrote it, but where this run put its plots
+    assert {k: v for k, v in first.items() if k != "plots"} == \
+        {k: v for k, v in second.items() if k != "plots"}
 
 
 def test_the_pipeline_runs_the_stages_own_defaults(hubo):

@@ -1034,8 +1034,8 @@ def import_log(
         "velocity_source": "measured (dq_ columns)" if "dq" in window.signals else "estimated",
         "acceleration_source": ("measured (ddq_ columns)" if "ddq" in window.signals
                                 else "estimated"),
-        **({"locked_joint_positions": held} if order is not None and joint_names is not None
-           else {}),
+        **({"locked_joint_positions": held} if held and order is not None
+           and joint_names is not None else {}),  # none locked: no record (as without --joints)
     }
     return segments, summary
 
