@@ -24,7 +24,13 @@ from typing import Any
 import numpy as np
 
 from hubo_arm.errors import HuboArmError
-from hubo_arm.input_checks import check_trajectory_for, clearance_checker, violations_record
+from hubo_arm.input_checks import (
+    check_trajectory_for,
+    clearance_checker,
+    units_of,
+    violations_record,
+    warn_always,
+)
 from hubo_arm.results.measure import MeasureResult
 from hubo_arm.robot import Robot, resolve_robot
 from hubo_arm.settings import baseline, with_changes
@@ -38,10 +44,12 @@ from identification.logs.log_import import parse_drive_gains
 from identification.logs.measurement import (
     JointFriction,
     harmonic_drive_friction,
+    inverse_dynamics,
     simulate_log,
     simulate_measurement,
 )
 from identification.regressor.parameters import standard_parameters
+from identification.trajectories.fourier import LimitViolation, find_limit_violations
 from identification.trajectories.trajectory_file import load_any_trajectory
 
 # Largest simulated data set: samples x joints. 3e6 values is 5e5 HUBO samples (83 min at
@@ -270,6 +278,60 @@ def simulated_friction(robot: Robot, s: MeasureSettings) -> JointFriction | None
     return joint_friction
 
 
+def true_robot_parts(robot: Robot, s: MeasureSettings,
+                     friction: JointFriction | None) -> list[str]:
+    """What the simulated robot adds to the URDF's model, in words (empty: nothing)."""
+    parts = []
+    if s.hand(robot):
+        parts.append(f"a {s.hand(robot):g} kg hand")
+    if friction is not None and (np.any(friction.viscous) or np.any(friction.coulomb)):
+        parts.append("joint friction")
+    if friction is not None and friction.offset is not None and np.any(friction.offset):
+        parts.append("a friction offset")
+    if friction is not None and np.any(friction.armature):
+        parts.append("rotor inertia")
+    return parts
+
+
+def check_true_efforts(robot: Robot, true_model: Any, trajectory: Any,
+                       friction: JointFriction | None, s: MeasureSettings,
+                       where: str) -> list[LimitViolation]:
+    """The torques the simulated robot needs on the trajectory (its model, hand, friction and
+    rotor inertia; sensor noise not counted) against the URDF's effort limits, on the grid
+    every trajectory is checked on: LimitError naming the joint, the peak, the limit and the
+    time, or with ``allow_limit_violation`` a warning per joint (returned, to be recorded).
+    A trajectory planned within the limits of the nominal model can need more on the true
+    robot, which the data file would then hold."""
+    parts = true_robot_parts(robot, s, friction)
+    if not parts:
+        return []  # the nominal model itself: read_trajectory checked its efforts
+    n = robot.nv
+    found = find_limit_violations(
+        trajectory, np.full(n, -np.inf), np.full(n, np.inf), np.full(n, np.inf),
+        robot.joint_names, robot.tau_max,
+        lambda q, qd, qdd: inverse_dynamics(true_model, q, qd, qdd, friction),
+        units=units_of(robot))
+    found = [replace(v, quantity="effort (simulated robot)",
+                     text=f"{v.text} (the torque of the simulated robot, with "
+                     f"{', '.join(parts)})") for v in found if v.quantity == "effort"]
+    if not found:
+        return []
+    if not s.allow_limit_violation:
+        first = found[0]
+        more = f" (and {len(found) - 1} more joints)" if len(found) > 1 else ""
+        raise LimitError(
+            f"{where}: the data would hold torques beyond the robot's effort limits: "
+            f"{first.text}{more}; the trajectory keeps the limits on the URDF's model alone: "
+            "plan it with more torque headroom, simulate less (--hand-mass 0, --no-friction, "
+            "--friction-offset 0, --no-armature, --ideal) or accept it with "
+            "--allow-limit-violation",
+            file=where, joint=first.joint, value=first.value, limit=first.limit,
+            time=first.time)
+    for violation in found:
+        warn_always(f"{where}: {violation.text} (allowed by --allow-limit-violation)")
+    return found
+
+
 @dataclass
 class Recording:
     """What the sensors gave: the file's columns, the samples, the torques (N m) and the
@@ -366,6 +428,8 @@ def run_measure(
         f"{s.rate:g} Hz")
     hand = s.hand(robot)
     true_model = robot.model_with_tool_mass(hand) if hand else robot.model
+    allowed += violations_record(check_true_efforts(robot, true_model, trajectory, friction, s,
+                                                    str(trajectory_path)))
     recording = simulate(robot, true_model, trajectory, s, friction, gains)
     result = measure_result(robot, true_model, s, friction, gains, recording, trajectory_path)
     if allowed:
