@@ -5,12 +5,13 @@ from __future__ import annotations
 import argparse
 
 from hubo_arm.cli import common
-from hubo_arm.cli.paths import Input, Output, Paths, declare
+from hubo_arm.cli.paths import Input, Output, Paths, beside, declare
 
 # every path option of the subcommand, by role (hubo_arm.cli.paths)
 PATHS = Paths(
     inputs=(Input("robot", "robot"), Input("trajectory"), Input("columns", "file-or-value")),
-    outputs=(Output("out", suffixes=(".csv", ".npz", ".json", ".yaml", ".yml")),),
+    outputs=(Output("out", suffixes=(".csv", ".npz", ".json", ".yaml", ".yml"),
+                    also=beside(".json")),),
     values=("joints",),
 )
 
@@ -24,7 +25,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "controller's rate for K periods: CSV t, q_<joint>, dq_<joint>, ddq_<joint>, "
         "tau_<joint> (nominal model torque), or with --format joint-trajectory a JSON (and "
         "YAML) file shaped like trajectory_msgs/JointTrajectory. The first row is the rest pose "
-        "the robot must be in before it starts.",
+        "the robot must be in before it starts. Beside the file, <out>.json records its "
+        "inputs (trajectory, URDF: SHA-256), settings, robot and software.",
     )
     parser.add_argument("--trajectory", required=True, help="trajectory file (traj.json)")
     common.add_robot_option(parser, from_file="the robot (and joints) the trajectory file "
@@ -46,7 +48,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="write a trajectory that leaves the robot's position, velocity, "
                         "acceleration or effort limits or its clearances, with a warning "
                         "(written into the file too), instead of an error")
-    parser.add_argument("--out", required=True, help="output file (.csv, or .json)")
+    parser.add_argument("--out", required=True,
+                        help="output file: .csv or .npz (--format csv), .json, .yaml or .yml "
+                        "(--format joint-trajectory); its provenance goes to <out>.json")
     common.add_output_options(parser)
     parser.set_defaults(func=run)
     declare(parser, PATHS)

@@ -35,6 +35,9 @@ class PointToPointResult(Record):
     generator: str | None = json_field(omit_none=True, default=None)
     # the versions that wrote the file (hubo_arm.software); None in files written before
     software: dict[str, str] | None = json_field(omit_none=True, default=None)
+    # the files it was planned from: the URDF and the obstacles file, with their SHA-256
+    # (None in files written before)
+    inputs: tuple[Json, ...] | None = json_field(omit_none=True, default=None)
     path: Path | None = not_in_file()
 
     @property

@@ -31,7 +31,7 @@ from identification.excitation.check import verify_trajectory
 from identification.excitation.collision import DEFAULT_MIN_DISTANCE, load_obstacles
 from identification.excitation.problem import ExcitationLimits
 from identification.io.atomic import OutputSet
-from identification.io.provenance import check_outputs
+from identification.io.provenance import check_outputs, inputs_record
 from identification.trajectories.point_to_point import point_to_point
 
 DEFAULT_POINTS = 8
@@ -103,7 +103,7 @@ def run_point_to_point(
                                    accel_limit=s.accel_limit,
                                    collision=collision or clearance_checker(robot))
     result = PointToPointResult(
-        software=software_versions(),
+        software=software_versions(), inputs=inputs_record([robot.urdf_path, s.obstacles]),
         **motion.to_dict(), joint_names=robot.joint_names, robot=robot_source(robot),
         settings={**s.__dict__},
         **motion_fields(limits, margins, collision, s.obstacles),

@@ -11,6 +11,10 @@ position, velocity, acceleration and effort limits and its clearances
 (``input_checks.check_trajectory_for``, the check ``measure`` makes); a violation is an
 error, or with ``allow_limit_violation`` a warning that is also written into the file (CSV:
 ``#`` lines above the header; JSON: ``limit_violations``).
+
+Beside the file, ``<out>.json`` (``results.sample.SampleResult``) records where it came from:
+the trajectory file and the URDF (SHA-256), the settings, the robot, the software and the
+SHA-256 of the file itself; both are written or neither.
 """
 
 from __future__ import annotations
@@ -18,17 +22,20 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from pathlib import Path
 from typing import Any
 
 from hubo_arm.input_checks import check_trajectory_for, clearance_checker, violations_record
-from hubo_arm.results.sample import SampleResult
+from hubo_arm.results.sample import SampleResult, sidecar_path
 from hubo_arm.robot import Robot, resolve_robot
 from hubo_arm.settings import is_number, with_changes
+from hubo_arm.software import software_versions
+from hubo_arm.stages.measure import robot_source
 from identification.errors import DataError, InputError, LimitError
 from identification.io.atomic import OutputSet
 from identification.io.json_file import to_jsonable
-from identification.io.provenance import check_outputs
+from identification.io.provenance import check_outputs, file_sha256, inputs_record
 from identification.logs.column_map import parse_column_map
 from identification.trajectories.sampling import FORMATS, joint_trajectory, sample_trajectory
 from identification.trajectories.trajectory_file import load_any_trajectory
@@ -84,7 +91,8 @@ def run_sample(
     say = progress or (lambda _msg: None)
     s = with_changes(SampleSettings, settings, changes)
     suffixes = (".csv", ".npz") if s.format == "csv" else (".json", ".yaml", ".yml")
-    check_outputs({out_path: suffixes}, [trajectory_path])
+    sidecar = sidecar_path(out_path)
+    check_outputs({out_path: suffixes, sidecar: (".json",)}, [trajectory_path])
     trajectory, data = load_any_trajectory(trajectory_path)
     robot = resolve_robot(robot)
     if trajectory.n_joints != robot.nv:
@@ -116,18 +124,46 @@ def run_sample(
     column_map = parse_column_map(s.columns)
     if column_map is not None:
         columns = column_map.export(columns, robot.joint_names, order=robot.column_order)
+    result = SampleResult(
+        out=str(out_path), rows=int(samples.t.shape[0]), rate=float(s.rate),
+        duration=float(samples.t[-1]), format=s.format, rest_pose=samples.q[0],
+        robot=robot_source(robot), joint_names=robot.joint_names,
+        trajectory=str(trajectory_path), trajectory_kind=str(data.get("kind", "fourier")),
+        inputs=inputs_record([trajectory_path, robot.urdf_path, column_file(s.columns)]),
+        settings=sample_settings(s, column_map),
+        limit_violations=tuple(violations_record(allowed)) or None,
+        software=software_versions(), sidecar=sidecar)
     with OutputSet() as out:
         if columns is not None:
             from identification.logs.measurement import write_columns
 
-            out.write(out_path, lambda tmp: write_columns(tmp, columns, notes))
+            target = out.write(out_path, lambda tmp: write_columns(tmp, columns, notes))
         else:
             message = joint_trajectory(samples)
             if allowed:
                 message["limit_violations"] = {"allowed_by": "--allow-limit-violation",
                                                "violations": violations_record(allowed)}
-            out.json(out_path, to_jsonable(message))
-    say(f"sample: {samples.t.shape[0]} rows at {s.rate:g} Hz, wrote {out_path}")
-    return SampleResult(out=str(out_path), rows=int(samples.t.shape[0]), rate=float(s.rate),
-                        duration=float(samples.t[-1]), format=s.format,
-                        rest_pose=samples.q[0])
+            target = out.json(out_path, to_jsonable(message))
+        result = replace(result, data_sha256=file_sha256(out.temporary(target)))
+        out.json(sidecar, result.to_json())
+    say(f"sample: {samples.t.shape[0]} rows at {s.rate:g} Hz, wrote {out_path} and {sidecar}")
+    return result
+
+
+def column_file(spec: Any) -> str | None:
+    """The JSON file a ``columns`` map was read from (an input), None for an inline map."""
+    if not isinstance(spec, str):
+        return None
+    path = Path(spec.strip())
+    try:
+        return str(path) if path.is_file() else None
+    except OSError:  # an inline map too long for a file name
+        return None
+
+
+def sample_settings(s: SampleSettings, column_map: Any) -> dict[str, Any]:
+    """The settings the file was sampled with, as its sidecar records them."""
+    return {"rate": float(s.rate), "periods": int(s.periods), "format": s.format,
+            "columns": None if column_map is None else column_map.to_dict(),
+            "allow_limit_violation": bool(s.allow_limit_violation),
+            "accel_limit": s.accel_limit, "units": {"rate": "Hz", "accel_limit": "rad/s^2"}}
