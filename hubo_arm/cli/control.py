@@ -86,8 +86,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="adaptation gain P (composite: its start; default the paper's "
                         "1e-6)")
     parser.add_argument("--no-gain-cap", action="store_true",
-                        help="with --gains preset: use K_D as given even if the sampled loop "
-                        "is unstable with it")
+                        help="with --gains preset: use K_D as given, with a warning when the "
+                        "sampled loop is unstable with it (the run then likely diverges and "
+                        "ends in an error)")
     parser.add_argument("--plant", default=DEFAULT_PLANT, choices=list(PLANTS),
                         help="measured: the robot 'hubo-arm measure' simulated (hand, friction, "
                         "rotor inertia, encoder noise), found from --params or --truth; "

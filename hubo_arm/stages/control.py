@@ -533,7 +533,9 @@ def choose_gains(
             else lam_given
         kd_capped, before = cap_kd(robot.model, kd_req, poses, control_dt)
         kd = kd_capped if settings.cap_gains else kd_req
-        loop = _checked_loop(mass_matrices(robot.model, poses), kd, control_dt, robot)
+        masses = mass_matrices(robot.model, poses)
+        loop = (_checked_loop(masses, kd, control_dt, robot) if settings.cap_gains
+                else _uncapped_loop(masses, kd, control_dt, robot))
         return Gains(kd_req, kd, lam, gamma, f"preset: {preset.source}", before, loop)
     masses, label = gain_masses(robot, params, poses)
     try:
@@ -564,21 +566,29 @@ def run_gains(robot: Robot, s: ControlSettings, start: StartingPoint, motion: De
     if gains.capped:
         say(f"K_D capped for a stable {s.rate:g} Hz loop (eig(M^-1 K_D) dt was "
             f"{gains.stability_before_cap:.2g}): {np.round(gains.kd, 4).tolist()}")
-    check_plant_loop(robot, plant, gains, motion.poses, 1.0 / s.rate)
+    check_plant_loop(robot, plant, gains, motion.poses, 1.0 / s.rate,
+                     as_given=s.gains == "preset" and not s.cap_gains)
     return gains
 
 
 def check_plant_loop(robot: Robot, plant: Plant, gains: Gains, poses: np.ndarray,
-                     control_dt: float) -> None:
+                     control_dt: float, as_given: bool = False) -> None:
     """Before simulating: when K_D, chosen for the controller's model, makes the sampled
     velocity loop unstable on the plant's own inertia, a one-line error for a plant the
     settings chose (the bare URDF under a model with rotor inertia: a setting that cannot
     work), a warning for the robot ``measure`` simulated (the experiment: a model that
-    overestimates that inertia chatters at the torque limits, and the run shows it)."""
+    overestimates that inertia chatters at the torque limits, and the run shows it) and
+    for gains the user asked to use ``as_given`` (``--no-gain-cap``)."""
     try:
         check_sampled_loop(mass_matrices(plant.model, poses), gains.kd, control_dt,
                            robot.joint_names)
     except ValueError as exc:
+        if as_given:
+            if gains.loop_gain >= 2.0:
+                return  # unstable on the controller's model too: warned when chosen
+            warn_always(f"--no-gain-cap on the plant, {plant.info['description']}: "
+                        f"{str(exc).split('; lower K_D')[0]}; the run may diverge")
+            return
         if plant.info.get("kind") == "measured":
             warn_always(f"the gains ({gains.source.split(':')[0]}, from the controller's "
                         f"model) on the measured robot: {str(exc).split('; lower K_D')[0]}; "
@@ -598,6 +608,20 @@ def _checked_loop(masses: np.ndarray, kd: np.ndarray, control_dt: float, robot: 
         return check_sampled_loop(masses, kd, control_dt, robot.joint_names)
     except ValueError as exc:
         raise HuboArmError(f"gains: {exc}") from exc
+
+
+def _uncapped_loop(masses: np.ndarray, kd: np.ndarray, control_dt: float,
+                   robot: Robot) -> float:
+    """The loop gain of the preset K_D used as given (``--no-gain-cap``): a warning, not an
+    error, when the sampled loop is unstable with it (the user asked for it; a run that
+    then diverges ends in the simulation's one-line divergence error)."""
+    try:
+        return check_sampled_loop(masses, kd, control_dt, robot.joint_names)
+    except ValueError as exc:
+        warn_always(f"--no-gain-cap: the preset K_D is used as given, although "
+                    f"{str(exc).split('; lower K_D')[0]} on the controller's model; the run "
+                    "may diverge")
+        return largest_loop_gain(masses, kd, control_dt)
 
 
 def make_payload(robot: Robot, payload: tuple[float, float] | None) -> Payload | None:
