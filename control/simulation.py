@@ -291,35 +291,38 @@ def simulate(
     report_every = max(1, steps // 10) if progress is not None else steps + 1
     rows = zip(range(steps), x_des[:-1], qdd_des[:-1], out_x[1:], out_q[1:], out_qd[1:],
                out_theta[:-1], strict=True)
-    for k, x_d, qdd_d, x_next, q_next, qd_next, theta_row in rows:  # iterating: cheap views
-        if k == switch_step:
-            plant, plant_data = loaded, loaded.createData()
-        if k % CHECK_EVERY == 0 and not quick_check(q, qd):
-            _check_state(t[k], q, qd, qd_limit, joint_names)
-        theta_row[...] = controller.theta_hat
-        if hold:
-            if k % hold == 0 and stacked:
-                tau, _ = step_stacked(q, qd, x, x_d, qdd_d, dt_control)
-            elif k % hold == 0:
-                qm, qdm = q, qd
-                if noise_q > 0:
-                    qm = q + rng.normal(0.0, noise_q, n)
-                if noise_qd > 0:
-                    qdm = qd + rng.normal(0.0, noise_qd, n)
-                tau, _ = control_step(qm, qdm, x_d[:n], x_d[n:], qdd_d, dt_control)
-            taus.append(tau)  # a fresh array from the controller: no copy needed
-            rk4(plant, plant_data, x, q, qd, tau, fric, q_next, qd_next)
-        else:
-            q_new, qd_new, tau = _continuous_rk4_step(plant, plant_data, controller, friction,
-                                                      fine, k, q, qd, dt)
-            q_next[...], qd_next[...] = q_new, qd_new
-            taus.append(tau)
-        x, q, qd = x_next, q_next, qd_next
-        if stop_check is not None and not stop_check(q, qd):
-            stopped, steps = True, k + 1
-            break
-        if (k + 1) % report_every == 0:
-            progress(f"simulated {t[k + 1]:.2f} / {t[-1]:.2f} s")
+    # a diverging run overflows (inf, nan) before the state check sees it: no numpy
+    # warnings then, the check names the time and joint
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        for k, x_d, qdd_d, x_next, q_next, qd_next, theta_row in rows:  # iterating: cheap views
+            if k == switch_step:
+                plant, plant_data = loaded, loaded.createData()
+            if k % CHECK_EVERY == 0 and not quick_check(q, qd):
+                _check_state(t[k], q, qd, qd_limit, joint_names)
+            theta_row[...] = controller.theta_hat
+            if hold:
+                if k % hold == 0 and stacked:
+                    tau, _ = step_stacked(q, qd, x, x_d, qdd_d, dt_control)
+                elif k % hold == 0:
+                    qm, qdm = q, qd
+                    if noise_q > 0:
+                        qm = q + rng.normal(0.0, noise_q, n)
+                    if noise_qd > 0:
+                        qdm = qd + rng.normal(0.0, noise_qd, n)
+                    tau, _ = control_step(qm, qdm, x_d[:n], x_d[n:], qdd_d, dt_control)
+                taus.append(tau)  # a fresh array from the controller: no copy needed
+                rk4(plant, plant_data, x, q, qd, tau, fric, q_next, qd_next)
+            else:
+                q_new, qd_new, tau = _continuous_rk4_step(plant, plant_data, controller, friction,
+                                                          fine, k, q, qd, dt)
+                q_next[...], qd_next[...] = q_new, qd_new
+                taus.append(tau)
+            x, q, qd = x_next, q_next, qd_next
+            if stop_check is not None and not stop_check(q, qd):
+                stopped, steps = True, k + 1
+                break
+            if (k + 1) % report_every == 0:
+                progress(f"simulated {t[k + 1]:.2f} / {t[-1]:.2f} s")
     _check_state(t[steps], q, qd, qd_limit, joint_names)
     out_theta[steps] = controller.theta_hat
     taus.append(taus[-1] if steps else tau)

@@ -1,4 +1,5 @@
-"""control: --no-gain-cap uses the preset K_D as given (finding M)."""
+"""control: --no-gain-cap uses the preset K_D as given (finding M), a diverging run ends in
+one error without numpy warnings (N)."""
 
 from __future__ import annotations
 
@@ -43,3 +44,13 @@ def test_uncapped_preset_run_diverges_with_one_error_and_no_numpy_warning(hubo, 
         with pytest.raises(ValueError, match=r"simulation diverged at t = [0-9.]+ s"):
             run_control(hubo, init="cad", duration=0.5, gains="preset", cap_gains=False,
                         rate=50.0, out_dir=tmp_path / "run", plots=False)
+
+
+def test_a_run_that_overflows_raises_no_runtime_warning(hubo, tmp_path):
+    # a huge adaptation gain: the estimate overflows (inf, then nan) within a few steps,
+    # before the state check runs; the check, not numpy, reports it
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        with pytest.raises(ValueError, match=r"simulation diverged at t = [0-9.]+ s"):
+            run_control(hubo, init="cad", duration=1.0, gamma=1e3, out_dir=tmp_path / "run",
+                        plots=False)

@@ -30,7 +30,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "to <out>.truth.json beside it.",
     )
     parser.add_argument("--trajectory", required=True, help="trajectory file (traj.json)")
-    common.add_robot_option(parser)
+    common.add_robot_option(parser, from_file="the robot (and joints) the trajectory file "
+                            "names, else 'hubo_arm'")
     parser.add_argument("--ideal", action="store_true",
                         help="the paper's setting: the URDF's own dynamics (no hand, friction, "
                         "offset or rotor inertia), no noise, exact derivatives; the options "
@@ -101,9 +102,10 @@ SETTINGS = ("rate", "periods", "torque_noise", "position_noise", "friction", "ar
 
 def run(args: argparse.Namespace) -> int:
     """Simulate and write the data file."""
+    from hubo_arm.cli.sample import trajectory_robot
     from hubo_arm.stages.measure import run_measure
 
-    robot = common.load_robot_from_args(args)
+    robot = trajectory_robot(args)
     changes = {name: getattr(args, name) for name in SETTINGS if getattr(args, name) is not None}
     summary = run_measure(robot, args.trajectory, args.out, ideal=args.ideal, seed=args.seed,
                           allow_limit_violation=args.allow_limit_violation,
