@@ -1,8 +1,9 @@
 """control: --no-gain-cap uses the preset K_D as given (finding M), a diverging run ends in
-one error without numpy warnings (N)."""
+one error without numpy warnings (N), a point-to-point file is tracked (P)."""
 
 from __future__ import annotations
 
+import json
 import warnings
 
 import numpy as np
@@ -10,6 +11,7 @@ import pytest
 
 from control.gain_rule import largest_loop_gain, mass_matrices
 from hubo_arm.stages.control import ControlSettings, choose_gains, run_control
+from identification.trajectories.point_to_point import PointToPointTrajectory
 
 
 def _poses(robot) -> np.ndarray:
@@ -54,3 +56,21 @@ def test_a_run_that_overflows_raises_no_runtime_warning(hubo, tmp_path):
         with pytest.raises(ValueError, match=r"simulation diverged at t = [0-9.]+ s"):
             run_control(hubo, init="cad", duration=1.0, gamma=1e3, out_dir=tmp_path / "run",
                         plots=False)
+
+
+def test_a_point_to_point_file_is_tracked(hubo, tmp_path):
+    start = 0.5 * (hubo.q_exc_lower + hubo.q_exc_upper)
+    motion = PointToPointTrajectory(np.array([start, start + 0.1, start]),
+                                    np.array([0.3, 0.3]), 0.05)
+    path = tmp_path / "p2p.json"
+    path.write_text(json.dumps(motion.to_dict() | {"robot": "hubo_arm",
+                                                   "joint_names": hubo.joint_names}))
+    out = tmp_path / "run"
+    summary = run_control(hubo, init="cad", duration=1.0, trajectory_path=path, out_dir=out,
+                          plots=False)
+    assert summary.settings.trajectory["trajectory_kind"] == "point-to-point"
+    data = np.load(out / "control.npz")
+    expected = motion.evaluate(data["t"])[0]  # after its period: at rest at the start pose
+    np.testing.assert_allclose(data["q_d"], expected, atol=1e-12)
+    assert np.ptp(data["q_d"], axis=0).min() > 0.09  # the moves are in the run
+    assert np.max(np.abs(data["q"] - data["q_d"])) < 0.05  # and tracked

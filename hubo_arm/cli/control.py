@@ -65,8 +65,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         "payload'): the plant carries that payload at its frame from the "
                         "start; default: none")
     parser.add_argument("--trajectory", default=None, metavar="traj.json",
-                        help="desired trajectory (default: the paper's eq. 62 on HUBO, "
-                        "a sinusoid inside the limits otherwise)")
+                        help="desired trajectory: excite's Fourier file (repeated past its "
+                        "period) or a point-to-point file (at rest at its last pose after "
+                        "it); default: the paper's eq. 62 on HUBO, a sinusoid inside the "
+                        "limits otherwise")
     parser.add_argument("--no-adapt", action="store_true",
                         help="keep the initial parameters fixed (computed-torque-like)")
     parser.add_argument("--rate", type=float, default=DEFAULT_RATE,

@@ -383,16 +383,22 @@ def default_trajectory(robot: Robot) -> tuple[Trajectory, dict[str, Any]]:
 
 
 def file_trajectory(path: str | os.PathLike, robot: Robot) -> tuple[Trajectory, dict[str, Any]]:
-    """A ``traj.json`` Fourier trajectory, checked against the robot's joints."""
-    from identification.trajectories.fourier import load_trajectory
+    """A trajectory file of either kind (``excite``'s Fourier trajectory, repeated past its
+    period; ``point-to-point``'s moves, at rest at their last pose after the period),
+    checked against the robot's joints."""
+    from identification.trajectories.trajectory_file import load_any_trajectory
 
-    traj, data = load_trajectory(path)
+    traj, data = load_any_trajectory(path)
     names = data.get("joint_names")
     if traj.n_joints != robot.nv or (names is not None and list(names) != robot.joint_names):
         raise HuboArmError(f"{path}: trajectory joints {names} do not match the robot's "
                            f"{robot.joint_names}")
-    return traj.evaluate, {"kind": "file", "path": str(path), "omega_f": traj.omega_f,
-                           "harmonics": traj.harmonics, "clipped_to_limits": []}
+    kind = str(data.get("kind", "fourier"))
+    info: dict[str, Any] = {"kind": "file", "path": str(path), "trajectory_kind": kind,
+                            "period": float(traj.period), "clipped_to_limits": []}
+    if kind == "fourier":
+        info.update(omega_f=traj.omega_f, harmonics=traj.harmonics)
+    return traj.evaluate, info
 
 
 # ----------------------------------------------------------------------------- gains
