@@ -79,3 +79,13 @@ def test_point_to_point_records_its_urdf_and_obstacles(hubo, tmp_path):
     assert {(e["path"], e["sha256"]) for e in record["inputs"]} == {
         (str(hubo.urdf_path), file_sha256(hubo.urdf_path)),
         (str(obstacles), file_sha256(obstacles))}
+
+
+def test_a_suffix_of_the_other_format_names_the_format(hubo, trajectory_file, tmp_path):
+    with pytest.raises(ValueError, match=r"x\.yaml: a \.yaml file is written with format "
+                       r"'joint-trajectory' \(--format joint-trajectory\)"):
+        run_sample(hubo, trajectory_file, tmp_path / "x.yaml", rate=20.0)
+    with pytest.raises(ValueError, match=r"format 'joint-trajectory' writes \.json or"):
+        run_sample(hubo, trajectory_file, tmp_path / "x.csv", rate=20.0,
+                   format="joint-trajectory")
+    assert not list(tmp_path.iterdir())

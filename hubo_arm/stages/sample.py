@@ -91,6 +91,12 @@ def run_sample(
     say = progress or (lambda _msg: None)
     s = with_changes(SampleSettings, settings, changes)
     suffixes = (".csv", ".npz") if s.format == "csv" else (".json", ".yaml", ".yml")
+    other = (".json", ".yaml", ".yml") if s.format == "csv" else (".csv", ".npz")
+    if Path(out_path).suffix.lower() in other:
+        wanted = "joint-trajectory" if s.format == "csv" else "csv"
+        raise InputError(f"{out_path}: a {Path(out_path).suffix} file is written with format "
+                         f"'{wanted}' (--format {wanted}); format '{s.format}' writes "
+                         f"{' or '.join(suffixes)}", file=str(out_path))
     sidecar = sidecar_path(out_path)
     check_outputs({out_path: suffixes, sidecar: (".json",)}, [trajectory_path])
     trajectory, data = load_any_trajectory(trajectory_path)
