@@ -78,18 +78,10 @@ class SampleSettings:
                              f"{self.accel_limit}", value=self.accel_limit)
 
 
-def run_sample(
-    robot: Robot | str,
-    trajectory_path: str | os.PathLike,
-    out_path: str | os.PathLike,
-    settings: SampleSettings | None = None,
-    *,
-    progress: Callable[[str], None] | None = None,
-    **changes: Any,
-) -> SampleResult:
-    """Sample the trajectory, write ``out_path`` and say what it holds."""
-    say = progress or (lambda _msg: None)
-    s = with_changes(SampleSettings, settings, changes)
+def check_out(out_path: str | os.PathLike, trajectory_path: str | os.PathLike,
+              s: SampleSettings) -> Path:
+    """The output and its sidecar checked (suffix of the format, not onto the input);
+    returns the sidecar's path."""
     suffixes = (".csv", ".npz") if s.format == "csv" else (".json", ".yaml", ".yml")
     other = (".json", ".yaml", ".yml") if s.format == "csv" else (".csv", ".npz")
     if Path(out_path).suffix.lower() in other:
@@ -99,8 +91,13 @@ def run_sample(
                          f"{' or '.join(suffixes)}", file=str(out_path))
     sidecar = sidecar_path(out_path)
     check_outputs({out_path: suffixes, sidecar: (".json",)}, [trajectory_path])
+    return sidecar
+
+
+def read_trajectory(robot: Robot, trajectory_path: str | os.PathLike, s: SampleSettings
+                    ) -> tuple[Any, dict[str, Any]]:
+    """The trajectory file, checked against the robot's joints and the rows it gives."""
     trajectory, data = load_any_trajectory(trajectory_path)
-    robot = resolve_robot(robot)
     if trajectory.n_joints != robot.nv:
         raise DataError(f"{trajectory_path}: trajectory has {trajectory.n_joints} joints, "
                         f"robot {robot.name} has {robot.nv}", file=str(trajectory_path))
@@ -119,11 +116,48 @@ def run_sample(
                          f"at {s.rate:g} Hz give no sample after the start (at least one step "
                          f"of {1 / s.rate:.4g} s is needed); raise the rate",
                          file=str(trajectory_path), value=rows)
+    return trajectory, data
+
+
+def write_sample(result: SampleResult, out_path: str | os.PathLike, samples: Any,
+                 columns: dict[str, Any] | None, allowed: list[Any]) -> SampleResult:
+    """The sampled file and its sidecar (with the file's SHA-256), both or neither."""
+    notes = ([f"hubo-arm sample: WARNING: this trajectory leaves the robot's limits (allowed "
+              f"by --allow-limit-violation): {v.text}" for v in allowed])
+    with OutputSet() as out:
+        if columns is not None:
+            from identification.logs.measurement import write_columns
+
+            target = out.write(out_path, lambda tmp: write_columns(tmp, columns, notes))
+        else:
+            message = joint_trajectory(samples)
+            if allowed:
+                message["limit_violations"] = {"allowed_by": "--allow-limit-violation",
+                                               "violations": violations_record(allowed)}
+            target = out.json(out_path, to_jsonable(message))
+        result = replace(result, data_sha256=file_sha256(out.temporary(target)))
+        out.json(result.sidecar, result.to_json())
+    return result
+
+
+def run_sample(
+    robot: Robot | str,
+    trajectory_path: str | os.PathLike,
+    out_path: str | os.PathLike,
+    settings: SampleSettings | None = None,
+    *,
+    progress: Callable[[str], None] | None = None,
+    **changes: Any,
+) -> SampleResult:
+    """Sample the trajectory, write ``out_path`` and its sidecar and say what it holds."""
+    say = progress or (lambda _msg: None)
+    s = with_changes(SampleSettings, settings, changes)
+    sidecar = check_out(out_path, trajectory_path, s)
+    robot = resolve_robot(robot)
+    trajectory, data = read_trajectory(robot, trajectory_path, s)
     allowed = check_trajectory_for(robot, trajectory, str(trajectory_path),
                                    s.allow_limit_violation, accel_limit=s.accel_limit,
                                    collision=clearance_checker(robot, data.get("collision")))
-    notes = ([f"hubo-arm sample: WARNING: this trajectory leaves the robot's limits (allowed "
-              f"by --allow-limit-violation): {v.text}" for v in allowed])
     samples = sample_trajectory(trajectory, float(s.rate), robot.joint_names, int(s.periods),
                                 model=robot.model)
     columns = samples.columns() if s.format == "csv" else None
@@ -139,20 +173,8 @@ def run_sample(
         settings=sample_settings(s, column_map),
         limit_violations=tuple(violations_record(allowed)) or None,
         software=software_versions(), sidecar=sidecar)
-    with OutputSet() as out:
-        if columns is not None:
-            from identification.logs.measurement import write_columns
-
-            target = out.write(out_path, lambda tmp: write_columns(tmp, columns, notes))
-        else:
-            message = joint_trajectory(samples)
-            if allowed:
-                message["limit_violations"] = {"allowed_by": "--allow-limit-violation",
-                                               "violations": violations_record(allowed)}
-            target = out.json(out_path, to_jsonable(message))
-        result = replace(result, data_sha256=file_sha256(out.temporary(target)))
-        out.json(sidecar, result.to_json())
-    say(f"sample: {samples.t.shape[0]} rows at {s.rate:g} Hz, wrote {out_path} and {sidecar}")
+    result = write_sample(result, out_path, samples, columns, allowed)
+    say(f"sample: {result.rows} rows at {s.rate:g} Hz, wrote {out_path} and {sidecar}")
     return result
 
 
