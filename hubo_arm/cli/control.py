@@ -65,8 +65,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         "payload'): the plant carries that payload at its frame from the "
                         "start; default: none")
     parser.add_argument("--trajectory", default=None, metavar="traj.json",
-                        help="desired trajectory (default: the paper's eq. 62 on HUBO, "
-                        "a sinusoid inside the limits otherwise)")
+                        help="desired trajectory: excite's Fourier file (repeated past its "
+                        "period) or a point-to-point file (at rest at its last pose after "
+                        "it); default: the paper's eq. 62 on HUBO, a sinusoid inside the "
+                        "limits otherwise")
     parser.add_argument("--no-adapt", action="store_true",
                         help="keep the initial parameters fixed (computed-torque-like)")
     parser.add_argument("--rate", type=float, default=DEFAULT_RATE,
@@ -86,8 +88,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="adaptation gain P (composite: its start; default the paper's "
                         "1e-6)")
     parser.add_argument("--no-gain-cap", action="store_true",
-                        help="with --gains preset: use K_D as given even if the sampled loop "
-                        "is unstable with it")
+                        help="with --gains preset: use K_D as given, with a warning when the "
+                        "sampled loop is unstable with it (the run then likely diverges and "
+                        "ends in an error)")
     parser.add_argument("--plant", default=DEFAULT_PLANT, choices=list(PLANTS),
                         help="measured: the robot 'hubo-arm measure' simulated (hand, friction, "
                         "rotor inertia, encoder noise), found from --params or --truth; "

@@ -30,7 +30,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "to <out>.truth.json beside it.",
     )
     parser.add_argument("--trajectory", required=True, help="trajectory file (traj.json)")
-    common.add_robot_option(parser)
+    common.add_robot_option(parser, from_file="the robot (and joints) the trajectory file "
+                            "names, else 'hubo_arm'")
     parser.add_argument("--ideal", action="store_true",
                         help="the paper's setting: the URDF's own dynamics (no hand, friction, "
                         "offset or rotor inertia), no noise, exact derivatives; the options "
@@ -62,7 +63,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--allow-limit-violation", action="store_true",
                         help="run a trajectory that leaves the robot's position, velocity, "
                         "acceleration or effort limits or its clearances (checked on a 1 kHz "
-                        "grid) with a warning (recorded in the truth sidecar), not an error")
+                        "grid; the efforts of the URDF's model and of the simulated robot, with "
+                        "its hand, friction and rotor inertia) with a warning (recorded in the "
+                        "truth sidecar), not an error")
     parser.add_argument("--accel-limit", type=float, default=None, metavar="RAD_S2",
                         help="also check the trajectory against this joint acceleration limit "
                         "(default: not checked: a simulation; sample, point-to-point and "
@@ -100,10 +103,11 @@ SETTINGS = ("rate", "periods", "torque_noise", "position_noise", "friction", "ar
 
 def run(args: argparse.Namespace) -> int:
     """Simulate and write the data file."""
+    from hubo_arm.cli.sample import trajectory_robot
     from hubo_arm.stages.log_reading import in_robot_order
     from hubo_arm.stages.measure import run_measure
 
-    robot = common.load_robot_from_args(args)
+    robot = trajectory_robot(args)
     changes = {name: getattr(args, name) for name in SETTINGS if getattr(args, name) is not None}
     for name in ("drive_gains", "friction_offset"):  # F1,...,Fn follow --joints as typed
         if name in changes:
