@@ -11,7 +11,6 @@ import pinocchio as pin
 import pytest
 
 from hubo_arm.stages.measure import load_truth, run_measure
-from identification.errors import LimitError
 from identification.logs.data import read_data
 from identification.trajectories.fourier import FourierTrajectory
 
@@ -54,33 +53,26 @@ def _weak(hubo, nominal, true):
     return replace(hubo, tau_max=tau_max), j
 
 
-def test_true_torques_beyond_the_effort_limit_are_refused(hubo, setup, tmp_path):
+def test_true_torques_beyond_the_effort_limit_are_warned_and_recorded(hubo, setup, tmp_path,
+                                                                     capsys):
+    """Warned (not refused: the trajectory keeps the URDF model's limits, the simulation's
+    additions are the settings'), once per joint, with the data's own peak and the limit,
+    and recorded in the truth sidecar; the ideal robot (the URDF's model) is not."""
     path, nominal, true = setup
     weak, j = _weak(hubo, nominal, true)
-    out = tmp_path / "m.csv"
-    with pytest.raises(LimitError, match=rf"joint {hubo.joint_names[j]}: effort .* above its "
-                       r"effort limit .*simulated robot.*--allow-limit-violation") as caught:
-        run_measure(weak, path, out, rate=100.0)
-    error = caught.value
-    assert error.joint == hubo.joint_names[j]
-    assert error.limit == pytest.approx(weak.tau_max[j])
-    assert error.value == pytest.approx(true[j], rel=1e-3)  # the data's own peak
-    assert 0.0 <= error.time <= PERIOD
-    assert not out.exists()
-    # the ideal robot (the URDF's model) stays within the same limit
+    for allow in (False, True):
+        out = tmp_path / f"m{allow}.csv"
+        run_measure(weak, path, out, rate=100.0, allow_limit_violation=allow)
+        lines = [line for line in capsys.readouterr().err.splitlines() if "effort" in line]
+        assert len(lines) == 1 and f"joint {hubo.joint_names[j]}: effort" in lines[0]
+        assert "simulated robot" in lines[0] and "--ideal" in lines[0]
+        recorded = load_truth(out)["limit_violations"]
+        assert [v["joint"] for v in recorded] == [hubo.joint_names[j]]
+        assert recorded[0]["value"] == pytest.approx(true[j], rel=1e-3)  # the data's peak
+        assert recorded[0]["limit"] == pytest.approx(weak.tau_max[j])
+        assert 0.0 <= recorded[0]["time"] <= PERIOD
     run_measure(weak, path, tmp_path / "ideal.csv", rate=100.0, ideal=True)
-
-
-def test_allowed_violation_is_warned_and_recorded(hubo, setup, tmp_path, capsys):
-    path, nominal, true = setup
-    weak, j = _weak(hubo, nominal, true)
-    out = tmp_path / "m.csv"
-    run_measure(weak, path, out, rate=100.0, allow_limit_violation=True)
-    err = capsys.readouterr().err
-    assert f"joint {hubo.joint_names[j]}: effort" in err and "allowed by" in err
-    recorded = load_truth(out)["limit_violations"]
-    assert [v["joint"] for v in recorded] == [hubo.joint_names[j]]
-    assert recorded[0]["value"] == pytest.approx(true[j], rel=1e-3)
+    assert "effort" not in capsys.readouterr().err
 
 
 def test_true_torques_within_the_limits_pass(hubo, setup, tmp_path, capsys):

@@ -63,9 +63,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--allow-limit-violation", action="store_true",
                         help="run a trajectory that leaves the robot's position, velocity, "
                         "acceleration or effort limits or its clearances (checked on a 1 kHz "
-                        "grid; the efforts of the URDF's model and of the simulated robot, with "
-                        "its hand, friction and rotor inertia) with a warning (recorded in the "
-                        "truth sidecar), not an error")
+                        "grid, the efforts on the URDF's model) with a warning (recorded in the "
+                        "truth sidecar), not an error; efforts that only the simulated robot's "
+                        "hand, friction and rotor inertia exceed are always warned and recorded")
     parser.add_argument("--accel-limit", type=float, default=None, metavar="RAD_S2",
                         help="also check the trajectory against this joint acceleration limit "
                         "(default: not checked: a simulation; sample, point-to-point and "

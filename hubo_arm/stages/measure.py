@@ -298,10 +298,12 @@ def check_true_efforts(robot: Robot, true_model: Any, trajectory: Any,
                        where: str) -> list[LimitViolation]:
     """The torques the simulated robot needs on the trajectory (its model, hand, friction and
     rotor inertia; sensor noise not counted) against the URDF's effort limits, on the grid
-    every trajectory is checked on: LimitError naming the joint, the peak, the limit and the
-    time, or with ``allow_limit_violation`` a warning per joint (returned, to be recorded).
-    A trajectory planned within the limits of the nominal model can need more on the true
-    robot, which the data file would then hold."""
+    every trajectory is checked on: a warning per joint naming the peak, the limit and the
+    time, returned to be recorded in the truth sidecar. Warned, not refused: the trajectory
+    keeps the limits on the URDF's model (checked as every limit is), and what the
+    simulation adds to it (the hand and joint terms, from the settings, not the URDF) is no
+    wrong input; the data then hold what a robot beyond its limits would need (a real one
+    would saturate), which the user must know."""
     parts = true_robot_parts(robot, s, friction)
     if not parts:
         return []  # the nominal model itself: read_trajectory checked its efforts
@@ -314,21 +316,11 @@ def check_true_efforts(robot: Robot, true_model: Any, trajectory: Any,
     found = [replace(v, quantity="effort (simulated robot)",
                      text=f"{v.text} (the torque of the simulated robot, with "
                      f"{', '.join(parts)})") for v in found if v.quantity == "effort"]
-    if not found:
-        return []
-    if not s.allow_limit_violation:
-        first = found[0]
-        more = f" (and {len(found) - 1} more joints)" if len(found) > 1 else ""
-        raise LimitError(
-            f"{where}: the data would hold torques beyond the robot's effort limits: "
-            f"{first.text}{more}; the trajectory keeps the limits on the URDF's model alone: "
-            "plan it with more torque headroom, simulate less (--hand-mass 0, --no-friction, "
-            "--friction-offset 0, --no-armature, --ideal) or accept it with "
-            "--allow-limit-violation",
-            file=where, joint=first.joint, value=first.value, limit=first.limit,
-            time=first.time)
     for violation in found:
-        warn_always(f"{where}: {violation.text} (allowed by --allow-limit-violation)")
+        warn_always(f"{where}: {violation.text}: the data hold torques beyond the robot's "
+                    "effort limit (the trajectory keeps the limits on the URDF's model alone; "
+                    "plan it with more torque headroom, or simulate less: --hand-mass 0, "
+                    "--no-friction, --friction-offset 0, --no-armature, --ideal)")
     return found
 
 
