@@ -25,6 +25,7 @@ from collections.abc import Callable
 import numpy as np
 
 from identification.logs.log_import import LogImport
+from identification.logs.velocity_lag import velocity_lags
 from identification.signal.filters import DEFAULT_ORDER, filtered_noise_std, lowpass, sampling_rate
 
 CHECK_CUTOFF = 5.0  # Hz (the default identification cut-off), at most 0.2 x the rate
@@ -105,7 +106,22 @@ def sensor_warnings(logs: LogImport) -> list[str]:
                          f"{rows} rows): a dead or disconnected sensor? the equations of "
                          f"{names[j]} fit it")
         lines += _mismatch_lines(where, names, segments)
+        lines += _lag_lines(where, names, segments)
     return lines
+
+
+def _lag_lines(where: str, names: list[str], segments: list) -> list[str]:
+    """A warning per joint whose measured dq_ lags the positions' derivative by a delay
+    that matters (``logs.velocity_lag``)."""
+    lag = velocity_lags(segments)
+    if lag is None:
+        return []
+    return [f"{where}: column dq_{names[j]} lags the derivative of q_{names[j]} by "
+            f"{1e3 * lag.delay[j]:.3g} ms (aligned, their difference falls from "
+            f"{100 * lag.share_at_zero[j]:.2g} % to {100 * lag.share_aligned[j]:.2g} % of the "
+            f"motion): a drive's filtered velocity? it biases the fit (velocity source auto "
+            f"takes that joint's velocity from the positions)"
+            for j in np.flatnonzero(lag.significant)]
 
 
 def _mismatch_lines(where: str, names: list[str], segments: list) -> list[str]:

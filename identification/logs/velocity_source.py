@@ -26,12 +26,13 @@ explicit choice is never ignored). ``file_sources`` restates each file's
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 
 from identification.logs.data import ExperimentData
+from identification.logs.velocity_lag import velocity_lags
 from identification.signal.filters import DEFAULT_ORDER, filtered_noise_std, sampling_rate
 
 VELOCITY_SOURCES = ("auto", "measured", "positions")
@@ -55,6 +56,7 @@ class VelocityChoice:
     sources: list[str]  # "measured" or "positions" per joint
     noise_measured: np.ndarray  # (2, n): velocity, acceleration noise from dq_
     noise_positions: np.ndarray  # (2, n): the same from q_
+    lagging: list[str] = field(default_factory=list)  # dq_ behind the positions (velocity_lag)
 
     @property
     def changed(self) -> bool:
@@ -70,6 +72,7 @@ class VelocityChoice:
             "velocity_noise_positions": self.noise_positions[0].tolist(),
             "acceleration_noise_measured": self.noise_measured[1].tolist(),
             "acceleration_noise_positions": self.noise_positions[1].tolist(),
+            **({"lagging_measured_velocities": self.lagging} if self.lagging else {}),
         }
 
     def describe(self) -> str:
@@ -79,10 +82,12 @@ class VelocityChoice:
         if self.mode == "positions":
             return ("velocities and accelerations from the positions (velocity source "
                     "positions: the measured dq_ and ddq_ are not used)")
+        late = (f" (the measured dq_ of {', '.join(self.lagging)} lag the positions)"
+                if self.lagging else "")
         if "measured" not in self.sources:
-            return "velocities from the positions (less noisy than the measured dq_)"
+            return "velocities from the positions (less noisy than the measured dq_)" + late
         own = [n for n, s in zip(self.joint_names, self.sources, strict=True) if s == "positions"]
-        return f"velocities of {', '.join(own)} from the positions, the others measured"
+        return f"velocities of {', '.join(own)} from the positions, the others measured" + late
 
 
 def _filtered_candidate(segment: ExperimentData, cutoff: float | None, order: int,
@@ -141,12 +146,17 @@ def choose_velocity_source(
     if noise is None:
         return segments, None
     measured, positions = noise
+    lagging = np.zeros(segments[0].n_joints, bool)
     if mode == "auto":
-        use = np.all(positions < measured, axis=0)
+        lag = velocity_lags([s for s in segments if _filtered_candidate(s, cutoff, order)])
+        lagging = np.zeros_like(lagging) if lag is None else lag.significant
+        use = np.all(positions < measured, axis=0) | lagging
     else:
         use = np.full(segments[0].n_joints, mode == "positions")
     sources = ["positions" if u else "measured" for u in use]
-    choice = VelocityChoice(mode, list(segments[0].joint_names), sources, measured, positions)
+    choice = VelocityChoice(mode, list(segments[0].joint_names), sources, measured, positions,
+                            [n for n, late in zip(segments[0].joint_names, lagging, strict=True)
+                             if late])
     if not use.any():
         return segments, choice
     out = []
