@@ -108,6 +108,8 @@ def describe(robot: Robot, seed: int = 0) -> dict[str, Any]:
         "n_base_parameters": base.n_base,
         "defaulted_limits": robot.defaulted_limits,
         "fixed_by_limits": dict(robot.fixed_by_limits),
+        "locked_joints": {name: {"position": robot.locked_at.get(name), "reason": why}
+                          for name, why in robot.locked_reasons.items()},
         "acceleration_limit": robot.a_max.tolist(),  # rad/s^2: no URDF gives one
         "urdf_warnings": list(robot.urdf_warnings),
         "joints": joints,
@@ -154,6 +156,11 @@ def format_text(info: dict[str, Any]) -> str:
         joints = ", ".join(names)
         lines.append(f"note: the URDF gives no {kind} limit for {joints}: missing; "
                      f"{defaults.get(kind, 'a default')} used")
+    for name, lock in info.get("locked_joints", {}).items():
+        if name not in info.get("fixed_by_limits", {}):
+            held = "" if lock["position"] is None else f" at {lock['position']:.6g}"
+            lines.append(f"note: joint {name} is locked{held} ({lock['reason']}): not "
+                         "identified")
     for name, value in info.get("fixed_by_limits", {}).items():
         lines.append(f"note: joint {name} has equal lower and upper position limits "
                      f"({value:.6g}): a fixed joint, locked there")

@@ -133,6 +133,8 @@ class Robot:
     profile: RobotProfile = GENERIC
     # Nominal inertials that no rigid body has, one line each (naming the link).
     urdf_warnings: list[str] = field(default_factory=list)
+    # Why each locked joint is locked (joint -> reason, in words), warned about at load
+    locked_reasons: dict[str, str] = field(default_factory=dict)
     data: pin.Data = field(init=False)
 
     def __post_init__(self) -> None:
@@ -433,7 +435,11 @@ def load_robot(name_or_path: str | Path = "hubo_arm", joints: list[str] | None =
         n for n in kinds if LOCKED_BY_DEFAULT.search(n)))
     report = _check_content(text, urdf_path, joints, kinds, coupled)
     model, visual, collision = _build_models(text, urdf_path, package_dirs)
-    locked = _locked_joints(model, urdf_path, joints, report.fixed_by_limits, coupled)
+    unkept = ("not in the joints kept" if given else
+              f"not part of the {name} arm")
+    reasons = _locked_joints(model, urdf_path, joints, report.fixed_by_limits, coupled,
+                             unkept)
+    locked = list(reasons)
     urdf_joints = [model.names[j] for j in range(1, model.njoints)
                    if model.joints[j].nv == 1 and model.joints[j].nq == 1]
     unknown = sorted(set(lock_pose or {}) - set(locked))
@@ -442,6 +448,7 @@ def load_robot(name_or_path: str | Path = "hubo_arm", joints: list[str] | None =
                            "locked", joint=unknown[0])
     model, visual, collision, locked_at = _serial_chain(model, visual, collision, urdf_path,
                                                         locked, lock_pose or {})
+    _warn_about_locks(urdf_path, reasons)
     model.gravity = pin.Motion(np.array([0, 0, -9.81, 0, 0, 0]))
     names = [model.names[j] for j in range(1, model.njoints)]
     model.armature = read_armature(text, names)  # <dynamics armature> of exported URDFs
@@ -476,6 +483,7 @@ def load_robot(name_or_path: str | Path = "hubo_arm", joints: list[str] | None =
         locked_at=locked_at,
         profile=profile,
         urdf_warnings=report.warnings,
+        locked_reasons=reasons,
     )
 
 
@@ -524,11 +532,17 @@ def locked_by_default(names: list[str], coupled: list[str]) -> list[str]:
     return [n for n in names if LOCKED_BY_DEFAULT.search(n) or n in coupled]
 
 
+LOCK_BY_NAME = "gripper, finger or hand joint by name"
+LOCK_COUPLED = "<mimic> coupling at the end of the arm"
+LOCK_EQUAL_LIMITS = "equal position limits"
+
+
 def _locked_joints(model: pin.Model, urdf_path: Path, joints: list[str] | None,
-                   fixed_by_limits: dict[str, float], coupled: list[str]) -> list[str]:
-    """The joints to lock: those not in ``joints``, or by default ``locked_by_default``'s
-    and those whose limits are equal (warned about); HuboArmError for an unknown joint or
-    a kept joint that cannot move."""
+                   fixed_by_limits: dict[str, float], coupled: list[str],
+                   unkept: str = "not in the joints kept") -> dict[str, str]:
+    """The joints to lock and why (joint -> reason): those not in ``joints`` (``unkept``),
+    or by default ``locked_by_default``'s and those whose limits are equal (warned about);
+    HuboArmError for an unknown joint or a kept joint that cannot move."""
     all_names = [model.names[j] for j in range(1, model.njoints)]
     if joints is not None:
         unknown = [n for n in joints if n not in all_names]
@@ -543,13 +557,29 @@ def _locked_joints(model: pin.Model, urdf_path: Path, joints: list[str] | None,
                 f"{urdf_path}: joint '{cannot[0]}' cannot move: its lower and upper position "
                 f"limits are both {value:.6g}; leave it out of the joints (it is then locked "
                 "there) or give it a range", joint=cannot[0], value=value)
-        return [n for n in all_names if n not in joints]
+        return {n: unkept for n in all_names if n not in joints}
     locked = locked_by_default(all_names, coupled)
     fixed = [n for n in all_names if n in fixed_by_limits and n not in locked]
     _warn_once(urdf_path, "fixed", fixed, lambda names: (
         f"{urdf_path}: joint{'s' if len(names) > 1 else ''} {', '.join(names)} cannot move "
         "(lower and upper position limits equal): locked there as fixed joints"))
-    return locked + fixed
+    reasons = {n: LOCK_BY_NAME if LOCKED_BY_DEFAULT.search(n) else LOCK_COUPLED
+               for n in locked}
+    return {**reasons, **{n: LOCK_EQUAL_LIMITS for n in fixed}}
+
+
+def _warn_about_locks(urdf_path: Path, reasons: dict[str, str]) -> None:
+    """One warning naming every locked joint and why (those with equal limits are warned
+    about on their own): a locked joint is held still and not identified."""
+    groups: dict[str, list[str]] = {}
+    for name, why in reasons.items():
+        if why != LOCK_EQUAL_LIMITS:
+            groups.setdefault(why, []).append(name)
+    names = [n for group in groups.values() for n in group]
+    _warn_once(urdf_path, "locked", names, lambda _: (
+        f"{urdf_path}: {len(names)} joint{'s' if len(names) > 1 else ''} locked (held still "
+        "and not identified; the links they move are merged into the link they hang from): "
+        + "; ".join(f"{', '.join(group)} ({why})" for why, group in groups.items())))
 
 
 def _chain_end_frame(model: pin.Model, text: str) -> str:

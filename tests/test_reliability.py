@@ -146,7 +146,7 @@ def test_item7_urdf_content_is_checked(hubo):
     mimic = urdf(mimic='<mimic joint="j2" multiplier="1"/>')
     with pytest.raises(ValueError, match="joint 'j1' mimics joint 'j2'"):
         check_urdf(mimic, "m.urdf")
-    assert check_urdf(mimic, moving_joints=["j2"]).warnings == []  # j1 locked: fine
+    assert check_urdf(mimic, moving_joints=[]).warnings == []  # both locked: fine
     with pytest.raises(ValueError, match="link 'l1': mass is not finite"):
         check_urdf(urdf(mass="nan"))
     with pytest.raises(ValueError, match="link 'l1': inertia ixx is not finite"):

@@ -2,7 +2,8 @@
 
 Robot-agnostic, on the URDF text. ``check_urdf`` refuses (ValueError naming the joint
 or link) what would give a wrong model: a ``<mimic>`` joint among the moving joints
-(Pinocchio would make it an independent degree of freedom), a non-finite mass,
+(Pinocchio would make it an independent degree of freedom), a moving joint that a locked
+joint mimics (the follower would stay still while it moves), a non-finite mass,
 inertia, centre of mass, joint origin or axis (Pinocchio turns ``nan`` into 0 or
 prints C++ errors), and limits of a moving joint that would remove a safety limit: a lower
 position limit above the upper one, a limit that is not a finite number, a negative
@@ -197,13 +198,15 @@ def check_urdf(
     """Check a URDF's content (see the module docstring); ValueError names the joint or link.
 
     ``moving_joints``: the joints that stay free in the model (default: every
-    non-fixed joint); a ``<mimic>`` joint among them is refused, while one that is
-    locked (such as a gripper's second finger) is fine.
+    non-fixed joint); a ``<mimic>`` joint among them is refused, and so is a joint among
+    them that a locked (or ``fixed``) joint mimics: both would make a wrong model. A
+    coupling locked as a whole (a gripper's drive joint and its second finger) is fine.
     """
     root = _parse(text, where)
     joints = root.findall("joint")
     missing: dict[str, list[str]] = {}
     fixed: dict[str, float] = {}
+    _check_locked_followers(root, where, moving_joints)
     for joint in joints:
         _check_joint(joint, where)
         name = joint.get("name", "?")
@@ -220,13 +223,44 @@ def check_urdf(
             leader = joint.find("mimic").get("joint", "?")
             raise DataError(
                 f"{where}: joint '{name}' mimics joint '{leader}' (<mimic>): coupled joints "
-                "are not supported; lock it (leave it out of the joints) or remove the tag",
-                file=where
+                f"are not supported; lock both (leave '{name}' and '{leader}' out of the "
+                "joints) or remove the tag", file=where, joint=name
             )
     still = _links_that_never_move(root, moving_joints)
     warnings = [w for w in (_check_link(link, where) for link in root.findall("link")
                             if link.get("name") not in still) if w]
     return UrdfReport(warnings=warnings, missing_limits=missing, fixed_by_limits=fixed)
+
+
+def _check_locked_followers(root: etree._Element, where: str,
+                            moving_joints: list[str] | None) -> None:
+    """DataError for a moving joint that other joints ``<mimic>`` while they are locked
+    (or ``fixed`` in the file): on the robot they move with it, in a model that holds them
+    still every link they carry is in the wrong place once it moves."""
+    types = {j.get("name", "?"): j.get("type", "?") for j in root.findall("joint")}
+    moving = set(moving_joints) if moving_joints is not None else {
+        n for n, kind in types.items() if kind != "fixed"}
+    followers: dict[str, list[str]] = {}
+    for joint in root.findall("joint"):
+        mimic = joint.find("mimic")
+        leader = None if mimic is None else mimic.get("joint")
+        if leader in types and joint.get("name", "?") not in moving:
+            followers.setdefault(leader, []).append(joint.get("name", "?"))
+    for leader, names in followers.items():
+        if leader not in moving:
+            continue
+        fixed = [n for n in names if types.get(n) == "fixed"]
+        one = len(names) == 1
+        raise DataError(
+            f"{where}: joint '{leader}' is kept but joint{'' if one else 's'} "
+            f"{', '.join(repr(n) for n in names)} "
+            f"{'mimics' if one else 'mimic'} it (<mimic>) and {'is' if one else 'are'} "
+            + ("locked" if not fixed else "fixed in the file" if len(fixed) == len(names)
+               else "locked or fixed in the file")
+            + f": on the robot {'it moves' if one else 'they move'} with '{leader}', the model "
+            f"would hold {'it' if one else 'them'} still; leave '{leader}' out of the joints "
+            "too (locked with its followers) or remove the tag",
+            file=where, joint=leader)
 
 
 def link_parents(root: etree._Element) -> dict[str, tuple[str, str, str]]:

@@ -1,0 +1,112 @@
+"""Loading a URDF: what is locked and why, couplings, implausible sizes, meshes, limits."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from hubo_arm.robot import load_robot
+from identification.urdf.checks import check_urdf
+from tests.conftest import run_cli
+
+
+def _link(name: str, mass: float = 1.0, length: float = 0.3) -> str:
+    inertia = mass * length**2 / 12
+    return (f'<link name="{name}"><inertial><origin xyz="0 0 {length / 2}"/>'
+            f'<mass value="{mass}"/><inertia ixx="{inertia}" ixy="0" ixz="0" '
+            f'iyy="{inertia}" iyz="0" izz="{mass * 0.05**2 / 2}"/></inertial>'
+            f'<collision><origin xyz="0 0 {length / 2}"/><geometry><cylinder radius="0.04" '
+            f'length="{0.8 * length}"/></geometry></collision></link>\n')
+
+
+def _joint(name: str, parent: str, child: str, axis: str = "0 1 0", z: float = 0.3,
+           kind: str = "revolute", extra: str = "", effort: str = "50") -> str:
+    return (f'<joint name="{name}" type="{kind}"><parent link="{parent}"/>'
+            f'<child link="{child}"/><origin xyz="0 0 {z}"/><axis xyz="{axis}"/>'
+            f'<limit effort="{effort}" lower="-2" upper="2" velocity="2"/>{extra}</joint>\n')
+
+
+def arm_text(mimic: bool = False, kind3: str = "revolute", effort1: str = "50") -> str:
+    """A 3-joint arm j1 (z), j2, j3 (y); with ``mimic``, j3 follows j2 with multiplier -1."""
+    extra = '<mimic joint="j2" multiplier="-1" offset="0"/>' if mimic else ""
+    body = ('<link name="base"/>\n' + _link("l1") + _joint("j1", "base", "l1", "0 0 1", 0.1,
+                                                           effort=effort1)
+            + _link("l2") + _joint("j2", "l1", "l2")
+            + _link("l3") + _joint("j3", "l2", "l3", kind=kind3, extra=extra))
+    return f'<?xml version="1.0"?>\n<robot name="arm3">\n{body}</robot>\n'
+
+
+@pytest.fixture
+def mimic_urdf(tmp_path: Path) -> Path:
+    path = tmp_path / "mimic.urdf"
+    path.write_text(arm_text(mimic=True))
+    return path
+
+
+def _one_line_error(result) -> str:
+    assert result.returncode == 2, result.stderr
+    assert result.stderr.count("\n") == 1 and result.stderr.startswith("hubo-arm: error:")
+    return result.stderr
+
+
+def test_a_kept_master_whose_mimic_joint_is_locked_is_refused(mimic_urdf: Path) -> None:
+    err = _one_line_error(run_cli("info", "--robot", str(mimic_urdf), "--joints", "j1,j2"))
+    assert "joint 'j2' is kept but joint 'j3' mimics it" in err and "locked" in err
+    assert "leave 'j2' out of the joints" in err
+    # the follower kept: refused, and the advice now locks both (not the follower alone)
+    err = _one_line_error(run_cli("info", "--robot", str(mimic_urdf), "--joints", "j1,j2,j3"))
+    assert "joint 'j3' mimics joint 'j2'" in err and "leave 'j3' and 'j2' out" in err
+    with pytest.raises(ValueError, match="joint 'j2' is kept but joint 'j3' mimics it"):
+        check_urdf(arm_text(mimic=True), moving_joints=["j1", "j2"])
+    assert check_urdf(arm_text(mimic=True), moving_joints=["j1"]).warnings == []
+    # a follower the file declares fixed (TALOS's gripper) moves on the robot just the same
+    with pytest.raises(ValueError, match="mimics it .* fixed in the file"):
+        check_urdf(arm_text(mimic=True, kind3="fixed"), moving_joints=["j1", "j2"])
+
+
+def test_the_refused_model_is_wrong_on_the_coupled_robot(mimic_urdf: Path) -> None:
+    """The oracle behind the refusal: the robot's j2 torque (virtual work on the coupled
+    coordinate, j3 = -j2) is not the torque of a model with j3 held at 0."""
+    full = pin.buildModelFromXML(mimic_urdf.read_text())
+    locked = pin.buildReducedModel(full, [full.getJointId("j3")], pin.neutral(full))
+    rng = np.random.default_rng(0)
+    q, v, a = (rng.uniform(-1, 1, 2) for _ in range(3))
+    coupled = np.array([[1, 0], [0, 1], [0, -1]], dtype=float)  # (j1, j2) -> (j1, j2, j3)
+    tau_full = pin.rnea(full, full.createData(), coupled @ q, coupled @ v, coupled @ a)
+    robot_tau = coupled.T @ tau_full
+    model_tau = pin.rnea(locked, locked.createData(), q, v, a)
+    assert not np.allclose(robot_tau, model_tau, rtol=1e-3, atol=1e-3)
+
+
+def test_every_locked_joint_is_warned_about_with_its_reason(mimic_urdf: Path) -> None:
+    result = run_cli("info", "--robot", str(mimic_urdf), "--joints", "j1")
+    assert result.returncode == 0, result.stderr
+    (line,) = [w for w in result.stderr.splitlines() if "locked" in w]
+    assert line.startswith("hubo-arm: warning:") and "2 joints locked" in line
+    assert "j2, j3 (not in the joints kept)" in line
+    assert "note: joint j3 is locked at 0 (not in the joints kept)" in result.stdout
+    result = run_cli("info", "--robot", str(mimic_urdf))  # the coupling at the end: locked
+    assert result.returncode == 0, result.stderr
+    assert "j2, j3 (<mimic> coupling at the end of the arm)" in result.stderr
+    robot = load_robot(mimic_urdf, joints=["j1"])
+    assert robot.locked_reasons == {"j2": "not in the joints kept", "j3": "not in the joints kept"}
+    plain = mimic_urdf.with_name("plain.urdf")
+    plain.write_text(arm_text())
+    result = run_cli("info", "--robot", str(plain))
+    assert result.returncode == 0 and "locked" not in result.stderr, result.stderr
+
+
+def test_known_robots_with_a_kept_finger_are_refused_and_their_grippers_named() -> None:
+    panda = ",".join([f"panda_joint{k}" for k in range(1, 8)] + ["panda_finger_joint1"])
+    err = _one_line_error(run_cli("info", "--robot", "panda", "--joints", panda))
+    assert "'panda_finger_joint1' is kept but joint 'panda_finger_joint2' mimics it" in err
+    talos = ",".join([f"arm_left_{k}_joint" for k in range(2, 8)] + ["gripper_left_joint"])
+    err = _one_line_error(run_cli("info", "--robot", "talos_left_arm", "--joints", talos))
+    assert "'gripper_left_joint' is kept but joints" in err and "fixed in the file" in err
+    result = run_cli("info", "--robot", "panda")
+    assert result.returncode == 0, result.stderr
+    assert "panda_finger_joint1, panda_finger_joint2 (gripper, finger or hand joint by name)" \
+        in result.stderr
