@@ -39,6 +39,7 @@ from identification.urdf.reader import (
     rename_links_named_like_joints,
     revolute_urdf_text,
 )
+from identification.urdf.size import size_warning
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -435,6 +436,13 @@ def load_robot(name_or_path: str | Path = "hubo_arm", joints: list[str] | None =
         n for n in kinds if LOCKED_BY_DEFAULT.search(n)))
     report = _check_content(text, urdf_path, joints, kinds, coupled)
     model, visual, collision = _build_models(text, urdf_path, package_dirs)
+    warnings = list(report.warnings)
+    size = size_warning(model, str(urdf_path))  # a URDF in mm, said at load time
+    if size is not None:
+        warnings.append(size)
+        if size not in _WARNED:
+            _WARNED.add(size)
+            print(f"hubo-arm: warning: {size}", file=sys.stderr, flush=True)
     unkept = ("not in the joints kept" if given else
               f"not part of the {name} arm")
     reasons = _locked_joints(model, urdf_path, joints, report.fixed_by_limits, coupled,
@@ -482,7 +490,7 @@ def load_robot(name_or_path: str | Path = "hubo_arm", joints: list[str] | None =
         urdf_joints=urdf_joints if given else None,
         locked_at=locked_at,
         profile=profile,
-        urdf_warnings=report.warnings,
+        urdf_warnings=warnings,
         locked_reasons=reasons,
     )
 

@@ -110,3 +110,79 @@ def test_known_robots_with_a_kept_finger_are_refused_and_their_grippers_named() 
     assert result.returncode == 0, result.stderr
     assert "panda_finger_joint1, panda_finger_joint2 (gripper, finger or hand joint by name)" \
         in result.stderr
+
+
+# ------------------------------------------------------------------ implausible sizes
+
+
+def scaled_urdf(text: str, lengths: float, inertias: float | None = None) -> str:
+    """The URDF with every length times ``lengths`` (origins, shapes) and every inertia
+    times ``inertias`` (default ``lengths**2``: the same robot in other length units)."""
+    from lxml import etree
+
+    root = etree.fromstring(text.encode("utf-8"))
+    factor = lengths**2 if inertias is None else inertias
+    for element in root.iter():
+        for key in ("xyz", "size"):
+            if element.tag in ("origin", "box") and element.get(key) is not None:
+                element.set(key, " ".join(repr(float(v) * lengths)
+                                          for v in element.get(key).split()))
+        for key in ("radius", "length"):
+            if element.tag in ("cylinder", "sphere") and element.get(key) is not None:
+                element.set(key, repr(float(element.get(key)) * lengths))
+        if element.tag == "inertia":
+            for key, value in element.attrib.items():
+                element.set(key, repr(float(value) * factor))
+    return etree.tostring(root, encoding="unicode")
+
+
+def test_a_urdf_in_mm_is_warned_about_at_load_time(hubo, tmp_path: Path, capsys) -> None:
+    text = hubo.urdf_path.read_text()
+    metres = tmp_path / "hubo_m.urdf"
+    metres.write_text(scaled_urdf(text, 1.0))
+    same = load_robot(metres)  # the rewriting itself changes nothing
+    assert not any("implausible size" in w for w in same.urdf_warnings)
+    q = np.random.default_rng(1).uniform(-1, 1, hubo.nv)
+    np.testing.assert_allclose(pin.rnea(same.model, same.data, q, q, q),
+                               pin.rnea(hubo.model, hubo.model.createData(), q, q, q))
+    capsys.readouterr()
+    mm = tmp_path / "hubo_mm.urdf"
+    mm.write_text(scaled_urdf(text, 1000.0))
+    robot = load_robot(mm)
+    (line,) = [w for w in capsys.readouterr().err.splitlines() if "implausible size" in w]
+    assert line.startswith(f"hubo-arm: warning: {mm}:") and "in mm (x 0.001)" in line
+    assert "from its parent" in line and "from the base" in line
+    assert "radius of gyration" in line
+    assert any("implausible size" in w for w in robot.urdf_warnings)  # info lists it too
+    inertia_only = tmp_path / "hubo_gmm2.urdf"  # lengths in m, inertias in g mm^2 read as SI
+    inertia_only.write_text(scaled_urdf(text, 1.0, inertias=1e9))
+    load_robot(inertia_only)
+    (line,) = [w for w in capsys.readouterr().err.splitlines() if "implausible size" in w]
+    assert "radius of gyration" in line and "from the base" not in line
+
+
+def _scaled_model(model: pin.Model, factor: float) -> pin.Model:
+    """The model with every length times ``factor`` (inertias times its square)."""
+    model = model.copy()
+    for j in range(1, model.njoints):
+        model.jointPlacements[j] = pin.SE3(model.jointPlacements[j].rotation,
+                                           model.jointPlacements[j].translation * factor)
+        inertia = model.inertias[j]
+        model.inertias[j] = pin.Inertia(inertia.mass, inertia.lever * factor,
+                                        inertia.inertia * factor**2)
+    for frame in model.frames:
+        frame.placement = pin.SE3(frame.placement.rotation, frame.placement.translation * factor)
+    return model
+
+
+def test_no_bundled_or_example_robot_data_robot_is_warned_about_its_size(hubo) -> None:
+    from hubo_arm.robot import KNOWN_ROBOTS, example_robot_data_dir
+    from identification.urdf.size import size_warning
+
+    robots = {"hubo_arm": hubo.urdf_path} | {
+        name: example_robot_data_dir() / known.urdf for name, known in KNOWN_ROBOTS.items()}
+    for name, path in robots.items():
+        model = pin.buildModelFromUrdf(str(path))
+        assert size_warning(model, name) is None, name
+        assert size_warning(_scaled_model(model, 5.0)) is None, name  # far from the edge
+        assert "implausible size" in size_warning(_scaled_model(model, 1000.0)), name
