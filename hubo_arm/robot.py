@@ -374,32 +374,80 @@ def mesh_problem(path: Path) -> str | None:
     return None
 
 
+@dataclass(frozen=True)
+class MissingMeshes:
+    """The mesh references of a URDF that cannot be used, per kind of geometry: the
+    mesh names (with the problem for a file found that is not a mesh), how many references
+    of that kind there are, and the links left without any collision geometry by them."""
+
+    collision: list[str] = field(default_factory=list)
+    visual: list[str] = field(default_factory=list)
+    n_collision: int = 0
+    n_visual: int = 0
+    bare_links: list[str] = field(default_factory=list)
+
+
 def without_missing_meshes(text: str, urdf_path: Path, package_dirs: list[str]
-                           ) -> tuple[str, list[str], int]:
+                           ) -> tuple[str, MissingMeshes]:
     """The URDF text without the ``<visual>``/``<collision>`` elements whose mesh file
-    cannot be found or is not a mesh (``mesh_problem``), the missing mesh names (with the
-    problem for those found) and the number of mesh references. Identification needs no
-    geometry: a URDF whose mesh package is not installed still loads."""
+    cannot be found or is not a mesh (``mesh_problem``), and what was left out
+    (``MissingMeshes``). Identification needs no geometry: a URDF whose mesh package is
+    not installed still loads."""
     try:
         root = etree.fromstring(text.encode("utf-8"))
     except etree.XMLSyntaxError:
-        return text, [], 0
-    meshes = root.findall(".//mesh")
-    missing = []
-    for mesh in meshes:
+        return text, MissingMeshes()
+    missing: dict[str, list[str]] = {"collision": [], "visual": []}
+    total = {"collision": 0, "visual": 0}
+    had_collision = {link.get("name", "?") for link in root.findall("link")
+                     if link.find("collision") is not None}
+    for mesh in root.findall(".//mesh"):
+        owner = mesh.getparent()
+        while owner is not None and owner.tag not in ("visual", "collision"):
+            owner = owner.getparent()
+        if owner is None:
+            continue
+        total[owner.tag] += 1
         filename = mesh.get("filename", "")
         found = _mesh_file(filename, urdf_path, package_dirs)
         problem = None if found is None else mesh_problem(found)
         if found is None or problem is not None:
-            missing.append(filename if problem is None else f"{filename} ({problem})")
-            owner = mesh.getparent()
-            while owner is not None and owner.tag not in ("visual", "collision"):
-                owner = owner.getparent()
-            if owner is not None and owner.getparent() is not None:
+            missing[owner.tag].append(filename if problem is None else f"{filename} ({problem})")
+            if owner.getparent() is not None:
                 owner.getparent().remove(owner)
-    if not missing:
-        return text, [], len(meshes)
-    return etree.tostring(root, encoding="unicode"), missing, len(meshes)
+    if not (missing["collision"] or missing["visual"]):
+        return text, MissingMeshes(n_collision=total["collision"], n_visual=total["visual"])
+    bare = [link.get("name", "?") for link in root.findall("link")
+            if link.get("name", "?") in had_collision and link.find("collision") is None]
+    return etree.tostring(root, encoding="unicode"), MissingMeshes(
+        missing["collision"], missing["visual"], total["collision"], total["visual"], bare)
+
+
+def _say_missing_meshes(urdf_path: Path, found: MissingMeshes) -> None:
+    """Once per file and process: a warning when collision meshes are missing (naming the
+    links left without collision geometry: no clearance is checked for them), else a
+    milder note for visual meshes only (the viewer draws nothing for them)."""
+    if not (found.collision or found.visual) or str(urdf_path) in _WARNED_MESHES:
+        return
+    _WARNED_MESHES.add(str(urdf_path))
+    visual = f"{len(found.visual)} of {found.n_visual} visual meshes" if found.visual else ""
+    if found.collision:
+        bare = found.bare_links
+        said = (f"link{'s' if len(bare) > 1 else ''} {', '.join(bare)} "
+                f"{'have' if len(bare) > 1 else 'has'} no collision geometry left: no "
+                "clearance is checked for "
+                f"{'them' if len(bare) > 1 else 'it'} in excite and point-to-point" if bare
+                else "every link keeps other collision shapes, without these")
+        print(f"hubo-arm: warning: {urdf_path}: {len(found.collision)} of {found.n_collision} "
+              f"collision meshes not found or not meshes (first: {found.collision[0]}); "
+              f"{said}" + (f"; also {visual} missing (the viewer draws nothing for them)" if visual
+                           else "") + " (kinematics and dynamics are complete)",
+              file=sys.stderr, flush=True)
+        return
+    print(f"hubo-arm: note: {urdf_path}: {visual} not found or not meshes (first: "
+          f"{found.visual[0]}): the viewer "
+          "draws nothing for them; the collision geometry, kinematics and dynamics are "
+          "complete", file=sys.stderr, flush=True)
 
 
 def _limits_or(values: np.ndarray, default: float) -> tuple[np.ndarray, np.ndarray]:
@@ -500,13 +548,8 @@ def _build_models(text: str, urdf_path: Path, package_dirs: list[str]
     """The kinematic and dynamic model and the visual and collision geometry of the URDF
     ``text`` (missing meshes warned about once and left out); HuboArmError with the
     parser's first complaint when Pinocchio cannot read it."""
-    geometry_text, missing, total = without_missing_meshes(text, urdf_path, package_dirs)
-    if missing and str(urdf_path) not in _WARNED_MESHES:  # once per file and process
-        _WARNED_MESHES.add(str(urdf_path))
-        print(f"hubo-arm: warning: {urdf_path}: {len(missing)} of {total} meshes not found or "
-              f"not meshes (first: {missing[0]}); those links have no geometry (kinematics "
-              "and dynamics are complete; no clearance is checked for them)", file=sys.stderr,
-              flush=True)
+    geometry_text, missing = without_missing_meshes(text, urdf_path, package_dirs)
+    _say_missing_meshes(urdf_path, missing)
     stage = "model"
     try:
         with _native_stderr() as native:  # the URDF parser's own "Error: ..." lines

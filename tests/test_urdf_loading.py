@@ -186,3 +186,55 @@ def test_no_bundled_or_example_robot_data_robot_is_warned_about_its_size(hubo) -
         assert size_warning(model, name) is None, name
         assert size_warning(_scaled_model(model, 5.0)) is None, name  # far from the edge
         assert "implausible size" in size_warning(_scaled_model(model, 1000.0)), name
+
+
+# ------------------------------------------------------------------ missing meshes
+
+KUKA_URDF = Path("/work/shared/data/kuka_lwr4/kuka_lwr4.urdf")
+
+
+def _with_meshes(visual: bool, collision: bool, keep_shape: bool = False) -> str:
+    """The 3-joint arm with a missing mesh on l2's visual and/or collision geometry."""
+    text = arm_text()
+    mesh = '<geometry><mesh filename="package://nowhere/part.stl"/></geometry>'
+    add = (f"<visual>{mesh}</visual>" if visual else "") + (
+        f"<collision>{mesh}</collision>" if collision else "")
+    head, rest = text.split('<link name="l2">', 1)
+    if collision and not keep_shape:  # l2's cylinder goes: the mesh was its only collision
+        start = rest.index("<collision>")
+        rest = rest[:start] + rest[rest.index("</collision>") + len("</collision>"):]
+    return head + '<link name="l2">' + add + rest
+
+
+def test_missing_meshes_claim_no_clearance_only_for_links_without_collision_geometry(
+        tmp_path: Path) -> None:
+    path = tmp_path / "meshes.urdf"
+    path.write_text(_with_meshes(visual=True, collision=False))
+    result = run_cli("info", "--robot", str(path))
+    assert result.returncode == 0, result.stderr
+    (line,) = [w for w in result.stderr.splitlines() if "meshes" in w]
+    assert line.startswith("hubo-arm: note:") and "1 of 1 visual meshes not found" in line
+    assert "clearance" not in line
+    assert load_robot(path).collision_model.ngeoms == 3  # every cylinder kept
+    path.write_text(_with_meshes(visual=True, collision=True))
+    result = run_cli("info", "--robot", str(path))
+    (line,) = [w for w in result.stderr.splitlines() if "meshes" in w]
+    assert line.startswith("hubo-arm: warning:") and "1 of 1 collision meshes" in line
+    assert "link l2 has no collision geometry left: no clearance is checked" in line
+    assert "also 1 of 1 visual meshes" in line
+    robot = load_robot(path)
+    owners = {robot.model.frames[g.parentFrame].name for g in robot.collision_model.geometryObjects}
+    assert owners == {"l1", "l3"}  # the oracle: what the collision model holds
+    path.write_text(_with_meshes(visual=False, collision=True, keep_shape=True))
+    result = run_cli("info", "--robot", str(path))
+    (line,) = [w for w in result.stderr.splitlines() if "meshes" in w]
+    assert "every link keeps other collision shapes" in line and "l2" not in line
+
+
+@pytest.mark.skipif(not KUKA_URDF.is_file(), reason="KUKA LWR4+ data not present")
+def test_the_kuka_urdf_names_its_one_link_without_collision_geometry() -> None:
+    result = run_cli("info", "--robot", str(KUKA_URDF))
+    assert result.returncode == 0, result.stderr
+    (line,) = [w for w in result.stderr.splitlines() if "meshes" in w]
+    assert "1 of 1 collision meshes" in line and "link lwr_6_link has no collision" in line
+    assert "8 of 8 visual meshes" in line
