@@ -154,7 +154,7 @@ def format_text(info: dict[str, Any]) -> str:
                 "effort": f"{DEFAULT_EFFORT_LIMIT:g} N m"}
     for kind, names in info.get("defaulted_limits", {}).items():
         joints = ", ".join(names)
-        lines.append(f"note: the URDF gives no {kind} limit for {joints}: missing; "
+        lines.append(f"note: the URDF gives no {kind} limit (absent, or 0) for {joints}: "
                      f"{defaults.get(kind, 'a default')} used")
     for name, lock in info.get("locked_joints", {}).items():
         if name not in info.get("fixed_by_limits", {}):

@@ -33,6 +33,7 @@ from identification.urdf.checks import (
     end_couplings,
     joint_kinds,
     link_parents,
+    zero_limits,
 )
 from identification.urdf.reader import (
     read_armature,
@@ -745,11 +746,53 @@ def _limits_with_defaults(model: pin.Model, urdf_path: Path) -> tuple[
     defaults = {"position": "+-pi (rad, or m for a prismatic joint)",
                 "velocity": f"{DEFAULT_VELOCITY_LIMIT:g} rad/s", "effort":
                 f"{DEFAULT_EFFORT_LIMIT:g} N m"}
+    try:
+        zeros = zero_limits(urdf_path.read_bytes(), str(urdf_path))
+    except (OSError, ValueError):
+        zeros = {}
     for kind, joints_missing in defaulted.items():
-        _warn_once(urdf_path, kind, joints_missing, lambda names, k=kind: (
-            f"{urdf_path}: the URDF gives no {k} limit for joint"
-            f"{'s' if len(names) > 1 else ''} {', '.join(names)}: {defaults[k]} used"))
+        written = [n for n in joints_missing if kind in zeros.get(n, [])]
+        _warn_once(urdf_path, kind, [n for n in joints_missing if n not in written],
+                   lambda names, k=kind: (
+                       f"{urdf_path}: the URDF gives no {k} limit for joint"
+                       f"{'s' if len(names) > 1 else ''} {', '.join(names)}: {defaults[k]} "
+                       "used"))
+        _warn_once(urdf_path, f"{kind}=0", written, lambda names, k=kind: _zero_limit_message(
+            model, urdf_path, k, names, v_max if k == "velocity" else tau_max, defaulted[k]))
     return q_lower, q_upper, v_max, tau_max, {k: n for k, n in defaulted.items() if n}
+
+
+def _zero_limit_message(model: pin.Model, urdf_path: Path, kind: str, names: list[str],
+                        values: np.ndarray, defaulted: list[str]) -> str:
+    """What is done with a velocity or effort limit written as 0: read as not given (the
+    placeholder of URDF exporters; taken literally the joint could not move, and a file
+    that cannot be planned for helps no one), the default used, and whether the default is
+    above every limit the URDF gives the other joints of the same kind (then the robot's
+    own limit is surely lower)."""
+    joints = [model.names[j] for j in range(1, model.njoints)]
+    prismatic = {model.names[j] for j in range(1, model.njoints)
+                 if model.joints[j].shortname().startswith("JointModelP")}
+    unit = {"velocity": ("rad/s", "m/s"), "effort": ("N m", "N")}[kind]
+    default = DEFAULT_VELOCITY_LIMIT if kind == "velocity" else DEFAULT_EFFORT_LIMIT
+    parts = []
+    for slider in (False, True):
+        group = [n for n in names if (n in prismatic) == slider]
+        if not group:
+            continue
+        given = [float(values[k]) for k, n in enumerate(joints)
+                 if (n in prismatic) == slider and n not in defaulted]
+        above = (f", above every {kind} limit the URDF gives its other joints (largest "
+                 f"{max(given):g} {unit[slider]}): write the joint's own limit"
+                 if given and max(given) < default else "")
+        beside = [f"{joints[k]} {float(values[k]):g} {unit[slider]}" for n in group
+                  for k in (joints.index(n) - 1, joints.index(n) + 1)
+                  if 0 <= k < len(joints) and joints[k] not in defaulted
+                  and (joints[k] in prismatic) == slider]
+        parts.append(f"{', '.join(group)}: {default:g} {unit[slider]} used{above}"
+                     + (f" (beside it: {', '.join(dict.fromkeys(beside))})" if beside else ""))
+    return (f"{urdf_path}: {kind}=\"0\" in the URDF for joint{'s' if len(names) > 1 else ''} "
+            f"{'; '.join(parts)} (0 is read as not given, the placeholder URDF exporters "
+            "write: taken literally the joint could not move)")
 
 
 _WARNED: set[str] = set()

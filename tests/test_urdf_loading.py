@@ -238,3 +238,27 @@ def test_the_kuka_urdf_names_its_one_link_without_collision_geometry() -> None:
     (line,) = [w for w in result.stderr.splitlines() if "meshes" in w]
     assert "1 of 1 collision meshes" in line and "link lwr_6_link has no collision" in line
     assert "8 of 8 visual meshes" in line
+
+
+# ------------------------------------------------------------------ effort="0"
+
+
+def test_an_effort_of_zero_is_read_as_not_given_and_said_naming_the_joint(
+        tmp_path: Path, capsys) -> None:
+    from hubo_arm.robot import DEFAULT_EFFORT_LIMIT
+
+    path = tmp_path / "effort0.urdf"
+    path.write_text(arm_text(effort1="0").replace('effort="50"', 'effort="20"'))
+    robot = load_robot(path)
+    (line,) = [w for w in capsys.readouterr().err.splitlines() if "effort" in w]
+    assert line.startswith(f"hubo-arm: warning: {path}:") and 'effort="0"' in line
+    assert f"joint j1: {DEFAULT_EFFORT_LIMIT:g} N m used" in line
+    assert "above every effort limit the URDF gives its other joints (largest 20 N m)" in line
+    assert "beside it: j2 20 N m" in line and "read as not given" in line
+    assert robot.tau_max.tolist() == [DEFAULT_EFFORT_LIMIT, 20.0, 20.0]  # the oracle: the file
+    assert robot.defaulted_limits == {"effort": ["j1"]}
+    other = tmp_path / "effort0_50.urdf"  # the others at 50: the default is not above them
+    other.write_text(arm_text(effort1="0"))
+    load_robot(other)
+    (line,) = [w for w in capsys.readouterr().err.splitlines() if "effort" in w]
+    assert "above every" not in line and "joint j1: 50 N m used" in line

@@ -330,6 +330,25 @@ def end_couplings(text: str | bytes, where: str = "URDF",
             and find(j.get("name")) in at_end]
 
 
+def zero_limits(text: str | bytes, where: str = "URDF") -> dict[str, list[str]]:
+    """The joints whose ``<limit>`` writes a velocity or effort of 0 (joint -> kinds):
+    the placeholder URDF exporters write for "not given" (``_check_limits`` reports such a
+    limit as missing, as it does an absent one)."""
+    out: dict[str, list[str]] = {}
+    for joint in _parse(text, where).findall("joint"):
+        limit = joint.find("limit")
+        if limit is None or joint.get("type") not in ("revolute", "continuous", "prismatic"):
+            continue
+        for kind in ("velocity", "effort"):
+            try:
+                value = float(limit.get(kind, "nan"))
+            except ValueError:
+                continue
+            if value == 0:
+                out.setdefault(joint.get("name", "?"), []).append(kind)
+    return out
+
+
 def joint_kinds(text: str | bytes, where: str = "URDF") -> dict[str, str]:
     """Every joint's URDF type by name: ``revolute``, ``continuous``, ``prismatic``, ..."""
     root = _parse(text, where)
