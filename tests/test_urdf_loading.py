@@ -262,3 +262,55 @@ def test_an_effort_of_zero_is_read_as_not_given_and_said_naming_the_joint(
     load_robot(other)
     (line,) = [w for w in capsys.readouterr().err.splitlines() if "effort" in w]
     assert "above every" not in line and "joint j1: 50 N m used" in line
+
+
+# ------------------------------------------------------------------ prismatic units
+
+
+@pytest.fixture
+def prism_urdf(tmp_path: Path) -> Path:
+    path = tmp_path / "prism.urdf"
+    path.write_text(arm_text().replace(
+        '<joint name="j2" type="revolute">', '<joint name="j2" type="prismatic">').replace(
+        '<child link="l2"/><origin xyz="0 0 0.3"/><axis xyz="0 1 0"/>'
+        '<limit effort="50" lower="-2" upper="2"',
+        '<child link="l2"/><origin xyz="0 0 0.3"/><axis xyz="0 0 1"/>'
+        '<limit effort="50" lower="0" upper="0.2"'))
+    return path
+
+
+def test_identify_prints_a_prismatic_joints_residual_in_n_and_speeds_in_m_per_s(
+        prism_urdf: Path, capsys) -> None:
+    from types import SimpleNamespace
+
+    from hubo_arm.cli.identify import print_summary, unit_words
+    from hubo_arm.input_checks import units_of
+
+    robot = load_robot(prism_urdf)
+    units = dict(zip(robot.joint_names, units_of(robot), strict=True))
+    assert units["j2"]["effort"] == "N" and units["j1"]["effort"] == "N m"  # the robot's own
+    result = SimpleNamespace(
+        path="p.json", n_base=18, method="ridge", n_samples=100, condition_number=5.0,
+        residual_rms=[0.011, 0.015, None], estimator={}, settings_selection=None,
+        friction_model="viscous-coulomb", coulomb_speed=0.0011, min_speed=0.01,
+        files=[{"file": "m.csv", "rows": 100}], poorly_identified=[])
+    print_summary(result, units)
+    out = capsys.readouterr().out
+    assert "residual RMS [0.011 N m, 0.015 N, - N m]" in out
+    assert "Coulomb speed 0.0011 rad/s (m/s for j2), min speed 0.01 rad/s (m/s for j2)" in out
+    revolute = {name: units["j1"] for name in units}
+    print_summary(result, revolute)
+    out = capsys.readouterr().out
+    assert "residual RMS (N m) [0.011, 0.015, -]" in out and "m/s" not in out
+    assert unit_words({"a": units["j2"]}, "velocity") == "m/s"
+
+
+def test_control_prints_a_prismatic_joints_errors_in_m(prism_urdf: Path, tmp_path) -> None:
+    result = run_cli("control", "--robot", str(prism_urdf), "--init", "cad", "--duration",
+                     "0.1", "--no-plots", "--out", str(tmp_path / "ctl"))
+    assert result.returncode == 0, result.stderr
+    assert "(||q - q_d|| < 0.1 rad (m for j2))" in result.stdout
+    rows = {line.split()[0]: line.split() for line in result.stdout.splitlines()
+            if line.split() and line.split()[0] in ("j1", "j2", "j3")}
+    assert rows["j2"][3] == "m" and rows["j2"][5] == "N"
+    assert rows["j1"][3] == "rad" and rows["j1"][5:7] == ["N", "m"]

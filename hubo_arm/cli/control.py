@@ -161,6 +161,10 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         common.print_json(summary.summary())
     elif not args.quiet:
+        from hubo_arm.cli.identify import unit_words
+        from hubo_arm.input_checks import units_of
+
+        units = dict(zip(robot.joint_names, units_of(robot), strict=True))
         first, last = summary.tracking_rms_first_s, summary.tracking_rms_last_s
         converged = summary.convergence_time
         converged = "never" if converged is None else f"{converged:.2f} s"
@@ -168,15 +172,26 @@ def run(args: argparse.Namespace) -> int:
         print(f"control: {settings.robot}, init={args.init}, {args.duration:g} s, "
               f"adaptation {settings.adaptation if settings.adapt else 'off'}, gains "
               f"{settings.gains}, convergence time {converged} "
-              f"(||q - q_d|| < {summary.convergence_tolerance} rad)")
+              f"(||q - q_d|| < {summary.convergence_tolerance} "
+              f"{unit_words(units, 'position')})")
         print(f"plant: {settings.plant.description}")
         if limits.total:
             print(f"joint limits: {limits.total} joint-steps outside; first: "
                   f"{limits.message}" + (" (run stopped there)" if limits.stopped else ""))
-        print(f"{'joint':>14} {'rms 1st s':>10} {'rms last s':>10} {'peak tau':>9} {'sat':>6} "
-              f"{'q lim':>6} {'v lim':>6}")
+        # tracking errors in the joint's position unit, peak torque in its effort unit
+        print(f"{'joint':>14} {'rms 1st s':>10} {'rms last s':>10} {'':<4}{'peak tau':>9} "
+              f"{'':<4}{'sat':>6} {'q lim':>6} {'v lim':>6}")
         for name in settings.joint_names:
-            print(f"{name:>14} {first[name]:10.4g} {last[name]:10.4g} "
-                  f"{summary.peak_torque[name]:9.3g} {summary.saturation_count[name]:6d} "
+            unit = units.get(name, units_of_revolute())
+            print(f"{name:>14} {first[name]:10.4g} {last[name]:10.4g} {unit['position']:<4}"
+                  f"{summary.peak_torque[name]:9.3g} {unit['effort']:<4}"
+                  f"{summary.saturation_count[name]:6d} "
                   f"{limits.position[name]:6d} {limits.velocity[name]:6d}")
     return 0
+
+
+def units_of_revolute() -> dict[str, str]:
+    """A revolute joint's units (rad, rad/s, N m)."""
+    from identification.urdf.checks import joint_units
+
+    return joint_units("revolute")

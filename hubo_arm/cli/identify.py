@@ -174,20 +174,46 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         common.print_json(summary.summary())
     elif not args.quiet:
-        print_summary(summary)
+        from hubo_arm.input_checks import units_of
+
+        print_summary(summary, dict(zip(robot.joint_names, units_of(robot), strict=True)))
     return 0
 
 
-def print_summary(result) -> None:
-    """The identification in a few lines (``result``: an ``IdentifyResult``); one line per
-    setting chosen by cross-validation."""
+def unit_words(units: dict[str, dict[str, str]] | None, kind: str) -> str:
+    """The unit of ``kind`` (``velocity``, ``effort``) for the joints ``units`` (joint ->
+    units): the one unit they share, else the revolute one with the prismatic joints'
+    named (``rad/s (m/s for j2)``); revolute units when unknown."""
+    from identification.urdf.checks import joint_units
+
+    units = units or {}
+    common_unit = joint_units("revolute")[kind]
+    others: dict[str, list[str]] = {}
+    for name, unit in units.items():
+        if unit[kind] != common_unit:
+            others.setdefault(unit[kind], []).append(name)
+    if others and len(others[next(iter(others))]) == len(units):
+        return next(iter(others))  # every joint prismatic
+    return common_unit + "".join(f" ({unit} for {', '.join(names)})"
+                                 for unit, names in others.items())
+
+
+def print_summary(result, units: dict[str, dict[str, str]] | None = None) -> None:
+    """The identification in a few lines (``result``: an ``IdentifyResult``; ``units``:
+    joint -> its units, revolute ones when not given); one line per setting chosen by
+    cross-validation."""
     from hubo_arm.stages.settings_choice import choice_line
     from identification.estimation.estimators import POORLY_IDENTIFIED_PERCENT
 
-    rms = ", ".join("-" if v is None else f"{v:.3g}" for v in result.residual_rms)
+    kinds = list((units or {}).values())
+    mixed = len({u["effort"] for u in kinds}) > 1
+    rms = ", ".join(("-" if v is None else f"{v:.3g}")
+                    + (f" {kinds[k]['effort']}" if mixed and k < len(kinds) else "")
+                    for k, v in enumerate(result.residual_rms))
     print(f"wrote {result.path}: {result.n_base} base parameters by "
           f"{result.method} from {result.n_samples} samples, condition number "
-          f"{result.condition_number:.4g}, residual RMS (N m) [{rms}]")
+          f"{result.condition_number:.4g}, residual RMS"
+          + ("" if mixed else f" ({unit_words(units, 'effort')})") + f" [{rms}]")
     estimator = result.estimator
     if result.method == "physical":
         check = result.plausibility
@@ -200,8 +226,9 @@ def print_summary(result) -> None:
     if result.settings_selection is not None:
         for choice in result.settings_selection.choices:
             print(choice_line(choice))
+    speed = unit_words(units, "velocity")
     print(f"friction {result.friction_model}, Coulomb speed "
-          f"{result.coulomb_speed:.3g} rad/s, min speed {result.min_speed:.3g} rad/s; "
+          f"{result.coulomb_speed:.3g} {speed}, min speed {result.min_speed:.3g} {speed}; "
           + "; ".join(f"{f['file']}: {f['rows']} samples" for f in result.files))
     poorly = result.poorly_identified
     if poorly:
