@@ -33,12 +33,14 @@ from identification.urdf.checks import (
     end_couplings,
     joint_kinds,
     link_parents,
+    zero_limits,
 )
 from identification.urdf.reader import (
     read_armature,
     rename_links_named_like_joints,
     revolute_urdf_text,
 )
+from identification.urdf.size import size_warning
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -133,6 +135,8 @@ class Robot:
     profile: RobotProfile = GENERIC
     # Nominal inertials that no rigid body has, one line each (naming the link).
     urdf_warnings: list[str] = field(default_factory=list)
+    # Why each locked joint is locked (joint -> reason, in words), warned about at load
+    locked_reasons: dict[str, str] = field(default_factory=dict)
     data: pin.Data = field(init=False)
 
     def __post_init__(self) -> None:
@@ -371,32 +375,80 @@ def mesh_problem(path: Path) -> str | None:
     return None
 
 
+@dataclass(frozen=True)
+class MissingMeshes:
+    """The mesh references of a URDF that cannot be used, per kind of geometry: the
+    mesh names (with the problem for a file found that is not a mesh), how many references
+    of that kind there are, and the links left without any collision geometry by them."""
+
+    collision: list[str] = field(default_factory=list)
+    visual: list[str] = field(default_factory=list)
+    n_collision: int = 0
+    n_visual: int = 0
+    bare_links: list[str] = field(default_factory=list)
+
+
 def without_missing_meshes(text: str, urdf_path: Path, package_dirs: list[str]
-                           ) -> tuple[str, list[str], int]:
+                           ) -> tuple[str, MissingMeshes]:
     """The URDF text without the ``<visual>``/``<collision>`` elements whose mesh file
-    cannot be found or is not a mesh (``mesh_problem``), the missing mesh names (with the
-    problem for those found) and the number of mesh references. Identification needs no
-    geometry: a URDF whose mesh package is not installed still loads."""
+    cannot be found or is not a mesh (``mesh_problem``), and what was left out
+    (``MissingMeshes``). Identification needs no geometry: a URDF whose mesh package is
+    not installed still loads."""
     try:
         root = etree.fromstring(text.encode("utf-8"))
     except etree.XMLSyntaxError:
-        return text, [], 0
-    meshes = root.findall(".//mesh")
-    missing = []
-    for mesh in meshes:
+        return text, MissingMeshes()
+    missing: dict[str, list[str]] = {"collision": [], "visual": []}
+    total = {"collision": 0, "visual": 0}
+    had_collision = {link.get("name", "?") for link in root.findall("link")
+                     if link.find("collision") is not None}
+    for mesh in root.findall(".//mesh"):
+        owner = mesh.getparent()
+        while owner is not None and owner.tag not in ("visual", "collision"):
+            owner = owner.getparent()
+        if owner is None:
+            continue
+        total[owner.tag] += 1
         filename = mesh.get("filename", "")
         found = _mesh_file(filename, urdf_path, package_dirs)
         problem = None if found is None else mesh_problem(found)
         if found is None or problem is not None:
-            missing.append(filename if problem is None else f"{filename} ({problem})")
-            owner = mesh.getparent()
-            while owner is not None and owner.tag not in ("visual", "collision"):
-                owner = owner.getparent()
-            if owner is not None and owner.getparent() is not None:
+            missing[owner.tag].append(filename if problem is None else f"{filename} ({problem})")
+            if owner.getparent() is not None:
                 owner.getparent().remove(owner)
-    if not missing:
-        return text, [], len(meshes)
-    return etree.tostring(root, encoding="unicode"), missing, len(meshes)
+    if not (missing["collision"] or missing["visual"]):
+        return text, MissingMeshes(n_collision=total["collision"], n_visual=total["visual"])
+    bare = [link.get("name", "?") for link in root.findall("link")
+            if link.get("name", "?") in had_collision and link.find("collision") is None]
+    return etree.tostring(root, encoding="unicode"), MissingMeshes(
+        missing["collision"], missing["visual"], total["collision"], total["visual"], bare)
+
+
+def _say_missing_meshes(urdf_path: Path, found: MissingMeshes) -> None:
+    """Once per file and process: a warning when collision meshes are missing (naming the
+    links left without collision geometry: no clearance is checked for them), else a
+    milder note for visual meshes only (the viewer draws nothing for them)."""
+    if not (found.collision or found.visual) or str(urdf_path) in _WARNED_MESHES:
+        return
+    _WARNED_MESHES.add(str(urdf_path))
+    visual = f"{len(found.visual)} of {found.n_visual} visual meshes" if found.visual else ""
+    if found.collision:
+        bare = found.bare_links
+        said = (f"link{'s' if len(bare) > 1 else ''} {', '.join(bare)} "
+                f"{'have' if len(bare) > 1 else 'has'} no collision geometry left: no "
+                "clearance is checked for "
+                f"{'them' if len(bare) > 1 else 'it'} in excite and point-to-point" if bare
+                else "every link keeps other collision shapes, without these")
+        print(f"hubo-arm: warning: {urdf_path}: {len(found.collision)} of {found.n_collision} "
+              f"collision meshes not found or not meshes (first: {found.collision[0]}); "
+              f"{said}" + (f"; also {visual} missing (the viewer draws nothing for them)" if visual
+                           else "") + " (kinematics and dynamics are complete)",
+              file=sys.stderr, flush=True)
+        return
+    print(f"hubo-arm: note: {urdf_path}: {visual} not found or not meshes (first: "
+          f"{found.visual[0]}): the viewer "
+          "draws nothing for them; the collision geometry, kinematics and dynamics are "
+          "complete", file=sys.stderr, flush=True)
 
 
 def _limits_or(values: np.ndarray, default: float) -> tuple[np.ndarray, np.ndarray]:
@@ -433,7 +485,18 @@ def load_robot(name_or_path: str | Path = "hubo_arm", joints: list[str] | None =
         n for n in kinds if LOCKED_BY_DEFAULT.search(n)))
     report = _check_content(text, urdf_path, joints, kinds, coupled)
     model, visual, collision = _build_models(text, urdf_path, package_dirs)
-    locked = _locked_joints(model, urdf_path, joints, report.fixed_by_limits, coupled)
+    warnings = list(report.warnings)
+    size = size_warning(model, str(urdf_path))  # a URDF in mm, said at load time
+    if size is not None:
+        warnings.append(size)
+        if size not in _WARNED:
+            _WARNED.add(size)
+            print(f"hubo-arm: warning: {size}", file=sys.stderr, flush=True)
+    unkept = ("not in the joints kept" if given else
+              f"not part of the {name} arm")
+    reasons = _locked_joints(model, urdf_path, joints, report.fixed_by_limits, coupled,
+                             unkept)
+    locked = list(reasons)
     urdf_joints = [model.names[j] for j in range(1, model.njoints)
                    if model.joints[j].nv == 1 and model.joints[j].nq == 1]
     unknown = sorted(set(lock_pose or {}) - set(locked))
@@ -442,6 +505,7 @@ def load_robot(name_or_path: str | Path = "hubo_arm", joints: list[str] | None =
                            "locked", joint=unknown[0])
     model, visual, collision, locked_at = _serial_chain(model, visual, collision, urdf_path,
                                                         locked, lock_pose or {})
+    _warn_about_locks(urdf_path, reasons)
     model.gravity = pin.Motion(np.array([0, 0, -9.81, 0, 0, 0]))
     names = [model.names[j] for j in range(1, model.njoints)]
     model.armature = read_armature(text, names)  # <dynamics armature> of exported URDFs
@@ -475,7 +539,8 @@ def load_robot(name_or_path: str | Path = "hubo_arm", joints: list[str] | None =
         urdf_joints=urdf_joints if given else None,
         locked_at=locked_at,
         profile=profile,
-        urdf_warnings=report.warnings,
+        urdf_warnings=warnings,
+        locked_reasons=reasons,
     )
 
 
@@ -484,13 +549,8 @@ def _build_models(text: str, urdf_path: Path, package_dirs: list[str]
     """The kinematic and dynamic model and the visual and collision geometry of the URDF
     ``text`` (missing meshes warned about once and left out); HuboArmError with the
     parser's first complaint when Pinocchio cannot read it."""
-    geometry_text, missing, total = without_missing_meshes(text, urdf_path, package_dirs)
-    if missing and str(urdf_path) not in _WARNED_MESHES:  # once per file and process
-        _WARNED_MESHES.add(str(urdf_path))
-        print(f"hubo-arm: warning: {urdf_path}: {len(missing)} of {total} meshes not found or "
-              f"not meshes (first: {missing[0]}); those links have no geometry (kinematics "
-              "and dynamics are complete; no clearance is checked for them)", file=sys.stderr,
-              flush=True)
+    geometry_text, missing = without_missing_meshes(text, urdf_path, package_dirs)
+    _say_missing_meshes(urdf_path, missing)
     stage = "model"
     try:
         with _native_stderr() as native:  # the URDF parser's own "Error: ..." lines
@@ -524,11 +584,17 @@ def locked_by_default(names: list[str], coupled: list[str]) -> list[str]:
     return [n for n in names if LOCKED_BY_DEFAULT.search(n) or n in coupled]
 
 
+LOCK_BY_NAME = "gripper, finger or hand joint by name"
+LOCK_COUPLED = "<mimic> coupling at the end of the arm"
+LOCK_EQUAL_LIMITS = "equal position limits"
+
+
 def _locked_joints(model: pin.Model, urdf_path: Path, joints: list[str] | None,
-                   fixed_by_limits: dict[str, float], coupled: list[str]) -> list[str]:
-    """The joints to lock: those not in ``joints``, or by default ``locked_by_default``'s
-    and those whose limits are equal (warned about); HuboArmError for an unknown joint or
-    a kept joint that cannot move."""
+                   fixed_by_limits: dict[str, float], coupled: list[str],
+                   unkept: str = "not in the joints kept") -> dict[str, str]:
+    """The joints to lock and why (joint -> reason): those not in ``joints`` (``unkept``),
+    or by default ``locked_by_default``'s and those whose limits are equal (warned about);
+    HuboArmError for an unknown joint or a kept joint that cannot move."""
     all_names = [model.names[j] for j in range(1, model.njoints)]
     if joints is not None:
         unknown = [n for n in joints if n not in all_names]
@@ -543,13 +609,29 @@ def _locked_joints(model: pin.Model, urdf_path: Path, joints: list[str] | None,
                 f"{urdf_path}: joint '{cannot[0]}' cannot move: its lower and upper position "
                 f"limits are both {value:.6g}; leave it out of the joints (it is then locked "
                 "there) or give it a range", joint=cannot[0], value=value)
-        return [n for n in all_names if n not in joints]
+        return {n: unkept for n in all_names if n not in joints}
     locked = locked_by_default(all_names, coupled)
     fixed = [n for n in all_names if n in fixed_by_limits and n not in locked]
     _warn_once(urdf_path, "fixed", fixed, lambda names: (
         f"{urdf_path}: joint{'s' if len(names) > 1 else ''} {', '.join(names)} cannot move "
         "(lower and upper position limits equal): locked there as fixed joints"))
-    return locked + fixed
+    reasons = {n: LOCK_BY_NAME if LOCKED_BY_DEFAULT.search(n) else LOCK_COUPLED
+               for n in locked}
+    return {**reasons, **{n: LOCK_EQUAL_LIMITS for n in fixed}}
+
+
+def _warn_about_locks(urdf_path: Path, reasons: dict[str, str]) -> None:
+    """One warning naming every locked joint and why (those with equal limits are warned
+    about on their own): a locked joint is held still and not identified."""
+    groups: dict[str, list[str]] = {}
+    for name, why in reasons.items():
+        if why != LOCK_EQUAL_LIMITS:
+            groups.setdefault(why, []).append(name)
+    names = [n for group in groups.values() for n in group]
+    _warn_once(urdf_path, "locked", names, lambda _: (
+        f"{urdf_path}: {len(names)} joint{'s' if len(names) > 1 else ''} locked (held still "
+        "and not identified; the links they move are merged into the link they hang from): "
+        + "; ".join(f"{', '.join(group)} ({why})" for why, group in groups.items())))
 
 
 def _chain_end_frame(model: pin.Model, text: str) -> str:
@@ -664,11 +746,53 @@ def _limits_with_defaults(model: pin.Model, urdf_path: Path) -> tuple[
     defaults = {"position": "+-pi (rad, or m for a prismatic joint)",
                 "velocity": f"{DEFAULT_VELOCITY_LIMIT:g} rad/s", "effort":
                 f"{DEFAULT_EFFORT_LIMIT:g} N m"}
+    try:
+        zeros = zero_limits(urdf_path.read_bytes(), str(urdf_path))
+    except (OSError, ValueError):
+        zeros = {}
     for kind, joints_missing in defaulted.items():
-        _warn_once(urdf_path, kind, joints_missing, lambda names, k=kind: (
-            f"{urdf_path}: the URDF gives no {k} limit for joint"
-            f"{'s' if len(names) > 1 else ''} {', '.join(names)}: {defaults[k]} used"))
+        written = [n for n in joints_missing if kind in zeros.get(n, [])]
+        _warn_once(urdf_path, kind, [n for n in joints_missing if n not in written],
+                   lambda names, k=kind: (
+                       f"{urdf_path}: the URDF gives no {k} limit for joint"
+                       f"{'s' if len(names) > 1 else ''} {', '.join(names)}: {defaults[k]} "
+                       "used"))
+        _warn_once(urdf_path, f"{kind}=0", written, lambda names, k=kind: _zero_limit_message(
+            model, urdf_path, k, names, v_max if k == "velocity" else tau_max, defaulted[k]))
     return q_lower, q_upper, v_max, tau_max, {k: n for k, n in defaulted.items() if n}
+
+
+def _zero_limit_message(model: pin.Model, urdf_path: Path, kind: str, names: list[str],
+                        values: np.ndarray, defaulted: list[str]) -> str:
+    """What is done with a velocity or effort limit written as 0: read as not given (the
+    placeholder of URDF exporters; taken literally the joint could not move, and a file
+    that cannot be planned for helps no one), the default used, and whether the default is
+    above every limit the URDF gives the other joints of the same kind (then the robot's
+    own limit is surely lower)."""
+    joints = [model.names[j] for j in range(1, model.njoints)]
+    prismatic = {model.names[j] for j in range(1, model.njoints)
+                 if model.joints[j].shortname().startswith("JointModelP")}
+    unit = {"velocity": ("rad/s", "m/s"), "effort": ("N m", "N")}[kind]
+    default = DEFAULT_VELOCITY_LIMIT if kind == "velocity" else DEFAULT_EFFORT_LIMIT
+    parts = []
+    for slider in (False, True):
+        group = [n for n in names if (n in prismatic) == slider]
+        if not group:
+            continue
+        given = [float(values[k]) for k, n in enumerate(joints)
+                 if (n in prismatic) == slider and n not in defaulted]
+        above = (f", above every {kind} limit the URDF gives its other joints (largest "
+                 f"{max(given):g} {unit[slider]}): write the joint's own limit"
+                 if given and max(given) < default else "")
+        beside = [f"{joints[k]} {float(values[k]):g} {unit[slider]}" for n in group
+                  for k in (joints.index(n) - 1, joints.index(n) + 1)
+                  if 0 <= k < len(joints) and joints[k] not in defaulted
+                  and (joints[k] in prismatic) == slider]
+        parts.append(f"{', '.join(group)}: {default:g} {unit[slider]} used{above}"
+                     + (f" (beside it: {', '.join(dict.fromkeys(beside))})" if beside else ""))
+    return (f"{urdf_path}: {kind}=\"0\" in the URDF for joint{'s' if len(names) > 1 else ''} "
+            f"{'; '.join(parts)} (0 is read as not given, the placeholder URDF exporters "
+            "write: taken literally the joint could not move)")
 
 
 _WARNED: set[str] = set()
