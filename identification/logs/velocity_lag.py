@@ -52,7 +52,7 @@ def velocity_lags(segments: list) -> VelocityLag | None:
     energy = np.zeros((2, n_joints))  # measured^2, derived^2 at zero delay
     step = None
     for segment in segments:
-        if segment.dq is None:
+        if segment.dq is None or segment.n_samples < 16:
             continue
         try:
             rate = sampling_rate(segment.t, segment.source)
