@@ -382,13 +382,14 @@ class _Run:
         self.physical_written = True
         return summary
 
-    def _validate(self, data_key: str, report_key: str, plots_key: str) -> ValidateResult:
+    def _validate(self, data_key: str, report_key: str, plots_key: str,
+                  fit_data: bool = False) -> ValidateResult:
         return run_validate(self.robot, self.path("params"), self.path(data_key),
                             out_path=self.path(report_key), plot_dir=self.path(plots_key),
-                            progress=self.say)
+                            progress=self.say, fit_data=fit_data)
 
     def validate_fit(self) -> ValidateResult:
-        return self._validate("excitation_data", "fit_report", "fit_plots")
+        return self._validate("excitation_data", "fit_report", "fit_plots", fit_data=True)
 
     def validate(self) -> ValidateResult:
         return self._validate("validation_data", "validation_report", "validation_plots")

@@ -68,3 +68,27 @@ def test_validate_warns_when_its_low_pass_cuts_the_motion(hubo, tmp_path, capsys
     assert err.count("\n") == 1
     err, shares = said["slow"]
     assert max(shares.values()) < 0.01 and "low-pass of the states" not in err
+
+
+def test_validate_says_when_a_log_is_the_models_own_identification_log(hubo, tmp_path):
+    """A log whose SHA-256 is among the params file's inputs: warned (an in-sample score),
+    recorded in samples.identification_logs, and not warned with fit_data (the pipeline's
+    fit report); another log is neither."""
+    from hubo_arm.stages.identify import run_identify
+    from hubo_arm.stages.validate import run_validate
+    from identification.logs.measurement import simulate_log, write_columns
+    from tests.test_identify import fourier_trajectory
+
+    logs = [write_columns(tmp_path / f"log{seed}.csv", simulate_log(
+        hubo.model, fourier_trajectory(hubo, seed=seed), hubo.joint_names, rate=100.0,
+        torque_noise=0.02, rng=np.random.default_rng(seed))) for seed in (1, 2)]
+    params = tmp_path / "params.json"
+    run_identify(hubo, logs[0], params, friction=False, armature=False, cutoff=5.0,
+                 warn=lambda _m: None)
+    for log, fit_data, expected in ((logs[0], False, 1), (logs[0], True, 0), (logs[1], False, 0)):
+        warned: list[str] = []
+        result = run_validate(hubo, params, log, warn=warned.append, fit_data=fit_data)
+        said = [w for w in warned if "was identified on" in w]
+        assert len(said) == expected and all(str(log) in w for w in said)
+        recorded = result.samples.get("identification_logs", [])
+        assert [r["file"] for r in recorded] == ([str(log)] if log == logs[0] else [])

@@ -44,7 +44,7 @@ from hubo_arm.stages.params_robot import params_robot
 from identification.errors import InputError
 from identification.estimation.validation import ErrorSums
 from identification.io.atomic import OutputSet
-from identification.io.provenance import check_outputs, inputs_record
+from identification.io.provenance import check_outputs, file_sha256, inputs_record
 from identification.io.table_writer import BlockTable
 from identification.logs.log_import import DataSpec, LogImport
 from identification.regressor.friction import model_from_terms
@@ -312,6 +312,7 @@ class ValidationLogs:
     segments: list
     velocity_choice: Any
     attenuation: dict[str, float] | None = None  # motion_attenuation
+    fit_logs: list[tuple[str, str]] = field(default_factory=list)  # (log, params): in-sample
 
     @property
     def n_rows(self) -> int:
@@ -330,6 +331,20 @@ def read_validation_logs(robot: Robot, specs: list[DataSpec], s: ValidateSetting
     logs = ValidationLogs(imported, segments, choice)
     logs.attenuation = motion_attenuation(robot, logs, float(s.cutoff))
     return logs
+
+
+def fit_logs(models: list[Model], specs: list[DataSpec]) -> list[tuple[str, str]]:
+    """``(log, params file)`` for each whole log (no window given) a model was identified
+    on (the same SHA-256 in its params file's ``inputs``): its score is an in-sample fit,
+    not a held-out prediction."""
+    logs = {file_sha256(p): str(p) for spec in specs if spec.t_start is None
+            and spec.t_end is None for p in spec.paths if Path(p).is_file()}
+    found = []
+    for model in models:
+        fitted = {e.get("sha256") for e in (model.params.raw.get("inputs") or [])
+                  if isinstance(e, dict)} if model.params is not None else set()
+        found += [(path, model.source) for digest, path in logs.items() if digest in fitted]
+    return found
 
 
 ATTENUATION_WARNING = 0.02  # of the accelerations' RMS: the filter, not the model, errs
@@ -449,7 +464,10 @@ def sample_record(logs: ValidationLogs) -> dict[str, Any]:
             "segments": sum(1 for f in logs.imported.segment_files if f == index)})
     return {"rows_scored": logs.n_rows,
             "rule": "every row of the window but stale rows (exact repeats of the row before)",
-            "files": files}
+            "files": files,
+            **({"identification_logs": [{"file": log, "params": source}
+                                        for log, source in logs.fit_logs]}
+               if logs.fit_logs else {})}
 
 
 def states_record(logs: ValidationLogs, s: ValidateSettings) -> dict[str, Any]:
@@ -623,6 +641,7 @@ def run_validate(
     settings: ValidateSettings | None = None,
     predictions_path: str | os.PathLike | None = None,
     warn: Callable[[str], None] | None = None,
+    fit_data: bool = False,
     **changes: Any,
 ) -> ValidateResult:
     """Score the models ``params_path`` (a ``params.json``, ``"nominal"`` or a list of them)
@@ -631,7 +650,9 @@ def run_validate(
     plots), the predictions to ``predictions_path`` (.csv or .npz; None: none). ``robot``
     None loads the robot named in the first parameters file. ``settings`` / ``changes``:
     ``ValidateSettings`` (the fields of its ``log`` by their names); ``warn`` gets what
-    the user must not miss (default: printed on stderr)."""
+    the user must not miss (default: printed on stderr), among it a log a model was
+    identified on, unless ``fit_data`` says the fit is what is scored (recorded either way:
+    ``samples.identification_logs``)."""
     say = progress or (lambda _msg: None)
     s = with_changes(ValidateSettings, settings, changes)
     specs = data_specs(data_path)
@@ -643,6 +664,11 @@ def run_validate(
     say(f"validate: {robot.name}, model(s) {', '.join(m.name for m in models)}, reading "
         f"{len(specs)} data file(s)")
     logs = read_validation_logs(robot, specs, s, say)
+    logs.fit_logs = fit_logs(models, specs)
+    for path, source in logs.fit_logs if not fit_data else []:
+        (warn or warn_always)(f"validate: {path} is a log {source} was identified on (the "
+                              "same SHA-256): its score is the fit's, not a prediction of "
+                              "new data")
     series = Series() if plots else None
     table = (BlockTable(table_path, prediction_columns(robot.joint_names, models,
                                                        len(specs) > 1), logs.n_rows)
