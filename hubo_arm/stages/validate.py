@@ -333,10 +333,11 @@ def read_validation_logs(robot: Robot, specs: list[DataSpec], s: ValidateSetting
     return logs
 
 
-def fit_logs(models: list[Model], specs: list[DataSpec]) -> list[tuple[str, str]]:
+def fit_logs(models: list[Model], specs: list[DataSpec],
+             warn: Callable[[str], None] | None) -> list[tuple[str, str]]:
     """``(log, params file)`` for each whole log (no window given) a model was identified
     on (the same SHA-256 in its params file's ``inputs``): its score is an in-sample fit,
-    not a held-out prediction."""
+    not a held-out prediction; each one ``warn``-ed (None: not)."""
     logs = {file_sha256(p): str(p) for spec in specs if spec.t_start is None
             and spec.t_end is None for p in spec.paths if Path(p).is_file()}
     found = []
@@ -344,6 +345,9 @@ def fit_logs(models: list[Model], specs: list[DataSpec]) -> list[tuple[str, str]
         fitted = {e.get("sha256") for e in (model.params.raw.get("inputs") or [])
                   if isinstance(e, dict)} if model.params is not None else set()
         found += [(path, model.source) for digest, path in logs.items() if digest in fitted]
+    for path, source in found if warn is not None else []:
+        warn(f"validate: {path} is a log {source} was identified on (the same SHA-256): its "
+             "score is the fit's, not a prediction of new data")
     return found
 
 
@@ -664,11 +668,7 @@ def run_validate(
     say(f"validate: {robot.name}, model(s) {', '.join(m.name for m in models)}, reading "
         f"{len(specs)} data file(s)")
     logs = read_validation_logs(robot, specs, s, say)
-    logs.fit_logs = fit_logs(models, specs)
-    for path, source in logs.fit_logs if not fit_data else []:
-        (warn or warn_always)(f"validate: {path} is a log {source} was identified on (the "
-                              "same SHA-256): its score is the fit's, not a prediction of "
-                              "new data")
+    logs.fit_logs = fit_logs(models, specs, None if fit_data else (warn or warn_always))
     series = Series() if plots else None
     table = (BlockTable(table_path, prediction_columns(robot.joint_names, models,
                                                        len(specs) > 1), logs.n_rows)
@@ -688,15 +688,21 @@ def run_validate(
     finally:
         if table is not None:
             table.close()
+    say_scores(result, [p for p in (out_path, table_path) if p], say)
+    return result
+
+
+def say_scores(result: ValidateResult, written: list, say: Callable[[str], None]) -> None:
+    """One progress line per model (its pooled and moving-sample errors) and the files
+    written."""
     for model in result.models:
         say(f"validate: {model.name}: {result.n_samples} samples, RMS error "
             f"{rms_text(model.overall, model.overall_by_unit)} (normalised "
             f"{_text(model.overall.normalised_rms)})"
             + (f", moving samples {rms_text(model.moving.overall, model.moving.overall_by_unit)}"
                if model.moving.overall else ""))
-    if out_path or table_path:
-        say("validate: wrote " + ", ".join(str(p) for p in (out_path, table_path) if p))
-    return result
+    if written:
+        say("validate: wrote " + ", ".join(str(p) for p in written))
 
 
 def _text(value: float | None) -> str:
