@@ -90,3 +90,23 @@ def run_cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
             record.update(before)
     return subprocess.CompletedProcess([sys.executable, "-m", "hubo_arm", *args], int(code),
                                        out.getvalue(), err.getvalue())
+
+
+def two_joint_urdf(pitch_effort: float = 20.0) -> str:
+    """A two-joint arm: a yaw (no gravity torque) and a pitch holding a 1 kg link upright at
+    q = 0 (the middle of its limits), the pitch's effort limit ``pitch_effort`` (N m)."""
+    return f"""<?xml version="1.0"?>
+<robot name="two">
+  <link name="base"/>
+  <link name="l1"><inertial><origin xyz="0 0 0.05"/><mass value="0.5"/>
+    <inertia ixx="0.001" ixy="0" ixz="0" iyy="0.001" iyz="0" izz="0.001"/></inertial></link>
+  <link name="l2"><inertial><origin xyz="0 0 0.15"/><mass value="1.0"/>
+    <inertia ixx="0.0075" ixy="0" ixz="0" iyy="0.0075" iyz="0" izz="0.00125"/></inertial></link>
+  <joint name="yaw" type="revolute"><parent link="base"/><child link="l1"/>
+    <origin xyz="0 0 0.1"/><axis xyz="0 0 1"/>
+    <limit effort="20" lower="-2" upper="2" velocity="2"/></joint>
+  <joint name="pitch" type="revolute"><parent link="l1"/><child link="l2"/>
+    <origin xyz="0 0 0.1"/><axis xyz="0 1 0"/>
+    <limit effort="{pitch_effort:g}" lower="-2" upper="2" velocity="2"/></joint>
+</robot>
+"""

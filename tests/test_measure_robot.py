@@ -8,23 +8,9 @@ import numpy as np
 
 from hubo_arm.stages.measure import load_truth
 from identification.trajectories.fourier import FourierTrajectory
-from tests.conftest import run_cli
+from tests.conftest import run_cli, two_joint_urdf
 
-TWO_JOINTS = """<?xml version="1.0"?>
-<robot name="two">
-  <link name="base"/>
-  <link name="l1"><inertial><origin xyz="0 0 0.05"/><mass value="0.5"/>
-    <inertia ixx="0.001" ixy="0" ixz="0" iyy="0.001" iyz="0" izz="0.001"/></inertial></link>
-  <link name="l2"><inertial><origin xyz="0 0 0.15"/><mass value="1.0"/>
-    <inertia ixx="0.0075" ixy="0" ixz="0" iyy="0.0075" iyz="0" izz="0.00125"/></inertial></link>
-  <joint name="yaw" type="revolute"><parent link="base"/><child link="l1"/>
-    <origin xyz="0 0 0.1"/><axis xyz="0 0 1"/>
-    <limit effort="20" lower="-2" upper="2" velocity="2"/></joint>
-  <joint name="pitch" type="revolute"><parent link="l1"/><child link="l2"/>
-    <origin xyz="0 0 0.1"/><axis xyz="0 1 0"/>
-    <limit effort="20" lower="-2" upper="2" velocity="2"/></joint>
-</robot>
-"""
+TWO_JOINTS = two_joint_urdf()
 
 
 def test_measure_uses_the_trajectory_files_robot(tmp_path):

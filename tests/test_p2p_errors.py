@@ -12,6 +12,7 @@ import pytest
 from hubo_arm.robot import load_robot
 from hubo_arm.stages.point_to_point import run_point_to_point
 from identification.errors import LimitError
+from tests.conftest import two_joint_urdf
 
 
 def _start(robot) -> np.ndarray:
@@ -21,21 +22,7 @@ def _start(robot) -> np.ndarray:
 # Two joints: a yaw (no gravity torque) and a pitch holding a 1 kg link upright at q = 0,
 # the middle of its limits: the pitch needs 1.47 sin(q2) N m, beyond its 1e-5 N m effort
 # limit anywhere but within 7e-6 rad of upright (a random draw lands there once in 1e5).
-WEAK_URDF = """<?xml version="1.0"?>
-<robot name="weak">
-  <link name="base"/>
-  <link name="l1"><inertial><origin xyz="0 0 0.05"/><mass value="0.5"/>
-    <inertia ixx="0.001" ixy="0" ixz="0" iyy="0.001" iyz="0" izz="0.001"/></inertial></link>
-  <link name="l2"><inertial><origin xyz="0 0 0.15"/><mass value="1.0"/>
-    <inertia ixx="0.0075" ixy="0" ixz="0" iyy="0.0075" iyz="0" izz="0.00125"/></inertial></link>
-  <joint name="yaw" type="revolute"><parent link="base"/><child link="l1"/>
-    <origin xyz="0 0 0.1"/><axis xyz="0 0 1"/>
-    <limit effort="20" lower="-2" upper="2" velocity="2"/></joint>
-  <joint name="pitch" type="revolute"><parent link="l1"/><child link="l2"/>
-    <origin xyz="0 0 0.1"/><axis xyz="0 1 0"/>
-    <limit effort="1e-5" lower="-2" upper="2" velocity="2"/></joint>
-</robot>
-"""
+WEAK_URDF = two_joint_urdf(1e-5)
 
 
 def test_a_weak_joint_is_named_with_its_limit_and_counts(tmp_path):
