@@ -258,3 +258,19 @@ def test_poorly_identified_has_one_definition(logs):
         text = (ROOT / doc).read_text(encoding="utf-8")
         assert re.search(rf"poorly identified[^.]*{quoted}|{quoted}[^.]*poorly", text,
                          re.IGNORECASE | re.DOTALL), doc
+
+
+def test_a_log_of_one_repeated_row_names_the_stale_rows_not_the_clock(hubo, tmp_path):
+    """Every row equal but the stamps (which advance): not 'no time stamps' (the clock is
+    fine), but every row stale and nothing to score, in one line."""
+    from identification.errors import DataError
+
+    n = 200
+    columns = {"t": np.arange(n) * 0.01,
+               **{f"q_{j}": np.full(n, 0.1) for j in hubo.joint_names},
+               **{f"tau_{j}": np.full(n, 1.5) for j in hubo.joint_names}}
+    path = write_columns(tmp_path / "still.csv", columns)
+    with pytest.raises(DataError, match=rf"every row repeats .*\({n - 1} of {n} rows dropped "
+                                        r"as stale") as caught:
+        run_validate(hubo, "nominal", path)
+    assert "time stamps" not in str(caught.value) and "\n" not in str(caught.value)

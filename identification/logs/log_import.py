@@ -779,6 +779,10 @@ def _window(spec: DataSpec, run: Any, read: _Signals, joints: list[str],
                                                 if v is not None], within(read.rows))
     distinct = (np.concatenate([[True], np.diff(t_in) > 0]) if t_in.shape[0]
                 else np.zeros(0, bool))
+    if np.count_nonzero(distinct) < 2 and stale and np.unique(t).shape[0] > 1:
+        raise DataError(f"{spec.text}: every row repeats the values of the row before it "
+                        f"({stale} of {t.shape[0]} rows dropped as stale, whatever their "
+                        "stamps): the log holds no motion to score", file=where)
     if np.count_nonzero(distinct) < 2 and start is None and end is None and t.shape[0] > 1:
         raise DataError(f"{spec.text}: column t holds one value ({seconds_text(t[0])} s) in "
                         f"all {t.shape[0]} rows: no time stamps (a header stamp a logger never "
