@@ -178,6 +178,10 @@ GRAVITY_SAMPLES = 2000  # samples (spread over the logs) the gravity check looks
 GRAVITY_SIGNIFICANT = 0.05  # of the largest joint's gravity torque RMS: below it, not judged
 ZERO_TORQUE = 0.01  # a measured torque RMS below this fraction of the gravity torque's
 SIGN_CORRELATION = -0.5  # a correlation with the gravity torque below this: a flipped sign
+# the gravity torque's spread over the log below this fraction of its RMS: the load hardly
+# changes (a short log), so its changes are judged not against the torque's (mostly the
+# motion's) but the load itself against the torque
+STEADY_GRAVITY = 0.2
 
 
 def warn_gravity(robot: Robot, segments: Sequence[ExperimentData],
@@ -214,8 +218,10 @@ def warn_gravity(robot: Robot, segments: Sequence[ExperimentData],
                        "RMS against gravity: the fit explains no gravity; are these the "
                        "joint torques (units, columns)?")
             continue
-        g = gravity[:, j] - gravity[:, j].mean()
-        m = measured - measured.mean()
+        g, m = gravity[:, j], measured
+        if np.std(g) >= STEADY_GRAVITY * g_rms[j]:  # poses that change the load: its shape
+            g, m = g - g.mean(), m - m.mean()
+        # else (a short or nearly still log): the load itself, whose sign a flip turns
         denominator = float(np.linalg.norm(g) * np.linalg.norm(m))
         correlation = float(g @ m) / denominator if denominator > 0 else 0.0
         if correlation < SIGN_CORRELATION:
