@@ -13,9 +13,9 @@ from identification.logs.velocity_lag import velocity_lags
 RATE = 500.0
 
 
-def _segment(delay_samples: int, seconds: float = 30.0) -> ExperimentData:
+def _segment(delay_samples: int, seconds: float = 30.0, rate: float = RATE) -> ExperimentData:
     rng = np.random.default_rng(0)
-    t = np.arange(0.0, seconds, 1.0 / RATE)
+    t = np.arange(0.0, seconds, 1.0 / rate)
     w = 2 * np.pi * np.array([0.3, 0.5])
     q = np.column_stack([np.sin(w[0] * t) + 0.3 * np.sin(3 * w[0] * t), 0.5 * np.sin(w[1] * t)])
     dq = np.column_stack([w[0] * np.cos(w[0] * t) + 0.9 * w[0] * np.cos(3 * w[0] * t),
@@ -26,10 +26,11 @@ def _segment(delay_samples: int, seconds: float = 30.0) -> ExperimentData:
                           dq=late + 0.002 * rng.standard_normal(q.shape))
 
 
-@pytest.mark.parametrize("samples", [3, 5, 12])
-def test_a_delay_is_found_to_a_fraction_of_a_sample(samples):
-    lag = velocity_lags([_segment(samples)])
-    assert np.all(np.abs(lag.delay - samples / RATE) < 0.2 / RATE)
+@pytest.mark.parametrize(("samples", "rate"), [(1, 100.0), (3, RATE), (5, RATE), (12, RATE)])
+def test_a_delay_is_found_to_a_fraction_of_a_sample(samples, rate):
+    """Also one sample late at 100 Hz (dq_ read a cycle after q_), on every joint."""
+    lag = velocity_lags([_segment(samples, rate=rate)])
+    assert np.all(np.abs(lag.delay - samples / rate) < 0.2 / rate)
     assert lag.significant.all()
     assert np.all(lag.share_aligned < 0.2 * lag.share_at_zero)
 

@@ -6,8 +6,10 @@ it is smooth, and the signal's gain stays 1.
 Measured here without a model: per joint, the measured velocity and the derivative of the
 positions, both low-passed at ``CHECK_CUTOFF`` (where the motion lives), are
 cross-correlated over delays up to ``MAX_LAG`` s; the delay is the correlation's peak
-(parabolic between samples). It matters (``significant``) when it exceeds one sample
-and aligning the two removes most of their difference: the RMS difference at zero delay
+(parabolic between samples, resolved to a small fraction of a sample). It matters
+(``significant``) when it is at least half a sample (a one-sample-late ``dq_``, the
+commonest logger fault, is found whatever the rounding of its peak) and aligning the two
+removes most of their difference: the RMS difference at zero delay
 is more than ``ALIGN_GAIN`` times the one at the delay, and more than ``MIN_SHARE`` of
 the motion's RMS.
 """
@@ -35,11 +37,11 @@ class VelocityLag:
     delay: np.ndarray
     share_at_zero: np.ndarray
     share_aligned: np.ndarray
-    step: float  # s, the sampling step (the smallest delay that can be told)
+    step: float  # s, the sampling step
 
     @property
     def significant(self) -> np.ndarray:
-        return ((np.abs(self.delay) > self.step)
+        return ((np.abs(self.delay) >= 0.5 * self.step)
                 & (self.share_at_zero > ALIGN_GAIN * self.share_aligned)
                 & (self.share_at_zero > MIN_SHARE))
 
