@@ -21,7 +21,7 @@ def _sines(frequencies, seconds=12.0):
 @pytest.mark.parametrize("frequency", [1.0, 3.0, 4.0])
 def test_a_sine_loses_what_the_butterworth_response_says(frequency):
     _, q = _sines([frequency])
-    lost, total = attenuation_sums(q, RATE, 5.0)
+    lost, total, _ = attenuation_sums(q, RATE, 5.0)
     share = np.sqrt(lost / total)[0]
     analog = 1.0 - 1.0 / (1.0 + (frequency / 5.0) ** (2 * DEFAULT_ORDER))  # zero phase: |H|^2
     assert share == pytest.approx(analog, rel=0.05, abs=1e-4)
@@ -37,7 +37,7 @@ def test_the_share_is_the_relative_error_of_the_filtered_accelerations():
     filtered = np.gradient(np.gradient(lowpass(q, RATE, 5.0)[:, 0], t), t)
     inner = slice(int(RATE), -int(RATE))
     error = np.sqrt(np.mean((filtered - exact)[inner] ** 2) / np.mean(exact[inner] ** 2))
-    lost, total = attenuation_sums(q, RATE, 5.0)
+    lost, total, _ = attenuation_sums(q, RATE, 5.0)
     assert np.sqrt(lost / total)[0] == pytest.approx(error, rel=0.1)
     assert error > 0.1  # the 4 Hz harmonic is cut: the check can fail
 
@@ -92,3 +92,22 @@ def test_validate_says_when_a_log_is_the_models_own_identification_log(hubo, tmp
         assert len(said) == expected and all(str(log) in w for w in said)
         recorded = result.samples.get("identification_logs", [])
         assert [r["file"] for r in recorded] == ([str(log)] if log == logs[0] else [])
+
+
+def test_encoder_noise_is_not_counted_as_motion_the_filter_cuts(hubo, tmp_path, capsys):
+    """A slow motion (harmonics below 0.5 Hz) with 1 mrad of encoder noise at 1 kHz: the
+    twice-differenced noise rises as f^4 below the cut-off, but it is taken out (its floor
+    measured above 0.3 x the rate) and what is left within its scatter: no warning at 5 or
+    10 Hz, where the motion loses nothing."""
+    from hubo_arm.stages.validate import run_validate
+    from identification.logs.measurement import simulate_log, write_columns
+    from tests.test_identify import fourier_trajectory
+
+    columns = simulate_log(hubo.model, fourier_trajectory(hubo, seed=3), hubo.joint_names,
+                           rate=1000.0, torque_noise=0.01, position_noise=1e-3,
+                           rng=np.random.default_rng(3))
+    path = write_columns(tmp_path / "noisy.csv", columns)
+    for cutoff in (5.0, 10.0):
+        capsys.readouterr()
+        run_validate(hubo, "nominal", path, cutoff=cutoff)
+        assert "low-pass of the states removes" not in capsys.readouterr().err, cutoff

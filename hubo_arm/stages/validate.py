@@ -359,23 +359,26 @@ def motion_attenuation(robot: Robot, logs: ValidationLogs, cutoff: float
     """Per joint, the relative RMS error validate's low-pass puts into the estimated
     accelerations of the logged motion below ``cutoff`` (``signal.attenuation``), over the
     segments whose states are estimated (None when none is); a ``warn_always`` line when
-    one exceeds ATTENUATION_WARNING, with the cut-off that would keep it below a quarter
-    of that: the score would blame the model for what the filter cut."""
-    lost, total, rates = 0.0, 0.0, []
+    one exceeds ATTENUATION_WARNING and stands above the scatter the positions' noise
+    leaves in it (3 sigma), with the cut-off that would keep it below a quarter of that:
+    the score would blame the model for what the filter cut."""
+    lost, total, scatter, rates = 0.0, 0.0, 0.0, []
     for segment in logs.segments:
         if not estimated(segment) or segment.q.shape[0] < 8:
             continue
         rate = 1.0 / float(np.median(np.diff(segment.t)))
         if cutoff >= 0.5 * rate:
             continue
-        a, b = attenuation_sums(segment.q, rate, cutoff)
-        lost, total = lost + a, total + b
+        a, b, c = attenuation_sums(segment.q, rate, cutoff)
+        lost, total, scatter = lost + a, total + b, scatter + c
         rates.append(rate)
     if not rates:
         return None
     share = np.sqrt(np.divide(lost, total, out=np.zeros_like(lost), where=total > 0))
-    worst = int(np.argmax(share))
-    if share[worst] > ATTENUATION_WARNING:
+    # only what stands above the noise's scatter (3 sigma) is motion the filter cut
+    seen = np.where(lost > 3.0 * np.sqrt(scatter), share, 0.0)
+    worst = int(np.argmax(seen))
+    if seen[worst] > ATTENUATION_WARNING:
         better = next((c for c in (cutoff * 2 ** k for k in range(1, 6)) if c <= 0.4 * min(rates)
                        and all(_share(seg, c, cutoff) < ATTENUATION_WARNING / 4
                                for seg in logs.segments if estimated(seg))), None)
@@ -393,7 +396,7 @@ def _share(segment: Any, cutoff: float, band: float) -> float:
     if segment.q.shape[0] < 8:
         return 0.0
     rate = 1.0 / float(np.median(np.diff(segment.t)))
-    a, b = attenuation_sums(segment.q, rate, band, gain_cutoff=cutoff)
+    a, b, _ = attenuation_sums(segment.q, rate, band, gain_cutoff=cutoff)
     return float(np.max(np.sqrt(np.divide(a, b, out=np.zeros_like(a), where=b > 0))))
 
 

@@ -1,6 +1,7 @@
 """How much of a log's motion a zero-phase low-pass removes from the accelerations it
 estimates: the part of the motion below the cut-off that the filter's roll-off attenuates
-(above the cut-off, motion cannot be told from noise, so it is not counted)."""
+(above the cut-off, motion cannot be told from noise, so it is not counted; below it the
+positions' own noise, measured where no arm moves, is taken out)."""
 
 from __future__ import annotations
 
@@ -35,13 +36,40 @@ def filter_gain(f: np.ndarray, rate: float, cutoff: float, order: int = DEFAULT_
 
 def attenuation_sums(q: np.ndarray, rate: float, cutoff: float,
                      order: int = DEFAULT_ORDER, gain_cutoff: float | None = None
-                     ) -> tuple[np.ndarray, np.ndarray]:
-    """Per joint ``(sum (1 - g)^2 S, sum S)`` over the frequencies below ``cutoff`` of the
-    acceleration spectrum S of ``q``, g the gain of the low-pass at ``gain_cutoff`` (default
-    ``cutoff``): summed over segments, ``sqrt(first / second)`` is the relative RMS error
-    the filter puts into the accelerations of that motion."""
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per joint ``(sum (1 - g)^2 S, sum S, var)`` over the frequencies below ``cutoff`` of
+    the acceleration spectrum S of ``q`` less the positions' noise (``noise_floor``), g the
+    gain of the low-pass at ``gain_cutoff`` (default ``cutoff``): summed over segments,
+    ``sqrt(first / second)`` is the relative RMS error the filter puts into the
+    accelerations of that motion, and ``var`` the variance the noise's scatter leaves in
+    the first (a bin's noise power scatters by its mean; the Hann window's neighbouring
+    bins overlap, counted twice)."""
     f, power = acceleration_spectrum(q, rate)
     band = (f > 0) & (f < cutoff)
+    noise = noise_floor(f, power, rate)[band]
     gain = filter_gain(f[band], rate, cutoff if gain_cutoff is None else gain_cutoff, order)
-    lost = ((1.0 - gain)[:, None] ** 2 * power[band]).sum(axis=0)
-    return lost, power[band].sum(axis=0)
+    weight = (1.0 - gain)[:, None] ** 2
+    # the noise's expected share taken out of the sums (not bin by bin: a bin's noise power
+    # scatters about its mean, and clipping each at zero would leave its upper half)
+    lost = np.maximum((weight * (power[band] - noise)).sum(axis=0), 0.0)
+    return (lost, np.maximum((power[band] - noise).sum(axis=0), 0.0),
+            2.0 * ((weight * noise) ** 2).sum(axis=0))
+
+
+NOISE_BAND = 0.3  # of the rate: above it a log's spectrum is the sensors' noise alone
+
+
+def noise_floor(f: np.ndarray, power: np.ndarray, rate: float) -> np.ndarray:
+    """The power (per joint, at ``f``) that the positions' white noise puts into their
+    second differences: ``c sin^4(pi f / rate)`` (the response of the second difference),
+    ``c`` from the median of ``power / sin^4`` above ``NOISE_BAND`` x the rate, where no arm
+    moves; without it, differenced encoder noise below the cut-off would count as motion
+    the filter cuts."""
+    shape = np.sin(np.pi * f / rate) ** 4
+    top = f > NOISE_BAND * rate
+    if not top.any():
+        return np.zeros_like(power)
+    # a periodogram bin of white noise is exponentially distributed: its median is ln 2 of
+    # its mean (the median, robust to a stray line)
+    level = np.median(power[top] / shape[top, None], axis=0) / np.log(2.0)
+    return shape[:, None] * level
