@@ -26,9 +26,11 @@ def _segment(delay_samples: int, seconds: float = 30.0, rate: float = RATE) -> E
                           dq=late + 0.002 * rng.standard_normal(q.shape))
 
 
-@pytest.mark.parametrize(("samples", "rate"), [(1, 100.0), (3, RATE), (5, RATE), (12, RATE)])
+@pytest.mark.parametrize(("samples", "rate"), [(1, 100.0), (3, 1000.0), (3, RATE), (5, RATE),
+                                              (12, RATE)])
 def test_a_delay_is_found_to_a_fraction_of_a_sample(samples, rate):
-    """Also one sample late at 100 Hz (dq_ read a cycle after q_), on every joint."""
+    """Also one sample late at 100 Hz (dq_ read a cycle after q_), and 3 ms at 1 kHz, whose
+    error is below 1 % of the motion (yet biases a fit), on every joint."""
     lag = velocity_lags([_segment(samples, rate=rate)])
     assert np.all(np.abs(lag.delay - samples / rate) < 0.2 / rate)
     assert lag.significant.all()

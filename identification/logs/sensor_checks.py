@@ -119,8 +119,9 @@ def _lag_lines(where: str, names: list[str], segments: list) -> list[str]:
     return [f"{where}: column dq_{names[j]} lags the derivative of q_{names[j]} by "
             f"{1e3 * lag.delay[j]:.3g} ms (aligned, their difference falls from "
             f"{100 * lag.share_at_zero[j]:.2g} % to {100 * lag.share_aligned[j]:.2g} % of the "
-            f"motion): a drive's filtered velocity? it biases the fit (velocity source auto "
-            f"takes that joint's velocity from the positions)"
+            f"motion, {lag.bias[j]:.3g} rad/s): a drive's filtered velocity? it biases the fit "
+            f"(velocity source auto takes that joint's velocity from the positions when their "
+            f"noise is smaller than that)"
             for j in np.flatnonzero(lag.significant)]
 
 

@@ -10,8 +10,9 @@ cross-correlated over delays up to ``MAX_LAG`` s; the delay is the correlation's
 (``significant``) when it is at least half a sample (a one-sample-late ``dq_``, the
 commonest logger fault, is found whatever the rounding of its peak) and aligning the two
 removes most of their difference: the RMS difference at zero delay
-is more than ``ALIGN_GAIN`` times the one at the delay, and more than ``MIN_SHARE`` of
-the motion's RMS.
+is more than ``ALIGN_GAIN`` times the one at the delay. How much it matters is ``bias``
+(rad/s): the RMS of the difference that aligning removes, the error the delay puts into
+the velocities, to be weighed against the other source's noise (``velocity_source``).
 """
 
 from __future__ import annotations
@@ -25,7 +26,6 @@ from identification.signal.filters import lowpass, sampling_rate
 CHECK_CUTOFF = 5.0  # Hz, at most 0.2 x the rate (as logs.sensor_checks)
 MAX_LAG = 0.05  # s
 ALIGN_GAIN = 2.0  # the difference at zero delay over the one at the delay
-MIN_SHARE = 0.01  # of the motion's RMS
 
 
 @dataclass(frozen=True)
@@ -37,13 +37,19 @@ class VelocityLag:
     delay: np.ndarray
     share_at_zero: np.ndarray
     share_aligned: np.ndarray
+    motion: np.ndarray  # rad/s, RMS of the velocity below CHECK_CUTOFF
     step: float  # s, the sampling step
 
     @property
     def significant(self) -> np.ndarray:
         return ((np.abs(self.delay) >= 0.5 * self.step)
-                & (self.share_at_zero > ALIGN_GAIN * self.share_aligned)
-                & (self.share_at_zero > MIN_SHARE))
+                & (self.share_at_zero > ALIGN_GAIN * self.share_aligned))
+
+    @property
+    def bias(self) -> np.ndarray:
+        """rad/s: the RMS velocity error the delay explains (what aligning removes)."""
+        return self.motion * np.sqrt(np.maximum(self.share_at_zero**2
+                                                - self.share_aligned**2, 0.0))
 
 
 def velocity_lags(segments: list) -> VelocityLag | None:
@@ -53,6 +59,7 @@ def velocity_lags(segments: list) -> VelocityLag | None:
     products: np.ndarray | None = None
     energy = np.zeros((2, n_joints))  # measured^2, derived^2 at zero delay
     step = None
+    rows = 0
     for segment in segments:
         if segment.dq is None or segment.n_samples < 16:
             continue
@@ -79,6 +86,7 @@ def velocity_lags(segments: list) -> VelocityLag | None:
             products[1, i] += np.sum(shifted**2, axis=0)
             products[2, i] += np.sum((shifted - d[core]) ** 2, axis=0)
         energy += (np.sum(m[core] ** 2, axis=0), np.sum(d[core] ** 2, axis=0))
+        rows += segment.n_samples - 2 * edge
     if step is None:
         return None
     lags = (products.shape[1] - 1) // 2
@@ -94,4 +102,5 @@ def velocity_lags(segments: list) -> VelocityLag | None:
     motion = np.maximum(energy[0], energy[1])  # the motion's energy over the core rows
     share = np.sqrt(np.divide(products[2], motion, out=np.zeros_like(products[2]),
                               where=motion > 0))
-    return VelocityLag(delay, share[lags], share[best, columns], step)
+    return VelocityLag(delay, share[lags], share[best, columns],
+                       np.sqrt(motion / max(rows, 1)), step)

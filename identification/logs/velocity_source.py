@@ -149,7 +149,9 @@ def choose_velocity_source(
     lagging = np.zeros(segments[0].n_joints, bool)
     if mode == "auto":
         lag = velocity_lags([s for s in segments if _filtered_candidate(s, cutoff, order)])
-        lagging = np.zeros_like(lagging) if lag is None else lag.significant
+        # a lag whose error exceeds the positions' own velocity noise: the positions
+        lagging = (np.zeros_like(lagging) if lag is None
+                   else lag.significant & (lag.bias > positions[0]))
         use = np.all(positions < measured, axis=0) | lagging
     else:
         use = np.full(segments[0].n_joints, mode == "positions")
