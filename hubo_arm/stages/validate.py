@@ -50,7 +50,11 @@ from identification.logs.log_import import DataSpec, LogImport
 from identification.regressor.friction import model_from_terms
 from identification.regressor.observation import ColumnSet
 from identification.regressor.parameters import N_LINK_PARAMETERS, standard_parameters
-from identification.signal.attenuation import attenuation_sums
+from identification.signal.attenuation import (
+    ATTENUATION_WARNING,
+    keeping_cutoff,
+    motion_shares,
+)
 from identification.signal.filters import DEFAULT_CUTOFF, DEFAULT_ORDER
 from identification.streaming.scoring import (
     ModelSums,
@@ -351,9 +355,6 @@ def fit_logs(models: list[Model], specs: list[DataSpec],
     return found
 
 
-ATTENUATION_WARNING = 0.02  # of the accelerations' RMS: the filter, not the model, errs
-
-
 def motion_attenuation(robot: Robot, logs: ValidationLogs, cutoff: float
                        ) -> dict[str, float] | None:
     """Per joint, the relative RMS error validate's low-pass puts into the estimated
@@ -362,42 +363,20 @@ def motion_attenuation(robot: Robot, logs: ValidationLogs, cutoff: float
     one exceeds ATTENUATION_WARNING and stands above the scatter the positions' noise
     leaves in it (3 sigma), with the cut-off that would keep it below a quarter of that:
     the score would blame the model for what the filter cut."""
-    lost, total, scatter, rates = 0.0, 0.0, 0.0, []
-    for segment in logs.segments:
-        if not estimated(segment) or segment.q.shape[0] < 8:
-            continue
-        rate = 1.0 / float(np.median(np.diff(segment.t)))
-        if cutoff >= 0.5 * rate:
-            continue
-        a, b, c = attenuation_sums(segment.q, rate, cutoff)
-        lost, total, scatter = lost + a, total + b, scatter + c
-        rates.append(rate)
-    if not rates:
+    segments = [seg for seg in logs.segments if estimated(seg)]
+    found = motion_shares(segments, cutoff)
+    if found is None:
         return None
-    share = np.sqrt(np.divide(lost, total, out=np.zeros_like(lost), where=total > 0))
-    # only what stands above the noise's scatter (3 sigma) is motion the filter cut
-    seen = np.where(lost > 3.0 * np.sqrt(scatter), share, 0.0)
+    share, seen = found
     worst = int(np.argmax(seen))
     if seen[worst] > ATTENUATION_WARNING:
-        better = next((c for c in (cutoff * 2 ** k for k in range(1, 6)) if c <= 0.4 * min(rates)
-                       and all(_share(seg, c, cutoff) < ATTENUATION_WARNING / 4
-                               for seg in logs.segments if estimated(seg))), None)
+        better = keeping_cutoff(segments, cutoff, [cutoff * 2 ** k for k in range(1, 6)])
         warn_always(
             f"validate: the {cutoff:g} Hz low-pass of the states removes "
             f"{100 * share[worst]:.1f} % (RMS) of {robot.joint_names[worst]}'s accelerations "
             "in the logged motion: the score counts that as model error"
             + (f"; validate with --cutoff {better:g}" if better is not None else ""))
     return dict(zip(robot.joint_names, (float(x) for x in share), strict=True))
-
-
-def _share(segment: Any, cutoff: float, band: float) -> float:
-    """The worst joint's attenuation of ``segment``'s motion below ``band`` Hz by the
-    low-pass at ``cutoff``."""
-    if segment.q.shape[0] < 8:
-        return 0.0
-    rate = 1.0 / float(np.median(np.diff(segment.t)))
-    a, b, _ = attenuation_sums(segment.q, rate, band, gain_cutoff=cutoff)
-    return float(np.max(np.sqrt(np.divide(a, b, out=np.zeros_like(a), where=b > 0))))
 
 
 def prediction_columns(joints: list[str], models: list[Model], several_logs: bool) -> list[str]:

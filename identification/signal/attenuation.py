@@ -73,3 +73,55 @@ def noise_floor(f: np.ndarray, power: np.ndarray, rate: float) -> np.ndarray:
     # its mean (the median, robust to a stray line)
     level = np.median(power[top] / shape[top, None], axis=0) / np.log(2.0)
     return shape[:, None] * level
+
+
+ATTENUATION_WARNING = 0.02  # of the accelerations' RMS: above it the filter, not a model, errs
+
+
+def _rate(segment) -> float | None:
+    """The segment's sampling rate (Hz) from its stamps, None when too short to say."""
+    if segment.q.shape[0] < 8:
+        return None
+    return 1.0 / float(np.median(np.diff(segment.t)))
+
+
+def motion_shares(segments: list, cutoff: float, order: int = DEFAULT_ORDER
+                  ) -> tuple[np.ndarray, np.ndarray] | None:
+    """Per joint over ``segments`` (``t`` s, ``q`` per joint): the share of the
+    accelerations' motion below ``cutoff`` that the low-pass at it removes
+    (``attenuation_sums``), and that share where it stands above the scatter the
+    positions' noise leaves in it (3 sigma; 0 elsewhere). None when no segment can be
+    filtered at ``cutoff``."""
+    lost, total, scatter, seen_any = 0.0, 0.0, 0.0, False
+    for segment in segments:
+        rate = _rate(segment)
+        if rate is None or cutoff >= 0.5 * rate:
+            continue
+        a, b, c = attenuation_sums(segment.q, rate, cutoff, order)
+        lost, total, scatter, seen_any = lost + a, total + b, scatter + c, True
+    if not seen_any:
+        return None
+    share = np.sqrt(np.divide(lost, total, out=np.zeros_like(lost), where=total > 0))
+    return share, np.where(lost > 3.0 * np.sqrt(scatter), share, 0.0)
+
+
+def keeping_cutoff(segments: list, cutoff: float, candidates: list[float],
+                   order: int = DEFAULT_ORDER) -> float | None:
+    """The lowest of ``candidates`` (Hz, above ``cutoff``, at most 0.4 x every segment's
+    rate) whose low-pass removes under a quarter of ATTENUATION_WARNING of the motion
+    below ``cutoff`` (where the motion is known) in every segment; None when none does."""
+    rates = [r for r in (_rate(s) for s in segments) if r is not None]
+    for c in sorted(x for x in candidates if x > cutoff):
+        if not rates or c > 0.4 * min(rates):
+            break
+        worst = 0.0
+        for segment in segments:
+            rate = _rate(segment)
+            if rate is None:
+                continue
+            a, b, _ = attenuation_sums(segment.q, rate, cutoff, order, gain_cutoff=c)
+            worst = max(worst, float(np.max(np.sqrt(np.divide(
+                a, b, out=np.zeros_like(a), where=b > 0)))))
+        if worst < ATTENUATION_WARNING / 4:
+            return c
+    return None
