@@ -4,8 +4,8 @@
   whole file (to 1e-12 of its magnitude: all zeros, a frozen value) is no sensor reading:
   a working sensor on a robot that moves shows at least its own noise.
 * Measured velocities ``dq_`` against the derivative of the positions ``q_`` (and measured
-  accelerations ``ddq_`` against that of ``dq_``, the same way): both are
-  low-passed at ``CHECK_CUTOFF`` (Hz, below the log's Nyquist frequency), where the motion
+  accelerations ``ddq_`` against that of ``dq_``, the same way): both are low-passed at
+  ``velocity_lag.CHECK_CUTOFF`` (Hz, below the log's Nyquist frequency), where the motion
   lives and the noise is small. A joint is flagged when the two disagree grossly, i.e. the
   RMS of their difference is more than half the motion's RMS (``GROSS``: a factor of 2 in
   units, a flipped sign, a stuck signal all leave 0.5 to 2 times the motion) *and* more than
@@ -25,10 +25,9 @@ from collections.abc import Callable
 import numpy as np
 
 from identification.logs.log_import import LogImport
-from identification.logs.velocity_lag import velocity_lags
-from identification.signal.filters import DEFAULT_ORDER, filtered_noise_std, lowpass, sampling_rate
+from identification.logs.velocity_lag import check_band, velocity_lags
+from identification.signal.filters import DEFAULT_ORDER, filtered_noise_std, lowpass
 
-CHECK_CUTOFF = 5.0  # Hz (the default identification cut-off), at most 0.2 x the rate
 GROSS = 0.5  # RMS difference / RMS motion beyond which the two disagree grossly
 NOISE_SIGMAS = 5.0  # the difference must exceed this many times the noise's RMS
 CONSTANT = 1e-12  # relative spread below which a column is constant
@@ -62,11 +61,10 @@ def _derivative_mismatch(segments: list, measured: str = "dq", of: str = "q"
         if getattr(segment, measured) is None or getattr(segment, of) is None \
                 or n < 16 * (DEFAULT_ORDER + 1):
             continue
-        try:
-            rate = sampling_rate(segment.t, segment.source)
-        except ValueError:
+        band = check_band(segment)
+        if band is None:
             continue
-        cut = min(CHECK_CUTOFF, 0.2 * rate)
+        rate, cut = band
         cutoff = cut if cutoff is None else min(cutoff, cut)
         edge = min(int(np.ceil(3 * rate / cut)), n // 4)
         kept = slice(edge, n - edge)

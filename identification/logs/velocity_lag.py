@@ -23,7 +23,7 @@ import numpy as np
 
 from identification.signal.filters import lowpass, sampling_rate
 
-CHECK_CUTOFF = 5.0  # Hz, at most 0.2 x the rate (as logs.sensor_checks)
+CHECK_CUTOFF = 5.0  # Hz (the default identification cut-off), at most 0.2 x the rate
 MAX_LAG = 0.05  # s
 ALIGN_GAIN = 2.0  # the difference at zero delay over the one at the delay
 
@@ -52,6 +52,17 @@ class VelocityLag:
                                                 - self.share_aligned**2, 0.0))
 
 
+def check_band(segment) -> tuple[float, float] | None:
+    """The segment's sampling rate (Hz, from its stamps) and the cut-off (Hz) the checks
+    of its sensors low-pass at: ``CHECK_CUTOFF``, at most 0.2 x the rate; None when the
+    stamps give no rate."""
+    try:
+        rate = sampling_rate(segment.t, segment.source)
+    except ValueError:
+        return None
+    return rate, min(CHECK_CUTOFF, 0.2 * rate)
+
+
 def velocity_lags(segments: list) -> VelocityLag | None:
     """The ``VelocityLag`` of the segments with measured velocities (sums over them; None
     when none is long enough: 8 delays of ``MAX_LAG`` beyond the filter's edges)."""
@@ -61,13 +72,10 @@ def velocity_lags(segments: list) -> VelocityLag | None:
     step = None
     rows = 0
     for segment in segments:
-        if segment.dq is None or segment.n_samples < 16:
+        band = None if segment.dq is None or segment.n_samples < 16 else check_band(segment)
+        if band is None:
             continue
-        try:
-            rate = sampling_rate(segment.t, segment.source)
-        except ValueError:
-            continue
-        cut = min(CHECK_CUTOFF, 0.2 * rate)
+        rate, cut = band
         lags = int(np.ceil(MAX_LAG * rate))
         edge = int(np.ceil(3 * rate / cut)) + lags
         if segment.n_samples < 2 * edge + 8 * lags:
