@@ -564,6 +564,13 @@ def _validation(report: Report, files: RunFiles) -> None:
                else f"{states.get('derivatives')} (as logged)")
         report.add(Para(f"`{path}`: {result.n_samples} samples of "
                         f"`{_rel(files.root, Path(data)) if data else '-'}`, states {how}."))
+        ranges = [(m.name, m.state_range) for m in result.models if m.state_range]
+        if ranges:
+            report.add(Para(
+                "Rows where some joint is outside the positions and velocities the model was "
+                "identified on (there its prediction is an extrapolation): " + ", ".join(
+                    f"{100 * r['share_outside']:.1f} %" + ("" if len(ranges) == 1 else f" ({name})")
+                    for name, r in ranges) + "."))
         if len(result.models) > 1:
             rows = [[m.name, *_metric_cells(m.overall)] for m in result.models]
             report.add(Table(["model (all joints)", *VALIDATION_HEADER], rows,

@@ -298,29 +298,32 @@ def kuka_link_record(theta: np.ndarray, prior: np.ndarray, robot: Robot) -> dict
             "total_mass_error": report.total_mass_error, "flags": report.flags}
 
 
-# the runs identified on, by label
-KUKA_TRAINING = {"2 + 3": (2, 3), "2 alone": (2,), "3 alone": (3,)}
+# label: (the runs identified on, the run held out)
+KUKA_FOLDS = {"2 + 3": ((2, 3), 1), "2 alone": ((2,), 1), "3 alone": ((3,), 1),
+              "1 + 3": ((1, 3), 2), "1 + 2": ((1, 2), 3)}
 
 
 def kuka_stages(folder: Path, robot: Robot, tmp: Path) -> dict[str, Any]:
-    """(a): ridge and physical through the identify and validate stages, on runs 2 and 3
-    (the runs are the held-out blocks) and on run 2 alone (time windows of it)."""
+    """(a): ridge and physical through the identify and validate stages, on each fold of
+    ``KUKA_FOLDS`` (several runs: the runs are the held-out blocks of the prior weight; one
+    run: its time windows), scored on the run held out."""
     for i in (1, 2, 3):
         write_columns(folder / f"measurements_{i}.npz", tmp / f"m{i}.npz")
     out: dict[str, Any] = {}
     prior = robot.parameters()
-    for label, runs in KUKA_TRAINING.items():
+    for label, (runs, held) in KUKA_FOLDS.items():
         train = [str(tmp / f"m{i}.npz") for i in runs]
-        entries: dict[str, Any] = {}
+        entries: dict[str, Any] = {"held_out": held}
         for method in ("ridge", "physical"):
             path = tmp / f"{method}_{'_'.join(map(str, runs))}.json"
             started = time.perf_counter()
             run_identify(robot, train, path, method=method, warn=lambda _m: None)
             seconds = time.perf_counter() - started
-            report = run_validate(robot, path, str(tmp / "m1.npz"))
+            report = run_validate(robot, path, str(tmp / f"m{held}.npz"), warn=lambda _m: None)
             params = json.loads(path.read_text())
             entry = {"heldout_rms": float(report.overall.rms_error), "seconds": seconds,
-                     "joint_inertia": params.get("joint_inertia")}
+                     "joint_inertia": params.get("joint_inertia"),
+                     "rows_outside": (report.model.state_range or {}).get("share_outside")}
             if method == "physical":
                 entry.update(kuka_link_record(np.asarray(params["standard_estimate"]), prior,
                                               robot))
@@ -332,6 +335,40 @@ def kuka_stages(folder: Path, robot: Robot, tmp: Path) -> dict[str, Any]:
         entries["physical"]["heldout_vs_ridge"] = (entries["physical"]["heldout_rms"]
                                                    / entries["ridge"]["heldout_rms"])
         out[label] = entries
+    return out
+
+
+ORACLE_WEIGHTS = (2000.0, 100.0, 10.0)
+
+
+def kuka_oracle(folder: Path, robot: Robot, stages: dict[str, Any]) -> dict[str, Any]:
+    """(d): can a consistent model predict a run within 2 % of the ridge estimate's held-out
+    error at all? The physical problem (every constraint, the stage's columns with rotor
+    inertia) solved on runs 1 + 2 + 3 together, the run scored among them, at the weights
+    ``ORACLE_WEIGHTS``: a consistent fit that has seen the run itself, against ridge's error
+    on it from the other runs (``stages``)."""
+    n = robot.nv
+    k = kuka_system(folder, robot, armature=True)
+    runs = {i: kuka_dense_run(folder / f"measurements_{i}.npz", robot,
+                              ColumnSet(friction_model="viscous-coulomb-offset",
+                                        coulomb_speed=k.coulomb_speed, armature=True),
+                              default_min_speed(np.zeros(n))) for i in (1, 2, 3)}
+    unmasked = {i: kuka_dense_run(folder / f"measurements_{i}.npz", robot,
+                                  ColumnSet(friction_model="viscous-coulomb-offset",
+                                            coulomb_speed=k.coulomb_speed, armature=True), 0.0)
+                for i in (1, 2, 3)}
+    w = np.vstack([runs[i][0] for i in (1, 2, 3)])
+    tau = np.concatenate([runs[i][1] for i in (1, 2, 3)])
+    ridge = {entries["held_out"]: entries["ridge"]["heldout_rms"]
+             for label, entries in stages.items() if label in ("2 + 3", "1 + 3", "1 + 2")}
+    out: dict[str, Any] = {"ridge_heldout": {str(i): v for i, v in ridge.items()}, "rows": []}
+    for weight in ORACLE_WEIGHTS:
+        theta = released_fit(w, tau, k.base, k.prior, n, weight, (), ())
+        rms = {i: float(np.sqrt(np.mean((unmasked[i][0] @ theta - unmasked[i][1]) ** 2)))
+               for i in (1, 2, 3)}
+        out["rows"].append({"weight": weight, "rms": {str(i): v for i, v in rms.items()},
+                            "vs_ridge": {str(i): rms[i] / ridge[i] for i in ridge},
+                            **kuka_link_record(theta, k.prior[: 10 * n], robot)})
     return out
 
 
@@ -501,6 +538,8 @@ def kuka_part(folder: Path | None, say: Callable[[str], None]) -> dict[str, Any]
     say("bench_physical: KUKA weight rules: done")
     out["constraints"] = kuka_constraints(folder, robot)
     say("bench_physical: KUKA constraint families: done")
+    out["oracle"] = kuka_oracle(folder, robot, out["stages"])
+    say("bench_physical: KUKA consistent fits with the held-out run: done")
     return out
 
 
@@ -571,7 +610,8 @@ def kuka_markdown(part: dict[str, Any] | None) -> list[str]:
     stages, dense = part["stages"], part["dense"]
     urdf = part["urdf_masses"]
     lines = [
-        "## Part 2: real KUKA LWR4+ logs (identify on measurements_2 + 3, 2, 3; validate on 1)",
+        "## Part 2: real KUKA LWR4+ logs (identify on some of measurements_1-3; validate on "
+        "another)",
         "",
         f"URDF link masses {', '.join(f'{m:.2f}' for m in urdf)} kg (total "
         f"{part['urdf_total']:.2f} kg). Targets: every link within {MASS_RATIO_RANGE[0]:g}x-"
@@ -581,20 +621,26 @@ def kuka_markdown(part: dict[str, Any] | None) -> list[str]:
         "",
         "### (a) Through the stages, default settings",
         "",
-        "Identified on runs 2 and 3 (the held-out blocks of the prior weight: the runs), "
-        "on run 2 alone and on run 3 alone (their blocks: 5 time windows of the run); the "
-        "held-out RMS is on run 1.",
+        "Identified on two runs (the held-out blocks of the prior weight: the runs) or on "
+        "one (its blocks: 5 time windows of the run); the held-out RMS is on the run held "
+        "out, and 'outside' is the share of its rows that leave the states the estimate was "
+        "identified on (validate's `state_range`, docs/design/validation.md).",
         "",
-        "| runs | estimate | held-out RMS (N m) | / ridge | link masses (kg) | total (kg) | "
-        "worst ratio to URDF | weight (rule, blocks) | solver | identify time (s) |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| runs | held out | outside | estimate | held-out RMS (N m) | / ridge | link masses "
+        "(kg) | total (kg) | worst ratio to URDF | weight (rule, blocks) | solver | identify "
+        "time (s) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for label, entries in stages.items():
         ridge, phys = entries["ridge"], entries["physical"]
+        outside = ridge.get("rows_outside")
+        where = (f"{entries.get('held_out', 1)} | "
+                 + ("-" if outside is None else f"{100 * outside:.1f} %"))
         lines += [
-            f"| {label} | ridge (default) | {ridge['heldout_rms']:.4f} | 1 | - | - | - | - | - "
-            f"| {ridge['seconds']:.2f} |",
-            f"| {label} | physical | {phys['heldout_rms']:.4f} | {phys['heldout_vs_ridge']:.4f} "
+            f"| {label} | {where} | ridge (default) | {ridge['heldout_rms']:.4f} | 1 | - | - | "
+            f"- | - | - | {ridge['seconds']:.2f} |",
+            f"| {label} | {where} | physical | {phys['heldout_rms']:.4f} | "
+            f"{phys['heldout_vs_ridge']:.4f} "
             "| " + ", ".join(f"{m:.2f}" for m in phys["masses"])
             + f" | {phys['total_mass']:.2f} | {phys['worst_mass_ratio']:.2f} | "
             f"{phys['prior_weight']:.4g} ({phys['weight_rule']}, {phys['heldout_from']}) | "
@@ -660,6 +706,35 @@ def kuka_markdown(part: dict[str, Any] | None) -> list[str]:
                          + (", ".join(f"{k} {v:.3g}" for k, v in negative.items()) or "-")
                          + " |")
         lines.append("")
+    return lines + oracle_markdown(part.get("oracle"))
+
+
+def oracle_markdown(oracle: dict[str, Any] | None) -> list[str]:
+    """(d): consistent fits that have seen the run they are scored on."""
+    if oracle is None:
+        return []
+    ridge = oracle["ridge_heldout"]
+    runs = sorted(ridge)
+    lines = [
+        "### (d) A consistent model that has seen the held-out run",
+        "",
+        "The physical problem (every constraint, the stage's columns with rotor inertia, "
+        "slow-sample mask) solved on runs 1 + 2 + 3 together at a given prior weight, each "
+        "run then scored (all its rows): an upper bound on what a consistent model "
+        "identified without that run could do. Against ridge's held-out RMS on the run from "
+        "the other two (part (a): " + ", ".join(f"run {i} {ridge[i]:.4f} N m" for i in runs)
+        + ").",
+        "",
+        "| weight | " + " | ".join(f"run {i}: RMS (N m), / ridge held out" for i in runs)
+        + " | link masses (kg) | total (kg) | worst ratio to URDF |",
+        "|---|" + "---|" * len(runs) + "---|---|---|",
+    ]
+    for row in oracle["rows"]:
+        cells = " | ".join(f"{row['rms'][i]:.4f}, {row['vs_ridge'][i]:.4f}" for i in runs)
+        lines.append(f"| {row['weight']:g} | {cells} | "
+                     + ", ".join(f"{m:.2f}" for m in row["masses"])
+                     + f" | {row['total_mass']:.2f} | {row['worst_mass_ratio']:.2f} |")
+    lines.append("")
     return lines
 
 
@@ -688,7 +763,8 @@ def reading(report: dict[str, Any]) -> list[str]:
         for label, entries in part["stages"].items():
             p = entries["physical"]
             out.append(
-                f"- KUKA (stages, runs {label}): physical {p['total_mass']:.2f} kg against the "
+                f"- KUKA (stages, runs {label}, run {entries.get('held_out', 1)} held out): "
+                f"physical {p['total_mass']:.2f} kg against the "
                 f"URDF's {part['urdf_total']:.2f} kg, worst link ratio "
                 f"{p['worst_mass_ratio']:.2f}, held-out {p['heldout_rms']:.4f} N m = "
                 f"{p['heldout_vs_ridge']:.3f} x ridge's {entries['ridge']['heldout_rms']:.4f}; "

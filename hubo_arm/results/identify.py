@@ -106,6 +106,8 @@ class IdentifyResult(Record):
     joint_inertia: Json = json_field(omit_none=True, default=None)
     true_base_error_max: float | None = json_field(omit_none=True, default=None)
     settings_selection: SettingsSelection | None = json_field(omit_none=True, default=None)
+    # per joint the positions and velocities fitted (identification/estimation/state_range.py)
+    state_range: Json = json_field(omit_none=True, default=None)
     path: Path | None = not_in_file()
     seconds: float | None = not_in_file(compare=False)
 

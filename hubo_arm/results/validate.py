@@ -11,12 +11,13 @@ from hubo_arm.results.record import Json, Record, json_field, not_in_file
 
 # the fields of a model's entry that a one-model report.json holds at its top level
 MODEL_FIELDS = ("params", "method", "friction_model", "coulomb_speed", "nominal", "joints",
-                "overall", "overall_by_unit", "moving", "files", "against_filtered_torque")
+                "overall", "overall_by_unit", "moving", "files", "against_filtered_torque",
+                "state_range")
 ONE_MODEL_ORDER = ("robot", "joint_names", "effort_units", "model", "params", "method",
                    "friction_model", "coulomb_speed", "nominal", "data", "n_samples", "samples",
                    "states", "joints", "overall", "overall_by_unit", "moving_speed", "moving",
-                   "files", "against_filtered_torque", "import", "inputs", "software", "plots",
-                   "predictions")
+                   "files", "against_filtered_torque", "state_range", "import", "inputs",
+                   "software", "plots", "predictions")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -66,6 +67,9 @@ class ModelScore(Record):
     # joints in N m and in N: the pooled entry of each unit's joints ("N m", "N")
     overall_by_unit: dict[str, TorqueMetrics | None] | None = json_field(omit_none=True,
                                                                          default=None)
+    # the rows outside the states the model was identified on (its params file's
+    # state_range; identification/estimation/state_range.py); None: none recorded
+    state_range: Json = json_field(omit_none=True, default=None)
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -45,6 +45,7 @@ from identification.estimation.estimators import (
     method_options,
     poorly_identified,
 )
+from identification.estimation.state_range import StateRange
 from identification.io.atomic import OutputSet
 from identification.io.provenance import check_outputs, inputs_record
 from identification.logs.log_import import DataSpec, window_text
@@ -262,6 +263,7 @@ class StreamedData:
     spans: list[tuple[float, float] | None]
     windows: list[ReducedSystem] | None = None  # time windows of a single run (physical)
     masks: MaskCounts = field(default_factory=MaskCounts)  # what each friction mask dropped
+    state_range: StateRange | None = None  # the positions and velocities fitted
 
     def heldout_blocks(self) -> tuple[list[ReducedSystem] | None, str]:
         """The held-out blocks of the physical estimate and what they are: the runs when
@@ -290,6 +292,7 @@ def _reduce_segments(robot: Robot, logs: ReadLogs, model: RegressionModel, s: Id
     total = sum(imported.segments[i].n_samples for i in plans.indices)
     offset = 0
     bounds, spans, masks = [], [], MaskCounts(level=level)
+    covered = StateRange.empty(robot.nv)
     for info, index in zip(plans.prepared, plans.indices, strict=True):
         segment = imported.segments[index]
         t = segment.t[info.indices]
@@ -303,6 +306,7 @@ def _reduce_segments(robot: Robot, logs: ReadLogs, model: RegressionModel, s: Id
         del residual
         bounds.append((float(t[0]), float(t[-1])))
         spans.append(motion_span_of(t, dq, IDLE_SPEED))
+        covered.update(segment.q[info.indices], dq)
         del t, dq
         file_index = imported.segment_files[index]
         clock = ProgressClock(callback, segment.n_samples, offset, total)
@@ -321,7 +325,7 @@ def _reduce_segments(robot: Robot, logs: ReadLogs, model: RegressionModel, s: Id
     windows = (runs[0].block_systems() if len(runs) == 1 and isinstance(runs[0],
                                                                          BlockedAccumulator)
                else None)
-    return StreamedData(system, files, bounds, spans, windows, masks)
+    return StreamedData(system, files, bounds, spans, windows, masks, covered)
 
 
 def file_accumulators(robot: Robot, logs: ReadLogs, model: RegressionModel, blocked: bool
@@ -654,6 +658,8 @@ def identify_result(robot: Robot, specs: list[DataSpec], s: IdentifySettings, lo
                               + [robot.urdf_path, *s.log.input_files()]),
         links=fit.links, plausibility=fit.plausibility, joint_inertia=fit.joint_inertia,
         settings_selection=selection,
+        state_range=(None if streamed.state_range is None
+                     else streamed.state_range.to_json(list(robot.joint_names))),
         true_base_error_max=(None if truth is None
                              else float(np.max(np.abs(est.base_values - truth)))),
         path=out_path, seconds=seconds,

@@ -42,6 +42,7 @@ from hubo_arm.software import software_versions
 from hubo_arm.stages.log_reading import LogSettings, data_specs, data_text, read_rows
 from hubo_arm.stages.params_robot import params_robot
 from identification.errors import InputError
+from identification.estimation.state_range import OUTSIDE_WARNING, RangeExcess, StateRange
 from identification.estimation.validation import ErrorSums
 from identification.io.atomic import OutputSet
 from identification.io.provenance import check_outputs, file_sha256, inputs_record
@@ -317,6 +318,8 @@ class ValidationLogs:
     velocity_choice: Any
     attenuation: dict[str, float] | None = None  # motion_attenuation
     fit_logs: list[tuple[str, str]] = field(default_factory=list)  # (log, params): in-sample
+    # per model, its rows outside the states it was identified on (None: none recorded)
+    coverage: list[RangeExcess | None] = field(default_factory=list)
 
     @property
     def n_rows(self) -> int:
@@ -353,6 +356,32 @@ def fit_logs(models: list[Model], specs: list[DataSpec],
         warn(f"validate: {path} is a log {source} was identified on (the same SHA-256): its "
              "score is the fit's, not a prediction of new data")
     return found
+
+
+def identified_ranges(robot: Robot, models: list[Model]) -> list[RangeExcess | None]:
+    """Per model, a counter of the scored rows outside the positions and velocities its
+    params file says it was identified on (``state_range``; None: the nominal model, a file
+    written before it was recorded, or one identified on other joints)."""
+    out: list[RangeExcess | None] = []
+    for model in models:
+        record = model.params.raw.get("state_range") if model.params is not None else None
+        identified = (None if record is None
+                      else StateRange.from_json(record, robot.joint_names, model.source))
+        out.append(None if identified is None else RangeExcess(identified))
+    return out
+
+
+def warn_outside(robot: Robot, models: list[Model], coverage: list[RangeExcess | None],
+                 warn: Callable[[str], None]) -> None:
+    """One ``warn`` line per model with OUTSIDE_WARNING or more of the scored rows outside
+    the states it was identified on, naming the joint most often outside and how."""
+    units = [(u["position"], u["velocity"]) for u in units_of(robot)]
+    for model, excess in zip(models, coverage, strict=True):
+        if excess is None or excess.rows == 0 or excess.share < OUTSIDE_WARNING:
+            continue
+        warn(f"validate: {model.name}: {100 * excess.share:.1f} % of the scored rows leave the "
+             f"states it was identified on ({excess.worst(robot.joint_names, units)}): its "
+             "score there measures extrapolation; identify on logs that cover them")
 
 
 def motion_attenuation(robot: Robot, logs: ValidationLogs, cutoff: float
@@ -416,6 +445,9 @@ def score_models(robot: Robot, logs: ValidationLogs, models: list[Model], s: Val
         f"log(s), {len(logs.segments)} segment(s)")
 
     def on_block(block: ScoredBlock) -> None:
+        for excess in logs.coverage:
+            if excess is not None:
+                excess.add(block.states.q, block.states.dq)
         if series is not None:
             series.add(block)
         if table is not None:
@@ -520,7 +552,8 @@ def scored(sums: ErrorSums | None, names: list[str],
 
 
 def model_entry(model: Model, sums: ModelSums, logs: ValidationLogs, names: list[str],
-                groups: dict[str, list[int]] | None = None) -> dict[str, Any]:
+                groups: dict[str, list[int]] | None = None,
+                coverage: RangeExcess | None = None) -> dict[str, Any]:
     """One model's entry of report.json (``groups``: ``unit_groups``)."""
     every = scored(sums.total("all"), names, groups)
     files = []
@@ -546,6 +579,7 @@ def model_entry(model: Model, sums: ModelSums, logs: ValidationLogs, names: list
         "files": files,
         "against_filtered_torque": scored(sums.total("filtered"), names, groups),
         "nominal": model.note,
+        "state_range": None if coverage is None or not coverage.rows else coverage.to_json(names),
     }
 
 
@@ -564,8 +598,8 @@ def validate_result(robot: Robot, models: list[Model], specs: list[DataSpec],
         joint_names=names, data=data_text(specs), n_samples=logs.n_rows,
         samples=sample_record(logs), states=states_record(logs, s),
         moving_speed=float(s.moving_speed),
-        models=[model_entry(m, own, logs, names, groups)
-                for m, own in zip(models, sums, strict=True)],
+        models=[model_entry(m, own, logs, names, groups, c) for m, own, c in zip(
+            models, sums, logs.coverage or [None] * len(models), strict=True)],
         effort_units=None if groups is None else {
             "joints": {name: units["effort"] for name, units in zip(names, units_of(robot),
                                                                     strict=True)},
@@ -651,12 +685,14 @@ def run_validate(
         f"{len(specs)} data file(s)")
     logs = read_validation_logs(robot, specs, s, say)
     logs.fit_logs = fit_logs(models, specs, None if fit_data else (warn or warn_always))
+    logs.coverage = identified_ranges(robot, models)
     series = Series() if plots else None
     table = (BlockTable(table_path, prediction_columns(robot.joint_names, models,
                                                        len(specs) > 1), logs.n_rows)
              if table_path is not None else None)
     try:
         sums = score_models(robot, logs, models, s, series, table, progress is not None, say)
+        warn_outside(robot, models, logs.coverage, warn or warn_always)
         result = validate_result(robot, models, specs, s, logs, sums, plots, report,
                                  table_path)
         pngs = render_plots(robot, result, series, specs, plots, say) if plots else []
