@@ -110,7 +110,7 @@ def test_validate_warns_on_a_log_outside_the_identified_states(hubo, runs, tmp_p
                         warn=warnings.append)
     share = wide.model.state_range["share_outside"]
     assert share > 0.1
-    assert len(warnings) == 1 and "leave the states it was identified on" in warnings[0]
+    assert len(warnings) == 1 and "leave the states its identification logs covered" in warnings[0]
     assert f"{100 * share:.1f} %" in warnings[0]
     assert json.loads(report.read_text())["state_range"]["rows_outside"] == round(
         share * wide.n_samples)

@@ -380,8 +380,8 @@ def warn_outside(robot: Robot, models: list[Model], coverage: list[RangeExcess |
         if excess is None or excess.rows == 0 or excess.share < OUTSIDE_WARNING:
             continue
         warn(f"validate: {model.name}: {100 * excess.share:.1f} % of the scored rows leave the "
-             f"states it was identified on ({excess.worst(robot.joint_names, units)}): its "
-             "score there measures extrapolation; identify on logs that cover them")
+             f"states its identification logs covered ({excess.worst(robot.joint_names, units)}): "
+             "its score there measures extrapolation; identify on logs that cover them")
 
 
 def motion_attenuation(robot: Robot, logs: ValidationLogs, cutoff: float
