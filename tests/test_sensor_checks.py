@@ -146,3 +146,53 @@ def test_accelerations_that_disagree_with_the_velocities(hubo, tmp_path, scale):
     assert len(lines) == 1 and f"column ddq_{hubo.joint_names[1]} disagrees" in lines[0]
     gain = float(lines[0].split("gain ")[1].split(" ")[0])
     assert abs(gain - scale) < 0.1
+
+
+def _shifted(columns: dict[str, np.ndarray], rows: int) -> dict[str, np.ndarray]:
+    """The log with every dq_ column ``rows`` samples late (negative: early)."""
+    out = dict(columns)
+    for key, value in columns.items():
+        if key.startswith("dq_"):
+            out[key] = np.roll(value, rows)
+    return out
+
+
+def test_a_velocity_that_leads_the_positions_is_said_to_lead(hubo, tmp_path):
+    """dq_ two samples (20 ms) early: "leads ... by 20 ms", and the likely cause is late
+    positions or a shifted column, not a drive's filter."""
+    lines = [x for x in _warnings(hubo, _shifted(_log(hubo), -2), tmp_path)
+             if "derivative of q_" in x]
+    assert len(lines) == hubo.nv, lines
+    for line in lines:
+        assert " leads the derivative" in line and " lags " not in line
+        delay = float(line.split(" by ")[1].split(" ms")[0])
+        assert delay == pytest.approx(20.0, abs=1.0)  # the size, without a sign
+        assert "positions logged late" in line and "filtered velocity" not in line
+    late = _warnings(hubo, _shifted(_log(hubo), 2), tmp_path, "late.csv")
+    assert all(" lags the derivative" in x and "filtered velocity" in x for x in late)
+
+
+def test_the_lag_warning_names_what_the_stage_biases(hubo, tmp_path, capsys):
+    """identify: the fit; validate (which fits nothing): the states it scores; a log with
+    measured ddq_ too: velocity source auto keeps them, and the line says so."""
+    from hubo_arm.stages.log_reading import LogSettings, data_specs, read_rows
+
+    path = write_columns(tmp_path / "late.csv", _shifted(_log(hubo), 2))
+    logs = import_logs([path], hubo.joint_names)
+    fit, score = sensor_warnings(logs), sensor_warnings(logs, use="score")
+    assert fit and all("it biases the fit (velocity source auto takes" in x for x in fit)
+    assert len(score) == len(fit) and all("the fit" not in x for x in score)
+    assert all("it biases the states the score is computed on" in x for x in score)
+    capsys.readouterr()
+    read_rows(hubo, data_specs(str(path)), LogSettings())  # how validate reads a log
+    said = [x for x in capsys.readouterr().err.splitlines() if "derivative of q_" in x]
+    assert said == [f"hubo-arm: warning: {x}" for x in score]
+    with pytest.raises(ValueError, match="unknown use"):
+        sensor_warnings(logs, use="plot")
+    columns = _shifted(_log(hubo), 2)
+    for joint in hubo.joint_names:
+        columns[f"ddq_{joint}"] = np.gradient(columns[f"dq_{joint}"], columns["t"])
+    explicit = sensor_warnings(import_logs([write_columns(tmp_path / "ddq.csv", columns)],
+                                           hubo.joint_names))
+    lags = [x for x in explicit if "derivative of q_" in x]
+    assert lags and all("auto keeps measured dq_ and ddq_" in x for x in lags)

@@ -70,7 +70,7 @@ def test_identify_warns_and_takes_the_positions_for_lagging_velocities(hubo, tmp
     assert len(lines) == n and "10 ms" in lines[0] and hubo.joint_names[0] in lines[0]
     choice = auto.import_summary["velocity_source"]
     assert set(choice["joints"].values()) == {"positions"}
-    assert choice["lagging_measured_velocities"] == hubo.joint_names
+    assert choice["lagging_measured_velocities"] == {str(log): hubo.joint_names}
     run_identify(hubo, log, tmp_path / "measured.json", velocity_source="measured", **options)
     scores = [m.overall.normalised_rms for m in run_validate(
         hubo, [tmp_path / "auto.json", tmp_path / "measured.json"], exact).models]

@@ -264,7 +264,7 @@ def read_rows(robot: Robot, specs: list[DataSpec], log: LogSettings) -> LogImpor
                        stamps=log.stamps, column_map=parse_column_map(log.columns),
                        keep_rows=True, order=robot.urdf_joints)
     check_locked_joints(robot, logs)
-    warn_sensors(logs, warn_always)
+    warn_sensors(logs, warn_always, use="score")  # validate fits nothing: its states
     for segment in logs.segments:
         if segment.locate is None:
             segment.locate = lambda row, t=segment.t: f"t = {t[row]:.6g} s"

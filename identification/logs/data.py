@@ -75,6 +75,8 @@ class ExperimentData:
     locate: Callable[[int], str] | None = field(default=None, repr=False, compare=False)
     # The rows as logged, when the import keeps them (``LogRows``; validate scores them).
     rows: LogRows | None = field(default=None, repr=False, compare=False)
+    # The file it was read from (``log_import``: a file's segments share it); None: ``source``.
+    file: str | None = field(default=None, compare=False)
 
     def where(self, row: int) -> str:
         """Where sample ``row`` (0-based) is in the source file, e.g. ``line 12``."""

@@ -914,7 +914,8 @@ class _Segmenter:
     def _made(self, t: np.ndarray, values: dict[str, np.ndarray], source: str, piece: slice,
               stamps: np.ndarray) -> ExperimentData:
         segment = ExperimentData(t=t, q=values["q"], tau=values["tau"], joint_names=self.joints,
-                                 dq=values.get("dq"), ddq=values.get("ddq"), source=source)
+                                 dq=values.get("dq"), ddq=values.get("ddq"), source=source,
+                                 file=self.where)
         if self.keep_rows:
             segment.rows = _piece_rows(self.window.scored, self.window.owner, piece, stamps)
         return segment

@@ -13,6 +13,11 @@
   above the cut-off) explains. A joint at rest compares noise with noise and is never
   flagged. A position column that is constant while its dq_ moves is said so.
 
+* Measured velocities that lag (or lead) the positions (``velocity_lag``, per file and per
+  rate): named with the delay, its likely cause and what the velocity source does about it
+  in the stage that reads the log (``USES``: the fit of identify, the states validate
+  scores).
+
 Each finding is one warning line naming the file, the column and the numbers; nothing is
 refused: the checks know no model, and the data stay usable for what they measure right
 (``--velocity-source positions`` ignores a wrong dq_).
@@ -25,12 +30,14 @@ from collections.abc import Callable
 import numpy as np
 
 from identification.logs.log_import import LogImport
-from identification.logs.velocity_lag import check_band, velocity_lags
+from identification.logs.velocity_lag import check_band, lag_groups, log_file
 from identification.signal.filters import DEFAULT_ORDER, filtered_noise_std, lowpass
 
 GROSS = 0.5  # RMS difference / RMS motion beyond which the two disagree grossly
 NOISE_SIGMAS = 5.0  # the difference must exceed this many times the noise's RMS
 CONSTANT = 1e-12  # relative spread below which a column is constant
+# what a biased velocity biases, by the stage that reads the log (``sensor_warnings(use=)``)
+USES = {"fit": "the fit", "score": "the states the score is computed on"}
 
 
 def _file_segments(logs: LogImport, index: int) -> list:
@@ -85,10 +92,14 @@ def _derivative_mismatch(segments: list, measured: str = "dq", of: str = "q"
             cutoff)
 
 
-def sensor_warnings(logs: LogImport) -> list[str]:
+def sensor_warnings(logs: LogImport, use: str = "fit") -> list[str]:
     """One line per dead or stuck sensor column in every file of ``logs`` (see the
-    module), naming the file, the column and the numbers."""
+    module), naming the file, the column and the numbers; ``use`` (a key of ``USES``):
+    what the stage reading the logs does with them, named by the lag warnings."""
+    if use not in USES:
+        raise ValueError(f"unknown use of the logs '{use}' (choose from {', '.join(USES)})")
     lines = []
+    lags = _lag_lines(logs.segments, use)
     for index, summary in enumerate(logs.files):
         segments = _file_segments(logs, index)
         if not segments:
@@ -104,23 +115,40 @@ def sensor_warnings(logs: LogImport) -> list[str]:
                          f"{rows} rows): a dead or disconnected sensor? the equations of "
                          f"{names[j]} fit it")
         lines += _mismatch_lines(where, names, segments)
-        lines += _lag_lines(where, names, segments)
+        lines += lags.pop(log_file(segments[0]), [])  # once per file, however many windows
     return lines
 
 
-def _lag_lines(where: str, names: list[str], segments: list) -> list[str]:
-    """A warning per joint whose measured dq_ lags the positions' derivative by a delay
-    that matters (``logs.velocity_lag``)."""
-    lag = velocity_lags(segments)
-    if lag is None:
-        return []
-    return [f"{where}: column dq_{names[j]} lags the derivative of q_{names[j]} by "
-            f"{1e3 * lag.delay[j]:.3g} ms (aligned, their difference falls from "
-            f"{100 * lag.share_at_zero[j]:.2g} % to {100 * lag.share_aligned[j]:.2g} % of the "
-            f"motion, {lag.bias[j]:.3g} rad/s): a drive's filtered velocity? it biases the fit "
-            f"(velocity source auto takes that joint's velocity from the positions when their "
-            f"noise is smaller than that)"
-            for j in np.flatnonzero(lag.significant)]
+def _lag_lines(segments: list, use: str) -> dict[str, list[str]]:
+    """Per file (``log_file``): a warning per joint whose measured dq_ lags (or
+    leads) the positions' derivative by a delay that matters (``velocity_lag.lag_groups``:
+    per file and rate), with what velocity source auto does about it."""
+    groups = lag_groups(segments)
+    rates = {g.source: sum(h.source == g.source for h in groups) for g in groups}
+    out: dict[str, list[str]] = {}
+    for group in groups:
+        lag = group.lag
+        if lag is None:
+            continue
+        names = segments[group.indices[0]].joint_names
+        at = f" at {group.rate:.6g} Hz" if rates[group.source] > 1 else ""
+        explicit = any(segments[i].ddq is not None for i in group.indices)
+        then = ("velocity source auto keeps measured dq_ and ddq_ as logged; "
+                "--velocity-source positions estimates both from the positions" if explicit
+                else "velocity source auto takes that joint's velocity from the positions "
+                "when their noise is smaller than that")
+        for j in np.flatnonzero(lag.significant):
+            late = lag.delay[j] > 0
+            cause = ("a drive's filtered velocity, or dq_ sampled after q_?" if late else
+                     "positions logged late (q_ sampled after dq_) or a time-shifted dq_ "
+                     "column?")
+            out.setdefault(group.source, []).append(
+                f"{group.source}: column dq_{names[j]} {'lags' if late else 'leads'} the "
+                f"derivative of q_{names[j]}{at} by {1e3 * abs(lag.delay[j]):.3g} ms "
+                f"(aligned, their difference falls from {100 * lag.share_at_zero[j]:.2g} % "
+                f"to {100 * lag.share_aligned[j]:.2g} % of the motion, {lag.bias[j]:.3g} "
+                f"rad/s): {cause} it biases {USES[use]} ({then})")
+    return out
 
 
 def _mismatch_lines(where: str, names: list[str], segments: list) -> list[str]:
@@ -150,10 +178,12 @@ def _mismatch_lines(where: str, names: list[str], segments: list) -> list[str]:
     return lines
 
 
-def warn_sensors(logs: LogImport, warn: Callable[[str], None]) -> list[str]:
-    """``sensor_warnings`` of ``logs``, each passed to ``warn`` and recorded in the
-    import summary (``sensor_warnings``, when there are any); returns them."""
-    lines = sensor_warnings(logs)
+def warn_sensors(logs: LogImport, warn: Callable[[str], None], use: str = "fit"
+                 ) -> list[str]:
+    """``sensor_warnings`` of ``logs`` (``use``: the stage's, a key of ``USES``), each
+    passed to ``warn`` and recorded in the import summary (``sensor_warnings``, when there
+    are any); returns them."""
+    lines = sensor_warnings(logs, use)
     for line in lines:
         warn(line)
     if lines:

@@ -13,6 +13,10 @@ removes most of their difference: the RMS difference at zero delay
 is more than ``ALIGN_GAIN`` times the one at the delay. How much it matters is ``bias``
 (rad/s): the RMS of the difference that aligning removes, the error the delay puts into
 the velocities, to be weighed against the other source's noise (``velocity_source``).
+
+A delay is a property of one logger at one rate: ``lag_groups`` measures it per file and
+per sampling rate (rates within ``SAME_RATE`` of each other are one rate), never one
+file's or rate's delays for another's.
 """
 
 from __future__ import annotations
@@ -26,6 +30,7 @@ from identification.signal.filters import lowpass, sampling_rate
 CHECK_CUTOFF = 5.0  # Hz (the default identification cut-off), at most 0.2 x the rate
 MAX_LAG = 0.05  # s
 ALIGN_GAIN = 2.0  # the difference at zero delay over the one at the delay
+SAME_RATE = 0.01  # relative: segments whose rates differ less are of one rate
 
 
 @dataclass(frozen=True)
@@ -65,26 +70,32 @@ def check_band(segment) -> tuple[float, float] | None:
 
 def velocity_lags(segments: list) -> VelocityLag | None:
     """The ``VelocityLag`` of the segments with measured velocities (sums over them; None
-    when none is long enough: 8 delays of ``MAX_LAG`` beyond the filter's edges)."""
+    when none is long enough: 8 delays of ``MAX_LAG`` beyond the filter's edges). The
+    segments must be of one rate (``SAME_RATE``; ``lag_groups`` splits them): ValueError
+    otherwise, never one rate's delays for another's."""
     n_joints = segments[0].n_joints if segments else 0
     products: np.ndarray | None = None
     energy = np.zeros((2, n_joints))  # measured^2, derived^2 at zero delay
     step = None
+    first_rate = None
     rows = 0
     for segment in segments:
         band = None if segment.dq is None or segment.n_samples < 16 else check_band(segment)
         if band is None:
             continue
         rate, cut = band
-        lags = int(np.ceil(MAX_LAG * rate))
+        if first_rate is None:
+            first_rate = rate
+        elif abs(rate - first_rate) > SAME_RATE * first_rate:
+            raise ValueError(f"{segment.source}: velocity lags of segments at {first_rate:.6g} "
+                             f"and {rate:.6g} Hz: measure each rate on its own (lag_groups)")
+        lags = int(np.ceil(MAX_LAG * first_rate))
         edge = int(np.ceil(3 * rate / cut)) + lags
         if segment.n_samples < 2 * edge + 8 * lags:
             continue
         if step is None:
-            step = 1.0 / rate
+            step = 1.0 / first_rate
             products = np.zeros((3, 2 * lags + 1, n_joints))
-        if products.shape[1] != 2 * lags + 1:
-            continue  # another rate: the first rate's delays only
         m = lowpass(segment.dq, rate, cut)
         d = lowpass(np.gradient(segment.q, segment.t, axis=0), rate, cut)
         core = slice(edge, segment.n_samples - edge)
@@ -112,3 +123,41 @@ def velocity_lags(segments: list) -> VelocityLag | None:
                               where=motion > 0))
     return VelocityLag(delay, share[lags], share[best, columns],
                        np.sqrt(motion / max(rows, 1)), step)
+
+
+@dataclass(frozen=True)
+class LagGroup:
+    """The segments of one file (``log_file``) at one rate (``indices`` into the list given to
+    ``lag_groups``), their rate (Hz, the first one's) and their ``VelocityLag`` (None:
+    too short to measure)."""
+
+    source: str
+    rate: float
+    indices: list[int]
+    lag: VelocityLag | None
+
+
+def log_file(segment) -> str:
+    """The file ``segment`` was read from (its ``file``, else its ``source``)."""
+    return getattr(segment, "file", None) or segment.source
+
+
+def lag_groups(segments: list) -> list[LagGroup]:
+    """The velocity lag of ``segments`` per file (``log_file``) and per rate (rates
+    within ``SAME_RATE`` are one), in the order each group first appears; segments without
+    measured velocities or a rate from their stamps belong to none. The delay of one
+    logger at one rate is never applied to another's: the groups do not depend on the order
+    of the files."""
+    groups: list[tuple[str, float, list[int]]] = []
+    for index, segment in enumerate(segments):
+        band = None if segment.dq is None or segment.n_samples < 16 else check_band(segment)
+        if band is None:
+            continue
+        for source, rate, members in groups:
+            if source == log_file(segment) and abs(band[0] - rate) <= SAME_RATE * rate:
+                members.append(index)
+                break
+        else:
+            groups.append((log_file(segment), band[0], [index]))
+    return [LagGroup(source, rate, members, velocity_lags([segments[i] for i in members]))
+            for source, rate, members in groups]
