@@ -147,8 +147,7 @@ def format_text(info: dict[str, Any]) -> str:
         )
     if sliders:
         lines.append("note: prismatic joints are in m, m/s and N (marked)")
-    for warning in info.get("urdf_warnings", []):
-        lines.append(f"warning: {warning}")
+    # the URDF's warnings (urdf_warnings) are said on stderr as the robot loads: not twice
     defaults = {"position": "+-180 deg (+-pi rad; m for a prismatic joint)",
                 "velocity": f"{DEFAULT_VELOCITY_LIMIT:g} rad/s",
                 "effort": f"{DEFAULT_EFFORT_LIMIT:g} N m"}

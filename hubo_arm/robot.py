@@ -24,6 +24,7 @@ import pinocchio as pin
 from lxml import etree
 
 from hubo_arm.errors import HuboArmError
+from hubo_arm.notes import notes_enabled
 from hubo_arm.profile import GENERIC, RobotProfile
 from hubo_arm.profiles import profile_for
 from identification.regressor.parameters import standard_parameter_names, standard_parameters
@@ -505,7 +506,7 @@ def load_robot(name_or_path: str | Path = "hubo_arm", joints: list[str] | None =
                            "locked", joint=unknown[0])
     model, visual, collision, locked_at = _serial_chain(model, visual, collision, urdf_path,
                                                         locked, lock_pose or {})
-    _warn_about_locks(urdf_path, reasons)
+    _warn_about_locks(urdf_path, reasons, by_default=not given)
     model.gravity = pin.Motion(np.array([0, 0, -9.81, 0, 0, 0]))
     names = [model.names[j] for j in range(1, model.njoints)]
     model.armature = read_armature(text, names)  # <dynamics armature> of exported URDFs
@@ -620,18 +621,25 @@ def _locked_joints(model: pin.Model, urdf_path: Path, joints: list[str] | None,
     return {**reasons, **{n: LOCK_EQUAL_LIMITS for n in fixed}}
 
 
-def _warn_about_locks(urdf_path: Path, reasons: dict[str, str]) -> None:
-    """One warning naming every locked joint and why (those with equal limits are warned
-    about on their own): a locked joint is held still and not identified."""
+def _warn_about_locks(urdf_path: Path, reasons: dict[str, str], by_default: bool = False
+                      ) -> None:
+    """One line naming every locked joint and why (those with equal limits are warned
+    about on their own): a locked joint is held still and not identified. A warning when
+    the joints were chosen (``--joints``); a note (``hubo_arm.notes``: silenced by ``--quiet``)
+    for the documented default selection, a choice the user did not make to be told of,
+    not warned about."""
     groups: dict[str, list[str]] = {}
     for name, why in reasons.items():
         if why != LOCK_EQUAL_LIMITS:
             groups.setdefault(why, []).append(name)
     names = [n for group in groups.values() for n in group]
     _warn_once(urdf_path, "locked", names, lambda _: (
-        f"{urdf_path}: {len(names)} joint{'s' if len(names) > 1 else ''} locked (held still "
-        "and not identified; the links they move are merged into the link they hang from): "
-        + "; ".join(f"{', '.join(group)} ({why})" for why, group in groups.items())))
+        f"{urdf_path}: {len(names)} joint{'s' if len(names) > 1 else ''} locked"
+        f"{' by default' if by_default else ''} (held still and not identified; the links "
+        "they move are merged into the link they hang from): "
+        + "; ".join(f"{', '.join(group)} ({why})" for why, group in groups.items())
+        + ("; --joints keeps others" if by_default else "")),
+        level="note" if by_default else "warning")
 
 
 def _chain_end_frame(model: pin.Model, text: str) -> str:
@@ -830,12 +838,14 @@ def _native_stderr() -> Iterator[list[str]]:
                 sys.stderr.write(text)
 
 
-def _warn_once(urdf_path: Path, kind: str, names: list[str], message) -> None:
-    """``message(names)`` as a warning once per URDF, kind and joints in this process."""
+def _warn_once(urdf_path: Path, kind: str, names: list[str], message,
+               level: str = "warning") -> None:
+    """``message(names)`` as a warning (or a ``note``, unless ``hubo_arm.notes`` silences
+    them) once per URDF, kind and joints in this process."""
     key = f"{urdf_path}|{kind}|{','.join(names)}"
-    if names and key not in _WARNED:
+    if names and key not in _WARNED and (level == "warning" or notes_enabled()):
         _WARNED.add(key)
-        print(f"hubo-arm: warning: {message(names)}", file=sys.stderr, flush=True)
+        print(f"hubo-arm: {level}: {message(names)}", file=sys.stderr, flush=True)
 
 
 def _check_content(text: str, urdf_path: Path, joints: list[str] | None,

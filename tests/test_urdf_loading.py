@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -159,6 +160,60 @@ def test_a_urdf_in_mm_is_warned_about_at_load_time(hubo, tmp_path: Path, capsys)
     load_robot(inertia_only)
     (line,) = [w for w in capsys.readouterr().err.splitlines() if "implausible size" in w]
     assert "radius of gyration" in line and "from the base" not in line
+
+
+def _placeholder_text(mass: float, inertia: float) -> str:
+    """A 2-link arm (1 kg links) plus a placeholder link 'sensor' of ``mass`` (kg) and
+    ``inertia`` (kg m^2) on a revolute joint."""
+    sensor = (f'<link name="sensor"><inertial><mass value="{mass:g}"/><inertia '
+              f'ixx="{inertia:g}" ixy="0" ixz="0" iyy="{inertia:g}" iyz="0" '
+              f'izz="{inertia:g}"/></inertial></link>\n')
+    body = ('<link name="base"/>\n' + _link("l1") + _joint("j1", "base", "l1", "0 0 1", 0.1)
+            + _link("l2") + _joint("j2", "l1", "l2") + sensor
+            + _joint("j3", "l2", "sensor", "1 0 0"))
+    return f'<?xml version="1.0"?>\n<robot name="tiny">\n{body}</robot>\n'
+
+
+def test_a_negligible_placeholder_link_says_nothing_about_units(tmp_path: Path) -> None:
+    """1e-9 kg with 1e-6 kg m^2: a radius of gyration of 31.6 m, but a link of no mass
+    against the robot's; the same file in mm is still found, and said once by info."""
+    from identification.urdf.size import NEGLIGIBLE_MASS, size_warning
+
+    tiny = tmp_path / "tiny.urdf"
+    tiny.write_text(_placeholder_text(1e-9, 1e-6))
+    model = pin.buildModelFromUrdf(str(tiny))
+    sensor = model.inertias[model.getJointId("j3")]
+    assert np.sqrt(1e-6 / sensor.mass) > 30  # the ratio the rule used to flag
+    assert size_warning(model) is None
+    result = run_cli("info", "--robot", str(tiny))
+    assert result.returncode == 0 and "implausible" not in result.stderr + result.stdout
+    # a link that weighs something is still judged: 1 % of the robot with 1e4 kg m^2
+    heavy = pin.buildModelFromXML(_placeholder_text(0.02, 1e4))
+    assert 0.02 > NEGLIGIBLE_MASS * 2.02 and "link 'sensor'" in size_warning(heavy)
+    mm = tmp_path / "tiny_mm.urdf"
+    mm.write_text(scaled_urdf(tiny.read_text(), 1000.0))
+    result = run_cli("info", "--robot", str(mm))
+    said = (result.stderr + result.stdout).count("implausible size")
+    assert result.returncode == 0 and said == 1, (result.stderr, result.stdout)
+    assert "hubo-arm: warning:" in result.stderr and "from the base" in result.stderr
+
+
+def test_the_default_locking_is_a_note_and_a_chosen_one_a_warning() -> None:
+    """panda's fingers locked by default: a note, silenced by --quiet and --json; the same
+    joints locked by --joints: a warning, even with --quiet; the record is in the output."""
+    result = run_cli("info", "--robot", "panda")
+    (line,) = [x for x in result.stderr.splitlines() if "locked" in x]
+    assert line.startswith("hubo-arm: note:") and "2 joints locked by default" in line
+    assert "panda_finger_joint1, panda_finger_joint2" in line
+    for flag in ("--quiet", "--json"):
+        result = run_cli("info", "--robot", "panda", flag)
+        assert result.returncode == 0 and "locked" not in result.stderr, flag
+    info = json.loads(run_cli("info", "--robot", "panda", "--json").stdout)
+    assert set(info["locked_joints"]) == {"panda_finger_joint1", "panda_finger_joint2"}
+    arm = ",".join(f"panda_joint{k}" for k in range(1, 8))
+    result = run_cli("info", "--robot", "panda", "--joints", arm, "--quiet")
+    (line,) = [x for x in result.stderr.splitlines() if "locked" in x]
+    assert line.startswith("hubo-arm: warning:") and "(not in the joints kept)" in line
 
 
 def _scaled_model(model: pin.Model, factor: float) -> pin.Model:

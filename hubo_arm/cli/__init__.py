@@ -27,6 +27,7 @@ from collections.abc import Sequence  # noqa: E402
 from typing import NoReturn  # noqa: E402
 
 from hubo_arm.cli import common, paths  # noqa: E402
+from hubo_arm.notes import say_notes  # noqa: E402
 from hubo_arm.signals import Interrupted, stop_on_signals  # noqa: E402
 
 # A value that starts with a minus sign and is a number or a list of numbers
@@ -90,7 +91,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return 2
     try:
-        with stop_on_signals(), paths.guard(args):
+        quiet = getattr(args, "quiet", False) or getattr(args, "json", False)
+        with stop_on_signals(), paths.guard(args), say_notes(not quiet):
             return int(args.func(args) or 0)
     except KeyboardInterrupt as exc:
         signum = exc.signum if isinstance(exc, Interrupted) else signal.SIGINT

@@ -24,7 +24,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     common.add_robot_option(parser)
     parser.add_argument("--json", action="store_true", help="print JSON (SI units, rad)")
     parser.add_argument("--quiet", action="store_true",
-                        help="accepted like every subcommand's (info prints no progress)")
+                        help="print no notes (such as the joints locked by default); "
+                        "info prints no progress")
     parser.set_defaults(func=run)
     declare(parser, PATHS)
 

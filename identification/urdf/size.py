@@ -10,7 +10,10 @@ The rule, on the model at its neutral pose (Pinocchio, every joint of the file):
 - a link's radius of gyration ``sqrt(I_max / m)`` above ``MAX_GYRATION`` (10 m): each
   principal moment about the centre of mass is at most ``m R^2`` for a body within a
   ball of radius ``R``, so the body would be larger than any link (lengths in mm make
-  it 1000 times too large; an inertia in g mm^2 read as kg m^2 too).
+  it 1000 times too large; an inertia in g mm^2 read as kg m^2 too). Only links whose
+  mass is not negligible against the robot's (above ``NEGLIGIBLE_MASS`` of the total)
+  count: a near-massless placeholder link (a sensor frame of 1e-9 kg given a nominal
+  inertia) has a meaningless ratio, and a URDF in other units scales every link alike.
 
 The example-robot-data arms and humanoids stay below a tenth of each threshold (reach
 1.5 m, offset 0.9 m, radius of gyration 1.6 m at most).
@@ -24,6 +27,7 @@ import pinocchio as pin
 MAX_OFFSET = 10.0  # m
 MAX_REACH = 20.0  # m
 MAX_GYRATION = 10.0  # m
+NEGLIGIBLE_MASS = 1e-3  # share of the robot's total mass below which a link says nothing
 
 
 def size_warning(model: pin.Model, where: str = "URDF") -> str | None:
@@ -45,9 +49,10 @@ def size_warning(model: pin.Model, where: str = "URDF") -> str | None:
                 + links.get(j, f"joint '{model.names[j]}''s link"))
                for j in range(1, model.njoints)]
     gyration = []
+    total = sum(float(model.inertias[j].mass) for j in range(1, model.njoints))
     for j in range(1, model.njoints):
         mass = float(model.inertias[j].mass)
-        if mass > 0:
+        if mass > NEGLIGIBLE_MASS * total:
             largest = float(np.linalg.eigvalsh(model.inertias[j].inertia)[-1])
             gyration.append((float(np.sqrt(max(largest, 0.0) / mass)),
                              links.get(j, f"joint '{model.names[j]}''s link")))
