@@ -51,6 +51,7 @@ def check_velocity_source(mode: str) -> str:
 
 
 PER_FILE = "per file"  # a joint's source when files differ (VelocityChoice.files says)
+SHIFTED = "lag or lead the positions"  # velocity_lag: shifted in time
 
 
 @dataclass
@@ -60,7 +61,7 @@ class VelocityChoice:
     "measured" or "positions", the same in every file, or ``PER_FILE`` when a lag makes a
     file take the positions (``files``: file -> per joint source); ``quieter``: the joints
     whose positions are less noisy (every file); ``lagging``: file -> the joints whose dq_
-    lag the positions there and are taken from the positions."""
+    lag (or lead) the positions there and are taken from the positions."""
 
     mode: str
     joint_names: list[str]
@@ -109,8 +110,8 @@ class VelocityChoice:
         late = {f: joints for f, joints in late.items() if joints}
         if all(s == "positions" for s in self.sources):
             why = (["less noisy than the measured dq_"] if self.quieter else []) + [
-                f"the measured dq_ of {_names(joints, self.joint_names)} in {f} lag the "
-                "positions" for f, joints in late.items()]
+                f"the measured dq_ of {_names(joints, self.joint_names)} in {f} {SHIFTED}"
+                for f, joints in late.items()]
             return f"velocities from the positions ({'; '.join(why)})"
         if not self.quieter:
             head = "velocities from the measured dq_ columns"
@@ -120,7 +121,7 @@ class VelocityChoice:
             head = (f"velocities of {', '.join(self.quieter)} from the positions (less "
                     "noisy), the others measured")
         tail = [f"in {f} those of {_names(joints, self.joint_names)} from the positions (its "
-                "dq_ lag the positions)" for f, joints in late.items()]
+                f"dq_ {SHIFTED})" for f, joints in late.items()]
         return "; ".join([head, *tail])
 
 
@@ -265,10 +266,10 @@ def file_sources(files: list[dict[str, Any]], segment_files: list[int],
             j for j in choice.lagging.get(name, []) if j not in choice.quieter]
         if any(b.dq is not None and a.dq is None for b, a in pairs):
             why = ("dq_ columns not used: velocity source positions" if choice is None
-                   or choice.mode != "auto" else "its dq_ lag the positions" if late
+                   or choice.mode != "auto" else f"its dq_ {SHIFTED}" if late
                    and not choice.quieter else "less noisy than the dq_ columns" if not late
-                   else f"less noisy than the dq_ columns; the dq_ of {', '.join(late)} lag "
-                   "the positions")
+                   else f"less noisy than the dq_ columns; the dq_ of {', '.join(late)} "
+                   f"{SHIFTED}")
             record["velocity_source"] = f"estimated from the positions ({why})"
         elif own and any(b.dq is not None and a.dq is not b.dq for b, a in pairs):
             record["velocity_source"] = (f"{summary.get('velocity_source', 'measured')}; for "
@@ -293,11 +294,12 @@ def velocity_sources_text(sources: dict[str, str], joints: dict[str, str] | None
             or "measured" not in sources.get("dq", ""):
         return sources
     out = dict(sources)
-    parts = ([f"for {', '.join(own)}: central differences of the positions, low-passed"]
-             if own else []) + ([f"for {', '.join(mixed)} in some files (their "
-                                 "velocity_source says which): the same"] if mixed else [])
-    out["dq"] = "; ".join([sources["dq"], *parts])
-    twice = ([f"for {', '.join(own)}: the positions differentiated twice"] if own else []) \
-        + ([f"for {', '.join(mixed)} in some files: the same"] if mixed else [])
-    out["ddq"] = "; ".join([sources.get("ddq", ""), *twice])
+    every = list(joints)
+    which = ([f"for {_names(own, every)}"] if own else []) + (
+        [f"for {_names(mixed, every)} in some files (each file's velocity_source says which)"]
+        if mixed else [])
+    out["dq"] = "; ".join([sources["dq"], *(f"{w}: central differences of the positions, "
+                                            "low-passed" for w in which)])
+    out["ddq"] = "; ".join([sources.get("ddq", ""), *(f"{w}: the positions differentiated "
+                                                      "twice" for w in which)])
     return out
