@@ -571,7 +571,11 @@ def test_default_polish_is_cma_on_the_last_70_percent_of_the_iterations(hubo, hu
     x, value, _, _ = cma_polish(objective, swarm.x, swarm.value, swarm.violation,
                                 objective.lower, objective.upper, steps=8, samples=6, rng=rng,
                                 sigma0=0.05)
-    np.testing.assert_array_equal(result.trajectory.a, problem.trajectory(objective.point(x)).a)
+    # the best point, shrunk as the stage's dense-grid check asks (0.9 per step; whether it
+    # must shrink at all depends on where the search lands: BLAS kernels differ by CPU)
+    assert 0.05 < result.dense_shrink <= 1.0
+    np.testing.assert_allclose(result.trajectory.a, problem.trajectory(
+        objective.point(x) * result.dense_shrink).a, rtol=1e-12, atol=0)
     assert result.evaluations == 6 * 11 and result.iterations == 10
     assert value <= swarm.value and result.history[-1] == pytest.approx(value, rel=1e-9)
     es = optimise_excitation(*args, particles=6, iterations=10, seed=3, base=hubo_base,
