@@ -101,6 +101,33 @@ def test_identify_records_the_logged_interval(hubo, runs):
         np.testing.assert_allclose(got[:, 1], logged.max(axis=0), rtol=0, atol=1e-12)
 
 
+def test_positions_only_the_interval_is_every_row_read(hubo, runs, tmp_path):
+    """From positions alone identify drops each segment's filter edges (three cut-off
+    periods) from the fit; the positions there are still the log's: the record holds every
+    row, and validate on the very log finds nothing outside."""
+    run_measure(hubo, runs / "fit.json", tmp_path / "full.csv", ideal=True, rate=100.0)
+    with open(tmp_path / "full.csv", newline="") as handle:
+        rows = list(csv.DictReader(handle))
+    keep = [k for k in rows[0] if not k.startswith(("dq_", "ddq_"))]  # t, q_, tau_
+    with open(tmp_path / "q.csv", "w", newline="") as handle:
+        writer = csv.DictWriter(handle, keep, extrasaction="ignore")
+        writer.writeheader()
+        writer.writerows(rows)
+    window = f"{tmp_path / 'q.csv'}@0:7"  # not a whole period: the filter's edges are cut
+    params = tmp_path / "q.json"
+    run_identify(hubo, window, params, method="ridge", armature=False, cutoff=5.0,
+                 warn=lambda _m: None)
+    fitted = json.loads(params.read_text())
+    logged = _columns(tmp_path / "q.csv", "q_", hubo.joint_names)[:701]  # t = 0 to 7 s
+    assert fitted["derivatives"] == "estimated"
+    assert fitted["n_samples"] < 701 - 100  # at least half a second cut at each end
+    got = np.array([fitted["state_range"]["joints"][n]["q"] for n in hubo.joint_names])
+    np.testing.assert_allclose(got, np.column_stack([logged.min(0), logged.max(0)]),
+                               rtol=0, atol=1e-9)
+    report = run_validate(hubo, params, window, warn=lambda _m: None)
+    assert report.n_samples == 701 and report.model.state_range["rows_outside"] == 0
+
+
 def test_validate_warns_on_a_log_outside_the_identified_states(hubo, runs, tmp_path):
     warnings: list[str] = []
     near = run_validate(hubo, runs / "params.json", runs / "near.csv", warn=warnings.append)

@@ -323,3 +323,23 @@ def test_plot_rows_keep_every_extreme_of_a_long_series():
     assert np.max(error[rows], axis=0).tolist() == np.max(error, axis=0).tolist()
     assert np.min(error[rows], axis=0).tolist() == np.min(error, axis=0).tolist()
     assert np.array_equal(plot_rows(error[:3000], buckets=1000), np.arange(3000))
+
+
+def test_row_velocities_hold_the_kept_ones_and_the_edges(hubo):
+    """``row_velocities`` at the kept samples equals ``kept_velocities`` (positions alone, and
+    with measured velocities; decimated), and it covers every row, the filter's edges too."""
+    from identification.logs.data import ExperimentData, plan_segment
+    from identification.streaming.stream import kept_velocities, row_velocities
+
+    rng = np.random.default_rng(8)
+    exact = simulate_measurement(hubo.model, fourier_trajectory(hubo, seed=8), hubo.joint_names,
+                                 rate=100.0, torque_noise=0.05, with_derivatives=True, rng=rng)
+    for dq in (None, exact.dq + 0.01 * rng.standard_normal(exact.dq.shape)):
+        data = ExperimentData(exact.t, exact.q, exact.tau, hubo.joint_names, dq=dq)
+        info = plan_segment(data, cutoff=CUTOFF, decimate=2)
+        every = row_velocities(data, info)
+        assert every.shape == exact.q.shape and info.n_samples < exact.q.shape[0]
+        close(every[info.indices], kept_velocities(data, info), 1e-12)
+        # away from the edges the estimate is the true velocity's, to the filter's error
+        middle = slice(exact.q.shape[0] // 4, 3 * exact.q.shape[0] // 4)
+        assert np.max(np.abs(every[middle] - exact.dq[middle])) < 0.05 * np.max(np.abs(exact.dq))

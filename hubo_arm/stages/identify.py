@@ -81,9 +81,9 @@ from identification.streaming.reduced_estimators import (
 from identification.streaming.reduction import QRAccumulator, ReducedSystem
 from identification.streaming.stream import (
     ProgressClock,
-    kept_velocities,
     new_accumulator,
     reduce_segment,
+    row_velocities,
     stderr_progress,
 )
 
@@ -296,7 +296,8 @@ def _reduce_segments(robot: Robot, logs: ReadLogs, model: RegressionModel, s: Id
     for info, index in zip(plans.prepared, plans.indices, strict=True):
         segment = imported.segments[index]
         t = segment.t[info.indices]
-        dq = kept_velocities(segment, info)
+        every_dq = row_velocities(segment, info)
+        dq = every_dq[info.indices]
         residual = None
         if info.filtered and model.min_speed > 0:  # the torque above the cut-off (bursts)
             residual = torque_above_cutoff(segment.tau, info)
@@ -306,8 +307,8 @@ def _reduce_segments(robot: Robot, logs: ReadLogs, model: RegressionModel, s: Id
         del residual
         bounds.append((float(t[0]), float(t[-1])))
         spans.append(motion_span_of(t, dq, IDLE_SPEED))
-        covered.update(segment.q[info.indices], dq)
-        del t, dq
+        covered.update(segment.q, every_dq)  # every row's (the edges: a filter's cut)
+        del t, dq, every_dq
         file_index = imported.segment_files[index]
         clock = ProgressClock(callback, segment.n_samples, offset, total)
         accumulator = accumulators[file_index]

@@ -389,6 +389,23 @@ def kept_velocities(data: ExperimentData, info: SegmentInfo, block: int | None =
     return out
 
 
+def row_velocities(data: ExperimentData, info: SegmentInfo, block: int | None = None
+                   ) -> np.ndarray:
+    """The velocities (rad/s) at every row of the segment, (n_rows, nv): ``kept_velocities``'
+    estimate, the filter's edges (which ``info`` does not keep) included; ``[info.indices]``
+    of it are the kept samples'."""
+    if not info.filtered:
+        return np.array(data.dq, dtype=float)
+    nv = data.q.shape[1]
+    out = np.empty((info.n_rows, nv))
+    states = _FilteredStates(data.t, info, nv, block, velocities=_measured_velocities(data))
+    chunk = min(CHUNK, block or CHUNK)
+    for start in range(0, info.n_rows, chunk):
+        first, _, dq, _ = states.push(_raw_states(data, slice(start, start + chunk)))
+        out[first : first + dq.shape[0]] = dq
+    return out
+
+
 def _kept_range(info: SegmentInfo, first: int, count: int) -> tuple[int, int, int]:
     """For rows ``first .. first + count``: the first kept row, the end, and the kept index
     of the first kept row; empty when ``hi <= lo``."""
