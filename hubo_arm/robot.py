@@ -504,9 +504,15 @@ def load_robot(name_or_path: str | Path = "hubo_arm", joints: list[str] | None =
     if unknown:
         raise HuboArmError(f"{urdf_path}: joint '{unknown[0]}' is given a lock pose but is not "
                            "locked", joint=unknown[0])
+    # the default selection, or the same joints named again (a stage re-loading the robot
+    # with a params file's joints): a note; another choice: a warning
+    default_set = set(locked_by_default([model.names[j] for j in range(1, model.njoints)],
+                                        coupled))
+    by_default = not given or {n for n, why in reasons.items()
+                               if why != LOCK_EQUAL_LIMITS} == default_set
     model, visual, collision, locked_at = _serial_chain(model, visual, collision, urdf_path,
                                                         locked, lock_pose or {})
-    _warn_about_locks(urdf_path, reasons, by_default=not given)
+    _warn_about_locks(urdf_path, reasons, by_default=by_default)
     model.gravity = pin.Motion(np.array([0, 0, -9.81, 0, 0, 0]))
     names = [model.names[j] for j in range(1, model.njoints)]
     model.armature = read_armature(text, names)  # <dynamics armature> of exported URDFs
@@ -869,3 +875,10 @@ def _check_content(text: str, urdf_path: Path, joints: list[str] | None,
 def resolve_robot(robot: Robot | str | Path, joints: list[str] | None = None) -> Robot:
     """A ``Robot`` as given, or loaded by name or URDF path (``load_robot``)."""
     return robot if isinstance(robot, Robot) else load_robot(robot, joints=joints)
+
+
+def continuous_joints(robot: Robot) -> np.ndarray:
+    """For every joint, whether its URDF type is ``continuous`` (loaded as revolute within
+    +-2 pi: angles a turn apart are one pose)."""
+    kinds = joint_kinds(_urdf_text(robot.urdf_path), str(robot.urdf_path))
+    return np.array([kinds.get(name) == "continuous" for name in robot.joint_names], bool)

@@ -43,6 +43,19 @@ def test_outside_follows_the_margins():
     assert excess.worst(["a", "b"]).startswith("a: velocities -0.56 to 0.54 rad/s against -0.5")
 
 
+def test_continuous_joints_count_modulo_a_turn():
+    """A continuous joint a turn away is the same pose; a revolute joint is not."""
+    covered = StateRange.empty(2)
+    covered.update(np.array([[-0.2, -0.2], [0.2, 0.2]]), np.zeros((2, 2)))
+    turning = StateRange(covered.q_min, covered.q_max, covered.dq_min, covered.dq_max,
+                         np.array([True, False]))
+    q = np.array([[0.1 + 2 * np.pi, 0.1], [1.0 + 2 * np.pi, 0.1], [0.1 - 4 * np.pi, 0.1],
+                  [0.1, 0.1 + 2 * np.pi]])
+    want = [[False, False], [True, False], [False, False], [False, True]]
+    np.testing.assert_array_equal(turning.outside(q, np.zeros((4, 2))), want)
+    assert covered.outside(q[:1], np.zeros((1, 2)))[0, 0]  # not periodic: a turn is outside
+
+
 def test_record_round_trip_and_refusals():
     covered = StateRange.empty(2)
     covered.update(np.array([[0.0, -1.0], [2.0, 1.0]]), np.array([[0.1, -0.2], [0.3, 0.4]]))
@@ -151,6 +164,21 @@ def test_validate_warns_on_a_log_outside_the_identified_states(hubo, runs, tmp_p
     dm = np.maximum(0.1 * np.maximum(abs(dlo), abs(dhi)), ABSOLUTE_MARGIN)
     out = (q < lo - qm) | (q > hi + qm) | (dq < dlo - dm) | (dq > dhi + dm)
     assert wide.model.state_range["rows_outside"] == int(np.count_nonzero(out.any(axis=1)))
+
+
+def test_each_log_file_is_counted_and_warned_about_on_its_own(hubo, runs):
+    """A wide log beside a covered one: the wide one's share, not the pooled one, decides,
+    and the warning names it."""
+    warnings: list[str] = []
+    both = run_validate(hubo, runs / "params.json", [runs / "near.csv", runs / "wide.csv"],
+                        warn=warnings.append)
+    record = both.model.state_range
+    near, wide = record["files"]
+    assert near["rows_outside"] == 0 and wide["rows_outside"] > 0
+    assert record["rows_outside"] == wide["rows_outside"]
+    assert record["rows"] == near["rows"] + wide["rows"] == both.n_samples
+    assert len(warnings) == 1 and f"of {runs / 'wide.csv'}" in warnings[0]
+    assert f"{100 * wide['share_outside']:.1f} %" in warnings[0]
 
 
 def test_a_params_file_without_the_record_is_scored_without_it(hubo, runs, tmp_path):

@@ -36,13 +36,18 @@ from hubo_arm.errors import HuboArmError
 from hubo_arm.input_checks import units_of, warn_always
 from hubo_arm.params_file import ParamsFile, read_params
 from hubo_arm.results.validate import ValidateResult
-from hubo_arm.robot import Robot, resolve_robot
+from hubo_arm.robot import Robot, continuous_joints, resolve_robot
 from hubo_arm.settings import is_number, with_changes
 from hubo_arm.software import software_versions
 from hubo_arm.stages.log_reading import LogSettings, data_specs, data_text, read_rows
 from hubo_arm.stages.params_robot import params_robot
 from identification.errors import InputError
-from identification.estimation.state_range import OUTSIDE_WARNING, RangeExcess, StateRange
+from identification.estimation.state_range import (
+    OUTSIDE_WARNING,
+    RangeExcess,
+    StateRange,
+    merged,
+)
 from identification.estimation.validation import ErrorSums
 from identification.io.atomic import OutputSet
 from identification.io.provenance import check_outputs, file_sha256, inputs_record
@@ -318,8 +323,9 @@ class ValidationLogs:
     velocity_choice: Any
     attenuation: dict[str, float] | None = None  # motion_attenuation
     fit_logs: list[tuple[str, str]] = field(default_factory=list)  # (log, params): in-sample
-    # per model, its rows outside the states it was identified on (None: none recorded)
-    coverage: list[RangeExcess | None] = field(default_factory=list)
+    # per model and log file, its rows outside the states it was identified on (None: none
+    # recorded)
+    coverage: list[list[RangeExcess] | None] = field(default_factory=list)
 
     @property
     def n_rows(self) -> int:
@@ -358,30 +364,50 @@ def fit_logs(models: list[Model], specs: list[DataSpec],
     return found
 
 
-def identified_ranges(robot: Robot, models: list[Model]) -> list[RangeExcess | None]:
-    """Per model, a counter of the scored rows outside the positions and velocities its
-    params file says it was identified on (``state_range``; None: the nominal model, a file
-    written before it was recorded, or one identified on other joints)."""
-    out: list[RangeExcess | None] = []
+def identified_ranges(robot: Robot, models: list[Model], n_files: int
+                      ) -> list[list[RangeExcess] | None]:
+    """Per model, one counter per log file of the scored rows outside the positions and
+    velocities its params file says it was identified on (``state_range``; continuous
+    joints modulo a turn); None: the nominal model, a file written before it was recorded,
+    or one identified on other joints."""
+    periodic = continuous_joints(robot)
+    out: list[list[RangeExcess] | None] = []
     for model in models:
         record = model.params.raw.get("state_range") if model.params is not None else None
-        identified = (None if record is None
-                      else StateRange.from_json(record, robot.joint_names, model.source))
-        out.append(None if identified is None else RangeExcess(identified))
+        identified = (None if record is None else StateRange.from_json(
+            record, robot.joint_names, model.source, periodic))
+        out.append(None if identified is None
+                   else [RangeExcess(identified) for _ in range(n_files)])
     return out
 
 
-def warn_outside(robot: Robot, models: list[Model], coverage: list[RangeExcess | None],
+def warn_outside(robot: Robot, models: list[Model], logs: ValidationLogs,
                  warn: Callable[[str], None]) -> None:
-    """One ``warn`` line per model with OUTSIDE_WARNING or more of the scored rows outside
-    the states it was identified on, naming the joint most often outside and how."""
+    """One ``warn`` line per model and log file with OUTSIDE_WARNING or more of its scored
+    rows outside the states the model was identified on, naming the joint most often
+    outside and how."""
     units = [(u["position"], u["velocity"]) for u in units_of(robot)]
-    for model, excess in zip(models, coverage, strict=True):
-        if excess is None or excess.rows == 0 or excess.share < OUTSIDE_WARNING:
-            continue
-        warn(f"validate: {model.name}: {100 * excess.share:.1f} % of the scored rows leave the "
-             f"states its identification logs covered ({excess.worst(robot.joint_names, units)}): "
-             "its score there measures extrapolation; identify on logs that cover them")
+    files = [f["file"] for f in logs.imported.files]
+    for model, counts in zip(models, logs.coverage, strict=True):
+        for name, excess in zip(files, counts, strict=True) if counts else ():
+            if excess.rows == 0 or excess.share < OUTSIDE_WARNING:
+                continue
+            where = f" of {name}" if len(files) > 1 else ""
+            warn(f"validate: {model.name}: {100 * excess.share:.1f} % of the scored rows{where} "
+                 "leave the states its identification logs covered "
+                 f"({excess.worst(robot.joint_names, units)}): its score there measures "
+                 "extrapolation; identify on logs that cover them")
+
+
+def range_record(counts: list[RangeExcess] | None, logs: ValidationLogs, names: list[str]
+                 ) -> dict[str, Any] | None:
+    """A model's ``state_range`` entry: the rows outside over every file, and per file."""
+    if counts is None or not sum(c.rows for c in counts):
+        return None
+    files = [f["file"] for f in logs.imported.files]
+    return merged(counts).to_json(names) | {"files": [
+        {"file": name, "rows": c.rows, "rows_outside": c.rows_outside,
+         "share_outside": c.share} for name, c in zip(files, counts, strict=True)]}
 
 
 def motion_attenuation(robot: Robot, logs: ValidationLogs, cutoff: float
@@ -445,9 +471,9 @@ def score_models(robot: Robot, logs: ValidationLogs, models: list[Model], s: Val
         f"log(s), {len(logs.segments)} segment(s)")
 
     def on_block(block: ScoredBlock) -> None:
-        for excess in logs.coverage:
-            if excess is not None:
-                excess.add(block.states.q, block.states.dq)
+        for counts in logs.coverage:
+            if counts is not None:
+                counts[block.file].add(block.states.q, block.states.dq)
         if series is not None:
             series.add(block)
         if table is not None:
@@ -553,7 +579,7 @@ def scored(sums: ErrorSums | None, names: list[str],
 
 def model_entry(model: Model, sums: ModelSums, logs: ValidationLogs, names: list[str],
                 groups: dict[str, list[int]] | None = None,
-                coverage: RangeExcess | None = None) -> dict[str, Any]:
+                coverage: list[RangeExcess] | None = None) -> dict[str, Any]:
     """One model's entry of report.json (``groups``: ``unit_groups``)."""
     every = scored(sums.total("all"), names, groups)
     files = []
@@ -579,7 +605,7 @@ def model_entry(model: Model, sums: ModelSums, logs: ValidationLogs, names: list
         "files": files,
         "against_filtered_torque": scored(sums.total("filtered"), names, groups),
         "nominal": model.note,
-        "state_range": None if coverage is None or not coverage.rows else coverage.to_json(names),
+        "state_range": range_record(coverage, logs, names),
     }
 
 
@@ -685,14 +711,14 @@ def run_validate(
         f"{len(specs)} data file(s)")
     logs = read_validation_logs(robot, specs, s, say)
     logs.fit_logs = fit_logs(models, specs, None if fit_data else (warn or warn_always))
-    logs.coverage = identified_ranges(robot, models)
+    logs.coverage = identified_ranges(robot, models, len(logs.imported.files))
     series = Series() if plots else None
     table = (BlockTable(table_path, prediction_columns(robot.joint_names, models,
                                                        len(specs) > 1), logs.n_rows)
              if table_path is not None else None)
     try:
         sums = score_models(robot, logs, models, s, series, table, progress is not None, say)
-        warn_outside(robot, models, logs.coverage, warn or warn_always)
+        warn_outside(robot, models, logs, warn or warn_always)
         result = validate_result(robot, models, specs, s, logs, sums, plots, report,
                                  table_path)
         pngs = render_plots(robot, result, series, specs, plots, say) if plots else []

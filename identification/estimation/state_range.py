@@ -25,10 +25,12 @@ POSITION_MARGIN = 0.05  # fraction of the identified position span
 VELOCITY_MARGIN = 0.10  # fraction of the identified top speed
 ABSOLUTE_MARGIN = 0.01  # rad (m) and rad/s (m/s): the least margin
 OUTSIDE_WARNING = 0.01  # share of the scored rows outside: worth a warning
+TURN = 2 * np.pi  # rad
 RULE = (f"a row is outside when some joint's position is beyond the identified interval by "
         f"more than {POSITION_MARGIN:g} of its span, or its velocity beyond the identified "
         f"interval by more than {VELOCITY_MARGIN:g} of the identified top speed (each margin at "
-        f"least {ABSOLUTE_MARGIN:g} rad or rad/s)")
+        f"least {ABSOLUTE_MARGIN:g} in the joint's units: rad and rad/s, or m and m/s); a "
+        "continuous joint's position counts modulo one turn")
 
 
 @dataclass
@@ -40,6 +42,8 @@ class StateRange:
     q_max: np.ndarray
     dq_min: np.ndarray
     dq_max: np.ndarray
+    # joints whose positions count modulo one turn (URDF continuous joints); None: none
+    periodic: np.ndarray | None = None
 
     @classmethod
     def empty(cls, nv: int) -> StateRange:
@@ -68,6 +72,10 @@ class StateRange:
     def outside(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """(n, nv) booleans: where joint j of row k is outside (``RULE``)."""
         q_margin, dq_margin = self.margins()
+        q = np.asarray(q, dtype=float)
+        if self.periodic is not None and self.periodic.any():  # the turn nearest the interval
+            centre = 0.5 * (self.q_min + self.q_max)
+            q = np.where(self.periodic, q - TURN * np.round((q - centre) / TURN), q)
         return ((q < self.q_min - q_margin) | (q > self.q_max + q_margin)
                 | (dq < self.dq_min - dq_margin) | (dq > self.dq_max + dq_margin))
 
@@ -78,10 +86,11 @@ class StateRange:
             for j, name in enumerate(names)}}
 
     @classmethod
-    def from_json(cls, record: Any, names: list[str], where: str) -> StateRange | None:
+    def from_json(cls, record: Any, names: list[str], where: str,
+                  periodic: np.ndarray | None = None) -> StateRange | None:
         """The range a params file recorded, in the order of ``names`` (None: no record,
         or a joint of ``names`` it does not hold: nothing to compare with); InputError
-        naming ``where`` when the record is malformed."""
+        naming ``where`` when the record is malformed. ``periodic``: see the field."""
         joints = record.get("joints") if isinstance(record, dict) else None
         if not isinstance(joints, dict) or any(name not in joints for name in names):
             return None
@@ -92,7 +101,8 @@ class StateRange:
         if values.shape != (len(names), 4) or not np.all(np.isfinite(values)):
             raise InputError(f"{where}: state_range is malformed (each joint needs finite "
                              "q and dq intervals [min, max])", file=where)
-        return cls(values[:, 0], values[:, 1], values[:, 2], values[:, 3])
+        return cls(values[:, 0], values[:, 1], values[:, 2], values[:, 3],
+                   None if periodic is None else np.asarray(periodic, dtype=bool))
 
 
 @dataclass
@@ -117,6 +127,22 @@ class RangeExcess:
         self.rows_outside += int(np.count_nonzero(out.any(axis=1)))
         self.joint_outside += np.count_nonzero(out, axis=0)
 
+    def add_counts(self, other: RangeExcess) -> None:
+        """Add another count made against the same identified range."""
+        assert other.seen is not None
+        if self.seen is None:
+            self.seen = StateRange.empty(other.seen.q_min.shape[0])
+            self.joint_outside = np.zeros(other.seen.q_min.shape[0], int)
+        for lo, hi, olo, ohi in ((self.seen.q_min, self.seen.q_max, other.seen.q_min,
+                                  other.seen.q_max),
+                                 (self.seen.dq_min, self.seen.dq_max, other.seen.dq_min,
+                                  other.seen.dq_max)):
+            np.minimum(lo, olo, out=lo)
+            np.maximum(hi, ohi, out=hi)
+        self.rows += other.rows
+        self.rows_outside += other.rows_outside
+        self.joint_outside += other.joint_outside
+
     @property
     def share(self) -> float:
         return self.rows_outside / self.rows if self.rows else 0.0
@@ -134,8 +160,9 @@ class RangeExcess:
                 seen.dq_min[j] < ident.dq_min[j] - dq_margin[j]):
             parts.append(f"velocities {seen.dq_min[j]:.3g} to {seen.dq_max[j]:.3g} {unit_dq} "
                          f"against {ident.dq_min[j]:.3g} to {ident.dq_max[j]:.3g} identified")
-        if seen.q_max[j] > ident.q_max[j] + q_margin[j] or (
-                seen.q_min[j] < ident.q_min[j] - q_margin[j]):
+        turning = ident.periodic is not None and bool(ident.periodic[j])
+        if not (turning and parts) and (seen.q_max[j] > ident.q_max[j] + q_margin[j] or (
+                seen.q_min[j] < ident.q_min[j] - q_margin[j])):
             parts.append(f"positions {seen.q_min[j]:.3g} to {seen.q_max[j]:.3g} {unit_q} "
                          f"against {ident.q_min[j]:.3g} to {ident.q_max[j]:.3g} identified")
         return f"{names[j]}: " + "; ".join(parts)
@@ -148,3 +175,13 @@ class RangeExcess:
                 "joints": {name: {"rows_outside": int(self.joint_outside[j]),
                                   "logged": logged[name]}
                            for j, name in enumerate(names)}}
+
+
+def merged(parts: list[RangeExcess]) -> RangeExcess:
+    """One count of several (the files of a validation, each counted against the same
+    identified range)."""
+    counted = [p for p in parts if p.seen is not None]
+    total = RangeExcess(parts[0].identified)
+    for part in counted:
+        total.add_counts(part)
+    return total
