@@ -216,3 +216,26 @@ def test_real_runs_held_out_inside_and_outside(tmp_path):
     assert shares[1] == (0.0, [])
     share, warnings = shares[3]
     assert share > 0.5 and len(warnings) == 1
+
+
+def test_an_exported_model_keeps_both_checks(hubo, runs, tmp_path):
+    """Scored through its exported URDF (``--params nominal``), a model keeps its state
+    range and its fit logs (the sidecar's ``source``): the same warnings as its params file."""
+    from hubo_arm.stages.export import run_export
+
+    params = tmp_path / "physical.json"
+    run_identify(hubo, runs / "fit.csv", params, method="physical", armature=False,
+                 warn=lambda _m: None)
+    urdf = tmp_path / "identified.urdf"
+    run_export(hubo, params, urdf)
+    exported = load_robot(str(urdf))
+    for log, key in ((runs / "wide.csv", "leave the states"),
+                     (runs / "fit.csv", "was identified on")):
+        said: dict[str, list[str]] = {}
+        for source, robot in ((params, hubo), ("nominal", exported)):
+            warnings: list[str] = []
+            run_validate(robot, source, log, warn=warnings.append)
+            # the text from the key on (the share, the joint, the intervals), the model's
+            # name before it differs
+            said[str(source)] = [w[w.index(key):] for w in warnings if key in w]
+        assert len(said["nominal"]) == 1 and said["nominal"] == said[str(params)]

@@ -103,7 +103,11 @@ def write_urdf(robot: Robot, params: ParamsFile, params_path: str | os.PathLike,
                   "file": str(payload_path), "frame": payload.frame, "joint": payload.joint,
                   "mass": payload.mass, "com": list(payload.com)},
               "inputs": inputs_record([params_path, robot.urdf_path, payload_path]),
-              "software": software_versions()}
+              "software": software_versions(),
+              # what validate checks a model against: the states and logs it was fitted on
+              **{key: params.raw[key] for key in ("state_range",) if key in params.raw},
+              "identified_on": [e for e in params.raw.get("inputs") or []
+                                if isinstance(e, dict)]}
     try:
         return export_identified_urdf(
             robot.urdf_path, out_path, params.joint_names, theta, params.column_names,

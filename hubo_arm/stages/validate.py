@@ -50,6 +50,7 @@ from identification.estimation.state_range import (
 )
 from identification.estimation.validation import ErrorSums
 from identification.io.atomic import OutputSet
+from identification.io.json_file import read_json_object
 from identification.io.provenance import check_outputs, file_sha256, inputs_record
 from identification.io.table_writer import BlockTable
 from identification.logs.log_import import DataSpec, LogImport
@@ -152,6 +153,18 @@ class Model:
     @property
     def method(self) -> str | None:
         return (self.params.method or None) if self.params is not None else None
+
+    def fitted_record(self) -> dict[str, Any]:
+        """What the model says of its fit: its params file, or for ``nominal`` the
+        ``source`` an export's sidecar records (its params file's ``state_range`` and the
+        ``inputs`` it was identified on, as ``identified_on``); {} for a plain URDF."""
+        if self.params is not None:
+            return self.params.raw
+        if self.sidecar is None:
+            return {}
+        source = read_json_object(self.sidecar, "sidecar").get("source") or {}
+        return {"state_range": source.get("state_range"),
+                "inputs": source.get("identified_on") or []} if isinstance(source, dict) else {}
 
 
 def is_nominal(path: Any) -> bool:
@@ -355,8 +368,8 @@ def fit_logs(models: list[Model], specs: list[DataSpec],
             and spec.t_end is None for p in spec.paths if Path(p).is_file()}
     found = []
     for model in models:
-        fitted = {e.get("sha256") for e in (model.params.raw.get("inputs") or [])
-                  if isinstance(e, dict)} if model.params is not None else set()
+        fitted = {e.get("sha256") for e in (model.fitted_record().get("inputs") or [])
+                  if isinstance(e, dict)}
         found += [(path, model.source) for digest, path in logs.items() if digest in fitted]
     for path, source in found if warn is not None else []:
         warn(f"validate: {path} is a log {source} was identified on (the same SHA-256): its "
@@ -373,7 +386,7 @@ def identified_ranges(robot: Robot, models: list[Model], n_files: int
     periodic = continuous_joints(robot)
     out: list[list[RangeExcess] | None] = []
     for model in models:
-        record = model.params.raw.get("state_range") if model.params is not None else None
+        record = model.fitted_record().get("state_range")
         identified = (None if record is None else StateRange.from_json(
             record, robot.joint_names, model.source, periodic))
         out.append(None if identified is None
