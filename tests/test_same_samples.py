@@ -48,6 +48,11 @@ def test_another_export_of_one_run_is_refused(tmp_path):
         import_logs([f"{full}@0:10", f"{short}@8:"], JOINTS)
     logs = import_logs([f"{full}@0:10", f"{short}@10.005:"], JOINTS)
     assert logs.summary["n_files"] == 2
+    # windows of one file that touch (@0:10.005 and @10.005:, no row stamped there) split it
+    logs = import_logs([f"{full}@0:10.005", f"{full}@10.005:"], JOINTS)
+    assert sum(f["rows_in_window"] for f in logs.files) == N
+    with pytest.raises(InputError, match="the same samples would count twice"):
+        import_logs([f"{full}@0:10.5", f"{full}@10:"], JOINTS)
 
 
 def test_two_runs_differing_by_sensor_noise_are_kept(tmp_path):

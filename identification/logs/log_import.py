@@ -490,12 +490,13 @@ def _check_new_samples(spec: DataSpec, window: Any, step: float,
 
 
 def _overlap(a: DataSpec, b: DataSpec) -> bool:
-    """True when two time windows share a time (None: open)."""
+    """True when two time windows share more than an instant (None: open): windows that
+    touch (``@0:8`` and ``@8:``) split a run, sharing at most a row stamped exactly there."""
     low = max(a.t_start if a.t_start is not None else -math.inf,
               b.t_start if b.t_start is not None else -math.inf)
     high = min(a.t_end if a.t_end is not None else math.inf,
                b.t_end if b.t_end is not None else math.inf)
-    return low <= high
+    return low < high
 
 
 def _digest(path: Path) -> str:
