@@ -564,7 +564,8 @@ def _validation(report: Report, files: RunFiles) -> None:
                else f"{states.get('derivatives')} (as logged)")
         report.add(Para(f"`{path}`: {result.n_samples} samples of "
                         f"`{_rel(files.root, Path(data)) if data else '-'}`, states {how}."))
-        ranges = [(m.name, m.state_range) for m in result.models if m.state_range]
+        ranges = [(m.name, m.state_range) for m in result.models
+                  if m.state_range and "share_outside" in m.state_range]
         if ranges:
             report.add(Para(
                 "Rows where some joint is outside the positions and velocities the model was "

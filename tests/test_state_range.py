@@ -239,3 +239,38 @@ def test_an_exported_model_keeps_both_checks(hubo, runs, tmp_path):
             # name before it differs
             said[str(source)] = [w[w.index(key):] for w in warnings if key in w]
         assert len(said["nominal"]) == 1 and said["nominal"] == said[str(params)]
+
+
+def test_a_locked_joint_held_elsewhere_is_warned_about(tmp_path):
+    """Identified with the wrist locked (--joints); validated on logs holding the wrist at
+    rest at the identified lock pose (no word) and 0.5 rad from it (warned, recorded)."""
+    joints = ["LSP", "LSR", "LSY", "LEP"]
+    arm = load_robot("hubo_arm", joints=joints)
+    _trajectory(arm, tmp_path / "t.json", 4, 0.1)
+    run_measure(arm, tmp_path / "t.json", tmp_path / "m.csv", ideal=True, rate=40.0,
+                with_derivatives=True)
+    params = tmp_path / "p.json"
+    run_identify(arm, tmp_path / "m.csv", params, armature=False, warn=lambda _m: None)
+    locks = json.loads(params.read_text())["import"]["locked_joints"]
+    with open(tmp_path / "m.csv", newline="") as handle:
+        rows = list(csv.DictReader(handle))
+    said = {}
+    for shift in (0.0, 0.5):
+        log = tmp_path / f"held_{shift:g}.csv"
+        with open(log, "w", newline="") as handle:
+            names = [*rows[0], *(f"q_{j}" for j in locks)]
+            writer = csv.DictWriter(handle, names)
+            writer.writeheader()
+            writer.writerows({**row, **{f"q_{j}": repr(lock["position"] + shift)
+                                        for j, lock in locks.items()}} for row in rows)
+        warnings: list[str] = []
+        report = run_validate(load_robot("hubo_arm", joints=joints), params, log,
+                              warn=warnings.append)
+        said[shift] = ([w for w in warnings if "locked joint" in w],
+                       (report.model.state_range or {}).get("locked_joints_moved"))
+    assert said[0.0] == ([], None)
+    lines, moved = said[0.5]
+    assert len(lines) == 1 and set(moved) == set(locks)
+    for j, lock in locks.items():
+        assert moved[j]["identified"] == pytest.approx(lock["position"])
+        assert moved[j]["logged"] == pytest.approx(lock["position"] + 0.5)

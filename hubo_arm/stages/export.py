@@ -107,7 +107,8 @@ def write_urdf(robot: Robot, params: ParamsFile, params_path: str | os.PathLike,
               # what validate checks a model against: the states and logs it was fitted on
               **{key: params.raw[key] for key in ("state_range",) if key in params.raw},
               "identified_on": [e for e in params.raw.get("inputs") or []
-                                if isinstance(e, dict)]}
+                                if isinstance(e, dict)],
+              "locked_joints": (params.raw.get("import") or {}).get("locked_joints")}
     try:
         return export_identified_urdf(
             robot.urdf_path, out_path, params.joint_names, theta, params.column_names,

@@ -39,7 +39,13 @@ from hubo_arm.results.validate import ValidateResult
 from hubo_arm.robot import Robot, continuous_joints, resolve_robot
 from hubo_arm.settings import is_number, with_changes
 from hubo_arm.software import software_versions
-from hubo_arm.stages.log_reading import LogSettings, data_specs, data_text, read_rows
+from hubo_arm.stages.log_reading import (
+    LOCK_TOLERANCE,
+    LogSettings,
+    data_specs,
+    data_text,
+    read_rows,
+)
 from hubo_arm.stages.params_robot import params_robot
 from identification.errors import InputError
 from identification.estimation.state_range import (
@@ -164,7 +170,9 @@ class Model:
             return {}
         source = read_json_object(self.sidecar, "sidecar").get("source") or {}
         return {"state_range": source.get("state_range"),
-                "inputs": source.get("identified_on") or []} if isinstance(source, dict) else {}
+                "inputs": source.get("identified_on") or [],
+                "import": {"locked_joints": source.get("locked_joints")}
+                } if isinstance(source, dict) else {}
 
 
 def is_nominal(path: Any) -> bool:
@@ -339,6 +347,8 @@ class ValidationLogs:
     # per model and log file, its rows outside the states it was identified on (None: none
     # recorded)
     coverage: list[list[RangeExcess] | None] = field(default_factory=list)
+    # per model name, the locked joints whose pose the logs moved (``moved_locks``)
+    moved_locks: dict[str, dict[str, Any]] = field(default_factory=dict)
 
     @property
     def n_rows(self) -> int:
@@ -412,15 +422,53 @@ def warn_outside(robot: Robot, models: list[Model], logs: ValidationLogs,
                  "extrapolation; identify on logs that cover them")
 
 
-def range_record(counts: list[RangeExcess] | None, logs: ValidationLogs, names: list[str]
-                 ) -> dict[str, Any] | None:
-    """A model's ``state_range`` entry: the rows outside over every file, and per file."""
+def moved_locks(model: Model, logs: ValidationLogs) -> dict[str, Any]:
+    """The joints locked both in the model's identification and here whose lock pose the
+    logs moved (by more than LOCK_TOLERANCE): joint -> {"identified", "logged"} (rad or m):
+    the links they carry sit where the fit never saw them."""
+    fitted = (model.fitted_record().get("import") or {}).get("locked_joints") or {}
+    logged = logs.imported.summary.get("locked_joints") or {}
+    out = {}
+    for joint, entry in fitted.items():
+        here = logged.get(joint)
+        if not (isinstance(entry, dict) and isinstance(here, dict)):
+            continue
+        a, b = entry.get("position"), here.get("position")
+        if isinstance(a, (int, float)) and isinstance(b, (int, float)) \
+                and abs(float(a) - float(b)) > LOCK_TOLERANCE:
+            out[joint] = {"identified": float(a), "logged": float(b)}
+    return out
+
+
+def warn_moved_locks(models: list[Model], logs: ValidationLogs,
+                     warn: Callable[[str], None]) -> dict[str, dict[str, Any]]:
+    """Per model (by name) its ``moved_locks``, each ``warn``-ed in one line."""
+    found = {}
+    for model in models:
+        moved = moved_locks(model, logs)
+        if moved:
+            found[model.name] = moved
+            warn(f"validate: {model.name}: the logs hold locked joint"
+                 f"{'s' if len(moved) > 1 else ''} " + ", ".join(
+                     f"{j} at {m['logged']:.4g} where it was identified at {m['identified']:.4g}"
+                     for j, m in moved.items())
+                 + " (rad or m): the links it carries sit where the fit never saw them, so the "
+                 "score measures extrapolation; identify on such a log, or keep the joint "
+                 "(--joints)")
+    return found
+
+
+def range_record(counts: list[RangeExcess] | None, logs: ValidationLogs, names: list[str],
+                 moved: dict[str, Any] | None = None) -> dict[str, Any] | None:
+    """A model's ``state_range`` entry: the rows outside over every file, per file, and the
+    locked joints the logs hold elsewhere than the fit (``moved_locks``)."""
+    extra = {"locked_joints_moved": moved} if moved else {}
     if counts is None or not sum(c.rows for c in counts):
-        return None
+        return extra or None
     files = [f["file"] for f in logs.imported.files]
     return merged(counts).to_json(names) | {"files": [
         {"file": name, "rows": c.rows, "rows_outside": c.rows_outside,
-         "share_outside": c.share} for name, c in zip(files, counts, strict=True)]}
+         "share_outside": c.share} for name, c in zip(files, counts, strict=True)]} | extra
 
 
 def motion_attenuation(robot: Robot, logs: ValidationLogs, cutoff: float
@@ -618,7 +666,7 @@ def model_entry(model: Model, sums: ModelSums, logs: ValidationLogs, names: list
         "files": files,
         "against_filtered_torque": scored(sums.total("filtered"), names, groups),
         "nominal": model.note,
-        "state_range": range_record(coverage, logs, names),
+        "state_range": range_record(coverage, logs, names, logs.moved_locks.get(model.name)),
     }
 
 
@@ -732,6 +780,7 @@ def run_validate(
     try:
         sums = score_models(robot, logs, models, s, series, table, progress is not None, say)
         warn_outside(robot, models, logs, warn or warn_always)
+        logs.moved_locks = warn_moved_locks(models, logs, warn or warn_always)
         result = validate_result(robot, models, specs, s, logs, sums, plots, report,
                                  table_path)
         pngs = render_plots(robot, result, series, specs, plots, say) if plots else []
