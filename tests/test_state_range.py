@@ -274,3 +274,18 @@ def test_a_locked_joint_held_elsewhere_is_warned_about(tmp_path):
     for j, lock in locks.items():
         assert moved[j]["identified"] == pytest.approx(lock["position"])
         assert moved[j]["logged"] == pytest.approx(lock["position"] + 0.5)
+
+
+def test_payload_says_when_its_loaded_logs_leave_the_unloaded_states(hubo, runs, tmp_path):
+    from hubo_arm.stages.payload import run_payload
+
+    said = {}
+    for name in ("near", "wide"):
+        warnings: list[str] = []
+        result = run_payload(hubo, runs / "params.json", runs / f"{name}.csv",
+                             tmp_path / f"{name}.json", warn=warnings.append)
+        said[name] = ([w for w in warnings if "leave the states" in w],
+                      result.state_range["share_outside"])
+    assert said["near"] == ([], 0.0)
+    lines, share = said["wide"]
+    assert share > 0.1 and len(lines) == 1 and f"{100 * share:.1f} %" in lines[0]

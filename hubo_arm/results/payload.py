@@ -73,6 +73,9 @@ class PayloadResult(Record):
     inputs: tuple[Json, ...]
     # the versions that wrote the file (hubo_arm.software); None in files written before
     software: dict[str, str] | None = json_field(omit_none=True, default=None)
+    # the loaded logs' rows outside the states the unloaded model was identified on
+    # (identification/estimation/state_range.py); None: the params file records none
+    state_range: Json = json_field(omit_none=True, default=None)
     path: Path | None = not_in_file()
     seconds: float | None = not_in_file(compare=False)
 

@@ -28,15 +28,17 @@ from typing import Any
 import numpy as np
 
 from hubo_arm.errors import HuboArmError
+from hubo_arm.input_checks import units_of
 from hubo_arm.params_file import ParamsFile, read_params
 from hubo_arm.results.payload import PayloadResult
-from hubo_arm.robot import Robot
+from hubo_arm.robot import Robot, continuous_joints
 from hubo_arm.settings import is_number, with_changes
 from hubo_arm.software import software_versions
 from hubo_arm.stages.log_reading import LogSettings, ReadLogs, data_specs, data_text, read_logs
 from hubo_arm.stages.params_robot import params_robot
 from hubo_arm.stages.settings_choice import warn_reading
 from identification.errors import InputError
+from identification.estimation.state_range import OUTSIDE_WARNING, RangeExcess, StateRange
 from identification.io.atomic import OutputSet
 from identification.io.provenance import check_outputs, inputs_record
 from identification.logs.log_import import DataSpec
@@ -48,7 +50,7 @@ from identification.payload.system import LoadedSystem, reduce_loaded
 from identification.physical.plausibility import link_extents
 from identification.regressor.friction import check_min_speed
 from identification.signal.filters import DEFAULT_CUTOFF
-from identification.streaming.stream import stderr_progress
+from identification.streaming.stream import row_velocities, stderr_progress
 
 
 @dataclass(frozen=True)
@@ -167,10 +169,34 @@ def estimate(robot: Robot, params: ParamsFile, system: LoadedSystem, frame: str,
     return found, scale
 
 
+def outside_states(robot: Robot, params: ParamsFile, logs: ReadLogs,
+                   warn: Callable[[str], None]) -> RangeExcess | None:
+    """The loaded logs' rows outside the positions and velocities the unloaded model was
+    identified on (its ``state_range``; None: none recorded), ``warn``-ed from
+    OUTSIDE_WARNING of them: there the unloaded model extrapolates, and what it misses
+    is taken for the payload's."""
+    record = params.raw.get("state_range")
+    identified = None if record is None else StateRange.from_json(
+        record, robot.joint_names, str(params.path), continuous_joints(robot))
+    if identified is None:
+        return None
+    excess = RangeExcess(identified)
+    for info, index in zip(logs.plans.prepared, logs.plans.indices, strict=True):
+        segment = logs.imported.segments[index]
+        excess.add(segment.q, row_velocities(segment, info))
+    if excess.rows and excess.share >= OUTSIDE_WARNING:
+        units = [(u["position"], u["velocity"]) for u in units_of(robot)]
+        warn(f"payload: {100 * excess.share:.1f} % of the loaded logs' rows leave the states "
+             f"{params.path} was identified on ({excess.worst(robot.joint_names, units)}): "
+             "there the unloaded model extrapolates, and what it misses is taken for the "
+             "payload's; identify the unloaded robot on motions that cover them")
+    return excess
+
+
 def payload_result(robot: Robot, params: ParamsFile, specs: list[DataSpec], s: PayloadSettings,
                    logs: ReadLogs, cutoff: float, found: PayloadEstimate,
                    scale: GainScale | None, out_path: str | os.PathLike,
-                   seconds: float) -> PayloadResult:
+                   seconds: float, outside: RangeExcess | None = None) -> PayloadResult:
     """The result of the steps, as payload.json holds it."""
     from_currents = any(f.get("torque_source", "tau") != "tau" for f in logs.imported.files)
     lines = found.lines() + ([] if scale is None else [scale.line(from_currents)])
@@ -183,6 +209,8 @@ def payload_result(robot: Robot, params: ParamsFile, specs: list[DataSpec], s: P
         known_mass=s.known_mass, import_summary=logs.import_record(),
         inputs=inputs_record([params.path, *[p for spec in specs for p in spec.paths],
                               robot.urdf_path, *s.log.input_files()]),
+        state_range=None if outside is None or not outside.rows
+        else outside.to_json(list(robot.joint_names)),
         path=out_path, seconds=seconds)
 
 
@@ -240,10 +268,11 @@ def run_payload(
         f"{params.method or '?'}), payload at {frame}")
     logs = read_logs(robot, specs, s.log, cutoff, s.decimate, say)
     warn_reading(logs, logs.imported, s.cutoff, warn)  # unused --cutoff, upsampled files
+    outside = outside_states(robot, params, logs, warn)
     system = reduce_logs(robot, params, logs, s, cutoff, say, verbose=progress is not None)
     found, scale = estimate(robot, params, system, frame, s)
     result = payload_result(robot, params, specs, s, logs, cutoff, found, scale, out_path,
-                            time.perf_counter() - started)
+                            time.perf_counter() - started, outside)
     with OutputSet() as out:
         out.json(out_path, result.to_json())
     say_result(result, say, warn)
