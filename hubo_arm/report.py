@@ -336,6 +336,10 @@ def _key_results(report: Report, files: RunFiles) -> None:
             "validation_report")
         add("torque error max on the test trajectory", overall.max_error, "N m",
             "validation_report")
+        outside = (files.validation.model.state_range or {}).get("share_outside")
+        if outside is not None:  # a score there measures extrapolation
+            add("test trajectory rows outside the identified states", 100 * outside, "%",
+                "validation_report")
     for init, summary in files.control.items():
         source = f"`{layout[f'control_{init}']}/summary.json`"
         rows.append([f"control, {init} start: convergence time", "not within the run"

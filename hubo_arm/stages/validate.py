@@ -387,8 +387,8 @@ def fit_logs(models: list[Model], specs: list[DataSpec],
     return found
 
 
-def identified_ranges(robot: Robot, models: list[Model], n_files: int
-                      ) -> list[list[RangeExcess] | None]:
+def identified_ranges(robot: Robot, models: list[Model], n_files: int,
+                      say: Callable[[str], None]) -> list[list[RangeExcess] | None]:
     """Per model, one counter per log file of the scored rows outside the positions and
     velocities its params file says it was identified on (``state_range``; continuous
     joints modulo a turn); None: the nominal model, a file written before it was recorded,
@@ -401,6 +401,10 @@ def identified_ranges(robot: Robot, models: list[Model], n_files: int
             record, robot.joint_names, model.source, periodic))
         out.append(None if identified is None
                    else [RangeExcess(identified) for _ in range(n_files)])
+        if identified is None and model.params is not None:
+            say(f"validate: {model.name}: its params file records no identified states "
+                "(state_range: written before it was, or for other joints): rows outside them "
+                "are not counted")
     return out
 
 
@@ -772,7 +776,7 @@ def run_validate(
         f"{len(specs)} data file(s)")
     logs = read_validation_logs(robot, specs, s, say)
     logs.fit_logs = fit_logs(models, specs, None if fit_data else (warn or warn_always))
-    logs.coverage = identified_ranges(robot, models, len(logs.imported.files))
+    logs.coverage = identified_ranges(robot, models, len(logs.imported.files), say)
     series = Series() if plots else None
     table = (BlockTable(table_path, prediction_columns(robot.joint_names, models,
                                                        len(specs) > 1), logs.n_rows)
