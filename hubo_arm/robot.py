@@ -504,15 +504,9 @@ def load_robot(name_or_path: str | Path = "hubo_arm", joints: list[str] | None =
     if unknown:
         raise HuboArmError(f"{urdf_path}: joint '{unknown[0]}' is given a lock pose but is not "
                            "locked", joint=unknown[0])
-    # the default selection, or the same joints named again (a stage re-loading the robot
-    # with a params file's joints): a note; another choice: a warning
-    default_set = set(locked_by_default([model.names[j] for j in range(1, model.njoints)],
-                                        coupled))
-    by_default = not given or {n for n, why in reasons.items()
-                               if why != LOCK_EQUAL_LIMITS} == default_set
     model, visual, collision, locked_at = _serial_chain(model, visual, collision, urdf_path,
                                                         locked, lock_pose or {})
-    _warn_about_locks(urdf_path, reasons, by_default=by_default)
+    _warn_about_locks(urdf_path, reasons, by_default=not given)
     model.gravity = pin.Motion(np.array([0, 0, -9.81, 0, 0, 0]))
     names = [model.names[j] for j in range(1, model.njoints)]
     model.armature = read_armature(text, names)  # <dynamics armature> of exported URDFs
@@ -847,11 +841,13 @@ def _native_stderr() -> Iterator[list[str]]:
 def _warn_once(urdf_path: Path, kind: str, names: list[str], message,
                level: str = "warning") -> None:
     """``message(names)`` as a warning (or a ``note``, unless ``hubo_arm.notes`` silences
-    them) once per URDF, kind and joints in this process."""
+    them) once per URDF, kind and joints in this process: the first load decides, so a
+    stage re-loading the robot with the same joints named (a pipeline's) says nothing more."""
     key = f"{urdf_path}|{kind}|{','.join(names)}"
-    if names and key not in _WARNED and (level == "warning" or notes_enabled()):
+    if names and key not in _WARNED:
         _WARNED.add(key)
-        print(f"hubo-arm: {level}: {message(names)}", file=sys.stderr, flush=True)
+        if level == "warning" or notes_enabled():
+            print(f"hubo-arm: {level}: {message(names)}", file=sys.stderr, flush=True)
 
 
 def _check_content(text: str, urdf_path: Path, joints: list[str] | None,
