@@ -446,13 +446,13 @@ class _Run:
         robot, written = self.robot, {}
         t, q = viewer.trajectory_samples(self.path("trajectory"), robot)
         path = viewer.export_html(robot, t, q, self.path("view_excitation"),
-                                  title=f"{robot.name}: excitation trajectory")
+                                  title=viewer.motion_title(robot, self.path("trajectory")))
         written["excitation"] = str(path)
         control = self.path("control_identified") / "control.npz"
         if control.is_file():
             t, q = viewer.run_samples(control, robot)
             path = viewer.export_html(robot, t, q, self.path("view_control"),
-                                      title=f"{robot.name}: adaptive control (identified start)")
+                                      title=viewer.motion_title(robot, control))
             written["control"] = str(path)
         self.say(f"view: wrote {', '.join(written.values())}")
         return StepFiles(written)

@@ -12,6 +12,7 @@ from __future__ import annotations
 import base64
 import contextlib
 import html
+import itertools
 import json
 import math
 import os
@@ -19,6 +20,8 @@ import signal
 import sys
 import threading
 import time
+import types
+import uuid
 import zipfile
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
@@ -94,6 +97,29 @@ def trajectory_samples(path: str | os.PathLike, robot, rate: float = 2 * FPS) ->
     t = np.linspace(0.0, trajectory.period, count)
     q = trajectory.evaluate(t)[0]
     return check_trajectory(robot, t, q, str(path))
+
+
+def motion_title(robot, path: str | os.PathLike) -> str:
+    """The page's title for the motion in ``path``, from what the file says it is (the
+    same whether the pipeline or ``hubo-arm view`` draws it): an optimised excitation, a
+    random test trajectory, another trajectory file, or a control run (its start)."""
+    from identification.io.json_file import read_json
+
+    source = Path(path)
+    kind = "joint trajectory"
+    try:
+        if source.suffix == ".json":
+            content = read_json(source)
+            if isinstance(content, dict) and "criterion" in content:
+                kind = ("excitation trajectory" if content.get("generator") is None
+                        else "test trajectory")
+        else:
+            folder = source.parent if source.is_file() else source
+            settings = read_json(folder / "summary.json").get("settings") or {}
+            kind = f"adaptive control ({settings.get('init', '?')} start)"
+    except (OSError, ValueError, AttributeError):
+        pass
+    return f"{robot.name}: {kind} ({source.name})"
 
 
 def run_samples(run_dir: str | os.PathLike, robot) -> tuple[np.ndarray, np.ndarray]:
@@ -309,8 +335,30 @@ def _stage(viewer, centre: np.ndarray, radius: float) -> None:
     )
 
 
+@contextlib.contextmanager
+def _sequential_ids() -> Iterator[None]:
+    """Meshcat names each geometry and material by ``uuid.uuid1()`` (the clock and the
+    host); within this context they are numbered instead, so the same scene gives the same
+    page, byte for byte (only uniqueness within a page matters)."""
+    geometry = _meshcat().geometry
+    counter = itertools.count(1)
+    original = geometry.uuid
+    geometry.uuid = types.SimpleNamespace(uuid1=lambda: uuid.UUID(int=next(counter)))
+    try:
+        yield
+    finally:
+        geometry.uuid = original
+
+
 def build_scene(robot, t: np.ndarray, q: np.ndarray, speed: float = 1.0,
                 extras: SceneExtras | None = None) -> dict[str, Any]:
+    """``_build_scene`` with numbered object ids (``_sequential_ids``)."""
+    with _sequential_ids():
+        return _build_scene(robot, t, q, speed, extras)
+
+
+def _build_scene(robot, t: np.ndarray, q: np.ndarray, speed: float = 1.0,
+                 extras: SceneExtras | None = None) -> dict[str, Any]:
     """The Meshcat commands that draw ``robot`` and animate it along (t, q).
 
     Returns ``{"commands": [...lowered commands...], "fps", "frames", "duration"}``;

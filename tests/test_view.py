@@ -117,6 +117,17 @@ def test_speed_scales_the_number_of_frames(hubo):
         viewer.build_scene(hubo, t, q, speed=0.0)
 
 
+def test_the_same_motion_gives_the_same_page(hubo, hubo_page, tmp_path):
+    """Written again (a stage re-run), the page is the same bytes: meshcat's object ids are
+    numbered, not drawn from the clock; each id is still unique within the page."""
+    path, page, t, q = hubo_page
+    again = viewer.export_html(hubo, t, q, tmp_path / "again.html")
+    assert again.read_bytes() == path.read_bytes()
+    ids = [c["object"]["object"]["uuid"] for c in commands_of(page, "set_object")
+           if "uuid" in c["object"].get("object", {})]
+    assert ids and len(ids) == len(set(ids))
+
+
 def test_html_is_self_contained(hubo_page):
     _, page, _, _ = hubo_page
     assert "MeshCat.Viewer" in page and len(page) > 500_000  # the JS bundle is inlined

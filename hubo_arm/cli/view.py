@@ -106,7 +106,7 @@ def run(args: argparse.Namespace) -> int:
     if args.html:
         progress(f"view: writing {args.html} ({t[-1] - t[0]:.2f} s of motion at {args.speed:g}x)")
         path = viewer.export_html(robot, t, q, args.html, speed=args.speed,
-                                  title=f"{robot.name}: {source}", extras=extras)
+                                  title=viewer.motion_title(robot, source), extras=extras)
         summary = {"html": str(path), "robot": robot.name, "source": str(source),
                    "duration": float(t[-1] - t[0]), "speed": args.speed}
         if extras is not None:
