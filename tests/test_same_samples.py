@@ -75,3 +75,22 @@ def test_fingerprint_compares_stamps_and_values():
     assert fingerprint.shared_span(t[1500:], [q[1500:], tau[1500:]]) == pytest.approx(
         (15.0, 19.99))
     assert fingerprint.shared_span(t[:3] + 100, [q[:3], tau[:3]]) is None  # no overlap
+
+
+def test_position_jumps_allow_for_the_logs_own_noise():
+    """At 500 Hz a motion at 99 % of a 2 rad/s limit with 1 mrad of encoder noise steps up
+    to 4 mrad + 6 x 1.4 mrad of noise: not a jump; a 0.05 rad glitch still is, and the
+    noise estimate itself is the noise's (second differences, robust to the glitch)."""
+    from identification.logs.log_import import position_jumps, step_noise
+
+    rng = np.random.default_rng(5)
+    t = np.arange(5000) / 500.0
+    q = 0.99 * 2.0 / (2 * np.pi * 0.5) * np.sin(2 * np.pi * 0.5 * t)  # peak speed 1.98 rad/s
+    noisy = q + 1e-3 * rng.standard_normal(t.shape)
+    assert step_noise(noisy) == pytest.approx(np.sqrt(2) * 1e-3, rel=0.1)
+    rows = np.arange(t.shape[0])
+    assert position_jumps(t, noisy[:, None], rows, ["a"], [2.0], "log.csv", "line") == []
+    glitched = noisy.copy()
+    glitched[2500] += 0.05
+    found = position_jumps(t, glitched[:, None], rows, ["a"], [2.0], "log.csv", "line")
+    assert len(found) == 1 and found[0]["time"] == pytest.approx(t[2500])

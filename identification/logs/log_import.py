@@ -34,9 +34,10 @@ number of them into uniformly sampled segments (``ExperimentData``) that
   are unwrapped; any other jump is kept as it is (a glitch is never made plausible).
 - **Jumps.** With the velocity limits (``velocity_limits``), a position step between two
   samples larger than ``JUMP_FACTOR`` x the limit x the time step (the median step at
-  least) plus ``JUMP_FLOOR`` is flagged in the summary (``position_jumps``: the column,
-  the file line or sample, the step and what the limit allows): an encoder glitch, or
-  positions in the wrong unit.
+  least) plus ``JUMP_FLOOR`` and ``JUMP_NOISE`` standard deviations of the step noise
+  the log's own positions show (``step_noise``) is flagged in the summary
+  (``position_jumps``: the column, the file line or sample, the step and what the limit
+  allows): an encoder glitch, or positions in the wrong unit.
 - **Same data twice.** A file given twice with overlapping windows, or two files with
   the same content, is refused: stacked, the same samples would count twice and the
   standard deviations shrink as if there were twice the data. So are two files holding the
@@ -83,6 +84,7 @@ from identification.logs.log_files import (  # noqa: F401 - read_table, TOOLKIT_
 DEFAULT_GAP_FACTOR = 5.0  # a step longer than 5 median steps splits the file
 MAX_RESAMPLED_VALUES = 100_000_000  # values of the uniform grids of one log (800 MB)
 JUMP_FACTOR = 2.0  # a position step above twice what the velocity limit allows is flagged
+JUMP_NOISE = 6.0  # ... plus this many standard deviations of the step's own noise
 JUMP_FLOOR = 1e-3  # rad (or m): steps below this are never flagged (encoder resolution)
 TORQUE_SOURCES = ("auto", "tau", "current")
 STAMP_MODES = ("auto", "measured", "clock")
@@ -359,10 +361,24 @@ def _wrapped(q: np.ndarray) -> bool:
     return bool(np.max(np.abs(np.diff(np.unwrap(q)))) <= 0.5 * math.pi)
 
 
+def step_noise(q: np.ndarray) -> float:
+    """The standard deviation (rad or m) the positions' own noise gives a step between two
+    samples, robustly from their second differences (white noise of std s gives a step
+    s sqrt 2 and a second difference s sqrt 6; the motion adds little at a log's rate, and
+    a few glitches do not move the median)."""
+    second = np.diff(q, 2)
+    second = second[np.isfinite(second)]
+    if second.size < 8:
+        return 0.0
+    spread = 1.4826 * float(np.median(np.abs(second - np.median(second))))
+    return spread * math.sqrt(2.0 / 6.0)
+
+
 def position_jumps(t: np.ndarray, q: np.ndarray, rows: np.ndarray, joints: Sequence[str],
                    v_max: Sequence[float], where: str, line: str) -> list[dict[str, Any]]:
     """Per joint, the first position step faster than the velocity limit allows
-    (``JUMP_FACTOR`` x limit x step, the median step at least, plus ``JUMP_FLOOR``), with
+    (``JUMP_FACTOR`` x limit x step, the median step at least, plus ``JUMP_FLOOR`` and
+    ``JUMP_NOISE`` x ``step_noise``), with
     how many such steps the joint has: ``column``, ``line`` (file line or sample of the
     sample after the step), ``time`` (s), ``step`` and ``allowed`` (rad or m)."""
     limits = np.asarray(v_max, dtype=float).reshape(-1)
@@ -375,7 +391,7 @@ def position_jumps(t: np.ndarray, q: np.ndarray, rows: np.ndarray, joints: Seque
         if not (math.isfinite(limits[j]) and limits[j] > 0):
             continue
         steps = np.abs(np.diff(q[:, j]))
-        allowed = JUMP_FACTOR * limits[j] * dt + JUMP_FLOOR
+        allowed = JUMP_FACTOR * limits[j] * dt + JUMP_FLOOR + JUMP_NOISE * step_noise(q[:, j])
         bad = np.flatnonzero(steps > allowed)
         if not bad.size:
             continue
