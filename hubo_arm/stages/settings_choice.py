@@ -24,7 +24,9 @@ from identification.regressor.friction import (
     default_min_speed,
 )
 from identification.regressor.observation import ColumnSet
+from identification.signal.attenuation import ATTENUATION_WARNING
 from identification.signal.filters import DEFAULT_CUTOFF
+from identification.signal.state_error import StateError, noise_dominated, state_errors
 from identification.streaming.cross_validation import (
     COULOMB_SPEEDS,
     CutoffPass,
@@ -42,7 +44,12 @@ from identification.streaming.cross_validation import (
 METRIC = ("pooled normalised RMS (estimation.validation) of the left-out blocks against the "
           "raw measured torque, on the same rows for every candidate: the friction model and "
           "Coulomb speed on validate's states (measured, or low-passed at its default "
-          "cut-off), the cut-off on each candidate's own states (own_states_score)")
+          f"cut-off; where that low-pass removes over {100 * ATTENUATION_WARNING:g} % of the "
+          "motion, at the lowest candidate cut-off that keeps it), the cut-off on each "
+          "candidate's own states (own_states_score) among the cut-offs whose states are not "
+          "noise-dominated (states_noise, the noise's share of the filtered states' power, "
+          f"above {100 * ATTENUATION_WARNING:g} % and above a lower cut-off's states_loss + "
+          "states_noise: identification.signal.state_error)")
 SETTINGS = ("friction_model", "coulomb_speed", "cutoff")
 
 
@@ -155,13 +162,16 @@ def choose_settings(robot: Robot, imported: LogImport, s: Any, say: Callable[[st
     read = {c: logs if c in (None, reading) else plan_logs(imported, s.log, c, s.decimate)
             for c in cutoffs}
     passes, blocks_text = cutoff_passes(read, s.min_speed, coulomb)
-    states = validate_states(imported, s, read, estimated)
+    judged = judge_states(logs, cutoffs, estimated)
+    states = validate_states(imported, s, read, judged.at)
     grid = candidates(cutoffs, models, speeds)
     say(f"identify: cross-validating {len(grid)} settings on {blocks_text} "
         f"({len(cutoffs)} regressor pass(es))")
+    if judged.moved:
+        say(scoring_states_line(judged))
     try:
         reduced = reduce_blocks(robot.model, superset, passes, s.decimate, states=states)
-        selection = cross_validate(reduced, superset, grid, blocks_text)
+        selection = cross_validate(reduced, superset, grid, blocks_text, judged.rejected)
     except (DataError, ValueError) as exc:
         return _fallback(s, logs, reading, say, str(exc))
     chosen = selection.chosen
@@ -169,25 +179,139 @@ def choose_settings(robot: Robot, imported: LogImport, s: Any, say: Callable[[st
     settings = replace(s, cutoff=cutoff, friction_model=chosen.friction_model,
                        coulomb_speed=(chosen.coulomb_speed if has_coulomb(chosen.friction_model)
                                       else s.coulomb_speed))
-    record = selection_record(selection, searched, estimated=bool(estimated))
-    units = {"cutoff": " Hz", "coulomb_speed": " rad/s"}
-    say("identify: chose " + ", ".join(
-        f"{c.setting.replace('_', ' ')} {c.chosen:g}{units.get(c.setting, '')}"
-        if isinstance(c.chosen, float) else f"{c.setting.replace('_', ' ')} {c.chosen}"
-        for c in record.choices if c.chosen is not None)
-        + f" (cross-validated on {blocks_text})")
+    record = selection_record(selection, searched, estimated=bool(estimated), judged=judged)
+    for line in [*rejection_lines(judged.candidates, selection.rejected),
+                 chosen_line(record, blocks_text)]:
+        say(line)
     source = "cross-validated" if searched["coulomb_speed"] else None
     return Choice(settings, read[chosen.cutoff], record, source)
 
 
-def validate_states(imported: LogImport, s: Any, read: dict[float | None, ReadLogs],
-                    estimated: list) -> CutoffPass | None:
-    """The blocks as validate's own state estimate reads them (the low-pass at
-    ``scoring_cutoff``), on which the Coulomb speed and friction model are scored; None
-    with measured derivatives (the first pass's states are validate's)."""
-    if not estimated:
+def chosen_line(record: SettingsSelection, blocks_text: str) -> str:
+    """The CLI's line of the settings chosen."""
+    units = {"cutoff": " Hz", "coulomb_speed": " rad/s"}
+    return ("identify: chose " + ", ".join(
+        f"{c.setting.replace('_', ' ')} {c.chosen:g}{units.get(c.setting, '')}"
+        if isinstance(c.chosen, float) else f"{c.setting.replace('_', ' ')} {c.chosen}"
+        for c in record.choices if c.chosen is not None)
+        + f" (cross-validated on {blocks_text})")
+
+
+@dataclass(frozen=True)
+class JudgedStates:
+    """What the state errors decide (``signal.state_error``): the errors of the cut-off
+    candidates and of validate's default cut-off ``default_at`` (Hz; None with measured
+    derivatives), the candidates left out as noise-dominated and the cut-off ``at`` of the
+    states the friction settings are scored on (``scoring_states_cutoff``)."""
+
+    errors: list[StateError] | None
+    candidates: list[StateError]
+    rejected: list[float]
+    default_at: float | None
+    at: float | None
+
+    @property
+    def moved(self) -> bool:
+        return self.at != self.default_at
+
+    def record(self, cutoff: float | None, rejected: tuple[float, ...]) -> dict[str, Any]:
+        """The grid entry's fields of a candidate at ``cutoff``: its state error and, when
+        the friction settings were not scored on validate's default states, their cut-off."""
+        e = next((x for x in self.candidates if x.cutoff == cutoff), None)
+        out: dict[str, Any] = {} if e is None else {
+            "states_loss": e.loss, "states_noise": e.noise,
+            "noise_dominated": cutoff in rejected}
+        if self.moved:
+            out["score_states_cutoff"] = self.at
+        return out
+
+
+def judge_states(logs: ReadLogs, cutoffs: tuple[float | None, ...], estimated: list
+                 ) -> JudgedStates:
+    """``JudgedStates`` of the logs (as read at the default or given cut-off)."""
+    default_at = scoring_cutoff(min(p.rate for p in estimated)) if estimated else None
+    errors = cutoff_state_errors(logs, cutoffs, default_at)
+    mine = [e for e in errors or () if e.cutoff in cutoffs]
+    rejected = noise_dominated(mine) if len(mine) > 1 else []
+    at = scoring_states_cutoff(errors, default_at, cutoffs, rejected)
+    return JudgedStates(errors, mine, rejected, default_at, at)
+
+
+def cutoff_state_errors(logs: ReadLogs, cutoffs: tuple[float | None, ...],
+                        default_at: float | None) -> list[StateError] | None:
+    """The state error (``signal.state_error``: the motion the low-pass removes, the noise
+    share it lets into the regressor) of each cut-off candidate and of validate's default
+    ``default_at`` (Hz), over the segments of ``logs`` whose derivatives are estimated;
+    None with measured derivatives or fewer than two cut-offs."""
+    if default_at is None or any(c is None for c in cutoffs):
         return None
-    at = scoring_cutoff(min(p.rate for p in estimated))
+    values = sorted({*(float(c) for c in cutoffs), float(default_at)})
+    segments = [logs.imported.segments[i] for i, plan in
+                zip(logs.plans.indices, logs.plans.prepared, strict=True) if plan.filtered]
+    if len(values) < 2 or not segments:
+        return None
+    return state_errors(segments, values)
+
+
+def scoring_states_cutoff(errors: list[StateError] | None, default_at: float | None,
+                          cutoffs: tuple[float | None, ...], rejected: list[float]
+                          ) -> float | None:
+    """The cut-off (Hz) of the states the friction model and Coulomb speed are scored on:
+    validate's default (``scoring_cutoff``) unless its low-pass removes more than
+    ``ATTENUATION_WARNING`` of the motion (``StateError.loss``; validate then warns that
+    its score counts the filter's cut as model error and advises a higher cut-off), else
+    the lowest candidate above it that keeps the motion (a quarter of that, as validate's
+    advice ``attenuation.keeping_cutoff``) and whose states are not noise-dominated: a
+    friction law is judged on the states it will be validated on, not on states that cut
+    the motion it must explain. The default when no candidate does."""
+    if errors is None or default_at is None:
+        return default_at
+    by = {e.cutoff: e for e in errors}
+    if by[float(default_at)].loss <= ATTENUATION_WARNING:
+        return default_at
+    keeping = [float(c) for c in sorted(c for c in cutoffs if c is not None)
+               if c > default_at and c not in rejected
+               and by[float(c)].loss <= ATTENUATION_WARNING / 4]
+    return keeping[0] if keeping else default_at
+
+
+def scoring_states_line(judged: JudgedStates) -> str:
+    """What the CLI says when the friction settings are scored on other than validate's
+    default states."""
+    by = {e.cutoff: e for e in judged.errors or ()}
+    at, default_at = judged.at, judged.default_at
+    return (f"identify: friction model and Coulomb speed scored on the {at:g} Hz states: "
+            f"validate's default {default_at:g} Hz low-pass removes "
+            f"{100 * by[float(default_at)].loss:.3g} % (RMS) of the logged accelerations' "
+            f"motion ({100 * by[float(at)].loss:.2g} % at {at:g} Hz)")
+
+
+def rejection_lines(errors: list[StateError] | None, rejected: tuple[float, ...]) -> list[str]:
+    """What the CLI says of each cut-off left out for noise-dominated states."""
+    if not errors or not rejected:
+        return []
+    by = {e.cutoff: e for e in errors}
+    lines = []
+    for c in rejected:
+        lower = min((e for e in errors if e.cutoff < c), key=lambda e: e.total)
+        lines.append(
+            f"identify: cut-off {c:g} Hz left out: its states are noise-dominated (the "
+            f"noise is {100 * by[c].noise_acceleration:.3g} % of the filtered "
+            f"accelerations' power, {100 * by[c].noise_velocity:.2g} % of the velocities'; "
+            "least squares on them is biased by about as much (errors in the regressor), "
+            "which a torque prediction on those same states rewards) against a state error "
+            f"of {100 * lower.total:.3g} % at {lower.cutoff:g} Hz (motion it removes "
+            f"{100 * lower.loss:.2g} %)")
+    return lines
+
+
+def validate_states(imported: LogImport, s: Any, read: dict[float | None, ReadLogs],
+                    at: float | None) -> CutoffPass | None:
+    """The blocks as validate's state estimate at ``at`` Hz reads them
+    (``scoring_states_cutoff``), on which the Coulomb speed and friction model are scored;
+    None with measured derivatives (the first pass's states are validate's)."""
+    if at is None:
+        return None
     logs = read.get(at) or plan_logs(imported, s.log, at, s.decimate)
     return cutoff_passes({at: logs}, 0.0, False)[0][0]
 
@@ -207,9 +331,12 @@ def cutoff_passes(read: dict[float | None, ReadLogs], min_speed: float | None, c
     return passes, text
 
 
-def selection_record(selection: Selection, searched: dict[str, bool], estimated: bool
-                     ) -> SettingsSelection:
-    """``settings_selection`` of params.json."""
+def selection_record(selection: Selection, searched: dict[str, bool], estimated: bool,
+                     judged: JudgedStates | None = None) -> SettingsSelection:
+    """``settings_selection`` of params.json; with ``judged`` each grid entry says its
+    cut-off's state error (``states_loss``, ``states_noise``, ``noise_dominated``) and,
+    when the friction settings were not scored on validate's default states, the cut-off
+    of those they were scored on (``score_states_cutoff``)."""
     chosen = selection.chosen
     choices = []
     for setting in SETTINGS:
@@ -233,7 +360,8 @@ def selection_record(selection: Selection, searched: dict[str, bool], estimated:
 
     grid = tuple({"cutoff": c.cutoff, "friction_model": c.friction_model,
                   "coulomb_speed": c.coulomb_speed, "score": finite(score),
-                  **({} if own is None else {"own_states_score": finite(own[c])})}
+                  **({} if own is None else {"own_states_score": finite(own[c])}),
+                  **({} if judged is None else judged.record(c.cutoff, selection.rejected))}
                  for c, score in selection.scores.items())
     return SettingsSelection(metric=METRIC, blocks=selection.blocks, folds=selection.folds,
                              method=selection.method, choices=tuple(choices), grid=grid)

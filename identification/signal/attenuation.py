@@ -59,13 +59,15 @@ def attenuation_sums(q: np.ndarray, rate: float, cutoff: float,
 NOISE_BAND = 0.3  # of the rate: above it a log's spectrum is the sensors' noise alone
 
 
-def noise_floor(f: np.ndarray, power: np.ndarray, rate: float) -> np.ndarray:
+def noise_floor(f: np.ndarray, power: np.ndarray, rate: float, differences: int = 2
+                ) -> np.ndarray:
     """The power (per joint, at ``f``) that the positions' white noise puts into their
     second differences: ``c sin^4(pi f / rate)`` (the response of the second difference),
     ``c`` from the median of ``power / sin^4`` above ``NOISE_BAND`` x the rate, where no arm
     moves; without it, differenced encoder noise below the cut-off would count as motion
-    the filter cuts."""
-    shape = np.sin(np.pi * f / rate) ** 4
+    the filter cuts. ``differences``: of a signal differenced that many times (0, 1 or 2:
+    ``sin^(2 differences)``)."""
+    shape = np.sin(np.pi * f / rate) ** (2 * differences)
     top = f > NOISE_BAND * rate
     if not top.any():
         return np.zeros_like(power)

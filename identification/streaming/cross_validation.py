@@ -38,15 +38,28 @@ set of rows for every candidate, on two state estimates (``reduce_blocks``):
   states), so the widest band wins, with parameters far from the truth
   (docs/design/identification.md).
 
-The cut-off is the one whose best own-states score is lowest; at it, the friction model and
-Coulomb speed of the lowest score on validate's states. When validate's cut-off is not a
-candidate (a given ``--cutoff``), its scored rows are built in a pass of their own that
-estimates the states and builds the regressor of those rows only (no filter of the
-regressor, no fit). The rows being the same, the denominator is the same for every
-candidate and the choice is the one pooled RMS (N m) would make; normalised, the score
-compares across logs. The fit of each candidate uses the equations identify keeps (slow
-samples left out for the Coulomb term's sake, ``min_speed``); the scoring uses every
-``step``-th row, as validate scores every row.
+The own-states score has a blind spot of its own: on a fast motion with encoder noise, the
+widest band's states are noisy enough that least squares on them is biased (errors in the
+regressor) while still predicting those noisy states best. So the cut-offs whose states are
+*noise-dominated* (``signal.state_error``: the noise's share of the filtered accelerations'
+power, the attenuation it puts into least squares, above ``ATTENUATION_WARNING`` and above
+a lower cut-off's loss plus noise share, both measured from the log's spectrum) are left
+out of the cut-off's choice (``cross_validate``'s ``rejected``; the lowest never is). And
+where validate's default low-pass itself removes more than ``ATTENUATION_WARNING`` of the
+motion (validate then warns and advises a higher cut-off), the friction model and Coulomb
+speed are scored on the states of the lowest candidate that keeps it instead
+(identify's settings choice, ``scoring_states_cutoff``).
+
+The cut-off is the one whose best own-states score is lowest among those not left out; at
+it, the friction model and Coulomb speed of the lowest score on validate's states.
+
+When validate's cut-off is not a candidate (a given ``--cutoff``), its scored rows are
+built in a pass of their own that estimates the states and builds the regressor of those
+rows only (no filter of the regressor, no fit). The rows being the same, the denominator
+is the same for every candidate and the choice is the one pooled RMS (N m) would make;
+normalised, the score compares across logs. The fit of each candidate uses the equations
+identify keeps (slow samples left out for the Coulomb term's sake, ``min_speed``); the
+scoring uses every ``step``-th row, as validate scores every row.
 """
 
 from __future__ import annotations
@@ -567,8 +580,8 @@ class Selection:
     """The cross-validated scores of every candidate (pooled normalised RMS over the
     left-out blocks) on validate's states (``scores``) and on each cut-off's own states
     (``own_scores``; None when there is one cut-off) and the best one: the cut-off whose
-    best own-states score is lowest, then at it the friction model and Coulomb speed of the
-    lowest score (the first in candidate order on a tie)."""
+    best own-states score is lowest among those not ``rejected``, then at it the friction
+    model and Coulomb speed of the lowest score (the first in candidate order on a tie)."""
 
     scores: dict[Candidate, float]
     chosen: Candidate
@@ -576,6 +589,7 @@ class Selection:
     blocks: str
     method: str
     own_scores: dict[Candidate, float] | None = None
+    rejected: tuple[float, ...] = ()  # cut-offs (Hz) not eligible: noise-dominated states
 
     def profile(self, setting: str) -> list[tuple[Any, float]]:
         """Per value of ``setting`` (cutoff, friction_model, coulomb_speed) the best score
@@ -621,10 +635,13 @@ def least_squares(r: np.ndarray) -> np.ndarray:
 
 
 def cross_validate(passes: dict[float | None, list[BlockPass]], superset: Superset,
-                   grid: Sequence[Candidate], blocks_text: str) -> Selection:
+                   grid: Sequence[Candidate], blocks_text: str,
+                   rejected: Sequence[float] = ()) -> Selection:
     """Every candidate of ``grid`` fitted by least squares on each fold's training blocks
     (``CV_METHOD``) and scored on its left-out block (on validate's states and on the
-    candidate's own states); the choice as ``Selection`` says."""
+    candidate's own states); the choice as ``Selection`` says, the cut-offs ``rejected``
+    (Hz: noise-dominated states, ``signal.state_error.noise_dominated``) left out of the
+    cut-off's choice (scored all the same)."""
     n_folds = len(next(iter(passes.values())))
     if n_folds < 2:
         raise DataError(f"cross-validation needs at least 2 blocks, got {n_folds}",
@@ -666,12 +683,15 @@ def cross_validate(passes: dict[float | None, list[BlockPass]], superset: Supers
 
     among = list(grid)
     if own is not None:
-        cutoff = first_best(own, among).cutoff
+        eligible = [c for c in grid
+                    if c.cutoff not in rejected and math.isfinite(own[c])] or among
+        cutoff = first_best(own, eligible).cutoff
         among = [c for c in grid if c.cutoff == cutoff]
     chosen = first_best(scores, among)
     if not math.isfinite(scores[chosen]):
         raise DataError("cross-validation: no candidate could be fitted on the folds")
-    return Selection(scores, chosen, n_folds, blocks_text, CV_METHOD, own)
+    return Selection(scores, chosen, n_folds, blocks_text, CV_METHOD, own,
+                     tuple(c for c in rejected if c in {g.cutoff for g in grid}))
 
 
 def friction_candidates(given: str | None) -> tuple[str, ...]:
