@@ -361,7 +361,7 @@ def stream_data(robot: Robot, logs: ReadLogs, model: RegressionModel, s: Identif
         raise DataError(f"{where}: {n_samples} samples left after filtering and decimation, "
                         f"too few for {n_base} base parameters", file=where)
     first: DataError | None = None
-    tried: list[str] = []  # per mask level: what it dropped and the condition number
+    tried: list[tuple[str, MaskCounts, DataError]] = []  # per mask level: its failure
     for level in MASK_LEVELS:  # the masks never make a well-excited log ill-conditioned
         streamed = _reduce_segments(robot, logs, model, s, say, verbose, level)
         say(f"identify: friction masks ({level}) dropped {streamed.masks.describe()}")
@@ -369,8 +369,7 @@ def stream_data(robot: Robot, logs: ReadLogs, model: RegressionModel, s: Identif
             cond = check_conditioning(streamed.system, s.max_cond, model.base.names)
         except DataError as exc:
             first = first or exc
-            tried.append(f"masks {level} (dropped {streamed.masks.describe()}): condition "
-                         f"number {exc.value:.3g}" if isinstance(exc.value, float) else level)
+            tried.append((level, streamed.masks, exc))
             if streamed.masks.total_dropped == 0:
                 break  # ill-conditioned with every equation: the log's own
             continue
@@ -386,10 +385,45 @@ def stream_data(robot: Robot, logs: ReadLogs, model: RegressionModel, s: Identif
                 "(the rest comes from the parameters' units); least excited: "
                 f"{weakest}; check relative_std_percent, or use a richer excitation")
         return streamed
-    hint = "" if first.limit is None else ", or accept it with a larger max_cond"
-    raise DataError(f"{where}: {first}; use a richer excitation trajectory{hint} (tried "
-                    f"{'; '.join(tried)})", file=where, value=first.value,
-                    limit=first.limit) from first
+    raise conditioning_failure(where, tried, s.cutoff) from first
+
+
+def conditioning_failure(where: str, tried: list[tuple[str, MaskCounts, DataError]],
+                         cutoff: float | None) -> DataError:
+    """The error when every friction-mask level tried (``(level, counts, error)``,
+    strictest first) leaves the base regressor rank deficient or ill-conditioned: the
+    headline is the best level's (lowest condition number: what the log itself allows),
+    and when a stricter level did worse, what its masks removed (the widening drops the
+    samples within 1 / cut-off of a slow one: a fast motion's reversals are that close)."""
+
+    def cond(exc: DataError) -> float:
+        return float(exc.value) if isinstance(exc.value, (int, float)) else math.inf
+
+    # on a tie the level that kept the most equations: the log's own, not the masks'
+    best_level, best_counts, best = min(tried, key=lambda x: (cond(x[2]), x[1].total_dropped))
+    hint = "" if best.limit is None else ", or accept it with a larger max_cond"
+    worse = [(level, counts, exc) for level, counts, exc in tried
+             if level != best_level and cond(exc) > cond(best)]
+    masks = ""
+    if worse:
+        level, counts, exc = worse[0]
+        share = counts.total_dropped / counts.equations if counts.equations else 0.0
+        why = (f"; the widening drops the samples within 1/cut-off = {1.0 / cutoff:.3g} s "
+               "of a slow one: a higher --cutoff widens less"
+               if cutoff and counts.dropped.get("widened") else "")
+        full = str(exc)
+        headline = (full.split(", condition number")[0] + ")" if "(rank " in full
+                    else full.split(" (")[0])
+        masks = (f"; the friction masks ({level}) made it worse ({headline}): they removed "
+                 f"{100 * share:.0f} % of the equations ({counts.describe()}){why}")
+    text = "; ".join(f"masks {level} (dropped {counts.describe()}): condition number "
+                     f"{cond(exc):.3g}" for level, counts, exc in tried)
+    where_best = ("with every equation kept (friction masks none)"
+                  if best_counts.total_dropped == 0
+                  else f"with the friction masks at '{best_level}'")
+    return DataError(f"{where}: {where_best}, {best}{masks}; use a richer excitation "
+                     f"trajectory{hint} (tried {text})", file=where, value=best.value,
+                     limit=best.limit)
 
 
 # ----------------------------------------------------------------------------- estimation
