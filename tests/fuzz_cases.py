@@ -35,6 +35,7 @@ import os
 import resource
 import shutil
 import signal
+import zipfile
 import zlib
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -441,8 +442,11 @@ def npz_payload(spec: tuple, folder: Path) -> bytes:
             array.flat[0] = (math.nan, math.inf)[nan_kind]
         arrays[key.replace("/", "_") or "k"] = array
     path = folder / "payload.npz"
-    with open(path, "wb") as handle:
-        np.savez(handle, **arrays)
+    # np.savez's own layout, written here: an array named 'file' is savez's argument
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_STORED) as archive:
+        for key, array in arrays.items():
+            with archive.open(f"{key}.npy", "w", force_zip64=True) as member:
+                np.lib.format.write_array(member, np.asanyarray(array), allow_pickle=True)
     payload = path.read_bytes()
     k = int(where * (len(payload) - 1))
     if damage == 0:  # truncated
