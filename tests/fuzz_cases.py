@@ -442,9 +442,10 @@ def npz_payload(spec: tuple, folder: Path) -> bytes:
             array.flat[0] = (math.nan, math.inf)[nan_kind]
         arrays[key.replace("/", "_") or "k"] = array
     path = folder / "payload.npz"
-    with zipfile.ZipFile(path, "w") as archive:  # as np.savez, whatever the keys ('file')
+    # np.savez's own layout, written here: an array named 'file' is savez's argument
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_STORED) as archive:
         for key, array in arrays.items():
-            with archive.open(f"{key}.npy", "w") as member:
+            with archive.open(f"{key}.npy", "w", force_zip64=True) as member:
                 np.lib.format.write_array(member, np.asanyarray(array), allow_pickle=True)
     payload = path.read_bytes()
     k = int(where * (len(payload) - 1))
