@@ -326,10 +326,11 @@ def test_plot_rows_keep_every_extreme_of_a_long_series():
 
 
 def test_row_velocities_hold_the_kept_ones_and_the_edges(hubo):
-    """``row_velocities`` at the kept samples equals ``kept_velocities`` (positions alone, and
-    with measured velocities; decimated), and it covers every row, the filter's edges too."""
-    from identification.logs.data import ExperimentData, plan_segment
-    from identification.streaming.stream import kept_velocities, row_velocities
+    """``row_velocities`` at the kept samples equals the dense path's (``prepare``: positions
+    alone, and with measured velocities; decimated), and it covers every row, the filter's
+    edges too."""
+    from identification.logs.data import ExperimentData, plan_segment, prepare
+    from identification.streaming.stream import row_velocities
 
     rng = np.random.default_rng(8)
     exact = simulate_measurement(hubo.model, fourier_trajectory(hubo, seed=8), hubo.joint_names,
@@ -339,7 +340,7 @@ def test_row_velocities_hold_the_kept_ones_and_the_edges(hubo):
         info = plan_segment(data, cutoff=CUTOFF, decimate=2)
         every = row_velocities(data, info)
         assert every.shape == exact.q.shape and info.n_samples < exact.q.shape[0]
-        close(every[info.indices], kept_velocities(data, info), 1e-12)
+        close(every[info.indices], prepare(data, cutoff=CUTOFF, decimate=2).dq, 1e-12)
         # away from the edges the estimate is the true velocity's, to the filter's error
         middle = slice(exact.q.shape[0] // 4, 3 * exact.q.shape[0] // 4)
         assert np.max(np.abs(every[middle] - exact.dq[middle])) < 0.05 * np.max(np.abs(exact.dq))

@@ -377,16 +377,7 @@ def kept_velocities(data: ExperimentData, info: SegmentInfo, block: int | None =
                     ) -> np.ndarray:
     """The velocities (rad/s) at the samples ``info`` keeps, (n_kept, nv): those of
     ``prepare`` (low-passed and differentiated in blocks when estimated)."""
-    if not info.filtered:
-        return np.array(data.dq[info.indices], dtype=float)
-    nv = data.q.shape[1]
-    out = np.empty((info.n_samples, nv))
-    states = _FilteredStates(data.t, info, nv, block, velocities=_measured_velocities(data))
-    chunk = min(CHUNK, block or CHUNK)
-    for start in range(0, info.n_rows, chunk):
-        first, _, dq, _ = states.push(_raw_states(data, slice(start, start + chunk)))
-        _copy_kept(out, info, first, dq)
-    return out
+    return row_velocities(data, info, block)[info.indices]
 
 
 def row_velocities(data: ExperimentData, info: SegmentInfo, block: int | None = None
@@ -404,22 +395,6 @@ def row_velocities(data: ExperimentData, info: SegmentInfo, block: int | None = 
         first, _, dq, _ = states.push(_raw_states(data, slice(start, start + chunk)))
         out[first : first + dq.shape[0]] = dq
     return out
-
-
-def _kept_range(info: SegmentInfo, first: int, count: int) -> tuple[int, int, int]:
-    """For rows ``first .. first + count``: the first kept row, the end, and the kept index
-    of the first kept row; empty when ``hi <= lo``."""
-    lo = max(first, info.start)
-    lo += (-(lo - info.start)) % info.decimate
-    hi = min(first + count, info.stop)
-    return lo, hi, (lo - info.start) // info.decimate
-
-
-def _copy_kept(out: np.ndarray, info: SegmentInfo, first: int, values: np.ndarray) -> None:
-    lo, hi, k = _kept_range(info, first, values.shape[0])
-    if hi > lo:
-        kept = values[lo - first: hi - first: info.decimate]
-        out[k: k + kept.shape[0]] = kept
 
 
 # ---------------------------------------------------------------- identification stream
