@@ -57,6 +57,11 @@ def units_of(robot: Robot) -> list[dict[str, str]]:
     return out
 
 
+def state_units(robot: Robot) -> list[tuple[str, str]]:
+    """Every joint's position and velocity units (``units_of``): rad, rad/s or m, m/s."""
+    return [(u["position"], u["velocity"]) for u in units_of(robot)]
+
+
 def inverse_dynamics(robot: Robot) -> Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]:
     """``torques(q, qd, qdd)`` of the nominal model, one row per sample (N m)."""
     model, data = robot.model, robot.model.createData()

@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from hubo_arm.errors import HuboArmError
-from hubo_arm.input_checks import units_of
+from hubo_arm.input_checks import state_units
 from hubo_arm.params_file import ParamsFile, read_params
 from hubo_arm.results.payload import PayloadResult
 from hubo_arm.robot import Robot, continuous_joints
@@ -185,7 +185,7 @@ def outside_states(robot: Robot, params: ParamsFile, logs: ReadLogs,
         segment = logs.imported.segments[index]
         excess.add(segment.q, row_velocities(segment, info))
     if excess.rows and excess.share >= OUTSIDE_WARNING:
-        units = [(u["position"], u["velocity"]) for u in units_of(robot)]
+        units = state_units(robot)
         warn(f"payload: {100 * excess.share:.1f} % of the loaded logs' rows leave the states "
              f"{params.path} was identified on ({excess.worst(robot.joint_names, units)}): "
              "there the unloaded model extrapolates, and what it misses is taken for the "

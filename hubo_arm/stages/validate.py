@@ -27,13 +27,14 @@ import os
 import re
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from hubo_arm.errors import HuboArmError
-from hubo_arm.input_checks import units_of, warn_always
+from hubo_arm.input_checks import state_units, units_of, warn_always
 from hubo_arm.params_file import ParamsFile, read_params
 from hubo_arm.results.validate import ValidateResult
 from hubo_arm.robot import Robot, continuous_joints, resolve_robot
@@ -160,10 +161,12 @@ class Model:
     def method(self) -> str | None:
         return (self.params.method or None) if self.params is not None else None
 
+    @cached_property
     def fitted_record(self) -> dict[str, Any]:
         """What the model says of its fit: its params file, or for ``nominal`` the
         ``source`` an export's sidecar records (its params file's ``state_range`` and the
-        ``inputs`` it was identified on, as ``identified_on``); {} for a plain URDF."""
+        ``inputs`` it was identified on, as ``identified_on``); {} for a plain URDF. Read
+        once per model (the sidecar is a file)."""
         if self.params is not None:
             return self.params.raw
         if self.sidecar is None:
@@ -378,7 +381,7 @@ def fit_logs(models: list[Model], specs: list[DataSpec],
             and spec.t_end is None for p in spec.paths if Path(p).is_file()}
     found = []
     for model in models:
-        fitted = {e.get("sha256") for e in (model.fitted_record().get("inputs") or [])
+        fitted = {e.get("sha256") for e in (model.fitted_record.get("inputs") or [])
                   if isinstance(e, dict)}
         found += [(path, model.source) for digest, path in logs.items() if digest in fitted]
     for path, source in found if warn is not None else []:
@@ -396,7 +399,7 @@ def identified_ranges(robot: Robot, models: list[Model], n_files: int,
     periodic = continuous_joints(robot)
     out: list[list[RangeExcess] | None] = []
     for model in models:
-        record = model.fitted_record().get("state_range")
+        record = model.fitted_record.get("state_range")
         identified = (None if record is None else StateRange.from_json(
             record, robot.joint_names, model.source, periodic))
         out.append(None if identified is None
@@ -413,7 +416,7 @@ def warn_outside(robot: Robot, models: list[Model], logs: ValidationLogs,
     """One ``warn`` line per model and log file with OUTSIDE_WARNING or more of its scored
     rows outside the states the model was identified on, naming the joint most often
     outside and how."""
-    units = [(u["position"], u["velocity"]) for u in units_of(robot)]
+    units = state_units(robot)
     files = [f["file"] for f in logs.imported.files]
     for model, counts in zip(models, logs.coverage, strict=True):
         for name, excess in zip(files, counts, strict=True) if counts else ():
@@ -430,7 +433,7 @@ def moved_locks(model: Model, logs: ValidationLogs) -> dict[str, Any]:
     """The joints locked both in the model's identification and here whose lock pose the
     logs moved (by more than LOCK_TOLERANCE): joint -> {"identified", "logged"} (rad or m):
     the links they carry sit where the fit never saw them."""
-    fitted = (model.fitted_record().get("import") or {}).get("locked_joints") or {}
+    fitted = (model.fitted_record.get("import") or {}).get("locked_joints") or {}
     logged = logs.imported.summary.get("locked_joints") or {}
     out = {}
     for joint, entry in fitted.items():
